@@ -1,0 +1,334 @@
+"""The ``gesturecli`` command line: parses options, calls the library, prints.
+
+No numerical code lives here. Heavy modules (numpy, h5py and the rest) are
+imported inside the commands, so ``gesturecli --help`` starts fast. Errors a
+user can cause end in a one-line ``error: ...`` on stderr and the exit code of
+:mod:`gesturecli.errors`; set ``GESTURECLI_DEBUG=1`` to see tracebacks.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import warnings
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from gesturecli import __version__
+from gesturecli.errors import (
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_NOT_RECOGNISED,
+    GestureError,
+    OutputError,
+)
+
+app = typer.Typer(
+    name="gesturecli",
+    help=(
+        "Teach a humanoid robot gestures from demonstrations and keep learning from new ones "
+        "without keeping the old data (Calinon & Billard, HRI 2007).\n\n"
+        "Typical session: gesturecli fit demo1.h5 -o wave.h5; "
+        "gesturecli update wave.h5 demo2.h5 --method direct; "
+        "gesturecli reproduce wave.h5 -o wave.csv"
+    ),
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        typer.echo(f"gesturecli {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option("--version", callback=_version_callback, is_eager=True,
+                     help="Print the version and exit."),
+    ] = False,
+) -> None:
+    """Root options."""
+
+
+def _info(msg: str, quiet: bool = False) -> None:
+    if not quiet:
+        typer.echo(msg, err=True)
+
+
+def _check_output(path: Path) -> None:
+    """Refuse early an output path in a missing folder (before any work)."""
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise OutputError(f"cannot write {path}: folder {folder} does not exist")
+
+
+class CovarianceKind(str, Enum):
+    paper = "paper"
+    exact = "exact"
+
+
+class Method(str, Enum):
+    direct = "direct"
+    generative = "generative"
+
+
+# ----------------------------------------------------------------------------- fit
+
+
+@app.command(
+    epilog="Example: gesturecli fit demos/wave-1.h5 demos/wave-2.h5 -o wave.h5 --seed 1",
+)
+def fit(
+    demos: Annotated[list[Path], typer.Argument(help="Demonstration files (.h5 or .csv).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Model file to write (.h5).")],
+    components: Annotated[str, typer.Option(
+        "--components", "-k", help="Number of Gaussian components K, or 'auto' for BIC over 1..kmax.")] = "auto",
+    kmax: Annotated[int, typer.Option(help="Largest K tried by BIC.")] = 10,
+    variance: Annotated[float, typer.Option(
+        help="Share of posture variance the latent space keeps (paper: 0.98).")] = 0.98,
+    latent_dims: Annotated[Optional[int], typer.Option(
+        "--latent-dims", help="Fixed latent dimension instead of --variance.")] = None,
+    steps: Annotated[int, typer.Option(help="T, points each demonstration is resampled to.")] = 100,
+    seed: Annotated[int, typer.Option(help="Seed of the k-means initialisation.")] = 0,
+    reg_covar: Annotated[float, typer.Option(
+        "--reg-covar", help="Added to every covariance diagonal (data units squared).")] = 1e-6,
+    tol: Annotated[float, typer.Option(
+        help="EM stops when the average log-likelihood changes by less than tol x |L| (paper: 0.01).")] = 1e-6,
+    max_iter: Annotated[int, typer.Option("--max-iter", help="Maximum EM iterations.")] = 500,
+    gesture: Annotated[Optional[str], typer.Option(help="Gesture label (default: the demonstration's).")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
+) -> None:
+    """Fit a gesture model (PCA latent space + GMM, K by BIC) on demonstrations."""
+    from gesturecli import model as gm
+    from gesturecli import storage
+    from gesturecli.errors import DataError
+
+    _check_output(output)
+    if components == "auto":
+        n_components = None
+    else:
+        try:
+            n_components = int(components)
+        except ValueError:
+            raise DataError(f"--components must be 'auto' or an integer, got {components!r}") from None
+    loaded = [storage.read_demonstration(p) for p in demos]
+    model = gm.fit_model(
+        loaded, steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components,
+        kmax=kmax, seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, gesture=gesture,
+    )
+    storage.write_model(model, output)
+    _info(
+        f"wrote {output}: {model.n_latent} latent dims "
+        f"({100 * model.latent.retained_variance:.1f}% variance), K = {model.n_components}, "
+        f"N = {model.n_points} from {model.n_demonstrations} demonstration(s)",
+        quiet,
+    )
+
+
+# ----------------------------------------------------------------------------- reproduce
+
+
+@app.command(epilog="Example: gesturecli reproduce wave.h5 -o wave-traj.csv --covariance exact")
+def reproduce(
+    model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (.h5).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Trajectory to write (.csv or .h5).")],
+    steps: Annotated[Optional[int], typer.Option(help="Output points (default: the model's T).")] = None,
+    covariance: Annotated[CovarianceKind, typer.Option(
+        help="'paper': sum of beta_k^2 Sigma_k; 'exact': the mixture's covariance.")] = CovarianceKind.paper,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
+) -> None:
+    """Reproduce the gesture by GMR: time, joint angles and their standard deviations."""
+    from gesturecli import model as gm
+    from gesturecli import storage
+
+    _check_output(output)
+    model = storage.read_model(model_path)
+    traj = gm.reproduce(model, steps=steps, covariance=covariance.value)
+    storage.write_trajectory(traj, output)
+    _info(f"wrote {output}: {traj.time.shape[0]} points x {len(traj.joint_names)} joints, "
+          f"{traj.time[-1]:.2f} s", quiet)
+
+
+# ----------------------------------------------------------------------------- info
+
+
+@app.command(epilog="Example: gesturecli info wave.h5 --json | jq .n_components")
+def info(
+    model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (.h5).")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+) -> None:
+    """Summarise a model: joints, latent space, K, BIC table, N, history."""
+    from gesturecli import display, storage
+
+    model = storage.read_model(model_path)
+    if as_json:
+        display.print_json(display.model_summary(model, str(model_path)))
+    else:
+        display.print_model_info(model, str(model_path))
+
+
+# ----------------------------------------------------------------------------- update
+
+
+@app.command(
+    epilog=(
+        "Example: gesturecli update wave.h5 kinesthetic-1.h5 --method generative --seed 3\n\n"
+        "The model file is locked (MODEL.h5.lock) for the read-modify-write and replaced "
+        "atomically, so concurrent updates are all counted."
+    )
+)
+def update(
+    model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file to refine (.h5).")],
+    demo_path: Annotated[Path, typer.Argument(metavar="DEMO", help="New demonstration (.h5 or .csv).")],
+    method: Annotated[Method, typer.Option(
+        help="'direct' (EM with the stored E_k held fixed) or 'generative' (EM on GMR samples "
+             "plus copies of the demonstration).")] = Method.direct,
+    output: Annotated[Optional[Path], typer.Option(
+        "-o", "--output", help="Write the updated model here instead of replacing MODEL.")] = None,
+    alpha: Annotated[Optional[float], typer.Option(
+        help="Fixed learning rate (generative); default the recursion alpha <- alpha/(alpha+1).")] = None,
+    samples: Annotated[int, typer.Option(help="n, trajectories of the generative training set.")] = 5,
+    seed: Annotated[int, typer.Option(help="Seed of the generative sampling.")] = 0,
+    force: Annotated[bool, typer.Option(help="Update even if the model does not recognise the demonstration.")] = False,
+    min_loglik: Annotated[Optional[float], typer.Option(
+        "--min-loglik", help="Recognition threshold (default: derived from the model's training data).")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
+) -> None:
+    """Refine a model with one new demonstration, without any past one (paper 2.5)."""
+    from gesturecli import incremental, storage
+
+    target = output if output is not None else model_path
+    _check_output(target)
+    demo = storage.read_demonstration(demo_path)
+    with storage.locked(model_path):
+        model = storage.read_model(model_path)
+        new_model, report = incremental.update_model(
+            model, demo, method.value, alpha=alpha, n_samples=samples, seed=seed, force=force,
+            min_log_likelihood=min_loglik,
+        )
+        storage.write_model(new_model, target)
+    extra = ""
+    if report.alpha is not None:
+        extra = f", alpha = {report.alpha:.4f}, n1 = {report.n_copies} of {samples}"
+    if report.filled_joints:
+        extra += f", filled from the model: {', '.join(report.filled_joints)}"
+    if report.forced:
+        _info(f"warning: forced update: L = {report.log_likelihood_before:.2f} is below the "
+              f"threshold {report.threshold:.2f}")
+    _info(
+        f"updated {target} ({report.method}{extra}): L of the new demonstration "
+        f"{report.log_likelihood_before:.3f} -> {report.log_likelihood_after:.3f}; "
+        f"N = {new_model.n_points} from {new_model.n_demonstrations} demonstrations",
+        quiet,
+    )
+
+
+# ----------------------------------------------------------------------------- classify
+
+
+@app.command(
+    epilog=(
+        "Example: gesturecli classify new.h5 models/ --json\n\n"
+        f"Exit code 0 when the best model recognises the demonstration, {EXIT_NOT_RECOGNISED} "
+        "when no model does."
+    )
+)
+def classify(
+    demo_path: Annotated[Path, typer.Argument(metavar="DEMO", help="Demonstration to recognise.")],
+    models: Annotated[list[Path], typer.Argument(metavar="MODEL...", help="Model files or folders of them.")],
+    min_loglik: Annotated[Optional[float], typer.Option(
+        "--min-loglik", help="Threshold for every model (default: each model's own).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+) -> None:
+    """Score a demonstration under each model (average log-likelihood, eq. 3), best first."""
+    from gesturecli import display, incremental, storage
+
+    demo = storage.read_demonstration(demo_path)
+    paths = storage.find_models(models)
+    loaded = [(str(p), storage.read_model(p)) for p in paths]
+    scores = incremental.classify(demo, loaded, min_log_likelihood=min_loglik)
+    gestures = {name: m.gesture for name, m in loaded}
+    best = scores[0]
+    if as_json:
+        display.print_json({
+            "demonstration": str(demo_path),
+            "best": best.name if best.recognised else None,
+            "best_gesture": gestures[best.name] if best.recognised else None,
+            "scores": [
+                {"model": s.name, "gesture": gestures[s.name], "log_likelihood": s.log_likelihood,
+                 "threshold": s.threshold, "recognised": s.recognised}
+                for s in scores
+            ],
+        })
+    else:
+        from rich.table import Table
+
+        table = Table(title=f"{demo_path}", title_justify="left")
+        for col in ("rank", "model", "gesture", "L (eq. 3)", "threshold", "recognised"):
+            table.add_column(col, justify="left" if col in ("model", "gesture") else "right")
+        for i, s in enumerate(scores, start=1):
+            table.add_row(str(i), s.name, gestures[s.name], f"{s.log_likelihood:.3f}",
+                          f"{s.threshold:.3f}", "yes" if s.recognised else "no")
+        display.console().print(table)
+    if not best.recognised:
+        raise typer.Exit(EXIT_NOT_RECOGNISED)
+
+
+# ----------------------------------------------------------------------------- entry point
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
+    sys.stderr.write(f"warning: {message}\n")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run the command line; exit with the documented code."""
+    try:  # typer >= 0.20 vendors click; earlier versions use the click package
+        from typer._click.exceptions import ClickException
+    except ImportError:  # pragma: no cover - depends on the installed typer
+        from click.exceptions import ClickException
+    from typer import Abort, Exit
+
+    warnings.showwarning = _show_warning
+    debug = bool(os.environ.get("GESTURECLI_DEBUG"))
+    try:
+        rv = app(args=argv, prog_name="gesturecli", standalone_mode=False)
+        code = rv if isinstance(rv, int) else 0
+    except Exit as exc:
+        code = exc.exit_code
+    except ClickException as exc:
+        exc.show()
+        code = exc.exit_code
+    except GestureError as exc:
+        if debug:
+            raise
+        sys.stderr.write(f"error: {exc}\n")
+        code = exc.exit_code
+    except (KeyboardInterrupt, Abort):
+        sys.stderr.write("interrupted: no output was written\n")
+        code = EXIT_INTERRUPTED
+    except BrokenPipeError:
+        code = 0
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), sys.stdout.fileno())
+    except MemoryError:
+        sys.stderr.write("error: out of memory\n")
+        code = EXIT_INTERNAL
+    except Exception as exc:  # a bug: say so in one line, keep the traceback for --debug
+        if debug:
+            raise
+        sys.stderr.write(
+            f"internal error: {type(exc).__name__}: {exc} "
+            "(a bug in gesturecli; rerun with GESTURECLI_DEBUG=1 for the traceback and report it)\n"
+        )
+        code = EXIT_INTERNAL
+    sys.exit(code)

@@ -1,0 +1,213 @@
+"""The in-memory demonstration and its resampling to T points (paper 2.1, 3.1).
+
+A demonstration is a joint-angle trajectory ``{theta_t, theta_s}``: a time
+vector in seconds and a posture vector of ``d - 1`` joint angles in radians at
+each time. Both demonstration file formats (HDF5 and CSV, see
+``docs/formats.md``) are read into a :class:`Demonstration` by
+:mod:`gesturecli.storage`; the ingest readers produce one too.
+
+This module is pure: no file I/O.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from gesturecli.errors import DataError
+
+#: Modalities a demonstration can declare (free text is accepted as "other").
+MODALITIES = ("sensors", "kinesthetic", "synthetic", "other")
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    """One recorded demonstration of a gesture.
+
+    Parameters
+    ----------
+    time : ndarray, shape (T,)
+        Time in seconds, strictly increasing.
+    angles : ndarray, shape (T, n_joints)
+        Joint angles in radians. Columns of joints that were not recorded may
+        hold NaN.
+    joint_names : tuple of str, length n_joints
+        Name of each column, unique.
+    recorded : ndarray of bool, shape (n_joints,)
+        ``True`` for the joints the demonstration recorded. Kinesthetic
+        teaching records only the joints the teacher moved (paper 3.2).
+    modality : str
+        ``"sensors"``, ``"kinesthetic"``, ``"synthetic"`` or ``"other"``.
+    gesture : str
+        Gesture label, may be empty.
+    source : str
+        The file(s) the demonstration came from.
+    metadata : dict
+        Anything else needed to trace it (calibration used, source hash, ...),
+        string or number values.
+
+    Raises
+    ------
+    DataError
+        On inconsistent shapes, non-increasing or non-finite time, duplicate
+        joint names, or non-finite angles in a recorded joint.
+    """
+
+    time: np.ndarray
+    angles: np.ndarray
+    joint_names: tuple[str, ...]
+    recorded: np.ndarray
+    modality: str = "other"
+    gesture: str = ""
+    source: str = ""
+    metadata: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        time = np.asarray(self.time, dtype=float)
+        angles = np.asarray(self.angles, dtype=float)
+        names = tuple(str(n) for n in self.joint_names)
+        recorded = np.asarray(self.recorded, dtype=bool)
+        where = f" in {self.source}" if self.source else ""
+        if time.ndim != 1:
+            raise DataError(f"time must be a vector, got shape {time.shape}{where}")
+        if angles.ndim != 2 or angles.shape[0] != time.shape[0]:
+            raise DataError(
+                f"angles must have shape (T, n_joints) with T = {time.shape[0]} time "
+                f"samples, got {angles.shape}{where}"
+            )
+        if len(names) != angles.shape[1]:
+            raise DataError(
+                f"{len(names)} joint names for {angles.shape[1]} angle columns{where}"
+            )
+        if len(set(names)) != len(names):
+            dup = sorted({n for n in names if names.count(n) > 1})
+            raise DataError(f"duplicate joint names {dup}{where}")
+        if recorded.shape != (len(names),):
+            raise DataError(f"recorded mask has shape {recorded.shape}, expected ({len(names)},)")
+        if time.shape[0] < 2:
+            raise DataError(f"a demonstration needs at least 2 samples, got {time.shape[0]}{where}")
+        if not np.all(np.isfinite(time)):
+            bad = int(np.flatnonzero(~np.isfinite(time))[0])
+            raise DataError(f"time is NaN or Inf at sample {bad}{where}")
+        steps = np.diff(time)
+        if np.any(steps <= 0):
+            bad = int(np.flatnonzero(steps <= 0)[0]) + 1
+            raise DataError(
+                f"time is not strictly increasing at sample {bad} "
+                f"({time[bad - 1]!r} then {time[bad]!r}){where}"
+            )
+        if not recorded.any():
+            raise DataError(f"no joint is marked as recorded{where}")
+        rec_angles = angles[:, recorded]
+        if not np.all(np.isfinite(rec_angles)):
+            row, col = np.argwhere(~np.isfinite(rec_angles))[0]
+            joint = np.asarray(names)[recorded][col]
+            raise DataError(
+                f"joint angle of '{joint}' is NaN or Inf at sample {row} "
+                f"(t = {time[row]:.4g} s){where}"
+            )
+        object.__setattr__(self, "time", time)
+        object.__setattr__(self, "angles", angles)
+        object.__setattr__(self, "joint_names", names)
+        object.__setattr__(self, "recorded", recorded)
+        object.__setattr__(self, "metadata", dict(self.metadata))
+
+    @property
+    def n_samples(self) -> int:
+        """Number of time samples T."""
+        return int(self.time.shape[0])
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joint-angle columns (d - 1 in the paper)."""
+        return len(self.joint_names)
+
+    @property
+    def duration(self) -> float:
+        """Duration in seconds, last time minus first."""
+        return float(self.time[-1] - self.time[0])
+
+    @property
+    def is_partial(self) -> bool:
+        """Whether some joints were not recorded."""
+        return not bool(self.recorded.all())
+
+    def with_angles(self, angles: np.ndarray, recorded: np.ndarray | None = None) -> Demonstration:
+        """A copy with other joint angles (same time), optionally another mask."""
+        return replace(
+            self,
+            angles=np.asarray(angles, dtype=float),
+            recorded=self.recorded if recorded is None else recorded,
+        )
+
+
+def resample(demo: Demonstration, steps: int) -> Demonstration:
+    """Resample a demonstration to ``steps`` points equally spaced in time.
+
+    The paper resamples every demonstration to a fixed number of points T
+    (T = 100, section 3.1) so that demonstrations of different durations are
+    aligned on the step index. Angles are interpolated linearly per joint
+    (they are continuous, unwrapped angles); unrecorded joints are carried
+    along as they are (NaN stays NaN).
+
+    Parameters
+    ----------
+    demo : Demonstration
+        Input with T_in samples.
+    steps : int
+        Number of output samples T >= 2.
+
+    Returns
+    -------
+    Demonstration
+        Same joints, ``steps`` samples from ``demo.time[0]`` to ``demo.time[-1]``.
+    """
+    if steps < 2:
+        raise DataError(f"--steps must be at least 2, got {steps}")
+    new_time = np.linspace(demo.time[0], demo.time[-1], steps)
+    new_angles = np.empty((steps, demo.n_joints))
+    for j in range(demo.n_joints):
+        new_angles[:, j] = np.interp(new_time, demo.time, demo.angles[:, j])
+    return replace(demo, time=new_time, angles=new_angles)
+
+
+def check_same_joints(demos: list[Demonstration], expected: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    """Check that demonstrations share the same joints, in the same order.
+
+    Parameters
+    ----------
+    demos : list of Demonstration
+    expected : tuple of str, optional
+        Joint names the demonstrations must have (for example a model's).
+
+    Returns
+    -------
+    tuple of str
+        The common joint names.
+
+    Raises
+    ------
+    DataError
+        Naming the first demonstration whose joints differ and how.
+    """
+    if not demos:
+        raise DataError("no demonstration given")
+    names = tuple(expected) if expected is not None else demos[0].joint_names
+    what = "the model's" if expected is not None else f"those of {demos[0].source or 'the first'}"
+    for demo in demos:
+        if demo.joint_names != names:
+            missing = [n for n in names if n not in demo.joint_names]
+            extra = [n for n in demo.joint_names if n not in names]
+            detail = []
+            if missing:
+                detail.append(f"missing {missing}")
+            if extra:
+                detail.append(f"unexpected {extra}")
+            if not detail:
+                detail.append("same joints in another order")
+            raise DataError(
+                f"joints of {demo.source or 'a demonstration'} differ from {what}: "
+                + "; ".join(detail)
+            )
+    return names

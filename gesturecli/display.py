@@ -1,0 +1,139 @@
+"""Human and machine summaries of models and results, for the command line.
+
+Turns library objects into dictionaries (for ``--json``) and rich tables or
+plain text (for people). No computation beyond formatting.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from typing import Any
+
+import numpy as np
+
+from gesturecli.model import GestureModel, recognition_threshold
+
+
+def model_summary(model: GestureModel, path: str = "") -> dict[str, Any]:
+    """A JSON-ready summary of a model (what ``gesturecli info --json`` prints)."""
+    lat = model.latent
+    total = float(np.sum(lat.eigenvalues))
+    out: dict[str, Any] = {
+        "path": path,
+        "gesture": model.gesture,
+        "joints": list(model.joint_names),
+        "n_joints": len(model.joint_names),
+        "units": "rad",
+        "steps": model.steps,
+        "time_variable": "step index 1..T",
+        "mean_duration_s": model.mean_duration,
+        "latent_dims": lat.n_latent,
+        "retained_variance": lat.retained_variance,
+        "variance_threshold": None if np.isnan(lat.variance_threshold) else lat.variance_threshold,
+        "explained_variance_ratio": [float(v / total) for v in lat.eigenvalues] if total > 0 else [],
+        "n_components": model.n_components,
+        "n_points": model.n_points,
+        "n_demonstrations": model.n_demonstrations,
+        "alpha": model.alpha,
+        "recognition_threshold": recognition_threshold(model),
+        "reference_log_likelihoods": list(model.reference_log_likelihoods),
+        "gmm": {
+            "priors": model.gmm.priors.tolist(),
+            "cumulated_posteriors": model.gmm.cumulated_posteriors.tolist(),
+            "means": model.gmm.means.tolist(),
+        },
+        "bic": None,
+        "history": [
+            {
+                "timestamp": e.timestamp,
+                "method": e.method,
+                "source": e.source,
+                "sha256": e.sha256,
+                "n_points_added": e.n_points_added,
+                "n_points": e.n_points,
+                "n_demonstrations": e.n_demonstrations,
+                "log_likelihood": e.log_likelihood,
+                "version": e.version,
+            }
+            for e in model.history
+        ],
+        "settings": {"reg_covar": model.reg_covar, "tol": model.tol, "max_iter": model.max_iter,
+                     "seed": model.seed},
+    }
+    if model.bic is not None:
+        out["bic"] = {
+            "k": list(model.bic.ks),
+            "bic": list(model.bic.bics),
+            "log_likelihood": list(model.bic.log_likelihoods),
+            "chosen": model.bic.chosen,
+            "skipped": {str(k): v for k, v in model.bic.skipped.items()},
+        }
+    return out
+
+
+def print_json(data: Any) -> None:
+    """Print JSON to stdout."""
+    sys.stdout.write(json.dumps(data, indent=2, allow_nan=False, default=_json_default) + "\n")
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def console(stderr: bool = False):
+    """A rich console (imported on demand)."""
+    from rich.console import Console
+
+    return Console(stderr=stderr, highlight=False, soft_wrap=False)
+
+
+def print_model_info(model: GestureModel, path: str) -> None:
+    """Print the human summary of ``gesturecli info``."""
+    from rich.table import Table
+
+    s = model_summary(model, path)
+    con = console()
+    con.print(f"[bold]{path}[/bold]  gesture: {model.gesture or '(unnamed)'}")
+    con.print(f"  joints          {s['n_joints']} (rad): {', '.join(model.joint_names)}", soft_wrap=True)
+    con.print(f"  time            T = {model.steps} steps, mean duration {model.mean_duration:.3f} s")
+    thr = "fixed" if s["variance_threshold"] is None else f"threshold {s['variance_threshold']:.2f}"
+    con.print(f"  latent space    {s['latent_dims']} dims, {100 * s['retained_variance']:.2f}% "
+              f"of the posture variance ({thr})")
+    con.print(f"  GMM             K = {model.n_components} components over D = {model.gmm.n_dims} "
+              "(time + latent)")
+    con.print(f"  data learned    N = {model.n_points} points from {model.n_demonstrations} "
+              f"demonstration(s); next generative alpha = "
+              f"{model.alpha / (model.alpha + 1):.4f}")
+    con.print(f"  recognition     L >= {s['recognition_threshold']:.3f} "
+              f"(training data mean L = {np.mean(model.reference_log_likelihoods):.3f})")
+    comp = Table(title="components", title_justify="left")
+    for col in ("k", "prior", "E_k", "mean time (step)"):
+        comp.add_column(col, justify="right")
+    for k in range(model.n_components):
+        comp.add_row(str(k + 1), f"{model.gmm.priors[k]:.4f}",
+                     f"{model.gmm.cumulated_posteriors[k]:.2f}", f"{model.gmm.means[k, 0]:.2f}")
+    con.print(comp)
+    if model.bic is not None:
+        bic = Table(title="BIC (lower is better)", title_justify="left")
+        for col in ("K", "BIC", "L (eq. 3)", ""):
+            bic.add_column(col, justify="right")
+        for k, b, ll in zip(model.bic.ks, model.bic.bics, model.bic.log_likelihoods):
+            bic.add_row(str(k), f"{b:.2f}", f"{ll:.4f}", "<- chosen" if k == model.bic.chosen else "")
+        for k in sorted(model.bic.skipped):
+            bic.add_row(str(k), "-", "-", "skipped")
+        con.print(bic)
+        if model.bic.skipped:
+            k0 = min(model.bic.skipped)
+            con.print(f"  skipped K = {k0}: {model.bic.skipped[k0]}", soft_wrap=True)
+    hist = Table(title="history", title_justify="left")
+    for col in ("#", "when (UTC)", "method", "points +", "N", "demos", "L new", "source"):
+        hist.add_column(col, justify="right" if col not in ("method", "source") else "left")
+    for i, e in enumerate(model.history, start=1):
+        hist.add_row(str(i), e.timestamp, e.method, str(e.n_points_added), str(e.n_points),
+                     str(e.n_demonstrations), f"{e.log_likelihood:.3f}", e.source)
+    con.print(hist)

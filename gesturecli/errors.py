@@ -1,0 +1,73 @@
+"""Exceptions with the exit codes the command line returns.
+
+Every error a user can cause is a :class:`GestureError` subclass carrying an
+``exit_code``; the CLI prints ``error: <message>`` on one line and exits with
+that code. The table is documented in ``docs/cli.md``.
+
+======  ============================  ==============================================
+code    exception                     meaning
+======  ============================  ==============================================
+0       -                             success
+1       (unexpected)                  internal error, a bug: please report it
+2       (usage)                       bad command-line usage (unknown option, ...)
+3       :class:`InputError`           an input file is missing, unreadable or of
+                                      the wrong format or version
+4       :class:`DataError`            the data cannot be used: NaN/Inf, joints that
+                                      do not match, too few points for the model
+5       :class:`NumericalError`       the numerical method failed (singular
+                                      covariance, EM diverged)
+6       :class:`NotRecognisedError`   the demonstration is not recognised by any
+                                      model (``classify``) or by the model to
+                                      update (``update`` without ``--force``)
+7       :class:`OutputError`          an output file cannot be written
+130     -                             interrupted (Ctrl-C); outputs left untouched
+======  ============================  ==============================================
+"""
+
+from __future__ import annotations
+
+EXIT_OK = 0
+EXIT_INTERNAL = 1
+EXIT_USAGE = 2
+EXIT_INPUT = 3
+EXIT_DATA = 4
+EXIT_NUMERICAL = 5
+EXIT_NOT_RECOGNISED = 6
+EXIT_OUTPUT = 7
+EXIT_INTERRUPTED = 130
+
+
+class GestureError(Exception):
+    """Base class of the errors a user can cause; ``exit_code`` is the CLI's."""
+
+    exit_code = EXIT_INTERNAL
+
+
+class InputError(GestureError):
+    """An input file is missing, unreadable, of the wrong format or version."""
+
+    exit_code = EXIT_INPUT
+
+
+class DataError(GestureError):
+    """Data that cannot be used as given (NaN, mismatched joints, too few points)."""
+
+    exit_code = EXIT_DATA
+
+
+class NumericalError(GestureError):
+    """A numerical method failed; the message says what to change."""
+
+    exit_code = EXIT_NUMERICAL
+
+
+class NotRecognisedError(GestureError):
+    """A demonstration is not recognised by the model(s) it was tested against."""
+
+    exit_code = EXIT_NOT_RECOGNISED
+
+
+class OutputError(GestureError):
+    """An output file cannot be written (missing folder, permissions, ...)."""
+
+    exit_code = EXIT_OUTPUT

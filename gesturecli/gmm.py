@@ -1,0 +1,589 @@
+"""Gaussian mixture model: densities, EM, k-means start and BIC (paper 2.3).
+
+All densities are computed in log space from Cholesky factors of the
+covariances and combined with log-sum-exp, so hundreds of points in several
+dimensions never underflow (the responsibilities of a point far from every
+component are still well defined). A covariance that is not positive definite
+raises :class:`~gesturecli.errors.NumericalError` with the component's index:
+no jitter is ever added silently; the only regulariser is the documented
+``reg_covar`` added to every covariance's diagonal in the M-step.
+
+This module is pure numpy (no scipy import) so that the command line starts
+quickly; it does no file I/O.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from gesturecli.errors import DataError, NumericalError
+
+#: Default regulariser added to the diagonal of every covariance (data units squared).
+DEFAULT_REG_COVAR = 1e-6
+#: Default convergence tolerance on the relative change of the average log-likelihood.
+DEFAULT_TOL = 1e-6
+#: Default maximum number of EM iterations.
+DEFAULT_MAX_ITER = 500
+
+_LOG_2PI = np.log(2.0 * np.pi)
+
+
+class ConvergenceWarning(UserWarning):
+    """EM stopped at ``max_iter`` before meeting the convergence test."""
+
+
+@dataclass(frozen=True)
+class GMM:
+    """Parameters of a Gaussian mixture, ``{pi_k, mu_k, Sigma_k, E_k}`` (paper 2.3).
+
+    Parameters
+    ----------
+    priors : ndarray, shape (K,)
+        Prior probabilities pi_k, summing to one.
+    means : ndarray, shape (K, D)
+        Mean vectors mu_k.
+    covariances : ndarray, shape (K, D, D)
+        Covariance matrices Sigma_k, symmetric positive definite.
+    cumulated_posteriors : ndarray, shape (K,)
+        E_k = sum_j p(k | xi_j) over the data the model was trained on; they
+        sum to the number of datapoints N.
+    """
+
+    priors: np.ndarray
+    means: np.ndarray
+    covariances: np.ndarray
+    cumulated_posteriors: np.ndarray
+
+    def __post_init__(self) -> None:
+        priors = np.asarray(self.priors, dtype=float)
+        means = np.asarray(self.means, dtype=float)
+        covs = np.asarray(self.covariances, dtype=float)
+        post = np.asarray(self.cumulated_posteriors, dtype=float)
+        k, d = means.shape if means.ndim == 2 else (None, None)
+        if (
+            k is None
+            or priors.shape != (k,)
+            or covs.shape != (k, d, d)
+            or post.shape != (k,)
+        ):
+            raise DataError(
+                "inconsistent GMM shapes: priors "
+                f"{priors.shape}, means {means.shape}, covariances {covs.shape}, "
+                f"cumulated posteriors {post.shape}"
+            )
+        for name, arr in (("priors", priors), ("means", means), ("covariances", covs),
+                          ("cumulated posteriors", post)):
+            if not np.all(np.isfinite(arr)):
+                raise NumericalError(f"GMM {name} contain NaN or Inf")
+        object.__setattr__(self, "priors", priors)
+        object.__setattr__(self, "means", means)
+        object.__setattr__(self, "covariances", covs)
+        object.__setattr__(self, "cumulated_posteriors", post)
+
+    @property
+    def n_components(self) -> int:
+        """Number of components K."""
+        return int(self.priors.shape[0])
+
+    @property
+    def n_dims(self) -> int:
+        """Dimension D of the modelled variables (time plus latent posture)."""
+        return int(self.means.shape[1])
+
+
+def n_parameters(n_components: int, n_dims: int) -> int:
+    """Number of free parameters of a full-covariance GMM.
+
+    ``(K - 1)`` priors, ``K D`` means and ``K D (D + 1) / 2`` covariance
+    entries; the count used by BIC and by the "fewer points than parameters"
+    check.
+    """
+    return (n_components - 1) + n_components * n_dims + n_components * n_dims * (n_dims + 1) // 2
+
+
+def logsumexp(a: np.ndarray, axis: int = -1) -> np.ndarray:
+    """``log(sum(exp(a), axis))`` without overflow or underflow.
+
+    Rows that are all ``-inf`` give ``-inf``.
+    """
+    amax = np.max(a, axis=axis, keepdims=True)
+    amax = np.where(np.isfinite(amax), amax, 0.0)
+    with np.errstate(divide="ignore"):
+        out = np.log(np.sum(np.exp(a - amax), axis=axis, keepdims=True)) + amax
+    return np.squeeze(out, axis=axis)
+
+
+def cholesky_factors(covariances: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factors of each covariance matrix.
+
+    Parameters
+    ----------
+    covariances : ndarray, shape (K, D, D)
+
+    Returns
+    -------
+    ndarray, shape (K, D, D)
+        L_k with ``L_k @ L_k.T == Sigma_k``.
+
+    Raises
+    ------
+    NumericalError
+        If a covariance is not symmetric positive definite, naming it.
+    """
+    out = np.empty_like(covariances)
+    for k, cov in enumerate(covariances):
+        try:
+            out[k] = np.linalg.cholesky(cov)
+        except np.linalg.LinAlgError:
+            eig = np.linalg.eigvalsh(0.5 * (cov + cov.T))
+            raise NumericalError(
+                f"covariance of component {k + 1} is not positive definite "
+                f"(smallest eigenvalue {eig[0]:.3g}): the component has collapsed onto "
+                "too few points; use fewer components or a larger --reg-covar"
+            ) from None
+    return out
+
+
+def log_gaussian(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> np.ndarray:
+    """Log of the Gaussian densities N(x_j; mu_k, Sigma_k) of eq. (2).
+
+    Computed as ``-1/2 (D log 2 pi + log|Sigma_k| + ||L_k^-1 (x_j - mu_k)||^2)``
+    from the Cholesky factor L_k, so it neither underflows nor overflows.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, D)
+    means : ndarray, shape (K, D)
+    covariances : ndarray, shape (K, D, D)
+
+    Returns
+    -------
+    ndarray, shape (N, K)
+        ``log N(x_j; mu_k, Sigma_k)``.
+    """
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    n_dims = means.shape[1]
+    chol = cholesky_factors(covariances)
+    out = np.empty((x.shape[0], means.shape[0]))
+    for k in range(means.shape[0]):
+        # Inverse of a small triangular factor: cheaper than a general solve per point.
+        inv_l = np.linalg.inv(chol[k])
+        z = (x - means[k]) @ inv_l.T
+        log_det = 2.0 * np.sum(np.log(np.diag(chol[k])))
+        out[:, k] = -0.5 * (n_dims * _LOG_2PI + log_det + np.einsum("ij,ij->i", z, z))
+    return out
+
+
+def log_weighted_densities(gmm: GMM, x: np.ndarray) -> np.ndarray:
+    """``log(pi_k) + log N(x_j; mu_k, Sigma_k)``, the terms of eq. (1).
+
+    Parameters
+    ----------
+    gmm : GMM
+    x : ndarray, shape (N, D)
+
+    Returns
+    -------
+    ndarray, shape (N, K)
+    """
+    with np.errstate(divide="ignore"):
+        log_priors = np.log(gmm.priors)
+    return log_gaussian(x, gmm.means, gmm.covariances) + log_priors
+
+
+def log_density(gmm: GMM, x: np.ndarray) -> np.ndarray:
+    """Log of the mixture density p(xi_j) of eq. (1), per point.
+
+    Parameters
+    ----------
+    gmm : GMM
+    x : ndarray, shape (N, D)
+
+    Returns
+    -------
+    ndarray, shape (N,)
+    """
+    return logsumexp(log_weighted_densities(gmm, x), axis=1)
+
+
+def average_log_likelihood(gmm: GMM, x: np.ndarray) -> float:
+    """Average log-likelihood L of a set of points, eq. (3).
+
+    ``L = 1/N sum_j log p(xi_j)``; larger is better, the paper plots -L.
+
+    Parameters
+    ----------
+    gmm : GMM
+    x : ndarray, shape (N, D)
+    """
+    return float(np.mean(log_density(gmm, x)))
+
+
+def posteriors(gmm: GMM, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Posterior probabilities p(k | xi_j) by Bayes' theorem (the E-step).
+
+    Parameters
+    ----------
+    gmm : GMM
+    x : ndarray, shape (N, D)
+
+    Returns
+    -------
+    resp : ndarray, shape (N, K)
+        P_{k,j}, each row summing to one.
+    log_dens : ndarray, shape (N,)
+        log p(xi_j), for the log-likelihood.
+    """
+    weighted = log_weighted_densities(gmm, x)
+    log_dens = logsumexp(weighted, axis=1)
+    resp = np.exp(weighted - log_dens[:, None])
+    return resp, log_dens
+
+
+def weighted_moments(
+    x: np.ndarray, resp: np.ndarray, reg_covar: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The sums of the M-step: E_k, means and covariances (paper 2.3).
+
+    ``E_k = sum_j P_kj``, ``mu_k = sum_j P_kj xi_j / E_k`` and
+    ``Sigma_k = sum_j P_kj (xi_j - mu_k)(xi_j - mu_k)^T / E_k + reg_covar I``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, D)
+    resp : ndarray, shape (N, K)
+    reg_covar : float
+
+    Returns
+    -------
+    cumulated : ndarray, shape (K,)
+    means : ndarray, shape (K, D)
+    covariances : ndarray, shape (K, D, D)
+
+    Raises
+    ------
+    NumericalError
+        If a component has no responsibility left (it is empty).
+    """
+    cumulated = resp.sum(axis=0)
+    tiny = 10.0 * np.finfo(float).eps * x.shape[0]
+    if np.any(cumulated <= tiny):
+        k = int(np.argmin(cumulated))
+        raise NumericalError(
+            f"component {k + 1} of {resp.shape[1]} lost all its datapoints during EM: "
+            "the data do not support that many components; use fewer (--components)"
+        )
+    means = (resp.T @ x) / cumulated[:, None]
+    n_dims = x.shape[1]
+    covs = np.empty((resp.shape[1], n_dims, n_dims))
+    for k in range(resp.shape[1]):
+        diff = x - means[k]
+        covs[k] = (resp[:, k, None] * diff).T @ diff / cumulated[k]
+        covs[k].flat[:: n_dims + 1] += reg_covar
+    return cumulated, means, covs
+
+
+@dataclass
+class EMResult:
+    """Outcome of an EM run.
+
+    Attributes
+    ----------
+    gmm : GMM
+        Final parameters.
+    log_likelihoods : list of float
+        Average log-likelihood (eq. 3) of the training data after each
+        E-step, starting with the initial parameters: non-decreasing up to
+        rounding.
+    converged : bool
+        Whether the convergence test was met before ``max_iter``.
+    n_iter : int
+        Number of EM iterations (M-steps) run.
+    """
+
+    gmm: GMM
+    log_likelihoods: list[float] = field(default_factory=list)
+    converged: bool = False
+    n_iter: int = 0
+
+
+def has_converged(previous: float, current: float, tol: float) -> bool:
+    """The EM convergence test, a relative change of the log-likelihood.
+
+    The paper stops when the ratio of successive average log-likelihoods
+    (eq. 3) changes by less than C1 = 0.01, read as
+    ``|L(t+1) - L(t)| < C1 |L(t)|``. We use the same test with
+    ``max(|L(t)|, 1)`` in place of ``|L(t)|`` so that an average
+    log-likelihood near zero does not make it unreachable, and a default
+    ``tol`` of 1e-6 (stricter than the paper's 0.01, so results do not
+    depend on where a slow climb happened to be stopped); ``--tol 0.01``
+    gives the paper's setting.
+    """
+    return abs(current - previous) <= tol * max(abs(previous), 1.0)
+
+
+def em(
+    x: np.ndarray,
+    init: GMM,
+    *,
+    reg_covar: float = DEFAULT_REG_COVAR,
+    tol: float = DEFAULT_TOL,
+    max_iter: int = DEFAULT_MAX_ITER,
+) -> EMResult:
+    """Batch Expectation-Maximisation from given initial parameters (paper 2.3).
+
+    E-step: ``P_kj = pi_k N(xi_j; mu_k, Sigma_k) / sum_i pi_i N(xi_j; mu_i, Sigma_i)``.
+    M-step: ``E_k = sum_j P_kj``, ``pi_k = E_k / N``, ``mu_k`` and
+    ``Sigma_k`` the responsibility-weighted mean and covariance (plus
+    ``reg_covar`` on the diagonal). Stops by :func:`has_converged`.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, D)
+        Training data.
+    init : GMM
+        Starting parameters (for example from :func:`kmeans_init`).
+    reg_covar : float
+        Non-negative regulariser added to every covariance diagonal.
+    tol : float
+        Convergence tolerance of :func:`has_converged`.
+    max_iter : int
+        Maximum number of iterations; reaching it issues a
+        :class:`ConvergenceWarning`.
+
+    Returns
+    -------
+    EMResult
+    """
+    x = np.asarray(x, dtype=float)
+    n = x.shape[0]
+    gmm = init
+    resp, log_dens = posteriors(gmm, x)
+    history = [float(np.mean(log_dens))]
+    result = EMResult(gmm=gmm, log_likelihoods=history)
+    for it in range(1, max_iter + 1):
+        cumulated, means, covs = weighted_moments(x, resp, reg_covar)
+        gmm = GMM(cumulated / n, means, covs, cumulated)
+        resp, log_dens = posteriors(gmm, x)
+        history.append(float(np.mean(log_dens)))
+        result.n_iter = it
+        result.gmm = gmm
+        if has_converged(history[-2], history[-1], tol):
+            result.converged = True
+            break
+    if not result.converged:
+        warnings.warn(
+            f"EM did not converge in {max_iter} iterations "
+            f"(last change {history[-1] - history[-2]:.3g}); raise --max-iter or --tol",
+            ConvergenceWarning,
+            stacklevel=2,
+        )
+    # E_k of the returned parameters: posteriors under the final model.
+    result.gmm = replace(gmm, cumulated_posteriors=resp.sum(axis=0))
+    return result
+
+
+def kmeans(
+    x: np.ndarray, n_clusters: int, rng: np.random.Generator, max_iter: int = 100
+) -> np.ndarray:
+    """Lloyd's k-means with k-means++ seeding, on standardised data.
+
+    Each dimension is scaled to unit variance first so that time (in steps)
+    does not outweigh the latent postures. Written here rather than taken
+    from ``scipy.cluster.vq`` only because importing that costs 0.8 s, paid
+    on every CLI call.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, D)
+    n_clusters : int
+    rng : numpy.random.Generator
+        Source of the seeding, for reproducibility.
+    max_iter : int
+
+    Returns
+    -------
+    ndarray of int, shape (N,)
+        Cluster label of each point; every cluster is non-empty.
+    """
+    n = x.shape[0]
+    if n_clusters > n:
+        raise DataError(f"cannot make {n_clusters} clusters from {n} points")
+    scale = x.std(axis=0)
+    scale[scale == 0] = 1.0
+    z = (x - x.mean(axis=0)) / scale
+    centres = np.empty((n_clusters, x.shape[1]))
+    centres[0] = z[rng.integers(n)]
+    closest = np.sum((z - centres[0]) ** 2, axis=1)
+    for c in range(1, n_clusters):
+        total = closest.sum()
+        if total <= 0:  # all remaining points coincide with a centre
+            idx = rng.integers(n)
+        else:
+            idx = int(rng.choice(n, p=closest / total))
+        centres[c] = z[idx]
+        closest = np.minimum(closest, np.sum((z - centres[c]) ** 2, axis=1))
+    labels = np.full(n, -1)
+    for _ in range(max_iter):
+        dist = ((z[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
+        new_labels = np.argmin(dist, axis=1)
+        # Re-seed an empty cluster with the point farthest from its centre.
+        for c in range(n_clusters):
+            if not np.any(new_labels == c):
+                far = int(np.argmax(dist[np.arange(n), new_labels]))
+                new_labels[far] = c
+        if np.array_equal(new_labels, labels):
+            break
+        labels = new_labels
+        for c in range(n_clusters):
+            centres[c] = z[labels == c].mean(axis=0)
+    return labels
+
+
+def kmeans_init(x: np.ndarray, n_components: int, rng: np.random.Generator,
+                reg_covar: float = DEFAULT_REG_COVAR) -> GMM:
+    """Initial GMM from a k-means segmentation (paper 2.3).
+
+    Priors, means and covariances are those of the hard k-means clusters
+    (an M-step with one-hot responsibilities).
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, D)
+    n_components : int
+    rng : numpy.random.Generator
+    reg_covar : float
+
+    Returns
+    -------
+    GMM
+    """
+    labels = kmeans(x, n_components, rng)
+    resp = np.zeros((x.shape[0], n_components))
+    resp[np.arange(x.shape[0]), labels] = 1.0
+    cumulated, means, covs = weighted_moments(x, resp, reg_covar)
+    return GMM(cumulated / x.shape[0], means, covs, cumulated)
+
+
+def bic(gmm: GMM, x: np.ndarray) -> float:
+    """Bayesian information criterion, ``-2 sum_j log p(xi_j) + n_p log N``.
+
+    Lower is better; used to choose K (paper 2.3).
+    """
+    n = x.shape[0]
+    return float(-2.0 * np.sum(log_density(gmm, x)) + n_parameters(gmm.n_components, gmm.n_dims) * np.log(n))
+
+
+@dataclass
+class Selection:
+    """Result of choosing K by BIC.
+
+    Attributes
+    ----------
+    result : EMResult
+        EM result of the chosen K.
+    ks : list of int
+        Candidate K values that could be fitted.
+    bics : list of float
+        Their BIC.
+    log_likelihoods : list of float
+        Their average log-likelihood (eq. 3) on the training data.
+    skipped : dict of int to str
+        K values that could not be fitted, with the reason.
+    """
+
+    result: EMResult
+    ks: list[int]
+    bics: list[float]
+    log_likelihoods: list[float]
+    skipped: dict[int, str]
+
+    @property
+    def chosen(self) -> int:
+        """The chosen number of components."""
+        return self.result.gmm.n_components
+
+
+def fit_gmm(
+    x: np.ndarray,
+    n_components: int,
+    *,
+    seed: int = 0,
+    reg_covar: float = DEFAULT_REG_COVAR,
+    tol: float = DEFAULT_TOL,
+    max_iter: int = DEFAULT_MAX_ITER,
+) -> EMResult:
+    """Fit a K-component GMM by EM from a seeded k-means start.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, D)
+    n_components : int
+    seed : int
+        Seed of the k-means++ seeding.
+
+    Raises
+    ------
+    DataError
+        When N is smaller than the number of free parameters.
+    NumericalError
+        When a component collapses.
+    """
+    n, d = x.shape
+    n_par = n_parameters(n_components, d)
+    if n < n_par:
+        raise DataError(
+            f"{n} datapoints are fewer than the {n_par} parameters of a {n_components}-component "
+            f"GMM in {d} dimensions; use fewer components, fewer latent dimensions or more "
+            "demonstrations"
+        )
+    rng = np.random.default_rng(seed)
+    init = kmeans_init(x, n_components, rng, reg_covar)
+    return em(x, init, reg_covar=reg_covar, tol=tol, max_iter=max_iter)
+
+
+def select_by_bic(
+    x: np.ndarray,
+    kmax: int,
+    *,
+    kmin: int = 1,
+    seed: int = 0,
+    reg_covar: float = DEFAULT_REG_COVAR,
+    tol: float = DEFAULT_TOL,
+    max_iter: int = DEFAULT_MAX_ITER,
+) -> Selection:
+    """Fit K = kmin..kmax components and keep the lowest BIC (paper 2.3).
+
+    A K that the data cannot support (more parameters than points, or a
+    component that collapses) is skipped and reported in
+    :attr:`Selection.skipped` rather than failing the whole selection.
+
+    Raises
+    ------
+    DataError
+        If no K in the range can be fitted.
+    """
+    ks, bics, lls, skipped = [], [], [], {}
+    best: EMResult | None = None
+    best_bic = np.inf
+    for k in range(kmin, kmax + 1):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                res = fit_gmm(x, k, seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter)
+        except (DataError, NumericalError) as exc:
+            skipped[k] = str(exc)
+            continue
+        score = bic(res.gmm, x)
+        ks.append(k)
+        bics.append(score)
+        lls.append(res.log_likelihoods[-1])
+        if score < best_bic:
+            best, best_bic = res, score
+    if best is None:
+        first = next(iter(skipped.values()), "empty range")
+        raise DataError(f"no number of components in {kmin}..{kmax} could be fitted: {first}")
+    return Selection(result=best, ks=ks, bics=bics, log_likelihoods=lls, skipped=skipped)

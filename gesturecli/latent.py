@@ -1,0 +1,181 @@
+"""Projection of postures into a PCA latent space of motion (paper 2.2, eq. 6).
+
+PCA on the centred postures gives the mixing matrix A whose rows are the
+eigenvectors of the posture covariance, sorted by decreasing eigenvalue. The
+latent dimension (D - 1) is the fewest eigenvectors whose normalised
+eigenvalues sum above the threshold (0.98 in the paper). Postures project as
+``xi_s = A (theta_s - m)``, and a latent Gaussian maps back to joint space by
+the linear transformation property of eq. (6):
+``N(m + A^T mu, A^T Sigma A)``.
+
+Pure numpy, no I/O.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gesturecli.errors import DataError
+
+#: The paper's variance threshold: keep components covering 98% of the spread.
+DEFAULT_VARIANCE = 0.98
+
+
+@dataclass(frozen=True)
+class LatentSpace:
+    """A PCA latent space.
+
+    Parameters
+    ----------
+    mean : ndarray, shape (n_joints,)
+        Mean posture m subtracted before projecting.
+    projection : ndarray, shape (n_latent, n_joints)
+        Mixing matrix A (orthonormal rows, the kept eigenvectors).
+    eigenvalues : ndarray, shape (n_joints,)
+        All eigenvalues of the posture covariance, decreasing.
+    variance_threshold : float
+        Threshold used to choose ``n_latent`` (NaN when fixed by the user).
+    """
+
+    mean: np.ndarray
+    projection: np.ndarray
+    eigenvalues: np.ndarray
+    variance_threshold: float = DEFAULT_VARIANCE
+
+    @property
+    def n_latent(self) -> int:
+        """Latent dimension D - 1."""
+        return int(self.projection.shape[0])
+
+    @property
+    def n_joints(self) -> int:
+        """Joint-space dimension d - 1."""
+        return int(self.projection.shape[1])
+
+    @property
+    def retained_variance(self) -> float:
+        """Share of the posture variance the kept components cover, in [0, 1]."""
+        total = float(np.sum(self.eigenvalues))
+        return float(np.sum(self.eigenvalues[: self.n_latent]) / total) if total > 0 else 1.0
+
+    def project(self, postures: np.ndarray) -> np.ndarray:
+        """Project postures into the latent space, ``xi_s = A (theta_s - m)``.
+
+        Parameters
+        ----------
+        postures : ndarray, shape (N, n_joints)
+
+        Returns
+        -------
+        ndarray, shape (N, n_latent)
+        """
+        return (np.asarray(postures, dtype=float) - self.mean) @ self.projection.T
+
+    def back_project(self, latent: np.ndarray) -> np.ndarray:
+        """Map latent postures back to joint angles, ``theta_s = m + A^T xi_s`` (eq. 6).
+
+        Parameters
+        ----------
+        latent : ndarray, shape (N, n_latent)
+
+        Returns
+        -------
+        ndarray, shape (N, n_joints)
+        """
+        return np.asarray(latent, dtype=float) @ self.projection + self.mean
+
+    def back_project_covariance(self, covariances: np.ndarray) -> np.ndarray:
+        """Map latent covariances to joint space, ``A^T Sigma A`` (eq. 6).
+
+        Parameters
+        ----------
+        covariances : ndarray, shape (N, n_latent, n_latent)
+
+        Returns
+        -------
+        ndarray, shape (N, n_joints, n_joints)
+            Rank at most ``n_latent``: the model has no variance outside the
+            latent space.
+        """
+        a = self.projection
+        return np.einsum("li,nlm,mj->nij", a, np.asarray(covariances, dtype=float), a)
+
+
+def choose_dimension(eigenvalues: np.ndarray, variance: float) -> int:
+    """Fewest components whose normalised eigenvalues sum above ``variance``.
+
+    The paper's criterion ``sum_{i=1}^{D-1} lambda_i > 0.98`` with
+    eigenvalues normalised to sum to one (section 2.2). A rounding margin of
+    1e-12 lets an exact 0.98 count as covered.
+
+    Parameters
+    ----------
+    eigenvalues : ndarray, shape (n,)
+        Decreasing, non-negative.
+    variance : float
+        Threshold in (0, 1].
+    """
+    if not 0.0 < variance <= 1.0:
+        raise DataError(f"--variance must be in (0, 1], got {variance}")
+    total = float(np.sum(eigenvalues))
+    cumulative = np.cumsum(eigenvalues) / total
+    return int(np.searchsorted(cumulative, variance - 1e-12) + 1)
+
+
+def fit_latent_space(
+    postures: np.ndarray, variance: float = DEFAULT_VARIANCE, n_latent: int | None = None
+) -> LatentSpace:
+    """PCA of centred postures (paper 2.2).
+
+    Parameters
+    ----------
+    postures : ndarray, shape (N, n_joints)
+        Joint angles of all training datapoints.
+    variance : float
+        Share of variance to cover when ``n_latent`` is None.
+    n_latent : int, optional
+        Fixed latent dimension (``--latent-dims``).
+
+    Returns
+    -------
+    LatentSpace
+        Eigenvector signs are fixed (largest-magnitude entry positive) so
+        the result is deterministic.
+
+    Raises
+    ------
+    DataError
+        If the postures do not vary at all (a single posture has no latent
+        space of motion), or ``n_latent`` is out of range.
+    """
+    x = np.asarray(postures, dtype=float)
+    n, n_joints = x.shape
+    mean = x.mean(axis=0)
+    centred = x - mean
+    cov = centred.T @ centred / max(n - 1, 1)
+    eigvals, eigvecs = np.linalg.eigh(cov)
+    order = np.argsort(eigvals)[::-1]
+    eigvals = np.clip(eigvals[order], 0.0, None)
+    eigvecs = eigvecs[:, order]
+    scale = max(float(np.max(np.abs(x))), 1.0)
+    if eigvals[0] <= (1e-12 * scale) ** 2:
+        raise DataError(
+            "the joint angles do not vary: a single posture has no latent space of motion "
+            "(record a movement, or check that the right columns were read)"
+        )
+    if n_latent is None:
+        n_latent = choose_dimension(eigvals, variance)
+        threshold = float(variance)
+    else:
+        if not 1 <= n_latent <= n_joints:
+            raise DataError(f"--latent-dims must be between 1 and {n_joints}, got {n_latent}")
+        threshold = float("nan")
+    # Drop directions with no variance at all even if asked for them.
+    n_latent = min(n_latent, int(np.sum(eigvals > (1e-12 * scale) ** 2)))
+    vecs = eigvecs[:, :n_latent]
+    flip = np.sign(vecs[np.argmax(np.abs(vecs), axis=0), np.arange(n_latent)])
+    vecs = vecs * flip
+    return LatentSpace(mean=mean, projection=vecs.T.copy(), eigenvalues=eigvals,
+                       variance_threshold=threshold)

@@ -1,0 +1,437 @@
+"""A gesture model: latent space plus GMM, fitted and reproduced (paper 2.1 to 2.4).
+
+:func:`fit_model` runs the paper's batch pipeline: resample every
+demonstration to T points, PCA of the postures, GMM of (time, latent
+posture) with K chosen by BIC. :func:`reproduce` runs GMR and projects the
+result back to joint angles (eq. 6). :func:`demonstration_log_likelihood` is
+the recognition score of eq. (3).
+
+The model's time variable is the step index ``1..T`` (as in the paper): every
+demonstration is resampled to T points, so step j of one demonstration is
+matched with step j of another whatever their durations. The mean duration
+of the training demonstrations is kept to give the reproduction in seconds.
+
+Pure computation: :mod:`gesturecli.storage` reads and writes models.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from gesturecli import __version__
+from gesturecli.demonstration import Demonstration, check_same_joints, resample
+from gesturecli.errors import DataError
+from gesturecli.gmm import (
+    DEFAULT_MAX_ITER,
+    DEFAULT_REG_COVAR,
+    DEFAULT_TOL,
+    GMM,
+    average_log_likelihood,
+    fit_gmm,
+    log_density,
+    select_by_bic,
+)
+from gesturecli.gmr import gmr
+from gesturecli.latent import DEFAULT_VARIANCE, LatentSpace, fit_latent_space
+
+#: Default number of time steps T (paper 3.1).
+DEFAULT_STEPS = 100
+#: Default largest K tried by BIC (paper: 1..10).
+DEFAULT_KMAX = 10
+#: Recognition threshold: how many standard deviations per dimension, on
+#: average, a demonstration may lie from the model (see recognition_threshold).
+DEFAULT_RECOGNITION_SIGMAS = 4.0
+
+
+@dataclass(frozen=True)
+class HistoryEntry:
+    """One fit or update in a model's training history.
+
+    Attributes
+    ----------
+    timestamp : str
+        ISO 8601 UTC time of the operation.
+    method : str
+        ``"batch"``, ``"direct"`` or ``"generative"``.
+    source : str
+        Demonstration file(s) used, ``;``-separated.
+    sha256 : str
+        SHA-256 of those files, ``;``-separated, empty when unknown.
+    n_points_added : int
+        Datapoints the operation added.
+    n_points : int
+        Total datapoints N after it.
+    n_demonstrations : int
+        Total demonstrations after it.
+    log_likelihood : float
+        Average log-likelihood (eq. 3) of the added data under the new model.
+    version : str
+        gesturecli version that did it.
+    """
+
+    timestamp: str
+    method: str
+    source: str
+    sha256: str
+    n_points_added: int
+    n_points: int
+    n_demonstrations: int
+    log_likelihood: float
+    version: str = __version__
+
+
+@dataclass(frozen=True)
+class BICTable:
+    """The BIC model selection: candidates, scores and the chosen K."""
+
+    ks: tuple[int, ...]
+    bics: tuple[float, ...]
+    log_likelihoods: tuple[float, ...]
+    chosen: int
+    skipped: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class GestureModel:
+    """A learned gesture: everything needed to reproduce, recognise and update it.
+
+    It holds no demonstration: only the latent space, the GMM with its
+    cumulated posteriors E_k and the counts the incremental updates need.
+
+    Attributes
+    ----------
+    joint_names : tuple of str, length n_joints
+    latent : LatentSpace
+    gmm : GMM
+        Over D = 1 + n_latent dimensions, time first.
+    steps : int
+        T, the number of time steps of every demonstration.
+    mean_duration : float
+        Mean duration in seconds of the demonstrations learned so far.
+    n_points : int
+        N, datapoints learned so far (T per demonstration).
+    n_demonstrations : int
+    alpha : float
+        Learning rate of the last generative update (1 / n_demonstrations
+        after a batch fit); the next recursive update uses
+        ``alpha / (alpha + 1)``.
+    gesture : str
+    bic : BICTable or None
+        None when K was fixed.
+    reference_log_likelihoods : tuple of float
+        Average log-likelihood (eq. 3) of each learned demonstration under the
+        model when it was learned; the recognition threshold derives from it.
+    history : tuple of HistoryEntry
+    reg_covar, tol : float
+        EM settings used, reused by updates.
+    seed : int
+    """
+
+    joint_names: tuple[str, ...]
+    latent: LatentSpace
+    gmm: GMM
+    steps: int
+    mean_duration: float
+    n_points: int
+    n_demonstrations: int
+    alpha: float = 1.0
+    gesture: str = ""
+    bic: BICTable | None = None
+    reference_log_likelihoods: tuple[float, ...] = ()
+    history: tuple[HistoryEntry, ...] = ()
+    reg_covar: float = DEFAULT_REG_COVAR
+    tol: float = DEFAULT_TOL
+    max_iter: int = DEFAULT_MAX_ITER
+    seed: int = 0
+
+    @property
+    def n_components(self) -> int:
+        """Number of Gaussian components K."""
+        return self.gmm.n_components
+
+    @property
+    def n_latent(self) -> int:
+        """Latent dimension D - 1."""
+        return self.latent.n_latent
+
+    @property
+    def time_steps(self) -> np.ndarray:
+        """The model's time variable at its T steps: ``1, 2, ..., T``."""
+        return model_time(self.steps)
+
+
+def model_time(steps: int) -> np.ndarray:
+    """Time variable xi_t of the model at T steps: the step index 1..T."""
+    return np.arange(1, steps + 1, dtype=float)
+
+
+def now_iso() -> str:
+    """Current UTC time, ISO 8601 to the second."""
+    return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+
+
+def _complete_postures(demo: Demonstration) -> np.ndarray:
+    """Joint angles of a resampled demonstration that a batch fit can use."""
+    if demo.is_partial:
+        missing = np.asarray(demo.joint_names)[~demo.recorded]
+        if not np.all(np.isfinite(demo.angles)):
+            raise DataError(
+                f"{demo.source or 'a demonstration'} did not record joints {list(missing)}; "
+                "a batch fit needs every joint: fit on a complete demonstration, then "
+                "`gesturecli update` with this one (it fills the missing joints from the model)"
+            )
+    return demo.angles
+
+
+def to_latent_data(latent: LatentSpace, demo: Demonstration, steps: int) -> np.ndarray:
+    """Datapoints xi_j = (xi_t, A (theta_s - m)) of one resampled demonstration.
+
+    Parameters
+    ----------
+    latent : LatentSpace
+    demo : Demonstration
+        Already resampled to ``steps`` points, every joint finite.
+    steps : int
+
+    Returns
+    -------
+    ndarray, shape (steps, 1 + n_latent)
+    """
+    return np.column_stack([model_time(steps), latent.project(demo.angles)])
+
+
+def fit_model(
+    demos: list[Demonstration],
+    *,
+    steps: int = DEFAULT_STEPS,
+    variance: float = DEFAULT_VARIANCE,
+    n_latent: int | None = None,
+    n_components: int | None = None,
+    kmax: int = DEFAULT_KMAX,
+    seed: int = 0,
+    reg_covar: float = DEFAULT_REG_COVAR,
+    tol: float = DEFAULT_TOL,
+    max_iter: int = DEFAULT_MAX_ITER,
+    gesture: str | None = None,
+) -> GestureModel:
+    """Batch training of a gesture model (paper 2.2 and 2.3).
+
+    Parameters
+    ----------
+    demos : list of Demonstration
+        One or more demonstrations with the same joints.
+    steps : int
+        T, points each demonstration is resampled to.
+    variance : float
+        PCA variance threshold (0.98 in the paper).
+    n_latent : int, optional
+        Fixed latent dimension instead of the threshold.
+    n_components : int, optional
+        Fixed K instead of BIC over 1..kmax.
+    kmax : int
+    seed : int
+        Seed of the k-means initialisation.
+    reg_covar, tol, max_iter : float, float, int
+        EM settings (see :func:`gesturecli.gmm.em`).
+    gesture : str, optional
+        Label; default the first demonstration's.
+
+    Returns
+    -------
+    GestureModel
+    """
+    names = check_same_joints(demos)
+    resampled = [resample(d, steps) for d in demos]
+    postures = np.vstack([_complete_postures(d) for d in resampled])
+    latent = fit_latent_space(postures, variance=variance, n_latent=n_latent)
+    data = np.vstack([to_latent_data(latent, d, steps) for d in resampled])
+    if n_components is None:
+        if kmax < 1:
+            raise DataError(f"--kmax must be at least 1, got {kmax}")
+        selection = select_by_bic(data, kmax, seed=seed, reg_covar=reg_covar, tol=tol,
+                                  max_iter=max_iter)
+        result = selection.result
+        table = BICTable(tuple(selection.ks), tuple(selection.bics),
+                         tuple(selection.log_likelihoods), selection.chosen,
+                         dict(selection.skipped))
+    else:
+        if n_components < 1:
+            raise DataError(f"--components must be at least 1, got {n_components}")
+        result = fit_gmm(data, n_components, seed=seed, reg_covar=reg_covar, tol=tol,
+                         max_iter=max_iter)
+        table = None
+    gmm = result.gmm
+    refs = tuple(
+        average_log_likelihood(gmm, to_latent_data(latent, d, steps)) for d in resampled
+    )
+    n_points = data.shape[0]
+    entry = HistoryEntry(
+        timestamp=now_iso(),
+        method="batch",
+        source=";".join(d.source for d in demos),
+        sha256=";".join(str(d.metadata.get("file_sha256", "")) for d in demos),
+        n_points_added=n_points,
+        n_points=n_points,
+        n_demonstrations=len(demos),
+        log_likelihood=float(np.mean(log_density(gmm, data))),
+    )
+    return GestureModel(
+        joint_names=names,
+        latent=latent,
+        gmm=gmm,
+        steps=steps,
+        mean_duration=float(np.mean([d.duration for d in demos])),
+        n_points=n_points,
+        n_demonstrations=len(demos),
+        alpha=1.0 / len(demos),
+        gesture=gesture if gesture is not None else demos[0].gesture,
+        bic=table,
+        reference_log_likelihoods=refs,
+        history=(entry,),
+        reg_covar=reg_covar,
+        tol=tol,
+        max_iter=max_iter,
+        seed=seed,
+    )
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A reproduced gesture in latent and joint space.
+
+    Attributes
+    ----------
+    time : ndarray, shape (T,)
+        Seconds from the start (step index scaled by the mean duration).
+    steps : ndarray, shape (T,)
+        The model's time variable at each point.
+    angles : ndarray, shape (T, n_joints)
+        Expected joint angles, radians.
+    angle_covariances : ndarray, shape (T, n_joints, n_joints)
+        Their covariance, ``A^T hat Sigma_ss A`` (eq. 6).
+    latent_mean : ndarray, shape (T, n_latent)
+    latent_covariances : ndarray, shape (T, n_latent, n_latent)
+    joint_names : tuple of str
+    covariance_kind : str
+        ``"paper"`` or ``"exact"``.
+    """
+
+    time: np.ndarray
+    steps: np.ndarray
+    angles: np.ndarray
+    angle_covariances: np.ndarray
+    latent_mean: np.ndarray
+    latent_covariances: np.ndarray
+    joint_names: tuple[str, ...]
+    covariance_kind: str = "paper"
+
+    @property
+    def angle_std(self) -> np.ndarray:
+        """Standard deviation of each joint angle, shape (T, n_joints)."""
+        return np.sqrt(np.clip(np.einsum("tii->ti", self.angle_covariances), 0.0, None))
+
+
+def reproduce(model: GestureModel, steps: int | None = None, covariance: str = "paper") -> Trajectory:
+    """Reproduce the gesture by GMR (eq. 4, 5) and project it to joint space (eq. 6).
+
+    Parameters
+    ----------
+    model : GestureModel
+    steps : int, optional
+        Number of output points, default the model's T. Other values sample
+        the same time span more or less densely.
+    covariance : {"paper", "exact"}
+        See :func:`gesturecli.gmr.gmr`.
+
+    Returns
+    -------
+    Trajectory
+    """
+    n = model.steps if steps is None else int(steps)
+    if n < 2:
+        raise DataError(f"--steps must be at least 2, got {n}")
+    t = np.linspace(1.0, float(model.steps), n)
+    reg = gmr(model.gmm, t, covariance=covariance)
+    angles = model.latent.back_project(reg.mean)
+    angle_cov = model.latent.back_project_covariance(reg.covariance)
+    seconds = (t - 1.0) / max(model.steps - 1, 1) * model.mean_duration
+    return Trajectory(
+        time=seconds,
+        steps=t,
+        angles=angles,
+        angle_covariances=angle_cov,
+        latent_mean=reg.mean,
+        latent_covariances=reg.covariance,
+        joint_names=model.joint_names,
+        covariance_kind=covariance,
+    )
+
+
+def complete_demonstration(model: GestureModel, demo: Demonstration) -> Demonstration:
+    """Resample a demonstration to the model's T and fill its unrecorded joints.
+
+    Kinesthetic teaching records only the joints the teacher moves (paper
+    3.2, footnote 4); the robot plays the others from its current model. The
+    unrecorded joints are therefore filled with the model's current
+    reproduction at the same time steps before projection.
+
+    Parameters
+    ----------
+    model : GestureModel
+    demo : Demonstration
+        With the model's joints (any order is refused).
+
+    Returns
+    -------
+    Demonstration
+        ``model.steps`` samples, every joint finite.
+    """
+    check_same_joints([demo], expected=model.joint_names)
+    res = resample(demo, model.steps)
+    if not res.is_partial:
+        return res
+    played = reproduce(model).angles
+    angles = np.where(res.recorded[None, :], res.angles, played)
+    return res.with_angles(angles)
+
+
+def demonstration_data(model: GestureModel, demo: Demonstration) -> np.ndarray:
+    """A demonstration as the model's datapoints (time, latent posture).
+
+    The demonstration is resampled to T, completed (see
+    :func:`complete_demonstration`) and projected with the model's fixed
+    latent space.
+
+    Returns
+    -------
+    ndarray, shape (T, D)
+    """
+    return to_latent_data(model.latent, complete_demonstration(model, demo), model.steps)
+
+
+def demonstration_log_likelihood(model: GestureModel, demo: Demonstration) -> float:
+    """Average log-likelihood (eq. 3) of a demonstration under the model."""
+    return average_log_likelihood(model.gmm, demonstration_data(model, demo))
+
+
+def recognition_threshold(model: GestureModel, sigmas: float = DEFAULT_RECOGNITION_SIGMAS) -> float:
+    """Default least average log-likelihood for a demonstration to be recognised.
+
+    Derived from the model's own training data: the mean L_ref of
+    :attr:`GestureModel.reference_log_likelihoods`, lowered by what moving
+    every datapoint ``sigmas`` standard deviations further out along each of
+    the D dimensions costs a Gaussian, ``0.5 D sigmas^2``:
+    ``L_min = L_ref - D sigmas^2 / 2``. With the default of 4 standard
+    deviations a demonstration of the same gesture with the usual variation
+    of timing and amplitude passes and a different gesture does not.
+    """
+    ref = float(np.mean(model.reference_log_likelihoods)) if model.reference_log_likelihoods else 0.0
+    return ref - 0.5 * model.gmm.n_dims * sigmas**2
+
+
+def with_history(model: GestureModel, entry: HistoryEntry) -> GestureModel:
+    """A copy of the model with one more history entry."""
+    return replace(model, history=model.history + (entry,))

@@ -1,0 +1,616 @@
+"""Reading and writing gesturecli's own files: demonstrations, models, trajectories.
+
+The only module that touches HDF5 (through h5py, imported on first use). The
+schemas are documented field by field in ``docs/formats.md``.
+
+* Demonstrations: HDF5 (``.h5``/``.hdf5``) or CSV (``time,<joint>,...``).
+* Models: HDF5, written atomically (temporary file in the same folder,
+  flushed and fsynced, then renamed over the target), so a crash or Ctrl-C
+  mid-write leaves the previous file whole. :func:`locked` serialises
+  read-modify-write cycles of concurrent processes on one model.
+* Trajectories (``reproduce`` output): CSV or HDF5.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import io
+import json
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from gesturecli import __version__
+from gesturecli.demonstration import Demonstration
+from gesturecli.errors import DataError, InputError, OutputError
+from gesturecli.gmm import GMM
+from gesturecli.latent import LatentSpace
+from gesturecli.model import BICTable, GestureModel, HistoryEntry, Trajectory
+
+DEMO_FORMAT = "gesturecli-demonstration"
+DEMO_FORMAT_VERSION = 1
+MODEL_FORMAT = "gesturecli-model"
+MODEL_FORMAT_VERSION = 1
+TRAJECTORY_FORMAT = "gesturecli-trajectory"
+TRAJECTORY_FORMAT_VERSION = 1
+
+HDF5_SUFFIXES = (".h5", ".hdf5", ".hdf")
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def _h5py():
+    import h5py  # heavy: imported on first use only
+
+    return h5py
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 of a file's bytes, hex."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def is_hdf5(path: str | Path) -> bool:
+    """Whether a file starts with the HDF5 signature."""
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(8) == _HDF5_SIGNATURE
+    except OSError:
+        return False
+
+
+def _check_readable(path: Path, what: str) -> None:
+    if not path.exists():
+        raise InputError(f"{what} {path} does not exist")
+    if path.is_dir():
+        raise InputError(f"{what} {path} is a folder, not a file")
+    if not os.access(path, os.R_OK):
+        raise InputError(f"{what} {path} is not readable (permission denied)")
+
+
+def _check_output_folder(path: Path) -> None:
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise OutputError(f"cannot write {path}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise OutputError(f"cannot write {path}: folder {folder} is not writable")
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success rename it over ``path``.
+
+    The temporary file is fsynced before the rename and the folder after, so
+    the target is either the old file or the new one, whole, even after a
+    crash, ``kill -9`` or Ctrl-C. On any exception the temporary file is
+    removed and the target is left untouched.
+    """
+    target = Path(path)
+    _check_output_folder(target)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
+    os.close(fd)
+    tmp_path = Path(tmp)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
+    try:
+        yield tmp_path
+        with open(tmp_path, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp_path, target)
+        with contextlib.suppress(OSError):
+            dir_fd = os.open(target.parent or ".", os.O_RDONLY)
+            try:
+                os.fsync(dir_fd)
+            finally:
+                os.close(dir_fd)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp_path.unlink()
+        raise
+
+
+@contextlib.contextmanager
+def locked(path: str | Path) -> Iterator[None]:
+    """Hold an exclusive advisory lock for a read-modify-write of ``path``.
+
+    The lock is taken with ``fcntl.flock`` on a sidecar file ``PATH.lock``
+    (the model itself is replaced by rename, so it cannot carry the lock).
+    Concurrent ``gesturecli update`` processes on one model therefore run one
+    after the other and none of their updates is lost. The lock is released
+    when the process ends, even by ``kill -9``.
+    """
+    import fcntl
+
+    lock_path = Path(str(path) + ".lock")
+    try:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise OutputError(f"cannot create lock file {lock_path}: {exc.strerror}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
+
+
+# ----------------------------------------------------------------------------- demonstrations
+
+
+def _str_list(dataset) -> list[str]:
+    return [v.decode() if isinstance(v, bytes) else str(v) for v in dataset[()]]
+
+
+def _attr_str(attrs, key: str, default: str = "") -> str:
+    val = attrs.get(key, default)
+    return val.decode() if isinstance(val, bytes) else str(val)
+
+
+def read_demonstration(path: str | Path) -> Demonstration:
+    """Read a demonstration file, HDF5 or CSV (chosen by content, then extension).
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    Demonstration
+        ``metadata["file_sha256"]`` holds the file's hash.
+
+    Raises
+    ------
+    InputError
+        Missing, unreadable or malformed file, naming the file.
+    DataError
+        Contents that are not a valid demonstration.
+    """
+    p = Path(path)
+    _check_readable(p, "demonstration")
+    try:
+        if is_hdf5(p):
+            demo = _read_demo_h5(p)
+        elif p.suffix.lower() in HDF5_SUFFIXES:
+            raise InputError(f"{p} is not an HDF5 file (bad signature)")
+        else:
+            demo = _read_demo_csv(p)
+    except DataError as exc:
+        msg = str(exc)
+        raise DataError(msg if str(p) in msg else f"{p}: {msg}") from None
+    demo.metadata["file_sha256"] = file_sha256(p)
+    return demo
+
+
+def _read_demo_h5(p: Path) -> Demonstration:
+    h5py = _h5py()
+    try:
+        with h5py.File(p, "r") as f:
+            fmt = _attr_str(f.attrs, "format")
+            if fmt == MODEL_FORMAT:
+                raise InputError(f"{p} is a gesturecli model, not a demonstration")
+            if fmt != DEMO_FORMAT:
+                raise InputError(f"{p} is not a gesturecli demonstration file (format {fmt!r})")
+            version = int(f.attrs.get("format_version", 0))
+            if version > DEMO_FORMAT_VERSION:
+                raise InputError(
+                    f"{p} has demonstration format version {version}, newer than the "
+                    f"{DEMO_FORMAT_VERSION} this gesturecli {__version__} reads; upgrade gesturecli"
+                )
+            for key in ("time", "angles", "joint_names", "recorded"):
+                if key not in f:
+                    raise InputError(f"{p} has no '{key}' dataset")
+            meta = {}
+            if "metadata" in f.attrs:
+                meta = json.loads(_attr_str(f.attrs, "metadata"))
+            return Demonstration(
+                time=f["time"][()],
+                angles=f["angles"][()],
+                joint_names=tuple(_str_list(f["joint_names"])),
+                recorded=f["recorded"][()].astype(bool),
+                modality=_attr_str(f.attrs, "modality", "other"),
+                gesture=_attr_str(f.attrs, "gesture"),
+                source=_attr_str(f.attrs, "source", str(p)) or str(p),
+                metadata=meta,
+            )
+    except (OSError, KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"cannot read demonstration {p}: {exc}") from None
+
+
+def _read_demo_csv(p: Path) -> Demonstration:
+    try:
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{p} is neither HDF5 nor a UTF-8 CSV file") from None
+    except OSError as exc:
+        raise InputError(f"cannot read {p}: {exc.strerror}") from None
+    meta: dict[str, str] = {}
+    rows = []
+    for line in text.splitlines():
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            key, sep, value = stripped.lstrip("#").partition(":")
+            if sep:
+                meta[key.strip().lower()] = value.strip()
+            continue
+        rows.append(line)
+    if not rows:
+        raise InputError(f"{p} has no header line 'time,<joint>,...'")
+    reader = csv.reader(io.StringIO("\n".join(rows)))
+    header = [h.strip() for h in next(reader)]
+    if not header or header[0].lower() not in ("time", "t", "time_s"):
+        raise InputError(
+            f"{p}: first column must be 'time' (seconds), header is {','.join(header[:4])}..."
+        )
+    names = header[1:]
+    if not names:
+        raise InputError(f"{p}: no joint columns after 'time'")
+    values = []
+    for lineno, row in enumerate(reader, start=2):
+        if len(row) != len(header):
+            raise InputError(f"{p}, data row {lineno - 1}: {len(row)} cells for {len(header)} columns")
+        try:
+            values.append([float(c) if c.strip() not in ("", "nan", "NaN") else np.nan for c in row])
+        except ValueError:
+            bad = next(c for c in row if not _is_float(c))
+            raise InputError(f"{p}, data row {lineno - 1}: {bad!r} is not a number") from None
+    if not values:
+        raise InputError(f"{p} has a header but no data rows")
+    arr = np.asarray(values, dtype=float)
+    angles = arr[:, 1:]
+    recorded = ~np.all(np.isnan(angles), axis=0)
+    if "unrecorded" in meta:
+        for name in filter(None, (s.strip() for s in meta.pop("unrecorded").split(","))):
+            if name not in names:
+                raise InputError(f"{p}: '# unrecorded:' names unknown joint {name!r}")
+            recorded[names.index(name)] = False
+    extra = {k: v for k, v in meta.items() if k not in ("modality", "gesture", "source")}
+    return Demonstration(
+        time=arr[:, 0],
+        angles=angles,
+        joint_names=tuple(names),
+        recorded=recorded,
+        modality=meta.get("modality", "other"),
+        gesture=meta.get("gesture", ""),
+        source=meta.get("source", str(p)) or str(p),
+        metadata=extra,
+    )
+
+
+def _is_float(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def write_demonstration(demo: Demonstration, path: str | Path) -> None:
+    """Write a demonstration atomically, HDF5 or CSV by the path's extension.
+
+    Parameters
+    ----------
+    demo : Demonstration
+    path : str or Path
+        ``.h5``/``.hdf5`` for HDF5, anything else (``.csv``) for CSV.
+    """
+    p = Path(path)
+    with atomic_path(p) as tmp:
+        if p.suffix.lower() in HDF5_SUFFIXES:
+            _write_demo_h5(demo, tmp)
+        else:
+            _write_demo_csv(demo, tmp)
+
+
+def _write_demo_h5(demo: Demonstration, path: Path) -> None:
+    h5py = _h5py()
+    with h5py.File(path, "w") as f:
+        f.attrs["format"] = DEMO_FORMAT
+        f.attrs["format_version"] = DEMO_FORMAT_VERSION
+        f.attrs["gesturecli_version"] = __version__
+        f.attrs["modality"] = demo.modality
+        f.attrs["gesture"] = demo.gesture
+        f.attrs["source"] = demo.source
+        meta = {k: v for k, v in demo.metadata.items() if k != "file_sha256"}
+        f.attrs["metadata"] = json.dumps(meta, sort_keys=True, default=str)
+        t = f.create_dataset("time", data=demo.time)
+        t.attrs["units"] = "s"
+        a = f.create_dataset("angles", data=demo.angles)
+        a.attrs["units"] = "rad"
+        f.create_dataset("joint_names", data=np.array(demo.joint_names, dtype=h5py.string_dtype()))
+        f.create_dataset("recorded", data=demo.recorded.astype(np.uint8))
+
+
+def _write_demo_csv(demo: Demonstration, path: Path) -> None:
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        fh.write(f"# modality: {demo.modality}\n")
+        if demo.gesture:
+            fh.write(f"# gesture: {demo.gesture}\n")
+        if demo.source:
+            fh.write(f"# source: {demo.source}\n")
+        if demo.is_partial:
+            missing = [n for n, r in zip(demo.joint_names, demo.recorded) if not r]
+            fh.write(f"# unrecorded: {','.join(missing)}\n")
+        for key, value in sorted(demo.metadata.items()):
+            if key != "file_sha256" and "\n" not in str(value) and ":" not in key:
+                fh.write(f"# {key}: {value}\n")
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(["time", *demo.joint_names])
+        for t, row in zip(demo.time, demo.angles):
+            writer.writerow([repr(float(t))] + ["" if np.isnan(v) else repr(float(v)) for v in row])
+
+
+# ----------------------------------------------------------------------------- models
+
+
+def write_model(model: GestureModel, path: str | Path) -> None:
+    """Write a model to HDF5 atomically (schema in ``docs/formats.md``).
+
+    Raises
+    ------
+    OutputError
+        If the folder does not exist or is not writable.
+    """
+    p = Path(path)
+    with atomic_path(p) as tmp:
+        _write_model_h5(model, tmp)
+
+
+def _write_model_h5(model: GestureModel, path: Path) -> None:
+    h5py = _h5py()
+    sdt = h5py.string_dtype()
+    with h5py.File(path, "w") as f:
+        f.attrs["format"] = MODEL_FORMAT
+        f.attrs["format_version"] = MODEL_FORMAT_VERSION
+        f.attrs["gesturecli_version"] = __version__
+        f.attrs["gesture"] = model.gesture
+        f.attrs["steps"] = model.steps
+        f.attrs["time_variable"] = "step index 1..T"
+        f.attrs["mean_duration"] = model.mean_duration
+        f.attrs["n_points"] = model.n_points
+        f.attrs["n_demonstrations"] = model.n_demonstrations
+        f.attrs["alpha"] = model.alpha
+        f.attrs["reg_covar"] = model.reg_covar
+        f.attrs["tol"] = model.tol
+        f.attrs["max_iter"] = model.max_iter
+        f.attrs["seed"] = model.seed
+
+        joints = f.create_group("joints")
+        joints.create_dataset("names", data=np.array(model.joint_names, dtype=sdt))
+        joints.attrs["units"] = "rad"
+
+        lat = f.create_group("latent")
+        lat.create_dataset("mean", data=model.latent.mean)
+        lat.create_dataset("projection", data=model.latent.projection)
+        lat.create_dataset("eigenvalues", data=model.latent.eigenvalues)
+        lat.attrs["variance_threshold"] = model.latent.variance_threshold
+        lat.attrs["retained_variance"] = model.latent.retained_variance
+        lat.attrs["n_latent"] = model.latent.n_latent
+
+        g = f.create_group("gmm")
+        g.create_dataset("priors", data=model.gmm.priors)
+        g.create_dataset("means", data=model.gmm.means)
+        g.create_dataset("covariances", data=model.gmm.covariances)
+        g.create_dataset("cumulated_posteriors", data=model.gmm.cumulated_posteriors)
+        g.attrs["n_components"] = model.gmm.n_components
+        g.attrs["dimensions"] = "time, latent_1..latent_{D-1}"
+
+        rec = f.create_group("recognition")
+        rec.create_dataset("reference_log_likelihoods",
+                           data=np.asarray(model.reference_log_likelihoods, dtype=float))
+
+        if model.bic is not None:
+            b = f.create_group("bic")
+            b.create_dataset("k", data=np.asarray(model.bic.ks, dtype=np.int64))
+            b.create_dataset("bic", data=np.asarray(model.bic.bics, dtype=float))
+            b.create_dataset("log_likelihood", data=np.asarray(model.bic.log_likelihoods, dtype=float))
+            b.attrs["chosen"] = model.bic.chosen
+            b.attrs["skipped"] = json.dumps({str(k): v for k, v in model.bic.skipped.items()})
+
+        h = f.create_group("history")
+        entries = model.history
+        for name in ("timestamp", "method", "source", "sha256", "version"):
+            h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=sdt))
+        for name in ("n_points_added", "n_points", "n_demonstrations"):
+            h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=np.int64))
+        h.create_dataset("log_likelihood", data=np.array([e.log_likelihood for e in entries], dtype=float))
+
+
+def read_model(path: str | Path) -> GestureModel:
+    """Read a model file, refusing anything that is not a valid, known version.
+
+    Raises
+    ------
+    InputError
+        Missing, not HDF5, truncated, another kind of file, a newer format
+        version, or a missing dataset; the message names the file and what
+        is wrong.
+    """
+    p = Path(path)
+    _check_readable(p, "model")
+    if not is_hdf5(p):
+        raise InputError(f"{p} is not a gesturecli model (not an HDF5 file)")
+    h5py = _h5py()
+    try:
+        with h5py.File(p, "r") as f:
+            return _read_model_h5(f, p)
+    except InputError:
+        raise
+    except KeyError as exc:
+        raise InputError(f"model {p} is incomplete: missing {exc}") from None
+    except (OSError, ValueError, TypeError) as exc:
+        raise InputError(f"cannot read model {p} (truncated or corrupt?): {exc}") from None
+
+
+def _read_model_h5(f, p: Path) -> GestureModel:
+    fmt = _attr_str(f.attrs, "format")
+    if fmt == DEMO_FORMAT:
+        raise InputError(f"{p} is a demonstration, not a model")
+    if fmt != MODEL_FORMAT:
+        raise InputError(f"{p} is not a gesturecli model (format attribute {fmt!r})")
+    version = int(f.attrs.get("format_version", 0))
+    if version > MODEL_FORMAT_VERSION:
+        raise InputError(
+            f"{p} has model format version {version}, newer than the {MODEL_FORMAT_VERSION} "
+            f"this gesturecli {__version__} reads; upgrade gesturecli"
+        )
+    if version < 1:
+        raise InputError(f"{p} has an invalid model format version {version}")
+
+    def need(name):
+        if name not in f:
+            raise InputError(f"model {p} is incomplete: dataset '{name}' is missing")
+        return f[name][()]
+
+    latent = LatentSpace(
+        mean=need("latent/mean"),
+        projection=need("latent/projection"),
+        eigenvalues=need("latent/eigenvalues"),
+        variance_threshold=float(f["latent"].attrs.get("variance_threshold", np.nan)),
+    )
+    try:
+        gmm = GMM(
+            priors=need("gmm/priors"),
+            means=need("gmm/means"),
+            covariances=need("gmm/covariances"),
+            cumulated_posteriors=need("gmm/cumulated_posteriors"),
+        )
+    except DataError as exc:
+        raise InputError(f"model {p} is inconsistent: {exc}") from None
+    except Exception as exc:  # NumericalError: NaN saved by some other tool
+        raise InputError(f"model {p} holds invalid parameters: {exc}") from None
+    names = tuple(_str_list(need("joints/names")))
+    if latent.projection.shape != (latent.projection.shape[0], len(names)) or \
+            gmm.n_dims != latent.n_latent + 1:
+        raise InputError(f"model {p} is inconsistent: joints, latent space and GMM sizes differ")
+    bic = None
+    if "bic" in f:
+        skipped = json.loads(_attr_str(f["bic"].attrs, "skipped", "{}"))
+        bic = BICTable(
+            ks=tuple(int(k) for k in need("bic/k")),
+            bics=tuple(float(v) for v in need("bic/bic")),
+            log_likelihoods=tuple(float(v) for v in need("bic/log_likelihood")),
+            chosen=int(f["bic"].attrs["chosen"]),
+            skipped={int(k): v for k, v in skipped.items()},
+        )
+    h = f["history"] if "history" in f else None
+    history: tuple[HistoryEntry, ...] = ()
+    if h is not None and "timestamp" in h:
+        cols = {n: _str_list(h[n]) for n in ("timestamp", "method", "source", "sha256", "version")}
+        ints = {n: [int(v) for v in h[n][()]] for n in ("n_points_added", "n_points", "n_demonstrations")}
+        lls = [float(v) for v in h["log_likelihood"][()]]
+        history = tuple(
+            HistoryEntry(
+                timestamp=cols["timestamp"][i], method=cols["method"][i], source=cols["source"][i],
+                sha256=cols["sha256"][i], n_points_added=ints["n_points_added"][i],
+                n_points=ints["n_points"][i], n_demonstrations=ints["n_demonstrations"][i],
+                log_likelihood=lls[i], version=cols["version"][i],
+            )
+            for i in range(len(lls))
+        )
+    refs = tuple(float(v) for v in f["recognition/reference_log_likelihoods"][()]) \
+        if "recognition/reference_log_likelihoods" in f else ()
+    return GestureModel(
+        joint_names=names,
+        latent=latent,
+        gmm=gmm,
+        steps=int(f.attrs["steps"]),
+        mean_duration=float(f.attrs["mean_duration"]),
+        n_points=int(f.attrs["n_points"]),
+        n_demonstrations=int(f.attrs["n_demonstrations"]),
+        alpha=float(f.attrs.get("alpha", 1.0)),
+        gesture=_attr_str(f.attrs, "gesture"),
+        bic=bic,
+        reference_log_likelihoods=refs,
+        history=history,
+        reg_covar=float(f.attrs.get("reg_covar", 1e-6)),
+        tol=float(f.attrs.get("tol", 1e-6)),
+        max_iter=int(f.attrs.get("max_iter", 500)),
+        seed=int(f.attrs.get("seed", 0)),
+    )
+
+
+def find_models(paths: list[str | Path]) -> list[Path]:
+    """Expand folders into the ``*.h5`` model files they hold, sorted by name."""
+    out: list[Path] = []
+    for raw in paths:
+        p = Path(raw)
+        if p.is_dir():
+            found = sorted(q for q in p.iterdir() if q.suffix.lower() in HDF5_SUFFIXES)
+            if not found:
+                raise InputError(f"folder {p} holds no .h5 model file")
+            out.extend(found)
+        else:
+            out.append(p)
+    return out
+
+
+# ----------------------------------------------------------------------------- trajectories
+
+
+def write_trajectory(traj: Trajectory, path: str | Path) -> None:
+    """Write a reproduced trajectory, CSV or HDF5 by extension (atomically).
+
+    CSV columns: ``time``, one per joint (rad), then ``<joint>_std`` (rad).
+    HDF5 adds the full joint and latent covariances.
+    """
+    p = Path(path)
+    with atomic_path(p) as tmp:
+        if p.suffix.lower() in HDF5_SUFFIXES:
+            h5py = _h5py()
+            with h5py.File(tmp, "w") as f:
+                f.attrs["format"] = TRAJECTORY_FORMAT
+                f.attrs["format_version"] = TRAJECTORY_FORMAT_VERSION
+                f.attrs["gesturecli_version"] = __version__
+                f.attrs["covariance"] = traj.covariance_kind
+                f.create_dataset("time", data=traj.time).attrs["units"] = "s"
+                f.create_dataset("steps", data=traj.steps)
+                f.create_dataset("joint_names", data=np.array(traj.joint_names, dtype=h5py.string_dtype()))
+                f.create_dataset("angles", data=traj.angles).attrs["units"] = "rad"
+                f.create_dataset("angle_std", data=traj.angle_std).attrs["units"] = "rad"
+                f.create_dataset("angle_covariances", data=traj.angle_covariances).attrs["units"] = "rad^2"
+                f.create_dataset("latent_mean", data=traj.latent_mean)
+                f.create_dataset("latent_covariances", data=traj.latent_covariances)
+        else:
+            with open(tmp, "w", newline="", encoding="utf-8") as fh:
+                fh.write(f"# gesturecli {__version__} reproduction, covariance: {traj.covariance_kind}\n")
+                writer = csv.writer(fh, lineterminator="\n")
+                writer.writerow(["time", *traj.joint_names, *(f"{n}_std" for n in traj.joint_names)])
+                std = traj.angle_std
+                for i in range(traj.time.shape[0]):
+                    writer.writerow([f"{traj.time[i]:.6f}", *(f"{v:.9g}" for v in traj.angles[i]),
+                                     *(f"{v:.9g}" for v in std[i])])
+
+
+def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
+    """Read a trajectory (``reproduce`` output, or any demonstration file).
+
+    Returns
+    -------
+    time : ndarray, shape (T,)
+    joint_names : tuple of str
+    angles : ndarray, shape (T, n_joints)
+    """
+    p = Path(path)
+    _check_readable(p, "trajectory")
+    if is_hdf5(p):
+        h5py = _h5py()
+        with h5py.File(p, "r") as f:
+            if _attr_str(f.attrs, "format") == TRAJECTORY_FORMAT:
+                return f["time"][()], tuple(_str_list(f["joint_names"])), f["angles"][()]
+        demo = read_demonstration(p)
+        return demo.time, demo.joint_names, demo.angles
+    demo = read_demonstration(p)
+    names = [n for n in demo.joint_names if not n.endswith("_std")]
+    idx = [demo.joint_names.index(n) for n in names]
+    return demo.time, tuple(names), demo.angles[:, idx]
