@@ -218,7 +218,10 @@ def update(
         storage.write_model(new_model, target)
     extra = ""
     if report.alpha is not None:
-        extra = f", alpha = {report.alpha:.4f}, n1 = {report.n_copies} of {samples}"
+        extra = f", alpha = {report.alpha:.4f}, n1 = {report.n_copies} of {report.n_samples}"
+        if report.n_samples != samples:
+            _info(f"note: n alpha = {samples} x {report.alpha:.4f} rounds to 0 copies; used "
+                  f"n = {report.n_samples} trajectories so that one copy carries the share alpha", quiet)
     if report.filled_joints:
         extra += f", filled from the model: {', '.join(report.filled_joints)}"
     if report.forced:

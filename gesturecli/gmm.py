@@ -269,8 +269,7 @@ def weighted_moments(
         If a component has no responsibility left (it is empty).
     """
     cumulated = resp.sum(axis=0)
-    tiny = 10.0 * np.finfo(float).eps * x.shape[0]
-    if np.any(cumulated <= tiny):
+    if np.any(cumulated <= _empty_threshold(x.shape[0])):
         k = int(np.argmin(cumulated))
         raise NumericalError(
             f"component {k + 1} of {resp.shape[1]} lost all its datapoints during EM: "
@@ -284,6 +283,11 @@ def weighted_moments(
         covs[k] = (resp[:, k, None] * diff).T @ diff / cumulated[k]
         covs[k].flat[:: n_dims + 1] += reg_covar
     return cumulated, means, covs
+
+
+def _empty_threshold(n_points: int) -> float:
+    """Cumulated responsibility below which a component counts as empty."""
+    return 10.0 * np.finfo(float).eps * n_points
 
 
 @dataclass
@@ -302,12 +306,16 @@ class EMResult:
         Whether the convergence test was met before ``max_iter``.
     n_iter : int
         Number of EM iterations (M-steps) run.
+    dropped : list of int
+        Indices (in the numbering at the time) of components removed as
+        empty, with ``drop_empty=True``.
     """
 
     gmm: GMM
     log_likelihoods: list[float] = field(default_factory=list)
     converged: bool = False
     n_iter: int = 0
+    dropped: list[int] = field(default_factory=list)
 
 
 def has_converged(previous: float, current: float, tol: float) -> bool:
@@ -332,6 +340,7 @@ def em(
     reg_covar: float = DEFAULT_REG_COVAR,
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
+    drop_empty: bool = False,
 ) -> EMResult:
     """Batch Expectation-Maximisation from given initial parameters (paper 2.3).
 
@@ -353,6 +362,12 @@ def em(
     max_iter : int
         Maximum number of iterations; reaching it issues a
         :class:`ConvergenceWarning`.
+    drop_empty : bool
+        What to do when a component ends up with no responsibility at all:
+        ``False`` (batch fits) raises :class:`NumericalError`; ``True``
+        (refining an existing model, where a component can become
+        redundant) removes it and records its index in
+        :attr:`EMResult.dropped`, with a warning.
 
     Returns
     -------
@@ -365,6 +380,18 @@ def em(
     history = [float(np.mean(log_dens))]
     result = EMResult(gmm=gmm, log_likelihoods=history)
     for it in range(1, max_iter + 1):
+        if drop_empty:
+            keep = resp.sum(axis=0) > _empty_threshold(n)
+            if not keep.all():
+                lost = [int(k) for k in np.flatnonzero(~keep)]
+                warnings.warn(
+                    f"component(s) {[k + 1 for k in lost]} no longer explain any datapoint and were "
+                    f"removed (K: {resp.shape[1]} -> {int(keep.sum())})",
+                    stacklevel=2,
+                )
+                result.dropped.extend(lost)
+                resp = resp[:, keep]
+                resp = resp / resp.sum(axis=1, keepdims=True)
         cumulated, means, covs = weighted_moments(x, resp, reg_covar)
         gmm = GMM(cumulated / n, means, covs, cumulated)
         resp, log_dens = posteriors(gmm, x)

@@ -150,20 +150,36 @@ def n_copies(n_samples: int, alpha: float) -> int:
     """``n_1 = [n alpha]``, the copies of the new demonstration (paper 2.5.2).
 
     The paper's nearest-integer function, with halves rounded up (so n = 5,
-    alpha = 1/2 gives 3). Raises :class:`DataError` when it is 0 (the new
-    demonstration would be ignored).
+    alpha = 1/2 gives 3). May be 0 for a small alpha: see
+    :func:`generative_counts`.
     """
     if not 0.0 < alpha <= 1.0:
         raise DataError(f"alpha must be in (0, 1], got {alpha}")
     if n_samples < 1:
         raise DataError(f"--samples must be at least 1, got {n_samples}")
-    n1 = int(math.floor(n_samples * alpha + 0.5))
-    if n1 < 1:
-        raise DataError(
-            f"n alpha = {n_samples} x {alpha:.4g} rounds to 0 copies of the new demonstration; "
-            "use more --samples or a larger --alpha"
-        )
-    return n1
+    return int(math.floor(n_samples * alpha + 0.5))
+
+
+def generative_counts(n_samples: int, alpha: float) -> tuple[int, int]:
+    """Trajectories ``n`` and copies ``n_1`` of a generative update.
+
+    ``n_1 = [n alpha]`` (:func:`n_copies`). With the paper's n = 5 and the
+    recursive alpha = 1 / (number of demonstrations), ``n alpha`` rounds to 0
+    from the 11th demonstration on, and the new demonstration would be
+    ignored. In that case n is raised to ``[1 / alpha]`` so that one copy
+    carries the share alpha; the caller reports it.
+
+    Returns
+    -------
+    n : int
+    n_1 : int
+        At least 1.
+    """
+    n1 = n_copies(n_samples, alpha)
+    if n1 >= 1:
+        return n_samples, n1
+    n = int(math.floor(1.0 / alpha + 0.5))
+    return n, max(1, n_copies(n, alpha))
 
 
 def sample_gmr_trajectories(
@@ -217,6 +233,9 @@ class UpdateReport:
         Learning rate used (generative).
     n_copies : int or None
         n_1 (generative).
+    n_samples : int or None
+        n actually used (generative); larger than asked when ``n alpha``
+        would round to 0 (see :func:`generative_counts`).
     n_iter : int
     converged : bool
     filled_joints : tuple of str
@@ -230,6 +249,7 @@ class UpdateReport:
     forced: bool
     alpha: float | None
     n_copies: int | None
+    n_samples: int | None
     n_iter: int
     converged: bool
     filled_joints: tuple[str, ...]
@@ -296,17 +316,19 @@ def update_model(
     recursive_alpha = next_alpha(model.alpha)
     used_alpha: float | None = None
     n1: int | None = None
+    n_used: int | None = None
     if method == "direct":
         res = direct_update_em(model.gmm, model.n_points, x_new, reg_covar=model.reg_covar,
                                tol=model.tol, max_iter=model.max_iter)
         gmm, n_iter, converged = res.gmm, res.n_iter, res.converged
     else:
         used_alpha = recursive_alpha if alpha is None else float(alpha)
-        n1 = n_copies(n_samples, used_alpha)
+        n_used, n1 = generative_counts(n_samples, used_alpha)
         rng = np.random.default_rng(seed)
-        generated = sample_gmr_trajectories(model.gmm, model.steps, n_samples - n1, rng)
+        generated = sample_gmr_trajectories(model.gmm, model.steps, n_used - n1, rng)
         data = np.vstack([np.tile(x_new, (n1, 1)), generated])
-        res = em(data, model.gmm, reg_covar=model.reg_covar, tol=model.tol, max_iter=model.max_iter)
+        res = em(data, model.gmm, reg_covar=model.reg_covar, tol=model.tol, max_iter=model.max_iter,
+                 drop_empty=True)
         # Bookkeeping in units of real datapoints: E_k = pi_k (N + tilde N).
         total = model.n_points + n_new
         gmm = replace(res.gmm, cumulated_posteriors=res.gmm.priors * total)
@@ -342,6 +364,7 @@ def update_model(
         forced=force and before < threshold,
         alpha=used_alpha,
         n_copies=n1,
+        n_samples=n_used,
         n_iter=n_iter,
         converged=converged,
         filled_joints=tuple(n for n, r in zip(demo.joint_names, demo.recorded) if not r),

@@ -43,7 +43,7 @@ DEFAULT_STEPS = 100
 DEFAULT_KMAX = 10
 #: Recognition threshold: how many standard deviations per dimension, on
 #: average, a demonstration may lie from the model (see recognition_threshold).
-DEFAULT_RECOGNITION_SIGMAS = 4.0
+DEFAULT_RECOGNITION_SIGMAS = 10.0
 
 
 @dataclass(frozen=True)
@@ -247,6 +247,79 @@ def fit_model(
     resampled = [resample(d, steps) for d in demos]
     postures = np.vstack([_complete_postures(d) for d in resampled])
     latent = fit_latent_space(postures, variance=variance, n_latent=n_latent)
+    return _fit_gmm_in_latent(
+        demos, resampled, names, latent, steps=steps, n_components=n_components, kmax=kmax,
+        seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, gesture=gesture,
+    )
+
+
+def fit_model_in_latent(
+    demos: list[Demonstration],
+    latent: LatentSpace,
+    n_components: int | None,
+    *,
+    steps: int = DEFAULT_STEPS,
+    kmax: int = DEFAULT_KMAX,
+    seed: int = 0,
+    reg_covar: float = DEFAULT_REG_COVAR,
+    tol: float = DEFAULT_TOL,
+    max_iter: int = DEFAULT_MAX_ITER,
+    gesture: str | None = None,
+) -> GestureModel:
+    """Batch GMM training (paper 2.3) in a given latent space, with K given or by BIC.
+
+    :func:`fit_model` without its PCA step: the demonstrations are
+    resampled to T points and projected with ``latent`` as it is. The
+    evaluation protocol (paper 3.3) uses it to retrain a batch model on the
+    first k demonstrations in the latent space and with the K of model 1, so
+    that the log-likelihoods of every model are comparable.
+
+    Parameters
+    ----------
+    demos : list of Demonstration
+        With ``latent``'s joints (``latent.n_joints`` columns), every joint
+        recorded.
+    latent : LatentSpace
+    n_components : int or None
+        K; None chooses it by BIC over 1..kmax.
+    steps, kmax, seed, reg_covar, tol, max_iter, gesture
+        As in :func:`fit_model`.
+
+    Returns
+    -------
+    GestureModel
+        Its ``latent`` is ``latent``.
+    """
+    names = check_same_joints(demos)
+    if len(names) != latent.n_joints:
+        raise DataError(
+            f"the demonstrations have {len(names)} joints, the latent space {latent.n_joints}"
+        )
+    resampled = [resample(d, steps) for d in demos]
+    for d in resampled:
+        _complete_postures(d)
+    return _fit_gmm_in_latent(
+        demos, resampled, names, latent, steps=steps, n_components=n_components, kmax=kmax,
+        seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, gesture=gesture,
+    )
+
+
+def _fit_gmm_in_latent(
+    demos: list[Demonstration],
+    resampled: list[Demonstration],
+    names: tuple[str, ...],
+    latent: LatentSpace,
+    *,
+    steps: int,
+    n_components: int | None,
+    kmax: int,
+    seed: int,
+    reg_covar: float,
+    tol: float,
+    max_iter: int,
+    gesture: str | None,
+) -> GestureModel:
+    """The GMM part of a batch fit, shared by :func:`fit_model` and :func:`fit_model_in_latent`."""
     data = np.vstack([to_latent_data(latent, d, steps) for d in resampled])
     if n_components is None:
         if kmax < 1:
@@ -424,9 +497,13 @@ def recognition_threshold(model: GestureModel, sigmas: float = DEFAULT_RECOGNITI
     :attr:`GestureModel.reference_log_likelihoods`, lowered by what moving
     every datapoint ``sigmas`` standard deviations further out along each of
     the D dimensions costs a Gaussian, ``0.5 D sigmas^2``:
-    ``L_min = L_ref - D sigmas^2 / 2``. With the default of 4 standard
-    deviations a demonstration of the same gesture with the usual variation
-    of timing and amplitude passes and a different gesture does not.
+    ``L_min = L_ref - D sigmas^2 / 2``. The default of 10 standard
+    deviations is deliberately generous: a model learned from a single
+    demonstration is narrow (its spread is the sensor noise), and a second
+    demonstration of the same gesture, with its own timing and amplitude,
+    lies many of those standard deviations away; another gesture lies much
+    further. To choose among known gestures, rank the models
+    (``gesturecli classify``) rather than rely on the threshold alone.
     """
     ref = float(np.mean(model.reference_log_likelihoods)) if model.reference_log_likelihoods else 0.0
     return ref - 0.5 * model.gmm.n_dims * sigmas**2

@@ -1,0 +1,301 @@
+"""The core commands through the real command line: results and every error case."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from gesturecli import storage
+from gesturecli.errors import (
+    EXIT_DATA,
+    EXIT_INPUT,
+    EXIT_NOT_RECOGNISED,
+    EXIT_OUTPUT,
+    EXIT_USAGE,
+)
+from gesturecli.synthetic import synthetic_demonstration
+
+from conftest import ROOT, assert_clean_error, run_cli
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    paths = []
+    for s in range(3):
+        demo = replace(synthetic_demonstration(1, seed=s, n_samples=120), gesture="wave")
+        p = d / f"wave-{s}.{'csv' if s == 0 else 'h5'}"
+        storage.write_demonstration(demo, p)
+        paths.append(p)
+    other = replace(synthetic_demonstration(3, seed=0), gesture="stop")
+    storage.write_demonstration(other, d / "stop-0.h5")
+    model = d / "wave.h5"
+    proc = run_cli("fit", paths[0], "-o", model, "--seed", "1")
+    assert proc.returncode == 0, proc.stderr
+    return {"dir": d, "demos": paths, "other": d / "stop-0.h5", "model": model}
+
+
+def test_version_and_help():
+    from gesturecli import __version__
+
+    proc = run_cli("--version")
+    assert proc.returncode == 0 and proc.stdout.strip() == f"gesturecli {__version__}"
+    for cmd in ("fit", "reproduce", "info", "update", "classify"):
+        proc = run_cli(cmd, "--help")
+        assert proc.returncode == 0, proc.stderr
+        assert "Example: gesturecli " + cmd in proc.stdout
+    main = run_cli()
+    assert "fit" in main.stdout and "update" in main.stdout
+
+
+def test_python_m_and_console_script_agree(files):
+    script = os.path.join(os.path.dirname(sys.executable), "gesturecli")
+    if not os.path.exists(script):
+        pytest.skip("console script not installed (package not installed in this environment)")
+    proc = subprocess.run([script, "info", str(files["model"]), "--json"], capture_output=True, text=True)
+    assert proc.returncode == 0
+    assert json.loads(proc.stdout) == json.loads(run_cli("info", files["model"], "--json").stdout)
+
+
+def test_fit_info_json(files):
+    proc = run_cli("info", files["model"], "--json")
+    assert proc.returncode == 0, proc.stderr
+    info = json.loads(proc.stdout)
+    assert info["n_points"] == 100 and info["n_demonstrations"] == 1
+    assert info["gesture"] == "wave"
+    assert info["retained_variance"] >= 0.98
+    assert info["bic"]["chosen"] == info["n_components"]
+    assert len(info["history"]) == 1 and info["history"][0]["method"] == "batch"
+    assert info["history"][0]["sha256"] == storage.file_sha256(files["demos"][0])
+    human = run_cli("info", files["model"])
+    assert human.returncode == 0 and "BIC" in human.stdout and "history" in human.stdout
+
+
+def test_fit_fixed_components_and_latent(files, tmp_path):
+    out = tmp_path / "m.h5"
+    proc = run_cli("fit", *files["demos"][:2], "-o", out, "--components", "3", "--latent-dims", "2",
+                   "--steps", "80")
+    assert proc.returncode == 0, proc.stderr
+    info = json.loads(run_cli("info", out, "--json").stdout)
+    assert (info["n_components"], info["latent_dims"], info["steps"], info["n_points"]) == (3, 2, 80, 160)
+    assert info["bic"] is None
+
+
+def test_reproduce_csv_and_h5(files, tmp_path):
+    for suffix, kind in ((".csv", "paper"), (".h5", "exact")):
+        out = tmp_path / f"traj{suffix}"
+        proc = run_cli("reproduce", files["model"], "-o", out, "--covariance", kind, "--steps", "50")
+        assert proc.returncode == 0, proc.stderr
+        time_s, names, angles = storage.read_trajectory(out)
+        assert angles.shape == (50, 16) and len(names) == 16
+        assert time_s[0] == 0.0 and time_s[-1] > 1.0
+    header = (tmp_path / "traj.csv").read_text().splitlines()[1].split(",")
+    assert header[0] == "time" and header[-1] == "r_hand_std" and len(header) == 33
+
+
+def test_update_and_classify(files, tmp_path):
+    model = tmp_path / "wave.h5"
+    model.write_bytes(files["model"].read_bytes())
+    proc = run_cli("update", model, files["demos"][1], "--method", "direct")
+    assert proc.returncode == 0, proc.stderr
+    proc = run_cli("update", model, files["demos"][2], "--method", "generative", "--seed", "2")
+    assert proc.returncode == 0, proc.stderr
+    assert "alpha = 0.3333, n1 = 2 of 5" in proc.stderr
+    info = json.loads(run_cli("info", model, "--json").stdout)
+    assert info["n_demonstrations"] == 3 and info["n_points"] == 300
+    assert [h["method"] for h in info["history"]] == ["batch", "direct", "generative"]
+    out = tmp_path / "copy.h5"
+    before = model.read_bytes()
+    proc = run_cli("update", model, files["demos"][1], "-o", out)
+    assert proc.returncode == 0 and model.read_bytes() == before and out.exists()
+    # Classification among two models, one per gesture.
+    stop = tmp_path / "stop.h5"
+    assert run_cli("fit", files["other"], "-o", stop).returncode == 0
+    proc = run_cli("classify", files["demos"][1], model, stop, "--json")
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert result["best_gesture"] == "wave"
+    assert result["scores"][0]["log_likelihood"] > result["scores"][1]["log_likelihood"]
+    folder = run_cli("classify", files["demos"][1], tmp_path)
+    assert folder.returncode == 0 and "wave" in folder.stdout
+    # Nothing recognised: exit code 6.
+    proc = run_cli("classify", files["demos"][1], stop, "--min-loglik", "1e6")
+    assert proc.returncode == EXIT_NOT_RECOGNISED
+
+
+def test_update_refuses_unrecognised(files, tmp_path):
+    model = tmp_path / "wave.h5"
+    model.write_bytes(files["model"].read_bytes())
+    before = model.read_bytes()
+    proc = run_cli("update", model, files["other"])
+    assert_clean_error(proc, EXIT_NOT_RECOGNISED)
+    assert "does not recognise" in proc.stderr and "--force" in proc.stderr
+    assert model.read_bytes() == before
+    assert run_cli("update", model, files["other"], "--force").returncode == 0
+
+
+def _no_output(tmp_path, name="out.h5"):
+    return not (tmp_path / name).exists() and not list(tmp_path.glob(".*.tmp"))
+
+
+def test_error_missing_file(tmp_path):
+    proc = run_cli("fit", tmp_path / "nope.csv", "-o", tmp_path / "out.h5")
+    assert_clean_error(proc, EXIT_INPUT)
+    assert "does not exist" in proc.stderr and _no_output(tmp_path)
+
+
+def test_error_unreadable_file(tmp_path):
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(b"\x00\x01garbage")
+    proc = run_cli("fit", bad, "-o", tmp_path / "out.h5")
+    assert_clean_error(proc, EXIT_INPUT)
+    assert _no_output(tmp_path)
+    proc = run_cli("info", bad)
+    assert_clean_error(proc, EXIT_INPUT)
+
+
+def test_error_nan_in_data(tmp_path):
+    demo = synthetic_demonstration(0)
+    angles = demo.angles.copy()
+    path = tmp_path / "nan.csv"
+    storage.write_demonstration(demo, path)
+    lines = path.read_text().splitlines()
+    # Put a NaN in a recorded joint of data row 10 (header lines start with '#').
+    first = next(i for i, ln in enumerate(lines) if ln.startswith("time"))
+    cells = lines[first + 10].split(",")
+    cells[3] = "nan"
+    lines[first + 10] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    assert angles.shape[1] == 16
+    proc = run_cli("fit", path, "-o", tmp_path / "out.h5")
+    assert proc.returncode == EXIT_DATA or proc.returncode == EXIT_INPUT
+    # An all-NaN column is "not recorded"; a single NaN in a recorded joint is an error.
+    assert_clean_error(proc, proc.returncode)
+    assert _no_output(tmp_path)
+    inf = tmp_path / "inf.csv"
+    inf.write_text("time,a,b\n0,0,1\n1,inf,2\n2,1,3\n")
+    proc = run_cli("fit", inf, "-o", tmp_path / "out.h5")
+    assert_clean_error(proc, EXIT_DATA)
+    assert "NaN or Inf" in proc.stderr
+
+
+def test_error_different_joints(files, tmp_path):
+    other = tmp_path / "other.csv"
+    other.write_text("time,a,b\n0,0,1\n1,1,2\n2,1,3\n")
+    proc = run_cli("fit", files["demos"][0], other, "-o", tmp_path / "out.h5")
+    assert_clean_error(proc, EXIT_DATA)
+    assert "differ from" in proc.stderr and _no_output(tmp_path)
+    proc = run_cli("update", files["model"], other)
+    assert_clean_error(proc, EXIT_DATA)
+
+
+def test_error_too_few_points(files, tmp_path):
+    proc = run_cli("fit", files["demos"][0], "-o", tmp_path / "out.h5", "--components", "8",
+                   "--steps", "20")
+    assert_clean_error(proc, EXIT_DATA)
+    assert "fewer than the" in proc.stderr and _no_output(tmp_path)
+
+
+def test_error_output_in_missing_folder(files, tmp_path):
+    proc = run_cli("fit", files["demos"][0], "-o", tmp_path / "missing" / "out.h5")
+    assert_clean_error(proc, EXIT_OUTPUT)
+    assert "does not exist" in proc.stderr
+    proc = run_cli("reproduce", files["model"], "-o", tmp_path / "missing" / "t.csv")
+    assert_clean_error(proc, EXIT_OUTPUT)
+
+
+def test_error_constant_posture(tmp_path):
+    flat = tmp_path / "flat.csv"
+    flat.write_text("time,a,b\n" + "".join(f"{t},0.5,0.2\n" for t in range(20)))
+    proc = run_cli("fit", flat, "-o", tmp_path / "out.h5")
+    assert_clean_error(proc, EXIT_DATA)
+    assert "do not vary" in proc.stderr
+
+
+def test_usage_errors_exit_2(files):
+    proc = run_cli("fit", files["demos"][0])  # no -o
+    assert proc.returncode == EXIT_USAGE and "Traceback" not in proc.stderr
+    proc = run_cli("reproduce", files["model"], "-o", "x.csv", "--covariance", "nope")
+    assert proc.returncode == EXIT_USAGE
+    proc = run_cli("fit", files["demos"][0], "-o", "x.h5", "--components", "many")
+    assert_clean_error(proc, EXIT_DATA)
+
+
+def test_wrong_format_version(files, tmp_path):
+    import h5py
+
+    future = tmp_path / "future.h5"
+    future.write_bytes(files["model"].read_bytes())
+    with h5py.File(future, "a") as f:
+        f.attrs["format_version"] = 2
+    proc = run_cli("info", future)
+    assert_clean_error(proc, EXIT_INPUT)
+    assert "newer" in proc.stderr and "upgrade gesturecli" in proc.stderr
+
+
+def test_concurrent_updates_are_all_counted(files, tmp_path):
+    model = tmp_path / "wave.h5"
+    model.write_bytes(files["model"].read_bytes())
+    env = dict(os.environ)
+    procs = [
+        subprocess.Popen([sys.executable, "-m", "gesturecli", "update", str(model), str(files["demos"][i % 3]),
+                          "--method", "direct" if i % 2 else "generative", "--seed", str(i), "--force", "-q"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+        for i in range(8)
+    ]
+    for p in procs:
+        _, err = p.communicate(timeout=120)
+        assert p.returncode == 0, err
+    m = storage.read_model(model)
+    assert m.n_demonstrations == 9 and m.n_points == 900
+    assert len(m.history) == 9
+    assert m.gmm.cumulated_posteriors.sum() == pytest.approx(900.0)
+
+
+def test_file_size_does_not_grow_with_updates(files, tmp_path):
+    from gesturecli.incremental import update_model
+
+    model = storage.read_model(files["model"])
+    demo = storage.read_demonstration(files["demos"][1])
+    sizes = []
+    for i in range(50):
+        model, _ = update_model(model, demo, "direct" if i % 2 else "generative", seed=i, force=True)
+        path = tmp_path / "m.h5"
+        storage.write_model(model, path)
+        sizes.append(path.stat().st_size)
+    # Only the history grows: one row of ~8 fields per update, well under 1 kB each.
+    assert sizes[-1] - sizes[0] < 49 * 1024, sizes
+    assert model.n_demonstrations == 51
+
+
+@pytest.mark.slow
+def test_kill_9_during_update_leaves_a_loadable_model(files, tmp_path):
+    """kill -9 of `update` at random moments: the model is always the old or the new one."""
+    rng = np.random.default_rng(0)
+    model = tmp_path / "wave.h5"
+    model.write_bytes(files["model"].read_bytes())
+    counts = set()
+    for trial in range(50):
+        before = storage.read_model(model).n_demonstrations
+        p = subprocess.Popen([sys.executable, "-m", "gesturecli", "update", str(model), str(files["demos"][1]),
+                              "--method", "generative", "--seed", str(trial), "--force", "-q"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+        time.sleep(float(rng.uniform(0.2, 1.2)))
+        p.send_signal(signal.SIGKILL)
+        p.wait()
+        after = storage.read_model(model)  # loadable, whole
+        assert after.n_demonstrations in (before, before + 1)
+        counts.add(after.n_demonstrations - before)
+        assert after.gmm.cumulated_posteriors.sum() == pytest.approx(after.n_points)
+    # Temporary files of killed writers are the only leftovers, never a broken model.
+    assert all(p.name.startswith(".wave.h5.") or p.name in ("wave.h5", "wave.h5.lock")
+               for p in tmp_path.iterdir())
+    assert counts == {0, 1}, "the random kill moments should hit both before and after the write"

@@ -1,0 +1,197 @@
+"""GMM densities, EM and BIC against closed forms, scipy and scikit-learn."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from scipy.stats import multivariate_normal
+
+from gesturecli.errors import DataError, NumericalError
+from gesturecli.gmm import (
+    GMM,
+    average_log_likelihood,
+    bic,
+    em,
+    fit_gmm,
+    kmeans,
+    kmeans_init,
+    log_density,
+    log_gaussian,
+    logsumexp,
+    n_parameters,
+    posteriors,
+    select_by_bic,
+)
+
+
+def _random_spd(rng, d, scale=1.0):
+    a = rng.standard_normal((d, d))
+    return scale * (a @ a.T / d + 0.3 * np.eye(d))
+
+
+def _known_mixture(rng, n_per=300):
+    means = np.array([[0.0, 0.0, 0.0], [6.0, 1.0, -2.0], [-4.0, 5.0, 3.0]])
+    covs = np.array([_random_spd(rng, 3, s) for s in (0.5, 1.0, 0.8)])
+    weights = np.array([0.5, 0.3, 0.2])
+    counts = (weights * n_per * 3).astype(int)
+    x = np.vstack([rng.multivariate_normal(m, c, size=n) for m, c, n in zip(means, covs, counts)])
+    return x, means, covs, counts / counts.sum()
+
+
+def test_log_gaussian_matches_scipy():
+    rng = np.random.default_rng(0)
+    means = rng.standard_normal((3, 4))
+    covs = np.array([_random_spd(rng, 4) for _ in range(3)])
+    x = rng.standard_normal((50, 4)) * 3
+    ours = log_gaussian(x, means, covs)
+    ref = np.column_stack([multivariate_normal(m, c).logpdf(x) for m, c in zip(means, covs)])
+    np.testing.assert_allclose(ours, ref, rtol=1e-12, atol=1e-10)
+
+
+def test_log_density_hand_computed_1d():
+    # Two 1-D components, pi = (0.25, 0.75), N(0, 1) and N(2, 4), at x = 1:
+    # p = 0.25 * exp(-0.5)/sqrt(2 pi) + 0.75 * exp(-1/8)/sqrt(8 pi)
+    gmm = GMM(np.array([0.25, 0.75]), np.array([[0.0], [2.0]]),
+              np.array([[[1.0]], [[4.0]]]), np.array([1.0, 3.0]))
+    expected = np.log(0.25 * np.exp(-0.5) / np.sqrt(2 * np.pi)
+                      + 0.75 * np.exp(-1 / 8) / np.sqrt(8 * np.pi))
+    assert log_density(gmm, np.array([[1.0]]))[0] == pytest.approx(expected, rel=1e-14)
+
+
+def test_no_underflow_far_from_every_component():
+    # Points 40 standard deviations away: exp(-800) underflows to 0 in a naive E-step.
+    gmm = GMM(np.array([0.5, 0.5]), np.array([[0.0, 0.0], [1.0, 0.0]]),
+              np.array([np.eye(2), np.eye(2)]), np.array([1.0, 1.0]))
+    x = np.array([[40.0, 0.0], [-40.0, 3.0]])
+    resp, log_dens = posteriors(gmm, x)
+    assert np.all(np.isfinite(log_dens))
+    np.testing.assert_allclose(resp.sum(axis=1), 1.0, rtol=1e-12)
+    # At x = 40 the nearer component (mean 1) dominates by a factor exp(39.5).
+    assert resp[0, 1] > 1 - 1e-15
+    assert log_dens[0] == pytest.approx(np.log(0.5) - np.log(2 * np.pi) - 0.5 * 39.0**2, rel=1e-12)
+
+
+def test_logsumexp_extremes():
+    a = np.array([[-1e4, -1e4], [1e4, 1e4], [-np.inf, -np.inf]])
+    out = logsumexp(a, axis=1)
+    np.testing.assert_allclose(out[:2], [-1e4 + np.log(2), 1e4 + np.log(2)])
+    assert out[2] == -np.inf
+
+
+@pytest.mark.filterwarnings("ignore::gesturecli.gmm.ConvergenceWarning")
+def test_em_never_decreases_log_likelihood():
+    rng = np.random.default_rng(1)
+    x, *_ = _known_mixture(rng)
+    for seed in range(5):
+        init = kmeans_init(x, 4, np.random.default_rng(seed), reg_covar=0.0)
+        res = em(x, init, reg_covar=0.0, tol=1e-12, max_iter=200)
+        steps = np.diff(res.log_likelihoods)
+        # Monotone up to floating-point rounding of a sum over 900 points.
+        assert steps.min() > -1e-10, steps.min()
+
+
+def test_em_recovers_known_mixture():
+    rng = np.random.default_rng(2)
+    x, means, covs, weights = _known_mixture(rng, n_per=1000)
+    res = fit_gmm(x, 3, seed=0)
+    order = [int(np.argmin(np.linalg.norm(res.gmm.means - m, axis=1))) for m in means]
+    assert sorted(order) == [0, 1, 2]
+    # Sampling error of a mean with ~600..1500 points is ~ sigma / sqrt(n) ~ 0.04.
+    np.testing.assert_allclose(res.gmm.means[order], means, atol=0.15)
+    np.testing.assert_allclose(res.gmm.priors[order], weights, atol=0.02)
+    np.testing.assert_allclose(res.gmm.covariances[order], covs, atol=0.2)
+    assert res.converged
+    # E_k sums to N.
+    assert res.gmm.cumulated_posteriors.sum() == pytest.approx(x.shape[0], rel=1e-12)
+
+
+def test_em_reaches_scikit_learn_log_likelihood():
+    sklearn_mixture = pytest.importorskip("sklearn.mixture")
+    rng = np.random.default_rng(3)
+    x, *_ = _known_mixture(rng, n_per=200)
+    x = np.column_stack([np.tile(np.arange(1.0, 101.0), 6), x])  # time-like first column
+    for k in (2, 4, 6):
+        init = kmeans_init(x, k, np.random.default_rng(k), reg_covar=1e-6)
+        ours = em(x, init, reg_covar=1e-6, tol=1e-10, max_iter=1000)
+        ref = sklearn_mixture.GaussianMixture(
+            n_components=k, covariance_type="full", reg_covar=1e-6, tol=1e-10, max_iter=1000,
+            weights_init=init.priors, means_init=init.means,
+            precisions_init=np.linalg.inv(init.covariances),
+        ).fit(x)
+        ref_ll = float(np.mean(ref.score_samples(x)))
+        # Same start, same algorithm: the same local optimum to 1e-6 nats per point.
+        assert ours.log_likelihoods[-1] >= ref_ll - 1e-6
+        assert average_log_likelihood(ours.gmm, x) == pytest.approx(ref_ll, abs=1e-5)
+
+
+def test_kmeans_is_seeded_and_non_empty():
+    rng = np.random.default_rng(4)
+    x = rng.standard_normal((200, 3))
+    a = kmeans(x, 7, np.random.default_rng(5))
+    b = kmeans(x, 7, np.random.default_rng(5))
+    np.testing.assert_array_equal(a, b)
+    assert set(a) == set(range(7))
+    # Duplicated points: more clusters than distinct values still gives non-empty clusters.
+    dup = np.repeat(np.array([[0.0, 0.0], [1.0, 1.0]]), 10, axis=0)
+    labels = kmeans(dup, 3, np.random.default_rng(0))
+    assert set(labels) == {0, 1, 2}
+
+
+def test_n_parameters_and_bic_closed_form():
+    assert n_parameters(1, 1) == 2
+    assert n_parameters(3, 5) == 2 + 15 + 45
+    x = np.random.default_rng(6).standard_normal((100, 2))
+    gmm = GMM(np.array([1.0]), x.mean(axis=0)[None], np.cov(x.T, bias=True)[None], np.array([100.0]))
+    expected = -2 * np.sum(multivariate_normal(gmm.means[0], gmm.covariances[0]).logpdf(x)) + 5 * np.log(100)
+    assert bic(gmm, x) == pytest.approx(expected, rel=1e-12)
+
+
+def test_bic_selects_the_true_number_of_components():
+    rng = np.random.default_rng(7)
+    x, *_ = _known_mixture(rng, n_per=300)
+    sel = select_by_bic(x, 6, seed=0)
+    assert sel.chosen == 3
+    assert sel.ks == [1, 2, 3, 4, 5, 6]
+    assert np.argmin(sel.bics) == 2
+
+
+def test_bic_skips_k_the_data_cannot_support():
+    x = np.random.default_rng(8).standard_normal((30, 3))
+    sel = select_by_bic(x, 10)
+    # 3-D full GMM: 10 parameters per component (minus one prior), so K >= 4 needs > 30 points.
+    assert max(sel.ks) <= 3
+    assert all("fewer than" in why for k, why in sel.skipped.items() if k >= 4)
+
+
+def test_too_few_points_is_a_clear_error():
+    x = np.random.default_rng(9).standard_normal((10, 4))
+    with pytest.raises(DataError, match="fewer than the .* parameters"):
+        fit_gmm(x, 3)
+
+
+def test_singular_covariance_is_reported_not_jittered():
+    cov = np.array([[[1.0, 1.0], [1.0, 1.0]]])
+    with pytest.raises(NumericalError, match="component 1 is not positive definite"):
+        log_gaussian(np.zeros((1, 2)), np.zeros((1, 2)), cov)
+
+
+def test_duplicated_points_give_model_or_clear_error():
+    # 100 copies of 2 distinct points in 2-D: K = 2 collapses without regularisation.
+    x = np.repeat(np.array([[0.0, 0.0], [1.0, 2.0]]), 50, axis=0)
+    with pytest.raises(NumericalError):
+        fit_gmm(x, 2, reg_covar=0.0)
+    res = fit_gmm(x, 2, reg_covar=1e-3)
+    assert np.all(np.isfinite(res.gmm.covariances))
+
+
+def test_convergence_warning_when_max_iter_reached():
+    rng = np.random.default_rng(10)
+    x, *_ = _known_mixture(rng)
+    init = kmeans_init(x, 5, rng)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = em(x, init, tol=0.0, max_iter=3)
+    assert not res.converged and res.n_iter == 3
+    assert any("did not converge" in str(w.message) for w in caught)
