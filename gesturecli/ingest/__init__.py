@@ -1,0 +1,9 @@
+"""Ingest: sensor orientation logs and robot joint recordings into demonstrations (paper 3.1).
+
+Readers (:mod:`.xsens`, :mod:`.mvnx`, :mod:`.rosbag`, :mod:`.csvfmt`) turn files
+into :class:`~.streams.OrientationStream` or :class:`~.streams.JointStream`;
+:mod:`.skeleton` reads the sensor-to-segment and joint mapping;
+:mod:`.kinematics` holds the maths (alignment, calibration, Cardan angles);
+:func:`.pipeline.ingest` chains them into a
+:class:`~gesturecli.demonstration.Demonstration`. See ``docs/ingest.md``.
+"""

@@ -1,0 +1,661 @@
+"""Joint angles from segment orientations, and back (paper 3.1). Pure maths, no file I/O.
+
+The paper records the absolute orientation of 8 body segments; for each
+joint the rotation of the distal segment in the frame of the proximal one,
+``R12 = R01^T R02``, is decomposed into Cardan angles (XYZ order) and the
+angles matching the robot's degrees of freedom are kept. This module holds
+one function per step:
+
+* :func:`align_streams` - resample sensor streams on one clock by Slerp,
+  reporting and bridging short gaps and refusing long ones;
+* :func:`neutral_orientations`, :func:`heading_from_neutral`,
+  :func:`mounting_offsets`, :func:`calibrate` - cancel the sensor mounting
+  offsets with a neutral pose;
+* :func:`relative_rotation`, :func:`cardan_angles`, :func:`unwrap_angles`,
+  :func:`gimbal_lock_mask` - the joint angles themselves, assembled by
+  :func:`joint_angles_from_segment_orientations`;
+* :func:`segment_orientations_from_joint_angles` - the inverse: segment
+  orientations that produce given joint angles under a skeleton (used by the
+  tests and by the sample-data generator);
+* :func:`still_bounds` - the moving part of a trajectory;
+* :func:`align_joint_streams` - kinesthetic encoder streams on one clock.
+
+Frames follow ``docs/skeleton.md``: x forward, y left, z up; at the neutral
+pose (standing, arms hanging) every segment frame equals the heading frame.
+Rotations are scipy ``Rotation`` objects; a "segment orientation" is the
+segment-to-world rotation ``R_0i``.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from gesturecli.errors import DataError
+from gesturecli.ingest.skeleton import WORLD, Skeleton
+from gesturecli.ingest.streams import JointStream, OrientationStream
+
+#: Default longest gap (s) bridged by interpolation.
+DEFAULT_MAX_GAP = 0.25
+#: Middle Cardan angle within this many radians of +-pi/2 counts as near gimbal lock (5 deg).
+GIMBAL_MARGIN = float(np.deg2rad(5.0))
+#: Deviation (rad) from the first/last posture that counts as motion when trimming (about 3 deg).
+STILL_THRESHOLD = 0.05
+#: A step longer than this many nominal sample periods is a gap.
+GAP_FACTOR = 1.5
+
+
+# ----------------------------------------------------------------------------- joint angles
+
+
+def relative_rotation(proximal: Rotation, distal: Rotation) -> Rotation:
+    """The distal segment's orientation in the proximal segment's frame.
+
+    Implements the paper's ``R_{1->2} = (R_{0->1})^{-1} R_{0->2}`` (section
+    3.1), with ``R_{0->i}`` the orientation of segment i in the world.
+
+    Parameters
+    ----------
+    proximal : Rotation, length T or single
+    distal : Rotation, length T or single
+
+    Returns
+    -------
+    Rotation, length T
+    """
+    return proximal.inv() * distal
+
+
+def cardan_angles(rotation: Rotation, sequence: str = "XYZ") -> np.ndarray:
+    """Split rotations into intrinsic Cardan angles (the paper's XYZ decomposition).
+
+    ``R = R_a(alpha) R_b(beta) R_c(gamma)`` for the sequence ``abc``, as
+    scipy's ``as_euler`` with upper-case (intrinsic) axes; alpha and gamma
+    are in (-pi, pi], the middle angle beta in [-pi/2, pi/2]. At gimbal lock
+    (beta = +-pi/2) only alpha +- gamma is defined; scipy's warning is
+    silenced here, :func:`gimbal_lock_mask` reports it instead.
+
+    Parameters
+    ----------
+    rotation : Rotation, length T
+    sequence : str
+        Three distinct upper-case axes, default ``"XYZ"``.
+
+    Returns
+    -------
+    ndarray, shape (T, 3)
+        Angles in radians, in the order of ``sequence``.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        angles = rotation.as_euler(sequence)
+    return np.atleast_2d(angles)
+
+
+def unwrap_angles(angles: np.ndarray) -> np.ndarray:
+    """Remove 2 pi jumps along time, column by column.
+
+    A Cardan angle crossing +-pi jumps by 2 pi between frames; unwrapping adds
+    the multiple of 2 pi that keeps consecutive frames within pi of each
+    other, so angles are continuous over time (``numpy.unwrap``).
+
+    Parameters
+    ----------
+    angles : ndarray, shape (T, n)
+
+    Returns
+    -------
+    ndarray, shape (T, n)
+    """
+    angles = np.asarray(angles, dtype=float)
+    if angles.shape[0] < 2:
+        return angles.copy()
+    return np.unwrap(angles, axis=0)
+
+
+def gimbal_lock_mask(middle: np.ndarray, margin: float = GIMBAL_MARGIN) -> np.ndarray:
+    """Frames whose middle Cardan angle is within ``margin`` of +-pi/2.
+
+    Parameters
+    ----------
+    middle : ndarray, shape (T,)
+        The second angle of a Cardan decomposition (radians).
+    margin : float
+        Radians.
+
+    Returns
+    -------
+    ndarray of bool, shape (T,)
+    """
+    return np.abs(np.asarray(middle, dtype=float)) > (np.pi / 2 - margin)
+
+
+@dataclass(frozen=True)
+class JointAngles:
+    """Joint angles computed from segment orientations.
+
+    Attributes
+    ----------
+    angles : ndarray, shape (T, n_joints)
+        Radians, robot sign conventions, unwrapped over time.
+    joint_names : tuple of str
+        Robot joint names (``Skeleton.robot_joints`` order).
+    gimbal_frames : dict of str to int
+        Anatomical joint name -> number of frames near gimbal lock (only joints with some).
+    """
+
+    angles: np.ndarray
+    joint_names: tuple[str, ...]
+    gimbal_frames: dict = field(default_factory=dict)
+
+
+def _as_rotation_array(rot: Rotation, n: int | None = None) -> Rotation:
+    if rot.single:
+        quat = np.asarray(rot.as_quat()).reshape(1, 4)
+        return Rotation.from_quat(np.repeat(quat, 1 if n is None else n, axis=0))
+    return rot
+
+
+def joint_angles_from_segment_orientations(
+    orientations: Mapping[str, Rotation],
+    skeleton: Skeleton,
+    *,
+    heading: Rotation | None = None,
+    unwrap: bool = True,
+    gimbal_margin: float = GIMBAL_MARGIN,
+) -> JointAngles:
+    """Robot joint angles from segment orientations under a skeleton (paper 3.1).
+
+    For each joint of the skeleton: ``R12 = R01^T R02``
+    (:func:`relative_rotation`), Cardan split in the joint's sequence
+    (:func:`cardan_angles`), then for each kept angle
+    ``robot = sign * angle + offset``; finally :func:`unwrap_angles` over
+    time. The proximal segment ``world`` is the heading frame.
+
+    Parameters
+    ----------
+    orientations : mapping of str to Rotation
+        Segment name -> segment-to-world orientation, each of length T (after
+        calibration, so that the neutral pose gives the heading frame).
+    skeleton : Skeleton
+    heading : Rotation, optional
+        Orientation of the ``world`` (heading) frame; identity by default.
+    unwrap : bool
+        Unwrap the angles over time (default True).
+    gimbal_margin : float
+        See :func:`gimbal_lock_mask`.
+
+    Returns
+    -------
+    JointAngles
+
+    Raises
+    ------
+    DataError
+        When a segment the skeleton needs has no orientation.
+    """
+    missing = [s for s in skeleton.used_segments if s not in orientations]
+    if missing:
+        raise DataError(f"no orientation for segment(s) {missing} needed by skeleton {skeleton.name}")
+    lengths = {len(_as_rotation_array(orientations[s])) for s in skeleton.used_segments}
+    if len(lengths) != 1:
+        raise DataError(f"segment orientations have different lengths {sorted(lengths)}")
+    n = lengths.pop()
+    world = _as_rotation_array(heading if heading is not None else Rotation.identity(), n)
+    columns: dict[str, np.ndarray] = {}
+    gimbal: dict[str, int] = {}
+    for joint in skeleton.joints:
+        prox = world if joint.proximal == WORLD else _as_rotation_array(orientations[joint.proximal])
+        dist = _as_rotation_array(orientations[joint.distal])
+        euler = cardan_angles(relative_rotation(prox, dist), joint.sequence)
+        locked = int(np.sum(gimbal_lock_mask(euler[:, 1], gimbal_margin)))
+        if locked:
+            gimbal[joint.name] = locked
+        for dof in joint.dofs:
+            columns[dof.robot_joint] = dof.sign * euler[:, joint.angle_index(dof.axis)] + dof.offset
+    names = skeleton.robot_joints
+    angles = np.column_stack([columns[name] for name in names])
+    if unwrap:
+        angles = unwrap_angles(angles)
+    return JointAngles(angles=angles, joint_names=names, gimbal_frames=gimbal)
+
+
+def segment_orientations_from_joint_angles(
+    joint_angles: np.ndarray | Mapping[str, np.ndarray],
+    skeleton: Skeleton,
+    *,
+    joint_names: Sequence[str] | None = None,
+    heading: Rotation | None = None,
+) -> dict[str, Rotation]:
+    """Segment orientations that give the joint angles ``joint_angles`` under ``skeleton``.
+
+    The inverse of :func:`joint_angles_from_segment_orientations`: each
+    joint's relative rotation is rebuilt from its kept angles
+    (``angle = sign * (robot - offset)``; the angles the skeleton does not
+    keep are zero) by ``R12 = R_a(alpha) R_b(beta) R_c(gamma)`` in the joint's
+    sequence, and chained from the heading frame outwards,
+    ``R02 = R01 R12``. Segments that are no joint's distal segment (roots)
+    get the heading orientation.
+
+    Joint angles whose middle Cardan angle stays inside (-pi/2, pi/2) come
+    back exactly (to rounding) through the forward function.
+
+    To synthesise sensor recordings, apply mounting offsets with
+    :func:`sensor_orientations_from_segments`.
+
+    Parameters
+    ----------
+    joint_angles : ndarray, shape (T, n) or (n,), or mapping of str to ndarray (T,)
+        Robot joint angles in radians. Joints of the skeleton not given are 0.
+    skeleton : Skeleton
+    joint_names : sequence of str, optional
+        Column names of an array ``joint_angles``; default ``skeleton.robot_joints``.
+    heading : Rotation, optional
+        Orientation of the heading (``world``) frame in the world; identity by default.
+
+    Returns
+    -------
+    dict of str to Rotation
+        Every declared segment -> segment-to-world orientation, length T.
+
+    Raises
+    ------
+    DataError
+        On a shape mismatch or joint names the skeleton does not produce.
+    """
+    if isinstance(joint_angles, Mapping):
+        values = {str(k): np.atleast_1d(np.asarray(v, dtype=float)) for k, v in joint_angles.items()}
+    else:
+        arr = np.asarray(joint_angles, dtype=float)
+        if arr.ndim == 1:
+            arr = arr[None, :]
+        names = tuple(joint_names) if joint_names is not None else skeleton.robot_joints
+        if arr.ndim != 2 or arr.shape[1] != len(names):
+            raise DataError(f"joint angles of shape {arr.shape} for {len(names)} joint names")
+        values = {name: arr[:, i] for i, name in enumerate(names)}
+    unknown = sorted(set(values) - set(skeleton.robot_joints))
+    if unknown:
+        raise DataError(f"joint(s) {unknown} are not produced by skeleton {skeleton.name}")
+    lengths = {v.shape[0] for v in values.values()}
+    if len(lengths) > 1:
+        raise DataError(f"joint angle series have different lengths {sorted(lengths)}")
+    n = lengths.pop() if lengths else 1
+    world = _as_rotation_array(heading if heading is not None else Rotation.identity(), n)
+    out: dict[str, Rotation] = {}
+    distal = {j.distal for j in skeleton.joints}
+    for seg in skeleton.segments:
+        if seg not in distal:
+            out[seg] = world
+    for joint in skeleton.joint_order():
+        euler = np.zeros((n, 3))
+        for dof in joint.dofs:
+            theta = values.get(dof.robot_joint)
+            if theta is not None:
+                euler[:, joint.angle_index(dof.axis)] = dof.sign * (theta - dof.offset)
+        prox = world if joint.proximal == WORLD else out[joint.proximal]
+        out[joint.distal] = prox * Rotation.from_euler(joint.sequence, euler)
+    return out
+
+
+# ----------------------------------------------------------------------------- calibration
+
+
+def neutral_orientations(orientations: Mapping[str, Rotation], frames: int) -> dict[str, Rotation]:
+    """Mean orientation of each sensor over its first ``frames`` frames (the neutral pose).
+
+    Parameters
+    ----------
+    orientations : mapping of str to Rotation (length T)
+        Sensor-to-world orientations on a common clock.
+    frames : int
+        Number of leading frames averaged (``Rotation.mean``); all frames if
+        larger than T.
+
+    Returns
+    -------
+    dict of str to Rotation (single)
+    """
+    if frames < 1:
+        raise DataError(f"calibration needs at least 1 frame, got {frames}")
+    return {k: _as_rotation_array(r)[:frames].mean() for k, r in orientations.items()}
+
+
+def heading_from_neutral(neutral: Mapping[str, Rotation], rule: str = WORLD) -> Rotation:
+    """The heading frame of the neutral pose: z up, x the demonstrator's forward direction.
+
+    Parameters
+    ----------
+    neutral : mapping of str to Rotation (single)
+        Neutral sensor orientations per segment (:func:`neutral_orientations`).
+    rule : str
+        ``"world"``: the demonstrator faces the world's x axis (identity);
+        ``"<segment>:<axis>"`` (axis x, y, z, -x, -y, -z): forward is the
+        horizontal projection of that axis of the segment's sensor.
+
+    Returns
+    -------
+    Rotation (single)
+        A rotation about the world z axis.
+
+    Raises
+    ------
+    DataError
+        When the chosen axis is nearly vertical (no heading), or the segment is unknown.
+    """
+    if rule == WORLD:
+        return Rotation.identity()
+    seg, _, axis = rule.partition(":")
+    if seg not in neutral:
+        raise DataError(f"calibration heading '{rule}': no sensor on segment '{seg}'")
+    vec = np.zeros(3)
+    vec["xyz".index(axis[-1])] = -1.0 if axis.startswith("-") else 1.0
+    fwd = neutral[seg].apply(vec)
+    horizontal = float(np.hypot(fwd[0], fwd[1]))
+    if horizontal < 0.3:
+        raise DataError(
+            f"calibration heading '{rule}': that sensor axis is within "
+            f"{np.degrees(np.arcsin(min(horizontal, 1.0))):.0f} deg of vertical in the neutral "
+            "pose, so it gives no forward direction; choose another axis"
+        )
+    return Rotation.from_euler("z", np.arctan2(fwd[1], fwd[0]))
+
+
+def mounting_offsets(neutral: Mapping[str, Rotation], heading: Rotation) -> dict[str, Rotation]:
+    """Sensor-to-segment rotations from the neutral pose.
+
+    At the neutral pose every segment frame equals the heading frame H, so
+    ``R_0S(n) R_SB = H`` gives the mounting offset ``R_SB = R_0S(n)^T H`` of
+    each sensor S on its segment B.
+
+    Parameters
+    ----------
+    neutral : mapping of str to Rotation (single)
+    heading : Rotation (single)
+
+    Returns
+    -------
+    dict of str to Rotation (single)
+    """
+    return {k: r.inv() * heading for k, r in neutral.items()}
+
+
+def calibrate(sensor_orientations: Mapping[str, Rotation],
+              offsets: Mapping[str, Rotation]) -> dict[str, Rotation]:
+    """Segment orientations from sensor orientations: ``R_0B(t) = R_0S(t) R_SB``.
+
+    With offsets from :func:`mounting_offsets` the neutral pose maps to the
+    heading frame for every segment, so the joint angles are relative to the
+    neutral pose and the sensors' mounting on the body cancels.
+
+    Parameters
+    ----------
+    sensor_orientations : mapping of str to Rotation (length T)
+    offsets : mapping of str to Rotation (single)
+
+    Returns
+    -------
+    dict of str to Rotation (length T)
+    """
+    return {k: r * offsets[k] for k, r in sensor_orientations.items()}
+
+
+def sensor_orientations_from_segments(segment_orientations: Mapping[str, Rotation],
+                                      offsets: Mapping[str, Rotation]) -> dict[str, Rotation]:
+    """Sensor orientations of sensors mounted with ``offsets``: ``R_0S = R_0B R_SB^T``.
+
+    The inverse of :func:`calibrate`, to synthesise recordings from segment
+    orientations (:func:`segment_orientations_from_joint_angles`).
+
+    Parameters
+    ----------
+    segment_orientations : mapping of str to Rotation (length T)
+    offsets : mapping of str to Rotation (single)
+        Sensor-to-segment rotation of the sensor on each segment present.
+
+    Returns
+    -------
+    dict of str to Rotation (length T), for the segments in ``offsets``
+    """
+    return {k: segment_orientations[k] * r.inv() for k, r in offsets.items()}
+
+
+# ----------------------------------------------------------------------------- clocks and gaps
+
+
+@dataclass(frozen=True)
+class Gap:
+    """A stretch of a stream without samples.
+
+    Attributes
+    ----------
+    stream : str
+        Stream label (name and file).
+    start, duration : float
+        Time of the last sample before the gap, relative to the stream's
+        first sample, and the time to the next sample (s).
+    place : str
+        Place in the file of the sample before the gap.
+    """
+
+    stream: str
+    start: float
+    duration: float
+    place: str
+
+
+def nominal_step(time: np.ndarray) -> float:
+    """The stream's sample period: the median time step (s)."""
+    steps = np.diff(np.asarray(time, dtype=float))
+    return float(np.median(steps)) if steps.size else float("nan")
+
+
+def find_gaps(stream: OrientationStream | JointStream, t0: float, t1: float,
+              step: float | None = None, factor: float = GAP_FACTOR) -> list[Gap]:
+    """Gaps of a stream between times t0 and t1: steps longer than ``factor`` periods.
+
+    Parameters
+    ----------
+    stream : OrientationStream or JointStream
+        With strictly increasing time.
+    t0, t1 : float
+        Only gaps overlapping [t0, t1] are returned.
+    step : float, optional
+        Nominal period; default :func:`nominal_step`.
+    factor : float
+
+    Returns
+    -------
+    list of Gap
+    """
+    t = np.asarray(stream.time, dtype=float)
+    step = nominal_step(t) if step is None else step
+    dt = np.diff(t)
+    idx = np.flatnonzero((dt > factor * step) & (t[1:] > t0) & (t[:-1] < t1))
+    return [Gap(stream.label, float(t[i] - t[0]), float(dt[i]), stream.where(int(i))) for i in idx]
+
+
+@dataclass(frozen=True)
+class Aligned:
+    """Streams resampled on one clock.
+
+    Attributes
+    ----------
+    time : ndarray, shape (T,)
+        The common clock (s, on the recordings' clock).
+    orientations : dict of str to Rotation
+        Stream key -> orientations at ``time``.
+    rate : float
+        Samples per second of the common clock.
+    gaps : list of Gap
+        Gaps bridged by interpolation.
+    """
+
+    time: np.ndarray
+    orientations: dict
+    rate: float
+    gaps: list
+
+
+def common_clock(streams: Sequence, rate: float | None = None) -> np.ndarray:
+    """Equally spaced times covering the span all streams share.
+
+    Parameters
+    ----------
+    streams : sequence of OrientationStream or JointStream
+    rate : float, optional
+        Samples per second; default the fastest stream's nominal rate.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+
+    Raises
+    ------
+    DataError
+        When the streams do not overlap for at least two samples.
+    """
+    t0 = max(float(s.time[0]) for s in streams)
+    t1 = min(float(s.time[-1]) for s in streams)
+    step = 1.0 / rate if rate else min(nominal_step(s.time) for s in streams)
+    if not np.isfinite(step) or step <= 0:
+        raise DataError("cannot find the streams' sample rate (fewer than two samples)")
+    if t1 - t0 < step:
+        spans = "; ".join(f"{s.label}: {float(s.time[0]):.6g} to {float(s.time[-1]):.6g} s"
+                          for s in streams)
+        raise DataError(f"the streams do not overlap in time ({spans}); they must be recorded "
+                        "together, on one clock")
+    n = int(np.floor((t1 - t0) / step + 1e-9)) + 1
+    return t0 + step * np.arange(n)
+
+
+def _check_gaps(streams: Sequence, t0: float, t1: float, max_gap: float) -> list[Gap]:
+    gaps: list[Gap] = []
+    for s in streams:
+        found = find_gaps(s, t0, t1)
+        long = [g for g in found if g.duration > max_gap]
+        if long:
+            g = max(long, key=lambda g: g.duration)
+            raise DataError(
+                f"{g.stream}: no data for {g.duration:.3g} s after {g.place} "
+                f"({g.start:.6g} s after its start), longer than the longest gap bridged "
+                f"(--max-gap {max_gap:g} s); cut the recording or raise --max-gap"
+            )
+        gaps.extend(found)
+    return gaps
+
+
+def align_streams(streams: Mapping[str, OrientationStream], *, rate: float | None = None,
+                  max_gap: float = DEFAULT_MAX_GAP) -> Aligned:
+    """Resample orientation streams on one clock by spherical linear interpolation.
+
+    The common clock spans the time all streams share (by their timestamps,
+    not their row numbers), at ``rate`` or the fastest stream's rate. Each
+    stream is interpolated with Slerp (constant angular velocity between
+    consecutive samples). Gaps (steps longer than 1.5 sample periods, such
+    as dropped packets or rows without a valid orientation) up to
+    ``max_gap`` seconds are bridged and reported; longer ones are refused.
+
+    Parameters
+    ----------
+    streams : mapping of str to OrientationStream
+        Cleaned streams (:func:`~gesturecli.ingest.streams.clean_orientation_stream`).
+    rate : float, optional
+        Samples per second of the common clock.
+    max_gap : float
+        Longest gap bridged, seconds.
+
+    Returns
+    -------
+    Aligned
+
+    Raises
+    ------
+    DataError
+        When the streams do not overlap, or a gap is longer than ``max_gap``
+        (naming the file, place and duration).
+    """
+    if not streams:
+        raise DataError("no orientation stream to align")
+    items = list(streams.values())
+    grid = common_clock(items, rate)
+    gaps = _check_gaps(items, float(grid[0]), float(grid[-1]), max_gap)
+    out = {}
+    for key, s in streams.items():
+        out[key] = Slerp(s.time, s.rotations())(np.clip(grid, s.time[0], s.time[-1]))
+    step = float(grid[1] - grid[0]) if grid.size > 1 else float("nan")
+    return Aligned(time=grid, orientations=out, rate=1.0 / step, gaps=gaps)
+
+
+def align_joint_streams(streams: Sequence[JointStream], *, rate: float | None = None,
+                        max_gap: float = DEFAULT_MAX_GAP) -> tuple[np.ndarray, np.ndarray, list[Gap]]:
+    """Resample joint-encoder streams on one clock by linear interpolation.
+
+    Same clock and gap rules as :func:`align_streams`.
+
+    Parameters
+    ----------
+    streams : sequence of JointStream
+    rate : float, optional
+    max_gap : float
+
+    Returns
+    -------
+    time : ndarray, shape (T,)
+    positions : ndarray, shape (T, n_streams)
+    gaps : list of Gap
+    """
+    if not streams:
+        raise DataError("no joint stream to align")
+    grid = common_clock(streams, rate)
+    gaps = _check_gaps(streams, float(grid[0]), float(grid[-1]), max_gap)
+    pos = np.column_stack([np.interp(grid, s.time, s.position) for s in streams])
+    return grid, pos, gaps
+
+
+# ----------------------------------------------------------------------------- trimming
+
+
+def still_bounds(angles: np.ndarray, threshold: float = STILL_THRESHOLD,
+                 reference_frames: int = 5) -> tuple[int, int]:
+    """The moving part of a trajectory: drop still frames at both ends.
+
+    A frame is still at the start while every joint stays within
+    ``threshold`` radians of the starting posture (the mean of the first
+    ``reference_frames`` frames), and likewise at the end with the final
+    posture. One still frame is kept on each side so the motion starts and
+    ends at rest.
+
+    Parameters
+    ----------
+    angles : ndarray, shape (T, n)
+        Joint angles; NaN columns (unrecorded joints) are ignored.
+    threshold : float
+        Radians.
+    reference_frames : int
+
+    Returns
+    -------
+    start, stop : int
+        ``angles[start:stop]`` is the kept part; ``(0, T)`` when nothing moves.
+    """
+    a = np.asarray(angles, dtype=float)
+    a = a[:, np.all(np.isfinite(a), axis=0)]
+    n = a.shape[0]
+    if n < 3 or a.shape[1] == 0:
+        return 0, n
+    k = max(1, min(reference_frames, n))
+    dev_start = np.max(np.abs(a - a[:k].mean(axis=0)), axis=1)
+    dev_end = np.max(np.abs(a - a[-k:].mean(axis=0)), axis=1)
+    moving_start = np.flatnonzero(dev_start > threshold)
+    moving_end = np.flatnonzero(dev_end > threshold)
+    if moving_start.size == 0 or moving_end.size == 0:
+        return 0, n
+    start = max(0, int(moving_start[0]) - 1)
+    stop = min(n, int(moving_end[-1]) + 2)
+    if stop - start < 2:
+        return 0, n
+    return start, stop

@@ -1,0 +1,432 @@
+"""Skeleton files: which sensor is on which body segment, and how joints become robot angles.
+
+A skeleton (TOML, schema in ``docs/skeleton.md``) declares
+
+* the body **segments** (torso, upper arms, ...), each with name aliases used
+  to recognise a sensor stream by its name (file name, ROS topic, frame_id,
+  MVN segment label, CSV column prefix);
+* an explicit **sensor** table mapping sensor ids, topics, frame_ids, MVN
+  labels or CSV prefixes to segments;
+* the **joints**: proximal and distal segment (``world`` is the calibrated
+  neutral heading frame), the Cardan sequence (``XYZ``, the paper's), and for
+  each kept angle the robot joint it becomes, with a sign and an offset:
+  ``robot = sign * angle + offset``;
+* the **calibration** heading rule and the **kinesthetic** rename table.
+
+This module reads and validates the file into frozen dataclasses; it does no
+numerical work. Shipped skeletons live in ``gesturecli/data/skeletons``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from gesturecli.errors import InputError
+from gesturecli.joints import ROBOT_JOINTS
+
+#: Reserved proximal name: the neutral heading frame found by calibration.
+WORLD = "world"
+#: Skeletons shipped with the package, by name.
+SHIPPED = ("default", "mvn")
+
+_AXES = ("x", "y", "z")
+_TOP_KEYS = {"name", "description", "extends", "segments", "sensors", "joints", "calibration",
+             "kinesthetic"}
+_JOINT_KEYS = {"name", "proximal", "distal", "sequence", "dofs"}
+_DOF_KEYS = {"angle", "robot_joint", "sign", "offset", "offset_deg"}
+_SEGMENT_KEYS = {"aliases"}
+_CALIBRATION_KEYS = {"heading"}
+_KINESTHETIC_KEYS = {"rename"}
+
+
+@dataclass(frozen=True)
+class DofSpec:
+    """One kept Cardan angle of a joint and the robot joint it becomes.
+
+    ``robot_angle = sign * cardan_angle[axis] + offset`` (radians).
+    """
+
+    axis: str
+    robot_joint: str
+    sign: float = 1.0
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """An anatomical joint: the distal segment's rotation in the proximal one's frame."""
+
+    name: str
+    proximal: str
+    distal: str
+    sequence: str = "XYZ"
+    dofs: tuple[DofSpec, ...] = ()
+
+    def angle_index(self, axis: str) -> int:
+        """Position of a rotation axis (``"x"``, ``"y"`` or ``"z"``) in :attr:`sequence`."""
+        return self.sequence.lower().index(axis)
+
+
+@dataclass(frozen=True)
+class Skeleton:
+    """A validated skeleton file.
+
+    Attributes
+    ----------
+    name, description : str
+    segments : dict of str to tuple of str
+        Segment name -> aliases (lower case) recognised in stream names.
+    sensors : dict of str to str
+        Explicit stream name (sensor id, topic, frame_id, label, prefix) -> segment.
+    joints : tuple of JointSpec
+        In file order; a segment is the distal of at most one joint.
+    heading : str
+        Calibration heading rule: ``"world"`` or ``"<segment>:<axis>"``.
+    rename : dict of str to str
+        Kinesthetic joint name in a log -> robot joint name.
+    source : str
+        Where the skeleton was read from.
+    """
+
+    name: str
+    description: str
+    segments: dict[str, tuple[str, ...]]
+    sensors: dict[str, str]
+    joints: tuple[JointSpec, ...]
+    heading: str = WORLD
+    rename: dict[str, str] = field(default_factory=dict)
+    source: str = ""
+
+    @property
+    def robot_joints(self) -> tuple[str, ...]:
+        """Robot joint names the skeleton produces: canonical order first, then the others."""
+        names = [d.robot_joint for j in self.joints for d in j.dofs]
+        known = [n for n in ROBOT_JOINTS if n in names]
+        return tuple(known + [n for n in names if n not in ROBOT_JOINTS])
+
+    @property
+    def used_segments(self) -> tuple[str, ...]:
+        """Segments some joint needs (proximal or distal), in declaration order."""
+        used = {s for j in self.joints for s in (j.proximal, j.distal)} - {WORLD}
+        return tuple(s for s in self.segments if s in used)
+
+    def joint_order(self) -> tuple[JointSpec, ...]:
+        """Joints ordered so that each proximal segment is placed before it is used."""
+        placed = {WORLD} | (set(self.segments) - {j.distal for j in self.joints})
+        order: list[JointSpec] = []
+        pending = list(self.joints)
+        while pending:
+            ready = [j for j in pending if j.proximal in placed]
+            if not ready:  # validated away in _build; kept as a guard
+                raise InputError(f"skeleton {self.source}: joints form a cycle: "
+                                 f"{', '.join(j.name for j in pending)}")
+            for j in ready:
+                order.append(j)
+                placed.add(j.distal)
+                pending.remove(j)
+        return tuple(order)
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def shipped_path(name: str) -> Path:
+    """Path of a shipped skeleton file by name (``default``, ``mvn``)."""
+    from importlib.resources import files
+
+    return Path(str(files("gesturecli") / "data" / "skeletons" / f"{name}.toml"))
+
+
+def load_skeleton(spec: str | Path | None = None) -> Skeleton:
+    """Load and validate a skeleton: a shipped name or a TOML file path.
+
+    Parameters
+    ----------
+    spec : str or Path, optional
+        ``"default"`` (the paper's 8-sensor, 16-DOF set-up; also when None),
+        ``"mvn"`` (Xsens MVN segment labels), or the path of a TOML file.
+
+    Returns
+    -------
+    Skeleton
+
+    Raises
+    ------
+    InputError
+        Missing file, TOML syntax error, unknown key, undeclared segment,
+        duplicate robot joint, invalid sequence, sign or axis, naming the
+        file and the place.
+    """
+    return _load(spec, seen=())
+
+
+def _load(spec: str | Path | None, seen: tuple[str, ...]) -> Skeleton:
+    try:
+        import tomllib
+    except ImportError:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+
+    text_spec = "default" if spec is None else str(spec)
+    path = shipped_path(text_spec) if text_spec in SHIPPED else Path(text_spec)
+    if not path.exists():
+        hint = "" if text_spec.endswith(".toml") or "/" in text_spec else \
+            f" (shipped skeletons: {', '.join(SHIPPED)})"
+        raise InputError(f"skeleton {text_spec} does not exist{hint}")
+    if path.is_dir():
+        raise InputError(f"skeleton {path} is a folder, not a TOML file")
+    key = str(path.resolve())
+    if key in seen:
+        raise InputError(f"skeleton {path}: 'extends' loops back to itself")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"skeleton {path}: TOML syntax error: {exc}") from None
+    except UnicodeDecodeError:
+        raise InputError(f"skeleton {path} is not a UTF-8 text file") from None
+    except OSError as exc:
+        raise InputError(f"cannot read skeleton {path}: {exc.strerror}") from None
+    base = None
+    if "extends" in data:
+        parent = data["extends"]
+        if not isinstance(parent, str):
+            raise InputError(f"skeleton {path}: 'extends' must be a skeleton name or path")
+        if parent not in SHIPPED and not Path(parent).is_absolute():
+            parent = str(path.parent / parent)
+        base = _load(parent, seen + (key,))
+    return _build(data, str(path), base)
+
+
+def skeleton_from_dict(data: dict, source: str = "<dict>") -> Skeleton:
+    """Validate a skeleton given as the dictionary a TOML file parses to."""
+    return _build(data, source, None)
+
+
+def _check_keys(table: object, allowed: set[str], where: str) -> dict:
+    if not isinstance(table, dict):
+        raise InputError(f"{where} must be a table")
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise InputError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+    return table
+
+
+def _norm_alias(name: str) -> str:
+    return "_".join(tokens(name))
+
+
+def tokens(name: str) -> tuple[str, ...]:
+    """Lower-case alphanumeric tokens of a stream or alias name.
+
+    ``"/imu/left_upper_arm/data"`` -> ``("imu", "left", "upper", "arm", "data")``;
+    camel case is split too (``"LeftUpperArm"`` -> ``("left", "upper", "arm")``).
+    """
+    spaced = re.sub(r"(?<=[a-z])(?=[A-Z])", " ", str(name))
+    return tuple(t for t in re.split(r"[^0-9a-z]+", spaced.lower()) if t)
+
+
+def _build(data: dict, source: str, base: Skeleton | None) -> Skeleton:
+    where = f"skeleton {source}"
+    _check_keys(data, _TOP_KEYS, where)
+
+    # segments
+    segments: dict[str, tuple[str, ...]] = dict(base.segments) if base else {}
+    raw_segments = data.get("segments", {})
+    if not isinstance(raw_segments, dict):
+        raise InputError(f"{where}: [segments] must be a table of segment tables")
+    for seg, spec in raw_segments.items():
+        if seg == WORLD:
+            raise InputError(f"{where}: [segments]: '{WORLD}' is reserved for the calibrated heading frame")
+        spec = _check_keys(spec, _SEGMENT_KEYS, f"{where}: [segments.{seg}]")
+        aliases = spec.get("aliases", [])
+        if not isinstance(aliases, list) or not all(isinstance(a, str) and tokens(a) for a in aliases):
+            raise InputError(f"{where}: [segments.{seg}] aliases must be a list of non-empty names")
+        segments[seg] = tuple(dict.fromkeys([_norm_alias(seg)] + [_norm_alias(a) for a in aliases]))
+    if not segments:
+        raise InputError(f"{where}: no [segments] declared")
+
+    # sensors
+    sensors: dict[str, str] = dict(base.sensors) if base else {}
+    raw_sensors = data.get("sensors", {})
+    if not isinstance(raw_sensors, dict):
+        raise InputError(f"{where}: [sensors] must be a table of 'sensor = \"segment\"'")
+    for sensor, seg in raw_sensors.items():
+        if not isinstance(seg, str) or seg not in segments:
+            raise InputError(f"{where}: [sensors] '{sensor}' maps to {seg!r}, which is not a "
+                             f"declared segment ({', '.join(segments)})")
+        sensors[str(sensor)] = seg
+
+    # joints (merged by name with the base's)
+    joints: dict[str, JointSpec] = {j.name: j for j in base.joints} if base else {}
+    raw_joints = data.get("joints", [])
+    if not isinstance(raw_joints, list):
+        raise InputError(f"{where}: 'joints' must be an array of tables ([[joints]])")
+    for i, raw in enumerate(raw_joints):
+        jw = f"{where}: joints[{i}]"
+        raw = _check_keys(raw, _JOINT_KEYS, jw)
+        joint = _build_joint(raw, jw, segments)
+        joints[joint.name] = joint
+    if not joints:
+        raise InputError(f"{where}: no [[joints]] declared")
+    joint_list = tuple(joints.values())
+    _check_tree(joint_list, where, segments)
+
+    # calibration
+    calib = _check_keys(data.get("calibration", {}), _CALIBRATION_KEYS, f"{where}: [calibration]")
+    heading = calib.get("heading", base.heading if base else WORLD)
+    _check_heading(heading, where, segments)
+
+    # kinesthetic
+    kin = _check_keys(data.get("kinesthetic", {}), _KINESTHETIC_KEYS, f"{where}: [kinesthetic]")
+    rename = dict(base.rename) if base else {}
+    raw_rename = kin.get("rename", {})
+    if not isinstance(raw_rename, dict) or not all(isinstance(v, str) for v in raw_rename.values()):
+        raise InputError(f"{where}: [kinesthetic] rename must be a table of 'log_name = \"robot_joint\"'")
+    rename.update({str(k): v for k, v in raw_rename.items()})
+
+    name = data.get("name", base.name if base else Path(source).stem)
+    description = data.get("description", base.description if base else "")
+    if not isinstance(name, str) or not isinstance(description, str):
+        raise InputError(f"{where}: 'name' and 'description' must be strings")
+    return Skeleton(name=name, description=description, segments=segments, sensors=sensors,
+                    joints=joint_list, heading=heading, rename=rename, source=source)
+
+
+def _build_joint(raw: dict, jw: str, segments: dict) -> JointSpec:
+    name = raw.get("name")
+    if not isinstance(name, str) or not name:
+        raise InputError(f"{jw}: 'name' is missing")
+    jw = f"{jw} ('{name}')"
+    for key in ("proximal", "distal"):
+        seg = raw.get(key)
+        if not isinstance(seg, str):
+            raise InputError(f"{jw}: '{key}' is missing")
+        if seg not in segments and not (key == "proximal" and seg == WORLD):
+            raise InputError(f"{jw}: {key} segment '{seg}' is not declared in [segments]")
+    if raw["proximal"] == raw["distal"]:
+        raise InputError(f"{jw}: proximal and distal are the same segment '{raw['distal']}'")
+    sequence = raw.get("sequence", "XYZ")
+    if not (isinstance(sequence, str) and len(sequence) == 3 and sorted(sequence) == ["X", "Y", "Z"]):
+        raise InputError(f"{jw}: sequence {sequence!r} must be three distinct intrinsic axes "
+                         "in upper case, such as 'XYZ' (the paper's Cardan order)")
+    raw_dofs = raw.get("dofs", [])
+    if not isinstance(raw_dofs, list) or not raw_dofs:
+        raise InputError(f"{jw}: 'dofs' must list at least one kept angle")
+    dofs = []
+    for k, rd in enumerate(raw_dofs):
+        dw = f"{jw} dofs[{k}]"
+        rd = _check_keys(rd, _DOF_KEYS, dw)
+        axis = rd.get("angle")
+        if axis not in _AXES:
+            raise InputError(f"{dw}: 'angle' must be one of 'x', 'y', 'z', got {axis!r}")
+        robot = rd.get("robot_joint")
+        if not isinstance(robot, str) or not robot:
+            raise InputError(f"{dw}: 'robot_joint' is missing")
+        sign = rd.get("sign", 1)
+        if sign not in (1, -1) or isinstance(sign, bool):
+            raise InputError(f"{dw}: sign must be 1 or -1, got {sign!r}")
+        if "offset" in rd and "offset_deg" in rd:
+            raise InputError(f"{dw}: give 'offset' (rad) or 'offset_deg', not both")
+        offset = rd.get("offset", 0.0)
+        if "offset_deg" in rd:
+            offset = rd["offset_deg"]
+            if not isinstance(offset, (int, float)) or isinstance(offset, bool):
+                raise InputError(f"{dw}: offset_deg must be a number")
+            import math
+
+            offset = math.radians(offset)
+        if not isinstance(offset, (int, float)) or isinstance(offset, bool):
+            raise InputError(f"{dw}: offset must be a number (radians)")
+        dofs.append(DofSpec(axis=axis, robot_joint=robot, sign=float(sign), offset=float(offset)))
+    axes = [d.axis for d in dofs]
+    if len(set(axes)) != len(axes):
+        raise InputError(f"{jw}: the same angle is kept twice ({axes})")
+    return JointSpec(name=name, proximal=raw["proximal"], distal=raw["distal"], sequence=sequence,
+                     dofs=tuple(dofs))
+
+
+def _check_tree(joints: tuple[JointSpec, ...], where: str, segments: dict) -> None:
+    robot = [d.robot_joint for j in joints for d in j.dofs]
+    dup = sorted({n for n in robot if robot.count(n) > 1})
+    if dup:
+        raise InputError(f"{where}: robot joint(s) {dup} are produced by more than one joint")
+    distal = [j.distal for j in joints]
+    dup = sorted({s for s in distal if distal.count(s) > 1})
+    if dup:
+        raise InputError(f"{where}: segment(s) {dup} are the distal segment of more than one joint")
+    placed = {WORLD} | (set(segments) - set(distal))
+    pending = list(joints)
+    while pending:
+        ready = [j for j in pending if j.proximal in placed]
+        if not ready:
+            raise InputError(f"{where}: joints form a cycle: {', '.join(j.name for j in pending)}")
+        for j in ready:
+            placed.add(j.distal)
+            pending.remove(j)
+
+
+def _check_heading(heading: object, where: str, segments: dict) -> None:
+    if heading == WORLD:
+        return
+    if isinstance(heading, str) and ":" in heading:
+        seg, _, axis = heading.partition(":")
+        if seg in segments and axis in ("x", "y", "z", "-x", "-y", "-z"):
+            return
+    raise InputError(f"{where}: [calibration] heading must be 'world' or '<segment>:<axis>' "
+                     f"with axis x, y, z, -x, -y or -z, got {heading!r}")
+
+
+# ----------------------------------------------------------------------------- stream matching
+
+
+def match_segment(skeleton: Skeleton, names: list[str]) -> str | None:
+    """The segment a stream belongs to, from its candidate names.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    names : list of str
+        Names of one stream, most specific first: for example the sensor id
+        and the file name, or the topic and the frame_id.
+
+    Returns
+    -------
+    str or None
+        The segment of the first name found in the explicit ``[sensors]``
+        table (exact, then case-insensitive); else the segment whose name or
+        alias appears as consecutive tokens of a name (the longest match
+        wins); None when nothing matches.
+
+    Raises
+    ------
+    InputError
+        When one name matches aliases of two segments equally well.
+    """
+    lowered = {k.lower(): v for k, v in skeleton.sensors.items()}
+    for n in names:
+        if n in skeleton.sensors:
+            return skeleton.sensors[n]
+        if n.lower() in lowered:
+            return lowered[n.lower()]
+    for n in names:
+        toks = tokens(n)
+        best: dict[str, int] = {}
+        for seg, aliases in skeleton.segments.items():
+            for alias in aliases:
+                at = tuple(alias.split("_"))
+                if _contains(toks, at):
+                    best[seg] = max(best.get(seg, 0), len(at))
+        if best:
+            top = max(best.values())
+            winners = sorted(s for s, v in best.items() if v == top)
+            if len(winners) > 1:
+                raise InputError(f"stream name '{n}' matches segments {winners} equally; map it "
+                                 "explicitly in the skeleton's [sensors] table or with --map")
+            return winners[0]
+    return None
+
+
+def _contains(haystack: tuple[str, ...], needle: tuple[str, ...]) -> bool:
+    n = len(needle)
+    return any(haystack[i:i + n] == needle for i in range(len(haystack) - n + 1))
