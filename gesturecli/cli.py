@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from typer.core import TyperGroup
 
 from gesturecli import __version__
 from gesturecli.errors import (
@@ -284,6 +285,278 @@ def classify(
         display.console().print(table)
     if not best.recognised:
         raise typer.Exit(EXIT_NOT_RECOGNISED)
+
+
+# ----------------------------------------------------------------------------- evaluate
+
+
+class _EvaluateGroup(TyperGroup):
+    """``gesturecli evaluate MODEL DEMO...`` is short for ``gesturecli evaluate model MODEL DEMO...``."""
+
+    def resolve_command(self, ctx, args):
+        if args and args[0] not in self.commands and not args[0].startswith("-"):
+            args = ["model", *args]
+        return super().resolve_command(ctx, args)
+
+
+evaluate_app = typer.Typer(
+    cls=_EvaluateGroup,
+    no_args_is_help=True,
+    help=(
+        "Log-likelihood tables and figures of the paper (3.3, Fig. 3 to 6).\n\n"
+        "gesturecli evaluate MODEL.h5 DEMO... scores demonstrations under a model (short for "
+        "'evaluate model'); gesturecli evaluate protocol DEMO... runs the paper's experiment."
+    ),
+)
+app.add_typer(evaluate_app, name="evaluate")
+
+
+class OutputFormat(str, Enum):
+    table = "table"
+    csv = "csv"
+    json = "json"
+    markdown = "markdown"
+
+
+class FigureFormat(str, Enum):
+    png = "png"
+    svg = "svg"
+    pdf = "pdf"
+
+
+class Spread(str, Enum):
+    variance = "variance"
+    std = "std"
+
+
+def _emit(text: str, output: Optional[Path], quiet: bool) -> None:
+    """Write command output to a file (atomically) or to stdout."""
+    if output is None:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return
+    from gesturecli import storage
+
+    storage.write_text_atomic(output, text)
+    _info(f"wrote {output}", quiet)
+
+
+def _check_folder_parent(folder: Path) -> None:
+    """Refuse early an output folder that cannot be created."""
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"cannot write into {folder}: it is a file, not a folder")
+    _check_output(folder)
+
+
+@evaluate_app.command(
+    "model",
+    epilog="Example: gesturecli evaluate wave.h5 demos/wave-*.csv --format csv -o scores.csv",
+)
+def evaluate_model(
+    model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (.h5).")],
+    demos: Annotated[list[Path], typer.Argument(metavar="DEMO...", help="Demonstration files (.h5 or .csv).")],
+    fmt: Annotated[OutputFormat, typer.Option("--format", "-f", help="Output format.")] = OutputFormat.table,
+    output: Annotated[Optional[Path], typer.Option(
+        "-o", "--output", help="Write the table here instead of stdout.")] = None,
+    min_loglik: Annotated[Optional[float], typer.Option(
+        "--min-loglik", help="Recognition threshold (default: the model's own).")] = None,
+    plot: Annotated[Optional[Path], typer.Option(
+        "--plot", help="Also draw the model's GMR over the demonstrations (Fig. 6 style), .png/.svg/.pdf.")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on stderr on success.")] = False,
+) -> None:
+    """Average log-likelihood (eq. 3) of each demonstration under a model, and their mean."""
+    from gesturecli import evaluate, storage, tables
+
+    if output is not None:
+        _check_output(output)
+    if plot is not None:
+        from gesturecli.plots import figure_format
+
+        figure_format(plot)
+        _check_output(plot)
+    model = storage.read_model(model_path)
+    loaded = [storage.read_demonstration(p) for p in demos]
+    result = evaluate.evaluate_demonstrations(model, loaded, names=[str(p) for p in demos],
+                                              min_log_likelihood=min_loglik)
+    data = {"model": str(model_path), **result.to_dict()}
+    _emit(tables.render([result.table()], fmt.value, data=data), output, quiet)
+    if plot is not None:
+        from gesturecli import plots
+
+        plots.plot_reproductions({model.gesture or "model": model}, result.data, plot,
+                                 title=f"{model_path}: GMR over {len(demos)} demonstration(s)")
+        _info(f"wrote {plot}", quiet)
+
+
+def _protocol_groups(paths: list[Path], gesture_opts: list[str]):
+    """Gesture name -> (labels, demonstrations) from the arguments and --gesture options."""
+    from gesturecli import evaluate, storage
+    from gesturecli.errors import DataError
+
+    def expand(items: list[Path]) -> list[Path]:
+        out = []
+        for p in items:
+            out.extend(storage.find_demonstrations(p) if p.is_dir() else [p])
+        return out
+
+    def load(items: list[Path]):
+        return [(str(p), storage.read_demonstration(p)) for p in items]
+
+    groups: dict = {}
+
+    def add(name: str, pairs) -> None:
+        if name in groups:
+            raise DataError(f"gesture {name!r} is given twice; give each gesture once")
+        groups[name] = pairs
+
+    plain = [g for g in gesture_opts if "=" not in g]
+    if len(plain) > 1:
+        raise DataError(f"--gesture NAME without '=' names the DEMO files and may be given once, "
+                        f"got {', '.join(plain)}; use --gesture NAME=FILE,FILE for more groups")
+    for opt in gesture_opts:
+        if "=" in opt:
+            name, _, files = opt.partition("=")
+            items = [Path(f) for f in files.split(",") if f.strip()]
+            if not name.strip() or not items:
+                raise DataError(f"--gesture {opt!r}: expected NAME=FILE[,FILE...]")
+            add(name.strip(), load(expand(items)))
+    files = [p for p in paths if not p.is_dir()]
+    for folder in (p for p in paths if p.is_dir()):
+        add(folder.resolve().name, load(storage.find_demonstrations(folder)))
+    if files:
+        pairs = load(files)
+        if plain:
+            add(plain[0], pairs)
+        else:
+            for name, grouped in evaluate.group_by_gesture(pairs).items():
+                add(name, grouped)
+    elif plain:
+        raise DataError(f"--gesture {plain[0]} names DEMO files, but none was given "
+                        "(folders are named after themselves)")
+    if not groups:
+        raise DataError("no demonstration given: pass DEMO files, folders, or --gesture NAME=FILE,...")
+    return groups
+
+
+def _progress(total: int, quiet: bool):
+    """A rich progress bar on stderr (None when quiet or stderr is not a terminal)."""
+    if quiet or not sys.stderr.isatty():
+        return None, None
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from gesturecli import display
+
+    bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                   TimeElapsedColumn(), console=display.console(stderr=True), transient=True)
+    task = bar.add_task("protocol", total=total)
+    return bar, (lambda what: bar.update(task, advance=1, description=what))
+
+
+@evaluate_app.command(
+    "protocol",
+    epilog=(
+        "Examples: gesturecli evaluate protocol data/wave/ data/stop/ --seed 1 --plot figs/\n\n"
+        "gesturecli evaluate protocol d1.csv d2.csv d3.csv --gesture wave --format json -o wave.json\n\n"
+        "gesturecli evaluate protocol --gesture wave=w1.csv,w2.csv --gesture stop=s1.csv,s2.csv"
+    ),
+)
+def evaluate_protocol(
+    paths: Annotated[Optional[list[Path]], typer.Argument(
+        metavar="DEMO...", help="Demonstration files in protocol order, or folders (one gesture each, "
+                                "files in name order).")] = None,
+    methods: Annotated[str, typer.Option(
+        help="Comma-separated methods to compare: batch, direct, generative.")] = "batch,direct,generative",
+    gesture: Annotated[Optional[list[str]], typer.Option(
+        "--gesture", help="NAME: the gesture the DEMO files show (default: their gesture label, one "
+                          "group per label); NAME=FILE[,FILE...]: a group of its own. Repeatable.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the k-means starts and of the generative sampling.")] = 0,
+    steps: Annotated[int, typer.Option(help="T, points each demonstration is resampled to.")] = 100,
+    variance: Annotated[float, typer.Option(help="PCA variance threshold of model 1 (paper: 0.98).")] = 0.98,
+    latent_dims: Annotated[Optional[int], typer.Option(
+        "--latent-dims", help="Fixed latent dimension instead of --variance.")] = None,
+    components: Annotated[str, typer.Option(
+        "--components", "-k", help="K of model 1, or 'auto' for BIC over 1..kmax.")] = "auto",
+    kmax: Annotated[int, typer.Option(help="Largest K tried by BIC.")] = 10,
+    samples: Annotated[int, typer.Option(help="n, trajectories of the generative training set.")] = 5,
+    tol: Annotated[float, typer.Option(help="EM convergence tolerance (paper: 0.01).")] = 1e-6,
+    reg_covar: Annotated[float, typer.Option("--reg-covar", help="Added to every covariance diagonal.")] = 1e-6,
+    fmt: Annotated[OutputFormat, typer.Option(
+        "--format", "-f", help="table/markdown: every table; json: everything; csv: one row per "
+                               "gesture, method, model and demonstration.")] = OutputFormat.table,
+    output: Annotated[Optional[Path], typer.Option(
+        "-o", "--output", help="Write the tables here instead of stdout.")] = None,
+    plot: Annotated[Optional[Path], typer.Option(
+        "--plot", help="Folder to write the figures in (fig3-GESTURE, fig4, fig5, fig6-GESTURE).")] = None,
+    plot_format: Annotated[FigureFormat, typer.Option("--plot-format", help="Figure file type.")] = FigureFormat.png,
+    fig3_method: Annotated[str, typer.Option(
+        "--fig3-method", help="Method whose updates Fig. 3 shows.")] = "direct",
+    fig3_dim: Annotated[int, typer.Option("--fig3-dim", help="Latent dimension Fig. 3 shows (1-based).")] = 1,
+    spread: Annotated[Spread, typer.Option(
+        help="Spread over gestures drawn in Fig. 4 and 5 (the paper draws variances).")] = Spread.variance,
+    save_models: Annotated[Optional[Path], typer.Option(
+        "--save-models", help="Folder to write every model in, as GESTURE/METHOD-K.h5.")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or summary on stderr.")] = False,
+) -> None:
+    """Run the paper's experiment: batch vs direct vs generative, -L of every model on every demonstration."""
+    from gesturecli import evaluate, storage, tables
+    from gesturecli.errors import DataError
+
+    method_list = evaluate.parse_methods(methods)
+    if plot is not None and fig3_method not in method_list:
+        raise DataError(f"--fig3-method {fig3_method} is not among --methods {','.join(method_list)}")
+    if components == "auto":
+        n_components = None
+    else:
+        try:
+            n_components = int(components)
+        except ValueError:
+            raise DataError(f"--components must be 'auto' or an integer, got {components!r}") from None
+    for target in (output,):
+        if target is not None:
+            _check_output(target)
+    for folder in (plot, save_models):
+        if folder is not None:
+            _check_folder_parent(folder)
+    groups = _protocol_groups(list(paths or []), list(gesture or []))
+    settings = evaluate.ProtocolSettings(
+        steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components, kmax=kmax,
+        n_samples=samples, seed=seed, reg_covar=reg_covar, tol=tol)
+    n_steps = sum(1 + (len(p) - 1) * len(method_list) for p in groups.values())
+    bar, callback = _progress(n_steps, quiet)
+    try:
+        if bar is not None:
+            bar.start()
+        summary = evaluate.run_protocols(
+            {g: [d for _, d in pairs] for g, pairs in groups.items()}, method_list, settings,
+            names={g: [label for label, _ in pairs] for g, pairs in groups.items()}, progress=callback)
+    finally:
+        if bar is not None:
+            bar.stop()
+    text = tables.render(summary.tables(), fmt.value, data=summary.to_dict(), csv_table=summary.long_table())
+    _emit(text, output, quiet)
+    if plot is not None:
+        from gesturecli import plots
+
+        plot.mkdir(exist_ok=True)
+        written = plots.plot_protocol(summary, plot, fmt=plot_format.value, fig3_method=fig3_method,
+                                      dim=fig3_dim, spread=spread.value)
+        _info(f"wrote {len(written)} figures in {plot}", quiet)
+    if save_models is not None:
+        from gesturecli.plots import safe_name
+
+        save_models.mkdir(exist_ok=True)
+        count = 0
+        for g, r in summary.results.items():
+            sub = save_models / safe_name(g)
+            sub.mkdir(exist_ok=True)
+            for m in r.methods:
+                for k, model in enumerate(r.models[m], start=1):
+                    storage.write_model(model, sub / f"{m}-{k}.h5")
+                    count += 1
+        _info(f"wrote {count} models in {save_models}", quiet)
+    timings = summary.timings()
+    _info("; ".join(f"{m}: {t['update_seconds']:.3f} s for {t['n_updates']} updates"
+                    for m, t in timings.items()), quiet)
 
 
 # ----------------------------------------------------------------------------- entry point

@@ -555,6 +555,39 @@ def find_models(paths: list[str | Path]) -> list[Path]:
     return out
 
 
+DEMO_SUFFIXES = (*HDF5_SUFFIXES, ".csv")
+
+
+def find_demonstrations(folder: str | Path) -> list[Path]:
+    """The demonstration files (``.h5``/``.hdf5``/``.hdf``/``.csv``) in a folder, sorted by name.
+
+    Raises
+    ------
+    InputError
+        If the folder does not exist or holds no demonstration file.
+    """
+    p = Path(folder)
+    if not p.is_dir():
+        raise InputError(f"folder {p} does not exist")
+    found = sorted(q for q in p.iterdir() if q.is_file() and q.suffix.lower() in DEMO_SUFFIXES)
+    if not found:
+        raise InputError(f"folder {p} holds no demonstration file (.h5, .hdf5 or .csv)")
+    return found
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write a text file (UTF-8) atomically: the target is the old file or the new one, whole.
+
+    Raises
+    ------
+    OutputError
+        If the folder does not exist or is not writable.
+    """
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+
+
 # ----------------------------------------------------------------------------- trajectories
 
 

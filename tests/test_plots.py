@@ -1,0 +1,126 @@
+"""Figures of the evaluation (Fig. 3 to 6 style): written, readable, not blank."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from gesturecli import evaluate as ev
+from gesturecli import plots
+from gesturecli.errors import DataError, OutputError
+from gesturecli.model import fit_model
+from gesturecli.synthetic import synthetic_demonstration
+
+pytestmark = pytest.mark.filterwarnings("ignore:component")
+
+
+@pytest.fixture(scope="module")
+def summary():
+    groups = {f"g{g}": [synthetic_demonstration(g, seed=10 + s, n_samples=100) for s in range(3)]
+              for g in (0, 3)}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return ev.run_protocols(groups, seed=0)
+
+
+def _assert_png_not_blank(path, min_size=(300, 200)):
+    img = np.asarray(Image.open(path).convert("RGB"), dtype=float)
+    assert img.shape[1] >= min_size[0] and img.shape[0] >= min_size[1]
+    # Mostly white background with drawn content: a blank figure has (almost) no spread.
+    assert img.std() > 20.0
+    dark = np.mean(img.mean(axis=2) < 128)
+    assert 0.005 < dark < 0.5, dark
+    return img
+
+
+def _colour_fraction(img: np.ndarray, rgb, tol=40.0) -> float:
+    return float(np.mean(np.linalg.norm(img - np.asarray(rgb, dtype=float), axis=2) < tol))
+
+
+def test_fig3_gmm_updates(summary, tmp_path):
+    r = summary.results["g0"]
+    out = plots.plot_gmm_updates(r, tmp_path / "fig3.png", method="direct", dim=1)
+    img = _assert_png_not_blank(out)
+    # The ellipses are drawn in the direct method's colour (tab:orange = #ff7f0e).
+    assert _colour_fraction(img, (255, 127, 14), tol=60) > 0.001
+    with pytest.raises(DataError, match="latent dimension 9"):
+        plots.plot_gmm_updates(r, tmp_path / "bad.png", dim=9)
+    with pytest.raises(DataError, match="was not run"):
+        plots.plot_gmm_updates(r, tmp_path / "bad.png", method="nope")
+    assert not (tmp_path / "bad.png").exists()
+
+
+def test_fig4_and_fig5(summary, tmp_path):
+    img4 = _assert_png_not_blank(plots.plot_nll_matrix(summary, tmp_path / "fig4.png"))
+    for colour in ((31, 119, 180), (255, 127, 14), (44, 160, 44)):  # one row of bars per method
+        assert _colour_fraction(img4, colour, tol=30) > 0.002
+    img5 = _assert_png_not_blank(plots.plot_final_nll(summary, tmp_path / "fig5.png", spread="std"))
+    assert _colour_fraction(img5, (44, 160, 44), tol=30) > 0.002
+    with pytest.raises(DataError, match="spread"):
+        plots.plot_final_nll(summary, tmp_path / "x.png", spread="range")
+
+
+def test_fig6_reproductions_svg_and_pdf(summary, tmp_path):
+    r = summary.results["g0"]
+    finals = {m: r.models[m][-1] for m in summary.methods}
+    svg = plots.plot_reproductions(finals, r.data, tmp_path / "fig6.svg", title="t")
+    text = svg.read_text()
+    assert text.lstrip().startswith("<?xml") and "<svg" in text
+    for label in ("batch (B)", "direct (IA)", "generative (IB)", "time step", "GMR mean",
+                  *(f"latent dim {i} [rad]" for i in range(1, r.latent_dims + 1))):
+        assert label in text, label
+    assert f"latent dim {r.latent_dims + 1} " not in text
+    pdf = plots.plot_reproductions(finals, r.data, tmp_path / "fig6.pdf")
+    assert pdf.read_bytes()[:5] == b"%PDF-" and pdf.stat().st_size > 5000
+
+
+def test_single_model_reproduction(tmp_path):
+    demos = [synthetic_demonstration(1, seed=s, n_samples=100) for s in range(2)]
+    model = fit_model(demos, seed=0)
+    res = ev.evaluate_demonstrations(model, demos)
+    _assert_png_not_blank(plots.plot_reproductions({"wave": model}, res.data, tmp_path / "m.png"))
+
+
+def test_plot_protocol_writes_every_figure(tmp_path):
+    demos = [synthetic_demonstration(2, seed=s, n_samples=100) for s in range(2)]
+    small = ev.run_protocols({"wave/1": demos}, seed=0)
+    written = plots.plot_protocol(small, tmp_path, fmt="png", fig3_method="generative")
+    names = sorted(p.name for p in written)
+    assert names == ["fig3-wave_1.png", "fig4.png", "fig5.png", "fig6-wave_1.png"]
+    for p in written:
+        _assert_png_not_blank(p)
+    assert sorted(q.name for q in tmp_path.iterdir()) == names  # no temporary file left
+
+
+def test_bad_figure_paths(summary, tmp_path):
+    with pytest.raises(OutputError, match="png, .svg or .pdf"):
+        plots.plot_final_nll(summary, tmp_path / "fig.jpg")
+    with pytest.raises(OutputError, match="does not exist"):
+        plots.plot_final_nll(summary, tmp_path / "missing" / "fig.png")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_covariance_ellipse():
+    w, h, a = plots.covariance_ellipse(np.diag([4.0, 1.0]), n_std=2.0)
+    assert (w, h) == pytest.approx((8.0, 4.0)) and a % 180 == pytest.approx(0.0)
+    # Rotated by 30 degrees: the major axis follows.
+    th = np.radians(30)
+    rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    w, h, a = plots.covariance_ellipse(rot @ np.diag([9.0, 0.25]) @ rot.T)
+    assert (w, h) == pytest.approx((6.0, 1.0))
+    assert a % 180 == pytest.approx(30.0)
+
+
+def test_choose_yscale():
+    assert plots.choose_yscale(np.array([50.0, 3.0]), np.array([-3.0]))[0] == "symlog"
+    scale, lin = plots.choose_yscale(np.array([5.0, 3.0]), np.array([-3.0, 2.0]))
+    assert (scale, lin) == ("linear", 3.0)
+    assert plots.choose_yscale(np.array([500.0]), np.array([0.1]), "linear") == ("linear", 1.0)
+
+
+def test_safe_name():
+    assert plots.safe_name("wave/left arm") == "wave_left_arm"
+    assert plots.safe_name("../..") == "unnamed"
