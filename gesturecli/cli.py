@@ -72,6 +72,18 @@ def _check_output(path: Path) -> None:
         raise OutputError(f"cannot write {path}: folder {folder} does not exist")
 
 
+def _parse_components(text: str) -> Optional[int]:
+    """``--components``: None for 'auto' (BIC), else the integer K."""
+    from gesturecli.errors import DataError
+
+    if text == "auto":
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        raise DataError(f"--components must be 'auto' or an integer, got {text!r}") from None
+
+
 class CovarianceKind(str, Enum):
     paper = "paper"
     exact = "exact"
@@ -111,16 +123,9 @@ def fit(
     """Fit a gesture model (PCA latent space + GMM, K by BIC) on demonstrations."""
     from gesturecli import model as gm
     from gesturecli import storage
-    from gesturecli.errors import DataError
 
     _check_output(output)
-    if components == "auto":
-        n_components = None
-    else:
-        try:
-            n_components = int(components)
-        except ValueError:
-            raise DataError(f"--components must be 'auto' or an integer, got {components!r}") from None
+    n_components = _parse_components(components)
     loaded = [storage.read_demonstration(p) for p in demos]
     model = gm.fit_model(
         loaded, steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components,
@@ -504,16 +509,9 @@ def evaluate_protocol(
     method_list = evaluate.parse_methods(methods)
     if plot is not None and fig3_method not in method_list:
         raise DataError(f"--fig3-method {fig3_method} is not among --methods {','.join(method_list)}")
-    if components == "auto":
-        n_components = None
-    else:
-        try:
-            n_components = int(components)
-        except ValueError:
-            raise DataError(f"--components must be 'auto' or an integer, got {components!r}") from None
-    for target in (output,):
-        if target is not None:
-            _check_output(target)
+    n_components = _parse_components(components)
+    if output is not None:
+        _check_output(output)
     for folder in (plot, save_models):
         if folder is not None:
             _check_folder_parent(folder)

@@ -111,7 +111,7 @@ def plot_gmm_updates(
     method: str = "direct",
     dim: int = 1,
     n_std: float = 1.0,
-    ncols: int = 3,
+    ncols: int | None = None,
 ) -> Path:
     """Fig. 3 style: the GMM after each update over the data, one latent dimension against time.
 
@@ -129,8 +129,8 @@ def plot_gmm_updates(
         Latent dimension to show, 1-based.
     n_std : float
         Ellipse size in standard deviations.
-    ncols : int
-        Panels per row.
+    ncols : int, optional
+        Panels per row; default 2 for 4 models, else up to 3.
     """
     from matplotlib.colors import to_rgb
     from matplotlib.lines import Line2D
@@ -143,6 +143,9 @@ def plot_gmm_updates(
         raise DataError(f"latent dimension {dim} out of range 1..{n_lat} for gesture '{result.gesture}'")
     plt = _pyplot()
     models = result.models[method]
+    if ncols is None:
+        ncols = len(models) if len(models) <= 3 else (2 if len(models) == 4 else 3)
+    ncols = max(1, min(ncols, len(models)))
     fig, axes = _grid(plt, len(models), ncols, sharex=True, sharey=True)
     colour = METHOD_COLOURS.get(method, "tab:red")
     for k, (ax, model) in enumerate(zip(axes, models)):
@@ -163,9 +166,11 @@ def plot_gmm_updates(
                                  lw=1.3, zorder=4))
         ax.set_title(f"model {k + 1}: after demonstration {k + 1}", fontsize=10)
         ax.grid(alpha=0.3)
-        ax.set_xlabel("time step")
-        ax.set_ylabel(f"latent dim {dim} [rad]")
-        ax.label_outer()
+        if k + ncols >= len(models):  # nothing below: label the time axis
+            ax.set_xlabel("time step")
+            ax.xaxis.set_tick_params(labelbottom=True)
+        if k % ncols == 0:
+            ax.set_ylabel(f"latent dim {dim} [rad]")
     handles = [
         Line2D([], [], ls="", marker=".", color="0.65", label="earlier demonstrations"),
         Line2D([], [], ls="", marker=".", color="black", label="newest demonstration"),

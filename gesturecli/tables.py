@@ -109,7 +109,8 @@ def to_text(tables: list[Table], decimals: int = 3) -> str:
     con = Console(file=buf, width=1000, no_color=True, highlight=False, soft_wrap=False,
                   color_system=None)
     for t in tables:
-        rt = RichTable(title=escape(t.title), title_justify="left")
+        con.print(escape(t.title))  # above the table, not wrapped to its width
+        rt = RichTable()
         for i, c in enumerate(t.columns):
             rt.add_column(escape(c), justify="left" if i == 0 else "right")
         for row in t.rows:
