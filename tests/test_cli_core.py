@@ -48,12 +48,32 @@ def test_version_and_help():
 
     proc = run_cli("--version")
     assert proc.returncode == 0 and proc.stdout.strip() == f"gesturecli {__version__}"
-    for cmd in ("fit", "reproduce", "info", "update", "classify"):
-        proc = run_cli(cmd, "--help")
-        assert proc.returncode == 0, proc.stderr
-        assert "Example: gesturecli " + cmd in proc.stdout
     main = run_cli()
     assert "fit" in main.stdout and "update" in main.stdout
+
+
+def _all_commands():
+    import typer.main
+
+    from gesturecli.cli import app
+
+    def walk(group, prefix):
+        for name, cmd in sorted(group.commands.items()):
+            if getattr(cmd, "hidden", False):
+                continue
+            if hasattr(cmd, "commands"):  # a group: its help lists its commands
+                yield from walk(cmd, (*prefix, name))
+            else:
+                yield (*prefix, name)
+
+    return list(walk(typer.main.get_command(app), ()))
+
+
+@pytest.mark.parametrize("command", _all_commands(), ids=" ".join)
+def test_every_command_has_help_with_an_example(command):
+    proc = run_cli(*command, "--help")
+    assert proc.returncode == 0, proc.stderr
+    assert "Example" in proc.stdout and "gesturecli " + command[0] in proc.stdout, proc.stdout
 
 
 def test_python_m_and_console_script_agree(files):
