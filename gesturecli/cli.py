@@ -557,6 +557,251 @@ def evaluate_protocol(
                     for m, t in timings.items()), quiet)
 
 
+# ----------------------------------------------------------------------------- render
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    from gesturecli.errors import DataError
+
+    w, sep, h = text.lower().partition("x")
+    if not sep or not w.strip().isdigit() or not h.strip().isdigit():
+        raise DataError(f"--size must be WIDTHxHEIGHT in pixels, e.g. 320x240, got {text!r}")
+    return int(w), int(h)
+
+
+def _report_played(motions) -> None:
+    """Warn about what the robot could not play as given (clamped, ignored, zero-filled joints)."""
+    import math
+
+    for m in motions:
+        if m.clamped:
+            parts = ", ".join(
+                f"{c.name} {100 * c.share:.1f}% of frames (up to {math.degrees(c.max_excess):.1f} deg "
+                f"beyond [{math.degrees(c.lower):.0f}, {math.degrees(c.upper):.0f}] deg)"
+                for c in m.clamped)
+            _info(f"warning: {m.label}: clamped to the robot's joint limits: {parts}")
+        if m.ignored:
+            _info(f"warning: {m.label}: joints the robot does not have, ignored: {', '.join(m.ignored)}")
+        if m.filled:
+            _info(f"warning: {m.label}: missing values held at zero for: {', '.join(m.filled)}")
+
+
+@app.command(
+    epilog=(
+        "Examples: gesturecli render wave.h5 -o wave.gif --hand-paths\n\n"
+        "gesturecli render wave.h5 -o wave.mp4 --beside wave-1.csv --size 640x360\n\n"
+        "gesturecli render wave-traj.csv -o frames/ --fps 10 --camera-yaw 30"
+    ),
+)
+def render(
+    input_path: Annotated[Path, typer.Argument(
+        metavar="INPUT", help="A model (.h5, reproduced first), a trajectory or a demonstration.")],
+    output: Annotated[Path, typer.Option(
+        "-o", "--output", help="OUT.gif, OUT.mp4 (needs the 'video' extra) or a folder for PNG frames.")],
+    size: Annotated[str, typer.Option(help="Frame size WIDTHxHEIGHT in pixels.")] = "320x240",
+    fps: Annotated[float, typer.Option(help="Frames per second of the animation.")] = 25.0,
+    frames: Annotated[Optional[int], typer.Option(
+        help="Number of frames, evenly spaced over the gesture (default: real time at --fps).")] = None,
+    steps: Annotated[Optional[int], typer.Option(
+        help="Points of a model's reproduction (default: the model's T).")] = None,
+    beside: Annotated[Optional[Path], typer.Option(
+        metavar="DEMO", help="A demonstration played on a second robot beside INPUT, aligned by phase.")] = None,
+    hand_paths: Annotated[bool, typer.Option(
+        "--hand-paths", help="Also write OUT-hand-paths.csv and OUT-hand-paths.png (3-D, paper Fig. 7).")] = False,
+    camera_yaw: Annotated[float, typer.Option(
+        help="Camera azimuth, degrees from the robot's front (+ toward its left).")] = 0.0,
+    camera_pitch: Annotated[float, typer.Option(help="Camera elevation, degrees (+ from above).")] = 12.0,
+    camera_distance: Annotated[Optional[float], typer.Option(
+        help="Camera distance, metres (default: the whole robot with raised arms in frame).")] = None,
+    camera_height: Annotated[Optional[float], typer.Option(
+        help="Height of the point looked at, metres (default: 0.6 x the robot's height).")] = None,
+    urdf: Annotated[Optional[Path], typer.Option(
+        help="Another robot's URDF (default: the shipped HOAP-3-like model).")] = None,
+    joint_map: Annotated[Optional[Path], typer.Option(
+        "--joint-map", help="TOML file renaming gesturecli joints to the URDF's (see docs/robot.md).")] = None,
+    quiet: Annotated[bool, typer.Option(
+        "--quiet", "-q", help="No summary or progress bar (warnings are still printed).")] = False,
+) -> None:
+    """Play a gesture on the robot (PyBullet, headless) and write an animation; optionally the hand paths."""
+    from gesturecli.robot import render as rr
+
+    width, height = _parse_size(size)
+    rr.check_output(output)
+    request = rr.RenderRequest(
+        input=input_path, output=output, width=width, height=height, fps=fps, n_frames=frames,
+        camera=rr.CameraSpec(yaw=camera_yaw, pitch=camera_pitch, distance=camera_distance,
+                             height=camera_height),
+        beside=beside, hand_paths=hand_paths, urdf=urdf, joint_map=joint_map, steps=steps,
+    )
+    state: dict = {}
+
+    def progress(done: int, total: int) -> None:
+        if "bar" not in state:
+            state["bar"], state["advance"] = _progress(total, quiet)
+            if state["bar"] is not None:
+                state["bar"].start()
+        if state["advance"] is not None:
+            state["advance"](f"frame {done}/{total}")
+
+    try:
+        result = rr.render_gesture(request, progress=progress)
+    finally:
+        if state.get("bar") is not None:
+            state["bar"].stop()
+    _report_played(result.motions)
+    what = {"gif": "GIF", "mp4": "MP4", "png": "PNG frames"}[result.kind]
+    _info(f"wrote {result.output} ({what}): {result.n_frames} frames {width}x{height} at {fps:g} fps "
+          f"for {result.duration:.2f} s of gesture, rendered in {result.seconds:.1f} s", quiet)
+    for path in result.hand_path_files:
+        _info(f"wrote {path}", quiet)
+
+
+# ----------------------------------------------------------------------------- ingest
+
+
+class IngestFormat(str, Enum):
+    auto = "auto"
+    xsens = "xsens"
+    mvnx = "mvnx"
+    rosbag = "rosbag"
+    csv = "csv"
+    joint_csv = "joint-csv"
+
+
+class Modality(str, Enum):
+    sensors = "sensors"
+    kinesthetic = "kinesthetic"
+    other = "other"
+
+
+@app.command(
+    "ingest",
+    epilog=(
+        "Examples: gesturecli ingest recordings/wave-1/ -o wave-1.h5 --skeleton lab.toml --gesture wave\n\n"
+        "gesturecli ingest wave.bag -o wave.h5 --map /imu/chest=torso --trim-still\n\n"
+        "gesturecli ingest joints.bag -o wave-k1.h5 --modality kinesthetic\n\n"
+        "Formats, accepted columns and topics: docs/ingest.md; skeleton files: docs/skeleton.md."
+    ),
+)
+def ingest_command(
+    inputs: Annotated[list[Path], typer.Argument(
+        metavar="INPUT...", help="Recordings: MT Manager exports (one file per sensor), .mvnx, ROS bags "
+        "(.bag file or ROS 2 folder), CSV; a folder means every file in it.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Demonstration to write (.h5 or .csv).")],
+    skeleton: Annotated[Optional[str], typer.Option(
+        help="Skeleton: shipped name (default, mvn) or TOML file mapping sensors to segments and joints.")] = None,
+    fmt: Annotated[IngestFormat, typer.Option("--format", help="Force the reader.")] = IngestFormat.auto,
+    gesture: Annotated[str, typer.Option(help="Gesture label stored in the demonstration.")] = "",
+    modality: Annotated[Optional[Modality], typer.Option(
+        help="Default: sensors for orientations, kinesthetic for joint logs.")] = None,
+    steps: Annotated[int, typer.Option(help="Resample to T points; 0 keeps the native rate.")] = 100,
+    calibration: Annotated[Optional[list[Path]], typer.Option(
+        metavar="FILE", help="Recording(s) of the neutral pose (arms hanging) used for calibration.")] = None,
+    calibration_frames: Annotated[int, typer.Option(
+        "--calibration-frames", help="Without --calibration: leading frames taken as the neutral pose.")] = 10,
+    trim_still: Annotated[bool, typer.Option(
+        "--trim-still/--no-trim-still", help="Drop still frames at both ends.")] = False,
+    max_gap: Annotated[float, typer.Option(
+        "--max-gap", help="Longest gap (s) bridged by interpolation; longer gaps are refused.")] = 0.25,
+    rate: Annotated[Optional[float], typer.Option(
+        help="MT Manager update rate (Hz) when the files' headers do not give it (default 100).")] = None,
+    mapping: Annotated[Optional[list[str]], typer.Option(
+        "--map", metavar="ID=SEGMENT", help="Map a sensor id, topic, frame_id or column prefix to a "
+        "segment (repeatable).")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary or progress bar.")] = False,
+) -> None:
+    """Turn sensor orientation logs or robot joint recordings into a demonstration (paper 3.1)."""
+    from gesturecli import storage
+    from gesturecli.errors import DataError
+    from gesturecli.ingest import pipeline
+
+    _check_output(output)
+    pairs = {}
+    for item in mapping or []:
+        key, sep, seg = item.rpartition("=")
+        if not sep or not key or not seg:
+            raise DataError(f"--map {item!r}: expected ID=SEGMENT")
+        pairs[key] = seg
+    state: dict = {}
+
+    def progress(done: int, total: int) -> None:
+        if quiet or not sys.stderr.isatty():
+            return
+        if "bar" not in state:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            from gesturecli import display
+
+            state["bar"] = Progress(TextColumn("reading messages"), BarColumn(), MofNCompleteColumn(),
+                                    TimeRemainingColumn(), console=display.console(stderr=True),
+                                    transient=True)
+            state["task"] = state["bar"].add_task("read", total=total)
+            state["bar"].start()
+        state["bar"].update(state["task"], completed=done, total=total)
+
+    options = pipeline.IngestOptions(
+        skeleton=skeleton, fmt=fmt.value, gesture=gesture, modality=modality.value if modality else None,
+        steps=steps, calibration=calibration, calibration_frames=calibration_frames,
+        trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=progress,
+    )
+    try:
+        result = pipeline.ingest(inputs, options)
+    finally:
+        if "bar" in state:
+            state["bar"].stop()
+    demo = result.demonstration
+    storage.write_demonstration(demo, output)
+    _info(
+        f"wrote {output}: {demo.modality}, {demo.n_samples} points x {demo.n_joints} joints "
+        f"({int(demo.recorded.sum())} recorded), {demo.duration:.2f} s, from {result.n_inputs} input(s) "
+        f"({result.reader}, {result.native_samples} frames at {result.native_rate:.4g} Hz); "
+        f"calibration: {result.calibration}",
+        quiet,
+    )
+
+
+@app.command(
+    "skeleton",
+    epilog="Examples: gesturecli skeleton; gesturecli skeleton mvn; gesturecli skeleton default --toml > lab.toml",
+)
+def skeleton_command(
+    name: Annotated[str, typer.Argument(metavar="[NAME|FILE]", help="Shipped skeleton or TOML file.")] = "default",
+    toml: Annotated[bool, typer.Option("--toml", help="Print the TOML text (a starting point to edit).")] = False,
+) -> None:
+    """Show a skeleton: segments, sensor mapping and how each joint becomes robot joint angles."""
+    from gesturecli.ingest import skeleton as sk
+
+    skel = sk.load_skeleton(name)
+    if toml:
+        sys.stdout.write(Path(skel.source).read_text(encoding="utf-8"))
+        return
+    from rich.table import Table
+
+    from gesturecli import display
+
+    con = display.console()
+    con.print(f"skeleton {skel.name} ({skel.source}): {skel.description}")
+    con.print(f"calibration heading: {skel.heading}")
+    table = Table(title="joints: robot = sign x Cardan angle + offset", title_justify="left")
+    for col in ("joint", "proximal -> distal", "sequence", "angle", "robot joint", "sign", "offset (deg)"):
+        table.add_column(col)
+    for j in skel.joints:
+        for k, d in enumerate(j.dofs):
+            first = k == 0
+            table.add_row(j.name if first else "", f"{j.proximal} -> {j.distal}" if first else "",
+                          j.sequence if first else "", d.axis, d.robot_joint, f"{d.sign:+.0f}",
+                          f"{d.offset * 57.29577951308232:g}")
+    con.print(table)
+    seg = Table(title="segments and the stream names that map to them", title_justify="left")
+    seg.add_column("segment")
+    seg.add_column("aliases")
+    seg.add_column("sensors ([sensors] table)")
+    for s, aliases in skel.segments.items():
+        mapped = ", ".join(k for k, v in skel.sensors.items() if v == s)
+        seg.add_row(s, ", ".join(aliases), mapped)
+    con.print(seg)
+
+
 # ----------------------------------------------------------------------------- entry point
 
 

@@ -448,9 +448,20 @@ class Gap:
 
 
 def nominal_step(time: np.ndarray) -> float:
-    """The stream's sample period: the median time step (s)."""
-    steps = np.diff(np.asarray(time, dtype=float))
-    return float(np.median(steps)) if steps.size else float("nan")
+    """The stream's sample period (s).
+
+    The median time step, refined to the span divided by the whole number of
+    such steps it holds, so that timestamp jitter does not bias the clock.
+    """
+    t = np.asarray(time, dtype=float)
+    steps = np.diff(t)
+    if not steps.size:
+        return float("nan")
+    med = float(np.median(steps))
+    if not med > 0:
+        return med
+    count = round(float(t[-1] - t[0]) / med)
+    return float(t[-1] - t[0]) / count if count > 0 else med
 
 
 def find_gaps(stream: OrientationStream | JointStream, t0: float, t1: float,
@@ -528,7 +539,7 @@ def common_clock(streams: Sequence, rate: float | None = None) -> np.ndarray:
                           for s in streams)
         raise DataError(f"the streams do not overlap in time ({spans}); they must be recorded "
                         "together, on one clock")
-    n = int(np.floor((t1 - t0) / step + 1e-9)) + 1
+    n = int(np.floor((t1 - t0) / step + 1e-3)) + 1  # tolerate clock jitter; ends are clipped
     return t0 + step * np.arange(n)
 
 

@@ -1,0 +1,543 @@
+"""Ingest: recordings -> :class:`~gesturecli.demonstration.Demonstration` (paper 3.1).
+
+:func:`ingest` chains the steps, each a function of its own module:
+
+1. :func:`detect_format` and the readers turn each input into orientation
+   streams (MT Manager, MVNX, ROS ``sensor_msgs/Imu``, orientation CSV) or
+   joint streams (ROS ``sensor_msgs/JointState``, joint CSV);
+2. :func:`map_streams` assigns orientation streams to the skeleton's
+   segments; the streams are cleaned and aligned on one clock
+   (:func:`~.kinematics.align_streams`);
+3. calibration on the neutral pose (first frames, or a calibration
+   recording) cancels the sensors' mounting offsets;
+4. joint angles (``R12 = R01^T R02``, Cardan split, unwrap), gimbal-lock
+   warning;
+5. optional trimming of still frames, resampling to ``steps`` points.
+
+Kinesthetic logs skip 2-4: the encoders' angles are renamed, aligned, and
+the joints not in the log are marked unrecorded. Warnings go through
+:mod:`warnings` (the CLI prints them as ``warning: ...``).
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from gesturecli.demonstration import Demonstration, resample
+from gesturecli.errors import DataError, InputError
+from gesturecli.ingest import kinematics as kin
+from gesturecli.ingest.skeleton import Skeleton, load_skeleton, match_segment
+from gesturecli.ingest.streams import (
+    JointStream,
+    NoOrientationError,
+    OrientationStream,
+    clean_joint_stream,
+    clean_orientation_stream,
+)
+from gesturecli.joints import ROBOT_JOINTS
+
+FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv")
+ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag")
+DEFAULT_CALIBRATION_FRAMES = 10
+#: Rotation (rad) within the calibration frames above which they are not a still pose.
+CALIBRATION_SPREAD = float(np.deg2rad(5.0))
+
+Progress = Callable[[int, int], None]
+
+
+@dataclass
+class IngestOptions:
+    """Settings of :func:`ingest` (the ``gesturecli ingest`` options).
+
+    Attributes
+    ----------
+    skeleton : str or Path or Skeleton or None
+        Shipped name, TOML path or loaded skeleton (default ``"default"``).
+    fmt : str
+        One of :data:`FORMATS`; ``"auto"`` detects each input's format.
+    gesture : str
+    modality : str or None
+        ``"sensors"``, ``"kinesthetic"`` or ``"other"``; default inferred.
+    steps : int
+        Resample to this many points; 0 keeps the aligned native rate.
+    calibration : list of Path or None
+        Recording(s) of the neutral pose; default the first frames.
+    calibration_frames : int
+    trim_still : bool
+    still_threshold : float
+        Radians, see :func:`~.kinematics.still_bounds`.
+    max_gap : float
+        Seconds, longest gap bridged.
+    rate : float or None
+        MT Manager update rate when the files do not say (Hz).
+    mapping : dict of str to str
+        Extra stream -> segment entries (``--map``), before the skeleton's.
+    progress : callable or None
+        ``progress(done, total)`` for long inputs.
+    """
+
+    skeleton: object = None
+    fmt: str = "auto"
+    gesture: str = ""
+    modality: str | None = None
+    steps: int = 100
+    calibration: list | None = None
+    calibration_frames: int = DEFAULT_CALIBRATION_FRAMES
+    trim_still: bool = False
+    still_threshold: float = kin.STILL_THRESHOLD
+    max_gap: float = kin.DEFAULT_MAX_GAP
+    rate: float | None = None
+    mapping: dict = field(default_factory=dict)
+    progress: Progress | None = None
+
+
+# ----------------------------------------------------------------------------- inputs
+
+
+def detect_format(path: Path) -> str:
+    """The reader for a file or folder, from its content then its extension.
+
+    Returns
+    -------
+    str
+        ``"rosbag"``, ``"mvnx"``, ``"xsens"``, ``"csv"`` (orientation columns)
+        or ``"joint-csv"``.
+
+    Raises
+    ------
+    InputError
+        Missing path, or a file none of the readers recognises.
+    """
+    from gesturecli.ingest import csvfmt, mvnx, rosbag, xsens
+
+    if not path.exists():
+        raise InputError(f"{path} does not exist")
+    if rosbag.is_rosbag(path):
+        return "rosbag"
+    if path.is_dir():
+        raise InputError(f"{path} is a folder but not a ROS 2 bag (no metadata.yaml)")
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8192)
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+    if path.suffix.lower() == ".mvnx" or mvnx.looks_like_mvnx(head):
+        return "mvnx"
+    if b"\x00" in head:
+        raise InputError(f"{path}: binary file of unknown format (not a ROS bag, MVNX or text export)")
+    text = head.decode("utf-8", errors="replace")
+    if xsens.looks_like_mtmanager(text):
+        return "xsens"
+    if path.suffix.lower() in (".csv", ".txt", ".tsv") or "," in text:
+        return "csv" if csvfmt.is_orientation_csv(path) else "joint-csv"
+    raise InputError(f"{path}: unknown format (expected an MT Manager export, .mvnx, ROS bag or CSV); "
+                     "use --format")
+
+
+def expand_inputs(inputs: Sequence[str | Path]) -> list[tuple[Path, bool]]:
+    """Input paths with folders expanded; a ROS 2 bag folder stays one input.
+
+    Returns
+    -------
+    list of (Path, bool)
+        Each path, and whether it came from expanding a folder (such files
+        are skipped when no reader recognises them).
+    """
+    from gesturecli.ingest import rosbag
+
+    out: list[tuple[Path, bool]] = []
+    for raw in inputs:
+        p = Path(raw)
+        if not p.exists():
+            raise InputError(f"input {p} does not exist")
+        if p.is_dir() and not rosbag.is_rosbag(p):
+            files = sorted(f for f in p.iterdir() if not f.name.startswith("."))
+            if not files:
+                raise InputError(f"input folder {p} is empty")
+            out.extend((f, True) for f in files)
+        else:
+            out.append((p, False))
+    return out
+
+
+def _formats(inputs: Sequence[str | Path], fmt: str) -> list[tuple[Path, str]]:
+    if fmt not in FORMATS:
+        raise InputError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    resolved = []
+    skipped = []
+    for path, from_folder in expand_inputs(inputs):
+        if fmt != "auto":
+            resolved.append((path, fmt))
+            continue
+        try:
+            resolved.append((path, detect_format(path)))
+        except InputError:
+            if not from_folder:
+                raise
+            skipped.append(path.name)
+    if skipped:
+        warnings.warn(f"skipped {len(skipped)} file(s) of unknown format: {', '.join(skipped[:5])}"
+                      + (" ..." if len(skipped) > 5 else ""), stacklevel=3)
+    if not resolved:
+        raise InputError("no input file of a known format")
+    return resolved
+
+
+def _wants_joints(formats: list[tuple[Path, str]], modality: str | None) -> bool:
+    from gesturecli.ingest import rosbag
+
+    kinds = set()
+    for path, fmt in formats:
+        if fmt == "joint-csv":
+            kinds.add("joints")
+        elif fmt == "rosbag":
+            types = rosbag.message_types(path)
+            has_imu, has_joints = rosbag.IMU_TYPE in types, rosbag.JOINT_STATE_TYPE in types
+            if has_joints and (modality == "kinesthetic" or not has_imu):
+                kinds.add("joints")
+            elif has_imu:
+                kinds.add("orientations")
+            else:
+                raise InputError(f"{path}: no sensor_msgs/Imu or sensor_msgs/JointState topic "
+                                 f"(topics: {', '.join(rosbag.bag_topics(path)) or 'none'})")
+        else:
+            kinds.add("orientations")
+    if len(kinds) > 1:
+        raise InputError("inputs mix orientation recordings and joint-angle logs; ingest them separately")
+    return kinds == {"joints"}
+
+
+def read_orientation_streams(formats: list[tuple[Path, str]], *, rate: float | None = None,
+                             skeleton: Skeleton | None = None,
+                             progress: Progress | None = None) -> list[OrientationStream]:
+    """Read every input into orientation streams with the reader of its format."""
+    from gesturecli.ingest import csvfmt, mvnx, rosbag, xsens
+
+    streams: list[OrientationStream] = []
+    for path, fmt in formats:
+        if fmt == "xsens":
+            streams.append(xsens.read_mtmanager(path, rate=rate))
+        elif fmt == "mvnx":
+            select = None
+            if skeleton is not None:
+                def select(label, _s=skeleton):
+                    return match_segment(_s, [label]) is not None
+            streams.extend(mvnx.read_mvnx(path, select=select))
+        elif fmt == "rosbag":
+            streams.extend(rosbag.read_imu_streams(path, progress=progress))
+        elif fmt == "csv":
+            streams.extend(csvfmt.read_orientation_csv(path))
+        else:
+            raise InputError(f"{path}: format {fmt} has no orientations")
+    return _join_split_recordings(streams)
+
+
+def _join_split_recordings(streams: list) -> list:
+    """Concatenate streams of the same name read from consecutive files (split bags, exports)."""
+    by_name: dict[str, list] = {}
+    for s in streams:
+        by_name.setdefault(s.name, []).append(s)
+    out = []
+    for name, group in by_name.items():
+        if len(group) == 1 or len({s.source for s in group}) < len(group):
+            out.extend(group)
+            continue
+        group.sort(key=lambda s: float(np.nanmin(s.time)) if len(s) else 0.0)
+        for a, b in zip(group, group[1:]):
+            if np.nanmax(a.time) >= np.nanmin(b.time):
+                raise InputError(f"stream {name} is in both {a.source} and {b.source} with "
+                                 "overlapping times; give only one of them")
+        first = group[0]
+        out.append(replace(
+            first, time=np.concatenate([s.time for s in group]),
+            quat=np.concatenate([s.quat for s in group]),
+            place=None if any(s.place is None for s in group) else np.concatenate([s.place for s in group]),
+            source=", ".join(s.source for s in group)))
+    return out
+
+
+# ----------------------------------------------------------------------------- mapping
+
+
+def map_streams(streams: list[OrientationStream], skeleton: Skeleton,
+                mapping: dict[str, str] | None = None) -> dict[str, OrientationStream]:
+    """Assign orientation streams to the skeleton's segments.
+
+    A stream is matched by its name and aliases (:func:`.skeleton.match_segment`):
+    ``mapping`` first, then the skeleton's ``[sensors]`` table, then segment
+    aliases. Unmatched streams are ignored (with a warning, except for MVN
+    segments the skeleton does not use).
+
+    Returns
+    -------
+    dict of str to OrientationStream
+        Segment -> its stream, for every segment the skeleton uses.
+
+    Raises
+    ------
+    NoOrientationError
+        When every stream carries no orientation, or a matched one does not.
+    InputError
+        Two streams on one segment, or segments without a stream.
+    """
+    if mapping:
+        bad = {k: v for k, v in mapping.items() if v not in skeleton.segments}
+        if bad:
+            k, v = next(iter(bad.items()))
+            raise InputError(f"--map {k}={v}: '{v}' is not a segment of skeleton {skeleton.name} "
+                             f"({', '.join(skeleton.segments)})")
+        skeleton = replace(skeleton, sensors={**skeleton.sensors, **mapping})
+    if streams and all(s.info.get("no_orientation") for s in streams):
+        raise NoOrientationError(_no_orientation_message(streams))
+    found: dict[str, OrientationStream] = {}
+    ignored: list[str] = []
+    for s in streams:
+        seg = match_segment(skeleton, [s.name, *s.aliases])
+        if seg is None:
+            if s.info.get("no_orientation"):
+                warnings.warn(f"{s.label}: carries no orientation; ignored", stacklevel=2)
+            elif s.info.get("reader") != "mvnx":
+                ignored.append(s.label)
+            continue
+        if s.info.get("no_orientation"):
+            raise NoOrientationError(_no_orientation_message([s], seg))
+        if seg in found:
+            raise InputError(f"streams {found[seg].label} and {s.label} both map to segment '{seg}'; "
+                             "map them explicitly (skeleton [sensors] or --map ID=SEGMENT)")
+        found[seg] = replace(s, segment=seg)
+    missing = [seg for seg in skeleton.used_segments if seg not in found]
+    if ignored and not missing:
+        warnings.warn(f"stream(s) matching no segment of skeleton {skeleton.name}, ignored: "
+                      + ", ".join(ignored[:6]) + (" ..." if len(ignored) > 6 else ""), stacklevel=2)
+    if missing:
+        names = ", ".join(s.label for s in streams[:8]) + (" ..." if len(streams) > 8 else "")
+        raise InputError(
+            f"no sensor stream for segment(s) {', '.join(missing)} of skeleton {skeleton.name}; "
+            f"streams found: {names or 'none'}; map them in the skeleton's [sensors] table or with "
+            "--map ID=SEGMENT"
+        )
+    return found
+
+
+def _no_orientation_message(streams: list[OrientationStream], segment: str = "") -> str:
+    s = streams[0]
+    why = s.info.get("no_orientation_reason", "no orientation")
+    on = f" (segment '{segment}')" if segment else ""
+    more = f" and {len(streams) - 1} other stream(s)" if len(streams) > 1 else ""
+    return (f"{s.label}{on}{more}: the IMU stream carries no orientation ({why}); this is raw "
+            "accelerometer/gyroscope data. Record a fused orientation (for example run "
+            "imu_filter_madgwick) or choose another topic")
+
+
+# ----------------------------------------------------------------------------- ingest
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    """The demonstration and what happened on the way (for the CLI's summary)."""
+
+    demonstration: Demonstration
+    reader: str
+    n_inputs: int
+    native_rate: float
+    native_samples: int
+    gaps: list
+    gimbal_frames: dict
+    calibration: str
+    trimmed: tuple[int, int] | None
+
+
+def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, **kwargs) -> IngestResult:
+    """Turn recordings into one demonstration.
+
+    Parameters
+    ----------
+    inputs : sequence of str or Path
+        Files or folders (a folder means every file in it, a ROS 2 bag
+        folder is one input). MT Manager exports are one file per sensor,
+        so several files make one demonstration.
+    options : IngestOptions, optional
+    **kwargs
+        Overrides of :class:`IngestOptions` fields.
+
+    Returns
+    -------
+    IngestResult
+
+    Raises
+    ------
+    InputError, DataError
+        With a message naming the file and the place.
+    """
+    opts = replace(options or IngestOptions(), **kwargs)
+    if not inputs:
+        raise InputError("no input given")
+    skel = opts.skeleton if isinstance(opts.skeleton, Skeleton) else load_skeleton(opts.skeleton)
+    if opts.steps < 0 or opts.steps == 1:
+        raise DataError(f"--steps must be 0 (keep the native rate) or at least 2, got {opts.steps}")
+    if opts.max_gap < 0:
+        raise DataError(f"--max-gap must be positive, got {opts.max_gap}")
+    formats = _formats(inputs, opts.fmt)
+    if _wants_joints(formats, opts.modality):
+        return _ingest_joints(formats, skel, opts)
+    return _ingest_orientations(formats, skel, opts)
+
+
+def _segment_streams(formats, skel: Skeleton, opts: IngestOptions) -> dict[str, OrientationStream]:
+    streams = read_orientation_streams(formats, rate=opts.rate, skeleton=skel, progress=opts.progress)
+    mapped = map_streams(streams, skel, opts.mapping)
+    return {seg: clean_orientation_stream(s) for seg, s in mapped.items()}
+
+
+def _ingest_orientations(formats, skel: Skeleton, opts: IngestOptions) -> IngestResult:
+    segments = _segment_streams(formats, skel, opts)
+    aligned = kin.align_streams(segments, max_gap=opts.max_gap)
+    n = aligned.time.shape[0]
+    if opts.calibration:
+        cal_formats = _formats(opts.calibration, opts.fmt)
+        cal = kin.align_streams(_segment_streams(cal_formats, skel, replace(opts, progress=None)),
+                                max_gap=opts.max_gap)
+        neutral = kin.neutral_orientations(cal.orientations, cal.time.shape[0])
+        calibration = "file " + ", ".join(str(p) for p, _ in cal_formats)
+        _check_still(cal.orientations, cal.time.shape[0], calibration)
+    else:
+        frames = min(opts.calibration_frames, n)
+        neutral = kin.neutral_orientations(aligned.orientations, frames)
+        calibration = f"first {frames} frames ({frames / aligned.rate:.3g} s)"
+        _check_still(aligned.orientations, frames, calibration)
+    heading = kin.heading_from_neutral(neutral, skel.heading)
+    bodies = kin.calibrate(aligned.orientations, kin.mounting_offsets(neutral, heading))
+    angles = kin.joint_angles_from_segment_orientations(bodies, skel, heading=heading)
+    for joint, count in angles.gimbal_frames.items():
+        warnings.warn(f"joint {joint}: middle Cardan angle within "
+                      f"{np.degrees(kin.GIMBAL_MARGIN):.0f} deg of +-90 deg (gimbal lock) in {count} of "
+                      f"{n} frames; its angles there are unreliable", stacklevel=2)
+    if aligned.gaps:
+        longest = max(aligned.gaps, key=lambda g: g.duration)
+        warnings.warn(f"bridged {len(aligned.gaps)} gap(s) by interpolation; longest "
+                      f"{longest.duration:.3g} s in {longest.stream} after {longest.place}", stacklevel=2)
+    sources = sorted({s.source for s in segments.values()})
+    readers = sorted({s.info.get("reader", "") for s in segments.values()})
+    meta = {
+        "reader": ",".join(readers),
+        "skeleton": f"{skel.name} ({skel.source})",
+        "calibration": calibration,
+        "calibration_heading": skel.heading,
+        "sensors": json.dumps({seg: s.label for seg, s in segments.items()}, sort_keys=True),
+        "gimbal_lock_frames": json.dumps(angles.gimbal_frames, sort_keys=True),
+        "gaps_bridged": len(aligned.gaps),
+        "longest_gap_s": max((g.duration for g in aligned.gaps), default=0.0),
+    }
+    recorded = np.ones(len(angles.joint_names), dtype=bool)
+    return _finish(aligned.time, angles.angles, angles.joint_names, recorded, "sensors", sources,
+                   meta, opts, aligned.rate, aligned.gaps, angles.gimbal_frames, calibration,
+                   len(formats))
+
+
+def _check_still(orientations, frames: int, what: str) -> None:
+    """Warn when the calibration frames are not a still pose."""
+    for key, rot in orientations.items():
+        part = rot[:frames]
+        spread = float(np.max((part.mean().inv() * part).magnitude())) if len(part) > 1 else 0.0
+        if spread > CALIBRATION_SPREAD:
+            warnings.warn(f"calibration ({what}): sensor on '{key}' turns by {np.degrees(spread):.1f} deg "
+                          "during the neutral pose; the demonstration should start still, arms hanging",
+                          stacklevel=3)
+
+
+def read_joint_streams(formats: list[tuple[Path, str]], *,
+                       progress: Progress | None = None) -> list[JointStream]:
+    """Read every kinesthetic input into joint streams."""
+    from gesturecli.ingest import csvfmt, rosbag
+
+    streams: list[JointStream] = []
+    for path, fmt in formats:
+        if fmt == "rosbag":
+            streams.extend(rosbag.read_joint_states(path, progress=progress))
+        elif fmt in ("joint-csv", "csv"):
+            streams.extend(csvfmt.read_joint_csv(path))
+        else:
+            raise InputError(f"{path}: format {fmt} holds no joint angles")
+    return streams
+
+
+def _ingest_joints(formats, skel: Skeleton, opts: IngestOptions) -> IngestResult:
+    streams = read_joint_streams(formats, progress=opts.progress)
+    names = skel.robot_joints or ROBOT_JOINTS
+    by_joint: dict[str, JointStream] = {}
+    unknown = []
+    for s in streams:
+        robot = skel.rename.get(s.name, s.name)
+        if robot not in names:
+            unknown.append(s.name)
+            continue
+        if robot in by_joint:
+            raise InputError(f"joint '{robot}' is recorded twice: {by_joint[robot].label} and {s.label}")
+        by_joint[robot] = clean_joint_stream(s)
+    if not by_joint:
+        raise DataError(
+            f"none of the logged joints ({', '.join(s.name for s in streams[:8]) or 'none'}) is a robot "
+            f"joint of skeleton {skel.name} ({', '.join(names[:4])}, ...); add a "
+            "[kinesthetic.rename] table to the skeleton"
+        )
+    if unknown:
+        warnings.warn(f"logged joint(s) not in skeleton {skel.name}, ignored: {', '.join(unknown[:8])}",
+                      stacklevel=2)
+    order = [j for j in names if j in by_joint]
+    time, pos, gaps = kin.align_joint_streams([by_joint[j] for j in order], max_gap=opts.max_gap)
+    angles = np.full((time.shape[0], len(names)), np.nan)
+    for k, j in enumerate(order):
+        angles[:, names.index(j)] = pos[:, k]
+    recorded = np.array([j in by_joint for j in names])
+    rate = 1.0 / float(time[1] - time[0])
+    sources = sorted({s.source for s in by_joint.values()})
+    meta = {
+        "reader": ",".join(sorted({fmt for _, fmt in formats})),
+        "skeleton": f"{skel.name} ({skel.source})",
+        "calibration": "none (encoder angles)",
+        "joints_renamed": json.dumps({k: v for k, v in skel.rename.items()
+                                      if any(s.name == k for s in streams)}, sort_keys=True),
+        "gaps_bridged": len(gaps),
+    }
+    return _finish(time, angles, names, recorded, "kinesthetic", sources, meta, opts, rate, gaps, {},
+                   meta["calibration"], len(formats))
+
+
+def _finish(time, angles, names, recorded, modality, sources, meta, opts: IngestOptions, rate: float,
+            gaps, gimbal, calibration, n_inputs) -> IngestResult:
+    start = float(time[0])
+    trimmed = None
+    if opts.trim_still:
+        a, b = kin.still_bounds(angles[:, recorded], opts.still_threshold)
+        if (a, b) == (0, time.shape[0]):
+            warnings.warn("--trim-still: no still frames to trim (or no motion found)", stacklevel=3)
+        else:
+            meta["trimmed_frames"] = f"kept frames {a}..{b - 1} of {time.shape[0]}"
+            trimmed = (a, b)
+            time, angles = time[a:b], angles[a:b]
+    meta.setdefault("trimmed_frames", "none")
+    meta.update({
+        "sample_rate_hz": float(rate),
+        "native_samples": int(time.shape[0]),
+        "start_time_s": float(time[0]),
+        "recording_start_s": start,
+        "duration_s": float(time[-1] - time[0]),
+        "inputs": n_inputs,
+    })
+    demo = Demonstration(
+        time=time - time[0], angles=angles, joint_names=tuple(names), recorded=recorded,
+        modality=opts.modality or modality, gesture=opts.gesture, source=", ".join(sources),
+        metadata=meta,
+    )
+    if opts.steps:
+        demo = resample(demo, opts.steps)
+    return IngestResult(demonstration=demo, reader=meta["reader"], n_inputs=n_inputs,
+                        native_rate=float(rate), native_samples=int(meta["native_samples"]),
+                        gaps=list(gaps), gimbal_frames=dict(gimbal), calibration=calibration,
+                        trimmed=trimmed)

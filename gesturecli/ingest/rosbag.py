@@ -1,0 +1,340 @@
+"""ROS bags (ROS 1 ``.bag``, ROS 2 sqlite3 or mcap folders) through ``rosbags``, no ROS needed.
+
+Two message types are read:
+
+* ``sensor_msgs/Imu``: one orientation stream per topic (or per
+  ``header.frame_id`` when one topic carries several sensors), orientation
+  ``x y z w``. A stream whose quaternions are all zero, or whose
+  ``orientation_covariance[0]`` is -1 (the ROS convention for "no
+  orientation estimate"), is flagged ``info["no_orientation"]`` and never
+  turned into angles; single messages with that flag become gaps.
+* ``sensor_msgs/JointState``: one joint stream per joint name (positions).
+
+Time is ``header.stamp`` when the publisher filled it, else the time the
+message was recorded. Messages are read one at a time and only a few
+numbers per message are kept in flat arrays (no Python object per
+message), so memory is a few tens of bytes per message. ``sensor_msgs/Imu``
+messages are decoded straight from their bytes (checked against
+``rosbags``' deserialiser on each topic's first message); other types go
+through ``rosbags``.
+"""
+
+from __future__ import annotations
+
+import struct
+from array import array
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from gesturecli.errors import InputError
+from gesturecli.ingest.streams import JointStream, OrientationStream
+
+IMU_TYPE = "sensor_msgs/msg/Imu"
+JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
+#: Bytes of an Imu message after its header (4 + 9 + 3 + 9 + 3 + 9 float64).
+_IMU_TAIL = 8 * 37
+_PROGRESS_EVERY = 20000
+
+Progress = Callable[[int, int], None]
+
+
+def is_rosbag(path: Path) -> bool:
+    """Whether a path is a ROS 1 bag file or a ROS 2 bag (folder with metadata.yaml, .db3, .mcap)."""
+    if path.is_dir():
+        return (path / "metadata.yaml").exists()
+    if path.suffix in (".db3", ".mcap"):
+        return True
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(13) == b"#ROSBAG V2.0\n"
+    except OSError:
+        return False
+
+
+def _open(path: Path):
+    from rosbags.highlevel import AnyReader
+
+    if not path.exists():
+        raise InputError(f"bag {path} does not exist")
+    if path.is_dir() and not (path / "metadata.yaml").exists():
+        raise InputError(f"{path} is a folder without metadata.yaml: not a ROS 2 bag")
+    try:
+        reader = AnyReader([path])
+        reader.open()
+    except Exception as exc:  # rosbags raises its own errors, OSError, KeyError, ...
+        raise InputError(f"{path} is not a readable ROS bag: {_why(exc)}") from None
+    return reader
+
+
+def _why(exc: Exception) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    return text.splitlines()[0][:200]
+
+
+def bag_topics(path: str | Path) -> dict[str, tuple[str, int]]:
+    """Topics of a bag: topic -> (message type, message count)."""
+    reader = _open(Path(path))
+    try:
+        return {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
+    finally:
+        reader.close()
+
+
+class _ImuDecoder:
+    """Decodes (stamp, orientation, covariance[0], frame_id) from raw Imu bytes."""
+
+    def __init__(self, ros2: bool) -> None:
+        self.ros2 = ros2
+
+    def __call__(self, raw: bytes) -> tuple[int, int, bytes, tuple]:
+        if self.ros2:
+            endian = "<" if raw[1] == 1 else ">"
+            sec, nsec, n = struct.unpack_from(endian + "iII", raw, 4)
+            frame = bytes(raw[16:16 + n]).rstrip(b"\x00")
+            pos = 12 + n
+            pos = (pos + 7) & ~7
+            if len(raw) != 4 + pos + _IMU_TAIL:
+                raise ValueError(f"Imu message of {len(raw)} bytes, expected {4 + pos + _IMU_TAIL}")
+            values = struct.unpack_from(endian + "5d", raw, 4 + pos)
+        else:
+            sec, nsec, n = struct.unpack_from("<III", raw, 4)
+            frame = bytes(raw[16:16 + n])
+            if len(raw) != 16 + n + _IMU_TAIL:
+                raise ValueError(f"Imu message of {len(raw)} bytes, expected {16 + n + _IMU_TAIL}")
+            values = struct.unpack_from("<5d", raw, 16 + n)
+        return sec, nsec, frame, values
+
+
+def _decode_slow(reader, raw: bytes, msgtype: str) -> tuple[int, int, bytes, tuple]:
+    msg = reader.deserialize(raw, msgtype)
+    o = msg.orientation
+    return (int(msg.header.stamp.sec), int(msg.header.stamp.nanosec),
+            msg.header.frame_id.encode(), (o.x, o.y, o.z, o.w, float(msg.orientation_covariance[0])))
+
+
+class _ImuAccumulator:
+    """Flat arrays of one (topic, frame_id) stream: stamps (ns), record times (ns), 5 floats."""
+
+    __slots__ = ("stamp", "recorded", "values", "index")
+
+    def __init__(self) -> None:
+        self.stamp = array("q")
+        self.recorded = array("q")
+        self.values = array("d")
+        self.index = array("q")
+
+
+def read_imu_streams(path: str | Path, *, topics: list[str] | None = None,
+                     progress: Progress | None = None) -> list[OrientationStream]:
+    """Read the ``sensor_msgs/Imu`` topics of a bag into orientation streams.
+
+    Parameters
+    ----------
+    path : str or Path
+        ROS 1 ``.bag`` file, ROS 2 bag folder, or a ROS 2 ``.db3``/``.mcap`` file.
+    topics : list of str, optional
+        Only these topics (default: every Imu topic).
+    progress : callable, optional
+        ``progress(done, total)`` called every few thousand messages.
+
+    Returns
+    -------
+    list of OrientationStream
+        Named by topic (``topic:frame_id`` when a topic has several
+        frame_ids), ``aliases`` the frame_id, ``place`` the message number in
+        the topic, time in seconds since the bag's start. ``info`` says the
+        time source and ``no_orientation`` for streams that carry none.
+
+    Raises
+    ------
+    InputError
+        Not a bag, unreadable or truncated (naming the message), a requested
+        topic that is missing, or no Imu topic at all.
+    """
+    path = Path(path)
+    reader = _open(path)
+    try:
+        conns = [c for c in reader.connections if c.msgtype == IMU_TYPE]
+        if topics is not None:
+            missing = sorted(set(topics) - {c.topic for c in conns})
+            if missing:
+                raise InputError(f"{path}: no sensor_msgs/Imu topic {missing}; it has "
+                                 f"{_describe(reader)}")
+            conns = [c for c in conns if c.topic in topics]
+        if not conns:
+            raise InputError(f"{path}: no sensor_msgs/Imu topic; it has {_describe(reader)}")
+        total = sum(c.msgcount for c in conns)
+        start_ns = int(reader.start_time)
+        fast = _ImuDecoder(ros2=reader.is2)
+        decoders: dict[int, Callable] = {}
+        streams: dict[tuple[str, bytes], _ImuAccumulator] = {}
+        counts: dict[int, int] = {}
+        done = 0
+        try:
+            for conn, rec_ns, raw in reader.messages(connections=conns):
+                cid = id(conn)
+                decode = decoders.get(cid)
+                if decode is None:
+                    decode = decoders[cid] = _choose_decoder(reader, fast, raw, conn.msgtype)
+                sec, nsec, frame, values = decode(raw)
+                k = counts.get(cid, 0)
+                counts[cid] = k + 1
+                key = (conn.topic, frame)
+                acc = streams.get(key)
+                if acc is None:
+                    acc = streams[key] = _ImuAccumulator()
+                acc.stamp.append(sec * 1_000_000_000 + nsec)
+                acc.recorded.append(rec_ns)
+                acc.values.extend(values)
+                acc.index.append(k + 1)
+                done += 1
+                if progress is not None and done % _PROGRESS_EVERY == 0:
+                    progress(done, total)
+        except (ValueError, struct.error) as exc:
+            raise InputError(f"{path}: cannot decode message {done + 1} ({_why(exc)})") from None
+        except InputError:
+            raise
+        except Exception as exc:  # truncated or corrupt chunk inside rosbags
+            raise InputError(f"{path}: read error after {done} messages ({_why(exc)}); "
+                             "the bag is truncated or corrupt") from None
+        if progress is not None:
+            progress(done, total)
+    finally:
+        reader.close()
+    per_topic: dict[str, int] = {}
+    for topic, _ in streams:
+        per_topic[topic] = per_topic.get(topic, 0) + 1
+    return [_imu_stream(path, topic, frame, acc, start_ns, per_topic[topic] > 1)
+            for (topic, frame), acc in streams.items()]
+
+
+def _choose_decoder(reader, fast: _ImuDecoder, raw: bytes, msgtype: str) -> Callable:
+    """The raw decoder if it agrees with rosbags on this message, else rosbags."""
+    try:
+        slow = _decode_slow(reader, raw, msgtype)
+    except Exception as exc:
+        raise InputError(f"cannot deserialise {msgtype}: {_why(exc)}") from None
+    try:
+        if fast(raw) == slow:
+            return fast
+    except (ValueError, struct.error, IndexError):
+        pass
+    return lambda r: _decode_slow(reader, r, msgtype)
+
+
+def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, start_ns: int,
+                split: bool) -> OrientationStream:
+    frame_id = frame.decode("utf-8", errors="replace")
+    stamp = np.frombuffer(acc.stamp, dtype=np.int64)
+    recorded = np.frombuffer(acc.recorded, dtype=np.int64)
+    values = np.frombuffer(acc.values, dtype=np.float64).reshape(-1, 5)
+    if np.all(stamp == 0):
+        ns, source = recorded, "bag record time (header.stamp is zero)"
+    else:
+        ns, source = stamp, "header.stamp"
+    time = (ns - start_ns) / 1e9
+    quat = values[:, :4].copy()
+    cov0 = values[:, 4]
+    zero = np.all(quat == 0.0, axis=1)
+    flagged = cov0 == -1.0
+    no_orientation = bool(np.all(zero | flagged))
+    quat[flagged] = np.nan
+    name = f"{topic}:{frame_id}" if split else topic
+    info = {"reader": "rosbag", "time_source": source, "topic": topic, "frame_id": frame_id,
+            "no_orientation": no_orientation}
+    if no_orientation:
+        info["no_orientation_reason"] = ("orientation_covariance[0] = -1" if np.all(flagged)
+                                         else "all-zero quaternions")
+    return OrientationStream(name=name, time=time, quat=quat, source=str(path),
+                             place=np.frombuffer(acc.index, dtype=np.int64).copy(),
+                             place_label=f"message of {topic}", aliases=(frame_id,) if frame_id else (),
+                             info=info)
+
+
+def read_joint_states(path: str | Path, *, topics: list[str] | None = None,
+                      progress: Progress | None = None) -> list[JointStream]:
+    """Read the ``sensor_msgs/JointState`` topics of a bag into one stream per joint name.
+
+    Parameters
+    ----------
+    path : str or Path
+    topics : list of str, optional
+        Only these topics (default every JointState topic).
+    progress : callable, optional
+
+    Returns
+    -------
+    list of JointStream
+        Named by joint name, time in seconds since the bag's start, ``place``
+        the message number.
+
+    Raises
+    ------
+    InputError
+        Not a bag, unreadable, no JointState topic, or a message whose
+        names and positions differ in number.
+    """
+    path = Path(path)
+    reader = _open(path)
+    try:
+        conns = [c for c in reader.connections if c.msgtype == JOINT_STATE_TYPE]
+        if topics is not None:
+            missing = sorted(set(topics) - {c.topic for c in conns})
+            if missing:
+                raise InputError(f"{path}: no sensor_msgs/JointState topic {missing}; it has "
+                                 f"{_describe(reader)}")
+            conns = [c for c in conns if c.topic in topics]
+        if not conns:
+            raise InputError(f"{path}: no sensor_msgs/JointState topic; it has {_describe(reader)}")
+        total = sum(c.msgcount for c in conns)
+        start_ns = int(reader.start_time)
+        acc: dict[str, tuple[array, array, array]] = {}
+        done = 0
+        try:
+            for conn, rec_ns, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                done += 1
+                names, pos = list(msg.name), np.asarray(msg.position, dtype=float)
+                if len(names) != pos.size:
+                    raise InputError(f"{path}: JointState message {done} on {conn.topic} has "
+                                     f"{len(names)} names but {pos.size} positions")
+                ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+                ns = ns if ns else rec_ns
+                for name, value in zip(names, pos.tolist()):
+                    bucket = acc.get(name)
+                    if bucket is None:
+                        bucket = acc[name] = (array("q"), array("d"), array("q"))
+                    bucket[0].append(ns)
+                    bucket[1].append(value)
+                    bucket[2].append(done)
+                if progress is not None and done % _PROGRESS_EVERY == 0:
+                    progress(done, total)
+        except InputError:
+            raise
+        except Exception as exc:
+            raise InputError(f"{path}: read error after {done} messages ({_why(exc)}); "
+                             "the bag is truncated or corrupt") from None
+        if progress is not None:
+            progress(done, total)
+    finally:
+        reader.close()
+    return [
+        JointStream(name=name, time=(np.frombuffer(ns, dtype=np.int64) - start_ns) / 1e9,
+                    position=np.frombuffer(pos, dtype=np.float64).copy(), source=str(path),
+                    place=np.frombuffer(idx, dtype=np.int64).copy(), place_label="JointState message")
+        for name, (ns, pos, idx) in acc.items()
+    ]
+
+
+def _describe(reader) -> str:
+    items = [f"{c.topic} ({c.msgtype})" for c in reader.connections]
+    if not items:
+        return "no topics"
+    return ", ".join(items[:6]) + (f" and {len(items) - 6} more" if len(items) > 6 else "")
+
+
+def message_types(path: str | Path) -> set[str]:
+    """Message types present in a bag."""
+    return {t for t, _ in bag_topics(path).values()}

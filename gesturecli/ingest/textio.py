@@ -1,0 +1,96 @@
+"""Shared pieces of the text-table readers (MT Manager exports, CSV): lines, separators, cells.
+
+Every failure is an :class:`~gesturecli.errors.InputError` naming the file,
+the line and, for a cell, the column.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+from gesturecli.errors import InputError
+
+#: Cells read as "no value".
+EMPTY_CELLS = frozenset({"", "nan", "NaN", "NAN", "-nan", "N/A", "n/a", "NA"})
+SEPARATORS = ("\t", ";", ",", " ")
+
+
+def check_file(path: Path) -> None:
+    """Refuse a missing, unreadable or folder path with an :class:`InputError`."""
+    if not path.exists():
+        raise InputError(f"{path} does not exist")
+    if path.is_dir():
+        raise InputError(f"{path} is a folder, not a file")
+    if not os.access(path, os.R_OK):
+        raise InputError(f"{path} is not readable (permission denied)")
+
+
+def text_lines(path: Path) -> Iterator[tuple[int, str]]:
+    """Yield ``(line_number, line)`` of a text file, 1-based, without line ends.
+
+    Raises
+    ------
+    InputError
+        On a missing file, a binary file (NUL byte or bytes that are not
+        UTF-8 or Latin-1 text), naming the line.
+    """
+    check_file(path)
+    try:
+        with open(path, "rb") as fh:
+            for lineno, raw in enumerate(fh, start=1):
+                if b"\x00" in raw:
+                    raise InputError(f"{path}, line {lineno}: binary data (NUL byte); not a text export")
+                try:
+                    line = raw.decode("utf-8")
+                except UnicodeDecodeError:
+                    line = raw.decode("latin-1")
+                yield lineno, line.rstrip("\r\n")
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+
+
+def detect_separator(header: str) -> str:
+    """The cell separator of a header line: tab, then semicolon, comma, space."""
+    for sep in SEPARATORS:
+        if sep in header:
+            return sep
+    return ","
+
+
+def split_cells(line: str, sep: str, ncols: int) -> list[str] | None:
+    """Cells of a data line, or None if their number does not match ``ncols``.
+
+    A trailing separator (one extra empty cell) is accepted. With a space
+    separator, runs of spaces are read as empty cells first (MT Manager writes
+    one space per empty cell) and as a single separator if that does not fit.
+    """
+    cells = line.split(sep)
+    if len(cells) == ncols + 1 and cells[-1].strip() == "":
+        cells = cells[:-1]
+    if len(cells) == ncols:
+        return cells
+    if sep == " ":
+        cells = line.split()
+        if len(cells) == ncols:
+            return cells
+    return None
+
+
+def to_float(cell: str, path: Path, lineno: int, column: str) -> float:
+    """A cell as a float; empty and NaN cells are NaN.
+
+    Raises
+    ------
+    InputError
+        ``FILE, line N, column C: 'x' is not a number``.
+    """
+    cell = cell.strip()
+    if cell in EMPTY_CELLS:
+        return math.nan
+    try:
+        return float(cell)
+    except ValueError:
+        raise InputError(f"{path}, line {lineno}, column {column}: {cell[:40]!r} is not a number") from None

@@ -1,0 +1,241 @@
+"""Xsens MT Manager ASCII exports: one file per sensor, into an orientation stream.
+
+An export starts with ``//`` header lines (device id, update rate,
+coordinate system), then a column header and one row per sample, separated
+by tabs, commas, semicolons or spaces (one space per empty cell). The
+orientation is read from, in this order of preference:
+
+* ``Quat_q0 Quat_q1 Quat_q2 Quat_q3``: unit quaternion, scalar first
+  (w x y z), sensor to global;
+* ``Mat[i][j]``: the rotation matrix element of row i, column j (MT Manager
+  writes the columns one after the other: ``Mat[1][1] Mat[2][1] Mat[3][1]
+  Mat[1][2] ...``);
+* ``Roll Pitch Yaw``: degrees, ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
+
+Time comes from ``SampleTimeFine`` (units of 100 us, 32-bit counter) when
+every row has it, else from ``PacketCounter`` (16-bit counter, wraps at
+65536) divided by the update rate, so dropped packets become gaps on the
+clock. Empty and ``NaN`` cells are missing values. Files whose header says
+``Coordinate system: NED`` are turned to a z-up frame.
+"""
+
+from __future__ import annotations
+
+import re
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from gesturecli.errors import InputError
+from gesturecli.ingest.streams import GrowingArray, OrientationStream
+from gesturecli.ingest.textio import detect_separator, split_cells, text_lines, to_float
+
+#: Update rate assumed when the header gives none (the paper's sensors ran at 100 Hz).
+DEFAULT_RATE = 100.0
+QUAT_COLUMNS = ("Quat_q0", "Quat_q1", "Quat_q2", "Quat_q3")
+MAT_COLUMNS = tuple(f"Mat[{i}][{j}]" for j in (1, 2, 3) for i in (1, 2, 3))  # file order
+EULER_COLUMNS = ("Roll", "Pitch", "Yaw")
+TIME_COLUMNS = ("PacketCounter", "SampleTimeFine")
+_DEVICE_RE = re.compile(r"DeviceId:\s*([0-9A-Fa-f]{8})")
+_RATE_RE = re.compile(r"(?:Update|Output|Sample)\s*Rate:\s*([0-9.]+)\s*Hz", re.IGNORECASE)
+_ID_IN_NAME = re.compile(r"(?:^|[_-])([0-9A-Fa-f]{8})$")
+#: NED -> ENU coordinates (x_E = y_N, y_E = x_N, z_E = -z_D); a proper rotation.
+_NED_TO_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+def looks_like_mtmanager(head: str) -> bool:
+    """Whether the first lines of a text file look like an MT Manager export."""
+    lines = [ln for ln in head.splitlines() if ln.strip()]
+    if not lines:
+        return False
+    if lines[0].startswith("//"):
+        return True
+    header = next((ln for ln in lines if not ln.startswith("//")), "")
+    return "PacketCounter" in header or "Quat_q0" in header or "Mat[1][1]" in header
+
+
+def sensor_id(path: Path, header_lines: list[str]) -> str:
+    """The device id: from the ``DeviceId:`` header line, else the file name's 8-hex-digit end."""
+    for line in header_lines:
+        m = _DEVICE_RE.search(line)
+        if m:
+            return m.group(1).upper()
+    m = _ID_IN_NAME.search(path.stem)
+    return m.group(1).upper() if m else path.stem
+
+
+def read_mtmanager(path: str | Path, *, rate: float | None = None,
+                   orientation: str = "auto") -> OrientationStream:
+    """Read one MT Manager ASCII export into an orientation stream.
+
+    Parameters
+    ----------
+    path : str or Path
+    rate : float, optional
+        Update rate (Hz) used with ``PacketCounter`` when the header gives
+        none; default 100 Hz, with a warning.
+    orientation : {"auto", "quat", "mat", "euler"}
+        Which orientation columns to read; ``"auto"`` takes the first present
+        of quaternion, matrix, Euler angles.
+
+    Returns
+    -------
+    OrientationStream
+        Named by the device id; ``aliases`` holds the file name; ``place``
+        the line numbers; ``quat`` scalar-last, NaN where a row has no
+        orientation.
+
+    Raises
+    ------
+    InputError
+        No column header, no orientation columns, a row with the wrong number
+        of cells or a cell that is not a number (naming the line and column).
+    """
+    path = Path(path)
+    header_lines: list[str] = []
+    columns: list[str] | None = None
+    sep = "\t"
+    rows = None
+    places = GrowingArray(1, dtype=np.int64)
+    last_bad: tuple[int, int] | None = None
+    for lineno, line in text_lines(path):
+        if columns is None:
+            if line.startswith("//"):
+                header_lines.append(line[2:].strip())
+                continue
+            if not line.strip():
+                continue
+            sep = detect_separator(line)
+            columns = [c.strip() for c in (line.split() if sep == " " else line.split(sep))]
+            while columns and columns[-1] == "":
+                columns.pop()
+            idx, kind = _orientation_columns(columns, path, lineno, orientation)
+            time_idx = [columns.index(c) if c in columns else -1 for c in TIME_COLUMNS]
+            names = [columns[i] for i in idx] + [c for c in TIME_COLUMNS]
+            pick = idx + time_idx
+            rows = GrowingArray(len(pick))
+            continue
+        if not line.strip():
+            continue
+        if last_bad is not None:  # a short row followed by more data: not a truncated end
+            raise InputError(f"{path}, line {last_bad[0]}: {last_bad[1]} cells for {len(columns)} "
+                             f"columns ({columns[0]}, ...)")
+        cells = split_cells(line, sep, len(columns))
+        if cells is None:
+            last_bad = (lineno, len(line.split(sep)))
+            continue
+        rows.append([to_float(cells[i], path, lineno, names[k]) if i >= 0 else np.nan
+                     for k, i in enumerate(pick)])
+        places.append(lineno)
+    if columns is None:
+        raise InputError(f"{path}: no column header line (expected MT Manager columns such as "
+                         "PacketCounter, Quat_q0..Quat_q3 or Mat[1][1]..Mat[3][3])")
+    if last_bad is not None:
+        warnings.warn(f"{path}, line {last_bad[0]}: incomplete last row dropped (truncated file?)",
+                      stacklevel=2)
+    data = rows.array()
+    if data.shape[0] == 0:
+        raise InputError(f"{path}: column header but no data rows")
+    n_orient = len(idx)
+    quat = _to_quaternions(data[:, :n_orient], kind)
+    coord = next((ln.split(":", 1)[1].strip() for ln in header_lines
+                  if ln.lower().startswith("coordinate system:")), "")
+    if coord.upper() == "NED":
+        quat = _ned_to_enu(quat)
+    header_rate = _header_rate(header_lines)
+    time, time_source = _time(data[:, n_orient], data[:, n_orient + 1], header_rate or rate, path)
+    info = {"reader": "xsens", "orientation": kind, "time_source": time_source,
+            "coordinate_system": coord or "unknown"}
+    if header_rate:
+        info["rate_hz"] = header_rate
+    return OrientationStream(name=sensor_id(path, header_lines), time=time, quat=quat, source=str(path),
+                             place=places.array()[:, 0], place_label="line",
+                             aliases=(path.stem,), info=info)
+
+
+_KINDS = {"quat": (QUAT_COLUMNS, "Quat_q0..q3"), "mat": (MAT_COLUMNS, "Mat[i][j]"),
+          "euler": (EULER_COLUMNS, "Roll/Pitch/Yaw")}
+
+
+def _orientation_columns(columns: list[str], path: Path, lineno: int,
+                         which: str = "auto") -> tuple[list[int], str]:
+    if which != "auto" and which not in _KINDS:
+        raise InputError(f"orientation must be auto, quat, mat or euler, got {which!r}")
+    for key, (names, kind) in _KINDS.items():
+        if which not in ("auto", key):
+            continue
+        if all(c in columns for c in names):
+            return [columns.index(c) for c in names], kind
+    some = ", ".join(columns[:8]) + (", ..." if len(columns) > 8 else "")
+    raise InputError(
+        f"{path}, line {lineno}: no orientation columns (Quat_q0..Quat_q3, Mat[1][1]..Mat[3][3] or "
+        f"Roll/Pitch/Yaw); the export has {some}. Export the orientation in MT Manager"
+    )
+
+
+def _to_quaternions(values: np.ndarray, kind: str) -> np.ndarray:
+    """Scalar-last quaternions (T, 4) from the orientation columns; NaN rows stay NaN."""
+    from scipy.spatial.transform import Rotation
+
+    quat = np.full((values.shape[0], 4), np.nan)
+    ok = np.all(np.isfinite(values), axis=1)
+    if kind == "Quat_q0..q3":
+        return values[:, [1, 2, 3, 0]].copy()
+    if kind == "Mat[i][j]":
+        mats = values.reshape(-1, 3, 3).transpose(0, 2, 1)  # columns written one after the other
+        det = np.linalg.det(np.where(ok[:, None, None], mats, np.eye(3)))
+        ok &= np.abs(det - 1.0) < 0.1  # zero or improper matrices are missing orientations
+        if ok.any():
+            quat[ok] = Rotation.from_matrix(mats[ok]).as_quat()
+        return quat
+    if ok.any():
+        quat[ok] = Rotation.from_euler("ZYX", values[ok][:, ::-1], degrees=True).as_quat()
+    return quat
+
+
+def _ned_to_enu(quat: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    ok = np.all(np.isfinite(quat), axis=1) & (np.linalg.norm(quat, axis=1) > 1e-6)
+    out = quat.copy()
+    if ok.any():
+        out[ok] = (Rotation.from_matrix(_NED_TO_ENU) * Rotation.from_quat(quat[ok])).as_quat()
+    return out
+
+
+def _header_rate(header_lines: list[str]) -> float | None:
+    for line in header_lines:
+        m = _RATE_RE.search(line)
+        if m:
+            try:
+                value = float(m.group(1))
+            except ValueError:
+                continue
+            if value > 0:
+                return value
+    return None
+
+
+def unwrap_counter(counter: np.ndarray, modulus: float) -> np.ndarray:
+    """Undo the wrap-around of a counter: add ``modulus`` after each drop of more than half of it."""
+    steps = np.diff(counter)
+    wraps = np.concatenate([[0.0], np.cumsum(np.where(steps < -modulus / 2, modulus, 0.0))])
+    return counter + wraps
+
+
+def _time(counter: np.ndarray, fine: np.ndarray, rate: float | None, path: Path) -> tuple[np.ndarray, str]:
+    if np.all(np.isfinite(fine)):
+        return unwrap_counter(fine, 2.0 ** 32) * 1e-4, "SampleTimeFine"
+    if not np.all(np.isfinite(counter)):
+        if np.any(np.isfinite(counter)):
+            bad = int(np.flatnonzero(~np.isfinite(counter))[0])
+            raise InputError(f"{path}: PacketCounter is empty in data row {bad + 1}")
+        warnings.warn(f"{path}: no PacketCounter or SampleTimeFine column; assuming consecutive rows "
+                      f"at {rate or DEFAULT_RATE:g} Hz", stacklevel=3)
+        return np.arange(counter.shape[0]) / (rate or DEFAULT_RATE), "row number"
+    if rate is None:
+        warnings.warn(f"{path}: no update rate in the header; assuming {DEFAULT_RATE:g} Hz "
+                      "for PacketCounter (use --rate)", stacklevel=3)
+        rate = DEFAULT_RATE
+    return unwrap_counter(counter, 65536.0) / rate, f"PacketCounter at {rate:g} Hz"
