@@ -67,6 +67,21 @@ def is_hdf5(path: str | Path) -> bool:
         return False
 
 
+def hdf5_format(path: str | Path) -> str | None:
+    """The ``format`` attribute of an HDF5 file (``gesturecli-model``, ...), ``""`` if it has none.
+
+    ``None`` when the file is not HDF5 (e.g. CSV) or cannot be opened, so callers can choose the
+    reader without opening HDF5 files themselves.
+    """
+    if not is_hdf5(path):
+        return None
+    try:
+        with _h5py().File(path, "r") as f:
+            return _attr_str(f.attrs, "format")
+    except (OSError, ValueError):
+        return None
+
+
 def _check_readable(path: Path, what: str) -> None:
     if not path.exists():
         raise InputError(f"{what} {path} does not exist")

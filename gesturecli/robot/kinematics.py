@@ -1,0 +1,267 @@
+"""Joint limits and forward kinematics: clamping (pure numpy) and a PyBullet ``DIRECT`` simulation.
+
+:func:`clamp_to_limits` is plain numpy. :class:`Simulation` wraps one PyBullet client without a
+display (``DIRECT``), loads one or more copies of a URDF with a fixed base, sets postures by joint
+name (``resetJointState``: kinematic playback, no dynamics are stepped) and returns link
+positions by forward kinematics (``getLinkState(computeForwardKinematics=True)``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gesturecli.errors import DataError, InputError
+
+
+@dataclass(frozen=True)
+class ClampedJoint:
+    """A joint whose angles left its limits.
+
+    Attributes
+    ----------
+    name : str
+    lower, upper : float
+        Its limits, radians.
+    share : float
+        Share of the frames (0..1) where it was clamped.
+    max_excess : float
+        Largest distance beyond a limit, radians.
+    """
+
+    name: str
+    lower: float
+    upper: float
+    share: float
+    max_excess: float
+
+
+def clamp_to_limits(angles: np.ndarray, names, limits: dict[str, tuple[float, float]],
+                    tolerance: float = 0.0) -> tuple[np.ndarray, tuple[ClampedJoint, ...]]:
+    """Clamp joint angles into the robot's limits and say which joints were clamped how often.
+
+    Parameters
+    ----------
+    angles : ndarray, shape (T, n)
+        Radians.
+    names : sequence of str, length n
+    limits : dict
+        Joint name -> (lower, upper); joints without an entry are left as they are.
+    tolerance : float
+        The report counts a frame as clamped when the angle was more than ``tolerance`` rad
+        beyond a limit (all angles are clamped regardless), so that sensor noise around a limit
+        at rest (an arm hanging at 0 abduction) is not reported.
+
+    Returns
+    -------
+    clamped : ndarray, shape (T, n)
+    report : tuple of ClampedJoint
+        Only the joints clamped (by more than ``tolerance``) in at least one frame, most often
+        clamped first.
+    """
+    a = np.asarray(angles, dtype=float)
+    if a.ndim != 2 or a.shape[1] != len(names):
+        raise DataError(f"angles of shape {a.shape} do not match {len(names)} joint names")
+    lo = np.array([limits.get(n, (-np.inf, np.inf))[0] for n in names], dtype=float)
+    hi = np.array([limits.get(n, (-np.inf, np.inf))[1] for n in names], dtype=float)
+    clamped = np.clip(a, lo, hi)
+    excess = np.abs(a - clamped)
+    hit = excess > tolerance
+    report = [
+        ClampedJoint(str(n), float(lo[j]), float(hi[j]), float(hit[:, j].mean()), float(excess[:, j].max()))
+        for j, n in enumerate(names) if hit[:, j].any()
+    ]
+    report.sort(key=lambda c: (-c.share, c.name))
+    return clamped, tuple(report)
+
+
+@contextlib.contextmanager
+def _quiet_c_output():
+    """Silence C-level writes to stdout and stderr (PyBullet prints its build time on import)."""
+    saved = []
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(AttributeError, OSError, ValueError):  # no real fd (pytest capture)
+                stream.flush()
+                fd = stream.fileno()
+                saved.append((fd, os.dup(fd)))
+        with open(os.devnull, "w") as devnull:
+            for fd, _ in saved:
+                os.dup2(devnull.fileno(), fd)
+        yield
+    finally:
+        with contextlib.suppress(Exception):  # flush C stdio while the fds still go to devnull
+            import ctypes
+
+            ctypes.CDLL(None).fflush(None)
+        for fd, copy in saved:
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
+def pybullet():
+    """The pybullet module, imported on first use without its stdout banner."""
+    if "pybullet" in sys.modules:
+        return sys.modules["pybullet"]
+    with _quiet_c_output():
+        import pybullet as pb
+    return pb
+
+
+class Simulation:
+    """A headless PyBullet world holding one or more copies of a robot (fixed base).
+
+    Parameters
+    ----------
+    urdf : str or Path
+        The robot's URDF (a real file).
+    base_positions : sequence of (x, y, z), optional
+        Where each copy stands; default one robot at the origin. Copies share joint and link
+        names.
+
+    Raises
+    ------
+    InputError
+        If PyBullet cannot load the URDF.
+
+    Notes
+    -----
+    Use as a context manager, or call :meth:`close`; each instance owns its own client, so
+    several can coexist.
+    """
+
+    def __init__(self, urdf: str | Path, base_positions=((0.0, 0.0, 0.0),)) -> None:
+        pb = pybullet()
+        self._pb = pb
+        self.client = pb.connect(pb.DIRECT)
+        self.base_positions = [tuple(float(v) for v in b) for b in base_positions]
+        try:
+            self.bodies = [
+                pb.loadURDF(str(urdf), basePosition=b, useFixedBase=True, physicsClientId=self.client)
+                for b in self.base_positions
+            ]
+        except pb.error as exc:
+            self.close()
+            raise InputError(f"PyBullet cannot load URDF {urdf}: {exc}") from None
+        self.joint_index: dict[str, int] = {}
+        self.link_index: dict[str, int] = {}
+        body = self.bodies[0]
+        for j in range(pb.getNumJoints(body, physicsClientId=self.client)):
+            info = pb.getJointInfo(body, j, physicsClientId=self.client)
+            self.link_index[info[12].decode()] = j
+            if info[2] in (pb.JOINT_REVOLUTE, pb.JOINT_PRISMATIC):
+                self.joint_index[info[1].decode()] = j
+        base_name = pb.getBodyInfo(body, physicsClientId=self.client)[0].decode()
+        self.link_index.setdefault(base_name, -1)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The movable joints, in the URDF's order."""
+        return tuple(self.joint_index)
+
+    def close(self) -> None:
+        """Disconnect the client (idempotent)."""
+        if getattr(self, "client", None) is not None:
+            with contextlib.suppress(Exception):
+                self._pb.disconnect(physicsClientId=self.client)
+            self.client = None
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def set_posture(self, values: np.ndarray, names=None, robot: int = 0) -> None:
+        """Set joint positions (rad) by name; ``names`` defaults to :attr:`joint_names`."""
+        names = self.joint_names if names is None else names
+        body = self.bodies[robot]
+        for name, value in zip(names, np.asarray(values, dtype=float)):
+            self._pb.resetJointState(body, self.joint_index[name], float(value), physicsClientId=self.client)
+
+    def _require_links(self, links) -> list[int]:
+        missing = [n for n in links if n not in self.link_index]
+        if missing:
+            raise DataError(
+                f"the robot has no link {missing[0]!r} (set [hands] in the joint map; links: "
+                f"{', '.join(list(self.link_index)[:8])}...)"
+            )
+        return [self.link_index[n] for n in links]
+
+    def link_positions(self, links, robot: int = 0) -> np.ndarray:
+        """Positions (m) of link frames at the current posture, relative to the robot's base position.
+
+        Returns
+        -------
+        ndarray, shape (len(links), 3)
+        """
+        pb = self._pb
+        body = self.bodies[robot]
+        out = np.empty((len(links), 3))
+        for k, idx in enumerate(self._require_links(links)):
+            if idx < 0:
+                out[k] = pb.getBasePositionAndOrientation(body, physicsClientId=self.client)[0]
+            else:
+                state = pb.getLinkState(body, idx, computeForwardKinematics=True, physicsClientId=self.client)
+                out[k] = state[4]  # the link frame's origin (URDF frame), world coordinates
+        return out - np.asarray(self.base_positions[robot])
+
+    def link_rotation(self, link: str, robot: int = 0) -> np.ndarray:
+        """Orientation of a link frame at the current posture, as a rotation matrix (3, 3).
+
+        Its columns are the link's x, y, z axes in world coordinates.
+        """
+        pb = self._pb
+        (idx,) = self._require_links([link])
+        body = self.bodies[robot]
+        if idx < 0:
+            quat = pb.getBasePositionAndOrientation(body, physicsClientId=self.client)[1]
+        else:
+            quat = pb.getLinkState(body, idx, computeForwardKinematics=True, physicsClientId=self.client)[5]
+        return np.asarray(pb.getMatrixFromQuaternion(quat), dtype=float).reshape(3, 3)
+
+    def forward_kinematics(self, angles: np.ndarray, links, names=None, robot: int = 0) -> np.ndarray:
+        """Link positions along a joint trajectory.
+
+        Parameters
+        ----------
+        angles : ndarray, shape (T, n)
+            Radians, columns in the order of ``names`` (default :attr:`joint_names`).
+        links : sequence of str, length L
+
+        Returns
+        -------
+        ndarray, shape (T, L, 3)
+            Metres, in the robot's base frame (x forward, y left, z up; origin on the floor).
+        """
+        self._require_links(links)
+        a = np.asarray(angles, dtype=float)
+        out = np.empty((a.shape[0], len(links), 3))
+        for t in range(a.shape[0]):
+            self.set_posture(a[t], names, robot)
+            out[t] = self.link_positions(links, robot)
+        return out
+
+    def bounds(self, robot: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounds (m) of the robot at its current posture, relative to its base position.
+
+        The union of PyBullet's per-link bounding boxes (collision shapes) and the link origins,
+        so links without collision shapes still count.
+        """
+        pb = self._pb
+        body = self.bodies[robot]
+        lows, highs = [], []
+        for idx in [-1, *self.link_index.values()]:
+            lo, hi = pb.getAABB(body, idx, physicsClientId=self.client)
+            lows.append(lo)
+            highs.append(hi)
+        origins = self.link_positions(list(self.link_index), robot) + np.asarray(self.base_positions[robot])
+        lo = np.minimum(np.min(lows, axis=0), origins.min(axis=0))
+        hi = np.maximum(np.max(highs, axis=0), origins.max(axis=0))
+        base = np.asarray(self.base_positions[robot])
+        return lo - base, hi - base

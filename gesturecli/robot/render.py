@@ -1,0 +1,564 @@
+"""Headless rendering of gestures on the robot: camera, frames, GIF / MP4 / PNG, the render pipeline.
+
+Frames are drawn by PyBullet's CPU TinyRenderer (``DIRECT`` client, no display, works on CI).
+PyBullet draws only the robot(s); the floor (a checkerboard fading into a neutral background)
+is ray-cast once per animation in numpy with the same camera and the robot pixels are laid
+over it using PyBullet's segmentation mask. A floor drawn by PyBullet as geometry would cost
+more than the robot itself in every frame (see ``make bench``). Labels, the time and a thin
+timeline along the bottom edge are drawn with Pillow.
+
+Output by the path: ``*.gif`` (Pillow), ``*.mp4`` (imageio with imageio-ffmpeg, the ``video``
+extra) or a folder of ``frame_00000.png``... files. All are written atomically.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import math
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gesturecli.errors import DataError, OutputError
+
+#: Background above the floor and the floor's two tile colours (RGB 0-255).
+BACKGROUND = np.array([222, 226, 232], dtype=float)
+FLOOR_TILES = (np.array([196, 192, 184], dtype=float), np.array([178, 174, 166], dtype=float))
+TILE = 0.1  # m, floor checkerboard tile
+TEXT_COLOUR = (40, 44, 52)
+TIMELINE_COLOUR = (56, 92, 158)
+#: Light for TinyRenderer's shading: direction towards the light (front, left, above).
+LIGHT = dict(lightDirection=[1.0, 0.6, 1.6], lightAmbientCoeff=0.62, lightDiffuseCoeff=0.45,
+             lightSpecularCoeff=0.05)
+
+OUTPUT_KINDS = ("gif", "mp4", "png")
+#: Angles beyond a joint limit by less than this (rad, 0.5 deg) are clamped but not reported.
+CLAMP_REPORT_TOLERANCE = math.radians(0.5)
+
+# ----------------------------------------------------------------------------- camera
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """Camera options; ``None`` means automatic from the robot's size.
+
+    Attributes
+    ----------
+    yaw : float
+        Degrees around the vertical axis from the robot's front (0: facing the robot; +90: on the
+        robot's left).
+    pitch : float
+        Degrees of elevation (0: horizontal; + looks down from above). Must be in (-90, 90).
+    distance : float, optional
+        Metres from the camera to its target.
+    height : float, optional
+        Height (m) of the point looked at, above the floor.
+    fov : float
+        Vertical field of view, degrees.
+    """
+
+    yaw: float = 0.0
+    pitch: float = 12.0
+    distance: float | None = None
+    height: float | None = None
+    fov: float = 45.0
+
+
+@dataclass(frozen=True)
+class View:
+    """A pinhole camera looking from ``eye`` at ``target`` with z up, for an image of width x height."""
+
+    eye: tuple[float, float, float]
+    target: tuple[float, float, float]
+    fov: float
+    width: int
+    height: int
+    near: float = 0.02
+    far: float = 20.0
+
+    def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Unit vectors (forward, right, up) of the camera in world coordinates."""
+        forward = np.subtract(self.target, self.eye)
+        forward = forward / np.linalg.norm(forward)
+        right = np.cross(forward, [0.0, 0.0, 1.0])
+        right = right / np.linalg.norm(right)
+        return forward, right, np.cross(right, forward)
+
+    def matrices(self, pb) -> tuple[list, list]:
+        """PyBullet view and projection matrices of this camera."""
+        view = pb.computeViewMatrix(list(self.eye), list(self.target), [0.0, 0.0, 1.0])
+        proj = pb.computeProjectionMatrixFOV(self.fov, self.width / self.height, self.near, self.far)
+        return view, proj
+
+    def rays(self) -> np.ndarray:
+        """Unit ray directions through every pixel centre, shape (height, width, 3)."""
+        forward, right, up = self.basis()
+        half_h = math.tan(math.radians(self.fov) / 2)
+        half_w = half_h * self.width / self.height
+        u = ((np.arange(self.width) + 0.5) / self.width * 2 - 1) * half_w
+        v = (1 - (np.arange(self.height) + 0.5) / self.height * 2) * half_h
+        d = forward + u[None, :, None] * right + v[:, None, None] * up
+        return d / np.linalg.norm(d, axis=2, keepdims=True)
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates (column, row; may fall outside the image) of world points.
+
+        Returns
+        -------
+        pixels : ndarray, shape (N, 2)
+        in_front : ndarray of bool, shape (N,)
+        """
+        forward, right, up = self.basis()
+        rel = np.atleast_2d(points) - np.asarray(self.eye)
+        depth = rel @ forward
+        safe = np.where(depth > 1e-9, depth, np.nan)
+        half_h = math.tan(math.radians(self.fov) / 2)
+        half_w = half_h * self.width / self.height
+        x = (rel @ right) / safe / half_w
+        y = (rel @ up) / safe / half_h
+        pixels = np.stack([(x + 1) / 2 * self.width, (1 - y) / 2 * self.height], axis=1)
+        return pixels, depth > 1e-9
+
+
+def place_camera(spec: CameraSpec, width: int, height: int, robot_height: float,
+                 half_span: float = 0.0) -> View:
+    """The camera for a scene of robots ``robot_height`` tall standing over ``|y| <= half_span``.
+
+    By default it looks from the front, slightly from above, at 0.6 x the robot's height, from
+    far enough that the whole robot with raised arms (about 1.4 x its height tall and 1.4 x
+    wide) fits in the frame.
+    """
+    if not -90.0 < spec.pitch < 90.0:
+        raise DataError(f"--camera-pitch must be between -90 and 90 degrees, got {spec.pitch}")
+    if not 1.0 <= spec.fov <= 170.0:
+        raise DataError(f"camera field of view must be between 1 and 170 degrees, got {spec.fov}")
+    if spec.distance is not None and spec.distance <= 0:
+        raise DataError(f"--camera-distance must be positive, got {spec.distance}")
+    h = float(robot_height)
+    target = (0.0, 0.0, 0.6 * h if spec.height is None else float(spec.height))
+    half_v = math.tan(math.radians(spec.fov) / 2)
+    half_u = half_v * width / height
+    distance = spec.distance
+    if distance is None:
+        distance = max(0.8 * h / half_v, (half_span + 0.7 * h) / half_u)
+    yaw, pitch = math.radians(spec.yaw), math.radians(spec.pitch)
+    eye = np.asarray(target) + distance * np.array(
+        [math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), math.sin(pitch)])
+    return View(tuple(float(v) for v in eye), target, float(spec.fov), int(width), int(height))
+
+
+def backdrop(view: View, radius: float) -> np.ndarray:
+    """The floor and background as the camera sees them without any robot.
+
+    A checkerboard floor (tiles of :data:`TILE` m) on the plane z = 0 that fades into the
+    background between ``radius`` and ``2 * radius`` from the origin; the background above the
+    horizon is a flat neutral grey. Seen from below the floor (eye under z = 0) there is none.
+
+    Returns
+    -------
+    ndarray, shape (height, width, 3), uint8
+    """
+    d = view.rays()
+    eye = np.asarray(view.eye)
+    img = np.broadcast_to(BACKGROUND, d.shape[:2] + (3,)).copy()
+    if eye[2] > 0:
+        hits = d[..., 2] < -1e-9
+        s = np.where(hits, -eye[2] / np.where(hits, d[..., 2], -1.0), 0.0)  # ray length to z = 0
+        x = eye[0] + s * d[..., 0]
+        y = eye[1] + s * d[..., 1]
+        parity = (np.floor(x / TILE) + np.floor(y / TILE)) % 2
+        r = np.hypot(x, y)
+        tile = np.where(parity[..., None] == 0, FLOOR_TILES[0], FLOOR_TILES[1])
+        fade = np.clip((r - radius) / radius, 0.0, 1.0)
+        fade = np.where(hits, fade, 1.0)[..., None]
+        img = (1 - fade) * tile + fade * BACKGROUND
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+# ----------------------------------------------------------------------------- frames
+
+
+class FrameRenderer:
+    """Draws the current postures of a :class:`~gesturecli.robot.kinematics.Simulation`.
+
+    Parameters
+    ----------
+    sim : Simulation
+    view : View
+    floor_radius : float
+        Where the floor starts fading (m from the origin).
+    """
+
+    def __init__(self, sim, view: View, floor_radius: float) -> None:
+        self.sim = sim
+        self.view = view
+        self.view_matrix, self.projection = view.matrices(sim._pb)
+        self.background = backdrop(view, floor_radius)
+
+    def draw(self) -> np.ndarray:
+        """One frame, shape (height, width, 3), uint8."""
+        pb = self.sim._pb
+        w, h = self.view.width, self.view.height
+        _, _, rgba, _, seg = pb.getCameraImage(
+            w, h, self.view_matrix, self.projection, renderer=pb.ER_TINY_RENDERER, shadow=0,
+            physicsClientId=self.sim.client, **LIGHT)
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3]
+        robot = np.asarray(seg).reshape(h, w) >= 0
+        return np.where(robot[:, :, None], rgb, self.background)
+
+
+@functools.lru_cache(maxsize=8)
+def _font(size: int):
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # pragma: no cover - Pillow < 10.1 has only the bitmap font
+        return ImageFont.load_default()
+
+
+@dataclass(frozen=True)
+class Caption:
+    """Text drawn centred on a pixel position (e.g. above a robot)."""
+
+    text: str
+    x: float
+    y: float
+
+
+def decorate(frame: np.ndarray, phase: float, corner: str, captions: Iterable[Caption] = ()):
+    """Add the corner text, centred captions and the timeline (a bar along the bottom, ``phase`` long).
+
+    Returns
+    -------
+    PIL.Image.Image
+        RGB.
+    """
+    from PIL import Image, ImageDraw
+
+    img = Image.fromarray(frame)
+    w, h = img.size
+    draw = ImageDraw.Draw(img)
+    font = _font(max(8, h // 20))
+    margin = max(2, h // 60)
+    if corner:
+        draw.text((margin + 1, margin), corner, fill=TEXT_COLOUR, font=font)
+    for cap in captions:
+        draw.text((cap.x, cap.y), cap.text, fill=TEXT_COLOUR, font=font, anchor="ms")
+    bar = max(2, h // 80)
+    draw.rectangle((0, h - bar, round(phase * (w - 1)), h - 1), fill=TIMELINE_COLOUR)
+    return img
+
+
+# ----------------------------------------------------------------------------- writers
+
+
+def output_kind(path: str | Path) -> str:
+    """``"gif"``, ``"mp4"`` or ``"png"`` (a folder of frames) from an output path.
+
+    A path ending with a separator, an existing folder or a name without a suffix is a folder.
+
+    Raises
+    ------
+    OutputError
+        For another suffix.
+    """
+    text = str(path)
+    p = Path(path)
+    if text.endswith(("/", os.sep)) or p.is_dir() or not p.suffix:
+        return "png"
+    suffix = p.suffix.lower()
+    if suffix == ".gif":
+        return "gif"
+    if suffix == ".mp4":
+        return "mp4"
+    raise OutputError(f"cannot write {p}: use a .gif or .mp4 file, or a folder (for PNG frames)")
+
+
+def video_writer_available() -> bool:
+    """Whether MP4 can be written (imageio and imageio-ffmpeg importable)."""
+    return all(importlib.util.find_spec(m) is not None for m in ("imageio", "imageio_ffmpeg"))
+
+
+def check_output(path: str | Path) -> str:
+    """Refuse early an output that cannot be written; returns its kind (see :func:`output_kind`)."""
+    kind = output_kind(path)
+    p = Path(path)
+    folder = p.parent if str(p.parent) else Path(".")
+    if not folder.is_dir():
+        raise OutputError(f"cannot write {p}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise OutputError(f"cannot write {p}: folder {folder} is not writable")
+    if kind == "mp4" and not video_writer_available():
+        raise OutputError(
+            f"cannot write {p}: MP4 needs imageio and imageio-ffmpeg (pip install 'gesturecli[video]'); "
+            "or write a .gif or a folder of PNG frames"
+        )
+    if kind == "png" and p.exists():
+        if not p.is_dir():
+            raise OutputError(f"cannot write frames into {p}: it is a file, not a folder")
+        strangers = [q.name for q in p.iterdir() if not (q.name.startswith("frame_") and q.suffix == ".png")]
+        if strangers:
+            raise OutputError(
+                f"cannot write frames into {p}: it holds other files ({strangers[0]}, ...); "
+                "give a new or empty folder"
+            )
+    return kind
+
+
+def write_animation(frames: Iterable, path: str | Path, fps: float) -> int:
+    """Write frames (PIL images or uint8 arrays) as GIF, MP4 or PNG files, atomically.
+
+    A GIF stores ``1000 / fps`` ms per frame in units of 10 ms; identical consecutive frames
+    are merged by Pillow into one longer frame (the timeline bar keeps frames distinct). An
+    MP4 is H.264 (yuv420p; an odd width or height gets one repeated pixel row or column). PNG
+    frames go to a temporary folder renamed into place (an existing folder of earlier frames
+    is replaced).
+
+    Returns
+    -------
+    int
+        Number of frames written.
+    """
+    from gesturecli.storage import atomic_path
+
+    kind = check_output(path)
+    p = Path(path)
+    if kind == "png":
+        return _write_png_folder(frames, p)
+    if kind == "gif":
+        from PIL import Image
+
+        images = [f if isinstance(f, Image.Image) else Image.fromarray(f) for f in frames]
+        if not images:
+            raise DataError("no frame to write")
+        with atomic_path(p) as tmp:
+            images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:],
+                           duration=1000.0 / fps, loop=0, disposal=1)
+        return len(images)
+    import imageio.v2 as imageio
+
+    n = 0
+    with atomic_path(p) as tmp:
+        named = tmp.with_name(tmp.name + ".mp4")  # ffmpeg picks the container by the suffix
+        try:
+            writer = imageio.get_writer(str(named), format="FFMPEG", mode="I", fps=fps, codec="libx264",
+                                        pixelformat="yuv420p", macro_block_size=1,
+                                        ffmpeg_log_level="error")
+            try:
+                for f in frames:
+                    a = np.asarray(f)  # yuv420p needs even sizes: repeat the last row/column
+                    writer.append_data(np.pad(a, ((0, a.shape[0] % 2), (0, a.shape[1] % 2), (0, 0)), mode="edge"))
+                    n += 1
+            finally:
+                writer.close()
+            os.replace(named, tmp)
+        finally:
+            named.unlink(missing_ok=True)
+    return n
+
+
+def _write_png_folder(frames: Iterable, p: Path) -> int:
+    from PIL import Image
+
+    parent = p.parent if str(p.parent) else Path(".")
+    tmp = Path(tempfile.mkdtemp(prefix=f".{p.name}.", suffix=".tmp", dir=parent))
+    try:
+        n = 0
+        for n, f in enumerate(frames, start=1):
+            img = f if isinstance(f, Image.Image) else Image.fromarray(f)
+            img.save(tmp / f"frame_{n - 1:05d}.png", format="PNG")
+        os.chmod(tmp, 0o777 & ~_umask())
+        if p.exists():
+            shutil.rmtree(p)
+        os.replace(tmp, p)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return n
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+# ----------------------------------------------------------------------------- the pipeline
+
+
+@dataclass(frozen=True)
+class RenderRequest:
+    """Everything ``gesturecli render`` needs (see ``docs/cli.md``).
+
+    ``n_frames`` overrides the frame count (default: real time at ``fps``); ``beside`` is a
+    demonstration shown on a second robot; ``steps`` is the reproduction's length when the
+    input is a model; ``urdf``/``joint_map`` select another robot.
+    """
+
+    input: Path
+    output: Path
+    width: int = 320
+    height: int = 240
+    fps: float = 25.0
+    n_frames: int | None = None
+    camera: CameraSpec = field(default_factory=CameraSpec)
+    beside: Path | None = None
+    hand_paths: bool = False
+    urdf: Path | None = None
+    joint_map: Path | None = None
+    steps: int | None = None
+
+
+@dataclass(frozen=True)
+class PlayedMotion:
+    """A motion as the robot plays it: label, clamping report, joints ignored or zero-filled."""
+
+    label: str
+    source: str
+    clamped: tuple
+    ignored: tuple[str, ...]
+    filled: tuple[str, ...]
+    undriven: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class RenderResult:
+    """What was written and what the robot could not follow."""
+
+    output: Path
+    kind: str
+    n_frames: int
+    duration: float
+    fps: float
+    motions: tuple[PlayedMotion, ...]
+    hand_path_files: tuple[Path, ...]
+    seconds: float
+
+
+def hand_path_files(output: str | Path) -> tuple[Path, Path]:
+    """CSV and PNG paths of the hand paths that go with an animation output."""
+    p = Path(str(output).rstrip("/" + os.sep))
+    stem = p.name[: -len(p.suffix)] if p.suffix else p.name
+    return p.with_name(stem + "-hand-paths.csv"), p.with_name(stem + "-hand-paths.png")
+
+
+def _prepare(motion, phases, robot_joints, limits, joint_map):
+    """Sample a motion at phases, map it onto the robot and clamp it: (angles, report parts)."""
+    from gesturecli.robot.kinematics import clamp_to_limits
+    from gesturecli.robot.motion import sample
+    from gesturecli.robot.urdf import map_angles
+
+    time, angles = sample(motion, phases)
+    mapped = map_angles(motion.joint_names, angles, robot_joints, joint_map)
+    clamped, report = clamp_to_limits(mapped.angles, robot_joints, limits, CLAMP_REPORT_TOLERANCE)
+    undriven = tuple(n for n in robot_joints if n not in mapped.driven)
+    return time, clamped, (report, mapped.ignored, mapped.filled, undriven)
+
+
+def render_gesture(req: RenderRequest, progress: Callable[[int, int], None] | None = None) -> RenderResult:
+    """Play a model, trajectory or demonstration on the robot and write the animation.
+
+    Steps: read the input (a model is reproduced by GMR first), sample it at the frame phases,
+    map its joints onto the robot (joint map), clamp them to the URDF's limits, set each
+    frame's posture in a PyBullet ``DIRECT`` world, draw it (:class:`FrameRenderer`) and write
+    the frames (:func:`write_animation`). With ``beside``, the demonstration plays on a second
+    robot to the left of the image, aligned by phase. With ``hand_paths``, the hands' positions
+    by forward kinematics at the input's own samples go to a CSV and a 3-D plot.
+
+    Parameters
+    ----------
+    req : RenderRequest
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each frame.
+
+    Raises
+    ------
+    InputError, DataError, OutputError
+    """
+    import time as _time
+
+    from gesturecli.robot import hand_paths as hp
+    from gesturecli.robot.kinematics import Simulation
+    from gesturecli.robot.motion import frame_phases, load_motion
+    from gesturecli.robot.urdf import read_joint_map, read_urdf, urdf_file
+
+    started = _time.perf_counter()
+    if req.width < 16 or req.height < 16 or req.width > 4096 or req.height > 4096:
+        raise DataError(f"--size must be between 16x16 and 4096x4096, got {req.width}x{req.height}")
+    kind = check_output(req.output)
+    main = load_motion(req.input, steps=req.steps)
+    demo = load_motion(req.beside) if req.beside is not None else None
+    joint_map = read_joint_map(req.joint_map) if req.joint_map is not None else None
+    phases = frame_phases(main.duration, req.fps, req.n_frames)
+    with urdf_file(req.urdf) as urdf_path:
+        desc = read_urdf(urdf_path)
+        limits = desc.limits()
+        with Simulation(urdf_path) as probe:
+            robot_joints = tuple(n for n in desc.joint_names if n in probe.joint_index)
+            height = float(probe.bounds()[1][2])
+        half_span = 0.75 * height if demo is not None else 0.0
+        bases = [(0.0, -half_span, 0.0), (0.0, half_span, 0.0)] if demo is not None else [(0.0, 0.0, 0.0)]
+        motions = [demo, main] if demo is not None else [main]
+        main_label = "reproduction" if main.kind != "demonstration" else main.label
+        labels = ["demonstration", main_label] if demo is not None else [main_label]
+        prepared = [_prepare(m, phases, robot_joints, limits, joint_map) for m in motions]
+        with Simulation(urdf_path, bases) as sim:
+            hand_files: tuple[Path, ...] = ()
+            paths = None
+            if req.hand_paths:
+                paths = _hand_paths(sim, main, motions, labels, robot_joints, limits, joint_map)
+            view = place_camera(req.camera, req.width, req.height, height, half_span)
+            renderer = FrameRenderer(sim, view, floor_radius=1.6 * height + half_span)
+            tops = np.array([[b[0], b[1], 1.2 * height] for b in bases])
+            pixels, _ = view.project(tops)
+            times = prepared[-1][0]
+            n = len(phases)
+
+            def frames() -> Iterator:
+                for k in range(n):
+                    for robot, (_, angles, _) in enumerate(prepared):
+                        sim.set_posture(angles[k], robot_joints, robot)
+                    captions = [Caption(lab, float(px), float(py))
+                                for lab, (px, py) in zip(labels, pixels)] if demo is not None else []
+                    corner = f"{main.label}   t = {times[k]:.2f} s"
+                    yield decorate(renderer.draw(), float(phases[k]), corner, captions)
+                    if progress is not None:
+                        progress(k + 1, n)
+
+            written = write_animation(frames(), req.output, req.fps)
+            if paths is not None:
+                csv_path, png_path = hand_path_files(req.output)
+                hp.write_hand_paths_csv(paths, csv_path)
+                hp.plot_hand_paths(paths, png_path, title=f"{main.label}: hand paths")
+                hand_files = (csv_path, png_path)
+    played = tuple(
+        PlayedMotion(lab, m.source, *parts)
+        for lab, m, (_, _, parts) in zip(labels, motions, prepared)
+    )
+    return RenderResult(Path(req.output), kind, written, main.duration, req.fps, played, hand_files,
+                        _time.perf_counter() - started)
+
+
+def _hand_paths(sim, main, motions, labels, robot_joints, limits, joint_map):
+    """Hand positions along each motion at the main motion's own sample phases (robot 0's frame)."""
+    from gesturecli.robot import hand_paths as hp
+    from gesturecli.robot.urdf import DEFAULT_HAND_LINKS
+
+    links = list(DEFAULT_HAND_LINKS) if joint_map is None else [joint_map.left_hand, joint_map.right_hand]
+    phases = (main.time - main.time[0]) / main.duration
+    body_links = [n for n in hp.BODY_LINKS if n in sim.link_index]
+    out = []
+    for robot, (motion, label) in enumerate(zip(motions, labels)):
+        time, angles, _ = _prepare(motion, phases, robot_joints, limits, joint_map)
+        pos = sim.forward_kinematics(angles, links, robot_joints, robot)
+        sim.set_posture(np.zeros(len(robot_joints)), robot_joints, robot)
+        body = sim.link_positions(body_links, robot) if body_links else np.zeros((0, 3))
+        out.append(hp.HandPaths(label, time, pos[:, 0], pos[:, 1], dict(zip(body_links, body))))
+    return out
