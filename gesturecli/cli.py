@@ -775,31 +775,57 @@ def skeleton_command(
     if toml:
         sys.stdout.write(Path(skel.source).read_text(encoding="utf-8"))
         return
-    from rich.table import Table
-
-    from gesturecli import display
-
-    con = display.console()
-    con.print(f"skeleton {skel.name} ({skel.source}): {skel.description}")
-    con.print(f"calibration heading: {skel.heading}")
-    table = Table(title="joints: robot = sign x Cardan angle + offset", title_justify="left")
-    for col in ("joint", "proximal -> distal", "sequence", "angle", "robot joint", "sign", "offset (deg)"):
-        table.add_column(col)
+    typer.echo(f"skeleton {skel.name} ({skel.source}): {skel.description}")
+    typer.echo(f"calibration heading: {skel.heading}")
+    typer.echo("joints (robot joint = sign x Cardan angle + offset):")
     for j in skel.joints:
-        for k, d in enumerate(j.dofs):
-            first = k == 0
-            table.add_row(j.name if first else "", f"{j.proximal} -> {j.distal}" if first else "",
-                          j.sequence if first else "", d.axis, d.robot_joint, f"{d.sign:+.0f}",
-                          f"{d.offset * 57.29577951308232:g}")
-    con.print(table)
-    seg = Table(title="segments and the stream names that map to them", title_justify="left")
-    seg.add_column("segment")
-    seg.add_column("aliases")
-    seg.add_column("sensors ([sensors] table)")
+        kept = ", ".join(f"{d.axis} -> {d.robot_joint} ({d.sign:+.0f}"
+                         + (f", {d.offset * 57.29577951308232:+g} deg)" if d.offset else ")") for d in j.dofs)
+        typer.echo(f"  {j.name:<16} {j.proximal + ' -> ' + j.distal:<36} {j.sequence}  {kept}")
+    typer.echo("segments (aliases matched in stream names; explicit [sensors] entries):")
     for s, aliases in skel.segments.items():
-        mapped = ", ".join(k for k, v in skel.sensors.items() if v == s)
-        seg.add_row(s, ", ".join(aliases), mapped)
-    con.print(seg)
+        mapped = [k for k, v in skel.sensors.items() if v == s]
+        typer.echo(f"  {s:<16} {', '.join(aliases)}" + (f"; sensors: {', '.join(mapped)}" if mapped else ""))
+
+
+# ----------------------------------------------------------------------------- sample-data
+
+
+@app.command(
+    "sample-data",
+    epilog=(
+        "Examples: gesturecli sample-data sample_data --seed 0\n\n"
+        "gesturecli sample-data /tmp/two --gestures cancel-score,time-in\n\n"
+        "gesturecli sample-data out/heldback --held-back\n\n"
+        "Gestures, formats and the simulation: docs/sample-data.md."
+    ),
+)
+def sample_data_command(
+    out_dir: Annotated[Path, typer.Argument(metavar="OUT_DIR", help="Folder to write (created if missing).")],
+    seed: Annotated[int, typer.Option(help="Seed of every random draw; the same seed writes the same bytes.")] = 0,
+    gestures: Annotated[Optional[str], typer.Option(
+        help="Comma-separated gesture names or IDs (default: all ten).")] = None,
+    held_back: Annotated[bool, typer.Option(
+        "--held-back", help="Write the held-back demonstration of each gesture (slot 7) instead of the "
+        "six training ones.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
+) -> None:
+    """Simulate ten basketball officials' signals, recorded by motion sensors and kinesthetically."""
+    from gesturecli.sampledata.generate import SLOTS, generate
+
+    wanted = [g.strip() for g in gestures.split(",") if g.strip()] if gestures else None
+    n_slots = sum(1 for s in SLOTS if s.training != held_back)
+    bar, advance = _progress(n_slots * (len(wanted) if wanted else 10), quiet)
+    if bar is not None:
+        bar.start()
+    try:
+        entries = generate(out_dir, seed=seed, gestures=wanted, held_back=held_back, progress=advance)
+    finally:
+        if bar is not None:
+            bar.stop()
+    n_gestures = len({e["gesture"] for e in entries})
+    _info(f"wrote {len(entries)} demonstrations of {n_gestures} gesture(s) to {out_dir} "
+          f"(seed {seed}); see {out_dir / 'README.md'}", quiet)
 
 
 # ----------------------------------------------------------------------------- entry point

@@ -49,7 +49,7 @@ def _table(path: Path):
     comments: dict[str, str] = {}
     rows: GrowingArray | None = None
     places = GrowingArray(1, dtype=np.int64)
-    header_line = 0
+    header_line = after_header = 0
     preamble = 0
     pending_short: int | None = None
     for lineno, line in text_lines(path):
@@ -69,6 +69,7 @@ def _table(path: Path):
                 while header and header[-1] == "":
                     header.pop()
                 header_line = lineno
+                after_header = lineno + 1
                 rows = GrowingArray(len(header))
                 continue
             preamble += 1
@@ -82,7 +83,7 @@ def _table(path: Path):
         if cells is None:
             pending_short = lineno
             continue
-        if len(places) == 0 and not _is_number(cells[0]):  # a units row after the header
+        if lineno == after_header and not _is_number(cells[0]):  # a units row after the header
             continue
         rows.append([to_float(c, path, lineno, header[k]) for k, c in enumerate(cells)])
         places.append(lineno)

@@ -195,8 +195,9 @@ def clean_orientation_stream(stream: OrientationStream, min_samples: int = 2) ->
     if quat.ndim != 2 or quat.shape[1] != 4 or quat.shape[0] != time.shape[0]:
         raise DataError(f"{stream.label}: orientation array has shape {quat.shape} for "
                         f"{time.shape[0]} times")
-    norm = np.linalg.norm(quat, axis=1)
-    finite = np.all(np.isfinite(quat), axis=1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        norm = np.linalg.norm(quat, axis=1)
+    finite = np.all(np.isfinite(quat), axis=1) & np.isfinite(norm)
     zero = finite & (norm < 1e-6)
     if len(stream) and np.all(zero):
         raise NoOrientationError(
