@@ -53,7 +53,7 @@ def test_render_model_beside_demo_with_hand_paths(tmp_path):
     model = gm.fit_model(demos, steps=40, n_components=2, seed=0)
     model_path = tmp_path / "g.h5"
     storage.write_model(model, model_path)
-    demo_path = tmp_path / "d.csv"
+    demo_path = tmp_path / "d.h5"
     storage.write_demonstration(demos[0], demo_path)
     out = tmp_path / "frames"
     proc = run_cli("render", model_path, "-o", f"{out}/", *SMALL, "--frames", "4", "--beside", demo_path,

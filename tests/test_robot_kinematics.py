@@ -140,3 +140,38 @@ def test_unknown_link_and_bad_urdf(sim, tmp_path):
                    "</geometry></visual></link><joint name='j' type='revolute'/></robot>", encoding="utf-8")
     with pytest.raises(InputError, match="cannot load URDF"):
         Simulation(bad)
+
+
+# ----------------------------------------------------------------------------- agreement with the ingest
+
+#: Ingest segment (default skeleton) -> the robot link with that segment's orientation.
+SEGMENT_LINKS = {
+    "torso": "torso", "head": "head",
+    "left_upper_arm": "l_elbow", "left_forearm": "l_wrist", "left_hand": "l_palm",
+    "right_upper_arm": "r_elbow", "right_forearm": "r_wrist", "right_hand": "r_palm",
+}
+
+
+def test_robot_takes_the_segment_orientations_the_ingest_measured(sim):
+    """Angles the ingest would measure from segment orientations give back those orientations.
+
+    The ingest turns the demonstrator's segment orientations into joint angles by intrinsic XYZ
+    Cardan angles of R12 (default skeleton); playing them on the robot must rebuild the same
+    orientations, combined DOFs included (e.g. shoulder abduction with flexion).
+    """
+    from gesturecli.ingest.kinematics import segment_orientations_from_joint_angles
+    from gesturecli.ingest.skeleton import load_skeleton
+
+    skeleton = load_skeleton("default")
+    rng = np.random.default_rng(7)
+    names = sim.joint_names
+    for _ in range(20):
+        # +-1 rad keeps the middle Cardan angles (flexion, tilt, elbow) away from +-90 deg, where
+        # the decomposition is singular; abduction and elbow flexion within their 0.. limits
+        values = np.array([rng.uniform(0.0, 1.2) if n.endswith(("_abduction", "_elbow_flexion"))
+                           else rng.uniform(-1.0, 1.0) for n in names])
+        segments = segment_orientations_from_joint_angles(values, skeleton, joint_names=names)
+        sim.set_posture(values, names)
+        for segment, link in SEGMENT_LINKS.items():
+            expected = segments[segment].as_matrix()[0]
+            np.testing.assert_allclose(sim.link_rotation(link), expected, atol=1e-5, err_msg=segment)

@@ -29,7 +29,8 @@ def test_shipped_urdf_is_what_the_generator_writes(shipped):
 
 def test_sixteen_movable_joints_named_as_the_robot_joints(shipped):
     _, desc, _ = shipped
-    assert desc.joint_names == ROBOT_JOINTS
+    # chained in the order of the XYZ Cardan angles (e.g. abduction before flexion), not listed
+    assert sorted(desc.joint_names) == sorted(ROBOT_JOINTS) and len(desc.joint_names) == 16
     assert all(j.kind == "revolute" for j in desc.joints)
 
 

@@ -207,6 +207,34 @@ def test_frame_phases_and_sampling():
     assert np.all(np.isnan(a[:, 1]))
 
 
+def test_load_motion_reads_models_trajectories_and_demonstrations(tmp_path):
+    from gesturecli import model as gm
+    from gesturecli import storage
+    from gesturecli.robot.motion import load_motion
+    from gesturecli.synthetic import synthetic_demonstration
+
+    demo = synthetic_demonstration(1, seed=4, n_samples=50)
+    model = gm.fit_model([demo], steps=30, n_components=2, seed=0)
+    storage.write_model(model, tmp_path / "m.h5")
+    traj = gm.reproduce(model)
+    for name in ("t.csv", "t.h5"):
+        storage.write_trajectory(traj, tmp_path / name)
+    for name in ("d.csv", "d.h5"):
+        storage.write_demonstration(demo, tmp_path / name)
+    m = load_motion(tmp_path / "m.h5", steps=12)
+    assert (m.kind, m.label, m.angles.shape) == ("model", demo.gesture, (12, 16))
+    np.testing.assert_allclose(m.angles, gm.reproduce(model, steps=12).angles)
+    for name in ("t.csv", "t.h5"):
+        t = load_motion(tmp_path / name)
+        assert t.kind == "trajectory" and t.joint_names == ROBOT_JOINTS  # no *_std columns
+        np.testing.assert_allclose(t.angles, traj.angles, atol=1e-6)
+    for name in ("d.csv", "d.h5"):
+        d = load_motion(tmp_path / name)
+        assert d.kind == "demonstration"
+        np.testing.assert_allclose(d.angles, demo.angles, atol=1e-12)
+        assert d.duration == pytest.approx(demo.duration)
+
+
 def write_trajectory_csv(path, n=30, duration=1.2, abduction_overshoot=0.3):
     """Left arm raised forward, right arm sideways; left abduction dips below its 0 limit."""
     t = np.linspace(0.0, duration, n)

@@ -25,7 +25,9 @@ Frames follow the project conventions: x forward, y left, z up; at zero angles e
 is aligned with the torso, the robot stands with its arms hanging along the body. Each joint's
 axis is chosen so that the positive directions of ``docs/robot.md`` hold (e.g. shoulder flexion
 turns about -y so that +90 deg points the arm forward; abduction turns about +x on the left and
--x on the right so that + raises either arm sideways).
+-x on the right so that + raises either arm sideways). Joints sharing a body pair (shoulder,
+neck, elbow and wrist rotation) are chained in the order of the intrinsic XYZ Cardan angles the
+ingest measures (x first), so the robot takes the demonstrator's segment orientations.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ UPPER_ARM = 0.111  # ARM_LINK2: shoulder to elbow
 FOREARM = 0.133  # elbow to wrist joint (structure.xml R_EB -> R_WR)
 ELBOW_TO_HAND_POINT = 0.171  # ARM_LINK3: elbow to the hand's grip point
 HAND_POINT = ELBOW_TO_HAND_POINT - FOREARM  # wrist joint to the grip point, 0.038
-NECK_HEIGHT = 0.103  # HEAD_LINK1: shoulder line to the head tilt/roll axes
+NECK_HEIGHT = 0.103  # HEAD_LINK1: shoulder line to the head joints (neck top)
 NECK_FORWARD = 0.015  # HEAD_LINK2
 WAIST_TO_SHOULDERS = 0.125  # BODY_LINK1
 WAIST_TO_HIPS = 0.055  # WAIST_LINK1
@@ -52,7 +54,7 @@ HIP_HALF_WIDTH = 0.039  # LEG_LINK1
 THIGH = 0.105  # LEG_LINK2
 SHIN = 0.105  # LEG_LINK3
 ANKLE_TO_SOLE = 0.040  # LEG_LINK4
-HEAD_TOP = 0.0725  # head tilt axis to the top of the head (estimate, makes the robot 0.60 m tall)
+HEAD_TOP = 0.0725  # head joints to the top of the head (estimate, makes the robot 0.60 m tall)
 
 #: Heights above the floor at the zero posture.
 HIP_HEIGHT = ANKLE_TO_SOLE + SHIN + THIGH
@@ -176,11 +178,15 @@ def _leg(side: str, s: float) -> tuple[list[Link], list[Joint]]:
 
 
 def _arm(side: str, s: float) -> tuple[list[Link], list[Joint]]:
-    """An arm: flexion (-y), abduction (s x), rotation at the elbow (-s z), elbow (-y), wrist (-s z), hand (-s x).
+    """An arm: abduction (s x), flexion (-y), rotation at the elbow (-s z), elbow (-y), wrist (-s z), hand (-s x).
 
-    As in the HOAP-3, the humeral rotation joint sits at the elbow end of the upper arm (the
-    kinematics are the same as a rotation at the shoulder). Masses: structure.xml SFE, SAA,
-    SHR, EB links; wrist and hand masses are estimates.
+    The shoulder's joints come in the order of the project's intrinsic XYZ Cardan angles
+    (abduction about x, then flexion about y, then rotation about z: ``R = Rx Ry Rz``), the
+    decomposition the ingest uses, so that angles measured on a demonstrator give back the
+    same upper-arm orientation; the HOAP-3 has flexion first (the two agree for single-DOF
+    motions). As in the HOAP-3, the humeral rotation joint sits at the elbow end of the upper
+    arm (the kinematics are those of a rotation at the shoulder). Masses: structure.xml SFE,
+    SAA, SHR, EB links; wrist and hand masses are estimates.
     """
     p = side[0] + "_"
     hand_material = "left_hand" if s > 0 else "right_hand"
@@ -207,10 +213,10 @@ def _arm(side: str, s: float) -> tuple[list[Link], list[Joint]]:
         Link(p + "hand_point", 0.001, (0.0, 0.0, 0.0)),
     ]
     joints = [
-        Joint(p + "shoulder_flexion", "revolute", "torso", p + "shoulder",
-              (0.0, s * SHOULDER_HALF_WIDTH, 0.0), (0.0, -1.0, 0.0), *_limits("shoulder_flexion")),
-        Joint(p + "shoulder_abduction", "revolute", p + "shoulder", p + "upper_arm",
-              (0.0, 0.0, 0.0), (s, 0.0, 0.0), *_limits("shoulder_abduction")),
+        Joint(p + "shoulder_abduction", "revolute", "torso", p + "shoulder",
+              (0.0, s * SHOULDER_HALF_WIDTH, 0.0), (s, 0.0, 0.0), *_limits("shoulder_abduction")),
+        Joint(p + "shoulder_flexion", "revolute", p + "shoulder", p + "upper_arm",
+              (0.0, 0.0, 0.0), (0.0, -1.0, 0.0), *_limits("shoulder_flexion")),
         Joint(p + "shoulder_rotation", "revolute", p + "upper_arm", p + "elbow",
               (0.0, 0.0, -UPPER_ARM), (0.0, 0.0, -s), *_limits("shoulder_rotation")),
         Joint(p + "elbow_flexion", "revolute", p + "elbow", p + "forearm",
@@ -235,10 +241,9 @@ def model() -> tuple[list[Link], list[Joint]]:
             Shape("box", (0.100, 0.170, 0.150), (-0.005, 0.0, -0.058)),
             Shape("box", (0.050, 0.140, 0.110), (-0.080, 0.0, -0.050), material="accent"),
             Shape("box", (0.010, 0.090, 0.050), (0.048, 0.0, -0.040), material="accent"),
+            Shape("cylinder", (0.017, 0.085), (NECK_FORWARD, 0.0, NECK_HEIGHT - 0.0425), material="joint"),
         )),
-        Link("neck", 0.071, (0.005, -0.0016, 0.056), (
-            Shape("cylinder", (0.017, 0.080), (0.0, 0.0, 0.050), material="joint"),
-        )),
+        Link("neck", 0.071, (0.0, 0.0, 0.0)),
         Link("head_tilt_link", 0.005, (0.0, 0.0, 0.0)),
         Link("head", 0.412, (0.0, 0.0, 0.02), (
             Shape("box", (0.100, 0.106, 0.085), (0.0, 0.0, HEAD_TOP - 0.0425)),
@@ -251,11 +256,13 @@ def model() -> tuple[list[Link], list[Joint]]:
         Joint("base_fixed", "fixed", "base_link", "pelvis", (0.0, 0.0, PELVIS_HEIGHT)),
         Joint("waist_yaw", "revolute", "pelvis", "torso", (0.0, 0.0, WAIST_TO_SHOULDERS), (0.0, 0.0, 1.0),
               *_limits("waist_yaw")),
-        Joint("head_pan", "revolute", "torso", "neck", (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), *_limits("head_pan")),
-        Joint("head_tilt", "revolute", "neck", "head_tilt_link", (NECK_FORWARD, 0.0, NECK_HEIGHT),
-              (0.0, 1.0, 0.0), *_limits("head_tilt")),
-        Joint("head_roll", "revolute", "head_tilt_link", "head", (0.0, 0.0, 0.0), (-1.0, 0.0, 0.0),
+        # intrinsic XYZ like the ingest's neck angles: roll (x), then tilt (y), then pan (z)
+        Joint("head_roll", "revolute", "torso", "neck", (NECK_FORWARD, 0.0, NECK_HEIGHT), (-1.0, 0.0, 0.0),
               *_limits("head_roll")),
+        Joint("head_tilt", "revolute", "neck", "head_tilt_link", (0.0, 0.0, 0.0), (0.0, 1.0, 0.0),
+              *_limits("head_tilt")),
+        Joint("head_pan", "revolute", "head_tilt_link", "head", (0.0, 0.0, 0.0), (0.0, 0.0, 1.0),
+              *_limits("head_pan")),
     ]
     for side, s in (("left", 1.0), ("right", -1.0)):
         for part in (_leg, _arm):

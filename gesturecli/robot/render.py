@@ -19,6 +19,7 @@ import math
 import os
 import shutil
 import tempfile
+import warnings
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -335,6 +336,9 @@ def write_animation(frames: Iterable, path: str | Path, fps: float) -> int:
     if kind == "gif":
         from PIL import Image
 
+        if fps > 50:
+            warnings.warn(f"GIF frames last at least 20 ms in most viewers: {fps:g} fps will play slower; "
+                          "use --fps 50 or less, or MP4", stacklevel=2)
         images = [f if isinstance(f, Image.Image) else Image.fromarray(f) for f in frames]
         if not images:
             raise DataError("no frame to write")

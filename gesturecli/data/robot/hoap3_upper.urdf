@@ -76,6 +76,13 @@
       </geometry>
       <material name="accent" />
     </visual>
+    <visual>
+      <origin xyz="0.015 0 0.0605" rpy="0 0 0" />
+      <geometry>
+        <cylinder radius="0.017" length="0.085" />
+      </geometry>
+      <material name="joint" />
+    </visual>
     <collision>
       <origin xyz="-0.005 0 -0.058" rpy="0 0 0" />
       <geometry>
@@ -85,23 +92,10 @@
   </link>
   <link name="neck">
     <inertial>
-      <origin xyz="0.005 -0.0016 0.056" rpy="0 0 0" />
+      <origin xyz="0 0 0" rpy="0 0 0" />
       <mass value="0.071" />
-      <inertia ixx="4.29964e-05" ixy="0" ixz="0" iyy="4.29964e-05" iyz="0" izz="1.02595e-05" />
+      <inertia ixx="1.18333e-06" ixy="0" ixz="0" iyy="1.18333e-06" iyz="0" izz="1.18333e-06" />
     </inertial>
-    <visual>
-      <origin xyz="0 0 0.05" rpy="0 0 0" />
-      <geometry>
-        <cylinder radius="0.017" length="0.08" />
-      </geometry>
-      <material name="joint" />
-    </visual>
-    <collision>
-      <origin xyz="0 0 0.05" rpy="0 0 0" />
-      <geometry>
-        <cylinder radius="0.017" length="0.08" />
-      </geometry>
-    </collision>
   </link>
   <link name="head_tilt_link">
     <inertial>
@@ -593,26 +587,26 @@
     <axis xyz="0 0 1" />
     <limit lower="-0.785398" upper="0.785398" effort="2" velocity="6" />
   </joint>
-  <joint name="head_pan" type="revolute">
+  <joint name="head_roll" type="revolute">
     <parent link="torso" />
     <child link="neck" />
-    <origin xyz="0 0 0" rpy="0 0 0" />
-    <axis xyz="0 0 1" />
-    <limit lower="-1.0472" upper="1.0472" effort="2" velocity="6" />
+    <origin xyz="0.015 0 0.103" rpy="0 0 0" />
+    <axis xyz="-1 0 0" />
+    <limit lower="-0.261799" upper="0.261799" effort="2" velocity="6" />
   </joint>
   <joint name="head_tilt" type="revolute">
     <parent link="neck" />
     <child link="head_tilt_link" />
-    <origin xyz="0.015 0 0.103" rpy="0 0 0" />
+    <origin xyz="0 0 0" rpy="0 0 0" />
     <axis xyz="0 1 0" />
     <limit lower="-0.261799" upper="0.785398" effort="2" velocity="6" />
   </joint>
-  <joint name="head_roll" type="revolute">
+  <joint name="head_pan" type="revolute">
     <parent link="head_tilt_link" />
     <child link="head" />
     <origin xyz="0 0 0" rpy="0 0 0" />
-    <axis xyz="-1 0 0" />
-    <limit lower="-0.261799" upper="0.261799" effort="2" velocity="6" />
+    <axis xyz="0 0 1" />
+    <limit lower="-1.0472" upper="1.0472" effort="2" velocity="6" />
   </joint>
   <joint name="l_hip_fixed" type="fixed">
     <parent link="pelvis" />
@@ -629,19 +623,19 @@
     <child link="l_foot" />
     <origin xyz="0 0 -0.105" rpy="0 0 0" />
   </joint>
-  <joint name="l_shoulder_flexion" type="revolute">
+  <joint name="l_shoulder_abduction" type="revolute">
     <parent link="torso" />
     <child link="l_shoulder" />
     <origin xyz="0 0.111 0" rpy="0 0 0" />
-    <axis xyz="0 -1 0" />
-    <limit lower="-1.5708" upper="2.44346" effort="2" velocity="6" />
+    <axis xyz="1 0 0" />
+    <limit lower="0" upper="1.5708" effort="2" velocity="6" />
   </joint>
-  <joint name="l_shoulder_abduction" type="revolute">
+  <joint name="l_shoulder_flexion" type="revolute">
     <parent link="l_shoulder" />
     <child link="l_upper_arm" />
     <origin xyz="0 0 0" rpy="0 0 0" />
-    <axis xyz="1 0 0" />
-    <limit lower="0" upper="1.5708" effort="2" velocity="6" />
+    <axis xyz="0 -1 0" />
+    <limit lower="-1.5708" upper="2.44346" effort="2" velocity="6" />
   </joint>
   <joint name="l_shoulder_rotation" type="revolute">
     <parent link="l_upper_arm" />
@@ -691,19 +685,19 @@
     <child link="r_foot" />
     <origin xyz="0 0 -0.105" rpy="0 0 0" />
   </joint>
-  <joint name="r_shoulder_flexion" type="revolute">
+  <joint name="r_shoulder_abduction" type="revolute">
     <parent link="torso" />
     <child link="r_shoulder" />
     <origin xyz="0 -0.111 0" rpy="0 0 0" />
-    <axis xyz="0 -1 0" />
-    <limit lower="-1.5708" upper="2.44346" effort="2" velocity="6" />
+    <axis xyz="-1 0 0" />
+    <limit lower="0" upper="1.5708" effort="2" velocity="6" />
   </joint>
-  <joint name="r_shoulder_abduction" type="revolute">
+  <joint name="r_shoulder_flexion" type="revolute">
     <parent link="r_shoulder" />
     <child link="r_upper_arm" />
     <origin xyz="0 0 0" rpy="0 0 0" />
-    <axis xyz="-1 0 0" />
-    <limit lower="0" upper="1.5708" effort="2" velocity="6" />
+    <axis xyz="0 -1 0" />
+    <limit lower="-1.5708" upper="2.44346" effort="2" velocity="6" />
   </joint>
   <joint name="r_shoulder_rotation" type="revolute">
     <parent link="r_upper_arm" />
