@@ -569,11 +569,14 @@ def _parse_size(text: str) -> tuple[int, int]:
     return int(w), int(h)
 
 
-def _report_played(motions) -> None:
+def _report_played(motions, quiet: bool) -> None:
     """Warn about what the robot could not play as given (clamped, ignored, zero-filled joints)."""
     import math
 
     for m in motions:
+        if m.undriven:
+            _info(f"note: {m.label}: robot joints not in the input stay at zero: {', '.join(m.undriven)}",
+                  quiet)
         if m.clamped:
             parts = ", ".join(
                 f"{c.name} {100 * c.share:.1f}% of frames (up to {math.degrees(c.max_excess):.1f} deg "
@@ -648,7 +651,7 @@ def render(
     finally:
         if state.get("bar") is not None:
             state["bar"].stop()
-    _report_played(result.motions)
+    _report_played(result.motions, quiet)
     what = {"gif": "GIF", "mp4": "MP4", "png": "PNG frames"}[result.kind]
     _info(f"wrote {result.output} ({what}): {result.n_frames} frames {width}x{height} at {fps:g} fps "
           f"for {result.duration:.2f} s of gesture, rendered in {result.seconds:.1f} s", quiet)

@@ -117,3 +117,14 @@ def test_render_errors_are_clean_and_leave_nothing(tmp_path, trajectory_csv):
     other.write_text("time,foo,bar\n0,0,0\n1,1,1\n", encoding="utf-8")
     assert_clean_error(run_cli("render", other, "-o", out), EXIT_DATA)
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["wave.csv", "bad.toml", "other.csv"])
+
+
+def test_render_partial_input_notes_the_joints_held_at_zero(tmp_path):
+    src = tmp_path / "arms.csv"
+    src.write_text("time,l_elbow_flexion,r_elbow_flexion\n0,0,0\n0.5,1.0,0.5\n1,0,0\n", encoding="utf-8")
+    proc = run_cli("render", src, "-o", tmp_path / "arms.gif", "--size", "32x24", "--frames", "2")
+    assert proc.returncode == 0, proc.stderr
+    note = next(line for line in proc.stderr.splitlines() if line.startswith("note: arms:"))
+    held = note.rsplit(": ", 1)[1].split(", ")
+    assert sorted(held) == sorted(set(ROBOT_JOINTS) - {"l_elbow_flexion", "r_elbow_flexion"})
+    assert "warning" not in proc.stderr
