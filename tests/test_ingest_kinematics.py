@@ -247,3 +247,25 @@ def test_still_bounds():
     last = int(np.flatnonzero(np.abs(a[:, 1]) > 0.05)[-1])
     assert (start, stop) == (first - 1, last + 2)
     assert kin.still_bounds(np.zeros((20, 2))) == (0, 20)
+
+
+def test_windowed_joint_angles_equal_the_whole_computation():
+    rng = np.random.default_rng(6)
+    theta = smooth_angles(rng, 230, 16, amplitude=1.0)
+    theta[:, ROBOT_JOINTS.index("l_wrist_rotation")] += np.linspace(0, 7, 230)  # unwrapped across windows
+    theta[:10] = theta[0]
+    segs = kin.segment_orientations_from_joint_angles(theta, SKEL)
+    offsets = random_offsets(rng, SKEL.used_segments)
+    sensors = kin.sensor_orientations_from_segments(segs, offsets)
+    t = np.arange(230) * 0.01 + 0.003 * rng.random(230)  # irregular sampling
+    streams = {s: OrientationStream(name=s, time=t, quat=r.as_quat()) for s, r in sensors.items()}
+    grid = kin.common_clock(list(streams.values()))
+    whole = kin.align_streams(streams)
+    neutral = kin.neutral_orientations(whole.orientations, 10)
+    est = kin.mounting_offsets(neutral, Rotation.identity())
+    ref = kin.joint_angles_from_segment_orientations(kin.calibrate(whole.orientations, est), SKEL)
+    win = kin.joint_angles_on_clock(streams, grid, SKEL, est, chunk=7)
+    np.testing.assert_allclose(win.angles, ref.angles, atol=1e-12)
+    assert np.ptp(win.angles[:, ROBOT_JOINTS.index("l_wrist_rotation")]) > 6
+    one = kin.slerp_at(streams["head"], grid[5:6])
+    assert (one * whole.orientations["head"][5:6].inv()).magnitude()[0] < 1e-12

@@ -559,6 +559,45 @@ def _check_gaps(streams: Sequence, t0: float, t1: float, max_gap: float) -> list
     return gaps
 
 
+def clock_and_gaps(streams: Sequence, *, rate: float | None = None,
+                   max_gap: float = DEFAULT_MAX_GAP) -> tuple[np.ndarray, list[Gap]]:
+    """The common clock of streams (:func:`common_clock`) and their gaps on it.
+
+    Raises
+    ------
+    DataError
+        When the streams do not overlap or a gap is longer than ``max_gap``.
+    """
+    grid = common_clock(streams, rate)
+    return grid, _check_gaps(streams, float(grid[0]), float(grid[-1]), max_gap)
+
+
+def slerp_at(stream: OrientationStream, times: np.ndarray) -> Rotation:
+    """A stream's orientation at ``times`` by Slerp between its neighbouring samples.
+
+    Only the samples around ``times`` are used, so a short window of a long
+    stream costs little memory. Times outside the stream are clipped to its ends.
+
+    Parameters
+    ----------
+    stream : OrientationStream
+        Cleaned (strictly increasing time, unit quaternions).
+    times : ndarray, shape (n,)
+        Increasing.
+
+    Returns
+    -------
+    Rotation, length n
+    """
+    t = stream.time
+    times = np.clip(np.asarray(times, dtype=float), t[0], t[-1])
+    lo = max(int(np.searchsorted(t, times[0], side="right")) - 1, 0)
+    hi = min(int(np.searchsorted(t, times[-1], side="left")) + 1, t.shape[0])
+    if hi - lo < 2:
+        lo, hi = max(0, min(lo, t.shape[0] - 2)), min(t.shape[0], max(lo, 0) + 2)
+    return Slerp(t[lo:hi], Rotation.from_quat(stream.quat[lo:hi]))(times)
+
+
 def align_streams(streams: Mapping[str, OrientationStream], *, rate: float | None = None,
                   max_gap: float = DEFAULT_MAX_GAP) -> Aligned:
     """Resample orientation streams on one clock by spherical linear interpolation.
@@ -566,9 +605,10 @@ def align_streams(streams: Mapping[str, OrientationStream], *, rate: float | Non
     The common clock spans the time all streams share (by their timestamps,
     not their row numbers), at ``rate`` or the fastest stream's rate. Each
     stream is interpolated with Slerp (constant angular velocity between
-    consecutive samples). Gaps (steps longer than 1.5 sample periods, such
-    as dropped packets or rows without a valid orientation) up to
-    ``max_gap`` seconds are bridged and reported; longer ones are refused.
+    consecutive samples, :func:`slerp_at`). Gaps (steps longer than 1.5
+    sample periods, such as dropped packets or rows without a valid
+    orientation) up to ``max_gap`` seconds are bridged and reported; longer
+    ones are refused.
 
     Parameters
     ----------
@@ -591,14 +631,56 @@ def align_streams(streams: Mapping[str, OrientationStream], *, rate: float | Non
     """
     if not streams:
         raise DataError("no orientation stream to align")
-    items = list(streams.values())
-    grid = common_clock(items, rate)
-    gaps = _check_gaps(items, float(grid[0]), float(grid[-1]), max_gap)
-    out = {}
-    for key, s in streams.items():
-        out[key] = Slerp(s.time, s.rotations())(np.clip(grid, s.time[0], s.time[-1]))
+    grid, gaps = clock_and_gaps(list(streams.values()), rate=rate, max_gap=max_gap)
+    out = {key: slerp_at(s, grid) for key, s in streams.items()}
     step = float(grid[1] - grid[0]) if grid.size > 1 else float("nan")
     return Aligned(time=grid, orientations=out, rate=1.0 / step, gaps=gaps)
+
+
+def joint_angles_on_clock(streams: Mapping[str, OrientationStream], grid: np.ndarray, skeleton: Skeleton,
+                          offsets: Mapping[str, Rotation], *, heading: Rotation | None = None,
+                          gimbal_margin: float = GIMBAL_MARGIN, chunk: int = 4096) -> JointAngles:
+    """Joint angles of sensor streams on a clock, computed a window of frames at a time.
+
+    For each window of ``chunk`` frames: :func:`slerp_at` each stream,
+    :func:`calibrate` with ``offsets``, then
+    :func:`joint_angles_from_segment_orientations`; the windows are unwrapped
+    as one series. The result equals aligning everything first, but memory
+    holds only the output and one window.
+
+    Parameters
+    ----------
+    streams : mapping of str to OrientationStream
+        Segment -> its cleaned sensor stream.
+    grid : ndarray, shape (T,)
+        The clock (:func:`clock_and_gaps`).
+    skeleton : Skeleton
+    offsets : mapping of str to Rotation
+        Mounting offsets (:func:`mounting_offsets`).
+    heading : Rotation, optional
+    gimbal_margin : float
+    chunk : int
+        Frames per window.
+
+    Returns
+    -------
+    JointAngles
+    """
+    names = skeleton.robot_joints
+    out = np.empty((grid.shape[0], len(names)))
+    gimbal: dict[str, int] = {}
+    for a in range(0, grid.shape[0], chunk):
+        b = min(a + chunk, grid.shape[0])
+        window = {seg: slerp_at(s, grid[a:b]) for seg, s in streams.items()}
+        part = joint_angles_from_segment_orientations(calibrate(window, offsets), skeleton, heading=heading,
+                                                      unwrap=False, gimbal_margin=gimbal_margin)
+        for joint, count in part.gimbal_frames.items():
+            gimbal[joint] = gimbal.get(joint, 0) + count
+        if a == 0:
+            out[a:b] = unwrap_angles(part.angles)
+        else:  # continue the unwrapping from the last frame of the previous window
+            out[a:b] = unwrap_angles(np.vstack([out[a - 1:a], part.angles]))[1:]
+    return JointAngles(angles=out, joint_names=names, gimbal_frames=gimbal)
 
 
 def align_joint_streams(streams: Sequence[JointStream], *, rate: float | None = None,

@@ -189,37 +189,26 @@ def _formats(inputs: Sequence[str | Path], fmt: str) -> list[tuple[Path, str]]:
     return resolved
 
 
-def _wants_joints(formats: list[tuple[Path, str]], modality: str | None) -> bool:
-    from gesturecli.ingest import rosbag
+def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None, rate: float | None = None,
+                skeleton: Skeleton | None = None, progress: Progress | None = None) -> list:
+    """Read every input with the reader of its format.
 
-    kinds = set()
-    for path, fmt in formats:
-        if fmt == "joint-csv":
-            kinds.add("joints")
-        elif fmt == "rosbag":
-            types = rosbag.message_types(path)
-            has_imu, has_joints = rosbag.IMU_TYPE in types, rosbag.JOINT_STATE_TYPE in types
-            if has_joints and (modality == "kinesthetic" or not has_imu):
-                kinds.add("joints")
-            elif has_imu:
-                kinds.add("orientations")
-            else:
-                raise InputError(f"{path}: no sensor_msgs/Imu or sensor_msgs/JointState topic "
-                                 f"(topics: {', '.join(rosbag.bag_topics(path)) or 'none'})")
-        else:
-            kinds.add("orientations")
-    if len(kinds) > 1:
-        raise InputError("inputs mix orientation recordings and joint-angle logs; ingest them separately")
-    return kinds == {"joints"}
+    Returns
+    -------
+    list of OrientationStream or list of JointStream
+        Orientation streams (MT Manager, MVNX, orientation CSV, Imu topics) or
+        joint streams (joint CSV, JointState topics; Imu-less bags, or any bag
+        with ``modality="kinesthetic"``); same-named streams from consecutive
+        files are joined.
 
-
-def read_orientation_streams(formats: list[tuple[Path, str]], *, rate: float | None = None,
-                             skeleton: Skeleton | None = None,
-                             progress: Progress | None = None) -> list[OrientationStream]:
-    """Read every input into orientation streams with the reader of its format."""
+    Raises
+    ------
+    InputError
+        When the inputs mix orientations and joint angles, or a reader fails.
+    """
     from gesturecli.ingest import csvfmt, mvnx, rosbag, xsens
 
-    streams: list[OrientationStream] = []
+    streams: list = []
     for path, fmt in formats:
         if fmt == "xsens":
             streams.append(xsens.read_mtmanager(path, rate=rate))
@@ -230,11 +219,16 @@ def read_orientation_streams(formats: list[tuple[Path, str]], *, rate: float | N
                     return match_segment(_s, [label]) is not None
             streams.extend(mvnx.read_mvnx(path, select=select))
         elif fmt == "rosbag":
-            streams.extend(rosbag.read_imu_streams(path, progress=progress))
+            kind = "joints" if modality == "kinesthetic" else None
+            streams.extend(rosbag.read_bag(path, kind=kind, progress=progress))
         elif fmt == "csv":
             streams.extend(csvfmt.read_orientation_csv(path))
+        elif fmt == "joint-csv":
+            streams.extend(csvfmt.read_joint_csv(path))
         else:
-            raise InputError(f"{path}: format {fmt} has no orientations")
+            raise InputError(f"{path}: unknown format {fmt}")
+    if len({type(s) for s in streams}) > 1:
+        raise InputError("inputs mix orientation recordings and joint-angle logs; ingest them separately")
     return _join_split_recordings(streams)
 
 
@@ -384,43 +378,46 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
     if opts.max_gap < 0:
         raise DataError(f"--max-gap must be positive, got {opts.max_gap}")
     formats = _formats(inputs, opts.fmt)
-    if _wants_joints(formats, opts.modality):
-        return _ingest_joints(formats, skel, opts)
-    return _ingest_orientations(formats, skel, opts)
+    streams = read_inputs(formats, modality=opts.modality, rate=opts.rate, skeleton=skel,
+                          progress=opts.progress)
+    if streams and isinstance(streams[0], JointStream):
+        return _ingest_joints(streams, formats, skel, opts)
+    return _ingest_orientations(_segment_streams(streams, skel, opts), formats, skel, opts)
 
 
-def _segment_streams(formats, skel: Skeleton, opts: IngestOptions) -> dict[str, OrientationStream]:
-    streams = read_orientation_streams(formats, rate=opts.rate, skeleton=skel, progress=opts.progress)
+def _segment_streams(streams: list, skel: Skeleton, opts: IngestOptions) -> dict[str, OrientationStream]:
+    if streams and not isinstance(streams[0], OrientationStream):
+        raise InputError("the calibration recording holds joint angles, not sensor orientations")
     mapped = map_streams(streams, skel, opts.mapping)
     return {seg: clean_orientation_stream(s) for seg, s in mapped.items()}
 
 
-def _ingest_orientations(formats, skel: Skeleton, opts: IngestOptions) -> IngestResult:
-    segments = _segment_streams(formats, skel, opts)
-    aligned = kin.align_streams(segments, max_gap=opts.max_gap)
-    n = aligned.time.shape[0]
+def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOptions) -> IngestResult:
+    grid, gaps = kin.clock_and_gaps(list(segments.values()), max_gap=opts.max_gap)
+    rate = 1.0 / float(grid[1] - grid[0])
+    n = grid.shape[0]
     if opts.calibration:
         cal_formats = _formats(opts.calibration, opts.fmt)
-        cal = kin.align_streams(_segment_streams(cal_formats, skel, replace(opts, progress=None)),
-                                max_gap=opts.max_gap)
-        neutral = kin.neutral_orientations(cal.orientations, cal.time.shape[0])
+        cal_streams = read_inputs(cal_formats, rate=opts.rate, skeleton=skel)
+        cal = kin.align_streams(_segment_streams(cal_streams, skel, opts), max_gap=opts.max_gap)
+        frames, neutral_pose = cal.time.shape[0], cal.orientations
         calibration = "file " + ", ".join(str(p) for p, _ in cal_formats)
-        _check_still(cal.orientations, cal.time.shape[0], calibration)
     else:
         frames = min(opts.calibration_frames, n)
-        neutral = kin.neutral_orientations(aligned.orientations, frames)
-        calibration = f"first {frames} frames ({frames / aligned.rate:.3g} s)"
-        _check_still(aligned.orientations, frames, calibration)
+        neutral_pose = {seg: kin.slerp_at(s, grid[:frames]) for seg, s in segments.items()}
+        calibration = f"first {frames} frames ({frames / rate:.3g} s)"
+    neutral = kin.neutral_orientations(neutral_pose, frames)
+    _check_still(neutral_pose, frames, calibration)
     heading = kin.heading_from_neutral(neutral, skel.heading)
-    bodies = kin.calibrate(aligned.orientations, kin.mounting_offsets(neutral, heading))
-    angles = kin.joint_angles_from_segment_orientations(bodies, skel, heading=heading)
+    angles = kin.joint_angles_on_clock(segments, grid, skel, kin.mounting_offsets(neutral, heading),
+                                       heading=heading)
     for joint, count in angles.gimbal_frames.items():
         warnings.warn(f"joint {joint}: middle Cardan angle within "
                       f"{np.degrees(kin.GIMBAL_MARGIN):.0f} deg of +-90 deg (gimbal lock) in {count} of "
                       f"{n} frames; its angles there are unreliable", stacklevel=2)
-    if aligned.gaps:
-        longest = max(aligned.gaps, key=lambda g: g.duration)
-        warnings.warn(f"bridged {len(aligned.gaps)} gap(s) by interpolation; longest "
+    if gaps:
+        longest = max(gaps, key=lambda g: g.duration)
+        warnings.warn(f"bridged {len(gaps)} gap(s) by interpolation; longest "
                       f"{longest.duration:.3g} s in {longest.stream} after {longest.place}", stacklevel=2)
     sources = sorted({s.source for s in segments.values()})
     readers = sorted({s.info.get("reader", "") for s in segments.values()})
@@ -431,13 +428,12 @@ def _ingest_orientations(formats, skel: Skeleton, opts: IngestOptions) -> Ingest
         "calibration_heading": skel.heading,
         "sensors": json.dumps({seg: s.label for seg, s in segments.items()}, sort_keys=True),
         "gimbal_lock_frames": json.dumps(angles.gimbal_frames, sort_keys=True),
-        "gaps_bridged": len(aligned.gaps),
-        "longest_gap_s": max((g.duration for g in aligned.gaps), default=0.0),
+        "gaps_bridged": len(gaps),
+        "longest_gap_s": max((g.duration for g in gaps), default=0.0),
     }
     recorded = np.ones(len(angles.joint_names), dtype=bool)
-    return _finish(aligned.time, angles.angles, angles.joint_names, recorded, "sensors", sources,
-                   meta, opts, aligned.rate, aligned.gaps, angles.gimbal_frames, calibration,
-                   len(formats))
+    return _finish(grid, angles.angles, angles.joint_names, recorded, "sensors", sources,
+                   meta, opts, rate, gaps, angles.gimbal_frames, calibration, len(formats))
 
 
 def _check_still(orientations, frames: int, what: str) -> None:
@@ -451,24 +447,7 @@ def _check_still(orientations, frames: int, what: str) -> None:
                           stacklevel=3)
 
 
-def read_joint_streams(formats: list[tuple[Path, str]], *,
-                       progress: Progress | None = None) -> list[JointStream]:
-    """Read every kinesthetic input into joint streams."""
-    from gesturecli.ingest import csvfmt, rosbag
-
-    streams: list[JointStream] = []
-    for path, fmt in formats:
-        if fmt == "rosbag":
-            streams.extend(rosbag.read_joint_states(path, progress=progress))
-        elif fmt in ("joint-csv", "csv"):
-            streams.extend(csvfmt.read_joint_csv(path))
-        else:
-            raise InputError(f"{path}: format {fmt} holds no joint angles")
-    return streams
-
-
-def _ingest_joints(formats, skel: Skeleton, opts: IngestOptions) -> IngestResult:
-    streams = read_joint_streams(formats, progress=opts.progress)
+def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) -> IngestResult:
     names = skel.robot_joints or ROBOT_JOINTS
     by_joint: dict[str, JointStream] = {}
     unknown = []

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gesturecli.errors import InputError
+from gesturecli.errors import DataError, InputError
 from gesturecli.ingest.streams import JointStream, OrientationStream
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
@@ -73,15 +73,6 @@ def _why(exc: Exception) -> str:
     return text.splitlines()[0][:200]
 
 
-def bag_topics(path: str | Path) -> dict[str, tuple[str, int]]:
-    """Topics of a bag: topic -> (message type, message count)."""
-    reader = _open(Path(path))
-    try:
-        return {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
-    finally:
-        reader.close()
-
-
 class _ImuDecoder:
     """Decodes (stamp, orientation, covariance[0], frame_id) from raw Imu bytes."""
 
@@ -115,15 +106,18 @@ def _decode_slow(reader, raw: bytes, msgtype: str) -> tuple[int, int, bytes, tup
 
 
 class _ImuAccumulator:
-    """Flat arrays of one (topic, frame_id) stream: stamps (ns), record times (ns), 5 floats."""
+    """Flat arrays of one (topic, frame_id) stream: 8 bytes of time and 32 of quaternion per message."""
 
-    __slots__ = ("stamp", "recorded", "values", "index")
+    __slots__ = ("ns", "quat", "flagged", "zero_stamps")
 
     def __init__(self) -> None:
-        self.stamp = array("q")
-        self.recorded = array("q")
-        self.values = array("d")
-        self.index = array("q")
+        self.ns = array("q")
+        self.quat = array("d")
+        self.flagged = 0
+        self.zero_stamps = 0
+
+
+_NAN4 = (float("nan"),) * 4
 
 
 def read_imu_streams(path: str | Path, *, topics: list[str] | None = None,
@@ -143,9 +137,9 @@ def read_imu_streams(path: str | Path, *, topics: list[str] | None = None,
     -------
     list of OrientationStream
         Named by topic (``topic:frame_id`` when a topic has several
-        frame_ids), ``aliases`` the frame_id, ``place`` the message number in
-        the topic, time in seconds since the bag's start. ``info`` says the
-        time source and ``no_orientation`` for streams that carry none.
+        frame_ids), ``aliases`` the frame_id, samples numbered by message,
+        time in seconds since the bag's start. ``info`` says the time source
+        and ``no_orientation`` for streams that carry none.
 
     Raises
     ------
@@ -153,104 +147,7 @@ def read_imu_streams(path: str | Path, *, topics: list[str] | None = None,
         Not a bag, unreadable or truncated (naming the message), a requested
         topic that is missing, or no Imu topic at all.
     """
-    path = Path(path)
-    reader = _open(path)
-    try:
-        conns = [c for c in reader.connections if c.msgtype == IMU_TYPE]
-        if topics is not None:
-            missing = sorted(set(topics) - {c.topic for c in conns})
-            if missing:
-                raise InputError(f"{path}: no sensor_msgs/Imu topic {missing}; it has "
-                                 f"{_describe(reader)}")
-            conns = [c for c in conns if c.topic in topics]
-        if not conns:
-            raise InputError(f"{path}: no sensor_msgs/Imu topic; it has {_describe(reader)}")
-        total = sum(c.msgcount for c in conns)
-        start_ns = int(reader.start_time)
-        fast = _ImuDecoder(ros2=reader.is2)
-        decoders: dict[int, Callable] = {}
-        streams: dict[tuple[str, bytes], _ImuAccumulator] = {}
-        counts: dict[int, int] = {}
-        done = 0
-        try:
-            for conn, rec_ns, raw in reader.messages(connections=conns):
-                cid = id(conn)
-                decode = decoders.get(cid)
-                if decode is None:
-                    decode = decoders[cid] = _choose_decoder(reader, fast, raw, conn.msgtype)
-                sec, nsec, frame, values = decode(raw)
-                k = counts.get(cid, 0)
-                counts[cid] = k + 1
-                key = (conn.topic, frame)
-                acc = streams.get(key)
-                if acc is None:
-                    acc = streams[key] = _ImuAccumulator()
-                acc.stamp.append(sec * 1_000_000_000 + nsec)
-                acc.recorded.append(rec_ns)
-                acc.values.extend(values)
-                acc.index.append(k + 1)
-                done += 1
-                if progress is not None and done % _PROGRESS_EVERY == 0:
-                    progress(done, total)
-        except (ValueError, struct.error) as exc:
-            raise InputError(f"{path}: cannot decode message {done + 1} ({_why(exc)})") from None
-        except InputError:
-            raise
-        except Exception as exc:  # truncated or corrupt chunk inside rosbags
-            raise InputError(f"{path}: read error after {done} messages ({_why(exc)}); "
-                             "the bag is truncated or corrupt") from None
-        if progress is not None:
-            progress(done, total)
-    finally:
-        reader.close()
-    per_topic: dict[str, int] = {}
-    for topic, _ in streams:
-        per_topic[topic] = per_topic.get(topic, 0) + 1
-    return [_imu_stream(path, topic, frame, acc, start_ns, per_topic[topic] > 1)
-            for (topic, frame), acc in streams.items()]
-
-
-def _choose_decoder(reader, fast: _ImuDecoder, raw: bytes, msgtype: str) -> Callable:
-    """The raw decoder if it agrees with rosbags on this message, else rosbags."""
-    try:
-        slow = _decode_slow(reader, raw, msgtype)
-    except Exception as exc:
-        raise InputError(f"cannot deserialise {msgtype}: {_why(exc)}") from None
-    try:
-        if fast(raw) == slow:
-            return fast
-    except (ValueError, struct.error, IndexError):
-        pass
-    return lambda r: _decode_slow(reader, r, msgtype)
-
-
-def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, start_ns: int,
-                split: bool) -> OrientationStream:
-    frame_id = frame.decode("utf-8", errors="replace")
-    stamp = np.frombuffer(acc.stamp, dtype=np.int64)
-    recorded = np.frombuffer(acc.recorded, dtype=np.int64)
-    values = np.frombuffer(acc.values, dtype=np.float64).reshape(-1, 5)
-    if np.all(stamp == 0):
-        ns, source = recorded, "bag record time (header.stamp is zero)"
-    else:
-        ns, source = stamp, "header.stamp"
-    time = (ns - start_ns) / 1e9
-    quat = values[:, :4].copy()
-    cov0 = values[:, 4]
-    zero = np.all(quat == 0.0, axis=1)
-    flagged = cov0 == -1.0
-    no_orientation = bool(np.all(zero | flagged))
-    quat[flagged] = np.nan
-    name = f"{topic}:{frame_id}" if split else topic
-    info = {"reader": "rosbag", "time_source": source, "topic": topic, "frame_id": frame_id,
-            "no_orientation": no_orientation}
-    if no_orientation:
-        info["no_orientation_reason"] = ("orientation_covariance[0] = -1" if np.all(flagged)
-                                         else "all-zero quaternions")
-    return OrientationStream(name=name, time=time, quat=quat, source=str(path),
-                             place=np.frombuffer(acc.index, dtype=np.int64).copy(),
-                             place_label=f"message of {topic}", aliases=(frame_id,) if frame_id else (),
-                             info=info)
+    return read_bag(path, kind="imu", topics=topics, progress=progress)
 
 
 def read_joint_states(path: str | Path, *, topics: list[str] | None = None,
@@ -276,50 +173,157 @@ def read_joint_states(path: str | Path, *, topics: list[str] | None = None,
         Not a bag, unreadable, no JointState topic, or a message whose
         names and positions differ in number.
     """
+    return read_bag(path, kind="joints", topics=topics, progress=progress)
+
+
+def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | None = None,
+             progress: Progress | None = None) -> list:
+    """Read a bag's Imu or JointState topics, opening it once.
+
+    Parameters
+    ----------
+    path : str or Path
+    kind : {"imu", "joints", None}
+        None: Imu topics if the bag has some, else JointState topics.
+    topics : list of str, optional
+    progress : callable, optional
+
+    Returns
+    -------
+    list of OrientationStream or list of JointStream
+    """
     path = Path(path)
     reader = _open(path)
     try:
-        conns = [c for c in reader.connections if c.msgtype == JOINT_STATE_TYPE]
+        types = {c.msgtype for c in reader.connections}
+        if kind is None:
+            kind = "joints" if IMU_TYPE not in types and JOINT_STATE_TYPE in types else "imu"
+        msgtype = IMU_TYPE if kind == "imu" else JOINT_STATE_TYPE
+        conns = [c for c in reader.connections if c.msgtype == msgtype]
+        what = msgtype.replace("/msg/", "/")
         if topics is not None:
             missing = sorted(set(topics) - {c.topic for c in conns})
             if missing:
-                raise InputError(f"{path}: no sensor_msgs/JointState topic {missing}; it has "
-                                 f"{_describe(reader)}")
+                raise InputError(f"{path}: no {what} topic {missing}; it has {_describe(reader)}")
             conns = [c for c in conns if c.topic in topics]
         if not conns:
-            raise InputError(f"{path}: no sensor_msgs/JointState topic; it has {_describe(reader)}")
-        total = sum(c.msgcount for c in conns)
-        start_ns = int(reader.start_time)
-        acc: dict[str, tuple[array, array, array]] = {}
-        done = 0
+            raise InputError(f"{path}: no {what} topic; it has {_describe(reader)}")
+        read = _read_imu if kind == "imu" else _read_joints
+        done = [0]
         try:
-            for conn, rec_ns, raw in reader.messages(connections=conns):
-                msg = reader.deserialize(raw, conn.msgtype)
-                done += 1
-                names, pos = list(msg.name), np.asarray(msg.position, dtype=float)
-                if len(names) != pos.size:
-                    raise InputError(f"{path}: JointState message {done} on {conn.topic} has "
-                                     f"{len(names)} names but {pos.size} positions")
-                ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-                ns = ns if ns else rec_ns
-                for name, value in zip(names, pos.tolist()):
-                    bucket = acc.get(name)
-                    if bucket is None:
-                        bucket = acc[name] = (array("q"), array("d"), array("q"))
-                    bucket[0].append(ns)
-                    bucket[1].append(value)
-                    bucket[2].append(done)
-                if progress is not None and done % _PROGRESS_EVERY == 0:
-                    progress(done, total)
-        except InputError:
+            return read(reader, path, conns, progress, done)
+        except (InputError, DataError):
             raise
-        except Exception as exc:
-            raise InputError(f"{path}: read error after {done} messages ({_why(exc)}); "
+        except (ValueError, struct.error) as exc:
+            raise InputError(f"{path}: cannot decode message {done[0] + 1} ({_why(exc)})") from None
+        except Exception as exc:  # truncated or corrupt chunk inside rosbags
+            raise InputError(f"{path}: read error after {done[0]} messages ({_why(exc)}); "
                              "the bag is truncated or corrupt") from None
-        if progress is not None:
-            progress(done, total)
     finally:
         reader.close()
+
+
+def _read_imu(reader, path: Path, conns, progress, done: list) -> list[OrientationStream]:
+    total = sum(c.msgcount for c in conns)
+    start_ns = int(reader.start_time)
+    fast = _ImuDecoder(ros2=reader.is2)
+    decoders: dict[int, Callable] = {}
+    streams: dict[tuple[str, bytes], _ImuAccumulator] = {}
+    for conn, rec_ns, raw in reader.messages(connections=conns):
+        cid = id(conn)
+        decode = decoders.get(cid)
+        if decode is None:
+            decode = decoders[cid] = _choose_decoder(reader, fast, raw, conn.msgtype)
+        sec, nsec, frame, values = decode(raw)
+        key = (conn.topic, frame)
+        acc = streams.get(key)
+        if acc is None:
+            acc = streams[key] = _ImuAccumulator()
+        stamp = sec * 1_000_000_000 + nsec
+        if stamp == 0:  # publisher left header.stamp empty: the record time stands in
+            stamp = rec_ns
+            acc.zero_stamps += 1
+        acc.ns.append(stamp)
+        if values[4] == -1.0:  # orientation_covariance[0] = -1: no orientation estimate
+            acc.quat.extend(_NAN4)
+            acc.flagged += 1
+        else:
+            acc.quat.extend(values[:4])
+        done[0] += 1
+        if progress is not None and done[0] % _PROGRESS_EVERY == 0:
+            progress(done[0], total)
+    if progress is not None:
+        progress(done[0], total)
+    per_topic: dict[str, int] = {}
+    for topic, _ in streams:
+        per_topic[topic] = per_topic.get(topic, 0) + 1
+    return [_imu_stream(path, topic, frame, acc, start_ns, per_topic[topic] > 1)
+            for (topic, frame), acc in streams.items()]
+
+
+def _choose_decoder(reader, fast: _ImuDecoder, raw: bytes, msgtype: str) -> Callable:
+    """The raw decoder if it agrees with rosbags on this message, else rosbags."""
+    try:
+        slow = _decode_slow(reader, raw, msgtype)
+    except Exception as exc:
+        raise InputError(f"cannot deserialise {msgtype}: {_why(exc)}") from None
+    try:
+        if fast(raw) == slow:
+            return fast
+    except (ValueError, struct.error, IndexError):
+        pass
+    return lambda r: _decode_slow(reader, r, msgtype)
+
+
+def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, start_ns: int,
+                split: bool) -> OrientationStream:
+    frame_id = frame.decode("utf-8", errors="replace")
+    n = len(acc.ns)
+    time = (np.frombuffer(acc.ns, dtype=np.int64) - start_ns) / 1e9
+    quat = np.frombuffer(acc.quat, dtype=np.float64).reshape(-1, 4)
+    zero = np.all(quat == 0.0, axis=1)
+    no_orientation = bool(acc.flagged == n or np.all(zero | np.isnan(quat[:, 0])))
+    if acc.zero_stamps == n:
+        source = "bag record time (header.stamp is zero)"
+    elif acc.zero_stamps:
+        source = f"header.stamp (record time for {acc.zero_stamps} message(s) without one)"
+    else:
+        source = "header.stamp"
+    name = f"{topic}:{frame_id}" if split else topic
+    info = {"reader": "rosbag", "time_source": source, "topic": topic, "frame_id": frame_id,
+            "no_orientation": no_orientation}
+    if no_orientation:
+        info["no_orientation_reason"] = ("orientation_covariance[0] = -1" if acc.flagged == n
+                                         else "all-zero quaternions")
+    return OrientationStream(name=name, time=time, quat=quat, source=str(path),
+                             place=None, place_label=f"message of {name}",
+                             aliases=(frame_id,) if frame_id else (), info=info)
+
+
+def _read_joints(reader, path: Path, conns, progress, done: list) -> list[JointStream]:
+    total = sum(c.msgcount for c in conns)
+    start_ns = int(reader.start_time)
+    acc: dict[str, tuple[array, array, array]] = {}
+    for conn, rec_ns, raw in reader.messages(connections=conns):
+        msg = reader.deserialize(raw, conn.msgtype)
+        done[0] += 1
+        names, pos = list(msg.name), np.asarray(msg.position, dtype=float)
+        if len(names) != pos.size:
+            raise InputError(f"{path}: JointState message {done[0]} on {conn.topic} has "
+                             f"{len(names)} names but {pos.size} positions")
+        ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        ns = ns if ns else rec_ns
+        for name, value in zip(names, pos.tolist()):
+            bucket = acc.get(name)
+            if bucket is None:
+                bucket = acc[name] = (array("q"), array("d"), array("q"))
+            bucket[0].append(ns)
+            bucket[1].append(value)
+            bucket[2].append(done[0])
+        if progress is not None and done[0] % _PROGRESS_EVERY == 0:
+            progress(done[0], total)
+    if progress is not None:
+        progress(done[0], total)
     return [
         JointStream(name=name, time=(np.frombuffer(ns, dtype=np.int64) - start_ns) / 1e9,
                     position=np.frombuffer(pos, dtype=np.float64).copy(), source=str(path),
@@ -333,8 +337,3 @@ def _describe(reader) -> str:
     if not items:
         return "no topics"
     return ", ".join(items[:6]) + (f" and {len(items) - 6} more" if len(items) > 6 else "")
-
-
-def message_types(path: str | Path) -> set[str]:
-    """Message types present in a bag."""
-    return {t for t, _ in bag_topics(path).values()}

@@ -21,8 +21,26 @@ import numpy as np
 from gesturecli.errors import DataError
 
 
+class _Located:
+    """Length, label and sample places shared by the stream classes."""
+
+    def __len__(self) -> int:
+        return int(self.time.shape[0])
+
+    @property
+    def label(self) -> str:
+        """``name (source)`` for messages."""
+        return f"{self.name} ({self.source})" if self.source else self.name
+
+    def where(self, i: int) -> str:
+        """Human place of sample ``i``: ``"line 42"``, or its 1-based number without places."""
+        if self.place is not None and 0 <= i < len(self.place):
+            return f"{self.place_label} {int(self.place[i])}"
+        return f"{self.place_label} {i + 1}"
+
+
 @dataclass(frozen=True)
-class OrientationStream:
+class OrientationStream(_Located):
     """Absolute orientations of one sensor or segment over time.
 
     Parameters
@@ -37,7 +55,8 @@ class OrientationStream:
     source : str
         File (or folder) it was read from.
     place : ndarray of int, shape (T,), optional
-        Line or message number of each sample in the file.
+        Line or message number of each sample in the file; None means the
+        samples are numbered 1, 2, ... in the file.
     place_label : str
         What :attr:`place` counts: ``"line"``, ``"message"``, ``"frame"``, ``"row"``.
     aliases : tuple of str
@@ -58,20 +77,6 @@ class OrientationStream:
     segment: str = ""
     info: dict = field(default_factory=dict)
 
-    def __len__(self) -> int:
-        return int(self.time.shape[0])
-
-    @property
-    def label(self) -> str:
-        """``name (source)`` for messages."""
-        return f"{self.name} ({self.source})" if self.source else self.name
-
-    def where(self, i: int) -> str:
-        """Human place of sample ``i``: ``"line 42"`` or ``"sample 42"``."""
-        if self.place is not None and 0 <= i < len(self.place):
-            return f"{self.place_label} {int(self.place[i])}"
-        return f"sample {i}"
-
     def rotations(self):
         """The orientations as a scipy ``Rotation`` of length T."""
         from scipy.spatial.transform import Rotation
@@ -80,7 +85,7 @@ class OrientationStream:
 
 
 @dataclass(frozen=True)
-class JointStream:
+class JointStream(_Located):
     """One joint encoder's angle over time (kinesthetic recordings).
 
     Parameters
@@ -103,17 +108,6 @@ class JointStream:
     place: np.ndarray | None = None
     place_label: str = "sample"
 
-    def __len__(self) -> int:
-        return int(self.time.shape[0])
-
-    @property
-    def label(self) -> str:
-        return f"{self.name} ({self.source})" if self.source else self.name
-
-    def where(self, i: int) -> str:
-        if self.place is not None and 0 <= i < len(self.place):
-            return f"{self.place_label} {int(self.place[i])}"
-        return f"sample {i}"
 
 
 class NoOrientationError(DataError):
@@ -206,22 +200,32 @@ def clean_orientation_stream(stream: OrientationStream, min_samples: int = 2) ->
             "filter such as imu_filter_madgwick) or use another topic"
         )
     valid = finite & ~zero
+    sub = stream
     if not np.all(valid):
         bad = int(np.flatnonzero(~valid)[0])
         what = "NaN" if not finite[bad] else "zero-norm"
         warnings.warn(f"{stream.label}: {int(np.sum(~valid))} sample(s) with a NaN or zero-norm "
                       f"quaternion dropped (first at {stream.where(bad)}, {what})", stacklevel=2)
-    idx = np.flatnonzero(valid)
-    sub = replace(stream, time=time[idx], quat=quat[idx],
-                  place=None if stream.place is None else np.asarray(stream.place)[idx])
+        idx = np.flatnonzero(valid)
+        sub = replace(stream, time=time[idx], quat=quat[idx], place=_places(stream)[idx])
+        norm = norm[idx]
     keep = check_time(sub, sub.time)
     if keep.size < min_samples:
         raise DataError(f"{stream.label}: only {keep.size} valid orientation sample(s), "
                         f"at least {min_samples} needed")
-    q = sub.quat[keep]
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    return replace(sub, time=sub.time[keep], quat=q,
-                   place=None if sub.place is None else sub.place[keep])
+    if keep.size < len(sub):
+        sub = replace(sub, time=sub.time[keep], quat=sub.quat[keep], place=_places(sub)[keep])
+        norm = norm[keep]
+    if np.max(np.abs(norm - 1.0)) > 1e-12:  # copy only when some quaternion is not unit
+        sub = replace(sub, quat=sub.quat / norm[:, None])
+    return replace(sub, time=np.asarray(sub.time, dtype=float), quat=np.asarray(sub.quat, dtype=float))
+
+
+def _places(stream) -> np.ndarray:
+    """Place numbers of a stream's samples (1-based sample numbers when it has none)."""
+    if stream.place is not None:
+        return np.asarray(stream.place)
+    return np.arange(1, len(stream) + 1)
 
 
 def clean_joint_stream(stream: JointStream, min_samples: int = 2) -> JointStream:

@@ -1,0 +1,235 @@
+"""Ingest benchmark: IMU bags into demonstrations, against plain ``rosbags`` on the same bags.
+
+Bags of 8 ``sensor_msgs/Imu`` topics at 100 Hz (the paper's set-up) are written in a temporary
+folder with rosbags' writers (ROS 1 ``.bag`` and ROS 2 sqlite3). Rows (see benchmarks/README.md):
+
+* messages per second of ``read_imu_streams`` (gesturecli's bag reader: time and quaternion
+  arrays) and of the whole ``ingest`` (reader, alignment, calibration, joint angles,
+  resampling), against a plain rosbags loop that reads and deserialises every message;
+* peak memory (max RSS of a fresh process) of ``ingest`` on a bag and on one 10 times
+  longer, against a reader that keeps the deserialised messages in a list.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+SEGMENTS = ("torso", "head", "left_upper_arm", "left_forearm", "left_hand", "right_upper_arm",
+            "right_forearm", "right_hand")
+RATE = 100.0
+T0_NS = 1_700_000_000 * 10**9
+
+
+def sensor_quaternions(seconds: float, seed: int = 0) -> dict[str, np.ndarray]:
+    """Sensor orientations (xyzw) of a repeated synthetic gesture, per segment, at 100 Hz."""
+    from scipy.spatial.transform import Rotation
+
+    from gesturecli.ingest import kinematics as kin
+    from gesturecli.ingest.skeleton import load_skeleton
+
+    skel = load_skeleton("default")
+    n = int(seconds * RATE)
+    s = np.arange(n) / RATE
+    rng = np.random.default_rng(seed)
+    amp = rng.uniform(-0.8, 0.8, 16)
+    theta = amp * np.sin(2 * np.pi * s[:, None] / 4.0) ** 2  # a 4 s gesture, repeated
+    segs = kin.segment_orientations_from_joint_angles(theta, skel)
+    offsets = {k: Rotation.random(random_state=int(rng.integers(1 << 30))) for k in SEGMENTS}
+    sensors = kin.sensor_orientations_from_segments(segs, offsets)
+    return {k: sensors[k].as_quat() for k in SEGMENTS}
+
+
+def write_bag(path: Path, seconds: float, ros2: bool) -> int:
+    """Write an 8-topic Imu bag; returns the number of messages.
+
+    One message per topic is serialised by rosbags; the others patch its stamp and
+    orientation bytes (the same layout), which keeps writing long bags fast.
+    """
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE if ros2 else Stores.ROS1_NOETIC)
+    T = ts.types
+    quats = sensor_quaternions(seconds)
+    if ros2:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        writer = Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3)
+    else:
+        from rosbags.rosbag1 import Writer
+
+        writer = Writer(path)
+    writer.open()
+    templates, conns = {}, {}
+    for seg in SEGMENTS:
+        topic = f"/imu/{seg}"
+        header = {"stamp": T["builtin_interfaces/msg/Time"](sec=0, nanosec=0), "frame_id": seg}
+        if not ros2:
+            header["seq"] = 0
+        vec = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=9.81)
+        msg = T["sensor_msgs/msg/Imu"](
+            header=T["std_msgs/msg/Header"](**header),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            orientation_covariance=np.full(9, 1e-3), angular_velocity=vec,
+            angular_velocity_covariance=np.zeros(9), linear_acceleration=vec,
+            linear_acceleration_covariance=np.zeros(9))
+        raw = ts.serialize_cdr(msg, "sensor_msgs/msg/Imu") if ros2 else ts.serialize_ros1(msg, "sensor_msgs/msg/Imu")
+        n = len(seg) + (1 if ros2 else 0)
+        stamp_at = 4 if ros2 else 4
+        quat_at = 4 + ((12 + n + 7) & ~7) if ros2 else 16 + len(seg)
+        templates[seg] = (bytearray(raw), stamp_at, quat_at)
+        conns[seg] = writer.add_connection(topic, "sensor_msgs/msg/Imu", typestore=ts)
+    n_frames = len(next(iter(quats.values())))
+    for k in range(n_frames):
+        ns = T0_NS + int(round(k * 1e9 / RATE))
+        for seg in SEGMENTS:
+            buf, stamp_at, quat_at = templates[seg]
+            struct.pack_into("<iI" if ros2 else "<II", buf, stamp_at, ns // 10**9, ns % 10**9)
+            struct.pack_into("<4d", buf, quat_at, *quats[seg][k])
+            writer.write(conns[seg], ns, bytes(buf))
+    writer.close()
+    return n_frames * len(SEGMENTS)
+
+
+def plain_rosbags(path: Path) -> int:
+    """Read and deserialise every Imu message with rosbags' AnyReader (the alternative)."""
+    from rosbags.highlevel import AnyReader
+
+    n = 0
+    with AnyReader([path]) as reader:
+        conns = [c for c in reader.connections if c.msgtype == "sensor_msgs/msg/Imu"]
+        for conn, _, raw in reader.messages(connections=conns):
+            reader.deserialize(raw, conn.msgtype)
+            n += 1
+    return n
+
+
+def ours_reader(path: Path) -> int:
+    from gesturecli.ingest.rosbag import read_imu_streams
+
+    return sum(len(s) for s in read_imu_streams(path))
+
+
+def ours_ingest(path: Path) -> int:
+    import warnings
+
+    from gesturecli.ingest.pipeline import ingest
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        demo = ingest([path], steps=100).demonstration
+    assert demo.n_samples == 100
+    return int(demo.metadata["native_samples"]) * len(SEGMENTS)
+
+
+def best_time(fn, path: Path, repeat: int) -> tuple[float, int]:
+    times, count = [], 0
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        count = fn(path)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), count
+
+
+_MEMORY_SCRIPT = r"""
+import resource, sys, warnings, json
+from pathlib import Path
+path, mode = Path(sys.argv[1]), sys.argv[2]
+warnings.simplefilter("ignore")
+if mode in ("ours", "traced"):
+    from gesturecli.ingest.pipeline import ingest
+    if mode == "traced":
+        import tracemalloc
+        tracemalloc.start()
+    ingest([path], steps=100)
+    if mode == "traced":
+        print(json.dumps(tracemalloc.get_traced_memory()[1] / 2**20))
+        sys.exit(0)
+elif mode == "baseline":
+    from gesturecli.ingest.pipeline import ingest  # the same imports, no bag
+    import numpy, scipy.spatial.transform, rosbags.highlevel
+else:  # a reader that keeps every deserialised message, then builds arrays
+    import numpy as np
+    from rosbags.highlevel import AnyReader
+    with AnyReader([path]) as r:
+        msgs = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages()]
+    q = np.array([[m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w] for m in msgs])
+print(json.dumps(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0))
+"""
+
+
+def peak_rss_mib(path: Path, mode: str) -> float:
+    """Max resident memory (MiB) of a fresh Python process ingesting ``path``.
+
+    Mode ``traced`` returns instead the peak of Python-traced allocations (tracemalloc)
+    during the ingest, which leaves out the interpreter and imported libraries.
+    """
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    out = subprocess.run([sys.executable, "-c", _MEMORY_SCRIPT, str(path), mode], capture_output=True,
+                         text=True, env=env, check=True, timeout=3600)
+    return float(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+def run(quick: bool = False) -> list[dict]:
+    seconds = 60.0 if quick else 300.0
+    repeat = 3 if quick else 5
+    rows = []
+    with tempfile.TemporaryDirectory() as folder:
+        folder = Path(folder)
+        for ros2 in (False, True):
+            kind = "ROS 2 sqlite3" if ros2 else "ROS 1"
+            path = folder / ("bag2" if ros2 else "bag1.bag")
+            n = write_bag(path, seconds, ros2)
+            t_plain, n_plain = best_time(plain_rosbags, path, repeat)
+            t_read, n_read = best_time(ours_reader, path, repeat)
+            t_ingest, _ = best_time(ours_ingest, path, repeat)
+            assert n_plain == n_read == n
+            what = f"{kind} bag, 8 Imu topics x 100 Hz x {seconds:g} s ({n} messages)"
+            alt = "rosbags AnyReader: read + deserialize every message"
+            rows.append({"benchmark": f"read Imu messages: {what}", "ours": n / t_read, "alternative": alt,
+                         "theirs": n / t_plain, "unit": "msg/s", "higher_is_better": True,
+                         "note": "gesturecli read_imu_streams -> time and quaternion arrays"})
+            rows.append({"benchmark": f"ingest to a 100-step demonstration: {what}", "ours": n / t_ingest,
+                         "alternative": alt, "theirs": n / t_plain, "unit": "msg/s",
+                         "higher_is_better": True,
+                         "note": "read, align, calibrate, 16 joint angles, resample"})
+        # memory: a bag and one 10 times longer, fresh process each
+        short_s = 30.0 if quick else 60.0
+        for ros2 in (False, True):
+            kind = "ROS 2 sqlite3" if ros2 else "ROS 1"
+            short, long = folder / f"short{int(ros2)}.bag", folder / f"long{int(ros2)}.bag"
+            if ros2:
+                short, long = short.with_suffix(""), long.with_suffix("")
+            n_short = write_bag(short, short_s, ros2=ros2)
+            n_long = write_bag(long, 10 * short_s, ros2=ros2)
+            base = peak_rss_mib(short, "baseline")
+            ours_s, ours_l = peak_rss_mib(short, "ours"), peak_rss_mib(long, "ours")
+            naive_s, naive_l = peak_rss_mib(short, "naive"), peak_rss_mib(long, "naive")
+            traced_s, traced_l = peak_rss_mib(short, "traced"), peak_rss_mib(long, "traced")
+            per_msg = (traced_l - traced_s) * 2**20 / (n_long - n_short)
+            rows.append({
+                "benchmark": f"peak RSS of ingest, {kind} bag of {10 * short_s:g} s ({n_long} messages)",
+                "ours": ours_l, "alternative": "reader keeping the deserialised messages (same bag)",
+                "theirs": naive_l, "unit": "MiB", "higher_is_better": False,
+                "note": (f"{short_s:g} s bag ({n_short} msgs): ours {ours_s:.0f} MiB, keeping messages "
+                         f"{naive_s:.0f} MiB; imports alone {base:.0f} MiB; Python-traced peak "
+                         f"{traced_s:.1f} -> {traced_l:.1f} MiB, {per_msg:.0f} bytes/message"
+                         + ("" if ros2 else ", most of it rosbags' in-memory index of the ROS 1 bag")),
+            })
+    return rows
+
+
+if __name__ == "__main__":
+    for row in run(quick="--quick" in sys.argv):
+        print(row)
