@@ -21,14 +21,13 @@ header (``Sample Rate:,128,Hz``) and a units row after it are skipped.
 from __future__ import annotations
 
 import re
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 from gesturecli.errors import InputError
 from gesturecli.ingest.streams import GrowingArray, JointStream, OrientationStream
-from gesturecli.ingest.textio import detect_separator, split_cells, text_lines, to_float
+from gesturecli.ingest.textio import detect_separator, split_cells, table_rows, text_lines, to_float
 
 TIME_UNITS = {"time": 1.0, "t": 1.0, "time_s": 1.0, "timestamp": 1.0, "time_ms": 1e-3,
               "time_us": 1e-6, "time_ns": 1e-9, "timestamp_ns": 1e-9}
@@ -90,12 +89,7 @@ def _table(path: Path):
     if header is None:
         raise InputError(f"{path}: no header line starting with a time column "
                          f"({', '.join(sorted(TIME_UNITS))})")
-    if pending_short is not None:
-        warnings.warn(f"{path}, line {pending_short}: incomplete last row dropped (truncated file?)",
-                      stacklevel=3)
-    data = rows.array()
-    if data.shape[0] == 0:
-        raise InputError(f"{path}: header on line {header_line} but no data rows")
+    data = table_rows(path, rows, pending_short, header_line)
     return header, data, places.array()[:, 0], comments
 
 

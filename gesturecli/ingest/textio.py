@@ -8,8 +8,11 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
+
+import numpy as np
 
 from gesturecli.errors import InputError
 
@@ -94,3 +97,32 @@ def to_float(cell: str, path: Path, lineno: int, column: str) -> float:
         return float(cell)
     except ValueError:
         raise InputError(f"{path}, line {lineno}, column {column}: {cell[:40]!r} is not a number") from None
+
+
+def table_rows(path: Path, rows, incomplete_line: int | None, header_line: int) -> np.ndarray:
+    """The rows read from a text table, after the checks that end every table reader.
+
+    A short row at the very end (a file cut while written) is dropped with a
+    warning; no row at all is an error.
+
+    Parameters
+    ----------
+    path : Path
+    rows : GrowingArray
+        The rows read.
+    incomplete_line : int or None
+        Line number of a short last row, if any.
+    header_line : int
+        Line number of the column header.
+
+    Returns
+    -------
+    ndarray, shape (n, ncols)
+    """
+    if incomplete_line is not None:
+        warnings.warn(f"{path}, line {incomplete_line}: incomplete last row dropped (truncated file?)",
+                      stacklevel=3)
+    data = rows.array()
+    if data.shape[0] == 0:
+        raise InputError(f"{path}: column header on line {header_line} but no data rows")
+    return data

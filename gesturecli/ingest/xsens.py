@@ -29,7 +29,7 @@ import numpy as np
 
 from gesturecli.errors import InputError
 from gesturecli.ingest.streams import GrowingArray, OrientationStream
-from gesturecli.ingest.textio import detect_separator, split_cells, text_lines, to_float
+from gesturecli.ingest.textio import detect_separator, split_cells, table_rows, text_lines, to_float
 
 #: Update rate assumed when the header gives none (the paper's sensors ran at 100 Hz).
 DEFAULT_RATE = 100.0
@@ -107,6 +107,7 @@ def read_mtmanager(path: str | Path, *, rate: float | None = None,
             if not line.strip():
                 continue
             sep = detect_separator(line)
+            header_line = lineno
             columns = [c.strip() for c in (line.split() if sep == " " else line.split(sep))]
             while columns and columns[-1] == "":
                 columns.pop()
@@ -131,12 +132,7 @@ def read_mtmanager(path: str | Path, *, rate: float | None = None,
     if columns is None:
         raise InputError(f"{path}: no column header line (expected MT Manager columns such as "
                          "PacketCounter, Quat_q0..Quat_q3 or Mat[1][1]..Mat[3][3])")
-    if last_bad is not None:
-        warnings.warn(f"{path}, line {last_bad[0]}: incomplete last row dropped (truncated file?)",
-                      stacklevel=2)
-    data = rows.array()
-    if data.shape[0] == 0:
-        raise InputError(f"{path}: column header but no data rows")
+    data = table_rows(path, rows, last_bad[0] if last_bad else None, header_line)
     n_orient = len(idx)
     quat = _to_quaternions(data[:, :n_orient], kind)
     coord = next((ln.split(":", 1)[1].strip() for ln in header_lines
