@@ -163,7 +163,12 @@ else:  # a reader that keeps every deserialised message, then builds arrays
     with AnyReader([path]) as r:
         msgs = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages()]
     q = np.array([[m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w] for m in msgs])
-print(json.dumps(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0))
+try:  # the high-water mark of this process image (ru_maxrss would include the forking parent)
+    with open("/proc/self/status") as fh:
+        hwm = next(int(line.split()[1]) for line in fh if line.startswith("VmHWM:"))
+except (OSError, StopIteration):
+    hwm = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps(hwm / 1024.0))
 """
 
 

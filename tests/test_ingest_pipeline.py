@@ -207,3 +207,57 @@ def test_options_are_checked(tmp_path, theta):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert ingest([tmp_path / "bag"], steps=0).demonstration.n_samples == 50
+
+
+def test_progress_callback_and_memory_per_message(tmp_path):
+    """Long bags: progress is reported, and memory grows by tens of bytes per message, not kilobytes."""
+    import tracemalloc
+
+    peaks = {}
+    for seconds in (5, 40):
+        theta = H.gesture_angles(int(seconds * 100), seed=1)
+        bag = H.write_segment_bag(tmp_path / f"b{seconds}", theta)
+        calls = []
+        tracemalloc.start()
+        ingest([bag], progress=lambda done, total, _c=calls: _c.append((done, total)))
+        peaks[seconds] = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        n = theta.shape[0] * 8
+        assert calls[-1] == (n, n)
+        assert len(calls) == n // 20000 + 1
+    per_message = (peaks[40] - peaks[5]) / ((40 - 5) * 100 * 8)
+    assert per_message < 250, per_message  # a deserialised message kept in a list costs > 1000
+
+
+def test_split_bags_are_joined_on_one_clock(tmp_path, theta):
+    sensors = H.sensor_recording(theta, seed=3)
+    t = np.arange(300) / 100.0
+    first, second = slice(0, 150), slice(150, 300)
+    for name, part, t0 in (("a.bag", first, 1_700_000_000.0), ("b.bag", second, 1_700_000_001.5)):
+        H.write_imu_bag(tmp_path / name, {f"/imu/{s}": (t[part] - t[part][0], r[part].as_quat())
+                                          for s, r in sensors.items()}, ros2=False, t0=t0)
+    demo = ingest([tmp_path / "a.bag", tmp_path / "b.bag"], steps=0).demonstration
+    assert demo.n_samples == 300
+    np.testing.assert_allclose(demo.angles, theta, atol=1e-9)
+    assert "a.bag" in demo.source and "b.bag" in demo.source
+
+
+def test_map_option_selects_mvn_segments(tmp_path, theta):
+    sensors = H.sensor_recording(theta[::10], seed=4)
+    labels = [f"Sensor{k}" for k in range(len(sensors))]
+    quats = np.stack([r.as_quat() for r in sensors.values()], axis=1)
+    p = H.write_mvnx(tmp_path / "s.mvnx", labels, quats, rate=10.0)
+    mapping = dict(zip(labels, sensors))
+    demo = ingest([p], steps=0, calibration_frames=2, mapping=mapping).demonstration
+    np.testing.assert_allclose(demo.angles, theta[::10], atol=1e-9)
+
+
+def test_short_overlap_is_reported(tmp_path, theta):
+    sensors = H.sensor_recording(theta, seed=5)
+    t = np.arange(300) / 100.0
+    streams = {f"/imu/{s}": (t, r.as_quat()) for s, r in sensors.items()}
+    streams["/imu/head"] = (t[:120], sensors["head"][:120].as_quat())
+    H.write_imu_bag(tmp_path / "bag", streams)
+    with pytest.warns(UserWarning, match=r"keeps 1.19 s of the longest stream's 2.99 s.*/imu/head .* ends first"):
+        demo = ingest([tmp_path / "bag"], steps=0).demonstration
+    assert demo.n_samples == 120

@@ -229,7 +229,17 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
             raise InputError(f"{path}: unknown format {fmt}")
     if len({type(s) for s in streams}) > 1:
         raise InputError("inputs mix orientation recordings and joint-angle logs; ingest them separately")
-    return _join_split_recordings(streams)
+    return _join_split_recordings(_common_time_origin(streams))
+
+
+def _common_time_origin(streams: list) -> list:
+    """Put streams whose times count from different origins (one per bag) on the earliest origin."""
+    origins = {s.time_origin_ns for s in streams} - {None}
+    if len(origins) < 2:
+        return streams
+    ref = min(origins)
+    return [s if s.time_origin_ns in (None, ref) else
+            replace(s, time=s.time + (s.time_origin_ns - ref) / 1e9, time_origin_ns=ref) for s in streams]
 
 
 def _join_split_recordings(streams: list) -> list:
@@ -259,6 +269,23 @@ def _join_split_recordings(streams: list) -> list:
 # ----------------------------------------------------------------------------- mapping
 
 
+def with_mapping(skeleton: Skeleton, mapping: dict[str, str] | None) -> Skeleton:
+    """The skeleton with ``--map`` entries put before its ``[sensors]`` table.
+
+    Raises
+    ------
+    InputError
+        When an entry names a segment the skeleton does not declare.
+    """
+    if not mapping:
+        return skeleton
+    for k, v in mapping.items():
+        if v not in skeleton.segments:
+            raise InputError(f"--map {k}={v}: '{v}' is not a segment of skeleton {skeleton.name} "
+                             f"({', '.join(skeleton.segments)})")
+    return replace(skeleton, sensors={**skeleton.sensors, **mapping})
+
+
 def map_streams(streams: list[OrientationStream], skeleton: Skeleton,
                 mapping: dict[str, str] | None = None) -> dict[str, OrientationStream]:
     """Assign orientation streams to the skeleton's segments.
@@ -280,13 +307,7 @@ def map_streams(streams: list[OrientationStream], skeleton: Skeleton,
     InputError
         Two streams on one segment, or segments without a stream.
     """
-    if mapping:
-        bad = {k: v for k, v in mapping.items() if v not in skeleton.segments}
-        if bad:
-            k, v = next(iter(bad.items()))
-            raise InputError(f"--map {k}={v}: '{v}' is not a segment of skeleton {skeleton.name} "
-                             f"({', '.join(skeleton.segments)})")
-        skeleton = replace(skeleton, sensors={**skeleton.sensors, **mapping})
+    skeleton = with_mapping(skeleton, mapping)
     if streams and all(s.info.get("no_orientation") for s in streams):
         raise NoOrientationError(_no_orientation_message(streams))
     found: dict[str, OrientationStream] = {}
@@ -373,6 +394,7 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
     if not inputs:
         raise InputError("no input given")
     skel = opts.skeleton if isinstance(opts.skeleton, Skeleton) else load_skeleton(opts.skeleton)
+    skel = with_mapping(skel, opts.mapping)
     if opts.steps < 0 or opts.steps == 1:
         raise DataError(f"--steps must be 0 (keep the native rate) or at least 2, got {opts.steps}")
     if opts.max_gap < 0:
@@ -382,24 +404,25 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
                           progress=opts.progress)
     if streams and isinstance(streams[0], JointStream):
         return _ingest_joints(streams, formats, skel, opts)
-    return _ingest_orientations(_segment_streams(streams, skel, opts), formats, skel, opts)
+    return _ingest_orientations(_segment_streams(streams, skel), formats, skel, opts)
 
 
-def _segment_streams(streams: list, skel: Skeleton, opts: IngestOptions) -> dict[str, OrientationStream]:
+def _segment_streams(streams: list, skel: Skeleton) -> dict[str, OrientationStream]:
     if streams and not isinstance(streams[0], OrientationStream):
         raise InputError("the calibration recording holds joint angles, not sensor orientations")
-    mapped = map_streams(streams, skel, opts.mapping)
+    mapped = map_streams(streams, skel)
     return {seg: clean_orientation_stream(s) for seg, s in mapped.items()}
 
 
 def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOptions) -> IngestResult:
     grid, gaps = kin.clock_and_gaps(list(segments.values()), max_gap=opts.max_gap)
+    _warn_short_overlap(list(segments.values()), grid)
     rate = 1.0 / float(grid[1] - grid[0])
     n = grid.shape[0]
     if opts.calibration:
         cal_formats = _formats(opts.calibration, opts.fmt)
         cal_streams = read_inputs(cal_formats, rate=opts.rate, skeleton=skel)
-        cal = kin.align_streams(_segment_streams(cal_streams, skel, opts), max_gap=opts.max_gap)
+        cal = kin.align_streams(_segment_streams(cal_streams, skel), max_gap=opts.max_gap)
         frames, neutral_pose = cal.time.shape[0], cal.orientations
         calibration = "file " + ", ".join(str(p) for p, _ in cal_formats)
     else:
@@ -436,6 +459,18 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
                    meta, opts, rate, gaps, angles.gimbal_frames, calibration, len(formats))
 
 
+def _warn_short_overlap(streams: list, grid: np.ndarray) -> None:
+    """Warn when the span all streams share is much shorter than the longest stream."""
+    longest = max(float(s.time[-1] - s.time[0]) for s in streams)
+    kept = float(grid[-1] - grid[0])
+    if kept < 0.9 * longest:
+        late = max(streams, key=lambda s: float(s.time[0]))
+        early = min(streams, key=lambda s: float(s.time[-1]))
+        warnings.warn(f"the streams cover different spans: the common clock keeps {kept:.3g} s of the "
+                      f"longest stream's {longest:.3g} s ({late.label} starts last, {early.label} ends "
+                      "first)", stacklevel=3)
+
+
 def _check_still(orientations, frames: int, what: str) -> None:
     """Warn when the calibration frames are not a still pose."""
     for key, rot in orientations.items():
@@ -470,6 +505,7 @@ def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) 
                       stacklevel=2)
     order = [j for j in names if j in by_joint]
     time, pos, gaps = kin.align_joint_streams([by_joint[j] for j in order], max_gap=opts.max_gap)
+    _warn_short_overlap([by_joint[j] for j in order], time)
     angles = np.full((time.shape[0], len(names)), np.nan)
     for k, j in enumerate(order):
         angles[:, names.index(j)] = pos[:, k]

@@ -297,7 +297,7 @@ def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, star
                                          else "all-zero quaternions")
     return OrientationStream(name=name, time=time, quat=quat, source=str(path),
                              place=None, place_label=f"message of {name}",
-                             aliases=(frame_id,) if frame_id else (), info=info)
+                             aliases=(frame_id,) if frame_id else (), info=info, time_origin_ns=start_ns)
 
 
 def _read_joints(reader, path: Path, conns, progress, done: list) -> list[JointStream]:
@@ -327,7 +327,8 @@ def _read_joints(reader, path: Path, conns, progress, done: list) -> list[JointS
     return [
         JointStream(name=name, time=(np.frombuffer(ns, dtype=np.int64) - start_ns) / 1e9,
                     position=np.frombuffer(pos, dtype=np.float64).copy(), source=str(path),
-                    place=np.frombuffer(idx, dtype=np.int64).copy(), place_label="JointState message")
+                    place=np.frombuffer(idx, dtype=np.int64).copy(), place_label="JointState message",
+                    time_origin_ns=start_ns)
         for name, (ns, pos, idx) in acc.items()
     ]
 

@@ -65,6 +65,8 @@ class OrientationStream(_Located):
         Body segment, once mapped by the skeleton.
     info : dict
         Reader notes (time source, sample rate, orientation columns, ...).
+    time_origin_ns : int, optional
+        Absolute time (ns) that ``time`` counts from, when known (bags).
     """
 
     name: str
@@ -76,6 +78,7 @@ class OrientationStream(_Located):
     aliases: tuple[str, ...] = ()
     segment: str = ""
     info: dict = field(default_factory=dict)
+    time_origin_ns: int | None = None
 
     def rotations(self):
         """The orientations as a scipy ``Rotation`` of length T."""
@@ -99,6 +102,8 @@ class JointStream(_Located):
     source : str
     place : ndarray of int, shape (T,), optional
     place_label : str
+    time_origin_ns : int, optional
+        Absolute time (ns) that ``time`` counts from, when known (bags).
     """
 
     name: str
@@ -107,6 +112,7 @@ class JointStream(_Located):
     source: str = ""
     place: np.ndarray | None = None
     place_label: str = "sample"
+    time_origin_ns: int | None = None
 
 
 
