@@ -17,7 +17,7 @@ slot  modality       file
 7     sensors        ``7-heldback-imu/``: ROS 2 bag (MCAP, zstd), not used for training
 ====  =============  ==============================================================
 
-Slots 1-6 make ``sample_data/`` (committed, about 5 MB); slot 7 is written
+Slots 1-6 make ``sample_data/`` (committed, 5.6 MB); slot 7 is written
 on request (``held_back=True``, ``gesturecli sample-data DIR --held-back``),
 as ``make demo`` does under ``out/``.
 

@@ -159,8 +159,8 @@ def phase_of(time: np.ndarray, variation: Variation) -> np.ndarray:
 def demonstration_angles(gesture: Gesture, variation: Variation, time: np.ndarray) -> np.ndarray:
     """The 16 joint angles a human demonstrator makes, at recording times.
 
-    ``theta(t) = scale * gesture(s(t)) + offset * envelope(s(t))`` with the
-    phase ``s(t)`` of :func:`phase_of`.
+    ``theta(t) = scale * gesture(s(t)) + offset * envelope(s(t))``
+    (:func:`apply_variation`) with the phase ``s(t)`` of :func:`phase_of`.
 
     Parameters
     ----------
@@ -175,7 +175,24 @@ def demonstration_angles(gesture: Gesture, variation: Variation, time: np.ndarra
         Radians, :data:`~gesturecli.joints.ROBOT_JOINTS` order.
     """
     s = phase_of(time, variation)
-    return variation.scale * gesture.angles(s) + motion_envelope(s)[:, None] * variation.offset
+    return apply_variation(gesture.angles(s), s, variation)
+
+
+def apply_variation(angles: np.ndarray, phase: np.ndarray, variation: Variation) -> np.ndarray:
+    """``scale * angles + offset * envelope(phase)``: a demonstration's amplitude and posture offset.
+
+    Parameters
+    ----------
+    angles : ndarray, shape (T, 16)
+        Nominal joint angles (ROBOT_JOINTS order) at the phases.
+    phase : ndarray, shape (T,)
+    variation : Variation
+
+    Returns
+    -------
+    ndarray, shape (T, 16)
+    """
+    return variation.scale * angles + motion_envelope(phase)[:, None] * variation.offset
 
 
 def minimum_jerk(u: np.ndarray) -> np.ndarray:
@@ -279,8 +296,7 @@ def kinesthetic_angles(gesture: Gesture, variation: Variation, time: np.ndarray,
              for side in ("l_", "r_")]
     s = phase_of(time, variation)
     angles = sequential_profile(gesture.phases, postures, s, order)
-    angles = variation.scale * angles + motion_envelope(s)[:, None] * variation.offset
-    return angles[:, [ROBOT_JOINTS.index(j) for j in names]]
+    return apply_variation(angles, s, variation)[:, [ROBOT_JOINTS.index(j) for j in names]]
 
 
 def quantise(angles: np.ndarray, resolution: float = ENCODER_RESOLUTION) -> np.ndarray:
