@@ -114,16 +114,8 @@ def orientation_groups(header: list[str]) -> dict[str, dict[str, int]]:
     return groups
 
 
-def is_orientation_csv(path: Path) -> bool:
-    """Whether a CSV file has orientation column groups (else it is read as joint angles)."""
-    try:
-        header = _peek_header(path)
-    except InputError:
-        return False
-    return bool(header) and bool(orientation_groups(header))
-
-
-def _peek_header(path: Path) -> list[str] | None:
+def peek_header(path: Path) -> list[str] | None:
+    """The header cells of a CSV file (the first line starting with a time column), or None."""
     for n, (_, line) in enumerate(text_lines(path)):
         stripped = line.strip()
         if n > _MAX_PREAMBLE:
@@ -157,7 +149,7 @@ def read_orientation_csv(path: str | Path) -> list[OrientationStream]:
     from scipy.spatial.transform import Rotation
 
     path = Path(path)
-    peek = _peek_header(path)
+    peek = peek_header(path)
     if peek is not None and not orientation_groups(peek):
         raise InputError(f"{path}: no orientation columns; expected <prefix>.qw/qx/qy/qz, "
                          "<prefix>.q0..q3, <prefix>.r11..r33 or <prefix>/Orientation/Scalar,X,Y,Z")

@@ -134,8 +134,12 @@ def detect_format(path: Path) -> str:
     text = head.decode("utf-8", errors="replace")
     if xsens.looks_like_mtmanager(text):
         return "xsens"
-    if path.suffix.lower() in (".csv", ".txt", ".tsv") or "," in text:
-        return "csv" if csvfmt.is_orientation_csv(path) else "joint-csv"
+    header = csvfmt.peek_header(path)
+    if header is not None:
+        return "csv" if csvfmt.orientation_groups(header) else "joint-csv"
+    if path.suffix.lower() in (".csv", ".tsv"):
+        raise InputError(f"{path}: no header line starting with a time column "
+                         f"({', '.join(sorted(csvfmt.TIME_UNITS))})")
     raise InputError(f"{path}: unknown format (expected an MT Manager export, .mvnx, ROS bag or CSV); "
                      "use --format")
 
