@@ -75,14 +75,12 @@ $(OUT)/%/heldback.h5: $(OUT)/heldback/manifest.json
 $(OUT)/%/model-1.h5: $(OUT)/%/demo-1.h5
 	$(GCLI) fit $< -o $@ --seed $(SEED) --gesture $* --quiet
 
-# The first update is forced: the recognition threshold of a model learned from a single
-# demonstration comes from that demonstration's own spread (a few tenths of a degree of sensor
-# jitter), so a second demonstration with a human's variation in timing and amplitude is often
-# below it (docs/sample-data.md gives the figures). Updates 3 to 6 must be recognised.
+# Every update must be recognised by the model it refines (no --force): the default
+# threshold is generous enough for a human's variation (docs/method.md#recognition).
 # The chain works on a temporary copy, so an interrupted chain leaves no half-updated model.
 define update_chain
 cp $< $@.tmp.h5
-$(GCLI) update $@.tmp.h5 $(OUT)/$*/demo-2.h5 --method $(1) --seed 2 --force --quiet
+$(GCLI) update $@.tmp.h5 $(OUT)/$*/demo-2.h5 --method $(1) --seed 2 --quiet
 for i in 3 4 5 6; do \
   $(GCLI) update $@.tmp.h5 $(OUT)/$*/demo-$$i.h5 --method $(1) --seed $$i --quiet || exit 1; \
 done
