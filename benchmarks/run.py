@@ -59,7 +59,7 @@ def machine_description() -> list[str]:
     import scipy
 
     lines = [
-        f"- date: {dt.datetime.now(dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}",
+        f"- date: {dt.datetime.now(dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}",
         f"- machine: {platform.machine()}, {os.cpu_count()} cores, {platform.platform()}",
         f"- python {platform.python_version()}, numpy {numpy.__version__}, scipy {scipy.__version__}",
     ]

@@ -203,6 +203,9 @@ def update(
     alpha: Annotated[Optional[float], typer.Option(
         help="Fixed learning rate (generative); default the recursion alpha <- alpha/(alpha+1).")] = None,
     samples: Annotated[int, typer.Option(help="n, trajectories of the generative training set.")] = 5,
+    sample_covariance: Annotated[CovarianceKind, typer.Option(
+        "--sample-covariance", help="GMR covariance the generative samples are drawn from: 'paper' "
+                                    "(sum of beta_k^2 Sigma_k) or the wider 'exact' one.")] = CovarianceKind.paper,
     seed: Annotated[int, typer.Option(help="Seed of the generative sampling.")] = 0,
     force: Annotated[bool, typer.Option(help="Update even if the model does not recognise the demonstration.")] = False,
     min_loglik: Annotated[Optional[float], typer.Option(
@@ -219,7 +222,7 @@ def update(
         model = storage.read_model(model_path)
         new_model, report = incremental.update_model(
             model, demo, method.value, alpha=alpha, n_samples=samples, seed=seed, force=force,
-            min_log_likelihood=min_loglik,
+            min_log_likelihood=min_loglik, sample_covariance=sample_covariance.value,
         )
         storage.write_model(new_model, target)
     extra = ""
@@ -483,6 +486,9 @@ def evaluate_protocol(
         "--components", "-k", help="K of model 1, or 'auto' for BIC over 1..kmax.")] = "auto",
     kmax: Annotated[int, typer.Option(help="Largest K tried by BIC.")] = 10,
     samples: Annotated[int, typer.Option(help="n, trajectories of the generative training set.")] = 5,
+    sample_covariance: Annotated[CovarianceKind, typer.Option(
+        "--sample-covariance", help="GMR covariance of the generative samples: 'paper' or 'exact'.")
+    ] = CovarianceKind.paper,
     tol: Annotated[float, typer.Option(help="EM convergence tolerance (paper: 0.01).")] = 1e-6,
     reg_covar: Annotated[float, typer.Option("--reg-covar", help="Added to every covariance diagonal.")] = 1e-6,
     fmt: Annotated[OutputFormat, typer.Option(
@@ -518,7 +524,7 @@ def evaluate_protocol(
     groups = _protocol_groups(list(paths or []), list(gesture or []))
     settings = evaluate.ProtocolSettings(
         steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components, kmax=kmax,
-        n_samples=samples, seed=seed, reg_covar=reg_covar, tol=tol)
+        n_samples=samples, sample_covariance=sample_covariance.value, seed=seed, reg_covar=reg_covar, tol=tol)
     n_steps = sum(1 + (len(p) - 1) * len(method_list) for p in groups.values())
     bar, callback = _progress(n_steps, quiet)
     try:

@@ -186,7 +186,8 @@ class ProtocolSettings:
 
     ``n_latent``/``n_components`` fix the latent dimension and K of model 1
     instead of the variance threshold and BIC; ``n_samples`` is the
-    generative method's n.
+    generative method's n and ``sample_covariance`` the GMR covariance its
+    samples are drawn from.
     """
 
     steps: int = DEFAULT_STEPS
@@ -195,6 +196,7 @@ class ProtocolSettings:
     n_components: int | None = None
     kmax: int = DEFAULT_KMAX
     n_samples: int = DEFAULT_SAMPLES
+    sample_covariance: str = "paper"
     seed: int = 0
     reg_covar: float = DEFAULT_REG_COVAR
     tol: float = DEFAULT_TOL
@@ -402,6 +404,7 @@ def run_protocol(
                     threshold = recognition_threshold(prev)
                 else:
                     new, report = update_model(prev, completed[k], method, n_samples=s.n_samples,
+                                               sample_covariance=s.sample_covariance,
                                                seed=update_seed(s.seed, k), force=True)
                     dt = time.perf_counter() - t
                     before, threshold = report.log_likelihood_before, report.threshold

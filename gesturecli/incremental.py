@@ -183,12 +183,15 @@ def generative_counts(n_samples: int, alpha: float) -> tuple[int, int]:
 
 
 def sample_gmr_trajectories(
-    gmm: GMM, steps: int, n_trajectories: int, rng: np.random.Generator
+    gmm: GMM, steps: int, n_trajectories: int, rng: np.random.Generator, covariance: str = "paper"
 ) -> np.ndarray:
     """Trajectories drawn from the current GMR, ``xi_{i,j} ~ N(hat mu_j, hat Sigma_j)`` (2.5.2).
 
     Each point j of each trajectory i is drawn independently from the GMR
-    mean and the paper's covariance at time step j.
+    mean and covariance at time step j: the paper's ``sum_k beta_k^2
+    Sigma_k`` by default, or the exact mixture covariance (``"exact"``, see
+    :func:`gesturecli.gmr.gmr`), which is wider and keeps more of the
+    spread of the demonstrations learned so far.
 
     Parameters
     ----------
@@ -197,6 +200,7 @@ def sample_gmr_trajectories(
         T.
     n_trajectories : int
     rng : numpy.random.Generator
+    covariance : {"paper", "exact"}
 
     Returns
     -------
@@ -204,7 +208,7 @@ def sample_gmr_trajectories(
         Time step in the first column, trajectory after trajectory.
     """
     t = model_time(steps)
-    reg = gmr(gmm, t, covariance="paper")
+    reg = gmr(gmm, t, covariance=covariance)
     w, v = np.linalg.eigh(reg.covariance)  # (T, q), (T, q, q)
     root = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
     out = []
@@ -265,6 +269,7 @@ def update_model(
     seed: int = 0,
     force: bool = False,
     min_log_likelihood: float | None = None,
+    sample_covariance: str = "paper",
 ) -> tuple[GestureModel, UpdateReport]:
     """Refine a model with one new demonstration (paper 2.5), without past data.
 
@@ -287,6 +292,9 @@ def update_model(
     min_log_likelihood : float, optional
         Recognition threshold; default
         :func:`gesturecli.model.recognition_threshold`.
+    sample_covariance : {"paper", "exact"}
+        GMR covariance the generative method samples from (see
+        :func:`sample_gmr_trajectories`).
 
     Returns
     -------
@@ -325,7 +333,7 @@ def update_model(
         used_alpha = recursive_alpha if alpha is None else float(alpha)
         n_used, n1 = generative_counts(n_samples, used_alpha)
         rng = np.random.default_rng(seed)
-        generated = sample_gmr_trajectories(model.gmm, model.steps, n_used - n1, rng)
+        generated = sample_gmr_trajectories(model.gmm, model.steps, n_used - n1, rng, sample_covariance)
         data = np.vstack([np.tile(x_new, (n1, 1)), generated])
         res = em(data, model.gmm, reg_covar=model.reg_covar, tol=model.tol, max_iter=model.max_iter,
                  drop_empty=True)

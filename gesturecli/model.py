@@ -170,7 +170,7 @@ def model_time(steps: int) -> np.ndarray:
 
 def now_iso() -> str:
     """Current UTC time, ISO 8601 to the second."""
-    return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+    return _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
 
 
 def _complete_postures(demo: Demonstration) -> np.ndarray:

@@ -205,3 +205,18 @@ def test_classification_picks_the_right_gesture():
         assert scores[0].name == f"g{g}", [(s.name, round(s.log_likelihood, 1)) for s in scores]
         assert scores[0].recognised
         assert [s.log_likelihood for s in scores] == sorted((s.log_likelihood for s in scores), reverse=True)
+
+
+def test_generative_sampling_with_exact_covariance_is_wider(model1, demos):
+    rng = np.random.default_rng(1)
+    paper = sample_gmr_trajectories(model1.gmm, model1.steps, 300, rng).reshape(300, 100, -1)
+    exact = sample_gmr_trajectories(model1.gmm, model1.steps, 300, np.random.default_rng(1),
+                                    covariance="exact").reshape(300, 100, -1)
+    # Same seed, same mean: the exact covariance is never smaller, so neither is the spread
+    # (up to the sampling error of 300 draws, ~ 8% of a variance).
+    v_paper = paper[:, :, 1:].var(axis=0).sum(axis=1)
+    v_exact = exact[:, :, 1:].var(axis=0).sum(axis=1)
+    assert np.all(v_exact >= 0.8 * v_paper)
+    assert v_exact.mean() > v_paper.mean()
+    m, rep = update_model(model1, demos[1], "generative", seed=1, force=True, sample_covariance="exact")
+    assert rep.n_copies == 3 and m.n_demonstrations == 2

@@ -206,8 +206,8 @@ def build_report(out: str | Path, gestures: Sequence[str]) -> list[Block]:
     blocks += [Block("h3", "Recognition of each new demonstration by the current model (before its update)"),
                Block("table", header=["method", "recognised", "not recognised"],
                      rows=_update_recognition(results, gestures)),
-               Block("p", "The threshold is each model's own (`gesturecli update`); the pipeline forces the "
-                          "first update only (see `mk/demo.mk`).")]
+               Block("p", "The threshold is each model's own, as `gesturecli update` checks it "
+                          "(docs/method.md#recognition); the pipeline's updates are not forced.")]
 
     for method in CLASSIFY_METHODS:
         _, crows = classification_summary(out, gestures, method)
