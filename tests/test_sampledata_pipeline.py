@@ -147,6 +147,6 @@ def test_makefile_plans_the_pipeline(tmp_path):
     assert proc.returncode == 0, proc.stderr
     plan = proc.stdout
     assert plan.count(" ingest ") == 7  # six demonstrations and the held-back one
-    assert plan.count(" update ") == 4 and plan.count("--force") == 2  # two chains, first update forced
+    assert plan.count(" update ") == 4 and plan.count("--force") == 0  # two chains, no update forced
     assert " evaluate protocol " in plan and " classify " in plan and " render " in plan
     assert "gesturecli.sampledata.report" in plan
