@@ -170,6 +170,26 @@ def _attr_str(attrs, key: str, default: str = "") -> str:
     return val.decode() if isinstance(val, bytes) else str(val)
 
 
+_KINDS = {DEMO_FORMAT: "demonstration", MODEL_FORMAT: "model", TRAJECTORY_FORMAT: "trajectory"}
+
+
+def _check_format(attrs, p: Path, expected: str, max_version: int, kind: str) -> None:
+    """Refuse an HDF5 file that is not of format ``expected`` or of a version newer than known."""
+    fmt = _attr_str(attrs, "format")
+    if fmt != expected:
+        if fmt in _KINDS:
+            raise InputError(f"{p} is a {_KINDS[fmt]}, not a {kind}")
+        raise InputError(f"{p} is not a gesturecli {kind} file (format attribute {fmt!r})")
+    version = int(attrs.get("format_version", 0))
+    if version > max_version:
+        raise InputError(
+            f"{p} has {kind} format version {version}, newer than the {max_version} "
+            f"this gesturecli {__version__} reads; upgrade gesturecli"
+        )
+    if version < 1:
+        raise InputError(f"{p} has an invalid {kind} format version {version}")
+
+
 def read_demonstration(path: str | Path) -> Demonstration:
     """Read a demonstration file, HDF5 or CSV (chosen by content, then extension).
 
@@ -209,17 +229,7 @@ def _read_demo_h5(p: Path) -> Demonstration:
     h5py = _h5py()
     try:
         with h5py.File(p, "r") as f:
-            fmt = _attr_str(f.attrs, "format")
-            if fmt == MODEL_FORMAT:
-                raise InputError(f"{p} is a gesturecli model, not a demonstration")
-            if fmt != DEMO_FORMAT:
-                raise InputError(f"{p} is not a gesturecli demonstration file (format {fmt!r})")
-            version = int(f.attrs.get("format_version", 0))
-            if version > DEMO_FORMAT_VERSION:
-                raise InputError(
-                    f"{p} has demonstration format version {version}, newer than the "
-                    f"{DEMO_FORMAT_VERSION} this gesturecli {__version__} reads; upgrade gesturecli"
-                )
+            _check_format(f.attrs, p, DEMO_FORMAT, DEMO_FORMAT_VERSION, "demonstration")
             for key in ("time", "angles", "joint_names", "recorded"):
                 if key not in f:
                     raise InputError(f"{p} has no '{key}' dataset")
@@ -468,19 +478,7 @@ def read_model(path: str | Path) -> GestureModel:
 
 
 def _read_model_h5(f, p: Path) -> GestureModel:
-    fmt = _attr_str(f.attrs, "format")
-    if fmt == DEMO_FORMAT:
-        raise InputError(f"{p} is a demonstration, not a model")
-    if fmt != MODEL_FORMAT:
-        raise InputError(f"{p} is not a gesturecli model (format attribute {fmt!r})")
-    version = int(f.attrs.get("format_version", 0))
-    if version > MODEL_FORMAT_VERSION:
-        raise InputError(
-            f"{p} has model format version {version}, newer than the {MODEL_FORMAT_VERSION} "
-            f"this gesturecli {__version__} reads; upgrade gesturecli"
-        )
-    if version < 1:
-        raise InputError(f"{p} has an invalid model format version {version}")
+    _check_format(f.attrs, p, MODEL_FORMAT, MODEL_FORMAT_VERSION, "model")
 
     def need(name):
         if name not in f:
