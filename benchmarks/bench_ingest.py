@@ -7,7 +7,9 @@ folder with rosbags' writers (ROS 1 ``.bag`` and ROS 2 sqlite3). Rows (see bench
   arrays) and of the whole ``ingest`` (reader, alignment, calibration, joint angles,
   resampling), against a plain rosbags loop that reads and deserialises every message;
 * peak memory (max RSS of a fresh process) of ``ingest`` on a bag and on one 10 times
-  longer, against a reader that keeps the deserialised messages in a list.
+  longer, against a reader that keeps the deserialised messages in a list. With ``steps=100``
+  the Imu streams are bounded (decimated past 20000 samples), so the ROS 2 figure should
+  stay flat; the ROS 1 one still grows by rosbags' own index of the bag (~150 bytes/message).
 """
 
 from __future__ import annotations
@@ -230,7 +232,9 @@ def run(quick: bool = False) -> list[dict]:
                 "note": (f"{short_s:g} s bag ({n_short} msgs): ours {ours_s:.0f} MiB, keeping messages "
                          f"{naive_s:.0f} MiB; imports alone {base:.0f} MiB; Python-traced peak "
                          f"{traced_s:.1f} -> {traced_l:.1f} MiB, {per_msg:.0f} bytes/message"
-                         + ("" if ros2 else ", most of it rosbags' in-memory index of the ROS 1 bag")),
+                         + (", streams kept in bounded decimating accumulators (--steps 100)" if ros2 else
+                            ", about 150 of them rosbags' own in-memory index of the ROS 1 bag, which "
+                            "gesturecli cannot bound")),
             })
     return rows
 

@@ -464,6 +464,13 @@ def nominal_step(time: np.ndarray) -> float:
     return float(t[-1] - t[0]) / count if count > 0 else med
 
 
+def stream_step(stream: OrientationStream | JointStream) -> float:
+    """A stream's native sample period: :func:`nominal_step` of its times, or the one kept
+    by a decimating reader (``info["native"]``, :class:`~.streams.NativeRate`)."""
+    native = getattr(stream, "info", {}).get("native")
+    return native.step if native is not None else nominal_step(stream.time)
+
+
 def find_gaps(stream: OrientationStream | JointStream, t0: float, t1: float,
               step: float | None = None, factor: float = GAP_FACTOR) -> list[Gap]:
     """Gaps of a stream between times t0 and t1: steps longer than ``factor`` periods.
@@ -483,6 +490,13 @@ def find_gaps(stream: OrientationStream | JointStream, t0: float, t1: float,
     list of Gap
     """
     t = np.asarray(stream.time, dtype=float)
+    native = getattr(stream, "info", {}).get("native")
+    if native is not None:  # decimated: the gaps were found at the native rate while reading
+        step = native.step if step is None else step
+        end = native.gap_time + native.gap_duration
+        idx = np.flatnonzero((native.gap_duration > factor * step) & (end > t0) & (native.gap_time < t1))
+        return [Gap(stream.label, float(native.gap_time[i] - t[0]), float(native.gap_duration[i]),
+                    f"{stream.place_label} {int(native.gap_place[i])}") for i in idx]
     step = nominal_step(t) if step is None else step
     dt = np.diff(t)
     idx = np.flatnonzero((dt > factor * step) & (t[1:] > t0) & (t[:-1] < t1))
@@ -531,7 +545,7 @@ def common_clock(streams: Sequence, rate: float | None = None) -> np.ndarray:
     """
     t0 = max(float(s.time[0]) for s in streams)
     t1 = min(float(s.time[-1]) for s in streams)
-    step = 1.0 / rate if rate else min(nominal_step(s.time) for s in streams)
+    step = 1.0 / rate if rate else min(stream_step(s) for s in streams)
     if not np.isfinite(step) or step <= 0:
         raise DataError("cannot find the streams' sample rate (fewer than two samples)")
     if t1 - t0 < step:

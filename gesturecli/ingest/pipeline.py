@@ -35,6 +35,7 @@ from gesturecli.ingest import kinematics as kin
 from gesturecli.ingest.skeleton import Skeleton, load_skeleton, match_segment
 from gesturecli.ingest.streams import (
     JointStream,
+    NativeRate,
     NoOrientationError,
     OrientationStream,
     clean_joint_stream,
@@ -80,6 +81,11 @@ class IngestOptions:
         Extra stream -> segment entries (``--map``), before the skeleton's.
     progress : callable or None
         ``progress(done, total)`` for long inputs.
+    capacity : int or None
+        Most samples kept per bag Imu stream when ``steps`` > 0 (bounded
+        decimation, :class:`~.streams.DecimatingAccumulator`); default
+        :func:`stream_capacity`. Ignored with ``steps=0``: the native-rate
+        output is as long as the recording, and so is its memory.
     """
 
     skeleton: object = None
@@ -95,6 +101,16 @@ class IngestOptions:
     rate: float | None = None
     mapping: dict = field(default_factory=dict)
     progress: Progress | None = None
+    capacity: int | None = None
+
+
+def stream_capacity(steps: int) -> int | None:
+    """Samples kept per bag Imu stream for an output of ``steps`` points (None: all, ``steps=0``).
+
+    ``max(20000, 100 * steps)``: 20000 samples of a 100 Hz stream are 200 s
+    kept whole; an hour is kept at 5.6 Hz or more, far finer than 100 points.
+    """
+    return max(20000, 100 * steps) if steps > 0 else None
 
 
 # ----------------------------------------------------------------------------- inputs
@@ -194,8 +210,12 @@ def _formats(inputs: Sequence[str | Path], fmt: str) -> list[tuple[Path, str]]:
 
 
 def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None, rate: float | None = None,
-                skeleton: Skeleton | None = None, progress: Progress | None = None) -> list:
+                skeleton: Skeleton | None = None, progress: Progress | None = None,
+                capacity: int | None = None) -> list:
     """Read every input with the reader of its format.
+
+    capacity : int, optional
+        Bounded bag Imu streams (see :func:`~.rosbag.read_imu_streams`).
 
     Returns
     -------
@@ -224,7 +244,7 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
             streams.extend(mvnx.read_mvnx(path, select=select))
         elif fmt == "rosbag":
             kind = "joints" if modality == "kinesthetic" else None
-            streams.extend(rosbag.read_bag(path, kind=kind, progress=progress))
+            streams.extend(rosbag.read_bag(path, kind=kind, progress=progress, capacity=capacity))
         elif fmt == "csv":
             streams.extend(csvfmt.read_orientation_csv(path))
         elif fmt == "joint-csv":
@@ -262,12 +282,44 @@ def _join_split_recordings(streams: list) -> list:
                 raise InputError(f"stream {name} is in both {a.source} and {b.source} with "
                                  "overlapping times; give only one of them")
         first = group[0]
+        if any(s.info.get("native") is not None for s in group):
+            first = replace(first, info={**first.info, "native": _join_native(group)})
         out.append(replace(
             first, time=np.concatenate([s.time for s in group]),
             quat=np.concatenate([s.quat for s in group]),
             place=None if any(s.place is None for s in group) else np.concatenate([s.place for s in group]),
             source=", ".join(s.source for s in group)))
     return out
+
+
+def _join_native(group: list) -> NativeRate:
+    """The :class:`NativeRate` of consecutive streams joined, some of them decimated.
+
+    The step is the smallest of the parts'; gaps are the parts' own and the
+    joins longer than :data:`~.kinematics.GAP_FACTOR` steps.
+    """
+    parts = []
+    for s in group:
+        native = s.info.get("native")
+        if native is None:
+            t = np.asarray(s.time, dtype=float)
+            dt = np.diff(t)
+            native = NativeRate(step=kin.nominal_step(t), gap_time=t[:-1], gap_duration=dt,
+                                gap_place=np.arange(1, t.size), samples=t.size)
+        parts.append(native)
+    step = min(p.step for p in parts)
+    gap_time = [p.gap_time for p in parts]
+    gap_duration = [p.gap_duration for p in parts]
+    gap_place = [p.gap_place for p in parts]
+    for a, b in zip(group, group[1:]):
+        gap_time.append(np.array([float(a.time[-1])]))
+        gap_duration.append(np.array([float(b.time[0] - a.time[-1])]))
+        gap_place.append(np.array([len(a)]))
+    gap_time, gap_duration, gap_place = (np.concatenate(x) for x in (gap_time, gap_duration, gap_place))
+    order = np.argsort(gap_time, kind="stable")
+    big = order[gap_duration[order] > kin.GAP_FACTOR * step]
+    return replace(parts[0], step=step, gap_time=gap_time[big], gap_duration=gap_duration[big],
+                   gap_place=gap_place[big], samples=sum(p.samples for p in parts))
 
 
 # ----------------------------------------------------------------------------- mapping
@@ -404,8 +456,9 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
     if opts.max_gap < 0:
         raise DataError(f"--max-gap must be positive, got {opts.max_gap}")
     formats = _formats(inputs, opts.fmt)
+    capacity = (opts.capacity or stream_capacity(opts.steps)) if opts.steps else None
     streams = read_inputs(formats, modality=opts.modality, rate=opts.rate, skeleton=skel,
-                          progress=opts.progress)
+                          progress=opts.progress, capacity=capacity)
     if streams and isinstance(streams[0], JointStream):
         return _ingest_joints(streams, formats, skel, opts)
     return _ingest_orientations(_segment_streams(streams, skel), formats, skel, opts)
@@ -436,6 +489,10 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
     neutral = kin.neutral_orientations(neutral_pose, frames)
     _check_still(neutral_pose, frames, calibration)
     heading = kin.heading_from_neutral(neutral, skel.heading)
+    decimated = [len(s) for s in segments.values() if s.info.get("native") is not None]
+    if decimated and n > max(decimated):  # decimated streams: angles on a clock as coarse as them
+        every = -(-n // max(decimated))
+        grid, rate, n = grid[::every], rate / every, -(-n // every)
     angles = kin.joint_angles_on_clock(segments, grid, skel, kin.mounting_offsets(neutral, heading),
                                        heading=heading)
     for joint, count in angles.gimbal_frames.items():

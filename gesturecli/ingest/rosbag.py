@@ -13,7 +13,10 @@ Two message types are read:
 Time is ``header.stamp`` when the publisher filled it, else the time the
 message was recorded. Messages are read one at a time and only a few
 numbers per message are kept in flat arrays (no Python object per
-message), so memory is a few tens of bytes per message. ``sensor_msgs/Imu``
+message), so memory is a few tens of bytes per message; with ``capacity``
+each Imu stream is a bounded
+:class:`~gesturecli.ingest.streams.DecimatingAccumulator` instead, whose
+memory does not grow with the recording. ``sensor_msgs/Imu``
 messages are decoded straight from their bytes (checked against
 ``rosbags``' deserialiser on each topic's first message); other types go
 through ``rosbags``.
@@ -29,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli.errors import DataError, InputError
-from gesturecli.ingest.streams import JointStream, OrientationStream
+from gesturecli.ingest.streams import DecimatingAccumulator, JointStream, OrientationStream
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
@@ -106,22 +109,36 @@ def _decode_slow(reader, raw: bytes, msgtype: str) -> tuple[int, int, bytes, tup
 
 
 class _ImuAccumulator:
-    """Flat arrays of one (topic, frame_id) stream: 8 bytes of time and 32 of quaternion per message."""
+    """One (topic, frame_id) stream: flat arrays, or a bounded accumulator.
 
-    __slots__ = ("ns", "quat", "flagged", "zero_stamps")
+    Flat arrays keep 8 bytes of time and 32 of quaternion per message; with
+    ``capacity`` a :class:`DecimatingAccumulator` of that many rows is used.
+    """
 
-    def __init__(self) -> None:
+    __slots__ = ("ns", "quat", "flagged", "zero_stamps", "bounded")
+
+    def __init__(self, capacity: int | None = None) -> None:
         self.ns = array("q")
         self.quat = array("d")
         self.flagged = 0
         self.zero_stamps = 0
+        self.bounded = DecimatingAccumulator(capacity) if capacity else None
+
+    def add(self, stamp: int, quat: tuple) -> None:
+        """Append one message's time (ns) and quaternion."""
+        if self.bounded is not None:
+            self.bounded.append(stamp, quat)
+        else:
+            self.ns.append(stamp)
+            self.quat.extend(quat)
 
 
 _NAN4 = (float("nan"),) * 4
 
 
 def read_imu_streams(path: str | Path, *, topics: list[str] | None = None,
-                     progress: Progress | None = None) -> list[OrientationStream]:
+                     progress: Progress | None = None,
+                     capacity: int | None = None) -> list[OrientationStream]:
     """Read the ``sensor_msgs/Imu`` topics of a bag into orientation streams.
 
     Parameters
@@ -132,6 +149,10 @@ def read_imu_streams(path: str | Path, *, topics: list[str] | None = None,
         Only these topics (default: every Imu topic).
     progress : callable, optional
         ``progress(done, total)`` called every few thousand messages.
+    capacity : int, optional
+        Keep at most about this many samples per stream
+        (:class:`~.streams.DecimatingAccumulator`, ``info["native"]`` then
+        holds the native step and gaps); default every message.
 
     Returns
     -------
@@ -147,7 +168,7 @@ def read_imu_streams(path: str | Path, *, topics: list[str] | None = None,
         Not a bag, unreadable or truncated (naming the message), a requested
         topic that is missing, or no Imu topic at all.
     """
-    return read_bag(path, kind="imu", topics=topics, progress=progress)
+    return read_bag(path, kind="imu", topics=topics, progress=progress, capacity=capacity)
 
 
 def read_joint_states(path: str | Path, *, topics: list[str] | None = None,
@@ -177,7 +198,7 @@ def read_joint_states(path: str | Path, *, topics: list[str] | None = None,
 
 
 def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | None = None,
-             progress: Progress | None = None) -> list:
+             progress: Progress | None = None, capacity: int | None = None) -> list:
     """Read a bag's Imu or JointState topics, opening it once.
 
     Parameters
@@ -187,6 +208,8 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
         None: Imu topics if the bag has some, else JointState topics.
     topics : list of str, optional
     progress : callable, optional
+    capacity : int, optional
+        Bounded Imu streams, see :func:`read_imu_streams` (JointState topics are kept whole).
 
     Returns
     -------
@@ -208,10 +231,11 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
             conns = [c for c in conns if c.topic in topics]
         if not conns:
             raise InputError(f"{path}: no {what} topic; it has {_describe(reader)}")
-        read = _read_imu if kind == "imu" else _read_joints
         done = [0]
         try:
-            return read(reader, path, conns, progress, done)
+            if kind == "imu":
+                return _read_imu(reader, path, conns, progress, done, capacity)
+            return _read_joints(reader, path, conns, progress, done)
         except (InputError, DataError):
             raise
         except (ValueError, struct.error) as exc:
@@ -223,7 +247,8 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
         reader.close()
 
 
-def _read_imu(reader, path: Path, conns, progress, done: list) -> list[OrientationStream]:
+def _read_imu(reader, path: Path, conns, progress, done: list,
+              capacity: int | None = None) -> list[OrientationStream]:
     total = sum(c.msgcount for c in conns)
     start_ns = int(reader.start_time)
     fast = _ImuDecoder(ros2=reader.is2)
@@ -238,17 +263,16 @@ def _read_imu(reader, path: Path, conns, progress, done: list) -> list[Orientati
         key = (conn.topic, frame)
         acc = streams.get(key)
         if acc is None:
-            acc = streams[key] = _ImuAccumulator()
+            acc = streams[key] = _ImuAccumulator(capacity)
         stamp = sec * 1_000_000_000 + nsec
         if stamp == 0:  # publisher left header.stamp empty: the record time stands in
             stamp = rec_ns
             acc.zero_stamps += 1
-        acc.ns.append(stamp)
         if values[4] == -1.0:  # orientation_covariance[0] = -1: no orientation estimate
-            acc.quat.extend(_NAN4)
+            acc.add(stamp, _NAN4)
             acc.flagged += 1
         else:
-            acc.quat.extend(values[:4])
+            acc.add(stamp, values[:4])
         done[0] += 1
         if progress is not None and done[0] % _PROGRESS_EVERY == 0:
             progress(done[0], total)
@@ -278,11 +302,19 @@ def _choose_decoder(reader, fast: _ImuDecoder, raw: bytes, msgtype: str) -> Call
 def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, start_ns: int,
                 split: bool) -> OrientationStream:
     frame_id = frame.decode("utf-8", errors="replace")
-    n = len(acc.ns)
-    time = (np.frombuffer(acc.ns, dtype=np.int64) - start_ns) / 1e9
-    quat = np.frombuffer(acc.quat, dtype=np.float64).reshape(-1, 4)
-    zero = np.all(quat == 0.0, axis=1)
-    no_orientation = bool(acc.flagged == n or np.all(zero | np.isnan(quat[:, 0])))
+    place = native = None
+    if acc.bounded is not None:
+        n = len(acc.bounded)
+        time, quat, place, native = acc.bounded.arrays(start_ns)
+    else:
+        n = len(acc.ns)
+        time = (np.frombuffer(acc.ns, dtype=np.int64) - start_ns) / 1e9
+        quat = np.frombuffer(acc.quat, dtype=np.float64).reshape(-1, 4)
+    if native is None:
+        zero = np.all(quat == 0.0, axis=1)
+        no_orientation = bool(acc.flagged == n or np.all(zero | np.isnan(quat[:, 0])))
+    else:  # decimated: only valid samples were kept, and they were counted
+        no_orientation = acc.flagged == n or native.samples == 0
     if acc.zero_stamps == n:
         source = "bag record time (header.stamp is zero)"
     elif acc.zero_stamps:
@@ -292,11 +324,13 @@ def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, star
     name = f"{topic}:{frame_id}" if split else topic
     info = {"reader": "rosbag", "time_source": source, "topic": topic, "frame_id": frame_id,
             "no_orientation": no_orientation}
+    if native is not None:
+        info["native"] = native
     if no_orientation:
         info["no_orientation_reason"] = ("orientation_covariance[0] = -1" if acc.flagged == n
                                          else "all-zero quaternions")
     return OrientationStream(name=name, time=time, quat=quat, source=str(path),
-                             place=None, place_label=f"message of {name}",
+                             place=place, place_label=f"message of {name}",
                              aliases=(frame_id,) if frame_id else (), info=info, time_origin_ns=start_ns)
 
 

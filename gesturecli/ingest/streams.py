@@ -190,6 +190,8 @@ def clean_orientation_stream(stream: OrientationStream, min_samples: int = 2) ->
     DataError
         When fewer than ``min_samples`` valid samples remain or time goes backwards.
     """
+    if stream.info.get("native") is not None:
+        return _check_decimated(stream, min_samples)
     quat = np.asarray(stream.quat, dtype=float)
     time = np.asarray(stream.time, dtype=float)
     if quat.ndim != 2 or quat.shape[1] != 4 or quat.shape[0] != time.shape[0]:
@@ -225,6 +227,37 @@ def clean_orientation_stream(stream: OrientationStream, min_samples: int = 2) ->
     if np.max(np.abs(norm - 1.0)) > 1e-12:  # copy only when some quaternion is not unit
         sub = replace(sub, quat=sub.quat / norm[:, None])
     return replace(sub, time=np.asarray(sub.time, dtype=float), quat=np.asarray(sub.quat, dtype=float))
+
+
+def _check_decimated(stream: OrientationStream, min_samples: int) -> OrientationStream:
+    """:func:`clean_orientation_stream` of a stream cleaned while read (``info["native"]``).
+
+    Its decimated rows are already valid and strictly increasing; the
+    warnings and errors are those of the whole stream, from the counts kept
+    in its :class:`NativeRate`.
+    """
+    native = stream.info["native"]
+    count, place, what = native.invalid
+    if count:
+        warnings.warn(f"{stream.label}: {count} sample(s) with a NaN or zero-norm quaternion dropped "
+                      f"(first at {stream.place_label} {place}, {what})", stacklevel=3)
+    if native.backwards is not None:
+        place, t_bad, t_prev = native.backwards
+        raise DataError(
+            f"{stream.label}: time goes backwards at {stream.place_label} {place} "
+            f"({t_bad:.6g} s after the start, following {t_prev:.6g} s); "
+            "the recording's timestamps are not monotonic"
+        )
+    count, place = native.repeated
+    if count:
+        warnings.warn(f"{stream.label}: {count} repeated timestamp(s) dropped (first at "
+                      f"{stream.place_label} {place})", stacklevel=3)
+    if native.samples < min_samples:
+        raise DataError(f"{stream.label}: only {native.samples} valid orientation sample(s), "
+                        f"at least {min_samples} needed")
+    # rows joined from other files (split bags) were not cleaned while read
+    plain = replace(stream, info={k: v for k, v in stream.info.items() if k != "native"})
+    return replace(clean_orientation_stream(plain, min_samples), info=stream.info)
 
 
 def _places(stream) -> np.ndarray:
@@ -300,3 +333,201 @@ class GrowingArray:
     def array(self) -> np.ndarray:
         """The rows so far, shape (n, width) (a copy, trimmed to size)."""
         return self._data[: self._n].copy()
+
+
+@dataclass(frozen=True)
+class NativeRate:
+    """What a decimated stream keeps of its native rate (``info["native"]``).
+
+    Attributes
+    ----------
+    step : float
+        Nominal sample period of the whole stream (s): the mean step outside gaps, refined
+        by the span as :func:`~.kinematics.nominal_step` refines its median step.
+    gap_time, gap_duration : ndarray, shape (g,)
+        Time (s, on the stream's clock) of the valid sample before each native step longer
+        than the gap threshold, and that step.
+    gap_place : ndarray of int, shape (g,)
+        Message number of the sample before each gap.
+    invalid : tuple of (int, int, str)
+        Samples with a NaN or zero-norm quaternion: count, first place, ``"NaN"`` or ``"zero-norm"``.
+    repeated : tuple of (int, int)
+        Repeated timestamps dropped: count and place of the first.
+    backwards : tuple of (int, float, float) or None
+        First time going backwards: place, its time and the previous one (s after the start).
+    samples : int
+        Valid samples of the whole stream.
+    """
+
+    step: float
+    gap_time: np.ndarray
+    gap_duration: np.ndarray
+    gap_place: np.ndarray
+    invalid: tuple = (0, 0, "")
+    repeated: tuple = (0, 0)
+    backwards: tuple | None = None
+    samples: int = 0
+
+
+class DecimatingAccumulator:
+    """Bounded store of one orientation stream: full rate while short, evenly decimated when long.
+
+    Samples go into buffers of ``capacity`` rows. The first ``capacity``
+    samples are kept raw, so a stream that fits is returned exactly as read.
+    When the buffers fill, the stream is cleaned on the fly (NaN and
+    zero-norm quaternions and repeated timestamps dropped and counted, time
+    checked), its first ``head`` valid samples stay at full rate (the
+    calibration frames), and the others are kept one in ``stride``: when the
+    buffers fill again every other kept sample is dropped and the stride
+    doubles (bounded decimation), so any stream holds at most ``capacity``
+    samples evenly spaced by sample number, plus its last one. What needs
+    the native rate is kept aside in a :class:`NativeRate`: the nominal step
+    and every step longer than ``factor`` of them (the gaps), the counts of
+    dropped samples and the first time going backwards.
+
+    Parameters
+    ----------
+    capacity : int
+        Rows kept (at least 64).
+    head : int, optional
+        Leading valid samples kept at full rate once decimating; default
+        ``min(1000, capacity // 4)`` (10 s at 100 Hz: the calibration frames
+        and the streams' different starts).
+    factor : float
+        A native step longer than ``factor`` nominal steps is a gap
+        (:data:`~.kinematics.GAP_FACTOR`).
+    """
+
+    def __init__(self, capacity: int, head: int | None = None, factor: float = 1.5) -> None:
+        self.capacity = max(int(capacity), 64)
+        self.head = min(1000, self.capacity // 4) if head is None else min(int(head), self.capacity // 2)
+        self.factor = factor
+        self.ns = np.empty(self.capacity, dtype=np.int64)
+        self.quat = np.empty((self.capacity, 4))
+        self.place = np.empty(self.capacity, dtype=np.int64)
+        self.n = 0          # rows stored
+        self.seen = 0       # samples given
+        self.native: dict | None = None  # the on-the-fly state once decimating
+        self._collect_steps = False  # while cleaning the first buffers: steps kept for the median
+
+    def __len__(self) -> int:
+        return self.seen
+
+    def append(self, ns: int, quat) -> None:
+        """Add one sample (time in ns, quaternion ``x y z w``); its place is its 1-based number."""
+        self.seen += 1
+        if self.native is None:
+            if self.n == self.capacity:
+                self._start_decimating()
+            else:
+                self.ns[self.n], self.quat[self.n], self.place[self.n] = ns, quat, self.seen
+                self.n += 1
+                return
+        self._add_clean(ns, quat, self.seen)
+
+    def _start_decimating(self) -> None:
+        """Clean the raw buffers in place and set up the native-rate bookkeeping."""
+        st = self.native = {"prev": None, "valid": 0, "invalid": [0, 0, ""], "repeated": [0, 0],
+                            "backwards": None, "gaps": [], "stride": 1, "steps": []}
+        ns, quat, place, n = self.ns[:self.n].copy(), self.quat[:self.n].copy(), self.place[:self.n].copy(), self.n
+        self.n = 0
+        self._collect_steps = True
+        for i in range(n):
+            self._add_clean(int(ns[i]), quat[i], int(place[i]))
+        self._collect_steps = False
+        steps = st.pop("steps")
+        st["median_ns"] = float(np.median([g[1] / 1e9 for g in steps])) * 1e9 if steps else 0.0
+        big = 0.9 * self.factor * st["median_ns"]
+        st["gaps"] = [g for g in steps if g[1] > big]
+        st["sum"] = sum(g[1] for g in steps if g[1] <= big)
+        st["count"] = len(steps) - len(st["gaps"])
+
+    def _add_clean(self, ns: int, quat, place: int) -> None:
+        st = self.native
+        x, y, z, w = (float(v) for v in quat)
+        norm2 = x * x + y * y + z * z + w * w
+        if not (norm2 == norm2 and norm2 < float("inf")) or norm2 < 1e-12:
+            bad = st["invalid"]
+            if not bad[0]:
+                bad[1], bad[2] = place, ("NaN" if norm2 != norm2 or norm2 == float("inf") else "zero-norm")
+            bad[0] += 1
+            return
+        prev = st["prev"]
+        if prev is not None:
+            step = ns - prev[0]
+            if step <= 0:
+                if step < 0 and st["backwards"] is None:
+                    st["backwards"] = (place, ns, prev[0])
+                if step == 0:
+                    rep = st["repeated"]
+                    if not rep[0]:
+                        rep[1] = place
+                    rep[0] += 1
+                return
+            if self._collect_steps:
+                st["steps"].append((prev[0], step, prev[2]))
+            elif step > 0.9 * self.factor * st["median_ns"]:
+                st["gaps"].append((prev[0], step, prev[2]))
+            else:
+                st["sum"] += step
+                st["count"] += 1
+        st["prev"] = (ns, quat, place)
+        j = st["valid"]
+        st["valid"] += 1
+        if j >= self.head and (j - self.head) % st["stride"]:
+            return
+        if self.n == self.capacity:  # drop every other decimated row, double the stride
+            keep = np.r_[np.arange(self.head), np.arange(self.head, self.n, 2)]
+            k = keep.size
+            self.ns[:k], self.quat[:k], self.place[:k] = self.ns[keep], self.quat[keep], self.place[keep]
+            self.n = k
+            st["stride"] *= 2
+            if (j - self.head) % st["stride"]:
+                return
+        self.ns[self.n], self.quat[self.n], self.place[self.n] = ns, quat, place
+        self.n += 1
+
+    def arrays(self, origin_ns: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, NativeRate | None]:
+        """The stream so far.
+
+        Parameters
+        ----------
+        origin_ns : int
+            Subtracted from the times before turning them into seconds.
+
+        Returns
+        -------
+        time : ndarray, shape (T,)
+            Seconds since ``origin_ns``.
+        quat : ndarray, shape (T, 4)
+        place : ndarray of int, shape (T,), or None
+            Sample numbers of the kept rows (None when nothing was dropped).
+        native : NativeRate or None
+            None when the stream fitted in the buffers (returned as given).
+        """
+        n, st = self.n, self.native
+        ns, quat, place = self.ns[:n], self.quat[:n], self.place[:n]
+        if st is None:
+            return (ns - origin_ns) / 1e9, quat.copy(), None, None
+        last = st["prev"]
+        if last is not None and (n == 0 or place[-1] != last[2]):  # keep the last sample
+            ns, quat, place = np.r_[ns, last[0]], np.vstack([quat, last[1]]), np.r_[place, last[2]]
+        time = (ns - origin_ns) / 1e9
+        gaps = np.array([g[:2] for g in st["gaps"]], dtype=np.int64).reshape(-1, 2)
+        gap_time = (gaps[:, 0] - origin_ns) / 1e9
+        gap_duration = (gaps[:, 0] + gaps[:, 1] - origin_ns) / 1e9 - gap_time
+        # the mean step outside gaps (exact integers), then refined like nominal_step
+        step = st["sum"] / st["count"] / 1e9 if st["count"] else st["median_ns"] / 1e9
+        if time.size > 1 and step > 0:
+            count = round(float(time[-1] - time[0]) / step)
+            step = float(time[-1] - time[0]) / count if count > 0 else step
+        back = st["backwards"]
+        if back is not None:
+            t0 = float(time[0]) if time.size else 0.0
+            back = (back[0], (back[1] - origin_ns) / 1e9 - t0, (back[2] - origin_ns) / 1e9 - t0)
+        big = gap_duration > self.factor * step
+        native = NativeRate(step=step, gap_time=gap_time[big], gap_duration=gap_duration[big],
+                            gap_place=np.array([g[2] for g in st["gaps"]], dtype=np.int64)[big],
+                            invalid=tuple(st["invalid"]), repeated=tuple(st["repeated"]),
+                            backwards=back, samples=st["valid"])
+        return time, quat.copy(), place.copy(), native

@@ -1,0 +1,143 @@
+"""Bounded decimation of long bag streams (DecimatingAccumulator and its use by ingest)."""
+
+from __future__ import annotations
+
+import tracemalloc
+import warnings
+
+import ingest_helpers as H
+import numpy as np
+import pytest
+
+from gesturecli.errors import DataError
+from gesturecli.ingest import kinematics as kin
+from gesturecli.ingest.pipeline import ingest
+from gesturecli.ingest.streams import DecimatingAccumulator, OrientationStream, clean_orientation_stream
+
+
+def _stream(time, quat, place=None, info=None):
+    return OrientationStream(name="s", time=time, quat=quat, source="f.bag", place=place,
+                             place_label="message of s", info=info or {})
+
+
+def _accumulate(ns, quat, capacity):
+    acc = DecimatingAccumulator(capacity)
+    for t, q in zip(ns.tolist(), quat.tolist()):
+        acc.append(t, q)
+    time, q, place, native = acc.arrays(int(ns[0]))
+    return acc, _stream(time, q, place, None if native is None else {"native": native})
+
+
+def _cleaned(stream):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = clean_orientation_stream(stream)
+    return out, [str(w.message) for w in caught]
+
+
+def _recording(n, seed=0):
+    """n samples at 100 Hz with jitter, 0.06 and 0.21 s gaps, NaN and zero rows and a repeated stamp."""
+    rng = np.random.default_rng(seed)
+    ns = 10**18 + np.arange(n) * 10_000_000 + rng.integers(-200_000, 200_000, n)
+    ns[n // 2:] += 200_000_000
+    ns[n // 100:] += 50_000_000  # a gap among the first samples too
+    ns[3 * n // 4] = ns[3 * n // 4 - 1]
+    quat = rng.normal(size=(n, 4))
+    quat[n // 3] = np.nan
+    quat[n // 3 + 5] = 0.0
+    return ns, quat
+
+
+def test_short_stream_is_kept_as_given():
+    ns, quat = _recording(500)
+    acc, s = _accumulate(ns, quat, capacity=500)
+    assert s.info == {} and s.place is None
+    np.testing.assert_array_equal(s.time, (ns - ns[0]) / 1e9)
+    np.testing.assert_array_equal(s.quat, quat)
+
+
+def test_long_stream_is_bounded_evenly_spaced_and_keeps_native_facts():
+    n, cap = 20000, 400
+    ns, quat = _recording(n)
+    acc, dec = _accumulate(ns, quat, cap)
+    full = _stream((ns - ns[0]) / 1e9, quat)
+    assert len(acc) == n and len(dec) <= cap + 1
+    assert len(dec) > cap // 2
+    # the head (100 samples) is the full-rate stream; then evenly spaced by sample number; the last one kept
+    clean_full, warn_full = _cleaned(full)
+    clean_dec, warn_dec = _cleaned(dec)
+    head = acc.head
+    np.testing.assert_array_equal(clean_dec.time[:head], clean_full.time[:head])
+    np.testing.assert_array_equal(clean_dec.quat[:head], clean_full.quat[:head])
+    strides = np.diff(np.searchsorted(clean_full.time, clean_dec.time[head:-1]))
+    assert strides.size > 100 and np.all(strides == strides[0]) and strides[0] > 1
+    assert clean_dec.time[-1] == clean_full.time[-1]
+    # same warnings (counts and first places of the whole stream), same clock and gaps
+    assert warn_dec == warn_full and len(warn_full) == 2
+    assert dec.info["native"].step == pytest.approx(kin.nominal_step(clean_full.time), rel=1e-4)
+    gaps_full = kin.find_gaps(clean_full, 0.0, 1e9)
+    gaps_dec = kin.find_gaps(clean_dec, 0.0, 1e9)
+    assert gaps_dec == gaps_full  # the dropped NaN, zero and repeated rows, and the 0.2 s gap
+    assert [round(g.duration, 2) for g in gaps_full] == [0.06, 0.02, 0.02, 0.21, 0.02]
+
+
+def test_time_going_backwards_is_refused_with_the_same_message():
+    ns, quat = _recording(5000, seed=2)
+    ns[4000] = ns[3990]
+    messages = []
+    for s in (_stream((ns - ns[0]) / 1e9, quat), _accumulate(ns, quat, 200)[1]):
+        with pytest.raises(DataError, match="time goes backwards") as err, warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            clean_orientation_stream(s)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1] and "message of s 4001" in messages[0]
+
+
+@pytest.fixture(scope="module")
+def long_bag(tmp_path_factory):
+    """An 8-topic bag of 40 s at 100 Hz with an 80 ms gap in one topic."""
+    theta = H.gesture_angles(4000, still=200, seed=7)
+    sensors = H.sensor_recording(theta, seed=7)
+    t = np.arange(4000) / 100.0
+    keep = np.ones(4000, dtype=bool)
+    keep[2500:2507] = False
+    streams = {f"/imu/{seg}": (t[keep], r.as_quat()[keep]) if seg == "head" else (t, r.as_quat())
+               for seg, r in sensors.items()}
+    return H.write_imu_bag(tmp_path_factory.mktemp("long") / "bag", streams), theta
+
+
+def test_decimated_ingest_equals_the_full_one(long_bag):
+    bag, theta = long_bag
+    with pytest.warns(UserWarning, match=r"bridged 1 gap\(s\).*0.08 s in /imu/head .*message of /imu/head 2500"):
+        full = ingest([bag], steps=100)
+    with pytest.warns(UserWarning, match=r"bridged 1 gap\(s\).*0.08 s in /imu/head .*message of /imu/head 2500"):
+        dec = ingest([bag], steps=100, capacity=300)
+    assert full.demonstration.metadata["sample_rate_hz"] == pytest.approx(100.0)
+    assert dec.demonstration.metadata["sample_rate_hz"] < 10.0  # decimated: a 40 s stream in 300 rows
+    assert [g.duration for g in dec.gaps] == pytest.approx([g.duration for g in full.gaps])
+    np.testing.assert_allclose(dec.demonstration.time, full.demonstration.time, atol=0.1)
+    err = np.max(np.abs(dec.demonstration.angles - full.demonstration.angles))
+    assert err < 1e-2, err  # 0.6 deg; samples 0.32 s apart (stride 32) are interpolated
+    assert np.max(np.abs(full.demonstration.angles - theta[np.linspace(0, 3999, 100).round().astype(int)])) < 0.05
+    refused = []
+    for capacity in (None, 300):
+        with pytest.raises(DataError, match="no data for 0.08 s") as info:
+            ingest([bag], steps=100, capacity=capacity, max_gap=0.05)
+        refused.append(str(info.value))
+    assert refused[0] == refused[1]
+
+
+def test_decimated_ingest_memory_does_not_grow(long_bag, tmp_path):
+    """With a small capacity, a 4 times longer bag needs no more memory (tracemalloc peak)."""
+    bag, theta = long_bag
+    short = H.write_segment_bag(tmp_path / "short", theta[:1000])
+    peaks = []
+    for path in (short, bag):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            tracemalloc.start()
+            ingest([path], steps=100, capacity=300)
+            peaks.append(tracemalloc.get_traced_memory()[1])
+            tracemalloc.stop()
+    per_message = (peaks[1] - peaks[0]) / ((4000 - 1000) * 8)
+    assert per_message < 5, (peaks, per_message)  # undecimated: about 75 bytes per message
