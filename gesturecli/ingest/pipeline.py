@@ -108,7 +108,7 @@ def stream_capacity(steps: int) -> int | None:
     """Samples kept per bag Imu stream for an output of ``steps`` points (None: all, ``steps=0``).
 
     ``max(20000, 100 * steps)``: 20000 samples of a 100 Hz stream are 200 s
-    kept whole; an hour is kept at 5.6 Hz or more, far finer than 100 points.
+    kept whole; an hour is kept at 2.8 Hz or more (C/2 samples), far finer than 100 points.
     """
     return max(20000, 100 * steps) if steps > 0 else None
 
