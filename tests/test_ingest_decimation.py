@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import tracemalloc
 import warnings
+from dataclasses import replace
 
 import ingest_helpers as H
 import numpy as np
@@ -11,7 +12,7 @@ import pytest
 
 from gesturecli.errors import DataError
 from gesturecli.ingest import kinematics as kin
-from gesturecli.ingest.pipeline import ingest
+from gesturecli.ingest.pipeline import _join_split_recordings, ingest
 from gesturecli.ingest.streams import DecimatingAccumulator, OrientationStream, clean_orientation_stream
 
 
@@ -20,11 +21,11 @@ def _stream(time, quat, place=None, info=None):
                              place_label="message of s", info=info or {})
 
 
-def _accumulate(ns, quat, capacity):
+def _accumulate(ns, quat, capacity, origin=None):
     acc = DecimatingAccumulator(capacity)
     for t, q in zip(ns.tolist(), quat.tolist()):
         acc.append(t, q)
-    time, q, place, native = acc.arrays(int(ns[0]))
+    time, q, place, native = acc.arrays(int(ns[0] if origin is None else origin))
     return acc, _stream(time, q, place, None if native is None else {"native": native})
 
 
@@ -93,6 +94,26 @@ def test_time_going_backwards_is_refused_with_the_same_message():
     assert messages[0] == messages[1] and "message of s 4001" in messages[0]
 
 
+def test_split_decimated_streams_keep_their_parts_facts():
+    """A stream split over two files (split bags): counts are summed, time going backwards is caught."""
+    ns, quat = _recording(3000, seed=3)
+    first = replace(_accumulate(ns[:1500], quat[:1500], 200)[1], source="a.bag")
+    ns2 = ns[1500:].copy()
+    ns2[1000] = ns2[990]
+    second = replace(_accumulate(ns2, quat[1500:], 200, origin=ns[0])[1], source="b.bag")
+    (joined,) = _join_split_recordings([first, second])
+    native = joined.info["native"]
+    assert native.invalid[0] == 2 and native.repeated[0] == 1
+    join = float(second.time[0] - first.time[-1])  # the 0.21 s gap falls between the files
+    expected = ([g.duration for g in kin.find_gaps(first, 0.0, 1e9)] + [pytest.approx(join)]
+                + [g.duration for g in kin.find_gaps(second, 0.0, 1e9)])
+    assert len(expected) >= 4 and join == pytest.approx(0.21, abs=1e-3)
+    assert [g.duration for g in kin.find_gaps(joined, 0.0, 1e9)] == expected
+    with pytest.raises(DataError, match="time goes backwards at message of s 1001"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        clean_orientation_stream(joined)
+
+
 @pytest.fixture(scope="module")
 def long_bag(tmp_path_factory):
     """An 8-topic bag of 40 s at 100 Hz with an 80 ms gap in one topic."""
@@ -141,3 +162,28 @@ def test_decimated_ingest_memory_does_not_grow(long_bag, tmp_path):
             tracemalloc.stop()
     per_message = (peaks[1] - peaks[0]) / ((4000 - 1000) * 8)
     assert per_message < 5, (peaks, per_message)  # undecimated: about 75 bytes per message
+
+
+def test_split_bags_decimated_on_one_clock(tmp_path):
+    """Two consecutive bags (different time origins), decimated: same angles as undecimated."""
+    theta = H.gesture_angles(1200, still=100, seed=11)
+    sensors = H.sensor_recording(theta, seed=11)
+    t = np.arange(1200) / 100.0
+    keep = np.ones(1200, dtype=bool)
+    keep[900:906] = False  # a 70 ms gap in the second file
+    for name, part, t0 in (("a.bag", slice(0, 600), 1_700_000_000.0), ("b.bag", slice(600, 1200), 1_700_000_006.0)):
+        part = np.flatnonzero(keep[part]) + part.start
+        H.write_imu_bag(tmp_path / name, {f"/imu/{s}": (t[part] - t[part][0], r[part].as_quat())
+                                          for s, r in sensors.items()}, ros2=False, t0=t0)
+    bags = [tmp_path / "a.bag", tmp_path / "b.bag"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        full = ingest(bags, steps=100)
+        dec = ingest(bags, steps=100, capacity=100)
+    assert len(full.gaps) == 8  # every topic, at 8.99 s
+    assert [x for g in dec.gaps for x in (g.start, g.duration)] == pytest.approx(
+        [x for g in full.gaps for x in (g.start, g.duration)], abs=1e-9)
+    assert full.gaps[0].start == pytest.approx(8.99)
+    assert dec.demonstration.metadata["sample_rate_hz"] < 50.0
+    err = np.max(np.abs(dec.demonstration.angles - full.demonstration.angles))
+    assert 0 < err < 1e-2, err

@@ -262,8 +262,16 @@ def _common_time_origin(streams: list) -> list:
     if len(origins) < 2:
         return streams
     ref = min(origins)
-    return [s if s.time_origin_ns in (None, ref) else
-            replace(s, time=s.time + (s.time_origin_ns - ref) / 1e9, time_origin_ns=ref) for s in streams]
+    return [s if s.time_origin_ns in (None, ref) else _shift_origin(s, ref) for s in streams]
+
+
+def _shift_origin(stream, ref: int):
+    """The stream with its times counted from ``ref`` (ns), and its native gaps if decimated."""
+    shift = (stream.time_origin_ns - ref) / 1e9
+    info, native = stream.info, getattr(stream, "info", {}).get("native")
+    if native is not None:
+        info = {**info, "native": replace(native, gap_time=native.gap_time + shift)}
+    return replace(stream, time=stream.time + shift, time_origin_ns=ref, info=info)
 
 
 def _join_split_recordings(streams: list) -> list:
@@ -296,7 +304,9 @@ def _join_native(group: list) -> NativeRate:
     """The :class:`NativeRate` of consecutive streams joined, some of them decimated.
 
     The step is the smallest of the parts'; gaps are the parts' own and the
-    joins longer than :data:`~.kinematics.GAP_FACTOR` steps.
+    joins longer than :data:`~.kinematics.GAP_FACTOR` steps; dropped samples
+    are summed (first place of the first part with some) and the first time
+    going backwards is kept.
     """
     parts = []
     for s in group:
@@ -318,8 +328,14 @@ def _join_native(group: list) -> NativeRate:
     gap_time, gap_duration, gap_place = (np.concatenate(x) for x in (gap_time, gap_duration, gap_place))
     order = np.argsort(gap_time, kind="stable")
     big = order[gap_duration[order] > kin.GAP_FACTOR * step]
-    return replace(parts[0], step=step, gap_time=gap_time[big], gap_duration=gap_duration[big],
-                   gap_place=gap_place[big], samples=sum(p.samples for p in parts))
+    invalid = next((p.invalid for p in parts if p.invalid[0]), parts[0].invalid)
+    repeated = next((p.repeated for p in parts if p.repeated[0]), parts[0].repeated)
+    return NativeRate(step=step, gap_time=gap_time[big], gap_duration=gap_duration[big],
+                      gap_place=gap_place[big],
+                      invalid=(sum(p.invalid[0] for p in parts), *invalid[1:]),
+                      repeated=(sum(p.repeated[0] for p in parts), repeated[1]),
+                      backwards=next((p.backwards for p in parts if p.backwards is not None), None),
+                      samples=sum(p.samples for p in parts))
 
 
 # ----------------------------------------------------------------------------- mapping
