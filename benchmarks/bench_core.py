@@ -16,10 +16,10 @@ import numpy as np
 from run import timeit
 
 from gesturecli import storage
-from gesturecli.gmm import GMM, em, kmeans_init
-from gesturecli.gmr import conditional_components, gmr, responsibilities
+from gesturecli.gmm import em, kmeans_init
+from gesturecli.gmr import gmr
 from gesturecli.incremental import classify
-from gesturecli.model import fit_model
+from gesturecli.model import demonstration_data, fit_model
 from gesturecli.synthetic import synthetic_demonstration
 
 
@@ -81,7 +81,6 @@ def bench_classify(n_models: int, repeat: int) -> list[dict]:
     models = [(f"m{i}", fit_model([d], n_components=4, seed=0)) for i, d in enumerate(demos)]
     probe = synthetic_demonstration(3, seed=999, n_samples=120)
     t_ours = timeit(lambda: classify(probe, models), repeat=repeat)
-    from gesturecli.model import demonstration_data
 
     def scipy_way():
         out = []
@@ -122,7 +121,6 @@ def bench_gmr(repeat: int) -> list[dict]:
     ref_mean, ref_cov = loop()
     ours = gmr(gmm, t)
     assert np.allclose(ours.mean, ref_mean) and np.allclose(ours.covariance, ref_cov)
-    assert responsibilities is not None and conditional_components is not None
     t_ours = timeit(lambda: gmr(gmm, t), repeat=repeat)
     t_loop = timeit(loop, repeat=max(1, repeat // 2))
     return [{"benchmark": "GMR, 1,000 time steps, K=6", "ours": t.size / t_ours,
@@ -176,4 +174,3 @@ def run(quick: bool = False) -> list[dict]:
 if __name__ == "__main__":
     for row in run(quick="--quick" in sys.argv):
         print(row)
-    assert GMM is not None

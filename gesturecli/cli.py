@@ -66,10 +66,10 @@ def _info(msg: str, quiet: bool = False) -> None:
 
 
 def _check_output(path: Path) -> None:
-    """Refuse early an output path in a missing folder (before any work)."""
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise OutputError(f"cannot write {path}: folder {folder} does not exist")
+    """Refuse early, before any work, an output path that storage could not write."""
+    from gesturecli.storage import check_output_folder
+
+    check_output_folder(path)
 
 
 def _parse_components(text: str) -> Optional[int]:

@@ -91,7 +91,8 @@ def _check_readable(path: Path, what: str) -> None:
         raise InputError(f"{what} {path} is not readable (permission denied)")
 
 
-def _check_output_folder(path: Path) -> None:
+def check_output_folder(path: Path) -> None:
+    """Refuse an output path whose folder is missing or not writable (:class:`OutputError`)."""
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise OutputError(f"cannot write {path}: folder {folder} does not exist")
@@ -109,7 +110,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     removed and the target is left untouched.
     """
     target = Path(path)
-    _check_output_folder(target)
+    check_output_folder(target)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
     os.close(fd)
     tmp_path = Path(tmp)

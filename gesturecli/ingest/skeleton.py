@@ -20,6 +20,7 @@ numerical work. Shipped skeletons live in ``gesturecli/data/skeletons``.
 from __future__ import annotations
 
 import re
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -163,11 +164,6 @@ def load_skeleton(spec: str | Path | None = None) -> Skeleton:
 
 
 def _load(spec: str | Path | None, seen: tuple[str, ...]) -> Skeleton:
-    try:
-        import tomllib
-    except ImportError:  # pragma: no cover - Python 3.10
-        import tomli as tomllib
-
     text_spec = "default" if spec is None else str(spec)
     path = shipped_path(text_spec) if text_spec in SHIPPED else Path(text_spec)
     if not path.exists():

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import tomllib
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -215,10 +216,6 @@ def read_joint_map(path: str | Path) -> JointMap:
     p = Path(path)
     if not p.is_file():
         raise InputError(f"joint map {p} does not exist" if not p.exists() else f"joint map {p} is not a file")
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-        raise InputError("reading a joint map needs Python 3.11 or newer (tomllib)") from None
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
