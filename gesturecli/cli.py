@@ -65,23 +65,30 @@ def _info(msg: str, quiet: bool = False) -> None:
         typer.echo(msg, err=True)
 
 
-def _check_output(path: Path) -> None:
-    """Refuse early, before any work, an output path that storage could not write."""
-    from gesturecli.storage import check_output_folder
+def _check_output(path: Path, *inputs: Optional[Path], text: bool = False, folder: bool = False) -> None:
+    """Refuse early, before any work, an output that could not or must not be written.
 
-    check_output_folder(path)
+    ``inputs`` are the command's inputs: an output that is one of them is refused. ``text``
+    accepts ``-`` (standard output); ``folder`` an output folder (see :func:`gesturecli.fileio.check_output`).
+    """
+    from gesturecli import fileio
+
+    fileio.check_output(path, [p for p in inputs if p is not None], text=text, folder=folder)
 
 
 def _parse_components(text: str) -> Optional[int]:
     """``--components``: None for 'auto' (BIC), else the integer K."""
-    from gesturecli.errors import DataError
+    from gesturecli.errors import UsageError
 
     if text == "auto":
         return None
     try:
-        return int(text)
+        value = int(text)
     except ValueError:
-        raise DataError(f"--components must be 'auto' or an integer, got {text!r}") from None
+        raise UsageError(f"--components must be 'auto' or an integer, got {text!r}") from None
+    if not 1 <= value <= _LIMITS["kmax"][1]:
+        raise UsageError(f"--components must be between 1 and {_LIMITS['kmax'][1]}, got {value}")
+    return value
 
 
 class CovarianceKind(str, Enum):
@@ -124,7 +131,7 @@ def fit(
     from gesturecli import model as gm
     from gesturecli import storage
 
-    _check_output(output)
+    _check_output(output, *demos)
     n_components = _parse_components(components)
     loaded = [storage.read_demonstration(p) for p in demos]
     model = gm.fit_model(
@@ -153,11 +160,14 @@ def reproduce(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Reproduce the gesture by GMR: time, joint angles and their standard deviations."""
+    from gesturecli import fileio, storage
     from gesturecli import model as gm
-    from gesturecli import storage
 
-    _check_output(output)
+    _check_output(output, model_path)
     model = storage.read_model(model_path)
+    n = steps or model.steps
+    fileio.check_memory(3 * 8 * n * (len(model.joint_names) ** 2 + model.n_latent ** 2),
+                        f"--steps {n} with {len(model.joint_names)} joints", "use fewer --steps")
     traj = gm.reproduce(model, steps=steps, covariance=covariance.value)
     storage.write_trajectory(traj, output)
     _info(f"wrote {output}: {traj.time.shape[0]} points x {len(traj.joint_names)} joints, "
@@ -216,7 +226,7 @@ def update(
     from gesturecli import incremental, storage
 
     target = output if output is not None else model_path
-    _check_output(target)
+    _check_output(target, demo_path)
     demo = storage.read_demonstration(demo_path)
     with storage.locked(model_path):
         model = storage.read_model(model_path)
@@ -338,22 +348,17 @@ class Spread(str, Enum):
 
 
 def _emit(text: str, output: Optional[Path], quiet: bool) -> None:
-    """Write command output to a file (atomically) or to stdout."""
-    if output is None:
-        sys.stdout.write(text)
-        sys.stdout.flush()
-        return
-    from gesturecli import storage
+    """Write command output to a file (atomically, with the command's other outputs) or to stdout (None, ``-``)."""
+    from gesturecli import fileio
 
-    storage.write_text_atomic(output, text)
-    _info(f"wrote {output}", quiet)
+    fileio.write_text(fileio.STDOUT if output is None else output, text)
+    if output is not None and not fileio.is_stdout(output):
+        _info(f"wrote {output}", quiet)
 
 
-def _check_folder_parent(folder: Path) -> None:
-    """Refuse early an output folder that cannot be created."""
-    if folder.exists() and not folder.is_dir():
-        raise OutputError(f"cannot write into {folder}: it is a file, not a folder")
-    _check_output(folder)
+def _check_folder_parent(folder: Path, *inputs: Optional[Path]) -> None:
+    """Refuse early an output folder that cannot be created or written into."""
+    _check_output(folder, *inputs, folder=True)
 
 
 @evaluate_app.command(
@@ -376,12 +381,12 @@ def evaluate_model(
     from gesturecli import evaluate, storage, tables
 
     if output is not None:
-        _check_output(output)
+        _check_output(output, model_path, *demos, text=True)
     if plot is not None:
         from gesturecli.plots import figure_format
 
         figure_format(plot)
-        _check_output(plot)
+        _check_output(plot, model_path, *demos)
     model = storage.read_model(model_path)
     loaded = [storage.read_demonstration(p) for p in demos]
     result = evaluate.evaluate_demonstrations(model, loaded, names=[str(p) for p in demos],
@@ -444,6 +449,27 @@ def _protocol_groups(paths: list[Path], gesture_opts: list[str]):
     if not groups:
         raise DataError("no demonstration given: pass DEMO files, folders, or --gesture NAME=FILE,...")
     return groups
+
+
+def _check_protocol_outputs(groups, method_list, plot: Optional[Path], save_models: Optional[Path]) -> None:
+    """Refuse, before the work, figure and model names that clash or land on something else."""
+    from gesturecli.errors import UsageError
+    from gesturecli.plots import safe_name
+
+    names: dict[str, str] = {}
+    for g in groups:
+        other = names.setdefault(safe_name(g), g)
+        if other != g and (plot is not None or save_models is not None):
+            raise UsageError(f"gestures {other!r} and {g!r} would write the same files ({safe_name(g)}); "
+                             "rename one with --gesture NAME=FILE,...")
+    if save_models is not None:
+        for name in names:
+            sub = save_models / name
+            if sub.exists() and not sub.is_dir():
+                raise UsageError(f"--save-models {save_models}: {sub} exists and is not a folder")
+            if sub.is_dir():
+                for m in method_list:
+                    _check_output(sub / f"{m}-1.h5")
 
 
 def _progress(total: int, quiet: bool):
@@ -509,19 +535,21 @@ def evaluate_protocol(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or summary on stderr.")] = False,
 ) -> None:
     """Run the paper's experiment: batch vs direct vs generative, -L of every model on every demonstration."""
-    from gesturecli import evaluate, storage, tables
+    from gesturecli import evaluate, fileio, storage, tables
     from gesturecli.errors import DataError
 
     method_list = evaluate.parse_methods(methods)
     if plot is not None and fig3_method not in method_list:
         raise DataError(f"--fig3-method {fig3_method} is not among --methods {','.join(method_list)}")
     n_components = _parse_components(components)
+    named = [Path(f) for g in gesture or [] for f in g.partition("=")[2].split(",") if f.strip()]
     if output is not None:
-        _check_output(output)
+        _check_output(output, *(paths or []), *named, text=True)
     for folder in (plot, save_models):
         if folder is not None:
-            _check_folder_parent(folder)
+            _check_folder_parent(folder, *(paths or []), *named)
     groups = _protocol_groups(list(paths or []), list(gesture or []))
+    _check_protocol_outputs(groups, method_list, plot, save_models)
     settings = evaluate.ProtocolSettings(
         steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components, kmax=kmax,
         n_samples=samples, sample_covariance=sample_covariance.value, seed=seed, reg_covar=reg_covar, tol=tol)
@@ -541,18 +569,17 @@ def evaluate_protocol(
     if plot is not None:
         from gesturecli import plots
 
-        plot.mkdir(exist_ok=True)
+        fileio.make_output_folder(plot)
         written = plots.plot_protocol(summary, plot, fmt=plot_format.value, fig3_method=fig3_method,
                                       dim=fig3_dim, spread=spread.value)
         _info(f"wrote {len(written)} figures in {plot}", quiet)
     if save_models is not None:
         from gesturecli.plots import safe_name
 
-        save_models.mkdir(exist_ok=True)
+        fileio.make_output_folder(save_models)
         count = 0
         for g, r in summary.results.items():
-            sub = save_models / safe_name(g)
-            sub.mkdir(exist_ok=True)
+            sub = fileio.make_output_folder(save_models / safe_name(g))
             for m in r.methods:
                 for k, model in enumerate(r.models[m], start=1):
                     storage.write_model(model, sub / f"{m}-{k}.h5")
@@ -567,11 +594,13 @@ def evaluate_protocol(
 
 
 def _parse_size(text: str) -> tuple[int, int]:
-    from gesturecli.errors import DataError
+    from gesturecli.errors import UsageError
 
     w, sep, h = text.lower().partition("x")
     if not sep or not w.strip().isdigit() or not h.strip().isdigit():
-        raise DataError(f"--size must be WIDTHxHEIGHT in pixels, e.g. 320x240, got {text!r}")
+        raise UsageError(f"--size must be WIDTHxHEIGHT in pixels, e.g. 320x240, got {text!r}")
+    if not (16 <= int(w) <= 4096 and 16 <= int(h) <= 4096):
+        raise UsageError(f"--size must be between 16x16 and 4096x4096, got {text}")
     return int(w), int(h)
 
 
@@ -635,7 +664,16 @@ def render(
     from gesturecli.robot import render as rr
 
     width, height = _parse_size(size)
-    rr.check_output(output)
+    inputs = (input_path, beside, urdf, joint_map)
+    rr.check_output(output, [p for p in inputs if p is not None])
+    if hand_paths:
+        for side in rr.hand_path_files(output):
+            _check_output(side, *inputs)
+    if frames is not None:
+        from gesturecli import fileio
+
+        fileio.check_memory(frames * width * height * 4.0, f"--frames {frames} at --size {size}",
+                            "use fewer --frames, a smaller --size, or a folder of PNG frames")
     request = rr.RenderRequest(
         input=input_path, output=output, width=width, height=height, fps=fps, n_frames=frames,
         camera=rr.CameraSpec(yaw=camera_yaw, pitch=camera_pitch, distance=camera_distance,
@@ -724,7 +762,8 @@ def ingest_command(
     from gesturecli.errors import DataError
     from gesturecli.ingest import pipeline
 
-    _check_output(output)
+    _check_output(output, *inputs, *(calibration or []),
+                  Path(skeleton) if skeleton and Path(skeleton).is_file() else None)
     pairs = {}
     for item in mapping or []:
         key, sep, seg = item.rpartition("=")
@@ -822,6 +861,7 @@ def sample_data_command(
     """Simulate ten basketball officials' signals, recorded by motion sensors and kinesthetically."""
     from gesturecli.sampledata.generate import SLOTS, generate
 
+    _check_output(out_dir, folder=True)
     wanted = [g.strip() for g in gestures.split(",") if g.strip()] if gestures else None
     n_slots = sum(1 for s in SLOTS if s.training != held_back)
     bar, advance = _progress(n_slots * (len(wanted) if wanted else 10), quiet)
@@ -844,19 +884,165 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):  #
     sys.stderr.write(f"warning: {message}\n")
 
 
+#: Bounds of numeric options, by option name, then (command, name): what each command can do.
+#: Documented in docs/cli.md#limits; a value outside is a usage error (exit 2). Every float
+#: option must also be finite.
+_LIMITS: dict = {
+    "seed": (0, 2**64 - 1),
+    "max_iter": (1, 100_000),
+    "kmax": (1, 100),
+    "steps": (2, 100_000),
+    "samples": (1, 1_000),
+    "latent_dims": (1, 1_000),
+    "variance": (1e-9, 1.0),
+    "reg_covar": (0.0, 1e6),
+    "tol": (0.0, 1.0),
+    "alpha": (1e-9, 1.0),
+    "fps": (0.01, 1_000.0),
+    "frames": (1, 100_000),
+    "fig3_dim": (1, 1_000),
+    "calibration_frames": (1, 1_000_000),
+    "max_gap": (0.0, 86_400.0),
+    "rate": (0.01, 1e6),
+    "camera_pitch": (-90.0, 90.0),
+    "camera_yaw": (-360.0, 360.0),
+    "camera_distance": (1e-3, 1e3),
+    "camera_height": (-1e3, 1e3),
+    ("ingest", "steps"): (0, 1_000_000),
+    ("render", "steps"): (2, 100_000),
+}
+
+
+def _limits_for(command: str, name: str):
+    return _LIMITS.get((command, name), _LIMITS.get(name))
+
+
+def _bounded(command: str, param) -> None:
+    """Make ``param`` (a click parameter) refuse non-finite floats and values outside :data:`_LIMITS`."""
+    import math
+
+    from gesturecli.errors import UsageError
+
+    limits = _limits_for(command, param.name or "")
+    previous = param.callback
+
+    def check(ctx, par, value):
+        values = value if isinstance(value, (list, tuple)) else [value]
+        opt = max(getattr(par, "opts", None) or [par.name or "?"], key=len)
+        for v in values:
+            if isinstance(v, float) and not math.isfinite(v):
+                raise UsageError(f"{opt} {v}: must be a finite number")
+            if limits is not None and isinstance(v, (int, float)) and not isinstance(v, bool):
+                lo, hi = limits
+                if not lo <= v <= hi:
+                    raise UsageError(f"{opt} {v}: must be between {lo:g} and {hi:g}" if isinstance(lo, float)
+                                     else f"{opt} {v}: must be between {lo} and {hi}")
+        return previous(ctx, par, value) if previous is not None else value
+
+    param.callback = check
+
+
+def _command():
+    """The click command tree of :data:`app`, every numeric option bounded (see :data:`_LIMITS`)."""
+    cmd = typer.main.get_command(app)
+
+    def walk(group, name: str) -> None:
+        for sub_name, sub in getattr(group, "commands", {}).items():
+            walk(sub, sub_name)
+        for param in getattr(group, "params", []):
+            if not getattr(param, "is_eager", False):
+                _bounded(name, param)
+
+    walk(cmd, "")
+    return cmd
+
+
+class _Stdout:
+    """Standard output that turns a failed write (closed, disk full) into an :class:`OutputError`.
+
+    A closed pipe stays a :class:`BrokenPipeError`, which ``main`` ends quietly.
+    """
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+
+    def _fail(self, exc: Optional[OSError]):
+        why = "it is closed" if exc is None else (exc.strerror or str(exc))
+        return OutputError(f"cannot write to standard output: {why}")
+
+    def write(self, text: str) -> int:
+        if self._stream is None:
+            raise self._fail(None)
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            raise
+        except (OSError, ValueError) as exc:
+            raise self._fail(exc if isinstance(exc, OSError) else None) from None
+
+    def flush(self) -> None:
+        if self._stream is None:
+            return
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            raise
+        except (OSError, ValueError) as exc:
+            raise self._fail(exc if isinstance(exc, OSError) else None) from None
+
+    def isatty(self) -> bool:
+        return self._stream is not None and self._stream.isatty()
+
+    def fileno(self) -> int:
+        if self._stream is None:
+            raise OSError(9, "standard output is closed")
+        return self._stream.fileno()
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _quiet_stdout() -> None:
+    """Point file descriptor 1 at /dev/null so the interpreter's last flush cannot fail again."""
+    import contextlib
+
+    with contextlib.suppress(OSError, ValueError):
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, 1)
+        os.close(fd)
+    with contextlib.suppress(Exception):
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - lives until the process ends
+
+
+_NUMPY_WARNINGS = r"(invalid value|divide by zero|overflow|underflow) encountered"
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Run the command line; exit with the documented code."""
+    """Run the command line; exit with the documented code.
+
+    Every command runs in one :func:`gesturecli.fileio.transaction`: its outputs appear together
+    at its end, and none when it fails or is interrupted.
+    """
     try:  # typer >= 0.20 vendors click; earlier versions use the click package
         from typer._click.exceptions import ClickException
     except ImportError:  # pragma: no cover - depends on the installed typer
         from click.exceptions import ClickException
     from typer import Abort, Exit
 
+    from gesturecli import fileio
+
     warnings.showwarning = _show_warning
+    # numpy's floating-point warnings say nothing a user can act on: the values they flag are
+    # checked where they matter (finite data, models checked on read) and refused with a reason.
+    warnings.filterwarnings("ignore", message=_NUMPY_WARNINGS, category=RuntimeWarning)
     debug = bool(os.environ.get("GESTURECLI_DEBUG"))
+    original_stdout = sys.stdout
+    sys.stdout = _Stdout(sys.stdout)  # type: ignore[assignment]
     try:
-        rv = app(args=argv, prog_name="gesturecli", standalone_mode=False)
-        code = rv if isinstance(rv, int) else 0
+        with fileio.transaction():
+            rv = _command()(args=argv, prog_name="gesturecli", standalone_mode=False)
+            code = rv if isinstance(rv, int) else 0
+        sys.stdout.flush()
     except Exit as exc:
         code = exc.exit_code
     except ClickException as exc:
@@ -867,13 +1053,14 @@ def main(argv: list[str] | None = None) -> None:
             raise
         sys.stderr.write(f"error: {exc}\n")
         code = exc.exit_code
+        if isinstance(exc, OutputError) and "standard output" in str(exc):
+            _quiet_stdout()
     except (KeyboardInterrupt, Abort):
         sys.stderr.write("interrupted: no output was written\n")
         code = EXIT_INTERRUPTED
     except BrokenPipeError:
         code = 0
-        with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), sys.stdout.fileno())
+        _quiet_stdout()
     except MemoryError:
         sys.stderr.write("error: out of memory\n")
         code = EXIT_INTERNAL
@@ -885,4 +1072,6 @@ def main(argv: list[str] | None = None) -> None:
             "(a bug in gesturecli; rerun with GESTURECLI_DEBUG=1 for the traceback and report it)\n"
         )
         code = EXIT_INTERNAL
+    if isinstance(sys.stdout, _Stdout):
+        sys.stdout = original_stdout
     sys.exit(code)

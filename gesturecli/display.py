@@ -6,8 +6,6 @@ plain text (for people). No computation beyond formatting.
 
 from __future__ import annotations
 
-import json
-import sys
 from typing import Any
 
 import numpy as np
@@ -74,7 +72,9 @@ def model_summary(model: GestureModel, path: str = "") -> dict[str, Any]:
 
 def print_json(data: Any) -> None:
     """Print JSON to stdout."""
-    sys.stdout.write(json.dumps(data, indent=2, allow_nan=False, default=_json_default) + "\n")
+    from gesturecli.fileio import json_text, write_stdout
+
+    write_stdout(json_text(data, default=_json_default))
 
 
 def _json_default(obj):

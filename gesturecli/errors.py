@@ -9,7 +9,9 @@ code    exception                     meaning
 ======  ============================  ==============================================
 0       -                             success
 1       (unexpected)                  internal error, a bug: please report it
-2       (usage)                       bad command-line usage (unknown option, ...)
+2       :class:`UsageError`           bad command-line usage (unknown option, an
+                                      invalid or out-of-range value, an output that
+                                      is one of the inputs)
 3       :class:`InputError`           an input file is missing, unreadable or of
                                       the wrong format or version
 4       :class:`DataError`            the data cannot be used: NaN/Inf, joints that
@@ -41,6 +43,12 @@ class GestureError(Exception):
     """Base class of the errors a user can cause; ``exit_code`` is the CLI's."""
 
     exit_code = EXIT_INTERNAL
+
+
+class UsageError(GestureError):
+    """Bad command-line usage: an invalid or out-of-range option value, an output that is an input."""
+
+    exit_code = EXIT_USAGE
 
 
 class InputError(GestureError):

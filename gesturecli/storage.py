@@ -13,21 +13,18 @@ schemas are documented field by field in ``docs/formats.md``.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import hashlib
 import io
 import json
-import os
-import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
 from gesturecli import __version__
 from gesturecli.demonstration import Demonstration
-from gesturecli.errors import DataError, InputError, OutputError
+from gesturecli.errors import DataError, GestureError, InputError
+from gesturecli.fileio import atomic_path, check_input, check_output, locked, write_text  # noqa: F401
 from gesturecli.gmm import GMM
 from gesturecli.latent import LatentSpace
 from gesturecli.model import BICTable, GestureModel, HistoryEntry, Trajectory
@@ -83,80 +80,12 @@ def hdf5_format(path: str | Path) -> str | None:
 
 
 def _check_readable(path: Path, what: str) -> None:
-    if not path.exists():
-        raise InputError(f"{what} {path} does not exist")
-    if path.is_dir():
-        raise InputError(f"{what} {path} is a folder, not a file")
-    if not os.access(path, os.R_OK):
-        raise InputError(f"{what} {path} is not readable (permission denied)")
+    check_input(path, what)
 
 
 def check_output_folder(path: Path) -> None:
-    """Refuse an output path whose folder is missing or not writable (:class:`OutputError`)."""
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise OutputError(f"cannot write {path}: folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise OutputError(f"cannot write {path}: folder {folder} is not writable")
-
-
-@contextlib.contextmanager
-def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success rename it over ``path``.
-
-    The temporary file is fsynced before the rename and the folder after, so
-    the target is either the old file or the new one, whole, even after a
-    crash, ``kill -9`` or Ctrl-C. On any exception the temporary file is
-    removed and the target is left untouched.
-    """
-    target = Path(path)
-    check_output_folder(target)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
-    os.close(fd)
-    tmp_path = Path(tmp)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
-    try:
-        yield tmp_path
-        with open(tmp_path, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp_path, target)
-        with contextlib.suppress(OSError):
-            dir_fd = os.open(target.parent or ".", os.O_RDONLY)
-            try:
-                os.fsync(dir_fd)
-            finally:
-                os.close(dir_fd)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp_path.unlink()
-        raise
-
-
-@contextlib.contextmanager
-def locked(path: str | Path) -> Iterator[None]:
-    """Hold an exclusive advisory lock for a read-modify-write of ``path``.
-
-    The lock is taken with ``fcntl.flock`` on a sidecar file ``PATH.lock``
-    (the model itself is replaced by rename, so it cannot carry the lock).
-    Concurrent ``gesturecli update`` processes on one model therefore run one
-    after the other and none of their updates is lost. The lock is released
-    when the process ends, even by ``kill -9``.
-    """
-    import fcntl
-
-    lock_path = Path(str(path) + ".lock")
-    try:
-        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
-    except OSError as exc:
-        raise OutputError(f"cannot create lock file {lock_path}: {exc.strerror}") from None
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
-        yield
-    finally:
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        os.close(fd)
+    """Refuse an output path that cannot be written (:func:`gesturecli.fileio.check_output`)."""
+    check_output(path)
 
 
 # ----------------------------------------------------------------------------- demonstrations
@@ -388,7 +317,7 @@ def write_model(model: GestureModel, path: str | Path) -> None:
         If the folder does not exist or is not writable.
     """
     p = Path(path)
-    with atomic_path(p) as tmp:
+    with atomic_path(p, lock=True) as tmp:  # the lock: stale temporaries are only removed under it
         _write_model_h5(model, tmp)
 
 
@@ -469,13 +398,57 @@ def read_model(path: str | Path) -> GestureModel:
     h5py = _h5py()
     try:
         with h5py.File(p, "r") as f:
-            return _read_model_h5(f, p)
-    except InputError:
+            model = _read_model_h5(f, p)
+    except (InputError, DataError):
         raise
     except KeyError as exc:
         raise InputError(f"model {p} is incomplete: missing {exc}") from None
-    except (OSError, ValueError, TypeError) as exc:
+    except (OSError, ValueError, TypeError, IndexError) as exc:
         raise InputError(f"cannot read model {p} (truncated or corrupt?): {exc}") from None
+    problem = model_problem(model)
+    if problem is not None:
+        raise DataError(f"model {p} holds invalid values: {problem}")
+    return model
+
+
+def model_problem(model: GestureModel) -> str | None:
+    """What makes a model's values unusable, or None: the checks every model read passes.
+
+    Finite values everywhere; priors non-negative summing to 1; covariances
+    symmetric positive definite; cumulated posteriors non-negative; positive
+    duration, T, N and counts; a history without negative counts.
+    """
+    g, lat = model.gmm, model.latent
+    for name, arr in (("latent mean", lat.mean), ("latent projection", lat.projection),
+                      ("latent eigenvalues", lat.eigenvalues)):
+        if not np.all(np.isfinite(arr)):
+            return f"{name} contain NaN or infinity"
+    if np.any(g.priors < 0) or abs(float(g.priors.sum()) - 1.0) > 1e-6:
+        return f"the priors must be non-negative and sum to 1, they sum to {float(g.priors.sum()):.6g}"
+    if np.any(g.cumulated_posteriors < 0):
+        return "negative cumulated posteriors E_k"
+    for k, cov in enumerate(g.covariances):
+        scale = max(float(np.max(np.abs(cov))), np.finfo(float).tiny)
+        if np.max(np.abs(cov - cov.T)) > 1e-8 * scale:
+            return f"covariance {k + 1} is not symmetric"
+        try:
+            np.linalg.cholesky(cov)
+        except np.linalg.LinAlgError:
+            return f"covariance {k + 1} is not positive definite"
+    scalars = {"mean_duration": model.mean_duration, "alpha": model.alpha, "reg_covar": model.reg_covar,
+               "tol": model.tol}
+    for name, v in scalars.items():
+        if not np.isfinite(v) or v < 0 or (name == "mean_duration" and v == 0):
+            return f"{name} = {v!r} (must be finite and {'positive' if name == 'mean_duration' else '>= 0'})"
+    if model.steps < 2 or model.n_points < 1 or model.n_demonstrations < 1 or model.max_iter < 1:
+        return (f"T = {model.steps}, N = {model.n_points}, {model.n_demonstrations} demonstration(s), "
+                f"max_iter = {model.max_iter}: each must be positive (T at least 2)")
+    if any(np.isnan(v) for v in model.reference_log_likelihoods):
+        return "NaN reference log-likelihoods"
+    for e in model.history:
+        if min(e.n_points_added, e.n_points, e.n_demonstrations) < 0 or np.isnan(e.log_likelihood):
+            return f"history entry {e.timestamp!r} has negative counts or a NaN log-likelihood"
+    return None
 
 
 def _read_model_h5(f, p: Path) -> GestureModel:
@@ -499,10 +472,12 @@ def _read_model_h5(f, p: Path) -> GestureModel:
             covariances=need("gmm/covariances"),
             cumulated_posteriors=need("gmm/cumulated_posteriors"),
         )
+    except InputError:
+        raise
     except DataError as exc:
         raise InputError(f"model {p} is inconsistent: {exc}") from None
-    except Exception as exc:  # NumericalError: NaN saved by some other tool
-        raise InputError(f"model {p} holds invalid parameters: {exc}") from None
+    except GestureError as exc:  # NumericalError: NaN saved by some other tool
+        raise DataError(f"model {p} holds invalid values: {exc}") from None
     names = tuple(_str_list(need("joints/names")))
     if latent.projection.shape != (latent.projection.shape[0], len(names)) or \
             gmm.n_dims != latent.n_latent + 1:
@@ -523,6 +498,10 @@ def _read_model_h5(f, p: Path) -> GestureModel:
         cols = {n: _str_list(h[n]) for n in ("timestamp", "method", "source", "sha256", "version")}
         ints = {n: [int(v) for v in h[n][()]] for n in ("n_points_added", "n_points", "n_demonstrations")}
         lls = [float(v) for v in h["log_likelihood"][()]]
+        lengths = {len(v) for v in (*cols.values(), *ints.values(), lls)}
+        if len(lengths) > 1:
+            raise DataError(f"model {p} holds invalid values: the /history columns have different "
+                            f"lengths ({', '.join(map(str, sorted(lengths)))})")
         history = tuple(
             HistoryEntry(
                 timestamp=cols["timestamp"][i], method=cols["method"][i], source=cols["source"][i],
@@ -590,16 +569,8 @@ def find_demonstrations(folder: str | Path) -> list[Path]:
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write a text file (UTF-8) atomically: the target is the old file or the new one, whole.
-
-    Raises
-    ------
-    OutputError
-        If the folder does not exist or is not writable.
-    """
-    with atomic_path(path) as tmp:
-        with open(tmp, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
+    """Write a text file (UTF-8) atomically (:func:`gesturecli.fileio.write_text`)."""
+    write_text(path, text)
 
 
 # ----------------------------------------------------------------------------- trajectories

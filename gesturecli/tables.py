@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -124,7 +123,9 @@ def to_text(tables: list[Table], decimals: int = 3) -> str:
 
 def to_json(data: Any) -> str:
     """JSON text of plain data (dicts, lists, numbers, strings), indented, no NaN."""
-    return json.dumps(data, indent=2, allow_nan=False) + "\n"
+    from gesturecli.fileio import json_text
+
+    return json_text(data)
 
 
 def render(tables: list[Table], fmt: str, *, data: Any = None, csv_table: Table | None = None) -> str:

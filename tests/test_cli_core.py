@@ -246,7 +246,7 @@ def test_usage_errors_exit_2(files):
     proc = run_cli("reproduce", files["model"], "-o", "x.csv", "--covariance", "nope")
     assert proc.returncode == EXIT_USAGE
     proc = run_cli("fit", files["demos"][0], "-o", "x.h5", "--components", "many")
-    assert_clean_error(proc, EXIT_DATA)
+    assert_clean_error(proc, EXIT_USAGE)  # an invalid option value is a usage error
 
 
 def test_wrong_format_version(files, tmp_path):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gesturecli import storage
-from gesturecli.errors import EXIT_DATA, EXIT_INPUT, EXIT_OUTPUT
+from gesturecli.errors import EXIT_DATA, EXIT_INPUT, EXIT_OUTPUT, EXIT_USAGE
 from gesturecli.joints import ROBOT_JOINTS
 
 from conftest import assert_clean_error, run_cli
@@ -107,7 +107,7 @@ def test_real_mvnx_ingests_with_the_mvn_skeleton(realdata, tmp_path):
     (("{tmp}/bag", "--skeleton", "nosuch"), EXIT_INPUT, "shipped skeletons"),
     (("{tmp}/bag", "--map", "x"), EXIT_DATA, "ID=SEGMENT"),
     (("{tmp}/bag", "--map", "/imu/torso=tail"), EXIT_INPUT, "not a segment"),
-    (("{tmp}/bag", "--max-gap", "-1"), EXIT_DATA, "--max-gap"),
+    (("{tmp}/bag", "--max-gap", "-1"), EXIT_USAGE, "--max-gap"),
 ])
 def test_error_cases(tmp_path, theta, args, code, message):
     H.write_segment_bag(tmp_path / "bag", theta[:40])

@@ -10,7 +10,7 @@ from PIL import Image
 
 from gesturecli import model as gm
 from gesturecli import storage
-from gesturecli.errors import EXIT_DATA, EXIT_INPUT, EXIT_OUTPUT
+from gesturecli.errors import EXIT_DATA, EXIT_INPUT, EXIT_OUTPUT, EXIT_USAGE
 from gesturecli.joints import ROBOT_JOINTS
 from gesturecli.synthetic import synthetic_demonstration
 
@@ -103,11 +103,11 @@ def test_render_with_another_urdf_and_joint_map(tmp_path, trajectory_csv):
 def test_render_errors_are_clean_and_leave_nothing(tmp_path, trajectory_csv):
     out = tmp_path / "x.gif"
     assert_clean_error(run_cli("render", tmp_path / "none.h5", "-o", out), EXIT_INPUT)
-    assert_clean_error(run_cli("render", trajectory_csv, "-o", out, "--size", "64by48"), EXIT_DATA)
-    assert_clean_error(run_cli("render", trajectory_csv, "-o", out, "--size", "8x8"), EXIT_DATA)
+    assert_clean_error(run_cli("render", trajectory_csv, "-o", out, "--size", "64by48"), EXIT_USAGE)
+    assert_clean_error(run_cli("render", trajectory_csv, "-o", out, "--size", "8x8"), EXIT_USAGE)
     assert_clean_error(run_cli("render", trajectory_csv, "-o", tmp_path / "x.avi"), EXIT_OUTPUT)
     assert_clean_error(run_cli("render", trajectory_csv, "-o", tmp_path / "no" / "x.gif"), EXIT_OUTPUT)
-    assert_clean_error(run_cli("render", trajectory_csv, "-o", out, "--camera-pitch", "95"), EXIT_DATA)
+    assert_clean_error(run_cli("render", trajectory_csv, "-o", out, "--camera-pitch", "95"), EXIT_USAGE)
     bad_map = tmp_path / "bad.toml"
     bad_map.write_text("[joints]\nr_elbow_flexion = 3\n", encoding="utf-8")
     proc = run_cli("render", trajectory_csv, "-o", out, "--joint-map", bad_map)

@@ -130,10 +130,10 @@ def detect_format(path: Path) -> str:
     InputError
         Missing path, or a file none of the readers recognises.
     """
+    from gesturecli.fileio import check_input
     from gesturecli.ingest import csvfmt, mvnx, rosbag, xsens
 
-    if not path.exists():
-        raise InputError(f"{path} does not exist")
+    check_input(path, "", folder_ok=True)
     if rosbag.is_rosbag(path):
         return "rosbag"
     if path.is_dir():
@@ -169,13 +169,12 @@ def expand_inputs(inputs: Sequence[str | Path]) -> list[tuple[Path, bool]]:
         Each path, and whether it came from expanding a folder (such files
         are skipped when no reader recognises them).
     """
+    from gesturecli.fileio import check_input
     from gesturecli.ingest import rosbag
 
     out: list[tuple[Path, bool]] = []
     for raw in inputs:
-        p = Path(raw)
-        if not p.exists():
-            raise InputError(f"input {p} does not exist")
+        p = check_input(raw, "input", folder_ok=True)
         if p.is_dir() and not rosbag.is_rosbag(p):
             files = sorted(f for f in p.iterdir() if not f.name.startswith("."))
             if not files:

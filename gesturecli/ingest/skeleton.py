@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gesturecli.errors import InputError
+from gesturecli.fileio import check_input
 from gesturecli.joints import ROBOT_JOINTS
 
 #: Reserved proximal name: the neutral heading frame found by calibration.
@@ -172,6 +173,7 @@ def _load(spec: str | Path | None, seen: tuple[str, ...]) -> Skeleton:
         raise InputError(f"skeleton {text_spec} does not exist{hint}")
     if path.is_dir():
         raise InputError(f"skeleton {path} is a folder, not a TOML file")
+    check_input(path, "skeleton")
     key = str(path.resolve())
     if key in seen:
         raise InputError(f"skeleton {path}: 'extends' loops back to itself")

@@ -7,7 +7,6 @@ the line and, for a cell, the column.
 from __future__ import annotations
 
 import math
-import os
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli.errors import InputError
+from gesturecli.fileio import check_input
 
 #: Cells read as "no value".
 EMPTY_CELLS = frozenset({"", "nan", "NaN", "NAN", "-nan", "N/A", "n/a", "NA"})
@@ -22,13 +22,8 @@ SEPARATORS = ("\t", ";", ",", " ")
 
 
 def check_file(path: Path) -> None:
-    """Refuse a missing, unreadable or folder path with an :class:`InputError`."""
-    if not path.exists():
-        raise InputError(f"{path} does not exist")
-    if path.is_dir():
-        raise InputError(f"{path} is a folder, not a file")
-    if not os.access(path, os.R_OK):
-        raise InputError(f"{path} is not readable (permission denied)")
+    """Refuse a missing, unreadable, folder or non-regular path (:func:`gesturecli.fileio.check_input`)."""
+    check_input(path, what="")
 
 
 def text_lines(path: Path) -> Iterator[tuple[int, str]]:

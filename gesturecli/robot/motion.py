@@ -60,9 +60,10 @@ def load_motion(path: str | Path, steps: int | None = None) -> Motion:
         From the readers, naming the file.
     """
     from gesturecli import storage
+    from gesturecli.fileio import check_input
 
-    p = Path(path)
-    fmt = storage.hdf5_format(p) if p.exists() else None
+    p = check_input(path, "input")
+    fmt = storage.hdf5_format(p)
     if fmt == storage.MODEL_FORMAT:
         from gesturecli import model as gm
 

@@ -17,10 +17,9 @@ import functools
 import importlib.util
 import math
 import os
-import shutil
-import tempfile
+import re
 import warnings
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -287,27 +286,35 @@ def video_writer_available() -> bool:
     return all(importlib.util.find_spec(m) is not None for m in ("imageio", "imageio_ffmpeg"))
 
 
-def check_output(path: str | Path) -> str:
-    """Refuse early an output that cannot be written; returns its kind (see :func:`output_kind`)."""
+_FRAME_NAME = re.compile(r"^frame_\d{5}\.png$")
+
+
+def _is_frame(entry: os.DirEntry) -> bool:
+    """An entry this module writes in a folder of frames: a regular ``frame_NNNNN.png`` file."""
+    return bool(_FRAME_NAME.match(entry.name)) and entry.is_file(follow_symlinks=False)
+
+
+def check_output(path: str | Path, inputs: Sequence[str | Path] = ()) -> str:
+    """Refuse early an output that cannot be written; returns its kind (see :func:`output_kind`).
+
+    A folder of frames may exist only if it holds nothing but frames this module wrote.
+    """
+    from gesturecli.fileio import check_output as check_path
+    from gesturecli.fileio import folder_is_ours
+
     kind = output_kind(path)
     p = Path(path)
-    folder = p.parent if str(p.parent) else Path(".")
-    if not folder.is_dir():
-        raise OutputError(f"cannot write {p}: folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise OutputError(f"cannot write {p}: folder {folder} is not writable")
+    check_path(p, inputs, folder=kind == "png")
     if kind == "mp4" and not video_writer_available():
         raise OutputError(
             f"cannot write {p}: MP4 needs imageio and imageio-ffmpeg (pip install 'gesturecli[video]'); "
             "or write a .gif or a folder of PNG frames"
         )
-    if kind == "png" and p.exists():
-        if not p.is_dir():
-            raise OutputError(f"cannot write frames into {p}: it is a file, not a folder")
-        strangers = [q.name for q in p.iterdir() if not (q.name.startswith("frame_") and q.suffix == ".png")]
-        if strangers:
+    if kind == "png" and p.is_dir():
+        stranger = folder_is_ours(p, _is_frame)
+        if stranger is not None:
             raise OutputError(
-                f"cannot write frames into {p}: it holds other files ({strangers[0]}, ...); "
+                f"cannot write frames into {p}: it holds other files ({stranger}, ...); "
                 "give a new or empty folder"
             )
     return kind
@@ -327,7 +334,7 @@ def write_animation(frames: Iterable, path: str | Path, fps: float) -> int:
     int
         Number of frames written.
     """
-    from gesturecli.storage import atomic_path
+    from gesturecli.fileio import atomic_path
 
     kind = check_output(path)
     p = Path(path)
@@ -371,20 +378,14 @@ def write_animation(frames: Iterable, path: str | Path, fps: float) -> int:
 def _write_png_folder(frames: Iterable, p: Path) -> int:
     from PIL import Image
 
-    parent = p.parent if str(p.parent) else Path(".")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{p.name}.", suffix=".tmp", dir=parent))
-    try:
-        n = 0
+    from gesturecli.fileio import atomic_folder
+
+    n = 0
+    with atomic_folder(p, owned=_is_frame) as tmp:
         for n, f in enumerate(frames, start=1):
             img = f if isinstance(f, Image.Image) else Image.fromarray(f)
             img.save(tmp / f"frame_{n - 1:05d}.png", format="PNG")
         os.chmod(tmp, 0o777 & ~_umask())
-        if p.exists():
-            shutil.rmtree(p)
-        os.replace(tmp, p)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return n
 
 

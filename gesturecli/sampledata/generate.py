@@ -37,7 +37,6 @@ from pathlib import Path
 
 import numpy as np
 
-from gesturecli.errors import OutputError
 from gesturecli.sampledata import writers
 from gesturecli.sampledata.gestures import GESTURES, Gesture, get_gesture
 from gesturecli.sampledata.recording import (
@@ -282,15 +281,12 @@ def generate(out_dir: str | Path, seed: int = 0, gestures: Sequence[str | int] |
     """
     picked = {get_gesture(g).number for g in gestures} if gestures else None
     chosen = [g for g in GESTURES if picked is None or g.number in picked]
-    root = Path(out_dir)
-    try:
-        root.mkdir(exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"cannot create {root}: {exc.strerror or exc}") from None
+    from gesturecli.fileio import make_output_folder
+
+    root = make_output_folder(out_dir)
     entries = []
     for g in chosen:
-        folder = root / g.folder
-        folder.mkdir(exist_ok=True)
+        folder = make_output_folder(root / g.folder)
         for slot in SLOTS:
             if slot.training == held_back:
                 continue
@@ -306,7 +302,7 @@ def generate(out_dir: str | Path, seed: int = 0, gestures: Sequence[str | int] |
 
 
 def _write_text(path: Path, text: str) -> None:
-    from gesturecli.storage import atomic_path
+    from gesturecli.fileio import atomic_path
 
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")

@@ -17,15 +17,10 @@ a temporary name beside the target and renamed into place.
 from __future__ import annotations
 
 import contextlib
-import os
-import shutil
-import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-
-from gesturecli.errors import OutputError
 
 #: Version strings written in the Xsens export headers (those of MT Manager 2022.2).
 XSENS_HEADER = (
@@ -47,26 +42,11 @@ XSENS_HEADER = (
 XSENS_TICKS = 10_000
 
 
-@contextlib.contextmanager
-def _atomic_target(path: Path) -> Iterator[Path]:
-    """Yield a fresh temporary path beside ``path``; on success move it over ``path``."""
-    path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise OutputError(f"cannot write {path}: folder {parent} does not exist")
-    tmp_dir = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=parent))
-    tmp = tmp_dir / path.name
-    try:
-        yield tmp
-        if path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path)
-        elif path.exists():
-            path.unlink()
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
-    finally:
-        shutil.rmtree(tmp_dir, ignore_errors=True)
+def _atomic_target(path: Path):
+    """A fresh path beside ``path``, moved over it on success (:func:`gesturecli.fileio.atomic_entry`)."""
+    from gesturecli.fileio import atomic_entry
+
+    return atomic_entry(path)
 
 
 def _split_ns(t_ns: int) -> tuple[int, int]:

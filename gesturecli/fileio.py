@@ -1,0 +1,713 @@
+"""File safety: the one home of how gesturecli reads inputs and writes outputs.
+
+Every writer (models, demonstrations, trajectories, tables, figures,
+animations, sample data) goes through :func:`atomic_path` or
+:func:`atomic_folder`; every command checks its inputs with
+:func:`check_input` and its outputs with :func:`check_output` before any work.
+The rules, documented in ``docs/cli.md#files``:
+
+* An output never replaces one of the command's inputs (same device and
+  inode, through links too), a folder, or a file that is not a regular file
+  (device, FIFO, socket): :class:`~gesturecli.errors.UsageError` /
+  :class:`~gesturecli.errors.OutputError` before the work starts.
+* An output that is a symbolic link is written where the link points
+  (atomically, beside the real file); the link stays.
+* ``-`` as an output means standard output, for text outputs only.
+* Outputs are written to hidden temporaries (``.NAME.XXXXXXXX.tmp``) beside
+  their targets and renamed last. Inside :func:`transaction` (every command
+  runs in one), all outputs of the command are renamed together at its end,
+  and none is when the command fails or is interrupted: a failed command
+  leaves nothing behind.
+* Writers of a file that :func:`locked` protects (a model with a lock file)
+  hold its lock from the temporary's creation to its rename; whoever takes
+  the lock removes the stale temporaries of that file a killed writer left
+  (the lock proves no writer of it is alive).
+* Inputs must be regular files (or folders where a command reads folders):
+  a FIFO or a device would block or never end.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import math
+import os
+import re
+import secrets
+import shutil
+import signal
+import stat
+import sys
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from gesturecli.errors import InputError, OutputError, UsageError
+
+#: The output name meaning standard output (text outputs only).
+STDOUT = "-"
+_TEMP_SUFFIX = ".tmp"
+_TOKEN_HEX = 8
+
+
+def is_stdout(path: str | Path | None) -> bool:
+    """Whether an output option names standard output (``-o -``)."""
+    return path is not None and str(path) == STDOUT
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _name_max(folder: Path) -> int:
+    try:
+        return int(os.pathconf(folder, "PC_NAME_MAX"))
+    except (OSError, ValueError):
+        return 255
+
+
+# ----------------------------------------------------------------------------- inputs
+
+
+def check_input(path: str | Path, what: str = "input", folder_ok: bool = False) -> Path:
+    """Refuse an input that is missing, unreadable, or not a regular file.
+
+    Parameters
+    ----------
+    path : str or Path
+    what : str
+        The kind of file, for the message (``"model"``, ``"demonstration"``).
+    folder_ok : bool
+        Accept a folder (ROS 2 bags, folders of recordings or models).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    InputError
+        Missing, not readable, a folder (unless ``folder_ok``), or a FIFO,
+        socket or device, which could block forever or never end.
+    """
+    p = Path(path)
+    label = f"{what} {p}" if what else str(p)
+    if not str(path):
+        raise InputError(f"{what or 'input'}: empty file name")
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise InputError(f"{label} does not exist") from None
+    except OSError as exc:
+        raise InputError(f"cannot read {label}: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        if not folder_ok:
+            raise InputError(f"{label} is a folder, not a file")
+    elif not stat.S_ISREG(st.st_mode):
+        raise InputError(f"{label} is not a regular file ({_kind(st.st_mode)}); give a file")
+    if not os.access(p, os.R_OK | (os.X_OK if stat.S_ISDIR(st.st_mode) else 0)):
+        raise InputError(f"{label} is not readable (permission denied)")
+    return p
+
+
+def _kind(mode: int) -> str:
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "not a regular file"
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether two paths name the same file (device and inode, through links)."""
+    try:
+        sa, sb = os.stat(a), os.stat(b)
+    except (OSError, ValueError):
+        return False
+    return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
+
+
+# ----------------------------------------------------------------------------- outputs
+
+
+def real_target(path: str | Path) -> Path:
+    """Where writing ``path`` lands: the file a symbolic link points to, else ``path``."""
+    p = Path(path)
+    if p.is_symlink():
+        return Path(os.path.realpath(p))
+    return p
+
+
+def check_output(path: str | Path, inputs: Sequence[str | Path] = (), *, text: bool = False,
+                 folder: bool = False, option: str = "-o") -> Path | None:
+    """Refuse, before any work, an output the command could not or must not write.
+
+    Parameters
+    ----------
+    path : str or Path
+        The output as given; ``-`` is standard output.
+    inputs : sequence of path
+        The command's inputs (files or folders): the output must not be one
+        of them, nor, for a folder input, inside it as one of its files.
+    text : bool
+        A text output (table, CSV, JSON): ``-`` is accepted.
+    folder : bool
+        The output is a folder (PNG frames, figures, saved models): it may
+        exist as a folder.
+    option : str
+        The option's name, for the messages.
+
+    Returns
+    -------
+    Path or None
+        The path to write (a symbolic link resolved), or None for standard output.
+
+    Raises
+    ------
+    UsageError
+        Empty name, ``-`` for a binary output, an output that is an input.
+    OutputError
+        A folder where a file is wanted, a file that is not regular (device,
+        FIFO, socket), a missing or read-only folder, a name too long.
+    """
+    text_path = str(path)
+    if text_path == "":
+        raise UsageError(f"{option} needs a file name, got ''")
+    if text_path == STDOUT:
+        if text:
+            return None
+        raise UsageError(f"{option} -: standard output is only for text outputs (tables, CSV, JSON); "
+                         "give a file name")
+    p = Path(path)
+    for inp in inputs:
+        if same_file(p, inp):
+            raise UsageError(f"{option} {p} is the input {inp}: refusing to replace an input; "
+                             "give another output name")
+    target = real_target(p)
+    try:
+        st = os.stat(target)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        if exc.errno == errno.ENAMETOOLONG:
+            raise OutputError(f"cannot write {p}: file name too long") from None
+        raise OutputError(f"cannot write {p}: {exc.strerror or exc}") from None
+    if st is not None:
+        if stat.S_ISDIR(st.st_mode):
+            if not folder:
+                raise OutputError(f"cannot write {p}: it is a folder; give a file name")
+            if not os.access(target, os.W_OK | os.X_OK):
+                raise OutputError(f"cannot write into {p}: the folder is not writable")
+        elif not stat.S_ISREG(st.st_mode):
+            raise OutputError(f"cannot write {p}: it is {_kind(st.st_mode)}, not a regular file; "
+                              "refusing to replace it")
+        elif folder:
+            raise OutputError(f"cannot write into {p}: it is a file, not a folder")
+    parent = target.parent if str(target.parent) else Path(".")
+    if not parent.is_dir():
+        raise OutputError(f"cannot write {p}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"cannot write {p}: folder {parent} is not writable")
+    if len(os.fsencode(target.name)) > _name_max(parent):
+        raise OutputError(f"cannot write {p}: file name longer than {_name_max(parent)} bytes")
+    return target
+
+
+def temp_name(target: Path, kind: str = "") -> str:
+    """A hidden temporary name beside ``target``: ``.NAME.XXXXXXXX.tmp``, within the name limit."""
+    limit = _name_max(target.parent if str(target.parent) else Path("."))
+    extra = len(f"..{'0' * _TOKEN_HEX}{kind}{_TEMP_SUFFIX}")
+    name = os.fsencode(target.name)[: max(1, limit - extra)].decode("utf-8", "ignore") or "x"
+    return f".{name}.{secrets.token_hex(_TOKEN_HEX // 2)}{kind}{_TEMP_SUFFIX}"
+
+
+def _stale_pattern(target: Path) -> re.Pattern:
+    limit = _name_max(target.parent if str(target.parent) else Path("."))
+    extra = len(f"..{'0' * _TOKEN_HEX}{_TEMP_SUFFIX}")
+    name = os.fsencode(target.name)[: max(1, limit - extra)].decode("utf-8", "ignore") or "x"
+    return re.compile(rf"^\.{re.escape(name)}\.[0-9a-f]{{{_TOKEN_HEX}}}{re.escape(_TEMP_SUFFIX)}$")
+
+
+def remove_stale_temporaries(path: str | Path) -> int:
+    """Remove the temporaries of ``path`` left by killed writers; call it holding :func:`locked`.
+
+    Returns
+    -------
+    int
+        Number of files removed.
+    """
+    target = real_target(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    pattern = _stale_pattern(target)
+    mine = _TRANSACTION.staged_temps() if _TRANSACTION is not None else set()
+    removed = 0
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return 0
+    for entry in entries:
+        if pattern.match(entry.name) and entry.is_file(follow_symlinks=False) and \
+                Path(entry.path) not in mine:
+            with contextlib.suppress(OSError):
+                os.unlink(entry.path)
+                removed += 1
+    return removed
+
+
+def _fsync_folder(folder: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _output_error(target: Path, exc: OSError) -> OutputError:
+    reason = exc.strerror or str(exc)
+    if exc.errno in (errno.EPERM, errno.EACCES):
+        reason += " (a read-only or immutable file or folder?)"
+    return OutputError(f"cannot write {target}: {reason}")
+
+
+# ----------------------------------------------------------------------------- locks
+
+
+_HELD: dict[Path, list] = {}
+_HELD_GUARD = threading.Lock()
+
+
+def lock_path(path: str | Path) -> Path:
+    """The sidecar lock file of ``path`` (``PATH.lock`` beside the real file)."""
+    return Path(str(real_target(path)) + ".lock")
+
+
+@contextlib.contextmanager
+def locked(path: str | Path) -> Iterator[None]:
+    """Hold an exclusive advisory lock for a read-modify-write of ``path``.
+
+    ``fcntl.flock`` on the sidecar ``PATH.lock`` (the file itself is replaced
+    by rename, so it cannot carry the lock); released when the process ends,
+    even by ``kill -9``. Re-entrant within one process. Taking the lock
+    removes the stale temporaries of ``path`` (:func:`remove_stale_temporaries`).
+
+    Raises
+    ------
+    OutputError
+        If the lock file cannot be created.
+    """
+    import fcntl
+
+    key = lock_path(path)
+    with _HELD_GUARD:
+        entry = _HELD.get(key)
+        if entry is not None:
+            entry[1] += 1
+    if entry is None:
+        try:
+            fd = os.open(key, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask() | 0o600)
+        except OSError as exc:
+            raise OutputError(f"cannot create lock file {key}: {exc.strerror}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except BaseException:
+            os.close(fd)
+            raise
+        entry = [fd, 1]
+        with _HELD_GUARD:
+            _HELD[key] = entry
+        remove_stale_temporaries(path)
+    try:
+        yield
+    finally:
+        with _HELD_GUARD:
+            entry[1] -= 1
+            last = entry[1] == 0
+            if last:
+                del _HELD[key]
+        if last:
+            fcntl.flock(entry[0], fcntl.LOCK_UN)
+            os.close(entry[0])
+
+
+# ----------------------------------------------------------------------------- transactions
+
+
+@dataclass
+class _Staged:
+    tmp: Path
+    target: Path
+    replace: Callable[[Path, Path], None]
+    lock: contextlib.ExitStack | None = None
+
+
+@dataclass
+class Transaction:
+    """The outputs of one command: staged as temporaries, renamed together by :meth:`commit`."""
+
+    staged: list[_Staged] = field(default_factory=list)
+    folders: list[Path] = field(default_factory=list)
+
+    def staged_temps(self) -> set[Path]:
+        return {s.tmp for s in self.staged}
+
+    def add(self, item: _Staged) -> None:
+        for s in self.staged:
+            if s.target == item.target:
+                raise OutputError(f"two outputs of this command would both be written to {item.target}")
+        self.staged.append(item)
+
+    def make_folder(self, folder: Path) -> None:
+        """Create an output folder now; it is removed again (if still empty) when the command fails."""
+        if folder.is_dir():
+            return
+        try:
+            folder.mkdir()
+        except OSError as exc:
+            raise _output_error(folder, exc) from None
+        self.folders.append(folder)
+
+    def commit(self) -> None:
+        """Rename every staged temporary over its target (signals held off meanwhile)."""
+        folders = set()
+        with _signals_held():
+            try:
+                while self.staged:
+                    s = self.staged[0]
+                    try:
+                        s.replace(s.tmp, s.target)
+                    except OSError as exc:
+                        raise _output_error(s.target, exc) from None
+                    self.staged.pop(0)
+                    folders.add(s.target.parent)
+                    if s.lock is not None:
+                        s.lock.close()
+            finally:
+                self.folders.clear()
+        for f in folders:
+            _fsync_folder(f)
+
+    def discard(self) -> None:
+        """Remove every temporary and every folder created for the outputs (when empty)."""
+        for s in self.staged:
+            _remove(s.tmp)
+            if s.lock is not None:
+                s.lock.close()
+        self.staged.clear()
+        for folder in reversed(self.folders):
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+        self.folders.clear()
+
+
+_TRANSACTION: Transaction | None = None
+
+
+@contextlib.contextmanager
+def transaction() -> Iterator[Transaction]:
+    """Run a command's work; its outputs appear all together at the end, or none on failure."""
+    global _TRANSACTION
+    if _TRANSACTION is not None:
+        yield _TRANSACTION
+        return
+    tr = Transaction()
+    _TRANSACTION = tr
+    try:
+        yield tr
+        tr.commit()
+    except BaseException:
+        tr.discard()
+        raise
+    finally:
+        _TRANSACTION = None
+
+
+def make_output_folder(folder: str | Path) -> Path:
+    """Create an output folder (removed again if the command fails and it stays empty)."""
+    p = Path(folder)
+    if _TRANSACTION is not None:
+        _TRANSACTION.make_folder(p)
+    elif not p.is_dir():
+        try:
+            p.mkdir()
+        except OSError as exc:
+            raise _output_error(p, exc) from None
+    return p
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold off SIGINT/SIGTERM while outputs are renamed, so they appear all or none."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    sigs = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _remove(p: Path) -> None:
+    with contextlib.suppress(OSError):
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            p.unlink()
+
+
+def _fsync_file(p: Path) -> None:
+    with open(p, "rb") as fh:
+        os.fsync(fh.fileno())
+
+
+def _stage(target: Path, tmp: Path, replace: Callable[[Path, Path], None],
+           lock: contextlib.ExitStack | None) -> None:
+    item = _Staged(tmp, target, replace, lock)
+    if _TRANSACTION is not None:
+        _TRANSACTION.add(item)
+        return
+    try:
+        replace(tmp, target)
+    except OSError as exc:
+        raise _output_error(target, exc) from None
+    finally:
+        if lock is not None:
+            lock.close()
+    _fsync_folder(target.parent if str(target.parent) else Path("."))
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path, lock: bool = False) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; when the block succeeds, it replaces ``path``.
+
+    The temporary is fsynced, then renamed over the target (over the file a
+    symbolic link points to, keeping the link): at once, or at the end of the
+    current :func:`transaction`. The target is always either the old file or
+    the new one, whole, even after a crash, ``kill -9`` or Ctrl-C. On any
+    exception the temporary is removed and the target left untouched.
+
+    Parameters
+    ----------
+    path : str or Path
+    lock : bool
+        Hold :func:`locked` on the target from now until the rename, if the
+        target has a lock file (a model that ``update`` locked before); a
+        file never locked gets no lock file from a plain write.
+
+    Raises
+    ------
+    OutputError
+        Missing or read-only folder, a folder or non-regular file as target,
+        a full disk, a rename refused (immutable file).
+    """
+    target = check_output(path, option="output")
+    assert target is not None
+    stack = contextlib.ExitStack()
+    if lock and (lock_path(target).exists() or lock_path(target) in _HELD):
+        stack.enter_context(locked(target))
+    folder = target.parent if str(target.parent) else Path(".")
+    try:
+        tmp = folder / temp_name(target)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666 & ~_umask())
+        os.close(fd)
+    except OSError as exc:
+        stack.close()
+        raise _output_error(target, exc) from None
+    try:
+        yield tmp
+        _fsync_file(tmp)
+    except OSError as exc:
+        _remove(tmp)
+        stack.close()
+        raise _output_error(target, exc) from None
+    except BaseException:
+        _remove(tmp)
+        stack.close()
+        raise
+    try:
+        _stage(target, tmp, os.replace, stack)
+    except BaseException:
+        _remove(tmp)
+        raise
+
+
+def folder_is_ours(folder: Path, owned: Callable[[os.DirEntry], bool]) -> str | None:
+    """The first entry of ``folder`` that ``owned`` does not accept, or None."""
+    with os.scandir(folder) as it:
+        for entry in it:
+            if not owned(entry):
+                return entry.name
+    return None
+
+
+def _replace_folder(src: Path, dst: Path, owned: Callable[[os.DirEntry], bool]) -> None:
+    """Rename folder ``src`` over ``dst``; an existing ``dst`` must hold only entries ``owned`` accepts."""
+    if not (dst.is_dir() and not dst.is_symlink()):
+        os.replace(src, dst)
+        return
+    stranger = folder_is_ours(dst, owned)
+    if stranger is not None:
+        raise OSError(errno.ENOTEMPTY, f"it holds {stranger}, which gesturecli did not write; "
+                                       "give a new or empty folder")
+    aside = dst.parent / temp_name(dst, ".old")
+    os.replace(dst, aside)
+    try:
+        os.replace(src, dst)
+    except OSError:
+        os.replace(aside, dst)
+        raise
+    with os.scandir(aside) as it:
+        for entry in list(it):
+            with contextlib.suppress(OSError):
+                os.unlink(entry.path)
+    with contextlib.suppress(OSError):
+        os.rmdir(aside)
+
+
+@contextlib.contextmanager
+def atomic_folder(path: str | Path, owned: Callable[[os.DirEntry], bool] | None = None) -> Iterator[Path]:
+    """Yield a temporary folder beside ``path``; when the block succeeds, it replaces ``path``.
+
+    An existing folder at ``path`` is replaced only if every entry in it is
+    one gesturecli writes there (``owned``; default: a regular file whose
+    name the new folder also holds): this never deletes what gesturecli did
+    not write. Renamed at once or at the end of the current :func:`transaction`.
+
+    Raises
+    ------
+    OutputError
+        The folder holds other files, or cannot be written.
+    """
+    with atomic_entry(path, owned) as inner:
+        inner.mkdir()
+        yield inner
+
+
+@contextlib.contextmanager
+def atomic_entry(path: str | Path, owned: Callable[[os.DirEntry], bool] | None = None) -> Iterator[Path]:
+    """Yield a path that does not exist yet, to be created as a file or a folder by the block.
+
+    For writers that insist on creating their output themselves (bag writers).
+    On success it replaces ``path`` like :func:`atomic_path` (a file) or
+    :func:`atomic_folder` (a folder, under the same ownership rule).
+    """
+    target = check_output(path, folder=True, option="output")
+    assert target is not None
+    folder = target.parent if str(target.parent) else Path(".")
+    try:
+        holder = folder / temp_name(target, ".d")
+        holder.mkdir()
+    except OSError as exc:
+        raise _output_error(target, exc) from None
+    inner = holder / target.name
+    try:
+        yield inner
+        if not inner.exists():
+            raise OutputError(f"cannot write {target}: nothing was written")
+    except OSError as exc:
+        _remove(holder)
+        raise _output_error(target, exc) from None
+    except BaseException:
+        _remove(holder)
+        raise
+
+    def ours(entry: os.DirEntry) -> bool:
+        if owned is not None:
+            return owned(entry)
+        return entry.is_file(follow_symlinks=False) and (inner / entry.name).exists()
+
+    def replace(src: Path, dst: Path) -> None:
+        if inner.is_dir():
+            _replace_folder(inner, dst, ours)
+        elif dst.is_dir() and not dst.is_symlink():
+            raise OSError(errno.EISDIR, "it is a folder")
+        else:
+            os.replace(inner, dst)
+        with contextlib.suppress(OSError):
+            os.rmdir(src)
+
+    try:
+        _stage(target, holder, replace, None)
+    except BaseException:
+        _remove(holder)
+        raise
+
+
+# ----------------------------------------------------------------------------- text outputs
+
+
+def write_text(path: str | Path, text: str) -> None:
+    """Write a UTF-8 text file atomically; ``-`` writes to standard output."""
+    if is_stdout(path):
+        write_stdout(text)
+        return
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+
+
+def write_stdout(text: str) -> None:
+    """Write text to standard output and flush it (errors handled by the CLI's ``main``)."""
+    if sys.stdout is None:
+        raise OutputError("cannot write to standard output: it is closed")
+    sys.stdout.write(text)
+    sys.stdout.flush()
+
+
+def json_safe(data):
+    """``data`` with every NaN or infinite float replaced by None, so it is strict JSON (``null``)."""
+    if isinstance(data, float):
+        return data if math.isfinite(data) else None
+    if isinstance(data, dict):
+        return {k: json_safe(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [json_safe(v) for v in data]
+    if hasattr(data, "tolist") and hasattr(data, "dtype"):  # numpy scalars and arrays
+        return json_safe(data.tolist())
+    return data
+
+
+def json_text(data, default: Callable | None = None) -> str:
+    """Strict JSON text (``null`` for NaN and infinities), indented, with a final newline."""
+    import json
+
+    return json.dumps(json_safe(data), indent=2, allow_nan=False, default=default) + "\n"
+
+
+# ----------------------------------------------------------------------------- memory
+
+
+def memory_budget() -> int:
+    """Bytes a command may allocate for one array: ``GESTURECLI_MAX_MEMORY`` or half the RAM."""
+    env = os.environ.get("GESTURECLI_MAX_MEMORY")
+    if env:
+        try:
+            return int(float(env))
+        except ValueError:
+            pass
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2)
+    except (OSError, ValueError):
+        return 4 << 30
+
+
+def check_memory(n_bytes: float, what: str, hint: str = "") -> None:
+    """Refuse, before allocating, an estimated ``n_bytes`` over :func:`memory_budget`.
+
+    Raises
+    ------
+    UsageError
+        ``what needs about X GiB, more than the Y GiB budget``.
+    """
+    budget = memory_budget()
+    if n_bytes > budget:
+        raise UsageError(f"{what} needs about {n_bytes / 2**30:.1f} GiB of memory, more than the "
+                         f"{budget / 2**30:.1f} GiB allowed (half the RAM, or GESTURECLI_MAX_MEMORY)"
+                         + (f"; {hint}" if hint else ""))
