@@ -163,14 +163,15 @@ def reproduce(
     from gesturecli import fileio, storage
     from gesturecli import model as gm
 
-    _check_output(output, model_path)
+    _check_output(output, model_path, text=output.suffix.lower() not in storage.HDF5_SUFFIXES)
     model = storage.read_model(model_path)
     n = steps or model.steps
     fileio.check_memory(3 * 8 * n * (len(model.joint_names) ** 2 + model.n_latent ** 2),
                         f"--steps {n} with {len(model.joint_names)} joints", "use fewer --steps")
     traj = gm.reproduce(model, steps=steps, covariance=covariance.value)
     storage.write_trajectory(traj, output)
-    _info(f"wrote {output}: {traj.time.shape[0]} points x {len(traj.joint_names)} joints, "
+    where = "standard output" if str(output) == "-" else output
+    _info(f"wrote {where}: {traj.time.shape[0]} points x {len(traj.joint_names)} joints, "
           f"{traj.time[-1]:.2f} s", quiet)
 
 
@@ -957,10 +958,17 @@ def _command():
     return cmd
 
 
+class _PipeClosed(Exception):
+    """The reader of standard output went away (``| head -1``): ``main`` ends quietly.
+
+    Not an :class:`OSError`, so that click does not turn it into its own exit code 1.
+    """
+
+
 class _Stdout:
     """Standard output that turns a failed write (closed, disk full) into an :class:`OutputError`.
 
-    A closed pipe stays a :class:`BrokenPipeError`, which ``main`` ends quietly.
+    A closed pipe becomes :class:`_PipeClosed`, which ``main`` ends quietly.
     """
 
     def __init__(self, stream) -> None:
@@ -976,7 +984,7 @@ class _Stdout:
         try:
             return self._stream.write(text)
         except BrokenPipeError:
-            raise
+            raise _PipeClosed() from None
         except (OSError, ValueError) as exc:
             raise self._fail(exc if isinstance(exc, OSError) else None) from None
 
@@ -986,7 +994,7 @@ class _Stdout:
         try:
             self._stream.flush()
         except BrokenPipeError:
-            raise
+            raise _PipeClosed() from None
         except (OSError, ValueError) as exc:
             raise self._fail(exc if isinstance(exc, OSError) else None) from None
 
@@ -1010,8 +1018,20 @@ def _quiet_stdout() -> None:
         fd = os.open(os.devnull, os.O_WRONLY)
         os.dup2(fd, 1)
         os.close(fd)
-    with contextlib.suppress(Exception):
-        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - lives until the process ends
+
+
+_PATH_OPTIONS = ("-o", "--output", "--plot", "--save-models", "--beside", "--urdf", "--joint-map",
+                 "--calibration")
+
+
+def _refuse_empty_paths(args: list[str]) -> None:
+    """Refuse ``-o ''`` (click would read an empty path as the current folder)."""
+    from gesturecli.errors import UsageError
+
+    for prev, arg in zip(["", *args], args):
+        name, eq, value = arg.partition("=")
+        if (arg == "" and prev in _PATH_OPTIONS) or (eq and name in _PATH_OPTIONS and value == ""):
+            raise UsageError(f"{prev if arg == '' else name} needs a file name, got ''")
 
 
 _NUMPY_WARNINGS = r"(invalid value|divide by zero|overflow|underflow) encountered"
@@ -1039,6 +1059,7 @@ def main(argv: list[str] | None = None) -> None:
     original_stdout = sys.stdout
     sys.stdout = _Stdout(sys.stdout)  # type: ignore[assignment]
     try:
+        _refuse_empty_paths(sys.argv[1:] if argv is None else argv)
         with fileio.transaction():
             rv = _command()(args=argv, prog_name="gesturecli", standalone_mode=False)
             code = rv if isinstance(rv, int) else 0
@@ -1058,7 +1079,7 @@ def main(argv: list[str] | None = None) -> None:
     except (KeyboardInterrupt, Abort):
         sys.stderr.write("interrupted: no output was written\n")
         code = EXIT_INTERRUPTED
-    except BrokenPipeError:
+    except (BrokenPipeError, _PipeClosed):
         code = 0
         _quiet_stdout()
     except MemoryError:

@@ -21,6 +21,11 @@ from gesturecli.errors import DataError
 MODALITIES = ("sensors", "kinesthetic", "synthetic", "other")
 
 
+#: Largest joint-angle magnitude accepted, in any angle unit (radians, degrees): larger values
+#: are not angles, and would overflow the squares and products of PCA and EM.
+MAX_ABS_ANGLE = 1e6
+
+
 @dataclass(frozen=True)
 class Demonstration:
     """One recorded demonstration of a gesture.
@@ -106,6 +111,13 @@ class Demonstration:
             raise DataError(
                 f"joint angle of '{joint}' is NaN or Inf at sample {row} "
                 f"(t = {time[row]:.4g} s){where}"
+            )
+        if rec_angles.size and np.max(np.abs(rec_angles)) > MAX_ABS_ANGLE:
+            row, col = np.unravel_index(int(np.argmax(np.abs(rec_angles))), rec_angles.shape)
+            joint = np.asarray(names)[recorded][col]
+            raise DataError(
+                f"joint angle of '{joint}' is {rec_angles[row, col]:.4g} at sample {row}, beyond "
+                f"+-{MAX_ABS_ANGLE:g} in any angle unit: not a joint angle{where}"
             )
         object.__setattr__(self, "time", time)
         object.__setattr__(self, "angles", angles)

@@ -283,8 +283,16 @@ _HELD_GUARD = threading.Lock()
 
 
 def lock_path(path: str | Path) -> Path:
-    """The sidecar lock file of ``path`` (``PATH.lock`` beside the real file)."""
-    return Path(str(real_target(path)) + ".lock")
+    """The sidecar lock file of ``path``: ``PATH.lock`` beside the real file (shortened for long names)."""
+    target = real_target(path)
+    name = target.name + ".lock"
+    limit = _name_max(target.parent if str(target.parent) else Path("."))
+    if len(os.fsencode(name)) > limit:
+        import hashlib
+
+        digest = hashlib.sha256(os.fsencode(target.name)).hexdigest()[:16]
+        name = os.fsencode(target.name)[: limit - 40].decode("utf-8", "ignore") + f".{digest}.lock"
+    return target.with_name(name)
 
 
 @contextlib.contextmanager

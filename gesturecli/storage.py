@@ -24,7 +24,15 @@ import numpy as np
 from gesturecli import __version__
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, GestureError, InputError
-from gesturecli.fileio import atomic_path, check_input, check_output, locked, write_text  # noqa: F401
+from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by other writers
+    atomic_path,
+    check_input,
+    check_output,
+    is_stdout,
+    locked,
+    write_stdout,
+    write_text,
+)
 from gesturecli.gmm import GMM
 from gesturecli.latent import LatentSpace
 from gesturecli.model import BICTable, GestureModel, HistoryEntry, Trajectory
@@ -580,8 +588,13 @@ def write_trajectory(traj: Trajectory, path: str | Path) -> None:
     """Write a reproduced trajectory, CSV or HDF5 by extension (atomically).
 
     CSV columns: ``time``, one per joint (rad), then ``<joint>_std`` (rad).
-    HDF5 adds the full joint and latent covariances.
+    HDF5 adds the full joint and latent covariances. ``-`` writes the CSV to standard output.
     """
+    if is_stdout(path):
+        buf = io.StringIO()
+        _write_trajectory_csv(traj, buf)
+        write_stdout(buf.getvalue())
+        return
     p = Path(path)
     with atomic_path(p) as tmp:
         if p.suffix.lower() in HDF5_SUFFIXES:
@@ -601,13 +614,17 @@ def write_trajectory(traj: Trajectory, path: str | Path) -> None:
                 f.create_dataset("latent_covariances", data=traj.latent_covariances)
         else:
             with open(tmp, "w", newline="", encoding="utf-8") as fh:
-                fh.write(f"# gesturecli {__version__} reproduction, covariance: {traj.covariance_kind}\n")
-                writer = csv.writer(fh, lineterminator="\n")
-                writer.writerow(["time", *traj.joint_names, *(f"{n}_std" for n in traj.joint_names)])
-                std = traj.angle_std
-                for i in range(traj.time.shape[0]):
-                    writer.writerow([f"{traj.time[i]:.6f}", *(f"{v:.9g}" for v in traj.angles[i]),
-                                     *(f"{v:.9g}" for v in std[i])])
+                _write_trajectory_csv(traj, fh)
+
+
+def _write_trajectory_csv(traj: Trajectory, fh) -> None:
+    fh.write(f"# gesturecli {__version__} reproduction, covariance: {traj.covariance_kind}\n")
+    writer = csv.writer(fh, lineterminator="\n")
+    writer.writerow(["time", *traj.joint_names, *(f"{n}_std" for n in traj.joint_names)])
+    std = traj.angle_std
+    for i in range(traj.time.shape[0]):
+        writer.writerow([f"{traj.time[i]:.6f}", *(f"{v:.9g}" for v in traj.angles[i]),
+                         *(f"{v:.9g}" for v in std[i])])
 
 
 def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:

@@ -1,0 +1,128 @@
+"""The permanent bad-input campaign (issue 16) through the real CLI: a table of cases and properties.
+
+Each case runs ``python -m gesturecli`` in a fresh copy of a small work folder and must end with
+its documented exit code, one ``error:`` line and no traceback, damage no input, leave no partial
+output and no temporary (see ``tests/campaign.py``). ``benchmarks/campaign.py`` prints the figures.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from campaign import CASES, IS_ROOT, TEMP, Case, build_fixture, judge, prepare
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from gesturecli.errors import EXIT_DATA, EXIT_INTERRUPTED, EXIT_NUMERICAL, EXIT_OUTPUT, EXIT_USAGE
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    return build_fixture(tmp_path_factory.mktemp("campaign") / "base")
+
+
+def _check(case: Case, base, tmp_path) -> None:
+    if case.root_skip and IS_ROOT:
+        pytest.skip("permissions are not enforced for root")
+    work = prepare(base, tmp_path / "w")
+    v = judge(case, work)
+    assert v.ok, (case.name, v.code, v.problems, v.tracebacks, v.damaged, v.partial, v.temporaries, v.stderr)
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
+def test_case(case, base, tmp_path):
+    _check(case, base, tmp_path)
+
+
+def test_table_covers_every_command():
+    commands = {c.command for c in CASES}
+    assert commands >= {"fit", "reproduce", "info", "update", "classify", "evaluate", "evaluate protocol",
+                        "render", "ingest", "skeleton", "sample-data"}
+
+
+# ----------------------------------------------------------------------------- properties
+
+PROPS = settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+_numbers = st.one_of(
+    st.integers(-(2**70), 2**70).map(str),
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.sampled_from(["nan", "-inf", "inf", "0", "-0", "1e400", "", "x", "0x10"]),
+)
+
+
+@PROPS
+@given(option=st.sampled_from(["--seed", "--max-iter", "--tol", "--reg-covar", "--variance", "--kmax",
+                               "--steps", "--latent-dims", "--components"]), value=_numbers)
+def test_fit_option_values_never_crash(base, tmp_path_factory, option, value):
+    work = prepare(base, tmp_path_factory.mktemp("prop"))
+    case = Case("fit", ("fit", "d1.h5", "d2.h5", "-o", "o.h5", "--steps", "30", "-q", option, value), 0,
+                outputs=("o.h5",))
+    v = judge(case, work)
+    assert v.code in (0, EXIT_USAGE, EXIT_DATA, EXIT_NUMERICAL), (v.code, v.stderr)
+    assert not (v.tracebacks or v.damaged or v.partial or v.temporaries), (v.stderr, v.damaged, v.partial)
+
+
+@PROPS
+@given(name=st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00/"),
+                    min_size=0, max_size=300))
+def test_any_output_name_is_written_or_refused_cleanly(base, tmp_path_factory, name):
+    work = prepare(base, tmp_path_factory.mktemp("prop"))
+    case = Case("reproduce", ("reproduce", "m.h5", "-o", name, "--steps", "5", "-q"), 0, outputs=(name,))
+    v = judge(case, work)
+    assert v.code in (0, EXIT_USAGE, EXIT_OUTPUT), (v.code, v.stderr)
+    assert not (v.tracebacks or v.partial or v.temporaries), (v.stderr, v.partial, v.temporaries)
+    assert not [d for d in v.damaged if d != name], v.damaged
+
+
+# ----------------------------------------------------------------------------- interruptions
+
+
+def _gesturecli(*args, cwd):
+    env = dict(os.environ)
+    env.pop("GESTURECLI_DEBUG", None)
+    return subprocess.Popen([sys.executable, "-m", "gesturecli", *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.slow
+def test_protocol_interrupted_leaves_nothing(base, tmp_path):
+    work = prepare(base, tmp_path / "w")
+    before = set(os.listdir(work))
+    for delay in (0.8, 1.2, 1.6, 2.0):
+        proc = _gesturecli("evaluate", "protocol", "d1.csv", "d2.csv", "d3.csv", "--steps", "60", "-f", "json",
+                           "-o", "p.json", "--plot", "figs", "--save-models", "sm", "-q", cwd=work)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        if proc.returncode == 0:  # finished before the signal: all outputs, then clean up for the next trial
+            assert {"p.json", "figs", "sm"} <= set(os.listdir(work))
+            import shutil
+
+            for name in ("p.json", "figs", "sm"):
+                p = work / name
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
+            continue
+        assert proc.returncode == EXIT_INTERRUPTED, err
+        assert set(os.listdir(work)) == before, set(os.listdir(work)) ^ before
+
+
+@pytest.mark.slow
+def test_kill_9_temporaries_are_removed_by_the_next_update(base, tmp_path):
+    work = prepare(base, tmp_path / "w")
+    left = 0
+    for k in range(10):
+        proc = _gesturecli("update", "m.h5", "d3.h5", "--method", "generative", "--samples", "20", "-q",
+                           "--force", cwd=work)
+        time.sleep(0.35 + 0.03 * k)
+        proc.kill()
+        proc.wait()
+        left += sum(1 for n in os.listdir(work) if TEMP.match(n))
+    done = subprocess.run([sys.executable, "-m", "gesturecli", "update", "m.h5", "d3.h5", "-q"], cwd=work,
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert [n for n in os.listdir(work) if TEMP.match(n)] == []
