@@ -1020,6 +1020,25 @@ def _quiet_stdout() -> None:
         os.close(fd)
 
 
+class _Failed(Exception):
+    """A command returned a non-zero exit code: its outputs are not committed."""
+
+    def __init__(self, code: int) -> None:
+        super().__init__(code)
+        self.code = code
+
+
+_LOST_INTERRUPTS: list = []
+
+
+def _unraisable(args) -> None:
+    """A Ctrl-C that landed where Python cannot raise it (a finaliser): remember it, print nothing."""
+    if isinstance(args.exc_value, KeyboardInterrupt):
+        _LOST_INTERRUPTS.append(args.exc_value)
+        return
+    sys.__unraisablehook__(args)
+
+
 _PATH_OPTIONS = ("-o", "--output", "--plot", "--save-models", "--beside", "--urdf", "--joint-map",
                  "--calibration")
 
@@ -1052,6 +1071,7 @@ def main(argv: list[str] | None = None) -> None:
     from gesturecli import fileio
 
     warnings.showwarning = _show_warning
+    sys.unraisablehook = _unraisable
     # numpy's floating-point warnings say nothing a user can act on: the values they flag are
     # checked where they matter (finite data, models checked on read) and refused with a reason.
     warnings.filterwarnings("ignore", message=_NUMPY_WARNINGS, category=RuntimeWarning)
@@ -1063,7 +1083,15 @@ def main(argv: list[str] | None = None) -> None:
         with fileio.transaction():
             rv = _command()(args=argv, prog_name="gesturecli", standalone_mode=False)
             code = rv if isinstance(rv, int) else 0
+            if _LOST_INTERRUPTS:
+                raise KeyboardInterrupt
+            if code != 0:  # typer returns Ctrl-C as 130: no output is committed
+                raise _Failed(code)
         sys.stdout.flush()
+    except _Failed as exc:
+        code = exc.code
+        if code == EXIT_INTERRUPTED:
+            sys.stderr.write("interrupted: no output was written\n")
     except Exit as exc:
         code = exc.exit_code
     except ClickException as exc:

@@ -59,7 +59,7 @@ _numbers = st.one_of(
 @given(option=st.sampled_from(["--seed", "--max-iter", "--tol", "--reg-covar", "--variance", "--kmax",
                                "--steps", "--latent-dims", "--components"]), value=_numbers)
 def test_fit_option_values_never_crash(base, tmp_path_factory, option, value):
-    work = prepare(base, tmp_path_factory.mktemp("prop"))
+    work = prepare(base, tmp_path_factory.mktemp("prop") / "w")
     case = Case("fit", ("fit", "d1.h5", "d2.h5", "-o", "o.h5", "--steps", "30", "-q", option, value), 0,
                 outputs=("o.h5",))
     v = judge(case, work)
@@ -71,7 +71,7 @@ def test_fit_option_values_never_crash(base, tmp_path_factory, option, value):
 @given(name=st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00/"),
                     min_size=0, max_size=300))
 def test_any_output_name_is_written_or_refused_cleanly(base, tmp_path_factory, name):
-    work = prepare(base, tmp_path_factory.mktemp("prop"))
+    work = prepare(base, tmp_path_factory.mktemp("prop") / "w")
     case = Case("reproduce", ("reproduce", "m.h5", "-o", name, "--steps", "5", "-q"), 0, outputs=(name,))
     v = judge(case, work)
     assert v.code in (0, EXIT_USAGE, EXIT_OUTPUT), (v.code, v.stderr)
