@@ -150,6 +150,8 @@ class Case:
     check: Callable | None = None
     root_skip: bool = False
     env: tuple[tuple[str, str], ...] = ()
+    setup: Callable | None = None
+    teardown: Callable | None = None
 
     @property
     def command(self) -> str:
@@ -232,6 +234,8 @@ def judge(case: Case, d: Path, timeout: float = 60) -> Verdict:
     ro = d / "ro"
     if ro.is_dir():
         os.chmod(ro, 0o555)
+    if case.setup is not None:
+        case.setup(d)
     before = snapshot(d)
     try:
         proc = run(case, d, timeout)
@@ -242,6 +246,8 @@ def judge(case: Case, d: Path, timeout: float = 60) -> Verdict:
     finally:
         if ro.is_dir():
             os.chmod(ro, 0o755)
+        if case.teardown is not None:
+            case.teardown(d)
     after = snapshot(d)
     v = Verdict(case, proc.returncode, proc.stderr)
     if "Traceback" in proc.stderr or "internal error" in proc.stderr:
@@ -329,6 +335,27 @@ def _says_memory(_d: Path, proc) -> str | None:
 
 def _stdout_csv(_d: Path, proc) -> str | None:
     return None if proc.stdout.startswith("# gesturecli") and "time," in proc.stdout else "no CSV on stdout"
+
+
+def _chattr(flag: str) -> Callable:
+    def run_chattr(d: Path) -> None:
+        subprocess.run(["chattr", flag, str(d / "protected.txt")], capture_output=True)
+
+    return run_chattr
+
+
+def immutable_supported(d: Path) -> bool:
+    """Whether ``chattr +i`` works in folder ``d`` (root on ext4, say)."""
+    probe = d / ".immutable-probe"
+    probe.write_text("x")
+    try:
+        ok = subprocess.run(["chattr", "+i", str(probe)], capture_output=True).returncode == 0
+    except OSError:
+        ok = False
+    if ok:
+        subprocess.run(["chattr", "-i", str(probe)], capture_output=True)
+    probe.unlink()
+    return ok
 
 
 # ----------------------------------------------------------------------------- the table
@@ -432,6 +459,8 @@ def _cases() -> list[Case]:
         c("sample-data into read-only folder", ("sample-data", "ro", "--gestures", "1", "-q"), EXIT_OUTPUT,
           root_skip=True),
         c("sample-data onto a file", ("sample-data", "protected.txt", "--gestures", "1", "-q"), EXIT_OUTPUT),
+        c("reproduce over an immutable file", ("reproduce", "m.h5", "-o", "protected.txt", "-q"), EXIT_OUTPUT,
+          setup=_chattr("+i"), teardown=_chattr("-i")),
         c("reproduce into missing folder", ("reproduce", "m.h5", "-o", "no/r.csv"), EXIT_OUTPUT),
         # 4. output streams
         c("info --json > /dev/full", ("info", "m.h5", "--json"), EXIT_OUTPUT, stdout="full"),

@@ -14,7 +14,7 @@ import sys
 import time
 
 import pytest
-from campaign import CASES, IS_ROOT, TEMP, Case, build_fixture, judge, prepare
+from campaign import CASES, IS_ROOT, TEMP, Case, build_fixture, immutable_supported, judge, prepare
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -29,6 +29,8 @@ def base(tmp_path_factory):
 def _check(case: Case, base, tmp_path) -> None:
     if case.root_skip and IS_ROOT:
         pytest.skip("permissions are not enforced for root")
+    if case.setup is not None and not immutable_supported(tmp_path):
+        pytest.skip("chattr +i is not supported here")
     work = prepare(base, tmp_path / "w")
     v = judge(case, work)
     assert v.ok, (case.name, v.code, v.problems, v.tracebacks, v.damaged, v.partial, v.temporaries, v.stderr)
