@@ -61,8 +61,15 @@ def _root(
 
 
 def _info(msg: str, quiet: bool = False) -> None:
-    if not quiet:
-        typer.echo(msg, err=True)
+    """Print a note on stderr; "wrote ..." and "updated ..." wait until the outputs are committed."""
+    if quiet:
+        return
+    if msg.startswith(("wrote ", "updated ")):
+        from gesturecli import fileio
+
+        if fileio.after_commit(lambda: typer.echo(msg, err=True)):
+            return
+    typer.echo(msg, err=True)
 
 
 def _check_output(path: Path, *inputs: Optional[Path], text: bool = False, folder: bool = False) -> None:
@@ -1039,6 +1046,14 @@ def _unraisable(args) -> None:
     sys.__unraisablehook__(args)
 
 
+def _show_click_error(exc) -> None:
+    """A usage error of the option parser as one ``error:`` line, with where to find help."""
+    ctx = getattr(exc, "ctx", None)
+    hint = f" (see '{ctx.command_path} -h')" if ctx is not None else ""
+    message = " ".join(exc.format_message().split())
+    sys.stderr.write(f"error: {message}{hint}\n")
+
+
 _PATH_OPTIONS = ("-o", "--output", "--plot", "--save-models", "--beside", "--urdf", "--joint-map",
                  "--calibration")
 
@@ -1095,7 +1110,7 @@ def main(argv: list[str] | None = None) -> None:
     except Exit as exc:
         code = exc.exit_code
     except ClickException as exc:
-        exc.show()
+        _show_click_error(exc)
         code = exc.exit_code
     except GestureError as exc:
         if debug:

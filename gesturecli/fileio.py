@@ -138,9 +138,11 @@ def same_file(a: str | Path, b: str | Path) -> bool:
 def real_target(path: str | Path) -> Path:
     """Where writing ``path`` lands: the file a symbolic link points to, else ``path``."""
     p = Path(path)
-    if p.is_symlink():
-        return Path(os.path.realpath(p))
-    return p
+    try:
+        link = stat.S_ISLNK(os.lstat(p).st_mode)
+    except (OSError, ValueError):
+        link = False
+    return Path(os.path.realpath(p)) if link else p
 
 
 def check_output(path: str | Path, inputs: Sequence[str | Path] = (), *, text: bool = False,
@@ -184,6 +186,9 @@ def check_output(path: str | Path, inputs: Sequence[str | Path] = (), *, text: b
         raise UsageError(f"{option} -: standard output is only for text outputs (tables, CSV, JSON); "
                          "give a file name")
     p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if len(os.fsencode(p.name)) > _name_max(parent):
+        raise OutputError(f"cannot write {p}: file name longer than {_name_max(parent)} bytes")
     for inp in inputs:
         if same_file(p, inp):
             raise UsageError(f"{option} {p} is the input {inp}: refusing to replace an input; "
@@ -360,6 +365,7 @@ class Transaction:
 
     staged: list[_Staged] = field(default_factory=list)
     folders: list[Path] = field(default_factory=list)
+    notes: list[Callable[[], None]] = field(default_factory=list)
 
     def staged_temps(self) -> set[Path]:
         return {s.tmp for s in self.staged}
@@ -399,6 +405,9 @@ class Transaction:
                 self.folders.clear()
         for f in folders:
             _fsync_folder(f)
+        notes, self.notes = self.notes, []
+        for note in notes:
+            note()
 
     def discard(self) -> None:
         """Remove every temporary and every folder created for the outputs (when empty)."""
@@ -407,6 +416,7 @@ class Transaction:
             if s.lock is not None:
                 s.lock.close()
         self.staged.clear()
+        self.notes.clear()
         for folder in reversed(self.folders):
             with contextlib.suppress(OSError):
                 folder.rmdir()
@@ -433,6 +443,14 @@ def transaction() -> Iterator[Transaction]:
         raise
     finally:
         _TRANSACTION = None
+
+
+def after_commit(note: Callable[[], None]) -> bool:
+    """Run ``note`` once the current transaction's outputs are in place; False when there is none."""
+    if _TRANSACTION is None:
+        return False
+    _TRANSACTION.notes.append(note)
+    return True
 
 
 def make_output_folder(folder: str | Path) -> Path:

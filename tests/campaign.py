@@ -15,6 +15,7 @@ Each :class:`Case` runs ``python -m gesturecli ARGS`` in a fresh copy of a small
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import re
@@ -264,6 +265,10 @@ def judge(case: Case, d: Path, timeout: float = 60) -> Verdict:
     if case.stdout == "broken" and lines:
         v.problems.append("a closed pipe was not quiet")
     allowed = {o.rstrip("/") for o in case.outputs} if proc.returncode == 0 else set()
+    for o in list(allowed):  # an output that is a link is written where it points
+        with contextlib.suppress(OSError, ValueError):
+            if (d / o).is_symlink():
+                allowed.add(os.path.relpath(os.path.realpath(d / o), os.path.realpath(d)))
 
     def is_allowed(rel: str) -> bool:
         return any(rel == a or rel.startswith(a + "/") for a in allowed) or bool(IGNORED.match(rel))
