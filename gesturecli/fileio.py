@@ -146,7 +146,7 @@ def real_target(path: str | Path) -> Path:
 
 
 def check_output(path: str | Path, inputs: Sequence[str | Path] = (), *, text: bool = False,
-                 folder: bool = False, option: str = "-o") -> Path | None:
+                 folder: bool | None = False, option: str = "-o") -> Path | None:
     """Refuse, before any work, an output the command could not or must not write.
 
     Parameters
@@ -158,9 +158,9 @@ def check_output(path: str | Path, inputs: Sequence[str | Path] = (), *, text: b
         of them, nor, for a folder input, inside it as one of its files.
     text : bool
         A text output (table, CSV, JSON): ``-`` is accepted.
-    folder : bool
-        The output is a folder (PNG frames, figures, saved models): it may
-        exist as a folder.
+    folder : bool or None
+        True: the output is a folder (PNG frames, figures, saved models),
+        which may exist as a folder; False: a file; None: either (bags).
     option : str
         The option's name, for the messages.
 
@@ -204,14 +204,14 @@ def check_output(path: str | Path, inputs: Sequence[str | Path] = (), *, text: b
         raise OutputError(f"cannot write {p}: {exc.strerror or exc}") from None
     if st is not None:
         if stat.S_ISDIR(st.st_mode):
-            if not folder:
+            if folder is False:
                 raise OutputError(f"cannot write {p}: it is a folder; give a file name")
             if not os.access(target, os.W_OK | os.X_OK):
                 raise OutputError(f"cannot write into {p}: the folder is not writable")
         elif not stat.S_ISREG(st.st_mode):
             raise OutputError(f"cannot write {p}: it is {_kind(st.st_mode)}, not a regular file; "
                               "refusing to replace it")
-        elif folder:
+        elif folder is True:
             raise OutputError(f"cannot write into {p}: it is a file, not a folder")
     parent = target.parent if str(target.parent) else Path(".")
     if not parent.is_dir():
@@ -611,7 +611,8 @@ def atomic_folder(path: str | Path, owned: Callable[[os.DirEntry], bool] | None 
     OutputError
         The folder holds other files, or cannot be written.
     """
-    with atomic_entry(path, owned) as inner:
+    target = check_output(path, folder=True, option="output")
+    with atomic_entry(target, owned) as inner:
         inner.mkdir()
         yield inner
 
@@ -624,7 +625,7 @@ def atomic_entry(path: str | Path, owned: Callable[[os.DirEntry], bool] | None =
     On success it replaces ``path`` like :func:`atomic_path` (a file) or
     :func:`atomic_folder` (a folder, under the same ownership rule).
     """
-    target = check_output(path, folder=True, option="output")
+    target = check_output(path, folder=None, option="output")
     assert target is not None
     folder = target.parent if str(target.parent) else Path(".")
     try:

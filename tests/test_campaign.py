@@ -14,11 +14,13 @@ import sys
 import time
 
 import pytest
-from campaign import CASES, IS_ROOT, TEMP, Case, build_fixture, immutable_supported, judge, prepare
+from campaign import CASES, IS_ROOT, TEMP, Case, build_fixture, immutable_supported, judge, prepare, snapshot
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gesturecli.errors import EXIT_DATA, EXIT_INTERRUPTED, EXIT_NUMERICAL, EXIT_OUTPUT, EXIT_USAGE
+
+from conftest import assert_clean_error, run_cli
 
 
 @pytest.fixture(scope="module")
@@ -79,6 +81,27 @@ def test_any_output_name_is_written_or_refused_cleanly(base, tmp_path_factory, n
     assert v.code in (0, EXIT_USAGE, EXIT_OUTPUT), (v.code, v.stderr)
     assert not (v.tracebacks or v.partial or v.temporaries), (v.stderr, v.partial, v.temporaries)
     assert not [d for d in v.damaged if d != name], v.damaged
+
+
+def test_sample_data_replaces_only_its_own_files(tmp_path):
+    out = tmp_path / "sd"
+    args = ("sample-data", out, "--gestures", "1", "-q")
+    assert run_cli(*args).returncode == 0
+    first = snapshot(out)
+    (out / "01-cancel-score" / "notes.txt").write_text("mine\n")
+    proc = run_cli(*args)
+    assert proc.returncode == 0, proc.stderr
+    after = snapshot(out)
+    assert after.pop("01-cancel-score/notes.txt")
+    assert after == first  # the same bytes again, the user's file kept
+    xsens = next(p for p in (out / "01-cancel-score").iterdir() if p.is_dir())
+    (xsens / "mine.txt").write_text("mine\n")
+    before = snapshot(out)
+    proc = run_cli(*args)
+    assert_clean_error(proc, EXIT_OUTPUT)
+    assert "did not write" in proc.stderr
+    assert snapshot(out) == before  # all or nothing: not one file regenerated
+    assert not [p for p in out.rglob("*") if TEMP.match(p.name)]
 
 
 # ----------------------------------------------------------------------------- interruptions
