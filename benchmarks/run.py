@@ -1,6 +1,7 @@
 """Benchmark harness: `make bench` runs every benchmarks/bench_*.py and writes docs/benchmarks.md.
 
-Each module exposes ``run(quick: bool) -> list[dict]`` (see benchmarks/README.md). Every row
+Each module exposes ``run(quick: bool) -> list[dict]`` and optionally ``markdown() -> str``, a
+section appended after the table (see benchmarks/README.md). Every row
 compares gesturecli with an alternative measured in the same run; the ratio column is oriented so
 that a value above 1 means gesturecli is better (faster, higher rate, less memory).
 """
@@ -90,6 +91,7 @@ def main() -> int:
     wanted = {w.strip() for w in args.only.split(",") if w.strip()}
     rows: list[dict] = []
     failures: list[str] = []
+    sections: list[str] = []
     t_start = time.perf_counter()
     for path in sorted(HERE.glob("bench_*.py")):
         name = path.stem.removeprefix("bench_")
@@ -102,6 +104,8 @@ def main() -> int:
             mod = importlib.util.module_from_spec(spec)
             spec.loader.exec_module(mod)
             got = mod.run(quick=args.quick)
+            if hasattr(mod, "markdown"):
+                sections.append(mod.markdown())
         except Exception:  # noqa: BLE001 - report and go on with the other benchmarks
             failures.append(f"{path.name}: {traceback.format_exc(limit=3)}")
             print(failures[-1], file=sys.stderr)
@@ -126,6 +130,8 @@ def main() -> int:
     for row in rows:
         out.append(f"| {row['benchmark']} | {_fmt(row['ours'])} | {row['alternative']} | "
                    f"{_fmt(row['theirs'])} | {row['unit']} | {ratio(row):.2f} | {row.get('note', '')} |")
+    for section in filter(None, sections):
+        out += ["", section.rstrip("\n")]
     if failures:
         out += ["", "## Failed benchmarks", ""] + [f"```\n{f}\n```" for f in failures]
     text = "\n".join(out) + "\n"
