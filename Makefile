@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 GCLI   := $(BIN)/gesturecli
 
-.PHONY: setup test test-all lint demo bench sample-data clean
+.PHONY: setup test test-shuffled test-all lint demo bench sample-data clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -17,13 +17,18 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-## test: the test suite (fast; slow kill-trials are in test-all)
+## test: the test suite in file order (fast; slow kill-trials are in test-all).
+## test-shuffled: the same in a random order (pytest-randomly; SEED=N to repeat one).
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -m "not slow" -p no:randomly
+
+SEED ?= $(shell date +%s)
+test-shuffled: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow" -p randomly --randomly-seed=$(SEED)
 
 ## test-all: every test, slow robustness trials included
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -p no:randomly
 
 lint: $(STAMP)
 	$(BIN)/ruff check gesturecli tests benchmarks

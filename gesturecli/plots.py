@@ -216,18 +216,43 @@ def choose_yscale(values: np.ndarray, typical: np.ndarray, yscale: str = "auto")
     return yscale, linthresh
 
 
-def _symlog_axis(ax, linthresh: float, top: float) -> None:
-    """Symmetric-log y axis with plain-number ticks at 0, +-linthresh and +-powers of ten beyond."""
-    from matplotlib.ticker import FixedLocator, FuncFormatter
+#: Smallest gap, in decades, between a +-linthresh tick and the first power of ten beyond it on a
+#: symmetric-log axis: closer labels print on top of each other (``5`` and ``10``).
+MIN_TICK_DECADES = 0.5
 
-    ax.set_yscale("symlog", linthresh=linthresh, linscale=2.0)
+
+def symlog_ticks(linthresh: float, top: float) -> list[float]:
+    """Ticks of a symmetric-log axis: 0, +-linthresh (rounded) and +-powers of ten up to ``top``.
+
+    A power of ten closer than :data:`MIN_TICK_DECADES` to the rounded
+    ``linthresh`` is left out, so that no two labels collide.
+
+    Parameters
+    ----------
+    linthresh : float
+        Half-width of the linear range, > 0.
+    top : float
+        Largest magnitude to show.
+
+    Returns
+    -------
+    list of float, sorted
+    """
     step = float(f"{linthresh:.1g}")
     ticks = [0.0, step, -step]
-    power = 10.0 ** np.ceil(np.log10(1.5 * linthresh))
+    power = 10.0 ** np.ceil(np.log10(step * 10.0**MIN_TICK_DECADES))
     while power <= 1.5 * top:
         ticks += [power, -power]
         power *= 10.0
-    ax.yaxis.set_major_locator(FixedLocator(sorted(ticks)))
+    return sorted(ticks)
+
+
+def _symlog_axis(ax, linthresh: float, top: float) -> None:
+    """Symmetric-log y axis with plain-number ticks from :func:`symlog_ticks`."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter
+
+    ax.set_yscale("symlog", linthresh=linthresh, linscale=2.0)
+    ax.yaxis.set_major_locator(FixedLocator(symlog_ticks(linthresh, top)))
     ax.yaxis.set_minor_locator(FixedLocator([]))
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
 

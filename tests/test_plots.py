@@ -124,3 +124,20 @@ def test_choose_yscale():
 def test_safe_name():
     assert plots.safe_name("wave/left arm") == "wave_left_arm"
     assert plots.safe_name("../..") == "unnamed"
+
+
+@pytest.mark.parametrize("linthresh", [1.0, 1.7, 3.2, 4.6, 5.0, 7.4, 12.0, 33.0, 99.0])
+def test_symlog_ticks_do_not_collide(linthresh):
+    top = 1000.0 * linthresh
+    ticks = plots.symlog_ticks(linthresh, top)
+    assert ticks == sorted(ticks) and ticks == [-t for t in reversed(ticks)]  # symmetric about 0
+    positive = [t for t in ticks if t > 0]
+    assert positive[0] == pytest.approx(linthresh, rel=0.5)  # the linear range's end is labelled
+    assert positive[-1] >= top / 10.0 / 1.5  # powers of ten reach the top decade
+    gaps = np.diff(np.log10(positive))
+    assert np.all(gaps >= plots.MIN_TICK_DECADES - 1e-12), (ticks, gaps)
+
+
+def test_symlog_ticks_of_the_collision_in_fig4():
+    # Fig. 4 of the sample gestures: linear range +-4.6, bars up to about 400; 5 and 10 collided
+    assert plots.symlog_ticks(4.6, 400.0) == [-100.0, -5.0, 0.0, 5.0, 100.0]

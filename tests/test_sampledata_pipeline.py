@@ -20,7 +20,7 @@ from gesturecli.cli import main
 from gesturecli.sampledata.generate import SLOTS, XSENS_SKELETON
 from gesturecli.sampledata.report import write_report
 
-from conftest import ROOT
+from conftest import ROOT, run_cli
 
 GESTURES = ("01-cancel-score", "03-time-in")
 
@@ -66,6 +66,12 @@ def pipeline(tmp_path_factory):
     (out / "protocol").mkdir()
     assert gcli("evaluate", "protocol", *demos, "--seed", "1", "--quiet", "--format", "json",
                 "-o", out / "protocol" / "results.json") == 0
+    for method in ("direct", "generative"):  # as mk/demo.mk: each held-back demo among the final models
+        models = [out / g / f"{method}.h5" for g in GESTURES]
+        for g in GESTURES:
+            proc = run_cli("classify", out / g / "heldback.h5", *models, "--json")
+            assert proc.returncode in (0, 6), proc.stderr
+            (out / g / f"classify-{method}.json").write_text(proc.stdout)
     return out
 
 
@@ -106,16 +112,12 @@ def test_final_models_learned_all_six_demonstrations(pipeline):
             assert m.n_demonstrations == 6 and m.n_points == 600
 
 
-def test_held_back_demonstrations_are_classified_right(pipeline, capsys):
+def test_held_back_demonstrations_are_classified_right(pipeline):
     for method in ("direct", "generative"):
-        models = [pipeline / g / f"{method}.h5" for g in GESTURES]
         for g in GESTURES:
-            capsys.readouterr()
-            assert gcli("classify", pipeline / g / "heldback.h5", *models, "--json") == 0
-            data = json.loads(capsys.readouterr().out)
+            data = json.loads((pipeline / g / f"classify-{method}.json").read_text())
             assert data["best_gesture"] == g, (method, g, data["scores"])
             assert data["scores"][0]["log_likelihood"] > data["scores"][1]["log_likelihood"] + 3.0
-            (pipeline / g / f"classify-{method}.json").write_text(json.dumps(data))
 
 
 def test_render_and_report(pipeline):
@@ -123,10 +125,6 @@ def test_render_and_report(pipeline):
     assert gcli("render", pipeline / g / "generative.h5", "-o", pipeline / g / "generative.gif",
                 "--size", "64x48", "--frames", "3", "--hand-paths", "--quiet") == 0
     assert (pipeline / g / "generative-hand-paths.png").stat().st_size > 0
-    for g in GESTURES:  # classify JSONs are written by the test above when run in order
-        for method in ("direct", "generative"):
-            if not (pipeline / g / f"classify-{method}.json").exists():
-                pytest.skip("needs test_held_back_demonstrations_are_classified_right")
     md, html = (p.read_text() for p in reversed(write_report(pipeline, GESTURES)))
     assert "2 of 2 right" in md and "**wrong**" not in md
     results = json.loads((pipeline / "protocol" / "results.json").read_text())
