@@ -899,7 +899,7 @@ _LIMITS: dict = {
     "seed": (0, 2**64 - 1),
     "max_iter": (1, 100_000),
     "kmax": (1, 100),
-    "steps": (2, 100_000),
+    "steps": (2, 10_000),
     "samples": (1, 1_000),
     "latent_dims": (1, 1_000),
     "variance": (1e-9, 1.0),
@@ -918,6 +918,7 @@ _LIMITS: dict = {
     "camera_height": (-1e3, 1e3),
     ("ingest", "steps"): (0, 1_000_000),
     ("render", "steps"): (2, 100_000),
+    ("reproduce", "steps"): (2, 100_000),
 }
 
 

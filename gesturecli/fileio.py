@@ -223,45 +223,105 @@ def check_output(path: str | Path, inputs: Sequence[str | Path] = (), *, text: b
     return target
 
 
+def _short_hash(text: str) -> str:
+    import hashlib
+
+    return hashlib.sha256(text.encode("utf-8", "replace")).hexdigest()[:4]
+
+
+def _boot_id() -> str:
+    try:
+        return Path("/proc/sys/kernel/random/boot_id").read_text().strip()
+    except OSError:
+        return ""
+
+
+#: Who writes a temporary: host and boot hashes, then the process id (``hhhhbbbbpPID``).
+_HOST = _short_hash(__import__("socket").gethostname())
+_BOOT = _short_hash(_boot_id())
+
+
+#: Bytes a temporary's name adds to its target's: dots, owner (up to 19), token, kind, suffix.
+_TEMP_EXTRA = 48
+
+
+def _short_name(target: Path, extra: int) -> str:
+    limit = _name_max(target.parent if str(target.parent) else Path("."))
+    return os.fsencode(target.name)[: max(1, limit - extra)].decode("utf-8", "ignore") or "x"
+
+
 def temp_name(target: Path, kind: str = "") -> str:
-    """A hidden temporary name beside ``target``: ``.NAME.XXXXXXXX.tmp``, within the name limit."""
-    limit = _name_max(target.parent if str(target.parent) else Path("."))
-    extra = len(f"..{'0' * _TOKEN_HEX}{kind}{_TEMP_SUFFIX}")
-    name = os.fsencode(target.name)[: max(1, limit - extra)].decode("utf-8", "ignore") or "x"
-    return f".{name}.{secrets.token_hex(_TOKEN_HEX // 2)}{kind}{_TEMP_SUFFIX}"
+    """A hidden temporary name beside ``target``, within the name limit.
 
-
-def _stale_pattern(target: Path) -> re.Pattern:
-    limit = _name_max(target.parent if str(target.parent) else Path("."))
-    extra = len(f"..{'0' * _TOKEN_HEX}{_TEMP_SUFFIX}")
-    name = os.fsencode(target.name)[: max(1, limit - extra)].decode("utf-8", "ignore") or "x"
-    return re.compile(rf"^\.{re.escape(name)}\.[0-9a-f]{{{_TOKEN_HEX}}}{re.escape(_TEMP_SUFFIX)}$")
-
-
-def remove_stale_temporaries(path: str | Path) -> int:
-    """Remove the temporaries of ``path`` left by killed writers; call it holding :func:`locked`.
-
-    Returns
-    -------
-    int
-        Number of files removed.
+    ``.NAME.HHHHBBBBpPID.XXXXXXXX[KIND].tmp``: the writer's host and boot hashes and process
+    id (so that a later writer can tell a dead writer's temporary), then a random token.
     """
-    target = real_target(path)
+    owner = f"{_HOST}{_BOOT}p{os.getpid()}"
+    name = _short_name(target, _TEMP_EXTRA)
+    return f".{name}.{owner}.{secrets.token_hex(_TOKEN_HEX // 2)}{kind}{_TEMP_SUFFIX}"
+
+
+def _temp_pattern(target: Path) -> re.Pattern:
+    """Temporaries of ``target``: groups host, boot, pid."""
+    name = re.escape(_short_name(target, _TEMP_EXTRA))
+    return re.compile(rf"^\.{name}\.([0-9a-f]{{4}})([0-9a-f]{{4}})p(\d+)\.[0-9a-f]{{{_TOKEN_HEX}}}"
+                      rf"(?:\.d|\.old)?{re.escape(_TEMP_SUFFIX)}$")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True
+    return True
+
+
+def _ours() -> set[Path]:
+    return _TRANSACTION.temporaries() if _TRANSACTION is not None else set()
+
+
+def _remove_temporaries(target: Path, stale: Callable[[re.Match], bool]) -> int:
     folder = target.parent if str(target.parent) else Path(".")
-    pattern = _stale_pattern(target)
-    mine = _TRANSACTION.staged_temps() if _TRANSACTION is not None else set()
+    pattern = _temp_pattern(target)
+    mine = _ours()
     removed = 0
     try:
         entries = list(os.scandir(folder))
     except OSError:
         return 0
     for entry in entries:
-        if pattern.match(entry.name) and entry.is_file(follow_symlinks=False) and \
-                Path(entry.path) not in mine:
-            with contextlib.suppress(OSError):
-                os.unlink(entry.path)
-                removed += 1
+        match = pattern.match(entry.name)
+        if match and Path(entry.path) not in mine and not entry.is_symlink() and stale(match):
+            _remove(Path(entry.path))
+            removed += 1
     return removed
+
+
+def remove_stale_temporaries(path: str | Path) -> int:
+    """Remove every temporary of ``path`` but this process's; call it holding :func:`locked`.
+
+    Returns
+    -------
+    int
+        Number of temporaries removed.
+    """
+    return _remove_temporaries(real_target(path), lambda m: int(m.group(3)) != os.getpid())
+
+
+def remove_dead_temporaries(path: str | Path) -> int:
+    """Remove the temporaries of ``path`` whose writer is dead: this host, another boot or a gone process.
+
+    Every writer calls it before writing, so that ``kill -9`` leaves nothing for ever; a
+    temporary of a live process, or of another host sharing the folder, is left alone.
+    """
+
+    def dead(m: re.Match) -> bool:
+        host, boot, pid = m.group(1), m.group(2), int(m.group(3))
+        return host == _HOST and pid != os.getpid() and (boot != _BOOT or not _pid_alive(pid))
+
+    return _remove_temporaries(real_target(path), dead)
 
 
 def _fsync_folder(folder: Path) -> None:
@@ -361,14 +421,19 @@ class _Staged:
 
 @dataclass
 class Transaction:
-    """The outputs of one command: staged as temporaries, renamed together by :meth:`commit`."""
+    """The outputs of one command: staged as temporaries, renamed together by :meth:`commit`.
+
+    Files are renamed first, then the new output folders: a folder the command creates is
+    written as a hidden temporary folder (``pending``) and renamed into place last, so that
+    even ``kill -9`` leaves no partial folder of outputs.
+    """
 
     staged: list[_Staged] = field(default_factory=list)
-    folders: list[Path] = field(default_factory=list)
+    pending: dict[Path, Path] = field(default_factory=dict)
     notes: list[Callable[[], None]] = field(default_factory=list)
 
-    def staged_temps(self) -> set[Path]:
-        return {s.tmp for s in self.staged}
+    def temporaries(self) -> set[Path]:
+        return {s.tmp for s in self.staged} | set(self.pending.values())
 
     def add(self, item: _Staged) -> None:
         for s in self.staged:
@@ -376,33 +441,62 @@ class Transaction:
                 raise OutputError(f"two outputs of this command would both be written to {item.target}")
         self.staged.append(item)
 
+    def _inside(self, path: str | Path) -> Path | None:
+        p = Path(os.path.abspath(path))
+        for anc in (p, *p.parents):
+            tmp = self.pending.get(anc)
+            if tmp is not None:
+                return tmp / p.relative_to(anc)
+        return None
+
+    def translate(self, path: str | Path) -> Path:
+        """Where ``path`` is written now: inside the temporary of a new output folder, or itself."""
+        inside = self._inside(path)
+        return Path(path) if inside is None else inside
+
     def make_folder(self, folder: Path) -> None:
-        """Create an output folder now; it is removed again (if still empty) when the command fails."""
-        if folder.is_dir():
-            return
+        """Prepare a new output folder: a hidden temporary folder renamed into place at the commit."""
+        final = Path(os.path.abspath(folder))
+        inside = self._inside(final)
         try:
-            folder.mkdir()
+            if inside is not None:  # within a new output folder: a plain folder in its temporary
+                inside.mkdir(exist_ok=True)
+                return
+            if final.is_dir():
+                return
+            if final.exists() or final.is_symlink():
+                raise OutputError(f"cannot create folder {folder}: something else is there")
+            remove_dead_temporaries(final)
+            tmp = final.parent / temp_name(final, ".d")
+            tmp.mkdir()
         except OSError as exc:
-            raise _output_error(folder, exc) from None
-        self.folders.append(folder)
+            raise _output_error(Path(folder), exc) from None
+        self.pending[final] = tmp
 
     def commit(self) -> None:
-        """Rename every staged temporary over its target (signals held off meanwhile)."""
+        """Rename every staged temporary over its target, then the new folders (signals held off)."""
         folders = set()
         with _signals_held():
-            try:
-                while self.staged:
-                    s = self.staged[0]
-                    try:
-                        s.replace(s.tmp, s.target)
-                    except OSError as exc:
-                        raise _output_error(s.target, exc) from None
-                    self.staged.pop(0)
-                    folders.add(s.target.parent)
-                    if s.lock is not None:
-                        s.lock.close()
-            finally:
-                self.folders.clear()
+            while self.staged:
+                s = self.staged[0]
+                try:
+                    s.replace(s.tmp, s.target)
+                except OSError as exc:
+                    raise _output_error(s.target, exc) from None
+                self.staged.pop(0)
+                folders.add(s.target.parent)
+                if s.lock is not None:
+                    s.lock.close()
+            while self.pending:
+                final, tmp = next(iter(self.pending.items()))
+                try:
+                    if final.exists() or final.is_symlink():
+                        raise OSError(errno.EEXIST, "it appeared while the command ran")
+                    os.rename(tmp, final)
+                except OSError as exc:
+                    raise _output_error(final, exc) from None
+                del self.pending[final]
+                folders.add(final.parent)
         for f in folders:
             _fsync_folder(f)
         notes, self.notes = self.notes, []
@@ -410,17 +504,16 @@ class Transaction:
             note()
 
     def discard(self) -> None:
-        """Remove every temporary and every folder created for the outputs (when empty)."""
+        """Remove every temporary, and the temporary folders of new output folders."""
         for s in self.staged:
             _remove(s.tmp)
             if s.lock is not None:
                 s.lock.close()
         self.staged.clear()
         self.notes.clear()
-        for folder in reversed(self.folders):
-            with contextlib.suppress(OSError):
-                folder.rmdir()
-        self.folders.clear()
+        for tmp in self.pending.values():
+            _remove(tmp)
+        self.pending.clear()
 
 
 _TRANSACTION: Transaction | None = None
@@ -454,7 +547,10 @@ def after_commit(note: Callable[[], None]) -> bool:
 
 
 def make_output_folder(folder: str | Path) -> Path:
-    """Create an output folder (removed again if the command fails and it stays empty)."""
+    """Create an output folder; in a :func:`transaction`, it appears only when the command succeeds.
+
+    Returns the folder's path as given: writers inside it are redirected (:func:`atomic_path`).
+    """
     p = Path(folder)
     if _TRANSACTION is not None:
         _TRANSACTION.make_folder(p)
@@ -486,6 +582,11 @@ def _remove(p: Path) -> None:
             shutil.rmtree(p, ignore_errors=True)
         else:
             p.unlink()
+
+
+def _where(path: str | Path) -> Path:
+    """Where ``path`` is written now (inside the temporary of a new output folder, or itself)."""
+    return _TRANSACTION.translate(path) if _TRANSACTION is not None else Path(path)
 
 
 def _fsync_file(p: Path) -> None:
@@ -533,8 +634,9 @@ def atomic_path(path: str | Path, lock: bool = False) -> Iterator[Path]:
         Missing or read-only folder, a folder or non-regular file as target,
         a full disk, a rename refused (immutable file).
     """
-    target = check_output(path, option="output")
+    target = check_output(_where(path), option="output")
     assert target is not None
+    remove_dead_temporaries(target)
     stack = contextlib.ExitStack()
     if lock and (lock_path(target).exists() or lock_path(target) in _HELD):
         stack.enter_context(locked(target))
@@ -611,7 +713,7 @@ def atomic_folder(path: str | Path, owned: Callable[[os.DirEntry], bool] | None 
     OutputError
         The folder holds other files, or cannot be written.
     """
-    target = check_output(path, folder=True, option="output")
+    target = check_output(_where(path), folder=True, option="output")
     with atomic_entry(target, owned) as inner:
         inner.mkdir()
         yield inner
@@ -625,8 +727,9 @@ def atomic_entry(path: str | Path, owned: Callable[[os.DirEntry], bool] | None =
     On success it replaces ``path`` like :func:`atomic_path` (a file) or
     :func:`atomic_folder` (a folder, under the same ownership rule).
     """
-    target = check_output(path, folder=None, option="output")
+    target = check_output(_where(path), folder=None, option="output")
     assert target is not None
+    remove_dead_temporaries(target)
     folder = target.parent if str(target.parent) else Path(".")
     try:
         holder = folder / temp_name(target, ".d")

@@ -33,7 +33,7 @@ import numpy as np
 from gesturecli.errors import EXIT_DATA, EXIT_INPUT, EXIT_OUTPUT, EXIT_USAGE
 
 IS_ROOT = hasattr(os, "geteuid") and os.geteuid() == 0
-TEMP = re.compile(r"^\..+\.[0-9a-f]{8}(\.d|\.old)?\.tmp$")
+TEMP = re.compile(r"^\..+\.[0-9a-f]{8}p\d+\.[0-9a-f]{8}(\.d|\.old)?\.tmp$")
 #: Entries that may appear without being an output: lock files of models.
 IGNORED = re.compile(r".*\.lock$")
 

@@ -66,7 +66,7 @@ def test_fit_option_values_never_crash(base, tmp_path_factory, option, value):
     work = prepare(base, tmp_path_factory.mktemp("prop") / "w")
     case = Case("fit", ("fit", "d1.h5", "d2.h5", "-o", "o.h5", "--steps", "30", "-q", option, value), 0,
                 outputs=("o.h5",))
-    v = judge(case, work)
+    v = judge(case, work, timeout=180)
     assert v.code in (0, EXIT_USAGE, EXIT_DATA, EXIT_NUMERICAL), (v.code, v.stderr)
     assert not (v.tracebacks or v.damaged or v.partial or v.temporaries), (v.stderr, v.damaged, v.partial)
 
