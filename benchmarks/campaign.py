@@ -67,7 +67,7 @@ def random_cases(n: int, seed: int) -> list[Case]:
 
 
 def _kill_trials(base: Path, work: Path, n: int, args: tuple[str, ...], delays: tuple[float, float],
-                 seed: int) -> dict:
+                 seed: int, sig: int = signal.SIGKILL) -> dict:
     rng = random.Random(seed)
     prepare(base, work)
     env = dict(os.environ)
@@ -75,12 +75,17 @@ def _kill_trials(base: Path, work: Path, n: int, args: tuple[str, ...], delays: 
     temps_seen = 0
     damaged = 0
     partial = 0
+    tracebacks = 0
+    codes: Counter = Counter()
     for _ in range(n):
         proc = subprocess.Popen([sys.executable, "-m", "gesturecli", *args], cwd=work, env=env,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         time.sleep(rng.uniform(*delays))
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
+        proc.send_signal(sig)
+        _, err = proc.communicate()
+        if sig == signal.SIGINT:
+            codes[proc.returncode] += 1
+            tracebacks += "Traceback" in err or "internal error" in err
         temps_seen += sum(1 for e in os.listdir(work) if TEMP.match(e))
         check = subprocess.run([sys.executable, "-m", "gesturecli", "info", "m.h5", "--json"], cwd=work,
                                capture_output=True, text=True, env=env)
@@ -90,12 +95,15 @@ def _kill_trials(base: Path, work: Path, n: int, args: tuple[str, ...], delays: 
             partial += 0 < len(outs) < 3
             for o in outs:
                 shutil.rmtree(work / o) if (work / o).is_dir() else (work / o).unlink()
-    if args[0] == "update":
-        subprocess.run([sys.executable, "-m", "gesturecli", "update", "m.h5", "d3.h5", "-q"], cwd=work, env=env,
-                       capture_output=True)
+    # one more run to its end (it takes the model's lock, or writes the same outputs):
+    # it removes the temporaries the killed runs left beside its outputs
+    subprocess.run([sys.executable, "-m", "gesturecli", *args], cwd=work, env=env, capture_output=True)
     stray = sum(1 for e in os.listdir(work) if TEMP.match(e))
-    return {"kills": n, "temporaries right after the kills (sum)": temps_seen, "models damaged": damaged,
-            "partial outputs": partial, "stray temporaries at the end": stray}
+    out = {"trials": n, "temporaries right after the signal (sum)": temps_seen, "models damaged": damaged,
+           "partial outputs": partial, "stray temporaries at the end": stray}
+    if sig == signal.SIGINT:
+        out.update({"exit codes": dict(codes), "tracebacks": tracebacks})
+    return out
 
 
 def main() -> None:
@@ -148,6 +156,11 @@ def main() -> None:
                                 "-o", "p.json", "--plot", "figs", "--save-models", "sm", "-q"),
                                (0.3, 3.0), args.seed + 1)
             print("kill -9 of evaluate protocol:", pro)
+            ctrl_c = _kill_trials(base, Path(tmp) / "k3", args.kills,
+                                  ("evaluate", "protocol", "d1.csv", "d2.csv", "d3.csv", "--steps", "60", "-f",
+                                   "json", "-o", "p.json", "--plot", "figs", "--save-models", "sm", "-q"),
+                                  (0.3, 3.0), args.seed + 2, signal.SIGINT)
+            print("Ctrl-C (SIGINT) of evaluate protocol:", ctrl_c)
 
 
 if __name__ == "__main__":

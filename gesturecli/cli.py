@@ -1055,6 +1055,20 @@ def _show_click_error(exc) -> None:
     sys.stderr.write(f"error: {message}{hint}\n")
 
 
+def _catch_interrupts() -> None:
+    """Ctrl-C raises KeyboardInterrupt as usual, and is remembered even if a library swallows it."""
+    import signal
+
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        return  # ignored (a background job) or handled by whoever embeds us
+
+    def on_interrupt(signum, frame):  # noqa: ARG001
+        _LOST_INTERRUPTS.append(KeyboardInterrupt())
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, on_interrupt)
+
+
 _PATH_OPTIONS = ("-o", "--output", "--plot", "--save-models", "--beside", "--urdf", "--joint-map",
                  "--calibration")
 
@@ -1088,6 +1102,7 @@ def main(argv: list[str] | None = None) -> None:
 
     warnings.showwarning = _show_warning
     sys.unraisablehook = _unraisable
+    _catch_interrupts()
     # numpy's floating-point warnings say nothing a user can act on: the values they flag are
     # checked where they matter (finite data, models checked on read) and refused with a reason.
     warnings.filterwarnings("ignore", message=_NUMPY_WARNINGS, category=RuntimeWarning)
@@ -1114,10 +1129,14 @@ def main(argv: list[str] | None = None) -> None:
         _show_click_error(exc)
         code = exc.exit_code
     except GestureError as exc:
-        if debug:
+        if _LOST_INTERRUPTS:  # Ctrl-C turned into an error by a reader that catches everything
+            sys.stderr.write("interrupted: no output was written\n")
+            code = EXIT_INTERRUPTED
+        elif debug:
             raise
-        sys.stderr.write(f"error: {exc}\n")
-        code = exc.exit_code
+        else:
+            sys.stderr.write(f"error: {exc}\n")
+            code = exc.exit_code
         if isinstance(exc, OutputError) and "standard output" in str(exc):
             _quiet_stdout()
     except (KeyboardInterrupt, Abort):
@@ -1130,13 +1149,17 @@ def main(argv: list[str] | None = None) -> None:
         sys.stderr.write("error: out of memory\n")
         code = EXIT_INTERNAL
     except Exception as exc:  # a bug: say so in one line, keep the traceback for --debug
-        if debug:
+        if _LOST_INTERRUPTS:  # Ctrl-C turned into another exception by a library (matplotlib does)
+            sys.stderr.write("interrupted: no output was written\n")
+            code = EXIT_INTERRUPTED
+        elif debug:
             raise
-        sys.stderr.write(
-            f"internal error: {type(exc).__name__}: {exc} "
-            "(a bug in gesturecli; rerun with GESTURECLI_DEBUG=1 for the traceback and report it)\n"
-        )
-        code = EXIT_INTERNAL
+        else:
+            sys.stderr.write(
+                f"internal error: {type(exc).__name__}: {exc} "
+                "(a bug in gesturecli; rerun with GESTURECLI_DEBUG=1 for the traceback and report it)\n"
+            )
+            code = EXIT_INTERNAL
     if isinstance(sys.stdout, _Stdout):
         sys.stdout = original_stdout
     sys.exit(code)
