@@ -13,15 +13,18 @@ The rules, documented in ``docs/cli.md#files``:
 * An output that is a symbolic link is written where the link points
   (atomically, beside the real file); the link stays.
 * ``-`` as an output means standard output, for text outputs only.
-* Outputs are written to hidden temporaries (``.NAME.XXXXXXXX.tmp``) beside
-  their targets and renamed last. Inside :func:`transaction` (every command
-  runs in one), all outputs of the command are renamed together at its end,
-  and none is when the command fails or is interrupted: a failed command
-  leaves nothing behind.
-* Writers of a file that :func:`locked` protects (a model with a lock file)
+* Outputs are written to hidden temporaries (``.NAME.HOSTBOOTpPID.XXXXXXXX.tmp``)
+  beside their targets and renamed last; a folder a command creates is a
+  hidden temporary folder until then. Inside :func:`transaction` (every
+  command runs in one), all outputs of the command are renamed together at
+  its end, and none is when the command fails or is interrupted: a failed
+  command leaves nothing behind.
+* A temporary names its writer; every writer first removes the temporaries
+  of its target whose writer is dead (:func:`remove_dead_temporaries`).
+  Writers of a file that :func:`locked` protects (a model with a lock file)
   hold its lock from the temporary's creation to its rename; whoever takes
-  the lock removes the stale temporaries of that file a killed writer left
-  (the lock proves no writer of it is alive).
+  the lock removes all stale temporaries of that file (the lock proves no
+  writer of it is alive).
 * Inputs must be regular files (or folders where a command reads folders):
   a FIFO or a device would block or never end.
 """

@@ -104,6 +104,24 @@ def test_sample_data_replaces_only_its_own_files(tmp_path):
     assert not [p for p in out.rglob("*") if TEMP.match(p.name)]
 
 
+def test_dead_writers_temporaries_are_removed_live_ones_kept(base, tmp_path):
+    from gesturecli import fileio
+
+    work = prepare(base, tmp_path / "w")
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()
+    live = fileio.temp_name(work / "r.csv")  # this test's own process: alive
+    dead = live.replace(f"p{os.getpid()}.", f"p{gone}.")
+    host = "ffff" if fileio._HOST != "ffff" else "0000"
+    other_host = dead.replace(f".{fileio._HOST}", f".{host}", 1)  # another machine sharing the folder
+    for name in (live, dead, other_host):
+        (work / name).write_text("left by a writer\n")
+    proc = run_cli("reproduce", work / "m.h5", "-o", work / "r.csv", "-q")
+    assert proc.returncode == 0, proc.stderr
+    left = {n for n in os.listdir(work) if TEMP.match(n)}
+    assert left == {live, other_host}, left
+
+
 # ----------------------------------------------------------------------------- interruptions
 
 
