@@ -1092,6 +1092,14 @@ def main(argv: list[str] | None = None) -> None:
     Every command runs in one :func:`gesturecli.fileio.transaction`: its outputs appear together
     at its end, and none when it fails or is interrupted.
     """
+    try:
+        _main(argv)
+    except KeyboardInterrupt:  # before the command's own handling was in place, or after it
+        sys.stderr.write("interrupted: no output was written\n")
+        sys.exit(EXIT_INTERRUPTED)
+
+
+def _main(argv: list[str] | None) -> None:
     try:  # typer >= 0.20 vendors click; earlier versions use the click package
         from typer._click.exceptions import ClickException
     except ImportError:  # pragma: no cover - depends on the installed typer

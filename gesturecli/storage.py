@@ -448,6 +448,8 @@ def model_problem(model: GestureModel) -> str | None:
     for name, v in scalars.items():
         if not np.isfinite(v) or v < 0 or (name == "mean_duration" and v == 0):
             return f"{name} = {v!r} (must be finite and {'positive' if name == 'mean_duration' else '>= 0'})"
+    if model.steps > 100_000:
+        return f"T = {model.steps} time steps, more than the 100000 gesturecli handles"
     if model.steps < 2 or model.n_points < 1 or model.n_demonstrations < 1 or model.max_iter < 1:
         return (f"T = {model.steps}, N = {model.n_points}, {model.n_demonstrations} demonstration(s), "
                 f"max_iter = {model.max_iter}: each must be positive (T at least 2)")
