@@ -118,6 +118,8 @@ def fit(
         help="EM stops when the average log-likelihood changes by less than tol x |L| (paper: 0.01).")] = 1e-6,
     max_iter: Annotated[int, typer.Option("--max-iter", help="Maximum EM iterations.")] = 500,
     gesture: Annotated[Optional[str], typer.Option(help="Gesture label (default: the demonstration's).")] = None,
+    joints: Annotated[Optional[str], typer.Option(
+        metavar="A,B,...", help="Joints to learn (default: those every demonstration recorded).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Fit a gesture model (PCA latent space + GMM, K by BIC) on demonstrations."""
@@ -130,10 +132,11 @@ def fit(
     model = gm.fit_model(
         loaded, steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components,
         kmax=kmax, seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, gesture=gesture,
+        joints=joints.split(",") if joints is not None else None,
     )
     storage.write_model(model, output)
     _info(
-        f"wrote {output}: {model.n_latent} latent dims "
+        f"wrote {output}: {len(model.joint_names)} joints, {model.n_latent} latent dims "
         f"({100 * model.latent.retained_variance:.1f}% variance), K = {model.n_components}, "
         f"N = {model.n_points} from {model.n_demonstrations} demonstration(s)",
         quiet,

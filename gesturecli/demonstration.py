@@ -211,3 +211,81 @@ def check_same_joints(demos: list[Demonstration], expected: tuple[str, ...] | No
                 + "; ".join(detail)
             )
     return names
+
+
+def joint_list(names) -> str:
+    """Joint names as plain comma-separated text for messages (no quotes, no ``np.str_``)."""
+    names = [str(n) for n in names]
+    return ", ".join(names) if names else "(none)"
+
+
+def recorded_joints(demo: Demonstration) -> tuple[str, ...]:
+    """The joints a demonstration recorded, in its column order."""
+    return tuple(n for n, r in zip(demo.joint_names, demo.recorded) if r)
+
+
+def common_recorded_joints(demos: list[Demonstration]) -> tuple[str, ...]:
+    """The joints every demonstration recorded, in the first demonstration's order.
+
+    Raises
+    ------
+    DataError
+        If there is none, listing each demonstration's joints and the options that fix it.
+    """
+    if not demos:
+        raise DataError("no demonstration given")
+    shared = set(recorded_joints(demos[0]))
+    for d in demos[1:]:
+        shared &= set(recorded_joints(d))
+    names = tuple(n for n in recorded_joints(demos[0]) if n in shared)
+    if not names:
+        which = "; ".join(f"{d.source or f'demonstration {i + 1}'} recorded {joint_list(recorded_joints(d))}"
+                          for i, d in enumerate(demos))
+        raise DataError(
+            f"the demonstrations have no recorded joint in common ({which}); give them the same "
+            "joint names when ingesting (gesturecli ingest --rename OLD=NEW, or a skeleton's "
+            "[kinesthetic.rename] table)"
+        )
+    return names
+
+
+def select_joints(demo: Demonstration, names) -> Demonstration:
+    """The demonstration with columns ``names``, in that order.
+
+    Joints of ``names`` that the demonstration lacks become unrecorded (NaN) columns; its
+    other joints are dropped. This is how a demonstration is put on a model's joint set: a
+    partial demonstration (kinesthetic teaching, paper 3.2) records a subset of the model's
+    joints and the model fills the rest.
+
+    Parameters
+    ----------
+    demo : Demonstration
+    names : sequence of str, length m
+
+    Returns
+    -------
+    Demonstration
+        ``angles`` of shape (T, m).
+
+    Raises
+    ------
+    DataError
+        If the demonstration recorded none of ``names``.
+    """
+    names = tuple(str(n) for n in names)
+    if names == demo.joint_names:
+        return demo
+    index = {n: i for i, n in enumerate(demo.joint_names)}
+    angles = np.full((demo.n_samples, len(names)), np.nan)
+    recorded = np.zeros(len(names), dtype=bool)
+    for j, n in enumerate(names):
+        if n in index:
+            angles[:, j] = demo.angles[:, index[n]]
+            recorded[j] = demo.recorded[index[n]]
+    if not recorded.any():
+        raise DataError(
+            f"{demo.source or 'the demonstration'} recorded none of the joints {joint_list(names)} "
+            f"(it recorded {joint_list(recorded_joints(demo))}); rename its joints when ingesting "
+            "(gesturecli ingest --rename OLD=NEW, or a skeleton's [kinesthetic.rename] table)"
+        )
+    return replace(demo, angles=angles, joint_names=names, recorded=recorded)

@@ -48,6 +48,7 @@ from gesturecli.model import (
     fit_model,
     fit_model_in_latent,
     recognition_threshold,
+    unrecorded_joints,
 )
 from gesturecli.tables import Table
 
@@ -171,7 +172,7 @@ def evaluate_demonstrations(
         except DataError as exc:
             raise DataError(f"{label}: {exc}") from None
         ll = average_log_likelihood(model.gmm, x)
-        filled = tuple(n for n, r in zip(demo.joint_names, demo.recorded) if not r)
+        filled = unrecorded_joints(model, demo)
         scores.append(DemoScore(label, ll, ll >= thr, filled))
         data.append(x)
     return ModelEvaluation(gesture=model.gesture, threshold=thr, scores=tuple(scores), data=tuple(data))
@@ -380,7 +381,7 @@ def run_protocol(
         except DataError as exc:
             raise _in_context(exc, f"{where}, {name}") from None
     data = tuple(demonstration_data(model1, d) for d in completed)
-    filled = tuple(tuple(j for j, r in zip(d.joint_names, d.recorded) if not r) for d in demos)
+    filled = tuple(unrecorded_joints(model1, d) for d in demos)
 
     models: dict[str, tuple[GestureModel, ...]] = {}
     nll: dict[str, np.ndarray] = {}

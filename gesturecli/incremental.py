@@ -28,6 +28,7 @@ from gesturecli.model import (
     model_time,
     now_iso,
     recognition_threshold,
+    unrecorded_joints,
 )
 
 METHODS = ("direct", "generative")
@@ -375,7 +376,7 @@ def update_model(
         n_samples=n_used,
         n_iter=n_iter,
         converged=converged,
-        filled_joints=tuple(n for n, r in zip(demo.joint_names, demo.recorded) if not r),
+        filled_joints=unrecorded_joints(model, demo),
     )
     return new_model, report
 

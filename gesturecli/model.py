@@ -17,12 +17,21 @@ Pure computation: :mod:`gesturecli.storage` reads and writes models.
 from __future__ import annotations
 
 import datetime as _dt
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from gesturecli import __version__
-from gesturecli.demonstration import Demonstration, check_same_joints, resample
+from gesturecli.demonstration import (
+    Demonstration,
+    check_same_joints,
+    common_recorded_joints,
+    joint_list,
+    recorded_joints,
+    resample,
+    select_joints,
+)
 from gesturecli.errors import DataError
 from gesturecli.gmm import (
     DEFAULT_MAX_ITER,
@@ -176,14 +185,74 @@ def now_iso() -> str:
 def _complete_postures(demo: Demonstration) -> np.ndarray:
     """Joint angles of a resampled demonstration that a batch fit can use."""
     if demo.is_partial:
-        missing = np.asarray(demo.joint_names)[~demo.recorded]
+        missing = [n for n, r in zip(demo.joint_names, demo.recorded) if not r]
         if not np.all(np.isfinite(demo.angles)):
             raise DataError(
-                f"{demo.source or 'a demonstration'} did not record joints {list(missing)}; "
-                "a batch fit needs every joint: fit on a complete demonstration, then "
-                "`gesturecli update` with this one (it fills the missing joints from the model)"
+                f"{demo.source or 'a demonstration'} did not record joints {joint_list(missing)}; "
+                "a batch fit needs every joint it learns: leave them out of --joints (by default "
+                "fit learns the joints every demonstration recorded), or fit without this "
+                "demonstration and `gesturecli update` with it (the model fills its missing joints)"
             )
     return demo.angles
+
+
+def model_joints(demos: list[Demonstration], joints=None) -> tuple[str, ...]:
+    """The joint set a batch fit learns: ``joints``, or those every demonstration recorded.
+
+    Parameters
+    ----------
+    demos : list of Demonstration
+    joints : sequence of str, optional
+        Joints chosen by the user (``fit --joints``); every demonstration must have recorded
+        them.
+
+    Returns
+    -------
+    tuple of str
+        In the order of ``joints``, else of the first demonstration. Without ``joints``,
+        joints some but not all demonstrations recorded are left out with a warning.
+
+    Raises
+    ------
+    DataError
+        No joint in common, an empty or repeated ``joints``, or a joint of ``joints`` that a
+        demonstration did not record; the message lists the joints and the option that fixes it.
+    """
+    if not demos:
+        raise DataError("no demonstration given")
+    if joints is None:
+        names = common_recorded_joints(demos)
+        left = list(dict.fromkeys(n for d in demos for n in recorded_joints(d) if n not in names))
+        if left:
+            warnings.warn(
+                f"fitting the {len(names)} joints every demonstration recorded; left out "
+                f"{joint_list(left)} (recorded by only some of them; --joints chooses the set)",
+                stacklevel=2,
+            )
+        return names
+    names = tuple(str(n).strip() for n in joints)
+    if not names or "" in names:
+        raise DataError("--joints must name at least one joint, e.g. --joints a,b,c")
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise DataError(f"--joints names {joint_list(dup)} more than once")
+    for i, d in enumerate(demos):
+        have = set(recorded_joints(d))
+        missing = [n for n in names if n not in have]
+        if missing:
+            raise DataError(
+                f"--joints: {d.source or f'demonstration {i + 1}'} did not record "
+                f"{joint_list(missing)} (it recorded {joint_list(recorded_joints(d))}); leave "
+                "them out of --joints, or rename the demonstration's joints when ingesting "
+                "(gesturecli ingest --rename OLD=NEW)"
+            )
+    return names
+
+
+def unrecorded_joints(model: GestureModel, demo: Demonstration) -> tuple[str, ...]:
+    """The model's joints that a demonstration did not record (the model fills them)."""
+    have = set(recorded_joints(demo))
+    return tuple(n for n in model.joint_names if n not in have)
 
 
 def to_latent_data(latent: LatentSpace, demo: Demonstration, steps: int) -> np.ndarray:
@@ -216,13 +285,15 @@ def fit_model(
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
     gesture: str | None = None,
+    joints=None,
 ) -> GestureModel:
     """Batch training of a gesture model (paper 2.2 and 2.3).
 
     Parameters
     ----------
     demos : list of Demonstration
-        One or more demonstrations with the same joints.
+        One or more demonstrations; the model learns the joints they all recorded (see
+        :func:`model_joints`), whatever their source's joint names.
     steps : int
         T, points each demonstration is resampled to.
     variance : float
@@ -238,11 +309,15 @@ def fit_model(
         EM settings (see :func:`gesturecli.gmm.em`).
     gesture : str, optional
         Label; default the first demonstration's.
+    joints : sequence of str, optional
+        The joints to learn (``fit --joints``), default those every demonstration recorded.
 
     Returns
     -------
     GestureModel
     """
+    chosen = model_joints(demos, joints)
+    demos = [select_joints(d, chosen) for d in demos]
     names = check_same_joints(demos)
     resampled = [resample(d, steps) for d in demos]
     postures = np.vstack([_complete_postures(d) for d in resampled])
@@ -455,15 +530,37 @@ def complete_demonstration(model: GestureModel, demo: Demonstration) -> Demonstr
     ----------
     model : GestureModel
     demo : Demonstration
-        With the model's joints (any order is refused).
+        Any joint names: it is put on the model's joints by name (joints it lacks are
+        unrecorded and filled; joints the model does not have are ignored with a warning).
 
     Returns
     -------
     Demonstration
-        ``model.steps`` samples, every joint finite.
+        ``model.steps`` samples, the model's joints in its order, every joint finite.
+
+    Raises
+    ------
+    DataError
+        If the demonstration recorded none of the model's joints.
     """
-    check_same_joints([demo], expected=model.joint_names)
-    res = resample(demo, model.steps)
+    extra = [n for n in recorded_joints(demo) if n not in model.joint_names]
+    try:
+        aligned = select_joints(demo, model.joint_names)
+    except DataError:
+        raise DataError(
+            f"{demo.source or 'the demonstration'} recorded none of the model's joints "
+            f"({joint_list(model.joint_names)}; it recorded {joint_list(recorded_joints(demo))}): "
+            "rename its joints when ingesting (gesturecli ingest --rename OLD=NEW, or a "
+            "skeleton's [kinesthetic.rename] table), or fit the model with --joints"
+        ) from None
+    if extra:
+        warnings.warn(
+            f"{demo.source or 'the demonstration'}: joints the model does not have, ignored: "
+            f"{joint_list(extra)}",
+            stacklevel=2,
+        )
+    check_same_joints([aligned], expected=model.joint_names)
+    res = resample(aligned, model.steps)
     if not res.is_partial:
         return res
     played = reproduce(model).angles

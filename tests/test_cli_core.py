@@ -212,9 +212,10 @@ def test_error_different_joints(files, tmp_path):
     other.write_text("time,a,b\n0,0,1\n1,1,2\n2,1,3\n")
     proc = run_cli("fit", files["demos"][0], other, "-o", tmp_path / "out.h5")
     assert_clean_error(proc, EXIT_DATA)
-    assert "differ from" in proc.stderr and _no_output(tmp_path)
+    assert "no recorded joint in common" in proc.stderr and _no_output(tmp_path)
     proc = run_cli("update", files["model"], other)
     assert_clean_error(proc, EXIT_DATA)
+    assert "recorded none of the model's joints" in proc.stderr
 
 
 def test_error_too_few_points(files, tmp_path):

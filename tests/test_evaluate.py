@@ -339,5 +339,5 @@ def test_evaluate_demonstrations(demos):
 def test_evaluate_demonstrations_names_the_bad_file(demos):
     model = fit_model(demos[:1])
     other = synthetic_demonstration(0, joint_names=tuple(f"j{i}" for i in range(16)))
-    with pytest.raises(DataError, match="^b: joints"):
+    with pytest.raises(DataError, match="^b: .* recorded none of the model.s joints"):
         ev.evaluate_demonstrations(model, [demos[0], other], names=["a", "b"])

@@ -194,17 +194,20 @@ def test_reproduce_follows_the_training_demonstration(model, demos):
                   np.einsum("tii->t", traj.latent_covariances) - 1e-12)
 
 
-def test_fit_refuses_mismatched_joints(demos):
+def test_fit_refuses_demonstrations_without_common_joints(demos):
     other = replace(demos[1], joint_names=tuple(f"x{i}" for i in range(16)))
-    with pytest.raises(DataError, match="differ from"):
+    with pytest.raises(DataError, match="no recorded joint in common"):
         fit_model([demos[0], other])
 
 
-def test_fit_refuses_partial_demonstration():
+def test_fit_on_a_partial_demonstration_learns_its_recorded_joints():
     mask = np.ones(16, dtype=bool)
     mask[:4] = False
-    with pytest.raises(DataError, match="needs every joint"):
-        fit_model([synthetic_demonstration(0, recorded=mask)])
+    model = fit_model([synthetic_demonstration(0, recorded=mask)])
+    assert model.joint_names == synthetic_demonstration(0).joint_names[4:]
+    with pytest.raises(DataError, match="did not record waist_yaw, head_pan, head_tilt, head_roll"):
+        fit_model([synthetic_demonstration(0, recorded=mask)],
+                  joints=synthetic_demonstration(0).joint_names)
 
 
 def test_fit_is_deterministic(demos):
