@@ -153,6 +153,11 @@ def reproduce(
     steps: Annotated[Optional[int], typer.Option(help="Output points (default: the model's T).")] = None,
     covariance: Annotated[CovarianceKind, typer.Option(
         help="'paper': sum of beta_k^2 Sigma_k; 'exact': the mixture's covariance.")] = CovarianceKind.paper,
+    robot: Annotated[Optional[Path], typer.Option(
+        "--robot", metavar="URDF", help="Report the joints beyond this robot's limits: a URDF file "
+        "or a robot of PyBullet's data (kuka_iiwa/model.urdf).")] = None,
+    joint_map: Annotated[Optional[Path], typer.Option(
+        "--joint-map", help="TOML file renaming the model's joints to the robot's (docs/robot.md).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Reproduce the gesture by GMR: time, joint angles and their standard deviations."""
@@ -162,6 +167,16 @@ def reproduce(
     _check_output(output)
     model = storage.read_model(model_path)
     traj = gm.reproduce(model, steps=steps, covariance=covariance.value)
+    if robot is not None or joint_map is not None:
+        from gesturecli.robot import render as rr
+        from gesturecli.robot.motion import Motion
+
+        motion = Motion(traj.time, traj.joint_names, traj.angles, str(model_path), "model",
+                        model.gesture or model_path.stem)
+        played = rr.check_on_robot(motion, robot, joint_map)
+        _report_played([played], quiet)
+        if not played.clamped:
+            _info(f"{played.label}: every joint the robot plays stays within its limits", quiet)
     storage.write_trajectory(traj, output)
     _info(f"wrote {output}: {traj.time.shape[0]} points x {len(traj.joint_names)} joints, "
           f"{traj.time[-1]:.2f} s", quiet)
@@ -628,7 +643,9 @@ def render(
     camera_height: Annotated[Optional[float], typer.Option(
         help="Height of the point looked at, metres (default: 0.6 x the robot's height).")] = None,
     urdf: Annotated[Optional[Path], typer.Option(
-        help="Another robot's URDF (default: the shipped HOAP-3-like model).")] = None,
+        "--robot", "--urdf", metavar="URDF",
+        help="Robot: a URDF file, or a robot of PyBullet's data such as kuka_iiwa/model.urdf "
+             "(default: the shipped HOAP-3-like humanoid). --urdf is an alias.")] = None,
     joint_map: Annotated[Optional[Path], typer.Option(
         "--joint-map", help="TOML file renaming gesturecli joints to the URDF's (see docs/robot.md).")] = None,
     quiet: Annotated[bool, typer.Option(
@@ -666,6 +683,48 @@ def render(
           f"for {result.duration:.2f} s of gesture, rendered in {result.seconds:.1f} s", quiet)
     for path in result.hand_path_files:
         _info(f"wrote {path}", quiet)
+
+
+@app.command(
+    "robot",
+    epilog=(
+        "Examples: gesturecli robot --robot kuka_iiwa/model.urdf --model kuka.h5\n\n"
+        "gesturecli robot --robot panda.urdf --joint-map panda.toml --model wave.h5\n\n"
+        "gesturecli robot --list"
+    ),
+)
+def robot_command(
+    urdf: Annotated[Optional[Path], typer.Option(
+        "--robot", "--urdf", metavar="URDF", help="A URDF file or a robot of PyBullet's data "
+        "(default: the shipped humanoid).")] = None,
+    joint_map: Annotated[Optional[Path], typer.Option(
+        "--joint-map", help="TOML file renaming the model's joints to the robot's.")] = None,
+    model_path: Annotated[Optional[Path], typer.Option(
+        "--model", metavar="MODEL", help="A model, trajectory or demonstration whose joints to match.")] = None,
+    list_robots: Annotated[bool, typer.Option(
+        "--list", help="List the robots of PyBullet's data package and exit.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+) -> None:
+    """Show a robot's joints, their limits and which model joints drive them (to write a joint map)."""
+    from gesturecli import display
+    from gesturecli.robot import urdf as ru
+
+    if list_robots:
+        for name in ru.pybullet_data_robots():
+            typer.echo(name)
+        return
+    names: tuple[str, ...] = ()
+    if model_path is not None:
+        from gesturecli.robot.motion import joint_names_of
+
+        names = joint_names_of(model_path)
+    jmap = ru.read_joint_map(joint_map) if joint_map is not None else None
+    with ru.urdf_file(urdf) as path:
+        report = ru.robot_report(ru.read_urdf(path), names, jmap)
+    if as_json:
+        display.print_json(display.robot_summary(report, str(model_path) if model_path else None))
+    else:
+        display.print_robot_report(report, str(model_path) if model_path else None)
 
 
 # ----------------------------------------------------------------------------- ingest

@@ -137,3 +137,73 @@ def print_model_info(model: GestureModel, path: str) -> None:
         hist.add_row(str(i), e.timestamp, e.method, str(e.n_points_added), str(e.n_points),
                      str(e.n_demonstrations), f"{e.log_likelihood:.3f}", e.source)
     con.print(hist)
+
+
+def _limit(value: float, kind: str) -> float | None:
+    """A joint limit in degrees (metres for prismatic joints), ``None`` when infinite."""
+    if not np.isfinite(value):
+        return None
+    return float(value) if kind == "prismatic" else float(np.degrees(value))
+
+
+def robot_summary(report, model: str | None = None) -> dict[str, Any]:
+    """A JSON-ready view of a :class:`gesturecli.robot.urdf.RobotReport` (``gesturecli robot --json``)."""
+    return {
+        "robot": report.robot.name,
+        "urdf": report.robot.path,
+        "model": model,
+        "joints": [
+            {"name": m.joint.name, "type": m.joint.kind,
+             "units": "m" if m.joint.kind == "prismatic" else "deg",
+             "lower": _limit(m.joint.lower, m.joint.kind), "upper": _limit(m.joint.upper, m.joint.kind),
+             "driven_by": m.source, "sign": m.sign, "offset_rad": m.offset}
+            for m in report.matches
+        ],
+        "unmatched_model_joints": list(report.ignored),
+        "undriven_robot_joints": list(report.undriven),
+    }
+
+
+def print_robot_report(report, model: str | None = None) -> None:
+    """Print the human view of ``gesturecli robot``: joints, limits, mapping, unmatched joints."""
+    from rich.table import Table
+
+    con = console()
+    desc = report.robot
+    con.print(f"robot {desc.name or '(unnamed)'}: {len(desc.joints)} movable joints ({desc.path})",
+              soft_wrap=True)
+    table = Table(title_justify="left")
+    for col in ("joint", "type", "lower", "upper", *(("driven by",) if model else ())):
+        table.add_column(col, justify="right" if col in ("lower", "upper") else "left")
+
+    def fmt(v: float | None, kind: str) -> str:
+        if v is None:
+            return "-"
+        return f"{v:.3f} m" if kind == "prismatic" else f"{v:.1f} deg"
+
+    for m in report.matches:
+        j = m.joint
+        driven = ""
+        if m.source is not None:
+            driven = m.source + ("" if (m.sign, m.offset) == (1.0, 0.0)
+                                 else f" (x {m.sign:+g}, {np.degrees(m.offset):+.1f} deg)")
+        table.add_row(j.name, j.kind, fmt(_limit(j.lower, j.kind), j.kind),
+                      fmt(_limit(j.upper, j.kind), j.kind), *((driven,) if model else ()))
+    con.print(table)
+    if model is None:
+        return
+    if report.ignored:
+        con.print(f"model joints the robot does not receive: {', '.join(report.ignored)}", soft_wrap=True)
+        con.print("a joint map to start from (--joint-map, docs/robot.md; the free robot joints "
+                  "are paired in order: check each, add sign and offset where the axes differ):",
+                  soft_wrap=True)
+        free = list(report.undriven)
+        con.print("  [joints]", markup=False)
+        for k, name in enumerate(report.ignored):
+            guess = f'"{free[k]}"' if k < len(free) else "false"
+            con.print(f"  {name} = {guess}", markup=False)
+    else:
+        con.print(f"every joint of {model} drives a robot joint", soft_wrap=True)
+    if report.undriven:
+        con.print(f"robot joints no model joint drives (held at zero): {', '.join(report.undriven)}",
+                  soft_wrap=True)

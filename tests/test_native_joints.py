@@ -175,14 +175,9 @@ def test_cli_native_joint_set(tmp_path):
     assert "did not record nope" in proc.stderr
 
 
-@pytest.fixture(scope="module")
-def kuka_demos(tmp_path_factory):
-    from conftest import REALDATA
-
-    bag = REALDATA.joinpath(*KUKA_BAG)
-    if not bag.is_file():
-        pytest.skip(f"{bag} is absent")
-    whole = joint_state_demo(bag, gesture="kuka")
+@pytest.fixture
+def kuka_demos(realdata, tmp_path_factory):
+    whole = joint_state_demo(realdata.joinpath(*KUKA_BAG), gesture="kuka")
     n = whole.n_samples // 2
     halves = [Demonstration(whole.time[s] - whole.time[s][0], whole.angles[s], whole.joint_names,
                             whole.recorded, modality="kinesthetic", gesture="kuka", source=f"kuka half {i}")

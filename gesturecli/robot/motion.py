@@ -79,6 +79,16 @@ def load_motion(path: str | Path, steps: int | None = None) -> Motion:
     return Motion(time, tuple(names), np.asarray(angles, dtype=float), str(p), kind, p.stem)
 
 
+def joint_names_of(path: str | Path) -> tuple[str, ...]:
+    """The joint names of a model, trajectory or demonstration file (a model is not reproduced)."""
+    from gesturecli import storage
+
+    p = Path(path)
+    if p.exists() and storage.hdf5_format(p) == storage.MODEL_FORMAT:
+        return storage.read_model(p).joint_names
+    return tuple(storage.read_trajectory(p)[1])
+
+
 def _csv_header(p: Path) -> list[str]:
     """The column names of a CSV file (empty for other files)."""
     if p.suffix.lower() != ".csv":

@@ -135,12 +135,7 @@ def place_camera(spec: CameraSpec, width: int, height: int, robot_height: float,
     far enough that the whole robot with raised arms (about 1.4 x its height tall and 1.4 x
     wide) fits in the frame.
     """
-    if not -90.0 < spec.pitch < 90.0:
-        raise DataError(f"--camera-pitch must be between -90 and 90 degrees, got {spec.pitch}")
-    if not 1.0 <= spec.fov <= 170.0:
-        raise DataError(f"camera field of view must be between 1 and 170 degrees, got {spec.fov}")
-    if spec.distance is not None and spec.distance <= 0:
-        raise DataError(f"--camera-distance must be positive, got {spec.distance}")
+    _check_camera(spec)
     h = float(robot_height)
     target = (0.0, 0.0, 0.6 * h if spec.height is None else float(spec.height))
     half_v = math.tan(math.radians(spec.fov) / 2)
@@ -152,6 +147,47 @@ def place_camera(spec: CameraSpec, width: int, height: int, robot_height: float,
     eye = np.asarray(target) + distance * np.array(
         [math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), math.sin(pitch)])
     return View(tuple(float(v) for v in eye), target, float(spec.fov), int(width), int(height))
+
+
+def frame_box(spec: CameraSpec, width: int, height: int, lo, hi) -> View:
+    """The camera for a robot of any shape: the box ``lo``..``hi`` (m) whole in the frame.
+
+    Used for robots other than the shipped humanoid, with the box their links sweep over the
+    motion: the camera looks at the box's centre (or at ``spec.height``) from the direction of
+    ``spec.yaw``/``spec.pitch``, at the least distance that puts the box's eight corners inside
+    the image, plus a 10% margin. A corner ``r`` from the target (camera direction ``d``, image
+    axes ``u``, ``v``) is inside when ``|r.u| <= (distance - r.d) tan(half width angle)`` and the
+    same for ``v``, so that distance is a maximum over the corners in closed form.
+    """
+    _check_camera(spec)
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    centre = (lo + hi) / 2
+    if spec.height is not None:
+        centre[2] = float(spec.height)
+    yaw, pitch = math.radians(spec.yaw), math.radians(spec.pitch)
+    direction = np.array([math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), math.sin(pitch)])
+    distance = spec.distance
+    if distance is None:
+        _, right, up = View(tuple(centre + direction), tuple(centre), spec.fov, width, height).basis()
+        tan_v = math.tan(math.radians(spec.fov) / 2)
+        tan_u = tan_v * width / height
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                            for z in (lo[2], hi[2])]) - centre
+        need = corners @ direction + np.maximum(np.abs(corners @ right) / tan_u,
+                                                np.abs(corners @ up) / tan_v)
+        distance = max(1.1 * float(need.max()), 0.1)
+    eye = centre + distance * direction
+    return View(tuple(float(v) for v in eye), tuple(float(v) for v in centre), float(spec.fov),
+                int(width), int(height), far=max(20.0, 4 * distance))
+
+
+def _check_camera(spec: CameraSpec) -> None:
+    if not -90.0 < spec.pitch < 90.0:
+        raise DataError(f"--camera-pitch must be between -90 and 90 degrees, got {spec.pitch}")
+    if not 1.0 <= spec.fov <= 170.0:
+        raise DataError(f"camera field of view must be between 1 and 170 degrees, got {spec.fov}")
+    if spec.distance is not None and spec.distance <= 0:
+        raise DataError(f"--camera-distance must be positive, got {spec.distance}")
 
 
 def backdrop(view: View, radius: float) -> np.ndarray:
@@ -466,6 +502,35 @@ def _prepare(motion, phases, robot_joints, limits, joint_map):
     return time, clamped, (report, mapped.ignored, mapped.filled, undriven)
 
 
+def check_on_robot(motion, urdf: Path | None = None, joint_map: Path | None = None) -> PlayedMotion:
+    """What a robot would make of a motion at its own samples: the joint-limit report, without PyBullet.
+
+    The motion is mapped onto the robot's joints (joint map) and compared with the URDF's
+    limits, as :func:`render_gesture` does before playing it; the motion itself is not changed.
+
+    Parameters
+    ----------
+    motion : Motion
+    urdf : Path, optional
+        A URDF file or a robot of PyBullet's data package; default the shipped humanoid.
+    joint_map : Path, optional
+        Joint-map TOML file.
+
+    Returns
+    -------
+    PlayedMotion
+        Its ``clamped`` lists the joints beyond their limits.
+    """
+    from gesturecli.robot.urdf import read_joint_map, read_urdf, urdf_file
+
+    jmap = read_joint_map(joint_map) if joint_map is not None else None
+    with urdf_file(urdf) as urdf_path:
+        desc = read_urdf(urdf_path)
+    phases = (motion.time - motion.time[0]) / motion.duration
+    _, _, parts = _prepare(motion, phases, desc.joint_names, desc.limits(), jmap)
+    return PlayedMotion(motion.label, motion.source, *parts)
+
+
 def render_gesture(req: RenderRequest, progress: Callable[[int, int], None] | None = None) -> RenderResult:
     """Play a model, trajectory or demonstration on the robot and write the animation.
 
@@ -501,25 +566,37 @@ def render_gesture(req: RenderRequest, progress: Callable[[int, int], None] | No
     demo = load_motion(req.beside) if req.beside is not None else None
     joint_map = read_joint_map(req.joint_map) if req.joint_map is not None else None
     phases = frame_phases(main.duration, req.fps, req.n_frames)
+    motions = [demo, main] if demo is not None else [main]
+    main_label = "reproduction" if main.kind != "demonstration" else main.label
+    labels = ["demonstration", main_label] if demo is not None else [main_label]
     with urdf_file(req.urdf) as urdf_path:
         desc = read_urdf(urdf_path)
         limits = desc.limits()
         with Simulation(urdf_path) as probe:
             robot_joints = tuple(n for n in desc.joint_names if n in probe.joint_index)
-            height = float(probe.bounds()[1][2])
-        half_span = 0.75 * height if demo is not None else 0.0
+            prepared = [_prepare(m, phases, robot_joints, limits, joint_map) for m in motions]
+            lo, hi = probe.bounds()
+            if req.urdf is not None:  # any robot: the box its links sweep over the motion
+                lo, hi = _swept_box(probe, [a for _, a, _ in prepared], robot_joints, lo, hi)
+        height = float(hi[2])
+        if req.urdf is None:
+            half_span = 0.75 * height if demo is not None else 0.0
+        else:
+            half_span = 0.6 * float(max(hi[0] - lo[0], hi[1] - lo[1])) if demo is not None else 0.0
         bases = [(0.0, -half_span, 0.0), (0.0, half_span, 0.0)] if demo is not None else [(0.0, 0.0, 0.0)]
-        motions = [demo, main] if demo is not None else [main]
-        main_label = "reproduction" if main.kind != "demonstration" else main.label
-        labels = ["demonstration", main_label] if demo is not None else [main_label]
-        prepared = [_prepare(m, phases, robot_joints, limits, joint_map) for m in motions]
         with Simulation(urdf_path, bases) as sim:
             hand_files: tuple[Path, ...] = ()
             paths = None
             if req.hand_paths:
                 paths = _hand_paths(sim, main, motions, labels, robot_joints, limits, joint_map)
-            view = place_camera(req.camera, req.width, req.height, height, half_span)
-            renderer = FrameRenderer(sim, view, floor_radius=1.6 * height + half_span)
+            if req.urdf is None:
+                view = place_camera(req.camera, req.width, req.height, height, half_span)
+                floor = 1.6 * height + half_span
+            else:
+                span = np.array([0.0, half_span, 0.0])
+                view = frame_box(req.camera, req.width, req.height, lo - span, hi + span)
+                floor = 1.2 * float(np.max(np.abs(np.concatenate([lo[:2], hi[:2]])))) + half_span
+            renderer = FrameRenderer(sim, view, floor_radius=max(floor, 0.3))
             tops = np.array([[b[0], b[1], 1.2 * height] for b in bases])
             pixels, _ = view.project(tops)
             times = prepared[-1][0]
@@ -548,6 +625,18 @@ def render_gesture(req: RenderRequest, progress: Callable[[int, int], None] | No
     )
     return RenderResult(Path(req.output), kind, written, main.duration, req.fps, played, hand_files,
                         _time.perf_counter() - started)
+
+
+def _swept_box(sim, angle_sets, robot_joints, lo, hi, n_samples: int = 24):
+    """Union of the robot's bounds ``lo``..``hi`` and its bounds at up to ``n_samples`` postures of each motion."""
+    lo, hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
+    for angles in angle_sets:
+        for k in np.unique(np.linspace(0, angles.shape[0] - 1, n_samples).round().astype(int)):
+            sim.set_posture(angles[k], robot_joints)
+            a, b = sim.bounds()
+            lo, hi = np.minimum(lo, a), np.maximum(hi, b)
+    sim.set_posture(np.zeros(len(robot_joints)), robot_joints)
+    return lo, hi
 
 
 def _hand_paths(sim, main, motions, labels, robot_joints, limits, joint_map):

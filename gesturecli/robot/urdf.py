@@ -27,9 +27,57 @@ DEFAULT_HAND_LINKS = ("l_hand_point", "r_hand_point")
 _MOVABLE = ("revolute", "continuous", "prismatic")
 
 
+#: Robots of PyBullet's data package named in messages as examples of ``--robot``.
+PYBULLET_DATA_EXAMPLES = ("kuka_iiwa/model.urdf", "franka_panda/panda.urdf")
+
+
+def pybullet_data_path() -> Path | None:
+    """The folder of PyBullet's data package (``pybullet_data``), ``None`` when not installed."""
+    try:
+        import pybullet_data  # a small package of data files beside pybullet, no C extension
+    except ImportError:
+        return None
+    return Path(pybullet_data.getDataPath())
+
+
+def resolve_urdf(path: str | Path) -> Path:
+    """The URDF file meant by ``--robot``: a file, or a robot of PyBullet's data package.
+
+    A path that exists is taken as it is; a relative path that does not is looked up in
+    ``pybullet_data`` (``kuka_iiwa/model.urdf``, ``franka_panda/panda.urdf``, ...).
+
+    Raises
+    ------
+    InputError
+        If neither exists, or the path is a folder.
+    """
+    p = Path(path)
+    if not p.exists() and not p.is_absolute():
+        data = pybullet_data_path()
+        if data is not None and (data / p).is_file():
+            return data / p
+    if not p.exists():
+        where = "" if p.is_absolute() else " nor a robot of PyBullet's data package"
+        raise InputError(
+            f"URDF {p} does not exist{where} (e.g. --robot {PYBULLET_DATA_EXAMPLES[0]}; "
+            "gesturecli robot --list shows them)"
+        )
+    if p.is_dir():
+        raise InputError(f"URDF {p} is a folder, not a file")
+    return p
+
+
+def pybullet_data_robots() -> tuple[str, ...]:
+    """Relative paths of the URDF files shipped in PyBullet's data package, sorted."""
+    data = pybullet_data_path()
+    if data is None:
+        return ()
+    return tuple(sorted(str(q.relative_to(data)) for q in data.rglob("*.urdf")))
+
+
 @contextlib.contextmanager
 def urdf_file(path: str | Path | None = None) -> Iterator[Path]:
-    """A filesystem path of a URDF: ``path`` itself, or the shipped model when ``None``.
+    """A filesystem path of a URDF: ``path`` (see :func:`resolve_urdf`), or the shipped model when ``None``.
 
     The shipped file is reached through :mod:`importlib.resources`, so it works from a wheel, a
     source tree or a zip import (extracted for the duration of the ``with`` block).
@@ -37,15 +85,10 @@ def urdf_file(path: str | Path | None = None) -> Iterator[Path]:
     Raises
     ------
     InputError
-        If ``path`` does not exist or is a folder.
+        If ``path`` does not exist (as a file or in PyBullet's data package) or is a folder.
     """
     if path is not None:
-        p = Path(path)
-        if not p.exists():
-            raise InputError(f"URDF {p} does not exist")
-        if p.is_dir():
-            raise InputError(f"URDF {p} is a folder, not a file")
-        yield p
+        yield resolve_urdf(path)
         return
     ref = resources.files("gesturecli").joinpath(*SHIPPED_URDF)
     with resources.as_file(ref) as p:
@@ -286,6 +329,54 @@ class MappedAngles:
     filled: tuple[str, ...]
 
 
+def joint_pairs(names, robot_joints, joint_map: JointMap | None = None):
+    """Which input joint drives which robot joint through a joint map.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The input's (a model's) joint names.
+    robot_joints : sequence of str
+        The robot's movable joints.
+    joint_map : JointMap, optional
+        Identity (same names) when ``None``.
+
+    Returns
+    -------
+    pairs : dict
+        Robot joint -> (input column index, input joint name, :class:`JointMapping`), in input order.
+    ignored : tuple of str
+        Input joints the robot does not have (or the map drops).
+
+    Raises
+    ------
+    DataError
+        If the map sends two input joints onto one robot joint, or names a robot joint the
+        robot does not have.
+    """
+    jmap = joint_map or JointMap()
+    robot_index = set(robot_joints)
+    pairs: dict[str, tuple[int, str, JointMapping]] = {}
+    ignored = []
+    for col, name in enumerate(names):
+        m = jmap.target(name)
+        if m is not None and name in jmap.mappings and m.target not in robot_index:
+            raise DataError(
+                f"joint map {jmap.source}: {name} -> {m.target!r}, but the robot has no joint "
+                f"{m.target!r} (it has {', '.join(list(robot_joints)[:6])}...)"
+            )
+        if m is None or m.target not in robot_index:
+            ignored.append(name)
+            continue
+        if m.target in pairs:
+            raise DataError(
+                f"joint map {jmap.source or '(identity)'}: both {pairs[m.target][1]!r} and {name!r} "
+                f"drive robot joint {m.target!r}"
+            )
+        pairs[m.target] = (col, name, m)
+    return pairs, tuple(ignored)
+
+
 def map_angles(names, angles: np.ndarray, robot_joints, joint_map: JointMap | None = None) -> MappedAngles:
     """Play gesturecli joint angles on a robot's joints through a joint map.
 
@@ -315,34 +406,74 @@ def map_angles(names, angles: np.ndarray, robot_joints, joint_map: JointMap | No
     angles = np.asarray(angles, dtype=float)
     robot_index = {n: i for i, n in enumerate(robot_joints)}
     out = np.zeros((angles.shape[0], len(robot_index)))
-    driven: dict[str, str] = {}
-    ignored, filled = [], []
-    for col, name in enumerate(names):
-        m = jmap.target(name)
-        if m is not None and name in jmap.mappings and m.target not in robot_index:
-            raise DataError(
-                f"joint map {jmap.source}: {name} -> {m.target!r}, but the robot has no joint "
-                f"{m.target!r} (it has {', '.join(list(robot_joints)[:6])}...)"
-            )
-        if m is None or m.target not in robot_index:
-            ignored.append(name)
-            continue
-        if m.target in driven:
-            raise DataError(
-                f"joint map {jmap.source or '(identity)'}: both {driven[m.target]!r} and {name!r} "
-                f"drive robot joint {m.target!r}"
-            )
-        driven[m.target] = name
+    pairs, ignored = joint_pairs(names, robot_joints, jmap)
+    filled = []
+    for target, (col, _, m) in pairs.items():
         values = m.sign * angles[:, col] + m.offset
         missing = ~np.isfinite(values)
         if missing.any():
-            filled.append(m.target)
+            filled.append(target)
             values = np.where(missing, 0.0, values)
-        out[:, robot_index[m.target]] = values
-    if not driven:
+        out[:, robot_index[target]] = values
+    if not pairs:
         hint = f" through joint map {jmap.source}" if jmap.source else " (give --joint-map to rename them)"
         raise DataError(
-            f"none of the input's joints ({', '.join(list(names)[:4])}...) is a joint of the robot{hint}"
+            f"none of the input's joints ({', '.join(list(names)[:8])}"
+            f"{', ...' if len(names) > 8 else ''}) is a joint of the robot "
+            f"({', '.join(list(robot_joints)[:8])}{', ...' if len(robot_joints) > 8 else ''}){hint}; "
+            "gesturecli robot --robot URDF --model MODEL lists both to write the map"
         )
-    order = [n for n in robot_joints if n in driven]
-    return MappedAngles(out, tuple(order), tuple(ignored), tuple(filled))
+    order = [n for n in robot_joints if n in pairs]
+    return MappedAngles(out, tuple(order), ignored, tuple(filled))
+
+
+@dataclass(frozen=True)
+class JointMatch:
+    """A robot joint and the input joint that drives it (``None`` when none does)."""
+
+    joint: RobotJoint
+    source: str | None = None
+    sign: float = 1.0
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
+class RobotReport:
+    """How a set of joint names (a model's) lands on a robot: for ``gesturecli robot``.
+
+    Attributes
+    ----------
+    robot : RobotDescription
+    matches : tuple of JointMatch
+        One per movable robot joint, in URDF order.
+    ignored : tuple of str
+        Input joints no robot joint receives (unmatched: the joint map should name them).
+    """
+
+    robot: RobotDescription
+    matches: tuple[JointMatch, ...]
+    ignored: tuple[str, ...] = ()
+
+    @property
+    def undriven(self) -> tuple[str, ...]:
+        """Robot joints no input joint drives (they stay at zero)."""
+        return tuple(m.joint.name for m in self.matches if m.source is None)
+
+
+def robot_report(desc: RobotDescription, names=(), joint_map: JointMap | None = None) -> RobotReport:
+    """Match joint names (a model's) onto a robot's joints by name or through a joint map.
+
+    Raises
+    ------
+    DataError
+        As :func:`joint_pairs` (a map naming a joint the robot lacks, two joints on one).
+    """
+    pairs, ignored = joint_pairs(tuple(names), desc.joint_names, joint_map)
+    matches = []
+    for j in desc.joints:
+        if j.name in pairs:
+            _, name, m = pairs[j.name]
+            matches.append(JointMatch(j, name, m.sign, m.offset))
+        else:
+            matches.append(JointMatch(j))
+    return RobotReport(desc, tuple(matches), ignored)
