@@ -149,7 +149,9 @@ def fit(
 @app.command(epilog="Example: gesturecli reproduce wave.h5 -o wave-traj.csv --covariance exact")
 def reproduce(
     model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (.h5).")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Trajectory to write (.csv or .h5).")],
+    output_arg: Annotated[str, typer.Option(
+        "-o", "--output", metavar="PATH",
+        help="Trajectory to write: .csv, .h5, a ROS 1 .bag, or a folder/ for a ROS 2 bag.")],
     steps: Annotated[Optional[int], typer.Option(help="Output points (default: the model's T).")] = None,
     covariance: Annotated[CovarianceKind, typer.Option(
         help="'paper': sum of beta_k^2 Sigma_k; 'exact': the mixture's covariance.")] = CovarianceKind.paper,
@@ -158,12 +160,23 @@ def reproduce(
         "or a robot of PyBullet's data (kuka_iiwa/model.urdf).")] = None,
     joint_map: Annotated[Optional[Path], typer.Option(
         "--joint-map", help="TOML file renaming the model's joints to the robot's (docs/robot.md).")] = None,
+    ros2_storage: Annotated[Optional[str], typer.Option(
+        "--ros2-storage", metavar="mcap|sqlite3",
+        help="Storage of a ROS 2 bag folder (default mcap when -o ends with /).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Reproduce the gesture by GMR: time, joint angles and their standard deviations."""
     from gesturecli import model as gm
     from gesturecli import storage
 
+    output = Path(output_arg)
+    bag = None
+    if output_arg.endswith(("/", os.sep)) or output.suffix.lower() == ".bag" or ros2_storage is not None:
+        from gesturecli import rosout
+
+        bag = rosout.bag_kind(output_arg, ros2_storage)
+        if bag is not None:
+            rosout.check_bag_output(output, bag)
     _check_output(output)
     model = storage.read_model(model_path)
     traj = gm.reproduce(model, steps=steps, covariance=covariance.value)
@@ -177,6 +190,19 @@ def reproduce(
         _report_played([played], quiet)
         if not played.clamped:
             _info(f"{played.label}: every joint the robot plays stays within its limits", quiet)
+    if bag is not None:
+        from gesturecli import rosout
+
+        written = rosout.write_bag(
+            rosout.BagTrajectory(traj.time, traj.joint_names, traj.angles,
+                                 gm.joint_velocities(model, traj.steps)),
+            output, bag, storage=ros2_storage or "mcap")
+        what = "ROS 1 bag" if bag == "ros1" else f"ROS 2 bag, {ros2_storage or 'mcap'}"
+        _info(f"wrote {written} ({what}): {rosout.TRAJECTORY_TOPIC} (1 JointTrajectory of "
+              f"{traj.time.shape[0]} points) and {rosout.STATES_TOPIC} ({traj.time.shape[0]} JointState "
+              f"at {(traj.time.shape[0] - 1) / traj.time[-1]:.4g} Hz), {len(traj.joint_names)} joints, "
+              f"{traj.time[-1]:.2f} s", quiet)
+        return
     storage.write_trajectory(traj, output)
     _info(f"wrote {output}: {traj.time.shape[0]} points x {len(traj.joint_names)} joints, "
           f"{traj.time[-1]:.2f} s", quiet)

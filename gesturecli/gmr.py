@@ -65,18 +65,34 @@ def conditional_components(
     i, o = np.asarray(in_idx), np.asarray(out_idx)
     mu_t = gmm.means[:, i]
     mu_s = gmm.means[:, o]
-    s_tt = gmm.covariances[:, i[:, None], i[None, :]]
     s_st = gmm.covariances[:, o[:, None], i[None, :]]
     s_ss = gmm.covariances[:, o[:, None], o[None, :]]
-    try:
-        # gain_k = Sigma_st Sigma_tt^-1, shape (K, q, p)
-        gain = np.transpose(np.linalg.solve(s_tt, np.transpose(s_st, (0, 2, 1))), (0, 2, 1))
-    except np.linalg.LinAlgError:
-        raise NumericalError("an input covariance Sigma_tt of the model is singular") from None
+    gain = _gains(gmm, i, o)
     diff = x_in[:, None, :] - mu_t[None, :, :]  # (T, K, p)
     means = mu_s[None] + np.einsum("kqp,tkp->tkq", gain, diff)
     covs = s_ss - np.einsum("kqp,ksp->kqs", gain, s_st)
     return means, covs
+
+
+def _gains(gmm: GMM, i: np.ndarray, o: np.ndarray) -> np.ndarray:
+    """The regression gains ``G_k = Sigma_{st,k} Sigma_{tt,k}^-1`` of eq. (4), shape (K, q, p)."""
+    s_tt = gmm.covariances[:, i[:, None], i[None, :]]
+    s_st = gmm.covariances[:, o[:, None], i[None, :]]
+    try:
+        return np.transpose(np.linalg.solve(s_tt, np.transpose(s_st, (0, 2, 1))), (0, 2, 1))
+    except np.linalg.LinAlgError:
+        raise NumericalError("an input covariance Sigma_tt of the model is singular") from None
+
+
+def _query(gmm: GMM, x_in, in_idx, out_idx) -> tuple[np.ndarray, list[int], list[int]]:
+    """Query points as (T, p) and the input and output dimensions (default: time in, the rest out)."""
+    in_idx = list(in_idx)
+    if out_idx is None:
+        out_idx = [d for d in range(gmm.n_dims) if d not in in_idx]
+    x_in = np.asarray(x_in, dtype=float)
+    if x_in.ndim == 1:
+        x_in = x_in[:, None]
+    return x_in, in_idx, list(out_idx)
 
 
 def responsibilities(gmm: GMM, x_in: np.ndarray, in_idx: Sequence[int]) -> np.ndarray:
@@ -135,12 +151,7 @@ def gmr(
     """
     if covariance not in COVARIANCE_KINDS:
         raise DataError(f"covariance must be one of {COVARIANCE_KINDS}, got {covariance!r}")
-    in_idx = list(in_idx)
-    if out_idx is None:
-        out_idx = [d for d in range(gmm.n_dims) if d not in in_idx]
-    x_in = np.asarray(x_in, dtype=float)
-    if x_in.ndim == 1:
-        x_in = x_in[:, None]
+    x_in, in_idx, out_idx = _query(gmm, x_in, in_idx, out_idx)
     beta = responsibilities(gmm, x_in, in_idx)
     comp_means, comp_covs = conditional_components(gmm, x_in, in_idx, out_idx)
     mean = np.einsum("tk,tkq->tq", beta, comp_means)
@@ -153,3 +164,44 @@ def gmr(
         cov = second - np.einsum("tq,ts->tqs", mean, mean)
         cov = 0.5 * (cov + np.transpose(cov, (0, 2, 1)))
     return Regression(mean=mean, covariance=cov, weights=beta)
+
+
+def gmr_mean_derivative(
+    gmm: GMM,
+    x_in: np.ndarray,
+    in_idx: Sequence[int] = (0,),
+    out_idx: Sequence[int] | None = None,
+) -> np.ndarray:
+    """Derivative of the GMR mean (eq. 4, 5) with respect to the inputs, in closed form.
+
+    With ``hat xi_s = sum_k beta_k hat xi_{s,k}``, ``hat xi_{s,k}`` affine in the input with
+    gain ``G_k = Sigma_{st,k} Sigma_{tt,k}^-1`` (eq. 4) and ``beta_k`` the normalised weights of
+    eq. (5): ``d beta_k = beta_k (g_k - sum_j beta_j g_j)`` with
+    ``g_k = -Sigma_{tt,k}^-1 (xi_t - mu_{t,k})`` (the gradient of ``log N(xi_t; mu_{t,k},
+    Sigma_{tt,k})``), so ``d hat xi_s = sum_k hat xi_{s,k} d beta_k^T + sum_k beta_k G_k``.
+    For a gesture model (input: the time step) it is the velocity of the reproduction per step.
+
+    Parameters
+    ----------
+    gmm : GMM
+    x_in : array_like, shape (T,) or (T, p)
+    in_idx : sequence of int
+        Input dimensions, default the first (time).
+    out_idx : sequence of int, optional
+        Output dimensions, default all the others.
+
+    Returns
+    -------
+    ndarray, shape (T, q, p)
+        ``d hat xi_s / d xi_t`` at each query point.
+    """
+    x_in, in_idx, out_idx = _query(gmm, x_in, in_idx, out_idx)
+    i = np.asarray(in_idx)
+    beta = responsibilities(gmm, x_in, in_idx)
+    comp_means, _ = conditional_components(gmm, x_in, in_idx, out_idx)
+    gain = _gains(gmm, i, np.asarray(out_idx))
+    s_tt = gmm.covariances[:, i[:, None], i[None, :]]
+    diff = x_in[:, None, :] - gmm.means[None, :, i]  # (T, K, p)
+    grad = -np.einsum("kpr,tkr->tkp", np.linalg.inv(s_tt), diff)  # s_tt is invertible: _gains solved it
+    d_beta = beta[:, :, None] * (grad - np.einsum("tk,tkp->tp", beta, grad)[:, None, :])
+    return np.einsum("tkq,tkp->tqp", comp_means, d_beta) + np.einsum("tk,kqp->tqp", beta, gain)

@@ -43,7 +43,7 @@ from gesturecli.gmm import (
     log_density,
     select_by_bic,
 )
-from gesturecli.gmr import gmr
+from gesturecli.gmr import gmr, gmr_mean_derivative
 from gesturecli.latent import DEFAULT_VARIANCE, LatentSpace, fit_latent_space
 
 #: Default number of time steps T (paper 3.1).
@@ -516,6 +516,31 @@ def reproduce(model: GestureModel, steps: int | None = None, covariance: str = "
         joint_names=model.joint_names,
         covariance_kind=covariance,
     )
+
+
+def joint_velocities(model: GestureModel, steps: np.ndarray) -> np.ndarray:
+    """Joint velocities of the reproduction: the time derivative of the GMR mean (eq. 4-6).
+
+    ``d theta / dt = (d hat xi_s / d xi_t) A / (seconds per step)``: the closed-form derivative
+    of the GMR mean in the latent space (:func:`gesturecli.gmr.gmr_mean_derivative`), mapped to
+    joint space by eq. (6) (linear) and from steps to seconds with the mean duration
+    (``(T - 1)`` steps span it).
+
+    Parameters
+    ----------
+    model : GestureModel
+    steps : ndarray, shape (n,)
+        The model's time variable at the points (``Trajectory.steps``).
+
+    Returns
+    -------
+    ndarray, shape (n, n_joints)
+        rad/s.
+    """
+    if not model.mean_duration > 0:
+        raise DataError(f"the model's mean duration is {model.mean_duration} s: no velocity in seconds")
+    per_step = gmr_mean_derivative(model.gmm, np.asarray(steps, dtype=float))[:, :, 0] @ model.latent.projection
+    return per_step * (max(model.steps - 1, 1) / model.mean_duration)
 
 
 def complete_demonstration(model: GestureModel, demo: Demonstration) -> Demonstration:
