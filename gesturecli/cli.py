@@ -37,7 +37,8 @@ app = typer.Typer(
         "gesturecli reproduce wave.h5 -o wave.csv"
     ),
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
+    rich_markup_mode=None,
     pretty_exceptions_enable=False,
     context_settings={"help_option_names": ["-h", "--help"]},
 )
@@ -98,10 +99,11 @@ class Method(str, Enum):
 
 
 @app.command(
+    short_help="Fit a gesture model (PCA + GMM, K by BIC) on demonstrations.",
     epilog="Example: gesturecli fit demos/wave-1.h5 demos/wave-2.h5 -o wave.h5 --seed 1",
 )
 def fit(
-    demos: Annotated[list[Path], typer.Argument(help="Demonstration files (.h5 or .csv).")],
+    demos: Annotated[list[Path], typer.Argument(metavar="DEMO...", help="Demonstration files (.h5 or .csv).")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Model file to write (.h5).")],
     components: Annotated[str, typer.Option(
         "--components", "-k", help="Number of Gaussian components K, or 'auto' for BIC over 1..kmax.")] = "auto",
@@ -146,7 +148,9 @@ def fit(
 # ----------------------------------------------------------------------------- reproduce
 
 
-@app.command(epilog="Example: gesturecli reproduce wave.h5 -o wave-traj.csv --covariance exact")
+@app.command(
+    short_help="Reproduce the gesture by GMR: joint angles and their spread.",
+    epilog="Example: gesturecli reproduce wave.h5 -o wave-traj.csv --covariance exact")
 def reproduce(
     model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (.h5).")],
     output_arg: Annotated[str, typer.Option(
@@ -211,7 +215,9 @@ def reproduce(
 # ----------------------------------------------------------------------------- info
 
 
-@app.command(epilog="Example: gesturecli info wave.h5 --json | jq .n_components")
+@app.command(
+    short_help="Summarise a model: joints, latent space, K, BIC, history.",
+    epilog="Example: gesturecli info wave.h5 --json | jq .n_components")
 def info(
     model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (.h5).")],
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
@@ -230,6 +236,7 @@ def info(
 
 
 @app.command(
+    short_help="Refine a model with one new demonstration (paper 2.5).",
     epilog=(
         "Example: gesturecli update wave.h5 kinesthetic-1.h5 --method generative --seed 3\n\n"
         "The model file is locked (MODEL.h5.lock) for the read-modify-write and replaced "
@@ -292,6 +299,7 @@ def update(
 
 
 @app.command(
+    short_help="Score a demonstration under each model (eq. 3), best first.",
     epilog=(
         "Example: gesturecli classify new.h5 models/ --json\n\n"
         f"Exit code 0 when the best model recognises the demonstration, {EXIT_NOT_RECOGNISED} "
@@ -360,7 +368,8 @@ evaluate_app = typer.Typer(
         "'evaluate model'); gesturecli evaluate protocol DEMO... runs the paper's experiment."
     ),
 )
-app.add_typer(evaluate_app, name="evaluate")
+app.add_typer(evaluate_app, name="evaluate",
+              short_help="Log-likelihood tables and figures of the paper (3.3).")
 
 
 class OutputFormat(str, Enum):
@@ -640,6 +649,7 @@ def _report_played(motions, quiet: bool) -> None:
 
 
 @app.command(
+    short_help="Play a gesture on a robot, headless, as an animation.",
     epilog=(
         "Examples: gesturecli render wave.h5 -o wave.gif --hand-paths\n\n"
         "gesturecli render wave.h5 -o wave.mp4 --beside wave-1.csv --size 640x360\n\n"
@@ -660,7 +670,7 @@ def render(
     beside: Annotated[Optional[Path], typer.Option(
         metavar="DEMO", help="A demonstration played on a second robot beside INPUT, aligned by phase.")] = None,
     hand_paths: Annotated[bool, typer.Option(
-        "--hand-paths", help="Also write OUT-hand-paths.csv and OUT-hand-paths.png (3-D, paper Fig. 7).")] = False,
+        "--hand-paths", help="Also write the hand paths (paper Fig. 7) beside OUT, as CSV and PNG.")] = False,
     camera_yaw: Annotated[float, typer.Option(
         help="Camera azimuth, degrees from the robot's front (+ toward its left).")] = 0.0,
     camera_pitch: Annotated[float, typer.Option(help="Camera elevation, degrees (+ from above).")] = 12.0,
@@ -713,6 +723,7 @@ def render(
 
 @app.command(
     "robot",
+    short_help="Show a robot's joints, their limits and the joint mapping.",
     epilog=(
         "Examples: gesturecli robot --robot kuka_iiwa/model.urdf --model kuka.h5\n\n"
         "gesturecli robot --robot panda.urdf --joint-map panda.toml --model wave.h5\n\n"
@@ -773,6 +784,7 @@ class Modality(str, Enum):
 
 @app.command(
     "ingest",
+    short_help="Turn sensor or robot joint recordings into a demonstration.",
     epilog=(
         "Examples: gesturecli ingest recordings/wave-1/ -o wave-1.h5 --skeleton lab.toml --gesture wave\n\n"
         "gesturecli ingest wave.bag -o wave.h5 --map /imu/chest=torso --trim-still\n\n"
@@ -859,6 +871,7 @@ def ingest_command(
 
 @app.command(
     "skeleton",
+    short_help="Show a skeleton: segments, sensors, joint-angle mapping.",
     epilog="Examples: gesturecli skeleton; gesturecli skeleton mvn; gesturecli skeleton default --toml > lab.toml",
 )
 def skeleton_command(
@@ -890,6 +903,7 @@ def skeleton_command(
 
 @app.command(
     "sample-data",
+    short_help="Simulate ten referee signals (motion sensors, kinesthetic).",
     epilog=(
         "Examples: gesturecli sample-data sample_data --seed 0\n\n"
         "gesturecli sample-data /tmp/two --gestures cancel-score,time-in\n\n"
@@ -948,7 +962,10 @@ def main(argv: list[str] | None = None) -> None:
     except Exit as exc:
         code = exc.exit_code
     except ClickException as exc:
-        exc.show()
+        if type(exc).__name__ == "NoArgsIsHelpError":  # no arguments: the help, on stdout as with --help
+            sys.stdout.write(exc.ctx.get_help() + "\n")
+        else:
+            exc.show()
         code = exc.exit_code
     except GestureError as exc:
         if debug:
