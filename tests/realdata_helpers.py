@@ -10,6 +10,7 @@ from gesturecli.demonstration import Demonstration
 
 KUKA_BAG = ("jointstate", "kuka_honeypot_test.bag")
 KUKA_JOINTS = tuple(f"lwr_arm_{i}_joint" for i in range(7))
+ROS2_BAG = ("rosbag2-jointstate", "ats_ros2bag_ats_2025-12-02_12-44-28")
 
 
 def joint_state_demo(path: Path, topic: str | None = None, gesture: str = "") -> Demonstration:

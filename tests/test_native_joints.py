@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from realdata_helpers import KUKA_BAG, KUKA_JOINTS, joint_state_demo
+from realdata_helpers import KUKA_BAG, KUKA_JOINTS, ROS2_BAG, joint_state_demo
 
 from gesturecli import storage
 from gesturecli.demonstration import (
@@ -236,7 +236,7 @@ def test_kuka_bag_ingest_keeps_native_names(realdata, tmp_path):
 @pytest.mark.xfail(strict=False, reason="ingest of a ROS 2 JointState bag with its own joint names "
                    "(no skeleton) lands with issue-12a; turn on after the merge")
 def test_rosbag2_ingest_fit_reproduce_native_names(realdata, tmp_path):
-    bag = realdata / "rosbag2-jointstate" / "ats_ros2bag_ats_2025-12-02_12-44-28"
+    bag = realdata.joinpath(*ROS2_BAG)
     out = tmp_path / "ats.h5"
     proc = run_cli("ingest", bag, "-o", out)
     assert proc.returncode == 0, proc.stderr
@@ -246,3 +246,49 @@ def test_rosbag2_ingest_fit_reproduce_native_names(realdata, tmp_path):
     assert proc.returncode == 0, proc.stderr
     proc = run_cli("reproduce", tmp_path / "ats-model.h5", "-o", tmp_path / "ats.csv")
     assert proc.returncode == 0, proc.stderr
+
+
+THREE_JOINT_URDF = """<robot name="three_servos">
+  <link name="base"><visual><origin xyz="0 0 0.05"/><geometry><box size="0.1 0.1 0.1"/></geometry>
+    </visual><inertial><mass value="1"/><inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial></link>
+  <link name="l1"><visual><origin xyz="0 0 0.1"/><geometry><box size="0.04 0.04 0.2"/></geometry>
+    </visual><inertial><mass value="0.1"/><inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link>
+  <link name="l2"><visual><origin xyz="0 0 0.1"/><geometry><box size="0.04 0.04 0.2"/></geometry>
+    </visual><inertial><mass value="0.1"/><inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link>
+  <link name="l3"><visual><origin xyz="0 0 0.05"/><geometry><box size="0.03 0.03 0.1"/></geometry>
+    </visual><inertial><mass value="0.05"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial></link>
+  <joint name="q0" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="q1" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.2"/>
+    <axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+  <joint name="q2" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0 0 0.2"/>
+    <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+</robot>
+"""
+
+
+def test_rosbag2_bag_end_to_end_with_native_names(realdata, tmp_path):
+    """The ROS 2 bag's 3 servos q0..q2 (beside non-standard message types): fit, partial update,
+    reproduce, render on a URDF whose joints have the same names (no joint map), limit report."""
+    demo = joint_state_demo(realdata.joinpath(*ROS2_BAG), topic="/servo/out/state")
+    assert demo.joint_names == ("q0", "q1", "q2") and demo.n_samples == 124
+    storage.write_demonstration(demo, tmp_path / "servo.h5")
+    storage.write_demonstration(select_joints(demo, ("q0",)), tmp_path / "q0-only.h5")
+    model = tmp_path / "servo-model.h5"
+    proc = run_cli("fit", tmp_path / "servo.h5", "-o", model, "-k", "2")
+    assert proc.returncode == 0, proc.stderr
+    assert storage.read_model(model).joint_names == ("q0", "q1", "q2")
+    proc = run_cli("update", model, tmp_path / "q0-only.h5", "-o", tmp_path / "m2.h5")
+    assert proc.returncode == 0, proc.stderr
+    assert "filled from the model: q1, q2" in proc.stderr
+    urdf = tmp_path / "servos.urdf"
+    urdf.write_text(THREE_JOINT_URDF, encoding="utf-8")
+    # q2 goes down to -1.83 rad, beyond the URDF's -1 rad: the reproduction's report says so
+    proc = run_cli("reproduce", model, "-o", tmp_path / "servo.csv", "--robot", urdf)
+    assert proc.returncode == 0, proc.stderr
+    assert "clamped to the robot's joint limits: q2" in proc.stderr
+    proc = run_cli("render", model, "-o", tmp_path / "frames", "--robot", urdf, "--size", "64x48",
+                   "--frames", "3")
+    assert proc.returncode == 0, proc.stderr
+    assert len(list((tmp_path / "frames").glob("frame_*.png"))) == 3
+    assert "ignored" not in proc.stderr and "stay at zero" not in proc.stderr

@@ -589,15 +589,18 @@ def render_gesture(req: RenderRequest, progress: Callable[[int, int], None] | No
             paths = None
             if req.hand_paths:
                 paths = _hand_paths(sim, main, motions, labels, robot_joints, limits, joint_map)
+            caption_z = 1.2 * height
             if req.urdf is None:
                 view = place_camera(req.camera, req.width, req.height, height, half_span)
                 floor = 1.6 * height + half_span
             else:
                 span = np.array([0.0, half_span, 0.0])
-                view = frame_box(req.camera, req.width, req.height, lo - span, hi + span)
+                room = np.array([0.0, 0.0, 0.18 * float(hi[2] - lo[2]) if demo is not None else 0.0])
+                caption_z = float(hi[2] + 0.7 * room[2])  # captions in the room left above the box
+                view = frame_box(req.camera, req.width, req.height, lo - span, hi + span + room)
                 floor = 1.2 * float(np.max(np.abs(np.concatenate([lo[:2], hi[:2]])))) + half_span
             renderer = FrameRenderer(sim, view, floor_radius=max(floor, 0.3))
-            tops = np.array([[b[0], b[1], 1.2 * height] for b in bases])
+            tops = np.array([[b[0], b[1], caption_z] for b in bases])
             pixels, _ = view.project(tops)
             times = prepared[-1][0]
             n = len(phases)
