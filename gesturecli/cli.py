@@ -90,6 +90,11 @@ class CovarianceKind(str, Enum):
     exact = "exact"
 
 
+class Ros2Storage(str, Enum):
+    mcap = "mcap"
+    sqlite3 = "sqlite3"
+
+
 class Method(str, Enum):
     direct = "direct"
     generative = "generative"
@@ -150,7 +155,12 @@ def fit(
 
 @app.command(
     short_help="Reproduce the gesture by GMR: joint angles and their spread.",
-    epilog="Example: gesturecli reproduce wave.h5 -o wave-traj.csv --covariance exact")
+    epilog=(
+        "Examples: gesturecli reproduce wave.h5 -o wave-traj.csv --covariance exact\n\n"
+        "gesturecli reproduce arm.h5 -o arm.bag --robot kuka_iiwa/model.urdf --joint-map arm.toml\n\n"
+        "gesturecli reproduce arm.h5 -o arm-ros2/ --ros2-storage sqlite3"
+    ),
+)
 def reproduce(
     model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (.h5).")],
     output_arg: Annotated[str, typer.Option(
@@ -164,9 +174,8 @@ def reproduce(
         "or a robot of PyBullet's data (kuka_iiwa/model.urdf).")] = None,
     joint_map: Annotated[Optional[Path], typer.Option(
         "--joint-map", help="TOML file renaming the model's joints to the robot's (docs/robot.md).")] = None,
-    ros2_storage: Annotated[Optional[str], typer.Option(
-        "--ros2-storage", metavar="mcap|sqlite3",
-        help="Storage of a ROS 2 bag folder (default mcap when -o ends with /).")] = None,
+    ros2_storage_opt: Annotated[Optional[Ros2Storage], typer.Option(
+        "--ros2-storage", help="Storage of a ROS 2 bag folder (default mcap when -o ends with /).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Reproduce the gesture by GMR: time, joint angles and their standard deviations."""
@@ -174,6 +183,7 @@ def reproduce(
     from gesturecli import storage
 
     output = Path(output_arg)
+    ros2_storage = ros2_storage_opt.value if ros2_storage_opt is not None else None
     bag = None
     if output_arg.endswith(("/", os.sep)) or output.suffix.lower() == ".bag" or ros2_storage is not None:
         from gesturecli import rosout

@@ -9,7 +9,7 @@ import pytest
 
 from gesturecli import model as gm
 from gesturecli import storage
-from gesturecli.errors import EXIT_OUTPUT
+from gesturecli.errors import EXIT_OUTPUT, EXIT_USAGE
 from gesturecli.gmm import GMM
 from gesturecli.gmr import gmr, gmr_mean_derivative
 from gesturecli.synthetic import synthetic_demonstration
@@ -122,7 +122,7 @@ def test_bag_output_errors(humanoid_model, tmp_path):
     proc = run_cli("reproduce", model_path, "-o", tmp_path / "t.bag", "--ros2-storage", "mcap")
     assert_clean_error(proc, EXIT_OUTPUT)
     proc = run_cli("reproduce", model_path, "-o", tmp_path / "t2", "--ros2-storage", "zip")
-    assert_clean_error(proc, EXIT_OUTPUT)
+    assert proc.returncode == EXIT_USAGE and "Traceback" not in proc.stderr
     proc = run_cli("reproduce", model_path, "-o", tmp_path / "missing" / "t.bag")
     assert_clean_error(proc, EXIT_OUTPUT)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["old"]
