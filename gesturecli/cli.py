@@ -757,7 +757,12 @@ def robot_command(
     from gesturecli.robot import urdf as ru
 
     if list_robots:
-        for name in ru.pybullet_data_robots():
+        names = ru.pybullet_data_robots()
+        if not names:
+            from gesturecli.errors import InputError
+
+            raise InputError("PyBullet's data package (pybullet_data, installed with pybullet) was not found")
+        for name in names:
             typer.echo(name)
         return
     names: tuple[str, ...] = ()

@@ -111,6 +111,10 @@ def test_bag_reads_back_with_rosbags_and_ingests_to_the_reproduction(humanoid_mo
     assert back.joint_names == model.joint_names and not back.is_partial
     np.testing.assert_allclose(back.angles, traj.angles, rtol=0, atol=1e-9)
     np.testing.assert_allclose(back.time, traj.time, rtol=0, atol=1e-9)
+    if target.endswith(".bag"):  # a ROS 1 bag file is replaced, atomically, by a new reproduction
+        proc = run_cli("reproduce", model_path, "-o", out, "--steps", "11")
+        assert proc.returncode == 0, proc.stderr
+        assert len(read_bag(bag)[1]) == 11
 
 
 def test_bag_output_errors(humanoid_model, tmp_path):
