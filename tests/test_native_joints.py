@@ -238,10 +238,11 @@ def test_kuka_bag_ingest_keeps_native_names(realdata, tmp_path):
 def test_rosbag2_ingest_fit_reproduce_native_names(realdata, tmp_path):
     bag = realdata.joinpath(*ROS2_BAG)
     out = tmp_path / "ats.h5"
-    proc = run_cli("ingest", bag, "-o", out)
+    # q1, q2 are on three JointState topics of this bag: the servos' measured state is one
+    proc = run_cli("ingest", bag, "-o", out, "--topic", "/servo/out/state")
     assert proc.returncode == 0, proc.stderr
     demo = storage.read_demonstration(out)
-    assert {"q0", "q1", "q2"} <= set(demo.joint_names)
+    assert demo.joint_names == ("q0", "q1", "q2") and not demo.is_partial
     proc = run_cli("fit", out, "-o", tmp_path / "ats-model.h5", "-k", "2")
     assert proc.returncode == 0, proc.stderr
     proc = run_cli("reproduce", tmp_path / "ats-model.h5", "-o", tmp_path / "ats.csv")
