@@ -201,9 +201,9 @@ def check_same_joints(demos: list[Demonstration], expected: tuple[str, ...] | No
             extra = [n for n in demo.joint_names if n not in names]
             detail = []
             if missing:
-                detail.append(f"missing {missing}")
+                detail.append(f"missing {joint_list(missing)}")
             if extra:
-                detail.append(f"unexpected {extra}")
+                detail.append(f"unexpected {joint_list(extra)}")
             if not detail:
                 detail.append("same joints in another order")
             raise DataError(
