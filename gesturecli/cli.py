@@ -717,6 +717,14 @@ def ingest_command(
     mapping: Annotated[Optional[list[str]], typer.Option(
         "--map", metavar="ID=SEGMENT", help="Map a sensor id, topic, frame_id or column prefix to a "
         "segment (repeatable).")] = None,
+    rename: Annotated[Optional[list[str]], typer.Option(
+        "--rename", metavar="OLD=NEW", help="Rename a logged joint (repeatable); without any, a joint log "
+        "keeps its own names unless they are robot joints.")] = None,
+    joint_map: Annotated[Optional[Path], typer.Option(
+        "--joint-map", metavar="FILE", help="TOML renaming logged joints ([joints] old = \"new\", "
+        "see docs/ingest.md).")] = None,
+    topic: Annotated[Optional[list[str]], typer.Option(
+        "--topic", metavar="TOPIC", help="Read only this bag topic (repeatable); see gesturecli inspect.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary or progress bar.")] = False,
 ) -> None:
     """Turn sensor orientation logs or robot joint recordings into a demonstration (paper 3.1)."""
@@ -731,6 +739,9 @@ def ingest_command(
         if not sep or not key or not seg:
             raise DataError(f"--map {item!r}: expected ID=SEGMENT")
         pairs[key] = seg
+    from gesturecli.ingest.jointnames import joint_rename, parse_renames
+
+    joint_names = joint_rename(parse_renames(rename or []), joint_map)
     state: dict = {}
 
     def progress(done: int, total: int) -> None:
@@ -752,6 +763,7 @@ def ingest_command(
         skeleton=skeleton, fmt=fmt.value, gesture=gesture, modality=modality.value if modality else None,
         steps=steps, calibration=calibration, calibration_frames=calibration_frames,
         trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=progress,
+        rename=joint_names, topics=topic or None,
     )
     try:
         result = pipeline.ingest(inputs, options)

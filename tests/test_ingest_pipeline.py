@@ -184,8 +184,9 @@ def test_kinesthetic_csv_with_rename_table(tmp_path):
         demo = ingest([p], skeleton=skel, steps=0, modality="kinesthetic").demonstration
     assert demo.recorded.sum() == 2
     np.testing.assert_allclose(demo.angles[:, ROBOT_JOINTS.index("l_elbow_flexion")], np.cos(t))
-    with pytest.raises(DataError, match="none of the logged joints"):
-        ingest([p], steps=0)
+    native = ingest([p], steps=0).demonstration  # no robot joint name: the log's own names (issue 12)
+    assert native.joint_names == ("LSP", "LEP", "EXTRA") and native.recorded.all()
+    np.testing.assert_allclose(native.angles[:, 1], np.cos(t))
 
 
 def test_mixed_inputs_are_refused(tmp_path, theta):

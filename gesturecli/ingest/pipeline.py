@@ -86,6 +86,11 @@ class IngestOptions:
         decimation, :class:`~.streams.DecimatingAccumulator`); default
         :func:`stream_capacity`. Ignored with ``steps=0``: the native-rate
         output is as long as the recording, and so is its memory.
+    rename : JointRename or None
+        ``--rename`` / ``--joint-map`` renaming of logged joints
+        (:func:`~.jointnames.joint_rename`).
+    topics : list of str or None
+        Bag topics to read (``--topic``); default every topic of a readable type.
     """
 
     skeleton: object = None
@@ -102,6 +107,8 @@ class IngestOptions:
     mapping: dict = field(default_factory=dict)
     progress: Progress | None = None
     capacity: int | None = None
+    rename: object = None
+    topics: list | None = None
 
 
 def stream_capacity(steps: int) -> int | None:
@@ -211,11 +218,13 @@ def _formats(inputs: Sequence[str | Path], fmt: str) -> list[tuple[Path, str]]:
 
 def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None, rate: float | None = None,
                 skeleton: Skeleton | None = None, progress: Progress | None = None,
-                capacity: int | None = None) -> list:
+                capacity: int | None = None, topics: list[str] | None = None) -> list:
     """Read every input with the reader of its format.
 
     capacity : int, optional
         Bounded bag Imu streams (see :func:`~.rosbag.read_imu_streams`).
+    topics : list of str, optional
+        Bag topics to read (``--topic``).
 
     Returns
     -------
@@ -243,8 +252,9 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
                     return match_segment(_s, [label]) is not None
             streams.extend(mvnx.read_mvnx(path, select=select))
         elif fmt == "rosbag":
-            kind = "joints" if modality == "kinesthetic" else None
-            streams.extend(rosbag.read_bag(path, kind=kind, progress=progress, capacity=capacity))
+            kind = {"kinesthetic": "joints", "sensors": "imu"}.get(modality or "")
+            streams.extend(rosbag.read_bag(path, kind=kind, topics=topics, progress=progress,
+                                           capacity=capacity))
         elif fmt == "csv":
             streams.extend(csvfmt.read_orientation_csv(path))
         elif fmt == "joint-csv":
@@ -474,7 +484,7 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
     formats = _formats(inputs, opts.fmt)
     capacity = (opts.capacity or stream_capacity(opts.steps)) if opts.steps else None
     streams = read_inputs(formats, modality=opts.modality, rate=opts.rate, skeleton=skel,
-                          progress=opts.progress, capacity=capacity)
+                          progress=opts.progress, capacity=capacity, topics=opts.topics)
     if streams and isinstance(streams[0], JointStream):
         return _ingest_joints(streams, formats, skel, opts)
     return _ingest_orientations(_segment_streams(streams, skel), formats, skel, opts)
@@ -560,26 +570,13 @@ def _check_still(orientations, frames: int, what: str) -> None:
 
 
 def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) -> IngestResult:
-    names = skel.robot_joints or ROBOT_JOINTS
-    by_joint: dict[str, JointStream] = {}
-    unknown = []
-    for s in streams:
-        robot = skel.rename.get(s.name, s.name)
-        if robot not in names:
-            unknown.append(s.name)
-            continue
-        if robot in by_joint:
-            raise InputError(f"joint '{robot}' is recorded twice: {by_joint[robot].label} and {s.label}")
-        by_joint[robot] = clean_joint_stream(s)
+    from gesturecli.ingest.jointnames import resolve_joint_names
+
+    plan = resolve_joint_names(streams, skel.robot_joints or ROBOT_JOINTS, skel.rename, opts.rename)
+    names = list(plan.names)
+    by_joint = {name: clean_joint_stream(s) for name, s in plan.streams.items()}
     if not by_joint:
-        raise DataError(
-            f"none of the logged joints ({', '.join(s.name for s in streams[:8]) or 'none'}) is a robot "
-            f"joint of skeleton {skel.name} ({', '.join(names[:4])}, ...); add a "
-            "[kinesthetic.rename] table to the skeleton"
-        )
-    if unknown:
-        warnings.warn(f"logged joint(s) not in skeleton {skel.name}, ignored: {', '.join(unknown[:8])}",
-                      stacklevel=2)
+        raise DataError(f"no joint left to ingest of {', '.join(s.name for s in streams[:8]) or 'none'}")
     order = [j for j in names if j in by_joint]
     time, pos, gaps = kin.align_joint_streams([by_joint[j] for j in order], max_gap=opts.max_gap)
     _warn_short_overlap([by_joint[j] for j in order], time)
@@ -591,10 +588,9 @@ def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) 
     sources = sorted({s.source for s in by_joint.values()})
     meta = {
         "reader": ",".join(sorted({fmt for _, fmt in formats})),
-        "skeleton": f"{skel.name} ({skel.source})",
+        "skeleton": "none (the recording's joint names)" if plan.native else f"{skel.name} ({skel.source})",
         "calibration": "none (encoder angles)",
-        "joints_renamed": json.dumps({k: v for k, v in skel.rename.items()
-                                      if any(s.name == k for s in streams)}, sort_keys=True),
+        "joints_renamed": json.dumps(plan.renamed, sort_keys=True),
         "gaps_bridged": len(gaps),
     }
     return _finish(time, angles, names, recorded, "kinesthetic", sources, meta, opts, rate, gaps, {},

@@ -1,6 +1,6 @@
 """ROS bags (ROS 1 ``.bag``, ROS 2 sqlite3 or mcap folders) through ``rosbags``, no ROS needed.
 
-Two message types are read:
+Three kinds of message are read:
 
 * ``sensor_msgs/Imu``: one orientation stream per topic (or per
   ``header.frame_id`` when one topic carries several sensors), orientation
@@ -8,7 +8,14 @@ Two message types are read:
   ``orientation_covariance[0]`` is -1 (the ROS convention for "no
   orientation estimate"), is flagged ``info["no_orientation"]`` and never
   turned into angles; single messages with that flag become gaps.
-* ``sensor_msgs/JointState``: one joint stream per joint name (positions).
+* ``sensor_msgs/JointState``: one joint stream per joint name (positions); a
+  name on several topics is refused unless ``topics`` picks one;
+* poses (``geometry_msgs`` PoseStamped, Pose, TransformStamped,
+  QuaternionStamped, ``tf2_msgs/TFMessage``): orientation streams like Imu
+  ones (:mod:`.poses`).
+
+Connections of other types, including types outside the standard set, are
+never deserialised (and need no registration).
 
 Time is ``header.stamp`` when the publisher filled it, else the time the
 message was recorded. Messages are read one at a time and only a few
@@ -205,8 +212,10 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
     ----------
     path : str or Path
     kind : {"imu", "joints", None}
-        None: Imu topics if the bag has some, else JointState topics.
+        ``"imu"``: orientation streams (Imu and pose topics); None: those if
+        the bag has Imu topics, else JointState topics if any, else poses.
     topics : list of str, optional
+        Only these topics (any readable type; missing ones are an error).
     progress : callable, optional
     capacity : int, optional
         Bounded Imu streams, see :func:`read_imu_streams` (JointState topics are kept whole).
@@ -215,26 +224,43 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
     -------
     list of OrientationStream or list of JointStream
     """
+    from gesturecli.ingest.poses import POSE_TYPES, read_pose_streams
+
     path = Path(path)
     reader = _open(path)
     try:
-        types = {c.msgtype for c in reader.connections}
+        selected = list(reader.connections)
+        if topics is not None:
+            missing = sorted(set(topics) - {c.topic for c in selected})
+            if missing:
+                raise InputError(f"{path}: no topic {', '.join(missing)}; it has {_describe(reader)}")
+            selected = [c for c in selected if c.topic in topics]
+            unreadable = sorted({f"{c.topic} ({c.msgtype})" for c in selected
+                                 if c.msgtype not in (IMU_TYPE, JOINT_STATE_TYPE, *POSE_TYPES)})
+            if unreadable:
+                raise InputError(f"{path}: --topic {', '.join(unreadable)}: not a type ingest reads "
+                                 "(sensor_msgs/Imu, sensor_msgs/JointState, geometry_msgs poses, tf2_msgs/TFMessage)")
+        types = {c.msgtype for c in selected}
         if kind is None:
             kind = "joints" if IMU_TYPE not in types and JOINT_STATE_TYPE in types else "imu"
-        msgtype = IMU_TYPE if kind == "imu" else JOINT_STATE_TYPE
-        conns = [c for c in reader.connections if c.msgtype == msgtype]
-        what = msgtype.replace("/msg/", "/")
-        if topics is not None:
-            missing = sorted(set(topics) - {c.topic for c in conns})
-            if missing:
-                raise InputError(f"{path}: no {what} topic {missing}; it has {_describe(reader)}")
-            conns = [c for c in conns if c.topic in topics]
-        if not conns:
+        if kind == "imu":
+            conns = [c for c in selected if c.msgtype == IMU_TYPE]
+            pose_conns = [c for c in selected if c.msgtype in POSE_TYPES]
+            what = "sensor_msgs/Imu topic nor pose"
+        else:
+            conns, pose_conns = [c for c in selected if c.msgtype == JOINT_STATE_TYPE], []
+            what = "sensor_msgs/JointState"
+        if topics is not None and kind == "joints" and len(conns) < len(selected):
+            raise InputError(f"{path}: --topic mixes JointState and orientation topics; ingest them separately")
+        if not conns and not pose_conns:
             raise InputError(f"{path}: no {what} topic; it has {_describe(reader)}")
         done = [0]
         try:
             if kind == "imu":
-                return _read_imu(reader, path, conns, progress, done, capacity)
+                streams = _read_imu(reader, path, conns, progress, done, capacity) if conns else []
+                if pose_conns:
+                    streams += read_pose_streams(reader, path, pose_conns, progress, done)
+                return streams
             return _read_joints(reader, path, conns, progress, done)
         except (InputError, DataError):
             raise
@@ -278,11 +304,26 @@ def _read_imu(reader, path: Path, conns, progress, done: list,
             progress(done[0], total)
     if progress is not None:
         progress(done[0], total)
-    per_topic: dict[str, int] = {}
-    for topic, _ in streams:
-        per_topic[topic] = per_topic.get(topic, 0) + 1
+    per_topic = streams_per_topic(streams)
     return [_imu_stream(path, topic, frame, acc, start_ns, per_topic[topic] > 1)
             for (topic, frame), acc in streams.items()]
+
+
+def streams_per_topic(keys) -> dict[str, int]:
+    """Number of streams per topic, from (topic, frame) keys."""
+    per_topic: dict[str, int] = {}
+    for topic, _ in keys:
+        per_topic[topic] = per_topic.get(topic, 0) + 1
+    return per_topic
+
+
+def time_source(zero_stamps: int, n: int) -> str:
+    """What a stream's times are, given how many of its ``n`` messages had no header.stamp."""
+    if zero_stamps == n:
+        return "bag record time (header.stamp is zero)"
+    if zero_stamps:
+        return f"header.stamp (record time for {zero_stamps} message(s) without one)"
+    return "header.stamp"
 
 
 def _choose_decoder(reader, fast: _ImuDecoder, raw: bytes, msgtype: str) -> Callable:
@@ -315,12 +356,7 @@ def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, star
         no_orientation = bool(acc.flagged == n or np.all(zero | np.isnan(quat[:, 0])))
     else:  # decimated: only valid samples were kept, and they were counted
         no_orientation = acc.flagged == n or native.samples == 0
-    if acc.zero_stamps == n:
-        source = "bag record time (header.stamp is zero)"
-    elif acc.zero_stamps:
-        source = f"header.stamp (record time for {acc.zero_stamps} message(s) without one)"
-    else:
-        source = "header.stamp"
+    source = time_source(acc.zero_stamps, n)
     name = f"{topic}:{frame_id}" if split else topic
     info = {"reader": "rosbag", "time_source": source, "topic": topic, "frame_id": frame_id,
             "no_orientation": no_orientation}
@@ -337,7 +373,7 @@ def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, star
 def _read_joints(reader, path: Path, conns, progress, done: list) -> list[JointStream]:
     total = sum(c.msgcount for c in conns)
     start_ns = int(reader.start_time)
-    acc: dict[str, tuple[array, array, array]] = {}
+    acc: dict[tuple[str, str], tuple[array, array, array]] = {}
     for conn, rec_ns, raw in reader.messages(connections=conns):
         msg = reader.deserialize(raw, conn.msgtype)
         done[0] += 1
@@ -348,9 +384,9 @@ def _read_joints(reader, path: Path, conns, progress, done: list) -> list[JointS
         ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
         ns = ns if ns else rec_ns
         for name, value in zip(names, pos.tolist()):
-            bucket = acc.get(name)
+            bucket = acc.get((conn.topic, name))
             if bucket is None:
-                bucket = acc[name] = (array("q"), array("d"), array("q"))
+                bucket = acc[(conn.topic, name)] = (array("q"), array("d"), array("q"))
             bucket[0].append(ns)
             bucket[1].append(value)
             bucket[2].append(done[0])
@@ -358,13 +394,31 @@ def _read_joints(reader, path: Path, conns, progress, done: list) -> list[JointS
             progress(done[0], total)
     if progress is not None:
         progress(done[0], total)
+    _check_joint_topics(path, acc)
     return [
         JointStream(name=name, time=(np.frombuffer(ns, dtype=np.int64) - start_ns) / 1e9,
                     position=np.frombuffer(pos, dtype=np.float64).copy(), source=str(path),
-                    place=np.frombuffer(idx, dtype=np.int64).copy(), place_label="JointState message",
+                    place=np.frombuffer(idx, dtype=np.int64).copy(), place_label=f"JointState message ({topic})",
                     time_origin_ns=start_ns)
-        for name, (ns, pos, idx) in acc.items()
+        for (topic, name), (ns, pos, idx) in acc.items()
     ]
+
+
+def _check_joint_topics(path: Path, acc: dict) -> None:
+    """Refuse joint names published on several JointState topics (which one is the robot's?)."""
+    topics: dict[str, list[str]] = {}
+    for topic, name in acc:
+        topics.setdefault(name, []).append(topic)
+    shared = {n: t for n, t in topics.items() if len(t) > 1}
+    if shared:
+        names = sorted(shared)
+        counts = {}
+        for (topic, name), bucket in acc.items():
+            if name in shared:
+                counts[topic] = max(counts.get(topic, 0), len(bucket[0]))
+        listing = ", ".join(f"{t} ({n} messages)" for t, n in counts.items())
+        raise InputError(f"{path}: joint(s) {', '.join(names[:6])} are on several JointState topics: "
+                         f"{listing}; choose one with --topic")
 
 
 def _describe(reader) -> str:

@@ -1,0 +1,224 @@
+"""Issue 12 (ingest half): native joint names, renaming, mocap poses in bags, topic choice."""
+
+from __future__ import annotations
+
+import ingest_helpers as H
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from gesturecli import storage
+from gesturecli.errors import EXIT_INPUT, InputError
+from gesturecli.ingest import rosbag
+from gesturecli.ingest.pipeline import ingest
+from gesturecli.joints import ROBOT_JOINTS
+
+from conftest import assert_clean_error, run_cli
+
+KUKA = ("jointstate", "kuka_honeypot_test.bag")
+ROS2_JS = ("rosbag2-jointstate", "ats_ros2bag_ats_2025-12-02_12-44-28")
+ONE_SEGMENT = """name = "one"
+[segments.torso]
+[[joints]]
+name = "waist"
+proximal = "world"
+distal = "torso"
+dofs = [{ angle = "x", robot_joint = "roll" }, { angle = "y", robot_joint = "pitch" },
+        { angle = "z", robot_joint = "yaw" }]
+"""
+
+
+def _bag_joint_states(path):
+    """(names, times s, positions (T, n)) of a bag's first JointState topic, read with rosbags alone."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([path]) as reader:
+        conns = [c for c in reader.connections if c.msgtype == "sensor_msgs/msg/JointState"][:1]
+        rows, times, names = [], [], None
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            names = list(msg.name)
+            rows.append(np.asarray(msg.position, dtype=float))
+            times.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+    ns = np.asarray(times, dtype=np.int64)
+    return names, (ns - ns[0]) / 1e9, np.vstack(rows)
+
+
+# ----------------------------------------------------------------------------- native names
+
+
+def test_kuka_bag_keeps_its_joint_names(realdata):
+    path = realdata.joinpath(*KUKA)
+    names, t, pos = _bag_joint_states(path)
+    result = ingest([path], steps=0)
+    demo = result.demonstration
+    assert demo.joint_names == tuple(f"lwr_arm_{i}_joint" for i in range(7)) == tuple(names)
+    assert demo.recorded.all() and demo.modality == "kinesthetic"
+    assert demo.n_samples == 4101 and result.native_rate == pytest.approx(100.0, rel=1e-3)
+    assert demo.metadata["skeleton"].startswith("none")
+    # native rate: the encoder positions themselves, on the bag's clock
+    np.testing.assert_allclose(demo.angles, np.array([np.interp(demo.time, t, p) for p in pos.T]).T,
+                               atol=1e-9)
+
+
+def test_kuka_bag_rename_and_joint_map(realdata, tmp_path):
+    path = realdata.joinpath(*KUKA)
+    jm = tmp_path / "map.toml"
+    jm.write_text('[joints]\nlwr_arm_0_joint = "a0"\nlwr_arm_1_joint = { joint = "a1", sign = -1, offset = 0.5 }\n'
+                  "lwr_arm_6_joint = false\n")
+    out = tmp_path / "k.h5"
+    proc = run_cli("ingest", path, "-o", out, "--joint-map", jm, "--rename", "lwr_arm_2_joint=a2",
+                   "--steps", "0")
+    assert proc.returncode == 0, proc.stderr
+    demo = storage.read_demonstration(out)
+    assert demo.joint_names == ("a0", "a1", "a2", "lwr_arm_3_joint", "lwr_arm_4_joint", "lwr_arm_5_joint")
+    plain = ingest([path], steps=0).demonstration
+    np.testing.assert_allclose(demo.angles[:, 1], -plain.angles[:, 1] + 0.5, atol=1e-12)
+    np.testing.assert_allclose(demo.angles[:, 0], plain.angles[:, 0], atol=1e-12)
+    # renaming to robot joints gives the humanoid's 16 columns, the others unrecorded
+    demo = ingest([path], steps=0, rename=_rename({"lwr_arm_0_joint": "l_shoulder_flexion"})).demonstration
+    assert demo.joint_names == ROBOT_JOINTS and demo.recorded.sum() == 1
+
+
+def _rename(pairs):
+    from gesturecli.ingest.jointnames import joint_rename
+
+    return joint_rename(pairs)
+
+
+def test_rename_errors(tmp_path):
+    t = np.arange(0, 0.5, 0.01)
+    path = H.write_joint_bag(tmp_path / "j", t, {"a": np.sin(t), "b": np.cos(t)})
+    with pytest.raises(InputError, match="not in the recording"):
+        ingest([path], rename=_rename({"zz": "c"}))
+    with pytest.raises(InputError, match="both renamed to c"):
+        _rename({"a": "c", "b": "c"})
+    with pytest.raises(InputError, match="recorded twice"):
+        ingest([path], rename=_rename({"a": "b"}))
+    proc = run_cli("ingest", path, "-o", tmp_path / "x.h5", "--rename", "a")
+    assert proc.returncode == 4 and "expected OLD=NEW" in proc.stderr
+
+
+def test_robot_joint_names_keep_the_humanoid_columns(tmp_path):
+    t = np.arange(0, 0.5, 0.01)
+    path = H.write_joint_bag(tmp_path / "j", t, {"l_elbow_flexion": np.sin(t), "other": np.cos(t)})
+    with pytest.warns(UserWarning, match="other"):
+        demo = ingest([path], steps=0).demonstration
+    assert demo.joint_names == ROBOT_JOINTS and demo.recorded.sum() == 1
+    np.testing.assert_allclose(demo.angles[:, ROBOT_JOINTS.index("l_elbow_flexion")], np.sin(t), atol=1e-12)
+
+
+def test_ros2_bag_with_foreign_types_and_topic_choice(realdata, tmp_path):
+    path = realdata.joinpath(*ROS2_JS)
+    # the same joint names on three JointState topics: ingest asks which
+    proc = run_cli("ingest", path, "-o", tmp_path / "a.h5")
+    assert_clean_error(proc, EXIT_INPUT)
+    assert "--topic" in proc.stderr and "/servo/out/state (124 messages)" in proc.stderr
+    out = tmp_path / "s.h5"
+    proc = run_cli("ingest", path, "-o", out, "--topic", "/servo/out/state", "--steps", "0")
+    assert proc.returncode == 0, proc.stderr
+    demo = storage.read_demonstration(out)
+    assert demo.joint_names == ("q0", "q1", "q2") and demo.n_samples == 124
+    proc = run_cli("ingest", path, "-o", out, "--topic", "/fmu/out/vehicle_status_v1")
+    assert_clean_error(proc, EXIT_INPUT)
+    assert "not a type ingest reads" in proc.stderr
+    proc = run_cli("ingest", path, "-o", out, "--topic", "/nope")
+    assert_clean_error(proc, EXIT_INPUT)
+
+
+# ----------------------------------------------------------------------------- poses
+
+
+def _write_pose_bag(path, t, bodies: dict[str, Rotation], ros2: bool = True):
+    """/tf (TFMessage, one transform per body per message; ROS 1: TransformStamped on /vicon/<body>)
+    and the first body again as PoseStamped on /body0/pose."""
+    bag = H.BagWriter(path, ros2=ros2)
+    ts = bag.ts
+    T = ts.types
+    names = list(bodies)
+
+    def header(ns, frame):
+        kw = {"stamp": T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9), "frame_id": frame}
+        if "seq" in T["std_msgs/msg/Header"].__dataclass_fields__:
+            kw["seq"] = 0
+        return T["std_msgs/msg/Header"](**kw)
+
+    def quat(q):
+        return T["geometry_msgs/msg/Quaternion"](x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
+
+    for k, ti in enumerate(t):
+        ns = 1_700_000_000 * 10**9 + int(round(ti * 1e9))
+        transforms = [T["geometry_msgs/msg/TransformStamped"](
+            header=header(ns, "world"), child_frame_id=n,
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+                rotation=quat(bodies[n][k].as_quat())))
+            for n in names]
+        if ros2:
+            bag.write("/tf", "tf2_msgs/msg/TFMessage", T["tf2_msgs/msg/TFMessage"](transforms=transforms), ns)
+        else:  # the ROS 1 type store has no tf2_msgs
+            for n, tr in zip(names, transforms):
+                bag.write(f"/vicon/{n}", "geometry_msgs/msg/TransformStamped", tr, ns)
+        origin = T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0)
+        pose = T["geometry_msgs/msg/PoseStamped"](header=header(ns, "world"), pose=T["geometry_msgs/msg/Pose"](
+            position=origin, orientation=quat(bodies[names[0]][k].as_quat())))
+        bag.write("/body0/pose", "geometry_msgs/msg/PoseStamped", pose, ns)
+    bag.close()
+    return path
+
+
+@pytest.mark.parametrize("ros2", [True, False])
+def test_pose_bag_streams(tmp_path, ros2):
+    t = np.arange(0, 1, 0.01)
+    bodies = {"torso_rb": Rotation.from_euler("z", 0.8 * t[:, None]),
+              "head_rb": Rotation.from_euler("y", 0.3 * t[:, None])}
+    path = _write_pose_bag(tmp_path / ("b" if ros2 else "b.bag"), t, bodies, ros2=ros2)
+    streams = {s.name: s for s in rosbag.read_bag(path)}
+    if not ros2:
+        streams = {s.name.removeprefix("/vicon/"): s for s in streams.values()}
+    assert set(streams) == {"torso_rb", "head_rb", "/body0/pose"}
+    for name, rot in bodies.items():
+        np.testing.assert_allclose(streams[name].time, t, atol=1e-9)
+        assert (Rotation.from_quat(streams[name].quat) * rot.inv()).magnitude().max() < 1e-12
+    assert streams["/body0/pose"].info["msgtype"] == "geometry_msgs/PoseStamped"
+    assert streams["torso_rb"].aliases == (("/tf:torso_rb",) if ros2 else ("torso_rb",))
+
+
+def test_pose_bag_ingests_like_imu(tmp_path):
+    t = np.arange(0, 2, 0.01)
+    yaw = np.where(t < 0.3, 0.0, np.sin(t - 0.3))
+    mount = Rotation.from_euler("xyz", [0.3, -0.2, 1.0])
+    bodies = {"torso_rb": Rotation.from_euler("z", yaw[:, None]) * mount, "x": Rotation.identity(t.size)}
+    path = _write_pose_bag(tmp_path / "b", t, bodies)
+    skel = tmp_path / "one.toml"
+    skel.write_text(ONE_SEGMENT)
+    demo = ingest([path], skeleton=skel, steps=0, mapping={"torso_rb": "torso"}).demonstration
+    assert demo.joint_names == ("roll", "pitch", "yaw")
+    np.testing.assert_allclose(demo.angles[:, 2], yaw, atol=1e-9)
+    np.testing.assert_allclose(demo.angles[:, :2], 0.0, atol=1e-9)
+
+
+def test_vicon_transform_stamped_bag(realdata, tmp_path):
+    """rbm_test.bag: TransformStamped from Vicon beside Imu topics without orientation."""
+    from rosbags.highlevel import AnyReader
+
+    path = realdata / "pose" / "rbm_test.bag"
+    topic = "/vicon/t265_tracker/t265_tracker"
+    with AnyReader([path]) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
+    quat = np.array([[m.transform.rotation.x, m.transform.rotation.y, m.transform.rotation.z,
+                      m.transform.rotation.w] for m in msgs])
+    skel = tmp_path / "one.toml"
+    skel.write_text(ONE_SEGMENT)
+    with pytest.warns(UserWarning, match="carries no orientation"):
+        result = ingest([path], skeleton=skel, steps=0, mapping={topic: "torso"})
+    demo = result.demonstration
+    assert demo.n_samples == 57 and result.native_rate == pytest.approx(50.0, rel=0.02)
+    # independent: R(t) R(neutral)^T, neutral the mean of the first 10 samples (heading "world")
+    rot = Rotation.from_quat(quat)
+    expected = (rot * rot[:10].mean().inv()).as_euler("XYZ")
+    np.testing.assert_allclose(demo.angles, np.unwrap(expected, axis=0), atol=2e-3)
+    proc = run_cli("ingest", path, "-o", tmp_path / "v.h5", "--skeleton", skel, "--topic", topic,
+                   "--map", f"{topic}=torso")
+    assert proc.returncode == 0 and "carries no orientation" not in proc.stderr, proc.stderr
