@@ -675,6 +675,7 @@ class IngestFormat(str, Enum):
     rosbag = "rosbag"
     csv = "csv"
     joint_csv = "joint-csv"
+    bvh = "bvh"
 
 
 class Modality(str, Enum):

@@ -222,3 +222,160 @@ def test_vicon_transform_stamped_bag(realdata, tmp_path):
     proc = run_cli("ingest", path, "-o", tmp_path / "v.h5", "--skeleton", skel, "--topic", topic,
                    "--map", f"{topic}=torso")
     assert proc.returncode == 0 and "carries no orientation" not in proc.stderr, proc.stderr
+
+
+# ----------------------------------------------------------------------------- BVH
+
+BVH_FILE = ("bvh", "pymo_AV_8Walk_Meredith_HVHA_Rep1.bvh")
+
+
+def _raw_bvh(path):
+    """Joint names, channel lists and motion rows, read independently with a plain split."""
+    names, channels, rows, motion = [], [], [], False
+    for line in path.read_text().splitlines():
+        w = line.split()
+        if not w:
+            continue
+        if motion:
+            if w[0][0] in "-0123456789.":
+                rows.append([float(x) for x in w])
+        elif w[0] in ("ROOT", "JOINT"):
+            names.append(w[1])
+        elif w[0] == "CHANNELS":
+            channels.append(w[2:])
+        elif w[0] == "MOTION":
+            motion = True
+    start = np.cumsum([0] + [len(c) for c in channels])
+    return names, channels, start, np.array(rows)
+
+
+def _local(names, channels, start, rows, joint, frame):
+    k = names.index(joint)
+    rot = [(c[0], start[k] + i) for i, c in enumerate(channels[k]) if c.endswith("rotation")]
+    return Rotation.from_euler("".join(a for a, _ in rot), [rows[frame, i] for _, i in rot], degrees=True)
+
+
+def _close_angles(a, b, atol):
+    np.testing.assert_allclose(np.angle(np.exp(1j * (np.asarray(a) - np.asarray(b)))), 0.0, atol=atol)
+
+
+def test_bvh_joint_angles_against_scipy(realdata):
+    from gesturecli.ingest import bvh
+
+    path = realdata.joinpath(*BVH_FILE)
+    motion = bvh.parse_bvh(path)
+    assert len(motion.joints) == 23 and motion.values.shape == (1064, 6 + 3 * 22)  # ROOT + 22 JOINTs
+    assert motion.frame_time == pytest.approx(0.008333)
+    # Y up, X left (LeftUpLeg at +x), Z forward: x_g = Z, y_g = X, z_g = Y
+    np.testing.assert_array_equal(bvh.body_axes(motion), [[0, 0, 1], [1, 0, 0], [0, 1, 0]])
+    result = ingest([path], skeleton="bvh", steps=0)
+    demo = result.demonstration
+    assert demo.n_samples == 1064 and result.native_rate == pytest.approx(120.0, rel=1e-3)
+    assert demo.metadata["calibration"].startswith("rest pose")
+    names, channels, start, rows = _raw_bvh(path)
+    C = Rotation.from_matrix([[0, 0, 1], [1, 0, 0], [0, 1, 0]])
+    lower_left = Rotation.from_euler("x", -90, degrees=True)   # T-pose left arm (+y) turned down
+    lower_right = Rotation.from_euler("x", 90, degrees=True)
+    col = {n: demo.joint_names.index(n) for n in demo.joint_names}
+    for frame in (0, 333, 700, 1063):
+        loc = {j: _local(names, channels, start, rows, j, frame) for j in
+               ("Head", "LeftShoulder", "LeftArm", "LeftForeArm", "RightForeArm")}
+        neck = (C * loc["Head"] * C.inv()).as_euler("XYZ")
+        _close_angles([demo.angles[frame, col[j]] for j in ("head_pan", "head_tilt", "head_roll")],
+                      [neck[2], neck[1], -neck[0]], 1e-9)
+        elbow = (lower_left * C * loc["LeftForeArm"] * C.inv() * lower_left.inv()).as_euler("XYZ")
+        _close_angles([demo.angles[frame, col["l_elbow_flexion"]], demo.angles[frame, col["l_wrist_rotation"]]],
+                      [-elbow[1], -elbow[2]], 1e-9)
+        r_elbow = (lower_right * C * loc["RightForeArm"] * C.inv() * lower_right.inv()).as_euler("XYZ")
+        _close_angles([demo.angles[frame, col["r_elbow_flexion"]]], [-r_elbow[1]], 1e-9)
+        shoulder = (C * loc["LeftShoulder"] * loc["LeftArm"] * C.inv() * lower_left.inv()).as_euler("XYZ")
+        _close_angles([demo.angles[frame, col[j]] for j in
+                       ("l_shoulder_flexion", "l_shoulder_abduction", "l_shoulder_rotation")],
+                      [-shoulder[1], shoulder[0], -shoulder[2]], 1e-9)
+    # a walk: elbows bent forward, arms near the body
+    assert 0.1 < np.median(demo.angles[:, col["l_elbow_flexion"]]) < 1.2
+    assert abs(np.median(demo.angles[:, col["l_shoulder_abduction"]])) < 0.6
+
+
+TINY_BVH = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Chest
+  {
+    OFFSET 0 10 0
+    CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 5 0
+    }
+  }
+  JOINT LeftLeg
+  {
+    OFFSET 2 0 0
+    CHANNELS 2 Yrotation Xrotation
+    End Site
+    {
+      OFFSET 0 -9 0
+    }
+  }
+  JOINT RightLeg
+  {
+    OFFSET -2 0 0
+    CHANNELS 3 Xrotation Yrotation Zrotation
+    End Site
+    {
+      OFFSET 0 -9 0
+    }
+  }
+}
+MOTION
+Frames: 3
+Frame Time: 0.1
+"""
+
+
+def test_bvh_channel_orders_and_truncated_last_frame(tmp_path):
+    from gesturecli.ingest import bvh
+
+    rows = [[1, 2, 3, 10, 20, 30, 0, 0, 0, 5, -40, 70, 15, 25, 1, 2, 3],
+            [0, 0, 0, 0, 0, 0, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0],
+            [0, 0, 0]]
+    path = tmp_path / "t.bvh"
+    path.write_text(TINY_BVH + "\n".join(" ".join(map(str, r)) for r in rows) + "\n")
+    with pytest.warns(UserWarning, match="incomplete last frame"):
+        motion = bvh.parse_bvh(path)
+    assert motion.values.shape == (2, 17)
+    assert [j.rotation_order for j in motion.joints] == ["ZXY", "ZXY", "YX", "XYZ"]
+    hips = Rotation.from_euler("ZXY", [10, 20, 30], degrees=True)
+    chest = Rotation.from_euler("ZXY", [5, -40, 70], degrees=True)
+    world = motion.world_rotations()
+    assert (world[1][0] * (hips * chest).inv()).magnitude() < 1e-12
+    assert (motion.local_rotations(2)[0] * Rotation.from_euler("YX", [15, 25], degrees=True).inv()).magnitude() < 1e-12
+    with pytest.warns(UserWarning):
+        streams = {s.name: s for s in bvh.read_bvh(path)}
+    assert set(streams) == {"Hips", "Chest", "LeftLeg", "RightLeg"}
+    np.testing.assert_allclose(streams["Chest"].time, [0.0, 0.1])
+    C = Rotation.from_matrix(bvh.body_axes(motion))
+    assert (Rotation.from_quat(streams["Chest"].quat[0]) * (C * hips * chest * C.inv()).inv()).magnitude() < 1e-12
+
+
+@pytest.mark.parametrize("text, match", [
+    ("HIERARCHY\nROOT A\n{\n  OFFSET 0 0\n", "OFFSET needs 3 numbers"),
+    ("HIERARCHY\nROOT A\n{\n  OFFSET 0 0 0\n  CHANNELS 2 Xrotation\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n0\n",
+     "CHANNELS 2 must be followed"),
+    ("HIERARCHY\nROOT A\n{\n  OFFSET 0 0 0\n  CHANNELS 1 Xrotation\n", "not closed"),
+    ("HIERARCHY\nROOT A\n{\n  OFFSET 0 0 0\n  CHANNELS 1 Xrotation\n}\n", "no MOTION block"),
+    ("HIERARCHY\nROOT A\n{\n  OFFSET 0 0 0\n  CHANNELS 1 Xrotation\n}\nMOTION\nFrames: 2\nFrame Time: 0.1\n"
+     "1 2\n3\n", "line 10: 2 values, expected 1"),
+])
+def test_bvh_errors(tmp_path, text, match):
+    from gesturecli.ingest import bvh
+
+    path = tmp_path / "bad.bvh"
+    path.write_text(text)
+    with pytest.raises(InputError, match=match):
+        bvh.parse_bvh(path)
+    proc = run_cli("ingest", path, "-o", tmp_path / "x.h5", "--skeleton", "bvh")
+    assert_clean_error(proc, EXIT_INPUT)

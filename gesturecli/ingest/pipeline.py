@@ -43,8 +43,8 @@ from gesturecli.ingest.streams import (
 )
 from gesturecli.joints import ROBOT_JOINTS
 
-FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv")
-ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag")
+FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv", "bvh")
+ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag", "bvh")
 DEFAULT_CALIBRATION_FRAMES = 10
 #: Rotation (rad) within the calibration frames above which they are not a still pose.
 CALIBRATION_SPREAD = float(np.deg2rad(5.0))
@@ -137,7 +137,7 @@ def detect_format(path: Path) -> str:
     InputError
         Missing path, or a file none of the readers recognises.
     """
-    from gesturecli.ingest import csvfmt, mvnx, rosbag, xsens
+    from gesturecli.ingest import bvh, csvfmt, mvnx, rosbag, xsens
 
     if not path.exists():
         raise InputError(f"{path} does not exist")
@@ -152,6 +152,8 @@ def detect_format(path: Path) -> str:
         raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
     if path.suffix.lower() == ".mvnx" or mvnx.looks_like_mvnx(head):
         return "mvnx"
+    if path.suffix.lower() == ".bvh" or bvh.looks_like_bvh(head):
+        return "bvh"
     if b"\x00" in head:
         raise InputError(f"{path}: binary file of unknown format (not a ROS bag, MVNX or text export)")
     text = head.decode("utf-8", errors="replace")
@@ -259,6 +261,10 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
             streams.extend(csvfmt.read_orientation_csv(path))
         elif fmt == "joint-csv":
             streams.extend(csvfmt.read_joint_csv(path))
+        elif fmt == "bvh":
+            from gesturecli.ingest import bvh
+
+            streams.extend(bvh.read_bvh(path))
         else:
             raise InputError(f"{path}: unknown format {fmt}")
     if len({type(s) for s in streams}) > 1:
@@ -399,11 +405,19 @@ def map_streams(streams: list[OrientationStream], skeleton: Skeleton,
         if seg is None:
             if s.info.get("no_orientation"):
                 warnings.warn(f"{s.label}: carries no orientation; ignored", stacklevel=2)
-            elif s.info.get("reader") != "mvnx":
+            elif s.info.get("reader") not in ("mvnx", "bvh"):  # files of every segment or joint
                 ignored.append(s.label)
             continue
         if s.info.get("no_orientation"):
             raise NoOrientationError(_no_orientation_message([s], seg))
+        if seg in found and _explicit(skeleton, found[seg]) != _explicit(skeleton, s):
+            # a [sensors] entry beats a name that merely contains an alias (LeftHand, LeftHandThumb1)
+            loser = found[seg] if _explicit(skeleton, s) else s
+            if loser.info.get("reader") not in ("mvnx", "bvh"):
+                ignored.append(loser.label)
+            if loser is not s:
+                found[seg] = replace(s, segment=seg)
+            continue
         if seg in found:
             raise InputError(f"streams {found[seg].label} and {s.label} both map to segment '{seg}'; "
                              "map them explicitly (skeleton [sensors] or --map ID=SEGMENT)")
@@ -420,6 +434,12 @@ def map_streams(streams: list[OrientationStream], skeleton: Skeleton,
             "--map ID=SEGMENT"
         )
     return found
+
+
+def _explicit(skeleton: Skeleton, stream: OrientationStream) -> bool:
+    """Whether a stream is named in the skeleton's ``[sensors]`` table (or ``--map``)."""
+    lowered = {k.lower() for k in skeleton.sensors}
+    return any(n in skeleton.sensors or n.lower() in lowered for n in (stream.name, *stream.aliases))
 
 
 def _no_orientation_message(streams: list[OrientationStream], segment: str = "") -> str:
@@ -508,12 +528,18 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
         cal = kin.align_streams(_segment_streams(cal_streams, skel), max_gap=opts.max_gap)
         frames, neutral_pose = cal.time.shape[0], cal.orientations
         calibration = "file " + ", ".join(str(p) for p, _ in cal_formats)
+    elif all("neutral" in s.info for s in segments.values()):  # BVH: the rest pose, arms lowered
+        from scipy.spatial.transform import Rotation
+
+        frames, calibration = 1, "rest pose, arms lowered (BVH hierarchy)"
+        neutral_pose = {seg: Rotation.from_quat([s.info["neutral"]]) for seg, s in segments.items()}
     else:
         frames = min(opts.calibration_frames, n)
         neutral_pose = {seg: kin.slerp_at(s, grid[:frames]) for seg, s in segments.items()}
         calibration = f"first {frames} frames ({frames / rate:.3g} s)"
     neutral = kin.neutral_orientations(neutral_pose, frames)
-    _check_still(neutral_pose, frames, calibration)
+    if frames > 1:
+        _check_still(neutral_pose, frames, calibration)
     heading = kin.heading_from_neutral(neutral, skel.heading)
     decimated = [len(s) for s in segments.values() if s.info.get("native") is not None]
     if decimated and n > max(decimated):  # decimated streams: angles on a clock as coarse as them

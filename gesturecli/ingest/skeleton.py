@@ -30,7 +30,7 @@ from gesturecli.joints import ROBOT_JOINTS
 #: Reserved proximal name: the neutral heading frame found by calibration.
 WORLD = "world"
 #: Skeletons shipped with the package, by name.
-SHIPPED = ("default", "mvn")
+SHIPPED = ("default", "mvn", "bvh")
 
 _AXES = ("x", "y", "z")
 _TOP_KEYS = {"name", "description", "extends", "segments", "sensors", "joints", "calibration",

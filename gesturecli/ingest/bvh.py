@@ -1,0 +1,407 @@
+"""BVH motion capture: hierarchy, channels, and each joint's orientation as a stream.
+
+A BVH file has a ``HIERARCHY`` (``ROOT``/``JOINT`` blocks with an ``OFFSET``
+from the parent and ``CHANNELS`` in any order: position channels, usually on
+the root only, and rotation channels in degrees) and a ``MOTION`` block
+(``Frames:``, ``Frame Time:`` in seconds, then one line of channel values
+per frame). A joint's rotation in its parent's frame is the product of its
+rotation channels in the order written, each about the joint's own rotated
+axes: channels ``Zrotation Xrotation Yrotation`` give
+``R = Rz(z) Rx(x) Ry(y)`` (scipy ``Rotation.from_euler("ZXY", [z, x, y])``).
+A joint's orientation in the world is the product down the hierarchy.
+
+The streams are these world orientations, one per joint with rotation
+channels, named by the joint. They are expressed in gesturecli's frame
+(x forward, y left, z up) by a fixed change of axes found from the
+hierarchy (:func:`body_axes`: up along the spine, left toward the ``Left*``
+joints; usually BVH's y up, x left, z forward), so that for a joint whose
+parent is the skeleton's proximal segment ``R12 = R01^T R02`` is exactly the
+BVH's local rotation, in gesturecli's axes.
+
+Calibration needs no still frames: the neutral pose (:func:`neutral_pose`)
+is the rest pose (all channels zero, usually a T-pose) with the arms lowered
+along the body, and is given to the pipeline in ``info["neutral"]``.
+Positions are not used.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gesturecli.errors import InputError
+from gesturecli.ingest.skeleton import tokens
+from gesturecli.ingest.streams import GrowingArray, OrientationStream
+
+_ROTATIONS = {"xrotation": "X", "yrotation": "Y", "zrotation": "Z"}
+_POSITIONS = ("xposition", "yposition", "zposition")
+#: Name words of the clavicles, whose bones point sideways in the neutral pose too.
+CLAVICLE_WORDS = ("shoulder", "collar", "clavicle")
+
+
+@dataclass(frozen=True)
+class BvhJoint:
+    """One joint of the hierarchy.
+
+    Attributes
+    ----------
+    name : str
+    parent : int
+        Index of the parent joint, -1 for the root.
+    offset : ndarray, shape (3,)
+        From the parent, in the file's units and axes.
+    channels : tuple of str
+        Channel names in file order (``Xposition``, ``Zrotation``, ...).
+    first : int
+        Column of the first channel in a motion line.
+    end : ndarray, shape (3,) or None
+        Offset of an ``End Site`` child.
+    """
+
+    name: str
+    parent: int
+    offset: np.ndarray
+    channels: tuple[str, ...]
+    first: int
+    end: np.ndarray | None = None
+
+    @property
+    def rotation_order(self) -> str:
+        """The rotation channels' axes in file order, upper case (intrinsic), e.g. ``"ZXY"``."""
+        return "".join(_ROTATIONS[c.lower()] for c in self.channels if c.lower() in _ROTATIONS)
+
+    @property
+    def rotation_columns(self) -> list[int]:
+        """Motion columns of the rotation channels, in file order."""
+        return [self.first + k for k, c in enumerate(self.channels) if c.lower() in _ROTATIONS]
+
+
+@dataclass(frozen=True)
+class BvhMotion:
+    """A parsed BVH file: joints, frame time and channel values (frames, channels)."""
+
+    joints: tuple[BvhJoint, ...]
+    frame_time: float
+    values: np.ndarray
+    source: str = ""
+
+    def local_rotations(self, index: int):
+        """Rotation of joint ``index`` in its parent's frame per frame (scipy Rotation, file axes)."""
+        from scipy.spatial.transform import Rotation
+
+        joint = self.joints[index]
+        order = joint.rotation_order
+        if not order:
+            return Rotation.identity(self.values.shape[0])
+        return Rotation.from_euler(order, self.values[:, joint.rotation_columns], degrees=True)
+
+    def world_rotations(self) -> list:
+        """Each joint's orientation in the world per frame (file axes), products down the hierarchy."""
+        out: list = []
+        for k, joint in enumerate(self.joints):
+            local = self.local_rotations(k)
+            out.append(local if joint.parent < 0 else out[joint.parent] * local)
+        return out
+
+
+# ----------------------------------------------------------------------------- parsing
+
+
+def looks_like_bvh(head: bytes) -> bool:
+    """Whether a file starts with ``HIERARCHY``."""
+    return head.lstrip().upper().startswith(b"HIERARCHY")
+
+
+def parse_bvh(path: str | Path) -> BvhMotion:
+    """Read a BVH file.
+
+    Returns
+    -------
+    BvhMotion
+
+    Raises
+    ------
+    InputError
+        Missing file, syntax error in the hierarchy (naming the line), no
+        ``MOTION`` block, a motion line with the wrong number of values other
+        than a cut-off last line (which is dropped with a warning), or no frame.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+    lines = text.splitlines()
+    joints, lineno = _parse_hierarchy(path, lines)
+    n_channels = sum(len(j.channels) for j in joints)
+    declared, frame_time, lineno = _motion_header(path, lines, lineno)
+    rows = GrowingArray(n_channels, capacity=max(declared, 16))
+    last, last_count = None, 0
+    for k in range(lineno, len(lines)):
+        cells = lines[k].split()
+        if not cells:
+            continue
+        if last is not None:
+            raise InputError(f"{path}, line {last + 1}: {last_count} values, expected {n_channels} "
+                             "(one per channel)")
+        if len(cells) != n_channels:
+            last, last_count = k, len(cells)
+            continue
+        try:
+            rows.append([float(c) for c in cells])
+        except ValueError:
+            raise InputError(f"{path}, line {k + 1}: a value is not a number") from None
+    if last is not None:
+        warnings.warn(f"{path}, line {last + 1}: incomplete last frame dropped ({last_count} of "
+                      f"{n_channels} values; truncated file?)", stacklevel=2)
+    values = rows.array()
+    if values.shape[0] == 0:
+        raise InputError(f"{path}: no motion frame")
+    if values.shape[0] != declared:
+        warnings.warn(f"{path}: header declares {declared} frames, {values.shape[0]} read", stacklevel=2)
+    return BvhMotion(joints=tuple(joints), frame_time=frame_time, values=values, source=str(path))
+
+
+def _parse_hierarchy(path: Path, lines: list[str]) -> tuple[list[BvhJoint], int]:
+    """Joints in file order and the index of the line after the hierarchy."""
+    joints: list[dict] = []
+    stack: list[int] = []       # open blocks: joint index, or -2 for an End Site
+    pending: dict | None = None  # a ROOT/JOINT/End Site waiting for its '{'
+    column = 0
+    k = 0
+    while k < len(lines) and not lines[k].strip():
+        k += 1
+    if k == len(lines) or lines[k].strip().upper() != "HIERARCHY":
+        raise InputError(f"{path}: not a BVH file (no HIERARCHY line)")
+    k += 1
+    while k < len(lines):
+        words = lines[k].split()
+        where = f"{path}, line {k + 1}"
+        k += 1
+        if not words:
+            continue
+        key = words[0].upper()
+        if key in ("ROOT", "JOINT"):
+            if (key == "ROOT") != (not stack) or len(words) < 2:
+                raise InputError(f"{where}: unexpected {words[0]}")
+            pending = {"name": " ".join(words[1:]), "parent": stack[-1] if stack else -1,
+                       "offset": None, "channels": (), "first": column, "end": None}
+        elif key == "END":
+            if not stack or stack[-1] < 0:
+                raise InputError(f"{where}: End Site outside a joint")
+            pending = {"end_of": stack[-1]}
+        elif key == "{":
+            if pending is None:
+                raise InputError(f"{where}: '{{' without a joint")
+            if "end_of" in pending:
+                stack.append(-2 - pending["end_of"])
+            else:
+                joints.append(pending)
+                stack.append(len(joints) - 1)
+            pending = None
+        elif key == "}":
+            if not stack:
+                raise InputError(f"{where}: unbalanced '}}'")
+            stack.pop()
+            if not stack:
+                return [_joint(path, j) for j in joints], k
+        elif key == "OFFSET":
+            if not stack or len(words) != 4:
+                raise InputError(f"{where}: OFFSET needs 3 numbers inside a joint")
+            offset = np.array([_number(w, where) for w in words[1:]])
+            if stack[-1] < -1:
+                joints[-2 - stack[-1]]["end"] = offset
+            else:
+                joints[stack[-1]]["offset"] = offset
+        elif key == "CHANNELS":
+            if not stack or stack[-1] < 0 or len(words) < 2:
+                raise InputError(f"{where}: CHANNELS outside a joint")
+            n = int(_number(words[1], where))
+            names = tuple(words[2:])
+            if len(names) != n or not all(c.lower() in _ROTATIONS or c.lower() in _POSITIONS for c in names):
+                raise InputError(f"{where}: CHANNELS {n} must be followed by {n} of Xposition, Yposition, "
+                                 "Zposition, Xrotation, Yrotation, Zrotation")
+            order = [c.lower() for c in names if c.lower() in _ROTATIONS]
+            if len(set(order)) != len(order):
+                raise InputError(f"{where}: a rotation channel is repeated")
+            joint = joints[stack[-1]]
+            joint["channels"], joint["first"] = names, column
+            column += n
+        elif key == "MOTION":
+            break
+        else:
+            raise InputError(f"{where}: unexpected {words[0]!r} in the hierarchy")
+    raise InputError(f"{path}: the hierarchy is not closed (truncated file?)")
+
+
+def _joint(path: Path, raw: dict) -> BvhJoint:
+    if raw["offset"] is None:
+        raise InputError(f"{path}: joint {raw['name']} has no OFFSET")
+    return BvhJoint(name=raw["name"], parent=raw["parent"], offset=raw["offset"],
+                    channels=raw["channels"], first=raw["first"], end=raw["end"])
+
+
+def _number(word: str, where: str) -> float:
+    try:
+        value = float(word)
+    except ValueError:
+        raise InputError(f"{where}: {word[:40]!r} is not a number") from None
+    if not math.isfinite(value):
+        raise InputError(f"{where}: {word!r} is not a finite number")
+    return value
+
+
+def _motion_header(path: Path, lines: list[str], k: int) -> tuple[int, float, int]:
+    """(declared frames, frame time s, index of the first motion line)."""
+    found: dict[str, float] = {}
+    while k < len(lines) and len(found) < 3:
+        text = lines[k].strip()
+        k += 1
+        if not text:
+            continue
+        key, _, value = text.partition(":")
+        key = key.strip().lower()
+        if key == "motion" or text.upper() == "MOTION":
+            found["motion"] = 1.0
+        elif key in ("frames", "frame time"):
+            found[key] = _number(value.strip(), f"{path}, line {k}")
+        else:
+            break
+    if "frames" not in found or "frame time" not in found:
+        raise InputError(f"{path}: no MOTION block with 'Frames:' and 'Frame Time:' lines")
+    if found["frame time"] <= 0:
+        raise InputError(f"{path}: Frame Time must be positive, got {found['frame time']}")
+    return int(found["frames"]), float(found["frame time"]), k
+
+
+# ----------------------------------------------------------------------------- axes and neutral pose
+
+
+def body_axes(motion: BvhMotion) -> np.ndarray:
+    """The change of axes from the file's to gesturecli's (x forward, y left, z up).
+
+    Up is the signed file axis closest to the direction from the root to the
+    joints named ``Head``/``Neck``/``Spine*`` (y when there are none); left is
+    the signed axis, square to up, closest to the mean rest position of the
+    ``Left*`` joints minus that of the ``Right*`` joints (x when there are
+    none); forward is left x up.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        ``C`` with ``v_gesturecli = C @ v_file`` (a rotation).
+    """
+    rest = rest_positions(motion)
+    words = [tokens(j.name) for j in motion.joints]
+    up_idx = [k for k, w in enumerate(words) if w and w[0] in ("head", "neck", "spine", "spine1", "chest")]
+    up = _signed_axis(rest[up_idx].mean(axis=0) - rest[0] if up_idx else np.array([0.0, 1.0, 0.0]))
+    left_idx = [k for k, w in enumerate(words) if w and w[0] in ("left", "l")]
+    right_idx = [k for k, w in enumerate(words) if w and w[0] in ("right", "r")]
+    side = rest[left_idx].mean(axis=0) - rest[right_idx].mean(axis=0) if left_idx and right_idx else None
+    if side is None or np.linalg.norm(side - side.dot(up) * up) < 1e-9:
+        side = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.5 else np.array([0.0, 0.0, 1.0])
+    left = _signed_axis(side - side.dot(up) * up)
+    forward = np.cross(left, up)
+    return np.vstack([forward, left, up])
+
+
+def _signed_axis(v: np.ndarray) -> np.ndarray:
+    axis = np.zeros(3)
+    k = int(np.argmax(np.abs(v)))
+    axis[k] = 1.0 if v[k] >= 0 else -1.0
+    return axis
+
+
+def rest_positions(motion: BvhMotion) -> np.ndarray:
+    """Joint positions in the rest pose (all channels zero), shape (n_joints, 3), file axes."""
+    pos = np.zeros((len(motion.joints), 3))
+    for k, j in enumerate(motion.joints):
+        pos[k] = j.offset + (pos[j.parent] if j.parent >= 0 else 0.0)
+    return pos
+
+
+def bone_directions(motion: BvhMotion) -> np.ndarray:
+    """Each joint's bone in the rest pose: unit offset of its farthest child (or End Site), file axes.
+
+    Returns
+    -------
+    ndarray, shape (n_joints, 3)
+        Zero rows for joints with no child offset.
+    """
+    best = np.zeros((len(motion.joints), 3))
+    for k, j in enumerate(motion.joints):
+        if j.end is not None and np.linalg.norm(j.end) > np.linalg.norm(best[k]):
+            best[k] = j.end
+    for j in motion.joints:
+        if j.parent >= 0 and np.linalg.norm(j.offset) > np.linalg.norm(best[j.parent]):
+            best[j.parent] = j.offset
+    norm = np.linalg.norm(best, axis=1, keepdims=True)
+    return np.divide(best, norm, out=np.zeros_like(best), where=norm > 0)
+
+
+def neutral_pose(motion: BvhMotion, axes: np.ndarray):
+    """Orientation of each joint in the neutral pose (arms hanging), gesturecli axes.
+
+    The rest pose with every joint whose bone points more sideways than down
+    (the arms of a T-pose or an A-pose), except the clavicles
+    (:data:`CLAVICLE_WORDS`), turned by the shortest rotation that points its
+    bone straight down; the other joints keep their rest orientation (identity).
+
+    Returns
+    -------
+    list of Rotation (single), one per joint
+    """
+    from scipy.spatial.transform import Rotation
+
+    bones = bone_directions(motion) @ axes.T
+    down = np.array([0.0, 0.0, -1.0])
+    out = []
+    for j, b in zip(motion.joints, bones):
+        lateral = abs(b[1]) > max(abs(b[0]), -b[2]) and abs(b[1]) > 0.5
+        if lateral and not set(tokens(j.name)) & set(CLAVICLE_WORDS):
+            axis = np.cross(b, down)
+            angle = math.atan2(np.linalg.norm(axis), float(b.dot(down)))
+            out.append(Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle))
+        else:
+            out.append(Rotation.identity())
+    return out
+
+
+# ----------------------------------------------------------------------------- streams
+
+
+def read_bvh(path: str | Path) -> list[OrientationStream]:
+    """Read a BVH file into one orientation stream per joint with rotation channels.
+
+    Returns
+    -------
+    list of OrientationStream
+        Named by joint; quaternions ``x y z w`` of the joint's world
+        orientation in gesturecli's axes (``C R C^T``, :func:`body_axes`);
+        time ``frame * Frame Time``; ``info["neutral"]`` the joint's neutral
+        orientation (:func:`neutral_pose`), ``info["rotation_order"]``.
+    """
+    motion = parse_bvh(path)
+    from scipy.spatial.transform import Rotation
+
+    axes = body_axes(motion)
+    change = Rotation.from_matrix(axes)
+    neutral = neutral_pose(motion, axes)
+    time = np.arange(motion.values.shape[0]) * motion.frame_time
+    streams = []
+    for j, world, rest in zip(motion.joints, motion.world_rotations(), neutral):
+        if not j.rotation_order:
+            continue
+        quat = (change * world * change.inv()).as_quat()
+        parent = motion.joints[j.parent].name if j.parent >= 0 else ""
+        info = {"reader": "bvh", "rotation_order": j.rotation_order, "neutral": rest.as_quat(),
+                "frame_rate": 1.0 / motion.frame_time, "parent": parent}
+        streams.append(OrientationStream(name=j.name, time=time, quat=quat, source=str(path),
+                                         place=np.arange(1, time.size + 1), place_label="frame", info=info))
+    if not streams:
+        raise InputError(f"{path}: no joint with rotation channels")
+    return streams
