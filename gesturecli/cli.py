@@ -676,6 +676,7 @@ class IngestFormat(str, Enum):
     csv = "csv"
     joint_csv = "joint-csv"
     bvh = "bvh"
+    xsensdot = "xsensdot"
 
 
 class Modality(str, Enum):

@@ -379,3 +379,99 @@ def test_bvh_errors(tmp_path, text, match):
         bvh.parse_bvh(path)
     proc = run_cli("ingest", path, "-o", tmp_path / "x.h5", "--skeleton", "bvh")
     assert_clean_error(proc, EXIT_INPUT)
+
+
+# ----------------------------------------------------------------------------- Xsens DOT
+
+DOT_FILE = ("xsensdot", "kashyap_logfile_D4-22-CD-00-8C-B7.csv")
+
+
+def test_xsensdot_sdk_log(realdata):
+    from gesturecli.ingest import xsensdot
+    from gesturecli.ingest.pipeline import detect_format
+
+    path = realdata.joinpath(*DOT_FILE)
+    assert detect_format(path) == "xsensdot"
+    with pytest.warns(UserWarning) as caught:
+        s = xsensdot.read_xsensdot(path)
+    messages = " | ".join(str(w.message) for w in caught)
+    assert "2 incomplete last row(s) dropped" in messages
+    # SampleTimeFine steps of ~167 counts: 5990 Hz in microseconds against OutputRate 60: both figures given
+    assert "5989.9 Hz" in messages and "OutputRate 60 Hz" in messages
+    assert s.name == "D4-22-CD-00-8C-B7" and len(s) == 601 and s.info["rate_hz"] == 60.0
+    lines = path.read_text(encoding="utf-8").splitlines()
+    first = [float(x) for x in lines[2].split(",")]
+    np.testing.assert_allclose(s.quat[0], [first[2], first[3], first[4], first[1]])  # w x y z -> x y z w
+    last = [float(x) for x in lines[602].split(",")]
+    assert s.time[-1] - s.time[0] == pytest.approx((last[0] - first[0]) * 1e-4)
+    assert 1 / np.median(np.diff(s.time)) == pytest.approx(60.0, rel=0.01)
+
+
+def _dot_app_export(path, stf, rot, *, rate="60Hz", counter=None, sync="Synced", euler=True, tag="lefthand"):
+    lines = ["sep=,", f"DeviceTag: {tag}", "Firmware Version: 2.0.0", f"OutputRate: {rate}",
+             f"SyncStatus: {sync}", "Measurement Mode: Custom Mode 1"]
+    if euler:
+        lines.append("PacketCounter,SampleTimeFine,Euler_X,Euler_Y,Euler_Z,FreeAcc_X,FreeAcc_Y,FreeAcc_Z,")
+        values = rot.as_euler("ZYX", degrees=True)[:, ::-1]
+    else:
+        lines.append("PacketCounter,SampleTimeFine,Quat_W,Quat_X,Quat_Y,Quat_Z")
+        values = rot.as_quat()[:, [3, 0, 1, 2]]
+    counter = np.arange(len(stf)) if counter is None else counter
+    for c, t, v in zip(counter, stf, values):
+        extra = ",0.1,0.2,9.8," if euler else ""
+        fine = "" if t is None else int(t) % 2**32
+        lines.append(f"{int(c) % 65536},{fine}," + ",".join(f"{x:.10f}" for x in v) + extra)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_xsensdot_app_export_euler_wraparound(tmp_path):
+    from gesturecli.ingest import xsensdot
+
+    n = 300
+    stf = 2**32 - 100 * 16667 + np.arange(n) * 16667  # 60 Hz in microseconds, wraps after 100 samples
+    rot = Rotation.from_euler("zyx", np.c_[np.linspace(0, 2, n), np.linspace(0, 0.5, n), np.zeros(n)])
+    path = _dot_app_export(tmp_path / "dot_left.csv", stf, rot)
+    s = xsensdot.read_xsensdot(path)
+    assert s.name == "lefthand" and s.info["rate_hz"] == 60.0 and s.info["orientation"] == "euler"
+    np.testing.assert_allclose(np.diff(s.time), 0.016667, atol=1e-9)
+    assert (Rotation.from_quat(s.quat) * rot.inv()).magnitude().max() < 1e-8
+    # 50 Hz of SampleTimeFine against OutputRate 60: a warning with both rates, the clock kept
+    path = _dot_app_export(tmp_path / "dot_b.csv", np.arange(n) * 20000, rot, euler=False)
+    with pytest.warns(UserWarning, match="gives 50 Hz but the header says OutputRate 60 Hz"):
+        s = xsensdot.read_xsensdot(path)
+    np.testing.assert_allclose(s.time[-1] - s.time[0], (n - 1) * 0.02)
+
+
+def test_xsensdot_two_sensors_synchronised(tmp_path):
+    """Two synchronised sensors, the second starting after the 32-bit SampleTimeFine wrapped."""
+    from gesturecli.ingest import xsensdot
+    from gesturecli.ingest.pipeline import read_inputs
+
+    n = 240
+    base = 2**32 - 60 * 16667
+    yaw = np.where(np.arange(n) < 30, 0.0, 0.5 * np.sin(np.arange(n) / 40.0))
+    torso = Rotation.from_euler("z", yaw[:, None])
+    a = _dot_app_export(tmp_path / "torso.csv", base + np.arange(n) * 16667, torso, tag="torso")
+    b = _dot_app_export(tmp_path / "head.csv", base + (90 + np.arange(n)) * 16667, torso, tag="head")  # 1.5 s later
+    streams = read_inputs([(a, "xsensdot"), (b, "xsensdot")])
+    by = {s.source: s for s in streams}
+    assert by[str(b)].time[0] - by[str(a)].time[0] == pytest.approx(1.5, abs=1e-4)
+    assert xsensdot.synchronise(streams)[0] is streams[0]
+    with pytest.warns(UserWarning, match="SyncStatus is not 'Synced'"):
+        c = _dot_app_export(tmp_path / "c.csv", base + np.arange(n) * 16667, torso, sync="Un-synced", tag="c")
+        read_inputs([(a, "xsensdot"), (c, "xsensdot")])
+
+
+def test_xsensdot_packet_counter_only(tmp_path):
+    from gesturecli.ingest import xsensdot
+
+    n = 100
+    rot = Rotation.identity(n)
+    path = _dot_app_export(tmp_path / "p.csv", [None] * n, rot, counter=65500 + np.arange(n), rate="120Hz")
+    s = xsensdot.read_xsensdot(path)
+    np.testing.assert_allclose(np.diff(s.time), 1 / 120, atol=1e-12)
+    assert s.info["time_source"] == "PacketCounter at OutputRate 120 Hz"
+    path = _dot_app_export(tmp_path / "q.csv", [None] * n, rot, rate="")
+    with pytest.raises(InputError, match="no OutputRate"):
+        xsensdot.read_xsensdot(path)

@@ -43,8 +43,8 @@ from gesturecli.ingest.streams import (
 )
 from gesturecli.joints import ROBOT_JOINTS
 
-FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv", "bvh")
-ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag", "bvh")
+FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv", "bvh", "xsensdot")
+ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag", "bvh", "xsensdot")
 DEFAULT_CALIBRATION_FRAMES = 10
 #: Rotation (rad) within the calibration frames above which they are not a still pose.
 CALIBRATION_SPREAD = float(np.deg2rad(5.0))
@@ -157,6 +157,10 @@ def detect_format(path: Path) -> str:
     if b"\x00" in head:
         raise InputError(f"{path}: binary file of unknown format (not a ROS bag, MVNX or text export)")
     text = head.decode("utf-8", errors="replace")
+    from gesturecli.ingest import xsensdot
+
+    if xsensdot.looks_like_xsensdot(text):
+        return "xsensdot"
     if xsens.looks_like_mtmanager(text):
         return "xsens"
     header = csvfmt.peek_header(path)
@@ -265,10 +269,18 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
             from gesturecli.ingest import bvh
 
             streams.extend(bvh.read_bvh(path))
+        elif fmt == "xsensdot":
+            from gesturecli.ingest import xsensdot
+
+            streams.append(xsensdot.read_xsensdot(path))
         else:
             raise InputError(f"{path}: unknown format {fmt}")
     if len({type(s) for s in streams}) > 1:
         raise InputError("inputs mix orientation recordings and joint-angle logs; ingest them separately")
+    if any(fmt == "xsensdot" for _, fmt in formats):
+        from gesturecli.ingest.xsensdot import synchronise
+
+        streams = synchronise(streams)
     return _join_split_recordings(_common_time_origin(streams))
 
 

@@ -1,0 +1,245 @@
+"""Xsens (Movella) DOT CSV exports: one file per sensor, quaternion or Euler orientation.
+
+Two layouts are read:
+
+* the **PC SDK log**: one header line of comma-separated ``Key: value``
+  pairs (``DeviceTag: Xsens DOT,...,OutputRate: 60,...``), then the column
+  header (``SampleTimeFine,Quat_W,Quat_X,Quat_Y,Quat_Z,...``);
+* the **mobile app export**: a ``sep=,`` line, then one ``Key: value`` field
+  per line (``OutputRate: 60Hz``), then the column header
+  (``PacketCounter,SampleTimeFine,Euler_X,Euler_Y,Euler_Z,...``).
+
+Orientation: ``Quat_W Quat_X Quat_Y Quat_Z`` (scalar first, sensor to
+global), else ``Euler_X Euler_Y Euler_Z`` in degrees (roll, pitch, yaw:
+``R = Rz(yaw) Ry(pitch) Rx(roll)``, as MT Manager's). Time:
+``SampleTimeFine``, a 32-bit counter of microseconds (wrap-around undone),
+else ``PacketCounter`` (16 bits) over the header's ``OutputRate``. The rate
+the clock gives is checked against ``OutputRate`` (:func:`check_rate`).
+
+Several sensors: their ``SampleTimeFine`` are on one clock once synchronised
+(``SyncStatus: Synced``), so the streams keep the absolute counter values
+and :func:`synchronise` undoes a wrap-around between files.
+"""
+
+from __future__ import annotations
+
+import re
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from gesturecli.errors import InputError
+from gesturecli.ingest.streams import GrowingArray, OrientationStream
+from gesturecli.ingest.textio import split_cells, table_rows, text_lines, to_float
+from gesturecli.ingest.xsens import unwrap_counter
+
+QUAT_COLUMNS = ("Quat_W", "Quat_X", "Quat_Y", "Quat_Z")
+EULER_COLUMNS = ("Euler_X", "Euler_Y", "Euler_Z")
+TIME_COLUMNS = ("SampleTimeFine", "PacketCounter")
+#: Relative difference between the clock's rate and OutputRate above which ingest warns.
+RATE_TOLERANCE = 0.05
+_MAC_RE = re.compile(r"([0-9A-Fa-f]{2}(?:[-:_][0-9A-Fa-f]{2}){5})")
+_MAX_HEADER = 40
+
+
+def looks_like_xsensdot(head: str) -> bool:
+    """Whether a file's first bytes are an Xsens DOT export."""
+    first = head.lstrip("\ufeff").split("\n", 1)[0]
+    return ("DeviceTag:" in first or first.strip().lower() == "sep=,") and (
+        "SampleTimeFine" in head or "PacketCounter" in head)
+
+
+def _fields(lines: list[str]) -> dict[str, str]:
+    """``Key: value`` fields of the header lines (several per line, comma-separated, or one)."""
+    out: dict[str, str] = {}
+    for line in lines:
+        parts = line.split(",") if line.count(":") > 1 else [line]
+        for part in parts:
+            key, found, value = part.partition(":")
+            if found and key.strip():
+                out[key.strip()] = value.strip().strip(",").strip()
+    return out
+
+
+def header_rate(fields: dict[str, str]) -> float | None:
+    """``OutputRate`` in Hz (``60`` or ``60Hz``), or None."""
+    text = fields.get("OutputRate") or fields.get("Output Rate") or ""
+    m = re.match(r"\s*([0-9.]+)", text)
+    return float(m.group(1)) if m and float(m.group(1)) > 0 else None
+
+
+def sensor_name(path: Path, fields: dict[str, str]) -> str:
+    """The sensor's name: the MAC address in the file name, else a non-generic DeviceTag, else the stem."""
+    m = _MAC_RE.search(path.stem)
+    if m:
+        return m.group(1).upper().replace(":", "-").replace("_", "-")
+    tag = fields.get("DeviceTag", "")
+    return tag if tag and tag.lower() not in ("xsens dot", "movella dot") else path.stem
+
+
+def read_xsensdot(path: str | Path) -> OrientationStream:
+    """Read one Xsens DOT export into an orientation stream.
+
+    Returns
+    -------
+    OrientationStream
+        Named by :func:`sensor_name` (aliases: DeviceTag, file stem); time in
+        seconds of ``SampleTimeFine`` (absolute, wrap-around undone) or
+        ``PacketCounter / OutputRate``; ``info`` holds the header fields, the
+        rate and the raw first ``SampleTimeFine``.
+
+    Raises
+    ------
+    InputError
+        No column header, no orientation or time column, a bad cell (naming
+        the line and column), a short row before the end.
+    """
+    path = Path(path)
+    head: list[str] = []
+    columns: list[str] | None = None
+    rows = None
+    places = GrowingArray(1, dtype=np.int64)
+    short: list[tuple[int, int]] = []  # short rows at the end (a file cut while written)
+    header_line = 0
+    for lineno, line in text_lines(path):
+        line = line.lstrip("\ufeff")
+        if columns is None:
+            cells = [c.strip() for c in line.split(",")]
+            if any(c in TIME_COLUMNS for c in cells):
+                while cells and cells[-1] == "":
+                    cells.pop()
+                columns, header_line = cells, lineno
+                pick, names, kind = _pick(columns, path, lineno)
+                rows = GrowingArray(len(pick))
+            elif line.strip().lower() != "sep=,":
+                head.append(line)
+                if len(head) > _MAX_HEADER:
+                    break
+            continue
+        if not line.strip():
+            continue
+        cells = split_cells(line, ",", len(columns))
+        if cells is None:
+            short.append((lineno, len(line.split(","))))
+            continue
+        if short:  # a short row followed by full ones: not a cut-off end
+            raise InputError(f"{path}, line {short[0][0]}: {short[0][1]} cells for {len(columns)} columns")
+        rows.append([to_float(cells[i], path, lineno, names[k]) if i >= 0 else np.nan
+                     for k, i in enumerate(pick)])
+        places.append(lineno)
+    if columns is None:
+        raise InputError(f"{path}: no column header with SampleTimeFine or PacketCounter (not an Xsens DOT export)")
+    if short:
+        lines = f"line {short[0][0]}" + (f"-{short[-1][0]}" if len(short) > 1 else "")
+        warnings.warn(f"{path}, {lines}: {len(short)} incomplete last row(s) dropped (truncated file?)",
+                      stacklevel=2)
+    data = table_rows(path, rows, None, header_line)
+    fields = _fields(head)
+    quat = _quaternions(data[:, :-2], kind)
+    rate = header_rate(fields)
+    time, source, first = _time(data[:, -2], data[:, -1], rate, path)
+    info = {"reader": "xsensdot", "orientation": kind, "time_source": source, "fields": fields,
+            "rate_hz": rate, "sample_time_fine_first": first}
+    place = places.array()[:, 0]
+    name = sensor_name(path, fields)
+    aliases = tuple(dict.fromkeys(a for a in (fields.get("DeviceTag", ""), path.stem) if a and a != name))
+    stream = OrientationStream(name=name, time=time, quat=quat, source=str(path), place=place,
+                               place_label="line", aliases=aliases, info=info)
+    return check_rate(stream)
+
+
+def _pick(columns: list[str], path: Path, lineno: int) -> tuple[list[int], list[str], str]:
+    for names, kind in ((QUAT_COLUMNS, "quaternion"), (EULER_COLUMNS, "euler")):
+        if all(c in columns for c in names):
+            wanted = list(names) + list(TIME_COLUMNS)
+            return [columns.index(c) if c in columns else -1 for c in wanted], wanted, kind
+    raise InputError(f"{path}, line {lineno}: no orientation columns (Quat_W..Quat_Z or Euler_X..Euler_Z); "
+                     f"the export has {', '.join(columns[:8])}. Export the orientation (quaternion or Euler)")
+
+
+def _quaternions(values: np.ndarray, kind: str) -> np.ndarray:
+    """Scalar-last quaternions (T, 4); NaN rows stay NaN."""
+    from scipy.spatial.transform import Rotation
+
+    if kind == "quaternion":
+        return values[:, [1, 2, 3, 0]].copy()
+    quat = np.full((values.shape[0], 4), np.nan)
+    ok = np.all(np.isfinite(values), axis=1)
+    if ok.any():
+        quat[ok] = Rotation.from_euler("ZYX", values[ok][:, ::-1], degrees=True).as_quat()
+    return quat
+
+
+def _time(fine: np.ndarray, counter: np.ndarray, rate: float | None, path: Path) -> tuple[np.ndarray, str, float]:
+    """(time s, what it is, raw first SampleTimeFine or NaN)."""
+    if np.all(np.isfinite(fine)):
+        return unwrap_counter(fine, 2.0 ** 32) * 1e-6, "SampleTimeFine (us)", float(fine[0])
+    if np.all(np.isfinite(counter)):
+        if rate is None:
+            raise InputError(f"{path}: PacketCounter without SampleTimeFine and no OutputRate in the header: "
+                             "the clock is unknown")
+        return unwrap_counter(counter, 65536.0) / rate, f"PacketCounter at OutputRate {rate:g} Hz", float("nan")
+    raise InputError(f"{path}: SampleTimeFine and PacketCounter are empty in some rows")
+
+
+def check_rate(stream: OrientationStream) -> OrientationStream:
+    """Check the clock's rate against the header's ``OutputRate``; warn with both when they differ.
+
+    When the clock's rate is 100 times the header's (within
+    :data:`RATE_TOLERANCE`), ``SampleTimeFine`` counts 100 us here (as MT
+    Manager's does) and the times are scaled by 100, with the warning saying so.
+
+    Returns
+    -------
+    OrientationStream
+        The stream, its time rescaled in the 100 us case.
+    """
+    rate = stream.info.get("rate_hz")
+    if rate is None or len(stream) < 3 or not stream.info["time_source"].startswith("SampleTimeFine"):
+        return stream
+    from gesturecli.ingest.kinematics import nominal_step
+
+    step = nominal_step(stream.time)
+    measured = 1.0 / step if step > 0 else float("inf")
+    if abs(measured / rate - 1.0) <= RATE_TOLERANCE:
+        return stream
+    if abs(measured / (100.0 * rate) - 1.0) <= RATE_TOLERANCE:
+        warnings.warn(f"{stream.label}: SampleTimeFine steps of {step * 1e6:.4g} us give {measured:.5g} Hz but "
+                      f"the header says OutputRate {rate:g} Hz; SampleTimeFine counts 100 us in this file "
+                      f"(as MT Manager's), times scaled to {measured / 100:.4g} Hz", stacklevel=3)
+        info = {**stream.info, "time_source": "SampleTimeFine (100 us, from OutputRate)"}
+        return replace(stream, time=stream.time * 100.0, info=info)
+    warnings.warn(f"{stream.label}: SampleTimeFine gives {measured:.5g} Hz but the header says OutputRate "
+                  f"{rate:g} Hz; the SampleTimeFine clock is used", stacklevel=3)
+    return stream
+
+
+def synchronise(streams: list[OrientationStream]) -> list[OrientationStream]:
+    """Put several DOT sensors on one clock: undo a ``SampleTimeFine`` wrap-around between files.
+
+    Synchronised sensors share the ``SampleTimeFine`` clock, but a file that
+    starts after the 32-bit counter wrapped has small values: when the first
+    samples of two files are more than half the counter's period apart,
+    the period is added to the later-starting (smaller) ones. Warns when a
+    header does not say ``SyncStatus: Synced``.
+    """
+    dots = [s for s in streams if s.info.get("reader") == "xsensdot"]
+    if len(dots) < 2:
+        return streams
+    unsynced = [s.name for s in dots
+                if s.info["fields"].get("SyncStatus", "").split("(")[0].strip().lower() != "synced"]
+    if unsynced:
+        warnings.warn(f"Xsens DOT sensor(s) {', '.join(unsynced)}: SyncStatus is not 'Synced'; their "
+                      "SampleTimeFine clocks may not agree", stacklevel=3)
+    first = {id(s): float(s.time[0]) for s in dots}
+    period = 2.0 ** 32 * 1e-6
+    top = max(first.values())
+    out = []
+    for s in streams:
+        if s.info.get("reader") == "xsensdot" and top - first[id(s)] > period / 2 \
+                and s.info["time_source"] == "SampleTimeFine (us)":
+            s = replace(s, time=s.time + period)
+        out.append(s)
+    return out
