@@ -422,8 +422,9 @@ def map_streams(streams: list[OrientationStream], skeleton: Skeleton,
             continue
         if s.info.get("no_orientation"):
             raise NoOrientationError(_no_orientation_message([s], seg))
-        if seg in found and _explicit(skeleton, found[seg]) != _explicit(skeleton, s):
-            # a [sensors] entry beats a name that merely contains an alias (LeftHand, LeftHandThumb1)
+        if seg in found and found[seg].source == s.source and _explicit(skeleton, found[seg]) != _explicit(skeleton, s):
+            # in one file, a [sensors] entry beats a name that merely contains an alias (BVH LeftHand,
+            # LeftHandThumb1)
             loser = found[seg] if _explicit(skeleton, s) else s
             if loser.info.get("reader") not in ("mvnx", "bvh"):
                 ignored.append(loser.label)
