@@ -784,6 +784,27 @@ def ingest_command(
 
 
 @app.command(
+    "inspect",
+    epilog="Examples: gesturecli inspect take.bag; gesturecli inspect recordings/ --json | jq '.[0].topics'",
+)
+def inspect_command(
+    inputs: Annotated[list[Path], typer.Argument(
+        metavar="FILE...", help="Recordings (bags, exports); a folder means every file in it.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+) -> None:
+    """Show what recordings hold before ingesting them: bag topics, or an export's streams."""
+    from gesturecli import display, tables
+    from gesturecli.ingest.inspect import inspect_file, report_tables
+    from gesturecli.ingest.pipeline import expand_inputs
+
+    reports = [inspect_file(path) for path, _ in expand_inputs(inputs)]
+    if as_json:
+        display.print_json(reports)
+    else:
+        sys.stdout.write(tables.to_text([t for r in reports for t in report_tables(r)]))
+
+
+@app.command(
     "skeleton",
     epilog="Examples: gesturecli skeleton; gesturecli skeleton mvn; gesturecli skeleton default --toml > lab.toml",
 )

@@ -475,3 +475,52 @@ def test_xsensdot_packet_counter_only(tmp_path):
     path = _dot_app_export(tmp_path / "q.csv", [None] * n, rot, rate="")
     with pytest.raises(InputError, match="no OutputRate"):
         xsensdot.read_xsensdot(path)
+
+
+# ----------------------------------------------------------------------------- inspect
+
+
+def test_inspect_bags_json(realdata):
+    import json
+
+    proc = run_cli("inspect", realdata.joinpath(*KUKA), realdata / "pose" / "rbm_test.bag",
+                   realdata.joinpath(*ROS2_JS), "--json")
+    assert proc.returncode == 0, proc.stderr
+    kuka, rbm, ros2 = json.loads(proc.stdout)
+    (js,) = kuka["topics"]
+    assert js["count"] == 4101 and js["rate_hz"] == pytest.approx(100.0, rel=1e-3)
+    assert js["duration_s"] == pytest.approx(41.0, abs=0.01) and js["joints"][0] == "lwr_arm_0_joint"
+    by = {t["topic"]: t for t in rbm["topics"]}
+    assert by["/vicon/t265_tracker/t265_tracker"]["ingest"] == "orientation (TransformStamped)"
+    assert by["/vicon/t265_tracker/t265_tracker"]["count"] == 57
+    assert by["/camera/accel/sample"]["ingest"] == "no (Imu without orientation)"
+    assert by["/camera/odom/sample"]["ingest"] == "no"
+    by = {t["topic"]: t for t in ros2["topics"]}
+    assert by["/servo/out/state"]["count"] == 124 and by["/servo/out/state"]["joints"] == ["q0", "q1", "q2"]
+    assert by["/fmu/out/vehicle_attitude"]["type"] == "px4_msgs/VehicleAttitude"
+    assert by["/fmu/out/vehicle_attitude"]["ingest"] == "no" and by["/tf"]["ingest"].startswith("orientation")
+    # the counts are the bag's own (rosbags' connection index)
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([realdata.joinpath(*ROS2_JS)]) as reader:
+        assert {c.topic: c.msgcount for c in reader.connections} == {t: v["count"] for t, v in by.items()}
+
+
+def test_inspect_exports(realdata):
+    import json
+
+    proc = run_cli("inspect", realdata.joinpath(*BVH_FILE), realdata.joinpath(*DOT_FILE),
+                   realdata / "mvnx" / "test_mocap.mvnx", "--json")
+    assert proc.returncode == 0, proc.stderr
+    bvh, dot, mvnx = json.loads(proc.stdout)
+    assert len(bvh["streams"]) == 23 and bvh["calibration"].startswith("rest pose")
+    assert bvh["streams"][0]["samples"] == 1064 and bvh["streams"][0]["rate_hz"] == pytest.approx(120, rel=1e-3)
+    assert dot["columns"][:5] == ["SampleTimeFine", "Quat_W", "Quat_X", "Quat_Y", "Quat_Z"]
+    assert any("OutputRate 60 Hz" in w for w in dot["warnings"])
+    assert dot["streams"][0]["duration_s"] == pytest.approx(10.0, abs=0.01)
+    assert "identity:1,tpose:1,tpose-isb:1" in mvnx["calibration"] and len(mvnx["streams"]) == 23
+    assert mvnx["streams"][0]["samples"] == 112
+    proc = run_cli("inspect", realdata.joinpath(*KUKA))
+    assert proc.returncode == 0 and "/joint_states" in proc.stdout and "lwr_arm_0_joint" in proc.stdout
+    proc = run_cli("inspect", realdata / "nope.bag")
+    assert_clean_error(proc, EXIT_INPUT)

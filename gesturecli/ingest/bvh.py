@@ -399,6 +399,7 @@ def read_bvh(path: str | Path) -> list[OrientationStream]:
         quat = (change * world * change.inv()).as_quat()
         parent = motion.joints[j.parent].name if j.parent >= 0 else ""
         info = {"reader": "bvh", "rotation_order": j.rotation_order, "neutral": rest.as_quat(),
+                "time_source": f"frame x Frame Time ({motion.frame_time:g} s)",
                 "frame_rate": 1.0 / motion.frame_time, "parent": parent}
         streams.append(OrientationStream(name=j.name, time=time, quat=quat, source=str(path),
                                          place=np.arange(1, time.size + 1), place_label="frame", info=info))
