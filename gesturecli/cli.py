@@ -677,6 +677,7 @@ class IngestFormat(str, Enum):
     joint_csv = "joint-csv"
     bvh = "bvh"
     xsensdot = "xsensdot"
+    apdm = "apdm"
 
 
 class Modality(str, Enum):

@@ -524,3 +524,44 @@ def test_inspect_exports(realdata):
     assert proc.returncode == 0 and "/joint_states" in proc.stdout and "lwr_arm_0_joint" in proc.stdout
     proc = run_cli("inspect", realdata / "nope.bag")
     assert_clean_error(proc, EXIT_INPUT)
+
+
+# ----------------------------------------------------------------------------- APDM
+
+
+def test_apdm_format7(realdata, tmp_path):
+    from gesturecli.ingest import apdm
+    from gesturecli.ingest.pipeline import detect_format
+
+    path = realdata / "xsens-mtmanager" / "apdm_format7.csv"
+    assert detect_format(path) == "apdm"
+    streams = apdm.read_apdm(path)
+    assert [s.name for s in streams] == ["Lumbar", "Right Ankle", "Left Ankle", "Left Foot", "Chest", "Right Foot"]
+    assert streams[0].aliases == ("5718",) and len(streams[0]) == 3
+    rows = [line.split(",") for line in path.read_text().splitlines()[3:]]
+    # Lumbar's block: columns 1..14, orientation S X Y Z in 11..14; Time in microseconds
+    np.testing.assert_allclose(streams[0].quat, [[float(r[c]) for c in (12, 13, 14, 11)] for r in rows])
+    np.testing.assert_allclose(streams[1].quat[0], [float(rows[0][c]) for c in (26, 27, 28, 25)])
+    np.testing.assert_allclose(streams[0].time, [(int(r[0]) - int(rows[0][0])) * 1e-6 for r in rows], atol=1e-12)
+    assert streams[0].time_origin_ns == int(rows[0][0]) * 1000
+    bad = tmp_path / "bad.csv"
+    bad.write_text("Format=7,1,,,A,,\nTime,Accelerometer,,\n,X,Y,Z\n1,2,3,4\n")
+    with pytest.raises(InputError, match="without Orientation"):
+        apdm.read_apdm(bad)
+
+
+def test_apdm_single_header_export_pendulum(realdata, tmp_path):
+    """imuData01.csv (the other APDM layout): the orientation CSV reader, segments mapped with --map."""
+    path = realdata / "xsens-mtmanager" / "imuData01.csv"
+    skel = tmp_path / "one.toml"
+    skel.write_text(ONE_SEGMENT)
+    demo = ingest([path], skeleton=skel, steps=0, mapping={"Upper": "torso"}, max_gap=1.0).demonstration
+    lines = path.read_text().splitlines()
+    header = lines[2].split(",")
+    cols = [header.index(f"Upper/Orientation/{c}") for c in ("X", "Y", "Z", "Scalar")]
+    data = np.array([[float(line.split(",")[c]) for c in [0] + cols] for line in lines[4:]])
+    rot = Rotation.from_quat(data[:, 1:])
+    expected = np.unwrap((rot * rot[:10].mean().inv()).as_euler("XYZ"), axis=0)
+    np.testing.assert_allclose(demo.angles, np.array([np.interp(demo.time + data[0, 0], data[:, 0], e)
+                                                      for e in expected.T]).T, atol=2e-3)
+    assert demo.metadata["sample_rate_hz"] == pytest.approx(128.0, rel=1e-3)

@@ -106,6 +106,10 @@ def _columns(path: Path, fmt: str) -> list[str]:
 
     if fmt in ("csv", "joint-csv"):
         return csvfmt.peek_header(path) or []
+    if fmt == "apdm":
+        from gesturecli.ingest.apdm import column_names
+
+        return column_names([line.split(",") for _, (_, line) in zip(range(3), text_lines(path))])
     if fmt not in ("xsens", "xsensdot"):
         return []
     for n, (_, line) in enumerate(text_lines(path)):

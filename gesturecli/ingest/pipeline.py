@@ -43,8 +43,8 @@ from gesturecli.ingest.streams import (
 )
 from gesturecli.joints import ROBOT_JOINTS
 
-FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv", "bvh", "xsensdot")
-ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag", "bvh", "xsensdot")
+FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv", "bvh", "xsensdot", "apdm")
+ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag", "bvh", "xsensdot", "apdm")
 DEFAULT_CALIBRATION_FRAMES = 10
 #: Rotation (rad) within the calibration frames above which they are not a still pose.
 CALIBRATION_SPREAD = float(np.deg2rad(5.0))
@@ -157,10 +157,12 @@ def detect_format(path: Path) -> str:
     if b"\x00" in head:
         raise InputError(f"{path}: binary file of unknown format (not a ROS bag, MVNX or text export)")
     text = head.decode("utf-8", errors="replace")
-    from gesturecli.ingest import xsensdot
+    from gesturecli.ingest import apdm, xsensdot
 
     if xsensdot.looks_like_xsensdot(text):
         return "xsensdot"
+    if apdm.looks_like_apdm(text):
+        return "apdm"
     if xsens.looks_like_mtmanager(text):
         return "xsens"
     header = csvfmt.peek_header(path)
@@ -273,6 +275,10 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
             from gesturecli.ingest import xsensdot
 
             streams.append(xsensdot.read_xsensdot(path))
+        elif fmt == "apdm":
+            from gesturecli.ingest import apdm
+
+            streams.extend(apdm.read_apdm(path))
         else:
             raise InputError(f"{path}: unknown format {fmt}")
     if len({type(s) for s in streams}) > 1:

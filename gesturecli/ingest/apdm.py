@@ -1,0 +1,127 @@
+"""APDM Opal CSV exports in the three-row header layout (``Format=7``).
+
+The first row names the sensors: ``Format=7`` then, for each sensor, a block
+starting with its id and, three cells on, its label (``5718,,,Lumbar``). The
+second row names the quantities of each block (``Accelerometer``,
+``Gyroscope``, ``Magnetometer``, ``Barometer``, ``Orientation``), the third
+their components (``X Y Z``, ``S X Y Z`` for the orientation quaternion,
+scalar first). The first column is ``Time`` in microseconds (APDM's Unix
+time stamps). Each sensor with an ``Orientation`` is an orientation stream
+named by its label (alias: its id).
+
+The other APDM layout (one header row ``Time,Upper/Orientation/Scalar,...``
+after a ``Sample Rate:`` preamble, as in ``imuData01.csv``) is an
+orientation CSV (:mod:`.csvfmt`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from gesturecli.errors import InputError
+from gesturecli.ingest.streams import GrowingArray, OrientationStream
+from gesturecli.ingest.textio import split_cells, table_rows, text_lines, to_float
+
+#: APDM Time column unit (microseconds), in seconds.
+TIME_UNIT = 1e-6
+
+
+def looks_like_apdm(head: str) -> bool:
+    """Whether a file starts with APDM's ``Format=N`` row."""
+    return head.lstrip("\ufeff").startswith("Format=")
+
+
+def column_names(header: list[list[str]]) -> list[str]:
+    """``label/quantity/component`` of every column from the three header rows (``Time`` first)."""
+    if len(header) < 3:
+        return []
+    row1, row2, row3 = header
+    starts = [k for k, c in enumerate(row1) if k > 0 and c.strip()]
+    label_of = {}
+    for a, b in zip(starts[::2], starts[1::2]):
+        label_of[a] = row1[b].strip()
+    out, label, quantity = [], "", ""
+    for k, cell in enumerate(row2):
+        label = label_of.get(k, label)
+        quantity = cell.strip() or quantity
+        comp = row3[k].strip() if k < len(row3) else ""
+        out.append("/".join(x for x in ((label if k else ""), quantity, comp) if x))
+    return out
+
+
+def _blocks(row1: list[str], row2: list[str], row3: list[str], path: Path) -> dict[str, dict]:
+    """Sensor label -> {"id", "orientation": column indices S X Y Z}."""
+    starts = [k for k, c in enumerate(row1) if k > 0 and c.strip()]
+    sensors: dict[str, dict] = {}
+    for a, b in zip(starts[::2], starts[1::2]):  # id cell, then the label cell
+        end = next((s for s in starts if s > b), len(row1))
+        label, sid = row1[b].strip(), row1[a].strip()
+        quantity = ""
+        comps: dict[str, int] = {}
+        for k in range(a, min(end, len(row2))):
+            quantity = row2[k].strip() or quantity
+            if quantity.lower() == "orientation" and k < len(row3):
+                comps[row3[k].strip().upper()] = k
+        if all(c in comps for c in "SXYZ"):
+            sensors[label or sid] = {"id": sid, "orientation": [comps[c] for c in "SXYZ"]}
+    if not sensors:
+        raise InputError(f"{path}: APDM export without Orientation columns (S X Y Z) for any sensor")
+    return sensors
+
+
+def read_apdm(path: str | Path) -> list[OrientationStream]:
+    """Read an APDM ``Format=7`` export into one orientation stream per sensor.
+
+    Returns
+    -------
+    list of OrientationStream
+        Named by sensor label, alias the sensor id; quaternions ``x y z w``;
+        time in seconds of the ``Time`` column (microseconds) since the
+        first row, ``time_origin_ns`` that row's time (files line up on it).
+
+    Raises
+    ------
+    InputError
+        A missing header row, no orientation columns, a bad cell (naming the
+        line and column), a short row before the end.
+    """
+    path = Path(path)
+    header: list[list[str]] = []
+    rows = places = None
+    last_bad: int | None = None
+    for lineno, line in text_lines(path):
+        if len(header) < 3:
+            header.append(line.lstrip("\ufeff").split(","))
+            if len(header) == 3:
+                if not header[1] or header[1][0].strip().lower() != "time":
+                    raise InputError(f"{path}, line 2: expected 'Time' first in the APDM quantity row")
+                sensors = _blocks(*header, path)
+                ncols = len(header[1])
+                pick = [0] + [k for s in sensors.values() for k in s["orientation"]]
+                rows, places = GrowingArray(len(pick)), GrowingArray(1, dtype=np.int64)
+            continue
+        if not line.strip():
+            continue
+        if last_bad is not None:
+            raise InputError(f"{path}, line {last_bad}: wrong number of cells for the {ncols} columns")
+        cells = split_cells(line, ",", ncols)
+        if cells is None:
+            last_bad = lineno
+            continue
+        rows.append([to_float(cells[k], path, lineno, header[1][k] or header[2][k]) for k in pick])
+        places.append(lineno)
+    if rows is None:
+        raise InputError(f"{path}: APDM export with fewer than three header rows")
+    data = table_rows(path, rows, last_bad, 3)
+    time = (data[:, 0] - data[0, 0]) * TIME_UNIT
+    out = []
+    for k, (label, s) in enumerate(sensors.items()):
+        q = data[:, 1 + 4 * k:5 + 4 * k]
+        out.append(OrientationStream(
+            name=label, time=time, quat=q[:, [1, 2, 3, 0]].copy(), source=str(path), place=places.array()[:, 0],
+            place_label="line", aliases=(s["id"],),
+            info={"reader": "apdm", "time_source": "Time (us)", "sensor_id": s["id"]},
+            time_origin_ns=int(data[0, 0]) * 1000))
+    return out
