@@ -726,6 +726,9 @@ def ingest_command(
     joint_map: Annotated[Optional[Path], typer.Option(
         "--joint-map", metavar="FILE", help="TOML renaming logged joints ([joints] old = \"new\", "
         "see docs/ingest.md).")] = None,
+    sensor_map: Annotated[Optional[Path], typer.Option(
+        "--sensor-map", metavar="FILE", help="Sensor id -> segment map: OpenSense XML (trial prefix, "
+        "ExperimentalSensor) or TOML [sensors] table.")] = None,
     topic: Annotated[Optional[list[str]], typer.Option(
         "--topic", metavar="TOPIC", help="Read only this bag topic (repeatable); see gesturecli inspect.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary or progress bar.")] = False,
@@ -766,7 +769,7 @@ def ingest_command(
         skeleton=skeleton, fmt=fmt.value, gesture=gesture, modality=modality.value if modality else None,
         steps=steps, calibration=calibration, calibration_frames=calibration_frames,
         trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=progress,
-        rename=joint_names, topics=topic or None,
+        rename=joint_names, topics=topic or None, sensor_map=sensor_map,
     )
     try:
         result = pipeline.ingest(inputs, options)

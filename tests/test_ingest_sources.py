@@ -565,3 +565,66 @@ def test_apdm_single_header_export_pendulum(realdata, tmp_path):
     np.testing.assert_allclose(demo.angles, np.array([np.interp(demo.time + data[0, 0], data[:, 0], e)
                                                       for e in expected.T]).T, atol=2e-3)
     assert demo.metadata["sample_rate_hz"] == pytest.approx(128.0, rel=1e-3)
+
+
+# ----------------------------------------------------------------------------- OpenSense sensor maps
+
+MAPPINGS = ("xsens-mtmanager", "myIMUMappings.xml")
+
+
+def test_opensense_xml_read(realdata):
+    from gesturecli.ingest import opensense
+    from gesturecli.ingest.skeleton import load_skeleton
+
+    m = opensense.read_sensor_map(realdata.joinpath(*MAPPINGS))
+    assert m.trial_prefix == "MT_012005D6_009-001" and len(m.entries) == 8
+    assert m.entries["00B42268"] == "torso_imu" and m.entries["00B421E6"] == "calcn_l_imu"
+    with pytest.warns(UserWarning, match="7 sensor"):
+        assert opensense.sensor_mapping(m, load_skeleton("default")) == {"00B42268": "torso"}
+
+
+def test_opensense_xml_on_real_export(realdata, tmp_path):
+    """The sit-to-stand export of sensor 00B421ED, on OpenSense's tibia_l_imu, with a one-segment skeleton."""
+    skel = tmp_path / "shank.toml"
+    skel.write_text(ONE_SEGMENT.replace("torso", "tibia_l"))
+    path = realdata / "xsens-mtmanager" / "MT_012005D6-000_sit_to_stand-000_00B421ED.txt"
+    out = tmp_path / "s.h5"
+    proc = run_cli("ingest", path, "-o", out, "--skeleton", skel, "--sensor-map", realdata.joinpath(*MAPPINGS))
+    assert proc.returncode == 0, proc.stderr
+    assert "trial prefix 'MT_012005D6_009-001'" in proc.stderr and "left out" in proc.stderr
+    demo = storage.read_demonstration(out)
+    assert "00B421ED" in demo.metadata["sensors"] and demo.joint_names == ("roll", "pitch", "yaw")
+    proc = run_cli("ingest", path, "-o", out, "--skeleton", skel)  # without the map nothing names the segment
+    assert_clean_error(proc, EXIT_INPUT)
+
+
+def test_opensense_folder_with_trial_prefix(tmp_path):
+    theta = H.gesture_angles(150, seed=4)
+    folder = tmp_path / "trial"
+    paths = H.write_mtmanager_set(folder, theta, kind="quat")
+    prefix = "MT_0120_001-000"
+    for p in paths:
+        p.rename(folder / p.name.replace("trial-000", prefix))
+    other = H.write_mtmanager_set(tmp_path / "other", theta[:50], seed=7)[0]
+    other.rename(folder / other.name.replace("trial-000", "MT_0120_002-000"))  # another trial, same sensor
+    bodies = {"torso": "torso_imu", "head": "head_imu", "left_upper_arm": "humerus_l_imu",
+              "left_forearm": "radius_l_imu", "left_hand": "hand_l_imu", "right_upper_arm": "humerus_r_imu",
+              "right_forearm": "ulna_r_imu", "right_hand": "hand_r_imu"}
+    sensors = "\n".join(f'<ExperimentalSensor name="_{H.SENSOR_IDS[seg]}"><name_in_model>{body}</name_in_model>'
+                        "</ExperimentalSensor>" for seg, body in bodies.items())
+    xml = tmp_path / "map.xml"
+    xml.write_text(f'<?xml version="1.0"?><OpenSimDocument><XsensDataReaderSettings><trial_prefix>{prefix}'
+                   f"</trial_prefix><ExperimentalSensors>{sensors}</ExperimentalSensors></XsensDataReaderSettings>"
+                   "</OpenSimDocument>")
+    with pytest.warns(UserWarning, match="1 input file"):
+        demo = ingest([folder], steps=0, sensor_map=xml).demonstration
+    assert np.max(np.abs(demo.angles - theta)) < 1e-9
+    toml = tmp_path / "map.toml"
+    toml.write_text("[sensors]\n" + "\n".join(f'"{sid}" = "{seg}"' for seg, sid in H.SENSOR_IDS.items()))
+    demo = ingest([folder / p.name.replace("trial-000", prefix) for p in paths], steps=0,
+                  sensor_map=toml).demonstration
+    assert np.max(np.abs(demo.angles - theta)) < 1e-9
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<OpenSimDocument><XsensDataReaderSettings/></OpenSimDocument>")
+    with pytest.raises(InputError, match="no <ExperimentalSensor>"):
+        ingest([folder], sensor_map=bad)

@@ -91,6 +91,9 @@ class IngestOptions:
         (:func:`~.jointnames.joint_rename`).
     topics : list of str or None
         Bag topics to read (``--topic``); default every topic of a readable type.
+    sensor_map : str or Path or None
+        ``--sensor-map``: OpenSense XML or TOML ``[sensors]`` file
+        (:mod:`.opensense`), entries put before the skeleton's ``[sensors]``.
     """
 
     skeleton: object = None
@@ -109,6 +112,7 @@ class IngestOptions:
     capacity: int | None = None
     rename: object = None
     topics: list | None = None
+    sensor_map: object = None
 
 
 def stream_capacity(steps: int) -> int | None:
@@ -515,12 +519,20 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
     if not inputs:
         raise InputError("no input given")
     skel = opts.skeleton if isinstance(opts.skeleton, Skeleton) else load_skeleton(opts.skeleton)
+    sensor_map = None
+    if opts.sensor_map is not None:  # OpenSense XML or TOML [sensors]; --map entries win over it
+        from gesturecli.ingest import opensense
+
+        sensor_map = opensense.read_sensor_map(opts.sensor_map)
+        skel = with_mapping(skel, opensense.sensor_mapping(sensor_map, skel))
     skel = with_mapping(skel, opts.mapping)
     if opts.steps < 0 or opts.steps == 1:
         raise DataError(f"--steps must be 0 (keep the native rate) or at least 2, got {opts.steps}")
     if opts.max_gap < 0:
         raise DataError(f"--max-gap must be positive, got {opts.max_gap}")
     formats = _formats(inputs, opts.fmt)
+    if sensor_map is not None:
+        formats = opensense.select_trial(formats, sensor_map.trial_prefix)
     capacity = (opts.capacity or stream_capacity(opts.steps)) if opts.steps else None
     streams = read_inputs(formats, modality=opts.modality, rate=opts.rate, skeleton=skel,
                           progress=opts.progress, capacity=capacity, topics=opts.topics)
