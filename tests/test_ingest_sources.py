@@ -283,11 +283,13 @@ def test_bvh_joint_angles_against_scipy(realdata):
         neck = (C * loc["Head"] * C.inv()).as_euler("XYZ")
         _close_angles([demo.angles[frame, col[j]] for j in ("head_pan", "head_tilt", "head_roll")],
                       [neck[2], neck[1], -neck[0]], 1e-9)
-        elbow = (lower_left * C * loc["LeftForeArm"] * C.inv() * lower_left.inv()).as_euler("XYZ")
+        # the bvh skeleton's elbows are YXZ: flexion first, pronation last
+        elbow = (lower_left * C * loc["LeftForeArm"] * C.inv() * lower_left.inv()).as_euler("YXZ")
         _close_angles([demo.angles[frame, col["l_elbow_flexion"]], demo.angles[frame, col["l_wrist_rotation"]]],
-                      [-elbow[1], -elbow[2]], 1e-9)
-        r_elbow = (lower_right * C * loc["RightForeArm"] * C.inv() * lower_right.inv()).as_euler("XYZ")
-        _close_angles([demo.angles[frame, col["r_elbow_flexion"]]], [-r_elbow[1]], 1e-9)
+                      [-elbow[0], -elbow[2]], 1e-9)
+        r_elbow = (lower_right * C * loc["RightForeArm"] * C.inv() * lower_right.inv()).as_euler("YXZ")
+        _close_angles([demo.angles[frame, col["r_elbow_flexion"]], demo.angles[frame, col["r_wrist_rotation"]]],
+                      [-r_elbow[0], r_elbow[2]], 1e-9)
         shoulder = (C * loc["LeftShoulder"] * loc["LeftArm"] * C.inv() * lower_left.inv()).as_euler("XYZ")
         _close_angles([demo.angles[frame, col[j]] for j in
                        ("l_shoulder_flexion", "l_shoulder_abduction", "l_shoulder_rotation")],
@@ -295,6 +297,8 @@ def test_bvh_joint_angles_against_scipy(realdata):
     # a walk: elbows bent forward, arms near the body
     assert 0.1 < np.median(demo.angles[:, col["l_elbow_flexion"]]) < 1.2
     assert abs(np.median(demo.angles[:, col["l_shoulder_abduction"]])) < 0.6
+    assert not demo.metadata["gimbal_lock_frames"].strip("{}")  # YXZ elbows: no gimbal lock in the walk
+    assert np.ptp(demo.angles[:, col["l_wrist_rotation"]]) < np.pi / 2  # and no pronation jumps
 
 
 TINY_BVH = """HIERARCHY
