@@ -76,7 +76,8 @@ def test_kuka_bag_rename_and_joint_map(realdata, tmp_path):
     np.testing.assert_allclose(demo.angles[:, 1], -plain.angles[:, 1] + 0.5, atol=1e-12)
     np.testing.assert_allclose(demo.angles[:, 0], plain.angles[:, 0], atol=1e-12)
     # renaming to robot joints gives the humanoid's 16 columns, the others unrecorded
-    demo = ingest([path], steps=0, rename=_rename({"lwr_arm_0_joint": "l_shoulder_flexion"})).demonstration
+    with pytest.warns(UserWarning, match="not robot joints"):
+        demo = ingest([path], steps=0, rename=_rename({"lwr_arm_0_joint": "l_shoulder_flexion"})).demonstration
     assert demo.joint_names == ROBOT_JOINTS and demo.recorded.sum() == 1
 
 
@@ -192,7 +193,8 @@ def test_pose_bag_ingests_like_imu(tmp_path):
     path = _write_pose_bag(tmp_path / "b", t, bodies)
     skel = tmp_path / "one.toml"
     skel.write_text(ONE_SEGMENT)
-    demo = ingest([path], skeleton=skel, steps=0, mapping={"torso_rb": "torso"}).demonstration
+    with pytest.warns(UserWarning, match="matching no segment"):
+        demo = ingest([path], skeleton=skel, steps=0, mapping={"torso_rb": "torso"}).demonstration
     assert demo.joint_names == ("roll", "pitch", "yaw")
     np.testing.assert_allclose(demo.angles[:, 2], yaw, atol=1e-9)
     np.testing.assert_allclose(demo.angles[:, :2], 0.0, atol=1e-9)
@@ -348,8 +350,10 @@ def test_bvh_channel_orders_and_truncated_last_frame(tmp_path):
             [0, 0, 0]]
     path = tmp_path / "t.bvh"
     path.write_text(TINY_BVH + "\n".join(" ".join(map(str, r)) for r in rows) + "\n")
-    with pytest.warns(UserWarning, match="incomplete last frame"):
+    with pytest.warns(UserWarning) as caught:
         motion = bvh.parse_bvh(path)
+    messages = [str(w.message) for w in caught]
+    assert any("incomplete last frame" in m for m in messages) and any("declares 3 frames, 2 read" in m for m in messages)
     assert motion.values.shape == (2, 17)
     assert [j.rotation_order for j in motion.joints] == ["ZXY", "ZXY", "YX", "XYZ"]
     hips = Rotation.from_euler("ZXY", [10, 20, 30], degrees=True)
@@ -559,7 +563,8 @@ def test_apdm_single_header_export_pendulum(realdata, tmp_path):
     path = realdata / "xsens-mtmanager" / "imuData01.csv"
     skel = tmp_path / "one.toml"
     skel.write_text(ONE_SEGMENT)
-    demo = ingest([path], skeleton=skel, steps=0, mapping={"Upper": "torso"}, max_gap=1.0).demonstration
+    with pytest.warns(UserWarning, match="Static"):
+        demo = ingest([path], skeleton=skel, steps=0, mapping={"Upper": "torso"}, max_gap=1.0).demonstration
     lines = path.read_text().splitlines()
     header = lines[2].split(",")
     cols = [header.index(f"Upper/Orientation/{c}") for c in ("X", "Y", "Z", "Scalar")]
