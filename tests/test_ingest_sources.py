@@ -353,7 +353,8 @@ def test_bvh_channel_orders_and_truncated_last_frame(tmp_path):
     with pytest.warns(UserWarning) as caught:
         motion = bvh.parse_bvh(path)
     messages = [str(w.message) for w in caught]
-    assert any("incomplete last frame" in m for m in messages) and any("declares 3 frames, 2 read" in m for m in messages)
+    assert any("incomplete last frame" in m for m in messages)
+    assert any("declares 3 frames, 2 read" in m for m in messages)
     assert motion.values.shape == (2, 17)
     assert [j.rotation_order for j in motion.joints] == ["ZXY", "ZXY", "YX", "XYZ"]
     hips = Rotation.from_euler("ZXY", [10, 20, 30], degrees=True)
