@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gesturecli.errors import InputError
 from gesturecli.tables import Table
 
 #: What ingest makes of each readable message type.
@@ -62,16 +63,20 @@ def _rate(times: np.ndarray) -> tuple[float | None, float]:
 
 def _bag(path: Path) -> dict:
     from gesturecli.ingest.poses import POSE_TYPES
-    from gesturecli.ingest.rosbag import IMU_TYPE, JOINT_STATE_TYPE, _open
+    from gesturecli.ingest.rosbag import IMU_TYPE, JOINT_STATE_TYPE, _open, _why
 
     reader = _open(path)
     try:
         times: dict[int, list[int]] = {id(c): [] for c in reader.connections}
         first: dict[int, bytes] = {}
-        for conn, ns, raw in reader.messages():
-            times[id(conn)].append(ns)
-            if conn.msgtype in (IMU_TYPE, JOINT_STATE_TYPE) and id(conn) not in first:
-                first[id(conn)] = raw
+        try:
+            for conn, ns, raw in reader.messages():
+                times[id(conn)].append(ns)
+                if conn.msgtype in (IMU_TYPE, JOINT_STATE_TYPE) and id(conn) not in first:
+                    first[id(conn)] = raw
+        except Exception as exc:  # truncated or corrupt chunk inside rosbags
+            raise InputError(f"{path}: read error after {sum(map(len, times.values()))} messages "
+                             f"({_why(exc)}); the bag is truncated or corrupt") from None
         topics = []
         for c in reader.connections:
             t = np.asarray(times[id(c)], dtype=np.int64)
@@ -83,20 +88,32 @@ def _bag(path: Path) -> dict:
                 what = f"orientation ({c.msgtype.rsplit('/', 1)[-1]})"
             else:
                 what = "no"
-            if c.msgtype == IMU_TYPE and id(c) in first:
-                msg = reader.deserialize(first[id(c)], c.msgtype)
+            msg = _decode(reader, first.get(id(c)), c.msgtype)
+            if msg is None and id(c) in first:
+                what = "no (its first message cannot be decoded)"
+            elif c.msgtype == IMU_TYPE and msg is not None:
                 o = msg.orientation
                 if msg.orientation_covariance[0] == -1 or (o.x, o.y, o.z, o.w) == (0, 0, 0, 0):
                     what = "no (Imu without orientation)"
             row = {"topic": c.topic, "type": c.msgtype.replace("/msg/", "/"), "count": int(t.size),
                    "rate_hz": rate, "duration_s": duration, "ingest": what}
-            if c.msgtype == JOINT_STATE_TYPE and id(c) in first:
-                row["joints"] = list(reader.deserialize(first[id(c)], c.msgtype).name)
+            if c.msgtype == JOINT_STATE_TYPE and msg is not None:
+                row["joints"] = list(msg.name)
                 row["ingest"] = f"{what}: {', '.join(row['joints'][:8])}" + (" ..." if len(row["joints"]) > 8 else "")
             topics.append(row)
         return {"topics": topics, "duration_s": reader.duration / 1e9 if reader.connections else 0.0}
     finally:
         reader.close()
+
+
+def _decode(reader, raw: bytes | None, msgtype: str):
+    """A deserialised message, or None when there is none or it cannot be decoded."""
+    if raw is None:
+        return None
+    try:
+        return reader.deserialize(raw, msgtype)
+    except Exception:  # a corrupt message: reported in the topic's row
+        return None
 
 
 def _columns(path: Path, fmt: str) -> list[str]:
