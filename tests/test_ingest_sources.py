@@ -417,8 +417,9 @@ def test_xsensdot_sdk_log(realdata):
 
 
 def _dot_app_export(path, stf, rot, *, rate="60Hz", counter=None, sync="Synced", euler=True, tag="lefthand"):
-    lines = ["sep=,", f"DeviceTag: {tag}", "Firmware Version: 2.0.0", f"OutputRate: {rate}",
-             f"SyncStatus: {sync}", "Measurement Mode: Custom Mode 1"]
+    lines = ["sep=,", f"DeviceTag:,{tag}", "FirmwareVersion:,3.0.0", "AppVersion:,2023.6.0", f"SyncStatus:,{sync}",
+             f"OutputRate:,{rate}", "FilterProfile:,General", "Measurement Mode:,Sensor fusion Mode - Extended(Euler)",
+             "StartTime: ,2025-07-11_20:06:00_086 WEST", "\u00a9 Movella Technologies B. V. 2005-2025", ""]
     if euler:
         lines.append("PacketCounter,SampleTimeFine,Euler_X,Euler_Y,Euler_Z,FreeAcc_X,FreeAcc_Y,FreeAcc_Z,")
         values = rot.as_euler("ZYX", degrees=True)[:, ::-1]
@@ -429,7 +430,7 @@ def _dot_app_export(path, stf, rot, *, rate="60Hz", counter=None, sync="Synced",
     for c, t, v in zip(counter, stf, values):
         extra = ",0.1,0.2,9.8," if euler else ""
         fine = "" if t is None else int(t) % 2**32
-        lines.append(f"{int(c) % 65536},{fine}," + ",".join(f"{x:.10f}" for x in v) + extra)
+        lines.append(f"{int(c) % 2**32},{fine}," + ",".join(f"{x:.10f}" for x in v) + extra)
     path.write_text("\n".join(lines) + "\n")
     return path
 
@@ -443,6 +444,7 @@ def test_xsensdot_app_export_euler_wraparound(tmp_path):
     path = _dot_app_export(tmp_path / "dot_left.csv", stf, rot)
     s = xsensdot.read_xsensdot(path)
     assert s.name == "lefthand" and s.info["rate_hz"] == 60.0 and s.info["orientation"] == "euler"
+    assert s.info["fields"]["SyncStatus"] == "Synced" and s.info["fields"]["StartTime"].startswith("2025-07-11_20:06")
     np.testing.assert_allclose(np.diff(s.time), 0.016667, atol=1e-9)
     assert (Rotation.from_quat(s.quat) * rot.inv()).magnitude().max() < 1e-8
     # 50 Hz of SampleTimeFine against OutputRate 60: a warning with both rates, the clock kept
@@ -477,9 +479,9 @@ def test_xsensdot_packet_counter_only(tmp_path):
 
     n = 100
     rot = Rotation.identity(n)
-    path = _dot_app_export(tmp_path / "p.csv", [None] * n, rot, counter=65500 + np.arange(n), rate="120Hz")
+    path = _dot_app_export(tmp_path / "p.csv", [None] * n, rot, counter=2**32 - 36 + np.arange(n), rate="120Hz")
     s = xsensdot.read_xsensdot(path)
-    np.testing.assert_allclose(np.diff(s.time), 1 / 120, atol=1e-12)
+    np.testing.assert_allclose(np.diff(s.time), 1 / 120, atol=1e-7)  # counts near 2**32: float64 resolution
     assert s.info["time_source"] == "PacketCounter at OutputRate 120 Hz"
     path = _dot_app_export(tmp_path / "q.csv", [None] * n, rot, rate="")
     with pytest.raises(InputError, match="no OutputRate"):

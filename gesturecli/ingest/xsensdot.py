@@ -5,15 +5,16 @@ Two layouts are read:
 * the **PC SDK log**: one header line of comma-separated ``Key: value``
   pairs (``DeviceTag: Xsens DOT,...,OutputRate: 60,...``), then the column
   header (``SampleTimeFine,Quat_W,Quat_X,Quat_Y,Quat_Z,...``);
-* the **mobile app export**: a ``sep=,`` line, then one ``Key: value`` field
-  per line (``OutputRate: 60Hz``), then the column header
+* the **mobile app export**: a ``sep=,`` line, then one ``Key:,value`` field
+  per line (``OutputRate:,60Hz``, ``SyncStatus:,Synced``), a copyright line,
+  a blank line, then the column header
   (``PacketCounter,SampleTimeFine,Euler_X,Euler_Y,Euler_Z,...``).
 
 Orientation: ``Quat_W Quat_X Quat_Y Quat_Z`` (scalar first, sensor to
 global), else ``Euler_X Euler_Y Euler_Z`` in degrees (roll, pitch, yaw:
 ``R = Rz(yaw) Ry(pitch) Rx(roll)``, as MT Manager's). Time:
 ``SampleTimeFine``, a 32-bit counter of microseconds (wrap-around undone),
-else ``PacketCounter`` (16 bits) over the header's ``OutputRate``. The rate
+else ``PacketCounter`` (32 bits, wrap-around undone) over the header's ``OutputRate``. The rate
 the clock gives is checked against ``OutputRate`` (:func:`check_rate`).
 
 Several sensors: their ``SampleTimeFine`` are on one clock once synchronised
@@ -42,6 +43,9 @@ TIME_COLUMNS = ("SampleTimeFine", "PacketCounter")
 RATE_TOLERANCE = 0.05
 _MAC_RE = re.compile(r"([0-9A-Fa-f]{2}(?:[-:_][0-9A-Fa-f]{2}){5})")
 _MAX_HEADER = 40
+_APP_FIELD = re.compile(r"^\s*([^,:]+):\s*,(.*)$")
+#: PacketCounter wraps at 2**32 (Xsens DOT user manual, section 4.2.5).
+PACKET_COUNTER_MODULUS = 2.0 ** 32
 
 
 def looks_like_xsensdot(head: str) -> bool:
@@ -52,14 +56,19 @@ def looks_like_xsensdot(head: str) -> bool:
 
 
 def _fields(lines: list[str]) -> dict[str, str]:
-    """``Key: value`` fields of the header lines (several per line, comma-separated, or one)."""
+    """``Key: value`` fields of the header lines.
+
+    The app writes one per line as ``Key:,value`` (``OutputRate:,60Hz``), the
+    SDK log several on one line as ``Key: value`` pairs separated by commas.
+    """
     out: dict[str, str] = {}
     for line in lines:
-        parts = line.split(",") if line.count(":") > 1 else [line]
+        m = _APP_FIELD.match(line)
+        parts = [f"{m.group(1)}:{m.group(2)}"] if m else line.split(",")
         for part in parts:
             key, found, value = part.partition(":")
             if found and key.strip():
-                out[key.strip()] = value.strip().strip(",").strip()
+                out[key.strip()] = value.strip()
     return out
 
 
@@ -180,7 +189,8 @@ def _time(fine: np.ndarray, counter: np.ndarray, rate: float | None, path: Path)
         if rate is None:
             raise InputError(f"{path}: PacketCounter without SampleTimeFine and no OutputRate in the header: "
                              "the clock is unknown")
-        return unwrap_counter(counter, 65536.0) / rate, f"PacketCounter at OutputRate {rate:g} Hz", float("nan")
+        return (unwrap_counter(counter, PACKET_COUNTER_MODULUS) / rate, f"PacketCounter at OutputRate {rate:g} Hz",
+                float("nan"))
     raise InputError(f"{path}: SampleTimeFine and PacketCounter are empty in some rows")
 
 
