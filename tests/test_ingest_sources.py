@@ -1,6 +1,9 @@
-"""Issue 12 (ingest half): native joint names, renaming, mocap poses in bags, topic choice."""
+"""Issue 12 (ingest half): native joint names, renaming, mocap poses, topic choice, BVH, Xsens DOT, APDM,
+OpenSense sensor maps, inspect."""
 
 from __future__ import annotations
+
+import math
 
 import ingest_helpers as H
 import numpy as np
@@ -98,6 +101,17 @@ def test_rename_errors(tmp_path):
         ingest([path], rename=_rename({"a": "b"}))
     proc = run_cli("ingest", path, "-o", tmp_path / "x.h5", "--rename", "a")
     assert proc.returncode == 4 and "expected OLD=NEW" in proc.stderr
+
+
+def test_native_names_of_a_reproduction_csv(tmp_path):
+    t = np.arange(0, 1, 0.01)
+    p = tmp_path / "traj.csv"
+    p.write_text("# gesturecli reproduction\ntime,a0,a1,a0_std,a1_std\n"
+                 + "".join(f"{x!r},{math.sin(x)!r},{math.cos(x)!r},0.1,0.2\n" for x in t.tolist()))
+    with pytest.warns(UserWarning, match="a0_std, a1_std are the standard deviations"):
+        demo = ingest([p], steps=0).demonstration
+    assert demo.joint_names == ("a0", "a1")
+    np.testing.assert_allclose(demo.angles[:, 1], np.cos(t), atol=1e-12)
 
 
 def test_robot_joint_names_keep_the_humanoid_columns(tmp_path):

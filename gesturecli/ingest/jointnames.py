@@ -11,7 +11,9 @@ its own way. :func:`resolve_joint_names` decides the demonstration's joints:
   order, the others unrecorded (the logged names that are no robot joint
   are ignored with a warning);
 * otherwise the demonstration keeps the recording's names, in the order of
-  the log, all recorded: a 7-joint arm gives a 7-joint demonstration.
+  the log, all recorded: a 7-joint arm gives a 7-joint demonstration
+  (``<joint>_std`` columns beside ``<joint>``, a reproduction's standard
+  deviations, are ignored with a warning).
 
 The joint map file is the one of ``docs/robot.md`` (:func:`read_joint_map`),
 read with the log's names on the left.
@@ -179,7 +181,13 @@ def resolve_joint_names(streams: list[JointStream], robot_joints: tuple[str, ...
             s = replace(s, position=sign * s.position + offset)
         out[new] = replace(s, name=new)
     if not robot_mode:
-        return JointNames(names=tuple(out), streams=out, renamed=renamed, native=True, ignored=tuple(ignored))
+        std = [n for n in out if n.endswith("_std") and n[:-4] in out]
+        if std:  # a gesturecli reproduction CSV: time, joints, then their standard deviations
+            warnings.warn(f"column(s) {', '.join(std[:4])}{' ...' if len(std) > 4 else ''} are the standard "
+                          "deviations of a reproduction, not joints; ignored", stacklevel=3)
+            out = {n: v for n, v in out.items() if n not in std}
+        return JointNames(names=tuple(out), streams=out, renamed=renamed, native=True,
+                          ignored=tuple(ignored + std))
     unknown = [n for n in out if n not in robot_joints]
     if unknown:
         warnings.warn(f"logged joint(s) not robot joints of the skeleton, ignored: {', '.join(unknown[:8])}"
