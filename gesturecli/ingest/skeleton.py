@@ -147,7 +147,8 @@ def load_skeleton(spec: str | Path | None = None) -> Skeleton:
     ----------
     spec : str or Path, optional
         ``"default"`` (the paper's 8-sensor, 16-DOF set-up; also when None),
-        ``"mvn"`` (Xsens MVN segment labels), or the path of a TOML file.
+        ``"mvn"`` (Xsens MVN segment labels), ``"bvh"`` (BVH joint names), or the path
+        of a TOML file.
 
     Returns
     -------
