@@ -3,8 +3,9 @@
 :func:`ingest` chains the steps, each a function of its own module:
 
 1. :func:`detect_format` and the readers turn each input into orientation
-   streams (MT Manager, MVNX, ROS ``sensor_msgs/Imu``, orientation CSV) or
-   joint streams (ROS ``sensor_msgs/JointState``, joint CSV);
+   streams (MT Manager, MVNX, ROS ``sensor_msgs/Imu`` and poses, Xsens DOT,
+   APDM, BVH, orientation CSV) or joint streams (ROS
+   ``sensor_msgs/JointState``, joint CSV, named by :mod:`.jointnames`);
 2. :func:`map_streams` assigns orientation streams to the skeleton's
    segments; the streams are cleaned and aligned on one clock
    (:func:`~.kinematics.align_streams`);
