@@ -654,3 +654,36 @@ def test_opensense_folder_with_trial_prefix(tmp_path):
     bad.write_text("<OpenSimDocument><XsensDataReaderSettings/></OpenSimDocument>")
     with pytest.raises(InputError, match="no <ExperimentalSensor>"):
         ingest([folder], sensor_map=bad)
+
+
+def test_bvh_z_up_file_gives_the_same_angles(realdata, tmp_path):
+    """The PyMO walk rewritten with z up and y back (offsets and channels turned): the same joint angles."""
+    from gesturecli.ingest import bvh
+
+    path = realdata.joinpath(*BVH_FILE)
+    motion = bvh.parse_bvh(path)
+    P = Rotation.from_matrix([[1, 0, 0], [0, 0, -1], [0, 1, 0]])  # file y -> z, z -> -y
+    frames = 120
+    values = motion.values[:frames].copy()
+    lines = path.read_text().splitlines()
+    out, k = [], 0
+    for line in lines[: lines.index("MOTION")]:
+        w = line.split()
+        if w and w[0] == "OFFSET":
+            turned_offset = P.apply([float(x) for x in w[1:]])
+            line = line[: line.index("OFFSET")] + "OFFSET " + " ".join(f"{v:.10f}" for v in turned_offset)
+        out.append(line)
+    for j in motion.joints:
+        cols = j.rotation_columns
+        values[:, cols] = (P * motion.local_rotations(k)[:frames] * P.inv()).as_euler(j.rotation_order, degrees=True)
+        pos = [j.first + i for i, c in enumerate(j.channels) if c.lower().endswith("position")]
+        if pos:
+            values[:, pos] = P.apply(values[:, pos])
+        k += 1
+    turned = tmp_path / "zup.bvh"
+    turned.write_text("\n".join(out + ["MOTION", f"Frames: {frames}", f"Frame Time: {motion.frame_time}"]
+                                + [" ".join(f"{v:.10f}" for v in row) for row in values]) + "\n")
+    np.testing.assert_array_equal(bvh.body_axes(bvh.parse_bvh(turned)), [[0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    a = ingest([path], skeleton="bvh", steps=0).demonstration
+    b = ingest([turned], skeleton="bvh", steps=0).demonstration
+    _close_angles(b.angles, a.angles[:frames], 1e-7)
