@@ -687,3 +687,61 @@ def test_bvh_z_up_file_gives_the_same_angles(realdata, tmp_path):
     a = ingest([path], skeleton="bvh", steps=0).demonstration
     b = ingest([turned], skeleton="bvh", steps=0).demonstration
     _close_angles(b.angles, a.angles[:frames], 1e-7)
+
+
+A_POSE = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 3 Zrotation Xrotation Yrotation
+  JOINT LeftUpLeg
+  {
+    OFFSET 9 -1 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 -40 0
+    }
+  }
+  JOINT Spine
+  {
+    OFFSET 0 5 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT LeftCollar
+    {
+      OFFSET 1 20 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      JOINT LeftUpArm
+      {
+        OFFSET 12 0 0
+        CHANNELS 3 Zrotation Xrotation Yrotation
+        End Site
+        {
+          OFFSET 20 -20 0
+        }
+      }
+    }
+  }
+}
+MOTION
+Frames: 1
+Frame Time: 0.01
+0 0 0 0 0 0 0 0 0 0 0 0 0 0 0
+"""
+
+
+def test_bvh_neutral_pose_lowers_arms_only(tmp_path):
+    """A-pose arm (45 deg down): lowered; the hips (whose farthest child is a leg), the clavicle: not."""
+    from gesturecli.ingest import bvh
+
+    path = tmp_path / "a.bvh"
+    path.write_text(A_POSE)
+    motion = bvh.parse_bvh(path)
+    axes = bvh.body_axes(motion)
+    np.testing.assert_array_equal(axes, [[0, 0, 1], [1, 0, 0], [0, 1, 0]])
+    neutral = dict(zip([j.name for j in motion.joints], bvh.neutral_pose(motion, axes)))
+    for name in ("Hips", "LeftUpLeg", "Spine", "LeftCollar"):
+        assert neutral[name].magnitude() == 0.0, name
+    arm = np.array([20.0, -20.0, 0.0]) @ axes.T / np.hypot(20, 20)   # the upper arm's bone, gesturecli axes
+    np.testing.assert_allclose(neutral["LeftUpArm"].apply(arm), [0, 0, -1], atol=1e-12)
+    assert neutral["LeftUpArm"].magnitude() == pytest.approx(np.pi / 4)

@@ -19,8 +19,8 @@ parent is the skeleton's proximal segment ``R12 = R01^T R02`` is exactly the
 BVH's local rotation, in gesturecli's axes.
 
 Calibration needs no still frames: the neutral pose (:func:`neutral_pose`)
-is the rest pose (all channels zero, usually a T-pose) with the arms lowered
-along the body, and is given to the pipeline in ``info["neutral"]``.
+is the rest pose (all channels zero, usually a T-pose or an A-pose) with the
+arms lowered along the body, and is given to the pipeline in ``info["neutral"]``.
 Positions are not used.
 """
 
@@ -41,6 +41,10 @@ _ROTATIONS = {"xrotation": "X", "yrotation": "Y", "zrotation": "Z"}
 _POSITIONS = ("xposition", "yposition", "zposition")
 #: Name words of the clavicles, whose bones point sideways in the neutral pose too.
 CLAVICLE_WORDS = ("shoulder", "collar", "clavicle")
+#: Name words that put a joint (and its descendants) in an arm chain.
+ARM_WORDS = ("arm", "forearm", "uparm", "lowarm", "upperarm", "hand", "elbow", "wrist") + CLAVICLE_WORDS
+#: An arm bone further than this from straight down (rad) is lowered for the neutral pose.
+LOWER_ABOVE = math.radians(20.0)
 
 
 @dataclass(frozen=True)
@@ -346,10 +350,13 @@ def bone_directions(motion: BvhMotion) -> np.ndarray:
 def neutral_pose(motion: BvhMotion, axes: np.ndarray):
     """Orientation of each joint in the neutral pose (arms hanging), gesturecli axes.
 
-    The rest pose with every joint whose bone points more sideways than down
-    (the arms of a T-pose or an A-pose), except the clavicles
-    (:data:`CLAVICLE_WORDS`), turned by the shortest rotation that points its
-    bone straight down; the other joints keep their rest orientation (identity).
+    The rest pose with the arm joints turned down: a joint of an arm chain (it
+    or an ancestor is named with one of :data:`ARM_WORDS`), other than a
+    clavicle (:data:`CLAVICLE_WORDS`), whose bone points more than
+    :data:`LOWER_ABOVE` away from straight down and more sideways than
+    forward (the arms of a T-pose or an A-pose) is turned by the shortest
+    rotation that points its bone down; the other joints keep their rest
+    orientation (identity).
 
     Returns
     -------
@@ -359,12 +366,15 @@ def neutral_pose(motion: BvhMotion, axes: np.ndarray):
 
     bones = bone_directions(motion) @ axes.T
     down = np.array([0.0, 0.0, -1.0])
+    words = [set(tokens(j.name)) for j in motion.joints]
+    in_arm: list[bool] = []
+    for j, w in zip(motion.joints, words):
+        in_arm.append(bool(w & set(ARM_WORDS)) or (j.parent >= 0 and in_arm[j.parent]))
     out = []
-    for j, b in zip(motion.joints, bones):
-        lateral = abs(b[1]) > max(abs(b[0]), -b[2]) and abs(b[1]) > 0.5
-        if lateral and not set(tokens(j.name)) & set(CLAVICLE_WORDS):
+    for b, w, arm in zip(bones, words, in_arm):
+        angle = math.acos(max(-1.0, min(1.0, float(b.dot(down))))) if b.any() else 0.0
+        if arm and not w & set(CLAVICLE_WORDS) and angle > LOWER_ABOVE and abs(b[1]) >= abs(b[0]):
             axis = np.cross(b, down)
-            angle = math.atan2(np.linalg.norm(axis), float(b.dot(down)))
             out.append(Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle))
         else:
             out.append(Rotation.identity())
