@@ -745,3 +745,14 @@ def test_bvh_neutral_pose_lowers_arms_only(tmp_path):
     arm = np.array([20.0, -20.0, 0.0]) @ axes.T / np.hypot(20, 20)   # the upper arm's bone, gesturecli axes
     np.testing.assert_allclose(neutral["LeftUpArm"].apply(arm), [0, 0, -1], atol=1e-12)
     assert neutral["LeftUpArm"].magnitude() == pytest.approx(np.pi / 4)
+
+
+def test_options_that_do_not_apply_are_warned_about(tmp_path):
+    t = np.arange(0, 0.5, 0.01)
+    p = tmp_path / "k.csv"
+    p.write_text("time,a,b\n" + "".join(f"{x!r},{math.sin(x)!r},0.5\n" for x in t.tolist()))
+    with pytest.warns(UserWarning, match="--topic applies to ROS bags only"):
+        ingest([p], steps=0, topics=["/joint_states"])
+    bag = H.write_segment_bag(tmp_path / "bag", H.gesture_angles(60))
+    with pytest.warns(UserWarning, match="--rename: renaming applies to joint logs"):
+        ingest([bag], rename=_rename({"a": "b"}))

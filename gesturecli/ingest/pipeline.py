@@ -537,8 +537,13 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
     capacity = (opts.capacity or stream_capacity(opts.steps)) if opts.steps else None
     streams = read_inputs(formats, modality=opts.modality, rate=opts.rate, skeleton=skel,
                           progress=opts.progress, capacity=capacity, topics=opts.topics)
+    if opts.topics and not any(fmt == "rosbag" for _, fmt in formats):
+        warnings.warn("--topic applies to ROS bags only; no input is a bag", stacklevel=2)
     if streams and isinstance(streams[0], JointStream):
         return _ingest_joints(streams, formats, skel, opts)
+    if opts.rename:
+        warnings.warn(f"{opts.rename.source}: renaming applies to joint logs; the inputs are orientation recordings, "
+                      "ignored", stacklevel=2)
     return _ingest_orientations(_segment_streams(streams, skel), formats, skel, opts)
 
 
