@@ -549,6 +549,12 @@ def test_inspect_exports(realdata):
     assert proc.returncode == 0 and "/joint_states" in proc.stdout and "lwr_arm_0_joint" in proc.stdout
     proc = run_cli("inspect", realdata / "nope.bag")
     assert_clean_error(proc, EXIT_INPUT)
+    proc = run_cli("inspect", realdata / "xsens-mtmanager" / "MT2022_ACC_00B42D4B.txt",
+                   realdata.joinpath(*MAPPINGS), "--json")
+    assert proc.returncode == 0, proc.stderr
+    acc_only, mapping = json.loads(proc.stdout)
+    assert "no orientation columns" in acc_only["error"] and acc_only["columns"][-1] == "Acc_Z"
+    assert mapping["trial_prefix"] == "MT_012005D6_009-001" and len(mapping["sensors"]) == 8
 
 
 # ----------------------------------------------------------------------------- APDM

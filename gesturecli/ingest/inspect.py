@@ -36,7 +36,9 @@ def inspect_file(path: str | Path) -> dict:
         ``ingest``: what ingest reads it as, or ``"no"``; ``joints``: the
         first JointState message's names); for an export
         ``streams`` (``name``, ``samples``, ``rate_hz``, ``duration_s``,
-        ``time_source``), ``columns``, ``calibration``, ``warnings``.
+        ``time_source``), ``columns``, ``calibration``, ``warnings`` (and
+        ``error`` when the reader refuses the file); for an OpenSense XML
+        sensor map ``trial_prefix`` and ``sensors``.
 
     Raises
     ------
@@ -46,6 +48,8 @@ def inspect_file(path: str | Path) -> dict:
     from gesturecli.ingest.pipeline import detect_format
 
     path = Path(path)
+    if path.suffix.lower() == ".xml" and path.is_file():
+        return _sensor_map(path)
     fmt = detect_format(path)
     if fmt == "rosbag":
         return {"path": str(path), "format": fmt, **_bag(path)}
@@ -147,7 +151,11 @@ def _export(path: Path, fmt: str) -> dict:
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        streams = read_inputs([(path, fmt)])
+        try:
+            streams = read_inputs([(path, fmt)])
+        except InputError as exc:  # still show what the file holds
+            return {"streams": [], "columns": _columns(path, fmt), "calibration": "",
+                    "warnings": [str(w.message) for w in caught], "error": str(exc)}
     out = []
     for s in streams:
         rate, duration = _rate(np.asarray(s.time, dtype=float))
@@ -171,6 +179,15 @@ def _export(path: Path, fmt: str) -> dict:
             "warnings": [str(w.message) for w in caught]}
 
 
+def _sensor_map(path: Path) -> dict:
+    """An OpenSense sensor map: its trial prefix and sensors (``--sensor-map``)."""
+    from gesturecli.ingest.opensense import read_sensor_map
+
+    m = read_sensor_map(path)
+    return {"path": str(path), "format": "opensense sensor map (--sensor-map)", "trial_prefix": m.trial_prefix,
+            "sensors": [{"sensor": k, "body": v} for k, v in m.entries.items()]}
+
+
 def report_tables(report: dict) -> list[Table]:
     """The human tables of one :func:`inspect_file` report."""
     title = f"{report['path']} ({report['format']})"
@@ -178,8 +195,13 @@ def report_tables(report: dict) -> list[Table]:
         return [Table(title=title, columns=["topic", "type", "messages", "rate (Hz)", "duration (s)", "ingest"],
                       rows=[[t["topic"], t["type"], t["count"], t["rate_hz"], t["duration_s"], t["ingest"]]
                             for t in report["topics"]])]
+    if "sensors" in report:
+        rows = [[s["sensor"], s["body"]] for s in report["sensors"]]
+        return [Table(title=title, columns=["sensor", "body"], rows=rows,
+                      note=f"trial prefix: {report['trial_prefix'] or '(none)'}")]
     cols = report["columns"]
-    note = [f"calibration: {report['calibration']}"]
+    note = [f"cannot be ingested: {report['error']}"] if "error" in report else []
+    note += [f"calibration: {report['calibration']}"] if report["calibration"] else []
     if cols:
         note.append(f"columns ({len(cols)}): " + ", ".join(cols[:12]) + (" ..." if len(cols) > 12 else ""))
     note += [f"warning: {w}" for w in report["warnings"]]

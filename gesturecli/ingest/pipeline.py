@@ -176,7 +176,8 @@ def detect_format(path: Path) -> str:
     if path.suffix.lower() in (".csv", ".tsv"):
         raise InputError(f"{path}: no header line starting with a time column "
                          f"({', '.join(sorted(csvfmt.TIME_UNITS))})")
-    raise InputError(f"{path}: unknown format (expected an MT Manager export, .mvnx, ROS bag or CSV); "
+    raise InputError(f"{path}: unknown format (expected an MT Manager, Xsens DOT or APDM export, .mvnx, .bvh, "
+                     "ROS bag or CSV); "
                      "use --format")
 
 
