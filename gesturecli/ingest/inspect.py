@@ -11,6 +11,7 @@ the rate, duration and the calibration frames ingest would use.
 from __future__ import annotations
 
 import warnings
+from array import array
 from pathlib import Path
 
 import numpy as np
@@ -71,7 +72,7 @@ def _bag(path: Path) -> dict:
 
     reader = _open(path)
     try:
-        times: dict[int, list[int]] = {id(c): [] for c in reader.connections}
+        times: dict[int, array] = {id(c): array("q") for c in reader.connections}
         first: dict[int, bytes] = {}
         try:
             for conn, ns, raw in reader.messages():
@@ -83,7 +84,7 @@ def _bag(path: Path) -> dict:
                              f"({_why(exc)}); the bag is truncated or corrupt") from None
         topics = []
         for c in reader.connections:
-            t = np.asarray(times[id(c)], dtype=np.int64)
+            t = np.frombuffer(times[id(c)], dtype=np.int64)
             duration = float(t[-1] - t[0]) / 1e9 if t.size else 0.0
             rate = (t.size - 1) / duration if duration > 0 else None  # mean rate: record times bunch up
             if c.msgtype in READS:
