@@ -789,6 +789,9 @@ class IngestFormat(str, Enum):
     rosbag = "rosbag"
     csv = "csv"
     joint_csv = "joint-csv"
+    bvh = "bvh"
+    xsensdot = "xsensdot"
+    apdm = "apdm"
 
 
 class Modality(str, Enum):
@@ -813,7 +816,7 @@ def ingest_command(
         "(.bag file or ROS 2 folder), CSV; a folder means every file in it.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Demonstration to write (.h5 or .csv).")],
     skeleton: Annotated[Optional[str], typer.Option(
-        help="Skeleton: shipped name (default, mvn) or TOML file mapping sensors to segments and joints.")] = None,
+        help="Skeleton: shipped name (default, mvn, bvh) or TOML file mapping sensors to segments and joints.")] = None,
     fmt: Annotated[IngestFormat, typer.Option("--format", help="Force the reader.")] = IngestFormat.auto,
     gesture: Annotated[str, typer.Option(help="Gesture label stored in the demonstration.")] = "",
     modality: Annotated[Optional[Modality], typer.Option(
@@ -832,6 +835,17 @@ def ingest_command(
     mapping: Annotated[Optional[list[str]], typer.Option(
         "--map", metavar="ID=SEGMENT", help="Map a sensor id, topic, frame_id or column prefix to a "
         "segment (repeatable).")] = None,
+    rename: Annotated[Optional[list[str]], typer.Option(
+        "--rename", metavar="OLD=NEW", help="Rename a logged joint (repeatable); without any, a joint log "
+        "keeps its own names unless they are robot joints.")] = None,
+    joint_map: Annotated[Optional[Path], typer.Option(
+        "--joint-map", metavar="FILE", help="TOML renaming logged joints ([joints] old = \"new\", "
+        "see docs/ingest.md).")] = None,
+    sensor_map: Annotated[Optional[Path], typer.Option(
+        "--sensor-map", metavar="FILE", help="Sensor id -> segment map: OpenSense XML (trial prefix, "
+        "ExperimentalSensor) or TOML [sensors] table.")] = None,
+    topic: Annotated[Optional[list[str]], typer.Option(
+        "--topic", metavar="TOPIC", help="Read only this bag topic (repeatable); see gesturecli inspect.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary or progress bar.")] = False,
 ) -> None:
     """Turn sensor orientation logs or robot joint recordings into a demonstration (paper 3.1)."""
@@ -846,6 +860,9 @@ def ingest_command(
         if not sep or not key or not seg:
             raise DataError(f"--map {item!r}: expected ID=SEGMENT")
         pairs[key] = seg
+    from gesturecli.ingest.jointnames import joint_rename, parse_renames
+
+    joint_names = joint_rename(parse_renames(rename or []), joint_map)
     state: dict = {}
 
     def progress(done: int, total: int) -> None:
@@ -867,6 +884,7 @@ def ingest_command(
         skeleton=skeleton, fmt=fmt.value, gesture=gesture, modality=modality.value if modality else None,
         steps=steps, calibration=calibration, calibration_frames=calibration_frames,
         trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=progress,
+        rename=joint_names, topics=topic or None, sensor_map=sensor_map,
     )
     try:
         result = pipeline.ingest(inputs, options)
@@ -882,6 +900,27 @@ def ingest_command(
         f"calibration: {result.calibration}",
         quiet,
     )
+
+
+@app.command(
+    "inspect",
+    epilog="Examples: gesturecli inspect take.bag; gesturecli inspect recordings/ --json | jq '.[0].topics'",
+)
+def inspect_command(
+    inputs: Annotated[list[Path], typer.Argument(
+        metavar="FILE...", help="Recordings (bags, exports); a folder means every file in it.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+) -> None:
+    """Show what recordings hold before ingesting them: bag topics, or an export's streams."""
+    from gesturecli import display, tables
+    from gesturecli.ingest.inspect import inspect_file, report_tables
+    from gesturecli.ingest.pipeline import expand_inputs
+
+    reports = [inspect_file(path) for path, _ in expand_inputs(inputs)]
+    if as_json:
+        display.print_json(reports)
+    else:
+        sys.stdout.write(tables.to_text([t for r in reports for t in report_tables(r)]))
 
 
 @app.command(

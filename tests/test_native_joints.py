@@ -219,8 +219,6 @@ def test_kuka_bag_end_to_end_with_native_names(kuka_demos, tmp_path):
     assert proc.returncode == 0, proc.stderr
 
 
-@pytest.mark.xfail(strict=False, reason="ingest of a JointState bag with its own joint names "
-                   "(no skeleton) lands with issue-12a; turn on after the merge")
 def test_kuka_bag_ingest_keeps_native_names(realdata, tmp_path):
     bag = realdata.joinpath(*KUKA_BAG)
     out = tmp_path / "kuka.h5"
@@ -233,8 +231,6 @@ def test_kuka_bag_ingest_keeps_native_names(realdata, tmp_path):
     assert storage.read_model(tmp_path / "kuka-model.h5").joint_names == KUKA_JOINTS
 
 
-@pytest.mark.xfail(strict=False, reason="ingest of a ROS 2 JointState bag with its own joint names "
-                   "(no skeleton) lands with issue-12a; turn on after the merge")
 def test_rosbag2_ingest_fit_reproduce_native_names(realdata, tmp_path):
     bag = realdata.joinpath(*ROS2_BAG)
     out = tmp_path / "ats.h5"

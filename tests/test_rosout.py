@@ -132,8 +132,6 @@ def test_bag_output_errors(humanoid_model, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["old"]
 
 
-@pytest.mark.xfail(strict=False, reason="ingest of a JointState bag with its own joint names "
-                   "(no skeleton) lands with issue-12a; turn on after the merge")
 def test_native_names_bag_ingests_back(tmp_path):
     model = gm.fit_model([synthetic_demonstration(2, seed=s, joint_names=ARM) for s in range(2)])
     path = tmp_path / "arm.h5"

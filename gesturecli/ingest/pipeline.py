@@ -3,8 +3,9 @@
 :func:`ingest` chains the steps, each a function of its own module:
 
 1. :func:`detect_format` and the readers turn each input into orientation
-   streams (MT Manager, MVNX, ROS ``sensor_msgs/Imu``, orientation CSV) or
-   joint streams (ROS ``sensor_msgs/JointState``, joint CSV);
+   streams (MT Manager, MVNX, ROS ``sensor_msgs/Imu`` and poses, Xsens DOT,
+   APDM, BVH, orientation CSV) or joint streams (ROS
+   ``sensor_msgs/JointState``, joint CSV, named by :mod:`.jointnames`);
 2. :func:`map_streams` assigns orientation streams to the skeleton's
    segments; the streams are cleaned and aligned on one clock
    (:func:`~.kinematics.align_streams`);
@@ -43,8 +44,8 @@ from gesturecli.ingest.streams import (
 )
 from gesturecli.joints import ROBOT_JOINTS
 
-FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv")
-ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag")
+FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv", "bvh", "xsensdot", "apdm")
+ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag", "bvh", "xsensdot", "apdm")
 DEFAULT_CALIBRATION_FRAMES = 10
 #: Rotation (rad) within the calibration frames above which they are not a still pose.
 CALIBRATION_SPREAD = float(np.deg2rad(5.0))
@@ -86,6 +87,14 @@ class IngestOptions:
         decimation, :class:`~.streams.DecimatingAccumulator`); default
         :func:`stream_capacity`. Ignored with ``steps=0``: the native-rate
         output is as long as the recording, and so is its memory.
+    rename : JointRename or None
+        ``--rename`` / ``--joint-map`` renaming of logged joints
+        (:func:`~.jointnames.joint_rename`).
+    topics : list of str or None
+        Bag topics to read (``--topic``); default every topic of a readable type.
+    sensor_map : str or Path or None
+        ``--sensor-map``: OpenSense XML or TOML ``[sensors]`` file
+        (:mod:`.opensense`), entries put before the skeleton's ``[sensors]``.
     """
 
     skeleton: object = None
@@ -102,6 +111,9 @@ class IngestOptions:
     mapping: dict = field(default_factory=dict)
     progress: Progress | None = None
     capacity: int | None = None
+    rename: object = None
+    topics: list | None = None
+    sensor_map: object = None
 
 
 def stream_capacity(steps: int) -> int | None:
@@ -130,7 +142,7 @@ def detect_format(path: Path) -> str:
     InputError
         Missing path, or a file none of the readers recognises.
     """
-    from gesturecli.ingest import csvfmt, mvnx, rosbag, xsens
+    from gesturecli.ingest import bvh, csvfmt, mvnx, rosbag, xsens
 
     if not path.exists():
         raise InputError(f"{path} does not exist")
@@ -145,9 +157,17 @@ def detect_format(path: Path) -> str:
         raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
     if path.suffix.lower() == ".mvnx" or mvnx.looks_like_mvnx(head):
         return "mvnx"
+    if path.suffix.lower() == ".bvh" or bvh.looks_like_bvh(head):
+        return "bvh"
     if b"\x00" in head:
         raise InputError(f"{path}: binary file of unknown format (not a ROS bag, MVNX or text export)")
     text = head.decode("utf-8", errors="replace")
+    from gesturecli.ingest import apdm, xsensdot
+
+    if xsensdot.looks_like_xsensdot(text):
+        return "xsensdot"
+    if apdm.looks_like_apdm(text):
+        return "apdm"
     if xsens.looks_like_mtmanager(text):
         return "xsens"
     header = csvfmt.peek_header(path)
@@ -156,7 +176,8 @@ def detect_format(path: Path) -> str:
     if path.suffix.lower() in (".csv", ".tsv"):
         raise InputError(f"{path}: no header line starting with a time column "
                          f"({', '.join(sorted(csvfmt.TIME_UNITS))})")
-    raise InputError(f"{path}: unknown format (expected an MT Manager export, .mvnx, ROS bag or CSV); "
+    raise InputError(f"{path}: unknown format (expected an MT Manager, Xsens DOT or APDM export, .mvnx, .bvh, "
+                     "ROS bag or CSV); "
                      "use --format")
 
 
@@ -211,11 +232,13 @@ def _formats(inputs: Sequence[str | Path], fmt: str) -> list[tuple[Path, str]]:
 
 def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None, rate: float | None = None,
                 skeleton: Skeleton | None = None, progress: Progress | None = None,
-                capacity: int | None = None) -> list:
+                capacity: int | None = None, topics: list[str] | None = None) -> list:
     """Read every input with the reader of its format.
 
     capacity : int, optional
         Bounded bag Imu streams (see :func:`~.rosbag.read_imu_streams`).
+    topics : list of str, optional
+        Bag topics to read (``--topic``).
 
     Returns
     -------
@@ -243,16 +266,33 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
                     return match_segment(_s, [label]) is not None
             streams.extend(mvnx.read_mvnx(path, select=select))
         elif fmt == "rosbag":
-            kind = "joints" if modality == "kinesthetic" else None
-            streams.extend(rosbag.read_bag(path, kind=kind, progress=progress, capacity=capacity))
+            kind = {"kinesthetic": "joints", "sensors": "imu"}.get(modality or "")
+            streams.extend(rosbag.read_bag(path, kind=kind, topics=topics, progress=progress,
+                                           capacity=capacity))
         elif fmt == "csv":
             streams.extend(csvfmt.read_orientation_csv(path))
         elif fmt == "joint-csv":
             streams.extend(csvfmt.read_joint_csv(path))
+        elif fmt == "bvh":
+            from gesturecli.ingest import bvh
+
+            streams.extend(bvh.read_bvh(path))
+        elif fmt == "xsensdot":
+            from gesturecli.ingest import xsensdot
+
+            streams.append(xsensdot.read_xsensdot(path))
+        elif fmt == "apdm":
+            from gesturecli.ingest import apdm
+
+            streams.extend(apdm.read_apdm(path))
         else:
             raise InputError(f"{path}: unknown format {fmt}")
     if len({type(s) for s in streams}) > 1:
         raise InputError("inputs mix orientation recordings and joint-angle logs; ingest them separately")
+    if any(fmt == "xsensdot" for _, fmt in formats):
+        from gesturecli.ingest.xsensdot import synchronise
+
+        streams = synchronise(streams)
     return _join_split_recordings(_common_time_origin(streams))
 
 
@@ -389,11 +429,20 @@ def map_streams(streams: list[OrientationStream], skeleton: Skeleton,
         if seg is None:
             if s.info.get("no_orientation"):
                 warnings.warn(f"{s.label}: carries no orientation; ignored", stacklevel=2)
-            elif s.info.get("reader") != "mvnx":
+            elif s.info.get("reader") not in ("mvnx", "bvh"):  # files of every segment or joint
                 ignored.append(s.label)
             continue
         if s.info.get("no_orientation"):
             raise NoOrientationError(_no_orientation_message([s], seg))
+        if seg in found and found[seg].source == s.source and _explicit(skeleton, found[seg]) != _explicit(skeleton, s):
+            # in one file, a [sensors] entry beats a name that merely contains an alias (BVH LeftHand,
+            # LeftHandThumb1)
+            loser = found[seg] if _explicit(skeleton, s) else s
+            if loser.info.get("reader") not in ("mvnx", "bvh"):
+                ignored.append(loser.label)
+            if loser is not s:
+                found[seg] = replace(s, segment=seg)
+            continue
         if seg in found:
             raise InputError(f"streams {found[seg].label} and {s.label} both map to segment '{seg}'; "
                              "map them explicitly (skeleton [sensors] or --map ID=SEGMENT)")
@@ -410,6 +459,12 @@ def map_streams(streams: list[OrientationStream], skeleton: Skeleton,
             "--map ID=SEGMENT"
         )
     return found
+
+
+def _explicit(skeleton: Skeleton, stream: OrientationStream) -> bool:
+    """Whether a stream is named in the skeleton's ``[sensors]`` table (or ``--map``)."""
+    lowered = {k.lower() for k in skeleton.sensors}
+    return any(n in skeleton.sensors or n.lower() in lowered for n in (stream.name, *stream.aliases))
 
 
 def _no_orientation_message(streams: list[OrientationStream], segment: str = "") -> str:
@@ -466,17 +521,30 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
     if not inputs:
         raise InputError("no input given")
     skel = opts.skeleton if isinstance(opts.skeleton, Skeleton) else load_skeleton(opts.skeleton)
+    sensor_map = None
+    if opts.sensor_map is not None:  # OpenSense XML or TOML [sensors]; --map entries win over it
+        from gesturecli.ingest import opensense
+
+        sensor_map = opensense.read_sensor_map(opts.sensor_map)
+        skel = with_mapping(skel, opensense.sensor_mapping(sensor_map, skel))
     skel = with_mapping(skel, opts.mapping)
     if opts.steps < 0 or opts.steps == 1:
         raise DataError(f"--steps must be 0 (keep the native rate) or at least 2, got {opts.steps}")
     if opts.max_gap < 0:
         raise DataError(f"--max-gap must be positive, got {opts.max_gap}")
     formats = _formats(inputs, opts.fmt)
+    if sensor_map is not None:
+        formats = opensense.select_trial(formats, sensor_map.trial_prefix)
     capacity = (opts.capacity or stream_capacity(opts.steps)) if opts.steps else None
     streams = read_inputs(formats, modality=opts.modality, rate=opts.rate, skeleton=skel,
-                          progress=opts.progress, capacity=capacity)
+                          progress=opts.progress, capacity=capacity, topics=opts.topics)
+    if opts.topics and not any(fmt == "rosbag" for _, fmt in formats):
+        warnings.warn("--topic applies to ROS bags only; no input is a bag", stacklevel=2)
     if streams and isinstance(streams[0], JointStream):
         return _ingest_joints(streams, formats, skel, opts)
+    if opts.rename:
+        warnings.warn(f"{opts.rename.source}: renaming applies to joint logs; the inputs are orientation recordings, "
+                      "ignored", stacklevel=2)
     return _ingest_orientations(_segment_streams(streams, skel), formats, skel, opts)
 
 
@@ -498,12 +566,18 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
         cal = kin.align_streams(_segment_streams(cal_streams, skel), max_gap=opts.max_gap)
         frames, neutral_pose = cal.time.shape[0], cal.orientations
         calibration = "file " + ", ".join(str(p) for p, _ in cal_formats)
+    elif all("neutral" in s.info for s in segments.values()):  # BVH: the rest pose, arms lowered
+        from scipy.spatial.transform import Rotation
+
+        frames, calibration = 1, "rest pose, arms lowered (BVH hierarchy)"
+        neutral_pose = {seg: Rotation.from_quat([s.info["neutral"]]) for seg, s in segments.items()}
     else:
         frames = min(opts.calibration_frames, n)
         neutral_pose = {seg: kin.slerp_at(s, grid[:frames]) for seg, s in segments.items()}
         calibration = f"first {frames} frames ({frames / rate:.3g} s)"
     neutral = kin.neutral_orientations(neutral_pose, frames)
-    _check_still(neutral_pose, frames, calibration)
+    if frames > 1:
+        _check_still(neutral_pose, frames, calibration)
     heading = kin.heading_from_neutral(neutral, skel.heading)
     decimated = [len(s) for s in segments.values() if s.info.get("native") is not None]
     if decimated and n > max(decimated):  # decimated streams: angles on a clock as coarse as them
@@ -560,26 +634,13 @@ def _check_still(orientations, frames: int, what: str) -> None:
 
 
 def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) -> IngestResult:
-    names = skel.robot_joints or ROBOT_JOINTS
-    by_joint: dict[str, JointStream] = {}
-    unknown = []
-    for s in streams:
-        robot = skel.rename.get(s.name, s.name)
-        if robot not in names:
-            unknown.append(s.name)
-            continue
-        if robot in by_joint:
-            raise InputError(f"joint '{robot}' is recorded twice: {by_joint[robot].label} and {s.label}")
-        by_joint[robot] = clean_joint_stream(s)
+    from gesturecli.ingest.jointnames import resolve_joint_names
+
+    plan = resolve_joint_names(streams, skel.robot_joints or ROBOT_JOINTS, skel.rename, opts.rename)
+    names = list(plan.names)
+    by_joint = {name: clean_joint_stream(s) for name, s in plan.streams.items()}
     if not by_joint:
-        raise DataError(
-            f"none of the logged joints ({', '.join(s.name for s in streams[:8]) or 'none'}) is a robot "
-            f"joint of skeleton {skel.name} ({', '.join(names[:4])}, ...); add a "
-            "[kinesthetic.rename] table to the skeleton"
-        )
-    if unknown:
-        warnings.warn(f"logged joint(s) not in skeleton {skel.name}, ignored: {', '.join(unknown[:8])}",
-                      stacklevel=2)
+        raise DataError(f"no joint left to ingest of {', '.join(s.name for s in streams[:8]) or 'none'}")
     order = [j for j in names if j in by_joint]
     time, pos, gaps = kin.align_joint_streams([by_joint[j] for j in order], max_gap=opts.max_gap)
     _warn_short_overlap([by_joint[j] for j in order], time)
@@ -591,10 +652,9 @@ def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) 
     sources = sorted({s.source for s in by_joint.values()})
     meta = {
         "reader": ",".join(sorted({fmt for _, fmt in formats})),
-        "skeleton": f"{skel.name} ({skel.source})",
+        "skeleton": "none (the recording's joint names)" if plan.native else f"{skel.name} ({skel.source})",
         "calibration": "none (encoder angles)",
-        "joints_renamed": json.dumps({k: v for k, v in skel.rename.items()
-                                      if any(s.name == k for s in streams)}, sort_keys=True),
+        "joints_renamed": json.dumps(plan.renamed, sort_keys=True),
         "gaps_bridged": len(gaps),
     }
     return _finish(time, angles, names, recorded, "kinesthetic", sources, meta, opts, rate, gaps, {},
