@@ -704,16 +704,27 @@ def ingest_command(
     modality: Annotated[Optional[Modality], typer.Option(
         help="Default: sensors for orientations, kinesthetic for joint logs.")] = None,
     steps: Annotated[int, typer.Option(help="Resample to T points; 0 keeps the native rate.")] = 100,
-    calibration: Annotated[Optional[list[Path]], typer.Option(
-        metavar="FILE", help="Recording(s) of the neutral pose (arms hanging) used for calibration.")] = None,
-    calibration_frames: Annotated[int, typer.Option(
-        "--calibration-frames", help="Without --calibration: leading frames taken as the neutral pose.")] = 10,
+    calibration: Annotated[Optional[list[str]], typer.Option(
+        metavar="MODE|FILE", help="file (the recording's own frames: default for MVNX), first-frames "
+        "(default otherwise), tpose or npose (MVNX frames), or recording(s) of the neutral pose.")] = None,
+    calibration_frames: Annotated[Optional[int], typer.Option(
+        "--calibration-frames", help="Leading frames taken as the neutral pose (default 10); 0: no "
+        "re-zeroing.")] = None,
+    heading: Annotated[Optional[str], typer.Option(
+        metavar="auto|hinge|world|SEGMENT:AXIS", help="Which way the demonstrator faced: estimated from "
+        "the hinge joints (auto, the skeleton's default), the world's x axis, or a sensor axis.")] = None,
+    clock: Annotated[str, typer.Option(
+        metavar="auto|header|record", help="Bags: header stamps (auto: record time where they are "
+        "zero) or the bag's record time.")] = "auto",
+    allow_constant: Annotated[bool, typer.Option(
+        "--allow-constant", help="Accept orientation streams that never change.")] = False,
     trim_still: Annotated[bool, typer.Option(
         "--trim-still/--no-trim-still", help="Drop still frames at both ends.")] = False,
     max_gap: Annotated[float, typer.Option(
         "--max-gap", help="Longest gap (s) bridged by interpolation; longer gaps are refused.")] = 0.25,
     rate: Annotated[Optional[float], typer.Option(
-        help="MT Manager update rate (Hz) when the files' headers do not give it (default 100).")] = None,
+        help="MT Manager update rate (Hz) when the files' headers do not give it (default 100); bags: "
+        "messages evenly spaced at this rate, their stamps ignored.")] = None,
     mapping: Annotated[Optional[list[str]], typer.Option(
         "--map", metavar="ID=SEGMENT", help="Map a sensor id, topic, frame_id or column prefix to a "
         "segment (repeatable).")] = None,
@@ -748,9 +759,14 @@ def ingest_command(
             state["bar"].start()
         state["bar"].update(state["task"], completed=done, total=total)
 
+    modes = [c for c in calibration or [] if c in pipeline.CALIBRATION_MODES]
+    if len(modes) > 1 or (modes and len(calibration) > 1):
+        raise DataError("--calibration takes one mode (file, first-frames, tpose, npose) or recording files")
     options = pipeline.IngestOptions(
         skeleton=skeleton, fmt=fmt.value, gesture=gesture, modality=modality.value if modality else None,
-        steps=steps, calibration=calibration, calibration_frames=calibration_frames,
+        steps=steps, calibration=None if modes or not calibration else [Path(c) for c in calibration],
+        calibration_mode=modes[0] if modes else "auto", calibration_frames=calibration_frames,
+        heading=heading, clock=clock, allow_constant=allow_constant,
         trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=progress,
     )
     try:
@@ -764,7 +780,9 @@ def ingest_command(
         f"wrote {output}: {demo.modality}, {demo.n_samples} points x {demo.n_joints} joints "
         f"({int(demo.recorded.sum())} recorded), {demo.duration:.2f} s, from {result.n_inputs} input(s) "
         f"({result.reader}, {result.native_samples} frames at {result.native_rate:.4g} Hz); "
-        f"calibration: {result.calibration}",
+        f"calibration: {result.calibration}; heading: {result.heading}"
+        + (f"; gaps bridged: {len(result.gaps)} (longest {max(g.duration for g in result.gaps):.3g} s)"
+           if result.gaps else ""),
         quiet,
     )
 

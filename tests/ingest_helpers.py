@@ -21,6 +21,8 @@ def gesture_angles(n: int, still: int = 20, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     s = np.clip((np.arange(n) - still) / max(n - 2 * still, 1), 0, 1)[:, None]
     amp = rng.uniform(-0.9, 0.9, 16)
+    for name in ("l_elbow_flexion", "r_elbow_flexion"):  # elbows bend one way, enough to give the heading
+        amp[ROBOT_JOINTS.index(name)] = 0.5 + 0.4 * abs(amp[ROBOT_JOINTS.index(name)])
     freq = rng.uniform(0.5, 1.5, 16)
     return amp * np.sin(np.pi * s) ** 2 * (0.7 + 0.3 * np.sin(2 * np.pi * freq * s))
 
@@ -230,9 +232,15 @@ def write_mvnx(path: Path, labels: list[str], quats: np.ndarray, *, rate: float 
     return path
 
 
-def write_mvnx_recording(path: Path, theta: np.ndarray, rate: float = 60.0, seed: int = 0) -> Path:
-    """An MVNX file of the default skeleton's segments (MVN labels) plus a Pelvis segment."""
-    sensors = sensor_recording(theta, seed)
+def write_mvnx_recording(path: Path, theta: np.ndarray, rate: float = 60.0, seed: int = 0,
+                         offsets: bool = False) -> Path:
+    """An MVNX file of the default skeleton's segments (MVN labels) plus a Pelvis segment.
+
+    MVN writes calibrated segment orientations; ``offsets=True`` writes sensor-like ones instead.
+    """
+    sensors = (sensor_recording(theta, seed) if offsets else
+               {s: r for s, r in kin.segment_orientations_from_joint_angles(theta, SKELETON).items()
+                if s in SKELETON.used_segments})
     labels = ["Pelvis"] + [MVN_LABELS[s] for s in sensors]
     quats = np.stack([Rotation.identity(theta.shape[0]).as_quat()] + [r.as_quat() for r in sensors.values()],
                      axis=1)

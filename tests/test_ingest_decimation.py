@@ -157,7 +157,7 @@ def test_decimated_ingest_memory_does_not_grow(long_bag, tmp_path):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             tracemalloc.start()
-            ingest([path], steps=100, capacity=300)
+            ingest([path], steps=100, capacity=300, heading="world")
             peaks.append(tracemalloc.get_traced_memory()[1])
             tracemalloc.stop()
     per_message = (peaks[1] - peaks[0]) / ((4000 - 1000) * 8)

@@ -134,7 +134,7 @@ def test_gimbal_lock_warning_counts_frames(tmp_path):
     H.write_segment_bag(tmp_path / "bag", theta)
     expected = int(np.sum(np.abs(theta[:, 10]) > np.pi / 2 - kin.GIMBAL_MARGIN))
     with pytest.warns(UserWarning, match=f"right_shoulder: .*gimbal lock.* in {expected} of {n} frames"):
-        demo = ingest([tmp_path / "bag"], steps=0).demonstration
+        demo = ingest([tmp_path / "bag"], steps=0, heading="world", allow_constant=True).demonstration
     assert json.loads(demo.metadata["gimbal_lock_frames"]) == {"right_shoulder": expected}
 
 
@@ -206,7 +206,7 @@ def test_options_are_checked(tmp_path, theta):
         ingest([tmp_path / "nope.bag"])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert ingest([tmp_path / "bag"], steps=0).demonstration.n_samples == 50
+        assert ingest([tmp_path / "bag"], steps=0, heading="world").demonstration.n_samples == 50
 
 
 def test_progress_callback_and_memory_per_message(tmp_path):

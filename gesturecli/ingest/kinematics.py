@@ -11,6 +11,11 @@ one function per step:
 * :func:`neutral_orientations`, :func:`heading_from_neutral`,
   :func:`mounting_offsets`, :func:`calibrate` - cancel the sensor mounting
   offsets with a neutral pose;
+* :func:`heading_from_hinges` - which way the demonstrator faced, from the
+  flexion of the hinge-like joints (elbows, knees);
+* :func:`functional_hinge_axes`, :func:`functional_frames` - a hinge's flexion
+  axis identified from the motion in both segments' frames (after Seel, Raisch
+  and Schauer, Sensors 2014);
 * :func:`relative_rotation`, :func:`cardan_angles`, :func:`unwrap_angles`,
   :func:`gimbal_lock_mask` - the joint angles themselves, assembled by
   :func:`joint_angles_from_segment_orientations`;
@@ -47,6 +52,10 @@ GIMBAL_MARGIN = float(np.deg2rad(5.0))
 STILL_THRESHOLD = 0.05
 #: A step longer than this many nominal sample periods is a gap.
 GAP_FACTOR = 1.5
+#: Flexion range (rad, 5th to 95th percentile) a hinge joint needs to give the heading or its axis (20 deg).
+HINGE_MIN_RANGE = float(np.deg2rad(20.0))
+#: Frames used to estimate the heading and the functional axes (evenly spread over the recording).
+ESTIMATION_FRAMES = 2000
 
 
 # ----------------------------------------------------------------------------- joint angles
@@ -167,6 +176,7 @@ def joint_angles_from_segment_orientations(
     heading: Rotation | None = None,
     unwrap: bool = True,
     gimbal_margin: float = GIMBAL_MARGIN,
+    axes: Mapping[str, tuple[Rotation, Rotation]] | None = None,
 ) -> JointAngles:
     """Robot joint angles from segment orientations under a skeleton (paper 3.1).
 
@@ -188,6 +198,9 @@ def joint_angles_from_segment_orientations(
         Unwrap the angles over time (default True).
     gimbal_margin : float
         See :func:`gimbal_lock_mask`.
+    axes : mapping of str to (Rotation, Rotation), optional
+        Joint name -> functional frames ``(C1, C2)`` (:func:`functional_frames`):
+        that joint's rotation is ``C1^T R12 C2``.
 
     Returns
     -------
@@ -211,7 +224,10 @@ def joint_angles_from_segment_orientations(
     for joint in skeleton.joints:
         prox = world if joint.proximal == WORLD else _as_rotation_array(orientations[joint.proximal])
         dist = _as_rotation_array(orientations[joint.distal])
-        euler = cardan_angles(relative_rotation(prox, dist), joint.sequence)
+        rel = relative_rotation(prox, dist)
+        if axes and joint.name in axes:
+            rel = axes[joint.name][0].inv() * rel * axes[joint.name][1]
+        euler = cardan_angles(rel, joint.sequence)
         locked = int(np.sum(gimbal_lock_mask(euler[:, 1], gimbal_margin)))
         if locked:
             gimbal[joint.name] = locked
@@ -421,6 +437,227 @@ def sensor_orientations_from_segments(segment_orientations: Mapping[str, Rotatio
     dict of str to Rotation (length T), for the segments in ``offsets``
     """
     return {k: segment_orientations[k] * r.inv() for k, r in offsets.items()}
+
+
+@dataclass(frozen=True)
+class Heading:
+    """Which way the demonstrator faced, and how it was found.
+
+    Attributes
+    ----------
+    rotation : Rotation (single)
+        The heading frame H, a rotation about the world's z axis.
+    method : str
+        ``"hinge"``, ``"forward"`` (a ``<segment>:<axis>`` rule), ``"world"``
+        or ``"segment frames"`` (the file's own calibrated frames).
+    detail : str
+        How, for the summary and the metadata.
+    """
+
+    rotation: Rotation
+    method: str
+    detail: str
+
+    @property
+    def degrees(self) -> float:
+        """The heading angle about z, degrees in (-180, 180]."""
+        return float(np.degrees(self.rotation.as_euler("ZYX")[0]))
+
+    def describe(self) -> str:
+        """``"hinge 37.2 deg (...)"`` for messages."""
+        return f"{self.method} {self.degrees:.1f} deg ({self.detail})"
+
+
+def _about_z(psi: float) -> Rotation:
+    return Rotation.from_euler("z", psi)
+
+
+def _cross_axis(joint) -> str:
+    """The horizontal axis perpendicular to a hinge's flexion axis (the one a hinge never turns about)."""
+    return "x" if joint.hinge == "y" else "y"
+
+
+def hinge_cross_talk(relative: Rotation, joint, psi: float) -> np.ndarray:
+    """A hinge's Cardan angle about its cross axis when the heading frame is turned by ``psi``.
+
+    With offsets computed for a heading of 0, the relative rotation of a joint
+    is ``R12_0 = H R12 H^T`` for the true heading ``H``; conjugating back by
+    ``Rz(psi)`` gives the joint's rotation for the heading ``psi``. A hinge
+    (flexion about ``joint.hinge``, rotation about the long axis z) never
+    turns about the third, horizontal, axis: that angle is the cross-talk.
+
+    Parameters
+    ----------
+    relative : Rotation, length T
+        ``R12`` computed with a heading of 0.
+    joint : JointSpec
+        A hinge (``joint.hinge`` set).
+    psi : float
+        Radians.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        Radians.
+    """
+    h = _about_z(psi)
+    euler = cardan_angles(h.inv() * relative * h, joint.sequence)
+    return euler[:, joint.angle_index(_cross_axis(joint))]
+
+
+def hinge_flexion(relative: Rotation, joint, psi: float) -> np.ndarray:
+    """The robot flexion angle (sign applied, radians) of a hinge for the heading ``psi``; shape (T,)."""
+    h = _about_z(psi)
+    dof = joint.flexion
+    euler = cardan_angles(h.inv() * relative * h, joint.sequence)
+    return dof.sign * euler[:, joint.angle_index(dof.axis)] + dof.offset
+
+
+def _flexion_range(flexion: np.ndarray) -> float:
+    lo, hi = np.percentile(flexion, [5, 95])
+    return float(hi - lo)
+
+
+def heading_from_hinges(relatives: Mapping[str, Rotation], skeleton: Skeleton,
+                        min_range: float = HINGE_MIN_RANGE) -> Heading | None:
+    """The heading from the flexion of the hinge-like joints (elbows, knees).
+
+    At the neutral pose every segment frame is the heading frame, so a
+    hinge's flexion axis, fixed in the proximal segment, points along the
+    demonstrator's lateral axis: the heading is the angle ``psi`` about the
+    vertical for which the hinges turn least about their cross axis
+    (:func:`hinge_cross_talk`, least squares over the frames from a 5 degree
+    grid start). ``psi`` and ``psi + pi`` fit equally (flexion changes sign):
+    the one whose flexion is positive on average is kept (elbows and knees
+    bend one way). Joints whose flexion range (5th to 95th percentile) is
+    below ``min_range`` are not used.
+
+    The result does not depend on the room: turning every sensor by the same
+    rotation about the vertical turns the heading by it.
+
+    Parameters
+    ----------
+    relatives : mapping of str to Rotation (length T)
+        Joint name -> ``R12`` of the skeleton's hinges, computed with a heading of 0.
+    skeleton : Skeleton
+    min_range : float
+        Radians.
+
+    Returns
+    -------
+    Heading or None
+        None when no hinge bends enough.
+    """
+    from scipy.optimize import least_squares
+
+    hinges = [j for j in skeleton.hinges if j.name in relatives]
+    if not hinges:
+        return None
+    grid = np.deg2rad(np.arange(-180.0, 180.0, 5.0))
+
+    def residuals(psi: float, joints) -> np.ndarray:
+        return np.concatenate([hinge_cross_talk(relatives[j.name], j, psi) for j in joints])
+
+    def fit(joints) -> float:
+        costs = [float(np.sum(residuals(p, joints) ** 2)) for p in grid]
+        start = float(grid[int(np.argmin(costs))])
+        psi = float(least_squares(lambda p: residuals(p[0], joints), [start], xtol=1e-15, ftol=1e-15,
+                                  gtol=1e-15).x[0])
+        flex = np.concatenate([hinge_flexion(relatives[j.name], j, psi) for j in joints])
+        return psi + np.pi if np.mean(flex) < 0 else psi
+
+    psi = fit(hinges)
+    ranges = {j.name: _flexion_range(hinge_flexion(relatives[j.name], j, psi)) for j in hinges}
+    moving = [j for j in hinges if ranges[j.name] >= min_range]
+    if not moving:
+        return None
+    if len(moving) < len(hinges):
+        psi = fit(moving)
+    psi = float(np.angle(np.exp(1j * psi)))
+    cross = np.degrees(np.sqrt(np.mean(residuals(psi, moving) ** 2)))
+    used = ", ".join(f"{j.name} {np.degrees(ranges[j.name]):.0f} deg" for j in moving)
+    return Heading(_about_z(psi), "hinge", f"flexion axis of {used}; cross-talk {cross:.1f} deg RMS")
+
+
+def _minimal_rotation(a: np.ndarray, b: np.ndarray) -> Rotation:
+    """The smallest rotation taking unit vector ``a`` to unit vector ``b``."""
+    axis = np.cross(a, b)
+    s, c = float(np.linalg.norm(axis)), float(np.dot(a, b))
+    if s < 1e-12:
+        if c > 0:
+            return Rotation.identity()
+        perp = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        return Rotation.from_rotvec(np.pi * perp / np.linalg.norm(perp))
+    return Rotation.from_rotvec(axis / s * np.arctan2(s, c))
+
+
+@dataclass(frozen=True)
+class FunctionalAxes:
+    """A hinge's flexion axis identified from the motion.
+
+    Attributes
+    ----------
+    proximal, distal : ndarray, shape (3,)
+        Unit flexion axis in the proximal and in the distal segment's frame.
+    spread : float
+        Second singular value over the first (0: the motion is a perfect
+        hinge about a well-defined axis; near 1: no axis found).
+    tilt_deg : float
+        Angle between the identified axis and the segment's axis (degrees).
+    """
+
+    proximal: np.ndarray
+    distal: np.ndarray
+    spread: float
+    tilt_deg: float
+
+
+def functional_hinge_axes(relative: Rotation, axis: str = "y") -> FunctionalAxes:
+    """The flexion axis of a hinge, in both segments' frames, from its motion.
+
+    Seel, Raisch and Schauer (Sensors 2014) identify a knee's axis from two
+    gyroscopes by asking the joint's angular velocity to lie along one axis
+    fixed in both segments. With orientations the same constraint reads
+    ``R12(t) j2 = j1`` for every frame: ``j1`` (proximal frame) and ``j2``
+    (distal frame) maximise ``sum_t j1^T R12(t) j2``, the leading singular
+    vectors of the mean rotation matrix. The sign is the one closer to the
+    segment's ``axis``.
+
+    Parameters
+    ----------
+    relative : Rotation, length T
+        The joint's ``R12`` over the motion.
+    axis : {"x", "y"}
+        The segment axis the flexion is nominally about.
+
+    Returns
+    -------
+    FunctionalAxes
+    """
+    mean = np.mean(np.atleast_3d(relative.as_matrix()), axis=0)
+    u, sv, vt = np.linalg.svd(mean)
+    j1, j2 = u[:, 0], vt[0]
+    nominal = np.eye(3)["xyz".index(axis)]
+    if np.dot(j1, nominal) < 0:
+        j1, j2 = -j1, -j2
+    tilt = float(np.degrees(np.arccos(np.clip(np.dot(j1, nominal), -1.0, 1.0))))
+    return FunctionalAxes(proximal=j1, distal=j2, spread=float(sv[1] / sv[0]), tilt_deg=tilt)
+
+
+def functional_frames(found: FunctionalAxes, axis: str = "y") -> tuple[Rotation, Rotation]:
+    """The joint frames ``(C1, C2)`` that put a hinge's flexion on the segment axis ``axis``.
+
+    ``C1`` (``C2``) is the smallest rotation taking ``axis`` to the
+    identified axis in the proximal (distal) frame; the joint's rotation
+    ``C1^T R12 C2`` then turns a pure hinge about ``axis`` only.
+    """
+    nominal = np.eye(3)["xyz".index(axis)]
+    return _minimal_rotation(nominal, found.proximal), _minimal_rotation(nominal, found.distal)
+
+
+def spread_frames(n: int, most: int = ESTIMATION_FRAMES) -> np.ndarray:
+    """Indices of at most ``most`` frames evenly spread over ``n`` (for the estimators)."""
+    return np.unique(np.linspace(0, n - 1, min(n, most)).round().astype(int))
 
 
 # ----------------------------------------------------------------------------- clocks and gaps
@@ -653,7 +890,8 @@ def align_streams(streams: Mapping[str, OrientationStream], *, rate: float | Non
 
 def joint_angles_on_clock(streams: Mapping[str, OrientationStream], grid: np.ndarray, skeleton: Skeleton,
                           offsets: Mapping[str, Rotation], *, heading: Rotation | None = None,
-                          gimbal_margin: float = GIMBAL_MARGIN, chunk: int = 4096) -> JointAngles:
+                          gimbal_margin: float = GIMBAL_MARGIN, chunk: int = 4096,
+                          axes: Mapping[str, tuple[Rotation, Rotation]] | None = None) -> JointAngles:
     """Joint angles of sensor streams on a clock, computed a window of frames at a time.
 
     For each window of ``chunk`` frames: :func:`slerp_at` each stream,
@@ -675,6 +913,8 @@ def joint_angles_on_clock(streams: Mapping[str, OrientationStream], grid: np.nda
     gimbal_margin : float
     chunk : int
         Frames per window.
+    axes : mapping, optional
+        Functional joint frames, see :func:`joint_angles_from_segment_orientations`.
 
     Returns
     -------
@@ -687,7 +927,7 @@ def joint_angles_on_clock(streams: Mapping[str, OrientationStream], grid: np.nda
         b = min(a + chunk, grid.shape[0])
         window = {seg: slerp_at(s, grid[a:b]) for seg, s in streams.items()}
         part = joint_angles_from_segment_orientations(calibrate(window, offsets), skeleton, heading=heading,
-                                                      unwrap=False, gimbal_margin=gimbal_margin)
+                                                      unwrap=False, gimbal_margin=gimbal_margin, axes=axes)
         for joint, count in part.gimbal_frames.items():
             gimbal[joint] = gimbal.get(joint, 0) + count
         if a == 0:

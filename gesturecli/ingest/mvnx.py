@@ -4,7 +4,11 @@ The file lists the segments (``<segment label="T8" id="5">``) and then the
 frames; each frame of type ``normal`` has an ``<orientation>`` element with
 4 numbers per segment, scalar first (w x y z), segment to global, and a
 ``time`` attribute in milliseconds. Calibration frames (``npose``,
-``tpose``, ``identity``, ...) are skipped. The file is parsed incrementally
+``tpose``, ``identity``, ...) are not part of the recording; their segment
+orientations are kept in each stream's ``info["poses"]`` (for
+``--calibration tpose``/``npose``). MVN's segment orientations are already
+calibrated (segment frames, not sensor frames), so the default calibration
+of an MVNX file is the file's own frames. The file is parsed incrementally
 (``xml.etree.ElementTree.iterparse``) and each frame is dropped once read,
 so memory holds only the selected segments' numbers.
 """
@@ -65,6 +69,7 @@ def read_mvnx(path: str | Path, *, select: Callable[[str], bool] | None = None) 
     version = ""
     frame_rate = float("nan")
     skipped: dict[str, int] = {}
+    poses: dict[str, np.ndarray] = {}
     times = GrowingArray(1)
     frames_idx = GrowingArray(1, dtype=np.int64)
     quats: GrowingArray | None = None
@@ -97,6 +102,9 @@ def read_mvnx(path: str | Path, *, select: Callable[[str], bool] | None = None) 
                 kind = elem.get("type", "normal")
                 if kind != "normal":
                     skipped[kind] = skipped.get(kind, 0) + 1
+                    pose = _pose(elem, len(labels))
+                    if pose is not None:
+                        poses.setdefault(kind, pose)
                 else:
                     if keep_idx is None:
                         keep_idx = _selection(labels, select, path)
@@ -132,9 +140,22 @@ def read_mvnx(path: str | Path, *, select: Callable[[str], bool] | None = None) 
             "skipped_frames": ",".join(f"{k}:{v}" for k, v in skipped.items())}
     return [
         OrientationStream(name=labels[i], time=t, quat=q[:, k][:, [1, 2, 3, 0]], source=str(path),
-                          place=place, place_label="frame", info=dict(info))
+                          place=place, place_label="frame",
+                          info={**info, "poses": {kind: v[i][[1, 2, 3, 0]] for kind, v in poses.items()}})
         for k, i in enumerate(keep_idx)
     ]
+
+
+def _pose(elem, n_segments: int) -> np.ndarray | None:
+    """The (n_segments, 4) w x y z orientations of a calibration frame, or None if unreadable."""
+    orient = next((c for c in elem if _local(c.tag) == "orientation"), None)
+    try:
+        values = np.array((orient.text or "").split(), dtype=float) if orient is not None else np.empty(0)
+    except ValueError:
+        return None
+    if n_segments == 0 or values.size != 4 * n_segments or not np.all(np.isfinite(values)):
+        return None
+    return values.reshape(n_segments, 4)
 
 
 def segment_labels(path: str | Path) -> list[str]:

@@ -8,10 +8,14 @@
 2. :func:`map_streams` assigns orientation streams to the skeleton's
    segments; the streams are cleaned and aligned on one clock
    (:func:`~.kinematics.align_streams`);
-3. calibration on the neutral pose (first frames, or a calibration
-   recording) cancels the sensors' mounting offsets;
-4. joint angles (``R12 = R01^T R02``, Cardan split, unwrap), gimbal-lock
-   warning;
+3. calibration: the file's own segment frames (MVNX), or the neutral pose
+   (first frames, a calibration recording, an MVNX ``tpose``/``npose`` frame)
+   cancels the sensors' mounting offsets; the heading (which way the
+   demonstrator faced) is estimated from the hinge joints
+   (:func:`~.kinematics.heading_from_hinges`) unless the skeleton or
+   ``--heading`` says otherwise;
+4. joint angles (``R12 = R01^T R02``, optionally in functional hinge frames,
+   Cardan split, unwrap), gimbal-lock warning;
 5. optional trimming of still frames, resampling to ``steps`` points.
 
 Kinesthetic logs skip 2-4: the encoders' angles are renamed, aligned, and
@@ -28,11 +32,12 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from gesturecli.demonstration import Demonstration, resample
 from gesturecli.errors import DataError, InputError
 from gesturecli.ingest import kinematics as kin
-from gesturecli.ingest.skeleton import Skeleton, load_skeleton, match_segment
+from gesturecli.ingest.skeleton import WORLD, Skeleton, load_skeleton, match_segment, with_heading
 from gesturecli.ingest.streams import (
     JointStream,
     NativeRate,
@@ -46,6 +51,18 @@ from gesturecli.joints import ROBOT_JOINTS
 FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv")
 ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag")
 DEFAULT_CALIBRATION_FRAMES = 10
+#: ``--calibration`` keywords: ``auto`` is ``file`` for MVNX and ``first-frames`` otherwise.
+CALIBRATION_MODES = ("auto", "file", "first-frames", "tpose", "npose")
+#: ``--clock`` choices for bags.
+CLOCKS = ("auto", "header", "record")
+#: A clock giving more samples per second than this is not plausible for a recording (Hz).
+MAX_PLAUSIBLE_RATE = 5000.0
+#: Rotation (rad) below which an orientation stream counts as constant (0.01 deg).
+CONSTANT_SPREAD = float(np.deg2rad(0.01))
+#: Shortest span (s) over which a constant orientation is refused (a fused sensor always drifts).
+CONSTANT_SPAN = 1.0
+#: Relative difference between a file's stated rate and its timestamps' rate that is warned about.
+RATE_TOLERANCE = 0.02
 #: Rotation (rad) within the calibration frames above which they are not a still pose.
 CALIBRATION_SPREAD = float(np.deg2rad(5.0))
 
@@ -69,14 +86,28 @@ class IngestOptions:
         Resample to this many points; 0 keeps the aligned native rate.
     calibration : list of Path or None
         Recording(s) of the neutral pose; default the first frames.
-    calibration_frames : int
+    calibration_mode : str
+        One of :data:`CALIBRATION_MODES` (without a calibration recording).
+    calibration_frames : int or None
+        Leading frames of the neutral pose (default
+        :data:`DEFAULT_CALIBRATION_FRAMES`; giving it selects ``first-frames``
+        for MVNX too); 0 means no re-zeroing (the sensors' own frames, as
+        ``calibration_mode="file"``).
+    heading : str or None
+        ``auto``, ``hinge``, ``world`` or ``<segment>:<axis>``; default the skeleton's rule.
+    clock : str
+        Bags: ``auto`` (header stamps, the record time where they are zero),
+        ``header`` or ``record``; see :data:`CLOCKS`.
+    allow_constant : bool
+        Accept orientation streams that never change.
     trim_still : bool
     still_threshold : float
         Radians, see :func:`~.kinematics.still_bounds`.
     max_gap : float
         Seconds, longest gap bridged.
     rate : float or None
-        MT Manager update rate when the files do not say (Hz).
+        MT Manager update rate when the files do not say (Hz); for bags, the
+        messages are taken as evenly spaced at this rate (their stamps ignored).
     mapping : dict of str to str
         Extra stream -> segment entries (``--map``), before the skeleton's.
     progress : callable or None
@@ -94,7 +125,11 @@ class IngestOptions:
     modality: str | None = None
     steps: int = 100
     calibration: list | None = None
-    calibration_frames: int = DEFAULT_CALIBRATION_FRAMES
+    calibration_mode: str = "auto"
+    calibration_frames: int | None = None
+    heading: str | None = None
+    clock: str = "auto"
+    allow_constant: bool = False
     trim_still: bool = False
     still_threshold: float = kin.STILL_THRESHOLD
     max_gap: float = kin.DEFAULT_MAX_GAP
@@ -211,11 +246,13 @@ def _formats(inputs: Sequence[str | Path], fmt: str) -> list[tuple[Path, str]]:
 
 def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None, rate: float | None = None,
                 skeleton: Skeleton | None = None, progress: Progress | None = None,
-                capacity: int | None = None) -> list:
+                capacity: int | None = None, clock: str = "auto") -> list:
     """Read every input with the reader of its format.
 
     capacity : int, optional
         Bounded bag Imu streams (see :func:`~.rosbag.read_imu_streams`).
+    clock : str
+        Bag clock, see :data:`CLOCKS`; with ``rate`` bags' messages are evenly spaced.
 
     Returns
     -------
@@ -244,7 +281,8 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
             streams.extend(mvnx.read_mvnx(path, select=select))
         elif fmt == "rosbag":
             kind = "joints" if modality == "kinesthetic" else None
-            streams.extend(rosbag.read_bag(path, kind=kind, progress=progress, capacity=capacity))
+            streams.extend(rosbag.read_bag(path, kind=kind, progress=progress, capacity=capacity,
+                                           clock=clock, rate=rate))
         elif fmt == "csv":
             streams.extend(csvfmt.read_orientation_csv(path))
         elif fmt == "joint-csv":
@@ -268,7 +306,8 @@ def _common_time_origin(streams: list) -> list:
 def _shift_origin(stream, ref: int):
     """The stream with its times counted from ``ref`` (ns), and its native gaps if decimated."""
     shift = (stream.time_origin_ns - ref) / 1e9
-    info, native = stream.info, getattr(stream, "info", {}).get("native")
+    info = stream.info
+    native = info.get("native")
     if native is not None:
         info = {**info, "native": replace(native, gap_time=native.gap_time + shift)}
     return replace(stream, time=stream.time + shift, time_origin_ns=ref, info=info)
@@ -292,9 +331,10 @@ def _join_split_recordings(streams: list) -> list:
         first = group[0]
         if any(s.info.get("native") is not None for s in group):
             first = replace(first, info={**first.info, "native": _join_native(group)})
+        values = ({"quat": np.concatenate([s.quat for s in group])} if isinstance(first, OrientationStream)
+                  else {"position": np.concatenate([s.position for s in group])})
         out.append(replace(
-            first, time=np.concatenate([s.time for s in group]),
-            quat=np.concatenate([s.quat for s in group]),
+            first, time=np.concatenate([s.time for s in group]), **values,
             place=None if any(s.place is None for s in group) else np.concatenate([s.place for s in group]),
             source=", ".join(s.source for s in group)))
     return out
@@ -438,6 +478,7 @@ class IngestResult:
     gimbal_frames: dict
     calibration: str
     trimmed: tuple[int, int] | None
+    heading: str = ""
 
 
 def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, **kwargs) -> IngestResult:
@@ -466,15 +507,19 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
     if not inputs:
         raise InputError("no input given")
     skel = opts.skeleton if isinstance(opts.skeleton, Skeleton) else load_skeleton(opts.skeleton)
-    skel = with_mapping(skel, opts.mapping)
+    skel = with_heading(with_mapping(skel, opts.mapping), opts.heading)
     if opts.steps < 0 or opts.steps == 1:
         raise DataError(f"--steps must be 0 (keep the native rate) or at least 2, got {opts.steps}")
     if opts.max_gap < 0:
         raise DataError(f"--max-gap must be positive, got {opts.max_gap}")
     formats = _formats(inputs, opts.fmt)
     capacity = (opts.capacity or stream_capacity(opts.steps)) if opts.steps else None
+    if opts.clock not in CLOCKS:
+        raise InputError(f"--clock must be one of {', '.join(CLOCKS)}, got {opts.clock!r}")
+    if opts.rate is not None and not (np.isfinite(opts.rate) and opts.rate > 0):
+        raise InputError(f"--rate must be a positive number (Hz), got {opts.rate}")
     streams = read_inputs(formats, modality=opts.modality, rate=opts.rate, skeleton=skel,
-                          progress=opts.progress, capacity=capacity)
+                          progress=opts.progress, capacity=capacity, clock=opts.clock)
     if streams and isinstance(streams[0], JointStream):
         return _ingest_joints(streams, formats, skel, opts)
     return _ingest_orientations(_segment_streams(streams, skel), formats, skel, opts)
@@ -488,37 +533,27 @@ def _segment_streams(streams: list, skel: Skeleton) -> dict[str, OrientationStre
 
 
 def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOptions) -> IngestResult:
+    _check_constant(segments, opts.allow_constant)
+    check_clocks(list(segments.values()))
     grid, gaps = kin.clock_and_gaps(list(segments.values()), max_gap=opts.max_gap)
     _warn_short_overlap(list(segments.values()), grid)
     rate = 1.0 / float(grid[1] - grid[0])
     n = grid.shape[0]
-    if opts.calibration:
-        cal_formats = _formats(opts.calibration, opts.fmt)
-        cal_streams = read_inputs(cal_formats, rate=opts.rate, skeleton=skel)
-        cal = kin.align_streams(_segment_streams(cal_streams, skel), max_gap=opts.max_gap)
-        frames, neutral_pose = cal.time.shape[0], cal.orientations
-        calibration = "file " + ", ".join(str(p) for p, _ in cal_formats)
-    else:
-        frames = min(opts.calibration_frames, n)
-        neutral_pose = {seg: kin.slerp_at(s, grid[:frames]) for seg, s in segments.items()}
-        calibration = f"first {frames} frames ({frames / rate:.3g} s)"
-    neutral = kin.neutral_orientations(neutral_pose, frames)
-    _check_still(neutral_pose, frames, calibration)
-    heading = kin.heading_from_neutral(neutral, skel.heading)
+    neutral, calibration = _neutral_pose(segments, grid, skel, opts)
+    heading = find_heading(segments, grid, skel, neutral, skel.heading)
+    offsets = (kin.mounting_offsets(neutral, heading.rotation) if neutral is not None
+               else {seg: Rotation.identity() for seg in segments})
+    axes, functional = _functional_axes(segments, grid, skel, offsets)
     decimated = [len(s) for s in segments.values() if s.info.get("native") is not None]
     if decimated and n > max(decimated):  # decimated streams: angles on a clock as coarse as them
         every = -(-n // max(decimated))
         grid, rate, n = grid[::every], rate / every, -(-n // every)
-    angles = kin.joint_angles_on_clock(segments, grid, skel, kin.mounting_offsets(neutral, heading),
-                                       heading=heading)
+    angles = kin.joint_angles_on_clock(segments, grid, skel, offsets, heading=heading.rotation, axes=axes)
     for joint, count in angles.gimbal_frames.items():
         warnings.warn(f"joint {joint}: middle Cardan angle within "
                       f"{np.degrees(kin.GIMBAL_MARGIN):.0f} deg of +-90 deg (gimbal lock) in {count} of "
                       f"{n} frames; its angles there are unreliable", stacklevel=2)
-    if gaps:
-        longest = max(gaps, key=lambda g: g.duration)
-        warnings.warn(f"bridged {len(gaps)} gap(s) by interpolation; longest "
-                      f"{longest.duration:.3g} s in {longest.stream} after {longest.place}", stacklevel=2)
+    _warn_gaps(gaps)
     sources = sorted({s.source for s in segments.values()})
     readers = sorted({s.info.get("reader", "") for s in segments.values()})
     meta = {
@@ -526,14 +561,216 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
         "skeleton": f"{skel.name} ({skel.source})",
         "calibration": calibration,
         "calibration_heading": skel.heading,
+        "heading_method": heading.method,
+        "heading_deg": heading.degrees,
+        "heading": heading.detail,
+        "functional_axes": json.dumps(functional, sort_keys=True),
         "sensors": json.dumps({seg: s.label for seg, s in segments.items()}, sort_keys=True),
+        "time_source": "; ".join(sorted({str(s.info.get("time_source", "")) for s in segments.values()})),
         "gimbal_lock_frames": json.dumps(angles.gimbal_frames, sort_keys=True),
         "gaps_bridged": len(gaps),
         "longest_gap_s": max((g.duration for g in gaps), default=0.0),
     }
     recorded = np.ones(len(angles.joint_names), dtype=bool)
     return _finish(grid, angles.angles, angles.joint_names, recorded, "sensors", sources,
-                   meta, opts, rate, gaps, angles.gimbal_frames, calibration, len(formats))
+                   meta, opts, rate, gaps, angles.gimbal_frames, calibration, len(formats),
+                   heading=heading.describe())
+
+
+def _calibration_mode(segments: dict, opts: IngestOptions) -> str:
+    """``file``, ``first-frames``, ``tpose`` or ``npose`` (``auto``: file for MVNX, else first-frames)."""
+    mode = opts.calibration_mode
+    if mode not in CALIBRATION_MODES:
+        raise InputError(f"--calibration must be a recording or one of {', '.join(CALIBRATION_MODES)}, "
+                         f"got {mode!r}")
+    if mode == "auto":
+        mvnx = all(s.info.get("reader") == "mvnx" for s in segments.values())
+        mode = "file" if mvnx and opts.calibration_frames is None else "first-frames"
+    if mode == "first-frames" and opts.calibration_frames == 0:
+        mode = "file"
+    return mode
+
+
+def _neutral_pose(segments: dict, grid: np.ndarray, skel: Skeleton,
+                  opts: IngestOptions) -> tuple[dict | None, str]:
+    """The neutral orientation of each sensor (None: no re-zeroing) and how it was found."""
+    if opts.calibration_frames is not None and opts.calibration_frames < 0:
+        raise DataError(f"--calibration-frames must be 0 (no re-zeroing) or more, got {opts.calibration_frames}")
+    if opts.calibration:
+        cal_formats = _formats(opts.calibration, opts.fmt)
+        cal_streams = read_inputs(cal_formats, rate=opts.rate, skeleton=skel, clock=opts.clock)
+        cal = kin.align_streams(_segment_streams(cal_streams, skel), max_gap=opts.max_gap)
+        frames, pose = cal.time.shape[0], cal.orientations
+        what = "file " + ", ".join(str(p) for p, _ in cal_formats)
+    else:
+        mode = _calibration_mode(segments, opts)
+        if mode == "file":
+            return None, "the recording's own frames (no re-zeroing)"
+        if mode in ("tpose", "npose"):
+            return _pose_frame(segments, mode), f"the file's {mode} frame"
+        rate = 1.0 / float(grid[1] - grid[0])
+        wanted = DEFAULT_CALIBRATION_FRAMES if opts.calibration_frames is None else opts.calibration_frames
+        frames = min(wanted, grid.shape[0])
+        pose = {seg: kin.slerp_at(s, grid[:frames]) for seg, s in segments.items()}
+        what = f"first {frames} frames ({frames / rate:.3g} s)"
+    _check_still(pose, frames, what)
+    return kin.neutral_orientations(pose, frames), what
+
+
+def _pose_frame(segments: dict, kind: str) -> dict:
+    """Each segment's orientation in the MVNX calibration frame ``kind``."""
+    out = {}
+    for seg, s in segments.items():
+        poses = s.info.get("poses") or {}
+        if kind not in poses:
+            have = ", ".join(sorted(poses)) or "none"
+            raise DataError(f"--calibration {kind}: {s.label} has no '{kind}' frame (calibration frames in "
+                            f"the file: {have})")
+        out[seg] = Rotation.from_quat(poses[kind])
+    return out
+
+
+def find_heading(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict | None,
+                 rule: str) -> kin.Heading:
+    """The heading frame by the rule ``auto``, ``hinge``, ``world`` or ``<segment>:<axis>``.
+
+    ``auto``: from the hinge joints (:func:`~.kinematics.heading_from_hinges`)
+    when they bend enough, else the skeleton's ``forward`` rule; with the
+    file's own segment frames (``neutral`` None) the hinges cannot give it and
+    ``auto`` takes the forward rule, else the x axis of the segment the
+    heading frame's joints turn (MVN segment frames have x forward).
+
+    Raises
+    ------
+    DataError
+        When no rule applies: the message says what to add to the skeleton.
+    """
+    if rule == WORLD:
+        return kin.Heading(Rotation.identity(), "world", "the demonstrator faced the world's x axis")
+    if ":" in rule:
+        return _forward(segments, grid, neutral, rule, "the skeleton's or --heading rule")
+    if neutral is None:
+        if rule == "hinge":
+            raise DataError("--heading hinge needs re-zeroed sensors (--calibration first-frames or a "
+                            "recording); with the file's own segment frames use auto, world or "
+                            "<segment>:<axis>")
+        roots = [j.distal for j in skel.joints if j.proximal == WORLD and j.distal in segments]
+        if skel.forward:
+            return _forward(segments, grid, None, skel.forward, "the skeleton's forward rule")
+        if not roots:
+            return kin.Heading(Rotation.identity(), "world", "no joint uses the heading frame")
+        return _forward(segments, grid, None, f"{roots[0]}:x", "the file's segment frames, x forward")
+    rels = _hinge_rotations(segments, grid, skel, neutral)
+    found = kin.heading_from_hinges(rels, skel)
+    if found is not None:
+        return found
+    moving = (f"its hinge joints ({', '.join(j.name for j in skel.hinges)}) bend less than "
+              f"{np.degrees(kin.HINGE_MIN_RANGE):.0f} deg" if skel.hinges else "it declares no hinge joint")
+    if rule == "auto" and skel.forward:
+        return _forward(segments, grid, neutral, skel.forward, f"the skeleton's forward rule ({moving})")
+    roots = [j.distal for j in skel.joints if j.proximal == WORLD and j.distal in segments]
+    if rule == "auto" and roots and all(s.info.get("reader") == "mvnx" for s in segments.values()):
+        return _forward(segments, grid, neutral, f"{roots[0]}:x", f"MVN segment frames, x forward ({moving})")
+    raise DataError(
+        f"cannot tell which way the demonstrator faced: skeleton {skel.name} {moving}; mark the elbows or "
+        "knees with hinge = \"y\" in the skeleton's [[joints]] and record them bending, or add "
+        "[calibration] forward = \"<segment>:<axis>\" (a sensor axis pointing forward), or pass "
+        "--heading world if the demonstrator faced the world's x axis"
+    )
+
+
+def _forward(segments: dict, grid: np.ndarray, neutral: dict | None, rule: str, why: str) -> kin.Heading:
+    pose = neutral
+    if pose is None or rule.partition(":")[0] not in pose:
+        frames = grid[:min(DEFAULT_CALIBRATION_FRAMES, grid.shape[0])]
+        pose = {seg: kin.slerp_at(s, frames).mean() for seg, s in segments.items()}
+    return kin.Heading(kin.heading_from_neutral(pose, rule), "forward", f"{rule}, {why}")
+
+
+def _segment_window(segments: dict, grid: np.ndarray, wanted: set, offsets: dict) -> dict:
+    """Calibrated orientations of the ``wanted`` segments on frames spread over the clock."""
+    times = grid[kin.spread_frames(grid.shape[0])]
+    return kin.calibrate({seg: kin.slerp_at(segments[seg], times) for seg in wanted}, 
+                         {seg: offsets[seg] for seg in wanted})
+
+
+def _hinge_rotations(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict) -> dict:
+    """``R12`` of the skeleton's hinges with a heading of 0, on frames spread over the recording."""
+    hinges = [j for j in skel.hinges if j.proximal in segments and j.distal in segments]
+    if not hinges:
+        return {}
+    wanted = {s for j in hinges for s in (j.proximal, j.distal)}
+    offsets = kin.mounting_offsets({s: neutral[s] for s in wanted}, Rotation.identity())
+    window = _segment_window(segments, grid, wanted, offsets)
+    return {j.name: kin.relative_rotation(window[j.proximal], window[j.distal]) for j in hinges}
+
+
+def _functional_axes(segments: dict, grid: np.ndarray, skel: Skeleton, offsets: dict) -> tuple[dict, dict]:
+    """Functional frames of the skeleton's ``functional`` hinges, and what was found (for the metadata)."""
+    joints = [j for j in skel.hinges if j.functional]
+    if not joints:
+        return {}, {}
+    wanted = {s for j in joints for s in (j.proximal, j.distal)}
+    window = _segment_window(segments, grid, wanted, offsets)
+    axes, found = {}, {}
+    for j in joints:
+        rel = kin.relative_rotation(window[j.proximal], window[j.distal])
+        fa = kin.functional_hinge_axes(rel, j.hinge)
+        c1, c2 = kin.functional_frames(fa, j.hinge)
+        flexion = kin.cardan_angles(c1.inv() * rel * c2, j.sequence)[:, j.angle_index(j.hinge)]
+        lo, hi = np.percentile(flexion, [5, 95])
+        if hi - lo < kin.HINGE_MIN_RANGE:
+            warnings.warn(f"joint {j.name}: bends only {np.degrees(hi - lo):.0f} deg, too little to identify "
+                          "its flexion axis; the segments' axes are used", stacklevel=3)
+            continue
+        axes[j.name] = (c1, c2)
+        found[j.name] = {"tilt_deg": round(fa.tilt_deg, 2), "spread": round(fa.spread, 4),
+                         "proximal": [round(float(v), 4) for v in fa.proximal],
+                         "distal": [round(float(v), 4) for v in fa.distal]}
+    return axes, found
+
+
+def _check_constant(segments: dict, allow: bool) -> None:
+    """Refuse (or, with ``allow``, warn about) orientation streams that never change."""
+    for seg, s in segments.items():
+        if len(s) < 2 or float(s.time[-1] - s.time[0]) < CONSTANT_SPAN:
+            continue
+        rot = s.rotations()
+        if float(np.max((rot[0].inv() * rot).magnitude())) < CONSTANT_SPREAD:
+            msg = (f"{s.label} (segment '{seg}'): orientation is constant over the whole recording "
+                   f"({len(s)} samples); is this the raw topic?")
+            if not allow:
+                raise DataError(msg + " (--allow-constant to ingest it anyway)")
+            warnings.warn(msg, stacklevel=3)
+
+
+def check_clocks(streams: list) -> None:
+    """Say which clock a bag's streams use when it is not their header stamps, and warn when no
+    clock is plausible (more than :data:`MAX_PLAUSIBLE_RATE` samples per second)."""
+    seen: dict[tuple[str, str], list] = {}
+    for s in streams:
+        seen.setdefault((s.source, str(s.info.get("time_source", ""))), []).append(s)
+    for (source, clock), group in seen.items():
+        s = group[0]
+        names = s.name if len(group) == 1 else f"{len(group)} streams ({s.name}, ...)"
+        if clock.startswith("bag record time (header.stamp is zero)"):
+            warnings.warn(f"{source}: header.stamp is zero in every message of {names}; using the bag's "
+                          "record time (--clock record to choose it, --rate HZ to give the rate)", stacklevel=3)
+        if len(s) < 3:
+            continue
+        span = float(s.time[-1] - s.time[0])
+        rate = (len(s) - 1) / span if span > 0 else float("inf")
+        if rate > MAX_PLAUSIBLE_RATE:
+            warnings.warn(f"{source}: {len(s)} samples of {names} span {span * 1e3:.3g} ms on the "
+                          f"{clock or 'file clock'} ({rate:.4g} Hz): not a plausible clock; give the rate "
+                          "with --rate HZ (bags: or --clock header|record)", stacklevel=3)
+
+
+def _warn_gaps(gaps: list) -> None:
+    if gaps:
+        longest = max(gaps, key=lambda g: g.duration)
+        warnings.warn(f"bridged {len(gaps)} gap(s) by interpolation; longest "
+                      f"{longest.duration:.3g} s in {longest.stream} after {longest.place}", stacklevel=3)
 
 
 def _warn_short_overlap(streams: list, grid: np.ndarray) -> None:
@@ -581,8 +818,10 @@ def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) 
         warnings.warn(f"logged joint(s) not in skeleton {skel.name}, ignored: {', '.join(unknown[:8])}",
                       stacklevel=2)
     order = [j for j in names if j in by_joint]
+    check_clocks([by_joint[j] for j in order])
     time, pos, gaps = kin.align_joint_streams([by_joint[j] for j in order], max_gap=opts.max_gap)
     _warn_short_overlap([by_joint[j] for j in order], time)
+    _warn_gaps(gaps)
     angles = np.full((time.shape[0], len(names)), np.nan)
     for k, j in enumerate(order):
         angles[:, names.index(j)] = pos[:, k]
@@ -595,14 +834,16 @@ def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) 
         "calibration": "none (encoder angles)",
         "joints_renamed": json.dumps({k: v for k, v in skel.rename.items()
                                       if any(s.name == k for s in streams)}, sort_keys=True),
+        "time_source": "; ".join(sorted({str(by_joint[j].info.get("time_source", "")) for j in order})),
         "gaps_bridged": len(gaps),
+        "longest_gap_s": max((g.duration for g in gaps), default=0.0),
     }
     return _finish(time, angles, names, recorded, "kinesthetic", sources, meta, opts, rate, gaps, {},
                    meta["calibration"], len(formats))
 
 
 def _finish(time, angles, names, recorded, modality, sources, meta, opts: IngestOptions, rate: float,
-            gaps, gimbal, calibration, n_inputs) -> IngestResult:
+            gaps, gimbal, calibration, n_inputs, heading: str = "none (encoder angles)") -> IngestResult:
     start = float(time[0])
     trimmed = None
     if opts.trim_still:
@@ -632,4 +873,4 @@ def _finish(time, angles, names, recorded, modality, sources, meta, opts: Ingest
     return IngestResult(demonstration=demo, reader=meta["reader"], n_inputs=n_inputs,
                         native_rate=float(rate), native_samples=int(meta["native_samples"]),
                         gaps=list(gaps), gimbal_frames=dict(gimbal), calibration=calibration,
-                        trimmed=trimmed)
+                        trimmed=trimmed, heading=heading)

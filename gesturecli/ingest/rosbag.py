@@ -11,7 +11,9 @@ Two message types are read:
 * ``sensor_msgs/JointState``: one joint stream per joint name (positions).
 
 Time is ``header.stamp`` when the publisher filled it, else the time the
-message was recorded. Messages are read one at a time and only a few
+message was recorded (``clock="auto"``); ``clock="header"`` or ``"record"``
+takes one of them for every message, and ``rate`` ignores both (the
+messages of each stream evenly spaced at that rate). Messages are read one at a time and only a few
 numbers per message are kept in flat arrays (no Python object per
 message), so memory is a few tens of bytes per message; with ``capacity``
 each Imu stream is a bounded
@@ -115,13 +117,14 @@ class _ImuAccumulator:
     ``capacity`` a :class:`DecimatingAccumulator` of that many rows is used.
     """
 
-    __slots__ = ("ns", "quat", "flagged", "zero_stamps", "bounded")
+    __slots__ = ("ns", "quat", "flagged", "zero_stamps", "count", "bounded")
 
     def __init__(self, capacity: int | None = None) -> None:
         self.ns = array("q")
         self.quat = array("d")
         self.flagged = 0
         self.zero_stamps = 0
+        self.count = 0
         self.bounded = DecimatingAccumulator(capacity) if capacity else None
 
     def add(self, stamp: int, quat: tuple) -> None:
@@ -198,7 +201,8 @@ def read_joint_states(path: str | Path, *, topics: list[str] | None = None,
 
 
 def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | None = None,
-             progress: Progress | None = None, capacity: int | None = None) -> list:
+             progress: Progress | None = None, capacity: int | None = None,
+             clock: str = "auto", rate: float | None = None) -> list:
     """Read a bag's Imu or JointState topics, opening it once.
 
     Parameters
@@ -210,6 +214,11 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
     progress : callable, optional
     capacity : int, optional
         Bounded Imu streams, see :func:`read_imu_streams` (JointState topics are kept whole).
+    clock : {"auto", "header", "record"}
+        ``header.stamp`` (``auto``: the record time where the stamp is zero) or the record time.
+    rate : float, optional
+        Messages per second: each stream's messages are evenly spaced at this
+        rate from the bag's start, their stamps ignored.
 
     Returns
     -------
@@ -233,9 +242,10 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
             raise InputError(f"{path}: no {what} topic; it has {_describe(reader)}")
         done = [0]
         try:
+            stamp = _Stamper(clock, rate, int(reader.start_time))
             if kind == "imu":
-                return _read_imu(reader, path, conns, progress, done, capacity)
-            return _read_joints(reader, path, conns, progress, done)
+                return _read_imu(reader, path, conns, progress, done, capacity, stamp)
+            return _read_joints(reader, path, conns, progress, done, stamp)
         except (InputError, DataError):
             raise
         except (ValueError, struct.error) as exc:
@@ -247,10 +257,44 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
         reader.close()
 
 
+class _Stamper:
+    """The time (ns) of a message from its header stamp, its record time or its number."""
+
+    def __init__(self, clock: str = "auto", rate: float | None = None, start_ns: int = 0) -> None:
+        if clock not in ("auto", "header", "record"):
+            raise InputError(f"--clock must be auto, header or record, got {clock!r}")
+        if rate is not None and not (np.isfinite(rate) and rate > 0):
+            raise InputError(f"--rate must be a positive number of messages per second, got {rate}")
+        self.clock, self.rate, self.start_ns = clock, rate, start_ns
+
+    def __call__(self, header_ns: int, rec_ns: int, count: int) -> tuple[int, bool]:
+        """(time in ns, whether the record time stood in for a zero header stamp)."""
+        if self.rate is not None:
+            return self.start_ns + int(round(count * 1e9 / self.rate)), False
+        if self.clock == "record":
+            return rec_ns, False
+        if header_ns == 0 and self.clock == "auto":
+            return rec_ns, True
+        return header_ns, False
+
+    def source(self, zero_stamps: int, n: int) -> str:
+        """What the stream's time is, for ``info["time_source"]``."""
+        if self.rate is not None:
+            return f"message number at {self.rate:g} Hz (--rate)"
+        if self.clock == "record":
+            return "bag record time (--clock record)"
+        if zero_stamps == n and n:
+            return "bag record time (header.stamp is zero)"
+        if zero_stamps:
+            return f"header.stamp (record time for {zero_stamps} message(s) without one)"
+        return "header.stamp"
+
+
 def _read_imu(reader, path: Path, conns, progress, done: list,
-              capacity: int | None = None) -> list[OrientationStream]:
+              capacity: int | None = None, stamper: _Stamper | None = None) -> list[OrientationStream]:
     total = sum(c.msgcount for c in conns)
     start_ns = int(reader.start_time)
+    stamper = stamper or _Stamper(start_ns=start_ns)
     fast = _ImuDecoder(ros2=reader.is2)
     decoders: dict[int, Callable] = {}
     streams: dict[tuple[str, bytes], _ImuAccumulator] = {}
@@ -264,10 +308,9 @@ def _read_imu(reader, path: Path, conns, progress, done: list,
         acc = streams.get(key)
         if acc is None:
             acc = streams[key] = _ImuAccumulator(capacity)
-        stamp = sec * 1_000_000_000 + nsec
-        if stamp == 0:  # publisher left header.stamp empty: the record time stands in
-            stamp = rec_ns
-            acc.zero_stamps += 1
+        stamp, zero = stamper(sec * 1_000_000_000 + nsec, rec_ns, acc.count)
+        acc.count += 1
+        acc.zero_stamps += zero  # publisher left header.stamp empty: the record time stands in
         if values[4] == -1.0:  # orientation_covariance[0] = -1: no orientation estimate
             acc.add(stamp, _NAN4)
             acc.flagged += 1
@@ -281,7 +324,7 @@ def _read_imu(reader, path: Path, conns, progress, done: list,
     per_topic: dict[str, int] = {}
     for topic, _ in streams:
         per_topic[topic] = per_topic.get(topic, 0) + 1
-    return [_imu_stream(path, topic, frame, acc, start_ns, per_topic[topic] > 1)
+    return [_imu_stream(path, topic, frame, acc, start_ns, per_topic[topic] > 1, stamper)
             for (topic, frame), acc in streams.items()]
 
 
@@ -300,7 +343,7 @@ def _choose_decoder(reader, fast: _ImuDecoder, raw: bytes, msgtype: str) -> Call
 
 
 def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, start_ns: int,
-                split: bool) -> OrientationStream:
+                split: bool, stamper: _Stamper) -> OrientationStream:
     frame_id = frame.decode("utf-8", errors="replace")
     place = native = None
     if acc.bounded is not None:
@@ -315,12 +358,7 @@ def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, star
         no_orientation = bool(acc.flagged == n or np.all(zero | np.isnan(quat[:, 0])))
     else:  # decimated: only valid samples were kept, and they were counted
         no_orientation = acc.flagged == n or native.samples == 0
-    if acc.zero_stamps == n:
-        source = "bag record time (header.stamp is zero)"
-    elif acc.zero_stamps:
-        source = f"header.stamp (record time for {acc.zero_stamps} message(s) without one)"
-    else:
-        source = "header.stamp"
+    source = stamper.source(acc.zero_stamps, n)
     name = f"{topic}:{frame_id}" if split else topic
     info = {"reader": "rosbag", "time_source": source, "topic": topic, "frame_id": frame_id,
             "no_orientation": no_orientation}
@@ -334,23 +372,27 @@ def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, star
                              aliases=(frame_id,) if frame_id else (), info=info, time_origin_ns=start_ns)
 
 
-def _read_joints(reader, path: Path, conns, progress, done: list) -> list[JointStream]:
+def _read_joints(reader, path: Path, conns, progress, done: list,
+                 stamper: _Stamper | None = None) -> list[JointStream]:
     total = sum(c.msgcount for c in conns)
     start_ns = int(reader.start_time)
+    stamper = stamper or _Stamper(start_ns=start_ns)
     acc: dict[str, tuple[array, array, array]] = {}
+    zeros: dict[str, int] = {}
     for conn, rec_ns, raw in reader.messages(connections=conns):
         msg = reader.deserialize(raw, conn.msgtype)
         done[0] += 1
-        names, pos = list(msg.name), np.asarray(msg.position, dtype=float)
+        names, pos = [str(n) for n in msg.name], np.asarray(msg.position, dtype=float)
         if len(names) != pos.size:
             raise InputError(f"{path}: JointState message {done[0]} on {conn.topic} has "
                              f"{len(names)} names but {pos.size} positions")
-        ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-        ns = ns if ns else rec_ns
+        header_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
         for name, value in zip(names, pos.tolist()):
             bucket = acc.get(name)
             if bucket is None:
                 bucket = acc[name] = (array("q"), array("d"), array("q"))
+            ns, zero = stamper(header_ns, rec_ns, len(bucket[0]))
+            zeros[name] = zeros.get(name, 0) + zero
             bucket[0].append(ns)
             bucket[1].append(value)
             bucket[2].append(done[0])
@@ -362,7 +404,8 @@ def _read_joints(reader, path: Path, conns, progress, done: list) -> list[JointS
         JointStream(name=name, time=(np.frombuffer(ns, dtype=np.int64) - start_ns) / 1e9,
                     position=np.frombuffer(pos, dtype=np.float64).copy(), source=str(path),
                     place=np.frombuffer(idx, dtype=np.int64).copy(), place_label="JointState message",
-                    time_origin_ns=start_ns)
+                    time_origin_ns=start_ns,
+                    info={"reader": "rosbag", "time_source": stamper.source(zeros[name], len(ns))})
         for name, (ns, pos, idx) in acc.items()
     ]
 

@@ -11,6 +11,9 @@ A skeleton (TOML, schema in ``docs/skeleton.md``) declares
   neutral heading frame), the Cardan sequence (``XYZ``, the paper's), and for
   each kept angle the robot joint it becomes, with a sign and an offset:
   ``robot = sign * angle + offset``;
+* which joints are **hinge-like** (elbows, knees: ``hinge = "y"`` names the
+  flexion angle) and whether their flexion axis is identified from the motion
+  (``functional = true``);
 * the **calibration** heading rule and the **kinesthetic** rename table.
 
 This module reads and validates the file into frozen dataclasses; it does no
@@ -21,7 +24,7 @@ from __future__ import annotations
 
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from gesturecli.errors import InputError
@@ -29,16 +32,19 @@ from gesturecli.joints import ROBOT_JOINTS
 
 #: Reserved proximal name: the neutral heading frame found by calibration.
 WORLD = "world"
+#: Heading rules: estimated (hinge joints, then the forward rule), from the hinge joints only,
+#: or the world's x axis; ``"<segment>:<axis>"`` is the other form.
+HEADING_METHODS = ("auto", "hinge", WORLD)
 #: Skeletons shipped with the package, by name.
-SHIPPED = ("default", "mvn")
+SHIPPED = ("default", "mvn", "leg")
 
 _AXES = ("x", "y", "z")
 _TOP_KEYS = {"name", "description", "extends", "segments", "sensors", "joints", "calibration",
              "kinesthetic"}
-_JOINT_KEYS = {"name", "proximal", "distal", "sequence", "dofs"}
+_JOINT_KEYS = {"name", "proximal", "distal", "sequence", "dofs", "hinge", "functional"}
 _DOF_KEYS = {"angle", "robot_joint", "sign", "offset", "offset_deg"}
 _SEGMENT_KEYS = {"aliases"}
-_CALIBRATION_KEYS = {"heading"}
+_CALIBRATION_KEYS = {"heading", "forward"}
 _KINESTHETIC_KEYS = {"rename"}
 
 
@@ -57,13 +63,27 @@ class DofSpec:
 
 @dataclass(frozen=True)
 class JointSpec:
-    """An anatomical joint: the distal segment's rotation in the proximal one's frame."""
+    """An anatomical joint: the distal segment's rotation in the proximal one's frame.
+
+    ``hinge`` names the Cardan angle (``"x"`` or ``"y"``, horizontal at the
+    neutral pose) that is the flexion of a hinge-like joint (elbow, knee):
+    such joints give the heading (:func:`~.kinematics.heading_from_hinges`).
+    ``functional`` replaces the segments' axes by the flexion axis identified
+    from the motion (:func:`~.kinematics.functional_hinge_axes`).
+    """
 
     name: str
     proximal: str
     distal: str
     sequence: str = "XYZ"
     dofs: tuple[DofSpec, ...] = ()
+    hinge: str = ""
+    functional: bool = False
+
+    @property
+    def flexion(self) -> DofSpec | None:
+        """The kept angle that is the hinge's flexion (None when not a hinge or not kept)."""
+        return next((d for d in self.dofs if d.axis == self.hinge), None) if self.hinge else None
 
     def angle_index(self, axis: str) -> int:
         """Position of a rotation axis (``"x"``, ``"y"`` or ``"z"``) in :attr:`sequence`."""
@@ -84,7 +104,11 @@ class Skeleton:
     joints : tuple of JointSpec
         In file order; a segment is the distal of at most one joint.
     heading : str
-        Calibration heading rule: ``"world"`` or ``"<segment>:<axis>"``.
+        Calibration heading rule: ``"auto"`` (default: from the hinge joints,
+        else the ``forward`` rule), ``"hinge"``, ``"world"`` or ``"<segment>:<axis>"``.
+    forward : str
+        ``"<segment>:<axis>"`` rule used by ``"auto"`` when no hinge joint moves
+        enough (empty: none).
     rename : dict of str to str
         Kinesthetic joint name in a log -> robot joint name.
     source : str
@@ -96,9 +120,15 @@ class Skeleton:
     segments: dict[str, tuple[str, ...]]
     sensors: dict[str, str]
     joints: tuple[JointSpec, ...]
-    heading: str = WORLD
+    heading: str = "auto"
     rename: dict[str, str] = field(default_factory=dict)
     source: str = ""
+    forward: str = ""
+
+    @property
+    def hinges(self) -> tuple[JointSpec, ...]:
+        """Hinge-like joints between two segments whose flexion angle is kept."""
+        return tuple(j for j in self.joints if j.flexion is not None and j.proximal != WORLD)
 
     @property
     def robot_joints(self) -> tuple[str, ...]:
@@ -270,8 +300,11 @@ def _build(data: dict, source: str, base: Skeleton | None) -> Skeleton:
 
     # calibration
     calib = _check_keys(data.get("calibration", {}), _CALIBRATION_KEYS, f"{where}: [calibration]")
-    heading = calib.get("heading", base.heading if base else WORLD)
+    heading = calib.get("heading", base.heading if base else "auto")
     _check_heading(heading, where, segments)
+    forward = calib.get("forward", base.forward if base else "")
+    if forward:
+        _check_heading(forward, where, segments, key="forward", methods=())
 
     # kinesthetic
     kin = _check_keys(data.get("kinesthetic", {}), _KINESTHETIC_KEYS, f"{where}: [kinesthetic]")
@@ -286,7 +319,8 @@ def _build(data: dict, source: str, base: Skeleton | None) -> Skeleton:
     if not isinstance(name, str) or not isinstance(description, str):
         raise InputError(f"{where}: 'name' and 'description' must be strings")
     return Skeleton(name=name, description=description, segments=segments, sensors=sensors,
-                    joints=joint_list, heading=heading, rename=rename, source=source)
+                    joints=joint_list, heading=heading, rename=rename, source=source,
+                    forward=forward)
 
 
 def _build_joint(raw: dict, jw: str, segments: dict) -> JointSpec:
@@ -338,8 +372,21 @@ def _build_joint(raw: dict, jw: str, segments: dict) -> JointSpec:
     axes = [d.axis for d in dofs]
     if len(set(axes)) != len(axes):
         raise InputError(f"{jw}: the same angle is kept twice ({axes})")
+    hinge = raw.get("hinge", "")
+    if hinge not in ("", "x", "y"):
+        raise InputError(f"{jw}: hinge must be 'x' or 'y' (the flexion angle, about an axis that is "
+                         f"horizontal at the neutral pose), got {hinge!r}")
+    if hinge and hinge not in axes:
+        raise InputError(f"{jw}: hinge = {hinge!r} but that angle is not kept in 'dofs'")
+    functional = raw.get("functional", False)
+    if not isinstance(functional, bool):
+        raise InputError(f"{jw}: functional must be true or false, got {functional!r}")
+    if functional and not hinge:
+        raise InputError(f"{jw}: functional = true needs hinge = 'x' or 'y' (the flexion angle)")
+    if hinge and raw["proximal"] == WORLD:
+        raise InputError(f"{jw}: a hinge joint needs two segments, not '{WORLD}'")
     return JointSpec(name=name, proximal=raw["proximal"], distal=raw["distal"], sequence=sequence,
-                     dofs=tuple(dofs))
+                     dofs=tuple(dofs), hinge=hinge, functional=functional)
 
 
 def _check_tree(joints: tuple[JointSpec, ...], where: str, segments: dict) -> None:
@@ -362,15 +409,32 @@ def _check_tree(joints: tuple[JointSpec, ...], where: str, segments: dict) -> No
             pending.remove(j)
 
 
-def _check_heading(heading: object, where: str, segments: dict) -> None:
-    if heading == WORLD:
+def _check_heading(heading: object, where: str, segments: dict, key: str = "heading",
+                   methods: tuple[str, ...] = HEADING_METHODS) -> None:
+    if heading in methods:
         return
     if isinstance(heading, str) and ":" in heading:
         seg, _, axis = heading.partition(":")
         if seg in segments and axis in ("x", "y", "z", "-x", "-y", "-z"):
             return
-    raise InputError(f"{where}: [calibration] heading must be 'world' or '<segment>:<axis>' "
+    allowed = "".join(f"'{m}', " for m in methods)
+    place = f"{where}: [calibration] {key}" if key != "heading" or where != "--heading" else "--heading"
+    raise InputError(f"{place} must be {allowed}or '<segment>:<axis>' "
                      f"with axis x, y, z, -x, -y or -z, got {heading!r}")
+
+
+def with_heading(skeleton: Skeleton, rule: str | None) -> Skeleton:
+    """The skeleton with its heading rule replaced by ``rule`` (``--heading``); None keeps it.
+
+    Raises
+    ------
+    InputError
+        When ``rule`` is not ``auto``, ``hinge``, ``world`` or ``<segment>:<axis>``.
+    """
+    if rule is None:
+        return skeleton
+    _check_heading(rule, "--heading", skeleton.segments)
+    return replace(skeleton, heading=rule)
 
 
 # ----------------------------------------------------------------------------- stream matching

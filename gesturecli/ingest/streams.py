@@ -104,6 +104,8 @@ class JointStream(_Located):
     place_label : str
     time_origin_ns : int, optional
         Absolute time (ns) that ``time`` counts from, when known (bags).
+    info : dict
+        Reader notes (time source, ...).
     """
 
     name: str
@@ -113,6 +115,7 @@ class JointStream(_Located):
     place: np.ndarray | None = None
     place_label: str = "sample"
     time_origin_ns: int | None = None
+    info: dict = field(default_factory=dict)
 
 
 
