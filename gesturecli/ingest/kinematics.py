@@ -54,6 +54,8 @@ STILL_THRESHOLD = 0.05
 GAP_FACTOR = 1.5
 #: Flexion range (rad, 5th to 95th percentile) a hinge joint needs to give the heading or its axis (20 deg).
 HINGE_MIN_RANGE = float(np.deg2rad(20.0))
+#: Cross-talk (rad RMS) above which the hinges' motion is not hinge-like enough to give the heading (20 deg).
+HINGE_MAX_CROSS = float(np.deg2rad(20.0))
 #: Frames used to estimate the heading and the functional axes (evenly spread over the recording).
 ESTIMATION_FRAMES = 2000
 
@@ -519,7 +521,8 @@ def _flexion_range(flexion: np.ndarray) -> float:
 
 
 def heading_from_hinges(relatives: Mapping[str, Rotation], skeleton: Skeleton,
-                        min_range: float = HINGE_MIN_RANGE) -> Heading | None:
+                        min_range: float = HINGE_MIN_RANGE,
+                        max_cross: float = HINGE_MAX_CROSS) -> tuple[Heading | None, str]:
     """The heading from the flexion of the hinge-like joints (elbows, knees).
 
     At the neutral pose every segment frame is the heading frame, so a
@@ -530,7 +533,8 @@ def heading_from_hinges(relatives: Mapping[str, Rotation], skeleton: Skeleton,
     grid start). ``psi`` and ``psi + pi`` fit equally (flexion changes sign):
     the one whose flexion is positive on average is kept (elbows and knees
     bend one way). Joints whose flexion range (5th to 95th percentile) is
-    below ``min_range`` are not used.
+    below ``min_range`` are not used, and a fit whose cross-talk stays above
+    ``max_cross`` (RMS) is refused: the motion is not hinge-like.
 
     The result does not depend on the room: turning every sensor by the same
     rotation about the vertical turns the heading by it.
@@ -540,19 +544,21 @@ def heading_from_hinges(relatives: Mapping[str, Rotation], skeleton: Skeleton,
     relatives : mapping of str to Rotation (length T)
         Joint name -> ``R12`` of the skeleton's hinges, computed with a heading of 0.
     skeleton : Skeleton
-    min_range : float
+    min_range, max_cross : float
         Radians.
 
     Returns
     -------
-    Heading or None
-        None when no hinge bends enough.
+    heading : Heading or None
+        None when no hinge bends enough or the fit is poor.
+    reason : str
+        Why not, when None ("" otherwise).
     """
     from scipy.optimize import least_squares
 
     hinges = [j for j in skeleton.hinges if j.name in relatives]
     if not hinges:
-        return None
+        return None, "it declares no hinge joint"
     grid = np.deg2rad(np.arange(-180.0, 180.0, 5.0))
 
     def residuals(psi: float, joints) -> np.ndarray:
@@ -570,13 +576,18 @@ def heading_from_hinges(relatives: Mapping[str, Rotation], skeleton: Skeleton,
     ranges = {j.name: _flexion_range(hinge_flexion(relatives[j.name], j, psi)) for j in hinges}
     moving = [j for j in hinges if ranges[j.name] >= min_range]
     if not moving:
-        return None
+        return None, (f"its hinge joints ({', '.join(j.name for j in hinges)}) bend less than "
+                      f"{np.degrees(min_range):.0f} deg")
     if len(moving) < len(hinges):
         psi = fit(moving)
     psi = float(np.angle(np.exp(1j * psi)))
-    cross = np.degrees(np.sqrt(np.mean(residuals(psi, moving) ** 2)))
+    cross = float(np.sqrt(np.mean(residuals(psi, moving) ** 2)))
     used = ", ".join(f"{j.name} {np.degrees(ranges[j.name]):.0f} deg" for j in moving)
-    return Heading(_about_z(psi), "hinge", f"flexion axis of {used}; cross-talk {cross:.1f} deg RMS")
+    if cross > max_cross:
+        return None, (f"its hinge joints ({used}) do not move like hinges (cross-talk "
+                      f"{np.degrees(cross):.0f} deg RMS at best)")
+    return Heading(_about_z(psi), "hinge",
+                   f"flexion axis of {used}; cross-talk {np.degrees(cross):.1f} deg RMS"), ""
 
 
 def _minimal_rotation(a: np.ndarray, b: np.ndarray) -> Rotation:
@@ -647,12 +658,16 @@ def functional_hinge_axes(relative: Rotation, axis: str = "y") -> FunctionalAxes
 def functional_frames(found: FunctionalAxes, axis: str = "y") -> tuple[Rotation, Rotation]:
     """The joint frames ``(C1, C2)`` that put a hinge's flexion on the segment axis ``axis``.
 
-    ``C1`` (``C2``) is the smallest rotation taking ``axis`` to the
-    identified axis in the proximal (distal) frame; the joint's rotation
-    ``C1^T R12 C2`` then turns a pure hinge about ``axis`` only.
+    After calibration the two segment frames coincide at the neutral pose
+    (``R12 = I``), where the hinge axis is one vector in both: the mean of the
+    two identified axes. ``C1 = C2 = C`` is the smallest rotation taking
+    ``axis`` to it, so the joint's rotation ``C^T R12 C`` is still the
+    identity at the neutral pose and a pure hinge turns about ``axis`` only.
     """
     nominal = np.eye(3)["xyz".index(axis)]
-    return _minimal_rotation(nominal, found.proximal), _minimal_rotation(nominal, found.distal)
+    mean = found.proximal + found.distal
+    c = _minimal_rotation(nominal, mean / np.linalg.norm(mean))
+    return c, c
 
 
 def spread_frames(n: int, most: int = ESTIMATION_FRAMES) -> np.ndarray:

@@ -635,10 +635,11 @@ def find_heading(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict
     """The heading frame by the rule ``auto``, ``hinge``, ``world`` or ``<segment>:<axis>``.
 
     ``auto``: from the hinge joints (:func:`~.kinematics.heading_from_hinges`)
-    when they bend enough, else the skeleton's ``forward`` rule; with the
-    file's own segment frames (``neutral`` None) the hinges cannot give it and
-    ``auto`` takes the forward rule, else the x axis of the segment the
-    heading frame's joints turn (MVN segment frames have x forward).
+    when they bend enough and like hinges, else the skeleton's ``forward``
+    rule. MVN segment frames, and any file's own segment frames (``neutral``
+    None, where the hinges cannot give it), are anatomical: ``auto`` takes the
+    forward rule, else the x axis of the segment turned by the heading
+    frame's joint (the torso).
 
     Raises
     ------
@@ -649,30 +650,26 @@ def find_heading(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict
         return kin.Heading(Rotation.identity(), "world", "the demonstrator faced the world's x axis")
     if ":" in rule:
         return _forward(segments, grid, neutral, rule, "the skeleton's or --heading rule")
+    roots = [j.distal for j in skel.joints if j.proximal == WORLD and j.distal in segments]
+    mvn = all(s.info.get("reader") == "mvnx" for s in segments.values())
+    if neutral is None and rule == "hinge":
+        raise DataError("--heading hinge needs re-zeroed sensors (--calibration first-frames or a "
+                        "recording); with the file's own segment frames use auto, world or "
+                        "<segment>:<axis>")
+    if rule == "auto" and skel.forward and (mvn or neutral is None):
+        return _forward(segments, grid, neutral, skel.forward, "the skeleton's forward rule")
+    if rule == "auto" and roots and (mvn or neutral is None):
+        return _forward(segments, grid, neutral, f"{roots[0]}:x",
+                        "MVN segment frames, x forward" if mvn else "the file's segment frames, x forward")
     if neutral is None:
-        if rule == "hinge":
-            raise DataError("--heading hinge needs re-zeroed sensors (--calibration first-frames or a "
-                            "recording); with the file's own segment frames use auto, world or "
-                            "<segment>:<axis>")
-        roots = [j.distal for j in skel.joints if j.proximal == WORLD and j.distal in segments]
-        if skel.forward:
-            return _forward(segments, grid, None, skel.forward, "the skeleton's forward rule")
-        if not roots:
-            return kin.Heading(Rotation.identity(), "world", "no joint uses the heading frame")
-        return _forward(segments, grid, None, f"{roots[0]}:x", "the file's segment frames, x forward")
-    rels = _hinge_rotations(segments, grid, skel, neutral)
-    found = kin.heading_from_hinges(rels, skel)
+        return kin.Heading(Rotation.identity(), "world", "no joint uses the heading frame")
+    found, why = kin.heading_from_hinges(_hinge_rotations(segments, grid, skel, neutral), skel)
     if found is not None:
         return found
-    moving = (f"its hinge joints ({', '.join(j.name for j in skel.hinges)}) bend less than "
-              f"{np.degrees(kin.HINGE_MIN_RANGE):.0f} deg" if skel.hinges else "it declares no hinge joint")
     if rule == "auto" and skel.forward:
-        return _forward(segments, grid, neutral, skel.forward, f"the skeleton's forward rule ({moving})")
-    roots = [j.distal for j in skel.joints if j.proximal == WORLD and j.distal in segments]
-    if rule == "auto" and roots and all(s.info.get("reader") == "mvnx" for s in segments.values()):
-        return _forward(segments, grid, neutral, f"{roots[0]}:x", f"MVN segment frames, x forward ({moving})")
+        return _forward(segments, grid, neutral, skel.forward, f"the skeleton's forward rule ({why})")
     raise DataError(
-        f"cannot tell which way the demonstrator faced: skeleton {skel.name} {moving}; mark the elbows or "
+        f"cannot tell which way the demonstrator faced: skeleton {skel.name}: {why}; mark the elbows or "
         "knees with hinge = \"y\" in the skeleton's [[joints]] and record them bending, or add "
         "[calibration] forward = \"<segment>:<axis>\" (a sensor axis pointing forward), or pass "
         "--heading world if the demonstrator faced the world's x axis"
@@ -690,7 +687,7 @@ def _forward(segments: dict, grid: np.ndarray, neutral: dict | None, rule: str, 
 def _segment_window(segments: dict, grid: np.ndarray, wanted: set, offsets: dict) -> dict:
     """Calibrated orientations of the ``wanted`` segments on frames spread over the clock."""
     times = grid[kin.spread_frames(grid.shape[0])]
-    return kin.calibrate({seg: kin.slerp_at(segments[seg], times) for seg in wanted}, 
+    return kin.calibrate({seg: kin.slerp_at(segments[seg], times) for seg in wanted},
                          {seg: offsets[seg] for seg in wanted})
 
 

@@ -141,6 +141,7 @@ def read_mtmanager(path: str | Path, *, rate: float | None = None,
         quat = _ned_to_enu(quat)
     header_rate = _header_rate(header_lines)
     time, time_source = _time(data[:, n_orient], data[:, n_orient + 1], header_rate or rate, path)
+    _check_stated_rate(path, time, header_rate, time_source)
     info = {"reader": "xsens", "orientation": kind, "time_source": time_source,
             "coordinate_system": coord or "unknown"}
     if header_rate:
@@ -211,6 +212,21 @@ def _header_rate(header_lines: list[str]) -> float | None:
             if value > 0:
                 return value
     return None
+
+
+def _check_stated_rate(path: Path, time: np.ndarray, stated: float | None, source: str,
+                       tolerance: float = 0.02) -> None:
+    """Warn when the timestamps' rate differs from the rate the header states by more than ``tolerance``."""
+    if not stated or source != "SampleTimeFine" or time.size < 3:
+        return
+    steps = np.diff(time[np.isfinite(time)])
+    steps = steps[steps > 0]
+    if not steps.size:
+        return
+    measured = 1.0 / float(np.median(steps))
+    if abs(measured - stated) > tolerance * stated:
+        warnings.warn(f"{path}: the header states {stated:g} Hz but SampleTimeFine gives {measured:.4g} Hz "
+                      "(median step); the timestamps are used", stacklevel=3)
 
 
 def unwrap_counter(counter: np.ndarray, modulus: float) -> np.ndarray:
