@@ -176,10 +176,11 @@ def now_iso() -> str:
 def _complete_postures(demo: Demonstration) -> np.ndarray:
     """Joint angles of a resampled demonstration that a batch fit can use."""
     if demo.is_partial:
-        missing = np.asarray(demo.joint_names)[~demo.recorded]
+        missing = [n for n, r in zip(demo.joint_names, demo.recorded) if not r]
         if not np.all(np.isfinite(demo.angles)):
             raise DataError(
-                f"{demo.source or 'a demonstration'} did not record joints {list(missing)}; "
+                f"{demo.metadata.get('file') or demo.source or 'a demonstration'} did not record joints "
+                f"{', '.join(missing)}; "
                 "a batch fit needs every joint: fit on a complete demonstration, then "
                 "`gesturecli update` with this one (it fills the missing joints from the model)"
             )

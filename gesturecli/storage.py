@@ -223,6 +223,7 @@ def read_demonstration(path: str | Path) -> Demonstration:
         msg = str(exc)
         raise DataError(msg if str(p) in msg else f"{p}: {msg}") from None
     demo.metadata["file_sha256"] = file_sha256(p)
+    demo.metadata["file"] = str(p)  # the path the user gave, for messages (not written back)
     return demo
 
 
@@ -347,7 +348,7 @@ def _write_demo_h5(demo: Demonstration, path: Path) -> None:
         f.attrs["modality"] = demo.modality
         f.attrs["gesture"] = demo.gesture
         f.attrs["source"] = demo.source
-        meta = {k: v for k, v in demo.metadata.items() if k != "file_sha256"}
+        meta = {k: v for k, v in demo.metadata.items() if k not in ("file_sha256", "file")}
         f.attrs["metadata"] = json.dumps(meta, sort_keys=True, default=str)
         t = f.create_dataset("time", data=demo.time)
         t.attrs["units"] = "s"
@@ -368,7 +369,7 @@ def _write_demo_csv(demo: Demonstration, path: Path) -> None:
             missing = [n for n, r in zip(demo.joint_names, demo.recorded) if not r]
             fh.write(f"# unrecorded: {','.join(missing)}\n")
         for key, value in sorted(demo.metadata.items()):
-            if key != "file_sha256" and "\n" not in str(value) and ":" not in key:
+            if key not in ("file_sha256", "file") and "\n" not in str(value) and ":" not in key:
                 fh.write(f"# {key}: {value}\n")
         writer = csv.writer(fh, lineterminator="\n")
         writer.writerow(["time", *demo.joint_names])

@@ -734,8 +734,8 @@ def _check_constant(segments: dict, allow: bool) -> None:
             continue
         rot = s.rotations()
         if float(np.max((rot[0].inv() * rot).magnitude())) < CONSTANT_SPREAD:
-            msg = (f"{s.label} (segment '{seg}'): orientation is constant over the whole recording "
-                   f"({len(s)} samples); is this the raw topic?")
+            msg = (f"{s.label}, segment '{seg}', {len(s)} samples: orientation is constant over the "
+                   "whole recording; is this the raw topic?")
             if not allow:
                 raise DataError(msg + " (--allow-constant to ingest it anyway)")
             warnings.warn(msg, stacklevel=3)
