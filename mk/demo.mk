@@ -17,8 +17,10 @@ GESTURE_DIRS ?= $(sort $(patsubst $(SD)/%/,%,$(wildcard $(SD)/[0-9][0-9]-*/)))
 SLOTS := 1 2 3 4 5 6
 
 INGEST       = $(GCLI) ingest --quiet --trim-still --gesture $*
-# The demonstrator holds the neutral pose for 0.4-0.5 s before each sensor recording.
-INGEST_SENSE = $(INGEST) --calibration-frames 40
+# The demonstrator holds the neutral pose for 0.4-0.5 s before each sensor recording, facing the
+# world's x axis (docs/sample-data.md): --heading world says so (gesture 08 barely bends the elbows,
+# so the default heading estimate from the hinges would refuse it).
+INGEST_SENSE = $(INGEST) --calibration-frames 40 --heading world
 
 DEMOS      := $(foreach g,$(GESTURE_DIRS),$(foreach i,$(SLOTS),$(OUT)/$(g)/demo-$(i).h5))
 MODELS     := $(foreach m,direct generative,$(foreach g,$(GESTURE_DIRS),$(OUT)/$(g)/$(m).h5))

@@ -157,3 +157,23 @@ def test_tpose_and_npose_calibration_frames(realdata, v4):
 
     with pytest.raises(DataError, match="no 'npose' frame"):
         ingest([v4], skeleton="mvn", steps=0, calibration_mode="npose")
+
+
+def test_mvn_skeleton_elbow_flexion_is_mvn_xzy_flexion(v4):
+    """The shipped mvn skeleton (file frames turned by frame_deg) gives MVN's jointAngleXZY elbow flexion."""
+    joints, _, xzy, _ = _mvn(v4)
+    labels = [j[0] for j in joints]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        demo = ingest([v4], skeleton="mvn", steps=0).demonstration
+    for side in ("left", "right"):
+        ours = np.degrees(demo.angles[:, demo.joint_names.index(f"{side[0]}_elbow_flexion")])
+        ref = xzy[:, labels.index(f"j{side.capitalize()}Elbow"), 2]
+        assert np.max(np.abs(ours - ref)) < 0.5  # measured: under 0.05 deg
+    # and not with the raw T-pose-aligned frames (no frame_deg): flexion is then about another axis
+    plain = _skeleton([("jLeftElbow", "LeftUpperArm", "LeftForeArm")])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        raw = ingest([v4], skeleton=plain, steps=0).demonstration
+    ref = xzy[:, labels.index("jLeftElbow"), 2]
+    assert np.max(np.abs(np.degrees(raw.angles[:, raw.joint_names.index("jLeftElbow_y")]) - ref)) > 5

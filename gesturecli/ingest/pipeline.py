@@ -542,7 +542,7 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
     neutral, calibration = _neutral_pose(segments, grid, skel, opts)
     heading = find_heading(segments, grid, skel, neutral, skel.heading)
     offsets = (kin.mounting_offsets(neutral, heading.rotation) if neutral is not None
-               else {seg: Rotation.identity() for seg in segments})
+               else file_frames(segments, skel))
     axes, functional = _functional_axes(segments, grid, skel, offsets)
     decimated = [len(s) for s in segments.values() if s.info.get("native") is not None]
     if decimated and n > max(decimated):  # decimated streams: angles on a clock as coarse as them
@@ -577,6 +577,12 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
                    heading=heading.describe())
 
 
+def file_frames(segments: dict, skel: Skeleton) -> dict:
+    """Offsets with the file's own segment frames: the skeleton's ``frame_deg`` rotations, else identity."""
+    return {seg: Rotation.from_euler("XYZ", skel.frames[seg], degrees=True) if seg in skel.frames
+            else Rotation.identity() for seg in segments}
+
+
 def _calibration_mode(segments: dict, opts: IngestOptions) -> str:
     """``file``, ``first-frames``, ``tpose`` or ``npose`` (``auto``: file for MVNX, else first-frames)."""
     mode = opts.calibration_mode
@@ -605,6 +611,11 @@ def _neutral_pose(segments: dict, grid: np.ndarray, skel: Skeleton,
     else:
         mode = _calibration_mode(segments, opts)
         if mode == "file":
+            old = sorted({s.source for s in segments.values() if s.info.get("mvnx_version") == "3"})
+            if old:
+                warnings.warn(f"{old[0]}: MVNX version 3, whose arm segment frames are not those of version 4 "
+                              "(its tpose frame puts the upper arms 90 deg from T8); check the arm angles, "
+                              "or use --calibration npose or first-frames", stacklevel=3)
             return None, "the recording's own frames (no re-zeroing)"
         if mode in ("tpose", "npose"):
             return _pose_frame(segments, mode), f"the file's {mode} frame"

@@ -43,7 +43,7 @@ _TOP_KEYS = {"name", "description", "extends", "segments", "sensors", "joints", 
              "kinesthetic"}
 _JOINT_KEYS = {"name", "proximal", "distal", "sequence", "dofs", "hinge", "functional"}
 _DOF_KEYS = {"angle", "robot_joint", "sign", "offset", "offset_deg"}
-_SEGMENT_KEYS = {"aliases"}
+_SEGMENT_KEYS = {"aliases", "frame_deg"}
 _CALIBRATION_KEYS = {"heading", "forward"}
 _KINESTHETIC_KEYS = {"rename"}
 
@@ -109,6 +109,11 @@ class Skeleton:
     forward : str
         ``"<segment>:<axis>"`` rule used by ``"auto"`` when no hinge joint moves
         enough (empty: none).
+    frames : dict of str to tuple of float
+        Segment -> intrinsic XYZ angles (degrees) of the rotation from a file's
+        own segment frame to the skeleton's (used with ``--calibration file``:
+        MVN's arm frames are aligned in the T-pose, the skeleton's in the
+        neutral pose).
     rename : dict of str to str
         Kinesthetic joint name in a log -> robot joint name.
     source : str
@@ -124,6 +129,7 @@ class Skeleton:
     rename: dict[str, str] = field(default_factory=dict)
     source: str = ""
     forward: str = ""
+    frames: dict[str, tuple[float, float, float]] = field(default_factory=dict)
 
     @property
     def hinges(self) -> tuple[JointSpec, ...]:
@@ -258,6 +264,7 @@ def _build(data: dict, source: str, base: Skeleton | None) -> Skeleton:
 
     # segments
     segments: dict[str, tuple[str, ...]] = dict(base.segments) if base else {}
+    frames: dict[str, tuple[float, float, float]] = dict(base.frames) if base else {}
     raw_segments = data.get("segments", {})
     if not isinstance(raw_segments, dict):
         raise InputError(f"{where}: [segments] must be a table of segment tables")
@@ -265,6 +272,15 @@ def _build(data: dict, source: str, base: Skeleton | None) -> Skeleton:
         if seg == WORLD:
             raise InputError(f"{where}: [segments]: '{WORLD}' is reserved for the calibrated heading frame")
         spec = _check_keys(spec, _SEGMENT_KEYS, f"{where}: [segments.{seg}]")
+        if "frame_deg" in spec:
+            frame = spec["frame_deg"]
+            if not (isinstance(frame, list) and len(frame) == 3
+                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in frame)):
+                raise InputError(f"{where}: [segments.{seg}] frame_deg must be three numbers (intrinsic "
+                                 "x, y, z rotations in degrees)")
+            frames[seg] = (float(frame[0]), float(frame[1]), float(frame[2]))
+        if "aliases" not in spec and seg in segments:
+            continue  # an extending skeleton that only sets the frame keeps the base's aliases
         aliases = spec.get("aliases", [])
         if not isinstance(aliases, list) or not all(isinstance(a, str) and tokens(a) for a in aliases):
             raise InputError(f"{where}: [segments.{seg}] aliases must be a list of non-empty names")
@@ -320,7 +336,7 @@ def _build(data: dict, source: str, base: Skeleton | None) -> Skeleton:
         raise InputError(f"{where}: 'name' and 'description' must be strings")
     return Skeleton(name=name, description=description, segments=segments, sensors=sensors,
                     joints=joint_list, heading=heading, rename=rename, source=source,
-                    forward=forward)
+                    forward=forward, frames=frames)
 
 
 def _build_joint(raw: dict, jw: str, segments: dict) -> JointSpec:
