@@ -34,8 +34,8 @@ def gcli(*args) -> int:
 
 def _ingest(src: Path, out: Path, label: str, sensors: bool, skeleton: Path | None = None) -> None:
     args = ["ingest", src, "-o", out, "--gesture", label, "--trim-still", "--quiet"]
-    if sensors:
-        args += ["--calibration-frames", "40"]
+    if sensors:  # as mk/demo.mk: the simulated demonstrator faces the world's x axis
+        args += ["--calibration-frames", "40", "--heading", "world"]
     if skeleton is not None:
         args += ["--skeleton", skeleton]
     assert gcli(*args) == 0
