@@ -26,6 +26,7 @@ from gesturecli.ingest import kinematics as kin
 from gesturecli.ingest import xsens
 from gesturecli.ingest.pipeline import ingest
 from gesturecli.ingest.skeleton import load_skeleton, skeleton_from_dict
+from gesturecli.sampledata.recording import orientation_noise
 
 LEG_FILES = ("MT_012005D6_031-000_00B421AF.txt", "MT_012005D6_031-000_00B4227B.txt")
 LEG_MAP = {"00B421AF": "shank", "00B4227B": "thigh"}  # opensim-core's XsensDataReader test
@@ -133,8 +134,8 @@ def _chain_skeleton(kind: str, functional: bool):
     })
 
 
-def _chain_recording(kind: str, seed: int, n: int = 400):
-    """Sensors of a thigh/shank (or upper arm/forearm) whose hinge axis is 3 to 6 deg off y."""
+def _chain_recording(kind: str, seed: int, n: int = 400, noise: bool = True):
+    """Noisy sensors of a thigh/shank (or upper arm/forearm) whose hinge axis is 3 to 6 deg off y."""
     rng = np.random.default_rng(seed)
     s = np.clip((np.arange(n) - 30) / (n - 60), 0, 1)
     flexion = np.radians(rng.uniform(60, 110)) * np.sin(np.pi * s) ** 2 * (0.8 + 0.2 * np.sin(6 * s))
@@ -149,24 +150,43 @@ def _chain_recording(kind: str, seed: int, n: int = 400):
     dist = prox * Rotation.from_rotvec(sign * flexion[:, None] * axis)
     offsets = [Rotation.random(random_state=int(rng.integers(1 << 30))) for _ in range(2)]
     names = ("thigh", "shank") if kind == "leg" else ("upper_arm", "forearm")
-    sensors = {names[0]: prox * offsets[0].inv(), names[1]: dist * offsets[1].inv()}
+    # each sensor's orientation filter errs by 1.5 deg RMS (the paper's X-Sens precision)
+    errs = [orientation_noise(rng, n) if noise else Rotation.identity(n) for _ in range(2)]
+    sensors = {names[0]: errs[0] * prox * offsets[0].inv(), names[1]: errs[1] * dist * offsets[1].inv()}
     return np.arange(n) / 100.0, sensors, flexion
 
 
 @pytest.mark.parametrize("kind", ["leg", "arm"])
 @pytest.mark.parametrize("seed", range(4))
 def test_synthetic_hinge_with_a_tilted_axis(tmp_path, kind, seed):
-    t, sensors, flexion = _chain_recording(kind, seed)
-    demo = _ingest_csv(tmp_path, "f", t, sensors, skeleton=_chain_skeleton(kind, True)).demonstration
-    names = list(demo.joint_names)
-    angle = {k: demo.angles[:, names.index(k)] for k in ("flexion", "cross_x", "cross_z")}
+    """Exact orientations: flexion within 2 deg of the truth and cross-talk under 5 deg, every frame."""
+    t, sensors, flexion = _chain_recording(kind, seed, noise=False)
+    err = _hinge_errors(tmp_path, kind, t, sensors, flexion, functional=True)
+    assert np.max(np.abs(err["flexion"])) < 2 and np.max(np.abs(err["cross"])) < 5  # measured 0.00, 0.00
+    # the segments' own axes: the flexion is still right, the tilt leaks (measured up to 5.5 deg)
+    plain = _hinge_errors(tmp_path, kind, t, sensors, flexion, functional=False)
+    assert np.max(np.abs(plain["flexion"])) < 2 and np.max(np.abs(plain["cross"])) > 1
+
+
+@pytest.mark.parametrize("kind", ["leg", "arm"])
+@pytest.mark.parametrize("seed", range(4))
+def test_synthetic_hinge_with_sensor_noise(tmp_path, kind, seed):
+    """Sensors erring by 1.5 deg RMS each: cross-talk under 5 deg on every frame, and the flexion
+    as good as the two sensors allow (their relative error is about 2.1 deg RMS)."""
+    t, sensors, flexion = _chain_recording(kind, seed, noise=True)
+    err = _hinge_errors(tmp_path, kind, t, sensors, flexion, functional=True)
+    assert np.sqrt(np.mean(err["flexion"] ** 2)) < 3  # measured 2.1 deg RMS at most
+    assert np.max(np.abs(err["cross"])) < 5  # measured 4.0 deg at most
+
+
+def _hinge_errors(tmp_path, kind, t, sensors, flexion, functional: bool) -> dict:
+    """Errors (deg) of the recovered flexion and the cross-talk (both other angles, stacked)."""
+    demo = _ingest_csv(tmp_path, "h", t, sensors, skeleton=_chain_skeleton(kind, functional)).demonstration
     assert demo.metadata["heading_method"] == "hinge"
-    assert np.max(np.abs(np.degrees(angle["flexion"] - flexion))) < 2
-    assert np.max(np.abs(np.degrees(angle["cross_x"]))) < 5
-    assert np.max(np.abs(np.degrees(angle["cross_z"]))) < 5
-    # the segments' own axes (no functional axis): the flexion is still right, the tilt leaks
-    plain = _ingest_csv(tmp_path, "p", t, sensors, skeleton=_chain_skeleton(kind, False)).demonstration
-    assert np.max(np.abs(np.degrees(plain.angles[:, names.index("flexion")] - flexion))) < 2
+    names = list(demo.joint_names)
+    a = np.degrees(demo.angles)
+    return {"flexion": a[:, names.index("flexion")] - np.degrees(flexion),
+            "cross": np.r_[a[:, names.index("cross_x")], a[:, names.index("cross_z")]]}
 
 
 # ----------------------------------------------------------------------------- the estimators
