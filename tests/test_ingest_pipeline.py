@@ -248,7 +248,8 @@ def test_map_option_selects_mvn_segments(tmp_path, theta):
     quats = np.stack([r.as_quat() for r in sensors.values()], axis=1)
     p = H.write_mvnx(tmp_path / "s.mvnx", labels, quats, rate=10.0)
     mapping = dict(zip(labels, sensors))
-    demo = ingest([p], steps=0, calibration_frames=2, mapping=mapping).demonstration
+    # sensor-like orientations in an MVNX file: the MVN-frame heading rule does not apply
+    demo = ingest([p], steps=0, calibration_frames=2, mapping=mapping, heading="world").demonstration
     np.testing.assert_allclose(demo.angles, theta[::10], atol=1e-9)
 
 
