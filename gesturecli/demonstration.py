@@ -207,7 +207,7 @@ def check_same_joints(demos: list[Demonstration], expected: tuple[str, ...] | No
             if not detail:
                 detail.append("same joints in another order")
             raise DataError(
-                f"joints of {demo.source or 'a demonstration'} differ from {what}: "
+                f"joints of {demo.metadata.get('file') or demo.source or 'a demonstration'} differ from {what}: "
                 + "; ".join(detail)
             )
     return names
