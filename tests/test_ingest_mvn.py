@@ -169,7 +169,7 @@ def test_mvn_skeleton_elbow_flexion_is_mvn_xzy_flexion(v4):
     for side in ("left", "right"):
         ours = np.degrees(demo.angles[:, demo.joint_names.index(f"{side[0]}_elbow_flexion")])
         ref = xzy[:, labels.index(f"j{side.capitalize()}Elbow"), 2]
-        assert np.max(np.abs(ours - ref)) < 0.5  # measured: under 0.05 deg
+        assert np.max(np.abs(ours - ref)) < 0.5  # measured: 0.0002 deg
     # and not with the raw T-pose-aligned frames (no frame_deg): flexion is then about another axis
     plain = _skeleton([("jLeftElbow", "LeftUpperArm", "LeftForeArm")])
     with warnings.catch_warnings():
