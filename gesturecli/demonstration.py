@@ -63,6 +63,11 @@ class Demonstration:
     source: str = ""
     metadata: dict = field(default_factory=dict)
 
+    @property
+    def label(self) -> str:
+        """The file the demonstration was read from (``metadata["file"]``), else its source, for messages."""
+        return str(self.metadata.get("file") or self.source)
+
     def __post_init__(self) -> None:
         time = np.asarray(self.time, dtype=float)
         angles = np.asarray(self.angles, dtype=float)
@@ -207,7 +212,7 @@ def check_same_joints(demos: list[Demonstration], expected: tuple[str, ...] | No
             if not detail:
                 detail.append("same joints in another order")
             raise DataError(
-                f"joints of {demo.metadata.get('file') or demo.source or 'a demonstration'} differ from {what}: "
+                f"joints of {demo.label or 'a demonstration'} differ from {what}: "
                 + "; ".join(detail)
             )
     return names
@@ -239,7 +244,7 @@ def common_recorded_joints(demos: list[Demonstration]) -> tuple[str, ...]:
         shared &= set(recorded_joints(d))
     names = tuple(n for n in recorded_joints(demos[0]) if n in shared)
     if not names:
-        which = "; ".join(f"{d.source or f'demonstration {i + 1}'} recorded {joint_list(recorded_joints(d))}"
+        which = "; ".join(f"{d.label or f'demonstration {i + 1}'} recorded {joint_list(recorded_joints(d))}"
                           for i, d in enumerate(demos))
         raise DataError(
             f"the demonstrations have no recorded joint in common ({which}); give them the same "
@@ -284,7 +289,7 @@ def select_joints(demo: Demonstration, names) -> Demonstration:
             recorded[j] = demo.recorded[index[n]]
     if not recorded.any():
         raise DataError(
-            f"{demo.source or 'the demonstration'} recorded none of the joints {joint_list(names)} "
+            f"{demo.label or 'the demonstration'} recorded none of the joints {joint_list(names)} "
             f"(it recorded {joint_list(recorded_joints(demo))}); rename its joints when ingesting "
             "(gesturecli ingest --rename OLD=NEW, or a skeleton's [kinesthetic.rename] table)"
         )

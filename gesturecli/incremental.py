@@ -316,7 +316,7 @@ def update_model(
     before = average_log_likelihood(model.gmm, x_new)
     threshold = recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood
     if before < threshold and not force:
-        which = demo.metadata.get("file") or demo.source or "the demonstration"
+        which = demo.label or "the demonstration"
         raise NotRecognisedError(
             f"the model '{model.gesture or 'unnamed'}' does not recognise {which}: "
             f"its average log-likelihood {before:.2f} is below the threshold {threshold:.2f} "

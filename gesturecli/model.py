@@ -188,8 +188,7 @@ def _complete_postures(demo: Demonstration) -> np.ndarray:
         missing = [n for n, r in zip(demo.joint_names, demo.recorded) if not r]
         if not np.all(np.isfinite(demo.angles)):
             raise DataError(
-                f"{demo.metadata.get('file') or demo.source or 'a demonstration'} did not record joints "
-                f"{joint_list(missing)}; "
+                f"{demo.label or 'a demonstration'} did not record joints {joint_list(missing)}; "
                 "a batch fit needs every joint it learns: leave them out of --joints (by default "
                 "fit learns the joints every demonstration recorded), or fit without this "
                 "demonstration and `gesturecli update` with it (the model fills its missing joints)"
@@ -242,7 +241,7 @@ def model_joints(demos: list[Demonstration], joints=None) -> tuple[str, ...]:
         missing = [n for n in names if n not in have]
         if missing:
             raise DataError(
-                f"--joints: {d.source or f'demonstration {i + 1}'} did not record "
+                f"--joints: {d.label or f'demonstration {i + 1}'} did not record "
                 f"{joint_list(missing)} (it recorded {joint_list(recorded_joints(d))}); leave "
                 "them out of --joints, or rename the demonstration's joints when ingesting "
                 "(gesturecli ingest --rename OLD=NEW)"
@@ -574,14 +573,14 @@ def complete_demonstration(model: GestureModel, demo: Demonstration) -> Demonstr
         aligned = select_joints(demo, model.joint_names)
     except DataError:
         raise DataError(
-            f"{demo.source or 'the demonstration'} recorded none of the model's joints "
+            f"{demo.label or 'the demonstration'} recorded none of the model's joints "
             f"({joint_list(model.joint_names)}; it recorded {joint_list(recorded_joints(demo))}): "
             "rename its joints when ingesting (gesturecli ingest --rename OLD=NEW, or a "
             "skeleton's [kinesthetic.rename] table), or fit the model with --joints"
         ) from None
     if extra:
         warnings.warn(
-            f"{demo.source or 'the demonstration'}: joints the model does not have, ignored: "
+            f"{demo.label or 'the demonstration'}: joints the model does not have, ignored: "
             f"{joint_list(extra)}",
             stacklevel=2,
         )

@@ -149,7 +149,7 @@ def test_joint_names_in_errors_are_plain_text(tmp_path):
     H.write_joint_bag(tmp_path / "k.bag", t, {"r_elbow_flexion": t, "r_hand": 0 * t}, ros2=False)
     demo = tmp_path / "k.h5"
     assert run_cli("ingest", tmp_path / "k.bag", "-o", demo).returncode == 0
-    proc = run_cli("fit", demo, "-o", tmp_path / "m.h5")
+    proc = run_cli("fit", demo, "-o", tmp_path / "m.h5", "--joints", "head_pan,r_hand")
     assert proc.returncode != 0
-    assert "np.str_" not in proc.stderr and "head_pan" in proc.stderr
-    assert str(demo) in proc.stderr
+    assert "np.str_" not in proc.stderr and "did not record head_pan" in proc.stderr
+    assert str(demo) in proc.stderr and "k.bag" not in proc.stderr  # the file given, not its origin
