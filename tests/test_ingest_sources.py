@@ -20,7 +20,10 @@ from conftest import assert_clean_error, run_cli
 
 KUKA = ("jointstate", "kuka_honeypot_test.bag")
 ROS2_JS = ("rosbag2-jointstate", "ats_ros2bag_ats_2025-12-02_12-44-28")
+# One segment has no hinge to find the heading from: its angles are in the world's frame.
 ONE_SEGMENT = """name = "one"
+[calibration]
+heading = "world"
 [segments.torso]
 [[joints]]
 name = "waist"
