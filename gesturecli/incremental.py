@@ -28,6 +28,7 @@ from gesturecli.model import (
     model_time,
     now_iso,
     recognition_threshold,
+    unrecorded_joints,
 )
 
 METHODS = ("direct", "generative")
@@ -315,8 +316,9 @@ def update_model(
     before = average_log_likelihood(model.gmm, x_new)
     threshold = recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood
     if before < threshold and not force:
+        which = demo.label or "the demonstration"
         raise NotRecognisedError(
-            f"the model '{model.gesture or 'unnamed'}' does not recognise {demo.source or 'the demonstration'}: "
+            f"the model '{model.gesture or 'unnamed'}' does not recognise {which}: "
             f"its average log-likelihood {before:.2f} is below the threshold {threshold:.2f} "
             "(is it the same gesture?); use --force to update anyway"
         )
@@ -375,7 +377,7 @@ def update_model(
         n_samples=n_used,
         n_iter=n_iter,
         converged=converged,
-        filled_joints=tuple(n for n, r in zip(demo.joint_names, demo.recorded) if not r),
+        filled_joints=unrecorded_joints(model, demo),
     )
     return new_model, report
 

@@ -134,7 +134,7 @@ def test_gimbal_lock_warning_counts_frames(tmp_path):
     H.write_segment_bag(tmp_path / "bag", theta)
     expected = int(np.sum(np.abs(theta[:, 10]) > np.pi / 2 - kin.GIMBAL_MARGIN))
     with pytest.warns(UserWarning, match=f"right_shoulder: .*gimbal lock.* in {expected} of {n} frames"):
-        demo = ingest([tmp_path / "bag"], steps=0).demonstration
+        demo = ingest([tmp_path / "bag"], steps=0, heading="world", allow_constant=True).demonstration
     assert json.loads(demo.metadata["gimbal_lock_frames"]) == {"right_shoulder": expected}
 
 
@@ -184,8 +184,9 @@ def test_kinesthetic_csv_with_rename_table(tmp_path):
         demo = ingest([p], skeleton=skel, steps=0, modality="kinesthetic").demonstration
     assert demo.recorded.sum() == 2
     np.testing.assert_allclose(demo.angles[:, ROBOT_JOINTS.index("l_elbow_flexion")], np.cos(t))
-    with pytest.raises(DataError, match="none of the logged joints"):
-        ingest([p], steps=0)
+    native = ingest([p], steps=0).demonstration  # no robot joint name: the log's own names (issue 12)
+    assert native.joint_names == ("LSP", "LEP", "EXTRA") and native.recorded.all()
+    np.testing.assert_allclose(native.angles[:, 1], np.cos(t))
 
 
 def test_mixed_inputs_are_refused(tmp_path, theta):
@@ -206,7 +207,7 @@ def test_options_are_checked(tmp_path, theta):
         ingest([tmp_path / "nope.bag"])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert ingest([tmp_path / "bag"], steps=0).demonstration.n_samples == 50
+        assert ingest([tmp_path / "bag"], steps=0, heading="world").demonstration.n_samples == 50
 
 
 def test_progress_callback_and_memory_per_message(tmp_path):
@@ -248,7 +249,8 @@ def test_map_option_selects_mvn_segments(tmp_path, theta):
     quats = np.stack([r.as_quat() for r in sensors.values()], axis=1)
     p = H.write_mvnx(tmp_path / "s.mvnx", labels, quats, rate=10.0)
     mapping = dict(zip(labels, sensors))
-    demo = ingest([p], steps=0, calibration_frames=2, mapping=mapping).demonstration
+    # sensor-like orientations in an MVNX file: the MVN-frame heading rule does not apply
+    demo = ingest([p], steps=0, calibration_frames=2, mapping=mapping, heading="world").demonstration
     np.testing.assert_allclose(demo.angles, theta[::10], atol=1e-9)
 
 
