@@ -1084,7 +1084,7 @@ _LIMITS: dict = {
     "fps": (0.01, 1_000.0),
     "frames": (1, 100_000),
     "fig3_dim": (1, 1_000),
-    "calibration_frames": (1, 1_000_000),
+    "calibration_frames": (0, 1_000_000),
     "max_gap": (0.0, 86_400.0),
     "rate": (0.01, 1e6),
     "camera_pitch": (-90.0, 90.0),
