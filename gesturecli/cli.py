@@ -435,6 +435,7 @@ def _check_folder_parent(folder: Path, *inputs: Optional[Path]) -> None:
 
 @evaluate_app.command(
     "model",
+    short_help="Average log-likelihood (eq. 3) of demonstrations under a model.",
     epilog="Example: gesturecli evaluate wave.h5 demos/wave-*.csv --format csv -o scores.csv",
 )
 def evaluate_model(
@@ -560,6 +561,7 @@ def _progress(total: int, quiet: bool):
 
 @evaluate_app.command(
     "protocol",
+    short_help="The paper's experiment: batch, direct and generative, Fig. 3-6.",
     epilog=(
         "Examples: gesturecli evaluate protocol data/wave/ data/stop/ --seed 1 --plot figs/\n\n"
         "gesturecli evaluate protocol d1.csv d2.csv d3.csv --gesture wave --format json -o wave.json\n\n"
@@ -970,6 +972,7 @@ def ingest_command(
 
 @app.command(
     "inspect",
+    short_help="Show what recordings hold: topics, streams, rates, calibration.",
     epilog="Examples: gesturecli inspect take.bag; gesturecli inspect recordings/ --json | jq '.[0].topics'",
 )
 def inspect_command(

@@ -44,6 +44,11 @@ def test_help_fits_80_columns_without_cut_words(path, cmd):
     # the command's own help paragraph too (its words whole, wherever the lines break)
     for word in (cmd.help or "").split():
         assert word in tokens, word
+    # a group lists its commands with whole summaries, not cut with "..."
+    for sub in getattr(cmd, "commands", {}).values():
+        summary = sub.get_short_help_str(limit=200)
+        assert not summary.endswith("..."), (sub.name, summary)
+        assert " ".join(summary.split()) in " ".join(text.split()), (sub.name, summary)
 
 
 def test_completion_options_are_offered():
