@@ -175,3 +175,11 @@ def test_robot_takes_the_segment_orientations_the_ingest_measured(sim):
         for segment, link in SEGMENT_LINKS.items():
             expected = segments[segment].as_matrix()[0]
             np.testing.assert_allclose(sim.link_rotation(link), expected, atol=1e-5, err_msg=segment)
+
+
+def test_forward_kinematics_does_not_depend_on_the_previous_posture(sim):
+    names = ("l_shoulder_flexion",)
+    angles = np.linspace(0.0, math.pi / 2, 3)[:, None]
+    first = sim.forward_kinematics(angles, ["l_hand_point"], names)
+    pose(sim, l_shoulder_abduction=0.8, l_elbow_flexion=1.0)  # left over by an earlier call
+    np.testing.assert_array_equal(sim.forward_kinematics(angles, ["l_hand_point"], names), first)

@@ -228,6 +228,9 @@ class Simulation:
     def forward_kinematics(self, angles: np.ndarray, links, names=None, robot: int = 0) -> np.ndarray:
         """Link positions along a joint trajectory.
 
+        The joints not in ``names`` are held at zero (the start posture), so the
+        result depends only on the arguments, not on earlier postures.
+
         Parameters
         ----------
         angles : ndarray, shape (T, n)
@@ -242,6 +245,7 @@ class Simulation:
         self._require_links(links)
         a = np.asarray(angles, dtype=float)
         out = np.empty((a.shape[0], len(links), 3))
+        self.set_posture(np.zeros(len(self.joint_names)), robot=robot)
         for t in range(a.shape[0]):
             self.set_posture(a[t], names, robot)
             out[t] = self.link_positions(links, robot)
