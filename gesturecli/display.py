@@ -54,12 +54,14 @@ def model_summary(model: GestureModel, path: str = "") -> dict[str, Any]:
                 "n_points": e.n_points,
                 "n_demonstrations": e.n_demonstrations,
                 "log_likelihood": e.log_likelihood,
+                "log_likelihood_before": e.log_likelihood_before,
                 "version": e.version,
             }
             for e in model.history
         ],
-        "settings": {"reg_covar": model.reg_covar, "tol": model.tol, "max_iter": model.max_iter,
-                     "seed": model.seed},
+        "settings": {"reg_covar": np.asarray(model.reg_covar).tolist(),
+                     "reg_fraction": _finite_or_none(model.reg_fraction), "tol": model.tol,
+                     "max_iter": model.max_iter, "seed": model.seed, "n_init": model.n_init},
     }
     if model.bic is not None:
         out["bic"] = {
@@ -67,9 +69,15 @@ def model_summary(model: GestureModel, path: str = "") -> dict[str, Any]:
             "bic": list(model.bic.bics),
             "log_likelihood": list(model.bic.log_likelihoods),
             "chosen": model.bic.chosen,
+            "at_edge": model.bic.at_edge,
             "skipped": {str(k): v for k, v in model.bic.skipped.items()},
         }
     return out
+
+
+def _finite_or_none(value: float) -> float | None:
+    """A float for JSON, None where it is NaN (not recorded)."""
+    return None if not np.isfinite(value) else float(value)
 
 
 def print_json(data: Any) -> None:
@@ -106,6 +114,10 @@ def print_model_info(model: GestureModel, path: str) -> None:
               f"of the posture variance ({thr})")
     con.print(f"  GMM             K = {model.n_components} components over D = {model.gmm.n_dims} "
               "(time + latent)")
+    reg = ", ".join(f"{v:.3g}" for v in np.asarray(model.reg_covar))
+    how = "absolute" if not np.isfinite(model.reg_fraction) else \
+        f"{model.reg_fraction:g} x variance of the first training data"
+    con.print(f"  regulariser     diag [{reg}] ({how}); {model.n_init} k-means start(s)", soft_wrap=True)
     con.print(f"  data learned    N = {model.n_points} points from {model.n_demonstrations} "
               f"demonstration(s); next generative alpha = "
               f"{model.alpha / (model.alpha + 1):.4f}")
@@ -127,13 +139,18 @@ def print_model_info(model: GestureModel, path: str) -> None:
         for k in sorted(model.bic.skipped):
             bic.add_row(str(k), "-", "-", "skipped")
         con.print(bic)
+        if model.bic.at_edge:
+            con.print(f"  warning: BIC is lowest at the largest K tried (K = {model.bic.chosen}): "
+                      "the curve is still falling, K is a lower bound", soft_wrap=True)
         if model.bic.skipped:
             k0 = min(model.bic.skipped)
             con.print(f"  skipped K = {k0}: {model.bic.skipped[k0]}", soft_wrap=True)
     hist = Table(title="history", title_justify="left")
-    for col in ("#", "when (UTC)", "method", "points +", "N", "demos", "L new", "source"):
+    for col in ("#", "when (UTC)", "method", "points +", "N", "demos", "L before", "L new", "source"):
         hist.add_column(col, justify="right" if col not in ("method", "source") else "left")
     for i, e in enumerate(model.history, start=1):
         hist.add_row(str(i), e.timestamp, e.method, str(e.n_points_added), str(e.n_points),
-                     str(e.n_demonstrations), f"{e.log_likelihood:.3f}", e.source)
+                     str(e.n_demonstrations),
+                     "-" if e.log_likelihood_before is None else f"{e.log_likelihood_before:.3f}",
+                     f"{e.log_likelihood:.3f}", e.source)
     con.print(hist)

@@ -36,7 +36,13 @@ import numpy as np
 
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, GestureError
-from gesturecli.gmm import DEFAULT_MAX_ITER, DEFAULT_REG_COVAR, DEFAULT_TOL, average_log_likelihood
+from gesturecli.gmm import (
+    DEFAULT_MAX_ITER,
+    DEFAULT_N_INIT,
+    DEFAULT_REG_FRACTION,
+    DEFAULT_TOL,
+    average_log_likelihood,
+)
 from gesturecli.incremental import DEFAULT_SAMPLES, update_model
 from gesturecli.latent import DEFAULT_VARIANCE
 from gesturecli.model import (
@@ -187,7 +193,10 @@ class ProtocolSettings:
     ``n_latent``/``n_components`` fix the latent dimension and K of model 1
     instead of the variance threshold and BIC; ``n_samples`` is the
     generative method's n and ``sample_covariance`` the GMR covariance its
-    samples are drawn from.
+    samples are drawn from. ``reg_covar`` None (the default) gives model 1
+    the scale-aware regulariser ``reg_fraction`` x variance of demonstration
+    1's datapoints; a number is an absolute regulariser. Either way the batch
+    models and the updates all use model 1's.
     """
 
     steps: int = DEFAULT_STEPS
@@ -198,9 +207,11 @@ class ProtocolSettings:
     n_samples: int = DEFAULT_SAMPLES
     sample_covariance: str = "paper"
     seed: int = 0
-    reg_covar: float = DEFAULT_REG_COVAR
+    reg_covar: float | None = None
     tol: float = DEFAULT_TOL
     max_iter: int = DEFAULT_MAX_ITER
+    reg_fraction: float = DEFAULT_REG_FRACTION
+    n_init: int = DEFAULT_N_INIT
 
     def to_dict(self) -> dict:
         """Plain data for JSON."""
@@ -367,7 +378,8 @@ def run_protocol(
     try:
         model1 = fit_model([demos[0]], steps=s.steps, variance=s.variance, n_latent=s.n_latent,
                            n_components=s.n_components, kmax=s.kmax, seed=s.seed,
-                           reg_covar=s.reg_covar, tol=s.tol, max_iter=s.max_iter, gesture=label)
+                           reg_covar=s.reg_covar, tol=s.tol, max_iter=s.max_iter, gesture=label,
+                           reg_fraction=s.reg_fraction, n_init=s.n_init)
     except GestureError as exc:
         raise _in_context(exc, f"{where}, model 1 from {sources[0]}") from None
     t_model1 = time.perf_counter() - t0
@@ -397,8 +409,8 @@ def run_protocol(
                 if method == "batch":
                     new = fit_model_in_latent(
                         completed[: k + 1], model1.latent, model1.n_components, steps=s.steps,
-                        seed=s.seed, reg_covar=s.reg_covar, tol=s.tol, max_iter=s.max_iter,
-                        gesture=label)
+                        seed=s.seed, reg_covar=model1.reg_covar, tol=s.tol, max_iter=s.max_iter,
+                        gesture=label, n_init=s.n_init)
                     dt = time.perf_counter() - t
                     before = average_log_likelihood(prev.gmm, data[k])
                     threshold = recognition_threshold(prev)

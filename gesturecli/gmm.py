@@ -6,7 +6,9 @@ dimensions never underflow (the responsibilities of a point far from every
 component are still well defined). A covariance that is not positive definite
 raises :class:`~gesturecli.errors.NumericalError` with the component's index:
 no jitter is ever added silently; the only regulariser is the documented
-``reg_covar`` added to every covariance's diagonal in the M-step.
+``reg_covar`` added to every covariance's diagonal in the M-step: one value
+for every dimension, or one per dimension (by default a fraction of the
+training data's variance in each dimension, :func:`scale_aware_reg_covar`).
 
 This module is pure numpy (no scipy import) so that the command line starts
 quickly; it does no file I/O.
@@ -21,8 +23,13 @@ import numpy as np
 
 from gesturecli.errors import DataError, NumericalError
 
-#: Default regulariser added to the diagonal of every covariance (data units squared).
+#: Absolute regulariser of models written before the scale-aware one (data units squared).
 DEFAULT_REG_COVAR = 1e-6
+#: Default share of the training data's variance, per dimension, added to every covariance
+#: diagonal (chosen by measurement on the sample gestures, docs/evaluation.md#regulariser).
+DEFAULT_REG_FRACTION = 3e-3
+#: Default number of k-means starts of a fit (the best by log-likelihood is kept).
+DEFAULT_N_INIT = 10
 #: Default convergence tolerance on the relative change of the average log-likelihood.
 DEFAULT_TOL = 1e-6
 #: Default maximum number of EM iterations.
@@ -244,18 +251,19 @@ def posteriors(gmm: GMM, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def weighted_moments(
-    x: np.ndarray, resp: np.ndarray, reg_covar: float
+    x: np.ndarray, resp: np.ndarray, reg_covar: float | np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The sums of the M-step: E_k, means and covariances (paper 2.3).
 
     ``E_k = sum_j P_kj``, ``mu_k = sum_j P_kj xi_j / E_k`` and
-    ``Sigma_k = sum_j P_kj (xi_j - mu_k)(xi_j - mu_k)^T / E_k + reg_covar I``.
+    ``Sigma_k = sum_j P_kj (xi_j - mu_k)(xi_j - mu_k)^T / E_k + diag(r)``.
 
     Parameters
     ----------
     x : ndarray, shape (N, D)
     resp : ndarray, shape (N, K)
-    reg_covar : float
+    reg_covar : float or ndarray, shape (D,)
+        r, added to the diagonal (one value for all dimensions or one each).
 
     Returns
     -------
@@ -277,12 +285,79 @@ def weighted_moments(
         )
     means = (resp.T @ x) / cumulated[:, None]
     n_dims = x.shape[1]
+    reg = reg_diagonal(reg_covar, n_dims)
     covs = np.empty((resp.shape[1], n_dims, n_dims))
     for k in range(resp.shape[1]):
         diff = x - means[k]
         covs[k] = (resp[:, k, None] * diff).T @ diff / cumulated[k]
-        covs[k].flat[:: n_dims + 1] += reg_covar
+        covs[k].flat[:: n_dims + 1] += reg
     return cumulated, means, covs
+
+
+def reg_diagonal(reg_covar: float | np.ndarray, n_dims: int) -> np.ndarray:
+    """The regulariser as one non-negative value per dimension.
+
+    Parameters
+    ----------
+    reg_covar : float or array_like, shape (D,)
+    n_dims : int
+        D.
+
+    Returns
+    -------
+    ndarray, shape (D,)
+
+    Raises
+    ------
+    DataError
+        If it is negative, not finite or has another length than D.
+    """
+    reg = np.asarray(reg_covar, dtype=float)
+    if reg.ndim == 0:
+        reg = np.full(n_dims, float(reg))
+    if reg.shape != (n_dims,) or not np.all(np.isfinite(reg)) or np.any(reg < 0):
+        raise DataError(
+            f"the covariance regulariser must be {n_dims} finite non-negative values "
+            f"(one per dimension) or one, got {np.array2string(np.atleast_1d(reg), precision=3)}"
+        )
+    return reg
+
+
+def scale_aware_reg_covar(x: np.ndarray, fraction: float) -> np.ndarray:
+    """The default regulariser: a fraction of the data's variance in each dimension.
+
+    ``r_d = fraction x var(xi_d)`` over the training points, time included,
+    so that it is the same share of the spread whatever the units of each
+    dimension (steps, radians, metres or millimetres): a model of the same
+    data in other units is the same model in those units. A dimension in
+    which the data do not vary gets the absolute :data:`DEFAULT_REG_COVAR`
+    instead, with a warning (no share of zero can keep a covariance positive
+    definite).
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, D)
+        Training data (the first model's).
+    fraction : float
+        Share of the variance, >= 0.
+
+    Returns
+    -------
+    ndarray, shape (D,)
+    """
+    if not np.isfinite(fraction) or fraction < 0:
+        raise DataError(f"--reg-fraction must be a non-negative number, got {fraction}")
+    var = np.var(np.asarray(x, dtype=float), axis=0)
+    reg = fraction * var
+    flat = var <= 0
+    if fraction > 0 and np.any(flat):
+        warnings.warn(
+            f"the training data do not vary in dimension(s) {[int(d) for d in np.flatnonzero(flat)]}: "
+            f"their regulariser is the absolute {DEFAULT_REG_COVAR:g} instead of a share of the variance",
+            stacklevel=2,
+        )
+        reg[flat] = DEFAULT_REG_COVAR
+    return reg
 
 
 def _empty_threshold(n_points: int) -> float:
@@ -309,6 +384,9 @@ class EMResult:
     dropped : list of int
         Indices (in the numbering at the time) of components removed as
         empty, with ``drop_empty=True``.
+    start_log_likelihoods : list of float
+        With :func:`fit_gmm`: the final L of each k-means start (NaN where
+        the start collapsed); the result is the best of them.
     """
 
     gmm: GMM
@@ -316,6 +394,7 @@ class EMResult:
     converged: bool = False
     n_iter: int = 0
     dropped: list[int] = field(default_factory=list)
+    start_log_likelihoods: list[float] = field(default_factory=list)
 
 
 def has_converged(previous: float, current: float, tol: float) -> bool:
@@ -337,7 +416,7 @@ def em(
     x: np.ndarray,
     init: GMM,
     *,
-    reg_covar: float = DEFAULT_REG_COVAR,
+    reg_covar: float | np.ndarray = DEFAULT_REG_COVAR,
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
     drop_empty: bool = False,
@@ -355,8 +434,9 @@ def em(
         Training data.
     init : GMM
         Starting parameters (for example from :func:`kmeans_init`).
-    reg_covar : float
-        Non-negative regulariser added to every covariance diagonal.
+    reg_covar : float or ndarray, shape (D,)
+        Non-negative regulariser added to every covariance diagonal (one
+        value, or one per dimension).
     tol : float
         Convergence tolerance of :func:`has_converged`.
     max_iter : int
@@ -471,7 +551,7 @@ def kmeans(
 
 
 def kmeans_init(x: np.ndarray, n_components: int, rng: np.random.Generator,
-                reg_covar: float = DEFAULT_REG_COVAR) -> GMM:
+                reg_covar: float | np.ndarray = DEFAULT_REG_COVAR) -> GMM:
     """Initial GMM from a k-means segmentation (paper 2.3).
 
     Priors, means and covariances are those of the hard k-means clusters
@@ -482,7 +562,7 @@ def kmeans_init(x: np.ndarray, n_components: int, rng: np.random.Generator,
     x : ndarray, shape (N, D)
     n_components : int
     rng : numpy.random.Generator
-    reg_covar : float
+    reg_covar : float or ndarray, shape (D,)
 
     Returns
     -------
@@ -504,6 +584,18 @@ def bic(gmm: GMM, x: np.ndarray) -> float:
     return float(-2.0 * np.sum(log_density(gmm, x)) + n_parameters(gmm.n_components, gmm.n_dims) * np.log(n))
 
 
+def max_supported_components(n_points: int, n_dims: int) -> int:
+    """Largest K whose GMM has fewer free parameters than there are datapoints.
+
+    The upper end of the range BIC may be widened to (:func:`select_by_bic`);
+    0 when not even one component qualifies.
+    """
+    k = 0
+    while n_parameters(k + 1, n_dims) < n_points:
+        k += 1
+    return k
+
+
 @dataclass
 class Selection:
     """Result of choosing K by BIC.
@@ -520,6 +612,8 @@ class Selection:
         Their average log-likelihood (eq. 3) on the training data.
     skipped : dict of int to str
         K values that could not be fitted, with the reason.
+    kmax : int
+        Largest K asked for; ``ks`` goes beyond it when the range was widened.
     """
 
     result: EMResult
@@ -527,11 +621,27 @@ class Selection:
     bics: list[float]
     log_likelihoods: list[float]
     skipped: dict[int, str]
+    kmax: int = 0
 
     @property
     def chosen(self) -> int:
         """The chosen number of components."""
         return self.result.gmm.n_components
+
+    @property
+    def widened(self) -> bool:
+        """Whether K beyond ``kmax`` were tried because the best K was the largest."""
+        return bool(self.ks) and max(self.ks) > self.kmax
+
+    @property
+    def at_edge(self) -> bool:
+        """Whether the lowest BIC is at the largest K fitted (the curve may still fall)."""
+        return len(self.ks) > 1 and self.chosen == max(self.ks)
+
+
+def format_bic_curve(ks: list[int] | tuple[int, ...], bics: list[float] | tuple[float, ...]) -> str:
+    """``"K=1: 812.3, K=2: 640.1, ..."``, the BIC curve for messages."""
+    return ", ".join(f"K={k}: {b:.1f}" for k, b in zip(ks, bics))
 
 
 def fit_gmm(
@@ -539,25 +649,38 @@ def fit_gmm(
     n_components: int,
     *,
     seed: int = 0,
-    reg_covar: float = DEFAULT_REG_COVAR,
+    reg_covar: float | np.ndarray = DEFAULT_REG_COVAR,
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
+    n_init: int = DEFAULT_N_INIT,
 ) -> EMResult:
-    """Fit a K-component GMM by EM from a seeded k-means start.
+    """Fit a K-component GMM by EM from the best of several seeded k-means starts.
+
+    EM is run from ``n_init`` k-means starts drawn one after the other from
+    one generator seeded with ``seed`` (so the first start is the one a
+    single-start fit uses) and the result with the highest average
+    log-likelihood (eq. 3) on ``x`` is kept; ties keep the earliest. A start
+    whose components collapse is skipped; :attr:`EMResult.start_log_likelihoods`
+    lists every start's final L (NaN for a skipped one).
 
     Parameters
     ----------
     x : ndarray, shape (N, D)
     n_components : int
     seed : int
-        Seed of the k-means++ seeding.
+        Seed of the k-means++ seedings.
+    reg_covar : float or ndarray, shape (D,)
+    tol, max_iter
+        As in :func:`em`.
+    n_init : int
+        Number of k-means starts, >= 1.
 
     Raises
     ------
     DataError
-        When N is smaller than the number of free parameters.
+        When N is smaller than the number of free parameters, or n_init < 1.
     NumericalError
-        When a component collapses.
+        When the components collapse from every start.
     """
     n, d = x.shape
     n_par = n_parameters(n_components, d)
@@ -567,9 +690,34 @@ def fit_gmm(
             f"GMM in {d} dimensions; use fewer components, fewer latent dimensions or more "
             "demonstrations"
         )
+    if n_init < 1:
+        raise DataError(f"--n-init must be at least 1, got {n_init}")
     rng = np.random.default_rng(seed)
-    init = kmeans_init(x, n_components, rng, reg_covar)
-    return em(x, init, reg_covar=reg_covar, tol=tol, max_iter=max_iter)
+    best: EMResult | None = None
+    first_error: NumericalError | None = None
+    lls: list[float] = []
+    for _ in range(n_init):
+        try:
+            init = kmeans_init(x, n_components, rng, reg_covar)
+            res = em(x, init, reg_covar=reg_covar, tol=tol, max_iter=max_iter)
+        except NumericalError as exc:
+            first_error = first_error or exc
+            lls.append(float("nan"))
+            continue
+        lls.append(res.log_likelihoods[-1])
+        if best is None or lls[-1] > best.log_likelihoods[-1]:
+            best = res
+    if best is None:
+        assert first_error is not None
+        raise first_error
+    best.start_log_likelihoods = lls
+    return best
+
+
+def _fit_candidate(x: np.ndarray, k: int, fit_kw: dict) -> EMResult:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        return fit_gmm(x, k, **fit_kw)
 
 
 def select_by_bic(
@@ -578,9 +726,11 @@ def select_by_bic(
     *,
     kmin: int = 1,
     seed: int = 0,
-    reg_covar: float = DEFAULT_REG_COVAR,
+    reg_covar: float | np.ndarray = DEFAULT_REG_COVAR,
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
+    n_init: int = DEFAULT_N_INIT,
+    widen: bool = True,
 ) -> Selection:
     """Fit K = kmin..kmax components and keep the lowest BIC (paper 2.3).
 
@@ -588,29 +738,62 @@ def select_by_bic(
     component that collapses) is skipped and reported in
     :attr:`Selection.skipped` rather than failing the whole selection.
 
+    When the lowest BIC is at the largest K fitted, the minimum has not been
+    seen: with ``widen`` the range goes on, K = kmax+1, kmax+2, ..., while
+    the newest K is the best and its model has fewer parameters than there
+    are points (:func:`max_supported_components`). If the lowest BIC is
+    still at the end of the range, a warning gives the curve.
+
     Raises
     ------
     DataError
         If no K in the range can be fitted.
     """
-    ks, bics, lls, skipped = [], [], [], {}
+    fit_kw = {"seed": seed, "reg_covar": reg_covar, "tol": tol, "max_iter": max_iter,
+              "n_init": n_init}
+    ks: list[int] = []
+    bics: list[float] = []
+    lls: list[float] = []
+    skipped: dict[int, str] = {}
     best: EMResult | None = None
     best_bic = np.inf
-    for k in range(kmin, kmax + 1):
+
+    def attempt(k: int) -> None:
+        nonlocal best, best_bic
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", ConvergenceWarning)
-                res = fit_gmm(x, k, seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter)
+            res = _fit_candidate(x, k, fit_kw)
         except (DataError, NumericalError) as exc:
             skipped[k] = str(exc)
-            continue
+            return
         score = bic(res.gmm, x)
         ks.append(k)
         bics.append(score)
         lls.append(res.log_likelihoods[-1])
         if score < best_bic:
             best, best_bic = res, score
+
+    for k in range(kmin, kmax + 1):
+        attempt(k)
     if best is None:
         first = next(iter(skipped.values()), "empty range")
         raise DataError(f"no number of components in {kmin}..{kmax} could be fitted: {first}")
-    return Selection(result=best, ks=ks, bics=bics, log_likelihoods=lls, skipped=skipped)
+    limit = max_supported_components(x.shape[0], x.shape[1])
+    k = kmax + 1
+    while widen and best.gmm.n_components == max(ks) and ks[-1] == max(ks) and k <= limit:
+        attempt(k)
+        k += 1
+    sel = Selection(result=best, ks=ks, bics=bics, log_likelihoods=lls, skipped=skipped, kmax=kmax)
+    if sel.at_edge:
+        if not widen:
+            why = f"range {kmin}..{kmax}"
+        elif max(ks) >= limit:
+            why = f"{x.shape[0]} points support no more components in {x.shape[1]} dimensions"
+        else:
+            why = f"K = {max(ks) + 1} could not be fitted"
+        warnings.warn(
+            f"BIC is lowest at the largest K tried (K = {sel.chosen}; {why}): the curve is still "
+            f"falling, so K is a lower bound rather than a minimum; fix it with --components. "
+            f"BIC: {format_bic_curve(ks, bics)}",
+            stacklevel=2,
+        )
+    return sel

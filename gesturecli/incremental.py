@@ -19,7 +19,15 @@ import numpy as np
 
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, NotRecognisedError, NumericalError
-from gesturecli.gmm import GMM, ConvergenceWarning, average_log_likelihood, em, has_converged, posteriors
+from gesturecli.gmm import (
+    GMM,
+    ConvergenceWarning,
+    average_log_likelihood,
+    em,
+    has_converged,
+    posteriors,
+    reg_diagonal,
+)
 from gesturecli.gmr import gmr
 from gesturecli.model import (
     GestureModel,
@@ -61,7 +69,7 @@ def direct_update_em(
     n_points: int,
     x_new: np.ndarray,
     *,
-    reg_covar: float,
+    reg_covar: float | np.ndarray,
     tol: float,
     max_iter: int,
 ) -> DirectResult:
@@ -92,7 +100,9 @@ def direct_update_em(
     n_points : int
         N, datapoints the stored model was trained on.
     x_new : ndarray, shape (tilde N, D)
-    reg_covar, tol : float
+    reg_covar : float or ndarray, shape (D,)
+        The model's regulariser (one value per dimension, or one for all).
+    tol : float
     max_iter : int
 
     Returns
@@ -105,6 +115,7 @@ def direct_update_em(
     sigma0 = gmm.covariances
     n_new = x.shape[0]
     d = x.shape[1]
+    reg = reg_diagonal(reg_covar, d)
     cur = gmm
     resp, log_dens = posteriors(cur, x)
     result = DirectResult(gmm=gmm, log_likelihoods=[float(np.mean(log_dens))])
@@ -121,7 +132,7 @@ def direct_update_em(
             diff = x - means[k]
             new_part = (resp[:, k, None] * diff).T @ diff
             covs[k] = (e0[k] * (sigma0[k] + np.outer(dm, dm)) + new_part) / total[k]
-            covs[k].flat[:: d + 1] += reg_covar * e_new[k] / total[k]
+            covs[k].flat[:: d + 1] += reg * (e_new[k] / total[k])
         cur = GMM(priors, means, covs, total)
         resp, log_dens = posteriors(cur, x)
         result.log_likelihoods.append(float(np.mean(log_dens)))
@@ -353,6 +364,7 @@ def update_model(
         n_points=n_total,
         n_demonstrations=n_demos,
         log_likelihood=after,
+        log_likelihood_before=before,
     )
     new_model = replace(
         model,

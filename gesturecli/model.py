@@ -26,12 +26,16 @@ from gesturecli.demonstration import Demonstration, check_same_joints, resample
 from gesturecli.errors import DataError
 from gesturecli.gmm import (
     DEFAULT_MAX_ITER,
+    DEFAULT_N_INIT,
     DEFAULT_REG_COVAR,
+    DEFAULT_REG_FRACTION,
     DEFAULT_TOL,
     GMM,
     average_log_likelihood,
     fit_gmm,
     log_density,
+    reg_diagonal,
+    scale_aware_reg_covar,
     select_by_bic,
 )
 from gesturecli.gmr import gmr
@@ -70,6 +74,10 @@ class HistoryEntry:
         Average log-likelihood (eq. 3) of the added data under the new model.
     version : str
         gesturecli version that did it.
+    log_likelihood_before : float or None
+        For an update, L (eq. 3) of the new demonstration under the model
+        before it: what the recognition check accepted (None for a batch fit
+        and in files written before it was recorded).
     """
 
     timestamp: str
@@ -81,6 +89,7 @@ class HistoryEntry:
     n_demonstrations: int
     log_likelihood: float
     version: str = __version__
+    log_likelihood_before: float | None = None
 
 
 @dataclass(frozen=True)
@@ -92,6 +101,11 @@ class BICTable:
     log_likelihoods: tuple[float, ...]
     chosen: int
     skipped: dict = field(default_factory=dict)
+
+    @property
+    def at_edge(self) -> bool:
+        """Whether the lowest BIC is at the largest K fitted (the curve may still fall)."""
+        return len(self.ks) > 1 and self.chosen == max(self.ks)
 
 
 @dataclass(frozen=True)
@@ -125,9 +139,19 @@ class GestureModel:
         Average log-likelihood (eq. 3) of each learned demonstration under the
         model when it was learned; the recognition threshold derives from it.
     history : tuple of HistoryEntry
-    reg_covar, tol : float
-        EM settings used, reused by updates.
+    reg_covar : ndarray, shape (D,)
+        Regulariser added to the covariance diagonals, one value per
+        dimension (time first), fixed when the model was first fitted and
+        reused by every update.
+    reg_fraction : float
+        The share of model 1's training-data variance ``reg_covar`` was
+        computed from (:func:`gesturecli.gmm.scale_aware_reg_covar`); NaN
+        when an absolute value was given (and in files written before).
+    tol : float
+        EM tolerance, reused by updates.
     seed : int
+    n_init : int
+        k-means starts of the fit.
     """
 
     joint_names: tuple[str, ...]
@@ -142,10 +166,15 @@ class GestureModel:
     bic: BICTable | None = None
     reference_log_likelihoods: tuple[float, ...] = ()
     history: tuple[HistoryEntry, ...] = ()
-    reg_covar: float = DEFAULT_REG_COVAR
+    reg_covar: float | np.ndarray = DEFAULT_REG_COVAR
     tol: float = DEFAULT_TOL
     max_iter: int = DEFAULT_MAX_ITER
     seed: int = 0
+    reg_fraction: float = float("nan")
+    n_init: int = 1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "reg_covar", reg_diagonal(self.reg_covar, self.gmm.n_dims))
 
     @property
     def n_components(self) -> int:
@@ -212,10 +241,12 @@ def fit_model(
     n_components: int | None = None,
     kmax: int = DEFAULT_KMAX,
     seed: int = 0,
-    reg_covar: float = DEFAULT_REG_COVAR,
+    reg_covar: float | np.ndarray | None = None,
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
     gesture: str | None = None,
+    reg_fraction: float = DEFAULT_REG_FRACTION,
+    n_init: int = DEFAULT_N_INIT,
 ) -> GestureModel:
     """Batch training of a gesture model (paper 2.2 and 2.3).
 
@@ -232,12 +263,22 @@ def fit_model(
     n_components : int, optional
         Fixed K instead of BIC over 1..kmax.
     kmax : int
+        Largest K tried first by BIC (widened when the best K is the largest,
+        see :func:`gesturecli.gmm.select_by_bic`).
     seed : int
-        Seed of the k-means initialisation.
-    reg_covar, tol, max_iter : float, float, int
+        Seed of the k-means initialisations.
+    reg_covar : float or ndarray, shape (D,), optional
+        Absolute regulariser of the covariance diagonals; default
+        ``reg_fraction`` times the variance of the training datapoints in
+        each dimension (:func:`gesturecli.gmm.scale_aware_reg_covar`).
+    tol, max_iter : float, int
         EM settings (see :func:`gesturecli.gmm.em`).
     gesture : str, optional
         Label; default the first demonstration's.
+    reg_fraction : float
+        Share of the variance used when ``reg_covar`` is not given.
+    n_init : int
+        k-means starts per K (:func:`gesturecli.gmm.fit_gmm`).
 
     Returns
     -------
@@ -250,6 +291,7 @@ def fit_model(
     return _fit_gmm_in_latent(
         demos, resampled, names, latent, steps=steps, n_components=n_components, kmax=kmax,
         seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, gesture=gesture,
+        reg_fraction=reg_fraction, n_init=n_init,
     )
 
 
@@ -261,10 +303,12 @@ def fit_model_in_latent(
     steps: int = DEFAULT_STEPS,
     kmax: int = DEFAULT_KMAX,
     seed: int = 0,
-    reg_covar: float = DEFAULT_REG_COVAR,
+    reg_covar: float | np.ndarray | None = None,
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
     gesture: str | None = None,
+    reg_fraction: float = DEFAULT_REG_FRACTION,
+    n_init: int = DEFAULT_N_INIT,
 ) -> GestureModel:
     """Batch GMM training (paper 2.3) in a given latent space, with K given or by BIC.
 
@@ -272,7 +316,9 @@ def fit_model_in_latent(
     resampled to T points and projected with ``latent`` as it is. The
     evaluation protocol (paper 3.3) uses it to retrain a batch model on the
     first k demonstrations in the latent space and with the K of model 1, so
-    that the log-likelihoods of every model are comparable.
+    that the log-likelihoods of every model are comparable, and with model
+    1's regulariser (``reg_covar=model1.reg_covar``) so that every method
+    shares it.
 
     Parameters
     ----------
@@ -282,7 +328,7 @@ def fit_model_in_latent(
     latent : LatentSpace
     n_components : int or None
         K; None chooses it by BIC over 1..kmax.
-    steps, kmax, seed, reg_covar, tol, max_iter, gesture
+    steps, kmax, seed, reg_covar, tol, max_iter, gesture, reg_fraction, n_init
         As in :func:`fit_model`.
 
     Returns
@@ -301,6 +347,7 @@ def fit_model_in_latent(
     return _fit_gmm_in_latent(
         demos, resampled, names, latent, steps=steps, n_components=n_components, kmax=kmax,
         seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, gesture=gesture,
+        reg_fraction=reg_fraction, n_init=n_init,
     )
 
 
@@ -314,18 +361,26 @@ def _fit_gmm_in_latent(
     n_components: int | None,
     kmax: int,
     seed: int,
-    reg_covar: float,
+    reg_covar: float | np.ndarray | None,
     tol: float,
     max_iter: int,
     gesture: str | None,
+    reg_fraction: float,
+    n_init: int,
 ) -> GestureModel:
     """The GMM part of a batch fit, shared by :func:`fit_model` and :func:`fit_model_in_latent`."""
     data = np.vstack([to_latent_data(latent, d, steps) for d in resampled])
+    if reg_covar is None:
+        reg = scale_aware_reg_covar(data, reg_fraction)
+        fraction = float(reg_fraction)
+    else:
+        reg = reg_diagonal(reg_covar, data.shape[1])
+        fraction = float("nan")
     if n_components is None:
         if kmax < 1:
             raise DataError(f"--kmax must be at least 1, got {kmax}")
-        selection = select_by_bic(data, kmax, seed=seed, reg_covar=reg_covar, tol=tol,
-                                  max_iter=max_iter)
+        selection = select_by_bic(data, kmax, seed=seed, reg_covar=reg, tol=tol,
+                                  max_iter=max_iter, n_init=n_init)
         result = selection.result
         table = BICTable(tuple(selection.ks), tuple(selection.bics),
                          tuple(selection.log_likelihoods), selection.chosen,
@@ -333,8 +388,8 @@ def _fit_gmm_in_latent(
     else:
         if n_components < 1:
             raise DataError(f"--components must be at least 1, got {n_components}")
-        result = fit_gmm(data, n_components, seed=seed, reg_covar=reg_covar, tol=tol,
-                         max_iter=max_iter)
+        result = fit_gmm(data, n_components, seed=seed, reg_covar=reg, tol=tol,
+                         max_iter=max_iter, n_init=n_init)
         table = None
     gmm = result.gmm
     refs = tuple(
@@ -364,10 +419,12 @@ def _fit_gmm_in_latent(
         bic=table,
         reference_log_likelihoods=refs,
         history=(entry,),
-        reg_covar=reg_covar,
+        reg_covar=reg,
         tol=tol,
         max_iter=max_iter,
         seed=seed,
+        reg_fraction=fraction,
+        n_init=n_init,
     )
 
 

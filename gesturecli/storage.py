@@ -28,14 +28,16 @@ import numpy as np
 from gesturecli import __version__
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, InputError, OutputError
-from gesturecli.gmm import GMM
+from gesturecli.gmm import DEFAULT_REG_COVAR, GMM, reg_diagonal
 from gesturecli.latent import LatentSpace
 from gesturecli.model import BICTable, GestureModel, HistoryEntry, Trajectory
 
 DEMO_FORMAT = "gesturecli-demonstration"
 DEMO_FORMAT_VERSION = 1
 MODEL_FORMAT = "gesturecli-model"
-MODEL_FORMAT_VERSION = 1
+#: 2: per-dimension ``reg_covar`` with ``reg_fraction``, ``n_init``, history ``log_likelihood_before``.
+#: Version 1 files are still read (their scalar ``reg_covar`` applies to every dimension).
+MODEL_FORMAT_VERSION = 2
 TRAJECTORY_FORMAT = "gesturecli-trajectory"
 TRAJECTORY_FORMAT_VERSION = 1
 
@@ -406,10 +408,12 @@ def _write_model_h5(model: GestureModel, path: Path) -> None:
         f.attrs["n_points"] = model.n_points
         f.attrs["n_demonstrations"] = model.n_demonstrations
         f.attrs["alpha"] = model.alpha
-        f.attrs["reg_covar"] = model.reg_covar
+        f.attrs["reg_covar"] = np.asarray(model.reg_covar, dtype=float)
+        f.attrs["reg_fraction"] = float(model.reg_fraction)
         f.attrs["tol"] = model.tol
         f.attrs["max_iter"] = model.max_iter
         f.attrs["seed"] = model.seed
+        f.attrs["n_init"] = model.n_init
 
         joints = f.create_group("joints")
         joints.create_dataset("names", data=np.array(model.joint_names, dtype=sdt))
@@ -450,6 +454,9 @@ def _write_model_h5(model: GestureModel, path: Path) -> None:
         for name in ("n_points_added", "n_points", "n_demonstrations"):
             h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=np.int64))
         h.create_dataset("log_likelihood", data=np.array([e.log_likelihood for e in entries], dtype=float))
+        h.create_dataset("log_likelihood_before",
+                         data=np.array([np.nan if e.log_likelihood_before is None
+                                        else e.log_likelihood_before for e in entries], dtype=float))
 
 
 def read_model(path: str | Path) -> GestureModel:
@@ -523,12 +530,15 @@ def _read_model_h5(f, p: Path) -> GestureModel:
         cols = {n: _str_list(h[n]) for n in ("timestamp", "method", "source", "sha256", "version")}
         ints = {n: [int(v) for v in h[n][()]] for n in ("n_points_added", "n_points", "n_demonstrations")}
         lls = [float(v) for v in h["log_likelihood"][()]]
+        before = [float(v) if np.isfinite(v) else None for v in h["log_likelihood_before"][()]] \
+            if "log_likelihood_before" in h else [None] * len(lls)
         history = tuple(
             HistoryEntry(
                 timestamp=cols["timestamp"][i], method=cols["method"][i], source=cols["source"][i],
                 sha256=cols["sha256"][i], n_points_added=ints["n_points_added"][i],
                 n_points=ints["n_points"][i], n_demonstrations=ints["n_demonstrations"][i],
                 log_likelihood=lls[i], version=cols["version"][i],
+                log_likelihood_before=before[i],
             )
             for i in range(len(lls))
         )
@@ -547,11 +557,22 @@ def _read_model_h5(f, p: Path) -> GestureModel:
         bic=bic,
         reference_log_likelihoods=refs,
         history=history,
-        reg_covar=float(f.attrs.get("reg_covar", 1e-6)),
+        reg_covar=_read_reg_covar(f.attrs, p, gmm.n_dims),
         tol=float(f.attrs.get("tol", 1e-6)),
         max_iter=int(f.attrs.get("max_iter", 500)),
         seed=int(f.attrs.get("seed", 0)),
+        reg_fraction=float(f.attrs.get("reg_fraction", np.nan)),
+        n_init=int(f.attrs.get("n_init", 1)),
     )
+
+
+def _read_reg_covar(attrs, p: Path, n_dims: int) -> np.ndarray:
+    """The regulariser, shape (D,): version 2's per-dimension values or version 1's one value."""
+    raw = np.asarray(attrs.get("reg_covar", DEFAULT_REG_COVAR), dtype=float)
+    try:
+        return reg_diagonal(raw, n_dims)
+    except DataError as exc:
+        raise InputError(f"model {p} is inconsistent: {exc}") from None
 
 
 def find_models(paths: list[str | Path]) -> list[Path]:

@@ -52,8 +52,10 @@ def summary():
 
 
 def test_fit_model_in_latent_keeps_latent_space_and_k(demos):
-    m1 = fit_model([demos[0]], seed=2)
-    m = fit_model_in_latent(demos[:3], m1.latent, m1.n_components, seed=2)
+    # A tiny absolute regulariser: model 1 then fits its one demonstration tightly (as in the
+    # paper's Fig. 4), so what more data is worth is large and the last check discriminates.
+    m1 = fit_model([demos[0]], seed=2, reg_covar=1e-6)
+    m = fit_model_in_latent(demos[:3], m1.latent, m1.n_components, seed=2, reg_covar=1e-6)
     assert m.latent is m1.latent
     assert m.n_components == m1.n_components
     assert m.n_points == 3 * 100 and m.n_demonstrations == 3
@@ -116,7 +118,10 @@ def test_batch_rows_match_separate_fits(result, demos):
     np.testing.assert_allclose(
         result.nll["batch"][0], [-demonstration_log_likelihood(m1, d) for d in demos], rtol=1e-12)
     for k in range(2, len(demos) + 1):
-        separate = fit_model_in_latent(demos[:k], m1.latent, m1.n_components, seed=3)
+        # The protocol's batch models use model 1's regulariser, so that every method shares it.
+        separate = fit_model_in_latent(demos[:k], m1.latent, m1.n_components, seed=3,
+                                       reg_covar=m1.reg_covar)
+        assert np.array_equal(result.models["batch"][k - 1].reg_covar, m1.reg_covar)
         expected = [-demonstration_log_likelihood(separate, d) for d in demos]
         np.testing.assert_allclose(result.nll["batch"][k - 1], expected, rtol=1e-10, atol=1e-10)
 
@@ -131,6 +136,10 @@ def test_incremental_rows_are_the_updated_models_scores(result, demos):
 def test_incremental_stays_close_to_batch():
     """Final models' mean -L on the 4 demonstrations, incremental vs batch, on three gestures.
 
+    With a tiny absolute regulariser (``reg_covar=1e-6``, the setting before the scale-aware
+    default) model 1 fits its one demonstration tightly, so the gain from more data is large and the
+    shares below discriminate; the default regulariser is checked on the sample gestures
+    (tests/test_learning_quality.py).
     Tolerance: the batch refit improves the mean -L over model 1 by about 19 to 27 nats per datapoint on
     these gestures (model 1 has seen one demonstration and explains the others badly). The direct
     update must stay within 1 nat per datapoint of batch and recover at least 90% of that
@@ -141,7 +150,7 @@ def test_incremental_stays_close_to_batch():
     for g in (0, 1, 4):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
-            r = ev.run_protocol(_demos(g), seed=0)
+            r = ev.run_protocol(_demos(g), settings=ev.ProtocolSettings(reg_covar=1e-6, n_init=1), seed=0)
         model1 = r.nll["batch"][0].mean()
         batch = r.final("batch").mean()
         assert model1 - batch > 10.0, "the protocol should show a large gain from more data"

@@ -39,7 +39,9 @@ def demos():
 
 @pytest.fixture(scope="module")
 def model1(demos):
-    return fit_model(demos[:1], seed=0)
+    # A tiny absolute regulariser: model 1 fits its one demonstration tightly (the paper's
+    # Fig. 4), so these tests of the update mechanics see a large gain from more data.
+    return fit_model(demos[:1], seed=0, reg_covar=1e-6)
 
 
 def test_alpha_recursion_and_copies():
@@ -104,9 +106,9 @@ def test_direct_update_matches_hand_computed_m_step():
 @pytest.mark.parametrize("method", ["direct", "generative"])
 def test_incremental_close_to_batch(demos, model1, method):
     # Batch reference in the same latent space and with the same K as model 1, so that the
-    # log-likelihoods compare (as in the paper's Fig. 5).
+    # log-likelihoods compare (as in the paper's Fig. 5), and with model 1's regulariser.
     data = [demonstration_data(model1, d) for d in demos]
-    batch = fit_gmm(np.vstack(data), model1.n_components, seed=0).gmm
+    batch = fit_gmm(np.vstack(data), model1.n_components, seed=0, reg_covar=model1.reg_covar).gmm
     m = model1
     for i, demo in enumerate(demos[1:]):
         m, _ = update_model(m, demo, method, seed=i, force=True)
