@@ -45,9 +45,14 @@ from gesturecli.latent import DEFAULT_VARIANCE, LatentSpace, fit_latent_space
 DEFAULT_STEPS = 100
 #: Default largest K tried by BIC (paper: 1..10).
 DEFAULT_KMAX = 10
-#: Recognition threshold: how many standard deviations per dimension, on
-#: average, a demonstration may lie from the model (see recognition_threshold).
-DEFAULT_RECOGNITION_SIGMAS = 25.0
+#: Recognition: variation of the repetitions a one-demonstration model predicts, standard
+#: deviations of timing (share of the duration), amplitude (relative) and offset (share of the
+#: motion's extent); see RepetitionSpread and recognition_threshold.
+DEFAULT_RECOGNITION_SPREAD = (0.15, 0.4, 0.3)
+#: Recognition: share of the model's predicted repetitions the threshold may refuse.
+DEFAULT_RECOGNITION_QUANTILE = 0.05
+#: Recognition: number of predicted repetitions drawn to calibrate the threshold.
+DEFAULT_RECOGNITION_SAMPLES = 200
 
 
 @dataclass(frozen=True)
@@ -547,29 +552,132 @@ def demonstration_log_likelihood(model: GestureModel, demo: Demonstration) -> fl
     return average_log_likelihood(model.gmm, demonstration_data(model, demo))
 
 
-def recognition_threshold(model: GestureModel, sigmas: float = DEFAULT_RECOGNITION_SIGMAS) -> float:
-    """Default least average log-likelihood for a demonstration to be recognised.
+def timing_warps(steps: int, n_warps: int, spread: float, rng: np.random.Generator) -> np.ndarray:
+    """Random smooth monotone time warps of the step index 1..T, for recognition calibration.
 
-    Derived from the model's own training data: the mean L_ref of
-    :attr:`GestureModel.reference_log_likelihoods`, lowered by what moving
-    every datapoint ``sigmas`` standard deviations further out along each of
-    the D dimensions costs a Gaussian, ``0.5 D sigmas^2``:
-    ``L_min = L_ref - D sigmas^2 / 2``. The default of 25 standard
-    deviations is deliberately generous: a model learned from a single
-    demonstration is narrow (its spread is the sensor noise), and a second
-    demonstration of the same gesture, with its own timing and amplitude,
-    lies many of those standard deviations away. On the ten sample gestures
-    (``make demo``) the second to sixth demonstrations lie 3 to 24 of them
-    away from model 1, and demonstrations of other gestures 11 to 60 (median
-    24 to 59 per model): with 25, every update of the pipeline is accepted
-    and 77% of the other gestures' demonstrations are refused by a
-    single-demonstration model, more by models learned from several. To
-    choose among known gestures, rank the models (``gesturecli classify``,
-    10 of 10 held-back demonstrations right) rather than rely on the
-    threshold alone.
+    ``tau(t) = t + a_1 sin(pi u) + a_2 sin(2 pi u)``, ``u = (t - 1) / (T - 1)``, with
+    ``a_i ~ N(0, (spread (T - 1))^2)`` clipped to ``|a_i| <= 0.95 (T - 1) / (3 pi)``,
+    which keeps ``tau`` increasing and its ends at 1 and T: a demonstration
+    that is early or late by up to about ``spread`` of its duration in its
+    middle or its quarters, as a human's repetition is.
+
+    Parameters
+    ----------
+    steps : int
+        T.
+    n_warps : int
+    spread : float
+        Standard deviation of the warp amplitudes as a share of the duration.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    ndarray, shape (n_warps, T)
+        Warped times, each row increasing from 1 to T.
     """
-    ref = float(np.mean(model.reference_log_likelihoods)) if model.reference_log_likelihoods else 0.0
-    return ref - 0.5 * model.gmm.n_dims * sigmas**2
+    t = model_time(steps)
+    u = (t - 1.0) / max(steps - 1, 1)
+    limit = 0.95 * (steps - 1) / (3.0 * np.pi)
+    a = np.clip(rng.normal(0.0, spread * (steps - 1), size=(n_warps, 2)), -limit, limit)
+    return t + a[:, :1] * np.sin(np.pi * u) + a[:, 1:] * np.sin(2.0 * np.pi * u)
+
+
+@dataclass(frozen=True)
+class RepetitionSpread:
+    """How much a repetition of a gesture varies, as the recognition threshold assumes.
+
+    Standard deviations, for a model learned from one demonstration (a model
+    learned from n uses them over sqrt(n), :meth:`for_model`).
+
+    Attributes
+    ----------
+    timing : float
+        Time-warp amplitudes, as a share of the duration (:func:`timing_warps`).
+    amplitude : float
+        Relative scaling of the motion about its mean posture.
+    offset : float
+        Shift of every posture, as a share of the reproduction's standard
+        deviation over time in each latent dimension.
+    """
+
+    timing: float = DEFAULT_RECOGNITION_SPREAD[0]
+    amplitude: float = DEFAULT_RECOGNITION_SPREAD[1]
+    offset: float = DEFAULT_RECOGNITION_SPREAD[2]
+
+    def for_model(self, n_demonstrations: int) -> RepetitionSpread:
+        """The variation a model of n demonstrations has not seen yet: each spread over sqrt(n).
+
+        A model learned from one demonstration holds no variation between
+        repetitions at all; one learned from n holds the variation among them
+        in its covariances, and what it has not seen shrinks like the
+        standard error of a mean.
+        """
+        f = 1.0 / np.sqrt(max(int(n_demonstrations), 1))
+        return RepetitionSpread(self.timing * f, self.amplitude * f, self.offset * f)
+
+
+def predicted_repetition_log_likelihoods(
+    model: GestureModel, n_trajectories: int, spread: RepetitionSpread, seed: int = 0
+) -> np.ndarray:
+    """L (eq. 3) of repetitions of the gesture drawn from the model (recognition calibration).
+
+    Repetition i follows a random time warp ``tau_i`` (:func:`timing_warps`):
+    at step t its posture is ``m^ + c_i + (1 + b_i) (xi^_s(tau_i(t)) - m^) + e_it``
+    with ``xi^_s`` the GMR mean (eq. 4, 5), ``e_it ~ N(0, Sigma^_ss(tau_i(t)))``
+    drawn from the exact mixture covariance (so the spread between components
+    counts), ``m^`` the reproduction's mean over time, an amplitude change
+    ``b_i ~ N(0, spread.amplitude^2)`` and an offset ``c_i`` with
+    ``c_id ~ N(0, (spread.offset s^_d)^2)`` in each latent dimension d (``s^_d``
+    the reproduction's standard deviation over time). Each is scored at
+    step t.
+
+    Returns
+    -------
+    ndarray, shape (n_trajectories,)
+    """
+    rng = np.random.default_rng(seed)
+    steps = model.steps
+    t = model_time(steps)
+    tau = timing_warps(steps, n_trajectories, spread.timing, rng)
+    reg = gmr(model.gmm, tau.ravel(), covariance="exact")
+    w, v = np.linalg.eigh(reg.covariance)
+    root = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
+    noise = np.einsum("tqr,tr->tq", root, rng.standard_normal(reg.mean.shape))
+    mean = reg.mean.reshape(n_trajectories, steps, -1)
+    reference = gmr(model.gmm, t, covariance="exact").mean
+    centre, extent = reference.mean(axis=0), reference.std(axis=0)
+    b = rng.normal(0.0, spread.amplitude, size=(n_trajectories, 1, 1))
+    c = rng.normal(0.0, spread.offset, size=(n_trajectories, 1, mean.shape[2])) * extent
+    postures = mean + b * (mean - centre) + c + noise.reshape(mean.shape)
+    x = np.column_stack([np.tile(t, n_trajectories), postures.reshape(n_trajectories * steps, -1)])
+    return log_density(model.gmm, x).reshape(n_trajectories, steps).mean(axis=1)
+
+
+def recognition_threshold(
+    model: GestureModel,
+    spread: RepetitionSpread | None = None,
+    quantile: float = DEFAULT_RECOGNITION_QUANTILE,
+    n_trajectories: int = DEFAULT_RECOGNITION_SAMPLES,
+) -> float:
+    """Least average log-likelihood for a demonstration to be recognised, calibrated on the model.
+
+    The ``quantile`` (5 %) of L (eq. 3) over ``n_trajectories`` repetitions
+    of the gesture predicted by the model
+    (:func:`predicted_repetition_log_likelihoods`) with the variation it has
+    not seen yet (:meth:`RepetitionSpread.for_model`: for a one-demonstration
+    model timing 15 % of the duration, amplitude 40 %, offset 30 % of the
+    motion's extent, standard deviations, each over sqrt(n) after n
+    demonstrations). A demonstration at the threshold is as likely under the
+    model as the least likely 5 % of those repetitions. Deterministic (the
+    sampling is seeded with the model's seed).
+
+    Measured on the ten sample gestures (docs/method.md#recognition,
+    benchmarks/bench_recognition.py): see there for the acceptance and
+    refusal rates.
+    """
+    s = (spread or RepetitionSpread()).for_model(model.n_demonstrations)
+    lls = predicted_repetition_log_likelihoods(model, n_trajectories, s, seed=model.seed)
+    return float(np.quantile(lls, quantile))
 
 
 def with_history(model: GestureModel, entry: HistoryEntry) -> GestureModel:
