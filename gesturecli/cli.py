@@ -72,6 +72,11 @@ def _check_output(path: Path) -> None:
     check_output_folder(path)
 
 
+def _given(**options) -> dict:
+    """The options the user gave (not None), so the library's defaults apply to the others."""
+    return {k: v for k, v in options.items() if v is not None}
+
+
 def _parse_components(text: str) -> Optional[int]:
     """``--components``: None for 'auto' (BIC), else the integer K."""
     from gesturecli.errors import DataError
@@ -111,9 +116,15 @@ def fit(
     latent_dims: Annotated[Optional[int], typer.Option(
         "--latent-dims", help="Fixed latent dimension instead of --variance.")] = None,
     steps: Annotated[int, typer.Option(help="T, points each demonstration is resampled to.")] = 100,
-    seed: Annotated[int, typer.Option(help="Seed of the k-means initialisation.")] = 0,
-    reg_covar: Annotated[float, typer.Option(
-        "--reg-covar", help="Added to every covariance diagonal (data units squared).")] = 1e-6,
+    seed: Annotated[int, typer.Option(help="Seed of the k-means initialisations.")] = 0,
+    reg_covar: Annotated[Optional[float], typer.Option(
+        "--reg-covar", help="Absolute value added to every covariance diagonal (data units squared), "
+                            "instead of --reg-fraction.")] = None,
+    reg_fraction: Annotated[Optional[float], typer.Option(
+        "--reg-fraction", help="Added to every covariance diagonal: this share of the training data's "
+                               "variance in each dimension, time included [default: 0.003].")] = None,
+    n_init: Annotated[Optional[int], typer.Option(
+        "--n-init", help="k-means starts per K; the best by log-likelihood is kept [default: 10].")] = None,
     tol: Annotated[float, typer.Option(
         help="EM stops when the average log-likelihood changes by less than tol x |L| (paper: 0.01).")] = 1e-6,
     max_iter: Annotated[int, typer.Option("--max-iter", help="Maximum EM iterations.")] = 500,
@@ -130,6 +141,7 @@ def fit(
     model = gm.fit_model(
         loaded, steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components,
         kmax=kmax, seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, gesture=gesture,
+        **_given(reg_fraction=reg_fraction, n_init=n_init),
     )
     storage.write_model(model, output)
     _info(
@@ -277,7 +289,7 @@ def classify(
             "best_gesture": gestures[best.name] if best.recognised else None,
             "scores": [
                 {"model": s.name, "gesture": gestures[s.name], "log_likelihood": s.log_likelihood,
-                 "threshold": s.threshold, "recognised": s.recognised}
+                 "threshold": s.threshold, "margin": s.margin, "recognised": s.recognised}
                 for s in scores
             ],
         })
@@ -285,11 +297,11 @@ def classify(
         from rich.table import Table
 
         table = Table(title=f"{demo_path}", title_justify="left")
-        for col in ("rank", "model", "gesture", "L (eq. 3)", "threshold", "recognised"):
+        for col in ("rank", "model", "gesture", "L (eq. 3)", "threshold", "margin", "recognised"):
             table.add_column(col, justify="left" if col in ("model", "gesture") else "right")
         for i, s in enumerate(scores, start=1):
             table.add_row(str(i), s.name, gestures[s.name], f"{s.log_likelihood:.3f}",
-                          f"{s.threshold:.3f}", "yes" if s.recognised else "no")
+                          f"{s.threshold:.3f}", f"{s.margin:+.3f}", "yes" if s.recognised else "no")
         display.console().print(table)
     if not best.recognised:
         raise typer.Exit(EXIT_NOT_RECOGNISED)
@@ -490,7 +502,14 @@ def evaluate_protocol(
         "--sample-covariance", help="GMR covariance of the generative samples: 'paper' or 'exact'.")
     ] = CovarianceKind.paper,
     tol: Annotated[float, typer.Option(help="EM convergence tolerance (paper: 0.01).")] = 1e-6,
-    reg_covar: Annotated[float, typer.Option("--reg-covar", help="Added to every covariance diagonal.")] = 1e-6,
+    reg_covar: Annotated[Optional[float], typer.Option(
+        "--reg-covar", help="Absolute value added to every covariance diagonal, instead of --reg-fraction.")
+    ] = None,
+    reg_fraction: Annotated[Optional[float], typer.Option(
+        "--reg-fraction", help="Regulariser of model 1 (shared by every model): this share of "
+                               "demonstration 1's variance in each dimension [default: 0.003].")] = None,
+    n_init: Annotated[Optional[int], typer.Option(
+        "--n-init", help="k-means starts of every batch fit [default: 10].")] = None,
     fmt: Annotated[OutputFormat, typer.Option(
         "--format", "-f", help="table/markdown: every table; json: everything; csv: one row per "
                                "gesture, method, model and demonstration.")] = OutputFormat.table,
@@ -524,7 +543,8 @@ def evaluate_protocol(
     groups = _protocol_groups(list(paths or []), list(gesture or []))
     settings = evaluate.ProtocolSettings(
         steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components, kmax=kmax,
-        n_samples=samples, sample_covariance=sample_covariance.value, seed=seed, reg_covar=reg_covar, tol=tol)
+        n_samples=samples, sample_covariance=sample_covariance.value, seed=seed, reg_covar=reg_covar, tol=tol,
+        **_given(reg_fraction=reg_fraction, n_init=n_init))
     n_steps = sum(1 + (len(p) - 1) * len(method_list) for p in groups.values())
     bar, callback = _progress(n_steps, quiet)
     try:

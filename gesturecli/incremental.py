@@ -405,6 +405,11 @@ class Score:
         """Whether L reaches the threshold."""
         return self.log_likelihood >= self.threshold
 
+    @property
+    def margin(self) -> float:
+        """``L - threshold``: how far above (positive) or below the threshold the demonstration is."""
+        return self.log_likelihood - self.threshold
+
 
 def classify(
     demo: Demonstration,
