@@ -665,3 +665,131 @@ def group_by_gesture(
     for label, demo in items:
         out.setdefault(demo.gesture or default, []).append((label, demo))
     return out
+
+
+# ----------------------------------------------------------------------------- recognition
+
+
+@dataclass(frozen=True)
+class RecognitionCheck:
+    """One recognition decision: a demonstration's L under a model and the model's threshold."""
+
+    model_gesture: str
+    model_demonstrations: int
+    gesture: str
+    demonstration: str
+    log_likelihood: float
+    threshold: float
+
+    @property
+    def recognised(self) -> bool:
+        """Whether L reaches the threshold."""
+        return self.log_likelihood >= self.threshold
+
+
+@dataclass(frozen=True)
+class RecognitionStudy:
+    """How well the recognition threshold discriminates, on the update chains of several gestures.
+
+    Attributes
+    ----------
+    genuine : dict of str to tuple of RecognitionCheck
+        Per method: model k of each gesture's chain on its demonstration k+1
+        (the update the check guards).
+    others : dict of str to tuple of RecognitionCheck
+        Per method: each final model on every demonstration of the other
+        gestures (held-back ones included).
+    heldback : dict of str to tuple of (str, str, bool)
+        Per method: (gesture, gesture of the best final model by L, whether
+        its own final model recognises it) for each held-back demonstration.
+    """
+
+    genuine: dict[str, tuple[RecognitionCheck, ...]]
+    others: dict[str, tuple[RecognitionCheck, ...]]
+    heldback: dict[str, tuple[tuple[str, str, bool], ...]]
+
+    def acceptance(self, method: str) -> float:
+        """Share of genuine next demonstrations the chain's models recognise."""
+        return float(np.mean([c.recognised for c in self.genuine[method]]))
+
+    def refusal(self, method: str) -> float:
+        """Share of the other gestures' demonstrations the final models refuse."""
+        return float(np.mean([not c.recognised for c in self.others[method]]))
+
+    def top1(self, method: str) -> float:
+        """Share of held-back demonstrations whose best final model is their gesture's (NaN if none)."""
+        rows = self.heldback[method]
+        return float(np.mean([g == best for g, best, _ in rows])) if rows else float("nan")
+
+    def heldback_accepted(self, method: str) -> float:
+        """Share of held-back demonstrations their own final model recognises (NaN if none)."""
+        rows = self.heldback[method]
+        return float(np.mean([ok for _, _, ok in rows])) if rows else float("nan")
+
+
+def recognition_study(
+    groups: dict[str, Sequence[Demonstration]],
+    heldback: dict[str, Demonstration] | None = None,
+    methods: Sequence[str] = ("direct", "generative"),
+    *,
+    seed: int = 1,
+    threshold: Callable[[GestureModel], float] | None = None,
+    fit_options: dict | None = None,
+) -> RecognitionStudy:
+    """Run ``make demo``'s update chains and measure the recognition check on them.
+
+    For each gesture: model 1 is :func:`gesturecli.model.fit_model` on its
+    first demonstration (``seed``), then demonstration i = 2..n updates it
+    with update seed i (forced, so that every chain is complete; whether the
+    model recognised it is recorded). The final models are then checked on
+    every demonstration of the other gestures and, when given, the held-back
+    demonstrations are ranked among all final models (top-1).
+
+    Parameters
+    ----------
+    groups : dict of gesture name to demonstrations, in order
+    heldback : dict of gesture name to one demonstration, optional
+    methods : sequence of {"direct", "generative"}
+    seed : int
+    threshold : callable, optional
+        The threshold of a model; default
+        :func:`gesturecli.model.recognition_threshold`.
+    fit_options : dict, optional
+        More keyword arguments of ``fit_model``.
+
+    Returns
+    -------
+    RecognitionStudy
+    """
+    thr_of = threshold or recognition_threshold
+    held = dict(heldback or {})
+    genuine: dict[str, list[RecognitionCheck]] = {}
+    others: dict[str, list[RecognitionCheck]] = {}
+    ranks: dict[str, list[tuple[str, str, bool]]] = {}
+    for method in methods:
+        genuine[method], finals = [], {}
+        for g, demos in groups.items():
+            model = fit_model([demos[0]], seed=seed, gesture=g, **(fit_options or {}))
+            for i, demo in enumerate(demos[1:], start=2):
+                ll = average_log_likelihood(model.gmm, demonstration_data(model, demo))
+                genuine[method].append(RecognitionCheck(g, model.n_demonstrations, g,
+                                                        demo.source or f"demo {i}", ll, thr_of(model)))
+                model, _ = update_model(model, demo, method, seed=i, force=True)
+            finals[g] = (model, thr_of(model))
+        others[method] = [
+            RecognitionCheck(g, model.n_demonstrations, g2, d.source or g2,
+                             average_log_likelihood(model.gmm, demonstration_data(model, d)), thr)
+            for g, (model, thr) in finals.items()
+            for g2, demos in groups.items() if g2 != g
+            for d in [*demos, *([held[g2]] if g2 in held else [])]
+        ]
+        ranks[method] = []
+        for g, d in held.items():
+            lls = {g2: average_log_likelihood(m.gmm, demonstration_data(m, d)) for g2, (m, _) in finals.items()}
+            best = max(lls, key=lambda k: lls[k])
+            ranks[method].append((g, best, g in finals and lls[g] >= finals[g][1]))
+    return RecognitionStudy(
+        genuine={m: tuple(v) for m, v in genuine.items()},
+        others={m: tuple(v) for m, v in others.items()},
+        heldback={m: tuple(v) for m, v in ranks.items()},
+    )
