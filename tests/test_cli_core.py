@@ -252,10 +252,12 @@ def test_usage_errors_exit_2(files):
 def test_wrong_format_version(files, tmp_path):
     import h5py
 
+    from gesturecli.storage import MODEL_FORMAT_VERSION
+
     future = tmp_path / "future.h5"
     future.write_bytes(files["model"].read_bytes())
     with h5py.File(future, "a") as f:
-        f.attrs["format_version"] = 2
+        f.attrs["format_version"] = MODEL_FORMAT_VERSION + 1
     proc = run_cli("info", future)
     assert_clean_error(proc, EXIT_INPUT)
     assert "newer" in proc.stderr and "upgrade gesturecli" in proc.stderr

@@ -70,7 +70,9 @@ def test_protocol_csv_and_markdown_parse_back(protocol_json, data, tmp_path):
         assert float(row["neg_log_likelihood"]) == expected[int(row["model"]) - 1][int(row["data"]) - 1]
 
     proc = run_cli("evaluate", "protocol", "wave", "stop", "--seed", "2", "-f", "markdown", "-q", cwd=data)
-    assert proc.returncode == 0 and proc.stderr == ""
+    # --quiet leaves only warnings (here: BIC lowest at the most components 100 points support).
+    assert proc.returncode == 0
+    assert all(ln.startswith("warning: ") for ln in proc.stderr.splitlines()), proc.stderr
     lines = proc.stdout.splitlines()
     title = "### -L of model k (rows) on demonstration j (columns): gesture 'stop', batch (B)"
     start = lines.index(title)
