@@ -37,7 +37,8 @@ app = typer.Typer(
         "gesturecli reproduce wave.h5 -o wave.csv"
     ),
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
+    rich_markup_mode=None,
     pretty_exceptions_enable=False,
     context_settings={"help_option_names": ["-h", "--help"]},
 )
@@ -94,6 +95,11 @@ class CovarianceKind(str, Enum):
     exact = "exact"
 
 
+class Ros2Storage(str, Enum):
+    mcap = "mcap"
+    sqlite3 = "sqlite3"
+
+
 class Method(str, Enum):
     direct = "direct"
     generative = "generative"
@@ -103,10 +109,11 @@ class Method(str, Enum):
 
 
 @app.command(
+    short_help="Fit a gesture model (PCA + GMM, K by BIC) on demonstrations.",
     epilog="Example: gesturecli fit demos/wave-1.h5 demos/wave-2.h5 -o wave.h5 --seed 1",
 )
 def fit(
-    demos: Annotated[list[Path], typer.Argument(help="Demonstration files (.h5 or .csv).")],
+    demos: Annotated[list[Path], typer.Argument(metavar="DEMO...", help="Demonstration files (.h5 or .csv).")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Model file to write (.h5).")],
     components: Annotated[str, typer.Option(
         "--components", "-k", help="Number of Gaussian components K, or 'auto' for BIC over 1..kmax.")] = "auto",
@@ -129,6 +136,8 @@ def fit(
         help="EM stops when the average log-likelihood changes by less than tol x |L| (paper: 0.01).")] = 1e-6,
     max_iter: Annotated[int, typer.Option("--max-iter", help="Maximum EM iterations.")] = 500,
     gesture: Annotated[Optional[str], typer.Option(help="Gesture label (default: the demonstration's).")] = None,
+    joints: Annotated[Optional[str], typer.Option(
+        metavar="A,B,...", help="Joints to learn (default: those every demonstration recorded).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Fit a gesture model (PCA latent space + GMM, K by BIC) on demonstrations."""
@@ -142,10 +151,11 @@ def fit(
         loaded, steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components,
         kmax=kmax, seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, gesture=gesture,
         **_given(reg_fraction=reg_fraction, n_init=n_init),
+        joints=joints.split(",") if joints is not None else None,
     )
     storage.write_model(model, output)
     _info(
-        f"wrote {output}: {model.n_latent} latent dims "
+        f"wrote {output}: {len(model.joint_names)} joints, {model.n_latent} latent dims "
         f"({100 * model.latent.retained_variance:.1f}% variance), K = {model.n_components}, "
         f"N = {model.n_points} from {model.n_demonstrations} demonstration(s)",
         quiet,
@@ -155,22 +165,70 @@ def fit(
 # ----------------------------------------------------------------------------- reproduce
 
 
-@app.command(epilog="Example: gesturecli reproduce wave.h5 -o wave-traj.csv --covariance exact")
+@app.command(
+    short_help="Reproduce the gesture by GMR: joint angles and their spread.",
+    epilog=(
+        "Examples: gesturecli reproduce wave.h5 -o wave-traj.csv --covariance exact\n\n"
+        "gesturecli reproduce arm.h5 -o arm.bag --robot kuka_iiwa/model.urdf --joint-map arm.toml\n\n"
+        "gesturecli reproduce arm.h5 -o arm-ros2/ --ros2-storage sqlite3"
+    ),
+)
 def reproduce(
     model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (.h5).")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Trajectory to write (.csv or .h5).")],
+    output_arg: Annotated[str, typer.Option(
+        "-o", "--output", metavar="PATH",
+        help="Trajectory to write: .csv, .h5, a ROS 1 .bag, or a folder/ for a ROS 2 bag.")],
     steps: Annotated[Optional[int], typer.Option(help="Output points (default: the model's T).")] = None,
     covariance: Annotated[CovarianceKind, typer.Option(
         help="'paper': sum of beta_k^2 Sigma_k; 'exact': the mixture's covariance.")] = CovarianceKind.paper,
+    robot: Annotated[Optional[Path], typer.Option(
+        "--robot", metavar="URDF", help="Report the joints beyond this robot's limits: a URDF file "
+        "or a robot of PyBullet's data (kuka_iiwa/model.urdf).")] = None,
+    joint_map: Annotated[Optional[Path], typer.Option(
+        "--joint-map", help="TOML file renaming the model's joints to the robot's (docs/robot.md).")] = None,
+    ros2_storage_opt: Annotated[Optional[Ros2Storage], typer.Option(
+        "--ros2-storage", help="Storage of a ROS 2 bag folder (default mcap when -o ends with /).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Reproduce the gesture by GMR: time, joint angles and their standard deviations."""
     from gesturecli import model as gm
     from gesturecli import storage
 
+    output = Path(output_arg)
+    ros2_storage = ros2_storage_opt.value if ros2_storage_opt is not None else None
+    bag = None
+    if output_arg.endswith(("/", os.sep)) or output.suffix.lower() == ".bag" or ros2_storage is not None:
+        from gesturecli import rosout
+
+        bag = rosout.bag_kind(output_arg, ros2_storage)
+        if bag is not None:
+            rosout.check_bag_output(output, bag)
     _check_output(output)
     model = storage.read_model(model_path)
     traj = gm.reproduce(model, steps=steps, covariance=covariance.value)
+    if robot is not None or joint_map is not None:
+        from gesturecli.robot import render as rr
+        from gesturecli.robot.motion import Motion
+
+        motion = Motion(traj.time, traj.joint_names, traj.angles, str(model_path), "model",
+                        model.gesture or model_path.stem)
+        played = rr.check_on_robot(motion, robot, joint_map)
+        _report_played([played], quiet)
+        if not played.clamped:
+            _info(f"{played.label}: every joint the robot plays stays within its limits", quiet)
+    if bag is not None:
+        from gesturecli import rosout
+
+        written = rosout.write_bag(
+            rosout.BagTrajectory(traj.time, traj.joint_names, traj.angles,
+                                 gm.joint_velocities(model, traj.steps)),
+            output, bag, storage=ros2_storage or "mcap")
+        what = "ROS 1 bag" if bag == "ros1" else f"ROS 2 bag, {ros2_storage or 'mcap'}"
+        _info(f"wrote {written} ({what}): {rosout.TRAJECTORY_TOPIC} (1 JointTrajectory of "
+              f"{traj.time.shape[0]} points) and {rosout.STATES_TOPIC} ({traj.time.shape[0]} JointState "
+              f"at {(traj.time.shape[0] - 1) / traj.time[-1]:.4g} Hz), {len(traj.joint_names)} joints, "
+              f"{traj.time[-1]:.2f} s", quiet)
+        return
     storage.write_trajectory(traj, output)
     _info(f"wrote {output}: {traj.time.shape[0]} points x {len(traj.joint_names)} joints, "
           f"{traj.time[-1]:.2f} s", quiet)
@@ -179,7 +237,9 @@ def reproduce(
 # ----------------------------------------------------------------------------- info
 
 
-@app.command(epilog="Example: gesturecli info wave.h5 --json | jq .n_components")
+@app.command(
+    short_help="Summarise a model: joints, latent space, K, BIC, history.",
+    epilog="Example: gesturecli info wave.h5 --json | jq .n_components")
 def info(
     model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (.h5).")],
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
@@ -198,6 +258,7 @@ def info(
 
 
 @app.command(
+    short_help="Refine a model with one new demonstration (paper 2.5).",
     epilog=(
         "Example: gesturecli update wave.h5 kinesthetic-1.h5 --method generative --seed 3\n\n"
         "The model file is locked (MODEL.h5.lock) for the read-modify-write and replaced "
@@ -260,6 +321,7 @@ def update(
 
 
 @app.command(
+    short_help="Score a demonstration under each model (eq. 3), best first.",
     epilog=(
         "Example: gesturecli classify new.h5 models/ --json\n\n"
         f"Exit code 0 when the best model recognises the demonstration, {EXIT_NOT_RECOGNISED} "
@@ -328,7 +390,8 @@ evaluate_app = typer.Typer(
         "'evaluate model'); gesturecli evaluate protocol DEMO... runs the paper's experiment."
     ),
 )
-app.add_typer(evaluate_app, name="evaluate")
+app.add_typer(evaluate_app, name="evaluate",
+              short_help="Log-likelihood tables and figures of the paper (3.3).")
 
 
 class OutputFormat(str, Enum):
@@ -616,6 +679,7 @@ def _report_played(motions, quiet: bool) -> None:
 
 
 @app.command(
+    short_help="Play a gesture on a robot, headless, as an animation.",
     epilog=(
         "Examples: gesturecli render wave.h5 -o wave.gif --hand-paths\n\n"
         "gesturecli render wave.h5 -o wave.mp4 --beside wave-1.csv --size 640x360\n\n"
@@ -636,7 +700,7 @@ def render(
     beside: Annotated[Optional[Path], typer.Option(
         metavar="DEMO", help="A demonstration played on a second robot beside INPUT, aligned by phase.")] = None,
     hand_paths: Annotated[bool, typer.Option(
-        "--hand-paths", help="Also write OUT-hand-paths.csv and OUT-hand-paths.png (3-D, paper Fig. 7).")] = False,
+        "--hand-paths", help="Also write the hand paths (paper Fig. 7) beside OUT, as CSV and PNG.")] = False,
     camera_yaw: Annotated[float, typer.Option(
         help="Camera azimuth, degrees from the robot's front (+ toward its left).")] = 0.0,
     camera_pitch: Annotated[float, typer.Option(help="Camera elevation, degrees (+ from above).")] = 12.0,
@@ -645,7 +709,9 @@ def render(
     camera_height: Annotated[Optional[float], typer.Option(
         help="Height of the point looked at, metres (default: 0.6 x the robot's height).")] = None,
     urdf: Annotated[Optional[Path], typer.Option(
-        help="Another robot's URDF (default: the shipped HOAP-3-like model).")] = None,
+        "--robot", "--urdf", metavar="URDF",
+        help="Robot: a URDF file, or a robot of PyBullet's data such as kuka_iiwa/model.urdf "
+             "(default: the shipped HOAP-3-like humanoid). --urdf is an alias.")] = None,
     joint_map: Annotated[Optional[Path], typer.Option(
         "--joint-map", help="TOML file renaming gesturecli joints to the URDF's (see docs/robot.md).")] = None,
     quiet: Annotated[bool, typer.Option(
@@ -685,6 +751,54 @@ def render(
         _info(f"wrote {path}", quiet)
 
 
+@app.command(
+    "robot",
+    short_help="Show a robot's joints, their limits and the joint mapping.",
+    epilog=(
+        "Examples: gesturecli robot --robot kuka_iiwa/model.urdf --model kuka.h5\n\n"
+        "gesturecli robot --robot panda.urdf --joint-map panda.toml --model wave.h5\n\n"
+        "gesturecli robot --list"
+    ),
+)
+def robot_command(
+    urdf: Annotated[Optional[Path], typer.Option(
+        "--robot", "--urdf", metavar="URDF", help="A URDF file or a robot of PyBullet's data "
+        "(default: the shipped humanoid).")] = None,
+    joint_map: Annotated[Optional[Path], typer.Option(
+        "--joint-map", help="TOML file renaming the model's joints to the robot's.")] = None,
+    model_path: Annotated[Optional[Path], typer.Option(
+        "--model", metavar="MODEL", help="A model, trajectory or demonstration whose joints to match.")] = None,
+    list_robots: Annotated[bool, typer.Option(
+        "--list", help="List the robots of PyBullet's data package and exit.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+) -> None:
+    """Show a robot's joints, their limits and which model joints drive them (to write a joint map)."""
+    from gesturecli import display
+    from gesturecli.robot import urdf as ru
+
+    if list_robots:
+        names = ru.pybullet_data_robots()
+        if not names:
+            from gesturecli.errors import InputError
+
+            raise InputError("PyBullet's data package (pybullet_data, installed with pybullet) was not found")
+        for name in names:
+            typer.echo(name)
+        return
+    names: tuple[str, ...] = ()
+    if model_path is not None:
+        from gesturecli.robot.motion import joint_names_of
+
+        names = joint_names_of(model_path)
+    jmap = ru.read_joint_map(joint_map) if joint_map is not None else None
+    with ru.urdf_file(urdf) as path:
+        report = ru.robot_report(ru.read_urdf(path), names, jmap)
+    if as_json:
+        display.print_json(display.robot_summary(report, str(model_path) if model_path else None))
+    else:
+        display.print_robot_report(report, str(model_path) if model_path else None)
+
+
 # ----------------------------------------------------------------------------- ingest
 
 
@@ -695,6 +809,9 @@ class IngestFormat(str, Enum):
     rosbag = "rosbag"
     csv = "csv"
     joint_csv = "joint-csv"
+    bvh = "bvh"
+    xsensdot = "xsensdot"
+    apdm = "apdm"
 
 
 class Modality(str, Enum):
@@ -705,6 +822,7 @@ class Modality(str, Enum):
 
 @app.command(
     "ingest",
+    short_help="Turn sensor or robot joint recordings into a demonstration.",
     epilog=(
         "Examples: gesturecli ingest recordings/wave-1/ -o wave-1.h5 --skeleton lab.toml --gesture wave\n\n"
         "gesturecli ingest wave.bag -o wave.h5 --map /imu/chest=torso --trim-still\n\n"
@@ -718,7 +836,7 @@ def ingest_command(
         "(.bag file or ROS 2 folder), CSV; a folder means every file in it.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Demonstration to write (.h5 or .csv).")],
     skeleton: Annotated[Optional[str], typer.Option(
-        help="Skeleton: shipped name (default, mvn) or TOML file mapping sensors to segments and joints.")] = None,
+        help="Skeleton: shipped name (default, mvn, bvh) or TOML file mapping sensors to segments and joints.")] = None,
     fmt: Annotated[IngestFormat, typer.Option("--format", help="Force the reader.")] = IngestFormat.auto,
     gesture: Annotated[str, typer.Option(help="Gesture label stored in the demonstration.")] = "",
     modality: Annotated[Optional[Modality], typer.Option(
@@ -737,6 +855,17 @@ def ingest_command(
     mapping: Annotated[Optional[list[str]], typer.Option(
         "--map", metavar="ID=SEGMENT", help="Map a sensor id, topic, frame_id or column prefix to a "
         "segment (repeatable).")] = None,
+    rename: Annotated[Optional[list[str]], typer.Option(
+        "--rename", metavar="OLD=NEW", help="Rename a logged joint (repeatable); without any, a joint log "
+        "keeps its own names unless they are robot joints.")] = None,
+    joint_map: Annotated[Optional[Path], typer.Option(
+        "--joint-map", metavar="FILE", help="TOML renaming logged joints ([joints] old = \"new\", "
+        "see docs/ingest.md).")] = None,
+    sensor_map: Annotated[Optional[Path], typer.Option(
+        "--sensor-map", metavar="FILE", help="Sensor id -> segment map: OpenSense XML (trial prefix, "
+        "ExperimentalSensor) or TOML [sensors] table.")] = None,
+    topic: Annotated[Optional[list[str]], typer.Option(
+        "--topic", metavar="TOPIC", help="Read only this bag topic (repeatable); see gesturecli inspect.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary or progress bar.")] = False,
 ) -> None:
     """Turn sensor orientation logs or robot joint recordings into a demonstration (paper 3.1)."""
@@ -751,6 +880,9 @@ def ingest_command(
         if not sep or not key or not seg:
             raise DataError(f"--map {item!r}: expected ID=SEGMENT")
         pairs[key] = seg
+    from gesturecli.ingest.jointnames import joint_rename, parse_renames
+
+    joint_names = joint_rename(parse_renames(rename or []), joint_map)
     state: dict = {}
 
     def progress(done: int, total: int) -> None:
@@ -772,6 +904,7 @@ def ingest_command(
         skeleton=skeleton, fmt=fmt.value, gesture=gesture, modality=modality.value if modality else None,
         steps=steps, calibration=calibration, calibration_frames=calibration_frames,
         trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=progress,
+        rename=joint_names, topics=topic or None, sensor_map=sensor_map,
     )
     try:
         result = pipeline.ingest(inputs, options)
@@ -790,7 +923,29 @@ def ingest_command(
 
 
 @app.command(
+    "inspect",
+    epilog="Examples: gesturecli inspect take.bag; gesturecli inspect recordings/ --json | jq '.[0].topics'",
+)
+def inspect_command(
+    inputs: Annotated[list[Path], typer.Argument(
+        metavar="FILE...", help="Recordings (bags, exports); a folder means every file in it.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+) -> None:
+    """Show what recordings hold before ingesting them: bag topics, or an export's streams."""
+    from gesturecli import display, tables
+    from gesturecli.ingest.inspect import inspect_file, report_tables
+    from gesturecli.ingest.pipeline import expand_inputs
+
+    reports = [inspect_file(path) for path, _ in expand_inputs(inputs)]
+    if as_json:
+        display.print_json(reports)
+    else:
+        sys.stdout.write(tables.to_text([t for r in reports for t in report_tables(r)]))
+
+
+@app.command(
     "skeleton",
+    short_help="Show a skeleton: segments, sensors, joint-angle mapping.",
     epilog="Examples: gesturecli skeleton; gesturecli skeleton mvn; gesturecli skeleton default --toml > lab.toml",
 )
 def skeleton_command(
@@ -822,6 +977,7 @@ def skeleton_command(
 
 @app.command(
     "sample-data",
+    short_help="Simulate ten referee signals (motion sensors, kinesthetic).",
     epilog=(
         "Examples: gesturecli sample-data sample_data --seed 0\n\n"
         "gesturecli sample-data /tmp/two --gestures cancel-score,time-in\n\n"
@@ -880,7 +1036,10 @@ def main(argv: list[str] | None = None) -> None:
     except Exit as exc:
         code = exc.exit_code
     except ClickException as exc:
-        exc.show()
+        if type(exc).__name__ == "NoArgsIsHelpError":  # no arguments: the help, on stdout as with --help
+            sys.stdout.write(exc.ctx.get_help() + "\n")
+        else:
+            exc.show()
         code = exc.exit_code
     except GestureError as exc:
         if debug:
