@@ -134,7 +134,7 @@ def test_gimbal_lock_warning_counts_frames(tmp_path):
     H.write_segment_bag(tmp_path / "bag", theta)
     expected = int(np.sum(np.abs(theta[:, 10]) > np.pi / 2 - kin.GIMBAL_MARGIN))
     with pytest.warns(UserWarning, match=f"right_shoulder: .*gimbal lock.* in {expected} of {n} frames"):
-        demo = ingest([tmp_path / "bag"], steps=0).demonstration
+        demo = ingest([tmp_path / "bag"], steps=0, heading="world", allow_constant=True).demonstration
     assert json.loads(demo.metadata["gimbal_lock_frames"]) == {"right_shoulder": expected}
 
 
@@ -207,7 +207,7 @@ def test_options_are_checked(tmp_path, theta):
         ingest([tmp_path / "nope.bag"])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert ingest([tmp_path / "bag"], steps=0).demonstration.n_samples == 50
+        assert ingest([tmp_path / "bag"], steps=0, heading="world").demonstration.n_samples == 50
 
 
 def test_progress_callback_and_memory_per_message(tmp_path):
@@ -249,7 +249,8 @@ def test_map_option_selects_mvn_segments(tmp_path, theta):
     quats = np.stack([r.as_quat() for r in sensors.values()], axis=1)
     p = H.write_mvnx(tmp_path / "s.mvnx", labels, quats, rate=10.0)
     mapping = dict(zip(labels, sensors))
-    demo = ingest([p], steps=0, calibration_frames=2, mapping=mapping).demonstration
+    # sensor-like orientations in an MVNX file: the MVN-frame heading rule does not apply
+    demo = ingest([p], steps=0, calibration_frames=2, mapping=mapping, heading="world").demonstration
     np.testing.assert_allclose(demo.angles, theta[::10], atol=1e-9)
 
 

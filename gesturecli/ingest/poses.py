@@ -74,7 +74,7 @@ class _Body:
 
 
 def read_pose_streams(reader, path: Path, conns, progress: Callable | None = None,
-                      done: list | None = None) -> list[OrientationStream]:
+                      done: list | None = None, stamper=None) -> list[OrientationStream]:
     """Read the pose topics ``conns`` of an open ``rosbags`` reader into orientation streams.
 
     Parameters
@@ -89,6 +89,9 @@ def read_pose_streams(reader, path: Path, conns, progress: Callable | None = Non
         ``progress(done, total)``.
     done : list of int, optional
         One-element counter of the messages read (for error messages).
+    stamper : gesturecli.ingest.rosbag.Stamper, optional
+        The clock (``--clock``, ``--rate``); default header stamps, the record
+        time where a stamp is zero.
 
     Returns
     -------
@@ -98,6 +101,9 @@ def read_pose_streams(reader, path: Path, conns, progress: Callable | None = Non
     done = done if done is not None else [0]
     total = sum(c.msgcount for c in conns)
     start_ns = int(reader.start_time)
+    from gesturecli.ingest.rosbag import Stamper, streams_per_topic
+
+    stamper = stamper or Stamper(start_ns=start_ns)
     bodies: dict[tuple[str, str], _Body] = {}
     for conn, rec_ns, raw in reader.messages(connections=conns):
         done[0] += 1
@@ -106,22 +112,20 @@ def read_pose_streams(reader, path: Path, conns, progress: Callable | None = Non
             body = bodies.get((conn.topic, child))
             if body is None:
                 body = bodies[(conn.topic, child)] = _Body(parent, conn.msgtype)
-            if stamp == 0:
-                stamp = rec_ns
-                body.zero_stamps += 1
+            stamp, zero = stamper(stamp, rec_ns, len(body.ns))
+            body.zero_stamps += zero
             body.ns.append(stamp)
             body.quat.extend(quat)
             body.place.append(done[0])
         if progress is not None and done[0] % _PROGRESS_EVERY == 0:
             progress(done[0], total)
-    from gesturecli.ingest.rosbag import streams_per_topic
-
     per_topic = streams_per_topic(bodies)
-    return [_stream(path, topic, child, body, start_ns, per_topic[topic] > 1)
+    return [_stream(path, topic, child, body, start_ns, per_topic[topic] > 1, stamper)
             for (topic, child), body in bodies.items()]
 
 
-def _stream(path: Path, topic: str, child: str, body: _Body, start_ns: int, split: bool) -> OrientationStream:
+def _stream(path: Path, topic: str, child: str, body: _Body, start_ns: int, split: bool,
+            stamper) -> OrientationStream:
     n = len(body.ns)
     time = (np.frombuffer(body.ns, dtype=np.int64) - start_ns) / 1e9
     quat = np.frombuffer(body.quat, dtype=np.float64).reshape(-1, 4).copy()
@@ -131,9 +135,7 @@ def _stream(path: Path, topic: str, child: str, body: _Body, start_ns: int, spli
         name, aliases = f"{topic}:{child}", (child,)
     else:
         name, aliases = topic, (child,) if child else ()
-    from gesturecli.ingest.rosbag import time_source
-
-    source = time_source(body.zero_stamps, n)
+    source = stamper.source(body.zero_stamps, n)
     zero = np.all(quat == 0.0, axis=1)
     info = {"reader": "rosbag", "time_source": source, "topic": topic, "frame_id": child,
             "parent_frame_id": body.parent, "msgtype": body.msgtype.replace("/msg/", "/"),
