@@ -231,8 +231,8 @@ def sample_gestures(tmp_path_factory):
             src = (held if slot.index == 7 else sd) / g / slot.name
             dst = root / f"{g}-{slot.index}.h5"
             args = ["ingest", src, "-o", dst, "--gesture", g, "--trim-still", "--quiet"]
-            if slot.modality == "sensors":
-                args += ["--calibration-frames", "40"]
+            if slot.modality == "sensors":  # as mk/demo.mk
+                args += ["--calibration-frames", "40", "--heading", "world"]
             if slot.fmt == "xsens":
                 args += ["--skeleton", sd / XSENS_SKELETON]
             gcli(*args)
