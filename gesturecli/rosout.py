@@ -15,9 +15,6 @@ and renamed into place, so a failed write leaves nothing behind. rosbags is impo
 
 from __future__ import annotations
 
-import contextlib
-import shutil
-import tempfile
 import time as _time
 from dataclasses import dataclass
 from pathlib import Path
@@ -149,9 +146,10 @@ def write_bag(traj: BagTrajectory, path: str | Path, kind: str, storage: str = "
     serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
     target = Path(str(path).rstrip("/\\"))
     check_bag_output(target, kind)
-    tmp_dir = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
-    try:
-        tmp = tmp_dir / target.name
+    from gesturecli.fileio import atomic_entry
+
+    # a fresh path beside the target, renamed over it with the command's other outputs
+    with atomic_entry(target) as tmp:
         if ros1:
             from rosbags.rosbag1 import Writer
 
@@ -172,13 +170,4 @@ def write_bag(traj: BagTrajectory, path: str | Path, kind: str, storage: str = "
                     position=np.ascontiguousarray(traj.positions[i], dtype=np.float64),
                     velocity=np.ascontiguousarray(traj.velocities[i], dtype=np.float64), effort=empty)
                 writer.write(c_state, ns, serialize(msg, msg.__msgtype__))
-        if ros1:
-            tmp.replace(target)
-        else:
-            tmp.rename(target)
-    except OSError as exc:
-        raise OutputError(f"cannot write {target}: {exc.strerror or exc}") from None
-    finally:
-        with contextlib.suppress(OSError):
-            shutil.rmtree(tmp_dir)
     return target
