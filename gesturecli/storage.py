@@ -451,8 +451,10 @@ def model_problem(model: GestureModel) -> str | None:
             np.linalg.cholesky(cov)
         except np.linalg.LinAlgError:
             return f"covariance {k + 1} is not positive definite"
-    scalars = {"mean_duration": model.mean_duration, "alpha": model.alpha, "reg_covar": model.reg_covar,
-               "tol": model.tol}
+    reg = np.asarray(model.reg_covar, dtype=float)
+    if not np.all(np.isfinite(reg)) or np.any(reg < 0):
+        return f"reg_covar = {reg.tolist()!r} (must be finite and >= 0 in every dimension)"
+    scalars = {"mean_duration": model.mean_duration, "alpha": model.alpha, "tol": model.tol}
     for name, v in scalars.items():
         if not np.isfinite(v) or v < 0 or (name == "mean_duration" and v == 0):
             return f"{name} = {v!r} (must be finite and {'positive' if name == 'mean_duration' else '>= 0'})"
