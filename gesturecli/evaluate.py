@@ -36,7 +36,13 @@ import numpy as np
 
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, GestureError
-from gesturecli.gmm import DEFAULT_MAX_ITER, DEFAULT_REG_COVAR, DEFAULT_TOL, average_log_likelihood
+from gesturecli.gmm import (
+    DEFAULT_MAX_ITER,
+    DEFAULT_N_INIT,
+    DEFAULT_REG_FRACTION,
+    DEFAULT_TOL,
+    average_log_likelihood,
+)
 from gesturecli.incremental import DEFAULT_SAMPLES, update_model
 from gesturecli.latent import DEFAULT_VARIANCE
 from gesturecli.model import (
@@ -188,7 +194,10 @@ class ProtocolSettings:
     ``n_latent``/``n_components`` fix the latent dimension and K of model 1
     instead of the variance threshold and BIC; ``n_samples`` is the
     generative method's n and ``sample_covariance`` the GMR covariance its
-    samples are drawn from.
+    samples are drawn from. ``reg_covar`` None (the default) gives model 1
+    the scale-aware regulariser ``reg_fraction`` x variance of demonstration
+    1's datapoints; a number is an absolute regulariser. Either way the batch
+    models and the updates all use model 1's.
     """
 
     steps: int = DEFAULT_STEPS
@@ -199,9 +208,11 @@ class ProtocolSettings:
     n_samples: int = DEFAULT_SAMPLES
     sample_covariance: str = "paper"
     seed: int = 0
-    reg_covar: float = DEFAULT_REG_COVAR
+    reg_covar: float | None = None
     tol: float = DEFAULT_TOL
     max_iter: int = DEFAULT_MAX_ITER
+    reg_fraction: float = DEFAULT_REG_FRACTION
+    n_init: int = DEFAULT_N_INIT
 
     def to_dict(self) -> dict:
         """Plain data for JSON."""
@@ -368,7 +379,8 @@ def run_protocol(
     try:
         model1 = fit_model([demos[0]], steps=s.steps, variance=s.variance, n_latent=s.n_latent,
                            n_components=s.n_components, kmax=s.kmax, seed=s.seed,
-                           reg_covar=s.reg_covar, tol=s.tol, max_iter=s.max_iter, gesture=label)
+                           reg_covar=s.reg_covar, tol=s.tol, max_iter=s.max_iter, gesture=label,
+                           reg_fraction=s.reg_fraction, n_init=s.n_init)
     except GestureError as exc:
         raise _in_context(exc, f"{where}, model 1 from {sources[0]}") from None
     t_model1 = time.perf_counter() - t0
@@ -398,8 +410,8 @@ def run_protocol(
                 if method == "batch":
                     new = fit_model_in_latent(
                         completed[: k + 1], model1.latent, model1.n_components, steps=s.steps,
-                        seed=s.seed, reg_covar=s.reg_covar, tol=s.tol, max_iter=s.max_iter,
-                        gesture=label)
+                        seed=s.seed, reg_covar=model1.reg_covar, tol=s.tol, max_iter=s.max_iter,
+                        gesture=label, n_init=s.n_init)
                     dt = time.perf_counter() - t
                     before = average_log_likelihood(prev.gmm, data[k])
                     threshold = recognition_threshold(prev)
@@ -654,3 +666,131 @@ def group_by_gesture(
     for label, demo in items:
         out.setdefault(demo.gesture or default, []).append((label, demo))
     return out
+
+
+# ----------------------------------------------------------------------------- recognition
+
+
+@dataclass(frozen=True)
+class RecognitionCheck:
+    """One recognition decision: a demonstration's L under a model and the model's threshold."""
+
+    model_gesture: str
+    model_demonstrations: int
+    gesture: str
+    demonstration: str
+    log_likelihood: float
+    threshold: float
+
+    @property
+    def recognised(self) -> bool:
+        """Whether L reaches the threshold."""
+        return self.log_likelihood >= self.threshold
+
+
+@dataclass(frozen=True)
+class RecognitionStudy:
+    """How well the recognition threshold discriminates, on the update chains of several gestures.
+
+    Attributes
+    ----------
+    genuine : dict of str to tuple of RecognitionCheck
+        Per method: model k of each gesture's chain on its demonstration k+1
+        (the update the check guards).
+    others : dict of str to tuple of RecognitionCheck
+        Per method: each final model on every demonstration of the other
+        gestures (held-back ones included).
+    heldback : dict of str to tuple of (str, str, bool)
+        Per method: (gesture, gesture of the best final model by L, whether
+        its own final model recognises it) for each held-back demonstration.
+    """
+
+    genuine: dict[str, tuple[RecognitionCheck, ...]]
+    others: dict[str, tuple[RecognitionCheck, ...]]
+    heldback: dict[str, tuple[tuple[str, str, bool], ...]]
+
+    def acceptance(self, method: str) -> float:
+        """Share of genuine next demonstrations the chain's models recognise."""
+        return float(np.mean([c.recognised for c in self.genuine[method]]))
+
+    def refusal(self, method: str) -> float:
+        """Share of the other gestures' demonstrations the final models refuse."""
+        return float(np.mean([not c.recognised for c in self.others[method]]))
+
+    def top1(self, method: str) -> float:
+        """Share of held-back demonstrations whose best final model is their gesture's (NaN if none)."""
+        rows = self.heldback[method]
+        return float(np.mean([g == best for g, best, _ in rows])) if rows else float("nan")
+
+    def heldback_accepted(self, method: str) -> float:
+        """Share of held-back demonstrations their own final model recognises (NaN if none)."""
+        rows = self.heldback[method]
+        return float(np.mean([ok for _, _, ok in rows])) if rows else float("nan")
+
+
+def recognition_study(
+    groups: dict[str, Sequence[Demonstration]],
+    heldback: dict[str, Demonstration] | None = None,
+    methods: Sequence[str] = ("direct", "generative"),
+    *,
+    seed: int = 1,
+    threshold: Callable[[GestureModel], float] | None = None,
+    fit_options: dict | None = None,
+) -> RecognitionStudy:
+    """Run ``make demo``'s update chains and measure the recognition check on them.
+
+    For each gesture: model 1 is :func:`gesturecli.model.fit_model` on its
+    first demonstration (``seed``), then demonstration i = 2..n updates it
+    with update seed i (forced, so that every chain is complete; whether the
+    model recognised it is recorded). The final models are then checked on
+    every demonstration of the other gestures and, when given, the held-back
+    demonstrations are ranked among all final models (top-1).
+
+    Parameters
+    ----------
+    groups : dict of gesture name to demonstrations, in order
+    heldback : dict of gesture name to one demonstration, optional
+    methods : sequence of {"direct", "generative"}
+    seed : int
+    threshold : callable, optional
+        The threshold of a model; default
+        :func:`gesturecli.model.recognition_threshold`.
+    fit_options : dict, optional
+        More keyword arguments of ``fit_model``.
+
+    Returns
+    -------
+    RecognitionStudy
+    """
+    thr_of = threshold or recognition_threshold
+    held = dict(heldback or {})
+    genuine: dict[str, list[RecognitionCheck]] = {}
+    others: dict[str, list[RecognitionCheck]] = {}
+    ranks: dict[str, list[tuple[str, str, bool]]] = {}
+    for method in methods:
+        genuine[method], finals = [], {}
+        for g, demos in groups.items():
+            model = fit_model([demos[0]], seed=seed, gesture=g, **(fit_options or {}))
+            for i, demo in enumerate(demos[1:], start=2):
+                ll = average_log_likelihood(model.gmm, demonstration_data(model, demo))
+                genuine[method].append(RecognitionCheck(g, model.n_demonstrations, g,
+                                                        demo.source or f"demo {i}", ll, thr_of(model)))
+                model, _ = update_model(model, demo, method, seed=i, force=True)
+            finals[g] = (model, thr_of(model))
+        others[method] = [
+            RecognitionCheck(g, model.n_demonstrations, g2, d.source or g2,
+                             average_log_likelihood(model.gmm, demonstration_data(model, d)), thr)
+            for g, (model, thr) in finals.items()
+            for g2, demos in groups.items() if g2 != g
+            for d in [*demos, *([held[g2]] if g2 in held else [])]
+        ]
+        ranks[method] = []
+        for g, d in held.items():
+            lls = {g2: average_log_likelihood(m.gmm, demonstration_data(m, d)) for g2, (m, _) in finals.items()}
+            best = max(lls, key=lambda k: lls[k])
+            ranks[method].append((g, best, g in finals and lls[g] >= finals[g][1]))
+    return RecognitionStudy(
+        genuine={m: tuple(v) for m, v in genuine.items()},
+        others={m: tuple(v) for m, v in others.items()},
+        heldback={m: tuple(v) for m, v in ranks.items()},
+    )

@@ -35,12 +35,16 @@ from gesturecli.demonstration import (
 from gesturecli.errors import DataError
 from gesturecli.gmm import (
     DEFAULT_MAX_ITER,
+    DEFAULT_N_INIT,
     DEFAULT_REG_COVAR,
+    DEFAULT_REG_FRACTION,
     DEFAULT_TOL,
     GMM,
     average_log_likelihood,
     fit_gmm,
     log_density,
+    reg_diagonal,
+    scale_aware_reg_covar,
     select_by_bic,
 )
 from gesturecli.gmr import gmr, gmr_mean_derivative
@@ -50,9 +54,14 @@ from gesturecli.latent import DEFAULT_VARIANCE, LatentSpace, fit_latent_space
 DEFAULT_STEPS = 100
 #: Default largest K tried by BIC (paper: 1..10).
 DEFAULT_KMAX = 10
-#: Recognition threshold: how many standard deviations per dimension, on
-#: average, a demonstration may lie from the model (see recognition_threshold).
-DEFAULT_RECOGNITION_SIGMAS = 25.0
+#: Recognition: variation of the repetitions a one-demonstration model predicts, standard
+#: deviations of timing (share of the duration), amplitude (relative) and offset (share of the
+#: motion's extent); see RepetitionSpread and recognition_threshold.
+DEFAULT_RECOGNITION_SPREAD = (0.15, 0.4, 0.3)
+#: Recognition: share of the model's predicted repetitions the threshold may refuse.
+DEFAULT_RECOGNITION_QUANTILE = 0.05
+#: Recognition: number of predicted repetitions drawn to calibrate the threshold.
+DEFAULT_RECOGNITION_SAMPLES = 200
 
 
 @dataclass(frozen=True)
@@ -79,6 +88,10 @@ class HistoryEntry:
         Average log-likelihood (eq. 3) of the added data under the new model.
     version : str
         gesturecli version that did it.
+    log_likelihood_before : float or None
+        For an update, L (eq. 3) of the new demonstration under the model
+        before it: what the recognition check accepted (None for a batch fit
+        and in files written before it was recorded).
     """
 
     timestamp: str
@@ -90,6 +103,7 @@ class HistoryEntry:
     n_demonstrations: int
     log_likelihood: float
     version: str = __version__
+    log_likelihood_before: float | None = None
 
 
 @dataclass(frozen=True)
@@ -101,6 +115,11 @@ class BICTable:
     log_likelihoods: tuple[float, ...]
     chosen: int
     skipped: dict = field(default_factory=dict)
+
+    @property
+    def at_edge(self) -> bool:
+        """Whether the lowest BIC is at the largest K fitted (the curve may still fall)."""
+        return len(self.ks) > 1 and self.chosen == max(self.ks)
 
 
 @dataclass(frozen=True)
@@ -134,9 +153,19 @@ class GestureModel:
         Average log-likelihood (eq. 3) of each learned demonstration under the
         model when it was learned; the recognition threshold derives from it.
     history : tuple of HistoryEntry
-    reg_covar, tol : float
-        EM settings used, reused by updates.
+    reg_covar : ndarray, shape (D,)
+        Regulariser added to the covariance diagonals, one value per
+        dimension (time first), fixed when the model was first fitted and
+        reused by every update.
+    reg_fraction : float
+        The share of model 1's training-data variance ``reg_covar`` was
+        computed from (:func:`gesturecli.gmm.scale_aware_reg_covar`); NaN
+        when an absolute value was given (and in files written before).
+    tol : float
+        EM tolerance, reused by updates.
     seed : int
+    n_init : int
+        k-means starts of the fit.
     """
 
     joint_names: tuple[str, ...]
@@ -151,10 +180,15 @@ class GestureModel:
     bic: BICTable | None = None
     reference_log_likelihoods: tuple[float, ...] = ()
     history: tuple[HistoryEntry, ...] = ()
-    reg_covar: float = DEFAULT_REG_COVAR
+    reg_covar: float | np.ndarray = DEFAULT_REG_COVAR
     tol: float = DEFAULT_TOL
     max_iter: int = DEFAULT_MAX_ITER
     seed: int = 0
+    reg_fraction: float = float("nan")
+    n_init: int = 1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "reg_covar", reg_diagonal(self.reg_covar, self.gmm.n_dims))
 
     @property
     def n_components(self) -> int:
@@ -281,10 +315,12 @@ def fit_model(
     n_components: int | None = None,
     kmax: int = DEFAULT_KMAX,
     seed: int = 0,
-    reg_covar: float = DEFAULT_REG_COVAR,
+    reg_covar: float | np.ndarray | None = None,
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
     gesture: str | None = None,
+    reg_fraction: float = DEFAULT_REG_FRACTION,
+    n_init: int = DEFAULT_N_INIT,
     joints=None,
 ) -> GestureModel:
     """Batch training of a gesture model (paper 2.2 and 2.3).
@@ -303,12 +339,22 @@ def fit_model(
     n_components : int, optional
         Fixed K instead of BIC over 1..kmax.
     kmax : int
+        Largest K tried first by BIC (widened when the best K is the largest,
+        see :func:`gesturecli.gmm.select_by_bic`).
     seed : int
-        Seed of the k-means initialisation.
-    reg_covar, tol, max_iter : float, float, int
+        Seed of the k-means initialisations.
+    reg_covar : float or ndarray, shape (D,), optional
+        Absolute regulariser of the covariance diagonals; default
+        ``reg_fraction`` times the variance of the training datapoints in
+        each dimension (:func:`gesturecli.gmm.scale_aware_reg_covar`).
+    tol, max_iter : float, int
         EM settings (see :func:`gesturecli.gmm.em`).
     gesture : str, optional
         Label; default the first demonstration's.
+    reg_fraction : float
+        Share of the variance used when ``reg_covar`` is not given.
+    n_init : int
+        k-means starts per K (:func:`gesturecli.gmm.fit_gmm`).
     joints : sequence of str, optional
         The joints to learn (``fit --joints``), default those every demonstration recorded.
 
@@ -325,6 +371,7 @@ def fit_model(
     return _fit_gmm_in_latent(
         demos, resampled, names, latent, steps=steps, n_components=n_components, kmax=kmax,
         seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, gesture=gesture,
+        reg_fraction=reg_fraction, n_init=n_init,
     )
 
 
@@ -336,10 +383,12 @@ def fit_model_in_latent(
     steps: int = DEFAULT_STEPS,
     kmax: int = DEFAULT_KMAX,
     seed: int = 0,
-    reg_covar: float = DEFAULT_REG_COVAR,
+    reg_covar: float | np.ndarray | None = None,
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
     gesture: str | None = None,
+    reg_fraction: float = DEFAULT_REG_FRACTION,
+    n_init: int = DEFAULT_N_INIT,
 ) -> GestureModel:
     """Batch GMM training (paper 2.3) in a given latent space, with K given or by BIC.
 
@@ -347,7 +396,9 @@ def fit_model_in_latent(
     resampled to T points and projected with ``latent`` as it is. The
     evaluation protocol (paper 3.3) uses it to retrain a batch model on the
     first k demonstrations in the latent space and with the K of model 1, so
-    that the log-likelihoods of every model are comparable.
+    that the log-likelihoods of every model are comparable, and with model
+    1's regulariser (``reg_covar=model1.reg_covar``) so that every method
+    shares it.
 
     Parameters
     ----------
@@ -357,7 +408,7 @@ def fit_model_in_latent(
     latent : LatentSpace
     n_components : int or None
         K; None chooses it by BIC over 1..kmax.
-    steps, kmax, seed, reg_covar, tol, max_iter, gesture
+    steps, kmax, seed, reg_covar, tol, max_iter, gesture, reg_fraction, n_init
         As in :func:`fit_model`.
 
     Returns
@@ -376,6 +427,7 @@ def fit_model_in_latent(
     return _fit_gmm_in_latent(
         demos, resampled, names, latent, steps=steps, n_components=n_components, kmax=kmax,
         seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, gesture=gesture,
+        reg_fraction=reg_fraction, n_init=n_init,
     )
 
 
@@ -389,18 +441,26 @@ def _fit_gmm_in_latent(
     n_components: int | None,
     kmax: int,
     seed: int,
-    reg_covar: float,
+    reg_covar: float | np.ndarray | None,
     tol: float,
     max_iter: int,
     gesture: str | None,
+    reg_fraction: float,
+    n_init: int,
 ) -> GestureModel:
     """The GMM part of a batch fit, shared by :func:`fit_model` and :func:`fit_model_in_latent`."""
     data = np.vstack([to_latent_data(latent, d, steps) for d in resampled])
+    if reg_covar is None:
+        reg = scale_aware_reg_covar(data, reg_fraction)
+        fraction = float(reg_fraction)
+    else:
+        reg = reg_diagonal(reg_covar, data.shape[1])
+        fraction = float("nan")
     if n_components is None:
         if kmax < 1:
             raise DataError(f"--kmax must be at least 1, got {kmax}")
-        selection = select_by_bic(data, kmax, seed=seed, reg_covar=reg_covar, tol=tol,
-                                  max_iter=max_iter)
+        selection = select_by_bic(data, kmax, seed=seed, reg_covar=reg, tol=tol,
+                                  max_iter=max_iter, n_init=n_init)
         result = selection.result
         table = BICTable(tuple(selection.ks), tuple(selection.bics),
                          tuple(selection.log_likelihoods), selection.chosen,
@@ -408,8 +468,8 @@ def _fit_gmm_in_latent(
     else:
         if n_components < 1:
             raise DataError(f"--components must be at least 1, got {n_components}")
-        result = fit_gmm(data, n_components, seed=seed, reg_covar=reg_covar, tol=tol,
-                         max_iter=max_iter)
+        result = fit_gmm(data, n_components, seed=seed, reg_covar=reg, tol=tol,
+                         max_iter=max_iter, n_init=n_init)
         table = None
     gmm = result.gmm
     refs = tuple(
@@ -439,10 +499,12 @@ def _fit_gmm_in_latent(
         bic=table,
         reference_log_likelihoods=refs,
         history=(entry,),
-        reg_covar=reg_covar,
+        reg_covar=reg,
         tol=tol,
         max_iter=max_iter,
         seed=seed,
+        reg_fraction=fraction,
+        n_init=n_init,
     )
 
 
@@ -612,29 +674,132 @@ def demonstration_log_likelihood(model: GestureModel, demo: Demonstration) -> fl
     return average_log_likelihood(model.gmm, demonstration_data(model, demo))
 
 
-def recognition_threshold(model: GestureModel, sigmas: float = DEFAULT_RECOGNITION_SIGMAS) -> float:
-    """Default least average log-likelihood for a demonstration to be recognised.
+def timing_warps(steps: int, n_warps: int, spread: float, rng: np.random.Generator) -> np.ndarray:
+    """Random smooth monotone time warps of the step index 1..T, for recognition calibration.
 
-    Derived from the model's own training data: the mean L_ref of
-    :attr:`GestureModel.reference_log_likelihoods`, lowered by what moving
-    every datapoint ``sigmas`` standard deviations further out along each of
-    the D dimensions costs a Gaussian, ``0.5 D sigmas^2``:
-    ``L_min = L_ref - D sigmas^2 / 2``. The default of 25 standard
-    deviations is deliberately generous: a model learned from a single
-    demonstration is narrow (its spread is the sensor noise), and a second
-    demonstration of the same gesture, with its own timing and amplitude,
-    lies many of those standard deviations away. On the ten sample gestures
-    (``make demo``) the second to sixth demonstrations lie 3 to 24 of them
-    away from model 1, and demonstrations of other gestures 11 to 60 (median
-    24 to 59 per model): with 25, every update of the pipeline is accepted
-    and 77% of the other gestures' demonstrations are refused by a
-    single-demonstration model, more by models learned from several. To
-    choose among known gestures, rank the models (``gesturecli classify``,
-    10 of 10 held-back demonstrations right) rather than rely on the
-    threshold alone.
+    ``tau(t) = t + a_1 sin(pi u) + a_2 sin(2 pi u)``, ``u = (t - 1) / (T - 1)``, with
+    ``a_i ~ N(0, (spread (T - 1))^2)`` clipped to ``|a_i| <= 0.95 (T - 1) / (3 pi)``,
+    which keeps ``tau`` increasing and its ends at 1 and T: a demonstration
+    that is early or late by up to about ``spread`` of its duration in its
+    middle or its quarters, as a human's repetition is.
+
+    Parameters
+    ----------
+    steps : int
+        T.
+    n_warps : int
+    spread : float
+        Standard deviation of the warp amplitudes as a share of the duration.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    ndarray, shape (n_warps, T)
+        Warped times, each row increasing from 1 to T.
     """
-    ref = float(np.mean(model.reference_log_likelihoods)) if model.reference_log_likelihoods else 0.0
-    return ref - 0.5 * model.gmm.n_dims * sigmas**2
+    t = model_time(steps)
+    u = (t - 1.0) / max(steps - 1, 1)
+    limit = 0.95 * (steps - 1) / (3.0 * np.pi)
+    a = np.clip(rng.normal(0.0, spread * (steps - 1), size=(n_warps, 2)), -limit, limit)
+    return t + a[:, :1] * np.sin(np.pi * u) + a[:, 1:] * np.sin(2.0 * np.pi * u)
+
+
+@dataclass(frozen=True)
+class RepetitionSpread:
+    """How much a repetition of a gesture varies, as the recognition threshold assumes.
+
+    Standard deviations, for a model learned from one demonstration (a model
+    learned from n uses them over sqrt(n), :meth:`for_model`).
+
+    Attributes
+    ----------
+    timing : float
+        Time-warp amplitudes, as a share of the duration (:func:`timing_warps`).
+    amplitude : float
+        Relative scaling of the motion about its mean posture.
+    offset : float
+        Shift of every posture, as a share of the reproduction's standard
+        deviation over time in each latent dimension.
+    """
+
+    timing: float = DEFAULT_RECOGNITION_SPREAD[0]
+    amplitude: float = DEFAULT_RECOGNITION_SPREAD[1]
+    offset: float = DEFAULT_RECOGNITION_SPREAD[2]
+
+    def for_model(self, n_demonstrations: int) -> RepetitionSpread:
+        """The variation a model of n demonstrations has not seen yet: each spread over sqrt(n).
+
+        A model learned from one demonstration holds no variation between
+        repetitions at all; one learned from n holds the variation among them
+        in its covariances, and what it has not seen shrinks like the
+        standard error of a mean.
+        """
+        f = 1.0 / np.sqrt(max(int(n_demonstrations), 1))
+        return RepetitionSpread(self.timing * f, self.amplitude * f, self.offset * f)
+
+
+def predicted_repetition_log_likelihoods(
+    model: GestureModel, n_trajectories: int, spread: RepetitionSpread, seed: int = 0
+) -> np.ndarray:
+    """L (eq. 3) of repetitions of the gesture drawn from the model (recognition calibration).
+
+    Repetition i follows a random time warp ``tau_i`` (:func:`timing_warps`):
+    at step t its posture is ``m^ + c_i + (1 + b_i) (xi^_s(tau_i(t)) - m^) + e_it``
+    with ``xi^_s`` the GMR mean (eq. 4, 5), ``e_it ~ N(0, Sigma^_ss(tau_i(t)))``
+    drawn from the exact mixture covariance (so the spread between components
+    counts), ``m^`` the reproduction's mean over time, an amplitude change
+    ``b_i ~ N(0, spread.amplitude^2)`` and an offset ``c_i`` with
+    ``c_id ~ N(0, (spread.offset s^_d)^2)`` in each latent dimension d (``s^_d``
+    the reproduction's standard deviation over time). Each is scored at
+    step t.
+
+    Returns
+    -------
+    ndarray, shape (n_trajectories,)
+    """
+    rng = np.random.default_rng(seed)
+    steps = model.steps
+    t = model_time(steps)
+    tau = timing_warps(steps, n_trajectories, spread.timing, rng)
+    reg = gmr(model.gmm, tau.ravel(), covariance="exact")
+    w, v = np.linalg.eigh(reg.covariance)
+    root = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
+    noise = np.einsum("tqr,tr->tq", root, rng.standard_normal(reg.mean.shape))
+    mean = reg.mean.reshape(n_trajectories, steps, -1)
+    reference = gmr(model.gmm, t, covariance="exact").mean
+    centre, extent = reference.mean(axis=0), reference.std(axis=0)
+    b = rng.normal(0.0, spread.amplitude, size=(n_trajectories, 1, 1))
+    c = rng.normal(0.0, spread.offset, size=(n_trajectories, 1, mean.shape[2])) * extent
+    postures = mean + b * (mean - centre) + c + noise.reshape(mean.shape)
+    x = np.column_stack([np.tile(t, n_trajectories), postures.reshape(n_trajectories * steps, -1)])
+    return log_density(model.gmm, x).reshape(n_trajectories, steps).mean(axis=1)
+
+
+def recognition_threshold(
+    model: GestureModel,
+    spread: RepetitionSpread | None = None,
+    quantile: float = DEFAULT_RECOGNITION_QUANTILE,
+    n_trajectories: int = DEFAULT_RECOGNITION_SAMPLES,
+) -> float:
+    """Least average log-likelihood for a demonstration to be recognised, calibrated on the model.
+
+    The ``quantile`` (5 %) of L (eq. 3) over ``n_trajectories`` repetitions
+    of the gesture predicted by the model
+    (:func:`predicted_repetition_log_likelihoods`) with the variation it has
+    not seen yet (:meth:`RepetitionSpread.for_model`: for a one-demonstration
+    model timing 15 % of the duration, amplitude 40 %, offset 30 % of the
+    motion's extent, standard deviations, each over sqrt(n) after n
+    demonstrations). A demonstration at the threshold is as likely under the
+    model as the least likely 5 % of those repetitions. Deterministic (the
+    sampling is seeded with the model's seed).
+
+    Measured on the ten sample gestures (docs/method.md#recognition,
+    benchmarks/bench_recognition.py): see there for the acceptance and
+    refusal rates.
+    """
+    s = (spread or RepetitionSpread()).for_model(model.n_demonstrations)
+    lls = predicted_repetition_log_likelihoods(model, n_trajectories, s, seed=model.seed)
+    return float(np.quantile(lls, quantile))
 
 
 def with_history(model: GestureModel, entry: HistoryEntry) -> GestureModel:

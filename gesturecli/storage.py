@@ -33,14 +33,16 @@ from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by oth
     write_stdout,
     write_text,
 )
-from gesturecli.gmm import GMM
+from gesturecli.gmm import DEFAULT_REG_COVAR, GMM, reg_diagonal
 from gesturecli.latent import LatentSpace
 from gesturecli.model import BICTable, GestureModel, HistoryEntry, Trajectory
 
 DEMO_FORMAT = "gesturecli-demonstration"
 DEMO_FORMAT_VERSION = 1
 MODEL_FORMAT = "gesturecli-model"
-MODEL_FORMAT_VERSION = 1
+#: 2: per-dimension ``reg_covar`` with ``reg_fraction``, ``n_init``, history ``log_likelihood_before``.
+#: Version 1 files are still read (their scalar ``reg_covar`` applies to every dimension).
+MODEL_FORMAT_VERSION = 2
 TRAJECTORY_FORMAT = "gesturecli-trajectory"
 TRAJECTORY_FORMAT_VERSION = 1
 
@@ -344,10 +346,12 @@ def _write_model_h5(model: GestureModel, path: Path) -> None:
         f.attrs["n_points"] = model.n_points
         f.attrs["n_demonstrations"] = model.n_demonstrations
         f.attrs["alpha"] = model.alpha
-        f.attrs["reg_covar"] = model.reg_covar
+        f.attrs["reg_covar"] = np.asarray(model.reg_covar, dtype=float)
+        f.attrs["reg_fraction"] = float(model.reg_fraction)
         f.attrs["tol"] = model.tol
         f.attrs["max_iter"] = model.max_iter
         f.attrs["seed"] = model.seed
+        f.attrs["n_init"] = model.n_init
 
         joints = f.create_group("joints")
         joints.create_dataset("names", data=np.array(model.joint_names, dtype=sdt))
@@ -388,6 +392,9 @@ def _write_model_h5(model: GestureModel, path: Path) -> None:
         for name in ("n_points_added", "n_points", "n_demonstrations"):
             h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=np.int64))
         h.create_dataset("log_likelihood", data=np.array([e.log_likelihood for e in entries], dtype=float))
+        h.create_dataset("log_likelihood_before",
+                         data=np.array([np.nan if e.log_likelihood_before is None
+                                        else e.log_likelihood_before for e in entries], dtype=float))
 
 
 def read_model(path: str | Path) -> GestureModel:
@@ -444,8 +451,10 @@ def model_problem(model: GestureModel) -> str | None:
             np.linalg.cholesky(cov)
         except np.linalg.LinAlgError:
             return f"covariance {k + 1} is not positive definite"
-    scalars = {"mean_duration": model.mean_duration, "alpha": model.alpha, "reg_covar": model.reg_covar,
-               "tol": model.tol}
+    reg = np.asarray(model.reg_covar, dtype=float)
+    if not np.all(np.isfinite(reg)) or np.any(reg < 0):
+        return f"reg_covar = {reg.tolist()!r} (must be finite and >= 0 in every dimension)"
+    scalars = {"mean_duration": model.mean_duration, "alpha": model.alpha, "tol": model.tol}
     for name, v in scalars.items():
         if not np.isfinite(v) or v < 0 or (name == "mean_duration" and v == 0):
             return f"{name} = {v!r} (must be finite and {'positive' if name == 'mean_duration' else '>= 0'})"
@@ -513,12 +522,15 @@ def _read_model_h5(f, p: Path) -> GestureModel:
         if len(lengths) > 1:
             raise DataError(f"model {p} holds invalid values: the /history columns have different "
                             f"lengths ({', '.join(map(str, sorted(lengths)))})")
+        before = [float(v) if np.isfinite(v) else None for v in h["log_likelihood_before"][()]] \
+            if "log_likelihood_before" in h else [None] * len(lls)
         history = tuple(
             HistoryEntry(
                 timestamp=cols["timestamp"][i], method=cols["method"][i], source=cols["source"][i],
                 sha256=cols["sha256"][i], n_points_added=ints["n_points_added"][i],
                 n_points=ints["n_points"][i], n_demonstrations=ints["n_demonstrations"][i],
                 log_likelihood=lls[i], version=cols["version"][i],
+                log_likelihood_before=before[i],
             )
             for i in range(len(lls))
         )
@@ -537,11 +549,22 @@ def _read_model_h5(f, p: Path) -> GestureModel:
         bic=bic,
         reference_log_likelihoods=refs,
         history=history,
-        reg_covar=float(f.attrs.get("reg_covar", 1e-6)),
+        reg_covar=_read_reg_covar(f.attrs, p, gmm.n_dims),
         tol=float(f.attrs.get("tol", 1e-6)),
         max_iter=int(f.attrs.get("max_iter", 500)),
         seed=int(f.attrs.get("seed", 0)),
+        reg_fraction=float(f.attrs.get("reg_fraction", np.nan)),
+        n_init=int(f.attrs.get("n_init", 1)),
     )
+
+
+def _read_reg_covar(attrs, p: Path, n_dims: int) -> np.ndarray:
+    """The regulariser, shape (D,): version 2's per-dimension values or version 1's one value."""
+    raw = np.asarray(attrs.get("reg_covar", DEFAULT_REG_COVAR), dtype=float)
+    try:
+        return reg_diagonal(raw, n_dims)
+    except DataError as exc:
+        raise InputError(f"model {p} is inconsistent: {exc}") from None
 
 
 def find_models(paths: list[str | Path]) -> list[Path]:
