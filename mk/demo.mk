@@ -77,8 +77,8 @@ $(OUT)/%/heldback.h5: $(OUT)/heldback/manifest.json
 $(OUT)/%/model-1.h5: $(OUT)/%/demo-1.h5
 	$(GCLI) fit $< -o $@ --seed $(SEED) --gesture $* --quiet
 
-# Every update must be recognised by the model it refines (no --force): the default
-# threshold is generous enough for a human's variation (docs/method.md#recognition).
+# Every update must be recognised by the model it refines (no --force): the default threshold
+# is calibrated on each model (docs/method.md#recognition).
 # The chain works on a temporary copy, so an interrupted chain leaves no half-updated model.
 define update_chain
 cp $< $@.tmp.h5
