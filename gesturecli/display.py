@@ -82,15 +82,7 @@ def print_json(data: Any) -> None:
     """Print JSON to stdout."""
     from gesturecli.fileio import json_text, write_stdout
 
-    write_stdout(json_text(data, default=_json_default))
-
-
-def _json_default(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+    write_stdout(json_text(data))
 
 
 def console(stderr: bool = False):

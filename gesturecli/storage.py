@@ -89,10 +89,6 @@ def hdf5_format(path: str | Path) -> str | None:
         return None
 
 
-def _check_readable(path: Path, what: str) -> None:
-    check_input(path, what)
-
-
 def check_output_folder(path: Path) -> None:
     """Refuse an output path that cannot be written (:func:`gesturecli.fileio.check_output`)."""
     check_output(path)
@@ -150,7 +146,7 @@ def read_demonstration(path: str | Path) -> Demonstration:
         Contents that are not a valid demonstration.
     """
     p = Path(path)
-    _check_readable(p, "demonstration")
+    check_input(p, "demonstration")
     try:
         if is_hdf5(p):
             demo = _read_demo_h5(p)
@@ -408,7 +404,7 @@ def read_model(path: str | Path) -> GestureModel:
         is wrong.
     """
     p = Path(path)
-    _check_readable(p, "model")
+    check_input(p, "model")
     if not is_hdf5(p):
         raise InputError(f"{p} is not a gesturecli model (not an HDF5 file)")
     h5py = _h5py()
@@ -663,7 +659,7 @@ def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.n
     angles : ndarray, shape (T, n_joints)
     """
     p = Path(path)
-    _check_readable(p, "trajectory")
+    check_input(p, "trajectory")
     if is_hdf5(p):
         h5py = _h5py()
         with h5py.File(p, "r") as f:

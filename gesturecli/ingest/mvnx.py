@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli.errors import InputError
+from gesturecli.fileio import check_input
 from gesturecli.ingest.streams import GrowingArray, OrientationStream
-from gesturecli.ingest.textio import check_file
 
 SUPPORTED_VERSIONS = ("3", "4")
 
@@ -63,7 +63,7 @@ def read_mvnx(path: str | Path, *, select: Callable[[str], bool] | None = None) 
     import xml.etree.ElementTree as ET
 
     path = Path(path)
-    check_file(path)
+    check_input(path, what="")
     labels: list[str] = []
     keep_idx: np.ndarray | None = None
     version = ""
@@ -163,7 +163,7 @@ def segment_labels(path: str | Path) -> list[str]:
     import xml.etree.ElementTree as ET
 
     path = Path(path)
-    check_file(path)
+    check_input(path, what="")
     labels: list[str] = []
     try:
         for event, elem in ET.iterparse(str(path), events=("start", "end")):

@@ -21,11 +21,6 @@ EMPTY_CELLS = frozenset({"", "nan", "NaN", "NAN", "-nan", "N/A", "n/a", "NA"})
 SEPARATORS = ("\t", ";", ",", " ")
 
 
-def check_file(path: Path) -> None:
-    """Refuse a missing, unreadable, folder or non-regular path (:func:`gesturecli.fileio.check_input`)."""
-    check_input(path, what="")
-
-
 def text_lines(path: Path) -> Iterator[tuple[int, str]]:
     """Yield ``(line_number, line)`` of a text file, 1-based, without line ends.
 
@@ -35,7 +30,7 @@ def text_lines(path: Path) -> Iterator[tuple[int, str]]:
         On a missing file, a binary file (NUL byte or bytes that are not
         UTF-8 or Latin-1 text), naming the line.
     """
-    check_file(path)
+    check_input(path, what="")
     try:
         with open(path, "rb") as fh:
             for lineno, raw in enumerate(fh, start=1):

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gesturecli.fileio import atomic_entry
+
 #: Version strings written in the Xsens export headers (those of MT Manager 2022.2).
 XSENS_HEADER = (
     "// General information: ",
@@ -40,13 +42,6 @@ XSENS_HEADER = (
 )
 #: Xsens SampleTimeFine ticks per second.
 XSENS_TICKS = 10_000
-
-
-def _atomic_target(path: Path):
-    """A fresh path beside ``path``, moved over it on success (:func:`gesturecli.fileio.atomic_entry`)."""
-    from gesturecli.fileio import atomic_entry
-
-    return atomic_entry(path)
 
 
 def _split_ns(t_ns: int) -> tuple[int, int]:
@@ -142,7 +137,7 @@ def write_imu_bag(path: str | Path, time: np.ndarray, quat: Mapping[str, np.ndar
     absent = np.zeros(9)
     absent[0] = -1.0
     q32 = {k: float32_quaternions(quat[k]) for k in keys}
-    with _atomic_target(path) as tmp, _bag_writer(tmp, ros) as (writer, typestore):
+    with atomic_entry(path) as tmp, _bag_writer(tmp, ros) as (writer, typestore):
         types = typestore.types
         imu_type = "sensor_msgs/msg/Imu"
         conns = {k: writer.add_connection(topics[k], imu_type, typestore=typestore) for k in keys}
@@ -193,7 +188,7 @@ def write_joint_state_bag(path: str | Path, time: np.ndarray, position: np.ndarr
     names = [str(n) for n in names]
     position = np.asarray(position, dtype=float)
     empty = np.zeros(0)
-    with _atomic_target(path) as tmp, _bag_writer(tmp, ros) as (writer, typestore):
+    with atomic_entry(path) as tmp, _bag_writer(tmp, ros) as (writer, typestore):
         msgtype = "sensor_msgs/msg/JointState"
         conn = writer.add_connection(topic, msgtype, typestore=typestore)
         serialize = _serialize(typestore, ros)
@@ -241,7 +236,7 @@ def write_xsens_exports(folder: str | Path, log_name: str, time: np.ndarray,
     ticks = sample_time_start + np.round(np.asarray(time, dtype=float) * XSENS_TICKS).astype(np.int64)
     counter = (packet_start + np.arange(len(ticks))) % 65536
     names = []
-    with _atomic_target(folder) as tmp:
+    with atomic_entry(folder) as tmp:
         tmp.mkdir()
         for key, q in quat.items():
             device = device_ids[key]
