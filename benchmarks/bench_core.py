@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 from run import timeit
+from synthetic import synthetic_demonstration
 
 from gesturecli import storage
 from gesturecli.gmm import em, kmeans_init
 from gesturecli.gmr import gmr
 from gesturecli.incremental import classify
 from gesturecli.model import demonstration_data, fit_model
-from gesturecli.synthetic import synthetic_demonstration
 
 
 def _mixture_data(n: int, d: int = 5, k: int = 6, seed: int = 0) -> np.ndarray:

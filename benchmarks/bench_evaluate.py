@@ -12,8 +12,9 @@ import statistics
 import sys
 import warnings
 
+from synthetic import synthetic_demonstration
+
 from gesturecli.evaluate import run_protocol
-from gesturecli.synthetic import synthetic_demonstration
 
 
 def bench_protocol(n_demos: int, repeat: int, gestures=(0, 2, 3)) -> list[dict]:

@@ -25,10 +25,11 @@ import time
 import warnings
 from pathlib import Path
 
+from synthetic import synthetic_demonstration
+
 from gesturecli import storage
 from gesturecli.incremental import update_model
 from gesturecli.model import fit_model, fit_model_in_latent
-from gesturecli.synthetic import synthetic_demonstration
 
 HERE = Path(__file__).resolve().parent
 FIGURE = HERE.parent / "docs" / "figures" / "incremental-cost.png"

@@ -36,7 +36,7 @@ def sensor_quaternions(seconds: float, seed: int = 0) -> dict[str, np.ndarray]:
     """Sensor orientations (xyzw) of a repeated synthetic gesture, per segment, at 100 Hz."""
     from scipy.spatial.transform import Rotation
 
-    from gesturecli.ingest import kinematics as kin
+    from gesturecli.ingest import joint_angles as kin
     from gesturecli.ingest.skeleton import load_skeleton
 
     skel = load_skeleton("default")

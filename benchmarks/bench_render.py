@@ -24,7 +24,7 @@ from run import timeit
 from gesturecli.joints import ROBOT_JOINTS
 from gesturecli.robot import render as rr
 from gesturecli.robot.hoap3_model import ROBOT_HEIGHT
-from gesturecli.robot.kinematics import Simulation
+from gesturecli.robot.simulation import Simulation
 from gesturecli.robot.urdf import urdf_file
 
 W, H = 320, 240

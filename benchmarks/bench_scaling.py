@@ -18,9 +18,10 @@ import sys
 import time
 import warnings
 
+from synthetic import synthetic_demonstration
+
 from gesturecli.evaluate import run_protocols
 from gesturecli.joints import ROBOT_JOINTS
-from gesturecli.synthetic import synthetic_demonstration
 
 BASE = {"gestures": 2, "demos": 6, "steps": 100, "joints": 16}
 SWEEPS = {

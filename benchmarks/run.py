@@ -21,6 +21,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+# The benchmarks share the test suite's synthetic demonstrations (tests/synthetic.py).
+sys.path.insert(0, str(HERE.parent / "tests"))
 
 
 def timeit(fn: Callable[[], object], repeat: int = 5, warmup: int = 1) -> float:

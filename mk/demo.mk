@@ -135,5 +135,5 @@ $(OUT)/protocol/tables.csv: $(DEMOS)
 	$(GCLI) evaluate protocol $(PROTOCOL_ARGS) --format csv -o $@
 
 # --- the report ----------------------------------------------------------------------------
-$(OUT)/REPORT.md: $(PROTOCOL) $(MODELS) $(TRAJS) $(GIFS) $(CLASSIFIED) gesturecli/sampledata/report.py
-	$(BIN)/python -m gesturecli.sampledata.report $(OUT) $(GESTURE_DIRS)
+$(OUT)/REPORT.md: $(PROTOCOL) $(MODELS) $(TRAJS) $(GIFS) $(CLASSIFIED) gesturecli/demo_report.py
+	$(BIN)/python -m gesturecli.demo_report $(OUT) $(GESTURE_DIRS)

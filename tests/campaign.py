@@ -40,10 +40,10 @@ IGNORED = re.compile(r".*\.lock$")
 
 def _write_models(d: Path) -> None:
     import h5py
+    from synthetic import synthetic_demonstration
 
     from gesturecli import storage
     from gesturecli.model import fit_model
-    from gesturecli.synthetic import synthetic_demonstration
 
     demos = [synthetic_demonstration(0, seed=i, n_samples=60) for i in range(3)]
     for i, demo in enumerate(demos, start=1):

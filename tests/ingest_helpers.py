@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from gesturecli.ingest import kinematics as kin
+from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest.skeleton import load_skeleton
 from gesturecli.joints import ROBOT_JOINTS
 

@@ -12,6 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from synthetic import synthetic_demonstration
 
 from gesturecli import storage
 from gesturecli.errors import (
@@ -21,7 +22,6 @@ from gesturecli.errors import (
     EXIT_OUTPUT,
     EXIT_USAGE,
 )
-from gesturecli.synthetic import synthetic_demonstration
 
 from conftest import ROOT, assert_clean_error, run_cli
 

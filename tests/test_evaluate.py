@@ -9,6 +9,7 @@ import warnings
 
 import numpy as np
 import pytest
+from synthetic import synthetic_demonstration
 
 from gesturecli import evaluate as ev
 from gesturecli import tables
@@ -20,7 +21,6 @@ from gesturecli.model import (
     fit_model,
     fit_model_in_latent,
 )
-from gesturecli.synthetic import synthetic_demonstration
 
 pytestmark = pytest.mark.filterwarnings("ignore:component")
 

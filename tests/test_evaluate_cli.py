@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
+from synthetic import synthetic_demonstration
 
 from gesturecli import evaluate as ev
 from gesturecli import storage
 from gesturecli.errors import EXIT_DATA, EXIT_INPUT, EXIT_OUTPUT
 from gesturecli.model import demonstration_log_likelihood, fit_model
-from gesturecli.synthetic import synthetic_demonstration
 
 from conftest import assert_clean_error, run_cli
 

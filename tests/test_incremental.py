@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from synthetic import synthetic_demonstration
 
 from gesturecli.errors import DataError, NotRecognisedError
 from gesturecli.gmm import average_log_likelihood, fit_gmm
@@ -23,7 +24,6 @@ from gesturecli.model import (
     fit_model,
     reproduce,
 )
-from gesturecli.synthetic import synthetic_demonstration
 
 pytestmark = pytest.mark.filterwarnings("ignore:component")
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from gesturecli.errors import DataError
-from gesturecli.ingest import kinematics as kin
+from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest.pipeline import _join_split_recordings, ingest
 from gesturecli.ingest.streams import DecimatingAccumulator, OrientationStream, clean_orientation_stream
 

@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from gesturecli.errors import DataError
-from gesturecli.ingest import kinematics as kin
+from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest import xsens
 from gesturecli.ingest.pipeline import ingest
 from gesturecli.ingest.skeleton import load_skeleton, skeleton_from_dict

@@ -12,7 +12,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from gesturecli.errors import DataError, InputError
-from gesturecli.ingest import kinematics as kin
+from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest.pipeline import IngestOptions, ingest
 from gesturecli.ingest.streams import NoOrientationError
 from gesturecli.joints import ARM_JOINTS, ROBOT_JOINTS

@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from gesturecli.errors import DataError, InputError
-from gesturecli.ingest import csvfmt, kinematics, mvnx, rosbag, xsens
+from gesturecli.ingest import csvfmt, joint_angles, mvnx, rosbag, xsens
 from gesturecli.ingest.pipeline import detect_format
 from gesturecli.ingest.streams import NoOrientationError, clean_orientation_stream
 
@@ -45,7 +45,7 @@ def test_mtmanager_packet_counter_gap_and_wrap(tmp_path, rots):
     p = H.write_mtmanager(tmp_path / "s.txt", rots, counter, rate=50.0)
     s = xsens.read_mtmanager(p)
     assert np.all(np.diff(s.time) > 0)
-    gaps = kinematics.find_gaps(s, -np.inf, np.inf)
+    gaps = joint_angles.find_gaps(s, -np.inf, np.inf)
     assert len(gaps) == 1 and gaps[0].duration == pytest.approx(11 / 50)
     assert gaps[0].place == f"line {7 + 6 + 30}"
 
@@ -138,11 +138,11 @@ def test_real_mtmanager_recordings(realdata):
     for name in ("MT_012005D6_031-000_00B421AF.txt", "MT_012005D6_031-000_00B4227B.txt"):
         s = clean_orientation_stream(xsens.read_mtmanager(folder / name))
         assert len(s) == 3369
-        assert 1 / kinematics.nominal_step(s.time) == pytest.approx(100.0)
+        assert 1 / joint_angles.nominal_step(s.time) == pytest.approx(100.0)
         assert s.info["orientation"] == "Mat[i][j]"
     sit = clean_orientation_stream(xsens.read_mtmanager(folder / "MT_012005D6-000_sit_to_stand-000_00B421ED.txt"))
-    assert 1 / kinematics.nominal_step(sit.time) == pytest.approx(40.0)
-    gaps = kinematics.find_gaps(sit, -np.inf, np.inf)
+    assert 1 / joint_angles.nominal_step(sit.time) == pytest.approx(40.0)
+    gaps = joint_angles.find_gaps(sit, -np.inf, np.inf)
     assert gaps and gaps[0].place == "line 9"  # PacketCounter 35168, then 35170
     with pytest.raises(InputError, match="no orientation columns"):
         xsens.read_mtmanager(folder / "MT2022_ACC_00B42D4B.txt")
@@ -315,7 +315,7 @@ def test_real_ros1_imu_bag_at_50_hz(realdata):
     assert [s.name for s in streams] == ["/imu/data"]
     s = clean_orientation_stream(streams[0])
     assert len(s) == 3061
-    assert 1 / kinematics.nominal_step(s.time) == pytest.approx(50.0, rel=1e-6)
+    assert 1 / joint_angles.nominal_step(s.time) == pytest.approx(50.0, rel=1e-6)
     assert s.aliases == ("base_link",)
     np.testing.assert_allclose(np.linalg.norm(s.quat, axis=1), 1.0, atol=1e-9)
 
@@ -364,7 +364,7 @@ def test_real_apdm_orientation_csv(realdata):
     assert [s.name for s in streams] == ["Static", "Upper", "Middle", "Lower"]
     for s in streams:
         s = clean_orientation_stream(s)
-        assert 1 / kinematics.nominal_step(s.time) == pytest.approx(128.0, rel=1e-3)
+        assert 1 / joint_angles.nominal_step(s.time) == pytest.approx(128.0, rel=1e-3)
     with pytest.raises(InputError, match="no orientation columns"):
         csvfmt.read_orientation_csv(realdata / "xsens-mtmanager" / "apdm_format7.csv")
 

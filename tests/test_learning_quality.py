@@ -7,6 +7,7 @@ import warnings
 import h5py
 import numpy as np
 import pytest
+from synthetic import synthetic_demonstration
 
 from gesturecli import evaluate, storage
 from gesturecli.gmm import (
@@ -23,7 +24,6 @@ from gesturecli.gmm import (
 )
 from gesturecli.incremental import direct_update_em, update_model
 from gesturecli.model import demonstration_data, fit_model, recognition_threshold
-from gesturecli.synthetic import synthetic_demonstration
 
 pytestmark = pytest.mark.filterwarnings("ignore:BIC is lowest", "ignore:EM did not converge")
 

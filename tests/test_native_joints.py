@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from realdata_helpers import KUKA_BAG, KUKA_JOINTS, ROS2_BAG, joint_state_demo
+from synthetic import synthetic_demonstration
 
 from gesturecli import storage
 from gesturecli.demonstration import (
@@ -24,7 +25,6 @@ from gesturecli.model import (
     model_joints,
     reproduce,
 )
-from gesturecli.synthetic import synthetic_demonstration
 
 from conftest import assert_clean_error, run_cli
 

@@ -7,12 +7,12 @@ import warnings
 import numpy as np
 import pytest
 from PIL import Image
+from synthetic import synthetic_demonstration
 
 from gesturecli import evaluate as ev
 from gesturecli import plots
 from gesturecli.errors import DataError, OutputError
 from gesturecli.model import fit_model
-from gesturecli.synthetic import synthetic_demonstration
 
 pytestmark = pytest.mark.filterwarnings("ignore:component")
 

@@ -7,12 +7,12 @@ import csv
 import numpy as np
 import pytest
 from PIL import Image
+from synthetic import synthetic_demonstration
 
 from gesturecli import model as gm
 from gesturecli import storage
 from gesturecli.errors import EXIT_DATA, EXIT_INPUT, EXIT_OUTPUT, EXIT_USAGE
 from gesturecli.joints import ROBOT_JOINTS
-from gesturecli.synthetic import synthetic_demonstration
 
 from conftest import assert_clean_error, run_cli
 

@@ -11,7 +11,7 @@ import pytest
 from gesturecli.errors import DataError, InputError
 from gesturecli.joints import ROBOT_JOINTS
 from gesturecli.robot import hoap3_model as hm
-from gesturecli.robot.kinematics import clamp_to_limits
+from gesturecli.robot.simulation import clamp_to_limits
 from gesturecli.robot.urdf import JointMap, JointMapping, map_angles, read_joint_map, read_urdf, urdf_file
 
 

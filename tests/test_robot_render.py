@@ -13,8 +13,8 @@ from gesturecli.errors import DataError, OutputError
 from gesturecli.joints import ROBOT_JOINTS
 from gesturecli.robot import hoap3_model as hm
 from gesturecli.robot import render as rr
-from gesturecli.robot.kinematics import Simulation
 from gesturecli.robot.motion import Motion, frame_phases, sample
+from gesturecli.robot.simulation import Simulation
 from gesturecli.robot.urdf import urdf_file
 
 W, H = 64, 48
@@ -208,10 +208,11 @@ def test_frame_phases_and_sampling():
 
 
 def test_load_motion_reads_models_trajectories_and_demonstrations(tmp_path):
+    from synthetic import synthetic_demonstration
+
     from gesturecli import model as gm
     from gesturecli import storage
     from gesturecli.robot.motion import load_motion
-    from gesturecli.synthetic import synthetic_demonstration
 
     demo = synthetic_demonstration(1, seed=4, n_samples=50)
     model = gm.fit_model([demo], steps=30, n_components=2, seed=0)

@@ -112,7 +112,7 @@ def test_robot_command_lists_joints_limits_and_mapping(tmp_path):
 
 
 def joint_state_like(seed: int):
-    from gesturecli.synthetic import synthetic_demonstration
+    from synthetic import synthetic_demonstration
 
     return synthetic_demonstration(3, seed=seed, joint_names=KUKA_JOINTS)
 

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from synthetic import synthetic_demonstration
 
 from gesturecli import storage
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import EXIT_DATA, EXIT_NUMERICAL, GestureError
 from gesturecli.model import fit_model
-from gesturecli.synthetic import synthetic_demonstration
 
 from conftest import assert_clean_error, run_cli
 

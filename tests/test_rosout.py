@@ -6,13 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from synthetic import synthetic_demonstration
 
 from gesturecli import model as gm
 from gesturecli import storage
 from gesturecli.errors import EXIT_OUTPUT, EXIT_USAGE
 from gesturecli.gmm import GMM
 from gesturecli.gmr import gmr, gmr_mean_derivative
-from gesturecli.synthetic import synthetic_demonstration
 
 from conftest import assert_clean_error, run_cli
 

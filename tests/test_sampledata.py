@@ -156,7 +156,7 @@ def test_orientation_noise_has_the_stated_rms_and_jitter():
 
 
 def test_sensor_recording_without_noise_gives_back_the_joint_angles_exactly():
-    from gesturecli.ingest import kinematics as kin
+    from gesturecli.ingest import joint_angles as kin
     from gesturecli.ingest.skeleton import load_skeleton
 
     g = get_gesture("beckoning-in")

@@ -17,8 +17,8 @@ import pytest
 
 from gesturecli import storage
 from gesturecli.cli import main
+from gesturecli.demo_report import write_report
 from gesturecli.sampledata.generate import SLOTS, XSENS_SKELETON
-from gesturecli.sampledata.report import write_report
 
 from conftest import ROOT, run_cli
 
@@ -150,4 +150,4 @@ def test_makefile_plans_the_pipeline(tmp_path):
     assert plan.count(" ingest ") == 7  # six demonstrations and the held-back one
     assert plan.count(" update ") == 4 and plan.count("--force") == 0  # two chains, no update forced
     assert " evaluate protocol " in plan and " classify " in plan and " render " in plan
-    assert "gesturecli.sampledata.report" in plan
+    assert "gesturecli.demo_report" in plan

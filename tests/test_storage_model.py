@@ -7,12 +7,12 @@ from dataclasses import replace
 import h5py
 import numpy as np
 import pytest
+from synthetic import synthetic_demonstration
 
 from gesturecli import storage
 from gesturecli.demonstration import Demonstration, resample
 from gesturecli.errors import DataError, InputError, OutputError
 from gesturecli.model import fit_model, recognition_threshold, reproduce
-from gesturecli.synthetic import synthetic_demonstration
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ Readers (:mod:`.xsens`, :mod:`.mvnx`, :mod:`.rosbag` with :mod:`.poses`,
 :mod:`.jointnames` names a joint log's joints, :mod:`.opensense` reads sensor
 maps and :mod:`.inspect` describes a file before ingesting it;
 :mod:`.skeleton` reads the sensor-to-segment and joint mapping;
-:mod:`.kinematics` holds the maths (alignment, calibration, Cardan angles);
+:mod:`.joint_angles` holds the maths (alignment, calibration, Cardan angles);
 :func:`.pipeline.ingest` chains them into a
 :class:`~gesturecli.demonstration.Demonstration`. See ``docs/ingest.md``.
 """

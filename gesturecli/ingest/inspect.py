@@ -58,7 +58,7 @@ def inspect_file(path: str | Path) -> dict:
 
 
 def _rate(times: np.ndarray) -> tuple[float | None, float]:
-    from gesturecli.ingest.kinematics import nominal_step
+    from gesturecli.ingest.joint_angles import nominal_step
 
     if times.size < 2:
         return None, 0.0

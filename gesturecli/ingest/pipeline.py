@@ -8,12 +8,12 @@
    ``sensor_msgs/JointState``, joint CSV, named by :mod:`.jointnames`);
 2. :func:`map_streams` assigns orientation streams to the skeleton's
    segments; the streams are cleaned and aligned on one clock
-   (:func:`~.kinematics.align_streams`);
+   (:func:`~.joint_angles.align_streams`);
 3. calibration: the file's own segment frames (MVNX), or the neutral pose
    (first frames, a calibration recording, an MVNX ``tpose``/``npose`` frame)
    cancels the sensors' mounting offsets; the heading (which way the
    demonstrator faced) is estimated from the hinge joints
-   (:func:`~.kinematics.heading_from_hinges`) unless the skeleton or
+   (:func:`~.joint_angles.heading_from_hinges`) unless the skeleton or
    ``--heading`` says otherwise;
 4. joint angles (``R12 = R01^T R02``, optionally in functional hinge frames,
    Cardan split, unwrap), gimbal-lock warning;
@@ -37,7 +37,7 @@ from scipy.spatial.transform import Rotation
 
 from gesturecli.demonstration import Demonstration, resample
 from gesturecli.errors import DataError, InputError
-from gesturecli.ingest import kinematics as kin
+from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest.skeleton import WORLD, Skeleton, load_skeleton, match_segment, with_heading
 from gesturecli.ingest.streams import (
     JointStream,
@@ -103,7 +103,7 @@ class IngestOptions:
         Accept orientation streams that never change.
     trim_still : bool
     still_threshold : float
-        Radians, see :func:`~.kinematics.still_bounds`.
+        Radians, see :func:`~.joint_angles.still_bounds`.
     max_gap : float
         Seconds, longest gap bridged.
     rate : float or None
@@ -383,7 +383,7 @@ def _join_native(group: list) -> NativeRate:
     """The :class:`NativeRate` of consecutive streams joined, some of them decimated.
 
     The step is the smallest of the parts'; gaps are the parts' own and the
-    joins longer than :data:`~.kinematics.GAP_FACTOR` steps; dropped samples
+    joins longer than :data:`~.joint_angles.GAP_FACTOR` steps; dropped samples
     are summed (first place of the first part with some) and the first time
     going backwards is kept.
     """
@@ -726,7 +726,7 @@ def find_heading(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict
                  rule: str) -> kin.Heading:
     """The heading frame by the rule ``auto``, ``hinge``, ``world`` or ``<segment>:<axis>``.
 
-    ``auto``: from the hinge joints (:func:`~.kinematics.heading_from_hinges`)
+    ``auto``: from the hinge joints (:func:`~.joint_angles.heading_from_hinges`)
     when they bend enough and like hinges, else the skeleton's ``forward``
     rule. MVN segment frames, and any file's own segment frames (``neutral``
     None, where the hinges cannot give it), are anatomical: ``auto`` takes the

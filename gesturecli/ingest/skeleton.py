@@ -68,9 +68,9 @@ class JointSpec:
 
     ``hinge`` names the Cardan angle (``"x"`` or ``"y"``, horizontal at the
     neutral pose) that is the flexion of a hinge-like joint (elbow, knee):
-    such joints give the heading (:func:`~.kinematics.heading_from_hinges`).
+    such joints give the heading (:func:`~.joint_angles.heading_from_hinges`).
     ``functional`` replaces the segments' axes by the flexion axis identified
-    from the motion (:func:`~.kinematics.functional_hinge_axes`).
+    from the motion (:func:`~.joint_angles.functional_hinge_axes`).
     """
 
     name: str

@@ -346,7 +346,7 @@ class NativeRate:
     ----------
     step : float
         Nominal sample period of the whole stream (s): the mean step outside gaps, refined
-        by the span as :func:`~.kinematics.nominal_step` refines its median step.
+        by the span as :func:`~.joint_angles.nominal_step` refines its median step.
     gap_time, gap_duration : ndarray, shape (g,)
         Time (s, on the stream's clock) of the valid sample before each native step longer
         than the gap threshold, and that step.
@@ -398,7 +398,7 @@ class DecimatingAccumulator:
         and the streams' different starts).
     factor : float
         A native step longer than ``factor`` nominal steps is a gap
-        (:data:`~.kinematics.GAP_FACTOR`).
+        (:data:`~.joint_angles.GAP_FACTOR`).
     """
 
     def __init__(self, capacity: int, head: int | None = None, factor: float = 1.5) -> None:

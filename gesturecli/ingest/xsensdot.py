@@ -209,7 +209,7 @@ def check_rate(stream: OrientationStream) -> OrientationStream:
     rate = stream.info.get("rate_hz")
     if rate is None or len(stream) < 3 or not stream.info["time_source"].startswith("SampleTimeFine"):
         return stream
-    from gesturecli.ingest.kinematics import nominal_step
+    from gesturecli.ingest.joint_angles import nominal_step
 
     step = nominal_step(stream.time)
     measured = 1.0 / step if step > 0 else float("inf")

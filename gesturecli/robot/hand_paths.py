@@ -1,7 +1,7 @@
 """Hand paths in Cartesian space (paper Fig. 7): CSV and a 3-D matplotlib plot.
 
 The positions come from the robot's forward kinematics
-(:meth:`gesturecli.robot.kinematics.Simulation.forward_kinematics`); this module only writes
+(:meth:`gesturecli.robot.simulation.Simulation.forward_kinematics`); this module only writes
 them. Coordinates are metres in the robot's base frame: origin on the floor between the feet,
 x forward, y to the robot's left, z up.
 """

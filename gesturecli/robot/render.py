@@ -221,7 +221,7 @@ def backdrop(view: View, radius: float) -> np.ndarray:
 
 
 class FrameRenderer:
-    """Draws the current postures of a :class:`~gesturecli.robot.kinematics.Simulation`.
+    """Draws the current postures of a :class:`~gesturecli.robot.simulation.Simulation`.
 
     Parameters
     ----------
@@ -492,8 +492,8 @@ def hand_path_files(output: str | Path) -> tuple[Path, Path]:
 
 def _prepare(motion, phases, robot_joints, limits, joint_map):
     """Sample a motion at phases, map it onto the robot and clamp it: (angles, report parts)."""
-    from gesturecli.robot.kinematics import clamp_to_limits
     from gesturecli.robot.motion import sample
+    from gesturecli.robot.simulation import clamp_to_limits
     from gesturecli.robot.urdf import map_angles
 
     time, angles = sample(motion, phases)
@@ -555,8 +555,8 @@ def render_gesture(req: RenderRequest, progress: Callable[[int, int], None] | No
     import time as _time
 
     from gesturecli.robot import hand_paths as hp
-    from gesturecli.robot.kinematics import Simulation
     from gesturecli.robot.motion import frame_phases, load_motion
+    from gesturecli.robot.simulation import Simulation
     from gesturecli.robot.urdf import read_joint_map, read_urdf, urdf_file
 
     started = _time.perf_counter()

@@ -12,7 +12,6 @@
   exports;
 * :mod:`.generate` - the whole ``sample_data/`` folder from a seed
   (``gesturecli sample-data``);
-* :mod:`.report` - the ``make demo`` report from the evaluation outputs.
 
 See ``docs/sample-data.md``.
 """

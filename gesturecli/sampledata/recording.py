@@ -2,10 +2,10 @@
 
 Motion sensors (:func:`sensor_recording`): the demonstrator's joint angles
 become segment orientations through the default skeleton
-(:func:`gesturecli.ingest.kinematics.segment_orientations_from_joint_angles`),
+(:func:`gesturecli.ingest.joint_angles.segment_orientations_from_joint_angles`),
 facing a random heading; each of the 8 sensors is strapped on its segment
 with its own random mounting rotation
-(:func:`gesturecli.ingest.kinematics.sensor_orientations_from_segments`);
+(:func:`gesturecli.ingest.joint_angles.sensor_orientations_from_segments`);
 the orientation filter's error is :func:`orientation_noise`, 1.5 degrees
 RMS (the precision the paper gives for its X-Sens sensors: a slow drift
 plus a small jitter), at 100 Hz.
@@ -172,7 +172,7 @@ def sensor_recording(gesture: Gesture, variation: Variation, rng: np.random.Gene
     """
     from scipy.spatial.transform import Rotation
 
-    from gesturecli.ingest.kinematics import (
+    from gesturecli.ingest.joint_angles import (
         segment_orientations_from_joint_angles,
         sensor_orientations_from_segments,
     )

@@ -1,6 +1,6 @@
 """The ``make demo`` report: every table, figure and animation of the run on one page.
 
-``python -m gesturecli.sampledata.report OUT GESTURE_DIR...`` reads what the
+``python -m gesturecli.demo_report OUT GESTURE_DIR...`` reads what the
 pipeline of ``mk/demo.mk`` wrote under ``OUT`` -- the evaluation protocol's
 JSON (``protocol/results.json``) and figures, the final models, the
 held-back classifications (``GESTURE/classify-METHOD.json``), the GIFs and
@@ -321,10 +321,10 @@ def write_report(out: str | Path, gestures: Sequence[str]) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m gesturecli.sampledata.report OUT GESTURE_DIR...``."""
+    """``python -m gesturecli.demo_report OUT GESTURE_DIR...``."""
     args = list(sys.argv[1:] if argv is None else argv)
     if len(args) < 2 or args[0] in ("-h", "--help"):
-        sys.stderr.write("usage: python -m gesturecli.sampledata.report OUT GESTURE_DIR...\n")
+        sys.stderr.write("usage: python -m gesturecli.demo_report OUT GESTURE_DIR...\n")
         return 2
     try:
         for path in write_report(args[0], args[1:]):

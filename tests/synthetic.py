@@ -104,5 +104,5 @@ def synthetic_demonstration(
         modality=modality,
         gesture=f"synthetic-{gesture}",
         source=f"synthetic(gesture={gesture}, seed={seed})",
-        metadata={"generator": "gesturecli.synthetic", "seed": seed, "variation": variation},
+        metadata={"generator": "tests/synthetic.py", "seed": seed, "variation": variation},
     )

@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from gesturecli.errors import DataError
-from gesturecli.ingest import kinematics as kin
+from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest.skeleton import load_skeleton
 from gesturecli.ingest.streams import OrientationStream
 from gesturecli.joints import ROBOT_JOINTS

@@ -14,7 +14,7 @@ import pytest
 
 from gesturecli.errors import DataError, InputError
 from gesturecli.robot import hoap3_model as hm
-from gesturecli.robot.kinematics import Simulation
+from gesturecli.robot.simulation import Simulation
 from gesturecli.robot.urdf import urdf_file
 
 TOL = 1e-4  # m
@@ -159,7 +159,7 @@ def test_robot_takes_the_segment_orientations_the_ingest_measured(sim):
     Cardan angles of R12 (default skeleton); playing them on the robot must rebuild the same
     orientations, combined DOFs included (e.g. shoulder abduction with flexion).
     """
-    from gesturecli.ingest.kinematics import segment_orientations_from_joint_angles
+    from gesturecli.ingest.joint_angles import segment_orientations_from_joint_angles
     from gesturecli.ingest.skeleton import load_skeleton
 
     skeleton = load_skeleton("default")
