@@ -18,7 +18,7 @@ SAMPLE = ROOT / "sample_data"
 
 def _inputs(folder: Path) -> list[tuple[list[Path], dict]]:
     """The six recordings of a gesture folder and their ingest options, as in mk/demo.mk."""
-    sensors = {"trim_still": True, "calibration_frames": 40}
+    sensors = {"trim_still": True, "calibration_frames": 40, "heading": "world"}
     xsens = dict(sensors, skeleton=SAMPLE / "xsens-sensors.toml")
     return [
         ([folder / "1-imu"], sensors),

@@ -431,6 +431,12 @@ class Spread(str, Enum):
     std = "std"
 
 
+#: Options of the protocol's figures, shared by 'evaluate protocol' and 'evaluate merge'.
+PlotFormatOption = Annotated[FigureFormat, typer.Option("--plot-format", help="Figure file type.")]
+SpreadOption = Annotated[Spread, typer.Option(
+    help="Spread over gestures drawn in Fig. 4 and 5 (the paper draws variances).")]
+
+
 def _emit(text: str, output: Optional[Path], quiet: bool) -> None:
     """Write command output to a file (atomically, with the command's other outputs) or to stdout (None, ``-``)."""
     from gesturecli import fileio
@@ -617,18 +623,20 @@ def evaluate_protocol(
         "-o", "--output", help="Write the tables here instead of stdout.")] = None,
     plot: Annotated[Optional[Path], typer.Option(
         "--plot", help="Folder to write the figures in (fig3-GESTURE, fig4, fig5, fig6-GESTURE).")] = None,
-    plot_format: Annotated[FigureFormat, typer.Option("--plot-format", help="Figure file type.")] = FigureFormat.png,
+    plot_format: PlotFormatOption = FigureFormat.png,
     fig3_method: Annotated[str, typer.Option(
         "--fig3-method", help="Method whose updates Fig. 3 shows.")] = "direct",
     fig3_dim: Annotated[int, typer.Option("--fig3-dim", help="Latent dimension Fig. 3 shows (1-based).")] = 1,
-    spread: Annotated[Spread, typer.Option(
-        help="Spread over gestures drawn in Fig. 4 and 5 (the paper draws variances).")] = Spread.variance,
+    spread: SpreadOption = Spread.variance,
     save_models: Annotated[Optional[Path], typer.Option(
         "--save-models", help="Folder to write every model in, as GESTURE/METHOD-K.h5.")] = None,
+    jobs: Annotated[Optional[int], typer.Option(
+        "--jobs", "-j", min=1, help="Gestures run at the same time, one process each; results "
+                                    "as with 1 [default: the number of cores].")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or summary on stderr.")] = False,
 ) -> None:
     """Run the paper's experiment: batch vs direct vs generative, -L of every model on every demonstration."""
-    from gesturecli import evaluate, fileio, storage, tables
+    from gesturecli import evaluate, fileio, parallel, storage
     from gesturecli.errors import DataError
 
     method_list = evaluate.parse_methods(methods)
@@ -654,12 +662,12 @@ def evaluate_protocol(
             bar.start()
         summary = evaluate.run_protocols(
             {g: [d for _, d in pairs] for g, pairs in groups.items()}, method_list, settings,
-            names={g: [label for label, _ in pairs] for g, pairs in groups.items()}, progress=callback)
+            names={g: [label for label, _ in pairs] for g, pairs in groups.items()}, progress=callback,
+            jobs=parallel.available_cores() if jobs is None else jobs)
     finally:
         if bar is not None:
             bar.stop()
-    text = tables.render(summary.tables(), fmt.value, data=summary.to_dict(), csv_table=summary.long_table())
-    _emit(text, output, quiet)
+    _emit_summary(summary, fmt, output, quiet)
     if plot is not None:
         from gesturecli import plots
 
@@ -682,6 +690,55 @@ def evaluate_protocol(
     timings = summary.timings()
     _info("; ".join(f"{m}: {t['update_seconds']:.3f} s for {t['n_updates']} updates"
                     for m, t in timings.items()), quiet)
+
+
+def _emit_summary(summary, fmt: OutputFormat, output: Optional[Path], quiet: bool) -> None:
+    """The protocol's tables (or JSON, or CSV) to a file or stdout."""
+    from gesturecli import tables
+
+    text = tables.render(summary.tables(), fmt.value, data=summary.to_dict(), csv_table=summary.long_table())
+    _emit(text, output, quiet)
+
+
+@evaluate_app.command(
+    "merge",
+    short_help="Merge the JSON results of protocol runs on some gestures each into one.",
+    epilog=(
+        "Example: gesturecli evaluate merge results/*.json -o all.json --plot figs/\n\n"
+        "Each input is the --format json output of 'gesturecli evaluate protocol' on one or more "
+        "gestures, run with the same settings and methods (see docs/scaling.md)."
+    ),
+)
+def evaluate_merge(
+    results: Annotated[list[Path], typer.Argument(
+        metavar="RESULTS...", help="JSON results of 'evaluate protocol --format json'.")],
+    fmt: Annotated[OutputFormat, typer.Option(
+        "--format", "-f", help="json: the results one run over all the gestures writes; table, "
+                               "markdown, csv: as 'evaluate protocol'.")] = OutputFormat.json,
+    output: Annotated[Optional[Path], typer.Option(
+        "-o", "--output", help="Write the results here instead of stdout.")] = None,
+    plot: Annotated[Optional[Path], typer.Option(
+        "--plot", help="Folder to write the figures over gestures in (fig4, fig5).")] = None,
+    plot_format: PlotFormatOption = FigureFormat.png,
+    spread: SpreadOption = Spread.variance,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on stderr on success.")] = False,
+) -> None:
+    """Merge per-gesture results of 'evaluate protocol' into those of one run over all the gestures."""
+    from gesturecli import evaluate, fileio, storage
+
+    if output is not None:
+        _check_output(output, *results, text=True)
+    if plot is not None:
+        _check_folder_parent(plot, *results)
+    summary = evaluate.merge_summaries([(str(p), storage.read_protocol_results(p)) for p in results])
+    _emit_summary(summary, fmt, output, quiet)
+    if plot is not None:
+        from gesturecli import plots
+
+        fileio.make_output_folder(plot)
+        plots.plot_nll_matrix(summary, plot / f"fig4.{plot_format.value}", spread=spread.value)
+        plots.plot_final_nll(summary, plot / f"fig5.{plot_format.value}", spread=spread.value)
+        _info(f"wrote 2 figures in {plot}", quiet)
 
 
 # ----------------------------------------------------------------------------- render

@@ -228,6 +228,20 @@ def update_seed(seed: int, k: int) -> int:
     return int(np.random.SeedSequence([seed, k]).generate_state(1)[0])
 
 
+@dataclass(frozen=True)
+class FirstModelChoice:
+    """What model 1 chose on the first demonstration (Table 1)."""
+
+    latent_dims: int
+    retained_variance: float
+    n_components: int
+
+    @classmethod
+    def of(cls, model: GestureModel) -> FirstModelChoice:
+        """The choice a fitted model 1 made."""
+        return cls(model.n_latent, float(model.latent.retained_variance), model.n_components)
+
+
 @dataclass
 class ProtocolResult:
     """The protocol's outcome for one gesture.
@@ -239,11 +253,14 @@ class ProtocolResult:
         The demonstrations in protocol order.
     methods : tuple of str
     settings : ProtocolSettings
+    choice : FirstModelChoice
+        Latent dimension, retained variance and K of model 1 (Table 1).
     models : dict of str to tuple of GestureModel
-        Models 1..n of each method (model 1 is the same for all).
+        Models 1..n of each method (model 1 is the same for all); empty for
+        a result read back from JSON (:func:`result_from_dict`).
     data : tuple of ndarray, each shape (T, D)
         Each demonstration as datapoints (time step, latent posture) in
-        model 1's latent space.
+        model 1's latent space; empty for a result read back from JSON.
     nll : dict of str to ndarray, shape (n, n)
         ``nll[m][k, j]`` = -L (eq. 3) of model k+1 of method m on
         demonstration j+1.
@@ -260,6 +277,7 @@ class ProtocolResult:
     sources: tuple[str, ...]
     methods: tuple[str, ...]
     settings: ProtocolSettings
+    choice: FirstModelChoice
     models: dict[str, tuple[GestureModel, ...]]
     data: tuple[np.ndarray, ...]
     nll: dict[str, np.ndarray]
@@ -274,18 +292,26 @@ class ProtocolResult:
 
     @property
     def first_model(self) -> GestureModel:
-        """Model 1, shared by every method."""
+        """Model 1, shared by every method (not kept in JSON: DataError for a result read back)."""
+        if not self.models:
+            raise DataError(f"gesture '{self.gesture}': the models were not kept (a result read "
+                            "from JSON); run 'evaluate protocol' for the figures that draw them")
         return self.models[self.methods[0]][0]
 
     @property
     def latent_dims(self) -> int:
         """Latent dimension D - 1 chosen on the first demonstration (Table 1)."""
-        return self.first_model.n_latent
+        return self.choice.latent_dims
 
     @property
     def n_components(self) -> int:
         """K chosen on the first demonstration (Table 1)."""
-        return self.first_model.n_components
+        return self.choice.n_components
+
+    @property
+    def retained_variance(self) -> float:
+        """Share of the posture variance model 1's latent space keeps (Table 1)."""
+        return self.choice.retained_variance
 
     def final(self, method: str) -> np.ndarray:
         """-L of the final model n on each demonstration (Fig. 5), shape (n,)."""
@@ -297,12 +323,11 @@ class ProtocolResult:
 
     def to_dict(self) -> dict:
         """Plain data for JSON (without the models and datapoints)."""
-        m1 = self.first_model
         return {
             "gesture": self.gesture,
             "demonstrations": list(self.sources),
             "latent_dims": self.latent_dims,
-            "retained_variance": m1.latent.retained_variance,
+            "retained_variance": self.retained_variance,
             "n_components": self.n_components,
             "filled_joints": [list(f) for f in self.filled_joints],
             "nll": {m: self.nll[m].tolist() for m in self.methods},
@@ -325,6 +350,93 @@ def _in_context(exc: GestureError, where: str) -> GestureError:
     new = type(exc)(f"{where}: {exc}")
     new.__cause__ = None
     return new
+
+
+@dataclass(frozen=True)
+class _Start:
+    """Model 1 and the demonstrations as every method sees them (one gesture's protocol)."""
+
+    label: str
+    where: str
+    sources: tuple[str, ...]
+    model1: GestureModel
+    seconds: float
+    completed: tuple[Demonstration, ...]
+    data: tuple[np.ndarray, ...]
+    filled: tuple[tuple[str, ...], ...]
+
+
+def _start(demos: list[Demonstration], s: ProtocolSettings, label: str,
+           names: Sequence[str] | None) -> _Start:
+    """Fit model 1 on demonstration 1; complete every demonstration from it, once."""
+    n = len(demos)
+    if n < 2:
+        raise DataError(f"the protocol needs at least 2 demonstrations of gesture "
+                        f"'{label or 'unnamed'}', got {n}")
+    sources = tuple(names) if names is not None else tuple(
+        d.source or f"demo {i + 1}" for i, d in enumerate(demos))
+    where = f"gesture '{label or 'unnamed'}'"
+    t0 = time.perf_counter()
+    try:
+        model1 = fit_model([demos[0]], steps=s.steps, variance=s.variance, n_latent=s.n_latent,
+                           n_components=s.n_components, kmax=s.kmax, seed=s.seed,
+                           reg_covar=s.reg_covar, tol=s.tol, max_iter=s.max_iter, gesture=label,
+                           reg_fraction=s.reg_fraction, n_init=s.n_init)
+    except GestureError as exc:
+        raise _in_context(exc, f"{where}, model 1 from {sources[0]}") from None
+    seconds = time.perf_counter() - t0
+    completed = []
+    for name, d in zip(sources, demos):
+        try:
+            completed.append(complete_demonstration(model1, d))
+        except DataError as exc:
+            raise _in_context(exc, f"{where}, {name}") from None
+    data = tuple(demonstration_data(model1, d) for d in completed)
+    filled = tuple(unrecorded_joints(model1, d) for d in demos)
+    return _Start(label, where, sources, model1, seconds, tuple(completed), data, filled)
+
+
+def _next_model(start: _Start, method: str, prev: GestureModel, k: int,
+                s: ProtocolSettings) -> tuple[GestureModel, float, bool]:
+    """Model k+1 of a method from model k (batch: refit on demonstrations 1..k+1).
+
+    Returns the model, the wall time to make it, and whether model k
+    recognised demonstration k+1.
+    """
+    m1, completed = start.model1, start.completed
+    t = time.perf_counter()
+    if method == "batch":
+        new = fit_model_in_latent(
+            list(completed[: k + 1]), m1.latent, m1.n_components, steps=s.steps, seed=s.seed,
+            reg_covar=m1.reg_covar, tol=s.tol, max_iter=s.max_iter, gesture=start.label,
+            n_init=s.n_init)
+        dt = time.perf_counter() - t
+        before = average_log_likelihood(prev.gmm, start.data[k])
+        threshold = recognition_threshold(prev)
+    else:
+        new, report = update_model(prev, completed[k], method, n_samples=s.n_samples,
+                                   sample_covariance=s.sample_covariance,
+                                   seed=update_seed(s.seed, k), force=True)
+        dt = time.perf_counter() - t
+        before, threshold = report.log_likelihood_before, report.threshold
+    return new, dt, bool(before >= threshold)
+
+
+def _chain(start: _Start, method: str, s: ProtocolSettings,
+           progress: ProgressCallback | None) -> tuple[list[GestureModel], list[float], list[bool | None]]:
+    """Models 1..n of one method, the seconds each took and the recognition flags."""
+    chain, times, recog = [start.model1], [start.seconds], [None]
+    for k in range(1, len(start.completed)):
+        try:
+            new, dt, ok = _next_model(start, method, chain[-1], k, s)
+        except GestureError as exc:
+            raise _in_context(exc, f"{start.where}, {method} model {k + 1}") from None
+        chain.append(new)
+        times.append(dt)
+        recog.append(ok)
+        if progress:
+            progress(f"{start.label}: {method} model {k + 1}")
+    return chain, times, recog
 
 
 def run_protocol(
@@ -368,73 +480,20 @@ def run_protocol(
     methods = parse_methods(methods)
     demos = list(demos)
     label = gesture if gesture is not None else (demos[0].gesture if demos else "")
-    n = len(demos)
-    if n < 2:
-        raise DataError(f"the protocol needs at least 2 demonstrations of gesture "
-                        f"'{label or 'unnamed'}', got {n}")
-    sources = tuple(names) if names is not None else tuple(
-        d.source or f"demo {i + 1}" for i, d in enumerate(demos))
-    where = f"gesture '{label or 'unnamed'}'"
-    t0 = time.perf_counter()
-    try:
-        model1 = fit_model([demos[0]], steps=s.steps, variance=s.variance, n_latent=s.n_latent,
-                           n_components=s.n_components, kmax=s.kmax, seed=s.seed,
-                           reg_covar=s.reg_covar, tol=s.tol, max_iter=s.max_iter, gesture=label,
-                           reg_fraction=s.reg_fraction, n_init=s.n_init)
-    except GestureError as exc:
-        raise _in_context(exc, f"{where}, model 1 from {sources[0]}") from None
-    t_model1 = time.perf_counter() - t0
+    start = _start(demos, s, label, names)
     if progress:
         progress(f"{label}: model 1")
-    completed = []
-    for name, d in zip(sources, demos):
-        try:
-            completed.append(complete_demonstration(model1, d))
-        except DataError as exc:
-            raise _in_context(exc, f"{where}, {name}") from None
-    data = tuple(demonstration_data(model1, d) for d in completed)
-    filled = tuple(unrecorded_joints(model1, d) for d in demos)
-
-    models: dict[str, tuple[GestureModel, ...]] = {}
-    nll: dict[str, np.ndarray] = {}
-    recognised: dict[str, tuple[bool | None, ...]] = {}
-    seconds: dict[str, np.ndarray] = {}
+    models, nll, recognised, seconds = {}, {}, {}, {}
     for method in methods:
-        chain = [model1]
-        times = [t_model1]
-        recog: list[bool | None] = [None]
-        for k in range(1, n):
-            prev = chain[-1]
-            try:
-                t = time.perf_counter()
-                if method == "batch":
-                    new = fit_model_in_latent(
-                        completed[: k + 1], model1.latent, model1.n_components, steps=s.steps,
-                        seed=s.seed, reg_covar=model1.reg_covar, tol=s.tol, max_iter=s.max_iter,
-                        gesture=label, n_init=s.n_init)
-                    dt = time.perf_counter() - t
-                    before = average_log_likelihood(prev.gmm, data[k])
-                    threshold = recognition_threshold(prev)
-                else:
-                    new, report = update_model(prev, completed[k], method, n_samples=s.n_samples,
-                                               sample_covariance=s.sample_covariance,
-                                               seed=update_seed(s.seed, k), force=True)
-                    dt = time.perf_counter() - t
-                    before, threshold = report.log_likelihood_before, report.threshold
-            except GestureError as exc:
-                raise _in_context(exc, f"{where}, {method} model {k + 1}") from None
-            chain.append(new)
-            times.append(dt)
-            recog.append(bool(before >= threshold))
-            if progress:
-                progress(f"{label}: {method} model {k + 1}")
+        chain, times, recog = _chain(start, method, s, progress)
         models[method] = tuple(chain)
         seconds[method] = np.asarray(times)
         recognised[method] = tuple(recog)
-        nll[method] = np.array([[-average_log_likelihood(m.gmm, x) for x in data] for m in chain])
+        nll[method] = np.array([[-average_log_likelihood(m.gmm, x) for x in start.data] for m in chain])
     return ProtocolResult(
-        gesture=label, sources=sources, methods=methods, settings=s, models=models, data=data,
-        nll=nll, recognised=recognised, seconds=seconds, filled_joints=filled,
+        gesture=label, sources=start.sources, methods=methods, settings=s,
+        choice=FirstModelChoice.of(start.model1), models=models, data=start.data, nll=nll,
+        recognised=recognised, seconds=seconds, filled_joints=start.filled,
     )
 
 
@@ -547,7 +606,7 @@ class ProtocolSummary:
                   "demonstration",
             columns=["gesture", "demonstrations", "latent dims (D-1)", "retained variance [%]", "K"],
             rows=[[g, r.n_demonstrations, r.latent_dims,
-                   100.0 * r.first_model.latent.retained_variance, r.n_components]
+                   100.0 * r.retained_variance, r.n_components]
                   for g, r in self.results.items()],
         )]
         for g, r in self.results.items():
@@ -612,29 +671,8 @@ class ProtocolSummary:
         return out
 
 
-def run_protocols(
-    groups: dict[str, Sequence[Demonstration]] | Sequence[tuple[str, Sequence[Demonstration]]],
-    methods: Sequence[str] = METHODS,
-    settings: ProtocolSettings | None = None,
-    *,
-    seed: int | None = None,
-    names: dict[str, Sequence[str]] | None = None,
-    progress: ProgressCallback | None = None,
-) -> ProtocolSummary:
-    """Run :func:`run_protocol` per gesture; the summary averages over gestures.
-
-    Parameters
-    ----------
-    groups : dict of gesture name to demonstrations (or list of pairs)
-        The same number n >= 2 of demonstrations per gesture.
-    methods, settings, seed, progress
-        As in :func:`run_protocol`.
-    names : dict of gesture name to demonstration labels, optional
-
-    Returns
-    -------
-    ProtocolSummary
-    """
+def _checked_groups(groups) -> list[tuple[str, Sequence[Demonstration]]]:
+    """(gesture, demonstrations) pairs, refused unless distinct with the same count each."""
     items = list(groups.items()) if isinstance(groups, dict) else list(groups)
     if not items:
         raise DataError("no gesture given")
@@ -645,13 +683,176 @@ def run_protocols(
                         "the averages over gestures need the same number for each")
     if len(counts) != len(items):
         raise DataError("a gesture is given twice")
+    return items
+
+
+def _gesture_job(job: tuple) -> tuple[ProtocolResult, list[str]]:
+    """One gesture's :func:`run_protocol` (in a worker process), with the progress it reported."""
+    demos, methods, settings, gesture, names = job
+    steps: list[str] = []
+    result = run_protocol(demos, methods, settings, gesture=gesture, names=names, progress=steps.append)
+    return result, steps
+
+
+def run_protocols(
+    groups: dict[str, Sequence[Demonstration]] | Sequence[tuple[str, Sequence[Demonstration]]],
+    methods: Sequence[str] = METHODS,
+    settings: ProtocolSettings | None = None,
+    *,
+    seed: int | None = None,
+    names: dict[str, Sequence[str]] | None = None,
+    progress: ProgressCallback | None = None,
+    jobs: int = 1,
+) -> ProtocolSummary:
+    """Run :func:`run_protocol` per gesture; the summary averages over gestures.
+
+    Parameters
+    ----------
+    groups : dict of gesture name to demonstrations (or list of pairs)
+        The same number n >= 2 of demonstrations per gesture.
+    methods, settings, seed, progress
+        As in :func:`run_protocol`.
+    names : dict of gesture name to demonstration labels, optional
+    jobs : int
+        Gestures run at the same time, each in a worker process
+        (:func:`gesturecli.parallel.ordered_map`); 1 runs them here, one
+        after the other. The results are the same; progress and warnings
+        come in gesture order either way (with ``jobs > 1``, a gesture's
+        progress when it and those before it are done).
+
+    Returns
+    -------
+    ProtocolSummary
+    """
+    items = _checked_groups(groups)
     s = _settings(settings, seed)
     methods = parse_methods(methods)
-    results = {
-        g: run_protocol(d, methods, s, gesture=g, names=(names or {}).get(g), progress=progress)
-        for g, d in items
-    }
+    labels = names or {}
+    if jobs <= 1 or len(items) == 1:
+        results = {g: run_protocol(d, methods, s, gesture=g, names=labels.get(g), progress=progress)
+                   for g, d in items}
+        return ProtocolSummary(results=results, methods=methods, settings=s)
+    from gesturecli.parallel import ordered_map
+
+    results = {}
+
+    def collect(i: int, out: tuple[ProtocolResult, list[str]]) -> None:
+        results[items[i][0]] = out[0]
+        for step in out[1] if progress else ():
+            progress(step)
+
+    ordered_map(_gesture_job, [(list(d), methods, s, g, labels.get(g)) for g, d in items], jobs, collect)
     return ProtocolSummary(results=results, methods=methods, settings=s)
+
+
+# ----------------------------------------------------------------------------- saved results
+
+
+def _settings_from_dict(data: dict) -> ProtocolSettings:
+    """ProtocolSettings from :meth:`ProtocolSettings.to_dict`'s output; DataError on other keys."""
+    expected = set(ProtocolSettings.__dataclass_fields__)
+    if not isinstance(data, dict) or set(data) != expected:
+        got = set(data) if isinstance(data, dict) else set()
+        raise DataError(f"settings: expected the keys {', '.join(sorted(expected))}"
+                        + (f"; missing {', '.join(sorted(expected - got))}" if expected - got else "")
+                        + (f"; unknown {', '.join(sorted(got - expected))}" if got - expected else ""))
+    return ProtocolSettings(**data)
+
+
+def result_from_dict(data: dict, methods: tuple[str, ...], settings: ProtocolSettings) -> ProtocolResult:
+    """A gesture's result from :meth:`ProtocolResult.to_dict`'s output (without models or datapoints).
+
+    Raises
+    ------
+    KeyError, TypeError, ValueError
+        When ``data`` is not such an output.
+    """
+    return ProtocolResult(
+        gesture=str(data["gesture"]),
+        sources=tuple(str(x) for x in data["demonstrations"]),
+        methods=methods,
+        settings=settings,
+        choice=FirstModelChoice(int(data["latent_dims"]), float(data["retained_variance"]),
+                                int(data["n_components"])),
+        models={},
+        data=(),
+        nll={m: np.asarray(data["nll"][m], dtype=float).reshape(len(data["demonstrations"]), -1)
+             for m in methods},
+        recognised={m: tuple(None if v is None else bool(v) for v in data["recognised"][m])
+                    for m in methods},
+        seconds={m: np.asarray(data["seconds"][m], dtype=float) for m in methods},
+        filled_joints=tuple(tuple(str(j) for j in f) for f in data["filled_joints"]),
+    )
+
+
+def summary_from_dict(data: dict) -> ProtocolSummary:
+    """A summary from :meth:`ProtocolSummary.to_dict`'s output (the ``--format json`` results).
+
+    The models and datapoints are not in it: the tables, the JSON and the
+    figures over gestures (Fig. 4, 5) can be made again, not Fig. 3 or 6.
+
+    Raises
+    ------
+    DataError
+        When ``data`` is not such an output (the message says what is wrong).
+    """
+    try:
+        methods = parse_methods(list(data["methods"]))
+        settings = _settings_from_dict(data["settings"])
+        results = {g: result_from_dict(r, methods, settings) for g, r in data["gestures"].items()}
+    except DataError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise DataError(f"not the JSON results of 'evaluate protocol' ({type(exc).__name__}: {exc})") from None
+    if not results:
+        raise DataError("the results hold no gesture")
+    return ProtocolSummary(results=results, methods=methods, settings=settings)
+
+
+def _setting_differences(a: ProtocolSettings, b: ProtocolSettings) -> str:
+    """``name a vs b`` for each setting that differs."""
+    da, db = a.to_dict(), b.to_dict()
+    return ", ".join(f"{k} {da[k]!r} vs {db[k]!r}" for k in da if da[k] != db[k])
+
+
+def merge_summaries(parts: Sequence[tuple[str, ProtocolSummary]]) -> ProtocolSummary:
+    """One summary of the gestures of several protocol runs, in the order given.
+
+    Equal to the summary of one run over all those gestures (timings apart:
+    each run measured its own).
+
+    Parameters
+    ----------
+    parts : sequence of (label, ProtocolSummary)
+        The label (a file name) names a part in error messages.
+
+    Raises
+    ------
+    DataError
+        When the runs differ in settings, methods or number of
+        demonstrations, or a gesture is in two of them.
+    """
+    if not parts:
+        raise DataError("no results given")
+    first_label, first = parts[0]
+    results: dict[str, ProtocolResult] = {}
+    where: dict[str, str] = {}
+    for label, part in parts:
+        if part.settings != first.settings:
+            raise DataError(f"{label} was run with other settings than {first_label}: "
+                            f"{_setting_differences(part.settings, first.settings)}")
+        if part.methods != first.methods:
+            raise DataError(f"{label} compares the methods {', '.join(part.methods)}, {first_label} "
+                            f"{', '.join(first.methods)}; run every gesture with the same --methods")
+        if part.n_demonstrations != first.n_demonstrations:
+            raise DataError(f"{label} has {part.n_demonstrations} demonstrations per gesture, "
+                            f"{first_label} {first.n_demonstrations}; the averages over gestures need "
+                            "the same number for each")
+        for g, r in part.results.items():
+            if g in results:
+                raise DataError(f"gesture {g!r} is in {where[g]} and in {label}; give each gesture once")
+            results[g], where[g] = r, label
+    return ProtocolSummary(results=results, methods=first.methods, settings=first.settings)
 
 
 def group_by_gesture(

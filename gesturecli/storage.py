@@ -598,6 +598,32 @@ def find_demonstrations(folder: str | Path) -> list[Path]:
     return found
 
 
+def read_protocol_results(path: str | Path):
+    """Read the JSON results of ``evaluate protocol --format json`` back.
+
+    Returns
+    -------
+    gesturecli.evaluate.ProtocolSummary
+        Without the models and datapoints, which the JSON does not hold.
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable file, not JSON, or not such results, naming the file.
+    """
+    from gesturecli.evaluate import summary_from_dict
+
+    p = check_input(Path(path), "results")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise InputError(f"{p}: not a JSON file ({exc})") from None
+    try:
+        return summary_from_dict(data)
+    except DataError as exc:
+        raise InputError(f"{p}: {exc}") from None
+
+
 def write_text_atomic(path: str | Path, text: str) -> None:
     """Write a text file (UTF-8) atomically (:func:`gesturecli.fileio.write_text`)."""
     write_text(path, text)

@@ -1,0 +1,122 @@
+"""Independent jobs in a process pool, reported in the order of the jobs.
+
+``evaluate protocol --jobs N`` runs one job per gesture. Whatever the pool's
+size, the caller sees what a loop over the jobs would show: results, the
+warnings each job raised and the first failing job's error come back in the
+jobs' order, not in the order the workers finish. The workers ignore Ctrl-C;
+the caller's process gets it, stops the workers and raises
+:class:`KeyboardInterrupt`, so nothing half-done comes back (the command's
+:func:`gesturecli.fileio.transaction` writes no output).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import sys
+import warnings
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+#: A recorded warning: its text, category, file and line.
+Caught = tuple[str, type[Warning], str, int]
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity; the machine's count where there is none)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
+
+
+def _ignore_interrupts() -> None:
+    """Worker initializer: Ctrl-C is the parent's to handle."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _recorded(fn: Callable[[Any], Any], item: Any) -> tuple[Any, BaseException | None, list[Caught]]:
+    """``fn(item)`` in a worker: its value or error, and every warning it raised."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")  # the parent's filters decide what is shown
+        try:
+            value, error = fn(item), None
+        except Exception as exc:  # noqa: BLE001 - raised in the parent, in the jobs' order
+            value, error = None, exc
+    return value, error, [(str(w.message), w.category, w.filename, w.lineno) for w in caught]
+
+
+def _replay(caught: list[Caught], registry: dict) -> None:
+    """Warn again in this process, through its filters; ``registry`` shows each text once, as one loop would."""
+    for text, category, filename, lineno in caught:
+        warnings.warn_explicit(text, category, filename, lineno, registry=registry)
+
+
+def _context():
+    """Fork where it is safe and cheap (Linux); spawn elsewhere."""
+    method = "fork" if sys.platform.startswith("linux") else "spawn"
+    return multiprocessing.get_context(method)
+
+
+def _stop(pool: ProcessPoolExecutor, now: bool) -> None:
+    """Shut the pool down; ``now``: cancel the waiting jobs and end the running ones."""
+    if now:
+        workers = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in workers:
+            p.terminate()
+        for p in workers:
+            p.join()
+    pool.shutdown(wait=True)
+
+
+def ordered_map(
+    fn: Callable[[Any], Any],
+    items: Sequence[Any],
+    jobs: int,
+    on_result: Callable[[int, Any], None],
+) -> None:
+    """Call ``fn`` on every item in ``jobs`` worker processes; hand the results over in item order.
+
+    Parameters
+    ----------
+    fn : callable
+        A module-level function (it is pickled to the workers); items and
+        results must pickle too.
+    items : sequence
+    jobs : int
+        Worker processes, at most ``len(items)``; 1 calls ``fn`` here, in a loop.
+    on_result : callable
+        ``on_result(i, fn(items[i]))`` for i = 0, 1, ... in order, as soon as
+        item i and those before it are done; the warnings item i raised are
+        re-issued just before.
+
+    Raises
+    ------
+    Exception
+        The error of the first item (in order) that failed; the later ones
+        are cancelled.
+    KeyboardInterrupt
+        On Ctrl-C, after the workers are stopped.
+    """
+    if jobs <= 1 or len(items) <= 1:
+        for i, item in enumerate(items):
+            on_result(i, fn(item))
+        return
+    pool = ProcessPoolExecutor(max_workers=min(jobs, len(items)), mp_context=_context(),
+                               initializer=_ignore_interrupts)
+    finished = False
+    try:
+        futures = [pool.submit(_recorded, fn, item) for item in items]
+        registry: dict = {}
+        for i, future in enumerate(futures):
+            value, error, caught = future.result()
+            _replay(caught, registry)
+            if error is not None:
+                raise error
+            on_result(i, value)
+        finished = True
+    finally:
+        _stop(pool, now=not finished)
