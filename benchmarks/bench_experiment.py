@@ -1,9 +1,12 @@
 """The whole paper experiment end to end on the committed sample data.
 
 Ten gestures, six demonstrations each (three motion-sensor recordings, three kinesthetic ones, in
-their real formats), ingested by the real readers, then the evaluation protocol with the three
-methods (batch, direct, generative). Compared in the same run with the protocol restricted to
-batch training, the obvious alternative that keeps every demonstration.
+their real formats), ingested by the real readers as ``make demo`` does, then the evaluation
+protocol with the three methods (batch, direct, generative) on every core
+(``evaluate protocol --jobs``, the default). Compared in the same run with the same experiment
+written the obvious way (benchmarks/reference_experiment.py: rosbags' AnyReader for reading,
+scikit-learn's GaussianMixture for every batch model, one process), and with gesturecli on one
+process (``--jobs 1``).
 """
 
 from __future__ import annotations
@@ -14,6 +17,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLE = ROOT / "sample_data"
+#: The figure before issue 14 (docs/benchmarks.md of 2026-12-13, with n_init 1): ingest 5.7 s +
+#: protocol 6.4 s.
+BEFORE_SECONDS = 12.0
 
 
 def _inputs(folder: Path) -> list[tuple[list[Path], dict]]:
@@ -30,38 +36,59 @@ def _inputs(folder: Path) -> list[tuple[list[Path], dict]]:
     ]
 
 
-def run(quick: bool = False) -> list[dict]:
-    from gesturecli.evaluate import ProtocolSettings, run_protocols
+def ingest_sample_data(quick: bool = False) -> tuple[list[Path], dict, float]:
+    """The gesture folders, their ingested demonstrations and the ingest's wall time."""
     from gesturecli.ingest.pipeline import ingest
 
-    folders = sorted(p for p in SAMPLE.glob("[0-9][0-9]-*") if p.is_dir())
-    if quick:
-        folders = folders[:3]
-    if not folders:
-        return []
+    folders = sorted(p for p in SAMPLE.glob("[0-9][0-9]-*") if p.is_dir())[: 3 if quick else None]
     t0 = time.perf_counter()
     groups = {}
-    n_files = 0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for folder in folders:
-            demos = []
-            for paths, opts in _inputs(folder):
-                demos.append(ingest(paths, gesture=folder.name, **opts).demonstration)
-                n_files += 1
-            groups[folder.name] = demos
-        t_ingest = time.perf_counter() - t0
-        settings = ProtocolSettings(seed=1)
-        t1 = time.perf_counter()
-        run_protocols(groups, ("batch", "direct", "generative"), settings)
-        t_all = time.perf_counter() - t1
-        t2 = time.perf_counter()
-        run_protocols(groups, ("batch",), settings)
-        t_batch = time.perf_counter() - t2
-    n = len(folders)
+            groups[folder.name] = [ingest(paths, gesture=folder.name, **opts).demonstration
+                                   for paths, opts in _inputs(folder)]
+    return folders, groups, time.perf_counter() - t0
+
+
+def _protocol_seconds(groups: dict, settings, jobs: int):
+    from gesturecli.evaluate import run_protocols
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t0 = time.perf_counter()
+        summary = run_protocols(groups, ("batch", "direct", "generative"), settings, jobs=jobs)
+        return time.perf_counter() - t0, summary
+
+
+def run(quick: bool = False) -> list[dict]:
+    from reference_experiment import run_reference
+
+    from gesturecli.evaluate import ProtocolSettings
+    from gesturecli.parallel import available_cores
+
+    folders, groups, t_ingest = ingest_sample_data(quick)
+    if not folders:
+        return []
+    settings = ProtocolSettings(seed=1)
+    cores = available_cores()
+    t_all, summary = _protocol_seconds(groups, settings, cores)
+    t_one, _ = _protocol_seconds(groups, settings, 1)
+    ref = run_reference(folders, groups, settings)
+    same_k = sum(ref["results"][g]["K"] == r.n_components for g, r in summary.results.items())
+    n, n_files = len(folders), sum(len(d) for d in groups.values())
+    ours = t_ingest + t_all
     return [
         {"benchmark": f"paper experiment: ingest {n_files} recordings + protocol, {n} gestures x 6 demos, "
-                      "3 methods", "ours": t_ingest + t_all,
-         "alternative": "ingest + protocol with batch training only", "theirs": t_ingest + t_batch, "unit": "s",
-         "note": f"ingest {t_ingest:.1f} s; protocol 3 methods {t_all:.1f} s vs batch only {t_batch:.1f} s"},
+                      f"3 methods (--jobs {cores})", "ours": ours,
+         "alternative": "the same written with rosbags AnyReader + scikit-learn GaussianMixture "
+                        "(benchmarks/reference_experiment.py)",
+         "theirs": ref["read"] + ref["protocol"], "unit": "s",
+         "note": f"ingest {t_ingest:.1f} s, protocol {t_all:.1f} s; reference: reading only "
+                 f"{ref['read']:.1f} s ({ref['messages']} messages), protocol {ref['protocol']:.1f} s; "
+                 f"same K by BIC for {same_k}/{n} gestures; before issue 14: {BEFORE_SECONDS} s "
+                 f"(n_init 1), now {ours / BEFORE_SECONDS:.2f}x that"},
+        {"benchmark": f"paper experiment's protocol, {n} gestures, 3 methods: --jobs {cores}",
+         "ours": t_all, "alternative": "--jobs 1 (one process)", "theirs": t_one, "unit": "s",
+         "note": "results identical (tests/test_evaluate_parallel.py)"},
     ]

@@ -8,7 +8,8 @@ around the paper's set-up (G = 10, n = 6, T = 100, 16 joints) on synthetic demon
 others stay at a small base (G = 2, n = 6, T = 100, 16 joints) so the benchmark stays short.
 
 Rows compare the largest size with the smallest of each sweep against the linear extrapolation
-(ratio 1: linear growth; above 1: better than linear). ``markdown()`` gives the whole table for
+(ratio 1: linear growth; above 1: better than linear), and the gestures sweep's largest point on
+every core (``--jobs``) with one process. ``markdown()`` gives the whole table for
 docs/scaling.md and docs/benchmarks.md.
 """
 
@@ -22,6 +23,7 @@ from synthetic import synthetic_demonstration
 
 from gesturecli.evaluate import run_protocols
 from gesturecli.joints import ROBOT_JOINTS
+from gesturecli.parallel import available_cores
 
 BASE = {"gestures": 2, "demos": 6, "steps": 100, "joints": 16}
 SWEEPS = {
@@ -38,8 +40,11 @@ def _joint_names(n: int) -> tuple[str, ...]:
     return ROBOT_JOINTS[:n] if n <= len(ROBOT_JOINTS) else tuple(f"joint_{i}" for i in range(n))
 
 
-def protocol_seconds(gestures: int, demos: int, steps: int, joints: int, repeat: int = 3) -> dict:
-    """Best wall time of the three-method protocol and of its batch-only version."""
+def protocol_seconds(gestures: int, demos: int, steps: int, joints: int, jobs: int = 1) -> dict:
+    """Wall time of one three-method protocol run, and its split by method (one process per gesture).
+
+    ``jobs`` > 1 also times the same run with that many gestures at a time (``--jobs``).
+    """
     from gesturecli.evaluate import ProtocolSettings
 
     names = _joint_names(joints)
@@ -50,16 +55,18 @@ def protocol_seconds(gestures: int, demos: int, steps: int, joints: int, repeat:
     }
     settings = ProtocolSettings(steps=steps, seed=1)
     out = {}
-    for label, methods in (("all", ("batch", "direct", "generative")), ("batch", ("batch",))):
-        best = float("inf")
-        for _ in range(repeat):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                t0 = time.perf_counter()
-                summary = run_protocols(groups, methods, settings)
-                best = min(best, time.perf_counter() - t0)
-        out[label] = best
+    for label, n_jobs in (("all", 1), ("parallel", jobs)):
+        if label == "parallel" and jobs <= 1:
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            t0 = time.perf_counter()
+            summary = run_protocols(groups, ("batch", "direct", "generative"), settings, jobs=n_jobs)
+            out[label] = time.perf_counter() - t0
         if label == "all":
+            timings = summary.timings()
+            out["model1"] = timings["batch"]["model1_seconds"]
+            out.update({m: timings[m]["update_seconds"] for m in ("batch", "direct", "generative")})
             r = next(iter(summary.results.values()))
             out["K"], out["D"] = r.n_components, r.latent_dims + 1
     return out
@@ -73,7 +80,8 @@ def run(quick: bool = False) -> list[dict]:
             point = {**BASE, size: v}
             key = tuple(point.values())
             if key not in measured:  # the base point is in every sweep: measure it once
-                measured[key] = protocol_seconds(**point)
+                jobs = available_cores() if size == "gestures" and v > 1 else 1
+                measured[key] = protocol_seconds(**point, jobs=jobs)
             table.append({"sweep": size, "value": v, **point, **measured[key]})
     _TABLE[:] = table
     rows = []
@@ -90,6 +98,15 @@ def run(quick: bool = False) -> list[dict]:
             "higher_is_better": False,
             "note": "other sizes: " + ", ".join(f"{k} {v}" for k, v in BASE.items() if k != size),
         })
+    last = max((r for r in table if r["sweep"] == "gestures" and "parallel" in r), key=lambda r: r["value"],
+               default=None)
+    if last is not None:
+        rows.append({
+            "benchmark": f"protocol (3 methods), {last['value']} gestures, --jobs {available_cores()}",
+            "ours": last["parallel"], "alternative": "--jobs 1 (one process)", "theirs": last["all"],
+            "unit": "s", "higher_is_better": False,
+            "note": "gestures in worker processes; results identical",
+        })
     return rows
 
 
@@ -98,16 +115,21 @@ def markdown() -> str:
     if not _TABLE:
         return ""
     lines = ["## Scaling of the protocol", "",
-             "Wall time of `evaluate protocol` (best of 3, one process, synthetic demonstrations) when "
-             "one size varies and the others stay at gestures 2, demonstrations 6, T 100, 16 joints. "
-             "'3 methods' is batch + direct + generative; D and K are those BIC and PCA chose for "
-             "model 1 of the first gesture. Written by `benchmarks/bench_scaling.py`; see "
-             "[scaling](scaling.md).", "",
-             "| varied | gestures | demonstrations | T | joints | D | K | 3 methods (s) | batch only (s) |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "Wall time of `evaluate protocol` (one run, synthetic demonstrations, default settings: "
+             "BIC over K = 1..10, 10 k-means starts) when one size varies and the others stay at "
+             "gestures 2, demonstrations 6, T 100, 16 joints, and its split: the model-1 fits (BIC), "
+             "the batch refits, the direct and the generative updates (summed over gestures). "
+             f"'--jobs {available_cores()}': the same run with the gestures in parallel. D and K are "
+             "those PCA and BIC chose for model 1 of the first gesture. Written by "
+             "`benchmarks/bench_scaling.py`; see [scaling](scaling.md).", "",
+             f"| varied | gestures | demonstrations | T | joints | D | K | total (s) | "
+             f"--jobs {available_cores()} (s) | model 1 (s) | batch (s) | direct (s) | generative (s) |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in _TABLE:
+        par = f"{r['parallel']:.2f}" if "parallel" in r and r["sweep"] == "gestures" else ""
         lines.append(f"| {r['sweep']} | {r['gestures']} | {r['demos']} | {r['steps']} | {r['joints']} | "
-                     f"{r['D']} | {r['K']} | {r['all']:.3f} | {r['batch']:.3f} |")
+                     f"{r['D']} | {r['K']} | {r['all']:.2f} | {par} | {r['model1']:.2f} | "
+                     f"{r['batch']:.2f} | {r['direct']:.3f} | {r['generative']:.3f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -91,7 +91,7 @@ def test_the_first_failing_gesture_is_reported_as_in_one_process():
 
 
 def _square(x: int) -> int:
-    warnings.warn(f"item {x}")
+    warnings.warn(f"item {x}", stacklevel=2)
     if x == 3:
         raise ValueError("three")
     return x * x
@@ -107,7 +107,7 @@ def test_ordered_map_keeps_the_order_of_results_warnings_and_errors():
     got.clear()
     with warnings.catch_warnings(record=True) as caught, pytest.raises(ValueError, match="three"):
         warnings.simplefilter("always")
-        parallel.ordered_map(_square, [2, 3, 1, 3], 2, lambda i, v: got.append(v))
+        parallel.ordered_map(_square, [2, 3, 1, 3], 2, lambda _, v: got.append(v))
     assert got == [4]  # the items before the failing one, then its error
     assert [str(w.message) for w in caught] == ["item 2", "item 3"]
 
@@ -172,7 +172,8 @@ def test_merge_of_per_gesture_runs_is_the_all_gestures_run(data, all_json, tmp_p
     assert "mean -L over 3 gestures (Fig. 4): batch (B)" in proc.stdout
 
 
-def test_merge_refuses_what_one_run_would_not_give(data, all_json, tmp_path):
+@pytest.mark.usefixtures("all_json")  # writes data/all.json, which holds 'wave' too
+def test_merge_refuses_what_one_run_would_not_give(data, tmp_path):
     wave = tmp_path / "wave.json"
     assert run_cli("evaluate", "protocol", "wave", *FAST_OPTIONS, "-f", "json", "-o", wave, "-q",
                    cwd=data).returncode == 0
