@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import pickle
 import signal
 import sys
 import warnings
@@ -45,6 +46,10 @@ def _recorded(fn: Callable[[Any], Any], item: Any) -> tuple[Any, BaseException |
             value, error = fn(item), None
         except Exception as exc:  # noqa: BLE001 - raised in the parent, in the jobs' order
             value, error = None, exc
+    try:
+        pickle.dumps(error)
+    except Exception:  # noqa: BLE001 - an error that does not pickle: keep its kind and text
+        error = RuntimeError(f"{type(error).__name__}: {error}")
     return value, error, [(str(w.message), w.category, w.filename, w.lineno) for w in caught]
 
 
