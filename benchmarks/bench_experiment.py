@@ -36,19 +36,32 @@ def _inputs(folder: Path) -> list[tuple[list[Path], dict]]:
     ]
 
 
-def ingest_sample_data(quick: bool = False) -> tuple[list[Path], dict, float]:
-    """The gesture folders, their ingested demonstrations and the ingest's wall time."""
+def ingest_one(job: tuple[list[Path], dict, str]):
+    """One recording's demonstration (a module-level function: the process pool pickles it)."""
     from gesturecli.ingest.pipeline import ingest
 
-    folders = sorted(p for p in SAMPLE.glob("[0-9][0-9]-*") if p.is_dir())[: 3 if quick else None]
-    t0 = time.perf_counter()
-    groups = {}
+    paths, opts, gesture = job
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for folder in folders:
-            groups[folder.name] = [ingest(paths, gesture=folder.name, **opts).demonstration
-                                   for paths, opts in _inputs(folder)]
-    return folders, groups, time.perf_counter() - t0
+        return ingest(paths, gesture=gesture, **opts).demonstration
+
+
+def ingest_sample_data(quick: bool = False, jobs: int = 1) -> tuple[list[Path], dict, float]:
+    """The gesture folders, their ingested demonstrations and the ingest's wall time.
+
+    ``jobs`` recordings at a time, each in its own process (what ``make -j`` does with
+    mk/demo.mk's one ``gesturecli ingest`` per recording).
+    """
+    from gesturecli.parallel import ordered_map
+
+    folders = sorted(p for p in SAMPLE.glob("[0-9][0-9]-*") if p.is_dir())[: 3 if quick else None]
+    work = [(paths, opts, f.name) for f in folders for paths, opts in _inputs(f)]
+    demos: list = []
+    t0 = time.perf_counter()
+    ordered_map(ingest_one, work, jobs, lambda _, d: demos.append(d))
+    seconds = time.perf_counter() - t0
+    groups = {f.name: [d for (_, _, g), d in zip(work, demos) if g == f.name] for f in folders}
+    return folders, groups, seconds
 
 
 def _protocol_seconds(groups: dict, settings, jobs: int):
@@ -67,11 +80,11 @@ def run(quick: bool = False) -> list[dict]:
     from gesturecli.evaluate import ProtocolSettings
     from gesturecli.parallel import available_cores
 
-    folders, groups, t_ingest = ingest_sample_data(quick)
+    cores = available_cores()
+    folders, groups, t_ingest = ingest_sample_data(quick, jobs=cores)
     if not folders:
         return []
     settings = ProtocolSettings(seed=1)
-    cores = available_cores()
     t_all, summary = _protocol_seconds(groups, settings, cores)
     t_one, _ = _protocol_seconds(groups, settings, 1)
     ref = run_reference(folders, groups, settings)
@@ -84,8 +97,9 @@ def run(quick: bool = False) -> list[dict]:
          "alternative": "the same written with rosbags AnyReader + scikit-learn GaussianMixture "
                         "(benchmarks/reference_experiment.py)",
          "theirs": ref["read"] + ref["protocol"], "unit": "s",
-         "note": f"ingest {t_ingest:.1f} s, protocol {t_all:.1f} s; reference: reading only "
-                 f"{ref['read']:.1f} s ({ref['messages']} messages), protocol {ref['protocol']:.1f} s; "
+         "note": f"ingest {t_ingest:.1f} s ({cores} recordings at a time), protocol {t_all:.1f} s; "
+                 f"reference: reading only {ref['read']:.1f} s ({ref['messages']} messages), "
+                 f"protocol {ref['protocol']:.1f} s; "
                  f"same K by BIC for {same_k}/{n} gestures; before issue 14: {BEFORE_SECONDS} s "
                  f"(n_init 1), now {ours / BEFORE_SECONDS:.2f}x that"},
         {"benchmark": f"paper experiment's protocol, {n} gestures, 3 methods: --jobs {cores}",
