@@ -11,6 +11,7 @@ process (``--jobs 1``).
 
 from __future__ import annotations
 
+import os
 import time
 import warnings
 from pathlib import Path
@@ -64,14 +65,23 @@ def ingest_sample_data(quick: bool = False, jobs: int = 1) -> tuple[list[Path], 
     return folders, groups, seconds
 
 
+def cpu_seconds() -> float:
+    """CPU time of this process and of its finished children (the worker processes), seconds."""
+    import resource
+
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
+
+
 def _protocol_seconds(groups: dict, settings, jobs: int):
+    """Wall and CPU seconds of the three-method protocol, and its summary."""
     from gesturecli.evaluate import run_protocols
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_seconds()
         summary = run_protocols(groups, ("batch", "direct", "generative"), settings, jobs=jobs)
-        return time.perf_counter() - t0, summary
+        return time.perf_counter() - t0, cpu_seconds() - c0, summary
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -81,13 +91,18 @@ def run(quick: bool = False) -> list[dict]:
     from gesturecli.parallel import available_cores
 
     cores = available_cores()
+    c0 = cpu_seconds()
     folders, groups, t_ingest = ingest_sample_data(quick, jobs=cores)
+    t_ingest_cpu = cpu_seconds() - c0
     if not folders:
         return []
     settings = ProtocolSettings(seed=1)
-    t_all, summary = _protocol_seconds(groups, settings, cores)
-    t_one, _ = _protocol_seconds(groups, settings, 1)
+    load = os.getloadavg()[0]
+    t_all, _, summary = _protocol_seconds(groups, settings, cores)
+    t_one, cpu_one, _ = _protocol_seconds(groups, settings, 1)
+    c0 = cpu_seconds()
     ref = run_reference(folders, groups, settings)
+    cpu_ref = cpu_seconds() - c0
     same_k = sum(ref["results"][g]["K"] == r.n_components for g, r in summary.results.items())
     n, n_files = len(folders), sum(len(d) for d in groups.values())
     ours = t_ingest + t_all
@@ -104,5 +119,10 @@ def run(quick: bool = False) -> list[dict]:
                  f"(n_init 1), now {ours / BEFORE_SECONDS:.2f}x that"},
         {"benchmark": f"paper experiment's protocol, {n} gestures, 3 methods: --jobs {cores}",
          "ours": t_all, "alternative": "--jobs 1 (one process)", "theirs": t_one, "unit": "s",
-         "note": "results identical (tests/test_evaluate_parallel.py)"},
+         "note": f"results identical (tests/test_evaluate_parallel.py); load average {load:.1f} on "
+                 f"{cores} cores at the start (other work on the machine takes the second core)"},
+        {"benchmark": f"paper experiment's reading + protocol, {n} gestures, 3 methods: CPU time, one process",
+         "ours": t_ingest_cpu + cpu_one, "alternative": "the reference's CPU time (one process)",
+         "theirs": cpu_ref, "unit": "s",
+         "note": "CPU seconds do not depend on the machine's load as wall times do"},
     ]
