@@ -19,6 +19,7 @@ import sys
 import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 #: A recorded warning: its text, category, file and line.
@@ -105,6 +106,8 @@ def ordered_map(
         are cancelled.
     KeyboardInterrupt
         On Ctrl-C, after the workers are stopped.
+    RuntimeError
+        When a worker process died (killed by a signal, out of memory).
     """
     if jobs <= 1 or len(items) <= 1:
         for i, item in enumerate(items):
@@ -117,7 +120,11 @@ def ordered_map(
         futures = [pool.submit(_recorded, fn, item) for item in items]
         registry: dict = {}
         for i, future in enumerate(futures):
-            value, error, caught = future.result()
+            try:
+                value, error, caught = future.result()
+            except BrokenProcessPool:
+                raise RuntimeError("a worker process died (killed, or out of memory); run with "
+                                   "--jobs 1 to see where") from None
             _replay(caught, registry)
             if error is not None:
                 raise error

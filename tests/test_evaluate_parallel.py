@@ -227,3 +227,16 @@ def test_ctrl_c_during_parallel_protocol_writes_nothing(data, tmp_path):
     assert "Traceback" not in err
     assert not out.exists() and not (tmp_path / "models").exists()
     assert [p for p in workers if Path(f"/proc/{p}").exists()] == []
+
+
+def _die(x: int) -> int:
+    if x == 1:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return x
+
+
+def test_a_worker_that_dies_is_an_error_not_a_hang():
+    got = []
+    with pytest.raises(RuntimeError, match="worker process died"):
+        parallel.ordered_map(_die, [0, 1, 2], 2, lambda _, v: got.append(v))
+    assert got in ([], [0])
