@@ -9,10 +9,12 @@ import warnings
 
 import numpy as np
 import pytest
+from scipy.stats import multivariate_normal
 from synthetic import synthetic_demonstration
 
 from gesturecli import evaluate as ev
 from gesturecli import tables
+from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError
 from gesturecli.gmm import ConvergenceWarning, average_log_likelihood
 from gesturecli.model import (
@@ -350,3 +352,69 @@ def test_evaluate_demonstrations_names_the_bad_file(demos):
     other = synthetic_demonstration(0, joint_names=tuple(f"j{i}" for i in range(16)))
     with pytest.raises(DataError, match="^b: .* recorded none of the model.s joints"):
         ev.evaluate_demonstrations(model, [demos[0], other], names=["a", "b"])
+
+
+# ----------------------------------------------------------------------------- an independent check
+
+
+def _two_joint_demo(a: np.ndarray, b: np.ndarray, name: str) -> Demonstration:
+    """Joints ('a', 'b') at T = len(a) samples equally spaced over 1 s (resampling keeps them)."""
+    return Demonstration(time=np.linspace(0.0, 1.0, a.size), angles=np.column_stack([a, b]),
+                         joint_names=("a", "b"), recorded=np.ones(2, dtype=bool), source=name)
+
+
+def _gaussian_nll(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> float:
+    """-L (eq. 3) of points ``x`` (T, D) under one Gaussian, by scipy."""
+    return -float(np.mean(multivariate_normal(mean, cov).logpdf(x)))
+
+
+def test_incremental_rows_against_closed_forms():
+    """A hand-built two-demonstration case whose -L table is known in closed form.
+
+    Two joints, T = 20 steps, latent dimension 1, K = 1, absolute regulariser r = 0.01.
+    Demonstration 1 moves along the direction u = (1, 2) / sqrt(5) only, so the latent space
+    is u through demonstration 1's mean posture m: the datapoints are x_t = (t, u . (theta_t - m)),
+    t = 1..T (the -L below do not depend on the sign of u). With one component:
+
+    * model 1 is N(mean of demonstration 1's points, their covariance (ddof 0) + r I);
+    * the direct update (2.5.1, E_k^(0) = N held) of a one-component model is the pooled
+      Gaussian of both demonstrations' points, + r I (the regulariser is kept at r in total);
+    * the generative update with n = 1 (alpha = 1/2, n_1 = [1 alpha] = 1 copy and no
+      trajectory drawn from the GMR) is EM on demonstration 2 alone: its points' Gaussian + r I;
+    * batch (K = 1) is the pooled Gaussian, like the direct update.
+
+    -L is computed with scipy.stats.multivariate_normal on points built here, not by the
+    package; the tolerance (1e-9 relative) is floating-point round-off of two ways of
+    summing 20 to 40 points.
+    """
+    steps, reg = 20, 0.01
+    s = np.linspace(0.0, 1.0, steps)
+    wave = np.sin(np.pi * s) ** 2 + 0.3 * s
+    demo1 = _two_joint_demo(0.1 + 0.8 * wave, 0.3 + 1.6 * wave, "one")
+    # Further along u, slower, and a little off the line (the projection drops that part).
+    demo2 = _two_joint_demo(0.9 + 0.6 * wave ** 2 + 0.05 * s, 1.8 + 1.3 * wave ** 2 - 0.02 * s, "two")
+    settings = ev.ProtocolSettings(steps=steps, n_latent=1, n_components=1, reg_covar=reg, n_samples=1)
+    result = ev.run_protocol([demo1, demo2], settings=settings, seed=0, gesture="hand")
+
+    u = np.array([1.0, 2.0]) / np.sqrt(5.0)
+    m = demo1.angles.mean(axis=0)
+    t = np.arange(1.0, steps + 1.0)
+    points = [np.column_stack([t, (d.angles - m) @ u]) for d in (demo1, demo2)]
+    ridge = reg * np.eye(2)
+
+    def gaussian(x):
+        return x.mean(axis=0), np.cov(x, rowvar=False, ddof=0) + ridge
+
+    model1 = gaussian(points[0])
+    pooled = gaussian(np.vstack(points))
+    second = gaussian(points[1])
+    expected = {
+        "batch": [model1, pooled],
+        "direct": [model1, pooled],
+        "generative": [model1, second],
+    }
+    # The case is not degenerate: model 1 fits demonstration 1 far better than demonstration 2.
+    assert _gaussian_nll(points[1], *model1) > _gaussian_nll(points[0], *model1) + 1.0
+    for method, rows in expected.items():
+        want = [[_gaussian_nll(x, *params) for x in points] for params in rows]
+        np.testing.assert_allclose(result.nll[method], want, rtol=1e-9, err_msg=method)
