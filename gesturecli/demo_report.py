@@ -148,17 +148,55 @@ def build_report(out: str | Path, gestures: Sequence[str]) -> list[Block]:
     InputError
         When an output of the pipeline is missing or unreadable.
     """
-    from gesturecli import storage
-
     out = Path(out)
     results = _read_json(out / "protocol" / "results.json")
     missing = [g for g in gestures if g not in results["gestures"]]
     if missing:
         raise InputError(f"{out / 'protocol' / 'results.json'} has no gesture {missing}")
-    n_demos = len(results["gestures"][gestures[0]]["demonstrations"])
     header, rows, means = final_nll_table(results, gestures)
+    blocks = _summary_blocks(out, results, gestures, means)
+    blocks += [Block("h3", "Fig. 5: -L of the final models on the demonstrations they were trained on"),
+               Block("table", header=header, rows=rows),
+               Block("images", items=[("protocol/figures/fig5.png", "Fig. 5")])]
+    blocks += _table1_blocks(out, results, gestures)
+    blocks += [Block("h3", "Recognition of each new demonstration by the current model (before its update)"),
+               Block("table", header=["method", "recognised", "not recognised"],
+                     rows=_update_recognition(results, gestures)),
+               Block("p", "The threshold is each model's own, as `gesturecli update` checks it "
+                          "(docs/method.md#recognition); the pipeline's updates are not forced.")]
+    for method in CLASSIFY_METHODS:
+        _, crows = classification_summary(out, gestures, method)
+        blocks += [Block("h3", f"Held-back demonstrations among the final {method} models"),
+                   Block("table", header=["held-back demonstration of", "best model", "L", "runner-up (L)",
+                                          "recognised", "result"], rows=crows)]
+    blocks += [Block("h2", "Fig. 4: -L of every model on every demonstration, averaged over gestures"),
+               Block("images", items=[("protocol/figures/fig4.png", "Fig. 4")])]
+    blocks.append(Block("h2", "Gestures"))
+    for g in gestures:
+        blocks += _gesture_blocks(results, g)
+    return blocks
+
+
+def _summary_blocks(out: Path, results: dict, gestures: Sequence[str], means: dict) -> list[Block]:
+    """The title, the introduction and the list of headline results."""
+    n_demos = len(results["gestures"][gestures[0]]["demonstrations"])
     gap = {m: means[m] - means["batch"] for m in means if m != "batch"}
-    blocks = [
+    items = [
+        f"Final models (model {n_demos}) on their {n_demos} demonstrations, -L averaged over the "
+        f"{len(gestures)} gestures (lower is better; paper Fig. 5): "
+        + ", ".join(f"{METHOD_LABELS.get(m, m)} {v:.2f}" for m, v in means.items()) + " nats per "
+        "datapoint; the incremental models are "
+        + " and ".join(f"{v:+.2f} ({m})" for m, v in gap.items()) + " from batch.",
+    ]
+    for method in CLASSIFY_METHODS:
+        right, _ = classification_summary(out, gestures, method)
+        items.append(
+            f"Held-back demonstrations (a 7th per gesture, not used for training) classified among the "
+            f"{len(gestures)} final {method} models: {right} of {len(gestures)} right.")
+    items.append(
+        "Full tables: [protocol/tables.md](protocol/tables.md), [protocol/tables.csv](protocol/tables.csv), "
+        "[protocol/results.json](protocol/results.json).")
+    return [
         Block("h1", "gesturecli demo: incremental learning of ten basketball officials' signals"),
         Block("p", "The experiment of Calinon & Billard (HRI 2007), sections 3.1 to 3.3, on the simulated "
                    "recordings of `sample_data/` ([how they are made](../docs/sample-data.md)). For each "
@@ -169,26 +207,13 @@ def build_report(out: str | Path, gestures: Sequence[str]) -> list[Block]:
                    "generative method (IB) refine it with each new one, without the old data; batch "
                    "training (B) on all the demonstrations so far is the reference."),
         Block("h2", "Results"),
-        Block("list", items=[
-            f"Final models (model {n_demos}) on their {n_demos} demonstrations, -L averaged over the "
-            f"{len(gestures)} gestures (lower is better; paper Fig. 5): "
-            + ", ".join(f"{METHOD_LABELS.get(m, m)} {v:.2f}" for m, v in means.items()) + " nats per "
-            "datapoint; the incremental models are "
-            + " and ".join(f"{v:+.2f} ({m})" for m, v in gap.items()) + " from batch.",
-        ]),
+        Block("list", items=items),
     ]
-    for method in CLASSIFY_METHODS:
-        right, _ = classification_summary(out, gestures, method)
-        blocks[-1].items.append(
-            f"Held-back demonstrations (a 7th per gesture, not used for training) classified among the "
-            f"{len(gestures)} final {method} models: {right} of {len(gestures)} right.")
-    blocks[-1].items.append(
-        "Full tables: [protocol/tables.md](protocol/tables.md), [protocol/tables.csv](protocol/tables.csv), "
-        "[protocol/results.json](protocol/results.json).")
 
-    blocks += [Block("h3", "Fig. 5: -L of the final models on the demonstrations they were trained on"),
-               Block("table", header=header, rows=rows),
-               Block("images", items=[("protocol/figures/fig5.png", "Fig. 5")])]
+
+def _table1_blocks(out: Path, results: dict, gestures: Sequence[str]) -> list[Block]:
+    """Table 1 beside the paper's, with the K of the final models read from ``out``."""
+    from gesturecli import storage
 
     table1 = []
     for i, g in enumerate(gestures):
@@ -197,46 +222,32 @@ def build_report(out: str | Path, gestures: Sequence[str]) -> list[Block]:
         final_k = [str(storage.read_model(out / g / f"{m}.h5").n_components) for m in ("direct", "generative")]
         table1.append([g, str(r["latent_dims"]), f"{100 * r['retained_variance']:.1f}", str(r["n_components"]),
                        *final_k, *paper])
-    blocks += [Block("h3", "Table 1: latent dimension and K chosen on the first demonstration"),
-               Block("table", header=["gesture", "D-1", "variance kept [%]", "K", "K final (IA)",
-                                      "K final (IB)", "paper D-1", "paper K"], rows=table1),
-               Block("p", "K final: components left after the five updates (an update drops components "
-                          "that no longer explain any datapoint).")]
+    return [Block("h3", "Table 1: latent dimension and K chosen on the first demonstration"),
+            Block("table", header=["gesture", "D-1", "variance kept [%]", "K", "K final (IA)",
+                                   "K final (IB)", "paper D-1", "paper K"], rows=table1),
+            Block("p", "K final: components left after the five updates (an update drops components "
+                       "that no longer explain any datapoint).")]
 
-    blocks += [Block("h3", "Recognition of each new demonstration by the current model (before its update)"),
-               Block("table", header=["method", "recognised", "not recognised"],
-                     rows=_update_recognition(results, gestures)),
-               Block("p", "The threshold is each model's own, as `gesturecli update` checks it "
-                          "(docs/method.md#recognition); the pipeline's updates are not forced.")]
 
-    for method in CLASSIFY_METHODS:
-        _, crows = classification_summary(out, gestures, method)
-        blocks += [Block("h3", f"Held-back demonstrations among the final {method} models"),
-                   Block("table", header=["held-back demonstration of", "best model", "L", "runner-up (L)",
-                                          "recognised", "result"], rows=crows)]
-
-    blocks += [Block("h2", "Fig. 4: -L of every model on every demonstration, averaged over gestures"),
-               Block("images", items=[("protocol/figures/fig4.png", "Fig. 4")])]
-
-    blocks.append(Block("h2", "Gestures"))
-    for g in gestures:
-        info = _gesture_info(g)
-        blocks.append(Block("h3", f"{g}: {info.title}" if info else g))
-        if info:
-            blocks.append(Block("p", f"{info.description[0].upper()}{info.description[1:]}."))
-        final = results["gestures"][g]["final"]
-        blocks.append(Block("p", "Final -L: " + ", ".join(
-            f"{METHOD_LABELS.get(m, m)} {_mean(final[m]):.2f}" for m in results["methods"])
-            + f". Models: [{g}/direct.h5]({g}/direct.h5), [{g}/generative.h5]({g}/generative.h5); "
-            f"reproductions: [{g}/generative-trajectory.csv]({g}/generative-trajectory.csv)."))
-        blocks.append(Block("images", items=[
-            (f"{g}/generative.gif", "final generative model (right) beside demonstration 1 (left)"),
-            (f"{g}/generative-hand-paths.png", "Fig. 7: hand paths of the robot"),
-        ]))
-        blocks.append(Block("images", items=[
-            (f"protocol/figures/fig3-{g}.png", "Fig. 3: GMM after each direct update"),
-            (f"protocol/figures/fig6-{g}.png", "Fig. 6: GMR of the final models"),
-        ]))
+def _gesture_blocks(results: dict, g: str) -> list[Block]:
+    """One gesture's section: its description, final -L, links, animation and figures."""
+    info = _gesture_info(g)
+    blocks = [Block("h3", f"{g}: {info.title}" if info else g)]
+    if info:
+        blocks.append(Block("p", f"{info.description[0].upper()}{info.description[1:]}."))
+    final = results["gestures"][g]["final"]
+    blocks.append(Block("p", "Final -L: " + ", ".join(
+        f"{METHOD_LABELS.get(m, m)} {_mean(final[m]):.2f}" for m in results["methods"])
+        + f". Models: [{g}/direct.h5]({g}/direct.h5), [{g}/generative.h5]({g}/generative.h5); "
+        f"reproductions: [{g}/generative-trajectory.csv]({g}/generative-trajectory.csv)."))
+    blocks.append(Block("images", items=[
+        (f"{g}/generative.gif", "final generative model (right) beside demonstration 1 (left)"),
+        (f"{g}/generative-hand-paths.png", "Fig. 7: hand paths of the robot"),
+    ]))
+    blocks.append(Block("images", items=[
+        (f"protocol/figures/fig3-{g}.png", "Fig. 3: GMM after each direct update"),
+        (f"protocol/figures/fig6-{g}.png", "Fig. 6: GMR of the final models"),
+    ]))
     return blocks
 
 

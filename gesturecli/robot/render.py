@@ -554,7 +554,6 @@ def render_gesture(req: RenderRequest, progress: Callable[[int, int], None] | No
     """
     import time as _time
 
-    from gesturecli.robot import hand_paths as hp
     from gesturecli.robot.motion import frame_phases, load_motion
     from gesturecli.robot.simulation import Simulation
     from gesturecli.robot.urdf import read_joint_map, read_urdf, urdf_file
@@ -579,56 +578,84 @@ def render_gesture(req: RenderRequest, progress: Callable[[int, int], None] | No
             lo, hi = probe.bounds()
             if req.urdf is not None:  # any robot: the box its links sweep over the motion
                 lo, hi = _swept_box(probe, [a for _, a, _ in prepared], robot_joints, lo, hi)
-        height = float(hi[2])
-        if req.urdf is None:
-            half_span = 0.75 * height if demo is not None else 0.0
-        else:
-            half_span = 0.6 * float(max(hi[0] - lo[0], hi[1] - lo[1])) if demo is not None else 0.0
-        bases = [(0.0, -half_span, 0.0), (0.0, half_span, 0.0)] if demo is not None else [(0.0, 0.0, 0.0)]
+        half_span, bases = _robot_bases(req, lo, hi, beside=demo is not None)
         with Simulation(urdf_path, bases) as sim:
             hand_files: tuple[Path, ...] = ()
             paths = None
             if req.hand_paths:
                 paths = _hand_paths(sim, main, motions, labels, robot_joints, limits, joint_map)
-            caption_z = 1.2 * height
-            if req.urdf is None:
-                view = place_camera(req.camera, req.width, req.height, height, half_span)
-                floor = 1.6 * height + half_span
-            else:
-                span = np.array([0.0, half_span, 0.0])
-                room = np.array([0.0, 0.0, 0.18 * float(hi[2] - lo[2]) if demo is not None else 0.0])
-                caption_z = float(hi[2] + 0.7 * room[2])  # captions in the room left above the box
-                view = frame_box(req.camera, req.width, req.height, lo - span, hi + span + room)
-                floor = 1.2 * float(np.max(np.abs(np.concatenate([lo[:2], hi[:2]])))) + half_span
-            renderer = FrameRenderer(sim, view, floor_radius=max(floor, 0.3))
-            tops = np.array([[b[0], b[1], caption_z] for b in bases])
-            pixels, _ = view.project(tops)
-            times = prepared[-1][0]
-            n = len(phases)
-
-            def frames() -> Iterator:
-                for k in range(n):
-                    for robot, (_, angles, _) in enumerate(prepared):
-                        sim.set_posture(angles[k], robot_joints, robot)
-                    captions = [Caption(lab, float(px), float(py))
-                                for lab, (px, py) in zip(labels, pixels)] if demo is not None else []
-                    corner = f"{main.label}   t = {times[k]:.2f} s"
-                    yield decorate(renderer.draw(), float(phases[k]), corner, captions)
-                    if progress is not None:
-                        progress(k + 1, n)
-
-            written = write_animation(frames(), req.output, req.fps)
+            view, floor, caption_z = _camera(req, lo, hi, half_span, beside=demo is not None)
+            renderer = FrameRenderer(sim, view, floor_radius=floor)
+            pixels, _ = view.project(np.array([[b[0], b[1], caption_z] for b in bases]))
+            captions = ([Caption(lab, float(px), float(py)) for lab, (px, py) in zip(labels, pixels)]
+                        if demo is not None else [])
+            frames = _frames(sim, renderer, prepared, robot_joints, phases, main.label, captions, progress)
+            written = write_animation(frames, req.output, req.fps)
             if paths is not None:
-                csv_path, png_path = hand_path_files(req.output)
-                hp.write_hand_paths_csv(paths, csv_path)
-                hp.plot_hand_paths(paths, png_path, title=f"{main.label}: hand paths")
-                hand_files = (csv_path, png_path)
+                hand_files = _write_hand_paths(paths, req.output, main.label)
     played = tuple(
         PlayedMotion(lab, m.source, *parts)
         for lab, m, (_, _, parts) in zip(labels, motions, prepared)
     )
     return RenderResult(Path(req.output), kind, written, main.duration, req.fps, played, hand_files,
                         _time.perf_counter() - started)
+
+
+def _robot_bases(req: RenderRequest, lo: np.ndarray, hi: np.ndarray, beside: bool) -> tuple[float, list]:
+    """Half the distance between the two robots (0 for one) and each robot's base position.
+
+    ``lo``, ``hi`` (shape (3,)) bound the robot; with ``beside`` the demonstration's robot
+    stands at -y and the main one at +y.
+    """
+    height = float(hi[2])
+    if req.urdf is None:
+        half_span = 0.75 * height if beside else 0.0
+    else:
+        half_span = 0.6 * float(max(hi[0] - lo[0], hi[1] - lo[1])) if beside else 0.0
+    bases = [(0.0, -half_span, 0.0), (0.0, half_span, 0.0)] if beside else [(0.0, 0.0, 0.0)]
+    return half_span, bases
+
+
+def _camera(req: RenderRequest, lo: np.ndarray, hi: np.ndarray, half_span: float, beside: bool):
+    """The camera view, the floor's radius and the captions' height for robots bounded by ``lo``, ``hi``.
+
+    The shipped humanoid has a fixed framing (:func:`place_camera`); any other robot is framed
+    on the box its links sweep (:func:`frame_box`), with room above it for the captions.
+    """
+    height = float(hi[2])
+    caption_z = 1.2 * height
+    if req.urdf is None:
+        view = place_camera(req.camera, req.width, req.height, height, half_span)
+        floor = 1.6 * height + half_span
+    else:
+        span = np.array([0.0, half_span, 0.0])
+        room = np.array([0.0, 0.0, 0.18 * float(hi[2] - lo[2]) if beside else 0.0])
+        caption_z = float(hi[2] + 0.7 * room[2])  # captions in the room left above the box
+        view = frame_box(req.camera, req.width, req.height, lo - span, hi + span + room)
+        floor = 1.2 * float(np.max(np.abs(np.concatenate([lo[:2], hi[:2]])))) + half_span
+    return view, max(floor, 0.3), caption_z
+
+
+def _frames(sim, renderer, prepared, robot_joints, phases, label, captions, progress) -> Iterator:
+    """The decorated frames: each robot set to its posture at each frame phase, then drawn."""
+    times = prepared[-1][0]
+    n = len(phases)
+    for k in range(n):
+        for robot, (_, angles, _) in enumerate(prepared):
+            sim.set_posture(angles[k], robot_joints, robot)
+        yield decorate(renderer.draw(), float(phases[k]), f"{label}   t = {times[k]:.2f} s", captions)
+        if progress is not None:
+            progress(k + 1, n)
+
+
+def _write_hand_paths(paths, output: str | Path, label: str) -> tuple[Path, Path]:
+    """The hand paths' CSV and 3-D plot beside ``output``; returns their paths."""
+    from gesturecli.robot import hand_paths as hp
+
+    csv_path, png_path = hand_path_files(output)
+    hp.write_hand_paths_csv(paths, csv_path)
+    hp.plot_hand_paths(paths, png_path, title=f"{label}: hand paths")
+    return csv_path, png_path
 
 
 def _swept_box(sim, angle_sets, robot_joints, lo, hi, n_samples: int = 24):

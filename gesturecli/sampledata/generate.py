@@ -182,10 +182,23 @@ def xsens_skeleton_text() -> str:
 
 def readme_text(entries: list[dict], seed: int) -> str:
     """``README.md`` of a generated folder: what each file is and how it was made."""
-    from gesturecli.sampledata.recording import NOISE_CORRELATION_TIME, NOISE_JITTER_DEG
-
-    corr = KINESTHETIC_CORRECTION
     held_back = bool(entries) and not any(e["training"] for e in entries)
+    out = _readme_intro(seed, held_back) + _readme_recordings() + _readme_formats(entries)
+    out += ["", "## Files", "", "| file | modality | samples | duration (s) | recorded |",
+            "|---|---|---|---|---|"]
+    for e in entries:
+        what = ", ".join(e["joints"]) if e["modality"] == "kinesthetic" else "8 sensors"
+        out.append(f"| `{e['path']}` | {e['modality']} | {e['samples']} | {e['duration']:.2f} | {what} |")
+    out += ["", "## Gestures", ""]
+    numbers = sorted({get_gesture(e["gesture"]).number for e in entries})
+    for number in numbers:
+        g = get_gesture(number)
+        out.append(f"{g.number}. **{g.title}** (`{g.folder}`): {g.description}.")
+    return "\n".join(out) + "\n"
+
+
+def _readme_intro(seed: int, held_back: bool) -> list[str]:
+    """The README's title and first paragraph: the command that wrote the folder, what it holds."""
     command = f"gesturecli sample-data DIR --seed {seed}" + (" --held-back" if held_back else "")
     out = [
         "# Sample data: ten basketball officials' signals" + (" (held-back demonstrations)" if held_back else ""),
@@ -197,18 +210,24 @@ def readme_text(entries: list[dict], seed: int) -> str:
         "",
     ]
     if held_back:
-        out += [
+        return out + [
             "One demonstration per gesture with the 8 motion sensors, not used for training: `make demo`",
             "classifies each among the ten final models to test recognition.",
         ]
-    else:
-        out += [
-            "Each gesture folder holds six demonstrations, in the order they are taught: 1-3 recorded",
-            "with the 8 motion sensors, 4-6 by kinesthetic teaching. A seventh, held back from training",
-            "to test recognition, is not stored here (to keep the folder small): `gesturecli sample-data",
-            "DIR --held-back` writes it from the same seed (`make demo` does, under `out/heldback/`).",
-        ]
-    out += [
+    return out + [
+        "Each gesture folder holds six demonstrations, in the order they are taught: 1-3 recorded",
+        "with the 8 motion sensors, 4-6 by kinesthetic teaching. A seventh, held back from training",
+        "to test recognition, is not stored here (to keep the folder small): `gesturecli sample-data",
+        "DIR --held-back` writes it from the same seed (`make demo` does, under `out/heldback/`).",
+    ]
+
+
+def _readme_recordings() -> list[str]:
+    """The README's description of the two modalities: rates, noise, mounting, what is recorded."""
+    from gesturecli.sampledata.recording import NOISE_CORRELATION_TIME, NOISE_JITTER_DEG
+
+    corr = KINESTHETIC_CORRECTION
+    return [
         "The demonstrator stands still with the arms hanging for 0.4-0.5 s before each sensor",
         "recording (calibration), and every gesture starts and ends in that posture.",
         "",
@@ -225,27 +244,18 @@ def readme_text(entries: list[dict], seed: int) -> str:
         "more than in the",
         "  sensor demonstrations.",
         "",
-        "## Formats",
-        "",
-        "| slot | modality | file | format |",
-        "|---|---|---|---|",
     ]
+
+
+def _readme_formats(entries: list[dict]) -> list[str]:
+    """The README's table of the slots present in ``entries``: modality, file name, format."""
+    out = ["## Formats", "", "| slot | modality | file | format |", "|---|---|---|---|"]
     present = {e["slot"] for e in entries}
     for slot in SLOTS:
         if slot.index in present:
             role = "sensors, held back" if not slot.training else slot.modality
             out.append(f"| {slot.index} | {role} | `{slot.name}` | {FORMAT_TEXT[slot.fmt]} |")
-    out += ["", "## Files", "", "| file | modality | samples | duration (s) | recorded |",
-            "|---|---|---|---|---|"]
-    for e in entries:
-        what = ", ".join(e["joints"]) if e["modality"] == "kinesthetic" else "8 sensors"
-        out.append(f"| `{e['path']}` | {e['modality']} | {e['samples']} | {e['duration']:.2f} | {what} |")
-    out += ["", "## Gestures", ""]
-    numbers = sorted({get_gesture(e["gesture"]).number for e in entries})
-    for number in numbers:
-        g = get_gesture(number)
-        out.append(f"{g.number}. **{g.title}** (`{g.folder}`): {g.description}.")
-    return "\n".join(out) + "\n"
+    return out
 
 
 def generate(out_dir: str | Path, seed: int = 0, gestures: Sequence[str | int] | None = None,
