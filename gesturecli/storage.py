@@ -17,6 +17,7 @@ import csv
 import hashlib
 import io
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -194,6 +195,9 @@ def _read_demo_csv(p: Path) -> Demonstration:
         raise InputError(f"{p} is neither HDF5 nor a UTF-8 CSV file") from None
     except OSError as exc:
         raise InputError(f"cannot read {p}: {exc.strerror}") from None
+    if text.strip() and not text.endswith("\n"):
+        warnings.warn(f"{p}: the file ends without a line end (truncated file?); its last row may be "
+                      "cut short", stacklevel=3)
     meta: dict[str, str] = {}
     rows = []
     for line in text.splitlines():

@@ -36,7 +36,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from gesturecli.demonstration import Demonstration, resample
-from gesturecli.errors import DataError, InputError
+from gesturecli.errors import DataError, GestureError, InputError
 from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest.skeleton import WORLD, Skeleton, load_skeleton, match_segment, with_heading
 from gesturecli.ingest.streams import (
@@ -580,17 +580,34 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
         raise InputError(f"--clock must be one of {', '.join(CLOCKS)}, got {opts.clock!r}")
     if opts.rate is not None and not (np.isfinite(opts.rate) and opts.rate > 0):
         raise InputError(f"--rate must be a positive number (Hz), got {opts.rate}")
-    streams = read_inputs(formats, modality=opts.modality, rate=opts.rate, skeleton=skel,
-                          progress=opts.progress, capacity=capacity, topics=opts.topics,
-                          clock=opts.clock)
-    if opts.topics and not any(fmt == "rosbag" for _, fmt in formats):
-        warnings.warn("--topic applies to ROS bags only; no input is a bag", stacklevel=2)
-    if streams and isinstance(streams[0], JointStream):
-        return _ingest_joints(streams, formats, skel, opts)
-    if opts.rename:
-        warnings.warn(f"{opts.rename.source}: renaming applies to joint logs; the inputs are orientation recordings, "
-                      "ignored", stacklevel=2)
-    return _ingest_orientations(_segment_streams(streams, skel), formats, skel, opts)
+    try:
+        streams = read_inputs(formats, modality=opts.modality, rate=opts.rate, skeleton=skel,
+                              progress=opts.progress, capacity=capacity, topics=opts.topics,
+                              clock=opts.clock)
+        if opts.topics and not any(fmt == "rosbag" for _, fmt in formats):
+            warnings.warn("--topic applies to ROS bags only; no input is a bag", stacklevel=2)
+        if streams and isinstance(streams[0], JointStream):
+            return _ingest_joints(streams, formats, skel, opts)
+        if opts.rename:
+            warnings.warn(f"{opts.rename.source}: renaming applies to joint logs; the inputs are orientation "
+                          "recordings, ignored", stacklevel=2)
+        return _ingest_orientations(_segment_streams(streams, skel), formats, skel, opts)
+    except GestureError as exc:
+        raise naming_inputs(exc, inputs, [path for path, _ in formats]) from None
+
+
+def naming_inputs(exc: GestureError, inputs: Sequence[str | Path], paths: Sequence[Path]) -> GestureError:
+    """``exc``, or the same kind of error with the inputs in front when its message names none of them.
+
+    Every error about the data of a file names that file: a reader's message usually does, the
+    later steps' (calibration, heading, joint angles) and some of the bag library's do not.
+    """
+    msg = str(exc)
+    if any(str(p) in msg for p in [*inputs, *paths]):
+        return exc
+    names = [str(p) for p in inputs]
+    where = names[0] if len(names) == 1 else f"{names[0]} (and {len(names) - 1} more inputs)"
+    return type(exc)(f"{where}: {msg}")
 
 
 def _segment_streams(streams: list, skel: Skeleton) -> dict[str, OrientationStream]:

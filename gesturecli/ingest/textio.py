@@ -24,6 +24,9 @@ SEPARATORS = ("\t", ";", ",", " ")
 def text_lines(path: Path) -> Iterator[tuple[int, str]]:
     """Yield ``(line_number, line)`` of a text file, 1-based, without line ends.
 
+    A last line without a line end gets a warning once it is read: a file cut while written
+    ends that way, and its last value may be cut short (``0.60`` for ``0.600199``).
+
     Raises
     ------
     InputError
@@ -40,6 +43,9 @@ def text_lines(path: Path) -> Iterator[tuple[int, str]]:
                     line = raw.decode("utf-8")
                 except UnicodeDecodeError:
                     line = raw.decode("latin-1")
+                if not raw.endswith(b"\n") and line.strip():
+                    warnings.warn(f"{path}, line {lineno}: the file ends without a line end (truncated "
+                                  "file?); its last row may be cut short", stacklevel=2)
                 yield lineno, line.rstrip("\r\n")
     except OSError as exc:
         raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
