@@ -166,14 +166,13 @@ def test_random_bytes(name, data):
 @pytest.mark.parametrize(("name", "share"), [(n, 0.0) for n in NAMES]
                          + [(n, 0.5) for n in ("take.mvnx", "rec.bag", "rec.mcap")])
 def test_empty_and_half_files_are_refused_by_the_cli(tmp_path, samples, name, share):
-    """Through the command line: the documented exit code, one line naming the file, no output."""
+    """Through the command line: exit code 3 (a truncated or corrupt file), one line naming the file, no output."""
     data = samples[name]
     path = tmp_path / name
     path.write_bytes(data[: int(len(data) * share)])
-    expected = run_ingest(name, path.read_bytes())
-    assert_refused(expected, name)
+    assert_refused(run_ingest(name, path.read_bytes()), name, codes=(EXIT_INPUT,))
     proc = run_cli("ingest", path, "-o", tmp_path / "out.h5")
-    assert_clean_error(proc, expected.error.exit_code)
+    assert_clean_error(proc, EXIT_INPUT)
     assert str(path) in proc.stderr.splitlines()[-1]
     assert not (tmp_path / "out.h5").exists()
 
