@@ -593,10 +593,10 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
                           "recordings, ignored", stacklevel=2)
         return _ingest_orientations(_segment_streams(streams, skel), formats, skel, opts)
     except GestureError as exc:
-        raise naming_inputs(exc, inputs, [path for path, _ in formats]) from None
+        raise _naming_inputs(exc, inputs, [path for path, _ in formats]) from None
 
 
-def naming_inputs(exc: GestureError, inputs: Sequence[str | Path], paths: Sequence[Path]) -> GestureError:
+def _naming_inputs(exc: GestureError, inputs: Sequence[str | Path], paths: Sequence[Path]) -> GestureError:
     """``exc``, or the same kind of error with the inputs in front when its message names none of them.
 
     Every error about the data of a file names that file: a reader's message usually does, the
