@@ -104,6 +104,7 @@ def main() -> int:
         try:
             spec = importlib.util.spec_from_file_location(path.stem, path)
             mod = importlib.util.module_from_spec(spec)
+            sys.modules[path.stem] = mod  # so that process pools can pickle its functions
             spec.loader.exec_module(mod)
             got = mod.run(quick=args.quick)
             if hasattr(mod, "markdown"):
