@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field, replace
+from typing import ClassVar, Protocol
 
 import numpy as np
 
@@ -412,6 +413,65 @@ def has_converged(previous: float, current: float, tol: float) -> bool:
     return abs(current - previous) <= tol * max(abs(previous), 1.0)
 
 
+class MStep(Protocol):
+    """The M-step of an EM run (:func:`em`), as scikit-learn's ``BaseMixture._m_step``.
+
+    ``step(x, resp)`` gives the new parameters from the data and the
+    responsibilities of the last E-step; ``finish(gmm, resp)`` gives the
+    returned model from the last parameters and the responsibilities under
+    them. ``label`` names the run in the non-convergence warning.
+    """
+
+    label: ClassVar[str]
+
+    def step(self, x: np.ndarray, resp: np.ndarray) -> GMM:
+        """New parameters; ``x`` shape (N, D), ``resp`` shape (N, K)."""
+        ...
+
+    def finish(self, gmm: GMM, resp: np.ndarray) -> GMM:
+        """The model EM returns, from the last parameters and ``resp`` (N, K) under them."""
+        ...
+
+
+@dataclass(frozen=True)
+class BatchMStep:
+    """The batch M-step (paper 2.3): responsibility-weighted moments of the data.
+
+    ``E_k = sum_j P_kj``, ``pi_k = E_k / N``, ``mu_k`` and ``Sigma_k`` the
+    weighted mean and covariance plus ``reg_covar`` on the diagonal
+    (:func:`weighted_moments`). The returned model's E_k are the posteriors
+    under its own parameters.
+    """
+
+    reg_covar: float | np.ndarray = DEFAULT_REG_COVAR
+    label: ClassVar[str] = "EM"
+
+    def step(self, x: np.ndarray, resp: np.ndarray) -> GMM:
+        """Priors, means, covariances and E_k from ``x`` (N, D) and ``resp`` (N, K)."""
+        cumulated, means, covs = weighted_moments(x, resp, self.reg_covar)
+        return GMM(cumulated / x.shape[0], means, covs, cumulated)
+
+    def finish(self, gmm: GMM, resp: np.ndarray) -> GMM:
+        """``gmm`` with E_k = sum_j P_kj under its own parameters."""
+        return replace(gmm, cumulated_posteriors=resp.sum(axis=0))
+
+
+def _drop_empty(resp: np.ndarray, result: EMResult) -> np.ndarray:
+    """Responsibilities without the components that explain no datapoint, with a warning."""
+    keep = resp.sum(axis=0) > _empty_threshold(resp.shape[0])
+    if keep.all():
+        return resp
+    lost = [int(k) for k in np.flatnonzero(~keep)]
+    warnings.warn(
+        f"component(s) {[k + 1 for k in lost]} no longer explain any datapoint and were "
+        f"removed (K: {resp.shape[1]} -> {int(keep.sum())})",
+        stacklevel=3,
+    )
+    result.dropped.extend(lost)
+    resp = resp[:, keep]
+    return resp / resp.sum(axis=1, keepdims=True)
+
+
 def em(
     x: np.ndarray,
     init: GMM,
@@ -420,13 +480,17 @@ def em(
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
     drop_empty: bool = False,
+    m_step: MStep | None = None,
 ) -> EMResult:
-    """Batch Expectation-Maximisation from given initial parameters (paper 2.3).
+    """Expectation-Maximisation from given initial parameters (paper 2.3).
 
-    E-step: ``P_kj = pi_k N(xi_j; mu_k, Sigma_k) / sum_i pi_i N(xi_j; mu_i, Sigma_i)``.
-    M-step: ``E_k = sum_j P_kj``, ``pi_k = E_k / N``, ``mu_k`` and
-    ``Sigma_k`` the responsibility-weighted mean and covariance (plus
-    ``reg_covar`` on the diagonal). Stops by :func:`has_converged`.
+    E-step (:func:`posteriors`):
+    ``P_kj = pi_k N(xi_j; mu_k, Sigma_k) / sum_i pi_i N(xi_j; mu_i, Sigma_i)``.
+    M-step: ``m_step``, by default the batch one (:class:`BatchMStep`:
+    ``E_k = sum_j P_kj``, ``pi_k = E_k / N``, ``mu_k`` and ``Sigma_k`` the
+    responsibility-weighted mean and covariance plus ``reg_covar`` on the
+    diagonal); the direct update (paper 2.5.1) passes its own. Stops by
+    :func:`has_converged` on the average log-likelihood of ``x``.
 
     Parameters
     ----------
@@ -435,8 +499,8 @@ def em(
     init : GMM
         Starting parameters (for example from :func:`kmeans_init`).
     reg_covar : float or ndarray, shape (D,)
-        Non-negative regulariser added to every covariance diagonal (one
-        value, or one per dimension).
+        Non-negative regulariser of the default M-step, added to every
+        covariance diagonal (one value, or one per dimension).
     tol : float
         Convergence tolerance of :func:`has_converged`.
     max_iter : int
@@ -448,48 +512,37 @@ def em(
         (refining an existing model, where a component can become
         redundant) removes it and records its index in
         :attr:`EMResult.dropped`, with a warning.
+    m_step : MStep, optional
+        The M-step; default ``BatchMStep(reg_covar)``.
 
     Returns
     -------
     EMResult
     """
     x = np.asarray(x, dtype=float)
-    n = x.shape[0]
+    step = BatchMStep(reg_covar) if m_step is None else m_step
     gmm = init
     resp, log_dens = posteriors(gmm, x)
     history = [float(np.mean(log_dens))]
     result = EMResult(gmm=gmm, log_likelihoods=history)
     for it in range(1, max_iter + 1):
         if drop_empty:
-            keep = resp.sum(axis=0) > _empty_threshold(n)
-            if not keep.all():
-                lost = [int(k) for k in np.flatnonzero(~keep)]
-                warnings.warn(
-                    f"component(s) {[k + 1 for k in lost]} no longer explain any datapoint and were "
-                    f"removed (K: {resp.shape[1]} -> {int(keep.sum())})",
-                    stacklevel=2,
-                )
-                result.dropped.extend(lost)
-                resp = resp[:, keep]
-                resp = resp / resp.sum(axis=1, keepdims=True)
-        cumulated, means, covs = weighted_moments(x, resp, reg_covar)
-        gmm = GMM(cumulated / n, means, covs, cumulated)
+            resp = _drop_empty(resp, result)
+        gmm = step.step(x, resp)
         resp, log_dens = posteriors(gmm, x)
         history.append(float(np.mean(log_dens)))
         result.n_iter = it
-        result.gmm = gmm
         if has_converged(history[-2], history[-1], tol):
             result.converged = True
             break
     if not result.converged:
         warnings.warn(
-            f"EM did not converge in {max_iter} iterations "
+            f"{step.label} did not converge in {max_iter} iterations "
             f"(last change {history[-1] - history[-2]:.3g}); raise --max-iter or --tol",
             ConvergenceWarning,
             stacklevel=2,
         )
-    # E_k of the returned parameters: posteriors under the final model.
-    result.gmm = replace(gmm, cumulated_posteriors=resp.sum(axis=0))
+    result.gmm = step.finish(gmm, resp)
     return result
 
 

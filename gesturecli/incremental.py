@@ -12,8 +12,8 @@ Pure computation; the CLI reads and writes the model around it.
 from __future__ import annotations
 
 import math
-import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import numpy as np
 
@@ -21,11 +21,9 @@ from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, NotRecognisedError, NumericalError
 from gesturecli.gmm import (
     GMM,
-    ConvergenceWarning,
+    EMResult,
     average_log_likelihood,
     em,
-    has_converged,
-    posteriors,
     reg_diagonal,
 )
 from gesturecli.gmr import gmr
@@ -44,25 +42,60 @@ METHODS = ("direct", "generative")
 DEFAULT_SAMPLES = 5
 
 
-@dataclass
-class DirectResult:
-    """Outcome of :func:`direct_update_em`.
+@dataclass(frozen=True)
+class DirectMStep:
+    """The M-step of the direct update (paper 2.5.1), an :class:`~gesturecli.gmm.MStep`.
+
+    With the stored parameters ``{pi_k^(0), mu_k^(0), Sigma_k^(0), E_k^(0)}``
+    of a model trained on N points, ``E_k^(0)`` held fixed, and the
+    responsibilities ``p_kj`` of the ``tilde N`` new points ``tilde xi_j``
+    (``tilde E_k = sum_j p_kj``):
+    ``pi_k = (E_k^(0) + tilde E_k) / (N + tilde N)``,
+    ``mu_k = (E_k^(0) mu_k^(0) + sum_j p_kj tilde xi_j) / (E_k^(0) + tilde E_k)``,
+    ``Sigma_k = [E_k^(0) (Sigma_k^(0) + (mu_k^(0) - mu_k)(mu_k^(0) - mu_k)^T)
+    + sum_j p_kj (tilde xi_j - mu_k)(tilde xi_j - mu_k)^T] / (E_k^(0) + tilde E_k)``.
+
+    The regulariser is added with the weight of the new data only,
+    ``reg_covar tilde E_k / (E_k^(0) + tilde E_k)``, so that, as
+    ``Sigma_k^(0)`` already holds it, the total stays ``reg_covar`` however
+    many updates are made. The returned model's E_k are the totals
+    ``E_k^(0) + tilde E_k`` of the last M-step.
 
     Attributes
     ----------
-    gmm : GMM
-        Updated parameters; ``cumulated_posteriors`` are the totals
-        ``E_k^(0) + tilde E_k`` and sum to ``N + tilde N``.
-    log_likelihoods : list of float
-        Average log-likelihood (eq. 3) of the new data at each iteration.
-    converged : bool
-    n_iter : int
+    stored : GMM
+        The model before the update; its ``cumulated_posteriors`` are E_k^(0).
+    n_points : int
+        N.
+    reg_covar : ndarray, shape (D,)
     """
 
-    gmm: GMM
-    log_likelihoods: list[float] = field(default_factory=list)
-    converged: bool = False
-    n_iter: int = 0
+    stored: GMM
+    n_points: int
+    reg_covar: np.ndarray
+    label: ClassVar[str] = "direct update"
+
+    def step(self, x: np.ndarray, resp: np.ndarray) -> GMM:
+        """Updated parameters from the new points ``x`` (tilde N, D) and ``resp`` (tilde N, K)."""
+        e0, mu0, sigma0 = self.stored.cumulated_posteriors, self.stored.means, self.stored.covariances
+        e_new = resp.sum(axis=0)
+        total = e0 + e_new
+        if np.any(total <= 0):
+            raise NumericalError("a component has no weight left in the direct update")
+        means = (e0[:, None] * mu0 + resp.T @ x) / total[:, None]
+        d = x.shape[1]
+        covs = np.empty_like(sigma0)
+        for k in range(means.shape[0]):
+            dm = mu0[k] - means[k]
+            diff = x - means[k]
+            new_part = (resp[:, k, None] * diff).T @ diff
+            covs[k] = (e0[k] * (sigma0[k] + np.outer(dm, dm)) + new_part) / total[k]
+            covs[k].flat[:: d + 1] += self.reg_covar * (e_new[k] / total[k])
+        return GMM(total / (self.n_points + x.shape[0]), means, covs, total)
+
+    def finish(self, gmm: GMM, resp: np.ndarray) -> GMM:  # noqa: ARG002 (MStep's signature)
+        """``gmm`` as the last M-step made it (E_k = E_k^(0) + tilde E_k)."""
+        return gmm
 
 
 def direct_update_em(
@@ -73,24 +106,10 @@ def direct_update_em(
     reg_covar: float | np.ndarray,
     tol: float,
     max_iter: int,
-) -> DirectResult:
-    """EM of the direct update method, paper 2.5.1.
+) -> EMResult:
+    """EM of the direct update method, paper 2.5.1: :func:`gesturecli.gmm.em` with :class:`DirectMStep`.
 
-    With the stored parameters ``{pi_k^(0), mu_k^(0), Sigma_k^(0), E_k^(0)}``
-    of a model trained on N points and ``tilde N`` new points ``tilde xi_j``,
-    the cumulated posteriors ``E_k^(0)`` are held fixed and EM alternates
-
-    * E-step: ``p_kj = pi_k N(tilde xi_j; mu_k, Sigma_k) / sum_i pi_i N(tilde xi_j; mu_i, Sigma_i)``,
-      ``tilde E_k = sum_j p_kj``;
-    * M-step: ``pi_k = (E_k^(0) + tilde E_k) / (N + tilde N)``,
-      ``mu_k = (E_k^(0) mu_k^(0) + sum_j p_kj tilde xi_j) / (E_k^(0) + tilde E_k)``,
-      ``Sigma_k = [E_k^(0) (Sigma_k^(0) + (mu_k^(0) - mu_k)(mu_k^(0) - mu_k)^T)
-      + sum_j p_kj (tilde xi_j - mu_k)(tilde xi_j - mu_k)^T] / (E_k^(0) + tilde E_k)``.
-
-    The regulariser is added with the weight of the new data only,
-    ``reg_covar tilde E_k / (E_k^(0) + tilde E_k)``, so that, as
-    ``Sigma_k^(0)`` already holds it, the total stays ``reg_covar`` however
-    many updates are made. Iterations stop by
+    The E-step is the usual one on the new points; iterations stop by
     :func:`gesturecli.gmm.has_converged` on the new data's average
     log-likelihood (the paper's C2 test).
 
@@ -108,44 +127,13 @@ def direct_update_em(
 
     Returns
     -------
-    DirectResult
+    EMResult
+        ``gmm.cumulated_posteriors`` are the totals ``E_k^(0) + tilde E_k``
+        and sum to ``N + tilde N``; ``log_likelihoods`` are the new data's.
     """
     x = np.asarray(x_new, dtype=float)
-    e0 = gmm.cumulated_posteriors
-    mu0 = gmm.means
-    sigma0 = gmm.covariances
-    n_new = x.shape[0]
-    d = x.shape[1]
-    reg = reg_diagonal(reg_covar, d)
-    cur = gmm
-    resp, log_dens = posteriors(cur, x)
-    result = DirectResult(gmm=gmm, log_likelihoods=[float(np.mean(log_dens))])
-    for it in range(1, max_iter + 1):
-        e_new = resp.sum(axis=0)
-        total = e0 + e_new
-        if np.any(total <= 0):
-            raise NumericalError("a component has no weight left in the direct update")
-        priors = total / (n_points + n_new)
-        means = (e0[:, None] * mu0 + resp.T @ x) / total[:, None]
-        covs = np.empty_like(sigma0)
-        for k in range(cur.n_components):
-            dm = mu0[k] - means[k]
-            diff = x - means[k]
-            new_part = (resp[:, k, None] * diff).T @ diff
-            covs[k] = (e0[k] * (sigma0[k] + np.outer(dm, dm)) + new_part) / total[k]
-            covs[k].flat[:: d + 1] += reg * (e_new[k] / total[k])
-        cur = GMM(priors, means, covs, total)
-        resp, log_dens = posteriors(cur, x)
-        result.log_likelihoods.append(float(np.mean(log_dens)))
-        result.gmm = cur
-        result.n_iter = it
-        if has_converged(result.log_likelihoods[-2], result.log_likelihoods[-1], tol):
-            result.converged = True
-            break
-    if not result.converged:
-        warnings.warn(f"direct update did not converge in {max_iter} iterations",
-                      ConvergenceWarning, stacklevel=2)
-    return result
+    step = DirectMStep(gmm, n_points, reg_diagonal(reg_covar, x.shape[1]))
+    return em(x, gmm, tol=tol, max_iter=max_iter, m_step=step)
 
 
 def next_alpha(alpha: float) -> float:
