@@ -19,8 +19,8 @@ from synthetic import synthetic_demonstration
 from gesturecli import storage
 from gesturecli.gmm import em, kmeans_init
 from gesturecli.gmr import gmr
-from gesturecli.incremental import classify
 from gesturecli.model import demonstration_data, fit_model
+from gesturecli.recognition import classify
 
 
 def _mixture_data(n: int, d: int = 5, k: int = 6, seed: int = 0) -> np.ndarray:
@@ -31,11 +31,11 @@ def _mixture_data(n: int, d: int = 5, k: int = 6, seed: int = 0) -> np.ndarray:
     return centres[labels] + np.einsum("nij,nj->ni", a[labels], rng.standard_normal((n, d)))
 
 
-def bench_em(n: int, repeat: int) -> list[dict]:
+def bench_em(n: int, repeat: int, d: int = 5) -> list[dict]:
     """EM per iteration and to convergence vs sklearn GaussianMixture, same data/start/K."""
     from sklearn.mixture import GaussianMixture
 
-    x = _mixture_data(n)
+    x = _mixture_data(n, d)
     init = kmeans_init(x, 6, np.random.default_rng(0))
     prec = np.linalg.inv(init.covariances)
 
@@ -65,9 +65,9 @@ def bench_em(n: int, repeat: int) -> list[dict]:
     ll_sk = float(np.mean(r_sk.score_samples(x)))
     note = (f"{r_ours.n_iter} vs {r_sk.n_iter_} iterations; final L {ll_ours:.5f} vs {ll_sk:.5f}")
     return [
-        {"benchmark": f"EM time per iteration, N={n:,}, D=5, K=6", "ours": t_ours_it * 1e3,
+        {"benchmark": f"EM time per iteration, N={n:,}, D={d}, K=6", "ours": t_ours_it * 1e3,
          "alternative": "scikit-learn GaussianMixture(full)", "theirs": t_sk_it * 1e3, "unit": "ms"},
-        {"benchmark": f"EM to convergence, N={n:,}, D=5, K=6", "ours": t_ours,
+        {"benchmark": f"EM to convergence, N={n:,}, D={d}, K=6", "ours": t_ours,
          "alternative": "scikit-learn GaussianMixture(full)", "theirs": t_sk, "unit": "s", "note": note},
     ]
 
@@ -163,7 +163,8 @@ def bench_cli(repeat: int) -> list[dict]:
 
 def run(quick: bool = False) -> list[dict]:
     repeat = 3 if quick else 5
-    rows = bench_em(600, repeat)
+    rows = bench_em(600, repeat, d=3)
+    rows += bench_em(600, repeat)
     rows += bench_em(20_000 if quick else 100_000, 1)
     rows += bench_classify(20 if quick else 100, repeat)
     rows += bench_gmr(repeat)

@@ -1,6 +1,6 @@
 """Recognition check benchmark: acceptance of genuine demonstrations, refusal of other gestures.
 
-Rates of the calibrated threshold (``gesturecli.model.recognition_threshold``) against the
+Rates of the calibrated threshold (``gesturecli.recognition.recognition_threshold``) against the
 threshold it replaced, ``L_ref - D 25^2 / 2`` (L_ref the mean L of the model's own training
 demonstrations), on the same models in the same run:
 
@@ -106,7 +106,8 @@ def kuka_motions(path: Path, jitter: float, seed: int = 0):
 
 def kuka_rows(path: Path) -> list[dict]:
     from gesturecli.gmm import average_log_likelihood
-    from gesturecli.model import demonstration_data, fit_model, recognition_threshold
+    from gesturecli.model import demonstration_data, fit_model
+    from gesturecli.recognition import recognition_threshold
 
     if not path.exists():
         print(f"  skipped: {path} not found", file=sys.stderr)

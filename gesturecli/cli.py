@@ -355,12 +355,12 @@ def classify(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
 ) -> None:
     """Score a demonstration under each model (average log-likelihood, eq. 3), best first."""
-    from gesturecli import display, incremental, storage
+    from gesturecli import display, recognition, storage
 
     demo = storage.read_demonstration(demo_path)
     paths = storage.find_models(models)
     loaded = [(str(p), storage.read_model(p)) for p in paths]
-    scores = incremental.classify(demo, loaded, min_log_likelihood=min_loglik)
+    scores = recognition.classify(demo, loaded, min_log_likelihood=min_loglik)
     gestures = {name: m.gesture for name, m in loaded}
     best = scores[0]
     if as_json:

@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from gesturecli.model import GestureModel, recognition_threshold
+from gesturecli.model import GestureModel
+from gesturecli.recognition import recognition_threshold
 
 
 def model_summary(model: GestureModel, path: str = "") -> dict[str, Any]:

@@ -51,11 +51,12 @@ from gesturecli.model import (
     GestureModel,
     complete_demonstration,
     demonstration_data,
+    demonstration_log_likelihood,
     fit_model,
     fit_model_in_latent,
-    recognition_threshold,
     unrecorded_joints,
 )
+from gesturecli.recognition import is_recognised, recognition_threshold
 from gesturecli.tables import Table
 
 #: Training methods compared by the protocol, in the paper's order (B, IA, IB).
@@ -175,11 +176,11 @@ def evaluate_demonstrations(
     for label, demo in zip(labels, demos):
         try:
             x = demonstration_data(model, demo)
+            ll = demonstration_log_likelihood(model, demo)
         except DataError as exc:
             raise DataError(f"{label}: {exc}") from None
-        ll = average_log_likelihood(model.gmm, x)
         filled = unrecorded_joints(model, demo)
-        scores.append(DemoScore(label, ll, ll >= thr, filled))
+        scores.append(DemoScore(label, ll, is_recognised(ll, thr), filled))
         data.append(x)
     return ModelEvaluation(gesture=model.gesture, threshold=thr, scores=tuple(scores), data=tuple(data))
 
@@ -425,7 +426,7 @@ def run_protocol(
                 raise _in_context(exc, f"{where}, {method} model {k + 1}") from None
             chain.append(new)
             times.append(dt)
-            recog.append(bool(before >= threshold))
+            recog.append(is_recognised(before, threshold))
             if progress:
                 progress(f"{label}: {method} model {k + 1}")
         models[method] = tuple(chain)
@@ -684,8 +685,8 @@ class RecognitionCheck:
 
     @property
     def recognised(self) -> bool:
-        """Whether L reaches the threshold."""
-        return self.log_likelihood >= self.threshold
+        """Whether the model recognises the demonstration (:func:`gesturecli.recognition.is_recognised`)."""
+        return is_recognised(self.log_likelihood, self.threshold)
 
 
 @dataclass(frozen=True)
@@ -754,7 +755,7 @@ def recognition_study(
     seed : int
     threshold : callable, optional
         The threshold of a model; default
-        :func:`gesturecli.model.recognition_threshold`.
+        :func:`gesturecli.recognition.recognition_threshold`.
     fit_options : dict, optional
         More keyword arguments of ``fit_model``.
 
@@ -788,7 +789,7 @@ def recognition_study(
         for g, d in held.items():
             lls = {g2: average_log_likelihood(m.gmm, demonstration_data(m, d)) for g2, (m, _) in finals.items()}
             best = max(lls, key=lambda k: lls[k])
-            ranks[method].append((g, best, g in finals and lls[g] >= finals[g][1]))
+            ranks[method].append((g, best, g in finals and is_recognised(lls[g], finals[g][1])))
     return RecognitionStudy(
         genuine={m: tuple(v) for m, v in genuine.items()},
         others={m: tuple(v) for m, v in others.items()},

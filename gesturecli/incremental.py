@@ -31,11 +31,12 @@ from gesturecli.model import (
     GestureModel,
     HistoryEntry,
     demonstration_data,
+    demonstration_log_likelihood,
     model_time,
     now_iso,
-    recognition_threshold,
     unrecorded_joints,
 )
+from gesturecli.recognition import is_recognised, recognition_threshold
 
 METHODS = ("direct", "generative")
 #: Default number n of trajectories of the generative method (paper: n = 5).
@@ -218,6 +219,86 @@ def sample_gmr_trajectories(
     return np.vstack(out) if out else np.empty((0, gmm.n_dims))
 
 
+@dataclass(frozen=True)
+class GenerativeResult:
+    """Outcome of :func:`generative_update_em`.
+
+    Attributes
+    ----------
+    em : EMResult
+        The EM run; ``em.gmm.cumulated_posteriors`` are in units of real
+        datapoints, ``pi_k (N + tilde N)``.
+    alpha : float
+        The learning rate used.
+    n_copies : int
+        n_1, copies of the new demonstration in the training set.
+    n_samples : int
+        n, trajectories of the training set (see :func:`generative_counts`).
+    """
+
+    em: EMResult
+    alpha: float
+    n_copies: int
+    n_samples: int
+
+
+def generative_update_em(
+    gmm: GMM,
+    n_points: int,
+    x_new: np.ndarray,
+    *,
+    alpha: float,
+    n_samples: int,
+    steps: int,
+    seed: int,
+    sample_covariance: str,
+    reg_covar: float | np.ndarray,
+    tol: float,
+    max_iter: int,
+) -> GenerativeResult:
+    """The generative update method, paper 2.5.2.
+
+    The training set is ``n_1 = [n alpha]`` copies of the new demonstration
+    (:func:`generative_counts`) and ``n - n_1`` trajectories drawn from the
+    current model's GMR (:func:`sample_gmr_trajectories`, seeded with
+    ``seed``); batch EM (:func:`gesturecli.gmm.em`) refines the current
+    model on it, removing components that no longer explain any point. The
+    cumulated posteriors are then put in units of real datapoints,
+    ``E_k = pi_k (N + tilde N)``, for the next direct update.
+
+    Parameters
+    ----------
+    gmm : GMM
+        The current model.
+    n_points : int
+        N, datapoints it was trained on.
+    x_new : ndarray, shape (T, D)
+        The new demonstration as the model's datapoints.
+    alpha : float
+        Learning rate, in (0, 1] (the paper's recursion: :func:`next_alpha`).
+    n_samples : int
+        n asked for.
+    steps : int
+        T.
+    seed : int
+    sample_covariance : {"paper", "exact"}
+    reg_covar : float or ndarray, shape (D,)
+    tol : float
+    max_iter : int
+
+    Returns
+    -------
+    GenerativeResult
+    """
+    n_used, n1 = generative_counts(n_samples, alpha)
+    rng = np.random.default_rng(seed)
+    generated = sample_gmr_trajectories(gmm, steps, n_used - n1, rng, sample_covariance)
+    data = np.vstack([np.tile(x_new, (n1, 1)), generated])
+    res = em(data, gmm, reg_covar=reg_covar, tol=tol, max_iter=max_iter, drop_empty=True)
+    res.gmm = replace(res.gmm, cumulated_posteriors=res.gmm.priors * (n_points + x_new.shape[0]))
+    return GenerativeResult(res, alpha, n1, n_used)
+
+
 @dataclass
 class UpdateReport:
     """What an update did, for the history and the user.
@@ -291,7 +372,7 @@ def update_model(
         Update even when the model does not recognise the demonstration.
     min_log_likelihood : float, optional
         Recognition threshold; default
-        :func:`gesturecli.model.recognition_threshold`.
+        :func:`gesturecli.recognition.recognition_threshold`.
     sample_covariance : {"paper", "exact"}
         GMR covariance the generative method samples from (see
         :func:`sample_gmr_trajectories`).
@@ -312,38 +393,41 @@ def update_model(
     if method not in METHODS:
         raise DataError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
     x_new = demonstration_data(model, demo)
-    before = average_log_likelihood(model.gmm, x_new)
+    before = demonstration_log_likelihood(model, demo)
     threshold = recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood
-    if before < threshold and not force:
-        which = demo.label or "the demonstration"
+    if not is_recognised(before, threshold) and not force:
         raise NotRecognisedError(
-            f"the model '{model.gesture or 'unnamed'}' does not recognise {which}: "
+            f"the model '{model.gesture or 'unnamed'}' does not recognise {demo.label or 'the demonstration'}: "
             f"its average log-likelihood {before:.2f} is below the threshold {threshold:.2f} "
             "(is it the same gesture?); use --force to update anyway"
         )
-    n_new = x_new.shape[0]
     recursive_alpha = next_alpha(model.alpha)
-    used_alpha: float | None = None
-    n1: int | None = None
-    n_used: int | None = None
+    settings = {"reg_covar": model.reg_covar, "tol": model.tol, "max_iter": model.max_iter}
+    gen: GenerativeResult | None = None
     if method == "direct":
-        res = direct_update_em(model.gmm, model.n_points, x_new, reg_covar=model.reg_covar,
-                               tol=model.tol, max_iter=model.max_iter)
-        gmm, n_iter, converged = res.gmm, res.n_iter, res.converged
+        res = direct_update_em(model.gmm, model.n_points, x_new, **settings)
     else:
-        used_alpha = recursive_alpha if alpha is None else float(alpha)
-        n_used, n1 = generative_counts(n_samples, used_alpha)
-        rng = np.random.default_rng(seed)
-        generated = sample_gmr_trajectories(model.gmm, model.steps, n_used - n1, rng, sample_covariance)
-        data = np.vstack([np.tile(x_new, (n1, 1)), generated])
-        res = em(data, model.gmm, reg_covar=model.reg_covar, tol=model.tol, max_iter=model.max_iter,
-                 drop_empty=True)
-        # Bookkeeping in units of real datapoints: E_k = pi_k (N + tilde N).
-        total = model.n_points + n_new
-        gmm = replace(res.gmm, cumulated_posteriors=res.gmm.priors * total)
-        n_iter, converged = res.n_iter, res.converged
-    after = average_log_likelihood(gmm, x_new)
-    n_total = model.n_points + n_new
+        gen = generative_update_em(
+            model.gmm, model.n_points, x_new, alpha=recursive_alpha if alpha is None else float(alpha),
+            n_samples=n_samples, steps=model.steps, seed=seed, sample_covariance=sample_covariance,
+            **settings)
+        res = gen.em
+    after = average_log_likelihood(res.gmm, x_new)
+    new_model = _with_update(model, demo, res.gmm, method, recursive_alpha, before, after)
+    report = UpdateReport(
+        method=method, log_likelihood_before=before, log_likelihood_after=after,
+        threshold=threshold, forced=force and not is_recognised(before, threshold),
+        alpha=gen.alpha if gen else None, n_copies=gen.n_copies if gen else None,
+        n_samples=gen.n_samples if gen else None, n_iter=res.n_iter, converged=res.converged,
+        filled_joints=unrecorded_joints(model, demo),
+    )
+    return new_model, report
+
+
+def _with_update(model: GestureModel, demo: Demonstration, gmm: GMM, method: str, alpha: float,
+                 before: float, after: float) -> GestureModel:
+    """The model after an update: its GMM, counts, alpha, mean duration, references and history."""
+    n_new = model.steps  # a demonstration is T datapoints (demonstration_data)
     n_demos = model.n_demonstrations + 1
     entry = HistoryEntry(
         timestamp=now_iso(),
@@ -351,89 +435,18 @@ def update_model(
         source=demo.source,
         sha256=str(demo.metadata.get("file_sha256", "")),
         n_points_added=n_new,
-        n_points=n_total,
+        n_points=model.n_points + n_new,
         n_demonstrations=n_demos,
         log_likelihood=after,
         log_likelihood_before=before,
     )
-    new_model = replace(
+    return replace(
         model,
         gmm=gmm,
-        n_points=n_total,
+        n_points=model.n_points + n_new,
         n_demonstrations=n_demos,
-        alpha=recursive_alpha,
+        alpha=alpha,
         mean_duration=(model.mean_duration * model.n_demonstrations + demo.duration) / n_demos,
         reference_log_likelihoods=model.reference_log_likelihoods + (after,),
         history=model.history + (entry,),
     )
-    report = UpdateReport(
-        method=method,
-        log_likelihood_before=before,
-        log_likelihood_after=after,
-        threshold=threshold,
-        forced=force and before < threshold,
-        alpha=used_alpha,
-        n_copies=n1,
-        n_samples=n_used,
-        n_iter=n_iter,
-        converged=converged,
-        filled_joints=unrecorded_joints(model, demo),
-    )
-    return new_model, report
-
-
-@dataclass(frozen=True)
-class Score:
-    """A demonstration's score under one model (recognition, paper 2.3)."""
-
-    name: str
-    log_likelihood: float
-    threshold: float
-
-    @property
-    def recognised(self) -> bool:
-        """Whether L reaches the threshold."""
-        return self.log_likelihood >= self.threshold
-
-    @property
-    def margin(self) -> float:
-        """``L - threshold``: how far above (positive) or below the threshold the demonstration is."""
-        return self.log_likelihood - self.threshold
-
-
-def classify(
-    demo: Demonstration,
-    models: list[tuple[str, GestureModel]],
-    min_log_likelihood: float | None = None,
-) -> list[Score]:
-    """Average log-likelihood (eq. 3) of a demonstration under each model, best first.
-
-    Models whose joints differ from the demonstration's are skipped with a
-    :class:`DataError` naming them only if none fits.
-
-    Parameters
-    ----------
-    demo : Demonstration
-    models : list of (name, GestureModel)
-    min_log_likelihood : float, optional
-        Same threshold for every model; default each model's own
-        :func:`gesturecli.model.recognition_threshold`.
-
-    Returns
-    -------
-    list of Score
-        Sorted by decreasing log-likelihood.
-    """
-    scores = []
-    errors = []
-    for name, model in models:
-        try:
-            ll = average_log_likelihood(model.gmm, demonstration_data(model, demo))
-        except DataError as exc:
-            errors.append(f"{name}: {exc}")
-            continue
-        thr = recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood
-        scores.append(Score(name, ll, thr))
-    if not scores:
-        raise DataError("no model has the demonstration's joints: " + "; ".join(errors))
-    return sorted(scores, key=lambda s: -s.log_likelihood)

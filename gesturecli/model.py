@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -54,15 +54,6 @@ from gesturecli.latent import DEFAULT_VARIANCE, LatentSpace, fit_latent_space
 DEFAULT_STEPS = 100
 #: Default largest K tried by BIC (paper: 1..10).
 DEFAULT_KMAX = 10
-#: Recognition: variation of the repetitions a one-demonstration model predicts, standard
-#: deviations of timing (share of the duration), amplitude (relative) and offset (share of the
-#: motion's extent); see RepetitionSpread and recognition_threshold.
-DEFAULT_RECOGNITION_SPREAD = (0.15, 0.4, 0.3)
-#: Recognition: share of the model's predicted repetitions the threshold may refuse.
-DEFAULT_RECOGNITION_QUANTILE = 0.05
-#: Recognition: number of predicted repetitions drawn to calibrate the threshold.
-DEFAULT_RECOGNITION_SAMPLES = 200
-
 
 @dataclass(frozen=True)
 class HistoryEntry:
@@ -672,136 +663,3 @@ def demonstration_data(model: GestureModel, demo: Demonstration) -> np.ndarray:
 def demonstration_log_likelihood(model: GestureModel, demo: Demonstration) -> float:
     """Average log-likelihood (eq. 3) of a demonstration under the model."""
     return average_log_likelihood(model.gmm, demonstration_data(model, demo))
-
-
-def timing_warps(steps: int, n_warps: int, spread: float, rng: np.random.Generator) -> np.ndarray:
-    """Random smooth monotone time warps of the step index 1..T, for recognition calibration.
-
-    ``tau(t) = t + a_1 sin(pi u) + a_2 sin(2 pi u)``, ``u = (t - 1) / (T - 1)``, with
-    ``a_i ~ N(0, (spread (T - 1))^2)`` clipped to ``|a_i| <= 0.95 (T - 1) / (3 pi)``,
-    which keeps ``tau`` increasing and its ends at 1 and T: a demonstration
-    that is early or late by up to about ``spread`` of its duration in its
-    middle or its quarters, as a human's repetition is.
-
-    Parameters
-    ----------
-    steps : int
-        T.
-    n_warps : int
-    spread : float
-        Standard deviation of the warp amplitudes as a share of the duration.
-    rng : numpy.random.Generator
-
-    Returns
-    -------
-    ndarray, shape (n_warps, T)
-        Warped times, each row increasing from 1 to T.
-    """
-    t = model_time(steps)
-    u = (t - 1.0) / max(steps - 1, 1)
-    limit = 0.95 * (steps - 1) / (3.0 * np.pi)
-    a = np.clip(rng.normal(0.0, spread * (steps - 1), size=(n_warps, 2)), -limit, limit)
-    return t + a[:, :1] * np.sin(np.pi * u) + a[:, 1:] * np.sin(2.0 * np.pi * u)
-
-
-@dataclass(frozen=True)
-class RepetitionSpread:
-    """How much a repetition of a gesture varies, as the recognition threshold assumes.
-
-    Standard deviations, for a model learned from one demonstration (a model
-    learned from n uses them over sqrt(n), :meth:`for_model`).
-
-    Attributes
-    ----------
-    timing : float
-        Time-warp amplitudes, as a share of the duration (:func:`timing_warps`).
-    amplitude : float
-        Relative scaling of the motion about its mean posture.
-    offset : float
-        Shift of every posture, as a share of the reproduction's standard
-        deviation over time in each latent dimension.
-    """
-
-    timing: float = DEFAULT_RECOGNITION_SPREAD[0]
-    amplitude: float = DEFAULT_RECOGNITION_SPREAD[1]
-    offset: float = DEFAULT_RECOGNITION_SPREAD[2]
-
-    def for_model(self, n_demonstrations: int) -> RepetitionSpread:
-        """The variation a model of n demonstrations has not seen yet: each spread over sqrt(n).
-
-        A model learned from one demonstration holds no variation between
-        repetitions at all; one learned from n holds the variation among them
-        in its covariances, and what it has not seen shrinks like the
-        standard error of a mean.
-        """
-        f = 1.0 / np.sqrt(max(int(n_demonstrations), 1))
-        return RepetitionSpread(self.timing * f, self.amplitude * f, self.offset * f)
-
-
-def predicted_repetition_log_likelihoods(
-    model: GestureModel, n_trajectories: int, spread: RepetitionSpread, seed: int = 0
-) -> np.ndarray:
-    """L (eq. 3) of repetitions of the gesture drawn from the model (recognition calibration).
-
-    Repetition i follows a random time warp ``tau_i`` (:func:`timing_warps`):
-    at step t its posture is ``m^ + c_i + (1 + b_i) (xi^_s(tau_i(t)) - m^) + e_it``
-    with ``xi^_s`` the GMR mean (eq. 4, 5), ``e_it ~ N(0, Sigma^_ss(tau_i(t)))``
-    drawn from the exact mixture covariance (so the spread between components
-    counts), ``m^`` the reproduction's mean over time, an amplitude change
-    ``b_i ~ N(0, spread.amplitude^2)`` and an offset ``c_i`` with
-    ``c_id ~ N(0, (spread.offset s^_d)^2)`` in each latent dimension d (``s^_d``
-    the reproduction's standard deviation over time). Each is scored at
-    step t.
-
-    Returns
-    -------
-    ndarray, shape (n_trajectories,)
-    """
-    rng = np.random.default_rng(seed)
-    steps = model.steps
-    t = model_time(steps)
-    tau = timing_warps(steps, n_trajectories, spread.timing, rng)
-    reg = gmr(model.gmm, tau.ravel(), covariance="exact")
-    w, v = np.linalg.eigh(reg.covariance)
-    root = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
-    noise = np.einsum("tqr,tr->tq", root, rng.standard_normal(reg.mean.shape))
-    mean = reg.mean.reshape(n_trajectories, steps, -1)
-    reference = gmr(model.gmm, t, covariance="exact").mean
-    centre, extent = reference.mean(axis=0), reference.std(axis=0)
-    b = rng.normal(0.0, spread.amplitude, size=(n_trajectories, 1, 1))
-    c = rng.normal(0.0, spread.offset, size=(n_trajectories, 1, mean.shape[2])) * extent
-    postures = mean + b * (mean - centre) + c + noise.reshape(mean.shape)
-    x = np.column_stack([np.tile(t, n_trajectories), postures.reshape(n_trajectories * steps, -1)])
-    return log_density(model.gmm, x).reshape(n_trajectories, steps).mean(axis=1)
-
-
-def recognition_threshold(
-    model: GestureModel,
-    spread: RepetitionSpread | None = None,
-    quantile: float = DEFAULT_RECOGNITION_QUANTILE,
-    n_trajectories: int = DEFAULT_RECOGNITION_SAMPLES,
-) -> float:
-    """Least average log-likelihood for a demonstration to be recognised, calibrated on the model.
-
-    The ``quantile`` (5 %) of L (eq. 3) over ``n_trajectories`` repetitions
-    of the gesture predicted by the model
-    (:func:`predicted_repetition_log_likelihoods`) with the variation it has
-    not seen yet (:meth:`RepetitionSpread.for_model`: for a one-demonstration
-    model timing 15 % of the duration, amplitude 40 %, offset 30 % of the
-    motion's extent, standard deviations, each over sqrt(n) after n
-    demonstrations). A demonstration at the threshold is as likely under the
-    model as the least likely 5 % of those repetitions. Deterministic (the
-    sampling is seeded with the model's seed).
-
-    Measured on the ten sample gestures (docs/method.md#recognition,
-    benchmarks/bench_recognition.py): see there for the acceptance and
-    refusal rates.
-    """
-    s = (spread or RepetitionSpread()).for_model(model.n_demonstrations)
-    lls = predicted_repetition_log_likelihoods(model, n_trajectories, s, seed=model.seed)
-    return float(np.quantile(lls, quantile))
-
-
-def with_history(model: GestureModel, entry: HistoryEntry) -> GestureModel:
-    """A copy of the model with one more history entry."""
-    return replace(model, history=model.history + (entry,))

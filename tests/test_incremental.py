@@ -9,7 +9,6 @@ from synthetic import synthetic_demonstration
 from gesturecli.errors import DataError, NotRecognisedError
 from gesturecli.gmm import average_log_likelihood, fit_gmm
 from gesturecli.incremental import (
-    classify,
     direct_update_em,
     generative_counts,
     n_copies,
@@ -24,6 +23,7 @@ from gesturecli.model import (
     fit_model,
     reproduce,
 )
+from gesturecli.recognition import classify
 
 pytestmark = pytest.mark.filterwarnings("ignore:component")
 

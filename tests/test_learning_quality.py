@@ -23,7 +23,8 @@ from gesturecli.gmm import (
     select_by_bic,
 )
 from gesturecli.incremental import direct_update_em, update_model
-from gesturecli.model import demonstration_data, fit_model, recognition_threshold
+from gesturecli.model import demonstration_data, fit_model
+from gesturecli.recognition import recognition_threshold
 
 pytestmark = pytest.mark.filterwarnings("ignore:BIC is lowest", "ignore:EM did not converge")
 

@@ -17,7 +17,7 @@ from gesturecli.demonstration import (
     select_joints,
 )
 from gesturecli.errors import EXIT_DATA, DataError
-from gesturecli.incremental import classify, update_model
+from gesturecli.incremental import update_model
 from gesturecli.model import (
     complete_demonstration,
     demonstration_log_likelihood,
@@ -25,6 +25,7 @@ from gesturecli.model import (
     model_joints,
     reproduce,
 )
+from gesturecli.recognition import classify
 
 from conftest import assert_clean_error, run_cli
 

@@ -12,7 +12,8 @@ from synthetic import synthetic_demonstration
 from gesturecli import storage
 from gesturecli.demonstration import Demonstration, resample
 from gesturecli.errors import DataError, InputError, OutputError
-from gesturecli.model import fit_model, recognition_threshold, reproduce
+from gesturecli.model import fit_model, reproduce
+from gesturecli.recognition import recognition_threshold
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,232 @@
+"""Recognition: the calibrated threshold, the recognition rule and classification (paper 2.3).
+
+A demonstration is recognised by a model when its average log-likelihood L
+(eq. 3, :func:`gesturecli.model.demonstration_log_likelihood`) reaches the
+model's threshold (:func:`is_recognised`). The threshold is calibrated on the
+model itself (:func:`recognition_threshold`): a low quantile of L over
+repetitions of the gesture the model predicts, with the variation between
+repetitions it has not seen yet (:class:`RepetitionSpread`). :func:`classify`
+ranks models by L.
+
+Pure computation; see docs/method.md#recognition.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gesturecli.demonstration import Demonstration
+from gesturecli.errors import DataError
+from gesturecli.gmm import log_density
+from gesturecli.gmr import gmr
+from gesturecli.model import GestureModel, demonstration_log_likelihood, model_time
+
+#: Recognition: variation of the repetitions a one-demonstration model predicts, standard
+#: deviations of timing (share of the duration), amplitude (relative) and offset (share of the
+#: motion's extent); see RepetitionSpread and recognition_threshold.
+DEFAULT_RECOGNITION_SPREAD = (0.15, 0.4, 0.3)
+#: Recognition: share of the model's predicted repetitions the threshold may refuse.
+DEFAULT_RECOGNITION_QUANTILE = 0.05
+#: Recognition: number of predicted repetitions drawn to calibrate the threshold.
+DEFAULT_RECOGNITION_SAMPLES = 200
+
+def is_recognised(log_likelihood: float, threshold: float) -> bool:
+    """The recognition rule: L (eq. 3) reaches the threshold, ``L >= threshold``."""
+    return bool(log_likelihood >= threshold)
+
+
+def timing_warps(steps: int, n_warps: int, spread: float, rng: np.random.Generator) -> np.ndarray:
+    """Random smooth monotone time warps of the step index 1..T, for recognition calibration.
+
+    ``tau(t) = t + a_1 sin(pi u) + a_2 sin(2 pi u)``, ``u = (t - 1) / (T - 1)``, with
+    ``a_i ~ N(0, (spread (T - 1))^2)`` clipped to ``|a_i| <= 0.95 (T - 1) / (3 pi)``,
+    which keeps ``tau`` increasing and its ends at 1 and T: a demonstration
+    that is early or late by up to about ``spread`` of its duration in its
+    middle or its quarters, as a human's repetition is.
+
+    Parameters
+    ----------
+    steps : int
+        T.
+    n_warps : int
+    spread : float
+        Standard deviation of the warp amplitudes as a share of the duration.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    ndarray, shape (n_warps, T)
+        Warped times, each row increasing from 1 to T.
+    """
+    t = model_time(steps)
+    u = (t - 1.0) / max(steps - 1, 1)
+    limit = 0.95 * (steps - 1) / (3.0 * np.pi)
+    a = np.clip(rng.normal(0.0, spread * (steps - 1), size=(n_warps, 2)), -limit, limit)
+    return t + a[:, :1] * np.sin(np.pi * u) + a[:, 1:] * np.sin(2.0 * np.pi * u)
+
+
+@dataclass(frozen=True)
+class RepetitionSpread:
+    """How much a repetition of a gesture varies, as the recognition threshold assumes.
+
+    Standard deviations, for a model learned from one demonstration (a model
+    learned from n uses them over sqrt(n), :meth:`for_model`).
+
+    Attributes
+    ----------
+    timing : float
+        Time-warp amplitudes, as a share of the duration (:func:`timing_warps`).
+    amplitude : float
+        Relative scaling of the motion about its mean posture.
+    offset : float
+        Shift of every posture, as a share of the reproduction's standard
+        deviation over time in each latent dimension.
+    """
+
+    timing: float = DEFAULT_RECOGNITION_SPREAD[0]
+    amplitude: float = DEFAULT_RECOGNITION_SPREAD[1]
+    offset: float = DEFAULT_RECOGNITION_SPREAD[2]
+
+    def for_model(self, n_demonstrations: int) -> RepetitionSpread:
+        """The variation a model of n demonstrations has not seen yet: each spread over sqrt(n).
+
+        A model learned from one demonstration holds no variation between
+        repetitions at all; one learned from n holds the variation among them
+        in its covariances, and what it has not seen shrinks like the
+        standard error of a mean.
+        """
+        f = 1.0 / np.sqrt(max(int(n_demonstrations), 1))
+        return RepetitionSpread(self.timing * f, self.amplitude * f, self.offset * f)
+
+
+def predicted_repetition_log_likelihoods(
+    model: GestureModel, n_trajectories: int, spread: RepetitionSpread, seed: int = 0
+) -> np.ndarray:
+    """L (eq. 3) of repetitions of the gesture drawn from the model (recognition calibration).
+
+    Repetition i follows a random time warp ``tau_i`` (:func:`timing_warps`):
+    at step t its posture is ``m^ + c_i + (1 + b_i) (xi^_s(tau_i(t)) - m^) + e_it``
+    with ``xi^_s`` the GMR mean (eq. 4, 5), ``e_it ~ N(0, Sigma^_ss(tau_i(t)))``
+    drawn from the exact mixture covariance (so the spread between components
+    counts), ``m^`` the reproduction's mean over time, an amplitude change
+    ``b_i ~ N(0, spread.amplitude^2)`` and an offset ``c_i`` with
+    ``c_id ~ N(0, (spread.offset s^_d)^2)`` in each latent dimension d (``s^_d``
+    the reproduction's standard deviation over time). Each is scored at
+    step t.
+
+    Returns
+    -------
+    ndarray, shape (n_trajectories,)
+    """
+    rng = np.random.default_rng(seed)
+    steps = model.steps
+    t = model_time(steps)
+    tau = timing_warps(steps, n_trajectories, spread.timing, rng)
+    reg = gmr(model.gmm, tau.ravel(), covariance="exact")
+    w, v = np.linalg.eigh(reg.covariance)
+    root = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
+    noise = np.einsum("tqr,tr->tq", root, rng.standard_normal(reg.mean.shape))
+    mean = reg.mean.reshape(n_trajectories, steps, -1)
+    reference = gmr(model.gmm, t, covariance="exact").mean
+    centre, extent = reference.mean(axis=0), reference.std(axis=0)
+    b = rng.normal(0.0, spread.amplitude, size=(n_trajectories, 1, 1))
+    c = rng.normal(0.0, spread.offset, size=(n_trajectories, 1, mean.shape[2])) * extent
+    postures = mean + b * (mean - centre) + c + noise.reshape(mean.shape)
+    x = np.column_stack([np.tile(t, n_trajectories), postures.reshape(n_trajectories * steps, -1)])
+    return log_density(model.gmm, x).reshape(n_trajectories, steps).mean(axis=1)
+
+
+def recognition_threshold(
+    model: GestureModel,
+    spread: RepetitionSpread | None = None,
+    quantile: float = DEFAULT_RECOGNITION_QUANTILE,
+    n_trajectories: int = DEFAULT_RECOGNITION_SAMPLES,
+) -> float:
+    """Least average log-likelihood for a demonstration to be recognised, calibrated on the model.
+
+    The ``quantile`` (:data:`DEFAULT_RECOGNITION_QUANTILE`) of L (eq. 3) over
+    ``n_trajectories`` repetitions of the gesture predicted by the model
+    (:func:`predicted_repetition_log_likelihoods`) with the variation it has
+    not seen yet (:meth:`RepetitionSpread.for_model`: the spreads of
+    :data:`DEFAULT_RECOGNITION_SPREAD` for a one-demonstration model, each
+    over sqrt(n) after n demonstrations). A demonstration at the threshold is
+    as likely under the model as the least likely ``quantile`` of those
+    repetitions. Deterministic (the sampling is seeded with the model's seed).
+
+    The acceptance and refusal rates it gives are measured in
+    docs/method.md#recognition (benchmarks/bench_recognition.py).
+
+    Parameters
+    ----------
+    model : GestureModel
+    spread : RepetitionSpread, optional
+        Default ``RepetitionSpread()``.
+    quantile : float
+    n_trajectories : int
+
+    Returns
+    -------
+    float
+    """
+    s = (spread or RepetitionSpread()).for_model(model.n_demonstrations)
+    lls = predicted_repetition_log_likelihoods(model, n_trajectories, s, seed=model.seed)
+    return float(np.quantile(lls, quantile))
+
+
+@dataclass(frozen=True)
+class Score:
+    """A demonstration's score under one model (recognition, paper 2.3)."""
+
+    name: str
+    log_likelihood: float
+    threshold: float
+
+    @property
+    def recognised(self) -> bool:
+        """Whether the model recognises the demonstration (:func:`is_recognised`)."""
+        return is_recognised(self.log_likelihood, self.threshold)
+
+    @property
+    def margin(self) -> float:
+        """``L - threshold``: how far above (positive) or below the threshold the demonstration is."""
+        return self.log_likelihood - self.threshold
+
+
+def classify(
+    demo: Demonstration,
+    models: list[tuple[str, GestureModel]],
+    min_log_likelihood: float | None = None,
+) -> list[Score]:
+    """Average log-likelihood (eq. 3) of a demonstration under each model, best first.
+
+    Models whose joints differ from the demonstration's are skipped with a
+    :class:`DataError` naming them only if none fits.
+
+    Parameters
+    ----------
+    demo : Demonstration
+    models : list of (name, GestureModel)
+    min_log_likelihood : float, optional
+        Same threshold for every model; default each model's own
+        :func:`recognition_threshold`.
+
+    Returns
+    -------
+    list of Score
+        Sorted by decreasing log-likelihood.
+    """
+    scores = []
+    errors = []
+    for name, model in models:
+        try:
+            ll = demonstration_log_likelihood(model, demo)
+        except DataError as exc:
+            errors.append(f"{name}: {exc}")
+            continue
+        thr = recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood
+        scores.append(Score(name, ll, thr))
+    if not scores:
+        raise DataError("no model has the demonstration's joints: " + "; ".join(errors))
+    return sorted(scores, key=lambda s: -s.log_likelihood)
