@@ -37,6 +37,7 @@ DEFAULT_TOL = 1e-6
 DEFAULT_MAX_ITER = 500
 
 _LOG_2PI = np.log(2.0 * np.pi)
+_EPS = float(np.finfo(float).eps)
 
 
 class ConvergenceWarning(UserWarning):
@@ -84,7 +85,7 @@ class GMM:
             )
         for name, arr in (("priors", priors), ("means", means), ("covariances", covs),
                           ("cumulated posteriors", post)):
-            if not np.all(np.isfinite(arr)):
+            if not np.isfinite(arr).all():
                 raise NumericalError(f"GMM {name} contain NaN or Inf")
         object.__setattr__(self, "priors", priors)
         object.__setattr__(self, "means", means)
@@ -125,7 +126,7 @@ def logsumexp(a: np.ndarray, axis: int = -1) -> np.ndarray:
 
 
 def cholesky_factors(covariances: np.ndarray) -> np.ndarray:
-    """Lower Cholesky factors of each covariance matrix.
+    """Lower Cholesky factors of every covariance matrix, in one stacked call.
 
     Parameters
     ----------
@@ -139,12 +140,16 @@ def cholesky_factors(covariances: np.ndarray) -> np.ndarray:
     Raises
     ------
     NumericalError
-        If a covariance is not symmetric positive definite, naming it.
+        If a covariance is not symmetric positive definite, naming the first
+        such component.
     """
-    out = np.empty_like(covariances)
+    try:
+        return np.linalg.cholesky(covariances)
+    except np.linalg.LinAlgError:
+        pass
     for k, cov in enumerate(covariances):
         try:
-            out[k] = np.linalg.cholesky(cov)
+            np.linalg.cholesky(cov)
         except np.linalg.LinAlgError:
             eig = np.linalg.eigvalsh(0.5 * (cov + cov.T))
             raise NumericalError(
@@ -152,14 +157,18 @@ def cholesky_factors(covariances: np.ndarray) -> np.ndarray:
                 f"(smallest eigenvalue {eig[0]:.3g}): the component has collapsed onto "
                 "too few points; use fewer components or a larger --reg-covar"
             ) from None
-    return out
+    raise NumericalError("a covariance is not positive definite")  # pragma: no cover
 
 
 def log_gaussian(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> np.ndarray:
-    """Log of the Gaussian densities N(x_j; mu_k, Sigma_k) of eq. (2).
+    """Log of the Gaussian densities N(x_j; mu_k, Sigma_k) of eq. (2), all K at once.
 
     Computed as ``-1/2 (D log 2 pi + log|Sigma_k| + ||L_k^-1 (x_j - mu_k)||^2)``
-    from the Cholesky factor L_k, so it neither underflows nor overflows.
+    from the Cholesky factors L_k (:func:`cholesky_factors`), so it neither
+    underflows nor overflows: ``log|Sigma_k|`` is twice the sum of the log of
+    L_k's diagonal, the K triangular factors are inverted in one batched
+    call and ``L_k^-1 (x_j - mu_k) = L_k^-1 x_j - L_k^-1 mu_k`` is one matrix
+    product of the K inverse factors, stacked, with the data.
 
     Parameters
     ----------
@@ -170,18 +179,32 @@ def log_gaussian(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> n
     Returns
     -------
     ndarray, shape (N, K)
-        ``log N(x_j; mu_k, Sigma_k)``.
+        ``log N(x_j; mu_k, Sigma_k)`` (a transposed view of a (K, N) array).
     """
-    x = np.atleast_2d(np.asarray(x, dtype=float))
-    n_dims = means.shape[1]
+    return _log_gaussian_kn(np.atleast_2d(np.asarray(x, dtype=float)), means, covariances).T
+
+
+def _log_gaussian_kn(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> np.ndarray:
+    """:func:`log_gaussian` as a (K, N) array: reductions over K then run along rows."""
+    n_comp, n_dims = means.shape
     chol = cholesky_factors(covariances)
-    out = np.empty((x.shape[0], means.shape[0]))
-    for k in range(means.shape[0]):
-        # Inverse of a small triangular factor: cheaper than a general solve per point.
-        inv_l = np.linalg.inv(chol[k])
-        z = (x - means[k]) @ inv_l.T
-        log_det = 2.0 * np.sum(np.log(np.diag(chol[k])))
-        out[:, k] = -0.5 * (n_dims * _LOG_2PI + log_det + np.einsum("ij,ij->i", z, z))
+    inv_l = np.linalg.inv(chol)  # (K, D, D), lower triangular
+    z = inv_l.reshape(n_comp * n_dims, n_dims) @ np.ascontiguousarray(x.T)  # (K D, N): L_k^-1 x_j
+    z -= np.matmul(inv_l, means[:, :, None]).reshape(n_comp * n_dims, 1)
+    z *= z
+    maha = z.reshape(n_comp, n_dims, x.shape[0]).sum(axis=1)
+    log_det = 2.0 * np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=1)
+    maha += (n_dims * _LOG_2PI + log_det)[:, None]
+    maha *= -0.5
+    return maha
+
+
+def _log_weighted_kn(gmm: GMM, x: np.ndarray) -> np.ndarray:
+    """``log(pi_k) + log N(x_j; mu_k, Sigma_k)`` as a (K, N) array."""
+    with np.errstate(divide="ignore"):
+        log_priors = np.log(gmm.priors)
+    out = _log_gaussian_kn(np.atleast_2d(np.asarray(x, dtype=float)), gmm.means, gmm.covariances)
+    out += log_priors[:, None]
     return out
 
 
@@ -197,9 +220,7 @@ def log_weighted_densities(gmm: GMM, x: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (N, K)
     """
-    with np.errstate(divide="ignore"):
-        log_priors = np.log(gmm.priors)
-    return log_gaussian(x, gmm.means, gmm.covariances) + log_priors
+    return _log_weighted_kn(gmm, x).T
 
 
 def log_density(gmm: GMM, x: np.ndarray) -> np.ndarray:
@@ -214,7 +235,7 @@ def log_density(gmm: GMM, x: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (N,)
     """
-    return logsumexp(log_weighted_densities(gmm, x), axis=1)
+    return logsumexp(_log_weighted_kn(gmm, x), axis=0)
 
 
 def average_log_likelihood(gmm: GMM, x: np.ndarray) -> float:
@@ -233,6 +254,10 @@ def average_log_likelihood(gmm: GMM, x: np.ndarray) -> float:
 def posteriors(gmm: GMM, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Posterior probabilities p(k | xi_j) by Bayes' theorem (the E-step).
 
+    Log-sum-exp over the components: the largest term of each row is taken
+    out before exponentiating, so no responsibility underflows to 0/0
+    unless every density of the point is 0 in double precision.
+
     Parameters
     ----------
     gmm : GMM
@@ -245,19 +270,27 @@ def posteriors(gmm: GMM, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     log_dens : ndarray, shape (N,)
         log p(xi_j), for the log-likelihood.
     """
-    weighted = log_weighted_densities(gmm, x)
-    log_dens = logsumexp(weighted, axis=1)
-    resp = np.exp(weighted - log_dens[:, None])
-    return resp, log_dens
+    weighted = _log_weighted_kn(gmm, x)  # (K, N)
+    top = np.max(weighted, axis=0)
+    top[~np.isfinite(top)] = 0.0
+    weighted -= top
+    resp = np.exp(weighted, out=weighted)
+    total = resp.sum(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_dens = np.log(total) + top
+        resp /= total
+    return resp.T, log_dens
 
 
 def weighted_moments(
     x: np.ndarray, resp: np.ndarray, reg_covar: float | np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The sums of the M-step: E_k, means and covariances (paper 2.3).
+    """The sums of the M-step: E_k, means and covariances (paper 2.3), all K at once.
 
     ``E_k = sum_j P_kj``, ``mu_k = sum_j P_kj xi_j / E_k`` and
-    ``Sigma_k = sum_j P_kj (xi_j - mu_k)(xi_j - mu_k)^T / E_k + diag(r)``.
+    ``Sigma_k = sum_j P_kj (xi_j - mu_k)(xi_j - mu_k)^T / E_k + diag(r)``
+    (two passes: the deviations from the new means, one batched product for
+    the K covariances).
 
     Parameters
     ----------
@@ -277,22 +310,43 @@ def weighted_moments(
     NumericalError
         If a component has no responsibility left (it is empty).
     """
+    return _moments(x, resp, reg_diagonal(reg_covar, x.shape[1]))
+
+
+def _moments(x: np.ndarray, resp: np.ndarray, reg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`weighted_moments` with the regulariser ``reg`` (D,) already checked."""
     cumulated = resp.sum(axis=0)
-    if np.any(cumulated <= _empty_threshold(x.shape[0])):
+    if (cumulated <= _empty_threshold(x.shape[0])).any():
         k = int(np.argmin(cumulated))
         raise NumericalError(
             f"component {k + 1} of {resp.shape[1]} lost all its datapoints during EM: "
             "the data do not support that many components; use fewer (--components)"
         )
     means = (resp.T @ x) / cumulated[:, None]
-    n_dims = x.shape[1]
-    reg = reg_diagonal(reg_covar, n_dims)
-    covs = np.empty((resp.shape[1], n_dims, n_dims))
-    for k in range(resp.shape[1]):
-        diff = x - means[k]
-        covs[k] = (resp[:, k, None] * diff).T @ diff / cumulated[k]
-        covs[k].flat[:: n_dims + 1] += reg
+    covs = scatter(x, resp, means, cumulated)
+    covs.reshape(resp.shape[1], -1)[:, :: x.shape[1] + 1] += reg
     return cumulated, means, covs
+
+
+def scatter(x: np.ndarray, resp: np.ndarray, means: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``sum_j P_kj (xi_j - mu_k)(xi_j - mu_k)^T / w_k`` for every k, one batched product.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, D)
+    resp : ndarray, shape (N, K)
+    means : ndarray, shape (K, D)
+    weights : ndarray, shape (K,)
+
+    Returns
+    -------
+    ndarray, shape (K, D, D)
+    """
+    diff = np.ascontiguousarray(x.T)[None, :, :] - means[:, :, None]  # (K, D, N), rows along N
+    weighted = diff * resp.T[:, None, :]
+    out = np.matmul(weighted, diff.transpose(0, 2, 1))
+    out /= weights[:, None, None]
+    return out
 
 
 def reg_diagonal(reg_covar: float | np.ndarray, n_dims: int) -> np.ndarray:
@@ -363,7 +417,7 @@ def scale_aware_reg_covar(x: np.ndarray, fraction: float) -> np.ndarray:
 
 def _empty_threshold(n_points: int) -> float:
     """Cumulated responsibility below which a component counts as empty."""
-    return 10.0 * np.finfo(float).eps * n_points
+    return 10.0 * _EPS * n_points
 
 
 @dataclass
@@ -441,14 +495,19 @@ class BatchMStep:
     weighted mean and covariance plus ``reg_covar`` on the diagonal
     (:func:`weighted_moments`). The returned model's E_k are the posteriors
     under its own parameters.
+
+    Attributes
+    ----------
+    reg_covar : ndarray, shape (D,)
+        The regulariser, as :func:`reg_diagonal` checked it.
     """
 
-    reg_covar: float | np.ndarray = DEFAULT_REG_COVAR
+    reg_covar: np.ndarray
     label: ClassVar[str] = "EM"
 
     def step(self, x: np.ndarray, resp: np.ndarray) -> GMM:
         """Priors, means, covariances and E_k from ``x`` (N, D) and ``resp`` (N, K)."""
-        cumulated, means, covs = weighted_moments(x, resp, self.reg_covar)
+        cumulated, means, covs = _moments(x, resp, self.reg_covar)
         return GMM(cumulated / x.shape[0], means, covs, cumulated)
 
     def finish(self, gmm: GMM, resp: np.ndarray) -> GMM:
@@ -520,17 +579,17 @@ def em(
     EMResult
     """
     x = np.asarray(x, dtype=float)
-    step = BatchMStep(reg_covar) if m_step is None else m_step
+    step = BatchMStep(reg_diagonal(reg_covar, x.shape[1])) if m_step is None else m_step
     gmm = init
     resp, log_dens = posteriors(gmm, x)
-    history = [float(np.mean(log_dens))]
+    history = [float(log_dens.mean())]
     result = EMResult(gmm=gmm, log_likelihoods=history)
     for it in range(1, max_iter + 1):
         if drop_empty:
             resp = _drop_empty(resp, result)
         gmm = step.step(x, resp)
         resp, log_dens = posteriors(gmm, x)
-        history.append(float(np.mean(log_dens)))
+        history.append(float(log_dens.mean()))
         result.n_iter = it
         if has_converged(history[-2], history[-1], tol):
             result.converged = True
@@ -586,21 +645,32 @@ def kmeans(
             idx = int(rng.choice(n, p=closest / total))
         centres[c] = z[idx]
         closest = np.minimum(closest, np.sum((z - centres[c]) ** 2, axis=1))
+    zt = np.ascontiguousarray(z.T)  # (D, N): the distances below reduce over D along rows
     labels = np.full(n, -1)
     for _ in range(max_iter):
-        dist = ((z[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
-        new_labels = np.argmin(dist, axis=1)
-        # Re-seed an empty cluster with the point farthest from its centre.
-        for c in range(n_clusters):
-            if not np.any(new_labels == c):
-                far = int(np.argmax(dist[np.arange(n), new_labels]))
-                new_labels[far] = c
+        dist = ((zt[None, :, :] - centres[:, :, None]) ** 2).sum(axis=1)  # (C, N)
+        new_labels = np.argmin(dist, axis=0)
+        if (np.bincount(new_labels, minlength=n_clusters) == 0).any():
+            _reseed_empty(new_labels, dist, n_clusters)
         if np.array_equal(new_labels, labels):
             break
         labels = new_labels
-        for c in range(n_clusters):
-            centres[c] = z[labels == c].mean(axis=0)
+        counts = np.bincount(labels, minlength=n_clusters)
+        centres = np.stack([np.bincount(labels, weights=zd, minlength=n_clusters) for zd in zt], axis=1)
+        centres /= counts[:, None]
     return labels
+
+
+def _reseed_empty(labels: np.ndarray, dist: np.ndarray, n_clusters: int) -> None:
+    """Give each empty cluster, in turn, the point farthest from its centre (in place).
+
+    ``labels`` shape (N,), ``dist`` shape (C, N) the squared distances to the centres.
+    """
+    points = np.arange(labels.shape[0])
+    for c in range(n_clusters):
+        if not np.any(labels == c):
+            far = int(np.argmax(dist[labels, points]))
+            labels[far] = c
 
 
 def kmeans_init(x: np.ndarray, n_components: int, rng: np.random.Generator,

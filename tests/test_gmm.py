@@ -50,6 +50,32 @@ def test_log_gaussian_matches_scipy():
     np.testing.assert_allclose(ours, ref, rtol=1e-12, atol=1e-10)
 
 
+def test_batched_e_step_matches_scipy_per_component():
+    """The stacked E-step (one Cholesky call, one solve for all K) against scipy, component by component."""
+    # Hand-built K = 3 in D = 3: a diagonal, a correlated and a nearly singular (but SPD) covariance.
+    means = np.array([[0.0, 0.0, 0.0], [5.0, -1.0, 2.0], [-3.0, 4.0, 1.0]])
+    covs = np.array([
+        np.diag([0.5, 2.0, 1.0]),
+        [[2.0, 0.8, 0.3], [0.8, 1.0, -0.2], [0.3, -0.2, 0.5]],
+        [[1.0, 0.999, 0.0], [0.999, 1.0, 0.0], [0.0, 0.0, 1e-4]],
+    ])
+    priors = np.array([0.2, 0.5, 0.3])
+    gmm = GMM(priors, means, covs, priors * 40)
+    x = np.random.default_rng(11).standard_normal((40, 3)) * 4
+    ref = np.column_stack([multivariate_normal(m, c).logpdf(x) for m, c in zip(means, covs)])
+    np.testing.assert_allclose(log_gaussian(x, means, covs), ref, rtol=1e-10)
+    weighted = ref + np.log(priors)
+    resp, log_dens = posteriors(gmm, x)
+    np.testing.assert_allclose(log_dens, np.log(np.exp(weighted).sum(axis=1)), rtol=1e-10)
+    np.testing.assert_allclose(resp, np.exp(weighted - log_dens[:, None]), rtol=1e-10, atol=1e-300)
+
+
+def test_batched_cholesky_names_the_component_that_is_not_positive_definite():
+    covs = np.array([np.eye(2), [[1.0, 2.0], [2.0, 1.0]], np.eye(2)])  # the second is indefinite
+    with pytest.raises(NumericalError, match="component 2 is not positive definite"):
+        log_gaussian(np.zeros((3, 2)), np.zeros((3, 2)), covs)
+
+
 def test_log_density_hand_computed_1d():
     # Two 1-D components, pi = (0.25, 0.75), N(0, 1) and N(2, 4), at x = 1:
     # p = 0.25 * exp(-0.5)/sqrt(2 pi) + 0.75 * exp(-1/8)/sqrt(8 pi)
@@ -184,6 +210,27 @@ def test_duplicated_points_give_model_or_clear_error():
         fit_gmm(x, 2, reg_covar=0.0)
     res = fit_gmm(x, 2, reg_covar=1e-3)
     assert np.all(np.isfinite(res.gmm.covariances))
+
+
+def test_em_never_decreases_the_log_likelihood_plain_and_direct():
+    """EM through the one loop of gmm.em, with the batch M-step and with the direct update's."""
+    from gesturecli.incremental import direct_update_em
+
+    rng = np.random.default_rng(12)
+    x, *_ = _known_mixture(rng)
+    # A poor start (four points of one cluster, unit covariances), so that EM has a long way to climb.
+    init = GMM(np.full(4, 0.25), x[:4], np.array([np.eye(3)] * 4), np.full(4, x.shape[0] / 4))
+    plain = em(x, init, tol=0.0, max_iter=60)
+    steps = np.diff(plain.log_likelihoods)
+    assert len(steps) == 60 and np.all(steps >= -1e-12 * np.abs(plain.log_likelihoods[1:]))
+    assert plain.log_likelihoods[-1] > plain.log_likelihoods[0] + 0.1
+    # Direct update: new points drawn away from the model; the new data's L never decreases.
+    new = x[::3] + np.array([1.5, -1.0, 0.5])
+    direct = direct_update_em(plain.gmm, x.shape[0], new, reg_covar=1e-6, tol=0.0, max_iter=40)
+    steps = np.diff(direct.log_likelihoods)
+    assert len(steps) >= 10 and np.all(steps >= -1e-12 * np.abs(direct.log_likelihoods[1:]))
+    assert direct.log_likelihoods[-1] > direct.log_likelihoods[0] + 0.01
+    assert direct.gmm.cumulated_posteriors.sum() == pytest.approx(x.shape[0] + new.shape[0], rel=1e-12)
 
 
 def test_convergence_warning_when_max_iter_reached():
