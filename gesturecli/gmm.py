@@ -38,6 +38,8 @@ DEFAULT_MAX_ITER = 500
 
 _LOG_2PI = np.log(2.0 * np.pi)
 _EPS = float(np.finfo(float).eps)
+#: Relative difference of final log-likelihoods below which two k-means starts are a tie.
+_TIE = 1e-12
 
 
 class ConvergenceWarning(UserWarning):
@@ -270,16 +272,37 @@ def posteriors(gmm: GMM, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     log_dens : ndarray, shape (N,)
         log p(xi_j), for the log-likelihood.
     """
-    weighted = _log_weighted_kn(gmm, x)  # (K, N)
-    top = np.max(weighted, axis=0)
+    resp, log_dens = _normalise(_log_weighted_kn(gmm, x), (gmm.n_components,))
+    return resp.T, log_dens[0]
+
+
+def _normalise(weighted: np.ndarray, sizes: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Responsibilities from ``log(pi_k) + log N``, in place, by log-sum-exp within each start.
+
+    Parameters
+    ----------
+    weighted : ndarray, shape (sum of K, N)
+        The components of one or more mixtures one after the other.
+    sizes : tuple of int
+        Their numbers of components.
+
+    Returns
+    -------
+    resp : ndarray, shape (sum of K, N)
+        ``weighted``, overwritten; each column sums to one within a mixture.
+    log_dens : ndarray, shape (S, N)
+        log p(xi_j) under each mixture.
+    """
+    first = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)
+    top = np.maximum.reduceat(weighted, first, axis=0)  # (S, N)
     top[~np.isfinite(top)] = 0.0
-    weighted -= top
+    weighted -= top if len(sizes) == 1 else np.repeat(top, sizes, axis=0)
     resp = np.exp(weighted, out=weighted)
-    total = resp.sum(axis=0)
+    total = np.add.reduceat(resp, first, axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         log_dens = np.log(total) + top
-        resp /= total
-    return resp.T, log_dens
+        resp /= total if len(sizes) == 1 else np.repeat(total, sizes, axis=0)
+    return resp, log_dens
 
 
 def weighted_moments(
@@ -515,20 +538,177 @@ class BatchMStep:
         return replace(gmm, cumulated_posteriors=resp.sum(axis=0))
 
 
-def _drop_empty(resp: np.ndarray, result: EMResult) -> np.ndarray:
-    """Responsibilities without the components that explain no datapoint, with a warning."""
+@dataclass(frozen=True)
+class _Starts:
+    """EM runs from several starts advanced together: their components side by side.
+
+    ``gmm`` holds the components of every active start one after the other
+    (priors summing to one within each start), ``sizes`` their number per
+    start, ``ids`` the index of each start in the caller's list and ``resp``
+    (N, sum of K) the responsibilities of the last E-step, in the same columns.
+    """
+
+    gmm: GMM
+    sizes: tuple[int, ...]
+    ids: tuple[int, ...]
+    resp: np.ndarray | None = None
+
+    @staticmethod
+    def of(gmms: list[GMM], ids: list[int], resp: list[np.ndarray] | None = None) -> _Starts:
+        """The starts ``gmms`` (numbered ``ids``, with their responsibilities ``resp``) side by side."""
+        fields = ("priors", "means", "covariances", "cumulated_posteriors")
+        return _Starts(GMM(*(np.concatenate([getattr(g, f) for g in gmms]) for f in fields)),
+                       tuple(g.n_components for g in gmms), tuple(ids),
+                       None if resp is None else np.hstack(resp))
+
+    def bounds(self, i: int) -> slice:
+        """The columns of the i-th active start."""
+        lo = sum(self.sizes[:i])
+        return slice(lo, lo + self.sizes[i])
+
+    def start(self, i: int) -> GMM:
+        """The i-th active start's own GMM."""
+        b, g = self.bounds(i), self.gmm
+        return GMM(g.priors[b], g.means[b], g.covariances[b], g.cumulated_posteriors[b])
+
+    def keep(self, keep: list[int]) -> _Starts:
+        """Only the active starts at positions ``keep`` (none: an empty batch, ``ids == ()``)."""
+        if not keep:
+            return replace(self, sizes=(), ids=(), resp=None)
+        resp = None if self.resp is None else [self.resp[:, self.bounds(i)] for i in keep]
+        return _Starts.of([self.start(i) for i in keep], [self.ids[i] for i in keep], resp)
+
+
+def _stacked_e_step(x: np.ndarray, starts: _Starts) -> tuple[_Starts, np.ndarray]:
+    """The E-step (:func:`posteriors`) of every active start, all components at once.
+
+    Returns ``starts`` with their responsibilities (each row summing to one
+    within a start) and ``log_dens``, shape (S, N), log p(xi_j) under each.
+    """
+    resp, log_dens = _normalise(_log_weighted_kn(starts.gmm, x), starts.sizes)
+    return replace(starts, resp=resp.T), log_dens
+
+
+def _guarded(fn, starts: _Starts, results: list) -> tuple[_Starts, object]:
+    """``fn(starts) -> (starts, extra)``, setting aside the starts that make it raise NumericalError.
+
+    Each start is then tried alone: a failing one gets its error in
+    ``results`` (the error a run from it alone raises) and leaves the batch,
+    and ``fn`` runs again on the others. A single start's error propagates.
+    """
+    try:
+        return fn(starts)
+    except NumericalError:
+        if len(starts.ids) == 1:
+            raise
+    ok = []
+    for i, s in enumerate(starts.ids):
+        try:
+            fn(starts.keep([i]))
+            ok.append(i)
+        except NumericalError as exc:
+            results[s] = exc
+    return fn(starts.keep(ok)) if ok else (starts.keep([]), None)
+
+
+def _drop_empty(starts: _Starts, results: list) -> _Starts:
+    """The starts without the components that explain no datapoint, with a warning each."""
+    resp = starts.resp
     keep = resp.sum(axis=0) > _empty_threshold(resp.shape[0])
     if keep.all():
-        return resp
-    lost = [int(k) for k in np.flatnonzero(~keep)]
-    warnings.warn(
-        f"component(s) {[k + 1 for k in lost]} no longer explain any datapoint and were "
-        f"removed (K: {resp.shape[1]} -> {int(keep.sum())})",
-        stacklevel=3,
-    )
-    result.dropped.extend(lost)
-    resp = resp[:, keep]
-    return resp / resp.sum(axis=1, keepdims=True)
+        return starts
+    gmms, parts = [], []
+    for i, s in enumerate(starts.ids):
+        b = starts.bounds(i)
+        part, kept, g = resp[:, b], keep[b], starts.start(i)
+        if not kept.all():
+            lost = [int(k) for k in np.flatnonzero(~kept)]
+            warnings.warn(
+                f"component(s) {[k + 1 for k in lost]} no longer explain any datapoint and were "
+                f"removed (K: {part.shape[1]} -> {int(kept.sum())})",
+                stacklevel=4,
+            )
+            results[s].dropped.extend(lost)
+            part = part[:, kept] / part[:, kept].sum(axis=1, keepdims=True)
+            g = GMM(g.priors[kept], g.means[kept], g.covariances[kept], g.cumulated_posteriors[kept])
+        gmms.append(g)
+        parts.append(part)
+    return _Starts.of(gmms, list(starts.ids), parts)
+
+
+def _record(starts: _Starts, log_dens: np.ndarray, results: list, it: int, tol: float,
+            step: MStep) -> _Starts:
+    """Append each start's L; the starts that meet :func:`has_converged` are finished and leave."""
+    going = []
+    for i, (s, ll) in enumerate(zip(starts.ids, log_dens.mean(axis=1))):
+        res = results[s]
+        res.log_likelihoods.append(float(ll))
+        res.n_iter = it
+        if it > 0 and has_converged(res.log_likelihoods[-2], res.log_likelihoods[-1], tol):
+            res.converged = True
+            res.gmm = step.finish(starts.start(i), starts.resp[:, starts.bounds(i)])
+        else:
+            going.append(i)
+    return starts if len(going) == len(starts.ids) else starts.keep(going)
+
+
+def em_starts(
+    x: np.ndarray,
+    inits: list[GMM],
+    *,
+    reg_covar: float | np.ndarray = DEFAULT_REG_COVAR,
+    tol: float = DEFAULT_TOL,
+    max_iter: int = DEFAULT_MAX_ITER,
+    drop_empty: bool = False,
+    m_step: MStep | None = None,
+) -> list[EMResult | NumericalError]:
+    """The EM loop (paper 2.3), from several starts at once: :func:`em` for each.
+
+    Each start's run is the one :func:`em` makes from it alone (the same
+    iterations and stop, up to float round-off), but the E-steps and
+    M-steps of the starts still running are computed together, their
+    components side by side, so that the fixed cost of an iteration is paid
+    once for all. A start stops when it meets :func:`has_converged` (the
+    others go on) or at ``max_iter``, with a :class:`ConvergenceWarning`.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, D)
+    inits : list of GMM
+        The starts.
+    reg_covar, tol, max_iter, drop_empty, m_step
+        As in :func:`em`; a custom ``m_step`` runs one start.
+
+    Returns
+    -------
+    list of EMResult or NumericalError
+        Per start, its result or the error that stopped it (a collapsed
+        component), the one :func:`em` raises from it.
+    """
+    x = np.asarray(x, dtype=float)
+    if m_step is not None and len(inits) != 1:
+        raise DataError("a custom M-step runs one start at a time")
+    step = BatchMStep(reg_diagonal(reg_covar, x.shape[1])) if m_step is None else m_step
+    results: list = [EMResult(gmm=g) for g in inits]
+    starts, log_dens = _guarded(lambda s: _stacked_e_step(x, s), _Starts.of(inits, list(range(len(inits)))),
+                                results)
+    starts = _record(starts, log_dens, results, 0, tol, step) if starts.ids else starts
+    for it in range(1, max_iter + 1):
+        if not starts.ids:
+            break
+        if drop_empty:
+            starts = _drop_empty(starts, results)
+        starts, _ = _guarded(lambda s: (replace(s, gmm=step.step(x, s.resp)), None), starts, results)
+        if starts.ids:
+            starts, log_dens = _guarded(lambda s: _stacked_e_step(x, s), starts, results)
+        starts = _record(starts, log_dens, results, it, tol, step) if starts.ids else starts
+    for i, s in enumerate(starts.ids):  # the starts still running reached max_iter
+        h = results[s].log_likelihoods
+        warnings.warn(f"{step.label} did not converge in {max_iter} iterations "
+                      f"(last change {h[-1] - h[-2]:.3g}); raise --max-iter or --tol",
+                      ConvergenceWarning, stacklevel=3)
+        results[s].gmm = step.finish(starts.start(i), starts.resp[:, starts.bounds(i)])
+    return results
 
 
 def em(
@@ -578,31 +758,8 @@ def em(
     -------
     EMResult
     """
-    x = np.asarray(x, dtype=float)
-    step = BatchMStep(reg_diagonal(reg_covar, x.shape[1])) if m_step is None else m_step
-    gmm = init
-    resp, log_dens = posteriors(gmm, x)
-    history = [float(log_dens.mean())]
-    result = EMResult(gmm=gmm, log_likelihoods=history)
-    for it in range(1, max_iter + 1):
-        if drop_empty:
-            resp = _drop_empty(resp, result)
-        gmm = step.step(x, resp)
-        resp, log_dens = posteriors(gmm, x)
-        history.append(float(log_dens.mean()))
-        result.n_iter = it
-        if has_converged(history[-2], history[-1], tol):
-            result.converged = True
-            break
-    if not result.converged:
-        warnings.warn(
-            f"{step.label} did not converge in {max_iter} iterations "
-            f"(last change {history[-1] - history[-2]:.3g}); raise --max-iter or --tol",
-            ConvergenceWarning,
-            stacklevel=2,
-        )
-    result.gmm = step.finish(gmm, resp)
-    return result
+    return em_starts(x, [init], reg_covar=reg_covar, tol=tol, max_iter=max_iter, drop_empty=drop_empty,
+                     m_step=m_step)[0]
 
 
 def kmeans(
@@ -782,7 +939,9 @@ def fit_gmm(
     EM is run from ``n_init`` k-means starts drawn one after the other from
     one generator seeded with ``seed`` (so the first start is the one a
     single-start fit uses) and the result with the highest average
-    log-likelihood (eq. 3) on ``x`` is kept; ties keep the earliest. A start
+    log-likelihood (eq. 3) on ``x`` is kept; ties (equal up to float
+    round-off) keep the earliest. The starts' EM runs are computed together
+    (:func:`em_starts`). A start
     whose components collapse is skipped; :attr:`EMResult.start_log_likelihoods`
     lists every start's final L (NaN for a skipped one).
 
@@ -816,23 +975,37 @@ def fit_gmm(
     if n_init < 1:
         raise DataError(f"--n-init must be at least 1, got {n_init}")
     rng = np.random.default_rng(seed)
-    best: EMResult | None = None
-    first_error: NumericalError | None = None
-    lls: list[float] = []
+    runs: list = []
     for _ in range(n_init):
         try:
-            init = kmeans_init(x, n_components, rng, reg_covar)
-            res = em(x, init, reg_covar=reg_covar, tol=tol, max_iter=max_iter)
+            runs.append(kmeans_init(x, n_components, rng, reg_covar))
         except NumericalError as exc:
-            first_error = first_error or exc
-            lls.append(float("nan"))
-            continue
-        lls.append(res.log_likelihoods[-1])
-        if best is None or lls[-1] > best.log_likelihoods[-1]:
-            best = res
-    if best is None:
-        assert first_error is not None
-        raise first_error
+            runs.append(exc)
+    inits = [i for i, r in enumerate(runs) if isinstance(r, GMM)]
+    try:
+        done = em_starts(x, [runs[i] for i in inits], reg_covar=reg_covar, tol=tol,
+                         max_iter=max_iter) if inits else []
+    except NumericalError as exc:  # a single start raises its error
+        done = [exc]
+    for i, r in zip(inits, done):
+        runs[i] = r
+    return _best_start(runs)
+
+
+def _best_start(runs: list[EMResult | NumericalError]) -> EMResult:
+    """The run with the highest final L, with every start's L; if none ran, the first error.
+
+    Starts whose final L are equal up to float round-off (within
+    :data:`_TIE` relative) are ties, and the earliest of them is kept: two
+    starts that reach the same optimum (often with the components in
+    another order) differ by a few units in the last place, and which is
+    larger depends on the order of the floating-point operations.
+    """
+    lls = [r.log_likelihoods[-1] if isinstance(r, EMResult) else float("nan") for r in runs]
+    if all(np.isnan(lls)):
+        raise next(r for r in runs if isinstance(r, NumericalError))
+    top = float(np.nanmax(lls))
+    best = next(r for r, ll in zip(runs, lls) if ll >= top - _TIE * max(abs(top), 1.0))
     best.start_log_likelihoods = lls
     return best
 

@@ -14,6 +14,7 @@ from gesturecli.gmm import (
     average_log_likelihood,
     bic,
     em,
+    em_starts,
     fit_gmm,
     kmeans,
     kmeans_init,
@@ -231,6 +232,31 @@ def test_em_never_decreases_the_log_likelihood_plain_and_direct():
     assert len(steps) >= 10 and np.all(steps >= -1e-12 * np.abs(direct.log_likelihoods[1:]))
     assert direct.log_likelihoods[-1] > direct.log_likelihoods[0] + 0.01
     assert direct.gmm.cumulated_posteriors.sum() == pytest.approx(x.shape[0] + new.shape[0], rel=1e-12)
+
+
+def test_starts_run_together_equal_each_run_alone():
+    """em_starts: every start's run is em's from it alone; a collapsing start gets its own error."""
+    rng = np.random.default_rng(13)
+    x, *_ = _known_mixture(rng, n_per=60)
+    inits = [kmeans_init(x, 5, np.random.default_rng(s)) for s in range(4)]
+    # Start 2 fails: its first component, far from every point, explains none of them.
+    bad = GMM(inits[0].priors, np.vstack([[1e3, 1e3, 1e3], inits[0].means[1:]]),
+              np.array([np.eye(3) * 1e-2, *inits[0].covariances[1:]]), inits[0].cumulated_posteriors)
+    starts = [inits[0], inits[1], bad, inits[2], inits[3]]
+    together = em_starts(x, starts, reg_covar=1e-6, tol=1e-8, max_iter=300)
+    for init, got in zip(starts, together):
+        try:
+            alone = em(x, init, reg_covar=1e-6, tol=1e-8, max_iter=300)
+        except NumericalError as exc:
+            assert isinstance(got, NumericalError) and str(got) == str(exc)
+            continue
+        assert got.n_iter == alone.n_iter and got.converged == alone.converged
+        np.testing.assert_allclose(got.log_likelihoods, alone.log_likelihoods, rtol=1e-12)
+        np.testing.assert_allclose(got.gmm.means, alone.gmm.means, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(got.gmm.covariances, alone.gmm.covariances, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(got.gmm.cumulated_posteriors, alone.gmm.cumulated_posteriors, rtol=1e-10)
+    assert isinstance(together[2], NumericalError) and "lost all its datapoints" in str(together[2])
+    assert len({r.n_iter for r in together if not isinstance(r, NumericalError)}) > 1  # they stop apart
 
 
 def test_convergence_warning_when_max_iter_reached():
