@@ -293,16 +293,20 @@ def _normalise(weighted: np.ndarray, sizes: tuple[int, ...]) -> tuple[np.ndarray
     log_dens : ndarray, shape (S, N)
         log p(xi_j) under each mixture.
     """
-    first = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)
-    top = np.maximum.reduceat(weighted, first, axis=0)  # (S, N)
+    if len(set(sizes)) > 1:  # mixtures of different K: one at a time
+        first = np.cumsum((0, *sizes))
+        parts = [_normalise(weighted[lo:hi], (hi - lo,)) for lo, hi in zip(first[:-1], first[1:])]
+        return np.vstack([p[0] for p in parts]), np.vstack([p[1] for p in parts])
+    w = weighted.reshape(len(sizes), sizes[0], weighted.shape[1])  # (S, K, N), a view
+    top = np.max(w, axis=1)  # (S, N)
     top[~np.isfinite(top)] = 0.0
-    weighted -= top if len(sizes) == 1 else np.repeat(top, sizes, axis=0)
-    resp = np.exp(weighted, out=weighted)
-    total = np.add.reduceat(resp, first, axis=0)
+    w -= top[:, None, :]
+    np.exp(w, out=w)
+    total = w.sum(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         log_dens = np.log(total) + top
-        resp /= total if len(sizes) == 1 else np.repeat(total, sizes, axis=0)
-    return resp, log_dens
+        w /= total[:, None, :]
+    return weighted, log_dens
 
 
 def weighted_moments(
