@@ -202,27 +202,12 @@ def _log_gaussian_kn(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) 
 
 
 def _log_weighted_kn(gmm: GMM, x: np.ndarray) -> np.ndarray:
-    """``log(pi_k) + log N(x_j; mu_k, Sigma_k)`` as a (K, N) array."""
+    """``log(pi_k) + log N(x_j; mu_k, Sigma_k)``, the terms of eq. (1), as a (K, N) array."""
     with np.errstate(divide="ignore"):
         log_priors = np.log(gmm.priors)
     out = _log_gaussian_kn(np.atleast_2d(np.asarray(x, dtype=float)), gmm.means, gmm.covariances)
     out += log_priors[:, None]
     return out
-
-
-def log_weighted_densities(gmm: GMM, x: np.ndarray) -> np.ndarray:
-    """``log(pi_k) + log N(x_j; mu_k, Sigma_k)``, the terms of eq. (1).
-
-    Parameters
-    ----------
-    gmm : GMM
-    x : ndarray, shape (N, D)
-
-    Returns
-    -------
-    ndarray, shape (N, K)
-    """
-    return _log_weighted_kn(gmm, x).T
 
 
 def log_density(gmm: GMM, x: np.ndarray) -> np.ndarray:
