@@ -305,13 +305,20 @@ def test_kill_9_during_update_leaves_a_loadable_model(files, tmp_path):
     rng = np.random.default_rng(0)
     model = tmp_path / "wave.h5"
     model.write_bytes(files["model"].read_bytes())
+    def command(seed: int) -> list[str]:
+        return [sys.executable, "-m", "gesturecli", "update", str(model), str(files["demos"][1]),
+                "--method", "generative", "--seed", str(seed), "--force", "-q"]
+
+    # The kill window is scaled to how long one whole update takes on this machine (so that the
+    # trials hit both sides of the write however fast or loaded the machine is).
+    t0 = time.perf_counter()
+    subprocess.run(command(999), check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+    duration = time.perf_counter() - t0
     counts = set()
     for trial in range(50):
         before = storage.read_model(model).n_demonstrations
-        p = subprocess.Popen([sys.executable, "-m", "gesturecli", "update", str(model), str(files["demos"][1]),
-                              "--method", "generative", "--seed", str(trial), "--force", "-q"],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
-        time.sleep(float(rng.uniform(0.2, 1.2)))
+        p = subprocess.Popen(command(trial), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+        time.sleep(float(rng.uniform(0.1, 1.5)) * duration)
         p.send_signal(signal.SIGKILL)
         p.wait()
         after = storage.read_model(model)  # loadable, whole
