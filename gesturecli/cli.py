@@ -19,6 +19,7 @@ import typer
 from typer.core import TyperGroup
 
 from gesturecli import __version__
+from gesturecli import defaults as D
 from gesturecli.errors import (
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
@@ -131,24 +132,26 @@ def fit(
     output: Annotated[Path, typer.Option("-o", "--output", help="Model file to write (.h5).")],
     components: Annotated[str, typer.Option(
         "--components", "-k", help="Number of Gaussian components K, or 'auto' for BIC over 1..kmax.")] = "auto",
-    kmax: Annotated[int, typer.Option(help="Largest K tried by BIC.")] = 10,
+    kmax: Annotated[int, typer.Option(help="Largest K tried by BIC.")] = D.DEFAULT_KMAX,
     variance: Annotated[float, typer.Option(
-        help="Share of posture variance the latent space keeps (paper: 0.98).")] = 0.98,
+        help="Share of posture variance the latent space keeps (paper: 0.98).")] = D.DEFAULT_VARIANCE,
     latent_dims: Annotated[Optional[int], typer.Option(
         "--latent-dims", help="Fixed latent dimension instead of --variance.")] = None,
-    steps: Annotated[int, typer.Option(help="T, points each demonstration is resampled to.")] = 100,
-    seed: Annotated[int, typer.Option(help="Seed of the k-means initialisations.")] = 0,
+    steps: Annotated[int, typer.Option(help="T, points each demonstration is resampled to.")] = D.DEFAULT_STEPS,
+    seed: Annotated[int, typer.Option(help="Seed of the k-means initialisations.")] = D.DEFAULT_SEED,
     reg_covar: Annotated[Optional[float], typer.Option(
         "--reg-covar", help="Absolute value added to every covariance diagonal (data units squared), "
                             "instead of --reg-fraction.")] = None,
     reg_fraction: Annotated[Optional[float], typer.Option(
         "--reg-fraction", help="Added to every covariance diagonal: this share of the training data's "
-                               "variance in each dimension, time included [default: 0.003].")] = None,
+                               "variance in each dimension, time included "
+                               f"[default: {D.DEFAULT_REG_FRACTION:g}].")] = None,
     n_init: Annotated[Optional[int], typer.Option(
-        "--n-init", help="k-means starts per K; the best by log-likelihood is kept [default: 10].")] = None,
+        "--n-init", help="k-means starts per K; the best by log-likelihood is kept "
+                         f"[default: {D.DEFAULT_N_INIT}].")] = None,
     tol: Annotated[float, typer.Option(
-        help="EM stops when the average log-likelihood changes by less than tol x |L| (paper: 0.01).")] = 1e-6,
-    max_iter: Annotated[int, typer.Option("--max-iter", help="Maximum EM iterations.")] = 500,
+        help="EM stops when the average log-likelihood changes by less than tol x |L| (paper: 0.01).")] = D.DEFAULT_TOL,
+    max_iter: Annotated[int, typer.Option("--max-iter", help="Maximum EM iterations.")] = D.DEFAULT_MAX_ITER,
     gesture: Annotated[Optional[str], typer.Option(help="Gesture label (default: the demonstration's).")] = None,
     joints: Annotated[Optional[str], typer.Option(
         metavar="A,B,...", help="Joints to learn (default: those every demonstration recorded).")] = None,
@@ -161,12 +164,12 @@ def fit(
     _check_output(output, *demos)
     n_components = _parse_components(components)
     loaded = [storage.read_demonstration(p) for p in demos]
-    model = gm.fit_model(
-        loaded, steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components,
-        kmax=kmax, seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, gesture=gesture,
-        **_given(reg_fraction=reg_fraction, n_init=n_init),
-        joints=joints.split(",") if joints is not None else None,
-    )
+    settings = D.FitSettings(
+        steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components, kmax=kmax,
+        seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter,
+        **_given(reg_fraction=reg_fraction, n_init=n_init))
+    model = gm.fit_model(loaded, settings, gesture=gesture,
+                         joints=joints.split(",") if joints is not None else None)
     storage.write_model(model, output)
     _info(
         f"wrote {output}: {len(model.joint_names)} joints, {model.n_latent} latent dims "
@@ -294,11 +297,11 @@ def update(
         "-o", "--output", help="Write the updated model here instead of replacing MODEL.")] = None,
     alpha: Annotated[Optional[float], typer.Option(
         help="Fixed learning rate (generative); default the recursion alpha <- alpha/(alpha+1).")] = None,
-    samples: Annotated[int, typer.Option(help="n, trajectories of the generative training set.")] = 5,
+    samples: Annotated[int, typer.Option(help="n, trajectories of the generative training set.")] = D.DEFAULT_SAMPLES,
     sample_covariance: Annotated[CovarianceKind, typer.Option(
         "--sample-covariance", help="GMR covariance the generative samples are drawn from: 'paper' "
                                     "(sum of beta_k^2 Sigma_k) or the wider 'exact' one.")] = CovarianceKind.paper,
-    seed: Annotated[int, typer.Option(help="Seed of the generative sampling.")] = 0,
+    seed: Annotated[int, typer.Option(help="Seed of the generative sampling.")] = D.DEFAULT_SEED,
     force: Annotated[bool, typer.Option(help="Update even if the model does not recognise the demonstration.")] = False,
     min_loglik: Annotated[Optional[float], typer.Option(
         "--min-loglik", help="Recognition threshold (default: derived from the model's training data).")] = None,
@@ -589,27 +592,30 @@ def evaluate_protocol(
     gesture: Annotated[Optional[list[str]], typer.Option(
         "--gesture", help="NAME: the gesture the DEMO files show (default: their gesture label, one "
                           "group per label); NAME=FILE[,FILE...]: a group of its own. Repeatable.")] = None,
-    seed: Annotated[int, typer.Option(help="Seed of the k-means starts and of the generative sampling.")] = 0,
-    steps: Annotated[int, typer.Option(help="T, points each demonstration is resampled to.")] = 100,
-    variance: Annotated[float, typer.Option(help="PCA variance threshold of model 1 (paper: 0.98).")] = 0.98,
+    seed: Annotated[int, typer.Option(
+        help="Seed of the k-means starts and of the generative sampling.")] = D.DEFAULT_SEED,
+    steps: Annotated[int, typer.Option(help="T, points each demonstration is resampled to.")] = D.DEFAULT_STEPS,
+    variance: Annotated[float, typer.Option(
+        help="PCA variance threshold of model 1 (paper: 0.98).")] = D.DEFAULT_VARIANCE,
     latent_dims: Annotated[Optional[int], typer.Option(
         "--latent-dims", help="Fixed latent dimension instead of --variance.")] = None,
     components: Annotated[str, typer.Option(
         "--components", "-k", help="K of model 1, or 'auto' for BIC over 1..kmax.")] = "auto",
-    kmax: Annotated[int, typer.Option(help="Largest K tried by BIC.")] = 10,
-    samples: Annotated[int, typer.Option(help="n, trajectories of the generative training set.")] = 5,
+    kmax: Annotated[int, typer.Option(help="Largest K tried by BIC.")] = D.DEFAULT_KMAX,
+    samples: Annotated[int, typer.Option(help="n, trajectories of the generative training set.")] = D.DEFAULT_SAMPLES,
     sample_covariance: Annotated[CovarianceKind, typer.Option(
         "--sample-covariance", help="GMR covariance of the generative samples: 'paper' or 'exact'.")
     ] = CovarianceKind.paper,
-    tol: Annotated[float, typer.Option(help="EM convergence tolerance (paper: 0.01).")] = 1e-6,
+    tol: Annotated[float, typer.Option(help="EM convergence tolerance (paper: 0.01).")] = D.DEFAULT_TOL,
     reg_covar: Annotated[Optional[float], typer.Option(
         "--reg-covar", help="Absolute value added to every covariance diagonal, instead of --reg-fraction.")
     ] = None,
     reg_fraction: Annotated[Optional[float], typer.Option(
         "--reg-fraction", help="Regulariser of model 1 (shared by every model): this share of "
-                               "demonstration 1's variance in each dimension [default: 0.003].")] = None,
+                               "demonstration 1's variance in each dimension "
+                               f"[default: {D.DEFAULT_REG_FRACTION:g}].")] = None,
     n_init: Annotated[Optional[int], typer.Option(
-        "--n-init", help="k-means starts of every batch fit [default: 10].")] = None,
+        "--n-init", help=f"k-means starts of every batch fit [default: {D.DEFAULT_N_INIT}].")] = None,
     fmt: Annotated[OutputFormat, typer.Option(
         "--format", "-f", help="table/markdown: every table; json: everything; csv: one row per "
                                "gesture, method, model and demonstration.")] = OutputFormat.table,
@@ -890,7 +896,7 @@ def ingest_command(
     gesture: Annotated[str, typer.Option(help="Gesture label stored in the demonstration.")] = "",
     modality: Annotated[Optional[Modality], typer.Option(
         help="Default: sensors for orientations, kinesthetic for joint logs.")] = None,
-    steps: Annotated[int, typer.Option(help="Resample to T points; 0 keeps the native rate.")] = 100,
+    steps: Annotated[int, typer.Option(help="Resample to T points; 0 keeps the native rate.")] = D.DEFAULT_STEPS,
     calibration: Annotated[Optional[list[str]], typer.Option(
         metavar="MODE|FILE", help="file (the recording's own frames: default for MVNX), first-frames "
         "(default otherwise), tpose or npose (MVNX frames), or recording(s) of the neutral pose.")] = None,
@@ -1149,9 +1155,32 @@ def _bounded(command: str, param) -> None:
     param.callback = check
 
 
-def _command():
-    """The click command tree of :data:`app`, every numeric option bounded (see :data:`_LIMITS`)."""
-    cmd = typer.main.get_command(app)
+def _app_for(args: list[str]) -> typer.Typer:
+    """:data:`app` with only the command ``args`` run, when they name one: building every command
+    costs a short command as much as its own work. The whole tree for anything else (the root's
+    help and options, an unknown command, shell completion)."""
+    import copy
+
+    name = next((a for a in args if not a.startswith("-")), None)
+    if name is None or any(k.startswith("_GESTURECLI_COMPLETE") for k in os.environ):
+        return app
+    commands = [c for c in app.registered_commands
+                if (c.name or typer.main.get_command_name(c.callback.__name__)) == name]
+    groups = [g for g in app.registered_groups if g.name == name]
+    if not commands and not groups:
+        return app
+    only = copy.copy(app)
+    only.registered_commands, only.registered_groups = commands, groups
+    return only
+
+
+def _command(args: Optional[list[str]] = None):
+    """The click command tree of :data:`app` (only the command ``args`` name, see :func:`_app_for`),
+    every numeric option bounded (see :data:`_LIMITS`) and converted without pydantic
+    (:mod:`gesturecli.cliparams`)."""
+    from gesturecli import cliparams
+
+    cmd = typer.main.get_command(_app_for(args) if args is not None else app)
 
     def walk(group, name: str) -> None:
         for sub_name, sub in getattr(group, "commands", {}).items():
@@ -1161,6 +1190,7 @@ def _command():
                 _bounded(name, param)
 
     walk(cmd, "")
+    cliparams.install_all(cmd, app.info.context_settings["help_option_names"])
     return cmd
 
 
@@ -1316,9 +1346,10 @@ def _main(argv: list[str] | None) -> None:
     original_stdout = sys.stdout
     sys.stdout = _Stdout(sys.stdout)  # type: ignore[assignment]
     try:
-        _refuse_empty_paths(sys.argv[1:] if argv is None else argv)
+        args = sys.argv[1:] if argv is None else list(argv)
+        _refuse_empty_paths(args)
         with fileio.transaction():
-            rv = _command()(args=argv, prog_name="gesturecli", standalone_mode=False)
+            rv = _command(args)(args=args, prog_name="gesturecli", standalone_mode=False)
             code = rv if isinstance(rv, int) else 0
             if _LOST_INTERRUPTS:
                 raise KeyboardInterrupt

@@ -34,20 +34,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from gesturecli.defaults import DEFAULT_SAMPLES, FitSettings
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, GestureError
-from gesturecli.gmm import (
-    DEFAULT_MAX_ITER,
-    DEFAULT_N_INIT,
-    DEFAULT_REG_FRACTION,
-    DEFAULT_TOL,
-    average_log_likelihood,
-)
-from gesturecli.incremental import DEFAULT_SAMPLES, update_model
-from gesturecli.latent import DEFAULT_VARIANCE
+from gesturecli.gmm import average_log_likelihood
+from gesturecli.incremental import update_model
 from gesturecli.model import (
-    DEFAULT_KMAX,
-    DEFAULT_STEPS,
     GestureModel,
     complete_demonstration,
     demonstration_data,
@@ -188,35 +180,29 @@ def evaluate_demonstrations(
 
 
 @dataclass(frozen=True)
-class ProtocolSettings:
+class ProtocolSettings(FitSettings):
     """Settings of the protocol's fits and updates (defaults: the paper's, see ``fit``/``update``).
 
-    ``n_latent``/``n_components`` fix the latent dimension and K of model 1
-    instead of the variance threshold and BIC; ``n_samples`` is the
-    generative method's n and ``sample_covariance`` the GMR covariance its
-    samples are drawn from. ``reg_covar`` None (the default) gives model 1
-    the scale-aware regulariser ``reg_fraction`` x variance of demonstration
-    1's datapoints; a number is an absolute regulariser. Either way the batch
-    models and the updates all use model 1's.
+    The fit settings of model 1 (:class:`gesturecli.defaults.FitSettings`: ``n_latent``/
+    ``n_components`` fix the latent dimension and K of model 1 instead of the variance threshold
+    and BIC; ``reg_covar`` None (the default) gives model 1 the scale-aware regulariser
+    ``reg_fraction`` x variance of demonstration 1's datapoints, a number is an absolute
+    regulariser; either way the batch models and the updates all use model 1's), and the
+    updates': ``n_samples`` is the generative method's n and ``sample_covariance`` the GMR
+    covariance its samples are drawn from.
     """
 
-    steps: int = DEFAULT_STEPS
-    variance: float = DEFAULT_VARIANCE
-    n_latent: int | None = None
-    n_components: int | None = None
-    kmax: int = DEFAULT_KMAX
     n_samples: int = DEFAULT_SAMPLES
     sample_covariance: str = "paper"
-    seed: int = 0
-    reg_covar: float | None = None
-    tol: float = DEFAULT_TOL
-    max_iter: int = DEFAULT_MAX_ITER
-    reg_fraction: float = DEFAULT_REG_FRACTION
-    n_init: int = DEFAULT_N_INIT
 
     def to_dict(self) -> dict:
-        """Plain data for JSON."""
-        return dict(self.__dict__)
+        """Plain data for JSON, in a fixed order."""
+        return {name: getattr(self, name) for name in _SETTINGS_ORDER}
+
+
+#: The order of :meth:`ProtocolSettings.to_dict` (that of the JSON written before FitSettings).
+_SETTINGS_ORDER = ("steps", "variance", "n_latent", "n_components", "kmax", "n_samples",
+                   "sample_covariance", "seed", "reg_covar", "tol", "max_iter", "reg_fraction", "n_init")
 
 
 def update_seed(seed: int, k: int) -> int:
@@ -377,10 +363,7 @@ def run_protocol(
     where = f"gesture '{label or 'unnamed'}'"
     t0 = time.perf_counter()
     try:
-        model1 = fit_model([demos[0]], steps=s.steps, variance=s.variance, n_latent=s.n_latent,
-                           n_components=s.n_components, kmax=s.kmax, seed=s.seed,
-                           reg_covar=s.reg_covar, tol=s.tol, max_iter=s.max_iter, gesture=label,
-                           reg_fraction=s.reg_fraction, n_init=s.n_init)
+        model1 = fit_model([demos[0]], s, gesture=label)
     except GestureError as exc:
         raise _in_context(exc, f"{where}, model 1 from {sources[0]}") from None
     t_model1 = time.perf_counter() - t0
@@ -409,9 +392,9 @@ def run_protocol(
                 t = time.perf_counter()
                 if method == "batch":
                     new = fit_model_in_latent(
-                        completed[: k + 1], model1.latent, model1.n_components, steps=s.steps,
-                        seed=s.seed, reg_covar=model1.reg_covar, tol=s.tol, max_iter=s.max_iter,
-                        gesture=label, n_init=s.n_init)
+                        completed[: k + 1], model1.latent, model1.n_components,
+                        FitSettings(steps=s.steps, seed=s.seed, reg_covar=model1.reg_covar, tol=s.tol,
+                                    max_iter=s.max_iter, n_init=s.n_init), gesture=label)
                     dt = time.perf_counter() - t
                     before = average_log_likelihood(prev.gmm, data[k])
                     threshold = recognition_threshold(prev)

@@ -21,19 +21,14 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from gesturecli.defaults import (  # noqa: F401 - re-exported: the defaults' home is gesturecli.defaults
+    DEFAULT_MAX_ITER,
+    DEFAULT_N_INIT,
+    DEFAULT_REG_COVAR,
+    DEFAULT_REG_FRACTION,
+    DEFAULT_TOL,
+)
 from gesturecli.errors import DataError, NumericalError
-
-#: Absolute regulariser of models written before the scale-aware one (data units squared).
-DEFAULT_REG_COVAR = 1e-6
-#: Default share of the training data's variance, per dimension, added to every covariance
-#: diagonal (chosen by measurement on the sample gestures, docs/evaluation.md#regulariser).
-DEFAULT_REG_FRACTION = 3e-3
-#: Default number of k-means starts of a fit (the best by log-likelihood is kept).
-DEFAULT_N_INIT = 10
-#: Default convergence tolerance on the relative change of the average log-likelihood.
-DEFAULT_TOL = 1e-6
-#: Default maximum number of EM iterations.
-DEFAULT_MAX_ITER = 500
 
 _LOG_2PI = np.log(2.0 * np.pi)
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from gesturecli.defaults import DEFAULT_SAMPLES
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, NotRecognisedError, NumericalError
 from gesturecli.gmm import (
@@ -40,8 +41,6 @@ from gesturecli.model import (
 )
 
 METHODS = ("direct", "generative")
-#: Default number n of trajectories of the generative method (paper: n = 5).
-DEFAULT_SAMPLES = 5
 
 
 @dataclass

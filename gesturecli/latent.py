@@ -17,10 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gesturecli.defaults import DEFAULT_VARIANCE  # noqa: F401 - re-exported
 from gesturecli.errors import DataError
-
-#: The paper's variance threshold: keep components covering 98% of the spread.
-DEFAULT_VARIANCE = 0.98
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,18 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from gesturecli import __version__
+from gesturecli.defaults import (  # noqa: F401 - DEFAULT_KMAX, DEFAULT_STEPS re-exported
+    DEFAULT_KMAX,
+    DEFAULT_MAX_ITER,
+    DEFAULT_RECOGNITION_QUANTILE,
+    DEFAULT_RECOGNITION_SAMPLES,
+    DEFAULT_RECOGNITION_SPREAD,
+    DEFAULT_REG_COVAR,
+    DEFAULT_STEPS,
+    DEFAULT_TOL,
+    LEGACY_N_INIT,
+    FitSettings,
+)
 from gesturecli.demonstration import (
     Demonstration,
     check_same_joints,
@@ -34,11 +46,6 @@ from gesturecli.demonstration import (
 )
 from gesturecli.errors import DataError
 from gesturecli.gmm import (
-    DEFAULT_MAX_ITER,
-    DEFAULT_N_INIT,
-    DEFAULT_REG_COVAR,
-    DEFAULT_REG_FRACTION,
-    DEFAULT_TOL,
     GMM,
     average_log_likelihood,
     fit_gmm,
@@ -48,20 +55,7 @@ from gesturecli.gmm import (
     select_by_bic,
 )
 from gesturecli.gmr import gmr, gmr_mean_derivative
-from gesturecli.latent import DEFAULT_VARIANCE, LatentSpace, fit_latent_space
-
-#: Default number of time steps T (paper 3.1).
-DEFAULT_STEPS = 100
-#: Default largest K tried by BIC (paper: 1..10).
-DEFAULT_KMAX = 10
-#: Recognition: variation of the repetitions a one-demonstration model predicts, standard
-#: deviations of timing (share of the duration), amplitude (relative) and offset (share of the
-#: motion's extent); see RepetitionSpread and recognition_threshold.
-DEFAULT_RECOGNITION_SPREAD = (0.15, 0.4, 0.3)
-#: Recognition: share of the model's predicted repetitions the threshold may refuse.
-DEFAULT_RECOGNITION_QUANTILE = 0.05
-#: Recognition: number of predicted repetitions drawn to calibrate the threshold.
-DEFAULT_RECOGNITION_SAMPLES = 200
+from gesturecli.latent import LatentSpace, fit_latent_space
 
 
 @dataclass(frozen=True)
@@ -185,7 +179,7 @@ class GestureModel:
     max_iter: int = DEFAULT_MAX_ITER
     seed: int = 0
     reg_fraction: float = float("nan")
-    n_init: int = 1
+    n_init: int = LEGACY_N_INIT
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "reg_covar", reg_diagonal(self.reg_covar, self.gmm.n_dims))
@@ -306,22 +300,24 @@ def to_latent_data(latent: LatentSpace, demo: Demonstration, steps: int) -> np.n
     return np.column_stack([model_time(steps), latent.project(demo.angles)])
 
 
+def fit_settings(settings: FitSettings | None = None, **overrides) -> FitSettings:
+    """``settings`` (default :class:`gesturecli.defaults.FitSettings`) with ``overrides`` replaced.
+
+    Raises
+    ------
+    TypeError
+        For a keyword that is no setting.
+    """
+    return replace(settings if settings is not None else FitSettings(), **overrides)
+
+
 def fit_model(
     demos: list[Demonstration],
+    settings: FitSettings | None = None,
     *,
-    steps: int = DEFAULT_STEPS,
-    variance: float = DEFAULT_VARIANCE,
-    n_latent: int | None = None,
-    n_components: int | None = None,
-    kmax: int = DEFAULT_KMAX,
-    seed: int = 0,
-    reg_covar: float | np.ndarray | None = None,
-    tol: float = DEFAULT_TOL,
-    max_iter: int = DEFAULT_MAX_ITER,
     gesture: str | None = None,
-    reg_fraction: float = DEFAULT_REG_FRACTION,
-    n_init: int = DEFAULT_N_INIT,
     joints=None,
+    **overrides,
 ) -> GestureModel:
     """Batch training of a gesture model (paper 2.2 and 2.3).
 
@@ -330,65 +326,39 @@ def fit_model(
     demos : list of Demonstration
         One or more demonstrations; the model learns the joints they all recorded (see
         :func:`model_joints`), whatever their source's joint names.
-    steps : int
-        T, points each demonstration is resampled to.
-    variance : float
-        PCA variance threshold (0.98 in the paper).
-    n_latent : int, optional
-        Fixed latent dimension instead of the threshold.
-    n_components : int, optional
-        Fixed K instead of BIC over 1..kmax.
-    kmax : int
-        Largest K tried first by BIC (widened when the best K is the largest,
-        see :func:`gesturecli.gmm.select_by_bic`).
-    seed : int
-        Seed of the k-means initialisations.
-    reg_covar : float or ndarray, shape (D,), optional
-        Absolute regulariser of the covariance diagonals; default
-        ``reg_fraction`` times the variance of the training datapoints in
-        each dimension (:func:`gesturecli.gmm.scale_aware_reg_covar`).
-    tol, max_iter : float, int
-        EM settings (see :func:`gesturecli.gmm.em`).
+    settings : FitSettings, optional
+        T, the PCA variance threshold or latent dimension, K or BIC's kmax, the regulariser, EM
+        and k-means settings (:class:`gesturecli.defaults.FitSettings`; default its defaults).
     gesture : str, optional
         Label; default the first demonstration's.
-    reg_fraction : float
-        Share of the variance used when ``reg_covar`` is not given.
-    n_init : int
-        k-means starts per K (:func:`gesturecli.gmm.fit_gmm`).
     joints : sequence of str, optional
         The joints to learn (``fit --joints``), default those every demonstration recorded.
+    **overrides
+        Fields of :class:`~gesturecli.defaults.FitSettings` replaced in ``settings``
+        (``fit_model(demos, seed=1, n_components=3)``).
 
     Returns
     -------
     GestureModel
     """
+    s = fit_settings(settings, **overrides)
     chosen = model_joints(demos, joints)
     demos = [select_joints(d, chosen) for d in demos]
     names = check_same_joints(demos)
-    resampled = [resample(d, steps) for d in demos]
+    resampled = [resample(d, s.steps) for d in demos]
     postures = np.vstack([_complete_postures(d) for d in resampled])
-    latent = fit_latent_space(postures, variance=variance, n_latent=n_latent)
-    return _fit_gmm_in_latent(
-        demos, resampled, names, latent, steps=steps, n_components=n_components, kmax=kmax,
-        seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, gesture=gesture,
-        reg_fraction=reg_fraction, n_init=n_init,
-    )
+    latent = fit_latent_space(postures, variance=s.variance, n_latent=s.n_latent)
+    return _fit_gmm_in_latent(demos, resampled, names, latent, s, gesture)
 
 
 def fit_model_in_latent(
     demos: list[Demonstration],
     latent: LatentSpace,
     n_components: int | None,
+    settings: FitSettings | None = None,
     *,
-    steps: int = DEFAULT_STEPS,
-    kmax: int = DEFAULT_KMAX,
-    seed: int = 0,
-    reg_covar: float | np.ndarray | None = None,
-    tol: float = DEFAULT_TOL,
-    max_iter: int = DEFAULT_MAX_ITER,
     gesture: str | None = None,
-    reg_fraction: float = DEFAULT_REG_FRACTION,
-    n_init: int = DEFAULT_N_INIT,
+    **overrides,
 ) -> GestureModel:
     """Batch GMM training (paper 2.3) in a given latent space, with K given or by BIC.
 
@@ -408,27 +378,48 @@ def fit_model_in_latent(
     latent : LatentSpace
     n_components : int or None
         K; None chooses it by BIC over 1..kmax.
-    steps, kmax, seed, reg_covar, tol, max_iter, gesture, reg_fraction, n_init
-        As in :func:`fit_model`.
+    settings, gesture, **overrides
+        As in :func:`fit_model` (``variance`` and ``n_latent`` are not used).
 
     Returns
     -------
     GestureModel
         Its ``latent`` is ``latent``.
     """
+    s = fit_settings(settings, **overrides, n_components=n_components)
     names = check_same_joints(demos)
     if len(names) != latent.n_joints:
         raise DataError(
             f"the demonstrations have {len(names)} joints, the latent space {latent.n_joints}"
         )
-    resampled = [resample(d, steps) for d in demos]
+    resampled = [resample(d, s.steps) for d in demos]
     for d in resampled:
         _complete_postures(d)
-    return _fit_gmm_in_latent(
-        demos, resampled, names, latent, steps=steps, n_components=n_components, kmax=kmax,
-        seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, gesture=gesture,
-        reg_fraction=reg_fraction, n_init=n_init,
-    )
+    return _fit_gmm_in_latent(demos, resampled, names, latent, s, gesture)
+
+
+def _regulariser(data: np.ndarray, s: FitSettings) -> tuple[np.ndarray, float]:
+    """The covariance regulariser, shape (D,), and the share of variance it is (NaN: absolute)."""
+    if s.reg_covar is None:
+        return scale_aware_reg_covar(data, s.reg_fraction), float(s.reg_fraction)
+    return reg_diagonal(s.reg_covar, data.shape[1]), float("nan")
+
+
+def _fit_gmm(data: np.ndarray, reg: np.ndarray, s: FitSettings):
+    """EM fit of K given, or chosen by BIC: the fit result and the BIC table (None for K given)."""
+    if s.n_components is None:
+        if s.kmax < 1:
+            raise DataError(f"--kmax must be at least 1, got {s.kmax}")
+        selection = select_by_bic(data, s.kmax, seed=s.seed, reg_covar=reg, tol=s.tol,
+                                  max_iter=s.max_iter, n_init=s.n_init)
+        table = BICTable(tuple(selection.ks), tuple(selection.bics),
+                         tuple(selection.log_likelihoods), selection.chosen,
+                         dict(selection.skipped))
+        return selection.result, table
+    if s.n_components < 1:
+        raise DataError(f"--components must be at least 1, got {s.n_components}")
+    return fit_gmm(data, s.n_components, seed=s.seed, reg_covar=reg, tol=s.tol,
+                   max_iter=s.max_iter, n_init=s.n_init), None
 
 
 def _fit_gmm_in_latent(
@@ -436,44 +427,16 @@ def _fit_gmm_in_latent(
     resampled: list[Demonstration],
     names: tuple[str, ...],
     latent: LatentSpace,
-    *,
-    steps: int,
-    n_components: int | None,
-    kmax: int,
-    seed: int,
-    reg_covar: float | np.ndarray | None,
-    tol: float,
-    max_iter: int,
+    s: FitSettings,
     gesture: str | None,
-    reg_fraction: float,
-    n_init: int,
 ) -> GestureModel:
     """The GMM part of a batch fit, shared by :func:`fit_model` and :func:`fit_model_in_latent`."""
-    data = np.vstack([to_latent_data(latent, d, steps) for d in resampled])
-    if reg_covar is None:
-        reg = scale_aware_reg_covar(data, reg_fraction)
-        fraction = float(reg_fraction)
-    else:
-        reg = reg_diagonal(reg_covar, data.shape[1])
-        fraction = float("nan")
-    if n_components is None:
-        if kmax < 1:
-            raise DataError(f"--kmax must be at least 1, got {kmax}")
-        selection = select_by_bic(data, kmax, seed=seed, reg_covar=reg, tol=tol,
-                                  max_iter=max_iter, n_init=n_init)
-        result = selection.result
-        table = BICTable(tuple(selection.ks), tuple(selection.bics),
-                         tuple(selection.log_likelihoods), selection.chosen,
-                         dict(selection.skipped))
-    else:
-        if n_components < 1:
-            raise DataError(f"--components must be at least 1, got {n_components}")
-        result = fit_gmm(data, n_components, seed=seed, reg_covar=reg, tol=tol,
-                         max_iter=max_iter, n_init=n_init)
-        table = None
+    data = np.vstack([to_latent_data(latent, d, s.steps) for d in resampled])
+    reg, fraction = _regulariser(data, s)
+    result, table = _fit_gmm(data, reg, s)
     gmm = result.gmm
     refs = tuple(
-        average_log_likelihood(gmm, to_latent_data(latent, d, steps)) for d in resampled
+        average_log_likelihood(gmm, to_latent_data(latent, d, s.steps)) for d in resampled
     )
     n_points = data.shape[0]
     entry = HistoryEntry(
@@ -490,7 +453,7 @@ def _fit_gmm_in_latent(
         joint_names=names,
         latent=latent,
         gmm=gmm,
-        steps=steps,
+        steps=s.steps,
         mean_duration=float(np.mean([d.duration for d in demos])),
         n_points=n_points,
         n_demonstrations=len(demos),
@@ -500,11 +463,11 @@ def _fit_gmm_in_latent(
         reference_log_likelihoods=refs,
         history=(entry,),
         reg_covar=reg,
-        tol=tol,
-        max_iter=max_iter,
-        seed=seed,
+        tol=s.tol,
+        max_iter=s.max_iter,
+        seed=s.seed,
         reg_fraction=fraction,
-        n_init=n_init,
+        n_init=s.n_init,
     )
 
 
@@ -797,9 +760,37 @@ def recognition_threshold(
     benchmarks/bench_recognition.py): see there for the acceptance and
     refusal rates.
     """
+    default = spread is None and quantile == DEFAULT_RECOGNITION_QUANTILE and \
+        n_trajectories == DEFAULT_RECOGNITION_SAMPLES
+    if default and known_threshold(model) is not None:
+        return known_threshold(model)
     s = (spread or RepetitionSpread()).for_model(model.n_demonstrations)
     lls = predicted_repetition_log_likelihoods(model, n_trajectories, s, seed=model.seed)
-    return float(np.quantile(lls, quantile))
+    value = float(np.quantile(lls, quantile))
+    if default:
+        remember_threshold(model, value)
+    return value
+
+
+#: The calibration the default threshold depends on; a model file keeps its threshold with it,
+#: and a file whose calibration differs from this one has its threshold computed again.
+RECOGNITION_CALIBRATION = (f"spread={','.join(map(str, DEFAULT_RECOGNITION_SPREAD))};"
+                           f"quantile={DEFAULT_RECOGNITION_QUANTILE};samples={DEFAULT_RECOGNITION_SAMPLES}")
+_THRESHOLD_KEY = "_recognition_threshold"
+
+
+def known_threshold(model: GestureModel) -> float | None:
+    """The model's default recognition threshold if it was computed or read already, else None.
+
+    Kept on the model object itself, so a model made from it (``dataclasses.replace``, an
+    update) starts without one and computes its own.
+    """
+    return model.__dict__.get(_THRESHOLD_KEY)
+
+
+def remember_threshold(model: GestureModel, value: float) -> None:
+    """Keep ``value`` as the model's default recognition threshold (what its file holds)."""
+    model.__dict__[_THRESHOLD_KEY] = float(value)
 
 
 def with_history(model: GestureModel, entry: HistoryEntry) -> GestureModel:

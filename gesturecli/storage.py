@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli import __version__
+from gesturecli.defaults import DEFAULT_MAX_ITER, DEFAULT_REG_COVAR, DEFAULT_SEED, DEFAULT_TOL, LEGACY_N_INIT
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, GestureError, InputError
 from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by other writers
@@ -33,9 +34,17 @@ from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by oth
     write_stdout,
     write_text,
 )
-from gesturecli.gmm import DEFAULT_REG_COVAR, GMM, reg_diagonal
+from gesturecli.gmm import GMM, reg_diagonal
 from gesturecli.latent import LatentSpace
-from gesturecli.model import BICTable, GestureModel, HistoryEntry, Trajectory
+from gesturecli.model import (
+    RECOGNITION_CALIBRATION,
+    BICTable,
+    GestureModel,
+    HistoryEntry,
+    Trajectory,
+    recognition_threshold,
+    remember_threshold,
+)
 
 DEMO_FORMAT = "gesturecli-demonstration"
 DEMO_FORMAT_VERSION = 1
@@ -330,67 +339,80 @@ def write_model(model: GestureModel, path: str | Path) -> None:
 
 def _write_model_h5(model: GestureModel, path: Path) -> None:
     h5py = _h5py()
-    sdt = h5py.string_dtype()
     with h5py.File(path, "w") as f:
-        f.attrs["format"] = MODEL_FORMAT
-        f.attrs["format_version"] = MODEL_FORMAT_VERSION
-        f.attrs["gesturecli_version"] = __version__
-        f.attrs["gesture"] = model.gesture
-        f.attrs["steps"] = model.steps
-        f.attrs["time_variable"] = "step index 1..T"
-        f.attrs["mean_duration"] = model.mean_duration
-        f.attrs["n_points"] = model.n_points
-        f.attrs["n_demonstrations"] = model.n_demonstrations
-        f.attrs["alpha"] = model.alpha
-        f.attrs["reg_covar"] = np.asarray(model.reg_covar, dtype=float)
-        f.attrs["reg_fraction"] = float(model.reg_fraction)
-        f.attrs["tol"] = model.tol
-        f.attrs["max_iter"] = model.max_iter
-        f.attrs["seed"] = model.seed
-        f.attrs["n_init"] = model.n_init
-
+        _write_model_attrs(f, model)
+        sdt = h5py.string_dtype()
         joints = f.create_group("joints")
         joints.create_dataset("names", data=np.array(model.joint_names, dtype=sdt))
         joints.attrs["units"] = "rad"
-
-        lat = f.create_group("latent")
-        lat.create_dataset("mean", data=model.latent.mean)
-        lat.create_dataset("projection", data=model.latent.projection)
-        lat.create_dataset("eigenvalues", data=model.latent.eigenvalues)
-        lat.attrs["variance_threshold"] = model.latent.variance_threshold
-        lat.attrs["retained_variance"] = model.latent.retained_variance
-        lat.attrs["n_latent"] = model.latent.n_latent
-
-        g = f.create_group("gmm")
-        g.create_dataset("priors", data=model.gmm.priors)
-        g.create_dataset("means", data=model.gmm.means)
-        g.create_dataset("covariances", data=model.gmm.covariances)
-        g.create_dataset("cumulated_posteriors", data=model.gmm.cumulated_posteriors)
-        g.attrs["n_components"] = model.gmm.n_components
-        g.attrs["dimensions"] = "time, latent_1..latent_{D-1}"
-
+        _write_latent_gmm(f, model)
         rec = f.create_group("recognition")
         rec.create_dataset("reference_log_likelihoods",
                            data=np.asarray(model.reference_log_likelihoods, dtype=float))
-
+        rec.attrs["threshold"] = recognition_threshold(model)
+        rec.attrs["calibration"] = RECOGNITION_CALIBRATION
         if model.bic is not None:
-            b = f.create_group("bic")
-            b.create_dataset("k", data=np.asarray(model.bic.ks, dtype=np.int64))
-            b.create_dataset("bic", data=np.asarray(model.bic.bics, dtype=float))
-            b.create_dataset("log_likelihood", data=np.asarray(model.bic.log_likelihoods, dtype=float))
-            b.attrs["chosen"] = model.bic.chosen
-            b.attrs["skipped"] = json.dumps({str(k): v for k, v in model.bic.skipped.items()})
+            _write_bic(f, model.bic)
+        _write_history(f.create_group("history"), model.history, sdt)
 
-        h = f.create_group("history")
-        entries = model.history
-        for name in ("timestamp", "method", "source", "sha256", "version"):
-            h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=sdt))
-        for name in ("n_points_added", "n_points", "n_demonstrations"):
-            h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=np.int64))
-        h.create_dataset("log_likelihood", data=np.array([e.log_likelihood for e in entries], dtype=float))
-        h.create_dataset("log_likelihood_before",
-                         data=np.array([np.nan if e.log_likelihood_before is None
-                                        else e.log_likelihood_before for e in entries], dtype=float))
+
+def _write_model_attrs(f, model: GestureModel) -> None:
+    """The root attributes of a model file: format, counts and the fit settings updates reuse."""
+    f.attrs["format"] = MODEL_FORMAT
+    f.attrs["format_version"] = MODEL_FORMAT_VERSION
+    f.attrs["gesturecli_version"] = __version__
+    f.attrs["gesture"] = model.gesture
+    f.attrs["steps"] = model.steps
+    f.attrs["time_variable"] = "step index 1..T"
+    f.attrs["mean_duration"] = model.mean_duration
+    f.attrs["n_points"] = model.n_points
+    f.attrs["n_demonstrations"] = model.n_demonstrations
+    f.attrs["alpha"] = model.alpha
+    f.attrs["reg_covar"] = np.asarray(model.reg_covar, dtype=float)
+    f.attrs["reg_fraction"] = float(model.reg_fraction)
+    f.attrs["tol"] = model.tol
+    f.attrs["max_iter"] = model.max_iter
+    f.attrs["seed"] = model.seed
+    f.attrs["n_init"] = model.n_init
+
+
+def _write_latent_gmm(f, model: GestureModel) -> None:
+    """The /latent and /gmm groups."""
+    lat = f.create_group("latent")
+    lat.create_dataset("mean", data=model.latent.mean)
+    lat.create_dataset("projection", data=model.latent.projection)
+    lat.create_dataset("eigenvalues", data=model.latent.eigenvalues)
+    lat.attrs["variance_threshold"] = model.latent.variance_threshold
+    lat.attrs["retained_variance"] = model.latent.retained_variance
+    lat.attrs["n_latent"] = model.latent.n_latent
+    g = f.create_group("gmm")
+    g.create_dataset("priors", data=model.gmm.priors)
+    g.create_dataset("means", data=model.gmm.means)
+    g.create_dataset("covariances", data=model.gmm.covariances)
+    g.create_dataset("cumulated_posteriors", data=model.gmm.cumulated_posteriors)
+    g.attrs["n_components"] = model.gmm.n_components
+    g.attrs["dimensions"] = "time, latent_1..latent_{D-1}"
+
+
+def _write_bic(f, bic: BICTable) -> None:
+    b = f.create_group("bic")
+    b.create_dataset("k", data=np.asarray(bic.ks, dtype=np.int64))
+    b.create_dataset("bic", data=np.asarray(bic.bics, dtype=float))
+    b.create_dataset("log_likelihood", data=np.asarray(bic.log_likelihoods, dtype=float))
+    b.attrs["chosen"] = bic.chosen
+    b.attrs["skipped"] = json.dumps({str(k): v for k, v in bic.skipped.items()})
+
+
+def _write_history(h, entries: tuple[HistoryEntry, ...], sdt) -> None:
+    """The /history group: one column per field, one row per entry."""
+    for name in ("timestamp", "method", "source", "sha256", "version"):
+        h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=sdt))
+    for name in ("n_points_added", "n_points", "n_demonstrations"):
+        h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=np.int64))
+    h.create_dataset("log_likelihood", data=np.array([e.log_likelihood for e in entries], dtype=float))
+    h.create_dataset("log_likelihood_before",
+                     data=np.array([np.nan if e.log_likelihood_before is None
+                                    else e.log_likelihood_before for e in entries], dtype=float))
 
 
 def read_model(path: str | Path) -> GestureModel:
@@ -475,6 +497,40 @@ def _read_model_h5(f, p: Path) -> GestureModel:
             raise InputError(f"model {p} is incomplete: dataset '{name}' is missing")
         return f[name][()]
 
+    latent, gmm = _read_latent_gmm(f, p, need)
+    names = tuple(_str_list(need("joints/names")))
+    if latent.projection.shape != (latent.projection.shape[0], len(names)) or \
+            gmm.n_dims != latent.n_latent + 1:
+        raise InputError(f"model {p} is inconsistent: joints, latent space and GMM sizes differ")
+    refs = tuple(float(v) for v in f["recognition/reference_log_likelihoods"][()]) \
+        if "recognition/reference_log_likelihoods" in f else ()
+    a = f.attrs
+    model = GestureModel(
+        joint_names=names,
+        latent=latent,
+        gmm=gmm,
+        steps=int(a["steps"]),
+        mean_duration=float(a["mean_duration"]),
+        n_points=int(a["n_points"]),
+        n_demonstrations=int(a["n_demonstrations"]),
+        alpha=float(a.get("alpha", 1.0)),
+        gesture=_attr_str(a, "gesture"),
+        bic=_read_bic(f, need) if "bic" in f else None,
+        reference_log_likelihoods=refs,
+        history=_read_history(f["history"], p) if "history" in f and "timestamp" in f["history"] else (),
+        reg_covar=_read_reg_covar(a, p, gmm.n_dims),
+        tol=float(a.get("tol", DEFAULT_TOL)),
+        max_iter=int(a.get("max_iter", DEFAULT_MAX_ITER)),
+        seed=int(a.get("seed", DEFAULT_SEED)),
+        reg_fraction=float(a.get("reg_fraction", np.nan)),
+        n_init=int(a.get("n_init", LEGACY_N_INIT)),
+    )
+    _read_threshold(f, model)
+    return model
+
+
+def _read_latent_gmm(f, p: Path, need) -> tuple[LatentSpace, GMM]:
+    """The /latent and /gmm groups; a GMM the file holds wrongly is an input or data error."""
     latent = LatentSpace(
         mean=need("latent/mean"),
         projection=need("latent/projection"),
@@ -494,64 +550,51 @@ def _read_model_h5(f, p: Path) -> GestureModel:
         raise InputError(f"model {p} is inconsistent: {exc}") from None
     except GestureError as exc:  # NumericalError: NaN saved by some other tool
         raise DataError(f"model {p} holds invalid values: {exc}") from None
-    names = tuple(_str_list(need("joints/names")))
-    if latent.projection.shape != (latent.projection.shape[0], len(names)) or \
-            gmm.n_dims != latent.n_latent + 1:
-        raise InputError(f"model {p} is inconsistent: joints, latent space and GMM sizes differ")
-    bic = None
-    if "bic" in f:
-        skipped = json.loads(_attr_str(f["bic"].attrs, "skipped", "{}"))
-        bic = BICTable(
-            ks=tuple(int(k) for k in need("bic/k")),
-            bics=tuple(float(v) for v in need("bic/bic")),
-            log_likelihoods=tuple(float(v) for v in need("bic/log_likelihood")),
-            chosen=int(f["bic"].attrs["chosen"]),
-            skipped={int(k): v for k, v in skipped.items()},
-        )
-    h = f["history"] if "history" in f else None
-    history: tuple[HistoryEntry, ...] = ()
-    if h is not None and "timestamp" in h:
-        cols = {n: _str_list(h[n]) for n in ("timestamp", "method", "source", "sha256", "version")}
-        ints = {n: [int(v) for v in h[n][()]] for n in ("n_points_added", "n_points", "n_demonstrations")}
-        lls = [float(v) for v in h["log_likelihood"][()]]
-        lengths = {len(v) for v in (*cols.values(), *ints.values(), lls)}
-        if len(lengths) > 1:
-            raise DataError(f"model {p} holds invalid values: the /history columns have different "
-                            f"lengths ({', '.join(map(str, sorted(lengths)))})")
-        before = [float(v) if np.isfinite(v) else None for v in h["log_likelihood_before"][()]] \
-            if "log_likelihood_before" in h else [None] * len(lls)
-        history = tuple(
-            HistoryEntry(
-                timestamp=cols["timestamp"][i], method=cols["method"][i], source=cols["source"][i],
-                sha256=cols["sha256"][i], n_points_added=ints["n_points_added"][i],
-                n_points=ints["n_points"][i], n_demonstrations=ints["n_demonstrations"][i],
-                log_likelihood=lls[i], version=cols["version"][i],
-                log_likelihood_before=before[i],
-            )
-            for i in range(len(lls))
-        )
-    refs = tuple(float(v) for v in f["recognition/reference_log_likelihoods"][()]) \
-        if "recognition/reference_log_likelihoods" in f else ()
-    return GestureModel(
-        joint_names=names,
-        latent=latent,
-        gmm=gmm,
-        steps=int(f.attrs["steps"]),
-        mean_duration=float(f.attrs["mean_duration"]),
-        n_points=int(f.attrs["n_points"]),
-        n_demonstrations=int(f.attrs["n_demonstrations"]),
-        alpha=float(f.attrs.get("alpha", 1.0)),
-        gesture=_attr_str(f.attrs, "gesture"),
-        bic=bic,
-        reference_log_likelihoods=refs,
-        history=history,
-        reg_covar=_read_reg_covar(f.attrs, p, gmm.n_dims),
-        tol=float(f.attrs.get("tol", 1e-6)),
-        max_iter=int(f.attrs.get("max_iter", 500)),
-        seed=int(f.attrs.get("seed", 0)),
-        reg_fraction=float(f.attrs.get("reg_fraction", np.nan)),
-        n_init=int(f.attrs.get("n_init", 1)),
+    return latent, gmm
+
+
+def _read_bic(f, need) -> BICTable:
+    skipped = json.loads(_attr_str(f["bic"].attrs, "skipped", "{}"))
+    return BICTable(
+        ks=tuple(int(k) for k in need("bic/k")),
+        bics=tuple(float(v) for v in need("bic/bic")),
+        log_likelihoods=tuple(float(v) for v in need("bic/log_likelihood")),
+        chosen=int(f["bic"].attrs["chosen"]),
+        skipped={int(k): v for k, v in skipped.items()},
     )
+
+
+def _read_history(h, p: Path) -> tuple[HistoryEntry, ...]:
+    """The /history columns as entries; columns of different lengths are a data error."""
+    cols = {n: _str_list(h[n]) for n in ("timestamp", "method", "source", "sha256", "version")}
+    ints = {n: [int(v) for v in h[n][()]] for n in ("n_points_added", "n_points", "n_demonstrations")}
+    lls = [float(v) for v in h["log_likelihood"][()]]
+    lengths = {len(v) for v in (*cols.values(), *ints.values(), lls)}
+    if len(lengths) > 1:
+        raise DataError(f"model {p} holds invalid values: the /history columns have different "
+                        f"lengths ({', '.join(map(str, sorted(lengths)))})")
+    before = [float(v) if np.isfinite(v) else None for v in h["log_likelihood_before"][()]] \
+        if "log_likelihood_before" in h else [None] * len(lls)
+    return tuple(
+        HistoryEntry(
+            timestamp=cols["timestamp"][i], method=cols["method"][i], source=cols["source"][i],
+            sha256=cols["sha256"][i], n_points_added=ints["n_points_added"][i],
+            n_points=ints["n_points"][i], n_demonstrations=ints["n_demonstrations"][i],
+            log_likelihood=lls[i], version=cols["version"][i],
+            log_likelihood_before=before[i],
+        )
+        for i in range(len(lls))
+    )
+
+
+def _read_threshold(f, model: GestureModel) -> None:
+    """Keep the recognition threshold the file holds, if computed with today's calibration."""
+    rec = f["recognition"] if "recognition" in f else None
+    if rec is None or _attr_str(rec.attrs, "calibration") != RECOGNITION_CALIBRATION:
+        return
+    value = float(rec.attrs.get("threshold", np.nan))
+    if np.isfinite(value):
+        remember_threshold(model, value)
 
 
 def _read_reg_covar(attrs, p: Path, n_dims: int) -> np.ndarray:

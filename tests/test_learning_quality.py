@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 
 import h5py
 import numpy as np
@@ -196,7 +197,7 @@ def test_threshold_is_deterministic_and_tightens_with_demonstrations():
     demos = [synthetic_demonstration(2, seed=s, n_samples=100) for s in range(4)]
     m = fit_model(demos[:1], seed=1, n_init=2)
     t1 = recognition_threshold(m)
-    assert recognition_threshold(m) == t1
+    assert recognition_threshold(replace(m)) == t1  # a copy holds no remembered value: computed again
     assert t1 < np.mean(m.reference_log_likelihoods)
     for d in demos[1:]:
         m, report = update_model(m, d, "direct")  # recognised: no force needed

@@ -1,0 +1,88 @@
+"""Start-up of the short commands (issue 14, target 4): ``info``, ``classify``, ``update``.
+
+Each command's wall time (a fresh interpreter, ``python -m gesturecli ...``) is compared with the
+interpreter importing only what any of them needs, ``python -c "import numpy, h5py"``. The runs
+alternate (baseline, command, baseline, command, ...) so that the machine's load hits both alike;
+each figure is the median of ``repeat`` runs after one warm-up run of each.
+"""
+
+from __future__ import annotations
+
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from synthetic import synthetic_demonstration
+
+from gesturecli import storage
+from gesturecli.errors import EXIT_NOT_RECOGNISED
+from gesturecli.model import fit_model
+
+BASELINE = [sys.executable, "-c", "import numpy, h5py"]
+ALTERNATIVE = 'python -c "import numpy, h5py"'
+
+
+def _once(cmd: list[str]) -> float:
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, capture_output=True, check=False)
+    elapsed = time.perf_counter() - t0
+    if done.returncode not in (0, EXIT_NOT_RECOGNISED):
+        raise RuntimeError(f"{' '.join(cmd)} failed ({done.returncode}): {done.stderr.decode()[-500:]}")
+    return elapsed
+
+
+def paired_medians(cmd: list[str], repeat: int) -> tuple[float, float]:
+    """Median wall times of ``cmd`` and of :data:`BASELINE`, run alternately ``repeat`` times each."""
+    _once(BASELINE)
+    _once(cmd)
+    ours, base = [], []
+    for _ in range(repeat):
+        base.append(_once(BASELINE))
+        ours.append(_once(cmd))
+    return statistics.median(ours), statistics.median(base)
+
+
+def _files(tmp: Path) -> tuple[list[str], list[str]]:
+    """Three demonstrations and two models (of two gestures) in ``tmp``."""
+    demos, models = [], []
+    for s in range(3):
+        p = tmp / f"d{s}.h5"
+        storage.write_demonstration(replace(synthetic_demonstration(2, seed=s, n_samples=100),
+                                            gesture="g"), p)
+        demos.append(str(p))
+    for name, picked in (("a", [0, 1]), ("b", [2])):
+        loaded = [storage.read_demonstration(demos[i]) for i in picked]
+        path = tmp / f"{name}.h5"
+        storage.write_model(fit_model(loaded, gesture=name, seed=0), path)
+        models.append(str(path))
+    return demos, models
+
+
+def run(quick: bool = False) -> list[dict]:
+    repeat = 10 if quick else 15
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        demos, models = _files(Path(tmp))
+        exe = [sys.executable, "-m", "gesturecli"]
+        commands = {
+            "CLI start-up: info MODEL": exe + ["info", models[0]],
+            "CLI start-up: classify DEMO MODEL MODEL": exe + ["classify", demos[2], *models],
+            "CLI start-up: update MODEL DEMO --method direct": exe + [
+                "update", models[0], demos[2], "--force", "-q", "-o", str(Path(tmp) / "u.h5")],
+        }
+        for name, cmd in commands.items():
+            ours, base = paired_medians(cmd, repeat)
+            rows.append({"benchmark": name, "ours": ours, "alternative": ALTERNATIVE, "theirs": base,
+                         "unit": "s", "note": f"median of {repeat} alternating runs; target ratio >= 0.67 "
+                                             "(at most 1.5x the baseline)"})
+    return rows
+
+
+if __name__ == "__main__":
+    for row in run(quick="--quick" in sys.argv):
+        print(f"{row['benchmark']}: {row['ours']:.3f} s vs {row['theirs']:.3f} s "
+              f"-> {row['ours'] / row['theirs']:.2f}x the baseline")
