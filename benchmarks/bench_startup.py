@@ -3,11 +3,14 @@
 Each command's wall time (a fresh interpreter, ``python -m gesturecli ...``) is compared with the
 interpreter importing only what any of them needs, ``python -c "import numpy, h5py"``. The runs
 alternate (baseline, command, baseline, command, ...) so that the machine's load hits both alike;
-each figure is the median of ``repeat`` runs after one warm-up run of each.
+each figure is the median of ``repeat`` runs after one warm-up run of each. Both run with
+their compiled bytecode cached (``PYTHONPYCACHEPREFIX`` in a temporary folder, filled by the
+warm-up runs), as an installed gesturecli does, even where ``PYTHONDONTWRITEBYTECODE`` is set.
 """
 
 from __future__ import annotations
 
+import os
 import statistics
 import subprocess
 import sys
@@ -26,9 +29,12 @@ BASELINE = [sys.executable, "-c", "import numpy, h5py"]
 ALTERNATIVE = 'python -c "import numpy, h5py"'
 
 
+_ENV = dict(os.environ)
+
+
 def _once(cmd: list[str]) -> float:
     t0 = time.perf_counter()
-    done = subprocess.run(cmd, capture_output=True, check=False)
+    done = subprocess.run(cmd, capture_output=True, check=False, env=_ENV)
     elapsed = time.perf_counter() - t0
     if done.returncode not in (0, EXIT_NOT_RECOGNISED):
         raise RuntimeError(f"{' '.join(cmd)} failed ({done.returncode}): {done.stderr.decode()[-500:]}")
@@ -66,6 +72,8 @@ def run(quick: bool = False) -> list[dict]:
     repeat = 10 if quick else 15
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        _ENV.pop("PYTHONDONTWRITEBYTECODE", None)
+        _ENV["PYTHONPYCACHEPREFIX"] = str(Path(tmp) / "pycache")
         demos, models = _files(Path(tmp))
         exe = [sys.executable, "-m", "gesturecli"]
         commands = {

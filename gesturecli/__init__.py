@@ -13,8 +13,9 @@ The package is importable without the command line::
     m = model.fit_model(demos)
     storage.write_model(m, "wave.h5")
 
-Heavy optional dependencies (h5py, rosbags, matplotlib, pybullet) are imported
-only by the modules that need them.
+Every dependency is required; the heavy ones (h5py, scipy, rosbags, matplotlib,
+pybullet) are imported only by the modules, or inside the functions, that need
+them, so that importing the package and starting the command line stay fast.
 """
 
 __version__ = "0.1.0"

@@ -1328,14 +1328,7 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def _main(argv: list[str] | None) -> None:
-    try:  # typer >= 0.20 vendors click; earlier versions use the click package
-        from typer._click.exceptions import ClickException
-    except ImportError:  # pragma: no cover - depends on the installed typer
-        from click.exceptions import ClickException
-    from typer import Abort, Exit
-
-    from gesturecli import fileio
-
+    """Run the command in a transaction, with gesturecli's warnings, interrupts and standard output."""
     warnings.showwarning = _show_warning
     sys.unraisablehook = _unraisable
     _catch_interrupts()
@@ -1346,60 +1339,83 @@ def _main(argv: list[str] | None) -> None:
     original_stdout = sys.stdout
     sys.stdout = _Stdout(sys.stdout)  # type: ignore[assignment]
     try:
-        args = sys.argv[1:] if argv is None else list(argv)
-        _refuse_empty_paths(args)
-        with fileio.transaction():
-            rv = _command(args)(args=args, prog_name="gesturecli", standalone_mode=False)
-            code = rv if isinstance(rv, int) else 0
-            if _LOST_INTERRUPTS:
-                raise KeyboardInterrupt
-            if code != 0:  # typer returns Ctrl-C as 130: no output is committed
-                raise _Failed(code)
-        sys.stdout.flush()
-    except _Failed as exc:
-        code = exc.code
-        if code == EXIT_INTERRUPTED:
-            sys.stderr.write("interrupted: no output was written\n")
-    except Exit as exc:
-        code = exc.exit_code
-    except ClickException as exc:
+        code = _run(sys.argv[1:] if argv is None else list(argv))
+    except (Exception, KeyboardInterrupt) as exc:
+        code = _failure_code(exc, debug)
+    if isinstance(sys.stdout, _Stdout):
+        sys.stdout = original_stdout
+    sys.exit(code)
+
+
+def _run(args: list[str]) -> int:
+    """The command's exit code; its outputs are committed only when it succeeds."""
+    from gesturecli import fileio
+
+    _refuse_empty_paths(args)
+    with fileio.transaction():
+        rv = _command(args)(args=args, prog_name="gesturecli", standalone_mode=False)
+        code = rv if isinstance(rv, int) else 0
+        if _LOST_INTERRUPTS:
+            raise KeyboardInterrupt
+        if code != 0:  # typer returns Ctrl-C as 130: no output is committed
+            raise _Failed(code)
+    sys.stdout.flush()
+    return code
+
+
+def _interrupted() -> int:
+    sys.stderr.write("interrupted: no output was written\n")
+    return EXIT_INTERRUPTED
+
+
+def _failure_code(exc: BaseException, debug: bool) -> int:
+    """Say in one line why the command failed (re-raise with ``debug`` for a traceback); its exit code."""
+    try:  # typer >= 0.20 vendors click; earlier versions use the click package
+        from typer._click.exceptions import ClickException
+    except ImportError:  # pragma: no cover - depends on the installed typer
+        from click.exceptions import ClickException
+    from typer import Abort, Exit
+
+    if isinstance(exc, _Failed):
+        return _interrupted() if exc.code == EXIT_INTERRUPTED else exc.code
+    if isinstance(exc, Exit):
+        return exc.exit_code
+    if isinstance(exc, ClickException):
         if type(exc).__name__ == "NoArgsIsHelpError":  # no arguments: the help, on stdout as with --help
             sys.stdout.write(exc.ctx.get_help() + "\n")
         else:
             _show_click_error(exc)
-        code = exc.exit_code
-    except GestureError as exc:
-        if _LOST_INTERRUPTS:  # Ctrl-C turned into an error by a reader that catches everything
-            sys.stderr.write("interrupted: no output was written\n")
-            code = EXIT_INTERRUPTED
-        elif debug:
-            raise
-        else:
-            sys.stderr.write(f"error: {exc}\n")
-            code = exc.exit_code
-        if isinstance(exc, OutputError) and "standard output" in str(exc):
-            _quiet_stdout()
-    except (KeyboardInterrupt, Abort):
-        sys.stderr.write("interrupted: no output was written\n")
-        code = EXIT_INTERRUPTED
-    except (BrokenPipeError, _PipeClosed):
-        code = 0
+        return exc.exit_code
+    if isinstance(exc, GestureError):
+        return _gesture_error_code(exc, debug)
+    if isinstance(exc, (KeyboardInterrupt, Abort)):
+        return _interrupted()
+    if isinstance(exc, (BrokenPipeError, _PipeClosed)):
         _quiet_stdout()
-    except MemoryError:
+        return 0
+    if isinstance(exc, MemoryError):
         sys.stderr.write("error: out of memory\n")
-        code = EXIT_INTERNAL
-    except Exception as exc:  # a bug: say so in one line, keep the traceback for --debug
-        if _LOST_INTERRUPTS:  # Ctrl-C turned into another exception by a library (matplotlib does)
-            sys.stderr.write("interrupted: no output was written\n")
-            code = EXIT_INTERRUPTED
-        elif debug:
-            raise
-        else:
-            sys.stderr.write(
-                f"internal error: {type(exc).__name__}: {exc} "
-                "(a bug in gesturecli; rerun with GESTURECLI_DEBUG=1 for the traceback and report it)\n"
-            )
-            code = EXIT_INTERNAL
-    if isinstance(sys.stdout, _Stdout):
-        sys.stdout = original_stdout
-    sys.exit(code)
+        return EXIT_INTERNAL
+    if _LOST_INTERRUPTS:  # Ctrl-C turned into another exception by a library (matplotlib does)
+        return _interrupted()
+    if debug:
+        raise exc
+    sys.stderr.write(
+        f"internal error: {type(exc).__name__}: {exc} "
+        "(a bug in gesturecli; rerun with GESTURECLI_DEBUG=1 for the traceback and report it)\n"
+    )
+    return EXIT_INTERNAL
+
+
+def _gesture_error_code(exc: GestureError, debug: bool) -> int:
+    """An error the user can cause: ``error: ...`` and its documented exit code."""
+    if _LOST_INTERRUPTS:  # Ctrl-C turned into an error by a reader that catches everything
+        code = _interrupted()
+    elif debug:
+        raise exc
+    else:
+        sys.stderr.write(f"error: {exc}\n")
+        code = exc.exit_code
+    if isinstance(exc, OutputError) and "standard output" in str(exc):
+        _quiet_stdout()
+    return code

@@ -17,10 +17,6 @@ import numpy as np
 
 from gesturecli.errors import DataError
 
-#: Modalities a demonstration can declare (free text is accepted as "other").
-MODALITIES = ("sensors", "kinesthetic", "synthetic", "other")
-
-
 #: Largest joint-angle magnitude accepted, in any angle unit (radians, degrees): larger values
 #: are not angles, and would overflow the squares and products of PCA and EM.
 MAX_ABS_ANGLE = 1e6
@@ -43,7 +39,8 @@ class Demonstration:
         ``True`` for the joints the demonstration recorded. Kinesthetic
         teaching records only the joints the teacher moved (paper 3.2).
     modality : str
-        ``"sensors"``, ``"kinesthetic"``, ``"synthetic"`` or ``"other"``.
+        How it was recorded: ``"sensors"`` (motion sensors), ``"kinesthetic"`` (the robot's
+        joints, moved by the teacher) or ``"other"`` (the default); free text, kept as given.
     gesture : str
         Gesture label, may be empty.
     source : str

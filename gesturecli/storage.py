@@ -31,6 +31,7 @@ from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by oth
     check_output,
     is_stdout,
     locked,
+    read_comment,
     write_stdout,
     write_text,
 )
@@ -209,10 +210,7 @@ def _read_demo_csv(p: Path) -> Demonstration:
         stripped = line.strip()
         if not stripped:
             continue
-        if stripped.startswith("#"):
-            key, sep, value = stripped.lstrip("#").partition(":")
-            if sep:
-                meta[key.strip().lower()] = value.strip()
+        if read_comment(stripped, meta):
             continue
         rows.append(line)
     if not rows:
@@ -692,7 +690,7 @@ def _write_trajectory_csv(traj: Trajectory, fh) -> None:
                          *(f"{v:.9g}" for v in std[i])])
 
 
-def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
+def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.ndarray, str]:
     """Read a trajectory (``reproduce`` output, or any demonstration file).
 
     Returns
@@ -700,6 +698,9 @@ def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.n
     time : ndarray, shape (T,)
     joint_names : tuple of str
     angles : ndarray, shape (T, n_joints)
+        Without the ``<joint>_std`` columns of a CSV trajectory.
+    kind : {"trajectory", "demonstration"}
+        ``"trajectory"`` for ``reproduce`` output (HDF5 trajectory, CSV with ``_std`` columns).
     """
     p = Path(path)
     check_input(p, "trajectory")
@@ -707,10 +708,11 @@ def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.n
         h5py = _h5py()
         with h5py.File(p, "r") as f:
             if _attr_str(f.attrs, "format") == TRAJECTORY_FORMAT:
-                return f["time"][()], tuple(_str_list(f["joint_names"])), f["angles"][()]
+                return f["time"][()], tuple(_str_list(f["joint_names"])), f["angles"][()], "trajectory"
         demo = read_demonstration(p)
-        return demo.time, demo.joint_names, demo.angles
+        return demo.time, demo.joint_names, demo.angles, "demonstration"
     demo = read_demonstration(p)
     names = [n for n in demo.joint_names if not n.endswith("_std")]
     idx = [demo.joint_names.index(n) for n in names]
-    return demo.time, tuple(names), demo.angles[:, idx]
+    kind = "trajectory" if len(names) < len(demo.joint_names) else "demonstration"
+    return demo.time, tuple(names), demo.angles[:, idx], kind

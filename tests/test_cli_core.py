@@ -114,7 +114,7 @@ def test_reproduce_csv_and_h5(files, tmp_path):
         out = tmp_path / f"traj{suffix}"
         proc = run_cli("reproduce", files["model"], "-o", out, "--covariance", kind, "--steps", "50")
         assert proc.returncode == 0, proc.stderr
-        time_s, names, angles = storage.read_trajectory(out)
+        time_s, names, angles, _ = storage.read_trajectory(out)
         assert angles.shape == (50, 16) and len(names) == 16
         assert time_s[0] == 0.0 and time_s[-1] > 1.0
     header = (tmp_path / "traj.csv").read_text().splitlines()[1].split(",")

@@ -95,7 +95,7 @@ dofs = [{ angle = "x", robot_joint = "waist_yaw" }]
 
 
 def test_syntax_error_and_missing_file(tmp_path):
-    with pytest.raises(InputError, match="TOML syntax error"):
+    with pytest.raises(InputError, match="is not valid TOML"):
         load_skeleton(write(tmp_path, "name = [unclosed"))
     with pytest.raises(InputError, match="does not exist.*shipped skeletons"):
         load_skeleton("nosuch")

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli.errors import InputError
+from gesturecli.fileio import read_comment
 from gesturecli.ingest.streams import GrowingArray, JointStream, OrientationStream
 from gesturecli.ingest.textio import detect_separator, split_cells, table_rows, text_lines, to_float
 
@@ -55,10 +56,7 @@ def _table(path: Path):
         stripped = line.strip()
         if not stripped:
             continue
-        if stripped.startswith("#"):
-            key, found, value = stripped.lstrip("#").partition(":")
-            if found:
-                comments[key.strip().lower()] = value.strip()
+        if read_comment(stripped, comments):
             continue
         if header is None:
             sep = detect_separator(line)

@@ -22,12 +22,12 @@ prefix, when some do.
 
 from __future__ import annotations
 
-import tomllib
 import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from gesturecli.errors import InputError
+from gesturecli.fileio import load_toml
 
 #: OpenSim body names (Rajagopal, arm26, MoBL-ARMS models) -> gesturecli segment.
 OPENSIM_BODIES = {
@@ -91,10 +91,7 @@ def read_sensor_map(path: str | Path) -> SensorMap:
 
 
 def _read_toml(p: Path) -> SensorMap:
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"sensor map {p} is not valid TOML: {exc}") from None
+    data = load_toml(p, "sensor map")
     table = data.get("sensors")
     if not isinstance(table, dict) or not table or not all(isinstance(v, str) for v in table.values()):
         raise InputError(f"sensor map {p}: expected a [sensors] table of 'sensor = \"segment\"'")

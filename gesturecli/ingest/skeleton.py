@@ -23,12 +23,11 @@ numerical work. Shipped skeletons live in ``gesturecli/data/skeletons``.
 from __future__ import annotations
 
 import re
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from gesturecli.errors import InputError
-from gesturecli.fileio import check_input
+from gesturecli.fileio import check_input, load_toml
 from gesturecli.joints import ROBOT_JOINTS
 
 #: Reserved proximal name: the neutral heading frame found by calibration.
@@ -214,14 +213,7 @@ def _load(spec: str | Path | None, seen: tuple[str, ...]) -> Skeleton:
     key = str(path.resolve())
     if key in seen:
         raise InputError(f"skeleton {path}: 'extends' loops back to itself")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"skeleton {path}: TOML syntax error: {exc}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"skeleton {path} is not a UTF-8 text file") from None
-    except OSError as exc:
-        raise InputError(f"cannot read skeleton {path}: {exc.strerror}") from None
+    data = load_toml(path, "skeleton")
     base = None
     if "extends" in data:
         parent = data["extends"]

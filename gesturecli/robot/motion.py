@@ -71,9 +71,7 @@ def load_motion(path: str | Path, steps: int | None = None) -> Motion:
         traj = gm.reproduce(model, steps=steps)
         return Motion(traj.time, tuple(traj.joint_names), traj.angles, str(p), "model",
                       model.gesture or p.stem)
-    time, names, angles = storage.read_trajectory(p)
-    kind = "trajectory" if fmt == storage.TRAJECTORY_FORMAT or any(
-        n.endswith("_std") for n in _csv_header(p)) else "demonstration"
+    time, names, angles, kind = storage.read_trajectory(p)
     time = np.asarray(time, dtype=float)
     if time.ndim != 1 or time.shape[0] < 2 or np.any(np.diff(time) <= 0):
         raise DataError(f"{p}: time must increase over at least 2 samples")
@@ -88,17 +86,6 @@ def joint_names_of(path: str | Path) -> tuple[str, ...]:
     if p.exists() and storage.hdf5_format(p) == storage.MODEL_FORMAT:
         return storage.read_model(p).joint_names
     return tuple(storage.read_trajectory(p)[1])
-
-
-def _csv_header(p: Path) -> list[str]:
-    """The column names of a CSV file (empty for other files)."""
-    if p.suffix.lower() != ".csv":
-        return []
-    with open(p, encoding="utf-8", errors="replace") as fh:
-        for line in fh:
-            if line.strip() and not line.lstrip().startswith("#"):
-                return [c.strip() for c in line.split(",")]
-    return []
 
 
 def frame_phases(duration: float, fps: float, n_frames: int | None = None) -> np.ndarray:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import tomllib
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -18,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli.errors import DataError, InputError
+from gesturecli.fileio import load_toml
 
 #: The shipped HOAP-3-like model, inside the package.
 SHIPPED_URDF = ("data", "robot", "hoap3_upper.urdf")
@@ -259,12 +259,7 @@ def read_joint_map(path: str | Path) -> JointMap:
     p = Path(path)
     if not p.is_file():
         raise InputError(f"joint map {p} does not exist" if not p.exists() else f"joint map {p} is not a file")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"joint map {p} is not valid TOML: {exc}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"joint map {p} is not a UTF-8 text file") from None
+    data = load_toml(p, "joint map")
     unknown = sorted(set(data) - {"joints", "hands"})
     if unknown:
         raise InputError(f"joint map {p}: unknown section(s) {unknown}; expected [joints] and [hands]")
