@@ -271,7 +271,7 @@ def info(
 
     model = storage.read_model(model_path)
     if as_json:
-        display.print_json(display.model_summary(model, str(model_path)))
+        _emit(display.to_json(display.model_summary(model, str(model_path))))
     else:
         display.print_model_info(model, str(model_path))
 
@@ -365,29 +365,11 @@ def classify(
     loaded = [(str(p), storage.read_model(p)) for p in paths]
     scores = incremental.classify(demo, loaded, min_log_likelihood=min_loglik)
     gestures = {name: m.gesture for name, m in loaded}
-    best = scores[0]
     if as_json:
-        display.print_json({
-            "demonstration": str(demo_path),
-            "best": best.name if best.recognised else None,
-            "best_gesture": gestures[best.name] if best.recognised else None,
-            "scores": [
-                {"model": s.name, "gesture": gestures[s.name], "log_likelihood": s.log_likelihood,
-                 "threshold": s.threshold, "margin": s.margin, "recognised": s.recognised}
-                for s in scores
-            ],
-        })
+        _emit(display.to_json(display.scores_summary(str(demo_path), scores, gestures)))
     else:
-        from rich.table import Table
-
-        table = Table(title=f"{demo_path}", title_justify="left")
-        for col in ("rank", "model", "gesture", "L (eq. 3)", "threshold", "margin", "recognised"):
-            table.add_column(col, justify="left" if col in ("model", "gesture") else "right")
-        for i, s in enumerate(scores, start=1):
-            table.add_row(str(i), s.name, gestures[s.name], f"{s.log_likelihood:.3f}",
-                          f"{s.threshold:.3f}", f"{s.margin:+.3f}", "yes" if s.recognised else "no")
-        display.console().print(table)
-    if not best.recognised:
+        display.print_scores(str(demo_path), scores, gestures)
+    if not scores[0].recognised:
         raise typer.Exit(EXIT_NOT_RECOGNISED)
 
 
@@ -434,7 +416,7 @@ class Spread(str, Enum):
     std = "std"
 
 
-def _emit(text: str, output: Optional[Path], quiet: bool) -> None:
+def _emit(text: str, output: Optional[Path] = None, quiet: bool = False) -> None:
     """Write command output to a file (atomically, with the command's other outputs) or to stdout (None, ``-``)."""
     from gesturecli import fileio
 
@@ -466,7 +448,7 @@ def evaluate_model(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on stderr on success.")] = False,
 ) -> None:
     """Average log-likelihood (eq. 3) of each demonstration under a model, and their mean."""
-    from gesturecli import evaluate, storage, tables
+    from gesturecli import display, evaluate, storage
 
     if output is not None:
         _check_output(output, model_path, *demos, text=True)
@@ -480,7 +462,7 @@ def evaluate_model(
     result = evaluate.evaluate_demonstrations(model, loaded, names=[str(p) for p in demos],
                                               min_log_likelihood=min_loglik)
     data = {"model": str(model_path), **result.to_dict()}
-    _emit(tables.render([result.table()], fmt.value, data=data), output, quiet)
+    _emit(display.render([display.evaluation_table(result)], fmt.value, data=data), output, quiet)
     if plot is not None:
         from gesturecli import plots
 
@@ -541,8 +523,9 @@ def _protocol_groups(paths: list[Path], gesture_opts: list[str]):
 
 def _check_protocol_outputs(groups, method_list, plot: Optional[Path], save_models: Optional[Path]) -> None:
     """Refuse, before the work, figure and model names that clash or land on something else."""
+    from gesturecli import storage
     from gesturecli.errors import UsageError
-    from gesturecli.plots import safe_name
+    from gesturecli.fileio import safe_name
 
     names: dict[str, str] = {}
     for g in groups:
@@ -551,27 +534,13 @@ def _check_protocol_outputs(groups, method_list, plot: Optional[Path], save_mode
             raise UsageError(f"gestures {other!r} and {g!r} would write the same files ({safe_name(g)}); "
                              "rename one with --gesture NAME=FILE,...")
     if save_models is not None:
-        for name in names:
-            sub = save_models / name
+        for g in names.values():
+            sub = storage.model_set_folder(save_models, g)
             if sub.exists() and not sub.is_dir():
                 raise UsageError(f"--save-models {save_models}: {sub} exists and is not a folder")
             if sub.is_dir():
                 for m in method_list:
-                    _check_output(sub / f"{m}-1.h5")
-
-
-def _progress(total: int, quiet: bool):
-    """A rich progress bar on stderr (None when quiet or stderr is not a terminal)."""
-    if quiet or not sys.stderr.isatty():
-        return None, None
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from gesturecli import display
-
-    bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                   TimeElapsedColumn(), console=display.console(stderr=True), transient=True)
-    task = bar.add_task("protocol", total=total)
-    return bar, (lambda what: bar.update(task, advance=1, description=what))
+                    _check_output(storage.model_set_path(save_models, g, m, 1))
 
 
 @evaluate_app.command(
@@ -634,7 +603,7 @@ def evaluate_protocol(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or summary on stderr.")] = False,
 ) -> None:
     """Run the paper's experiment: batch vs direct vs generative, -L of every model on every demonstration."""
-    from gesturecli import evaluate, fileio, storage, tables
+    from gesturecli import display, evaluate, fileio, storage
     from gesturecli.errors import DataError
 
     method_list = evaluate.parse_methods(methods)
@@ -654,17 +623,12 @@ def evaluate_protocol(
         n_samples=samples, sample_covariance=sample_covariance.value, seed=seed, reg_covar=reg_covar, tol=tol,
         **_given(reg_fraction=reg_fraction, n_init=n_init))
     n_steps = sum(1 + (len(p) - 1) * len(method_list) for p in groups.values())
-    bar, callback = _progress(n_steps, quiet)
-    try:
-        if bar is not None:
-            bar.start()
+    with display.progress(quiet, n_steps) as bar:
         summary = evaluate.run_protocols(
             {g: [d for _, d in pairs] for g, pairs in groups.items()}, method_list, settings,
-            names={g: [label for label, _ in pairs] for g, pairs in groups.items()}, progress=callback)
-    finally:
-        if bar is not None:
-            bar.stop()
-    text = tables.render(summary.tables(), fmt.value, data=summary.to_dict(), csv_table=summary.long_table())
+            names={g: [label for label, _ in pairs] for g, pairs in groups.items()}, progress=bar.step)
+    text = display.render(display.protocol_tables(summary), fmt.value, data=summary.to_dict(),
+                          csv_table=display.protocol_long_table(summary))
     _emit(text, output, quiet)
     if plot is not None:
         from gesturecli import plots
@@ -674,16 +638,8 @@ def evaluate_protocol(
                                       dim=fig3_dim, spread=spread.value)
         _info(f"wrote {len(written)} figures in {plot}", quiet)
     if save_models is not None:
-        from gesturecli.plots import safe_name
-
-        fileio.make_output_folder(save_models)
-        count = 0
-        for g, r in summary.results.items():
-            sub = fileio.make_output_folder(save_models / safe_name(g))
-            for m in r.methods:
-                for k, model in enumerate(r.models[m], start=1):
-                    storage.write_model(model, sub / f"{m}-{k}.h5")
-                    count += 1
+        count = storage.write_model_sets(save_models, {g: {m: r.models[m] for m in r.methods}
+                                                       for g, r in summary.results.items()})
         _info(f"wrote {count} models in {save_models}", quiet)
     timings = summary.timings()
     _info("; ".join(f"{m}: {t['update_seconds']:.3f} s for {t['n_updates']} updates"
@@ -783,21 +739,10 @@ def render(
                              height=camera_height),
         beside=beside, hand_paths=hand_paths, urdf=urdf, joint_map=joint_map, steps=steps,
     )
-    state: dict = {}
+    from gesturecli import display
 
-    def progress(done: int, total: int) -> None:
-        if "bar" not in state:
-            state["bar"], state["advance"] = _progress(total, quiet)
-            if state["bar"] is not None:
-                state["bar"].start()
-        if state["advance"] is not None:
-            state["advance"](f"frame {done}/{total}")
-
-    try:
-        result = rr.render_gesture(request, progress=progress)
-    finally:
-        if state.get("bar") is not None:
-            state["bar"].stop()
+    with display.progress(quiet) as bar:
+        result = rr.render_gesture(request, progress=lambda done, total: bar.step(f"frame {done}/{total}", total))
     _report_played(result.motions, quiet)
     what = {"gif": "GIF", "mp4": "MP4", "png": "PNG frames"}[result.kind]
     _info(f"wrote {result.output} ({what}): {result.n_frames} frames {width}x{height} at {fps:g} fps "
@@ -849,7 +794,7 @@ def robot_command(
     with ru.urdf_file(urdf) as path:
         report = ru.robot_report(ru.read_urdf(path), names, jmap)
     if as_json:
-        display.print_json(display.robot_summary(report, str(model_path) if model_path else None))
+        _emit(display.to_json(display.robot_summary(report, str(model_path) if model_path else None)))
     else:
         display.print_robot_report(report, str(model_path) if model_path else None)
 
@@ -950,23 +895,9 @@ def ingest_command(
     from gesturecli.ingest.jointnames import joint_rename, parse_renames
 
     joint_names = joint_rename(parse_renames(rename or []), joint_map)
-    state: dict = {}
+    from gesturecli import display
 
-    def progress(done: int, total: int) -> None:
-        if quiet or not sys.stderr.isatty():
-            return
-        if "bar" not in state:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-            from gesturecli import display
-
-            state["bar"] = Progress(TextColumn("reading messages"), BarColumn(), MofNCompleteColumn(),
-                                    TimeRemainingColumn(), console=display.console(stderr=True),
-                                    transient=True)
-            state["task"] = state["bar"].add_task("read", total=total)
-            state["bar"].start()
-        state["bar"].update(state["task"], completed=done, total=total)
-
+    bar = display.Progress(quiet, label="reading messages", remaining=True)
     modes = [c for c in calibration or [] if c in pipeline.CALIBRATION_MODES]
     if len(modes) > 1 or (modes and len(calibration) > 1):
         raise DataError("--calibration takes one mode (file, first-frames, tpose, npose) or recording files")
@@ -975,14 +906,13 @@ def ingest_command(
         steps=steps, calibration=None if modes or not calibration else [Path(c) for c in calibration],
         calibration_mode=modes[0] if modes else "auto", calibration_frames=calibration_frames,
         heading=heading, clock=clock, allow_constant=allow_constant,
-        trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=progress,
+        trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=bar.update,
         rename=joint_names, topics=topic or None, sensor_map=sensor_map,
     )
     try:
         result = pipeline.ingest(inputs, options)
     finally:
-        if "bar" in state:
-            state["bar"].stop()
+        bar.close()
     demo = result.demonstration
     storage.write_demonstration(demo, output)
     _info(
@@ -1007,15 +937,15 @@ def inspect_command(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
 ) -> None:
     """Show what recordings hold before ingesting them: bag topics, or an export's streams."""
-    from gesturecli import display, tables
+    from gesturecli import display
     from gesturecli.ingest.inspect import inspect_file, report_tables
     from gesturecli.ingest.pipeline import expand_inputs
 
     reports = [inspect_file(path) for path, _ in expand_inputs(inputs)]
     if as_json:
-        display.print_json(reports)
+        _emit(display.to_json(reports))
     else:
-        sys.stdout.write(tables.to_text([t for r in reports for t in report_tables(r)]))
+        _emit(display.to_text([t for r in reports for t in report_tables(r)]))
 
 
 @app.command(
@@ -1034,17 +964,10 @@ def skeleton_command(
     if toml:
         sys.stdout.write(Path(skel.source).read_text(encoding="utf-8"))
         return
-    typer.echo(f"skeleton {skel.name} ({skel.source}): {skel.description}")
-    typer.echo(f"calibration heading: {skel.heading}")
-    typer.echo("joints (robot joint = sign x Cardan angle + offset):")
-    for j in skel.joints:
-        kept = ", ".join(f"{d.axis} -> {d.robot_joint} ({d.sign:+.0f}"
-                         + (f", {d.offset * 57.29577951308232:+g} deg)" if d.offset else ")") for d in j.dofs)
-        typer.echo(f"  {j.name:<16} {j.proximal + ' -> ' + j.distal:<36} {j.sequence}  {kept}")
-    typer.echo("segments (aliases matched in stream names; explicit [sensors] entries):")
-    for s, aliases in skel.segments.items():
-        mapped = [k for k, v in skel.sensors.items() if v == s]
-        typer.echo(f"  {s:<16} {', '.join(aliases)}" + (f"; sensors: {', '.join(mapped)}" if mapped else ""))
+    from gesturecli import display
+
+    for line in display.skeleton_lines(skel):
+        typer.echo(line)
 
 
 # ----------------------------------------------------------------------------- sample-data
@@ -1076,14 +999,10 @@ def sample_data_command(
     _check_output(out_dir, folder=True)
     wanted = [g.strip() for g in gestures.split(",") if g.strip()] if gestures else None
     n_slots = sum(1 for s in SLOTS if s.training != held_back)
-    bar, advance = _progress(n_slots * (len(wanted) if wanted else 10), quiet)
-    if bar is not None:
-        bar.start()
-    try:
-        entries = generate(out_dir, seed=seed, gestures=wanted, held_back=held_back, progress=advance)
-    finally:
-        if bar is not None:
-            bar.stop()
+    from gesturecli import display
+
+    with display.progress(quiet, n_slots * (len(wanted) if wanted else 10)) as bar:
+        entries = generate(out_dir, seed=seed, gestures=wanted, held_back=held_back, progress=bar.step)
     n_gestures = len({e["gesture"] for e in entries})
     _info(f"wrote {len(entries)} demonstrations of {n_gestures} gesture(s) to {out_dir} "
           f"(seed {seed}); see {out_dir / 'README.md'}", quiet)

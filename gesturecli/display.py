@@ -1,20 +1,413 @@
-"""Human and machine summaries of models and results, for the command line.
+"""The command line's output layer: tables, JSON, summaries for people and a progress bar.
 
-Turns library objects into dictionaries (for ``--json``) and rich tables or
-plain text (for people). No computation beyond formatting.
+A :class:`Table` is a title, column names and rows of plain cells (str, int, float, bool or
+None); :func:`render` writes tables as terminal text (rich), CSV or Markdown, or their JSON
+document (:func:`to_json`, the one JSON writer). Floats keep full precision in CSV and JSON (they
+parse back to the same value) and three decimals for people (terminal and Markdown). The
+summaries of ``info``, ``classify``, ``robot`` and ``skeleton``, the tables of ``evaluate``
+(:func:`evaluation_table`, :func:`protocol_tables`) and :class:`Progress`, the progress bar of
+every long command, live here too. Only formatting: the library computes, the command line writes
+the text (:func:`gesturecli.fileio.write_text`). rich is imported on first use.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import csv
+import io
+import math
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gesturecli.model import GestureModel, recognition_threshold
+if TYPE_CHECKING:
+    from gesturecli.model import GestureModel
+
+# ----------------------------------------------------------------------------- tables
+
+#: Output formats of the evaluation commands.
+FORMATS = ("table", "csv", "json", "markdown")
+
+Cell = Any  # str | int | float | bool | None
+
+
+@dataclass
+class Table:
+    """A titled table of plain cells.
+
+    Attributes
+    ----------
+    title : str
+    columns : list of str
+    rows : list of list
+        Each row has ``len(columns)`` cells.
+    note : str
+        A line printed under the table (units, conventions), may be empty.
+    """
+
+    title: str
+    columns: list[str]
+    rows: list[list[Cell]] = field(default_factory=list)
+    note: str = ""
+
+    def __post_init__(self) -> None:
+        for i, row in enumerate(self.rows):
+            if len(row) != len(self.columns):
+                raise ValueError(f"row {i} of table {self.title!r} has {len(row)} cells "
+                                 f"for {len(self.columns)} columns")
+
+
+def human_cell(value: Cell, decimals: int = 3) -> str:
+    """A cell as people read it: floats to ``decimals`` places, booleans yes/no, None as '-'."""
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return "nan" if math.isnan(value) else f"{value:.{decimals}f}"
+    return str(value)
+
+
+def machine_cell(value: Cell) -> str:
+    """A cell for CSV: floats in full precision (``repr``), booleans true/false, None empty."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def to_csv(table: Table) -> str:
+    """One table as CSV text: a header line then one line per row (no title)."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(table.columns)
+    for row in table.rows:
+        writer.writerow([machine_cell(v) for v in row])
+    return buf.getvalue()
+
+
+def _md_escape(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def to_markdown(tables: list[Table], decimals: int = 3) -> str:
+    """Tables as GitHub-flavoured Markdown, each under a ``###`` heading."""
+    out = []
+    for t in tables:
+        out.append(f"### {t.title}\n")
+        out.append("| " + " | ".join(_md_escape(c) for c in t.columns) + " |")
+        out.append("|" + "|".join("---" if i == 0 else "---:" for i in range(len(t.columns))) + "|")
+        for row in t.rows:
+            out.append("| " + " | ".join(_md_escape(human_cell(v, decimals)) for v in row) + " |")
+        if t.note:
+            out.append(f"\n{t.note}")
+        out.append("")
+    return "\n".join(out)
+
+
+def to_text(tables: list[Table], decimals: int = 3) -> str:
+    """Tables drawn with rich for a terminal, as plain text (no colour codes)."""
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table as RichTable
+
+    buf = io.StringIO()
+    con = Console(file=buf, width=1000, no_color=True, highlight=False, soft_wrap=False,
+                  color_system=None)
+    for t in tables:
+        con.print(escape(t.title))  # above the table, not wrapped to its width
+        rt = RichTable()
+        for i, c in enumerate(t.columns):
+            rt.add_column(escape(c), justify="left" if i == 0 else "right")
+        for row in t.rows:
+            rt.add_row(*(escape(human_cell(v, decimals)) for v in row))
+        con.print(rt)
+        if t.note:
+            con.print(escape(t.note))
+        con.print()
+    return "\n".join(line.rstrip() for line in buf.getvalue().splitlines()) + "\n"
+
+
+def to_json(data: Any, default: Callable | None = None) -> str:
+    """Strict JSON text of plain data (``null`` for NaN and infinities), indented, final newline."""
+    import json
+
+    return json.dumps(json_safe(data), indent=2, allow_nan=False, default=default) + "\n"
+
+
+def json_safe(data):
+    """``data`` with every NaN or infinite float replaced by None, so it is strict JSON (``null``)."""
+    if isinstance(data, float):
+        return data if math.isfinite(data) else None
+    if isinstance(data, dict):
+        return {k: json_safe(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [json_safe(v) for v in data]
+    if hasattr(data, "tolist") and hasattr(data, "dtype"):  # numpy scalars and arrays
+        return json_safe(data.tolist())
+    return data
+
+
+def render(tables: list[Table], fmt: str, *, data: Any = None, csv_table: Table | None = None) -> str:
+    """Text of the results in one of :data:`FORMATS`.
+
+    Parameters
+    ----------
+    tables : list of Table
+        What ``table`` and ``markdown`` show.
+    fmt : {"table", "csv", "json", "markdown"}
+    data : any
+        The JSON document (plain types), for ``json``.
+    csv_table : Table, optional
+        The one table ``csv`` writes; default the first of ``tables``.
+    """
+    if fmt == "table":
+        return to_text(tables)
+    if fmt == "markdown":
+        return to_markdown(tables)
+    if fmt == "csv":
+        return to_csv(csv_table if csv_table is not None else tables[0])
+    if fmt == "json":
+        return to_json(data)
+    raise ValueError(f"unknown format {fmt!r}, expected one of {', '.join(FORMATS)}")
+
+
+def console(stderr: bool = False):
+    """A rich console (imported on demand)."""
+    from rich.console import Console
+
+    return Console(stderr=stderr, highlight=False, soft_wrap=False)
+
+
+# ----------------------------------------------------------------------------- progress
+
+
+class Progress:
+    """A progress bar on stderr, drawn only for people (not when quiet or stderr is no terminal).
+
+    The long commands' library functions report progress in one of two ways, both accepted:
+    :meth:`step` (one more step done, named) and :meth:`update` (``done`` of ``total``). The bar
+    appears at the first report and goes when the command ends (:func:`progress`).
+
+    Parameters
+    ----------
+    quiet : bool
+    total : int, optional
+        Number of steps, when known before the first report.
+    label : str, optional
+        A fixed description; default the name of the last step.
+    remaining : bool
+        Show the estimated time left instead of the time elapsed.
+    """
+
+    def __init__(self, quiet: bool, total: int | None = None, label: str = "", remaining: bool = False):
+        import sys
+
+        self.shown = not quiet and sys.stderr.isatty()
+        self._total, self._label, self._remaining = total, label, remaining
+        self._bar = self._task = None
+
+    def _start(self, total: int | None) -> None:
+        from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+        from rich.progress import Progress as RichProgress
+
+        clock = TimeRemainingColumn() if self._remaining else TimeElapsedColumn()
+        self._bar = RichProgress(TextColumn(self._label or "{task.description}"), BarColumn(),
+                                 MofNCompleteColumn(), clock, console=console(stderr=True), transient=True)
+        self._task = self._bar.add_task(self._label or "", total=total)
+        self._bar.start()
+
+    def step(self, what: str = "", total: int | None = None) -> None:
+        """One more step done; ``what`` names it (shown unless the bar has a fixed label).
+
+        ``total``: the number of steps, if not given to the constructor (read at the first step).
+        """
+        if not self.shown:
+            return
+        if self._bar is None:
+            self._start(self._total if total is None else total)
+        self._bar.update(self._task, advance=1, description=what)
+
+    def update(self, done: int, total: int) -> None:
+        """``done`` of ``total`` steps are done."""
+        if not self.shown:
+            return
+        if self._bar is None:
+            self._start(total)
+        self._bar.update(self._task, completed=done, total=total)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.stop()
+            self._bar = None
+
+
+@contextmanager
+def progress(quiet: bool, total: int | None = None, label: str = "", remaining: bool = False) -> Iterator[Progress]:
+    """A :class:`Progress` for the ``with`` block, removed at its end (even on an error)."""
+    bar = Progress(quiet, total, label, remaining)
+    if bar.shown and total is not None:
+        bar._start(total)
+    try:
+        yield bar
+    finally:
+        bar.close()
+
+
+# ----------------------------------------------------------------------------- evaluation tables
+
+
+def evaluation_table(result) -> Table:
+    """A :class:`gesturecli.evaluate.ModelEvaluation` as a table: a row per demonstration, then the mean."""
+    rows = [[s.name, s.log_likelihood, -s.log_likelihood, s.recognised] for s in result.scores]
+    rows.append(["mean", result.mean_log_likelihood, -result.mean_log_likelihood, None])
+    return Table(
+        title=f"L (eq. 3) under the model of '{result.gesture or 'unnamed'}'",
+        columns=["demonstration", "L", "-L", "recognised"],
+        rows=rows,
+        note=f"L in nats per datapoint (higher is better); recognised: L >= {result.threshold:.3f}",
+    )
+
+
+def _paper_label(method: str) -> str:
+    from gesturecli.evaluate import PAPER_LABELS
+
+    return PAPER_LABELS[method]
+
+
+def protocol_long_table(summary) -> Table:
+    """Every -L in one tidy table (the CSV output): one row per gesture, method, model and data."""
+    rows = []
+    for g, r in summary.results.items():
+        for m in summary.methods:
+            for k in range(r.n_demonstrations):
+                for j in range(r.n_demonstrations):
+                    rows.append([g, m, k + 1, j + 1, j <= k, float(r.nll[m][k, j]),
+                                 r.latent_dims, r.n_components, r.recognised[m][k],
+                                 float(r.seconds[m][k])])
+    return Table(
+        title="-L of model k on demonstration j",
+        columns=["gesture", "method", "model", "data", "observed", "neg_log_likelihood",
+                 "latent_dims", "n_components", "new_demo_recognised", "model_seconds"],
+        rows=rows,
+    )
+
+
+def protocol_tables(summary) -> list[Table]:
+    """The human tables of a :class:`gesturecli.evaluate.ProtocolSummary`: Table 1, the -L
+    matrices of every gesture and method, their means and variances over gestures (Fig. 4), the
+    final models (Fig. 5) and the timings."""
+    several = len(summary.results) > 1
+    return [_table1(summary), *_nll_tables(summary), *(_spread_tables(summary) if several else []),
+            _final_table(summary), _timings_table(summary)]
+
+
+def _data_columns(n: int) -> list[str]:
+    return [f"data {j + 1}" for j in range(n)]
+
+
+def _table1(summary) -> Table:
+    return Table(
+        title="Table 1: latent dimension and number of components, chosen on the first "
+              "demonstration",
+        columns=["gesture", "demonstrations", "latent dims (D-1)", "retained variance [%]", "K"],
+        rows=[[g, r.n_demonstrations, r.latent_dims,
+               100.0 * r.first_model.latent.retained_variance, r.n_components]
+              for g, r in summary.results.items()],
+    )
+
+
+def _nll_tables(summary) -> list[Table]:
+    """-L of model k on demonstration j, per gesture and method."""
+    n = summary.n_demonstrations
+    out = []
+    for g, r in summary.results.items():
+        for m in summary.methods:
+            rows = [[f"model {k + 1}", *map(float, r.nll[m][k]), r.recognised[m][k],
+                     float(r.seconds[m][k])] for k in range(n)]
+            out.append(Table(
+                title=f"-L of model k (rows) on demonstration j (columns): gesture '{g}', "
+                      f"{m} ({_paper_label(m)})",
+                columns=["", *_data_columns(n), "new demo recognised", "time [s]"],
+                rows=rows,
+                note="-L in nats per datapoint, lower is better; model k has seen data 1..k; "
+                     "'new demo recognised': model k-1 recognised demonstration k before the "
+                     "(forced) update",
+            ))
+    return out
+
+
+def _spread_tables(summary) -> list[Table]:
+    """Mean and variance of -L over gestures, per method (Fig. 4)."""
+    n, g = summary.n_demonstrations, len(summary.results)
+    out = []
+    for m in summary.methods:
+        mean, var = summary.mean(m), summary.variance(m)
+        out.append(Table(
+            title=f"mean -L over {g} gestures (Fig. 4): {m} ({_paper_label(m)})",
+            columns=["", *_data_columns(n)],
+            rows=[[f"model {k + 1}", *map(float, mean[k])] for k in range(n)],
+        ))
+        out.append(Table(
+            title=f"variance of -L over {g} gestures (Fig. 4): {m} "
+                  f"({_paper_label(m)})",
+            columns=["", *_data_columns(n)],
+            rows=[[f"model {k + 1}", *map(float, var[k])] for k in range(n)],
+        ))
+    return out
+
+
+def _final_table(summary) -> Table:
+    """-L of the final models, per gesture and method, then over gestures (Fig. 5)."""
+    n = summary.n_demonstrations
+    rows = []
+    for g, r in summary.results.items():
+        for m in summary.methods:
+            f = r.final(m)
+            rows.append([g, _paper_label(m), *map(float, f), float(np.mean(f))])
+    if len(summary.results) > 1:
+        for m in summary.methods:
+            f = summary.final_mean(m)
+            rows.append(["mean over gestures", _paper_label(m), *map(float, f), float(np.mean(f))])
+        for m in summary.methods:
+            v = summary.final_variance(m)
+            rows.append(["variance over gestures", _paper_label(m), *map(float, v), None])
+    return Table(
+        title=f"-L of the final models (model {n}) on each demonstration (Fig. 5)",
+        columns=["gesture", "method", *_data_columns(n), "mean"],
+        rows=rows,
+        note="B batch, IA direct update, IB generative; -L in nats per datapoint",
+    )
+
+
+def _timings_table(summary) -> Table:
+    timings = summary.timings()
+    batch_update = timings.get("batch", {}).get("update_seconds")
+    return Table(
+        title="timings (wall clock, summed over gestures)",
+        columns=["method", "model 1 fits [s]", "updates [s]", "per update [ms]",
+                 "batch time / method time"],
+        rows=[[m, t["model1_seconds"], t["update_seconds"], 1000.0 * t["seconds_per_update"],
+               (batch_update / t["update_seconds"]) if batch_update and t["update_seconds"] > 0
+               else None]
+              for m, t in timings.items()],
+        note=f"{timings[summary.methods[0]]['n_updates']} updates per method; batch retrains on "
+             "all k demonstrations at each step",
+    )
+
+
+# ----------------------------------------------------------------------------- summaries
 
 
 def model_summary(model: GestureModel, path: str = "") -> dict[str, Any]:
     """A JSON-ready summary of a model (what ``gesturecli info --json`` prints)."""
+    from gesturecli.model import recognition_threshold
+
     lat = model.latent
     total = float(np.sum(lat.eigenvalues))
     out: dict[str, Any] = {
@@ -78,20 +471,6 @@ def _finite_or_none(value: float) -> float | None:
     return None if not np.isfinite(value) else float(value)
 
 
-def print_json(data: Any) -> None:
-    """Print JSON to stdout."""
-    from gesturecli.fileio import json_text, write_stdout
-
-    write_stdout(json_text(data))
-
-
-def console(stderr: bool = False):
-    """A rich console (imported on demand)."""
-    from rich.console import Console
-
-    return Console(stderr=stderr, highlight=False, soft_wrap=False)
-
-
 def print_model_info(model: GestureModel, path: str) -> None:
     """Print the human summary of ``gesturecli info``."""
     from rich.table import Table
@@ -146,6 +525,50 @@ def print_model_info(model: GestureModel, path: str) -> None:
                      "-" if e.log_likelihood_before is None else f"{e.log_likelihood_before:.3f}",
                      f"{e.log_likelihood:.3f}", e.source)
     con.print(hist)
+
+
+def scores_summary(demo: str, scores, gestures: dict[str, str]) -> dict[str, Any]:
+    """A JSON-ready view of ``classify``'s scores (:func:`gesturecli.incremental.classify`), best first."""
+    best = scores[0]
+    return {
+        "demonstration": demo,
+        "best": best.name if best.recognised else None,
+        "best_gesture": gestures[best.name] if best.recognised else None,
+        "scores": [
+            {"model": s.name, "gesture": gestures[s.name], "log_likelihood": s.log_likelihood,
+             "threshold": s.threshold, "margin": s.margin, "recognised": s.recognised}
+            for s in scores
+        ],
+    }
+
+
+def print_scores(demo: str, scores, gestures: dict[str, str]) -> None:
+    """Print ``classify``'s table: rank, model, gesture, L, threshold, margin, recognised."""
+    from rich.table import Table as RichTable
+
+    table = RichTable(title=demo, title_justify="left")
+    for col in ("rank", "model", "gesture", "L (eq. 3)", "threshold", "margin", "recognised"):
+        table.add_column(col, justify="left" if col in ("model", "gesture") else "right")
+    for i, s in enumerate(scores, start=1):
+        table.add_row(str(i), s.name, gestures[s.name], f"{s.log_likelihood:.3f}",
+                      f"{s.threshold:.3f}", f"{s.margin:+.3f}", "yes" if s.recognised else "no")
+    console().print(table)
+
+
+def skeleton_lines(skel) -> list[str]:
+    """``gesturecli skeleton``'s text: segments, sensor mapping, how each joint becomes robot joints."""
+    lines = [f"skeleton {skel.name} ({skel.source}): {skel.description}",
+             f"calibration heading: {skel.heading}",
+             "joints (robot joint = sign x Cardan angle + offset):"]
+    for j in skel.joints:
+        kept = ", ".join(f"{d.axis} -> {d.robot_joint} ({d.sign:+.0f}"
+                         + (f", {math.degrees(d.offset):+g} deg)" if d.offset else ")") for d in j.dofs)
+        lines.append(f"  {j.name:<16} {j.proximal + ' -> ' + j.distal:<36} {j.sequence}  {kept}")
+    lines.append("segments (aliases matched in stream names; explicit [sensors] entries):")
+    for s, aliases in skel.segments.items():
+        mapped = [k for k, v in skel.sensors.items() if v == s]
+        lines.append(f"  {s:<16} {', '.join(aliases)}" + (f"; sensors: {', '.join(mapped)}" if mapped else ""))
+    return lines
 
 
 def _limit(value: float, kind: str) -> float | None:

@@ -48,7 +48,6 @@ from gesturecli.model import (
     recognition_threshold,
     unrecorded_joints,
 )
-from gesturecli.tables import Table
 
 #: Training methods compared by the protocol, in the paper's order (B, IA, IB).
 METHODS = ("batch", "direct", "generative")
@@ -110,17 +109,6 @@ class ModelEvaluation:
     def mean_log_likelihood(self) -> float:
         """Mean over the demonstrations of their L."""
         return float(np.mean([s.log_likelihood for s in self.scores]))
-
-    def table(self) -> Table:
-        """One row per demonstration and a last row with the mean."""
-        rows = [[s.name, s.log_likelihood, -s.log_likelihood, s.recognised] for s in self.scores]
-        rows.append(["mean", self.mean_log_likelihood, -self.mean_log_likelihood, None])
-        return Table(
-            title=f"L (eq. 3) under the model of '{self.gesture or 'unnamed'}'",
-            columns=["demonstration", "L", "-L", "recognised"],
-            rows=rows,
-            note=f"L in nats per datapoint (higher is better); recognised: L >= {self.threshold:.3f}",
-        )
 
     def to_dict(self) -> dict:
         """Plain data for JSON."""
@@ -502,98 +490,6 @@ class ProtocolSummary:
             "final_variance": {m: self.final_variance(m).tolist() for m in self.methods},
             "timings": self.timings(),
         }
-
-    def long_table(self) -> Table:
-        """Every -L in one tidy table (the CSV output): one row per gesture, method, model and data."""
-        rows = []
-        for g, r in self.results.items():
-            for m in self.methods:
-                for k in range(r.n_demonstrations):
-                    for j in range(r.n_demonstrations):
-                        rows.append([g, m, k + 1, j + 1, j <= k, float(r.nll[m][k, j]),
-                                     r.latent_dims, r.n_components, r.recognised[m][k],
-                                     float(r.seconds[m][k])])
-        return Table(
-            title="-L of model k on demonstration j",
-            columns=["gesture", "method", "model", "data", "observed", "neg_log_likelihood",
-                     "latent_dims", "n_components", "new_demo_recognised", "model_seconds"],
-            rows=rows,
-        )
-
-    def tables(self) -> list[Table]:
-        """The human tables: Table 1, -L matrices (Fig. 4), final models (Fig. 5), timings."""
-        n = self.n_demonstrations
-        data_cols = [f"data {j + 1}" for j in range(n)]
-        several = len(self.results) > 1
-        out = [Table(
-            title="Table 1: latent dimension and number of components, chosen on the first "
-                  "demonstration",
-            columns=["gesture", "demonstrations", "latent dims (D-1)", "retained variance [%]", "K"],
-            rows=[[g, r.n_demonstrations, r.latent_dims,
-                   100.0 * r.first_model.latent.retained_variance, r.n_components]
-                  for g, r in self.results.items()],
-        )]
-        for g, r in self.results.items():
-            for m in self.methods:
-                rows = [[f"model {k + 1}", *map(float, r.nll[m][k]), r.recognised[m][k],
-                         float(r.seconds[m][k])] for k in range(n)]
-                out.append(Table(
-                    title=f"-L of model k (rows) on demonstration j (columns): gesture '{g}', "
-                          f"{m} ({PAPER_LABELS[m]})",
-                    columns=["", *data_cols, "new demo recognised", "time [s]"],
-                    rows=rows,
-                    note="-L in nats per datapoint, lower is better; model k has seen data 1..k; "
-                         "'new demo recognised': model k-1 recognised demonstration k before the "
-                         "(forced) update",
-                ))
-        if several:
-            for m in self.methods:
-                mean, var = self.mean(m), self.variance(m)
-                out.append(Table(
-                    title=f"mean -L over {len(self.results)} gestures (Fig. 4): {m} ({PAPER_LABELS[m]})",
-                    columns=["", *data_cols],
-                    rows=[[f"model {k + 1}", *map(float, mean[k])] for k in range(n)],
-                ))
-                out.append(Table(
-                    title=f"variance of -L over {len(self.results)} gestures (Fig. 4): {m} "
-                          f"({PAPER_LABELS[m]})",
-                    columns=["", *data_cols],
-                    rows=[[f"model {k + 1}", *map(float, var[k])] for k in range(n)],
-                ))
-        final_rows = []
-        for g, r in self.results.items():
-            for m in self.methods:
-                f = r.final(m)
-                final_rows.append([g, PAPER_LABELS[m], *map(float, f), float(np.mean(f))])
-        if several:
-            for m in self.methods:
-                f = self.final_mean(m)
-                final_rows.append(["mean over gestures", PAPER_LABELS[m], *map(float, f),
-                                   float(np.mean(f))])
-            for m in self.methods:
-                v = self.final_variance(m)
-                final_rows.append(["variance over gestures", PAPER_LABELS[m], *map(float, v), None])
-        out.append(Table(
-            title=f"-L of the final models (model {n}) on each demonstration (Fig. 5)",
-            columns=["gesture", "method", *data_cols, "mean"],
-            rows=final_rows,
-            note="B batch, IA direct update, IB generative; -L in nats per datapoint",
-        ))
-        timings = self.timings()
-        batch_update = timings.get("batch", {}).get("update_seconds")
-        out.append(Table(
-            title="timings (wall clock, summed over gestures)",
-            columns=["method", "model 1 fits [s]", "updates [s]", "per update [ms]",
-                     "batch time / method time"],
-            rows=[[m, t["model1_seconds"], t["update_seconds"], 1000.0 * t["seconds_per_update"],
-                   (batch_update / t["update_seconds"]) if batch_update and t["update_seconds"] > 0
-                   else None]
-                  for m, t in timings.items()],
-            note=f"{timings[self.methods[0]]['n_updates']} updates per method; batch retrains on "
-                 "all k demonstrations at each step",
-        ))
-        return out
-
 
 def run_protocols(
     groups: dict[str, Sequence[Demonstration]] | Sequence[tuple[str, Sequence[Demonstration]]],

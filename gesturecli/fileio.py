@@ -33,10 +33,8 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import math
 import os
 import re
-import secrets
 import shutil
 import signal
 import stat
@@ -141,6 +139,13 @@ def load_toml(path: str | Path, what: str) -> dict:
         raise InputError(f"{what} {p} is not a UTF-8 text file") from None
     except OSError as exc:
         raise InputError(f"cannot read {what} {p}: {exc.strerror or exc}") from None
+
+
+def safe_name(text: str) -> str:
+    """A file-name-safe version of a name (a gesture's): runs of other characters than letters,
+    digits, ``.`` and ``-`` become ``_``, no leading or trailing ``.``/``_``; ``unnamed`` if empty."""
+    cleaned = re.sub(r"[^\w.-]+", "_", text).strip("._")
+    return cleaned or "unnamed"
 
 
 def read_comment(line: str, into: dict[str, str]) -> bool:
@@ -282,7 +287,8 @@ def _boot_id() -> str:
 
 
 #: Who writes a temporary: host and boot hashes, then the process id (``hhhhbbbbpPID``).
-_HOST = _short_hash(__import__("socket").gethostname())
+#: (``os.uname``'s node name is the host name ``socket.gethostname`` gives, without importing socket.)
+_HOST = _short_hash(os.uname().nodename if hasattr(os, "uname") else __import__("socket").gethostname())
 _BOOT = _short_hash(_boot_id())
 
 
@@ -303,7 +309,7 @@ def temp_name(target: Path, kind: str = "") -> str:
     """
     owner = f"{_HOST}{_BOOT}p{os.getpid()}"
     name = _short_name(target, _TEMP_EXTRA)
-    return f".{name}.{owner}.{secrets.token_hex(_TOKEN_HEX // 2)}{kind}{_TEMP_SUFFIX}"
+    return f".{name}.{owner}.{os.urandom(_TOKEN_HEX // 2).hex()}{kind}{_TEMP_SUFFIX}"
 
 
 def _temp_pattern(target: Path) -> re.Pattern:
@@ -834,26 +840,6 @@ def write_stdout(text: str) -> None:
         raise OutputError("cannot write to standard output: it is closed")
     sys.stdout.write(text)
     sys.stdout.flush()
-
-
-def json_safe(data):
-    """``data`` with every NaN or infinite float replaced by None, so it is strict JSON (``null``)."""
-    if isinstance(data, float):
-        return data if math.isfinite(data) else None
-    if isinstance(data, dict):
-        return {k: json_safe(v) for k, v in data.items()}
-    if isinstance(data, (list, tuple)):
-        return [json_safe(v) for v in data]
-    if hasattr(data, "tolist") and hasattr(data, "dtype"):  # numpy scalars and arrays
-        return json_safe(data.tolist())
-    return data
-
-
-def json_text(data, default: Callable | None = None) -> str:
-    """Strict JSON text (``null`` for NaN and infinities), indented, with a final newline."""
-    import json
-
-    return json.dumps(json_safe(data), indent=2, allow_nan=False, default=default) + "\n"
 
 
 # ----------------------------------------------------------------------------- memory

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gesturecli import fileio
 from gesturecli.errors import DataError, OutputError
 from gesturecli.evaluate import PAPER_LABELS, ProtocolResult, ProtocolSummary
 from gesturecli.model import GestureModel
@@ -443,7 +444,7 @@ def plot_protocol(
     folder = Path(folder)
     written = []
     for g, r in summary.results.items():
-        name = safe_name(g)
+        name = fileio.safe_name(g)
         written.append(plot_gmm_updates(r, folder / f"fig3-{name}.{fmt}", method=fig3_method,
                                         dim=min(dim, r.latent_dims)))
     written.append(plot_nll_matrix(summary, folder / f"fig4.{fmt}", spread=spread))
@@ -451,14 +452,6 @@ def plot_protocol(
     for g, r in summary.results.items():
         finals = {m: r.models[m][-1] for m in summary.methods}
         written.append(plot_reproductions(
-            finals, r.data, folder / f"fig6-{safe_name(g)}.{fmt}",
+            finals, r.data, folder / f"fig6-{fileio.safe_name(g)}.{fmt}",
             title=f"Gesture '{g}': GMR of the final models (model {r.n_demonstrations}) in the latent space"))
     return written
-
-
-def safe_name(text: str) -> str:
-    """A file-name-safe version of a gesture name."""
-    import re
-
-    cleaned = re.sub(r"[^\w.-]+", "_", text).strip("._")
-    return cleaned or "unnamed"

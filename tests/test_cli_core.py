@@ -322,3 +322,63 @@ def test_kill_9_during_update_leaves_a_loadable_model(files, tmp_path):
     assert all(p.name.startswith(".wave.h5.") or p.name in ("wave.h5", "wave.h5.lock")
                for p in tmp_path.iterdir())
     assert counts == {0, 1}, "the random kill moments should hit both before and after the write"
+
+
+def test_cli_import_is_light():
+    """Start-up: the command line imports no heavy module before a command needs it."""
+    heavy = ("scipy", "matplotlib", "pybullet", "rosbags", "rich", "pydantic", "numpy", "h5py")
+    code = ("import sys, gesturecli.cli; "
+            f"print(','.join(sorted({{m.split('.')[0] for m in sys.modules}} & set({heavy!r}))))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert proc.stdout.strip() == ""
+
+
+def test_short_commands_import_neither_pydantic_nor_scipy(files):
+    """info, classify and update build only their own command, convert options without pydantic."""
+    code = ("import sys\n"
+            "from gesturecli.cli import main\n"
+            "try:\n    main(sys.argv[1:])\n"
+            "except SystemExit:\n    pass\n"
+            "print('|' + ','.join(sorted({m.split('.')[0] for m in sys.modules} & "
+            "{'scipy', 'matplotlib', 'pybullet', 'rosbags', 'pydantic'})))\n")
+    model, demo = str(files["model"]), str(files["demos"][1])
+    for args in (["info", model], ["classify", demo, model, "--json"]):
+        proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True)
+        assert proc.stdout.rsplit("|", 1)[1].strip() == "", (args, proc.stderr)
+
+
+@pytest.mark.parametrize("text", [
+    "3", " 3 ", "+3", "-3", "3.0", "3.00", "3.", "3.5", "1_000", "1__0", "_1", "1e3", "0x10", "abc",
+    "", "inf", "-inf", "nan", "NaN", "Infinity", "1e400", ".5", "00012", "\u0663", "1 000",
+    "18446744073709551615", "1_0.0", "true", "False", "yes", "off", "t", "2",
+])
+def test_option_values_convert_as_typer_pydantic_does(text):
+    """cliparams's converters accept, refuse and convert exactly as typer's own (pydantic) ones."""
+    pydantic = pytest.importorskip("pydantic")
+    adapters = pytest.importorskip("typer._adapters")  # typer >= 0.2x; older ones convert with click
+    from typer.models import OptionInfo
+
+    from gesturecli import cliparams
+
+    for kind, ours in ((int, cliparams.parse_int), (float, cliparams.parse_float),
+                       (bool, cliparams.parse_bool)):
+        try:
+            expected = adapters.build_adapter(kind, OptionInfo()).validate_python(text)
+        except pydantic.ValidationError as exc:
+            with pytest.raises(ValueError) as got:
+                ours(text)
+            if kind is not bool:
+                assert str(got.value) == exc.errors()[0]["msg"]
+            continue
+        value = ours(text)
+        assert type(value) is kind
+        assert value == expected or (value != value and expected != expected)  # NaN
+
+
+def test_option_errors_read_as_before(files):
+    proc = run_cli("fit", files["demos"][0], "-o", files["dir"] / "x.h5", "--kmax", "3.5")
+    assert proc.returncode == EXIT_USAGE
+    assert "Invalid value for '--kmax': Input should be a valid integer" in proc.stderr
+    proc = run_cli("reproduce", files["model"], "-o", files["dir"] / "x.csv", "--covariance", "foo")
+    assert proc.returncode == EXIT_USAGE
+    assert "'foo' is not one of 'paper', 'exact'" in proc.stderr

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from synthetic import synthetic_demonstration
 
+from gesturecli import display
 from gesturecli import evaluate as ev
-from gesturecli import tables
 from gesturecli.errors import DataError
 from gesturecli.gmm import ConvergenceWarning, average_log_likelihood
 from gesturecli.model import (
@@ -267,7 +267,7 @@ def _markdown_tables(text: str) -> dict[str, list[list[str]]]:
 
 
 def test_json_output_parses_back(summary):
-    data = json.loads(tables.render(summary.tables(), "json", data=summary.to_dict()))
+    data = json.loads(display.render(display.protocol_tables(summary), "json", data=summary.to_dict()))
     assert data["methods"] == list(ev.METHODS)
     for g, r in summary.results.items():
         got = data["gestures"][g]
@@ -279,7 +279,8 @@ def test_json_output_parses_back(summary):
 
 
 def test_csv_output_parses_back(summary):
-    text = tables.render(summary.tables(), "csv", csv_table=summary.long_table())
+    text = display.render(display.protocol_tables(summary), "csv",
+                          csv_table=display.protocol_long_table(summary))
     rows = list(csv.DictReader(io.StringIO(text)))
     assert len(rows) == 3 * 3 * N_DEMOS * N_DEMOS
     for row in rows:
@@ -292,7 +293,7 @@ def test_csv_output_parses_back(summary):
 
 
 def test_markdown_output_parses_back(summary):
-    parsed = _markdown_tables(tables.render(summary.tables(), "markdown"))
+    parsed = _markdown_tables(display.render(display.protocol_tables(summary), "markdown"))
     t1 = parsed["Table 1: latent dimension and number of components, chosen on the first demonstration"]
     assert t1[0] == ["gesture", "demonstrations", "latent dims (D-1)", "retained variance [%]", "K"]
     assert [row[0] for row in t1[1:]] == ["g0", "g2", "g3"]
@@ -308,8 +309,8 @@ def test_markdown_output_parses_back(summary):
 
 
 def test_text_output_shows_every_table(summary):
-    text = tables.render(summary.tables(), "table")
-    for t in summary.tables():
+    text = display.render(display.protocol_tables(summary), "table")
+    for t in display.protocol_tables(summary):
         assert t.title.split(":")[0] in text
     assert "time [s]" in text  # brackets are not swallowed as rich markup
     assert "\x1b[" not in text
@@ -317,14 +318,14 @@ def test_text_output_shows_every_table(summary):
 
 def test_table_checks_row_width():
     with pytest.raises(ValueError, match="row 0"):
-        tables.Table("t", ["a", "b"], [[1]])
+        display.Table("t", ["a", "b"], [[1]])
 
 
 def test_cells_format():
-    assert tables.human_cell(1.23456) == "1.235"
-    assert tables.human_cell(True) == "yes" and tables.human_cell(None) == "-"
-    assert float(tables.machine_cell(0.1 + 0.2)) == 0.1 + 0.2
-    md = tables.to_markdown([tables.Table("t", ["a|b"], [["x|y"]])])
+    assert display.human_cell(1.23456) == "1.235"
+    assert display.human_cell(True) == "yes" and display.human_cell(None) == "-"
+    assert float(display.machine_cell(0.1 + 0.2)) == 0.1 + 0.2
+    md = display.to_markdown([display.Table("t", ["a|b"], [["x|y"]])])
     assert "a\\|b" in md and "x\\|y" in md
 
 
@@ -337,11 +338,11 @@ def test_evaluate_demonstrations(demos):
     lls = [demonstration_log_likelihood(model, d) for d in demos]
     assert [s.log_likelihood for s in res.scores] == pytest.approx(lls, rel=1e-12)
     assert res.mean_log_likelihood == pytest.approx(np.mean(lls))
-    table = res.table()
+    table = display.evaluation_table(res)
     assert [r[0] for r in table.rows] == ["a", "b", "c", "d", "mean"]
     strict = ev.evaluate_demonstrations(model, demos, min_log_likelihood=max(lls[:2]) - 1e-9)
     assert [s.recognised for s in strict.scores] == [ll >= max(lls[:2]) - 1e-9 for ll in lls]
-    data = json.loads(tables.to_json(res.to_dict()))
+    data = json.loads(display.to_json(res.to_dict()))
     assert data["demonstrations"][2]["log_likelihood"] == lls[2]
 
 

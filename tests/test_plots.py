@@ -10,7 +10,7 @@ from PIL import Image
 from synthetic import synthetic_demonstration
 
 from gesturecli import evaluate as ev
-from gesturecli import plots
+from gesturecli import fileio, plots
 from gesturecli.errors import DataError, OutputError
 from gesturecli.model import fit_model
 
@@ -122,8 +122,8 @@ def test_choose_yscale():
 
 
 def test_safe_name():
-    assert plots.safe_name("wave/left arm") == "wave_left_arm"
-    assert plots.safe_name("../..") == "unnamed"
+    assert fileio.safe_name("wave/left arm") == "wave_left_arm"
+    assert fileio.safe_name("../..") == "unnamed"
 
 
 @pytest.mark.parametrize("linthresh", [1.0, 1.7, 3.2, 4.6, 5.0, 7.4, 12.0, 33.0, 99.0])

@@ -215,3 +215,39 @@ def test_fit_is_deterministic(demos):
     b = fit_model(demos[:2], seed=5)
     np.testing.assert_array_equal(a.gmm.means, b.gmm.means)
     np.testing.assert_array_equal(a.gmm.covariances, b.gmm.covariances)
+
+
+def test_model_file_keeps_the_recognition_threshold_it_was_written_with(tmp_path, demos):
+    from gesturecli.model import RECOGNITION_CALIBRATION, known_threshold
+
+    fresh = fit_model(demos[:2], seed=3, n_init=2)
+    assert known_threshold(fresh) is None
+    path = tmp_path / "m.h5"
+    storage.write_model(fresh, path)
+    computed = known_threshold(fresh)  # the writer computed it
+    assert computed is not None and computed == recognition_threshold(replace(fresh))
+    with h5py.File(path, "r") as f:
+        assert f["recognition"].attrs["threshold"] == computed
+        assert f["recognition"].attrs["calibration"] == RECOGNITION_CALIBRATION
+    back = storage.read_model(path)
+    assert known_threshold(back) == computed
+    assert known_threshold(replace(back, alpha=0.5)) is None  # a changed model computes its own
+    # A file holding another calibration's threshold: not used, computed again on the same model.
+    with h5py.File(path, "r+") as f:
+        f["recognition"].attrs["calibration"] = "spread=0.1,0.1,0.1;quantile=0.5;samples=10"
+        f["recognition"].attrs["threshold"] = 123.0
+    other = storage.read_model(path)
+    assert known_threshold(other) is None
+    assert recognition_threshold(other) == computed
+
+
+def test_model_files_without_a_stored_threshold_still_read(tmp_path, model):
+    from gesturecli.model import known_threshold
+
+    path = tmp_path / "m.h5"
+    storage.write_model(model, path)
+    with h5py.File(path, "r+") as f:
+        del f["recognition"].attrs["threshold"], f["recognition"].attrs["calibration"]
+    back = storage.read_model(path)
+    assert known_threshold(back) is None
+    assert recognition_threshold(back) == recognition_threshold(replace(model))

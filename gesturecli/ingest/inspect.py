@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gesturecli.display import Table
 from gesturecli.errors import InputError
-from gesturecli.tables import Table
 
 #: What ingest makes of each readable message type.
 READS = {
