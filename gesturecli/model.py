@@ -766,10 +766,31 @@ def recognition_threshold(
         return known_threshold(model)
     s = (spread or RepetitionSpread()).for_model(model.n_demonstrations)
     lls = predicted_repetition_log_likelihoods(model, n_trajectories, s, seed=model.seed)
-    value = float(np.quantile(lls, quantile))
+    value = linear_quantile(lls, quantile)
     if default:
         remember_threshold(model, value)
     return value
+
+
+def linear_quantile(values: np.ndarray, q: float) -> float:
+    """The ``q`` quantile of ``values``, shape (n,), bit for bit ``np.quantile(values, q)``.
+
+    numpy's default ("linear", Hyndman and Fan's method 7): ``v = (n - 1) q`` between the sorted
+    values ``a = x[floor v]`` and ``b = x[floor v + 1]`` with ``g = v - floor v``, written as
+    numpy writes it (``a + (b - a) g``, or ``b - (b - a)(1 - g)`` for ``g >= 0.5``); NaN if any
+    value is NaN. Written out because ``np.quantile`` imports ``numpy.ma`` (a fifth of the
+    command line's start-up) to compute it.
+    """
+    x = np.sort(np.asarray(values, dtype=float).ravel())
+    if x.size == 0 or np.isnan(x[-1]):
+        return float("nan")
+    v = (x.size - 1) * float(q)
+    below = min(int(np.floor(v)), x.size - 1)
+    above = min(below + 1, x.size - 1)
+    g = v - below
+    a, b = x[below], x[above]
+    diff = b - a
+    return float(b - diff * (1 - g) if g >= 0.5 else a + diff * g)
 
 
 #: The calibration the default threshold depends on; a model file keeps its threshold with it,

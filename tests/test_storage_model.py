@@ -7,6 +7,8 @@ from dataclasses import replace
 import h5py
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from synthetic import synthetic_demonstration
 
 from gesturecli import storage
@@ -251,3 +253,18 @@ def test_model_files_without_a_stored_threshold_still_read(tmp_path, model):
     back = storage.read_model(path)
     assert known_threshold(back) is None
     assert recognition_threshold(back) == recognition_threshold(replace(model))
+
+
+@settings(max_examples=300, deadline=None)
+@given(values=st.lists(st.floats(allow_nan=False, width=64, min_value=-1e300, max_value=1e300),
+                       min_size=1, max_size=250),
+       q=st.one_of(st.sampled_from([0.0, 0.05, 0.5, 0.95, 1.0]), st.floats(0.0, 1.0)))
+def test_linear_quantile_is_numpys_bit_for_bit(values, q):
+    """The threshold's quantile (written out to spare importing numpy.ma) equals np.quantile exactly."""
+    from gesturecli.model import linear_quantile
+
+    x = np.asarray(values)
+    expected = float(np.quantile(x, q))
+    got = linear_quantile(x, q)
+    assert got == expected or (np.isnan(got) and np.isnan(expected))
+    assert np.isnan(linear_quantile(np.append(x, np.nan), q))
