@@ -334,11 +334,20 @@ def write_model(model: GestureModel, path: str | Path) -> None:
         If the folder does not exist or is not writable.
     """
     p = Path(path)
+    threshold = _threshold_or_none(model)
     with atomic_path(p, lock=True) as tmp:  # the lock: stale temporaries are only removed under it
-        _write_model_h5(model, tmp)
+        _write_model_h5(model, tmp, threshold)
 
 
-def _write_model_h5(model: GestureModel, path: Path) -> None:
+def _threshold_or_none(model: GestureModel) -> float | None:
+    """The model's recognition threshold, kept in its file; None (not kept) if it cannot be computed."""
+    try:
+        return recognition_threshold(model)
+    except GestureError:  # a model GMR cannot reproduce: reading it again will say why
+        return None
+
+
+def _write_model_h5(model: GestureModel, path: Path, threshold: float | None) -> None:
     h5py = _h5py()
     with h5py.File(path, "w") as f:
         _write_model_attrs(f, model)
@@ -350,8 +359,9 @@ def _write_model_h5(model: GestureModel, path: Path) -> None:
         rec = f.create_group("recognition")
         rec.create_dataset("reference_log_likelihoods",
                            data=np.asarray(model.reference_log_likelihoods, dtype=float))
-        rec.attrs["threshold"] = recognition_threshold(model)
-        rec.attrs["calibration"] = RECOGNITION_CALIBRATION
+        if threshold is not None:
+            rec.attrs["threshold"] = threshold
+            rec.attrs["calibration"] = RECOGNITION_CALIBRATION
         if model.bic is not None:
             _write_bic(f, model.bic)
         _write_history(f.create_group("history"), model.history, sdt)
