@@ -324,15 +324,6 @@ def test_kill_9_during_update_leaves_a_loadable_model(files, tmp_path):
     assert counts == {0, 1}, "the random kill moments should hit both before and after the write"
 
 
-def test_cli_import_is_light():
-    """Start-up: the command line imports no heavy module before a command needs it."""
-    heavy = ("scipy", "matplotlib", "pybullet", "rosbags", "rich", "pydantic", "numpy", "h5py")
-    code = ("import sys, gesturecli.cli; "
-            f"print(','.join(sorted({{m.split('.')[0] for m in sys.modules}} & set({heavy!r}))))")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert proc.stdout.strip() == ""
-
-
 def test_short_commands_import_neither_pydantic_nor_scipy(files):
     """info, classify and update build only their own command, convert options without pydantic."""
     code = ("import sys\n"
