@@ -406,7 +406,7 @@ def _timings_table(summary) -> Table:
 
 def model_summary(model: GestureModel, path: str = "") -> dict[str, Any]:
     """A JSON-ready summary of a model (what ``gesturecli info --json`` prints)."""
-    from gesturecli.model import recognition_threshold
+    from gesturecli.recognition import recognition_threshold
 
     lat = model.latent
     total = float(np.sum(lat.eigenvalues))

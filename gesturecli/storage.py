@@ -41,15 +41,8 @@ from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by oth
 )
 from gesturecli.gmm import GMM, reg_diagonal
 from gesturecli.latent import LatentSpace
-from gesturecli.model import (
-    RECOGNITION_CALIBRATION,
-    BICTable,
-    GestureModel,
-    HistoryEntry,
-    Trajectory,
-    recognition_threshold,
-    remember_threshold,
-)
+from gesturecli.model import BICTable, GestureModel, HistoryEntry, Trajectory
+from gesturecli.recognition import RECOGNITION_CALIBRATION, recognition_threshold, remember_threshold
 
 DEMO_FORMAT = "gesturecli-demonstration"
 DEMO_FORMAT_VERSION = 1

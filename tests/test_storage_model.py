@@ -14,7 +14,8 @@ from synthetic import synthetic_demonstration
 from gesturecli import storage
 from gesturecli.demonstration import Demonstration, resample
 from gesturecli.errors import DataError, InputError, OutputError
-from gesturecli.model import fit_model, recognition_threshold, reproduce
+from gesturecli.model import fit_model, reproduce
+from gesturecli.recognition import recognition_threshold
 
 
 @pytest.fixture(scope="module")
@@ -220,7 +221,7 @@ def test_fit_is_deterministic(demos):
 
 
 def test_model_file_keeps_the_recognition_threshold_it_was_written_with(tmp_path, demos):
-    from gesturecli.model import RECOGNITION_CALIBRATION, known_threshold
+    from gesturecli.recognition import RECOGNITION_CALIBRATION, known_threshold
 
     fresh = fit_model(demos[:2], seed=3, n_init=2)
     assert known_threshold(fresh) is None
@@ -244,7 +245,7 @@ def test_model_file_keeps_the_recognition_threshold_it_was_written_with(tmp_path
 
 
 def test_model_files_without_a_stored_threshold_still_read(tmp_path, model):
-    from gesturecli.model import known_threshold
+    from gesturecli.recognition import known_threshold
 
     path = tmp_path / "m.h5"
     storage.write_model(model, path)
@@ -261,7 +262,7 @@ def test_model_files_without_a_stored_threshold_still_read(tmp_path, model):
        q=st.one_of(st.sampled_from([0.0, 0.05, 0.5, 0.95, 1.0]), st.floats(0.0, 1.0)))
 def test_linear_quantile_is_numpys_bit_for_bit(values, q):
     """The threshold's quantile (written out to spare importing numpy.ma) equals np.quantile exactly."""
-    from gesturecli.model import linear_quantile
+    from gesturecli.recognition import linear_quantile
 
     x = np.asarray(values)
     expected = float(np.quantile(x, q))
