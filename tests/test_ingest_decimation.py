@@ -9,6 +9,7 @@ from dataclasses import replace
 import ingest_helpers as H
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from gesturecli.errors import DataError
 from gesturecli.ingest import joint_angles as kin
@@ -153,14 +154,14 @@ def test_decimated_ingest_memory_does_not_grow(long_bag, tmp_path):
     bag, theta = long_bag
     short = H.write_segment_bag(tmp_path / "short", theta[:1000])
     peaks = []
-    for path in (short, bag):
+    for path in (short, short, bag):  # the first run warms one-time caches (imports, typestores)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             tracemalloc.start()
             ingest([path], steps=100, capacity=300, heading="world")
             peaks.append(tracemalloc.get_traced_memory()[1])
             tracemalloc.stop()
-    per_message = (peaks[1] - peaks[0]) / ((4000 - 1000) * 8)
+    per_message = (peaks[2] - peaks[1]) / ((4000 - 1000) * 8)
     assert per_message < 5, (peaks, per_message)  # undecimated: about 75 bytes per message
 
 
@@ -187,3 +188,47 @@ def test_split_bags_decimated_on_one_clock(tmp_path):
     assert dec.demonstration.metadata["sample_rate_hz"] < 50.0
     err = np.max(np.abs(dec.demonstration.angles - full.demonstration.angles))
     assert 0 < err < 1e-2, err
+
+
+def _messy_stream(rng, n: int):
+    """Times (ns) with jitter, gaps, repeats and a step back; quaternions with NaN and zero rows."""
+    steps = rng.choice([10_000_000, 10_000_000, 9_000_000, 11_000_000, 50_000_000, 0], size=n,
+                       p=[0.5, 0.2, 0.1, 0.1, 0.05, 0.05])
+    ns = 1_700_000_000 * 10**9 + np.cumsum(steps).astype(np.int64)
+    if n > 10:
+        ns[rng.integers(5, n)] -= 30_000_000  # one sample going backwards
+    quat = Rotation.random(n, random_state=int(rng.integers(1 << 30))).as_quat()
+    quat[rng.random(n) < 0.03] = np.nan
+    quat[rng.random(n) < 0.03] = 0.0
+    return ns, quat
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_vectorised_accumulator_equals_the_per_sample_one(seed):
+    """extend() in blocks of random sizes gives what appending one sample at a time gave, exactly."""
+    from decimation_reference import ReferenceAccumulator
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(50, 3000))
+    capacity, head = int(rng.integers(64, 400)), [None, 0, 10][seed % 3]
+    ns, quat = _messy_stream(rng, n)
+    ref, new, one = (cls(capacity, head=head) for cls in (ReferenceAccumulator, DecimatingAccumulator,
+                                                             DecimatingAccumulator))
+    for k in range(n):
+        ref.append(int(ns[k]), quat[k])
+        one.append(int(ns[k]), quat[k])
+    cuts = np.unique(np.r_[0, rng.integers(0, n, 6), n])
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        new.extend(ns[a:b], quat[a:b])
+    want = ref.arrays(int(ns[0]))
+    assert len(new) == len(one) == len(ref) == n
+    for got in (new.arrays(int(ns[0])), one.arrays(int(ns[0]))):
+        for x, y in zip(got[:3], want[:3]):
+            np.testing.assert_array_equal(x, y)
+        if want[3] is None:
+            assert got[3] is None
+            continue
+        for name in ("step", "invalid", "repeated", "backwards", "samples"):
+            assert getattr(got[3], name) == getattr(want[3], name), name
+        for name in ("gap_time", "gap_duration", "gap_place"):
+            np.testing.assert_array_equal(getattr(got[3], name), getattr(want[3], name))

@@ -234,15 +234,23 @@ def test_bag_imu_streams(tmp_path, rots, ros2, storage):
 
 @pytest.mark.parametrize("ros2", [False, True])
 def test_raw_imu_decoder_matches_rosbags(ros2):
+    """The vectorised decoder on one batch of every frame_id length (CDR alignment of the float64)."""
+    from gesturecli.ingest.imuraw import decode_imu
+
     ts = H._typestore(ros2)
-    dec = rosbag._ImuDecoder(ros2)
-    for n in range(0, 12):  # every frame_id length: CDR alignment of the float64 fields
+    raws, want = [], []
+    for n in range(0, 12):
         frame = "f" * n
-        msg = H.imu_message(ts, 12, 345, frame, [0.1, -0.2, 0.3, 0.9], cov0=-1.0)
-        raw = ts.serialize_cdr(msg, rosbag.IMU_TYPE) if ros2 else ts.serialize_ros1(msg, rosbag.IMU_TYPE)
-        sec, nsec, fid, values = dec(raw)
-        assert (sec, nsec, fid.decode()) == (12, 345, frame)
-        assert values == (0.1, -0.2, 0.3, 0.9, -1.0)
+        msg = H.imu_message(ts, 12 + n, 345, frame, [0.1, -0.2, 0.3, 0.9], cov0=-1.0)
+        raws.append(bytes(ts.serialize_cdr(msg, rosbag.IMU_TYPE) if ros2 else ts.serialize_ros1(msg, rosbag.IMU_TYPE)))
+        want.append(((12 + n) * 10**9 + 345, frame.encode(), (0.1, -0.2, 0.3, 0.9, -1.0)))
+    raws.append(raws[3] + b"\x00")  # not the fixed layout: left to rosbags
+    size = np.array([len(r) for r in raws])
+    block = decode_imu(np.frombuffer(b"".join(raws), dtype=np.uint8), np.r_[0, np.cumsum(size)[:-1]], size, ros2)
+    assert block.ok.tolist() == [True] * 12 + [False]
+    got = [(int(block.header_ns[i]), block.frames[block.frame[i]], tuple(block.values[i].tolist()))
+           for i in range(12)]
+    assert got == want
 
 
 def test_bag_one_topic_several_frame_ids(tmp_path, rots):

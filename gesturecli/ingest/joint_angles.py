@@ -507,6 +507,42 @@ def hinge_cross_talk(relative: Rotation, joint, psi: float) -> np.ndarray:
     return euler[:, joint.angle_index(_cross_axis(joint))]
 
 
+def _compose_quat(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Unit quaternion of the rotation ``p * q`` (scalar-last, broadcast), as scipy composes and normalises."""
+    cross = np.cross(p[..., :3], q[..., :3])
+    xyz = [p[..., 3] * q[..., i] + q[..., 3] * p[..., i] + cross[..., i] for i in range(3)]
+    w = p[..., 3] * q[..., 3] - p[..., 0] * q[..., 0] - p[..., 1] * q[..., 1] - p[..., 2] * q[..., 2]
+    out = np.stack([*xyz, w], axis=-1)
+    return out / np.linalg.norm(out, axis=-1)[..., None]
+
+
+def hinge_cross_talk_grid(relative: Rotation, joint, psis: np.ndarray) -> np.ndarray:
+    """:func:`hinge_cross_talk` for several headings at once.
+
+    The conjugation ``Rz(psi)^T R12 Rz(psi)`` is composed with numpy by
+    scipy's own formula and normalisation, so each row equals
+    :func:`hinge_cross_talk` of its ``psi`` bit for bit, without one scipy
+    composition per heading.
+
+    Parameters
+    ----------
+    relative : Rotation, length T
+    joint : JointSpec
+    psis : ndarray, shape (P,)
+        Radians.
+
+    Returns
+    -------
+    ndarray, shape (P, T)
+        Radians.
+    """
+    h = np.stack([_about_z(float(p)).as_quat() for p in psis])[:, None, :]
+    h_inv = h * np.array([-1.0, -1.0, -1.0, 1.0])
+    quat = _compose_quat(_compose_quat(h_inv, relative.as_quat()[None, :, :]), h)
+    euler = cardan_angles(Rotation(quat.reshape(-1, 4), normalize=False), joint.sequence)
+    return euler[:, joint.angle_index(_cross_axis(joint))].reshape(len(psis), -1)
+
+
 def hinge_flexion(relative: Rotation, joint, psi: float) -> np.ndarray:
     """The robot flexion angle (sign applied, radians) of a hinge for the heading ``psi``; shape (T,)."""
     h = _about_z(psi)
@@ -565,7 +601,8 @@ def heading_from_hinges(relatives: Mapping[str, Rotation], skeleton: Skeleton,
         return np.concatenate([hinge_cross_talk(relatives[j.name], j, psi) for j in joints])
 
     def fit(joints) -> float:
-        costs = [float(np.sum(residuals(p, joints) ** 2)) for p in grid]
+        cross = np.concatenate([hinge_cross_talk_grid(relatives[j.name], j, grid) for j in joints], axis=1)
+        costs = [float(np.sum(row ** 2)) for row in cross]
         start = float(grid[int(np.argmin(costs))])
         psi = float(least_squares(lambda p: residuals(p[0], joints), [start], xtol=1e-15, ftol=1e-15,
                                   gtol=1e-15).x[0])

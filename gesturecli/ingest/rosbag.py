@@ -45,8 +45,6 @@ from gesturecli.ingest.streams import DecimatingAccumulator, JointStream, Orient
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
-#: Bytes of an Imu message after its header (4 + 9 + 3 + 9 + 3 + 9 float64).
-_IMU_TAIL = 8 * 37
 _PROGRESS_EVERY = 20000
 
 Progress = Callable[[int, int], None]
@@ -85,31 +83,6 @@ def _why(exc: Exception) -> str:
     return text.splitlines()[0][:200]
 
 
-class _ImuDecoder:
-    """Decodes (stamp, orientation, covariance[0], frame_id) from raw Imu bytes."""
-
-    def __init__(self, ros2: bool) -> None:
-        self.ros2 = ros2
-
-    def __call__(self, raw: bytes) -> tuple[int, int, bytes, tuple]:
-        if self.ros2:
-            endian = "<" if raw[1] == 1 else ">"
-            sec, nsec, n = struct.unpack_from(endian + "iII", raw, 4)
-            frame = bytes(raw[16:16 + n]).rstrip(b"\x00")
-            pos = 12 + n
-            pos = (pos + 7) & ~7
-            if len(raw) != 4 + pos + _IMU_TAIL:
-                raise ValueError(f"Imu message of {len(raw)} bytes, expected {4 + pos + _IMU_TAIL}")
-            values = struct.unpack_from(endian + "5d", raw, 4 + pos)
-        else:
-            sec, nsec, n = struct.unpack_from("<III", raw, 4)
-            frame = bytes(raw[16:16 + n])
-            if len(raw) != 16 + n + _IMU_TAIL:
-                raise ValueError(f"Imu message of {len(raw)} bytes, expected {16 + n + _IMU_TAIL}")
-            values = struct.unpack_from("<5d", raw, 16 + n)
-        return sec, nsec, frame, values
-
-
 def _decode_slow(reader, raw: bytes, msgtype: str) -> tuple[int, int, bytes, tuple]:
     msg = reader.deserialize(raw, msgtype)
     o = msg.orientation
@@ -134,16 +107,14 @@ class _ImuAccumulator:
         self.count = 0
         self.bounded = DecimatingAccumulator(capacity) if capacity else None
 
-    def add(self, stamp: int, quat: tuple) -> None:
-        """Append one message's time (ns) and quaternion."""
+    def extend(self, stamps: np.ndarray, quat: np.ndarray) -> None:
+        """Append messages' times (ns), shape (k,), and quaternions, shape (k, 4)."""
         if self.bounded is not None:
-            self.bounded.append(stamp, quat)
+            self.bounded.extend(stamps, quat)
         else:
-            self.ns.append(stamp)
-            self.quat.extend(quat)
+            self.ns.frombytes(np.ascontiguousarray(stamps, dtype=np.int64).tobytes())
+            self.quat.frombytes(np.ascontiguousarray(quat, dtype=np.float64).tobytes())
 
-
-_NAN4 = (float("nan"),) * 4
 
 
 def read_imu_streams(path: str | Path, *, topics: list[str] | None = None,
@@ -293,6 +264,28 @@ class Stamper:
             raise InputError(f"--rate must be a positive number of messages per second, got {rate}")
         self.clock, self.rate, self.start_ns = clock, rate, start_ns
 
+    def many(self, header_ns: np.ndarray, rec_ns: np.ndarray, first: int) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`__call__` of consecutive messages ``first``, ``first + 1``, ... of a stream.
+
+        Parameters
+        ----------
+        header_ns, rec_ns : ndarray of int64, shape (k,)
+        first : int
+
+        Returns
+        -------
+        stamps : ndarray of int64, shape (k,)
+        zero : ndarray of bool, shape (k,)
+        """
+        k = header_ns.shape[0]
+        if self.rate is not None:
+            count = np.arange(first, first + k, dtype=np.float64)
+            return self.start_ns + np.rint(count * 1e9 / self.rate).astype(np.int64), np.zeros(k, dtype=bool)
+        if self.clock == "record":
+            return rec_ns.copy(), np.zeros(k, dtype=bool)
+        zero = (header_ns == 0) if self.clock == "auto" else np.zeros(k, dtype=bool)
+        return np.where(zero, rec_ns, header_ns), zero
+
     def __call__(self, header_ns: int, rec_ns: int, count: int) -> tuple[int, bool]:
         """(time in ns, whether the record time stood in for a zero header stamp)."""
         if self.rate is not None:
@@ -318,38 +311,36 @@ class Stamper:
 
 def _read_imu(reader, path: Path, conns, progress, done: list,
               capacity: int | None = None, stamper: Stamper | None = None) -> list[OrientationStream]:
+    from gesturecli.ingest.imuraw import raw_batches
+
     total = sum(c.msgcount for c in conns)
     start_ns = int(reader.start_time)
     stamper = stamper or Stamper(start_ns=start_ns)
-    fast = _ImuDecoder(ros2=reader.is2)
-    decoders: dict[int, Callable] = {}
+    fast: dict[int, bool] = {}
+    frames: dict[bytes, int] = {}
     streams: dict[tuple[str, bytes], _ImuAccumulator] = {}
-    for conn, rec_ns, raw in reader.messages(connections=conns):
-        cid = id(conn)
-        decode = decoders.get(cid)
-        if decode is None:
-            decode = decoders[cid] = _choose_decoder(reader, fast, raw, conn.msgtype)
-        sec, nsec, frame, values = decode(raw)
-        key = (conn.topic, frame)
-        acc = streams.get(key)
-        if acc is None:
-            acc = streams[key] = _ImuAccumulator(capacity)
-        stamp, zero = stamper(sec * 1_000_000_000 + nsec, rec_ns, acc.count)
-        acc.count += 1
-        acc.zero_stamps += zero  # publisher left header.stamp empty: the record time stands in
-        if values[4] == -1.0:  # orientation_covariance[0] = -1: no orientation estimate
-            acc.add(stamp, _NAN4)
-            acc.flagged += 1
-        else:
-            acc.add(stamp, values[:4])
-        done[0] += 1
+    first: dict[tuple[str, bytes], int] = {}  # record time of each stream's first message
+    topics = sorted({c.topic for c in conns})
+    topic_of = np.asarray([topics.index(c.topic) for c in conns], dtype=np.int64)
+    for batch in raw_batches(reader, conns):
+        header_ns, frame, values = _decode_batch(reader, batch, conns, fast, frames, done)
+        names = list(frames)
+        for rows in _groups(topic_of[batch.conn], frame):
+            key = (conns[int(batch.conn[rows[0]])].topic, names[int(frame[rows[0]])])
+            acc = streams.get(key)
+            if acc is None:
+                acc = streams[key] = _ImuAccumulator(capacity)
+                first[key] = int(batch.rec_ns[rows[0]])
+            _add_messages(acc, stamper, header_ns[rows], batch.rec_ns[rows], values[rows])
+        done[0] += len(batch)
         if progress is not None and done[0] % _PROGRESS_EVERY == 0:
             progress(done[0], total)
     if progress is not None:
         progress(done[0], total)
     per_topic = streams_per_topic(streams)
-    return [_imu_stream(path, topic, frame, acc, start_ns, per_topic[topic] > 1, stamper)
-            for (topic, frame), acc in streams.items()]
+    order = sorted(streams, key=first.__getitem__)  # as the bag's messages come, whatever the batches
+    return [_imu_stream(path, topic, frame, streams[(topic, frame)], start_ns, per_topic[topic] > 1, stamper)
+            for topic, frame in order]
 
 
 def streams_per_topic(keys) -> dict[str, int]:
@@ -360,18 +351,74 @@ def streams_per_topic(keys) -> dict[str, int]:
     return per_topic
 
 
-def _choose_decoder(reader, fast: _ImuDecoder, raw: bytes, msgtype: str) -> Callable:
-    """The raw decoder if it agrees with rosbags on this message, else rosbags."""
+def _groups(major: np.ndarray, minor: np.ndarray) -> list[np.ndarray]:
+    """Row indices of each distinct (major, minor) pair, rows in order, pairs by first row."""
+    if not major.size:
+        return []
+    key = major * (int(minor.max()) + 1) + minor
+    order = np.argsort(key, kind="stable")
+    cuts = np.flatnonzero(np.diff(key[order])) + 1
+    groups = np.split(order, cuts)
+    groups.sort(key=lambda rows: int(rows[0]))
+    return groups
+
+
+def _add_messages(acc: _ImuAccumulator, stamper: Stamper, header_ns: np.ndarray, rec_ns: np.ndarray,
+                  values: np.ndarray) -> None:
+    """Append decoded messages (header stamps, record times (ns), shape (k,); values, shape (k, 5)).
+
+    A message whose ``orientation_covariance[0]`` is -1 has no orientation estimate: NaN.
+    """
+    stamps, zero = stamper.many(header_ns, rec_ns, acc.count)
+    acc.count += stamps.shape[0]
+    acc.zero_stamps += int(np.count_nonzero(zero))  # publisher left header.stamp empty: record time
+    flagged = values[:, 4] == -1.0
+    quat = values[:, :4].copy()
+    quat[flagged] = np.nan
+    acc.flagged += int(np.count_nonzero(flagged))
+    acc.extend(stamps, quat)
+
+
+def _decode_batch(reader, batch, conns, fast: dict, frames: dict, done: list):
+    """(header stamps (ns), frame codes in ``frames``, values (m, 5)) of a batch of Imu messages.
+
+    The vectorised decoder (:func:`.imuraw.decode_imu`) is used for a
+    connection when it agrees exactly with ``rosbags``' deserialiser on the
+    connection's first message (``fast`` remembers the verdict); other
+    connections, and messages outside the fixed layout, are deserialised by
+    ``rosbags``.
+    """
+    from gesturecli.ingest.imuraw import decode_imu
+
+    block = decode_imu(batch.buf, batch.start, batch.size, bool(reader.is2))
+    codes = np.asarray([frames.setdefault(f, len(frames)) for f in block.frames] or [0], dtype=np.int64)
+    frame, header_ns, values = codes[block.frame], block.header_ns, block.values
+    use = np.zeros(len(batch), dtype=bool)
+    for k in np.unique(batch.conn).tolist():
+        mine = batch.conn == k
+        if k not in fast:
+            fast[k] = _agrees(reader, batch, block, int(np.argmax(mine)), conns[k].msgtype)
+        use |= mine & fast[k]
+    for i in np.flatnonzero(~(use & block.ok)).tolist():
+        msgtype = conns[int(batch.conn[i])].msgtype
+        try:
+            sec, nsec, fid, vals = _decode_slow(reader, batch.message(i), msgtype)
+        except Exception as exc:
+            done[0] += i
+            raise ValueError(f"{batch.size[i]} bytes that {msgtype} does not deserialise ({_why(exc)})") from None
+        header_ns[i], frame[i], values[i] = sec * 1_000_000_000 + nsec, frames.setdefault(fid, len(frames)), vals
+    return header_ns, frame, values
+
+
+def _agrees(reader, batch, block, i: int, msgtype: str) -> bool:
+    """Whether the vectorised decode of message ``i`` equals ``rosbags``' deserialisation."""
     try:
-        slow = _decode_slow(reader, raw, msgtype)
+        sec, nsec, fid, vals = _decode_slow(reader, batch.message(i), msgtype)
     except Exception as exc:
         raise InputError(f"cannot deserialise {msgtype}: {_why(exc)}") from None
-    try:
-        if fast(raw) == slow:
-            return fast
-    except (ValueError, struct.error, IndexError):
-        pass
-    return lambda r: _decode_slow(reader, r, msgtype)
+    return bool(block.ok[i]) and (int(block.header_ns[i]) == sec * 1_000_000_000 + nsec
+                                  and block.frames[int(block.frame[i])] == fid
+                                  and tuple(block.values[i].tolist()) == vals)
 
 
 def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, start_ns: int,

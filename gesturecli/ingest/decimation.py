@@ -1,0 +1,269 @@
+"""Bounded decimation of long orientation streams, vectorised (bag Imu streams with ``--steps`` > 0).
+
+:class:`DecimatingAccumulator` keeps any stream in at most ``capacity``
+rows, evenly spaced by sample number, and what needs the native rate in a
+:class:`NativeRate`. Samples are added in blocks (:meth:`~DecimatingAccumulator.extend`)
+and cleaned with numpy, with the same result as adding them one at a time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Samples :meth:`DecimatingAccumulator.append` holds before cleaning them as one block.
+_PENDING = 1024
+
+
+@dataclass(frozen=True)
+class NativeRate:
+    """What a decimated stream keeps of its native rate (``info["native"]``).
+
+    Attributes
+    ----------
+    step : float
+        Nominal sample period of the whole stream (s): the mean step outside gaps, refined
+        by the span as :func:`~.joint_angles.nominal_step` refines its median step.
+    gap_time, gap_duration : ndarray, shape (g,)
+        Time (s, on the stream's clock) of the valid sample before each native step longer
+        than the gap threshold, and that step.
+    gap_place : ndarray of int, shape (g,)
+        Message number of the sample before each gap.
+    invalid : tuple of (int, int, str)
+        Samples with a NaN or zero-norm quaternion: count, first place, ``"NaN"`` or ``"zero-norm"``.
+    repeated : tuple of (int, int)
+        Repeated timestamps dropped: count and place of the first.
+    backwards : tuple of (int, float, float) or None
+        First time going backwards: place, its time and the previous one (s after the start).
+    samples : int
+        Valid samples of the whole stream.
+    """
+
+    step: float
+    gap_time: np.ndarray
+    gap_duration: np.ndarray
+    gap_place: np.ndarray
+    invalid: tuple = (0, 0, "")
+    repeated: tuple = (0, 0)
+    backwards: tuple | None = None
+    samples: int = 0
+
+
+
+
+class DecimatingAccumulator:
+    """Bounded store of one orientation stream: full rate while short, evenly decimated when long.
+
+    Samples go into buffers of ``capacity`` rows. The first ``capacity``
+    samples are kept raw, so a stream that fits is returned exactly as read.
+    When the buffers fill, the stream is cleaned on the fly (NaN and
+    zero-norm quaternions and repeated timestamps dropped and counted, time
+    checked), its first ``head`` valid samples stay at full rate (the
+    calibration frames), and the others are kept one in ``stride``: when the
+    buffers fill again every other kept sample is dropped and the stride
+    doubles (bounded decimation), so any stream holds at most ``capacity``
+    samples evenly spaced by sample number, plus its last one. What needs
+    the native rate is kept aside in a :class:`NativeRate`: the nominal step
+    and every step longer than ``factor`` of them (the gaps), the counts of
+    dropped samples and the first time going backwards.
+
+    Parameters
+    ----------
+    capacity : int
+        Rows kept (at least 64).
+    head : int, optional
+        Leading valid samples kept at full rate once decimating; default
+        ``min(1000, capacity // 4)`` (10 s at 100 Hz: the calibration frames
+        and the streams' different starts).
+    factor : float
+        A native step longer than ``factor`` nominal steps is a gap
+        (:data:`~.joint_angles.GAP_FACTOR`).
+    """
+
+    def __init__(self, capacity: int, head: int | None = None, factor: float = 1.5) -> None:
+        self.capacity = max(int(capacity), 64)
+        self.head = min(1000, self.capacity // 4) if head is None else min(int(head), self.capacity // 2)
+        self.factor = factor
+        self.ns = np.empty(self.capacity, dtype=np.int64)
+        self.quat = np.empty((self.capacity, 4))
+        self.place = np.empty(self.capacity, dtype=np.int64)
+        self.n = 0          # rows stored
+        self.seen = 0       # samples given
+        self.native: dict | None = None  # the on-the-fly state once decimating
+        self._pending: list = []
+
+    def __len__(self) -> int:
+        return self.seen + len(self._pending)
+
+    def append(self, ns: int, quat) -> None:
+        """Add one sample (time in ns, quaternion ``x y z w``); its place is its 1-based number."""
+        self._pending.append((ns, *quat))
+        if len(self._pending) >= _PENDING:
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._pending:
+            rows, self._pending = self._pending, []
+            ns = np.array([r[0] for r in rows], dtype=np.int64)
+            self.extend(ns, np.array([r[1:] for r in rows], dtype=float).reshape(-1, 4))
+
+    def extend(self, ns: np.ndarray, quat: np.ndarray) -> None:
+        """Add samples: times (ns), shape (k,), quaternions ``x y z w``, shape (k, 4).
+
+        The same as :meth:`append` of each sample in turn; places are the
+        samples' 1-based numbers.
+        """
+        self._flush()
+        ns, quat = np.asarray(ns, dtype=np.int64), np.asarray(quat, dtype=float).reshape(-1, 4)
+        place = np.arange(self.seen + 1, self.seen + ns.shape[0] + 1, dtype=np.int64)
+        self.seen += ns.shape[0]
+        if self.native is None:
+            take = min(self.capacity - self.n, ns.shape[0])
+            end = self.n + take
+            self.ns[self.n:end], self.quat[self.n:end], self.place[self.n:end] = ns[:take], quat[:take], place[:take]
+            self.n = end
+            if take == ns.shape[0]:
+                return
+            ns, quat, place = ns[take:], quat[take:], place[take:]
+            self._start_decimating()
+        self._add_clean(ns, quat, place)
+
+    def _start_decimating(self) -> None:
+        """Clean the raw buffers and set up the native-rate bookkeeping (the median step)."""
+        st = self.native = {"prev": None, "valid": 0, "invalid": [0, 0, ""], "repeated": [0, 0],
+                            "backwards": None, "gaps": [], "stride": 1, "steps": []}
+        ns, quat, place = self.ns[:self.n].copy(), self.quat[:self.n].copy(), self.place[:self.n].copy()
+        self.n = 0
+        self._add_clean(ns, quat, place, collect=True)
+        steps = st.pop("steps")
+        steps = np.concatenate(steps) if steps else np.zeros((0, 3), dtype=np.int64)
+        st["median_ns"] = float(np.median(steps[:, 1] / 1e9)) * 1e9 if steps.shape[0] else 0.0
+        big = steps[:, 1] > 0.9 * self.factor * st["median_ns"]
+        st["gaps"] = [tuple(g) for g in steps[big].tolist()]
+        st["sum"] = int(steps[~big, 1].sum())
+        st["count"] = int(np.count_nonzero(~big))
+
+    def _add_clean(self, ns: np.ndarray, quat: np.ndarray, place: np.ndarray, collect: bool = False) -> None:
+        """Count and drop invalid, repeated and backward samples, record the steps, keep one in stride."""
+        st = self.native
+        norm2 = quat[:, 0] * quat[:, 0] + quat[:, 1] * quat[:, 1] + quat[:, 2] * quat[:, 2] + quat[:, 3] * quat[:, 3]
+        bad = ~np.isfinite(norm2) | (norm2 < 1e-12)
+        if bad.any():
+            first = int(np.argmax(bad))
+            rec = st["invalid"]
+            if not rec[0]:
+                rec[1], rec[2] = int(place[first]), ("zero-norm" if np.isfinite(norm2[first]) else "NaN")
+            rec[0] += int(np.count_nonzero(bad))
+            ns, quat, place = ns[~bad], quat[~bad], place[~bad]
+        if not ns.shape[0]:
+            return
+        ns, quat, place, steps, prev_place = self._accepted(ns, quat, place)
+        if collect:
+            st["steps"].append(np.stack([ns - steps, steps, prev_place], axis=1)[prev_place > 0])
+        elif steps.shape[0]:
+            has = prev_place > 0
+            big = has & (steps > 0.9 * self.factor * st["median_ns"])
+            st["gaps"].extend((int(a), int(b), int(c)) for a, b, c in zip(ns[big] - steps[big], steps[big],
+                                                                          prev_place[big]))
+            st["sum"] += int(steps[has & ~big].sum())
+            st["count"] += int(np.count_nonzero(has & ~big))
+        if ns.shape[0]:
+            st["prev"] = (int(ns[-1]), quat[-1].copy(), int(place[-1]))
+            self._keep(ns, quat, place)
+
+    def _accepted(self, ns, quat, place):
+        """The samples later than every earlier one (others counted as repeated or backwards).
+
+        Returns the accepted samples, their step from the previous accepted
+        one and its place (0 for the very first sample, which has none).
+        """
+        st = self.native
+        prev = st["prev"]
+        before = np.maximum.accumulate(np.r_[prev[0] if prev is not None else ns[0] - 1, ns])[:-1]
+        accept = ns > before
+        if prev is None:
+            accept[0] = True
+        rejected = np.flatnonzero(~accept)
+        if rejected.size:
+            back = rejected[ns[rejected] < before[rejected]]
+            if back.size and st["backwards"] is None:
+                i = int(back[0])
+                st["backwards"] = (int(place[i]), int(ns[i]), int(before[i]))
+            same = rejected[ns[rejected] == before[rejected]]
+            if same.size:
+                rep = st["repeated"]
+                if not rep[0]:
+                    rep[1] = int(place[same[0]])
+                rep[0] += int(same.size)
+        idx = np.flatnonzero(accept)
+        ns, quat, place = ns[idx], quat[idx], place[idx]
+        prev_place = np.r_[prev[2] if prev is not None else 0, place[:-1]]
+        steps = ns - before[idx]
+        return ns, quat, place, steps, prev_place
+
+    def _keep(self, ns: np.ndarray, quat: np.ndarray, place: np.ndarray) -> None:
+        """Store one accepted sample in ``stride`` (all of the first ``head``), halving when full."""
+        st = self.native
+        j = st["valid"] + np.arange(ns.shape[0])
+        st["valid"] += ns.shape[0]
+        cand = np.flatnonzero((j < self.head) | ((j - self.head) % st["stride"] == 0))
+        while cand.size:
+            take = min(self.capacity - self.n, cand.size)
+            rows, end = cand[:take], self.n + take
+            self.ns[self.n:end], self.quat[self.n:end], self.place[self.n:end] = ns[rows], quat[rows], place[rows]
+            self.n, cand = end, cand[take:]
+            if not cand.size:
+                break
+            keep = np.r_[np.arange(self.head), np.arange(self.head, self.n, 2)]
+            k = keep.size
+            self.ns[:k], self.quat[:k], self.place[:k] = self.ns[keep], self.quat[keep], self.place[keep]
+            self.n = k
+            st["stride"] *= 2
+            cand = cand[(j[cand] < self.head) | ((j[cand] - self.head) % st["stride"] == 0)]
+
+    def arrays(self, origin_ns: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, NativeRate | None]:
+        """The stream so far.
+
+        Parameters
+        ----------
+        origin_ns : int
+            Subtracted from the times before turning them into seconds.
+
+        Returns
+        -------
+        time : ndarray, shape (T,)
+            Seconds since ``origin_ns``.
+        quat : ndarray, shape (T, 4)
+        place : ndarray of int, shape (T,), or None
+            Sample numbers of the kept rows (None when nothing was dropped).
+        native : NativeRate or None
+            None when the stream fitted in the buffers (returned as given).
+        """
+        self._flush()
+        n, st = self.n, self.native
+        ns, quat, place = self.ns[:n], self.quat[:n], self.place[:n]
+        if st is None:
+            return (ns - origin_ns) / 1e9, quat.copy(), None, None
+        last = st["prev"]
+        if last is not None and (n == 0 or place[-1] != last[2]):  # keep the last sample
+            ns, quat, place = np.r_[ns, last[0]], np.vstack([quat, last[1]]), np.r_[place, last[2]]
+        time = (ns - origin_ns) / 1e9
+        gaps = np.array([g[:2] for g in st["gaps"]], dtype=np.int64).reshape(-1, 2)
+        gap_time = (gaps[:, 0] - origin_ns) / 1e9
+        gap_duration = (gaps[:, 0] + gaps[:, 1] - origin_ns) / 1e9 - gap_time
+        # the mean step outside gaps (exact integers), then refined like nominal_step
+        step = st["sum"] / st["count"] / 1e9 if st["count"] else st["median_ns"] / 1e9
+        if time.size > 1 and step > 0:
+            count = round(float(time[-1] - time[0]) / step)
+            step = float(time[-1] - time[0]) / count if count > 0 else step
+        back = st["backwards"]
+        if back is not None:
+            t0 = float(time[0]) if time.size else 0.0
+            back = (back[0], (back[1] - origin_ns) / 1e9 - t0, (back[2] - origin_ns) / 1e9 - t0)
+        big = gap_duration > self.factor * step
+        native = NativeRate(step=step, gap_time=gap_time[big], gap_duration=gap_duration[big],
+                            gap_place=np.array([g[2] for g in st["gaps"]], dtype=np.int64)[big],
+                            invalid=tuple(st["invalid"]), repeated=tuple(st["repeated"]),
+                            backwards=back, samples=st["valid"])
+        return time, quat.copy(), place.copy(), native
