@@ -926,12 +926,16 @@ def ingest_command(
         "ExperimentalSensor) or TOML [sensors] table.")] = None,
     topic: Annotated[Optional[list[str]], typer.Option(
         "--topic", metavar="TOPIC", help="Read only this bag topic (repeatable); see gesturecli inspect.")] = None,
+    jobs: Annotated[Optional[int], typer.Option(
+        "--jobs", metavar="N", help="Read up to N input files at once, each in its own "
+        "process (default: the number of cores); the result is the same as with --jobs 1.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary or progress bar.")] = False,
 ) -> None:
     """Turn sensor orientation logs or robot joint recordings into a demonstration (paper 3.1)."""
     from gesturecli import storage
     from gesturecli.errors import DataError
     from gesturecli.ingest import pipeline
+    from gesturecli.ingest.parallel import default_jobs
 
     _check_output(output, *inputs, *(calibration or []),
                   Path(skeleton) if skeleton and Path(skeleton).is_file() else None)
@@ -971,6 +975,7 @@ def ingest_command(
         heading=heading, clock=clock, allow_constant=allow_constant,
         trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=progress,
         rename=joint_names, topics=topic or None, sensor_map=sensor_map,
+        jobs=jobs if jobs is not None else default_jobs(),
     )
     try:
         result = pipeline.ingest(inputs, options)
@@ -1115,6 +1120,7 @@ _LIMITS: dict = {
     "camera_distance": (1e-3, 1e3),
     "camera_height": (-1e3, 1e3),
     ("ingest", "steps"): (0, 1_000_000),
+    ("ingest", "jobs"): (1, 1_024),
     ("render", "steps"): (2, 100_000),
     ("reproduce", "steps"): (2, 100_000),
 }

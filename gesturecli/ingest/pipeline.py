@@ -36,7 +36,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from gesturecli.demonstration import Demonstration, resample
-from gesturecli.errors import DataError, InputError
+from gesturecli.errors import DataError, InputError, UsageError
 from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest.skeleton import WORLD, Skeleton, load_skeleton, match_segment, with_heading
 from gesturecli.ingest.streams import (
@@ -126,6 +126,9 @@ class IngestOptions:
     sensor_map : str or Path or None
         ``--sensor-map``: OpenSense XML or TOML ``[sensors]`` file
         (:mod:`.opensense`), entries put before the skeleton's ``[sensors]``.
+    jobs : int
+        Input files read at once, each in its own process (``--jobs``;
+        :func:`read_inputs`); 1 reads them one after the other.
     """
 
     skeleton: object = None
@@ -149,6 +152,7 @@ class IngestOptions:
     rename: object = None
     topics: list | None = None
     sensor_map: object = None
+    jobs: int = 1
 
 
 def stream_capacity(steps: int) -> int | None:
@@ -267,7 +271,7 @@ def _formats(inputs: Sequence[str | Path], fmt: str) -> list[tuple[Path, str]]:
 def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None, rate: float | None = None,
                 skeleton: Skeleton | None = None, progress: Progress | None = None,
                 capacity: int | None = None, topics: list[str] | None = None,
-                clock: str = "auto") -> list:
+                clock: str = "auto", jobs: int = 1) -> list:
     """Read every input with the reader of its format.
 
     capacity : int, optional
@@ -276,6 +280,11 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
         Bag topics to read (``--topic``).
     clock : str
         Bag clock, see :data:`CLOCKS`; with ``rate`` bags' messages are evenly spaced.
+    jobs : int
+        Read up to this many files at once, each in its own process
+        (:func:`~.parallel.map_in_order`: the same streams, warnings and
+        errors, in input order, as one at a time; no ``progress`` then),
+        when the inputs total :data:`~.parallel.MIN_POOL_BYTES` or more.
 
     Returns
     -------
@@ -290,40 +299,13 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
     InputError
         When the inputs mix orientations and joint angles, or a reader fails.
     """
-    from gesturecli.ingest import csvfmt, mvnx, rosbag, xsens
+    from gesturecli.ingest import parallel as par
 
-    streams: list = []
-    for path, fmt in formats:
-        if fmt == "xsens":
-            streams.append(xsens.read_mtmanager(path, rate=rate))
-        elif fmt == "mvnx":
-            select = None
-            if skeleton is not None:
-                def select(label, _s=skeleton):
-                    return match_segment(_s, [label]) is not None
-            streams.extend(mvnx.read_mvnx(path, select=select))
-        elif fmt == "rosbag":
-            kind = {"kinesthetic": "joints", "sensors": "imu"}.get(modality or "")
-            streams.extend(rosbag.read_bag(path, kind=kind, topics=topics, progress=progress,
-                                           capacity=capacity, clock=clock, rate=rate))
-        elif fmt == "csv":
-            streams.extend(csvfmt.read_orientation_csv(path))
-        elif fmt == "joint-csv":
-            streams.extend(csvfmt.read_joint_csv(path))
-        elif fmt == "bvh":
-            from gesturecli.ingest import bvh
-
-            streams.extend(bvh.read_bvh(path))
-        elif fmt == "xsensdot":
-            from gesturecli.ingest import xsensdot
-
-            streams.append(xsensdot.read_xsensdot(path))
-        elif fmt == "apdm":
-            from gesturecli.ingest import apdm
-
-            streams.extend(apdm.read_apdm(path))
-        else:
-            raise InputError(f"{path}: unknown format {fmt}")
+    if len(formats) < 2 or par.input_bytes([p for p, _ in formats]) < par.MIN_POOL_BYTES:
+        jobs = 1
+    streams = [s for part in par.map_in_order(
+        read_input, formats, jobs, modality=modality, rate=rate, skeleton=skeleton,
+        progress=None if jobs > 1 else progress, capacity=capacity, topics=topics, clock=clock) for s in part]
     if len({type(s) for s in streams}) > 1:
         raise InputError("inputs mix orientation recordings and joint-angle logs; ingest them separately")
     if any(fmt == "xsensdot" for _, fmt in formats):
@@ -331,6 +313,48 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
 
         streams = synchronise(streams)
     return _join_split_recordings(_common_time_origin(streams))
+
+
+def read_input(path: Path, fmt: str, *, modality: str | None = None, rate: float | None = None,
+               skeleton: Skeleton | None = None, progress: Progress | None = None,
+               capacity: int | None = None, topics: list[str] | None = None, clock: str = "auto") -> list:
+    """The streams of one input read by the reader of ``fmt``; options as :func:`read_inputs`.
+
+    Returns
+    -------
+    list of OrientationStream or list of JointStream
+    """
+    from gesturecli.ingest import csvfmt, mvnx, rosbag, xsens
+
+    if fmt == "xsens":
+        return [xsens.read_mtmanager(path, rate=rate)]
+    if fmt == "mvnx":
+        select = None
+        if skeleton is not None:
+            def select(label, _s=skeleton):
+                return match_segment(_s, [label]) is not None
+        return mvnx.read_mvnx(path, select=select)
+    if fmt == "rosbag":
+        kind = {"kinesthetic": "joints", "sensors": "imu"}.get(modality or "")
+        return rosbag.read_bag(path, kind=kind, topics=topics, progress=progress, capacity=capacity,
+                               clock=clock, rate=rate)
+    if fmt == "csv":
+        return csvfmt.read_orientation_csv(path)
+    if fmt == "joint-csv":
+        return csvfmt.read_joint_csv(path)
+    if fmt == "bvh":
+        from gesturecli.ingest import bvh
+
+        return bvh.read_bvh(path)
+    if fmt == "xsensdot":
+        from gesturecli.ingest import xsensdot
+
+        return [xsensdot.read_xsensdot(path)]
+    if fmt == "apdm":
+        from gesturecli.ingest import apdm
+
+        return apdm.read_apdm(path)
+    raise InputError(f"{path}: unknown format {fmt}")
 
 
 def _common_time_origin(streams: list) -> list:
@@ -580,9 +604,11 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
         raise InputError(f"--clock must be one of {', '.join(CLOCKS)}, got {opts.clock!r}")
     if opts.rate is not None and not (np.isfinite(opts.rate) and opts.rate > 0):
         raise InputError(f"--rate must be a positive number (Hz), got {opts.rate}")
+    if opts.jobs < 1:
+        raise UsageError(f"--jobs must be 1 or more, got {opts.jobs}")
     streams = read_inputs(formats, modality=opts.modality, rate=opts.rate, skeleton=skel,
                           progress=opts.progress, capacity=capacity, topics=opts.topics,
-                          clock=opts.clock)
+                          clock=opts.clock, jobs=opts.jobs)
     if opts.topics and not any(fmt == "rosbag" for _, fmt in formats):
         warnings.warn("--topic applies to ROS bags only; no input is a bag", stacklevel=2)
     if streams and isinstance(streams[0], JointStream):
@@ -682,7 +708,7 @@ def _neutral_pose(segments: dict, grid: np.ndarray, skel: Skeleton,
         raise DataError(f"--calibration-frames must be 0 (no re-zeroing) or more, got {opts.calibration_frames}")
     if opts.calibration:
         cal_formats = _formats(opts.calibration, opts.fmt)
-        cal_streams = read_inputs(cal_formats, rate=opts.rate, skeleton=skel, clock=opts.clock)
+        cal_streams = read_inputs(cal_formats, rate=opts.rate, skeleton=skel, clock=opts.clock, jobs=opts.jobs)
         cal = kin.align_streams(_segment_streams(cal_streams, skel), max_gap=opts.max_gap)
         frames, pose = cal.time.shape[0], cal.orientations
         what = "file " + ", ".join(str(p) for p, _ in cal_formats)
