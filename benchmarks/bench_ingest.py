@@ -9,7 +9,10 @@ folder with rosbags' writers (ROS 1 ``.bag`` and ROS 2 sqlite3). Rows (see bench
 * peak memory (max RSS of a fresh process) of ``ingest`` on a bag and on one 10 times
   longer, against a reader that keeps the deserialised messages in a list. With ``steps=100``
   the Imu streams are bounded (decimated past 20000 samples), so the ROS 2 figure should
-  stay flat; the ROS 1 one still grows by rosbags' own index of the bag (~150 bytes/message).
+  stay flat; the ROS 1 one still grows by rosbags' own index of the bag (~150 bytes/message);
+* the markdown section: each reader's Python-traced peak on a recording and on one 10 times
+  longer (:mod:`reader_memory`), per time step, beside the bytes per time step of what it
+  returns (its output arrays).
 """
 
 from __future__ import annotations
@@ -188,6 +191,58 @@ def peak_rss_mib(path: Path, mode: str) -> float:
     return float(json.loads(out.stdout.strip().splitlines()[-1]))
 
 
+#: Reader memory figures of the last run, for :func:`markdown`.
+_READER_MEMORY: list[tuple] = []
+READER_FORMATS = ("xsens", "csv", "joint-csv", "mvnx", "jointstate", "ingest-xsens-100", "ingest-xsens-0")
+
+
+def reader_memory(folder: Path, rows: int) -> list[tuple]:
+    """(format, peak 1x, peak 10x, output 10x, time steps 1x, 10x) of each reader and ingest."""
+    import reader_memory as rm
+
+    out = []
+    for fmt in READER_FORMATS:
+        peaks, sizes = [], []
+        for n in (rows, 10 * rows):
+            path = rm.write_recording(folder / f"{fmt}-{n}", fmt, n)
+            if fmt.startswith("ingest"):
+                import ingest_helpers as H
+
+                H.mapping_toml(path.parent / "lab.toml")
+            peak, size = rm.measure(fmt, path)
+            peaks.append(peak)
+            sizes.append(size)
+        out.append((fmt, peaks[0], peaks[1], sizes[1], rows, 10 * rows))
+    return out
+
+
+def markdown() -> str:
+    """The reader memory table of the last run."""
+    if not _READER_MEMORY:
+        return ""
+    names = {"xsens": "MT Manager export (1 sensor)", "csv": "orientation CSV (8 segments)",
+             "joint-csv": "joint CSV (16 joints)", "mvnx": "MVNX (9 segments)",
+             "jointstate": "JointState bag (7 joints, ROS 2)",
+             "ingest-xsens-100": "ingest, 8 MT Manager exports, --steps 100",
+             "ingest-xsens-0": "ingest, 8 MT Manager exports, --steps 0"}
+    lines = ["## Reader memory against the recording's length", "",
+             "Python-traced peak (tracemalloc, fresh process, after a warm-up read) of each reader on a "
+             "synthetic recording and on one 10 times longer. *Growth* is the extra peak per extra time "
+             "step; *output* is the bytes per time step of the arrays returned (time, values, places; "
+             "for ingest the demonstration). A ratio near 1 means the reader holds little beyond what it "
+             "returns.", "",
+             "| reader | time steps | peak 1x | peak 10x | growth (bytes/step) | output (bytes/step) "
+             "| growth / output |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
+    for fmt, p1, p10, size, n1, n10 in _READER_MEMORY:
+        growth = (p10 - p1) / (n10 - n1)
+        per = size / n10
+        ratio = f"{growth / per:.2f}" if per >= 1 else "n/a (output fixed)"
+        lines.append(f"| {names.get(fmt, fmt)} | {n1} / {n10} | {p1 / 2**20:.2f} MiB | {p10 / 2**20:.2f} MiB | "
+                     f"{growth:.0f} | {per:.1f} | {ratio} |")
+    return "\n".join(lines) + "\n"
+
+
 def run(quick: bool = False) -> list[dict]:
     seconds = 60.0 if quick else 300.0
     repeat = 3 if quick else 5
@@ -236,6 +291,7 @@ def run(quick: bool = False) -> list[dict]:
                             ", about 150 of them rosbags' own in-memory index of the ROS 1 bag, which "
                             "gesturecli cannot bound")),
             })
+        _READER_MEMORY[:] = reader_memory(folder / "readers", 1000 if quick else 3000)
     return rows
 
 

@@ -176,12 +176,7 @@ def _parse_hierarchy(path: Path, lines: list[str]) -> tuple[list[BvhJoint], int]
     stack: list[int] = []       # open blocks: joint index, or -2 for an End Site
     pending: dict | None = None  # a ROOT/JOINT/End Site waiting for its '{'
     column = 0
-    k = 0
-    while k < len(lines) and not lines[k].strip():
-        k += 1
-    if k == len(lines) or lines[k].strip().upper() != "HIERARCHY":
-        raise InputError(f"{path}: not a BVH file (no HIERARCHY line)")
-    k += 1
+    k = _hierarchy_start(path, lines)
     while k < len(lines):
         words = lines[k].split()
         where = f"{path}, line {k + 1}"
@@ -214,32 +209,52 @@ def _parse_hierarchy(path: Path, lines: list[str]) -> tuple[list[BvhJoint], int]
             if not stack:
                 return [_joint(path, j) for j in joints], k
         elif key == "OFFSET":
-            if not stack or len(words) != 4:
-                raise InputError(f"{where}: OFFSET needs 3 numbers inside a joint")
-            offset = np.array([_number(w, where) for w in words[1:]])
-            if stack[-1] < -1:
-                joints[-2 - stack[-1]]["end"] = offset
-            else:
-                joints[stack[-1]]["offset"] = offset
+            _set_offset(joints, stack, words, where)
         elif key == "CHANNELS":
-            if not stack or stack[-1] < 0 or len(words) < 2:
-                raise InputError(f"{where}: CHANNELS outside a joint")
-            n = int(_number(words[1], where))
-            names = tuple(words[2:])
-            if len(names) != n or not all(c.lower() in _ROTATIONS or c.lower() in _POSITIONS for c in names):
-                raise InputError(f"{where}: CHANNELS {n} must be followed by {n} of Xposition, Yposition, "
-                                 "Zposition, Xrotation, Yrotation, Zrotation")
-            order = [c.lower() for c in names if c.lower() in _ROTATIONS]
-            if len(set(order)) != len(order):
-                raise InputError(f"{where}: a rotation channel is repeated")
-            joint = joints[stack[-1]]
-            joint["channels"], joint["first"] = names, column
-            column += n
+            column = _set_channels(joints, stack, words, where, column)
         elif key == "MOTION":
             break
         else:
             raise InputError(f"{where}: unexpected {words[0]!r} in the hierarchy")
     raise InputError(f"{path}: the hierarchy is not closed (truncated file?)")
+
+
+def _hierarchy_start(path: Path, lines: list[str]) -> int:
+    """Index of the line after ``HIERARCHY`` (blank lines before it skipped)."""
+    k = 0
+    while k < len(lines) and not lines[k].strip():
+        k += 1
+    if k == len(lines) or lines[k].strip().upper() != "HIERARCHY":
+        raise InputError(f"{path}: not a BVH file (no HIERARCHY line)")
+    return k + 1
+
+
+def _set_offset(joints: list[dict], stack: list[int], words: list[str], where: str) -> None:
+    """An ``OFFSET x y z`` line: the open joint's offset, or its End Site's."""
+    if not stack or len(words) != 4:
+        raise InputError(f"{where}: OFFSET needs 3 numbers inside a joint")
+    offset = np.array([_number(w, where) for w in words[1:]])
+    if stack[-1] < -1:
+        joints[-2 - stack[-1]]["end"] = offset
+    else:
+        joints[stack[-1]]["offset"] = offset
+
+
+def _set_channels(joints: list[dict], stack: list[int], words: list[str], where: str, column: int) -> int:
+    """A ``CHANNELS n ...`` line: the open joint's channels from ``column``; returns the next column."""
+    if not stack or stack[-1] < 0 or len(words) < 2:
+        raise InputError(f"{where}: CHANNELS outside a joint")
+    n = int(_number(words[1], where))
+    names = tuple(words[2:])
+    if len(names) != n or not all(c.lower() in _ROTATIONS or c.lower() in _POSITIONS for c in names):
+        raise InputError(f"{where}: CHANNELS {n} must be followed by {n} of Xposition, Yposition, "
+                         "Zposition, Xrotation, Yrotation, Zrotation")
+    order = [c.lower() for c in names if c.lower() in _ROTATIONS]
+    if len(set(order)) != len(order):
+        raise InputError(f"{where}: a rotation channel is repeated")
+    joint = joints[stack[-1]]
+    joint["channels"], joint["first"] = names, column
+    return column + n
 
 
 def _joint(path: Path, raw: dict) -> BvhJoint:

@@ -64,86 +64,109 @@ def read_mvnx(path: str | Path, *, select: Callable[[str], bool] | None = None) 
 
     path = Path(path)
     check_input(path, what="")
-    labels: list[str] = []
-    keep_idx: np.ndarray | None = None
-    version = ""
-    frame_rate = float("nan")
-    skipped: dict[str, int] = {}
-    poses: dict[str, np.ndarray] = {}
-    times = GrowingArray(1)
-    frames_idx = GrowingArray(1, dtype=np.int64)
-    quats: GrowingArray | None = None
-    parents: list = []
-    in_segments = False
-    n_frames = 0
+    state = _MvnxState(path, select)
     try:
         for event, elem in ET.iterparse(str(path), events=("start", "end")):
-            tag = _local(elem.tag)
             if event == "start":
-                parents.append(elem)
-                if tag == "mvnx" and len(parents) == 1:
-                    version = elem.get("version", "")
-                elif len(parents) == 1:
-                    raise InputError(f"{path} is XML but not MVNX (root element <{tag}>)")
-                elif tag == "subject":
-                    try:
-                        frame_rate = float(elem.get("frameRate", "nan"))
-                    except ValueError:
-                        frame_rate = float("nan")
-                elif tag == "segments" and not labels:
-                    in_segments = True
-                elif tag == "segment" and in_segments:
-                    labels.append(elem.get("label", f"segment{len(labels) + 1}"))
-                continue
-            parents.pop()
-            if tag == "segments":
-                in_segments = False
-            elif tag == "frame":
-                kind = elem.get("type", "normal")
-                if kind != "normal":
-                    skipped[kind] = skipped.get(kind, 0) + 1
-                    pose = _pose(elem, len(labels))
-                    if pose is not None:
-                        poses.setdefault(kind, pose)
-                else:
-                    if keep_idx is None:
-                        keep_idx = _selection(labels, select, path)
-                        quats = GrowingArray(4 * len(keep_idx))
-                    _read_frame(elem, labels, keep_idx, quats, times, frames_idx, n_frames, path)
-                    n_frames += 1
-                if parents:
-                    parents[-1].remove(elem)  # drop the frame once read: memory stays flat
-                elem.clear()
+                state.start(elem)
+            else:
+                state.end(elem)
     except ET.ParseError as exc:
         line, col = getattr(exc, "position", (0, 0))
         raise InputError(f"{path}, line {line}, column {col}: XML error ({_reason(exc)}); "
                          "the file is truncated or corrupt") from None
     except OSError as exc:
         raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
-    if not version and not labels:
-        raise InputError(f"{path} is not an MVNX file (no <mvnx> element)")
-    if version not in SUPPORTED_VERSIONS:
-        warnings.warn(f"{path}: MVNX version {version or '?'}, read as version 4 "
-                      f"(supported: {', '.join(SUPPORTED_VERSIONS)})", stacklevel=2)
-    if n_frames == 0 or quats is None:
-        other = f" (only {', '.join(f'{v} {k}' for k, v in skipped.items())} frames)" if skipped else ""
-        raise InputError(f"{path}: no 'normal' frame with segment orientations{other}")
-    q = quats.array().reshape(n_frames, len(keep_idx), 4)
-    t = times.array()[:, 0]
-    place = frames_idx.array()[:, 0]
-    time_source = "time attribute (ms)"
-    if np.isfinite(frame_rate) and frame_rate > 0 and np.all(np.diff(place) > 0):
-        t = place / frame_rate  # the ms attribute is rounded to whole milliseconds
-        time_source = f"frame index at {frame_rate:g} Hz"
-    info = {"reader": "mvnx", "mvnx_version": version, "frame_rate_hz": frame_rate,
-            "frames": n_frames, "time_source": time_source,
-            "skipped_frames": ",".join(f"{k}:{v}" for k, v in skipped.items())}
-    return [
-        OrientationStream(name=labels[i], time=t, quat=q[:, k][:, [1, 2, 3, 0]], source=str(path),
-                          place=place, place_label="frame",
-                          info={**info, "poses": {kind: v[i][[1, 2, 3, 0]] for kind, v in poses.items()}})
-        for k, i in enumerate(keep_idx)
-    ]
+    return state.streams()
+
+
+class _MvnxState:
+    """What :func:`read_mvnx` has read so far; fed the ``iterparse`` events."""
+
+    def __init__(self, path: Path, select: Callable[[str], bool] | None) -> None:
+        self.path, self.select = path, select
+        self.labels: list[str] = []
+        self.keep_idx: np.ndarray | None = None
+        self.version = ""
+        self.frame_rate = float("nan")
+        self.skipped: dict[str, int] = {}
+        self.poses: dict[str, np.ndarray] = {}
+        self.times = GrowingArray(1)
+        self.frames_idx = GrowingArray(1, dtype=np.int64)
+        self.quats: GrowingArray | None = None
+        self.parents: list = []
+        self.in_segments = False
+        self.n_frames = 0
+
+    def start(self, elem) -> None:
+        """An opening tag: the root's version, the frame rate, the segment labels."""
+        tag = _local(elem.tag)
+        self.parents.append(elem)
+        if tag == "mvnx" and len(self.parents) == 1:
+            self.version = elem.get("version", "")
+        elif len(self.parents) == 1:
+            raise InputError(f"{self.path} is XML but not MVNX (root element <{tag}>)")
+        elif tag == "subject":
+            try:
+                self.frame_rate = float(elem.get("frameRate", "nan"))
+            except ValueError:
+                self.frame_rate = float("nan")
+        elif tag == "segments" and not self.labels:
+            self.in_segments = True
+        elif tag == "segment" and self.in_segments:
+            self.labels.append(elem.get("label", f"segment{len(self.labels) + 1}"))
+
+    def end(self, elem) -> None:
+        """A closing tag: a frame is read (calibration frames kept aside), then dropped."""
+        tag = _local(elem.tag)
+        self.parents.pop()
+        if tag == "segments":
+            self.in_segments = False
+        elif tag == "frame":
+            kind = elem.get("type", "normal")
+            if kind != "normal":
+                self.skipped[kind] = self.skipped.get(kind, 0) + 1
+                pose = _pose(elem, len(self.labels))
+                if pose is not None:
+                    self.poses.setdefault(kind, pose)
+            else:
+                if self.keep_idx is None:
+                    self.keep_idx = _selection(self.labels, self.select, self.path)
+                    self.quats = GrowingArray(4 * len(self.keep_idx))
+                _read_frame(elem, self.labels, self.keep_idx, self.quats, self.times, self.frames_idx,
+                            self.n_frames, self.path)
+                self.n_frames += 1
+            if self.parents:
+                self.parents[-1].remove(elem)  # drop the frame once read: memory stays flat
+            elem.clear()
+
+    def streams(self) -> list[OrientationStream]:
+        """One stream per selected segment, after the file-level checks."""
+        path, skipped = self.path, self.skipped
+        if not self.version and not self.labels:
+            raise InputError(f"{path} is not an MVNX file (no <mvnx> element)")
+        if self.version not in SUPPORTED_VERSIONS:
+            warnings.warn(f"{path}: MVNX version {self.version or '?'}, read as version 4 "
+                          f"(supported: {', '.join(SUPPORTED_VERSIONS)})", stacklevel=3)
+        if self.n_frames == 0 or self.quats is None:
+            other = f" (only {', '.join(f'{v} {k}' for k, v in skipped.items())} frames)" if skipped else ""
+            raise InputError(f"{path}: no 'normal' frame with segment orientations{other}")
+        q = self.quats.array().reshape(self.n_frames, len(self.keep_idx), 4)
+        t = self.times.array()[:, 0]
+        place = self.frames_idx.array()[:, 0]
+        time_source = "time attribute (ms)"
+        if np.isfinite(self.frame_rate) and self.frame_rate > 0 and np.all(np.diff(place) > 0):
+            t = place / self.frame_rate  # the ms attribute is rounded to whole milliseconds
+            time_source = f"frame index at {self.frame_rate:g} Hz"
+        info = {"reader": "mvnx", "mvnx_version": self.version, "frame_rate_hz": self.frame_rate,
+                "frames": self.n_frames, "time_source": time_source,
+                "skipped_frames": ",".join(f"{k}:{v}" for k, v in skipped.items())}
+        return [
+            OrientationStream(name=self.labels[i], time=t, quat=q[:, k][:, [1, 2, 3, 0]], source=str(path),
+                              place=place, place_label="frame",
+                              info={**info, "poses": {kind: v[i][[1, 2, 3, 0]] for kind, v in self.poses.items()}})
+            for k, i in enumerate(self.keep_idx)
+        ]
 
 
 def _pose(elem, n_segments: int) -> np.ndarray | None:

@@ -264,8 +264,22 @@ def tokens(name: str) -> tuple[str, ...]:
 def _build(data: dict, source: str, base: Skeleton | None) -> Skeleton:
     where = f"skeleton {source}"
     _check_keys(data, _TOP_KEYS, where)
+    segments, frames = _build_segments(data, where, base)
+    sensors = _build_sensors(data, where, base, segments)
+    joint_list = _build_joints(data, where, base, segments)
+    heading, forward = _build_calibration(data, where, base, segments)
+    rename = _build_rename(data, where, base)
+    name = data.get("name", base.name if base else Path(source).stem)
+    description = data.get("description", base.description if base else "")
+    if not isinstance(name, str) or not isinstance(description, str):
+        raise InputError(f"{where}: 'name' and 'description' must be strings")
+    return Skeleton(name=name, description=description, segments=segments, sensors=sensors,
+                    joints=joint_list, heading=heading, rename=rename, source=source,
+                    forward=forward, frames=frames)
 
-    # segments
+
+def _build_segments(data: dict, where: str, base: Skeleton | None) -> tuple[dict, dict]:
+    """The ``[segments]`` table (over the base's): segment -> aliases, and segment -> frame_deg."""
     segments: dict[str, tuple[str, ...]] = dict(base.segments) if base else {}
     frames: dict[str, tuple[float, float, float]] = dict(base.frames) if base else {}
     raw_segments = data.get("segments", {})
@@ -290,8 +304,11 @@ def _build(data: dict, source: str, base: Skeleton | None) -> Skeleton:
         segments[seg] = tuple(dict.fromkeys([_norm_alias(seg)] + [_norm_alias(a) for a in aliases]))
     if not segments:
         raise InputError(f"{where}: no [segments] declared")
+    return segments, frames
 
-    # sensors
+
+def _build_sensors(data: dict, where: str, base: Skeleton | None, segments: dict) -> dict[str, str]:
+    """The ``[sensors]`` table (over the base's): sensor -> segment."""
     sensors: dict[str, str] = dict(base.sensors) if base else {}
     raw_sensors = data.get("sensors", {})
     if not isinstance(raw_sensors, dict):
@@ -301,8 +318,11 @@ def _build(data: dict, source: str, base: Skeleton | None) -> Skeleton:
             raise InputError(f"{where}: [sensors] '{sensor}' maps to {seg!r}, which is not a "
                              f"declared segment ({', '.join(segments)})")
         sensors[str(sensor)] = seg
+    return sensors
 
-    # joints (merged by name with the base's)
+
+def _build_joints(data: dict, where: str, base: Skeleton | None, segments: dict) -> tuple[JointSpec, ...]:
+    """The ``[[joints]]`` (merged by name with the base's), checked to form a tree."""
     joints: dict[str, JointSpec] = {j.name: j for j in base.joints} if base else {}
     raw_joints = data.get("joints", [])
     if not isinstance(raw_joints, list):
@@ -316,30 +336,29 @@ def _build(data: dict, source: str, base: Skeleton | None) -> Skeleton:
         raise InputError(f"{where}: no [[joints]] declared")
     joint_list = tuple(joints.values())
     _check_tree(joint_list, where, segments)
+    return joint_list
 
-    # calibration
+
+def _build_calibration(data: dict, where: str, base: Skeleton | None, segments: dict) -> tuple[str, str]:
+    """The ``[calibration]`` heading and forward rules."""
     calib = _check_keys(data.get("calibration", {}), _CALIBRATION_KEYS, f"{where}: [calibration]")
     heading = calib.get("heading", base.heading if base else "auto")
     _check_heading(heading, where, segments)
     forward = calib.get("forward", base.forward if base else "")
     if forward:
         _check_heading(forward, where, segments, key="forward", methods=())
+    return heading, forward
 
-    # kinesthetic
+
+def _build_rename(data: dict, where: str, base: Skeleton | None) -> dict[str, str]:
+    """The ``[kinesthetic]`` rename table (over the base's)."""
     kin = _check_keys(data.get("kinesthetic", {}), _KINESTHETIC_KEYS, f"{where}: [kinesthetic]")
     rename = dict(base.rename) if base else {}
     raw_rename = kin.get("rename", {})
     if not isinstance(raw_rename, dict) or not all(isinstance(v, str) for v in raw_rename.values()):
         raise InputError(f"{where}: [kinesthetic] rename must be a table of 'log_name = \"robot_joint\"'")
     rename.update({str(k): v for k, v in raw_rename.items()})
-
-    name = data.get("name", base.name if base else Path(source).stem)
-    description = data.get("description", base.description if base else "")
-    if not isinstance(name, str) or not isinstance(description, str):
-        raise InputError(f"{where}: 'name' and 'description' must be strings")
-    return Skeleton(name=name, description=description, segments=segments, sensors=sensors,
-                    joints=joint_list, heading=heading, rename=rename, source=source,
-                    forward=forward, frames=frames)
+    return rename
 
 
 def _build_joint(raw: dict, jw: str, segments: dict) -> JointSpec:
@@ -362,35 +381,44 @@ def _build_joint(raw: dict, jw: str, segments: dict) -> JointSpec:
     raw_dofs = raw.get("dofs", [])
     if not isinstance(raw_dofs, list) or not raw_dofs:
         raise InputError(f"{jw}: 'dofs' must list at least one kept angle")
-    dofs = []
-    for k, rd in enumerate(raw_dofs):
-        dw = f"{jw} dofs[{k}]"
-        rd = _check_keys(rd, _DOF_KEYS, dw)
-        axis = rd.get("angle")
-        if axis not in _AXES:
-            raise InputError(f"{dw}: 'angle' must be one of 'x', 'y', 'z', got {axis!r}")
-        robot = rd.get("robot_joint")
-        if not isinstance(robot, str) or not robot:
-            raise InputError(f"{dw}: 'robot_joint' is missing")
-        sign = rd.get("sign", 1)
-        if sign not in (1, -1) or isinstance(sign, bool):
-            raise InputError(f"{dw}: sign must be 1 or -1, got {sign!r}")
-        if "offset" in rd and "offset_deg" in rd:
-            raise InputError(f"{dw}: give 'offset' (rad) or 'offset_deg', not both")
-        offset = rd.get("offset", 0.0)
-        if "offset_deg" in rd:
-            offset = rd["offset_deg"]
-            if not isinstance(offset, (int, float)) or isinstance(offset, bool):
-                raise InputError(f"{dw}: offset_deg must be a number")
-            import math
-
-            offset = math.radians(offset)
-        if not isinstance(offset, (int, float)) or isinstance(offset, bool):
-            raise InputError(f"{dw}: offset must be a number (radians)")
-        dofs.append(DofSpec(axis=axis, robot_joint=robot, sign=float(sign), offset=float(offset)))
+    dofs = [_build_dof(rd, f"{jw} dofs[{k}]") for k, rd in enumerate(raw_dofs)]
     axes = [d.axis for d in dofs]
     if len(set(axes)) != len(axes):
         raise InputError(f"{jw}: the same angle is kept twice ({axes})")
+    hinge, functional = _build_hinge(raw, jw, axes)
+    return JointSpec(name=name, proximal=raw["proximal"], distal=raw["distal"], sequence=sequence,
+                     dofs=tuple(dofs), hinge=hinge, functional=functional)
+
+
+def _build_dof(rd: dict, dw: str) -> DofSpec:
+    """One entry of a joint's ``dofs``: the kept angle, its robot joint, sign and offset (radians)."""
+    rd = _check_keys(rd, _DOF_KEYS, dw)
+    axis = rd.get("angle")
+    if axis not in _AXES:
+        raise InputError(f"{dw}: 'angle' must be one of 'x', 'y', 'z', got {axis!r}")
+    robot = rd.get("robot_joint")
+    if not isinstance(robot, str) or not robot:
+        raise InputError(f"{dw}: 'robot_joint' is missing")
+    sign = rd.get("sign", 1)
+    if sign not in (1, -1) or isinstance(sign, bool):
+        raise InputError(f"{dw}: sign must be 1 or -1, got {sign!r}")
+    if "offset" in rd and "offset_deg" in rd:
+        raise InputError(f"{dw}: give 'offset' (rad) or 'offset_deg', not both")
+    offset = rd.get("offset", 0.0)
+    if "offset_deg" in rd:
+        offset = rd["offset_deg"]
+        if not isinstance(offset, (int, float)) or isinstance(offset, bool):
+            raise InputError(f"{dw}: offset_deg must be a number")
+        import math
+
+        offset = math.radians(offset)
+    if not isinstance(offset, (int, float)) or isinstance(offset, bool):
+        raise InputError(f"{dw}: offset must be a number (radians)")
+    return DofSpec(axis=axis, robot_joint=robot, sign=float(sign), offset=float(offset))
+
+
+def _build_hinge(raw: dict, jw: str, axes: list[str]) -> tuple[str, bool]:
+    """A joint's ``hinge`` axis and ``functional`` flag, checked against its kept angles."""
     hinge = raw.get("hinge", "")
     if hinge not in ("", "x", "y"):
         raise InputError(f"{jw}: hinge must be 'x' or 'y' (the flexion angle, about an axis that is "
@@ -404,8 +432,7 @@ def _build_joint(raw: dict, jw: str, segments: dict) -> JointSpec:
         raise InputError(f"{jw}: functional = true needs hinge = 'x' or 'y' (the flexion angle)")
     if hinge and raw["proximal"] == WORLD:
         raise InputError(f"{jw}: a hinge joint needs two segments, not '{WORLD}'")
-    return JointSpec(name=name, proximal=raw["proximal"], distal=raw["distal"], sequence=sequence,
-                     dofs=tuple(dofs), hinge=hinge, functional=functional)
+    return hinge, functional
 
 
 def _check_tree(joints: tuple[JointSpec, ...], where: str, segments: dict) -> None:

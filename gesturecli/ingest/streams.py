@@ -291,51 +291,65 @@ def clean_joint_stream(stream: JointStream, min_samples: int = 2) -> JointStream
 
 
 class GrowingArray:
-    """A preallocated float array that doubles when full (amortised O(1) appends).
+    """Rows accumulated in preallocated blocks (amortised O(1) appends, no reallocation).
 
     Readers accumulate samples here instead of keeping one Python object per
-    message, so memory is a few bytes per sample.
+    message, so memory is the bytes of the rows plus at most one block: blocks
+    grow up to :data:`MAX_BLOCK` rows and are never copied until
+    :meth:`array` joins them once.
 
     Parameters
     ----------
     width : int
         Columns per row.
     capacity : int
-        Initial number of rows.
+        Rows of the first block.
     dtype : numpy dtype
     """
 
+    #: Most rows of one block.
+    MAX_BLOCK = 65536
+
     def __init__(self, width: int, capacity: int = 1024, dtype=float) -> None:
-        self._data = np.empty((max(capacity, 16), width), dtype=dtype)
+        self._width, self._dtype = width, dtype
+        self._full: list[np.ndarray] = []  # blocks filled, trimmed to size
+        self._block = np.empty((max(capacity, 16), width), dtype=dtype)
+        self._used = 0  # rows used in self._block
         self._n = 0
 
     def append(self, row) -> None:
         """Add one row."""
-        if self._n == self._data.shape[0]:
-            self._grow(self._n + 1)
-        self._data[self._n] = row
+        if self._used == self._block.shape[0]:
+            self._next_block(1)
+        self._block[self._used] = row
+        self._used += 1
         self._n += 1
 
     def extend(self, rows: np.ndarray) -> None:
         """Add several rows, shape (k, width)."""
-        rows = np.asarray(rows, dtype=self._data.dtype).reshape(-1, self._data.shape[1])
-        need = self._n + rows.shape[0]
-        if need > self._data.shape[0]:
-            self._grow(need)
-        self._data[self._n:need] = rows
-        self._n = need
+        rows = np.asarray(rows, dtype=self._dtype).reshape(-1, self._width)
+        while rows.shape[0]:
+            if self._used == self._block.shape[0]:
+                self._next_block(rows.shape[0])
+            k = min(rows.shape[0], self._block.shape[0] - self._used)
+            self._block[self._used:self._used + k] = rows[:k]
+            self._used += k
+            self._n += k
+            rows = rows[k:]
 
-    def _grow(self, need: int) -> None:
-        new = np.empty((max(need, 2 * self._data.shape[0]), self._data.shape[1]), dtype=self._data.dtype)
-        new[: self._n] = self._data[: self._n]
-        self._data = new
+    def _next_block(self, need: int) -> None:
+        self._full.append(self._block[:self._used])
+        size = min(max(need, self._n, 16), max(self.MAX_BLOCK, need))
+        self._block, self._used = np.empty((size, self._width), dtype=self._dtype), 0
 
     def __len__(self) -> int:
         return self._n
 
     def array(self) -> np.ndarray:
-        """The rows so far, shape (n, width) (a copy, trimmed to size)."""
-        return self._data[: self._n].copy()
+        """The rows so far, shape (n, width): one new array, which then replaces the blocks (no second copy)."""
+        out = np.concatenate([*self._full, self._block[:self._used]]) if self._full else self._block[:self._used].copy()
+        self._full, self._block, self._used = [], out, out.shape[0]
+        return out
 
 
 from gesturecli.ingest.decimation import DecimatingAccumulator, NativeRate  # noqa: E402,F401  (re-exported)
