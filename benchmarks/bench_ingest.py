@@ -223,7 +223,7 @@ def markdown() -> str:
     names = {"xsens": "MT Manager export (1 sensor)", "csv": "orientation CSV (8 segments)",
              "joint-csv": "joint CSV (16 joints)", "mvnx": "MVNX (9 segments)",
              "jointstate": "JointState bag (7 joints, ROS 2)",
-             "ingest-xsens-100": "ingest, 8 MT Manager exports, --steps 100",
+             "ingest-xsens-100": "ingest, 8 MT Manager exports, --steps 100 (2000 samples kept a stream)",
              "ingest-xsens-0": "ingest, 8 MT Manager exports, --steps 0"}
     lines = ["## Reader memory against the recording's length", "",
              "Python-traced peak (tracemalloc, fresh process, after a warm-up read) of each reader on a "

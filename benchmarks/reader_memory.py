@@ -51,13 +51,15 @@ import json, sys, tracemalloc, warnings
 from pathlib import Path
 warnings.simplefilter("ignore")
 fmt, path = sys.argv[1], Path(sys.argv[2])
+CAPACITY = int(sys.argv[3])
 from gesturecli.ingest.pipeline import ingest, read_input
 
 
 def run():
     if fmt.startswith("ingest-"):
-        demo = ingest([path], steps=int(fmt.rsplit("-", 1)[1]), heading="world",
-                      skeleton=str(path.parent / "lab.toml")).demonstration
+        steps = int(fmt.rsplit("-", 1)[1])
+        demo = ingest([path], steps=steps, heading="world", skeleton=str(path.parent / "lab.toml"),
+                      capacity=CAPACITY if steps else None).demonstration
         return [demo.time, demo.angles]
     kind = {"jointstate": "rosbag"}.get(fmt, fmt)
     arrays = {}
@@ -76,12 +78,17 @@ print(json.dumps([peak, sum(a.nbytes for a in out)]))
 """
 
 
+#: Samples kept per stream by ``ingest --steps 100`` here (the default, max(20000, 100 x steps), is
+#: reached only by recordings longer than these): small enough to show the bound at these sizes.
+CAPACITY = 2000
+
+
 def measure(fmt: str, path: Path) -> tuple[int, int]:
     """(traced peak bytes, output bytes) of reading ``path`` in a fresh process."""
     env = dict(os.environ)
     env["PYTHONPATH"] = str(HERE.parent) + os.pathsep + env.get("PYTHONPATH", "")
-    out = subprocess.run([sys.executable, "-c", _SCRIPT, fmt, str(path)], capture_output=True, text=True,
-                         env=env, check=True, timeout=3600)
+    out = subprocess.run([sys.executable, "-c", _SCRIPT, fmt, str(path), str(CAPACITY)],
+                         capture_output=True, text=True, env=env, check=True, timeout=3600)
     peak, size = json.loads(out.stdout.strip().splitlines()[-1])
     return int(peak), int(size)
 
@@ -96,7 +103,7 @@ if __name__ == "__main__":
 
     with tempfile.TemporaryDirectory() as folder:
         for fmt in sys.argv[1:]:
-            for n in (2000, 20000):
+            for n in (3000, 30000):
                 p = write_recording(Path(folder) / f"{fmt}-{n}", fmt, n)
                 if fmt.startswith("ingest"):
                     sys.path.insert(0, str(HERE.parent / "tests"))

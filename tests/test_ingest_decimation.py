@@ -232,3 +232,37 @@ def test_vectorised_accumulator_equals_the_per_sample_one(seed):
             assert getattr(got[3], name) == getattr(want[3], name), name
         for name in ("gap_time", "gap_duration", "gap_place"):
             np.testing.assert_array_equal(getattr(got[3], name), getattr(want[3], name))
+
+
+@pytest.mark.parametrize("fmt", ["xsens", "csv"])
+def test_files_read_whole_are_bounded_like_bags(tmp_path, fmt):
+    """MT Manager and CSV streams past the capacity are decimated once read: same warnings, gaps, angles."""
+    theta = H.gesture_angles(3000, still=200, seed=9)
+    if fmt == "xsens":
+        paths = H.write_mtmanager_set(tmp_path / "mt", theta, seed=9)
+        lines = paths[3].read_text().splitlines()
+        for k in (900, 901, 1500):  # NaN quaternions (empty cells) in one file
+            cells = lines[k].split("\t")
+            lines[k] = "\t".join(cells[:3] + [""] * 4)
+        del lines[2000:2012]  # 12 dropped packets: a 0.13 s gap
+        paths[3].write_text("\n".join(lines) + "\n")
+        inputs, skel = [tmp_path / "mt"], H.mapping_toml(tmp_path / "lab.toml")
+    else:
+        sensors = H.sensor_recording(theta, seed=9)
+        inputs, skel = [H.write_orientation_csv(tmp_path / "o.csv", np.arange(3000) / 100.0, sensors)], None
+    results, said = [], []
+    for capacity in (None, 400):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            results.append(ingest(inputs, steps=100, capacity=capacity, skeleton=skel, heading="world"))
+        said.append(sorted(str(w.message) for w in caught))
+    full, dec = results
+    assert said[0] == said[1]
+    if fmt == "xsens":
+        assert any("3 sample(s) with a NaN or zero-norm quaternion dropped (first at line" in w for w in said[0])
+        assert len(full.gaps) == 3 and [g.duration for g in dec.gaps] == pytest.approx([g.duration for g in full.gaps])
+    assert full.native_rate == pytest.approx(100.0) and dec.native_rate < 30.0  # decimated: a coarser clock
+    np.testing.assert_allclose(dec.demonstration.time, full.demonstration.time, atol=0.1)
+    assert np.max(np.abs(dec.demonstration.angles - full.demonstration.angles)) < 1e-2
+    short = ingest(inputs, steps=100, capacity=5000, skeleton=skel, heading="world")  # fits: exactly the same
+    np.testing.assert_array_equal(short.demonstration.angles, full.demonstration.angles)

@@ -227,3 +227,12 @@ def test_heading_refusal_says_what_to_add(tmp_path):
     res = _ingest_csv(tmp_path, "still2", np.arange(200) / 100.0, sensors, skeleton=skel)
     assert res.demonstration.metadata["heading_method"] == "forward"
     assert "forward" in res.heading and "bend less than" in res.heading
+
+
+def test_cross_talk_grid_is_the_per_heading_one_bit_for_bit():
+    """The heading grid composed with numpy equals scipy's composition per heading exactly."""
+    rel = Rotation.random(700, random_state=12)
+    grid = np.deg2rad(np.arange(-180.0, 180.0, 5.0))
+    for joint in load_skeleton("default").hinges:
+        want = np.stack([kin.hinge_cross_talk(rel, joint, p) for p in grid])
+        np.testing.assert_array_equal(kin.hinge_cross_talk_grid(rel, joint, grid), want)

@@ -267,3 +267,49 @@ class DecimatingAccumulator:
                             invalid=tuple(st["invalid"]), repeated=tuple(st["repeated"]),
                             backwards=back, samples=st["valid"])
         return time, quat.copy(), place.copy(), native
+
+
+def bound_stream(stream, capacity: int | None):
+    """An orientation stream read whole, bounded as a bag's Imu stream is while read.
+
+    A stream of more than ``capacity`` samples goes through a
+    :class:`DecimatingAccumulator`; the rows it keeps are taken from the
+    stream as they were (times, quaternions, places), and its
+    :class:`NativeRate` counts name the stream's own places (line or frame
+    numbers). Shorter streams, and streams with non-finite times (left to
+    the cleaning's checks), are returned unchanged.
+
+    Parameters
+    ----------
+    stream : OrientationStream
+    capacity : int or None
+        None keeps every sample.
+
+    Returns
+    -------
+    OrientationStream
+        With ``info["native"]`` when decimated.
+    """
+    from dataclasses import replace
+
+    time = np.asarray(stream.time, dtype=float)
+    if capacity is None or len(stream) <= max(int(capacity), 64) or stream.info.get("native") is not None \
+            or not np.all(np.isfinite(time)):
+        return stream
+    quat = np.asarray(stream.quat, dtype=float)
+    acc = DecimatingAccumulator(capacity)
+    acc.extend(np.rint(time * 1e9).astype(np.int64), quat)
+    _, _, kept, native = acc.arrays(0)
+    places = np.asarray(stream.place) if stream.place is not None else np.arange(1, len(stream) + 1)
+    rows = kept - 1
+
+    def at(number: int) -> int:
+        return int(places[number - 1]) if number else 0
+
+    native = replace(native, gap_place=places[native.gap_place - 1],
+                     invalid=(native.invalid[0], at(native.invalid[1]), native.invalid[2]),
+                     repeated=(native.repeated[0], at(native.repeated[1])),
+                     backwards=None if native.backwards is None else (at(native.backwards[0]),
+                                                                       *native.backwards[1:]))
+    return replace(stream, time=time[rows], quat=quat[rows], place=places[rows],
+                   info={**stream.info, "native": native})

@@ -536,11 +536,15 @@ def hinge_cross_talk_grid(relative: Rotation, joint, psis: np.ndarray) -> np.nda
     ndarray, shape (P, T)
         Radians.
     """
-    h = np.stack([_about_z(float(p)).as_quat() for p in psis])[:, None, :]
-    h_inv = h * np.array([-1.0, -1.0, -1.0, 1.0])
-    quat = _compose_quat(_compose_quat(h_inv, relative.as_quat()[None, :, :]), h)
-    euler = cardan_angles(Rotation(quat.reshape(-1, 4), normalize=False), joint.sequence)
-    return euler[:, joint.angle_index(_cross_axis(joint))].reshape(len(psis), -1)
+    rel = relative.as_quat()[None, :, :]
+    out = np.empty((len(psis), rel.shape[1]))
+    for a in range(0, len(psis), 8):  # 8 headings at a time: a few MB at most
+        h = np.stack([_about_z(float(p)).as_quat() for p in psis[a:a + 8]])[:, None, :]
+        h_inv = h * np.array([-1.0, -1.0, -1.0, 1.0])
+        quat = _compose_quat(_compose_quat(h_inv, rel), h)
+        euler = cardan_angles(Rotation(quat.reshape(-1, 4), normalize=False), joint.sequence)
+        out[a:a + 8] = euler[:, joint.angle_index(_cross_axis(joint))].reshape(h.shape[0], -1)
+    return out
 
 
 def hinge_flexion(relative: Rotation, joint, psi: float) -> np.ndarray:

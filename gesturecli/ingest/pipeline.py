@@ -51,6 +51,8 @@ from gesturecli.joints import ROBOT_JOINTS
 
 FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv", "bvh", "xsensdot", "apdm")
 ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag", "bvh", "xsensdot", "apdm")
+#: Formats whose orientation streams are read whole, then bounded with ``--steps`` > 0.
+BOUNDED_FORMATS = ("xsens", "mvnx", "csv", "apdm")
 DEFAULT_CALIBRATION_FRAMES = 10
 #: ``--calibration`` keywords: ``auto`` is ``file`` for MVNX and ``first-frames`` otherwise.
 CALIBRATION_MODES = ("auto", "file", "first-frames", "tpose", "npose")
@@ -320,10 +322,24 @@ def read_input(path: Path, fmt: str, *, modality: str | None = None, rate: float
                capacity: int | None = None, topics: list[str] | None = None, clock: str = "auto") -> list:
     """The streams of one input read by the reader of ``fmt``; options as :func:`read_inputs`.
 
+    With ``capacity``, the orientation streams of MT Manager, MVNX, orientation
+    CSV and APDM files are bounded once read (:func:`~.decimation.bound_stream`),
+    as a bag's Imu streams are while read.
+
     Returns
     -------
     list of OrientationStream or list of JointStream
     """
+    streams = _read_input(path, fmt, modality=modality, rate=rate, skeleton=skeleton, progress=progress,
+                          capacity=capacity, topics=topics, clock=clock)
+    if capacity is not None and fmt in BOUNDED_FORMATS:
+        from gesturecli.ingest.decimation import bound_stream
+
+        streams = [bound_stream(s, capacity) for s in streams]
+    return streams
+
+
+def _read_input(path: Path, fmt: str, *, modality, rate, skeleton, progress, capacity, topics, clock) -> list:
     from gesturecli.ingest import csvfmt, mvnx, rosbag, xsens
 
     if fmt == "xsens":
