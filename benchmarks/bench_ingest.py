@@ -145,6 +145,22 @@ def best_time(fn, path: Path, repeat: int) -> tuple[float, int]:
     return statistics.median(times), count
 
 
+def interleaved_times(fns, path: Path, repeat: int) -> list[tuple[float, int]]:
+    """Median time and count of each of ``fns`` on ``path``, the runs taken in turn.
+
+    Running ours and the alternative one after the other in each round keeps their ratio
+    robust to the load of a shared machine changing during the benchmark.
+    """
+    times: list[list[float]] = [[] for _ in fns]
+    counts = [0] * len(fns)
+    for _ in range(repeat):
+        for k, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            counts[k] = fn(path)
+            times[k].append(time.perf_counter() - t0)
+    return [(statistics.median(t), c) for t, c in zip(times, counts)]
+
+
 _MEMORY_SCRIPT = r"""
 import resource, sys, warnings, json
 from pathlib import Path
@@ -253,9 +269,9 @@ def run(quick: bool = False) -> list[dict]:
             kind = "ROS 2 sqlite3" if ros2 else "ROS 1"
             path = folder / ("bag2" if ros2 else "bag1.bag")
             n = write_bag(path, seconds, ros2)
-            t_plain, n_plain = best_time(plain_rosbags, path, repeat)
-            t_read, n_read = best_time(ours_reader, path, repeat)
-            t_ingest, _ = best_time(ours_ingest, path, repeat)
+            ours_ingest(path)  # warm-up: imports, typestores
+            (t_plain, n_plain), (t_read, n_read), (t_ingest, _) = interleaved_times(
+                (plain_rosbags, ours_reader, ours_ingest), path, repeat)
             assert n_plain == n_read == n
             what = f"{kind} bag, 8 Imu topics x 100 Hz x {seconds:g} s ({n} messages)"
             alt = "rosbags AnyReader: read + deserialize every message"

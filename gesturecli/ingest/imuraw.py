@@ -126,17 +126,22 @@ def decode_imu(buf: np.ndarray, start: np.ndarray, size: np.ndarray, ros2: bool)
     start, size = np.asarray(start, dtype=np.int64), np.asarray(size, dtype=np.int64)
     m = start.shape[0]
     ok = size >= 16 + IMU_TAIL
-    if ros2 and m:
-        head = gather(buf, np.where(ok, start, 0), 2)
-        ok &= (head[:, 0] == 0) & (head[:, 1] == 1)  # little-endian plain CDR
+    idx = np.flatnonzero(ok)
+    head = np.ascontiguousarray(gather(buf, start[idx], 16))  # encapsulation or seq, sec, nsec, length
+    words = head[:, 4:].copy().view("<u4").astype(np.int64)
     n = np.zeros(m, dtype=np.int64)
-    n[ok] = read_u32(buf, start[ok] + 12)
+    n[idx] = words[:, 2]
     tail_at = 4 + ((12 + n + 7) & ~7) if ros2 else 16 + n
-    ok &= tail_at + IMU_TAIL == size
+    good = tail_at[idx] + IMU_TAIL == size[idx]
+    if ros2:  # little-endian plain CDR
+        good &= (head[:, 0] == 0) & (head[:, 1] == 1)
+    ok[idx] = good
+    sec = head[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64) if ros2 else words[:, 0]
     header_ns = np.zeros(m, dtype=np.int64)
+    header_ns[idx] = sec * 1_000_000_000 + words[:, 1]
+    header_ns[~ok] = 0
     values = np.zeros((m, 5))
     idx = np.flatnonzero(ok)
-    header_ns[idx] = read_u32(buf, start[idx] + 4, signed=ros2) * 1_000_000_000 + read_u32(buf, start[idx] + 8)
     values[idx] = gather(buf, start[idx] + tail_at[idx], 40).view("<f8")
     frame, frames = _frame_ids(buf, start, n, ok, ros2)
     return ImuBlock(ok=ok, header_ns=header_ns, frame=frame, frames=frames, values=values)

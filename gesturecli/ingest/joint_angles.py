@@ -78,7 +78,25 @@ def relative_rotation(proximal: Rotation, distal: Rotation) -> Rotation:
     -------
     Rotation, length T
     """
-    return proximal.inv() * distal
+    return compose(proximal.inv(), distal)
+
+
+def compose(a: Rotation, b: Rotation) -> Rotation:
+    """``a * b`` as scipy composes it (same formula and normalisation, the same bits), in numpy.
+
+    scipy's ``Rotation.__mul__`` costs milliseconds per call on arrays of a
+    few thousand rotations; this is the same arithmetic without its overhead.
+
+    Parameters
+    ----------
+    a, b : Rotation, length T or single (broadcast)
+
+    Returns
+    -------
+    Rotation, length T (single when both are)
+    """
+    quat = _compose_quat(a.as_quat(), b.as_quat())
+    return Rotation(quat, normalize=False)
 
 
 def cardan_angles(rotation: Rotation, sequence: str = "XYZ") -> np.ndarray:
@@ -418,7 +436,7 @@ def calibrate(sensor_orientations: Mapping[str, Rotation],
     -------
     dict of str to Rotation (length T)
     """
-    return {k: r * offsets[k] for k, r in sensor_orientations.items()}
+    return {k: compose(r, offsets[k]) for k, r in sensor_orientations.items()}
 
 
 def sensor_orientations_from_segments(segment_orientations: Mapping[str, Rotation],
@@ -503,7 +521,7 @@ def hinge_cross_talk(relative: Rotation, joint, psi: float) -> np.ndarray:
         Radians.
     """
     h = _about_z(psi)
-    euler = cardan_angles(h.inv() * relative * h, joint.sequence)
+    euler = cardan_angles(compose(compose(h.inv(), relative), h), joint.sequence)
     return euler[:, joint.angle_index(_cross_axis(joint))]
 
 
@@ -551,7 +569,7 @@ def hinge_flexion(relative: Rotation, joint, psi: float) -> np.ndarray:
     """The robot flexion angle (sign applied, radians) of a hinge for the heading ``psi``; shape (T,)."""
     h = _about_z(psi)
     dof = joint.flexion
-    euler = cardan_angles(h.inv() * relative * h, joint.sequence)
+    euler = cardan_angles(compose(compose(h.inv(), relative), h), joint.sequence)
     return dof.sign * euler[:, joint.angle_index(dof.axis)] + dof.offset
 
 

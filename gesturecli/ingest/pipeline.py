@@ -867,7 +867,7 @@ def _check_constant(segments: dict, allow: bool) -> None:
         if len(s) < 2 or float(s.time[-1] - s.time[0]) < CONSTANT_SPAN:
             continue
         rot = s.rotations()
-        if float(np.max((rot[0].inv() * rot).magnitude())) < CONSTANT_SPREAD:
+        if float(np.max(kin.compose(rot[0].inv(), rot).magnitude())) < CONSTANT_SPREAD:
             msg = (f"{s.label}, segment '{seg}', {len(s)} samples: orientation is constant over the "
                    "whole recording; is this the raw topic?")
             if not allow:
