@@ -934,8 +934,7 @@ def ingest_command(
     """Turn sensor orientation logs or robot joint recordings into a demonstration (paper 3.1)."""
     from gesturecli import storage
     from gesturecli.errors import DataError
-    from gesturecli.ingest import pipeline
-    from gesturecli.ingest.parallel import default_jobs
+    from gesturecli.ingest import parallel, pipeline
 
     _check_output(output, *inputs, *(calibration or []),
                   Path(skeleton) if skeleton and Path(skeleton).is_file() else None)
@@ -975,7 +974,7 @@ def ingest_command(
         heading=heading, clock=clock, allow_constant=allow_constant,
         trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=progress,
         rename=joint_names, topics=topic or None, sensor_map=sensor_map,
-        jobs=jobs if jobs is not None else default_jobs(),
+        jobs=jobs or parallel.default_jobs(),
     )
     try:
         result = pipeline.ingest(inputs, options)
