@@ -278,10 +278,13 @@ def _ros1_batches(bag, conns: list, batch: int) -> Iterator[RawBatch]:
     entries ``(time, chunk, offset)`` merged. Each batch reads and
     decompresses the chunks it touches once.
     """
-    parts = [np.fromiter(chain.from_iterable(bag.indexes[c.id]), dtype=np.int64,
-                         count=3 * len(bag.indexes[c.id])).reshape(-1, 3) for c in conns]
-    which = np.concatenate([np.full(len(p), k, dtype=np.int64) for k, p in enumerate(parts)])
-    entries = np.concatenate(parts) if parts else np.zeros((0, 3), dtype=np.int64)
+    counts = [len(bag.indexes[c.id]) for c in conns]
+    ends = np.cumsum([0, *counts])
+    entries = np.empty((int(ends[-1]), 3), dtype=np.int64)  # 24 bytes a message, filled in place
+    for k, c in enumerate(conns):
+        entries[ends[k]:ends[k + 1]] = np.fromiter(chain.from_iterable(bag.indexes[c.id]), dtype=np.int64,
+                                                   count=3 * counts[k]).reshape(-1, 3)
+    which = np.repeat(np.arange(len(conns), dtype=np.int32), counts)
     order = np.lexsort((entries[:, 2], entries[:, 1], entries[:, 0]))
     ids = np.asarray([c.id for c in conns], dtype=np.int64)
     cache: dict[int, bytes] = {}
