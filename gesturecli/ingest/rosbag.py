@@ -26,9 +26,10 @@ message), so memory is a few tens of bytes per message; with ``capacity``
 each Imu stream is a bounded
 :class:`~gesturecli.ingest.streams.DecimatingAccumulator` instead, whose
 memory does not grow with the recording. ``sensor_msgs/Imu``
-messages are decoded straight from their bytes (checked against
-``rosbags``' deserialiser on each topic's first message); other types go
-through ``rosbags``.
+messages are read and decoded in batches (:mod:`.imuraw`: the fixed layout with
+numpy, checked against ``rosbags``' deserialiser on each connection's first
+message, ``rosbags`` for any other layout); other types go through
+``rosbags``.
 """
 
 from __future__ import annotations
