@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field, replace
+from typing import ClassVar, Protocol
 
 import numpy as np
 
@@ -36,6 +37,9 @@ DEFAULT_TOL = 1e-6
 DEFAULT_MAX_ITER = 500
 
 _LOG_2PI = np.log(2.0 * np.pi)
+_EPS = float(np.finfo(float).eps)
+#: Relative difference of final log-likelihoods below which two k-means starts are a tie.
+_TIE = 1e-12
 
 
 class ConvergenceWarning(UserWarning):
@@ -83,7 +87,7 @@ class GMM:
             )
         for name, arr in (("priors", priors), ("means", means), ("covariances", covs),
                           ("cumulated posteriors", post)):
-            if not np.all(np.isfinite(arr)):
+            if not np.isfinite(arr).all():
                 raise NumericalError(f"GMM {name} contain NaN or Inf")
         object.__setattr__(self, "priors", priors)
         object.__setattr__(self, "means", means)
@@ -124,7 +128,7 @@ def logsumexp(a: np.ndarray, axis: int = -1) -> np.ndarray:
 
 
 def cholesky_factors(covariances: np.ndarray) -> np.ndarray:
-    """Lower Cholesky factors of each covariance matrix.
+    """Lower Cholesky factors of every covariance matrix, in one stacked call.
 
     Parameters
     ----------
@@ -138,12 +142,16 @@ def cholesky_factors(covariances: np.ndarray) -> np.ndarray:
     Raises
     ------
     NumericalError
-        If a covariance is not symmetric positive definite, naming it.
+        If a covariance is not symmetric positive definite, naming the first
+        such component.
     """
-    out = np.empty_like(covariances)
+    try:
+        return np.linalg.cholesky(covariances)
+    except np.linalg.LinAlgError:
+        pass
     for k, cov in enumerate(covariances):
         try:
-            out[k] = np.linalg.cholesky(cov)
+            np.linalg.cholesky(cov)
         except np.linalg.LinAlgError:
             eig = np.linalg.eigvalsh(0.5 * (cov + cov.T))
             raise NumericalError(
@@ -151,14 +159,18 @@ def cholesky_factors(covariances: np.ndarray) -> np.ndarray:
                 f"(smallest eigenvalue {eig[0]:.3g}): the component has collapsed onto "
                 "too few points; use fewer components or a larger --reg-covar"
             ) from None
-    return out
+    raise NumericalError("a covariance is not positive definite")  # pragma: no cover
 
 
 def log_gaussian(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> np.ndarray:
-    """Log of the Gaussian densities N(x_j; mu_k, Sigma_k) of eq. (2).
+    """Log of the Gaussian densities N(x_j; mu_k, Sigma_k) of eq. (2), all K at once.
 
     Computed as ``-1/2 (D log 2 pi + log|Sigma_k| + ||L_k^-1 (x_j - mu_k)||^2)``
-    from the Cholesky factor L_k, so it neither underflows nor overflows.
+    from the Cholesky factors L_k (:func:`cholesky_factors`), so it neither
+    underflows nor overflows: ``log|Sigma_k|`` is twice the sum of the log of
+    L_k's diagonal, the K triangular factors are inverted in one batched
+    call and ``L_k^-1 (x_j - mu_k) = L_k^-1 x_j - L_k^-1 mu_k`` is one matrix
+    product of the K inverse factors, stacked, with the data.
 
     Parameters
     ----------
@@ -169,36 +181,33 @@ def log_gaussian(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> n
     Returns
     -------
     ndarray, shape (N, K)
-        ``log N(x_j; mu_k, Sigma_k)``.
+        ``log N(x_j; mu_k, Sigma_k)`` (a transposed view of a (K, N) array).
     """
-    x = np.atleast_2d(np.asarray(x, dtype=float))
-    n_dims = means.shape[1]
+    return _log_gaussian_kn(np.atleast_2d(np.asarray(x, dtype=float)), means, covariances).T
+
+
+def _log_gaussian_kn(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> np.ndarray:
+    """:func:`log_gaussian` as a (K, N) array: reductions over K then run along rows."""
+    n_comp, n_dims = means.shape
     chol = cholesky_factors(covariances)
-    out = np.empty((x.shape[0], means.shape[0]))
-    for k in range(means.shape[0]):
-        # Inverse of a small triangular factor: cheaper than a general solve per point.
-        inv_l = np.linalg.inv(chol[k])
-        z = (x - means[k]) @ inv_l.T
-        log_det = 2.0 * np.sum(np.log(np.diag(chol[k])))
-        out[:, k] = -0.5 * (n_dims * _LOG_2PI + log_det + np.einsum("ij,ij->i", z, z))
-    return out
+    inv_l = np.linalg.inv(chol)  # (K, D, D), lower triangular
+    z = inv_l.reshape(n_comp * n_dims, n_dims) @ np.ascontiguousarray(x.T)  # (K D, N): L_k^-1 x_j
+    z -= np.matmul(inv_l, means[:, :, None]).reshape(n_comp * n_dims, 1)
+    z *= z
+    maha = z.reshape(n_comp, n_dims, x.shape[0]).sum(axis=1)
+    log_det = 2.0 * np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=1)
+    maha += (n_dims * _LOG_2PI + log_det)[:, None]
+    maha *= -0.5
+    return maha
 
 
-def log_weighted_densities(gmm: GMM, x: np.ndarray) -> np.ndarray:
-    """``log(pi_k) + log N(x_j; mu_k, Sigma_k)``, the terms of eq. (1).
-
-    Parameters
-    ----------
-    gmm : GMM
-    x : ndarray, shape (N, D)
-
-    Returns
-    -------
-    ndarray, shape (N, K)
-    """
+def _log_weighted_kn(gmm: GMM, x: np.ndarray) -> np.ndarray:
+    """``log(pi_k) + log N(x_j; mu_k, Sigma_k)``, the terms of eq. (1), as a (K, N) array."""
     with np.errstate(divide="ignore"):
         log_priors = np.log(gmm.priors)
-    return log_gaussian(x, gmm.means, gmm.covariances) + log_priors
+    out = _log_gaussian_kn(np.atleast_2d(np.asarray(x, dtype=float)), gmm.means, gmm.covariances)
+    out += log_priors[:, None]
+    return out
 
 
 def log_density(gmm: GMM, x: np.ndarray) -> np.ndarray:
@@ -213,7 +222,7 @@ def log_density(gmm: GMM, x: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (N,)
     """
-    return logsumexp(log_weighted_densities(gmm, x), axis=1)
+    return logsumexp(_log_weighted_kn(gmm, x), axis=0)
 
 
 def average_log_likelihood(gmm: GMM, x: np.ndarray) -> float:
@@ -232,6 +241,10 @@ def average_log_likelihood(gmm: GMM, x: np.ndarray) -> float:
 def posteriors(gmm: GMM, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Posterior probabilities p(k | xi_j) by Bayes' theorem (the E-step).
 
+    Log-sum-exp over the components: the largest term of each row is taken
+    out before exponentiating, so no responsibility underflows to 0/0
+    unless every density of the point is 0 in double precision.
+
     Parameters
     ----------
     gmm : GMM
@@ -244,19 +257,52 @@ def posteriors(gmm: GMM, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     log_dens : ndarray, shape (N,)
         log p(xi_j), for the log-likelihood.
     """
-    weighted = log_weighted_densities(gmm, x)
-    log_dens = logsumexp(weighted, axis=1)
-    resp = np.exp(weighted - log_dens[:, None])
-    return resp, log_dens
+    resp, log_dens = _normalise(_log_weighted_kn(gmm, x), (gmm.n_components,))
+    return resp.T, log_dens[0]
+
+
+def _normalise(weighted: np.ndarray, sizes: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Responsibilities from ``log(pi_k) + log N``, in place, by log-sum-exp within each start.
+
+    Parameters
+    ----------
+    weighted : ndarray, shape (sum of K, N)
+        The components of one or more mixtures one after the other.
+    sizes : tuple of int
+        Their numbers of components.
+
+    Returns
+    -------
+    resp : ndarray, shape (sum of K, N)
+        ``weighted``, overwritten; each column sums to one within a mixture.
+    log_dens : ndarray, shape (S, N)
+        log p(xi_j) under each mixture.
+    """
+    if len(set(sizes)) > 1:  # mixtures of different K: one at a time
+        first = np.cumsum((0, *sizes))
+        parts = [_normalise(weighted[lo:hi], (hi - lo,)) for lo, hi in zip(first[:-1], first[1:])]
+        return np.vstack([p[0] for p in parts]), np.vstack([p[1] for p in parts])
+    w = weighted.reshape(len(sizes), sizes[0], weighted.shape[1])  # (S, K, N), a view
+    top = np.max(w, axis=1)  # (S, N)
+    top[~np.isfinite(top)] = 0.0
+    w -= top[:, None, :]
+    np.exp(w, out=w)
+    total = w.sum(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        log_dens = np.log(total) + top
+        w /= total[:, None, :]
+    return weighted, log_dens
 
 
 def weighted_moments(
     x: np.ndarray, resp: np.ndarray, reg_covar: float | np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The sums of the M-step: E_k, means and covariances (paper 2.3).
+    """The sums of the M-step: E_k, means and covariances (paper 2.3), all K at once.
 
     ``E_k = sum_j P_kj``, ``mu_k = sum_j P_kj xi_j / E_k`` and
-    ``Sigma_k = sum_j P_kj (xi_j - mu_k)(xi_j - mu_k)^T / E_k + diag(r)``.
+    ``Sigma_k = sum_j P_kj (xi_j - mu_k)(xi_j - mu_k)^T / E_k + diag(r)``
+    (two passes: the deviations from the new means, one batched product for
+    the K covariances).
 
     Parameters
     ----------
@@ -276,22 +322,43 @@ def weighted_moments(
     NumericalError
         If a component has no responsibility left (it is empty).
     """
+    return _moments(x, resp, reg_diagonal(reg_covar, x.shape[1]))
+
+
+def _moments(x: np.ndarray, resp: np.ndarray, reg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`weighted_moments` with the regulariser ``reg`` (D,) already checked."""
     cumulated = resp.sum(axis=0)
-    if np.any(cumulated <= _empty_threshold(x.shape[0])):
+    if (cumulated <= _empty_threshold(x.shape[0])).any():
         k = int(np.argmin(cumulated))
         raise NumericalError(
             f"component {k + 1} of {resp.shape[1]} lost all its datapoints during EM: "
             "the data do not support that many components; use fewer (--components)"
         )
     means = (resp.T @ x) / cumulated[:, None]
-    n_dims = x.shape[1]
-    reg = reg_diagonal(reg_covar, n_dims)
-    covs = np.empty((resp.shape[1], n_dims, n_dims))
-    for k in range(resp.shape[1]):
-        diff = x - means[k]
-        covs[k] = (resp[:, k, None] * diff).T @ diff / cumulated[k]
-        covs[k].flat[:: n_dims + 1] += reg
+    covs = scatter(x, resp, means, cumulated)
+    covs.reshape(resp.shape[1], -1)[:, :: x.shape[1] + 1] += reg
     return cumulated, means, covs
+
+
+def scatter(x: np.ndarray, resp: np.ndarray, means: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``sum_j P_kj (xi_j - mu_k)(xi_j - mu_k)^T / w_k`` for every k, one batched product.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, D)
+    resp : ndarray, shape (N, K)
+    means : ndarray, shape (K, D)
+    weights : ndarray, shape (K,)
+
+    Returns
+    -------
+    ndarray, shape (K, D, D)
+    """
+    diff = np.ascontiguousarray(x.T)[None, :, :] - means[:, :, None]  # (K, D, N), rows along N
+    weighted = diff * resp.T[:, None, :]
+    out = np.matmul(weighted, diff.transpose(0, 2, 1))
+    out /= weights[:, None, None]
+    return out
 
 
 def reg_diagonal(reg_covar: float | np.ndarray, n_dims: int) -> np.ndarray:
@@ -362,7 +429,7 @@ def scale_aware_reg_covar(x: np.ndarray, fraction: float) -> np.ndarray:
 
 def _empty_threshold(n_points: int) -> float:
     """Cumulated responsibility below which a component counts as empty."""
-    return 10.0 * np.finfo(float).eps * n_points
+    return 10.0 * _EPS * n_points
 
 
 @dataclass
@@ -412,6 +479,227 @@ def has_converged(previous: float, current: float, tol: float) -> bool:
     return abs(current - previous) <= tol * max(abs(previous), 1.0)
 
 
+class MStep(Protocol):
+    """The M-step of an EM run (:func:`em`), as scikit-learn's ``BaseMixture._m_step``.
+
+    ``step(x, resp)`` gives the new parameters from the data and the
+    responsibilities of the last E-step; ``finish(gmm, resp)`` gives the
+    returned model from the last parameters and the responsibilities under
+    them. ``label`` names the run in the non-convergence warning.
+    """
+
+    label: ClassVar[str]
+
+    def step(self, x: np.ndarray, resp: np.ndarray) -> GMM:
+        """New parameters; ``x`` shape (N, D), ``resp`` shape (N, K)."""
+        ...
+
+    def finish(self, gmm: GMM, resp: np.ndarray) -> GMM:
+        """The model EM returns, from the last parameters and ``resp`` (N, K) under them."""
+        ...
+
+
+@dataclass(frozen=True)
+class BatchMStep:
+    """The batch M-step (paper 2.3): responsibility-weighted moments of the data.
+
+    ``E_k = sum_j P_kj``, ``pi_k = E_k / N``, ``mu_k`` and ``Sigma_k`` the
+    weighted mean and covariance plus ``reg_covar`` on the diagonal
+    (:func:`weighted_moments`). The returned model's E_k are the posteriors
+    under its own parameters.
+
+    Attributes
+    ----------
+    reg_covar : ndarray, shape (D,)
+        The regulariser, as :func:`reg_diagonal` checked it.
+    """
+
+    reg_covar: np.ndarray
+    label: ClassVar[str] = "EM"
+
+    def step(self, x: np.ndarray, resp: np.ndarray) -> GMM:
+        """Priors, means, covariances and E_k from ``x`` (N, D) and ``resp`` (N, K)."""
+        cumulated, means, covs = _moments(x, resp, self.reg_covar)
+        return GMM(cumulated / x.shape[0], means, covs, cumulated)
+
+    def finish(self, gmm: GMM, resp: np.ndarray) -> GMM:
+        """``gmm`` with E_k = sum_j P_kj under its own parameters."""
+        return replace(gmm, cumulated_posteriors=resp.sum(axis=0))
+
+
+@dataclass(frozen=True)
+class _Starts:
+    """EM runs from several starts advanced together: their components side by side.
+
+    ``gmm`` holds the components of every active start one after the other
+    (priors summing to one within each start), ``sizes`` their number per
+    start, ``ids`` the index of each start in the caller's list and ``resp``
+    (N, sum of K) the responsibilities of the last E-step, in the same columns.
+    """
+
+    gmm: GMM
+    sizes: tuple[int, ...]
+    ids: tuple[int, ...]
+    resp: np.ndarray | None = None
+
+    @staticmethod
+    def of(gmms: list[GMM], ids: list[int], resp: list[np.ndarray] | None = None) -> _Starts:
+        """The starts ``gmms`` (numbered ``ids``, with their responsibilities ``resp``) side by side."""
+        fields = ("priors", "means", "covariances", "cumulated_posteriors")
+        return _Starts(GMM(*(np.concatenate([getattr(g, f) for g in gmms]) for f in fields)),
+                       tuple(g.n_components for g in gmms), tuple(ids),
+                       None if resp is None else np.hstack(resp))
+
+    def bounds(self, i: int) -> slice:
+        """The columns of the i-th active start."""
+        lo = sum(self.sizes[:i])
+        return slice(lo, lo + self.sizes[i])
+
+    def start(self, i: int) -> GMM:
+        """The i-th active start's own GMM."""
+        b, g = self.bounds(i), self.gmm
+        return GMM(g.priors[b], g.means[b], g.covariances[b], g.cumulated_posteriors[b])
+
+    def keep(self, keep: list[int]) -> _Starts:
+        """Only the active starts at positions ``keep`` (none: an empty batch, ``ids == ()``)."""
+        if not keep:
+            return replace(self, sizes=(), ids=(), resp=None)
+        resp = None if self.resp is None else [self.resp[:, self.bounds(i)] for i in keep]
+        return _Starts.of([self.start(i) for i in keep], [self.ids[i] for i in keep], resp)
+
+
+def _stacked_e_step(x: np.ndarray, starts: _Starts) -> tuple[_Starts, np.ndarray]:
+    """The E-step (:func:`posteriors`) of every active start, all components at once.
+
+    Returns ``starts`` with their responsibilities (each row summing to one
+    within a start) and ``log_dens``, shape (S, N), log p(xi_j) under each.
+    """
+    resp, log_dens = _normalise(_log_weighted_kn(starts.gmm, x), starts.sizes)
+    return replace(starts, resp=resp.T), log_dens
+
+
+def _guarded(fn, starts: _Starts, results: list) -> tuple[_Starts, object]:
+    """``fn(starts) -> (starts, extra)``, setting aside the starts that make it raise NumericalError.
+
+    Each start is then tried alone: a failing one gets its error in
+    ``results`` (the error a run from it alone raises) and leaves the batch,
+    and ``fn`` runs again on the others. A single start's error propagates.
+    """
+    try:
+        return fn(starts)
+    except NumericalError:
+        if len(starts.ids) == 1:
+            raise
+    ok = []
+    for i, s in enumerate(starts.ids):
+        try:
+            fn(starts.keep([i]))
+            ok.append(i)
+        except NumericalError as exc:
+            results[s] = exc
+    return fn(starts.keep(ok)) if ok else (starts.keep([]), None)
+
+
+def _drop_empty(starts: _Starts, results: list) -> _Starts:
+    """The starts without the components that explain no datapoint, with a warning each."""
+    resp = starts.resp
+    keep = resp.sum(axis=0) > _empty_threshold(resp.shape[0])
+    if keep.all():
+        return starts
+    gmms, parts = [], []
+    for i, s in enumerate(starts.ids):
+        b = starts.bounds(i)
+        part, kept, g = resp[:, b], keep[b], starts.start(i)
+        if not kept.all():
+            lost = [int(k) for k in np.flatnonzero(~kept)]
+            warnings.warn(
+                f"component(s) {[k + 1 for k in lost]} no longer explain any datapoint and were "
+                f"removed (K: {part.shape[1]} -> {int(kept.sum())})",
+                stacklevel=4,
+            )
+            results[s].dropped.extend(lost)
+            part = part[:, kept] / part[:, kept].sum(axis=1, keepdims=True)
+            g = GMM(g.priors[kept], g.means[kept], g.covariances[kept], g.cumulated_posteriors[kept])
+        gmms.append(g)
+        parts.append(part)
+    return _Starts.of(gmms, list(starts.ids), parts)
+
+
+def _record(starts: _Starts, log_dens: np.ndarray, results: list, it: int, tol: float,
+            step: MStep) -> _Starts:
+    """Append each start's L; the starts that meet :func:`has_converged` are finished and leave."""
+    going = []
+    for i, (s, ll) in enumerate(zip(starts.ids, log_dens.mean(axis=1))):
+        res = results[s]
+        res.log_likelihoods.append(float(ll))
+        res.n_iter = it
+        if it > 0 and has_converged(res.log_likelihoods[-2], res.log_likelihoods[-1], tol):
+            res.converged = True
+            res.gmm = step.finish(starts.start(i), starts.resp[:, starts.bounds(i)])
+        else:
+            going.append(i)
+    return starts if len(going) == len(starts.ids) else starts.keep(going)
+
+
+def em_starts(
+    x: np.ndarray,
+    inits: list[GMM],
+    *,
+    reg_covar: float | np.ndarray = DEFAULT_REG_COVAR,
+    tol: float = DEFAULT_TOL,
+    max_iter: int = DEFAULT_MAX_ITER,
+    drop_empty: bool = False,
+    m_step: MStep | None = None,
+) -> list[EMResult | NumericalError]:
+    """The EM loop (paper 2.3), from several starts at once: :func:`em` for each.
+
+    Each start's run is the one :func:`em` makes from it alone (the same
+    iterations and stop, up to float round-off), but the E-steps and
+    M-steps of the starts still running are computed together, their
+    components side by side, so that the fixed cost of an iteration is paid
+    once for all. A start stops when it meets :func:`has_converged` (the
+    others go on) or at ``max_iter``, with a :class:`ConvergenceWarning`.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, D)
+    inits : list of GMM
+        The starts.
+    reg_covar, tol, max_iter, drop_empty, m_step
+        As in :func:`em`; a custom ``m_step`` runs one start.
+
+    Returns
+    -------
+    list of EMResult or NumericalError
+        Per start, its result or the error that stopped it (a collapsed
+        component), the one :func:`em` raises from it.
+    """
+    x = np.asarray(x, dtype=float)
+    if m_step is not None and len(inits) != 1:
+        raise DataError("a custom M-step runs one start at a time")
+    step = BatchMStep(reg_diagonal(reg_covar, x.shape[1])) if m_step is None else m_step
+    results: list = [EMResult(gmm=g) for g in inits]
+    starts, log_dens = _guarded(lambda s: _stacked_e_step(x, s), _Starts.of(inits, list(range(len(inits)))),
+                                results)
+    starts = _record(starts, log_dens, results, 0, tol, step) if starts.ids else starts
+    for it in range(1, max_iter + 1):
+        if not starts.ids:
+            break
+        if drop_empty:
+            starts = _drop_empty(starts, results)
+        starts, _ = _guarded(lambda s: (replace(s, gmm=step.step(x, s.resp)), None), starts, results)
+        if starts.ids:
+            starts, log_dens = _guarded(lambda s: _stacked_e_step(x, s), starts, results)
+        starts = _record(starts, log_dens, results, it, tol, step) if starts.ids else starts
+    for i, s in enumerate(starts.ids):  # the starts still running reached max_iter
+        h = results[s].log_likelihoods
+        warnings.warn(f"{step.label} did not converge in {max_iter} iterations "
+                      f"(last change {h[-1] - h[-2]:.3g}); raise --max-iter or --tol",
+                      ConvergenceWarning, stacklevel=3)
+        results[s].gmm = step.finish(starts.start(i), starts.resp[:, starts.bounds(i)])
+    return results
+
+
 def em(
     x: np.ndarray,
     init: GMM,
@@ -420,13 +708,17 @@ def em(
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
     drop_empty: bool = False,
+    m_step: MStep | None = None,
 ) -> EMResult:
-    """Batch Expectation-Maximisation from given initial parameters (paper 2.3).
+    """Expectation-Maximisation from given initial parameters (paper 2.3).
 
-    E-step: ``P_kj = pi_k N(xi_j; mu_k, Sigma_k) / sum_i pi_i N(xi_j; mu_i, Sigma_i)``.
-    M-step: ``E_k = sum_j P_kj``, ``pi_k = E_k / N``, ``mu_k`` and
-    ``Sigma_k`` the responsibility-weighted mean and covariance (plus
-    ``reg_covar`` on the diagonal). Stops by :func:`has_converged`.
+    E-step (:func:`posteriors`):
+    ``P_kj = pi_k N(xi_j; mu_k, Sigma_k) / sum_i pi_i N(xi_j; mu_i, Sigma_i)``.
+    M-step: ``m_step``, by default the batch one (:class:`BatchMStep`:
+    ``E_k = sum_j P_kj``, ``pi_k = E_k / N``, ``mu_k`` and ``Sigma_k`` the
+    responsibility-weighted mean and covariance plus ``reg_covar`` on the
+    diagonal); the direct update (paper 2.5.1) passes its own. Stops by
+    :func:`has_converged` on the average log-likelihood of ``x``.
 
     Parameters
     ----------
@@ -435,8 +727,8 @@ def em(
     init : GMM
         Starting parameters (for example from :func:`kmeans_init`).
     reg_covar : float or ndarray, shape (D,)
-        Non-negative regulariser added to every covariance diagonal (one
-        value, or one per dimension).
+        Non-negative regulariser of the default M-step, added to every
+        covariance diagonal (one value, or one per dimension).
     tol : float
         Convergence tolerance of :func:`has_converged`.
     max_iter : int
@@ -448,49 +740,15 @@ def em(
         (refining an existing model, where a component can become
         redundant) removes it and records its index in
         :attr:`EMResult.dropped`, with a warning.
+    m_step : MStep, optional
+        The M-step; default ``BatchMStep(reg_covar)``.
 
     Returns
     -------
     EMResult
     """
-    x = np.asarray(x, dtype=float)
-    n = x.shape[0]
-    gmm = init
-    resp, log_dens = posteriors(gmm, x)
-    history = [float(np.mean(log_dens))]
-    result = EMResult(gmm=gmm, log_likelihoods=history)
-    for it in range(1, max_iter + 1):
-        if drop_empty:
-            keep = resp.sum(axis=0) > _empty_threshold(n)
-            if not keep.all():
-                lost = [int(k) for k in np.flatnonzero(~keep)]
-                warnings.warn(
-                    f"component(s) {[k + 1 for k in lost]} no longer explain any datapoint and were "
-                    f"removed (K: {resp.shape[1]} -> {int(keep.sum())})",
-                    stacklevel=2,
-                )
-                result.dropped.extend(lost)
-                resp = resp[:, keep]
-                resp = resp / resp.sum(axis=1, keepdims=True)
-        cumulated, means, covs = weighted_moments(x, resp, reg_covar)
-        gmm = GMM(cumulated / n, means, covs, cumulated)
-        resp, log_dens = posteriors(gmm, x)
-        history.append(float(np.mean(log_dens)))
-        result.n_iter = it
-        result.gmm = gmm
-        if has_converged(history[-2], history[-1], tol):
-            result.converged = True
-            break
-    if not result.converged:
-        warnings.warn(
-            f"EM did not converge in {max_iter} iterations "
-            f"(last change {history[-1] - history[-2]:.3g}); raise --max-iter or --tol",
-            ConvergenceWarning,
-            stacklevel=2,
-        )
-    # E_k of the returned parameters: posteriors under the final model.
-    result.gmm = replace(gmm, cumulated_posteriors=resp.sum(axis=0))
-    return result
+    return em_starts(x, [init], reg_covar=reg_covar, tol=tol, max_iter=max_iter, drop_empty=drop_empty,
+                     m_step=m_step)[0]
 
 
 def kmeans(
@@ -533,21 +791,32 @@ def kmeans(
             idx = int(rng.choice(n, p=closest / total))
         centres[c] = z[idx]
         closest = np.minimum(closest, np.sum((z - centres[c]) ** 2, axis=1))
+    zt = np.ascontiguousarray(z.T)  # (D, N): the distances below reduce over D along rows
     labels = np.full(n, -1)
     for _ in range(max_iter):
-        dist = ((z[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
-        new_labels = np.argmin(dist, axis=1)
-        # Re-seed an empty cluster with the point farthest from its centre.
-        for c in range(n_clusters):
-            if not np.any(new_labels == c):
-                far = int(np.argmax(dist[np.arange(n), new_labels]))
-                new_labels[far] = c
+        dist = ((zt[None, :, :] - centres[:, :, None]) ** 2).sum(axis=1)  # (C, N)
+        new_labels = np.argmin(dist, axis=0)
+        if (np.bincount(new_labels, minlength=n_clusters) == 0).any():
+            _reseed_empty(new_labels, dist, n_clusters)
         if np.array_equal(new_labels, labels):
             break
         labels = new_labels
-        for c in range(n_clusters):
-            centres[c] = z[labels == c].mean(axis=0)
+        counts = np.bincount(labels, minlength=n_clusters)
+        centres = np.stack([np.bincount(labels, weights=zd, minlength=n_clusters) for zd in zt], axis=1)
+        centres /= counts[:, None]
     return labels
+
+
+def _reseed_empty(labels: np.ndarray, dist: np.ndarray, n_clusters: int) -> None:
+    """Give each empty cluster, in turn, the point farthest from its centre (in place).
+
+    ``labels`` shape (N,), ``dist`` shape (C, N) the squared distances to the centres.
+    """
+    points = np.arange(labels.shape[0])
+    for c in range(n_clusters):
+        if not np.any(labels == c):
+            far = int(np.argmax(dist[labels, points]))
+            labels[far] = c
 
 
 def kmeans_init(x: np.ndarray, n_components: int, rng: np.random.Generator,
@@ -659,7 +928,9 @@ def fit_gmm(
     EM is run from ``n_init`` k-means starts drawn one after the other from
     one generator seeded with ``seed`` (so the first start is the one a
     single-start fit uses) and the result with the highest average
-    log-likelihood (eq. 3) on ``x`` is kept; ties keep the earliest. A start
+    log-likelihood (eq. 3) on ``x`` is kept; ties (equal up to float
+    round-off) keep the earliest. The starts' EM runs are computed together
+    (:func:`em_starts`). A start
     whose components collapse is skipped; :attr:`EMResult.start_log_likelihoods`
     lists every start's final L (NaN for a skipped one).
 
@@ -693,23 +964,37 @@ def fit_gmm(
     if n_init < 1:
         raise DataError(f"--n-init must be at least 1, got {n_init}")
     rng = np.random.default_rng(seed)
-    best: EMResult | None = None
-    first_error: NumericalError | None = None
-    lls: list[float] = []
+    runs: list = []
     for _ in range(n_init):
         try:
-            init = kmeans_init(x, n_components, rng, reg_covar)
-            res = em(x, init, reg_covar=reg_covar, tol=tol, max_iter=max_iter)
+            runs.append(kmeans_init(x, n_components, rng, reg_covar))
         except NumericalError as exc:
-            first_error = first_error or exc
-            lls.append(float("nan"))
-            continue
-        lls.append(res.log_likelihoods[-1])
-        if best is None or lls[-1] > best.log_likelihoods[-1]:
-            best = res
-    if best is None:
-        assert first_error is not None
-        raise first_error
+            runs.append(exc)
+    inits = [i for i, r in enumerate(runs) if isinstance(r, GMM)]
+    try:
+        done = em_starts(x, [runs[i] for i in inits], reg_covar=reg_covar, tol=tol,
+                         max_iter=max_iter) if inits else []
+    except NumericalError as exc:  # a single start raises its error
+        done = [exc]
+    for i, r in zip(inits, done):
+        runs[i] = r
+    return _best_start(runs)
+
+
+def _best_start(runs: list[EMResult | NumericalError]) -> EMResult:
+    """The run with the highest final L, with every start's L; if none ran, the first error.
+
+    Starts whose final L are equal up to float round-off (within
+    :data:`_TIE` relative) are ties, and the earliest of them is kept: two
+    starts that reach the same optimum (often with the components in
+    another order) differ by a few units in the last place, and which is
+    larger depends on the order of the floating-point operations.
+    """
+    lls = [r.log_likelihoods[-1] if isinstance(r, EMResult) else float("nan") for r in runs]
+    if all(np.isnan(lls)):
+        raise next(r for r in runs if isinstance(r, NumericalError))
+    top = float(np.nanmax(lls))
+    best = next(r for r, ll in zip(runs, lls) if ll >= top - _TIE * max(abs(top), 1.0))
     best.start_log_likelihoods = lls
     return best
 

@@ -12,8 +12,8 @@ Pure computation; the CLI reads and writes the model around it.
 from __future__ import annotations
 
 import math
-import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import numpy as np
 
@@ -21,11 +21,9 @@ from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, NotRecognisedError, NumericalError
 from gesturecli.gmm import (
     GMM,
-    ConvergenceWarning,
+    EMResult,
     average_log_likelihood,
     em,
-    has_converged,
-    posteriors,
     reg_diagonal,
 )
 from gesturecli.gmr import gmr
@@ -33,36 +31,72 @@ from gesturecli.model import (
     GestureModel,
     HistoryEntry,
     demonstration_data,
+    demonstration_log_likelihood,
     model_time,
     now_iso,
-    recognition_threshold,
     unrecorded_joints,
 )
+from gesturecli.recognition import is_recognised, recognition_threshold
 
 METHODS = ("direct", "generative")
 #: Default number n of trajectories of the generative method (paper: n = 5).
 DEFAULT_SAMPLES = 5
 
 
-@dataclass
-class DirectResult:
-    """Outcome of :func:`direct_update_em`.
+@dataclass(frozen=True)
+class DirectMStep:
+    """The M-step of the direct update (paper 2.5.1), an :class:`~gesturecli.gmm.MStep`.
+
+    With the stored parameters ``{pi_k^(0), mu_k^(0), Sigma_k^(0), E_k^(0)}``
+    of a model trained on N points, ``E_k^(0)`` held fixed, and the
+    responsibilities ``p_kj`` of the ``tilde N`` new points ``tilde xi_j``
+    (``tilde E_k = sum_j p_kj``):
+    ``pi_k = (E_k^(0) + tilde E_k) / (N + tilde N)``,
+    ``mu_k = (E_k^(0) mu_k^(0) + sum_j p_kj tilde xi_j) / (E_k^(0) + tilde E_k)``,
+    ``Sigma_k = [E_k^(0) (Sigma_k^(0) + (mu_k^(0) - mu_k)(mu_k^(0) - mu_k)^T)
+    + sum_j p_kj (tilde xi_j - mu_k)(tilde xi_j - mu_k)^T] / (E_k^(0) + tilde E_k)``.
+
+    The regulariser is added with the weight of the new data only,
+    ``reg_covar tilde E_k / (E_k^(0) + tilde E_k)``, so that, as
+    ``Sigma_k^(0)`` already holds it, the total stays ``reg_covar`` however
+    many updates are made. The returned model's E_k are the totals
+    ``E_k^(0) + tilde E_k`` of the last M-step.
 
     Attributes
     ----------
-    gmm : GMM
-        Updated parameters; ``cumulated_posteriors`` are the totals
-        ``E_k^(0) + tilde E_k`` and sum to ``N + tilde N``.
-    log_likelihoods : list of float
-        Average log-likelihood (eq. 3) of the new data at each iteration.
-    converged : bool
-    n_iter : int
+    stored : GMM
+        The model before the update; its ``cumulated_posteriors`` are E_k^(0).
+    n_points : int
+        N.
+    reg_covar : ndarray, shape (D,)
     """
 
-    gmm: GMM
-    log_likelihoods: list[float] = field(default_factory=list)
-    converged: bool = False
-    n_iter: int = 0
+    stored: GMM
+    n_points: int
+    reg_covar: np.ndarray
+    label: ClassVar[str] = "direct update"
+
+    def step(self, x: np.ndarray, resp: np.ndarray) -> GMM:
+        """Updated parameters from the new points ``x`` (tilde N, D) and ``resp`` (tilde N, K)."""
+        e0, mu0, sigma0 = self.stored.cumulated_posteriors, self.stored.means, self.stored.covariances
+        e_new = resp.sum(axis=0)
+        total = e0 + e_new
+        if np.any(total <= 0):
+            raise NumericalError("a component has no weight left in the direct update")
+        means = (e0[:, None] * mu0 + resp.T @ x) / total[:, None]
+        d = x.shape[1]
+        covs = np.empty_like(sigma0)
+        for k in range(means.shape[0]):
+            dm = mu0[k] - means[k]
+            diff = x - means[k]
+            new_part = (resp[:, k, None] * diff).T @ diff
+            covs[k] = (e0[k] * (sigma0[k] + np.outer(dm, dm)) + new_part) / total[k]
+            covs[k].flat[:: d + 1] += self.reg_covar * (e_new[k] / total[k])
+        return GMM(total / (self.n_points + x.shape[0]), means, covs, total)
+
+    def finish(self, gmm: GMM, resp: np.ndarray) -> GMM:  # noqa: ARG002 (MStep's signature)
+        """``gmm`` as the last M-step made it (E_k = E_k^(0) + tilde E_k)."""
+        return gmm
 
 
 def direct_update_em(
@@ -73,24 +107,10 @@ def direct_update_em(
     reg_covar: float | np.ndarray,
     tol: float,
     max_iter: int,
-) -> DirectResult:
-    """EM of the direct update method, paper 2.5.1.
+) -> EMResult:
+    """EM of the direct update method, paper 2.5.1: :func:`gesturecli.gmm.em` with :class:`DirectMStep`.
 
-    With the stored parameters ``{pi_k^(0), mu_k^(0), Sigma_k^(0), E_k^(0)}``
-    of a model trained on N points and ``tilde N`` new points ``tilde xi_j``,
-    the cumulated posteriors ``E_k^(0)`` are held fixed and EM alternates
-
-    * E-step: ``p_kj = pi_k N(tilde xi_j; mu_k, Sigma_k) / sum_i pi_i N(tilde xi_j; mu_i, Sigma_i)``,
-      ``tilde E_k = sum_j p_kj``;
-    * M-step: ``pi_k = (E_k^(0) + tilde E_k) / (N + tilde N)``,
-      ``mu_k = (E_k^(0) mu_k^(0) + sum_j p_kj tilde xi_j) / (E_k^(0) + tilde E_k)``,
-      ``Sigma_k = [E_k^(0) (Sigma_k^(0) + (mu_k^(0) - mu_k)(mu_k^(0) - mu_k)^T)
-      + sum_j p_kj (tilde xi_j - mu_k)(tilde xi_j - mu_k)^T] / (E_k^(0) + tilde E_k)``.
-
-    The regulariser is added with the weight of the new data only,
-    ``reg_covar tilde E_k / (E_k^(0) + tilde E_k)``, so that, as
-    ``Sigma_k^(0)`` already holds it, the total stays ``reg_covar`` however
-    many updates are made. Iterations stop by
+    The E-step is the usual one on the new points; iterations stop by
     :func:`gesturecli.gmm.has_converged` on the new data's average
     log-likelihood (the paper's C2 test).
 
@@ -108,44 +128,13 @@ def direct_update_em(
 
     Returns
     -------
-    DirectResult
+    EMResult
+        ``gmm.cumulated_posteriors`` are the totals ``E_k^(0) + tilde E_k``
+        and sum to ``N + tilde N``; ``log_likelihoods`` are the new data's.
     """
     x = np.asarray(x_new, dtype=float)
-    e0 = gmm.cumulated_posteriors
-    mu0 = gmm.means
-    sigma0 = gmm.covariances
-    n_new = x.shape[0]
-    d = x.shape[1]
-    reg = reg_diagonal(reg_covar, d)
-    cur = gmm
-    resp, log_dens = posteriors(cur, x)
-    result = DirectResult(gmm=gmm, log_likelihoods=[float(np.mean(log_dens))])
-    for it in range(1, max_iter + 1):
-        e_new = resp.sum(axis=0)
-        total = e0 + e_new
-        if np.any(total <= 0):
-            raise NumericalError("a component has no weight left in the direct update")
-        priors = total / (n_points + n_new)
-        means = (e0[:, None] * mu0 + resp.T @ x) / total[:, None]
-        covs = np.empty_like(sigma0)
-        for k in range(cur.n_components):
-            dm = mu0[k] - means[k]
-            diff = x - means[k]
-            new_part = (resp[:, k, None] * diff).T @ diff
-            covs[k] = (e0[k] * (sigma0[k] + np.outer(dm, dm)) + new_part) / total[k]
-            covs[k].flat[:: d + 1] += reg * (e_new[k] / total[k])
-        cur = GMM(priors, means, covs, total)
-        resp, log_dens = posteriors(cur, x)
-        result.log_likelihoods.append(float(np.mean(log_dens)))
-        result.gmm = cur
-        result.n_iter = it
-        if has_converged(result.log_likelihoods[-2], result.log_likelihoods[-1], tol):
-            result.converged = True
-            break
-    if not result.converged:
-        warnings.warn(f"direct update did not converge in {max_iter} iterations",
-                      ConvergenceWarning, stacklevel=2)
-    return result
+    step = DirectMStep(gmm, n_points, reg_diagonal(reg_covar, x.shape[1]))
+    return em(x, gmm, tol=tol, max_iter=max_iter, m_step=step)
 
 
 def next_alpha(alpha: float) -> float:
@@ -230,6 +219,86 @@ def sample_gmr_trajectories(
     return np.vstack(out) if out else np.empty((0, gmm.n_dims))
 
 
+@dataclass(frozen=True)
+class GenerativeResult:
+    """Outcome of :func:`generative_update_em`.
+
+    Attributes
+    ----------
+    em : EMResult
+        The EM run; ``em.gmm.cumulated_posteriors`` are in units of real
+        datapoints, ``pi_k (N + tilde N)``.
+    alpha : float
+        The learning rate used.
+    n_copies : int
+        n_1, copies of the new demonstration in the training set.
+    n_samples : int
+        n, trajectories of the training set (see :func:`generative_counts`).
+    """
+
+    em: EMResult
+    alpha: float
+    n_copies: int
+    n_samples: int
+
+
+def generative_update_em(
+    gmm: GMM,
+    n_points: int,
+    x_new: np.ndarray,
+    *,
+    alpha: float,
+    n_samples: int,
+    steps: int,
+    seed: int,
+    sample_covariance: str,
+    reg_covar: float | np.ndarray,
+    tol: float,
+    max_iter: int,
+) -> GenerativeResult:
+    """The generative update method, paper 2.5.2.
+
+    The training set is ``n_1 = [n alpha]`` copies of the new demonstration
+    (:func:`generative_counts`) and ``n - n_1`` trajectories drawn from the
+    current model's GMR (:func:`sample_gmr_trajectories`, seeded with
+    ``seed``); batch EM (:func:`gesturecli.gmm.em`) refines the current
+    model on it, removing components that no longer explain any point. The
+    cumulated posteriors are then put in units of real datapoints,
+    ``E_k = pi_k (N + tilde N)``, for the next direct update.
+
+    Parameters
+    ----------
+    gmm : GMM
+        The current model.
+    n_points : int
+        N, datapoints it was trained on.
+    x_new : ndarray, shape (T, D)
+        The new demonstration as the model's datapoints.
+    alpha : float
+        Learning rate, in (0, 1] (the paper's recursion: :func:`next_alpha`).
+    n_samples : int
+        n asked for.
+    steps : int
+        T.
+    seed : int
+    sample_covariance : {"paper", "exact"}
+    reg_covar : float or ndarray, shape (D,)
+    tol : float
+    max_iter : int
+
+    Returns
+    -------
+    GenerativeResult
+    """
+    n_used, n1 = generative_counts(n_samples, alpha)
+    rng = np.random.default_rng(seed)
+    generated = sample_gmr_trajectories(gmm, steps, n_used - n1, rng, sample_covariance)
+    data = np.vstack([np.tile(x_new, (n1, 1)), generated])
+    res = em(data, gmm, reg_covar=reg_covar, tol=tol, max_iter=max_iter, drop_empty=True)
+    res.gmm = replace(res.gmm, cumulated_posteriors=res.gmm.priors * (n_points + x_new.shape[0]))
+    return GenerativeResult(res, alpha, n1, n_used)
+
+
 @dataclass
 class UpdateReport:
     """What an update did, for the history and the user.
@@ -303,7 +372,7 @@ def update_model(
         Update even when the model does not recognise the demonstration.
     min_log_likelihood : float, optional
         Recognition threshold; default
-        :func:`gesturecli.model.recognition_threshold`.
+        :func:`gesturecli.recognition.recognition_threshold`.
     sample_covariance : {"paper", "exact"}
         GMR covariance the generative method samples from (see
         :func:`sample_gmr_trajectories`).
@@ -324,38 +393,41 @@ def update_model(
     if method not in METHODS:
         raise DataError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
     x_new = demonstration_data(model, demo)
-    before = average_log_likelihood(model.gmm, x_new)
+    before = demonstration_log_likelihood(model, demo)
     threshold = recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood
-    if before < threshold and not force:
-        which = demo.label or "the demonstration"
+    if not is_recognised(before, threshold) and not force:
         raise NotRecognisedError(
-            f"the model '{model.gesture or 'unnamed'}' does not recognise {which}: "
+            f"the model '{model.gesture or 'unnamed'}' does not recognise {demo.label or 'the demonstration'}: "
             f"its average log-likelihood {before:.2f} is below the threshold {threshold:.2f} "
             "(is it the same gesture?); use --force to update anyway"
         )
-    n_new = x_new.shape[0]
     recursive_alpha = next_alpha(model.alpha)
-    used_alpha: float | None = None
-    n1: int | None = None
-    n_used: int | None = None
+    settings = {"reg_covar": model.reg_covar, "tol": model.tol, "max_iter": model.max_iter}
+    gen: GenerativeResult | None = None
     if method == "direct":
-        res = direct_update_em(model.gmm, model.n_points, x_new, reg_covar=model.reg_covar,
-                               tol=model.tol, max_iter=model.max_iter)
-        gmm, n_iter, converged = res.gmm, res.n_iter, res.converged
+        res = direct_update_em(model.gmm, model.n_points, x_new, **settings)
     else:
-        used_alpha = recursive_alpha if alpha is None else float(alpha)
-        n_used, n1 = generative_counts(n_samples, used_alpha)
-        rng = np.random.default_rng(seed)
-        generated = sample_gmr_trajectories(model.gmm, model.steps, n_used - n1, rng, sample_covariance)
-        data = np.vstack([np.tile(x_new, (n1, 1)), generated])
-        res = em(data, model.gmm, reg_covar=model.reg_covar, tol=model.tol, max_iter=model.max_iter,
-                 drop_empty=True)
-        # Bookkeeping in units of real datapoints: E_k = pi_k (N + tilde N).
-        total = model.n_points + n_new
-        gmm = replace(res.gmm, cumulated_posteriors=res.gmm.priors * total)
-        n_iter, converged = res.n_iter, res.converged
-    after = average_log_likelihood(gmm, x_new)
-    n_total = model.n_points + n_new
+        gen = generative_update_em(
+            model.gmm, model.n_points, x_new, alpha=recursive_alpha if alpha is None else float(alpha),
+            n_samples=n_samples, steps=model.steps, seed=seed, sample_covariance=sample_covariance,
+            **settings)
+        res = gen.em
+    after = average_log_likelihood(res.gmm, x_new)
+    new_model = _with_update(model, demo, res.gmm, method, recursive_alpha, before, after)
+    report = UpdateReport(
+        method=method, log_likelihood_before=before, log_likelihood_after=after,
+        threshold=threshold, forced=force and not is_recognised(before, threshold),
+        alpha=gen.alpha if gen else None, n_copies=gen.n_copies if gen else None,
+        n_samples=gen.n_samples if gen else None, n_iter=res.n_iter, converged=res.converged,
+        filled_joints=unrecorded_joints(model, demo),
+    )
+    return new_model, report
+
+
+def _with_update(model: GestureModel, demo: Demonstration, gmm: GMM, method: str, alpha: float,
+                 before: float, after: float) -> GestureModel:
+    """The model after an update: its GMM, counts, alpha, mean duration, references and history."""
+    n_new = model.steps  # a demonstration is T datapoints (demonstration_data)
     n_demos = model.n_demonstrations + 1
     entry = HistoryEntry(
         timestamp=now_iso(),
@@ -363,89 +435,18 @@ def update_model(
         source=demo.source,
         sha256=str(demo.metadata.get("file_sha256", "")),
         n_points_added=n_new,
-        n_points=n_total,
+        n_points=model.n_points + n_new,
         n_demonstrations=n_demos,
         log_likelihood=after,
         log_likelihood_before=before,
     )
-    new_model = replace(
+    return replace(
         model,
         gmm=gmm,
-        n_points=n_total,
+        n_points=model.n_points + n_new,
         n_demonstrations=n_demos,
-        alpha=recursive_alpha,
+        alpha=alpha,
         mean_duration=(model.mean_duration * model.n_demonstrations + demo.duration) / n_demos,
         reference_log_likelihoods=model.reference_log_likelihoods + (after,),
         history=model.history + (entry,),
     )
-    report = UpdateReport(
-        method=method,
-        log_likelihood_before=before,
-        log_likelihood_after=after,
-        threshold=threshold,
-        forced=force and before < threshold,
-        alpha=used_alpha,
-        n_copies=n1,
-        n_samples=n_used,
-        n_iter=n_iter,
-        converged=converged,
-        filled_joints=unrecorded_joints(model, demo),
-    )
-    return new_model, report
-
-
-@dataclass(frozen=True)
-class Score:
-    """A demonstration's score under one model (recognition, paper 2.3)."""
-
-    name: str
-    log_likelihood: float
-    threshold: float
-
-    @property
-    def recognised(self) -> bool:
-        """Whether L reaches the threshold."""
-        return self.log_likelihood >= self.threshold
-
-    @property
-    def margin(self) -> float:
-        """``L - threshold``: how far above (positive) or below the threshold the demonstration is."""
-        return self.log_likelihood - self.threshold
-
-
-def classify(
-    demo: Demonstration,
-    models: list[tuple[str, GestureModel]],
-    min_log_likelihood: float | None = None,
-) -> list[Score]:
-    """Average log-likelihood (eq. 3) of a demonstration under each model, best first.
-
-    Models whose joints differ from the demonstration's are skipped with a
-    :class:`DataError` naming them only if none fits.
-
-    Parameters
-    ----------
-    demo : Demonstration
-    models : list of (name, GestureModel)
-    min_log_likelihood : float, optional
-        Same threshold for every model; default each model's own
-        :func:`gesturecli.model.recognition_threshold`.
-
-    Returns
-    -------
-    list of Score
-        Sorted by decreasing log-likelihood.
-    """
-    scores = []
-    errors = []
-    for name, model in models:
-        try:
-            ll = average_log_likelihood(model.gmm, demonstration_data(model, demo))
-        except DataError as exc:
-            errors.append(f"{name}: {exc}")
-            continue
-        thr = recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood
-        scores.append(Score(name, ll, thr))
-    if not scores:
-        raise DataError("no model has the demonstration's joints: " + "; ".join(errors))
-    return sorted(scores, key=lambda s: -s.log_likelihood)

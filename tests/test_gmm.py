@@ -14,6 +14,7 @@ from gesturecli.gmm import (
     average_log_likelihood,
     bic,
     em,
+    em_starts,
     fit_gmm,
     kmeans,
     kmeans_init,
@@ -48,6 +49,32 @@ def test_log_gaussian_matches_scipy():
     ours = log_gaussian(x, means, covs)
     ref = np.column_stack([multivariate_normal(m, c).logpdf(x) for m, c in zip(means, covs)])
     np.testing.assert_allclose(ours, ref, rtol=1e-12, atol=1e-10)
+
+
+def test_batched_e_step_matches_scipy_per_component():
+    """The stacked E-step (one Cholesky call, one solve for all K) against scipy, component by component."""
+    # Hand-built K = 3 in D = 3: a diagonal, a correlated and a nearly singular (but SPD) covariance.
+    means = np.array([[0.0, 0.0, 0.0], [5.0, -1.0, 2.0], [-3.0, 4.0, 1.0]])
+    covs = np.array([
+        np.diag([0.5, 2.0, 1.0]),
+        [[2.0, 0.8, 0.3], [0.8, 1.0, -0.2], [0.3, -0.2, 0.5]],
+        [[1.0, 0.999, 0.0], [0.999, 1.0, 0.0], [0.0, 0.0, 1e-4]],
+    ])
+    priors = np.array([0.2, 0.5, 0.3])
+    gmm = GMM(priors, means, covs, priors * 40)
+    x = np.random.default_rng(11).standard_normal((40, 3)) * 4
+    ref = np.column_stack([multivariate_normal(m, c).logpdf(x) for m, c in zip(means, covs)])
+    np.testing.assert_allclose(log_gaussian(x, means, covs), ref, rtol=1e-10)
+    weighted = ref + np.log(priors)
+    resp, log_dens = posteriors(gmm, x)
+    np.testing.assert_allclose(log_dens, np.log(np.exp(weighted).sum(axis=1)), rtol=1e-10)
+    np.testing.assert_allclose(resp, np.exp(weighted - log_dens[:, None]), rtol=1e-10, atol=1e-300)
+
+
+def test_batched_cholesky_names_the_component_that_is_not_positive_definite():
+    covs = np.array([np.eye(2), [[1.0, 2.0], [2.0, 1.0]], np.eye(2)])  # the second is indefinite
+    with pytest.raises(NumericalError, match="component 2 is not positive definite"):
+        log_gaussian(np.zeros((3, 2)), np.zeros((3, 2)), covs)
 
 
 def test_log_density_hand_computed_1d():
@@ -184,6 +211,52 @@ def test_duplicated_points_give_model_or_clear_error():
         fit_gmm(x, 2, reg_covar=0.0)
     res = fit_gmm(x, 2, reg_covar=1e-3)
     assert np.all(np.isfinite(res.gmm.covariances))
+
+
+def test_em_never_decreases_the_log_likelihood_plain_and_direct():
+    """EM through the one loop of gmm.em, with the batch M-step and with the direct update's."""
+    from gesturecli.incremental import direct_update_em
+
+    rng = np.random.default_rng(12)
+    x, *_ = _known_mixture(rng)
+    # A poor start (four points of one cluster, unit covariances), so that EM has a long way to climb.
+    init = GMM(np.full(4, 0.25), x[:4], np.array([np.eye(3)] * 4), np.full(4, x.shape[0] / 4))
+    plain = em(x, init, tol=0.0, max_iter=60)
+    steps = np.diff(plain.log_likelihoods)
+    assert len(steps) == 60 and np.all(steps >= -1e-12 * np.abs(plain.log_likelihoods[1:]))
+    assert plain.log_likelihoods[-1] > plain.log_likelihoods[0] + 0.1
+    # Direct update: new points drawn away from the model; the new data's L never decreases.
+    new = x[::3] + np.array([1.5, -1.0, 0.5])
+    direct = direct_update_em(plain.gmm, x.shape[0], new, reg_covar=1e-6, tol=0.0, max_iter=40)
+    steps = np.diff(direct.log_likelihoods)
+    assert len(steps) >= 10 and np.all(steps >= -1e-12 * np.abs(direct.log_likelihoods[1:]))
+    assert direct.log_likelihoods[-1] > direct.log_likelihoods[0] + 0.01
+    assert direct.gmm.cumulated_posteriors.sum() == pytest.approx(x.shape[0] + new.shape[0], rel=1e-12)
+
+
+def test_starts_run_together_equal_each_run_alone():
+    """em_starts: every start's run is em's from it alone; a collapsing start gets its own error."""
+    rng = np.random.default_rng(13)
+    x, *_ = _known_mixture(rng, n_per=60)
+    inits = [kmeans_init(x, 5, np.random.default_rng(s)) for s in range(4)]
+    # Start 2 fails: its first component, far from every point, explains none of them.
+    bad = GMM(inits[0].priors, np.vstack([[1e3, 1e3, 1e3], inits[0].means[1:]]),
+              np.array([np.eye(3) * 1e-2, *inits[0].covariances[1:]]), inits[0].cumulated_posteriors)
+    starts = [inits[0], inits[1], bad, inits[2], inits[3]]
+    together = em_starts(x, starts, reg_covar=1e-6, tol=1e-8, max_iter=300)
+    for init, got in zip(starts, together):
+        try:
+            alone = em(x, init, reg_covar=1e-6, tol=1e-8, max_iter=300)
+        except NumericalError as exc:
+            assert isinstance(got, NumericalError) and str(got) == str(exc)
+            continue
+        assert got.n_iter == alone.n_iter and got.converged == alone.converged
+        np.testing.assert_allclose(got.log_likelihoods, alone.log_likelihoods, rtol=1e-12)
+        np.testing.assert_allclose(got.gmm.means, alone.gmm.means, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(got.gmm.covariances, alone.gmm.covariances, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(got.gmm.cumulated_posteriors, alone.gmm.cumulated_posteriors, rtol=1e-10)
+    assert isinstance(together[2], NumericalError) and "lost all its datapoints" in str(together[2])
+    assert len({r.n_iter for r in together if not isinstance(r, NumericalError)}) > 1  # they stop apart
 
 
 def test_convergence_warning_when_max_iter_reached():
