@@ -19,6 +19,7 @@ import typer
 from typer.core import TyperGroup
 
 from gesturecli import __version__
+from gesturecli import defaults as D
 from gesturecli.errors import (
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
@@ -131,24 +132,26 @@ def fit(
     output: Annotated[Path, typer.Option("-o", "--output", help="Model file to write (.h5).")],
     components: Annotated[str, typer.Option(
         "--components", "-k", help="Number of Gaussian components K, or 'auto' for BIC over 1..kmax.")] = "auto",
-    kmax: Annotated[int, typer.Option(help="Largest K tried by BIC.")] = 10,
+    kmax: Annotated[int, typer.Option(help="Largest K tried by BIC.")] = D.DEFAULT_KMAX,
     variance: Annotated[float, typer.Option(
-        help="Share of posture variance the latent space keeps (paper: 0.98).")] = 0.98,
+        help="Share of posture variance the latent space keeps (paper: 0.98).")] = D.DEFAULT_VARIANCE,
     latent_dims: Annotated[Optional[int], typer.Option(
         "--latent-dims", help="Fixed latent dimension instead of --variance.")] = None,
-    steps: Annotated[int, typer.Option(help="T, points each demonstration is resampled to.")] = 100,
-    seed: Annotated[int, typer.Option(help="Seed of the k-means initialisations.")] = 0,
+    steps: Annotated[int, typer.Option(help="T, points each demonstration is resampled to.")] = D.DEFAULT_STEPS,
+    seed: Annotated[int, typer.Option(help="Seed of the k-means initialisations.")] = D.DEFAULT_SEED,
     reg_covar: Annotated[Optional[float], typer.Option(
         "--reg-covar", help="Absolute value added to every covariance diagonal (data units squared), "
                             "instead of --reg-fraction.")] = None,
     reg_fraction: Annotated[Optional[float], typer.Option(
         "--reg-fraction", help="Added to every covariance diagonal: this share of the training data's "
-                               "variance in each dimension, time included [default: 0.003].")] = None,
+                               "variance in each dimension, time included "
+                               f"[default: {D.DEFAULT_REG_FRACTION:g}].")] = None,
     n_init: Annotated[Optional[int], typer.Option(
-        "--n-init", help="k-means starts per K; the best by log-likelihood is kept [default: 10].")] = None,
+        "--n-init", help="k-means starts per K; the best by log-likelihood is kept "
+                         f"[default: {D.DEFAULT_N_INIT}].")] = None,
     tol: Annotated[float, typer.Option(
-        help="EM stops when the average log-likelihood changes by less than tol x |L| (paper: 0.01).")] = 1e-6,
-    max_iter: Annotated[int, typer.Option("--max-iter", help="Maximum EM iterations.")] = 500,
+        help="EM stops when the average log-likelihood changes by less than tol x |L| (paper: 0.01).")] = D.DEFAULT_TOL,
+    max_iter: Annotated[int, typer.Option("--max-iter", help="Maximum EM iterations.")] = D.DEFAULT_MAX_ITER,
     gesture: Annotated[Optional[str], typer.Option(help="Gesture label (default: the demonstration's).")] = None,
     joints: Annotated[Optional[str], typer.Option(
         metavar="A,B,...", help="Joints to learn (default: those every demonstration recorded).")] = None,
@@ -161,12 +164,12 @@ def fit(
     _check_output(output, *demos)
     n_components = _parse_components(components)
     loaded = [storage.read_demonstration(p) for p in demos]
-    model = gm.fit_model(
-        loaded, steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components,
-        kmax=kmax, seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, gesture=gesture,
-        **_given(reg_fraction=reg_fraction, n_init=n_init),
-        joints=joints.split(",") if joints is not None else None,
-    )
+    settings = D.FitSettings(
+        steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components, kmax=kmax,
+        seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter,
+        **_given(reg_fraction=reg_fraction, n_init=n_init))
+    model = gm.fit_model(loaded, settings, gesture=gesture,
+                         joints=joints.split(",") if joints is not None else None)
     storage.write_model(model, output)
     _info(
         f"wrote {output}: {len(model.joint_names)} joints, {model.n_latent} latent dims "
@@ -268,7 +271,7 @@ def info(
 
     model = storage.read_model(model_path)
     if as_json:
-        display.print_json(display.model_summary(model, str(model_path)))
+        _emit(display.to_json(display.model_summary(model, str(model_path))))
     else:
         display.print_model_info(model, str(model_path))
 
@@ -294,11 +297,11 @@ def update(
         "-o", "--output", help="Write the updated model here instead of replacing MODEL.")] = None,
     alpha: Annotated[Optional[float], typer.Option(
         help="Fixed learning rate (generative); default the recursion alpha <- alpha/(alpha+1).")] = None,
-    samples: Annotated[int, typer.Option(help="n, trajectories of the generative training set.")] = 5,
+    samples: Annotated[int, typer.Option(help="n, trajectories of the generative training set.")] = D.DEFAULT_SAMPLES,
     sample_covariance: Annotated[CovarianceKind, typer.Option(
         "--sample-covariance", help="GMR covariance the generative samples are drawn from: 'paper' "
                                     "(sum of beta_k^2 Sigma_k) or the wider 'exact' one.")] = CovarianceKind.paper,
-    seed: Annotated[int, typer.Option(help="Seed of the generative sampling.")] = 0,
+    seed: Annotated[int, typer.Option(help="Seed of the generative sampling.")] = D.DEFAULT_SEED,
     force: Annotated[bool, typer.Option(help="Update even if the model does not recognise the demonstration.")] = False,
     min_loglik: Annotated[Optional[float], typer.Option(
         "--min-loglik", help="Recognition threshold (default: derived from the model's training data).")] = None,
@@ -362,29 +365,11 @@ def classify(
     loaded = [(str(p), storage.read_model(p)) for p in paths]
     scores = recognition.classify(demo, loaded, min_log_likelihood=min_loglik)
     gestures = {name: m.gesture for name, m in loaded}
-    best = scores[0]
     if as_json:
-        display.print_json({
-            "demonstration": str(demo_path),
-            "best": best.name if best.recognised else None,
-            "best_gesture": gestures[best.name] if best.recognised else None,
-            "scores": [
-                {"model": s.name, "gesture": gestures[s.name], "log_likelihood": s.log_likelihood,
-                 "threshold": s.threshold, "margin": s.margin, "recognised": s.recognised}
-                for s in scores
-            ],
-        })
+        _emit(display.to_json(display.scores_summary(str(demo_path), scores, gestures)))
     else:
-        from rich.table import Table
-
-        table = Table(title=f"{demo_path}", title_justify="left")
-        for col in ("rank", "model", "gesture", "L (eq. 3)", "threshold", "margin", "recognised"):
-            table.add_column(col, justify="left" if col in ("model", "gesture") else "right")
-        for i, s in enumerate(scores, start=1):
-            table.add_row(str(i), s.name, gestures[s.name], f"{s.log_likelihood:.3f}",
-                          f"{s.threshold:.3f}", f"{s.margin:+.3f}", "yes" if s.recognised else "no")
-        display.console().print(table)
-    if not best.recognised:
+        display.print_scores(str(demo_path), scores, gestures)
+    if not scores[0].recognised:
         raise typer.Exit(EXIT_NOT_RECOGNISED)
 
 
@@ -437,7 +422,7 @@ SpreadOption = Annotated[Spread, typer.Option(
     help="Spread over gestures drawn in Fig. 4 and 5 (the paper draws variances).")]
 
 
-def _emit(text: str, output: Optional[Path], quiet: bool) -> None:
+def _emit(text: str, output: Optional[Path] = None, quiet: bool = False) -> None:
     """Write command output to a file (atomically, with the command's other outputs) or to stdout (None, ``-``)."""
     from gesturecli import fileio
 
@@ -469,7 +454,7 @@ def evaluate_model(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on stderr on success.")] = False,
 ) -> None:
     """Average log-likelihood (eq. 3) of each demonstration under a model, and their mean."""
-    from gesturecli import evaluate, storage, tables
+    from gesturecli import display, evaluate, storage
 
     if output is not None:
         _check_output(output, model_path, *demos, text=True)
@@ -483,7 +468,7 @@ def evaluate_model(
     result = evaluate.evaluate_demonstrations(model, loaded, names=[str(p) for p in demos],
                                               min_log_likelihood=min_loglik)
     data = {"model": str(model_path), **result.to_dict()}
-    _emit(tables.render([result.table()], fmt.value, data=data), output, quiet)
+    _emit(display.render([display.evaluation_table(result)], fmt.value, data=data), output, quiet)
     if plot is not None:
         from gesturecli import plots
 
@@ -544,8 +529,9 @@ def _protocol_groups(paths: list[Path], gesture_opts: list[str]):
 
 def _check_protocol_outputs(groups, method_list, plot: Optional[Path], save_models: Optional[Path]) -> None:
     """Refuse, before the work, figure and model names that clash or land on something else."""
+    from gesturecli import storage
     from gesturecli.errors import UsageError
-    from gesturecli.plots import safe_name
+    from gesturecli.fileio import safe_name
 
     names: dict[str, str] = {}
     for g in groups:
@@ -554,27 +540,13 @@ def _check_protocol_outputs(groups, method_list, plot: Optional[Path], save_mode
             raise UsageError(f"gestures {other!r} and {g!r} would write the same files ({safe_name(g)}); "
                              "rename one with --gesture NAME=FILE,...")
     if save_models is not None:
-        for name in names:
-            sub = save_models / name
+        for g in names.values():
+            sub = storage.model_set_folder(save_models, g)
             if sub.exists() and not sub.is_dir():
                 raise UsageError(f"--save-models {save_models}: {sub} exists and is not a folder")
             if sub.is_dir():
                 for m in method_list:
-                    _check_output(sub / f"{m}-1.h5")
-
-
-def _progress(total: int, quiet: bool):
-    """A rich progress bar on stderr (None when quiet or stderr is not a terminal)."""
-    if quiet or not sys.stderr.isatty():
-        return None, None
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from gesturecli import display
-
-    bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                   TimeElapsedColumn(), console=display.console(stderr=True), transient=True)
-    task = bar.add_task("protocol", total=total)
-    return bar, (lambda what: bar.update(task, advance=1, description=what))
+                    _check_output(storage.model_set_path(save_models, g, m, 1))
 
 
 @evaluate_app.command(
@@ -595,27 +567,30 @@ def evaluate_protocol(
     gesture: Annotated[Optional[list[str]], typer.Option(
         "--gesture", help="NAME: the gesture the DEMO files show (default: their gesture label, one "
                           "group per label); NAME=FILE[,FILE...]: a group of its own. Repeatable.")] = None,
-    seed: Annotated[int, typer.Option(help="Seed of the k-means starts and of the generative sampling.")] = 0,
-    steps: Annotated[int, typer.Option(help="T, points each demonstration is resampled to.")] = 100,
-    variance: Annotated[float, typer.Option(help="PCA variance threshold of model 1 (paper: 0.98).")] = 0.98,
+    seed: Annotated[int, typer.Option(
+        help="Seed of the k-means starts and of the generative sampling.")] = D.DEFAULT_SEED,
+    steps: Annotated[int, typer.Option(help="T, points each demonstration is resampled to.")] = D.DEFAULT_STEPS,
+    variance: Annotated[float, typer.Option(
+        help="PCA variance threshold of model 1 (paper: 0.98).")] = D.DEFAULT_VARIANCE,
     latent_dims: Annotated[Optional[int], typer.Option(
         "--latent-dims", help="Fixed latent dimension instead of --variance.")] = None,
     components: Annotated[str, typer.Option(
         "--components", "-k", help="K of model 1, or 'auto' for BIC over 1..kmax.")] = "auto",
-    kmax: Annotated[int, typer.Option(help="Largest K tried by BIC.")] = 10,
-    samples: Annotated[int, typer.Option(help="n, trajectories of the generative training set.")] = 5,
+    kmax: Annotated[int, typer.Option(help="Largest K tried by BIC.")] = D.DEFAULT_KMAX,
+    samples: Annotated[int, typer.Option(help="n, trajectories of the generative training set.")] = D.DEFAULT_SAMPLES,
     sample_covariance: Annotated[CovarianceKind, typer.Option(
         "--sample-covariance", help="GMR covariance of the generative samples: 'paper' or 'exact'.")
     ] = CovarianceKind.paper,
-    tol: Annotated[float, typer.Option(help="EM convergence tolerance (paper: 0.01).")] = 1e-6,
+    tol: Annotated[float, typer.Option(help="EM convergence tolerance (paper: 0.01).")] = D.DEFAULT_TOL,
     reg_covar: Annotated[Optional[float], typer.Option(
         "--reg-covar", help="Absolute value added to every covariance diagonal, instead of --reg-fraction.")
     ] = None,
     reg_fraction: Annotated[Optional[float], typer.Option(
         "--reg-fraction", help="Regulariser of model 1 (shared by every model): this share of "
-                               "demonstration 1's variance in each dimension [default: 0.003].")] = None,
+                               "demonstration 1's variance in each dimension "
+                               f"[default: {D.DEFAULT_REG_FRACTION:g}].")] = None,
     n_init: Annotated[Optional[int], typer.Option(
-        "--n-init", help="k-means starts of every batch fit [default: 10].")] = None,
+        "--n-init", help=f"k-means starts of every batch fit [default: {D.DEFAULT_N_INIT}].")] = None,
     fmt: Annotated[OutputFormat, typer.Option(
         "--format", "-f", help="table/markdown: every table; json: everything; csv: one row per "
                                "gesture, method, model and demonstration.")] = OutputFormat.table,
@@ -636,7 +611,7 @@ def evaluate_protocol(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or summary on stderr.")] = False,
 ) -> None:
     """Run the paper's experiment: batch vs direct vs generative, -L of every model on every demonstration."""
-    from gesturecli import evaluate, fileio, parallel, storage
+    from gesturecli import display, evaluate, fileio, parallel, storage
     from gesturecli.errors import DataError
 
     method_list = evaluate.parse_methods(methods)
@@ -656,17 +631,11 @@ def evaluate_protocol(
         n_samples=samples, sample_covariance=sample_covariance.value, seed=seed, reg_covar=reg_covar, tol=tol,
         **_given(reg_fraction=reg_fraction, n_init=n_init))
     n_steps = sum(1 + (len(p) - 1) * len(method_list) for p in groups.values())
-    bar, callback = _progress(n_steps, quiet)
-    try:
-        if bar is not None:
-            bar.start()
+    with display.progress(quiet, n_steps) as bar:
         summary = evaluate.run_protocols(
             {g: [d for _, d in pairs] for g, pairs in groups.items()}, method_list, settings,
-            names={g: [label for label, _ in pairs] for g, pairs in groups.items()}, progress=callback,
+            names={g: [label for label, _ in pairs] for g, pairs in groups.items()}, progress=bar.step,
             jobs=parallel.available_cores() if jobs is None else jobs)
-    finally:
-        if bar is not None:
-            bar.stop()
     _emit_summary(summary, fmt, output, quiet)
     if plot is not None:
         from gesturecli import plots
@@ -676,16 +645,8 @@ def evaluate_protocol(
                                       dim=fig3_dim, spread=spread.value)
         _info(f"wrote {len(written)} figures in {plot}", quiet)
     if save_models is not None:
-        from gesturecli.plots import safe_name
-
-        fileio.make_output_folder(save_models)
-        count = 0
-        for g, r in summary.results.items():
-            sub = fileio.make_output_folder(save_models / safe_name(g))
-            for m in r.methods:
-                for k, model in enumerate(r.models[m], start=1):
-                    storage.write_model(model, sub / f"{m}-{k}.h5")
-                    count += 1
+        count = storage.write_model_sets(save_models, {g: {m: r.models[m] for m in r.methods}
+                                                       for g, r in summary.results.items()})
         _info(f"wrote {count} models in {save_models}", quiet)
     timings = summary.timings()
     _info("; ".join(f"{m}: {t['update_seconds']:.3f} s for {t['n_updates']} updates"
@@ -694,9 +655,10 @@ def evaluate_protocol(
 
 def _emit_summary(summary, fmt: OutputFormat, output: Optional[Path], quiet: bool) -> None:
     """The protocol's tables (or JSON, or CSV) to a file or stdout."""
-    from gesturecli import tables
+    from gesturecli import display
 
-    text = tables.render(summary.tables(), fmt.value, data=summary.to_dict(), csv_table=summary.long_table())
+    text = display.render(display.protocol_tables(summary), fmt.value, data=summary.to_dict(),
+                          csv_table=display.protocol_long_table(summary))
     _emit(text, output, quiet)
 
 
@@ -834,21 +796,10 @@ def render(
                              height=camera_height),
         beside=beside, hand_paths=hand_paths, urdf=urdf, joint_map=joint_map, steps=steps,
     )
-    state: dict = {}
+    from gesturecli import display
 
-    def progress(done: int, total: int) -> None:
-        if "bar" not in state:
-            state["bar"], state["advance"] = _progress(total, quiet)
-            if state["bar"] is not None:
-                state["bar"].start()
-        if state["advance"] is not None:
-            state["advance"](f"frame {done}/{total}")
-
-    try:
-        result = rr.render_gesture(request, progress=progress)
-    finally:
-        if state.get("bar") is not None:
-            state["bar"].stop()
+    with display.progress(quiet) as bar:
+        result = rr.render_gesture(request, progress=lambda done, total: bar.step(f"frame {done}/{total}", total))
     _report_played(result.motions, quiet)
     what = {"gif": "GIF", "mp4": "MP4", "png": "PNG frames"}[result.kind]
     _info(f"wrote {result.output} ({what}): {result.n_frames} frames {width}x{height} at {fps:g} fps "
@@ -900,7 +851,7 @@ def robot_command(
     with ru.urdf_file(urdf) as path:
         report = ru.robot_report(ru.read_urdf(path), names, jmap)
     if as_json:
-        display.print_json(display.robot_summary(report, str(model_path) if model_path else None))
+        _emit(display.to_json(display.robot_summary(report, str(model_path) if model_path else None)))
     else:
         display.print_robot_report(report, str(model_path) if model_path else None)
 
@@ -947,7 +898,7 @@ def ingest_command(
     gesture: Annotated[str, typer.Option(help="Gesture label stored in the demonstration.")] = "",
     modality: Annotated[Optional[Modality], typer.Option(
         help="Default: sensors for orientations, kinesthetic for joint logs.")] = None,
-    steps: Annotated[int, typer.Option(help="Resample to T points; 0 keeps the native rate.")] = 100,
+    steps: Annotated[int, typer.Option(help="Resample to T points; 0 keeps the native rate.")] = D.DEFAULT_STEPS,
     calibration: Annotated[Optional[list[str]], typer.Option(
         metavar="MODE|FILE", help="file (the recording's own frames: default for MVNX), first-frames "
         "(default otherwise), tpose or npose (MVNX frames), or recording(s) of the neutral pose.")] = None,
@@ -983,12 +934,15 @@ def ingest_command(
         "ExperimentalSensor) or TOML [sensors] table.")] = None,
     topic: Annotated[Optional[list[str]], typer.Option(
         "--topic", metavar="TOPIC", help="Read only this bag topic (repeatable); see gesturecli inspect.")] = None,
+    jobs: Annotated[Optional[int], typer.Option(
+        "--jobs", metavar="N", help="Read up to N input files at once, each in its own "
+        "process (default: the number of cores); the result is the same as with --jobs 1.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary or progress bar.")] = False,
 ) -> None:
     """Turn sensor orientation logs or robot joint recordings into a demonstration (paper 3.1)."""
     from gesturecli import storage
     from gesturecli.errors import DataError
-    from gesturecli.ingest import pipeline
+    from gesturecli.ingest import parallel, pipeline
 
     _check_output(output, *inputs, *(calibration or []),
                   Path(skeleton) if skeleton and Path(skeleton).is_file() else None)
@@ -1001,23 +955,9 @@ def ingest_command(
     from gesturecli.ingest.jointnames import joint_rename, parse_renames
 
     joint_names = joint_rename(parse_renames(rename or []), joint_map)
-    state: dict = {}
+    from gesturecli import display
 
-    def progress(done: int, total: int) -> None:
-        if quiet or not sys.stderr.isatty():
-            return
-        if "bar" not in state:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-            from gesturecli import display
-
-            state["bar"] = Progress(TextColumn("reading messages"), BarColumn(), MofNCompleteColumn(),
-                                    TimeRemainingColumn(), console=display.console(stderr=True),
-                                    transient=True)
-            state["task"] = state["bar"].add_task("read", total=total)
-            state["bar"].start()
-        state["bar"].update(state["task"], completed=done, total=total)
-
+    bar = display.Progress(quiet, label="reading messages", remaining=True)
     modes = [c for c in calibration or [] if c in pipeline.CALIBRATION_MODES]
     if len(modes) > 1 or (modes and len(calibration) > 1):
         raise DataError("--calibration takes one mode (file, first-frames, tpose, npose) or recording files")
@@ -1026,14 +966,14 @@ def ingest_command(
         steps=steps, calibration=None if modes or not calibration else [Path(c) for c in calibration],
         calibration_mode=modes[0] if modes else "auto", calibration_frames=calibration_frames,
         heading=heading, clock=clock, allow_constant=allow_constant,
-        trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=progress,
+        trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=bar.update,
         rename=joint_names, topics=topic or None, sensor_map=sensor_map,
+        jobs=jobs or parallel.default_jobs(),
     )
     try:
         result = pipeline.ingest(inputs, options)
     finally:
-        if "bar" in state:
-            state["bar"].stop()
+        bar.close()
     demo = result.demonstration
     storage.write_demonstration(demo, output)
     _info(
@@ -1058,15 +998,15 @@ def inspect_command(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
 ) -> None:
     """Show what recordings hold before ingesting them: bag topics, or an export's streams."""
-    from gesturecli import display, tables
+    from gesturecli import display
     from gesturecli.ingest.inspect import inspect_file, report_tables
     from gesturecli.ingest.pipeline import expand_inputs
 
     reports = [inspect_file(path) for path, _ in expand_inputs(inputs)]
     if as_json:
-        display.print_json(reports)
+        _emit(display.to_json(reports))
     else:
-        sys.stdout.write(tables.to_text([t for r in reports for t in report_tables(r)]))
+        _emit(display.to_text([t for r in reports for t in report_tables(r)]))
 
 
 @app.command(
@@ -1085,17 +1025,10 @@ def skeleton_command(
     if toml:
         sys.stdout.write(Path(skel.source).read_text(encoding="utf-8"))
         return
-    typer.echo(f"skeleton {skel.name} ({skel.source}): {skel.description}")
-    typer.echo(f"calibration heading: {skel.heading}")
-    typer.echo("joints (robot joint = sign x Cardan angle + offset):")
-    for j in skel.joints:
-        kept = ", ".join(f"{d.axis} -> {d.robot_joint} ({d.sign:+.0f}"
-                         + (f", {d.offset * 57.29577951308232:+g} deg)" if d.offset else ")") for d in j.dofs)
-        typer.echo(f"  {j.name:<16} {j.proximal + ' -> ' + j.distal:<36} {j.sequence}  {kept}")
-    typer.echo("segments (aliases matched in stream names; explicit [sensors] entries):")
-    for s, aliases in skel.segments.items():
-        mapped = [k for k, v in skel.sensors.items() if v == s]
-        typer.echo(f"  {s:<16} {', '.join(aliases)}" + (f"; sensors: {', '.join(mapped)}" if mapped else ""))
+    from gesturecli import display
+
+    for line in display.skeleton_lines(skel):
+        typer.echo(line)
 
 
 # ----------------------------------------------------------------------------- sample-data
@@ -1127,14 +1060,10 @@ def sample_data_command(
     _check_output(out_dir, folder=True)
     wanted = [g.strip() for g in gestures.split(",") if g.strip()] if gestures else None
     n_slots = sum(1 for s in SLOTS if s.training != held_back)
-    bar, advance = _progress(n_slots * (len(wanted) if wanted else 10), quiet)
-    if bar is not None:
-        bar.start()
-    try:
-        entries = generate(out_dir, seed=seed, gestures=wanted, held_back=held_back, progress=advance)
-    finally:
-        if bar is not None:
-            bar.stop()
+    from gesturecli import display
+
+    with display.progress(quiet, n_slots * (len(wanted) if wanted else 10)) as bar:
+        entries = generate(out_dir, seed=seed, gestures=wanted, held_back=held_back, progress=bar.step)
     n_gestures = len({e["gesture"] for e in entries})
     _info(f"wrote {len(entries)} demonstrations of {n_gestures} gesture(s) to {out_dir} "
           f"(seed {seed}); see {out_dir / 'README.md'}", quiet)
@@ -1172,6 +1101,7 @@ _LIMITS: dict = {
     "camera_distance": (1e-3, 1e3),
     "camera_height": (-1e3, 1e3),
     ("ingest", "steps"): (0, 1_000_000),
+    ("ingest", "jobs"): (1, 1_024),
     ("render", "steps"): (2, 100_000),
     ("reproduce", "steps"): (2, 100_000),
 }
@@ -1206,9 +1136,32 @@ def _bounded(command: str, param) -> None:
     param.callback = check
 
 
-def _command():
-    """The click command tree of :data:`app`, every numeric option bounded (see :data:`_LIMITS`)."""
-    cmd = typer.main.get_command(app)
+def _app_for(args: list[str]) -> typer.Typer:
+    """:data:`app` with only the command ``args`` run, when they name one: building every command
+    costs a short command as much as its own work. The whole tree for anything else (the root's
+    help and options, an unknown command, shell completion)."""
+    import copy
+
+    name = next((a for a in args if not a.startswith("-")), None)
+    if name is None or any(k.startswith("_GESTURECLI_COMPLETE") for k in os.environ):
+        return app
+    commands = [c for c in app.registered_commands
+                if (c.name or typer.main.get_command_name(c.callback.__name__)) == name]
+    groups = [g for g in app.registered_groups if g.name == name]
+    if not commands and not groups:
+        return app
+    only = copy.copy(app)
+    only.registered_commands, only.registered_groups = commands, groups
+    return only
+
+
+def _command(args: Optional[list[str]] = None):
+    """The click command tree of :data:`app` (only the command ``args`` name, see :func:`_app_for`),
+    every numeric option bounded (see :data:`_LIMITS`) and converted without pydantic
+    (:mod:`gesturecli.cliparams`)."""
+    from gesturecli import cliparams
+
+    cmd = typer.main.get_command(_app_for(args) if args is not None else app)
 
     def walk(group, name: str) -> None:
         for sub_name, sub in getattr(group, "commands", {}).items():
@@ -1218,6 +1171,7 @@ def _command():
                 _bounded(name, param)
 
     walk(cmd, "")
+    cliparams.install_all(cmd, app.info.context_settings["help_option_names"])
     return cmd
 
 
@@ -1355,14 +1309,7 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def _main(argv: list[str] | None) -> None:
-    try:  # typer >= 0.20 vendors click; earlier versions use the click package
-        from typer._click.exceptions import ClickException
-    except ImportError:  # pragma: no cover - depends on the installed typer
-        from click.exceptions import ClickException
-    from typer import Abort, Exit
-
-    from gesturecli import fileio
-
+    """Run the command in a transaction, with gesturecli's warnings, interrupts and standard output."""
     warnings.showwarning = _show_warning
     sys.unraisablehook = _unraisable
     _catch_interrupts()
@@ -1373,59 +1320,83 @@ def _main(argv: list[str] | None) -> None:
     original_stdout = sys.stdout
     sys.stdout = _Stdout(sys.stdout)  # type: ignore[assignment]
     try:
-        _refuse_empty_paths(sys.argv[1:] if argv is None else argv)
-        with fileio.transaction():
-            rv = _command()(args=argv, prog_name="gesturecli", standalone_mode=False)
-            code = rv if isinstance(rv, int) else 0
-            if _LOST_INTERRUPTS:
-                raise KeyboardInterrupt
-            if code != 0:  # typer returns Ctrl-C as 130: no output is committed
-                raise _Failed(code)
-        sys.stdout.flush()
-    except _Failed as exc:
-        code = exc.code
-        if code == EXIT_INTERRUPTED:
-            sys.stderr.write("interrupted: no output was written\n")
-    except Exit as exc:
-        code = exc.exit_code
-    except ClickException as exc:
+        code = _run(sys.argv[1:] if argv is None else list(argv))
+    except (Exception, KeyboardInterrupt) as exc:
+        code = _failure_code(exc, debug)
+    if isinstance(sys.stdout, _Stdout):
+        sys.stdout = original_stdout
+    sys.exit(code)
+
+
+def _run(args: list[str]) -> int:
+    """The command's exit code; its outputs are committed only when it succeeds."""
+    from gesturecli import fileio
+
+    _refuse_empty_paths(args)
+    with fileio.transaction():
+        rv = _command(args)(args=args, prog_name="gesturecli", standalone_mode=False)
+        code = rv if isinstance(rv, int) else 0
+        if _LOST_INTERRUPTS:
+            raise KeyboardInterrupt
+        if code != 0:  # typer returns Ctrl-C as 130: no output is committed
+            raise _Failed(code)
+    sys.stdout.flush()
+    return code
+
+
+def _interrupted() -> int:
+    sys.stderr.write("interrupted: no output was written\n")
+    return EXIT_INTERRUPTED
+
+
+def _failure_code(exc: BaseException, debug: bool) -> int:
+    """Say in one line why the command failed (re-raise with ``debug`` for a traceback); its exit code."""
+    try:  # typer >= 0.20 vendors click; earlier versions use the click package
+        from typer._click.exceptions import ClickException
+    except ImportError:  # pragma: no cover - depends on the installed typer
+        from click.exceptions import ClickException
+    from typer import Abort, Exit
+
+    if isinstance(exc, _Failed):
+        return _interrupted() if exc.code == EXIT_INTERRUPTED else exc.code
+    if isinstance(exc, Exit):
+        return exc.exit_code
+    if isinstance(exc, ClickException):
         if type(exc).__name__ == "NoArgsIsHelpError":  # no arguments: the help, on stdout as with --help
             sys.stdout.write(exc.ctx.get_help() + "\n")
         else:
             _show_click_error(exc)
-        code = exc.exit_code
-    except GestureError as exc:
-        if _LOST_INTERRUPTS:  # Ctrl-C turned into an error by a reader that catches everything
-            sys.stderr.write("interrupted: no output was written\n")
-            code = EXIT_INTERRUPTED
-        elif debug:
-            raise
-        else:
-            sys.stderr.write(f"error: {exc}\n")
-            code = exc.exit_code
-        if isinstance(exc, OutputError) and "standard output" in str(exc):
-            _quiet_stdout()
-    except (KeyboardInterrupt, Abort):
-        sys.stderr.write("interrupted: no output was written\n")
-        code = EXIT_INTERRUPTED
-    except (BrokenPipeError, _PipeClosed):
-        code = 0
+        return exc.exit_code
+    if isinstance(exc, GestureError):
+        return _gesture_error_code(exc, debug)
+    if isinstance(exc, (KeyboardInterrupt, Abort)):
+        return _interrupted()
+    if isinstance(exc, (BrokenPipeError, _PipeClosed)):
         _quiet_stdout()
-    except MemoryError:
+        return 0
+    if isinstance(exc, MemoryError):
         sys.stderr.write("error: out of memory\n")
-        code = EXIT_INTERNAL
-    except Exception as exc:  # a bug: say so in one line, keep the traceback for --debug
-        if _LOST_INTERRUPTS:  # Ctrl-C turned into another exception by a library (matplotlib does)
-            sys.stderr.write("interrupted: no output was written\n")
-            code = EXIT_INTERRUPTED
-        elif debug:
-            raise
-        else:
-            sys.stderr.write(
-                f"internal error: {type(exc).__name__}: {exc} "
-                "(a bug in gesturecli; rerun with GESTURECLI_DEBUG=1 for the traceback and report it)\n"
-            )
-            code = EXIT_INTERNAL
-    if isinstance(sys.stdout, _Stdout):
-        sys.stdout = original_stdout
-    sys.exit(code)
+        return EXIT_INTERNAL
+    if _LOST_INTERRUPTS:  # Ctrl-C turned into another exception by a library (matplotlib does)
+        return _interrupted()
+    if debug:
+        raise exc
+    sys.stderr.write(
+        f"internal error: {type(exc).__name__}: {exc} "
+        "(a bug in gesturecli; rerun with GESTURECLI_DEBUG=1 for the traceback and report it)\n"
+    )
+    return EXIT_INTERNAL
+
+
+def _gesture_error_code(exc: GestureError, debug: bool) -> int:
+    """An error the user can cause: ``error: ...`` and its documented exit code."""
+    if _LOST_INTERRUPTS:  # Ctrl-C turned into an error by a reader that catches everything
+        code = _interrupted()
+    elif debug:
+        raise exc
+    else:
+        sys.stderr.write(f"error: {exc}\n")
+        code = exc.exit_code
+    if isinstance(exc, OutputError) and "standard output" in str(exc):
+        _quiet_stdout()
+    return code

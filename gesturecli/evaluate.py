@@ -34,20 +34,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from gesturecli.defaults import DEFAULT_SAMPLES, FitSettings
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, GestureError
-from gesturecli.gmm import (
-    DEFAULT_MAX_ITER,
-    DEFAULT_N_INIT,
-    DEFAULT_REG_FRACTION,
-    DEFAULT_TOL,
-    average_log_likelihood,
-)
-from gesturecli.incremental import DEFAULT_SAMPLES, update_model
-from gesturecli.latent import DEFAULT_VARIANCE
+from gesturecli.gmm import average_log_likelihood
+from gesturecli.incremental import update_model
 from gesturecli.model import (
-    DEFAULT_KMAX,
-    DEFAULT_STEPS,
     GestureModel,
     complete_demonstration,
     demonstration_data,
@@ -57,7 +49,6 @@ from gesturecli.model import (
     unrecorded_joints,
 )
 from gesturecli.recognition import is_recognised, recognition_threshold
-from gesturecli.tables import Table
 
 #: Training methods compared by the protocol, in the paper's order (B, IA, IB).
 METHODS = ("batch", "direct", "generative")
@@ -120,17 +111,6 @@ class ModelEvaluation:
         """Mean over the demonstrations of their L."""
         return float(np.mean([s.log_likelihood for s in self.scores]))
 
-    def table(self) -> Table:
-        """One row per demonstration and a last row with the mean."""
-        rows = [[s.name, s.log_likelihood, -s.log_likelihood, s.recognised] for s in self.scores]
-        rows.append(["mean", self.mean_log_likelihood, -self.mean_log_likelihood, None])
-        return Table(
-            title=f"L (eq. 3) under the model of '{self.gesture or 'unnamed'}'",
-            columns=["demonstration", "L", "-L", "recognised"],
-            rows=rows,
-            note=f"L in nats per datapoint (higher is better); recognised: L >= {self.threshold:.3f}",
-        )
-
     def to_dict(self) -> dict:
         """Plain data for JSON."""
         return {
@@ -189,35 +169,29 @@ def evaluate_demonstrations(
 
 
 @dataclass(frozen=True)
-class ProtocolSettings:
+class ProtocolSettings(FitSettings):
     """Settings of the protocol's fits and updates (defaults: the paper's, see ``fit``/``update``).
 
-    ``n_latent``/``n_components`` fix the latent dimension and K of model 1
-    instead of the variance threshold and BIC; ``n_samples`` is the
-    generative method's n and ``sample_covariance`` the GMR covariance its
-    samples are drawn from. ``reg_covar`` None (the default) gives model 1
-    the scale-aware regulariser ``reg_fraction`` x variance of demonstration
-    1's datapoints; a number is an absolute regulariser. Either way the batch
-    models and the updates all use model 1's.
+    The fit settings of model 1 (:class:`gesturecli.defaults.FitSettings`: ``n_latent``/
+    ``n_components`` fix the latent dimension and K of model 1 instead of the variance threshold
+    and BIC; ``reg_covar`` None (the default) gives model 1 the scale-aware regulariser
+    ``reg_fraction`` x variance of demonstration 1's datapoints, a number is an absolute
+    regulariser; either way the batch models and the updates all use model 1's), and the
+    updates': ``n_samples`` is the generative method's n and ``sample_covariance`` the GMR
+    covariance its samples are drawn from.
     """
 
-    steps: int = DEFAULT_STEPS
-    variance: float = DEFAULT_VARIANCE
-    n_latent: int | None = None
-    n_components: int | None = None
-    kmax: int = DEFAULT_KMAX
     n_samples: int = DEFAULT_SAMPLES
     sample_covariance: str = "paper"
-    seed: int = 0
-    reg_covar: float | None = None
-    tol: float = DEFAULT_TOL
-    max_iter: int = DEFAULT_MAX_ITER
-    reg_fraction: float = DEFAULT_REG_FRACTION
-    n_init: int = DEFAULT_N_INIT
 
     def to_dict(self) -> dict:
-        """Plain data for JSON."""
-        return dict(self.__dict__)
+        """Plain data for JSON, in a fixed order."""
+        return {name: getattr(self, name) for name in _SETTINGS_ORDER}
+
+
+#: The order of :meth:`ProtocolSettings.to_dict` (that of the JSON written before FitSettings).
+_SETTINGS_ORDER = ("steps", "variance", "n_latent", "n_components", "kmax", "n_samples",
+                   "sample_covariance", "seed", "reg_covar", "tol", "max_iter", "reg_fraction", "n_init")
 
 
 def update_seed(seed: int, k: int) -> int:
@@ -379,10 +353,7 @@ def _start(demos: list[Demonstration], s: ProtocolSettings, label: str,
     where = f"gesture '{label or 'unnamed'}'"
     t0 = time.perf_counter()
     try:
-        model1 = fit_model([demos[0]], steps=s.steps, variance=s.variance, n_latent=s.n_latent,
-                           n_components=s.n_components, kmax=s.kmax, seed=s.seed,
-                           reg_covar=s.reg_covar, tol=s.tol, max_iter=s.max_iter, gesture=label,
-                           reg_fraction=s.reg_fraction, n_init=s.n_init)
+        model1 = fit_model([demos[0]], s, gesture=label)
     except GestureError as exc:
         raise _in_context(exc, f"{where}, model 1 from {sources[0]}") from None
     seconds = time.perf_counter() - t0
@@ -408,9 +379,9 @@ def _next_model(start: _Start, method: str, prev: GestureModel, k: int,
     t = time.perf_counter()
     if method == "batch":
         new = fit_model_in_latent(
-            list(completed[: k + 1]), m1.latent, m1.n_components, steps=s.steps, seed=s.seed,
-            reg_covar=m1.reg_covar, tol=s.tol, max_iter=s.max_iter, gesture=start.label,
-            n_init=s.n_init)
+            list(completed[: k + 1]), m1.latent, m1.n_components,
+            FitSettings(steps=s.steps, seed=s.seed, reg_covar=m1.reg_covar, tol=s.tol,
+                        max_iter=s.max_iter, n_init=s.n_init), gesture=start.label)
         dt = time.perf_counter() - t
         before = average_log_likelihood(prev.gmm, start.data[k])
         threshold = recognition_threshold(prev)
@@ -579,98 +550,6 @@ class ProtocolSummary:
             "final_variance": {m: self.final_variance(m).tolist() for m in self.methods},
             "timings": self.timings(),
         }
-
-    def long_table(self) -> Table:
-        """Every -L in one tidy table (the CSV output): one row per gesture, method, model and data."""
-        rows = []
-        for g, r in self.results.items():
-            for m in self.methods:
-                for k in range(r.n_demonstrations):
-                    for j in range(r.n_demonstrations):
-                        rows.append([g, m, k + 1, j + 1, j <= k, float(r.nll[m][k, j]),
-                                     r.latent_dims, r.n_components, r.recognised[m][k],
-                                     float(r.seconds[m][k])])
-        return Table(
-            title="-L of model k on demonstration j",
-            columns=["gesture", "method", "model", "data", "observed", "neg_log_likelihood",
-                     "latent_dims", "n_components", "new_demo_recognised", "model_seconds"],
-            rows=rows,
-        )
-
-    def tables(self) -> list[Table]:
-        """The human tables: Table 1, -L matrices (Fig. 4), final models (Fig. 5), timings."""
-        n = self.n_demonstrations
-        data_cols = [f"data {j + 1}" for j in range(n)]
-        several = len(self.results) > 1
-        out = [Table(
-            title="Table 1: latent dimension and number of components, chosen on the first "
-                  "demonstration",
-            columns=["gesture", "demonstrations", "latent dims (D-1)", "retained variance [%]", "K"],
-            rows=[[g, r.n_demonstrations, r.latent_dims,
-                   100.0 * r.retained_variance, r.n_components]
-                  for g, r in self.results.items()],
-        )]
-        for g, r in self.results.items():
-            for m in self.methods:
-                rows = [[f"model {k + 1}", *map(float, r.nll[m][k]), r.recognised[m][k],
-                         float(r.seconds[m][k])] for k in range(n)]
-                out.append(Table(
-                    title=f"-L of model k (rows) on demonstration j (columns): gesture '{g}', "
-                          f"{m} ({PAPER_LABELS[m]})",
-                    columns=["", *data_cols, "new demo recognised", "time [s]"],
-                    rows=rows,
-                    note="-L in nats per datapoint, lower is better; model k has seen data 1..k; "
-                         "'new demo recognised': model k-1 recognised demonstration k before the "
-                         "(forced) update",
-                ))
-        if several:
-            for m in self.methods:
-                mean, var = self.mean(m), self.variance(m)
-                out.append(Table(
-                    title=f"mean -L over {len(self.results)} gestures (Fig. 4): {m} ({PAPER_LABELS[m]})",
-                    columns=["", *data_cols],
-                    rows=[[f"model {k + 1}", *map(float, mean[k])] for k in range(n)],
-                ))
-                out.append(Table(
-                    title=f"variance of -L over {len(self.results)} gestures (Fig. 4): {m} "
-                          f"({PAPER_LABELS[m]})",
-                    columns=["", *data_cols],
-                    rows=[[f"model {k + 1}", *map(float, var[k])] for k in range(n)],
-                ))
-        final_rows = []
-        for g, r in self.results.items():
-            for m in self.methods:
-                f = r.final(m)
-                final_rows.append([g, PAPER_LABELS[m], *map(float, f), float(np.mean(f))])
-        if several:
-            for m in self.methods:
-                f = self.final_mean(m)
-                final_rows.append(["mean over gestures", PAPER_LABELS[m], *map(float, f),
-                                   float(np.mean(f))])
-            for m in self.methods:
-                v = self.final_variance(m)
-                final_rows.append(["variance over gestures", PAPER_LABELS[m], *map(float, v), None])
-        out.append(Table(
-            title=f"-L of the final models (model {n}) on each demonstration (Fig. 5)",
-            columns=["gesture", "method", *data_cols, "mean"],
-            rows=final_rows,
-            note="B batch, IA direct update, IB generative; -L in nats per datapoint",
-        ))
-        timings = self.timings()
-        batch_update = timings.get("batch", {}).get("update_seconds")
-        out.append(Table(
-            title="timings (wall clock, summed over gestures)",
-            columns=["method", "model 1 fits [s]", "updates [s]", "per update [ms]",
-                     "batch time / method time"],
-            rows=[[m, t["model1_seconds"], t["update_seconds"], 1000.0 * t["seconds_per_update"],
-                   (batch_update / t["update_seconds"]) if batch_update and t["update_seconds"] > 0
-                   else None]
-                  for m, t in timings.items()],
-            note=f"{timings[self.methods[0]]['n_updates']} updates per method; batch retrains on "
-                 "all k demonstrations at each step",
-        ))
-        return out
-
 
 def _checked_groups(groups) -> list[tuple[str, Sequence[Demonstration]]]:
     """(gesture, demonstrations) pairs, refused unless distinct with the same count each."""

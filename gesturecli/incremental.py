@@ -17,6 +17,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from gesturecli.defaults import DEFAULT_SAMPLES
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, NotRecognisedError, NumericalError
 from gesturecli.gmm import (
@@ -39,8 +40,6 @@ from gesturecli.model import (
 from gesturecli.recognition import is_recognised, recognition_threshold
 
 METHODS = ("direct", "generative")
-#: Default number n of trajectories of the generative method (paper: n = 5).
-DEFAULT_SAMPLES = 5
 
 
 @dataclass(frozen=True)

@@ -17,20 +17,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gesturecli.defaults import (  # noqa: F401 - re-exported: the defaults' home is gesturecli.defaults
+    DEFAULT_RECOGNITION_QUANTILE,
+    DEFAULT_RECOGNITION_SAMPLES,
+    DEFAULT_RECOGNITION_SPREAD,
+)
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError
 from gesturecli.gmm import log_density
 from gesturecli.gmr import gmr
 from gesturecli.model import GestureModel, demonstration_log_likelihood, model_time
 
-#: Recognition: variation of the repetitions a one-demonstration model predicts, standard
-#: deviations of timing (share of the duration), amplitude (relative) and offset (share of the
-#: motion's extent); see RepetitionSpread and recognition_threshold.
-DEFAULT_RECOGNITION_SPREAD = (0.15, 0.4, 0.3)
-#: Recognition: share of the model's predicted repetitions the threshold may refuse.
-DEFAULT_RECOGNITION_QUANTILE = 0.05
-#: Recognition: number of predicted repetitions drawn to calibrate the threshold.
-DEFAULT_RECOGNITION_SAMPLES = 200
 
 def is_recognised(log_likelihood: float, threshold: float) -> bool:
     """The recognition rule: L (eq. 3) reaches the threshold, ``L >= threshold``."""
@@ -170,9 +167,58 @@ def recognition_threshold(
     -------
     float
     """
+    default = spread is None and quantile == DEFAULT_RECOGNITION_QUANTILE and \
+        n_trajectories == DEFAULT_RECOGNITION_SAMPLES
+    if default and known_threshold(model) is not None:
+        return known_threshold(model)
     s = (spread or RepetitionSpread()).for_model(model.n_demonstrations)
     lls = predicted_repetition_log_likelihoods(model, n_trajectories, s, seed=model.seed)
-    return float(np.quantile(lls, quantile))
+    value = linear_quantile(lls, quantile)
+    if default:
+        remember_threshold(model, value)
+    return value
+
+
+def linear_quantile(values: np.ndarray, q: float) -> float:
+    """The ``q`` quantile of ``values``, shape (n,), bit for bit ``np.quantile(values, q)``.
+
+    numpy's default ("linear", Hyndman and Fan's method 7): ``v = (n - 1) q`` between the sorted
+    values ``a = x[floor v]`` and ``b = x[floor v + 1]`` with ``g = v - floor v``, written as
+    numpy writes it (``a + (b - a) g``, or ``b - (b - a)(1 - g)`` for ``g >= 0.5``); NaN if any
+    value is NaN. Written out because ``np.quantile`` imports ``numpy.ma`` (a fifth of the
+    command line's start-up) to compute it.
+    """
+    x = np.sort(np.asarray(values, dtype=float).ravel())
+    if x.size == 0 or np.isnan(x[-1]):
+        return float("nan")
+    v = (x.size - 1) * float(q)
+    below = min(int(np.floor(v)), x.size - 1)
+    above = min(below + 1, x.size - 1)
+    g = v - below
+    a, b = x[below], x[above]
+    diff = b - a
+    return float(b - diff * (1 - g) if g >= 0.5 else a + diff * g)
+
+
+#: The calibration the default threshold depends on; a model file keeps its threshold with it,
+#: and a file whose calibration differs from this one has its threshold computed again.
+RECOGNITION_CALIBRATION = (f"spread={','.join(map(str, DEFAULT_RECOGNITION_SPREAD))};"
+                           f"quantile={DEFAULT_RECOGNITION_QUANTILE};samples={DEFAULT_RECOGNITION_SAMPLES}")
+_THRESHOLD_KEY = "_recognition_threshold"
+
+
+def known_threshold(model: GestureModel) -> float | None:
+    """The model's default recognition threshold if it was computed or read already, else None.
+
+    Kept on the model object itself, so a model made from it (``dataclasses.replace``, an
+    update) starts without one and computes its own.
+    """
+    return model.__dict__.get(_THRESHOLD_KEY)
+
+
+def remember_threshold(model: GestureModel, value: float) -> None:
+    """Keep ``value`` as the model's default recognition threshold (what its file holds)."""
+    model.__dict__[_THRESHOLD_KEY] = float(value)
 
 
 @dataclass(frozen=True)

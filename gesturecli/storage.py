@@ -18,11 +18,13 @@ import hashlib
 import io
 import json
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from gesturecli import __version__
+from gesturecli.defaults import DEFAULT_MAX_ITER, DEFAULT_REG_COVAR, DEFAULT_SEED, DEFAULT_TOL, LEGACY_N_INIT
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, GestureError, InputError
 from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by other writers
@@ -31,12 +33,16 @@ from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by oth
     check_output,
     is_stdout,
     locked,
+    make_output_folder,
+    read_comment,
+    safe_name,
     write_stdout,
     write_text,
 )
-from gesturecli.gmm import DEFAULT_REG_COVAR, GMM, reg_diagonal
+from gesturecli.gmm import GMM, reg_diagonal
 from gesturecli.latent import LatentSpace
 from gesturecli.model import BICTable, GestureModel, HistoryEntry, Trajectory
+from gesturecli.recognition import RECOGNITION_CALIBRATION, recognition_threshold, remember_threshold
 
 DEMO_FORMAT = "gesturecli-demonstration"
 DEMO_FORMAT_VERSION = 1
@@ -204,10 +210,7 @@ def _read_demo_csv(p: Path) -> Demonstration:
         stripped = line.strip()
         if not stripped:
             continue
-        if stripped.startswith("#"):
-            key, sep, value = stripped.lstrip("#").partition(":")
-            if sep:
-                meta[key.strip().lower()] = value.strip()
+        if read_comment(stripped, meta):
             continue
         rows.append(line)
     if not rows:
@@ -328,73 +331,96 @@ def write_model(model: GestureModel, path: str | Path) -> None:
         If the folder does not exist or is not writable.
     """
     p = Path(path)
+    threshold = _threshold_or_none(model)
     with atomic_path(p, lock=True) as tmp:  # the lock: stale temporaries are only removed under it
-        _write_model_h5(model, tmp)
+        _write_model_h5(model, tmp, threshold)
 
 
-def _write_model_h5(model: GestureModel, path: Path) -> None:
+def _threshold_or_none(model: GestureModel) -> float | None:
+    """The model's recognition threshold, kept in its file; None (not kept) if it cannot be computed."""
+    try:
+        return recognition_threshold(model)
+    except GestureError:  # a model GMR cannot reproduce: reading it again will say why
+        return None
+
+
+def _write_model_h5(model: GestureModel, path: Path, threshold: float | None) -> None:
     h5py = _h5py()
-    sdt = h5py.string_dtype()
     with h5py.File(path, "w") as f:
-        f.attrs["format"] = MODEL_FORMAT
-        f.attrs["format_version"] = MODEL_FORMAT_VERSION
-        f.attrs["gesturecli_version"] = __version__
-        f.attrs["gesture"] = model.gesture
-        f.attrs["steps"] = model.steps
-        f.attrs["time_variable"] = "step index 1..T"
-        f.attrs["mean_duration"] = model.mean_duration
-        f.attrs["n_points"] = model.n_points
-        f.attrs["n_demonstrations"] = model.n_demonstrations
-        f.attrs["alpha"] = model.alpha
-        f.attrs["reg_covar"] = np.asarray(model.reg_covar, dtype=float)
-        f.attrs["reg_fraction"] = float(model.reg_fraction)
-        f.attrs["tol"] = model.tol
-        f.attrs["max_iter"] = model.max_iter
-        f.attrs["seed"] = model.seed
-        f.attrs["n_init"] = model.n_init
-
+        _write_model_attrs(f, model)
+        sdt = h5py.string_dtype()
         joints = f.create_group("joints")
         joints.create_dataset("names", data=np.array(model.joint_names, dtype=sdt))
         joints.attrs["units"] = "rad"
-
-        lat = f.create_group("latent")
-        lat.create_dataset("mean", data=model.latent.mean)
-        lat.create_dataset("projection", data=model.latent.projection)
-        lat.create_dataset("eigenvalues", data=model.latent.eigenvalues)
-        lat.attrs["variance_threshold"] = model.latent.variance_threshold
-        lat.attrs["retained_variance"] = model.latent.retained_variance
-        lat.attrs["n_latent"] = model.latent.n_latent
-
-        g = f.create_group("gmm")
-        g.create_dataset("priors", data=model.gmm.priors)
-        g.create_dataset("means", data=model.gmm.means)
-        g.create_dataset("covariances", data=model.gmm.covariances)
-        g.create_dataset("cumulated_posteriors", data=model.gmm.cumulated_posteriors)
-        g.attrs["n_components"] = model.gmm.n_components
-        g.attrs["dimensions"] = "time, latent_1..latent_{D-1}"
-
+        _write_latent_gmm(f, model)
         rec = f.create_group("recognition")
         rec.create_dataset("reference_log_likelihoods",
                            data=np.asarray(model.reference_log_likelihoods, dtype=float))
-
+        if threshold is not None:
+            rec.attrs["threshold"] = threshold
+            rec.attrs["calibration"] = RECOGNITION_CALIBRATION
         if model.bic is not None:
-            b = f.create_group("bic")
-            b.create_dataset("k", data=np.asarray(model.bic.ks, dtype=np.int64))
-            b.create_dataset("bic", data=np.asarray(model.bic.bics, dtype=float))
-            b.create_dataset("log_likelihood", data=np.asarray(model.bic.log_likelihoods, dtype=float))
-            b.attrs["chosen"] = model.bic.chosen
-            b.attrs["skipped"] = json.dumps({str(k): v for k, v in model.bic.skipped.items()})
+            _write_bic(f, model.bic)
+        _write_history(f.create_group("history"), model.history, sdt)
 
-        h = f.create_group("history")
-        entries = model.history
-        for name in ("timestamp", "method", "source", "sha256", "version"):
-            h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=sdt))
-        for name in ("n_points_added", "n_points", "n_demonstrations"):
-            h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=np.int64))
-        h.create_dataset("log_likelihood", data=np.array([e.log_likelihood for e in entries], dtype=float))
-        h.create_dataset("log_likelihood_before",
-                         data=np.array([np.nan if e.log_likelihood_before is None
-                                        else e.log_likelihood_before for e in entries], dtype=float))
+
+def _write_model_attrs(f, model: GestureModel) -> None:
+    """The root attributes of a model file: format, counts and the fit settings updates reuse."""
+    f.attrs["format"] = MODEL_FORMAT
+    f.attrs["format_version"] = MODEL_FORMAT_VERSION
+    f.attrs["gesturecli_version"] = __version__
+    f.attrs["gesture"] = model.gesture
+    f.attrs["steps"] = model.steps
+    f.attrs["time_variable"] = "step index 1..T"
+    f.attrs["mean_duration"] = model.mean_duration
+    f.attrs["n_points"] = model.n_points
+    f.attrs["n_demonstrations"] = model.n_demonstrations
+    f.attrs["alpha"] = model.alpha
+    f.attrs["reg_covar"] = np.asarray(model.reg_covar, dtype=float)
+    f.attrs["reg_fraction"] = float(model.reg_fraction)
+    f.attrs["tol"] = model.tol
+    f.attrs["max_iter"] = model.max_iter
+    f.attrs["seed"] = model.seed
+    f.attrs["n_init"] = model.n_init
+
+
+def _write_latent_gmm(f, model: GestureModel) -> None:
+    """The /latent and /gmm groups."""
+    lat = f.create_group("latent")
+    lat.create_dataset("mean", data=model.latent.mean)
+    lat.create_dataset("projection", data=model.latent.projection)
+    lat.create_dataset("eigenvalues", data=model.latent.eigenvalues)
+    lat.attrs["variance_threshold"] = model.latent.variance_threshold
+    lat.attrs["retained_variance"] = model.latent.retained_variance
+    lat.attrs["n_latent"] = model.latent.n_latent
+    g = f.create_group("gmm")
+    g.create_dataset("priors", data=model.gmm.priors)
+    g.create_dataset("means", data=model.gmm.means)
+    g.create_dataset("covariances", data=model.gmm.covariances)
+    g.create_dataset("cumulated_posteriors", data=model.gmm.cumulated_posteriors)
+    g.attrs["n_components"] = model.gmm.n_components
+    g.attrs["dimensions"] = "time, latent_1..latent_{D-1}"
+
+
+def _write_bic(f, bic: BICTable) -> None:
+    b = f.create_group("bic")
+    b.create_dataset("k", data=np.asarray(bic.ks, dtype=np.int64))
+    b.create_dataset("bic", data=np.asarray(bic.bics, dtype=float))
+    b.create_dataset("log_likelihood", data=np.asarray(bic.log_likelihoods, dtype=float))
+    b.attrs["chosen"] = bic.chosen
+    b.attrs["skipped"] = json.dumps({str(k): v for k, v in bic.skipped.items()})
+
+
+def _write_history(h, entries: tuple[HistoryEntry, ...], sdt) -> None:
+    """The /history group: one column per field, one row per entry."""
+    for name in ("timestamp", "method", "source", "sha256", "version"):
+        h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=sdt))
+    for name in ("n_points_added", "n_points", "n_demonstrations"):
+        h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=np.int64))
+    h.create_dataset("log_likelihood", data=np.array([e.log_likelihood for e in entries], dtype=float))
+    h.create_dataset("log_likelihood_before",
+                     data=np.array([np.nan if e.log_likelihood_before is None
+                                    else e.log_likelihood_before for e in entries], dtype=float))
 
 
 def read_model(path: str | Path) -> GestureModel:
@@ -479,6 +505,40 @@ def _read_model_h5(f, p: Path) -> GestureModel:
             raise InputError(f"model {p} is incomplete: dataset '{name}' is missing")
         return f[name][()]
 
+    latent, gmm = _read_latent_gmm(f, p, need)
+    names = tuple(_str_list(need("joints/names")))
+    if latent.projection.shape != (latent.projection.shape[0], len(names)) or \
+            gmm.n_dims != latent.n_latent + 1:
+        raise InputError(f"model {p} is inconsistent: joints, latent space and GMM sizes differ")
+    refs = tuple(float(v) for v in f["recognition/reference_log_likelihoods"][()]) \
+        if "recognition/reference_log_likelihoods" in f else ()
+    a = f.attrs
+    model = GestureModel(
+        joint_names=names,
+        latent=latent,
+        gmm=gmm,
+        steps=int(a["steps"]),
+        mean_duration=float(a["mean_duration"]),
+        n_points=int(a["n_points"]),
+        n_demonstrations=int(a["n_demonstrations"]),
+        alpha=float(a.get("alpha", 1.0)),
+        gesture=_attr_str(a, "gesture"),
+        bic=_read_bic(f, need) if "bic" in f else None,
+        reference_log_likelihoods=refs,
+        history=_read_history(f["history"], p) if "history" in f and "timestamp" in f["history"] else (),
+        reg_covar=_read_reg_covar(a, p, gmm.n_dims),
+        tol=float(a.get("tol", DEFAULT_TOL)),
+        max_iter=int(a.get("max_iter", DEFAULT_MAX_ITER)),
+        seed=int(a.get("seed", DEFAULT_SEED)),
+        reg_fraction=float(a.get("reg_fraction", np.nan)),
+        n_init=int(a.get("n_init", LEGACY_N_INIT)),
+    )
+    _read_threshold(f, model)
+    return model
+
+
+def _read_latent_gmm(f, p: Path, need) -> tuple[LatentSpace, GMM]:
+    """The /latent and /gmm groups; a GMM the file holds wrongly is an input or data error."""
     latent = LatentSpace(
         mean=need("latent/mean"),
         projection=need("latent/projection"),
@@ -498,64 +558,51 @@ def _read_model_h5(f, p: Path) -> GestureModel:
         raise InputError(f"model {p} is inconsistent: {exc}") from None
     except GestureError as exc:  # NumericalError: NaN saved by some other tool
         raise DataError(f"model {p} holds invalid values: {exc}") from None
-    names = tuple(_str_list(need("joints/names")))
-    if latent.projection.shape != (latent.projection.shape[0], len(names)) or \
-            gmm.n_dims != latent.n_latent + 1:
-        raise InputError(f"model {p} is inconsistent: joints, latent space and GMM sizes differ")
-    bic = None
-    if "bic" in f:
-        skipped = json.loads(_attr_str(f["bic"].attrs, "skipped", "{}"))
-        bic = BICTable(
-            ks=tuple(int(k) for k in need("bic/k")),
-            bics=tuple(float(v) for v in need("bic/bic")),
-            log_likelihoods=tuple(float(v) for v in need("bic/log_likelihood")),
-            chosen=int(f["bic"].attrs["chosen"]),
-            skipped={int(k): v for k, v in skipped.items()},
-        )
-    h = f["history"] if "history" in f else None
-    history: tuple[HistoryEntry, ...] = ()
-    if h is not None and "timestamp" in h:
-        cols = {n: _str_list(h[n]) for n in ("timestamp", "method", "source", "sha256", "version")}
-        ints = {n: [int(v) for v in h[n][()]] for n in ("n_points_added", "n_points", "n_demonstrations")}
-        lls = [float(v) for v in h["log_likelihood"][()]]
-        lengths = {len(v) for v in (*cols.values(), *ints.values(), lls)}
-        if len(lengths) > 1:
-            raise DataError(f"model {p} holds invalid values: the /history columns have different "
-                            f"lengths ({', '.join(map(str, sorted(lengths)))})")
-        before = [float(v) if np.isfinite(v) else None for v in h["log_likelihood_before"][()]] \
-            if "log_likelihood_before" in h else [None] * len(lls)
-        history = tuple(
-            HistoryEntry(
-                timestamp=cols["timestamp"][i], method=cols["method"][i], source=cols["source"][i],
-                sha256=cols["sha256"][i], n_points_added=ints["n_points_added"][i],
-                n_points=ints["n_points"][i], n_demonstrations=ints["n_demonstrations"][i],
-                log_likelihood=lls[i], version=cols["version"][i],
-                log_likelihood_before=before[i],
-            )
-            for i in range(len(lls))
-        )
-    refs = tuple(float(v) for v in f["recognition/reference_log_likelihoods"][()]) \
-        if "recognition/reference_log_likelihoods" in f else ()
-    return GestureModel(
-        joint_names=names,
-        latent=latent,
-        gmm=gmm,
-        steps=int(f.attrs["steps"]),
-        mean_duration=float(f.attrs["mean_duration"]),
-        n_points=int(f.attrs["n_points"]),
-        n_demonstrations=int(f.attrs["n_demonstrations"]),
-        alpha=float(f.attrs.get("alpha", 1.0)),
-        gesture=_attr_str(f.attrs, "gesture"),
-        bic=bic,
-        reference_log_likelihoods=refs,
-        history=history,
-        reg_covar=_read_reg_covar(f.attrs, p, gmm.n_dims),
-        tol=float(f.attrs.get("tol", 1e-6)),
-        max_iter=int(f.attrs.get("max_iter", 500)),
-        seed=int(f.attrs.get("seed", 0)),
-        reg_fraction=float(f.attrs.get("reg_fraction", np.nan)),
-        n_init=int(f.attrs.get("n_init", 1)),
+    return latent, gmm
+
+
+def _read_bic(f, need) -> BICTable:
+    skipped = json.loads(_attr_str(f["bic"].attrs, "skipped", "{}"))
+    return BICTable(
+        ks=tuple(int(k) for k in need("bic/k")),
+        bics=tuple(float(v) for v in need("bic/bic")),
+        log_likelihoods=tuple(float(v) for v in need("bic/log_likelihood")),
+        chosen=int(f["bic"].attrs["chosen"]),
+        skipped={int(k): v for k, v in skipped.items()},
     )
+
+
+def _read_history(h, p: Path) -> tuple[HistoryEntry, ...]:
+    """The /history columns as entries; columns of different lengths are a data error."""
+    cols = {n: _str_list(h[n]) for n in ("timestamp", "method", "source", "sha256", "version")}
+    ints = {n: [int(v) for v in h[n][()]] for n in ("n_points_added", "n_points", "n_demonstrations")}
+    lls = [float(v) for v in h["log_likelihood"][()]]
+    lengths = {len(v) for v in (*cols.values(), *ints.values(), lls)}
+    if len(lengths) > 1:
+        raise DataError(f"model {p} holds invalid values: the /history columns have different "
+                        f"lengths ({', '.join(map(str, sorted(lengths)))})")
+    before = [float(v) if np.isfinite(v) else None for v in h["log_likelihood_before"][()]] \
+        if "log_likelihood_before" in h else [None] * len(lls)
+    return tuple(
+        HistoryEntry(
+            timestamp=cols["timestamp"][i], method=cols["method"][i], source=cols["source"][i],
+            sha256=cols["sha256"][i], n_points_added=ints["n_points_added"][i],
+            n_points=ints["n_points"][i], n_demonstrations=ints["n_demonstrations"][i],
+            log_likelihood=lls[i], version=cols["version"][i],
+            log_likelihood_before=before[i],
+        )
+        for i in range(len(lls))
+    )
+
+
+def _read_threshold(f, model: GestureModel) -> None:
+    """Keep the recognition threshold the file holds, if computed with today's calibration."""
+    rec = f["recognition"] if "recognition" in f else None
+    if rec is None or _attr_str(rec.attrs, "calibration") != RECOGNITION_CALIBRATION:
+        return
+    value = float(rec.attrs.get("threshold", np.nan))
+    if np.isfinite(value):
+        remember_threshold(model, value)
 
 
 def _read_reg_covar(attrs, p: Path, n_dims: int) -> np.ndarray:
@@ -565,6 +612,42 @@ def _read_reg_covar(attrs, p: Path, n_dims: int) -> np.ndarray:
         return reg_diagonal(raw, n_dims)
     except DataError as exc:
         raise InputError(f"model {p} is inconsistent: {exc}") from None
+
+
+def model_set_folder(folder: str | Path, gesture: str) -> Path:
+    """The folder of ``gesture``'s models in a set (``--save-models``): its name made file-name safe."""
+    return Path(folder) / safe_name(gesture)
+
+
+def model_set_path(folder: str | Path, gesture: str, method: str, k: int) -> Path:
+    """Where :func:`write_model_sets` writes model ``k`` (1-based) of ``method`` for ``gesture``:
+    ``FOLDER/GESTURE/METHOD-K.h5``."""
+    return model_set_folder(folder, gesture) / f"{method}-{k}.h5"
+
+
+def write_model_sets(folder: str | Path, models: dict[str, dict[str, Sequence[GestureModel]]]) -> int:
+    """Write every model of every gesture and method (``evaluate protocol --save-models``).
+
+    Parameters
+    ----------
+    folder : str or Path
+        Created if missing (with the command's other outputs, :func:`gesturecli.fileio.make_output_folder`).
+    models : dict of gesture to dict of method to models 1..n
+
+    Returns
+    -------
+    int
+        The number of model files written, at :func:`model_set_path`.
+    """
+    make_output_folder(folder)
+    count = 0
+    for gesture, by_method in models.items():
+        make_output_folder(model_set_folder(folder, gesture))
+        for method, chain in by_method.items():
+            for k, model in enumerate(chain, start=1):
+                write_model(model, model_set_path(folder, gesture, method, k))
+                count += 1
+    return count
 
 
 def find_models(paths: list[str | Path]) -> list[Path]:
@@ -679,7 +762,7 @@ def _write_trajectory_csv(traj: Trajectory, fh) -> None:
                          *(f"{v:.9g}" for v in std[i])])
 
 
-def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.ndarray]:
+def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.ndarray, str]:
     """Read a trajectory (``reproduce`` output, or any demonstration file).
 
     Returns
@@ -687,6 +770,9 @@ def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.n
     time : ndarray, shape (T,)
     joint_names : tuple of str
     angles : ndarray, shape (T, n_joints)
+        Without the ``<joint>_std`` columns of a CSV trajectory.
+    kind : {"trajectory", "demonstration"}
+        ``"trajectory"`` for ``reproduce`` output (HDF5 trajectory, CSV with ``_std`` columns).
     """
     p = Path(path)
     check_input(p, "trajectory")
@@ -694,10 +780,11 @@ def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.n
         h5py = _h5py()
         with h5py.File(p, "r") as f:
             if _attr_str(f.attrs, "format") == TRAJECTORY_FORMAT:
-                return f["time"][()], tuple(_str_list(f["joint_names"])), f["angles"][()]
+                return f["time"][()], tuple(_str_list(f["joint_names"])), f["angles"][()], "trajectory"
         demo = read_demonstration(p)
-        return demo.time, demo.joint_names, demo.angles
+        return demo.time, demo.joint_names, demo.angles, "demonstration"
     demo = read_demonstration(p)
     names = [n for n in demo.joint_names if not n.endswith("_std")]
     idx = [demo.joint_names.index(n) for n in names]
-    return demo.time, tuple(names), demo.angles[:, idx]
+    kind = "trajectory" if len(names) < len(demo.joint_names) else "demonstration"
+    return demo.time, tuple(names), demo.angles[:, idx], kind

@@ -21,8 +21,8 @@ ARCHITECTURE = ROOT / "docs" / "architecture.md"
 #: the CLI's option declarations do not either).
 MAX_BODY_LINES = 60
 #: Libraries the command line must not import when it starts (they are imported by the commands
-#: that need them).
-HEAVY = ("scipy", "matplotlib", "pybullet", "rosbags")
+#: that need them; pydantic: typer's value conversion, replaced by gesturecli/cliparams.py).
+HEAVY = ("scipy", "matplotlib", "pybullet", "rosbags", "rich", "pydantic", "numpy", "h5py")
 
 _LISTED = re.compile(r"^- `(gesturecli/[\w/]+\.py)`")
 
