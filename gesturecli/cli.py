@@ -940,9 +940,9 @@ def ingest_command(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary or progress bar.")] = False,
 ) -> None:
     """Turn sensor orientation logs or robot joint recordings into a demonstration (paper 3.1)."""
-    from gesturecli import storage
+    from gesturecli import parallel, storage
     from gesturecli.errors import DataError
-    from gesturecli.ingest import parallel, pipeline
+    from gesturecli.ingest import pipeline
 
     _check_output(output, *inputs, *(calibration or []),
                   Path(skeleton) if skeleton and Path(skeleton).is_file() else None)
@@ -968,7 +968,7 @@ def ingest_command(
         heading=heading, clock=clock, allow_constant=allow_constant,
         trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=bar.update,
         rename=joint_names, topics=topic or None, sensor_map=sensor_map,
-        jobs=jobs or parallel.default_jobs(),
+        jobs=jobs or parallel.available_cores(),
     )
     try:
         result = pipeline.ingest(inputs, options)

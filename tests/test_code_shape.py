@@ -12,8 +12,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "gesturecli"
 ARCHITECTURE = ROOT / "docs" / "architecture.md"
@@ -141,8 +139,6 @@ def _offenders() -> list[str]:
     return out
 
 
-@pytest.mark.xfail(strict=False, reason="functions over 60 lines are being split in parallel (issue 15); "
-                                         "strict after the merges")
 def test_no_function_body_over_60_lines():
     offenders = _offenders()
     print("\n".join(["function bodies over 60 lines (docstring excluded):", *offenders]))
