@@ -698,9 +698,8 @@ def evaluate_merge(
         from gesturecli import plots
 
         fileio.make_output_folder(plot)
-        plots.plot_nll_matrix(summary, plot / f"fig4.{plot_format.value}", spread=spread.value)
-        plots.plot_final_nll(summary, plot / f"fig5.{plot_format.value}", spread=spread.value)
-        _info(f"wrote 2 figures in {plot}", quiet)
+        written = plots.plot_over_gestures(summary, plot, fmt=plot_format.value, spread=spread.value)
+        _info(f"wrote {len(written)} figures in {plot}", quiet)
 
 
 # ----------------------------------------------------------------------------- render

@@ -418,6 +418,22 @@ def plot_reproductions(
     return _save(fig, path)
 
 
+def plot_over_gestures(summary: ProtocolSummary, folder: str | Path, fmt: str = "png",
+                       spread: str = "variance") -> list[Path]:
+    """The figures over all the gestures of a protocol run: ``fig4.<fmt>`` and ``fig5.<fmt>``.
+
+    They need only the -L tables, so merged results (``evaluate merge``) draw them too.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    folder = Path(folder)
+    return [plot_nll_matrix(summary, folder / f"fig4.{fmt}", spread=spread),
+            plot_final_nll(summary, folder / f"fig5.{fmt}", spread=spread)]
+
+
 def plot_protocol(
     summary: ProtocolSummary,
     folder: str | Path,
@@ -447,8 +463,7 @@ def plot_protocol(
         name = fileio.safe_name(g)
         written.append(plot_gmm_updates(r, folder / f"fig3-{name}.{fmt}", method=fig3_method,
                                         dim=min(dim, r.latent_dims)))
-    written.append(plot_nll_matrix(summary, folder / f"fig4.{fmt}", spread=spread))
-    written.append(plot_final_nll(summary, folder / f"fig5.{fmt}", spread=spread))
+    written += plot_over_gestures(summary, folder, fmt=fmt, spread=spread)
     for g, r in summary.results.items():
         finals = {m: r.models[m][-1] for m in summary.methods}
         written.append(plot_reproductions(
