@@ -269,3 +269,46 @@ def test_windowed_joint_angles_equal_the_whole_computation():
     assert np.ptp(win.angles[:, ROBOT_JOINTS.index("l_wrist_rotation")]) > 6
     one = kin.slerp_at(streams["head"], grid[5:6])
     assert (one * whole.orientations["head"][5:6].inv()).magnitude()[0] < 1e-12
+
+
+def slerp_at_reference(stream, times):
+    """:func:`kin.slerp_at` as it was: scipy's ``Slerp`` on the samples around ``times``."""
+    from scipy.spatial.transform import Slerp
+
+    t = stream.time
+    times, lo, hi = kin.slerp_window(t, times)
+    return Slerp(t[lo:hi], Rotation.from_quat(stream.quat[lo:hi]))(times)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_slerp_at_is_scipy_slerp_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    n = 300
+    t = np.cumsum(rng.uniform(0.005, 0.015, n))
+    quat = Rotation.random(n, random_state=seed).as_quat() * rng.uniform(0.5, 2.0, (n, 1))  # not unit
+    quat[::7] *= -1  # both signs of a quaternion
+    quat[5] = quat[4]  # a still interval (zero rotation vector)
+    quat[9] = quat[8] * -1
+    quat[12] = Rotation.from_rotvec(1e-5 * rng.normal(size=3)).as_quat()  # small-angle series
+    s = OrientationStream(name="s", time=t, quat=quat)
+    grids = [
+        np.sort(rng.uniform(t[0] - 0.1, t[-1] + 0.1, 400)),  # clipped at both ends
+        t[3:50].copy(),  # on the samples, the first one too
+        t[10:11].copy(),  # one time on a sample
+        np.array([0.5 * (t[20] + t[21])]),  # one time between samples
+        np.r_[t[30], np.linspace(t[30], t[60], 77)],  # repeated first time
+        np.array([t[-1], t[-1]]),  # the last sample
+        np.array([t[0]]),
+        t[0] + 0.01 * np.arange(int((t[-1] - t[0]) / 0.01)),  # a clock
+    ]
+    for times in grids:
+        got, want = kin.slerp_at(s, times), slerp_at_reference(s, times)
+        np.testing.assert_array_equal(got.as_quat(), want.as_quat())
+
+
+def test_slerp_at_two_samples():
+    t = np.array([1.0, 2.0])
+    s = OrientationStream(name="s", time=t, quat=Rotation.from_euler("z", [[0.0], [1.0]]).as_quat())
+    for times in (np.array([1.0]), np.array([1.25, 1.5, 2.0]), np.array([2.0])):
+        np.testing.assert_array_equal(kin.slerp_at(s, times).as_quat(), slerp_at_reference(s, times).as_quat())
+    np.testing.assert_allclose(kin.slerp_at(s, np.array([1.25])).as_euler("xyz")[:, 2], [0.25], atol=1e-15)

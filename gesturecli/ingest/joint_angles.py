@@ -38,7 +38,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from gesturecli.errors import DataError
 from gesturecli.ingest.skeleton import WORLD, Skeleton
@@ -56,6 +56,8 @@ GAP_FACTOR = 1.5
 HINGE_MIN_RANGE = float(np.deg2rad(20.0))
 #: Cross-talk (rad RMS) above which the hinges' motion is not hinge-like enough to give the heading (20 deg).
 HINGE_MAX_CROSS = float(np.deg2rad(20.0))
+#: Multiplies a scalar-last quaternion into its inverse (conjugate).
+_CONJUGATE = np.array([-1.0, -1.0, -1.0, 1.0])
 #: Frames used to estimate the heading and the functional axes (evenly spread over the recording).
 ESTIMATION_FRAMES = 2000
 
@@ -897,11 +899,28 @@ def clock_and_gaps(streams: Sequence, *, rate: float | None = None,
     return grid, _check_gaps(streams, float(grid[0]), float(grid[-1]), max_gap)
 
 
+def slerp_window(t: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """``times`` clipped to ``[t[0], t[-1]]``, and the samples ``lo:hi`` of ``t`` that
+    :func:`slerp_at` interpolates between: from the last at or before the first time to
+    the first at or after the last one (at least two samples when ``t`` has them)."""
+    times = np.clip(np.asarray(times, dtype=float), t[0], t[-1])
+    lo = max(int(np.searchsorted(t, times[0], side="right")) - 1, 0)
+    hi = min(int(np.searchsorted(t, times[-1], side="left")) + 1, t.shape[0])
+    if hi - lo < 2:
+        lo, hi = max(0, min(lo, t.shape[0] - 2)), min(t.shape[0], max(lo, 0) + 2)
+    return times, lo, hi
+
+
 def slerp_at(stream: OrientationStream, times: np.ndarray) -> Rotation:
     """A stream's orientation at ``times`` by Slerp between its neighbouring samples.
 
-    Only the samples around ``times`` are used, so a short window of a long
-    stream costs little memory. Times outside the stream are clipped to its ends.
+    ``R(t) = R_i exp(alpha log(R_i^T R_{i+1}))``, ``alpha = (t - t_i) / (t_{i+1} - t_i)``:
+    scipy's ``Slerp`` on the samples around ``times`` (the first of them at or
+    before ``times[0]``), computed only for the intervals the times fall in, with
+    scipy's own arithmetic (:func:`compose`, ``as_rotvec``, ``from_rotvec``), so
+    the result is the same bits as ``Slerp`` at a fraction of its cost on long
+    streams (tests/test_ingest_joint_angles.py keeps ``Slerp`` as the reference).
+    Times outside the stream are clipped to its ends.
 
     Parameters
     ----------
@@ -915,12 +934,20 @@ def slerp_at(stream: OrientationStream, times: np.ndarray) -> Rotation:
     Rotation, length n
     """
     t = stream.time
-    times = np.clip(np.asarray(times, dtype=float), t[0], t[-1])
-    lo = max(int(np.searchsorted(t, times[0], side="right")) - 1, 0)
-    hi = min(int(np.searchsorted(t, times[-1], side="left")) + 1, t.shape[0])
+    times, lo, hi = slerp_window(t, times)
     if hi - lo < 2:
-        lo, hi = max(0, min(lo, t.shape[0] - 2)), min(t.shape[0], max(lo, 0) + 2)
-    return Slerp(t[lo:hi], Rotation.from_quat(stream.quat[lo:hi]))(times)
+        raise ValueError("`rotations` must be a sequence of at least 2 rotations.")
+    ind = np.searchsorted(t[lo:hi], times) - 1  # Slerp's interval rule on the samples lo..hi-1
+    ind[times == t[lo]] = 0
+    if ind.size and (int(ind.min()) < 0 or int(ind.max()) > hi - lo - 2):
+        raise ValueError(f"Interpolation times must be within the range [{t[lo]}, {t[hi - 1]}], both inclusive.")
+    ind += lo
+    alpha = (times - t[ind]) / (t[ind + 1] - t[ind])
+    start = Rotation.from_quat(stream.quat[ind]).as_quat()
+    step = _compose_quat(start * _CONJUGATE, Rotation.from_quat(stream.quat[ind + 1]).as_quat())
+    rotvec = Rotation(step, normalize=False, copy=False).as_rotvec()
+    turn = Rotation.from_rotvec(rotvec * alpha[:, None]).as_quat()
+    return Rotation(_compose_quat(start, turn), normalize=False, copy=False)
 
 
 def align_streams(streams: Mapping[str, OrientationStream], *, rate: float | None = None,
