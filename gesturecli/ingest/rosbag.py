@@ -28,8 +28,9 @@ each Imu stream is a bounded
 memory does not grow with the recording. ``sensor_msgs/Imu``
 messages are read and decoded in batches (:mod:`.imuraw`: the fixed layout with
 numpy, checked against ``rosbags``' deserialiser on each connection's first
-message, ``rosbags`` for any other layout); other types go through
-``rosbags``.
+message, ``rosbags`` for any other layout), and so are ``sensor_msgs/JointState``
+messages (:mod:`.jointraw`: the layout of a connection's first message, checked
+against ``rosbags``); other types go through ``rosbags``.
 """
 
 from __future__ import annotations
@@ -47,6 +48,8 @@ from gesturecli.ingest.streams import DecimatingAccumulator, JointStream, Orient
 IMU_TYPE = "sensor_msgs/msg/Imu"
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 _PROGRESS_EVERY = 20000
+#: Most JointState layouts (:mod:`.jointraw`) learnt per connection; other messages go through rosbags.
+_JOINT_LAYOUTS = 4
 
 Progress = Callable[[int, int], None]
 
@@ -454,28 +457,32 @@ def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, star
 
 def _read_joints(reader, path: Path, conns, progress, done: list,
                  stamper: Stamper | None = None) -> list[JointStream]:
+    """One joint stream per (topic, joint name), messages read and decoded in batches (:mod:`.jointraw`)."""
+    from gesturecli.ingest.imuraw import raw_batches
+
     total = sum(c.msgcount for c in conns)
     start_ns = int(reader.start_time)
     stamper = stamper or Stamper(start_ns=start_ns)
     acc: dict[tuple[str, str], tuple[array, array, array]] = {}
     zeros: dict[tuple[str, str], int] = {}
-    for conn, rec_ns, raw in reader.messages(connections=conns):
-        msg = reader.deserialize(raw, conn.msgtype)
-        done[0] += 1
-        names, pos = [str(n) for n in msg.name], np.asarray(msg.position, dtype=float)
-        if len(names) != pos.size:
-            raise InputError(f"{path}: JointState message {done[0]} on {conn.topic} has "
-                             f"{len(names)} names but {pos.size} positions")
-        header_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-        for name, value in zip(names, pos.tolist()):
-            bucket = acc.get((conn.topic, name))
-            if bucket is None:
-                bucket = acc[(conn.topic, name)] = (array("q"), array("d"), array("q"))
-            ns, zero = stamper(header_ns, rec_ns, len(bucket[0]))
-            zeros[(conn.topic, name)] = zeros.get((conn.topic, name), 0) + zero
-            bucket[0].append(ns)
-            bucket[1].append(value)
-            bucket[2].append(done[0])
+    layouts: dict[int, list] = {}
+    for batch in raw_batches(reader, conns):
+        pieces = _joint_pieces(reader, path, batch, conns, layouts, done)
+        for key in sorted({k for k, *_ in pieces} - set(acc), key=lambda k: min(p[1] for p in pieces if p[0] == k)):
+            acc[key], zeros[key] = (array("q"), array("d"), array("q")), 0
+        by_key: dict[tuple[str, str], list] = {}
+        for key, _, rows, header_ns, values in pieces:
+            by_key.setdefault(key, []).append((rows, header_ns, values))
+        for key, parts in by_key.items():
+            rows, header_ns, values = (np.concatenate(x) for x in zip(*parts))
+            order = np.argsort(rows, kind="stable")  # message order; a name twice in one message stays in turn
+            bucket = acc[key]
+            ns, zero = stamper.many(header_ns[order], batch.rec_ns[rows[order]], len(bucket[0]))
+            zeros[key] += int(np.count_nonzero(zero))
+            bucket[0].frombytes(ns.astype(np.int64).tobytes())
+            bucket[1].frombytes(np.ascontiguousarray(values[order], dtype=np.float64).tobytes())
+            bucket[2].frombytes((done[0] + 1 + rows[order]).astype(np.int64).tobytes())
+        done[0] += len(batch)
         if progress is not None and done[0] % _PROGRESS_EVERY == 0:
             progress(done[0], total)
     if progress is not None:
@@ -489,6 +496,75 @@ def _read_joints(reader, path: Path, conns, progress, done: list,
                     info={"reader": "rosbag", "time_source": stamper.source(zeros[(topic, name)], len(ns))})
         for (topic, name), (ns, pos, idx) in acc.items()
     ]
+
+
+def _joint_pieces(reader, path: Path, batch, conns, layouts: dict, done: list) -> list[tuple]:
+    """The samples of a batch of JointState messages, as pieces ``(key, first, rows, header_ns, values)``.
+
+    ``key`` is (topic, joint name); ``rows`` the messages of the batch (in
+    order) giving that joint ``values`` at ``header_ns``; ``first`` orders the
+    keys as the messages name them. Connections whose first message has a
+    layout :func:`.jointraw.joint_state_layout` reads exactly as ``rosbags``
+    does (``layouts`` remembers it) are decoded with numpy; other messages by
+    ``rosbags``, checked one by one. A connection may have up to :data:`_JOINT_LAYOUTS` layouts, each
+    learnt from the first message that has none of the others.
+    """
+    from gesturecli.ingest.jointraw import decode_joint_states
+
+    pieces, slow = [], np.ones(len(batch), dtype=bool)
+    for k in np.unique(batch.conn).tolist():
+        left, known = np.flatnonzero(batch.conn == k), layouts.setdefault(k, [])
+        tried = 0
+        while left.size:
+            for layout, names in known[tried:]:
+                ok, header_ns, position = decode_joint_states(batch.buf, batch.start[left], batch.size[left], layout)
+                rows = left[ok]
+                pieces.extend(((conns[k].topic, name), (int(rows[0]), j), rows, header_ns[ok], position[ok, j])
+                              for j, name in enumerate(names) if rows.size)
+                slow[rows], left = False, left[~ok]
+            tried = len(known)
+            if not left.size or len(known) >= _JOINT_LAYOUTS:
+                break
+            found = _joint_layout(reader, batch.message(int(left[0])), conns[k].msgtype)
+            if found is None:
+                break
+            known.append(found)
+    for i in np.flatnonzero(slow).tolist():
+        conn = conns[int(batch.conn[i])]
+        try:
+            msg = reader.deserialize(batch.message(i), conn.msgtype)
+        except Exception as exc:
+            done[0] += i
+            raise ValueError(f"{batch.size[i]} bytes that {conn.msgtype} does not deserialise ({_why(exc)})") from None
+        names, pos = [str(n) for n in msg.name], np.asarray(msg.position, dtype=float)
+        if len(names) != pos.size:
+            raise InputError(f"{path}: JointState message {done[0] + i + 1} on {conn.topic} has "
+                             f"{len(names)} names but {pos.size} positions")
+        header_ns = np.array([int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)])
+        pieces.extend(((conn.topic, name), (i, j), np.array([i]), header_ns, pos[j:j + 1])
+                      for j, name in enumerate(names))
+    return pieces
+
+
+def _joint_layout(reader, raw: bytes, msgtype: str) -> tuple | None:
+    """(layout, joint names) of a connection from its first message, when the numpy decode of it
+    (:mod:`.jointraw`) equals ``rosbags``' deserialisation; else None (``rosbags`` decodes them all)."""
+    from gesturecli.ingest.jointraw import decode_joint_states, joint_state_layout
+
+    layout = joint_state_layout(raw, bool(reader.is2))
+    try:
+        msg = reader.deserialize(raw, msgtype)
+    except Exception:  # noqa: BLE001 - the slow path reports it with the message's number
+        return None
+    if layout is None or layout.names != layout.positions:
+        return None
+    buf = np.frombuffer(raw, dtype=np.uint8)
+    ok, header_ns, position = decode_joint_states(buf, np.array([0]), np.array([len(raw)]), layout)
+    names = [str(n) for n in msg.name]
+    same = (bool(ok[0]) and len(names) == layout.names
+            and int(header_ns[0]) == int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+            and position[0].tobytes() == np.asarray(msg.position, dtype=np.float64).tobytes())
+    return (layout, names) if same else None
 
 
 def _check_joint_topics(path: Path, acc: dict) -> None:
