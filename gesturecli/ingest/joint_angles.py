@@ -36,13 +36,16 @@ from __future__ import annotations
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from gesturecli.errors import DataError
 from gesturecli.ingest.skeleton import WORLD, Skeleton
 from gesturecli.ingest.streams import JointStream, OrientationStream
+
+if TYPE_CHECKING:  # scipy is imported where it is used: joint logs do without it (start-up)
+    from scipy.spatial.transform import Rotation
 
 #: Default longest gap (s) bridged by interpolation.
 DEFAULT_MAX_GAP = 0.25
@@ -97,6 +100,8 @@ def compose(a: Rotation, b: Rotation) -> Rotation:
     -------
     Rotation, length T (single when both are)
     """
+    from scipy.spatial.transform import Rotation
+
     quat = _compose_quat(a.as_quat(), b.as_quat())
     return Rotation(quat, normalize=False)
 
@@ -185,6 +190,8 @@ class JointAngles:
 
 
 def _as_rotation_array(rot: Rotation, n: int | None = None) -> Rotation:
+    from scipy.spatial.transform import Rotation
+
     if rot.single:
         quat = np.asarray(rot.as_quat()).reshape(1, 4)
         return Rotation.from_quat(np.repeat(quat, 1 if n is None else n, axis=0))
@@ -233,6 +240,8 @@ def joint_angles_from_segment_orientations(
     DataError
         When a segment the skeleton needs has no orientation.
     """
+    from scipy.spatial.transform import Rotation
+
     missing = [s for s in skeleton.used_segments if s not in orientations]
     if missing:
         raise DataError(f"no orientation for segment(s) {missing} needed by skeleton {skeleton.name}")
@@ -305,6 +314,8 @@ def segment_orientations_from_joint_angles(
     DataError
         On a shape mismatch or joint names the skeleton does not produce.
     """
+    from scipy.spatial.transform import Rotation
+
     if isinstance(joint_angles, Mapping):
         values = {str(k): np.atleast_1d(np.asarray(v, dtype=float)) for k, v in joint_angles.items()}
     else:
@@ -384,6 +395,8 @@ def heading_from_neutral(neutral: Mapping[str, Rotation], rule: str = WORLD) -> 
     DataError
         When the chosen axis is nearly vertical (no heading), or the segment is unknown.
     """
+    from scipy.spatial.transform import Rotation
+
     if rule == WORLD:
         return Rotation.identity()
     seg, _, axis = rule.partition(":")
@@ -491,6 +504,8 @@ class Heading:
 
 
 def _about_z(psi: float) -> Rotation:
+    from scipy.spatial.transform import Rotation
+
     return Rotation.from_euler("z", psi)
 
 
@@ -556,6 +571,8 @@ def hinge_cross_talk_grid(relative: Rotation, joint, psis: np.ndarray) -> np.nda
     ndarray, shape (P, T)
         Radians.
     """
+    from scipy.spatial.transform import Rotation
+
     rel = relative.as_quat()[None, :, :]
     out = np.empty((len(psis), rel.shape[1]))
     for a in range(0, len(psis), 8):  # 8 headings at a time: a few MB at most
@@ -653,6 +670,8 @@ def heading_from_hinges(relatives: Mapping[str, Rotation], skeleton: Skeleton,
 
 def _minimal_rotation(a: np.ndarray, b: np.ndarray) -> Rotation:
     """The smallest rotation taking unit vector ``a`` to unit vector ``b``."""
+    from scipy.spatial.transform import Rotation
+
     axis = np.cross(a, b)
     s, c = float(np.linalg.norm(axis)), float(np.dot(a, b))
     if s < 1e-12:
@@ -933,6 +952,8 @@ def slerp_at(stream: OrientationStream, times: np.ndarray) -> Rotation:
     -------
     Rotation, length n
     """
+    from scipy.spatial.transform import Rotation
+
     t = stream.time
     times, lo, hi = slerp_window(t, times)
     if hi - lo < 2:

@@ -33,7 +33,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from gesturecli.demonstration import Demonstration, resample
 from gesturecli.errors import DataError, GestureError, InputError, UsageError
@@ -706,6 +705,8 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
 
 def file_frames(segments: dict, skel: Skeleton) -> dict:
     """Offsets with the file's own segment frames: the skeleton's ``frame_deg`` rotations, else identity."""
+    from scipy.spatial.transform import Rotation
+
     return {seg: Rotation.from_euler("XYZ", skel.frames[seg], degrees=True) if seg in skel.frames
             else Rotation.identity() for seg in segments}
 
@@ -737,6 +738,8 @@ def _calibration_mode(segments: dict, opts: IngestOptions) -> str:
 def _neutral_pose(segments: dict, grid: np.ndarray, skel: Skeleton,
                   opts: IngestOptions) -> tuple[dict | None, str]:
     """The neutral orientation of each sensor (None: no re-zeroing) and how it was found."""
+    from scipy.spatial.transform import Rotation
+
     if opts.calibration_frames is not None and opts.calibration_frames < 0:
         raise DataError(f"--calibration-frames must be 0 (no re-zeroing) or more, got {opts.calibration_frames}")
     if opts.calibration:
@@ -770,6 +773,8 @@ def _neutral_pose(segments: dict, grid: np.ndarray, skel: Skeleton,
 
 def _pose_frame(segments: dict, kind: str) -> dict:
     """Each segment's orientation in the MVNX calibration frame ``kind``."""
+    from scipy.spatial.transform import Rotation
+
     out = {}
     for seg, s in segments.items():
         poses = s.info.get("poses") or {}
@@ -797,6 +802,8 @@ def find_heading(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict
     DataError
         When no rule applies: the message says what to add to the skeleton.
     """
+    from scipy.spatial.transform import Rotation
+
     if rule == WORLD:
         return kin.Heading(Rotation.identity(), "world", "the demonstrator faced the world's x axis")
     if ":" in rule:
@@ -844,6 +851,8 @@ def _segment_window(segments: dict, grid: np.ndarray, wanted: set, offsets: dict
 
 def _hinge_rotations(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict) -> dict:
     """``R12`` of the skeleton's hinges with a heading of 0, on frames spread over the recording."""
+    from scipy.spatial.transform import Rotation
+
     hinges = [j for j in skel.hinges if j.proximal in segments and j.distal in segments]
     if not hinges:
         return {}
