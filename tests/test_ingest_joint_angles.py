@@ -312,3 +312,11 @@ def test_slerp_at_two_samples():
     for times in (np.array([1.0]), np.array([1.25, 1.5, 2.0]), np.array([2.0])):
         np.testing.assert_array_equal(kin.slerp_at(s, times).as_quat(), slerp_at_reference(s, times).as_quat())
     np.testing.assert_allclose(kin.slerp_at(s, np.array([1.25])).as_euler("xyz")[:, 2], [0.25], atol=1e-15)
+
+
+def test_compose_is_scipy_product_bit_for_bit():
+    a, b = Rotation.random(2000, random_state=4), Rotation.random(2000, random_state=5)
+    z = Rotation.from_euler("z", np.linspace(-3, 3, 2000)[:, None])  # exact zeros in x and y
+    one = Rotation.from_quat([0.1, -0.2, 0.3, 0.9])
+    for p, q in ((a, b), (a.inv(), b), (z, z), (z.inv(), a), (one, a), (a, one), (one, one)):
+        np.testing.assert_array_equal(kin.compose(p, q).as_quat(), (p * q).as_quat())

@@ -158,9 +158,12 @@ def _frame_ids(buf: np.ndarray, start: np.ndarray, n: np.ndarray, ok: np.ndarray
         if length == 0:
             values, inverse = [b""], np.zeros(idx.size, dtype=np.int64)
         else:
-            rows = np.ascontiguousarray(gather(buf, start[idx] + 16, length)).view(f"V{length}")[:, 0]
-            uniq, inverse = np.unique(rows, return_inverse=True)
-            values = [u.tobytes() for u in uniq]
+            raw = np.ascontiguousarray(gather(buf, start[idx] + 16, length))
+            if np.array_equal(raw, np.broadcast_to(raw[0], raw.shape)):  # one frame_id (a topic's usual case)
+                values, inverse = [raw[0].tobytes()], np.zeros(idx.size, dtype=np.int64)
+            else:
+                uniq, inverse = np.unique(raw.view(f"V{length}")[:, 0], return_inverse=True)
+                values = [u.tobytes() for u in uniq]
         local = []
         for v in values:
             v = v.rstrip(b"\x00") if ros2 else v

@@ -544,11 +544,14 @@ def hinge_cross_talk(relative: Rotation, joint, psi: float) -> np.ndarray:
 
 def _compose_quat(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Unit quaternion of the rotation ``p * q`` (scalar-last, broadcast), as scipy composes and normalises."""
-    cross = np.cross(p[..., :3], q[..., :3])
-    xyz = [p[..., 3] * q[..., i] + q[..., 3] * p[..., i] + cross[..., i] for i in range(3)]
-    w = p[..., 3] * q[..., 3] - p[..., 0] * q[..., 0] - p[..., 1] * q[..., 1] - p[..., 2] * q[..., 2]
-    out = np.stack([*xyz, w], axis=-1)
-    return out / np.linalg.norm(out, axis=-1)[..., None]
+    px, py, pz, pw = (p[..., i] for i in range(4))
+    qx, qy, qz, qw = (q[..., i] for i in range(4))
+    x = pw * qx + qw * px + (py * qz - pz * qy)  # p.w q.v + q.w p.v + p.v x q.v, in scipy's order
+    y = pw * qy + qw * py + (pz * qx - px * qz)
+    z = pw * qz + qw * pz + (px * qy - py * qx)
+    w = pw * qw - px * qx - py * qy - pz * qz
+    norm = np.sqrt(x * x + y * y + z * z + w * w)
+    return np.stack([x / norm, y / norm, z / norm, w / norm], axis=-1)
 
 
 def hinge_cross_talk_grid(relative: Rotation, joint, psis: np.ndarray) -> np.ndarray:
