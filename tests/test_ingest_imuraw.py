@@ -165,3 +165,17 @@ def test_message_neither_decoder_reads(tmp_path):
     bag.close()
     with pytest.raises(InputError, match=r"cannot decode message 6 \(.*does not deserialise"):
         rosbag.read_imu_streams(path)
+
+
+def test_gather_is_byte_slices():
+    buf = np.random.default_rng(1).integers(0, 256, 1000, dtype=np.uint8)
+    at = np.array([0, 5, 5, 990, 17])
+    for width in (1, 4, 10):
+        want = np.array([buf[a:a + width] for a in at])
+        np.testing.assert_array_equal(imuraw.gather(buf, at, width), want)
+    assert imuraw.gather(buf, np.array([], dtype=np.int64), 4).shape == (0, 4)
+    assert imuraw.gather(buf, at, 0).shape == (5, 0)
+    with pytest.raises(IndexError):
+        imuraw.gather(buf, np.array([3, 991]), 10)  # past the end
+    with pytest.raises(IndexError):
+        imuraw.gather(buf, np.array([3]), 1001)

@@ -99,8 +99,15 @@ class ImuBlock:
 
 
 def gather(buf: np.ndarray, at: np.ndarray, width: int) -> np.ndarray:
-    """Bytes ``buf[at[i]:at[i] + width]`` of every ``i``; shape (len(at), width), uint8."""
-    return buf[np.asarray(at, dtype=np.int64)[:, None] + np.arange(width)]
+    """Bytes ``buf[at[i]:at[i] + width]`` of every ``i``; shape (len(at), width), uint8.
+
+    Rows of a sliding-window view of ``buf`` (one copy of ``width`` bytes a row); an offset
+    past the end raises IndexError.
+    """
+    at = np.asarray(at, dtype=np.int64)
+    if at.size and 0 < width <= buf.shape[0] and int(at.min()) >= 0:
+        return np.lib.stride_tricks.sliding_window_view(buf, width)[at]
+    return buf[at[:, None] + np.arange(width)]
 
 
 def read_u32(buf: np.ndarray, at: np.ndarray, signed: bool = False) -> np.ndarray:
