@@ -6,6 +6,8 @@ folder with rosbags' writers (ROS 1 ``.bag`` and ROS 2 sqlite3). Rows (see bench
 * messages per second of ``read_imu_streams`` (gesturecli's bag reader: time and quaternion
   arrays) and of the whole ``ingest`` (reader, alignment, calibration, joint angles,
   resampling), against a plain rosbags loop that reads and deserialises every message;
+* the same for the whole ``ingest`` of a ROS 1 bag of ``sensor_msgs/JointState`` (a 7-joint
+  arm at 500 Hz: the kinesthetic path, read by :mod:`gesturecli.ingest.jointraw`);
 * peak memory (max RSS of a fresh process) of ``ingest`` on a bag and on one 10 times
   longer, against a reader that keeps the deserialised messages in a list. With ``steps=100``
   the Imu streams are bounded (decimated past 20000 samples), so the ROS 2 figure should
@@ -105,13 +107,60 @@ def write_bag(path: Path, seconds: float, ros2: bool) -> int:
     return n_frames * len(SEGMENTS)
 
 
-def plain_rosbags(path: Path) -> int:
-    """Read and deserialise every Imu message with rosbags' AnyReader (the alternative)."""
+JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3", "gripper")
+JOINT_RATE = 500.0
+
+
+def write_joint_bag(path: Path, seconds: float) -> int:
+    """Write a ROS 1 bag of ``sensor_msgs/JointState`` on /joint_states (7 joints at 500 Hz, position,
+    velocity and effort, as a robot arm's driver publishes); returns the number of messages.
+
+    One message is serialised by rosbags; the others patch its seq, stamp and values.
+    """
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    T = ts.types
+    n = int(seconds * JOINT_RATE)
+    k = len(JOINTS)
+    header = T["std_msgs/msg/Header"](seq=0, stamp=T["builtin_interfaces/msg/Time"](sec=0, nanosec=0),
+                                      frame_id="")
+    msg = T["sensor_msgs/msg/JointState"](header=header, name=list(JOINTS), position=np.zeros(k),
+                                         velocity=np.zeros(k), effort=np.zeros(k))
+    template = bytearray(ts.serialize_ros1(msg, "sensor_msgs/msg/JointState"))
+    values_at = len(template) - 3 * (4 + 8 * k)  # position, velocity, effort: count then float64s
+    t = np.arange(n) / JOINT_RATE
+    pos = 0.8 * np.sin(2 * np.pi * t[:, None] / 4.0 + np.arange(k))
+    vel = np.gradient(pos, axis=0) * JOINT_RATE
+    writer = Writer(path)
+    writer.open()
+    conn = writer.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
+    for i in range(n):
+        ns = T0_NS + int(round(i * 1e9 / JOINT_RATE))
+        struct.pack_into("<III", template, 0, i, ns // 10**9, ns % 10**9)
+        for j, block in enumerate((pos[i], vel[i], 0.1 * pos[i])):
+            struct.pack_into(f"<{k}d", template, values_at + j * (4 + 8 * k) + 4, *block)
+        writer.write(conn, ns, bytes(template))
+    writer.close()
+    return n
+
+
+def ours_ingest_joints(path: Path) -> int:
+    from gesturecli.ingest.pipeline import ingest
+
+    demo = ingest([path], steps=100).demonstration
+    assert demo.n_samples == 100 and demo.metadata["reader"] == "rosbag"
+    return int(demo.metadata["native_samples"])
+
+
+def plain_rosbags(path: Path, msgtype: str = "sensor_msgs/msg/Imu") -> int:
+    """Read and deserialise every message of ``msgtype`` with rosbags' AnyReader (the alternative)."""
     from rosbags.highlevel import AnyReader
 
     n = 0
     with AnyReader([path]) as reader:
-        conns = [c for c in reader.connections if c.msgtype == "sensor_msgs/msg/Imu"]
+        conns = [c for c in reader.connections if c.msgtype == msgtype]
         for conn, _, raw in reader.messages(connections=conns):
             reader.deserialize(raw, conn.msgtype)
             n += 1
@@ -282,6 +331,18 @@ def run(quick: bool = False) -> list[dict]:
                          "alternative": alt, "theirs": n / t_plain, "unit": "msg/s",
                          "higher_is_better": True,
                          "note": "read, align, calibrate, 16 joint angles, resample"})
+        joint_s = 20.0 if quick else 120.0
+        path = folder / "joints.bag"
+        n = write_joint_bag(path, joint_s)
+        ours_ingest_joints(path)  # warm-up
+        (t_plain, n_plain), (t_ingest, n_ingest) = interleaved_times(
+            (lambda p: plain_rosbags(p, "sensor_msgs/msg/JointState"), ours_ingest_joints), path, repeat)
+        assert n_plain == n_ingest == n
+        rows.append({"benchmark": f"ingest to a 100-step demonstration: ROS 1 bag, JointState of {len(JOINTS)} "
+                                  f"joints x {JOINT_RATE:g} Hz x {joint_s:g} s ({n} messages)",
+                     "ours": n / t_ingest, "alternative": "rosbags AnyReader: read + deserialize every message",
+                     "theirs": n / t_plain, "unit": "msg/s", "higher_is_better": True,
+                     "note": "read (ingest/jointraw.py), align, resample"})
         # memory: a bag and one 10 times longer, fresh process each
         short_s = 30.0 if quick else 60.0
         for ros2 in (False, True):
