@@ -1294,12 +1294,30 @@ def _refuse_empty_paths(args: list[str]) -> None:
 _NUMPY_WARNINGS = r"(invalid value|divide by zero|overflow|underflow) encountered"
 
 
+#: The environment variables OpenBLAS reads its number of threads from, in its order.
+_BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+
+
+def _one_blas_thread() -> None:
+    """Run numpy's BLAS (OpenBLAS) on one thread, unless the user chose a number of threads.
+
+    gesturecli's matrices are small (D + 1 <= 11 rows): OpenBLAS's thread pool costs more than it
+    gives, at start-up (about 50 ms to start the pool when numpy is imported) and in every product
+    (its threads spin between calls), and ``--jobs`` already runs one process per core. Results
+    are the same either way. Only possible before numpy is imported; the worker processes inherit it.
+    """
+    if "numpy" not in sys.modules and not any(v in os.environ for v in _BLAS_THREAD_VARIABLES):
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
+
+
 def main(argv: list[str] | None = None) -> None:
     """Run the command line; exit with the documented code.
 
     Every command runs in one :func:`gesturecli.fileio.transaction`: its outputs appear together
-    at its end, and none when it fails or is interrupted.
+    at its end, and none when it fails or is interrupted. numpy's BLAS runs on one thread
+    (:func:`_one_blas_thread`).
     """
+    _one_blas_thread()
     try:
         _main(argv)
     except KeyboardInterrupt:  # before the command's own handling was in place, or after it

@@ -345,6 +345,29 @@ def test_short_commands_import_neither_pydantic_nor_scipy(files):
         assert proc.stdout.rsplit("|", 1)[1].strip() == "", (args, proc.stderr)
 
 
+@pytest.mark.parametrize("chosen", [None, "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"])
+def test_blas_runs_on_one_thread_unless_the_user_chose(files, chosen):
+    """The command line starts OpenBLAS with one thread; a number of threads the user set is kept."""
+    pytest.importorskip("threadpoolctl")  # installed with scikit-learn
+    code = ("import sys\n"
+            "from gesturecli.cli import main\n"
+            "try:\n    main(sys.argv[1:])\n"
+            "except SystemExit:\n    pass\n"
+            "from threadpoolctl import threadpool_info\n"
+            "print('|' + ','.join(str(i['num_threads']) for i in threadpool_info() "
+            "if i['internal_api'] == 'openblas'))\n")
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")}
+    if chosen:
+        env[chosen] = "2"
+    proc = subprocess.run([sys.executable, "-c", code, "info", str(files["model"]), "--json"],
+                          capture_output=True, text=True, env=env)
+    threads = proc.stdout.rsplit("|", 1)[1].strip()
+    if not threads:
+        pytest.skip("numpy is not built on OpenBLAS")
+    assert threads == ("2" if chosen else "1"), proc.stderr
+
+
 @pytest.mark.parametrize("text", [
     "3", " 3 ", "+3", "-3", "3.0", "3.00", "3.", "3.5", "1_000", "1__0", "_1", "1e3", "0x10", "abc",
     "", "inf", "-inf", "nan", "NaN", "Infinity", "1e400", ".5", "00012", "\u0663", "1 000",
