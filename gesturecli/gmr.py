@@ -69,7 +69,10 @@ def conditional_components(
     s_ss = gmm.covariances[:, o[:, None], o[None, :]]
     gain = _gains(gmm, i, o)
     diff = x_in[:, None, :] - mu_t[None, :, :]  # (T, K, p)
-    means = mu_s[None] + np.einsum("kqp,tkp->tkq", gain, diff)
+    if len(i) == 1:  # one input (time): one product per output, the einsum below bit for bit
+        means = mu_s[None] + gain[None, :, :, 0] * diff
+    else:
+        means = mu_s[None] + np.einsum("kqp,tkp->tkq", gain, diff)
     covs = s_ss - np.einsum("kqp,ksp->kqs", gain, s_st)
     return means, covs
 

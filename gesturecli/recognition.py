@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gesturecli import symeig
 from gesturecli.defaults import (  # noqa: F401 - re-exported: the defaults' home is gesturecli.defaults
     DEFAULT_RECOGNITION_QUANTILE,
     DEFAULT_RECOGNITION_SAMPLES,
@@ -122,7 +123,7 @@ def predicted_repetition_log_likelihoods(
     t = model_time(steps)
     tau = timing_warps(steps, n_trajectories, spread.timing, rng)
     reg = gmr(model.gmm, tau.ravel(), covariance="exact")
-    w, v = np.linalg.eigh(reg.covariance)
+    w, v = symeig.eigh(reg.covariance)  # np.linalg.eigh, bit for bit
     root = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
     noise = np.einsum("tqr,tr->tq", root, rng.standard_normal(reg.mean.shape))
     mean = reg.mean.reshape(n_trajectories, steps, -1)
