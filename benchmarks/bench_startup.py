@@ -6,6 +6,9 @@ alternate (baseline, command, baseline, command, ...) so that the machine's load
 each figure is the median of ``repeat`` runs after one warm-up run of each. Both run with
 their compiled bytecode cached (``PYTHONPYCACHEPREFIX`` in a temporary folder, filled by the
 warm-up runs), as an installed gesturecli does, even where ``PYTHONDONTWRITEBYTECODE`` is set.
+gesturecli starts numpy's BLAS with one thread (docs/cli.md); the baseline starts OpenBLAS's
+default pool of one thread per core, part of what importing numpy costs (about 50 ms on the
+shared 2-core machine): neither sets ``OPENBLAS_NUM_THREADS`` unless the caller's environment does.
 """
 
 from __future__ import annotations
@@ -86,7 +89,7 @@ def run(quick: bool = False) -> list[dict]:
             ours, base = paired_medians(cmd, repeat)
             rows.append({"benchmark": name, "ours": ours, "alternative": ALTERNATIVE, "theirs": base,
                          "unit": "s", "note": f"median of {repeat} alternating runs; target ratio >= 0.67 "
-                                             "(at most 1.5x the baseline)"})
+                                             "(at most 1.5x the baseline); gesturecli runs BLAS on one thread"})
     return rows
 
 
