@@ -161,12 +161,50 @@ def gmr(
     if covariance == "paper":
         cov = np.einsum("tk,kqs->tqs", beta**2, comp_covs)
     else:
+        cov = exact_covariance(beta, comp_means, comp_covs, mean)
+    return Regression(mean=mean, covariance=cov, weights=beta)
+
+
+def exact_covariance(beta: np.ndarray, comp_means: np.ndarray, comp_covs: np.ndarray,
+                     mean: np.ndarray) -> np.ndarray:
+    """The exact covariance of the conditional mixture (:func:`gmr`'s ``covariance="exact"``).
+
+    ``sum_k beta_k (hat Sigma_{ss,k} + hat xi_{s,k} hat xi_{s,k}^T) - hat xi_s hat xi_s^T``,
+    symmetrised, bit for bit the einsums ``tk,kqs->tqs``, ``tk,tkq,tks->tqs`` and ``tq,ts->tqs``
+    (kept in tests). With two or more outputs those einsums add the K components' terms one
+    after the other, which the loop over k below does on (q, q, T) arrays, about twice as fast
+    for q = 2; with one output they are dot products, kept as they are.
+
+    Parameters
+    ----------
+    beta : ndarray, shape (T, K)
+    comp_means : ndarray, shape (T, K, q)
+    comp_covs : ndarray, shape (K, q, q)
+    mean : ndarray, shape (T, q)
+
+    Returns
+    -------
+    ndarray, shape (T, q, q)
+    """
+    n_comp, q = comp_means.shape[1:]
+    if q == 1:
         second = np.einsum("tk,kqs->tqs", beta, comp_covs) + np.einsum(
             "tk,tkq,tks->tqs", beta, comp_means, comp_means
         )
         cov = second - np.einsum("tq,ts->tqs", mean, mean)
-        cov = 0.5 * (cov + np.transpose(cov, (0, 2, 1)))
-    return Regression(mean=mean, covariance=cov, weights=beta)
+        return 0.5 * (cov + np.transpose(cov, (0, 2, 1)))
+    b = np.ascontiguousarray(beta.T)  # (K, T)
+    m = np.ascontiguousarray(np.transpose(comp_means, (1, 2, 0)))  # (K, q, T)
+    w = b[:, None, :] * m  # beta_k hat xi_{s,k}: the three-operand einsum's first product
+    s1 = comp_covs[0][:, :, None] * b[0]
+    s2 = w[0][:, None, :] * m[0][None, :, :]
+    for k in range(1, n_comp):
+        s1 += comp_covs[k][:, :, None] * b[k]
+        s2 += w[k][:, None, :] * m[k][None, :, :]
+    mt = mean.T
+    cov = (s1 + s2) - mt[:, None, :] * mt[None, :, :]
+    cov = 0.5 * (cov + np.transpose(cov, (1, 0, 2)))
+    return np.ascontiguousarray(np.transpose(cov, (2, 0, 1)))
 
 
 def gmr_mean_derivative(

@@ -13,7 +13,7 @@ from synthetic import synthetic_demonstration
 
 from gesturecli import symeig
 from gesturecli.gmm import GMM, log_density
-from gesturecli.gmr import conditional_components, gmr
+from gesturecli.gmr import conditional_components, exact_covariance, gmr
 from gesturecli.model import fit_model, model_time
 from gesturecli.recognition import (
     RepetitionSpread,
@@ -102,6 +102,27 @@ def test_one_input_conditional_means_equal_the_einsum(k):
                         (0, 2, 1))
     expected = gmm.means[None, :, o] + np.einsum("kqp,tkp->tkq", gain, t[:, None, :] - gmm.means[None, :, i])
     assert np.array_equal(means, expected)
+
+
+@pytest.mark.parametrize("q", [1, 2, 3, 4])
+@pytest.mark.parametrize("k", [1, 2, 5, 9])
+def test_exact_covariance_equals_the_einsums(k, q):
+    """The loop over components gives the einsums of the exact GMR covariance bit for bit."""
+    rng = np.random.default_rng(10 * k + q)
+    for n in (1, 7, 3000):
+        beta = rng.random((n, k))
+        beta /= beta.sum(axis=1, keepdims=True)
+        comp_means = rng.normal(size=(n, k, q)) * 3.0
+        x = rng.normal(size=(k, q, q))
+        comp_covs = x @ np.transpose(x, (0, 2, 1))
+        mean = np.einsum("tk,tkq->tq", beta, comp_means)
+        second = np.einsum("tk,kqs->tqs", beta, comp_covs) + np.einsum(
+            "tk,tkq,tks->tqs", beta, comp_means, comp_means)
+        expected = second - np.einsum("tq,ts->tqs", mean, mean)
+        expected = 0.5 * (expected + np.transpose(expected, (0, 2, 1)))
+        got = exact_covariance(beta, comp_means, comp_covs, mean)
+        assert got.shape == (n, q, q) and got.flags.c_contiguous
+        assert np.array_equal(got, expected), (n, k, q)
 
 
 def straightforward_repetition_log_likelihoods(model, n_trajectories, spread, seed=0):
