@@ -68,10 +68,13 @@ def conditional_components(
     s_st = gmm.covariances[:, o[:, None], i[None, :]]
     s_ss = gmm.covariances[:, o[:, None], o[None, :]]
     gain = _gains(gmm, i, o)
-    diff = x_in[:, None, :] - mu_t[None, :, :]  # (T, K, p)
-    if len(i) == 1:  # one input (time): one product per output, the einsum below bit for bit
-        means = mu_s[None] + gain[None, :, :, 0] * diff
+    if len(i) == 1:  # one input (time): the einsum below is one product, done along T (faster)
+        d = x_in[:, 0] - mu_t[:, 0][:, None]  # (K, T)
+        by_k = gain[:, :, 0, None] * d[:, None, :]
+        by_k += mu_s[:, :, None]
+        means = np.ascontiguousarray(np.transpose(by_k, (2, 0, 1)))
     else:
+        diff = x_in[:, None, :] - mu_t[None, :, :]  # (T, K, p)
         means = mu_s[None] + np.einsum("kqp,tkp->tkq", gain, diff)
     covs = s_ss - np.einsum("kqp,ksp->kqs", gain, s_st)
     return means, covs
