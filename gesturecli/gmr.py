@@ -175,8 +175,9 @@ def exact_covariance(beta: np.ndarray, comp_means: np.ndarray, comp_covs: np.nda
     ``sum_k beta_k (hat Sigma_{ss,k} + hat xi_{s,k} hat xi_{s,k}^T) - hat xi_s hat xi_s^T``,
     symmetrised, bit for bit the einsums ``tk,kqs->tqs``, ``tk,tkq,tks->tqs`` and ``tq,ts->tqs``
     (kept in tests). With two or more outputs those einsums add the K components' terms one
-    after the other, which the loop over k below does on (q, q, T) arrays, about twice as fast
-    for q = 2; with one output they are dot products, kept as they are.
+    after the other, which the loop over k below does on (q, q, T) arrays: about twice as fast
+    for q = 2, a fifth faster for q = 3, slower from q = 4 on, where the einsums are kept, as
+    they are for one output (where they are dot products).
 
     Parameters
     ----------
@@ -190,7 +191,7 @@ def exact_covariance(beta: np.ndarray, comp_means: np.ndarray, comp_covs: np.nda
     ndarray, shape (T, q, q)
     """
     n_comp, q = comp_means.shape[1:]
-    if q == 1:
+    if not 2 <= q <= 3:
         second = np.einsum("tk,kqs->tqs", beta, comp_covs) + np.einsum(
             "tk,tkq,tks->tqs", beta, comp_means, comp_means
         )
