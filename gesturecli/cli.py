@@ -1071,8 +1071,21 @@ def sample_data_command(
 # ----------------------------------------------------------------------------- entry point
 
 
+def _one_line(message: object) -> str:
+    """A message as one printable line: control characters (from a file's bytes) escaped.
+
+    An error or warning may quote text read from a damaged file; a raw control character would
+    break the one-line ``error: ...`` rule (``\\x1e`` is a line break to ``str.splitlines``) or
+    drive the user's terminal.
+    """
+    text = str(message)
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 def _show_warning(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
-    sys.stderr.write(f"warning: {message}\n")
+    sys.stderr.write(f"warning: {_one_line(message)}\n")
 
 
 #: Bounds of numeric options, by option name, then (command, name): what each command can do.
@@ -1259,7 +1272,7 @@ def _show_click_error(exc) -> None:
     """A usage error of the option parser as one ``error:`` line, with where to find help."""
     ctx = getattr(exc, "ctx", None)
     hint = f" (see '{ctx.command_path} -h')" if ctx is not None else ""
-    message = " ".join(exc.format_message().split())
+    message = _one_line(" ".join(exc.format_message().split()))
     sys.stderr.write(f"error: {message}{hint}\n")
 
 
@@ -1399,7 +1412,7 @@ def _failure_code(exc: BaseException, debug: bool) -> int:
     if debug:
         raise exc
     sys.stderr.write(
-        f"internal error: {type(exc).__name__}: {exc} "
+        f"internal error: {type(exc).__name__}: {_one_line(exc)} "
         "(a bug in gesturecli; rerun with GESTURECLI_DEBUG=1 for the traceback and report it)\n"
     )
     return EXIT_INTERNAL
@@ -1412,7 +1425,7 @@ def _gesture_error_code(exc: GestureError, debug: bool) -> int:
     elif debug:
         raise exc
     else:
-        sys.stderr.write(f"error: {exc}\n")
+        sys.stderr.write(f"error: {_one_line(exc)}\n")
         code = exc.exit_code
     if isinstance(exc, OutputError) and "standard output" in str(exc):
         _quiet_stdout()

@@ -403,3 +403,17 @@ def test_option_errors_read_as_before(files):
     proc = run_cli("reproduce", files["model"], "-o", files["dir"] / "x.csv", "--covariance", "foo")
     assert proc.returncode == EXIT_USAGE
     assert "'foo' is not one of 'paper', 'exact'" in proc.stderr
+
+
+def test_control_characters_in_a_message_are_escaped(tmp_path):
+    """A name or a file's bytes quoted in an error stay one printable line (no raw escape codes).
+
+    A real MT Manager header mutated by the fuzz tests put a raw ``\\x1e`` in a message, which
+    ``str.splitlines`` takes for a line break; an ESC would drive the terminal.
+    """
+    missing = tmp_path / "a\x1eb\x1b[31m.h5"
+    proc = run_cli("info", missing)
+    assert_clean_error(proc, EXIT_INPUT)
+    assert proc.stderr.count("\n") == 1
+    assert "a\\x1eb\\x1b[31m.h5" in proc.stderr
+    assert "\x1e" not in proc.stderr and "\x1b" not in proc.stderr
