@@ -345,6 +345,29 @@ def test_short_commands_import_neither_pydantic_nor_scipy(files):
         assert proc.stdout.rsplit("|", 1)[1].strip() == "", (args, proc.stderr)
 
 
+@pytest.mark.parametrize("chosen", [None, "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"])
+def test_blas_runs_on_one_thread_unless_the_user_chose(files, chosen):
+    """The command line starts OpenBLAS with one thread; a number of threads the user set is kept."""
+    pytest.importorskip("threadpoolctl")  # installed with scikit-learn
+    code = ("import sys\n"
+            "from gesturecli.cli import main\n"
+            "try:\n    main(sys.argv[1:])\n"
+            "except SystemExit:\n    pass\n"
+            "from threadpoolctl import threadpool_info\n"
+            "print('|' + ','.join(str(i['num_threads']) for i in threadpool_info() "
+            "if i['internal_api'] == 'openblas'))\n")
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")}
+    if chosen:
+        env[chosen] = "2"
+    proc = subprocess.run([sys.executable, "-c", code, "info", str(files["model"]), "--json"],
+                          capture_output=True, text=True, env=env)
+    threads = proc.stdout.rsplit("|", 1)[1].strip()
+    if not threads:
+        pytest.skip("numpy is not built on OpenBLAS")
+    assert threads == ("2" if chosen else "1"), proc.stderr
+
+
 @pytest.mark.parametrize("text", [
     "3", " 3 ", "+3", "-3", "3.0", "3.00", "3.", "3.5", "1_000", "1__0", "_1", "1e3", "0x10", "abc",
     "", "inf", "-inf", "nan", "NaN", "Infinity", "1e400", ".5", "00012", "\u0663", "1 000",
@@ -380,3 +403,17 @@ def test_option_errors_read_as_before(files):
     proc = run_cli("reproduce", files["model"], "-o", files["dir"] / "x.csv", "--covariance", "foo")
     assert proc.returncode == EXIT_USAGE
     assert "'foo' is not one of 'paper', 'exact'" in proc.stderr
+
+
+def test_control_characters_in_a_message_are_escaped(tmp_path):
+    """A name or a file's bytes quoted in an error stay one printable line (no raw escape codes).
+
+    A real MT Manager header mutated by the fuzz tests put a raw ``\\x1e`` in a message, which
+    ``str.splitlines`` takes for a line break; an ESC would drive the terminal.
+    """
+    missing = tmp_path / "a\x1eb\x1b[31m.h5"
+    proc = run_cli("info", missing)
+    assert_clean_error(proc, EXIT_INPUT)
+    assert proc.stderr.count("\n") == 1
+    assert "a\\x1eb\\x1b[31m.h5" in proc.stderr
+    assert "\x1e" not in proc.stderr and "\x1b" not in proc.stderr
