@@ -322,10 +322,13 @@ def update(
         storage.write_model(new_model, target)
     extra = ""
     if report.alpha is not None:
-        extra = f", alpha = {report.alpha:.4f}, n1 = {report.n_copies} of {report.n_samples}"
-        if report.n_samples != samples:
-            _info(f"note: n alpha = {samples} x {report.alpha:.4f} rounds to 0 copies; used "
-                  f"n = {report.n_samples} trajectories so that one copy carries the share alpha", quiet)
+        copies = f"{report.n_copies} of {report.n_samples}"
+        if report.copy_weight != 1.0:
+            copies = f"1 of weight {report.copy_weight:.4f} beside {report.n_samples}"
+            _info(f"note: n alpha = {samples} x {report.alpha:.4f} rounds to 0 copies; the new demonstration "
+                  f"enters as one copy of weight {report.copy_weight:.4f} beside n = {report.n_samples} "
+                  "generated trajectories, so that its share is alpha", quiet)
+        extra = f", alpha = {report.alpha:.4f}, n1 = {copies}"
     if report.filled_joints:
         extra += f", filled from the model: {', '.join(report.filled_joints)}"
     if report.forced:

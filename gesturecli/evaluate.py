@@ -853,21 +853,21 @@ def recognition_study(
         for g, demos in groups.items():
             model = fit_model([demos[0]], seed=seed, gesture=g, **(fit_options or {}))
             for i, demo in enumerate(demos[1:], start=2):
-                ll = average_log_likelihood(model.gmm, demonstration_data(model, demo))
+                ll = demonstration_log_likelihood(model, demo)
                 genuine[method].append(RecognitionCheck(g, model.n_demonstrations, g,
                                                         demo.source or f"demo {i}", ll, thr_of(model)))
                 model, _ = update_model(model, demo, method, seed=i, force=True)
             finals[g] = (model, thr_of(model))
         others[method] = [
             RecognitionCheck(g, model.n_demonstrations, g2, d.source or g2,
-                             average_log_likelihood(model.gmm, demonstration_data(model, d)), thr)
+                             demonstration_log_likelihood(model, d), thr)
             for g, (model, thr) in finals.items()
             for g2, demos in groups.items() if g2 != g
             for d in [*demos, *([held[g2]] if g2 in held else [])]
         ]
         ranks[method] = []
         for g, d in held.items():
-            lls = {g2: average_log_likelihood(m.gmm, demonstration_data(m, d)) for g2, (m, _) in finals.items()}
+            lls = {g2: demonstration_log_likelihood(m, d) for g2, (m, _) in finals.items()}
             best = max(lls, key=lambda k: lls[k])
             ranks[method].append((g, best, g in finals and is_recognised(lls[g], finals[g][1])))
     return RecognitionStudy(

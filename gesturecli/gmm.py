@@ -480,7 +480,10 @@ class MStep(Protocol):
     ``step(x, resp)`` gives the new parameters from the data and the
     responsibilities of the last E-step; ``finish(gmm, resp)`` gives the
     returned model from the last parameters and the responsibilities under
-    them. ``label`` names the run in the non-convergence warning.
+    them. ``label`` names the run in the non-convergence warning. An M-step
+    with a ``weights`` attribute, shape (N,), weighs the datapoints: the L
+    that the convergence test watches is then ``sum_j w_j log p(xi_j) /
+    sum_j w_j`` (``incremental.WeightedMStep``).
     """
 
     label: ClassVar[str]
@@ -624,7 +627,8 @@ def _record(starts: _Starts, log_dens: np.ndarray, results: list, it: int, tol: 
             step: MStep) -> _Starts:
     """Append each start's L; the starts that meet :func:`has_converged` are finished and leave."""
     going = []
-    for i, (s, ll) in enumerate(zip(starts.ids, log_dens.mean(axis=1))):
+    lls = np.average(log_dens, axis=1, weights=getattr(step, "weights", None))  # None: the mean
+    for i, (s, ll) in enumerate(zip(starts.ids, lls)):
         res = results[s]
         res.log_likelihoods.append(float(ll))
         res.n_iter = it

@@ -26,6 +26,7 @@ from gesturecli.gmm import (
     average_log_likelihood,
     em,
     reg_diagonal,
+    weighted_moments,
 )
 from gesturecli.gmr import gmr
 from gesturecli.model import (
@@ -160,26 +161,88 @@ def n_copies(n_samples: int, alpha: float) -> int:
     return int(math.floor(n_samples * alpha + 0.5))
 
 
-def generative_counts(n_samples: int, alpha: float) -> tuple[int, int]:
-    """Trajectories ``n`` and copies ``n_1`` of a generative update.
+def generative_counts(n_samples: int, alpha: float) -> tuple[int, int, float]:
+    """Generated trajectories ``n_2``, copies ``n_1`` and the copies' weight of a generative update.
 
-    ``n_1 = [n alpha]`` (:func:`n_copies`). With the paper's n = 5 and the
-    recursive alpha = 1 / (number of demonstrations), ``n alpha`` rounds to 0
-    from the 11th demonstration on, and the new demonstration would be
-    ignored. In that case n is raised to ``[1 / alpha]`` so that one copy
-    carries the share alpha; the caller reports it.
+    ``n_1 = [n alpha]`` (:func:`n_copies`) and ``n_2 = n - n_1``, each copy
+    of weight 1. With the paper's n = 5 and the recursive alpha = 1 / (number
+    of demonstrations), ``n alpha`` is below 1/2 from the 11th demonstration
+    on and ``n_1`` would be 0: the new demonstration would be ignored. In that
+    case n stays fixed (``n_2 = n`` trajectories generated, as the paper's
+    ``n_1 = 0`` gives) and the new demonstration enters as one copy of the
+    fractional weight :func:`copy_weight`, so that its share of the training
+    set is alpha and EM sees ``(n + 1) T`` points however many
+    demonstrations came before.
 
     Returns
     -------
-    n : int
-    n_1 : int
-        At least 1.
+    n_generated : int
+        n_2.
+    n_copies : int
+        n_1, or 1 when ``n alpha < 1/2``.
+    weight : float
+        Weight of each copy: 1, or :func:`copy_weight` when ``n alpha < 1/2``.
     """
     n1 = n_copies(n_samples, alpha)
     if n1 >= 1:
-        return n_samples, n1
-    n = int(math.floor(1.0 / alpha + 0.5))
-    return n, max(1, n_copies(n, alpha))
+        return n_samples - n1, n1, 1.0
+    return n_samples, 1, copy_weight(n_samples, alpha)
+
+
+def copy_weight(n_generated: int, alpha: float) -> float:
+    """Weight w of one copy of the new demonstration beside ``n_2`` generated trajectories.
+
+    The solution of ``w / (n_2 + w) = alpha``, ``w = alpha n_2 / (1 - alpha)``:
+    the new demonstration's share of the weighted training set is alpha
+    (paper 2.5.2), as ``n_1 / n`` is when ``n alpha`` is an integer.
+
+    Parameters
+    ----------
+    n_generated : int
+        n_2, at least 1.
+    alpha : float
+        In (0, 1).
+    """
+    if not 0.0 < alpha < 1.0 or n_generated < 1:
+        raise DataError(f"a weighted copy needs alpha in (0, 1) and generated trajectories, got "
+                        f"alpha = {alpha}, n_2 = {n_generated}")
+    return alpha * n_generated / (1.0 - alpha)
+
+
+@dataclass(frozen=True)
+class WeightedMStep:
+    """The batch M-step (paper 2.3) with a weight per datapoint, an :class:`~gesturecli.gmm.MStep`.
+
+    With the responsibilities ``P_kj`` of the E-step and the weights ``w_j``:
+    ``E_k = sum_j w_j P_kj``, ``pi_k = E_k / sum_j w_j``,
+    ``mu_k = sum_j w_j P_kj xi_j / E_k`` and
+    ``Sigma_k = sum_j w_j P_kj (xi_j - mu_k)(xi_j - mu_k)^T / E_k`` plus
+    ``reg_covar`` on the diagonal (:func:`gesturecli.gmm.weighted_moments` of
+    ``w_j P_kj``). EM then maximises the weighted average log-likelihood
+    ``sum_j w_j log p(xi_j) / sum_j w_j``, the L that :func:`gesturecli.gmm.em`
+    watches for an M-step with ``weights``. With integer weights it is the
+    batch EM on the data with point j repeated ``w_j`` times. The returned
+    model's E_k are the weighted posteriors under its own parameters.
+
+    Attributes
+    ----------
+    weights : ndarray, shape (N,)
+        Positive.
+    reg_covar : ndarray, shape (D,)
+    """
+
+    weights: np.ndarray
+    reg_covar: np.ndarray
+    label: ClassVar[str] = "EM"
+
+    def step(self, x: np.ndarray, resp: np.ndarray) -> GMM:
+        """Priors, means, covariances and E_k from ``x`` (N, D), ``resp`` (N, K) and the weights."""
+        cumulated, means, covs = weighted_moments(x, resp * self.weights[:, None], self.reg_covar)
+        return GMM(cumulated / self.weights.sum(), means, covs, cumulated)
+
+    def finish(self, gmm: GMM, resp: np.ndarray) -> GMM:
+        """``gmm`` with E_k = sum_j w_j P_kj under its own parameters."""
+        return replace(gmm, cumulated_posteriors=self.weights @ resp)
 
 
 def sample_gmr_trajectories(
@@ -232,13 +295,20 @@ class GenerativeResult:
     n_copies : int
         n_1, copies of the new demonstration in the training set.
     n_samples : int
-        n, trajectories of the training set (see :func:`generative_counts`).
+        n, as asked.
+    n_generated : int
+        n_2, trajectories drawn from the GMR.
+    copy_weight : float
+        Weight of each copy in EM: 1, or below 1 when ``n alpha < 1/2``
+        (see :func:`generative_counts`).
     """
 
     em: EMResult
     alpha: float
     n_copies: int
     n_samples: int
+    n_generated: int
+    copy_weight: float
 
 
 def generative_update_em(
@@ -258,11 +328,14 @@ def generative_update_em(
     """The generative update method, paper 2.5.2.
 
     The training set is ``n_1 = [n alpha]`` copies of the new demonstration
-    (:func:`generative_counts`) and ``n - n_1`` trajectories drawn from the
-    current model's GMR (:func:`sample_gmr_trajectories`, seeded with
+    and ``n_2 = n - n_1`` trajectories drawn from the current model's GMR
+    (:func:`generative_counts`, :func:`sample_gmr_trajectories`, seeded with
     ``seed``); batch EM (:func:`gesturecli.gmm.em`) refines the current
-    model on it, removing components that no longer explain any point. The
-    cumulated posteriors are then put in units of real datapoints,
+    model on it, removing components that no longer explain any point. When
+    ``n alpha < 1/2`` (``n_1`` would be 0), the new demonstration is one copy
+    beside ``n`` generated trajectories, weighted so that its share is alpha
+    (:func:`copy_weight`, EM with :class:`WeightedMStep`). The cumulated
+    posteriors are then put in units of real datapoints,
     ``E_k = pi_k (N + tilde N)``, for the next direct update.
 
     Parameters
@@ -276,7 +349,7 @@ def generative_update_em(
     alpha : float
         Learning rate, in (0, 1] (the paper's recursion: :func:`next_alpha`).
     n_samples : int
-        n asked for.
+        n.
     steps : int
         T.
     seed : int
@@ -289,13 +362,17 @@ def generative_update_em(
     -------
     GenerativeResult
     """
-    n_used, n1 = generative_counts(n_samples, alpha)
+    n2, n1, weight = generative_counts(n_samples, alpha)
     rng = np.random.default_rng(seed)
-    generated = sample_gmr_trajectories(gmm, steps, n_used - n1, rng, sample_covariance)
+    generated = sample_gmr_trajectories(gmm, steps, n2, rng, sample_covariance)
     data = np.vstack([np.tile(x_new, (n1, 1)), generated])
-    res = em(data, gmm, reg_covar=reg_covar, tol=tol, max_iter=max_iter, drop_empty=True)
+    m_step = None
+    if weight != 1.0:
+        weights = np.concatenate([np.full(n1 * x_new.shape[0], weight), np.ones(generated.shape[0])])
+        m_step = WeightedMStep(weights, reg_diagonal(reg_covar, data.shape[1]))
+    res = em(data, gmm, reg_covar=reg_covar, tol=tol, max_iter=max_iter, drop_empty=True, m_step=m_step)
     res.gmm = replace(res.gmm, cumulated_posteriors=res.gmm.priors * (n_points + x_new.shape[0]))
-    return GenerativeResult(res, alpha, n1, n_used)
+    return GenerativeResult(res, alpha, n1, n_samples, n2, weight)
 
 
 @dataclass
@@ -318,8 +395,11 @@ class UpdateReport:
     n_copies : int or None
         n_1 (generative).
     n_samples : int or None
-        n actually used (generative); larger than asked when ``n alpha``
-        would round to 0 (see :func:`generative_counts`).
+        n (generative).
+    copy_weight : float or None
+        Weight of each copy of the new demonstration (generative): 1, or
+        below 1 when ``n alpha`` would round to 0 copies (see
+        :func:`generative_counts`).
     n_iter : int
     converged : bool
     filled_joints : tuple of str
@@ -334,6 +414,7 @@ class UpdateReport:
     alpha: float | None
     n_copies: int | None
     n_samples: int | None
+    copy_weight: float | None
     n_iter: int
     converged: bool
     filled_joints: tuple[str, ...]
@@ -417,7 +498,8 @@ def update_model(
         method=method, log_likelihood_before=before, log_likelihood_after=after,
         threshold=threshold, forced=force and not is_recognised(before, threshold),
         alpha=gen.alpha if gen else None, n_copies=gen.n_copies if gen else None,
-        n_samples=gen.n_samples if gen else None, n_iter=res.n_iter, converged=res.converged,
+        n_samples=gen.n_samples if gen else None, copy_weight=gen.copy_weight if gen else None,
+        n_iter=res.n_iter, converged=res.converged,
         filled_joints=unrecorded_joints(model, demo),
     )
     return new_model, report

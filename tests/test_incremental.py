@@ -52,10 +52,11 @@ def test_alpha_recursion_and_copies():
     # n = 5: round(5/2) = 3 (halves up), round(5/3) = 2, round(5/4) = 1, round(5/5) = 1, round(5/6) = 1.
     assert [n_copies(5, a) for a in alphas[1:]] == [3, 2, 1, 1, 1]
     assert n_copies(10, 0.25) == 3
-    # From the 11th demonstration, 5 / 11 rounds to 0: n grows so one copy carries alpha.
-    assert generative_counts(5, 1 / 6) == (5, 1)
-    assert generative_counts(5, 1 / 11) == (11, 1)
-    assert generative_counts(5, 0.05) == (20, 1)
+    # (generated, copies, weight); from the 11th demonstration, 5 / 11 rounds to 0: n stays 5 and
+    # one copy of weight w = alpha n / (1 - alpha) carries the share alpha (test_incremental_weighted.py).
+    assert generative_counts(5, 1 / 6) == (4, 1, 1.0)
+    assert generative_counts(5, 1 / 11)[:2] == (5, 1)
+    assert generative_counts(5, 0.05)[2] == pytest.approx(0.05 * 5 / 0.95, rel=1e-12)
     with pytest.raises(DataError):
         n_copies(5, 1.5)
 
