@@ -64,7 +64,8 @@ def measure(k_max: int) -> list[dict]:
         model1, t1 = _timed(lambda: fit_model(demos[:1], seed=0))
         storage.write_model(model1, path)
         table.append({"k": 1, "direct": None, "generative": None, "batch": t1,
-                      "bytes": path.stat().st_size, "iter_direct": None, "iter_generative": None})
+                      "bytes": path.stat().st_size, "iter_direct": None, "iter_generative": None,
+                      "points_direct": None, "points_generative": None})
         direct, generative = model1, model1
         batch_ks = set(_batch_ks(k_max))
         for k in range(2, k_max + 1):
@@ -80,7 +81,8 @@ def measure(k_max: int) -> list[dict]:
             storage.write_model(direct, path)
             table.append({"k": k, "direct": t_dir, "generative": t_gen, "batch": t_batch,
                           "bytes": path.stat().st_size, "iter_direct": rep_dir.n_iter,
-                          "iter_generative": rep_gen.n_iter})
+                          "iter_generative": rep_gen.n_iter, "points_direct": direct.steps,
+                          "points_generative": (rep_gen.n_generated + rep_gen.n_copies) * generative.steps})
     return table
 
 
@@ -114,7 +116,9 @@ def run(quick: bool = False) -> list[dict]:
             "higher_is_better": False,
             "note": "ratio near 1: the cost of an update does not grow with past demonstrations; "
                     f"EM iterations {_median(table, 'iter_' + method, tail):.0f} vs "
-                    f"{_median(table, 'iter_' + method, head):.0f} (median)",
+                    f"{_median(table, 'iter_' + method, head):.0f} (median) on "
+                    f"{_median(table, 'points_' + method, tail):.0f} vs "
+                    f"{_median(table, 'points_' + method, head):.0f} points",
         })
     rows.append({
         "benchmark": f"model file after {k_max} demonstrations (direct chain)",
@@ -172,16 +176,18 @@ def markdown() -> str:
              "Time to learn the k-th demonstration of one synthetic gesture (T = 100, 16 joints; best of 3 calls): the "
              "k-th direct and generative update of one chain, against a batch refit on demonstrations "
              "1..k in model 1's latent space with its K; and the size of the model file (direct chain). "
-             "The k = 1 row is the fit of model 1 (BIC over K). Written by `benchmarks/bench_incremental.py`.",
+             "The k = 1 row is the fit of model 1 (BIC over K); \"generative EM points\" is the size of "
+             "the generative update's training set (n = 5 trajectories of T, one more, weighted, when "
+             "n alpha < 1/2: docs/method.md). Written by `benchmarks/bench_incremental.py`.",
              "", f"![update and batch cost against k](figures/{FIGURE.name})", "",
              "| k | direct update (ms) | EM iterations | generative update (ms) | EM iterations | "
-             "batch refit (ms) | model file (KiB) |",
-             "|---:|---:|---:|---:|---:|---:|---:|"]
+             "generative EM points | batch refit (ms) | model file (KiB) |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in _TABLE:
         if r["k"] in shown:
             lines.append(f"| {r['k']} | {ms(r['direct'])} | {r['iter_direct'] or ''} | "
-                         f"{ms(r['generative'])} | {r['iter_generative'] or ''} | {ms(r['batch'])} | "
-                         f"{r['bytes'] / 1024:.1f} |")
+                         f"{ms(r['generative'])} | {r['iter_generative'] or ''} | "
+                         f"{r['points_generative'] or ''} | {ms(r['batch'])} | {r['bytes'] / 1024:.1f} |")
     return "\n".join(lines) + "\n"
 
 

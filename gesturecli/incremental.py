@@ -396,6 +396,9 @@ class UpdateReport:
         n_1 (generative).
     n_samples : int or None
         n (generative).
+    n_generated : int or None
+        n_2, trajectories drawn from the GMR (generative); EM sees
+        ``(n_generated + n_copies) T`` datapoints.
     copy_weight : float or None
         Weight of each copy of the new demonstration (generative): 1, or
         below 1 when ``n alpha`` would round to 0 copies (see
@@ -414,6 +417,7 @@ class UpdateReport:
     alpha: float | None
     n_copies: int | None
     n_samples: int | None
+    n_generated: int | None
     copy_weight: float | None
     n_iter: int
     converged: bool
@@ -498,8 +502,8 @@ def update_model(
         method=method, log_likelihood_before=before, log_likelihood_after=after,
         threshold=threshold, forced=force and not is_recognised(before, threshold),
         alpha=gen.alpha if gen else None, n_copies=gen.n_copies if gen else None,
-        n_samples=gen.n_samples if gen else None, copy_weight=gen.copy_weight if gen else None,
-        n_iter=res.n_iter, converged=res.converged,
+        n_samples=gen.n_samples if gen else None, n_generated=gen.n_generated if gen else None,
+        copy_weight=gen.copy_weight if gen else None, n_iter=res.n_iter, converged=res.converged,
         filled_joints=unrecorded_joints(model, demo),
     )
     return new_model, report

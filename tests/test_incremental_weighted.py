@@ -183,14 +183,14 @@ def test_generative_training_set_does_not_grow_with_k(model1, x_new, monkeypatch
 def test_update_model_reports_the_weighted_copy(model1):
     demo = synthetic_demonstration(0, seed=9, n_samples=150)
     new, rep = update_model(model1, demo, "generative", alpha=1 / 50, seed=1, force=True)
-    assert (rep.n_samples, rep.n_copies) == (5, 1)
+    assert (rep.n_samples, rep.n_generated, rep.n_copies) == (5, 5, 1)
     assert rep.copy_weight == pytest.approx((1 / 50) * 5 / (49 / 50), rel=1e-12)
     assert new.n_points == model1.n_points + model1.steps and new.n_demonstrations == 2
     assert new.gmm.cumulated_posteriors.sum() == pytest.approx(new.n_points, rel=1e-12)
     _, rep = update_model(model1, demo, "generative", seed=1, force=True)  # alpha = 1/2: unweighted
-    assert (rep.n_copies, rep.copy_weight) == (3, 1.0)
+    assert (rep.n_generated, rep.n_copies, rep.copy_weight) == (2, 3, 1.0)
     _, rep = update_model(model1, demo, "direct", force=True)
-    assert rep.copy_weight is None
+    assert rep.copy_weight is None and rep.n_generated is None
 
 
 def test_update_command_says_when_the_copy_is_weighted(model1, tmp_path):
