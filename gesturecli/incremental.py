@@ -235,6 +235,11 @@ class WeightedMStep:
     reg_covar: np.ndarray
     label: ClassVar[str] = "EM"
 
+    def __post_init__(self) -> None:
+        w = self.weights
+        if w.ndim != 1 or not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise DataError("the weights of a weighted M-step must be finite positive numbers, one per datapoint")
+
     def step(self, x: np.ndarray, resp: np.ndarray) -> GMM:
         """Priors, means, covariances and E_k from ``x`` (N, D), ``resp`` (N, K) and the weights."""
         cumulated, means, covs = weighted_moments(x, resp * self.weights[:, None], self.reg_covar)

@@ -60,6 +60,8 @@ def test_counts_keep_n_and_give_the_new_demonstration_the_share_alpha():
         copy_weight(0, 0.1)
     with pytest.raises(DataError):
         copy_weight(5, 1.0)
+    with pytest.raises(DataError, match="positive"):
+        WeightedMStep(np.array([1.0, 0.0]), np.zeros(2))
 
 
 def test_weighted_m_step_against_numpy_weighted_moments():
