@@ -12,8 +12,10 @@ builds one chain of k = 1..K_MAX synthetic demonstrations of one gesture and tim
   parameters and one history row per update).
 
 Rows compare the update at the largest k with the batch refit at the same k, and the update's
-cost at the end of the chain with its cost at the start (flatness). ``markdown()`` gives the
-table per k and the figure ``docs/figures/incremental-cost.png`` for docs/benchmarks.md.
+cost at the end of the chain with its cost at the start (flatness; those 20 updates are timed
+again after the chain, early and late k alternating, so that both see the same load).
+``markdown()`` gives the table per k and the figure ``docs/figures/incremental-cost.png`` for
+docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -54,8 +56,17 @@ def _timed(fn, repeat: int = 3):
     return out, best
 
 
-def measure(k_max: int) -> list[dict]:
-    """One chain of ``k_max`` demonstrations; per-k update and batch times and file sizes."""
+def _flat_ks(k_max: int) -> tuple[range, range]:
+    """The first and the last ten updates, whose costs the flatness rows compare."""
+    return range(2, 12), range(k_max - 9, k_max + 1)
+
+
+def measure(k_max: int) -> tuple[list[dict], dict]:
+    """One chain of ``k_max`` demonstrations; per-k update and batch times and file sizes.
+
+    Also returns the updates of the first and last ten k as calls (method, k) -> update, to be
+    timed again side by side (:func:`interleaved`).
+    """
     demos = [synthetic_demonstration(GESTURE, seed=100 + i, n_samples=150) for i in range(k_max)]
     table: list[dict] = []
     with warnings.catch_warnings(), tempfile.TemporaryDirectory() as tmp:
@@ -68,12 +79,17 @@ def measure(k_max: int) -> list[dict]:
                       "points_direct": None, "points_generative": None})
         direct, generative = model1, model1
         batch_ks = set(_batch_ks(k_max))
+        replays: dict = {}
+        flat = set().union(*_flat_ks(k_max))
         for k in range(2, k_max + 1):
             demo = demos[k - 1]
-            (direct, rep_dir), t_dir = _timed(
-                lambda d=direct, x=demo: update_model(d, x, "direct", force=True))
-            (generative, rep_gen), t_gen = _timed(
-                lambda g=generative, x=demo, s=k: update_model(g, x, "generative", seed=s, force=True))
+            calls = {"direct": lambda d=direct, x=demo: update_model(d, x, "direct", force=True),
+                     "generative": lambda g=generative, x=demo, s=k: update_model(
+                         g, x, "generative", seed=s, force=True)}
+            if k in flat:
+                replays.update({(method, k): fn for method, fn in calls.items()})
+            (direct, rep_dir), t_dir = _timed(calls["direct"])
+            (generative, rep_gen), t_gen = _timed(calls["generative"])
             t_batch = None
             if k in batch_ks:
                 _, t_batch = _timed(lambda kk=k: fit_model_in_latent(
@@ -83,7 +99,23 @@ def measure(k_max: int) -> list[dict]:
                           "bytes": path.stat().st_size, "iter_direct": rep_dir.n_iter,
                           "iter_generative": rep_gen.n_iter, "points_direct": direct.steps,
                           "points_generative": (rep_gen.n_generated + rep_gen.n_copies) * generative.steps})
-    return table
+    return table, replays
+
+
+def interleaved(replays: dict, rounds: int = 3) -> dict:
+    """Best time of each replayed update over ``rounds`` passes, the first and last k alternating.
+
+    Timed in one stretch, early and late updates share the machine's load of the moment, which a
+    chain of 100 updates timed one after the other does not (the machine is shared).
+    """
+    best = dict.fromkeys(replays, float("inf"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for r in range(rounds):
+            order = sorted(replays, key=lambda mk: (mk[1] % 10, mk[1]))  # 2, 92, 3, 93, ...
+            for key in order if r % 2 == 0 else order[::-1]:
+                best[key] = min(best[key], _timed(replays[key], repeat=1)[1])
+    return best
 
 
 def _median(table: list[dict], key: str, ks: range) -> float:
@@ -92,10 +124,11 @@ def _median(table: list[dict], key: str, ks: range) -> float:
 
 def run(quick: bool = False) -> list[dict]:
     k_max = 30 if quick else 100
-    table = measure(k_max)
+    table, replays = measure(k_max)
     _TABLE[:] = table
     last = table[-1]
-    head, tail = range(2, 12), range(k_max - 9, k_max + 1)
+    head, tail = _flat_ks(k_max)
+    again = interleaved(replays)
     rows = []
     for method in ("direct", "generative"):
         rows.append({
@@ -109,12 +142,13 @@ def run(quick: bool = False) -> list[dict]:
         })
         rows.append({
             "benchmark": f"{method} update cost, k = {tail.start}..{tail.stop - 1} (median)",
-            "ours": 1000 * _median(table, method, tail),
+            "ours": 1000 * statistics.median(again[method, k] for k in tail),
             "alternative": f"the same update at k = {head.start}..{head.stop - 1} (median)",
-            "theirs": 1000 * _median(table, method, head),
+            "theirs": 1000 * statistics.median(again[method, k] for k in head),
             "unit": "ms",
             "higher_is_better": False,
             "note": "ratio near 1: the cost of an update does not grow with past demonstrations; "
+                    "the 20 updates timed again alternating early and late k (best of 3); "
                     f"EM iterations {_median(table, 'iter_' + method, tail):.0f} vs "
                     f"{_median(table, 'iter_' + method, head):.0f} (median) on "
                     f"{_median(table, 'points_' + method, tail):.0f} vs "
