@@ -40,10 +40,63 @@ def write_recording(folder: Path, fmt: str, n: int) -> Path:
         return path
     if fmt == "mvnx":
         return H.write_mvnx_recording(folder / "r.mvnx", theta, rate=100.0)
-    if fmt == "jointstate":
+    if fmt in ("jointstate", "jointstate-ros1"):
         t = np.arange(n) / 100.0
-        return H.write_joint_bag(folder / "js", t, {f"j{k}": theta[:, k] for k in range(7)})
+        name = "js" if fmt == "jointstate" else "js.bag"
+        return H.write_joint_bag(folder / name, t, {f"j{k}": theta[:, k] for k in range(7)}, ros2=fmt == "jointstate")
+    if fmt == "apdm":
+        return write_apdm(folder / "apdm.csv", H.sensor_recording(theta, 3))
+    if fmt == "xsensdot":
+        return write_xsensdot(folder / "dot_D4-22-CD-00-8C-B7.csv", H.sensor_recording(theta, 3))
+    if fmt == "bvh":
+        return write_bvh(folder / "r.bvh", theta)
     raise ValueError(fmt)
+
+
+def write_apdm(path: Path, sensors: dict) -> Path:
+    """An APDM ``Format=7`` export: Time (us), then per sensor an Orientation block S X Y Z."""
+    row1, row2, row3, cols = ["Format=7"], ["Time"], [""], []
+    for k, (name, rot) in enumerate(sensors.items()):
+        row1 += [str(5700 + k), "", "", name]
+        row2 += ["Orientation", "", "", ""]
+        row3 += ["S", "X", "Y", "Z"]
+        cols.append(rot.as_quat()[:, [3, 0, 1, 2]])
+    n = cols[0].shape[0]
+    data = np.column_stack([1_600_000_000_000_000 + np.arange(n) * 7812] + cols)
+    fmt = ["%d"] + ["%.9f"] * (data.shape[1] - 1)
+    with open(path, "w") as fh:
+        fh.write("\n".join(",".join(r) for r in (row1, row2, row3)) + "\n")
+        np.savetxt(fh, data, delimiter=",", fmt=fmt)
+    return path
+
+
+def write_xsensdot(path: Path, sensors: dict) -> Path:
+    """An Xsens DOT PC SDK log of one sensor: SampleTimeFine (us) and Quat_W..Z."""
+    rot = next(iter(sensors.values()))
+    n = len(rot)
+    data = np.column_stack([1000 + np.arange(n) * 16667, rot.as_quat()[:, [3, 0, 1, 2]]])
+    with open(path, "w") as fh:
+        fh.write("DeviceTag: Xsens DOT,FirmwareVersion: 2.0.0,OutputRate: 60\n")
+        fh.write("SampleTimeFine,Quat_W,Quat_X,Quat_Y,Quat_Z\n")
+        np.savetxt(fh, data, delimiter=",", fmt=["%d"] + ["%.9f"] * 4)
+    return path
+
+
+def write_bvh(path: Path, theta: np.ndarray) -> Path:
+    """A BVH file: a root with position and rotation channels and a chain of 7 rotating joints."""
+    joints = 8
+    lines = ["HIERARCHY", "ROOT Hips", "{", "  OFFSET 0 0 0",
+             "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"]
+    for k in range(1, joints):
+        lines += [f"JOINT J{k}", "{", "  OFFSET 0 10 0", "  CHANNELS 3 Zrotation Xrotation Yrotation"]
+    lines += ["End Site", "{", "  OFFSET 0 5 0", "}"] + ["}"] * joints
+    n = theta.shape[0]
+    deg = np.rad2deg(np.concatenate([theta, theta], axis=1)[:, :3 * joints])
+    values = np.column_stack([np.zeros((n, 3)), deg])
+    with open(path, "w") as fh:
+        fh.write("\n".join(lines + ["MOTION", f"Frames: {n}", "Frame Time: 0.01"]) + "\n")
+        np.savetxt(fh, values, fmt="%.6f")
+    return path
 
 
 _SCRIPT = r"""
@@ -61,7 +114,7 @@ def run():
         demo = ingest([path], steps=steps, heading="world", skeleton=str(path.parent / "lab.toml"),
                       capacity=CAPACITY if steps else None).demonstration
         return [demo.time, demo.angles]
-    kind = {"jointstate": "rosbag"}.get(fmt, fmt)
+    kind = {"jointstate": "rosbag", "jointstate-ros1": "rosbag"}.get(fmt, fmt)
     arrays = {}
     for s in read_input(path, kind):
         for a in (s.time, getattr(s, "quat", getattr(s, "position", None)), s.place):
@@ -95,7 +148,8 @@ def measure(fmt: str, path: Path) -> tuple[int, int]:
 
 def samples_per_row(fmt: str) -> int:
     """Samples (one per sensor, segment or joint and time step) in one time step of the recording."""
-    return {"xsens": 1, "csv": SEGMENTS, "joint-csv": 16, "mvnx": SEGMENTS + 1, "jointstate": 7}.get(fmt, SEGMENTS)
+    return {"xsens": 1, "xsensdot": 1, "csv": SEGMENTS, "joint-csv": 16, "mvnx": SEGMENTS + 1,
+            "jointstate": 7, "jointstate-ros1": 7}.get(fmt, SEGMENTS)
 
 
 if __name__ == "__main__":

@@ -8,6 +8,8 @@ and cleaned with numpy, with the same result as adding them one at a time.
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,14 +81,18 @@ class DecimatingAccumulator:
     factor : float
         A native step longer than ``factor`` nominal steps is a gap
         (:data:`~.joint_angles.GAP_FACTOR`).
+    extra : int
+        Columns carried with each quaternion and kept with it (a reader's own
+        float times): :meth:`extend` then takes rows of ``4 + extra``.
     """
 
-    def __init__(self, capacity: int, head: int | None = None, factor: float = 1.5) -> None:
+    def __init__(self, capacity: int, head: int | None = None, factor: float = 1.5, extra: int = 0) -> None:
         self.capacity = max(int(capacity), 64)
         self.head = min(1000, self.capacity // 4) if head is None else min(int(head), self.capacity // 2)
         self.factor = factor
+        self.width = 4 + int(extra)
         self.ns = np.empty(self.capacity, dtype=np.int64)
-        self.quat = np.empty((self.capacity, 4))
+        self.quat = np.empty((self.capacity, self.width))
         self.place = np.empty(self.capacity, dtype=np.int64)
         self.n = 0          # rows stored
         self.seen = 0       # samples given
@@ -106,17 +112,21 @@ class DecimatingAccumulator:
         if self._pending:
             rows, self._pending = self._pending, []
             ns = np.array([r[0] for r in rows], dtype=np.int64)
-            self.extend(ns, np.array([r[1:] for r in rows], dtype=float).reshape(-1, 4))
+            self.extend(ns, np.array([r[1:] for r in rows], dtype=float).reshape(-1, self.width))
 
-    def extend(self, ns: np.ndarray, quat: np.ndarray) -> None:
-        """Add samples: times (ns), shape (k,), quaternions ``x y z w``, shape (k, 4).
+    def extend(self, ns: np.ndarray, quat: np.ndarray, place: np.ndarray | None = None) -> None:
+        """Add samples: times (ns), shape (k,), quaternions ``x y z w``, shape (k, 4 + extra).
 
-        The same as :meth:`append` of each sample in turn; places are the
-        samples' 1-based numbers.
+        The same as :meth:`append` of each sample in turn. ``place``, shape
+        (k,), numbers the samples (line or frame numbers, at least 0, in the
+        counts and gaps of :class:`NativeRate`); default their 1-based numbers.
         """
         self._flush()
-        ns, quat = np.asarray(ns, dtype=np.int64), np.asarray(quat, dtype=float).reshape(-1, 4)
-        place = np.arange(self.seen + 1, self.seen + ns.shape[0] + 1, dtype=np.int64)
+        ns, quat = np.asarray(ns, dtype=np.int64), np.asarray(quat, dtype=float).reshape(-1, self.width)
+        if place is None:
+            place = np.arange(self.seen + 1, self.seen + ns.shape[0] + 1, dtype=np.int64)
+        else:
+            place = np.asarray(place, dtype=np.int64)
         self.seen += ns.shape[0]
         if self.native is None:
             take = min(self.capacity - self.n, ns.shape[0])
@@ -160,9 +170,9 @@ class DecimatingAccumulator:
             return
         ns, quat, place, steps, prev_place = self._accepted(ns, quat, place)
         if collect:
-            st["steps"].append(np.stack([ns - steps, steps, prev_place], axis=1)[prev_place > 0])
+            st["steps"].append(np.stack([ns - steps, steps, prev_place], axis=1)[prev_place >= 0])
         elif steps.shape[0]:
-            has = prev_place > 0
+            has = prev_place >= 0
             big = has & (steps > 0.9 * self.factor * st["median_ns"])
             st["gaps"].extend((int(a), int(b), int(c)) for a, b, c in zip(ns[big] - steps[big], steps[big],
                                                                           prev_place[big]))
@@ -176,7 +186,7 @@ class DecimatingAccumulator:
         """The samples later than every earlier one (others counted as repeated or backwards).
 
         Returns the accepted samples, their step from the previous accepted
-        one and its place (0 for the very first sample, which has none).
+        one and its place (-1 for the very first sample, which has none).
         """
         st = self.native
         prev = st["prev"]
@@ -198,7 +208,7 @@ class DecimatingAccumulator:
                 rep[0] += int(same.size)
         idx = np.flatnonzero(accept)
         ns, quat, place = ns[idx], quat[idx], place[idx]
-        prev_place = np.r_[prev[2] if prev is not None else 0, place[:-1]]
+        prev_place = np.r_[prev[2] if prev is not None else -1, place[:-1]]
         steps = ns - before[idx]
         return ns, quat, place, steps, prev_place
 
@@ -313,3 +323,145 @@ def bound_stream(stream, capacity: int | None):
                                                                        *native.backwards[1:]))
     return replace(stream, time=time[rows], quat=quat[rows], place=places[rows],
                    info={**stream.info, "native": native})
+
+
+class WholeRead(Exception):
+    """A streamed read met what only the whole stream decides (a non-finite time, another clock).
+
+    Raised by a reader while streaming (:class:`StreamSinks`); :func:`read_streamed`
+    then reads the file again whole, as it was read before streaming, and bounds it after.
+    """
+
+
+def read_streamed(streamed: Callable[[], list], whole: Callable[[], list]) -> list:
+    """``streamed()``, or ``whole()`` when it raises :class:`WholeRead`.
+
+    The warnings of ``streamed()`` are held back and given once it has
+    returned (or failed), so a read begun again warns only once.
+    """
+    again, out, error = False, None, None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")  # the caller's filters decide what is shown, below
+        try:
+            out = streamed()
+        except WholeRead:
+            again = True
+        except Exception as exc:  # noqa: BLE001 - raised below, after its warnings
+            error = exc
+    if again:
+        return whole()
+    registry: dict = {}
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, registry=registry)
+    if error is not None:
+        raise error
+    return out
+
+
+class StreamSinks:
+    """Where a reader puts the orientation streams of one file as it reads them, in blocks.
+
+    Without ``capacity`` every sample is kept: one time and one place array
+    shared by the streams and one quaternion array each, grown in place
+    (:class:`~.streams.GrowingArray`), so memory is the output's. With
+    ``capacity`` each stream goes through a :class:`DecimatingAccumulator` as
+    it is read, which keeps the reader's own float times beside the quaternions:
+    the rows, places and :class:`NativeRate` are those :func:`bound_stream`
+    gives of the stream read whole, in memory bounded by ``capacity``.
+
+    Parameters
+    ----------
+    count : int
+        Streams of the file.
+    capacity : int or None
+        Rows kept per stream (None: all).
+    rows : int
+        Rows expected (a line count), to size the unbounded arrays once.
+    """
+
+    def __init__(self, count: int, capacity: int | None, rows: int = 1024) -> None:
+        from gesturecli.ingest.streams import GrowingArray
+
+        self.capacity, self.n = capacity, 0
+        if capacity is None:
+            self._time, self._place = GrowingArray(1, rows), GrowingArray(1, rows, dtype=np.int64)
+            self._quat = [GrowingArray(4, rows) for _ in range(count)]
+        else:
+            self._acc = [DecimatingAccumulator(capacity, extra=1) for _ in range(count)]
+
+    def __len__(self) -> int:
+        return self.n
+
+    def extend(self, time: np.ndarray, quats: list, place: np.ndarray) -> None:
+        """Add a block: times (s), shape (k,); one quaternion array (k, 4) per stream; places (k,).
+
+        Raises
+        ------
+        WholeRead
+            With ``capacity``, on a non-finite time (left to the cleaning of
+            the stream read whole, as :func:`bound_stream` leaves it).
+        """
+        self.n += time.shape[0]
+        if self.capacity is None:
+            self._time.extend(time)
+            self._place.extend(place)
+            for sink, q in zip(self._quat, quats):
+                sink.extend(q)
+            return
+        if not np.all(np.isfinite(time)):
+            raise WholeRead
+        ns = np.rint(time * 1e9).astype(np.int64)
+        for acc, q in zip(self._acc, quats):
+            acc.extend(ns, np.column_stack([q, time]), place)
+
+    def results(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, NativeRate | None]]:
+        """(time, quat, place, native) of each stream; ``native`` None when not decimated."""
+        if self.capacity is None:
+            time, place = self._time.array()[:, 0], self._place.array()[:, 0]
+            return [(time, q.array(), place, None) for q in self._quat]
+        out = []
+        for acc in self._acc:
+            acc._flush()
+            if acc.native is None:
+                rows = acc.quat[:acc.n]
+                out.append((rows[:, 4].copy(), rows[:, :4].copy(), acc.place[:acc.n].copy(), None))
+            else:
+                _, rows, place, native = acc.arrays(0)
+                out.append((rows[:, 4].copy(), np.ascontiguousarray(rows[:, :4]), place, native))
+        return out
+
+
+class StepMedian:
+    """The median of a clock's positive steps, given its times a block at a time.
+
+    Exactly ``np.median`` of the positive ``np.diff`` of the finite times, from
+    the count of each step value (a clock has few distinct steps).
+    """
+
+    def __init__(self) -> None:
+        self.prev: float | None = None
+        self.counts: dict[float, int] = {}
+
+    def add(self, time: np.ndarray) -> None:
+        """The next block of times (s), shape (k,)."""
+        t = time[np.isfinite(time)]
+        if not t.size:
+            return
+        steps = np.diff(t) if self.prev is None else np.diff(t, prepend=self.prev)
+        self.prev = float(t[-1])
+        values, counts = np.unique(steps[steps > 0], return_counts=True)
+        for v, c in zip(values.tolist(), counts.tolist()):
+            self.counts[v] = self.counts.get(v, 0) + c
+
+    def median(self) -> float | None:
+        """The median step (s), or None without a positive step."""
+        if not self.counts:
+            return None
+        keys = sorted(self.counts)
+        cum = np.cumsum([self.counts[k] for k in keys])
+        n = int(cum[-1])
+
+        def at(rank: int) -> float:
+            return keys[int(np.searchsorted(cum, rank, side="right"))]
+
+        return at(n // 2) if n % 2 else (at(n // 2 - 1) + at(n // 2)) / 2.0

@@ -23,7 +23,7 @@ import numpy as np
 
 from gesturecli.errors import InputError
 from gesturecli.fileio import check_input
-from gesturecli.ingest.streams import GrowingArray, OrientationStream
+from gesturecli.ingest.streams import OrientationStream
 
 SUPPORTED_VERSIONS = ("3", "4")
 
@@ -37,21 +37,30 @@ def _local(tag: str) -> str:
     return tag.rsplit("}", 1)[-1]
 
 
-def read_mvnx(path: str | Path, *, select: Callable[[str], bool] | None = None) -> list[OrientationStream]:
+def read_mvnx(path: str | Path, *, select: Callable[[str], bool] | None = None,
+              capacity: int | None = None) -> list[OrientationStream]:
     """Read the segment orientations of the ``normal`` frames of an MVNX file.
+
+    Frames are stored a block at a time as they are parsed; with ``capacity``
+    each segment's stream is decimated while read, as
+    :func:`~.decimation.bound_stream` decimates it read whole.
 
     Parameters
     ----------
     path : str or Path
     select : callable, optional
         ``select(label) -> bool`` chooses the segments kept (default all).
+    capacity : int, optional
+        Frames kept per segment (bounded decimation, ``--steps`` > 0); default all.
 
     Returns
     -------
     list of OrientationStream
         One per selected segment, named by its label, time in seconds from
-        the frames' ``time`` attribute, ``place`` the frame index; ``info``
-        has the MVNX version, frame rate and the number of skipped frames.
+        the frame index over the frame rate (the frames' ``time`` attribute
+        when there is no rate or the indices do not increase), ``place`` the
+        frame index; ``info`` has the MVNX version, frame rate and the number
+        of skipped frames, and ``native`` when decimated.
 
     Raises
     ------
@@ -60,11 +69,21 @@ def read_mvnx(path: str | Path, *, select: Callable[[str], bool] | None = None) 
         file; naming the line and column), a frame with the wrong number of
         orientation values, or no ``normal`` frame.
     """
-    import xml.etree.ElementTree as ET
+    from gesturecli.ingest.decimation import read_streamed
 
     path = Path(path)
     check_input(path, what="")
-    state = _MvnxState(path, select)
+    if capacity is None:
+        return _parse(_MvnxState(path, select))
+    return read_streamed(lambda: _parse(_MvnxState(path, select, capacity)),
+                         lambda: _parse(_MvnxState(path, select)))
+
+
+def _parse(state: _MvnxState) -> list[OrientationStream]:
+    """Feed the ``iterparse`` events of the file to ``state``; its streams."""
+    import xml.etree.ElementTree as ET
+
+    path = state.path
     try:
         for event, elem in ET.iterparse(str(path), events=("start", "end")):
             if event == "start":
@@ -81,19 +100,28 @@ def read_mvnx(path: str | Path, *, select: Callable[[str], bool] | None = None) 
 
 
 class _MvnxState:
-    """What :func:`read_mvnx` has read so far; fed the ``iterparse`` events."""
+    """What :func:`read_mvnx` has read so far; fed the ``iterparse`` events.
 
-    def __init__(self, path: Path, select: Callable[[str], bool] | None) -> None:
-        self.path, self.select = path, select
+    Without ``capacity`` the frames' ``time`` attributes are kept and the
+    clock chosen once every frame is read; with it the streams are decimated
+    while read, on the frame-index clock when the file has a frame rate
+    (frame indices that do not increase raise :class:`~.decimation.WholeRead`).
+    """
+
+    #: Frames parsed before they are stored as one block.
+    BLOCK = 1024
+
+    def __init__(self, path: Path, select: Callable[[str], bool] | None, capacity: int | None = None) -> None:
+        self.path, self.select, self.capacity = path, select, capacity
         self.labels: list[str] = []
         self.keep_idx: np.ndarray | None = None
         self.version = ""
         self.frame_rate = float("nan")
         self.skipped: dict[str, int] = {}
         self.poses: dict[str, np.ndarray] = {}
-        self.times = GrowingArray(1)
-        self.frames_idx = GrowingArray(1, dtype=np.int64)
-        self.quats: GrowingArray | None = None
+        self.sinks = None  # StreamSinks, once the first normal frame is read
+        self._block: list[tuple[np.ndarray, float, int]] = []
+        self._last_index: int | None = None
         self.parents: list = []
         self.in_segments = False
         self.n_frames = 0
@@ -131,14 +159,41 @@ class _MvnxState:
                     self.poses.setdefault(kind, pose)
             else:
                 if self.keep_idx is None:
-                    self.keep_idx = _selection(self.labels, self.select, self.path)
-                    self.quats = GrowingArray(4 * len(self.keep_idx))
-                _read_frame(elem, self.labels, self.keep_idx, self.quats, self.times, self.frames_idx,
-                            self.n_frames, self.path)
+                    self._first_frame()
+                self._block.append(_read_frame(elem, self.labels, self.keep_idx, self.n_frames, self.path))
                 self.n_frames += 1
+                if len(self._block) >= self.BLOCK:
+                    self._flush()
             if self.parents:
                 self.parents[-1].remove(elem)  # drop the frame once read: memory stays flat
             elem.clear()
+
+    def _first_frame(self) -> None:
+        from gesturecli.ingest.decimation import StreamSinks
+
+        self.keep_idx = _selection(self.labels, self.select, self.path)
+        self.index_clock = self.capacity is not None and self._has_rate()
+        self.sinks = StreamSinks(len(self.keep_idx), self.capacity)
+
+    def _has_rate(self) -> bool:
+        return bool(np.isfinite(self.frame_rate) and self.frame_rate > 0)
+
+    def _flush(self) -> None:
+        """Store the frames parsed: quaternions ``x y z w`` of each segment, times, frame indices."""
+        from gesturecli.ingest.decimation import WholeRead
+
+        if not self._block:
+            return
+        values = np.stack([b[0] for b in self._block]).reshape(len(self._block), -1, 4)
+        place = np.array([b[2] for b in self._block], dtype=np.int64)
+        time = np.array([b[1] for b in self._block])
+        self._block = []
+        if self.index_clock:
+            steps = np.diff(place, prepend=place[0] - 1 if self._last_index is None else self._last_index)
+            if np.any(steps <= 0):
+                raise WholeRead
+            self._last_index, time = int(place[-1]), place / self.frame_rate
+        self.sinks.extend(time, [values[:, k][:, [1, 2, 3, 0]] for k in range(values.shape[1])], place)
 
     def streams(self) -> list[OrientationStream]:
         """One stream per selected segment, after the file-level checks."""
@@ -148,24 +203,28 @@ class _MvnxState:
         if self.version not in SUPPORTED_VERSIONS:
             warnings.warn(f"{path}: MVNX version {self.version or '?'}, read as version 4 "
                           f"(supported: {', '.join(SUPPORTED_VERSIONS)})", stacklevel=3)
-        if self.n_frames == 0 or self.quats is None:
+        if self.n_frames == 0 or self.sinks is None:
             other = f" (only {', '.join(f'{v} {k}' for k, v in skipped.items())} frames)" if skipped else ""
             raise InputError(f"{path}: no 'normal' frame with segment orientations{other}")
-        q = self.quats.array().reshape(self.n_frames, len(self.keep_idx), 4)
-        t = self.times.array()[:, 0]
-        place = self.frames_idx.array()[:, 0]
+        self._flush()
+        results = self.sinks.results()
         time_source = "time attribute (ms)"
-        if np.isfinite(self.frame_rate) and self.frame_rate > 0 and np.all(np.diff(place) > 0):
-            t = place / self.frame_rate  # the ms attribute is rounded to whole milliseconds
+        index_clock = self.index_clock
+        if not index_clock and self.capacity is None and self._has_rate():
+            index_clock = bool(np.all(np.diff(results[0][2]) > 0))
+            if index_clock:  # the ms attribute is rounded to whole milliseconds
+                t = results[0][2] / self.frame_rate
+                results = [(t, q, place, native) for _, q, place, native in results]
+        if index_clock:
             time_source = f"frame index at {self.frame_rate:g} Hz"
         info = {"reader": "mvnx", "mvnx_version": self.version, "frame_rate_hz": self.frame_rate,
                 "frames": self.n_frames, "time_source": time_source,
                 "skipped_frames": ",".join(f"{k}:{v}" for k, v in skipped.items())}
         return [
-            OrientationStream(name=self.labels[i], time=t, quat=q[:, k][:, [1, 2, 3, 0]], source=str(path),
-                              place=place, place_label="frame",
-                              info={**info, "poses": {kind: v[i][[1, 2, 3, 0]] for kind, v in self.poses.items()}})
-            for k, i in enumerate(self.keep_idx)
+            OrientationStream(name=self.labels[i], time=t, quat=q, source=str(path), place=place, place_label="frame",
+                              info={**info, "poses": {kind: v[i][[1, 2, 3, 0]] for kind, v in self.poses.items()},
+                                    **({"native": native} if native is not None else {})})
+            for (k, i), (t, q, place, native) in zip(enumerate(self.keep_idx), results)
         ]
 
 
@@ -214,7 +273,8 @@ def _selection(labels: list[str], select, path: Path) -> np.ndarray:
     return np.asarray(idx, dtype=int)
 
 
-def _read_frame(elem, labels, keep_idx, quats, times, frames_idx, n, path) -> None:
+def _read_frame(elem, labels, keep_idx, n, path) -> tuple[np.ndarray, float, int]:
+    """One normal frame: the kept segments' ``w x y z`` values, its time (s), its index."""
     index = elem.get("index", str(n))
     orient = next((c for c in elem if _local(c.tag) == "orientation"), None)
     if orient is None or not (orient.text or "").strip():
@@ -232,9 +292,7 @@ def _read_frame(elem, labels, keep_idx, quats, times, frames_idx, n, path) -> No
         t = float(time) / 1000.0 if time is not None else float(elem.get("ms")) / 1000.0
     except (TypeError, ValueError):
         raise InputError(f"{path}: frame {index} has no valid time attribute") from None
-    quats.append(values)
-    times.append([t])
     try:
-        frames_idx.append([int(index)])
+        return values, t, int(index)
     except ValueError:
-        frames_idx.append([n])
+        return values, t, n

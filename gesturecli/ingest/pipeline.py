@@ -343,19 +343,19 @@ def _read_input(path: Path, fmt: str, *, modality, rate, skeleton, progress, cap
     from gesturecli.ingest import csvfmt, mvnx, rosbag, xsens
 
     if fmt == "xsens":
-        return [xsens.read_mtmanager(path, rate=rate)]
+        return [xsens.read_mtmanager(path, rate=rate, capacity=capacity)]
     if fmt == "mvnx":
         select = None
         if skeleton is not None:
             def select(label, _s=skeleton):
                 return match_segment(_s, [label]) is not None
-        return mvnx.read_mvnx(path, select=select)
+        return mvnx.read_mvnx(path, select=select, capacity=capacity)
     if fmt == "rosbag":
         kind = {"kinesthetic": "joints", "sensors": "imu"}.get(modality or "")
         return rosbag.read_bag(path, kind=kind, topics=topics, progress=progress, capacity=capacity,
                                clock=clock, rate=rate)
     if fmt == "csv":
-        return csvfmt.read_orientation_csv(path)
+        return csvfmt.read_orientation_csv(path, capacity=capacity)
     if fmt == "joint-csv":
         return csvfmt.read_joint_csv(path)
     if fmt == "bvh":

@@ -291,65 +291,65 @@ def clean_joint_stream(stream: JointStream, min_samples: int = 2) -> JointStream
 
 
 class GrowingArray:
-    """Rows accumulated in preallocated blocks (amortised O(1) appends, no reallocation).
+    """Rows accumulated in one buffer grown in place (amortised O(1) appends, no second copy).
 
     Readers accumulate samples here instead of keeping one Python object per
-    message, so memory is the bytes of the rows plus at most one block: blocks
-    grow up to :data:`MAX_BLOCK` rows and are never copied until
-    :meth:`array` joins them once.
+    message. The buffer grows by a quarter of its size with ``realloc``
+    (:meth:`numpy.ndarray.resize`, which moves no bytes for large buffers), and
+    :meth:`array` shrinks it to the rows given and returns it: memory is the
+    bytes of the rows plus at most a quarter of them while reading, and the rows
+    once read (never a joined copy). With ``capacity`` the number of rows to
+    come (a line count), the buffer never grows.
 
     Parameters
     ----------
     width : int
         Columns per row.
     capacity : int
-        Rows of the first block.
+        Rows of the first buffer.
     dtype : numpy dtype
     """
 
-    #: Most rows of one block.
-    MAX_BLOCK = 65536
-
     def __init__(self, width: int, capacity: int = 1024, dtype=float) -> None:
         self._width, self._dtype = width, dtype
-        self._full: list[np.ndarray] = []  # blocks filled, trimmed to size
-        self._block = np.empty((max(capacity, 16), width), dtype=dtype)
-        self._used = 0  # rows used in self._block
+        self._buf = np.empty((max(int(capacity), 16), width), dtype=dtype)
         self._n = 0
+        self._shared = False  # the buffer was returned by array(): grow a copy
 
     def append(self, row) -> None:
         """Add one row."""
-        if self._used == self._block.shape[0]:
-            self._next_block(1)
-        self._block[self._used] = row
-        self._used += 1
+        if self._n == self._buf.shape[0]:
+            self._grow(self._n + 1)
+        self._buf[self._n] = row
         self._n += 1
 
     def extend(self, rows: np.ndarray) -> None:
         """Add several rows, shape (k, width)."""
         rows = np.asarray(rows, dtype=self._dtype).reshape(-1, self._width)
-        while rows.shape[0]:
-            if self._used == self._block.shape[0]:
-                self._next_block(rows.shape[0])
-            k = min(rows.shape[0], self._block.shape[0] - self._used)
-            self._block[self._used:self._used + k] = rows[:k]
-            self._used += k
-            self._n += k
-            rows = rows[k:]
+        end = self._n + rows.shape[0]
+        if end > self._buf.shape[0]:
+            self._grow(end)
+        self._buf[self._n:end] = rows
+        self._n = end
 
-    def _next_block(self, need: int) -> None:
-        self._full.append(self._block[:self._used])
-        size = min(max(need, self._n, 16), max(self.MAX_BLOCK, need))
-        self._block, self._used = np.empty((size, self._width), dtype=self._dtype), 0
+    def _grow(self, need: int) -> None:
+        size = max(need, self._buf.shape[0] + self._buf.shape[0] // 4, 16)
+        if self._shared:
+            buf = np.empty((size, self._width), dtype=self._dtype)
+            buf[:self._n] = self._buf[:self._n]
+            self._buf, self._shared = buf, False
+        else:
+            self._buf.resize((size, self._width), refcheck=False)
 
     def __len__(self) -> int:
         return self._n
 
     def array(self) -> np.ndarray:
-        """The rows so far, shape (n, width): one new array, which then replaces the blocks (no second copy)."""
-        out = np.concatenate([*self._full, self._block[:self._used]]) if self._full else self._block[:self._used].copy()
-        self._full, self._block, self._used = [], out, out.shape[0]
-        return out
+        """The rows so far, shape (n, width): the buffer itself, shrunk to them (no copy)."""
+        if not self._shared and self._buf.shape[0] != self._n:
+            self._buf.resize((self._n, self._width), refcheck=False)
+        self._shared = True
+        return self._buf[:self._n]
 
 
 from gesturecli.ingest.decimation import DecimatingAccumulator, NativeRate  # noqa: E402,F401  (re-exported)

@@ -95,11 +95,69 @@ def to_float(cell: str, path: Path, lineno: int, column: str) -> float:
         raise InputError(f"{path}, line {lineno}, column {column}: {cell[:40]!r} is not a number") from None
 
 
-def table_rows(path: Path, rows, incomplete_line: int | None, header_line: int) -> np.ndarray:
-    """The rows read from a text table, after the checks that end every table reader.
+def count_lines(path: Path) -> int:
+    """Lines of a text file (its line ends, plus one), read in blocks: the most rows it may hold."""
+    n = 1
+    try:
+        with open(path, "rb") as fh:
+            while block := fh.read(1 << 16):
+                n += block.count(b"\n")
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+    return n
+
+
+class RowBlocks:
+    """Rows of a text table handed on in blocks: ``consume(rows (k, width), lines (k,))``.
+
+    Readers parse one line at a time and convert, store or decimate the
+    rows a block at a time, so memory holds one block of Python rows.
+    """
+
+    #: Rows of one block.
+    SIZE = 1024
+
+    def __init__(self, width: int, consume, size: int = SIZE) -> None:
+        self.width, self.consume, self.size = width, consume, size
+        self._rows: list = []
+        self._lines: list[int] = []
+        self.n = 0  # rows handed on
+
+    def __len__(self) -> int:
+        return self.n + len(self._rows)
+
+    def append(self, row, lineno: int) -> None:
+        """Add one row (``width`` floats) read on line ``lineno``."""
+        self._rows.append(row)
+        self._lines.append(lineno)
+        if len(self._rows) >= self.size:
+            self.flush()
+
+    def flush(self) -> None:
+        """Hand on the rows held."""
+        if self._rows:
+            rows = np.array(self._rows, dtype=float).reshape(-1, self.width)
+            lines = np.array(self._lines, dtype=np.int64)
+            self._rows, self._lines = [], []
+            self.n += rows.shape[0]
+            self.consume(rows, lines)
+
+
+def table_end(path: Path, count: int, incomplete_line: int | None, header_line: int) -> None:
+    """The checks that end every table reader, on ``count`` rows read.
 
     A short row at the very end (a file cut while written) is dropped with a
     warning; no row at all is an error.
+    """
+    if incomplete_line is not None:
+        warnings.warn(f"{path}, line {incomplete_line}: incomplete last row dropped (truncated file?)",
+                      stacklevel=4)
+    if count == 0:
+        raise InputError(f"{path}: column header on line {header_line} but no data rows")
+
+
+def table_rows(path: Path, rows, incomplete_line: int | None, header_line: int) -> np.ndarray:
+    """The rows read from a text table, after :func:`table_end`'s checks.
 
     Parameters
     ----------
@@ -115,10 +173,5 @@ def table_rows(path: Path, rows, incomplete_line: int | None, header_line: int) 
     -------
     ndarray, shape (n, ncols)
     """
-    if incomplete_line is not None:
-        warnings.warn(f"{path}, line {incomplete_line}: incomplete last row dropped (truncated file?)",
-                      stacklevel=3)
-    data = rows.array()
-    if data.shape[0] == 0:
-        raise InputError(f"{path}: column header on line {header_line} but no data rows")
-    return data
+    table_end(path, len(rows), incomplete_line, header_line)
+    return rows.array()

@@ -29,7 +29,15 @@ import numpy as np
 
 from gesturecli.errors import InputError
 from gesturecli.ingest.streams import GrowingArray, OrientationStream
-from gesturecli.ingest.textio import detect_separator, split_cells, table_rows, text_lines, to_float
+from gesturecli.ingest.textio import (
+    RowBlocks,
+    count_lines,
+    detect_separator,
+    split_cells,
+    table_end,
+    text_lines,
+    to_float,
+)
 
 #: Update rate assumed when the header gives none (the paper's sensors ran at 100 Hz).
 DEFAULT_RATE = 100.0
@@ -65,9 +73,14 @@ def sensor_id(path: Path, header_lines: list[str]) -> str:
     return m.group(1).upper() if m else path.stem
 
 
-def read_mtmanager(path: str | Path, *, rate: float | None = None,
-                   orientation: str = "auto") -> OrientationStream:
+def read_mtmanager(path: str | Path, *, rate: float | None = None, orientation: str = "auto",
+                   capacity: int | None = None) -> OrientationStream:
     """Read one MT Manager ASCII export into an orientation stream.
+
+    The rows are converted a block at a time as they are read
+    (:class:`~.textio.RowBlocks`): without ``capacity`` memory is the
+    stream's, with it the stream is decimated while read, as
+    :func:`~.decimation.bound_stream` decimates it read whole.
 
     Parameters
     ----------
@@ -78,13 +91,15 @@ def read_mtmanager(path: str | Path, *, rate: float | None = None,
     orientation : {"auto", "quat", "mat", "euler"}
         Which orientation columns to read; ``"auto"`` takes the first present
         of quaternion, matrix, Euler angles.
+    capacity : int, optional
+        Samples kept (bounded decimation, ``--steps`` > 0); default all.
 
     Returns
     -------
     OrientationStream
         Named by the device id; ``aliases`` holds the file name; ``place``
         the line numbers; ``quat`` scalar-last, NaN where a row has no
-        orientation.
+        orientation; ``info["native"]`` when decimated.
 
     Raises
     ------
@@ -92,12 +107,18 @@ def read_mtmanager(path: str | Path, *, rate: float | None = None,
         No column header, no orientation columns, a row with the wrong number
         of cells or a cell that is not a number (naming the line and column).
     """
+    from gesturecli.ingest.decimation import read_streamed
+
     path = Path(path)
+    return read_streamed(lambda: _read(path, _Streamed(path, rate, capacity), orientation),
+                         lambda: _read(path, _Whole(path, rate), orientation))
+
+
+def _read(path: Path, table, orientation: str) -> OrientationStream:
+    """The lines of an export: the ``//`` header, the column header, the rows into ``table``."""
     header_lines: list[str] = []
     columns: list[str] | None = None
     sep = "\t"
-    rows = None
-    places = GrowingArray(1, dtype=np.int64)
     last_bad: tuple[int, int] | None = None
     for lineno, line in text_lines(path):
         if columns is None:
@@ -115,7 +136,7 @@ def read_mtmanager(path: str | Path, *, rate: float | None = None,
             time_idx = [columns.index(c) if c in columns else -1 for c in TIME_COLUMNS]
             names = [columns[i] for i in idx] + [c for c in TIME_COLUMNS]
             pick = idx + time_idx
-            rows = GrowingArray(len(pick))
+            table.start(header_lines, columns, kind, len(idx))
             continue
         if not line.strip():
             continue
@@ -126,29 +147,157 @@ def read_mtmanager(path: str | Path, *, rate: float | None = None,
         if cells is None:
             last_bad = (lineno, len(line.split(sep)))
             continue
-        rows.append([to_float(cells[i], path, lineno, names[k]) if i >= 0 else np.nan
-                     for k, i in enumerate(pick)])
-        places.append(lineno)
+        table.rows.append([to_float(cells[i], path, lineno, names[k]) if i >= 0 else np.nan
+                           for k, i in enumerate(pick)], lineno)
     if columns is None:
         raise InputError(f"{path}: no column header line (expected MT Manager columns such as "
                          "PacketCounter, Quat_q0..Quat_q3 or Mat[1][1]..Mat[3][3])")
-    data = table_rows(path, rows, last_bad[0] if last_bad else None, header_line)
-    n_orient = len(idx)
-    quat = _to_quaternions(data[:, :n_orient], kind)
-    coord = next((ln.split(":", 1)[1].strip() for ln in header_lines
-                  if ln.lower().startswith("coordinate system:")), "")
-    if coord.upper() == "NED":
-        quat = _ned_to_enu(quat)
-    header_rate = _header_rate(header_lines)
-    time, time_source = _time(data[:, n_orient], data[:, n_orient + 1], header_rate or rate, path)
-    _check_stated_rate(path, time, header_rate, time_source)
-    info = {"reader": "xsens", "orientation": kind, "time_source": time_source,
-            "coordinate_system": coord or "unknown"}
-    if header_rate:
-        info["rate_hz"] = header_rate
-    return OrientationStream(name=sensor_id(path, header_lines), time=time, quat=quat, source=str(path),
-                             place=places.array()[:, 0], place_label="line",
-                             aliases=(path.stem,), info=info)
+    table.rows.flush()
+    table_end(path, len(table.rows), last_bad[0] if last_bad else None, header_line)
+    return table.stream()
+
+
+class _Export:
+    """What the header of an export says, shared by :class:`_Whole` and :class:`_Streamed`."""
+
+    def __init__(self, path: Path, rate: float | None) -> None:
+        self.path, self.rate = path, rate
+
+    def start(self, header_lines: list[str], columns: list[str], kind: str, n_orient: int) -> None:
+        """The header is read: the orientation kind, the coordinate system, the rate."""
+        self.header_lines, self.columns, self.kind, self.n_orient = header_lines, columns, kind, n_orient
+        self.coord = next((ln.split(":", 1)[1].strip() for ln in header_lines
+                           if ln.lower().startswith("coordinate system:")), "")
+        self.header_rate = _header_rate(header_lines)
+        self.rows = RowBlocks(n_orient + 2, self.consume)
+
+    def quaternions(self, values: np.ndarray) -> np.ndarray:
+        """Scalar-last quaternions of orientation columns, z up."""
+        quat = _to_quaternions(values, self.kind)
+        return _ned_to_enu(quat) if self.coord.upper() == "NED" else quat
+
+    def make(self, time, quat, place, time_source: str, native=None) -> OrientationStream:
+        """The stream."""
+        info = {"reader": "xsens", "orientation": self.kind, "time_source": time_source,
+                "coordinate_system": self.coord or "unknown"}
+        if self.header_rate:
+            info["rate_hz"] = self.header_rate
+        if native is not None:
+            info["native"] = native
+        return OrientationStream(name=sensor_id(self.path, self.header_lines), time=time, quat=quat,
+                                 source=str(self.path), place=place, place_label="line",
+                                 aliases=(self.path.stem,), info=info)
+
+
+class _Whole(_Export):
+    """Every row kept, the clock chosen once all are read (the reference of :class:`_Streamed`)."""
+
+    def start(self, *args) -> None:
+        super().start(*args)
+        self.data = GrowingArray(self.n_orient + 2)
+        self.places = GrowingArray(1, dtype=np.int64)
+
+    def consume(self, rows: np.ndarray, lines: np.ndarray) -> None:
+        self.data.extend(rows)
+        self.places.extend(lines)
+
+    def stream(self) -> OrientationStream:
+        data, n = self.data.array(), self.n_orient
+        quat = self.quaternions(data[:, :n])
+        time, time_source = _time(data[:, n], data[:, n + 1], self.header_rate or self.rate, self.path)
+        _check_stated_rate(self.path, time, self.header_rate, time_source)
+        return self.make(time, quat, self.places.array()[:, 0], time_source)
+
+
+class _Streamed(_Export):
+    """Rows converted a block at a time, into :class:`~.decimation.StreamSinks`.
+
+    The clock is the one the first row gives (``SampleTimeFine``, else
+    ``PacketCounter``, else the row number); a later row that does not fit it
+    raises :class:`~.decimation.WholeRead`, for :class:`_Whole` to decide.
+    """
+
+    def __init__(self, path: Path, rate: float | None, capacity: int | None) -> None:
+        super().__init__(path, rate)
+        self.capacity = capacity
+
+    def start(self, *args) -> None:
+        from gesturecli.ingest.decimation import StreamSinks
+
+        super().start(*args)
+        self.clock = _Clock(self.header_rate or self.rate)
+        self.sinks = StreamSinks(1, self.capacity, count_lines(self.path))
+
+    def consume(self, rows: np.ndarray, lines: np.ndarray) -> None:
+        n = self.n_orient
+        time = self.clock.times(rows[:, n], rows[:, n + 1])
+        self.sinks.extend(time, [self.quaternions(rows[:, :n])], lines)
+
+    def stream(self) -> OrientationStream:
+        clock = self.clock
+        time_source = clock.finish(self.path)
+        if self.header_rate and clock.source == "SampleTimeFine" and len(self.sinks) >= 3:
+            _check_median_rate(self.path, clock.steps.median(), self.header_rate)
+        [(time, quat, place, native)] = self.sinks.results()
+        return self.make(time, quat, place, time_source, native)
+
+
+class _Clock:
+    """The times of an export's rows block by block, as :func:`_time` gives them of all rows.
+
+    Parameters
+    ----------
+    rate : float or None
+        The header's or the user's update rate.
+    """
+
+    def __init__(self, rate: float | None) -> None:
+        from gesturecli.ingest.decimation import StepMedian
+
+        self.source, self.rate = "", rate
+        self.rows, self.prev, self.wraps = 0, None, 0.0
+        self.steps = StepMedian()
+
+    def times(self, counter: np.ndarray, fine: np.ndarray) -> np.ndarray:
+        """Seconds of one block of rows; raises WholeRead on an empty time cell."""
+        from gesturecli.ingest.decimation import WholeRead
+
+        k = counter.shape[0]
+        if not self.source:  # the clock of the first row: SampleTimeFine, PacketCounter, row number
+            self.source = ("SampleTimeFine" if np.isfinite(fine[0]) else "PacketCounter"
+                           if np.isfinite(counter[0]) else "row number")
+        if self.source == "row number":
+            if np.any(np.isfinite(counter)):
+                raise WholeRead
+            time = np.arange(self.rows, self.rows + k) / (self.rate or DEFAULT_RATE)
+        else:
+            fine_clock = self.source == "SampleTimeFine"
+            values = fine if fine_clock else counter
+            if not np.all(np.isfinite(values)):
+                raise WholeRead
+            modulus = 2.0 ** 32 if fine_clock else 65536.0
+            steps = np.diff(values, prepend=values[0] if self.prev is None else self.prev)
+            wraps = np.cumsum(np.where(steps < -modulus / 2, modulus, 0.0)) + self.wraps
+            self.prev, self.wraps = float(values[-1]), float(wraps[-1])
+            time = values + wraps
+            time = time * 1e-4 if fine_clock else time / (self.rate or DEFAULT_RATE)
+            if fine_clock:
+                self.steps.add(time)
+        self.rows += k
+        return time
+
+    def finish(self, path: Path) -> str:
+        """The time source named as :func:`_time` names it, with its warnings."""
+        if self.source == "row number":
+            warnings.warn(f"{path}: no PacketCounter or SampleTimeFine column; assuming consecutive rows "
+                          f"at {self.rate or DEFAULT_RATE:g} Hz", stacklevel=4)
+            return "row number"
+        if self.source == "PacketCounter":
+            if self.rate is None:
+                warnings.warn(f"{path}: no update rate in the header; assuming {DEFAULT_RATE:g} Hz "
+                              "for PacketCounter (use --rate)", stacklevel=4)
+            return f"PacketCounter at {self.rate or DEFAULT_RATE:g} Hz"
+        return "SampleTimeFine"
 
 
 _KINDS = {"quat": (QUAT_COLUMNS, "Quat_q0..q3"), "mat": (MAT_COLUMNS, "Mat[i][j]"),
@@ -214,19 +363,23 @@ def _header_rate(header_lines: list[str]) -> float | None:
     return None
 
 
-def _check_stated_rate(path: Path, time: np.ndarray, stated: float | None, source: str,
-                       tolerance: float = 0.02) -> None:
-    """Warn when the timestamps' rate differs from the rate the header states by more than ``tolerance``."""
+def _check_stated_rate(path: Path, time: np.ndarray, stated: float | None, source: str) -> None:
+    """Warn when the timestamps' rate differs from the rate the header states (:func:`_check_median_rate`)."""
     if not stated or source != "SampleTimeFine" or time.size < 3:
         return
     steps = np.diff(time[np.isfinite(time)])
     steps = steps[steps > 0]
-    if not steps.size:
+    _check_median_rate(path, float(np.median(steps)) if steps.size else None, stated)
+
+
+def _check_median_rate(path: Path, median: float | None, stated: float, tolerance: float = 0.02) -> None:
+    """Warn when ``1 / median`` step differs from the stated rate by more than ``tolerance``."""
+    if median is None:
         return
-    measured = 1.0 / float(np.median(steps))
+    measured = 1.0 / median
     if abs(measured - stated) > tolerance * stated:
         warnings.warn(f"{path}: the header states {stated:g} Hz but SampleTimeFine gives {measured:.4g} Hz "
-                      "(median step); the timestamps are used", stacklevel=3)
+                      "(median step); the timestamps are used", stacklevel=4)
 
 
 def unwrap_counter(counter: np.ndarray, modulus: float) -> np.ndarray:
