@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli.errors import InputError
-from gesturecli.ingest.streams import GrowingArray, OrientationStream
-from gesturecli.ingest.textio import split_cells, table_rows, text_lines, to_float
+from gesturecli.ingest.streams import OrientationStream
+from gesturecli.ingest.textio import RowBlocks, count_lines, split_cells, table_end, text_lines, to_float
 
 #: APDM Time column unit (microseconds), in seconds.
 TIME_UNIT = 1e-6
@@ -71,15 +71,20 @@ def _blocks(row1: list[str], row2: list[str], row3: list[str], path: Path) -> di
     return sensors
 
 
-def read_apdm(path: str | Path) -> list[OrientationStream]:
+def read_apdm(path: str | Path, *, capacity: int | None = None) -> list[OrientationStream]:
     """Read an APDM ``Format=7`` export into one orientation stream per sensor.
+
+    The rows are stored a block at a time as they are read; with
+    ``capacity`` each stream is decimated while read, as
+    :func:`~.decimation.bound_stream` decimates it read whole.
 
     Returns
     -------
     list of OrientationStream
         Named by sensor label, alias the sensor id; quaternions ``x y z w``;
         time in seconds of the ``Time`` column (microseconds) since the
-        first row, ``time_origin_ns`` that row's time (files line up on it).
+        first row, ``time_origin_ns`` that row's time (files line up on it);
+        ``info["native"]`` when decimated.
 
     Raises
     ------
@@ -87,9 +92,18 @@ def read_apdm(path: str | Path) -> list[OrientationStream]:
         A missing header row, no orientation columns, a bad cell (naming the
         line and column), a short row before the end.
     """
+    from gesturecli.ingest.decimation import read_streamed
+
     path = Path(path)
+    return read_streamed(lambda: _read(path, capacity), lambda: _read(path, None))
+
+
+def _read(path: Path, capacity: int | None) -> list[OrientationStream]:
+    """:func:`read_apdm`: the three header rows, then the rows a block at a time."""
+    from gesturecli.ingest.decimation import StreamSinks
+
     header: list[list[str]] = []
-    rows = places = None
+    rows = None
     last_bad: int | None = None
     for lineno, line in text_lines(path):
         if len(header) < 3:
@@ -100,7 +114,8 @@ def read_apdm(path: str | Path) -> list[OrientationStream]:
                 sensors = _blocks(*header, path)
                 ncols = len(header[1])
                 pick = [0] + [k for s in sensors.values() for k in s["orientation"]]
-                rows, places = GrowingArray(len(pick)), GrowingArray(1, dtype=np.int64)
+                table = _Table(len(sensors), StreamSinks(len(sensors), capacity, count_lines(path)))
+                rows = RowBlocks(len(pick), table.consume)
             continue
         if not line.strip():
             continue
@@ -110,18 +125,28 @@ def read_apdm(path: str | Path) -> list[OrientationStream]:
         if cells is None:
             last_bad = lineno
             continue
-        rows.append([to_float(cells[k], path, lineno, header[1][k] or header[2][k]) for k in pick])
-        places.append(lineno)
+        rows.append([to_float(cells[k], path, lineno, header[1][k] or header[2][k]) for k in pick], lineno)
     if rows is None:
         raise InputError(f"{path}: APDM export with fewer than three header rows")
-    data = table_rows(path, rows, last_bad, 3)
-    time = (data[:, 0] - data[0, 0]) * TIME_UNIT
-    out = []
-    for k, (label, s) in enumerate(sensors.items()):
-        q = data[:, 1 + 4 * k:5 + 4 * k]
-        out.append(OrientationStream(
-            name=label, time=time, quat=q[:, [1, 2, 3, 0]].copy(), source=str(path), place=places.array()[:, 0],
-            place_label="line", aliases=(s["id"],),
-            info={"reader": "apdm", "time_source": "Time (us)", "sensor_id": s["id"]},
-            time_origin_ns=int(data[0, 0]) * 1000))
-    return out
+    rows.flush()
+    table_end(path, len(rows), last_bad, 3)
+    return [OrientationStream(
+            name=label, time=time, quat=quat, source=str(path), place=place, place_label="line", aliases=(s["id"],),
+            info={"reader": "apdm", "time_source": "Time (us)", "sensor_id": s["id"],
+                  **({"native": native} if native is not None else {})},
+            time_origin_ns=int(table.origin) * 1000)
+            for (label, s), (time, quat, place, native) in zip(sensors.items(), table.sinks.results())]
+
+
+class _Table:
+    """The rows of an export, a block at a time: time since the first row, each sensor's ``x y z w``."""
+
+    def __init__(self, count: int, sinks) -> None:
+        self.count, self.sinks = count, sinks
+        self.origin: float | None = None  # the first row's Time (us)
+
+    def consume(self, block: np.ndarray, lines: np.ndarray) -> None:
+        if self.origin is None:
+            self.origin = float(block[0, 0])
+        time = (block[:, 0] - self.origin) * TIME_UNIT
+        self.sinks.extend(time, [block[:, 4 * k + 1:4 * k + 5][:, [1, 2, 3, 0]] for k in range(self.count)], lines)

@@ -26,9 +26,11 @@ Positions are not used.
 
 from __future__ import annotations
 
+import itertools
 import math
 import warnings
-from dataclasses import dataclass
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +38,7 @@ import numpy as np
 from gesturecli.errors import InputError
 from gesturecli.ingest.skeleton import tokens
 from gesturecli.ingest.streams import GrowingArray, OrientationStream
+from gesturecli.ingest.textio import RowBlocks
 
 _ROTATIONS = {"xrotation": "X", "yrotation": "Y", "zrotation": "Z"}
 _POSITIONS = ("xposition", "yposition", "zposition")
@@ -135,18 +138,59 @@ def parse_bvh(path: str | Path) -> BvhMotion:
         than a cut-off last line (which is dropped with a warning), or no frame.
     """
     path = Path(path)
+    blocks: list = []
+
+    def start(joints, _frame_time, declared):
+        blocks.append(GrowingArray(sum(len(j.channels) for j in joints), capacity=max(declared, 16)))
+        return lambda values, _lines: blocks[0].extend(values)
+
+    joints, frame_time, _, _ = _read_motion(path, start)
+    values = blocks[0].array()
+    return BvhMotion(joints=tuple(joints), frame_time=frame_time, values=values, source=str(path))
+
+
+def _lines(path: Path) -> Iterator[str]:
+    """The lines of a text file as ``str.splitlines`` gives them, read one at a time."""
     try:
-        text = path.read_text(encoding="utf-8", errors="replace")
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                yield from line.splitlines()
     except OSError as exc:
         raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
-    lines = text.splitlines()
-    joints, lineno = _parse_hierarchy(path, lines)
+
+
+def _header_lines(lines: Iterator[str]) -> list[str]:
+    """The lines up to the ``Frames:`` and ``Frame Time:`` lines after ``MOTION`` (all lines without them)."""
+    head: list[str] = []
+    motion, keys = False, set()
+    for line in lines:
+        head.append(line)
+        text = line.strip().lower()
+        if text == "motion" or text.partition(":")[0].strip() == "motion":
+            motion = True
+        elif motion and text.partition(":")[0].strip() in ("frames", "frame time"):
+            keys.add(text.partition(":")[0].strip())
+            if len(keys) == 2:
+                break
+    return head
+
+
+def _read_motion(path: Path, start) -> tuple[list[BvhJoint], float, int, int]:
+    """Parse a BVH file, its frames a block at a time.
+
+    ``start(joints, frame_time, declared)`` is called once the header is read
+    and returns ``consume(values (k, channels), line indices (k,))``, given the frames.
+    Returns the joints, the frame time, the declared and the read number of frames.
+    """
+    lines = _lines(path)
+    head = _header_lines(lines)
+    joints, lineno = _parse_hierarchy(path, head)
     n_channels = sum(len(j.channels) for j in joints)
-    declared, frame_time, lineno = _motion_header(path, lines, lineno)
-    rows = GrowingArray(n_channels, capacity=max(declared, 16))
+    declared, frame_time, lineno = _motion_header(path, head, lineno)
+    rows = RowBlocks(n_channels, start(joints, frame_time, declared))
     last, last_count = None, 0
-    for k in range(lineno, len(lines)):
-        cells = lines[k].split()
+    for k, line in enumerate(itertools.chain(head[lineno:], lines), start=lineno):
+        cells = line.split()
         if not cells:
             continue
         if last is not None:
@@ -156,18 +200,18 @@ def parse_bvh(path: str | Path) -> BvhMotion:
             last, last_count = k, len(cells)
             continue
         try:
-            rows.append([float(c) for c in cells])
+            rows.append([float(c) for c in cells], k)
         except ValueError:
             raise InputError(f"{path}, line {k + 1}: a value is not a number") from None
+    rows.flush()
     if last is not None:
         warnings.warn(f"{path}, line {last + 1}: incomplete last frame dropped ({last_count} of "
-                      f"{n_channels} values; truncated file?)", stacklevel=2)
-    values = rows.array()
-    if values.shape[0] == 0:
+                      f"{n_channels} values; truncated file?)", stacklevel=3)
+    if len(rows) == 0:
         raise InputError(f"{path}: no motion frame")
-    if values.shape[0] != declared:
-        warnings.warn(f"{path}: header declares {declared} frames, {values.shape[0]} read", stacklevel=2)
-    return BvhMotion(joints=tuple(joints), frame_time=frame_time, values=values, source=str(path))
+    if len(rows) != declared:
+        warnings.warn(f"{path}: header declares {declared} frames, {len(rows)} read", stacklevel=3)
+    return joints, frame_time, declared, len(rows)
 
 
 def _parse_hierarchy(path: Path, lines: list[str]) -> tuple[list[BvhJoint], int]:
@@ -410,24 +454,41 @@ def read_bvh(path: str | Path) -> list[OrientationStream]:
         time ``frame * Frame Time``; ``info["neutral"]`` the joint's neutral
         orientation (:func:`neutral_pose`), ``info["rotation_order"]``.
     """
-    motion = parse_bvh(path)
     from scipy.spatial.transform import Rotation
 
-    axes = body_axes(motion)
-    change = Rotation.from_matrix(axes)
-    neutral = neutral_pose(motion, axes)
-    time = np.arange(motion.values.shape[0]) * motion.frame_time
+    path = Path(path)
+    state: dict = {}
+
+    def start(joints, frame_time, declared):
+        state["motion"] = motion = BvhMotion(joints=tuple(joints), frame_time=frame_time,
+                                             values=np.empty((0, sum(len(j.channels) for j in joints))),
+                                             source=str(path))
+        change = Rotation.from_matrix(body_axes(motion))
+        turned = [k for k, j in enumerate(joints) if j.rotation_order]
+        sinks = state["quat"] = [GrowingArray(4, max(declared, 16)) for _ in turned]
+
+        def consume(values: np.ndarray, _lines) -> None:
+            world = replace(motion, values=values).world_rotations()
+            for sink, k in zip(sinks, turned):
+                sink.extend((change * world[k] * change.inv()).as_quat())
+        return consume
+
+    _, _, _, count = _read_motion(path, start)
+    motion = state["motion"]
+    neutral = neutral_pose(motion, body_axes(motion))
+    time = np.arange(count) * motion.frame_time
+    place = np.arange(1, time.size + 1)
     streams = []
-    for j, world, rest in zip(motion.joints, motion.world_rotations(), neutral):
+    quats = iter(state["quat"])
+    for j, rest in zip(motion.joints, neutral):
         if not j.rotation_order:
             continue
-        quat = (change * world * change.inv()).as_quat()
         parent = motion.joints[j.parent].name if j.parent >= 0 else ""
         info = {"reader": "bvh", "rotation_order": j.rotation_order, "neutral": rest.as_quat(),
                 "time_source": f"frame x Frame Time ({motion.frame_time:g} s)",
                 "frame_rate": 1.0 / motion.frame_time, "parent": parent}
-        streams.append(OrientationStream(name=j.name, time=time, quat=quat, source=str(path),
-                                         place=np.arange(1, time.size + 1), place_label="frame", info=info))
+        streams.append(OrientationStream(name=j.name, time=time, quat=next(quats).array(), source=str(path),
+                                         place=place, place_label="frame", info=info))
     if not streams:
         raise InputError(f"{path}: no joint with rotation channels")
     return streams

@@ -369,7 +369,7 @@ def _read_input(path: Path, fmt: str, *, modality, rate, skeleton, progress, cap
     if fmt == "apdm":
         from gesturecli.ingest import apdm
 
-        return apdm.read_apdm(path)
+        return apdm.read_apdm(path, capacity=capacity)
     raise InputError(f"{path}: unknown format {fmt}")
 
 

@@ -482,13 +482,26 @@ def _read_joints(reader, path: Path, conns, progress, done: list,
         progress(done[0], total)
     _check_joint_topics(path, acc)
     return [
-        JointStream(name=name, time=(np.frombuffer(ns, dtype=np.int64) - start_ns) / 1e9,
-                    position=np.frombuffer(pos, dtype=np.float64).copy(), source=str(path),
-                    place=np.frombuffer(idx, dtype=np.int64).copy(), place_label=f"JointState message ({topic})",
-                    time_origin_ns=start_ns,
+        JointStream(name=name, time=_seconds_in_place(ns, start_ns), position=np.frombuffer(pos, dtype=np.float64),
+                    source=str(path), place=np.frombuffer(idx, dtype=np.int64),
+                    place_label=f"JointState message ({topic})", time_origin_ns=start_ns,
                     info={"reader": "rosbag", "time_source": stamper.source(zeros[(topic, name)], len(ns))})
         for (topic, name), (ns, pos, idx) in acc.items()
     ]
+
+
+def _seconds_in_place(ns: array, origin_ns: int, block: int = 65536) -> np.ndarray:
+    """``(ns - origin_ns) / 1e9`` of an ``array("q")`` of times, written over its own buffer.
+
+    The arrays returned by the JointState reader are views of its ``array``
+    buffers (no copies), so memory is the output's.
+    """
+    t = np.frombuffer(ns, dtype=np.int64)
+    out = t.view(np.float64)
+    for a in range(0, t.shape[0], block):
+        part = t[a:a + block] - origin_ns
+        out[a:a + block] = part / 1e9
+    return out
 
 
 def _check_joint_topics(path: Path, acc: dict) -> None:

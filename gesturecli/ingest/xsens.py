@@ -276,10 +276,7 @@ class _Clock:
             if not np.all(np.isfinite(values)):
                 raise WholeRead
             modulus = 2.0 ** 32 if fine_clock else 65536.0
-            steps = np.diff(values, prepend=values[0] if self.prev is None else self.prev)
-            wraps = np.cumsum(np.where(steps < -modulus / 2, modulus, 0.0)) + self.wraps
-            self.prev, self.wraps = float(values[-1]), float(wraps[-1])
-            time = values + wraps
+            time, self.prev, self.wraps = unwrap_block(values, modulus, self.prev, self.wraps)
             time = time * 1e-4 if fine_clock else time / (self.rate or DEFAULT_RATE)
             if fine_clock:
                 self.steps.add(time)
@@ -382,11 +379,30 @@ def _check_median_rate(path: Path, median: float | None, stated: float, toleranc
                       "(median step); the timestamps are used", stacklevel=4)
 
 
-def unwrap_counter(counter: np.ndarray, modulus: float) -> np.ndarray:
-    """Undo the wrap-around of a counter: add ``modulus`` after each drop of more than half of it."""
-    steps = np.diff(counter)
-    wraps = np.concatenate([[0.0], np.cumsum(np.where(steps < -modulus / 2, modulus, 0.0))])
-    return counter + wraps
+def unwrap_counter(counter: np.ndarray, modulus: float, block: int = 65536) -> np.ndarray:
+    """Undo the wrap-around of a counter: add ``modulus`` after each drop of more than half of it.
+
+    Done a block at a time (:func:`unwrap_block`): memory is the result's.
+    """
+    counter = np.asarray(counter, dtype=float)
+    out = np.empty(counter.shape[0])
+    prev, wraps = None, 0.0
+    for a in range(0, counter.shape[0], block):
+        out[a:a + block], prev, wraps = unwrap_block(counter[a:a + block], modulus, prev, wraps)
+    return out
+
+
+def unwrap_block(counter: np.ndarray, modulus: float, prev: float | None,
+                 wraps: float) -> tuple[np.ndarray, float, float]:
+    """One block of :func:`unwrap_counter`: after the value ``prev`` (None first) and ``wraps`` added so far.
+
+    Returns the block unwrapped, its last raw value and the wraps added by its end. The
+    wraps are whole multiples of ``modulus``, summed exactly, so blocks give the
+    same values as the whole counter.
+    """
+    steps = np.diff(counter, prepend=counter[0] if prev is None else prev)
+    added = np.cumsum(np.where(steps < -modulus / 2, modulus, 0.0)) + wraps
+    return counter + added, float(counter[-1]), float(added[-1])
 
 
 def _time(counter: np.ndarray, fine: np.ndarray, rate: float | None, path: Path) -> tuple[np.ndarray, str]:

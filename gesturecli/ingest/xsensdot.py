@@ -33,7 +33,7 @@ import numpy as np
 
 from gesturecli.errors import InputError
 from gesturecli.ingest.streams import GrowingArray, OrientationStream
-from gesturecli.ingest.textio import split_cells, table_rows, text_lines, to_float
+from gesturecli.ingest.textio import RowBlocks, count_lines, split_cells, table_end, text_lines, to_float
 from gesturecli.ingest.xsens import unwrap_counter
 
 QUAT_COLUMNS = ("Quat_W", "Quat_X", "Quat_Y", "Quat_Z")
@@ -109,7 +109,6 @@ def read_xsensdot(path: str | Path) -> OrientationStream:
     head: list[str] = []
     columns: list[str] | None = None
     rows = None
-    places = GrowingArray(1, dtype=np.int64)
     short: list[tuple[int, int]] = []  # short rows at the end (a file cut while written)
     header_line = 0
     for lineno, line in text_lines(path):
@@ -121,7 +120,7 @@ def read_xsensdot(path: str | Path) -> OrientationStream:
                     cells.pop()
                 columns, header_line = cells, lineno
                 pick, names, kind = _pick(columns, path, lineno)
-                rows = GrowingArray(len(pick))
+                rows = _Rows(path, len(pick), kind)
             elif line.strip().lower() != "sep=,":
                 head.append(line)
                 if len(head) > _MAX_HEADER:
@@ -135,28 +134,43 @@ def read_xsensdot(path: str | Path) -> OrientationStream:
             continue
         if short:  # a short row followed by full ones: not a cut-off end
             raise InputError(f"{path}, line {short[0][0]}: {short[0][1]} cells for {len(columns)} columns")
-        rows.append([to_float(cells[i], path, lineno, names[k]) if i >= 0 else np.nan
-                     for k, i in enumerate(pick)])
-        places.append(lineno)
+        rows.blocks.append([to_float(cells[i], path, lineno, names[k]) if i >= 0 else np.nan
+                            for k, i in enumerate(pick)], lineno)
     if columns is None:
         raise InputError(f"{path}: no column header with SampleTimeFine or PacketCounter (not an Xsens DOT export)")
     if short:
         lines = f"line {short[0][0]}" + (f"-{short[-1][0]}" if len(short) > 1 else "")
         warnings.warn(f"{path}, {lines}: {len(short)} incomplete last row(s) dropped (truncated file?)",
                       stacklevel=2)
-    data = table_rows(path, rows, None, header_line)
+    rows.blocks.flush()
+    table_end(path, len(rows.blocks), None, header_line)
     fields = _fields(head)
-    quat = _quaternions(data[:, :-2], kind)
+    quat, clock, place = rows.quat.array(), rows.clock.array(), rows.places.array()[:, 0]
     rate = header_rate(fields)
-    time, source, first = _time(data[:, -2], data[:, -1], rate, path)
+    time, source, first = _time(clock[:, 0], clock[:, 1], rate, path)
+    del clock
     info = {"reader": "xsensdot", "orientation": kind, "time_source": source, "fields": fields,
             "rate_hz": rate, "sample_time_fine_first": first}
-    place = places.array()[:, 0]
     name = sensor_name(path, fields)
     aliases = tuple(dict.fromkeys(a for a in (fields.get("DeviceTag", ""), path.stem) if a and a != name))
     stream = OrientationStream(name=name, time=time, quat=quat, source=str(path), place=place,
                                place_label="line", aliases=aliases, info=info)
     return check_rate(stream)
+
+
+class _Rows:
+    """The rows of an export, a block at a time: quaternions, the two clock columns, line numbers."""
+
+    def __init__(self, path: Path, width: int, kind: str) -> None:
+        lines = count_lines(path)
+        self.kind, self.blocks = kind, RowBlocks(width, self.consume)
+        self.quat, self.clock = GrowingArray(4, lines), GrowingArray(2, lines)
+        self.places = GrowingArray(1, lines, dtype=np.int64)
+
+    def consume(self, rows: np.ndarray, lines: np.ndarray) -> None:
+        self.quat.extend(_quaternions(rows[:, :-2], self.kind))
+        self.clock.extend(rows[:, -2:])
+        self.places.extend(lines)
 
 
 def _pick(columns: list[str], path: Path, lineno: int) -> tuple[list[int], list[str], str]:
@@ -184,7 +198,9 @@ def _quaternions(values: np.ndarray, kind: str) -> np.ndarray:
 def _time(fine: np.ndarray, counter: np.ndarray, rate: float | None, path: Path) -> tuple[np.ndarray, str, float]:
     """(time s, what it is, raw first SampleTimeFine or NaN)."""
     if np.all(np.isfinite(fine)):
-        return unwrap_counter(fine, 2.0 ** 32) * 1e-6, "SampleTimeFine (us)", float(fine[0])
+        time = unwrap_counter(fine, 2.0 ** 32)
+        time *= 1e-6
+        return time, "SampleTimeFine (us)", float(fine[0])
     if np.all(np.isfinite(counter)):
         if rate is None:
             raise InputError(f"{path}: PacketCounter without SampleTimeFine and no OutputRate in the header: "
