@@ -128,7 +128,7 @@ def _read(path: Path, capacity: int | None) -> list[OrientationStream]:
         rows.append([to_float(cells[k], path, lineno, header[1][k] or header[2][k]) for k in pick], lineno)
     if rows is None:
         raise InputError(f"{path}: APDM export with fewer than three header rows")
-    rows.flush()
+    rows.finish()
     table_end(path, len(rows), last_bad, 3)
     return [OrientationStream(
             name=label, time=time, quat=quat, source=str(path), place=place, place_label="line", aliases=(s["id"],),

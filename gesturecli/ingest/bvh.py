@@ -203,7 +203,7 @@ def _read_motion(path: Path, start) -> tuple[list[BvhJoint], float, int, int]:
             rows.append([float(c) for c in cells], k)
         except ValueError:
             raise InputError(f"{path}, line {k + 1}: a value is not a number") from None
-    rows.flush()
+    rows.finish()
     if last is not None:
         warnings.warn(f"{path}, line {last + 1}: incomplete last frame dropped ({last_count} of "
                       f"{n_channels} values; truncated file?)", stacklevel=3)

@@ -97,7 +97,7 @@ def _table(path: Path, start) -> tuple[list[str], dict[str, str]]:
     if header is None:
         raise InputError(f"{path}: no header line starting with a time column "
                          f"({', '.join(sorted(TIME_UNITS))})")
-    rows.flush()
+    rows.finish()
     table_end(path, len(rows), pending_short, header_line)
     return header, comments
 

@@ -133,6 +133,11 @@ class RowBlocks:
         if len(self._rows) >= self.size:
             self.flush()
 
+    def finish(self) -> None:
+        """Hand on the rows held, then let go of ``consume`` (often a method of the reader's table)."""
+        self.flush()
+        self.consume = None
+
     def flush(self) -> None:
         """Hand on the rows held."""
         if self._rows:

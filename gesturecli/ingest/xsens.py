@@ -152,7 +152,7 @@ def _read(path: Path, table, orientation: str) -> OrientationStream:
     if columns is None:
         raise InputError(f"{path}: no column header line (expected MT Manager columns such as "
                          "PacketCounter, Quat_q0..Quat_q3 or Mat[1][1]..Mat[3][3])")
-    table.rows.flush()
+    table.rows.finish()
     table_end(path, len(table.rows), last_bad[0] if last_bad else None, header_line)
     return table.stream()
 

@@ -142,10 +142,11 @@ def read_xsensdot(path: str | Path) -> OrientationStream:
         lines = f"line {short[0][0]}" + (f"-{short[-1][0]}" if len(short) > 1 else "")
         warnings.warn(f"{path}, {lines}: {len(short)} incomplete last row(s) dropped (truncated file?)",
                       stacklevel=2)
-    rows.blocks.flush()
+    rows.blocks.finish()
     table_end(path, len(rows.blocks), None, header_line)
     fields = _fields(head)
     quat, clock, place = rows.quat.array(), rows.clock.array(), rows.places.array()[:, 0]
+    rows = None  # the clock columns are freed once the times are made
     rate = header_rate(fields)
     time, source, first = _time(clock[:, 0], clock[:, 1], rate, path)
     del clock

@@ -1,0 +1,265 @@
+"""Readers that stream their files: block by block, bounded while read, equal to the whole-file read."""
+
+from __future__ import annotations
+
+import tracemalloc
+import warnings
+
+import ingest_helpers as H
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from gesturecli.errors import InputError
+from gesturecli.ingest import csvfmt, mvnx, xsens
+from gesturecli.ingest.decimation import StepMedian, StreamSinks, WholeRead, bound_stream, read_streamed
+from gesturecli.ingest.pipeline import read_input
+from gesturecli.ingest.streams import GrowingArray, OrientationStream
+from gesturecli.ingest.textio import RowBlocks
+
+
+def _same_stream(a, b):
+    """Every field equal, bit for bit (NaN equal to NaN), the NativeRate too."""
+    assert (a.name, a.source, a.place_label, a.aliases) == (b.name, b.source, b.place_label, b.aliases)
+    for field in ("time", "quat", "place"):
+        x, y = getattr(a, field), getattr(b, field)
+        assert x.shape == y.shape and np.array_equal(x, y, equal_nan=True), field
+    assert a.info.keys() == b.info.keys()
+    for key, value in a.info.items():
+        other = b.info[key]
+        if key == "native":
+            for name in value.__dataclass_fields__:
+                u, v = getattr(value, name), getattr(other, name)
+                assert np.array_equal(u, v) if isinstance(u, np.ndarray) else u == v, name
+        elif key != "poses":
+            assert value == other, key
+
+
+def _read(fn):
+    """``fn()`` and the text of every warning it gave."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = fn()
+    return out, [str(w.message) for w in caught]
+
+
+def test_growing_array_grows_in_place_and_keeps_what_it_returned():
+    rows = GrowingArray(3, capacity=16)
+    ref = np.arange(300.0).reshape(100, 3)
+    for r in ref[:40]:
+        rows.append(r)
+    rows.extend(ref[40:])
+    first = rows.array()
+    np.testing.assert_array_equal(first, ref)
+    rows.append([1.0, 2.0, 3.0])  # after array(): a copy grows, the returned rows stay as they were
+    np.testing.assert_array_equal(first, ref)
+    np.testing.assert_array_equal(rows.array(), np.vstack([ref, [1.0, 2.0, 3.0]]))
+    assert len(GrowingArray(2).array()) == 0
+
+
+def test_row_blocks_hand_on_every_row_in_order():
+    got = []
+    blocks = RowBlocks(2, lambda rows, lines: got.append((rows.copy(), lines.copy())), size=7)
+    for k in range(30):
+        blocks.append([k, -k], 10 + k)
+    assert len(blocks) == 30 and len(got) == 4
+    blocks.finish()
+    rows = np.vstack([g[0] for g in got])
+    np.testing.assert_array_equal(rows[:, 0], np.arange(30))
+    np.testing.assert_array_equal(np.concatenate([g[1] for g in got]), 10 + np.arange(30))
+    assert [g[0].shape[0] for g in got] == [7, 7, 7, 7, 2]
+
+
+@pytest.mark.parametrize("split", [1, 5, 333, 10_000])
+def test_step_median_is_numpy_median_of_positive_steps(split):
+    rng = np.random.default_rng(split)
+    fine = np.cumsum(rng.choice([0, 83, 83, 84, 167], size=2001)) + 2**32 - 50_000
+    time = fine * 1e-4
+    time[[17, 400]] = np.nan
+    steps = np.diff(time[np.isfinite(time)])
+    med = StepMedian()
+    for a in range(0, time.size, split):
+        med.add(time[a:a + split])
+    assert med.median() == float(np.median(steps[steps > 0]))
+    med.add(time[:1])  # an even count of steps too
+    assert StepMedian().median() is None
+
+
+def _recording(n, seed=0):
+    rng = np.random.default_rng(seed)
+    time = 1000.0 + np.arange(n) * 0.01 + rng.uniform(-2e-4, 2e-4, n)
+    time[n // 2:] += 0.2  # a gap
+    time[3 * n // 4] = time[3 * n // 4 - 1]  # a repeated stamp
+    quat = rng.normal(size=(n, 4))
+    quat[n // 3] = np.nan
+    quat[n // 3 + 5] = 0.0
+    return time, quat
+
+
+@pytest.mark.parametrize("capacity, block", [(300, 1), (300, 97), (300, 5000), (5000, 700), (64, 50)])
+def test_stream_sinks_decimate_as_bound_stream_does(capacity, block):
+    """Frame numbers from 0, as MVNX gives: the kept rows, places and native counts of bound_stream."""
+    time, quat = _recording(3000, seed=capacity + block)
+    place = np.arange(3000) * 3
+    whole = bound_stream(OrientationStream(name="s", time=time, quat=quat, place=place), capacity)
+    sinks = StreamSinks(2, capacity)
+    for a in range(0, 3000, block):
+        sinks.extend(time[a:a + block], [quat[a:a + block], quat[a:a + block][:, ::-1]], place[a:a + block])
+    (t, q, p, native), (_, q2, _, _) = sinks.results()
+    streamed = OrientationStream(name="s", time=t, quat=q, place=p,
+                                 info={} if native is None else {"native": native})
+    _same_stream(whole, streamed)
+    np.testing.assert_array_equal(q2, q[:, ::-1])
+    with pytest.raises(WholeRead):
+        StreamSinks(1, capacity).extend(np.array([0.0, np.nan]), [np.ones((2, 4))], np.arange(2))
+
+
+def test_read_streamed_warns_once_when_read_again():
+    calls = []
+
+    def streamed():
+        calls.append("streamed")
+        warnings.warn("cut file", stacklevel=2)
+        raise WholeRead
+
+    def whole():
+        calls.append("whole")
+        warnings.warn("cut file", stacklevel=2)
+        return [1]
+
+    out, caught = _read(lambda: read_streamed(streamed, whole))
+    assert out == [1] and calls == ["streamed", "whole"] and caught == ["cut file"]
+
+    def failing():
+        warnings.warn("before the error", stacklevel=2)
+        raise InputError("bad cell")
+
+    with pytest.warns(UserWarning, match="before the error"), pytest.raises(InputError, match="bad cell"):
+        read_streamed(failing, whole)
+
+
+def _mtmanager(path, n, *, fine=None, counter=True, rate=100.0, kind="quat", cut=False, seed=0):
+    rot = Rotation.random(n, random_state=seed)
+    H.write_mtmanager(path, rot, 65000 + np.arange(n), rate=rate, kind=kind)
+    lines = path.read_text().splitlines()
+    head = [ln for ln in lines if ln.startswith("//")]
+    cols = lines[len(head)].split("\t")
+    rows = [ln.split("\t") for ln in lines[len(head) + 1:]]
+    for k, row in enumerate(rows):
+        if fine is not None:
+            row[1] = "" if fine[k] is None else str(int(fine[k]) % 2**32)
+        if not counter:
+            row[0] = ""
+    text = "\n".join(head + ["\t".join(cols)] + ["\t".join(r) for r in rows]) + "\n"
+    path.write_text(text[:-12] if cut else text)
+    return path
+
+
+def _mtmanager_cases(tmp_path):
+    n = 2500
+    fine = 2**32 - 100_000 + np.arange(n) * 100  # wraps
+    gap = fine.tolist()
+    gap[1800] = None  # one empty SampleTimeFine cell: PacketCounter is the clock
+    slow = (np.arange(n) * 110).tolist()  # 91 Hz against the header's 100 Hz
+    return {
+        "counter": _mtmanager(tmp_path / "a.txt", n),
+        "fine wrap": _mtmanager(tmp_path / "b.txt", n, fine=fine),
+        "fine gap": _mtmanager(tmp_path / "c.txt", n, fine=gap),
+        "rate warning": _mtmanager(tmp_path / "d.txt", n, fine=slow),
+        "no rate": _mtmanager(tmp_path / "e.txt", n, rate=None),
+        "rows": _mtmanager(tmp_path / "f.txt", n, counter=False),
+        "matrix cut": _mtmanager(tmp_path / "g.txt", n, kind="mat", cut=True),
+        "euler": _mtmanager(tmp_path / "h.txt", n, kind="euler"),
+    }
+
+
+@pytest.mark.parametrize("capacity", [None, 300])
+def test_mtmanager_streamed_equals_the_whole_file_read(tmp_path, capacity):
+    """Every clock, wrap, empty cell and warning as the reader that keeps every row (xsens._Whole)."""
+    for case, path in _mtmanager_cases(tmp_path).items():
+        whole, warned = _read(lambda p=path: bound_stream(xsens._read(p, xsens._Whole(p, None), "auto"), capacity))
+        streamed, streamed_warned = _read(lambda p=path: read_input(p, "xsens", capacity=capacity)[0])
+        _same_stream(whole, streamed)
+        assert streamed_warned == warned, case
+        if capacity and case in ("counter", "fine wrap"):
+            assert "native" in streamed.info and len(streamed) <= capacity + 1, case
+    assert any("states 100 Hz" in w for w in _read(lambda: xsens.read_mtmanager(tmp_path / "d.txt"))[1])
+
+
+def test_mtmanager_empty_counter_cell_is_still_refused(tmp_path):
+    path = _mtmanager(tmp_path / "a.txt", 50, counter=False)
+    lines = path.read_text().splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.startswith("PacketCounter"))
+    lines[k + 30] = "00123" + lines[k + 30]
+    path.write_text("\n".join(lines) + "\n")
+    for capacity in (None, 64):
+        with pytest.raises(InputError, match="PacketCounter is empty in data row 1"):
+            read_input(path, "xsens", capacity=capacity)
+
+
+@pytest.mark.parametrize("capacity", [None, 200])
+def test_orientation_csv_and_mvnx_streamed_equal_bound_stream(tmp_path, capacity):
+    theta = H.gesture_angles(1500, still=100, seed=4)
+    sensors = H.sensor_recording(theta, seed=4)
+    t = np.arange(1500) / 100.0
+    t[700] = np.nan  # a row without time: read whole, left to the cleaning
+    for path, fmt in ((H.write_orientation_csv(tmp_path / "o.csv", np.arange(1500) / 100.0, sensors), "csv"),
+                      (H.write_orientation_csv(tmp_path / "r.csv", np.arange(1500) / 100.0, sensors, "r"), "csv"),
+                      (H.write_orientation_csv(tmp_path / "nan.csv", t, sensors), "csv"),
+                      (H.write_mvnx_recording(tmp_path / "r.mvnx", theta, rate=100.0), "mvnx")):
+        read = csvfmt.read_orientation_csv if fmt == "csv" else mvnx.read_mvnx
+        whole = [bound_stream(s, capacity) for s in read(path)]
+        streamed = read_input(path, fmt, capacity=capacity)
+        assert len(whole) == len(streamed) > 1
+        for a, b in zip(whole, streamed):
+            _same_stream(a, b)
+        assert ("native" in streamed[0].info) == (capacity is not None and "nan" not in path.name)
+
+
+def test_mvnx_frame_indices_that_go_back_use_the_ms_clock_when_bounded(tmp_path):
+    theta = H.gesture_angles(600, still=50, seed=5)
+    path = H.write_mvnx_recording(tmp_path / "r.mvnx", theta, rate=100.0)
+    text = path.read_text().replace('index="300"', 'index="2"')
+    path.write_text(text)
+    whole = [bound_stream(s, 100) for s in mvnx.read_mvnx(path)]
+    streamed = read_input(path, "mvnx", capacity=100)
+    assert whole[0].info["time_source"] == "time attribute (ms)"
+    for a, b in zip(whole, streamed):
+        _same_stream(a, b)
+
+
+def _peak(fn) -> int:
+    fn()  # imports and one-time caches
+    tracemalloc.start()
+    try:
+        fn()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_text_readers_hold_little_more_than_their_output(tmp_path):
+    """Peak growth per extra row within 15 % of the output's (the readers held 2 to 3.2 times it)."""
+    theta = {n: H.gesture_angles(n, still=50, seed=6) for n in (1000, 8000)}
+    for fmt in ("xsens", "csv"):
+        peaks, sizes = [], []
+        for n, th in theta.items():
+            if fmt == "xsens":
+                path = H.write_mtmanager(tmp_path / f"{n}.txt", Rotation.from_rotvec(th[:, :3]), np.arange(n))
+            else:
+                path = H.write_orientation_csv(tmp_path / f"{n}.csv", np.arange(n) / 100.0,
+                                               H.sensor_recording(th, 6))
+            peaks.append(_peak(lambda p=path, f=fmt: read_input(p, f)))
+            out = read_input(path, fmt)
+            sizes.append(sum(a.nbytes for a in {id(x): x for s in out for x in (s.time, s.quat, s.place)}.values()))
+        growth, output = peaks[1] - peaks[0], sizes[1] - sizes[0]
+        assert growth < 1.15 * output, (fmt, growth, output)
+
+
+def test_bounded_text_reader_memory_is_flat(tmp_path):
+    """With a capacity, a recording 4 times longer needs no more memory while read."""
+    peaks = []
+    for n in (4000, 16000):
+        path = H.write_mtmanager(tmp_path / f"{n}.txt", Rotation.random(n, random_state=1), np.arange(n))
+        peaks.append(_peak(lambda p=path: read_input(p, "xsens", capacity=500)))
+    assert (peaks[1] - peaks[0]) / 12000 < 2, peaks  # read whole: 48 bytes a row
