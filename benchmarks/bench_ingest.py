@@ -209,7 +209,8 @@ def peak_rss_mib(path: Path, mode: str) -> float:
 
 #: Reader memory figures of the last run, for :func:`markdown`.
 _READER_MEMORY: list[tuple] = []
-READER_FORMATS = ("xsens", "csv", "joint-csv", "mvnx", "jointstate", "ingest-xsens-100", "ingest-xsens-0")
+READER_FORMATS = ("xsens", "csv", "joint-csv", "mvnx", "apdm", "xsensdot", "bvh", "jointstate", "jointstate-ros1",
+                  "ingest-xsens-100", "ingest-xsens-0")
 
 
 def reader_memory(folder: Path, rows: int) -> list[tuple]:
@@ -238,7 +239,9 @@ def markdown() -> str:
         return ""
     names = {"xsens": "MT Manager export (1 sensor)", "csv": "orientation CSV (8 segments)",
              "joint-csv": "joint CSV (16 joints)", "mvnx": "MVNX (9 segments)",
-             "jointstate": "JointState bag (7 joints, ROS 2)",
+             "apdm": "APDM Format=7 export (8 sensors)", "xsensdot": "Xsens DOT log (1 sensor)",
+             "bvh": "BVH (8 rotating joints)", "jointstate": "JointState bag (7 joints, ROS 2)",
+             "jointstate-ros1": "JointState bag (7 joints, ROS 1; rosbags' own index grows)",
              "ingest-xsens-100": "ingest, 8 MT Manager exports, --steps 100 (2000 samples kept a stream)",
              "ingest-xsens-0": "ingest, 8 MT Manager exports, --steps 0"}
     lines = ["## Reader memory against the recording's length", "",
