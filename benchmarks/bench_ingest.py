@@ -210,7 +210,7 @@ def peak_rss_mib(path: Path, mode: str) -> float:
 #: Reader memory figures of the last run, for :func:`markdown`.
 _READER_MEMORY: list[tuple] = []
 READER_FORMATS = ("xsens", "csv", "joint-csv", "mvnx", "apdm", "xsensdot", "bvh", "jointstate", "jointstate-ros1",
-                  "ingest-xsens-100", "ingest-xsens-0")
+                  "ingest-xsens-100", "ingest-xsens-0", "ingest-jointstate-100")
 
 
 def reader_memory(folder: Path, rows: int) -> list[tuple]:
@@ -243,7 +243,8 @@ def markdown() -> str:
              "bvh": "BVH (8 rotating joints)", "jointstate": "JointState bag (7 joints, ROS 2)",
              "jointstate-ros1": "JointState bag (7 joints, ROS 1; rosbags' own index grows)",
              "ingest-xsens-100": "ingest, 8 MT Manager exports, --steps 100 (2000 samples kept a stream)",
-             "ingest-xsens-0": "ingest, 8 MT Manager exports, --steps 0"}
+             "ingest-xsens-0": "ingest, 8 MT Manager exports, --steps 0",
+             "ingest-jointstate-100": "ingest, JointState bag (7 joints, ROS 2), --steps 100 (2000 samples kept)"}
     lines = ["## Reader memory against the recording's length", "",
              "Python-traced peak (tracemalloc, fresh process, after a warm-up read) of each reader on a "
              "synthetic recording and on one 10 times longer. *Growth* is the extra peak per extra time "

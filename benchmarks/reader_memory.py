@@ -40,10 +40,11 @@ def write_recording(folder: Path, fmt: str, n: int) -> Path:
         return path
     if fmt == "mvnx":
         return H.write_mvnx_recording(folder / "r.mvnx", theta, rate=100.0)
-    if fmt in ("jointstate", "jointstate-ros1"):
+    if fmt in ("jointstate", "jointstate-ros1", "ingest-jointstate-100"):
         t = np.arange(n) / 100.0
-        name = "js" if fmt == "jointstate" else "js.bag"
-        return H.write_joint_bag(folder / name, t, {f"j{k}": theta[:, k] for k in range(7)}, ros2=fmt == "jointstate")
+        ros2 = fmt != "jointstate-ros1"
+        return H.write_joint_bag(folder / ("js" if ros2 else "js.bag"), t, {f"j{k}": theta[:, k] for k in range(7)},
+                                 ros2=ros2)
     if fmt == "apdm":
         return write_apdm(folder / "apdm.csv", H.sensor_recording(theta, 3))
     if fmt == "xsensdot":
@@ -109,6 +110,10 @@ from gesturecli.ingest.pipeline import ingest, read_input
 
 
 def run():
+    if fmt.startswith("ingest-jointstate-"):
+        steps = int(fmt.rsplit("-", 1)[1])
+        demo = ingest([path], steps=steps, modality="kinesthetic", capacity=CAPACITY).demonstration
+        return [demo.time, demo.angles]
     if fmt.startswith("ingest-"):
         steps = int(fmt.rsplit("-", 1)[1])
         demo = ingest([path], steps=steps, heading="world", skeleton=str(path.parent / "lab.toml"),

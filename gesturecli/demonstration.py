@@ -106,7 +106,7 @@ class Demonstration:
             )
         if not recorded.any():
             raise DataError(f"no joint is marked as recorded{where}")
-        rec_angles = angles[:, recorded]
+        rec_angles = angles if recorded.all() else angles[:, recorded]  # no copy when all are recorded
         if not np.all(np.isfinite(rec_angles)):
             row, col = np.argwhere(~np.isfinite(rec_angles))[0]
             joint = np.asarray(names)[recorded][col]
@@ -114,7 +114,7 @@ class Demonstration:
                 f"joint angle of '{joint}' is NaN or Inf at sample {row} "
                 f"(t = {time[row]:.4g} s){where}"
             )
-        if rec_angles.size and np.max(np.abs(rec_angles)) > MAX_ABS_ANGLE:
+        if rec_angles.size and max(float(rec_angles.max()), -float(rec_angles.min())) > MAX_ABS_ANGLE:
             row, col = np.unravel_index(int(np.argmax(np.abs(rec_angles))), rec_angles.shape)
             joint = np.asarray(names)[recorded][col]
             raise DataError(

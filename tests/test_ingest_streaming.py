@@ -263,3 +263,31 @@ def test_bounded_text_reader_memory_is_flat(tmp_path):
         path = H.write_mtmanager(tmp_path / f"{n}.txt", Rotation.random(n, random_state=1), np.arange(n))
         peaks.append(_peak(lambda p=path: read_input(p, "xsens", capacity=500)))
     assert (peaks[1] - peaks[0]) / 12000 < 2, peaks  # read whole: 48 bytes a row
+
+
+def test_jointstate_bounded_while_read_gives_the_whole_streams_warnings(tmp_path):
+    """JointState topics decimated while read: the NaN and repeated-stamp warnings of the whole
+    stream, a stream that fits returned as read, and angles close to the undecimated ones."""
+    from gesturecli.ingest.pipeline import ingest
+    from gesturecli.ingest.streams import clean_joint_stream
+
+    n = 3000
+    t = np.arange(n) / 100.0
+    t[2000] = t[1999]  # a repeated stamp
+    theta = H.gesture_angles(n, still=100, seed=8)
+    angles = {f"j{k}": theta[:, k].copy() for k in range(3)}
+    angles["j1"][700] = np.nan
+    bag = H.write_joint_bag(tmp_path / "js", t, angles)
+    whole = read_input(bag, "rosbag")
+    assert all(np.array_equal(a.time, b.time) and np.array_equal(a.position, b.position, equal_nan=True)
+               and np.array_equal(a.place, b.place) for a, b in zip(whole, read_input(bag, "rosbag", capacity=n)))
+    bounded = read_input(bag, "rosbag", capacity=400)
+    assert all("native" in s.info and len(s) <= 401 for s in bounded)
+    for a, b in zip(whole, bounded):
+        ca, wa = _read(lambda s=a: clean_joint_stream(s))
+        cb, wb = _read(lambda s=b: clean_joint_stream(s))
+        assert wa == wb and len(wa) == (2 if a.name == "j1" else 1)
+        np.testing.assert_array_equal(np.interp(cb.time, ca.time, ca.position), cb.position)
+    full, _ = _read(lambda: ingest([bag], steps=100, modality="kinesthetic").demonstration)
+    small, _ = _read(lambda: ingest([bag], steps=100, modality="kinesthetic", capacity=400).demonstration)
+    np.testing.assert_allclose(small.angles, full.angles, atol=0.02)

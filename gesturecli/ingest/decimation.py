@@ -1,9 +1,13 @@
-"""Bounded decimation of long orientation streams, vectorised (bag Imu streams with ``--steps`` > 0).
+"""Bounded decimation of long streams, vectorised (``--steps`` > 0), and the streaming readers' sinks.
 
 :class:`DecimatingAccumulator` keeps any stream in at most ``capacity``
 rows, evenly spaced by sample number, and what needs the native rate in a
 :class:`NativeRate`. Samples are added in blocks (:meth:`~DecimatingAccumulator.extend`)
 and cleaned with numpy, with the same result as adding them one at a time.
+:class:`StreamSinks` is where a file reader puts its streams a block at a
+time: every sample, or decimated while read as :func:`bound_stream`
+decimates a stream read whole; :func:`read_streamed` reads a file again whole
+when streaming meets what only the whole file decides (:class:`WholeRead`).
 """
 
 from __future__ import annotations

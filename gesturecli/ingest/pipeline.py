@@ -116,8 +116,9 @@ class IngestOptions:
     progress : callable or None
         ``progress(done, total)`` for long inputs.
     capacity : int or None
-        Most samples kept per bag Imu stream when ``steps`` > 0 (bounded
-        decimation, :class:`~.streams.DecimatingAccumulator`); default
+        Most samples kept per stream (bag Imu and JointState topics, MT
+        Manager, MVNX, orientation CSV and APDM files, decimated while read)
+        when ``steps`` > 0 (:class:`~.streams.DecimatingAccumulator`); default
         :func:`stream_capacity`. Ignored with ``steps=0``: the native-rate
         output is as long as the recording, and so is its memory.
     rename : JointRename or None
@@ -633,7 +634,9 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
         if opts.rename:
             warnings.warn(f"{opts.rename.source}: renaming applies to joint logs; the inputs are orientation "
                           "recordings, ignored", stacklevel=2)
-        return _ingest_orientations(_segment_streams(streams, skel), formats, skel, opts)
+        segments = _segment_streams(streams, skel)
+        streams.clear()  # the streams are the segments' now; _ingest_orientations lets go of them
+        return _ingest_orientations(segments, formats, skel, opts)
     except GestureError as exc:
         raise _naming_inputs(exc, inputs, [path for path, _ in formats]) from None
 
@@ -699,6 +702,7 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
         "longest_gap_s": max((g.duration for g in gaps), default=0.0),
     }
     recorded = np.ones(len(angles.joint_names), dtype=bool)
+    segments.clear()  # the streams' memory is freed before the demonstration is made
     return _finish(grid, angles.angles, angles.joint_names, recorded, "sensors", sources,
                    meta, opts, rate, gaps, angles.gimbal_frames, calibration, len(formats),
                    heading=heading.describe())
@@ -954,7 +958,8 @@ def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) 
         raise DataError(f"no joint left to ingest of {', '.join(s.name for s in streams[:8]) or 'none'}")
     order = [j for j in names if j in by_joint]
     check_clocks([by_joint[j] for j in order])
-    time, pos, gaps = kin.align_joint_streams([by_joint[j] for j in order], max_gap=opts.max_gap)
+    time, pos, gaps = kin.align_joint_streams([by_joint[j] for j in order], max_gap=opts.max_gap,
+                                              rate=_decimated_rate([by_joint[j] for j in order]))
     _warn_short_overlap([by_joint[j] for j in order], time)
     _warn_gaps(gaps)
     angles = np.full((time.shape[0], len(names)), np.nan)
@@ -974,6 +979,17 @@ def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) 
     }
     return _finish(time, angles, names, recorded, "kinesthetic", sources, meta, opts, rate, gaps, {},
                    meta["calibration"], len(formats))
+
+
+def _decimated_rate(streams: list) -> float | None:
+    """The clock of streams decimated while read: as coarse as the longest of them (None: native rate)."""
+    kept = [len(s) for s in streams if s.info.get("native") is not None]
+    if not kept:
+        return None
+    step = min(kin.stream_step(s) for s in streams)
+    span = min(float(s.time[-1]) for s in streams) - max(float(s.time[0]) for s in streams)
+    n = int(np.floor(span / step + 1e-3)) + 1 if step > 0 else 0
+    return 1.0 / (step * -(-n // max(kept))) if n > max(kept) else None
 
 
 def _finish(time, angles, names, recorded, modality, sources, meta, opts: IngestOptions, rate: float,

@@ -194,7 +194,7 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
         Only these topics (any readable type; missing ones are an error).
     progress : callable, optional
     capacity : int, optional
-        Bounded Imu streams, see :func:`read_imu_streams` (JointState topics are kept whole).
+        Bounded streams (Imu and JointState topics), see :func:`read_imu_streams`.
     clock : {"auto", "header", "record"}
         ``header.stamp`` (``auto``: the record time where the stamp is zero) or the record time.
     rate : float, optional
@@ -243,7 +243,7 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
                 if pose_conns:
                     streams += read_pose_streams(reader, path, pose_conns, progress, done, stamp)
                 return streams
-            return _read_joints(reader, path, conns, progress, done, stamp)
+            return _read_joints(reader, path, conns, progress, done, stamp, capacity)
         except (InputError, DataError):
             raise
         except (ValueError, struct.error) as exc:
@@ -453,12 +453,11 @@ def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, star
 
 
 def _read_joints(reader, path: Path, conns, progress, done: list,
-                 stamper: Stamper | None = None) -> list[JointStream]:
+                 stamper: Stamper | None = None, capacity: int | None = None) -> list[JointStream]:
     total = sum(c.msgcount for c in conns)
     start_ns = int(reader.start_time)
     stamper = stamper or Stamper(start_ns=start_ns)
-    acc: dict[tuple[str, str], tuple[array, array, array]] = {}
-    zeros: dict[tuple[str, str], int] = {}
+    acc: dict[tuple[str, str], _JointBucket] = {}
     for conn, rec_ns, raw in reader.messages(connections=conns):
         msg = reader.deserialize(raw, conn.msgtype)
         done[0] += 1
@@ -470,24 +469,75 @@ def _read_joints(reader, path: Path, conns, progress, done: list,
         for name, value in zip(names, pos.tolist()):
             bucket = acc.get((conn.topic, name))
             if bucket is None:
-                bucket = acc[(conn.topic, name)] = (array("q"), array("d"), array("q"))
-            ns, zero = stamper(header_ns, rec_ns, len(bucket[0]))
-            zeros[(conn.topic, name)] = zeros.get((conn.topic, name), 0) + zero
-            bucket[0].append(ns)
-            bucket[1].append(value)
-            bucket[2].append(done[0])
+                bucket = acc[(conn.topic, name)] = _JointBucket(capacity)
+            ns, zero = stamper(header_ns, rec_ns, bucket.count)
+            bucket.zeros += zero
+            bucket.add(ns, value, done[0])
         if progress is not None and done[0] % _PROGRESS_EVERY == 0:
             progress(done[0], total)
     if progress is not None:
         progress(done[0], total)
     _check_joint_topics(path, acc)
-    return [
-        JointStream(name=name, time=_seconds_in_place(ns, start_ns), position=np.frombuffer(pos, dtype=np.float64),
-                    source=str(path), place=np.frombuffer(idx, dtype=np.int64),
-                    place_label=f"JointState message ({topic})", time_origin_ns=start_ns,
-                    info={"reader": "rosbag", "time_source": stamper.source(zeros[(topic, name)], len(ns))})
-        for (topic, name), (ns, pos, idx) in acc.items()
-    ]
+    streams = []
+    for (topic, name), bucket in acc.items():
+        time, position, place, native = bucket.arrays(start_ns)
+        info = {"reader": "rosbag", "time_source": stamper.source(bucket.zeros, bucket.count)}
+        if native is not None:
+            info["native"] = native
+        streams.append(JointStream(name=name, time=time, position=position, source=str(path), place=place,
+                                   place_label=f"JointState message ({topic})", time_origin_ns=start_ns,
+                                   info=info))
+    return streams
+
+
+class _JointBucket:
+    """One joint's samples as read: times (ns), positions, message numbers.
+
+    Kept in ``array`` buffers whose views are the stream's arrays; with
+    ``capacity`` they are handed a block at a time to a
+    :class:`DecimatingAccumulator`: the position rides in its extra column
+    beside the quaternion ``(0, 0, 0, 1)``, NaN where the position is not
+    finite (an invalid sample, dropped and counted).
+    """
+
+    #: Samples held before they go to the accumulator.
+    BLOCK = 4096
+
+    def __init__(self, capacity: int | None) -> None:
+        self.ns, self.pos, self.idx = array("q"), array("d"), array("q")
+        self.count = self.zeros = 0
+        self.bounded = DecimatingAccumulator(capacity, extra=1) if capacity else None
+
+    def add(self, ns: int, value: float, place: int) -> None:
+        self.ns.append(ns)
+        self.pos.append(value)
+        self.idx.append(place)
+        self.count += 1
+        if self.bounded is not None and len(self.ns) >= self.BLOCK:
+            self._push()
+
+    def _push(self) -> None:
+        if len(self.ns):
+            pos = np.frombuffer(self.pos, dtype=np.float64)
+            quat = np.zeros((pos.shape[0], 5))
+            quat[:, 0] = np.where(np.isfinite(pos), 0.0, np.nan)
+            quat[:, 3], quat[:, 4] = 1.0, pos
+            self.bounded.extend(np.frombuffer(self.ns, dtype=np.int64), quat,
+                                np.frombuffer(self.idx, dtype=np.int64))
+            self.ns, self.pos, self.idx = array("q"), array("d"), array("q")
+
+    def arrays(self, start_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, object]:
+        """(time s since ``start_ns``, positions, message numbers, NativeRate or None)."""
+        if self.bounded is None:
+            return (_seconds_in_place(self.ns, start_ns), np.frombuffer(self.pos, dtype=np.float64),
+                    np.frombuffer(self.idx, dtype=np.int64), None)
+        self._push()
+        acc = self.bounded
+        if acc.native is None:  # it fitted: every sample, as read
+            n = acc.n
+            return (acc.ns[:n] - start_ns) / 1e9, acc.quat[:n, 4].copy(), acc.place[:n].copy(), None
+        time, quat, place, native = acc.arrays(start_ns)
+        return time, quat[:, 4].copy(), place, native
 
 
 def _seconds_in_place(ns: array, origin_ns: int, block: int = 65536) -> np.ndarray:
@@ -515,7 +565,7 @@ def _check_joint_topics(path: Path, acc: dict) -> None:
         counts = {}
         for (topic, name), bucket in acc.items():
             if name in shared:
-                counts[topic] = max(counts.get(topic, 0), len(bucket[0]))
+                counts[topic] = max(counts.get(topic, 0), bucket.count)
         listing = ", ".join(f"{t} ({n} messages)" for t, n in counts.items())
         raise InputError(f"{path}: joint(s) {', '.join(names[:6])} are on several JointState topics: "
                          f"{listing}; choose one with --topic")

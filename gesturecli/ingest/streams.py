@@ -244,6 +244,14 @@ def _check_decimated(stream: OrientationStream, min_samples: int) -> Orientation
     if count:
         warnings.warn(f"{stream.label}: {count} sample(s) with a NaN or zero-norm quaternion dropped "
                       f"(first at {stream.place_label} {place}, {what})", stacklevel=3)
+    _check_native_clock(stream, native, "orientation", min_samples)
+    # rows joined from other files (split bags) were not cleaned while read
+    plain = replace(stream, info={k: v for k, v in stream.info.items() if k != "native"})
+    return replace(clean_orientation_stream(plain, min_samples), info=stream.info)
+
+
+def _check_native_clock(stream, native, what: str, min_samples: int) -> None:
+    """The time checks of :func:`check_time` and the sample count, from a :class:`NativeRate`'s counts."""
     if native.backwards is not None:
         place, t_bad, t_prev = native.backwards
         raise DataError(
@@ -256,11 +264,8 @@ def _check_decimated(stream: OrientationStream, min_samples: int) -> Orientation
         warnings.warn(f"{stream.label}: {count} repeated timestamp(s) dropped (first at "
                       f"{stream.place_label} {place})", stacklevel=3)
     if native.samples < min_samples:
-        raise DataError(f"{stream.label}: only {native.samples} valid orientation sample(s), "
+        raise DataError(f"{stream.label}: only {native.samples} valid {what} sample(s), "
                         f"at least {min_samples} needed")
-    # rows joined from other files (split bags) were not cleaned while read
-    plain = replace(stream, info={k: v for k, v in stream.info.items() if k != "native"})
-    return replace(clean_orientation_stream(plain, min_samples), info=stream.info)
 
 
 def _places(stream) -> np.ndarray:
@@ -271,7 +276,21 @@ def _places(stream) -> np.ndarray:
 
 
 def clean_joint_stream(stream: JointStream, min_samples: int = 2) -> JointStream:
-    """Drop samples with NaN positions or times and check time; see :func:`clean_orientation_stream`."""
+    """Drop samples with NaN positions or times and check time; see :func:`clean_orientation_stream`.
+
+    A stream decimated while read (``info["native"]``, JointState topics with
+    ``--steps`` > 0) gives the warnings and errors of the whole stream, from
+    the counts its :class:`NativeRate` kept.
+    """
+    native = stream.info.get("native")
+    if native is not None:
+        count, place, _ = native.invalid
+        if count and native.samples:
+            warnings.warn(f"{stream.label}: {count} NaN position(s) dropped (first at {stream.place_label} "
+                          f"{place})", stacklevel=2)
+        _check_native_clock(stream, native, "position", min_samples)
+        plain = replace(stream, info={k: v for k, v in stream.info.items() if k != "native"})
+        return replace(clean_joint_stream(plain, min_samples), info=stream.info)
     pos = np.asarray(stream.position, dtype=float)
     time = np.asarray(stream.time, dtype=float)
     finite = np.isfinite(pos)
