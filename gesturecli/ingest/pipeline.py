@@ -115,8 +115,9 @@ class IngestOptions:
     progress : callable or None
         ``progress(done, total)`` for long inputs.
     capacity : int or None
-        Most samples kept per bag Imu stream when ``steps`` > 0 (bounded
-        decimation, :class:`~.streams.DecimatingAccumulator`); default
+        Most samples kept per stream (bag Imu and JointState topics, MT
+        Manager, MVNX, orientation CSV and APDM files, decimated while read)
+        when ``steps`` > 0 (:class:`~.streams.DecimatingAccumulator`); default
         :func:`stream_capacity`. Ignored with ``steps=0``: the native-rate
         output is as long as the recording, and so is its memory.
     rename : JointRename or None
@@ -342,19 +343,19 @@ def _read_input(path: Path, fmt: str, *, modality, rate, skeleton, progress, cap
     from gesturecli.ingest import csvfmt, mvnx, rosbag, xsens
 
     if fmt == "xsens":
-        return [xsens.read_mtmanager(path, rate=rate)]
+        return [xsens.read_mtmanager(path, rate=rate, capacity=capacity)]
     if fmt == "mvnx":
         select = None
         if skeleton is not None:
             def select(label, _s=skeleton):
                 return match_segment(_s, [label]) is not None
-        return mvnx.read_mvnx(path, select=select)
+        return mvnx.read_mvnx(path, select=select, capacity=capacity)
     if fmt == "rosbag":
         kind = {"kinesthetic": "joints", "sensors": "imu"}.get(modality or "")
         return rosbag.read_bag(path, kind=kind, topics=topics, progress=progress, capacity=capacity,
                                clock=clock, rate=rate)
     if fmt == "csv":
-        return csvfmt.read_orientation_csv(path)
+        return csvfmt.read_orientation_csv(path, capacity=capacity)
     if fmt == "joint-csv":
         return csvfmt.read_joint_csv(path)
     if fmt == "bvh":
@@ -368,7 +369,7 @@ def _read_input(path: Path, fmt: str, *, modality, rate, skeleton, progress, cap
     if fmt == "apdm":
         from gesturecli.ingest import apdm
 
-        return apdm.read_apdm(path)
+        return apdm.read_apdm(path, capacity=capacity)
     raise InputError(f"{path}: unknown format {fmt}")
 
 
@@ -632,7 +633,9 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
         if opts.rename:
             warnings.warn(f"{opts.rename.source}: renaming applies to joint logs; the inputs are orientation "
                           "recordings, ignored", stacklevel=2)
-        return _ingest_orientations(_segment_streams(streams, skel), formats, skel, opts)
+        segments = _segment_streams(streams, skel)
+        streams.clear()  # the streams are the segments' now; _ingest_orientations lets go of them
+        return _ingest_orientations(segments, formats, skel, opts)
     except GestureError as exc:
         raise _naming_inputs(exc, inputs, [path for path, _ in formats]) from None
 
@@ -698,6 +701,7 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
         "longest_gap_s": max((g.duration for g in gaps), default=0.0),
     }
     recorded = np.ones(len(angles.joint_names), dtype=bool)
+    segments.clear()  # the streams' memory is freed before the demonstration is made
     return _finish(grid, angles.angles, angles.joint_names, recorded, "sensors", sources,
                    meta, opts, rate, gaps, angles.gimbal_frames, calibration, len(formats),
                    heading=heading.describe())
@@ -963,7 +967,8 @@ def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) 
         raise DataError(f"no joint left to ingest of {', '.join(s.name for s in streams[:8]) or 'none'}")
     order = [j for j in names if j in by_joint]
     check_clocks([by_joint[j] for j in order])
-    time, pos, gaps = kin.align_joint_streams([by_joint[j] for j in order], max_gap=opts.max_gap)
+    time, pos, gaps = kin.align_joint_streams([by_joint[j] for j in order], max_gap=opts.max_gap,
+                                              rate=_decimated_rate([by_joint[j] for j in order]))
     _warn_short_overlap([by_joint[j] for j in order], time)
     _warn_gaps(gaps)
     angles = np.full((time.shape[0], len(names)), np.nan)
@@ -983,6 +988,17 @@ def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) 
     }
     return _finish(time, angles, names, recorded, "kinesthetic", sources, meta, opts, rate, gaps, {},
                    meta["calibration"], len(formats))
+
+
+def _decimated_rate(streams: list) -> float | None:
+    """The clock of streams decimated while read: as coarse as the longest of them (None: native rate)."""
+    kept = [len(s) for s in streams if s.info.get("native") is not None]
+    if not kept:
+        return None
+    step = min(kin.stream_step(s) for s in streams)
+    span = min(float(s.time[-1]) for s in streams) - max(float(s.time[0]) for s in streams)
+    n = int(np.floor(span / step + 1e-3)) + 1 if step > 0 else 0
+    return 1.0 / (step * -(-n // max(kept))) if n > max(kept) else None
 
 
 def _finish(time, angles, names, recorded, modality, sources, meta, opts: IngestOptions, rate: float,
