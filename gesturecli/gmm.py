@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field, replace
+from itertools import groupby
 from typing import ClassVar, Protocol
 
 import numpy as np
@@ -183,13 +184,17 @@ def log_gaussian(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> n
 
 def _log_gaussian_kn(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> np.ndarray:
     """:func:`log_gaussian` as a (K, N) array: reductions over K then run along rows."""
+    return _log_gaussian_t(np.ascontiguousarray(x.T), means, covariances)
+
+
+def _log_gaussian_t(xt: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> np.ndarray:
+    """:func:`_log_gaussian_kn` from the data transposed, ``xt`` shape (D, N), C-contiguous."""
     n_comp, n_dims = means.shape
     chol = cholesky_factors(covariances)
     inv_l = np.linalg.inv(chol)  # (K, D, D), lower triangular
-    z = inv_l.reshape(n_comp * n_dims, n_dims) @ np.ascontiguousarray(x.T)  # (K D, N): L_k^-1 x_j
-    z -= np.matmul(inv_l, means[:, :, None]).reshape(n_comp * n_dims, 1)
-    z *= z
-    maha = z.reshape(n_comp, n_dims, x.shape[0]).sum(axis=1)
+    z = np.matmul(inv_l, xt)  # (K, D, N): L_k^-1 x_j, one product per component
+    z -= np.matmul(inv_l, means[:, :, None])
+    maha = np.einsum("kdn,kdn->kn", z, z)  # sum over D of the squares, in order: as z*z summed
     log_det = 2.0 * np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=1)
     maha += (n_dims * _LOG_2PI + log_det)[:, None]
     maha *= -0.5
@@ -252,19 +257,20 @@ def posteriors(gmm: GMM, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     log_dens : ndarray, shape (N,)
         log p(xi_j), for the log-likelihood.
     """
-    resp, log_dens = _normalise(_log_weighted_kn(gmm, x), (gmm.n_components,))
+    resp, log_dens = _normalise(_log_weighted_kn(gmm, x), [(gmm.n_components, 1)])
     return resp.T, log_dens[0]
 
 
-def _normalise(weighted: np.ndarray, sizes: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+def _normalise(weighted: np.ndarray, runs: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
     """Responsibilities from ``log(pi_k) + log N``, in place, by log-sum-exp within each start.
 
     Parameters
     ----------
     weighted : ndarray, shape (sum of K, N)
         The components of one or more mixtures one after the other.
-    sizes : tuple of int
-        Their numbers of components.
+    runs : list of (int, int)
+        ``(K, count)``: ``count`` mixtures of K components, then the next run
+        (consecutive mixtures of the same K are normalised together).
 
     Returns
     -------
@@ -273,19 +279,21 @@ def _normalise(weighted: np.ndarray, sizes: tuple[int, ...]) -> tuple[np.ndarray
     log_dens : ndarray, shape (S, N)
         log p(xi_j) under each mixture.
     """
-    if len(set(sizes)) > 1:  # mixtures of different K: one at a time
-        first = np.cumsum((0, *sizes))
-        parts = [_normalise(weighted[lo:hi], (hi - lo,)) for lo, hi in zip(first[:-1], first[1:])]
-        return np.vstack([p[0] for p in parts]), np.vstack([p[1] for p in parts])
-    w = weighted.reshape(len(sizes), sizes[0], weighted.shape[1])  # (S, K, N), a view
-    top = np.max(w, axis=1)  # (S, N)
-    top[~np.isfinite(top)] = 0.0
-    w -= top[:, None, :]
-    np.exp(w, out=w)
-    total = w.sum(axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        log_dens = np.log(total) + top
-        w /= total[:, None, :]
+    n = weighted.shape[1]
+    log_dens = np.empty((sum(c for _, c in runs), n))
+    row = first = 0
+    for k, count in runs:
+        w = weighted[row: row + k * count].reshape(count, k, n)  # (S, K, N), a view
+        top = np.max(w, axis=1)  # (S, N)
+        top[~np.isfinite(top)] = 0.0
+        w -= top[:, None, :]
+        np.exp(w, out=w)
+        total = w.sum(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = np.log(total, out=log_dens[first: first + count])
+            out += top
+            w /= total[:, None, :]
+        row, first = row + k * count, first + count
     return weighted, log_dens
 
 
@@ -322,16 +330,22 @@ def weighted_moments(
 
 def _moments(x: np.ndarray, resp: np.ndarray, reg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`weighted_moments` with the regulariser ``reg`` (D,) already checked."""
-    cumulated = resp.sum(axis=0)
+    return _moments_kn(x, np.ascontiguousarray(x.T), resp.T, reg)
+
+
+def _moments_kn(x: np.ndarray, xt: np.ndarray, resp_kn: np.ndarray,
+                reg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_moments` from ``x`` (N, D), ``xt`` its transpose (D, N) and ``resp_kn`` (K, N)."""
+    cumulated = resp_kn.sum(axis=1)
     if (cumulated <= _empty_threshold(x.shape[0])).any():
         k = int(np.argmin(cumulated))
         raise NumericalError(
-            f"component {k + 1} of {resp.shape[1]} lost all its datapoints during EM: "
+            f"component {k + 1} of {resp_kn.shape[0]} lost all its datapoints during EM: "
             "the data do not support that many components; use fewer (--components)"
         )
-    means = (resp.T @ x) / cumulated[:, None]
-    covs = scatter(x, resp, means, cumulated)
-    covs.reshape(resp.shape[1], -1)[:, :: x.shape[1] + 1] += reg
+    means = np.einsum("kn,dn->kd", resp_kn, xt) / cumulated[:, None]
+    covs = _scatter_kn(xt, resp_kn, means, cumulated)
+    covs.reshape(resp_kn.shape[0], -1)[:, :: x.shape[1] + 1] += reg
     return cumulated, means, covs
 
 
@@ -349,8 +363,13 @@ def scatter(x: np.ndarray, resp: np.ndarray, means: np.ndarray, weights: np.ndar
     -------
     ndarray, shape (K, D, D)
     """
-    diff = np.ascontiguousarray(x.T)[None, :, :] - means[:, :, None]  # (K, D, N), rows along N
-    weighted = diff * resp.T[:, None, :]
+    return _scatter_kn(np.ascontiguousarray(x.T), resp.T, means, weights)
+
+
+def _scatter_kn(xt: np.ndarray, resp_kn: np.ndarray, means: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """:func:`scatter` from ``xt`` (D, N) and ``resp_kn`` (K, N)."""
+    diff = xt[None, :, :] - means[:, :, None]  # (K, D, N), rows along N
+    weighted = diff * resp_kn[:, None, :]
     out = np.matmul(weighted, diff.transpose(0, 2, 1))
     out /= weights[:, None, None]
     return out
@@ -522,89 +541,111 @@ class BatchMStep:
         return replace(gmm, cumulated_posteriors=resp.sum(axis=0))
 
 
-@dataclass(frozen=True)
-class _Starts:
+class _Batch:
     """EM runs from several starts advanced together: their components side by side.
 
-    ``gmm`` holds the components of every active start one after the other
-    (priors summing to one within each start), ``sizes`` their number per
-    start, ``ids`` the index of each start in the caller's list and ``resp``
-    (N, sum of K) the responsibilities of the last E-step, in the same columns.
+    ``priors`` (C,), ``means`` (C, D), ``covs`` (C, D, D) and ``post`` (C,) hold the
+    components of every active start one after the other (C the sum of their K), ``sizes``
+    their number per start, ``ids`` each start's index in the caller's list and ``resp``
+    (C, N) the responsibilities of the last E-step, in the same rows. Plain arrays rather
+    than a :class:`GMM` (whose checks cost more than a small iteration): the loop changes
+    them in place of building new objects.
     """
 
-    gmm: GMM
-    sizes: tuple[int, ...]
-    ids: tuple[int, ...]
-    resp: np.ndarray | None = None
+    __slots__ = ("priors", "means", "covs", "post", "sizes", "ids", "resp", "log_dens", "first", "runs")
+
+    def __init__(self, priors, means, covs, post, sizes, ids, resp=None) -> None:
+        self.priors, self.means, self.covs, self.post = priors, means, covs, post
+        self.sizes, self.ids, self.resp, self.log_dens = tuple(sizes), tuple(ids), resp, None
+        self.first = np.cumsum((0, *self.sizes)).tolist()
+        self.runs = [(k, len(list(g))) for k, g in groupby(self.sizes)]
 
     @staticmethod
-    def of(gmms: list[GMM], ids: list[int], resp: list[np.ndarray] | None = None) -> _Starts:
-        """The starts ``gmms`` (numbered ``ids``, with their responsibilities ``resp``) side by side."""
-        fields = ("priors", "means", "covariances", "cumulated_posteriors")
-        return _Starts(GMM(*(np.concatenate([getattr(g, f) for g in gmms]) for f in fields)),
-                       tuple(g.n_components for g in gmms), tuple(ids),
-                       None if resp is None else np.hstack(resp))
+    def of(gmms: list[GMM], ids: list[int]) -> _Batch:
+        """The starts ``gmms``, numbered ``ids``, side by side."""
+        return _Batch(*(np.concatenate([getattr(g, f) for g in gmms])
+                        for f in ("priors", "means", "covariances", "cumulated_posteriors")),
+                      [g.n_components for g in gmms], ids)
 
-    def bounds(self, i: int) -> slice:
-        """The columns of the i-th active start."""
-        lo = sum(self.sizes[:i])
-        return slice(lo, lo + self.sizes[i])
+    def rows(self, i: int) -> slice:
+        """The rows (components) of the i-th active start."""
+        return slice(self.first[i], self.first[i + 1])
 
     def start(self, i: int) -> GMM:
         """The i-th active start's own GMM."""
-        b, g = self.bounds(i), self.gmm
-        return GMM(g.priors[b], g.means[b], g.covariances[b], g.cumulated_posteriors[b])
+        b = self.rows(i)
+        return GMM(self.priors[b], self.means[b], self.covs[b], self.post[b])
 
-    def keep(self, keep: list[int]) -> _Starts:
+    def keep(self, keep: list[int]) -> _Batch:
         """Only the active starts at positions ``keep`` (none: an empty batch, ``ids == ()``)."""
-        if not keep:
-            return replace(self, sizes=(), ids=(), resp=None)
-        resp = None if self.resp is None else [self.resp[:, self.bounds(i)] for i in keep]
-        return _Starts.of([self.start(i) for i in keep], [self.ids[i] for i in keep], resp)
+        rows = np.concatenate([np.arange(self.first[i], self.first[i + 1]) for i in keep]) if keep \
+            else np.zeros(0, dtype=int)
+        return _Batch(self.priors[rows], self.means[rows], self.covs[rows], self.post[rows],
+                      [self.sizes[i] for i in keep], [self.ids[i] for i in keep],
+                      None if self.resp is None else self.resp[rows])
 
 
-def _stacked_e_step(x: np.ndarray, starts: _Starts) -> tuple[_Starts, np.ndarray]:
+def _batch_e_step(xt: np.ndarray, b: _Batch) -> np.ndarray:
     """The E-step (:func:`posteriors`) of every active start, all components at once.
 
-    Returns ``starts`` with their responsibilities (each row summing to one
-    within a start) and ``log_dens``, shape (S, N), log p(xi_j) under each.
+    Sets ``b.resp`` (each column summing to one within a start) and
+    ``b.log_dens``, log p(xi_j) under each start, shape (S, N).
     """
-    resp, log_dens = _normalise(_log_weighted_kn(starts.gmm, x), starts.sizes)
-    return replace(starts, resp=resp.T), log_dens
+    w = _log_gaussian_t(xt, b.means, b.covs)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w += np.log(b.priors)[:, None]
+        b.resp, b.log_dens = _normalise(w, b.runs)
 
 
-def _guarded(fn, starts: _Starts, results: list) -> tuple[_Starts, object]:
-    """``fn(starts) -> (starts, extra)``, setting aside the starts that make it raise NumericalError.
+def _batch_m_step(x: np.ndarray, xt: np.ndarray, b: _Batch, step: MStep) -> None:
+    """The M-step of every active start: the batch one for all at once, a custom one for one start."""
+    if not isinstance(step, BatchMStep):
+        g = step.step(x, b.resp.T)
+        b.priors, b.means, b.covs, b.post = g.priors, g.means, g.covariances, g.cumulated_posteriors
+        return
+    cumulated, means, covs = _moments_kn(x, xt, b.resp, step.reg_covar)
+    priors = cumulated / x.shape[0]
+    if not (np.isfinite(cumulated).all() and np.isfinite(covs).all()):
+        GMM(priors, means, covs, cumulated)  # raises the NumericalError that names what is not finite
+    b.priors, b.means, b.covs, b.post = priors, means, covs, cumulated
+
+
+def _guarded(fn, b: _Batch, results: list, single: bool) -> _Batch:
+    """``fn(b)`` (which updates ``b``), setting aside the starts that make it raise NumericalError.
 
     Each start is then tried alone: a failing one gets its error in
     ``results`` (the error a run from it alone raises) and leaves the batch,
-    and ``fn`` runs again on the others. A single start's error propagates.
+    and ``fn`` runs again on the others. With ``single`` (the caller gave one
+    start) the error propagates.
     """
     try:
-        return fn(starts)
+        fn(b)
+        return b
     except NumericalError:
-        if len(starts.ids) == 1:
+        if single:
             raise
     ok = []
-    for i, s in enumerate(starts.ids):
+    for i, s in enumerate(b.ids):
         try:
-            fn(starts.keep([i]))
+            fn(b.keep([i]))
             ok.append(i)
         except NumericalError as exc:
             results[s] = exc
-    return fn(starts.keep(ok)) if ok else (starts.keep([]), None)
+    b = b.keep(ok)
+    if ok:
+        fn(b)
+    return b
 
 
-def _drop_empty(starts: _Starts, results: list) -> _Starts:
+def _drop_empty(b: _Batch, results: list) -> _Batch:
     """The starts without the components that explain no datapoint, with a warning each."""
-    resp = starts.resp
-    keep = resp.sum(axis=0) > _empty_threshold(resp.shape[0])
+    keep = b.resp.sum(axis=1) > _empty_threshold(b.resp.shape[1])
     if keep.all():
-        return starts
+        return b
     gmms, parts = [], []
-    for i, s in enumerate(starts.ids):
-        b = starts.bounds(i)
-        part, kept, g = resp[:, b], keep[b], starts.start(i)
+    for i, s in enumerate(b.ids):
+        rows = b.rows(i)
+        part, kept, g = b.resp[rows].T, keep[rows], b.start(i)
         if not kept.all():
             lost = [int(k) for k in np.flatnonzero(~kept)]
             warnings.warn(
@@ -616,24 +657,34 @@ def _drop_empty(starts: _Starts, results: list) -> _Starts:
             part = part[:, kept] / part[:, kept].sum(axis=1, keepdims=True)
             g = GMM(g.priors[kept], g.means[kept], g.covariances[kept], g.cumulated_posteriors[kept])
         gmms.append(g)
-        parts.append(part)
-    return _Starts.of(gmms, list(starts.ids), parts)
+        parts.append(part.T)
+    out = _Batch.of(gmms, list(b.ids))
+    out.resp = np.vstack(parts)
+    return out
 
 
-def _record(starts: _Starts, log_dens: np.ndarray, results: list, it: int, tol: float,
-            step: MStep) -> _Starts:
-    """Append each start's L; the starts that meet :func:`has_converged` are finished and leave."""
-    going = []
-    for i, (s, ll) in enumerate(zip(starts.ids, log_dens.mean(axis=1))):
-        res = results[s]
-        res.log_likelihoods.append(float(ll))
-        res.n_iter = it
-        if it > 0 and has_converged(res.log_likelihoods[-2], res.log_likelihoods[-1], tol):
-            res.converged = True
-            res.gmm = step.finish(starts.start(i), starts.resp[:, starts.bounds(i)])
-        else:
-            going.append(i)
-    return starts if len(going) == len(starts.ids) else starts.keep(going)
+def _record(b: _Batch, hist: np.ndarray, it: int, tol: float) -> list[int]:
+    """Write each active start's L at iteration ``it``; the positions of those that meet :func:`has_converged`.
+
+    The test is :func:`has_converged` on every start at once (the same float operations).
+    """
+    ids = list(b.ids)
+    current = b.log_dens.mean(axis=1)
+    hist[ids, it] = current
+    if it == 0:
+        return []
+    previous = hist[ids, it - 1]
+    return np.flatnonzero(np.abs(current - previous) <= tol * np.maximum(np.abs(previous), 1.0)).tolist()
+
+
+def _finish(b: _Batch, positions: list[int], results: list, hist: np.ndarray, it: int, step: MStep,
+            converged: bool) -> None:
+    """Fill the results of the active starts at ``positions``, stopped at iteration ``it``."""
+    for i in positions:
+        res = results[b.ids[i]]
+        res.log_likelihoods = hist[b.ids[i], : it + 1].tolist()
+        res.n_iter, res.converged = it, converged
+        res.gmm = step.finish(b.start(i), b.resp[b.rows(i)].T)
 
 
 def em_starts(
@@ -651,9 +702,10 @@ def em_starts(
     Each start's run is the one :func:`em` makes from it alone (the same
     iterations and stop, up to float round-off), but the E-steps and
     M-steps of the starts still running are computed together, their
-    components side by side, so that the fixed cost of an iteration is paid
-    once for all. A start stops when it meets :func:`has_converged` (the
-    others go on) or at ``max_iter``, with a :class:`ConvergenceWarning`.
+    components side by side (starts of different K too), so that the fixed
+    cost of an iteration is paid once for all. A start stops when it meets
+    :func:`has_converged` (the others go on) or at ``max_iter``, with a
+    :class:`ConvergenceWarning`.
 
     Parameters
     ----------
@@ -667,31 +719,38 @@ def em_starts(
     -------
     list of EMResult or NumericalError
         Per start, its result or the error that stopped it (a collapsed
-        component), the one :func:`em` raises from it.
+        component), the one :func:`em` raises from it; with a single start,
+        that error is raised.
     """
     x = np.asarray(x, dtype=float)
     if m_step is not None and len(inits) != 1:
         raise DataError("a custom M-step runs one start at a time")
     step = BatchMStep(reg_diagonal(reg_covar, x.shape[1])) if m_step is None else m_step
+    xt, single = np.ascontiguousarray(x.T), len(inits) == 1
     results: list = [EMResult(gmm=g) for g in inits]
-    starts, log_dens = _guarded(lambda s: _stacked_e_step(x, s), _Starts.of(inits, list(range(len(inits)))),
-                                results)
-    starts = _record(starts, log_dens, results, 0, tol, step) if starts.ids else starts
-    for it in range(1, max_iter + 1):
-        if not starts.ids:
+    hist = np.empty((len(inits), max_iter + 1))
+    b = _Batch.of(inits, list(range(len(inits))))
+    for it in range(max_iter + 1):
+        if it > 0:
+            if drop_empty:
+                b = _drop_empty(b, results)
+            b = _guarded(lambda s: _batch_m_step(x, xt, s, step), b, results, single)
+        if b.ids:
+            b = _guarded(lambda s: _batch_e_step(xt, s), b, results, single)
+        if not b.ids:
             break
-        if drop_empty:
-            starts = _drop_empty(starts, results)
-        starts, _ = _guarded(lambda s: (replace(s, gmm=step.step(x, s.resp)), None), starts, results)
-        if starts.ids:
-            starts, log_dens = _guarded(lambda s: _stacked_e_step(x, s), starts, results)
-        starts = _record(starts, log_dens, results, it, tol, step) if starts.ids else starts
-    for i, s in enumerate(starts.ids):  # the starts still running reached max_iter
-        h = results[s].log_likelihoods
+        done = _record(b, hist, it, tol)
+        if done:
+            _finish(b, done, results, hist, it, step, True)
+            b = b.keep(sorted(set(range(len(b.ids))) - set(done)))
+        if not b.ids:
+            break
+    for s in b.ids:  # the starts still running reached max_iter
+        h = hist[s]
         warnings.warn(f"{step.label} did not converge in {max_iter} iterations "
-                      f"(last change {h[-1] - h[-2]:.3g}); raise --max-iter or --tol",
+                      f"(last change {h[max_iter] - h[max_iter - 1]:.3g}); raise --max-iter or --tol",
                       ConvergenceWarning, stacklevel=3)
-        results[s].gmm = step.finish(starts.start(i), starts.resp[:, starts.bounds(i)])
+    _finish(b, list(range(len(b.ids))), results, hist, max_iter, step, False)
     return results
 
 
@@ -948,6 +1007,19 @@ def fit_gmm(
     NumericalError
         When the components collapse from every start.
     """
+    runs = _kmeans_starts(x, n_components, seed, reg_covar, n_init)
+    return _best_start(_run_starts(x, [runs], reg_covar=reg_covar, tol=tol, max_iter=max_iter)[0])
+
+
+def _kmeans_starts(x: np.ndarray, n_components: int, seed: int, reg_covar: float | np.ndarray,
+                   n_init: int) -> list[GMM | NumericalError]:
+    """The ``n_init`` k-means starts of :func:`fit_gmm` (a NumericalError for one that collapsed).
+
+    Raises
+    ------
+    DataError
+        When N is smaller than the number of free parameters, or n_init < 1.
+    """
     n, d = x.shape
     n_par = n_parameters(n_components, d)
     if n < n_par:
@@ -965,15 +1037,23 @@ def fit_gmm(
             runs.append(kmeans_init(x, n_components, rng, reg_covar))
         except NumericalError as exc:
             runs.append(exc)
-    inits = [i for i, r in enumerate(runs) if isinstance(r, GMM)]
+    return runs
+
+
+def _run_starts(x: np.ndarray, groups: list[list], **em_kw) -> list[list]:
+    """EM from every start of every group (list of GMM or NumericalError) in one :func:`em_starts` call.
+
+    Returns the groups with each GMM start replaced by its EMResult or NumericalError.
+    """
+    where = [(g, i) for g, runs in enumerate(groups) for i, r in enumerate(runs) if isinstance(r, GMM)]
     try:
-        done = em_starts(x, [runs[i] for i in inits], reg_covar=reg_covar, tol=tol,
-                         max_iter=max_iter) if inits else []
+        done = em_starts(x, [groups[g][i] for g, i in where], **em_kw) if where else []
     except NumericalError as exc:  # a single start raises its error
         done = [exc]
-    for i, r in zip(inits, done):
-        runs[i] = r
-    return _best_start(runs)
+    out = [list(runs) for runs in groups]
+    for (g, i), r in zip(where, done):
+        out[g][i] = r
+    return out
 
 
 def _best_start(runs: list[EMResult | NumericalError]) -> EMResult:
@@ -994,10 +1074,30 @@ def _best_start(runs: list[EMResult | NumericalError]) -> EMResult:
     return best
 
 
-def _fit_candidate(x: np.ndarray, k: int, fit_kw: dict) -> EMResult:
+def _fit_candidates(x: np.ndarray, ks, fit_kw: dict) -> list[EMResult | DataError | NumericalError]:
+    """:func:`fit_gmm` for each K of ``ks``, or the error that K gives, with all their starts in one EM loop.
+
+    Each K's result is the one :func:`fit_gmm` gives for it alone: the same
+    k-means starts (each K's from its own generator seeded with ``seed``)
+    and the same EM runs, computed side by side (:func:`em_starts`).
+    """
+    em_kw = {k: fit_kw[k] for k in ("reg_covar", "tol", "max_iter")}
+    runs: list = []
+    for k in ks:
+        try:
+            runs.append(_kmeans_starts(x, k, fit_kw["seed"], fit_kw["reg_covar"], fit_kw["n_init"]))
+        except (DataError, NumericalError) as exc:
+            runs.append(exc)
+    todo = [i for i, r in enumerate(runs) if isinstance(r, list)]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        return fit_gmm(x, k, **fit_kw)
+        done = _run_starts(x, [runs[i] for i in todo], **em_kw)
+    for i, group in zip(todo, done):
+        try:
+            runs[i] = _best_start(group)
+        except NumericalError as exc:
+            runs[i] = exc
+    return runs
 
 
 def select_by_bic(
@@ -1038,29 +1138,27 @@ def select_by_bic(
     best: EMResult | None = None
     best_bic = np.inf
 
-    def attempt(k: int) -> None:
+    def attempt(k: int, fitted: EMResult | Exception) -> None:
         nonlocal best, best_bic
-        try:
-            res = _fit_candidate(x, k, fit_kw)
-        except (DataError, NumericalError) as exc:
-            skipped[k] = str(exc)
+        if isinstance(fitted, Exception):
+            skipped[k] = str(fitted)
             return
-        score = bic(res.gmm, x)
+        score = bic(fitted.gmm, x)
         ks.append(k)
         bics.append(score)
-        lls.append(res.log_likelihoods[-1])
+        lls.append(fitted.log_likelihoods[-1])
         if score < best_bic:
-            best, best_bic = res, score
+            best, best_bic = fitted, score
 
-    for k in range(kmin, kmax + 1):
-        attempt(k)
+    for k, fitted in zip(range(kmin, kmax + 1), _fit_candidates(x, range(kmin, kmax + 1), fit_kw)):
+        attempt(k, fitted)
     if best is None:
         first = next(iter(skipped.values()), "empty range")
         raise DataError(f"no number of components in {kmin}..{kmax} could be fitted: {first}")
     limit = max_supported_components(x.shape[0], x.shape[1])
     k = kmax + 1
     while widen and best.gmm.n_components == max(ks) and ks[-1] == max(ks) and k <= limit:
-        attempt(k)
+        attempt(k, _fit_candidates(x, [k], fit_kw)[0])
         k += 1
     sel = Selection(result=best, ks=ks, bics=bics, log_likelihoods=lls, skipped=skipped, kmax=kmax)
     if sel.at_edge:

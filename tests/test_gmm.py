@@ -250,13 +250,35 @@ def test_starts_run_together_equal_each_run_alone():
         except NumericalError as exc:
             assert isinstance(got, NumericalError) and str(got) == str(exc)
             continue
+        # Every operation is per component (no product mixes the rows of two starts): bit for bit.
         assert got.n_iter == alone.n_iter and got.converged == alone.converged
-        np.testing.assert_allclose(got.log_likelihoods, alone.log_likelihoods, rtol=1e-12)
-        np.testing.assert_allclose(got.gmm.means, alone.gmm.means, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(got.gmm.covariances, alone.gmm.covariances, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(got.gmm.cumulated_posteriors, alone.gmm.cumulated_posteriors, rtol=1e-10)
+        assert got.log_likelihoods == alone.log_likelihoods
+        np.testing.assert_array_equal(got.gmm.means, alone.gmm.means)
+        np.testing.assert_array_equal(got.gmm.covariances, alone.gmm.covariances)
+        np.testing.assert_array_equal(got.gmm.cumulated_posteriors, alone.gmm.cumulated_posteriors)
     assert isinstance(together[2], NumericalError) and "lost all its datapoints" in str(together[2])
     assert len({r.n_iter for r in together if not isinstance(r, NumericalError)}) > 1  # they stop apart
+
+
+def test_bic_candidates_run_together_equal_each_k_fitted_alone():
+    """select_by_bic runs every K's starts in one EM loop: each K is fit_gmm's for it alone, bit for bit."""
+    rng = np.random.default_rng(14)
+    x, *_ = _known_mixture(rng, n_per=40)
+    x = np.vstack([x, x[:3]])  # duplicated points: some starts of the large K collapse
+    sel = select_by_bic(x, 7, seed=3, reg_covar=1e-9, n_init=4, widen=False)
+    for k in range(1, 8):
+        try:
+            alone = fit_gmm(x, k, seed=3, reg_covar=1e-9, n_init=4)
+        except NumericalError as exc:
+            assert sel.skipped[k] == str(exc)
+            continue
+        i = sel.ks.index(k)
+        assert sel.bics[i] == bic(alone.gmm, x)
+        assert sel.log_likelihoods[i] == alone.log_likelihoods[-1]
+        if k == sel.chosen:
+            np.testing.assert_array_equal(sel.result.gmm.covariances, alone.gmm.covariances)
+            assert sel.result.start_log_likelihoods == alone.start_log_likelihoods
+    assert sel.ks == sorted(sel.ks) and len(sel.ks) + len(sel.skipped) == 7
 
 
 def test_convergence_warning_when_max_iter_reached():
