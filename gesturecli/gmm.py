@@ -184,16 +184,53 @@ def log_gaussian(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> n
 
 def _log_gaussian_kn(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> np.ndarray:
     """:func:`log_gaussian` as a (K, N) array: reductions over K then run along rows."""
-    return _log_gaussian_t(np.ascontiguousarray(x.T), means, covariances)
+    return _log_gaussian_diff(_deviations(_augmented(x), means), covariances)
 
 
-def _log_gaussian_t(xt: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> np.ndarray:
-    """:func:`_log_gaussian_kn` from the data transposed, ``xt`` shape (D, N), C-contiguous."""
+def _augmented(x: np.ndarray) -> np.ndarray:
+    """``[x^T; 1]``, shape (D + 1, N), C-contiguous: the data as :func:`_deviations` takes them."""
+    out = np.empty((x.shape[1] + 1, x.shape[0]))
+    out[:-1] = x.T
+    out[-1] = 1.0
+    return out
+
+
+def _deviations(xt1: np.ndarray, means: np.ndarray) -> np.ndarray:
+    """``xi_j - mu_k`` for every component and point, shape (K, D, N), from ``xt1`` = :func:`_augmented`.
+
+    The matrix products ``[I | -mu_k] [xi_j; 1]``: every entry is
+    ``1 x xi_jd + (-mu_kd) x 1`` plus exact zeros, so it is the subtraction
+    ``xi_jd - mu_kd`` rounded once, bit for bit, without numpy's slow
+    broadcasting of the K D means along N.
+    """
     n_comp, n_dims = means.shape
+    a = np.zeros((n_comp, n_dims, n_dims + 1))
+    a[:, :, :n_dims] = np.eye(n_dims)
+    np.negative(means, out=a[:, :, n_dims])
+    return np.matmul(a, xt1)  # one small product per component: OpenBLAS never starts its threads
+
+
+def _inverse_lower(chol: np.ndarray) -> np.ndarray:
+    """Inverses of lower triangular matrices by forward substitution, one row at a time for all K.
+
+    ``chol`` shape (K, D, D) with a non-zero diagonal; returns (K, D, D),
+    lower triangular. D is small (time plus a few latent dimensions): D
+    vectorised steps cost less than K separate LAPACK calls.
+    """
+    n_dims = chol.shape[1]
+    inv = np.zeros_like(chol)
+    diag = 1.0 / np.diagonal(chol, axis1=1, axis2=2)  # (K, D)
+    inv[:, range(n_dims), range(n_dims)] = diag
+    for i in range(1, n_dims):
+        inv[:, i, :i] = np.einsum("kj,kjm->km", chol[:, i, :i], inv[:, :i, :i]) * -diag[:, i:i + 1]
+    return inv
+
+
+def _log_gaussian_diff(diff: np.ndarray, covariances: np.ndarray) -> np.ndarray:
+    """:func:`_log_gaussian_kn` from the deviations ``diff`` (K, D, N) of :func:`_deviations`."""
+    n_dims = diff.shape[1]
     chol = cholesky_factors(covariances)
-    inv_l = np.linalg.inv(chol)  # (K, D, D), lower triangular
-    z = np.matmul(inv_l, xt)  # (K, D, N): L_k^-1 x_j, one product per component
-    z -= np.matmul(inv_l, means[:, :, None])
+    z = np.matmul(_inverse_lower(chol), diff)  # (K, D, N): L_k^-1 (x_j - mu_k), one product per k
     maha = np.einsum("kdn,kdn->kn", z, z)  # sum over D of the squares, in order: as z*z summed
     log_det = 2.0 * np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=1)
     maha += (n_dims * _LOG_2PI + log_det)[:, None]
@@ -330,23 +367,28 @@ def weighted_moments(
 
 def _moments(x: np.ndarray, resp: np.ndarray, reg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`weighted_moments` with the regulariser ``reg`` (D,) already checked."""
-    return _moments_kn(x, np.ascontiguousarray(x.T), resp.T, reg)
+    return _moments_kn(_augmented(x), resp.T, reg)[:3]
 
 
-def _moments_kn(x: np.ndarray, xt: np.ndarray, resp_kn: np.ndarray,
-                reg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_moments` from ``x`` (N, D), ``xt`` its transpose (D, N) and ``resp_kn`` (K, N)."""
+def _moments_kn(xt1: np.ndarray, resp_kn: np.ndarray,
+                reg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_moments` from ``xt1`` (:func:`_augmented`) and ``resp_kn`` (K, N), with the deviations.
+
+    Returns E_k, means, covariances and ``xi_j - mu_k`` (K, D, N) for the new means.
+    """
+    n_dims = xt1.shape[0] - 1
     cumulated = resp_kn.sum(axis=1)
-    if (cumulated <= _empty_threshold(x.shape[0])).any():
+    if (cumulated <= _empty_threshold(resp_kn.shape[1])).any():
         k = int(np.argmin(cumulated))
         raise NumericalError(
             f"component {k + 1} of {resp_kn.shape[0]} lost all its datapoints during EM: "
             "the data do not support that many components; use fewer (--components)"
         )
-    means = np.einsum("kn,dn->kd", resp_kn, xt) / cumulated[:, None]
-    covs = _scatter_kn(xt, resp_kn, means, cumulated)
-    covs.reshape(resp_kn.shape[0], -1)[:, :: x.shape[1] + 1] += reg
-    return cumulated, means, covs
+    means = np.einsum("kn,dn->kd", resp_kn, xt1[:n_dims]) / cumulated[:, None]
+    diff = _deviations(xt1, means)
+    covs = _scatter_diff(diff, resp_kn, cumulated)
+    covs.reshape(resp_kn.shape[0], -1)[:, :: n_dims + 1] += reg
+    return cumulated, means, covs, diff
 
 
 def scatter(x: np.ndarray, resp: np.ndarray, means: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -363,12 +405,11 @@ def scatter(x: np.ndarray, resp: np.ndarray, means: np.ndarray, weights: np.ndar
     -------
     ndarray, shape (K, D, D)
     """
-    return _scatter_kn(np.ascontiguousarray(x.T), resp.T, means, weights)
+    return _scatter_diff(_deviations(_augmented(x), means), resp.T, weights)
 
 
-def _scatter_kn(xt: np.ndarray, resp_kn: np.ndarray, means: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """:func:`scatter` from ``xt`` (D, N) and ``resp_kn`` (K, N)."""
-    diff = xt[None, :, :] - means[:, :, None]  # (K, D, N), rows along N
+def _scatter_diff(diff: np.ndarray, resp_kn: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """:func:`scatter` from the deviations ``diff`` (K, D, N) and ``resp_kn`` (K, N)."""
     weighted = diff * resp_kn[:, None, :]
     out = np.matmul(weighted, diff.transpose(0, 2, 1))
     out /= weights[:, None, None]
@@ -552,11 +593,13 @@ class _Batch:
     them in place of building new objects.
     """
 
-    __slots__ = ("priors", "means", "covs", "post", "sizes", "ids", "resp", "log_dens", "first", "runs")
+    __slots__ = ("priors", "means", "covs", "post", "sizes", "ids", "resp", "log_dens", "diff", "first",
+                 "runs")
 
     def __init__(self, priors, means, covs, post, sizes, ids, resp=None) -> None:
         self.priors, self.means, self.covs, self.post = priors, means, covs, post
         self.sizes, self.ids, self.resp, self.log_dens = tuple(sizes), tuple(ids), resp, None
+        self.diff = None  # xi_j - mu_k (K, D, N) for the current means, when the M-step left them
         self.first = np.cumsum((0, *self.sizes)).tolist()
         self.runs = [(k, len(list(g))) for k, g in groupby(self.sizes)]
 
@@ -585,29 +628,31 @@ class _Batch:
                       None if self.resp is None else self.resp[rows])
 
 
-def _batch_e_step(xt: np.ndarray, b: _Batch) -> np.ndarray:
+def _batch_e_step(xt1: np.ndarray, b: _Batch) -> None:
     """The E-step (:func:`posteriors`) of every active start, all components at once.
 
     Sets ``b.resp`` (each column summing to one within a start) and
     ``b.log_dens``, log p(xi_j) under each start, shape (S, N).
     """
-    w = _log_gaussian_t(xt, b.means, b.covs)
+    diff = b.diff if b.diff is not None else _deviations(xt1, b.means)
+    w = _log_gaussian_diff(diff, b.covs)
     with np.errstate(divide="ignore", invalid="ignore"):
         w += np.log(b.priors)[:, None]
         b.resp, b.log_dens = _normalise(w, b.runs)
 
 
-def _batch_m_step(x: np.ndarray, xt: np.ndarray, b: _Batch, step: MStep) -> None:
+def _batch_m_step(x: np.ndarray, xt1: np.ndarray, b: _Batch, step: MStep) -> None:
     """The M-step of every active start: the batch one for all at once, a custom one for one start."""
     if not isinstance(step, BatchMStep):
         g = step.step(x, b.resp.T)
         b.priors, b.means, b.covs, b.post = g.priors, g.means, g.covariances, g.cumulated_posteriors
+        b.diff = None
         return
-    cumulated, means, covs = _moments_kn(x, xt, b.resp, step.reg_covar)
+    cumulated, means, covs, diff = _moments_kn(xt1, b.resp, step.reg_covar)
     priors = cumulated / x.shape[0]
     if not (np.isfinite(cumulated).all() and np.isfinite(covs).all()):
         GMM(priors, means, covs, cumulated)  # raises the NumericalError that names what is not finite
-    b.priors, b.means, b.covs, b.post = priors, means, covs, cumulated
+    b.priors, b.means, b.covs, b.post, b.diff = priors, means, covs, cumulated, diff
 
 
 def _guarded(fn, b: _Batch, results: list, single: bool) -> _Batch:
@@ -726,7 +771,7 @@ def em_starts(
     if m_step is not None and len(inits) != 1:
         raise DataError("a custom M-step runs one start at a time")
     step = BatchMStep(reg_diagonal(reg_covar, x.shape[1])) if m_step is None else m_step
-    xt, single = np.ascontiguousarray(x.T), len(inits) == 1
+    xt1, single = _augmented(x), len(inits) == 1
     results: list = [EMResult(gmm=g) for g in inits]
     hist = np.empty((len(inits), max_iter + 1))
     b = _Batch.of(inits, list(range(len(inits))))
@@ -734,9 +779,9 @@ def em_starts(
         if it > 0:
             if drop_empty:
                 b = _drop_empty(b, results)
-            b = _guarded(lambda s: _batch_m_step(x, xt, s, step), b, results, single)
+            b = _guarded(lambda s: _batch_m_step(x, xt1, s, step), b, results, single)
         if b.ids:
-            b = _guarded(lambda s: _batch_e_step(xt, s), b, results, single)
+            b = _guarded(lambda s: _batch_e_step(xt1, s), b, results, single)
         if not b.ids:
             break
         done = _record(b, hist, it, tol)
