@@ -36,6 +36,12 @@ _LOG_2PI = np.log(2.0 * np.pi)
 _EPS = float(np.finfo(float).eps)
 #: Relative difference of final log-likelihoods below which two k-means starts are a tie.
 _TIE = 1e-12
+#: ``log(pi_k N_k) - max_i log(pi_i N_i)`` below which a responsibility is taken as 0 (exp < 1e-260).
+#: The sums it enters (over components, which include exp(0) = 1, and the M-step's over points,
+#: at least the empty-component threshold) are the same to the last bit; without it, exp and every
+#: product of the responsibilities take the processor's slow path for subnormal numbers
+#: (below 2.2e-308), up to a hundred times slower.
+_FAR = -600.0
 
 
 class ConvergenceWarning(UserWarning):
@@ -118,8 +124,13 @@ def logsumexp(a: np.ndarray, axis: int = -1) -> np.ndarray:
     """
     amax = np.max(a, axis=axis, keepdims=True)
     amax = np.where(np.isfinite(amax), amax, 0.0)
+    shifted = a - amax
+    far = shifted < _FAR  # exp below 1e-260 beside exp(0) = 1: 0 gives the same sum, and fast
+    np.maximum(shifted, _FAR, out=shifted)
+    np.exp(shifted, out=shifted)
+    np.copyto(shifted, 0.0, where=far)
     with np.errstate(divide="ignore"):
-        out = np.log(np.sum(np.exp(a - amax), axis=axis, keepdims=True)) + amax
+        out = np.log(np.sum(shifted, axis=axis, keepdims=True)) + amax
     return np.squeeze(out, axis=axis)
 
 
@@ -324,7 +335,10 @@ def _normalise(weighted: np.ndarray, runs: list[tuple[int, int]]) -> tuple[np.nd
         top = np.max(w, axis=1)  # (S, N)
         top[~np.isfinite(top)] = 0.0
         w -= top[:, None, :]
+        far = w < _FAR
+        np.maximum(w, _FAR, out=w)
         np.exp(w, out=w)
+        np.copyto(w, 0.0, where=far)
         total = w.sum(axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
             out = np.log(total, out=log_dens[first: first + count])
