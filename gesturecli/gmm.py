@@ -887,13 +887,60 @@ def kmeans(
     ndarray of int, shape (N,)
         Cluster label of each point; every cluster is non-empty.
     """
+    return kmeans_starts(x, n_clusters, rng, 1, max_iter)[0]
+
+
+def kmeans_starts(x: np.ndarray, n_clusters: int, rng: np.random.Generator, n_starts: int,
+                  max_iter: int = 100) -> np.ndarray:
+    """:func:`kmeans` ``n_starts`` times from one generator, the Lloyd iterations of all at once.
+
+    Start i is the clustering :func:`kmeans` gives from ``rng`` after the
+    starts before it: the seedings draw from ``rng`` one after the other
+    (the Lloyd iterations draw nothing), then every start iterates side by
+    side until its labels stop changing.
+
+    Returns
+    -------
+    ndarray of int, shape (n_starts, N)
+    """
     n = x.shape[0]
     if n_clusters > n:
         raise DataError(f"cannot make {n_clusters} clusters from {n} points")
     scale = x.std(axis=0)
     scale[scale == 0] = 1.0
     z = (x - x.mean(axis=0)) / scale
-    centres = np.empty((n_clusters, x.shape[1]))
+    centres = np.stack([_kmeans_plus_plus(z, n_clusters, rng) for _ in range(n_starts)])  # (S, C, D)
+    zt = np.ascontiguousarray(z.T)  # (D, N): the distances below reduce over D along rows
+    labels = np.full((n_starts, n), -1)
+    going = np.arange(n_starts)
+    offsets = (np.arange(n_starts) * n_clusters)[:, None]
+    for _ in range(max_iter):
+        dist = ((zt[None, None, :, :] - centres[going][:, :, :, None]) ** 2).sum(axis=2)  # (S, C, N)
+        new_labels = np.argmin(dist, axis=1)
+        counts = np.bincount((new_labels + offsets[: len(going)]).ravel(),
+                             minlength=len(going) * n_clusters).reshape(len(going), n_clusters)
+        for i in np.flatnonzero((counts == 0).any(axis=1)):
+            _reseed_empty(new_labels[i], dist[i], n_clusters)
+        moved = ~(new_labels == labels[going]).all(axis=1)
+        labels[going] = new_labels
+        going, new_labels = going[moved], new_labels[moved]
+        if not going.size:
+            break
+        flat = (new_labels + offsets[: len(going)]).ravel()
+        counts = np.bincount(flat, minlength=len(going) * n_clusters)
+        sums = np.stack([np.bincount(flat, weights=np.tile(zd, len(going)), minlength=counts.size)
+                         for zd in zt], axis=1)
+        centres[going] = (sums / counts[:, None]).reshape(len(going), n_clusters, -1)
+    return labels
+
+
+def _kmeans_plus_plus(z: np.ndarray, n_clusters: int, rng: np.random.Generator) -> np.ndarray:
+    """k-means++ seeding: the first centre at random, each next one drawn by squared distance.
+
+    ``z`` shape (N, D); returns the centres, shape (C, D).
+    """
+    n = z.shape[0]
+    centres = np.empty((n_clusters, z.shape[1]))
     centres[0] = z[rng.integers(n)]
     closest = np.sum((z - centres[0]) ** 2, axis=1)
     for c in range(1, n_clusters):
@@ -904,20 +951,7 @@ def kmeans(
             idx = int(rng.choice(n, p=closest / total))
         centres[c] = z[idx]
         closest = np.minimum(closest, np.sum((z - centres[c]) ** 2, axis=1))
-    zt = np.ascontiguousarray(z.T)  # (D, N): the distances below reduce over D along rows
-    labels = np.full(n, -1)
-    for _ in range(max_iter):
-        dist = ((zt[None, :, :] - centres[:, :, None]) ** 2).sum(axis=1)  # (C, N)
-        new_labels = np.argmin(dist, axis=0)
-        if (np.bincount(new_labels, minlength=n_clusters) == 0).any():
-            _reseed_empty(new_labels, dist, n_clusters)
-        if np.array_equal(new_labels, labels):
-            break
-        labels = new_labels
-        counts = np.bincount(labels, minlength=n_clusters)
-        centres = np.stack([np.bincount(labels, weights=zd, minlength=n_clusters) for zd in zt], axis=1)
-        centres /= counts[:, None]
-    return labels
+    return centres
 
 
 def _reseed_empty(labels: np.ndarray, dist: np.ndarray, n_clusters: int) -> None:
@@ -950,7 +984,12 @@ def kmeans_init(x: np.ndarray, n_components: int, rng: np.random.Generator,
     -------
     GMM
     """
-    labels = kmeans(x, n_components, rng)
+    return _clusters_gmm(x, kmeans(x, n_components, rng), n_components, reg_covar)
+
+
+def _clusters_gmm(x: np.ndarray, labels: np.ndarray, n_components: int,
+                  reg_covar: float | np.ndarray) -> GMM:
+    """The GMM of hard clusters: :func:`kmeans_init` from the labels (N,)."""
     resp = np.zeros((x.shape[0], n_components))
     resp[np.arange(x.shape[0]), labels] = 1.0
     cumulated, means, covs = weighted_moments(x, resp, reg_covar)
@@ -1089,11 +1128,10 @@ def _kmeans_starts(x: np.ndarray, n_components: int, seed: int, reg_covar: float
         )
     if n_init < 1:
         raise DataError(f"--n-init must be at least 1, got {n_init}")
-    rng = np.random.default_rng(seed)
     runs: list = []
-    for _ in range(n_init):
+    for labels in kmeans_starts(x, n_components, np.random.default_rng(seed), n_init):
         try:
-            runs.append(kmeans_init(x, n_components, rng, reg_covar))
+            runs.append(_clusters_gmm(x, labels, n_components, reg_covar))  # kmeans_init's, start by start
         except NumericalError as exc:
             runs.append(exc)
     return runs

@@ -18,6 +18,7 @@ from gesturecli.gmm import (
     fit_gmm,
     kmeans,
     kmeans_init,
+    kmeans_starts,
     log_density,
     log_gaussian,
     logsumexp,
@@ -151,6 +152,52 @@ def test_em_reaches_scikit_learn_log_likelihood():
         # Same start, same algorithm: the same local optimum to 1e-6 nats per point.
         assert ours.log_likelihoods[-1] >= ref_ll - 1e-6
         assert average_log_likelihood(ours.gmm, x) == pytest.approx(ref_ll, abs=1e-5)
+
+
+def _kmeans_one_at_a_time(x, n_clusters, rng, max_iter=100):
+    """The straightforward k-means++ and Lloyd loop, one start at a time (gmm.kmeans before it batched starts)."""
+    n = x.shape[0]
+    scale = x.std(axis=0)
+    scale[scale == 0] = 1.0
+    z = (x - x.mean(axis=0)) / scale
+    centres = np.empty((n_clusters, x.shape[1]))
+    centres[0] = z[rng.integers(n)]
+    closest = np.sum((z - centres[0]) ** 2, axis=1)
+    for c in range(1, n_clusters):
+        total = closest.sum()
+        idx = rng.integers(n) if total <= 0 else int(rng.choice(n, p=closest / total))
+        centres[c] = z[idx]
+        closest = np.minimum(closest, np.sum((z - centres[c]) ** 2, axis=1))
+    zt = np.ascontiguousarray(z.T)
+    labels = np.full(n, -1)
+    for _ in range(max_iter):
+        dist = ((zt[None, :, :] - centres[:, :, None]) ** 2).sum(axis=1)
+        new_labels = np.argmin(dist, axis=0)
+        if (np.bincount(new_labels, minlength=n_clusters) == 0).any():
+            points = np.arange(n)
+            for c in range(n_clusters):
+                if not np.any(new_labels == c):
+                    new_labels[int(np.argmax(dist[new_labels, points]))] = c
+        if np.array_equal(new_labels, labels):
+            break
+        labels = new_labels
+        counts = np.bincount(labels, minlength=n_clusters)
+        centres = np.stack([np.bincount(labels, weights=zd, minlength=n_clusters) for zd in zt], axis=1)
+        centres /= counts[:, None]
+    return labels
+
+
+@pytest.mark.parametrize("n_clusters, max_iter", [(1, 100), (4, 100), (9, 100), (6, 2)])
+def test_kmeans_starts_side_by_side_equal_one_at_a_time(n_clusters, max_iter):
+    """kmeans_starts: start i is the straightforward loop's i-th clustering from the same generator."""
+    rng = np.random.default_rng(16)
+    x, *_ = _known_mixture(rng, n_per=30)
+    x = np.vstack([x, np.repeat(x[:1], 12, axis=0)])  # a heap of duplicates: empty clusters to reseed
+    got = kmeans_starts(x, n_clusters, np.random.default_rng(4), 7, max_iter)
+    ref = np.random.default_rng(4)
+    for labels in got:
+        np.testing.assert_array_equal(labels, _kmeans_one_at_a_time(x, n_clusters, ref, max_iter))
+    assert len({tuple(g) for g in got}) > 1 or n_clusters == 1  # the starts differ
 
 
 def test_kmeans_is_seeded_and_non_empty():
