@@ -42,6 +42,9 @@ _TIE = 1e-12
 #: product of the responsibilities take the processor's slow path for subnormal numbers
 #: (below 2.2e-308), up to a hundred times slower.
 _FAR = -600.0
+#: Largest M N K of a matrix product that OpenBLAS computes on one thread (its default threshold):
+#: larger products are split so that no call wakes threads that then spin on a shared machine.
+_GEMM_SIZE = 4 * 65536
 
 
 class ConvergenceWarning(UserWarning):
@@ -218,7 +221,12 @@ def _deviations(xt1: np.ndarray, means: np.ndarray) -> np.ndarray:
     a = np.zeros((n_comp, n_dims, n_dims + 1))
     a[:, :, :n_dims] = np.eye(n_dims)
     np.negative(means, out=a[:, :, n_dims])
-    return np.matmul(a, xt1)  # one small product per component: OpenBLAS never starts its threads
+    rows, n = a.reshape(n_comp * n_dims, n_dims + 1), xt1.shape[1]
+    out = np.empty((n_comp * n_dims, n))
+    step = max(1, _GEMM_SIZE // ((n_dims + 1) * n))  # rows per product: OpenBLAS stays on one thread
+    for lo in range(0, rows.shape[0], step):
+        np.matmul(rows[lo: lo + step], xt1, out=out[lo: lo + step])
+    return out.reshape(n_comp, n_dims, n)
 
 
 def _inverse_lower(chol: np.ndarray) -> np.ndarray:
@@ -330,22 +338,33 @@ def _normalise(weighted: np.ndarray, runs: list[tuple[int, int]]) -> tuple[np.nd
     n = weighted.shape[1]
     log_dens = np.empty((sum(c for _, c in runs), n))
     row = first = 0
-    for k, count in runs:
-        w = weighted[row: row + k * count].reshape(count, k, n)  # (S, K, N), a view
-        top = np.max(w, axis=1)  # (S, N)
-        top[~np.isfinite(top)] = 0.0
-        w -= top[:, None, :]
-        far = w < _FAR
-        np.maximum(w, _FAR, out=w)
-        np.exp(w, out=w)
-        np.copyto(w, 0.0, where=far)
-        total = w.sum(axis=1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            out = np.log(total, out=log_dens[first: first + count])
-            out += top
-            w /= total[:, None, :]
-        row, first = row + k * count, first + count
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k, count in runs:
+            w = weighted[row: row + k * count].reshape(count, k, n)  # (S, K, N), a view
+            _normalise_run(w, log_dens[first: first + count])
+            row, first = row + k * count, first + count
     return weighted, log_dens
+
+
+def _normalise_run(w: np.ndarray, log_dens: np.ndarray) -> None:
+    """:func:`_normalise` of S mixtures of the same K: ``w`` (S, K, N) in place, ``log_dens`` (S, N) filled."""
+    if w.shape[1] == 1 and np.isfinite(w).all():  # one component: P = 1, log p = log(pi N)
+        log_dens[:] = w[:, 0, :]
+        w.fill(1.0)
+        return
+    top = np.max(w, axis=1)  # (S, N)
+    top[~np.isfinite(top)] = 0.0
+    w -= top[:, None, :]
+    # Terms below exp(-600) beside exp(0) = 1 change no sum: as 0, neither exp nor the M-step's
+    # products take the processor's slow path for subnormal numbers (up to a hundred times slower).
+    far = w < _FAR
+    np.maximum(w, _FAR, out=w)
+    np.exp(w, out=w)
+    np.copyto(w, 0.0, where=far)
+    total = w.sum(axis=1)
+    np.log(total, out=log_dens)
+    log_dens += top
+    w /= total[:, None, :]
 
 
 def weighted_moments(

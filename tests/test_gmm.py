@@ -101,6 +101,26 @@ def test_no_underflow_far_from_every_component():
     assert log_dens[0] == pytest.approx(np.log(0.5) - np.log(2 * np.pi) - 0.5 * 39.0**2, rel=1e-12)
 
 
+def test_far_terms_as_zero_leave_every_sum_unchanged():
+    """Responsibilities below exp(-600) of the largest are 0 (no subnormal arithmetic); the sums are scipy's."""
+    from scipy.special import logsumexp as scipy_logsumexp
+
+    rng = np.random.default_rng(17)
+    means = np.array([[0.0, 0.0], [40.0, 0.0], [0.0, 60.0]])
+    covs = np.array([np.eye(2) * 0.5, np.eye(2), np.eye(2) * 2.0])
+    gmm = GMM(np.array([0.5, 0.3, 0.2]), means, covs, np.array([50.0, 30.0, 20.0]))
+    x = np.vstack([rng.normal(m, 1.0, size=(30, 2)) for m in means])
+    weighted = np.log(gmm.priors) + log_gaussian(x, means, covs)  # (N, K), terms down to about -1800
+    assert (weighted - weighted.max(axis=1, keepdims=True) < -745).any()  # exp would underflow
+    resp, log_dens = posteriors(gmm, x)
+    np.testing.assert_allclose(log_dens, scipy_logsumexp(weighted, axis=1), rtol=1e-15)
+    np.testing.assert_allclose(log_density(gmm, x), log_dens, rtol=1e-15)
+    exact = np.exp(weighted - log_dens[:, None])
+    kept = exact > 1e-250
+    np.testing.assert_allclose(resp[kept], exact[kept], rtol=1e-13)
+    assert np.all(resp[~kept] < 1e-250) and not np.any((resp > 0) & (resp < 2.3e-308))  # no subnormal
+
+
 def test_logsumexp_extremes():
     a = np.array([[-1e4, -1e4], [1e4, 1e4], [-np.inf, -np.inf]])
     out = logsumexp(a, axis=1)
