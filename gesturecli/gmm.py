@@ -45,6 +45,8 @@ _FAR = -600.0
 #: Largest M N K of a matrix product that OpenBLAS computes on one thread (its default threshold):
 #: larger products are split so that no call wakes threads that then spin on a shared machine.
 _GEMM_SIZE = 4 * 65536
+#: Number of points from which :func:`_deviations` subtracts with numpy's broadcasting.
+_LONG_ROWS = 4096
 
 
 class ConvergenceWarning(UserWarning):
@@ -198,7 +200,7 @@ def log_gaussian(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> n
 
 def _log_gaussian_kn(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> np.ndarray:
     """:func:`log_gaussian` as a (K, N) array: reductions over K then run along rows."""
-    return _log_gaussian_diff(_deviations(_augmented(x), means), covariances)
+    return _log_gaussian_t(_augmented(x), means, covariances)
 
 
 def _augmented(x: np.ndarray) -> np.ndarray:
@@ -212,16 +214,20 @@ def _augmented(x: np.ndarray) -> np.ndarray:
 def _deviations(xt1: np.ndarray, means: np.ndarray) -> np.ndarray:
     """``xi_j - mu_k`` for every component and point, shape (K, D, N), from ``xt1`` = :func:`_augmented`.
 
-    The matrix products ``[I | -mu_k] [xi_j; 1]``: every entry is
+    Below :data:`_LONG_ROWS` points, matrix products ``[I | -mu_k] [xi_j; 1]``: every entry is
     ``1 x xi_jd + (-mu_kd) x 1`` plus exact zeros, so it is the subtraction
-    ``xi_jd - mu_kd`` rounded once, bit for bit, without numpy's slow
-    broadcasting of the K D means along N.
+    ``xi_jd - mu_kd`` rounded once, bit for bit, without numpy's broadcasting
+    of the K D means along N, slow when N is short (a call of its inner loop
+    per row).
     """
     n_comp, n_dims = means.shape
+    n = xt1.shape[1]
+    if n >= _LONG_ROWS:  # numpy's broadcasting is fast along long rows
+        return xt1[None, :n_dims, :] - means[:, :, None]
     a = np.zeros((n_comp, n_dims, n_dims + 1))
     a[:, :, :n_dims] = np.eye(n_dims)
     np.negative(means, out=a[:, :, n_dims])
-    rows, n = a.reshape(n_comp * n_dims, n_dims + 1), xt1.shape[1]
+    rows = a.reshape(n_comp * n_dims, n_dims + 1)
     out = np.empty((n_comp * n_dims, n))
     step = max(1, _GEMM_SIZE // ((n_dims + 1) * n))  # rows per product: OpenBLAS stays on one thread
     for lo in range(0, rows.shape[0], step):
@@ -245,11 +251,23 @@ def _inverse_lower(chol: np.ndarray) -> np.ndarray:
     return inv
 
 
-def _log_gaussian_diff(diff: np.ndarray, covariances: np.ndarray) -> np.ndarray:
-    """:func:`_log_gaussian_kn` from the deviations ``diff`` (K, D, N) of :func:`_deviations`."""
-    n_dims = diff.shape[1]
+def _log_gaussian_t(xt1: np.ndarray, means: np.ndarray, covariances: np.ndarray,
+                    diff: np.ndarray | None = None) -> np.ndarray:
+    """:func:`_log_gaussian_kn` from ``xt1`` (:func:`_augmented`) and, if known, ``diff`` = :func:`_deviations`.
+
+    Below :data:`_LONG_ROWS` points, ``L_k^-1 (xi_j - mu_k)`` is one small
+    product per component (so a component's densities do not depend on the
+    others it is computed with); from there on, ``L_k^-1 xi_j - L_k^-1 mu_k``
+    with one product for all K, which OpenBLAS spreads over its threads.
+    """
+    n_comp, n_dims = means.shape
     chol = cholesky_factors(covariances)
-    z = np.matmul(_inverse_lower(chol), diff)  # (K, D, N): L_k^-1 (x_j - mu_k), one product per k
+    inv_l = _inverse_lower(chol)  # (K, D, D), lower triangular
+    if xt1.shape[1] >= _LONG_ROWS:
+        z = (inv_l.reshape(n_comp * n_dims, n_dims) @ xt1[:n_dims]).reshape(n_comp, n_dims, -1)
+        z -= np.matmul(inv_l, means[:, :, None])
+    else:
+        z = np.matmul(inv_l, diff if diff is not None else _deviations(xt1, means))
     maha = np.einsum("kdn,kdn->kn", z, z)  # sum over D of the squares, in order: as z*z summed
     log_det = 2.0 * np.sum(np.log(np.diagonal(chol, axis1=1, axis2=2)), axis=1)
     maha += (n_dims * _LOG_2PI + log_det)[:, None]
@@ -417,7 +435,10 @@ def _moments_kn(xt1: np.ndarray, resp_kn: np.ndarray,
             f"component {k + 1} of {resp_kn.shape[0]} lost all its datapoints during EM: "
             "the data do not support that many components; use fewer (--components)"
         )
-    means = np.einsum("kn,dn->kd", resp_kn, xt1[:n_dims]) / cumulated[:, None]
+    if resp_kn.shape[1] >= _LONG_ROWS:  # one product for all K, on OpenBLAS's threads
+        means = (resp_kn @ xt1[:n_dims].T) / cumulated[:, None]
+    else:  # a sum per component and dimension: the same whatever the other components
+        means = np.einsum("kn,dn->kd", resp_kn, xt1[:n_dims]) / cumulated[:, None]
     diff = _deviations(xt1, means)
     covs = _scatter_diff(diff, resp_kn, cumulated)
     covs.reshape(resp_kn.shape[0], -1)[:, :: n_dims + 1] += reg
@@ -667,8 +688,7 @@ def _batch_e_step(xt1: np.ndarray, b: _Batch) -> None:
     Sets ``b.resp`` (each column summing to one within a start) and
     ``b.log_dens``, log p(xi_j) under each start, shape (S, N).
     """
-    diff = b.diff if b.diff is not None else _deviations(xt1, b.means)
-    w = _log_gaussian_diff(diff, b.covs)
+    w = _log_gaussian_t(xt1, b.means, b.covs, b.diff)
     with np.errstate(divide="ignore", invalid="ignore"):
         w += np.log(b.priors)[:, None]
         b.resp, b.log_dens = _normalise(w, b.runs)
