@@ -322,10 +322,13 @@ def update(
         storage.write_model(new_model, target)
     extra = ""
     if report.alpha is not None:
-        extra = f", alpha = {report.alpha:.4f}, n1 = {report.n_copies} of {report.n_samples}"
-        if report.n_samples != samples:
-            _info(f"note: n alpha = {samples} x {report.alpha:.4f} rounds to 0 copies; used "
-                  f"n = {report.n_samples} trajectories so that one copy carries the share alpha", quiet)
+        copies = f"{report.n_copies} of {report.n_samples}"
+        if report.copy_weight != 1.0:
+            copies = f"1 of weight {report.copy_weight:.4f} beside {report.n_samples}"
+            _info(f"note: n alpha = {samples} x {report.alpha:.4f} rounds to 0 copies; the new demonstration "
+                  f"enters as one copy of weight {report.copy_weight:.4f} beside n = {report.n_samples} "
+                  "generated trajectories, so that its share is alpha", quiet)
+        extra = f", alpha = {report.alpha:.4f}, n1 = {copies}"
     if report.filled_joints:
         extra += f", filled from the model: {', '.join(report.filled_joints)}"
     if report.forced:
@@ -1071,8 +1074,21 @@ def sample_data_command(
 # ----------------------------------------------------------------------------- entry point
 
 
+def _one_line(message: object) -> str:
+    """A message as one printable line: control characters (from a file's bytes) escaped.
+
+    An error or warning may quote text read from a damaged file; a raw control character would
+    break the one-line ``error: ...`` rule (``\\x1e`` is a line break to ``str.splitlines``) or
+    drive the user's terminal.
+    """
+    text = str(message)
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 def _show_warning(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
-    sys.stderr.write(f"warning: {message}\n")
+    sys.stderr.write(f"warning: {_one_line(message)}\n")
 
 
 #: Bounds of numeric options, by option name, then (command, name): what each command can do.
@@ -1259,7 +1275,7 @@ def _show_click_error(exc) -> None:
     """A usage error of the option parser as one ``error:`` line, with where to find help."""
     ctx = getattr(exc, "ctx", None)
     hint = f" (see '{ctx.command_path} -h')" if ctx is not None else ""
-    message = " ".join(exc.format_message().split())
+    message = _one_line(" ".join(exc.format_message().split()))
     sys.stderr.write(f"error: {message}{hint}\n")
 
 
@@ -1294,12 +1310,30 @@ def _refuse_empty_paths(args: list[str]) -> None:
 _NUMPY_WARNINGS = r"(invalid value|divide by zero|overflow|underflow) encountered"
 
 
+#: The environment variables OpenBLAS reads its number of threads from, in its order.
+_BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+
+
+def _one_blas_thread() -> None:
+    """Run numpy's BLAS (OpenBLAS) on one thread, unless the user chose a number of threads.
+
+    gesturecli's matrices are small (D + 1 <= 11 rows): OpenBLAS's thread pool costs more than it
+    gives, at start-up (about 50 ms to start the pool when numpy is imported) and in every product
+    (its threads spin between calls), and ``--jobs`` already runs one process per core. Results
+    are the same either way. Only possible before numpy is imported; the worker processes inherit it.
+    """
+    if "numpy" not in sys.modules and not any(v in os.environ for v in _BLAS_THREAD_VARIABLES):
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
+
+
 def main(argv: list[str] | None = None) -> None:
     """Run the command line; exit with the documented code.
 
     Every command runs in one :func:`gesturecli.fileio.transaction`: its outputs appear together
-    at its end, and none when it fails or is interrupted.
+    at its end, and none when it fails or is interrupted. numpy's BLAS runs on one thread
+    (:func:`_one_blas_thread`).
     """
+    _one_blas_thread()
     try:
         _main(argv)
     except KeyboardInterrupt:  # before the command's own handling was in place, or after it
@@ -1381,7 +1415,7 @@ def _failure_code(exc: BaseException, debug: bool) -> int:
     if debug:
         raise exc
     sys.stderr.write(
-        f"internal error: {type(exc).__name__}: {exc} "
+        f"internal error: {type(exc).__name__}: {_one_line(exc)} "
         "(a bug in gesturecli; rerun with GESTURECLI_DEBUG=1 for the traceback and report it)\n"
     )
     return EXIT_INTERNAL
@@ -1394,7 +1428,7 @@ def _gesture_error_code(exc: GestureError, debug: bool) -> int:
     elif debug:
         raise exc
     else:
-        sys.stderr.write(f"error: {exc}\n")
+        sys.stderr.write(f"error: {_one_line(exc)}\n")
         code = exc.exit_code
     if isinstance(exc, OutputError) and "standard output" in str(exc):
         _quiet_stdout()

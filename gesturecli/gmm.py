@@ -594,7 +594,10 @@ class MStep(Protocol):
     ``step(x, resp)`` gives the new parameters from the data and the
     responsibilities of the last E-step; ``finish(gmm, resp)`` gives the
     returned model from the last parameters and the responsibilities under
-    them. ``label`` names the run in the non-convergence warning.
+    them. ``label`` names the run in the non-convergence warning. An M-step
+    with a ``weights`` attribute, shape (N,), weighs the datapoints: the L
+    that the convergence test watches is then ``sum_j w_j log p(xi_j) /
+    sum_j w_j`` (``incremental.WeightedMStep``).
     """
 
     label: ClassVar[str]
@@ -761,13 +764,15 @@ def _drop_empty(b: _Batch, results: list) -> _Batch:
     return out
 
 
-def _record(b: _Batch, hist: np.ndarray, it: int, tol: float) -> list[int]:
+def _record(b: _Batch, hist: np.ndarray, it: int, tol: float, step: MStep) -> list[int]:
     """Write each active start's L at iteration ``it``; the positions of those that meet :func:`has_converged`.
 
-    The test is :func:`has_converged` on every start at once (the same float operations).
+    The test is :func:`has_converged` on every start at once (the same float
+    operations). L is the mean of log p(xi_j), weighted by the M-step's
+    ``weights`` when it has them.
     """
     ids = list(b.ids)
-    current = b.log_dens.mean(axis=1)
+    current = np.average(b.log_dens, axis=1, weights=getattr(step, "weights", None))  # None: the mean
     hist[ids, it] = current
     if it == 0:
         return []
@@ -837,7 +842,7 @@ def em_starts(
             b = _guarded(lambda s: _batch_e_step(xt1, s), b, results, single)
         if not b.ids:
             break
-        done = _record(b, hist, it, tol)
+        done = _record(b, hist, it, tol, step)
         if done:
             _finish(b, done, results, hist, it, step, True)
             b = b.keep(sorted(set(range(len(b.ids))) - set(done)))

@@ -99,8 +99,15 @@ class ImuBlock:
 
 
 def gather(buf: np.ndarray, at: np.ndarray, width: int) -> np.ndarray:
-    """Bytes ``buf[at[i]:at[i] + width]`` of every ``i``; shape (len(at), width), uint8."""
-    return buf[np.asarray(at, dtype=np.int64)[:, None] + np.arange(width)]
+    """Bytes ``buf[at[i]:at[i] + width]`` of every ``i``; shape (len(at), width), uint8.
+
+    Rows of a sliding-window view of ``buf`` (one copy of ``width`` bytes a row); an offset
+    past the end raises IndexError.
+    """
+    at = np.asarray(at, dtype=np.int64)
+    if at.size and 0 < width <= buf.shape[0] and int(at.min()) >= 0:
+        return np.lib.stride_tricks.sliding_window_view(buf, width)[at]
+    return buf[at[:, None] + np.arange(width)]
 
 
 def read_u32(buf: np.ndarray, at: np.ndarray, signed: bool = False) -> np.ndarray:
@@ -158,9 +165,12 @@ def _frame_ids(buf: np.ndarray, start: np.ndarray, n: np.ndarray, ok: np.ndarray
         if length == 0:
             values, inverse = [b""], np.zeros(idx.size, dtype=np.int64)
         else:
-            rows = np.ascontiguousarray(gather(buf, start[idx] + 16, length)).view(f"V{length}")[:, 0]
-            uniq, inverse = np.unique(rows, return_inverse=True)
-            values = [u.tobytes() for u in uniq]
+            raw = np.ascontiguousarray(gather(buf, start[idx] + 16, length))
+            if np.array_equal(raw, np.broadcast_to(raw[0], raw.shape)):  # one frame_id (a topic's usual case)
+                values, inverse = [raw[0].tobytes()], np.zeros(idx.size, dtype=np.int64)
+            else:
+                uniq, inverse = np.unique(raw.view(f"V{length}")[:, 0], return_inverse=True)
+                values = [u.tobytes() for u in uniq]
         local = []
         for v in values:
             v = v.rstrip(b"\x00") if ros2 else v

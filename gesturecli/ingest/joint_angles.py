@@ -36,13 +36,16 @@ from __future__ import annotations
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from gesturecli.errors import DataError
 from gesturecli.ingest.skeleton import WORLD, Skeleton
 from gesturecli.ingest.streams import JointStream, OrientationStream
+
+if TYPE_CHECKING:  # scipy is imported where it is used: joint logs do without it (start-up)
+    from scipy.spatial.transform import Rotation
 
 #: Default longest gap (s) bridged by interpolation.
 DEFAULT_MAX_GAP = 0.25
@@ -56,6 +59,8 @@ GAP_FACTOR = 1.5
 HINGE_MIN_RANGE = float(np.deg2rad(20.0))
 #: Cross-talk (rad RMS) above which the hinges' motion is not hinge-like enough to give the heading (20 deg).
 HINGE_MAX_CROSS = float(np.deg2rad(20.0))
+#: Multiplies a scalar-last quaternion into its inverse (conjugate).
+_CONJUGATE = np.array([-1.0, -1.0, -1.0, 1.0])
 #: Frames used to estimate the heading and the functional axes (evenly spread over the recording).
 ESTIMATION_FRAMES = 2000
 
@@ -95,6 +100,8 @@ def compose(a: Rotation, b: Rotation) -> Rotation:
     -------
     Rotation, length T (single when both are)
     """
+    from scipy.spatial.transform import Rotation
+
     quat = _compose_quat(a.as_quat(), b.as_quat())
     return Rotation(quat, normalize=False)
 
@@ -183,6 +190,8 @@ class JointAngles:
 
 
 def _as_rotation_array(rot: Rotation, n: int | None = None) -> Rotation:
+    from scipy.spatial.transform import Rotation
+
     if rot.single:
         quat = np.asarray(rot.as_quat()).reshape(1, 4)
         return Rotation.from_quat(np.repeat(quat, 1 if n is None else n, axis=0))
@@ -231,6 +240,8 @@ def joint_angles_from_segment_orientations(
     DataError
         When a segment the skeleton needs has no orientation.
     """
+    from scipy.spatial.transform import Rotation
+
     missing = [s for s in skeleton.used_segments if s not in orientations]
     if missing:
         raise DataError(f"no orientation for segment(s) {missing} needed by skeleton {skeleton.name}")
@@ -303,6 +314,8 @@ def segment_orientations_from_joint_angles(
     DataError
         On a shape mismatch or joint names the skeleton does not produce.
     """
+    from scipy.spatial.transform import Rotation
+
     if isinstance(joint_angles, Mapping):
         values = {str(k): np.atleast_1d(np.asarray(v, dtype=float)) for k, v in joint_angles.items()}
     else:
@@ -382,6 +395,8 @@ def heading_from_neutral(neutral: Mapping[str, Rotation], rule: str = WORLD) -> 
     DataError
         When the chosen axis is nearly vertical (no heading), or the segment is unknown.
     """
+    from scipy.spatial.transform import Rotation
+
     if rule == WORLD:
         return Rotation.identity()
     seg, _, axis = rule.partition(":")
@@ -489,6 +504,8 @@ class Heading:
 
 
 def _about_z(psi: float) -> Rotation:
+    from scipy.spatial.transform import Rotation
+
     return Rotation.from_euler("z", psi)
 
 
@@ -527,11 +544,14 @@ def hinge_cross_talk(relative: Rotation, joint, psi: float) -> np.ndarray:
 
 def _compose_quat(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Unit quaternion of the rotation ``p * q`` (scalar-last, broadcast), as scipy composes and normalises."""
-    cross = np.cross(p[..., :3], q[..., :3])
-    xyz = [p[..., 3] * q[..., i] + q[..., 3] * p[..., i] + cross[..., i] for i in range(3)]
-    w = p[..., 3] * q[..., 3] - p[..., 0] * q[..., 0] - p[..., 1] * q[..., 1] - p[..., 2] * q[..., 2]
-    out = np.stack([*xyz, w], axis=-1)
-    return out / np.linalg.norm(out, axis=-1)[..., None]
+    px, py, pz, pw = (p[..., i] for i in range(4))
+    qx, qy, qz, qw = (q[..., i] for i in range(4))
+    x = pw * qx + qw * px + (py * qz - pz * qy)  # p.w q.v + q.w p.v + p.v x q.v, in scipy's order
+    y = pw * qy + qw * py + (pz * qx - px * qz)
+    z = pw * qz + qw * pz + (px * qy - py * qx)
+    w = pw * qw - px * qx - py * qy - pz * qz
+    norm = np.sqrt(x * x + y * y + z * z + w * w)
+    return np.stack([x / norm, y / norm, z / norm, w / norm], axis=-1)
 
 
 def hinge_cross_talk_grid(relative: Rotation, joint, psis: np.ndarray) -> np.ndarray:
@@ -554,6 +574,8 @@ def hinge_cross_talk_grid(relative: Rotation, joint, psis: np.ndarray) -> np.nda
     ndarray, shape (P, T)
         Radians.
     """
+    from scipy.spatial.transform import Rotation
+
     rel = relative.as_quat()[None, :, :]
     out = np.empty((len(psis), rel.shape[1]))
     for a in range(0, len(psis), 8):  # 8 headings at a time: a few MB at most
@@ -651,6 +673,8 @@ def heading_from_hinges(relatives: Mapping[str, Rotation], skeleton: Skeleton,
 
 def _minimal_rotation(a: np.ndarray, b: np.ndarray) -> Rotation:
     """The smallest rotation taking unit vector ``a`` to unit vector ``b``."""
+    from scipy.spatial.transform import Rotation
+
     axis = np.cross(a, b)
     s, c = float(np.linalg.norm(axis)), float(np.dot(a, b))
     if s < 1e-12:
@@ -897,11 +921,28 @@ def clock_and_gaps(streams: Sequence, *, rate: float | None = None,
     return grid, _check_gaps(streams, float(grid[0]), float(grid[-1]), max_gap)
 
 
+def slerp_window(t: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """``times`` clipped to ``[t[0], t[-1]]``, and the samples ``lo:hi`` of ``t`` that
+    :func:`slerp_at` interpolates between: from the last at or before the first time to
+    the first at or after the last one (at least two samples when ``t`` has them)."""
+    times = np.clip(np.asarray(times, dtype=float), t[0], t[-1])
+    lo = max(int(np.searchsorted(t, times[0], side="right")) - 1, 0)
+    hi = min(int(np.searchsorted(t, times[-1], side="left")) + 1, t.shape[0])
+    if hi - lo < 2:
+        lo, hi = max(0, min(lo, t.shape[0] - 2)), min(t.shape[0], max(lo, 0) + 2)
+    return times, lo, hi
+
+
 def slerp_at(stream: OrientationStream, times: np.ndarray) -> Rotation:
     """A stream's orientation at ``times`` by Slerp between its neighbouring samples.
 
-    Only the samples around ``times`` are used, so a short window of a long
-    stream costs little memory. Times outside the stream are clipped to its ends.
+    ``R(t) = R_i exp(alpha log(R_i^T R_{i+1}))``, ``alpha = (t - t_i) / (t_{i+1} - t_i)``:
+    scipy's ``Slerp`` on the samples around ``times`` (the first of them at or
+    before ``times[0]``), computed only for the intervals the times fall in, with
+    scipy's own arithmetic (:func:`compose`, ``as_rotvec``, ``from_rotvec``), so
+    the result is the same bits as ``Slerp`` at a fraction of its cost on long
+    streams (tests/test_ingest_joint_angles.py keeps ``Slerp`` as the reference).
+    Times outside the stream are clipped to its ends.
 
     Parameters
     ----------
@@ -914,13 +955,23 @@ def slerp_at(stream: OrientationStream, times: np.ndarray) -> Rotation:
     -------
     Rotation, length n
     """
+    from scipy.spatial.transform import Rotation
+
     t = stream.time
-    times = np.clip(np.asarray(times, dtype=float), t[0], t[-1])
-    lo = max(int(np.searchsorted(t, times[0], side="right")) - 1, 0)
-    hi = min(int(np.searchsorted(t, times[-1], side="left")) + 1, t.shape[0])
+    times, lo, hi = slerp_window(t, times)
     if hi - lo < 2:
-        lo, hi = max(0, min(lo, t.shape[0] - 2)), min(t.shape[0], max(lo, 0) + 2)
-    return Slerp(t[lo:hi], Rotation.from_quat(stream.quat[lo:hi]))(times)
+        raise ValueError("`rotations` must be a sequence of at least 2 rotations.")
+    ind = np.searchsorted(t[lo:hi], times) - 1  # Slerp's interval rule on the samples lo..hi-1
+    ind[times == t[lo]] = 0
+    if ind.size and (int(ind.min()) < 0 or int(ind.max()) > hi - lo - 2):
+        raise ValueError(f"Interpolation times must be within the range [{t[lo]}, {t[hi - 1]}], both inclusive.")
+    ind += lo
+    alpha = (times - t[ind]) / (t[ind + 1] - t[ind])
+    start = Rotation.from_quat(stream.quat[ind]).as_quat()
+    step = _compose_quat(start * _CONJUGATE, Rotation.from_quat(stream.quat[ind + 1]).as_quat())
+    rotvec = Rotation(step, normalize=False, copy=False).as_rotvec()
+    turn = Rotation.from_rotvec(rotvec * alpha[:, None]).as_quat()
+    return Rotation(_compose_quat(start, turn), normalize=False, copy=False)
 
 
 def align_streams(streams: Mapping[str, OrientationStream], *, rate: float | None = None,
