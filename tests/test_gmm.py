@@ -18,6 +18,7 @@ from gesturecli.gmm import (
     fit_gmm,
     kmeans,
     kmeans_init,
+    kmeans_starts,
     log_density,
     log_gaussian,
     logsumexp,
@@ -100,6 +101,26 @@ def test_no_underflow_far_from_every_component():
     assert log_dens[0] == pytest.approx(np.log(0.5) - np.log(2 * np.pi) - 0.5 * 39.0**2, rel=1e-12)
 
 
+def test_far_terms_as_zero_leave_every_sum_unchanged():
+    """Responsibilities below exp(-600) of the largest are 0 (no subnormal arithmetic); the sums are scipy's."""
+    from scipy.special import logsumexp as scipy_logsumexp
+
+    rng = np.random.default_rng(17)
+    means = np.array([[0.0, 0.0], [40.0, 0.0], [0.0, 60.0]])
+    covs = np.array([np.eye(2) * 0.5, np.eye(2), np.eye(2) * 2.0])
+    gmm = GMM(np.array([0.5, 0.3, 0.2]), means, covs, np.array([50.0, 30.0, 20.0]))
+    x = np.vstack([rng.normal(m, 1.0, size=(30, 2)) for m in means])
+    weighted = np.log(gmm.priors) + log_gaussian(x, means, covs)  # (N, K), terms down to about -1800
+    assert (weighted - weighted.max(axis=1, keepdims=True) < -745).any()  # exp would underflow
+    resp, log_dens = posteriors(gmm, x)
+    np.testing.assert_allclose(log_dens, scipy_logsumexp(weighted, axis=1), rtol=1e-15)
+    np.testing.assert_allclose(log_density(gmm, x), log_dens, rtol=1e-15)
+    exact = np.exp(weighted - log_dens[:, None])
+    kept = exact > 1e-250
+    np.testing.assert_allclose(resp[kept], exact[kept], rtol=1e-13)
+    assert np.all(resp[~kept] < 1e-250) and not np.any((resp > 0) & (resp < 2.3e-308))  # no subnormal
+
+
 def test_logsumexp_extremes():
     a = np.array([[-1e4, -1e4], [1e4, 1e4], [-np.inf, -np.inf]])
     out = logsumexp(a, axis=1)
@@ -151,6 +172,52 @@ def test_em_reaches_scikit_learn_log_likelihood():
         # Same start, same algorithm: the same local optimum to 1e-6 nats per point.
         assert ours.log_likelihoods[-1] >= ref_ll - 1e-6
         assert average_log_likelihood(ours.gmm, x) == pytest.approx(ref_ll, abs=1e-5)
+
+
+def _kmeans_one_at_a_time(x, n_clusters, rng, max_iter=100):
+    """The straightforward k-means++ and Lloyd loop, one start at a time (gmm.kmeans before it batched starts)."""
+    n = x.shape[0]
+    scale = x.std(axis=0)
+    scale[scale == 0] = 1.0
+    z = (x - x.mean(axis=0)) / scale
+    centres = np.empty((n_clusters, x.shape[1]))
+    centres[0] = z[rng.integers(n)]
+    closest = np.sum((z - centres[0]) ** 2, axis=1)
+    for c in range(1, n_clusters):
+        total = closest.sum()
+        idx = rng.integers(n) if total <= 0 else int(rng.choice(n, p=closest / total))
+        centres[c] = z[idx]
+        closest = np.minimum(closest, np.sum((z - centres[c]) ** 2, axis=1))
+    zt = np.ascontiguousarray(z.T)
+    labels = np.full(n, -1)
+    for _ in range(max_iter):
+        dist = ((zt[None, :, :] - centres[:, :, None]) ** 2).sum(axis=1)
+        new_labels = np.argmin(dist, axis=0)
+        if (np.bincount(new_labels, minlength=n_clusters) == 0).any():
+            points = np.arange(n)
+            for c in range(n_clusters):
+                if not np.any(new_labels == c):
+                    new_labels[int(np.argmax(dist[new_labels, points]))] = c
+        if np.array_equal(new_labels, labels):
+            break
+        labels = new_labels
+        counts = np.bincount(labels, minlength=n_clusters)
+        centres = np.stack([np.bincount(labels, weights=zd, minlength=n_clusters) for zd in zt], axis=1)
+        centres /= counts[:, None]
+    return labels
+
+
+@pytest.mark.parametrize("n_clusters, max_iter", [(1, 100), (4, 100), (9, 100), (6, 2)])
+def test_kmeans_starts_side_by_side_equal_one_at_a_time(n_clusters, max_iter):
+    """kmeans_starts: start i is the straightforward loop's i-th clustering from the same generator."""
+    rng = np.random.default_rng(16)
+    x, *_ = _known_mixture(rng, n_per=30)
+    x = np.vstack([x, np.repeat(x[:1], 12, axis=0)])  # a heap of duplicates: empty clusters to reseed
+    got = kmeans_starts(x, n_clusters, np.random.default_rng(4), 7, max_iter)
+    ref = np.random.default_rng(4)
+    for labels in got:
+        np.testing.assert_array_equal(labels, _kmeans_one_at_a_time(x, n_clusters, ref, max_iter))
+    assert len({tuple(g) for g in got}) > 1 or n_clusters == 1  # the starts differ
 
 
 def test_kmeans_is_seeded_and_non_empty():
@@ -250,13 +317,35 @@ def test_starts_run_together_equal_each_run_alone():
         except NumericalError as exc:
             assert isinstance(got, NumericalError) and str(got) == str(exc)
             continue
+        # Every operation is per component (no product mixes the rows of two starts): bit for bit.
         assert got.n_iter == alone.n_iter and got.converged == alone.converged
-        np.testing.assert_allclose(got.log_likelihoods, alone.log_likelihoods, rtol=1e-12)
-        np.testing.assert_allclose(got.gmm.means, alone.gmm.means, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(got.gmm.covariances, alone.gmm.covariances, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(got.gmm.cumulated_posteriors, alone.gmm.cumulated_posteriors, rtol=1e-10)
+        assert got.log_likelihoods == alone.log_likelihoods
+        np.testing.assert_array_equal(got.gmm.means, alone.gmm.means)
+        np.testing.assert_array_equal(got.gmm.covariances, alone.gmm.covariances)
+        np.testing.assert_array_equal(got.gmm.cumulated_posteriors, alone.gmm.cumulated_posteriors)
     assert isinstance(together[2], NumericalError) and "lost all its datapoints" in str(together[2])
     assert len({r.n_iter for r in together if not isinstance(r, NumericalError)}) > 1  # they stop apart
+
+
+def test_bic_candidates_run_together_equal_each_k_fitted_alone():
+    """select_by_bic runs every K's starts in one EM loop: each K is fit_gmm's for it alone, bit for bit."""
+    rng = np.random.default_rng(14)
+    x, *_ = _known_mixture(rng, n_per=40)
+    x = np.vstack([x, x[:3]])  # duplicated points: some starts of the large K collapse
+    sel = select_by_bic(x, 7, seed=3, reg_covar=1e-9, n_init=4, widen=False)
+    for k in range(1, 8):
+        try:
+            alone = fit_gmm(x, k, seed=3, reg_covar=1e-9, n_init=4)
+        except NumericalError as exc:
+            assert sel.skipped[k] == str(exc)
+            continue
+        i = sel.ks.index(k)
+        assert sel.bics[i] == bic(alone.gmm, x)
+        assert sel.log_likelihoods[i] == alone.log_likelihoods[-1]
+        if k == sel.chosen:
+            np.testing.assert_array_equal(sel.result.gmm.covariances, alone.gmm.covariances)
+            assert sel.result.start_log_likelihoods == alone.start_log_likelihoods
+    assert sel.ks == sorted(sel.ks) and len(sel.ks) + len(sel.skipped) == 7
 
 
 def test_convergence_warning_when_max_iter_reached():
