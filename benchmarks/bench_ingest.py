@@ -147,6 +147,11 @@ def write_joint_bag(path: Path, seconds: float) -> int:
 
 
 def ours_ingest_joints(path: Path) -> int:
+    """Ingest a JointState bag to 100 steps; returns the samples of the clock the angles were put on.
+
+    That is the bag's message count when every sample fits the reader's bound, fewer when the
+    joints were decimated while read (more than max(20000, 100 x steps) samples a joint).
+    """
     from gesturecli.ingest.pipeline import ingest
 
     demo = ingest([path], steps=100).demonstration
@@ -339,14 +344,15 @@ def run(quick: bool = False) -> list[dict]:
         path = folder / "joints.bag"
         n = write_joint_bag(path, joint_s)
         ours_ingest_joints(path)  # warm-up
-        (t_plain, n_plain), (t_ingest, n_ingest) = interleaved_times(
+        (t_plain, n_plain), (t_ingest, n_clock) = interleaved_times(
             (lambda p: plain_rosbags(p, "sensor_msgs/msg/JointState"), ours_ingest_joints), path, repeat)
-        assert n_plain == n_ingest == n
+        assert n_plain == n and 0 < n_clock <= n
         rows.append({"benchmark": f"ingest to a 100-step demonstration: ROS 1 bag, JointState of {len(JOINTS)} "
                                   f"joints x {JOINT_RATE:g} Hz x {joint_s:g} s ({n} messages)",
                      "ours": n / t_ingest, "alternative": "rosbags AnyReader: read + deserialize every message",
                      "theirs": n / t_plain, "unit": "msg/s", "higher_is_better": True,
-                     "note": "read (ingest/jointraw.py), align, resample"})
+                     "note": f"read (ingest/jointraw.py), bounded while read, align on a clock of "
+                             f"{n_clock} samples, resample"})
         # memory: a bag and one 10 times longer, fresh process each
         short_s = 30.0 if quick else 60.0
         for ros2 in (False, True):
