@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import functools
 import os
 import re
 import shutil
@@ -286,10 +287,16 @@ def _boot_id() -> str:
         return ""
 
 
-#: Who writes a temporary: host and boot hashes, then the process id (``hhhhbbbbpPID``).
-#: (``os.uname``'s node name is the host name ``socket.gethostname`` gives, without importing socket.)
-_HOST = _short_hash(os.uname().nodename if hasattr(os, "uname") else __import__("socket").gethostname())
-_BOOT = _short_hash(_boot_id())
+@functools.cache
+def _owner_hashes() -> tuple[str, str]:
+    """Who writes a temporary: the host's and the boot's hashes (``hhhh``, ``bbbb``).
+
+    Computed at the first write, not at import (hashlib's OpenSSL costs a read-only command's
+    start-up 3 ms). ``os.uname``'s node name is the host name ``socket.gethostname`` gives,
+    without importing socket.
+    """
+    host = os.uname().nodename if hasattr(os, "uname") else __import__("socket").gethostname()
+    return _short_hash(host), _short_hash(_boot_id())
 
 
 #: Bytes a temporary's name adds to its target's: dots, owner (up to 19), token, kind, suffix.
@@ -307,7 +314,7 @@ def temp_name(target: Path, kind: str = "") -> str:
     ``.NAME.HHHHBBBBpPID.XXXXXXXX[KIND].tmp``: the writer's host and boot hashes and process
     id (so that a later writer can tell a dead writer's temporary), then a random token.
     """
-    owner = f"{_HOST}{_BOOT}p{os.getpid()}"
+    owner = "{}{}p{}".format(*_owner_hashes(), os.getpid())
     name = _short_name(target, _TEMP_EXTRA)
     return f".{name}.{owner}.{os.urandom(_TOKEN_HEX // 2).hex()}{kind}{_TEMP_SUFFIX}"
 
@@ -370,7 +377,8 @@ def remove_dead_temporaries(path: str | Path) -> int:
 
     def dead(m: re.Match) -> bool:
         host, boot, pid = m.group(1), m.group(2), int(m.group(3))
-        return host == _HOST and pid != os.getpid() and (boot != _BOOT or not _pid_alive(pid))
+        mine, booted = _owner_hashes()
+        return host == mine and pid != os.getpid() and (boot != booted or not _pid_alive(pid))
 
     return _remove_temporaries(real_target(path), dead)
 

@@ -112,8 +112,9 @@ def test_dead_writers_temporaries_are_removed_live_ones_kept(base, tmp_path):
                           text=True).stdout.strip()
     live = fileio.temp_name(work / "r.csv")  # this test's own process: alive
     dead = live.replace(f"p{os.getpid()}.", f"p{gone}.")
-    host = "ffff" if fileio._HOST != "ffff" else "0000"
-    other_host = dead.replace(f".{fileio._HOST}", f".{host}", 1)  # another machine sharing the folder
+    mine = fileio._owner_hashes()[0]
+    host = "ffff" if mine != "ffff" else "0000"
+    other_host = dead.replace(f".{mine}", f".{host}", 1)  # another machine sharing the folder
     for name in (live, dead, other_host):
         (work / name).write_text("left by a writer\n")
     proc = run_cli("reproduce", work / "m.h5", "-o", work / "r.csv", "-q")
