@@ -573,7 +573,7 @@ class EMResult:
     start_log_likelihoods: list[float] = field(default_factory=list)
 
 
-def has_converged(previous: float, current: float, tol: float) -> bool:
+def has_converged(previous: float | np.ndarray, current: float | np.ndarray, tol: float) -> bool | np.ndarray:
     """The EM convergence test, a relative change of the log-likelihood.
 
     The paper stops when the ratio of successive average log-likelihoods
@@ -583,9 +583,10 @@ def has_converged(previous: float, current: float, tol: float) -> bool:
     log-likelihood near zero does not make it unreachable, and a default
     ``tol`` of 1e-6 (stricter than the paper's 0.01, so results do not
     depend on where a slow climb happened to be stopped); ``--tol 0.01``
-    gives the paper's setting.
+    gives the paper's setting. Element-wise on arrays (one test per EM
+    start, :func:`em_starts`).
     """
-    return abs(current - previous) <= tol * max(abs(previous), 1.0)
+    return np.abs(current - previous) <= tol * np.maximum(np.abs(previous), 1.0)
 
 
 class MStep(Protocol):
@@ -767,17 +768,15 @@ def _drop_empty(b: _Batch, results: list) -> _Batch:
 def _record(b: _Batch, hist: np.ndarray, it: int, tol: float, step: MStep) -> list[int]:
     """Write each active start's L at iteration ``it``; the positions of those that meet :func:`has_converged`.
 
-    The test is :func:`has_converged` on every start at once (the same float
-    operations). L is the mean of log p(xi_j), weighted by the M-step's
-    ``weights`` when it has them.
+    The test is :func:`has_converged` on every start at once. L is the mean
+    of log p(xi_j), weighted by the M-step's ``weights`` when it has them.
     """
     ids = list(b.ids)
     current = np.average(b.log_dens, axis=1, weights=getattr(step, "weights", None))  # None: the mean
     hist[ids, it] = current
     if it == 0:
         return []
-    previous = hist[ids, it - 1]
-    return np.flatnonzero(np.abs(current - previous) <= tol * np.maximum(np.abs(previous), 1.0)).tolist()
+    return np.flatnonzero(has_converged(hist[ids, it - 1], current, tol)).tolist()
 
 
 def _finish(b: _Batch, positions: list[int], results: list, hist: np.ndarray, it: int, step: MStep,
