@@ -285,16 +285,25 @@ class _Clock:
 
     def finish(self, path: Path) -> str:
         """The time source named as :func:`_time` names it, with its warnings."""
+        if self.source == "SampleTimeFine":
+            return self.source
+        _warn_assumed_rate(path, self.source, self.rate, stacklevel=4)
         if self.source == "row number":
-            warnings.warn(f"{path}: no PacketCounter or SampleTimeFine column; assuming consecutive rows "
-                          f"at {self.rate or DEFAULT_RATE:g} Hz", stacklevel=4)
-            return "row number"
-        if self.source == "PacketCounter":
-            if self.rate is None:
-                warnings.warn(f"{path}: no update rate in the header; assuming {DEFAULT_RATE:g} Hz "
-                              "for PacketCounter (use --rate)", stacklevel=4)
-            return f"PacketCounter at {self.rate or DEFAULT_RATE:g} Hz"
-        return "SampleTimeFine"
+            return self.source
+        return f"PacketCounter at {self.rate or DEFAULT_RATE:g} Hz"
+
+
+def _warn_assumed_rate(path: Path, source: str, rate: float | None, stacklevel: int) -> None:
+    """The warning of a clock whose rate is assumed: rows without a clock, or a PacketCounter without a rate.
+
+    ``source`` is ``"row number"`` or ``"PacketCounter"``; ``rate`` the header's or the user's.
+    """
+    if source == "row number":
+        warnings.warn(f"{path}: no PacketCounter or SampleTimeFine column; assuming consecutive rows "
+                      f"at {rate or DEFAULT_RATE:g} Hz", stacklevel=stacklevel + 1)
+    elif rate is None:
+        warnings.warn(f"{path}: no update rate in the header; assuming {DEFAULT_RATE:g} Hz "
+                      "for PacketCounter (use --rate)", stacklevel=stacklevel + 1)
 
 
 _KINDS = {"quat": (QUAT_COLUMNS, "Quat_q0..q3"), "mat": (MAT_COLUMNS, "Mat[i][j]"),
@@ -412,11 +421,8 @@ def _time(counter: np.ndarray, fine: np.ndarray, rate: float | None, path: Path)
         if np.any(np.isfinite(counter)):
             bad = int(np.flatnonzero(~np.isfinite(counter))[0])
             raise InputError(f"{path}: PacketCounter is empty in data row {bad + 1}")
-        warnings.warn(f"{path}: no PacketCounter or SampleTimeFine column; assuming consecutive rows "
-                      f"at {rate or DEFAULT_RATE:g} Hz", stacklevel=3)
+        _warn_assumed_rate(path, "row number", rate, stacklevel=3)
         return np.arange(counter.shape[0]) / (rate or DEFAULT_RATE), "row number"
-    if rate is None:
-        warnings.warn(f"{path}: no update rate in the header; assuming {DEFAULT_RATE:g} Hz "
-                      "for PacketCounter (use --rate)", stacklevel=3)
-        rate = DEFAULT_RATE
+    _warn_assumed_rate(path, "PacketCounter", rate, stacklevel=3)
+    rate = rate or DEFAULT_RATE
     return unwrap_counter(counter, 65536.0) / rate, f"PacketCounter at {rate:g} Hz"
