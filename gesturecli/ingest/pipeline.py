@@ -673,9 +673,8 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
     offsets = (kin.mounting_offsets(neutral, heading.rotation) if neutral is not None
                else file_frames(segments, skel))
     axes, functional = _functional_axes(segments, grid, skel, offsets)
-    decimated = [len(s) for s in segments.values() if s.info.get("native") is not None]
-    if decimated and n > max(decimated):  # decimated streams: angles on a clock as coarse as them
-        every = -(-n // max(decimated))
+    every = _coarsening(segments.values(), n)
+    if every > 1:  # decimated streams: angles on a clock as coarse as them
         grid, rate, n = grid[::every], rate / every, -(-n // every)
     angles = kin.joint_angles_on_clock(segments, grid, skel, offsets, heading=heading.rotation, axes=axes)
     for joint, count in angles.gimbal_frames.items():
@@ -990,15 +989,25 @@ def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) 
                    meta["calibration"], len(formats))
 
 
-def _decimated_rate(streams: list) -> float | None:
-    """The clock of streams decimated while read: as coarse as the longest of them (None: native rate)."""
+def _coarsening(streams, n: int) -> int:
+    """Native steps in one step of a clock of ``n`` native steps put on streams decimated while read.
+
+    ``ceil(n / kept)`` with ``kept`` the samples of the longest decimated stream, so the clock
+    is as coarse as they are; 1 when none is decimated or they hold ``n`` samples.
+    """
     kept = [len(s) for s in streams if s.info.get("native") is not None]
-    if not kept:
+    return -(-n // max(kept)) if kept and n > max(kept) else 1
+
+
+def _decimated_rate(streams: list) -> float | None:
+    """The clock of joint streams decimated while read (:func:`_coarsening`); None: the native rate."""
+    if all(s.info.get("native") is None for s in streams):
         return None
     step = min(kin.stream_step(s) for s in streams)
     span = min(float(s.time[-1]) for s in streams) - max(float(s.time[0]) for s in streams)
     n = int(np.floor(span / step + 1e-3)) + 1 if step > 0 else 0
-    return 1.0 / (step * -(-n // max(kept))) if n > max(kept) else None
+    every = _coarsening(streams, n)
+    return 1.0 / (step * every) if every > 1 else None
 
 
 def _finish(time, angles, names, recorded, modality, sources, meta, opts: IngestOptions, rate: float,
