@@ -246,8 +246,12 @@ def _check_decimated(stream: OrientationStream, min_samples: int) -> Orientation
                       f"(first at {stream.place_label} {place}, {what})", stacklevel=3)
     _check_native_clock(stream, native, "orientation", min_samples)
     # rows joined from other files (split bags) were not cleaned while read
-    plain = replace(stream, info={k: v for k, v in stream.info.items() if k != "native"})
-    return replace(clean_orientation_stream(plain, min_samples), info=stream.info)
+    return replace(clean_orientation_stream(_without_native(stream), min_samples), info=stream.info)
+
+
+def _without_native(stream):
+    """The stream without its :class:`NativeRate` (``info["native"]``), to clean its rows as read whole."""
+    return replace(stream, info={k: v for k, v in stream.info.items() if k != "native"})
 
 
 def _check_native_clock(stream, native, what: str, min_samples: int) -> None:
@@ -289,8 +293,7 @@ def clean_joint_stream(stream: JointStream, min_samples: int = 2) -> JointStream
             warnings.warn(f"{stream.label}: {count} NaN position(s) dropped (first at {stream.place_label} "
                           f"{place})", stacklevel=2)
         _check_native_clock(stream, native, "position", min_samples)
-        plain = replace(stream, info={k: v for k, v in stream.info.items() if k != "native"})
-        return replace(clean_joint_stream(plain, min_samples), info=stream.info)
+        return replace(clean_joint_stream(_without_native(stream), min_samples), info=stream.info)
     pos = np.asarray(stream.position, dtype=float)
     time = np.asarray(stream.time, dtype=float)
     finite = np.isfinite(pos)
