@@ -17,7 +17,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gesturecli import symeig
 from gesturecli.defaults import (  # noqa: F401 - re-exported: the defaults' home is gesturecli.defaults
     DEFAULT_RECOGNITION_QUANTILE,
     DEFAULT_RECOGNITION_SAMPLES,
@@ -99,6 +98,11 @@ class RepetitionSpread:
         return RepetitionSpread(self.timing * f, self.amplitude * f, self.offset * f)
 
 
+#: Points per step of the time grid on which the calibration evaluates GMR (eq. 4, 5); its mean
+#: and a root of its covariance at a warped time are interpolated linearly between grid points.
+CALIBRATION_GRID = 8
+
+
 def predicted_repetition_log_likelihoods(
     model: GestureModel, n_trajectories: int, spread: RepetitionSpread, seed: int = 0
 ) -> np.ndarray:
@@ -114,26 +118,121 @@ def predicted_repetition_log_likelihoods(
     the reproduction's standard deviation over time). Each is scored at
     step t.
 
+    GMR is evaluated on :func:`time_grid` (:data:`CALIBRATION_GRID` points per
+    step); at each ``tau_i(t)`` the mean and the root ``R`` of the covariance
+    (:func:`noise_roots`) are interpolated linearly between the two grid points
+    around it, and ``e = R z`` with ``z`` standard normal. docs/method.md#recognition
+    gives the interpolation's error.
+
     Returns
     -------
     ndarray, shape (n_trajectories,)
     """
     rng = np.random.default_rng(seed)
     steps = model.steps
-    t = model_time(steps)
     tau = timing_warps(steps, n_trajectories, spread.timing, rng)
-    reg = gmr(model.gmm, tau.ravel(), covariance="exact")
-    w, v = symeig.eigh(reg.covariance)  # np.linalg.eigh, bit for bit
-    root = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
-    noise = np.einsum("tqr,tr->tq", root, rng.standard_normal(reg.mean.shape))
-    mean = reg.mean.reshape(n_trajectories, steps, -1)
-    reference = gmr(model.gmm, t, covariance="exact").mean
-    centre, extent = reference.mean(axis=0), reference.std(axis=0)
-    b = rng.normal(0.0, spread.amplitude, size=(n_trajectories, 1, 1))
-    c = rng.normal(0.0, spread.offset, size=(n_trajectories, 1, mean.shape[2])) * extent
-    postures = mean + b * (mean - centre) + c + noise.reshape(mean.shape)
-    x = np.column_stack([np.tile(t, n_trajectories), postures.reshape(n_trajectories * steps, -1)])
-    return log_density(model.gmm, x).reshape(n_trajectories, steps).mean(axis=1)
+    reg = gmr(model.gmm, time_grid(steps), covariance="exact")
+    q = reg.mean.shape[1]
+    table = np.concatenate([reg.mean, noise_roots(reg.covariance).reshape(-1, q * q)], axis=1).T
+    at = interpolate_columns(table, *grid_weights(tau.ravel(), steps))  # (q + q q, n_traj T)
+    x = np.empty((q + 1, at.shape[1]))  # the points scored, (t, posture), one row per dimension
+    x[0] = np.tile(model_time(steps), n_trajectories)
+    _root_products(at[q:], rng.standard_normal((q, at.shape[1])), out=x[1:])  # the noise e
+    reference = reg.mean[::CALIBRATION_GRID]  # the GMR mean at the steps 1..T
+    centre, extent = reference.mean(axis=0)[:, None, None], reference.std(axis=0)[:, None, None]
+    b = rng.normal(0.0, spread.amplitude, size=(1, n_trajectories, 1))
+    c = rng.normal(0.0, spread.offset, size=(n_trajectories, q)).T[:, :, None] * extent
+    mean = at[:q].reshape(q, n_trajectories, steps)
+    postures = x[1:].reshape(q, n_trajectories, steps)
+    postures += mean
+    postures += b * (mean - centre) + c
+    return log_density(model.gmm, x.T).reshape(n_trajectories, steps).mean(axis=1)
+
+
+def time_grid(steps: int) -> np.ndarray:
+    """The calibration's time grid: ``1 + j / G`` from 1 to T (G = :data:`CALIBRATION_GRID`), shape (G (T - 1) + 1,).
+
+    Step t is the grid point ``G (t - 1)``.
+    """
+    return 1.0 + np.arange(CALIBRATION_GRID * (steps - 1) + 1) / CALIBRATION_GRID
+
+
+def grid_weights(tau: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where times in [1, T] fall on :func:`time_grid` g: ``tau = g[lo] + f (g[lo + 1] - g[lo])``.
+
+    Parameters
+    ----------
+    tau : ndarray, shape (n,)
+        Times in [1, T] (outside, the ends of the grid are used).
+    steps : int
+        T.
+
+    Returns
+    -------
+    lo : ndarray of int, shape (n,)
+        The grid point at or before each time, below the last one (if there are two or more).
+    f : ndarray, shape (n,)
+        The share of the way to the next grid point, in [0, 1].
+    """
+    last = CALIBRATION_GRID * (steps - 1)
+    pos = np.clip((np.asarray(tau, dtype=float) - 1.0) * CALIBRATION_GRID, 0.0, last)
+    lo = np.minimum(pos.astype(np.intp), max(last - 1, 0))
+    return lo, pos - lo
+
+
+def interpolate_columns(table: np.ndarray, lo: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Linear interpolation between columns: ``table[:, lo] + f (table[:, lo + 1] - table[:, lo])``.
+
+    Parameters
+    ----------
+    table : ndarray, shape (m, G)
+        Values at the grid points (the last column is repeated past the end).
+    lo : ndarray of int, shape (n,)
+    f : ndarray, shape (n,)
+
+    Returns
+    -------
+    ndarray, shape (m, n)
+    """
+    out = np.take(table, lo, axis=1)
+    step = np.take(np.diff(table, axis=1, append=table[:, -1:]), lo, axis=1)
+    step *= f
+    out += step
+    return out
+
+
+def noise_roots(covariances: np.ndarray) -> np.ndarray:
+    """Roots ``R R^T = Sigma`` of covariances that vary smoothly with them: Cholesky factors.
+
+    When a matrix of the stack is not positive definite (rounding in the exact
+    GMR covariance of a nearly degenerate model), the roots of the whole stack
+    are the symmetric ones, ``V diag(sqrt(max(w, 0))) V^T`` from the
+    eigen-decomposition: negative eigenvalues clipped to zero, nothing added to
+    the diagonal. Either kind is continuous in Sigma, so roots at neighbouring
+    times can be interpolated (:func:`predicted_repetition_log_likelihoods`).
+
+    Parameters
+    ----------
+    covariances : ndarray, shape (n, q, q)
+
+    Returns
+    -------
+    ndarray, shape (n, q, q)
+    """
+    try:
+        return np.linalg.cholesky(covariances)
+    except np.linalg.LinAlgError:
+        w, v = np.linalg.eigh(covariances)
+        return (v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]) @ np.transpose(v, (0, 2, 1))
+
+
+def _root_products(roots: np.ndarray, z: np.ndarray, out: np.ndarray) -> None:
+    """``out[:, j] = R_j z[:, j]`` for roots as rows (q q, n) (row ``q i + r`` holds ``R_ir``) and z (q, n)."""
+    q = z.shape[0]
+    for i in range(q):
+        np.multiply(roots[q * i], z[0], out=out[i])
+        for r in range(1, q):
+            out[i] += roots[q * i + r] * z[r]
 
 
 def recognition_threshold(
@@ -204,7 +303,8 @@ def linear_quantile(values: np.ndarray, q: float) -> float:
 #: The calibration the default threshold depends on; a model file keeps its threshold with it,
 #: and a file whose calibration differs from this one has its threshold computed again.
 RECOGNITION_CALIBRATION = (f"spread={','.join(map(str, DEFAULT_RECOGNITION_SPREAD))};"
-                           f"quantile={DEFAULT_RECOGNITION_QUANTILE};samples={DEFAULT_RECOGNITION_SAMPLES}")
+                           f"quantile={DEFAULT_RECOGNITION_QUANTILE};samples={DEFAULT_RECOGNITION_SAMPLES};"
+                           f"grid={CALIBRATION_GRID}")
 _THRESHOLD_KEY = "_recognition_threshold"
 
 

@@ -1,91 +1,36 @@
-"""The recognition calibration's faster arithmetic gives the straightforward version's numbers bit for bit.
+"""The recognition calibration: its grid interpolation of GMR, its noise roots, and the old calibration.
 
-References kept here: ``np.linalg.eigh`` (for :mod:`gesturecli.symeig`), the einsum of eq. (4)
-(for one input in :func:`gesturecli.gmr.conditional_components`) and the calibration as it was
-written before (:func:`straightforward_repetition_log_likelihoods`).
+References kept here: the einsum of eq. (4) (for one input in
+:func:`gesturecli.gmr.conditional_components`), the einsums of the exact GMR covariance, ``gmr``
+evaluated exactly at the warped times, and the calibration as it was written before the grid
+(:func:`straightforward_repetition_log_likelihoods`: GMR at every warped time, eigen-decomposition
+roots), which the new thresholds must agree with statistically.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 from synthetic import synthetic_demonstration
 
-from gesturecli import symeig
+from gesturecli.defaults import DEFAULT_RECOGNITION_QUANTILE
 from gesturecli.gmm import GMM, log_density
 from gesturecli.gmr import conditional_components, exact_covariance, gmr
 from gesturecli.model import fit_model, model_time
 from gesturecli.recognition import (
+    CALIBRATION_GRID,
     RepetitionSpread,
+    grid_weights,
+    interpolate_columns,
+    linear_quantile,
+    noise_roots,
     predicted_repetition_log_likelihoods,
     recognition_threshold,
+    time_grid,
     timing_warps,
 )
-
-
-def _symmetric(a: np.ndarray) -> np.ndarray:
-    return 0.5 * (a + np.transpose(a, (0, 2, 1)))
-
-
-def _stacks_2x2(rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """Symmetric 2x2 matrices that take every branch of dsteqr and dlaev2, and LAPACK's rescaling."""
-    d = rng.normal(size=(2000, 2))
-    diagonal = np.zeros((2000, 2, 2))
-    diagonal[:, 0, 0], diagonal[:, 1, 1] = d[:, 0], d[:, 1]
-    equal_diagonal = rng.normal(size=(2000, 2, 2))
-    equal_diagonal[:, 1, 1] = equal_diagonal[:, 0, 0]
-    iso = np.tile(np.eye(2) * 2.0, (100, 1, 1))
-    iso[:50, 0, 1] = iso[:50, 1, 0] = 1.0
-    x = rng.normal(size=(50_000, 2, 3))
-    stacks = {
-        "normal": rng.normal(size=(50_000, 2, 2)),
-        "covariances": x @ np.transpose(x, (0, 2, 1)),
-        "scales": rng.normal(size=(20_000, 2, 2)) * 10.0 ** rng.uniform(-8, 8, size=(20_000, 1, 1)),
-        "integers": rng.integers(-3, 4, size=(20_000, 2, 2)).astype(float),
-        "diagonal": diagonal,
-        "equal diagonal": equal_diagonal,
-        "iso": iso,
-        "zeros": np.zeros((5, 2, 2)),
-        "huge": rng.normal(size=(500, 2, 2)) * 1e200,
-        "tiny": rng.normal(size=(500, 2, 2)) * 1e-200,
-    }
-    for scale in (1e-17, 1e-9):  # off-diagonal below and above dsteqr's deflation thresholds
-        m = diagonal.copy()
-        m[:, 0, 1] = m[:, 1, 0] = d[:, 0] * scale
-        stacks[f"off-diagonal x {scale:g}"] = m
-    return {name: _symmetric(a) for name, a in stacks.items()}
-
-
-def test_symeig_equals_numpy_eigh_bit_for_bit():
-    """Eigenvalues and eigenvectors, signs included, equal np.linalg.eigh's for 1x1, 2x2 and larger."""
-    rng = np.random.default_rng(0)
-    stacks = _stacks_2x2(rng)
-    stacks["1x1"] = rng.normal(size=(1000, 1, 1))
-    stacks["3x3 (numpy's own)"] = _symmetric(rng.normal(size=(100, 3, 3)))
-    for name, a in stacks.items():
-        w, v = symeig.eigh(a)
-        w_ref, v_ref = np.linalg.eigh(a)
-        assert np.array_equal(w, w_ref), name
-        assert np.array_equal(v, v_ref), name
-
-
-def test_symeig_passes_nan_to_numpy():
-    a = _symmetric(np.random.default_rng(1).normal(size=(10, 2, 2)))
-    a[3, 0, 0] = np.nan
-    w, v = symeig.eigh(a)
-    w_ref, v_ref = np.linalg.eigh(a)
-    assert np.array_equal(w, w_ref, equal_nan=True) and np.array_equal(v, v_ref, equal_nan=True)
-
-
-def test_symeig_eigenpairs_hold():
-    """Independently of numpy: A v = w v with orthonormal v, ascending w (closed form of 2x2)."""
-    a = _stacks_2x2(np.random.default_rng(2))["covariances"]
-    w, v = symeig.eigh(a)
-    assert np.all(w[:, 0] <= w[:, 1])
-    np.testing.assert_allclose(a @ v, v * w[:, None, :], atol=1e-12 * np.abs(a).max())
-    np.testing.assert_allclose(np.transpose(v, (0, 2, 1)) @ v, np.tile(np.eye(2), (len(a), 1, 1)), atol=1e-14)
-    tr, det = a[:, 0, 0] + a[:, 1, 1], a[:, 0, 0] * a[:, 1, 1] - a[:, 0, 1] ** 2
-    np.testing.assert_allclose(w[:, 1], 0.5 * (tr + np.sqrt(tr**2 - 4 * det)), rtol=1e-10)
 
 
 @pytest.mark.parametrize("k", [1, 3, 8])
@@ -126,7 +71,7 @@ def test_exact_covariance_equals_the_einsums(k, q):
 
 
 def straightforward_repetition_log_likelihoods(model, n_trajectories, spread, seed=0):
-    """predicted_repetition_log_likelihoods as first written: np.linalg.eigh and einsum."""
+    """predicted_repetition_log_likelihoods before the grid: GMR at each warped time, np.linalg.eigh roots."""
     rng = np.random.default_rng(seed)
     steps = model.steps
     t = model_time(steps)
@@ -145,13 +90,125 @@ def straightforward_repetition_log_likelihoods(model, n_trajectories, spread, se
     return log_density(model.gmm, x).reshape(n_trajectories, steps).mean(axis=1)
 
 
-@pytest.mark.parametrize("latent", [1, 2, 3])
-def test_calibration_equals_the_straightforward_version(latent):
-    """Every L of the calibration, hence the threshold, bit for bit, for 1, 2 and 3 latent dimensions."""
-    demos = [synthetic_demonstration(2, seed=s, n_samples=100) for s in range(2)]
-    model = fit_model(demos, n_latent=latent, n_components=4, n_init=1)
+def _model(latent: int, n_demos: int = 2, components: int = 4):
+    demos = [synthetic_demonstration(2, seed=s, n_samples=100) for s in range(n_demos)]
+    model = fit_model(demos, n_latent=latent, n_components=components, n_init=1)
     assert model.gmm.n_dims == latent + 1
+    return model
+
+
+def _interpolated(model, tau):
+    """The calibration's GMR mean and noise covariance at the times tau, from the grid."""
+    reg = gmr(model.gmm, time_grid(model.steps), covariance="exact")
+    q = reg.mean.shape[1]
+    table = np.concatenate([reg.mean, noise_roots(reg.covariance).reshape(-1, q * q)], axis=1).T
+    at = interpolate_columns(table, *grid_weights(tau, model.steps))
+    root = at[q:].T.reshape(-1, q, q)
+    return at[:q].T, root @ np.transpose(root, (0, 2, 1))
+
+
+@pytest.mark.parametrize("latent", [1, 2, 3])
+def test_grid_interpolation_matches_gmr_at_the_warped_times(latent):
+    """Mean and noise covariance from the grid against gmr evaluated exactly at every tau.
+
+    Errors measured in the noise's own metric (whitened by the exact covariance's Cholesky factor
+    L): the mean's ``|L^-1 (m_grid - m)|`` in noise standard deviations, the covariance's largest
+    ``|eig(L^-1 S_grid L^-T - I)|``. On the 30 sample-gesture models and the start-up bench's
+    both stay below 1.3e-3 (docs/method.md#recognition); 5e-3 moves a repetition's L by about
+    1e-2 nat at most, a tenth of the threshold's own sampling spread.
+    """
+    model = _model(latent, components=5)
+    tau = timing_warps(model.steps, 200, 0.15, np.random.default_rng(4)).ravel()
+    mean, cov = _interpolated(model, tau)
+    exact = gmr(model.gmm, tau, covariance="exact")
+    chol = np.linalg.cholesky(exact.covariance)
+    mean_err = np.linalg.norm(np.linalg.solve(chol, (mean - exact.mean)[..., None])[..., 0], axis=1)
+    inv = np.linalg.inv(chol)
+    cov_err = np.abs(np.linalg.eigvalsh(inv @ (cov - exact.covariance) @ np.transpose(inv, (0, 2, 1))))
+    assert mean_err.max() < 5e-3 and cov_err.max() < 5e-3
+    assert mean_err.max() > 0  # the interpolation is not GMR itself: the test measures something
+
+
+def test_grid_weights_place_times_on_the_grid():
+    steps = 7
+    g = time_grid(steps)
+    assert len(g) == CALIBRATION_GRID * (steps - 1) + 1 and g[0] == 1.0 and g[-1] == steps
+    assert np.array_equal(g[::CALIBRATION_GRID], model_time(steps))
+    tau = np.concatenate([g, np.random.default_rng(0).uniform(1, steps, 500), [1.0, steps, steps + 1e-12]])
+    lo, f = grid_weights(tau, steps)
+    assert lo.min() >= 0 and lo.max() == len(g) - 2 and np.all((f >= 0) & (f <= 1))
+    np.testing.assert_allclose(g[lo] + f * (g[lo + 1] - g[lo]), np.clip(tau, 1, steps), rtol=0, atol=1e-12)
+    lo1, f1 = grid_weights(np.array([1.0]), 1)  # one step: a one-point grid
+    assert lo1.tolist() == [0] and f1.tolist() == [0.0]
+    one = interpolate_columns(np.array([[2.0], [3.0]]), lo1, f1)
+    assert one.tolist() == [[2.0], [3.0]]
+
+
+def test_noise_roots_are_cholesky_factors_when_positive_definite():
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(50, 3, 4))
+    cov = x @ np.transpose(x, (0, 2, 1))
+    assert np.array_equal(noise_roots(cov), np.linalg.cholesky(cov))
+
+
+def test_noise_roots_fall_back_to_clipped_symmetric_roots():
+    """One matrix not positive definite: every root is the symmetric one, eigenvalues clipped at 0."""
+    rng = np.random.default_rng(6)
+    x = rng.normal(size=(20, 2, 3))
+    cov = x @ np.transpose(x, (0, 2, 1))
+    cov[7] = [[1.0, 2.0], [2.0, 1.0]]  # eigenvalues 3 and -1
+    roots = noise_roots(cov)
+    assert np.all(np.isfinite(roots))
+    np.testing.assert_allclose(roots, np.transpose(roots, (0, 2, 1)), atol=1e-12)
+    rr = roots @ np.transpose(roots, (0, 2, 1))
+    keep = np.arange(20) != 7
+    np.testing.assert_allclose(rr[keep], cov[keep], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(rr[7], [[1.5, 1.5], [1.5, 1.5]], atol=1e-12)  # 3 u u^T, u = (1, 1)/sqrt 2
+
+
+def test_calibration_of_a_model_whose_gmr_covariance_is_not_positive_definite():
+    """A one-component model with a far mean and a tiny conditional variance: the exact GMR
+    covariance (second moment minus the squared mean) rounds below zero; the fallback keeps L finite."""
+    cov = np.array([[4.0, 1.0], [1.0, 0.25 + 1e-12]])  # the output follows time almost exactly
+    gmm = GMM(np.ones(1), np.array([[50.0, 1e6]]), cov[None], np.ones(1))
+    model = _model(1)
+    model = dataclasses.replace(model, gmm=gmm)
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.cholesky(gmr(gmm, time_grid(model.steps), covariance="exact").covariance)
+    lls = predicted_repetition_log_likelihoods(model, 50, RepetitionSpread(), seed=0)
+    assert lls.shape == (50,) and np.all(np.isfinite(lls))
+
+
+def test_one_output_calibration_equals_the_old_one_up_to_the_interpolation():
+    """With one latent dimension the random draws are the old calibration's, in the same order
+    (the roots of 1x1 covariances agree), so every L differs by the grid interpolation only:
+    at most 3e-4 nat on the sample gestures' one-dimensional models."""
+    model = _model(1)
     spread = RepetitionSpread().for_model(model.n_demonstrations)
-    ours = predicted_repetition_log_likelihoods(model, 200, spread, seed=3)
-    assert np.array_equal(ours, straightforward_repetition_log_likelihoods(model, 200, spread, seed=3))
+    for seed in (0, 3):
+        ours = predicted_repetition_log_likelihoods(model, 200, spread, seed=seed)
+        old = straightforward_repetition_log_likelihoods(model, 200, spread, seed=seed)
+        assert np.abs(ours - old).max() < 2e-3
+        assert not np.array_equal(ours, old)
+
+
+def _thresholds(fn, model, seeds):
+    spread = RepetitionSpread().for_model(model.n_demonstrations)
+    return np.array([linear_quantile(fn(model, 200, spread, seed=s), DEFAULT_RECOGNITION_QUANTILE)
+                     for s in seeds])
+
+
+@pytest.mark.parametrize("latent", [2, 3])
+def test_thresholds_agree_with_the_old_calibration_statistically(latent):
+    """Over 12 seeds each, the new thresholds' mean is within 4 standard errors of the old
+    calibration's, and their seed-to-seed spreads are alike (the old one's spread is the
+    threshold's own sampling noise): a new realisation of the same statistic, not bit for bit."""
+    model = _model(latent, n_demos=3, components=5)
+    seeds = range(12)
+    old = _thresholds(straightforward_repetition_log_likelihoods, model, seeds)
+    new = _thresholds(predicted_repetition_log_likelihoods, model, seeds)
+    se = np.sqrt((old.var(ddof=1) + new.var(ddof=1)) / len(seeds))
+    assert abs(new.mean() - old.mean()) < 4 * se, (new.mean(), old.mean(), se)
+    assert 0.4 < new.std(ddof=1) / old.std(ddof=1) < 2.5
+    assert not np.allclose(new, old, rtol=0, atol=1e-6)
     assert np.isfinite(recognition_threshold(model))
