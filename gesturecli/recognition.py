@@ -99,8 +99,11 @@ class RepetitionSpread:
 
 
 #: Points per step of the time grid on which the calibration evaluates GMR (eq. 4, 5); its mean
-#: and a root of its covariance at a warped time are interpolated linearly between grid points.
+#: and the root of its covariance at a warped time are interpolated linearly between grid points.
 CALIBRATION_GRID = 8
+#: A grid interval is interpolated only where every eigenvector of the GMR covariance keeps its
+#: direction and sign across it: ``v_j . v_j+1 >= 1 - SMOOTH_TURN`` (a turn below 2.6 degrees).
+SMOOTH_TURN = 1e-3
 
 
 def predicted_repetition_log_likelihoods(
@@ -116,13 +119,12 @@ def predicted_repetition_log_likelihoods(
     ``b_i ~ N(0, spread.amplitude^2)`` and an offset ``c_i`` with
     ``c_id ~ N(0, (spread.offset s^_d)^2)`` in each latent dimension d (``s^_d``
     the reproduction's standard deviation over time). Each is scored at
-    step t.
+    step t. ``e = R z`` with z standard normal and ``R = V diag(sqrt(w))`` from
+    the eigen-decomposition of the covariance (:func:`noise_roots`).
 
-    GMR is evaluated on :func:`time_grid` (:data:`CALIBRATION_GRID` points per
-    step); at each ``tau_i(t)`` the mean and the root ``R`` of the covariance
-    (:func:`noise_roots`) are interpolated linearly between the two grid points
-    around it, and ``e = R z`` with ``z`` standard normal. docs/method.md#recognition
-    gives the interpolation's error.
+    The mean and R at the warped times come from GMR on a grid
+    (:func:`warped_regression`), which gives the draws of GMR evaluated at every
+    warped time to within its interpolation error (docs/method.md#recognition).
 
     Returns
     -------
@@ -131,14 +133,11 @@ def predicted_repetition_log_likelihoods(
     rng = np.random.default_rng(seed)
     steps = model.steps
     tau = timing_warps(steps, n_trajectories, spread.timing, rng)
-    reg = gmr(model.gmm, time_grid(steps), covariance="exact")
-    q = reg.mean.shape[1]
-    table = np.concatenate([reg.mean, noise_roots(reg.covariance).reshape(-1, q * q)], axis=1).T
-    at = interpolate_columns(table, *grid_weights(tau.ravel(), steps))  # (q + q q, n_traj T)
+    at, reference = warped_regression(model, tau.ravel())  # (q + q q, n_traj T)
+    q = reference.shape[1]
     x = np.empty((q + 1, at.shape[1]))  # the points scored, (t, posture), one row per dimension
     x[0] = np.tile(model_time(steps), n_trajectories)
-    _root_products(at[q:], rng.standard_normal((q, at.shape[1])), out=x[1:])  # the noise e
-    reference = reg.mean[::CALIBRATION_GRID]  # the GMR mean at the steps 1..T
+    _root_products(at[q:], rng.standard_normal((at.shape[1], q)).T, out=x[1:])  # the noise e
     centre, extent = reference.mean(axis=0)[:, None, None], reference.std(axis=0)[:, None, None]
     b = rng.normal(0.0, spread.amplitude, size=(1, n_trajectories, 1))
     c = rng.normal(0.0, spread.offset, size=(n_trajectories, q)).T[:, :, None] * extent
@@ -147,6 +146,50 @@ def predicted_repetition_log_likelihoods(
     postures += mean
     postures += b * (mean - centre) + c
     return log_density(model.gmm, x.T).reshape(n_trajectories, steps).mean(axis=1)
+
+
+def warped_regression(model: GestureModel, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The GMR mean and covariance root at times in [1, T], from GMR on :func:`time_grid`.
+
+    GMR (eq. 4, 5, exact covariance) is evaluated at the grid's
+    :data:`CALIBRATION_GRID` points per step; at each time the mean and the root
+    of :func:`noise_roots` are interpolated linearly between the two grid points
+    around it (:func:`grid_weights`, :func:`interpolate_columns`). Where an
+    eigenvector turns or changes sign within the interval (:func:`smooth_intervals`:
+    eigenvalues close together, or LAPACK's sign convention flipping) GMR and
+    the eigen-decomposition are evaluated at the time itself instead.
+
+    Parameters
+    ----------
+    model : GestureModel
+        T steps, q latent dimensions.
+    tau : ndarray, shape (n,)
+
+    Returns
+    -------
+    at : ndarray, shape (q + q q, n)
+        Rows: the mean, then the root's entries ``R_ir`` in row ``q + q i + r``.
+    reference : ndarray, shape (T, q)
+        The GMR mean at the steps 1..T.
+    """
+    gmm, steps = model.gmm, model.steps
+    reg = gmr(gmm, time_grid(steps), covariance="exact")
+    q = reg.mean.shape[1]
+    w, v = np.linalg.eigh(reg.covariance)
+    start = _columns(reg.mean, _roots(w, v))
+    end = np.concatenate([start[:, 1:], start[:, -1:]], axis=1)
+    lo, f = grid_weights(tau, steps)
+    at = interpolate_columns(start, end, lo, f)
+    exact = ~smooth_intervals(v)[lo]
+    if exact.any():
+        there = gmr(gmm, tau[exact], covariance="exact")
+        at[:, exact] = _columns(there.mean, noise_roots(there.covariance))
+    return at, reg.mean[::CALIBRATION_GRID].reshape(-1, q)
+
+
+def _columns(mean: np.ndarray, roots: np.ndarray) -> np.ndarray:
+    """Means (n, q) and roots (n, q, q) as the columns of one (q + q q, n) array."""
+    return np.concatenate([mean, roots.reshape(len(roots), -1)], axis=1).T
 
 
 def time_grid(steps: int) -> np.ndarray:
@@ -180,13 +223,14 @@ def grid_weights(tau: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
     return lo, pos - lo
 
 
-def interpolate_columns(table: np.ndarray, lo: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Linear interpolation between columns: ``table[:, lo] + f (table[:, lo + 1] - table[:, lo])``.
+def interpolate_columns(start: np.ndarray, end: np.ndarray, lo: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Linear interpolation across grid intervals: ``start[:, lo] + f (end[:, lo] - start[:, lo])``.
 
     Parameters
     ----------
-    table : ndarray, shape (m, G)
-        Values at the grid points (the last column is repeated past the end).
+    start, end : ndarray, shape (m, G)
+        Values at the start and at the end of each grid interval (the end of interval j is grid
+        point j + 1, the last repeated).
     lo : ndarray of int, shape (n,)
     f : ndarray, shape (n,)
 
@@ -194,22 +238,18 @@ def interpolate_columns(table: np.ndarray, lo: np.ndarray, f: np.ndarray) -> np.
     -------
     ndarray, shape (m, n)
     """
-    out = np.take(table, lo, axis=1)
-    step = np.take(np.diff(table, axis=1, append=table[:, -1:]), lo, axis=1)
+    out = np.take(start, lo, axis=1)
+    step = np.take(end - start, lo, axis=1)
     step *= f
     out += step
     return out
 
 
 def noise_roots(covariances: np.ndarray) -> np.ndarray:
-    """Roots ``R R^T = Sigma`` of covariances that vary smoothly with them: Cholesky factors.
+    """Roots ``R = V diag(sqrt(max(w, 0)))`` of covariances, ``R R^T = Sigma``, from ``np.linalg.eigh``.
 
-    When a matrix of the stack is not positive definite (rounding in the exact
-    GMR covariance of a nearly degenerate model), the roots of the whole stack
-    are the symmetric ones, ``V diag(sqrt(max(w, 0))) V^T`` from the
-    eigen-decomposition: negative eigenvalues clipped to zero, nothing added to
-    the diagonal. Either kind is continuous in Sigma, so roots at neighbouring
-    times can be interpolated (:func:`predicted_repetition_log_likelihoods`).
+    Negative eigenvalues (rounding in the exact GMR covariance of a nearly
+    degenerate model) are clipped to zero; nothing is added to the diagonal.
 
     Parameters
     ----------
@@ -218,12 +258,24 @@ def noise_roots(covariances: np.ndarray) -> np.ndarray:
     Returns
     -------
     ndarray, shape (n, q, q)
+        Column c is eigenvector c (ascending eigenvalues) times the root of its eigenvalue.
     """
-    try:
-        return np.linalg.cholesky(covariances)
-    except np.linalg.LinAlgError:
-        w, v = np.linalg.eigh(covariances)
-        return (v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]) @ np.transpose(v, (0, 2, 1))
+    return _roots(*np.linalg.eigh(covariances))
+
+
+def _roots(w: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``V diag(sqrt(max(w, 0)))`` from eigenvalues (n, q) and eigenvectors (n, q, q)."""
+    return v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
+
+
+def smooth_intervals(eigenvectors: np.ndarray) -> np.ndarray:
+    """Grid intervals across which every eigenvector keeps its direction and sign, shape (G,).
+
+    Interval j (grid points j, j + 1) is smooth when ``v_j,c . v_j+1,c >= 1 - SMOOTH_TURN`` for
+    every column c; the last entry (past the end of the grid) is True.
+    """
+    dots = np.einsum("jqc,jqc->jc", eigenvectors[:-1], eigenvectors[1:])
+    return np.append(np.all(dots >= 1.0 - SMOOTH_TURN, axis=1), True)
 
 
 def _root_products(roots: np.ndarray, z: np.ndarray, out: np.ndarray) -> None:

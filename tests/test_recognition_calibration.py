@@ -1,4 +1,4 @@
-"""The recognition calibration: its grid interpolation of GMR, its noise roots, and the old calibration.
+"""The recognition calibration: its grid interpolation of GMR, its noise roots, against the old calibration.
 
 References kept here: the einsum of eq. (4) (for one input in
 :func:`gesturecli.gmr.conditional_components`), the einsums of the exact GMR covariance, ``gmr``
@@ -28,8 +28,10 @@ from gesturecli.recognition import (
     noise_roots,
     predicted_repetition_log_likelihoods,
     recognition_threshold,
+    smooth_intervals,
     time_grid,
     timing_warps,
+    warped_regression,
 )
 
 
@@ -97,29 +99,22 @@ def _model(latent: int, n_demos: int = 2, components: int = 4):
     return model
 
 
-def _interpolated(model, tau):
-    """The calibration's GMR mean and noise covariance at the times tau, from the grid."""
-    reg = gmr(model.gmm, time_grid(model.steps), covariance="exact")
-    q = reg.mean.shape[1]
-    table = np.concatenate([reg.mean, noise_roots(reg.covariance).reshape(-1, q * q)], axis=1).T
-    at = interpolate_columns(table, *grid_weights(tau, model.steps))
-    root = at[q:].T.reshape(-1, q, q)
-    return at[:q].T, root @ np.transpose(root, (0, 2, 1))
-
-
 @pytest.mark.parametrize("latent", [1, 2, 3])
 def test_grid_interpolation_matches_gmr_at_the_warped_times(latent):
     """Mean and noise covariance from the grid against gmr evaluated exactly at every tau.
 
     Errors measured in the noise's own metric (whitened by the exact covariance's Cholesky factor
     L): the mean's ``|L^-1 (m_grid - m)|`` in noise standard deviations, the covariance's largest
-    ``|eig(L^-1 S_grid L^-T - I)|``. On the 30 sample-gesture models and the start-up bench's
+    ``|eig(L^-1 R R^T L^-T - I)|``. On the 30 sample-gesture models and the start-up bench's
     both stay below 1.3e-3 (docs/method.md#recognition); 5e-3 moves a repetition's L by about
     1e-2 nat at most, a tenth of the threshold's own sampling spread.
     """
     model = _model(latent, components=5)
     tau = timing_warps(model.steps, 200, 0.15, np.random.default_rng(4)).ravel()
-    mean, cov = _interpolated(model, tau)
+    at, reference = warped_regression(model, tau)
+    q = latent
+    mean, root = at[:q].T, at[q:].T.reshape(-1, q, q)
+    cov = root @ np.transpose(root, (0, 2, 1))
     exact = gmr(model.gmm, tau, covariance="exact")
     chol = np.linalg.cholesky(exact.covariance)
     mean_err = np.linalg.norm(np.linalg.solve(chol, (mean - exact.mean)[..., None])[..., 0], axis=1)
@@ -127,6 +122,7 @@ def test_grid_interpolation_matches_gmr_at_the_warped_times(latent):
     cov_err = np.abs(np.linalg.eigvalsh(inv @ (cov - exact.covariance) @ np.transpose(inv, (0, 2, 1))))
     assert mean_err.max() < 5e-3 and cov_err.max() < 5e-3
     assert mean_err.max() > 0  # the interpolation is not GMR itself: the test measures something
+    np.testing.assert_allclose(reference, gmr(model.gmm, model_time(model.steps)).mean, rtol=0, atol=1e-12)
 
 
 def test_grid_weights_place_times_on_the_grid():
@@ -140,55 +136,81 @@ def test_grid_weights_place_times_on_the_grid():
     np.testing.assert_allclose(g[lo] + f * (g[lo + 1] - g[lo]), np.clip(tau, 1, steps), rtol=0, atol=1e-12)
     lo1, f1 = grid_weights(np.array([1.0]), 1)  # one step: a one-point grid
     assert lo1.tolist() == [0] and f1.tolist() == [0.0]
-    one = interpolate_columns(np.array([[2.0], [3.0]]), lo1, f1)
-    assert one.tolist() == [[2.0], [3.0]]
+    table = np.array([[2.0], [3.0]])
+    assert interpolate_columns(table, table, lo1, f1).tolist() == [[2.0], [3.0]]
 
 
-def test_noise_roots_are_cholesky_factors_when_positive_definite():
+def test_interpolate_columns_is_linear_between_start_and_end():
+    start = np.array([[0.0, 10.0, 20.0], [1.0, 1.0, 1.0]])
+    end = np.array([[10.0, 20.0, 20.0], [3.0, -1.0, 1.0]])
+    got = interpolate_columns(start, end, np.array([0, 1, 1, 2]), np.array([0.25, 0.0, 0.5, 1.0]))
+    np.testing.assert_allclose(got, [[2.5, 10.0, 15.0, 20.0], [1.5, 1.0, 0.0, 1.0]], rtol=0, atol=1e-15)
+
+
+def test_noise_roots_are_eigen_roots():
+    """R = V diag(sqrt w): R R^T = Sigma and orthogonal columns of squared norms the eigenvalues."""
     rng = np.random.default_rng(5)
     x = rng.normal(size=(50, 3, 4))
     cov = x @ np.transpose(x, (0, 2, 1))
-    assert np.array_equal(noise_roots(cov), np.linalg.cholesky(cov))
+    roots = noise_roots(cov)
+    np.testing.assert_allclose(roots @ np.transpose(roots, (0, 2, 1)), cov, rtol=1e-10, atol=1e-12)
+    gram = np.transpose(roots, (0, 2, 1)) @ roots
+    w = np.linalg.eigvalsh(cov)
+    np.testing.assert_allclose(gram, w[:, :, None] * np.eye(3), rtol=1e-10, atol=1e-10)
 
 
-def test_noise_roots_fall_back_to_clipped_symmetric_roots():
-    """One matrix not positive definite: every root is the symmetric one, eigenvalues clipped at 0."""
+def test_noise_roots_clip_negative_eigenvalues():
+    """A matrix that is not positive semi-definite: its negative eigenvalue is clipped at 0, nothing added."""
     rng = np.random.default_rng(6)
     x = rng.normal(size=(20, 2, 3))
     cov = x @ np.transpose(x, (0, 2, 1))
     cov[7] = [[1.0, 2.0], [2.0, 1.0]]  # eigenvalues 3 and -1
     roots = noise_roots(cov)
     assert np.all(np.isfinite(roots))
-    np.testing.assert_allclose(roots, np.transpose(roots, (0, 2, 1)), atol=1e-12)
     rr = roots @ np.transpose(roots, (0, 2, 1))
     keep = np.arange(20) != 7
     np.testing.assert_allclose(rr[keep], cov[keep], rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(rr[7], [[1.5, 1.5], [1.5, 1.5]], atol=1e-12)  # 3 u u^T, u = (1, 1)/sqrt 2
 
 
+def test_smooth_intervals_find_sign_flips_and_turns():
+    angle = np.array([0.0, 0.01, 0.02, 0.2, 0.21, 0.22])  # a turn of 0.18 rad between points 2 and 3
+    c, s = np.cos(angle), np.sin(angle)
+    v = np.stack([np.stack([c, -s], axis=1), np.stack([s, c], axis=1)], axis=1)  # rotations, (6, 2, 2)
+    v[4, :, 1] *= -1  # a sign flip of the second eigenvector at point 4
+    assert smooth_intervals(v).tolist() == [True, True, False, False, False, True]
+
+
 def test_calibration_of_a_model_whose_gmr_covariance_is_not_positive_definite():
     """A one-component model with a far mean and a tiny conditional variance: the exact GMR
-    covariance (second moment minus the squared mean) rounds below zero; the fallback keeps L finite."""
+    covariance (second moment minus the squared mean) rounds to zero, a Cholesky factor does
+    not exist; the eigen-roots are zero and L stays finite."""
     cov = np.array([[4.0, 1.0], [1.0, 0.25 + 1e-12]])  # the output follows time almost exactly
     gmm = GMM(np.ones(1), np.array([[50.0, 1e6]]), cov[None], np.ones(1))
-    model = _model(1)
-    model = dataclasses.replace(model, gmm=gmm)
+    model = dataclasses.replace(_model(1), gmm=gmm)
+    grid_cov = gmr(gmm, time_grid(model.steps), covariance="exact").covariance
+    assert np.linalg.eigvalsh(grid_cov).min() <= 0
     with pytest.raises(np.linalg.LinAlgError):
-        np.linalg.cholesky(gmr(gmm, time_grid(model.steps), covariance="exact").covariance)
+        np.linalg.cholesky(grid_cov)
     lls = predicted_repetition_log_likelihoods(model, 50, RepetitionSpread(), seed=0)
     assert lls.shape == (50,) and np.all(np.isfinite(lls))
 
 
-def test_one_output_calibration_equals_the_old_one_up_to_the_interpolation():
-    """With one latent dimension the random draws are the old calibration's, in the same order
-    (the roots of 1x1 covariances agree), so every L differs by the grid interpolation only:
-    at most 3e-4 nat on the sample gestures' one-dimensional models."""
-    model = _model(1)
+@pytest.mark.parametrize("latent", [1, 2, 3])
+def test_calibration_gives_the_old_draws_up_to_the_interpolation(latent):
+    """The random draws are the old calibration's, in the same order, and the roots are the same
+    eigen-roots, so L moves by the grid interpolation only (on the sample gestures' 30 models the
+    thresholds by at most 4e-4 nat). A few repetitions differ more: where LAPACK's sign of an
+    eigenvector flips at a warped time between two grid points that agree, the old calibration
+    drew that point's noise with the other sign (the same distribution)."""
+    model = _model(latent, components=5)
     spread = RepetitionSpread().for_model(model.n_demonstrations)
     for seed in (0, 3):
         ours = predicted_repetition_log_likelihoods(model, 200, spread, seed=seed)
         old = straightforward_repetition_log_likelihoods(model, 200, spread, seed=seed)
-        assert np.abs(ours - old).max() < 2e-3
+        assert np.mean(np.abs(ours - old) < 5e-3) >= 0.95
+        q = DEFAULT_RECOGNITION_QUANTILE
+        assert abs(linear_quantile(ours, q) - linear_quantile(old, q)) < 5e-3
         assert not np.array_equal(ours, old)
 
 
@@ -202,7 +224,7 @@ def _thresholds(fn, model, seeds):
 def test_thresholds_agree_with_the_old_calibration_statistically(latent):
     """Over 12 seeds each, the new thresholds' mean is within 4 standard errors of the old
     calibration's, and their seed-to-seed spreads are alike (the old one's spread is the
-    threshold's own sampling noise): a new realisation of the same statistic, not bit for bit."""
+    threshold's own sampling noise): the same statistic, not bit for bit."""
     model = _model(latent, n_demos=3, components=5)
     seeds = range(12)
     old = _thresholds(straightforward_repetition_log_likelihoods, model, seeds)
