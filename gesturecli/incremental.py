@@ -33,7 +33,6 @@ from gesturecli.model import (
     GestureModel,
     HistoryEntry,
     demonstration_data,
-    demonstration_log_likelihood,
     model_time,
     now_iso,
     unrecorded_joints,
@@ -85,13 +84,11 @@ class DirectMStep:
             raise NumericalError("a component has no weight left in the direct update")
         means = (e0[:, None] * mu0 + resp.T @ x) / total[:, None]
         d = x.shape[1]
-        covs = np.empty_like(sigma0)
-        for k in range(means.shape[0]):
-            dm = mu0[k] - means[k]
-            diff = x - means[k]
-            new_part = (resp[:, k, None] * diff).T @ diff
-            covs[k] = (e0[k] * (sigma0[k] + np.outer(dm, dm)) + new_part) / total[k]
-            covs[k].flat[:: d + 1] += self.reg_covar * (e_new[k] / total[k])
+        dm = mu0 - means
+        diff = x[None, :, :] - means[:, None, :]  # (K, tilde N, D)
+        new_part = np.matmul(np.transpose(resp.T[:, :, None] * diff, (0, 2, 1)), diff)  # one product per k
+        covs = (e0[:, None, None] * (sigma0 + dm[:, :, None] * dm[:, None, :]) + new_part) / total[:, None, None]
+        covs[:, range(d), range(d)] += self.reg_covar * (e_new / total)[:, None]
         return GMM(total / (self.n_points + x.shape[0]), means, covs, total)
 
     def finish(self, gmm: GMM, resp: np.ndarray) -> GMM:  # noqa: ARG002 (MStep's signature)
@@ -482,7 +479,7 @@ def update_model(
     if method not in METHODS:
         raise DataError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
     x_new = demonstration_data(model, demo)
-    before = demonstration_log_likelihood(model, demo)
+    before = average_log_likelihood(model.gmm, x_new)  # demonstration_log_likelihood, without a second resampling
     threshold = recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood
     if not is_recognised(before, threshold) and not force:
         raise NotRecognisedError(

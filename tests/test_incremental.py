@@ -104,6 +104,43 @@ def test_direct_update_matches_hand_computed_m_step():
     assert res.gmm.priors[0] == pytest.approx(1.0)
 
 
+def _direct_m_step_per_component(step, x, resp):
+    """DirectMStep.step as first written, one component at a time (the reference it must equal)."""
+    e0, mu0, sigma0 = step.stored.cumulated_posteriors, step.stored.means, step.stored.covariances
+    e_new = resp.sum(axis=0)
+    total = e0 + e_new
+    means = (e0[:, None] * mu0 + resp.T @ x) / total[:, None]
+    d = x.shape[1]
+    covs = np.empty_like(sigma0)
+    for k in range(means.shape[0]):
+        dm = mu0[k] - means[k]
+        diff = x - means[k]
+        covs[k] = (e0[k] * (sigma0[k] + np.outer(dm, dm)) + (resp[:, k, None] * diff).T @ diff) / total[k]
+        covs[k].flat[:: d + 1] += step.reg_covar * (e_new[k] / total[k])
+    return means, covs, total
+
+
+def test_direct_m_step_equals_the_per_component_loop_bit_for_bit():
+    """The stacked M-step of the direct update gives the loop's numbers exactly (same products)."""
+    from gesturecli.gmm import GMM
+    from gesturecli.incremental import DirectMStep
+
+    rng = np.random.default_rng(0)
+    for k, d, n in [(1, 1, 1), (3, 2, 100), (6, 4, 100), (9, 5, 650)]:
+        a = rng.normal(size=(k, d, d))
+        priors = rng.random(k)
+        gmm = GMM(priors / priors.sum(), rng.normal(size=(k, d)), a @ np.transpose(a, (0, 2, 1)) + np.eye(d),
+                  rng.random(k) * 50 + 1)
+        step = DirectMStep(gmm, 300, rng.random(d) * 1e-3)
+        x = rng.normal(size=(n, d))
+        resp = rng.random((n, k))
+        resp /= resp.sum(axis=1, keepdims=True)
+        got = step.step(x, resp)
+        means, covs, total = _direct_m_step_per_component(step, x, resp)
+        assert np.array_equal(got.means, means) and np.array_equal(got.covariances, covs)
+        assert np.array_equal(got.cumulated_posteriors, total)
+
+
 @pytest.mark.parametrize("method", ["direct", "generative"])
 def test_incremental_close_to_batch(demos, model1, method):
     # Batch reference in the same latent space and with the same K as model 1, so that the
