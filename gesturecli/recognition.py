@@ -174,7 +174,6 @@ def warped_regression(model: GestureModel, tau: np.ndarray) -> tuple[np.ndarray,
     """
     gmm, steps = model.gmm, model.steps
     reg = gmr(gmm, time_grid(steps), covariance="exact")
-    q = reg.mean.shape[1]
     w, v = np.linalg.eigh(reg.covariance)
     start = _columns(reg.mean, _roots(w, v))
     end = np.concatenate([start[:, 1:], start[:, -1:]], axis=1)
@@ -184,7 +183,7 @@ def warped_regression(model: GestureModel, tau: np.ndarray) -> tuple[np.ndarray,
     if exact.any():
         there = gmr(gmm, tau[exact], covariance="exact")
         at[:, exact] = _columns(there.mean, noise_roots(there.covariance))
-    return at, reg.mean[::CALIBRATION_GRID].reshape(-1, q)
+    return at, reg.mean[::CALIBRATION_GRID]
 
 
 def _columns(mean: np.ndarray, roots: np.ndarray) -> np.ndarray:
