@@ -45,18 +45,29 @@ class Table:
         Each row has ``len(columns)`` cells.
     note : str
         A line printed under the table (units, conventions), may be empty.
+    align : str
+        One letter per column, ``l`` (left) or ``r`` (right); default (empty) the first column
+        left and the others right.
     """
 
     title: str
     columns: list[str]
     rows: list[list[Cell]] = field(default_factory=list)
     note: str = ""
+    align: str = ""
 
     def __post_init__(self) -> None:
         for i, row in enumerate(self.rows):
             if len(row) != len(self.columns):
                 raise ValueError(f"row {i} of table {self.title!r} has {len(row)} cells "
                                  f"for {len(self.columns)} columns")
+        if self.align and (len(self.align) != len(self.columns) or set(self.align) - {"l", "r"}):
+            raise ValueError(f"align of table {self.title!r} must give l or r for each of its "
+                             f"{len(self.columns)} columns, got {self.align!r}")
+
+    def alignment(self) -> str:
+        """``align``, or its default: the first column left, the others right."""
+        return self.align or "l" + "r" * (len(self.columns) - 1)
 
 
 def human_cell(value: Cell, decimals: int = 3) -> str:
@@ -101,7 +112,7 @@ def to_markdown(tables: list[Table], decimals: int = 3) -> str:
     for t in tables:
         out.append(f"### {t.title}\n")
         out.append("| " + " | ".join(_md_escape(c) for c in t.columns) + " |")
-        out.append("|" + "|".join("---" if i == 0 else "---:" for i in range(len(t.columns))) + "|")
+        out.append("|" + "|".join("---" if a == "l" else "---:" for a in t.alignment()) + "|")
         for row in t.rows:
             out.append("| " + " | ".join(_md_escape(human_cell(v, decimals)) for v in row) + " |")
         if t.note:
@@ -114,23 +125,77 @@ def to_text(tables: list[Table], decimals: int = 3) -> str:
     """Tables drawn with rich for a terminal, as plain text (no colour codes)."""
     from rich.console import Console
     from rich.markup import escape
-    from rich.table import Table as RichTable
 
     buf = io.StringIO()
     con = Console(file=buf, width=1000, no_color=True, highlight=False, soft_wrap=False,
                   color_system=None)
     for t in tables:
         con.print(escape(t.title))  # above the table, not wrapped to its width
-        rt = RichTable()
-        for i, c in enumerate(t.columns):
-            rt.add_column(escape(c), justify="left" if i == 0 else "right")
-        for row in t.rows:
-            rt.add_row(*(escape(human_cell(v, decimals)) for v in row))
-        con.print(rt)
+        con.print(_rich_table(t, decimals, title=False))
         if t.note:
             con.print(escape(t.note))
         con.print()
     return "\n".join(line.rstrip() for line in buf.getvalue().splitlines()) + "\n"
+
+
+def _rich_table(t: Table, decimals: int = 3, title: bool = True):
+    """``t`` as a rich table, its title (if ``title``) above it on the left."""
+    from rich.markup import escape
+    from rich.table import Table as RichTable
+
+    rt = RichTable(title=escape(t.title) if title and t.title else None, title_justify="left")
+    for c, a in zip(t.columns, t.alignment()):
+        rt.add_column(escape(c), justify="left" if a == "l" else "right")
+    for row in t.rows:
+        rt.add_row(*(escape(human_cell(v, decimals)) for v in row))
+    return rt
+
+
+#: Control characters shown as "?" (line breaks and tabs as a space) in plain text, as rich does.
+_PLAIN = {**{c: "?" for c in range(32)}, 9: " ", 10: " ", 13: " ", 127: "?"}
+
+
+def to_plain(tables: list[Table], decimals: int = 3) -> str:
+    """Tables as plain text: the title, then the header and rows in columns two spaces apart.
+
+    No box drawing, no colour and no cell cut short, however wide: what the short commands
+    print when standard output is not a terminal (:func:`print_blocks`), for files, pipes and
+    ``grep``. Control characters in cells show as ``?``, line breaks and tabs as spaces.
+    """
+    out = []
+    for t in tables:
+        if t.title:
+            out.append(t.title.translate(_PLAIN))
+        cells = [[c.translate(_PLAIN) for c in t.columns]]
+        cells += [[human_cell(v, decimals).translate(_PLAIN) for v in row] for row in t.rows]
+        widths = [max(len(r[j]) for r in cells) for j in range(len(t.columns))]
+        for r in cells:
+            line = "  ".join(c.ljust(w) if a == "l" else c.rjust(w)
+                             for c, w, a in zip(r, widths, t.alignment()))
+            out.append(line.rstrip())
+        if t.note:
+            out.append(t.note.translate(_PLAIN))
+    return "\n".join(out) + "\n" if out else ""
+
+
+def print_blocks(blocks: list[str | Table]) -> None:
+    """Print lines and tables on standard output, for people.
+
+    At a terminal rich draws the tables (boxes, widths fitted to the window); otherwise (a pipe,
+    a file, a Makefile's log) they are :func:`to_plain` text, never cut short, and rich is not
+    imported, which keeps the short commands' start-up low (docs/cli.md#output).
+    """
+    import sys
+
+    if not sys.stdout.isatty():
+        sys.stdout.write("".join(to_plain([b]) if isinstance(b, Table) else b.translate(_PLAIN) + "\n"
+                                 for b in blocks))
+        return
+    from rich.text import Text
+
+    con = console()
+    for b in blocks:
+        con.print(_rich_table(b) if isinstance(b, Table) else Text(b), soft_wrap=not isinstance(b, Table))
 
 
 def to_json(data: Any, default: Callable | None = None) -> str:
@@ -472,59 +537,59 @@ def _finite_or_none(value: float) -> float | None:
 
 
 def print_model_info(model: GestureModel, path: str) -> None:
-    """Print the human summary of ``gesturecli info``."""
-    from rich.table import Table
+    """Print the human summary of ``gesturecli info`` (:func:`model_info_blocks`)."""
+    print_blocks(model_info_blocks(model, path))
 
+
+def model_info_blocks(model: GestureModel, path: str) -> list[str | Table]:
+    """The lines and tables of ``gesturecli info``: settings, components, BIC, history."""
     s = model_summary(model, path)
-    con = console()
-    con.print(f"[bold]{path}[/bold]  gesture: {model.gesture or '(unnamed)'}")
-    con.print(f"  joints          {s['n_joints']} (rad): {', '.join(model.joint_names)}", soft_wrap=True)
-    con.print(f"  time            T = {model.steps} steps, mean duration {model.mean_duration:.3f} s")
     thr = "fixed" if s["variance_threshold"] is None else f"threshold {s['variance_threshold']:.2f}"
-    con.print(f"  latent space    {s['latent_dims']} dims, {100 * s['retained_variance']:.2f}% "
-              f"of the posture variance ({thr})")
-    con.print(f"  GMM             K = {model.n_components} components over D = {model.gmm.n_dims} "
-              "(time + latent)")
     reg = ", ".join(f"{v:.3g}" for v in np.asarray(model.reg_covar))
     how = "absolute" if not np.isfinite(model.reg_fraction) else \
         f"{model.reg_fraction:g} x variance of the first training data"
-    con.print(f"  regulariser     diag [{reg}] ({how}); {model.n_init} k-means start(s)", soft_wrap=True)
-    con.print(f"  data learned    N = {model.n_points} points from {model.n_demonstrations} "
-              f"demonstration(s); next generative alpha = "
-              f"{model.alpha / (model.alpha + 1):.4f}")
-    con.print(f"  recognition     L >= {s['recognition_threshold']:.3f} "
-              f"(training data mean L = {np.mean(model.reference_log_likelihoods):.3f})")
-    comp = Table(title="components", title_justify="left")
-    for col in ("k", "prior", "E_k", "mean time (step)"):
-        comp.add_column(col, justify="right")
-    for k in range(model.n_components):
-        comp.add_row(str(k + 1), f"{model.gmm.priors[k]:.4f}",
-                     f"{model.gmm.cumulated_posteriors[k]:.2f}", f"{model.gmm.means[k, 0]:.2f}")
-    con.print(comp)
+    blocks: list[str | Table] = [
+        f"{path}  gesture: {model.gesture or '(unnamed)'}",
+        f"  joints          {s['n_joints']} (rad): {', '.join(model.joint_names)}",
+        f"  time            T = {model.steps} steps, mean duration {model.mean_duration:.3f} s",
+        f"  latent space    {s['latent_dims']} dims, {100 * s['retained_variance']:.2f}% "
+        f"of the posture variance ({thr})",
+        f"  GMM             K = {model.n_components} components over D = {model.gmm.n_dims} "
+        "(time + latent)",
+        f"  regulariser     diag [{reg}] ({how}); {model.n_init} k-means start(s)",
+        f"  data learned    N = {model.n_points} points from {model.n_demonstrations} "
+        f"demonstration(s); next generative alpha = {model.alpha / (model.alpha + 1):.4f}",
+        f"  recognition     L >= {s['recognition_threshold']:.3f} "
+        f"(training data mean L = {np.mean(model.reference_log_likelihoods):.3f})",
+        Table("components", ["k", "prior", "E_k", "mean time (step)"], align="rrrr", rows=[
+            [str(k + 1), f"{model.gmm.priors[k]:.4f}", f"{model.gmm.cumulated_posteriors[k]:.2f}",
+             f"{model.gmm.means[k, 0]:.2f}"] for k in range(model.n_components)]),
+    ]
     if model.bic is not None:
-        bic = Table(title="BIC (lower is better)", title_justify="left")
-        for col in ("K", "BIC", "L (eq. 3)", ""):
-            bic.add_column(col, justify="right")
-        for k, b, ll in zip(model.bic.ks, model.bic.bics, model.bic.log_likelihoods):
-            bic.add_row(str(k), f"{b:.2f}", f"{ll:.4f}", "<- chosen" if k == model.bic.chosen else "")
-        for k in sorted(model.bic.skipped):
-            bic.add_row(str(k), "-", "-", "skipped")
-        con.print(bic)
-        if model.bic.at_edge:
-            con.print(f"  warning: BIC is lowest at the largest K tried (K = {model.bic.chosen}): "
-                      "the curve is still falling, K is a lower bound", soft_wrap=True)
-        if model.bic.skipped:
-            k0 = min(model.bic.skipped)
-            con.print(f"  skipped K = {k0}: {model.bic.skipped[k0]}", soft_wrap=True)
-    hist = Table(title="history", title_justify="left")
-    for col in ("#", "when (UTC)", "method", "points +", "N", "demos", "L before", "L new", "source"):
-        hist.add_column(col, justify="right" if col not in ("method", "source") else "left")
-    for i, e in enumerate(model.history, start=1):
-        hist.add_row(str(i), e.timestamp, e.method, str(e.n_points_added), str(e.n_points),
-                     str(e.n_demonstrations),
-                     "-" if e.log_likelihood_before is None else f"{e.log_likelihood_before:.3f}",
-                     f"{e.log_likelihood:.3f}", e.source)
-    con.print(hist)
+        blocks += _bic_blocks(model.bic)
+    blocks.append(Table(
+        "history", ["#", "when (UTC)", "method", "points +", "N", "demos", "L before", "L new", "source"],
+        align="rrlrrrrrl", rows=[
+            [str(i), e.timestamp, e.method, str(e.n_points_added), str(e.n_points), str(e.n_demonstrations),
+             "-" if e.log_likelihood_before is None else f"{e.log_likelihood_before:.3f}",
+             f"{e.log_likelihood:.3f}", e.source] for i, e in enumerate(model.history, start=1)]))
+    return blocks
+
+
+def _bic_blocks(bic) -> list[str | Table]:
+    """``info``'s BIC table (K, BIC, L, the chosen and skipped K) and its warnings."""
+    rows = [[str(k), f"{b:.2f}", f"{ll:.4f}", "<- chosen" if k == bic.chosen else ""]
+            for k, b, ll in zip(bic.ks, bic.bics, bic.log_likelihoods)]
+    rows += [[str(k), "-", "-", "skipped"] for k in sorted(bic.skipped)]
+    blocks: list[str | Table] = [Table("BIC (lower is better)", ["K", "BIC", "L (eq. 3)", ""],
+                                       align="rrrr", rows=rows)]
+    if bic.at_edge:
+        blocks.append(f"  warning: BIC is lowest at the largest K tried (K = {bic.chosen}): "
+                      "the curve is still falling, K is a lower bound")
+    if bic.skipped:
+        k0 = min(bic.skipped)
+        blocks.append(f"  skipped K = {k0}: {bic.skipped[k0]}")
+    return blocks
 
 
 def scores_summary(demo: str, scores, gestures: dict[str, str]) -> dict[str, Any]:
@@ -544,15 +609,11 @@ def scores_summary(demo: str, scores, gestures: dict[str, str]) -> dict[str, Any
 
 def print_scores(demo: str, scores, gestures: dict[str, str]) -> None:
     """Print ``classify``'s table: rank, model, gesture, L, threshold, margin, recognised."""
-    from rich.table import Table as RichTable
-
-    table = RichTable(title=demo, title_justify="left")
-    for col in ("rank", "model", "gesture", "L (eq. 3)", "threshold", "margin", "recognised"):
-        table.add_column(col, justify="left" if col in ("model", "gesture") else "right")
-    for i, s in enumerate(scores, start=1):
-        table.add_row(str(i), s.name, gestures[s.name], f"{s.log_likelihood:.3f}",
-                      f"{s.threshold:.3f}", f"{s.margin:+.3f}", "yes" if s.recognised else "no")
-    console().print(table)
+    print_blocks([Table(
+        demo, ["rank", "model", "gesture", "L (eq. 3)", "threshold", "margin", "recognised"],
+        align="rllrrrr", rows=[
+            [str(i), s.name, gestures[s.name], f"{s.log_likelihood:.3f}", f"{s.threshold:.3f}",
+             f"{s.margin:+.3f}", "yes" if s.recognised else "no"] for i, s in enumerate(scores, start=1)])])
 
 
 def skeleton_lines(skel) -> list[str]:
@@ -598,44 +659,44 @@ def robot_summary(report, model: str | None = None) -> dict[str, Any]:
 
 def print_robot_report(report, model: str | None = None) -> None:
     """Print the human view of ``gesturecli robot``: joints, limits, mapping, unmatched joints."""
-    from rich.table import Table
+    print_blocks(robot_report_blocks(report, model))
 
-    con = console()
+
+def robot_report_blocks(report, model: str | None = None) -> list[str | Table]:
+    """The lines and joint table of ``gesturecli robot`` (see :func:`print_robot_report`)."""
     desc = report.robot
-    con.print(f"robot {desc.name or '(unnamed)'}: {len(desc.joints)} movable joints ({desc.path})",
-              soft_wrap=True)
-    table = Table(title_justify="left")
-    for col in ("joint", "type", "lower", "upper", *(("driven by",) if model else ())):
-        table.add_column(col, justify="right" if col in ("lower", "upper") else "left")
 
     def fmt(v: float | None, kind: str) -> str:
         if v is None:
             return "-"
         return f"{v:.3f} m" if kind == "prismatic" else f"{v:.1f} deg"
 
+    rows = []
     for m in report.matches:
         j = m.joint
         driven = ""
         if m.source is not None:
             driven = m.source + ("" if (m.sign, m.offset) == (1.0, 0.0)
                                  else f" (x {m.sign:+g}, {np.degrees(m.offset):+.1f} deg)")
-        table.add_row(j.name, j.kind, fmt(_limit(j.lower, j.kind), j.kind),
-                      fmt(_limit(j.upper, j.kind), j.kind), *((driven,) if model else ()))
-    con.print(table)
+        rows.append([j.name, j.kind, fmt(_limit(j.lower, j.kind), j.kind),
+                     fmt(_limit(j.upper, j.kind), j.kind), *((driven,) if model else ())])
+    columns = ["joint", "type", "lower", "upper", *(("driven by",) if model else ())]
+    blocks: list[str | Table] = [
+        f"robot {desc.name or '(unnamed)'}: {len(desc.joints)} movable joints ({desc.path})",
+        Table("", columns, rows=rows, align="llrr" + ("l" if model else ""))]
     if model is None:
-        return
+        return blocks
     if report.ignored:
-        con.print(f"model joints the robot does not receive: {', '.join(report.ignored)}", soft_wrap=True)
-        con.print("a joint map to start from (--joint-map, docs/robot.md; the free robot joints "
-                  "are paired in order: check each, add sign and offset where the axes differ):",
-                  soft_wrap=True)
+        blocks.append(f"model joints the robot does not receive: {', '.join(report.ignored)}")
+        blocks.append("a joint map to start from (--joint-map, docs/robot.md; the free robot joints "
+                      "are paired in order: check each, add sign and offset where the axes differ):")
         free = list(report.undriven)
-        con.print("  [joints]", markup=False)
+        blocks.append("  [joints]")
         for k, name in enumerate(report.ignored):
             guess = f'"{free[k]}"' if k < len(free) else "false"
-            con.print(f"  {name} = {guess}", markup=False)
+            blocks.append(f"  {name} = {guess}")
     else:
-        con.print(f"every joint of {model} drives a robot joint", soft_wrap=True)
+        blocks.append(f"every joint of {model} drives a robot joint")
     if report.undriven:
-        con.print(f"robot joints no model joint drives (held at zero): {', '.join(report.undriven)}",
-                  soft_wrap=True)
+        blocks.append(f"robot joints no model joint drives (held at zero): {', '.join(report.undriven)}")
+    return blocks

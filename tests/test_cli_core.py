@@ -332,15 +332,16 @@ def test_kill_9_during_update_leaves_a_loadable_model(files, tmp_path):
 
 
 def test_short_commands_import_neither_pydantic_nor_scipy(files):
-    """info, classify and update build only their own command, convert options without pydantic."""
+    """info, classify and update build only their own command, convert options without pydantic,
+    and print their tables without rich when standard output is not a terminal."""
     code = ("import sys\n"
             "from gesturecli.cli import main\n"
             "try:\n    main(sys.argv[1:])\n"
             "except SystemExit:\n    pass\n"
             "print('|' + ','.join(sorted({m.split('.')[0] for m in sys.modules} & "
-            "{'scipy', 'matplotlib', 'pybullet', 'rosbags', 'pydantic'})))\n")
+            "{'scipy', 'matplotlib', 'pybullet', 'rosbags', 'pydantic', 'rich'})))\n")
     model, demo = str(files["model"]), str(files["demos"][1])
-    for args in (["info", model], ["classify", demo, model, "--json"]):
+    for args in (["info", model], ["classify", demo, model], ["classify", demo, model, "--json"]):
         proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True)
         assert proc.stdout.rsplit("|", 1)[1].strip() == "", (args, proc.stderr)
 
