@@ -363,7 +363,7 @@ def classify(
     """Score a demonstration under each model (average log-likelihood, eq. 3), best first."""
     from gesturecli import display, recognition, storage
 
-    demo = storage.read_demonstration(demo_path)
+    demo = storage.read_demonstration(demo_path, fingerprint=False)
     paths = storage.find_models(models)
     loaded = [(str(p), storage.read_model(p)) for p in paths]
     scores = recognition.classify(demo, loaded, min_log_likelihood=min_loglik)

@@ -22,7 +22,7 @@ from gesturecli.errors import DataError
 MAX_ABS_ANGLE = 1e6
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
 class Demonstration:
     """One recorded demonstration of a gesture.
 

@@ -12,7 +12,6 @@ the text (:func:`gesturecli.fileio.write_text`). rich is imported on first use.
 
 from __future__ import annotations
 
-import csv
 import io
 import math
 from collections.abc import Callable, Iterator
@@ -94,6 +93,8 @@ def machine_cell(value: Cell) -> str:
 
 def to_csv(table: Table) -> str:
     """One table as CSV text: a header line then one line per row (no title)."""
+    import csv
+
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(table.columns)

@@ -53,7 +53,7 @@ class ConvergenceWarning(UserWarning):
     """EM stopped at ``max_iter`` before meeting the convergence test."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
 class GMM:
     """Parameters of a Gaussian mixture, ``{pi_k, mu_k, Sigma_k, E_k}`` (paper 2.3).
 
@@ -612,7 +612,7 @@ class MStep(Protocol):
         ...
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
 class BatchMStep:
     """The batch M-step (paper 2.3): responsibility-weighted moments of the data.
 

@@ -22,7 +22,7 @@ from gesturecli.gmm import GMM, log_gaussian, logsumexp
 COVARIANCE_KINDS = ("paper", "exact")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
 class Regression:
     """Output of :func:`gmr`.
 

@@ -43,7 +43,7 @@ from gesturecli.recognition import is_recognised, recognition_threshold
 METHODS = ("direct", "generative")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
 class DirectMStep:
     """The M-step of the direct update (paper 2.5.1), an :class:`~gesturecli.gmm.MStep`.
 
@@ -209,7 +209,7 @@ def copy_weight(n_generated: int, alpha: float) -> float:
     return alpha * n_generated / (1.0 - alpha)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
 class WeightedMStep:
     """The batch M-step (paper 2.3) with a weight per datapoint, an :class:`~gesturecli.gmm.MStep`.
 
@@ -286,7 +286,7 @@ def sample_gmr_trajectories(
     return np.vstack(out) if out else np.empty((0, gmm.n_dims))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
 class GenerativeResult:
     """Outcome of :func:`generative_update_em`.
 

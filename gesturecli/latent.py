@@ -21,7 +21,7 @@ from gesturecli.defaults import DEFAULT_VARIANCE  # noqa: F401 - re-exported
 from gesturecli.errors import DataError
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
 class LatentSpace:
     """A PCA latent space.
 

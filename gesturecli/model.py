@@ -113,7 +113,7 @@ class BICTable:
         return len(self.ks) > 1 and self.chosen == max(self.ks)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
 class GestureModel:
     """A learned gesture: everything needed to reproduce, recognise and update it.
 
@@ -468,7 +468,7 @@ def _fit_gmm_in_latent(
     )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
 class Trajectory:
     """A reproduced gesture in latent and joint space.
 

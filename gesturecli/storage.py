@@ -13,8 +13,6 @@ schemas are documented field by field in ``docs/formats.md``.
 
 from __future__ import annotations
 
-import csv
-import hashlib
 import io
 import json
 import warnings
@@ -65,6 +63,8 @@ def _h5py():
 
 def file_sha256(path: str | Path) -> str:
     """SHA-256 of a file's bytes, hex."""
+    import hashlib  # not at import: OpenSSL's start costs the commands that hash nothing 3 ms
+
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
@@ -133,17 +133,20 @@ def _check_format(attrs, p: Path, expected: str, max_version: int, kind: str) ->
         raise InputError(f"{p} has an invalid {kind} format version {version}")
 
 
-def read_demonstration(path: str | Path) -> Demonstration:
+def read_demonstration(path: str | Path, fingerprint: bool = True) -> Demonstration:
     """Read a demonstration file, HDF5 or CSV (chosen by content, then extension).
 
     Parameters
     ----------
     path : str or Path
+    fingerprint : bool
+        Hash the file (``metadata["file_sha256"]``, what a model's history records of the
+        demonstrations it learned); False for a command that only scores it.
 
     Returns
     -------
     Demonstration
-        ``metadata["file_sha256"]`` holds the file's hash.
+        ``metadata["file_sha256"]`` holds the file's hash if ``fingerprint``.
 
     Raises
     ------
@@ -164,7 +167,8 @@ def read_demonstration(path: str | Path) -> Demonstration:
     except DataError as exc:
         msg = str(exc)
         raise DataError(msg if str(p) in msg else f"{p}: {msg}") from None
-    demo.metadata["file_sha256"] = file_sha256(p)
+    if fingerprint:
+        demo.metadata["file_sha256"] = file_sha256(p)
     demo.metadata["file"] = str(p)  # the path the user gave, for messages (not written back)
     return demo
 
@@ -195,6 +199,7 @@ def _read_demo_h5(p: Path) -> Demonstration:
 
 
 def _read_demo_csv(p: Path) -> Demonstration:
+    import csv  # here, not at import: the HDF5 commands need no csv
     try:
         text = p.read_text(encoding="utf-8")
     except UnicodeDecodeError:
@@ -301,6 +306,8 @@ def _write_demo_h5(demo: Demonstration, path: Path) -> None:
 
 
 def _write_demo_csv(demo: Demonstration, path: Path) -> None:
+    import csv
+
     with open(path, "w", newline="", encoding="utf-8") as fh:
         fh.write(f"# modality: {demo.modality}\n")
         if demo.gesture:
@@ -501,9 +508,10 @@ def _read_model_h5(f, p: Path) -> GestureModel:
     _check_format(f.attrs, p, MODEL_FORMAT, MODEL_FORMAT_VERSION, "model")
 
     def need(name):
-        if name not in f:
+        found = f.get(name)
+        if found is None:
             raise InputError(f"model {p} is incomplete: dataset '{name}' is missing")
-        return f[name][()]
+        return found[()]
 
     latent, gmm = _read_latent_gmm(f, p, need)
     names = tuple(_str_list(need("joints/names")))
@@ -753,6 +761,8 @@ def write_trajectory(traj: Trajectory, path: str | Path) -> None:
 
 
 def _write_trajectory_csv(traj: Trajectory, fh) -> None:
+    import csv
+
     fh.write(f"# gesturecli {__version__} reproduction, covariance: {traj.covariance_kind}\n")
     writer = csv.writer(fh, lineterminator="\n")
     writer.writerow(["time", *traj.joint_names, *(f"{n}_std" for n in traj.joint_names)])
