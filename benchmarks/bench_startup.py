@@ -1,5 +1,8 @@
 """Start-up of the short commands (issue 14, target 4): ``info``, ``classify``, ``update``.
 
+Their output goes to a pipe, as in a Makefile or a CI job, so the tables are plain text; one more
+row runs ``info`` with its output on a pseudo-terminal, where rich draws them.
+
 Each command's wall time (a fresh interpreter, ``python -m gesturecli ...``) is compared with the
 interpreter importing only what any of them needs, ``python -c "import numpy, h5py"``. The runs
 alternate (baseline, command, baseline, command, ...) so that the machine's load hits both alike;
@@ -35,7 +38,10 @@ ALTERNATIVE = 'python -c "import numpy, h5py"'
 _ENV = dict(os.environ)
 
 
-def _once(cmd: list[str]) -> float:
+def _once(cmd: list[str], terminal: bool = False) -> float:
+    """Wall time of ``cmd``, its output captured (a pipe) or, with ``terminal``, written to a pty."""
+    if terminal:
+        return _once_at_terminal(cmd)
     t0 = time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, check=False, env=_ENV)
     elapsed = time.perf_counter() - t0
@@ -44,14 +50,41 @@ def _once(cmd: list[str]) -> float:
     return elapsed
 
 
-def paired_medians(cmd: list[str], repeat: int) -> tuple[float, float]:
+def _once_at_terminal(cmd: list[str]) -> float:
+    """Wall time of ``cmd`` with its standard output a pseudo-terminal (read by a thread)."""
+    import pty
+    import threading
+
+    master, slave = pty.openpty()
+    drained = threading.Thread(target=_drain, args=(master,))
+    drained.start()
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, stdout=slave, stderr=subprocess.PIPE, check=False, env=_ENV)
+    elapsed = time.perf_counter() - t0
+    os.close(slave)
+    drained.join()
+    os.close(master)
+    if done.returncode not in (0, EXIT_NOT_RECOGNISED):
+        raise RuntimeError(f"{' '.join(cmd)} failed ({done.returncode}): {done.stderr.decode()[-500:]}")
+    return elapsed
+
+
+def _drain(fd: int) -> None:
+    try:
+        while os.read(fd, 65536):
+            pass
+    except OSError:  # EIO: the pty's other side is closed
+        pass
+
+
+def paired_medians(cmd: list[str], repeat: int, terminal: bool = False) -> tuple[float, float]:
     """Median wall times of ``cmd`` and of :data:`BASELINE`, run alternately ``repeat`` times each."""
     _once(BASELINE)
-    _once(cmd)
+    _once(cmd, terminal)
     ours, base = [], []
     for _ in range(repeat):
         base.append(_once(BASELINE))
-        ours.append(_once(cmd))
+        ours.append(_once(cmd, terminal))
     return statistics.median(ours), statistics.median(base)
 
 
@@ -88,8 +121,14 @@ def run(quick: bool = False) -> list[dict]:
         for name, cmd in commands.items():
             ours, base = paired_medians(cmd, repeat)
             rows.append({"benchmark": name, "ours": ours, "alternative": ALTERNATIVE, "theirs": base,
-                         "unit": "s", "note": f"median of {repeat} alternating runs; target ratio >= 0.67 "
-                                             "(at most 1.5x the baseline); gesturecli runs BLAS on one thread"})
+                         "unit": "s", "note": f"median of {repeat} alternating runs, output to a pipe; "
+                                             "target ratio >= 0.67 (at most 1.5x the baseline); "
+                                             "gesturecli runs BLAS on one thread"})
+        ours, base = paired_medians(commands["CLI start-up: info MODEL"], repeat, terminal=True)
+        rows.append({"benchmark": "CLI start-up: info MODEL at a terminal", "ours": ours,
+                     "alternative": ALTERNATIVE, "theirs": base, "unit": "s",
+                     "note": f"median of {repeat} alternating runs, output to a pseudo-terminal: rich "
+                             "draws the tables (docs/cli.md#output); no target"})
     return rows
 
 
