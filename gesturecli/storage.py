@@ -373,23 +373,22 @@ def _write_model_h5(model: GestureModel, path: Path, threshold: float | None) ->
 
 def _write_model_attrs(f, model: GestureModel) -> None:
     """The root attributes of a model file: format, counts and the fit settings updates reuse."""
-    attrs = f.attrs  # one AttributeManager: h5py builds a new one at each f.attrs
-    attrs["format"] = MODEL_FORMAT
-    attrs["format_version"] = MODEL_FORMAT_VERSION
-    attrs["gesturecli_version"] = __version__
-    attrs["gesture"] = model.gesture
-    attrs["steps"] = model.steps
-    attrs["time_variable"] = "step index 1..T"
-    attrs["mean_duration"] = model.mean_duration
-    attrs["n_points"] = model.n_points
-    attrs["n_demonstrations"] = model.n_demonstrations
-    attrs["alpha"] = model.alpha
-    attrs["reg_covar"] = np.asarray(model.reg_covar, dtype=float)
-    attrs["reg_fraction"] = float(model.reg_fraction)
-    attrs["tol"] = model.tol
-    attrs["max_iter"] = model.max_iter
-    attrs["seed"] = model.seed
-    attrs["n_init"] = model.n_init
+    f.attrs["format"] = MODEL_FORMAT
+    f.attrs["format_version"] = MODEL_FORMAT_VERSION
+    f.attrs["gesturecli_version"] = __version__
+    f.attrs["gesture"] = model.gesture
+    f.attrs["steps"] = model.steps
+    f.attrs["time_variable"] = "step index 1..T"
+    f.attrs["mean_duration"] = model.mean_duration
+    f.attrs["n_points"] = model.n_points
+    f.attrs["n_demonstrations"] = model.n_demonstrations
+    f.attrs["alpha"] = model.alpha
+    f.attrs["reg_covar"] = np.asarray(model.reg_covar, dtype=float)
+    f.attrs["reg_fraction"] = float(model.reg_fraction)
+    f.attrs["tol"] = model.tol
+    f.attrs["max_iter"] = model.max_iter
+    f.attrs["seed"] = model.seed
+    f.attrs["n_init"] = model.n_init
 
 
 def _write_latent_gmm(f, model: GestureModel) -> None:
