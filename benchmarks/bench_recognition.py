@@ -14,6 +14,10 @@ demonstrations), on the same models in the same run:
   It holds no repetitions, so a motion's "genuine next demonstration" is the same motion cut again
   with both ends moved by up to 0.15 s (what a segmentation of a real repetition varies); the
   others are the other motions.
+* the cost of one threshold's calibration on the start-up bench's updated model (bench_startup.py:
+  fit on two synthetic demonstrations, direct update with a third), first call in a fresh
+  process and warm, against the calibration as it was before the grid (GMR and eigh at every
+  warped time, kept in tests/calibration_reference.py), runs alternating, BLAS on one thread.
 """
 
 from __future__ import annotations
@@ -135,10 +139,73 @@ def kuka_rows(path: Path) -> list[dict]:
     ]
 
 
-def run(quick: bool) -> list[dict]:  # noqa: ARG001 - no repeats: rates are deterministic
-    return sample_gesture_rows(ROOT / "out") + kuka_rows(KUKA)
+_CALIBRATION_CHILD = """
+import sys, time
+sys.path.insert(0, {tests!r})
+import numpy as np
+from gesturecli import storage
+from gesturecli.recognition import RepetitionSpread, predicted_repetition_log_likelihoods
+from calibration_reference import straightforward_repetition_log_likelihoods
+fn = predicted_repetition_log_likelihoods if sys.argv[1] == "grid" else straightforward_repetition_log_likelihoods
+model = storage.read_model(sys.argv[2])
+spread = RepetitionSpread().for_model(model.n_demonstrations)
+first = "numpy.random" not in sys.modules
+times = []
+for _ in range(11):
+    t0 = time.perf_counter()
+    fn(model, 200, spread, seed=model.seed)
+    times.append(time.perf_counter() - t0)
+print(times[0], sorted(times[1:])[5], first)
+"""
+
+
+def calibration_rows(quick: bool) -> list[dict]:
+    import os
+    import statistics
+    import subprocess
+    import tempfile
+    from dataclasses import replace
+
+    from synthetic import synthetic_demonstration
+
+    from gesturecli import storage
+    from gesturecli.incremental import update_model
+    from gesturecli.model import fit_model
+
+    demos = [replace(synthetic_demonstration(2, seed=s, n_samples=100), gesture="g") for s in range(3)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model, _ = update_model(fit_model(demos[:2], gesture="a", seed=0), demos[2], force=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "model.h5"
+        storage.write_model(model, path)
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        env.update(OPENBLAS_NUM_THREADS="1", PYTHONPYCACHEPREFIX=str(Path(tmp) / "pycache"))
+        script = _CALIBRATION_CHILD.format(tests=str(ROOT / "tests"))
+        runs: dict[str, list[tuple[float, float]]] = {"grid": [], "every": []}
+        for i in range(1 + (3 if quick else 9)):
+            for kind, got in runs.items():
+                out = subprocess.run([sys.executable, "-c", script, kind, str(path)], env=env, check=True,
+                                     capture_output=True, text=True).stdout.split()
+                if i:  # the first round fills the bytecode cache
+                    got.append((float(out[0]), float(out[1])))
+    q, k = model.gmm.n_dims - 1, model.gmm.n_components
+    what = f"one threshold's calibration (q = {q}, K = {k}, T = {model.steps}, 200 repetitions)"
+    other = "GMR and eigh at every warped time (the calibration before the grid)"
+    med = {kind: [statistics.median(r[j] for r in got) for j in (0, 1)] for kind, got in runs.items()}
+    note = "median of alternating fresh processes; BLAS on one thread"
+    return [
+        {"benchmark": f"{what}: first call in a fresh process (numpy.random's import included)",
+         "ours": med["grid"][0], "alternative": other, "theirs": med["every"][0], "unit": "s", "note": note},
+        {"benchmark": f"{what}: warm", "ours": med["grid"][1], "alternative": other,
+         "theirs": med["every"][1], "unit": "s", "note": note},
+    ]
+
+
+def run(quick: bool) -> list[dict]:
+    return sample_gesture_rows(ROOT / "out") + kuka_rows(KUKA) + calibration_rows(quick)
 
 
 if __name__ == "__main__":
     for row in run(quick=False):
-        print(f"{row['benchmark']}: ours {row['ours']:.1f} {row['unit']}, before {row['theirs']:.1f}")
+        print(f"{row['benchmark']}: ours {row['ours']:.4g} {row['unit']}, before {row['theirs']:.4g}")

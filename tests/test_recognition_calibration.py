@@ -3,8 +3,8 @@
 References kept here: the einsum of eq. (4) (for one input in
 :func:`gesturecli.gmr.conditional_components`), the einsums of the exact GMR covariance, ``gmr``
 evaluated exactly at the warped times, and the calibration as it was written before the grid
-(:func:`straightforward_repetition_log_likelihoods`: GMR at every warped time, eigen-decomposition
-roots), which the new thresholds must agree with statistically.
+(``straightforward_repetition_log_likelihoods`` of tests/calibration_reference.py: GMR at every
+warped time, eigen-decomposition roots), which the new calibration must agree with.
 """
 
 from __future__ import annotations
@@ -13,10 +13,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from calibration_reference import straightforward_repetition_log_likelihoods
 from synthetic import synthetic_demonstration
 
 from gesturecli.defaults import DEFAULT_RECOGNITION_QUANTILE
-from gesturecli.gmm import GMM, log_density
+from gesturecli.gmm import GMM
 from gesturecli.gmr import conditional_components, exact_covariance, gmr
 from gesturecli.model import fit_model, model_time
 from gesturecli.recognition import (
@@ -70,26 +71,6 @@ def test_exact_covariance_equals_the_einsums(k, q):
         got = exact_covariance(beta, comp_means, comp_covs, mean)
         assert got.shape == (n, q, q) and got.flags.c_contiguous
         assert np.array_equal(got, expected), (n, k, q)
-
-
-def straightforward_repetition_log_likelihoods(model, n_trajectories, spread, seed=0):
-    """predicted_repetition_log_likelihoods before the grid: GMR at each warped time, np.linalg.eigh roots."""
-    rng = np.random.default_rng(seed)
-    steps = model.steps
-    t = model_time(steps)
-    tau = timing_warps(steps, n_trajectories, spread.timing, rng)
-    reg = gmr(model.gmm, tau.ravel(), covariance="exact")
-    w, v = np.linalg.eigh(reg.covariance)
-    root = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
-    noise = np.einsum("tqr,tr->tq", root, rng.standard_normal(reg.mean.shape))
-    mean = reg.mean.reshape(n_trajectories, steps, -1)
-    reference = gmr(model.gmm, t, covariance="exact").mean
-    centre, extent = reference.mean(axis=0), reference.std(axis=0)
-    b = rng.normal(0.0, spread.amplitude, size=(n_trajectories, 1, 1))
-    c = rng.normal(0.0, spread.offset, size=(n_trajectories, 1, mean.shape[2])) * extent
-    postures = mean + b * (mean - centre) + c + noise.reshape(mean.shape)
-    x = np.column_stack([np.tile(t, n_trajectories), postures.reshape(n_trajectories * steps, -1)])
-    return log_density(model.gmm, x).reshape(n_trajectories, steps).mean(axis=1)
 
 
 def _model(latent: int, n_demos: int = 2, components: int = 4):
