@@ -352,10 +352,11 @@ def linear_quantile(values: np.ndarray, q: float) -> float:
 
 
 #: The calibration the default threshold depends on; a model file keeps its threshold with it,
-#: and a file whose calibration differs from this one has its threshold computed again.
+#: and a file whose calibration differs from this one has its threshold computed again. The grid
+#: the repetitions are interpolated on (:data:`CALIBRATION_GRID`) is not part of it: it moves the
+#: thresholds by at most 4e-4 nat on the sample gestures (docs/method.md#recognition).
 RECOGNITION_CALIBRATION = (f"spread={','.join(map(str, DEFAULT_RECOGNITION_SPREAD))};"
-                           f"quantile={DEFAULT_RECOGNITION_QUANTILE};samples={DEFAULT_RECOGNITION_SAMPLES};"
-                           f"grid={CALIBRATION_GRID}")
+                           f"quantile={DEFAULT_RECOGNITION_QUANTILE};samples={DEFAULT_RECOGNITION_SAMPLES}")
 _THRESHOLD_KEY = "_recognition_threshold"
 
 
