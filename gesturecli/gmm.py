@@ -287,6 +287,12 @@ def _log_weighted_kn(gmm: GMM, x: np.ndarray) -> np.ndarray:
 def log_density(gmm: GMM, x: np.ndarray) -> np.ndarray:
     """Log of the mixture density p(xi_j) of eq. (1), per point.
 
+    From ``2 x`` :data:`_LONG_ROWS` points on, the points are taken in blocks of at least
+    :data:`_LONG_ROWS` (so every block is on the long-row path of :func:`_log_gaussian_t`
+    and the values are those of one call, bit for bit), whose (K, D, block) temporaries
+    stay in the cache and are reused rather than freshly mapped: at 20,000 points the first
+    call of a process is about twice as fast.
+
     Parameters
     ----------
     gmm : GMM
@@ -296,7 +302,15 @@ def log_density(gmm: GMM, x: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (N,)
     """
-    return logsumexp(_log_weighted_kn(gmm, x), axis=0)
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    n_blocks = x.shape[0] // _LONG_ROWS
+    if n_blocks < 2:
+        return logsumexp(_log_weighted_kn(gmm, x), axis=0)
+    out = np.empty(x.shape[0])
+    bounds = np.linspace(0, x.shape[0], n_blocks + 1).astype(int)
+    for lo, hi in zip(bounds[:-1], bounds[1:]):
+        out[lo:hi] = logsumexp(_log_weighted_kn(gmm, x[lo:hi]), axis=0)
+    return out
 
 
 def average_log_likelihood(gmm: GMM, x: np.ndarray) -> float:

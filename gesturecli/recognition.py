@@ -237,11 +237,11 @@ def interpolate_columns(start: np.ndarray, end: np.ndarray, lo: np.ndarray, f: n
     -------
     ndarray, shape (m, n)
     """
-    out = np.take(start, lo, axis=1)
-    step = np.take(end - start, lo, axis=1)
-    step *= f
+    out = np.take(np.ascontiguousarray(start.T), lo, axis=0)  # whole rows: faster than columns
+    step = np.take(np.ascontiguousarray((end - start).T), lo, axis=0)
+    step *= f[:, None]
     out += step
-    return out
+    return np.ascontiguousarray(out.T)
 
 
 def noise_roots(covariances: np.ndarray) -> np.ndarray:

@@ -88,6 +88,20 @@ def test_log_density_hand_computed_1d():
     assert log_density(gmm, np.array([[1.0]]))[0] == pytest.approx(expected, rel=1e-14)
 
 
+@pytest.mark.parametrize("n", [8191, 8192, 20000, 33333])
+def test_log_density_in_blocks_is_one_call_bit_for_bit(n):
+    """Long inputs go in blocks of at least 4096 points: the values of one unblocked evaluation."""
+    from gesturecli.gmm import _log_weighted_kn
+
+    rng = np.random.default_rng(n)
+    for d, k in ((2, 3), (4, 8), (5, 6)):
+        means = rng.normal(0, 3, (k, d))
+        gmm = GMM(np.full(k, 1 / k), means, np.array([_random_spd(rng, d) for _ in range(k)]),
+                  np.full(k, n / k))
+        x = rng.normal(0, 4, (n, d))
+        assert np.array_equal(log_density(gmm, x), logsumexp(_log_weighted_kn(gmm, x), axis=0))
+
+
 def test_no_underflow_far_from_every_component():
     # Points 40 standard deviations away: exp(-800) underflows to 0 in a naive E-step.
     gmm = GMM(np.array([0.5, 0.5]), np.array([[0.0, 0.0], [1.0, 0.0]]),
