@@ -125,6 +125,10 @@ def predicted_repetition_log_likelihoods(
     The mean and R at the warped times come from GMR on a grid
     (:func:`warped_regression`), which gives the draws of GMR evaluated at every
     warped time to within its interpolation error (docs/method.md#recognition).
+    All the random numbers are drawn first, in the order above; the repetitions
+    are then built and scored in blocks of whole trajectories of at least 4096
+    points (:func:`_trajectory_blocks`), the values of one pass bit for bit, whose
+    arrays stay small and are reused.
 
     Returns
     -------
@@ -133,31 +137,49 @@ def predicted_repetition_log_likelihoods(
     rng = np.random.default_rng(seed)
     steps = model.steps
     tau = timing_warps(steps, n_trajectories, spread.timing, rng)
-    at, reference = warped_regression(model, tau.ravel())  # (q + q q, n_traj T)
-    q = reference.shape[1]
-    x = np.empty((q + 1, at.shape[1]))  # the points scored, (t, posture), one row per dimension
-    x[0] = np.tile(model_time(steps), n_trajectories)
-    _root_products(at[q:], rng.standard_normal((at.shape[1], q)).T, out=x[1:])  # the noise e
+    grid = regression_grid(model)
+    q = grid[3].shape[1]
+    z = rng.standard_normal((n_trajectories * steps, q)).reshape(n_trajectories, steps, q)
+    reference = grid[3]
     centre, extent = reference.mean(axis=0)[:, None, None], reference.std(axis=0)[:, None, None]
     b = rng.normal(0.0, spread.amplitude, size=(1, n_trajectories, 1))
     c = rng.normal(0.0, spread.offset, size=(n_trajectories, q)).T[:, :, None] * extent
-    mean = at[:q].reshape(q, n_trajectories, steps)
-    postures = x[1:].reshape(q, n_trajectories, steps)
-    postures += mean
-    postures += b * (mean - centre) + c
-    return log_density(model.gmm, x.T).reshape(n_trajectories, steps).mean(axis=1)
+    out = np.empty(n_trajectories)
+    for block in _trajectory_blocks(n_trajectories, steps):
+        at = regression_at(model, grid, tau[block].ravel())  # (q + q q, n_block T)
+        x = np.empty((q + 1, at.shape[1]))  # the points scored, (t, posture), one row per dimension
+        x[0] = np.tile(model_time(steps), len(block))
+        _root_products(at[q:], z[block].reshape(-1, q).T, out=x[1:])  # the noise e
+        mean = at[:q].reshape(q, len(block), steps)
+        postures = x[1:].reshape(q, len(block), steps)
+        postures += mean
+        postures += b[:, block] * (mean - centre) + c[:, block]
+        out[block] = log_density(model.gmm, x.T).reshape(len(block), steps).mean(axis=1)
+    return out
+
+
+def _trajectory_blocks(n_trajectories: int, steps: int) -> list[np.ndarray]:
+    """The calibration's blocks: consecutive trajectories, each block of 4096 points or more.
+
+    4096 is :func:`gesturecli.gmm.log_density`'s long-row length, so each block is scored as in
+    one pass over every trajectory; fewer points in all (below 8192) make one block.
+    """
+    per_block = -(-4096 // max(steps, 1))
+    n_blocks = max(1, n_trajectories // per_block)
+    return np.array_split(np.arange(n_trajectories), n_blocks)
 
 
 def warped_regression(model: GestureModel, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The GMR mean and covariance root at times in [1, T], from GMR on :func:`time_grid`.
 
     GMR (eq. 4, 5, exact covariance) is evaluated at the grid's
-    :data:`CALIBRATION_GRID` points per step; at each time the mean and the root
-    of :func:`noise_roots` are interpolated linearly between the two grid points
-    around it (:func:`grid_weights`, :func:`interpolate_columns`). Where an
-    eigenvector turns or changes sign within the interval (:func:`smooth_intervals`:
-    eigenvalues close together, or LAPACK's sign convention flipping) GMR and
-    the eigen-decomposition are evaluated at the time itself instead.
+    :data:`CALIBRATION_GRID` points per step (:func:`regression_grid`); at each time the
+    mean and the root of :func:`noise_roots` are interpolated linearly between the two grid
+    points around it (:func:`regression_at`: :func:`grid_weights`,
+    :func:`interpolate_columns`). Where an eigenvector turns or changes sign within the
+    interval (:func:`smooth_intervals`: eigenvalues close together, or LAPACK's sign
+    convention flipping) GMR and the eigen-decomposition are evaluated at the time itself
+    instead.
 
     Parameters
     ----------
@@ -172,18 +194,41 @@ def warped_regression(model: GestureModel, tau: np.ndarray) -> tuple[np.ndarray,
     reference : ndarray, shape (T, q)
         The GMR mean at the steps 1..T.
     """
-    gmm, steps = model.gmm, model.steps
-    reg = gmr(gmm, time_grid(steps), covariance="exact")
+    grid = regression_grid(model)
+    return regression_at(model, grid, tau), grid[3]
+
+
+def regression_grid(model: GestureModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """GMR (mean, exact covariance) on :func:`time_grid`, for :func:`regression_at`.
+
+    Returns
+    -------
+    start : ndarray, shape (q + q q, G)
+        The mean and the root (:func:`warped_regression`'s rows) at each grid point.
+    end : ndarray, shape (q + q q, G)
+        The same at the next grid point (the last repeated).
+    smooth : ndarray of bool, shape (G,)
+        :func:`smooth_intervals`.
+    reference : ndarray, shape (T, q)
+        The GMR mean at the steps 1..T.
+    """
+    reg = gmr(model.gmm, time_grid(model.steps), covariance="exact")
     w, v = np.linalg.eigh(reg.covariance)
     start = _columns(reg.mean, _roots(w, v))
     end = np.concatenate([start[:, 1:], start[:, -1:]], axis=1)
-    lo, f = grid_weights(tau, steps)
+    return start, end, smooth_intervals(v), reg.mean[::CALIBRATION_GRID]
+
+
+def regression_at(model: GestureModel, grid, tau: np.ndarray) -> np.ndarray:
+    """:func:`warped_regression`'s ``at`` from a :func:`regression_grid`, shape (q + q q, n)."""
+    start, end, smooth, _ = grid
+    lo, f = grid_weights(tau, model.steps)
     at = interpolate_columns(start, end, lo, f)
-    exact = ~smooth_intervals(v)[lo]
+    exact = ~smooth[lo]
     if exact.any():
-        there = gmr(gmm, tau[exact], covariance="exact")
+        there = gmr(model.gmm, tau[exact], covariance="exact")
         at[:, exact] = _columns(there.mean, noise_roots(there.covariance))
-    return at, reg.mean[::CALIBRATION_GRID]
+    return at
 
 
 def _columns(mean: np.ndarray, roots: np.ndarray) -> np.ndarray:
@@ -237,11 +282,11 @@ def interpolate_columns(start: np.ndarray, end: np.ndarray, lo: np.ndarray, f: n
     -------
     ndarray, shape (m, n)
     """
-    out = np.take(np.ascontiguousarray(start.T), lo, axis=0)  # whole rows: faster than columns
-    step = np.take(np.ascontiguousarray((end - start).T), lo, axis=0)
-    step *= f[:, None]
+    out = np.take(start, lo, axis=1)
+    step = np.take(end - start, lo, axis=1)
+    step *= f
     out += step
-    return np.ascontiguousarray(out.T)
+    return out
 
 
 def noise_roots(covariances: np.ndarray) -> np.ndarray:
