@@ -15,7 +15,7 @@ import time
 
 import pytest
 from campaign import CASES, IS_ROOT, TEMP, Case, build_fixture, immutable_supported, judge, prepare, snapshot
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from gesturecli.errors import EXIT_DATA, EXIT_INTERRUPTED, EXIT_NUMERICAL, EXIT_OUTPUT, EXIT_USAGE
@@ -63,6 +63,9 @@ _numbers = st.one_of(
 @given(option=st.sampled_from(["--seed", "--max-iter", "--tol", "--reg-covar", "--variance", "--kmax",
                                "--steps", "--latent-dims", "--components"]), value=_numbers)
 def test_fit_option_values_never_crash(base, tmp_path_factory, option, value):
+    # Valid --steps from 1,000 on are slow, not wrong: BIC fits K up to 20 on 2 T points, with 10
+    # k-means starts each (T = 8,693 took 3.7 minutes on the 2-core machine), past the timeout.
+    assume(not (option == "--steps" and value.lstrip("-").isdigit() and 1000 < int(value) <= 10_000))
     work = prepare(base, tmp_path_factory.mktemp("prop") / "w")
     case = Case("fit", ("fit", "d1.h5", "d2.h5", "-o", "o.h5", "--steps", "30", "-q", option, value), 0,
                 outputs=("o.h5",))
