@@ -66,16 +66,22 @@ def _context():
     return multiprocessing.get_context(method)
 
 
-def _stop(pool: ProcessPoolExecutor, now: bool) -> None:
-    """Shut the pool down; ``now``: cancel the waiting jobs and end the running ones."""
-    if now:
+def _stop(pool: ProcessPoolExecutor, how: str) -> None:
+    """Shut the pool down after its jobs are ``"done"``, one ``"failed"``, or on Ctrl-C (``"interrupted"``).
+
+    After a failure the waiting jobs are cancelled and the running ones end by themselves: a
+    worker terminated while it writes its result leaves a partial message in the pool's pipe,
+    which the pool's reader thread then waits for forever (the process hung at exit). On
+    Ctrl-C the running jobs are ended at once.
+    """
+    if how == "interrupted":
         workers = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
         for p in workers:
             p.terminate()
         for p in workers:
             p.join()
-    pool.shutdown(wait=True)
+    pool.shutdown(wait=True, cancel_futures=how != "done")
 
 
 def ordered_map(
@@ -115,7 +121,7 @@ def ordered_map(
         return
     pool = ProcessPoolExecutor(max_workers=min(jobs, len(items)), mp_context=_context(),
                                initializer=_ignore_interrupts)
-    finished = False
+    how = "failed"
     try:
         futures = [pool.submit(_recorded, fn, item) for item in items]
         registry: dict = {}
@@ -129,6 +135,9 @@ def ordered_map(
             if error is not None:
                 raise error
             on_result(i, value)
-        finished = True
+        how = "done"
+    except KeyboardInterrupt:
+        how = "interrupted"
+        raise
     finally:
-        _stop(pool, now=not finished)
+        _stop(pool, how)
