@@ -46,7 +46,7 @@ _FAR = -600.0
 #: larger products are split so that no call wakes threads that then spin on a shared machine.
 _GEMM_SIZE = 4 * 65536
 #: Number of points from which :func:`_deviations` subtracts with numpy's broadcasting.
-_LONG_ROWS = 4096
+LONG_ROWS = 4096
 
 
 class ConvergenceWarning(UserWarning):
@@ -214,7 +214,7 @@ def _augmented(x: np.ndarray) -> np.ndarray:
 def _deviations(xt1: np.ndarray, means: np.ndarray) -> np.ndarray:
     """``xi_j - mu_k`` for every component and point, shape (K, D, N), from ``xt1`` = :func:`_augmented`.
 
-    Below :data:`_LONG_ROWS` points, matrix products ``[I | -mu_k] [xi_j; 1]``: every entry is
+    Below :data:`LONG_ROWS` points, matrix products ``[I | -mu_k] [xi_j; 1]``: every entry is
     ``1 x xi_jd + (-mu_kd) x 1`` plus exact zeros, so it is the subtraction
     ``xi_jd - mu_kd`` rounded once, bit for bit, without numpy's broadcasting
     of the K D means along N, slow when N is short (a call of its inner loop
@@ -222,7 +222,7 @@ def _deviations(xt1: np.ndarray, means: np.ndarray) -> np.ndarray:
     """
     n_comp, n_dims = means.shape
     n = xt1.shape[1]
-    if n >= _LONG_ROWS:  # numpy's broadcasting is fast along long rows
+    if n >= LONG_ROWS:  # numpy's broadcasting is fast along long rows
         return xt1[None, :n_dims, :] - means[:, :, None]
     a = np.zeros((n_comp, n_dims, n_dims + 1))
     a[:, :, :n_dims] = np.eye(n_dims)
@@ -255,7 +255,7 @@ def _log_gaussian_t(xt1: np.ndarray, means: np.ndarray, covariances: np.ndarray,
                     diff: np.ndarray | None = None) -> np.ndarray:
     """:func:`_log_gaussian_kn` from ``xt1`` (:func:`_augmented`) and, if known, ``diff`` = :func:`_deviations`.
 
-    Below :data:`_LONG_ROWS` points, ``L_k^-1 (xi_j - mu_k)`` is one small
+    Below :data:`LONG_ROWS` points, ``L_k^-1 (xi_j - mu_k)`` is one small
     product per component (so a component's densities do not depend on the
     others it is computed with); from there on, ``L_k^-1 xi_j - L_k^-1 mu_k``
     with one product for all K, which OpenBLAS spreads over its threads.
@@ -263,7 +263,7 @@ def _log_gaussian_t(xt1: np.ndarray, means: np.ndarray, covariances: np.ndarray,
     n_comp, n_dims = means.shape
     chol = cholesky_factors(covariances)
     inv_l = _inverse_lower(chol)  # (K, D, D), lower triangular
-    if xt1.shape[1] >= _LONG_ROWS:
+    if xt1.shape[1] >= LONG_ROWS:
         z = (inv_l.reshape(n_comp * n_dims, n_dims) @ xt1[:n_dims]).reshape(n_comp, n_dims, -1)
         z -= np.matmul(inv_l, means[:, :, None])
     else:
@@ -287,8 +287,8 @@ def _log_weighted_kn(gmm: GMM, x: np.ndarray) -> np.ndarray:
 def log_density(gmm: GMM, x: np.ndarray) -> np.ndarray:
     """Log of the mixture density p(xi_j) of eq. (1), per point.
 
-    From ``2 x`` :data:`_LONG_ROWS` points on, the points are taken in blocks of at least
-    :data:`_LONG_ROWS` (so every block is on the long-row path of :func:`_log_gaussian_t`
+    From ``2 x`` :data:`LONG_ROWS` points on, the points are taken in blocks of at least
+    :data:`LONG_ROWS` (so every block is on the long-row path of :func:`_log_gaussian_t`
     and the values are those of one call, bit for bit), whose (K, D, block) temporaries
     stay in the cache and are reused rather than freshly mapped: at 20,000 points the first
     call of a process is about twice as fast.
@@ -303,7 +303,7 @@ def log_density(gmm: GMM, x: np.ndarray) -> np.ndarray:
     ndarray, shape (N,)
     """
     x = np.atleast_2d(np.asarray(x, dtype=float))
-    n_blocks = x.shape[0] // _LONG_ROWS
+    n_blocks = x.shape[0] // LONG_ROWS
     if n_blocks < 2:
         return logsumexp(_log_weighted_kn(gmm, x), axis=0)
     out = np.empty(x.shape[0])
@@ -449,7 +449,7 @@ def _moments_kn(xt1: np.ndarray, resp_kn: np.ndarray,
             f"component {k + 1} of {resp_kn.shape[0]} lost all its datapoints during EM: "
             "the data do not support that many components; use fewer (--components)"
         )
-    if resp_kn.shape[1] >= _LONG_ROWS:  # one product for all K, on OpenBLAS's threads
+    if resp_kn.shape[1] >= LONG_ROWS:  # one product for all K, on OpenBLAS's threads
         means = (resp_kn @ xt1[:n_dims].T) / cumulated[:, None]
     else:  # a sum per component and dimension: the same whatever the other components
         means = np.einsum("kn,dn->kd", resp_kn, xt1[:n_dims]) / cumulated[:, None]

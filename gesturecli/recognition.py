@@ -24,7 +24,7 @@ from gesturecli.defaults import (  # noqa: F401 - re-exported: the defaults' hom
 )
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError
-from gesturecli.gmm import log_density
+from gesturecli.gmm import LONG_ROWS, log_density
 from gesturecli.gmr import gmr
 from gesturecli.model import GestureModel, demonstration_log_likelihood, model_time
 
@@ -123,7 +123,7 @@ def predicted_repetition_log_likelihoods(
     the eigen-decomposition of the covariance (:func:`noise_roots`).
 
     The mean and R at the warped times come from GMR on a grid
-    (:func:`warped_regression`), which gives the draws of GMR evaluated at every
+    (:func:`regression_grid`, :func:`regression_at`), which gives the draws of GMR evaluated at every
     warped time to within its interpolation error (docs/method.md#recognition).
     All the random numbers are drawn first, in the order above; the repetitions
     are then built and scored in blocks of whole trajectories of at least 4096
@@ -138,9 +138,9 @@ def predicted_repetition_log_likelihoods(
     steps = model.steps
     tau = timing_warps(steps, n_trajectories, spread.timing, rng)
     grid = regression_grid(model)
-    q = grid[3].shape[1]
-    z = rng.standard_normal((n_trajectories * steps, q)).reshape(n_trajectories, steps, q)
     reference = grid[3]
+    q = reference.shape[1]
+    z = rng.standard_normal((n_trajectories * steps, q)).reshape(n_trajectories, steps, q)
     centre, extent = reference.mean(axis=0)[:, None, None], reference.std(axis=0)[:, None, None]
     b = rng.normal(0.0, spread.amplitude, size=(1, n_trajectories, 1))
     c = rng.normal(0.0, spread.offset, size=(n_trajectories, q)).T[:, :, None] * extent
@@ -159,52 +159,24 @@ def predicted_repetition_log_likelihoods(
 
 
 def _trajectory_blocks(n_trajectories: int, steps: int) -> list[np.ndarray]:
-    """The calibration's blocks: consecutive trajectories, each block of 4096 points or more.
+    """The calibration's blocks: consecutive trajectories, each of ``LONG_ROWS`` (4096) points or more.
 
-    4096 is :func:`gesturecli.gmm.log_density`'s long-row length, so each block is scored as in
-    one pass over every trajectory; fewer points in all (below 8192) make one block.
+    :data:`gesturecli.gmm.LONG_ROWS` is :func:`gesturecli.gmm.log_density`'s long-row length, so
+    each block is scored as in one pass over every trajectory; fewer points in all (below twice
+    it) make one block.
     """
-    per_block = -(-4096 // max(steps, 1))
+    per_block = -(-LONG_ROWS // max(steps, 1))
     n_blocks = max(1, n_trajectories // per_block)
     return np.array_split(np.arange(n_trajectories), n_blocks)
 
 
-def warped_regression(model: GestureModel, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The GMR mean and covariance root at times in [1, T], from GMR on :func:`time_grid`.
-
-    GMR (eq. 4, 5, exact covariance) is evaluated at the grid's
-    :data:`CALIBRATION_GRID` points per step (:func:`regression_grid`); at each time the
-    mean and the root of :func:`noise_roots` are interpolated linearly between the two grid
-    points around it (:func:`regression_at`: :func:`grid_weights`,
-    :func:`interpolate_columns`). Where an eigenvector turns or changes sign within the
-    interval (:func:`smooth_intervals`: eigenvalues close together, or LAPACK's sign
-    convention flipping) GMR and the eigen-decomposition are evaluated at the time itself
-    instead.
-
-    Parameters
-    ----------
-    model : GestureModel
-        T steps, q latent dimensions.
-    tau : ndarray, shape (n,)
-
-    Returns
-    -------
-    at : ndarray, shape (q + q q, n)
-        Rows: the mean, then the root's entries ``R_ir`` in row ``q + q i + r``.
-    reference : ndarray, shape (T, q)
-        The GMR mean at the steps 1..T.
-    """
-    grid = regression_grid(model)
-    return regression_at(model, grid, tau), grid[3]
-
-
 def regression_grid(model: GestureModel) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """GMR (mean, exact covariance) on :func:`time_grid`, for :func:`regression_at`.
+    """GMR (mean, exact covariance, eq. 4, 5) on :func:`time_grid`, :data:`CALIBRATION_GRID` points per step.
 
     Returns
     -------
     start : ndarray, shape (q + q q, G)
-        The mean and the root (:func:`warped_regression`'s rows) at each grid point.
+        The mean and the root (:func:`regression_at`'s rows) at each grid point.
     end : ndarray, shape (q + q q, G)
         The same at the next grid point (the last repeated).
     smooth : ndarray of bool, shape (G,)
@@ -220,7 +192,27 @@ def regression_grid(model: GestureModel) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 def regression_at(model: GestureModel, grid, tau: np.ndarray) -> np.ndarray:
-    """:func:`warped_regression`'s ``at`` from a :func:`regression_grid`, shape (q + q q, n)."""
+    """The GMR mean and covariance root at times in [1, T], from a :func:`regression_grid`.
+
+    At each time the mean and the root of :func:`noise_roots` are interpolated linearly
+    between the two grid points around it (:func:`grid_weights`, :func:`interpolate_columns`).
+    Where an eigenvector turns or changes sign within the interval (:func:`smooth_intervals`:
+    eigenvalues close together, or LAPACK's sign convention flipping) GMR (eq. 4, 5, exact
+    covariance) and the eigen-decomposition are evaluated at the time itself instead.
+
+    Parameters
+    ----------
+    model : GestureModel
+        T steps, q latent dimensions.
+    grid : tuple
+        :func:`regression_grid` of ``model``.
+    tau : ndarray, shape (n,)
+
+    Returns
+    -------
+    ndarray, shape (q + q q, n)
+        Rows: the mean, then the root's entries ``R_ir`` in row ``q + q i + r``.
+    """
     start, end, smooth, _ = grid
     lo, f = grid_weights(tau, model.steps)
     at = interpolate_columns(start, end, lo, f)

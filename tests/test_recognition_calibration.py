@@ -29,10 +29,11 @@ from gesturecli.recognition import (
     noise_roots,
     predicted_repetition_log_likelihoods,
     recognition_threshold,
+    regression_at,
+    regression_grid,
     smooth_intervals,
     time_grid,
     timing_warps,
-    warped_regression,
 )
 
 
@@ -92,7 +93,8 @@ def test_grid_interpolation_matches_gmr_at_the_warped_times(latent):
     """
     model = _model(latent, components=5)
     tau = timing_warps(model.steps, 200, 0.15, np.random.default_rng(4)).ravel()
-    at, reference = warped_regression(model, tau)
+    grid = regression_grid(model)
+    at, reference = regression_at(model, grid, tau), grid[3]
     q = latent
     mean, root = at[:q].T, at[q:].T.reshape(-1, q, q)
     cov = root @ np.transpose(root, (0, 2, 1))
