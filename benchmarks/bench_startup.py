@@ -45,9 +45,13 @@ def _once(cmd: list[str], terminal: bool = False) -> float:
     t0 = time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, check=False, env=_ENV)
     elapsed = time.perf_counter() - t0
+    _check(cmd, done)
+    return elapsed
+
+
+def _check(cmd: list[str], done: subprocess.CompletedProcess) -> None:
     if done.returncode not in (0, EXIT_NOT_RECOGNISED):
         raise RuntimeError(f"{' '.join(cmd)} failed ({done.returncode}): {done.stderr.decode()[-500:]}")
-    return elapsed
 
 
 def _once_at_terminal(cmd: list[str]) -> float:
@@ -64,8 +68,7 @@ def _once_at_terminal(cmd: list[str]) -> float:
     os.close(slave)
     drained.join()
     os.close(master)
-    if done.returncode not in (0, EXIT_NOT_RECOGNISED):
-        raise RuntimeError(f"{' '.join(cmd)} failed ({done.returncode}): {done.stderr.decode()[-500:]}")
+    _check(cmd, done)
     return elapsed
 
 
