@@ -467,7 +467,7 @@ def evaluate_model(
         figure_format(plot)
         _check_output(plot, model_path, *demos)
     model = storage.read_model(model_path)
-    loaded = [storage.read_demonstration(p) for p in demos]
+    loaded = [storage.read_demonstration(p, fingerprint=False) for p in demos]  # scored, not learned
     result = evaluate.evaluate_demonstrations(model, loaded, names=[str(p) for p in demos],
                                               min_log_likelihood=min_loglik)
     data = {"model": str(model_path), **result.to_dict()}
