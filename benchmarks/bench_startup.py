@@ -33,6 +33,10 @@ from gesturecli.model import fit_model
 
 BASELINE = [sys.executable, "-c", "import numpy, h5py"]
 ALTERNATIVE = 'python -c "import numpy, h5py"'
+#: The baseline without Python's finalisation, which the short commands skip too
+#: (gesturecli/__main__.py): what the command itself costs beyond the two imports.
+BASELINE_NO_FINALISATION = [sys.executable, "-c", "import os, numpy, h5py; os._exit(0)"]
+ALTERNATIVE_NO_FINALISATION = 'python -c "import os, numpy, h5py; os._exit(0)"'
 
 
 _ENV = dict(os.environ)
@@ -80,13 +84,14 @@ def _drain(fd: int) -> None:
         pass
 
 
-def paired_medians(cmd: list[str], repeat: int, terminal: bool = False) -> tuple[float, float]:
-    """Median wall times of ``cmd`` and of :data:`BASELINE`, run alternately ``repeat`` times each."""
-    _once(BASELINE)
+def paired_medians(cmd: list[str], repeat: int, terminal: bool = False,
+                   baseline: list[str] = BASELINE) -> tuple[float, float]:
+    """Median wall times of ``cmd`` and of ``baseline``, run alternately ``repeat`` times each."""
+    _once(baseline)
     _once(cmd, terminal)
     ours, base = [], []
     for _ in range(repeat):
-        base.append(_once(BASELINE))
+        base.append(_once(baseline))
         ours.append(_once(cmd, terminal))
     return statistics.median(ours), statistics.median(base)
 
@@ -132,6 +137,13 @@ def run(quick: bool = False) -> list[dict]:
                      "alternative": ALTERNATIVE, "theirs": base, "unit": "s",
                      "note": f"median of {repeat} alternating runs, output to a pseudo-terminal: rich "
                              "draws the tables (docs/cli.md#output); no target"})
+        update = "CLI start-up: update MODEL DEMO --method direct"
+        ours, base = paired_medians(commands[update], repeat, baseline=BASELINE_NO_FINALISATION)
+        rows.append({"benchmark": f"{update}, baseline without finalisation", "ours": ours,
+                     "alternative": ALTERNATIVE_NO_FINALISATION, "theirs": base, "unit": "s",
+                     "note": f"median of {repeat} alternating runs, output to a pipe; the short "
+                             "commands end without Python's finalisation (docs/cli.md#start-up), "
+                             "this baseline too; no target"})
     return rows
 
 

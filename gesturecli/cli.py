@@ -8,6 +8,7 @@ user can cause end in a one-line ``error: ...`` on stderr and the exit code of
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 import warnings
@@ -1157,7 +1158,7 @@ def _app_for(args: list[str]) -> typer.Typer:
     help and options, an unknown command, shell completion)."""
     import copy
 
-    name = next((a for a in args if not a.startswith("-")), None)
+    name = _command_name(args)
     if name is None or any(k.startswith("_GESTURECLI_COMPLETE") for k in os.environ):
         return app
     commands = [c for c in app.registered_commands
@@ -1168,6 +1169,11 @@ def _app_for(args: list[str]) -> typer.Typer:
     only = copy.copy(app)
     only.registered_commands, only.registered_groups = commands, groups
     return only
+
+
+def _command_name(args: list[str]) -> Optional[str]:
+    """The command ``args`` run (their first word that is not an option), or None."""
+    return next((a for a in args if not a.startswith("-")), None)
 
 
 def _command(args: Optional[list[str]] = None):
@@ -1331,14 +1337,40 @@ def main(argv: list[str] | None = None) -> None:
 
     Every command runs in one :func:`gesturecli.fileio.transaction`: its outputs appear together
     at its end, and none when it fails or is interrupted. numpy's BLAS runs on one thread
-    (:func:`_one_blas_thread`).
+    (:func:`_one_blas_thread`); the cyclic garbage collector is paused for the start-up
+    (:func:`_resume_collector`) and left as it was found at the end.
     """
     _one_blas_thread()
+    collecting = gc.isenabled()  # False in the program: gesturecli.__main__ paused it
+    gc.disable()
     try:
         _main(argv)
     except KeyboardInterrupt:  # before the command's own handling was in place, or after it
         sys.stderr.write("interrupted: no output was written\n")
         sys.exit(EXIT_INTERRUPTED)
+    finally:
+        if collecting:
+            gc.enable()
+
+
+#: The commands run whole without the cyclic garbage collector, and that the program ends
+#: without Python's finalisation (:mod:`gesturecli.__main__`): each reads a model or a few and
+#: one demonstration, starts no thread or process, and leaves a few hundred objects in cycles
+#: (functions and classes typer makes) at its end.
+SHORT_COMMANDS = frozenset({"info", "classify", "update"})
+
+
+def is_short_command(args: list[str]) -> bool:
+    """Whether ``args`` run one of :data:`SHORT_COMMANDS`."""
+    return _command_name(args) in SHORT_COMMANDS
+
+
+def _resume_collector(args: list[str]) -> None:
+    """Resume the cyclic garbage collector, paused for the start-up, unless ``args`` run one of
+    :data:`SHORT_COMMANDS`: the others can run for minutes and make garbage in cycles (figures,
+    worker pools, rich's progress bars)."""
+    if not is_short_command(args):
+        gc.enable()
 
 
 def _main(argv: list[str] | None) -> None:
@@ -1366,6 +1398,7 @@ def _run(args: list[str]) -> int:
     from gesturecli import fileio
 
     _refuse_empty_paths(args)
+    _resume_collector(args)
     with fileio.transaction():
         rv = _command(args)(args=args, prog_name="gesturecli", standalone_mode=False)
         code = rv if isinstance(rv, int) else 0

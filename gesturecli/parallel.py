@@ -76,12 +76,28 @@ def _stop(pool: ProcessPoolExecutor, how: str) -> None:
     """
     if how == "interrupted":
         workers = list((getattr(pool, "_processes", None) or {}).values())
+        results = getattr(pool, "_result_queue", None)  # shutdown forgets it
         pool.shutdown(wait=False, cancel_futures=True)
         for p in workers:
             p.terminate()
         for p in workers:
             p.join()
+        _end_partial_result(results)
     pool.shutdown(wait=True, cancel_futures=how != "done")
+
+
+def _end_partial_result(results: Any) -> None:
+    """Let the pool's reader thread see the end of its result pipe once the workers are gone.
+
+    A worker terminated while it wrote a result (a long one is written in two parts) leaves part
+    of a message in the pipe, and the pool's thread waits for the rest, which only an end of file
+    would cut short; but this process holds the pipe's writing end too, so none comes. Closing it
+    (``results`` is the pool's result queue), the thread reads the end, marks the pool broken and
+    stops, and the process can exit.
+    """
+    writer = getattr(results, "_writer", None)
+    if writer is not None:
+        writer.close()
 
 
 def ordered_map(

@@ -369,6 +369,85 @@ def test_blas_runs_on_one_thread_unless_the_user_chose(files, chosen):
     assert threads == ("2" if chosen else "1"), proc.stderr
 
 
+_PROGRAM = ("import atexit, sys\n"
+            "from gesturecli.__main__ import run\n"
+            "class Finalised:\n"
+            "    def __del__(self):\n"
+            "        print('finalised', flush=True)\n"
+            "kept = Finalised()\n"
+            "atexit.register(lambda: print('atexit', flush=True))\n"
+            "sys.argv = ['gesturecli', *sys.argv[1:]]\n"
+            "run()\n")
+
+
+@pytest.mark.parametrize("args, short", [
+    (["info", "{model}"], True),
+    (["classify", "{demo}", "{model}", "--json"], True),
+    (["update", "{model}", "{demo}", "-o", "{out}"], True),
+    (["update", "{model}", "{missing}", "-o", "{out}"], True),
+    (["evaluate", "{model}", "{demo}"], False),
+    (["--version"], False),
+])
+def test_the_program_ends_short_commands_without_finalisation(files, tmp_path, args, short):
+    """The program (gesturecli.__main__) ends the short commands with their output flushed, their
+    atexit handlers run and their exit code, skipping Python's finalisation; others end normally."""
+    names = {"model": files["model"], "demo": files["demos"][1], "out": tmp_path / "new.h5",
+             "missing": tmp_path / "missing.h5"}
+    argv = [a.format(**names) for a in args]
+    proc = subprocess.run([sys.executable, "-c", _PROGRAM, *argv], capture_output=True, text=True)
+    expected = subprocess.run([sys.executable, "-m", "gesturecli", *argv], capture_output=True,
+                              text=True)
+    assert proc.returncode == expected.returncode, proc.stderr
+    assert proc.stderr == expected.stderr
+    assert proc.stdout.splitlines()[-1 if short else -2:] == (
+        ["atexit"] if short else ["atexit", "finalised"]), proc.stdout
+    assert proc.stdout.replace("atexit\n", "").replace("finalised\n", "") == expected.stdout
+    if "update" in args and "{missing}" not in args:
+        assert storage_reads(names["out"])
+
+
+def storage_reads(path) -> bool:
+    from gesturecli import storage
+
+    return storage.read_model(path).gmm.n_components >= 1
+
+
+@pytest.mark.parametrize("args, collects", [
+    (["info", "m.h5"], False), (["classify", "d.h5", "m.h5"], False),
+    (["update", "m.h5", "d.h5"], False), (["update", "--help"], False),
+    (["fit", "d.h5"], True), (["evaluate", "protocol", "s"], True), (["ingest", "x"], True),
+    (["--version"], True), ([], True),
+])
+def test_the_collector_is_resumed_for_all_but_the_short_commands(args, collects):
+    """Paused for the start-up, the cyclic collector comes back for every command that can run
+    for long; main leaves it as it found it in the calling process."""
+    import gc
+
+    from gesturecli import cli
+
+    assert cli.is_short_command(args) is not collects
+    gc.disable()
+    try:
+        cli._resume_collector(args)
+        assert gc.isenabled() is collects
+    finally:
+        gc.enable()
+
+
+def test_main_leaves_the_collector_as_it_found_it(files):
+    import gc
+
+    from gesturecli.cli import main
+
+    for enabled in (True, False):
+        (gc.enable if enabled else gc.disable)()
+        with pytest.raises(SystemExit) as done:
+            main(["info", str(files["model"]), "--json"])
+        assert done.value.code == 0
+        assert gc.isenabled() is enabled
+    gc.enable()
+
+
 @pytest.mark.parametrize("text", [
     "3", " 3 ", "+3", "-3", "3.0", "3.00", "3.", "3.5", "1_000", "1__0", "_1", "1e3", "0x10", "abc",
     "", "inf", "-inf", "nan", "NaN", "Infinity", "1e400", ".5", "00012", "\u0663", "1 000",

@@ -229,6 +229,31 @@ def test_ctrl_c_during_parallel_protocol_writes_nothing(data, tmp_path):
     assert [p for p in workers if Path(f"/proc/{p}").exists()] == []
 
 
+_INTERRUPTED_WHILE_WRITING = """
+import sys, threading, _thread
+from gesturecli import parallel
+
+def big(i):
+    return bytes(16 << 20)  # written in two parts, and long enough to be cut in the middle
+
+threading.Timer(0.5, _thread.interrupt_main).start()
+try:
+    parallel.ordered_map(big, list(range(200)), 2, lambda i, v: None)
+except KeyboardInterrupt:
+    print("interrupted", flush=True)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the workers are forked on Linux")
+def test_ctrl_c_while_a_worker_writes_its_result_does_not_hang_at_exit():
+    """Ctrl-C terminates workers in the middle of sending their (16 MB) results: the process
+    still ends (before the fix, 4 runs in 4 hung in the pool's reader thread at exit)."""
+    proc = subprocess.run([sys.executable, "-c", _INTERRUPTED_WHILE_WRITING], capture_output=True,
+                          text=True, timeout=60)
+    assert (proc.returncode, proc.stdout) == (0, "interrupted\n"), proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
 def _die(x: int) -> int:
     if x == 1:
         os.kill(os.getpid(), signal.SIGKILL)
