@@ -76,28 +76,36 @@ def _stop(pool: ProcessPoolExecutor, how: str) -> None:
     """
     if how == "interrupted":
         workers = list((getattr(pool, "_processes", None) or {}).values())
-        results = getattr(pool, "_result_queue", None)  # shutdown forgets it
+        results = getattr(pool, "_result_queue", None)  # shutdown forgets both
+        manager = getattr(pool, "_executor_manager_thread", None)
         pool.shutdown(wait=False, cancel_futures=True)
         for p in workers:
             p.terminate()
         for p in workers:
             p.join()
-        _end_partial_result(results)
+        _end_partial_result(results, manager)
     pool.shutdown(wait=True, cancel_futures=how != "done")
 
 
-def _end_partial_result(results: Any) -> None:
-    """Let the pool's reader thread see the end of its result pipe once the workers are gone.
+#: Seconds :func:`_end_partial_result` waits for the pool's thread: it ends in milliseconds.
+_MANAGER_WAIT = 30.0
+
+
+def _end_partial_result(results: Any, manager: Any) -> None:
+    """Let the pool's thread ``manager`` see the end of its result pipe once the workers are gone.
 
     A worker terminated while it wrote a result (a long one is written in two parts) leaves part
     of a message in the pipe, and the pool's thread waits for the rest, which only an end of file
     would cut short; but this process holds the pipe's writing end too, so none comes. Closing it
     (``results`` is the pool's result queue), the thread reads the end, marks the pool broken and
-    stops, and the process can exit.
+    closes its pipes; it is waited for, so that it is done before Python's exit wakes it (its
+    wake-up pipe closed under that call gave "Bad file descriptor" at exit).
     """
     writer = getattr(results, "_writer", None)
     if writer is not None:
         writer.close()
+    if manager is not None:
+        manager.join(_MANAGER_WAIT)
 
 
 def ordered_map(
