@@ -787,12 +787,14 @@ def nominal_step(time: np.ndarray) -> float:
 
     The median time step, refined to the span divided by the whole number of
     such steps it holds, so that timestamp jitter does not bias the clock.
+    The steps are the one temporary of the time's length (the median
+    partitions them in place).
     """
     t = np.asarray(time, dtype=float)
     steps = np.diff(t)
     if not steps.size:
         return float("nan")
-    med = float(np.median(steps))
+    med = float(np.median(steps, overwrite_input=True))
     if not med > 0:
         return med
     count = round(float(t[-1] - t[0]) / med)

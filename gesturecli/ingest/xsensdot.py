@@ -34,7 +34,7 @@ import numpy as np
 from gesturecli.errors import InputError
 from gesturecli.ingest.streams import GrowingArray, OrientationStream
 from gesturecli.ingest.textio import RowBlocks, count_lines, split_cells, table_end, text_lines, to_float
-from gesturecli.ingest.xsens import unwrap_counter
+from gesturecli.ingest.xsens import unwrap_block, unwrap_counter
 
 QUAT_COLUMNS = ("Quat_W", "Quat_X", "Quat_Y", "Quat_Z")
 EULER_COLUMNS = ("Euler_X", "Euler_Y", "Euler_Z")
@@ -91,6 +91,12 @@ def sensor_name(path: Path, fields: dict[str, str]) -> str:
 def read_xsensdot(path: str | Path) -> OrientationStream:
     """Read one Xsens DOT export into an orientation stream.
 
+    The rows are converted a block at a time as they are read, their times
+    with them (:class:`_Rows`): memory is the stream's. A file whose clock
+    changes after the first row (an empty ``SampleTimeFine`` cell further on)
+    is read again whole (:class:`~.decimation.WholeRead`), where the clock is
+    chosen from all rows.
+
     Returns
     -------
     OrientationStream
@@ -105,7 +111,14 @@ def read_xsensdot(path: str | Path) -> OrientationStream:
         No column header, no orientation or time column, a bad cell (naming
         the line and column), a short row before the end.
     """
+    from gesturecli.ingest.decimation import read_streamed
+
     path = Path(path)
+    return read_streamed(lambda: _read(path, whole=False), lambda: _read(path, whole=True))
+
+
+def _read(path: Path, whole: bool) -> OrientationStream:
+    """The lines of an export: the header fields, the column header, the rows into :class:`_Rows`."""
     head: list[str] = []
     columns: list[str] | None = None
     rows = None
@@ -120,7 +133,7 @@ def read_xsensdot(path: str | Path) -> OrientationStream:
                     cells.pop()
                 columns, header_line = cells, lineno
                 pick, names, kind = _pick(columns, path, lineno)
-                rows = _Rows(path, len(pick), kind)
+                rows = _Rows(path, len(pick), kind, header_rate(_fields(head)), whole)
             elif line.strip().lower() != "sep=,":
                 head.append(line)
                 if len(head) > _MAX_HEADER:
@@ -145,33 +158,65 @@ def read_xsensdot(path: str | Path) -> OrientationStream:
     rows.blocks.finish()
     table_end(path, len(rows.blocks), None, header_line)
     fields = _fields(head)
-    quat, clock, place = rows.quat.array(), rows.clock.array(), rows.places.array()[:, 0]
-    rows = None  # the clock columns are freed once the times are made
-    rate = header_rate(fields)
-    time, source, first = _time(clock[:, 0], clock[:, 1], rate, path)
-    del clock
-    info = {"reader": "xsensdot", "orientation": kind, "time_source": source, "fields": fields,
-            "rate_hz": rate, "sample_time_fine_first": first}
+    time, source, first = rows.times()
+    info = {"reader": "xsensdot", "orientation": rows.kind, "time_source": source, "fields": fields,
+            "rate_hz": rows.rate, "sample_time_fine_first": first}
     name = sensor_name(path, fields)
     aliases = tuple(dict.fromkeys(a for a in (fields.get("DeviceTag", ""), path.stem) if a and a != name))
-    stream = OrientationStream(name=name, time=time, quat=quat, source=str(path), place=place,
-                               place_label="line", aliases=aliases, info=info)
+    stream = OrientationStream(name=name, time=time, quat=rows.quat.array(), source=str(path),
+                               place=rows.places.array()[:, 0], place_label="line", aliases=aliases, info=info)
     return check_rate(stream)
 
 
 class _Rows:
-    """The rows of an export, a block at a time: quaternions, the two clock columns, line numbers."""
+    """The rows of an export, a block at a time: quaternions, times, line numbers.
 
-    def __init__(self, path: Path, width: int, kind: str) -> None:
+    Streamed (``whole`` False), the clock is the one the first row gives
+    (``SampleTimeFine``, else ``PacketCounter``) and each block's times are made
+    as it comes (:func:`~.xsens.unwrap_block`), the same values :func:`_time`
+    gives of all rows; a later row without that clock raises
+    :class:`~.decimation.WholeRead`. Whole, both clock columns are kept and
+    :func:`_time` chooses once all rows are read.
+    """
+
+    def __init__(self, path: Path, width: int, kind: str, rate: float | None, whole: bool) -> None:
         lines = count_lines(path)
-        self.kind, self.blocks = kind, RowBlocks(width, self.consume)
-        self.quat, self.clock = GrowingArray(4, lines), GrowingArray(2, lines)
-        self.places = GrowingArray(1, lines, dtype=np.int64)
+        self.path, self.kind, self.rate, self.whole = path, kind, rate, whole
+        self.blocks = RowBlocks(width, self.consume)
+        self.quat, self.places = GrowingArray(4, lines), GrowingArray(1, lines, dtype=np.int64)
+        self.clock = GrowingArray(2 if whole else 1, lines)
+        self.fine: bool | None = None  # streamed: the clock is SampleTimeFine (True) or PacketCounter
+        self.first, self.prev, self.wraps = float("nan"), None, 0.0
 
     def consume(self, rows: np.ndarray, lines: np.ndarray) -> None:
+        self.clock.extend(rows[:, -2:] if self.whole else self._block_times(rows[:, -2], rows[:, -1]))
         self.quat.extend(_quaternions(rows[:, :-2], self.kind))
-        self.clock.extend(rows[:, -2:])
         self.places.extend(lines)
+
+    def _block_times(self, fine: np.ndarray, counter: np.ndarray) -> np.ndarray:
+        """Seconds of one block on the first row's clock; WholeRead when a row has not that clock."""
+        from gesturecli.ingest.decimation import WholeRead
+
+        if self.fine is None:
+            self.fine = bool(np.isfinite(fine[0]))
+            self.first = float(fine[0]) if self.fine else self.first
+        values = fine if self.fine else counter
+        if not np.all(np.isfinite(values)) or not (self.fine or self.rate):
+            raise WholeRead
+        time, self.prev, self.wraps = unwrap_block(values, PACKET_COUNTER_MODULUS, self.prev, self.wraps)
+        if self.fine:
+            time *= 1e-6
+            return time
+        return time / self.rate
+
+    def times(self) -> tuple[np.ndarray, str, float]:
+        """(time s, what it is, raw first SampleTimeFine or NaN), as :func:`_time` gives them."""
+        if self.whole:
+            clock = self.clock.array()
+            self.clock = None  # the clock columns are freed once the times are made
+            return _time(clock[:, 0], clock[:, 1], self.rate, self.path)
+        source = "SampleTimeFine (us)" if self.fine else f"PacketCounter at OutputRate {self.rate:g} Hz"
+        return self.clock.array()[:, 0], source, self.first
 
 
 def _pick(columns: list[str], path: Path, lineno: int) -> tuple[list[int], list[str], str]:
