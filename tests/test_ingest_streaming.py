@@ -32,7 +32,7 @@ def _same_stream(a, b):
                 u, v = getattr(value, name), getattr(other, name)
                 assert np.array_equal(u, v) if isinstance(u, np.ndarray) else u == v, name
         elif key != "poses":
-            assert value == other, key
+            assert value == other or (value != value and other != other), key  # NaN equal to NaN
 
 
 def _read(fn):
@@ -291,3 +291,122 @@ def test_jointstate_bounded_while_read_gives_the_whole_streams_warnings(tmp_path
     full, _ = _read(lambda: ingest([bag], steps=100, modality="kinesthetic").demonstration)
     small, _ = _read(lambda: ingest([bag], steps=100, modality="kinesthetic", capacity=400).demonstration)
     np.testing.assert_allclose(small.angles, full.angles, atol=0.02)
+
+
+def _dot(path, n, *, fine=None, counter=None, rate="60Hz", euler=False, cut=False, seed=0):
+    """An Xsens DOT app export: PacketCounter, SampleTimeFine (None: empty cells), orientation."""
+    rot = Rotation.random(n, random_state=seed)
+    values = rot.as_euler("ZYX", degrees=True)[:, ::-1] if euler else rot.as_quat()[:, [3, 0, 1, 2]]
+    names = "Euler_X,Euler_Y,Euler_Z" if euler else "Quat_W,Quat_X,Quat_Y,Quat_Z"
+    fine = np.arange(n) * 16667 if fine is None else fine
+    counter = [None] * n if counter is None else counter
+    lines = ["sep=,", "DeviceTag:,left", f"OutputRate:,{rate}", "SyncStatus:,Synced", "",
+             f"PacketCounter,SampleTimeFine,{names}"]
+    for c, t, v in zip(counter, fine, values):
+        cells = ["" if c is None else str(int(c) % 2**32), "" if t is None else str(int(t) % 2**32)]
+        lines.append(",".join(cells + [f"{x:.10f}" for x in v]))
+    text = "\n".join(lines) + "\n"
+    path.write_text(text[:-40] if cut else text)
+    return path
+
+
+def test_xsensdot_streamed_equals_the_whole_file_read(tmp_path):
+    """Times made a block at a time (blocks of 1024 rows) as from both clock columns read whole:
+    wraps at and inside a block boundary, an empty SampleTimeFine cell mid-file and in the first row
+    (PacketCounter is then the clock, read again whole), the 100 us and the wrong-rate warnings."""
+    n = 2500
+    at_boundary = 2**32 - RowBlocks.SIZE * 16667 + np.arange(n) * 16667  # wraps on row 1024, a block's first
+    inside = 2**32 - 1500 * 16667 + np.arange(n) * 16667
+    gap = inside.tolist()
+    gap[1800] = None
+    first = inside.tolist()
+    first[0] = None
+    counter = 2**32 - 1100 + np.arange(n)  # PacketCounter wraps inside the second block
+    cases = {
+        "wrap at a block boundary": _dot(tmp_path / "a.csv", n, fine=at_boundary),
+        "wrap inside a block, euler": _dot(tmp_path / "b.csv", n, fine=inside, euler=True),
+        "empty cell mid-file": _dot(tmp_path / "c.csv", n, fine=gap, counter=counter, rate="120Hz"),
+        "empty first cell": _dot(tmp_path / "d.csv", n, fine=first, counter=counter, rate="60Hz"),
+        "counter only": _dot(tmp_path / "e.csv", n, fine=[None] * n, counter=counter, rate="120Hz"),
+        "100 us": _dot(tmp_path / "f.csv", n, fine=np.arange(n) * 167),
+        "50 Hz, cut": _dot(tmp_path / "g.csv", n, fine=np.arange(n) * 20000, cut=True),
+    }
+    from gesturecli.ingest import xsensdot
+
+    for case, path in cases.items():
+        whole, warned = _read(lambda p=path: xsensdot._read(p, whole=True))
+        streamed, streamed_warned = _read(lambda p=path: read_input(p, "xsensdot")[0])
+        _same_stream(whole, streamed)
+        assert streamed_warned == warned, case
+    assert _read(lambda: read_input(cases["empty cell mid-file"], "xsensdot"))[0][0].info["time_source"] \
+        == "PacketCounter at OutputRate 120 Hz"
+    with pytest.raises(WholeRead):
+        xsensdot._read(cases["empty cell mid-file"], whole=False)
+    with pytest.raises(InputError, match="no OutputRate"):
+        read_input(_dot(tmp_path / "h.csv", n, fine=[None] * n, counter=counter, rate=""), "xsensdot")
+
+
+def test_xsensdot_reader_holds_little_more_than_its_output(tmp_path):
+    """Peak growth per extra row within 15 % of the output's (it held 1.6 times it with both clock columns)."""
+    peaks, sizes = [], []
+    for n in (1000, 8000):
+        path = _dot(tmp_path / f"{n}.csv", n)
+        peaks.append(_peak(lambda p=path: read_input(p, "xsensdot")))
+        s = read_input(path, "xsensdot")[0]
+        sizes.append(s.time.nbytes + s.quat.nbytes + s.place.nbytes)
+    assert peaks[1] - peaks[0] < 1.15 * (sizes[1] - sizes[0]), (peaks, sizes)
+
+
+def test_native_rate_ingest_lets_go_of_places_and_shares_equal_clocks(tmp_path, monkeypatch):
+    """``ingest --steps 0`` after :func:`pipeline._lighten` gives the arrays it gives without it, on
+    a recording longer than one window of the joint angles (4096 frames) where one sensor's file
+    misses rows (a bridged gap: its own clock) and the others share theirs; the constant-orientation
+    check a block at a time gives the largest angle of the whole stream."""
+    from gesturecli.ingest import pipeline
+
+    theta = H.gesture_angles(5000, still=200, seed=7)
+    paths = H.write_mtmanager_set(tmp_path / "mt", theta, seed=7)
+    lines = paths[3].read_text().splitlines()
+    del lines[4500:4502]  # two rows of one sensor: a gap of 3 steps, bridged
+    paths[3].write_text("\n".join(lines) + "\n")
+    skeleton = H.mapping_toml(tmp_path / "lab.toml")
+    shared: list = []
+    lighten = pipeline._lighten
+
+    def spy(segments):
+        lighten(segments)
+        shared.append({id(s.time) for s in segments.values()})
+        assert all(s.place is None for s in segments.values())
+
+    def run(**kw):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return pipeline.ingest([tmp_path / "mt"], steps=0, skeleton=str(skeleton), **kw).demonstration
+
+    monkeypatch.setattr(pipeline, "_lighten", spy)
+    a = run(heading="world")
+    monkeypatch.setattr(pipeline, "_lighten", lambda _segments: None)
+    b = run(heading="world")
+    assert len(shared[0]) == 2  # one clock for the seven full files, one for the file with the gap
+    assert a.time.shape[0] > 4096 and np.array_equal(a.time, b.time) and np.array_equal(a.angles, b.angles)
+    assert a.metadata == b.metadata
+
+    stream = read_input(paths[0], "xsens")[0]
+    rot = Rotation.from_quat(stream.quat)
+    monkeypatch.setattr(pipeline, "CONSTANT_BLOCK", 700)
+    assert pipeline._stream_spread(stream) == float(np.max((rot[0].inv() * rot).magnitude()))
+
+
+def test_lighten_shares_only_clocks_of_the_same_bits():
+    from gesturecli.ingest import pipeline
+
+    t = np.arange(5) / 100.0
+    signed = t.copy()
+    signed[0] = -0.0  # equal to 0.0, not the same bits
+    quat = np.tile([0.0, 0.0, 0.0, 1.0], (5, 1))
+    segments = {k: OrientationStream(name=k, time=time, quat=quat, place=np.arange(5))
+                for k, time in (("a", t), ("b", t.copy()), ("c", signed), ("d", t[::-1].copy()))}
+    pipeline._lighten(segments)
+    assert segments["b"].time is segments["a"].time
+    assert segments["c"].time is not segments["a"].time and segments["d"].time is not segments["a"].time
+    assert all(s.place is None for s in segments.values())

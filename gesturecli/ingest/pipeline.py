@@ -666,6 +666,7 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
     check_clocks(list(segments.values()))
     grid, gaps = kin.clock_and_gaps(list(segments.values()), max_gap=opts.max_gap)
     _warn_short_overlap(list(segments.values()), grid)
+    _lighten(segments)
     rate = 1.0 / float(grid[1] - grid[0])
     n = grid.shape[0]
     neutral, calibration = _neutral_pose(segments, grid, skel, opts)
@@ -890,13 +891,39 @@ def _functional_axes(segments: dict, grid: np.ndarray, skel: Skeleton, offsets: 
     return axes, found
 
 
+def _lighten(segments: dict) -> None:
+    """Let go of what the joint angles do not need, in place: the streams' places (only the gaps
+    name them), and one time array for streams whose clocks are the same bits (MT Manager or DOT
+    files of one station), so memory holds the quaternions, one clock and the output."""
+    clocks: list[np.ndarray] = []
+    for seg, s in segments.items():
+        t = s.time
+        same = next((c for c in clocks if c.shape == t.shape and c.dtype == t.dtype
+                     and np.array_equal(c.view(np.int64), t.view(np.int64))), None)
+        if same is None and t.dtype == np.float64 and t.flags.c_contiguous:
+            clocks.append(t)
+        segments[seg] = replace(s, time=t if same is None else same, place=None)
+
+
+#: Samples of a stream turned at a time by the check for constant orientations.
+CONSTANT_BLOCK = 4096
+
+
+def _stream_spread(s) -> float:
+    """The largest angle (rad) between a stream's first orientation and the others, a block at a time."""
+    from scipy.spatial.transform import Rotation
+
+    first = Rotation.from_quat(s.quat[:1])[0].inv()
+    return max(float(np.max(kin.compose(first, Rotation.from_quat(s.quat[a:a + CONSTANT_BLOCK])).magnitude()))
+               for a in range(0, len(s), CONSTANT_BLOCK))
+
+
 def _check_constant(segments: dict, allow: bool) -> None:
     """Refuse (or, with ``allow``, warn about) orientation streams that never change."""
     for seg, s in segments.items():
         if len(s) < 2 or float(s.time[-1] - s.time[0]) < CONSTANT_SPAN:
             continue
-        rot = s.rotations()
-        if float(np.max(kin.compose(rot[0].inv(), rot).magnitude())) < CONSTANT_SPREAD:
+        if _stream_spread(s) < CONSTANT_SPREAD:
             msg = (f"{s.label}, segment '{seg}', {len(s)} samples: orientation is constant over the "
                    "whole recording; is this the raw topic?")
             if not allow:
