@@ -1053,8 +1053,10 @@ def joint_angles_on_clock(streams: Mapping[str, OrientationStream], grid: np.nda
     for a in range(0, grid.shape[0], chunk):
         b = min(a + chunk, grid.shape[0])
         window = {seg: slerp_at(s, grid[a:b]) for seg, s in streams.items()}
-        part = joint_angles_from_segment_orientations(calibrate(window, offsets), skeleton, heading=heading,
+        window = calibrate(window, offsets)  # the sensors' orientations let go of once calibrated
+        part = joint_angles_from_segment_orientations(window, skeleton, heading=heading,
                                                       unwrap=False, gimbal_margin=gimbal_margin, axes=axes)
+        window = None  # nor held while the window is unwrapped
         for joint, count in part.gimbal_frames.items():
             gimbal[joint] = gimbal.get(joint, 0) + count
         if a == 0:

@@ -913,9 +913,12 @@ def _stream_spread(s) -> float:
     """The largest angle (rad) between a stream's first orientation and the others, a block at a time."""
     from scipy.spatial.transform import Rotation
 
-    first = Rotation.from_quat(s.quat[:1])[0].inv()
-    return max(float(np.max(kin.compose(first, Rotation.from_quat(s.quat[a:a + CONSTANT_BLOCK])).magnitude()))
-               for a in range(0, len(s), CONSTANT_BLOCK))
+    first, spread = None, 0.0
+    for a in range(0, len(s), CONSTANT_BLOCK):
+        rot = Rotation.from_quat(s.quat[a:a + CONSTANT_BLOCK])
+        first = rot[0].inv() if first is None else first
+        spread = max(spread, float(np.max(kin.compose(first, rot).magnitude())))
+    return spread
 
 
 def _check_constant(segments: dict, allow: bool) -> None:
