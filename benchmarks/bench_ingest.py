@@ -304,7 +304,9 @@ def markdown() -> str:
              "synthetic recording and on one 10 times longer. *Growth* is the extra peak per extra time "
              "step; *output* is the bytes per time step of the arrays returned (time, values, places; "
              "for ingest the demonstration). A ratio near 1 means the reader holds little beyond what it "
-             "returns.", "",
+             "returns. `ingest --steps 0` reads each file once, so it holds the 8 streams' quaternions "
+             "(256 bytes a step) with its output (136) until the joint angles are made: its floor is about "
+             "2.9x (docs/ingest.md, Memory).", "",
              "| reader | time steps | peak 1x | peak 10x | growth (bytes/step) | output (bytes/step) "
              "| growth / output |",
              "|---|---:|---:|---:|---:|---:|---:|"]
