@@ -787,12 +787,14 @@ def nominal_step(time: np.ndarray) -> float:
 
     The median time step, refined to the span divided by the whole number of
     such steps it holds, so that timestamp jitter does not bias the clock.
+    The steps are the one temporary of the time's length (the median
+    partitions them in place).
     """
     t = np.asarray(time, dtype=float)
     steps = np.diff(t)
     if not steps.size:
         return float("nan")
-    med = float(np.median(steps))
+    med = float(np.median(steps, overwrite_input=True))
     if not med > 0:
         return med
     count = round(float(t[-1] - t[0]) / med)
@@ -1051,8 +1053,10 @@ def joint_angles_on_clock(streams: Mapping[str, OrientationStream], grid: np.nda
     for a in range(0, grid.shape[0], chunk):
         b = min(a + chunk, grid.shape[0])
         window = {seg: slerp_at(s, grid[a:b]) for seg, s in streams.items()}
-        part = joint_angles_from_segment_orientations(calibrate(window, offsets), skeleton, heading=heading,
+        window = calibrate(window, offsets)  # the sensors' orientations let go of once calibrated
+        part = joint_angles_from_segment_orientations(window, skeleton, heading=heading,
                                                       unwrap=False, gimbal_margin=gimbal_margin, axes=axes)
+        window = None  # nor held while the window is unwrapped
         for joint, count in part.gimbal_frames.items():
             gimbal[joint] = gimbal.get(joint, 0) + count
         if a == 0:
