@@ -46,6 +46,8 @@ _MAX_HEADER = 40
 _APP_FIELD = re.compile(r"^\s*([^,:]+):\s*,(.*)$")
 #: PacketCounter wraps at 2**32 (Xsens DOT user manual, section 4.2.5).
 PACKET_COUNTER_MODULUS = 2.0 ** 32
+#: SampleTimeFine (microseconds) is a 32-bit counter too: it wraps after about 71.6 minutes.
+SAMPLE_TIME_FINE_MODULUS = 2.0 ** 32
 
 
 def looks_like_xsensdot(head: str) -> bool:
@@ -203,7 +205,8 @@ class _Rows:
         values = fine if self.fine else counter
         if not np.all(np.isfinite(values)) or not (self.fine or self.rate):
             raise WholeRead
-        time, self.prev, self.wraps = unwrap_block(values, PACKET_COUNTER_MODULUS, self.prev, self.wraps)
+        modulus = SAMPLE_TIME_FINE_MODULUS if self.fine else PACKET_COUNTER_MODULUS
+        time, self.prev, self.wraps = unwrap_block(values, modulus, self.prev, self.wraps)
         if self.fine:
             time *= 1e-6
             return time
@@ -244,7 +247,7 @@ def _quaternions(values: np.ndarray, kind: str) -> np.ndarray:
 def _time(fine: np.ndarray, counter: np.ndarray, rate: float | None, path: Path) -> tuple[np.ndarray, str, float]:
     """(time s, what it is, raw first SampleTimeFine or NaN)."""
     if np.all(np.isfinite(fine)):
-        time = unwrap_counter(fine, 2.0 ** 32)
+        time = unwrap_counter(fine, SAMPLE_TIME_FINE_MODULUS)
         time *= 1e-6
         return time, "SampleTimeFine (us)", float(fine[0])
     if np.all(np.isfinite(counter)):
