@@ -397,6 +397,48 @@ def test_native_rate_ingest_lets_go_of_places_and_shares_equal_clocks(tmp_path, 
     assert pipeline._stream_spread(stream) == float(np.max((rot[0].inv() * rot).magnitude()))
 
 
+def test_xsensdot_real_log_streamed_equals_the_whole_file_read(realdata):
+    """The real DOT log (SampleTimeFine steps of 100 us, 2 incomplete last rows): the times made a
+    block at a time are the whole read's, with the same warnings."""
+    from gesturecli.ingest import xsensdot
+
+    path = realdata / "xsensdot" / "kashyap_logfile_D4-22-CD-00-8C-B7.csv"
+    whole, warned = _read(lambda: xsensdot._read(path, whole=True))
+    streamed, streamed_warned = _read(lambda: xsensdot._read(path, whole=False))  # no WholeRead
+    _same_stream(whole, streamed)
+    assert streamed_warned == warned and len(streamed) == 601
+
+
+def test_native_rate_ingest_of_the_real_leg_is_the_same_with_lighten(realdata, monkeypatch):
+    """``ingest --steps 0`` of the real MT Manager thigh/shank pair (one station: the same clock
+    bits, so one time array after :func:`pipeline._lighten`) gives the arrays and metadata it
+    gives without it."""
+    from gesturecli.ingest import pipeline
+
+    files = [realdata / "xsens-mtmanager" / f for f in
+             ("MT_012005D6_031-000_00B421AF.txt", "MT_012005D6_031-000_00B4227B.txt")]
+    shared: list = []
+    lighten = pipeline._lighten
+
+    def spy(segments):
+        lighten(segments)
+        shared.append({id(s.time) for s in segments.values()})
+
+    def run():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return pipeline.ingest(files, steps=0, skeleton="leg",
+                                   mapping={"00B421AF": "shank", "00B4227B": "thigh"}).demonstration
+
+    monkeypatch.setattr(pipeline, "_lighten", spy)
+    a = run()
+    monkeypatch.setattr(pipeline, "_lighten", lambda _segments: None)
+    b = run()
+    assert len(shared) == 1 and len(shared[0]) == 1
+    assert np.array_equal(a.time, b.time) and np.array_equal(a.angles, b.angles, equal_nan=True)
+    assert a.metadata == b.metadata
+
+
 def test_lighten_shares_only_clocks_of_the_same_bits():
     from gesturecli.ingest import pipeline
 
