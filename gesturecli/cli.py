@@ -940,6 +940,12 @@ def ingest_command(
     jobs: Annotated[Optional[int], typer.Option(
         "--jobs", metavar="N", help="Read up to N input files at once, each in its own "
         "process (default: the number of cores); the result is the same as with --jobs 1.")] = None,
+    start: Annotated[Optional[float], typer.Option(
+        "--start", metavar="S", help="Keep the recording from S seconds after its start (negative: "
+        "before its end), before resampling; see gesturecli inspect for the duration.")] = None,
+    end: Annotated[Optional[float], typer.Option(
+        "--end", metavar="E", help="Keep the recording up to E seconds after its start (negative: "
+        "before its end).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary or progress bar.")] = False,
 ) -> None:
     """Turn sensor orientation logs or robot joint recordings into a demonstration (paper 3.1)."""
@@ -971,7 +977,7 @@ def ingest_command(
         heading=heading, clock=clock, allow_constant=allow_constant,
         trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=bar.update,
         rename=joint_names, topics=topic or None, sensor_map=sensor_map,
-        jobs=jobs or parallel.available_cores(),
+        jobs=jobs or parallel.available_cores(), start=start, end=end,
     )
     try:
         result = pipeline.ingest(inputs, options)
@@ -984,6 +990,7 @@ def ingest_command(
         f"({int(demo.recorded.sum())} recorded), {demo.duration:.2f} s, from {result.n_inputs} input(s) "
         f"({result.reader}, {result.native_samples} frames at {result.native_rate:.4g} Hz); "
         f"calibration: {result.calibration}; heading: {result.heading}"
+        + (f"; kept {demo.metadata['cropped_s']} s" if demo.metadata.get("cropped_s", "none") != "none" else "")
         + (f"; gaps bridged: {len(result.gaps)} (longest {max(g.duration for g in result.gaps):.3g} s)"
            if result.gaps else ""),
         quiet,
@@ -1116,6 +1123,8 @@ _LIMITS: dict = {
     "camera_yaw": (-360.0, 360.0),
     "camera_distance": (1e-3, 1e3),
     "camera_height": (-1e3, 1e3),
+    ("ingest", "start"): (-1e7, 1e7),
+    ("ingest", "end"): (-1e7, 1e7),
     ("ingest", "steps"): (0, 1_000_000),
     ("ingest", "jobs"): (1, 1_024),
     ("render", "steps"): (2, 100_000),

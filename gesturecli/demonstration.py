@@ -303,3 +303,74 @@ def select_joints(demo: Demonstration, names) -> Demonstration:
             "(gesturecli ingest --rename OLD=NEW, or a skeleton's [kinesthetic.rename] table)"
         )
     return replace(demo, angles=angles, joint_names=names, recorded=recorded)
+
+
+def span_frames(time: np.ndarray, start: float | None, end: float | None,
+                names: tuple[str, str] = ("--start", "--end")) -> tuple[int, int]:
+    """The frames ``a..b - 1`` of a time span in seconds from the recording's start (negative: from its end).
+
+    ``start`` and ``end`` are measured from ``time[0]``; a negative value is counted back
+    from ``time[-1]`` (``-5`` is the last five seconds). The span keeps the samples with
+    ``start <= time - time[0] <= end``.
+
+    Parameters
+    ----------
+    time : ndarray, shape (T,)
+        Increasing times in seconds.
+    start, end : float or None
+        None: the recording's start, its end.
+    names : (str, str)
+        The options' names, for messages.
+
+    Returns
+    -------
+    (int, int)
+        ``a`` and ``b`` with ``0 <= a < b <= T`` and at least 2 samples.
+
+    Raises
+    ------
+    UsageError
+        An inverted span, a span outside the recording, or one holding fewer than 2 samples;
+        the message gives the recording's duration.
+    """
+    from gesturecli.errors import UsageError
+
+    duration = float(time[-1] - time[0])
+    lo = 0.0 if start is None else (start if start >= 0 else duration + start)
+    hi = duration if end is None else (end if end >= 0 else duration + end)
+    span = f"{names[0]} {start if start is not None else 0:g} {names[1]} {end if end is not None else duration:g}"
+    if lo >= duration or hi <= 0 or lo < 0 or hi > duration:
+        raise UsageError(f"{span}: the span ({lo:.6g} s to {hi:.6g} s from the start) is not within the "
+                         f"recording, which lasts {duration:.6g} s")
+    if hi <= lo:
+        raise UsageError(f"{span}: the span ends before it starts ({lo:.6g} s to {hi:.6g} s from the start); "
+                         f"the recording lasts {duration:.6g} s")
+    rel = time - time[0]
+    tol = 1e-9 * max(duration, 1.0)
+    a = int(np.searchsorted(rel, lo - tol, side="left"))
+    b = int(np.searchsorted(rel, hi + tol, side="right"))
+    if b - a < 2:
+        raise UsageError(f"{span}: the span ({lo:.6g} s to {hi:.6g} s) holds {b - a} sample(s), at least 2 "
+                         f"are needed; the recording lasts {duration:.6g} s at about "
+                         f"{(len(time) - 1) / duration if duration > 0 else 0:.4g} samples per second")
+    return a, b
+
+
+def excerpt(demo: Demonstration, a: int, b: int, **metadata) -> Demonstration:
+    """Frames ``a..b - 1`` of a demonstration, its time starting at 0 again, ``metadata`` added.
+
+    Parameters
+    ----------
+    demo : Demonstration
+    a, b : int
+        ``0 <= a``, ``b - a >= 2``, ``b <= demo.n_samples``.
+    **metadata
+        Entries added to (or replacing those of) the demonstration's metadata.
+
+    Returns
+    -------
+    Demonstration
+    """
+    time = demo.time[a:b]
+    return replace(demo, time=time - time[0], angles=demo.angles[a:b],
+                   metadata={**demo.metadata, **metadata})

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gesturecli.demonstration import Demonstration, resample
+from gesturecli.demonstration import Demonstration, resample, span_frames
 from gesturecli.errors import DataError, GestureError, InputError, UsageError
 from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest.skeleton import WORLD, Skeleton, load_skeleton, match_segment, with_heading
@@ -131,6 +131,10 @@ class IngestOptions:
     jobs : int
         Input files read at once, each in its own process (``--jobs``;
         :func:`read_inputs`); 1 reads them one after the other.
+    start, end : float or None
+        ``--start``, ``--end``: the span kept, in seconds from the recording's start (negative:
+        from its end), cut before ``trim_still`` and the resampling
+        (:func:`gesturecli.demonstration.span_frames`); None: the recording's start, its end.
     """
 
     skeleton: object = None
@@ -155,6 +159,8 @@ class IngestOptions:
     topics: list | None = None
     sensor_map: object = None
     jobs: int = 1
+    start: float | None = None
+    end: float | None = None
 
 
 def stream_capacity(steps: int) -> int | None:
@@ -622,6 +628,9 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
         raise InputError(f"--rate must be a positive number (Hz), got {opts.rate}")
     if opts.jobs < 1:
         raise UsageError(f"--jobs must be 1 or more, got {opts.jobs}")
+    if opts.start is not None and opts.end is not None and (opts.start < 0) == (opts.end < 0) \
+            and opts.end <= opts.start:
+        raise UsageError(f"--start {opts.start:g} --end {opts.end:g}: the span ends before it starts")
     try:
         streams = read_inputs(formats, modality=opts.modality, rate=opts.rate, skeleton=skel,
                               progress=opts.progress, capacity=capacity, topics=opts.topics,
@@ -1044,6 +1053,10 @@ def _finish(time, angles, names, recorded, modality, sources, meta, opts: Ingest
             gaps, gimbal, calibration, n_inputs, heading: str = "none (encoder angles)") -> IngestResult:
     start = float(time[0])
     trimmed = None
+    if opts.start is not None or opts.end is not None:
+        a, b = span_frames(time, opts.start, opts.end)
+        meta["cropped_s"] = f"{time[a] - start:.6g}..{time[b - 1] - start:.6g} of {time[-1] - start:.6g}"
+        time, angles = time[a:b], angles[a:b]
     if opts.trim_still:
         a, b = kin.still_bounds(angles[:, recorded], opts.still_threshold)
         if (a, b) == (0, time.shape[0]):
@@ -1053,6 +1066,7 @@ def _finish(time, angles, names, recorded, modality, sources, meta, opts: Ingest
             trimmed = (a, b)
             time, angles = time[a:b], angles[a:b]
     meta.setdefault("trimmed_frames", "none")
+    meta.setdefault("cropped_s", "none")
     meta.update({
         "sample_rate_hz": float(rate),
         "native_samples": int(time.shape[0]),
