@@ -997,6 +997,74 @@ def ingest_command(
     )
 
 
+# ----------------------------------------------------------------------------- segment
+
+
+class SegmentMethod(str, Enum):
+    auto = "auto"
+    rest = "rest"
+    periodic = "periodic"
+    example = "example"
+
+
+@app.command(
+    "segment",
+    short_help="Cut a take into one demonstration per repetition.",
+    epilog=(
+        "Examples: gesturecli segment take.h5 -o reps/\n\n"
+        "gesturecli segment walk.h5 -o strides/ --method periodic\n\n"
+        "gesturecli segment stream.h5 -o picks/ --example pick.h5\n\n"
+        "Methods, confidence and figures: docs/cli.md#segment."
+    ),
+)
+def segment_command(
+    take_path: Annotated[Path, typer.Argument(metavar="TAKE", help="Demonstration holding several "
+                                              "repetitions (.h5 or .csv; ingest it with --steps 0).")],
+    output: Annotated[Path, typer.Option("-o", "--output", metavar="DIR", help="Folder the repetitions "
+                                         "are written to, NAME-01.h5, NAME-02.h5, ... in time order.")],
+    method: Annotated[SegmentMethod, typer.Option(help="rest (rest to rest), periodic (cycles), example "
+                                                  "(like --example), or auto.")] = SegmentMethod.auto,
+    example: Annotated[Optional[Path], typer.Option(
+        "--example", metavar="MODEL.h5|DEMO", help="A model or a demonstration of the gesture to find "
+        "(subsequence DTW).")] = None,
+    rest_speed: Annotated[Optional[float], typer.Option(
+        "--rest-speed", metavar="RAD_S", help="Joint speed below which the performer rests (rad/s; "
+        "default a tenth of the take's typical speed).")] = None,
+    rest_time: Annotated[float, typer.Option("--rest-time", metavar="S", help="Shortest rest between "
+                                             "repetitions (s).")] = 0.2,
+    min_duration: Annotated[float, typer.Option("--min-duration", metavar="S", help="Shortest repetition "
+                                                "or cycle (s).")] = 0.3,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No table on success (--json still prints).")] = False,
+) -> None:
+    """Cut a take into its repetitions: rest to rest, periodic cycles, or by example."""
+    from gesturecli import display, fileio, segmentation, storage
+
+    _check_output(output, take_path, example, folder=True)
+    take = storage.read_demonstration(take_path)
+    time, angles, joints = segmentation.take_arrays(take)
+    ex = None
+    if example is not None:
+        ref = (storage.read_model(example) if storage.hdf5_format(example) == storage.MODEL_FORMAT
+               else storage.read_demonstration(example))
+        ex = segmentation.example_arrays(ref, joints)
+    seg = segmentation.segment(time, angles, method.value, example=ex, rest_speed=rest_speed,
+                               rest_time=rest_time, min_duration=min_duration)
+    suffix = take_path.suffix if take_path.suffix.lower() in storage.DEMO_SUFFIXES else ".h5"
+    width = max(2, len(str(len(seg.repetitions))))
+    files = [output / f"{fileio.safe_name(take_path.stem)}-{i:0{width}d}{suffix}"
+             for i in range(1, len(seg.repetitions) + 1)]
+    fileio.make_output_folder(output)
+    for demo, path in zip(segmentation.repetitions_as_demonstrations(take, seg), files):
+        storage.write_demonstration(demo, path)
+    summary = display.segmentation_summary(str(take_path), seg, time, [str(f) for f in files])
+    if as_json:
+        _emit(display.to_json(summary))
+    elif not quiet:
+        display.print_segmentation(summary)
+    _info(f"wrote {len(files)} demonstrations to {output}", quiet)
+
+
 @app.command(
     "inspect",
     short_help="Show what recordings hold: topics, streams, rates, calibration.",
@@ -1124,6 +1192,9 @@ _LIMITS: dict = {
     "camera_distance": (1e-3, 1e3),
     "camera_height": (-1e3, 1e3),
     ("ingest", "start"): (-1e7, 1e7),
+    "rest_speed": (0.0, 1e6),
+    "rest_time": (0.0, 3600.0),
+    "min_duration": (0.0, 86_400.0),
     ("ingest", "end"): (-1e7, 1e7),
     ("ingest", "steps"): (0, 1_000_000),
     ("ingest", "jobs"): (1, 1_024),

@@ -617,6 +617,25 @@ def print_scores(demo: str, scores, gestures: dict[str, str]) -> None:
              f"{s.margin:+.3f}", "yes" if s.recognised else "no"] for i, s in enumerate(scores, start=1)])])
 
 
+def segmentation_summary(take: str, seg, time, files: list[str]) -> dict[str, Any]:
+    """``segment --json``: the method, its confidence and figures, each repetition's file, span and confidence."""
+    return {"take": take, "method": seg.method, "confidence": seg.confidence, "detail": dict(seg.detail),
+            "repetitions": [{"file": f, "start_s": float(time[r.start]), "end_s": float(time[r.end]),
+                             "start_frame": r.start, "end_frame": r.end, "confidence": r.confidence}
+                            for f, r in zip(files, seg.repetitions)]}
+
+
+def print_segmentation(summary: dict[str, Any]) -> None:
+    """Print ``segment``'s table: each repetition's file, start, end, duration and confidence."""
+    detail = ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in summary["detail"].items())
+    print_blocks([Table(
+        f"{summary['take']}: {len(summary['repetitions'])} repetitions by {summary['method']} "
+        f"(confidence {summary['confidence']:.2f}; {detail})",
+        ["#", "file", "start (s)", "end (s)", "duration (s)", "confidence"], align="rlrrrr", rows=[
+            [str(i), r["file"], f"{r['start_s']:.3f}", f"{r['end_s']:.3f}", f"{r['end_s'] - r['start_s']:.3f}",
+             f"{r['confidence']:.2f}"] for i, r in enumerate(summary["repetitions"], start=1)])])
+
+
 def skeleton_lines(skel) -> list[str]:
     """``gesturecli skeleton``'s text: segments, sensor mapping, how each joint becomes robot joints."""
     lines = [f"skeleton {skel.name} ({skel.source}): {skel.description}",
