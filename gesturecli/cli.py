@@ -377,6 +377,47 @@ def classify(
         raise typer.Exit(EXIT_NOT_RECOGNISED)
 
 
+# ----------------------------------------------------------------------------- spot
+
+
+@app.command(
+    "spot",
+    short_help="Find where known gestures happen in a long recording.",
+    epilog=(
+        "Example: gesturecli spot session.h5 models/ --json\n\n"
+        f"Exit code 0 when a gesture is found, {EXIT_NOT_RECOGNISED} when none is."
+    ),
+)
+def spot_command(
+    recording: Annotated[Path, typer.Argument(metavar="RECORDING", help="Long demonstration to search "
+                                              "(.h5 or .csv; ingest it with --steps 0).")],
+    models: Annotated[list[Path], typer.Argument(metavar="MODEL...", help="Model files or folders of them.")],
+    min_loglik: Annotated[Optional[float], typer.Option(
+        "--min-loglik", help="Threshold for every model (default: each model's own, as classify).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No speed note on stderr.")] = False,
+) -> None:
+    """Find where known gestures happen in a long recording (sliding windows scored with L, eq. 3)."""
+    import time
+
+    from gesturecli import display, spotting, storage
+
+    demo = storage.read_demonstration(recording, fingerprint=False)
+    loaded = [(str(p), storage.read_model(p)) for p in storage.find_models(models)]
+    began = time.perf_counter()
+    found, windows = spotting.spot(demo, loaded, min_log_likelihood=min_loglik)
+    took = time.perf_counter() - began
+    summary = display.detections_summary(str(recording), demo.duration, found, len(loaded), windows)
+    if as_json:
+        _emit(display.to_json(summary))
+    else:
+        display.print_detections(summary)
+    _info(f"scored {windows} windows of {len(loaded)} model(s) over {demo.duration:.1f} s of recording in "
+          f"{took:.2f} s ({demo.duration / max(took, 1e-9):.0f} s of recording per second)", quiet)
+    if not found:
+        raise typer.Exit(EXIT_NOT_RECOGNISED)
+
+
 # ----------------------------------------------------------------------------- evaluate
 
 

@@ -636,6 +636,23 @@ def print_segmentation(summary: dict[str, Any]) -> None:
              f"{r['confidence']:.2f}"] for i, r in enumerate(summary["repetitions"], start=1)])])
 
 
+def detections_summary(recording: str, duration: float, detections, n_models: int, windows: int) -> dict[str, Any]:
+    """``spot --json``: the recording, what was scored, and each detection (time order)."""
+    return {"recording": recording, "duration_s": duration, "models": n_models, "windows": windows,
+            "detections": [{"start_s": d.start_s, "end_s": d.end_s, "gesture": d.gesture, "model": d.name,
+                            "log_likelihood": d.log_likelihood, "threshold": d.threshold, "margin": d.margin,
+                            "start_frame": d.start, "end_frame": d.end} for d in detections]}
+
+
+def print_detections(summary: dict[str, Any]) -> None:
+    """Print ``spot``'s table: start, end, gesture, L, margin, model, one row per detection."""
+    print_blocks([Table(
+        f"{summary['recording']}: {len(summary['detections'])} gestures found",
+        ["start (s)", "end (s)", "gesture", "L (eq. 3)", "margin", "model"], align="rrlrrl", rows=[
+            [f"{d['start_s']:.3f}", f"{d['end_s']:.3f}", d["gesture"], f"{d['log_likelihood']:.3f}",
+             f"{d['margin']:+.3f}", d["model"]] for d in summary["detections"]])])
+
+
 def skeleton_lines(skel) -> list[str]:
     """``gesturecli skeleton``'s text: segments, sensor mapping, how each joint becomes robot joints."""
     lines = [f"skeleton {skel.name} ({skel.source}): {skel.description}",

@@ -26,17 +26,21 @@ import numpy as np
 
 from gesturecli.errors import DataError, UsageError
 
-#: Default rest threshold, as a share of the take's typical moving speed (the 95th percentile
-#: of the smoothed joint speed): below it the performer is at rest.
-REST_SHARE = 0.1
+#: Default rest threshold: :data:`REST_NOISE` times the stillest speed of the take (the 5th
+#: percentile of the smoothed joint speed), within :data:`REST_SHARE` of its typical moving speed
+#: (the 95th percentile): below it the performer is at rest.
+REST_NOISE = 3.0
+REST_SHARE = (0.02, 0.1)
 #: Default shortest rest between two repetitions (s).
 REST_TIME = 0.2
 #: Default shortest repetition (s): shorter motions between rests are twitches, left out.
 MIN_DURATION = 0.3
 #: Width of the moving average that smooths the joint speed before rests are found (s).
-SPEED_SMOOTHING = 0.05
+SPEED_SMOOTHING = 0.1
 #: Least autocorrelation (Pearson, at the period's lag) for a take to count as periodic.
 MIN_PERIODIC_CORRELATION = 0.5
+#: Fewest cycles of a periodic take: two similar halves of any take correlate at half its length.
+MIN_CYCLES = 3
 #: Largest mean squared distance of a match to its example, as a share of the example's own
 #: variance about its mean posture (a match explains at least 1 - MAX_EXAMPLE_COST of it).
 MAX_EXAMPLE_COST = 0.25
@@ -97,15 +101,18 @@ def recorded_angles(angles: np.ndarray) -> np.ndarray:
 
 
 def moving_average(x: np.ndarray, width: int) -> np.ndarray:
-    """Centred moving average of ``x`` (T,) over ``width`` frames (odd; shorter at the ends), shape (T,)."""
+    """Centred moving average of ``x`` (T,) or (T, J) along its first axis over ``width`` frames
+    (made odd; shorter at the ends), same shape."""
+    x = np.asarray(x, dtype=float)
     width = max(1, int(width) | 1)
-    if width == 1 or x.size < width:
-        return np.asarray(x, dtype=float)
-    c = np.concatenate([[0.0], np.cumsum(x)])
+    if width == 1 or x.shape[0] < width:
+        return x
+    c = np.concatenate([np.zeros((1, *x.shape[1:])), np.cumsum(x, axis=0)])
     half = width // 2
-    idx = np.arange(x.size)
-    lo, hi = np.maximum(idx - half, 0), np.minimum(idx + half + 1, x.size)
-    return (c[hi] - c[lo]) / (hi - lo)
+    idx = np.arange(x.shape[0])
+    lo, hi = np.maximum(idx - half, 0), np.minimum(idx + half + 1, x.shape[0])
+    count = (hi - lo).reshape(-1, *([1] * (x.ndim - 1)))
+    return (c[hi] - c[lo]) / count
 
 
 def joint_speed(time: np.ndarray, angles: np.ndarray) -> np.ndarray:
@@ -119,6 +126,15 @@ def joint_speed(time: np.ndarray, angles: np.ndarray) -> np.ndarray:
     angles : ndarray, shape (T, J)
     """
     return np.linalg.norm(np.gradient(angles, time, axis=0), axis=1)
+
+
+def smoothed_speed(time: np.ndarray, angles: np.ndarray, width: int) -> np.ndarray:
+    """The joint speed of the velocity averaged over ``width`` frames, ``||mean d theta / dt||``, shape (T,).
+
+    The velocity vector is averaged before its norm is taken, so sensor noise averages out (the
+    mean of the norms of noisy velocities would not fall below the noise's own speed).
+    """
+    return np.linalg.norm(moving_average(np.gradient(angles, time, axis=0), width), axis=1)
 
 
 def rest_runs(resting: np.ndarray, min_frames: int) -> list[tuple[int, int]]:
@@ -137,8 +153,8 @@ def rest_to_rest(time: np.ndarray, angles: np.ndarray, rest_speed: float | None 
                  rest_time: float = REST_TIME, min_duration: float = MIN_DURATION) -> Segmentation:
     """Repetitions between rests: the joint speed below ``rest_speed`` for ``rest_time`` or longer.
 
-    The speed (:func:`joint_speed`) is smoothed over :data:`SPEED_SMOOTHING` seconds to find the
-    rests; a repetition is a motion between two rests (or a rest and the take's end) lasting
+    The speed (:func:`smoothed_speed`, the velocity averaged over :data:`SPEED_SMOOTHING`
+    seconds) finds the rests; a repetition is a motion between two rests (or a rest and the take's end) lasting
     ``min_duration`` or more. Its ends are then moved out into the rests (at most halfway), on
     the raw speed, to the last frame above the rest's noise (three times the median speed inside
     that rest), so a repetition starts where the motion leaves the rest, not where it passes the
@@ -154,7 +170,9 @@ def rest_to_rest(time: np.ndarray, angles: np.ndarray, rest_speed: float | None 
     angles : ndarray, shape (T, J)
         Recorded joint angles (rad).
     rest_speed : float, optional
-        rad/s; default :data:`REST_SHARE` of the 95th percentile of the smoothed speed.
+        rad/s; default :data:`REST_NOISE` times the 5th percentile of the smoothed speed (the
+        take's stillest), clipped to :data:`REST_SHARE` (2 % to 10 %) of its 95th percentile
+        (its typical moving speed).
     rest_time, min_duration : float
         Seconds.
 
@@ -165,9 +183,10 @@ def rest_to_rest(time: np.ndarray, angles: np.ndarray, rest_speed: float | None 
     """
     dt = float(np.median(np.diff(time)))
     raw = joint_speed(time, angles)
-    smooth = moving_average(raw, round(SPEED_SMOOTHING / dt))
-    peak = float(np.percentile(smooth, 95))
-    threshold = REST_SHARE * peak if rest_speed is None else float(rest_speed)
+    smooth = smoothed_speed(time, angles, round(SPEED_SMOOTHING / dt))
+    still, peak = (float(v) for v in np.percentile(smooth, [5, 95]))
+    threshold = float(np.clip(REST_NOISE * still, REST_SHARE[0] * peak, REST_SHARE[1] * peak)) \
+        if rest_speed is None else float(rest_speed)
     if not threshold > 0:
         return Segmentation("rest", (), 0.0, {"rest_speed": threshold, "rests": 0})
     rests = rest_runs(smooth < threshold, max(1, round(rest_time / dt)))
@@ -191,9 +210,11 @@ def rest_to_rest(time: np.ndarray, angles: np.ndarray, rest_speed: float | None 
 
 
 def _noise(rest: np.ndarray, threshold: float) -> float:
-    """A rest's noise: three times its median raw speed, within ``1e-3 .. 1`` times the threshold."""
+    """A rest's noise: three times its median raw speed, at least 1e-3 times the threshold (a noisy
+    rest's raw speed may exceed the threshold on the smoothed speed: the ends then stay where the
+    smoothed speed crosses it)."""
     level = 3.0 * float(np.median(rest)) if rest.size else threshold
-    return min(max(level, 1e-3 * threshold), threshold)
+    return max(level, 1e-3 * threshold)
 
 
 def _extend(speed: np.ndarray, frame: int, step: int, floor: float, limit: int) -> int:
@@ -313,9 +334,9 @@ def periodic(time: np.ndarray, angles: np.ndarray, min_duration: float = MIN_DUR
     next (both frames included).
 
     Confidence: of a cycle, the Pearson correlation between it and the mean cycle (each
-    resampled to the period, the drift taken out), clipped to [0, 1]; of the segmentation, the autocorrelation at
-    the period. Fewer than two cycles, or an autocorrelation below
-    :data:`MIN_PERIODIC_CORRELATION`, is no periodic take (no repetitions, the figures kept).
+    resampled to the period, the drift taken out), clipped to [0, 1]; of the segmentation, the
+    autocorrelation at the period. Fewer than :data:`MIN_CYCLES` cycles, or an autocorrelation
+    below :data:`MIN_PERIODIC_CORRELATION`, is no periodic take (no repetitions, the figures kept).
 
     Returns
     -------
@@ -336,7 +357,7 @@ def periodic(time: np.ndarray, angles: np.ndarray, min_duration: float = MIN_DUR
         return Segmentation("periodic", (), max(corr, 0.0), detail)
     p = moving_average(first_component(x), max(1, lag // 10))
     cuts = [lo + c for c in phase_cuts(p, lag, 0, x.shape[0] - 1)]
-    if len(cuts) < 3:
+    if len(cuts) < MIN_CYCLES + 1:
         return Segmentation("periodic", (), corr, detail)
     cycles = [resample_rows(x[a - lo:b - lo + 1], lag) for a, b in zip(cuts[:-1], cuts[1:])]
     mean = np.mean(cycles, axis=0)
@@ -565,7 +586,7 @@ def describe_failure(s: Segmentation) -> str:
                 f"below {d['rest_speed']:.3g} rad/s (try --rest-speed, --rest-time)")
     if s.method == "periodic":
         return (f"periodic: the best period, {d['period_s']:.3g} s, has an autocorrelation of "
-                f"{d['autocorrelation']:.2f} (at least {MIN_PERIODIC_CORRELATION} and two cycles needed)")
+                f"{d['autocorrelation']:.2f} (at least {MIN_PERIODIC_CORRELATION} and {MIN_CYCLES} cycles needed)")
     return (f"by example: no part of the take within {MAX_EXAMPLE_COST:g} of the example's variance "
             f"({d['example_variance']:.3g} rad^2) of the {d['example_s']:.3g} s example")
 

@@ -286,19 +286,23 @@ def kuka():
 
 
 def test_kuka_rest_to_rest_cuts_where_the_hand_cut_does(kuka):
-    """The arm never rests between most of its 12 motions: at the defaults, rest to rest finds the
-    3 runs between its 4 real rests (with a warning: the inner rests are barely below the
-    threshold), each inner rest holds one of the hand cut's cuts, and the 12 motions lie inside."""
+    """The arm rests still only before and after its 12 motions: at the defaults (a threshold of
+    2 % of its moving speed, as it is perfectly still at rest) rest to rest finds one motion
+    holding all 12; at --rest-speed 0.2 rad/s it finds 5, and 3 of the 4 slow pauses it cuts at hold
+    one of the hand cut's cuts."""
     take, _, spans = kuka
     t, x, _ = S.take_arrays(take)
-    seg = S.rest_to_rest(t, x)
-    assert len(seg.repetitions) == 3 and seg.confidence < S.MIN_CONFIDENCE
+    (whole,) = S.rest_to_rest(t, x).cuts
+    assert abs(t[whole[0]] - spans[0][0]) < 0.25 and abs(t[whole[1]] - spans[-1][1]) < 0.35
+    seg = S.rest_to_rest(t, x, rest_speed=0.2)
+    assert len(seg.repetitions) == 5 and seg.confidence < S.MIN_CONFIDENCE
     hand = np.array(sorted({v for s in spans for v in s}))
-    for (_, end), (start, _) in zip(seg.cuts[:-1], seg.cuts[1:]):
-        assert np.any((hand >= t[end] - 0.05) & (hand <= t[start] + 0.05)), (t[end], t[start], hand)
-    assert abs(t[seg.cuts[0][0]] - spans[0][0]) < 0.25 and abs(t[seg.cuts[-1][1]] - spans[-1][1]) < 0.35
-    with pytest.warns(UserWarning, match="rest cut has a low confidence, 0.25"):
-        assert S.segment(t, x).method == "rest"  # auto: periodic finds nothing
+    pauses = [(t[end], t[start]) for (_, end), (start, _) in zip(seg.cuts[:-1], seg.cuts[1:])]
+    holding = [np.any((hand >= a - 0.05) & (hand <= b + 0.05)) for a, b in pauses]
+    # the second pause, 20.86-21.53 s, is a slowing down inside the hand cut's motion 20.0-22.9 s
+    assert holding == [True, False, True, True], (pauses, hand)
+    with pytest.warns(UserWarning, match="rest cut has a low confidence, 0.18"):
+        assert S.segment(t, x, "rest", rest_speed=0.2).method == "rest"
     with pytest.raises(DataError, match="periodic: the best period"):
         S.segment(t, x, "periodic")
 
@@ -324,8 +328,8 @@ def _knee_peaks(angle_deg: np.ndarray, prominence: float) -> np.ndarray:
 
 def test_mtmanager_thigh_shank_take_is_not_a_walk(realdata):
     """The thigh/shank recording holds a few isolated knee bends, not strides: the knee's flexion
-    peaks (independent count) are 2 to 5 depending on the prominence asked, nowhere near periodic,
-    and the periodic method refuses it."""
+    peaks (independent count) are 2 to 5 depending on the prominence asked, and the periodic
+    method refuses it."""
     from gesturecli.ingest import pipeline
 
     mt = realdata / "xsens-mtmanager"
@@ -336,8 +340,8 @@ def test_mtmanager_thigh_shank_take_is_not_a_walk(realdata):
     counts = [len(_knee_peaks(knee, p)) for p in (5, 10, 20)]
     assert counts == [5, 3, 2]
     t, x, _ = S.take_arrays(demo)
-    seg = S.periodic(t, x)
-    assert seg.repetitions == () and seg.detail["autocorrelation"] < S.MIN_PERIODIC_CORRELATION
+    with pytest.raises(DataError, match=r"periodic: the best period, 12.2 s, .* and 3 cycles needed"):
+        S.segment(t, x, "periodic")  # the two large bends 13.6 s apart look like two "cycles"
 
 
 def _bvh_channel(path: Path, joint: str, channel: str) -> np.ndarray:

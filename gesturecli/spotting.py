@@ -1,0 +1,308 @@
+"""Spotting: where in a long recording known gestures happen (issue 27).
+
+Each model slides over the recording: windows of :data:`SCALES` times its mean duration, one
+every :data:`HOP` of the window's length, each scored with the model's L, the average
+log-likelihood of eq. (3) of the window resampled to the model's T steps
+(:func:`gesturecli.model.demonstration_log_likelihood`, the score of ``classify``). The
+windows whose L reaches the model's threshold (:func:`gesturecli.recognition.is_recognised`)
+are candidates; :func:`non_maximum_suppression` keeps, among overlapping candidates of every
+model, the one of highest L, as ``classify`` ranks models.
+
+The scoring is vectorised: the recording is projected into each model's latent space once
+(the projection is affine, so it commutes with the linear interpolation of the resampling);
+for one window length every window's T resampled points sit at the same fractional frame
+offsets, so the resampling is one gather and one weighted sum for all windows; the GMM
+densities of all the windows' points are computed in blocks (:func:`gesturecli.gmm.log_density`).
+
+Pure computation: no file I/O.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from gesturecli.demonstration import Demonstration, joint_list, recorded_joints, select_joints
+from gesturecli.errors import DataError
+from gesturecli.gmm import log_density
+from gesturecli.model import GestureModel, model_time, reproduce
+from gesturecli.recognition import recognition_threshold
+
+#: Window durations, as multiples of a model's mean duration (about 0.6x to 1.6x, 11 lengths
+#: 10 % apart).
+SCALES = tuple(float(s) for s in np.geomspace(0.6, 1.6, 11))
+#: Window start step, as a share of the window's length.
+HOP = 0.05
+#: Two candidates overlap when their intersection exceeds this share of the shorter one.
+OVERLAP = 0.3
+#: Points scored per block (windows x T): the block's arrays stay a few megabytes.
+BLOCK_POINTS = 1 << 16
+#: A clock is uniform when every step is within this share of the median step.
+CLOCK_TOLERANCE = 1e-3
+
+
+@dataclass(frozen=True)
+class Detection:
+    """A gesture found in the recording: frames ``start..end`` (both included) and its score.
+
+    Attributes
+    ----------
+    name : str
+        The model's name (its file).
+    gesture : str
+    start, end : int
+        Frames of the recording.
+    start_s, end_s : float
+        Their times (seconds on the recording's clock).
+    log_likelihood : float
+        L (eq. 3) of the window under the model.
+    threshold : float
+        The model's recognition threshold.
+    """
+
+    name: str
+    gesture: str
+    start: int
+    end: int
+    start_s: float
+    end_s: float
+    log_likelihood: float
+    threshold: float
+
+    @property
+    def margin(self) -> float:
+        """``L - threshold``: how far above the threshold the window is."""
+        return self.log_likelihood - self.threshold
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Every window of one model above its threshold: frames, L, threshold (arrays of shape (n,))."""
+
+    name: str
+    gesture: str
+    start: np.ndarray
+    end: np.ndarray
+    log_likelihood: np.ndarray
+    threshold: float
+    windows: int
+
+
+def uniform_clock(demo: Demonstration) -> Demonstration:
+    """The recording itself when its clock is uniform, else resampled onto one, with a warning.
+
+    Uniform: every step within :data:`CLOCK_TOLERANCE` of the median step. Otherwise the angles
+    are interpolated linearly at the median step (the scores then differ a little from those of
+    the recording's own frames, which the warning says).
+    """
+    step = float(np.median(np.diff(demo.time)))
+    if np.all(np.abs(np.diff(demo.time) - step) <= CLOCK_TOLERANCE * step):
+        return demo
+    n = int(np.floor(demo.duration / step)) + 1
+    warnings.warn(f"{demo.label or 'the recording'}: its samples are not evenly spaced; spotting "
+                  f"resamples it to {n} samples at its median step, {step:.4g} s", stacklevel=2)
+    time = demo.time[0] + step * np.arange(n)
+    angles = np.column_stack([np.interp(time, demo.time, demo.angles[:, j]) for j in range(demo.n_joints)])
+    return replace(demo, time=time, angles=angles)
+
+
+def latent_recording(model: GestureModel, demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
+    """The recording in the model's latent space, and what its unrecorded joints add at each step.
+
+    ``A (theta - m)`` (eq. 6's projection) splits into the recorded joints' part, one row per
+    frame, and the unrecorded joints' part, which :func:`gesturecli.model.complete_demonstration`
+    fills with the model's reproduction at step k: a constant of each step.
+
+    Returns
+    -------
+    frames : ndarray, shape (N, q)
+        ``A_r (theta_r - m_r)`` of every frame, r the model's joints the recording recorded.
+    steps : ndarray, shape (T, q)
+        ``A_u (theta^_u(k) - m_u)`` at each step k, u the others (zeros if none).
+
+    Raises
+    ------
+    DataError
+        If the recording recorded none of the model's joints.
+    """
+    try:
+        aligned = select_joints(demo, model.joint_names)
+    except DataError:
+        raise DataError(f"{demo.label or 'the recording'} recorded none of the model's joints "
+                        f"({joint_list(model.joint_names)}; it recorded {joint_list(recorded_joints(demo))})"
+                        ) from None
+    rec = aligned.recorded
+    a, m = model.latent.projection, model.latent.mean
+    frames = (aligned.angles[:, rec] - m[rec]) @ a[:, rec].T
+    steps = np.zeros((model.steps, a.shape[0]))
+    if not rec.all():
+        played = reproduce(model).angles
+        steps = (played[:, ~rec] - m[~rec]) @ a[:, ~rec].T
+    return frames, steps
+
+
+def window_log_likelihoods(model: GestureModel, frames: np.ndarray, steps: np.ndarray, width: int,
+                           starts: np.ndarray) -> np.ndarray:
+    """L (eq. 3) of the windows ``a..a + width`` (frames) of a latent recording, for each start a.
+
+    Each window is resampled to T points at the fractional frames ``a + width k / (T - 1)``
+    (what :func:`gesturecli.demonstration.resample` does on an even clock), by linear
+    interpolation of ``frames`` (:func:`latent_recording`), ``steps[k]`` added; the points
+    ``(k + 1, z_k)`` are scored with :func:`gesturecli.gmm.log_density` and averaged over k.
+
+    Parameters
+    ----------
+    model : GestureModel
+    frames : ndarray, shape (N, q)
+    steps : ndarray, shape (T, q)
+    width : int
+        Frames from a window's first to its last, 1 or more.
+    starts : ndarray of int, shape (n,)
+        ``0 <= a`` and ``a + width < N``.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
+    n_steps, q = steps.shape
+    pos = width * np.arange(n_steps) / max(n_steps - 1, 1)
+    lo = np.minimum(np.floor(pos).astype(np.intp), width - 1)
+    f = (pos - lo)[None, :, None]
+    delta = np.diff(frames, axis=0)  # frame j to j + 1
+    per_block = max(1, min(BLOCK_POINTS // n_steps, starts.shape[0]))
+    out = np.empty(starts.shape[0])
+    x = np.empty((per_block * n_steps, 1 + q))  # the points (step, latent posture) of a block
+    x[:, 0] = np.tile(model_time(n_steps), per_block)
+    z = np.empty((per_block, n_steps, q))
+    dz = np.empty_like(z)
+    for b in range(0, starts.shape[0], per_block):
+        idx = starts[b:b + per_block, None] + lo[None, :]  # (n_block, T)
+        n = idx.shape[0]
+        np.take(frames, idx, axis=0, out=z[:n])
+        np.take(delta, idx, axis=0, out=dz[:n])
+        dz[:n] *= f
+        z[:n] += dz[:n]
+        z[:n] += steps
+        x[: n * n_steps, 1:] = z[:n].reshape(-1, q)
+        out[b:b + n] = log_density(model.gmm, x[: n * n_steps]).reshape(n, n_steps).mean(axis=1)
+    return out
+
+
+def window_widths(model: GestureModel, step: float, n_frames: int, scales=SCALES) -> list[int]:
+    """Window lengths in frames (``scale x`` the model's mean duration over the frame step), distinct,
+    at least 2 and shorter than the recording."""
+    widths = sorted({int(round(s * model.mean_duration / step)) for s in scales})
+    return [w for w in widths if 2 <= w < n_frames]
+
+
+def scan(name: str, model: GestureModel, demo: Demonstration, threshold: float,
+         scales=SCALES, hop: float = HOP) -> Candidates:
+    """Every window of :func:`window_widths`, one start every ``hop`` of its length, scored; those
+    whose L reaches ``threshold`` kept (:class:`Candidates`)."""
+    frames, steps = latent_recording(model, demo)
+    step = float(np.median(np.diff(demo.time)))
+    kept_start, kept_end, kept_ll, total = [], [], [], 0
+    for width in window_widths(model, step, demo.n_samples, scales):
+        starts = np.arange(0, demo.n_samples - width, max(1, int(round(hop * width))))
+        ll = window_log_likelihoods(model, frames, steps, width, starts)
+        total += starts.size
+        above = ll >= threshold  # the recognition rule (recognition.is_recognised), for every window
+        kept_start.append(starts[above])
+        kept_end.append(starts[above] + width)
+        kept_ll.append(ll[above])
+    cat = (lambda xs, dt: np.concatenate(xs) if xs else np.zeros(0, dt))  # noqa: E731
+    return Candidates(name, model.gesture, cat(kept_start, np.intp), cat(kept_end, np.intp),
+                      cat(kept_ll, float), float(threshold), total)
+
+
+def non_maximum_suppression(start: np.ndarray, end: np.ndarray, score: np.ndarray,
+                            overlap: float = OVERLAP) -> np.ndarray:
+    """Greedy non-maximum suppression of time spans: the indices kept, best score first.
+
+    The span of highest score is kept; every span whose intersection with a kept one exceeds
+    ``overlap`` times the shorter of the two is dropped; and so on.
+
+    Parameters
+    ----------
+    start, end : ndarray, shape (n,)
+        Span ends (frames, both included).
+    score : ndarray, shape (n,)
+    overlap : float
+
+    Returns
+    -------
+    ndarray of int
+    """
+    order = np.argsort(-score, kind="stable")
+    kept: list[int] = []
+    alive = np.ones(score.shape[0], dtype=bool)
+    length = end - start
+    for i in order:
+        if not alive[i]:
+            continue
+        kept.append(int(i))
+        inter = np.minimum(end, end[i]) - np.maximum(start, start[i])
+        alive &= ~(inter > overlap * np.minimum(length, length[i]))
+    return np.array(kept, dtype=np.intp)
+
+
+def spot(demo: Demonstration, models: list[tuple[str, GestureModel]],
+         min_log_likelihood: float | None = None, scales=SCALES, hop: float = HOP) -> tuple[list[Detection], int]:
+    """The gestures of ``models`` found in a long recording, in time order.
+
+    Parameters
+    ----------
+    demo : Demonstration
+        The recording (any length; an uneven clock is resampled, :func:`uniform_clock`).
+    models : list of (name, GestureModel)
+    min_log_likelihood : float, optional
+        One threshold for every model; default each model's own
+        (:func:`gesturecli.recognition.recognition_threshold`), as ``classify``.
+    scales : sequence of float
+        Window durations, in mean durations of each model (:data:`SCALES`).
+    hop : float
+        Start step as a share of the window (:data:`HOP`).
+
+    Returns
+    -------
+    detections : list of Detection
+        Sorted by start.
+    windows : int
+        Windows scored, over every model.
+
+    Raises
+    ------
+    DataError
+        No model has the recording's joints (each model's reason given), or the recording is
+        shorter than every model's shortest window.
+    """
+    demo = uniform_clock(demo)
+    found, errors = [], []
+    for name, model in models:
+        thr = recognition_threshold(model) if min_log_likelihood is None else float(min_log_likelihood)
+        try:
+            found.append(scan(name, model, demo, thr, scales, hop))
+        except DataError as exc:
+            errors.append(f"{name}: {exc}")
+    if not found:
+        raise DataError("no model has the recording's joints: " + "; ".join(errors))
+    windows = sum(c.windows for c in found)
+    if windows == 0:
+        raise DataError(f"{demo.label or 'the recording'} ({demo.duration:.3g} s) is shorter than the "
+                        "shortest window of every model (0.6 x its mean duration)")
+    return _suppressed(found, demo.time), windows
+
+
+def _suppressed(found: list[Candidates], time: np.ndarray) -> list[Detection]:
+    """The candidates of every model after :func:`non_maximum_suppression`, as detections by start."""
+    which = np.concatenate([np.full(c.start.shape[0], i) for i, c in enumerate(found)])
+    start = np.concatenate([c.start for c in found])
+    end = np.concatenate([c.end for c in found])
+    ll = np.concatenate([c.log_likelihood for c in found])
+    keep = non_maximum_suppression(start, end, ll)
+    out = [Detection(found[which[i]].name, found[which[i]].gesture, int(start[i]), int(end[i]),
+                     float(time[start[i]]), float(time[end[i]]), float(ll[i]), found[which[i]].threshold)
+           for i in keep]
+    return sorted(out, key=lambda d: d.start)
