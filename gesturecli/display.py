@@ -629,7 +629,7 @@ def print_segmentation(summary: dict[str, Any]) -> None:
     """Print ``segment``'s table: each repetition's file, start, end, duration and confidence."""
     detail = ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in summary["detail"].items())
     print_blocks([Table(
-        f"{summary['take']}: {len(summary['repetitions'])} repetitions by {summary['method']} "
+        f"{summary['take']}: {len(summary['repetitions'])} repetition(s) by {summary['method']} "
         f"(confidence {summary['confidence']:.2f}; {detail})",
         ["#", "file", "start (s)", "end (s)", "duration (s)", "confidence"], align="rlrrrr", rows=[
             [str(i), r["file"], f"{r['start_s']:.3f}", f"{r['end_s']:.3f}", f"{r['end_s'] - r['start_s']:.3f}",
@@ -647,7 +647,7 @@ def detections_summary(recording: str, duration: float, detections, n_models: in
 def print_detections(summary: dict[str, Any]) -> None:
     """Print ``spot``'s table: start, end, gesture, L, margin, model, one row per detection."""
     print_blocks([Table(
-        f"{summary['recording']}: {len(summary['detections'])} gestures found",
+        f"{summary['recording']}: {len(summary['detections'])} gesture(s) found",
         ["start (s)", "end (s)", "gesture", "L (eq. 3)", "margin", "model"], align="rrlrrl", rows=[
             [f"{d['start_s']:.3f}", f"{d['end_s']:.3f}", d["gesture"], f"{d['log_likelihood']:.3f}",
              f"{d['margin']:+.3f}", d["model"]] for d in summary["detections"]])])

@@ -135,7 +135,7 @@ def test_spot_command_table_json_and_exit_codes(models, tmp_path):
         assert d["margin"] == pytest.approx(d["log_likelihood"] - d["threshold"])
     assert "s of recording per second" in proc.stderr
     table = run_cli("spot", tmp_path / "session.h5", folder)
-    assert table.returncode == 0 and "3 gestures found" in table.stdout and "cancel-score" in table.stdout
+    assert table.returncode == 0 and "3 gesture(s) found" in table.stdout and "cancel-score" in table.stdout
     still = tmp_path / "still.h5"
     storage.write_demonstration(as_demonstration(np.zeros((600, 16)) + 1e-3), still)
     none = run_cli("spot", still, folder, "--json")
