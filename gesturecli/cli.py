@@ -1088,7 +1088,8 @@ def segment_command(
     if example is not None:
         ref = (storage.read_model(example) if storage.hdf5_format(example) == storage.MODEL_FORMAT
                else storage.read_demonstration(example))
-        ex = segmentation.example_arrays(ref, joints)
+        *ex, columns = segmentation.example_arrays(ref, joints)
+        angles = angles[:, columns]  # the joints both have
     seg = segmentation.segment(time, angles, method.value, example=ex, rest_speed=rest_speed,
                                rest_time=rest_time, min_duration=min_duration)
     suffix = take_path.suffix if take_path.suffix.lower() in storage.DEMO_SUFFIXES else ".h5"

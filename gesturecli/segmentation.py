@@ -610,17 +610,23 @@ def take_arrays(take) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
     return take.time, take.angles[:, take.recorded], names
 
 
-def example_arrays(example, joints: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """An example's time (L,) and angles (L, J) on the take's recorded ``joints``.
+def example_arrays(example, joints: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """An example's time (L,) and angles (L, J') on those of the take's ``joints`` it has.
 
     A :class:`~gesturecli.model.GestureModel` gives its reproduction (GMR, eq. 4 and 5) over
-    its mean duration; a demonstration its own frames. The example must have every one of
-    ``joints``.
+    its mean duration; a demonstration its own frames (its recorded joints).
+
+    Returns
+    -------
+    time : ndarray, shape (L,)
+    angles : ndarray, shape (L, J')
+    columns : list of int
+        Which of ``joints`` (the take's columns) the example's columns are, in order.
 
     Raises
     ------
     DataError
-        Naming the joints the example lacks.
+        The example has none of ``joints``.
     """
     from gesturecli.demonstration import joint_list, recorded_joints
     from gesturecli.model import GestureModel, reproduce
@@ -629,13 +635,12 @@ def example_arrays(example, joints: tuple[str, ...]) -> tuple[np.ndarray, np.nda
         traj = reproduce(example)
         have, angles, time = example.joint_names, traj.angles, traj.time
     else:
-        have, angles, time = recorded_joints(example), example.angles, example.time
-        angles = angles[:, example.recorded]
-    missing = [j for j in joints if j not in have]
-    if missing:
-        raise DataError(f"--example lacks the take's joints {joint_list(missing)} (it has "
+        have, angles, time = recorded_joints(example), example.angles[:, example.recorded], example.time
+    columns = [i for i, j in enumerate(joints) if j in have]
+    if not columns:
+        raise DataError(f"--example has none of the take's joints {joint_list(joints)} (it has "
                         f"{joint_list(have)})")
-    return time, angles[:, [list(have).index(j) for j in joints]]
+    return time, angles[:, [list(have).index(joints[i]) for i in columns]], columns
 
 
 def repetitions_as_demonstrations(take, seg: Segmentation) -> list:

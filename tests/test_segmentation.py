@@ -312,7 +312,9 @@ def test_kuka_by_example_finds_each_hand_cut_motion_once(kuka):
     t, x, joints = S.take_arrays(take)
     found = []
     for m, span in zip(motions.values(), spans):
-        seg = S.segment(t, x, "example", example=S.example_arrays(m, joints))
+        *example, columns = S.example_arrays(m, joints)
+        assert columns == list(range(7))
+        seg = S.segment(t, x, "example", example=example)
         best = max(seg.repetitions, key=lambda r: r.confidence)
         assert _iou((t[best.start], t[best.end]), span) >= 0.9
         found.append(len(seg.repetitions))
@@ -376,3 +378,13 @@ def test_bvh_walk_strides_match_the_knee_flexion_peaks(realdata):
     assert seg.method == "periodic"
     assert strides == 8 and len(seg.repetitions) == strides
     assert seg.detail["period_s"] == pytest.approx(stride_s, rel=0.05)
+
+
+def test_example_arrays_use_the_joints_both_have():
+    t = np.arange(150) / RATE
+    ex = Demonstration(t, gesture(150)[:, :2], ("c", "a"), np.ones(2, bool))
+    time, angles, columns = S.example_arrays(ex, ("a", "b", "c"))
+    assert columns == [0, 2]  # a and c, in the take's order
+    np.testing.assert_array_equal(angles, gesture(150)[:, [1, 0]])
+    with pytest.raises(DataError, match="--example has none of the take's joints x, y"):
+        S.example_arrays(ex, ("x", "y"))
