@@ -1070,7 +1070,7 @@ def segment_command(
         "(subsequence DTW).")] = None,
     rest_speed: Annotated[Optional[float], typer.Option(
         "--rest-speed", metavar="RAD_S", help="Joint speed below which the performer rests (rad/s; "
-        "default a tenth of the take's typical speed).")] = None,
+        "default 3x the take's stillest speed, within 2-10 % of its typical speed).")] = None,
     rest_time: Annotated[float, typer.Option("--rest-time", metavar="S", help="Shortest rest between "
                                              "repetitions (s).")] = 0.2,
     min_duration: Annotated[float, typer.Option("--min-duration", metavar="S", help="Shortest repetition "
