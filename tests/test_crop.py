@@ -71,3 +71,23 @@ def test_ingest_refuses_a_bad_span_leaving_no_output(tmp_path, args, words):
     assert_clean_error(proc, 2)
     assert words in proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["take.csv"]
+
+
+def test_crop_of_sensor_recordings_keeps_the_calibration_of_the_whole_take(tmp_path):
+    """MT Manager exports: the cropped demonstration is the whole one's frames 60..179, to the bit
+    of the CSV's digits: the neutral pose is still taken from the recording's first frames."""
+    import ingest_helpers as H
+
+    theta = H.gesture_angles(250)
+    files = H.write_mtmanager_set(tmp_path / "mt", theta, fmt="%.6f")
+    skel = H.mapping_toml(tmp_path / "lab.toml")
+    whole, part = tmp_path / "whole.h5", tmp_path / "part.h5"
+    assert run_cli("ingest", *files, "-o", whole, "--skeleton", skel, "--steps", "0", "-q").returncode == 0
+    proc = run_cli("ingest", *files, "-o", part, "--skeleton", skel, "--steps", "0", "--start", "0.6",
+                   "--end", "-0.7")
+    assert proc.returncode == 0, proc.stderr
+    w, p = storage.read_demonstration(whole), storage.read_demonstration(part)
+    assert p.metadata["cropped_s"] == "0.6..1.79 of 2.49"
+    np.testing.assert_array_equal(p.angles, w.angles[60:180])
+    np.testing.assert_allclose(p.time, w.time[60:180] - w.time[60], atol=1e-12)
+    assert p.metadata["calibration"] == w.metadata["calibration"] == "first 10 frames (0.1 s)"
