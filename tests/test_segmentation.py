@@ -378,6 +378,11 @@ def test_bvh_walk_strides_match_the_knee_flexion_peaks(realdata):
     assert seg.method == "periodic"
     assert strides == 8 and len(seg.repetitions) == strides
     assert seg.detail["period_s"] == pytest.approx(stride_s, rel=0.05)
+    # the same phase in every stride: each cut (the arms' swing) comes 0 to 0.27 s after its
+    # knee peak (0.16 +- 0.09 s measured), within a third of a stride
+    cuts = np.array([t[a] for a, _ in seg.cuts] + [t[seg.cuts[-1][1]]])
+    offsets = cuts - peaks / 120.0
+    assert np.all((offsets > -0.05) & (offsets < stride_s / 3)), offsets
 
 
 def test_example_arrays_use_the_joints_both_have():
