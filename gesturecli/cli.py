@@ -1096,6 +1096,9 @@ def segment_command(
     width = max(2, len(str(len(seg.repetitions))))
     files = [output / f"{fileio.safe_name(take_path.stem)}-{i:0{width}d}{suffix}"
              for i in range(1, len(seg.repetitions) + 1)]
+    if output.is_dir():  # a repetition must not replace the take or the example
+        for path in files:
+            _check_output(path, take_path, example)
     fileio.make_output_folder(output)
     for demo, path in zip(segmentation.repetitions_as_demonstrations(take, seg), files):
         storage.write_demonstration(demo, path)

@@ -242,6 +242,17 @@ def test_segment_refusal_and_bad_options_leave_nothing(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["walk.h5"]
 
 
+def test_segment_never_replaces_its_example(tmp_path):
+    take = _take_file(tmp_path / "take.h5")
+    assert run_cli("segment", take, "-o", tmp_path / "reps").returncode == 0
+    example = tmp_path / "reps" / "take-01.h5"
+    before = example.read_bytes()
+    proc = run_cli("segment", take, "-o", tmp_path / "reps", "--example", example)
+    assert_clean_error(proc, 2)
+    assert "take-01.h5" in proc.stderr
+    assert example.read_bytes() == before and len(list((tmp_path / "reps").iterdir())) == 5
+
+
 def test_segment_by_example_from_a_model(tmp_path):
     take = _take_file(tmp_path / "take.h5")
     first = tmp_path / "first.h5"
