@@ -1107,7 +1107,7 @@ def segment_command(
         _emit(display.to_json(summary))
     elif not quiet:
         display.print_segmentation(summary)
-    _info(f"wrote {len(files)} demonstrations to {output}", quiet)
+    _info(f"wrote {len(files)} demonstration(s) to {output}", quiet)
 
 
 @app.command(

@@ -226,7 +226,7 @@ def test_segment_writes_one_demonstration_per_repetition(tmp_path):
         assert d.time[0] == 0.0 and d.gesture == "reach"
         assert d.metadata["take_span_s"] == f"{r['start_s']:.6g}..{r['end_s']:.6g}"
         assert d.metadata["segment_method"] == "rest"
-    assert "wrote 5 demonstrations" in proc.stderr
+    assert "wrote 5 demonstration(s)" in proc.stderr
 
 
 def test_segment_refusal_and_bad_options_leave_nothing(tmp_path):
