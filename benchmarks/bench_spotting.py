@@ -35,7 +35,7 @@ def _one_by_one(demo, models) -> int:
     count = 0
     for _, model in models:
         for width in spotting.window_widths(model, step, demo.n_samples):
-            for a in range(0, demo.n_samples - width, max(1, int(round(spotting.HOP * width)))):
+            for a in spotting.window_starts(demo.n_samples, width):
                 demonstration_log_likelihood(model, excerpt(demo, a, a + width + 1))
                 count += 1
     return count

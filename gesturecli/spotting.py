@@ -197,15 +197,22 @@ def window_widths(model: GestureModel, step: float, n_frames: int, scales=SCALES
     return [w for w in widths if 2 <= w < n_frames]
 
 
+def window_starts(n_frames: int, width: int, hop: float = HOP) -> np.ndarray:
+    """First frames of the windows of ``width`` frames: one every ``hop`` of the width from 0,
+    and the last window ending on the recording's last frame, shape (n,)."""
+    last = n_frames - 1 - width
+    return np.unique(np.append(np.arange(0, last + 1, max(1, int(round(hop * width)))), last))
+
+
 def scan(name: str, model: GestureModel, demo: Demonstration, threshold: float,
          scales=SCALES, hop: float = HOP) -> Candidates:
-    """Every window of :func:`window_widths`, one start every ``hop`` of its length, scored; those
-    whose L reaches ``threshold`` kept (:class:`Candidates`)."""
+    """Every window of :func:`window_widths` and :func:`window_starts` scored; those whose L
+    reaches ``threshold`` kept (:class:`Candidates`)."""
     frames, steps = latent_recording(model, demo)
     step = float(np.median(np.diff(demo.time)))
     kept_start, kept_end, kept_ll, total = [], [], [], 0
     for width in window_widths(model, step, demo.n_samples, scales):
-        starts = np.arange(0, demo.n_samples - width, max(1, int(round(hop * width))))
+        starts = window_starts(demo.n_samples, width, hop)
         ll = window_log_likelihoods(model, frames, steps, width, starts)
         total += starts.size
         above = ll >= threshold  # the recognition rule (recognition.is_recognised), for every window

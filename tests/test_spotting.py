@@ -57,6 +57,23 @@ def test_window_scores_of_a_partial_recording_fill_its_joints_as_classify_does(m
     np.testing.assert_allclose(ll, ref, rtol=1e-10, atol=1e-9)
 
 
+def test_window_starts_cover_the_recording_to_its_last_frame():
+    assert spotting.window_starts(100, 40, 0.05).tolist() == [*range(0, 60, 2), 59]
+    assert spotting.window_starts(100, 40, 0.1).tolist() == list(range(0, 60, 4)) + [59]
+    assert spotting.window_starts(41, 40).tolist() == [0]
+
+
+def test_a_gesture_at_the_very_end_is_found(models):
+    from spotting_helpers import motion
+
+    from gesturecli.sampledata.gestures import GESTURES
+
+    x = np.vstack([np.zeros((150, 16)), motion(GESTURES[1], 7)])
+    found, _ = spotting.spot(as_demonstration(x), models)
+    assert [d.gesture for d in found] == [GESTURES[1].name]
+    assert iou((found[0].start, found[0].end), (150, len(x) - 1)) >= 0.9
+
+
 def test_non_maximum_suppression_keeps_the_best_of_overlapping_spans():
     start = np.array([0, 10, 95, 100, 300])
     end = np.array([100, 110, 200, 190, 400])
