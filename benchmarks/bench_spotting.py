@@ -6,7 +6,9 @@ fitted on three demonstrations each), every window of 0.6x to 1.6x each model's 
 one every 5 % of its length (``gesturecli.spotting.spot``). The alternative scores the same
 windows one by one as ``classify`` scores a demonstration (``demonstration_log_likelihood`` of
 each window cut out, resampled to T and projected), on the first minute only (it would take
-minutes on the whole), its rate in seconds of recording per second compared.
+minutes on the whole), its rate in seconds of recording per second compared. Both are timed in
+CPU seconds of the process (``time.process_time``): the shared machine's load changes wall times
+by a factor of 3 (docs/cli.md#spot).
 """
 
 from __future__ import annotations
@@ -52,15 +54,15 @@ def run(quick: bool = False) -> list[dict]:
     for _, m in models:  # the thresholds are computed once, as a model file keeps them
         spotting.recognition_threshold(m)
     demo = _recording(120.0 if quick else 600.0)
-    began = time.perf_counter()
+    began = time.process_time()
     _, windows = spotting.spot(demo, models)
-    ours = demo.duration / (time.perf_counter() - began)
+    ours = demo.duration / (time.process_time() - began)
     short = _recording(15.0 if quick else 60.0)
-    began = time.perf_counter()
+    began = time.process_time()
     _one_by_one(short, models)
-    theirs = short.duration / (time.perf_counter() - began)
+    theirs = short.duration / (time.process_time() - began)
     return [{"benchmark": f"spotting, {demo.duration / 60:.0f} min at 100 Hz x {len(models)} models "
-                          f"({windows} windows): seconds of recording scored per second",
+                          f"({windows} windows): seconds of recording scored per CPU second",
              "ours": ours, "alternative": "each window scored as classify scores a demonstration",
              "theirs": theirs, "unit": "s/s", "higher_is_better": True,
              "note": f"the alternative on the first {short.duration:.0f} s"}]
