@@ -4,7 +4,7 @@ A take is one recording of a gesture performed several times. Three ways to find
 repetitions in its joint angles ``theta`` (T frames, J recorded joints, radians):
 
 * :func:`rest_to_rest`: the joint speed ``||d theta / dt||`` stays below a threshold for a
-  while between repetitions (:func:`joint_speed`, :func:`rest_runs`);
+  while between repetitions (:func:`smoothed_speed`, :func:`rest_runs`);
 * :func:`periodic`: cycles from the autocorrelation of the joint angles
   (:func:`autocorrelation`), cut at a consistent phase (the minima of the first principal
   component, :func:`phase_cuts`);
@@ -35,7 +35,7 @@ REST_SHARE = (0.02, 0.1)
 REST_TIME = 0.2
 #: Default shortest repetition (s): shorter motions between rests are twitches, left out.
 MIN_DURATION = 0.3
-#: Width of the moving average that smooths the joint speed before rests are found (s).
+#: Width of the moving average of the joint velocity whose norm finds the rests (s).
 SPEED_SMOOTHING = 0.1
 #: Least autocorrelation (Pearson, at the period's lag) for a take to count as periodic.
 MIN_PERIODIC_CORRELATION = 0.5
@@ -154,11 +154,11 @@ def rest_to_rest(time: np.ndarray, angles: np.ndarray, rest_speed: float | None 
     """Repetitions between rests: the joint speed below ``rest_speed`` for ``rest_time`` or longer.
 
     The speed (:func:`smoothed_speed`, the velocity averaged over :data:`SPEED_SMOOTHING`
-    seconds) finds the rests; a repetition is a motion between two rests (or a rest and the take's end) lasting
-    ``min_duration`` or more. Its ends are then moved out into the rests (at most halfway), on
-    the raw speed, to the last frame above the rest's noise (three times the median speed inside
-    that rest), so a repetition starts where the motion leaves the rest, not where it passes the
-    threshold.
+    seconds) finds the rests; a repetition is a motion between two rests (or a rest and the
+    take's start or end) lasting ``min_duration`` or more. Its ends are then moved out into the
+    rests (at most halfway), on the raw speed, to the last frame above the rest's noise (three
+    times the median speed inside that rest), so a repetition starts where the motion leaves the
+    rest, not where it passes the threshold.
 
     Confidence of a repetition: ``1 - m / rest_speed`` with m the larger median smoothed speed of
     the two rests around it (1: perfectly still rests); of the segmentation, the least of them.
