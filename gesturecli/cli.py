@@ -206,11 +206,35 @@ def reproduce(
         "--joint-map", help="TOML file renaming the model's joints to the robot's (docs/robot.md).")] = None,
     ros2_storage_opt: Annotated[Optional[Ros2Storage], typer.Option(
         "--ros2-storage", help="Storage of a ROS 2 bag folder (default mcap when -o ends with /).")] = None,
+    start: Annotated[Optional[str], typer.Option(
+        metavar="POSTURE", help="Begin exactly at this posture and rejoin the gesture: NAME=VALUE,... (rad, "
+        "or 30deg), a one-row CSV, or a JointState bag (its last sample).")] = None,
+    via: Annotated[Optional[list[str]], typer.Option(
+        metavar="T:POSTURE", help="Pass through a posture at T seconds (1.5s) or a share of the duration "
+        "(50%); repeatable.")] = None,
+    goal: Annotated[Optional[str], typer.Option(metavar="POSTURE", help="End at this posture.")] = None,
+    tolerance: Annotated[str, typer.Option(
+        metavar="ANGLE", help="Largest miss of --via and --goal (rad, or 0.5deg); 0: exact.")] = "0",
+    rejoin: Annotated[Optional[float], typer.Option(
+        metavar="SECONDS", help="Time over which a constraint's offset fades to 5% (default: the model's "
+        "components' time spread).")] = None,
+    duration: Annotated[Optional[float], typer.Option(
+        metavar="SECONDS", help="Play the gesture in this time (default: the model's mean duration).")] = None,
+    speed: Annotated[Optional[float], typer.Option(
+        metavar="FACTOR", help="Play the gesture this many times faster than learned.")] = None,
+    retime: Annotated[bool, typer.Option(
+        "--retime/--no-retime", help="Slow the trajectory down until no joint exceeds its velocity and "
+        "acceleration limits (--no-retime: report the violations).")] = True,
+    limits: Annotated[Optional[Path], typer.Option(
+        "--limits", metavar="PROFILE", help="Robot profile TOML: [velocity] (rad/s) and [acceleration] "
+        "(rad/s^2) limits by joint.")] = None,
+    max_acceleration: Annotated[Optional[str], typer.Option(
+        metavar="LIMIT", help="Acceleration limit, rad/s^2: one VALUE for every joint or NAME=VALUE,...")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Reproduce the gesture by GMR: time, joint angles and their standard deviations."""
     from gesturecli import fileio, storage
-    from gesturecli import model as gm
+    from gesturecli.robot import postures, ready
 
     output = Path(output_arg)
     ros2_storage = ros2_storage_opt.value if ros2_storage_opt is not None else None
@@ -221,13 +245,20 @@ def reproduce(
         bag = rosout.bag_kind(output_arg, ros2_storage)
         if bag is not None:
             rosout.check_bag_output(output, bag)
-    _check_output(output, model_path, text=bag is None and output.suffix.lower() not in storage.HDF5_SUFFIXES,
-                  folder=bag == "ros2")
+    postures_read = [Path(p) for p in (start, goal, *(v.partition(":")[2] for v in via or ())) if p and "=" not in p]
+    _check_output(output, model_path, limits, *postures_read,
+                  text=bag is None and output.suffix.lower() not in storage.HDF5_SUFFIXES, folder=bag == "ros2")
     model = storage.read_model(model_path)
     n = steps or model.steps
     fileio.check_memory(3 * 8 * n * (len(model.joint_names) ** 2 + model.n_latent ** 2),
                         f"--steps {n} with {len(model.joint_names)} joints", "use fewer --steps")
-    traj = gm.reproduce(model, steps=steps, covariance=covariance.value)
+    options = ready.ReadyOptions(
+        start=start, vias=tuple(via or ()), goal=goal, tolerance=abs(postures.parse_angle(tolerance, "--tolerance")),
+        rejoin=rejoin, duration=duration, speed=speed, retime=retime, robot=robot, joint_map=joint_map,
+        profile=limits, max_acceleration=max_acceleration)
+    result = ready.reproduce_for_robot(model, options, steps=steps, covariance=covariance.value)
+    traj = result.trajectory
+    _report_ready(result, quiet)
     if robot is not None or joint_map is not None:
         from gesturecli.robot import render as rr
         from gesturecli.robot.motion import Motion
@@ -239,22 +270,51 @@ def reproduce(
         if not played.clamped:
             _info(f"{played.label}: every joint the robot plays stays within its limits", quiet)
     if bag is not None:
-        from gesturecli import rosout
-
-        written = rosout.write_bag(
-            rosout.BagTrajectory(traj.time, traj.joint_names, traj.angles,
-                                 gm.joint_velocities(model, traj.steps)),
-            output, bag, storage=ros2_storage or "mcap")
-        what = "ROS 1 bag" if bag == "ros1" else f"ROS 2 bag, {ros2_storage or 'mcap'}"
-        _info(f"wrote {written} ({what}): {rosout.TRAJECTORY_TOPIC} (1 JointTrajectory of "
-              f"{traj.time.shape[0]} points) and {rosout.STATES_TOPIC} ({traj.time.shape[0]} JointState "
-              f"at {(traj.time.shape[0] - 1) / traj.time[-1]:.4g} Hz), {len(traj.joint_names)} joints, "
-              f"{traj.time[-1]:.2f} s", quiet)
+        _write_reproduction_bag(traj, output, bag, ros2_storage, quiet)
         return
     storage.write_trajectory(traj, output)
     where = "standard output" if str(output) == "-" else output
     _info(f"wrote {where}: {traj.time.shape[0]} points x {len(traj.joint_names)} joints, "
           f"{traj.time[-1]:.2f} s", quiet)
+
+
+def _write_reproduction_bag(traj, output: Path, bag: str, ros2_storage: Optional[str], quiet: bool) -> None:
+    """Write ``reproduce``'s trajectory as a ROS 1 bag or ROS 2 bag folder and say so."""
+    from gesturecli import rosout
+
+    written = rosout.write_bag(
+        rosout.BagTrajectory(traj.time, traj.joint_names, traj.angles, traj.velocities, traj.accelerations),
+        output, bag, storage=ros2_storage or "mcap")
+    what = "ROS 1 bag" if bag == "ros1" else f"ROS 2 bag, {ros2_storage or 'mcap'}"
+    _info(f"wrote {written} ({what}): {rosout.TRAJECTORY_TOPIC} (1 JointTrajectory of "
+          f"{traj.time.shape[0]} points) and {rosout.STATES_TOPIC} ({traj.time.shape[0]} JointState "
+          f"at {(traj.time.shape[0] - 1) / traj.time[-1]:.4g} Hz), {len(traj.joint_names)} joints, "
+          f"{traj.time[-1]:.2f} s", quiet)
+
+
+def _report_ready(result, quiet: bool) -> None:
+    """Print the constraints' residuals, the start's rejoin, the timing and each joint's peak rates."""
+    import math
+
+    for c in result.constraints:
+        bound = f"tolerance {c.tolerance:.3g} rad" if c.tolerance else "exact"
+        _info(f"{c.label} ({c.source}) at {c.time:.3f} s: residual {c.residual:.3g} rad ({bound})", quiet)
+    if result.start_offset is not None:
+        _info(f"start: offset {result.start_offset:.4g} rad ({math.degrees(result.start_offset):.3g} deg) from "
+              f"the learned start, back on the gesture (within 5%) after {result.rejoin:.3f} s", quiet)
+    if not result.limited:
+        return
+    slower = result.duration / result.requested_duration
+    _info(f"duration {result.duration:.3f} s (asked {result.requested_duration:.3f} s"
+          + (f", slowed {slower:.4g}x to stay within the limits)" if slower > 1 + 1e-12 else ")"), quiet)
+    for r, b in zip(result.rates, result.before):
+        _info(f"  {r.name}: peak {r.peak_velocity:.4g} rad/s of {r.velocity_limit:.4g} "
+              f"({100 * r.velocity_ratio:.1f}%, asked {100 * b.velocity_ratio:.1f}%), "
+              f"{r.peak_acceleration:.4g} rad/s^2 of {r.acceleration_limit:.4g} "
+              f"({100 * r.acceleration_ratio:.1f}%, asked {100 * b.acceleration_ratio:.1f}%)", quiet)
+    for r in result.violations:
+        _info(f"warning: {r.name} exceeds its limits (--no-retime): {100 * r.velocity_ratio:.1f}% of its "
+              f"velocity limit, {100 * r.acceleration_ratio:.1f}% of its acceleration limit")
 
 
 # ----------------------------------------------------------------------------- info
@@ -1120,6 +1180,9 @@ _LIMITS: dict = {
     ("ingest", "jobs"): (1, 1_024),
     ("render", "steps"): (2, 100_000),
     ("reproduce", "steps"): (2, 100_000),
+    ("reproduce", "duration"): (1e-3, 86_400.0),
+    ("reproduce", "speed"): (1e-3, 1e3),
+    ("reproduce", "rejoin"): (1e-6, 86_400.0),
 }
 
 

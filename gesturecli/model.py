@@ -487,6 +487,8 @@ class Trajectory:
     joint_names : tuple of str
     covariance_kind : str
         ``"paper"`` or ``"exact"``.
+    velocities, accelerations : ndarray, shape (T, n_joints), optional
+        rad/s and rad/s^2 at ``time`` (:mod:`gesturecli.robot.ready` fills them).
     """
 
     time: np.ndarray
@@ -497,11 +499,29 @@ class Trajectory:
     latent_covariances: np.ndarray
     joint_names: tuple[str, ...]
     covariance_kind: str = "paper"
+    velocities: np.ndarray | None = None
+    accelerations: np.ndarray | None = None
 
     @property
     def angle_std(self) -> np.ndarray:
         """Standard deviation of each joint angle, shape (T, n_joints)."""
         return np.sqrt(np.clip(np.einsum("tii->ti", self.angle_covariances), 0.0, None))
+
+    @property
+    def rates(self) -> list[tuple[str, str, np.ndarray]]:
+        """``(name, units, array)`` of the velocities and accelerations it has (for the file writers)."""
+        pairs = (("velocities", "rad/s", self.velocities), ("accelerations", "rad/s^2", self.accelerations))
+        return [(k, u, a) for k, u, a in pairs if a is not None]
+
+    def columns(self) -> tuple[list[str], np.ndarray]:
+        """Names and values of a trajectory table's columns after ``time``, shape (T, n_columns).
+
+        The angles, ``<joint>_std``, then ``<joint>_vel`` and ``<joint>_acc`` when it has them.
+        """
+        parts = [("", self.angles), ("_std", self.angle_std), ("_vel", self.velocities),
+                 ("_acc", self.accelerations)]
+        parts = [(k, a) for k, a in parts if a is not None]
+        return [f"{n}{k}" for k, _ in parts for n in self.joint_names], np.hstack([a for _, a in parts])
 
 
 def reproduce(model: GestureModel, steps: int | None = None, covariance: str = "paper") -> Trajectory:

@@ -5,7 +5,8 @@ storage) writes two topics (``docs/formats.md#trajectory-bags``):
 
 * ``/joint_trajectory``: one ``trajectory_msgs/JointTrajectory`` with every point of the
   reproduction: positions (the GMR mean, eq. 4-6), velocities (its time derivative),
-  ``time_from_start``; ``header.stamp`` is zero ("start when received").
+  accelerations (when given), ``time_from_start``; ``header.stamp`` is zero ("start when
+  received").
 * ``/joint_states``: one ``sensor_msgs/JointState`` per point at the trajectory's rate, stamped
   ``start + time``, with positions and velocities.
 
@@ -43,12 +44,15 @@ class BagTrajectory:
         rad.
     velocities : ndarray, shape (T, n)
         rad/s.
+    accelerations : ndarray, shape (T, n), optional
+        rad/s^2; the points' ``accelerations`` are empty without them.
     """
 
     time: np.ndarray
     joint_names: tuple[str, ...]
     positions: np.ndarray
     velocities: np.ndarray
+    accelerations: np.ndarray | None = None
 
 
 def bag_kind(path: str | Path, storage: str | None = None) -> str | None:
@@ -91,6 +95,18 @@ def _stamp(ns: int):
     return divmod(int(ns), 1_000_000_000)
 
 
+def _checked_time(traj: BagTrajectory) -> np.ndarray:
+    """The trajectory's times, refused unless increasing and matching the arrays' shapes."""
+    t = np.asarray(traj.time, dtype=float)
+    if t.ndim != 1 or t.shape[0] < 1 or np.any(np.diff(t) <= 0):
+        raise DataError("a trajectory bag needs increasing times")
+    if traj.positions.shape != (t.shape[0], len(traj.joint_names)) or \
+            traj.velocities.shape != traj.positions.shape or \
+            (traj.accelerations is not None and traj.accelerations.shape != traj.positions.shape):
+        raise DataError("positions, velocities and accelerations must have shape (T, n_joints)")
+    return t
+
+
 def write_bag(traj: BagTrajectory, path: str | Path, kind: str, storage: str = "mcap",
               start_ns: int | None = None) -> Path:
     """Write a reproduction as a ROS 1 bag or a ROS 2 bag folder.
@@ -113,12 +129,7 @@ def write_bag(traj: BagTrajectory, path: str | Path, kind: str, storage: str = "
     """
     from rosbags.typesys import Stores, get_typestore
 
-    t = np.asarray(traj.time, dtype=float)
-    if t.ndim != 1 or t.shape[0] < 1 or np.any(np.diff(t) <= 0):
-        raise DataError("a trajectory bag needs increasing times")
-    if traj.positions.shape != (t.shape[0], len(traj.joint_names)) or \
-            traj.velocities.shape != traj.positions.shape:
-        raise DataError("positions and velocities must have shape (T, n_joints)")
+    t = _checked_time(traj)
     start = int(_time.time_ns() if start_ns is None else start_ns)
     offsets = np.rint((t - t[0]) * 1e9).astype(np.int64)
     ros1 = kind == "ros1"
@@ -137,7 +148,8 @@ def write_bag(traj: BagTrajectory, path: str | Path, kind: str, storage: str = "
         types["trajectory_msgs/msg/JointTrajectoryPoint"](
             positions=np.ascontiguousarray(traj.positions[i], dtype=np.float64),
             velocities=np.ascontiguousarray(traj.velocities[i], dtype=np.float64),
-            accelerations=empty, effort=empty,
+            accelerations=empty if traj.accelerations is None else
+            np.ascontiguousarray(traj.accelerations[i], dtype=np.float64), effort=empty,
             time_from_start=Duration(*_stamp(offsets[i])))
         for i in range(t.shape[0])
     ]

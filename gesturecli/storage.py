@@ -730,8 +730,8 @@ def write_text_atomic(path: str | Path, text: str) -> None:
 def write_trajectory(traj: Trajectory, path: str | Path) -> None:
     """Write a reproduced trajectory, CSV or HDF5 by extension (atomically).
 
-    CSV columns: ``time``, one per joint (rad), then ``<joint>_std`` (rad).
-    HDF5 adds the full joint and latent covariances. ``-`` writes the CSV to standard output.
+    CSV columns: ``time``, one per joint (rad), ``<joint>_std`` (rad), ``<joint>_vel``, ``_acc``
+    (rad/s, rad/s^2) when it has them. HDF5 adds the covariances. ``-``: the CSV to standard output.
     """
     if is_stdout(path):
         buf = io.StringIO()
@@ -755,6 +755,8 @@ def write_trajectory(traj: Trajectory, path: str | Path) -> None:
                 f.create_dataset("angle_covariances", data=traj.angle_covariances).attrs["units"] = "rad^2"
                 f.create_dataset("latent_mean", data=traj.latent_mean)
                 f.create_dataset("latent_covariances", data=traj.latent_covariances)
+                for key, unit, data in traj.rates:
+                    f.create_dataset(key, data=data).attrs["units"] = unit
         else:
             with open(tmp, "w", newline="", encoding="utf-8") as fh:
                 _write_trajectory_csv(traj, fh)
@@ -765,11 +767,9 @@ def _write_trajectory_csv(traj: Trajectory, fh) -> None:
 
     fh.write(f"# gesturecli {__version__} reproduction, covariance: {traj.covariance_kind}\n")
     writer = csv.writer(fh, lineterminator="\n")
-    writer.writerow(["time", *traj.joint_names, *(f"{n}_std" for n in traj.joint_names)])
-    std = traj.angle_std
-    for i in range(traj.time.shape[0]):
-        writer.writerow([f"{traj.time[i]:.6f}", *(f"{v:.9g}" for v in traj.angles[i]),
-                         *(f"{v:.9g}" for v in std[i])])
+    names, table = traj.columns()
+    writer.writerow(["time", *names])
+    writer.writerows([f"{t:.6f}", *(f"{v:.9g}" for v in row)] for t, row in zip(traj.time, table))
 
 
 def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.ndarray, str]:
@@ -780,7 +780,7 @@ def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.n
     time : ndarray, shape (T,)
     joint_names : tuple of str
     angles : ndarray, shape (T, n_joints)
-        Without the ``<joint>_std`` columns of a CSV trajectory.
+        Without the ``<joint>_std``, ``_vel`` and ``_acc`` columns of a CSV trajectory.
     kind : {"trajectory", "demonstration"}
         ``"trajectory"`` for ``reproduce`` output (HDF5 trajectory, CSV with ``_std`` columns).
     """
@@ -794,7 +794,7 @@ def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.n
         demo = read_demonstration(p)
         return demo.time, demo.joint_names, demo.angles, "demonstration"
     demo = read_demonstration(p)
-    names = [n for n in demo.joint_names if not n.endswith("_std")]
+    names = [n for n in demo.joint_names if not n.endswith(("_std", "_vel", "_acc"))]
     idx = [demo.joint_names.index(n) for n in names]
     kind = "trajectory" if len(names) < len(demo.joint_names) else "demonstration"
     return demo.time, tuple(names), demo.angles[:, idx], kind

@@ -118,7 +118,8 @@ def test_reproduce_csv_and_h5(files, tmp_path):
         assert angles.shape == (50, 16) and len(names) == 16
         assert time_s[0] == 0.0 and time_s[-1] > 1.0
     header = (tmp_path / "traj.csv").read_text().splitlines()[1].split(",")
-    assert header[0] == "time" and header[-1] == "r_hand_std" and len(header) == 33
+    assert header[0] == "time" and header[32] == "r_hand_std" and len(header) == 1 + 4 * 16
+    assert header[33] == "waist_yaw_vel" and header[-1] == "r_hand_acc"
 
 
 def test_update_and_classify(files, tmp_path):

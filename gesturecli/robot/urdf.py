@@ -100,7 +100,8 @@ class RobotJoint:
     """A movable joint of a URDF.
 
     ``lower``/``upper`` are radians (metres for prismatic joints); a continuous joint, or a
-    joint without ``<limit>``, has infinite limits.
+    joint without ``<limit>``, has infinite limits. ``velocity`` is ``<limit velocity>`` (rad/s,
+    m/s), ``inf`` when absent (a continuous joint's ``<limit>`` may give it too).
     """
 
     name: str
@@ -110,6 +111,7 @@ class RobotJoint:
     axis: tuple[float, float, float]
     lower: float
     upper: float
+    velocity: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -192,8 +194,11 @@ def read_urdf(path: str | Path) -> RobotDescription:
             upper = _floats(limit.get("upper"), 1, (math.inf,), where + " upper limit")[0]
             if lower > upper:
                 raise InputError(f"{where}: lower limit {lower} is above the upper limit {upper}")
+        velocity = math.inf
+        if limit is not None:
+            velocity = _floats(limit.get("velocity"), 1, (math.inf,), where + " velocity limit")[0]
         joints.append(RobotJoint(name, kind, parent.get("link", ""), child.get("link", ""), axis,
-                                 lower, upper))
+                                 lower, upper, velocity))
     if not joints:
         raise InputError(f"URDF {p} has no movable joint")
     return RobotDescription(str(p), root.get("name", ""), tuple(joints), links)
