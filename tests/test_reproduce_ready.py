@@ -261,7 +261,7 @@ def test_retiming_keeps_every_joint_within_its_limits(sample_models, tmp_path, n
     assert t.time[-1] == pytest.approx(result.duration)
 
 
-def test_no_retime_reports_the_violations(sample_models, tmp_path):
+def test_no_retime_reports_the_violations(sample_models):
     model = sample_models["blocking"]
     opts = ready.ReadyOptions(speed=4.0, max_acceleration="1", retime=False)
     result = ready.reproduce_for_robot(model, opts)
