@@ -33,7 +33,7 @@ from gesturecli.gmr import gmr, gmr_mean_derivative
 DIFFERENCE_STEP = 1e-2
 #: Share of a constraint's offset left when the trajectory counts as back on the gesture.
 REJOIN_SHARE = 0.05
-#: How much a tolerant constraint's variance shrinks per try until its residual is within tolerance.
+#: How much a tolerant constraint's standard deviation shrinks per try until its residual is within tolerance.
 _SHRINK = 4.0
 _MAX_SHRINKS = 60
 
@@ -228,9 +228,10 @@ def observe(model, constraints, length: float, covariance: str = "paper") -> Obs
 
     ``K_CC[a, b] = rho(s_a, s_b) P_a . P_b``. Each tolerant constraint's observation variance
     starts at ``tolerance^2`` (the product of the process's Gaussian and ``N(y, tolerance^2 I)``)
-    and shrinks by 4 per try until its residual ``|mean*(s_c) - y| = |K_CC w - d|`` is within the
-    tolerance; an exact constraint has variance 0. The solve is refined once (iterative
-    refinement), so exact constraints are met to rounding.
+    and is divided by 16 (its standard deviation by 4) per try until its residual
+    ``|mean*(s_c) - y| = |K_CC w - d|`` is within the tolerance; an exact constraint has
+    variance 0. The solve is refined once (iterative refinement), so exact constraints are met to
+    rounding.
     """
     sc, rows, p, d = _system(model, constraints, covariance)
     k_cc = temporal_correlation(sc, sc, length)[np.ix_(rows, rows)] * (p @ p.T)
