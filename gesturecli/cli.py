@@ -250,10 +250,11 @@ def reproduce(
                   text=bag is None and output.suffix.lower() not in storage.HDF5_SUFFIXES, folder=bag == "ros2")
     model = storage.read_model(model_path)
     n = steps or model.steps
-    fileio.check_memory(3 * 8 * n * (len(model.joint_names) ** 2 + model.n_latent ** 2),
+    conditioned = 12 if (start or via or goal) else 0  # the process at 3 times per point (conditioning.py)
+    fileio.check_memory((3 + conditioned) * 8 * n * (len(model.joint_names) ** 2 + model.n_latent ** 2),
                         f"--steps {n} with {len(model.joint_names)} joints", "use fewer --steps")
     options = ready.ReadyOptions(
-        start=start, vias=tuple(via or ()), goal=goal, tolerance=abs(postures.parse_angle(tolerance, "--tolerance")),
+        start=start, vias=tuple(via or ()), goal=goal, tolerance=postures.parse_angle(tolerance, "--tolerance"),
         rejoin=rejoin, duration=duration, speed=speed, retime=retime, robot=robot, joint_map=joint_map,
         profile=limits, max_acceleration=max_acceleration)
     result = ready.reproduce_for_robot(model, options, steps=steps, covariance=covariance.value)

@@ -364,6 +364,8 @@ def test_cli_start_from_a_one_row_csv_and_errors(sample_models, tmp_path):
         (("--duration", "2", "--speed", "2"), EXIT_USAGE, "not both"),
         (("--start", "l_hand=0", "--via", "0%:l_hand=1"), EXIT_USAGE, "same time"),
         (("--max-acceleration", "l_hand=-1"), EXIT_USAGE, "positive"),
+        (("--goal", "l_hand=1", "--tolerance", "-1deg"), EXIT_USAGE, "zero or positive"),
+        (("--start", str(path)), EXIT_INPUT, "--start: "),
         (("--start", str(tmp_path / "missing.csv")), EXIT_INPUT, "missing.csv"),
     ]
     two = tmp_path / "two.csv"

@@ -127,8 +127,10 @@ def _recording_posture(path: Path, option: str) -> list[tuple[str, float]]:
     from gesturecli.ingest.pipeline import detect_format, read_input
     from gesturecli.ingest.streams import JointStream
 
-    fmt = detect_format(path)
-    streams = read_input(path, fmt)
+    try:
+        streams = read_input(path, detect_format(path))
+    except InputError as exc:
+        raise InputError(f"{option}: {exc} (a posture is NAME=VALUE,..., a one-row CSV or a JointState bag)") from None
     joints = [s for s in streams if isinstance(s, JointStream) and s.position.size]
     if not joints:
         raise InputError(f"{option} {path}: no joint positions in it (a JointState bag or a one-row CSV "

@@ -121,6 +121,8 @@ def _step_of(when: float, unit: str, model, duration: float, text: str) -> float
 def constraints_of(model, options: ReadyOptions, joint_map, duration: float) -> list[tuple[cd.Constraint, str]]:
     """The start, via and goal postures as constraints in model time, with their sources."""
     names = tuple(model.joint_names)
+    if not options.tolerance >= 0:
+        raise UsageError(f"--tolerance must be zero or positive, got {options.tolerance} rad")
     out = []
     if options.start is not None:
         p = rp.read_posture(options.start, names, joint_map, "--start")
