@@ -183,6 +183,50 @@ def fit(
 # ----------------------------------------------------------------------------- reproduce
 
 
+# reproduce's and render's options for a reproduction the robot can run (docs/cli.md#a-reproduction-the-robot-can-run)
+_StartOption = Annotated[Optional[str], typer.Option(
+    "--start", metavar="POSTURE", help="Begin exactly at this posture and rejoin the gesture: NAME=VALUE,... "
+    "(rad, or 30deg), a CSV of one row, or a JointState bag (its last sample).")]
+_ViaOption = Annotated[Optional[list[str]], typer.Option(
+    "--via", metavar="T:POSTURE", help="Pass through a posture at T seconds (1.5s) or a share of the duration "
+    "(50%); repeatable.")]
+_GoalOption = Annotated[Optional[str], typer.Option("--goal", metavar="POSTURE", help="End at this posture.")]
+_ToleranceOption = Annotated[str, typer.Option(
+    "--tolerance", metavar="ANGLE", help="Largest miss of --via and --goal (rad, or 0.5deg); 0: exact.")]
+_RejoinOption = Annotated[Optional[float], typer.Option(
+    "--rejoin", metavar="SECONDS", help="Time over which a constraint's offset fades to 5% (default: the "
+    "model's components' time spread).")]
+_DurationOption = Annotated[Optional[float], typer.Option(
+    "--duration", metavar="SECONDS", help="Play the gesture in this time (default: the model's mean duration).")]
+_SpeedOption = Annotated[Optional[float], typer.Option(
+    "--speed", metavar="FACTOR", help="Play the gesture this many times faster than learned.")]
+_RetimeOption = Annotated[bool, typer.Option(
+    "--retime/--no-retime", help="Slow the trajectory down until no joint exceeds its velocity and "
+    "acceleration limits, or only report the joints that do.")]
+_LimitsOption = Annotated[Optional[Path], typer.Option(
+    "--limits", metavar="PROFILE", help="Robot profile TOML: [velocity] (rad/s) and [acceleration] (rad/s^2) "
+    "limits by joint.")]
+_MaxAccelerationOption = Annotated[Optional[str], typer.Option(
+    "--max-acceleration", metavar="LIMIT", help="Acceleration limit, rad/s^2: one VALUE for every joint or "
+    "NAME=VALUE,...")]
+
+
+def _ready_options(robot: Optional[Path], joint_map: Optional[Path], **given):
+    """The options of a reproduction for the robot (:class:`gesturecli.robot.ready.ReadyOptions`)."""
+    from gesturecli.robot import postures, ready
+
+    return ready.ReadyOptions(
+        start=given["start"], vias=tuple(given["via"] or ()), goal=given["goal"],
+        tolerance=postures.parse_angle(given["tolerance"], "--tolerance"), rejoin=given["rejoin"],
+        duration=given["duration"], speed=given["speed"], retime=given["retime"], robot=robot,
+        joint_map=joint_map, profile=given["limits"], max_acceleration=given["max_acceleration"])
+
+
+def _posture_files(start: Optional[str], via: Optional[list[str]], goal: Optional[str]) -> list[Path]:
+    """The files among the postures given (inputs an output must not replace)."""
+    return [Path(p) for p in (start, goal, *(v.partition(":")[2] for v in via or ())) if p and "=" not in p]
+
+
 @app.command(
     short_help="Reproduce the gesture by GMR: joint angles and their spread.",
     epilog=(
@@ -206,35 +250,21 @@ def reproduce(
         "--joint-map", help="TOML file renaming the model's joints to the robot's (docs/robot.md).")] = None,
     ros2_storage_opt: Annotated[Optional[Ros2Storage], typer.Option(
         "--ros2-storage", help="Storage of a ROS 2 bag folder (default mcap when -o ends with /).")] = None,
-    start: Annotated[Optional[str], typer.Option(
-        metavar="POSTURE", help="Begin exactly at this posture and rejoin the gesture: NAME=VALUE,... (rad, "
-        "or 30deg), a one-row CSV, or a JointState bag (its last sample).")] = None,
-    via: Annotated[Optional[list[str]], typer.Option(
-        metavar="T:POSTURE", help="Pass through a posture at T seconds (1.5s) or a share of the duration "
-        "(50%); repeatable.")] = None,
-    goal: Annotated[Optional[str], typer.Option(metavar="POSTURE", help="End at this posture.")] = None,
-    tolerance: Annotated[str, typer.Option(
-        metavar="ANGLE", help="Largest miss of --via and --goal (rad, or 0.5deg); 0: exact.")] = "0",
-    rejoin: Annotated[Optional[float], typer.Option(
-        metavar="SECONDS", help="Time over which a constraint's offset fades to 5% (default: the model's "
-        "components' time spread).")] = None,
-    duration: Annotated[Optional[float], typer.Option(
-        metavar="SECONDS", help="Play the gesture in this time (default: the model's mean duration).")] = None,
-    speed: Annotated[Optional[float], typer.Option(
-        metavar="FACTOR", help="Play the gesture this many times faster than learned.")] = None,
-    retime: Annotated[bool, typer.Option(
-        "--retime/--no-retime", help="Slow the trajectory down until no joint exceeds its velocity and "
-        "acceleration limits (--no-retime: report the violations).")] = True,
-    limits: Annotated[Optional[Path], typer.Option(
-        "--limits", metavar="PROFILE", help="Robot profile TOML: [velocity] (rad/s) and [acceleration] "
-        "(rad/s^2) limits by joint.")] = None,
-    max_acceleration: Annotated[Optional[str], typer.Option(
-        metavar="LIMIT", help="Acceleration limit, rad/s^2: one VALUE for every joint or NAME=VALUE,...")] = None,
+    start: _StartOption = None,
+    via: _ViaOption = None,
+    goal: _GoalOption = None,
+    tolerance: _ToleranceOption = "0",
+    rejoin: _RejoinOption = None,
+    duration: _DurationOption = None,
+    speed: _SpeedOption = None,
+    retime: _RetimeOption = True,
+    limits: _LimitsOption = None,
+    max_acceleration: _MaxAccelerationOption = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Reproduce the gesture by GMR: time, joint angles and their standard deviations."""
     from gesturecli import fileio, storage
-    from gesturecli.robot import postures, ready
+    from gesturecli.robot import ready
 
     output = Path(output_arg)
     ros2_storage = ros2_storage_opt.value if ros2_storage_opt is not None else None
@@ -245,18 +275,16 @@ def reproduce(
         bag = rosout.bag_kind(output_arg, ros2_storage)
         if bag is not None:
             rosout.check_bag_output(output, bag)
-    postures_read = [Path(p) for p in (start, goal, *(v.partition(":")[2] for v in via or ())) if p and "=" not in p]
-    _check_output(output, model_path, limits, *postures_read,
+    _check_output(output, model_path, limits, *_posture_files(start, via, goal),
                   text=bag is None and output.suffix.lower() not in storage.HDF5_SUFFIXES, folder=bag == "ros2")
     model = storage.read_model(model_path)
     n = steps or model.steps
     conditioned = 12 if (start or via or goal) else 0  # the process at 3 times per point (conditioning.py)
     fileio.check_memory((3 + conditioned) * 8 * n * (len(model.joint_names) ** 2 + model.n_latent ** 2),
                         f"--steps {n} with {len(model.joint_names)} joints", "use fewer --steps")
-    options = ready.ReadyOptions(
-        start=start, vias=tuple(via or ()), goal=goal, tolerance=postures.parse_angle(tolerance, "--tolerance"),
-        rejoin=rejoin, duration=duration, speed=speed, retime=retime, robot=robot, joint_map=joint_map,
-        profile=limits, max_acceleration=max_acceleration)
+    options = _ready_options(robot, joint_map, start=start, via=via, goal=goal, tolerance=tolerance, rejoin=rejoin,
+                             duration=duration, speed=speed, retime=retime, limits=limits,
+                             max_acceleration=max_acceleration)
     result = ready.reproduce_for_robot(model, options, steps=steps, covariance=covariance.value)
     traj = result.trajectory
     _report_ready(result, quiet)
@@ -837,6 +865,16 @@ def render(
              "(default: the shipped HOAP-3-like humanoid). --urdf is an alias.")] = None,
     joint_map: Annotated[Optional[Path], typer.Option(
         "--joint-map", help="TOML file renaming gesturecli joints to the URDF's (see docs/robot.md).")] = None,
+    start: _StartOption = None,
+    via: _ViaOption = None,
+    goal: _GoalOption = None,
+    tolerance: _ToleranceOption = "0",
+    rejoin: _RejoinOption = None,
+    duration: _DurationOption = None,
+    speed: _SpeedOption = None,
+    retime: _RetimeOption = True,
+    limits: _LimitsOption = None,
+    max_acceleration: _MaxAccelerationOption = None,
     quiet: Annotated[bool, typer.Option(
         "--quiet", "-q", help="No summary or progress bar (warnings are still printed).")] = False,
 ) -> None:
@@ -844,7 +882,12 @@ def render(
     from gesturecli.robot import render as rr
 
     width, height = _parse_size(size)
-    inputs = (input_path, beside, urdf, joint_map)
+    ready_given = dict(start=start, via=via, goal=goal, rejoin=rejoin, duration=duration, speed=speed,
+                       limits=limits, max_acceleration=max_acceleration)
+    ready_options = None
+    if any(v is not None for v in ready_given.values()) or tolerance != "0" or not retime:
+        ready_options = _ready_options(urdf, joint_map, tolerance=tolerance, retime=retime, **ready_given)
+    inputs = (input_path, beside, urdf, joint_map, limits, *_posture_files(start, via, goal))
     rr.check_output(output, [p for p in inputs if p is not None])
     if hand_paths:
         for side in rr.hand_path_files(output):
@@ -858,7 +901,7 @@ def render(
         input=input_path, output=output, width=width, height=height, fps=fps, n_frames=frames,
         camera=rr.CameraSpec(yaw=camera_yaw, pitch=camera_pitch, distance=camera_distance,
                              height=camera_height),
-        beside=beside, hand_paths=hand_paths, urdf=urdf, joint_map=joint_map, steps=steps,
+        beside=beside, hand_paths=hand_paths, urdf=urdf, joint_map=joint_map, steps=steps, ready=ready_options,
     )
     from gesturecli import display
 
@@ -1184,6 +1227,9 @@ _LIMITS: dict = {
     ("reproduce", "duration"): (1e-3, 86_400.0),
     ("reproduce", "speed"): (1e-3, 1e3),
     ("reproduce", "rejoin"): (1e-6, 86_400.0),
+    ("render", "duration"): (1e-3, 86_400.0),
+    ("render", "speed"): (1e-3, 1e3),
+    ("render", "rejoin"): (1e-6, 86_400.0),
 }
 
 

@@ -22,7 +22,7 @@ from gesturecli import model as gm
 from gesturecli import storage
 from gesturecli import timescale as ts
 from gesturecli.demonstration import Demonstration
-from gesturecli.errors import EXIT_INPUT, EXIT_USAGE, UsageError
+from gesturecli.errors import EXIT_DATA, EXIT_INPUT, EXIT_USAGE, UsageError
 from gesturecli.joints import ROBOT_JOINTS
 from gesturecli.robot import ready
 from gesturecli.robot.motion import frame_phases, load_motion, sample
@@ -336,6 +336,33 @@ def test_kuka_render_with_start_has_no_jump(kuka, tmp_path):
     assert np.abs(played[0] - start).max() < 1e-8
     plain_first = gm.reproduce(model).angles[0]
     assert np.abs(start - plain_first).max() > 10.0 / 25.0  # what the robot would have had to jump
+
+
+def test_kuka_render_takes_reproduces_options(kuka, tmp_path):
+    """render MODEL --start ... --speed ... plays what reproduce writes: the frame count is the
+    retimed duration at 25 fps, and no joint steps further between frames than its limit allows."""
+    model, model_path, jmap, bag, demo = kuka
+    frames = tmp_path / "frames"
+    args = ("--robot", KUKA_URDF, "--joint-map", jmap, "--start", bag, "--speed", "8", "--max-acceleration", "0.5")
+    proc = run_cli("render", model_path, "-o", frames, "--size", "64x48", *args)
+    assert proc.returncode == 0, proc.stderr
+    opts = ready.ReadyOptions(start=str(bag), speed=8.0, max_acceleration="0.5", robot=Path(KUKA_URDF),
+                              joint_map=jmap)
+    result = ready.reproduce_for_robot(model, opts)
+    assert result.duration > model.mean_duration / 8 * 1.5  # the acceleration limit slowed it down
+    motion = load_motion(model_path, ready=opts)
+    _, played = sample(motion, frame_phases(motion.duration, 25.0))
+    assert len(list(frames.glob("*.png"))) == played.shape[0] == round(result.duration * 25) + 1
+    assert f"for {result.duration:.2f} s of gesture" in proc.stderr
+    assert np.abs(played[0] - demo.angles[-1]).max() < 1e-9
+    a_max = 0.5
+    # |theta(t + dt) - theta(t)| <= v dt + a dt^2 / 2 with the peak velocity the limits allow
+    v_peak = max(r.peak_velocity for r in result.rates)
+    assert np.abs(np.diff(played, axis=0)).max() <= v_peak / 25 + a_max / 25 ** 2 / 2 + 1e-12
+    storage.write_trajectory(gm.reproduce(model), tmp_path / "k.csv")
+    proc = run_cli("render", tmp_path / "k.csv", "-o", tmp_path / "x", "--speed", "2")
+    assert_clean_error(proc, EXIT_DATA)
+    assert "need a model as the input" in proc.stderr and not (tmp_path / "x").exists()
 
 
 # ----------------------------------------------------------------------------- the command line

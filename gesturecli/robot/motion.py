@@ -45,7 +45,7 @@ class Motion:
         return float(self.time[-1] - self.time[0])
 
 
-def load_motion(path: str | Path, steps: int | None = None) -> Motion:
+def load_motion(path: str | Path, steps: int | None = None, ready=None) -> Motion:
     """Read a model (and reproduce it, eq. 4-6), a trajectory or a demonstration file.
 
     Parameters
@@ -53,6 +53,9 @@ def load_motion(path: str | Path, steps: int | None = None) -> Motion:
     path : str or Path
     steps : int, optional
         Points of the reproduction of a model (default: the model's T).
+    ready : ReadyOptions, optional
+        Reproduce a model for the robot (start, via-points, goal, timing:
+        :func:`gesturecli.robot.ready.reproduce_for_robot`); only for a model.
 
     Raises
     ------
@@ -68,9 +71,16 @@ def load_motion(path: str | Path, steps: int | None = None) -> Motion:
         from gesturecli import model as gm
 
         model = storage.read_model(p)
-        traj = gm.reproduce(model, steps=steps)
+        if ready is not None:
+            from gesturecli.robot.ready import reproduce_for_robot
+
+            traj = reproduce_for_robot(model, ready, steps=steps).trajectory
+        else:
+            traj = gm.reproduce(model, steps=steps)
         return Motion(traj.time, tuple(traj.joint_names), traj.angles, str(p), "model",
                       model.gesture or p.stem)
+    if ready is not None:
+        raise DataError(f"{p}: --start, --via, --goal, --duration and --speed need a model as the input")
     time, names, angles, kind = storage.read_trajectory(p)
     time = np.asarray(time, dtype=float)
     if time.ndim != 1 or time.shape[0] < 2 or np.any(np.diff(time) <= 0):

@@ -440,7 +440,9 @@ class RenderRequest:
 
     ``n_frames`` overrides the frame count (default: real time at ``fps``); ``beside`` is a
     demonstration shown on a second robot; ``steps`` is the reproduction's length when the
-    input is a model; ``urdf``/``joint_map`` select another robot.
+    input is a model; ``urdf``/``joint_map`` select another robot; ``ready`` (a
+    :class:`gesturecli.robot.ready.ReadyOptions`) reproduces a model as ``reproduce --start ...``
+    does.
     """
 
     input: Path
@@ -455,6 +457,7 @@ class RenderRequest:
     urdf: Path | None = None
     joint_map: Path | None = None
     steps: int | None = None
+    ready: object | None = None
 
 
 @dataclass(frozen=True)
@@ -562,7 +565,7 @@ def render_gesture(req: RenderRequest, progress: Callable[[int, int], None] | No
     if req.width < 16 or req.height < 16 or req.width > 4096 or req.height > 4096:
         raise DataError(f"--size must be between 16x16 and 4096x4096, got {req.width}x{req.height}")
     kind = check_output(req.output)
-    main = load_motion(req.input, steps=req.steps)
+    main = load_motion(req.input, steps=req.steps, ready=req.ready)
     demo = load_motion(req.beside) if req.beside is not None else None
     joint_map = read_joint_map(req.joint_map) if req.joint_map is not None else None
     phases = frame_phases(main.duration, req.fps, req.n_frames)
