@@ -368,6 +368,32 @@ def test_kuka_render_takes_reproduces_options(kuka, tmp_path):
 # ----------------------------------------------------------------------------- the command line
 
 
+def test_postures_map_robot_names_back_and_limits_come_from_the_urdf(tmp_path):
+    from gesturecli.robot import postures as rp
+    from gesturecli.robot import urdf as ru
+
+    jmap_path = tmp_path / "map.toml"
+    jmap_path.write_text('[joints]\nl_hand = { joint = "grip", sign = -1, offset = 0.1 }\nhead_pan = false\n',
+                         encoding="utf-8")
+    jmap = ru.read_joint_map(jmap_path)
+    p = rp.read_posture("grip=0.5,waist_yaw=10deg", ROBOT_JOINTS, jmap)
+    assert p.joints == (ROBOT_JOINTS.index("l_hand"), ROBOT_JOINTS.index("waist_yaw"))
+    assert p.values == pytest.approx(((0.5 - 0.1) / -1, math.radians(10)), abs=1e-15)
+    with pytest.raises(UsageError, match="given twice"):
+        rp.read_posture("grip=0.5,l_hand=0.1", ROBOT_JOINTS, jmap)
+    assert rp.split_via("12.5%:a=1") == (12.5, "%", "a=1") and rp.split_via("2s:x.csv") == (2.0, "s", "x.csv")
+    desc = ru.read_urdf(ru.resolve_urdf(KUKA_URDF))
+    assert [j.velocity for j in desc.joints] == [10.0] * 7  # <limit velocity="10"> of PyBullet's kuka_iiwa
+    kmap = tmp_path / "k.toml"
+    kmap.write_text("[joints]\n" + "".join(f'{a} = "{b}"\n' for a, b in zip(KUKA_JOINTS, IIWA)), encoding="utf-8")
+    assert rp.urdf_velocities(desc, KUKA_JOINTS, ru.read_joint_map(kmap)) == dict.fromkeys(range(7), 10.0)
+    assert rp.urdf_velocities(desc, KUKA_JOINTS) == {}  # no joint of that name without the map
+    profile = tmp_path / "p.toml"
+    profile.write_text("[velocity]\nlbr_iiwa_joint_2 = 1.5\n[acceleration]\nlwr_arm_0_joint = 3\n", encoding="utf-8")
+    assert rp.read_profile(profile, KUKA_JOINTS, ru.read_joint_map(kmap)) == ({1: 1.5}, {0: 3.0})
+    assert rp.parse_max_acceleration("2.5", KUKA_JOINTS) == dict.fromkeys(range(7), 2.5)
+
+
 def test_cli_start_from_a_one_row_csv_and_errors(sample_models, tmp_path):
     model = sample_models["cancel-score"]
     path = tmp_path / "m.h5"
