@@ -22,7 +22,7 @@ from gesturecli import model as gm
 from gesturecli import storage
 from gesturecli import timescale as ts
 from gesturecli.demonstration import Demonstration
-from gesturecli.errors import EXIT_DATA, EXIT_INPUT, EXIT_USAGE, UsageError
+from gesturecli.errors import EXIT_DATA, EXIT_INPUT, EXIT_USAGE, DataError, UsageError
 from gesturecli.joints import ROBOT_JOINTS
 from gesturecli.robot import ready
 from gesturecli.robot.motion import frame_phases, load_motion, sample
@@ -381,6 +381,8 @@ def test_postures_map_robot_names_back_and_limits_come_from_the_urdf(tmp_path):
     assert p.values == pytest.approx(((0.5 - 0.1) / -1, math.radians(10)), abs=1e-15)
     with pytest.raises(UsageError, match="given twice"):
         rp.read_posture("grip=0.5,l_hand=0.1", ROBOT_JOINTS, jmap)
+    with pytest.raises(DataError, match="no usable value"):
+        rp._resolve([("l_hand", float("nan"))], ROBOT_JOINTS, None, "--start now.bag", strict=False)
     assert rp.split_via("12.5%:a=1") == (12.5, "%", "a=1") and rp.split_via("2s:x.csv") == (2.0, "s", "x.csv")
     desc = ru.read_urdf(ru.resolve_urdf(KUKA_URDF))
     assert [j.velocity for j in desc.joints] == [10.0] * 7  # <limit velocity="10"> of PyBullet's kuka_iiwa

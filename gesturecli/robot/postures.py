@@ -85,6 +85,8 @@ def _resolve(pairs, model_names, joint_map, source: str, strict: bool) -> Postur
             continue
         if hit[0] in joints:
             raise UsageError(f"{source}: joint {model_names[hit[0]]!r} is given twice")
+        if not abs(value) <= MAX_ANGLE:
+            raise DataError(f"{source}: joint {name!r} has no usable value ({value})")
         joints.append(hit[0])
         values.append((value - hit[2]) / hit[1])
     if ignored:
