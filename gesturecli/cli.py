@@ -327,7 +327,7 @@ def _report_ready(result, quiet: bool) -> None:
 
     for c in result.constraints:
         bound = f"tolerance {c.tolerance:.3g} rad" if c.tolerance else "exact"
-        _info(f"{c.label} ({c.source}) at {c.time:.3f} s: residual {c.residual:.3g} rad ({bound})", quiet)
+        _info(f"{c.label} ({c.source}) at {c.time:.3f} s as written: residual {c.residual:.3g} rad ({bound})", quiet)
     if result.start_offset is not None:
         _info(f"start: offset {result.start_offset:.4g} rad ({math.degrees(result.start_offset):.3g} deg) from "
               f"the learned start, back on the gesture (within 5%) after {result.rejoin:.3f} s", quiet)

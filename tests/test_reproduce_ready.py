@@ -289,7 +289,7 @@ def test_kuka_start_from_its_own_bag_and_via_points(kuka, tmp_path):
         angles, vel, acc, time = f["angles"][()], f["velocities"][()], f["accelerations"][()], f["time"][()]
     assert np.abs(angles[0] - demo.angles[-1]).max() <= 1e-9
     assert abs(angles[-1, 0] - 0.1) <= 0.01 + 1e-9 and abs(angles[-1, 3] - math.radians(-5)) <= 0.01 + 1e-9
-    assert "via 1 (--via 50%) at 20.500 s: residual" in proc.stderr
+    assert "via 1 (--via 50%) at 20.500 s as written: residual" in proc.stderr
     assert "start: offset" in proc.stderr and "lwr_arm_3_joint: peak" in proc.stderr
     assert np.all(np.abs(vel) <= 10.0) and np.isfinite(acc).all()
     assert time[0] == 0.0 and time[-1] == pytest.approx(model.mean_duration)
