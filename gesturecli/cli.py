@@ -193,6 +193,8 @@ _ViaOption = Annotated[Optional[list[str]], typer.Option(
 _GoalOption = Annotated[Optional[str], typer.Option("--goal", metavar="POSTURE", help="End at this posture.")]
 _ToleranceOption = Annotated[str, typer.Option(
     "--tolerance", metavar="ANGLE", help="Largest miss of --via and --goal (rad, or 0.5deg); 0: exact.")]
+_AtRestOption = Annotated[bool, typer.Option(
+    "--at-rest", help="Start and end with every joint still (zero velocity), as a robot at rest does.")]
 _RejoinOption = Annotated[Optional[float], typer.Option(
     "--rejoin", metavar="SECONDS", help="Time over which a constraint's offset fades to 5% (default: the "
     "model's components' time spread).")]
@@ -217,7 +219,8 @@ def _ready_options(robot: Optional[Path], joint_map: Optional[Path], **given):
 
     return ready.ReadyOptions(
         start=given["start"], vias=tuple(given["via"] or ()), goal=given["goal"],
-        tolerance=postures.parse_angle(given["tolerance"], "--tolerance"), rejoin=given["rejoin"],
+        tolerance=postures.parse_angle(given["tolerance"], "--tolerance"), at_rest=given["at_rest"],
+        rejoin=given["rejoin"],
         duration=given["duration"], speed=given["speed"], retime=given["retime"], robot=robot,
         joint_map=joint_map, profile=given["limits"], max_acceleration=given["max_acceleration"])
 
@@ -254,6 +257,7 @@ def reproduce(
     via: _ViaOption = None,
     goal: _GoalOption = None,
     tolerance: _ToleranceOption = "0",
+    at_rest: _AtRestOption = False,
     rejoin: _RejoinOption = None,
     duration: _DurationOption = None,
     speed: _SpeedOption = None,
@@ -279,11 +283,11 @@ def reproduce(
                   text=bag is None and output.suffix.lower() not in storage.HDF5_SUFFIXES, folder=bag == "ros2")
     model = storage.read_model(model_path)
     n = steps or model.steps
-    conditioned = 12 if (start or via or goal) else 0  # the process at 3 times per point (conditioning.py)
+    conditioned = 12 if (start or via or goal or at_rest) else 0  # the process at 3 times per point (conditioning.py)
     fileio.check_memory((3 + conditioned) * 8 * n * (len(model.joint_names) ** 2 + model.n_latent ** 2),
                         f"--steps {n} with {len(model.joint_names)} joints", "use fewer --steps")
     options = _ready_options(robot, joint_map, start=start, via=via, goal=goal, tolerance=tolerance, rejoin=rejoin,
-                             duration=duration, speed=speed, retime=retime, limits=limits,
+                             at_rest=at_rest, duration=duration, speed=speed, retime=retime, limits=limits,
                              max_acceleration=max_acceleration)
     result = ready.reproduce_for_robot(model, options, steps=steps, covariance=covariance.value)
     traj = result.trajectory
@@ -869,6 +873,7 @@ def render(
     via: _ViaOption = None,
     goal: _GoalOption = None,
     tolerance: _ToleranceOption = "0",
+    at_rest: _AtRestOption = False,
     rejoin: _RejoinOption = None,
     duration: _DurationOption = None,
     speed: _SpeedOption = None,
@@ -885,8 +890,9 @@ def render(
     ready_given = dict(start=start, via=via, goal=goal, rejoin=rejoin, duration=duration, speed=speed,
                        limits=limits, max_acceleration=max_acceleration)
     ready_options = None
-    if any(v is not None for v in ready_given.values()) or tolerance != "0" or not retime:
-        ready_options = _ready_options(urdf, joint_map, tolerance=tolerance, retime=retime, **ready_given)
+    if any(v is not None for v in ready_given.values()) or tolerance != "0" or not retime or at_rest:
+        ready_options = _ready_options(urdf, joint_map, tolerance=tolerance, retime=retime, at_rest=at_rest,
+                                       **ready_given)
     inputs = (input_path, beside, urdf, joint_map, limits, *_posture_files(start, via, goal))
     rr.check_output(output, [p for p in inputs if p is not None])
     if hand_paths:

@@ -54,6 +54,9 @@ class Constraint:
         Largest residual allowed, rad; 0 for an exact constraint.
     label : str
         ``"start"``, ``"via 1"``, ``"goal"``...
+    order : int
+        0: the values are angles; 1: velocities ``d theta / d s`` (rad per step), as
+        :func:`condition_trajectory` computes them (``--at-rest``: zero).
     """
 
     step: float
@@ -61,6 +64,7 @@ class Constraint:
     values: np.ndarray
     tolerance: float = 0.0
     label: str = ""
+    order: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -167,16 +171,42 @@ def rejoin_length(seconds: float, model, duration: float) -> float:
     return seconds * (model.steps - 1) / duration / np.sqrt(2.0 * np.log(1.0 / REJOIN_SHARE))
 
 
+def _atoms(constraint, h: float) -> list[tuple[float, float]]:
+    """``(time, coefficient)`` of the process values a constraint's rows combine: the value at its
+    time, or for a velocity the central difference of :func:`condition_trajectory`."""
+    if constraint.order == 0:
+        return [(constraint.step, 1.0)]
+    return [(constraint.step + h, 0.5 / h), (constraint.step - h, -0.5 / h)]
+
+
 def _system(model, constraints, covariance: str):
-    """The observations' rows: constraint times (m,), each row's constraint (M,), the rows
-    ``P_a = S(s_a)[j_a, :]`` of the constraints' square roots (M, J) and ``d = y - mu_C`` (M,)."""
-    sc = np.array([c.step for c in constraints], dtype=float)
-    mean_c, cov_c = joint_gaussians(model, sc, covariance)
-    root = symmetric_sqrt(cov_c)
-    rows_c = np.concatenate([np.full(len(c.joints), i) for i, c in enumerate(constraints)])
-    rows_j = np.concatenate([np.asarray(c.joints, dtype=int) for c in constraints])
-    values = np.concatenate([np.asarray(c.values, dtype=float) for c in constraints])
-    return sc, rows_c, root[rows_c, rows_j, :], values - mean_c[rows_c, rows_j]
+    """The observations as linear combinations of process values at "atoms" ``(t_a, j_a)``.
+
+    Returns the atoms' times (A,), their rows ``P_a = S(t_a)[j_a, :]`` (A, J), the coefficients
+    of each observed value on the atoms (M, A), each value's constraint (M,) and
+    ``d = y - E[y]`` (M,): ``E`` is ``mu_j(s_c)``, or ``mu_j'(s_c)`` (closed form) for a velocity.
+    """
+    terms, rows, values = [], [], []
+    for i, c in enumerate(constraints):
+        atoms = _atoms(c, DIFFERENCE_STEP)
+        if c.order == 0:
+            expected = joint_gaussians(model, np.array([c.step]), covariance)[0][0]
+        else:
+            expected = gmr_mean_derivative(model.gmm, np.array([c.step]))[0, :, 0] @ model.latent.projection
+        for j, y in zip(c.joints, np.asarray(c.values, dtype=float)):
+            terms.append([(t, k, int(j)) for t, k in atoms])
+            rows.append(i)
+            values.append(y - expected[j])
+    times = np.array([t for row in terms for t, _, _ in row])
+    root = symmetric_sqrt(joint_gaussians(model, times, covariance)[1])
+    joints = np.array([j for row in terms for _, _, j in row])
+    coef = np.zeros((len(terms), times.size))
+    a = 0
+    for m, row in enumerate(terms):
+        for _, k, _ in row:
+            coef[m, a] = k
+            a += 1
+    return times, root[np.arange(times.size), joints, :], coef, np.array(rows), np.array(values)
 
 
 def _cholesky(gram: np.ndarray) -> np.ndarray:
@@ -198,14 +228,17 @@ class Observations:
 
     Attributes
     ----------
-    steps : ndarray, shape (m,)
-        Constraint times.
+    steps : ndarray, shape (A,)
+        Times of the process values the observations combine (:func:`_system`'s atoms).
+    roots : ndarray, shape (A, J)
+        ``P_a = S(t_a)[j_a, :]``: so ``K(s, t_a)[:, j_a] = rho(s, t_a) S(s) P_a``.
+    coefficients : ndarray, shape (M, A)
+        Each observed value as a combination of the atoms (1 for an angle; a central difference
+        for a velocity).
     rows : ndarray of int, shape (M,)
         The constraint of each observed value.
-    roots : ndarray, shape (M, J)
-        ``P_a = S(s_a)[j_a, :]``: so ``K(s, s_a)[:, j_a] = rho(s, s_a) S(s) P_a``.
     weights : ndarray, shape (M,)
-        ``w = (K_CC + R)^-1 (y - mu_C)``.
+        ``w = (K_CC + R)^-1 (y - E[y])``.
     factor : ndarray, shape (M, M)
         Cholesky factor of ``K_CC + R``.
     residuals, variances : tuple of float, length m
@@ -214,8 +247,9 @@ class Observations:
     """
 
     steps: np.ndarray
-    rows: np.ndarray
     roots: np.ndarray
+    coefficients: np.ndarray
+    rows: np.ndarray
     weights: np.ndarray
     factor: np.ndarray
     residuals: tuple[float, ...]
@@ -226,15 +260,16 @@ class Observations:
 def observe(model, constraints, length: float, covariance: str = "paper") -> Observations:
     """The weights ``w = (K_CC + R)^-1 (y - mu_C)`` of eq. (C1), tolerances honoured.
 
-    ``K_CC[a, b] = rho(s_a, s_b) P_a . P_b``. Each tolerant constraint's observation variance
+    ``K_CC = B (rho(t_a, t_b) P_a . P_b) B^T`` with ``B`` the coefficients of the observed values
+    on the atoms (:func:`_system`; ``B = I`` for postures). Each tolerant constraint's observation variance
     starts at ``tolerance^2`` (the product of the process's Gaussian and ``N(y, tolerance^2 I)``)
     and is divided by 16 (its standard deviation by 4) per try until its residual
     ``|mean*(s_c) - y| = |K_CC w - d|`` is within the tolerance; an exact constraint has
     variance 0. The solve is refined once (iterative refinement), so exact constraints are met to
     rounding.
     """
-    sc, rows, p, d = _system(model, constraints, covariance)
-    k_cc = temporal_correlation(sc, sc, length)[np.ix_(rows, rows)] * (p @ p.T)
+    times, p, coef, rows, d = _system(model, constraints, covariance)
+    k_cc = coef @ (temporal_correlation(times, times, length) * (p @ p.T)) @ coef.T
     var = np.array([c.tolerance ** 2 for c in constraints], dtype=float)
     tol = np.array([c.tolerance for c in constraints], dtype=float)
     for _ in range(_MAX_SHRINKS):
@@ -247,12 +282,12 @@ def observe(model, constraints, length: float, covariance: str = "paper") -> Obs
         if not over.any():
             break
         var[over] /= _SHRINK ** 2
-    return Observations(sc, rows, p, w, low, tuple(float(x) for x in worst),
+    return Observations(times, p, coef, rows, w, low, tuple(float(x) for x in worst),
                         tuple(float(x) for x in var), float(length))
 
 
 def conditioned_mean(model, steps: np.ndarray, obs: Observations, covariance: str = "paper"):
-    """Eq. (C1) at the times ``steps``: ``mean*(s) = mu(s) + S(s) sum_a rho(s, s_a) w_a P_a``.
+    """Eq. (C1) at the times ``steps``: ``mean*(s) = mu(s) + S(s) sum_a rho(s, t_a) u_a P_a``, ``u = B^T w``.
 
     Returns
     -------
@@ -267,8 +302,8 @@ def conditioned_mean(model, steps: np.ndarray, obs: Observations, covariance: st
     """
     mu, cov = joint_gaussians(model, steps, covariance)
     root = symmetric_sqrt(cov)
-    rho = temporal_correlation(steps, obs.steps, obs.length)[:, obs.rows]  # (n, M)
-    cross = np.einsum("nij,mj->nim", root, obs.roots) * rho[:, None, :]
+    rho = temporal_correlation(steps, obs.steps, obs.length)  # (n, A)
+    cross = root @ (obs.roots.T @ (rho[:, :, None] * obs.coefficients.T[None]))  # (n, J, M)
     shift = cross @ obs.weights
     return mu + shift, shift, cov, cross
 

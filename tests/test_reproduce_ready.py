@@ -73,32 +73,46 @@ def kuka(tmp_path_factory):
 
 
 def dense_reference(model, steps, constraints, length):
-    """The whole trajectory as one (n J)-dimensional Gaussian, conditioned by numpy's solver.
+    """The whole trajectory as one Gaussian over every (time, joint), conditioned by numpy's solver.
 
-    Covariance ``K[(i, a), (k, b)] = rho(s_i, s_k) (S_i S_k)[a, b]`` with the constraints' times
-    among ``steps``; returns the posterior mean (n, J) and the per-time covariances (n, J, J).
+    Times: the output steps, then those the constraints need (a velocity is the central
+    difference of the values at ``s +- h`` plus the closed-form ``mu'(s)``, as
+    ``condition_trajectory`` computes it). Covariance
+    ``K[(i, a), (k, b)] = rho(s_i, s_k) (S_i S_k)[a, b]``. Returns the posterior mean (n, J) and
+    the per-time covariances (n, J, J) at the output steps.
     """
     s = np.asarray(steps, dtype=float)
-    mu, cov = cd.joint_gaussians(model, s)
+    h = cd.DIFFERENCE_STEP
+    extra = [t for c in constraints for t in ((c.step,) if c.order == 0 else (c.step + h, c.step - h))]
+    times = np.concatenate([s, extra])
+    mu, cov = cd.joint_gaussians(model, times)
     lam, vec = np.linalg.eigh(cov)
     root = np.stack([v @ np.diag(np.sqrt(w)) @ v.T for w, v in zip(lam, vec)])
     n, j = mu.shape
-    rho = np.exp(-0.5 * ((s[:, None] - s[None, :]) / length) ** 2)
+    rho = np.exp(-0.5 * ((times[:, None] - times[None, :]) / length) ** 2)
     big = np.einsum("ik,iab,kbc->iakc", rho, root, root).reshape(n * j, n * j)
     rows, values, noise = [], [], []
+    k = s.size
     for c in constraints:
-        i = int(np.argmin(np.abs(s - c.step)))
-        assert abs(s[i] - c.step) < 1e-12
-        rows += [i * j + a for a in c.joints]
-        values += list(c.values)
-        noise += [c.tolerance ** 2] * len(c.joints)
-    rows = np.array(rows)
-    gram = big[np.ix_(rows, rows)] + np.diag(noise)
-    gain = np.linalg.solve(gram, big[rows]).T  # (nJ, M)
-    mean = mu.reshape(-1) + gain @ (np.array(values) - mu.reshape(-1)[rows])
-    post = big - gain @ big[rows]
-    blocks = np.stack([post[i * j:(i + 1) * j, i * j:(i + 1) * j] for i in range(n)])
-    return mean.reshape(n, j), blocks
+        expected = gm.joint_velocities(model, np.array([c.step]))[0] * (model.mean_duration / (model.steps - 1))
+        for a, y in zip(c.joints, c.values):
+            row = np.zeros(n * j)
+            if c.order == 0:
+                row[k * j + a] = 1.0
+                values.append(y - mu[k, a])
+            else:
+                row[k * j + a], row[(k + 1) * j + a] = 0.5 / h, -0.5 / h
+                values.append(y - expected[a])
+            rows.append(row)
+            noise.append(c.tolerance ** 2)
+        k += 1 if c.order == 0 else 2
+    obs = np.array(rows)
+    gram = obs @ big @ obs.T + np.diag(noise)
+    gain = np.linalg.solve(gram, obs @ big).T  # (nJ, M)
+    mean = mu.reshape(-1) + gain @ np.array(values)
+    post = big - gain @ (obs @ big)
+    blocks = np.stack([post[i * j:(i + 1) * j, i * j:(i + 1) * j] for i in range(s.size)])
+    return mean.reshape(n, j)[:s.size], blocks
 
 
 # ----------------------------------------------------------------------------- the numerical core
@@ -146,6 +160,16 @@ def test_conditioning_equals_the_dense_reference(sample_models):
     assert np.abs(cond.mean - mean).max() < 1e-9
     assert np.abs(cond.covariance - cov).max() < 1e-9
     assert cond.variances[1] <= 0.02 ** 2 and cond.residuals[1] <= 0.02
+    # with the velocities at both ends: zero (--at-rest)
+    still = [cd.Constraint(c, tuple(range(16)), np.zeros(16), 0.0, "rest", order=1) for c in (1.0, steps[-1])]
+    cond = cd.condition_trajectory(model, steps, [start, via, goal, *still], length)
+    used = used + still
+    used[1] = cd.Constraint(via.step, via.joints, via.values, math.sqrt(cond.variances[1]))
+    mean, cov = dense_reference(model, steps, used, length)
+    assert np.abs(cond.mean - mean).max() < 1e-9
+    assert np.abs(cond.covariance - cov).max() < 1e-9
+    assert np.abs(cond.velocity[[0, -1]]).max() < 1e-10  # rad per step (peak 0.11)
+    assert np.abs(cond.mean[0] - start.values).max() < 1e-12
 
 
 @pytest.mark.parametrize("name", SAMPLE_GESTURES)
@@ -293,6 +317,24 @@ def test_kuka_start_from_its_own_bag_and_via_points(kuka, tmp_path):
     assert "start: offset" in proc.stderr and "lwr_arm_3_joint: peak" in proc.stderr
     assert np.all(np.abs(vel) <= 10.0) and np.isfinite(acc).all()
     assert time[0] == 0.0 and time[-1] == pytest.approx(model.mean_duration)
+
+
+def test_kuka_at_rest_starts_and_ends_still(kuka, tmp_path):
+    """--at-rest: the arm leaves the bag's last posture from rest and stops at the end (the
+    learned gesture starts moving at 0.06 rad/s), within the acceleration limit after retiming."""
+    import h5py
+
+    model, model_path, jmap, bag, demo = kuka
+    assert np.abs(gm.joint_velocities(model, np.array([1.0]))).max() > 0.03
+    out = tmp_path / "rest.h5"
+    proc = run_cli("reproduce", model_path, "-o", out, "--start", bag, "--at-rest", "--robot", KUKA_URDF,
+                   "--joint-map", jmap, "--max-acceleration", "0.05")
+    assert proc.returncode == 0, proc.stderr
+    with h5py.File(out) as f:
+        angles, vel, acc = f["angles"][()], f["velocities"][()], f["accelerations"][()]
+    assert np.abs(angles[0] - demo.angles[-1]).max() <= 1e-9
+    assert np.abs(vel[[0, -1]]).max() <= 1e-9
+    assert np.abs(acc).max() <= 0.05 * (1 + 1e-9)
 
 
 def test_kuka_retimed_bag_has_accelerations(kuka, tmp_path):

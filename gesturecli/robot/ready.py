@@ -35,6 +35,7 @@ class ReadyOptions:
     vias: tuple[str, ...] = ()
     goal: str | None = None
     tolerance: float = 0.0
+    at_rest: bool = False
     rejoin: float | None = None
     duration: float | None = None
     speed: float | None = None
@@ -119,7 +120,8 @@ def _step_of(when: float, unit: str, model, duration: float, text: str) -> float
 
 
 def constraints_of(model, options: ReadyOptions, joint_map, duration: float) -> list[tuple[cd.Constraint, str]]:
-    """The start, via and goal postures as constraints in model time, with their sources."""
+    """The start, via and goal postures as constraints in model time, with their sources; with
+    ``at_rest``, zero velocities at the start and the end (after the postures)."""
     names = tuple(model.joint_names)
     if not options.tolerance >= 0:
         raise UsageError(f"--tolerance must be zero or positive, got {options.tolerance} rad")
@@ -136,9 +138,14 @@ def constraints_of(model, options: ReadyOptions, joint_map, duration: float) -> 
         p = rp.read_posture(options.goal, names, joint_map, "--goal")
         out.append((cd.Constraint(float(model.steps), p.joints, np.array(p.values), options.tolerance, "goal"),
                     p.source))
+    if options.at_rest:
+        still = np.zeros(len(names))
+        out += [(cd.Constraint(1.0, tuple(range(len(names))), still, 0.0, "start at rest", order=1), "--at-rest"),
+                (cd.Constraint(float(model.steps), tuple(range(len(names))), still, 0.0, "end at rest", order=1),
+                 "--at-rest")]
     for i, (a, _) in enumerate(out):
         for b, _ in out[i + 1:]:
-            if abs(a.step - b.step) < _SAME_TIME and set(a.joints) & set(b.joints):
+            if abs(a.step - b.step) < _SAME_TIME and a.order == b.order and set(a.joints) & set(b.joints):
                 raise UsageError(f"{a.label} and {b.label} constrain the same joints at the same time")
     return out
 
@@ -174,7 +181,8 @@ def _shaped(model, base, constraints, length: float, covariance: str):
 def _rejoin(model, base, constraints, length: float, covariance: str, time: np.ndarray):
     """The start's offset (rad) and the seconds until the start-only reproduction is back on GMR's."""
     start = constraints[0]
-    alone = cd.condition_trajectory(model, base.steps, [start], length, covariance)
+    at_start = [c for c in constraints if c.step == start.step and (c is start or c.order == 1)]
+    alone = cd.condition_trajectory(model, base.steps, at_start, length, covariance)
     offset = float(np.max(np.abs(start.values - base.angles[0, list(start.joints)])))
     deviation = np.max(np.abs(alone.mean - base.angles), axis=1)
     return offset, cd.rejoin_time(deviation, time, offset)
@@ -229,7 +237,8 @@ def reproduce_for_robot(model, options: ReadyOptions | None = None, steps: int |
         traj = replace(traj, angles=angles, angle_covariances=cov, latent_mean=model.latent.project(angles),
                        latent_covariances=np.einsum("li,nij,mj->nlm", a, cov, a))
     reports = tuple(ConstraintReport(c.label, src, (c.step - 1.0) / max(model.steps - 1, 1) * played,
-                                     cond.residuals[i], c.tolerance) for i, (c, src) in enumerate(pairs))
+                                     cond.residuals[i], c.tolerance) for i, (c, src) in enumerate(pairs)
+                    if c.order == 0)
     offset = rejoin = None
     if opts.start is not None:
         offset, rejoin = _rejoin(model, base, constraints, length, covariance, time)
