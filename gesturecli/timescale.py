@@ -59,6 +59,11 @@ def steps_per_second(model_steps: int, duration: float) -> float:
     return max(model_steps - 1, 1) / duration
 
 
+def play_time(steps: np.ndarray, model_steps: int, duration: float) -> np.ndarray:
+    """Seconds from the start at the model times ``steps``: ``t = (s - 1) D / (T - 1)`` (eq. R1)."""
+    return (np.asarray(steps, dtype=float) - 1.0) / max(model_steps - 1, 1) * duration
+
+
 def rates_in_seconds(velocity: np.ndarray, acceleration: np.ndarray, model_steps: int,
                      duration: float) -> tuple[np.ndarray, np.ndarray]:
     """Velocities and accelerations per second from those per step (eq. R1).

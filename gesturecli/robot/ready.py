@@ -230,13 +230,13 @@ def reproduce_for_robot(model, options: ReadyOptions | None = None, steps: int |
         played = max(duration, ts.shortest_duration(vel, acc, model.steps, v_lim, a_lim))
     before = ts.joint_rates(model.joint_names, *ts.rates_in_seconds(vel, acc, model.steps, duration), v_lim, a_lim)
     velocities, accelerations = ts.rates_in_seconds(vel, acc, model.steps, played)
-    time = base.time if played == model.mean_duration else (base.steps - 1.0) / max(model.steps - 1, 1) * played
+    time = ts.play_time(base.steps, model.steps, played)  # model.reproduce's time, bit for bit, at its duration
     traj = replace(base, time=time, velocities=velocities, accelerations=accelerations)
     if cond is not None:
         a = model.latent.projection
         traj = replace(traj, angles=angles, angle_covariances=cov, latent_mean=model.latent.project(angles),
                        latent_covariances=np.einsum("li,nij,mj->nlm", a, cov, a))
-    reports = tuple(ConstraintReport(c.label, src, (c.step - 1.0) / max(model.steps - 1, 1) * played,
+    reports = tuple(ConstraintReport(c.label, src, float(ts.play_time(c.step, model.steps, played)),
                                      cond.residuals[i], c.tolerance) for i, (c, src) in enumerate(pairs)
                     if c.order == 0)
     offset = rejoin = None
