@@ -220,9 +220,8 @@ def _ready_options(robot: Optional[Path], joint_map: Optional[Path], **given):
     return ready.ReadyOptions(
         start=given["start"], vias=tuple(given["via"] or ()), goal=given["goal"],
         tolerance=postures.parse_angle(given["tolerance"], "--tolerance"), at_rest=given["at_rest"],
-        rejoin=given["rejoin"],
-        duration=given["duration"], speed=given["speed"], retime=given["retime"], robot=robot,
-        joint_map=joint_map, profile=given["limits"], max_acceleration=given["max_acceleration"])
+        rejoin=given["rejoin"], duration=given["duration"], speed=given["speed"], retime=given["retime"],
+        robot=robot, joint_map=joint_map, profile=given["limits"], max_acceleration=given["max_acceleration"])
 
 
 def _posture_files(start: Optional[str], via: Optional[list[str]], goal: Optional[str]) -> list[Path]:
