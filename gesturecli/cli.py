@@ -1044,6 +1044,7 @@ def skeleton_command(
         "Examples: gesturecli sample-data sample_data --seed 0\n\n"
         "gesturecli sample-data /tmp/two --gestures cancel-score,time-in\n\n"
         "gesturecli sample-data out/heldback --held-back\n\n"
+        "gesturecli sample-data /tmp/styles --styles\n\n"
         "Gestures, formats and the simulation: docs/sample-data.md."
     ),
 )
@@ -1055,6 +1056,9 @@ def sample_data_command(
     held_back: Annotated[bool, typer.Option(
         "--held-back", help="Write the held-back demonstration of each gesture (slot 7) instead of the "
         "six training ones.")] = False,
+    styles: Annotated[bool, typer.Option(
+        "--styles", help="Each demonstration in a style of its own: tempo 0.6x-1.6x, amplitude "
+        "0.7x-1.3x, pauses, larger posture offsets (docs/sample-data.md#styles).")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Simulate ten basketball officials' signals, recorded by motion sensors and kinesthetically."""
@@ -1066,7 +1070,8 @@ def sample_data_command(
     from gesturecli import display
 
     with display.progress(quiet, n_slots * (len(wanted) if wanted else 10)) as bar:
-        entries = generate(out_dir, seed=seed, gestures=wanted, held_back=held_back, progress=bar.step)
+        entries = generate(out_dir, seed=seed, gestures=wanted, held_back=held_back, progress=bar.step,
+                           styles=styles)
     n_gestures = len({e["gesture"] for e in entries})
     _info(f"wrote {len(entries)} demonstrations of {n_gestures} gesture(s) to {out_dir} "
           f"(seed {seed}); see {out_dir / 'README.md'}", quiet)

@@ -38,10 +38,25 @@ DEFAULT_SAMPLES = 5
 #: deviations of timing (share of the duration), amplitude (relative) and offset (share of the
 #: motion's extent); see ``model.RepetitionSpread`` and ``model.recognition_threshold``.
 DEFAULT_RECOGNITION_SPREAD = (0.15, 0.4, 0.3)
+#: Recognition: offset off the latent space of the repetitions a one-demonstration model with a
+#: probabilistic PCA predicts, in residual standard deviations (``recognition.RepetitionSpread``).
+DEFAULT_RECOGNITION_RESIDUAL_SPREAD = 5.0
 #: Recognition: share of the model's predicted repetitions the threshold may refuse.
 DEFAULT_RECOGNITION_QUANTILE = 0.05
 #: Recognition: number of predicted repetitions drawn to calibrate the threshold.
 DEFAULT_RECOGNITION_SAMPLES = 200
+#: Time alignment of a new demonstration to the model (docs/method.md#time-alignment): ``"dtw"``
+#: (dynamic time warping to the model's reproduction) or ``"none"`` (linear resampling only; the
+#: default: DTW did not improve recognition on LASA or the styled sample data, evaluation.md).
+ALIGNMENTS = ("dtw", "none")
+DEFAULT_ALIGNMENT = "none"
+#: Alignment of models written before it was stored: linear resampling only.
+LEGACY_ALIGNMENT = "none"
+#: Sakoe-Chiba band of the time alignment, as a share of the duration.
+DEFAULT_ALIGNMENT_BAND = 0.25
+#: Whether the latent space is a probabilistic PCA whose residual variance enters L
+#: (docs/method.md#2-2-latent-space-pca); models written before hold none.
+DEFAULT_RESIDUAL = True
 
 
 @dataclass(frozen=True)
@@ -71,6 +86,10 @@ class FitSettings:
         Share of the variance used when ``reg_covar`` is None.
     n_init : int
         k-means starts per K; the best by log-likelihood is kept.
+    alignment : {"dtw", "none"}
+        Time alignment of demonstrations 2.. to the first (fit) and of new ones to the model.
+    residual : bool
+        Keep the PCA's residual variance, so that L counts postures off the latent space.
     """
 
     steps: int = DEFAULT_STEPS
@@ -84,3 +103,5 @@ class FitSettings:
     max_iter: int = DEFAULT_MAX_ITER
     reg_fraction: float = DEFAULT_REG_FRACTION
     n_init: int = DEFAULT_N_INIT
+    alignment: str = DEFAULT_ALIGNMENT
+    residual: bool = DEFAULT_RESIDUAL

@@ -23,18 +23,20 @@ from gesturecli.errors import DataError, NotRecognisedError, NumericalError
 from gesturecli.gmm import (
     GMM,
     EMResult,
-    average_log_likelihood,
     em,
     reg_diagonal,
     weighted_moments,
 )
 from gesturecli.gmr import gmr
+from gesturecli.latent import updated_residual_variance
 from gesturecli.model import (
     GestureModel,
     HistoryEntry,
-    demonstration_data,
     model_time,
     now_iso,
+    posture_log_likelihood,
+    prepare_demonstration,
+    to_latent_data,
     unrecorded_joints,
 )
 from gesturecli.recognition import is_recognised, recognition_threshold
@@ -437,6 +439,7 @@ def update_model(
     force: bool = False,
     min_log_likelihood: float | None = None,
     sample_covariance: str = "paper",
+    alignment: str | None = None,
 ) -> tuple[GestureModel, UpdateReport]:
     """Refine a model with one new demonstration (paper 2.5), without past data.
 
@@ -462,6 +465,10 @@ def update_model(
     sample_covariance : {"paper", "exact"}
         GMR covariance the generative method samples from (see
         :func:`sample_gmr_trajectories`).
+    alignment : {"dtw", "none"}, optional
+        Time alignment of the demonstration to the model
+        (:func:`gesturecli.model.prepare_demonstration`); default the model's. Recorded in the
+        history.
 
     Returns
     -------
@@ -478,8 +485,9 @@ def update_model(
     """
     if method not in METHODS:
         raise DataError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
-    x_new = demonstration_data(model, demo)
-    before = average_log_likelihood(model.gmm, x_new)  # demonstration_log_likelihood, without a second resampling
+    prepared = prepare_demonstration(model, demo, alignment)
+    x_new = to_latent_data(model.latent, prepared, model.steps)
+    before = posture_log_likelihood(model, x_new, prepared.angles)  # demonstration_log_likelihood, prepared once
     threshold = recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood
     if not is_recognised(before, threshold) and not force:
         raise NotRecognisedError(
@@ -498,8 +506,9 @@ def update_model(
             n_samples=n_samples, steps=model.steps, seed=seed, sample_covariance=sample_covariance,
             **settings)
         res = gen.em
-    after = average_log_likelihood(res.gmm, x_new)
-    new_model = _with_update(model, demo, res.gmm, method, recursive_alpha, before, after)
+    new_model = _with_update(model, demo, (x_new, prepared.angles), res.gmm, method, recursive_alpha, before,
+                             model.alignment if alignment is None else alignment)
+    after = new_model.reference_log_likelihoods[-1]
     report = UpdateReport(
         method=method, log_likelihood_before=before, log_likelihood_after=after,
         threshold=threshold, forced=force and not is_recognised(before, threshold),
@@ -511,11 +520,19 @@ def update_model(
     return new_model, report
 
 
-def _with_update(model: GestureModel, demo: Demonstration, gmm: GMM, method: str, alpha: float,
-                 before: float, after: float) -> GestureModel:
-    """The model after an update: its GMM, counts, alpha, mean duration, references and history."""
+def _with_update(model: GestureModel, demo: Demonstration, learned: tuple[np.ndarray, np.ndarray], gmm: GMM,
+                 method: str, alpha: float, before: float, alignment: str) -> GestureModel:
+    """The model after an update: GMM, residual variance, counts, alpha, mean duration, references, history.
+
+    ``learned`` is the prepared demonstration's datapoints (T, D) and postures (T, n_joints); its L under the new model
+    (:func:`gesturecli.model.posture_log_likelihood`) is the last reference and the history's
+    ``log_likelihood``.
+    """
     n_new = model.steps  # a demonstration is T datapoints (demonstration_data)
     n_demos = model.n_demonstrations + 1
+    x_new, postures = learned
+    latent = replace(model.latent, residual_variance=updated_residual_variance(model.latent, model.n_points, postures))
+    after = posture_log_likelihood(replace(model, gmm=gmm, latent=latent), x_new, postures)
     entry = HistoryEntry(
         timestamp=now_iso(),
         method=method,
@@ -526,10 +543,12 @@ def _with_update(model: GestureModel, demo: Demonstration, gmm: GMM, method: str
         n_demonstrations=n_demos,
         log_likelihood=after,
         log_likelihood_before=before,
+        alignment=alignment,
     )
     return replace(
         model,
         gmm=gmm,
+        latent=latent,
         n_points=model.n_points + n_new,
         n_demonstrations=n_demos,
         alpha=alpha,

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gesturecli.defaults import DEFAULT_VARIANCE  # noqa: F401 - re-exported
+from gesturecli.defaults import DEFAULT_REG_FRACTION, DEFAULT_VARIANCE  # noqa: F401 - re-exported
 from gesturecli.errors import DataError
 
 
@@ -35,12 +35,28 @@ class LatentSpace:
         All eigenvalues of the posture covariance, decreasing.
     variance_threshold : float
         Threshold used to choose ``n_latent`` (NaN when fixed by the user).
+    residual_variance : float
+        sigma^2 of the probabilistic PCA (:func:`residual_log_density`): the variance per
+        dimension of the postures off the latent space, NaN for a plain PCA (no residual term;
+        models written before it).
     """
 
     mean: np.ndarray
     projection: np.ndarray
     eigenvalues: np.ndarray
     variance_threshold: float = DEFAULT_VARIANCE
+    residual_variance: float = float("nan")
+
+    def __post_init__(self) -> None:
+        v = self.residual_variance
+        if not (np.isnan(v) or 0.0 < v < np.inf):
+            raise DataError(f"the latent space's residual variance is {v!r}: it must be positive and finite "
+                            "(or NaN: a plain PCA)")
+
+    @property
+    def n_residual(self) -> int:
+        """Dimensions off the latent space the residual term counts, ``n_joints - n_latent`` (0 without one)."""
+        return self.n_joints - self.n_latent if np.isfinite(self.residual_variance) else 0
 
     @property
     def n_latent(self) -> int:
@@ -101,6 +117,65 @@ class LatentSpace:
         return np.einsum("li,nlm,mj->nij", a, np.asarray(covariances, dtype=float), a)
 
 
+def residual_log_density(latent: LatentSpace, postures: np.ndarray) -> np.ndarray:
+    """The residual term of the probabilistic PCA (Tipping and Bishop, 1999), one value per posture.
+
+    ``log N(r; 0, sigma^2 I)`` over the ``n_joints - n_latent`` directions off the latent space,
+    with ``r = (I - A^T A)(theta_s - m)``:
+    ``-(d - q) / 2 log(2 pi sigma^2) - |r|^2 / (2 sigma^2)``. Added to the GMM's log-density of
+    the latent datapoint, it makes L (eq. 3) the log-density of the whole posture, so that a
+    posture off the latent space costs what its distance says (:func:`gesturecli.model.
+    demonstration_log_likelihood`). Zeros for a plain PCA or a latent space that keeps every
+    dimension.
+
+    Parameters
+    ----------
+    latent : LatentSpace
+    postures : ndarray, shape (N, n_joints)
+
+    Returns
+    -------
+    ndarray, shape (N,)
+    """
+    x = np.asarray(postures, dtype=float)
+    k = latent.n_residual
+    if k == 0:
+        return np.zeros(len(x))
+    s2 = latent.residual_variance
+    return -0.5 * k * np.log(2.0 * np.pi * s2) - residual_energy(latent, x) / (2.0 * s2)
+
+
+def residual_energy(latent: LatentSpace, postures: np.ndarray) -> np.ndarray:
+    """``|r|^2 = |theta_s - m|^2 - |A (theta_s - m)|^2``, the squared distance off the latent space, shape (N,)."""
+    centred = np.asarray(postures, dtype=float) - latent.mean
+    return np.clip(np.sum(centred**2, axis=1) - np.sum((centred @ latent.projection.T) ** 2, axis=1), 0.0, None)
+
+
+def expected_residual_log_density(latent: LatentSpace) -> float:
+    """Mean of :func:`residual_log_density` over postures whose residual is ``N(0, sigma^2 I)``.
+
+    ``E|r|^2 = (d - q) sigma^2``, so the mean is ``-(d - q) / 2 (log(2 pi sigma^2) + 1)``: what the
+    recognition threshold's predicted repetitions add to their L.
+    """
+    k = latent.n_residual
+    return 0.0 if k == 0 else -0.5 * k * (np.log(2.0 * np.pi * latent.residual_variance) + 1.0)
+
+
+def updated_residual_variance(latent: LatentSpace, n_points: int, postures: np.ndarray) -> float:
+    """sigma^2 after ``postures`` more datapoints: the running mean of ``|r|^2 / (d - q)``.
+
+    ``sigma^2' = (N sigma^2 + sum_j |r_j|^2 / (d - q)) / (N + tilde N)``, the maximum-likelihood
+    residual variance of all N + tilde N postures in the fixed latent space, from N and sigma^2
+    alone (no earlier demonstration). Unchanged (NaN) for a plain PCA; kept for a full space.
+    """
+    k = latent.n_residual
+    if k == 0:
+        return latent.residual_variance
+    x = np.asarray(postures, dtype=float)
+    total = n_points * latent.residual_variance + float(np.sum(residual_energy(latent, x))) / k
+    return total / (n_points + len(x))
+
+
 def choose_dimension(eigenvalues: np.ndarray, variance: float) -> int:
     """Fewest components whose normalised eigenvalues sum above ``variance``.
 
@@ -123,7 +198,8 @@ def choose_dimension(eigenvalues: np.ndarray, variance: float) -> int:
 
 
 def fit_latent_space(
-    postures: np.ndarray, variance: float = DEFAULT_VARIANCE, n_latent: int | None = None
+    postures: np.ndarray, variance: float = DEFAULT_VARIANCE, n_latent: int | None = None,
+    residual: bool = False,
 ) -> LatentSpace:
     """PCA of centred postures (paper 2.2).
 
@@ -135,6 +211,8 @@ def fit_latent_space(
         Share of variance to cover when ``n_latent`` is None.
     n_latent : int, optional
         Fixed latent dimension (``--latent-dims``).
+    residual : bool
+        Keep the residual variance of a probabilistic PCA (:func:`residual_floor`), else NaN.
 
     Returns
     -------
@@ -176,4 +254,21 @@ def fit_latent_space(
     flip = np.sign(vecs[np.argmax(np.abs(vecs), axis=0), np.arange(n_latent)])
     vecs = vecs * flip
     return LatentSpace(mean=mean, projection=vecs.T.copy(), eigenvalues=eigvals,
-                       variance_threshold=threshold)
+                       variance_threshold=threshold,
+                       residual_variance=residual_floor(eigvals, n_latent) if residual else float("nan"))
+
+
+def residual_floor(eigenvalues: np.ndarray, n_latent: int) -> float:
+    """sigma^2 of a probabilistic PCA: the mean discarded eigenvalue, at least a floor.
+
+    Tipping and Bishop's maximum-likelihood ``sigma^2 = sum_{i>q} lambda_i / (d - q)``, but no
+    less than ``DEFAULT_REG_FRACTION`` (the regulariser's share, 0.003) of the mean eigenvalue
+    ``sum_i lambda_i / d``: a first demonstration that hardly leaves its latent space (or joints
+    that do not move) would otherwise make any later posture off it infinitely unlikely. The
+    floor is the scale-aware regulariser's (docs/method.md#regulariser), in the data's units.
+    """
+    lam = np.asarray(eigenvalues, dtype=float)
+    d = lam.size
+    floor = DEFAULT_REG_FRACTION * float(np.sum(lam)) / d
+    discarded = float(np.mean(lam[n_latent:])) if n_latent < d else 0.0
+    return max(discarded, floor)

@@ -23,12 +23,16 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from gesturecli import __version__
+from gesturecli.alignment import align_postures
 from gesturecli.defaults import (  # noqa: F401 - DEFAULT_KMAX, DEFAULT_STEPS re-exported
+    ALIGNMENTS,
+    DEFAULT_ALIGNMENT_BAND,
     DEFAULT_KMAX,
     DEFAULT_MAX_ITER,
     DEFAULT_REG_COVAR,
     DEFAULT_STEPS,
     DEFAULT_TOL,
+    LEGACY_ALIGNMENT,
     LEGACY_N_INIT,
     FitSettings,
 )
@@ -52,7 +56,7 @@ from gesturecli.gmm import (
     select_by_bic,
 )
 from gesturecli.gmr import gmr, gmr_mean_derivative
-from gesturecli.latent import LatentSpace, fit_latent_space
+from gesturecli.latent import LatentSpace, fit_latent_space, residual_log_density
 
 
 @dataclass(frozen=True)
@@ -83,6 +87,9 @@ class HistoryEntry:
         For an update, L (eq. 3) of the new demonstration under the model
         before it: what the recognition check accepted (None for a batch fit
         and in files written before it was recorded).
+    alignment : str
+        The time alignment the operation used (``"dtw"``, ``"none"``; empty in files written
+        before it was recorded).
     """
 
     timestamp: str
@@ -95,6 +102,7 @@ class HistoryEntry:
     log_likelihood: float
     version: str = __version__
     log_likelihood_before: float | None = None
+    alignment: str = ""
 
 
 @dataclass(frozen=True)
@@ -157,6 +165,9 @@ class GestureModel:
     seed : int
     n_init : int
         k-means starts of the fit.
+    alignment : {"dtw", "none"}
+        Time alignment of a new demonstration to the model before it is scored or learned
+        (:func:`prepare_demonstration`); ``"none"`` in files written before it was stored.
     """
 
     joint_names: tuple[str, ...]
@@ -177,9 +188,11 @@ class GestureModel:
     seed: int = 0
     reg_fraction: float = float("nan")
     n_init: int = LEGACY_N_INIT
+    alignment: str = LEGACY_ALIGNMENT
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "reg_covar", reg_diagonal(self.reg_covar, self.gmm.n_dims))
+        check_alignment(self.alignment)
 
     @property
     def n_components(self) -> int:
@@ -195,6 +208,13 @@ class GestureModel:
     def time_steps(self) -> np.ndarray:
         """The model's time variable at its T steps: ``1, 2, ..., T``."""
         return model_time(self.steps)
+
+
+def check_alignment(alignment: str) -> str:
+    """``alignment`` if it is one of :data:`gesturecli.defaults.ALIGNMENTS`, else a DataError naming ``--align``."""
+    if alignment not in ALIGNMENTS:
+        raise DataError(f"the time alignment (--align) must be one of {', '.join(ALIGNMENTS)}, got {alignment!r}")
+    return alignment
 
 
 def model_time(steps: int) -> np.ndarray:
@@ -342,10 +362,29 @@ def fit_model(
     chosen = model_joints(demos, joints)
     demos = [select_joints(d, chosen) for d in demos]
     names = check_same_joints(demos)
-    resampled = [resample(d, s.steps) for d in demos]
+    resampled = aligned_to_first([resample(d, s.steps) for d in demos], check_alignment(s.alignment))
     postures = np.vstack([_complete_postures(d) for d in resampled])
-    latent = fit_latent_space(postures, variance=s.variance, n_latent=s.n_latent)
+    latent = fit_latent_space(postures, variance=s.variance, n_latent=s.n_latent, residual=s.residual)
     return _fit_gmm_in_latent(demos, resampled, names, latent, s, gesture)
+
+
+def aligned_to_first(resampled: list[Demonstration], alignment: str) -> list[Demonstration]:
+    """A batch fit's demonstrations, each after the first aligned in time to it (``alignment="dtw"``).
+
+    :func:`gesturecli.alignment.align_postures` of each resampled demonstration to the first, on
+    the joints both recorded (a partial demonstration is checked, and refused, afterwards).
+    """
+    if alignment == "none" or len(resampled) < 2:
+        return resampled
+    first = resampled[0]
+    out = [first]
+    for d in resampled[1:]:
+        both = d.recorded & first.recorded
+        warped = align_postures(d.angles[:, both], first.angles[:, both], DEFAULT_ALIGNMENT_BAND)
+        angles = d.angles.copy()
+        angles[:, both] = warped
+        out.append(d.with_angles(angles))
+    return out
 
 
 def fit_model_in_latent(
@@ -445,6 +484,7 @@ def _fit_gmm_in_latent(
         n_points=n_points,
         n_demonstrations=len(demos),
         log_likelihood=float(np.mean(log_density(gmm, data))),
+        alignment=s.alignment,
     )
     return GestureModel(
         joint_names=names,
@@ -465,6 +505,7 @@ def _fit_gmm_in_latent(
         seed=s.seed,
         reg_fraction=fraction,
         n_init=s.n_init,
+        alignment=check_alignment(s.alignment),
     )
 
 
@@ -615,20 +656,62 @@ def complete_demonstration(model: GestureModel, demo: Demonstration) -> Demonstr
     return res.with_angles(angles)
 
 
+def prepare_demonstration(model: GestureModel, demo: Demonstration, alignment: str | None = None) -> Demonstration:
+    """A demonstration as the model sees it: resampled to T, completed, aligned in time.
+
+    :func:`complete_demonstration`, then, with ``alignment="dtw"`` (default the model's own),
+    :func:`gesturecli.alignment.align_postures` to the model's reproduction at its T steps
+    (eq. 4 to 6), within a band of :data:`gesturecli.defaults.DEFAULT_ALIGNMENT_BAND` of the
+    duration: step j of the result is the demonstration where it best matches step j of the
+    model (docs/method.md#time-alignment).
+
+    Returns
+    -------
+    Demonstration
+        ``model.steps`` samples, the model's joints, every joint finite.
+    """
+    done = complete_demonstration(model, demo)
+    if check_alignment(model.alignment if alignment is None else alignment) == "none":
+        return done
+    played = reproduce(model).angles
+    return done.with_angles(align_postures(done.angles, played, DEFAULT_ALIGNMENT_BAND))
+
+
 def demonstration_data(model: GestureModel, demo: Demonstration) -> np.ndarray:
     """A demonstration as the model's datapoints (time, latent posture).
 
-    The demonstration is resampled to T, completed (see
-    :func:`complete_demonstration`) and projected with the model's fixed
-    latent space.
+    The demonstration is prepared (:func:`prepare_demonstration`: resampled to T, completed,
+    aligned in time) and projected with the model's fixed latent space.
 
     Returns
     -------
     ndarray, shape (T, D)
     """
-    return to_latent_data(model.latent, complete_demonstration(model, demo), model.steps)
+    return to_latent_data(model.latent, prepare_demonstration(model, demo), model.steps)
 
 
-def demonstration_log_likelihood(model: GestureModel, demo: Demonstration) -> float:
-    """Average log-likelihood (eq. 3) of a demonstration under the model."""
-    return average_log_likelihood(model.gmm, demonstration_data(model, demo))
+def posture_log_likelihood(model: GestureModel, data: np.ndarray, postures: np.ndarray) -> float:
+    """L (eq. 3) of datapoints with the postures they came from: the GMM's and the residual's.
+
+    ``L = 1/T sum_j [log p(xi_j) + log N(r_j; 0, sigma^2 I)]``: the GMM's average log-density of
+    the latent datapoints (eq. 3) plus the probabilistic PCA's residual term
+    (:func:`gesturecli.latent.residual_log_density`, zero for a plain PCA, as in models
+    written before it).
+
+    Parameters
+    ----------
+    model : GestureModel
+    data : ndarray, shape (T, D)
+        :func:`to_latent_data` of ``postures``.
+    postures : ndarray, shape (T, n_joints)
+    """
+    return average_log_likelihood(model.gmm, data) + float(np.mean(residual_log_density(model.latent, postures)))
+
+
+def demonstration_log_likelihood(model: GestureModel, demo: Demonstration, alignment: str | None = None) -> float:
+    """Average log-likelihood (eq. 3) of a demonstration under the model (:func:`posture_log_likelihood`).
+
+    ``alignment`` overrides the model's time alignment (:func:`prepare_demonstration`).
+    """
+    prepared = prepare_demonstration(model, demo, alignment)
+    return posture_log_likelihood(model, to_latent_data(model.latent, prepared, model.steps), prepared.angles)

@@ -19,6 +19,7 @@ import numpy as np
 
 from gesturecli.defaults import (  # noqa: F401 - re-exported: the defaults' home is gesturecli.defaults
     DEFAULT_RECOGNITION_QUANTILE,
+    DEFAULT_RECOGNITION_RESIDUAL_SPREAD,
     DEFAULT_RECOGNITION_SAMPLES,
     DEFAULT_RECOGNITION_SPREAD,
 )
@@ -26,6 +27,7 @@ from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError
 from gesturecli.gmm import LONG_ROWS, log_density
 from gesturecli.gmr import gmr
+from gesturecli.latent import expected_residual_log_density
 from gesturecli.model import GestureModel, demonstration_log_likelihood, model_time
 
 
@@ -80,11 +82,15 @@ class RepetitionSpread:
     offset : float
         Shift of every posture, as a share of the reproduction's standard
         deviation over time in each latent dimension.
+    residual : float
+        Shift of every posture off the latent space, in residual standard deviations sigma
+        (:func:`predicted_residual_terms`; a probabilistic PCA only).
     """
 
     timing: float = DEFAULT_RECOGNITION_SPREAD[0]
     amplitude: float = DEFAULT_RECOGNITION_SPREAD[1]
     offset: float = DEFAULT_RECOGNITION_SPREAD[2]
+    residual: float = DEFAULT_RECOGNITION_RESIDUAL_SPREAD
 
     def for_model(self, n_demonstrations: int) -> RepetitionSpread:
         """The variation a model of n demonstrations has not seen yet: each spread over sqrt(n).
@@ -95,7 +101,7 @@ class RepetitionSpread:
         standard error of a mean.
         """
         f = 1.0 / np.sqrt(max(int(n_demonstrations), 1))
-        return RepetitionSpread(self.timing * f, self.amplitude * f, self.offset * f)
+        return RepetitionSpread(self.timing * f, self.amplitude * f, self.offset * f, self.residual * f)
 
 
 #: Points per step of the time grid on which the calibration evaluates GMR (eq. 4, 5); its mean
@@ -120,7 +126,8 @@ def predicted_repetition_log_likelihoods(
     ``c_id ~ N(0, (spread.offset s^_d)^2)`` in each latent dimension d (``s^_d``
     the reproduction's standard deviation over time). Each is scored at
     step t. ``e = R z`` with z standard normal and ``R = V diag(sqrt(w))`` from
-    the eigen-decomposition of the covariance (:func:`noise_roots`).
+    the eigen-decomposition of the covariance (:func:`noise_roots`). A probabilistic PCA's
+    residual term is added to each (:func:`predicted_residual_terms`).
 
     The mean and R at the warped times come from GMR on a grid
     (:func:`regression_grid`, :func:`regression_at`), which gives the draws of GMR evaluated at every
@@ -155,7 +162,31 @@ def predicted_repetition_log_likelihoods(
         postures += mean
         postures += b[:, block] * (mean - centre) + c[:, block]
         out[block] = log_density(model.gmm, x.T).reshape(len(block), steps).mean(axis=1)
-    return out
+    return out + predicted_residual_terms(model, spread.residual, n_trajectories, rng)
+
+
+def predicted_residual_terms(model: GestureModel, spread: float, n_trajectories: int,
+                             rng: np.random.Generator) -> np.ndarray:
+    """The probabilistic PCA's residual term of each predicted repetition (0 for a plain PCA).
+
+    A repetition's postures leave the latent space by ``c_r + e_r``: noise
+    ``e_r ~ N(0, sigma^2 I)`` at each step and an offset ``c_r ~ N(0, (spread sigma)^2 I)``
+    over the ``k = n_joints - n_latent`` residual dimensions, the same for the whole
+    repetition (a posture the model has not seen, :attr:`RepetitionSpread.residual`). Averaged
+    over the steps, the residual term (:func:`gesturecli.latent.residual_log_density`) is
+    ``-k/2 (log(2 pi sigma^2) + 1) - |c_r|^2 / (2 sigma^2)``
+    (:func:`gesturecli.latent.expected_residual_log_density`, and
+    ``|c_r|^2 / sigma^2 = spread^2 chi^2_k``, drawn after every other draw of the calibration, so
+    a plain PCA's thresholds are unchanged).
+
+    Returns
+    -------
+    ndarray, shape (n_trajectories,)
+    """
+    k = model.latent.n_residual
+    if k == 0:
+        return np.zeros(n_trajectories)
+    return expected_residual_log_density(model.latent) - 0.5 * spread**2 * rng.chisquare(k, size=n_trajectories)
 
 
 def _trajectory_blocks(n_trajectories: int, steps: int) -> list[np.ndarray]:
@@ -434,6 +465,7 @@ def classify(
     demo: Demonstration,
     models: list[tuple[str, GestureModel]],
     min_log_likelihood: float | None = None,
+    alignment: str | None = None,
 ) -> list[Score]:
     """Average log-likelihood (eq. 3) of a demonstration under each model, best first.
 
@@ -447,6 +479,9 @@ def classify(
     min_log_likelihood : float, optional
         Same threshold for every model; default each model's own
         :func:`recognition_threshold`.
+    alignment : {"dtw", "none"}, optional
+        Time alignment of the demonstration to each model; default each model's own
+        (:func:`gesturecli.model.prepare_demonstration`).
 
     Returns
     -------
@@ -457,7 +492,7 @@ def classify(
     errors = []
     for name, model in models:
         try:
-            ll = demonstration_log_likelihood(model, demo)
+            ll = demonstration_log_likelihood(model, demo, alignment)
         except DataError as exc:
             errors.append(f"{name}: {exc}")
             continue

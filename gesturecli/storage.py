@@ -39,15 +39,15 @@ from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by oth
 )
 from gesturecli.gmm import GMM, reg_diagonal
 from gesturecli.latent import LatentSpace
-from gesturecli.model import BICTable, GestureModel, HistoryEntry, Trajectory
+from gesturecli.model import LEGACY_ALIGNMENT, BICTable, GestureModel, HistoryEntry, Trajectory
 from gesturecli.recognition import RECOGNITION_CALIBRATION, recognition_threshold, remember_threshold
 
 DEMO_FORMAT = "gesturecli-demonstration"
 DEMO_FORMAT_VERSION = 1
 MODEL_FORMAT = "gesturecli-model"
 #: 2: per-dimension ``reg_covar`` with ``reg_fraction``, ``n_init``, history ``log_likelihood_before``.
-#: Version 1 files are still read (their scalar ``reg_covar`` applies to every dimension).
-MODEL_FORMAT_VERSION = 2
+#: 3: latent ``residual_variance``, ``alignment`` (model, history); 1 and 2 still read (1: scalar reg_covar).
+MODEL_FORMAT_VERSION = 3
 TRAJECTORY_FORMAT = "gesturecli-trajectory"
 TRAJECTORY_FORMAT_VERSION = 1
 
@@ -389,6 +389,7 @@ def _write_model_attrs(f, model: GestureModel) -> None:
     f.attrs["max_iter"] = model.max_iter
     f.attrs["seed"] = model.seed
     f.attrs["n_init"] = model.n_init
+    f.attrs["alignment"] = model.alignment
 
 
 def _write_latent_gmm(f, model: GestureModel) -> None:
@@ -398,6 +399,7 @@ def _write_latent_gmm(f, model: GestureModel) -> None:
     lat.create_dataset("projection", data=model.latent.projection)
     lat.create_dataset("eigenvalues", data=model.latent.eigenvalues)
     lat.attrs["variance_threshold"] = model.latent.variance_threshold
+    lat.attrs["residual_variance"] = model.latent.residual_variance
     lat.attrs["retained_variance"] = model.latent.retained_variance
     lat.attrs["n_latent"] = model.latent.n_latent
     g = f.create_group("gmm")
@@ -420,7 +422,7 @@ def _write_bic(f, bic: BICTable) -> None:
 
 def _write_history(h, entries: tuple[HistoryEntry, ...], sdt) -> None:
     """The /history group: one column per field, one row per entry."""
-    for name in ("timestamp", "method", "source", "sha256", "version"):
+    for name in ("timestamp", "method", "source", "sha256", "version", "alignment"):
         h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=sdt))
     for name in ("n_points_added", "n_points", "n_demonstrations"):
         h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=np.int64))
@@ -540,6 +542,7 @@ def _read_model_h5(f, p: Path) -> GestureModel:
         seed=int(a.get("seed", DEFAULT_SEED)),
         reg_fraction=float(a.get("reg_fraction", np.nan)),
         n_init=int(a.get("n_init", LEGACY_N_INIT)),
+        alignment=_attr_str(a, "alignment", LEGACY_ALIGNMENT),
     )
     _read_threshold(f, model)
     return model
@@ -552,6 +555,7 @@ def _read_latent_gmm(f, p: Path, need) -> tuple[LatentSpace, GMM]:
         projection=need("latent/projection"),
         eigenvalues=need("latent/eigenvalues"),
         variance_threshold=float(f["latent"].attrs.get("variance_threshold", np.nan)),
+        residual_variance=float(f["latent"].attrs.get("residual_variance", np.nan)),
     )
     try:
         gmm = GMM(
@@ -582,7 +586,8 @@ def _read_bic(f, need) -> BICTable:
 
 def _read_history(h, p: Path) -> tuple[HistoryEntry, ...]:
     """The /history columns as entries; columns of different lengths are a data error."""
-    cols = {n: _str_list(h[n]) for n in ("timestamp", "method", "source", "sha256", "version")}
+    cols = {n: _str_list(h[n]) if n in h else [""] * len(h["timestamp"])  # no alignment before version 3
+            for n in ("timestamp", "method", "source", "sha256", "version", "alignment")}
     ints = {n: [int(v) for v in h[n][()]] for n in ("n_points_added", "n_points", "n_demonstrations")}
     lls = [float(v) for v in h["log_likelihood"][()]]
     lengths = {len(v) for v in (*cols.values(), *ints.values(), lls)}
@@ -597,7 +602,7 @@ def _read_history(h, p: Path) -> tuple[HistoryEntry, ...]:
             sha256=cols["sha256"][i], n_points_added=ints["n_points_added"][i],
             n_points=ints["n_points"][i], n_demonstrations=ints["n_demonstrations"][i],
             log_likelihood=lls[i], version=cols["version"][i],
-            log_likelihood_before=before[i],
+            log_likelihood_before=before[i], alignment=cols["alignment"][i],
         )
         for i in range(len(lls))
     )

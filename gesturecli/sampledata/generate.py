@@ -47,7 +47,7 @@ from gesturecli.sampledata.recording import (
     kinesthetic_recording,
     sensor_recording,
 )
-from gesturecli.sampledata.variation import ENCODER_RESOLUTION, KINESTHETIC_CORRECTION, draw_variation
+from gesturecli.sampledata.variation import ENCODER_RESOLUTION, KINESTHETIC_CORRECTION, draw_style, draw_variation
 
 #: Session clock: 2007-03-09 10:00:00 UTC (HRI 2007), ns since the epoch. Gesture g, slot i
 #: starts ``100 g + 10 i`` seconds later.
@@ -112,7 +112,7 @@ def slot_rng(seed: int, gesture: Gesture, slot: Slot) -> np.random.Generator:
     return np.random.default_rng([seed, gesture.number, slot.index])
 
 
-def write_demonstration(folder: Path, gesture: Gesture, slot: Slot, seed: int) -> dict:
+def write_demonstration(folder: Path, gesture: Gesture, slot: Slot, seed: int, styles: bool = False) -> dict:
     """Simulate and write one demonstration; return its manifest entry.
 
     Parameters
@@ -122,6 +122,10 @@ def write_demonstration(folder: Path, gesture: Gesture, slot: Slot, seed: int) -
     gesture : Gesture
     slot : Slot
     seed : int
+    styles : bool
+        Draw the demonstration's variation as a style of its own
+        (:func:`~gesturecli.sampledata.variation.draw_style`: tempo, amplitude, pauses, offsets)
+        instead of a close repetition (:func:`~gesturecli.sampledata.variation.draw_variation`).
 
     Returns
     -------
@@ -135,8 +139,9 @@ def write_demonstration(folder: Path, gesture: Gesture, slot: Slot, seed: int) -
     target = folder / slot.name
     entry = {"path": f"{folder.name}/{slot.name}", "gesture": gesture.name, "slot": slot.index,
              "modality": slot.modality, "format": slot.fmt, "training": slot.training}
+    draw = draw_style if styles else draw_variation
     if slot.modality == "sensors":
-        variation = draw_variation(rng)
+        variation = draw(rng)
         rec = sensor_recording(gesture, variation, rng)
         quat = rec.quat
         if slot.fmt == "xsens":
@@ -154,7 +159,7 @@ def write_demonstration(folder: Path, gesture: Gesture, slot: Slot, seed: int) -
         entry.update(samples=int(rec.time.size), rate=SENSOR_RATE, sensors=list(SEGMENTS))
         time = rec.time
     else:
-        variation = draw_variation(rng, rest_before=(0.1, 0.2), rest_after=(0.1, 0.2))
+        variation = draw(rng, rest_before=(0.1, 0.2), rest_after=(0.1, 0.2))
         rec = kinesthetic_recording(gesture, variation)
         writers.write_joint_state_bag(target, rec.time, rec.position, rec.joint_names,
                                       start_ns=start_ns, ros=1 if slot.fmt.startswith("ros1") else 2)
@@ -162,6 +167,8 @@ def write_demonstration(folder: Path, gesture: Gesture, slot: Slot, seed: int) -
         time = rec.time
     entry["duration"] = round(float(time[-1] - time[0]), 3)
     entry["motion_duration"] = round(variation.duration, 3)
+    if styles:
+        entry["pause"] = round(variation.pause, 3)
     return entry
 
 
@@ -259,7 +266,7 @@ def _readme_formats(entries: list[dict]) -> list[str]:
 
 
 def generate(out_dir: str | Path, seed: int = 0, gestures: Sequence[str | int] | None = None,
-             held_back: bool = False, progress=None) -> list[dict]:
+             held_back: bool = False, progress=None, styles: bool = False) -> list[dict]:
     """Write the sample data: one folder per gesture, ``manifest.json``, ``README.md``.
 
     Parameters
@@ -276,6 +283,8 @@ def generate(out_dir: str | Path, seed: int = 0, gestures: Sequence[str | int] |
         (to keep it small); ``make demo`` writes them under ``out/``.
     progress : callable, optional
         Called with a short text after each demonstration.
+    styles : bool
+        Each demonstration in a style of its own (:func:`write_demonstration`).
 
     Returns
     -------
@@ -300,10 +309,10 @@ def generate(out_dir: str | Path, seed: int = 0, gestures: Sequence[str | int] |
         for slot in SLOTS:
             if slot.training == held_back:
                 continue
-            entries.append(write_demonstration(folder, g, slot, seed))
+            entries.append(write_demonstration(folder, g, slot, seed, styles))
             if progress is not None:
                 progress(f"{folder.name}/{slot.name}")
-    manifest = {"generator": "gesturecli sample-data", "seed": seed,
+    manifest = {"generator": "gesturecli sample-data", "seed": seed, **({"styles": True} if styles else {}),
                 "xsens_skeleton": XSENS_SKELETON, "demonstrations": entries}
     _write_text(root / "manifest.json", json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     _write_text(root / XSENS_SKELETON, xsens_skeleton_text())

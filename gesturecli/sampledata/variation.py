@@ -70,6 +70,10 @@ class Variation:
         :func:`motion_envelope` so that the rest postures stay exact.
     rest_before, rest_after : float
         Seconds of rest posture recorded before and after the motion.
+    pause : float
+        Seconds the demonstrator holds still in the middle of the motion (0: no pause).
+    pause_at : float
+        Where the pause is, as a share of the motion's normalised time.
     """
 
     duration: float
@@ -78,11 +82,13 @@ class Variation:
     offset: np.ndarray
     rest_before: float
     rest_after: float
+    pause: float = 0.0
+    pause_at: float = 0.5
 
     @property
     def total_duration(self) -> float:
-        """Rest before + motion + rest after, seconds."""
-        return self.rest_before + self.duration + self.rest_after
+        """Rest before + motion (its pause included) + rest after, seconds."""
+        return self.rest_before + self.duration + self.pause + self.rest_after
 
 
 def draw_variation(rng: np.random.Generator, *, rest_before: tuple[float, float] = (0.4, 0.5),
@@ -111,6 +117,41 @@ def draw_variation(rng: np.random.Generator, *, rest_before: tuple[float, float]
     offset = np.deg2rad(1.5) * rng.standard_normal(n)
     return Variation(duration, warp, scale, offset, float(rng.uniform(*rest_before)),
                      float(rng.uniform(*rest_after)))
+
+
+#: Styles (``sample-data --styles``): the ranges :func:`draw_style` draws from. Tempo (a factor on
+#: the speed: the motion lasts the nominal duration over it), overall amplitude, chance and length
+#: (s) of a pause, and the standard deviation of the posture offsets (degrees).
+STYLE_TEMPO = (0.6, 1.6)
+STYLE_AMPLITUDE = (0.7, 1.3)
+STYLE_PAUSE = (0.5, (0.2, 0.6))
+STYLE_OFFSET_DEG = 5.0
+
+
+def draw_style(rng: np.random.Generator, *, rest_before: tuple[float, float] = (0.4, 0.5),
+               rest_after: tuple[float, float] = (0.1, 0.2)) -> Variation:
+    """Draw a demonstration in a style of its own: the variation of different people or moods.
+
+    Wider than :func:`draw_variation`: tempo uniform in :data:`STYLE_TEMPO` (0.6x to 1.6x, the
+    motion lasting its nominal 1.8 to 2.6 s over it), time warp ``w1`` in [-0.3, 0.3] and ``w2``
+    in [-0.15, 0.15], an overall amplitude in :data:`STYLE_AMPLITUDE` (0.7 to 1.3) times a
+    per-joint factor in [0.97, 1.03], posture offsets with a standard deviation of
+    :data:`STYLE_OFFSET_DEG` (5 degrees), and with probability one half a pause of 0.2 to 0.6 s
+    at 30 to 70 % of the motion (:data:`STYLE_PAUSE`).
+
+    Returns
+    -------
+    Variation
+    """
+    n = len(ROBOT_JOINTS)
+    duration = float(rng.uniform(1.8, 2.6)) / float(rng.uniform(*STYLE_TEMPO))
+    warp = (float(rng.uniform(-0.3, 0.3)), float(rng.uniform(-0.15, 0.15)))
+    scale = rng.uniform(*STYLE_AMPLITUDE) * rng.uniform(0.97, 1.03, size=n)
+    offset = np.deg2rad(STYLE_OFFSET_DEG) * rng.standard_normal(n)
+    chance, lengths = STYLE_PAUSE
+    pause = float(rng.uniform(*lengths)) if rng.uniform() < chance else 0.0
+    return Variation(duration, warp, scale, offset, float(rng.uniform(*rest_before)),
+                     float(rng.uniform(*rest_after)), pause=pause, pause_at=float(rng.uniform(0.3, 0.7)))
 
 
 def time_warp(u: np.ndarray, w1: float, w2: float) -> np.ndarray:
@@ -142,6 +183,8 @@ def motion_envelope(s: np.ndarray) -> np.ndarray:
 def phase_of(time: np.ndarray, variation: Variation) -> np.ndarray:
     """The gesture phase (warped normalised time) at recording times, 0 and 1 during the rests.
 
+    Constant during the variation's pause (``pause`` seconds from ``pause_at`` of the motion).
+
     Parameters
     ----------
     time : ndarray, shape (T,)
@@ -152,7 +195,11 @@ def phase_of(time: np.ndarray, variation: Variation) -> np.ndarray:
     -------
     ndarray, shape (T,)
     """
-    u = np.clip((np.asarray(time, dtype=float) - variation.rest_before) / variation.duration, 0.0, 1.0)
+    tau = np.asarray(time, dtype=float) - variation.rest_before
+    if variation.pause > 0:
+        hold = variation.pause_at * variation.duration
+        tau = np.where(tau < hold, tau, np.maximum(tau - variation.pause, hold))
+    u = np.clip(tau / variation.duration, 0.0, 1.0)
     return time_warp(u, *variation.warp)
 
 
