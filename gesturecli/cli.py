@@ -121,6 +121,15 @@ class Method(str, Enum):
     generative = "generative"
 
 
+class Alignment(str, Enum):
+    none = "none"
+    dtw = "dtw"
+
+
+_ALIGN_HELP = ("Time alignment of a demonstration to the model: 'dtw' (dynamic time warping to its "
+               "reproduction) or 'none' (linear resampling only)")
+
+
 # ----------------------------------------------------------------------------- fit
 
 
@@ -156,6 +165,11 @@ def fit(
     gesture: Annotated[Optional[str], typer.Option(help="Gesture label (default: the demonstration's).")] = None,
     joints: Annotated[Optional[str], typer.Option(
         metavar="A,B,...", help="Joints to learn (default: those every demonstration recorded).")] = None,
+    align: Annotated[Alignment, typer.Option(help=_ALIGN_HELP + "; the model keeps it for its updates and "
+                                             "classifications.")] = Alignment(D.DEFAULT_ALIGNMENT),
+    residual: Annotated[bool, typer.Option(
+        "--residual/--no-residual", help="Keep the PCA's residual variance (probabilistic PCA), so that L "
+        "counts postures off the latent space.")] = D.DEFAULT_RESIDUAL,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Fit a gesture model (PCA latent space + GMM, K by BIC) on demonstrations."""
@@ -167,7 +181,7 @@ def fit(
     loaded = [storage.read_demonstration(p) for p in demos]
     settings = D.FitSettings(
         steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components, kmax=kmax,
-        seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter,
+        seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, alignment=align.value, residual=residual,
         **_given(reg_fraction=reg_fraction, n_init=n_init))
     model = gm.fit_model(loaded, settings, gesture=gesture,
                          joints=joints.split(",") if joints is not None else None)
@@ -306,6 +320,8 @@ def update(
     force: Annotated[bool, typer.Option(help="Update even if the model does not recognise the demonstration.")] = False,
     min_loglik: Annotated[Optional[float], typer.Option(
         "--min-loglik", help="Recognition threshold (default: derived from the model's training data).")] = None,
+    align: Annotated[Optional[Alignment], typer.Option(
+        help=_ALIGN_HELP + " (default: the model's; recorded in its history).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Refine a model with one new demonstration, without any past one (paper 2.5)."""
@@ -319,6 +335,7 @@ def update(
         new_model, report = incremental.update_model(
             model, demo, method.value, alpha=alpha, n_samples=samples, seed=seed, force=force,
             min_log_likelihood=min_loglik, sample_covariance=sample_covariance.value,
+            alignment=align.value if align is not None else None,
         )
         storage.write_model(new_model, target)
     extra = ""
@@ -360,6 +377,7 @@ def classify(
     min_loglik: Annotated[Optional[float], typer.Option(
         "--min-loglik", help="Threshold for every model (default: each model's own).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+    align: Annotated[Optional[Alignment], typer.Option(help=_ALIGN_HELP + " (default: each model's).")] = None,
 ) -> None:
     """Score a demonstration under each model (average log-likelihood, eq. 3), best first."""
     from gesturecli import display, recognition, storage
@@ -367,7 +385,8 @@ def classify(
     demo = storage.read_demonstration(demo_path, fingerprint=False)
     paths = storage.find_models(models)
     loaded = [(str(p), storage.read_model(p)) for p in paths]
-    scores = recognition.classify(demo, loaded, min_log_likelihood=min_loglik)
+    scores = recognition.classify(demo, loaded, min_log_likelihood=min_loglik,
+                                  alignment=align.value if align is not None else None)
     gestures = {name: m.gesture for name, m in loaded}
     if as_json:
         _emit(display.to_json(display.scores_summary(str(demo_path), scores, gestures)))

@@ -488,6 +488,8 @@ def model_summary(model: GestureModel, path: str = "") -> dict[str, Any]:
         "latent_dims": lat.n_latent,
         "retained_variance": lat.retained_variance,
         "variance_threshold": None if np.isnan(lat.variance_threshold) else lat.variance_threshold,
+        "residual_variance": None if np.isnan(lat.residual_variance) else lat.residual_variance,
+        "alignment": model.alignment,
         "explained_variance_ratio": [float(v / total) for v in lat.eigenvalues] if total > 0 else [],
         "n_components": model.n_components,
         "n_points": model.n_points,
@@ -552,9 +554,11 @@ def model_info_blocks(model: GestureModel, path: str) -> list[str | Table]:
     blocks: list[str | Table] = [
         f"{path}  gesture: {model.gesture or '(unnamed)'}",
         f"  joints          {s['n_joints']} (rad): {', '.join(model.joint_names)}",
-        f"  time            T = {model.steps} steps, mean duration {model.mean_duration:.3f} s",
+        f"  time            T = {model.steps} steps, mean duration {model.mean_duration:.3f} s; "
+        f"time alignment {model.alignment}",
         f"  latent space    {s['latent_dims']} dims, {100 * s['retained_variance']:.2f}% "
-        f"of the posture variance ({thr})",
+        f"of the posture variance ({thr})" + ("" if s["residual_variance"] is None else
+                                              f"; residual variance {s['residual_variance']:.4g} (PPCA)"),
         f"  GMM             K = {model.n_components} components over D = {model.gmm.n_dims} "
         "(time + latent)",
         f"  regulariser     diag [{reg}] ({how}); {model.n_init} k-means start(s)",

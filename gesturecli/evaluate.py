@@ -34,18 +34,19 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from gesturecli.defaults import DEFAULT_SAMPLES, FitSettings
+from gesturecli.defaults import DEFAULT_SAMPLES, LEGACY_ALIGNMENT, FitSettings
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, GestureError
 from gesturecli.gmm import average_log_likelihood
 from gesturecli.incremental import update_model
 from gesturecli.model import (
     GestureModel,
-    complete_demonstration,
     demonstration_data,
     demonstration_log_likelihood,
     fit_model,
     fit_model_in_latent,
+    prepare_demonstration,
+    to_latent_data,
     unrecorded_joints,
 )
 from gesturecli.recognition import is_recognised, recognition_threshold
@@ -191,7 +192,8 @@ class ProtocolSettings(FitSettings):
 
 #: The order of :meth:`ProtocolSettings.to_dict` (that of the JSON written before FitSettings).
 _SETTINGS_ORDER = ("steps", "variance", "n_latent", "n_components", "kmax", "n_samples",
-                   "sample_covariance", "seed", "reg_covar", "tol", "max_iter", "reg_fraction", "n_init")
+                   "sample_covariance", "seed", "reg_covar", "tol", "max_iter", "reg_fraction", "n_init",
+                   "alignment", "residual")
 
 
 def update_seed(seed: int, k: int) -> int:
@@ -360,10 +362,10 @@ def _start(demos: list[Demonstration], s: ProtocolSettings, label: str,
     completed = []
     for name, d in zip(sources, demos):
         try:
-            completed.append(complete_demonstration(model1, d))
+            completed.append(prepare_demonstration(model1, d))  # completed, and aligned if model 1 aligns
         except DataError as exc:
             raise _in_context(exc, f"{where}, {name}") from None
-    data = tuple(demonstration_data(model1, d) for d in completed)
+    data = tuple(to_latent_data(model1.latent, d, model1.steps) for d in completed)
     filled = tuple(unrecorded_joints(model1, d) for d in demos)
     return _Start(label, where, sources, model1, seconds, tuple(completed), data, filled)
 
@@ -381,7 +383,7 @@ def _next_model(start: _Start, method: str, prev: GestureModel, k: int,
         new = fit_model_in_latent(
             list(completed[: k + 1]), m1.latent, m1.n_components,
             FitSettings(steps=s.steps, seed=s.seed, reg_covar=m1.reg_covar, tol=s.tol,
-                        max_iter=s.max_iter, n_init=s.n_init), gesture=start.label)
+                        max_iter=s.max_iter, n_init=s.n_init, alignment=s.alignment), gesture=start.label)
         dt = time.perf_counter() - t
         before = average_log_likelihood(prev.gmm, start.data[k])
         threshold = recognition_threshold(prev)
@@ -631,6 +633,8 @@ def run_protocols(
 def _settings_from_dict(data: dict) -> ProtocolSettings:
     """ProtocolSettings from :meth:`ProtocolSettings.to_dict`'s output; DataError on other keys."""
     expected = set(ProtocolSettings.__dataclass_fields__)
+    if isinstance(data, dict):  # results written before issue 26: a plain PCA, no time alignment
+        data = {"alignment": LEGACY_ALIGNMENT, "residual": False, **data}
     if not isinstance(data, dict) or set(data) != expected:
         got = set(data) if isinstance(data, dict) else set()
         raise DataError(f"settings: expected the keys {', '.join(sorted(expected))}"

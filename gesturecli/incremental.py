@@ -487,7 +487,7 @@ def update_model(
         raise DataError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
     prepared = prepare_demonstration(model, demo, alignment)
     x_new = to_latent_data(model.latent, prepared, model.steps)
-    before = posture_log_likelihood(model, x_new, prepared.angles)  # demonstration_log_likelihood, prepared once
+    before = posture_log_likelihood(model.gmm, model.latent, x_new, prepared.angles)  # = demonstration_log_likelihood
     threshold = recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood
     if not is_recognised(before, threshold) and not force:
         raise NotRecognisedError(
@@ -532,7 +532,7 @@ def _with_update(model: GestureModel, demo: Demonstration, learned: tuple[np.nda
     n_demos = model.n_demonstrations + 1
     x_new, postures = learned
     latent = replace(model.latent, residual_variance=updated_residual_variance(model.latent, model.n_points, postures))
-    after = posture_log_likelihood(replace(model, gmm=gmm, latent=latent), x_new, postures)
+    after = posture_log_likelihood(gmm, latent, x_new, postures)
     entry = HistoryEntry(
         timestamp=now_iso(),
         method=method,

@@ -50,7 +50,6 @@ from gesturecli.gmm import (
     GMM,
     average_log_likelihood,
     fit_gmm,
-    log_density,
     reg_diagonal,
     scale_aware_reg_covar,
     select_by_bic,
@@ -472,7 +471,7 @@ def _fit_gmm_in_latent(
     result, table = _fit_gmm(data, reg, s)
     gmm = result.gmm
     refs = tuple(
-        average_log_likelihood(gmm, to_latent_data(latent, d, s.steps)) for d in resampled
+        posture_log_likelihood(gmm, latent, to_latent_data(latent, d, s.steps), d.angles) for d in resampled
     )
     n_points = data.shape[0]
     entry = HistoryEntry(
@@ -483,7 +482,7 @@ def _fit_gmm_in_latent(
         n_points_added=n_points,
         n_points=n_points,
         n_demonstrations=len(demos),
-        log_likelihood=float(np.mean(log_density(gmm, data))),
+        log_likelihood=posture_log_likelihood(gmm, latent, data, np.vstack([d.angles for d in resampled])),
         alignment=s.alignment,
     )
     return GestureModel(
@@ -690,7 +689,7 @@ def demonstration_data(model: GestureModel, demo: Demonstration) -> np.ndarray:
     return to_latent_data(model.latent, prepare_demonstration(model, demo), model.steps)
 
 
-def posture_log_likelihood(model: GestureModel, data: np.ndarray, postures: np.ndarray) -> float:
+def posture_log_likelihood(gmm: GMM, latent: LatentSpace, data: np.ndarray, postures: np.ndarray) -> float:
     """L (eq. 3) of datapoints with the postures they came from: the GMM's and the residual's.
 
     ``L = 1/T sum_j [log p(xi_j) + log N(r_j; 0, sigma^2 I)]``: the GMM's average log-density of
@@ -700,12 +699,13 @@ def posture_log_likelihood(model: GestureModel, data: np.ndarray, postures: np.n
 
     Parameters
     ----------
-    model : GestureModel
-    data : ndarray, shape (T, D)
+    gmm : GMM
+    latent : LatentSpace
+    data : ndarray, shape (N, D)
         :func:`to_latent_data` of ``postures``.
-    postures : ndarray, shape (T, n_joints)
+    postures : ndarray, shape (N, n_joints)
     """
-    return average_log_likelihood(model.gmm, data) + float(np.mean(residual_log_density(model.latent, postures)))
+    return average_log_likelihood(gmm, data) + float(np.mean(residual_log_density(latent, postures)))
 
 
 def demonstration_log_likelihood(model: GestureModel, demo: Demonstration, alignment: str | None = None) -> float:
@@ -714,4 +714,5 @@ def demonstration_log_likelihood(model: GestureModel, demo: Demonstration, align
     ``alignment`` overrides the model's time alignment (:func:`prepare_demonstration`).
     """
     prepared = prepare_demonstration(model, demo, alignment)
-    return posture_log_likelihood(model, to_latent_data(model.latent, prepared, model.steps), prepared.angles)
+    return posture_log_likelihood(model.gmm, model.latent, to_latent_data(model.latent, prepared, model.steps),
+                                  prepared.angles)

@@ -114,24 +114,30 @@ def test_model_one_is_shared_and_fits_its_demonstration_best(result):
     assert rows[0][0] < rows[0][1:].min()
 
 
+def _gmm_nll(model, demo) -> float:
+    """-L (eq. 3) of a demonstration's datapoints under the model's GMM: the protocol's tables
+    compare the GMMs of the methods, without the latent space's residual term (docs/evaluation.md)."""
+    return -average_log_likelihood(model.gmm, demonstration_data(model, demo))
+
+
 def test_batch_rows_match_separate_fits(result, demos):
     """Row k of the batch table is -L of a separate batch fit on demos 1..k (fixed latent space and K)."""
     m1 = fit_model([demos[0]], seed=3)
     np.testing.assert_allclose(
-        result.nll["batch"][0], [-demonstration_log_likelihood(m1, d) for d in demos], rtol=1e-12)
+        result.nll["batch"][0], [_gmm_nll(m1, d) for d in demos], rtol=1e-12)
     for k in range(2, len(demos) + 1):
         # The protocol's batch models use model 1's regulariser, so that every method shares it.
         separate = fit_model_in_latent(demos[:k], m1.latent, m1.n_components, seed=3,
                                        reg_covar=m1.reg_covar)
         assert np.array_equal(result.models["batch"][k - 1].reg_covar, m1.reg_covar)
-        expected = [-demonstration_log_likelihood(separate, d) for d in demos]
+        expected = [_gmm_nll(separate, d) for d in demos]
         np.testing.assert_allclose(result.nll["batch"][k - 1], expected, rtol=1e-10, atol=1e-10)
 
 
 def test_incremental_rows_are_the_updated_models_scores(result, demos):
     for m in ("direct", "generative"):
         for k, model in enumerate(result.models[m]):
-            expected = [-demonstration_log_likelihood(model, d) for d in demos]
+            expected = [_gmm_nll(model, d) for d in demos]
             np.testing.assert_allclose(result.nll[m][k], expected, rtol=1e-12)
 
 

@@ -15,7 +15,8 @@ from synthetic import synthetic_demonstration
 from gesturecli import evaluate as ev
 from gesturecli import storage
 from gesturecli.errors import EXIT_DATA, EXIT_INPUT, EXIT_OUTPUT
-from gesturecli.model import demonstration_log_likelihood, fit_model
+from gesturecli.gmm import average_log_likelihood
+from gesturecli.model import demonstration_data, demonstration_log_likelihood, fit_model
 
 from conftest import assert_clean_error, run_cli
 
@@ -97,7 +98,8 @@ def test_protocol_table_plots_and_saved_models(data, tmp_path):
     demos = [storage.read_demonstration(p) for p in _files(data, "wave")]
     direct = ev.run_protocol(demos, methods=["direct"], seed=0)
     m3 = storage.read_model(models / "wave" / f"direct-{N}.h5")
-    np.testing.assert_allclose([-demonstration_log_likelihood(m3, d) for d in demos],
+    # (the tables compare the GMMs: L of the datapoints, without the latent space's residual term)
+    np.testing.assert_allclose([-average_log_likelihood(m3.gmm, demonstration_data(m3, d)) for d in demos],
                                direct.final("direct"), rtol=1e-10)
 
 

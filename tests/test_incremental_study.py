@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from synthetic import synthetic_demonstration
 
 from gesturecli import evaluate
 from gesturecli.gmm import average_log_likelihood
 from gesturecli.incremental import update_model
-from gesturecli.model import demonstration_data, fit_model
+from gesturecli.latent import residual_log_density
+from gesturecli.model import demonstration_data, fit_model, prepare_demonstration
 from gesturecli.recognition import recognition_threshold
 
 pytestmark = pytest.mark.filterwarnings("ignore:component", "ignore:BIC")
@@ -25,8 +27,10 @@ def _groups():
 
 
 def _plain_ll(model, demo) -> float:
-    """The study's former computation: L (eq. 3) of the demonstration's datapoints, written out."""
-    return average_log_likelihood(model.gmm, demonstration_data(model, demo))
+    """L written out: eq. (3) of the demonstration's datapoints plus the residual term of its postures."""
+    postures = prepare_demonstration(model, demo).angles
+    return average_log_likelihood(model.gmm, demonstration_data(model, demo)) + float(
+        np.mean(residual_log_density(model.latent, postures)))
 
 
 def test_recognition_study_takes_every_l_from_demonstration_log_likelihood(monkeypatch):

@@ -76,7 +76,8 @@ def test_exact_covariance_equals_the_einsums(k, q):
 
 def _model(latent: int, n_demos: int = 2, components: int = 4):
     demos = [synthetic_demonstration(2, seed=s, n_samples=100) for s in range(n_demos)]
-    model = fit_model(demos, n_latent=latent, n_components=components, n_init=1)
+    # a plain PCA: the reference calibration (tests/calibration_reference.py) predates the residual term
+    model = fit_model(demos, n_latent=latent, n_components=components, n_init=1, residual=False)
     assert model.gmm.n_dims == latent + 1
     return model
 
