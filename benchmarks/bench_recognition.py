@@ -109,8 +109,7 @@ def kuka_motions(path: Path, jitter: float, seed: int = 0):
 
 
 def kuka_rows(path: Path) -> list[dict]:
-    from gesturecli.gmm import average_log_likelihood
-    from gesturecli.model import demonstration_data, fit_model
+    from gesturecli.model import demonstration_log_likelihood, fit_model
     from gesturecli.recognition import recognition_threshold
 
     if not path.exists():
@@ -125,9 +124,8 @@ def kuka_rows(path: Path) -> list[dict]:
         acc, ref = [], []
         for g, m in models.items():
             thr = thr_of(m)
-            acc.append(average_log_likelihood(m.gmm, demonstration_data(m, recuts[g])) >= thr)
-            ref.extend(average_log_likelihood(m.gmm, demonstration_data(m, d)) < thr
-                       for g2, d in motions.items() if g2 != g)
+            acc.append(demonstration_log_likelihood(m, recuts[g]) >= thr)
+            ref.extend(demonstration_log_likelihood(m, d) < thr for g2, d in motions.items() if g2 != g)
         rows.append((name, 100.0 * np.mean(acc), 100.0 * np.mean(ref), len(acc), len(ref)))
     (_, a_ours, r_ours, n_a, n_r), (_, a_theirs, r_theirs, _, _) = rows
     common = {"alternative": "threshold L_ref - D 25^2/2 (before)", "unit": "%", "higher_is_better": True}

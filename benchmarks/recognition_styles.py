@@ -36,6 +36,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 #: The variants measured: name -> fit_model keyword arguments (``after``: today's defaults).
 VARIANTS = {
@@ -208,6 +209,30 @@ def sample_gestures(out: Path, options: dict) -> str:
     return "; ".join(rows)
 
 
+def kuka(options: dict) -> str:
+    """The KUKA LWR recording of ../shared/realdata (bench_recognition.kuka_motions): 12 motions.
+
+    One-demonstration models (no repetitions in the recording): a re-cut of each motion (ends
+    moved by up to 0.15 s) accepted, the other motions refused.
+    """
+    from bench_recognition import KUKA, kuka_motions
+
+    from gesturecli.model import demonstration_log_likelihood, fit_model
+    from gesturecli.recognition import recognition_threshold
+
+    if not KUKA.exists():
+        return f"skipped: {KUKA} not found"
+    motions, recuts = kuka_motions(KUKA, jitter=0.15)
+    models = {g: fit_model([d], seed=1, gesture=g, **options) for g, d in motions.items()}
+    thr = {g: recognition_threshold(m) for g, m in models.items()}
+    acc = [demonstration_log_likelihood(m, recuts[g]) >= thr[g] for g, m in models.items()]
+    ref = [demonstration_log_likelihood(m, d) < thr[g] for g, m in models.items()
+           for h, d in motions.items() if h != g]
+    top1 = [max(models, key=lambda g: demonstration_log_likelihood(models[g], recuts[h])) == h for h in motions]
+    return (f"re-cut accepted {_share((sum(acc), len(acc)))}, others refused {_share((sum(ref), len(ref)))}, "
+            f"re-cut top-1 {_share((sum(top1), len(top1)))}")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--synthetic", action="store_true", help="the sample gestures in styles, not LASA")
@@ -215,8 +240,13 @@ def main(argv=None) -> int:
     p.add_argument("--no-gaps", action="store_true", help="skip the protocol's gap to batch")
     p.add_argument("--sample-gestures", type=Path, metavar="OUT",
                    help="instead: make demo's chains on the sample gestures ingested in OUT (out/)")
+    p.add_argument("--kuka", action="store_true", help="instead: the KUKA LWR recording's motions (realdata)")
     a = p.parse_args(argv)
     warnings.simplefilter("ignore")
+    if a.kuka:
+        for name in a.variants.split(","):
+            print(f"{name}: {kuka(VARIANTS[name])}", flush=True)
+        return 0
     if a.sample_gestures:
         for name in a.variants.split(","):
             print(f"{name}: {sample_gestures(a.sample_gestures, VARIANTS[name])}", flush=True)
