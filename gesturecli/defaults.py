@@ -55,7 +55,7 @@ LEGACY_ALIGNMENT = "none"
 #: Sakoe-Chiba band of the time alignment, as a share of the duration.
 DEFAULT_ALIGNMENT_BAND = 0.25
 #: Whether the latent space is a probabilistic PCA whose residual variance enters L
-#: (docs/method.md#2-2-latent-space-pca); models written before hold none.
+#: (docs/method.md#22-latent-space-pca); models written before hold none.
 DEFAULT_RESIDUAL = True
 
 
