@@ -233,6 +233,44 @@ def kuka(options: dict) -> str:
             f"re-cut top-1 {_share((sum(top1), len(top1)))}")
 
 
+def costs(groups: dict[str, list], names: list[str], repeats: int = 5) -> dict[str, tuple[float, float]]:
+    """Wall time per update and per classification of each variant, runs alternating (ms, medians).
+
+    Update: model 1 of each gesture updated (direct) with its demonstration 2, the recognition
+    check's calibration included (the model before is new, as a model read from a file written
+    by an update is not: its threshold is in the file). Classification: demonstration 7 of each
+    gesture scored under every final-size model (model 1 here) with the thresholds known.
+    """
+    from gesturecli.incremental import update_model
+    from gesturecli.model import demonstration_log_likelihood, fit_model
+    from gesturecli.recognition import recognition_threshold
+
+    models = {n: {g: fit_model([d[0]], seed=1, gesture=g, **VARIANTS[n]) for g, d in groups.items()} for n in names}
+    for ms in models.values():
+        for m in ms.values():
+            recognition_threshold(m)
+    times = {n: ([], []) for n in names}
+    for _ in range(repeats):
+        for n in names:
+            for g, d in groups.items():
+                fresh = replace_model(models[n][g])
+                t0 = time.perf_counter()
+                update_model(fresh, d[1], "direct", seed=2, force=True)
+                times[n][0].append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                for m in models[n].values():
+                    demonstration_log_likelihood(m, d[6])
+                times[n][1].append(time.perf_counter() - t0)
+    return {n: (1e3 * float(np.median(u)), 1e3 * float(np.median(c))) for n, (u, c) in times.items()}
+
+
+def replace_model(model):
+    """A copy of the model without its remembered threshold (an update calibrates the model before it)."""
+    from dataclasses import replace
+
+    return replace(model)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--synthetic", action="store_true", help="the sample gestures in styles, not LASA")
@@ -240,9 +278,16 @@ def main(argv=None) -> int:
     p.add_argument("--no-gaps", action="store_true", help="skip the protocol's gap to batch")
     p.add_argument("--sample-gestures", type=Path, metavar="OUT",
                    help="instead: make demo's chains on the sample gestures ingested in OUT (out/)")
+    p.add_argument("--costs", action="store_true", help="instead: time per update and classification")
     p.add_argument("--kuka", action="store_true", help="instead: the KUKA LWR recording's motions (realdata)")
     a = p.parse_args(argv)
     warnings.simplefilter("ignore")
+    if a.costs:
+        print("| variant | update ms | classification among all models ms |\n|---|---:|---:|")
+        groups = synthetic_groups() if a.synthetic else lasa_groups()
+        for n, (u, c) in costs(groups, a.variants.split(",")).items():
+            print(f"| {n} | {u:.2f} | {c:.2f} |")
+        return 0
     if a.kuka:
         for name in a.variants.split(","):
             print(f"{name}: {kuka(VARIANTS[name])}", flush=True)

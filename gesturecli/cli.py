@@ -168,8 +168,8 @@ def fit(
     align: Annotated[Alignment, typer.Option(help=_ALIGN_HELP + "; the model keeps it for its updates and "
                                              "classifications.")] = Alignment(D.DEFAULT_ALIGNMENT),
     residual: Annotated[bool, typer.Option(
-        "--residual/--no-residual", help="Keep the PCA's residual variance (probabilistic PCA), so that L "
-        "counts postures off the latent space.")] = D.DEFAULT_RESIDUAL,
+        "--ppca/--no-ppca", help="Probabilistic PCA: keep the residual variance off the latent space, so "
+        "that L counts postures off it (--no-ppca: the paper's plain PCA).")] = D.DEFAULT_RESIDUAL,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Fit a gesture model (PCA latent space + GMM, K by BIC) on demonstrations."""

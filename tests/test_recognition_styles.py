@@ -200,7 +200,7 @@ def test_cli_align_and_residual_options(tmp_path):
         paths.append(tmp_path / f"d{i}.h5")
         storage.write_demonstration(d, paths[-1])
     m = tmp_path / "m.h5"
-    proc = run_cli("fit", paths[0], "-o", m, "--align", "dtw", "--no-residual", "-k", "3", "--quiet")
+    proc = run_cli("fit", paths[0], "-o", m, "--align", "dtw", "--no-ppca", "-k", "3", "--quiet")
     assert proc.returncode == 0, proc.stderr
     assert storage.read_model(m).alignment == "dtw" and np.isnan(storage.read_model(m).latent.residual_variance)
     proc = run_cli("update", m, paths[1], "--align", "none", "--force", "--quiet")
