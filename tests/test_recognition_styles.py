@@ -283,3 +283,20 @@ def test_lasa_recognition_figures(lasa):
     assert np.mean(genuine) >= 0.95 and np.mean(refused) >= 0.90
     assert top1["Snake"] == "Snake"
     assert sum(g == b for g, b in top1.items()) >= 29
+
+
+def test_protocol_results_written_before_issue_26_still_read():
+    """JSON results without the alignment and residual settings read as a plain PCA without alignment."""
+    from gesturecli import evaluate
+
+    demos = [synthetic_demonstration(0, seed=s, n_samples=100, joint_names=ROBOT_JOINTS[:6]) for s in range(3)]
+    summary = evaluate.run_protocols({"g": demos}, seed=1, settings=evaluate.ProtocolSettings(n_components=2))
+    data = json.loads(json.dumps(summary.to_dict()))
+    assert data["settings"]["alignment"] == "none" and data["settings"]["residual"] is True
+    assert evaluate.summary_from_dict(data).settings == summary.settings
+    del data["settings"]["alignment"], data["settings"]["residual"]
+    old = evaluate.summary_from_dict(data)
+    assert (old.settings.alignment, old.settings.residual) == ("none", False)
+    data["settings"]["colour"] = 1
+    with pytest.raises(DataError, match="unknown colour"):
+        evaluate.summary_from_dict(data)
