@@ -47,12 +47,6 @@ class LatentSpace:
     variance_threshold: float = DEFAULT_VARIANCE
     residual_variance: float = float("nan")
 
-    def __post_init__(self) -> None:
-        v = self.residual_variance
-        if not (np.isnan(v) or 0.0 < v < np.inf):
-            raise DataError(f"the latent space's residual variance is {v!r}: it must be positive and finite "
-                            "(or NaN: a plain PCA)")
-
     @property
     def n_residual(self) -> int:
         """Dimensions off the latent space the residual term counts, ``n_joints - n_latent`` (0 without one)."""

@@ -467,7 +467,7 @@ def model_problem(model: GestureModel) -> str | None:
 
     Finite values everywhere; priors non-negative summing to 1; covariances
     symmetric positive definite; cumulated posteriors non-negative; positive
-    duration, T, N and counts; a history without negative counts.
+    duration, T, N and counts; a history without negative counts; a positive (or NaN) residual variance.
     """
     g, lat = model.gmm, model.latent
     for name, arr in (("latent mean", lat.mean), ("latent projection", lat.projection),
@@ -486,6 +486,8 @@ def model_problem(model: GestureModel) -> str | None:
             np.linalg.cholesky(cov)
         except np.linalg.LinAlgError:
             return f"covariance {k + 1} is not positive definite"
+    if not (np.isnan(lat.residual_variance) or 0 < lat.residual_variance < np.inf):
+        return f"residual_variance = {lat.residual_variance!r} (must be positive and finite, or NaN: a plain PCA)"
     reg = np.asarray(model.reg_covar, dtype=float)
     if not np.all(np.isfinite(reg)) or np.any(reg < 0):
         return f"reg_covar = {reg.tolist()!r} (must be finite and >= 0 in every dimension)"

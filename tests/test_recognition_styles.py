@@ -189,8 +189,8 @@ def test_model_files_keep_residual_and_alignment_and_older_files_read_as_before(
     assert demonstration_log_likelihood(old, demos[0]) == demonstration_log_likelihood(plain, demos[0])
     with h5py.File(path, "r+") as f:
         f["latent"].attrs["residual_variance"] = -1.0
-    with pytest.raises(DataError, match="residual variance"):
-        storage.read_model(path)
+    proc = run_cli("info", path)
+    assert proc.returncode == 4 and "residual_variance = -1.0" in proc.stderr and str(path) in proc.stderr
 
 
 def test_cli_align_and_residual_options(tmp_path):
