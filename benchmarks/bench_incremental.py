@@ -32,6 +32,7 @@ from synthetic import synthetic_demonstration
 from gesturecli import storage
 from gesturecli.incremental import update_model
 from gesturecli.model import fit_model, fit_model_in_latent
+from gesturecli.recognition import calibrated
 
 HERE = Path(__file__).resolve().parent
 FIGURE = HERE.parent / "docs" / "figures" / "incremental-cost.png"
@@ -73,7 +74,7 @@ def measure(k_max: int) -> tuple[list[dict], dict]:
         warnings.simplefilter("ignore")
         path = Path(tmp) / "m.h5"
         model1, t1 = _timed(lambda: fit_model(demos[:1], seed=0))
-        storage.write_model(model1, path)
+        storage.write_model(calibrated(model1), path)  # as gesturecli fit writes it
         table.append({"k": 1, "direct": None, "generative": None, "batch": t1,
                       "bytes": path.stat().st_size, "iter_direct": None, "iter_generative": None,
                       "points_direct": None, "points_generative": None})
@@ -94,7 +95,7 @@ def measure(k_max: int) -> tuple[list[dict], dict]:
             if k in batch_ks:
                 _, t_batch = _timed(lambda kk=k: fit_model_in_latent(
                     demos[:kk], model1.latent, model1.n_components, seed=0))
-            storage.write_model(direct, path)
+            storage.write_model(calibrated(direct), path)  # as gesturecli update writes it
             table.append({"k": k, "direct": t_dir, "generative": t_gen, "batch": t_batch,
                           "bytes": path.stat().st_size, "iter_direct": rep_dir.n_iter,
                           "iter_generative": rep_gen.n_iter, "points_direct": direct.steps,

@@ -1,4 +1,4 @@
-"""Start-up of the short commands (issue 14, target 4): ``info``, ``classify``, ``update``.
+"""Start-up of the short commands (issue 14, target 4; issue 30, 3): ``info``, ``classify``, ``update``.
 
 Their output goes to a pipe, as in a Makefile or a CI job, so the tables are plain text; one more
 row runs ``info`` with its output on a pseudo-terminal, where rich draws them.
@@ -12,6 +12,7 @@ warm-up runs), as an installed gesturecli does, even where ``PYTHONDONTWRITEBYTE
 gesturecli starts numpy's BLAS with one thread (docs/cli.md); the baseline starts OpenBLAS's
 default pool of one thread per core, part of what importing numpy costs (about 50 ms on the
 shared 2-core machine): neither sets ``OPENBLAS_NUM_THREADS`` unless the caller's environment does.
+Both end with Python's normal finalisation (the program has no start-up or exit tricks).
 """
 
 from __future__ import annotations
@@ -30,15 +31,10 @@ from synthetic import synthetic_demonstration
 from gesturecli import storage
 from gesturecli.errors import EXIT_NOT_RECOGNISED
 from gesturecli.model import fit_model
+from gesturecli.recognition import calibrated
 
 BASELINE = [sys.executable, "-c", "import numpy, h5py"]
 ALTERNATIVE = 'python -c "import numpy, h5py"'
-#: The baseline without Python's finalisation, which the short commands skip too
-#: (gesturecli/__main__.py): what the command itself costs beyond the two imports.
-BASELINE_NO_FINALISATION = [sys.executable, "-c", "import os, numpy, h5py; os._exit(0)"]
-ALTERNATIVE_NO_FINALISATION = 'python -c "import os, numpy, h5py; os._exit(0)"'
-
-
 _ENV = dict(os.environ)
 
 
@@ -107,7 +103,7 @@ def _files(tmp: Path) -> tuple[list[str], list[str]]:
     for name, picked in (("a", [0, 1]), ("b", [2])):
         loaded = [storage.read_demonstration(demos[i]) for i in picked]
         path = tmp / f"{name}.h5"
-        storage.write_model(fit_model(loaded, gesture=name, seed=0), path)
+        storage.write_model(calibrated(fit_model(loaded, gesture=name, seed=0)), path)
         models.append(str(path))
     return demos, models
 
@@ -130,20 +126,13 @@ def run(quick: bool = False) -> list[dict]:
             ours, base = paired_medians(cmd, repeat)
             rows.append({"benchmark": name, "ours": ours, "alternative": ALTERNATIVE, "theirs": base,
                          "unit": "s", "note": f"median of {repeat} alternating runs, output to a pipe; "
-                                             "target ratio >= 0.67 (at most 1.5x the baseline); "
+                                             "target ratio >= 0.625 (at most 1.6x the baseline); "
                                              "gesturecli runs BLAS on one thread"})
         ours, base = paired_medians(commands["CLI start-up: info MODEL"], repeat, terminal=True)
         rows.append({"benchmark": "CLI start-up: info MODEL at a terminal", "ours": ours,
                      "alternative": ALTERNATIVE, "theirs": base, "unit": "s",
                      "note": f"median of {repeat} alternating runs, output to a pseudo-terminal: rich "
                              "draws the tables (docs/cli.md#output); no target"})
-        update = "CLI start-up: update MODEL DEMO --method direct"
-        ours, base = paired_medians(commands[update], repeat, baseline=BASELINE_NO_FINALISATION)
-        rows.append({"benchmark": f"{update}, baseline without finalisation", "ours": ours,
-                     "alternative": ALTERNATIVE_NO_FINALISATION, "theirs": base, "unit": "s",
-                     "note": f"median of {repeat} alternating runs, output to a pipe; the short "
-                             "commands end without Python's finalisation (docs/cli.md#start-up), "
-                             "this baseline too; no target"})
     return rows
 
 

@@ -8,7 +8,6 @@ user can cause end in a one-line ``error: ...`` on stderr and the exit code of
 
 from __future__ import annotations
 
-import gc
 import os
 import sys
 import warnings
@@ -160,7 +159,7 @@ def fit(
 ) -> None:
     """Fit a gesture model (PCA latent space + GMM, K by BIC) on demonstrations."""
     from gesturecli import model as gm
-    from gesturecli import storage
+    from gesturecli import recognition, storage
 
     _check_output(output, *demos)
     n_components = _parse_components(components)
@@ -169,8 +168,8 @@ def fit(
         steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components, kmax=kmax,
         seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter,
         **_given(reg_fraction=reg_fraction, n_init=n_init))
-    model = gm.fit_model(loaded, settings, gesture=gesture,
-                         joints=joints.split(",") if joints is not None else None)
+    model = recognition.calibrated(gm.fit_model(loaded, settings, gesture=gesture,
+                                                joints=joints.split(",") if joints is not None else None))
     storage.write_model(model, output)
     _info(
         f"wrote {output}: {len(model.joint_names)} joints, {model.n_latent} latent dims "
@@ -309,7 +308,7 @@ def update(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Refine a model with one new demonstration, without any past one (paper 2.5)."""
-    from gesturecli import incremental, storage
+    from gesturecli import incremental, recognition, storage
 
     target = output if output is not None else model_path
     _check_output(target, demo_path)
@@ -320,7 +319,7 @@ def update(
             model, demo, method.value, alpha=alpha, n_samples=samples, seed=seed, force=force,
             min_log_likelihood=min_loglik, sample_covariance=sample_covariance.value,
         )
-        storage.write_model(new_model, target)
+        storage.write_model(recognition.calibrated(new_model), target)
     extra = ""
     if report.alpha is not None:
         copies = f"{report.n_copies} of {report.n_samples}"
@@ -649,7 +648,10 @@ def evaluate_protocol(
                                       dim=fig3_dim, spread=spread.value)
         _info(f"wrote {len(written)} figures in {plot}", quiet)
     if save_models is not None:
-        count = storage.write_model_sets(save_models, {g: {m: r.models[m] for m in r.methods}
+        from gesturecli.recognition import calibrated
+
+        count = storage.write_model_sets(save_models, {g: {m: [calibrated(x) for x in r.models[m]]
+                                                           for m in r.methods}
                                                        for g, r in summary.results.items()})
         _info(f"wrote {count} models in {save_models}", quiet)
     timings = summary.timings()
@@ -1178,10 +1180,7 @@ def _command_name(args: list[str]) -> Optional[str]:
 
 def _command(args: Optional[list[str]] = None):
     """The click command tree of :data:`app` (only the command ``args`` name, see :func:`_app_for`),
-    every numeric option bounded (see :data:`_LIMITS`) and converted without pydantic
-    (:mod:`gesturecli.cliparams`)."""
-    from gesturecli import cliparams
-
+    every numeric option bounded (see :data:`_LIMITS`)."""
     cmd = typer.main.get_command(_app_for(args) if args is not None else app)
 
     def walk(group, name: str) -> None:
@@ -1192,7 +1191,6 @@ def _command(args: Optional[list[str]] = None):
                 _bounded(name, param)
 
     walk(cmd, "")
-    cliparams.install_all(cmd, app.info.context_settings["help_option_names"])
     return cmd
 
 
@@ -1320,16 +1318,23 @@ _NUMPY_WARNINGS = r"(invalid value|divide by zero|overflow|underflow) encountere
 _BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
 
 
-def _one_blas_thread() -> None:
+def _one_blas_thread() -> bool:
     """Run numpy's BLAS (OpenBLAS) on one thread, unless the user chose a number of threads.
 
     gesturecli's matrices are small (D + 1 <= 11 rows): OpenBLAS's thread pool costs more than it
     gives, at start-up (about 50 ms to start the pool when numpy is imported) and in every product
     (its threads spin between calls), and ``--jobs`` already runs one process per core. Results
     are the same either way. Only possible before numpy is imported; the worker processes inherit it.
+
+    Returns
+    -------
+    bool
+        Whether it set ``OPENBLAS_NUM_THREADS`` (:func:`main` removes it again when it returns).
     """
     if "numpy" not in sys.modules and not any(v in os.environ for v in _BLAS_THREAD_VARIABLES):
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
+        return True
+    return False
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -1337,40 +1342,32 @@ def main(argv: list[str] | None = None) -> None:
 
     Every command runs in one :func:`gesturecli.fileio.transaction`: its outputs appear together
     at its end, and none when it fails or is interrupted. numpy's BLAS runs on one thread
-    (:func:`_one_blas_thread`); the cyclic garbage collector is paused for the start-up
-    (:func:`_resume_collector`) and left as it was found at the end.
+    (:func:`_one_blas_thread`). Called as a library, ``main`` leaves the process as it found it
+    when it returns or raises :class:`SystemExit`: the SIGINT handler, ``warnings.showwarning``
+    and the warning filters, ``sys.unraisablehook``, ``sys.stdout`` and the environment
+    (``OPENBLAS_NUM_THREADS``) are restored.
     """
-    _one_blas_thread()
-    collecting = gc.isenabled()  # False in the program: gesturecli.__main__ paused it
-    gc.disable()
+    import signal
+    import threading
+
+    set_blas = _one_blas_thread()
+    sigint = signal.getsignal(signal.SIGINT)
+    unraisablehook = sys.unraisablehook
+    _LOST_INTERRUPTS.clear()
     try:
-        _main(argv)
-    except KeyboardInterrupt:  # before the command's own handling was in place, or after it
-        sys.stderr.write("interrupted: no output was written\n")
-        sys.exit(EXIT_INTERRUPTED)
+        with warnings.catch_warnings():  # restores showwarning and the filters
+            try:
+                _main(argv)
+            except KeyboardInterrupt:  # before the command's own handling was in place, or after it
+                sys.stderr.write("interrupted: no output was written\n")
+                sys.exit(EXIT_INTERRUPTED)
     finally:
-        if collecting:
-            gc.enable()
-
-
-#: The commands run whole without the cyclic garbage collector, and that the program ends
-#: without Python's finalisation (:mod:`gesturecli.__main__`): each reads a model or a few and
-#: one demonstration, starts no thread or process, and leaves a few hundred objects in cycles
-#: (functions and classes typer makes) at its end.
-SHORT_COMMANDS = frozenset({"info", "classify", "update"})
-
-
-def is_short_command(args: list[str]) -> bool:
-    """Whether ``args`` run one of :data:`SHORT_COMMANDS`."""
-    return _command_name(args) in SHORT_COMMANDS
-
-
-def _resume_collector(args: list[str]) -> None:
-    """Resume the cyclic garbage collector, paused for the start-up, unless ``args`` run one of
-    :data:`SHORT_COMMANDS`: the others can run for minutes and make garbage in cycles (figures,
-    worker pools, rich's progress bars)."""
-    if not is_short_command(args):
-        gc.enable()
+        sys.unraisablehook = unraisablehook
+        if sigint is not None and threading.current_thread() is threading.main_thread() \
+                and signal.getsignal(signal.SIGINT) is not sigint:
+            signal.signal(signal.SIGINT, sigint)
+        if set_blas:
+            os.environ.pop("OPENBLAS_NUM_THREADS", None)
 
 
 def _main(argv: list[str] | None) -> None:
@@ -1398,7 +1395,6 @@ def _run(args: list[str]) -> int:
     from gesturecli import fileio
 
     _refuse_empty_paths(args)
-    _resume_collector(args)
     with fileio.transaction():
         rv = _command(args)(args=args, prog_name="gesturecli", standalone_mode=False)
         code = rv if isinstance(rv, int) else 0
@@ -1417,11 +1413,9 @@ def _interrupted() -> int:
 
 def _failure_code(exc: BaseException, debug: bool) -> int:
     """Say in one line why the command failed (re-raise with ``debug`` for a traceback); its exit code."""
-    try:  # typer >= 0.20 vendors click; earlier versions use the click package
-        from typer._click.exceptions import ClickException
-    except ImportError:  # pragma: no cover - depends on the installed typer
-        from click.exceptions import ClickException
     from typer import Abort, Exit
+
+    ClickException = _click_exception()
 
     if isinstance(exc, _Failed):
         return _interrupted() if exc.code == EXIT_INTERRUPTED else exc.code
@@ -1452,6 +1446,18 @@ def _failure_code(exc: BaseException, debug: bool) -> int:
         "(a bug in gesturecli; rerun with GESTURECLI_DEBUG=1 for the traceback and report it)\n"
     )
     return EXIT_INTERNAL
+
+
+def _click_exception() -> type:
+    """The base class of the option parser's errors, from public names: click's ``ClickException``
+    (typer < 0.20 depends on click), or ``typer.TyperException``, which the click that
+    typer >= 0.20 carries inside derives its errors from."""
+    base = getattr(typer, "TyperException", None)
+    if base is not None and issubclass(typer.BadParameter, base):
+        return base
+    import click  # pragma: no cover - typer < 0.20
+
+    return click.ClickException  # pragma: no cover
 
 
 def _gesture_error_code(exc: GestureError, debug: bool) -> int:

@@ -42,6 +42,12 @@ DEFAULT_RECOGNITION_SPREAD = (0.15, 0.4, 0.3)
 DEFAULT_RECOGNITION_QUANTILE = 0.05
 #: Recognition: number of predicted repetitions drawn to calibrate the threshold.
 DEFAULT_RECOGNITION_SAMPLES = 200
+#: The calibration the default recognition threshold depends on; a model file keeps its threshold
+#: with this tag, and a file whose tag differs has its threshold computed again. The grid the
+#: repetitions are interpolated on (``recognition.CALIBRATION_GRID``) is not part of it: it moves
+#: the thresholds by at most 4e-4 nat on the sample gestures (docs/method.md#recognition).
+RECOGNITION_CALIBRATION = (f"spread={','.join(map(str, DEFAULT_RECOGNITION_SPREAD))};"
+                           f"quantile={DEFAULT_RECOGNITION_QUANTILE};samples={DEFAULT_RECOGNITION_SAMPLES}")
 
 
 @dataclass(frozen=True)

@@ -536,4 +536,5 @@ def _with_update(model: GestureModel, demo: Demonstration, gmm: GMM, method: str
         mean_duration=(model.mean_duration * model.n_demonstrations + demo.duration) / n_demos,
         reference_log_likelihoods=model.reference_log_likelihoods + (after,),
         history=model.history + (entry,),
+        threshold=None,  # the old model's: the new one is calibrated on its own
     )

@@ -157,6 +157,13 @@ class GestureModel:
     seed : int
     n_init : int
         k-means starts of the fit.
+    threshold : float or None
+        The default recognition threshold calibrated on this model
+        (:func:`gesturecli.recognition.recognition_threshold`, with
+        :data:`gesturecli.defaults.RECOGNITION_CALIBRATION`), or None when it
+        was not calibrated yet (it is then computed when asked for). Set by
+        :func:`gesturecli.recognition.calibrated`; a model made from another
+        (``dataclasses.replace`` with new parameters) must not keep it.
     """
 
     joint_names: tuple[str, ...]
@@ -177,6 +184,7 @@ class GestureModel:
     seed: int = 0
     reg_fraction: float = float("nan")
     n_init: int = LEGACY_N_INIT
+    threshold: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "reg_covar", reg_diagonal(self.reg_covar, self.gmm.n_dims))

@@ -13,7 +13,7 @@ Pure computation; see docs/method.md#recognition.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -23,7 +23,7 @@ from gesturecli.defaults import (  # noqa: F401 - re-exported: the defaults' hom
     DEFAULT_RECOGNITION_SPREAD,
 )
 from gesturecli.demonstration import Demonstration
-from gesturecli.errors import DataError
+from gesturecli.errors import DataError, GestureError
 from gesturecli.gmm import LONG_ROWS, log_density
 from gesturecli.gmr import gmr
 from gesturecli.model import GestureModel, demonstration_log_likelihood, model_time
@@ -339,6 +339,8 @@ def recognition_threshold(
     over sqrt(n) after n demonstrations). A demonstration at the threshold is
     as likely under the model as the least likely ``quantile`` of those
     repetitions. Deterministic (the sampling is seeded with the model's seed).
+    With the default calibration, the model's own ``threshold`` when it holds
+    one (:func:`calibrated`, or read from its file).
 
     The acceptance and refusal rates it gives are measured in
     docs/method.md#recognition (benchmarks/bench_recognition.py).
@@ -357,58 +359,23 @@ def recognition_threshold(
     """
     default = spread is None and quantile == DEFAULT_RECOGNITION_QUANTILE and \
         n_trajectories == DEFAULT_RECOGNITION_SAMPLES
-    if default and known_threshold(model) is not None:
-        return known_threshold(model)
+    if default and model.threshold is not None:
+        return model.threshold
     s = (spread or RepetitionSpread()).for_model(model.n_demonstrations)
     lls = predicted_repetition_log_likelihoods(model, n_trajectories, s, seed=model.seed)
-    value = linear_quantile(lls, quantile)
-    if default:
-        remember_threshold(model, value)
-    return value
+    return float(np.quantile(lls, quantile))
 
 
-def linear_quantile(values: np.ndarray, q: float) -> float:
-    """The ``q`` quantile of ``values``, shape (n,), bit for bit ``np.quantile(values, q)``.
-
-    numpy's default ("linear", Hyndman and Fan's method 7): ``v = (n - 1) q`` between the sorted
-    values ``a = x[floor v]`` and ``b = x[floor v + 1]`` with ``g = v - floor v``, written as
-    numpy writes it (``a + (b - a) g``, or ``b - (b - a)(1 - g)`` for ``g >= 0.5``); NaN if any
-    value is NaN. Written out because ``np.quantile`` imports ``numpy.ma`` (a fifth of the
-    command line's start-up) to compute it.
-    """
-    x = np.sort(np.asarray(values, dtype=float).ravel())
-    if x.size == 0 or np.isnan(x[-1]):
-        return float("nan")
-    v = (x.size - 1) * float(q)
-    below = min(int(np.floor(v)), x.size - 1)
-    above = min(below + 1, x.size - 1)
-    g = v - below
-    a, b = x[below], x[above]
-    diff = b - a
-    return float(b - diff * (1 - g) if g >= 0.5 else a + diff * g)
-
-
-#: The calibration the default threshold depends on; a model file keeps its threshold with it,
-#: and a file whose calibration differs from this one has its threshold computed again. The grid
-#: the repetitions are interpolated on (:data:`CALIBRATION_GRID`) is not part of it: it moves the
-#: thresholds by at most 4e-4 nat on the sample gestures (docs/method.md#recognition).
-RECOGNITION_CALIBRATION = (f"spread={','.join(map(str, DEFAULT_RECOGNITION_SPREAD))};"
-                           f"quantile={DEFAULT_RECOGNITION_QUANTILE};samples={DEFAULT_RECOGNITION_SAMPLES}")
-_THRESHOLD_KEY = "_recognition_threshold"
-
-
-def known_threshold(model: GestureModel) -> float | None:
-    """The model's default recognition threshold if it was computed or read already, else None.
-
-    Kept on the model object itself, so a model made from it (``dataclasses.replace``, an
-    update) starts without one and computes its own.
-    """
-    return model.__dict__.get(_THRESHOLD_KEY)
-
-
-def remember_threshold(model: GestureModel, value: float) -> None:
-    """Keep ``value`` as the model's default recognition threshold (what its file holds)."""
-    model.__dict__[_THRESHOLD_KEY] = float(value)
+def calibrated(model: GestureModel) -> GestureModel:
+    """The model with its default recognition threshold (:func:`recognition_threshold`) in its
+    ``threshold`` field, as its file keeps it; unchanged if it holds one already, and without one
+    if GMR cannot reproduce it (reading the file again says why)."""
+    if model.threshold is not None:
+        return model
+    try:
+        return replace(model, threshold=recognition_threshold(model))
+    except GestureError:
+        return model
 
 
 @dataclass(frozen=True)

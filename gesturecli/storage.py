@@ -22,7 +22,14 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli import __version__
-from gesturecli.defaults import DEFAULT_MAX_ITER, DEFAULT_REG_COVAR, DEFAULT_SEED, DEFAULT_TOL, LEGACY_N_INIT
+from gesturecli.defaults import (
+    DEFAULT_MAX_ITER,
+    DEFAULT_REG_COVAR,
+    DEFAULT_SEED,
+    DEFAULT_TOL,
+    LEGACY_N_INIT,
+    RECOGNITION_CALIBRATION,
+)
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, GestureError, InputError
 from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by other writers
@@ -40,7 +47,6 @@ from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by oth
 from gesturecli.gmm import GMM, reg_diagonal
 from gesturecli.latent import LatentSpace
 from gesturecli.model import BICTable, GestureModel, HistoryEntry, Trajectory
-from gesturecli.recognition import RECOGNITION_CALIBRATION, recognition_threshold, remember_threshold
 
 DEMO_FORMAT = "gesturecli-demonstration"
 DEMO_FORMAT_VERSION = 1
@@ -338,20 +344,11 @@ def write_model(model: GestureModel, path: str | Path) -> None:
         If the folder does not exist or is not writable.
     """
     p = Path(path)
-    threshold = _threshold_or_none(model)
     with atomic_path(p, lock=True) as tmp:  # the lock: stale temporaries are only removed under it
-        _write_model_h5(model, tmp, threshold)
+        _write_model_h5(model, tmp)
 
 
-def _threshold_or_none(model: GestureModel) -> float | None:
-    """The model's recognition threshold, kept in its file; None (not kept) if it cannot be computed."""
-    try:
-        return recognition_threshold(model)
-    except GestureError:  # a model GMR cannot reproduce: reading it again will say why
-        return None
-
-
-def _write_model_h5(model: GestureModel, path: Path, threshold: float | None) -> None:
+def _write_model_h5(model: GestureModel, path: Path) -> None:
     h5py = _h5py()
     with h5py.File(path, "w") as f:
         _write_model_attrs(f, model)
@@ -363,8 +360,8 @@ def _write_model_h5(model: GestureModel, path: Path, threshold: float | None) ->
         rec = f.create_group("recognition")
         rec.create_dataset("reference_log_likelihoods",
                            data=np.asarray(model.reference_log_likelihoods, dtype=float))
-        if threshold is not None:
-            rec.attrs["threshold"] = threshold
+        if model.threshold is not None:
+            rec.attrs["threshold"] = model.threshold
             rec.attrs["calibration"] = RECOGNITION_CALIBRATION
         if model.bic is not None:
             _write_bic(f, model.bic)
@@ -540,8 +537,8 @@ def _read_model_h5(f, p: Path) -> GestureModel:
         seed=int(a.get("seed", DEFAULT_SEED)),
         reg_fraction=float(a.get("reg_fraction", np.nan)),
         n_init=int(a.get("n_init", LEGACY_N_INIT)),
+        threshold=_read_threshold(f),
     )
-    _read_threshold(f, model)
     return model
 
 
@@ -603,14 +600,13 @@ def _read_history(h, p: Path) -> tuple[HistoryEntry, ...]:
     )
 
 
-def _read_threshold(f, model: GestureModel) -> None:
-    """Keep the recognition threshold the file holds, if computed with today's calibration."""
+def _read_threshold(f) -> float | None:
+    """The recognition threshold the file holds, if computed with today's calibration, else None."""
     rec = f["recognition"] if "recognition" in f else None
     if rec is None or _attr_str(rec.attrs, "calibration") != RECOGNITION_CALIBRATION:
-        return
+        return None
     value = float(rec.attrs.get("threshold", np.nan))
-    if np.isfinite(value):
-        remember_threshold(model, value)
+    return value if np.isfinite(value) else None
 
 
 def _read_reg_covar(attrs, p: Path, n_dims: int) -> np.ndarray:

@@ -331,15 +331,16 @@ def test_kill_9_during_update_leaves_a_loadable_model(files, tmp_path):
     assert counts == {0, 1}, "the random kill moments should hit both before and after the write"
 
 
-def test_short_commands_import_neither_pydantic_nor_scipy(files):
-    """info, classify and update build only their own command, convert options without pydantic,
-    and print their tables without rich when standard output is not a terminal."""
+def test_short_commands_import_neither_scipy_nor_rich(files):
+    """info and classify import no heavy library they do not use, and print their tables without
+    rich when standard output is not a terminal (typer >= 0.20 converts option values with
+    pydantic: that one is typer's, docs/cli.md#start-up)."""
     code = ("import sys\n"
             "from gesturecli.cli import main\n"
             "try:\n    main(sys.argv[1:])\n"
             "except SystemExit:\n    pass\n"
             "print('|' + ','.join(sorted({m.split('.')[0] for m in sys.modules} & "
-            "{'scipy', 'matplotlib', 'pybullet', 'rosbags', 'pydantic', 'rich'})))\n")
+            "{'scipy', 'matplotlib', 'pybullet', 'rosbags', 'rich'})))\n")
     model, demo = str(files["model"]), str(files["demos"][1])
     for args in (["info", model], ["classify", demo, model], ["classify", demo, model, "--json"]):
         proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True)
@@ -354,7 +355,9 @@ def test_blas_runs_on_one_thread_unless_the_user_chose(files, chosen):
             "from gesturecli.cli import main\n"
             "try:\n    main(sys.argv[1:])\n"
             "except SystemExit:\n    pass\n"
+            "import os\n"
             "from threadpoolctl import threadpool_info\n"
+            "print(os.environ.get('OPENBLAS_NUM_THREADS'), os.environ.get('OMP_NUM_THREADS'))\n"
             "print('|' + ','.join(str(i['num_threads']) for i in threadpool_info() "
             "if i['internal_api'] == 'openblas'))\n")
     env = {k: v for k, v in os.environ.items()
@@ -363,117 +366,50 @@ def test_blas_runs_on_one_thread_unless_the_user_chose(files, chosen):
         env[chosen] = "2"
     proc = subprocess.run([sys.executable, "-c", code, "info", str(files["model"]), "--json"],
                           capture_output=True, text=True, env=env)
+    # main leaves the environment as it found it (the pool it started keeps its one thread)
+    assert proc.stdout.splitlines()[-2] == {None: "None None", "OPENBLAS_NUM_THREADS": "2 None",
+                                            "OMP_NUM_THREADS": "None 2"}[chosen]
     threads = proc.stdout.rsplit("|", 1)[1].strip()
     if not threads:
         pytest.skip("numpy is not built on OpenBLAS")
     assert threads == ("2" if chosen else "1"), proc.stderr
 
 
-_PROGRAM = ("import atexit, sys\n"
-            "from gesturecli.__main__ import run\n"
-            "class Finalised:\n"
-            "    def __del__(self):\n"
-            "        print('finalised', flush=True)\n"
-            "kept = Finalised()\n"
-            "atexit.register(lambda: print('atexit', flush=True))\n"
-            "sys.argv = ['gesturecli', *sys.argv[1:]]\n"
-            "run()\n")
-
-
-@pytest.mark.parametrize("args, short", [
-    (["info", "{model}"], True),
-    (["classify", "{demo}", "{model}", "--json"], True),
-    (["update", "{model}", "{demo}", "-o", "{out}"], True),
-    (["update", "{model}", "{missing}", "-o", "{out}"], True),
-    (["evaluate", "{model}", "{demo}"], False),
-    (["--version"], False),
-])
-def test_the_program_ends_short_commands_without_finalisation(files, tmp_path, args, short):
-    """The program (gesturecli.__main__) ends the short commands with their output flushed, their
-    atexit handlers run and their exit code, skipping Python's finalisation; others end normally."""
-    names = {"model": files["model"], "demo": files["demos"][1], "out": tmp_path / "new.h5",
-             "missing": tmp_path / "missing.h5"}
-    argv = [a.format(**names) for a in args]
-    proc = subprocess.run([sys.executable, "-c", _PROGRAM, *argv], capture_output=True, text=True)
-    expected = subprocess.run([sys.executable, "-m", "gesturecli", *argv], capture_output=True,
-                              text=True)
-    assert proc.returncode == expected.returncode, proc.stderr
-    assert proc.stderr == expected.stderr
-    assert proc.stdout.splitlines()[-1 if short else -2:] == (
-        ["atexit"] if short else ["atexit", "finalised"]), proc.stdout
-    assert proc.stdout.replace("atexit\n", "").replace("finalised\n", "") == expected.stdout
-    if "update" in args and "{missing}" not in args:
-        assert storage_reads(names["out"])
-
-
-def storage_reads(path) -> bool:
-    from gesturecli import storage
-
-    return storage.read_model(path).gmm.n_components >= 1
-
-
-@pytest.mark.parametrize("args, collects", [
-    (["info", "m.h5"], False), (["classify", "d.h5", "m.h5"], False),
-    (["update", "m.h5", "d.h5"], False), (["update", "--help"], False),
-    (["fit", "d.h5"], True), (["evaluate", "protocol", "s"], True), (["ingest", "x"], True),
-    (["--version"], True), ([], True),
-])
-def test_the_collector_is_resumed_for_all_but_the_short_commands(args, collects):
-    """Paused for the start-up, the cyclic collector comes back for every command that can run
-    for long; main leaves it as it found it in the calling process."""
-    import gc
+def test_main_used_as_a_library_restores_what_it_changes(files, monkeypatch):
+    """cli.main called in another program leaves the process as it found it: the SIGINT handler,
+    warnings.showwarning and the warning filters, sys.unraisablehook and sys.stdout, whatever
+    the command's end (success, an input error, an eager option, a usage error). The environment
+    (OPENBLAS_NUM_THREADS) is checked in a fresh interpreter by the test below."""
+    import warnings
 
     from gesturecli import cli
 
-    assert cli.is_short_command(args) is not collects
-    gc.disable()
+    def mine(signum, frame):  # noqa: ARG001
+        pass
+
+    def shown(*args, **kwargs):  # noqa: ARG001
+        pass
+
+    def hook(args):  # noqa: ARG001
+        pass
+
+    monkeypatch.setattr(warnings, "showwarning", shown)
+    monkeypatch.setattr(sys, "unraisablehook", hook)
+    filters, stdout = list(warnings.filters), sys.stdout
     try:
-        cli._resume_collector(args)
-        assert gc.isenabled() is collects
+        for sigint in (signal.default_int_handler, mine, signal.SIG_IGN):
+            signal.signal(signal.SIGINT, sigint)
+            for args, code in ((["info", str(files["model"]), "--json"], 0),
+                               (["info", str(files["dir"] / "missing.h5")], EXIT_INPUT),
+                               (["--version"], 0), (["fit", "x.h5", "--kmax", "x"], EXIT_USAGE)):
+                with pytest.raises(SystemExit) as done:
+                    cli.main(args)
+                assert done.value.code == code, args
+                assert signal.getsignal(signal.SIGINT) is sigint, args
+                assert warnings.showwarning is shown and warnings.filters == filters, args
+                assert sys.unraisablehook is hook and sys.stdout is stdout, args
     finally:
-        gc.enable()
-
-
-def test_main_leaves_the_collector_as_it_found_it(files):
-    import gc
-
-    from gesturecli.cli import main
-
-    for enabled in (True, False):
-        (gc.enable if enabled else gc.disable)()
-        with pytest.raises(SystemExit) as done:
-            main(["info", str(files["model"]), "--json"])
-        assert done.value.code == 0
-        assert gc.isenabled() is enabled
-    gc.enable()
-
-
-@pytest.mark.parametrize("text", [
-    "3", " 3 ", "+3", "-3", "3.0", "3.00", "3.", "3.5", "1_000", "1__0", "_1", "1e3", "0x10", "abc",
-    "", "inf", "-inf", "nan", "NaN", "Infinity", "1e400", ".5", "00012", "\u0663", "1 000",
-    "18446744073709551615", "1_0.0", "true", "False", "yes", "off", "t", "2",
-])
-def test_option_values_convert_as_typer_pydantic_does(text):
-    """cliparams's converters accept, refuse and convert exactly as typer's own (pydantic) ones."""
-    pydantic = pytest.importorskip("pydantic")
-    adapters = pytest.importorskip("typer._adapters")  # typer >= 0.2x; older ones convert with click
-    from typer.models import OptionInfo
-
-    from gesturecli import cliparams
-
-    for kind, ours in ((int, cliparams.parse_int), (float, cliparams.parse_float),
-                       (bool, cliparams.parse_bool)):
-        try:
-            expected = adapters.build_adapter(kind, OptionInfo()).validate_python(text)
-        except pydantic.ValidationError as exc:
-            with pytest.raises(ValueError) as got:
-                ours(text)
-            if kind is not bool:
-                assert str(got.value) == exc.errors()[0]["msg"]
-            continue
-        value = ours(text)
-        assert type(value) is kind
-        assert value == expected or (value != value and expected != expected)  # NaN
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def test_option_errors_read_as_before(files):

@@ -19,7 +19,7 @@ ARCHITECTURE = ROOT / "docs" / "architecture.md"
 #: the CLI's option declarations do not either).
 MAX_BODY_LINES = 60
 #: Libraries the command line must not import when it starts (they are imported by the commands
-#: that need them; pydantic: typer's value conversion, replaced by gesturecli/cliparams.py).
+#: that need them; pydantic: typer >= 0.20 converts option values with it, once a command runs).
 HEAVY = ("scipy", "matplotlib", "pybullet", "rosbags", "rich", "pydantic", "numpy", "h5py")
 
 _LISTED = re.compile(r"^- `(gesturecli/[\w/]+\.py)`")
@@ -159,3 +159,32 @@ def test_importing_the_cli_loads_no_heavy_library():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["['typer']"], proc.stdout
+
+
+def _imported_modules(source: str) -> set[str]:
+    """Every module ``source`` imports, at any depth (deferred imports included), dotted names."""
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module)
+            names.update(f"{node.module}.{a.name}" for a in node.names)
+    return names
+
+
+def test_no_private_module_of_a_dependency_is_imported():
+    """No ``typer._...``, ``numpy._...``, ``click._...`` (their private layouts change between the
+    versions pyproject.toml allows), no ``atexit._run_exitfuncs``, and no os._exit or gc games."""
+    offenders = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        source = path.read_text(encoding="utf-8")
+        for name in _imported_modules(source):
+            parts = name.split(".")
+            if parts[0] in ("typer", "numpy", "click", "h5py", "atexit") and \
+                    any(p.startswith("_") for p in parts[1:]):
+                offenders.append(f"{path.relative_to(ROOT).as_posix()}: {name}")
+        for call in ("os._exit", "gc.disable", "gc.freeze", "_run_exitfuncs"):
+            if call in source:
+                offenders.append(f"{path.relative_to(ROOT).as_posix()}: {call}")
+    assert not offenders, offenders

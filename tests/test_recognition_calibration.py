@@ -25,7 +25,6 @@ from gesturecli.recognition import (
     RepetitionSpread,
     grid_weights,
     interpolate_columns,
-    linear_quantile,
     noise_roots,
     predicted_repetition_log_likelihoods,
     recognition_threshold,
@@ -193,13 +192,13 @@ def test_calibration_gives_the_old_draws_up_to_the_interpolation(latent):
         old = straightforward_repetition_log_likelihoods(model, 200, spread, seed=seed)
         assert np.mean(np.abs(ours - old) < 5e-3) >= 0.95
         q = DEFAULT_RECOGNITION_QUANTILE
-        assert abs(linear_quantile(ours, q) - linear_quantile(old, q)) < 5e-3
+        assert abs(np.quantile(ours, q) - np.quantile(old, q)) < 5e-3
         assert not np.array_equal(ours, old)
 
 
 def _thresholds(fn, model, seeds):
     spread = RepetitionSpread().for_model(model.n_demonstrations)
-    return np.array([linear_quantile(fn(model, 200, spread, seed=s), DEFAULT_RECOGNITION_QUANTILE)
+    return np.array([np.quantile(fn(model, 200, spread, seed=s), DEFAULT_RECOGNITION_QUANTILE)
                      for s in seeds])
 
 

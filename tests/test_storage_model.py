@@ -7,8 +7,6 @@ from dataclasses import replace
 import h5py
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from synthetic import synthetic_demonstration
 
 from gesturecli import storage
@@ -221,51 +219,54 @@ def test_fit_is_deterministic(demos):
 
 
 def test_model_file_keeps_the_recognition_threshold_it_was_written_with(tmp_path, demos):
-    from gesturecli.recognition import RECOGNITION_CALIBRATION, known_threshold
+    """A model holds its threshold as a field once calibrated; its file keeps it with the
+    calibration's tag; storage writes what the model holds and computes nothing."""
+    from gesturecli.defaults import RECOGNITION_CALIBRATION
+    from gesturecli.recognition import calibrated
 
     fresh = fit_model(demos[:2], seed=3, n_init=2)
-    assert known_threshold(fresh) is None
+    assert fresh.threshold is None
     path = tmp_path / "m.h5"
     storage.write_model(fresh, path)
-    computed = known_threshold(fresh)  # the writer computed it
-    assert computed is not None and computed == recognition_threshold(replace(fresh))
+    with h5py.File(path, "r") as f:  # not calibrated: the writer keeps none and computes none
+        assert "threshold" not in f["recognition"].attrs
+    assert storage.read_model(path).threshold is None
+    model = calibrated(fresh)
+    computed = recognition_threshold(fresh)
+    assert model.threshold == computed and calibrated(model) is model
+    storage.write_model(model, path)
     with h5py.File(path, "r") as f:
         assert f["recognition"].attrs["threshold"] == computed
         assert f["recognition"].attrs["calibration"] == RECOGNITION_CALIBRATION
     back = storage.read_model(path)
-    assert known_threshold(back) == computed
-    assert known_threshold(replace(back, alpha=0.5)) is None  # a changed model computes its own
+    assert back.threshold == computed and recognition_threshold(back) == computed
     # A file holding another calibration's threshold: not used, computed again on the same model.
     with h5py.File(path, "r+") as f:
         f["recognition"].attrs["calibration"] = "spread=0.1,0.1,0.1;quantile=0.5;samples=10"
         f["recognition"].attrs["threshold"] = 123.0
     other = storage.read_model(path)
-    assert known_threshold(other) is None
+    assert other.threshold is None
     assert recognition_threshold(other) == computed
 
 
+def test_an_updated_model_does_not_keep_the_old_threshold(demos):
+    from gesturecli.incremental import update_model
+    from gesturecli.recognition import calibrated
+
+    model = calibrated(fit_model(demos[:1], seed=3, n_init=2))
+    new, report = update_model(model, demos[1], "direct", force=True)
+    assert report.threshold == model.threshold
+    assert new.threshold is None
+    assert recognition_threshold(new) != model.threshold
+
+
 def test_model_files_without_a_stored_threshold_still_read(tmp_path, model):
-    from gesturecli.recognition import known_threshold
+    from gesturecli.recognition import calibrated
 
     path = tmp_path / "m.h5"
-    storage.write_model(model, path)
+    storage.write_model(calibrated(model), path)
     with h5py.File(path, "r+") as f:
         del f["recognition"].attrs["threshold"], f["recognition"].attrs["calibration"]
     back = storage.read_model(path)
-    assert known_threshold(back) is None
-    assert recognition_threshold(back) == recognition_threshold(replace(model))
-
-
-@settings(max_examples=300, deadline=None)
-@given(values=st.lists(st.floats(allow_nan=False, width=64, min_value=-1e300, max_value=1e300),
-                       min_size=1, max_size=250),
-       q=st.one_of(st.sampled_from([0.0, 0.05, 0.5, 0.95, 1.0]), st.floats(0.0, 1.0)))
-def test_linear_quantile_is_numpys_bit_for_bit(values, q):
-    """The threshold's quantile (written out to spare importing numpy.ma) equals np.quantile exactly."""
-    from gesturecli.recognition import linear_quantile
-
-    x = np.asarray(values)
-    expected = float(np.quantile(x, q))
-    got = linear_quantile(x, q)
-    assert got == expected or (np.isnan(got) and np.isnan(expected))
-    assert np.isnan(linear_quantile(np.append(x, np.nan), q))
+    assert back.threshold is None
+    assert recognition_threshold(back) == recognition_threshold(model)
