@@ -97,12 +97,9 @@ def _parse_components(text: str) -> Optional[int]:
     if text == "auto":
         return None
     try:
-        value = int(text)
+        return int(text)  # its range: FitSettings (n_components)
     except ValueError:
         raise UsageError(f"--components must be 'auto' or an integer, got {text!r}") from None
-    if not 1 <= value <= _LIMITS["kmax"][1]:
-        raise UsageError(f"--components must be between 1 and {_LIMITS['kmax'][1]}, got {value}")
-    return value
 
 
 class CovarianceKind(str, Enum):
@@ -162,12 +159,11 @@ def fit(
     from gesturecli import recognition, storage
 
     _check_output(output, *demos)
-    n_components = _parse_components(components)
-    loaded = [storage.read_demonstration(p) for p in demos]
     settings = D.FitSettings(
-        steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components, kmax=kmax,
-        seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter,
+        steps=steps, variance=variance, n_latent=latent_dims, n_components=_parse_components(components),
+        kmax=kmax, seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter,
         **_given(reg_fraction=reg_fraction, n_init=n_init))
+    loaded = [storage.read_demonstration(p) for p in demos]
     model = recognition.calibrated(gm.fit_model(loaded, settings, gesture=gesture,
                                                 joints=joints.split(",") if joints is not None else None))
     storage.write_model(model, output)
@@ -620,7 +616,10 @@ def evaluate_protocol(
     method_list = evaluate.parse_methods(methods)
     if plot is not None and fig3_method not in method_list:
         raise DataError(f"--fig3-method {fig3_method} is not among --methods {','.join(method_list)}")
-    n_components = _parse_components(components)
+    settings = evaluate.ProtocolSettings(
+        steps=steps, variance=variance, n_latent=latent_dims, n_components=_parse_components(components),
+        kmax=kmax, n_samples=samples, sample_covariance=sample_covariance.value, seed=seed,
+        reg_covar=reg_covar, tol=tol, **_given(reg_fraction=reg_fraction, n_init=n_init))
     named = [Path(f) for g in gesture or [] for f in g.partition("=")[2].split(",") if f.strip()]
     if output is not None:
         _check_output(output, *(paths or []), *named, text=True)
@@ -629,10 +628,6 @@ def evaluate_protocol(
             _check_folder_parent(folder, *(paths or []), *named)
     groups = _protocol_groups(list(paths or []), list(gesture or []))
     _check_protocol_outputs(groups, method_list, plot, save_models)
-    settings = evaluate.ProtocolSettings(
-        steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components, kmax=kmax,
-        n_samples=samples, sample_covariance=sample_covariance.value, seed=seed, reg_covar=reg_covar, tol=tol,
-        **_given(reg_fraction=reg_fraction, n_init=n_init))
     n_steps = sum(1 + (len(p) - 1) * len(method_list) for p in groups.values())
     with display.progress(quiet, n_steps) as bar:
         summary = evaluate.run_protocols(
@@ -1097,16 +1092,12 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):  #
 #: Bounds of numeric options, by option name, then (command, name): what each command can do.
 #: Documented in docs/cli.md#limits; a value outside is a usage error (exit 2). Every float
 #: option must also be finite.
+#: The bounds of the numeric options that no settings object checks (the options of ``fit`` and
+#: ``evaluate protocol`` that :class:`~gesturecli.defaults.FitSettings` and
+#: ``evaluate.ProtocolSettings`` hold are checked there, :data:`_SETTINGS_OPTIONS`).
 _LIMITS: dict = {
     "seed": (0, 2**64 - 1),
-    "max_iter": (1, 100_000),
-    "kmax": (1, 100),
-    "steps": (2, 10_000),
     "samples": (1, 1_000),
-    "latent_dims": (1, 1_000),
-    "variance": (1e-9, 1.0),
-    "reg_covar": (0.0, 1e6),
-    "tol": (0.0, 1.0),
     "alpha": (1e-9, 1.0),
     "fps": (0.01, 1_000.0),
     "frames": (1, 100_000),
@@ -1125,6 +1116,25 @@ _LIMITS: dict = {
 }
 
 
+#: The options of each command that its settings object validates (``_bounded`` leaves them be).
+_SETTINGS_OPTIONS: dict[str, frozenset] = {
+    "fit": frozenset({"steps", "variance", "latent_dims", "kmax", "seed", "reg_covar", "tol", "max_iter",
+                      "reg_fraction", "n_init"}),
+    "protocol": frozenset({"steps", "variance", "latent_dims", "kmax", "seed", "reg_covar", "tol",
+                           "reg_fraction", "n_init", "samples"}),
+}
+
+#: The command line's option of each setting whose name is not the option's
+#: (:class:`~gesturecli.errors.SettingError` names settings; the others are ``--`` + the name).
+_OPTION_OF_SETTING = {"n_latent": "--latent-dims", "n_components": "--components", "n_samples": "--samples",
+                      "fmt": "--format"}
+
+
+def _option_of(setting: str) -> str:
+    """The command-line option a setting comes from: ``n_latent`` -> ``--latent-dims``."""
+    return _OPTION_OF_SETTING.get(setting, "--" + setting.replace("_", "-"))
+
+
 def _limits_for(command: str, name: str):
     return _LIMITS.get((command, name), _LIMITS.get(name))
 
@@ -1135,6 +1145,8 @@ def _bounded(command: str, param) -> None:
 
     from gesturecli.errors import UsageError
 
+    if (param.name or "") in _SETTINGS_OPTIONS.get(command, ()):
+        return
     limits = _limits_for(command, param.name or "")
     previous = param.callback
 
@@ -1467,7 +1479,10 @@ def _gesture_error_code(exc: GestureError, debug: bool) -> int:
     elif debug:
         raise exc
     else:
-        sys.stderr.write(f"error: {_one_line(exc)}\n")
+        from gesturecli.errors import SettingError
+
+        said = f"{_option_of(exc.parameter)} {exc.value}: {exc.reason}" if isinstance(exc, SettingError) else exc
+        sys.stderr.write(f"error: {_one_line(said)}\n")
         code = exc.exit_code
     if isinstance(exc, OutputError) and "standard output" in str(exc):
         _quiet_stdout()

@@ -1,15 +1,24 @@
-"""The one home of gesturecli's default settings, and the settings of a batch fit.
+"""The one home of gesturecli's default settings, the settings of a batch fit and their ranges.
 
 Light on purpose (no numpy): the command line takes its option defaults from here before it
 imports anything heavy. The numerical modules (:mod:`gesturecli.gmm`, :mod:`gesturecli.latent`,
 :mod:`gesturecli.model`, :mod:`gesturecli.incremental`) re-export the values they use under the
 same names, and :mod:`gesturecli.storage` falls back on them for fields older model files lack.
+
+The settings objects (:class:`FitSettings` here, ``evaluate.ProtocolSettings``,
+``ingest.pipeline.IngestOptions``) are the one door of validation: each checks its values
+against :data:`SETTING_LIMITS` when it is made (:func:`check_setting`) and raises a
+:class:`~gesturecli.errors.SettingError` naming the setting; the numerical code trusts them.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, fields
+from numbers import Integral, Real
 from typing import Any
+
+from gesturecli.errors import SettingError
 
 #: T, points every demonstration is resampled to (paper 3.1).
 DEFAULT_STEPS = 100
@@ -50,6 +59,67 @@ RECOGNITION_CALIBRATION = (f"spread={','.join(map(str, DEFAULT_RECOGNITION_SPREA
                            f"quantile={DEFAULT_RECOGNITION_QUANTILE};samples={DEFAULT_RECOGNITION_SAMPLES}")
 
 
+#: The range of each numeric setting, inclusive, checked by the settings objects: what the
+#: commands can do in a few minutes on a laptop (docs/cli.md#limits). An integer lower bound
+#: makes the setting an integer. ``None`` as a value means "not given" where the field allows it.
+SETTING_LIMITS: dict[str, tuple[float, float]] = {
+    "steps": (2, 10_000),
+    "variance": (1e-9, 1.0),
+    "n_latent": (1, 1_000),
+    "n_components": (1, 100),
+    "kmax": (1, 100),
+    "seed": (0, 2**64 - 1),
+    "reg_covar": (0.0, 1e6),
+    "tol": (0.0, 1.0),
+    "max_iter": (1, 100_000),
+    "reg_fraction": (0.0, 1e6),
+    "n_init": (1, 10_000),
+    "n_samples": (1, 1_000),
+}
+
+
+def check_setting(name: str, value: Any, limits: tuple[float, float] | None = None) -> Any:
+    """``value`` of the setting ``name``, checked and normalised (an ``int`` or a ``float``).
+
+    Parameters
+    ----------
+    name : str
+        The setting's name, as its settings object calls it.
+    value : int, float or sequence of them
+        A sequence (``reg_covar`` per dimension) is checked value by value and returned as given.
+    limits : (low, high), optional
+        Default ``SETTING_LIMITS[name]``.
+
+    Raises
+    ------
+    SettingError
+        Not a number (an integer where the low limit is one), not finite, or outside the limits.
+    """
+    lo, hi = limits if limits is not None else SETTING_LIMITS[name]
+    if not isinstance(value, (str, bytes)) and hasattr(value, "__iter__"):
+        for v in value:
+            check_setting(name, v, (lo, hi))
+        return value
+    whole = isinstance(lo, int)
+    if isinstance(value, bool) or not isinstance(value, Integral if whole else Real):
+        raise SettingError(name, value, "must be an integer" if whole else "must be a number")
+    if not whole and not math.isfinite(value):
+        raise SettingError(name, value, "must be a finite number")
+    if not lo <= value <= hi:
+        raise SettingError(name, value, f"must be between {lo:g} and {hi:g}" if not whole
+                           else f"must be between {lo} and {hi}")
+    return int(value) if whole else float(value)
+
+
+def check_settings(settings: Any, names: tuple[str, ...]) -> None:
+    """:func:`check_setting` on the fields ``names`` of a frozen settings dataclass, each one
+    normalised in place (fields whose value is None are optional and left out)."""
+    for name in names:
+        value = getattr(settings, name)
+        if value is not None:
+            object.__setattr__(settings, name, check_setting(name, value))
+
+
 @dataclass(frozen=True)
 class FitSettings:
     """Settings of a batch fit (paper 2.2, 2.3): ``model.fit_model`` and ``fit_model_in_latent``.
@@ -77,6 +147,11 @@ class FitSettings:
         Share of the variance used when ``reg_covar`` is None.
     n_init : int
         k-means starts per K; the best by log-likelihood is kept.
+
+    Raises
+    ------
+    SettingError
+        When a value is outside :data:`SETTING_LIMITS` (checked once, here).
     """
 
     steps: int = DEFAULT_STEPS
@@ -90,3 +165,6 @@ class FitSettings:
     max_iter: int = DEFAULT_MAX_ITER
     reg_fraction: float = DEFAULT_REG_FRACTION
     n_init: int = DEFAULT_N_INIT
+
+    def __post_init__(self) -> None:
+        check_settings(self, tuple(f.name for f in fields(FitSettings) if f.name in SETTING_LIMITS))

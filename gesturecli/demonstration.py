@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from gesturecli.errors import DataError
+from gesturecli.errors import DataError, SettingError
 
 #: Largest joint-angle magnitude accepted, in any angle unit (radians, degrees): larger values
 #: are not angles, and would overflow the squares and products of PCA and EM.
@@ -178,7 +178,7 @@ def resample(demo: Demonstration, steps: int) -> Demonstration:
         Same joints, ``steps`` samples from ``demo.time[0]`` to ``demo.time[-1]``.
     """
     if steps < 2:
-        raise DataError(f"--steps must be at least 2, got {steps}")
+        raise SettingError("steps", steps, "must be at least 2")
     new_time = np.linspace(demo.time[0], demo.time[-1], steps)
     new_angles = np.empty((steps, demo.n_joints))
     for j in range(demo.n_joints):

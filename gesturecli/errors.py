@@ -11,7 +11,8 @@ code    exception                     meaning
 1       (unexpected)                  internal error, a bug: please report it
 2       :class:`UsageError`           bad command-line usage (unknown option, an
                                       invalid or out-of-range value, an output that
-                                      is one of the inputs)
+                                      is one of the inputs); :class:`SettingError`,
+                                      a setting refused by its settings object
 3       :class:`InputError`           an input file is missing, unreadable or of
                                       the wrong format or version
 4       :class:`DataError`            the data cannot be used: NaN/Inf, joints that
@@ -49,6 +50,30 @@ class UsageError(GestureError):
     """Bad command-line usage: an invalid or out-of-range option value, an output that is an input."""
 
     exit_code = EXIT_USAGE
+
+
+class SettingError(UsageError):
+    """A setting out of its range or of the wrong kind, named as the library names it.
+
+    Raised by the settings objects (``FitSettings``, ``ProtocolSettings``, ``IngestOptions``),
+    which validate their values once; the command line says which of its options the
+    ``parameter`` is (``n_latent`` is ``--latent-dims``).
+
+    Parameters
+    ----------
+    parameter : str
+        The setting's name (a field of the settings object).
+    value : object
+        The value refused.
+    reason : str
+        What the value must be, for example ``"must be between 1 and 100"``.
+    """
+
+    def __init__(self, parameter: str, value: object, reason: str) -> None:
+        super().__init__(f"{parameter} {value}: {reason}")
+        self.parameter = parameter
+        self.value = value
+        self.reason = reason
 
 
 class InputError(GestureError):

@@ -34,10 +34,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from gesturecli.defaults import DEFAULT_SAMPLES, FitSettings
+from gesturecli.defaults import DEFAULT_SAMPLES, FitSettings, check_settings
 from gesturecli.demonstration import Demonstration
-from gesturecli.errors import DataError, GestureError
+from gesturecli.errors import DataError, GestureError, SettingError
 from gesturecli.gmm import average_log_likelihood
+from gesturecli.gmr import COVARIANCE_KINDS
 from gesturecli.incremental import update_model
 from gesturecli.model import (
     GestureModel,
@@ -183,6 +184,13 @@ class ProtocolSettings(FitSettings):
 
     n_samples: int = DEFAULT_SAMPLES
     sample_covariance: str = "paper"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_settings(self, ("n_samples",))
+        if self.sample_covariance not in COVARIANCE_KINDS:
+            raise SettingError("sample_covariance", self.sample_covariance,
+                               f"must be one of {', '.join(COVARIANCE_KINDS)}")
 
     def to_dict(self) -> dict:
         """Plain data for JSON, in a fixed order."""

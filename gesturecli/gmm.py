@@ -535,8 +535,6 @@ def scale_aware_reg_covar(x: np.ndarray, fraction: float) -> np.ndarray:
     -------
     ndarray, shape (D,)
     """
-    if not np.isfinite(fraction) or fraction < 0:
-        raise DataError(f"--reg-fraction must be a non-negative number, got {fraction}")
     var = np.var(np.asarray(x, dtype=float), axis=0)
     reg = fraction * var
     flat = var <= 0
@@ -1158,7 +1156,7 @@ def fit_gmm(
     Raises
     ------
     DataError
-        When N is smaller than the number of free parameters, or n_init < 1.
+        When N is smaller than the number of free parameters (``n_init`` >= 1 is trusted).
     NumericalError
         When the components collapse from every start.
     """
@@ -1173,7 +1171,7 @@ def _kmeans_starts(x: np.ndarray, n_components: int, seed: int, reg_covar: float
     Raises
     ------
     DataError
-        When N is smaller than the number of free parameters, or n_init < 1.
+        When N is smaller than the number of free parameters (``n_init`` >= 1 is trusted).
     """
     n, d = x.shape
     n_par = n_parameters(n_components, d)
@@ -1183,8 +1181,6 @@ def _kmeans_starts(x: np.ndarray, n_components: int, seed: int, reg_covar: float
             f"GMM in {d} dimensions; use fewer components, fewer latent dimensions or more "
             "demonstrations"
         )
-    if n_init < 1:
-        raise DataError(f"--n-init must be at least 1, got {n_init}")
     runs: list = []
     for labels in kmeans_starts(x, n_components, np.random.default_rng(seed), n_init):
         try:

@@ -19,7 +19,7 @@ import numpy as np
 
 from gesturecli.defaults import DEFAULT_SAMPLES
 from gesturecli.demonstration import Demonstration
-from gesturecli.errors import DataError, NotRecognisedError, NumericalError
+from gesturecli.errors import DataError, NotRecognisedError, NumericalError, SettingError
 from gesturecli.gmm import (
     GMM,
     EMResult,
@@ -152,9 +152,9 @@ def n_copies(n_samples: int, alpha: float) -> int:
     :func:`generative_counts`.
     """
     if not 0.0 < alpha <= 1.0:
-        raise DataError(f"alpha must be in (0, 1], got {alpha}")
+        raise SettingError("alpha", alpha, "must be in (0, 1]")
     if n_samples < 1:
-        raise DataError(f"--samples must be at least 1, got {n_samples}")
+        raise SettingError("n_samples", n_samples, "must be at least 1")
     return int(math.floor(n_samples * alpha + 0.5))
 
 
@@ -477,7 +477,7 @@ def update_model(
         When the demonstration's L is below the threshold and not ``force``.
     """
     if method not in METHODS:
-        raise DataError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
+        raise SettingError("method", method, f"must be one of {', '.join(METHODS)}")
     x_new = demonstration_data(model, demo)
     before = average_log_likelihood(model.gmm, x_new)  # demonstration_log_likelihood, without a second resampling
     threshold = recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gesturecli.defaults import DEFAULT_VARIANCE  # noqa: F401 - re-exported
-from gesturecli.errors import DataError
+from gesturecli.errors import DataError, SettingError
 
 
 @dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
@@ -115,8 +115,6 @@ def choose_dimension(eigenvalues: np.ndarray, variance: float) -> int:
     variance : float
         Threshold in (0, 1].
     """
-    if not 0.0 < variance <= 1.0:
-        raise DataError(f"--variance must be in (0, 1], got {variance}")
     total = float(np.sum(eigenvalues))
     cumulative = np.cumsum(eigenvalues) / total
     return int(np.searchsorted(cumulative, variance - 1e-12) + 1)
@@ -146,7 +144,9 @@ def fit_latent_space(
     ------
     DataError
         If the postures do not vary at all (a single posture has no latent
-        space of motion), or ``n_latent`` is out of range.
+        space of motion).
+    SettingError
+        If ``n_latent`` is more than the number of joints.
     """
     x = np.asarray(postures, dtype=float)
     n, n_joints = x.shape
@@ -168,7 +168,7 @@ def fit_latent_space(
         threshold = float(variance)
     else:
         if not 1 <= n_latent <= n_joints:
-            raise DataError(f"--latent-dims must be between 1 and {n_joints}, got {n_latent}")
+            raise SettingError("n_latent", n_latent, f"must be between 1 and {n_joints}, the number of joints")
         threshold = float("nan")
     # Drop directions with no variance at all even if asked for them.
     n_latent = min(n_latent, int(np.sum(eigvals > (1e-12 * scale) ** 2)))

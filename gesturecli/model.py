@@ -41,7 +41,7 @@ from gesturecli.demonstration import (
     resample,
     select_joints,
 )
-from gesturecli.errors import DataError
+from gesturecli.errors import DataError, SettingError
 from gesturecli.gmm import (
     GMM,
     average_log_likelihood,
@@ -413,16 +413,12 @@ def _regulariser(data: np.ndarray, s: FitSettings) -> tuple[np.ndarray, float]:
 def _fit_gmm(data: np.ndarray, reg: np.ndarray, s: FitSettings):
     """EM fit of K given, or chosen by BIC: the fit result and the BIC table (None for K given)."""
     if s.n_components is None:
-        if s.kmax < 1:
-            raise DataError(f"--kmax must be at least 1, got {s.kmax}")
         selection = select_by_bic(data, s.kmax, seed=s.seed, reg_covar=reg, tol=s.tol,
                                   max_iter=s.max_iter, n_init=s.n_init)
         table = BICTable(tuple(selection.ks), tuple(selection.bics),
                          tuple(selection.log_likelihoods), selection.chosen,
                          dict(selection.skipped))
         return selection.result, table
-    if s.n_components < 1:
-        raise DataError(f"--components must be at least 1, got {s.n_components}")
     return fit_gmm(data, s.n_components, seed=s.seed, reg_covar=reg, tol=s.tol,
                    max_iter=s.max_iter, n_init=s.n_init), None
 
@@ -530,7 +526,7 @@ def reproduce(model: GestureModel, steps: int | None = None, covariance: str = "
     """
     n = model.steps if steps is None else int(steps)
     if n < 2:
-        raise DataError(f"--steps must be at least 2, got {n}")
+        raise SettingError("steps", n, "must be at least 2")
     t = np.linspace(1.0, float(model.steps), n)
     reg = gmr(model.gmm, t, covariance=covariance)
     angles = model.latent.back_project(reg.mean)

@@ -250,6 +250,42 @@ def test_usage_errors_exit_2(files):
     assert_clean_error(proc, EXIT_USAGE)  # an invalid option value is a usage error
 
 
+@pytest.mark.parametrize("args, said", [
+    (["--reg-fraction", "-1"], "--reg-fraction -1.0: must be between 0 and 1e+06"),
+    (["--n-init", "0"], "--n-init 0: must be between 1 and 10000"),
+    (["--reg-covar", "-1"], "--reg-covar -1.0: must be between 0 and 1e+06"),
+    (["--latent-dims", "0"], "--latent-dims 0: must be between 1 and 1000"),
+    (["--components", "0"], "--components 0: must be between 1 and 100"),
+    (["--tol", "nan"], "--tol nan: must be a finite number"),
+])
+def test_fit_settings_out_of_range_exit_2_naming_the_option(files, tmp_path, args, said):
+    """One door: FitSettings refuses the value with its parameter's name, the command line says
+    which option that is and exits 2 (usage), before reading any demonstration."""
+    missing = tmp_path / "not-read.h5"  # would be exit 3 if the demonstrations were read first
+    proc = run_cli("fit", missing, "-o", tmp_path / "m.h5", *args)
+    assert_clean_error(proc, EXIT_USAGE)
+    assert proc.stderr == f"error: {said}\n"
+    assert not (tmp_path / "m.h5").exists()
+
+
+def test_settings_name_their_parameters_not_options():
+    from gesturecli.defaults import FitSettings
+    from gesturecli.errors import SettingError
+    from gesturecli.evaluate import ProtocolSettings
+
+    for kwargs, name in ((dict(n_latent=0), "n_latent"), (dict(reg_fraction=float("inf")), "reg_fraction"),
+                         (dict(steps=2.5), "steps"), (dict(seed=-1), "seed"), (dict(kmax=True), "kmax")):
+        with pytest.raises(SettingError) as err:
+            FitSettings(**kwargs)
+        assert err.value.parameter == name and str(err.value).startswith(f"{name} ")
+        assert "--" not in str(err.value)
+    with pytest.raises(SettingError) as err:
+        ProtocolSettings(n_samples=0)
+    assert err.value.parameter == "n_samples"
+    s = FitSettings(tol=0, seed=np.uint64(3))  # normalised once: a float and an int
+    assert type(s.tol) is float and type(s.seed) is int and s.seed == 3
+
+
 def test_wrong_format_version(files, tmp_path):
     import h5py
 

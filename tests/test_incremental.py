@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from synthetic import synthetic_demonstration
 
-from gesturecli.errors import DataError, NotRecognisedError
+from gesturecli.errors import NotRecognisedError, SettingError
 from gesturecli.gmm import average_log_likelihood, fit_gmm
 from gesturecli.incremental import (
     direct_update_em,
@@ -57,7 +57,7 @@ def test_alpha_recursion_and_copies():
     assert generative_counts(5, 1 / 6) == (4, 1, 1.0)
     assert generative_counts(5, 1 / 11)[:2] == (5, 1)
     assert generative_counts(5, 0.05)[2] == pytest.approx(0.05 * 5 / 0.95, rel=1e-12)
-    with pytest.raises(DataError):
+    with pytest.raises(SettingError, match="alpha 1.5: must be in"):
         n_copies(5, 1.5)
 
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gesturecli.errors import DataError
+from gesturecli.defaults import FitSettings
+from gesturecli.errors import DataError, SettingError
 from gesturecli.gmm import GMM
 from gesturecli.gmr import conditional_components, gmr, responsibilities
 from gesturecli.latent import LatentSpace, choose_dimension, fit_latent_space
@@ -49,8 +50,8 @@ def test_choose_dimension_hand_examples():
     assert choose_dimension(np.array([0.9, 0.08, 0.02]), 0.98) == 2  # 0.98 exactly counts
     assert choose_dimension(np.array([0.9, 0.07, 0.03]), 0.98) == 3
     assert choose_dimension(np.array([1.0, 0.0]), 0.98) == 1
-    with pytest.raises(DataError):
-        choose_dimension(np.array([1.0]), 1.5)
+    with pytest.raises(SettingError, match="variance 1.5: must be between"):  # the settings' door, not the core
+        FitSettings(variance=1.5)
 
 
 def test_back_projection_inverts_projection_in_the_subspace():
