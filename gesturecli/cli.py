@@ -968,7 +968,7 @@ def ingest_command(
         heading=heading, clock=clock, allow_constant=allow_constant,
         trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=bar.update,
         rename=joint_names, topics=topic or None, sensor_map=sensor_map,
-        jobs=jobs or parallel.available_cores(),
+        jobs=parallel.available_cores() if jobs is None else jobs,
     )
     try:
         result = pipeline.ingest(inputs, options)
@@ -1102,15 +1102,10 @@ _LIMITS: dict = {
     "fps": (0.01, 1_000.0),
     "frames": (1, 100_000),
     "fig3_dim": (1, 1_000),
-    "calibration_frames": (0, 1_000_000),
-    "max_gap": (0.0, 86_400.0),
-    "rate": (0.01, 1e6),
     "camera_pitch": (-90.0, 90.0),
     "camera_yaw": (-360.0, 360.0),
     "camera_distance": (1e-3, 1e3),
     "camera_height": (-1e3, 1e3),
-    ("ingest", "steps"): (0, 1_000_000),
-    ("ingest", "jobs"): (1, 1_024),
     ("render", "steps"): (2, 100_000),
     ("reproduce", "steps"): (2, 100_000),
 }
@@ -1122,12 +1117,13 @@ _SETTINGS_OPTIONS: dict[str, frozenset] = {
                       "reg_fraction", "n_init"}),
     "protocol": frozenset({"steps", "variance", "latent_dims", "kmax", "seed", "reg_covar", "tol",
                            "reg_fraction", "n_init", "samples"}),
+    "ingest": frozenset({"steps", "calibration_frames", "max_gap", "rate", "jobs"}),
 }
 
 #: The command line's option of each setting whose name is not the option's
 #: (:class:`~gesturecli.errors.SettingError` names settings; the others are ``--`` + the name).
 _OPTION_OF_SETTING = {"n_latent": "--latent-dims", "n_components": "--components", "n_samples": "--samples",
-                      "fmt": "--format"}
+                      "fmt": "--format", "calibration_mode": "--calibration"}
 
 
 def _option_of(setting: str) -> str:

@@ -258,7 +258,7 @@ def test_usage_errors_exit_2(files):
     (["--components", "0"], "--components 0: must be between 1 and 100"),
     (["--tol", "nan"], "--tol nan: must be a finite number"),
 ])
-def test_fit_settings_out_of_range_exit_2_naming_the_option(files, tmp_path, args, said):
+def test_fit_settings_out_of_range_exit_2_naming_the_option(tmp_path, args, said):
     """One door: FitSettings refuses the value with its parameter's name, the command line says
     which option that is and exits 2 (usage), before reading any demonstration."""
     missing = tmp_path / "not-read.h5"  # would be exit 3 if the demonstrations were read first

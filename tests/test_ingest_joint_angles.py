@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from gesturecli.errors import DataError
 from gesturecli.ingest import joint_angles as kin
-from gesturecli.ingest.skeleton import load_skeleton
+from gesturecli.ingest.skeleton import load_skeleton, parse_heading
 from gesturecli.ingest.streams import OrientationStream
 from gesturecli.joints import ROBOT_JOINTS
 
@@ -122,7 +122,7 @@ def test_mounting_offsets_cancel_after_calibration():
     assert np.max(np.abs(raw.angles - theta)) > 0.5
     # ... calibrated ones give the joint angles back
     neutral = kin.neutral_orientations(sensors, 10)
-    heading = kin.heading_from_neutral(neutral, "world")
+    heading = kin.heading_from_neutral(neutral, parse_heading("world"))
     est = kin.mounting_offsets(neutral, heading)
     for s in offsets:
         assert (est[s] * offsets[s].inv()).magnitude() < 1e-9
@@ -142,7 +142,7 @@ def test_heading_from_a_sensor_axis():
     offsets["torso"] = (Rotation.from_euler("y", -np.pi / 2) * Rotation.from_euler("z", 0.4)).inv()
     sensors = kin.sensor_orientations_from_segments(segs, offsets)
     neutral = kin.neutral_orientations(sensors, 5)
-    found = kin.heading_from_neutral(neutral, "torso:-z")
+    found = kin.heading_from_neutral(neutral, parse_heading("torso:-z"))
     assert (found * heading.inv()).magnitude() < 1e-9
     out = kin.joint_angles_from_segment_orientations(
         kin.calibrate(sensors, kin.mounting_offsets(neutral, found)), SKEL, heading=found)
@@ -156,7 +156,7 @@ def test_heading_from_a_sensor_axis():
 def test_vertical_heading_axis_is_refused():
     neutral = {"torso": Rotation.identity()}
     with pytest.raises(DataError, match="vertical"):
-        kin.heading_from_neutral(neutral, "torso:z")
+        kin.heading_from_neutral(neutral, parse_heading("torso:z"))
 
 
 # ----------------------------------------------------------------------------- unwrap, gimbal lock

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from gesturecli.errors import DataError, InputError
+from gesturecli.errors import DataError, InputError, SettingError
 from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest.pipeline import IngestOptions, ingest
 from gesturecli.ingest.streams import NoOrientationError
@@ -199,10 +199,20 @@ def test_mixed_inputs_are_refused(tmp_path, theta):
 
 def test_options_are_checked(tmp_path, theta):
     H.write_segment_bag(tmp_path / "bag", theta[:50])
-    with pytest.raises(DataError, match="--steps"):
-        ingest([tmp_path / "bag"], steps=1)
-    with pytest.raises(InputError, match="--format"):
-        ingest([tmp_path / "bag"], IngestOptions(fmt="nope"))
+    # One door: the options refuse a setting when they are made, naming the parameter.
+    for kwargs, said in ((dict(steps=1), "steps 1: must be 0"), (dict(fmt="nope"), "fmt nope: must be one of"),
+                         (dict(max_gap=-1.0), "max_gap -1.0: must be between"),
+                         (dict(rate=float("nan")), "rate nan: must be a finite number"),
+                         (dict(clock="wall"), "clock wall: must be one of"), (dict(jobs=0), "jobs 0: must be")):
+        with pytest.raises(SettingError, match=said):
+            IngestOptions(**kwargs)
+        with pytest.raises(SettingError, match=said):
+            ingest([tmp_path / "bag"], **kwargs)
+    with pytest.raises(InputError, match="--heading must be"):
+        IngestOptions(heading="torso")
+    rule = IngestOptions(heading="torso:-z").heading  # parsed once, into a typed rule
+    assert (rule.method, rule.segment, rule.axis, rule.vector, str(rule)) == ("axis", "torso", "-z", (0, 0, -1),
+                                                                            "torso:-z")
     with pytest.raises(InputError, match="does not exist"):
         ingest([tmp_path / "nope.bag"])
     with warnings.catch_warnings():

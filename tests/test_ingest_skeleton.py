@@ -33,7 +33,7 @@ def test_shipped_default_matches_robot_joints():
     s = load_skeleton("default")
     assert s.robot_joints == ROBOT_JOINTS
     assert len(s.used_segments) == 8
-    assert s.heading == "auto"
+    assert str(s.heading) == "auto" and s.heading.method == "auto"
     assert load_skeleton(None).robot_joints == ROBOT_JOINTS
 
 

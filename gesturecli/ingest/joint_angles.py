@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gesturecli.errors import DataError
-from gesturecli.ingest.skeleton import WORLD, Skeleton
+from gesturecli.ingest.skeleton import WORLD, HeadingRule, Skeleton
 from gesturecli.ingest.streams import JointStream, OrientationStream
 
 if TYPE_CHECKING:  # scipy is imported where it is used: joint logs do without it (start-up)
@@ -373,16 +373,16 @@ def neutral_orientations(orientations: Mapping[str, Rotation], frames: int) -> d
     return {k: _as_rotation_array(r)[:frames].mean() for k, r in orientations.items()}
 
 
-def heading_from_neutral(neutral: Mapping[str, Rotation], rule: str = WORLD) -> Rotation:
+def heading_from_neutral(neutral: Mapping[str, Rotation], rule: HeadingRule = HeadingRule(WORLD)) -> Rotation:
     """The heading frame of the neutral pose: z up, x the demonstrator's forward direction.
 
     Parameters
     ----------
     neutral : mapping of str to Rotation (single)
         Neutral sensor orientations per segment (:func:`neutral_orientations`).
-    rule : str
-        ``"world"``: the demonstrator faces the world's x axis (identity);
-        ``"<segment>:<axis>"`` (axis x, y, z, -x, -y, -z): forward is the
+    rule : HeadingRule
+        ``world``: the demonstrator faces the world's x axis (identity);
+        ``<segment>:<axis>`` (axis x, y, z, -x, -y, -z): forward is the
         horizontal projection of that axis of the segment's sensor.
 
     Returns
@@ -397,14 +397,11 @@ def heading_from_neutral(neutral: Mapping[str, Rotation], rule: str = WORLD) -> 
     """
     from scipy.spatial.transform import Rotation
 
-    if rule == WORLD:
+    if rule.method == WORLD:
         return Rotation.identity()
-    seg, _, axis = rule.partition(":")
-    if seg not in neutral:
-        raise DataError(f"calibration heading '{rule}': no sensor on segment '{seg}'")
-    vec = np.zeros(3)
-    vec["xyz".index(axis[-1])] = -1.0 if axis.startswith("-") else 1.0
-    fwd = neutral[seg].apply(vec)
+    if rule.segment not in neutral:
+        raise DataError(f"calibration heading '{rule}': no sensor on segment '{rule.segment}'")
+    fwd = neutral[rule.segment].apply(np.array(rule.vector))
     horizontal = float(np.hypot(fwd[0], fwd[1]))
     if horizontal < 0.3:
         raise DataError(

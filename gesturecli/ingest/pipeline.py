@@ -34,10 +34,19 @@ from pathlib import Path
 
 import numpy as np
 
+from gesturecli.defaults import check_setting
 from gesturecli.demonstration import Demonstration, resample
-from gesturecli.errors import DataError, GestureError, InputError, UsageError
+from gesturecli.errors import DataError, GestureError, InputError, SettingError
 from gesturecli.ingest import joint_angles as kin
-from gesturecli.ingest.skeleton import WORLD, Skeleton, load_skeleton, match_segment, with_heading
+from gesturecli.ingest.skeleton import (
+    WORLD,
+    HeadingRule,
+    Skeleton,
+    load_skeleton,
+    match_segment,
+    parse_heading,
+    with_heading,
+)
 from gesturecli.ingest.streams import (
     JointStream,
     NativeRate,
@@ -57,6 +66,15 @@ DEFAULT_CALIBRATION_FRAMES = 10
 CALIBRATION_MODES = ("auto", "file", "first-frames", "tpose", "npose")
 #: ``--clock`` choices for bags.
 CLOCKS = ("auto", "header", "record")
+#: The range of each numeric ingest setting, inclusive (docs/cli.md#limits), checked by
+#: :class:`IngestOptions` (:func:`gesturecli.defaults.check_setting`).
+INGEST_LIMITS: dict[str, tuple[float, float]] = {
+    "steps": (0, 1_000_000),
+    "calibration_frames": (0, 1_000_000),
+    "max_gap": (0.0, 86_400.0),
+    "rate": (0.01, 1e6),
+    "jobs": (1, 1_024),
+}
 #: A clock giving more samples per second than this is not plausible for a recording (Hz).
 MAX_PLAUSIBLE_RATE = 5000.0
 #: Rotation (rad) below which an orientation stream counts as constant (0.01 deg).
@@ -95,8 +113,9 @@ class IngestOptions:
         :data:`DEFAULT_CALIBRATION_FRAMES`; giving it selects ``first-frames``
         for MVNX too); 0 means no re-zeroing (the sensors' own frames, as
         ``calibration_mode="file"``).
-    heading : str or None
-        ``auto``, ``hinge``, ``world`` or ``<segment>:<axis>``; default the skeleton's rule.
+    heading : str or HeadingRule or None
+        ``auto``, ``hinge``, ``world`` or ``<segment>:<axis>``, parsed once into a
+        :class:`~.skeleton.HeadingRule`; default the skeleton's rule.
     clock : str
         Bags: ``auto`` (header stamps, the record time where they are zero),
         ``header`` or ``record``; see :data:`CLOCKS`.
@@ -131,6 +150,14 @@ class IngestOptions:
     jobs : int
         Input files read at once, each in its own process (``--jobs``;
         :func:`read_inputs`); 1 reads them one after the other.
+
+    Raises
+    ------
+    SettingError
+        When a setting is out of its range (:data:`INGEST_LIMITS`) or not one of its choices,
+        checked once, here.
+    InputError
+        When ``heading`` is not a heading rule.
     """
 
     skeleton: object = None
@@ -155,6 +182,19 @@ class IngestOptions:
     topics: list | None = None
     sensor_map: object = None
     jobs: int = 1
+
+    def __post_init__(self) -> None:
+        for name, (lo, hi) in INGEST_LIMITS.items():
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, check_setting(name, value, (lo, hi)))
+        if self.steps == 1:
+            raise SettingError("steps", 1, "must be 0 (keep the native rate) or at least 2")
+        for name, choices in (("fmt", FORMATS), ("clock", CLOCKS), ("calibration_mode", CALIBRATION_MODES)):
+            if getattr(self, name) not in choices:
+                raise SettingError(name, getattr(self, name), f"must be one of {', '.join(choices)}")
+        if isinstance(self.heading, str):
+            object.__setattr__(self, "heading", parse_heading(self.heading))
 
 
 def stream_capacity(steps: int) -> int | None:
@@ -248,8 +288,6 @@ def expand_inputs(inputs: Sequence[str | Path]) -> list[tuple[Path, bool]]:
 
 
 def _formats(inputs: Sequence[str | Path], fmt: str) -> list[tuple[Path, str]]:
-    if fmt not in FORMATS:
-        raise InputError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     resolved = []
     skipped = []
     for path, from_folder in expand_inputs(inputs):
@@ -608,20 +646,10 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
         sensor_map = opensense.read_sensor_map(opts.sensor_map)
         skel = with_mapping(skel, opensense.sensor_mapping(sensor_map, skel))
     skel = with_heading(with_mapping(skel, opts.mapping), opts.heading)
-    if opts.steps < 0 or opts.steps == 1:
-        raise DataError(f"--steps must be 0 (keep the native rate) or at least 2, got {opts.steps}")
-    if opts.max_gap < 0:
-        raise DataError(f"--max-gap must be positive, got {opts.max_gap}")
     formats = _formats(inputs, opts.fmt)
     if sensor_map is not None:
         formats = opensense.select_trial(formats, sensor_map.trial_prefix)
     capacity = (opts.capacity or stream_capacity(opts.steps)) if opts.steps else None
-    if opts.clock not in CLOCKS:
-        raise InputError(f"--clock must be one of {', '.join(CLOCKS)}, got {opts.clock!r}")
-    if opts.rate is not None and not (np.isfinite(opts.rate) and opts.rate > 0):
-        raise InputError(f"--rate must be a positive number (Hz), got {opts.rate}")
-    if opts.jobs < 1:
-        raise UsageError(f"--jobs must be 1 or more, got {opts.jobs}")
     try:
         streams = read_inputs(formats, modality=opts.modality, rate=opts.rate, skeleton=skel,
                               progress=opts.progress, capacity=capacity, topics=opts.topics,
@@ -689,7 +717,7 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
         "reader": ",".join(readers),
         "skeleton": f"{skel.name} ({skel.source})",
         "calibration": calibration,
-        "calibration_heading": skel.heading,
+        "calibration_heading": str(skel.heading),
         "heading_method": heading.method,
         "heading_deg": heading.degrees,
         "heading": heading.detail,
@@ -791,7 +819,7 @@ def _pose_frame(segments: dict, kind: str) -> dict:
 
 
 def find_heading(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict | None,
-                 rule: str) -> kin.Heading:
+                 rule: HeadingRule) -> kin.Heading:
     """The heading frame by the rule ``auto``, ``hinge``, ``world`` or ``<segment>:<axis>``.
 
     ``auto``: from the hinge joints (:func:`~.joint_angles.heading_from_hinges`)
@@ -808,27 +836,27 @@ def find_heading(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict
     """
     from scipy.spatial.transform import Rotation
 
-    if rule == WORLD:
+    if rule.method == WORLD:
         return kin.Heading(Rotation.identity(), "world", "the demonstrator faced the world's x axis")
-    if ":" in rule:
+    if rule.method == "axis":
         return _forward(segments, grid, neutral, rule, "the skeleton's or --heading rule")
     roots = [j.distal for j in skel.joints if j.proximal == WORLD and j.distal in segments]
     mvn = all(s.info.get("reader") == "mvnx" for s in segments.values())
-    if neutral is None and rule == "hinge":
+    if neutral is None and rule.method == "hinge":
         raise DataError("--heading hinge needs re-zeroed sensors (--calibration first-frames or a "
                         "recording); with the file's own segment frames use auto, world or "
                         "<segment>:<axis>")
-    if rule == "auto" and skel.forward and (mvn or neutral is None):
+    if rule.method == "auto" and skel.forward and (mvn or neutral is None):
         return _forward(segments, grid, neutral, skel.forward, "the skeleton's forward rule")
-    if rule == "auto" and roots and (mvn or neutral is None):
-        return _forward(segments, grid, neutral, f"{roots[0]}:x",
+    if rule.method == "auto" and roots and (mvn or neutral is None):
+        return _forward(segments, grid, neutral, HeadingRule("axis", roots[0], "x"),
                         "MVN segment frames, x forward" if mvn else "the file's segment frames, x forward")
     if neutral is None:
         return kin.Heading(Rotation.identity(), "world", "no joint uses the heading frame")
     found, why = kin.heading_from_hinges(_hinge_rotations(segments, grid, skel, neutral), skel)
     if found is not None:
         return found
-    if rule == "auto" and skel.forward:
+    if rule.method == "auto" and skel.forward:
         return _forward(segments, grid, neutral, skel.forward, f"the skeleton's forward rule ({why})")
     raise DataError(
         f"cannot tell which way the demonstrator faced: skeleton {skel.name}: {why}; mark the elbows or "
@@ -838,9 +866,10 @@ def find_heading(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict
     )
 
 
-def _forward(segments: dict, grid: np.ndarray, neutral: dict | None, rule: str, why: str) -> kin.Heading:
+def _forward(segments: dict, grid: np.ndarray, neutral: dict | None, rule: HeadingRule,
+             why: str) -> kin.Heading:
     pose = neutral
-    if pose is None or rule.partition(":")[0] not in pose:
+    if pose is None or rule.segment not in pose:
         frames = grid[:min(DEFAULT_CALIBRATION_FRAMES, grid.shape[0])]
         pose = {seg: kin.slerp_at(s, frames).mean() for seg, s in segments.items()}
     return kin.Heading(kin.heading_from_neutral(pose, rule), "forward", f"{rule}, {why}")

@@ -35,6 +35,8 @@ WORLD = "world"
 #: Heading rules: estimated (hinge joints, then the forward rule), from the hinge joints only,
 #: or the world's x axis; ``"<segment>:<axis>"`` is the other form.
 HEADING_METHODS = ("auto", "hinge", WORLD)
+#: The axes a ``"<segment>:<axis>"`` heading rule may name.
+HEADING_AXES = ("x", "y", "z", "-x", "-y", "-z")
 #: Skeletons shipped with the package, by name.
 SHIPPED = ("default", "mvn", "bvh", "leg")
 
@@ -91,6 +93,38 @@ class JointSpec:
 
 
 @dataclass(frozen=True)
+class HeadingRule:
+    """A calibration heading rule, parsed once (:func:`parse_heading`): which way the demonstrator faced.
+
+    Attributes
+    ----------
+    method : str
+        ``"auto"`` (from the hinge joints, else the skeleton's forward rule), ``"hinge"`` (the
+        hinge joints only), ``"world"`` (the world's x axis) or ``"axis"`` (forward is the
+        horizontal projection of one axis of one segment's sensor).
+    segment : str
+        With ``"axis"``: the segment ("" otherwise).
+    axis : str
+        With ``"axis"``: one of :data:`HEADING_AXES` ("" otherwise).
+    """
+
+    method: str
+    segment: str = ""
+    axis: str = ""
+
+    def __str__(self) -> str:
+        """The rule as written: ``auto``, ``hinge``, ``world`` or ``<segment>:<axis>``."""
+        return f"{self.segment}:{self.axis}" if self.method == "axis" else self.method
+
+    @property
+    def vector(self) -> tuple[float, float, float]:
+        """With ``"axis"``: the unit vector of the sensor axis in the sensor's frame, shape (3,)."""
+        v = [0.0, 0.0, 0.0]
+        v["xyz".index(self.axis[-1])] = -1.0 if self.axis.startswith("-") else 1.0
+        return (v[0], v[1], v[2])
+
+
+@dataclass(frozen=True)
 class Skeleton:
     """A validated skeleton file.
 
@@ -103,12 +137,12 @@ class Skeleton:
         Explicit stream name (sensor id, topic, frame_id, label, prefix) -> segment.
     joints : tuple of JointSpec
         In file order; a segment is the distal of at most one joint.
-    heading : str
-        Calibration heading rule: ``"auto"`` (default: from the hinge joints,
-        else the ``forward`` rule), ``"hinge"``, ``"world"`` or ``"<segment>:<axis>"``.
-    forward : str
-        ``"<segment>:<axis>"`` rule used by ``"auto"`` when no hinge joint moves
-        enough (empty: none).
+    heading : HeadingRule
+        Calibration heading rule: ``auto`` (default: from the hinge joints,
+        else the ``forward`` rule), ``hinge``, ``world`` or ``<segment>:<axis>``.
+    forward : HeadingRule or None
+        ``<segment>:<axis>`` rule used by ``auto`` when no hinge joint moves
+        enough (None: none).
     frames : dict of str to tuple of float
         Segment -> intrinsic XYZ angles (degrees) of the rotation from a file's
         own segment frame to the skeleton's (used with ``--calibration file``:
@@ -125,10 +159,10 @@ class Skeleton:
     segments: dict[str, tuple[str, ...]]
     sensors: dict[str, str]
     joints: tuple[JointSpec, ...]
-    heading: str = "auto"
+    heading: HeadingRule = field(default_factory=lambda: HeadingRule("auto"))
     rename: dict[str, str] = field(default_factory=dict)
     source: str = ""
-    forward: str = ""
+    forward: HeadingRule | None = None
     frames: dict[str, tuple[float, float, float]] = field(default_factory=dict)
 
     @property
@@ -331,15 +365,18 @@ def _build_joints(data: dict, where: str, base: Skeleton | None, segments: dict)
     return joint_list
 
 
-def _build_calibration(data: dict, where: str, base: Skeleton | None, segments: dict) -> tuple[str, str]:
-    """The ``[calibration]`` heading and forward rules."""
+def _build_calibration(data: dict, where: str, base: Skeleton | None,
+                       segments: dict) -> tuple[HeadingRule, HeadingRule | None]:
+    """The ``[calibration]`` heading and forward rules (a base's, checked against these segments)."""
     calib = _check_keys(data.get("calibration", {}), _CALIBRATION_KEYS, f"{where}: [calibration]")
     heading = calib.get("heading", base.heading if base else "auto")
-    _check_heading(heading, where, segments)
-    forward = calib.get("forward", base.forward if base else "")
-    if forward:
-        _check_heading(forward, where, segments, key="forward", methods=())
-    return heading, forward
+    heading = parse_heading(str(heading) if isinstance(heading, HeadingRule) else heading,
+                            f"{where}: [calibration] heading", segments)
+    forward = calib.get("forward", base.forward if base else None)
+    if forward is not None and forward != "":
+        forward = parse_heading(str(forward) if isinstance(forward, HeadingRule) else forward,
+                                f"{where}: [calibration] forward", segments, methods=())
+    return heading, forward or None
 
 
 def _build_rename(data: dict, where: str, base: Skeleton | None) -> dict[str, str]:
@@ -447,31 +484,50 @@ def _check_tree(joints: tuple[JointSpec, ...], where: str, segments: dict) -> No
             pending.remove(j)
 
 
-def _check_heading(heading: object, where: str, segments: dict, key: str = "heading",
-                   methods: tuple[str, ...] = HEADING_METHODS) -> None:
-    if heading in methods:
-        return
-    if isinstance(heading, str) and ":" in heading:
-        seg, _, axis = heading.partition(":")
-        if seg in segments and axis in ("x", "y", "z", "-x", "-y", "-z"):
-            return
+def parse_heading(text: object, where: str = "--heading", segments: dict | None = None,
+                  methods: tuple[str, ...] = HEADING_METHODS) -> HeadingRule:
+    """A heading rule's text as a :class:`HeadingRule`, parsed and checked once.
+
+    Parameters
+    ----------
+    text : str
+        ``auto``, ``hinge``, ``world`` (those of ``methods``) or ``<segment>:<axis>``.
+    where : str
+        Where the text comes from, for the message (``--heading``, a skeleton's
+        ``[calibration] heading``).
+    segments : dict, optional
+        The skeleton's segments; None: any segment name is taken (checked later,
+        :func:`with_heading`).
+    methods : tuple of str
+        The named rules allowed (none for a ``forward`` rule).
+
+    Raises
+    ------
+    InputError
+        When the text is none of those, or names a segment that is not in ``segments``.
+    """
+    if isinstance(text, str) and text in methods:
+        return HeadingRule(text)
+    seg, colon, axis = text.partition(":") if isinstance(text, str) else ("", "", "")
+    if colon and seg and axis in HEADING_AXES and (segments is None or seg in segments):
+        return HeadingRule("axis", seg, axis)
     allowed = "".join(f"'{m}', " for m in methods)
-    place = f"{where}: [calibration] {key}" if key != "heading" or where != "--heading" else "--heading"
-    raise InputError(f"{place} must be {allowed}or '<segment>:<axis>' "
-                     f"with axis x, y, z, -x, -y or -z, got {heading!r}")
+    raise InputError(f"{where} must be {allowed}or '<segment>:<axis>' "
+                     f"with axis x, y, z, -x, -y or -z, got {text!r}")
 
 
-def with_heading(skeleton: Skeleton, rule: str | None) -> Skeleton:
+def with_heading(skeleton: Skeleton, rule: HeadingRule | None) -> Skeleton:
     """The skeleton with its heading rule replaced by ``rule`` (``--heading``); None keeps it.
 
     Raises
     ------
     InputError
-        When ``rule`` is not ``auto``, ``hinge``, ``world`` or ``<segment>:<axis>``.
+        When ``rule`` names a segment the skeleton does not have.
     """
     if rule is None:
         return skeleton
-    _check_heading(rule, "--heading", skeleton.segments)
+    if rule.method == "axis" and rule.segment not in skeleton.segments:
+        parse_heading(str(rule), "--heading", skeleton.segments)  # raises, saying what is allowed
     return replace(skeleton, heading=rule)
 
 
