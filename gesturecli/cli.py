@@ -628,11 +628,10 @@ def evaluate_protocol(
             _check_folder_parent(folder, *(paths or []), *named)
     groups = _protocol_groups(list(paths or []), list(gesture or []))
     _check_protocol_outputs(groups, method_list, plot, save_models)
-    n_steps = sum(1 + (len(p) - 1) * len(method_list) for p in groups.values())
-    with display.progress(quiet, n_steps) as bar:
+    with display.progress(quiet) as bar:  # the protocol reports its number of steps
         summary = evaluate.run_protocols(
             {g: [d for _, d in pairs] for g, pairs in groups.items()}, method_list, settings,
-            names={g: [label for label, _ in pairs] for g, pairs in groups.items()}, progress=bar.step,
+            names={g: [label for label, _ in pairs] for g, pairs in groups.items()}, progress=bar.report,
             jobs=parallel.available_cores() if jobs is None else jobs)
     _emit_summary(summary, fmt, output, quiet)
     if plot is not None:
@@ -693,7 +692,8 @@ def evaluate_merge(
         _check_output(output, *results, text=True)
     if plot is not None:
         _check_folder_parent(plot, *results)
-    summary = evaluate.merge_summaries([(str(p), storage.read_protocol_results(p)) for p in results])
+    summary = evaluate.merge_summaries([
+        (str(p), evaluate.summary_from_results(str(p), storage.read_protocol_results(p))) for p in results])
     _emit_summary(summary, fmt, output, quiet)
     if plot is not None:
         from gesturecli import plots
@@ -799,7 +799,7 @@ def render(
     from gesturecli import display
 
     with display.progress(quiet) as bar:
-        result = rr.render_gesture(request, progress=lambda done, total: bar.step(f"frame {done}/{total}", total))
+        result = rr.render_gesture(request, progress=bar.report)
     _report_played(result.motions, quiet)
     what = {"gif": "GIF", "mp4": "MP4", "png": "PNG frames"}[result.kind]
     _info(f"wrote {result.output} ({what}): {result.n_frames} frames {width}x{height} at {fps:g} fps "
@@ -966,7 +966,7 @@ def ingest_command(
         steps=steps, calibration=None if modes or not calibration else [Path(c) for c in calibration],
         calibration_mode=modes[0] if modes else "auto", calibration_frames=calibration_frames,
         heading=heading, clock=clock, allow_constant=allow_constant,
-        trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=bar.update,
+        trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=bar.report,
         rename=joint_names, topics=topic or None, sensor_map=sensor_map,
         jobs=parallel.available_cores() if jobs is None else jobs,
     )
@@ -1055,15 +1055,14 @@ def sample_data_command(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Simulate ten basketball officials' signals, recorded by motion sensors and kinesthetically."""
-    from gesturecli.sampledata.generate import SLOTS, generate
+    from gesturecli.sampledata.generate import generate
 
     _check_output(out_dir, folder=True)
     wanted = [g.strip() for g in gestures.split(",") if g.strip()] if gestures else None
-    n_slots = sum(1 for s in SLOTS if s.training != held_back)
     from gesturecli import display
 
-    with display.progress(quiet, n_slots * (len(wanted) if wanted else 10)) as bar:
-        entries = generate(out_dir, seed=seed, gestures=wanted, held_back=held_back, progress=bar.step)
+    with display.progress(quiet) as bar:
+        entries = generate(out_dir, seed=seed, gestures=wanted, held_back=held_back, progress=bar.report)
     n_gestures = len({e["gesture"] for e in entries})
     _info(f"wrote {len(entries)} demonstrations of {n_gestures} gesture(s) to {out_dir} "
           f"(seed {seed}); see {out_dir / 'README.md'}", quiet)

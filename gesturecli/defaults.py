@@ -14,6 +14,7 @@ against :data:`SETTING_LIMITS` when it is made (:func:`check_setting`) and raise
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from numbers import Integral, Real
 from typing import Any
@@ -58,6 +59,11 @@ DEFAULT_RECOGNITION_SAMPLES = 200
 RECOGNITION_CALIBRATION = (f"spread={','.join(map(str, DEFAULT_RECOGNITION_SPREAD))};"
                            f"quantile={DEFAULT_RECOGNITION_QUANTILE};samples={DEFAULT_RECOGNITION_SAMPLES}")
 
+
+#: The one progress callback signature of the library's long functions (the protocol, ingest,
+#: render, sample-data): ``progress(done, total, what)``, ``done`` of ``total`` steps done so far,
+#: the last one described by ``what`` ("" when there is nothing to say).
+ProgressCallback = Callable[[int, int, str], None]
 
 #: The range of each numeric setting, inclusive, checked by the settings objects: what the
 #: commands can do in a few minutes on a laptop (docs/cli.md#limits). An integer lower bound

@@ -256,9 +256,9 @@ def console(stderr: bool = False):
 class Progress:
     """A progress bar on stderr, drawn only for people (not when quiet or stderr is no terminal).
 
-    The long commands' library functions report progress in one of two ways, both accepted:
-    :meth:`step` (one more step done, named) and :meth:`update` (``done`` of ``total``). The bar
-    appears at the first report and goes when the command ends (:func:`progress`).
+    The long commands' library functions report progress as ``progress(done, total, what)``
+    (:data:`gesturecli.defaults.ProgressCallback`): :meth:`report`. The bar appears at the first
+    report and goes when the command ends (:func:`progress`).
 
     Parameters
     ----------
@@ -288,24 +288,14 @@ class Progress:
         self._task = self._bar.add_task(self._label or "", total=total)
         self._bar.start()
 
-    def step(self, what: str = "", total: int | None = None) -> None:
-        """One more step done; ``what`` names it (shown unless the bar has a fixed label).
-
-        ``total``: the number of steps, if not given to the constructor (read at the first step).
-        """
-        if not self.shown:
-            return
-        if self._bar is None:
-            self._start(self._total if total is None else total)
-        self._bar.update(self._task, advance=1, description=what)
-
-    def update(self, done: int, total: int) -> None:
-        """``done`` of ``total`` steps are done."""
+    def report(self, done: int, total: int, what: str = "") -> None:
+        """``done`` of ``total`` steps are done, the last one ``what`` (shown unless the bar has a
+        fixed label): :data:`gesturecli.defaults.ProgressCallback`."""
         if not self.shown:
             return
         if self._bar is None:
             self._start(total)
-        self._bar.update(self._task, completed=done, total=total)
+        self._bar.update(self._task, completed=done, total=total, description=what)
 
     def close(self) -> None:
         if self._bar is not None:

@@ -34,9 +34,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from gesturecli.defaults import DEFAULT_SAMPLES, FitSettings, check_settings
+from gesturecli.defaults import DEFAULT_SAMPLES, FitSettings, ProgressCallback, check_settings
 from gesturecli.demonstration import Demonstration
-from gesturecli.errors import DataError, GestureError, SettingError
+from gesturecli.errors import DataError, GestureError, InputError, SettingError
 from gesturecli.gmm import average_log_likelihood
 from gesturecli.gmr import COVARIANCE_KINDS
 from gesturecli.incremental import update_model
@@ -320,7 +320,9 @@ class ProtocolResult:
         }
 
 
-ProgressCallback = Callable[[str], None]
+def protocol_steps(n_demonstrations: int, methods: Sequence[str]) -> int:
+    """The models :func:`run_protocol` makes, the steps it reports: model 1, then n - 1 per method."""
+    return 1 + (n_demonstrations - 1) * len(methods)
 
 
 def _settings(settings: ProtocolSettings | None, seed: int | None) -> ProtocolSettings:
@@ -403,8 +405,9 @@ def _next_model(start: _Start, method: str, prev: GestureModel, k: int,
 
 
 def _chain(start: _Start, method: str, s: ProtocolSettings,
-           progress: ProgressCallback | None) -> tuple[list[GestureModel], list[float], list[bool | None]]:
-    """Models 1..n of one method, the seconds each took and the recognition flags."""
+           step: Callable[[str], None] | None) -> tuple[list[GestureModel], list[float], list[bool | None]]:
+    """Models 1..n of one method, the seconds each took and the recognition flags (``step``: one
+    more step done, named; :func:`_counter`)."""
     chain, times, recog = [start.model1], [start.seconds], [None]
     for k in range(1, len(start.completed)):
         try:
@@ -414,8 +417,8 @@ def _chain(start: _Start, method: str, s: ProtocolSettings,
         chain.append(new)
         times.append(dt)
         recog.append(ok)
-        if progress:
-            progress(f"{start.label}: {method} model {k + 1}")
+        if step:
+            step(f"{start.label}: {method} model {k + 1}")
     return chain, times, recog
 
 
@@ -445,7 +448,8 @@ def run_protocol(
     names : sequence of str, optional
         Demonstration labels, default their sources.
     progress : callable, optional
-        Called with a short description after each model is made.
+        ``progress(done, total, what)`` (:data:`gesturecli.defaults.ProgressCallback`) after
+        each model is made, ``what`` naming it; ``total`` is :func:`protocol_steps`.
 
     Returns
     -------
@@ -461,11 +465,12 @@ def run_protocol(
     demos = list(demos)
     label = gesture if gesture is not None else (demos[0].gesture if demos else "")
     start = _start(demos, s, label, names)
-    if progress:
-        progress(f"{label}: model 1")
+    step = _counter(progress, protocol_steps(len(demos), methods)) if progress else None
+    if step:
+        step(f"{label}: model 1")
     models, nll, recognised, seconds = {}, {}, {}, {}
     for method in methods:
-        chain, times, recog = _chain(start, method, s, progress)
+        chain, times, recog = _chain(start, method, s, step)
         models[method] = tuple(chain)
         seconds[method] = np.asarray(times)
         recognised[method] = tuple(recog)
@@ -574,11 +579,22 @@ def _checked_groups(groups) -> list[tuple[str, Sequence[Demonstration]]]:
     return items
 
 
+def _counter(progress: ProgressCallback, total: int, done: int = 0) -> Callable[[str], None]:
+    """A function of a step's description that reports ``progress(done, total, what)``, one step more each call."""
+    count = [done]
+
+    def step(what: str) -> None:
+        count[0] += 1
+        progress(count[0], total, what)
+    return step
+
+
 def _gesture_job(job: tuple) -> tuple[ProtocolResult, list[str]]:
-    """One gesture's :func:`run_protocol` (in a worker process), with the progress it reported."""
+    """One gesture's :func:`run_protocol` (in a worker process), with the steps it reported."""
     demos, methods, settings, gesture, names = job
     steps: list[str] = []
-    result = run_protocol(demos, methods, settings, gesture=gesture, names=names, progress=steps.append)
+    result = run_protocol(demos, methods, settings, gesture=gesture, names=names,
+                          progress=lambda _done, _total, what: steps.append(what))
     return result, steps
 
 
@@ -616,8 +632,10 @@ def run_protocols(
     s = _settings(settings, seed)
     methods = parse_methods(methods)
     labels = names or {}
+    step = _counter(progress, sum(protocol_steps(len(d), methods) for _, d in items)) if progress else None
     if jobs <= 1 or len(items) == 1:
-        results = {g: run_protocol(d, methods, s, gesture=g, names=labels.get(g), progress=progress)
+        results = {g: run_protocol(d, methods, s, gesture=g, names=labels.get(g),
+                                   progress=(lambda _done, _total, what: step(what)) if step else None)
                    for g, d in items}
         return ProtocolSummary(results=results, methods=methods, settings=s)
     from gesturecli.parallel import ordered_map
@@ -626,8 +644,8 @@ def run_protocols(
 
     def collect(i: int, out: tuple[ProtocolResult, list[str]]) -> None:
         results[items[i][0]] = out[0]
-        for step in out[1] if progress else ():
-            progress(step)
+        for what in out[1] if step else ():
+            step(what)
 
     ordered_map(_gesture_job, [(list(d), methods, s, g, labels.get(g)) for g, d in items], jobs, collect)
     return ProtocolSummary(results=results, methods=methods, settings=s)
@@ -690,11 +708,21 @@ def summary_from_dict(data: dict) -> ProtocolSummary:
         results = {g: result_from_dict(r, methods, settings) for g, r in data["gestures"].items()}
     except DataError:
         raise
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise DataError(f"not the JSON results of 'evaluate protocol' ({type(exc).__name__}: {exc})") from None
+    except (KeyError, TypeError, ValueError, AttributeError, SettingError) as exc:
+        raise DataError(f"not the JSON results of 'evaluate protocol' ({type(exc).__name__}: {exc})") from exc
     if not results:
         raise DataError("the results hold no gesture")
     return ProtocolSummary(results=results, methods=methods, settings=settings)
+
+
+def summary_from_results(label: str, data: dict) -> ProtocolSummary:
+    """:func:`summary_from_dict` of results read from ``label`` (a file,
+    ``storage.read_protocol_results``): what is wrong with them is an
+    :class:`InputError` naming it."""
+    try:
+        return summary_from_dict(data)
+    except DataError as exc:
+        raise InputError(f"{label}: {exc}") from exc
 
 
 def _setting_differences(a: ProtocolSettings, b: ProtocolSettings) -> str:

@@ -42,7 +42,6 @@ from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by oth
     read_comment,
     safe_name,
     write_stdout,
-    write_text,
 )
 from gesturecli.gmm import GMM, reg_diagonal
 from gesturecli.latent import LatentSpace
@@ -689,35 +688,29 @@ def find_demonstrations(folder: str | Path) -> list[Path]:
     return found
 
 
-def read_protocol_results(path: str | Path):
-    """Read the JSON results of ``evaluate protocol --format json`` back.
+def read_protocol_results(path: str | Path) -> dict:
+    """Read the JSON results of ``evaluate protocol --format json`` back, as plain data.
+
+    :func:`gesturecli.evaluate.summary_from_results` makes the summary of them.
 
     Returns
     -------
-    gesturecli.evaluate.ProtocolSummary
-        Without the models and datapoints, which the JSON does not hold.
+    dict
 
     Raises
     ------
     InputError
-        Missing or unreadable file, not JSON, or not such results, naming the file.
+        Missing or unreadable file, or not a JSON object, naming the file.
     """
-    from gesturecli.evaluate import summary_from_dict
-
     p = check_input(Path(path), "results")
     try:
         data = json.loads(p.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise InputError(f"{p}: not a JSON file ({exc})") from None
-    try:
-        return summary_from_dict(data)
-    except DataError as exc:
-        raise InputError(f"{p}: {exc}") from None
+        raise InputError(f"{p}: not a JSON file ({exc})") from exc
+    if not isinstance(data, dict):
+        raise InputError(f"{p}: not the JSON results of evaluate protocol (not an object)")
+    return data
 
-
-def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write a text file (UTF-8) atomically (:func:`gesturecli.fileio.write_text`)."""
-    write_text(path, text)
 
 
 # ----------------------------------------------------------------------------- trajectories

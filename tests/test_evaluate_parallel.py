@@ -47,10 +47,11 @@ def without_times(results: dict) -> dict:
 
 
 def _run(groups, jobs: int, **kwargs):
-    steps: list[str] = []
+    steps: list[tuple[int, int, str]] = []
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        summary = ev.run_protocols(groups, settings=FAST, jobs=jobs, progress=steps.append, **kwargs)
+        summary = ev.run_protocols(groups, settings=FAST, jobs=jobs,
+                                   progress=lambda done, total, what: steps.append((done, total, what)), **kwargs)
     return summary, steps, [str(w.message) for w in caught]
 
 
@@ -67,6 +68,9 @@ def test_jobs_give_the_serial_results_progress_and_warnings(serial):
         assert without_times(got.to_dict()) == without_times(summary.to_dict())
         assert list(got.results) == list(GESTURES)
         assert got_steps == steps  # in gesture order, every model
+        # progress(done, total, what): counted over every gesture, the total known from the start
+        total = sum(ev.protocol_steps(len(d), ev.METHODS) for d in _groups().values())
+        assert [(d, t) for d, t, _ in got_steps] == [(i, total) for i in range(1, total + 1)]
         assert got_caught == caught
         for g, r in got.results.items():  # the models come back too (for --save-models, figures)
             ref = summary.results[g]

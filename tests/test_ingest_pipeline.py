@@ -230,7 +230,7 @@ def test_progress_callback_and_memory_per_message(tmp_path):
         bag = H.write_segment_bag(tmp_path / f"b{seconds}", theta)
         calls = []
         tracemalloc.start()
-        ingest([bag], progress=lambda done, total, _c=calls: _c.append((done, total)))
+        ingest([bag], progress=lambda done, total, _what, _c=calls: _c.append((done, total)))
         peaks[seconds] = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
         n = theta.shape[0] * 8

@@ -259,7 +259,7 @@ def test_render_pipeline_with_hand_paths_and_beside(tmp_path):
     calls = []
     result = rr.render_gesture(
         rr.RenderRequest(input=src, output=out, width=W, height=H, n_frames=6, beside=src, hand_paths=True),
-        progress=lambda done, total: calls.append((done, total)))
+        progress=lambda done, total, _what: calls.append((done, total)))
     assert calls == [(k, 6) for k in range(1, 7)]
     assert result.n_frames == 6
     with Image.open(out) as im:

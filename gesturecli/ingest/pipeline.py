@@ -28,13 +28,13 @@ from __future__ import annotations
 
 import json
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from gesturecli.defaults import check_setting
+from gesturecli.defaults import ProgressCallback, check_setting
 from gesturecli.demonstration import Demonstration, resample
 from gesturecli.errors import DataError, GestureError, InputError, SettingError
 from gesturecli.ingest import joint_angles as kin
@@ -86,7 +86,7 @@ RATE_TOLERANCE = 0.02
 #: Rotation (rad) within the calibration frames above which they are not a still pose.
 CALIBRATION_SPREAD = float(np.deg2rad(5.0))
 
-Progress = Callable[[int, int], None]
+Progress = ProgressCallback  # progress(done, total, what): gesturecli.defaults
 
 
 @dataclass
@@ -132,7 +132,7 @@ class IngestOptions:
     mapping : dict of str to str
         Extra stream -> segment entries (``--map``), before the skeleton's.
     progress : callable or None
-        ``progress(done, total)`` for long inputs.
+        ``progress(done, total, what)`` for long inputs.
     capacity : int or None
         Most samples kept per stream (bag Imu and JointState topics, MT
         Manager, MVNX, orientation CSV and APDM files, decimated while read)

@@ -86,7 +86,7 @@ def read_pose_streams(reader, path: Path, conns, progress: Callable | None = Non
     conns : list of rosbags connections
         Connections of the :data:`POSE_TYPES`.
     progress : callable, optional
-        ``progress(done, total)``.
+        ``progress(done, total, what)``.
     done : list of int, optional
         One-element counter of the messages read (for error messages).
     stamper : gesturecli.ingest.rosbag.Stamper, optional
@@ -118,7 +118,7 @@ def read_pose_streams(reader, path: Path, conns, progress: Callable | None = Non
             body.quat.extend(quat)
             body.place.append(done[0])
         if progress is not None and done[0] % _PROGRESS_EVERY == 0:
-            progress(done[0], total)
+            progress(done[0], total, "")
     per_topic = streams_per_topic(bodies)
     return [_stream(path, topic, child, body, start_ns, per_topic[topic] > 1, stamper)
             for (topic, child), body in bodies.items()]

@@ -37,11 +37,11 @@ from __future__ import annotations
 
 import struct
 from array import array
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from gesturecli.defaults import ProgressCallback
 from gesturecli.errors import DataError, InputError
 from gesturecli.ingest.streams import DecimatingAccumulator, JointStream, OrientationStream
 
@@ -51,7 +51,7 @@ _PROGRESS_EVERY = 20000
 #: Most JointState layouts (:mod:`.jointraw`) learnt per connection; other messages go through rosbags.
 _JOINT_LAYOUTS = 4
 
-Progress = Callable[[int, int], None]
+Progress = ProgressCallback  # progress(done, total, what): gesturecli.defaults
 
 
 def is_rosbag(path: Path) -> bool:
@@ -133,7 +133,7 @@ def read_imu_streams(path: str | Path, *, topics: list[str] | None = None,
     topics : list of str, optional
         Only these topics (default: every Imu topic).
     progress : callable, optional
-        ``progress(done, total)`` called every few thousand messages.
+        ``progress(done, total, what)`` called every few thousand messages.
     capacity : int, optional
         Keep at most about this many samples per stream
         (:class:`~.streams.DecimatingAccumulator`, ``info["native"]`` then
@@ -338,9 +338,9 @@ def _read_imu(reader, path: Path, conns, progress, done: list,
             _add_messages(acc, stamper, header_ns[rows], batch.rec_ns[rows], values[rows])
         done[0] += len(batch)
         if progress is not None and done[0] % _PROGRESS_EVERY == 0:
-            progress(done[0], total)
+            progress(done[0], total, "")
     if progress is not None:
-        progress(done[0], total)
+        progress(done[0], total, "")
     per_topic = streams_per_topic(streams)
     order = sorted(streams, key=first.__getitem__)  # as the bag's messages come, whatever the batches
     return [_imu_stream(path, topic, frame, streams[(topic, frame)], start_ns, per_topic[topic] > 1, stamper)
@@ -484,9 +484,9 @@ def _read_joints(reader, path: Path, conns, progress, done: list,
             bucket.extend(ns.astype(np.int64), values[order], done[0] + 1 + rows[order])
         done[0] += len(batch)
         if progress is not None and done[0] % _PROGRESS_EVERY == 0:
-            progress(done[0], total)
+            progress(done[0], total, "")
     if progress is not None:
-        progress(done[0], total)
+        progress(done[0], total, "")
     _check_joint_topics(path, acc)
     streams = []
     for (topic, name), bucket in acc.items():

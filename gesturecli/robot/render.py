@@ -19,12 +19,13 @@ import math
 import os
 import re
 import warnings
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from gesturecli.defaults import ProgressCallback
 from gesturecli.errors import DataError, OutputError
 
 #: Background above the floor and the floor's two tile colours (RGB 0-255).
@@ -532,7 +533,7 @@ def check_on_robot(motion, urdf: Path | None = None, joint_map: Path | None = No
     return PlayedMotion(motion.label, motion.source, *parts)
 
 
-def render_gesture(req: RenderRequest, progress: Callable[[int, int], None] | None = None) -> RenderResult:
+def render_gesture(req: RenderRequest, progress: ProgressCallback | None = None) -> RenderResult:
     """Play a model, trajectory or demonstration on the robot and write the animation.
 
     Steps: read the input (a model is reproduced by GMR first), sample it at the frame phases,
@@ -546,7 +547,7 @@ def render_gesture(req: RenderRequest, progress: Callable[[int, int], None] | No
     ----------
     req : RenderRequest
     progress : callable, optional
-        Called as ``progress(done, total)`` after each frame.
+        Called as ``progress(done, total, what)`` after each frame.
 
     Raises
     ------
@@ -645,7 +646,7 @@ def _frames(sim, renderer, prepared, robot_joints, phases, label, captions, prog
             sim.set_posture(angles[k], robot_joints, robot)
         yield decorate(renderer.draw(), float(phases[k]), f"{label}   t = {times[k]:.2f} s", captions)
         if progress is not None:
-            progress(k + 1, n)
+            progress(k + 1, n, f"frame {k + 1}/{n}")
 
 
 def _write_hand_paths(paths, output: str | Path, label: str) -> tuple[Path, Path]:

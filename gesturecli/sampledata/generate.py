@@ -275,7 +275,8 @@ def generate(out_dir: str | Path, seed: int = 0, gestures: Sequence[str | int] |
         training ones. They are not part of the committed ``sample_data/``
         (to keep it small); ``make demo`` writes them under ``out/``.
     progress : callable, optional
-        Called with a short text after each demonstration.
+        ``progress(done, total, what)`` (:data:`gesturecli.defaults.ProgressCallback`) after each
+        demonstration, ``what`` naming it.
 
     Returns
     -------
@@ -295,6 +296,7 @@ def generate(out_dir: str | Path, seed: int = 0, gestures: Sequence[str | int] |
 
     root = make_output_folder(out_dir)
     entries = []
+    total = len(chosen) * sum(slot.training != held_back for slot in SLOTS)
     for g in chosen:
         folder = make_output_folder(root / g.folder)
         for slot in SLOTS:
@@ -302,7 +304,7 @@ def generate(out_dir: str | Path, seed: int = 0, gestures: Sequence[str | int] |
                 continue
             entries.append(write_demonstration(folder, g, slot, seed))
             if progress is not None:
-                progress(f"{folder.name}/{slot.name}")
+                progress(len(entries), total, f"{folder.name}/{slot.name}")
     manifest = {"generator": "gesturecli sample-data", "seed": seed,
                 "xsens_skeleton": XSENS_SKELETON, "demonstrations": entries}
     _write_text(root / "manifest.json", json.dumps(manifest, indent=1, sort_keys=True) + "\n")
