@@ -1229,7 +1229,7 @@ class _Stdout:
         except BrokenPipeError:
             raise _PipeClosed() from None
         except (OSError, ValueError) as exc:
-            raise self._fail(exc if isinstance(exc, OSError) else None) from None
+            raise self._fail(exc if isinstance(exc, OSError) else None) from exc
 
     def flush(self) -> None:
         if self._stream is None:
@@ -1239,7 +1239,7 @@ class _Stdout:
         except BrokenPipeError:
             raise _PipeClosed() from None
         except (OSError, ValueError) as exc:
-            raise self._fail(exc if isinstance(exc, OSError) else None) from None
+            raise self._fail(exc if isinstance(exc, OSError) else None) from exc
 
     def isatty(self) -> bool:
         return self._stream is not None and self._stream.isatty()

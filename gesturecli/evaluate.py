@@ -159,7 +159,7 @@ def evaluate_demonstrations(
             x = demonstration_data(model, demo)
             ll = demonstration_log_likelihood(model, demo)
         except DataError as exc:
-            raise DataError(f"{label}: {exc}") from None
+            raise DataError(f"{label}: {exc}") from exc
         filled = unrecorded_joints(model, demo)
         scores.append(DemoScore(label, ll, is_recognised(ll, thr), filled))
         data.append(x)
@@ -365,14 +365,14 @@ def _start(demos: list[Demonstration], s: ProtocolSettings, label: str,
     try:
         model1 = fit_model([demos[0]], s, gesture=label)
     except GestureError as exc:
-        raise _in_context(exc, f"{where}, model 1 from {sources[0]}") from None
+        raise _in_context(exc, f"{where}, model 1 from {sources[0]}") from exc
     seconds = time.perf_counter() - t0
     completed = []
     for name, d in zip(sources, demos):
         try:
             completed.append(complete_demonstration(model1, d))
         except DataError as exc:
-            raise _in_context(exc, f"{where}, {name}") from None
+            raise _in_context(exc, f"{where}, {name}") from exc
     data = tuple(demonstration_data(model1, d) for d in completed)
     filled = tuple(unrecorded_joints(model1, d) for d in demos)
     return _Start(label, where, sources, model1, seconds, tuple(completed), data, filled)
@@ -413,7 +413,7 @@ def _chain(start: _Start, method: str, s: ProtocolSettings,
         try:
             new, dt, ok = _next_model(start, method, chain[-1], k, s)
         except GestureError as exc:
-            raise _in_context(exc, f"{start.where}, {method} model {k + 1}") from None
+            raise _in_context(exc, f"{start.where}, {method} model {k + 1}") from exc
         chain.append(new)
         times.append(dt)
         recog.append(ok)

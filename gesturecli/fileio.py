@@ -104,7 +104,7 @@ def check_input(path: str | Path, what: str = "input", folder_ok: bool = False) 
     except FileNotFoundError:
         raise InputError(f"{label} does not exist") from None
     except OSError as exc:
-        raise InputError(f"cannot read {label}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot read {label}: {exc.strerror or exc}") from exc
     if stat.S_ISDIR(st.st_mode):
         if not folder_ok:
             raise InputError(f"{label} is a folder, not a file")
@@ -135,11 +135,11 @@ def load_toml(path: str | Path, what: str) -> dict:
     try:
         return tomllib.loads(p.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{what} {p} is not valid TOML: {exc}") from None
+        raise InputError(f"{what} {p} is not valid TOML: {exc}") from exc
     except UnicodeDecodeError:
         raise InputError(f"{what} {p} is not a UTF-8 text file") from None
     except OSError as exc:
-        raise InputError(f"cannot read {what} {p}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot read {what} {p}: {exc.strerror or exc}") from exc
 
 
 def safe_name(text: str) -> str:
@@ -251,8 +251,8 @@ def check_output(path: str | Path, inputs: Sequence[str | Path] = (), *, text: b
         st = None
     except OSError as exc:
         if exc.errno == errno.ENAMETOOLONG:
-            raise OutputError(f"cannot write {p}: file name too long") from None
-        raise OutputError(f"cannot write {p}: {exc.strerror or exc}") from None
+            raise OutputError(f"cannot write {p}: file name too long") from exc
+        raise OutputError(f"cannot write {p}: {exc.strerror or exc}") from exc
     if st is not None:
         if stat.S_ISDIR(st.st_mode):
             if folder is False:
@@ -444,7 +444,7 @@ def locked(path: str | Path) -> Iterator[None]:
         try:
             fd = os.open(key, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask() | 0o600)
         except OSError as exc:
-            raise OutputError(f"cannot create lock file {key}: {exc.strerror}") from None
+            raise OutputError(f"cannot create lock file {key}: {exc.strerror}") from exc
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
         except BaseException:
@@ -529,7 +529,7 @@ class Transaction:
             tmp = final.parent / temp_name(final, ".d")
             tmp.mkdir()
         except OSError as exc:
-            raise _output_error(Path(folder), exc) from None
+            raise _output_error(Path(folder), exc) from exc
         self.pending[final] = tmp
 
     def commit(self) -> None:
@@ -541,7 +541,7 @@ class Transaction:
                 try:
                     s.replace(s.tmp, s.target)
                 except OSError as exc:
-                    raise _output_error(s.target, exc) from None
+                    raise _output_error(s.target, exc) from exc
                 self.staged.pop(0)
                 folders.add(s.target.parent)
                 if s.lock is not None:
@@ -553,7 +553,7 @@ class Transaction:
                         raise OSError(errno.EEXIST, "it appeared while the command ran")
                     os.rename(tmp, final)
                 except OSError as exc:
-                    raise _output_error(final, exc) from None
+                    raise _output_error(final, exc) from exc
                 del self.pending[final]
                 folders.add(final.parent)
         for f in folders:
@@ -617,7 +617,7 @@ def make_output_folder(folder: str | Path) -> Path:
         try:
             p.mkdir()
         except OSError as exc:
-            raise _output_error(p, exc) from None
+            raise _output_error(p, exc) from exc
     return p
 
 
@@ -662,7 +662,7 @@ def _stage(target: Path, tmp: Path, replace: Callable[[Path, Path], None],
     try:
         replace(tmp, target)
     except OSError as exc:
-        raise _output_error(target, exc) from None
+        raise _output_error(target, exc) from exc
     finally:
         if lock is not None:
             lock.close()
@@ -706,14 +706,14 @@ def atomic_path(path: str | Path, lock: bool = False) -> Iterator[Path]:
         os.close(fd)
     except OSError as exc:
         stack.close()
-        raise _output_error(target, exc) from None
+        raise _output_error(target, exc) from exc
     try:
         yield tmp
         _fsync_file(tmp)
     except OSError as exc:
         _remove(tmp)
         stack.close()
-        raise _output_error(target, exc) from None
+        raise _output_error(target, exc) from exc
     except BaseException:
         _remove(tmp)
         stack.close()
@@ -794,7 +794,7 @@ def atomic_entry(path: str | Path, owned: Callable[[os.DirEntry], bool] | None =
         holder = folder / temp_name(target, ".d")
         holder.mkdir()
     except OSError as exc:
-        raise _output_error(target, exc) from None
+        raise _output_error(target, exc) from exc
     inner = holder / target.name
     try:
         yield inner
@@ -802,7 +802,7 @@ def atomic_entry(path: str | Path, owned: Callable[[os.DirEntry], bool] | None =
             raise OutputError(f"cannot write {target}: nothing was written")
     except OSError as exc:
         _remove(holder)
-        raise _output_error(target, exc) from None
+        raise _output_error(target, exc) from exc
     except BaseException:
         _remove(holder)
         raise

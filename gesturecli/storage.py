@@ -171,7 +171,7 @@ def read_demonstration(path: str | Path, fingerprint: bool = True) -> Demonstrat
             demo = _read_demo_csv(p)
     except DataError as exc:
         msg = str(exc)
-        raise DataError(msg if str(p) in msg else f"{p}: {msg}") from None
+        raise DataError(msg if str(p) in msg else f"{p}: {msg}") from exc
     if fingerprint:
         demo.metadata["file_sha256"] = file_sha256(p)
     demo.metadata["file"] = str(p)  # the path the user gave, for messages (not written back)
@@ -200,7 +200,7 @@ def _read_demo_h5(p: Path) -> Demonstration:
                 metadata=meta,
             )
     except (OSError, KeyError, ValueError, TypeError) as exc:
-        raise InputError(f"cannot read demonstration {p}: {exc}") from None
+        raise InputError(f"cannot read demonstration {p}: {exc}") from exc
 
 
 def _read_demo_csv(p: Path) -> Demonstration:
@@ -210,7 +210,7 @@ def _read_demo_csv(p: Path) -> Demonstration:
     except UnicodeDecodeError:
         raise InputError(f"{p} is neither HDF5 nor a UTF-8 CSV file") from None
     except OSError as exc:
-        raise InputError(f"cannot read {p}: {exc.strerror}") from None
+        raise InputError(f"cannot read {p}: {exc.strerror}") from exc
     if text.strip() and not text.endswith("\n"):
         warnings.warn(f"{p}: the file ends without a line end (truncated file?); its last row may be "
                       "cut short", stacklevel=3)
@@ -447,9 +447,9 @@ def read_model(path: str | Path) -> GestureModel:
     except (InputError, DataError):
         raise
     except KeyError as exc:
-        raise InputError(f"model {p} is incomplete: missing {exc}") from None
+        raise InputError(f"model {p} is incomplete: missing {exc}") from exc
     except (OSError, ValueError, TypeError, IndexError) as exc:
-        raise InputError(f"cannot read model {p} (truncated or corrupt?): {exc}") from None
+        raise InputError(f"cannot read model {p} (truncated or corrupt?): {exc}") from exc
     problem = model_problem(model)
     if problem is not None:
         raise DataError(f"model {p} holds invalid values: {problem}")
@@ -559,9 +559,9 @@ def _read_latent_gmm(f, p: Path, need) -> tuple[LatentSpace, GMM]:
     except InputError:
         raise
     except DataError as exc:
-        raise InputError(f"model {p} is inconsistent: {exc}") from None
+        raise InputError(f"model {p} is inconsistent: {exc}") from exc
     except GestureError as exc:  # NumericalError: NaN saved by some other tool
-        raise DataError(f"model {p} holds invalid values: {exc}") from None
+        raise DataError(f"model {p} holds invalid values: {exc}") from exc
     return latent, gmm
 
 
@@ -614,7 +614,7 @@ def _read_reg_covar(attrs, p: Path, n_dims: int) -> np.ndarray:
     try:
         return reg_diagonal(raw, n_dims)
     except DataError as exc:
-        raise InputError(f"model {p} is inconsistent: {exc}") from None
+        raise InputError(f"model {p} is inconsistent: {exc}") from exc
 
 
 def model_set_folder(folder: str | Path, gesture: str) -> Path:

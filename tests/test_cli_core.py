@@ -469,3 +469,18 @@ def test_control_characters_in_a_message_are_escaped(tmp_path):
     assert proc.stderr.count("\n") == 1
     assert "a\\x1eb\\x1b[31m.h5" in proc.stderr
     assert "\x1e" not in proc.stderr and "\x1b" not in proc.stderr
+
+
+def test_debug_shows_the_cause_of_an_error(tmp_path):
+    """GESTURECLI_DEBUG=1 re-raises the error with its cause chained (raise ... from exc): the
+    traceback shows the library's own exception beneath gesturecli's message."""
+    bad = tmp_path / "results.json"
+    bad.write_text("{not json", encoding="utf-8")
+    plain = run_cli("evaluate", "merge", bad)
+    assert_clean_error(plain, EXIT_INPUT)
+    assert "not a JSON file" in plain.stderr
+    debug = run_cli("evaluate", "merge", bad, env={"GESTURECLI_DEBUG": "1"})
+    assert debug.returncode != 0
+    assert "json.decoder.JSONDecodeError" in debug.stderr
+    assert "The above exception was the direct cause of the following exception" in debug.stderr
+    assert "gesturecli.errors.InputError" in debug.stderr

@@ -156,7 +156,7 @@ def _lines(path: Path) -> Iterator[str]:
             for line in fh:
                 yield from line.splitlines()
     except OSError as exc:
-        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from exc
 
 
 def _header_lines(lines: Iterator[str]) -> list[str]:

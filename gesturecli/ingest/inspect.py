@@ -81,7 +81,7 @@ def _bag(path: Path) -> dict:
                     first[id(conn)] = raw
         except Exception as exc:  # truncated or corrupt chunk inside rosbags
             raise InputError(f"{path}: read error after {sum(map(len, times.values()))} messages "
-                             f"({_why(exc)}); the bag is truncated or corrupt") from None
+                             f"({_why(exc)}); the bag is truncated or corrupt") from exc
         topics = []
         for c in reader.connections:
             t = np.frombuffer(times[id(c)], dtype=np.int64)

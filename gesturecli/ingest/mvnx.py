@@ -93,9 +93,9 @@ def _parse(state: _MvnxState) -> list[OrientationStream]:
     except ET.ParseError as exc:
         line, col = getattr(exc, "position", (0, 0))
         raise InputError(f"{path}, line {line}, column {col}: XML error ({_reason(exc)}); "
-                         "the file is truncated or corrupt") from None
+                         "the file is truncated or corrupt") from exc
     except OSError as exc:
-        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from exc
     return state.streams()
 
 
@@ -256,7 +256,7 @@ def segment_labels(path: str | Path) -> list[str]:
                 break
     except ET.ParseError as exc:
         line, col = getattr(exc, "position", (0, 0))
-        raise InputError(f"{path}, line {line}, column {col}: XML error ({_reason(exc)})") from None
+        raise InputError(f"{path}, line {line}, column {col}: XML error ({_reason(exc)})") from exc
     return labels
 
 

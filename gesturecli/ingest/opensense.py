@@ -76,7 +76,7 @@ def read_sensor_map(path: str | Path) -> SensorMap:
     try:
         root = ET.parse(p).getroot()
     except ET.ParseError as exc:
-        raise InputError(f"sensor map {p}: XML error: {exc}") from None
+        raise InputError(f"sensor map {p}: XML error: {exc}") from exc
     entries: dict[str, str] = {}
     for k, sensor in enumerate(root.iter("ExperimentalSensor"), start=1):
         sid = (sensor.get("name") or "").strip()

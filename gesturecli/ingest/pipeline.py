@@ -235,7 +235,7 @@ def detect_format(path: Path) -> str:
         with open(path, "rb") as fh:
             head = fh.read(8192)
     except OSError as exc:
-        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from exc
     if path.suffix.lower() == ".mvnx" or mvnx.looks_like_mvnx(head):
         return "mvnx"
     if path.suffix.lower() == ".bvh" or bvh.looks_like_bvh(head):
@@ -665,7 +665,7 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
         streams.clear()  # the streams are the segments' now; _ingest_orientations lets go of them
         return _ingest_orientations(segments, formats, skel, opts)
     except GestureError as exc:
-        raise _naming_inputs(exc, inputs, [path for path, _ in formats]) from None
+        raise _naming_inputs(exc, inputs, [path for path, _ in formats]) from exc
 
 
 def _naming_inputs(exc: GestureError, inputs: Sequence[str | Path], paths: Sequence[Path]) -> GestureError:

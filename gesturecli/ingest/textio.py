@@ -48,7 +48,7 @@ def text_lines(path: Path) -> Iterator[tuple[int, str]]:
                                   "file?); its last row may be cut short", stacklevel=2)
                 yield lineno, line.rstrip("\r\n")
     except OSError as exc:
-        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from exc
 
 
 def detect_separator(header: str) -> str:
@@ -103,7 +103,7 @@ def count_lines(path: Path) -> int:
             while block := fh.read(1 << 16):
                 n += block.count(b"\n")
     except OSError as exc:
-        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from exc
     return n
 
 

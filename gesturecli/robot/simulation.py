@@ -147,7 +147,7 @@ class Simulation:
             ]
         except pb.error as exc:
             self.close()
-            raise InputError(f"PyBullet cannot load URDF {urdf}: {exc}") from None
+            raise InputError(f"PyBullet cannot load URDF {urdf}: {exc}") from exc
         self.joint_index: dict[str, int] = {}
         self.link_index: dict[str, int] = {}
         body = self.bodies[0]

@@ -164,9 +164,9 @@ def read_urdf(path: str | Path) -> RobotDescription:
     try:
         root = ET.parse(p).getroot()
     except ET.ParseError as exc:
-        raise InputError(f"URDF {p} is not valid XML: {exc}") from None
+        raise InputError(f"URDF {p} is not valid XML: {exc}") from exc
     except OSError as exc:
-        raise InputError(f"cannot read URDF {p}: {exc.strerror}") from None
+        raise InputError(f"cannot read URDF {p}: {exc.strerror}") from exc
     if root.tag != "robot":
         raise InputError(f"{p} is not a URDF (root element <{root.tag}>, expected <robot>)")
     links = tuple(el.get("name", "") for el in root.findall("link"))
