@@ -9,6 +9,7 @@ from dataclasses import replace
 import ingest_helpers as H
 import numpy as np
 import pytest
+from helpers import jittered_recording
 from scipy.spatial.transform import Rotation
 
 from gesturecli.errors import DataError
@@ -37,17 +38,7 @@ def _cleaned(stream):
     return out, [str(w.message) for w in caught]
 
 
-def _recording(n, seed=0):
-    """n samples at 100 Hz with jitter, 0.06 and 0.21 s gaps, NaN and zero rows and a repeated stamp."""
-    rng = np.random.default_rng(seed)
-    ns = 10**18 + np.arange(n) * 10_000_000 + rng.integers(-200_000, 200_000, n)
-    ns[n // 2:] += 200_000_000
-    ns[n // 100:] += 50_000_000  # a gap among the first samples too
-    ns[3 * n // 4] = ns[3 * n // 4 - 1]
-    quat = rng.normal(size=(n, 4))
-    quat[n // 3] = np.nan
-    quat[n // 3 + 5] = 0.0
-    return ns, quat
+_recording = jittered_recording  # n samples at 100 Hz in ns, with gaps, NaN and zero rows, a repeated stamp
 
 
 def test_short_stream_is_kept_as_given():

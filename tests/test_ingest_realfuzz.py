@@ -12,16 +12,14 @@ is ``FUZZ_REAL_EXAMPLES`` (default 30, about 30 s).
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
 import shutil
 import tempfile
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import run_in_process
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -112,22 +110,8 @@ def _args(case, folder: Path, inputs: list[Path], extra=()) -> list[str]:
 
 def _run(argv: list[str]) -> tuple[int, str]:
     """``gesturecli ARGV`` in-process: (exit code, stderr)."""
-    from gesturecli.cli import main
-
-    err = io.StringIO()
-    show = warnings.showwarning
-    try:
-        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()), \
-                warnings.catch_warnings():
-            warnings.simplefilter("default")
-            try:
-                main(argv)
-                code = 0
-            except SystemExit as exc:
-                code = int(exc.code or 0)
-    finally:
-        warnings.showwarning = show
-    return code, err.getvalue()
+    code, _, err = run_in_process(*argv)
+    return code, err
 
 
 def _folder(tmp: Path) -> Path:
@@ -154,11 +138,31 @@ def test_real_files_unmutated(realdata, tmp_path, case):
 
 
 def test_a_real_file_through_a_real_process(realdata, tmp_path):
-    """One control as a real process: the in-process runs above see what a user sees."""
-    folder = _folder(tmp_path)
+    """One control as a real process: the in-process runs above see what a user sees (the same
+    exit code, messages and demonstration)."""
+    from gesturecli import storage
+
     case = CASES[-4]  # the ROS 2 JointState bag
-    proc = run_cli(*_args(case, folder, [realdata / case[0][0]])[0:])
-    assert proc.returncode == 0, proc.stderr
+    runs = {}
+    for how in ("process", "in-process"):
+        (tmp_path / how).mkdir()
+        folder = _folder(tmp_path / how)
+        argv = _args(case, folder, [realdata / case[0][0]])
+        if how == "process":
+            proc = run_cli(*argv)
+            code, out, err = proc.returncode, proc.stdout, proc.stderr
+        else:
+            code, out, err = run_in_process(*argv)
+        assert code == 0 and out == "", (how, code, err)
+        runs[how] = (err.replace(str(folder), "FOLDER"), storage.read_demonstration(folder / "out.h5"))
+    (err_p, demo_p), (err_i, demo_i) = runs["process"], runs["in-process"]
+    assert err_p == err_i
+    assert demo_p.modality == "kinesthetic" and demo_p.n_samples >= 2 and demo_p.recorded.any()
+    assert np.isfinite(demo_p.angles[:, demo_p.recorded]).all()
+    assert demo_p.joint_names == demo_i.joint_names and demo_p.modality == demo_i.modality
+    np.testing.assert_array_equal(demo_p.time, demo_i.time)
+    np.testing.assert_array_equal(demo_p.angles, demo_i.angles)
+    np.testing.assert_array_equal(demo_p.recorded, demo_i.recorded)
 
 
 # ----------------------------------------------------------------------------- mutations

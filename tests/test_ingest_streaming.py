@@ -8,6 +8,7 @@ import warnings
 import ingest_helpers as H
 import numpy as np
 import pytest
+from helpers import jittered_recording
 from scipy.spatial.transform import Rotation
 
 from gesturecli.errors import InputError
@@ -86,14 +87,9 @@ def test_step_median_is_numpy_median_of_positive_steps(split):
 
 
 def _recording(n, seed=0):
-    rng = np.random.default_rng(seed)
-    time = 1000.0 + np.arange(n) * 0.01 + rng.uniform(-2e-4, 2e-4, n)
-    time[n // 2:] += 0.2  # a gap
-    time[3 * n // 4] = time[3 * n // 4 - 1]  # a repeated stamp
-    quat = rng.normal(size=(n, 4))
-    quat[n // 3] = np.nan
-    quat[n // 3 + 5] = 0.0
-    return time, quat
+    """:func:`helpers.jittered_recording` in seconds (from 1000 s)."""
+    ns, quat = jittered_recording(n, seed)
+    return 1000.0 + (ns - 10**18) / 1e9, quat
 
 
 @pytest.mark.parametrize("capacity, block", [(300, 1), (300, 97), (300, 5000), (5000, 700), (64, 50)])

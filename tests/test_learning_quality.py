@@ -8,6 +8,7 @@ from dataclasses import replace
 import h5py
 import numpy as np
 import pytest
+from helpers import gcli
 from synthetic import synthetic_demonstration
 
 from gesturecli import evaluate, storage
@@ -212,20 +213,14 @@ def test_threshold_is_deterministic_and_tightens_with_demonstrations():
 @pytest.fixture(scope="module")
 def sample_gestures(tmp_path_factory):
     """Three sample gestures ingested as ``make demo`` does (the two hardest for recognition)."""
-    from gesturecli.cli import main
     from gesturecli.sampledata.generate import SLOTS, XSENS_SKELETON
-
-    def gcli(*args):
-        with pytest.raises(SystemExit) as exc:
-            main([str(a) for a in args])
-        assert int(exc.value.code or 0) == 0, args
 
     names = ("03-time-in", "06-carrying-ball", "07-ball-returned-backcourt")
     root = tmp_path_factory.mktemp("recognition")
     sd, held = root / "sd", root / "held"
     numbers = ",".join(g[:2] for g in names)
-    gcli("sample-data", sd, "--gestures", numbers, "--quiet")
-    gcli("sample-data", held, "--gestures", numbers, "--held-back", "--quiet")
+    assert gcli("sample-data", sd, "--gestures", numbers, "--quiet") == 0
+    assert gcli("sample-data", held, "--gestures", numbers, "--held-back", "--quiet") == 0
     groups, heldback = {}, {}
     for g in names:
         out = []
@@ -237,7 +232,7 @@ def sample_gestures(tmp_path_factory):
                 args += ["--calibration-frames", "40", "--heading", "world"]
             if slot.fmt == "xsens":
                 args += ["--skeleton", sd / XSENS_SKELETON]
-            gcli(*args)
+            assert gcli(*args) == 0, args
             out.append(storage.read_demonstration(dst))
         groups[g], heldback[g] = out[:6], out[6]
     return groups, heldback

@@ -14,22 +14,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import gcli
 
 from gesturecli import storage
-from gesturecli.cli import main
 from gesturecli.demo_report import write_report
 from gesturecli.sampledata.generate import SLOTS, XSENS_SKELETON
 
 from conftest import ROOT, run_cli
 
 GESTURES = ("01-cancel-score", "03-time-in")
-
-
-def gcli(*args) -> int:
-    """Run the CLI in this process; return its exit code."""
-    with pytest.raises(SystemExit) as exc:
-        main([str(a) for a in args])
-    return int(exc.value.code or 0)
 
 
 def _ingest(src: Path, out: Path, label: str, sensors: bool, skeleton: Path | None = None) -> None:
