@@ -999,14 +999,14 @@ def inspect_command(
 ) -> None:
     """Show what recordings hold before ingesting them: bag topics, or an export's streams."""
     from gesturecli import display
-    from gesturecli.ingest.inspect import inspect_file, report_tables
+    from gesturecli.ingest.inspect import inspect_file
     from gesturecli.ingest.pipeline import expand_inputs
 
     reports = [inspect_file(path) for path, _ in expand_inputs(inputs)]
     if as_json:
         _emit(display.to_json(reports))
     else:
-        _emit(display.to_text([t for r in reports for t in report_tables(r)]))
+        _emit(display.to_text([t for r in reports for t in display.inspect_tables(r)]))
 
 
 @app.command(

@@ -607,6 +607,28 @@ def print_scores(demo: str, scores, gestures: dict[str, str]) -> None:
              f"{s.margin:+.3f}", "yes" if s.recognised else "no"] for i, s in enumerate(scores, start=1)])])
 
 
+def inspect_tables(report: dict) -> list[Table]:
+    """The human tables of one ``gesturecli inspect`` report (:func:`gesturecli.ingest.inspect.inspect_file`)."""
+    title = f"{report['path']} ({report['format']})"
+    if "topics" in report:
+        return [Table(title=title, columns=["topic", "type", "messages", "rate (Hz)", "duration (s)", "ingest"],
+                      rows=[[t["topic"], t["type"], t["count"], t["rate_hz"], t["duration_s"], t["ingest"]]
+                            for t in report["topics"]])]
+    if "sensors" in report:
+        rows = [[s["sensor"], s["body"]] for s in report["sensors"]]
+        return [Table(title=title, columns=["sensor", "body"], rows=rows,
+                      note=f"trial prefix: {report['trial_prefix'] or '(none)'}")]
+    cols = report["columns"]
+    note = [f"cannot be ingested: {report['error']}"] if "error" in report else []
+    note += [f"calibration: {report['calibration']}"] if report["calibration"] else []
+    if cols:
+        note.append(f"columns ({len(cols)}): " + ", ".join(cols[:12]) + (" ..." if len(cols) > 12 else ""))
+    note += [f"warning: {w}" for w in report["warnings"]]
+    return [Table(title=title, columns=["stream", "samples", "rate (Hz)", "duration (s)", "time"],
+                  rows=[[s["name"], s["samples"], s["rate_hz"], s["duration_s"], s["time_source"]]
+                        for s in report["streams"]], note="\n".join(note))]
+
+
 def skeleton_lines(skel) -> list[str]:
     """``gesturecli skeleton``'s text: segments, sensor mapping, how each joint becomes robot joints."""
     lines = [f"skeleton {skel.name} ({skel.source}): {skel.description}",

@@ -188,3 +188,119 @@ def test_no_private_module_of_a_dependency_is_imported():
             if call in source:
                 offenders.append(f"{path.relative_to(ROOT).as_posix()}: {call}")
     assert not offenders, offenders
+
+
+# ----------------------------------------------------------------------------- the import rules
+
+_RULE = re.compile(r"^- (.+?) imports? (none of|only) (.+)$")
+_NAME = re.compile(r"`([\w.]+)`")
+
+
+def module_name(path: Path) -> str:
+    """``gesturecli/ingest/rosbag.py`` -> ``gesturecli.ingest.rosbag`` (a package: its name)."""
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Every gesturecli module -> the gesturecli modules it imports, anywhere in its body
+    (deferred imports inside functions included; ``from gesturecli import x`` is module ``x``)."""
+    modules = {module_name(p): p for p in PACKAGE.rglob("*.py") if "__pycache__" not in p.parts}
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        deps: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                deps.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join(up + ([node.module] if node.module else []))
+                deps.update(f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names)
+        graph[name] = {d for d in deps if d in modules and d != name}
+    return graph
+
+
+def _within(module: str, name: str) -> bool:
+    return module == name or module.startswith(name + ".")
+
+
+def import_rules(text: str) -> list[tuple[list[str], str, list[str]]]:
+    """The rules of docs/architecture.md#import-rules: (modules, "none of" or "only", names)."""
+    section = text.split("## Import rules", 1)[1].split("\n## ", 1)[0]
+    rules = []
+    for line in section.splitlines():
+        m = _RULE.match(line.strip())
+        if m:
+            rules.append((_NAME.findall(m.group(1)), m.group(2), _NAME.findall(m.group(3))))
+    return rules
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_the_import_checks_find_what_they_look_for():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}, "e": set()}
+    assert cycles(graph) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+    rules = import_rules("## Import rules\n\n- `x.y` imports none of `x.z`, `x.w`\n"
+                         "- `p`, `q` import only `r`\n- `s` imports only nothing\n\n## Next\n- `t` imports only `u`\n")
+    assert rules == [(["x.y"], "none of", ["x.z", "x.w"]), (["p", "q"], "only", ["r"]), (["s"], "only", [])]
+    got = import_graph()
+    assert "gesturecli.ingest.poses" in got["gesturecli.ingest.rosbag"]  # a module-level import
+    assert "gesturecli.ingest.imuraw" in got["gesturecli.ingest.rosbag"]  # a deferred one
+    assert "gesturecli.storage" in got["gesturecli.cli"]  # from gesturecli import storage, in a function
+
+
+def test_imports_follow_the_rules_of_the_architecture():
+    """docs/architecture.md#import-rules, checked on every import, deferred ones included."""
+    text = ARCHITECTURE.read_text(encoding="utf-8")
+    rules = import_rules(text)
+    assert len(rules) >= 6, "the import rules were not found in docs/architecture.md"
+    graph = import_graph()
+    broken = []
+    for subjects, kind, names in rules:
+        for module, deps in graph.items():
+            if not any(_within(module, s) for s in subjects):
+                continue
+            for dep in sorted(deps):
+                inside = any(_within(dep, n) for n in names)
+                if (kind == "none of" and inside) or (kind == "only" and not inside):
+                    broken.append(f"{module} imports {dep} ({kind} {', '.join(names) or 'nothing'})")
+    importers = sorted(m for m, deps in graph.items() if "gesturecli.cli" in deps and m != "gesturecli.__main__")
+    assert "- no module imports `gesturecli.cli` but `gesturecli.__main__`" in text
+    assert not importers, f"only gesturecli.__main__ may import gesturecli.cli: {importers}"
+    assert not broken, broken
+    assert "- no import cycle" in text
+    assert not cycles(graph), cycles(graph)

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from gesturecli.display import Table
 from gesturecli.errors import InputError
 
 #: What ingest makes of each readable message type.
@@ -187,25 +186,3 @@ def _sensor_map(path: Path) -> dict:
     m = read_sensor_map(path)
     return {"path": str(path), "format": "opensense sensor map (--sensor-map)", "trial_prefix": m.trial_prefix,
             "sensors": [{"sensor": k, "body": v} for k, v in m.entries.items()]}
-
-
-def report_tables(report: dict) -> list[Table]:
-    """The human tables of one :func:`inspect_file` report."""
-    title = f"{report['path']} ({report['format']})"
-    if "topics" in report:
-        return [Table(title=title, columns=["topic", "type", "messages", "rate (Hz)", "duration (s)", "ingest"],
-                      rows=[[t["topic"], t["type"], t["count"], t["rate_hz"], t["duration_s"], t["ingest"]]
-                            for t in report["topics"]])]
-    if "sensors" in report:
-        rows = [[s["sensor"], s["body"]] for s in report["sensors"]]
-        return [Table(title=title, columns=["sensor", "body"], rows=rows,
-                      note=f"trial prefix: {report['trial_prefix'] or '(none)'}")]
-    cols = report["columns"]
-    note = [f"cannot be ingested: {report['error']}"] if "error" in report else []
-    note += [f"calibration: {report['calibration']}"] if report["calibration"] else []
-    if cols:
-        note.append(f"columns ({len(cols)}): " + ", ".join(cols[:12]) + (" ..." if len(cols) > 12 else ""))
-    note += [f"warning: {w}" for w in report["warnings"]]
-    return [Table(title=title, columns=["stream", "samples", "rate (Hz)", "duration (s)", "time"],
-                  rows=[[s["name"], s["samples"], s["rate_hz"], s["duration_s"], s["time_source"]]
-                        for s in report["streams"]], note="\n".join(note))]

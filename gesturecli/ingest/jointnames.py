@@ -88,7 +88,7 @@ def joint_rename(pairs: dict[str, str] | None = None, joint_map: str | Path | No
     dropped: frozenset = frozenset()
     sources = []
     if joint_map is not None:
-        from gesturecli.robot.urdf import read_joint_map
+        from gesturecli.jointmap import read_joint_map
 
         jm = read_joint_map(joint_map)
         targets.update({k: (m.target, m.sign, m.offset) for k, m in jm.mappings.items()})

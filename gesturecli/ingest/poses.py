@@ -73,8 +73,16 @@ class _Body:
         self.parent, self.msgtype = parent, msgtype
 
 
-def read_pose_streams(reader, path: Path, conns, progress: Callable | None = None,
-                      done: list | None = None, stamper=None) -> list[OrientationStream]:
+def streams_per_topic(keys) -> dict[str, int]:
+    """Number of streams per topic, from (topic, frame) keys."""
+    per_topic: dict[str, int] = {}
+    for topic, _ in keys:
+        per_topic[topic] = per_topic.get(topic, 0) + 1
+    return per_topic
+
+
+def read_pose_streams(reader, path: Path, conns, progress: Callable | None, done: list | None,
+                      stamper) -> list[OrientationStream]:
     """Read the pose topics ``conns`` of an open ``rosbags`` reader into orientation streams.
 
     Parameters
@@ -89,9 +97,9 @@ def read_pose_streams(reader, path: Path, conns, progress: Callable | None = Non
         ``progress(done, total, what)``.
     done : list of int, optional
         One-element counter of the messages read (for error messages).
-    stamper : gesturecli.ingest.rosbag.Stamper, optional
-        The clock (``--clock``, ``--rate``); default header stamps, the record
-        time where a stamp is zero.
+    stamper : gesturecli.ingest.rosbag.Stamper
+        The clock (``--clock``, ``--rate``), as the bag's other topics are read with (this
+        module does not import :mod:`.rosbag`, which calls it).
 
     Returns
     -------
@@ -101,9 +109,6 @@ def read_pose_streams(reader, path: Path, conns, progress: Callable | None = Non
     done = done if done is not None else [0]
     total = sum(c.msgcount for c in conns)
     start_ns = int(reader.start_time)
-    from gesturecli.ingest.rosbag import Stamper, streams_per_topic
-
-    stamper = stamper or Stamper(start_ns=start_ns)
     bodies: dict[tuple[str, str], _Body] = {}
     for conn, rec_ns, raw in reader.messages(connections=conns):
         done[0] += 1

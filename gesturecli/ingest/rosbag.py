@@ -43,6 +43,7 @@ import numpy as np
 
 from gesturecli.defaults import ProgressCallback
 from gesturecli.errors import DataError, InputError
+from gesturecli.ingest.poses import POSE_TYPES, read_pose_streams, streams_per_topic
 from gesturecli.ingest.streams import DecimatingAccumulator, JointStream, OrientationStream
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
@@ -208,8 +209,6 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
     -------
     list of OrientationStream or list of JointStream
     """
-    from gesturecli.ingest.poses import POSE_TYPES, read_pose_streams
-
     path = Path(path)
     reader = _open(path)
     try:
@@ -345,14 +344,6 @@ def _read_imu(reader, path: Path, conns, progress, done: list,
     order = sorted(streams, key=first.__getitem__)  # as the bag's messages come, whatever the batches
     return [_imu_stream(path, topic, frame, streams[(topic, frame)], start_ns, per_topic[topic] > 1, stamper)
             for topic, frame in order]
-
-
-def streams_per_topic(keys) -> dict[str, int]:
-    """Number of streams per topic, from (topic, frame) keys."""
-    per_topic: dict[str, int] = {}
-    for topic, _ in keys:
-        per_topic[topic] = per_topic.get(topic, 0) + 1
-    return per_topic
 
 
 def _groups(major: np.ndarray, minor: np.ndarray) -> list[np.ndarray]:

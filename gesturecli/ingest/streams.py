@@ -19,6 +19,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from gesturecli.errors import DataError
+from gesturecli.ingest.decimation import (  # noqa: F401 - re-exported: what the readers fill
+    DecimatingAccumulator,
+    GrowingArray,
+    NativeRate,
+)
 
 
 class _Located:
@@ -311,67 +316,3 @@ def clean_joint_stream(stream: JointStream, min_samples: int = 2) -> JointStream
     return replace(sub, time=sub.time[keep], position=sub.position[keep],
                    place=None if sub.place is None else sub.place[keep])
 
-
-class GrowingArray:
-    """Rows accumulated in one buffer grown in place (amortised O(1) appends, no second copy).
-
-    Readers accumulate samples here instead of keeping one Python object per
-    message. The buffer grows by a quarter of its size with ``realloc``
-    (:meth:`numpy.ndarray.resize`, which moves no bytes for large buffers), and
-    :meth:`array` shrinks it to the rows given and returns it: memory is the
-    bytes of the rows plus at most a quarter of them while reading, and the rows
-    once read (never a joined copy). With ``capacity`` the number of rows to
-    come (a line count), the buffer never grows.
-
-    Parameters
-    ----------
-    width : int
-        Columns per row.
-    capacity : int
-        Rows of the first buffer.
-    dtype : numpy dtype
-    """
-
-    def __init__(self, width: int, capacity: int = 1024, dtype=float) -> None:
-        self._width, self._dtype = width, dtype
-        self._buf = np.empty((max(int(capacity), 16), width), dtype=dtype)
-        self._n = 0
-        self._shared = False  # the buffer was returned by array(): grow a copy
-
-    def append(self, row) -> None:
-        """Add one row."""
-        if self._n == self._buf.shape[0]:
-            self._grow(self._n + 1)
-        self._buf[self._n] = row
-        self._n += 1
-
-    def extend(self, rows: np.ndarray) -> None:
-        """Add several rows, shape (k, width)."""
-        rows = np.asarray(rows, dtype=self._dtype).reshape(-1, self._width)
-        end = self._n + rows.shape[0]
-        if end > self._buf.shape[0]:
-            self._grow(end)
-        self._buf[self._n:end] = rows
-        self._n = end
-
-    def _grow(self, need: int) -> None:
-        size = max(need, self._buf.shape[0] + self._buf.shape[0] // 4, 16)
-        if self._shared:
-            buf = np.empty((size, self._width), dtype=self._dtype)
-            buf[:self._n] = self._buf[:self._n]
-            self._buf, self._shared = buf, False
-        else:
-            self._buf.resize((size, self._width), refcheck=False)
-
-    def __len__(self) -> int:
-        return self._n
-
-    def array(self) -> np.ndarray:
-        """The rows so far, shape (n, width): the buffer itself, shrunk to them (no copy)."""
-        if not self._shared and self._buf.shape[0] != self._n:
-            self._buf.resize((self._n, self._width), refcheck=False)
-        self._shared = True
-        return self._buf[:self._n]
-
-
-from gesturecli.ingest.decimation import DecimatingAccumulator, NativeRate  # noqa: E402,F401  (re-exported)

@@ -1,7 +1,7 @@
-"""Robot descriptions: the shipped URDF, joint limits read from any URDF, joint-map files.
+"""Robot descriptions: the shipped URDF, joint limits read from any URDF, angles through a joint map.
 
-Nothing here needs PyBullet: URDFs are read with :mod:`xml.etree.ElementTree` and joint maps
-(TOML, format in ``docs/robot.md``) with :mod:`tomllib`.
+Nothing here needs PyBullet: URDFs are read with :mod:`xml.etree.ElementTree`; joint-map files
+(TOML, format in ``docs/robot.md``) are read by :mod:`gesturecli.jointmap`, re-exported here.
 """
 
 from __future__ import annotations
@@ -10,19 +10,24 @@ import contextlib
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from gesturecli.errors import DataError, InputError
-from gesturecli.fileio import load_toml
+from gesturecli.jointmap import (  # noqa: F401 - re-exported: joint maps are read where robots are
+    DEFAULT_HAND_LINKS,
+    JointMap,
+    JointMapping,
+    read_joint_map,
+)
 
 #: The shipped HOAP-3-like model, inside the package.
 SHIPPED_URDF = ("data", "robot", "hoap3_upper.urdf")
-#: Links whose origins are the hand positions of the shipped model.
-DEFAULT_HAND_LINKS = ("l_hand_point", "r_hand_point")
+#: Links whose origins are the hand positions of the shipped model: DEFAULT_HAND_LINKS, from
+#: gesturecli.jointmap.
 
 _MOVABLE = ("revolute", "continuous", "prismatic")
 
@@ -200,105 +205,6 @@ def read_urdf(path: str | Path) -> RobotDescription:
 
 
 # ----------------------------------------------------------------------------- joint maps
-
-
-@dataclass(frozen=True)
-class JointMapping:
-    """One gesturecli joint played on a robot joint: ``robot = sign * angle + offset`` (rad)."""
-
-    target: str
-    sign: float = 1.0
-    offset: float = 0.0
-
-
-@dataclass(frozen=True)
-class JointMap:
-    """How gesturecli joint names map onto a robot's joints, and which links are the hands.
-
-    Joints not listed in ``mappings`` keep their name; ``dropped`` lists joints not played.
-    """
-
-    mappings: dict[str, JointMapping] = field(default_factory=dict)
-    dropped: frozenset[str] = frozenset()
-    left_hand: str = DEFAULT_HAND_LINKS[0]
-    right_hand: str = DEFAULT_HAND_LINKS[1]
-    source: str = ""
-
-    def target(self, name: str) -> JointMapping | None:
-        """The mapping of gesturecli joint ``name`` (identity when unlisted), ``None`` if dropped."""
-        if name in self.dropped:
-            return None
-        return self.mappings.get(name, JointMapping(name))
-
-
-def _number(value, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"{where} must be a finite number, got {value!r}")
-    return float(value)
-
-
-def read_joint_map(path: str | Path) -> JointMap:
-    """Read a joint-map TOML file (format in ``docs/robot.md``).
-
-    ::
-
-        [joints]
-        l_shoulder_flexion = "LShoulderPitch"                  # rename
-        l_shoulder_abduction = { joint = "LShoulderRoll", sign = -1, offset = 0.0 }
-        head_roll = false                                      # not played
-        [hands]
-        left = "l_gripper"
-        right = "r_gripper"
-
-    Raises
-    ------
-    InputError
-        Missing file, invalid TOML, unknown sections or keys, wrong value types; the message
-        names the file and the key.
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"joint map {p} does not exist" if not p.exists() else f"joint map {p} is not a file")
-    data = load_toml(p, "joint map")
-    unknown = sorted(set(data) - {"joints", "hands"})
-    if unknown:
-        raise InputError(f"joint map {p}: unknown section(s) {unknown}; expected [joints] and [hands]")
-    joints = data.get("joints", {})
-    hands = data.get("hands", {})
-    if not isinstance(joints, dict) or not isinstance(hands, dict):
-        raise InputError(f"joint map {p}: [joints] and [hands] must be tables")
-    mappings: dict[str, JointMapping] = {}
-    dropped = set()
-    for name, value in joints.items():
-        where = f"joint map {p}, [joints] {name}"
-        if value is False:
-            dropped.add(name)
-        elif isinstance(value, str) and value:
-            mappings[name] = JointMapping(value)
-        elif isinstance(value, dict):
-            bad = sorted(set(value) - {"joint", "sign", "offset"})
-            if bad:
-                raise InputError(f"{where}: unknown key(s) {bad}; expected joint, sign, offset")
-            target = value.get("joint", name)
-            if not isinstance(target, str) or not target:
-                raise InputError(f"{where}: 'joint' must be a joint name")
-            sign = _number(value.get("sign", 1.0), f"{where}: 'sign'")
-            offset = _number(value.get("offset", 0.0), f"{where}: 'offset'")
-            mappings[name] = JointMapping(target, sign, offset)
-        else:
-            raise InputError(f"{where}: expected a joint name, a table {{ joint, sign, offset }} or false")
-    bad = sorted(set(hands) - {"left", "right"})
-    if bad:
-        raise InputError(f"joint map {p}, [hands]: unknown key(s) {bad}; expected left, right")
-    for key in ("left", "right"):
-        if key in hands and (not isinstance(hands[key], str) or not hands[key]):
-            raise InputError(f"joint map {p}, [hands] {key}: expected a link name")
-    return JointMap(
-        mappings=mappings, dropped=frozenset(dropped),
-        left_hand=hands.get("left", DEFAULT_HAND_LINKS[0]),
-        right_hand=hands.get("right", DEFAULT_HAND_LINKS[1]),
-        source=str(p),
-    )
 
 
 @dataclass(frozen=True)
