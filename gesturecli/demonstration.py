@@ -22,6 +22,36 @@ from gesturecli.errors import DataError, SettingError
 MAX_ABS_ANGLE = 1e6
 
 
+def _check_recorded_angles(time: np.ndarray, angles: np.ndarray, names: tuple[str, ...],
+                           recorded: np.ndarray, where: str) -> None:
+    """Refuse a recorded joint's angle that is NaN, Inf or beyond :data:`MAX_ABS_ANGLE`.
+
+    Parameters
+    ----------
+    time : ndarray, shape (T,)
+    angles : ndarray, shape (T, n_joints)
+    names : tuple of str, length n_joints
+    recorded : ndarray of bool, shape (n_joints,)
+    where : str
+        ``" in SOURCE"`` for the message, or "".
+    """
+    rec_angles = angles if recorded.all() else angles[:, recorded]  # no copy when all are recorded
+    if not np.all(np.isfinite(rec_angles)):
+        row, col = np.argwhere(~np.isfinite(rec_angles))[0]
+        joint = np.asarray(names)[recorded][col]
+        raise DataError(
+            f"joint angle of '{joint}' is NaN or Inf at sample {row} "
+            f"(t = {time[row]:.4g} s){where}"
+        )
+    if rec_angles.size and max(float(rec_angles.max()), -float(rec_angles.min())) > MAX_ABS_ANGLE:
+        row, col = np.unravel_index(int(np.argmax(np.abs(rec_angles))), rec_angles.shape)
+        joint = np.asarray(names)[recorded][col]
+        raise DataError(
+            f"joint angle of '{joint}' is {rec_angles[row, col]:.4g} at sample {row}, beyond "
+            f"+-{MAX_ABS_ANGLE:g} in any angle unit: not a joint angle{where}"
+        )
+
+
 @dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
 class Demonstration:
     """One recorded demonstration of a gesture.
@@ -106,21 +136,7 @@ class Demonstration:
             )
         if not recorded.any():
             raise DataError(f"no joint is marked as recorded{where}")
-        rec_angles = angles if recorded.all() else angles[:, recorded]  # no copy when all are recorded
-        if not np.all(np.isfinite(rec_angles)):
-            row, col = np.argwhere(~np.isfinite(rec_angles))[0]
-            joint = np.asarray(names)[recorded][col]
-            raise DataError(
-                f"joint angle of '{joint}' is NaN or Inf at sample {row} "
-                f"(t = {time[row]:.4g} s){where}"
-            )
-        if rec_angles.size and max(float(rec_angles.max()), -float(rec_angles.min())) > MAX_ABS_ANGLE:
-            row, col = np.unravel_index(int(np.argmax(np.abs(rec_angles))), rec_angles.shape)
-            joint = np.asarray(names)[recorded][col]
-            raise DataError(
-                f"joint angle of '{joint}' is {rec_angles[row, col]:.4g} at sample {row}, beyond "
-                f"+-{MAX_ABS_ANGLE:g} in any angle unit: not a joint angle{where}"
-            )
+        _check_recorded_angles(time, angles, names, recorded, where)
         object.__setattr__(self, "time", time)
         object.__setattr__(self, "angles", angles)
         object.__setattr__(self, "joint_names", names)

@@ -490,36 +490,41 @@ def model_summary(model: GestureModel, path: str = "") -> dict[str, Any]:
             "cumulated_posteriors": model.gmm.cumulated_posteriors.tolist(),
             "means": model.gmm.means.tolist(),
         },
-        "bic": None,
-        "history": [
-            {
-                "timestamp": e.timestamp,
-                "method": e.method,
-                "source": e.source,
-                "sha256": e.sha256,
-                "n_points_added": e.n_points_added,
-                "n_points": e.n_points,
-                "n_demonstrations": e.n_demonstrations,
-                "log_likelihood": e.log_likelihood,
-                "log_likelihood_before": e.log_likelihood_before,
-                "version": e.version,
-            }
-            for e in model.history
-        ],
+        "bic": None if model.bic is None else _bic_summary(model.bic),
+        "history": [_history_entry(e) for e in model.history],
         "settings": {"reg_covar": np.asarray(model.reg_covar).tolist(),
                      "reg_fraction": _finite_or_none(model.reg_fraction), "tol": model.tol,
                      "max_iter": model.max_iter, "seed": model.seed, "n_init": model.n_init},
     }
-    if model.bic is not None:
-        out["bic"] = {
-            "k": list(model.bic.ks),
-            "bic": list(model.bic.bics),
-            "log_likelihood": list(model.bic.log_likelihoods),
-            "chosen": model.bic.chosen,
-            "at_edge": model.bic.at_edge,
-            "skipped": {str(k): v for k, v in model.bic.skipped.items()},
-        }
     return out
+
+
+def _history_entry(e) -> dict[str, Any]:
+    """One entry of a model's history, for :func:`model_summary`."""
+    return {
+        "timestamp": e.timestamp,
+        "method": e.method,
+        "source": e.source,
+        "sha256": e.sha256,
+        "n_points_added": e.n_points_added,
+        "n_points": e.n_points,
+        "n_demonstrations": e.n_demonstrations,
+        "log_likelihood": e.log_likelihood,
+        "log_likelihood_before": e.log_likelihood_before,
+        "version": e.version,
+    }
+
+
+def _bic_summary(bic) -> dict[str, Any]:
+    """A model's BIC table, for :func:`model_summary`."""
+    return {
+        "k": list(bic.ks),
+        "bic": list(bic.bics),
+        "log_likelihood": list(bic.log_likelihoods),
+        "chosen": bic.chosen,
+        "at_edge": bic.at_edge,
+        "skipped": {str(k): v for k, v in bic.skipped.items()},
+    }
 
 
 def _finite_or_none(value: float) -> float | None:
