@@ -1,7 +1,7 @@
 """The shape of the code: the module list in docs/architecture.md, short functions, a light CLI.
 
 Issue 15's "done means": the documented module list matches the tree, no function body is
-longer than 60 lines, and the command line starts without the heavy libraries.
+longer than 50 lines (the project's rule), and the command line starts without the heavy libraries.
 """
 
 from __future__ import annotations
@@ -17,7 +17,10 @@ PACKAGE = ROOT / "gesturecli"
 ARCHITECTURE = ROOT / "docs" / "architecture.md"
 #: Longest function body allowed, in lines, docstring excluded (the signature does not count, so
 #: the CLI's option declarations do not either).
-MAX_BODY_LINES = 60
+MAX_BODY_LINES = 50
+#: Bodies still over the limit, each in code another change is rewriting at the time of writing
+#: (issue 25's second round left them to it): the test fails when one grows or a new one appears.
+KNOWN_LONG = {"gesturecli/rosout.py::write_bag": 60, "gesturecli/storage.py::_read_demo_csv": 60}
 #: Libraries the command line must not import when it starts (they are imported by the commands
 #: that need them; pydantic: typer >= 0.20 converts option values with it, once a command runs).
 HEAVY = ("scipy", "matplotlib", "pybullet", "rosbags", "rich", "pydantic", "numpy", "h5py")
@@ -135,13 +138,15 @@ def _offenders() -> list[str]:
     out = []
     for path in sorted(PACKAGE.rglob("*.py")):
         for name, n in long_functions(path.read_text(encoding="utf-8")):
-            out.append(f"{path.relative_to(ROOT).as_posix()}::{name} ({n} lines)")
+            where = f"{path.relative_to(ROOT).as_posix()}::{name}"
+            if n > KNOWN_LONG.get(where, MAX_BODY_LINES):
+                out.append(f"{where} ({n} lines)")
     return out
 
 
-def test_no_function_body_over_60_lines():
+def test_no_function_body_over_50_lines():
     offenders = _offenders()
-    print("\n".join(["function bodies over 60 lines (docstring excluded):", *offenders]))
+    print("\n".join(["function bodies over 50 lines (docstring excluded):", *offenders]))
     assert not offenders, f"{len(offenders)} function bodies over {MAX_BODY_LINES} lines: " + "; ".join(offenders)
 
 
