@@ -8,9 +8,9 @@ reproduced by Gaussian mixture regression (GMR).
 
 The package is importable without the command line::
 
-    from gesturecli import storage, model
+    from gesturecli import model, recognition, storage
     demos = [storage.read_demonstration(p) for p in paths]
-    m = model.fit_model(demos)
+    m = recognition.calibrated(model.fit_model(demos))  # with its recognition threshold
     storage.write_model(m, "wave.h5")
 
 Every dependency is required; the heavy ones (h5py, scipy, rosbags, matplotlib,
