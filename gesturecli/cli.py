@@ -8,7 +8,6 @@ user can cause end in a one-line ``error: ...`` on stderr and the exit code of
 
 from __future__ import annotations
 
-import gc
 import os
 import sys
 import warnings
@@ -98,12 +97,9 @@ def _parse_components(text: str) -> Optional[int]:
     if text == "auto":
         return None
     try:
-        value = int(text)
+        return int(text)  # its range: FitSettings (n_components)
     except ValueError:
         raise UsageError(f"--components must be 'auto' or an integer, got {text!r}") from None
-    if not 1 <= value <= _LIMITS["kmax"][1]:
-        raise UsageError(f"--components must be between 1 and {_LIMITS['kmax'][1]}, got {value}")
-    return value
 
 
 class CovarianceKind(str, Enum):
@@ -174,17 +170,17 @@ def fit(
 ) -> None:
     """Fit a gesture model (PCA latent space + GMM, K by BIC) on demonstrations."""
     from gesturecli import model as gm
-    from gesturecli import storage
+    from gesturecli import recognition, storage
 
     _check_output(output, *demos)
-    n_components = _parse_components(components)
-    loaded = [storage.read_demonstration(p) for p in demos]
     settings = D.FitSettings(
-        steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components, kmax=kmax,
-        seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, alignment=align.value, residual=residual,
+        steps=steps, variance=variance, n_latent=latent_dims, n_components=_parse_components(components),
+        kmax=kmax, seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, alignment=align.value,
+        residual=residual,
         **_given(reg_fraction=reg_fraction, n_init=n_init))
-    model = gm.fit_model(loaded, settings, gesture=gesture,
-                         joints=joints.split(",") if joints is not None else None)
+    loaded = [storage.read_demonstration(p) for p in demos]
+    model = recognition.calibrated(gm.fit_model(loaded, settings, gesture=gesture,
+                                                joints=joints.split(",") if joints is not None else None))
     storage.write_model(model, output)
     _info(
         f"wrote {output}: {len(model.joint_names)} joints, {model.n_latent} latent dims "
@@ -417,7 +413,7 @@ def update(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Refine a model with one new demonstration, without any past one (paper 2.5)."""
-    from gesturecli import incremental, storage
+    from gesturecli import incremental, recognition, storage
 
     target = output if output is not None else model_path
     _check_output(target, demo_path)
@@ -429,7 +425,7 @@ def update(
             min_log_likelihood=min_loglik, sample_covariance=sample_covariance.value,
             alignment=align.value if align is not None else None,
         )
-        storage.write_model(new_model, target)
+        storage.write_model(recognition.calibrated(new_model), target)
     extra = ""
     if report.alpha is not None:
         copies = f"{report.n_copies} of {report.n_samples}"
@@ -773,7 +769,10 @@ def evaluate_protocol(
     method_list = evaluate.parse_methods(methods)
     if plot is not None and fig3_method not in method_list:
         raise DataError(f"--fig3-method {fig3_method} is not among --methods {','.join(method_list)}")
-    n_components = _parse_components(components)
+    settings = evaluate.ProtocolSettings(
+        steps=steps, variance=variance, n_latent=latent_dims, n_components=_parse_components(components),
+        kmax=kmax, n_samples=samples, sample_covariance=sample_covariance.value, seed=seed,
+        reg_covar=reg_covar, tol=tol, **_given(reg_fraction=reg_fraction, n_init=n_init))
     named = [Path(f) for g in gesture or [] for f in g.partition("=")[2].split(",") if f.strip()]
     if output is not None:
         _check_output(output, *(paths or []), *named, text=True)
@@ -782,15 +781,10 @@ def evaluate_protocol(
             _check_folder_parent(folder, *(paths or []), *named)
     groups = _protocol_groups(list(paths or []), list(gesture or []))
     _check_protocol_outputs(groups, method_list, plot, save_models)
-    settings = evaluate.ProtocolSettings(
-        steps=steps, variance=variance, n_latent=latent_dims, n_components=n_components, kmax=kmax,
-        n_samples=samples, sample_covariance=sample_covariance.value, seed=seed, reg_covar=reg_covar, tol=tol,
-        **_given(reg_fraction=reg_fraction, n_init=n_init))
-    n_steps = sum(1 + (len(p) - 1) * len(method_list) for p in groups.values())
-    with display.progress(quiet, n_steps) as bar:
+    with display.progress(quiet) as bar:  # the protocol reports its number of steps
         summary = evaluate.run_protocols(
             {g: [d for _, d in pairs] for g, pairs in groups.items()}, method_list, settings,
-            names={g: [label for label, _ in pairs] for g, pairs in groups.items()}, progress=bar.step,
+            names={g: [label for label, _ in pairs] for g, pairs in groups.items()}, progress=bar.report,
             jobs=parallel.available_cores() if jobs is None else jobs)
     _emit_summary(summary, fmt, output, quiet)
     if plot is not None:
@@ -801,7 +795,10 @@ def evaluate_protocol(
                                       dim=fig3_dim, spread=spread.value)
         _info(f"wrote {len(written)} figures in {plot}", quiet)
     if save_models is not None:
-        count = storage.write_model_sets(save_models, {g: {m: r.models[m] for m in r.methods}
+        from gesturecli.recognition import calibrated
+
+        count = storage.write_model_sets(save_models, {g: {m: [calibrated(x) for x in r.models[m]]
+                                                           for m in r.methods}
                                                        for g, r in summary.results.items()})
         _info(f"wrote {count} models in {save_models}", quiet)
     timings = summary.timings()
@@ -848,7 +845,8 @@ def evaluate_merge(
         _check_output(output, *results, text=True)
     if plot is not None:
         _check_folder_parent(plot, *results)
-    summary = evaluate.merge_summaries([(str(p), storage.read_protocol_results(p)) for p in results])
+    summary = evaluate.merge_summaries([
+        (str(p), evaluate.summary_from_results(str(p), storage.read_protocol_results(p))) for p in results])
     _emit_summary(summary, fmt, output, quiet)
     if plot is not None:
         from gesturecli import plots
@@ -971,7 +969,7 @@ def render(
     from gesturecli import display
 
     with display.progress(quiet) as bar:
-        result = rr.render_gesture(request, progress=lambda done, total: bar.step(f"frame {done}/{total}", total))
+        result = rr.render_gesture(request, progress=bar.report)
     _report_played(result.motions, quiet)
     what = {"gif": "GIF", "mp4": "MP4", "png": "PNG frames"}[result.kind]
     _info(f"wrote {result.output} ({what}): {result.n_frames} frames {width}x{height} at {fps:g} fps "
@@ -1144,9 +1142,9 @@ def ingest_command(
         steps=steps, calibration=None if modes or not calibration else [Path(c) for c in calibration],
         calibration_mode=modes[0] if modes else "auto", calibration_frames=calibration_frames,
         heading=heading, clock=clock, allow_constant=allow_constant,
-        trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=bar.update,
+        trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=bar.report,
         rename=joint_names, topics=topic or None, sensor_map=sensor_map,
-        jobs=jobs or parallel.available_cores(), start=start, end=end,
+        jobs=parallel.available_cores() if jobs is None else jobs, start=start, end=end,
     )
     try:
         result = pipeline.ingest(inputs, options)
@@ -1250,14 +1248,14 @@ def inspect_command(
 ) -> None:
     """Show what recordings hold before ingesting them: bag topics, or an export's streams."""
     from gesturecli import display
-    from gesturecli.ingest.inspect import inspect_file, report_tables
+    from gesturecli.ingest.inspect import inspect_file
     from gesturecli.ingest.pipeline import expand_inputs
 
     reports = [inspect_file(path) for path, _ in expand_inputs(inputs)]
     if as_json:
         _emit(display.to_json(reports))
     else:
-        _emit(display.to_text([t for r in reports for t in report_tables(r)]))
+        _emit(display.to_text([t for r in reports for t in display.inspect_tables(r)]))
 
 
 @app.command(
@@ -1310,15 +1308,14 @@ def sample_data_command(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Simulate ten basketball officials' signals, recorded by motion sensors and kinesthetically."""
-    from gesturecli.sampledata.generate import SLOTS, generate
+    from gesturecli.sampledata.generate import generate
 
     _check_output(out_dir, folder=True)
     wanted = [g.strip() for g in gestures.split(",") if g.strip()] if gestures else None
-    n_slots = sum(1 for s in SLOTS if s.training != held_back)
     from gesturecli import display
 
-    with display.progress(quiet, n_slots * (len(wanted) if wanted else 10)) as bar:
-        entries = generate(out_dir, seed=seed, gestures=wanted, held_back=held_back, progress=bar.step,
+    with display.progress(quiet) as bar:
+        entries = generate(out_dir, seed=seed, gestures=wanted, held_back=held_back, progress=bar.report,
                            styles=styles)
     n_gestures = len({e["gesture"] for e in entries})
     _info(f"wrote {len(entries)} demonstrations of {n_gestures} gesture(s) to {out_dir} "
@@ -1348,34 +1345,23 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):  #
 #: Bounds of numeric options, by option name, then (command, name): what each command can do.
 #: Documented in docs/cli.md#limits; a value outside is a usage error (exit 2). Every float
 #: option must also be finite.
+#: The bounds of the numeric options that no settings object checks (the options of ``fit`` and
+#: ``evaluate protocol`` that :class:`~gesturecli.defaults.FitSettings` and
+#: ``evaluate.ProtocolSettings`` hold are checked there, :data:`_SETTINGS_OPTIONS`).
 _LIMITS: dict = {
     "seed": (0, 2**64 - 1),
-    "max_iter": (1, 100_000),
-    "kmax": (1, 100),
-    "steps": (2, 10_000),
     "samples": (1, 1_000),
-    "latent_dims": (1, 1_000),
-    "variance": (1e-9, 1.0),
-    "reg_covar": (0.0, 1e6),
-    "tol": (0.0, 1.0),
     "alpha": (1e-9, 1.0),
     "fps": (0.01, 1_000.0),
     "frames": (1, 100_000),
     "fig3_dim": (1, 1_000),
-    "calibration_frames": (0, 1_000_000),
-    "max_gap": (0.0, 86_400.0),
-    "rate": (0.01, 1e6),
     "camera_pitch": (-90.0, 90.0),
     "camera_yaw": (-360.0, 360.0),
     "camera_distance": (1e-3, 1e3),
     "camera_height": (-1e3, 1e3),
-    ("ingest", "start"): (-1e7, 1e7),
     "rest_speed": (0.0, 1e6),
     "rest_time": (0.0, 3600.0),
     "min_duration": (0.0, 86_400.0),
-    ("ingest", "end"): (-1e7, 1e7),
-    ("ingest", "steps"): (0, 1_000_000),
-    ("ingest", "jobs"): (1, 1_024),
     ("render", "steps"): (2, 100_000),
     ("reproduce", "steps"): (2, 100_000),
     ("reproduce", "duration"): (1e-3, 86_400.0),
@@ -1385,6 +1371,26 @@ _LIMITS: dict = {
     ("render", "speed"): (1e-3, 1e3),
     ("render", "rejoin"): (1e-6, 86_400.0),
 }
+
+
+#: The options of each command that its settings object validates (``_bounded`` leaves them be).
+_SETTINGS_OPTIONS: dict[str, frozenset] = {
+    "fit": frozenset({"steps", "variance", "latent_dims", "kmax", "seed", "reg_covar", "tol", "max_iter",
+                      "reg_fraction", "n_init"}),
+    "protocol": frozenset({"steps", "variance", "latent_dims", "kmax", "seed", "reg_covar", "tol",
+                           "reg_fraction", "n_init", "samples"}),
+    "ingest": frozenset({"steps", "calibration_frames", "max_gap", "rate", "jobs", "start", "end"}),
+}
+
+#: The command line's option of each setting whose name is not the option's
+#: (:class:`~gesturecli.errors.SettingError` names settings; the others are ``--`` + the name).
+_OPTION_OF_SETTING = {"n_latent": "--latent-dims", "n_components": "--components", "n_samples": "--samples",
+                      "fmt": "--format", "calibration_mode": "--calibration"}
+
+
+def _option_of(setting: str) -> str:
+    """The command-line option a setting comes from: ``n_latent`` -> ``--latent-dims``."""
+    return _OPTION_OF_SETTING.get(setting, "--" + setting.replace("_", "-"))
 
 
 def _limits_for(command: str, name: str):
@@ -1397,6 +1403,8 @@ def _bounded(command: str, param) -> None:
 
     from gesturecli.errors import UsageError
 
+    if (param.name or "") in _SETTINGS_OPTIONS.get(command, ()):
+        return
     limits = _limits_for(command, param.name or "")
     previous = param.callback
 
@@ -1442,10 +1450,7 @@ def _command_name(args: list[str]) -> Optional[str]:
 
 def _command(args: Optional[list[str]] = None):
     """The click command tree of :data:`app` (only the command ``args`` name, see :func:`_app_for`),
-    every numeric option bounded (see :data:`_LIMITS`) and converted without pydantic
-    (:mod:`gesturecli.cliparams`)."""
-    from gesturecli import cliparams
-
+    every numeric option bounded (see :data:`_LIMITS`)."""
     cmd = typer.main.get_command(_app_for(args) if args is not None else app)
 
     def walk(group, name: str) -> None:
@@ -1456,7 +1461,6 @@ def _command(args: Optional[list[str]] = None):
                 _bounded(name, param)
 
     walk(cmd, "")
-    cliparams.install_all(cmd, app.info.context_settings["help_option_names"])
     return cmd
 
 
@@ -1488,7 +1492,7 @@ class _Stdout:
         except BrokenPipeError:
             raise _PipeClosed() from None
         except (OSError, ValueError) as exc:
-            raise self._fail(exc if isinstance(exc, OSError) else None) from None
+            raise self._fail(exc if isinstance(exc, OSError) else None) from exc
 
     def flush(self) -> None:
         if self._stream is None:
@@ -1498,7 +1502,7 @@ class _Stdout:
         except BrokenPipeError:
             raise _PipeClosed() from None
         except (OSError, ValueError) as exc:
-            raise self._fail(exc if isinstance(exc, OSError) else None) from None
+            raise self._fail(exc if isinstance(exc, OSError) else None) from exc
 
     def isatty(self) -> bool:
         return self._stream is not None and self._stream.isatty()
@@ -1584,16 +1588,23 @@ _NUMPY_WARNINGS = r"(invalid value|divide by zero|overflow|underflow) encountere
 _BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
 
 
-def _one_blas_thread() -> None:
+def _one_blas_thread() -> bool:
     """Run numpy's BLAS (OpenBLAS) on one thread, unless the user chose a number of threads.
 
     gesturecli's matrices are small (D + 1 <= 11 rows): OpenBLAS's thread pool costs more than it
     gives, at start-up (about 50 ms to start the pool when numpy is imported) and in every product
     (its threads spin between calls), and ``--jobs`` already runs one process per core. Results
     are the same either way. Only possible before numpy is imported; the worker processes inherit it.
+
+    Returns
+    -------
+    bool
+        Whether it set ``OPENBLAS_NUM_THREADS`` (:func:`main` removes it again when it returns).
     """
     if "numpy" not in sys.modules and not any(v in os.environ for v in _BLAS_THREAD_VARIABLES):
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
+        return True
+    return False
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -1601,40 +1612,32 @@ def main(argv: list[str] | None = None) -> None:
 
     Every command runs in one :func:`gesturecli.fileio.transaction`: its outputs appear together
     at its end, and none when it fails or is interrupted. numpy's BLAS runs on one thread
-    (:func:`_one_blas_thread`); the cyclic garbage collector is paused for the start-up
-    (:func:`_resume_collector`) and left as it was found at the end.
+    (:func:`_one_blas_thread`). Called as a library, ``main`` leaves the process as it found it
+    when it returns or raises :class:`SystemExit`: the SIGINT handler, ``warnings.showwarning``
+    and the warning filters, ``sys.unraisablehook``, ``sys.stdout`` and the environment
+    (``OPENBLAS_NUM_THREADS``) are restored.
     """
-    _one_blas_thread()
-    collecting = gc.isenabled()  # False in the program: gesturecli.__main__ paused it
-    gc.disable()
+    import signal
+    import threading
+
+    set_blas = _one_blas_thread()
+    sigint = signal.getsignal(signal.SIGINT)
+    unraisablehook = sys.unraisablehook
+    _LOST_INTERRUPTS.clear()
     try:
-        _main(argv)
-    except KeyboardInterrupt:  # before the command's own handling was in place, or after it
-        sys.stderr.write("interrupted: no output was written\n")
-        sys.exit(EXIT_INTERRUPTED)
+        with warnings.catch_warnings():  # restores showwarning and the filters
+            try:
+                _main(argv)
+            except KeyboardInterrupt:  # before the command's own handling was in place, or after it
+                sys.stderr.write("interrupted: no output was written\n")
+                sys.exit(EXIT_INTERRUPTED)
     finally:
-        if collecting:
-            gc.enable()
-
-
-#: The commands run whole without the cyclic garbage collector, and that the program ends
-#: without Python's finalisation (:mod:`gesturecli.__main__`): each reads a model or a few and
-#: one demonstration, starts no thread or process, and leaves a few hundred objects in cycles
-#: (functions and classes typer makes) at its end.
-SHORT_COMMANDS = frozenset({"info", "classify", "update"})
-
-
-def is_short_command(args: list[str]) -> bool:
-    """Whether ``args`` run one of :data:`SHORT_COMMANDS`."""
-    return _command_name(args) in SHORT_COMMANDS
-
-
-def _resume_collector(args: list[str]) -> None:
-    """Resume the cyclic garbage collector, paused for the start-up, unless ``args`` run one of
-    :data:`SHORT_COMMANDS`: the others can run for minutes and make garbage in cycles (figures,
-    worker pools, rich's progress bars)."""
-    if not is_short_command(args):
-        gc.enable()
+        sys.unraisablehook = unraisablehook
+        if sigint is not None and threading.current_thread() is threading.main_thread() \
+                and signal.getsignal(signal.SIGINT) is not sigint:
+            signal.signal(signal.SIGINT, sigint)
+        if set_blas:
+            os.environ.pop("OPENBLAS_NUM_THREADS", None)
 
 
 def _main(argv: list[str] | None) -> None:
@@ -1662,7 +1665,6 @@ def _run(args: list[str]) -> int:
     from gesturecli import fileio
 
     _refuse_empty_paths(args)
-    _resume_collector(args)
     with fileio.transaction():
         rv = _command(args)(args=args, prog_name="gesturecli", standalone_mode=False)
         code = rv if isinstance(rv, int) else 0
@@ -1681,11 +1683,9 @@ def _interrupted() -> int:
 
 def _failure_code(exc: BaseException, debug: bool) -> int:
     """Say in one line why the command failed (re-raise with ``debug`` for a traceback); its exit code."""
-    try:  # typer >= 0.20 vendors click; earlier versions use the click package
-        from typer._click.exceptions import ClickException
-    except ImportError:  # pragma: no cover - depends on the installed typer
-        from click.exceptions import ClickException
     from typer import Abort, Exit
+
+    ClickException = _click_exception()
 
     if isinstance(exc, _Failed):
         return _interrupted() if exc.code == EXIT_INTERRUPTED else exc.code
@@ -1718,6 +1718,18 @@ def _failure_code(exc: BaseException, debug: bool) -> int:
     return EXIT_INTERNAL
 
 
+def _click_exception() -> type:
+    """The base class of the option parser's errors, from public names: click's ``ClickException``
+    (typer < 0.20 depends on click), or ``typer.TyperException``, which the click that
+    typer >= 0.20 carries inside derives its errors from."""
+    base = getattr(typer, "TyperException", None)
+    if base is not None and issubclass(typer.BadParameter, base):
+        return base
+    import click  # pragma: no cover - typer < 0.20
+
+    return click.ClickException  # pragma: no cover
+
+
 def _gesture_error_code(exc: GestureError, debug: bool) -> int:
     """An error the user can cause: ``error: ...`` and its documented exit code."""
     if _LOST_INTERRUPTS:  # Ctrl-C turned into an error by a reader that catches everything
@@ -1725,7 +1737,10 @@ def _gesture_error_code(exc: GestureError, debug: bool) -> int:
     elif debug:
         raise exc
     else:
-        sys.stderr.write(f"error: {_one_line(exc)}\n")
+        from gesturecli.errors import SettingError
+
+        said = f"{_option_of(exc.parameter)} {exc.value}: {exc.reason}" if isinstance(exc, SettingError) else exc
+        sys.stderr.write(f"error: {_one_line(said)}\n")
         code = exc.exit_code
     if isinstance(exc, OutputError) and "standard output" in str(exc):
         _quiet_stdout()

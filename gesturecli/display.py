@@ -256,9 +256,9 @@ def console(stderr: bool = False):
 class Progress:
     """A progress bar on stderr, drawn only for people (not when quiet or stderr is no terminal).
 
-    The long commands' library functions report progress in one of two ways, both accepted:
-    :meth:`step` (one more step done, named) and :meth:`update` (``done`` of ``total``). The bar
-    appears at the first report and goes when the command ends (:func:`progress`).
+    The long commands' library functions report progress as ``progress(done, total, what)``
+    (:data:`gesturecli.defaults.ProgressCallback`): :meth:`report`. The bar appears at the first
+    report and goes when the command ends (:func:`progress`).
 
     Parameters
     ----------
@@ -288,24 +288,14 @@ class Progress:
         self._task = self._bar.add_task(self._label or "", total=total)
         self._bar.start()
 
-    def step(self, what: str = "", total: int | None = None) -> None:
-        """One more step done; ``what`` names it (shown unless the bar has a fixed label).
-
-        ``total``: the number of steps, if not given to the constructor (read at the first step).
-        """
-        if not self.shown:
-            return
-        if self._bar is None:
-            self._start(self._total if total is None else total)
-        self._bar.update(self._task, advance=1, description=what)
-
-    def update(self, done: int, total: int) -> None:
-        """``done`` of ``total`` steps are done."""
+    def report(self, done: int, total: int, what: str = "") -> None:
+        """``done`` of ``total`` steps are done, the last one ``what`` (shown unless the bar has a
+        fixed label): :data:`gesturecli.defaults.ProgressCallback`."""
         if not self.shown:
             return
         if self._bar is None:
             self._start(total)
-        self._bar.update(self._task, completed=done, total=total)
+        self._bar.update(self._task, completed=done, total=total, description=what)
 
     def close(self) -> None:
         if self._bar is not None:
@@ -502,36 +492,41 @@ def model_summary(model: GestureModel, path: str = "") -> dict[str, Any]:
             "cumulated_posteriors": model.gmm.cumulated_posteriors.tolist(),
             "means": model.gmm.means.tolist(),
         },
-        "bic": None,
-        "history": [
-            {
-                "timestamp": e.timestamp,
-                "method": e.method,
-                "source": e.source,
-                "sha256": e.sha256,
-                "n_points_added": e.n_points_added,
-                "n_points": e.n_points,
-                "n_demonstrations": e.n_demonstrations,
-                "log_likelihood": e.log_likelihood,
-                "log_likelihood_before": e.log_likelihood_before,
-                "version": e.version,
-            }
-            for e in model.history
-        ],
+        "bic": None if model.bic is None else _bic_summary(model.bic),
+        "history": [_history_entry(e) for e in model.history],
         "settings": {"reg_covar": np.asarray(model.reg_covar).tolist(),
                      "reg_fraction": _finite_or_none(model.reg_fraction), "tol": model.tol,
                      "max_iter": model.max_iter, "seed": model.seed, "n_init": model.n_init},
     }
-    if model.bic is not None:
-        out["bic"] = {
-            "k": list(model.bic.ks),
-            "bic": list(model.bic.bics),
-            "log_likelihood": list(model.bic.log_likelihoods),
-            "chosen": model.bic.chosen,
-            "at_edge": model.bic.at_edge,
-            "skipped": {str(k): v for k, v in model.bic.skipped.items()},
-        }
     return out
+
+
+def _history_entry(e) -> dict[str, Any]:
+    """One entry of a model's history, for :func:`model_summary`."""
+    return {
+        "timestamp": e.timestamp,
+        "method": e.method,
+        "source": e.source,
+        "sha256": e.sha256,
+        "n_points_added": e.n_points_added,
+        "n_points": e.n_points,
+        "n_demonstrations": e.n_demonstrations,
+        "log_likelihood": e.log_likelihood,
+        "log_likelihood_before": e.log_likelihood_before,
+        "version": e.version,
+    }
+
+
+def _bic_summary(bic) -> dict[str, Any]:
+    """A model's BIC table, for :func:`model_summary`."""
+    return {
+        "k": list(bic.ks),
+        "bic": list(bic.bics),
+        "log_likelihood": list(bic.log_likelihoods),
+        "chosen": bic.chosen,
+        "at_edge": bic.at_edge,
+        "skipped": {str(k): v for k, v in bic.skipped.items()},
+    }
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -655,6 +650,28 @@ def print_detections(summary: dict[str, Any]) -> None:
         ["start (s)", "end (s)", "gesture", "L (eq. 3)", "margin", "model"], align="rrlrrl", rows=[
             [f"{d['start_s']:.3f}", f"{d['end_s']:.3f}", d["gesture"], f"{d['log_likelihood']:.3f}",
              f"{d['margin']:+.3f}", d["model"]] for d in summary["detections"]])])
+
+
+def inspect_tables(report: dict) -> list[Table]:
+    """The human tables of one ``gesturecli inspect`` report (:func:`gesturecli.ingest.inspect.inspect_file`)."""
+    title = f"{report['path']} ({report['format']})"
+    if "topics" in report:
+        return [Table(title=title, columns=["topic", "type", "messages", "rate (Hz)", "duration (s)", "ingest"],
+                      rows=[[t["topic"], t["type"], t["count"], t["rate_hz"], t["duration_s"], t["ingest"]]
+                            for t in report["topics"]])]
+    if "sensors" in report:
+        rows = [[s["sensor"], s["body"]] for s in report["sensors"]]
+        return [Table(title=title, columns=["sensor", "body"], rows=rows,
+                      note=f"trial prefix: {report['trial_prefix'] or '(none)'}")]
+    cols = report["columns"]
+    note = [f"cannot be ingested: {report['error']}"] if "error" in report else []
+    note += [f"calibration: {report['calibration']}"] if report["calibration"] else []
+    if cols:
+        note.append(f"columns ({len(cols)}): " + ", ".join(cols[:12]) + (" ..." if len(cols) > 12 else ""))
+    note += [f"warning: {w}" for w in report["warnings"]]
+    return [Table(title=title, columns=["stream", "samples", "rate (Hz)", "duration (s)", "time"],
+                  rows=[[s["name"], s["samples"], s["rate_hz"], s["duration_s"], s["time_source"]]
+                        for s in report["streams"]], note="\n".join(note))]
 
 
 def skeleton_lines(skel) -> list[str]:

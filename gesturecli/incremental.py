@@ -19,7 +19,7 @@ import numpy as np
 
 from gesturecli.defaults import DEFAULT_SAMPLES
 from gesturecli.demonstration import Demonstration
-from gesturecli.errors import DataError, NotRecognisedError, NumericalError
+from gesturecli.errors import DataError, NotRecognisedError, NumericalError, SettingError
 from gesturecli.gmm import (
     GMM,
     EMResult,
@@ -154,9 +154,9 @@ def n_copies(n_samples: int, alpha: float) -> int:
     :func:`generative_counts`.
     """
     if not 0.0 < alpha <= 1.0:
-        raise DataError(f"alpha must be in (0, 1], got {alpha}")
+        raise SettingError("alpha", alpha, "must be in (0, 1]")
     if n_samples < 1:
-        raise DataError(f"--samples must be at least 1, got {n_samples}")
+        raise SettingError("n_samples", n_samples, "must be at least 1")
     return int(math.floor(n_samples * alpha + 0.5))
 
 
@@ -484,7 +484,7 @@ def update_model(
         When the demonstration's L is below the threshold and not ``force``.
     """
     if method not in METHODS:
-        raise DataError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
+        raise SettingError("method", method, f"must be one of {', '.join(METHODS)}")
     prepared = prepare_demonstration(model, demo, alignment)
     x_new = to_latent_data(model.latent, prepared, model.steps)
     before = posture_log_likelihood(model.gmm, model.latent, x_new, prepared.angles)  # = demonstration_log_likelihood
@@ -555,4 +555,5 @@ def _with_update(model: GestureModel, demo: Demonstration, learned: tuple[np.nda
         mean_duration=(model.mean_duration * model.n_demonstrations + demo.duration) / n_demos,
         reference_log_likelihoods=model.reference_log_likelihoods + (after,),
         history=model.history + (entry,),
+        threshold=None,  # the old model's: the new one is calibrated on its own
     )

@@ -45,7 +45,7 @@ from gesturecli.demonstration import (
     resample,
     select_joints,
 )
-from gesturecli.errors import DataError
+from gesturecli.errors import DataError, SettingError
 from gesturecli.gmm import (
     GMM,
     average_log_likelihood,
@@ -167,6 +167,13 @@ class GestureModel:
     alignment : {"dtw", "none"}
         Time alignment of a new demonstration to the model before it is scored or learned
         (:func:`prepare_demonstration`); ``"none"`` in files written before it was stored.
+    threshold : float or None
+        The default recognition threshold calibrated on this model
+        (:func:`gesturecli.recognition.recognition_threshold`, with
+        :data:`gesturecli.defaults.RECOGNITION_CALIBRATION`), or None when it
+        was not calibrated yet (it is then computed when asked for). Set by
+        :func:`gesturecli.recognition.calibrated`; a model made from another
+        (``dataclasses.replace`` with new parameters) must not keep it.
     """
 
     joint_names: tuple[str, ...]
@@ -188,6 +195,7 @@ class GestureModel:
     reg_fraction: float = float("nan")
     n_init: int = LEGACY_N_INIT
     alignment: str = LEGACY_ALIGNMENT
+    threshold: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "reg_covar", reg_diagonal(self.reg_covar, self.gmm.n_dims))
@@ -443,16 +451,12 @@ def _regulariser(data: np.ndarray, s: FitSettings) -> tuple[np.ndarray, float]:
 def _fit_gmm(data: np.ndarray, reg: np.ndarray, s: FitSettings):
     """EM fit of K given, or chosen by BIC: the fit result and the BIC table (None for K given)."""
     if s.n_components is None:
-        if s.kmax < 1:
-            raise DataError(f"--kmax must be at least 1, got {s.kmax}")
         selection = select_by_bic(data, s.kmax, seed=s.seed, reg_covar=reg, tol=s.tol,
                                   max_iter=s.max_iter, n_init=s.n_init)
         table = BICTable(tuple(selection.ks), tuple(selection.bics),
                          tuple(selection.log_likelihoods), selection.chosen,
                          dict(selection.skipped))
         return selection.result, table
-    if s.n_components < 1:
-        raise DataError(f"--components must be at least 1, got {s.n_components}")
     return fit_gmm(data, s.n_components, seed=s.seed, reg_covar=reg, tol=s.tol,
                    max_iter=s.max_iter, n_init=s.n_init), None
 
@@ -582,7 +586,7 @@ def reproduce(model: GestureModel, steps: int | None = None, covariance: str = "
     """
     n = model.steps if steps is None else int(steps)
     if n < 2:
-        raise DataError(f"--steps must be at least 2, got {n}")
+        raise SettingError("steps", n, "must be at least 2")
     t = np.linspace(1.0, float(model.steps), n)
     reg = gmr(model.gmm, t, covariance=covariance)
     angles = model.latent.back_project(reg.mean)

@@ -22,7 +22,14 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli import __version__
-from gesturecli.defaults import DEFAULT_MAX_ITER, DEFAULT_REG_COVAR, DEFAULT_SEED, DEFAULT_TOL, LEGACY_N_INIT
+from gesturecli.defaults import (
+    DEFAULT_MAX_ITER,
+    DEFAULT_REG_COVAR,
+    DEFAULT_SEED,
+    DEFAULT_TOL,
+    LEGACY_N_INIT,
+    RECOGNITION_CALIBRATION,
+)
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, GestureError, InputError
 from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by other writers
@@ -35,12 +42,10 @@ from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by oth
     read_comment,
     safe_name,
     write_stdout,
-    write_text,
 )
 from gesturecli.gmm import GMM, reg_diagonal
 from gesturecli.latent import LatentSpace
 from gesturecli.model import LEGACY_ALIGNMENT, BICTable, GestureModel, HistoryEntry, Trajectory
-from gesturecli.recognition import RECOGNITION_CALIBRATION, recognition_threshold, remember_threshold
 
 DEMO_FORMAT = "gesturecli-demonstration"
 DEMO_FORMAT_VERSION = 1
@@ -166,7 +171,7 @@ def read_demonstration(path: str | Path, fingerprint: bool = True) -> Demonstrat
             demo = _read_demo_csv(p)
     except DataError as exc:
         msg = str(exc)
-        raise DataError(msg if str(p) in msg else f"{p}: {msg}") from None
+        raise DataError(msg if str(p) in msg else f"{p}: {msg}") from exc
     if fingerprint:
         demo.metadata["file_sha256"] = file_sha256(p)
     demo.metadata["file"] = str(p)  # the path the user gave, for messages (not written back)
@@ -195,7 +200,7 @@ def _read_demo_h5(p: Path) -> Demonstration:
                 metadata=meta,
             )
     except (OSError, KeyError, ValueError, TypeError) as exc:
-        raise InputError(f"cannot read demonstration {p}: {exc}") from None
+        raise InputError(f"cannot read demonstration {p}: {exc}") from exc
 
 
 def _read_demo_csv(p: Path) -> Demonstration:
@@ -205,7 +210,7 @@ def _read_demo_csv(p: Path) -> Demonstration:
     except UnicodeDecodeError:
         raise InputError(f"{p} is neither HDF5 nor a UTF-8 CSV file") from None
     except OSError as exc:
-        raise InputError(f"cannot read {p}: {exc.strerror}") from None
+        raise InputError(f"cannot read {p}: {exc.strerror}") from exc
     if text.strip() and not text.endswith("\n"):
         warnings.warn(f"{p}: the file ends without a line end (truncated file?); its last row may be "
                       "cut short", stacklevel=3)
@@ -338,20 +343,11 @@ def write_model(model: GestureModel, path: str | Path) -> None:
         If the folder does not exist or is not writable.
     """
     p = Path(path)
-    threshold = _threshold_or_none(model)
     with atomic_path(p, lock=True) as tmp:  # the lock: stale temporaries are only removed under it
-        _write_model_h5(model, tmp, threshold)
+        _write_model_h5(model, tmp)
 
 
-def _threshold_or_none(model: GestureModel) -> float | None:
-    """The model's recognition threshold, kept in its file; None (not kept) if it cannot be computed."""
-    try:
-        return recognition_threshold(model)
-    except GestureError:  # a model GMR cannot reproduce: reading it again will say why
-        return None
-
-
-def _write_model_h5(model: GestureModel, path: Path, threshold: float | None) -> None:
+def _write_model_h5(model: GestureModel, path: Path) -> None:
     h5py = _h5py()
     with h5py.File(path, "w") as f:
         _write_model_attrs(f, model)
@@ -363,8 +359,8 @@ def _write_model_h5(model: GestureModel, path: Path, threshold: float | None) ->
         rec = f.create_group("recognition")
         rec.create_dataset("reference_log_likelihoods",
                            data=np.asarray(model.reference_log_likelihoods, dtype=float))
-        if threshold is not None:
-            rec.attrs["threshold"] = threshold
+        if model.threshold is not None:
+            rec.attrs["threshold"] = model.threshold
             rec.attrs["calibration"] = RECOGNITION_CALIBRATION
         if model.bic is not None:
             _write_bic(f, model.bic)
@@ -453,9 +449,9 @@ def read_model(path: str | Path) -> GestureModel:
     except (InputError, DataError):
         raise
     except KeyError as exc:
-        raise InputError(f"model {p} is incomplete: missing {exc}") from None
+        raise InputError(f"model {p} is incomplete: missing {exc}") from exc
     except (OSError, ValueError, TypeError, IndexError) as exc:
-        raise InputError(f"cannot read model {p} (truncated or corrupt?): {exc}") from None
+        raise InputError(f"cannot read model {p} (truncated or corrupt?): {exc}") from exc
     problem = model_problem(model)
     if problem is not None:
         raise DataError(f"model {p} holds invalid values: {problem}")
@@ -545,8 +541,8 @@ def _read_model_h5(f, p: Path) -> GestureModel:
         reg_fraction=float(a.get("reg_fraction", np.nan)),
         n_init=int(a.get("n_init", LEGACY_N_INIT)),
         alignment=_attr_str(a, "alignment", LEGACY_ALIGNMENT),
+        threshold=_read_threshold(f),
     )
-    _read_threshold(f, model)
     return model
 
 
@@ -569,9 +565,9 @@ def _read_latent_gmm(f, p: Path, need) -> tuple[LatentSpace, GMM]:
     except InputError:
         raise
     except DataError as exc:
-        raise InputError(f"model {p} is inconsistent: {exc}") from None
+        raise InputError(f"model {p} is inconsistent: {exc}") from exc
     except GestureError as exc:  # NumericalError: NaN saved by some other tool
-        raise DataError(f"model {p} holds invalid values: {exc}") from None
+        raise DataError(f"model {p} holds invalid values: {exc}") from exc
     return latent, gmm
 
 
@@ -610,14 +606,13 @@ def _read_history(h, p: Path) -> tuple[HistoryEntry, ...]:
     )
 
 
-def _read_threshold(f, model: GestureModel) -> None:
-    """Keep the recognition threshold the file holds, if computed with today's calibration."""
+def _read_threshold(f) -> float | None:
+    """The recognition threshold the file holds, if computed with today's calibration, else None."""
     rec = f["recognition"] if "recognition" in f else None
     if rec is None or _attr_str(rec.attrs, "calibration") != RECOGNITION_CALIBRATION:
-        return
+        return None
     value = float(rec.attrs.get("threshold", np.nan))
-    if np.isfinite(value):
-        remember_threshold(model, value)
+    return value if np.isfinite(value) else None
 
 
 def _read_reg_covar(attrs, p: Path, n_dims: int) -> np.ndarray:
@@ -626,7 +621,7 @@ def _read_reg_covar(attrs, p: Path, n_dims: int) -> np.ndarray:
     try:
         return reg_diagonal(raw, n_dims)
     except DataError as exc:
-        raise InputError(f"model {p} is inconsistent: {exc}") from None
+        raise InputError(f"model {p} is inconsistent: {exc}") from exc
 
 
 def model_set_folder(folder: str | Path, gesture: str) -> Path:
@@ -700,35 +695,29 @@ def find_demonstrations(folder: str | Path) -> list[Path]:
     return found
 
 
-def read_protocol_results(path: str | Path):
-    """Read the JSON results of ``evaluate protocol --format json`` back.
+def read_protocol_results(path: str | Path) -> dict:
+    """Read the JSON results of ``evaluate protocol --format json`` back, as plain data.
+
+    :func:`gesturecli.evaluate.summary_from_results` makes the summary of them.
 
     Returns
     -------
-    gesturecli.evaluate.ProtocolSummary
-        Without the models and datapoints, which the JSON does not hold.
+    dict
 
     Raises
     ------
     InputError
-        Missing or unreadable file, not JSON, or not such results, naming the file.
+        Missing or unreadable file, or not a JSON object, naming the file.
     """
-    from gesturecli.evaluate import summary_from_dict
-
     p = check_input(Path(path), "results")
     try:
         data = json.loads(p.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise InputError(f"{p}: not a JSON file ({exc})") from None
-    try:
-        return summary_from_dict(data)
-    except DataError as exc:
-        raise InputError(f"{p}: {exc}") from None
+        raise InputError(f"{p}: not a JSON file ({exc})") from exc
+    if not isinstance(data, dict):
+        raise InputError(f"{p}: not the JSON results of evaluate protocol (not an object)")
+    return data
 
-
-def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write a text file (UTF-8) atomically (:func:`gesturecli.fileio.write_text`)."""
-    write_text(path, text)
 
 
 # ----------------------------------------------------------------------------- trajectories

@@ -37,12 +37,13 @@ from __future__ import annotations
 
 import struct
 from array import array
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from gesturecli.defaults import ProgressCallback
 from gesturecli.errors import DataError, InputError
+from gesturecli.ingest.poses import POSE_TYPES, read_pose_streams, streams_per_topic
 from gesturecli.ingest.streams import DecimatingAccumulator, JointStream, OrientationStream
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
@@ -51,7 +52,7 @@ _PROGRESS_EVERY = 20000
 #: Most JointState layouts (:mod:`.jointraw`) learnt per connection; other messages go through rosbags.
 _JOINT_LAYOUTS = 4
 
-Progress = Callable[[int, int], None]
+Progress = ProgressCallback  # progress(done, total, what): gesturecli.defaults
 
 
 def is_rosbag(path: Path) -> bool:
@@ -78,7 +79,7 @@ def _open(path: Path):
         reader = AnyReader([path])
         reader.open()
     except Exception as exc:  # rosbags raises its own errors, OSError, KeyError, ...
-        raise InputError(f"{path} is not a readable ROS bag: {_why(exc)}") from None
+        raise InputError(f"{path} is not a readable ROS bag: {_why(exc)}") from exc
     return reader
 
 
@@ -133,7 +134,7 @@ def read_imu_streams(path: str | Path, *, topics: list[str] | None = None,
     topics : list of str, optional
         Only these topics (default: every Imu topic).
     progress : callable, optional
-        ``progress(done, total)`` called every few thousand messages.
+        ``progress(done, total, what)`` called every few thousand messages.
     capacity : int, optional
         Keep at most about this many samples per stream
         (:class:`~.streams.DecimatingAccumulator`, ``info["native"]`` then
@@ -208,8 +209,6 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
     -------
     list of OrientationStream or list of JointStream
     """
-    from gesturecli.ingest.poses import POSE_TYPES, read_pose_streams
-
     path = Path(path)
     reader = _open(path)
     try:
@@ -250,10 +249,10 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
         except (InputError, DataError):
             raise
         except (ValueError, struct.error) as exc:
-            raise InputError(f"{path}: cannot decode message {done[0] + 1} ({_why(exc)})") from None
+            raise InputError(f"{path}: cannot decode message {done[0] + 1} ({_why(exc)})") from exc
         except Exception as exc:  # truncated or corrupt chunk inside rosbags
             raise InputError(f"{path}: read error after {done[0]} messages ({_why(exc)}); "
-                             "the bag is truncated or corrupt") from None
+                             "the bag is truncated or corrupt") from exc
     finally:
         reader.close()
 
@@ -338,21 +337,13 @@ def _read_imu(reader, path: Path, conns, progress, done: list,
             _add_messages(acc, stamper, header_ns[rows], batch.rec_ns[rows], values[rows])
         done[0] += len(batch)
         if progress is not None and done[0] % _PROGRESS_EVERY == 0:
-            progress(done[0], total)
+            progress(done[0], total, "")
     if progress is not None:
-        progress(done[0], total)
+        progress(done[0], total, "")
     per_topic = streams_per_topic(streams)
     order = sorted(streams, key=first.__getitem__)  # as the bag's messages come, whatever the batches
     return [_imu_stream(path, topic, frame, streams[(topic, frame)], start_ns, per_topic[topic] > 1, stamper)
             for topic, frame in order]
-
-
-def streams_per_topic(keys) -> dict[str, int]:
-    """Number of streams per topic, from (topic, frame) keys."""
-    per_topic: dict[str, int] = {}
-    for topic, _ in keys:
-        per_topic[topic] = per_topic.get(topic, 0) + 1
-    return per_topic
 
 
 def _groups(major: np.ndarray, minor: np.ndarray) -> list[np.ndarray]:
@@ -409,7 +400,7 @@ def _decode_batch(reader, batch, conns, fast: dict, frames: dict, done: list):
             sec, nsec, fid, vals = _decode_slow(reader, batch.message(i), msgtype)
         except Exception as exc:
             done[0] += i
-            raise ValueError(f"{batch.size[i]} bytes that {msgtype} does not deserialise ({_why(exc)})") from None
+            raise ValueError(f"{batch.size[i]} bytes that {msgtype} does not deserialise ({_why(exc)})") from exc
         header_ns[i], frame[i], values[i] = sec * 1_000_000_000 + nsec, frames.setdefault(fid, len(frames)), vals
     return header_ns, frame, values
 
@@ -419,7 +410,7 @@ def _agrees(reader, batch, block, i: int, msgtype: str) -> bool:
     try:
         sec, nsec, fid, vals = _decode_slow(reader, batch.message(i), msgtype)
     except Exception as exc:
-        raise InputError(f"cannot deserialise {msgtype}: {_why(exc)}") from None
+        raise InputError(f"cannot deserialise {msgtype}: {_why(exc)}") from exc
     return bool(block.ok[i]) and (int(block.header_ns[i]) == sec * 1_000_000_000 + nsec
                                   and block.frames[int(block.frame[i])] == fid
                                   and tuple(block.values[i].tolist()) == vals)
@@ -484,9 +475,9 @@ def _read_joints(reader, path: Path, conns, progress, done: list,
             bucket.extend(ns.astype(np.int64), values[order], done[0] + 1 + rows[order])
         done[0] += len(batch)
         if progress is not None and done[0] % _PROGRESS_EVERY == 0:
-            progress(done[0], total)
+            progress(done[0], total, "")
     if progress is not None:
-        progress(done[0], total)
+        progress(done[0], total, "")
     _check_joint_topics(path, acc)
     streams = []
     for (topic, name), bucket in acc.items():
@@ -602,7 +593,7 @@ def _joint_pieces(reader, path: Path, batch, conns, layouts: dict, done: list) -
             msg = reader.deserialize(batch.message(i), conn.msgtype)
         except Exception as exc:
             done[0] += i
-            raise ValueError(f"{batch.size[i]} bytes that {conn.msgtype} does not deserialise ({_why(exc)})") from None
+            raise ValueError(f"{batch.size[i]} bytes that {conn.msgtype} does not deserialise ({_why(exc)})") from exc
         names, pos = [str(n) for n in msg.name], np.asarray(msg.position, dtype=float)
         if len(names) != pos.size:
             raise InputError(f"{path}: JointState message {done[0] + i + 1} on {conn.topic} has "
