@@ -231,7 +231,15 @@ def _ready_options(robot: Optional[Path], joint_map: Optional[Path], **given):
         start=given["start"], vias=tuple(given["via"] or ()), goal=given["goal"],
         tolerance=postures.parse_angle(given["tolerance"], "--tolerance"), at_rest=given["at_rest"],
         rejoin=given["rejoin"], duration=given["duration"], speed=given["speed"], retime=given["retime"],
-        robot=robot, joint_map=joint_map, profile=given["limits"], max_acceleration=given["max_acceleration"])
+        robot=robot, joint_map=joint_map, profile=given["limits"], max_acceleration=given["max_acceleration"],
+        recording=_last_joint_positions)
+
+
+def _last_joint_positions(path: Path, option: str) -> list[tuple[str, float]]:
+    """A joint recording's last sample for a posture option (the reader, imported when needed)."""
+    from gesturecli.ingest.pipeline import last_joint_positions
+
+    return last_joint_positions(path, option)
 
 
 def _posture_files(start: Optional[str], via: Optional[list[str]], goal: Optional[str]) -> list[Path]:

@@ -23,6 +23,7 @@ from gesturecli import storage
 from gesturecli import timescale as ts
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import EXIT_DATA, EXIT_INPUT, EXIT_USAGE, DataError, UsageError
+from gesturecli.ingest.pipeline import last_joint_positions
 from gesturecli.joints import ROBOT_JOINTS
 from gesturecli.robot import ready
 from gesturecli.robot.motion import frame_phases, load_motion, sample
@@ -389,7 +390,7 @@ def test_kuka_render_takes_reproduces_options(kuka, tmp_path):
     proc = run_cli("render", model_path, "-o", frames, "--size", "64x48", *args)
     assert proc.returncode == 0, proc.stderr
     opts = ready.ReadyOptions(start=str(bag), speed=8.0, max_acceleration="0.5", robot=Path(KUKA_URDF),
-                              joint_map=jmap)
+                              joint_map=jmap, recording=last_joint_positions)
     result = ready.reproduce_for_robot(model, opts)
     assert result.duration > model.mean_duration / 8 * 1.5  # the acceleration limit slowed it down
     motion = load_motion(model_path, ready=opts)

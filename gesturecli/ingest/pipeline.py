@@ -366,6 +366,28 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
     return _join_split_recordings(_common_time_origin(streams))
 
 
+def last_joint_positions(path: Path, option: str) -> list[tuple[str, float]]:
+    """Each joint's last sample in a recording of joint encoders (a JointState bag): where the
+    robot is now, for ``reproduce --start`` (:func:`gesturecli.robot.postures.read_posture`).
+
+    Raises
+    ------
+    InputError
+        When the file is no recording, or holds no joint positions; ``option`` names the option.
+    """
+    from gesturecli.ingest.streams import JointStream
+
+    try:
+        streams = read_input(path, detect_format(path))
+    except InputError as exc:
+        raise InputError(f"{option}: {exc} (a posture is NAME=VALUE,..., a one-row CSV or a JointState bag)") from exc
+    joints = [s for s in streams if isinstance(s, JointStream) and s.position.size]
+    if not joints:
+        raise InputError(f"{option} {path}: no joint positions in it (a JointState bag or a one-row CSV "
+                         "is expected)")
+    return [(s.name, float(s.position[-1])) for s in joints]
+
+
 def read_input(path: Path, fmt: str, *, modality: str | None = None, rate: float | None = None,
                skeleton: Skeleton | None = None, progress: Progress | None = None,
                capacity: int | None = None, topics: list[str] | None = None, clock: str = "auto") -> list:

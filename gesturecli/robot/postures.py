@@ -124,23 +124,8 @@ def _csv_posture(path: Path, option: str) -> list[tuple[str, float]]:
     return pairs
 
 
-def _recording_posture(path: Path, option: str) -> list[tuple[str, float]]:
-    """Each joint's last sample in a recording of joint encoders (a JointState bag)."""
-    from gesturecli.ingest.pipeline import detect_format, read_input
-    from gesturecli.ingest.streams import JointStream
-
-    try:
-        streams = read_input(path, detect_format(path))
-    except InputError as exc:
-        raise InputError(f"{option}: {exc} (a posture is NAME=VALUE,..., a one-row CSV or a JointState bag)") from None
-    joints = [s for s in streams if isinstance(s, JointStream) and s.position.size]
-    if not joints:
-        raise InputError(f"{option} {path}: no joint positions in it (a JointState bag or a one-row CSV "
-                         "is expected)")
-    return [(s.name, float(s.position[-1])) for s in joints]
-
-
-def read_posture(text: str, model_names, joint_map=None, option: str = "--start") -> Posture:
+def read_posture(text: str, model_names, joint_map=None, option: str = "--start",
+                 recording=None) -> Posture:
     """A posture: ``NAME=VALUE,...``, a one-row CSV, or a joint recording's last sample.
 
     Parameters
@@ -152,6 +137,11 @@ def read_posture(text: str, model_names, joint_map=None, option: str = "--start"
         Lets the robot's joint names be used.
     option : str
         For the messages.
+    recording : callable, optional
+        ``recording(path, option) -> [(joint name, value), ...]``: each joint's last sample in a
+        recording of joint encoders (the command line passes
+        :func:`gesturecli.ingest.pipeline.last_joint_positions`; readers are not the robot's room).
+        Without it, only ``NAME=VALUE,...`` and CSV postures are read.
 
     Raises
     ------
@@ -169,7 +159,12 @@ def read_posture(text: str, model_names, joint_map=None, option: str = "--start"
     from gesturecli.fileio import check_input
 
     p = check_input(Path(text), "posture")
-    pairs = _csv_posture(p, option) if p.suffix.lower() == ".csv" else _recording_posture(p, option)
+    if p.suffix.lower() == ".csv":
+        pairs = _csv_posture(p, option)
+    elif recording is not None:
+        pairs = recording(p, option)
+    else:
+        raise InputError(f"{option} {p}: not a CSV posture (a posture is NAME=VALUE,... or a one-row CSV here)")
     return _resolve(pairs, model_names, joint_map, f"{option} {p}", strict=False)
 
 

@@ -12,6 +12,7 @@ accelerations added.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -44,6 +45,9 @@ class ReadyOptions:
     joint_map: Path | None = None
     profile: Path | None = None
     max_acceleration: str | None = None
+    #: Reads a joint recording's last sample (:func:`gesturecli.robot.postures.read_posture`'s
+    #: ``recording``); the command line gives the ingest reader's.
+    recording: Callable[[Path, str], list] | None = None
 
 
 @dataclass(frozen=True)
@@ -127,15 +131,15 @@ def constraints_of(model, options: ReadyOptions, joint_map, duration: float) -> 
         raise UsageError(f"--tolerance must be zero or positive, got {options.tolerance} rad")
     out = []
     if options.start is not None:
-        p = rp.read_posture(options.start, names, joint_map, "--start")
+        p = rp.read_posture(options.start, names, joint_map, "--start", options.recording)
         out.append((cd.Constraint(1.0, p.joints, np.array(p.values), 0.0, "start"), p.source))
     for k, text in enumerate(options.vias, 1):
         when, unit, posture = rp.split_via(text)
-        p = rp.read_posture(posture, names, joint_map, f"--via {when:g}{unit}")
+        p = rp.read_posture(posture, names, joint_map, f"--via {when:g}{unit}", options.recording)
         step = _step_of(when, unit, model, duration, text)
         out.append((cd.Constraint(step, p.joints, np.array(p.values), options.tolerance, f"via {k}"), p.source))
     if options.goal is not None:
-        p = rp.read_posture(options.goal, names, joint_map, "--goal")
+        p = rp.read_posture(options.goal, names, joint_map, "--goal", options.recording)
         out.append((cd.Constraint(float(model.steps), p.joints, np.array(p.values), options.tolerance, "goal"),
                     p.source))
     if options.at_rest:
