@@ -21,11 +21,13 @@ EMPTY_CELLS = frozenset({"", "nan", "NaN", "NAN", "-nan", "N/A", "n/a", "NA"})
 SEPARATORS = ("\t", ";", ",", " ")
 
 
-def text_lines(path: Path) -> Iterator[tuple[int, str]]:
+def text_lines(path: Path, warn_open_end: bool = True) -> Iterator[tuple[int, str]]:
     """Yield ``(line_number, line)`` of a text file, 1-based, without line ends.
 
     A last line without a line end gets a warning once it is read: a file cut while written
-    ends that way, and its last value may be cut short (``0.60`` for ``0.600199``).
+    ends that way, and its last value may be cut short (``0.60`` for ``0.600199``). A reader
+    whose format ends without a line end when whole (the Movella DOT app's exports) passes
+    ``warn_open_end=False`` and checks the last row itself (:func:`cut_short`).
 
     Raises
     ------
@@ -43,12 +45,40 @@ def text_lines(path: Path) -> Iterator[tuple[int, str]]:
                     line = raw.decode("utf-8")
                 except UnicodeDecodeError:
                     line = raw.decode("latin-1")
-                if not raw.endswith(b"\n") and line.strip():
+                if warn_open_end and not raw.endswith(b"\n") and line.strip():
                     warnings.warn(f"{path}, line {lineno}: the file ends without a line end (truncated "
                                   "file?); its last row may be cut short", stacklevel=2)
                 yield lineno, line.rstrip("\r\n")
     except OSError as exc:
         raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+
+
+def ends_open(path: Path) -> bool:
+    """Whether a file's last byte is not a line end (its last line may have been cut)."""
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, 2)
+            if fh.tell() == 0:
+                return False
+            fh.seek(-1, 2)
+            return fh.read(1) != b"\n"
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+
+
+def decimals(cells: list[str]) -> tuple[int, ...]:
+    """Digits after the decimal point of each cell (-1 without a point): a row's printed shape."""
+    return tuple(len(c.strip()) - c.strip().index(".") - 1 if "." in c else -1 for c in cells)
+
+
+def cut_short(last: list[str], before: list[str]) -> bool:
+    """Whether a file's last row, read without a line end, looks cut inside a number.
+
+    Exporters that print every value with a fixed number of decimals (the DOT app: 6) print
+    the last row as the one before it; a row cut while written has fewer digits in its last
+    cells. A cut inside an integer cell, or at a cell's end, cannot be told from a whole row.
+    """
+    return decimals(last) != decimals(before)
 
 
 def detect_separator(header: str) -> str:

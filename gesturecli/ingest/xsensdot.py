@@ -33,7 +33,16 @@ import numpy as np
 
 from gesturecli.errors import InputError
 from gesturecli.ingest.streams import GrowingArray, OrientationStream
-from gesturecli.ingest.textio import RowBlocks, count_lines, split_cells, table_end, text_lines, to_float
+from gesturecli.ingest.textio import (
+    RowBlocks,
+    count_lines,
+    cut_short,
+    ends_open,
+    split_cells,
+    table_end,
+    text_lines,
+    to_float,
+)
 from gesturecli.ingest.xsens import unwrap_block, unwrap_counter
 
 QUAT_COLUMNS = ("Quat_W", "Quat_X", "Quat_Y", "Quat_Z")
@@ -42,6 +51,10 @@ TIME_COLUMNS = ("SampleTimeFine", "PacketCounter")
 #: Relative difference between the clock's rate and OutputRate above which ingest warns.
 RATE_TOLERANCE = 0.05
 _MAC_RE = re.compile(r"([0-9A-Fa-f]{2}(?:[-:_][0-9A-Fa-f]{2}){5})")
+#: A MAC address written without separators (``D422CD008CB7``), alone between non-alphanumerics.
+_BARE_MAC_RE = re.compile(r"(?<![0-9A-Za-z])([0-9A-Fa-f]{12})(?![0-9A-Za-z])")
+#: The app's ``StartTime`` (``2025-07-11_20:06:00_086 WEST``): date, time, milliseconds, zone name.
+_START_TIME = re.compile(r"^\s*(\d{4})-(\d{2})-(\d{2})[_ T](\d{2}):(\d{2}):(\d{2})(?:[_.](\d{1,6}))?\s*(.*)$")
 _MAX_HEADER = 40
 _APP_FIELD = re.compile(r"^\s*([^,:]+):\s*,(.*)$")
 #: PacketCounter wraps at 2**32 (Xsens DOT user manual, section 4.2.5).
@@ -69,8 +82,8 @@ def _fields(lines: list[str]) -> dict[str, str]:
         parts = [f"{m.group(1)}:{m.group(2)}"] if m else line.split(",")
         for part in parts:
             key, found, value = part.partition(":")
-            if found and key.strip():
-                out[key.strip()] = value.strip()
+            if found and key.strip():  # the app pads its fields with commas to the table's width
+                out[key.strip()] = value.strip().rstrip(",").strip()
     return out
 
 
@@ -82,10 +95,18 @@ def header_rate(fields: dict[str, str]) -> float | None:
 
 
 def sensor_name(path: Path, fields: dict[str, str]) -> str:
-    """The sensor's name: the MAC address in the file name, else a non-generic DeviceTag, else the stem."""
+    """The sensor's name: the MAC address in the file name, else a non-generic DeviceTag, else the stem.
+
+    The address is written ``D4-22-CD-00-8C-B7`` whether the file name has it with dashes, colons,
+    underscores or no separator (``D422CD008CB7``, twelve hex digits with at least one letter, so
+    that a date and time such as ``202506231240`` is not taken for one).
+    """
     m = _MAC_RE.search(path.stem)
     if m:
         return m.group(1).upper().replace(":", "-").replace("_", "-")
+    bare = next((b for b in _BARE_MAC_RE.findall(path.stem) if not b.isdigit()), None)
+    if bare:
+        return "-".join(bare[k:k + 2] for k in range(0, 12, 2)).upper()
     tag = fields.get("DeviceTag", "")
     return tag if tag and tag.lower() not in ("xsens dot", "movella dot") else path.stem
 
@@ -126,7 +147,8 @@ def _read(path: Path, whole: bool) -> OrientationStream:
     rows = None
     short: list[tuple[int, int]] = []  # short rows at the end (a file cut while written)
     header_line = 0
-    for lineno, line in text_lines(path):
+    last: tuple[int, list[str], list[str]] = (0, [], [])  # the last data row and the one before it
+    for lineno, line in text_lines(path, warn_open_end=False):
         line = line.lstrip("\ufeff")
         if columns is None:
             cells = [c.strip() for c in line.split(",")]
@@ -151,6 +173,7 @@ def _read(path: Path, whole: bool) -> OrientationStream:
             raise InputError(f"{path}, line {short[0][0]}: {short[0][1]} cells for {len(columns)} columns")
         rows.blocks.append([to_float(cells[i], path, lineno, names[k]) if i >= 0 else np.nan
                             for k, i in enumerate(pick)], lineno)
+        last = (lineno, cells, last[1])
     if columns is None:
         raise InputError(f"{path}: no column header with SampleTimeFine or PacketCounter (not an Xsens DOT export)")
     if short:
@@ -159,6 +182,10 @@ def _read(path: Path, whole: bool) -> OrientationStream:
                       stacklevel=2)
     rows.blocks.finish()
     table_end(path, len(rows.blocks), None, header_line)
+    if not short and last[2] and ends_open(path) and cut_short(last[1], last[2]):
+        warnings.warn(f"{path}, line {last[0]}: the file ends without a line end and its last row has fewer "
+                      "decimals than the row before (truncated file?); its last row may be cut short",
+                      stacklevel=2)
     fields = _fields(head)
     time, source, first = rows.times()
     info = {"reader": "xsensdot", "orientation": rows.kind, "time_source": source, "fields": fields,
@@ -291,14 +318,36 @@ def check_rate(stream: OrientationStream) -> OrientationStream:
     return stream
 
 
-def synchronise(streams: list[OrientationStream]) -> list[OrientationStream]:
-    """Put several DOT sensors on one clock: undo a ``SampleTimeFine`` wrap-around between files.
+def start_time(fields: dict[str, str]) -> tuple[float, str] | None:
+    """The header's ``StartTime`` as (seconds since 1970 on the phone's clock, zone name), or None.
 
-    Synchronised sensors share the ``SampleTimeFine`` clock, but a file that
-    starts after the 32-bit counter wrapped has small values: when the first
-    samples of two files are more than half the counter's period apart,
-    the period is added to the later-starting (smaller) ones. Warns when a
-    header does not say ``SyncStatus: Synced``.
+    The DOT app writes ``2025-07-11_20:06:00_086 WEST``: date, time, milliseconds and the zone's
+    abbreviation (kept, not interpreted: sensors of one take share it).
+    """
+    from datetime import UTC, datetime
+
+    m = _START_TIME.match(fields.get("StartTime", ""))
+    if m is None:
+        return None
+    y, mo, d, h, mi, sec, frac, zone = m.groups()
+    try:
+        stamp = datetime(int(y), int(mo), int(d), int(h), int(mi), int(sec), tzinfo=UTC).timestamp()
+    except ValueError:
+        return None
+    return stamp + (float(f"0.{frac}") if frac else 0.0), zone.strip()
+
+
+def synchronise(streams: list[OrientationStream]) -> list[OrientationStream]:
+    """Put several DOT sensors on one clock.
+
+    Synchronised sensors (``SyncStatus: Synced``) share the ``SampleTimeFine``
+    clock, but a file that starts after the 32-bit counter wrapped has small
+    values: when the first samples of two files are more than half the
+    counter's period apart, the period is added to the later-starting
+    (smaller) ones. When a sensor is not synchronised, every sensor's clock is
+    started at its header's ``StartTime`` instead (:func:`align_on_start_time`),
+    with a warning; without a ``StartTime`` in every header the warning says
+    the clocks may not agree.
     """
     dots = [s for s in streams if s.info.get("reader") == "xsensdot"]
     if len(dots) < 2:
@@ -306,15 +355,50 @@ def synchronise(streams: list[OrientationStream]) -> list[OrientationStream]:
     unsynced = [s.name for s in dots
                 if s.info["fields"].get("SyncStatus", "").split("(")[0].strip().lower() != "synced"]
     if unsynced:
-        warnings.warn(f"Xsens DOT sensor(s) {', '.join(unsynced)}: SyncStatus is not 'Synced'; their "
-                      "SampleTimeFine clocks may not agree", stacklevel=3)
+        return align_on_start_time(streams, unsynced)
     first = {id(s): float(s.time[0]) for s in dots}
-    period = 2.0 ** 32 * 1e-6
+    period = SAMPLE_TIME_FINE_MODULUS * 1e-6
     top = max(first.values())
     out = []
     for s in streams:
         if s.info.get("reader") == "xsensdot" and top - first[id(s)] > period / 2 \
                 and s.info["time_source"] == "SampleTimeFine (us)":
             s = replace(s, time=s.time + period)
+        out.append(s)
+    return out
+
+
+def align_on_start_time(streams: list[OrientationStream], unsynced: list[str]) -> list[OrientationStream]:
+    """DOT sensors that were not synchronised, each clock started at its header's ``StartTime``.
+
+    Each sensor's first sample is put at its ``StartTime`` (the phone's clock, in milliseconds)
+    relative to the earliest one; the sensors' own clocks keep their steps. Warns with the
+    offsets found, or, when a header has no ``StartTime`` (or their zones differ), that the
+    clocks may not agree and are left as they are.
+    """
+    dots = [s for s in streams if s.info.get("reader") == "xsensdot"]
+    starts = {id(s): start_time(s.info["fields"]) for s in dots}
+    names = ", ".join(unsynced)
+    missing = [s.name for s in dots if starts[id(s)] is None]
+    zones = {z for _, z in filter(None, starts.values())}
+    if missing or len(zones) > 1:
+        why = (f"no StartTime in the header of {', '.join(missing)}" if missing
+               else f"their StartTime zones differ ({', '.join(sorted(zones))})")
+        warnings.warn(f"Xsens DOT sensor(s) {names}: SyncStatus is not 'Synced'; their SampleTimeFine "
+                      f"clocks may not agree, and {why} to align them on; synchronise the sensors in the "
+                      "DOT app before recording", stacklevel=4)
+        return streams
+    origin = min(t for t, _ in starts.values())
+    offsets = {id(s): starts[id(s)][0] - origin for s in dots}
+    warnings.warn(f"Xsens DOT sensor(s) {names}: SyncStatus is not 'Synced'; the sensors' clocks are "
+                  "aligned on their headers' StartTime (" + ", ".join(
+                      f"{s.name} +{offsets[id(s)]:.3f} s" for s in dots) + "), the phone's clock to about "
+                  "a millisecond at best; synchronise the sensors in the DOT app for an exact alignment",
+                  stacklevel=4)
+    out = []
+    for s in streams:
+        if id(s) in offsets:
+            info = {**s.info, "time_source": s.info["time_source"] + ", started at the header's StartTime"}
+            s = replace(s, time=s.time - s.time[0] + offsets[id(s)], info=info)
         out.append(s)
     return out
