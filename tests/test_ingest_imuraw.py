@@ -86,7 +86,7 @@ def _reference_streams(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
 
 def _assert_streams_equal(path: Path) -> None:
     ref = _reference_streams(path)
-    got = rosbag.read_imu_streams(path)
+    got = [s for s in rosbag.read_imu_streams(path) if "msgtype" not in s.info]  # the Imu topics (not odometry)
     assert [(s.info["topic"], s.info["frame_id"].encode()) for s in got] == list(ref)
     for s in got:
         t, q = ref[(s.info["topic"], s.info["frame_id"].encode())]

@@ -320,7 +320,7 @@ def test_bag_corrupt(tmp_path, rots):
 
 def test_real_ros1_imu_bag_at_50_hz(realdata):
     streams = rosbag.read_imu_streams(realdata / "rosbag1" / "test2.bag")
-    assert [s.name for s in streams] == ["/imu/data"]
+    assert [s.name for s in streams] == ["/imu/data", "/jackal_velocity_controller/odom"]  # Imu, then odometry
     s = clean_orientation_stream(streams[0])
     assert len(s) == 3061
     assert 1 / joint_angles.nominal_step(s.time) == pytest.approx(50.0, rel=1e-6)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import warnings
 
+import ingest_helpers as H
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -146,3 +147,73 @@ def test_real_dot_sdk_log_still_warns_of_its_cut_last_rows(realdata):
     assert any("incomplete last row(s) dropped" in w for w in caught), caught
     assert not any("without a line end" in w for w in caught), caught
     assert s.name == "D4-22-CD-00-8C-B7" and len(s) == 601
+
+
+# ----------------------------------------------------------------------------- nav_msgs/Odometry
+
+
+def _write_odometry_bag(path, t, rot: Rotation, ros2: bool):
+    """/odom: nav_msgs/Odometry of child base_link in frame odom, positions along x."""
+    bag = H.BagWriter(path, ros2=ros2)
+    T = bag.ts.types
+    for k, ti in enumerate(t):
+        ns = 1_700_000_000 * 10**9 + int(round(ti * 1e9))
+        head = {"stamp": T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9), "frame_id": "odom"}
+        if "seq" in T["std_msgs/msg/Header"].__dataclass_fields__:
+            head["seq"] = k
+        x, y, z, w = (float(v) for v in rot[k].as_quat())
+        pose = T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=0.1 * k, y=0.0, z=0.0),
+                                           orientation=T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w))
+        zero = T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+        msg = T["nav_msgs/msg/Odometry"](
+            header=T["std_msgs/msg/Header"](**head), child_frame_id="base_link",
+            pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+            twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                twist=T["geometry_msgs/msg/Twist"](linear=zero, angular=zero), covariance=np.zeros(36)))
+        bag.write("/odom", "nav_msgs/msg/Odometry", msg, ns)
+    bag.close()
+    return path
+
+
+@pytest.mark.parametrize("ros2", [True, False])
+def test_odometry_orientations_are_a_stream(tmp_path, ros2):
+    from gesturecli.ingest import rosbag
+
+    t = np.arange(0, 1.5, 0.02)
+    rot = Rotation.from_euler("zyx", np.c_[np.sin(t), 0.2 * t, -0.1 * t])
+    path = _write_odometry_bag(tmp_path / ("o" if ros2 else "o.bag"), t, rot, ros2)
+    (s,) = rosbag.read_bag(path)
+    assert s.name == "/odom" and s.aliases == ("base_link",) and s.info["msgtype"] == "nav_msgs/Odometry"
+    assert s.info["parent_frame_id"] == "odom"
+    np.testing.assert_allclose(s.time, t, atol=1e-9)
+    assert (Rotation.from_quat(s.quat) * rot.inv()).magnitude().max() < 1e-12
+
+
+def test_real_odometry_topics(realdata):
+    """rbm_test.bag: the T265's odometry and the Vicon body on the same camera turn alike (the angle
+    turned since the first common frame agrees within 0.35 deg over a 0.78 deg motion); test2.bag:
+    the Jackal's wheel odometry, read message by message with rosbags alone, is planar (roll and
+    pitch exactly zero)."""
+    from rosbags.highlevel import AnyReader
+    from scipy.spatial.transform import Slerp
+
+    from gesturecli.ingest import rosbag
+
+    streams = {s.name: s for s in rosbag.read_bag(realdata / "pose" / "rbm_test.bag")}
+    odom, vicon = streams["/camera/odom/sample"], streams["/vicon/t265_tracker/t265_tracker"]
+    assert len(odom) == 228 and odom.aliases == ("camera_pose_frame",)
+    t = vicon.time[(vicon.time > odom.time[0]) & (vicon.time < odom.time[-1])]
+    turned = [np.degrees((r[0].inv() * r).magnitude())
+              for r in (Slerp(s.time, Rotation.from_quat(s.quat))(t) for s in (odom, vicon))]
+    assert len(t) == 42 and turned[1].max() > 0.6
+    np.testing.assert_allclose(turned[0], turned[1], atol=0.35)
+    path = realdata / "rosbag1" / "test2.bag"
+    with AnyReader([path]) as reader:
+        conns = [c for c in reader.connections if c.msgtype == "nav_msgs/msg/Odometry"]
+        msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
+    quat = np.array([[m.pose.pose.orientation.x, m.pose.pose.orientation.y, m.pose.pose.orientation.z,
+                      m.pose.pose.orientation.w] for m in msgs])
+    s = {s.name: s for s in rosbag.read_bag(path)}["/jackal_velocity_controller/odom"]
+    np.testing.assert_array_equal(s.quat, quat)
+    rpy = Rotation.from_quat(s.quat).as_euler("ZYX")
+    assert np.abs(rpy[:, 1:]).max() < 1e-9 and np.ptp(np.unwrap(rpy[:, 0])) > np.pi

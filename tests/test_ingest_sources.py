@@ -522,7 +522,7 @@ def test_inspect_bags_json(realdata):
     assert by["/vicon/t265_tracker/t265_tracker"]["ingest"] == "orientation (TransformStamped)"
     assert by["/vicon/t265_tracker/t265_tracker"]["count"] == 57
     assert by["/camera/accel/sample"]["ingest"] == "no (Imu without orientation)"
-    assert by["/camera/odom/sample"]["ingest"] == "no"
+    assert by["/camera/odom/sample"]["ingest"] == "orientation (Odometry)"
     by = {t["topic"]: t for t in ros2["topics"]}
     assert by["/servo/out/state"]["count"] == 124 and by["/servo/out/state"]["joints"] == ["q0", "q1", "q2"]
     assert by["/fmu/out/vehicle_attitude"]["type"] == "px4_msgs/VehicleAttitude"

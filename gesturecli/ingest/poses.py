@@ -2,8 +2,11 @@
 
 Vicon, OptiTrack and other mocap bridges publish rigid bodies as
 ``geometry_msgs/PoseStamped``, ``Pose``, ``TransformStamped``,
-``QuaternionStamped`` or ``tf2_msgs/TFMessage``. Each rigid body (a topic,
-or a ``child_frame_id`` of a transform topic) becomes an
+``QuaternionStamped`` or ``tf2_msgs/TFMessage``; odometry (a tracking
+camera's, a robot base's) comes as ``nav_msgs/Odometry``, whose
+``pose.pose.orientation`` is the ``child_frame_id`` in the ``header.frame_id``
+frame. Each rigid body (a topic, or a ``child_frame_id`` of a transform
+topic) becomes an
 :class:`~.streams.OrientationStream` like an Imu topic: orientation
 ``x y z w`` (the body in its parent frame), time ``header.stamp`` or the
 record time when the stamp is zero or the message has no header. The
@@ -29,8 +32,9 @@ POSE = "geometry_msgs/msg/Pose"
 TRANSFORM_STAMPED = "geometry_msgs/msg/TransformStamped"
 QUATERNION_STAMPED = "geometry_msgs/msg/QuaternionStamped"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+ODOMETRY = "nav_msgs/msg/Odometry"
 #: Message types read as orientation streams.
-POSE_TYPES = (POSE_STAMPED, POSE, TRANSFORM_STAMPED, QUATERNION_STAMPED, TF_MESSAGE)
+POSE_TYPES = (POSE_STAMPED, POSE, TRANSFORM_STAMPED, QUATERNION_STAMPED, TF_MESSAGE, ODOMETRY)
 _PROGRESS_EVERY = 20000
 
 
@@ -59,6 +63,8 @@ def message_orientations(msg, msgtype: str) -> list[tuple[str, int, tuple, str]]
         return [("", _stamp(msg.header), _quat(msg.quaternion), msg.header.frame_id)]
     if msgtype == TRANSFORM_STAMPED:
         return [(msg.child_frame_id, _stamp(msg.header), _quat(msg.transform.rotation), msg.header.frame_id)]
+    if msgtype == ODOMETRY:
+        return [(msg.child_frame_id, _stamp(msg.header), _quat(msg.pose.pose.orientation), msg.header.frame_id)]
     if msgtype == TF_MESSAGE:
         return [item for t in msg.transforms for item in message_orientations(t, TRANSFORM_STAMPED)]
     raise ValueError(f"not a pose message type: {msgtype}")

@@ -223,7 +223,8 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
                                  if c.msgtype not in (IMU_TYPE, JOINT_STATE_TYPE, *POSE_TYPES)})
             if unreadable:
                 raise InputError(f"{path}: --topic {', '.join(unreadable)}: not a type ingest reads "
-                                 "(sensor_msgs/Imu, sensor_msgs/JointState, geometry_msgs poses, tf2_msgs/TFMessage)")
+                                 "(sensor_msgs/Imu, sensor_msgs/JointState, geometry_msgs poses, tf2_msgs/TFMessage, "
+                                 "nav_msgs/Odometry)")
         types = {c.msgtype for c in selected}
         if kind is None:
             kind = "joints" if IMU_TYPE not in types and JOINT_STATE_TYPE in types else "imu"
