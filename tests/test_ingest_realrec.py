@@ -217,3 +217,28 @@ def test_real_odometry_topics(realdata):
     np.testing.assert_array_equal(s.quat, quat)
     rpy = Rotation.from_quat(s.quat).as_euler("ZYX")
     assert np.abs(rpy[:, 1:]).max() < 1e-9 and np.ptp(np.unwrap(rpy[:, 0])) > np.pi
+
+
+# ----------------------------------------------------------------------------- inspect of MVNX
+
+
+@pytest.mark.parametrize("name", ["test_mocap.mvnx", "Meri-020.mvnx"])
+def test_inspect_mvnx_names_the_calibration_ingest_uses(realdata, name):
+    """inspect says what ingest's metadata says: the file's own frames, not "first 10 frames"."""
+    import json
+
+    from gesturecli.ingest.pipeline import ingest
+
+    path = realdata / "mvnx" / name
+    proc = run_cli("inspect", path, "--json")
+    assert proc.returncode == 0, proc.stderr
+    (report,) = json.loads(proc.stdout)
+    assert report["calibration"].startswith("the file's own segment frames (MVN's calibration, no re-zeroing)")
+    assert "first 10 frames" not in report["calibration"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        meta = ingest([path], skeleton="mvn", steps=0).demonstration.metadata
+    assert meta["calibration"] == "the recording's own frames (no re-zeroing)"
+    mt = realdata / "xsens-mtmanager" / "MT_012005D6_031-000_00B421AF.txt"
+    (report,) = json.loads(run_cli("inspect", mt, "--json").stdout)
+    assert report["calibration"] == "first 10 frames (0.1 s) (or --calibration FILE)"

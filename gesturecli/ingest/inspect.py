@@ -148,7 +148,7 @@ def _columns(path: Path, fmt: str) -> list[str]:
 
 
 def _export(path: Path, fmt: str) -> dict:
-    from gesturecli.ingest.pipeline import DEFAULT_CALIBRATION_FRAMES, read_inputs
+    from gesturecli.ingest.pipeline import read_inputs
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -165,19 +165,31 @@ def _export(path: Path, fmt: str) -> dict:
         if getattr(s, "info", {}).get("skipped_frames"):
             row["calibration_frames"] = s.info["skipped_frames"]
         out.append(row)
-    if fmt == "bvh":
-        calibration = "rest pose, arms lowered (BVH hierarchy)"
-    elif fmt == "joint-csv":
-        calibration = "none (encoder angles)"
-    else:
-        rate = out[0]["rate_hz"] if out else None
-        span = f" ({DEFAULT_CALIBRATION_FRAMES / rate:.3g} s)" if rate else ""
-        calibration = f"first {DEFAULT_CALIBRATION_FRAMES} frames{span} (or --calibration FILE)"
-        skipped = sorted({r["calibration_frames"] for r in out if "calibration_frames" in r})
-        if skipped:
-            calibration += f"; calibration frames in the file, skipped: {', '.join(skipped)}"
+    calibration = _calibration(streams, fmt, out)
     return {"streams": out, "columns": _columns(path, fmt), "calibration": calibration,
             "warnings": [str(w.message) for w in caught]}
+
+
+def _calibration(streams: list, fmt: str, rows: list[dict]) -> str:
+    """The calibration ingest uses by default on these streams (:func:`~.pipeline._calibration_mode`'s choice)."""
+    from gesturecli.ingest.pipeline import DEFAULT_CALIBRATION_FRAMES, IngestOptions, _calibration_mode
+
+    if fmt == "joint-csv" or not streams or not hasattr(streams[0], "quat"):
+        return "none (encoder angles)"
+    mode = _calibration_mode({s.name: s for s in streams}, IngestOptions())
+    if mode == "rest":
+        calibration = "rest pose, arms lowered (BVH hierarchy)"
+    elif mode == "file":
+        calibration = ("the file's own segment frames (MVN's calibration, no re-zeroing); --calibration "
+                       "first-frames, tpose, npose or FILE to re-zero")
+    else:
+        rate = rows[0]["rate_hz"] if rows else None
+        span = f" ({DEFAULT_CALIBRATION_FRAMES / rate:.3g} s)" if rate else ""
+        calibration = f"first {DEFAULT_CALIBRATION_FRAMES} frames{span} (or --calibration FILE)"
+    skipped = sorted({r["calibration_frames"] for r in rows if "calibration_frames" in r})
+    if skipped:
+        calibration += f"; calibration frames in the file, not in the take: {', '.join(skipped)}"
+    return calibration
 
 
 def _sensor_map(path: Path) -> dict:
