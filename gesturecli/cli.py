@@ -872,6 +872,7 @@ class IngestFormat(str, Enum):
     bvh = "bvh"
     xsensdot = "xsensdot"
     apdm = "apdm"
+    motive = "motive"
 
 
 class Modality(str, Enum):

@@ -245,3 +245,64 @@ def write_mvnx_recording(path: Path, theta: np.ndarray, rate: float = 60.0, seed
     quats = np.stack([Rotation.identity(theta.shape[0]).as_quat()] + [r.as_quat() for r in sensors.values()],
                      axis=1)
     return write_mvnx(path, labels, quats, rate=rate)
+
+
+#: Columns of a DOT app export in quaternion mode (the padding of its header fields).
+DOT_COLUMNS = ["PacketCounter", "SampleTimeFine", "Quat_W", "Quat_X", "Quat_Y", "Quat_Z",
+               "FreeAcc_X", "FreeAcc_Y", "FreeAcc_Z", "Status"]
+
+
+def padded_dot_export(path: Path, rot: Rotation, *, tag="RF-2", sync="Synced", start="2025-07-11_20:06:00_086 WEST",
+                      stf0=1_000_000, rate=60, newline_at_end=False, status=True):
+    """A DOT app export as the app writes it: every header field padded with commas to the
+    table's width, values with 6 decimals, no line end after the last row."""
+    columns = DOT_COLUMNS if status else DOT_COLUMNS[:-1]
+    pad = "," * (len(columns) - 2)
+    fields = [("DeviceTag", tag), ("FirmwareVersion", "2.0.2"), ("AppVersion", "2022.0.0"),
+              ("SyncStatus", sync), ("OutputRate", f"{rate}Hz"), ("FilterProfile", "General"),
+              ("Measurement Mode", "Sensor fusion Mode - Extended(Quaternion)")]
+    if start is not None:
+        fields.append(("StartTime", start))
+    lines = ["sep=,"] + [f"{k}:,{v}{pad}" for k, v in fields]
+    lines += ["\u00a9 Xsens Technologies B. V. 2005-2022" + pad, "," * (len(columns) - 1), ",".join(columns)]
+    q = rot.as_quat()[:, [3, 0, 1, 2]]
+    for k, row in enumerate(q):
+        stf = stf0 + round(k * 1e6 / rate)
+        acc = ",0.012000,-0.004000,0.031000" + (",0" if status else "")
+        lines.append(f"{k + 1},{stf}," + ",".join(f"{v:.6f}" for v in row) + acc)
+    path.write_text("\n".join(lines) + ("\n" if newline_at_end else ""), encoding="utf-8")
+    return path
+
+
+def motive_export(path: Path, t: np.ndarray, bodies: dict[str, Rotation], *, rotation="Quaternion", lost=(), markers=(),
+                  version="1.23", space="Global", rate=None, fmt="{:.6f}"):
+    """A Motive 1.2x CSV export: rigid bodies (Rotation then Position, Mean Marker Error), then
+    ``markers`` (Position only); ``lost``: (body, frame) pairs left empty, as Motive does."""
+    rate = rate or round(1 / (t[1] - t[0]))
+    axes_r = list("XYZW") if rotation == "Quaternion" else list("XYZ")
+    types, names, ids, quantity, axes = [], [], [], [], []
+    for k, name in enumerate(bodies):
+        cols = [("Rotation", a) for a in axes_r] + [("Position", a) for a in "XYZ"] + [("Mean Marker Error", "")]
+        for q, a in cols:
+            types.append("Rigid Body"), names.append(name), ids.append(str(k + 1)), quantity.append(q), axes.append(a)
+    for k, name in enumerate(markers):
+        for a in "XYZ":
+            types.append("Marker"), names.append(name), ids.append(f"Marker{k}"), quantity.append("Position")
+            axes.append(a)
+    lines = [f"Format Version,{version},Take Name,wave,Take Notes,,Capture Frame Rate,{rate:.6f},Export Frame Rate,"
+             f"{rate:.6f},Capture Start Time,2024-03-01 10.00.00.000 AM,Total Frames in Take,{len(t)},Total Exported "
+             f"Frames,{len(t)},Rotation Type,{rotation},Length Units,Meters,Coordinate Space,{space}", "",
+             ",Type," + ",".join(types), ",Name," + ",".join(names), ",ID," + ",".join(ids),
+             ",," + ",".join(quantity), "Frame,Time (Seconds)," + ",".join(axes)]
+    for f, ti in enumerate(t):
+        cells = []
+        for name, rot in bodies.items():
+            r = rot[f].as_quat() if rotation == "Quaternion" else rot[f].as_euler(rotation, degrees=True)
+            if rotation != "Quaternion":  # the columns are X Y Z whatever the order
+                r = r[[rotation.index(a) for a in "XYZ"]]
+            values = [*r, 0.1, 1.2, 0.3, 0.0004]
+            cells += [""] * len(values) if (name, f) in lost else [fmt.format(v) for v in values]
+        cells += ["0.5", "1.0", "0.2"] * len(markers)
+        lines.append(f"{f},{ti:.6f}," + ",".join(cells))
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path

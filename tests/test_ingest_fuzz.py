@@ -56,6 +56,7 @@ def _samples() -> dict[str, bytes]:
             "rec.bag": H.write_segment_bag(d / "rec.bag", THETA, ros2=False).read_bytes(),
             "one.txt": H.write_mtmanager(d / "one.txt", sensors["torso"], 100 + np.arange(N_FRAMES),
                                          fmt="%.6f").read_bytes(),
+            "motive.csv": H.motive_export(d / "motive.csv", t, sensors, fmt="{:.17g}").read_bytes(),
         }
         H.write_segment_bag(d / "mc", THETA, storage="mcap")
         out["rec.mcap"] = (d / "mc" / "mc.mcap").read_bytes()
@@ -125,7 +126,7 @@ def assert_same_result(out: Outcome, ref: Outcome) -> None:
         assert out.result.joint_names == ref.result.joint_names
 
 
-NAMES = ["rec.csv", "take.mvnx", "rec.bag", "one.txt", "rec.mcap"]
+NAMES = ["rec.csv", "take.mvnx", "rec.bag", "one.txt", "rec.mcap", "motive.csv"]
 TEXT_NAMES = ["rec.csv", "one.txt", "take.mvnx"]
 
 

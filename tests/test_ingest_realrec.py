@@ -14,36 +14,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from gesturecli.errors import EXIT_INPUT, InputError
 from gesturecli.ingest import xsensdot
 from gesturecli.ingest.pipeline import detect_format, read_inputs
 
-from conftest import run_cli
-
-#: Columns of a DOT app export in quaternion mode (the padding of its header fields).
-DOT_COLUMNS = ["PacketCounter", "SampleTimeFine", "Quat_W", "Quat_X", "Quat_Y", "Quat_Z",
-               "FreeAcc_X", "FreeAcc_Y", "FreeAcc_Z", "Status"]
-
-
-def padded_dot_export(path, rot: Rotation, *, tag="RF-2", sync="Synced", start="2025-07-11_20:06:00_086 WEST",
-                      stf0=1_000_000, rate=60, newline_at_end=False, status=True):
-    """A DOT app export as the app writes it: every header field padded with commas to the
-    table's width, values with 6 decimals, no line end after the last row."""
-    columns = DOT_COLUMNS if status else DOT_COLUMNS[:-1]
-    pad = "," * (len(columns) - 2)
-    fields = [("DeviceTag", tag), ("FirmwareVersion", "2.0.2"), ("AppVersion", "2022.0.0"),
-              ("SyncStatus", sync), ("OutputRate", f"{rate}Hz"), ("FilterProfile", "General"),
-              ("Measurement Mode", "Sensor fusion Mode - Extended(Quaternion)")]
-    if start is not None:
-        fields.append(("StartTime", start))
-    lines = ["sep=,"] + [f"{k}:,{v}{pad}" for k, v in fields]
-    lines += ["\u00a9 Xsens Technologies B. V. 2005-2022" + pad, "," * (len(columns) - 1), ",".join(columns)]
-    q = rot.as_quat()[:, [3, 0, 1, 2]]
-    for k, row in enumerate(q):
-        stf = stf0 + round(k * 1e6 / rate)
-        acc = ",0.012000,-0.004000,0.031000" + (",0" if status else "")
-        lines.append(f"{k + 1},{stf}," + ",".join(f"{v:.6f}" for v in row) + acc)
-    path.write_text("\n".join(lines) + ("\n" if newline_at_end else ""), encoding="utf-8")
-    return path
+from conftest import assert_clean_error, run_cli
 
 
 def _no_warnings(fn, *args, **kw):
@@ -58,7 +33,7 @@ def _no_warnings(fn, *args, **kw):
 
 def test_padded_dot_export_reads_its_fields_and_no_false_truncation(tmp_path):
     rot = Rotation.from_euler("zyx", np.c_[np.linspace(0, 1.5, 120), np.linspace(0, -0.4, 120), np.zeros(120)])
-    path = padded_dot_export(tmp_path / "take.csv", rot)
+    path = H.padded_dot_export(tmp_path / "take.csv", rot)
     assert detect_format(path) == "xsensdot"
     s, caught = _no_warnings(xsensdot.read_xsensdot, path)
     assert caught == []  # whole, ended without a line end as the app writes it: no "truncated?" warning
@@ -70,7 +45,7 @@ def test_padded_dot_export_reads_its_fields_and_no_false_truncation(tmp_path):
 
 def test_padded_dot_export_cut_inside_its_last_number_still_warns(tmp_path):
     rot = Rotation.from_euler("z", np.linspace(0, 1, 50)[:, None])
-    path = padded_dot_export(tmp_path / "take.csv", rot, status=False)
+    path = H.padded_dot_export(tmp_path / "take.csv", rot, status=False)
     data = path.read_bytes()
     path.write_bytes(data[:-3])  # ...,-0.004000,0.031000 -> ...,-0.004000,0.031
     with pytest.warns(UserWarning, match=r"line 62: the file ends without a line end and its last row has fewer"):
@@ -86,7 +61,7 @@ def test_dot_map_by_padded_tag_through_the_cli(tmp_path):
                     'dofs = [{ angle = "z", robot_joint = "yaw" }]\n')
     n = 180
     yaw = np.where(np.arange(n) < 20, 0.0, 0.6 * np.sin((np.arange(n) - 20) / 25.0))
-    path = padded_dot_export(tmp_path / "take.csv", Rotation.from_euler("z", yaw[:, None]))
+    path = H.padded_dot_export(tmp_path / "take.csv", Rotation.from_euler("z", yaw[:, None]))
     out = tmp_path / "d.h5"
     proc = run_cli("ingest", path, "-o", out, "--skeleton", skel, "--map", "RF-2=torso", "--steps", "0")
     assert proc.returncode == 0, proc.stderr
@@ -106,7 +81,7 @@ def test_dot_map_by_padded_tag_through_the_cli(tmp_path):
     ("D422CD008CB7X", "RF-2"),  # thirteen characters: not an address
 ])
 def test_dot_mac_address_in_the_file_name(tmp_path, stem, name):
-    path = padded_dot_export(tmp_path / f"{stem}.csv", Rotation.identity(5))
+    path = H.padded_dot_export(tmp_path / f"{stem}.csv", Rotation.identity(5))
     assert xsensdot.read_xsensdot(path).name == name
 
 
@@ -115,9 +90,9 @@ def test_unsynced_dot_sensors_are_aligned_on_start_time(tmp_path):
     headers' StartTime (2.250 s apart) puts them on one clock."""
     n = 300
     rot = Rotation.from_euler("z", np.linspace(0, 1, n)[:, None])
-    a = padded_dot_export(tmp_path / "a.csv", rot, tag="A", sync="Unsynced", stf0=4_000_000_000,
+    a = H.padded_dot_export(tmp_path / "a.csv", rot, tag="A", sync="Unsynced", stf0=4_000_000_000,
                           start="2025-07-11_20:06:00_086 WEST", newline_at_end=True)
-    b = padded_dot_export(tmp_path / "b.csv", rot, tag="B", sync="Unsynced", stf0=17_000,
+    b = H.padded_dot_export(tmp_path / "b.csv", rot, tag="B", sync="Unsynced", stf0=17_000,
                           start="2025-07-11_20:06:02_336 WEST")
     with pytest.warns(UserWarning, match=r"A, B: SyncStatus is not 'Synced'; the sensors' clocks are aligned on "
                                          r"their headers' StartTime \(A \+0.000 s, B \+2.250 s\)"):
@@ -127,7 +102,7 @@ def test_unsynced_dot_sensors_are_aligned_on_start_time(tmp_path):
     np.testing.assert_allclose(np.diff(streams["B"].time), 1 / 60, atol=1e-6)  # the sensor's own steps kept
     assert streams["B"].info["time_source"].endswith("started at the header's StartTime")
     # without a StartTime in one header: the clocks are left alone and the warning says why
-    c = padded_dot_export(tmp_path / "c.csv", rot, tag="C", sync="Unsynced", start=None)
+    c = H.padded_dot_export(tmp_path / "c.csv", rot, tag="C", sync="Unsynced", start=None)
     with pytest.warns(UserWarning, match="no StartTime in the header of C to align them on"):
         streams = {s.name: s for s in read_inputs([(a, "xsensdot"), (c, "xsensdot")])}
     assert streams["C"].time[0] == pytest.approx(1.0)
@@ -242,3 +217,98 @@ def test_inspect_mvnx_names_the_calibration_ingest_uses(realdata, name):
     mt = realdata / "xsens-mtmanager" / "MT_012005D6_031-000_00B421AF.txt"
     (report,) = json.loads(run_cli("inspect", mt, "--json").stdout)
     assert report["calibration"] == "first 10 frames (0.1 s) (or --calibration FILE)"
+
+
+# ----------------------------------------------------------------------------- OptiTrack Motive
+
+
+def _motion(n):
+    t = np.arange(n) / 120.0
+    return t, {"Torso": Rotation.from_euler("zyx", np.c_[np.sin(2 * t), 0.3 * t, 0.1 * np.cos(t)]),
+               "Forearm": Rotation.from_euler("xyz", np.c_[0.5 * np.sin(3 * t), -0.2 * t, 1.2 + 0 * t])}
+
+
+def test_motive_rigid_bodies_quaternion(tmp_path):
+    from gesturecli.ingest import motive
+
+    t, bodies = _motion(240)
+    path = H.motive_export(tmp_path / "take.csv", t, bodies, lost=[("Forearm", 50), ("Forearm", 51)], markers=["M1"])
+    assert detect_format(path) == "motive"
+    streams, caught = _no_warnings(motive.read_motive, path)
+    assert caught == []
+    by = {s.name: s for s in streams}
+    assert set(by) == {"Torso", "Forearm"} and by["Forearm"].aliases == ("2",)
+    assert by["Torso"].info["body_type"] == "Rigid Body" and by["Torso"].info["fields"]["Format Version"] == "1.23"
+    np.testing.assert_allclose(by["Torso"].time, np.round(t, 6), atol=0)
+    for name, rot in bodies.items():
+        q = by[name].quat
+        ok = np.all(np.isfinite(q), axis=1)
+        assert ok.sum() == (238 if name == "Forearm" else 240)
+        assert (Rotation.from_quat(q[ok]) * rot[ok].inv()).magnitude().max() < 3e-6  # 6 decimals
+    assert np.isnan(by["Forearm"].quat[50:52]).all() and by["Forearm"].place[50] == 58  # the line of frame 50
+
+
+@pytest.mark.parametrize("order", ["XYZ", "ZXY", "YZX"])
+def test_motive_euler_in_the_stated_order(tmp_path, order):
+    from gesturecli.ingest import motive
+
+    t, bodies = _motion(60)
+    path = H.motive_export(tmp_path / "take.csv", t, bodies, rotation=order)
+    for s in motive.read_motive(path):
+        assert s.info["rotation"] == order
+        assert (Rotation.from_quat(s.quat) * bodies[s.name].inv()).magnitude().max() < 1e-6
+
+
+def test_motive_lost_frames_become_a_bridged_gap(tmp_path):
+    """Through ingest: frames where a body was lost are bridged (and said so), the angles elsewhere exact."""
+    from gesturecli.ingest.pipeline import ingest
+
+    t, bodies = _motion(240)
+    still = np.where(t < 0.2, 0.0, np.sin(2 * (t - 0.2)))
+    bodies = {"Torso": Rotation.from_euler("z", still[:, None])}
+    path = H.motive_export(tmp_path / "take.csv", t, bodies, lost=[("Torso", 100), ("Torso", 101)])
+    skel = tmp_path / "one.toml"
+    skel.write_text('name = "one"\n[calibration]\nheading = "world"\n[segments.torso]\n[[joints]]\n'
+                    'name = "waist"\nproximal = "world"\ndistal = "torso"\n'
+                    'dofs = [{ angle = "z", robot_joint = "yaw" }]\n')
+    with pytest.warns(UserWarning, match=r"bridged 1 gap\(s\)"):
+        demo = ingest([path], skeleton=skel, steps=0, mapping={"Torso": "torso"}).demonstration
+    keep = np.r_[0:99, 103:240]
+    np.testing.assert_allclose(demo.angles[keep, 0], still[keep], atol=1e-5)
+
+
+def test_motive_markers_only_is_refused_saying_rigid_bodies_are_needed(tmp_path):
+    t = np.arange(20) / 120.0
+    path = H.motive_export(tmp_path / "markers.csv", t, {}, markers=["Hand:Thumb", "Hand:Index"])
+    out = tmp_path / "m.h5"
+    proc = run_cli("ingest", path, "-o", out)
+    assert_clean_error(proc, EXIT_INPUT)
+    assert "markers.csv: a Motive export without rigid bodies (2 Marker (Hand:Thumb, Hand:Index))" in proc.stderr
+    assert "ingest needs rigid bodies" in proc.stderr and not out.exists()
+    proc = run_cli("inspect", path)  # inspect still shows what the file holds
+    assert proc.returncode == 0 and "Hand:Thumb Position X" in proc.stdout and "rigid bodies" in proc.stdout
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"version": "1.1"}, "Motive CSV format version 1.1; the reader knows 1.2"),
+    ({"rotation": "Euler"}, "Rotation Type 'Euler'; expected Quaternion or one of XYZ"),
+])
+def test_motive_refusals(tmp_path, change, message):
+    from gesturecli.ingest import motive
+
+    t, bodies = _motion(10)
+    path = H.motive_export(tmp_path / "take.csv", t, bodies, **change) if "rotation" not in change else None
+    if path is None:  # an unknown rotation type: the header says one thing, the columns another
+        path = H.motive_export(tmp_path / "take.csv", t, bodies)
+        path.write_text(path.read_text().replace("Rotation Type,Quaternion", "Rotation Type,Euler"))
+    with pytest.raises(InputError, match=message):
+        motive.read_motive(path)
+
+
+def test_motive_rate_check(tmp_path):
+    from gesturecli.ingest import motive
+
+    t, bodies = _motion(50)
+    path = H.motive_export(tmp_path / "take.csv", t, bodies, rate=100)
+    with pytest.warns(UserWarning, match="gives 120 Hz but the header says Export Frame Rate 100"):
+        motive.read_motive(path)

@@ -22,7 +22,7 @@ import numpy as np
 
 from gesturecli.errors import InputError
 from gesturecli.ingest.streams import OrientationStream
-from gesturecli.ingest.textio import RowBlocks, count_lines, split_cells, table_end, text_lines, to_float
+from gesturecli.ingest.textio import RowBlocks, count_lines, data_rows, table_end, text_lines
 
 #: APDM Time column unit (microseconds), in seconds.
 TIME_UNIT = 1e-6
@@ -104,30 +104,20 @@ def _read(path: Path, capacity: int | None) -> list[OrientationStream]:
 
     header: list[list[str]] = []
     rows = None
-    last_bad: int | None = None
-    for lineno, line in text_lines(path):
-        if len(header) < 3:
-            header.append(line.lstrip("\ufeff").split(","))
-            if len(header) == 3:
-                if not header[1] or header[1][0].strip().lower() != "time":
-                    raise InputError(f"{path}, line 2: expected 'Time' first in the APDM quantity row")
-                sensors = _blocks(*header, path)
-                ncols = len(header[1])
-                pick = [0] + [k for s in sensors.values() for k in s["orientation"]]
-                table = _Table(len(sensors), StreamSinks(len(sensors), capacity, count_lines(path)))
-                rows = RowBlocks(len(pick), table.consume)
-            continue
-        if not line.strip():
-            continue
-        if last_bad is not None:
-            raise InputError(f"{path}, line {last_bad}: wrong number of cells for the {ncols} columns")
-        cells = split_cells(line, ",", ncols)
-        if cells is None:
-            last_bad = lineno
-            continue
-        rows.append([to_float(cells[k], path, lineno, header[1][k] or header[2][k]) for k in pick], lineno)
+    lines = text_lines(path)
+    for _, line in lines:
+        header.append(line.lstrip("\ufeff").split(","))
+        if len(header) == 3:
+            if not header[1] or header[1][0].strip().lower() != "time":
+                raise InputError(f"{path}, line 2: expected 'Time' first in the APDM quantity row")
+            sensors = _blocks(*header, path)
+            pick = [0] + [k for s in sensors.values() for k in s["orientation"]]
+            table = _Table(len(sensors), StreamSinks(len(sensors), capacity, count_lines(path)))
+            rows = RowBlocks(len(pick), table.consume)
+            break
     if rows is None:
         raise InputError(f"{path}: APDM export with fewer than three header rows")
+    last_bad = data_rows(lines, path, ",", len(header[1]), pick, lambda k: header[1][k] or header[2][k], rows)
     rows.finish()
     table_end(path, len(rows), last_bad, 3)
     return [OrientationStream(

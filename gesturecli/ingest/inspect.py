@@ -132,6 +132,10 @@ def _columns(path: Path, fmt: str) -> list[str]:
         from gesturecli.ingest.apdm import column_names
 
         return column_names([line.split(",") for _, (_, line) in zip(range(3), text_lines(path))])
+    if fmt == "motive":
+        from gesturecli.ingest.motive import column_names
+
+        return column_names(path)
     if fmt not in ("xsens", "xsensdot"):
         return []
     for n, (_, line) in enumerate(text_lines(path)):

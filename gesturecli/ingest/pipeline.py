@@ -48,10 +48,10 @@ from gesturecli.ingest.streams import (
 )
 from gesturecli.joints import ROBOT_JOINTS
 
-FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv", "bvh", "xsensdot", "apdm")
-ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag", "bvh", "xsensdot", "apdm")
+FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv", "bvh", "xsensdot", "apdm", "motive")
+ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag", "bvh", "xsensdot", "apdm", "motive")
 #: Formats whose orientation streams are read whole, then bounded with ``--steps`` > 0.
-BOUNDED_FORMATS = ("xsens", "mvnx", "csv", "apdm")
+BOUNDED_FORMATS = ("xsens", "mvnx", "csv", "apdm", "motive")
 DEFAULT_CALIBRATION_FRAMES = 10
 #: ``--calibration`` keywords: ``auto`` is ``file`` for MVNX and ``first-frames`` otherwise.
 CALIBRATION_MODES = ("auto", "file", "first-frames", "tpose", "npose")
@@ -175,8 +175,8 @@ def detect_format(path: Path) -> str:
     Returns
     -------
     str
-        ``"rosbag"``, ``"mvnx"``, ``"xsens"``, ``"csv"`` (orientation columns)
-        or ``"joint-csv"``.
+        ``"rosbag"``, ``"mvnx"``, ``"bvh"``, ``"xsensdot"``, ``"apdm"``, ``"motive"``,
+        ``"xsens"``, ``"csv"`` (orientation columns) or ``"joint-csv"``.
 
     Raises
     ------
@@ -203,10 +203,12 @@ def detect_format(path: Path) -> str:
     if b"\x00" in head:
         raise InputError(f"{path}: binary file of unknown format (not a ROS bag, MVNX or text export)")
     text = head.decode("utf-8", errors="replace")
-    from gesturecli.ingest import apdm, xsensdot
+    from gesturecli.ingest import apdm, motive, xsensdot
 
     if xsensdot.looks_like_xsensdot(text):
         return "xsensdot"
+    if motive.looks_like_motive(text):
+        return "motive"
     if apdm.looks_like_apdm(text):
         return "apdm"
     if xsens.looks_like_mtmanager(text):
@@ -217,7 +219,7 @@ def detect_format(path: Path) -> str:
     if path.suffix.lower() in (".csv", ".tsv"):
         raise InputError(f"{path}: no header line starting with a time column "
                          f"({', '.join(sorted(csvfmt.TIME_UNITS))})")
-    raise InputError(f"{path}: unknown format (expected an MT Manager, Xsens DOT or APDM export, .mvnx, .bvh, "
+    raise InputError(f"{path}: unknown format (expected an MT Manager, Xsens DOT, APDM or Motive export, .mvnx, .bvh, "
                      "ROS bag or CSV); "
                      "use --format")
 
@@ -370,6 +372,10 @@ def _read_input(path: Path, fmt: str, *, modality, rate, skeleton, progress, cap
         from gesturecli.ingest import apdm
 
         return apdm.read_apdm(path, capacity=capacity)
+    if fmt == "motive":
+        from gesturecli.ingest import motive
+
+        return motive.read_motive(path)
     raise InputError(f"{path}: unknown format {fmt}")
 
 

@@ -137,6 +137,50 @@ def count_lines(path: Path) -> int:
     return n
 
 
+def data_rows(lines: Iterator[tuple[int, str]], path: Path, sep: str, ncols: int, pick: list[int],
+              column, blocks: RowBlocks) -> int | None:
+    """Read the data rows of a table into ``blocks``: the cells ``pick`` of each row, as floats.
+
+    Blank lines are skipped. A row of the wrong number of cells is taken for a cut-off end: it is
+    kept out, and an error if more rows follow it.
+
+    Parameters
+    ----------
+    lines : iterator of (int, str)
+        The rest of :func:`text_lines` after the header.
+    sep : str
+    ncols : int
+        Cells of a row.
+    pick : list of int
+        The cells read, in the order ``blocks`` takes them.
+    column : callable
+        ``column(k)``: the name of cell ``k`` for error messages.
+    blocks : RowBlocks
+
+    Returns
+    -------
+    int or None
+        The line number of a short last row (for :func:`table_end`), or None.
+
+    Raises
+    ------
+    InputError
+        A short row followed by more rows, or a cell that is not a number (naming line and column).
+    """
+    short: int | None = None
+    for lineno, line in lines:
+        if not line.strip():
+            continue
+        if short is not None:
+            raise InputError(f"{path}, line {short}: wrong number of cells for the {ncols} columns")
+        cells = split_cells(line, sep, ncols)
+        if cells is None:
+            short = lineno
+            continue
+        blocks.append([to_float(cells[k], path, lineno, column(k)) for k in pick], lineno)
+    return short
+
+
 class RowBlocks:
     """Rows of a text table handed on in blocks: ``consume(rows (k, width), lines (k,))``.
 
