@@ -36,6 +36,7 @@ import numpy as np
 
 from gesturecli.demonstration import Demonstration, resample
 from gesturecli.errors import DataError, GestureError, InputError, UsageError
+from gesturecli.ingest import chains
 from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest.skeleton import WORLD, Skeleton, load_skeleton, match_segment, with_heading
 from gesturecli.ingest.streams import (
@@ -684,6 +685,7 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
     if every > 1:  # decimated streams: angles on a clock as coarse as them
         grid, rate, n = grid[::every], rate / every, -(-n // every)
     angles = kin.joint_angles_on_clock(segments, grid, skel, offsets, heading=heading.rotation, axes=axes)
+    chains.warn_wrong_way(angles.angles, angles.joint_names, skel)
     for joint, count in angles.gimbal_frames.items():
         warnings.warn(f"joint {joint}: middle Cardan angle within "
                       f"{np.degrees(kin.GIMBAL_MARGIN):.0f} deg of +-90 deg (gimbal lock) in {count} of "
@@ -831,9 +833,12 @@ def find_heading(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict
                         "MVN segment frames, x forward" if mvn else "the file's segment frames, x forward")
     if neutral is None:
         return kin.Heading(Rotation.identity(), "world", "no joint uses the heading frame")
-    found, why = kin.heading_from_hinges(_hinge_rotations(segments, grid, skel, neutral), skel)
+    relatives = _hinge_rotations(segments, grid, skel, neutral)
+    turned = chains.align_references(segments, neutral, relatives, skel)  # chains on different references
+    found, why = kin.heading_from_hinges(_hinge_rotations(segments, grid, skel, neutral) if turned else relatives,
+                                         skel)
     if found is not None:
-        return found
+        return replace(found, detail=found.detail + turned)
     if rule == "auto" and skel.forward:
         return _forward(segments, grid, neutral, skel.forward, f"the skeleton's forward rule ({why})")
     raise DataError(
