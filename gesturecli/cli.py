@@ -916,7 +916,8 @@ def ingest_command(
         metavar="auto|header|record", help="Bags: header stamps (auto: record time where they are "
         "zero) or the bag's record time.")] = "auto",
     allow_constant: Annotated[bool, typer.Option(
-        "--allow-constant", help="Accept orientation streams that never change.")] = False,
+        "--allow-constant",
+        help="Accept orientation streams that never change, and joint logs in which no joint moves.")] = False,
     trim_still: Annotated[bool, typer.Option(
         "--trim-still/--no-trim-still", help="Drop still frames at both ends.")] = False,
     max_gap: Annotated[float, typer.Option(

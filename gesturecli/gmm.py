@@ -169,7 +169,8 @@ def cholesky_factors(covariances: np.ndarray) -> np.ndarray:
             raise NumericalError(
                 f"covariance of component {k + 1} is not positive definite "
                 f"(smallest eigenvalue {eig[0]:.3g}): the component has collapsed onto "
-                "too few points; use fewer components or a larger --reg-covar"
+                "too few points; use fewer components (--components, --kmax), fewer latent dimensions "
+                "(--latent-dims), more points per demonstration (--steps) or a larger --reg-covar"
             ) from None
     raise NumericalError("a covariance is not positive definite")  # pragma: no cover
 
@@ -1180,8 +1181,9 @@ def _kmeans_starts(x: np.ndarray, n_components: int, seed: int, reg_covar: float
     if n < n_par:
         raise DataError(
             f"{n} datapoints are fewer than the {n_par} parameters of a {n_components}-component "
-            f"GMM in {d} dimensions; use fewer components, fewer latent dimensions or more "
-            "demonstrations"
+            f"GMM in {d} dimensions; use fewer components (--components, --kmax), fewer latent "
+            "dimensions (--latent-dims, or a smaller --variance), more points per demonstration "
+            "(--steps) or more demonstrations"
         )
     if n_init < 1:
         raise DataError(f"--n-init must be at least 1, got {n_init}")

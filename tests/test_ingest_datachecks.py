@@ -168,3 +168,151 @@ def test_wrong_way_closed_form():
         assert chains.warn_wrong_way(angles, names, skel) == []
         angles[:, 3] = -np.deg2rad(3)  # never bent beyond 5 deg: not judged
         assert chains.warn_wrong_way(angles, names, skel) == []
+
+
+# ----------------------------------------------------------------------------- a joint log that never moves
+
+FRANKA = [f"panda_joint{i}" for i in range(1, 8)]
+
+
+def _franka_bag(tmp_path, amplitude_deg: float, seconds: float = 12.0):
+    """A Franka Panda-like JointState bag at 100 Hz: the arm held at a pose, each joint wandering by
+    at most ``amplitude_deg`` (encoder noise, seeded)."""
+    rng = np.random.default_rng(7)
+    t = np.arange(0, seconds, 0.01)
+    pose = np.deg2rad([0, -45, 0, -135, 0, 90, 45])
+    noise = rng.uniform(-0.5, 0.5, (t.size, 7)) * np.deg2rad(amplitude_deg)
+    return H.write_joint_bag(tmp_path / "franka.bag", t, {n: pose[k] + noise[:, k] for k, n in enumerate(FRANKA)},
+                             ros2=False)
+
+
+def test_a_joint_log_that_never_moves_is_refused(tmp_path):
+    from gesturecli.errors import EXIT_DATA, DataError
+
+    from conftest import assert_clean_error, run_cli
+
+    path = _franka_bag(tmp_path, 0.0008)
+    with pytest.raises(DataError, match=r"franka.bag: no joint moves: over 12 s the largest change of any of its 7 "
+                                        r"joints is .* \(0.0008 deg for a joint in radians, panda_joint\d\), encoder "
+                                        r"noise: is the robot moving in this recording\? \(--allow-constant"):
+        ingest([path])
+    out = tmp_path / "f.h5"
+    proc = run_cli("ingest", path, "-o", out)
+    assert_clean_error(proc, EXIT_DATA)
+    assert "--allow-constant" in proc.stderr and not out.exists()
+    with pytest.warns(UserWarning, match="no joint moves"):
+        demo = ingest([path], allow_constant=True, steps=0).demonstration
+    assert demo.joint_names == tuple(FRANKA) and np.ptp(demo.angles, axis=0).max() < np.deg2rad(0.0008) + 1e-12
+
+
+def test_a_joint_log_that_moves_a_little_is_accepted(tmp_path):
+    path = _franka_bag(tmp_path, 0.05)  # 0.05 deg: more than the 0.01 deg threshold
+    _, caught = _ingest(path, None)
+    assert not any("no joint moves" in w for w in caught), caught
+
+
+def test_the_real_joint_logs_move(realdata):
+    """The KUKA and servo bags of the real-data folder are not refused (they move)."""
+    from realdata_helpers import KUKA_BAG, ROS2_BAG
+
+    for parts, topics in ((KUKA_BAG, None), (ROS2_BAG, ["/servo/out/state"])):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            demo = ingest([realdata.joinpath(*parts)], steps=0, topics=topics).demonstration
+        assert np.degrees(np.nanmax(np.ptp(demo.angles, axis=0))) > 1.0
+
+
+# ----------------------------------------------------------------------------- a long take in few steps
+
+
+def test_motion_spectrum_is_parseval():
+    from gesturecli.ingest.datachecks import motion_spectrum
+
+    rng = np.random.default_rng(1)
+    for n in (400, 401):
+        t = np.arange(n) / 50.0
+        x = rng.normal(size=(n, 3))
+        freq, power = motion_spectrum(t, x)
+        centred = x - x.mean(axis=0)
+        assert power.sum() / n == pytest.approx(float(np.sum(centred ** 2)), rel=1e-12)
+        assert freq[-1] == pytest.approx(25.0 if n % 2 == 0 else 25.0 * (n - 1) / n)
+
+
+def test_a_24_s_walk_in_100_steps_is_warned():
+    """22 strides of 1.1 s in 100 points: 4.5 points per stride; the warning names --steps."""
+    from gesturecli.ingest.datachecks import warn_undersampled
+
+    t = np.arange(2400) / 100.0
+    knee = np.deg2rad(30) * (1 - np.cos(2 * np.pi * t / 1.1))
+    with pytest.warns(UserWarning) as caught:
+        msg = warn_undersampled(t, knee[:, None], 100)
+    assert str(caught[0].message) == msg
+    assert msg.startswith("resampling 24 s to --steps 100 points (4.13 Hz) undersamples the motion: 0% of its "
+                          "variance is above the new Nyquist rate (2.06 Hz), and it holds about 22 cycle(s) at "
+                          "0.917 Hz (4.5 points per cycle); use --steps 221 or more")
+    assert "crop the take, or cut it into its repetitions" in msg
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert warn_undersampled(t, knee[:, None], 221) == ""  # the suggestion is enough
+        assert warn_undersampled(t[:300], knee[:300, None], 100) == ""  # 3 s, under 3 cycles: fine
+
+
+def test_energy_above_the_new_nyquist_is_warned():
+    """A 2 s gesture with a 6 Hz tremor holding 5% of its variance, in 20 steps (Nyquist 4.77 Hz)."""
+    from gesturecli.ingest.datachecks import warn_undersampled
+
+    t = np.arange(200) / 100.0
+    slow = np.sin(np.pi * t / 2.0)
+    tremor = np.sqrt(0.05 / 0.95 * np.var(slow) * 2) * np.sin(2 * np.pi * 6.0 * t)
+    with pytest.warns(UserWarning, match=r"5% of its variance is above the new Nyquist rate \(4.77 Hz\)"):
+        warn_undersampled(t, (slow + tremor)[:, None], 20)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert warn_undersampled(t, slow[:, None], 20) == ""
+
+
+def test_ingest_warns_of_undersampling(tmp_path):
+    """Through ingest: the synthetic walk (6 s, 5 strides) in 20 steps."""
+    path, skel, _ = legs_recording(tmp_path, apart_deg=0.0)
+    with pytest.warns(UserWarning, match=r"resampling 5.99 s to --steps 20 points .* use --steps \d+ or more"):
+        ingest([path], skeleton=skel, steps=20)
+    _, caught = _ingest(path, skel)  # steps 0: nothing resampled
+    assert not any("undersamples" in w for w in caught)
+
+
+# ----------------------------------------------------------------------------- fit errors name the options
+
+
+def test_too_few_datapoints_names_latent_dims_and_steps(tmp_path):
+    from synthetic import synthetic_demonstration
+
+    from gesturecli import storage
+    from gesturecli.errors import EXIT_DATA
+
+    from conftest import assert_clean_error, run_cli
+
+    path = tmp_path / "d.h5"
+    storage.write_demonstration(synthetic_demonstration(0, seed=1), path)
+    proc = run_cli("fit", path, "-o", tmp_path / "m.h5", "--latent-dims", "14", "--components", "1")
+    assert_clean_error(proc, EXIT_DATA)
+    assert "GMM in 15 dimensions" in proc.stderr
+    for option in ("--latent-dims", "--steps", "--components"):
+        assert option in proc.stderr, proc.stderr
+
+
+def test_the_real_knee_take_in_100_steps_is_not_warned(realdata):
+    """The real MT Manager thigh/shank take (33.7 s) in 100 steps: 1.1% of its variance above the new
+    Nyquist rate (1.47 Hz), under the 2% warned about; the figure checked with the spectrum itself."""
+    from gesturecli.ingest.datachecks import motion_spectrum
+
+    folder = realdata / "xsens-mtmanager"
+    files = [folder / "MT_012005D6_031-000_00B421AF.txt", folder / "MT_012005D6_031-000_00B4227B.txt"]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        demo = ingest(files, skeleton="leg", mapping={"00B4227B": "thigh", "00B421AF": "shank"},
+                      steps=0).demonstration
+        ingest(files, skeleton="leg", mapping={"00B4227B": "thigh", "00B421AF": "shank"}, steps=100)
+    assert not any("undersamples" in str(w.message) for w in caught)
+    freq, power = motion_spectrum(demo.time, demo.angles)
+    share = power[freq > 0.5 * 99 / float(demo.time[-1])].sum() / power.sum()
+    assert 0.01 < share < 0.02

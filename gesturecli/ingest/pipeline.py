@@ -36,7 +36,7 @@ import numpy as np
 
 from gesturecli.demonstration import Demonstration, resample
 from gesturecli.errors import DataError, GestureError, InputError, UsageError
-from gesturecli.ingest import chains
+from gesturecli.ingest import chains, datachecks
 from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest.skeleton import WORLD, Skeleton, load_skeleton, match_segment, with_heading
 from gesturecli.ingest.streams import (
@@ -1011,6 +1011,8 @@ def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) 
                                               rate=_decimated_rate([by_joint[j] for j in order]))
     _warn_short_overlap([by_joint[j] for j in order], time)
     _warn_gaps(gaps)
+    datachecks.check_joint_log_moves(order, time, pos, opts.allow_constant,
+                                     ", ".join(sorted({s.source for s in by_joint.values()})))
     angles = np.full((time.shape[0], len(names)), np.nan)
     for k, j in enumerate(order):
         angles[:, names.index(j)] = pos[:, k]
@@ -1078,6 +1080,7 @@ def _finish(time, angles, names, recorded, modality, sources, meta, opts: Ingest
         metadata=meta,
     )
     if opts.steps:
+        datachecks.warn_undersampled(demo.time, demo.angles[:, recorded], opts.steps)
         demo = resample(demo, opts.steps)
     return IngestResult(demonstration=demo, reader=meta["reader"], n_inputs=n_inputs,
                         native_rate=float(rate), native_samples=int(meta["native_samples"]),
