@@ -1015,6 +1015,41 @@ def inspect_command(
 
 
 @app.command(
+    "plot",
+    short_help="Draw demonstrations' joint angles over time (PNG, SVG), a model's GMR over them.",
+    epilog="Examples: gesturecli plot take.h5 -o take.png; "
+           "gesturecli plot wave-*.h5 --model wave.h5 --joints r_elbow_flexion,r_shoulder_pitch -o wave.svg",
+)
+def plot_command(
+    demos: Annotated[list[Path], typer.Argument(metavar="DEMO...", help="Demonstration files (.h5 or .csv).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Figure to write (.png, .svg or .pdf).")],
+    joints: Annotated[Optional[str], typer.Option(
+        metavar="A,B,...", help="Joints to draw, one panel each (default: every recorded joint).")] = None,
+    model_path: Annotated[Optional[Path], typer.Option(
+        "--model", help="Also draw this model's GMR mean and its 95% band (eq. 4-6).")] = None,
+    title: Annotated[Optional[str], typer.Option(help="Figure title (default: the files).")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
+) -> None:
+    """Draw the joint angles of demonstrations over time, in degrees, one panel per joint."""
+    from gesturecli import plots, storage
+
+    plots.figure_format(output)
+    _check_output(output, *demos, model_path)
+    loaded = [storage.read_demonstration(p, fingerprint=False) for p in demos]
+    trajectory = None
+    if model_path is not None:
+        from gesturecli.model import reproduce
+
+        trajectory = reproduce(storage.read_model(model_path))
+    selected = [j.strip() for j in joints.split(",") if j.strip()] if joints else None
+    default = ", ".join(p.name for p in demos[:3]) + (" ..." if len(demos) > 3 else "")
+    plots.plot_joint_angles(loaded, output, selected, labels=[p.name for p in demos], trajectory=trajectory,
+                            title=title if title is not None else default
+                            + (f" with {model_path.name}'s GMR" if model_path else ""))
+    _info(f"wrote {output}", quiet)
+
+
+@app.command(
     "skeleton",
     short_help="Show a skeleton: segments, sensors, joint-angle mapping.",
     epilog="Examples: gesturecli skeleton; gesturecli skeleton mvn; gesturecli skeleton default --toml > lab.toml",

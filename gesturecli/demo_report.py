@@ -243,6 +243,7 @@ def _gesture_blocks(results: dict, g: str) -> list[Block]:
     blocks.append(Block("images", items=[
         (f"{g}/generative.gif", "final generative model (right) beside demonstration 1 (left)"),
         (f"{g}/generative-hand-paths.png", "Fig. 7: hand paths of the robot"),
+        (f"{g}/angles.png", "joint angles of the six demonstrations, GMR of the final generative model"),
     ]))
     blocks.append(Block("images", items=[
         (f"protocol/figures/fig3-{g}.png", "Fig. 3: GMM after each direct update"),

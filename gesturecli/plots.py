@@ -470,3 +470,96 @@ def plot_protocol(
             finals, r.data, folder / f"fig6-{fileio.safe_name(g)}.{fmt}",
             title=f"Gesture '{g}': GMR of the final models (model {r.n_demonstrations}) in the latent space"))
     return written
+
+
+#: Joint-angle panels of :func:`plot_joint_angles` side by side from this many joints on.
+TWO_COLUMNS_FROM = 7
+#: The GMR band of :func:`plot_joint_angles`: mean +- this many standard deviations (95%).
+BAND_STD = 1.96
+
+
+def plotted_joints(demos: Sequence, joints: Sequence[str] | None = None) -> list[str]:
+    """The joints :func:`plot_joint_angles` draws: ``joints``, else those any demonstration recorded.
+
+    Raises
+    ------
+    DataError
+        A joint no demonstration recorded, naming the ones they have.
+    """
+    some = {n for d in demos for n, r in zip(d.joint_names, d.recorded) if r}
+    recorded = [n for n in dict.fromkeys(n for d in demos for n in d.joint_names) if n in some]
+    if not joints:
+        if not recorded:
+            raise DataError("the demonstrations record no joint")
+        return recorded
+    missing = [j for j in joints if j not in recorded]
+    if missing:
+        raise DataError(f"--joints {','.join(missing)}: not recorded by any demonstration (they have "
+                        f"{', '.join(recorded[:20])}{' ...' if len(recorded) > 20 else ''})")
+    return list(dict.fromkeys(joints))
+
+
+def plot_joint_angles(demos: Sequence, path: str | Path, joints: Sequence[str] | None = None,
+                      labels: Sequence[str] | None = None, trajectory=None, title: str = "") -> Path:
+    """The joint angles of demonstrations over time, one panel per joint, in degrees.
+
+    Each demonstration is one line in every panel of a joint it recorded (its time in seconds,
+    angles ``degrees(radians)``); with ``trajectory`` (a model's GMR reproduction,
+    :func:`gesturecli.model.reproduce`), its mean in black and the band mean +- 1.96 sd of the
+    joint's variance ``(A^T Sigma_ss A)_jj`` (eq. 5, 6) in grey, for the joints the model has.
+
+    Parameters
+    ----------
+    demos : sequence of Demonstration
+        Time (T,) in seconds, angles (T, n_joints) in radians.
+    path : str or Path
+        ``.png``, ``.svg`` or ``.pdf``.
+    joints : sequence of str, optional
+        Joints to draw (:func:`plotted_joints`); default every recorded one.
+    labels : sequence of str, optional
+        One legend label per demonstration (default ``demo 1``, ...).
+    trajectory : Trajectory, optional
+        Time (n,) in seconds, angles (n, J) and angle_covariances (n, J, J).
+    title : str
+
+    Returns
+    -------
+    Path
+    """
+    figure_format(path)
+    names = plotted_joints(demos, joints)
+    labels = list(labels) if labels is not None else [f"demo {k + 1}" for k in range(len(demos))]
+    plt = _pyplot()
+    ncols = 1 if len(names) < TWO_COLUMNS_FROM else 2
+    fig, axes = _grid(plt, len(names), ncols, panel_size=(6.0, 1.9), sharex=True)
+    for ax in fig.axes[len(names):]:  # one panel per joint: the grid's spare cell goes
+        fig.delaxes(ax)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, joint in zip(axes, names):
+        if trajectory is not None and joint in trajectory.joint_names:
+            k = list(trajectory.joint_names).index(joint)
+            mean = np.degrees(trajectory.angles[:, k])
+            half = BAND_STD * np.degrees(np.sqrt(np.clip(trajectory.angle_covariances[:, k, k], 0.0, None)))
+            ax.fill_between(trajectory.time, mean - half, mean + half, color="0.75", lw=0,
+                            label=f"GMR ± {BAND_STD:g} sd")
+            ax.plot(trajectory.time, mean, color="black", lw=2, label="GMR mean")
+        for n, (demo, label) in enumerate(zip(demos, labels)):
+            if joint in demo.joint_names and demo.recorded[demo.joint_names.index(joint)]:
+                values = np.degrees(demo.angles[:, demo.joint_names.index(joint)])
+                ax.plot(demo.time, values, color=colours[n % len(colours)], lw=1.2, label=label)
+        ax.set_ylabel(f"{joint} [deg]", fontsize=9)
+        ax.grid(alpha=0.3)
+    for ax in axes[-ncols:]:
+        ax.set_xlabel("time [s]")
+        ax.xaxis.set_tick_params(labelbottom=True)
+    handles: dict = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=min(4, len(handles)),
+               bbox_to_anchor=(0.5, -0.01), frameon=False, fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    rows = int(np.ceil(len(names) / ncols))
+    fig.tight_layout(rect=(0, 0.35 / (1.9 * rows + 0.5), 1, 0.97 if title else 1))
+    return _save(fig, path)

@@ -25,6 +25,7 @@ INGEST_SENSE = $(INGEST) --calibration-frames 40 --heading world
 DEMOS      := $(foreach g,$(GESTURE_DIRS),$(foreach i,$(SLOTS),$(OUT)/$(g)/demo-$(i).h5))
 MODELS     := $(foreach m,direct generative,$(foreach g,$(GESTURE_DIRS),$(OUT)/$(g)/$(m).h5))
 GIFS       := $(foreach g,$(GESTURE_DIRS),$(OUT)/$(g)/generative.gif)
+ANGLES     := $(foreach g,$(GESTURE_DIRS),$(OUT)/$(g)/angles.png)
 TRAJS      := $(foreach m,direct generative,$(foreach g,$(GESTURE_DIRS),$(OUT)/$(g)/$(m)-trajectory.csv))
 CLASSIFIED := $(foreach m,direct generative,$(foreach g,$(GESTURE_DIRS),$(OUT)/$(g)/classify-$(m).json))
 PROTOCOL   := $(OUT)/protocol/results.json $(OUT)/protocol/tables.md $(OUT)/protocol/tables.csv
@@ -106,6 +107,10 @@ $(OUT)/%-trajectory.csv: $(OUT)/%.h5
 $(OUT)/%/generative.gif: $(OUT)/%/generative.h5 $(OUT)/%/demo-1.h5
 	$(GCLI) render $< -o $@ --beside $(OUT)/$*/demo-1.h5 --hand-paths --quiet
 
+# The six demonstrations' joint angles over time, with the final generative model's GMR.
+$(OUT)/%/angles.png: $(OUT)/%/generative.h5 $(OUT)/%/demo-1.h5 $(UPDATE_DEMOS)
+	$(GCLI) plot $(foreach i,$(SLOTS),$(OUT)/$*/demo-$(i).h5) --model $< -o $@ --quiet
+
 # --- recognition of the held-back demonstrations among the ten final models ----------------
 # Exit code 6 (not recognised by any model) is a result for the report, not a failure.
 define classify_among
@@ -135,5 +140,5 @@ $(OUT)/protocol/tables.csv: $(DEMOS)
 	$(GCLI) evaluate protocol $(PROTOCOL_ARGS) --format csv -o $@
 
 # --- the report ----------------------------------------------------------------------------
-$(OUT)/REPORT.md: $(PROTOCOL) $(MODELS) $(TRAJS) $(GIFS) $(CLASSIFIED) gesturecli/demo_report.py
+$(OUT)/REPORT.md: $(PROTOCOL) $(MODELS) $(TRAJS) $(GIFS) $(ANGLES) $(CLASSIFIED) gesturecli/demo_report.py
 	$(BIN)/python -m gesturecli.demo_report $(OUT) $(GESTURE_DIRS)

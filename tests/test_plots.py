@@ -141,3 +141,110 @@ def test_symlog_ticks_do_not_collide(linthresh):
 def test_symlog_ticks_of_the_collision_in_fig4():
     # Fig. 4 of the sample gestures: linear range +-4.6, bars up to about 400; 5 and 10 collided
     assert plots.symlog_ticks(4.6, 400.0) == [-100.0, -5.0, 0.0, 5.0, 100.0]
+
+
+# ----------------------------------------------------------------------------- joint angles (plot)
+
+
+def _svg_panels(path) -> int:
+    """Axes drawn in a matplotlib SVG: one ``<g id="axes_N">`` group each."""
+    import re
+
+    return len(re.findall(r'<g id="axes_\d+"', path.read_text(encoding="utf-8")))
+
+
+def test_joint_angle_figure_one_panel_per_joint(tmp_path):
+    from gesturecli.model import reproduce
+
+    demos = [synthetic_demonstration(2, seed=s, n_samples=120) for s in range(3)]
+    joints = [demos[0].joint_names[k] for k in (3, 7, 11)]
+    png = plots.plot_joint_angles(demos, tmp_path / "a.png", joints)
+    _assert_png_not_blank(png)
+    svg = plots.plot_joint_angles(demos, tmp_path / "a.svg", joints)
+    assert _svg_panels(svg) == 3
+    text = svg.read_text(encoding="utf-8")
+    assert all(f"{j} [deg]" in text for j in joints) and "time [s]" in text and "demo 3" in text
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = fit_model(demos, seed=0)
+    svg = plots.plot_joint_angles(demos, tmp_path / "m.svg", None, trajectory=reproduce(model))
+    assert _svg_panels(svg) == 16  # every recorded joint; 16 in two columns, no spare panel
+    assert "GMR mean" in svg.read_text(encoding="utf-8") and "GMR ± 1.96 sd" in svg.read_text(encoding="utf-8")
+    odd = plots.plot_joint_angles(demos, tmp_path / "seven.svg", demos[0].joint_names[:7])
+    assert _svg_panels(odd) == 7  # two columns, the spare cell removed
+
+
+def test_joint_angle_figure_draws_degrees_of_each_demonstration(tmp_path, monkeypatch):
+    """The lines drawn are the demonstrations' angles in degrees against their time, and the band
+    is the GMR mean +- 1.96 sd of the joint (closed form from the trajectory's covariance)."""
+    import matplotlib.axes
+
+    from gesturecli.model import reproduce
+
+    demos = [synthetic_demonstration(1, seed=s, n_samples=90) for s in range(2)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        traj = reproduce(fit_model(demos, seed=0))
+    drawn, bands = [], []
+    real_plot, real_fill = matplotlib.axes.Axes.plot, matplotlib.axes.Axes.fill_between
+
+    def plot(ax, x, y, *a, **k):
+        drawn.append((x, y))
+        return real_plot(ax, x, y, *a, **k)
+
+    def fill_between(ax, x, lo, hi, *a, **k):
+        bands.append((x, lo, hi))
+        return real_fill(ax, x, lo, hi, *a, **k)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot", plot)
+    monkeypatch.setattr(matplotlib.axes.Axes, "fill_between", fill_between)
+    joint = demos[0].joint_names[5]
+    plots.plot_joint_angles(demos, tmp_path / "one.png", [joint], trajectory=traj)
+    (x, lo, hi), = bands
+    sd = np.sqrt(traj.angle_covariances[:, 5, 5])
+    np.testing.assert_allclose(x, traj.time)
+    np.testing.assert_allclose(hi - lo, 2 * 1.96 * np.degrees(sd), rtol=1e-12)
+    np.testing.assert_allclose(drawn[0][1], np.degrees(traj.angles[:, 5]), rtol=1e-12)
+    for demo, (t, y) in zip(demos, drawn[1:]):
+        np.testing.assert_array_equal(t, demo.time)
+        np.testing.assert_allclose(y, np.degrees(demo.angles[:, 5]), rtol=1e-12)
+
+
+def test_unrecorded_joints_are_not_drawn_and_unknown_ones_refused(tmp_path):
+    recorded = np.ones(16, dtype=bool)
+    recorded[4] = False
+    demos = [synthetic_demonstration(0, seed=1, recorded=recorded), synthetic_demonstration(0, seed=2)]
+    assert plots.plotted_joints(demos[:1])[4] != demos[0].joint_names[4]
+    assert plots.plotted_joints(demos) == list(demos[1].joint_names)  # recorded by the second one
+    with pytest.raises(DataError, match=r"--joints nope: not recorded by any demonstration \(they have "):
+        plots.plot_joint_angles(demos, tmp_path / "x.png", ["nope"])
+    with pytest.raises(OutputError, match="use a .png, .svg or .pdf"):
+        plots.plot_joint_angles(demos, tmp_path / "x.gif")
+    assert not list(tmp_path.iterdir())
+
+
+def test_plot_command(tmp_path):
+    from gesturecli import storage
+    from gesturecli.errors import EXIT_DATA, EXIT_OUTPUT
+
+    from conftest import assert_clean_error, run_cli
+
+    paths = []
+    for s in range(2):
+        paths.append(tmp_path / f"d{s}.h5")
+        storage.write_demonstration(synthetic_demonstration(3, seed=s), paths[-1])
+    names = synthetic_demonstration(3).joint_names
+    out = tmp_path / "fig.svg"
+    proc = run_cli("plot", *paths, "--joints", f"{names[0]},{names[9]}", "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    assert f"wrote {out}" in proc.stderr and _svg_panels(out) == 2 and "d1.h5" in out.read_text()
+    proc = run_cli("plot", *paths, "-o", tmp_path / "fig.png")
+    assert proc.returncode == 0, proc.stderr
+    _assert_png_not_blank(tmp_path / "fig.png")
+    proc = run_cli("plot", *paths, "--joints", "elbow", "-o", tmp_path / "bad.png")
+    assert_clean_error(proc, EXIT_DATA)
+    assert "--joints elbow: not recorded" in proc.stderr and not (tmp_path / "bad.png").exists()
+    proc = run_cli("plot", *paths, "-o", tmp_path / "bad.txt")
+    assert_clean_error(proc, EXIT_OUTPUT)
+    proc = run_cli("plot", paths[0], "-o", paths[0].with_suffix(".png"), "--model", paths[1])
+    assert proc.returncode != 0 and not paths[0].with_suffix(".png").exists()  # a demonstration is no model

@@ -128,7 +128,11 @@ def test_render_and_report(pipeline):
     assert gcli("render", pipeline / g / "generative.h5", "-o", pipeline / g / "generative.gif",
                 "--size", "64x48", "--frames", "3", "--hand-paths", "--quiet") == 0
     assert (pipeline / g / "generative-hand-paths.png").stat().st_size > 0
+    demos = [pipeline / g / f"demo-{i}.h5" for i in range(1, 7)]
+    assert gcli("plot", *demos, "--model", pipeline / g / "generative.h5", "-o", pipeline / g / "angles.png",
+                "--quiet") == 0  # as mk/demo.mk
     md, html = (p.read_text() for p in reversed(write_report(pipeline, GESTURES)))
+    assert 'src="03-time-in/angles.png"' in html
     assert "2 of 2 right" in md and "**wrong**" not in md
     results = json.loads((pipeline / "protocol" / "results.json").read_text())
     batch = np.mean([np.mean(results["gestures"][g]["final"]["batch"]) for g in GESTURES])
@@ -150,4 +154,5 @@ def test_makefile_plans_the_pipeline(tmp_path):
     assert plan.count(" ingest ") == 7  # six demonstrations and the held-back one
     assert plan.count(" update ") == 4 and plan.count("--force") == 0  # two chains, no update forced
     assert " evaluate protocol " in plan and " classify " in plan and " render " in plan
+    assert plan.count(" plot ") == 1 and "angles.png" in plan  # one figure per gesture
     assert "gesturecli.demo_report" in plan
