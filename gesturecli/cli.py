@@ -897,7 +897,8 @@ def ingest_command(
         "(.bag file or ROS 2 folder), CSV; a folder means every file in it.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Demonstration to write (.h5 or .csv).")],
     skeleton: Annotated[Optional[str], typer.Option(
-        help="Skeleton: shipped name (default, mvn, bvh) or TOML file mapping sensors to segments and joints.")] = None,
+        help="Skeleton: shipped name (default, mvn, bvh, leg, opensim-body, opensim-lower) or TOML file "
+             "mapping sensors to segments and joints.")] = None,
     fmt: Annotated[IngestFormat, typer.Option("--format", help="Force the reader.")] = IngestFormat.auto,
     gesture: Annotated[str, typer.Option(help="Gesture label stored in the demonstration.")] = "",
     modality: Annotated[Optional[Modality], typer.Option(

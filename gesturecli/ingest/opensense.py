@@ -17,7 +17,9 @@ skeleton, like its own ``[sensors]`` table:
   with the upper-body default skeleton) are left out with a warning.
 
 :func:`select_trial` keeps the inputs whose file names start with the trial
-prefix, when some do.
+prefix, when some do. :func:`maps_in_folders` finds the sensor map an OpenSense trial folder
+holds beside its exports, and :func:`skeleton_for` picks the OpenSim skeleton for a map that
+names OpenSim lower-body bodies (pelvis, femur, tibia, calcn).
 """
 
 from __future__ import annotations
@@ -37,6 +39,15 @@ OPENSIM_BODIES = {
     "radius_l": "left_forearm", "ulna_l": "left_forearm",
     "hand_r": "right_hand", "hand_l": "left_hand",
 }
+
+
+#: OpenSim bodies whose presence in a sensor map selects the OpenSim skeleton (a lower- or
+#: whole-body set; maps of the upper limbs only keep the default skeleton).
+LOWER_BODIES = ("pelvis", "femur_r", "femur_l", "tibia_r", "tibia_l", "calcn_r", "calcn_l")
+#: The shipped skeleton :func:`skeleton_for` restricts.
+OPENSIM_SKELETON = "opensim-body"
+#: Bytes of an XML file read to tell whether it is a sensor map.
+_PEEK = 4096
 
 
 @dataclass(frozen=True)
@@ -146,3 +157,59 @@ def select_trial(formats: list[tuple[Path, str]], prefix: str) -> list[tuple[Pat
         warnings.warn(f"trial prefix {prefix!r}: {len(formats) - len(kept)} input file(s) of other trials skipped",
                       stacklevel=3)
     return kept
+
+
+def _body(model: str) -> str:
+    """An OpenSense ``name_in_model`` without its ``_imu`` suffix (``femur_r_imu`` -> ``femur_r``)."""
+    return model.removesuffix("_imu")
+
+
+def skeleton_for(sensor_map: SensorMap):
+    """The OpenSim skeleton for a map naming OpenSim lower-body bodies, else None.
+
+    :data:`OPENSIM_SKELETON` with the joints whose segments the map names (the distal one, and
+    the proximal one or ``world``): the 8-sensor OpenSense trial (torso, pelvis, femurs, tibias,
+    calcanei) keeps the pelvis, lumbar, hips, knees and ankles; a thigh and a shank, the knee.
+
+    Returns
+    -------
+    Skeleton or None
+    """
+    from gesturecli.ingest.skeleton import WORLD, load_skeleton, select_joints
+
+    bodies = {_body(m) for m in sensor_map.entries.values()}
+    if not bodies & set(LOWER_BODIES):
+        return None
+    skel = load_skeleton(OPENSIM_SKELETON)
+    mapped = set(sensor_mapping(replace(sensor_map, entries={k: v for k, v in sensor_map.entries.items()
+                                                              if _body(v) in skel.segments}), skel).values())
+    keep = [j.name for j in skel.joints if j.distal in mapped and (j.proximal in mapped or j.proximal == WORLD)]
+    if not keep:
+        return None
+    where = f"{skel.source}, the joints of the bodies {sensor_map.source} names"
+    return replace(select_joints(skel, only=keep), source=where)
+
+
+def maps_in_folders(inputs) -> list[Path]:
+    """The OpenSense sensor maps (XML with ``ExperimentalSensor``) in the input folders.
+
+    A trial folder holds its exports and the ``myIMUMappings.xml`` that maps them; ingest uses
+    that map (or skips it when ``--sensor-map`` is given) instead of reporting an unknown format.
+    """
+    from gesturecli.ingest import rosbag
+
+    found = []
+    for raw in inputs:
+        folder = Path(raw)
+        if not folder.is_dir() or rosbag.is_rosbag(folder):
+            continue
+        for f in sorted(folder.iterdir()):
+            if f.suffix.lower() == ".xml" and f.is_file() and not f.name.startswith("."):
+                try:
+                    with open(f, "rb") as fh:
+                        head = fh.read(_PEEK)
+                except OSError:
+                    continue
+                if b"ExperimentalSensor" in head or b"XsensDataReaderSettings" in head:
+                    found.append(f)
+    return found

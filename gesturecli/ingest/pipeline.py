@@ -250,12 +250,15 @@ def expand_inputs(inputs: Sequence[str | Path]) -> list[tuple[Path, bool]]:
     return out
 
 
-def _formats(inputs: Sequence[str | Path], fmt: str) -> list[tuple[Path, str]]:
+def _formats(inputs: Sequence[str | Path], fmt: str, skip=frozenset()) -> list[tuple[Path, str]]:
+    """Each input file and its format; the files of ``skip`` (sensor maps in a folder) left out."""
     if fmt not in FORMATS:
         raise InputError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     resolved = []
     skipped = []
     for path, from_folder in expand_inputs(inputs):
+        if path in skip:
+            continue
         if fmt != "auto":
             resolved.append((path, fmt))
             continue
@@ -470,6 +473,10 @@ def _join_native(group: list) -> NativeRate:
 def with_mapping(skeleton: Skeleton, mapping: dict[str, str] | None) -> Skeleton:
     """The skeleton with ``--map`` entries put before its ``[sensors]`` table.
 
+    An entry replaces the skeleton's entries for the same sensor (case-insensitive) and for the
+    same segment, inherited from a base skeleton or not: ``--map B=shank`` over a skeleton mapping
+    ``A`` to the shank maps ``B`` alone there.
+
     Raises
     ------
     InputError
@@ -481,7 +488,10 @@ def with_mapping(skeleton: Skeleton, mapping: dict[str, str] | None) -> Skeleton
         if v not in skeleton.segments:
             raise InputError(f"--map {k}={v}: '{v}' is not a segment of skeleton {skeleton.name} "
                              f"({', '.join(skeleton.segments)})")
-    return replace(skeleton, sensors={**skeleton.sensors, **mapping})
+    # the new entries replace the skeleton's (or a base skeleton's) for the same sensor or segment
+    keys, targets = {k.lower() for k in mapping}, set(mapping.values())
+    kept = {k: v for k, v in skeleton.sensors.items() if k.lower() not in keys and v not in targets}
+    return replace(skeleton, sensors={**kept, **mapping})
 
 
 def map_streams(streams: list[OrientationStream], skeleton: Skeleton,
@@ -607,20 +617,16 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
     opts = replace(options or IngestOptions(), **kwargs)
     if not inputs:
         raise InputError("no input given")
-    skel = opts.skeleton if isinstance(opts.skeleton, Skeleton) else load_skeleton(opts.skeleton)
-    sensor_map = None
-    if opts.sensor_map is not None:  # OpenSense XML or TOML [sensors]; --map entries win over it
-        from gesturecli.ingest import opensense
-
-        sensor_map = opensense.read_sensor_map(opts.sensor_map)
-        skel = with_mapping(skel, opensense.sensor_mapping(sensor_map, skel))
+    skel, sensor_map, folder_maps = _skeleton_and_map(inputs, opts)
     skel = with_heading(with_mapping(skel, opts.mapping), opts.heading)
     if opts.steps < 0 or opts.steps == 1:
         raise DataError(f"--steps must be 0 (keep the native rate) or at least 2, got {opts.steps}")
     if opts.max_gap < 0:
         raise DataError(f"--max-gap must be positive, got {opts.max_gap}")
-    formats = _formats(inputs, opts.fmt)
+    formats = _formats(inputs, opts.fmt, skip=folder_maps)
     if sensor_map is not None:
+        from gesturecli.ingest import opensense
+
         formats = opensense.select_trial(formats, sensor_map.trial_prefix)
     capacity = (opts.capacity or stream_capacity(opts.steps)) if opts.steps else None
     if opts.clock not in CLOCKS:
@@ -645,6 +651,38 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
         return _ingest_orientations(segments, formats, skel, opts)
     except GestureError as exc:
         raise _naming_inputs(exc, inputs, [path for path, _ in formats]) from None
+
+
+def _skeleton_and_map(inputs, opts: IngestOptions) -> tuple[Skeleton, object, set]:
+    """The skeleton with the sensor map's entries, the map (or None) and the maps found in the input
+    folders (skipped as inputs).
+
+    The map is ``--sensor-map``, else the one OpenSense sensor map an input folder holds
+    (:func:`~.opensense.maps_in_folders`). Without ``--skeleton``, a map naming OpenSim
+    lower-body bodies chooses the OpenSim skeleton (:func:`~.opensense.skeleton_for`).
+
+    Raises
+    ------
+    InputError
+        Input folders holding more than one sensor map and no ``--sensor-map``.
+    """
+    from gesturecli.ingest import opensense
+
+    folder_maps = opensense.maps_in_folders(inputs)
+    path = opts.sensor_map
+    if path is None and len(folder_maps) > 1:
+        raise InputError(f"the input folders hold {len(folder_maps)} sensor maps "
+                         f"({', '.join(str(p) for p in folder_maps[:4])}); choose one with --sensor-map")
+    if path is None and folder_maps:
+        path = folder_maps[0]
+    sensor_map = opensense.read_sensor_map(path) if path is not None else None
+    skel = opts.skeleton if isinstance(opts.skeleton, Skeleton) else None
+    if skel is None and opts.skeleton is None and sensor_map is not None:
+        skel = opensense.skeleton_for(sensor_map)
+    skel = skel or load_skeleton(opts.skeleton)
+    if sensor_map is not None:  # OpenSense XML or TOML [sensors]; --map entries win over it
+        skel = with_mapping(skel, opensense.sensor_mapping(sensor_map, skel))
+    return skel, sensor_map, set(folder_maps)
 
 
 def _naming_inputs(exc: GestureError, inputs: Sequence[str | Path], paths: Sequence[Path]) -> GestureError:

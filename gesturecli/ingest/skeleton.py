@@ -36,11 +36,11 @@ WORLD = "world"
 #: or the world's x axis; ``"<segment>:<axis>"`` is the other form.
 HEADING_METHODS = ("auto", "hinge", WORLD)
 #: Skeletons shipped with the package, by name.
-SHIPPED = ("default", "mvn", "bvh", "leg")
+SHIPPED = ("default", "mvn", "bvh", "leg", "opensim-body", "opensim-lower")
 
 _AXES = ("x", "y", "z")
 _TOP_KEYS = {"name", "description", "extends", "segments", "sensors", "joints", "calibration",
-             "kinesthetic"}
+             "kinesthetic", "only_joints", "drop_joints"}
 _JOINT_KEYS = {"name", "proximal", "distal", "sequence", "dofs", "hinge", "functional"}
 _DOF_KEYS = {"angle", "robot_joint", "sign", "offset", "offset_deg"}
 _SEGMENT_KEYS = {"aliases", "frame_deg"}
@@ -265,9 +265,61 @@ def _build(data: dict, source: str, base: Skeleton | None) -> Skeleton:
     description = data.get("description", base.description if base else "")
     if not isinstance(name, str) or not isinstance(description, str):
         raise InputError(f"{where}: 'name' and 'description' must be strings")
-    return Skeleton(name=name, description=description, segments=segments, sensors=sensors,
-                    joints=joint_list, heading=heading, rename=rename, source=source,
-                    forward=forward, frames=frames)
+    skeleton = Skeleton(name=name, description=description, segments=segments, sensors=sensors,
+                        joints=joint_list, heading=heading, rename=rename, source=source,
+                        forward=forward, frames=frames)
+    if "only_joints" in data or "drop_joints" in data:
+        only, drop = (_name_list(data, key, where) for key in ("only_joints", "drop_joints"))
+        skeleton = select_joints(skeleton, only if "only_joints" in data else None, drop, where)
+    return skeleton
+
+
+def _name_list(data: dict, key: str, where: str) -> list[str]:
+    names = data.get(key, [])
+    if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):
+        raise InputError(f"{where}: '{key}' must be a list of joint names")
+    return names
+
+
+def select_joints(skeleton: Skeleton, only: list[str] | None = None, drop: list[str] | None = None,
+                  where: str = "") -> Skeleton:
+    """The skeleton with some joints kept (``only``) or left out (``drop``).
+
+    A name is a ``[[joints]]`` name (the whole joint) or an output joint (``robot_joint``: that
+    kept angle only; a joint left with none is left out). The segments, sensors and frames of the
+    joints left out go with them.
+
+    Raises
+    ------
+    InputError
+        A name that is neither, nothing left, or a heading rule on a segment left out.
+    """
+    where = where or f"skeleton {skeleton.name}"
+    outputs = {d.robot_joint for j in skeleton.joints for d in j.dofs}
+    unknown = [n for n in [*(only or []), *(drop or [])] if n not in outputs
+               and n not in {j.name for j in skeleton.joints}]
+    if unknown:
+        raise InputError(f"{where}: only_joints/drop_joints name(s) {unknown} are neither joints "
+                         f"({', '.join(j.name for j in skeleton.joints)}) nor output joints")
+
+    def kept(joint_name: str, dof: str) -> bool:
+        chosen = only is None or joint_name in only or dof in only
+        return chosen and joint_name not in (drop or []) and dof not in (drop or [])
+
+    joints = tuple(replace(j, dofs=dofs) for j in skeleton.joints
+                   if (dofs := tuple(d for d in j.dofs if kept(j.name, d.robot_joint))))
+    if not joints:
+        raise InputError(f"{where}: only_joints/drop_joints leave no joint")
+    joints = tuple(replace(j, hinge="", functional=False) if j.hinge and j.flexion is None else j
+                   for j in joints)
+    used = {s for j in joints for s in (j.proximal, j.distal)} - {WORLD}
+    out = replace(skeleton, joints=joints, segments={k: v for k, v in skeleton.segments.items() if k in used},
+                  sensors={k: v for k, v in skeleton.sensors.items() if v in used},
+                  frames={k: v for k, v in skeleton.frames.items() if k in used},
+                  forward=skeleton.forward if skeleton.forward.partition(":")[0] in used else "")
+    if ":" in out.heading and out.heading.partition(":")[0] not in used:
+        raise InputError(f"{where}: [calibration] heading {out.heading!r} names a segment left out")
+    return out
 
 
 def _build_segments(data: dict, where: str, base: Skeleton | None) -> tuple[dict, dict]:
