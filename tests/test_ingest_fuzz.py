@@ -29,7 +29,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gesturecli.errors import EXIT_DATA, EXIT_INPUT, GestureError
-from gesturecli.ingest import xsens
+from gesturecli.ingest import xsens, xsensdot
+from gesturecli.ingest.streams import clean_orientation_stream
 from gesturecli.ingest.pipeline import ingest
 
 from conftest import assert_clean_error, run_cli
@@ -57,6 +58,7 @@ def _samples() -> dict[str, bytes]:
             "one.txt": H.write_mtmanager(d / "one.txt", sensors["torso"], 100 + np.arange(N_FRAMES),
                                          fmt="%.6f").read_bytes(),
             "motive.csv": H.motive_export(d / "motive.csv", t, sensors, fmt="{:.17g}").read_bytes(),
+            "dot.csv": H.padded_dot_export(d / "dot.csv", sensors["torso"], rate=100, status=False).read_bytes(),
         }
         H.write_segment_bag(d / "mc", THETA, storage="mcap")
         out["rec.mcap"] = (d / "mc" / "mc.mcap").read_bytes()
@@ -87,7 +89,9 @@ class Outcome:
 
 
 def run_ingest(name: str, data: bytes) -> Outcome:
-    """Ingest ``data`` saved as ``name`` (MT Manager ``.txt``: the reader alone, native rate)."""
+    """Ingest ``data`` saved as ``name`` (MT Manager ``.txt``: the reader alone, native rate; ``dot.csv``,
+    a Movella DOT app export padded with commas and ending without a line end: the reader and the
+    stream's cleaning)."""
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / name
         path.write_bytes(data)
@@ -96,6 +100,8 @@ def run_ingest(name: str, data: bytes) -> Outcome:
             try:
                 if name.endswith(".txt"):
                     result = xsens.read_mtmanager(path)
+                elif name == "dot.csv":  # one DOT sensor: the reader and the cleaning (times, NaN rows)
+                    result = clean_orientation_stream(xsensdot.read_xsensdot(path))
                 else:
                     result = ingest([path], steps=0).demonstration
             except GestureError as exc:
@@ -126,14 +132,16 @@ def assert_same_result(out: Outcome, ref: Outcome) -> None:
         assert out.result.joint_names == ref.result.joint_names
 
 
-NAMES = ["rec.csv", "take.mvnx", "rec.bag", "one.txt", "rec.mcap", "motive.csv"]
+NAMES = ["rec.csv", "take.mvnx", "rec.bag", "one.txt", "rec.mcap", "motive.csv", "dot.csv"]
+#: Samples read as one sensor's stream (not a demonstration).
+STREAM_NAMES = ("one.txt", "dot.csv")
 TEXT_NAMES = ["rec.csv", "one.txt", "take.mvnx"]
 
 
 # ----------------------------------------------------------------------------- controls
 
 
-@pytest.mark.parametrize("name", [n for n in NAMES if n != "one.txt"])
+@pytest.mark.parametrize("name", [n for n in NAMES if n not in STREAM_NAMES])
 def test_clean_samples_ingest_to_their_angles(name):
     """The unmutated recordings ingest to the 16 joint angles they were made from."""
     out = clean(name)
@@ -391,3 +399,11 @@ def test_nan_rows_of_one_sensor_are_bridged(samples):
     reference = clean("rec.csv")
     assert result.error is None and result.result.metadata["gaps_bridged"] == 1
     assert np.max(np.abs(result.values - reference.values)) < 0.05
+
+
+def test_clean_dot_sample_reads_its_quaternions():
+    out = clean("dot.csv")
+    assert out.error is None and out.warnings == [], (out.error, out.warnings)
+    q = H.sensor_recording(THETA)["torso"].as_quat()
+    np.testing.assert_allclose(np.abs(np.sum(out.values * q, axis=1)), 1.0, atol=1e-5)  # 6 decimals
+    np.testing.assert_allclose(np.diff(out.result.time), 0.01, atol=1e-9)
