@@ -30,8 +30,8 @@ from hypothesis import strategies as st
 
 from gesturecli.errors import EXIT_DATA, EXIT_INPUT, GestureError
 from gesturecli.ingest import xsens, xsensdot
-from gesturecli.ingest.streams import clean_orientation_stream
 from gesturecli.ingest.pipeline import ingest
+from gesturecli.ingest.streams import clean_orientation_stream
 
 from conftest import assert_clean_error, run_cli
 
