@@ -42,6 +42,9 @@ DEFAULT_RECOGNITION_SPREAD = (0.15, 0.4, 0.3)
 DEFAULT_RECOGNITION_QUANTILE = 0.05
 #: Recognition: number of predicted repetitions drawn to calibrate the threshold.
 DEFAULT_RECOGNITION_SAMPLES = 200
+#: Largest change of every joint (degrees) below which a recording never moves: ingest refuses such
+#: a joint log (``--allow-constant``), fit warns that it would learn encoder noise.
+CONSTANT_SPREAD_DEG = 0.01
 
 
 @dataclass(frozen=True)

@@ -344,8 +344,35 @@ def fit_model(
     names = check_same_joints(demos)
     resampled = [resample(d, s.steps) for d in demos]
     postures = np.vstack([_complete_postures(d) for d in resampled])
+    warn_if_still(postures, names)
     latent = fit_latent_space(postures, variance=s.variance, n_latent=s.n_latent)
     return _fit_gmm_in_latent(demos, resampled, names, latent, s, gesture)
+
+
+def warn_if_still(postures: np.ndarray, names) -> bool:
+    """Warn when no joint of the training postures changes by :data:`~gesturecli.defaults.CONSTANT_SPREAD_DEG`.
+
+    Parameters
+    ----------
+    postures : ndarray, shape (N, n_joints)
+        Radians.
+    names : sequence of str
+
+    Returns
+    -------
+    bool
+        Whether it warned: the latent space and the GMM would be fitted to encoder noise.
+    """
+    from gesturecli.defaults import CONSTANT_SPREAD_DEG
+
+    spread = np.degrees(np.ptp(postures, axis=0)) if postures.size else np.zeros(0)
+    if spread.size == 0 or spread.max() >= CONSTANT_SPREAD_DEG or spread.max() == 0.0:
+        return False
+    k = int(np.argmax(spread))
+    warnings.warn(f"no joint of the demonstrations moves: the largest change is {spread[k]:.2g} deg ({names[k]}), "
+                  f"under {CONSTANT_SPREAD_DEG:g} deg; the latent space and the mixture are fitted to noise, not "
+                  "motion (record a movement, or check that the right joints were read)", stacklevel=3)
+    return True
 
 
 def fit_model_in_latent(

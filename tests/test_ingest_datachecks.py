@@ -316,3 +316,17 @@ def test_the_real_knee_take_in_100_steps_is_not_warned(realdata):
     freq, power = motion_spectrum(demo.time, demo.angles)
     share = power[freq > 0.5 * 99 / float(demo.time[-1])].sum() / power.sum()
     assert 0.01 < share < 0.02
+
+
+def test_fit_warns_on_demonstrations_that_never_move(tmp_path):
+    """The Franka-like log ingested with --allow-constant: fit says it learns noise (it fitted 6 latent
+    dimensions of it without a word before)."""
+    from gesturecli.model import fit_model
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        demo = ingest([_franka_bag(tmp_path, 0.0008)], allow_constant=True).demonstration
+    with pytest.warns(UserWarning, match=r"no joint of the demonstrations moves: the largest change is 0.000\d+ deg "
+                                         r"\(panda_joint\d\), under 0.01 deg; the latent space and the mixture are "
+                                         r"fitted to noise"):
+        fit_model([demo], seed=0)

@@ -9,11 +9,12 @@ import warnings
 
 import numpy as np
 
+from gesturecli.defaults import CONSTANT_SPREAD_DEG
 from gesturecli.errors import DataError
 
 #: Largest change (rad) of every joint below which a joint log never moves (0.01 deg, as the
-#: constant-orientation check of :mod:`.pipeline`).
-CONSTANT_JOINT_SPREAD = float(np.deg2rad(0.01))
+#: constant-orientation check of :mod:`.pipeline`; fit's warning uses the same figure).
+CONSTANT_JOINT_SPREAD = float(np.deg2rad(CONSTANT_SPREAD_DEG))
 #: Shortest span (s) over which a joint log that never moves is refused.
 CONSTANT_JOINT_SPAN = 1.0
 #: Share of the motion's variance above the resampled clock's Nyquist rate that is warned about (the real
