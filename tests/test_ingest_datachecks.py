@@ -121,8 +121,23 @@ def test_legs_on_references_173_deg_apart_are_turned_and_said_so(tmp_path):
     assert "chains turned onto l_knee's heading reference" in result.heading
 
 
-def test_legs_on_one_reference_are_left_alone(tmp_path):
+@pytest.mark.parametrize("apart", [60.0, -120.0])
+def test_legs_on_references_further_apart(tmp_path, apart):
+    path, skel, theta = legs_recording(tmp_path, apart_deg=apart)
+    result, caught = _ingest(path, skel)
+    assert any(f"r_knee by {apart:+.1f} deg" in w for w in caught), caught
+    demo = result.demonstration
+    for joint in ("l_knee", "r_knee", "l_hip_flexion", "r_hip_flexion"):
+        np.testing.assert_allclose(demo.angles[:, demo.joint_names.index(joint)], theta[joint], atol=1e-6)
+
+
+def test_legs_on_one_reference_are_left_alone(tmp_path, monkeypatch):
     path, skel, theta = legs_recording(tmp_path, apart_deg=0.0)
+
+    def no_chain_fit(*args):
+        raise AssertionError("the chains agree under the common heading: no chain is fitted alone")
+
+    monkeypatch.setattr(chains, "chain_headings", no_chain_fit)
     result, caught = _ingest(path, skel)
     assert not any("disagree" in w or "wrong way" in w for w in caught), caught
     demo = result.demonstration

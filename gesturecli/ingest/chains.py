@@ -33,6 +33,9 @@ CHAIN_HEADING_TOLERANCE = float(np.deg2rad(30.0))
 BENT = float(np.deg2rad(5.0))
 #: Share of a hinge's bent frames below zero above which it flexes the wrong way.
 WRONG_WAY_SHARE = 0.5
+#: Cross-talk (RMS, rad) of a chain's hinges under the common heading above which the chains'
+#: headings are estimated one by one (below it, and with every hinge flexing positively, they agree).
+CHAIN_CROSS_TALK = float(np.deg2rad(10.0))
 #: Share of all frames that must be bent for the wrong-way check (a hinge that barely bends is
 #: not judged).
 MIN_BENT_SHARE = 0.1
@@ -152,8 +155,33 @@ def reference_turns(found: list[tuple[Chain, kin.Heading]],
     return turns, summary
 
 
-def align_references(segments: dict, neutral: dict, relatives: dict, skeleton: Skeleton) -> str:
+def chains_agree(relatives: dict, skeleton: Skeleton, chains: list[Chain], common: kin.Heading | None) -> bool:
+    """Whether the common heading fits every chain: each hinge flexes positively on average under it
+    and each chain's cross-talk stays under :data:`CHAIN_CROSS_TALK` (RMS). The cheap test that spares
+    the per-chain fits of :func:`align_references` when the sensors share a reference.
+    """
+    if common is None:
+        return False
+    psi = float(np.deg2rad(common.degrees))
+    joints = {j.name: j for j in skeleton.hinges}
+    for chain in chains:
+        hinges = [joints[h] for h in chain.hinges if h in relatives]
+        if not hinges:
+            continue
+        if any(np.mean(kin.hinge_flexion(relatives[j.name], j, psi)) < 0 for j in hinges):
+            return False
+        cross = np.concatenate([kin.hinge_cross_talk(relatives[j.name], j, psi) for j in hinges])
+        if float(np.sqrt(np.mean(cross ** 2))) > CHAIN_CROSS_TALK:
+            return False
+    return True
+
+
+def align_references(segments: dict, neutral: dict, relatives: dict, skeleton: Skeleton,
+                     common: kin.Heading | None = None) -> str:
     """Turn the sensors of chains whose heading disagrees with the reference chain's, in place.
+
+    Nothing is estimated chain by chain when :func:`chains_agree` under ``common`` (the heading of
+    all hinges together, None when that fit failed).
 
     Parameters
     ----------
@@ -164,6 +192,8 @@ def align_references(segments: dict, neutral: dict, relatives: dict, skeleton: S
     relatives : dict of str to Rotation (length T)
         Hinge name -> ``R12`` with a heading of 0 (before any turn).
     skeleton : Skeleton
+    common : Heading or None
+        The heading all hinges together give.
 
     Returns
     -------
@@ -173,7 +203,10 @@ def align_references(segments: dict, neutral: dict, relatives: dict, skeleton: S
     """
     from scipy.spatial.transform import Rotation
 
-    found = chain_headings(relatives, skeleton, hinge_chains(skeleton, segments))
+    chains = hinge_chains(skeleton, segments)
+    if len(chains) < 2 or chains_agree(relatives, skeleton, chains, common):
+        return ""
+    found = chain_headings(relatives, skeleton, chains)
     turns, summary = reference_turns(found)
     if not turns:
         return ""

@@ -872,9 +872,10 @@ def find_heading(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict
     if neutral is None:
         return kin.Heading(Rotation.identity(), "world", "no joint uses the heading frame")
     relatives = _hinge_rotations(segments, grid, skel, neutral)
-    turned = chains.align_references(segments, neutral, relatives, skel)  # chains on different references
-    found, why = kin.heading_from_hinges(_hinge_rotations(segments, grid, skel, neutral) if turned else relatives,
-                                         skel)
+    found, why = kin.heading_from_hinges(relatives, skel)
+    turned = chains.align_references(segments, neutral, relatives, skel, found)  # chains on different references
+    if turned:
+        found, why = kin.heading_from_hinges(_hinge_rotations(segments, grid, skel, neutral), skel)
     if found is not None:
         return replace(found, detail=found.detail + turned)
     if rule == "auto" and skel.forward:
