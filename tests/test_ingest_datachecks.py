@@ -134,7 +134,7 @@ def test_legs_on_references_further_apart(tmp_path, apart):
 def test_legs_on_one_reference_are_left_alone(tmp_path, monkeypatch):
     path, skel, theta = legs_recording(tmp_path, apart_deg=0.0)
 
-    def no_chain_fit(*args):
+    def no_chain_fit(*_):
         raise AssertionError("the chains agree under the common heading: no chain is fitted alone")
 
     monkeypatch.setattr(chains, "chain_headings", no_chain_fit)
