@@ -1047,6 +1047,7 @@ class IngestFormat(str, Enum):
     bvh = "bvh"
     xsensdot = "xsensdot"
     apdm = "apdm"
+    motive = "motive"
 
 
 class Modality(str, Enum):
@@ -1071,7 +1072,8 @@ def ingest_command(
         "(.bag file or ROS 2 folder), CSV; a folder means every file in it.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Demonstration to write (.h5 or .csv).")],
     skeleton: Annotated[Optional[str], typer.Option(
-        help="Skeleton: shipped name (default, mvn, bvh) or TOML file mapping sensors to segments and joints.")] = None,
+        help="Skeleton: shipped name (default, mvn, bvh, leg, opensim-body, opensim-lower) or TOML file "
+             "mapping sensors to segments and joints.")] = None,
     fmt: Annotated[IngestFormat, typer.Option("--format", help="Force the reader.")] = IngestFormat.auto,
     gesture: Annotated[str, typer.Option(help="Gesture label stored in the demonstration.")] = "",
     modality: Annotated[Optional[Modality], typer.Option(
@@ -1090,7 +1092,8 @@ def ingest_command(
         metavar="auto|header|record", help="Bags: header stamps (auto: record time where they are "
         "zero) or the bag's record time.")] = "auto",
     allow_constant: Annotated[bool, typer.Option(
-        "--allow-constant", help="Accept orientation streams that never change.")] = False,
+        "--allow-constant",
+        help="Accept orientation streams that never change, and joint logs in which no joint moves.")] = False,
     trim_still: Annotated[bool, typer.Option(
         "--trim-still/--no-trim-still", help="Drop still frames at both ends.")] = False,
     max_gap: Annotated[float, typer.Option(
@@ -1264,6 +1267,41 @@ def inspect_command(
         _emit(display.to_json(reports))
     else:
         _emit(display.to_text([t for r in reports for t in display.inspect_tables(r)]))
+
+
+@app.command(
+    "plot",
+    short_help="Draw demonstrations' joint angles over time (PNG, SVG), a model's GMR over them.",
+    epilog="Examples: gesturecli plot take.h5 -o take.png; "
+           "gesturecli plot wave-*.h5 --model wave.h5 --joints r_elbow_flexion,r_shoulder_pitch -o wave.svg",
+)
+def plot_command(
+    demos: Annotated[list[Path], typer.Argument(metavar="DEMO...", help="Demonstration files (.h5 or .csv).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Figure to write (.png, .svg or .pdf).")],
+    joints: Annotated[Optional[str], typer.Option(
+        metavar="A,B,...", help="Joints to draw, one panel each (default: every recorded joint).")] = None,
+    model_path: Annotated[Optional[Path], typer.Option(
+        "--model", help="Also draw this model's GMR mean and its 95% band (eq. 4-6).")] = None,
+    title: Annotated[Optional[str], typer.Option(help="Figure title (default: the files).")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
+) -> None:
+    """Draw the joint angles of demonstrations over time, in degrees, one panel per joint."""
+    from gesturecli import plots, storage
+
+    plots.figure_format(output)
+    _check_output(output, *demos, model_path)
+    loaded = [storage.read_demonstration(p, fingerprint=False) for p in demos]
+    trajectory = None
+    if model_path is not None:
+        from gesturecli.model import reproduce
+
+        trajectory = reproduce(storage.read_model(model_path))
+    selected = [j.strip() for j in joints.split(",") if j.strip()] if joints else None
+    default = ", ".join(p.name for p in demos[:3]) + (" ..." if len(demos) > 3 else "")
+    plots.plot_joint_angles(loaded, output, selected, labels=[p.name for p in demos], trajectory=trajectory,
+                            title=title if title is not None else default
+                            + (f" with {model_path.name}'s GMR" if model_path else ""))
+    _info(f"wrote {output}", quiet)
 
 
 @app.command(

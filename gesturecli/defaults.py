@@ -139,6 +139,9 @@ def check_settings(settings: Any, names: tuple[str, ...]) -> None:
         value = getattr(settings, name)
         if value is not None:
             object.__setattr__(settings, name, check_setting(name, value))
+#: Largest change of every joint (degrees) below which a recording never moves: ingest refuses such
+#: a joint log (``--allow-constant``), fit warns that it would learn encoder noise.
+CONSTANT_SPREAD_DEG = 0.01
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,7 @@ import numpy as np
 from gesturecli.defaults import ProgressCallback, check_setting
 from gesturecli.demonstration import Demonstration, resample, span_frames
 from gesturecli.errors import DataError, GestureError, InputError, SettingError
+from gesturecli.ingest import chains, datachecks
 from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest.skeleton import (
     WORLD,
@@ -57,10 +58,10 @@ from gesturecli.ingest.streams import (
 )
 from gesturecli.joints import ROBOT_JOINTS
 
-FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv", "bvh", "xsensdot", "apdm")
-ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag", "bvh", "xsensdot", "apdm")
+FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv", "bvh", "xsensdot", "apdm", "motive")
+ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag", "bvh", "xsensdot", "apdm", "motive")
 #: Formats whose orientation streams are read whole, then bounded with ``--steps`` > 0.
-BOUNDED_FORMATS = ("xsens", "mvnx", "csv", "apdm")
+BOUNDED_FORMATS = ("xsens", "mvnx", "csv", "apdm", "motive")
 DEFAULT_CALIBRATION_FRAMES = 10
 #: ``--calibration`` keywords: ``auto`` is ``file`` for MVNX and ``first-frames`` otherwise.
 CALIBRATION_MODES = ("auto", "file", "first-frames", "tpose", "npose")
@@ -226,8 +227,8 @@ def detect_format(path: Path) -> str:
     Returns
     -------
     str
-        ``"rosbag"``, ``"mvnx"``, ``"xsens"``, ``"csv"`` (orientation columns)
-        or ``"joint-csv"``.
+        ``"rosbag"``, ``"mvnx"``, ``"bvh"``, ``"xsensdot"``, ``"apdm"``, ``"motive"``,
+        ``"xsens"``, ``"csv"`` (orientation columns) or ``"joint-csv"``.
 
     Raises
     ------
@@ -254,10 +255,12 @@ def detect_format(path: Path) -> str:
     if b"\x00" in head:
         raise InputError(f"{path}: binary file of unknown format (not a ROS bag, MVNX or text export)")
     text = head.decode("utf-8", errors="replace")
-    from gesturecli.ingest import apdm, xsensdot
+    from gesturecli.ingest import apdm, motive, xsensdot
 
     if xsensdot.looks_like_xsensdot(text):
         return "xsensdot"
+    if motive.looks_like_motive(text):
+        return "motive"
     if apdm.looks_like_apdm(text):
         return "apdm"
     if xsens.looks_like_mtmanager(text):
@@ -268,7 +271,7 @@ def detect_format(path: Path) -> str:
     if path.suffix.lower() in (".csv", ".tsv"):
         raise InputError(f"{path}: no header line starting with a time column "
                          f"({', '.join(sorted(csvfmt.TIME_UNITS))})")
-    raise InputError(f"{path}: unknown format (expected an MT Manager, Xsens DOT or APDM export, .mvnx, .bvh, "
+    raise InputError(f"{path}: unknown format (expected an MT Manager, Xsens DOT, APDM or Motive export, .mvnx, .bvh, "
                      "ROS bag or CSV); "
                      "use --format")
 
@@ -298,10 +301,13 @@ def expand_inputs(inputs: Sequence[str | Path]) -> list[tuple[Path, bool]]:
     return out
 
 
-def _formats(inputs: Sequence[str | Path], fmt: str) -> list[tuple[Path, str]]:
+def _formats(inputs: Sequence[str | Path], fmt: str, skip=frozenset()) -> list[tuple[Path, str]]:
+    """Each input file and its format; the files of ``skip`` (sensor maps in a folder) left out."""
     resolved = []
     skipped = []
     for path, from_folder in expand_inputs(inputs):
+        if path in skip:
+            continue
         if fmt != "auto":
             resolved.append((path, fmt))
             continue
@@ -441,6 +447,10 @@ def _read_input(path: Path, fmt: str, *, modality, rate, skeleton, progress, cap
         from gesturecli.ingest import apdm
 
         return apdm.read_apdm(path, capacity=capacity)
+    if fmt == "motive":
+        from gesturecli.ingest import motive
+
+        return motive.read_motive(path)
     raise InputError(f"{path}: unknown format {fmt}")
 
 
@@ -534,6 +544,10 @@ def _join_native(group: list) -> NativeRate:
 def with_mapping(skeleton: Skeleton, mapping: dict[str, str] | None) -> Skeleton:
     """The skeleton with ``--map`` entries put before its ``[sensors]`` table.
 
+    An entry replaces the skeleton's entries for the same sensor (case-insensitive) and for the
+    same segment, inherited from a base skeleton or not: ``--map B=shank`` over a skeleton mapping
+    ``A`` to the shank maps ``B`` alone there.
+
     Raises
     ------
     InputError
@@ -545,7 +559,10 @@ def with_mapping(skeleton: Skeleton, mapping: dict[str, str] | None) -> Skeleton
         if v not in skeleton.segments:
             raise InputError(f"--map {k}={v}: '{v}' is not a segment of skeleton {skeleton.name} "
                              f"({', '.join(skeleton.segments)})")
-    return replace(skeleton, sensors={**skeleton.sensors, **mapping})
+    # the new entries replace the skeleton's (or a base skeleton's) for the same sensor or segment
+    keys, targets = {k.lower() for k in mapping}, set(mapping.values())
+    kept = {k: v for k, v in skeleton.sensors.items() if k.lower() not in keys and v not in targets}
+    return replace(skeleton, sensors={**kept, **mapping})
 
 
 def map_streams(streams: list[OrientationStream], skeleton: Skeleton,
@@ -671,16 +688,12 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
     opts = replace(options or IngestOptions(), **kwargs)
     if not inputs:
         raise InputError("no input given")
-    skel = opts.skeleton if isinstance(opts.skeleton, Skeleton) else load_skeleton(opts.skeleton)
-    sensor_map = None
-    if opts.sensor_map is not None:  # OpenSense XML or TOML [sensors]; --map entries win over it
+    skel, sensor_map, folder_maps = _skeleton_and_map(inputs, opts)
+    skel = with_heading(with_mapping(skel, opts.mapping), opts.heading)
+    formats = _formats(inputs, opts.fmt, skip=folder_maps)
+    if sensor_map is not None:
         from gesturecli.ingest import opensense
 
-        sensor_map = opensense.read_sensor_map(opts.sensor_map)
-        skel = with_mapping(skel, opensense.sensor_mapping(sensor_map, skel))
-    skel = with_heading(with_mapping(skel, opts.mapping), opts.heading)
-    formats = _formats(inputs, opts.fmt)
-    if sensor_map is not None:
         formats = opensense.select_trial(formats, sensor_map.trial_prefix)
     capacity = (opts.capacity or stream_capacity(opts.steps)) if opts.steps else None
     try:
@@ -699,6 +712,38 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
         return _ingest_orientations(segments, formats, skel, opts)
     except GestureError as exc:
         raise _naming_inputs(exc, inputs, [path for path, _ in formats]) from exc
+
+
+def _skeleton_and_map(inputs, opts: IngestOptions) -> tuple[Skeleton, object, set]:
+    """The skeleton with the sensor map's entries, the map (or None) and the maps found in the input
+    folders (skipped as inputs).
+
+    The map is ``--sensor-map``, else the one OpenSense sensor map an input folder holds
+    (:func:`~.opensense.maps_in_folders`). Without ``--skeleton``, a map naming OpenSim
+    lower-body bodies chooses the OpenSim skeleton (:func:`~.opensense.skeleton_for`).
+
+    Raises
+    ------
+    InputError
+        Input folders holding more than one sensor map and no ``--sensor-map``.
+    """
+    from gesturecli.ingest import opensense
+
+    folder_maps = opensense.maps_in_folders(inputs)
+    path = opts.sensor_map
+    if path is None and len(folder_maps) > 1:
+        raise InputError(f"the input folders hold {len(folder_maps)} sensor maps "
+                         f"({', '.join(str(p) for p in folder_maps[:4])}); choose one with --sensor-map")
+    if path is None and folder_maps:
+        path = folder_maps[0]
+    sensor_map = opensense.read_sensor_map(path) if path is not None else None
+    skel = opts.skeleton if isinstance(opts.skeleton, Skeleton) else None
+    if skel is None and opts.skeleton is None and sensor_map is not None:
+        skel = opensense.skeleton_for(sensor_map)
+    skel = skel or load_skeleton(opts.skeleton)
+    if sensor_map is not None:  # OpenSense XML or TOML [sensors]; --map entries win over it
+        skel = with_mapping(skel, opensense.sensor_mapping(sensor_map, skel))
+    return skel, sensor_map, set(folder_maps)
 
 
 def _naming_inputs(exc: GestureError, inputs: Sequence[str | Path], paths: Sequence[Path]) -> GestureError:
@@ -739,6 +784,7 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
     if every > 1:  # decimated streams: angles on a clock as coarse as them
         grid, rate, n = grid[::every], rate / every, -(-n // every)
     angles = kin.joint_angles_on_clock(segments, grid, skel, offsets, heading=heading.rotation, axes=axes)
+    chains.warn_wrong_way(angles.angles, angles.joint_names, skel)
     for joint, count in angles.gimbal_frames.items():
         warnings.warn(f"joint {joint}: middle Cardan angle within "
                       f"{np.degrees(kin.GIMBAL_MARGIN):.0f} deg of +-90 deg (gimbal lock) in {count} of "
@@ -886,9 +932,13 @@ def find_heading(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict
                         "MVN segment frames, x forward" if mvn else "the file's segment frames, x forward")
     if neutral is None:
         return kin.Heading(Rotation.identity(), "world", "no joint uses the heading frame")
-    found, why = kin.heading_from_hinges(_hinge_rotations(segments, grid, skel, neutral), skel)
+    relatives = _hinge_rotations(segments, grid, skel, neutral)
+    found, why = kin.heading_from_hinges(relatives, skel)
+    turned = chains.align_references(segments, neutral, relatives, skel, found)  # chains on different references
+    if turned:
+        found, why = kin.heading_from_hinges(_hinge_rotations(segments, grid, skel, neutral), skel)
     if found is not None:
-        return found
+        return replace(found, detail=found.detail + turned)
     if rule.method == "auto" and skel.forward:
         return _forward(segments, grid, neutral, skel.forward, f"the skeleton's forward rule ({why})")
     raise DataError(
@@ -1062,6 +1112,8 @@ def _ingest_joints(streams: list, formats, skel: Skeleton, opts: IngestOptions) 
                                               rate=_decimated_rate([by_joint[j] for j in order]))
     _warn_short_overlap([by_joint[j] for j in order], time)
     _warn_gaps(gaps)
+    datachecks.check_joint_log_moves(order, time, pos, opts.allow_constant,
+                                     ", ".join(sorted({s.source for s in by_joint.values()})))
     angles = np.full((time.shape[0], len(names)), np.nan)
     for k, j in enumerate(order):
         angles[:, names.index(j)] = pos[:, k]
@@ -1134,6 +1186,7 @@ def _finish(time, angles, names, recorded, modality, sources, meta, opts: Ingest
         metadata=meta,
     )
     if opts.steps:
+        datachecks.warn_undersampled(demo.time, demo.angles[:, recorded], opts.steps)
         demo = resample(demo, opts.steps)
     return IngestResult(demonstration=demo, reader=meta["reader"], n_inputs=n_inputs,
                         native_rate=float(rate), native_samples=int(meta["native_samples"]),
