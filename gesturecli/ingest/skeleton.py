@@ -350,8 +350,9 @@ def select_joints(skeleton: Skeleton, only: list[str] | None = None, drop: list[
     out = replace(skeleton, joints=joints, segments={k: v for k, v in skeleton.segments.items() if k in used},
                   sensors={k: v for k, v in skeleton.sensors.items() if v in used},
                   frames={k: v for k, v in skeleton.frames.items() if k in used},
-                  forward=skeleton.forward if skeleton.forward.partition(":")[0] in used else "")
-    if ":" in out.heading and out.heading.partition(":")[0] not in used:
+                  forward=skeleton.forward if skeleton.forward is not None and skeleton.forward.segment in used
+                  else None)
+    if out.heading.method == "axis" and out.heading.segment not in used:
         raise InputError(f"{where}: [calibration] heading {out.heading!r} names a segment left out")
     return out
 

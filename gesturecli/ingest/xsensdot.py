@@ -176,16 +176,9 @@ def _read(path: Path, whole: bool) -> OrientationStream:
         last = (lineno, cells, last[1])
     if columns is None:
         raise InputError(f"{path}: no column header with SampleTimeFine or PacketCounter (not an Xsens DOT export)")
-    if short:
-        lines = f"line {short[0][0]}" + (f"-{short[-1][0]}" if len(short) > 1 else "")
-        warnings.warn(f"{path}, {lines}: {len(short)} incomplete last row(s) dropped (truncated file?)",
-                      stacklevel=2)
     rows.blocks.finish()
+    _check_end(path, short, last)
     table_end(path, len(rows.blocks), None, header_line)
-    if not short and last[2] and ends_open(path) and cut_short(last[1], last[2]):
-        warnings.warn(f"{path}, line {last[0]}: the file ends without a line end and its last row has fewer "
-                      "decimals than the row before (truncated file?); its last row may be cut short",
-                      stacklevel=2)
     fields = _fields(head)
     time, source, first = rows.times()
     info = {"reader": "xsensdot", "orientation": rows.kind, "time_source": source, "fields": fields,
@@ -195,6 +188,19 @@ def _read(path: Path, whole: bool) -> OrientationStream:
     stream = OrientationStream(name=name, time=time, quat=rows.quat.array(), source=str(path),
                                place=rows.places.array()[:, 0], place_label="line", aliases=aliases, info=info)
     return check_rate(stream)
+
+
+def _check_end(path: Path, short: list[tuple[int, int]], last: tuple[int, list[str], list[str]]) -> None:
+    """Warn about a cut-off end: incomplete last rows (dropped), or a last row without a line end
+    that has fewer decimals than the row before (the DOT app writes no line end after a whole file)."""
+    if short:
+        lines = f"line {short[0][0]}" + (f"-{short[-1][0]}" if len(short) > 1 else "")
+        warnings.warn(f"{path}, {lines}: {len(short)} incomplete last row(s) dropped (truncated file?)",
+                      stacklevel=3)
+    elif last[2] and ends_open(path) and cut_short(last[1], last[2]):
+        warnings.warn(f"{path}, line {last[0]}: the file ends without a line end and its last row has fewer "
+                      "decimals than the row before (truncated file?); its last row may be cut short",
+                      stacklevel=3)
 
 
 class _Rows:
