@@ -159,21 +159,24 @@ def test_tpose_and_npose_calibration_frames(realdata, v4):
         ingest([v4], skeleton="mvn", steps=0, calibration_mode="npose")
 
 
-def test_mvn_skeleton_elbow_flexion_is_mvn_xzy_flexion(v4):
-    """The shipped mvn skeleton (file frames turned by frame_deg) gives MVN's jointAngleXZY elbow flexion."""
+def test_mvn_elbow_flexion_is_the_elbow_bend_from_the_segment_positions(v4):
+    """The robot's elbow flexion is the angle between the person's upper arm and forearm.
+
+    The reference is independent of any frame convention: MVN's segment positions (each
+    segment's origin is its proximal joint). MVN's own Euler flexion (jointAngleXZY), which the
+    skeleton's Cardan tables used to give, is not the bend: 27 deg where the left arm bends 79-117.
+    """
+    from gesturecli.retarget import check
+
     joints, _, xzy, _ = _mvn(v4)
     labels = [j[0] for j in joints]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         demo = ingest([v4], skeleton="mvn", steps=0).demonstration
+    arms = check.mvnx_arms(v4)
     for side in ("left", "right"):
         ours = np.degrees(demo.angles[:, demo.joint_names.index(f"{side[0]}_elbow_flexion")])
-        ref = xzy[:, labels.index(f"j{side.capitalize()}Elbow"), 2]
-        assert np.max(np.abs(ours - ref)) < 0.5  # measured: 0.0002 deg
-    # and not with the raw T-pose-aligned frames (no frame_deg): flexion is then about another axis
-    plain = _skeleton([("jLeftElbow", "LeftUpperArm", "LeftForeArm")])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        raw = ingest([v4], skeleton=plain, steps=0).demonstration
-    ref = xzy[:, labels.index("jLeftElbow"), 2]
-    assert np.max(np.abs(np.degrees(raw.angles[:, raw.joint_names.index("jLeftElbow_y")]) - ref)) > 5
+        bend = np.degrees(check.arm_figures(arms[side]).bend)
+        assert np.max(np.abs(ours - bend)) < 0.5  # measured: 0.01 deg
+    euler = xzy[:, labels.index("jLeftElbow"), 2]
+    assert np.min(np.abs(np.degrees(demo.angles[:, demo.joint_names.index("l_elbow_flexion")]) - euler)) > 40

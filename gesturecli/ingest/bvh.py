@@ -114,6 +114,33 @@ class BvhMotion:
             out.append(local if joint.parent < 0 else out[joint.parent] * local)
         return out
 
+    def world_positions(self, rotations: list | None = None) -> np.ndarray:
+        """Each joint's position per frame by forward kinematics (file units and axes).
+
+        ``p_j = p_parent + R_parent offset_j``; the root adds its position channels.
+
+        Parameters
+        ----------
+        rotations : list of Rotation, optional
+            :meth:`world_rotations`, when already computed.
+
+        Returns
+        -------
+        ndarray, shape (frames, n_joints, 3)
+        """
+        world = self.world_rotations() if rotations is None else rotations
+        out = np.zeros((self.values.shape[0], len(self.joints), 3))
+        for k, joint in enumerate(self.joints):
+            if joint.parent < 0:
+                out[:, k] = joint.offset
+                for axis, name in enumerate(_POSITIONS):
+                    cols = [joint.first + c for c, ch in enumerate(joint.channels) if ch.lower() == name]
+                    if cols:
+                        out[:, k, axis] += self.values[:, cols[0]]
+            else:
+                out[:, k] = out[:, joint.parent] + world[joint.parent].apply(joint.offset)
+        return out
+
 
 # ----------------------------------------------------------------------------- parsing
 

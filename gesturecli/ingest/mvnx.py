@@ -296,3 +296,57 @@ def _read_frame(elem, labels, keep_idx, n, path) -> tuple[np.ndarray, float, int
         return values, t, int(index)
     except ValueError:
         return values, t, n
+
+
+def segment_poses(path: str | Path) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """Every segment's origin and orientation in the ``normal`` frames of an MVNX file.
+
+    A segment's origin is its proximal joint (MVN's segment positions); the
+    retargeting check (:mod:`gesturecli.retarget.check`) measures the person's
+    limbs from them.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    labels : list of str, length S
+    position : ndarray, shape (T, S, 3)
+        Metres, MVN's global frame (z up).
+    orientation : ndarray, shape (T, S, 4)
+        Segment to global, scalar last (``x y z w``, scipy's order).
+
+    Raises
+    ------
+    InputError
+        An XML error, a frame without ``<position>`` or with the wrong number of
+        values, or no normal frame.
+    """
+    import xml.etree.ElementTree as ET
+
+    path = Path(path)
+    labels = segment_labels(path)
+    positions, orientations = [], []
+    try:
+        for _, elem in ET.iterparse(str(path), events=("end",)):
+            if _local(elem.tag) != "frame" or elem.get("type", "normal") != "normal":
+                continue
+            index = elem.get("index", str(len(positions)))
+            found = {_local(c.tag): c.text or "" for c in elem}
+            for tag, width, out in (("position", 3, positions), ("orientation", 4, orientations)):
+                try:
+                    values = np.array(found.get(tag, "").split(), dtype=float)
+                except ValueError:
+                    raise InputError(f"{path}: frame {index}: <{tag}> holds text that is not numbers") from None
+                if values.size != width * len(labels):
+                    raise InputError(f"{path}: frame {index}: {values.size} {tag} values for "
+                                     f"{len(labels)} segments (expected {width * len(labels)})")
+                out.append(values.reshape(len(labels), width))
+            elem.clear()
+    except ET.ParseError as exc:
+        line, col = getattr(exc, "position", (0, 0))
+        raise InputError(f"{path}, line {line}, column {col}: XML error ({_reason(exc)})") from None
+    if not positions:
+        raise InputError(f"{path}: no 'normal' frame with segment positions")
+    return labels, np.stack(positions), np.stack(orientations)[..., [1, 2, 3, 0]]

@@ -131,6 +131,9 @@ class IngestOptions:
     jobs : int
         Input files read at once, each in its own process (``--jobs``;
         :func:`read_inputs`); 1 reads them one after the other.
+    robot : str or Path or None
+        ``--robot``: the URDF whose joint angles the segments are retargeted to
+        (:mod:`gesturecli.retarget`); default the shipped HOAP-3-like robot.
     """
 
     skeleton: object = None
@@ -155,6 +158,7 @@ class IngestOptions:
     topics: list | None = None
     sensor_map: object = None
     jobs: int = 1
+    robot: object = None
 
 
 def stream_capacity(steps: int) -> int | None:
@@ -573,6 +577,7 @@ class IngestResult:
     calibration: str
     trimmed: tuple[int, int] | None
     heading: str = ""
+    retarget: str = ""
 
 
 def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, **kwargs) -> IngestResult:
@@ -677,7 +682,7 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
     every = _coarsening(segments.values(), n)
     if every > 1:  # decimated streams: angles on a clock as coarse as them
         grid, rate, n = grid[::every], rate / every, -(-n // every)
-    angles = kin.joint_angles_on_clock(segments, grid, skel, offsets, heading=heading.rotation, axes=axes)
+    angles, retargeted = _joint_angles(segments, grid, skel, offsets, heading, axes, opts)
     for joint, count in angles.gimbal_frames.items():
         warnings.warn(f"joint {joint}: middle Cardan angle within "
                       f"{np.degrees(kin.GIMBAL_MARGIN):.0f} deg of +-90 deg (gimbal lock) in {count} of "
@@ -699,12 +704,35 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
         "gimbal_lock_frames": json.dumps(angles.gimbal_frames, sort_keys=True),
         "gaps_bridged": len(gaps),
         "longest_gap_s": max((g.duration for g in gaps), default=0.0),
+        **retargeted[0],
     }
     recorded = np.ones(len(angles.joint_names), dtype=bool)
     segments.clear()  # the streams' memory is freed before the demonstration is made
-    return _finish(grid, angles.angles, angles.joint_names, recorded, "sensors", sources,
-                   meta, opts, rate, gaps, angles.gimbal_frames, calibration, len(formats),
-                   heading=heading.describe())
+    result = _finish(grid, angles.angles, angles.joint_names, recorded, "sensors", sources,
+                     meta, opts, rate, gaps, angles.gimbal_frames, calibration, len(formats),
+                     heading=heading.describe())
+    return replace(result, retarget=retargeted[1])
+
+
+def _joint_angles(segments: dict, grid: np.ndarray, skel: Skeleton, offsets: dict, heading: kin.Heading,
+                  axes: dict, opts: IngestOptions) -> tuple[kin.JointAngles, tuple[dict, str]]:
+    """The robot's joint angles: retargeted through its chains (:mod:`gesturecli.retarget`) when the
+    skeleton has a ``[retarget]`` table, else the skeleton's Cardan angles; and the retargeting's
+    metadata and summary."""
+    from gesturecli.retarget import stage
+
+    robot = stage.robot_chains(skel, opts.robot)
+    if robot is None:
+        angles = kin.joint_angles_on_clock(segments, grid, skel, offsets, heading=heading.rotation, axes=axes)
+        return angles, ({}, "")
+    res = stage.retarget_on_clock(segments, grid, offsets, robot, skel.retarget.neutral, heading=heading.rotation)
+    order = [n for n in skel.robot_joints if n in res.joint_names]
+    order += [n for n in res.joint_names if n not in order]
+    columns = [res.joint_names.index(n) for n in order]
+    joint_of = {j.distal: j.name for j in skel.joints}  # the gimbal lock named by the anatomical joint
+    angles = kin.JointAngles(angles=res.angles[:, columns], joint_names=tuple(order),
+                             gimbal_frames={joint_of.get(s, s): n for s, n in res.gimbal_frames.items()})
+    return angles, stage.report(res, robot)
 
 
 def file_frames(segments: dict, skel: Skeleton) -> dict:

@@ -40,12 +40,42 @@ SHIPPED = ("default", "mvn", "bvh", "leg")
 
 _AXES = ("x", "y", "z")
 _TOP_KEYS = {"name", "description", "extends", "segments", "sensors", "joints", "calibration",
-             "kinesthetic"}
+             "kinesthetic", "retarget"}
 _JOINT_KEYS = {"name", "proximal", "distal", "sequence", "dofs", "hinge", "functional"}
 _DOF_KEYS = {"angle", "robot_joint", "sign", "offset", "offset_deg"}
 _SEGMENT_KEYS = {"aliases", "frame_deg"}
 _CALIBRATION_KEYS = {"heading", "forward"}
 _KINESTHETIC_KEYS = {"rename"}
+_RETARGET_KEYS = {"neutral", "robots"}
+_ROBOT_KEYS = {"root", "links", "ends"}
+#: Signed axis names of [retarget.neutral] and their directions.
+_SIGNED_AXES = {"+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0),
+                "-y": (0.0, -1.0, 0.0), "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
+
+
+@dataclass(frozen=True)
+class RobotDrive:
+    """Which links of one robot (by the URDF's ``<robot name>``) each segment drives.
+
+    ``root`` is the robot link standing for the heading frame; ``links`` segment -> links;
+    ``ends`` segment -> the link at the far end of its limb (segments no other one follows).
+    """
+
+    root: str
+    links: dict[str, tuple[str, ...]]
+    ends: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RetargetSpec:
+    """A skeleton's ``[retarget]`` table (docs/skeleton.md#retarget).
+
+    ``neutral``: segment -> its limb direction at the neutral pose (heading frame);
+    ``robots``: robot name -> :class:`RobotDrive`.
+    """
+
+    neutral: dict[str, tuple[float, float, float]]
+    robots: dict[str, RobotDrive]
 
 
 @dataclass(frozen=True)
@@ -130,6 +160,7 @@ class Skeleton:
     source: str = ""
     forward: str = ""
     frames: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    retarget: RetargetSpec | None = None
 
     @property
     def hinges(self) -> tuple[JointSpec, ...]:
@@ -261,13 +292,14 @@ def _build(data: dict, source: str, base: Skeleton | None) -> Skeleton:
     joint_list = _build_joints(data, where, base, segments)
     heading, forward = _build_calibration(data, where, base, segments)
     rename = _build_rename(data, where, base)
+    retarget = _build_retarget(data, where, base, segments)
     name = data.get("name", base.name if base else Path(source).stem)
     description = data.get("description", base.description if base else "")
     if not isinstance(name, str) or not isinstance(description, str):
         raise InputError(f"{where}: 'name' and 'description' must be strings")
     return Skeleton(name=name, description=description, segments=segments, sensors=sensors,
                     joints=joint_list, heading=heading, rename=rename, source=source,
-                    forward=forward, frames=frames)
+                    forward=forward, frames=frames, retarget=retarget)
 
 
 def _build_segments(data: dict, where: str, base: Skeleton | None) -> tuple[dict, dict]:
@@ -351,6 +383,34 @@ def _build_rename(data: dict, where: str, base: Skeleton | None) -> dict[str, st
         raise InputError(f"{where}: [kinesthetic] rename must be a table of 'log_name = \"robot_joint\"'")
     rename.update({str(k): v for k, v in raw_rename.items()})
     return rename
+
+
+def _build_retarget(data: dict, where: str, base: Skeleton | None, segments: dict) -> RetargetSpec | None:
+    """The ``[retarget]`` table (each robot's entry over the base's)."""
+    old = base.retarget if base else None
+    if "retarget" not in data:
+        return old
+    raw = _check_keys(data["retarget"], _RETARGET_KEYS, f"{where}: [retarget]")
+    neutral = dict(old.neutral) if old else {}
+    for seg, axis in _check_keys(raw.get("neutral", {}), set(segments), f"{where}: [retarget.neutral]").items():
+        if axis not in _SIGNED_AXES:
+            raise InputError(f"{where}: [retarget.neutral] {seg} must be one of {', '.join(_SIGNED_AXES)}, "
+                             f"got {axis!r}")
+        neutral[seg] = _SIGNED_AXES[axis]
+    robots = dict(old.robots) if old else {}
+    for robot, spec in raw.get("robots", {}).items():
+        rw = f"{where}: [retarget.robots.{robot}]"
+        spec = _check_keys(spec, _ROBOT_KEYS, rw)
+        links = _check_keys(spec.get("links", {}), set(segments), f"{rw} links")
+        if not links or not all(isinstance(v, list) and v and all(isinstance(x, str) for x in v)
+                                for v in links.values()):
+            raise InputError(f"{rw}: links must map segments to lists of robot link names")
+        ends = _check_keys(spec.get("ends", {}), set(links), f"{rw} ends")
+        if not isinstance(spec.get("root"), str) or not all(isinstance(v, str) for v in ends.values()):
+            raise InputError(f"{rw}: root (a link name) is missing, or an end is not a link name")
+        robots[str(robot)] = RobotDrive(root=spec["root"], links={k: tuple(v) for k, v in links.items()},
+                                        ends=dict(ends))
+    return RetargetSpec(neutral=neutral, robots=robots)
 
 
 def _build_joint(raw: dict, jw: str, segments: dict) -> JointSpec:

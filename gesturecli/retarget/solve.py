@@ -1,0 +1,464 @@
+"""Robot joint angles from a person's segment orientations, chain by chain (pure maths).
+
+The person's calibrated segment orientations ``S_s`` (:mod:`gesturecli.ingest.joint_angles`:
+identity at the neutral pose, arms hanging, in the heading frame) give each driven robot link
+a target orientation ``T_L = S_s M_s Z_L`` (:func:`link_targets`): ``Z_L`` the link's
+orientation at the robot's zero pose, ``M_s`` the shortest rotation from the segment's limb
+direction at the robot's zero to its direction at the person's neutral pose (identity when the
+robot's zero pose is the neutral pose, as on the shipped robot). The groups of joints
+(:mod:`.chains`) are then solved from the root outwards, each against the links the robot has
+already reached:
+
+* three revolute joints (a shoulder, a neck): the group's rotation is split into the joints'
+  own axes (:func:`split_three`, Davenport angles); of the two equivalent solutions the one
+  inside the joint limits is kept (:func:`pick_in_limits`). When the next segment hangs on a
+  one-joint hinge (an elbow), the link's twist about its limb is first chosen so that the hinge
+  can reach the next segment's direction (:func:`hinge_reaching_twist`): the limb directions are
+  exact, and the twist the person's segment had (a carrying angle) is what is dropped;
+* one revolute joint (an elbow, a forearm rotation, a waist): the angle about its axis that best
+  takes the link's frame onto its target, its limb first (:func:`best_angle_about_axis`).
+
+The trunk (a group hanging on the root) may have fewer joints than the person's chest has
+freedoms (the shipped robot's waist only turns about z): the targets of the links hanging on it
+are turned with what it could not follow, so the limbs keep their posture relative to the chest.
+
+What the robot could not follow is measured afterwards (:func:`dropped_rotation`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gesturecli.retarget.chains import Group, RobotChains
+
+#: Weight of a limb direction against a frame axis (weight 1) in :func:`best_angle_about_axis`:
+#: the limb wins unless it lies along the axis.
+LIMB_WEIGHT = 1e4
+#: A motion sensor's orientation error (rad), 1.5 deg: the noise of a segment's twist, and of
+#: a limb's direction, which :func:`hinge_reaching_twist` weighs a hinge's plane against.
+SENSOR_NOISE = float(np.deg2rad(1.5))
+#: How many noise widths the hinge's twist must differ from the segment's to be taken (3).
+TWIST_SIGNIFICANCE = 3.0
+#: A bend (rad) below which two limbs count as in line, their plane the sensors' noise (10 deg):
+#: two motion sensors on a hanging arm read bends of up to 5 deg.
+STRAIGHT_BEND = float(np.deg2rad(10.0))
+#: A three-joint group whose middle angle is this close to +-90 deg (rad) is at gimbal lock (5 deg).
+GIMBAL_MARGIN = float(np.deg2rad(5.0))
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The angle between two directions, ``atan2(|a x b|, a . b)`` (accurate near 0 and pi).
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (..., 3)
+
+    Returns
+    -------
+    ndarray, shape (...)
+        Radians in [0, pi].
+    """
+    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
+
+
+def axis_rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rodrigues' rotation matrices ``R(n, q) = I + sin q [n]x + (1 - cos q) [n]x^2``.
+
+    Parameters
+    ----------
+    axis : ndarray, shape (3,) or (T, 3)
+        Unit axes.
+    angle : ndarray, shape (T,)
+
+    Returns
+    -------
+    ndarray, shape (T, 3, 3)
+    """
+    n = np.broadcast_to(np.asarray(axis, dtype=float), (np.shape(angle)[0], 3))
+    k = np.zeros((n.shape[0], 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -n[:, 2], n[:, 1], -n[:, 0]
+    k = k - np.transpose(k, (0, 2, 1))
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+def best_angle_about_axis(axis: np.ndarray, u: np.ndarray, v: np.ndarray, weights) -> np.ndarray:
+    """Wahba's problem for rotations about one axis: the ``q`` maximising ``sum w_i v_i . R(n, q) u_i``.
+
+    With ``R(n, q) u = u cos q + (n x u) sin q + n (n . u)(1 - cos q)`` the sum is
+    ``A cos q + B sin q + C``, largest at ``q = atan2(B, A)``,
+    ``A = sum w_i (u_i . v_i - (n . u_i)(n . v_i))``, ``B = sum w_i v_i . (n x u_i)``.
+
+    Parameters
+    ----------
+    axis : ndarray, shape (3,) or (T, 3)
+        Unit axis ``n``.
+    u, v : ndarray, shape (T, k, 3)
+        Vectors to turn, and where they should go.
+    weights : sequence of float, length k
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        Radians in (-pi, pi].
+    """
+    n = np.broadcast_to(np.asarray(axis, dtype=float), (u.shape[0], 3))[:, None, :]
+    w = np.asarray(weights, dtype=float)
+    a = np.sum(u * v, axis=-1) - np.sum(n * u, axis=-1) * np.sum(n * v, axis=-1)
+    b = np.sum(v * np.cross(n, u), axis=-1)
+    return np.arctan2(b @ w, a @ w)
+
+
+def shortest_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit direction ``a`` onto ``b`` (identity when either is zero).
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (3,)
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+    """
+    from scipy.spatial.transform import Rotation
+
+    if not (np.linalg.norm(a) > 0 and np.linalg.norm(b) > 0):
+        return np.eye(3)
+    rot, _ = Rotation.align_vectors(b[None, :], a[None, :])
+    return rot.as_matrix()
+
+
+def split_three(rotation: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The two solutions ``q`` of ``R(b_1, q_1) R(b_2, q_2) R(b_3, q_3) = rotation``.
+
+    Davenport angles (scipy ``Rotation.as_davenport``, intrinsic), for axes with ``b_2``
+    square to ``b_1`` and ``b_3``: the first has ``q_2`` within +-90 deg of the middle, the
+    second is ``(q_1 + pi, pi - q_2, q_3 + pi)`` about the same axes (the other way round for
+    a left-handed set, as scipy gives it), both the same rotation.
+
+    Parameters
+    ----------
+    rotation : ndarray, shape (T, 3, 3)
+    axes : ndarray, shape (3, 3)
+        Rows ``b_1, b_2, b_3`` (unit).
+
+    Returns
+    -------
+    first, second : ndarray, shape (T, 3)
+        Radians.
+    """
+    import warnings
+
+    from scipy.spatial.transform import Rotation
+
+    rot = Rotation.from_matrix(rotation)
+    with warnings.catch_warnings():  # gimbal lock: reported by the caller from the middle angle
+        warnings.simplefilter("ignore", UserWarning)
+        first = np.atleast_2d(rot.as_davenport(axes, "intrinsic"))
+    second = first + np.array([np.pi, 0.0, np.pi])
+    second[:, 1] = np.pi - first[:, 1]
+    if not np.allclose(Rotation.from_davenport(axes, "intrinsic", second[:1]).as_matrix(),
+                       rotation[:1], atol=1e-6):
+        second[:, 1] = -np.pi - first[:, 1]
+    return first, second
+
+
+def wrap_to_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Angles moved by whole turns into the turn centred on the middle of their limits.
+
+    Parameters
+    ----------
+    q : ndarray, shape (T, n)
+    lower, upper : ndarray, shape (n,)
+        Radians; infinite limits centre the turn on 0.
+
+    Returns
+    -------
+    ndarray, shape (T, n)
+    """
+    centre = np.where(np.isfinite(lower) & np.isfinite(upper), (lower + upper) / 2.0, 0.0)
+    return centre + (q - centre + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def limit_excess(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """How far (rad) each frame's angles are past their limits, summed over the joints.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+    """
+    q = wrap_to_limits(q, lower, upper)
+    return np.sum(np.maximum(lower - q, 0.0) + np.maximum(q - upper, 0.0), axis=1)
+
+
+def pick_in_limits(first: np.ndarray, second: np.ndarray, lower, upper) -> np.ndarray:
+    """Per frame, ``second`` where it is less past the limits than ``first``, else ``first``.
+
+    Returns
+    -------
+    ndarray, shape (T, n)
+    """
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    better = limit_excess(second, lower, upper) < limit_excess(first, lower, upper) - 1e-9
+    return np.where(better[:, None], second, first)
+
+
+def group_rotation(group: Group, q: np.ndarray) -> np.ndarray:
+    """The group's rotation ``F R(b_1, q_1) ... R(b_n, q_n)`` (forward kinematics), shape (T, 3, 3)."""
+    out = np.broadcast_to(group.fixed, (q.shape[0], 3, 3)).copy()
+    for k in range(group.axes.shape[0]):
+        out = out @ axis_rotation(group.axes[k], q[:, k])
+    return out
+
+
+def _frame_vectors(rel: np.ndarray, limb: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
+    """``u`` (the link's limb and axes) and ``v`` (where ``rel`` takes them) for one-axis Wahba.
+
+    The limb weighs :data:`LIMB_WEIGHT` when it is more square to the axis than along it (a
+    hinge: its direction first), else nothing (a twist: the frame decides; a limb nearly along
+    the axis, such as a trunk leaning on a waist that turns about z, is not chased round).
+    """
+    basis = np.vstack([limb, np.eye(3)])
+    u = np.broadcast_to(basis, (rel.shape[0], 4, 3))
+    v = np.einsum("tij,kj->tki", rel, basis)
+    square = np.linalg.norm(np.cross(limb, axis)) > np.sqrt(0.5)
+    return u, v, [LIMB_WEIGHT if square else 0.0, 1.0, 1.0, 1.0]
+
+
+def solve_one(group: Group, rel: np.ndarray) -> np.ndarray:
+    """A one-joint group's angle for a wanted group rotation ``rel`` (T, 3, 3): ``R(b, q) ~ F^T rel``.
+
+    Returns
+    -------
+    ndarray, shape (T, 1)
+    """
+    local = np.einsum("ji,tjk->tik", group.fixed, rel)
+    u, v, w = _frame_vectors(local, group.limb, group.axes[0])
+    return best_angle_about_axis(group.axes[0], u, v, w)[:, None]
+
+
+def hinge_reaching_twist(target: np.ndarray, limb: np.ndarray, hinge: np.ndarray,
+                         next_direction: np.ndarray, sign: float) -> np.ndarray:
+    """The target turned about its limb so that a hinge on it can reach the next limb's direction.
+
+    The link keeps its limb direction ``d = T a`` exactly and turns about ``d``. The turn
+    ``psi_h`` that puts its hinge axis ``T k`` on ``sign * d x d_next``
+    (:func:`best_angle_about_axis`) lets a hinge square to both limbs bend one onto the other.
+    ``psi_h`` is the difference between the hinge plane's twist and the segment's own; the
+    plane's twist is known to ``sigma / s`` (``s = |d x d_next|``, the sine of the bend;
+    ``sigma`` = :data:`SENSOR_NOISE`), the segment's to ``sigma``. The turn is
+    ``psi = psi_h w / (1 + w)``, ``w = (z / TWIST_SIGNIFICANCE)^8 (s / sin STRAIGHT_BEND)^16``,
+    ``z = |psi_h| / sqrt((sigma / s)^2 + sigma^2)``: the segment's twist while the two agree
+    within the noise or the limbs are nearly in line (their plane is then noise), the hinge's
+    plane when they clearly differ on a bent limb (a carrying angle, a twist the segment's frame
+    does not follow). The next limb's direction is off by ``2 s |sin((psi_h - psi) / 2)|``:
+    nothing (below 0.1 deg) for a clear difference on a limb bent 12 deg or more, within the
+    noise or the bend otherwise.
+
+    Parameters
+    ----------
+    target : ndarray, shape (T, 3, 3)
+        The link's target orientation ``T``.
+    limb, hinge : ndarray, shape (3,)
+        The link's limb direction ``a`` and the hinge axis ``k``, in the link's frame.
+    next_direction : ndarray, shape (T, 3)
+        The next segment's limb direction.
+    sign : float
+        +1 or -1: which way the hinge bends.
+
+    Returns
+    -------
+    ndarray, shape (T, 3, 3)
+    """
+    d = target @ limb
+    normal = sign * np.cross(d, next_direction)
+    s = np.linalg.norm(normal, axis=1)
+    psi = best_angle_about_axis(d, (target @ hinge)[:, None, :], normal[:, None, :], [1.0])
+    spread = SENSOR_NOISE * np.sqrt(1.0 + 1.0 / np.maximum(s, 1e-12) ** 2)
+    w = (np.abs(psi) / spread / TWIST_SIGNIFICANCE) ** 8 * (s / np.sin(STRAIGHT_BEND)) ** 16
+    return axis_rotation(d, psi * w / (1.0 + w)) @ target
+
+
+@dataclass(frozen=True)
+class Retargeted:
+    """A robot's joint angles from a person's segments, and what the robot could not follow.
+
+    Attributes
+    ----------
+    angles : ndarray, shape (T, n)
+        Radians, columns ``joint_names``, as the person moved (not clamped), unwrapped over time.
+    joint_names : tuple of str
+    dropped : dict of str to ndarray (T,)
+        Segment -> the angle (rad) between its last driven link's orientation and that link's
+        target, each frame: what the robot could not follow.
+    gimbal_frames : dict of str to int
+        Segment -> frames where its three-joint group is near gimbal lock (middle angle +-90 deg).
+    links : dict of str to ndarray (T, 3, 3)
+        Each driven link's orientation in the root frame, as the robot reaches it.
+    """
+
+    angles: np.ndarray
+    joint_names: tuple[str, ...]
+    dropped: dict = field(default_factory=dict)
+    gimbal_frames: dict = field(default_factory=dict)
+    links: dict = field(default_factory=dict)
+
+
+def link_targets(orientations: dict, chains: RobotChains, neutral_axes: dict) -> dict[str, np.ndarray]:
+    """Each driven link's target ``T_L = S_s M_s Z_L`` from the segments' orientations.
+
+    Parameters
+    ----------
+    orientations : dict of str to ndarray (T, 3, 3)
+        Segment -> calibrated orientation ``S_s`` (heading frame).
+    chains : RobotChains
+    neutral_axes : dict of str to ndarray (3,)
+        Segment -> its limb direction at the person's neutral pose (heading frame).
+
+    Returns
+    -------
+    dict of str to ndarray (T, 3, 3)
+    """
+    out = {}
+    for g in chains.groups:
+        m = shortest_rotation(chains.limbs[g.segment], np.asarray(neutral_axes.get(g.segment, np.zeros(3))))
+        out[g.link] = orientations[g.segment] @ m @ g.zero
+    return out
+
+
+def _next_hinge(chains: RobotChains, group: Group) -> Group | None:
+    """The one-joint group of another segment right below ``group`` whose axis is not along its limb."""
+    for g in chains.groups:
+        if (g.parent == group.link and g.segment != group.segment and len(g.joints) == 1
+                and np.linalg.norm(np.cross(g.axes[0], g.limb)) > np.sqrt(0.5)):
+            return g
+    return None
+
+
+def _solve_three(chains, group, parent, target, targets) -> tuple[np.ndarray, np.ndarray]:
+    """A three-joint group's angles (T, 3) and the link's target after the hinge twist."""
+    lower = np.array([j.lower for j in group.joints])
+    upper = np.array([j.upper for j in group.joints])
+    hinge = _next_hinge(chains, group)
+    candidates = []
+    for sign in ((1.0, -1.0) if hinge is not None else (0.0,)):
+        wanted = target
+        if hinge is not None:
+            after = hinge.fixed @ hinge.axes[0]  # the hinge axis in the link's frame
+            wanted = hinge_reaching_twist(target, group.limb, after, targets[hinge.link] @ hinge.limb, sign)
+        rel = np.einsum("ji,tjk->tik", group.fixed, np.einsum("tji,tjk->tik", parent, wanted))
+        q = pick_in_limits(*split_three(rel, group.axes), lower, upper)
+        if hinge is not None:
+            reached = parent @ group_rotation(group, q)
+            hq = solve_one(hinge, np.einsum("tji,tjk->tik", reached, targets[hinge.link]))
+            excess = limit_excess(np.hstack([q, hq]), np.append(lower, hinge.joints[0].lower),
+                                  np.append(upper, hinge.joints[0].upper))
+        else:
+            excess = np.zeros(q.shape[0])
+        candidates.append((q, excess, wanted))
+    q, excess, wanted = candidates[0]
+    if len(candidates) == 2:
+        better = candidates[1][1] < excess - 1e-9
+        q = np.where(better[:, None], candidates[1][0], q)
+        wanted = np.where(better[:, None, None], candidates[1][2], wanted)
+    return q, wanted
+
+
+def retarget(orientations: dict, chains: RobotChains, neutral_axes: dict) -> Retargeted:
+    """Robot joint angles that put the robot's links on the person's segments.
+
+    Parameters
+    ----------
+    orientations : dict of str to ndarray (T, 3, 3)
+        Segment -> calibrated orientation (heading frame, identity at the neutral pose).
+    chains : RobotChains
+    neutral_axes : dict of str to ndarray (3,)
+        See :func:`link_targets`.
+
+    Returns
+    -------
+    Retargeted
+    """
+    targets = link_targets(orientations, chains, neutral_axes)
+    n = next(iter(targets.values())).shape[0]
+    reached = {chains.root: np.broadcast_to(np.eye(3), (n, 3, 3))}
+    columns, dropped, gimbal = {}, {}, {}
+    for group in chains.groups:
+        parent = reached[group.parent]
+        target = targets[group.link]
+        if len(group.joints) == 3:
+            q, _ = _solve_three(chains, group, parent, target, targets)
+            locked = int(np.sum(np.abs(np.abs(wrap_to_limits(q[:, 1:2], np.zeros(1), np.zeros(1))[:, 0])
+                                       - np.pi / 2) < GIMBAL_MARGIN))
+            if locked:
+                gimbal[group.segment] = locked
+        elif len(group.joints) == 1:
+            q = solve_one(group, np.einsum("tji,tjk->tik", parent, target))
+        elif not group.joints:
+            q = np.zeros((n, 0))
+        else:
+            from gesturecli.errors import InputError
+
+            raise InputError(f"robot {chains.robot}: {len(group.joints)} joints ({', '.join(group.names)}) "
+                             f"move link {group.link!r}; retargeting solves groups of one or three joints")
+        reached[group.link] = parent @ group_rotation(group, q)
+        dropped[group.segment] = angle_between_rotations(reached[group.link], target)  # the last link wins
+        if group.parent == chains.root:  # the trunk: what it could not follow, the limbs hanging on it follow
+            _rebase(chains, group.link, reached[group.link] @ np.transpose(target, (0, 2, 1)), targets)
+        for k, name in enumerate(group.names):
+            columns[name] = q[:, k]
+    names = chains.joint_names
+    lower = np.array([chains.limits()[j][0] for j in names])
+    upper = np.array([chains.limits()[j][1] for j in names])
+    angles = wrap_to_limits(np.column_stack([columns[j] for j in names]), lower, upper)
+    angles = np.unwrap(angles, axis=0) if n > 1 else angles
+    links = {k: v for k, v in reached.items() if k != chains.root}
+    return Retargeted(angles=angles, joint_names=names, dropped=dropped, gimbal_frames=gimbal, links=links)
+
+
+def _rebase(chains: RobotChains, link: str, turn: np.ndarray, targets: dict) -> None:
+    """Turn the targets of the links below ``link`` by ``turn`` (T, 3, 3): the limbs keep their
+    posture relative to the trunk the robot reached, not to the one the person had."""
+    parent = {g.link: g.parent for g in chains.groups}
+    for g in chains.groups:
+        up = g.parent
+        while up in parent and up != link:
+            up = parent[up]
+        if up == link:
+            targets[g.link] = turn @ targets[g.link]
+
+
+def angle_between_rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The angle of ``a^T b``: ``arccos((trace - 1) / 2)``, clipped, shape (T,)."""
+    trace = np.einsum("tji,tji->t", a, b)
+    return np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))
+
+
+def dropped_rotation(result: Retargeted) -> dict[str, float]:
+    """RMS (rad) over frames of what the robot could not follow of each segment."""
+    return {link: float(np.sqrt(np.mean(np.square(err)))) for link, err in result.dropped.items()}
+
+
+def frames_past_limits(angles: np.ndarray, names, limits: dict) -> dict[str, dict[str, int]]:
+    """Per joint, the frames below its lower and above its upper limit (joints with some only).
+
+    Parameters
+    ----------
+    angles : ndarray, shape (T, n)
+    names : sequence of str, length n
+    limits : dict of str to (float, float)
+
+    Returns
+    -------
+    dict of str to dict {"below": int, "above": int}
+    """
+    out = {}
+    for k, name in enumerate(names):
+        lo, hi = limits.get(name, (-np.inf, np.inf))
+        q = wrap_to_limits(angles[:, k:k + 1], np.array([lo]), np.array([hi]))[:, 0]
+        below, above = int(np.sum(q < lo - 1e-9)), int(np.sum(q > hi + 1e-9))
+        if below or above:
+            out[name] = {"below": below, "above": above}
+    return out

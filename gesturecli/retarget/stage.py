@@ -1,0 +1,138 @@
+"""The retargeting stage of ingest: calibrated segment streams on a clock -> a robot's joint angles.
+
+:func:`robot_chains` reads the robot's kinematic tree from its URDF
+(:func:`gesturecli.robot.chain.read_tree`) and the skeleton's ``[retarget]`` entry for that
+robot; :func:`retarget_on_clock` interpolates, calibrates and retargets the streams a window of
+frames at a time (:func:`.solve.retarget`); :func:`report` says what the robot dropped and which
+frames went past its limits, for the demonstration's metadata and ingest's summary.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gesturecli.errors import InputError
+from gesturecli.retarget import solve
+from gesturecli.retarget.chains import RobotChains, build_chains
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A robot to retarget to: its chains and where its URDF is."""
+
+    urdf: str
+    chains: RobotChains
+
+    @property
+    def name(self) -> str:
+        return self.chains.robot
+
+
+def robot_chains(skeleton, urdf: str | Path | None = None) -> Robot | None:
+    """The robot's chains for a skeleton; None when the skeleton has no ``[retarget]`` table.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    urdf : str or Path, optional
+        The robot's URDF (``ingest --robot``); default the shipped HOAP-3-like robot.
+
+    Raises
+    ------
+    InputError
+        An unreadable URDF, or a skeleton without a ``[retarget.robots.<name>]`` table for it.
+    """
+    from gesturecli.robot.chain import read_tree
+    from gesturecli.robot.urdf import urdf_file
+
+    spec = skeleton.retarget
+    if spec is None:
+        if urdf is not None:
+            raise InputError(f"--robot {urdf}: skeleton {skeleton.name} has no [retarget] table "
+                             "(docs/skeleton.md#retarget)")
+        return None
+    with urdf_file(urdf) as path:
+        tree = read_tree(path)
+    name = tree.name
+    urdf = "the shipped robot" if urdf is None else str(urdf)
+    drive = spec.robots.get(name)
+    if drive is None:
+        raise InputError(f"robot {name!r} ({urdf}): skeleton {skeleton.name} has no [retarget.robots.{name}] "
+                         f"table saying which links its segments drive (it has: "
+                         f"{', '.join(spec.robots) or 'none'}; docs/skeleton.md#retarget)")
+    return Robot(urdf=str(urdf), chains=build_chains(tree, name, drive.root, drive.links, drive.ends))
+
+
+def retarget_on_clock(streams: dict, grid: np.ndarray, offsets: dict, robot: Robot, neutral: dict, *,
+                      heading=None, chunk: int = 4096) -> solve.Retargeted:
+    """Robot joint angles of sensor streams on a clock, a window of frames at a time.
+
+    Each window: :func:`~gesturecli.ingest.joint_angles.slerp_at` each stream,
+    :func:`~gesturecli.ingest.joint_angles.calibrate` with ``offsets``, into the heading frame
+    (``H^T R``), then :func:`.solve.retarget`; the windows are unwrapped as one series.
+
+    Parameters
+    ----------
+    streams : dict of str to OrientationStream
+        Segment -> its cleaned stream (the segments the robot's chains use).
+    grid : ndarray, shape (T,)
+    offsets : dict of str to Rotation
+    robot : Robot
+    neutral : dict of str to tuple
+        The skeleton's ``[retarget.neutral]`` directions.
+    heading : Rotation, optional
+    chunk : int
+
+    Returns
+    -------
+    Retargeted
+        Angles for the whole clock; ``dropped`` per frame; ``links`` empty (not kept).
+    """
+    from gesturecli.ingest import joint_angles as kin
+
+    used = sorted({g.segment for g in robot.chains.groups})
+    missing = [s for s in used if s not in streams]
+    if missing:
+        raise InputError(f"robot {robot.name}: no stream for segment(s) {', '.join(missing)} its links follow")
+    axes = {k: np.asarray(v, dtype=float) for k, v in neutral.items()}
+    names = robot.chains.joint_names
+    out = np.empty((grid.shape[0], len(names)))
+    dropped = {s: np.empty(grid.shape[0]) for s in used}
+    gimbal: dict[str, int] = {}
+    h_inv = heading.inv().as_matrix() if heading is not None else np.eye(3)
+    for a in range(0, grid.shape[0], chunk):
+        b = min(a + chunk, grid.shape[0])
+        window = kin.calibrate({s: kin.slerp_at(streams[s], grid[a:b]) for s in used}, offsets)
+        part = solve.retarget({s: h_inv @ r.as_matrix() for s, r in window.items()}, robot.chains, axes)
+        for s in used:
+            dropped[s][a:b] = part.dropped[s]
+        for seg, count in part.gimbal_frames.items():
+            gimbal[seg] = gimbal.get(seg, 0) + count
+        out[a:b] = part.angles if a == 0 else np.unwrap(np.vstack([out[a - 1:a], part.angles]), axis=0)[1:]
+    return solve.Retargeted(angles=out, joint_names=names, dropped=dropped, gimbal_frames=gimbal)
+
+
+def report(result: solve.Retargeted, robot: Robot) -> tuple[dict, str]:
+    """Metadata entries and a summary sentence: what was dropped (RMS), frames past the limits.
+
+    Returns
+    -------
+    meta : dict
+        ``retarget_robot``, ``retarget_dropped_rms_deg`` (segment -> degrees, JSON) and
+        ``limit_frames`` (joint -> {"below", "above"} frames, JSON).
+    summary : str
+    """
+    rms = {s: round(float(np.degrees(v)), 3) for s, v in solve.dropped_rotation(result).items()}
+    limits = solve.frames_past_limits(result.angles, result.joint_names, robot.chains.limits())
+    meta = {"retarget_robot": f"{robot.name} ({robot.urdf})",
+            "retarget_dropped_rms_deg": json.dumps(rms, sort_keys=True),
+            "limit_frames": json.dumps(limits, sort_keys=True)}
+    shown = [f"{s} {v:.1f}" for s, v in sorted(rms.items(), key=lambda kv: -kv[1]) if v >= 0.05]
+    past = [f"{j} {c['below'] + c['above']}" for j, c in limits.items()]
+    summary = (f"retargeted to {robot.name}; dropped (deg RMS): {', '.join(shown) or 'nothing'}; "
+               f"frames past a limit (kept as the person moved): {', '.join(past) or 'none'}")
+    return meta, summary
