@@ -985,7 +985,8 @@ def ingest_command(
         f"({result.reader}, {result.native_samples} frames at {result.native_rate:.4g} Hz); "
         f"calibration: {result.calibration}; heading: {result.heading}"
         + (f"; gaps bridged: {len(result.gaps)} (longest {max(g.duration for g in result.gaps):.3g} s)"
-           if result.gaps else ""),
+           if result.gaps else "")
+        + (f"; {result.retarget}" if result.retarget else ""),
         quiet,
     )
 

@@ -698,62 +698,52 @@ def test_bvh_z_up_file_gives_the_same_angles(realdata, tmp_path):
     _close_angles(b.angles, a.angles[:frames], 1e-7)
 
 
-A_POSE = """HIERARCHY
-ROOT Hips
-{
-  OFFSET 0 0 0
-  CHANNELS 3 Zrotation Xrotation Yrotation
-  JOINT LeftUpLeg
-  {
-    OFFSET 9 -1 0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    End Site
-    {
-      OFFSET 0 -40 0
-    }
-  }
-  JOINT Spine
-  {
-    OFFSET 0 5 0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    JOINT LeftCollar
-    {
-      OFFSET 1 20 0
-      CHANNELS 3 Zrotation Xrotation Yrotation
-      JOINT LeftUpArm
-      {
-        OFFSET 12 0 0
-        CHANNELS 3 Zrotation Xrotation Yrotation
-        End Site
-        {
-          OFFSET 20 -20 0
-        }
-      }
-    }
-  }
-}
-MOTION
-Frames: 1
-Frame Time: 0.01
-0 0 0 0 0 0 0 0 0 0 0 0 0 0 0
-"""
+def _a_pose() -> str:
+    """An A-pose hierarchy (arms 45 deg down) whose joints have names no exporter uses."""
+    def arm(s, n):
+        return (f"c{n}", f"{s}1 20 0", [(f"u{n}", f"{s}12 0 0", [(f"f{n}", f"{s}20 -20 0", [], f"{s}15 -15 0")], None)],
+                None)
+
+    def leg(s, n):
+        return (f"t{n}", f"{s}9 -1 0", [(f"s{n}", "0 -40 0", [(f"k{n}", "0 -40 0", [], "0 -4 10")], None)], None)
+
+    root = ("h", "0 0 0", [("p", "0 5 0", [("n", "0 20 0", [], "0 8 1"), arm("", "a"), arm("-", "b")], None),
+                           leg("", "a"), leg("-", "b")], None)
+    lines, count = ["HIERARCHY"], [0]
+
+    def write(node, kind):
+        name, offset, children, tip = node
+        count[0] += 1
+        lines.extend([f"{kind} {name}", "{", f"OFFSET {offset}", "CHANNELS 3 Zrotation Xrotation Yrotation"])
+        for child in children:
+            write(child, "JOINT")
+        if tip:
+            lines.extend(["End Site", "{", f"OFFSET {tip}", "}"])
+        lines.append("}")
+
+    write(root, "ROOT")
+    return "\n".join(lines + ["MOTION", "Frames: 1", "Frame Time: 0.01", " ".join(["0"] * 3 * count[0])]) + "\n"
 
 
-def test_bvh_neutral_pose_lowers_arms_only(tmp_path):
-    """A-pose arm (45 deg down): lowered; the hips (whose farthest child is a leg), the clavicle: not."""
+def test_bvh_neutral_pose_hangs_the_arms_found_from_the_hierarchy(tmp_path):
+    """A-pose arm (45 deg down), joints named by no convention: found by the hierarchy and the
+    bone lengths, lowered; the root, the spine, the clavicle: not."""
     from gesturecli.ingest import bvh
 
     path = tmp_path / "a.bvh"
-    path.write_text(A_POSE)
+    path.write_text(_a_pose())
     motion = bvh.parse_bvh(path)
+    parts = {k: motion.joints[v].name for k, v in bvh.body_parts(motion).items()}
+    assert parts["left_upper_arm"] == "ua" and parts["right_forearm"] == "fb" and parts["left_clavicle"] == "ca"
+    assert parts["chest"] == "p" and parts["head"] == "n" and parts["left_thigh"] == "ta"
     axes = bvh.body_axes(motion)
     np.testing.assert_array_equal(axes, [[0, 0, 1], [1, 0, 0], [0, 1, 0]])
     neutral = dict(zip([j.name for j in motion.joints], bvh.neutral_pose(motion, axes)))
-    for name in ("Hips", "LeftUpLeg", "Spine", "LeftCollar"):
+    for name in ("h", "p", "ca"):
         assert neutral[name].magnitude() == 0.0, name
     arm = np.array([20.0, -20.0, 0.0]) @ axes.T / np.hypot(20, 20)   # the upper arm's bone, gesturecli axes
-    np.testing.assert_allclose(neutral["LeftUpArm"].apply(arm), [0, 0, -1], atol=1e-12)
-    assert neutral["LeftUpArm"].magnitude() == pytest.approx(np.pi / 4)
+    np.testing.assert_allclose(neutral["ua"].apply(arm), [0, 0, -1], atol=1e-12)
+    assert neutral["ua"].magnitude() == pytest.approx(np.pi / 4)
 
 
 def test_options_that_do_not_apply_are_warned_about(tmp_path):

@@ -18,10 +18,14 @@ joints; usually BVH's y up, x left, z forward), so that for a joint whose
 parent is the skeleton's proximal segment ``R12 = R01^T R02`` is exactly the
 BVH's local rotation, in gesturecli's axes.
 
-Calibration needs no still frames: the neutral pose (:func:`neutral_pose`)
-is the rest pose (all channels zero, usually a T-pose or an A-pose) with the
-arms lowered along the body, and is given to the pipeline in ``info["neutral"]``.
-Positions are not used.
+Which joint is which body part comes from the hierarchy and the bone lengths
+(:func:`body_parts`), not from the names, so any exporter's naming works (MVN's
+``RightShoulder`` is the upper arm, CMU's the clavicle); each stream carries its
+part as the alias ``bvh:<part>``. Calibration needs no still frames: the neutral
+pose (:func:`neutral_pose`) is the rest pose (all channels zero: a T-pose, an
+A-pose, bones along a local axis) with the arms and legs turned to hang, given to
+the pipeline in ``info["neutral"]``. Positions are used by the retargeting check
+only (:meth:`BvhMotion.world_positions`).
 """
 
 from __future__ import annotations
@@ -42,12 +46,6 @@ from gesturecli.ingest.textio import RowBlocks
 
 _ROTATIONS = {"xrotation": "X", "yrotation": "Y", "zrotation": "Z"}
 _POSITIONS = ("xposition", "yposition", "zposition")
-#: Name words of the clavicles, whose bones point sideways in the neutral pose too.
-CLAVICLE_WORDS = ("shoulder", "collar", "clavicle")
-#: Name words that put a joint (and its descendants) in an arm chain.
-ARM_WORDS = ("arm", "forearm", "uparm", "lowarm", "upperarm", "hand", "elbow", "wrist") + CLAVICLE_WORDS
-#: An arm bone further than this from straight down (rad) is lowered for the neutral pose.
-LOWER_ABOVE = math.radians(20.0)
 
 
 @dataclass(frozen=True)
@@ -371,31 +369,150 @@ def _motion_header(path: Path, lines: list[str], k: int) -> tuple[int, float, in
 # ----------------------------------------------------------------------------- axes and neutral pose
 
 
-def body_axes(motion: BvhMotion) -> np.ndarray:
+#: A BVH stream's alias naming the body part its joint is (``bvh:left_upper_arm``), for the
+#: skeleton's ``[sensors]`` table.
+PART_PREFIX = "bvh:"
+#: Body parts found in a BVH hierarchy (:func:`body_parts`), each side's with its prefix.
+SIDE_PARTS = ("clavicle", "upper_arm", "forearm", "hand", "thigh", "shank", "foot")
+#: Parts whose bone hangs down at the neutral pose (the rest is turned so: :func:`neutral_pose`).
+HANGING_PARTS = ("upper_arm", "forearm", "hand", "thigh", "shank")
+
+
+def _children(motion: BvhMotion) -> list[list[int]]:
+    kids: list[list[int]] = [[] for _ in motion.joints]
+    for k, j in enumerate(motion.joints):
+        if j.parent >= 0:
+            kids[j.parent].append(k)
+    return kids
+
+
+def _reach(motion: BvhMotion, kids: list[list[int]]) -> np.ndarray:
+    """Each joint's longest path of bone lengths down to a tip (End Sites included)."""
+    reach = np.zeros(len(motion.joints))
+    for k in range(len(motion.joints) - 1, -1, -1):  # children come after their parent
+        end = float(np.linalg.norm(motion.joints[k].end)) if motion.joints[k].end is not None else 0.0
+        below = [float(np.linalg.norm(motion.joints[c].offset)) + reach[c] for c in kids[k]]
+        reach[k] = max([end, *below])
+    return reach
+
+
+def _chain(motion: BvhMotion, kids, reach, start: int) -> list[int]:
+    """From ``start`` down, always to the child with the longest reach (not the fingers)."""
+    chain = [start]
+    while kids[chain[-1]]:
+        chain.append(max(kids[chain[-1]], key=lambda c: np.linalg.norm(motion.joints[c].offset) + reach[c]))
+    return chain
+
+
+def _limb(motion: BvhMotion, chain: list[int], names: tuple[str, str, str, str]) -> dict[str, int]:
+    """A limb's parts: the two consecutive longest bones, the joint before them and the one after."""
+    bone = [float(np.linalg.norm(motion.joints[chain[i + 1]].offset)) if i + 1 < len(chain) else
+            (float(np.linalg.norm(motion.joints[c].end)) if motion.joints[c].end is not None else 0.0)
+            for i, c in enumerate(chain)]
+    if len(chain) < 2:
+        return {}
+    i = max(range(len(chain) - 1), key=lambda k: bone[k] + bone[k + 1])
+    parts = {names[1]: chain[i], names[2]: chain[i + 1]}
+    if i > 0 and names[0]:
+        parts[names[0]] = chain[i - 1]
+    if i + 2 < len(chain):
+        parts[names[3]] = chain[i + 2]
+    return parts
+
+
+def body_parts(motion: BvhMotion) -> dict[str, int]:
+    """Which joint is the chest, neck, head, and each side's clavicle, upper arm, forearm, hand,
+    thigh, shank and foot, from the hierarchy and the bone lengths (not the names).
+
+    The chest is the first joint up the spine (the root's child with the most joints below it)
+    with three or more children: of these the one reaching least is the neck and head, the others the
+    arms; the root's other children are the legs. Along a limb (from joint to the child reaching
+    farthest, past the fingers) the two consecutive longest bones are the upper arm and forearm
+    (thigh and shank), the joint before them the clavicle, the joint after them the hand (foot).
+    Left and right: :func:`body_axes`. A joint's part names the segment its bone is (its rotation
+    turns it): the ``upper_arm`` joint sits at the shoulder.
+
+    Returns
+    -------
+    dict of str to int
+        Part (``chest``, ``neck``, ``head``, ``left_upper_arm``, ...) -> joint index; parts the
+        hierarchy does not have are missing.
+    """
+    parts, limbs = body_parts_raw(motion)
+    left = _axes_of(motion, (parts, limbs))[1]
+    rest = rest_positions(motion)
+    for _kind, limb in limbs:
+        if limb:  # the side of the limb's middle joint (the elbow, the knee)
+            middle = limb.get("forearm", limb.get("shank"))
+            side = "left" if float((rest[middle] - rest[0]) @ left) > 0 else "right"
+            parts.update({f"{side}_{name}": k for name, k in limb.items()})
+    return parts
+
+
+def body_axes(motion: BvhMotion, parts: dict | None = None, limbs: list | None = None) -> np.ndarray:
     """The change of axes from the file's to gesturecli's (x forward, y left, z up).
 
-    Up is the signed file axis closest to the direction from the root to the
-    joints named ``Head``/``Neck``/``Spine*`` (y when there are none); left is
-    the signed axis, square to up, closest to the mean rest position of the
-    ``Left*`` joints minus that of the ``Right*`` joints (x when there are
-    none); forward is left x up.
+    Up is the signed file axis closest to the rest pose's spine (the root to the chest of
+    :func:`body_parts`); forward the signed axis, square to up, closest to the feet's bones (the
+    foot to its tip), else to the head's tip; left is up x forward. A hierarchy without feet or
+    head says left by its ``Left*``/``Right*`` joint names; with none of these, x.
 
     Returns
     -------
     ndarray, shape (3, 3)
         ``C`` with ``v_gesturecli = C @ v_file`` (a rotation).
     """
+    return _axes_of(motion, body_parts_raw(motion) if parts is None or limbs is None else (parts, limbs))
+
+
+def body_parts_raw(motion: BvhMotion) -> tuple[dict, list]:
+    """:func:`body_parts` before the sides are told: the spine's parts and the unsided limbs."""
+    kids = _children(motion)
+    reach = _reach(motion, kids)
+    if not motion.joints or not kids[0]:
+        return {}, []
+    size = np.ones(len(motion.joints), dtype=int)  # joints in each subtree
+    for k in range(len(motion.joints) - 1, 0, -1):
+        size[motion.joints[k].parent] += size[k]
+    spine = max(kids[0], key=lambda c: size[c])  # the head and both arms hang on it
+    chest = spine
+    while len(kids[chest]) == 1:
+        chest = kids[chest][0]
+    parts, arms = {}, []
+    if len(kids[chest]) >= 3:
+        branches = sorted(kids[chest], key=lambda c: np.linalg.norm(motion.joints[c].offset) + reach[c])
+        head = _chain(motion, kids, reach, branches[0])
+        parts = {"chest": chest, "neck": head[0], "head": head[-1]}
+        arms = branches[-2:]
+    legs = sorted([c for c in kids[0] if c != spine], key=lambda c: -reach[c])[:2]
+    limbs = [("arm", _limb(motion, _chain(motion, kids, reach, a), ("clavicle", "upper_arm", "forearm", "hand")))
+             for a in arms]
+    limbs += [("leg", _limb(motion, _chain(motion, kids, reach, g), ("", "thigh", "shank", "foot"))) for g in legs]
+    return parts, limbs
+
+
+def _axes_of(motion: BvhMotion, found: tuple[dict, list]) -> np.ndarray:
+    parts, limbs = found
     rest = rest_positions(motion)
-    words = [tokens(j.name) for j in motion.joints]
-    up_idx = [k for k, w in enumerate(words) if w and w[0] in ("head", "neck", "spine", "spine1", "chest")]
-    up = _signed_axis(rest[up_idx].mean(axis=0) - rest[0] if up_idx else np.array([0.0, 1.0, 0.0]))
-    left_idx = [k for k, w in enumerate(words) if w and w[0] in ("left", "l")]
-    right_idx = [k for k, w in enumerate(words) if w and w[0] in ("right", "r")]
-    side = rest[left_idx].mean(axis=0) - rest[right_idx].mean(axis=0) if left_idx and right_idx else None
-    if side is None or np.linalg.norm(side - side.dot(up) * up) < 1e-9:
-        side = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.5 else np.array([0.0, 0.0, 1.0])
-    left = _signed_axis(side - side.dot(up) * up)
-    forward = np.cross(left, up)
+    bones = bone_directions(motion)
+    up = _signed_axis(rest[parts["chest"]] - rest[0]) if "chest" in parts else np.array([0.0, 1.0, 0.0])
+    feet = [limb["foot"] for kind, limb in limbs if kind == "leg" and "foot" in limb]
+    ahead = sum((bones[f] for f in feet), np.zeros(3))
+    if "head" in parts and np.linalg.norm(ahead - ahead.dot(up) * up) < 1e-6:
+        ahead = bones[parts["head"]]
+    ahead = ahead - ahead.dot(up) * up
+    if np.linalg.norm(ahead) > 1e-6:
+        forward = _signed_axis(ahead)
+        left = np.cross(up, forward)
+    else:  # no feet or head tip pointing forward: the joints' names say left
+        words = [tokens(j.name) for j in motion.joints]
+        lefts = [k for k, w in enumerate(words) if w and w[0] in ("left", "l")]
+        rights = [k for k, w in enumerate(words) if w and w[0] in ("right", "r")]
+        side = rest[lefts].mean(axis=0) - rest[rights].mean(axis=0) if lefts and rights else None
+        if side is None or np.linalg.norm(side - side.dot(up) * up) < 1e-9:
+            side = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.5 else np.array([0.0, 0.0, 1.0])
+        left = _signed_axis(side - side.dot(up) * up)
+        forward = np.cross(left, up)
     return np.vstack([forward, left, up])
 
 
@@ -433,16 +550,13 @@ def bone_directions(motion: BvhMotion) -> np.ndarray:
     return np.divide(best, norm, out=np.zeros_like(best), where=norm > 0)
 
 
-def neutral_pose(motion: BvhMotion, axes: np.ndarray):
-    """Orientation of each joint in the neutral pose (arms hanging), gesturecli axes.
+def neutral_pose(motion: BvhMotion, axes: np.ndarray, parts: dict | None = None):
+    """Orientation of each joint in the neutral pose (arms and legs hanging), gesturecli axes.
 
-    The rest pose with the arm joints turned down: a joint of an arm chain (it
-    or an ancestor is named with one of :data:`ARM_WORDS`), other than a
-    clavicle (:data:`CLAVICLE_WORDS`), whose bone points more than
-    :data:`LOWER_ABOVE` away from straight down and more sideways than
-    forward (the arms of a T-pose or an A-pose) is turned by the shortest
-    rotation that points its bone down; the other joints keep their rest
-    orientation (identity).
+    The rest pose, whatever it is (T-pose, A-pose, bones along a local axis), with each joint
+    of :data:`HANGING_PARTS` (:func:`body_parts`) turned by the shortest rotation that points
+    its bone straight down; the other joints keep their rest orientation (identity). No names:
+    the parts come from the hierarchy and the bone lengths.
 
     Returns
     -------
@@ -450,18 +564,15 @@ def neutral_pose(motion: BvhMotion, axes: np.ndarray):
     """
     from scipy.spatial.transform import Rotation
 
+    parts = body_parts(motion) if parts is None else parts
+    hanging = {k for name, k in parts.items() if name.split("_", 1)[-1] in HANGING_PARTS}
     bones = bone_directions(motion) @ axes.T
     down = np.array([0.0, 0.0, -1.0])
-    words = [set(tokens(j.name)) for j in motion.joints]
-    in_arm: list[bool] = []
-    for j, w in zip(motion.joints, words):
-        in_arm.append(bool(w & set(ARM_WORDS)) or (j.parent >= 0 and in_arm[j.parent]))
     out = []
-    for b, w, arm in zip(bones, words, in_arm):
-        angle = math.acos(max(-1.0, min(1.0, float(b.dot(down))))) if b.any() else 0.0
-        if arm and not w & set(CLAVICLE_WORDS) and angle > LOWER_ABOVE and abs(b[1]) >= abs(b[0]):
-            axis = np.cross(b, down)
-            out.append(Rotation.from_rotvec(axis / np.linalg.norm(axis) * angle))
+    for k, b in enumerate(bones):
+        if k in hanging and b.any():
+            rot, _ = Rotation.align_vectors(down[None, :], b[None, :])
+            out.append(rot)
         else:
             out.append(Rotation.identity())
     return out
@@ -479,7 +590,8 @@ def read_bvh(path: str | Path) -> list[OrientationStream]:
         Named by joint; quaternions ``x y z w`` of the joint's world
         orientation in gesturecli's axes (``C R C^T``, :func:`body_axes`);
         time ``frame * Frame Time``; ``info["neutral"]`` the joint's neutral
-        orientation (:func:`neutral_pose`), ``info["rotation_order"]``.
+        orientation (:func:`neutral_pose`), ``info["rotation_order"]``, ``info["part"]`` the
+        body part it is (:func:`body_parts`; also the alias ``bvh:<part>``).
     """
     from scipy.spatial.transform import Rotation
 
@@ -502,20 +614,46 @@ def read_bvh(path: str | Path) -> list[OrientationStream]:
 
     _, _, _, count = _read_motion(path, start)
     motion = state["motion"]
-    neutral = neutral_pose(motion, body_axes(motion))
+    parts = body_parts(motion)
+    part_of = {k: name for name, k in parts.items() if name != "neck" or parts.get("head") != k}
+    neutral = neutral_pose(motion, body_axes(motion), parts)
     time = np.arange(count) * motion.frame_time
     place = np.arange(1, time.size + 1)
     streams = []
     quats = iter(state["quat"])
-    for j, rest in zip(motion.joints, neutral):
+    for k, (j, rest) in enumerate(zip(motion.joints, neutral)):
         if not j.rotation_order:
             continue
         parent = motion.joints[j.parent].name if j.parent >= 0 else ""
         info = {"reader": "bvh", "rotation_order": j.rotation_order, "neutral": rest.as_quat(),
                 "time_source": f"frame x Frame Time ({motion.frame_time:g} s)",
-                "frame_rate": 1.0 / motion.frame_time, "parent": parent}
+                "frame_rate": 1.0 / motion.frame_time, "parent": parent, "part": part_of.get(k, "")}
+        aliases = (PART_PREFIX + part_of[k],) if k in part_of else ()
         streams.append(OrientationStream(name=j.name, time=time, quat=next(quats).array(), source=str(path),
-                                         place=place, place_label="frame", info=info))
+                                         place=place, place_label="frame", info=info, aliases=aliases))
     if not streams:
         raise InputError(f"{path}: no joint with rotation channels")
+    _warn_first_frame_jump(path, [s for s in streams if s.info["part"]])
     return streams
+
+
+#: Frame 0 moving more than this many times the take's largest step (and 5 deg) is not of the take.
+FIRST_FRAME_JUMP = 5.0
+
+
+def _warn_first_frame_jump(path: Path, streams: list[OrientationStream]) -> None:
+    """Warn when frame 0 is a pose of its own: it jumps from frame 1 far more than any later step.
+
+    MVN Studio writes its rest pose as frame 0 of a BVH export, before the take's frames.
+    """
+    from scipy.spatial.transform import Rotation
+
+    if not streams or streams[0].quat.shape[0] < 4:
+        return
+    steps = np.array([(Rotation.from_quat(s.quat[:-1]).inv() * Rotation.from_quat(s.quat[1:])).magnitude()
+                      for s in streams])
+    first, later = float(np.degrees(steps[:, 0].max())), float(np.degrees(steps[:, 1:].max()))
+    if first > max(5.0, FIRST_FRAME_JUMP * later):
+        warnings.warn(f"{path}: frame 0 jumps {first:.0f} deg from frame 1, where the take's frames move at "
+                      f"most {later:.1f} deg a frame: frame 0 is a pose of its own (MVN Studio writes its rest "
+                      "pose there), not of the take; it is kept (cut it off before learning)", stacklevel=3)

@@ -69,6 +69,9 @@ RATE_TOLERANCE = 0.02
 CALIBRATION_SPREAD = float(np.deg2rad(5.0))
 
 Progress = Callable[[int, int], None]
+#: How a BVH file's neutral pose is found (its hierarchy's rest pose, arms and legs turned to hang):
+#: a pose of the file's own frame, whichever way the person faced.
+REST_CALIBRATION = "rest pose, arms lowered (BVH hierarchy)"
 
 
 @dataclass
@@ -605,7 +608,7 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
     opts = replace(options or IngestOptions(), **kwargs)
     if not inputs:
         raise InputError("no input given")
-    skel = opts.skeleton if isinstance(opts.skeleton, Skeleton) else load_skeleton(opts.skeleton)
+    skel = opts.skeleton if isinstance(opts.skeleton, Skeleton) else load_skeleton(_default_skeleton(inputs, opts))
     sensor_map = None
     if opts.sensor_map is not None:  # OpenSense XML or TOML [sensors]; --map entries win over it
         from gesturecli.ingest import opensense
@@ -645,6 +648,16 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
         raise _naming_inputs(exc, inputs, [path for path, _ in formats]) from None
 
 
+def _default_skeleton(inputs: Sequence[str | Path], opts: IngestOptions):
+    """The skeleton asked for, or ``bvh`` when every input is a BVH file (else the default)."""
+    if opts.skeleton is not None or opts.fmt not in ("auto", "bvh"):
+        return opts.skeleton
+    paths = [Path(p) for p in inputs]
+    if opts.fmt == "bvh" or (paths and all(p.suffix.lower() == ".bvh" for p in paths)):
+        return "bvh"
+    return None
+
+
 def _naming_inputs(exc: GestureError, inputs: Sequence[str | Path], paths: Sequence[Path]) -> GestureError:
     """``exc``, or the same kind of error with the inputs in front when its message names none of them.
 
@@ -676,7 +689,10 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
     n = grid.shape[0]
     neutral, calibration = _neutral_pose(segments, grid, skel, opts)
     heading = find_heading(segments, grid, skel, neutral, skel.heading)
-    offsets = (kin.mounting_offsets(neutral, heading.rotation) if neutral is not None
+    from scipy.spatial.transform import Rotation
+
+    at_heading = heading.rotation if calibration != REST_CALIBRATION else Rotation.identity()
+    offsets = (kin.mounting_offsets(neutral, at_heading) if neutral is not None
                else file_frames(segments, skel))
     axes, functional = _functional_axes(segments, grid, skel, offsets)
     every = _coarsening(segments.values(), n)
@@ -793,7 +809,7 @@ def _neutral_pose(segments: dict, grid: np.ndarray, skel: Skeleton,
             return _pose_frame(segments, mode), f"the file's {mode} frame"
         if mode == "rest":
             pose = {seg: Rotation.from_quat([s.info["neutral"]]) for seg, s in segments.items()}
-            return kin.neutral_orientations(pose, 1), "rest pose, arms lowered (BVH hierarchy)"
+            return kin.neutral_orientations(pose, 1), REST_CALIBRATION
         rate = 1.0 / float(grid[1] - grid[0])
         wanted = DEFAULT_CALIBRATION_FRAMES if opts.calibration_frames is None else opts.calibration_frames
         frames = min(wanted, grid.shape[0])
@@ -867,10 +883,20 @@ def find_heading(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict
 
 
 def _forward(segments: dict, grid: np.ndarray, neutral: dict | None, rule: str, why: str) -> kin.Heading:
+    """The heading by a ``<segment>:<axis>`` rule, from the neutral pose or the first frames.
+
+    Streams that carry their own neutral pose (BVH: the rest pose with the arms turned down, the
+    same whichever way the person faced) take the rule on their first frames, turned by it.
+    """
+    from scipy.spatial.transform import Rotation
+
     pose = neutral
-    if pose is None or rule.partition(":")[0] not in pose:
+    rest = all("neutral" in s.info for s in segments.values())
+    if pose is None or rule.partition(":")[0] not in pose or rest:
         frames = grid[:min(DEFAULT_CALIBRATION_FRAMES, grid.shape[0])]
-        pose = {seg: kin.slerp_at(s, frames).mean() for seg, s in segments.items()}
+        pose = {seg: (kin.slerp_at(s, frames) * (Rotation.from_quat(s.info["neutral"]).inv() if rest
+                                                  else Rotation.identity())).mean()
+                for seg, s in segments.items()}
     return kin.Heading(kin.heading_from_neutral(pose, rule), "forward", f"{rule}, {why}")
 
 

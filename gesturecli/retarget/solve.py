@@ -281,6 +281,18 @@ def hinge_reaching_twist(target: np.ndarray, limb: np.ndarray, hinge: np.ndarray
     return axis_rotation(d, psi * w / (1.0 + w)) @ target
 
 
+def twist_band_bound() -> float:
+    """The most (rad) :func:`hinge_reaching_twist` leaves the next limb's direction off.
+
+    ``2 s sin(psi_h / (2 (1 + w)))`` is at most ``max_x x / (1 + x^8)`` (0.686, at
+    ``x = 7^(-1/8)``) times ``TWIST_SIGNIFICANCE * sigma * sqrt(1 + s^2)``, ``s <= 1``: 4.4 deg.
+    It is reached only by a twist differing from the hinge plane's by about the noise; a clear
+    difference (a carrying angle) is followed to below 0.1 deg.
+    """
+    x = 7.0 ** (-1.0 / 8.0)
+    return float(x / (1.0 + x ** 8) * TWIST_SIGNIFICANCE * SENSOR_NOISE * np.sqrt(2.0))
+
+
 @dataclass(frozen=True)
 class Retargeted:
     """A robot's joint angles from a person's segments, and what the robot could not follow.

@@ -133,6 +133,7 @@ def report(result: solve.Retargeted, robot: Robot) -> tuple[dict, str]:
             "limit_frames": json.dumps(limits, sort_keys=True)}
     shown = [f"{s} {v:.1f}" for s, v in sorted(rms.items(), key=lambda kv: -kv[1]) if v >= 0.05]
     past = [f"{j} {c['below'] + c['above']}" for j, c in limits.items()]
-    summary = (f"retargeted to {robot.name}; dropped (deg RMS): {', '.join(shown) or 'nothing'}; "
-               f"frames past a limit (kept as the person moved): {', '.join(past) or 'none'}")
+    summary = (f"retargeted to {robot.name} (limb directions kept); orientation not followed (deg RMS): "
+               f"{', '.join(shown) or 'none'}; frames past a limit (kept as the person moved): "
+               f"{', '.join(past) or 'none'}")
     return meta, summary

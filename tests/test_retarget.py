@@ -1,0 +1,350 @@
+"""Retargeting: the robot takes the person's limb directions (gesturecli/retarget/).
+
+References are independent of the code under test: the person's figures come from the files'
+own geometry (MVNX segment positions, BVH forward kinematics, the synthetic person's segments),
+the robot's from PyBullet's forward kinematics of the URDF driven by the ingested angles.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import ingest_helpers as H
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from gesturecli.ingest import bvh
+from gesturecli.ingest.pipeline import ingest
+from gesturecli.ingest.skeleton import load_skeleton
+from gesturecli.retarget import check, solve
+from gesturecli.retarget.chains import build_chains, group_axes
+from gesturecli.robot.chain import read_tree
+from gesturecli.robot.hoap3_model import shipped_path
+
+MVN_BVH = {"left": ("LeftShoulder", "LeftElbow", "LeftWrist"), "right": ("RightShoulder", "RightElbow", "RightWrist")}
+CMU = {"left": ("LeftArm", "LeftForeArm", "LeftHand"), "right": ("RightArm", "RightForeArm", "RightHand")}
+
+
+def _quiet_ingest(paths, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return ingest(paths, steps=0, **kw)
+
+
+def _chains():
+    skel = load_skeleton("default")
+    drive = skel.retarget.robots["hoap3_like"]
+    return skel, build_chains(read_tree(shipped_path()), "hoap3_like", drive.root, drive.links, drive.ends)
+
+
+# ----------------------------------------------------------------------------- the maths
+
+
+def test_best_angle_about_axis_is_the_closed_form_of_wahba_on_one_axis():
+    """Against a brute-force search of the angle: the same maximum of sum w v . R(n, q) u."""
+    rng = np.random.default_rng(1)
+    n = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    u, v = rng.normal(size=(5, 3, 3)), rng.normal(size=(5, 3, 3))
+    w = [2.0, 1.0, 0.5]
+    q = solve.best_angle_about_axis(n, u, v, w)
+    grid = np.linspace(-np.pi, np.pi, 20001)
+    for t in range(5):
+        score = [sum(wk * v[t, k] @ Rotation.from_rotvec(n * g).apply(u[t, k]) for k, wk in enumerate(w))
+                 for g in grid[::20]]
+        best = grid[::20][int(np.argmax(score))]
+        assert abs(np.angle(np.exp(1j * (q[t] - best)))) < 2 * np.pi / 1000
+
+
+def test_split_three_gives_both_solutions_of_the_urdf_axes():
+    _, chains = _chains()
+    group = next(g for g in chains.groups if g.link == "l_elbow")
+    rot = Rotation.random(50, random_state=3).as_matrix()
+    first, second = solve.split_three(rot, group.axes)
+    for q in (first, second):
+        np.testing.assert_allclose(solve.group_rotation(group, q), rot, atol=1e-9)
+    assert np.all(np.abs(first[:, 1]) <= np.pi / 2 + 1e-12)
+
+
+def test_group_axes_move_the_origin_rotations_to_the_left():
+    """O1 R(a1) O2 R(a2) = F R(b1) R(b2), checked with scipy on random origins and angles."""
+    from gesturecli.robot.chain import TreeJoint
+
+    rng = np.random.default_rng(4)
+    o = Rotation.random(2, random_state=5).as_matrix()
+    a = rng.normal(size=(2, 3))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    path = [TreeJoint(f"j{k}", "revolute", f"p{k}", f"c{k}", np.zeros(3), o[k], a[k]) for k in range(2)]
+    fixed, axes, movable = group_axes(path)
+    q = rng.uniform(-3, 3, 2)
+    direct = o[0] @ Rotation.from_rotvec(a[0] * q[0]).as_matrix() @ o[1] @ Rotation.from_rotvec(a[1] * q[1]).as_matrix()
+    moved = fixed @ Rotation.from_rotvec(axes[0] * q[0]).as_matrix() @ Rotation.from_rotvec(axes[1] * q[1]).as_matrix()
+    np.testing.assert_allclose(moved, direct, atol=1e-12)
+    assert [j.name for j in movable] == ["j0", "j1"]
+
+
+def test_the_skeletons_own_angles_come_back_exactly():
+    """Segments built from the robot's angles by the skeleton's Cardan tables (the sample data's
+    generator) retarget to the same angles: the shipped robot has exactly those joints."""
+    skel, chains = _chains()
+    lim = chains.limits()
+    rng = np.random.default_rng(0)
+    names = skel.robot_joints
+    q = np.column_stack([rng.uniform(max(lim[n][0], -1.4), min(lim[n][1], 1.4), 300) for n in names])
+    from gesturecli.ingest import joint_angles as kin
+
+    segs = kin.segment_orientations_from_joint_angles(q, skel)
+    res = solve.retarget({k: v.as_matrix() for k, v in segs.items()}, chains,
+                         {k: np.array(v) for k, v in skel.retarget.neutral.items()})
+    got = res.angles[:, [res.joint_names.index(n) for n in names]]
+    assert np.max(np.abs(got - q)) < 1e-9
+    assert max(solve.dropped_rotation(res).values()) < 1e-6
+
+
+# ----------------------------------------------------------------------------- synthetic people
+
+
+def _person(n: int, seed: int, facing: float):
+    """Segment orientations (heading frame turned by ``facing``) of a person in random arm postures.
+
+    40 neutral frames (arms hanging), then postures: the upper arm anywhere in front, to the side or
+    above, the elbow bent 15-130 deg with a carrying angle up to 25 deg and pronation +-90 deg,
+    the trunk leaning up to 10 deg, the head turned.
+    """
+    rng = np.random.default_rng(seed)
+    m = n - 40
+    out = {}
+    torso = Rotation.from_euler("XYZ", np.column_stack([rng.uniform(-0.17, 0.17, m), rng.uniform(-0.17, 0.17, m),
+                                                        rng.uniform(-0.5, 0.5, m)]))
+    out["torso"] = torso
+    out["head"] = torso * Rotation.from_euler("XYZ", rng.uniform(-0.2, 0.2, (m, 3)))
+    for side, s in (("left", 1.0), ("right", -1.0)):
+        up = torso * Rotation.from_euler("XYZ", np.column_stack([s * rng.uniform(-0.3, 1.6, m),
+                                                                 rng.uniform(-1.5, 2.2, m),
+                                                                 s * rng.uniform(-1.2, 1.2, m)]))
+        elbow = Rotation.from_euler("YXZ", np.column_stack([-rng.uniform(0.26, 2.27, m),
+                                                            s * rng.uniform(-0.44, 0.44, m),
+                                                            rng.uniform(-np.pi / 2, np.pi / 2, m)]))
+        out[f"{side}_upper_arm"] = up
+        out[f"{side}_forearm"] = up * elbow
+        out[f"{side}_hand"] = up * elbow * Rotation.from_euler("x", rng.uniform(-0.5, 0.5, (m, 1)))
+    face = Rotation.from_euler("z", facing)
+    return {k: face * Rotation.concatenate([Rotation.identity(40), v]) for k, v in out.items()}
+
+
+def _figures_of(segments, side):
+    """The person's check figures from the segments: limbs along -z, chest along +z."""
+    up, fore = segments[f"{side}_upper_arm"].apply([0, 0, -1]), segments[f"{side}_forearm"].apply([0, 0, -1])
+    elbow = 0.28 * up
+    arm = check.Arm(np.zeros_like(up), elbow, elbow + 0.26 * fore, segments["torso"].apply([0, 0, 1]),
+                    segments["torso"].as_matrix())
+    return check.arm_figures(arm)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_synthetic_people_with_carrying_angles_and_mounted_sensors(tmp_path, seed):
+    """Through ingest (CSV of sensors mounted at random, calibrated on the neutral frames, any
+    facing): every figure within 1 deg on every frame, and the forearm's orientation (its
+    pronation) within 1 deg of the person's in the chest frame."""
+    n = 240
+    rng = np.random.default_rng(seed + 10)
+    segs = _person(n, seed, facing=float(rng.uniform(-np.pi, np.pi)))
+    mounts = {k: Rotation.random(random_state=int(rng.integers(1 << 30))) for k in segs}
+    mounts["torso"] = Rotation.from_euler("x", rng.uniform(-np.pi, np.pi))  # its x axis points forward
+    sensors = {k: segs[k] * mounts[k].inv() for k in segs}
+    path = H.write_orientation_csv(tmp_path / "person.csv", np.arange(n) / 100.0, sensors)
+    demo = _quiet_ingest([path], calibration_frames=40, heading="torso:x").demonstration
+    robot = check.robot_arms(shipped_path(), demo.angles, demo.joint_names)
+    from gesturecli.robot.simulation import Simulation
+
+    with Simulation(shipped_path()) as sim:
+        wrist = {}
+        for side, link in (("left", "l_wrist"), ("right", "r_wrist")):
+            rots = []
+            for t in range(40, n):
+                sim.set_posture(demo.angles[t], demo.joint_names)
+                rots.append(sim.link_rotation("torso").T @ sim.link_rotation(link))
+            wrist[side] = np.array(rots)
+    for side in check.SIDES:
+        errors = check.compare(_figures_of(segs, side), check.arm_figures(robot[side]))
+        for figure, err in errors.items():
+            assert np.max(err[40:]) < 1.0, (side, figure, float(np.max(err[40:])))
+        person = (segs["torso"][40:].inv() * segs[f"{side}_forearm"][40:]).as_matrix()
+        angle = np.degrees(solve.angle_between_rotations(wrist[side], person))
+        assert np.max(angle) < 1.0, (side, float(np.max(angle)))
+
+
+# ----------------------------------------------------------------------------- shared takes
+
+
+@pytest.fixture(scope="module")
+def takes():
+    from conftest import REALDATA as root
+
+    if not root.is_dir():
+        pytest.skip(f"real-data folder {root} is absent")
+    mvnx = root / "mvnx" / "test_mocap.mvnx"
+    mvn_bvh = root / "bvh" / "mvn_test_mocap.bvh"
+    pymo = root / "bvh" / "pymo_AV_8Walk_Meredith_HVHA_Rep1.bvh"
+    return {
+        "mvnx": (_quiet_ingest([mvnx], skeleton="mvn").demonstration, check.mvnx_arms(mvnx)),
+        "mvn_bvh": (_quiet_ingest([mvn_bvh]).demonstration, check.bvh_arms(mvn_bvh, MVN_BVH, ("Chest4", "Neck"))),
+        "pymo": (_quiet_ingest([pymo]).demonstration, check.bvh_arms(pymo, CMU, ("Spine", "Head"))),
+    }
+
+
+@pytest.mark.parametrize("take", ["mvnx", "mvn_bvh", "pymo"])
+def test_shared_takes_every_figure_within_5_deg_at_the_95th_percentile(takes, take):
+    demo, person = takes[take]
+    robot = check.robot_arms(shipped_path(), demo.angles, demo.joint_names)
+    result = check.check_take(person, robot)
+    for side in check.SIDES:
+        expected = 5 if take == "mvnx" else 3  # directions in the chest frame where both are x forward, z up
+        assert len(result[side]) == expected
+        for figure, p95 in result[side].items():
+            assert p95 < 5.0, (take, side, figure, p95)  # measured: below 0.05 deg on all three
+
+
+def test_mvnx_and_its_bvh_export_give_the_same_robot_angles(takes):
+    """Frame k of the BVH is frame k of the MVNX take, after the BVH's frame 0 (MVN's rest pose)."""
+    a, _ = takes["mvnx"]
+    b, _ = takes["mvn_bvh"]
+    assert a.joint_names == b.joint_names and a.angles.shape == b.angles.shape
+    diff = np.degrees(np.abs(np.angle(np.exp(1j * (a.angles[1:] - b.angles[1:])))))
+    assert diff.max() < 2.0  # measured: 0.63 deg (waist, the heading from frames 0-9), else 0.04
+
+
+def test_mvn_bvh_needs_no_skeleton_and_says_frame_0_is_a_rest_pose(realdata):
+    path = realdata / "bvh" / "mvn_test_mocap.bvh"
+    with pytest.warns(UserWarning, match="frame 0 is a pose of its own"):
+        res = ingest([path], steps=0)
+    assert res.demonstration.metadata["skeleton"].startswith("bvh")
+    assert "retargeted to hoap3_like" in res.retarget
+
+
+def test_the_metadata_says_what_was_dropped_and_the_frames_past_the_limits(takes):
+    import json
+
+    demo, _ = takes["mvnx"]
+    meta = demo.metadata
+    dropped = json.loads(meta["retarget_dropped_rms_deg"])
+    assert dropped["left_forearm"] < 0.1 and dropped["right_forearm"] < 0.1  # forearms followed whole
+    assert dropped["left_upper_arm"] > 10  # its twist goes to the humeral rotation the hinge needs
+    limits = json.loads(meta["limit_frames"])
+    assert limits["l_elbow_flexion"]["above"] > 0  # the person bends the left elbow to 117 deg (limit 115)
+    col = demo.joint_names.index("l_elbow_flexion")
+    assert np.degrees(demo.angles[:, col]).max() > 115.5  # kept as the person moved, not clamped
+
+
+# ----------------------------------------------------------------------------- BVH from any exporter
+
+
+NAMINGS = {
+    "mvn": {"chest": ["Chest", "Chest2", "Chest3", "Chest4"], "neck": "Neck", "head": "Head",
+            "arm": ["{S}Collar", "{S}Shoulder", "{S}Elbow", "{S}Wrist"], "leg": ["{S}Hip", "{S}Knee", "{S}Ankle"],
+            "side": ("Left", "Right")},
+    "cmu": {"chest": ["LowerBack", "Spine", "Spine1"], "neck": "Neck", "head": "Head",
+            "arm": ["{S}Shoulder", "{S}Arm", "{S}ForeArm", "{S}Hand"], "leg": ["{S}UpLeg", "{S}Leg", "{S}Foot"],
+            "side": ("Left", "Right")},
+    "mixamo": {"chest": ["mixamorig:Spine", "mixamorig:Spine1", "mixamorig:Spine2"], "neck": "mixamorig:Neck",
+               "head": "mixamorig:Head", "arm": ["mixamorig:{S}Shoulder", "mixamorig:{S}Arm", "mixamorig:{S}ForeArm",
+                                                 "mixamorig:{S}Hand"],
+               "leg": ["mixamorig:{S}UpLeg", "mixamorig:{S}Leg", "mixamorig:{S}Foot"], "side": ("Left", "Right")},
+}
+
+
+def _bvh_text(naming: str, rest: str, frames: np.ndarray) -> tuple[str, list[str]]:
+    """A humanoid BVH (y up, z forward, x left) of a naming and rest pose; its joint names.
+
+    ``frames``: (T, n_joints, 3) ZXY degrees per joint (root position zero).
+    """
+    nm = NAMINGS[naming]
+    joints: list[tuple[str, int, tuple]] = []
+
+    def add(name, parent, offset):
+        joints.append((name, parent, offset))
+        return len(joints) - 1
+
+    root = add("Hips", -1, (0, 0, 0))
+    parent = root
+    for k, name in enumerate(nm["chest"]):
+        parent = add(name, parent, (0, 10 if k else 8, 0))
+    chest = parent
+    neck = add(nm["neck"], chest, (0, 9, 0))
+    add(nm["head"], neck, (0, 8, 1))
+    arm_dir = {"tpose": (1, 0, 0), "apose": (math.cos(0.7), -math.sin(0.7), 0)}[rest]
+    for sign, side in ((1, nm["side"][0]), (-1, nm["side"][1])):
+        names = [a.replace("{S}", side) for a in nm["arm"]]
+        p = add(names[0], chest, (sign * 3, 6, 0))
+        for name, length in zip(names[1:], (12, 27, 24)):
+            p = add(name, p, tuple(sign * length * arm_dir[0] if i == 0 else length * arm_dir[i] for i in range(3)))
+    for sign, side in ((1, nm["side"][0]), (-1, nm["side"][1])):
+        names = [a.replace("{S}", side) for a in nm["leg"]]
+        p = add(names[0], root, (sign * 9, -1, 0))
+        p = add(names[1], p, (0, -40, 0))
+        add(names[2], p, (0, -40, 0))
+    kids = {k: [c for c, (_, par, _) in enumerate(joints) if par == k] for k in range(len(joints))}
+    lines = ["HIERARCHY"]
+
+    def write(k, depth):
+        name, par, off = joints[k]
+        pad = "  " * depth
+        lines.append(f"{pad}{'ROOT' if par < 0 else 'JOINT'} {name}")
+        lines.append(pad + "{")
+        lines.append(f"{pad}  OFFSET {off[0]:.6f} {off[1]:.6f} {off[2]:.6f}")
+        chans = "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" if par < 0 else \
+            "3 Zrotation Xrotation Yrotation"
+        lines.append(f"{pad}  CHANNELS {chans}")
+        for c in kids[k]:
+            write(c, depth + 1)
+        if not kids[k]:
+            tip = (0, 0, 12) if name.endswith(("Ankle", "Foot")) else (0, 6, 0) if name == nm["head"] else \
+                tuple(8 * v for v in np.sign(off) * np.abs(off) / (np.linalg.norm(off) or 1))
+            lines.extend([f"{pad}  End Site", pad + "  {",
+                          f"{pad}    OFFSET {tip[0]:.6f} {tip[1]:.6f} {tip[2]:.6f}", pad + "  }"])
+        lines.append(pad + "}")
+
+    write(root, 0)
+    lines += ["MOTION", f"Frames: {frames.shape[0]}", "Frame Time: 0.01"]
+    for f in frames:
+        lines.append(" ".join(["0 0 0"] + [f"{v:.6f}" for v in f.reshape(-1)]))
+    return "\n".join(lines) + "\n", [j[0] for j in joints]
+
+
+@pytest.mark.parametrize("naming", ["mvn", "cmu", "mixamo"])
+@pytest.mark.parametrize("rest", ["tpose", "apose"])
+def test_bvh_of_any_exporter_body_parts_and_retargeting(tmp_path, naming, rest):
+    rng = np.random.default_rng(7)
+    n_joints = 1 + len(NAMINGS[naming]["chest"]) + 2 + 8 + 6
+    text, names = _bvh_text(naming, rest, np.zeros((1, n_joints, 3)))
+    frames = rng.uniform(-25, 25, (60, n_joints, 3))
+    for side in ("Left", "Right"):  # the arms move a lot, the elbows bend 20-120 deg
+        arm = [a.replace("{S}", side) for a in NAMINGS[naming]["arm"]]
+        frames[:, names.index(arm[1])] = rng.uniform(-80, 80, (60, 3))
+        sign = -1 if side == "Left" else 1  # forward about the file's vertical axis (Y, the third channel)
+        frames[:, names.index(arm[2])] = np.column_stack([rng.uniform(-15, 15, (60, 2)),
+                                                          sign * rng.uniform(20, 120, 60)])
+    text, names = _bvh_text(naming, rest, frames)
+    path = tmp_path / f"{naming}-{rest}.bvh"
+    path.write_text(text)
+    motion = bvh.parse_bvh(path)
+    parts = {k: motion.joints[v].name for k, v in bvh.body_parts(motion).items()}
+    nm = NAMINGS[naming]
+    for side, word in (("left", "Left"), ("right", "Right")):
+        arm = [a.replace("{S}", word) for a in nm["arm"]]
+        leg = [a.replace("{S}", word) for a in nm["leg"]]
+        assert [parts[f"{side}_{p}"] for p in ("clavicle", "upper_arm", "forearm", "hand")] == arm
+        assert [parts[f"{side}_{p}"] for p in ("thigh", "shank", "foot")] == leg
+    assert parts["chest"] == nm["chest"][-1] and parts["head"] == nm["head"]
+    np.testing.assert_array_equal(bvh.body_axes(motion), [[0, 0, 1], [1, 0, 0], [0, 1, 0]])
+    demo = _quiet_ingest([path]).demonstration  # a .bvh input: the bvh skeleton by default
+    person = check.bvh_arms(path, {s: tuple(a.replace("{S}", w) for a in nm["arm"][1:])
+                                   for s, w in (("left", "Left"), ("right", "Right"))},
+                            (nm["chest"][-1], nm["neck"]))
+    robot = check.robot_arms(shipped_path(), demo.angles, demo.joint_names)
+    bound = np.degrees(solve.twist_band_bound())  # a twist within the noise of the hinge's: 4.4 deg
+    for side in check.SIDES:
+        for figure, err in check.compare(check.arm_figures(person[side]), check.arm_figures(robot[side])).items():
+            assert np.percentile(err, 95) < 1.0, (naming, rest, side, figure, float(np.percentile(err, 95)))
+            assert np.max(err) < bound, (naming, rest, side, figure, float(np.max(err)))
