@@ -940,6 +940,10 @@ def ingest_command(
     jobs: Annotated[Optional[int], typer.Option(
         "--jobs", metavar="N", help="Read up to N input files at once, each in its own "
         "process (default: the number of cores); the result is the same as with --jobs 1.")] = None,
+    robot: Annotated[Optional[str], typer.Option(
+        "--robot", metavar="URDF", help="Retarget to this robot's joints (a URDF file or a robot of "
+        "PyBullet's data; the skeleton's [retarget.robots.NAME] says which links follow which "
+        "segments); default the shipped HOAP-3-like robot.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary or progress bar.")] = False,
 ) -> None:
     """Turn sensor orientation logs or robot joint recordings into a demonstration (paper 3.1)."""
@@ -971,7 +975,7 @@ def ingest_command(
         heading=heading, clock=clock, allow_constant=allow_constant,
         trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=bar.update,
         rename=joint_names, topics=topic or None, sensor_map=sensor_map,
-        jobs=jobs or parallel.available_cores(),
+        jobs=jobs or parallel.available_cores(), robot=robot,
     )
     try:
         result = pipeline.ingest(inputs, options)

@@ -698,7 +698,9 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
     every = _coarsening(segments.values(), n)
     if every > 1:  # decimated streams: angles on a clock as coarse as them
         grid, rate, n = grid[::every], rate / every, -(-n // every)
-    angles, retargeted = _joint_angles(segments, grid, skel, offsets, heading, axes, opts)
+    from gesturecli.retarget import stage
+
+    angles, retargeted = stage.joint_angles(segments, grid, skel, offsets, heading.rotation, axes, opts.robot)
     for joint, count in angles.gimbal_frames.items():
         warnings.warn(f"joint {joint}: middle Cardan angle within "
                       f"{np.degrees(kin.GIMBAL_MARGIN):.0f} deg of +-90 deg (gimbal lock) in {count} of "
@@ -728,27 +730,6 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
                      meta, opts, rate, gaps, angles.gimbal_frames, calibration, len(formats),
                      heading=heading.describe())
     return replace(result, retarget=retargeted[1])
-
-
-def _joint_angles(segments: dict, grid: np.ndarray, skel: Skeleton, offsets: dict, heading: kin.Heading,
-                  axes: dict, opts: IngestOptions) -> tuple[kin.JointAngles, tuple[dict, str]]:
-    """The robot's joint angles: retargeted through its chains (:mod:`gesturecli.retarget`) when the
-    skeleton has a ``[retarget]`` table, else the skeleton's Cardan angles; and the retargeting's
-    metadata and summary."""
-    from gesturecli.retarget import stage
-
-    robot = stage.robot_chains(skel, opts.robot)
-    if robot is None:
-        angles = kin.joint_angles_on_clock(segments, grid, skel, offsets, heading=heading.rotation, axes=axes)
-        return angles, ({}, "")
-    res = stage.retarget_on_clock(segments, grid, offsets, robot, skel.retarget.neutral, heading=heading.rotation)
-    order = [n for n in skel.robot_joints if n in res.joint_names]
-    order += [n for n in res.joint_names if n not in order]
-    columns = [res.joint_names.index(n) for n in order]
-    joint_of = {j.distal: j.name for j in skel.joints}  # the gimbal lock named by the anatomical joint
-    angles = kin.JointAngles(angles=res.angles[:, columns], joint_names=tuple(order),
-                             gimbal_frames={joint_of.get(s, s): n for s, n in res.gimbal_frames.items()})
-    return angles, stage.report(res, robot)
 
 
 def file_frames(segments: dict, skel: Skeleton) -> dict:

@@ -137,3 +137,42 @@ def report(result: solve.Retargeted, robot: Robot) -> tuple[dict, str]:
                f"{', '.join(shown) or 'none'}; frames past a limit (kept as the person moved): "
                f"{', '.join(past) or 'none'}")
     return meta, summary
+
+
+def joint_angles(segments: dict, grid: np.ndarray, skeleton, offsets: dict, heading, axes: dict,
+                 urdf=None) -> tuple:
+    """Ingest's joint angles: retargeted to the robot's chain when the skeleton has a
+    ``[retarget]`` table, else the skeleton's Cardan angles; and the retargeting's metadata and summary.
+
+    Parameters
+    ----------
+    segments : dict of str to OrientationStream
+    grid : ndarray, shape (T,)
+    skeleton : Skeleton
+    offsets : dict of str to Rotation
+    heading : Rotation
+    axes : dict
+        Functional joint frames (the Cardan angles only).
+    urdf : str or Path, optional
+        ``--robot``.
+
+    Returns
+    -------
+    angles : JointAngles
+        Columns in the skeleton's robot-joint order first; gimbal lock named by anatomical joint.
+    retargeted : (dict, str)
+        :func:`report`, or ``({}, "")`` for the Cardan angles.
+    """
+    from gesturecli.ingest import joint_angles as kin
+
+    robot = robot_chains(skeleton, urdf)
+    if robot is None:
+        return kin.joint_angles_on_clock(segments, grid, skeleton, offsets, heading=heading, axes=axes), ({}, "")
+    res = retarget_on_clock(segments, grid, offsets, robot, skeleton.retarget.neutral, heading=heading)
+    order = [n for n in skeleton.robot_joints if n in res.joint_names]
+    order += [n for n in res.joint_names if n not in order]
+    columns = [res.joint_names.index(n) for n in order]
+    joint_of = {j.distal: j.name for j in skeleton.joints}  # the gimbal lock named by the anatomical joint
+    angles = kin.JointAngles(angles=res.angles[:, columns], joint_names=tuple(order),
+                             gimbal_frames={joint_of.get(s, s): n for s, n in res.gimbal_frames.items()})
+    return angles, report(res, robot)
