@@ -348,3 +348,60 @@ def test_bvh_of_any_exporter_body_parts_and_retargeting(tmp_path, naming, rest):
         for figure, err in check.compare(check.arm_figures(person[side]), check.arm_figures(robot[side])).items():
             assert np.percentile(err, 95) < 1.0, (naming, rest, side, figure, float(np.percentile(err, 95)))
             assert np.max(err) < bound, (naming, rest, side, figure, float(np.max(err)))
+
+
+# ----------------------------------------------------------------------------- limits
+
+
+def _arm_pose(chains, abduction, flexion, rotation, elbow, n=1):
+    """Segment orientations of a left arm the robot reaches with these angles (degrees)."""
+    group = next(g for g in chains.groups if g.link == "l_elbow")
+    q = np.radians(np.tile([abduction, flexion, rotation], (n, 1)))
+    upper = solve.group_rotation(group, q)
+    fore = upper @ Rotation.from_euler("y", -np.radians(elbow)).as_matrix()
+    eye = np.broadcast_to(np.eye(3), (n, 3, 3))
+    segs = {k: eye for k in ("torso", "head", "right_upper_arm", "right_forearm", "right_hand")}
+    return {**segs, "left_upper_arm": upper, "left_forearm": fore, "left_hand": fore}
+
+
+def test_a_shoulder_raised_forward_past_90_takes_the_solution_inside_the_limits():
+    """Flexion 100 deg: the canonical Davenport split (flexion within +-90) would read flexion 80
+    with abduction and rotation 180 deg, past their limits; the other solution is inside them."""
+    skel, chains = _chains()
+    res = solve.retarget(_arm_pose(chains, 0.0, 100.0, 20.0, 60.0), chains,
+                         {k: np.array(v) for k, v in skel.retarget.neutral.items()})
+    got = dict(zip(res.joint_names, np.degrees(res.angles[0])))
+    assert got["l_shoulder_flexion"] == pytest.approx(100.0, abs=1e-6)
+    assert got["l_shoulder_abduction"] == pytest.approx(0.0, abs=1e-6)
+    assert got["l_shoulder_rotation"] == pytest.approx(20.0, abs=1e-6)
+    assert got["l_elbow_flexion"] == pytest.approx(60.0, abs=1e-6)
+    assert solve.frames_past_limits(res.angles, res.joint_names, chains.limits()) == {}
+
+
+def test_angles_past_a_limit_are_kept_and_counted():
+    skel, chains = _chains()
+    res = solve.retarget(_arm_pose(chains, 10.0, 30.0, 0.0, 125.0, n=3), chains,
+                         {k: np.array(v) for k, v in skel.retarget.neutral.items()})
+    col = res.joint_names.index("l_elbow_flexion")
+    np.testing.assert_allclose(np.degrees(res.angles[:, col]), 125.0, atol=1e-6)  # not clamped to 115
+    assert solve.frames_past_limits(res.angles, res.joint_names, chains.limits()) == {
+        "l_elbow_flexion": {"below": 0, "above": 3}}
+
+
+def test_ingest_robot_option_errors(tmp_path):
+    from conftest import run_cli
+
+    bag = H.write_segment_bag(tmp_path / "bag", H.gesture_angles(60))
+    out = tmp_path / "d.h5"
+    res = run_cli("ingest", str(bag), "-o", str(out), "--robot", "kuka_iiwa/model.urdf", "--quiet")
+    assert res.returncode == 3 and "no [retarget.robots.lbr_iiwa] table" in res.stderr
+    assert not out.exists()
+    res = run_cli("ingest", str(bag), "-o", str(out), "--robot", str(tmp_path / "none.urdf"), "--quiet")
+    assert res.returncode == 3 and "does not exist" in res.stderr and not out.exists()
+    from gesturecli.errors import InputError
+    from gesturecli.retarget import stage
+
+    leg = load_skeleton("leg")  # no [retarget]: its own Cardan angles, and no robot to name
+    assert stage.robot_chains(leg) is None
+    with pytest.raises(InputError, match=r"skeleton leg has no \[retarget\] table"):
+        stage.robot_chains(leg, "kuka_iiwa/model.urdf")
