@@ -630,6 +630,11 @@ def skeleton_lines(skel) -> list[str]:
     for s, aliases in skel.segments.items():
         mapped = [k for k, v in skel.sensors.items() if v == s]
         lines.append(f"  {s:<16} {', '.join(aliases)}" + (f"; sensors: {', '.join(mapped)}" if mapped else ""))
+    spec = getattr(skel, "retarget", None)
+    for robot, drive in (spec.robots.items() if spec else ()):
+        lines.append(f"ingest retargets through robot {robot}'s chain (root link {drive.root}), not the "
+                     "Cardan table above: segment -> the links it drives")
+        lines += [f"  {seg:<16} {', '.join(links)}" for seg, links in drive.links.items()]
     return lines
 
 

@@ -82,6 +82,7 @@ CASES = [
     (("pose/rbm_test.bag",), ("--map", "/vicon/t265_tracker/t265_tracker=torso"), {0}),
     (("xsensdot/kashyap_logfile_D4-22-CD-00-8C-B7.csv",), ("--map", "D4-22-CD-00-8C-B7=torso"), {0}),
     (("bvh/pymo_AV_8Walk_Meredith_HVHA_Rep1.bvh",), ("--skeleton", "bvh"), {0}),
+    (("bvh/mvn_test_mocap.bvh",), (), {0}),  # any exporter's BVH: no skeleton needed
 ]
 #: Options that need the single-segment skeleton when none is given.
 ONE = ("--skeleton", "one.toml")

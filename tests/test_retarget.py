@@ -343,11 +343,9 @@ def test_bvh_of_any_exporter_body_parts_and_retargeting(tmp_path, naming, rest):
                                    for s, w in (("left", "Left"), ("right", "Right"))},
                             (nm["chest"][-1], nm["neck"]))
     robot = check.robot_arms(shipped_path(), demo.angles, demo.joint_names)
-    bound = np.degrees(solve.twist_band_bound())  # a twist within the noise of the hinge's: 4.4 deg
     for side in check.SIDES:
         for figure, err in check.compare(check.arm_figures(person[side]), check.arm_figures(robot[side])).items():
-            assert np.percentile(err, 95) < 1.0, (naming, rest, side, figure, float(np.percentile(err, 95)))
-            assert np.max(err) < bound, (naming, rest, side, figure, float(np.max(err)))
+            assert np.max(err) < 1.0, (naming, rest, side, figure, float(np.max(err)))  # measured: 1e-5 deg
 
 
 # ----------------------------------------------------------------------------- limits
@@ -405,3 +403,41 @@ def test_ingest_robot_option_errors(tmp_path):
     assert stage.robot_chains(leg) is None
     with pytest.raises(InputError, match=r"skeleton leg has no \[retarget\] table"):
         stage.robot_chains(leg, "kuka_iiwa/model.urdf")
+
+
+def test_skeleton_command_shows_the_links_each_segment_drives():
+    from conftest import run_cli
+
+    proc = run_cli("skeleton", "bvh")
+    assert proc.returncode == 0, proc.stderr
+    assert "ingest retargets through robot hoap3_like's chain (root link pelvis)" in proc.stdout
+    assert "l_forearm, l_wrist" in proc.stdout and "sensors: bvh:left_upper_arm" in proc.stdout
+
+
+def test_motion_sensors_keep_the_segments_twist_within_their_noise():
+    """For motion sensors (noisy), the hinge's plane is taken only where it differs clearly from
+    the segment's twist: a 40-degree difference on an elbow bent 60 deg is followed (forearm
+    direction exact), a 2-degree one (the sensors' noise) is not, and the forearm is then off by
+    at most twist_band_bound() (6.9 deg); for motion capture both are followed."""
+    rng = np.random.default_rng(3)
+    limb, hinge = np.array([0.0, 0.0, -1.0]), np.array([0.0, -1.0, 0.0])
+    for twist_deg, followed in ((40.0, True), (2.0, False)):
+        target = Rotation.from_euler("z", [[twist_deg]], degrees=True).as_matrix()  # its twist off the plane's
+        bend = np.radians(60.0)
+        fore = np.array([[np.sin(bend), 0.0, -np.cos(bend)]])  # bent forward in the x-z plane
+        for noisy in (False, True):
+            got = solve.hinge_reaching_twist(target, limb, hinge, fore, 1.0, noisy=noisy)
+            normal = np.cross(got[0] @ limb, fore[0])
+            off = np.degrees(solve.angle_between(got[0] @ hinge, normal / np.linalg.norm(normal)))
+            if followed or not noisy:
+                assert off < 0.1, (twist_deg, noisy, off)
+            else:
+                assert off == pytest.approx(twist_deg, abs=0.1)
+    psi = np.radians(rng.uniform(-10, 10, 2000))
+    bend = np.radians(rng.uniform(10, 130, 2000))
+    target = Rotation.from_rotvec(psi[:, None] * limb).as_matrix()
+    fore = np.column_stack([np.sin(bend), np.zeros(2000), -np.cos(bend)])
+    got = solve.hinge_reaching_twist(target, limb, hinge, fore, 1.0, noisy=True)
+    axis = np.einsum("tij,j->ti", got, hinge)  # the robot's hinge axis: it reaches the plane square to it
+    off = np.degrees(np.abs(np.pi / 2 - solve.angle_between(axis, fore)))
+    assert np.max(off) <= np.degrees(solve.twist_band_bound()) + 1e-9

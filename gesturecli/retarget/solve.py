@@ -14,7 +14,8 @@ already reached:
   inside the joint limits is kept (:func:`pick_in_limits`). When the next segment hangs on a
   one-joint hinge (an elbow), the link's twist about its limb is first chosen so that the hinge
   can reach the next segment's direction (:func:`hinge_reaching_twist`): the limb directions are
-  exact, and the twist the person's segment had (a carrying angle) is what is dropped;
+  exact (for motion sensors, where the hinge's plane differs from the segment's twist by more
+  than their noise), and the twist the person's segment had (a carrying angle) is what is dropped;
 * one revolute joint (an elbow, a forearm rotation, a waist): the angle about its axis that best
   takes the link's frame onto its target, its limb first (:func:`best_angle_about_axis`).
 
@@ -36,9 +37,12 @@ from gesturecli.retarget.chains import Group, RobotChains
 #: Weight of a limb direction against a frame axis (weight 1) in :func:`best_angle_about_axis`:
 #: the limb wins unless it lies along the axis.
 LIMB_WEIGHT = 1e4
-#: A motion sensor's orientation error (rad), 1.5 deg: the noise of a segment's twist, and of
-#: a limb's direction, which :func:`hinge_reaching_twist` weighs a hinge's plane against.
+#: A motion sensor's orientation error (rad), 1.5 deg: the noise of a segment's twist, which
+#: :func:`hinge_reaching_twist` weighs a hinge's plane against.
 SENSOR_NOISE = float(np.deg2rad(1.5))
+#: The noise (rad) of one limb's direction seen from the next (two sensors and their
+#: calibrations), 3 deg: what makes the plane of a slightly bent limb uncertain.
+DIRECTION_NOISE = float(np.deg2rad(3.0))
 #: How many noise widths the hinge's twist must differ from the segment's to be taken (3).
 TWIST_SIGNIFICANCE = 3.0
 #: A bend (rad) below which two limbs count as in line, their plane the sensors' noise (10 deg):
@@ -240,22 +244,26 @@ def solve_one(group: Group, rel: np.ndarray) -> np.ndarray:
 
 
 def hinge_reaching_twist(target: np.ndarray, limb: np.ndarray, hinge: np.ndarray,
-                         next_direction: np.ndarray, sign: float) -> np.ndarray:
+                         next_direction: np.ndarray, sign: float, noisy: bool = False) -> np.ndarray:
     """The target turned about its limb so that a hinge on it can reach the next limb's direction.
 
     The link keeps its limb direction ``d = T a`` exactly and turns about ``d``. The turn
     ``psi_h`` that puts its hinge axis ``T k`` on ``sign * d x d_next``
-    (:func:`best_angle_about_axis`) lets a hinge square to both limbs bend one onto the other.
-    ``psi_h`` is the difference between the hinge plane's twist and the segment's own; the
-    plane's twist is known to ``sigma / s`` (``s = |d x d_next|``, the sine of the bend;
-    ``sigma`` = :data:`SENSOR_NOISE`), the segment's to ``sigma``. The turn is
-    ``psi = psi_h w / (1 + w)``, ``w = (z / TWIST_SIGNIFICANCE)^8 (s / sin STRAIGHT_BEND)^16``,
-    ``z = |psi_h| / sqrt((sigma / s)^2 + sigma^2)``: the segment's twist while the two agree
-    within the noise or the limbs are nearly in line (their plane is then noise), the hinge's
-    plane when they clearly differ on a bent limb (a carrying angle, a twist the segment's frame
-    does not follow). The next limb's direction is off by ``2 s |sin((psi_h - psi) / 2)|``:
-    nothing (below 0.1 deg) for a clear difference on a limb bent 12 deg or more, within the
-    noise or the bend otherwise.
+    (:func:`best_angle_about_axis`) lets a hinge square to both limbs bend one onto the other:
+    ``psi_h`` is the difference between the hinge plane's twist and the segment's own. The turn
+    taken is ``psi = psi_h w / (1 + w)``, with ``b = (s / sin STRAIGHT_BEND)^16`` (``s = |d x
+    d_next|``, the sine of the bend):
+
+    * motion capture (``noisy`` false: segments fitted to a body model, MVNX, BVH, segment CSV):
+      ``w = b``, the hinge's plane once the limb bends more than :data:`STRAIGHT_BEND` (the
+      plane of limbs nearly in line is noise): the next limb's direction is exact (below 0.1 deg
+      from a 12-degree bend);
+    * motion sensors (``noisy``: each segment's own sensor, with its drift): the plane's twist is
+      known to ``sigma_d / s`` (:data:`DIRECTION_NOISE`), the segment's to ``sigma``
+      (:data:`SENSOR_NOISE`), and ``w = (z / TWIST_SIGNIFICANCE)^8 b / (1 + b)``,
+      ``z = |psi_h| / sqrt((sigma_d / s)^2 + sigma^2)``: the segment's twist while the two agree
+      within the sensors' noise, the hinge's plane when they clearly differ (a carrying angle).
+      The next limb's direction is then within :func:`twist_band_bound` of the person's.
 
     Parameters
     ----------
@@ -267,6 +275,8 @@ def hinge_reaching_twist(target: np.ndarray, limb: np.ndarray, hinge: np.ndarray
         The next segment's limb direction.
     sign : float
         +1 or -1: which way the hinge bends.
+    noisy : bool
+        The segments are motion sensors' (see above).
 
     Returns
     -------
@@ -276,21 +286,25 @@ def hinge_reaching_twist(target: np.ndarray, limb: np.ndarray, hinge: np.ndarray
     normal = sign * np.cross(d, next_direction)
     s = np.linalg.norm(normal, axis=1)
     psi = best_angle_about_axis(d, (target @ hinge)[:, None, :], normal[:, None, :], [1.0])
-    spread = SENSOR_NOISE * np.sqrt(1.0 + 1.0 / np.maximum(s, 1e-12) ** 2)
-    w = (np.abs(psi) / spread / TWIST_SIGNIFICANCE) ** 8 * (s / np.sin(STRAIGHT_BEND)) ** 16
+    bent = (s / np.sin(STRAIGHT_BEND)) ** 16
+    w = bent
+    if noisy:
+        spread = np.sqrt(SENSOR_NOISE ** 2 + (DIRECTION_NOISE / np.maximum(s, 1e-12)) ** 2)
+        w = (np.abs(psi) / spread / TWIST_SIGNIFICANCE) ** 8 * bent / (1.0 + bent)
     return axis_rotation(d, psi * w / (1.0 + w)) @ target
 
 
 def twist_band_bound() -> float:
-    """The most (rad) :func:`hinge_reaching_twist` leaves the next limb's direction off.
+    """The most (rad) :func:`hinge_reaching_twist` leaves the next limb's direction off, for motion sensors.
 
     ``2 s sin(psi_h / (2 (1 + w)))`` is at most ``max_x x / (1 + x^8)`` (0.686, at
-    ``x = 7^(-1/8)``) times ``TWIST_SIGNIFICANCE * sigma * sqrt(1 + s^2)``, ``s <= 1``: 4.4 deg.
+    ``x = 7^(-1/8)``) times ``TWIST_SIGNIFICANCE * sqrt(sigma_d^2 + sigma^2 s^2)``, ``s <= 1``:
+    6.9 deg.
     It is reached only by a twist differing from the hinge plane's by about the noise; a clear
     difference (a carrying angle) is followed to below 0.1 deg.
     """
     x = 7.0 ** (-1.0 / 8.0)
-    return float(x / (1.0 + x ** 8) * TWIST_SIGNIFICANCE * SENSOR_NOISE * np.sqrt(2.0))
+    return float(x / (1.0 + x ** 8) * TWIST_SIGNIFICANCE * np.hypot(DIRECTION_NOISE, SENSOR_NOISE))
 
 
 @dataclass(frozen=True)
@@ -309,6 +323,8 @@ class Retargeted:
         Segment -> frames where its three-joint group is near gimbal lock (middle angle +-90 deg).
     links : dict of str to ndarray (T, 3, 3)
         Each driven link's orientation in the root frame, as the robot reaches it.
+    noisy : bool
+        Solved as motion sensors' segments (:func:`hinge_reaching_twist`).
     """
 
     angles: np.ndarray
@@ -316,6 +332,7 @@ class Retargeted:
     dropped: dict = field(default_factory=dict)
     gimbal_frames: dict = field(default_factory=dict)
     links: dict = field(default_factory=dict)
+    noisy: bool = False
 
 
 def link_targets(orientations: dict, chains: RobotChains, neutral_axes: dict) -> dict[str, np.ndarray]:
@@ -349,7 +366,7 @@ def _next_hinge(chains: RobotChains, group: Group) -> Group | None:
     return None
 
 
-def _solve_three(chains, group, parent, target, targets) -> tuple[np.ndarray, np.ndarray]:
+def _solve_three(chains, group, parent, target, targets, noisy) -> tuple[np.ndarray, np.ndarray]:
     """A three-joint group's angles (T, 3) and the link's target after the hinge twist."""
     lower = np.array([j.lower for j in group.joints])
     upper = np.array([j.upper for j in group.joints])
@@ -359,7 +376,7 @@ def _solve_three(chains, group, parent, target, targets) -> tuple[np.ndarray, np
         wanted = target
         if hinge is not None:
             after = hinge.fixed @ hinge.axes[0]  # the hinge axis in the link's frame
-            wanted = hinge_reaching_twist(target, group.limb, after, targets[hinge.link] @ hinge.limb, sign)
+            wanted = hinge_reaching_twist(target, group.limb, after, targets[hinge.link] @ hinge.limb, sign, noisy)
         rel = np.einsum("ji,tjk->tik", group.fixed, np.einsum("tji,tjk->tik", parent, wanted))
         q = pick_in_limits(*split_three(rel, group.axes), lower, upper)
         if hinge is not None:
@@ -378,7 +395,7 @@ def _solve_three(chains, group, parent, target, targets) -> tuple[np.ndarray, np
     return q, wanted
 
 
-def retarget(orientations: dict, chains: RobotChains, neutral_axes: dict) -> Retargeted:
+def retarget(orientations: dict, chains: RobotChains, neutral_axes: dict, noisy: bool = False) -> Retargeted:
     """Robot joint angles that put the robot's links on the person's segments.
 
     Parameters
@@ -388,6 +405,8 @@ def retarget(orientations: dict, chains: RobotChains, neutral_axes: dict) -> Ret
     chains : RobotChains
     neutral_axes : dict of str to ndarray (3,)
         See :func:`link_targets`.
+    noisy : bool
+        The segments are motion sensors' (:func:`hinge_reaching_twist`); default motion capture.
 
     Returns
     -------
@@ -401,7 +420,7 @@ def retarget(orientations: dict, chains: RobotChains, neutral_axes: dict) -> Ret
         parent = reached[group.parent]
         target = targets[group.link]
         if len(group.joints) == 3:
-            q, _ = _solve_three(chains, group, parent, target, targets)
+            q, _ = _solve_three(chains, group, parent, target, targets, noisy)
             locked = int(np.sum(np.abs(np.abs(wrap_to_limits(q[:, 1:2], np.zeros(1), np.zeros(1))[:, 0])
                                        - np.pi / 2) < GIMBAL_MARGIN))
             if locked:
@@ -427,7 +446,8 @@ def retarget(orientations: dict, chains: RobotChains, neutral_axes: dict) -> Ret
     angles = wrap_to_limits(np.column_stack([columns[j] for j in names]), lower, upper)
     angles = np.unwrap(angles, axis=0) if n > 1 else angles
     links = {k: v for k, v in reached.items() if k != chains.root}
-    return Retargeted(angles=angles, joint_names=names, dropped=dropped, gimbal_frames=gimbal, links=links)
+    return Retargeted(angles=angles, joint_names=names, dropped=dropped, gimbal_frames=gimbal, links=links,
+                      noisy=noisy)
 
 
 def _rebase(chains: RobotChains, link: str, turn: np.ndarray, targets: dict) -> None:

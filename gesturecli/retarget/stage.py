@@ -19,6 +19,11 @@ from gesturecli.errors import InputError
 from gesturecli.retarget import solve
 from gesturecli.retarget.chains import RobotChains, build_chains
 
+#: Readers whose segment orientations come from motion capture (a body model fitted to markers or
+#: sensors: twists consistent from segment to segment); the others read motion sensors, each with
+#: its own noise (:func:`.solve.hinge_reaching_twist`).
+MOCAP_READERS = ("mvnx", "bvh", "csv")
+
 
 @dataclass(frozen=True)
 class Robot:
@@ -104,16 +109,18 @@ def retarget_on_clock(streams: dict, grid: np.ndarray, offsets: dict, robot: Rob
     dropped = {s: np.empty(grid.shape[0]) for s in used}
     gimbal: dict[str, int] = {}
     h_inv = heading.inv().as_matrix() if heading is not None else np.eye(3)
+    noisy = not all(streams[s].info.get("reader") in MOCAP_READERS for s in used)
     for a in range(0, grid.shape[0], chunk):
         b = min(a + chunk, grid.shape[0])
         window = kin.calibrate({s: kin.slerp_at(streams[s], grid[a:b]) for s in used}, offsets)
-        part = solve.retarget({s: h_inv @ r.as_matrix() for s, r in window.items()}, robot.chains, axes)
+        part = solve.retarget({s: h_inv @ r.as_matrix() for s, r in window.items()}, robot.chains, axes, noisy)
         for s in used:
             dropped[s][a:b] = part.dropped[s]
         for seg, count in part.gimbal_frames.items():
             gimbal[seg] = gimbal.get(seg, 0) + count
         out[a:b] = part.angles if a == 0 else np.unwrap(np.vstack([out[a - 1:a], part.angles]), axis=0)[1:]
-    return solve.Retargeted(angles=out, joint_names=names, dropped=dropped, gimbal_frames=gimbal)
+    return solve.Retargeted(angles=out, joint_names=names, dropped=dropped, gimbal_frames=gimbal,
+                            noisy=noisy)
 
 
 def report(result: solve.Retargeted, robot: Robot) -> tuple[dict, str]:
@@ -129,6 +136,9 @@ def report(result: solve.Retargeted, robot: Robot) -> tuple[dict, str]:
     rms = {s: round(float(np.degrees(v)), 3) for s, v in solve.dropped_rotation(result).items()}
     limits = solve.frames_past_limits(result.angles, result.joint_names, robot.chains.limits())
     meta = {"retarget_robot": f"{robot.name} ({robot.urdf})",
+            "retarget_twist": ("motion sensors: the hinge's plane where it differs from the segment's twist "
+                               "by more than the sensors' noise" if result.noisy else
+                               "motion capture: the hinge's plane beyond a 10-degree bend (limb directions exact)"),
             "retarget_dropped_rms_deg": json.dumps(rms, sort_keys=True),
             "limit_frames": json.dumps(limits, sort_keys=True)}
     shown = [f"{s} {v:.1f}" for s, v in sorted(rms.items(), key=lambda kv: -kv[1]) if v >= 0.05]
