@@ -302,17 +302,19 @@ def test_bvh_joint_angles_against_scipy(realdata):
         neck = (C * loc["Head"] * C.inv()).as_euler("XYZ")
         _close_angles([demo.angles[frame, col[j]] for j in ("head_pan", "head_tilt", "head_roll")],
                       [neck[2], neck[1], -neck[0]], 1e-9)
-        # the bvh skeleton's elbows are YXZ: flexion first, pronation last
+        # YXZ elbows: flexion first, pronation last. The robot's chain takes the elbow's plane (its
+        # forearm's direction exact): the file's channels, written to 1e-4 deg (1.7e-6 rad), leave
+        # its hinges a carrying angle of that size, which moves the pronation by up to 3.4e-6 rad
         elbow = (lower_left * C * loc["LeftForeArm"] * C.inv() * lower_left.inv()).as_euler("YXZ")
         _close_angles([demo.angles[frame, col["l_elbow_flexion"]], demo.angles[frame, col["l_wrist_rotation"]]],
-                      [-elbow[0], -elbow[2]], 1e-9)
+                      [-elbow[0], -elbow[2]], 1e-5)
         r_elbow = (lower_right * C * loc["RightForeArm"] * C.inv() * lower_right.inv()).as_euler("YXZ")
         _close_angles([demo.angles[frame, col["r_elbow_flexion"]], demo.angles[frame, col["r_wrist_rotation"]]],
-                      [-r_elbow[0], r_elbow[2]], 1e-9)
+                      [-r_elbow[0], r_elbow[2]], 1e-5)
         shoulder = (C * loc["LeftShoulder"] * loc["LeftArm"] * C.inv() * lower_left.inv()).as_euler("XYZ")
         _close_angles([demo.angles[frame, col[j]] for j in
                        ("l_shoulder_flexion", "l_shoulder_abduction", "l_shoulder_rotation")],
-                      [-shoulder[1], shoulder[0], -shoulder[2]], 1e-9)
+                      [-shoulder[1], shoulder[0], -shoulder[2]], 1e-5)  # its rotation: the elbow's plane
     # a walk: elbows bent forward, arms near the body
     assert 0.1 < np.median(demo.angles[:, col["l_elbow_flexion"]]) < 1.2
     assert abs(np.median(demo.angles[:, col["l_shoulder_abduction"]])) < 0.6
