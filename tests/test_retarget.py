@@ -441,3 +441,16 @@ def test_motion_sensors_keep_the_segments_twist_within_their_noise():
     axis = np.einsum("tij,j->ti", got, hinge)  # the robot's hinge axis: it reaches the plane square to it
     off = np.degrees(np.abs(np.pi / 2 - solve.angle_between(axis, fore)))
     assert np.max(off) <= np.degrees(solve.twist_band_bound()) + 1e-9
+
+
+def test_a_hierarchy_without_a_body_is_warned_about(tmp_path):
+    """One arm on a spine and no head: the parts it lacks are named, with what to do."""
+    path = tmp_path / "arm.bvh"
+    path.write_text("\n".join([
+        "HIERARCHY", "ROOT Hips", "{", "OFFSET 0 0 0", "CHANNELS 3 Zrotation Xrotation Yrotation",
+        "JOINT Spine", "{", "OFFSET 0 10 0", "CHANNELS 3 Zrotation Xrotation Yrotation",
+        "JOINT Arm", "{", "OFFSET 12 0 0", "CHANNELS 3 Zrotation Xrotation Yrotation",
+        "End Site", "{", "OFFSET 25 0 0", "}", "}", "}", "}",
+        "MOTION", "Frames: 2", "Frame Time: 0.01", "0 0 0 0 0 0 0 0 0", "0 0 0 0 0 0 1 0 0"]) + "\n")
+    with pytest.warns(UserWarning, match=r"shows no chest, head, left_upper_arm.*--map JOINT=SEGMENT"):
+        bvh.read_bvh(path)

@@ -439,7 +439,7 @@ def body_parts(motion: BvhMotion) -> dict[str, int]:
         hierarchy does not have are missing.
     """
     parts, limbs = body_parts_raw(motion)
-    left = _axes_of(motion, (parts, limbs))[1]
+    left = _axes_of(motion, (parts, limbs))[0][1]
     rest = rest_positions(motion)
     for _kind, limb in limbs:
         if limb:  # the side of the limb's middle joint (the elbow, the knee)
@@ -462,7 +462,7 @@ def body_axes(motion: BvhMotion, parts: dict | None = None, limbs: list | None =
     ndarray, shape (3, 3)
         ``C`` with ``v_gesturecli = C @ v_file`` (a rotation).
     """
-    return _axes_of(motion, body_parts_raw(motion) if parts is None or limbs is None else (parts, limbs))
+    return _axes_of(motion, body_parts_raw(motion) if parts is None or limbs is None else (parts, limbs))[0]
 
 
 def body_parts_raw(motion: BvhMotion) -> tuple[dict, list]:
@@ -491,7 +491,8 @@ def body_parts_raw(motion: BvhMotion) -> tuple[dict, list]:
     return parts, limbs
 
 
-def _axes_of(motion: BvhMotion, found: tuple[dict, list]) -> np.ndarray:
+def _axes_of(motion: BvhMotion, found: tuple[dict, list]) -> tuple[np.ndarray, bool]:
+    """:func:`body_axes`, and whether left came from the names (no forward in the geometry)."""
     parts, limbs = found
     rest = rest_positions(motion)
     bones = bone_directions(motion)
@@ -501,7 +502,8 @@ def _axes_of(motion: BvhMotion, found: tuple[dict, list]) -> np.ndarray:
     if "head" in parts and np.linalg.norm(ahead - ahead.dot(up) * up) < 1e-6:
         ahead = bones[parts["head"]]
     ahead = ahead - ahead.dot(up) * up
-    if np.linalg.norm(ahead) > 1e-6:
+    by_names = not np.linalg.norm(ahead) > 1e-6
+    if not by_names:
         forward = _signed_axis(ahead)
         left = np.cross(up, forward)
     else:  # no feet or head tip pointing forward: the joints' names say left
@@ -513,7 +515,7 @@ def _axes_of(motion: BvhMotion, found: tuple[dict, list]) -> np.ndarray:
             side = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.5 else np.array([0.0, 0.0, 1.0])
         left = _signed_axis(side - side.dot(up) * up)
         forward = np.cross(left, up)
-    return np.vstack([forward, left, up])
+    return np.vstack([forward, left, up]), by_names
 
 
 def _signed_axis(v: np.ndarray) -> np.ndarray:
@@ -634,7 +636,21 @@ def read_bvh(path: str | Path) -> list[OrientationStream]:
     if not streams:
         raise InputError(f"{path}: no joint with rotation channels")
     _warn_first_frame_jump(path, [s for s in streams if s.info["part"]])
+    _warn_missing_parts(path, motion, parts)
     return streams
+
+
+def _warn_missing_parts(path: Path, motion: BvhMotion, parts: dict) -> None:
+    """Warn when the hierarchy does not show a body, or its rest pose not which way it faces."""
+    missing = [p for p in ("chest", "head", "left_upper_arm", "left_forearm", "right_upper_arm", "right_forearm")
+               if p not in parts]
+    if missing:
+        warnings.warn(f"{path}: the hierarchy shows no {', '.join(missing)} (no spine joint with the neck and "
+                      "both arms on it, or limbs of fewer than two bones); map the joints with --map "
+                      "JOINT=SEGMENT", stacklevel=3)
+    elif _axes_of(motion, body_parts_raw(motion))[1]:
+        warnings.warn(f"{path}: the rest pose's feet and head do not point forward; which way is left was "
+                      "taken from the joints' Left/Right names: check the arms' directions", stacklevel=3)
 
 
 #: Frame 0 moving more than this many times the take's largest step (and 5 deg) is not of the take.
