@@ -454,3 +454,13 @@ def test_a_hierarchy_without_a_body_is_warned_about(tmp_path):
         "MOTION", "Frames: 2", "Frame Time: 0.01", "0 0 0 0 0 0 0 0 0", "0 0 0 0 0 0 1 0 0"]) + "\n")
     with pytest.warns(UserWarning, match=r"shows no chest, head, left_upper_arm.*--map JOINT=SEGMENT"):
         bvh.read_bvh(path)
+
+
+def test_a_robot_whose_groups_cannot_be_split_is_refused():
+    """Two joints on one link, or three whose middle axis is not square: an error naming them."""
+    from gesturecli.errors import InputError
+
+    tree = read_tree(shipped_path())
+    links = {"left_upper_arm": ("l_upper_arm",)}  # abduction and flexion only: two joints
+    with pytest.raises(InputError, match=r"2 joints \(l_shoulder_abduction, l_shoulder_flexion\) move link"):
+        build_chains(tree, "hoap3_like", "torso", links)

@@ -168,12 +168,31 @@ def build_chains(tree: KinematicTree, robot: str, root: str, drives: dict[str, t
     for link, _parent, _f, _a, movable in raw:
         starts.setdefault(owner[link], _origin(tree, root, link, movable))
     limbs = {seg: _limb(tree, root, seg, owner, starts, order, (ends or {}).get(seg)) for seg in drives}
+    for link, _parent, _fixed, axes, movable in raw:
+        _check_group(robot, link, axes, movable)
     groups = []
     for link, parent, fixed, axes, movable in raw:
         zero = tree.zero_pose(root, link)[0]
         groups.append(Group(segment=owner[link], parent=parent, link=link, joints=tuple(movable), fixed=fixed,
                             axes=axes, zero=zero, limb=zero.T @ limbs[owner[link]]))
     return RobotChains(robot=robot, root=root, groups=tuple(groups), limbs=limbs)
+
+
+def _check_group(robot: str, link: str, axes: np.ndarray, movable: list[TreeJoint]) -> None:
+    """A group the solver can split: no joint, one, or three whose middle axis is square to the others.
+
+    Raises
+    ------
+    InputError
+        Naming the robot, the link and its joints.
+    """
+    names = ", ".join(j.name for j in movable)
+    if len(movable) not in (0, 1, 3):
+        raise InputError(f"robot {robot}: {len(movable)} joints ({names}) move link {link!r}; retargeting "
+                         "solves groups of one or three joints: drive a link between them too ([retarget.robots])")
+    if len(movable) == 3 and max(abs(float(axes[1] @ axes[0])), abs(float(axes[1] @ axes[2]))) > 1e-6:
+        raise InputError(f"robot {robot}: the joints {names} moving link {link!r} are not square "
+                         "(the middle axis must be square to the other two)")
 
 
 def _limb(tree: KinematicTree, root: str, seg: str, owner: dict, starts: dict, order: list,

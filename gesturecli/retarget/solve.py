@@ -427,22 +427,17 @@ def retarget(orientations: dict, chains: RobotChains, neutral_axes: dict, noisy:
                 gimbal[group.segment] = locked
         elif len(group.joints) == 1:
             q = solve_one(group, np.einsum("tji,tjk->tik", parent, target))
-        elif not group.joints:
+        else:  # no joint (checked by chains.build_chains: no other size)
             q = np.zeros((n, 0))
-        else:
-            from gesturecli.errors import InputError
-
-            raise InputError(f"robot {chains.robot}: {len(group.joints)} joints ({', '.join(group.names)}) "
-                             f"move link {group.link!r}; retargeting solves groups of one or three joints")
         reached[group.link] = parent @ group_rotation(group, q)
         dropped[group.segment] = angle_between_rotations(reached[group.link], target)  # the last link wins
         if group.parent == chains.root:  # the trunk: what it could not follow, the limbs hanging on it follow
             _rebase(chains, group.link, reached[group.link] @ np.transpose(target, (0, 2, 1)), targets)
         for k, name in enumerate(group.names):
             columns[name] = q[:, k]
-    names = chains.joint_names
-    lower = np.array([chains.limits()[j][0] for j in names])
-    upper = np.array([chains.limits()[j][1] for j in names])
+    names, limits = chains.joint_names, chains.limits()
+    lower = np.array([limits[j][0] for j in names])
+    upper = np.array([limits[j][1] for j in names])
     angles = wrap_to_limits(np.column_stack([columns[j] for j in names]), lower, upper)
     angles = np.unwrap(angles, axis=0) if n > 1 else angles
     links = {k: v for k, v in reached.items() if k != chains.root}
