@@ -1124,6 +1124,10 @@ def ingest_command(
     end: Annotated[Optional[float], typer.Option(
         "--end", metavar="E", help="Keep the recording up to E seconds after its start (negative: "
         "before its end).")] = None,
+    robot: Annotated[Optional[str], typer.Option(
+        "--robot", metavar="URDF", help="Retarget to this robot's joints (a URDF file or a robot of "
+        "PyBullet's data; the skeleton's [retarget.robots.NAME] says which links follow which "
+        "segments); default the shipped HOAP-3-like robot.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No summary or progress bar.")] = False,
 ) -> None:
     """Turn sensor orientation logs or robot joint recordings into a demonstration (paper 3.1)."""
@@ -1155,7 +1159,7 @@ def ingest_command(
         heading=heading, clock=clock, allow_constant=allow_constant,
         trim_still=trim_still, max_gap=max_gap, rate=rate, mapping=pairs, progress=bar.report,
         rename=joint_names, topics=topic or None, sensor_map=sensor_map,
-        jobs=parallel.available_cores() if jobs is None else jobs, start=start, end=end,
+        jobs=parallel.available_cores() if jobs is None else jobs, start=start, end=end, robot=robot,
     )
     try:
         result = pipeline.ingest(inputs, options)
@@ -1170,7 +1174,8 @@ def ingest_command(
         f"calibration: {result.calibration}; heading: {result.heading}"
         + (f"; kept {demo.metadata['cropped_s']} s" if demo.metadata.get("cropped_s", "none") != "none" else "")
         + (f"; gaps bridged: {len(result.gaps)} (longest {max(g.duration for g in result.gaps):.3g} s)"
-           if result.gaps else ""),
+           if result.gaps else "")
+        + (f"; {result.retarget}" if result.retarget else ""),
         quiet,
     )
 

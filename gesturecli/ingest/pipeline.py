@@ -90,6 +90,9 @@ RATE_TOLERANCE = 0.02
 CALIBRATION_SPREAD = float(np.deg2rad(5.0))
 
 Progress = ProgressCallback  # progress(done, total, what): gesturecli.defaults
+#: How a BVH file's neutral pose is found (its hierarchy's rest pose, arms and legs turned to hang):
+#: a pose of the file's own frame, whichever way the person faced.
+REST_CALIBRATION = "rest pose, arms lowered (BVH hierarchy)"
 
 
 @dataclass
@@ -157,6 +160,9 @@ class IngestOptions:
         ``--start``, ``--end``: the span kept, in seconds from the recording's start (negative:
         from its end), cut before ``trim_still`` and the resampling
         (:func:`gesturecli.demonstration.span_frames`); None: the recording's start, its end.
+    robot : str or Path or None
+        ``--robot``: the URDF whose joint angles the segments are retargeted to
+        (:mod:`gesturecli.retarget`); default the shipped HOAP-3-like robot.
 
     Raises
     ------
@@ -189,6 +195,7 @@ class IngestOptions:
     topics: list | None = None
     sensor_map: object = None
     jobs: int = 1
+    robot: object = None
     start: float | None = None
     end: float | None = None
 
@@ -661,6 +668,7 @@ class IngestResult:
     calibration: str
     trimmed: tuple[int, int] | None
     heading: str = ""
+    retarget: str = ""
 
 
 def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, **kwargs) -> IngestResult:
@@ -740,10 +748,20 @@ def _skeleton_and_map(inputs, opts: IngestOptions) -> tuple[Skeleton, object, se
     skel = opts.skeleton if isinstance(opts.skeleton, Skeleton) else None
     if skel is None and opts.skeleton is None and sensor_map is not None:
         skel = opensense.skeleton_for(sensor_map)
-    skel = skel or load_skeleton(opts.skeleton)
+    skel = skel or load_skeleton(_default_skeleton(inputs, opts))
     if sensor_map is not None:  # OpenSense XML or TOML [sensors]; --map entries win over it
         skel = with_mapping(skel, opensense.sensor_mapping(sensor_map, skel))
     return skel, sensor_map, set(folder_maps)
+
+
+def _default_skeleton(inputs: Sequence[str | Path], opts: IngestOptions):
+    """The skeleton asked for, or ``bvh`` when every input is a BVH file (else the default)."""
+    if opts.skeleton is not None or opts.fmt not in ("auto", "bvh"):
+        return opts.skeleton
+    paths = [Path(p) for p in inputs]
+    if opts.fmt == "bvh" or (paths and all(p.suffix.lower() == ".bvh" for p in paths)):
+        return "bvh"
+    return None
 
 
 def _naming_inputs(exc: GestureError, inputs: Sequence[str | Path], paths: Sequence[Path]) -> GestureError:
@@ -777,13 +795,18 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
     n = grid.shape[0]
     neutral, calibration = _neutral_pose(segments, grid, skel, opts)
     heading = find_heading(segments, grid, skel, neutral, skel.heading)
-    offsets = (kin.mounting_offsets(neutral, heading.rotation) if neutral is not None
+    from scipy.spatial.transform import Rotation
+
+    at_heading = heading.rotation if calibration != REST_CALIBRATION else Rotation.identity()
+    offsets = (kin.mounting_offsets(neutral, at_heading) if neutral is not None
                else file_frames(segments, skel))
     axes, functional = _functional_axes(segments, grid, skel, offsets)
     every = _coarsening(segments.values(), n)
     if every > 1:  # decimated streams: angles on a clock as coarse as them
         grid, rate, n = grid[::every], rate / every, -(-n // every)
-    angles = kin.joint_angles_on_clock(segments, grid, skel, offsets, heading=heading.rotation, axes=axes)
+    from gesturecli.retarget import stage
+
+    angles, retargeted = stage.joint_angles(segments, grid, skel, offsets, heading.rotation, axes, opts.robot)
     chains.warn_wrong_way(angles.angles, angles.joint_names, skel)
     for joint, count in angles.gimbal_frames.items():
         warnings.warn(f"joint {joint}: middle Cardan angle within "
@@ -806,12 +829,14 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
         "gimbal_lock_frames": json.dumps(angles.gimbal_frames, sort_keys=True),
         "gaps_bridged": len(gaps),
         "longest_gap_s": max((g.duration for g in gaps), default=0.0),
+        **retargeted[0],
     }
     recorded = np.ones(len(angles.joint_names), dtype=bool)
     segments.clear()  # the streams' memory is freed before the demonstration is made
-    return _finish(grid, angles.angles, angles.joint_names, recorded, "sensors", sources,
-                   meta, opts, rate, gaps, angles.gimbal_frames, calibration, len(formats),
-                   heading=heading.describe())
+    result = _finish(grid, angles.angles, angles.joint_names, recorded, "sensors", sources,
+                     meta, opts, rate, gaps, angles.gimbal_frames, calibration, len(formats),
+                     heading=heading.describe())
+    return replace(result, retarget=retargeted[1])
 
 
 def file_frames(segments: dict, skel: Skeleton) -> dict:
@@ -872,7 +897,7 @@ def _neutral_pose(segments: dict, grid: np.ndarray, skel: Skeleton,
             return _pose_frame(segments, mode), f"the file's {mode} frame"
         if mode == "rest":
             pose = {seg: Rotation.from_quat([s.info["neutral"]]) for seg, s in segments.items()}
-            return kin.neutral_orientations(pose, 1), "rest pose, arms lowered (BVH hierarchy)"
+            return kin.neutral_orientations(pose, 1), REST_CALIBRATION
         rate = 1.0 / float(grid[1] - grid[0])
         wanted = DEFAULT_CALIBRATION_FRAMES if opts.calibration_frames is None else opts.calibration_frames
         frames = min(wanted, grid.shape[0])
@@ -951,10 +976,20 @@ def find_heading(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict
 
 def _forward(segments: dict, grid: np.ndarray, neutral: dict | None, rule: HeadingRule,
              why: str) -> kin.Heading:
+    """The heading by a ``<segment>:<axis>`` rule, from the neutral pose or the first frames.
+
+    Streams that carry their own neutral pose (BVH: the rest pose with the arms turned down, the
+    same whichever way the person faced) take the rule on their first frames, turned by it.
+    """
+    from scipy.spatial.transform import Rotation
+
     pose = neutral
-    if pose is None or rule.segment not in pose:
+    rest = all("neutral" in s.info for s in segments.values())
+    if pose is None or rule.segment not in pose or rest:
         frames = grid[:min(DEFAULT_CALIBRATION_FRAMES, grid.shape[0])]
-        pose = {seg: kin.slerp_at(s, frames).mean() for seg, s in segments.items()}
+        pose = {seg: (kin.slerp_at(s, frames) * (Rotation.from_quat(s.info["neutral"]).inv() if rest
+                                                  else Rotation.identity())).mean()
+                for seg, s in segments.items()}
     return kin.Heading(kin.heading_from_neutral(pose, rule), "forward", f"{rule}, {why}")
 
 
