@@ -143,7 +143,7 @@ def test_a_real_file_through_a_real_process(realdata, tmp_path):
     exit code, messages and demonstration)."""
     from gesturecli import storage
 
-    case = CASES[-4]  # the ROS 2 JointState bag
+    case = next(c for c in CASES if c[0][0].startswith("rosbag2-jointstate/"))  # the ROS 2 JointState bag
     runs = {}
     for how in ("process", "in-process"):
         (tmp_path / how).mkdir()

@@ -807,11 +807,7 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
     from gesturecli.retarget import stage
 
     angles, retargeted = stage.joint_angles(segments, grid, skel, offsets, heading.rotation, axes, opts.robot)
-    chains.warn_wrong_way(angles.angles, angles.joint_names, skel)
-    for joint, count in angles.gimbal_frames.items():
-        warnings.warn(f"joint {joint}: middle Cardan angle within "
-                      f"{np.degrees(kin.GIMBAL_MARGIN):.0f} deg of +-90 deg (gimbal lock) in {count} of "
-                      f"{n} frames; its angles there are unreliable", stacklevel=2)
+    _warn_angles(angles, skel, n)
     _warn_gaps(gaps)
     sources = sorted({s.source for s in segments.values()})
     readers = sorted({s.info.get("reader", "") for s in segments.values()})
@@ -837,6 +833,15 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
                      meta, opts, rate, gaps, angles.gimbal_frames, calibration, len(formats),
                      heading=heading.describe())
     return replace(result, retarget=retargeted[1])
+
+
+def _warn_angles(angles, skel: Skeleton, n: int) -> None:
+    """Warn about hinges that flex the wrong way and Cardan angles near gimbal lock (``n`` frames)."""
+    chains.warn_wrong_way(angles.angles, angles.joint_names, skel)
+    for joint, count in angles.gimbal_frames.items():
+        warnings.warn(f"joint {joint}: middle Cardan angle within "
+                      f"{np.degrees(kin.GIMBAL_MARGIN):.0f} deg of +-90 deg (gimbal lock) in {count} of "
+                      f"{n} frames; its angles there are unreliable", stacklevel=3)
 
 
 def file_frames(segments: dict, skel: Skeleton) -> dict:
