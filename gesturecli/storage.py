@@ -38,6 +38,7 @@ from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by oth
     write_text,
 )
 from gesturecli.gmm import GMM, reg_diagonal
+from gesturecli.h5guard import DEMO_SCHEMA, MODEL_SCHEMA, TRAJECTORY_SCHEMA, check_declared_sizes, open_checked
 from gesturecli.latent import LatentSpace
 from gesturecli.model import BICTable, GestureModel, HistoryEntry, Trajectory
 from gesturecli.recognition import RECOGNITION_CALIBRATION, recognition_threshold, remember_threshold
@@ -90,15 +91,10 @@ def hdf5_format(path: str | Path) -> str | None:
     if not is_hdf5(path):
         return None
     try:
-        with _h5py().File(path, "r") as f:
+        with open_checked(Path(path)) as f:
             return _attr_str(f.attrs, "format")
     except (OSError, ValueError):
         return None
-
-
-def check_output_folder(path: Path) -> None:
-    """Refuse an output path that cannot be written (:func:`gesturecli.fileio.check_output`)."""
-    check_output(path)
 
 
 # ----------------------------------------------------------------------------- demonstrations
@@ -174,9 +170,8 @@ def read_demonstration(path: str | Path, fingerprint: bool = True) -> Demonstrat
 
 
 def _read_demo_h5(p: Path) -> Demonstration:
-    h5py = _h5py()
     try:
-        with h5py.File(p, "r") as f:
+        with open_checked(p, DEMO_SCHEMA) as f:
             _check_format(f.attrs, p, DEMO_FORMAT, DEMO_FORMAT_VERSION, "demonstration")
             for key in ("time", "angles", "joint_names", "recorded"):
                 if key not in f:
@@ -444,9 +439,8 @@ def read_model(path: str | Path) -> GestureModel:
     check_input(p, "model")
     if not is_hdf5(p):
         raise InputError(f"{p} is not a gesturecli model (not an HDF5 file)")
-    h5py = _h5py()
     try:
-        with h5py.File(p, "r") as f:
+        with open_checked(p, MODEL_SCHEMA) as f:
             model = _read_model_h5(f, p)
     except (InputError, DataError):
         raise
@@ -787,10 +781,13 @@ def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.n
     p = Path(path)
     check_input(p, "trajectory")
     if is_hdf5(p):
-        h5py = _h5py()
-        with h5py.File(p, "r") as f:
-            if _attr_str(f.attrs, "format") == TRAJECTORY_FORMAT:
-                return f["time"][()], tuple(_str_list(f["joint_names"])), f["angles"][()], "trajectory"
+        try:
+            with open_checked(p) as f:
+                if _attr_str(f.attrs, "format") == TRAJECTORY_FORMAT:
+                    check_declared_sizes(f, p, TRAJECTORY_SCHEMA)
+                    return f["time"][()], tuple(_str_list(f["joint_names"])), f["angles"][()], "trajectory"
+        except (OSError, KeyError, ValueError, TypeError) as exc:
+            raise InputError(f"cannot read trajectory {p} (truncated or corrupt?): {exc}") from None
         demo = read_demonstration(p)
         return demo.time, demo.joint_names, demo.angles, "demonstration"
     demo = read_demonstration(p)

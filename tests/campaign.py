@@ -72,6 +72,55 @@ def _write_models(d: Path) -> None:
     variant("no_threshold.h5", lambda f: f["latent"].attrs.__delitem__("variance_threshold"))
 
 
+#: What the campaign's secret file holds: a file disclosure shows it in an output or a message.
+SECRET = "SECRET-1f0e-of-the-user"
+
+
+def _write_foreign(d: Path) -> None:
+    """Files whose reads would leave them (issue 29.1): the joint names of a model (``fx_*``) and of
+    a demonstration (``dfx_*``) in external storage pointing at ``secret.txt``, a virtual dataset and
+    an external link to ``vsrc.h5``, soft links that loop or point nowhere."""
+    import h5py
+
+    (d / "secret.txt").write_text("".join(f"{SECRET}:{i:04d}:x:/home/u:/bin/sh\n" for i in range(40)))
+    with h5py.File(d / "vsrc.h5", "w") as f:
+        f.create_dataset("names", data=np.array([SECRET.encode()] * 16, dtype="S40"))
+
+    def external(f, key, values):
+        n = len(values)  # a relative name: resolved in the folder the command runs in
+        f.create_dataset(key, shape=(n,), dtype="S40", external=[("secret.txt", 0, 40 * n)])
+
+    def virtual(f, key, values):
+        n = len(values)
+        layout = h5py.VirtualLayout(shape=(n,), dtype="S40")
+        layout[:] = h5py.VirtualSource("vsrc.h5", "names", shape=(n,))
+        f.create_virtual_dataset(key, layout)
+
+    def extlink(f, key, _values):
+        f[key] = h5py.ExternalLink("vsrc.h5", "names")
+
+    def loop(f, key, _values):
+        f[key] = h5py.SoftLink(f"/{key}.2")
+        f[f"{key}.2"] = h5py.SoftLink(f"/{key}")
+
+    def dangling(f, key, _values):
+        f[key] = h5py.SoftLink("/nowhere")
+
+    def inside(f, key, values):  # a soft link that stays in the file, and a hard-link cycle: both fine
+        f.create_dataset(f"{key}.kept", data=values)
+        f[key] = h5py.SoftLink(f"/{key}.kept")
+        f["latent/cycle"] = f["latent"]
+
+    for name, src, key in (("fx", "m.h5", "joints/names"), ("dfx", "d1.h5", "joint_names")):
+        for make in (external, virtual, extlink, loop, dangling, *((inside,) if name == "fx" else ())):
+            out = d / f"{name}_{make.__name__}.h5"
+            shutil.copyfile(d / src, out)
+            with h5py.File(out, "a") as f:
+                values = f[key][()]
+                del f[key]
+                make(f, key, values)
+
+
 def _write_csvs(d: Path) -> None:
     lines = (d / "d1.csv").read_text().splitlines()
     data = [i for i, ln in enumerate(lines) if ln and not ln.startswith("#")][1:]
@@ -115,6 +164,7 @@ def build_fixture(d: Path) -> Path:
     """Write the campaign's inputs into folder ``d`` (regular files and folders only)."""
     d.mkdir(parents=True, exist_ok=True)
     _write_models(d)
+    _write_foreign(d)
     _write_csvs(d)
     _write_bag_and_frames(d)
     return d
@@ -338,6 +388,17 @@ def _says_memory(_d: Path, proc) -> str | None:
     return None if "memory" in proc.stderr else "no memory estimate in the message"
 
 
+def _no_disclosure(d: Path, proc) -> str | None:
+    """The secret file's content is in no message and no file but its own (issue 29.1)."""
+    if SECRET in proc.stdout or SECRET in proc.stderr:
+        return "the secret file's content is in the command's output"
+    for p in d.rglob("*"):
+        if p.is_file() and not p.is_symlink() and p.name not in ("secret.txt", "vsrc.h5"):
+            if SECRET.encode() in p.read_bytes():
+                return f"the secret file's content is in {p.relative_to(d)}"
+    return None
+
+
 def _stdout_csv(_d: Path, proc) -> str | None:
     return None if proc.stdout.startswith("# gesturecli") and "time," in proc.stdout else "no CSV on stdout"
 
@@ -371,6 +432,21 @@ SMALL = ("--size", "32x24", "--frames", "2", "-q")
 PROTO = ("evaluate", "protocol", "d1.csv", "d2.csv", "d3.csv", "-k", "1", "--steps", "20",
          "--methods", "batch,direct", "-q")
 LONG = "n" * 252 + ".h5"  # 255 bytes: the longest legal name
+
+
+def _foreign_cases() -> list[Case]:
+    """Every command that reads a model or a demonstration, on each file of :func:`_write_foreign`."""
+    model = (("info", "{0}", "--json"), ("info", "{0}"), ("classify", "d1.h5", "{0}", "--json"),
+             ("evaluate", "{0}", "d1.h5"), ("update", "{0}", "d3.h5", "-o", "u.h5", "--force"),
+             ("reproduce", "{0}", "-o", "r.csv"), ("render", "{0}", "-o", "r.gif", *SMALL))
+    demo = (("fit", "{1}", "d2.h5", "-o", "o.h5", *FIT), ("classify", "{1}", "m.h5"), ("evaluate", "m.h5", "{1}"),
+            ("update", "m.h5", "{1}", "-o", "u.h5", "--force"), ("render", "{1}", "-o", "r.gif", *SMALL))
+    return [Case(f"{how} file: {' '.join(a[:4])}".format("MODEL", "DEMO"),
+                 tuple(x.format(f"fx_{how}.h5", f"dfx_{how}.h5") for x in a), EXIT_INPUT, check=_no_disclosure)
+            for how in ("external", "virtual", "extlink", "loop", "dangling") for a in (*model, *demo)] + [
+        Case("links inside the file: info", ("info", "fx_inside.h5", "--json"), 0, check=_json_parses),
+        Case("links inside the file: reproduce", ("reproduce", "fx_inside.h5", "-o", "r.csv", "-q"), 0,
+             outputs=("r.csv",))]
 
 
 def _cases() -> list[Case]:
@@ -492,6 +568,7 @@ def _cases() -> list[Case]:
         c("protocol --samples 1e5", (*PROTO, "--samples", "100000"), EXIT_USAGE),
         c("reproduce memory estimate", ("reproduce", "m.h5", "-o", "r.h5", "--steps", "100000"), EXIT_USAGE,
           env=(("GESTURECLI_MAX_MEMORY", "1e8"),), check=_says_memory),
+        *_foreign_cases(),
         # the ordinary paths still work and write only their outputs
         c("fit", ("fit", "d1.h5", "d2.h5", "-o", "o.h5", *FIT), 0, outputs=("o.h5",)),
         c("update in place", ("update", "m.h5", "d3.h5", "-q"), 0, outputs=("m.h5",)),
