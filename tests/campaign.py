@@ -121,6 +121,51 @@ def _write_foreign(d: Path) -> None:
                 make(f, key, values)
 
 
+def _urdf(joints: list[tuple[str, str, str]], link_extra: str = "", lower: str = "-2", axis: str = "0 1 0",
+          head: str = '<?xml version="1.0"?>') -> str:
+    """A small URDF: ``joints`` as (name, parent, child) revolute joints, ``link_extra`` in link "b"."""
+    links = dict.fromkeys(x for _, p, c in joints for x in (p, c))
+    box = '<visual><geometry><box size="0.05 0.05 0.2"/></geometry></visual>'
+    body = "".join(f'<link name="{n}">{link_extra if n == "b" else box}</link>' for n in links)
+    body += "".join(f'<joint name="{n}" type="revolute"><parent link="{p}"/><child link="{c}"/>'
+                    f'<origin xyz="0 0 0.2" rpy="0 0 0"/><axis xyz="{axis}"/>'
+                    f'<limit lower="{lower}" upper="2" effort="1" velocity="1"/></joint>' for n, p, c in joints)
+    return f'{head}<robot name="arm">{body}</robot>'
+
+
+#: The robots of :func:`_write_robots` that PyBullet would crash on, hang on or misread (issue 29.2).
+BAD_ROBOTS = ("dup_joint", "two_roots", "two_parents", "long_name", "face_index", "fifo_mesh", "outside_mesh",
+              "latin1", "nan_lower", "inf_axis", "zero_axis", "big_stl")
+
+
+def _write_robots(d: Path) -> None:
+    """URDFs whose joints are the model's elbows: one PyBullet loads with warnings (no inertia), and
+    :data:`BAD_ROBOTS`. ``fifo.obj`` is made by :func:`special_files`."""
+    arm = [("l_elbow_flexion", "a", "b"), ("r_elbow_flexion", "b", "c")]
+    mesh = '<visual><geometry><mesh filename="{}"/></geometry></visual>'
+    (d / "face.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 1000000000\n")
+    (d / "big.stl").write_bytes(b"\0" * 80 + (10**9).to_bytes(4, "little") + b"\0" * 50)
+    texts = {
+        "noinertia": _urdf(arm),
+        "dup_joint": _urdf([arm[0], ("l_elbow_flexion", "b", "c")]),
+        "two_roots": _urdf([arm[0], ("r_elbow_flexion", "c", "d")]),
+        "two_parents": _urdf([arm[0], ("r_elbow_flexion", "c", "b"), ("x", "a", "c")]),
+        "long_name": _urdf([*arm, ("j" * 100_000, "c", "d")]),
+        "face_index": _urdf(arm, mesh.format("face.obj")),
+        "fifo_mesh": _urdf(arm, mesh.format("fifo.obj")),
+        "outside_mesh": _urdf(arm, mesh.format("../../../../../../../../etc/hostname")),
+        "nan_lower": _urdf(arm, lower="nan"),
+        "inf_axis": _urdf(arm, axis="0 inf 0"),
+        "zero_axis": _urdf(arm, axis="0 0 0"),
+        "big_stl": _urdf(arm, mesh.format("big.stl")),
+    }
+    for name, text in texts.items():
+        (d / f"{name}.urdf").write_text(text)
+    latin1 = _urdf([("l_elbow_flexion", "a", "b"), ("coud\u00e9", "b", "c")],
+                   head='<?xml version="1.0" encoding="ISO-8859-1"?>')
+    (d / "latin1.urdf").write_bytes(latin1.encode("latin-1"))
+
+
 def _write_csvs(d: Path) -> None:
     lines = (d / "d1.csv").read_text().splitlines()
     data = [i for i, ln in enumerate(lines) if ln and not ln.startswith("#")][1:]
@@ -165,6 +210,7 @@ def build_fixture(d: Path) -> Path:
     d.mkdir(parents=True, exist_ok=True)
     _write_models(d)
     _write_foreign(d)
+    _write_robots(d)
     _write_csvs(d)
     _write_bag_and_frames(d)
     return d
@@ -174,6 +220,7 @@ def special_files(d: Path) -> None:
     """The entries that cannot be copied: FIFOs, a socket, links (made in each case's folder)."""
     os.mkfifo(d / "fifo.h5")
     os.mkfifo(d / "fifo.csv")
+    os.mkfifo(d / "fifo.obj")
     with socket.socket(socket.AF_UNIX) as s:
         s.bind(str(d / "sock.csv"))
     os.symlink("d1.h5", d / "link.h5")
@@ -399,6 +446,10 @@ def _no_disclosure(d: Path, proc) -> str | None:
     return None
 
 
+def _stdout_empty(_d: Path, proc) -> str | None:
+    return None if proc.stdout == "" else f"stdout holds {proc.stdout[:120]!r}"
+
+
 def _stdout_csv(_d: Path, proc) -> str | None:
     return None if proc.stdout.startswith("# gesturecli") and "time," in proc.stdout else "no CSV on stdout"
 
@@ -447,6 +498,32 @@ def _foreign_cases() -> list[Case]:
         Case("links inside the file: info", ("info", "fx_inside.h5", "--json"), 0, check=_json_parses),
         Case("links inside the file: reproduce", ("reproduce", "fx_inside.h5", "-o", "r.csv", "-q"), 0,
              outputs=("r.csv",))]
+
+
+def _robot_cases() -> list[Case]:
+    """Every command that reads a URDF, on each of :data:`BAD_ROBOTS` (refused, exit 3, stdout empty),
+    and on a robot PyBullet warns about (its messages on stderr, never on stdout)."""
+    cases = []
+    for name in BAD_ROBOTS:
+        urdf = f"{name}.urdf"
+        cases += [Case(f"robot {name}: render", ("render", "m.h5", "--robot", urdf, "-o", "r.gif", *SMALL),
+                       EXIT_INPUT, check=_stdout_empty),
+                  Case(f"robot {name}: reproduce --robot", ("reproduce", "m.h5", "-o", "r.csv", "--robot", urdf),
+                       EXIT_INPUT, check=_stdout_empty),
+                  Case(f"robot {name}: robot --model", ("robot", "--robot", urdf, "--model", "m.h5"), EXIT_INPUT,
+                       check=_stdout_empty)]
+    return cases + [
+        Case("robot nan_lower: render --beside", ("render", "m.h5", "--beside", "d1.h5", "--robot", "nan_lower.urdf",
+                                                  "-o", "r.gif", *SMALL), EXIT_INPUT, check=_stdout_empty),
+        Case("robot PyBullet warns: render", ("render", "m.h5", "--robot", "noinertia.urdf", "-o", "r.gif",
+                                              "--size", "32x24", "--frames", "2"), 0, outputs=("r.gif",),
+             check=_stdout_empty),
+        Case("robot PyBullet warns: render --beside --hand-paths",
+             ("render", "m.h5", "--beside", "d1.h5", "--robot", "noinertia.urdf", "-o", "r.gif", "--hand-paths",
+              *SMALL), EXIT_DATA, check=_stdout_empty),
+        Case("robot PyBullet warns: robot --json", ("robot", "--robot", "noinertia.urdf", "--model", "m.h5",
+                                                    "--json"), 0, check=_json_parses),
+    ]
 
 
 def _cases() -> list[Case]:
@@ -569,6 +646,7 @@ def _cases() -> list[Case]:
         c("reproduce memory estimate", ("reproduce", "m.h5", "-o", "r.h5", "--steps", "100000"), EXIT_USAGE,
           env=(("GESTURECLI_MAX_MEMORY", "1e8"),), check=_says_memory),
         *_foreign_cases(),
+        *_robot_cases(),
         # the ordinary paths still work and write only their outputs
         c("fit", ("fit", "d1.h5", "d2.h5", "-o", "o.h5", *FIT), 0, outputs=("o.h5",)),
         c("update in place", ("update", "m.h5", "d3.h5", "-q"), 0, outputs=("m.h5",)),

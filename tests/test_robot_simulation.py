@@ -138,8 +138,13 @@ def test_unknown_link_and_bad_urdf(sim, tmp_path):
     bad = tmp_path / "bad.urdf"
     bad.write_text("<robot name='x'><link name='a'><visual><geometry><mesh filename='nope.obj'/>"
                    "</geometry></visual></link><joint name='j' type='revolute'/></robot>", encoding="utf-8")
+    with pytest.raises(InputError, match="its parent 'None' is not a <link>.*refused before PyBullet"):
+        Simulation(bad)  # checked before PyBullet sees it (issue 29)
+    bad.write_text("<robot name='x'><link name='a'><visual><geometry><mesh filename='nope.obj'/>"
+                   "</geometry></visual></link><link name='b'/><joint name='j' type='revolute'><parent link='a'/>"
+                   "<child link='b'/></joint></robot>", encoding="utf-8")
     with pytest.raises(InputError, match="cannot load URDF"):
-        Simulation(bad)
+        Simulation(bad)  # a tree PyBullet refuses (the mesh is missing)
 
 
 # ----------------------------------------------------------------------------- agreement with the ingest

@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import sys
+import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -80,35 +83,101 @@ def clamp_to_limits(angles: np.ndarray, names, limits: dict[str, tuple[float, fl
     return clamped, tuple(report)
 
 
-@contextlib.contextmanager
-def _quiet_c_output():
-    """Silence C-level writes to stdout and stderr (PyBullet prints its build time on import)."""
-    saved = []
-    try:
-        for stream in (sys.stdout, sys.stderr):
-            with contextlib.suppress(AttributeError, OSError, ValueError):  # no real fd (pytest capture)
-                stream.flush()
-                fd = stream.fileno()
-                saved.append((fd, os.dup(fd)))
-        with open(os.devnull, "w") as devnull:
-            for fd, _ in saved:
-                os.dup2(devnull.fileno(), fd)
-        yield
-    finally:
-        with contextlib.suppress(Exception):  # flush C stdio while the fds still go to devnull
-            import ctypes
+class CapturedOutput:
+    """What C code wrote to the captured file descriptors (``text``, filled when the capture ends)."""
 
-            ctypes.CDLL(None).fflush(None)
-        for fd, copy in saved:
-            os.dup2(copy, fd)
-            os.close(copy)
+    text: str = ""
+
+
+@contextlib.contextmanager
+def captured_c_output(fds: tuple[int, ...] = (1,)) -> Iterator[CapturedOutput]:
+    """Send C-level writes to file descriptors ``fds`` (default standard output) into a temporary
+    file for the duration of the block (``os.dup2``), restore them and keep the text.
+
+    PyBullet's ``b3Warning``/``b3Error`` lines are printed by C on standard output, where they
+    would corrupt a piped output; Python's own buffered output is flushed before and after.
+    """
+    import tempfile
+
+    captured = CapturedOutput()
+    saved = []
+    with tempfile.TemporaryFile() as sink:
+        try:
+            for stream in (sys.stdout, sys.stderr):
+                with contextlib.suppress(AttributeError, OSError, ValueError):
+                    stream.flush()
+            for fd in fds:
+                with contextlib.suppress(OSError):  # a closed descriptor: nothing to capture
+                    saved.append((fd, os.dup(fd)))
+            for fd, _ in saved:
+                os.dup2(sink.fileno(), fd)
+            yield captured
+        finally:
+            with contextlib.suppress(Exception):  # flush C stdio while the fds still go to the sink
+                import ctypes
+
+                ctypes.CDLL(None).fflush(None)
+            for fd, copy in saved:
+                os.dup2(copy, fd)
+                os.close(copy)
+            sink.seek(0)
+            captured.text = sink.read().decode("utf-8", "replace")
+
+
+#: PyBullet messages not worth a warning: defaults it applies that do not change kinematic playback.
+HARMLESS_PYBULLET = ("No inertial data for link", "urdfdom: no axis element")
+_B3 = re.compile(r"b3(Warning|Error)\[([^\]]*?),(\d+)\]:\s*")
+
+
+def pybullet_messages(text: str) -> list[str]:
+    """The distinct ``b3Warning``/``b3Error`` messages in PyBullet's captured output, harmless ones
+    (:data:`HARMLESS_PYBULLET`) left out, each on one line and at most 200 characters.
+
+    PyBullet prints a message and its subject (a link's name) as two messages from consecutive
+    source lines: they are joined (``No inertial data for link ...: base``).
+    """
+    parts = _B3.split(text)
+    merged: list[list[str]] = []  # [kind, where, line, message]
+    for kind, where, line, message in zip(parts[1::4], parts[2::4], parts[3::4], parts[4::4]):
+        message = " ".join(message.split())
+        last = merged[-1] if merged else None
+        if last is not None and last[0] == kind and last[1] == where and int(line) == int(last[2]) + 1:
+            last[2], last[3] = line, f"{last[3]}: {message}"
+        else:
+            merged.append([kind, where, line, message])
+    out: list[str] = []
+    for kind, _, _, message in merged:
+        text = f"{kind.lower()}: {message[:200]}"
+        if message and not message.startswith(HARMLESS_PYBULLET) and text not in out:
+            out.append(text)
+    return out
+
+
+@contextlib.contextmanager
+def pybullet_output(what: str) -> Iterator[None]:
+    """Run PyBullet calls with their standard output captured (:func:`captured_c_output`); what
+    matters of it (:func:`pybullet_messages`) becomes warnings on standard error, at most 5."""
+    captured = CapturedOutput()
+    try:
+        with captured_c_output() as captured:
+            yield
+    finally:  # a failed load too: its messages say why
+        _warn_pybullet(pybullet_messages(captured.text), what)
+
+
+def _warn_pybullet(messages: list[str], what: str) -> None:
+    """Each message as a warning naming ``what`` PyBullet was doing, the first five only."""
+    for message in messages[:5]:
+        warnings.warn(f"PyBullet {message} ({what})", stacklevel=4)
+    if len(messages) > 5:
+        warnings.warn(f"PyBullet printed {len(messages) - 5} more messages ({what})", stacklevel=4)
 
 
 def pybullet():
     """The pybullet module, imported on first use without its stdout banner."""
     if "pybullet" in sys.modules:
         return sys.modules["pybullet"]
-    with _quiet_c_output():
+    with captured_c_output((1, 2)):  # its build time, on standard error
         import pybullet as pb
     return pb
 
@@ -136,15 +205,24 @@ class Simulation:
     """
 
     def __init__(self, urdf: str | Path, base_positions=((0.0, 0.0, 0.0),)) -> None:
+        from gesturecli.robot.urdf import read_urdf
+
+        read_urdf(urdf)  # refuses what PyBullet would crash or hang on (robot/urdfcheck.py)
         pb = pybullet()
         self._pb = pb
         self.client = pb.connect(pb.DIRECT)
         self.base_positions = [tuple(float(v) for v in b) for b in base_positions]
         try:
-            self.bodies = [
-                pb.loadURDF(str(urdf), basePosition=b, useFixedBase=True, physicsClientId=self.client)
-                for b in self.base_positions
-            ]
+            with pybullet_output(f"loading {urdf}"):
+                self.bodies = [
+                    pb.loadURDF(str(urdf), basePosition=b, useFixedBase=True, physicsClientId=self.client)
+                    for b in self.base_positions[:1]
+                ]
+            with captured_c_output():  # the same messages again for each copy
+                self.bodies += [
+                    pb.loadURDF(str(urdf), basePosition=b, useFixedBase=True, physicsClientId=self.client)
+                    for b in self.base_positions[1:]
+                ]
         except pb.error as exc:
             self.close()
             raise InputError(f"PyBullet cannot load URDF {urdf}: {exc}") from None

@@ -18,6 +18,7 @@ import numpy as np
 
 from gesturecli.errors import DataError, InputError
 from gesturecli.fileio import load_toml
+from gesturecli.robot.urdfcheck import check_urdf
 
 #: The shipped HOAP-3-like model, inside the package.
 SHIPPED_URDF = ("data", "robot", "hoap3_upper.urdf")
@@ -156,19 +157,22 @@ def read_urdf(path: str | Path) -> RobotDescription:
     Raises
     ------
     InputError
-        If the file is missing, not XML, not a ``<robot>``, or a joint is malformed.
+        If the file is missing, not XML, not a ``<robot>``, or a joint is malformed; or PyBullet
+        would crash or hang on it (:func:`gesturecli.robot.urdfcheck.check_urdf`).
     """
     p = Path(path)
     if not p.is_file():
         raise InputError(f"URDF {p} does not exist" if not p.exists() else f"URDF {p} is not a file")
     try:
-        root = ET.parse(p).getroot()
+        data = p.read_bytes()
+        root = ET.fromstring(data)
     except ET.ParseError as exc:
         raise InputError(f"URDF {p} is not valid XML: {exc}") from None
     except OSError as exc:
         raise InputError(f"cannot read URDF {p}: {exc.strerror}") from None
     if root.tag != "robot":
         raise InputError(f"{p} is not a URDF (root element <{root.tag}>, expected <robot>)")
+    check_urdf(root, p, data, pybullet_data_path())
     links = tuple(el.get("name", "") for el in root.findall("link"))
     joints = []
     for el in root.findall("joint"):
