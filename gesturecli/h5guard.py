@@ -37,31 +37,34 @@ MAX_HISTORY = 100_000
 #: Bytes one element of a variable-length string takes once read (a Python ``str`` and its slot).
 STRING_COST = 100
 
-_J, _L, _K, _H = MAX_JOINTS, MAX_LATENT, MAX_COMPONENTS, MAX_HISTORY
+#: The largest value of each dimension's symbol: joints J, latent dimensions L, GMM components K
+#: and dimensions D = L + 1, BIC candidates B, reference log-likelihoods R, history rows H, samples
+#: T (``None``: bounded by memory only). ``H:name`` is a symbol of its own with H's bound.
+LIMITS: dict[str, int | None] = {"J": MAX_JOINTS, "L": MAX_LATENT, "K": MAX_COMPONENTS, "D": MAX_LATENT + 1,
+                                 "E": MAX_JOINTS, "B": MAX_COMPONENTS, "R": MAX_HISTORY, "H": MAX_HISTORY,
+                                 "T": None}
 _HISTORY = ("timestamp", "method", "source", "sha256", "version", "n_points_added", "n_points",
             "n_demonstrations", "log_likelihood", "log_likelihood_before")
-#: Dataset -> the largest size of each of its dimensions (``None``: bounded by memory only).
-MODEL_SCHEMA: dict[str, tuple[int | None, ...]] = {
-    "joints/names": (_J,),
-    "latent/mean": (_J,),
-    "latent/projection": (_L, _J),
-    "latent/eigenvalues": (_J,),
-    "gmm/priors": (_K,),
-    "gmm/means": (_K, _L + 1),
-    "gmm/covariances": (_K, _L + 1, _L + 1),
-    "gmm/cumulated_posteriors": (_K,),
-    "bic/k": (_K,),
-    "bic/bic": (_K,),
-    "bic/log_likelihood": (_K,),
-    "recognition/reference_log_likelihoods": (_H,),
-    **{f"history/{name}": (_H,) for name in _HISTORY},
+#: Dataset -> the symbol of each of its dimensions: a symbol has one value in the whole file (the
+#: history's columns each have their own: columns of different lengths are a data error, exit 4).
+MODEL_SCHEMA: dict[str, tuple[str, ...]] = {
+    "joints/names": ("J",),
+    "latent/mean": ("J",),
+    "latent/projection": ("L", "J"),
+    "latent/eigenvalues": ("E",),
+    "gmm/priors": ("K",),
+    "gmm/means": ("K", "D"),
+    "gmm/covariances": ("K", "D", "D"),
+    "gmm/cumulated_posteriors": ("K",),
+    "bic/k": ("B",),
+    "bic/bic": ("B",),
+    "bic/log_likelihood": ("B",),
+    "recognition/reference_log_likelihoods": ("R",),
+    **{f"history/{name}": (f"H:{name}",) for name in _HISTORY},
 }
-DEMO_SCHEMA: dict[str, tuple[int | None, ...]] = {
-    "time": (None,), "angles": (None, _J), "joint_names": (_J,), "recorded": (_J,),
-}
-TRAJECTORY_SCHEMA: dict[str, tuple[int | None, ...]] = {
-    "time": (None,), "angles": (None, _J), "joint_names": (_J,),
-}
+DEMO_SCHEMA: dict[str, tuple[str, ...]] = {"time": ("T",), "angles": ("T", "J"), "joint_names": ("J",),
+                                           "recorded": ("J",)}
+TRAJECTORY_SCHEMA: dict[str, tuple[str, ...]] = {"time": ("T",), "angles": ("T", "J"), "joint_names": ("J",)}
 
 
 def _link_problem(f, name: str, link) -> str | None:
@@ -121,39 +124,38 @@ def _element_cost(dataset) -> int:
     return STRING_COST if dtype.kind == "O" or _h5py().check_string_dtype(dtype) else max(dtype.itemsize, 1)
 
 
-def declared_size_problem(name: str, shape: tuple[int, ...] | None, limits: tuple[int | None, ...],
-                          cost: int, budget: int) -> str | None:
+def declared_size_problem(name: str, shape: tuple[int, ...] | None, symbols: tuple[str, ...],
+                          sizes: dict[str, int]) -> str | None:
     """What is wrong with the shape a file declares for dataset ``name``, or None.
 
     Parameters
     ----------
     shape : tuple of int, or None
         As declared (``None`` for an HDF5 null dataspace).
-    limits : tuple of (int or None)
-        The largest size of each dimension; its length is the number of dimensions expected.
-    cost : int
-        Bytes per element once read.
-    budget : int
-        Bytes the command may allocate (:func:`gesturecli.fileio.memory_budget`).
+    symbols : tuple of str
+        The symbol of each dimension expected (:data:`LIMITS`).
+    sizes : dict
+        Symbol -> size, of the datasets checked before; updated with this one's.
     """
-    if shape is None or len(shape) != len(limits):
+    if shape is None or len(shape) != len(symbols):
         dims = "no" if shape is None else len(shape)
-        return f"dataset '{name}' has {dims} dimension(s), expected {len(limits)}"
-    for axis, (size, limit) in enumerate(zip(shape, limits)):
+        return f"dataset '{name}' has {dims} dimension(s), expected {len(symbols)}"
+    for axis, (size, symbol) in enumerate(zip(shape, symbols)):
+        limit = LIMITS[symbol.partition(":")[0]]
         if limit is not None and size > limit:
             return f"dataset '{name}' declares {size} rows in dimension {axis + 1}, more than the {limit} allowed"
-    need = math.prod(shape) * cost
-    if need > budget:
-        return (f"dataset '{name}' declares shape {shape}: about {need / 2**30:.1f} GiB once read, more than "
-                f"the {budget / 2**30:.1f} GiB allowed (half the RAM, or GESTURECLI_MAX_MEMORY)")
+        known = sizes.setdefault(symbol, size)
+        if known != size:
+            return (f"dataset '{name}' declares {size} in dimension {axis + 1}, where the file's other "
+                    f"datasets have {known}")
     return None
 
 
-def check_declared_sizes(f, p: Path, schema: dict[str, tuple[int | None, ...]]) -> None:
-    """Refuse, before reading, a dataset of ``schema`` whose declared shape is wrong or too big.
-
-    The datasets together must fit the memory budget too. Missing datasets are left to the reader
-    (it names what is missing).
+def check_declared_sizes(f, p: Path, schema: dict[str, tuple[str, ...]]) -> None:
+    """Refuse, before reading, a dataset of ``schema`` whose declared shape is wrong, inconsistent
+    with the others' or too big, or datasets that together would not fit the memory budget
+    (:func:`gesturecli.fileio.memory_budget`). Missing datasets are left to the reader (it names
+    what is missing).
 
     Raises
     ------
@@ -162,22 +164,27 @@ def check_declared_sizes(f, p: Path, schema: dict[str, tuple[int | None, ...]]) 
     """
     h5py = _h5py()
     budget = memory_budget()
+    sizes: dict[str, int] = {}
     total = 0
-    for name, limits in schema.items():
+    for name, symbols in schema.items():
         ds = f.get(name)
         if ds is None:
             continue
         if not isinstance(ds, h5py.Dataset):
             raise InputError(f"{p}: '{name}' is a group, not a dataset")
-        cost = _element_cost(ds)
-        problem = declared_size_problem(name, ds.shape, limits, cost, budget - total)
+        problem = declared_size_problem(name, ds.shape, symbols, sizes)
         if problem is not None:
             raise InputError(f"{p}: {problem}")
-        total += math.prod(ds.shape) * cost
+        need = math.prod(ds.shape) * _element_cost(ds)
+        total += need
+        if total > budget:
+            raise InputError(f"{p}: dataset '{name}' declares shape {ds.shape}: about {need / 2**30:.1f} GiB "
+                             f"once read, more than the {budget / 2**30:.1f} GiB allowed with the datasets "
+                             f"before it (half the RAM, or GESTURECLI_MAX_MEMORY)")
 
 
 @contextlib.contextmanager
-def open_checked(p: Path, schema: dict[str, tuple[int | None, ...]] | None = None) -> Iterator:
+def open_checked(p: Path, schema: dict[str, tuple[str, ...]] | None = None) -> Iterator:
     """Open HDF5 file ``p`` read-only, refusing it before any read (:func:`foreign_storage`,
     :func:`check_declared_sizes` with ``schema`` if given).
 

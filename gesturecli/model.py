@@ -527,6 +527,7 @@ def reproduce(model: GestureModel, steps: int | None = None, covariance: str = "
     reg = gmr(model.gmm, t, covariance=covariance)
     angles = model.latent.back_project(reg.mean)
     angle_cov = model.latent.back_project_covariance(reg.covariance)
+    _refuse_non_finite_reproduction(model, angles, angle_cov)
     seconds = (t - 1.0) / max(model.steps - 1, 1) * model.mean_duration
     return Trajectory(
         time=seconds,
@@ -538,6 +539,26 @@ def reproduce(model: GestureModel, steps: int | None = None, covariance: str = "
         joint_names=model.joint_names,
         covariance_kind=covariance,
     )
+
+
+def _refuse_non_finite_reproduction(model: GestureModel, angles: np.ndarray, angle_cov: np.ndarray) -> None:
+    """Refuse a reproduction (eq. 4-6) holding NaN or infinity: no such trajectory is ever written.
+
+    A valid model gives finite values; a model file whose values are finite but huge (means of
+    1e300) overflows in the Gaussians of eq. 4. The message names the model's largest values.
+
+    Raises
+    ------
+    DataError
+    """
+    if np.all(np.isfinite(angles)) and np.all(np.isfinite(angle_cov)):
+        return
+    g = model.gmm
+    raise DataError(
+        f"the model's values are too large to reproduce it (GMR, eq. 4-5, overflows to NaN or infinity): "
+        f"largest |GMM mean| {float(np.max(np.abs(g.means))):.3g}, largest |covariance| "
+        f"{float(np.max(np.abs(g.covariances))):.3g}, largest |latent mean| "
+        f"{float(np.max(np.abs(model.latent.mean))):.3g}; no trajectory written")
 
 
 def joint_velocities(model: GestureModel, steps: np.ndarray) -> np.ndarray:

@@ -70,6 +70,7 @@ def _write_models(d: Path) -> None:
     variant("not_spd.h5", lambda f: set_data(f, "gmm/covariances", -np.asarray(f["gmm/covariances"])))
     variant("ragged.h5", lambda f: set_data(f, "history/n_points", np.r_[f["history/n_points"][()], 1, 2]))
     variant("no_threshold.h5", lambda f: f["latent"].attrs.__delitem__("variance_threshold"))
+    variant("huge_means.h5", lambda f: set_data(f, "gmm/means", np.full(f["gmm/means"].shape, 1e300)))
 
 
 #: What the campaign's secret file holds: a file disclosure shows it in an output or a message.
@@ -166,6 +167,63 @@ def _write_robots(d: Path) -> None:
     (d / "latin1.urdf").write_bytes(latin1.encode("latin-1"))
 
 
+def _write_declared(d: Path) -> None:
+    """Models (``sz_*``) and demonstrations (``dsz_*``) of a few kilobytes declaring absurd sizes
+    (issue 29.3): chunked datasets whose chunks were never written (HDF5 returns the fill value)."""
+    import h5py
+
+    def resize(f, key, shape, dtype=None):
+        dtype = dtype or f[key].dtype
+        del f[key]
+        if shape == ():
+            f[key] = np.zeros((), dtype=dtype)
+        else:
+            chunks = (1, *shape[1:]) if len(shape) > 1 else (min(shape[0], 1024),)
+            f.create_dataset(key, shape=shape, dtype=dtype, chunks=chunks)
+
+    def history(f):
+        for name in list(f["history"]):
+            resize(f, f"history/{name}", (10**7,))
+
+    def components(f):  # consistent, 8 GB of covariances
+        for key, shape in (("gmm/priors", (1000,)), ("gmm/cumulated_posteriors", (1000,)),
+                           ("gmm/means", (1000, 1001)), ("gmm/covariances", (1000, 1001, 1001)),
+                           ("latent/projection", (1000, 16))):
+            resize(f, key, shape)
+
+    edits = {
+        "sz_history": history,
+        "sz_cov": lambda f: resize(f, "gmm/covariances", (10**9, 5, 5)),
+        "sz_names": lambda f: resize(f, "joints/names", (10**9,)),
+        "sz_k": lambda f: resize(f, "gmm/priors", (3,)),
+        "sz_components": components,
+        "sz_zero_d": lambda f: resize(f, "gmm/priors", ()),
+        "dsz_time": lambda f: (resize(f, "time", (10**12,)), resize(f, "angles", (10**12, 16))),
+        "dsz_names": lambda f: resize(f, "joint_names", (10**9,)),
+        "dsz_zero_d": lambda f: resize(f, "angles", ()),
+    }
+    for name, edit in edits.items():
+        shutil.copyfile(d / ("m.h5" if name.startswith("sz") else "d1.h5"), d / f"{name}.h5")
+        with h5py.File(d / f"{name}.h5", "a") as f:
+            edit(f)
+
+
+_BVH = ("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation "
+        "Yrotation\n  JOINT Chest\n  {\n    OFFSET 0 10 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n"
+        "    End Site\n    {\n      OFFSET 0 5 0\n    }\n  }\n}\nMOTION\nFrames: {frames}\nFrame Time: {dt}\n")
+#: BVH files declaring what they cannot hold (issue 29.3): name -> (Frames, Frame Time, a value of frame 2).
+BAD_BVHS = {"bvh_tiny_frame_time": ("3", "5e-324", "1"), "bvh_frames_1e300": ("1e300", "0.01", "1"),
+            "bvh_frames_1e12": ("1000000000000", "0.01", "1"), "bvh_nan_value": ("3", "0.01", "nan"),
+            "bvh_inf_value": ("3", "0.01", "-inf"), "bvh_huge_frame_time": ("3", "1e300", "1")}
+
+
+def _write_bvhs(d: Path) -> None:
+    """A 3-frame BVH (``ok.bvh``) and :data:`BAD_BVHS`."""
+    for name, (frames, dt, value) in {"ok": ("3", "0.01", "1"), **BAD_BVHS}.items():
+        rows = ["0 0 0 0 0 0 0 0 0", f"0 0 0 0 0 0 0 {value} 0", "0 0 0 1 2 3 4 5 6"]
+        (d / f"{name}.bvh").write_text(_BVH.replace("{frames}", frames).replace("{dt}", dt) + "\n".join(rows) + "\n")
+
+
 def _write_csvs(d: Path) -> None:
     lines = (d / "d1.csv").read_text().splitlines()
     data = [i for i, ln in enumerate(lines) if ln and not ln.startswith("#")][1:]
@@ -211,6 +269,8 @@ def build_fixture(d: Path) -> Path:
     _write_models(d)
     _write_foreign(d)
     _write_robots(d)
+    _write_bvhs(d)
+    _write_declared(d)
     _write_csvs(d)
     _write_bag_and_frames(d)
     return d
@@ -526,6 +586,34 @@ def _robot_cases() -> list[Case]:
     ]
 
 
+def _says_line(_d: Path, proc) -> str | None:
+    return None if re.search(r"line \d+", proc.stderr) else "the message names no line"
+
+
+def _declared_cases() -> list[Case]:
+    """Sizes declared inside files (issue 29.3): refused with exit 3 before reading, in seconds."""
+    limit = (("GESTURECLI_MAX_MEMORY", "1e9"),)  # 1 GB: the test does not depend on the machine's RAM
+    model = [("info", "{}"), ("robot", "--model", "{}"), ("reproduce", "{}", "-o", "r.csv"),
+             ("classify", "d1.h5", "{}")]
+    demo = [("fit", "{}", "d2.h5", "-o", "o.h5", *FIT), ("render", "{}", "-o", "r.gif", *SMALL),
+            ("classify", "{}", "m.h5")]
+    cases = [Case(f"declared {name}: {a[0]}", tuple(x.format(f"{name}.h5") for x in a), EXIT_INPUT, env=limit)
+             for names, table in (((n for n in ("sz_history", "sz_cov", "sz_names", "sz_k", "sz_components",
+                                                "sz_zero_d")), model), (("dsz_time", "dsz_names", "dsz_zero_d"), demo))
+             for name in names for a in table]
+    cases += [Case(f"declared {name}: ingest", ("ingest", f"{name}.bvh", "-o", "o.h5", "--skeleton", "bvh"),
+                   EXIT_INPUT, check=_says_line) for name in BAD_BVHS if name != "bvh_frames_1e12"]
+    return cases + [
+        Case("declared bvh_frames_1e12: inspect", ("inspect", "bvh_frames_1e12.bvh"), 0,
+             check=lambda _d, proc: None if "declares 1000000000000 frames, 3 read" in proc.stdout + proc.stderr
+             else "no note of the declared frames"),
+        Case("declared 1e300 means: reproduce", ("reproduce", "huge_means.h5", "-o", "r.csv"), EXIT_DATA),
+        Case("declared 1e300 means: reproduce -o -", ("reproduce", "huge_means.h5", "-o", "-"), EXIT_DATA,
+             check=_stdout_empty),
+        Case("declared 1e300 means: render", ("render", "huge_means.h5", "-o", "r.gif", *SMALL), EXIT_DATA),
+    ]
+
+
 def _cases() -> list[Case]:
     c = Case
     cases = [
@@ -647,6 +735,7 @@ def _cases() -> list[Case]:
           env=(("GESTURECLI_MAX_MEMORY", "1e8"),), check=_says_memory),
         *_foreign_cases(),
         *_robot_cases(),
+        *_declared_cases(),
         # the ordinary paths still work and write only their outputs
         c("fit", ("fit", "d1.h5", "d2.h5", "-o", "o.h5", *FIT), 0, outputs=("o.h5",)),
         c("update in place", ("update", "m.h5", "d3.h5", "-q"), 0, outputs=("m.h5",)),

@@ -187,7 +187,9 @@ def _read_motion(path: Path, start) -> tuple[list[BvhJoint], float, int, int]:
     joints, lineno = _parse_hierarchy(path, head)
     n_channels = sum(len(j.channels) for j in joints)
     declared, frame_time, lineno = _motion_header(path, head, lineno)
-    rows = RowBlocks(n_channels, start(joints, frame_time, declared))
+    # a frame line holds at least two bytes a channel: what the file can hold bounds what is reserved
+    consume = start(joints, frame_time, min(declared, path.stat().st_size // (2 * max(n_channels, 1)) + 1))
+    rows = RowBlocks(n_channels, lambda values, at: consume(_finite_frames(path, values, at), at))
     last, last_count = None, 0
     for k, line in enumerate(itertools.chain(head[lineno:], lines), start=lineno):
         cells = line.split()
@@ -318,9 +320,22 @@ def _number(word: str, where: str) -> float:
     return value
 
 
+def _finite_frames(path: Path, values: np.ndarray, lines: np.ndarray) -> np.ndarray:
+    """A block of frames, refused at its first NaN or infinite channel value (with the line)."""
+    bad = ~np.isfinite(values).all(axis=1)
+    if bad.any():
+        raise InputError(f"{path}, line {int(lines[np.argmax(bad)]) + 1}: a channel value is NaN or infinite")
+    return values
+
+
+#: Frame times a BVH may declare, seconds: 1 MHz to one frame a day (``--rate`` and ``--max-gap``'s bounds).
+FRAME_TIME_RANGE = (1e-6, 86400.0)
+
+
 def _motion_header(path: Path, lines: list[str], k: int) -> tuple[int, float, int]:
     """(declared frames, frame time s, index of the first motion line)."""
     found: dict[str, float] = {}
+    where: dict[str, str] = {}
     while k < len(lines) and len(found) < 3:
         text = lines[k].strip()
         k += 1
@@ -332,13 +347,18 @@ def _motion_header(path: Path, lines: list[str], k: int) -> tuple[int, float, in
             found["motion"] = 1.0
         elif key in ("frames", "frame time"):
             found[key] = _number(value.strip(), f"{path}, line {k}")
+            where[key] = f"{path}, line {k}"
         else:
             break
     if "frames" not in found or "frame time" not in found:
         raise InputError(f"{path}: no MOTION block with 'Frames:' and 'Frame Time:' lines")
-    if found["frame time"] <= 0:
-        raise InputError(f"{path}: Frame Time must be positive, got {found['frame time']}")
-    return int(found["frames"]), float(found["frame time"]), k
+    frames, frame_time = found["frames"], found["frame time"]
+    if frames < 0 or frames != int(frames) or frames > 2**53:
+        raise InputError(f"{where['frames']}: Frames: {frames:g} is not a count of frames")
+    if not FRAME_TIME_RANGE[0] <= frame_time <= FRAME_TIME_RANGE[1]:
+        raise InputError(f"{where['frame time']}: Frame Time: {frame_time:g} s is outside "
+                         f"{FRAME_TIME_RANGE[0]:g} .. {FRAME_TIME_RANGE[1]:g} s (1 MHz to one frame a day)")
+    return int(frames), float(frame_time), k
 
 
 # ----------------------------------------------------------------------------- axes and neutral pose
