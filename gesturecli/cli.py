@@ -499,7 +499,7 @@ def _protocol_groups(paths: list[Path], gesture_opts: list[str]):
 
     def add(name: str, pairs) -> None:
         if name in groups:
-            raise DataError(f"gesture {name!r} is given twice; give each gesture once")
+            raise DataError(f"--gesture {name!r} is given twice; give each gesture once")
         groups[name] = pairs
 
     plain = [g for g in gesture_opts if "=" not in g]
@@ -1062,6 +1062,7 @@ def sample_data_command(
 
     _check_output(out_dir, folder=True)
     wanted = [g.strip() for g in gestures.split(",") if g.strip()] if gestures else None
+    _check_gesture_names(wanted or [])
     n_slots = sum(1 for s in SLOTS if s.training != held_back)
     from gesturecli import display
 
@@ -1070,6 +1071,18 @@ def sample_data_command(
     n_gestures = len({e["gesture"] for e in entries})
     _info(f"wrote {len(entries)} demonstrations of {n_gestures} gesture(s) to {out_dir} "
           f"(seed {seed}); see {out_dir / 'README.md'}", quiet)
+
+
+def _check_gesture_names(names: list[str]) -> None:
+    """Refuse a ``sample-data --gestures`` value that names no gesture (usage, exit 2)."""
+    from gesturecli.errors import DataError, UsageError
+    from gesturecli.sampledata.gestures import get_gesture
+
+    for name in names:
+        try:
+            get_gesture(name)
+        except DataError as exc:
+            raise UsageError(f"--gestures: {exc}") from None
 
 
 # ----------------------------------------------------------------------------- entry point
@@ -1454,6 +1467,19 @@ def _failure_code(exc: BaseException, debug: bool) -> int:
     return EXIT_INTERNAL
 
 
+def _exit_code(exc: GestureError) -> int:
+    """The documented code of an error: its own, but usage (2) for a data error about an option's
+    value (its message starts with the option, ``--frames must be ...``; the library raises
+    :class:`DataError` where it checks values it is given, the command line gives them as options)."""
+    import re
+
+    from gesturecli.errors import EXIT_USAGE, DataError
+
+    if type(exc) is DataError and re.match(r"--[a-z][a-z0-9-]*\b", str(exc)):
+        return EXIT_USAGE
+    return exc.exit_code
+
+
 def _gesture_error_code(exc: GestureError, debug: bool) -> int:
     """An error the user can cause: ``error: ...`` and its documented exit code."""
     if _LOST_INTERRUPTS:  # Ctrl-C turned into an error by a reader that catches everything
@@ -1462,7 +1488,7 @@ def _gesture_error_code(exc: GestureError, debug: bool) -> int:
         raise exc
     else:
         sys.stderr.write(f"error: {_one_line(exc)}\n")
-        code = exc.exit_code
+        code = _exit_code(exc)
     if isinstance(exc, OutputError) and "standard output" in str(exc):
         _quiet_stdout()
     return code

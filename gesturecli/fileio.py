@@ -127,7 +127,7 @@ def load_toml(path: str | Path, what: str) -> dict:
     Raises
     ------
     InputError
-        Not valid TOML (with tomllib's line and column), not UTF-8, or unreadable.
+        Not valid TOML (with tomllib's line and column), not UTF-8, nested too deeply, or unreadable.
     """
     import tomllib
 
@@ -138,6 +138,8 @@ def load_toml(path: str | Path, what: str) -> dict:
         raise InputError(f"{what} {p} is not valid TOML: {exc}") from None
     except UnicodeDecodeError:
         raise InputError(f"{what} {p} is not a UTF-8 text file") from None
+    except RecursionError:  # tomllib parses nested arrays and tables recursively
+        raise InputError(f"{what} {p} nests arrays or tables too deeply to be read") from None
     except OSError as exc:
         raise InputError(f"cannot read {what} {p}: {exc.strerror or exc}") from None
 

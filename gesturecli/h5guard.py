@@ -202,9 +202,12 @@ def open_checked(p: Path, schema: dict[str, tuple[str, ...]] | None = None) -> I
     except OSError as exc:
         raise InputError(f"cannot read {p} (truncated or corrupt HDF5?): {exc}") from None
     with handle as f:
-        foreign_storage(f, p)
-        if schema is not None:
-            check_declared_sizes(f, p, schema)
+        try:
+            foreign_storage(f, p)
+            if schema is not None:
+                check_declared_sizes(f, p, schema)
+        except (RuntimeError, OSError, ValueError, KeyError) as exc:  # a damaged link table or header
+            raise InputError(f"cannot read {p} (truncated or corrupt HDF5?): {exc}") from None
         yield f
 
 

@@ -15,6 +15,7 @@ and renamed into place, so a failed write leaves nothing behind. rosbags is impo
 
 from __future__ import annotations
 
+import os
 import time as _time
 from dataclasses import dataclass
 from pathlib import Path
@@ -75,16 +76,44 @@ def bag_kind(path: str | Path, storage: str | None = None) -> str | None:
     return None
 
 
-def check_bag_output(path: str | Path, kind: str) -> None:
-    """Refuse early a bag output that cannot be written (missing folder, an existing ROS 2 folder)."""
+#: What a bag writer adds to the bag's name for the files it makes (ROS 2: ``NAME/NAME.mcap``, and
+#: sqlite3's ``NAME/NAME.db3-journal``).
+_BAG_SUFFIXES = {"ros1": "", "mcap": ".mcap", "sqlite3": ".db3-journal"}
+#: The longest path sqlite3's unix file system layer opens (``mxPathname``).
+SQLITE_MAX_PATHNAME = 512
+
+
+def check_bag_output(path: str | Path, kind: str, storage: str = "mcap") -> None:
+    """Refuse early a bag output that cannot be written (missing folder, an existing ROS 2 folder,
+    a name too long for the files the writer makes from it)."""
     p = Path(str(path).rstrip("/\\") or ".")
     folder = p.parent if str(p.parent) else Path(".")
+    suffix = _BAG_SUFFIXES["ros1" if kind == "ros1" else storage]
+    try:
+        limit = int(os.pathconf(folder, "PC_NAME_MAX"))
+    except (OSError, ValueError):
+        limit = 255
+    if len(os.fsencode(p.name + suffix)) > limit:
+        raise OutputError(f"cannot write {p}: file name longer than {limit - len(suffix)} bytes"
+                          + (f" (the bag's {p.name[:8]}...{suffix} file must fit {limit})" if suffix else ""))
+    if storage == "sqlite3" and kind == "ros2":
+        from gesturecli.fileio import temp_name
+
+        staged = Path(os.path.abspath(folder)) / temp_name(p, ".d") / p.name / f"{p.name}{suffix}"
+        if len(os.fsencode(staged)) > SQLITE_MAX_PATHNAME:
+            raise OutputError(f"cannot write {p}: sqlite3 opens paths of at most {SQLITE_MAX_PATHNAME} bytes, "
+                              f"and the bag's database would be at {len(os.fsencode(staged))} while written; "
+                              "give a shorter name or --ros2-storage mcap")
     if not folder.is_dir():
         raise OutputError(f"cannot write {p}: folder {folder} does not exist")
     if kind == "ros2" and p.exists():
         raise OutputError(f"cannot write the ROS 2 bag {p}: it exists; remove it or give a new folder")
     if kind == "ros1" and p.is_dir():
         raise OutputError(f"cannot write {p}: it is a folder")
+
+
+#: The last second a ROS time stamp holds (``builtin_interfaces/Time.sec`` and durations: int32).
+ROS_MAX_SECONDS = 2**31 - 1
 
 
 def _stamp(ns: int):
@@ -120,6 +149,9 @@ def write_bag(traj: BagTrajectory, path: str | Path, kind: str, storage: str = "
             traj.velocities.shape != traj.positions.shape:
         raise DataError("positions and velocities must have shape (T, n_joints)")
     start = int(_time.time_ns() if start_ns is None else start_ns)
+    if not t[-1] - t[0] < ROS_MAX_SECONDS - start / 1e9:
+        raise DataError(f"the trajectory lasts {t[-1] - t[0]:.3g} s: a ROS bag's time stamps (signed 32-bit "
+                        f"seconds) end {ROS_MAX_SECONDS - start / 1e9:.3g} s after its start")
     offsets = np.rint((t - t[0]) * 1e9).astype(np.int64)
     ros1 = kind == "ros1"
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
@@ -145,7 +177,7 @@ def write_bag(traj: BagTrajectory, path: str | Path, kind: str, storage: str = "
                                                                points=points)
     serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
     target = Path(str(path).rstrip("/\\"))
-    check_bag_output(target, kind)
+    check_bag_output(target, kind, storage)
     from gesturecli.fileio import atomic_entry
 
     # a fresh path beside the target, renamed over it with the command's other outputs

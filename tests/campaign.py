@@ -224,6 +224,29 @@ def _write_bvhs(d: Path) -> None:
         (d / f"{name}.bvh").write_text(_BVH.replace("{frames}", frames).replace("{dt}", dt) + "\n".join(rows) + "\n")
 
 
+def _write_internal(d: Path) -> None:
+    """Inputs that were internal errors (issue 29.4): TOML nested 5,000 deep, a DOT log whose
+    OutputRate is ``....``, a model lasting 1e308 s, damaged HDF5 files, a joint log to rename."""
+    import h5py
+
+    (d / "deep_map.toml").write_text("[joints]\nx = " + "[" * 5000 + "]" * 5000 + "\n")
+    (d / "deep_sensors.toml").write_text("[sensors]\nx = " + "{a = " * 3000 + "1" + "}" * 3000 + "\n")
+    rows = "".join(f"{10_000_000 + 16_667 * i},1,0,0,0,0,0,0,0\n" for i in range(120))
+    header = ("DeviceTag: Xsens DOT,FirmwareVersion: 3.0.0,OutputRate: ....,FilterProfile: General\n"
+              "SampleTimeFine,Quat_W,Quat_X,Quat_Y,Quat_Z,FreeAcc_X,FreeAcc_Y,FreeAcc_Z,Status\n")
+    (d / "dot.csv").write_text(header + rows)
+    shutil.copyfile(d / "m.h5", d / "long_duration.h5")
+    with h5py.File(d / "long_duration.h5", "a") as f:
+        f.attrs["mean_duration"] = 1e308
+    data = (d / "m.h5").read_bytes()
+    (d / "truncated.h5").write_bytes(data[: len(data) // 3])
+    damaged = bytearray(data)
+    for i in range(2000, len(damaged), 7):
+        damaged[i] ^= 0x55
+    (d / "corrupt.h5").write_bytes(bytes(damaged))
+    (d / "log.csv").write_text("time,foo,bar\n" + "".join(f"{0.1 * i:.1f},0.{i},0.2\n" for i in range(5)))
+
+
 def _write_csvs(d: Path) -> None:
     lines = (d / "d1.csv").read_text().splitlines()
     data = [i for i, ln in enumerate(lines) if ln and not ln.startswith("#")][1:]
@@ -271,6 +294,7 @@ def build_fixture(d: Path) -> Path:
     _write_robots(d)
     _write_bvhs(d)
     _write_declared(d)
+    _write_internal(d)
     _write_csvs(d)
     _write_bag_and_frames(d)
     return d
@@ -614,6 +638,44 @@ def _declared_cases() -> list[Case]:
     ]
 
 
+def _internal_cases() -> list[Case]:
+    """Issue 29.4's internal errors, each now with its documented code, and 29.5's option values that
+    exited 4 instead of the usage code 2."""
+    c = Case
+    return [
+        c("internal: joint map nested 5000 deep", ("render", "m.h5", "--joint-map", "deep_map.toml", "-o", "r.gif",
+                                                   *SMALL), EXIT_INPUT),
+        c("internal: sensor map nested 3000 deep", ("ingest", "rec.bag", "--sensor-map", "deep_sensors.toml", "-o",
+                                                    "o.h5"), EXIT_INPUT),
+        c("internal: --rename undecodable bytes", ("ingest", "log.csv", "--format", "joint-csv", "--rename",
+                                                   "foo=\udcff", "-o", "o.h5"), EXIT_USAGE),
+        c("internal: DOT OutputRate ....", ("inspect", "dot.csv"), 0),
+        c("internal: ROS 1 bag name of 256 bytes", ("reproduce", "m.h5", "-o", "n" * 252 + ".bag"), EXIT_OUTPUT),
+        c("internal: ROS 2 mcap folder name of 251 bytes", ("reproduce", "m.h5", "-o", "n" * 251 + "/"), EXIT_OUTPUT),
+        c("internal: ROS 2 sqlite3 path beyond 512 bytes", ("reproduce", "m.h5", "-o", "n" * 200, "--ros2-storage",
+                                                            "sqlite3"), EXIT_OUTPUT),
+        c("internal: mean_duration 1e308 into a ROS 1 bag", ("reproduce", "long_duration.h5", "-o", "x.bag"),
+          EXIT_DATA),
+        c("internal: mean_duration 1e308 into a ROS 2 bag", ("reproduce", "long_duration.h5", "-o", "x/"), EXIT_DATA),
+        c("internal: render corrupt HDF5", ("render", "corrupt.h5", "-o", "r.gif", *SMALL), EXIT_INPUT),
+        c("internal: info corrupt HDF5", ("info", "corrupt.h5"), EXIT_INPUT),
+        c("internal: render truncated HDF5", ("render", "truncated.h5", "-o", "r.gif", *SMALL), EXIT_INPUT),
+        c("internal: fit truncated HDF5", ("fit", "truncated.h5", "-o", "o.h5", *FIT), EXIT_INPUT),
+        *(c(f"usage: {' '.join(a[:1] + a[-2:])}", a, EXIT_USAGE) for a in (
+            (*PROTO[:-3], "--methods", "bogus"),
+            ("evaluate", "protocol", "-k", "1", "--steps", "20", "-q", "--gesture", "a="),
+            ("evaluate", "protocol", "-k", "1", "--steps", "20", "-q", "--gesture", "a=d1.csv,d2.csv", "--gesture",
+             "a=d3.csv,d1.csv"),
+            ("render", "d1.csv", "-o", "r.gif", "--size", "32x24", "--frames", "1"),
+            ("ingest", "d1.csv", "-o", "o.h5", "--steps", "1"),
+            ("ingest", "rec.bag", "-o", "o.h5", "--map", "bogus"),
+            ("ingest", "log.csv", "--format", "joint-csv", "-o", "o.h5", "--rename", "bogus"),
+            ("sample-data", "sd", "--gestures", "0"))),
+        *(c(f"usage: render --camera-pitch {v}", ("render", "d1.csv", "-o", "r.gif", *SMALL, "--camera-pitch", v), 0,
+            outputs=("r.gif",)) for v in ("90", "-90")),
+    ]
+
+
 def _cases() -> list[Case]:
     c = Case
     cases = [
@@ -736,6 +798,7 @@ def _cases() -> list[Case]:
         *_foreign_cases(),
         *_robot_cases(),
         *_declared_cases(),
+        *_internal_cases(),
         # the ordinary paths still work and write only their outputs
         c("fit", ("fit", "d1.h5", "d2.h5", "-o", "o.h5", *FIT), 0, outputs=("o.h5",)),
         c("update in place", ("update", "m.h5", "d3.h5", "-q"), 0, outputs=("m.h5",)),

@@ -14,7 +14,7 @@ from synthetic import synthetic_demonstration
 
 from gesturecli import evaluate as ev
 from gesturecli import storage
-from gesturecli.errors import EXIT_DATA, EXIT_INPUT, EXIT_OUTPUT
+from gesturecli.errors import EXIT_DATA, EXIT_INPUT, EXIT_OUTPUT, EXIT_USAGE
 from gesturecli.model import demonstration_log_likelihood, fit_model
 
 from conftest import assert_clean_error, run_cli
@@ -138,7 +138,7 @@ def test_clean_errors(data, tmp_path):
     wave = _files(data, "wave")
     assert_clean_error(run_cli("evaluate", "protocol", wave[0]), EXIT_DATA)
     proc = run_cli("evaluate", "protocol", *wave, "--methods", "batch,magic")
-    assert_clean_error(proc, EXIT_DATA)
+    assert_clean_error(proc, EXIT_USAGE)  # an invalid option value (issue 29)
     assert "magic" in proc.stderr
     proc = run_cli("evaluate", "protocol", *wave, "-o", str(tmp_path / "nowhere" / "x.csv"))
     assert_clean_error(proc, EXIT_OUTPUT)

@@ -105,7 +105,7 @@ def test_real_mvnx_ingests_with_the_mvn_skeleton(realdata, tmp_path):
     (("{tmp}/junk.bag",), EXIT_INPUT, "not a readable ROS bag"),
     (("{tmp}/empty.csv",), EXIT_INPUT, "no header line"),
     (("{tmp}/bag", "--skeleton", "nosuch"), EXIT_INPUT, "shipped skeletons"),
-    (("{tmp}/bag", "--map", "x"), EXIT_DATA, "ID=SEGMENT"),
+    (("{tmp}/bag", "--map", "x"), EXIT_USAGE, "ID=SEGMENT"),
     (("{tmp}/bag", "--map", "/imu/torso=tail"), EXIT_INPUT, "not a segment"),
     (("{tmp}/bag", "--max-gap", "-1"), EXIT_USAGE, "--max-gap"),
 ])

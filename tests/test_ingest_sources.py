@@ -103,7 +103,7 @@ def test_rename_errors(tmp_path):
     with pytest.raises(InputError, match="recorded twice"):
         ingest([path], rename=_rename({"a": "b"}))
     proc = run_cli("ingest", path, "-o", tmp_path / "x.h5", "--rename", "a")
-    assert proc.returncode == 4 and "expected OLD=NEW" in proc.stderr
+    assert proc.returncode == 2 and "expected OLD=NEW" in proc.stderr  # usage (issue 29)
 
 
 def test_native_names_of_a_reproduction_csv(tmp_path):

@@ -285,6 +285,6 @@ def test_cli_sample_data(tmp_path):
     assert "wrote 6 demonstrations of 1 gesture(s)" in proc.stderr
     assert (tmp_path / "sd" / "08-deliberate-foot-ball" / "6-joints.bag").is_file()
     bad = run_cli("sample-data", tmp_path / "other", "--gestures", "cancel-score,jump")
-    assert_clean_error(bad, 4)
+    assert_clean_error(bad, 2)  # usage: an invalid option value (issue 29)
     assert "no gesture 'jump'" in bad.stderr and not (tmp_path / "other").exists()
     assert_clean_error(run_cli("sample-data", tmp_path / "missing" / "sd"), 7)

@@ -57,13 +57,17 @@ def parse_renames(items: list[str]) -> dict[str, str]:
     Raises
     ------
     DataError
-        An item without ``=`` or with an empty side.
+        An item without ``=``, with an empty side, or not UTF-8 (bytes the shell passed undecoded).
     """
     out = {}
     for item in items:
         old, sep, new = item.partition("=")
         if not sep or not old or not new:
             raise DataError(f"--rename {item!r}: expected OLD=NEW")
+        try:
+            item.encode("utf-8")
+        except UnicodeEncodeError:
+            raise DataError(f"--rename {item!r}: not UTF-8 text (joint names are written as UTF-8)") from None
         out[old] = new
     return out
 

@@ -75,9 +75,9 @@ def _fields(lines: list[str]) -> dict[str, str]:
 
 
 def header_rate(fields: dict[str, str]) -> float | None:
-    """``OutputRate`` in Hz (``60`` or ``60Hz``), or None."""
+    """``OutputRate`` in Hz (``60`` or ``60Hz``), or None (also for a value that is not a number, ``....``)."""
     text = fields.get("OutputRate") or fields.get("Output Rate") or ""
-    m = re.match(r"\s*([0-9.]+)", text)
+    m = re.match(r"\s*([0-9]+(?:\.[0-9]*)?|\.[0-9]+)", text)
     return float(m.group(1)) if m and float(m.group(1)) > 0 else None
 
 

@@ -109,7 +109,8 @@ def frame_phases(duration: float, fps: float, n_frames: int | None = None) -> np
         raise DataError(f"--fps must be positive, got {fps}")
     n = int(round(duration * fps)) + 1 if n_frames is None else int(n_frames)
     if n < 2:
-        raise DataError(f"an animation needs at least 2 frames, got {n}")
+        raise DataError(f"--frames must be at least 2 (an animation needs 2 frames), got {n}" if n_frames is not None
+                        else f"an animation needs at least 2 frames, got {n} ({duration:g} s at {fps:g} fps)")
     return np.linspace(0.0, 1.0, n)
 
 

@@ -142,7 +142,7 @@ def place_camera(spec: CameraSpec, width: int, height: int, robot_height: float,
     distance = spec.distance
     if distance is None:
         distance = max(0.8 * h / half_v, (half_span + 0.7 * h) / half_u)
-    yaw, pitch = math.radians(spec.yaw), math.radians(spec.pitch)
+    yaw, pitch = math.radians(spec.yaw), math.radians(drawn_pitch(spec.pitch))
     eye = np.asarray(target) + distance * np.array(
         [math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), math.sin(pitch)])
     return View(tuple(float(v) for v in eye), target, float(spec.fov), int(width), int(height))
@@ -163,7 +163,7 @@ def frame_box(spec: CameraSpec, width: int, height: int, lo, hi) -> View:
     centre = (lo + hi) / 2
     if spec.height is not None:
         centre[2] = float(spec.height)
-    yaw, pitch = math.radians(spec.yaw), math.radians(spec.pitch)
+    yaw, pitch = math.radians(spec.yaw), math.radians(drawn_pitch(spec.pitch))
     direction = np.array([math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), math.sin(pitch)])
     distance = spec.distance
     if distance is None:
@@ -180,8 +180,18 @@ def frame_box(spec: CameraSpec, width: int, height: int, lo, hi) -> View:
                 int(width), int(height), far=max(20.0, 4 * distance))
 
 
+#: The steepest pitch drawn, degrees: at +-90 the camera's up direction (z) is its view direction.
+MAX_DRAWN_PITCH = 89.9
+
+
+def drawn_pitch(pitch: float) -> float:
+    """The camera pitch drawn for ``--camera-pitch`` (degrees): itself, +-90 (straight down or up)
+    drawn at +-:data:`MAX_DRAWN_PITCH` so that the image keeps an up direction."""
+    return max(-MAX_DRAWN_PITCH, min(MAX_DRAWN_PITCH, pitch))
+
+
 def _check_camera(spec: CameraSpec) -> None:
-    if not -90.0 < spec.pitch < 90.0:
+    if not -90.0 <= spec.pitch <= 90.0:
         raise DataError(f"--camera-pitch must be between -90 and 90 degrees, got {spec.pitch}")
     if not 1.0 <= spec.fov <= 170.0:
         raise DataError(f"camera field of view must be between 1 and 170 degrees, got {spec.fov}")
