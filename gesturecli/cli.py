@@ -64,9 +64,12 @@ def _root(
 
 
 def _info(msg: str, quiet: bool = False) -> None:
-    """Print a note on stderr; "wrote ..." and "updated ..." wait until the outputs are committed."""
+    """Print a note on stderr; "wrote ..." and "updated ..." wait until the outputs are committed.
+
+    Control characters (from a file or joint name) are escaped (:func:`_one_line`)."""
     if quiet:
         return
+    msg = "\n".join(_one_line(line) for line in msg.split("\n"))
     if msg.startswith(("wrote ", "updated ")):
         from gesturecli import fileio
 
@@ -314,7 +317,7 @@ def update(
     target = output if output is not None else model_path
     _check_output(target, demo_path)
     demo = storage.read_demonstration(demo_path)
-    with storage.locked(model_path):
+    with storage.locked(target):  # the file written: with -o, the input's folder may be read-only
         model = storage.read_model(model_path)
         new_model, report = incremental.update_model(
             model, demo, method.value, alpha=alpha, n_samples=samples, seed=seed, force=force,

@@ -131,10 +131,10 @@ def to_text(tables: list[Table], decimals: int = 3) -> str:
     con = Console(file=buf, width=1000, no_color=True, highlight=False, soft_wrap=False,
                   color_system=None)
     for t in tables:
-        con.print(escape(t.title))  # above the table, not wrapped to its width
+        con.print(escape(t.title.translate(_PLAIN)))  # above the table, not wrapped to its width
         con.print(_rich_table(t, decimals, title=False))
         if t.note:
-            con.print(escape(t.note))
+            con.print(escape(t.note.translate(_PLAIN)))
         con.print()
     return "\n".join(line.rstrip() for line in buf.getvalue().splitlines()) + "\n"
 
@@ -144,11 +144,11 @@ def _rich_table(t: Table, decimals: int = 3, title: bool = True):
     from rich.markup import escape
     from rich.table import Table as RichTable
 
-    rt = RichTable(title=escape(t.title) if title and t.title else None, title_justify="left")
+    rt = RichTable(title=escape(t.title.translate(_PLAIN)) if title and t.title else None, title_justify="left")
     for c, a in zip(t.columns, t.alignment()):
-        rt.add_column(escape(c), justify="left" if a == "l" else "right")
-    for row in t.rows:
-        rt.add_row(*(escape(human_cell(v, decimals)) for v in row))
+        rt.add_column(escape(c.translate(_PLAIN)), justify="left" if a == "l" else "right")
+    for row in t.rows:  # a name from a file may hold terminal escapes: never printed raw
+        rt.add_row(*(escape(human_cell(v, decimals).translate(_PLAIN)) for v in row))
     return rt
 
 
@@ -196,7 +196,8 @@ def print_blocks(blocks: list[str | Table]) -> None:
 
     con = console()
     for b in blocks:
-        con.print(_rich_table(b) if isinstance(b, Table) else Text(b), soft_wrap=not isinstance(b, Table))
+        con.print(_rich_table(b) if isinstance(b, Table) else Text(b.translate(_PLAIN)),
+                  soft_wrap=not isinstance(b, Table))
 
 
 def to_json(data: Any, default: Callable | None = None) -> str:
@@ -560,8 +561,9 @@ def model_info_blocks(model: GestureModel, path: str) -> list[str | Table]:
         f"  regulariser     diag [{reg}] ({how}); {model.n_init} k-means start(s)",
         f"  data learned    N = {model.n_points} points from {model.n_demonstrations} "
         f"demonstration(s); next generative alpha = {model.alpha / (model.alpha + 1):.4f}",
-        f"  recognition     L >= {s['recognition_threshold']:.3f} "
-        f"(training data mean L = {np.mean(model.reference_log_likelihoods):.3f})",
+        f"  recognition     L >= {s['recognition_threshold']:.3f} ("
+        + (f"training data mean L = {np.mean(model.reference_log_likelihoods):.3f})"
+           if model.reference_log_likelihoods else "no training data L recorded)"),
         Table("components", ["k", "prior", "E_k", "mean time (step)"], align="rrrr", rows=[
             [str(k + 1), f"{model.gmm.priors[k]:.4f}", f"{model.gmm.cumulated_posteriors[k]:.2f}",
              f"{model.gmm.means[k, 0]:.2f}"] for k in range(model.n_components)]),

@@ -183,6 +183,36 @@ def check_declared_sizes(f, p: Path, schema: dict[str, tuple[str, ...]]) -> None
                              f"before it (half the RAM, or GESTURECLI_MAX_MEMORY)")
 
 
+_REQUIRED = object()
+
+
+def scalar_attr(attrs, key: str, kind: type, where: str, default=_REQUIRED):
+    """Attribute ``key`` as one number of ``kind`` (``int`` or ``float``), ``default`` if missing.
+
+    Raises
+    ------
+    KeyError
+        A required attribute is missing (the reader says the file is incomplete).
+    InputError
+        An array, a text or a number of the wrong kind, naming ``where`` and the attribute (not
+        numpy's "only 0-dimensional arrays can be converted").
+    """
+    if key not in attrs:
+        if default is _REQUIRED:
+            raise KeyError(key)
+        return default
+    value = attrs[key]
+    shape = getattr(value, "shape", ())
+    if shape not in ((), (1,)) or isinstance(value, (str, bytes)) or getattr(value, "dtype", None) is not None \
+            and value.dtype.kind not in "iuf" + ("" if kind is int else "b"):
+        what = f"an array of shape {shape}" if shape not in ((), (1,)) else f"{type(value).__name__} {value!r:.40}"
+        raise InputError(f"{where}: attribute '{key}' is {what}, not one number")
+    number = value.reshape(()).item() if shape else value
+    if kind is int and float(number) != int(number):
+        raise InputError(f"{where}: attribute '{key}' is {number!r}, not a whole number")
+    return kind(number)
+
+
 @contextlib.contextmanager
 def open_checked(p: Path, schema: dict[str, tuple[str, ...]] | None = None) -> Iterator:
     """Open HDF5 file ``p`` read-only, refusing it before any read (:func:`foreign_storage`,

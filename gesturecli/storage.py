@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gesturecli import __version__
+from gesturecli import __version__, h5guard
 from gesturecli.defaults import DEFAULT_MAX_ITER, DEFAULT_REG_COVAR, DEFAULT_SEED, DEFAULT_TOL, LEGACY_N_INIT
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, GestureError, InputError
@@ -38,7 +38,6 @@ from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by oth
     write_text,
 )
 from gesturecli.gmm import GMM, reg_diagonal
-from gesturecli.h5guard import DEMO_SCHEMA, MODEL_SCHEMA, TRAJECTORY_SCHEMA, check_declared_sizes, open_checked
 from gesturecli.latent import LatentSpace
 from gesturecli.model import BICTable, GestureModel, HistoryEntry, Trajectory
 from gesturecli.recognition import RECOGNITION_CALIBRATION, recognition_threshold, remember_threshold
@@ -91,7 +90,7 @@ def hdf5_format(path: str | Path) -> str | None:
     if not is_hdf5(path):
         return None
     try:
-        with open_checked(Path(path)) as f:
+        with h5guard.open_checked(Path(path)) as f:
             return _attr_str(f.attrs, "format")
     except (OSError, ValueError):
         return None
@@ -119,7 +118,7 @@ def _check_format(attrs, p: Path, expected: str, max_version: int, kind: str) ->
         if fmt in _KINDS:
             raise InputError(f"{p} is a {_KINDS[fmt]}, not a {kind}")
         raise InputError(f"{p} is not a gesturecli {kind} file (format attribute {fmt!r})")
-    version = int(attrs.get("format_version", 0))
+    version = h5guard.scalar_attr(attrs, "format_version", int, str(p), 0)
     if version > max_version:
         raise InputError(
             f"{p} has {kind} format version {version}, newer than the {max_version} "
@@ -171,7 +170,7 @@ def read_demonstration(path: str | Path, fingerprint: bool = True) -> Demonstrat
 
 def _read_demo_h5(p: Path) -> Demonstration:
     try:
-        with open_checked(p, DEMO_SCHEMA) as f:
+        with h5guard.open_checked(p, h5guard.DEMO_SCHEMA) as f:
             _check_format(f.attrs, p, DEMO_FORMAT, DEMO_FORMAT_VERSION, "demonstration")
             for key in ("time", "angles", "joint_names", "recorded"):
                 if key not in f:
@@ -440,7 +439,7 @@ def read_model(path: str | Path) -> GestureModel:
     if not is_hdf5(p):
         raise InputError(f"{p} is not a gesturecli model (not an HDF5 file)")
     try:
-        with open_checked(p, MODEL_SCHEMA) as f:
+        with h5guard.open_checked(p, h5guard.MODEL_SCHEMA) as f:
             model = _read_model_h5(f, p)
     except (InputError, DataError):
         raise
@@ -515,25 +514,29 @@ def _read_model_h5(f, p: Path) -> GestureModel:
     refs = tuple(float(v) for v in f["recognition/reference_log_likelihoods"][()]) \
         if "recognition/reference_log_likelihoods" in f else ()
     a = f.attrs
+
+    def num(key: str, kind: type, *default):  # one number, or an error naming the attribute
+        return h5guard.scalar_attr(a, key, kind, f"model {p}", *default)
+
     model = GestureModel(
         joint_names=names,
         latent=latent,
         gmm=gmm,
-        steps=int(a["steps"]),
-        mean_duration=float(a["mean_duration"]),
-        n_points=int(a["n_points"]),
-        n_demonstrations=int(a["n_demonstrations"]),
-        alpha=float(a.get("alpha", 1.0)),
+        steps=num("steps", int),
+        mean_duration=num("mean_duration", float),
+        n_points=num("n_points", int),
+        n_demonstrations=num("n_demonstrations", int),
+        alpha=num("alpha", float, 1.0),
         gesture=_attr_str(a, "gesture"),
         bic=_read_bic(f, need) if "bic" in f else None,
         reference_log_likelihoods=refs,
         history=_read_history(f["history"], p) if "history" in f and "timestamp" in f["history"] else (),
         reg_covar=_read_reg_covar(a, p, gmm.n_dims),
-        tol=float(a.get("tol", DEFAULT_TOL)),
-        max_iter=int(a.get("max_iter", DEFAULT_MAX_ITER)),
-        seed=int(a.get("seed", DEFAULT_SEED)),
-        reg_fraction=float(a.get("reg_fraction", np.nan)),
-        n_init=int(a.get("n_init", LEGACY_N_INIT)),
+        tol=num("tol", float, DEFAULT_TOL),
+        max_iter=num("max_iter", int, DEFAULT_MAX_ITER),
+        seed=num("seed", int, DEFAULT_SEED),
+        reg_fraction=num("reg_fraction", float, np.nan),
+        n_init=num("n_init", int, LEGACY_N_INIT),
     )
     _read_threshold(f, model)
     return model
@@ -545,7 +548,7 @@ def _read_latent_gmm(f, p: Path, need) -> tuple[LatentSpace, GMM]:
         mean=need("latent/mean"),
         projection=need("latent/projection"),
         eigenvalues=need("latent/eigenvalues"),
-        variance_threshold=float(f["latent"].attrs.get("variance_threshold", np.nan)),
+        variance_threshold=h5guard.scalar_attr(f["latent"].attrs, "variance_threshold", float, f"model {p}", np.nan),
     )
     try:
         gmm = GMM(
@@ -602,18 +605,18 @@ def _read_threshold(f, model: GestureModel) -> None:
     rec = f["recognition"] if "recognition" in f else None
     if rec is None or _attr_str(rec.attrs, "calibration") != RECOGNITION_CALIBRATION:
         return
-    value = float(rec.attrs.get("threshold", np.nan))
+    value = h5guard.scalar_attr(rec.attrs, "threshold", float, "model", np.nan)
     if np.isfinite(value):
         remember_threshold(model, value)
 
 
 def _read_reg_covar(attrs, p: Path, n_dims: int) -> np.ndarray:
     """The regulariser, shape (D,): version 2's per-dimension values or version 1's one value."""
-    raw = np.asarray(attrs.get("reg_covar", DEFAULT_REG_COVAR), dtype=float)
     try:
-        return reg_diagonal(raw, n_dims)
-    except DataError as exc:
-        raise InputError(f"model {p} is inconsistent: {exc}") from None
+        return reg_diagonal(np.asarray(attrs.get("reg_covar", DEFAULT_REG_COVAR), dtype=float), n_dims)
+    except (DataError, ValueError, TypeError) as exc:  # ValueError, TypeError: not numbers (text)
+        why = exc if isinstance(exc, DataError) else "attribute 'reg_covar' is not numbers"
+        raise InputError(f"model {p} is inconsistent: {why}") from None
 
 
 def model_set_folder(folder: str | Path, gesture: str) -> Path:
@@ -782,9 +785,9 @@ def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.n
     check_input(p, "trajectory")
     if is_hdf5(p):
         try:
-            with open_checked(p) as f:
+            with h5guard.open_checked(p) as f:
                 if _attr_str(f.attrs, "format") == TRAJECTORY_FORMAT:
-                    check_declared_sizes(f, p, TRAJECTORY_SCHEMA)
+                    h5guard.check_declared_sizes(f, p, h5guard.TRAJECTORY_SCHEMA)
                     return f["time"][()], tuple(_str_list(f["joint_names"])), f["angles"][()], "trajectory"
         except (OSError, KeyError, ValueError, TypeError) as exc:
             raise InputError(f"cannot read trajectory {p} (truncated or corrupt?): {exc}") from None

@@ -247,6 +247,26 @@ def _write_internal(d: Path) -> None:
     (d / "log.csv").write_text("time,foo,bar\n" + "".join(f"{0.1 * i:.1f},0.{i},0.2\n" for i in range(5)))
 
 
+def _write_smaller(d: Path) -> None:
+    """Issue 29.5's inputs: a model without its training L, models whose attributes are arrays or
+    text, a BVH joint named with a terminal escape, a model in a folder without its lock."""
+    import h5py
+
+    for name, key, value in (("no_refs", None, None), ("attr_steps", "steps", np.array([30, 31])),
+                             ("attr_duration", "mean_duration", "3 s"), ("attr_reg", "reg_covar", "x")):
+        shutil.copyfile(d / "m.h5", d / f"{name}.h5")
+        with h5py.File(d / f"{name}.h5", "a") as f:
+            if key is None:
+                del f["recognition/reference_log_likelihoods"]
+                f["recognition/reference_log_likelihoods"] = np.zeros(0)
+            else:
+                f.attrs[key] = value
+    text = (d / "ok.bvh").read_text().replace("JOINT Chest", "JOINT Ch\x1b[31mest\x07")
+    (d / "escape.bvh").write_text(text)
+    (d / "lockless").mkdir()
+    shutil.copyfile(d / "m.h5", d / "lockless" / "m.h5")
+
+
 def _write_csvs(d: Path) -> None:
     lines = (d / "d1.csv").read_text().splitlines()
     data = [i for i, ln in enumerate(lines) if ln and not ln.startswith("#")][1:]
@@ -295,6 +315,7 @@ def build_fixture(d: Path) -> Path:
     _write_bvhs(d)
     _write_declared(d)
     _write_internal(d)
+    _write_smaller(d)
     _write_csvs(d)
     _write_bag_and_frames(d)
     return d
@@ -676,6 +697,47 @@ def _internal_cases() -> list[Case]:
     ]
 
 
+def _no_raw_escape(_d: Path, proc) -> str | None:
+    return "a raw ESC reached the terminal" if "\x1b" in proc.stdout + proc.stderr else None
+
+
+def _no_lock_beside_input(d: Path, _proc) -> str | None:
+    return "a lock was made beside the input" if (d / "lockless" / "m.h5.lock").exists() else None
+
+
+def _no_empty_mean(_d: Path, proc) -> str | None:
+    return "numpy's 'Mean of empty slice' was shown" if "empty slice" in proc.stderr else None
+
+
+def _names_attribute(key: str) -> Callable:
+    def check(_d: Path, proc) -> str | None:
+        return None if f"'{key}'" in proc.stderr and "0-dimensional" not in proc.stderr else \
+            f"the message does not name attribute {key!r} in plain words"
+    return check
+
+
+def _smaller_cases() -> list[Case]:
+    """Issue 29.5: the sidecar of --hand-paths, the lock of update -o, names printed safely, an empty
+    mean, messages without Python internals."""
+    c = Case
+    long_gif = "n" * 245 + ".gif"  # fits 255 bytes, its -hand-paths.csv does not
+    return [
+        c("smaller: render --hand-paths sidecar name too long", ("render", "d1.csv", "-o", long_gif, "--hand-paths",
+                                                                 *SMALL), EXIT_OUTPUT),
+        c("smaller: update -o: no lock beside the input", ("update", "lockless/m.h5", "d3.h5", "-o", "u.h5", "-q"),
+          0, outputs=("u.h5",), check=_no_lock_beside_input),
+        c("smaller: inspect a BVH joint named with ESC", ("inspect", "escape.bvh"), 0, check=_no_raw_escape),
+        c("smaller: inspect --json a BVH joint named with ESC", ("inspect", "escape.bvh", "--json"), 0,
+          check=_no_raw_escape),
+        c("smaller: reproduce -o a name with ESC", ("reproduce", "m.h5", "-o", "a\x1b[31mb.csv"), 0,
+          outputs=("a\x1b[31mb.csv",), check=_no_raw_escape),
+        c("smaller: info without training L", ("info", "no_refs.h5"), 0, check=_no_empty_mean),
+        *(c(f"smaller: info attribute {key} not a number", ("info", f"{name}.h5"), EXIT_INPUT,
+            check=_names_attribute(key))
+          for name, key in (("attr_steps", "steps"), ("attr_duration", "mean_duration"), ("attr_reg", "reg_covar"))),
+    ]
+
+
 def _cases() -> list[Case]:
     c = Case
     cases = [
@@ -799,6 +861,7 @@ def _cases() -> list[Case]:
         *_robot_cases(),
         *_declared_cases(),
         *_internal_cases(),
+        *_smaller_cases(),
         # the ordinary paths still work and write only their outputs
         c("fit", ("fit", "d1.h5", "d2.h5", "-o", "o.h5", *FIT), 0, outputs=("o.h5",)),
         c("update in place", ("update", "m.h5", "d3.h5", "-q"), 0, outputs=("m.h5",)),
