@@ -116,6 +116,17 @@ def check_bag_output(path: str | Path, kind: str, storage: str = "mcap") -> None
 ROS_MAX_SECONDS = 2**31 - 1
 
 
+def _bag_start(start_ns: int | None, seconds: float) -> int:
+    """The ROS time of a bag's first point (ns; default now), refusing a trajectory of ``seconds``
+    whose time stamps would pass :data:`ROS_MAX_SECONDS` (a model lasting 1e308 s)."""
+    start = int(_time.time_ns() if start_ns is None else start_ns)
+    room = ROS_MAX_SECONDS - start / 1e9
+    if not seconds < room:
+        raise DataError(f"the trajectory lasts {seconds:.3g} s: a ROS bag's time stamps (signed 32-bit "
+                        f"seconds) end {room:.3g} s after its start")
+    return start
+
+
 def _stamp(ns: int):
     return divmod(int(ns), 1_000_000_000)
 
@@ -148,10 +159,7 @@ def write_bag(traj: BagTrajectory, path: str | Path, kind: str, storage: str = "
     if traj.positions.shape != (t.shape[0], len(traj.joint_names)) or \
             traj.velocities.shape != traj.positions.shape:
         raise DataError("positions and velocities must have shape (T, n_joints)")
-    start = int(_time.time_ns() if start_ns is None else start_ns)
-    if not t[-1] - t[0] < ROS_MAX_SECONDS - start / 1e9:
-        raise DataError(f"the trajectory lasts {t[-1] - t[0]:.3g} s: a ROS bag's time stamps (signed 32-bit "
-                        f"seconds) end {ROS_MAX_SECONDS - start / 1e9:.3g} s after its start")
+    start = _bag_start(start_ns, float(t[-1] - t[0]))
     offsets = np.rint((t - t[0]) * 1e9).astype(np.int64)
     ros1 = kind == "ros1"
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
