@@ -6,7 +6,9 @@ option-value and output-name cases), then kill trials: ``--kills`` times ``kill 
 and of a running ``evaluate protocol`` with JSON, figures and saved models. Prints, per command,
 the cases run and the cases with a traceback or internal error, a damaged input, a partial
 output, a stray temporary or another problem (wrong code, message, leaked warning). Not part
-of ``make bench``: it measures correctness, not speed.
+of ``make bench``: it measures correctness, not speed. Issue 29's columns count the runs that
+crashed by a signal, did not answer (hang), ran out of memory, showed the secret file's content
+(disclosure), wrote NaN, or had PyBullet's lines on standard output.
 """
 
 from __future__ import annotations
@@ -131,10 +133,13 @@ def main() -> None:
             c["partial"] += bool(v.partial)
             c["temporaries"] += bool(v.temporaries)
             c["other problems"] += bool(v.problems)
+            for k in v.classes:  # issue 29's classes
+                c[k] += 1
             if not v.ok:
                 failures.append(v)
             shutil.rmtree(work, ignore_errors=True)
-        cols = ["cases", "tracebacks", "damaged", "partial", "temporaries", "other problems"]
+        cols = ["cases", "tracebacks", "damaged", "partial", "temporaries", "other problems", "segfault", "hang",
+                "out of memory", "disclosure", "NaN output", "stdout pollution"]
         print(f"{'command':<20}" + "".join(f"{c:>15}" for c in cols))
         total: Counter = Counter()
         for cmd in sorted(per):

@@ -7,7 +7,14 @@ Each :class:`Case` runs ``python -m gesturecli ARGS`` in a fresh copy of a small
 * an error is one line on stderr starting with ``error:``;
 * no file that was there before changed, except the declared outputs (files damaged);
 * a failed command leaves no new file, a successful one only its declared outputs (partial outputs);
-* no hidden temporary (``.NAME.XXXXXXXX.tmp``) stays.
+* no hidden temporary (``.NAME.XXXXXXXX.tmp``) stays;
+* none of issue 29's classes (:func:`hostile_classes`): no crash by a signal, no hang, no "out of
+  memory", no file disclosed, no NaN written, no PyBullet line on standard output.
+
+Issue 29's hostile files (models and demonstrations reading other files, robots PyBullet would
+crash or hang on, sizes declared inside files, the internal errors left) are built by
+:func:`build_fixture` too; their cases are the ``... file:``, ``robot ...``, ``declared ...``,
+``internal: ...``, ``usage: ...`` and ``smaller: ...`` rows of the table.
 
 ``tests/test_campaign.py`` runs the table in CI; ``benchmarks/campaign.py`` prints the figures
 (cases per command, failures of each kind, stray temporaries after kill trials).
@@ -371,6 +378,10 @@ class Verdict:
     code: int
     stderr: str
     problems: list[str] = field(default_factory=list)
+    stdout: str = ""
+    #: Issue 29's classes seen: "segfault", "hang", "out of memory", "disclosure", "NaN output",
+    #: "stdout pollution" (:func:`hostile_classes`).
+    classes: list[str] = field(default_factory=list)
     tracebacks: int = 0
     damaged: list[str] = field(default_factory=list)
     partial: list[str] = field(default_factory=list)
@@ -378,7 +389,8 @@ class Verdict:
 
     @property
     def ok(self) -> bool:
-        return not (self.problems or self.tracebacks or self.damaged or self.partial or self.temporaries)
+        return not (self.problems or self.tracebacks or self.damaged or self.partial or self.temporaries
+                    or self.classes)
 
 
 def snapshot(d: Path) -> dict[str, str]:
@@ -445,6 +457,7 @@ def judge(case: Case, d: Path, timeout: float = 60) -> Verdict:
     except subprocess.TimeoutExpired:
         v = Verdict(case, -1, "")
         v.problems.append(f"no answer within {timeout:g} s (hang)")
+        v.classes.append("hang")
         return v
     finally:
         if ro.is_dir():
@@ -452,7 +465,8 @@ def judge(case: Case, d: Path, timeout: float = 60) -> Verdict:
         if case.teardown is not None:
             case.teardown(d)
     after = snapshot(d)
-    v = Verdict(case, proc.returncode, proc.stderr)
+    v = Verdict(case, proc.returncode, proc.stderr, stdout=proc.stdout or "")
+    v.classes = hostile_classes(d, v)
     if "Traceback" in proc.stderr or "internal error" in proc.stderr:
         v.tracebacks = 1
     if proc.returncode != case.code:
@@ -489,6 +503,27 @@ def judge(case: Case, d: Path, timeout: float = 60) -> Verdict:
         if problem:
             v.problems.append(problem)
     return v
+
+
+def hostile_classes(d: Path, v: Verdict) -> list[str]:
+    """Issue 29's defect classes in one run: a crash by a signal, out of memory, the secret file's
+    content in a message or any file but its own, NaN in a declared output or on stdout, PyBullet's
+    lines on stdout."""
+    out = []
+    if v.code < 0 or v.code >= 128 and v.code != 130:
+        out.append("segfault")
+    if "out of memory" in v.stderr:
+        out.append("out of memory")
+    files = [p for p in d.rglob("*") if p.is_file() and not p.is_symlink()]
+    if SECRET in v.stdout + v.stderr or any(SECRET.encode() in p.read_bytes() for p in files
+                                            if p.name not in ("secret.txt", "vsrc.h5")):
+        out.append("disclosure")
+    written = [p for p in files if p.suffix == ".csv"]  # the inputs hold no "nan" cell
+    if re.search(r"(^|,)nan(,|$)", v.stdout + "".join(p.read_text(errors="replace") for p in written), re.M):
+        out.append("NaN output")
+    if "b3Warning" in v.stdout or "b3Error" in v.stdout:
+        out.append("stdout pollution")
+    return out
 
 
 def prepare(base: Path, d: Path) -> Path:

@@ -35,7 +35,8 @@ def _check(case: Case, base, tmp_path) -> None:
         pytest.skip("chattr +i is not supported here")
     work = prepare(base, tmp_path / "w")
     v = judge(case, work)
-    assert v.ok, (case.name, v.code, v.problems, v.tracebacks, v.damaged, v.partial, v.temporaries, v.stderr)
+    assert v.ok, (case.name, v.code, v.problems, v.tracebacks, v.damaged, v.partial, v.temporaries, v.classes,
+                  v.stderr)
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])

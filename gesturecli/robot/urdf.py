@@ -18,7 +18,7 @@ import numpy as np
 
 from gesturecli.errors import DataError, InputError
 from gesturecli.fileio import load_toml
-from gesturecli.robot.urdfcheck import check_urdf
+from gesturecli.robot.urdfcheck import MAX_URDF_BYTES, check_urdf
 
 #: The shipped HOAP-3-like model, inside the package.
 SHIPPED_URDF = ("data", "robot", "hoap3_upper.urdf")
@@ -163,6 +163,8 @@ def read_urdf(path: str | Path) -> RobotDescription:
     p = Path(path)
     if not p.is_file():
         raise InputError(f"URDF {p} does not exist" if not p.exists() else f"URDF {p} is not a file")
+    if p.stat().st_size > MAX_URDF_BYTES:
+        raise InputError(f"URDF {p} is {p.stat().st_size >> 20} MiB, more than the {MAX_URDF_BYTES >> 20} MiB allowed")
     try:
         data = p.read_bytes()
         root = ET.fromstring(data)

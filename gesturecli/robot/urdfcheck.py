@@ -34,6 +34,8 @@ MAX_NAME = 256
 MAX_ELEMENTS = 4096
 #: Largest magnitude of any number of the URDF (metres, radians, kilograms, ...).
 MAX_MAGNITUDE = 1e6
+#: Largest URDF file (the largest of PyBullet's data is 34 KB).
+MAX_URDF_BYTES = 64 << 20
 #: Largest mesh or texture file.
 MAX_MESH_BYTES = 256 << 20
 #: Joint types of the URDF specification.
