@@ -266,7 +266,7 @@ def model_joints(demos: list[Demonstration], joints=None) -> tuple[str, ...]:
         missing = [n for n in names if n not in have]
         if missing:
             raise DataError(
-                f"--joints: {d.label or f'demonstration {i + 1}'} did not record "
+                f"{d.label or f'demonstration {i + 1}'} did not record "
                 f"{joint_list(missing)} (it recorded {joint_list(recorded_joints(d))}); leave "
                 "them out of --joints, or rename the demonstration's joints when ingesting "
                 "(gesturecli ingest --rename OLD=NEW)"

@@ -105,7 +105,10 @@ def test_camera_defaults_and_errors():
     assert np.linalg.norm(np.subtract(wide.eye, wide.target)) > np.linalg.norm(
         np.subtract(view.eye, view.target))
     with pytest.raises(DataError, match="pitch"):
-        rr.place_camera(rr.CameraSpec(pitch=90), 320, 240, 0.6)
+        rr.place_camera(rr.CameraSpec(pitch=90.5), 320, 240, 0.6)
+    down = rr.place_camera(rr.CameraSpec(pitch=90), 320, 240, 0.6)  # straight down, drawn at 89.9 (issue 29)
+    drop = np.subtract(down.eye, down.target)
+    assert drop[2] / np.linalg.norm(drop) == pytest.approx(math.sin(math.radians(rr.MAX_DRAWN_PITCH)))
     with pytest.raises(DataError, match="distance"):
         rr.place_camera(rr.CameraSpec(distance=-1), 320, 240, 0.6)
 

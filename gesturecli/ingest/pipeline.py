@@ -784,8 +784,8 @@ def _pose_frame(segments: dict, kind: str) -> dict:
         poses = s.info.get("poses") or {}
         if kind not in poses:
             have = ", ".join(sorted(poses)) or "none"
-            raise DataError(f"--calibration {kind}: {s.label} has no '{kind}' frame (calibration frames in "
-                            f"the file: {have})")
+            raise DataError(f"{s.label} has no '{kind}' frame for --calibration {kind} (calibration frames "
+                            f"in the file: {have})")
         out[seg] = Rotation.from_quat(poses[kind])
     return out
 
