@@ -63,9 +63,12 @@ def _root(
 
 
 def _info(msg: str, quiet: bool = False) -> None:
-    """Print a note on stderr; "wrote ..." and "updated ..." wait until the outputs are committed."""
+    """Print a note on stderr; "wrote ..." and "updated ..." wait until the outputs are committed.
+
+    Control characters (from a file or joint name) are escaped (:func:`_one_line`)."""
     if quiet:
         return
+    msg = "\n".join(_one_line(line) for line in msg.split("\n"))
     if msg.startswith(("wrote ", "updated ")):
         from gesturecli import fileio
 
@@ -426,7 +429,7 @@ def update(
     target = output if output is not None else model_path
     _check_output(target, demo_path)
     demo = storage.read_demonstration(demo_path)
-    with storage.locked(model_path):
+    with storage.locked(target):  # the file written: with -o, the input's folder may be read-only
         model = storage.read_model(model_path)
         new_model, report = incremental.update_model(
             model, demo, method.value, alpha=alpha, n_samples=samples, seed=seed, force=force,
@@ -655,7 +658,7 @@ def _protocol_groups(paths: list[Path], gesture_opts: list[str]):
 
     def add(name: str, pairs) -> None:
         if name in groups:
-            raise DataError(f"gesture {name!r} is given twice; give each gesture once")
+            raise DataError(f"--gesture {name!r} is given twice; give each gesture once")
         groups[name] = pairs
 
     plain = [g for g in gesture_opts if "=" not in g]
@@ -1363,6 +1366,7 @@ def sample_data_command(
 
     _check_output(out_dir, folder=True)
     wanted = [g.strip() for g in gestures.split(",") if g.strip()] if gestures else None
+    _check_gesture_names(wanted or [])
     from gesturecli import display
 
     with display.progress(quiet) as bar:
@@ -1371,6 +1375,18 @@ def sample_data_command(
     n_gestures = len({e["gesture"] for e in entries})
     _info(f"wrote {len(entries)} demonstrations of {n_gestures} gesture(s) to {out_dir} "
           f"(seed {seed}); see {out_dir / 'README.md'}", quiet)
+
+
+def _check_gesture_names(names: list[str]) -> None:
+    """Refuse a ``sample-data --gestures`` value that names no gesture (usage, exit 2)."""
+    from gesturecli.errors import DataError, UsageError
+    from gesturecli.sampledata.gestures import get_gesture
+
+    for name in names:
+        try:
+            get_gesture(name)
+        except DataError as exc:
+            raise UsageError(f"--gestures: {exc}") from None
 
 
 # ----------------------------------------------------------------------------- entry point
@@ -1781,6 +1797,19 @@ def _click_exception() -> type:
     return click.ClickException  # pragma: no cover
 
 
+def _exit_code(exc: GestureError) -> int:
+    """The documented code of an error: its own, but usage (2) for a data error about an option's
+    value (its message starts with the option, ``--frames must be ...``; the library raises
+    :class:`DataError` where it checks values it is given, the command line gives them as options)."""
+    import re
+
+    from gesturecli.errors import EXIT_USAGE, DataError
+
+    if type(exc) is DataError and re.match(r"--[a-z][a-z0-9-]*\b", str(exc)):
+        return EXIT_USAGE
+    return exc.exit_code
+
+
 def _gesture_error_code(exc: GestureError, debug: bool) -> int:
     """An error the user can cause: ``error: ...`` and its documented exit code."""
     if _LOST_INTERRUPTS:  # Ctrl-C turned into an error by a reader that catches everything
@@ -1792,7 +1821,7 @@ def _gesture_error_code(exc: GestureError, debug: bool) -> int:
 
         said = f"{_option_of(exc.parameter)} {exc.value}: {exc.reason}" if isinstance(exc, SettingError) else exc
         sys.stderr.write(f"error: {_one_line(said)}\n")
-        code = exc.exit_code
+        code = _exit_code(exc)
     if isinstance(exc, OutputError) and "standard output" in str(exc):
         _quiet_stdout()
     return code

@@ -16,6 +16,7 @@ and renamed into place, so a failed write leaves nothing behind. rosbags is impo
 
 from __future__ import annotations
 
+import os
 import time as _time
 from dataclasses import dataclass
 from pathlib import Path
@@ -79,16 +80,55 @@ def bag_kind(path: str | Path, storage: str | None = None) -> str | None:
     return None
 
 
-def check_bag_output(path: str | Path, kind: str) -> None:
-    """Refuse early a bag output that cannot be written (missing folder, an existing ROS 2 folder)."""
+#: What a bag writer adds to the bag's name for the files it makes (ROS 2: ``NAME/NAME.mcap``, and
+#: sqlite3's ``NAME/NAME.db3-journal``).
+_BAG_SUFFIXES = {"ros1": "", "mcap": ".mcap", "sqlite3": ".db3-journal"}
+#: The longest path sqlite3's unix file system layer opens (``mxPathname``).
+SQLITE_MAX_PATHNAME = 512
+
+
+def check_bag_output(path: str | Path, kind: str, storage: str = "mcap") -> None:
+    """Refuse early a bag output that cannot be written (missing folder, an existing ROS 2 folder,
+    a name too long for the files the writer makes from it)."""
     p = Path(str(path).rstrip("/\\") or ".")
     folder = p.parent if str(p.parent) else Path(".")
+    suffix = _BAG_SUFFIXES["ros1" if kind == "ros1" else storage]
+    try:
+        limit = int(os.pathconf(folder, "PC_NAME_MAX"))
+    except (OSError, ValueError):
+        limit = 255
+    if len(os.fsencode(p.name + suffix)) > limit:
+        raise OutputError(f"cannot write {p}: file name longer than {limit - len(suffix)} bytes"
+                          + (f" (the bag's {p.name[:8]}...{suffix} file must fit {limit})" if suffix else ""))
+    if storage == "sqlite3" and kind == "ros2":
+        from gesturecli.fileio import temp_name
+
+        staged = Path(os.path.abspath(folder)) / temp_name(p, ".d") / p.name / f"{p.name}{suffix}"
+        if len(os.fsencode(staged)) > SQLITE_MAX_PATHNAME:
+            raise OutputError(f"cannot write {p}: sqlite3 opens paths of at most {SQLITE_MAX_PATHNAME} bytes, "
+                              f"and the bag's database would be at {len(os.fsencode(staged))} while written; "
+                              "give a shorter name or --ros2-storage mcap")
     if not folder.is_dir():
         raise OutputError(f"cannot write {p}: folder {folder} does not exist")
     if kind == "ros2" and p.exists():
         raise OutputError(f"cannot write the ROS 2 bag {p}: it exists; remove it or give a new folder")
     if kind == "ros1" and p.is_dir():
         raise OutputError(f"cannot write {p}: it is a folder")
+
+
+#: The last second a ROS time stamp holds (``builtin_interfaces/Time.sec`` and durations: int32).
+ROS_MAX_SECONDS = 2**31 - 1
+
+
+def _bag_start(start_ns: int | None, seconds: float) -> int:
+    """The ROS time of a bag's first point (ns; default now), refusing a trajectory of ``seconds``
+    whose time stamps would pass :data:`ROS_MAX_SECONDS` (a model lasting 1e308 s)."""
+    start = int(_time.time_ns() if start_ns is None else start_ns)
+    room = ROS_MAX_SECONDS - start / 1e9
+    if not seconds < room:
+        raise DataError(f"the trajectory lasts {seconds:.3g} s: a ROS bag's time stamps (signed 32-bit "
+                        f"seconds) end {room:.3g} s after its start")
+    return start
 
 
 def _stamp(ns: int):
@@ -130,7 +170,7 @@ def write_bag(traj: BagTrajectory, path: str | Path, kind: str, storage: str = "
     from rosbags.typesys import Stores, get_typestore
 
     t = _checked_time(traj)
-    start = int(_time.time_ns() if start_ns is None else start_ns)
+    start = _bag_start(start_ns, float(t[-1] - t[0]))
     offsets = np.rint((t - t[0]) * 1e9).astype(np.int64)
     ros1 = kind == "ros1"
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
@@ -157,7 +197,7 @@ def write_bag(traj: BagTrajectory, path: str | Path, kind: str, storage: str = "
                                                                points=points)
     serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
     target = Path(str(path).rstrip("/\\"))
-    check_bag_output(target, kind)
+    check_bag_output(target, kind, storage)
     from gesturecli.fileio import atomic_entry
 
     # a fresh path beside the target, renamed over it with the command's other outputs

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gesturecli import __version__
+from gesturecli import __version__, h5guard
 from gesturecli.defaults import (
     DEFAULT_MAX_ITER,
     DEFAULT_REG_COVAR,
@@ -95,15 +95,10 @@ def hdf5_format(path: str | Path) -> str | None:
     if not is_hdf5(path):
         return None
     try:
-        with _h5py().File(path, "r") as f:
+        with h5guard.open_checked(Path(path)) as f:
             return _attr_str(f.attrs, "format")
     except (OSError, ValueError):
         return None
-
-
-def check_output_folder(path: Path) -> None:
-    """Refuse an output path that cannot be written (:func:`gesturecli.fileio.check_output`)."""
-    check_output(path)
 
 
 # ----------------------------------------------------------------------------- demonstrations
@@ -128,7 +123,7 @@ def _check_format(attrs, p: Path, expected: str, max_version: int, kind: str) ->
         if fmt in _KINDS:
             raise InputError(f"{p} is a {_KINDS[fmt]}, not a {kind}")
         raise InputError(f"{p} is not a gesturecli {kind} file (format attribute {fmt!r})")
-    version = int(attrs.get("format_version", 0))
+    version = h5guard.scalar_attr(attrs, "format_version", int, str(p), 0)
     if version > max_version:
         raise InputError(
             f"{p} has {kind} format version {version}, newer than the {max_version} "
@@ -179,9 +174,8 @@ def read_demonstration(path: str | Path, fingerprint: bool = True) -> Demonstrat
 
 
 def _read_demo_h5(p: Path) -> Demonstration:
-    h5py = _h5py()
     try:
-        with h5py.File(p, "r") as f:
+        with h5guard.open_checked(p, h5guard.DEMO_SCHEMA) as f:
             _check_format(f.attrs, p, DEMO_FORMAT, DEMO_FORMAT_VERSION, "demonstration")
             for key in ("time", "angles", "joint_names", "recorded"):
                 if key not in f:
@@ -442,9 +436,8 @@ def read_model(path: str | Path) -> GestureModel:
     check_input(p, "model")
     if not is_hdf5(p):
         raise InputError(f"{p} is not a gesturecli model (not an HDF5 file)")
-    h5py = _h5py()
     try:
-        with h5py.File(p, "r") as f:
+        with h5guard.open_checked(p, h5guard.MODEL_SCHEMA) as f:
             model = _read_model_h5(f, p)
     except (InputError, DataError):
         raise
@@ -521,25 +514,29 @@ def _read_model_h5(f, p: Path) -> GestureModel:
     refs = tuple(float(v) for v in f["recognition/reference_log_likelihoods"][()]) \
         if "recognition/reference_log_likelihoods" in f else ()
     a = f.attrs
+
+    def num(key: str, kind: type, *default):  # one number, or an error naming the attribute
+        return h5guard.scalar_attr(a, key, kind, f"model {p}", *default)
+
     model = GestureModel(
         joint_names=names,
         latent=latent,
         gmm=gmm,
-        steps=int(a["steps"]),
-        mean_duration=float(a["mean_duration"]),
-        n_points=int(a["n_points"]),
-        n_demonstrations=int(a["n_demonstrations"]),
-        alpha=float(a.get("alpha", 1.0)),
+        steps=num("steps", int),
+        mean_duration=num("mean_duration", float),
+        n_points=num("n_points", int),
+        n_demonstrations=num("n_demonstrations", int),
+        alpha=num("alpha", float, 1.0),
         gesture=_attr_str(a, "gesture"),
         bic=_read_bic(f, need) if "bic" in f else None,
         reference_log_likelihoods=refs,
         history=_read_history(f["history"], p) if "history" in f and "timestamp" in f["history"] else (),
         reg_covar=_read_reg_covar(a, p, gmm.n_dims),
-        tol=float(a.get("tol", DEFAULT_TOL)),
-        max_iter=int(a.get("max_iter", DEFAULT_MAX_ITER)),
-        seed=int(a.get("seed", DEFAULT_SEED)),
-        reg_fraction=float(a.get("reg_fraction", np.nan)),
-        n_init=int(a.get("n_init", LEGACY_N_INIT)),
+        tol=num("tol", float, DEFAULT_TOL),
+        max_iter=num("max_iter", int, DEFAULT_MAX_ITER),
+        seed=num("seed", int, DEFAULT_SEED),
+        reg_fraction=num("reg_fraction", float, np.nan),
+        n_init=num("n_init", int, LEGACY_N_INIT),
         alignment=_attr_str(a, "alignment", LEGACY_ALIGNMENT),
         threshold=_read_threshold(f),
     )
@@ -552,8 +549,8 @@ def _read_latent_gmm(f, p: Path, need) -> tuple[LatentSpace, GMM]:
         mean=need("latent/mean"),
         projection=need("latent/projection"),
         eigenvalues=need("latent/eigenvalues"),
-        variance_threshold=float(f["latent"].attrs.get("variance_threshold", np.nan)),
-        residual_variance=float(f["latent"].attrs.get("residual_variance", np.nan)),
+        variance_threshold=h5guard.scalar_attr(f["latent"].attrs, "variance_threshold", float, f"model {p}", np.nan),
+        residual_variance=h5guard.scalar_attr(f["latent"].attrs, "residual_variance", float, f"model {p}", np.nan),
     )
     try:
         gmm = GMM(
@@ -611,17 +608,17 @@ def _read_threshold(f) -> float | None:
     rec = f["recognition"] if "recognition" in f else None
     if rec is None or _attr_str(rec.attrs, "calibration") != RECOGNITION_CALIBRATION:
         return None
-    value = float(rec.attrs.get("threshold", np.nan))
+    value = h5guard.scalar_attr(rec.attrs, "threshold", float, "model", np.nan)
     return value if np.isfinite(value) else None
 
 
 def _read_reg_covar(attrs, p: Path, n_dims: int) -> np.ndarray:
     """The regulariser, shape (D,): version 2's per-dimension values or version 1's one value."""
-    raw = np.asarray(attrs.get("reg_covar", DEFAULT_REG_COVAR), dtype=float)
     try:
-        return reg_diagonal(raw, n_dims)
-    except DataError as exc:
-        raise InputError(f"model {p} is inconsistent: {exc}") from exc
+        return reg_diagonal(np.asarray(attrs.get("reg_covar", DEFAULT_REG_COVAR), dtype=float), n_dims)
+    except (DataError, ValueError, TypeError) as exc:  # ValueError, TypeError: not numbers (text)
+        why = exc if isinstance(exc, DataError) else "attribute 'reg_covar' is not numbers"
+        raise InputError(f"model {p} is inconsistent: {why}") from exc
 
 
 def model_set_folder(folder: str | Path, gesture: str) -> Path:
@@ -783,10 +780,13 @@ def read_trajectory(path: str | Path) -> tuple[np.ndarray, tuple[str, ...], np.n
     p = Path(path)
     check_input(p, "trajectory")
     if is_hdf5(p):
-        h5py = _h5py()
-        with h5py.File(p, "r") as f:
-            if _attr_str(f.attrs, "format") == TRAJECTORY_FORMAT:
-                return f["time"][()], tuple(_str_list(f["joint_names"])), f["angles"][()], "trajectory"
+        try:
+            with h5guard.open_checked(p) as f:
+                if _attr_str(f.attrs, "format") == TRAJECTORY_FORMAT:
+                    h5guard.check_declared_sizes(f, p, h5guard.TRAJECTORY_SCHEMA)
+                    return f["time"][()], tuple(_str_list(f["joint_names"])), f["angles"][()], "trajectory"
+        except (OSError, KeyError, ValueError, TypeError) as exc:
+            raise InputError(f"cannot read trajectory {p} (truncated or corrupt?): {exc}") from None
         demo = read_demonstration(p)
         return demo.time, demo.joint_names, demo.angles, "demonstration"
     demo = read_demonstration(p)

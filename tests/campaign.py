@@ -7,7 +7,14 @@ Each :class:`Case` runs ``python -m gesturecli ARGS`` in a fresh copy of a small
 * an error is one line on stderr starting with ``error:``;
 * no file that was there before changed, except the declared outputs (files damaged);
 * a failed command leaves no new file, a successful one only its declared outputs (partial outputs);
-* no hidden temporary (``.NAME.XXXXXXXX.tmp``) stays.
+* no hidden temporary (``.NAME.XXXXXXXX.tmp``) stays;
+* none of issue 29's classes (:func:`campaign_hostile.hostile_classes`): no crash by a signal,
+  no hang, no "out of memory", no file disclosed, no NaN written, no PyBullet line on stdout.
+
+Issue 29's hostile files (models and demonstrations reading other files, robots PyBullet would
+crash or hang on, sizes declared inside files, the internal errors left) and their cases live in
+``tests/campaign_hostile.py``; :func:`build_fixture` writes them too, and they are the ``... file:``,
+``robot ...``, ``declared ...``, ``internal: ...``, ``usage: ...`` and ``smaller: ...`` rows.
 
 ``tests/test_campaign.py`` runs the table in CI; ``benchmarks/campaign.py`` prints the figures
 (cases per command, failures of each kind, stray temporaries after kill trials).
@@ -70,6 +77,7 @@ def _write_models(d: Path) -> None:
     variant("not_spd.h5", lambda f: set_data(f, "gmm/covariances", -np.asarray(f["gmm/covariances"])))
     variant("ragged.h5", lambda f: set_data(f, "history/n_points", np.r_[f["history/n_points"][()], 1, 2]))
     variant("no_threshold.h5", lambda f: f["latent"].attrs.__delitem__("variance_threshold"))
+    variant("huge_means.h5", lambda f: set_data(f, "gmm/means", np.full(f["gmm/means"].shape, 1e300)))
 
 
 def _write_csvs(d: Path) -> None:
@@ -114,7 +122,10 @@ def _write_bag_and_frames(d: Path) -> None:
 def build_fixture(d: Path) -> Path:
     """Write the campaign's inputs into folder ``d`` (regular files and folders only)."""
     d.mkdir(parents=True, exist_ok=True)
+    import campaign_hostile
+
     _write_models(d)
+    campaign_hostile.write_fixture(d)
     _write_csvs(d)
     _write_bag_and_frames(d)
     return d
@@ -124,6 +135,7 @@ def special_files(d: Path) -> None:
     """The entries that cannot be copied: FIFOs, a socket, links (made in each case's folder)."""
     os.mkfifo(d / "fifo.h5")
     os.mkfifo(d / "fifo.csv")
+    os.mkfifo(d / "fifo.obj")
     with socket.socket(socket.AF_UNIX) as s:
         s.bind(str(d / "sock.csv"))
     os.symlink("d1.h5", d / "link.h5")
@@ -169,6 +181,10 @@ class Verdict:
     code: int
     stderr: str
     problems: list[str] = field(default_factory=list)
+    stdout: str = ""
+    #: Issue 29's classes seen: "segfault", "hang", "out of memory", "disclosure", "NaN output",
+    #: "stdout pollution" (:func:`campaign_hostile.hostile_classes`).
+    classes: list[str] = field(default_factory=list)
     tracebacks: int = 0
     damaged: list[str] = field(default_factory=list)
     partial: list[str] = field(default_factory=list)
@@ -176,7 +192,8 @@ class Verdict:
 
     @property
     def ok(self) -> bool:
-        return not (self.problems or self.tracebacks or self.damaged or self.partial or self.temporaries)
+        return not (self.problems or self.tracebacks or self.damaged or self.partial or self.temporaries
+                    or self.classes)
 
 
 def snapshot(d: Path) -> dict[str, str]:
@@ -243,6 +260,7 @@ def judge(case: Case, d: Path, timeout: float = 60) -> Verdict:
     except subprocess.TimeoutExpired:
         v = Verdict(case, -1, "")
         v.problems.append(f"no answer within {timeout:g} s (hang)")
+        v.classes.append("hang")
         return v
     finally:
         if ro.is_dir():
@@ -250,7 +268,10 @@ def judge(case: Case, d: Path, timeout: float = 60) -> Verdict:
         if case.teardown is not None:
             case.teardown(d)
     after = snapshot(d)
-    v = Verdict(case, proc.returncode, proc.stderr)
+    from campaign_hostile import hostile_classes
+
+    v = Verdict(case, proc.returncode, proc.stderr, stdout=proc.stdout or "")
+    v.classes = hostile_classes(d, v)
     if "Traceback" in proc.stderr or "internal error" in proc.stderr:
         v.tracebacks = 1
     if proc.returncode != case.code:
@@ -374,6 +395,8 @@ LONG = "n" * 252 + ".h5"  # 255 bytes: the longest legal name
 
 
 def _cases() -> list[Case]:
+    import campaign_hostile
+
     c = Case
     cases = [
         # 1. an output never destroys an input
@@ -492,6 +515,7 @@ def _cases() -> list[Case]:
         c("protocol --samples 1e5", (*PROTO, "--samples", "100000"), EXIT_USAGE),
         c("reproduce memory estimate", ("reproduce", "m.h5", "-o", "r.h5", "--steps", "100000"), EXIT_USAGE,
           env=(("GESTURECLI_MAX_MEMORY", "1e8"),), check=_says_memory),
+        *campaign_hostile.cases(),
         # the ordinary paths still work and write only their outputs
         c("fit", ("fit", "d1.h5", "d2.h5", "-o", "o.h5", *FIT), 0, outputs=("o.h5",)),
         c("update in place", ("update", "m.h5", "d3.h5", "-q"), 0, outputs=("m.h5",)),
