@@ -132,11 +132,51 @@ def residual_log_density(latent: LatentSpace, postures: np.ndarray) -> np.ndarra
     ndarray, shape (N,)
     """
     x = np.asarray(postures, dtype=float)
+    if latent.n_residual == 0:
+        return np.zeros(len(x))
+    return residual_log_density_of_energy(latent, residual_energy(latent, x))
+
+
+def residual_log_density_of_energy(latent: LatentSpace, energy: np.ndarray) -> np.ndarray:
+    """:func:`residual_log_density` from the squared distances ``|r|^2`` off the latent space.
+
+    ``log N(r; 0, sigma^2 I) = -(d - q) / 2 log(2 pi sigma^2) - |r|^2 / (2 sigma^2)``, the
+    probabilistic PCA's residual term (Tipping and Bishop, 1999); zeros for a plain PCA or a
+    latent space that keeps every dimension.
+
+    Parameters
+    ----------
+    latent : LatentSpace
+    energy : ndarray, any shape
+        ``|r|^2`` (:func:`residual_energy`, or the squared norm of :func:`residual_basis`
+        coordinates).
+
+    Returns
+    -------
+    ndarray, the shape of ``energy``
+    """
+    e = np.asarray(energy, dtype=float)
     k = latent.n_residual
     if k == 0:
-        return np.zeros(len(x))
+        return np.zeros(e.shape)
     s2 = latent.residual_variance
-    return -0.5 * k * np.log(2.0 * np.pi * s2) - residual_energy(latent, x) / (2.0 * s2)
+    return -0.5 * k * np.log(2.0 * np.pi * s2) - e / (2.0 * s2)
+
+
+def residual_basis(latent: LatentSpace) -> np.ndarray:
+    """Orthonormal rows B spanning the directions off the latent space, shape (n_residual, n_joints).
+
+    ``[A; B]`` is then an orthonormal basis of joint space, so ``|B (theta_s - m)|^2 = |r|^2``
+    (:func:`residual_energy`): the residual is linear in the posture, and a linear
+    interpolation of postures interpolates their residual coordinates alike
+    (:func:`gesturecli.spotting.latent_recording`). Empty (0 rows) without a residual term.
+    """
+    k = latent.n_residual
+    if k == 0:
+        return np.zeros((0, latent.n_joints))
+    # the right singular vectors of A beyond its rank span its null space, the complement
+    _, _, vt = np.linalg.svd(latent.projection, full_matrices=True)
+    return vt[latent.n_latent:latent.n_latent + k].copy()
 
 
 def residual_energy(latent: LatentSpace, postures: np.ndarray) -> np.ndarray:

@@ -27,6 +27,7 @@ import numpy as np
 from gesturecli.demonstration import Demonstration, joint_list, recorded_joints, select_joints
 from gesturecli.errors import DataError
 from gesturecli.gmm import log_density
+from gesturecli.latent import residual_basis, residual_log_density_of_energy
 from gesturecli.model import GestureModel, model_time, reproduce
 from gesturecli.recognition import recognition_threshold
 
@@ -109,18 +110,23 @@ def uniform_clock(demo: Demonstration) -> Demonstration:
 
 
 def latent_recording(model: GestureModel, demo: Demonstration) -> tuple[np.ndarray, np.ndarray]:
-    """The recording in the model's latent space, and what its unrecorded joints add at each step.
+    """The recording in the model's latent space and off it, and what its unrecorded joints add at each step.
 
-    ``A (theta - m)`` (eq. 6's projection) splits into the recorded joints' part, one row per
-    frame, and the unrecorded joints' part, which :func:`gesturecli.model.complete_demonstration`
-    fills with the model's reproduction at step k: a constant of each step.
+    ``W (theta - m)``, with ``W = [A; B]`` the projection of eq. 6 and the residual directions
+    of the probabilistic PCA (:func:`gesturecli.latent.residual_basis`; none for a plain PCA),
+    splits into the recorded joints' part, one row per frame, and the unrecorded joints' part,
+    which :func:`gesturecli.model.complete_demonstration` fills with the model's reproduction at
+    step k: a constant of each step. Both parts are linear in the posture, so they interpolate
+    as the postures do (:func:`window_log_likelihoods`).
 
     Returns
     -------
-    frames : ndarray, shape (N, q)
-        ``A_r (theta_r - m_r)`` of every frame, r the model's joints the recording recorded.
-    steps : ndarray, shape (T, q)
-        ``A_u (theta^_u(k) - m_u)`` at each step k, u the others (zeros if none).
+    frames : ndarray, shape (N, q + k)
+        ``W_r (theta_r - m_r)`` of every frame, r the model's joints the recording recorded: the
+        latent posture in the first q columns, the residual coordinates in the k others
+        (``k = model.latent.n_residual``).
+    steps : ndarray, shape (T, q + k)
+        ``W_u (theta^_u(k) - m_u)`` at each step k, u the others (zeros if none).
 
     Raises
     ------
@@ -134,12 +140,12 @@ def latent_recording(model: GestureModel, demo: Demonstration) -> tuple[np.ndarr
                         f"({joint_list(model.joint_names)}; it recorded {joint_list(recorded_joints(demo))})"
                         ) from None
     rec = aligned.recorded
-    a, m = model.latent.projection, model.latent.mean
-    frames = (aligned.angles[:, rec] - m[rec]) @ a[:, rec].T
-    steps = np.zeros((model.steps, a.shape[0]))
+    w, m = np.vstack([model.latent.projection, residual_basis(model.latent)]), model.latent.mean
+    frames = (aligned.angles[:, rec] - m[rec]) @ w[:, rec].T
+    steps = np.zeros((model.steps, w.shape[0]))
     if not rec.all():
         played = reproduce(model).angles
-        steps = (played[:, ~rec] - m[~rec]) @ a[:, ~rec].T
+        steps = (played[:, ~rec] - m[~rec]) @ w[:, ~rec].T
     return frames, steps
 
 
@@ -149,14 +155,17 @@ def window_log_likelihoods(model: GestureModel, frames: np.ndarray, steps: np.nd
 
     Each window is resampled to T points at the fractional frames ``a + width k / (T - 1)``
     (what :func:`gesturecli.demonstration.resample` does on an even clock), by linear
-    interpolation of ``frames`` (:func:`latent_recording`), ``steps[k]`` added; the points
-    ``(k + 1, z_k)`` are scored with :func:`gesturecli.gmm.log_density` and averaged over k.
+    interpolation of ``frames`` (:func:`latent_recording`), ``steps[k]`` added: the latent
+    posture ``z_k`` and the residual coordinates ``b_k`` of the resampled posture. The points
+    ``(k + 1, z_k)`` are scored with :func:`gesturecli.gmm.log_density`, the residual term
+    :func:`gesturecli.latent.residual_log_density_of_energy` of ``|b_k|^2`` added (the L of
+    :func:`gesturecli.model.posture_log_likelihood`), and averaged over k.
 
     Parameters
     ----------
     model : GestureModel
-    frames : ndarray, shape (N, q)
-    steps : ndarray, shape (T, q)
+    frames : ndarray, shape (N, q + k)
+    steps : ndarray, shape (T, q + k)
     width : int
         Frames from a window's first to its last, 1 or more.
     starts : ndarray of int, shape (n,)
@@ -166,11 +175,13 @@ def window_log_likelihoods(model: GestureModel, frames: np.ndarray, steps: np.nd
     -------
     ndarray, shape (n,)
     """
-    n_steps, q = steps.shape
+    n_steps, q = steps.shape[0], model.latent.n_latent
     pos = width * np.arange(n_steps) / max(n_steps - 1, 1)
     lo = np.minimum(np.floor(pos).astype(np.intp), width - 1)
     f = (pos - lo)[None, :, None]
-    delta = np.diff(frames, axis=0)  # frame j to j + 1
+    latent_frames, latent_steps = np.ascontiguousarray(frames[:, :q]), steps[:, :q]
+    delta = np.diff(latent_frames, axis=0)  # frame j to j + 1
+    energy = residual_energies(frames[:, q:], steps[:, q:], f[0, :, 0])
     per_block = max(1, min(BLOCK_POINTS // n_steps, starts.shape[0]))
     out = np.empty(starts.shape[0])
     x = np.empty((per_block * n_steps, 1 + q))  # the points (step, latent posture) of a block
@@ -180,14 +191,56 @@ def window_log_likelihoods(model: GestureModel, frames: np.ndarray, steps: np.nd
     for b in range(0, starts.shape[0], per_block):
         idx = starts[b:b + per_block, None] + lo[None, :]  # (n_block, T)
         n = idx.shape[0]
-        np.take(frames, idx, axis=0, out=z[:n])
+        np.take(latent_frames, idx, axis=0, out=z[:n])
         np.take(delta, idx, axis=0, out=dz[:n])
         dz[:n] *= f
         z[:n] += dz[:n]
-        z[:n] += steps
+        z[:n] += latent_steps
         x[: n * n_steps, 1:] = z[:n].reshape(-1, q)
-        out[b:b + n] = log_density(model.gmm, x[: n * n_steps]).reshape(n, n_steps).mean(axis=1)
+        ll = log_density(model.gmm, x[: n * n_steps]).reshape(n, n_steps)
+        if energy is not None:  # the probabilistic PCA's residual term (none for a plain PCA)
+            ll += residual_log_density_of_energy(model.latent, energy(idx))
+        out[b:b + n] = ll.mean(axis=1)
     return out
+
+
+def residual_energies(frames: np.ndarray, steps: np.ndarray, f: np.ndarray):
+    """``|b|^2`` of the resampled postures' residual coordinates, as a function of their frames.
+
+    The point k of a window starting at ``a`` is ``b = b_j + f_k (b_{j+1} - b_j) + s_k``,
+    ``j = a + lo_k`` (:func:`window_log_likelihoods`). When the recording recorded every joint
+    (``s = 0``), ``|b|^2 = |b_j|^2 + 2 f_k b_j . d_j + f_k^2 |d_j|^2`` with ``d_j = b_{j+1} - b_j``:
+    three numbers per frame, computed once, gathered per point instead of the k coordinates.
+    Otherwise the coordinates are gathered and the squared norm taken.
+
+    Parameters
+    ----------
+    frames : ndarray, shape (N, k)
+        Residual coordinates of every frame (:func:`latent_recording`'s last k columns).
+    steps : ndarray, shape (T, k)
+        What the unrecorded joints add at each step.
+    f : ndarray, shape (T,)
+        Interpolation weights of the T points.
+
+    Returns
+    -------
+    callable or None
+        ``energy(idx)``: ``|b|^2`` of shape (n, T) for frames ``idx`` (n, T); None when k = 0
+        (a plain PCA, no residual term).
+    """
+    if frames.shape[1] == 0:
+        return None
+    d = np.diff(frames, axis=0)
+    if not np.any(steps):
+        sq, cross, dsq = (np.einsum("jk,jk->j", u, v) for u, v in ((frames, frames), (frames[:-1], d), (d, d)))
+        return lambda idx: sq[idx] + f * (2.0 * cross[idx] + f * dsq[idx])
+    fk = f[None, :, None]
+
+    def energy(idx: np.ndarray) -> np.ndarray:
+        b = frames[idx] + fk * d[idx] + steps
+        return np.einsum("wtk,wtk->wt", b, b)
+
+    return energy
 
 
 def window_widths(model: GestureModel, step: float, n_frames: int, scales=SCALES) -> list[int]:

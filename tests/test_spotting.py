@@ -43,6 +43,40 @@ def test_window_scores_are_classify_scores(models):
         np.testing.assert_allclose(ll, ref, rtol=1e-10, atol=1e-9)
 
 
+def test_window_scores_of_a_plain_pca_model_are_classify_scores():
+    """A model without the residual term (as written before issue 26): no residual columns, L as classify's."""
+    from spotting_helpers import motion
+
+    from gesturecli.model import fit_model
+    from gesturecli.sampledata.gestures import GESTURES
+
+    g = GESTURES[3]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model = fit_model([as_demonstration(motion(g, s), g.name) for s in (1, 2, 3)], seed=1, residual=False)
+    rec, truth, _ = long_recording(noise=1e-2)
+    frames, steps = spotting.latent_recording(model, rec)
+    assert frames.shape[1] == steps.shape[1] == model.latent.n_latent
+    starts = np.array([0, truth[3][1], 1000])
+    ll = spotting.window_log_likelihoods(model, frames, steps, 230, starts)
+    ref = [demonstration_log_likelihood(model, excerpt(rec, a, a + 231)) for a in starts]
+    np.testing.assert_allclose(ll, ref, rtol=1e-10, atol=1e-9)
+
+
+def test_window_scores_count_the_residual_off_the_latent_space(models):
+    """The residual columns of a PPCA model: |b|^2 is each frame's squared distance off the latent space."""
+    from gesturecli.latent import residual_energy
+
+    rec, _, _ = long_recording(noise=1e-2)
+    name, model = models[3]
+    frames, _ = spotting.latent_recording(model, rec)
+    q, k = model.latent.n_latent, model.latent.n_residual
+    assert k > 0 and frames.shape[1] == q + k
+    energy = residual_energy(model.latent, rec.angles)
+    np.testing.assert_allclose(np.sum(frames[:, q:] ** 2, axis=1), energy, rtol=1e-9, atol=1e-14)
+    assert energy.max() > 1e-3  # the noise leaves the latent space: the term is not trivially zero
+
+
 def test_window_scores_of_a_partial_recording_fill_its_joints_as_classify_does(models):
     rec, _, _ = long_recording()
     arms = select_joints(rec, [j for j in ARM_JOINTS if not j.endswith("_hand")])  # a kinesthetic log
