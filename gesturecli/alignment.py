@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from gesturecli.dtw import SYMMETRIC, accumulated_cost, backtrack
 from gesturecli.errors import DataError
 
 
@@ -22,9 +23,10 @@ def dtw_path(x: np.ndarray, y: np.ndarray, band: float | None = None) -> tuple[n
     """The DTW path of least cost between two sequences, with squared Euclidean local costs.
 
     ``D[i, j] = c[i, j] + min(D[i-1, j-1], D[i-1, j], D[i, j-1])``, ``c[i, j] = |x_i - y_j|^2``,
-    ``D[0, 0] = c[0, 0]``; the path runs from (0, 0) to (n-1, m-1). Each row is computed at once:
-    with ``a_j = min(D[i-1, j-1], D[i-1, j])`` and ``C_j = sum_{k<=j} c[i, k]``,
-    ``D[i, j] = C_j + min_{k<=j} (a_k - C_{k-1})``, a running minimum.
+    ``D[0, 0] = c[0, 0]``; the path runs from (0, 0) to (n-1, m-1): the recursion of
+    :func:`gesturecli.dtw.accumulated_cost` with the :data:`gesturecli.dtw.SYMMETRIC` steps and a
+    closed start (each row at once, by a running minimum), its path by :func:`gesturecli.dtw.backtrack`
+    (ties to the diagonal, then (i-1, j), then (i, j-1)).
 
     Parameters
     ----------
@@ -58,19 +60,11 @@ def dtw_cost_path(cost: np.ndarray, band: float | None = None) -> tuple[np.ndarr
     """
     c = np.asarray(cost, dtype=float)
     n, m = c.shape
-    lo, hi = _band_limits(n, m, band)
-    acc = np.full((n, m), np.inf)
-    acc[0, lo[0]:hi[0]] = np.cumsum(c[0, lo[0]:hi[0]]) if lo[0] == 0 else np.inf
-    for i in range(1, n):
-        cols = slice(lo[i], hi[i])
-        prev = acc[i - 1]
-        diagonal = prev[lo[i] - 1:hi[i] - 1] if lo[i] > 0 else np.concatenate([[np.inf], prev[:hi[i] - 1]])
-        a = np.minimum(prev[cols], diagonal)
-        run = np.cumsum(c[i, cols])
-        acc[i, cols] = run + np.minimum.accumulate(a - np.concatenate([[0.0], run[:-1]]))
-    if not np.isfinite(acc[-1, -1]):
+    bounds = _band_limits(n, m, band)
+    last, choices = accumulated_cost(c.__getitem__, n, m, SYMMETRIC, open_start=False, bounds=bounds)
+    if not np.isfinite(last[-1]):
         raise DataError(f"no DTW path inside the band {band} between sequences of {n} and {m} samples")
-    return _backtrack(acc), float(acc[-1, -1])
+    return backtrack(choices, SYMMETRIC, (n - 1, m - 1)), float(last[-1])
 
 
 def _band_limits(n: int, m: int, band: float | None) -> tuple[np.ndarray, np.ndarray]:
@@ -82,22 +76,6 @@ def _band_limits(n: int, m: int, band: float | None) -> tuple[np.ndarray, np.nda
     lo = np.clip(np.ceil(u - width - 1e-9), 0, m - 1).astype(np.intp)
     hi = np.clip(np.floor(u + width + 1e-9) + 1, 1, m).astype(np.intp)
     return lo, np.maximum(hi, lo + 1)
-
-
-def _backtrack(acc: np.ndarray) -> np.ndarray:
-    """The path of least cost through an accumulated-cost table, from its last cell back to (0, 0)."""
-    i, j = acc.shape[0] - 1, acc.shape[1] - 1
-    path = [(i, j)]
-    while i > 0 or j > 0:
-        if i == 0:
-            j -= 1
-        elif j == 0:
-            i -= 1
-        else:
-            moves = ((i - 1, j - 1), (i - 1, j), (i, j - 1))
-            i, j = min(moves, key=lambda ij: acc[ij])
-        path.append((i, j))
-    return np.asarray(path[::-1], dtype=np.intp)
 
 
 def aligned_indices(path: np.ndarray, m: int) -> np.ndarray:

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gesturecli.dtw import TEMPO_BOUNDED, accumulated_cost, backtrack
 from gesturecli.errors import DataError, UsageError
 
 #: Default rest threshold: :data:`REST_NOISE` times the stillest speed of the take (the 5th
@@ -409,8 +410,9 @@ def subsequence_dtw(example: np.ndarray, take: np.ndarray) -> tuple[np.ndarray, 
     2015, 4.2 and 7.2), which bound the tempo to 0.5x .. 2x the example's:
     ``D[n, m] = min(D[n-1, m-1] + C[n, m], D[n-2, m-1] + C[n-1, m] + C[n, m], D[n-1, m-2] + C[n, m])``
     with ``C[n, m] = ||example_n - take_m||^2``. Every example row adds exactly one cost, so
-    ``D[L-1, m] / L`` is the mean squared distance of the match ending at m. Row by row, each
-    row vectorised over the take.
+    ``D[L-1, m] / L`` is the mean squared distance of the match ending at m. This is
+    :func:`gesturecli.dtw.accumulated_cost` with the :data:`gesturecli.dtw.TEMPO_BOUNDED` steps and
+    an open start (row 0 is where a match may start), row by row, each row vectorised over the take.
 
     Returns
     -------
@@ -426,32 +428,13 @@ def subsequence_dtw(example: np.ndarray, take: np.ndarray) -> tuple[np.ndarray, 
     def cost_row(n: int) -> np.ndarray:  # C[n, :], one row at a time: the whole C may not fit
         return np.maximum(take_sq - 2.0 * (take @ example[n]) + example[n] @ example[n], 0.0)
 
-    inf = np.full(1, np.inf)
-    columns = np.arange(n_frames)
-    d_prev2 = np.full(n_frames, np.inf)
-    c_prev = cost_row(0)
-    d_prev = c_prev.copy()
-    steps = np.full((n_rows, n_frames), -1, dtype=np.int8)
-    for n in range(1, n_rows):
-        c_n = cost_row(n)
-        options = np.stack([
-            np.concatenate([inf, d_prev[:-1]]),
-            np.concatenate([inf, d_prev2[:-1] + c_prev[1:]]),
-            np.concatenate([inf, inf, d_prev[:-2]]),
-        ])
-        choice = np.argmin(options, axis=0)
-        steps[n] = choice
-        d_prev2, d_prev, c_prev = d_prev, options[choice, columns] + c_n, c_n
-    return d_prev / n_rows, steps
+    last, steps = accumulated_cost(cost_row, n_rows, n_frames, TEMPO_BOUNDED, open_start=True)
+    return last / n_rows, steps
 
 
 def dtw_start(steps: np.ndarray, end: int) -> int:
     """The take frame where the :func:`subsequence_dtw` alignment ending at frame ``end`` starts."""
-    n, m = steps.shape[0] - 1, end
-    while n > 0:
-        s = steps[n, m]
-        n, m = (n - 1, m - 1) if s == 0 else (n - 2, m - 1) if s == 1 else (n - 1, m - 2)
-    return int(m)
+    return int(backtrack(steps, TEMPO_BOUNDED, (steps.shape[0] - 1, end))[0, 1])
 
 
 def dtw_matches(cost: np.ndarray, steps: np.ndarray, max_cost: float) -> list[tuple[int, int, float]]:
