@@ -150,7 +150,7 @@ def latent_recording(model: GestureModel, demo: Demonstration) -> tuple[np.ndarr
 
 
 def window_log_likelihoods(model: GestureModel, frames: np.ndarray, steps: np.ndarray, width: int,
-                           starts: np.ndarray) -> np.ndarray:
+                           starts: np.ndarray, energy=None) -> np.ndarray:
     """L (eq. 3) of the windows ``a..a + width`` (frames) of a latent recording, for each start a.
 
     Each window is resampled to T points at the fractional frames ``a + width k / (T - 1)``
@@ -170,6 +170,9 @@ def window_log_likelihoods(model: GestureModel, frames: np.ndarray, steps: np.nd
         Frames from a window's first to its last, 1 or more.
     starts : ndarray of int, shape (n,)
         ``0 <= a`` and ``a + width < N``.
+    energy : callable, optional
+        :func:`residual_energies` of ``frames`` and ``steps`` (computed here when not given; one
+        per recording serves every width).
 
     Returns
     -------
@@ -181,7 +184,7 @@ def window_log_likelihoods(model: GestureModel, frames: np.ndarray, steps: np.nd
     f = (pos - lo)[None, :, None]
     latent_frames, latent_steps = np.ascontiguousarray(frames[:, :q]), steps[:, :q]
     delta = np.diff(latent_frames, axis=0)  # frame j to j + 1
-    energy = residual_energies(frames[:, q:], steps[:, q:], f[0, :, 0])
+    energy = residual_energies(frames[:, q:], steps[:, q:]) if energy is None else energy
     per_block = max(1, min(BLOCK_POINTS // n_steps, starts.shape[0]))
     out = np.empty(starts.shape[0])
     x = np.empty((per_block * n_steps, 1 + q))  # the points (step, latent posture) of a block
@@ -199,12 +202,12 @@ def window_log_likelihoods(model: GestureModel, frames: np.ndarray, steps: np.nd
         x[: n * n_steps, 1:] = z[:n].reshape(-1, q)
         ll = log_density(model.gmm, x[: n * n_steps]).reshape(n, n_steps)
         if energy is not None:  # the probabilistic PCA's residual term (none for a plain PCA)
-            ll += residual_log_density_of_energy(model.latent, energy(idx))
+            ll += residual_log_density_of_energy(model.latent, energy(idx, f[0, :, 0]))
         out[b:b + n] = ll.mean(axis=1)
     return out
 
 
-def residual_energies(frames: np.ndarray, steps: np.ndarray, f: np.ndarray):
+def residual_energies(frames: np.ndarray, steps: np.ndarray):
     """``|b|^2`` of the resampled postures' residual coordinates, as a function of their frames.
 
     The point k of a window starting at ``a`` is ``b = b_j + f_k (b_{j+1} - b_j) + s_k``,
@@ -219,25 +222,38 @@ def residual_energies(frames: np.ndarray, steps: np.ndarray, f: np.ndarray):
         Residual coordinates of every frame (:func:`latent_recording`'s last k columns).
     steps : ndarray, shape (T, k)
         What the unrecorded joints add at each step.
-    f : ndarray, shape (T,)
-        Interpolation weights of the T points.
 
     Returns
     -------
     callable or None
-        ``energy(idx)``: ``|b|^2`` of shape (n, T) for frames ``idx`` (n, T); None when k = 0
-        (a plain PCA, no residual term).
+        ``energy(idx, f)``: ``|b|^2`` of shape (n, T) for the frames ``idx`` (n, T) and the
+        interpolation weights ``f`` (T,) of the T points; None when k = 0 (a plain PCA, no
+        residual term).
     """
     if frames.shape[1] == 0:
         return None
     d = np.diff(frames, axis=0)
     if not np.any(steps):
-        sq, cross, dsq = (np.einsum("jk,jk->j", u, v) for u, v in ((frames, frames), (frames[:-1], d), (d, d)))
-        return lambda idx: sq[idx] + f * (2.0 * cross[idx] + f * dsq[idx])
-    fk = f[None, :, None]
+        sq, cross, dsq = (np.einsum("jk,jk->j", u, v) for u, v in ((frames, frames), (frames[:-1], 2.0 * d), (d, d)))
+        buffers: list[np.ndarray] = []  # reused from block to block: fresh temporaries are slower
 
-    def energy(idx: np.ndarray) -> np.ndarray:
-        b = frames[idx] + fk * d[idx] + steps
+        def energy_of_scalars(idx: np.ndarray, f: np.ndarray) -> np.ndarray:
+            if not buffers or buffers[0].shape != idx.shape:
+                buffers[:] = [np.empty(idx.shape) for _ in range(3)]
+            e, c, q = buffers
+            np.take(sq, idx, out=e)
+            np.take(cross, idx, out=c)
+            np.take(dsq, idx, out=q)
+            q *= f
+            c += q
+            c *= f
+            e += c  # |b_j|^2 + f (2 b_j . d_j + f |d_j|^2)
+            return e
+
+        return energy_of_scalars
+
+    def energy(idx: np.ndarray, f: np.ndarray) -> np.ndarray:
+        b = frames[idx] + f[None, :, None] * d[idx] + steps
         return np.einsum("wtk,wtk->wt", b, b)
 
     return energy
@@ -262,11 +278,13 @@ def scan(name: str, model: GestureModel, demo: Demonstration, threshold: float,
     """Every window of :func:`window_widths` and :func:`window_starts` scored; those whose L
     reaches ``threshold`` kept (:class:`Candidates`)."""
     frames, steps = latent_recording(model, demo)
+    q = model.latent.n_latent
+    energy = residual_energies(frames[:, q:], steps[:, q:])
     step = float(np.median(np.diff(demo.time)))
     kept_start, kept_end, kept_ll, total = [], [], [], 0
     for width in window_widths(model, step, demo.n_samples, scales):
         starts = window_starts(demo.n_samples, width, hop)
-        ll = window_log_likelihoods(model, frames, steps, width, starts)
+        ll = window_log_likelihoods(model, frames, steps, width, starts, energy)
         total += starts.size
         above = ll >= threshold  # the recognition rule (recognition.is_recognised), for every window
         kept_start.append(starts[above])
