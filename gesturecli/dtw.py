@@ -44,6 +44,7 @@ SYMMETRIC = (Step(1, 1), Step(1, 0), Step(0, 1))
 TEMPO_BOUNDED = (Step(1, 1), Step(2, 1, ((1, 0),)), Step(1, 2))
 #: The within-row step, allowed only last in a pattern and without ``via``.
 HORIZONTAL = Step(0, 1)
+_ZERO = np.zeros(1)
 
 
 def accumulated_cost(cost_row: Callable[[int], np.ndarray], n_rows: int, n_cols: int,
@@ -82,47 +83,46 @@ def accumulated_cost(cost_row: Callable[[int], np.ndarray], n_rows: int, n_cols:
     horizontal = pattern[-1] == HORIZONTAL
     vertical = pattern[:-1] if horizontal else pattern
     lo, hi = bounds if bounds is not None else (np.zeros(n_rows, np.intp), np.full(n_rows, n_cols, np.intp))
-    d_rows = [np.full(n_cols, np.inf)] * max(s.rows for s in vertical)  # d_rows[r - 1] = D[i - r, :]
-    via_rows = max([a for s in vertical for a, _ in s.via], default=0)
-    c_rows: list[np.ndarray] = []  # c_rows[a] = C[i - a, :]
+    # rows are kept with `pad` infinite cells in front, so that D[i - r, j - c] and C[i - a, j - b]
+    # over a row's columns are views (column j at index pad + j), infinite before column 0
+    pad = max([s.cols for s in pattern] + [b for s in vertical for _, b in s.via])
+    # ring buffers of the last rows: d_ring[i % len] = D[i], c_ring[i % len] = C[i]; rows not yet
+    # written (i < 0) stay infinite
+    d_ring = np.full((max(s.rows for s in vertical) + 1, pad + n_cols), np.inf)
+    c_ring = np.full((max([a for s in vertical for a, _ in s.via], default=0) + 1, pad + n_cols), np.inf)
+    nd, nc = d_ring.shape[0], c_ring.shape[0]
     choices = np.full((n_rows, n_cols), START, dtype=np.int8)
     for i in range(n_rows):
-        c_rows = [np.asarray(cost_row(i), dtype=float), *c_rows[:via_rows]]
-        cols = slice(lo[i], hi[i])
-        d = np.full(n_cols, np.inf)
+        c, d = c_ring[i % nc], d_ring[i % nd]
+        c[pad:] = cost_row(i)
+        a, b = pad + lo[i], pad + hi[i]
+        options = np.empty((len(vertical) + horizontal, b - a))  # the steps', then D[i, j - 1]
         if i == 0:  # the boundary condition: where a path may start, at no cost before C[0, j]
-            options = np.full((1, hi[0] - lo[0]), np.inf)
+            options[:len(vertical)] = np.inf
             if open_start:
                 options[0] = 0.0
             elif lo[0] == 0:
                 options[0, 0] = 0.0
         else:
-            options = np.stack([_option(s, d_rows, c_rows, cols) for s in vertical])
+            for k, step in enumerate(vertical):
+                options[k] = d_ring[(i - step.rows) % nd, a - step.cols:b - step.cols]
+                for via_row, via_col in step.via:
+                    options[k] += c_ring[(i - via_row) % nc, a - via_col:b - via_col]
+        d.fill(np.inf)
+        best = options[0].copy()
+        for k in range(1, len(vertical)):
+            np.minimum(best, options[k], out=best)
         if horizontal:
-            run = np.cumsum(c_rows[0][cols])
-            d[cols] = run + np.minimum.accumulate(np.min(options, axis=0) - np.concatenate([[0.0], run[:-1]]))
+            run = c[a:b].cumsum()
+            d[a:b] = run + np.minimum.accumulate(best - np.concatenate((_ZERO, run[:-1])))
+            options[-1] = d[a - 1:b - 1]
         else:
-            d[cols] = np.min(options, axis=0) + c_rows[0][cols]
+            d[a:b] = best + c[a:b]
         if i > 0:
-            every = np.vstack([options, _shifted(d, 1)[cols]]) if horizontal else options
-            choices[i, cols] = np.argmin(every, axis=0)
+            choices[i, lo[i]:hi[i]] = options.argmin(axis=0)
         elif horizontal and not open_start:
             choices[0, lo[0] + 1:hi[0]] = len(pattern) - 1
-        d_rows = [d, *d_rows[:-1]]
-    return d_rows[0], choices
-
-
-def _option(step: Step, d_rows: list[np.ndarray], c_rows: list[np.ndarray], cols: slice) -> np.ndarray:
-    """``D[i - rows, j - cols] + sum_via C[i - a, j - b]`` over the row's columns, one step of the pattern."""
-    out = _shifted(d_rows[step.rows - 1], step.cols)
-    for a, b in step.via:
-        out = out + _shifted(c_rows[a], b)
-    return out[cols]
-
-
-def _shifted(row: np.ndarray, k: int) -> np.ndarray:
-    """``row[j - k]`` at each j (infinite for ``j < k``), shape of ``row``."""
-    return row if k == 0 else np.concatenate([np.full(k, np.inf), row[:-k]])
+    return d_ring[(n_rows - 1) % nd, pad:].copy(), choices
 
 
 def backtrack(choices: np.ndarray, pattern: tuple[Step, ...], end: tuple[int, int]) -> np.ndarray:
