@@ -82,6 +82,8 @@ def accumulated_cost(cost_row: Callable[[int], np.ndarray], n_rows: int, n_cols:
     """
     horizontal = pattern[-1] == HORIZONTAL
     vertical = pattern[:-1] if horizontal else pattern
+    if not vertical or any(s.rows < 1 for s in vertical):
+        raise ValueError(f"a step pattern needs steps of at least one row, then optionally (0, 1): {pattern}")
     lo, hi = bounds if bounds is not None else (np.zeros(n_rows, np.intp), np.full(n_rows, n_cols, np.intp))
     # rows are kept with `pad` infinite cells in front, so that D[i - r, j - c] and C[i - a, j - b]
     # over a row's columns are views (column j at index pad + j), infinite before column 0

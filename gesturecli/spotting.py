@@ -350,6 +350,11 @@ def spot(demo: Demonstration, models: list[tuple[str, GestureModel]],
     windows : int
         Windows scored, over every model.
 
+    Warns
+    -----
+    UserWarning
+        For a model that aligns demonstrations in time by DTW: the windows are scored without it.
+
     Raises
     ------
     DataError
@@ -359,6 +364,10 @@ def spot(demo: Demonstration, models: list[tuple[str, GestureModel]],
     demo = uniform_clock(demo)
     found, errors = [], []
     for name, model in models:
+        if model.alignment == "dtw":
+            warnings.warn(f"{name}: the model aligns a demonstration in time (--align dtw) before classify "
+                          "scores it; spotting scores each window without that alignment (the L of "
+                          "classify --align none)", stacklevel=2)
         thr = recognition_threshold(model) if min_log_likelihood is None else float(min_log_likelihood)
         try:
             found.append(scan(name, model, demo, thr, scales, hop))

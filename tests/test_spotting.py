@@ -91,6 +91,19 @@ def test_window_scores_of_a_partial_recording_fill_its_joints_as_classify_does(m
     np.testing.assert_allclose(ll, ref, rtol=1e-10, atol=1e-9)
 
 
+def test_a_model_aligned_by_dtw_is_spotted_without_alignment_with_a_warning(models):
+    from dataclasses import replace
+
+    from spotting_helpers import motion
+
+    from gesturecli.sampledata.gestures import GESTURES
+
+    name, model = models[1]
+    x = np.vstack([np.zeros((150, 16)), motion(GESTURES[1], 7)])
+    with pytest.warns(UserWarning, match="without that alignment"):
+        spotting.spot(as_demonstration(x), [(name, replace(model, alignment="dtw"))])
+
+
 def test_window_starts_cover_the_recording_to_its_last_frame():
     assert spotting.window_starts(100, 40, 0.05).tolist() == [*range(0, 60, 2), 59]
     assert spotting.window_starts(100, 40, 0.1).tolist() == list(range(0, 60, 4)) + [59]
