@@ -26,6 +26,7 @@ from gesturecli.errors import (
     EXIT_NOT_RECOGNISED,
     GestureError,
     OutputError,
+    UsageError,
 )
 
 app = typer.Typer(
@@ -658,19 +659,19 @@ def _protocol_groups(paths: list[Path], gesture_opts: list[str]):
 
     def add(name: str, pairs) -> None:
         if name in groups:
-            raise DataError(f"--gesture {name!r} is given twice; give each gesture once")
+            raise UsageError(f"--gesture {name!r} is given twice; give each gesture once")
         groups[name] = pairs
 
     plain = [g for g in gesture_opts if "=" not in g]
     if len(plain) > 1:
-        raise DataError(f"--gesture NAME without '=' names the DEMO files and may be given once, "
+        raise UsageError(f"--gesture NAME without '=' names the DEMO files and may be given once, "
                         f"got {', '.join(plain)}; use --gesture NAME=FILE,FILE for more groups")
     for opt in gesture_opts:
         if "=" in opt:
             name, _, files = opt.partition("=")
             items = [Path(f) for f in files.split(",") if f.strip()]
             if not name.strip() or not items:
-                raise DataError(f"--gesture {opt!r}: expected NAME=FILE[,FILE...]")
+                raise UsageError(f"--gesture {opt!r}: expected NAME=FILE[,FILE...]")
             add(name.strip(), load(expand(items)))
     files = [p for p in paths if not p.is_dir()]
     for folder in (p for p in paths if p.is_dir()):
@@ -683,7 +684,7 @@ def _protocol_groups(paths: list[Path], gesture_opts: list[str]):
             for name, grouped in evaluate.group_by_gesture(pairs).items():
                 add(name, grouped)
     elif plain:
-        raise DataError(f"--gesture {plain[0]} names DEMO files, but none was given "
+        raise UsageError(f"--gesture {plain[0]} names DEMO files, but none was given "
                         "(folders are named after themselves)")
     if not groups:
         raise DataError("no demonstration given: pass DEMO files, folders, or --gesture NAME=FILE,...")
@@ -775,11 +776,10 @@ def evaluate_protocol(
 ) -> None:
     """Run the paper's experiment: batch vs direct vs generative, -L of every model on every demonstration."""
     from gesturecli import display, evaluate, fileio, parallel, storage
-    from gesturecli.errors import DataError
 
     method_list = evaluate.parse_methods(methods)
     if plot is not None and fig3_method not in method_list:
-        raise DataError(f"--fig3-method {fig3_method} is not among --methods {','.join(method_list)}")
+        raise UsageError(f"--fig3-method {fig3_method} is not among --methods {','.join(method_list)}")
     settings = evaluate.ProtocolSettings(
         steps=steps, variance=variance, n_latent=latent_dims, n_components=_parse_components(components),
         kmax=kmax, n_samples=samples, sample_covariance=sample_covariance.value, seed=seed,
@@ -1135,7 +1135,6 @@ def ingest_command(
 ) -> None:
     """Turn sensor orientation logs or robot joint recordings into a demonstration (paper 3.1)."""
     from gesturecli import parallel, storage
-    from gesturecli.errors import DataError
     from gesturecli.ingest import pipeline
 
     _check_output(output, *inputs, *(calibration or []),
@@ -1144,7 +1143,7 @@ def ingest_command(
     for item in mapping or []:
         key, sep, seg = item.rpartition("=")
         if not sep or not key or not seg:
-            raise DataError(f"--map {item!r}: expected ID=SEGMENT")
+            raise UsageError(f"--map {item!r}: expected ID=SEGMENT")
         pairs[key] = seg
     from gesturecli.ingest.jointnames import joint_rename, parse_renames
 
@@ -1154,7 +1153,7 @@ def ingest_command(
     bar = display.Progress(quiet, label="reading messages", remaining=True)
     modes = [c for c in calibration or [] if c in pipeline.CALIBRATION_MODES]
     if len(modes) > 1 or (modes and len(calibration) > 1):
-        raise DataError("--calibration takes one mode (file, first-frames, tpose, npose) or recording files")
+        raise UsageError("--calibration takes one mode (file, first-frames, tpose, npose) or recording files")
     options = pipeline.IngestOptions(
         skeleton=skeleton, fmt=fmt.value, gesture=gesture, modality=modality.value if modality else None,
         steps=steps, calibration=None if modes or not calibration else [Path(c) for c in calibration],
@@ -1797,19 +1796,6 @@ def _click_exception() -> type:
     return click.ClickException  # pragma: no cover
 
 
-def _exit_code(exc: GestureError) -> int:
-    """The documented code of an error: its own, but usage (2) for a data error about an option's
-    value (its message starts with the option, ``--frames must be ...``; the library raises
-    :class:`DataError` where it checks values it is given, the command line gives them as options)."""
-    import re
-
-    from gesturecli.errors import EXIT_USAGE, DataError
-
-    if type(exc) is DataError and re.match(r"--[a-z][a-z0-9-]*\b", str(exc)):
-        return EXIT_USAGE
-    return exc.exit_code
-
-
 def _gesture_error_code(exc: GestureError, debug: bool) -> int:
     """An error the user can cause: ``error: ...`` and its documented exit code."""
     if _LOST_INTERRUPTS:  # Ctrl-C turned into an error by a reader that catches everything
@@ -1821,7 +1807,7 @@ def _gesture_error_code(exc: GestureError, debug: bool) -> int:
 
         said = f"{_option_of(exc.parameter)} {exc.value}: {exc.reason}" if isinstance(exc, SettingError) else exc
         sys.stderr.write(f"error: {_one_line(said)}\n")
-        code = _exit_code(exc)
+        code = exc.exit_code
     if isinstance(exc, OutputError) and "standard output" in str(exc):
         _quiet_stdout()
     return code

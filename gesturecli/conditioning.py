@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gesturecli.errors import DataError, NumericalError
+from gesturecli.errors import DataError, NumericalError, SettingError
 from gesturecli.gmr import gmr, gmr_mean_derivative
 
 #: Step (in model time steps) of the central differences of :func:`condition_trajectory`.
@@ -167,7 +167,7 @@ def rejoin_length(seconds: float, model, duration: float) -> float:
     ``rho(l sqrt(2 ln(1 / share))) = share``; seconds become steps as ``(T - 1) / duration``.
     """
     if not seconds > 0:
-        raise DataError(f"--rejoin must be positive, got {seconds} s")
+        raise SettingError("rejoin", seconds, "must be positive (seconds)")
     return seconds * (model.steps - 1) / duration / np.sqrt(2.0 * np.log(1.0 / REJOIN_SHARE))
 
 

@@ -67,11 +67,11 @@ def parse_methods(text: str | Sequence[str]) -> tuple[str, ...]:
         if not m:
             continue
         if m not in METHODS:
-            raise DataError(f"--methods: unknown method {m!r}, expected some of {', '.join(METHODS)}")
+            raise SettingError("methods", repr(m), f"unknown method, expected some of {', '.join(METHODS)}")
         if m not in out:
             out.append(m)
     if not out:
-        raise DataError(f"--methods: give at least one of {', '.join(METHODS)}")
+        raise SettingError("methods", repr(",".join(items)), f"give at least one of {', '.join(METHODS)}")
     return tuple(out)
 
 

@@ -284,10 +284,10 @@ def model_joints(demos: list[Demonstration], joints=None) -> tuple[str, ...]:
         return names
     names = tuple(str(n).strip() for n in joints)
     if not names or "" in names:
-        raise DataError("--joints must name at least one joint, e.g. --joints a,b,c")
+        raise SettingError("joints", ",".join(names), "must name at least one joint, e.g. a,b,c")
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
-        raise DataError(f"--joints names {joint_list(dup)} more than once")
+        raise SettingError("joints", ",".join(names), f"names {joint_list(dup)} more than once")
     for i, d in enumerate(demos):
         have = set(recorded_joints(d))
         missing = [n for n in names if n not in have]

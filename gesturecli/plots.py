@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli import fileio
-from gesturecli.errors import DataError, OutputError
+from gesturecli.errors import DataError, OutputError, SettingError
 from gesturecli.evaluate import PAPER_LABELS, ProtocolResult, ProtocolSummary
 from gesturecli.model import GestureModel
 
@@ -456,7 +456,7 @@ def plot_protocol(
     if fmt not in FIGURE_FORMATS:
         raise OutputError(f"figure format must be one of {', '.join(FIGURE_FORMATS)}, got {fmt!r}")
     if fig3_method not in summary.methods:
-        raise DataError(f"--fig3-method {fig3_method} was not run (ran: {', '.join(summary.methods)})")
+        raise SettingError("fig3_method", fig3_method, f"was not run (ran: {', '.join(summary.methods)})")
     folder = Path(folder)
     written = []
     for g, r in summary.results.items():

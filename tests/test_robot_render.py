@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from gesturecli.errors import DataError, OutputError
+from gesturecli.errors import DataError, OutputError, SettingError
 from gesturecli.joints import ROBOT_JOINTS
 from gesturecli.robot import hoap3_model as hm
 from gesturecli.robot import render as rr
@@ -104,12 +104,12 @@ def test_camera_defaults_and_errors():
     wide = rr.place_camera(rr.CameraSpec(), 320, 240, 0.6, half_span=0.45)
     assert np.linalg.norm(np.subtract(wide.eye, wide.target)) > np.linalg.norm(
         np.subtract(view.eye, view.target))
-    with pytest.raises(DataError, match="pitch"):
+    with pytest.raises(SettingError, match="camera_pitch 90.5: must be between -90 and 90"):
         rr.place_camera(rr.CameraSpec(pitch=90.5), 320, 240, 0.6)
     down = rr.place_camera(rr.CameraSpec(pitch=90), 320, 240, 0.6)  # straight down, drawn at 89.9 (issue 29)
     drop = np.subtract(down.eye, down.target)
     assert drop[2] / np.linalg.norm(drop) == pytest.approx(math.sin(math.radians(rr.MAX_DRAWN_PITCH)))
-    with pytest.raises(DataError, match="distance"):
+    with pytest.raises(SettingError, match="camera_distance -1: must be positive"):
         rr.place_camera(rr.CameraSpec(distance=-1), 320, 240, 0.6)
 
 
@@ -198,10 +198,12 @@ def test_mp4_without_the_video_extra_is_refused(tmp_path, monkeypatch):
 def test_frame_phases_and_sampling():
     assert len(frame_phases(2.0, 25)) == 51
     assert len(frame_phases(2.0, 25, n_frames=7)) == 7
-    with pytest.raises(DataError):
+    with pytest.raises(SettingError, match="fps 0: must be positive"):
         frame_phases(2.0, 0)
-    with pytest.raises(DataError):
+    with pytest.raises(SettingError, match="frames 1: must be at least 2"):
         frame_phases(2.0, 25, n_frames=1)
+    with pytest.raises(DataError, match="an animation needs at least 2 frames"):
+        frame_phases(0.01, 25)
     m = Motion(np.array([1.0, 2.0, 3.0]), ("a", "b"), np.array([[0.0, np.nan], [1.0, np.nan], [4.0, np.nan]]),
                "x", "trajectory", "x")
     t, a = sample(m, np.array([0.0, 0.25, 1.0]))

@@ -25,7 +25,7 @@ import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from gesturecli.errors import DataError, InputError
+from gesturecli.errors import InputError, SettingError
 from gesturecli.ingest.streams import JointStream
 
 
@@ -63,11 +63,11 @@ def parse_renames(items: list[str]) -> dict[str, str]:
     for item in items:
         old, sep, new = item.partition("=")
         if not sep or not old or not new:
-            raise DataError(f"--rename {item!r}: expected OLD=NEW")
+            raise SettingError("rename", repr(item), "expected OLD=NEW")
         try:
             item.encode("utf-8")
         except UnicodeEncodeError:
-            raise DataError(f"--rename {item!r}: not UTF-8 text (joint names are written as UTF-8)") from None
+            raise SettingError("rename", ascii(item), "not UTF-8 text (joint names are written as UTF-8)") from None
         out[old] = new
     return out
 

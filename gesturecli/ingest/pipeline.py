@@ -882,7 +882,7 @@ def _neutral_pose(segments: dict, grid: np.ndarray, skel: Skeleton,
     from scipy.spatial.transform import Rotation
 
     if opts.calibration_frames is not None and opts.calibration_frames < 0:
-        raise DataError(f"--calibration-frames must be 0 (no re-zeroing) or more, got {opts.calibration_frames}")
+        raise SettingError("calibration_frames", opts.calibration_frames, "must be 0 (no re-zeroing) or more")
     if opts.calibration:
         cal_formats = _formats(opts.calibration, opts.fmt)
         cal_streams = read_inputs(cal_formats, rate=opts.rate, skeleton=skel, clock=opts.clock, jobs=opts.jobs)

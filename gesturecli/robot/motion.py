@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gesturecli.errors import DataError
+from gesturecli.errors import DataError, SettingError
 
 
 @dataclass(frozen=True)
@@ -116,11 +116,12 @@ def frame_phases(duration: float, fps: float, n_frames: int | None = None) -> np
         Evenly spaced, first 0 and last 1.
     """
     if fps <= 0:
-        raise DataError(f"--fps must be positive, got {fps}")
+        raise SettingError("fps", fps, "must be positive")
     n = int(round(duration * fps)) + 1 if n_frames is None else int(n_frames)
     if n < 2:
-        raise DataError(f"--frames must be at least 2 (an animation needs 2 frames), got {n}" if n_frames is not None
-                        else f"an animation needs at least 2 frames, got {n} ({duration:g} s at {fps:g} fps)")
+        if n_frames is not None:
+            raise SettingError("frames", n, "must be at least 2 (an animation needs 2 frames)")
+        raise DataError(f"an animation needs at least 2 frames, got {n} ({duration:g} s at {fps:g} fps)")
     return np.linspace(0.0, 1.0, n)
 
 

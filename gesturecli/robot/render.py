@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli.defaults import ProgressCallback
-from gesturecli.errors import DataError, OutputError
+from gesturecli.errors import DataError, OutputError, SettingError
 
 #: Background above the floor and the floor's two tile colours (RGB 0-255).
 BACKGROUND = np.array([222, 226, 232], dtype=float)
@@ -193,11 +193,11 @@ def drawn_pitch(pitch: float) -> float:
 
 def _check_camera(spec: CameraSpec) -> None:
     if not -90.0 <= spec.pitch <= 90.0:
-        raise DataError(f"--camera-pitch must be between -90 and 90 degrees, got {spec.pitch}")
+        raise SettingError("camera_pitch", spec.pitch, "must be between -90 and 90 degrees")
     if not 1.0 <= spec.fov <= 170.0:
         raise DataError(f"camera field of view must be between 1 and 170 degrees, got {spec.fov}")
     if spec.distance is not None and spec.distance <= 0:
-        raise DataError(f"--camera-distance must be positive, got {spec.distance}")
+        raise SettingError("camera_distance", spec.distance, "must be positive")
 
 
 def backdrop(view: View, radius: float) -> np.ndarray:
@@ -574,7 +574,7 @@ def render_gesture(req: RenderRequest, progress: ProgressCallback | None = None)
 
     started = _time.perf_counter()
     if req.width < 16 or req.height < 16 or req.width > 4096 or req.height > 4096:
-        raise DataError(f"--size must be between 16x16 and 4096x4096, got {req.width}x{req.height}")
+        raise SettingError("size", f"{req.width}x{req.height}", "must be between 16x16 and 4096x4096")
     kind = check_output(req.output)
     main = load_motion(req.input, steps=req.steps, ready=req.ready)
     demo = load_motion(req.beside) if req.beside is not None else None
