@@ -1037,17 +1037,15 @@ def robot_command(
 # ----------------------------------------------------------------------------- ingest
 
 
-class IngestFormat(str, Enum):
-    auto = "auto"
-    xsens = "xsens"
-    mvnx = "mvnx"
-    rosbag = "rosbag"
-    csv = "csv"
-    joint_csv = "joint-csv"
-    bvh = "bvh"
-    xsensdot = "xsensdot"
-    apdm = "apdm"
-    motive = "motive"
+def _ingest_formats() -> type[Enum]:
+    """``ingest --format``'s choices: ``auto`` and the readers of :mod:`gesturecli.ingest.registry`
+    (those registered before this module is imported; listing them imports no reader)."""
+    from gesturecli.ingest import registry
+
+    return Enum("IngestFormat", [(n.replace("-", "_"), n) for n in ("auto", *registry.names())], type=str)
+
+
+IngestFormat = _ingest_formats()
 
 
 class Modality(str, Enum):

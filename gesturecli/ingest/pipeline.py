@@ -2,7 +2,8 @@
 
 :func:`ingest` chains the steps, each a function of its own module:
 
-1. :func:`detect_format` and the readers turn each input into orientation
+1. the readers of :mod:`.registry` (:func:`detect_format` finds each input's)
+   turn each input into orientation
    streams (MT Manager, MVNX, ROS ``sensor_msgs/Imu`` and poses, Xsens DOT,
    APDM, BVH, orientation CSV) or joint streams (ROS
    ``sensor_msgs/JointState``, joint CSV, named by :mod:`.jointnames`);
@@ -37,7 +38,7 @@ import numpy as np
 from gesturecli.defaults import ProgressCallback, check_setting
 from gesturecli.demonstration import Demonstration, resample, span_frames
 from gesturecli.errors import DataError, GestureError, InputError, SettingError
-from gesturecli.ingest import chains, datachecks
+from gesturecli.ingest import chains, datachecks, registry
 from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest.skeleton import (
     WORLD,
@@ -58,10 +59,6 @@ from gesturecli.ingest.streams import (
 )
 from gesturecli.joints import ROBOT_JOINTS
 
-FORMATS = ("auto", "xsens", "mvnx", "rosbag", "csv", "joint-csv", "bvh", "xsensdot", "apdm", "motive")
-ORIENTATION_FORMATS = ("xsens", "mvnx", "csv", "rosbag", "bvh", "xsensdot", "apdm", "motive")
-#: Formats whose orientation streams are read whole, then bounded with ``--steps`` > 0.
-BOUNDED_FORMATS = ("xsens", "mvnx", "csv", "apdm", "motive")
 DEFAULT_CALIBRATION_FRAMES = 10
 #: ``--calibration`` keywords: ``auto`` is ``file`` for MVNX and ``first-frames`` otherwise.
 CALIBRATION_MODES = ("auto", "file", "first-frames", "tpose", "npose")
@@ -104,7 +101,7 @@ class IngestOptions:
     skeleton : str or Path or Skeleton or None
         Shipped name, TOML path or loaded skeleton (default ``"default"``).
     fmt : str
-        One of :data:`FORMATS`; ``"auto"`` detects each input's format.
+        ``"auto"`` (detect each input's format) or a reader's name in :mod:`.registry`.
     gesture : str
     modality : str or None
         ``"sensors"``, ``"kinesthetic"`` or ``"other"``; default inferred.
@@ -209,7 +206,8 @@ class IngestOptions:
         if self.start is not None and self.end is not None and (self.start < 0) == (self.end < 0) \
                 and self.end <= self.start:
             raise SettingError("end", f"{self.end:g}", f"the span ends before it starts (--start {self.start:g})")
-        for name, choices in (("fmt", FORMATS), ("clock", CLOCKS), ("calibration_mode", CALIBRATION_MODES)):
+        formats = ("auto", *registry.names())
+        for name, choices in (("fmt", formats), ("clock", CLOCKS), ("calibration_mode", CALIBRATION_MODES)):
             if getattr(self, name) not in choices:
                 raise SettingError(name, getattr(self, name), f"must be one of {', '.join(choices)}")
         if isinstance(self.heading, str):
@@ -229,58 +227,19 @@ def stream_capacity(steps: int) -> int | None:
 
 
 def detect_format(path: Path) -> str:
-    """The reader for a file or folder, from its content then its extension.
+    """The reader for a file or folder, from its content then its extension (:func:`.registry.detect`).
 
     Returns
     -------
     str
-        ``"rosbag"``, ``"mvnx"``, ``"bvh"``, ``"xsensdot"``, ``"apdm"``, ``"motive"``,
-        ``"xsens"``, ``"csv"`` (orientation columns) or ``"joint-csv"``.
+        The name of a reader of :mod:`.registry` (``"rosbag"``, ``"mvnx"``, ``"xsens"``, ...).
 
     Raises
     ------
     InputError
         Missing path, or a file none of the readers recognises.
     """
-    from gesturecli.fileio import check_input
-    from gesturecli.ingest import bvh, csvfmt, mvnx, rosbag, xsens
-
-    check_input(path, "", folder_ok=True)
-    if rosbag.is_rosbag(path):
-        return "rosbag"
-    if path.is_dir():
-        raise InputError(f"{path} is a folder but not a ROS 2 bag (no metadata.yaml)")
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(8192)
-    except OSError as exc:
-        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from exc
-    if path.suffix.lower() == ".mvnx" or mvnx.looks_like_mvnx(head):
-        return "mvnx"
-    if path.suffix.lower() == ".bvh" or bvh.looks_like_bvh(head):
-        return "bvh"
-    if b"\x00" in head:
-        raise InputError(f"{path}: binary file of unknown format (not a ROS bag, MVNX or text export)")
-    text = head.decode("utf-8", errors="replace")
-    from gesturecli.ingest import apdm, motive, xsensdot
-
-    if xsensdot.looks_like_xsensdot(text):
-        return "xsensdot"
-    if motive.looks_like_motive(text):
-        return "motive"
-    if apdm.looks_like_apdm(text):
-        return "apdm"
-    if xsens.looks_like_mtmanager(text):
-        return "xsens"
-    header = csvfmt.peek_header(path)
-    if header is not None:
-        return "csv" if csvfmt.orientation_groups(header) else "joint-csv"
-    if path.suffix.lower() in (".csv", ".tsv"):
-        raise InputError(f"{path}: no header line starting with a time column "
-                         f"({', '.join(sorted(csvfmt.TIME_UNITS))})")
-    raise InputError(f"{path}: unknown format (expected an MT Manager, Xsens DOT, APDM or Motive export, .mvnx, .bvh, "
-                     "ROS bag or CSV); "
-                     "use --format")
+    return registry.detect(path)
 
 
 def expand_inputs(inputs: Sequence[str | Path]) -> list[tuple[Path, bool]]:
@@ -372,10 +331,10 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
         progress=None if jobs > 1 else progress, capacity=capacity, topics=topics, clock=clock) for s in part]
     if len({type(s) for s in streams}) > 1:
         raise InputError("inputs mix orientation recordings and joint-angle logs; ingest them separately")
-    if any(fmt == "xsensdot" for _, fmt in formats):
-        from gesturecli.ingest.xsensdot import synchronise
-
-        streams = synchronise(streams)
+    used = {fmt for _, fmt in formats}
+    for reader in registry.readers():  # Xsens DOT: synchronised
+        if reader.combine is not None and reader.name in used:
+            streams = reader.combine(streams)
     return _join_split_recordings(_common_time_origin(streams))
 
 
@@ -414,51 +373,15 @@ def read_input(path: Path, fmt: str, *, modality: str | None = None, rate: float
     -------
     list of OrientationStream or list of JointStream
     """
-    streams = _read_input(path, fmt, modality=modality, rate=rate, skeleton=skeleton, progress=progress,
-                          capacity=capacity, topics=topics, clock=clock)
-    if capacity is not None and fmt in BOUNDED_FORMATS:
+    reader = registry.get(fmt)
+    request = registry.ReadRequest(modality=modality, rate=rate, skeleton=skeleton, progress=progress,
+                                   capacity=capacity, topics=topics, clock=clock)
+    streams = reader.read(path, request)
+    if capacity is not None and reader.bounded:
         from gesturecli.ingest.decimation import bound_stream
 
         streams = [bound_stream(s, capacity) for s in streams]
     return streams
-
-
-def _read_input(path: Path, fmt: str, *, modality, rate, skeleton, progress, capacity, topics, clock) -> list:
-    from gesturecli.ingest import csvfmt, mvnx, rosbag, xsens
-
-    if fmt == "xsens":
-        return [xsens.read_mtmanager(path, rate=rate, capacity=capacity)]
-    if fmt == "mvnx":
-        select = None
-        if skeleton is not None:
-            def select(label, _s=skeleton):
-                return match_segment(_s, [label]) is not None
-        return mvnx.read_mvnx(path, select=select, capacity=capacity)
-    if fmt == "rosbag":
-        kind = {"kinesthetic": "joints", "sensors": "imu"}.get(modality or "")
-        return rosbag.read_bag(path, kind=kind, topics=topics, progress=progress, capacity=capacity,
-                               clock=clock, rate=rate)
-    if fmt == "csv":
-        return csvfmt.read_orientation_csv(path, capacity=capacity)
-    if fmt == "joint-csv":
-        return csvfmt.read_joint_csv(path)
-    if fmt == "bvh":
-        from gesturecli.ingest import bvh
-
-        return bvh.read_bvh(path)
-    if fmt == "xsensdot":
-        from gesturecli.ingest import xsensdot
-
-        return [xsensdot.read_xsensdot(path)]
-    if fmt == "apdm":
-        from gesturecli.ingest import apdm
-
-        return apdm.read_apdm(path, capacity=capacity)
-    if fmt == "motive":
-        from gesturecli.ingest import motive
-
-        return motive.read_motive(path)
-    raise InputError(f"{path}: unknown format {fmt}")
 
 
 def _common_time_origin(streams: list) -> list:
@@ -708,7 +631,7 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
         streams = read_inputs(formats, modality=opts.modality, rate=opts.rate, skeleton=skel,
                               progress=opts.progress, capacity=capacity, topics=opts.topics,
                               clock=opts.clock, jobs=opts.jobs)
-        if opts.topics and not any(fmt == "rosbag" for _, fmt in formats):
+        if opts.topics and not any(registry.get(fmt).topics for _, fmt in formats):
             warnings.warn("--topic applies to ROS bags only; no input is a bag", stacklevel=2)
         if streams and isinstance(streams[0], JointStream):
             return _ingest_joints(streams, formats, skel, opts)
@@ -755,12 +678,16 @@ def _skeleton_and_map(inputs, opts: IngestOptions) -> tuple[Skeleton, object, se
 
 
 def _default_skeleton(inputs: Sequence[str | Path], opts: IngestOptions):
-    """The skeleton asked for, or ``bvh`` when every input is a BVH file (else the default)."""
-    if opts.skeleton is not None or opts.fmt not in ("auto", "bvh"):
+    """The skeleton asked for, or the reader's own (``bvh`` for BVH files) when ``--format`` names
+    it or every input has one of its extensions (else None: the default)."""
+    if opts.skeleton is not None:
         return opts.skeleton
+    if opts.fmt != "auto":
+        return registry.get(opts.fmt).skeleton
     paths = [Path(p) for p in inputs]
-    if opts.fmt == "bvh" or (paths and all(p.suffix.lower() == ".bvh" for p in paths)):
-        return "bvh"
+    for reader in registry.readers():
+        if reader.skeleton and paths and all(p.suffix.lower() in reader.extensions for p in paths):
+            return reader.skeleton
     return None
 
 
