@@ -49,7 +49,7 @@ _SEGMENT_KEYS = {"aliases", "frame_deg"}
 _CALIBRATION_KEYS = {"heading", "forward"}
 _KINESTHETIC_KEYS = {"rename"}
 _RETARGET_KEYS = {"neutral", "robots"}
-_ROBOT_KEYS = {"root", "links", "ends"}
+_ROBOT_KEYS = {"root", "links", "ends", "up", "forward"}
 #: Signed axis names of [retarget.neutral] and their directions.
 _SIGNED_AXES = {"+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0),
                 "-y": (0.0, -1.0, 0.0), "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
@@ -60,12 +60,16 @@ class RobotDrive:
     """Which links of one robot (by the URDF's ``<robot name>``) each segment drives.
 
     ``root`` is the robot link standing for the heading frame; ``links`` segment -> links;
-    ``ends`` segment -> the link at the far end of its limb (segments no other one follows).
+    ``ends`` segment -> the link at the far end of its limb (segments no other one follows);
+    ``up``, ``forward``: the root link's axes pointing up and forward (unit, square; default
+    ``+z``, ``+x``; PyBullet's humanoid is y up).
     """
 
     root: str
     links: dict[str, tuple[str, ...]]
     ends: dict[str, str] = field(default_factory=dict)
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    forward: tuple[float, float, float] = (1.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -499,8 +503,22 @@ def _build_retarget(data: dict, where: str, base: Skeleton | None, segments: dic
         if not isinstance(spec.get("root"), str) or not all(isinstance(v, str) for v in ends.values()):
             raise InputError(f"{rw}: root (a link name) is missing, or an end is not a link name")
         robots[str(robot)] = RobotDrive(root=spec["root"], links={k: tuple(v) for k, v in links.items()},
-                                        ends=dict(ends))
+                                        ends=dict(ends), **_robot_axes(spec, rw))
     return RetargetSpec(neutral=neutral, robots=robots)
+
+
+def _robot_axes(spec: dict, rw: str) -> dict:
+    """A ``[retarget.robots]`` entry's ``up`` and ``forward`` (signed axes, square to each other)."""
+    out = {}
+    for key, default in (("up", "+z"), ("forward", "+x")):
+        axis = spec.get(key, default)
+        if axis not in _SIGNED_AXES:
+            raise InputError(f"{rw}: {key} must be one of {', '.join(_SIGNED_AXES)}, got {axis!r}")
+        out[key] = _SIGNED_AXES[axis]
+    if any(u * f for u, f in zip(out["up"], out["forward"])):
+        raise InputError(f"{rw}: up and forward are the same axis ({spec.get('up', '+z')}, "
+                         f"{spec.get('forward', '+x')})")
+    return out
 
 
 def _build_joint(raw: dict, jw: str, segments: dict) -> JointSpec:

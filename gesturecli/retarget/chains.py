@@ -12,12 +12,12 @@ No file I/O: the tree comes from :func:`gesturecli.robot.chain.read_tree`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from gesturecli.errors import InputError
-from gesturecli.robot.chain import HINGE_KINDS, KinematicTree, TreeJoint
+from gesturecli.robot.chain import HINGE_KINDS, KinematicTree, TreeJoint, spherical_parts
 
 #: Limb vectors shorter than this (m) have no direction.
 MIN_LIMB = 1e-6
@@ -74,12 +74,16 @@ class RobotChains:
     groups : tuple of Group
     limbs : dict of str to ndarray (3,)
         Segment -> its limb direction in the root frame at zero (unit).
+    heading : ndarray, shape (3, 3)
+        ``H``: the heading frame's x (forward), y (left) and z (up) axes as columns, in the root
+        link's frame (identity for a robot whose root is x forward, z up).
     """
 
     robot: str
     root: str
     groups: tuple[Group, ...]
     limbs: dict
+    heading: np.ndarray = field(default_factory=lambda: np.eye(3))
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -93,7 +97,8 @@ def group_axes(path: list[TreeJoint]) -> tuple[np.ndarray, np.ndarray, list[Tree
     """``F`` and the axes ``b_i`` of a path of joints, with its movable joints.
 
     ``O_1 R(a_1) O_2 R(a_2) ... O_m R(a_m) = F R(b_1) ... R(b_n)`` with ``F = O_1 ... O_m`` and
-    ``b_i = (O_{i+1} ... O_m)^T a_i``, since ``R(a, q) O = O R(O^T a, q)``.
+    ``b_i = (O_{i+1} ... O_m)^T a_i``, since ``R(a, q) O = O R(O^T a, q)``. A spherical joint is
+    its three revolute joints (:func:`~gesturecli.robot.chain.spherical_parts`).
 
     Returns
     -------
@@ -101,6 +106,7 @@ def group_axes(path: list[TreeJoint]) -> tuple[np.ndarray, np.ndarray, list[Tree
     axes : ndarray, shape (n, 3)
     movable : list of TreeJoint
     """
+    path = [part for j in path for part in (spherical_parts(j) if j.kind == "spherical" else [j])]
     fixed = np.eye(3)
     for j in path:
         fixed = fixed @ j.rotation
@@ -111,9 +117,6 @@ def group_axes(path: list[TreeJoint]) -> tuple[np.ndarray, np.ndarray, list[Tree
         if j.kind in HINGE_KINDS:
             axes.append(after.T @ j.axis)
             movable.append(j)
-        elif j.kind == "spherical":
-            raise InputError(f"URDF joint {j.name!r} is spherical: retargeting turns revolute joints "
-                             "only (a spherical joint has no angle column in a demonstration)")
         after = j.rotation @ after
     return fixed, np.array(axes[::-1]).reshape(-1, 3), movable[::-1]
 
@@ -124,8 +127,21 @@ def _origin(tree: KinematicTree, root: str, link: str, movable: list[TreeJoint])
     return tree.zero_pose(root, first)[1]
 
 
+def heading_axes(up, forward) -> np.ndarray:
+    """``H``: the heading frame's axes in a root frame with axes ``up`` and ``forward`` (unit, square).
+
+    Columns ``x = forward``, ``y = up x forward`` (left), ``z = up``: a right-handed frame.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+    """
+    z, x = np.asarray(up, dtype=float), np.asarray(forward, dtype=float)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
 def build_chains(tree: KinematicTree, robot: str, root: str, drives: dict[str, tuple[str, ...]],
-                 ends: dict[str, str] | None = None) -> RobotChains:
+                 ends: dict[str, str] | None = None, heading: np.ndarray | None = None) -> RobotChains:
     """The groups of a robot for a skeleton's ``[retarget]`` table.
 
     Parameters
@@ -139,6 +155,8 @@ def build_chains(tree: KinematicTree, robot: str, root: str, drives: dict[str, t
     ends : dict of str to str, optional
         Segment -> a link at the far end of its limb, for segments no other segment follows
         (the hands); default the deepest link below the segment's last link.
+    heading : ndarray, shape (3, 3), optional
+        The heading frame's axes in the root frame (:func:`heading_axes`); default identity.
 
     Returns
     -------
@@ -175,7 +193,8 @@ def build_chains(tree: KinematicTree, robot: str, root: str, drives: dict[str, t
         zero = tree.zero_pose(root, link)[0]
         groups.append(Group(segment=owner[link], parent=parent, link=link, joints=tuple(movable), fixed=fixed,
                             axes=axes, zero=zero, limb=zero.T @ limbs[owner[link]]))
-    return RobotChains(robot=robot, root=root, groups=tuple(groups), limbs=limbs)
+    return RobotChains(robot=robot, root=root, groups=tuple(groups), limbs=limbs,
+                       heading=np.eye(3) if heading is None else np.asarray(heading, dtype=float))
 
 
 def _check_group(robot: str, link: str, axes: np.ndarray, movable: list[TreeJoint]) -> None:

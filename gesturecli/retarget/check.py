@@ -27,6 +27,11 @@ MVN_ARMS = {side: tuple(side.capitalize() + s for s in ("UpperArm", "ForeArm", "
 #: Links of the shipped robot at the shoulder, elbow and wrist, and its chest link.
 HOAP3_ARMS = {"left": ("l_shoulder", "l_elbow", "l_wrist"), "right": ("r_shoulder", "r_elbow", "r_wrist")}
 HOAP3_CHEST = "torso"
+#: The same of PyBullet's ``humanoid/humanoid.urdf`` (y up: its heading axes, ``heading_axes("+y", "+x")``).
+HUMANOID_ARMS = {"left": ("left_shoulder", "left_elbow", "left_wrist"),
+                 "right": ("right_shoulder", "right_elbow", "right_wrist")}
+HUMANOID_CHEST = "chest"
+HUMANOID_HEADING = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
 
 @dataclass(frozen=True)
@@ -140,7 +145,7 @@ def bvh_arms(path, joints: dict[str, tuple[str, str, str]], chest: tuple[str, st
     return {side: Arm(*(pos[:, k[n]] for n in joints[side]), chest_axis=axis) for side in SIDES}
 
 
-def robot_arms(urdf, angles: np.ndarray, names, arms=None, chest=HOAP3_CHEST) -> dict[str, Arm]:
+def robot_arms(urdf, angles: np.ndarray, names, arms=None, chest=HOAP3_CHEST, heading=None) -> dict[str, Arm]:
     """Each arm of a robot driven by joint angles: PyBullet forward kinematics of its URDF.
 
     Parameters
@@ -153,6 +158,9 @@ def robot_arms(urdf, angles: np.ndarray, names, arms=None, chest=HOAP3_CHEST) ->
         Side -> the links at the shoulder, elbow and wrist; default the shipped robot's.
     chest : str
         The chest link: its frame is the chest frame, its z axis the chest's long axis.
+    heading : ndarray, shape (3, 3), optional
+        ``H``, the heading frame's axes in the robot's link frames (x forward, y left, z up;
+        :func:`~.chains.heading_axes`): the chest frame is ``C H``. Default identity.
     """
     from gesturecli.robot.simulation import Simulation
 
@@ -166,6 +174,8 @@ def robot_arms(urdf, angles: np.ndarray, names, arms=None, chest=HOAP3_CHEST) ->
             sim.set_posture(a[t], names)
             pos[t] = sim.link_positions(links)
             frame[t] = sim.link_rotation(chest)
+    if heading is not None:
+        frame = frame @ np.asarray(heading, dtype=float)
     k = {link: i for i, link in enumerate(links)}
     axis = frame[:, :, 2]
     return {side: Arm(*(pos[:, k[link]] for link in arms[side]), chest_axis=axis, chest_frame=frame)

@@ -2,8 +2,9 @@
 
 The person's calibrated segment orientations ``S_s`` (:mod:`gesturecli.ingest.joint_angles`:
 identity at the neutral pose, arms hanging, in the heading frame) give each driven robot link
-a target orientation ``T_L = S_s M_s Z_L`` (:func:`link_targets`): ``Z_L`` the link's
-orientation at the robot's zero pose, ``M_s`` the shortest rotation from the segment's limb
+a target orientation ``T_L = H S_s H^T M_s Z_L`` (:func:`link_targets`): ``H`` the heading
+frame's axes in the robot's root link (identity for a robot x forward, z up; PyBullet's
+humanoid is y up), ``Z_L`` the link's orientation at the robot's zero pose, ``M_s`` the shortest rotation from the segment's limb
 direction at the robot's zero to its direction at the person's neutral pose (identity when the
 robot's zero pose is the neutral pose, as on the shipped robot). The groups of joints
 (:mod:`.chains`) are then solved from the root outwards, each against the links the robot has
@@ -336,7 +337,10 @@ class Retargeted:
 
 
 def link_targets(orientations: dict, chains: RobotChains, neutral_axes: dict) -> dict[str, np.ndarray]:
-    """Each driven link's target ``T_L = S_s M_s Z_L`` from the segments' orientations.
+    """Each driven link's target ``T_L = H S_s H^T M_s Z_L`` from the segments' orientations.
+
+    ``H`` (``chains.heading``) takes the heading frame into the root link's (identity for a robot
+    x forward, z up); ``M_s`` the shortest rotation from the limb's zero direction to ``H n_s``.
 
     Parameters
     ----------
@@ -350,10 +354,12 @@ def link_targets(orientations: dict, chains: RobotChains, neutral_axes: dict) ->
     -------
     dict of str to ndarray (T, 3, 3)
     """
+    h = chains.heading
     out = {}
     for g in chains.groups:
-        m = shortest_rotation(chains.limbs[g.segment], np.asarray(neutral_axes.get(g.segment, np.zeros(3))))
-        out[g.link] = orientations[g.segment] @ m @ g.zero
+        neutral = h @ np.asarray(neutral_axes.get(g.segment, np.zeros(3)), dtype=float)
+        m = shortest_rotation(chains.limbs[g.segment], neutral)
+        out[g.link] = h @ orientations[g.segment] @ h.T @ m @ g.zero
     return out
 
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from gesturecli.errors import InputError
 from gesturecli.retarget import solve
-from gesturecli.retarget.chains import RobotChains, build_chains
+from gesturecli.retarget.chains import RobotChains, build_chains, heading_axes
 
 #: Readers whose segment orientations come from motion capture (a body model fitted to markers or
 #: sensors: twists consistent from segment to segment); the others read motion sensors, each with
@@ -69,7 +69,8 @@ def robot_chains(skeleton, urdf: str | Path | None = None) -> Robot | None:
         raise InputError(f"robot {name!r} ({urdf}): skeleton {skeleton.name} has no [retarget.robots.{name}] "
                          f"table saying which links its segments drive (it has: "
                          f"{', '.join(spec.robots) or 'none'}; docs/skeleton.md#retarget)")
-    return Robot(urdf=str(urdf), chains=build_chains(tree, name, drive.root, drive.links, drive.ends))
+    return Robot(urdf=str(urdf), chains=build_chains(tree, name, drive.root, drive.links, drive.ends,
+                                                     heading_axes(drive.up, drive.forward)))
 
 
 def retarget_on_clock(streams: dict, grid: np.ndarray, offsets: dict, robot: Robot, neutral: dict, *,

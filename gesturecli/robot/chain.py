@@ -25,6 +25,11 @@ from gesturecli.errors import InputError
 HINGE_KINDS = ("revolute", "continuous")
 #: Joint types retargeting knows.
 KNOWN_KINDS = (*HINGE_KINDS, "fixed", "spherical")
+#: The axes of the three revolute joints standing for a spherical joint, root side first: the
+#: middle one (x) square to the other two, so the group splits (gimbal lock at ``J_x`` = +-90 deg).
+SPHERICAL_AXES = ("z", "x", "y")
+#: Unit vectors of the axes by name.
+UNIT_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
 
 @dataclass(frozen=True)
@@ -105,6 +110,79 @@ class KinematicTree:
         return rot, pos
 
 
+def spherical_parts(joint: TreeJoint) -> list[TreeJoint]:
+    """A spherical joint as three revolute joints ``J_z, J_x, J_y`` (unlimited, no offset between).
+
+    The first keeps the joint's origin; the other two sit on it with identity frames, so the
+    chain's rotation is ``O Rz(q_z) Rx(q_x) Ry(q_y)`` (:func:`spherical_rotation`).
+
+    Parameters
+    ----------
+    joint : TreeJoint
+        Of kind ``spherical``.
+
+    Returns
+    -------
+    list of TreeJoint
+        Three, of kind ``continuous``, named ``<name>_<axis>``.
+    """
+    out = []
+    for k, axis in enumerate(SPHERICAL_AXES):
+        first = k == 0
+        out.append(TreeJoint(name=f"{joint.name}_{axis}", kind="continuous", parent=joint.parent,
+                             child=joint.child, xyz=joint.xyz if first else np.zeros(3),
+                             rotation=joint.rotation if first else np.eye(3), axis=np.array(UNIT_AXES[axis])))
+    return out
+
+
+def spherical_rotation(angles) -> np.ndarray:
+    """The rotation of a spherical joint from its three columns: ``Rz(q_z) Rx(q_x) Ry(q_y)``.
+
+    Intrinsic z, x, y (scipy's ``"ZXY"``), in the joint's frame.
+
+    Parameters
+    ----------
+    angles : array_like, shape (..., 3)
+        ``(q_z, q_x, q_y)``, radians.
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        Unit quaternions ``(x, y, z, w)`` (PyBullet's order).
+    """
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_euler("".join(SPHERICAL_AXES).upper(), np.asarray(angles, dtype=float)).as_quat()
+
+
+def spherical_names(name: str) -> tuple[str, ...]:
+    """The three angle columns of spherical joint ``name``: ``name_z``, ``name_x``, ``name_y``."""
+    return tuple(f"{name}_{axis}" for axis in SPHERICAL_AXES)
+
+
+def urdf_root(path: Path, what: str = "URDF") -> ET.Element:
+    """A URDF's root element, NUL bytes at the end of the file (PyBullet's ``humanoid.urdf``) dropped.
+
+    Raises
+    ------
+    InputError
+        An unreadable file, a NUL byte inside the text (naming its offset), or invalid XML.
+    """
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    data = data.rstrip(b"\0\r\n\t ")
+    nul = data.find(b"\0")
+    if nul >= 0:
+        raise InputError(f"{what} {path} has a NUL byte at offset {nul} inside its XML "
+                         "(only NUL padding at the end is dropped)")
+    try:
+        return ET.fromstring(data)
+    except ET.ParseError as exc:
+        raise InputError(f"{what} {path} is not valid XML: {exc}") from None
+
+
 def rpy_matrix(rpy) -> np.ndarray:
     """URDF's ``rpy``: ``Rz(yaw) Ry(pitch) Rx(roll)`` (extrinsic x, y, z), shape (3, 3)."""
     from scipy.spatial.transform import Rotation
@@ -167,12 +245,7 @@ def read_tree(path: str | Path) -> KinematicTree:
         not exactly one root link.
     """
     p = Path(path)
-    try:
-        root = ET.parse(p).getroot()
-    except ET.ParseError as exc:
-        raise InputError(f"URDF {p} is not valid XML: {exc}") from None
-    except OSError as exc:
-        raise InputError(f"cannot read URDF {p}: {exc.strerror or exc}") from None
+    root = urdf_root(p)
     if root.tag != "robot":
         raise InputError(f"{p} is not a URDF (root element <{root.tag}>, expected <robot>)")
     joints: dict[str, TreeJoint] = {}

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli.errors import DataError, InputError
+from gesturecli.robot.chain import spherical_names, spherical_rotation
 
 
 @dataclass(frozen=True)
@@ -141,14 +142,16 @@ class Simulation:
         self.client = pb.connect(pb.DIRECT)
         self.base_positions = [tuple(float(v) for v in b) for b in base_positions]
         try:
-            self.bodies = [
-                pb.loadURDF(str(urdf), basePosition=b, useFixedBase=True, physicsClientId=self.client)
-                for b in self.base_positions
-            ]
+            with _quiet_c_output():  # its importer prints a warning per spherical joint (no axis)
+                self.bodies = [
+                    pb.loadURDF(str(urdf), basePosition=b, useFixedBase=True, physicsClientId=self.client)
+                    for b in self.base_positions
+                ]
         except pb.error as exc:
             self.close()
             raise InputError(f"PyBullet cannot load URDF {urdf}: {exc}") from exc
         self.joint_index: dict[str, int] = {}
+        self._sphere_part: dict[str, int] = {}
         self.link_index: dict[str, int] = {}
         body = self.bodies[0]
         for j in range(pb.getNumJoints(body, physicsClientId=self.client)):
@@ -156,6 +159,10 @@ class Simulation:
             self.link_index[info[12].decode()] = j
             if info[2] in (pb.JOINT_REVOLUTE, pb.JOINT_PRISMATIC):
                 self.joint_index[info[1].decode()] = j
+            elif info[2] == pb.JOINT_SPHERICAL:  # three columns (robot.chain.spherical_names)
+                for k, part in enumerate(spherical_names(info[1].decode())):
+                    self.joint_index[part] = j
+                    self._sphere_part[part] = k
         base_name = pb.getBodyInfo(body, physicsClientId=self.client)[0].decode()
         self.link_index.setdefault(base_name, -1)
 
@@ -178,11 +185,23 @@ class Simulation:
         self.close()
 
     def set_posture(self, values: np.ndarray, names=None, robot: int = 0) -> None:
-        """Set joint positions (rad) by name; ``names`` defaults to :attr:`joint_names`."""
+        """Set joint positions (rad) by name; ``names`` defaults to :attr:`joint_names`.
+
+        A spherical joint's columns (``J_z``, ``J_x``, ``J_y``; those not given are 0) turn it by
+        :func:`~gesturecli.robot.chain.spherical_rotation` (``resetJointStateMultiDof``).
+        """
         names = self.joint_names if names is None else names
         body = self.bodies[robot]
+        spheres: dict[int, np.ndarray] = {}
         for name, value in zip(names, np.asarray(values, dtype=float)):
-            self._pb.resetJointState(body, self.joint_index[name], float(value), physicsClientId=self.client)
+            index = self.joint_index[name]
+            if name in self._sphere_part:
+                spheres.setdefault(index, np.zeros(3))[self._sphere_part[name]] = value
+            else:
+                self._pb.resetJointState(body, index, float(value), physicsClientId=self.client)
+        for index, q in spheres.items():
+            self._pb.resetJointStateMultiDof(body, index, targetValue=list(spherical_rotation(q)),
+                                             physicsClientId=self.client)
 
     def _require_links(self, links) -> list[int]:
         missing = [n for n in links if n not in self.link_index]

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib import resources
@@ -17,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli.errors import DataError, InputError
+from gesturecli.robot.chain import SPHERICAL_AXES, UNIT_AXES, spherical_names, urdf_root
 from gesturecli.jointmap import (  # noqa: F401 - re-exported: joint maps are read where robots are
     DEFAULT_HAND_LINKS,
     JointMap,
@@ -30,6 +30,8 @@ SHIPPED_URDF = ("data", "robot", "hoap3_upper.urdf")
 #: gesturecli.jointmap.
 
 _MOVABLE = ("revolute", "continuous", "prismatic")
+#: The axes of a spherical joint's three columns (robot.chain.SPHERICAL_AXES).
+_SPHERE = tuple(UNIT_AXES[a] for a in SPHERICAL_AXES)
 
 
 #: Robots of PyBullet's data package named in messages as examples of ``--robot``.
@@ -168,12 +170,7 @@ def read_urdf(path: str | Path) -> RobotDescription:
     p = Path(path)
     if not p.is_file():
         raise InputError(f"URDF {p} does not exist" if not p.exists() else f"URDF {p} is not a file")
-    try:
-        root = ET.parse(p).getroot()
-    except ET.ParseError as exc:
-        raise InputError(f"URDF {p} is not valid XML: {exc}") from exc
-    except OSError as exc:
-        raise InputError(f"cannot read URDF {p}: {exc.strerror}") from exc
+    root = urdf_root(p)
     if root.tag != "robot":
         raise InputError(f"{p} is not a URDF (root element <{root.tag}>, expected <robot>)")
     links = tuple(el.get("name", "") for el in root.findall("link"))
@@ -184,12 +181,16 @@ def read_urdf(path: str | Path) -> RobotDescription:
         where = f"URDF {p}, joint {name!r}"
         if not name:
             raise InputError(f"URDF {p} has a <joint> without a name")
-        if kind not in _MOVABLE:
+        if kind not in (*_MOVABLE, "spherical"):
             continue
         parent = el.find("parent")
         child = el.find("child")
         if parent is None or child is None:
             raise InputError(f"{where} has no <parent> or <child>")
+        if kind == "spherical":  # three angle columns, unlimited (robot.chain.spherical_parts)
+            joints.extend(RobotJoint(n, kind, parent.get("link", ""), child.get("link", ""), axis,
+                                     -math.inf, math.inf) for n, axis in zip(spherical_names(name), _SPHERE))
+            continue
         axis_el = el.find("axis")
         axis = _floats(axis_el.get("xyz") if axis_el is not None else None, 3, (1.0, 0.0, 0.0), where)
         lower, upper = -math.inf, math.inf
