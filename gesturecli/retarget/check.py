@@ -31,6 +31,11 @@ HOAP3_CHEST = "torso"
 HUMANOID_ARMS = {"left": ("left_shoulder", "left_elbow", "left_wrist"),
                  "right": ("right_shoulder", "right_elbow", "right_wrist")}
 HUMANOID_CHEST = "chest"
+#: Its legs' links at the hip, knee and ankle; its root link (upright: the heading frame, for the legs).
+HUMANOID_LEGS = {"left": ("left_hip", "left_knee", "left_ankle"), "right": ("right_hip", "right_knee", "right_ankle")}
+HUMANOID_ROOT = "root"
+#: MVN segment labels of each leg: upper leg, lower leg, foot (origins at the hip, knee, ankle).
+MVN_LEGS = {side: tuple(side.capitalize() + s for s in ("UpperLeg", "LowerLeg", "Foot")) for side in SIDES}
 HUMANOID_HEADING = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
 
@@ -111,37 +116,49 @@ def percentile_errors(errors: dict[str, np.ndarray], q: float = 95.0) -> dict[st
     return {k: float(np.percentile(v, q)) for k, v in errors.items()}
 
 
-def mvnx_arms(path) -> dict[str, Arm]:
-    """Each arm of an MVNX take from its segment positions, T8's orientation as the chest frame."""
+def mvnx_arms(path, legs: bool = False) -> dict[str, Arm]:
+    """Each arm of an MVNX take from its segment positions, T8's orientation as the chest frame.
+
+    With ``legs``, each leg instead (hip, knee, ankle: :data:`MVN_LEGS`), the world's z (MVN's
+    up) standing for the chest's axis: the leg's elevations are from the vertical, down.
+    """
     from scipy.spatial.transform import Rotation
 
     from gesturecli.ingest.mvnx import segment_poses
 
     labels, pos, quat = segment_poses(path)
     k = {label: i for i, label in enumerate(labels)}
+    if legs:
+        up = np.broadcast_to([0.0, 0.0, 1.0], (pos.shape[0], 3))
+        return {side: Arm(*(pos[:, k[s]] for s in MVN_LEGS[side]), chest_axis=up) for side in SIDES}
     chest = pos[:, k["Neck"]] - pos[:, k["T8"]]
     frame = Rotation.from_quat(quat[:, k["T8"]]).as_matrix()
     return {side: Arm(*(pos[:, k[s]] for s in MVN_ARMS[side]), chest_axis=chest, chest_frame=frame)
             for side in SIDES}
 
 
-def bvh_arms(path, joints: dict[str, tuple[str, str, str]], chest: tuple[str, str]) -> dict[str, Arm]:
-    """Each arm of a BVH file by forward kinematics (no chest frame: BVH's is the exporter's).
+def bvh_arms(path, joints: dict[str, tuple[str, str, str]], chest: tuple[str, str] | None) -> dict[str, Arm]:
+    """Each arm (or leg) of a BVH file by forward kinematics (no chest frame: BVH's is the exporter's).
 
     Parameters
     ----------
     path : str or Path
     joints : dict of str to (str, str, str)
-        Side -> the joints at the shoulder, elbow and wrist (their positions).
-    chest : (str, str)
-        The joints at the bottom and top of the chest's axis.
+        Side -> the joints at the shoulder, elbow and wrist (their positions); for a leg, the hip,
+        knee and ankle.
+    chest : (str, str) or None
+        The joints at the bottom and top of the chest's axis; None for the file's up axis (legs:
+        elevations from the vertical, :func:`~gesturecli.ingest.bvh.body_axes`).
     """
-    from gesturecli.ingest.bvh import parse_bvh
+    from gesturecli.ingest.bvh import body_axes, parse_bvh
 
     motion = parse_bvh(path)
     pos = motion.world_positions()
     k = {j.name: i for i, j in enumerate(motion.joints)}
-    axis = pos[:, k[chest[1]]] - pos[:, k[chest[0]]]
+    if chest is None:
+        axis = np.broadcast_to(body_axes(motion)[2], pos[:, 0].shape)  # the file's up axis
+    else:
+        axis = pos[:, k[chest[1]]] - pos[:, k[chest[0]]]
     return {side: Arm(*(pos[:, k[n]] for n in joints[side]), chest_axis=axis) for side in SIDES}
 
 

@@ -4,9 +4,10 @@ The person's calibrated segment orientations ``S_s`` (:mod:`gesturecli.ingest.jo
 identity at the neutral pose, arms hanging, in the heading frame) give each driven robot link
 a target orientation ``T_L = H S_s H^T M_s Z_L`` (:func:`link_targets`): ``H`` the heading
 frame's axes in the robot's root link (identity for a robot x forward, z up; PyBullet's
-humanoid is y up), ``Z_L`` the link's orientation at the robot's zero pose, ``M_s`` the shortest rotation from the segment's limb
-direction at the robot's zero to its direction at the person's neutral pose (identity when the
-robot's zero pose is the neutral pose, as on the shipped robot). The groups of joints
+humanoid is y up), ``Z_L`` the link's orientation at the robot's zero pose, ``M_s`` the
+shortest rotation from the segment's limb direction at the robot's zero to its direction at the
+person's neutral pose (identity when the robot's zero pose is the neutral pose, as on the
+shipped robot and the humanoid). The groups of joints
 (:mod:`.chains`) are then solved from the root outwards, each against the links the robot has
 already reached:
 

@@ -37,7 +37,7 @@ class Robot:
         return self.chains.robot
 
 
-def robot_chains(skeleton, urdf: str | Path | None = None) -> Robot | None:
+def robot_chains(skeleton, urdf: str | Path | None = None, present=None) -> Robot | None:
     """The robot's chains for a skeleton; None when the skeleton has no ``[retarget]`` table.
 
     Parameters
@@ -45,6 +45,9 @@ def robot_chains(skeleton, urdf: str | Path | None = None) -> Robot | None:
     skeleton : Skeleton
     urdf : str or Path, optional
         The robot's URDF (``ingest --robot``); default the shipped HOAP-3-like robot.
+    present : collection of str, optional
+        The segments recorded: the links of the others are not driven (they stay at zero), with
+        a warning naming them (a humanoid's legs from a recording of the arms). Default all.
 
     Raises
     ------
@@ -69,8 +72,26 @@ def robot_chains(skeleton, urdf: str | Path | None = None) -> Robot | None:
         raise InputError(f"robot {name!r} ({urdf}): skeleton {skeleton.name} has no [retarget.robots.{name}] "
                          f"table saying which links its segments drive (it has: "
                          f"{', '.join(spec.robots) or 'none'}; docs/skeleton.md#retarget)")
-    return Robot(urdf=str(urdf), chains=build_chains(tree, name, drive.root, drive.links, drive.ends,
+    links, ends = _recorded_links(drive, present, name)
+    return Robot(urdf=str(urdf), chains=build_chains(tree, name, drive.root, links, ends,
                                                      heading_axes(drive.up, drive.forward)))
+
+
+def _recorded_links(drive, present, robot: str) -> tuple[dict, dict]:
+    """The ``links`` and ``ends`` of the segments recorded; a warning naming the links left undriven."""
+    if present is None:
+        return drive.links, drive.ends
+    links = {seg: v for seg, v in drive.links.items() if seg in present}
+    unused = {seg: v for seg, v in drive.links.items() if seg not in present}
+    if not links:
+        raise InputError(f"robot {robot}: none of the segments its links follow ({', '.join(drive.links)}) "
+                         "is recorded")
+    if unused:
+        import warnings
+
+        warnings.warn(f"robot {robot}: segment(s) {', '.join(unused)} not recorded: the joints moving "
+                      f"{', '.join(k for v in unused.values() for k in v)} stay at zero", stacklevel=3)
+    return links, {seg: v for seg, v in drive.ends.items() if seg in present}
 
 
 def retarget_on_clock(streams: dict, grid: np.ndarray, offsets: dict, robot: Robot, neutral: dict, *,
@@ -176,7 +197,7 @@ def joint_angles(segments: dict, grid: np.ndarray, skeleton, offsets: dict, head
     """
     from gesturecli.ingest import joint_angles as kin
 
-    robot = robot_chains(skeleton, urdf)
+    robot = robot_chains(skeleton, urdf, present=set(segments))
     if robot is None:
         return kin.joint_angles_on_clock(segments, grid, skeleton, offsets, heading=heading, axes=axes), ({}, "")
     res = retarget_on_clock(segments, grid, offsets, robot, skeleton.retarget.neutral, heading=heading)

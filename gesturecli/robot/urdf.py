@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli.errors import DataError, InputError
-from gesturecli.robot.chain import SPHERICAL_AXES, UNIT_AXES, spherical_names, urdf_root
 from gesturecli.jointmap import (  # noqa: F401 - re-exported: joint maps are read where robots are
     DEFAULT_HAND_LINKS,
     JointMap,
     JointMapping,
     read_joint_map,
 )
+from gesturecli.robot.chain import SPHERICAL_AXES, UNIT_AXES, spherical_names, urdf_root
 
 #: The shipped HOAP-3-like model, inside the package.
 SHIPPED_URDF = ("data", "robot", "hoap3_upper.urdf")
