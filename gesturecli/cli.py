@@ -878,6 +878,17 @@ def _parse_size(text: str) -> tuple[int, int]:
     return int(w), int(h)
 
 
+def _parse_up(text: str) -> tuple[float, float, float]:
+    """``render --up``: a signed axis name."""
+    from gesturecli.errors import UsageError
+    from gesturecli.robot.simulation import UP_AXES
+
+    axis = UP_AXES.get(text.strip().lower()) or UP_AXES.get("+" + text.strip().lower())
+    if axis is None:
+        raise UsageError(f"--up must be one of {', '.join(UP_AXES)}, got {text!r}")
+    return axis
+
+
 def _report_played(motions, quiet: bool) -> None:
     """Warn about what the robot could not play as given (clamped, ignored, zero-filled joints)."""
     import math
@@ -934,6 +945,9 @@ def render(
              "(default: the shipped HOAP-3-like humanoid). --urdf is an alias.")] = None,
     joint_map: Annotated[Optional[Path], typer.Option(
         "--joint-map", help="TOML file renaming gesturecli joints to the URDF's (see docs/robot.md).")] = None,
+    up: Annotated[str, typer.Option(
+        "--up", metavar="AXIS", help="The robot's base axis pointing up: +z, or +y for PyBullet's "
+                                     "humanoid/humanoid.urdf (+x, -x, +y, -y, +z, -z).")] = "+z",
     start: _StartOption = None,
     via: _ViaOption = None,
     goal: _GoalOption = None,
@@ -952,6 +966,7 @@ def render(
     from gesturecli.robot import render as rr
 
     width, height = _parse_size(size)
+    up_axis = _parse_up(up)
     ready_given = dict(start=start, via=via, goal=goal, rejoin=rejoin, duration=duration, speed=speed,
                        limits=limits, max_acceleration=max_acceleration)
     ready_options = None
@@ -973,6 +988,7 @@ def render(
         camera=rr.CameraSpec(yaw=camera_yaw, pitch=camera_pitch, distance=camera_distance,
                              height=camera_height),
         beside=beside, hand_paths=hand_paths, urdf=urdf, joint_map=joint_map, steps=steps, ready=ready_options,
+        up=up_axis,
     )
     from gesturecli import display
 

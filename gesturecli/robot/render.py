@@ -443,7 +443,7 @@ class RenderRequest:
     demonstration shown on a second robot; ``steps`` is the reproduction's length when the
     input is a model; ``urdf``/``joint_map`` select another robot; ``ready`` (a
     :class:`gesturecli.robot.ready.ReadyOptions`) reproduces a model as ``reproduce --start ...``
-    does.
+    does; ``up`` is the robot's base axis pointing up (``--up``: PyBullet's humanoid is y up).
     """
 
     input: Path
@@ -459,6 +459,7 @@ class RenderRequest:
     joint_map: Path | None = None
     steps: int | None = None
     ready: object | None = None
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -576,14 +577,14 @@ def render_gesture(req: RenderRequest, progress: ProgressCallback | None = None)
     with urdf_file(req.urdf) as urdf_path:
         desc = read_urdf(urdf_path)
         limits = desc.limits()
-        with Simulation(urdf_path) as probe:
+        with Simulation(urdf_path, up=req.up) as probe:
             robot_joints = tuple(n for n in desc.joint_names if n in probe.joint_index)
             prepared = [_prepare(m, phases, robot_joints, limits, joint_map) for m in motions]
             lo, hi = probe.bounds()
             if req.urdf is not None:  # any robot: the box its links sweep over the motion
                 lo, hi = _swept_box(probe, [a for _, a, _ in prepared], robot_joints, lo, hi)
         half_span, bases = _robot_bases(req, lo, hi, beside=demo is not None)
-        with Simulation(urdf_path, bases) as sim:
+        with Simulation(urdf_path, bases, up=req.up) as sim:
             hand_files: tuple[Path, ...] = ()
             paths = None
             if req.hand_paths:

@@ -114,6 +114,37 @@ def pybullet():
     return pb
 
 
+#: Signed axes a robot's base may have pointing up (``render --up``).
+UP_AXES = {"+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
+           "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
+
+
+def base_turn(up) -> np.ndarray:
+    """The turn standing a robot up: the shortest rotation taking its base axis ``up`` onto world +z.
+
+    About the axis ``up x z`` by the angle between them (about x when ``up`` is -z); for a
+    y-up robot (PyBullet's humanoid) +90 deg about x, so its x (forward) stays x.
+
+    Parameters
+    ----------
+    up : array_like, shape (3,)
+        Unit axis of the robot's base frame.
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        Quaternion ``(x, y, z, w)`` (PyBullet's order).
+    """
+    from scipy.spatial.transform import Rotation
+
+    u = np.asarray(up, dtype=float)
+    axis = np.cross(u, [0.0, 0.0, 1.0])
+    if np.linalg.norm(axis) < 1e-12:
+        axis = np.array([1.0, 0.0, 0.0])
+    angle = float(np.arctan2(np.linalg.norm(np.cross(u, [0.0, 0.0, 1.0])), u[2]))
+    return Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)).as_quat()
+
+
 class Simulation:
     """A headless PyBullet world holding one or more copies of a robot (fixed base).
 
@@ -124,6 +155,9 @@ class Simulation:
     base_positions : sequence of (x, y, z), optional
         Where each copy stands; default one robot at the origin. Copies share joint and link
         names.
+    up : (x, y, z), optional
+        The base frame's axis pointing up: each copy is turned by :func:`base_turn` so that it
+        points to the world's z (default z: no turn).
 
     Raises
     ------
@@ -136,7 +170,7 @@ class Simulation:
     several can coexist.
     """
 
-    def __init__(self, urdf: str | Path, base_positions=((0.0, 0.0, 0.0),)) -> None:
+    def __init__(self, urdf: str | Path, base_positions=((0.0, 0.0, 0.0),), up=(0.0, 0.0, 1.0)) -> None:
         pb = pybullet()
         self._pb = pb
         self.client = pb.connect(pb.DIRECT)
@@ -144,7 +178,8 @@ class Simulation:
         try:
             with _quiet_c_output():  # its importer prints a warning per spherical joint (no axis)
                 self.bodies = [
-                    pb.loadURDF(str(urdf), basePosition=b, useFixedBase=True, physicsClientId=self.client)
+                    pb.loadURDF(str(urdf), basePosition=b, baseOrientation=list(base_turn(up)),
+                                useFixedBase=True, physicsClientId=self.client)
                     for b in self.base_positions
                 ]
         except pb.error as exc:
