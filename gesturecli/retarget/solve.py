@@ -21,7 +21,8 @@ already reached:
 * one revolute joint (an elbow, a forearm rotation, a waist): the angle about its axis that best
   takes the link's frame onto its target, its limb first (:func:`best_angle_about_axis`).
 
-The trunk (a group hanging on the root) may have fewer joints than the person's chest has
+The trunk (a group hanging on the root, not a hip whose twist is turned for the knee) may have
+fewer joints than the person's chest has
 freedoms (the shipped robot's waist only turns about z): the targets of the links hanging on it
 are turned with what it could not follow, so the limbs keep their posture relative to the chest.
 
@@ -184,7 +185,8 @@ def wrap_to_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.nd
     -------
     ndarray, shape (T, n)
     """
-    centre = np.where(np.isfinite(lower) & np.isfinite(upper), (lower + upper) / 2.0, 0.0)
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    centre = (np.where(finite, lower, 0.0) + np.where(finite, upper, 0.0)) / 2.0  # no inf - inf
     return centre + (q - centre + np.pi) % (2.0 * np.pi) - np.pi
 
 
@@ -438,7 +440,9 @@ def retarget(orientations: dict, chains: RobotChains, neutral_axes: dict, noisy:
             q = np.zeros((n, 0))
         reached[group.link] = parent @ group_rotation(group, q)
         dropped[group.segment] = angle_between_rotations(reached[group.link], target)  # the last link wins
-        if group.parent == chains.root:  # the trunk: what it could not follow, the limbs hanging on it follow
+        if group.parent == chains.root and _next_hinge(chains, group) is None:
+            # the trunk (not a hip: its twist is turned for the knee on purpose): what it could not
+            # follow, the limbs hanging on it follow
             _rebase(chains, group.link, reached[group.link] @ np.transpose(target, (0, 2, 1)), targets)
         for k, name in enumerate(group.names):
             columns[name] = q[:, k]
