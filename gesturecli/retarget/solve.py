@@ -2,10 +2,12 @@
 
 The person's calibrated segment orientations ``S_s`` (:mod:`gesturecli.ingest.joint_angles`:
 identity at the neutral pose, arms hanging, in the heading frame) give each driven robot link
-a target orientation ``T_L = S_s M_s Z_L`` (:func:`link_targets`): ``Z_L`` the link's
-orientation at the robot's zero pose, ``M_s`` the shortest rotation from the segment's limb
-direction at the robot's zero to its direction at the person's neutral pose (identity when the
-robot's zero pose is the neutral pose, as on the shipped robot). The groups of joints
+a target orientation ``T_L = H S_s H^T M_s Z_L`` (:func:`link_targets`): ``H`` the heading
+frame's axes in the robot's root link (identity for a robot x forward, z up; PyBullet's
+humanoid is y up), ``Z_L`` the link's orientation at the robot's zero pose, ``M_s`` the
+shortest rotation from the segment's limb direction at the robot's zero to its direction at the
+person's neutral pose (identity when the robot's zero pose is the neutral pose, as on the
+shipped robot and the humanoid). The groups of joints
 (:mod:`.chains`) are then solved from the root outwards, each against the links the robot has
 already reached:
 
@@ -19,7 +21,8 @@ already reached:
 * one revolute joint (an elbow, a forearm rotation, a waist): the angle about its axis that best
   takes the link's frame onto its target, its limb first (:func:`best_angle_about_axis`).
 
-The trunk (a group hanging on the root) may have fewer joints than the person's chest has
+The trunk (a group hanging on the root, not a hip whose twist is turned for the knee) may have
+fewer joints than the person's chest has
 freedoms (the shipped robot's waist only turns about z): the targets of the links hanging on it
 are turned with what it could not follow, so the limbs keep their posture relative to the chest.
 
@@ -182,7 +185,8 @@ def wrap_to_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.nd
     -------
     ndarray, shape (T, n)
     """
-    centre = np.where(np.isfinite(lower) & np.isfinite(upper), (lower + upper) / 2.0, 0.0)
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    centre = (np.where(finite, lower, 0.0) + np.where(finite, upper, 0.0)) / 2.0  # no inf - inf
     return centre + (q - centre + np.pi) % (2.0 * np.pi) - np.pi
 
 
@@ -336,7 +340,10 @@ class Retargeted:
 
 
 def link_targets(orientations: dict, chains: RobotChains, neutral_axes: dict) -> dict[str, np.ndarray]:
-    """Each driven link's target ``T_L = S_s M_s Z_L`` from the segments' orientations.
+    """Each driven link's target ``T_L = H S_s H^T M_s Z_L`` from the segments' orientations.
+
+    ``H`` (``chains.heading``) takes the heading frame into the root link's (identity for a robot
+    x forward, z up); ``M_s`` the shortest rotation from the limb's zero direction to ``H n_s``.
 
     Parameters
     ----------
@@ -350,10 +357,12 @@ def link_targets(orientations: dict, chains: RobotChains, neutral_axes: dict) ->
     -------
     dict of str to ndarray (T, 3, 3)
     """
+    h = chains.heading
     out = {}
     for g in chains.groups:
-        m = shortest_rotation(chains.limbs[g.segment], np.asarray(neutral_axes.get(g.segment, np.zeros(3))))
-        out[g.link] = orientations[g.segment] @ m @ g.zero
+        neutral = h @ np.asarray(neutral_axes.get(g.segment, np.zeros(3)), dtype=float)
+        m = shortest_rotation(chains.limbs[g.segment], neutral)
+        out[g.link] = h @ orientations[g.segment] @ h.T @ m @ g.zero
     return out
 
 
@@ -431,7 +440,9 @@ def retarget(orientations: dict, chains: RobotChains, neutral_axes: dict, noisy:
             q = np.zeros((n, 0))
         reached[group.link] = parent @ group_rotation(group, q)
         dropped[group.segment] = angle_between_rotations(reached[group.link], target)  # the last link wins
-        if group.parent == chains.root:  # the trunk: what it could not follow, the limbs hanging on it follow
+        if group.parent == chains.root and _next_hinge(chains, group) is None:
+            # the trunk (not a hip: its twist is turned for the knee on purpose): what it could not
+            # follow, the limbs hanging on it follow
             _rebase(chains, group.link, reached[group.link] @ np.transpose(target, (0, 2, 1)), targets)
         for k, name in enumerate(group.names):
             columns[name] = q[:, k]

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli.errors import DataError, InputError
+from gesturecli.robot.chain import spherical_names, spherical_rotation
 
 
 @dataclass(frozen=True)
@@ -182,6 +183,37 @@ def pybullet():
     return pb
 
 
+#: Signed axes a robot's base may have pointing up (``render --up``).
+UP_AXES = {"+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
+           "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
+
+
+def base_turn(up) -> np.ndarray:
+    """The turn standing a robot up: the shortest rotation taking its base axis ``up`` onto world +z.
+
+    About the axis ``up x z`` by the angle between them (about x when ``up`` is -z); for a
+    y-up robot (PyBullet's humanoid) +90 deg about x, so its x (forward) stays x.
+
+    Parameters
+    ----------
+    up : array_like, shape (3,)
+        Unit axis of the robot's base frame.
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        Quaternion ``(x, y, z, w)`` (PyBullet's order).
+    """
+    from scipy.spatial.transform import Rotation
+
+    u = np.asarray(up, dtype=float)
+    axis = np.cross(u, [0.0, 0.0, 1.0])
+    if np.linalg.norm(axis) < 1e-12:
+        axis = np.array([1.0, 0.0, 0.0])
+    angle = float(np.arctan2(np.linalg.norm(np.cross(u, [0.0, 0.0, 1.0])), u[2]))
+    return Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)).as_quat()
+
+
 class Simulation:
     """A headless PyBullet world holding one or more copies of a robot (fixed base).
 
@@ -192,6 +224,9 @@ class Simulation:
     base_positions : sequence of (x, y, z), optional
         Where each copy stands; default one robot at the origin. Copies share joint and link
         names.
+    up : (x, y, z), optional
+        The base frame's axis pointing up: each copy is turned by :func:`base_turn` so that it
+        points to the world's z (default z: no turn).
 
     Raises
     ------
@@ -204,7 +239,7 @@ class Simulation:
     several can coexist.
     """
 
-    def __init__(self, urdf: str | Path, base_positions=((0.0, 0.0, 0.0),)) -> None:
+    def __init__(self, urdf: str | Path, base_positions=((0.0, 0.0, 0.0),), up=(0.0, 0.0, 1.0)) -> None:
         from gesturecli.robot.urdf import read_urdf
 
         read_urdf(urdf)  # refuses what PyBullet would crash or hang on (robot/urdfcheck.py)
@@ -215,18 +250,21 @@ class Simulation:
         try:
             with pybullet_output(f"loading {urdf}"):
                 self.bodies = [
-                    pb.loadURDF(str(urdf), basePosition=b, useFixedBase=True, physicsClientId=self.client)
+                    pb.loadURDF(str(urdf), basePosition=b, baseOrientation=list(base_turn(up)),
+                                useFixedBase=True, physicsClientId=self.client)
                     for b in self.base_positions[:1]
                 ]
             with captured_c_output():  # the same messages again for each copy
                 self.bodies += [
-                    pb.loadURDF(str(urdf), basePosition=b, useFixedBase=True, physicsClientId=self.client)
+                    pb.loadURDF(str(urdf), basePosition=b, baseOrientation=list(base_turn(up)),
+                                useFixedBase=True, physicsClientId=self.client)
                     for b in self.base_positions[1:]
                 ]
         except pb.error as exc:
             self.close()
             raise InputError(f"PyBullet cannot load URDF {urdf}: {exc}") from exc
         self.joint_index: dict[str, int] = {}
+        self._sphere_part: dict[str, int] = {}
         self.link_index: dict[str, int] = {}
         body = self.bodies[0]
         for j in range(pb.getNumJoints(body, physicsClientId=self.client)):
@@ -234,6 +272,10 @@ class Simulation:
             self.link_index[info[12].decode()] = j
             if info[2] in (pb.JOINT_REVOLUTE, pb.JOINT_PRISMATIC):
                 self.joint_index[info[1].decode()] = j
+            elif info[2] == pb.JOINT_SPHERICAL:  # three columns (robot.chain.spherical_names)
+                for k, part in enumerate(spherical_names(info[1].decode())):
+                    self.joint_index[part] = j
+                    self._sphere_part[part] = k
         base_name = pb.getBodyInfo(body, physicsClientId=self.client)[0].decode()
         self.link_index.setdefault(base_name, -1)
 
@@ -256,11 +298,23 @@ class Simulation:
         self.close()
 
     def set_posture(self, values: np.ndarray, names=None, robot: int = 0) -> None:
-        """Set joint positions (rad) by name; ``names`` defaults to :attr:`joint_names`."""
+        """Set joint positions (rad) by name; ``names`` defaults to :attr:`joint_names`.
+
+        A spherical joint's columns (``J_z``, ``J_x``, ``J_y``; those not given are 0) turn it by
+        :func:`~gesturecli.robot.chain.spherical_rotation` (``resetJointStateMultiDof``).
+        """
         names = self.joint_names if names is None else names
         body = self.bodies[robot]
+        spheres: dict[int, np.ndarray] = {}
         for name, value in zip(names, np.asarray(values, dtype=float)):
-            self._pb.resetJointState(body, self.joint_index[name], float(value), physicsClientId=self.client)
+            index = self.joint_index[name]
+            if name in self._sphere_part:
+                spheres.setdefault(index, np.zeros(3))[self._sphere_part[name]] = value
+            else:
+                self._pb.resetJointState(body, index, float(value), physicsClientId=self.client)
+        for index, q in spheres.items():
+            self._pb.resetJointStateMultiDof(body, index, targetValue=list(spherical_rotation(q)),
+                                             physicsClientId=self.client)
 
     def _require_links(self, links) -> list[int]:
         missing = [n for n in links if n not in self.link_index]
