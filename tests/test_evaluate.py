@@ -15,7 +15,7 @@ from synthetic import synthetic_demonstration
 from gesturecli import display
 from gesturecli import evaluate as ev
 from gesturecli.demonstration import Demonstration
-from gesturecli.errors import DataError
+from gesturecli.errors import DataError, SettingError
 from gesturecli.gmm import ConvergenceWarning, average_log_likelihood
 from gesturecli.model import (
     demonstration_data,
@@ -190,7 +190,7 @@ def test_methods_subset_and_order(demos):
 
 @pytest.mark.parametrize("text", ["", "batch,foo", ","])
 def test_bad_methods(text):
-    with pytest.raises(DataError, match="--methods"):
+    with pytest.raises(SettingError, match="^methods '.*': (unknown method|give at least one)"):
         ev.parse_methods(text)
 
 

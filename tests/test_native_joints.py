@@ -16,7 +16,7 @@ from gesturecli.demonstration import (
     resample,
     select_joints,
 )
-from gesturecli.errors import EXIT_DATA, DataError
+from gesturecli.errors import EXIT_DATA, DataError, SettingError
 from gesturecli.incremental import update_model
 from gesturecli.model import (
     complete_demonstration,
@@ -91,7 +91,7 @@ def test_fit_joints_option_errors_are_plain():
         "lwr_arm_3_joint" in msg
     assert "np.str_" not in msg and "['" not in msg
     assert "--joints" in msg and "--rename" in msg
-    with pytest.raises(DataError, match="more than once"):
+    with pytest.raises(SettingError, match="joints lwr_arm_2_joint,lwr_arm_2_joint: names lwr_arm_2_joint more "):
         fit_model([arm_demo(0)], joints=["lwr_arm_2_joint", "lwr_arm_2_joint"])
 
 

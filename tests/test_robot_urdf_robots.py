@@ -12,7 +12,7 @@ from realdata_helpers import KUKA_BAG, KUKA_JOINTS, joint_state_demo
 
 from gesturecli import model as gm
 from gesturecli import storage
-from gesturecli.errors import EXIT_INPUT, DataError, InputError
+from gesturecli.errors import EXIT_INPUT, InputError, SettingError
 from gesturecli.joints import ROBOT_JOINTS
 from gesturecli.robot import render as rr
 from gesturecli.robot import urdf as ru
@@ -56,7 +56,7 @@ def test_frame_box_keeps_the_box_in_the_image():
         assert np.all((px[:, 0] > 0) & (px[:, 0] < 160) & (px[:, 1] > 0) & (px[:, 1] < 90))
         # ... and fills a fair part of it (the bounding sphere is fitted, not a far-away default)
         assert np.ptp(px[:, 1]) > 0.3 * 90
-    with pytest.raises(DataError, match="camera-pitch"):
+    with pytest.raises(SettingError, match="camera_pitch 95: must be between -90 and 90"):
         rr.frame_box(rr.CameraSpec(pitch=95), 160, 90, lo, hi)
 
 
