@@ -1770,15 +1770,9 @@ def _failure_code(exc: BaseException, debug: bool) -> int:
 
 
 def _click_exception() -> type:
-    """The base class of the option parser's errors, from public names: click's ``ClickException``
-    (typer < 0.20 depends on click), or ``typer.TyperException``, which the click that
-    typer >= 0.20 carries inside derives its errors from."""
-    base = getattr(typer, "TyperException", None)
-    if base is not None and issubclass(typer.BadParameter, base):
-        return base
-    import click  # pragma: no cover - typer < 0.20
-
-    return click.ClickException  # pragma: no cover
+    """The base class of the option parser's errors: ``typer.TyperException``, from which the
+    click that typer (0.27.2 to 0.28, pyproject.toml) carries inside derives its errors."""
+    return typer.TyperException
 
 
 def _gesture_error_code(exc: GestureError, debug: bool) -> int:

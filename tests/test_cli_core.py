@@ -369,17 +369,19 @@ def test_kill_9_during_update_leaves_a_loadable_model(files, tmp_path):
 
 
 def test_short_commands_import_neither_scipy_nor_rich(files):
-    """info and classify import no heavy library they do not use, and print their tables without
-    rich when standard output is not a terminal (typer >= 0.20 converts option values with
-    pydantic: that one is typer's, docs/cli.md#start-up)."""
+    """info, classify and update import no heavy library they do not use, and print their tables
+    without rich when standard output is not a terminal; nor pydantic, which typer 0.29 would
+    import to convert option values (pyproject.toml keeps typer < 0.29, docs/cli.md#start-up)."""
     code = ("import sys\n"
             "from gesturecli.cli import main\n"
             "try:\n    main(sys.argv[1:])\n"
             "except SystemExit:\n    pass\n"
             "print('|' + ','.join(sorted({m.split('.')[0] for m in sys.modules} & "
-            "{'scipy', 'matplotlib', 'pybullet', 'rosbags', 'rich'})))\n")
+            "{'scipy', 'matplotlib', 'pybullet', 'rosbags', 'rich', 'pydantic'})))\n")
     model, demo = str(files["model"]), str(files["demos"][1])
-    for args in (["info", model], ["classify", demo, model], ["classify", demo, model, "--json"]):
+    updated = str(files["dir"] / "updated.h5")
+    for args in (["info", model], ["classify", demo, model], ["classify", demo, model, "--json"],
+                 ["update", model, demo, "-q", "-o", updated]):
         proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True)
         assert proc.stdout.rsplit("|", 1)[1].strip() == "", (args, proc.stderr)
 
@@ -449,10 +451,16 @@ def test_main_used_as_a_library_restores_what_it_changes(files, monkeypatch):
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
-def test_option_errors_read_as_before(files):
+def test_option_errors_name_the_option_and_the_value(files):
+    """A value the option's type refuses is a usage error naming both (typer < 0.29 converts with
+    its click's own types: "'3.5' is not a valid int.", where pydantic said "Input should be a
+    valid integer")."""
     proc = run_cli("fit", files["demos"][0], "-o", files["dir"] / "x.h5", "--kmax", "3.5")
     assert proc.returncode == EXIT_USAGE
-    assert "Invalid value for '--kmax': Input should be a valid integer" in proc.stderr
+    assert "Invalid value for '--kmax': '3.5' is not a valid int" in proc.stderr
+    proc = run_cli("fit", files["demos"][0], "-o", files["dir"] / "x.h5", "--variance", "abc")
+    assert proc.returncode == EXIT_USAGE
+    assert "Invalid value for '--variance': 'abc' is not a valid float" in proc.stderr
     proc = run_cli("reproduce", files["model"], "-o", files["dir"] / "x.csv", "--covariance", "foo")
     assert proc.returncode == EXIT_USAGE
     assert "'foo' is not one of 'paper', 'exact'" in proc.stderr

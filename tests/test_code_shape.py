@@ -22,7 +22,7 @@ MAX_BODY_LINES = 50
 #: (issue 25's second round left them to it): the test fails when one grows or a new one appears.
 KNOWN_LONG = {"gesturecli/rosout.py::write_bag": 60, "gesturecli/storage.py::_read_demo_csv": 60}
 #: Libraries the command line must not import when it starts (they are imported by the commands
-#: that need them; pydantic: typer >= 0.20 converts option values with it, once a command runs).
+#: that need them; pydantic: typer 0.29 would convert option values with it, pyproject.toml keeps < 0.29).
 HEAVY = ("scipy", "matplotlib", "pybullet", "rosbags", "rich", "pydantic", "numpy", "h5py")
 
 _LISTED = re.compile(r"^- `(gesturecli/[\w/]+\.py)`")
