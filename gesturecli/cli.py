@@ -637,8 +637,12 @@ def evaluate_model(
         _info(f"wrote {plot}", quiet)
 
 
-def _protocol_groups(paths: list[Path], gesture_opts: list[str]):
-    """Gesture name -> (labels, demonstrations) from the arguments and --gesture options."""
+def _protocol_groups(paths: list[Path], gesture_opts: list[str], shard: Optional[tuple[int, int]] = None):
+    """Gesture name -> (labels, demonstrations) from the arguments and --gesture options.
+
+    With ``shard`` (I, N) only the gestures of that shard (:func:`gesturecli.cluster.shard_names`),
+    sorted, are read, apart from DEMO files grouped by their label, which are all read to know it.
+    """
     from gesturecli import evaluate, storage
     from gesturecli.errors import DataError
 
@@ -651,7 +655,7 @@ def _protocol_groups(paths: list[Path], gesture_opts: list[str]):
     def load(items: list[Path]):
         return [(str(p), storage.read_demonstration(p)) for p in items]
 
-    groups: dict = {}
+    groups: dict = {}  # name -> a function reading its (label, demonstration) pairs
 
     def add(name: str, pairs) -> None:
         if name in groups:
@@ -668,23 +672,35 @@ def _protocol_groups(paths: list[Path], gesture_opts: list[str]):
             items = [Path(f) for f in files.split(",") if f.strip()]
             if not name.strip() or not items:
                 raise DataError(f"--gesture {opt!r}: expected NAME=FILE[,FILE...]")
-            add(name.strip(), load(expand(items)))
+            add(name.strip(), lambda items=items: load(expand(items)))
     files = [p for p in paths if not p.is_dir()]
     for folder in (p for p in paths if p.is_dir()):
-        add(folder.resolve().name, load(storage.find_demonstrations(folder)))
+        add(folder.resolve().name, lambda folder=folder: load(storage.find_demonstrations(folder)))
     if files:
         pairs = load(files)
         if plain:
-            add(plain[0], pairs)
+            add(plain[0], lambda: pairs)
         else:
             for name, grouped in evaluate.group_by_gesture(pairs).items():
-                add(name, grouped)
+                add(name, lambda grouped=grouped: grouped)
     elif plain:
         raise DataError(f"--gesture {plain[0]} names DEMO files, but none was given "
                         "(folders are named after themselves)")
     if not groups:
         raise DataError("no demonstration given: pass DEMO files, folders, or --gesture NAME=FILE,...")
-    return groups
+    return {g: groups[g]() for g in (groups if shard is None else _shard_gestures(list(groups), shard))}
+
+
+def _shard_gestures(names: list[str], shard: tuple[int, int]) -> list[str]:
+    """The gestures of ``--shard I/N``; refused when the shard is empty."""
+    from gesturecli.cluster import shard_names
+    from gesturecli.errors import UsageError
+
+    kept = shard_names(names, *shard)
+    if not kept:
+        raise UsageError(f"--shard {shard[0]}/{shard[1]}: {len(names)} gesture(s) leave this shard empty; "
+                         f"use at most {len(names)} shards")
+    return kept
 
 
 def _check_protocol_outputs(groups, method_list, plot: Optional[Path], save_models: Optional[Path]) -> None:
@@ -768,12 +784,21 @@ def evaluate_protocol(
     jobs: Annotated[Optional[int], typer.Option(
         "--jobs", "-j", min=1, help="Gestures run at the same time, one process each; results "
                                     "as with 1 [default: the number of cores].")] = None,
+    executor: Annotated[str, typer.Option(
+        "--executor", metavar="local|dask://HOST:PORT", help="Where the gestures run: 'local', "
+        "--jobs processes here, or the Dask cluster whose scheduler is HOST:PORT (needs "
+        "gesturecli[dask]); results as with --jobs 1.")] = "local",
+    shard: Annotated[Optional[str], typer.Option(
+        "--shard", metavar="I/N", help="Run only shard I of N: the I-th of N contiguous blocks of "
+        "the gestures sorted by name (for job arrays; 'evaluate merge' the N results).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or summary on stderr.")] = False,
 ) -> None:
     """Run the paper's experiment: batch vs direct vs generative, -L of every model on every demonstration."""
-    from gesturecli import display, evaluate, fileio, parallel, storage
+    from gesturecli import cluster, display, evaluate, fileio, parallel, storage
     from gesturecli.errors import DataError
 
+    cluster.scheduler_address(executor)  # refused before any work
+    shard_of = None if shard is None else cluster.parse_shard(shard)
     method_list = evaluate.parse_methods(methods)
     if plot is not None and fig3_method not in method_list:
         raise DataError(f"--fig3-method {fig3_method} is not among --methods {','.join(method_list)}")
@@ -787,13 +812,13 @@ def evaluate_protocol(
     for folder in (plot, save_models):
         if folder is not None:
             _check_folder_parent(folder, *(paths or []), *named)
-    groups = _protocol_groups(list(paths or []), list(gesture or []))
+    groups = _protocol_groups(list(paths or []), list(gesture or []), shard_of)
     _check_protocol_outputs(groups, method_list, plot, save_models)
-    with display.progress(quiet) as bar:  # the protocol reports its number of steps
+    with _protocol_executor(executor) as pool, display.progress(quiet) as bar:  # reports its steps
         summary = evaluate.run_protocols(
             {g: [d for _, d in pairs] for g, pairs in groups.items()}, method_list, settings,
             names={g: [label for label, _ in pairs] for g, pairs in groups.items()}, progress=bar.report,
-            jobs=parallel.available_cores() if jobs is None else jobs)
+            jobs=parallel.available_cores() if jobs is None else jobs, executor=pool)
     _emit_summary(summary, fmt, output, quiet)
     if plot is not None:
         from gesturecli import plots
@@ -812,6 +837,15 @@ def evaluate_protocol(
     timings = summary.timings()
     _info("; ".join(f"{m}: {t['update_seconds']:.3f} s for {t['n_updates']} updates"
                     for m, t in timings.items()), quiet)
+
+
+def _protocol_executor(executor: str):
+    """The context of ``--executor``: None (the local pool of --jobs), or a Dask cluster's executor."""
+    from contextlib import nullcontext
+
+    from gesturecli import cluster
+
+    return nullcontext(None) if cluster.scheduler_address(executor) is None else cluster.dask_executor(executor)
 
 
 def _emit_summary(summary, fmt: OutputFormat, output: Optional[Path], quiet: bool) -> None:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import Executor
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -609,6 +610,7 @@ def run_protocols(
     names: dict[str, Sequence[str]] | None = None,
     progress: ProgressCallback | None = None,
     jobs: int = 1,
+    executor: Executor | None = None,
 ) -> ProtocolSummary:
     """Run :func:`run_protocol` per gesture; the summary averages over gestures.
 
@@ -625,6 +627,10 @@ def run_protocols(
         after the other. The results are the same; progress and warnings
         come in gesture order either way (with ``jobs > 1``, a gesture's
         progress when it and those before it are done).
+    executor : concurrent.futures.Executor, optional
+        Run the gestures there instead of ``jobs`` local processes (a Dask
+        cluster's executor, :func:`gesturecli.cluster.dask_executor`): the
+        same jobs and the same results, progress and warnings in gesture order.
 
     Returns
     -------
@@ -635,7 +641,7 @@ def run_protocols(
     methods = parse_methods(methods)
     labels = names or {}
     step = _counter(progress, sum(protocol_steps(len(d), methods) for _, d in items)) if progress else None
-    if jobs <= 1 or len(items) == 1:
+    if executor is None and (jobs <= 1 or len(items) == 1):
         results = {g: run_protocol(d, methods, s, gesture=g, names=labels.get(g),
                                    progress=(lambda _done, _total, what: step(what)) if step else None)
                    for g, d in items}
@@ -649,7 +655,8 @@ def run_protocols(
         for what in out[1] if step else ():
             step(what)
 
-    ordered_map(_gesture_job, [(list(d), methods, s, g, labels.get(g)) for g, d in items], jobs, collect)
+    ordered_map(_gesture_job, [(list(d), methods, s, g, labels.get(g)) for g, d in items], jobs, collect,
+                executor=executor)
     return ProtocolSummary(results=results, methods=methods, settings=s)
 
 

@@ -6,7 +6,9 @@ warnings each job raised and the first failing job's error come back in the
 jobs' order, not in the order the workers finish. The workers ignore Ctrl-C;
 the caller's process gets it, stops the workers and raises
 :class:`KeyboardInterrupt`, so nothing half-done comes back (the command's
-:func:`gesturecli.fileio.transaction` writes no output).
+:func:`gesturecli.fileio.transaction` writes no output). The same jobs run
+on any other ``concurrent.futures`` executor (``--executor dask://...``, see
+:mod:`gesturecli.cluster`) through the same ordering.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import signal
 import sys
 import warnings
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
@@ -113,6 +115,7 @@ def ordered_map(
     items: Sequence[Any],
     jobs: int,
     on_result: Callable[[int, Any], None],
+    executor: Executor | None = None,
 ) -> None:
     """Call ``fn`` on every item in ``jobs`` worker processes; hand the results over in item order.
 
@@ -124,21 +127,35 @@ def ordered_map(
     items : sequence
     jobs : int
         Worker processes, at most ``len(items)``; 1 calls ``fn`` here, in a loop.
+        Ignored with ``executor``.
     on_result : callable
         ``on_result(i, fn(items[i]))`` for i = 0, 1, ... in order, as soon as
         item i and those before it are done; the warnings item i raised are
         re-issued just before.
+    executor : concurrent.futures.Executor, optional
+        Run the items there instead (a Dask cluster's, :mod:`gesturecli.cluster`),
+        whatever their number, with the same ordering of results, warnings and
+        errors; the caller owns it. On a failure or Ctrl-C the items not yet
+        done are cancelled.
 
     Raises
     ------
     Exception
         The error of the first item (in order) that failed; the later ones
-        are cancelled.
+        are cancelled. With ``executor``, its own errors too (a worker lost).
     KeyboardInterrupt
         On Ctrl-C, after the workers are stopped.
     RuntimeError
-        When a worker process died (killed by a signal, out of memory).
+        When a worker process of the local pool died (killed by a signal, out of memory).
     """
+    if executor is not None:
+        futures = [executor.submit(_recorded, fn, item) for item in items]
+        try:
+            _in_order(futures, on_result)
+        finally:
+            for future in futures:  # nothing is left running after a failure or Ctrl-C
+                future.cancel()
+        return
     if jobs <= 1 or len(items) <= 1:
         for i, item in enumerate(items):
             on_result(i, fn(item))
@@ -148,20 +165,26 @@ def ordered_map(
     how = "failed"
     try:
         futures = [pool.submit(_recorded, fn, item) for item in items]
-        registry: dict = {}
-        for i, future in enumerate(futures):
-            try:
-                value, error, caught = future.result()
-            except BrokenProcessPool:
-                raise RuntimeError("a worker process died (killed, or out of memory); run with "
-                                   "--jobs 1 to see where") from None
-            _replay(caught, registry)
-            if error is not None:
-                raise error
-            on_result(i, value)
+        try:
+            _in_order(futures, on_result)
+        except BrokenProcessPool:
+            raise RuntimeError("a worker process died (killed, or out of memory); run with "
+                               "--jobs 1 to see where") from None
         how = "done"
     except KeyboardInterrupt:
         how = "interrupted"
         raise
     finally:
         _stop(pool, how)
+
+
+def _in_order(futures: Sequence[Future], on_result: Callable[[int, Any], None]) -> None:
+    """Wait for the futures of :func:`_recorded` calls in order: replay each one's warnings, raise its
+    error or hand its value to ``on_result``."""
+    registry: dict = {}
+    for i, future in enumerate(futures):
+        value, error, caught = future.result()
+        _replay(caught, registry)
+        if error is not None:
+            raise error
+        on_result(i, value)
