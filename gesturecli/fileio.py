@@ -431,7 +431,7 @@ def locked(path: str | Path) -> Iterator[None]:
     Raises
     ------
     OutputError
-        If the lock file cannot be created.
+        If the lock file cannot be created, or its filesystem offers no ``flock``.
     """
     import fcntl
 
@@ -447,6 +447,10 @@ def locked(path: str | Path) -> Iterator[None]:
             raise OutputError(f"cannot create lock file {key}: {exc.strerror}") from exc
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError as exc:  # a filesystem without flock (Lustre mounted without -o flock)
+            os.close(fd)
+            raise OutputError(f"cannot lock {key}: {exc.strerror} (its filesystem offers no flock; "
+                              "see docs/scaling.md, model updates on a cluster)") from exc
         except BaseException:
             os.close(fd)
             raise

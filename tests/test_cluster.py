@@ -192,3 +192,23 @@ def test_dask_worker_processes_give_the_same_results():
         with cluster.dask_executor(lc.scheduler_address.replace("tcp://", "dask://")) as pool:
             got, _, _ = _run(_groups(), jobs=1, executor=pool)
     assert without_times(got.to_dict()) == without_times(summary.to_dict())
+
+
+# ----------------------------------------------------------------------------- model updates on cluster filesystems
+
+
+def test_a_filesystem_without_flock_is_a_clean_error(tmp_path, monkeypatch):
+    """Lustre mounted without ``-o flock`` answers flock with ENOSYS: an OutputError naming the lock, not a crash."""
+    import errno
+    import fcntl
+
+    from gesturecli import fileio
+    from gesturecli.errors import OutputError
+
+    def no_flock(*_args):
+        raise OSError(errno.ENOSYS, "Function not implemented")
+
+    monkeypatch.setattr(fcntl, "flock", no_flock)
+    with pytest.raises(OutputError, match=r"cannot lock .*model\.h5\.lock: Function not implemented \(its filesystem"):
+        with fileio.locked(tmp_path / "model.h5"):
+            pass  # pragma: no cover - never entered
