@@ -797,7 +797,7 @@ def evaluate_protocol(
     from gesturecli import cluster, display, evaluate, fileio, parallel, storage
     from gesturecli.errors import DataError
 
-    cluster.scheduler_address(executor)  # refused before any work
+    _check_executor(executor, jobs)
     shard_of = None if shard is None else cluster.parse_shard(shard)
     method_list = evaluate.parse_methods(methods)
     if plot is not None and fig3_method not in method_list:
@@ -837,6 +837,16 @@ def evaluate_protocol(
     timings = summary.timings()
     _info("; ".join(f"{m}: {t['update_seconds']:.3f} s for {t['n_updates']} updates"
                     for m, t in timings.items()), quiet)
+
+
+def _check_executor(executor: str, jobs: Optional[int]) -> None:
+    """Refuse, before any work, an --executor that is neither local nor dask://HOST:PORT, or one with --jobs."""
+    from gesturecli import cluster
+    from gesturecli.errors import UsageError
+
+    if cluster.scheduler_address(executor) is not None and jobs is not None:
+        raise UsageError(f"--jobs {jobs} sets the local processes; with --executor {executor} the "
+                         "cluster's workers run the gestures: leave --jobs out")
 
 
 def _protocol_executor(executor: str):

@@ -133,7 +133,7 @@ def dask_cluster():
     """One worker thread in this process, reached over TCP (the CLI's processes connect to it)."""
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
-                                  dashboard_address=None) as lc:
+                                  dashboard_address=":0") as lc:
         yield lc.scheduler_address.replace("tcp://", "dask://")
 
 
@@ -181,6 +181,28 @@ def test_unreachable_scheduler_is_a_clean_usage_error(data, tmp_path):
                    "-o", out, "-q", cwd=data, env={"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "1s"})
     assert_clean_error(proc, EXIT_USAGE)
     assert "no Dask scheduler answered at tcp://127.0.0.1:9 within 1 s" in proc.stderr and not out.exists()
+
+
+def test_workers_on_other_versions_are_refused(dask_cluster, monkeypatch):
+    real = cluster._version
+    monkeypatch.setattr(cluster, "_version", lambda package: "0.0.1" if package == "numpy" else real(package))
+    with pytest.raises(UsageError, match=r"workers run other versions .*numpy 2\.\S+ \(here 0\.0\.1\)"):
+        with cluster.dask_executor(dask_cluster):
+            pass  # pragma: no cover - never entered
+
+
+def test_a_scheduler_without_workers_warns():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=0, processes=False, protocol="tcp", dashboard_address=":0") as lc:
+        with pytest.warns(RuntimeWarning, match="has no worker yet"):
+            with cluster.dask_executor(lc.scheduler_address.replace("tcp://", "dask://")):
+                pass
+
+
+def test_jobs_with_a_dask_executor_is_refused(data):
+    proc = run_cli("evaluate", "protocol", *GESTURES, "--executor", "dask://head-node:8786", "-j", "4", "-q", cwd=data)
+    assert_clean_error(proc, EXIT_USAGE)
+    assert "--jobs 4" in proc.stderr and "leave --jobs out" in proc.stderr
 
 
 def test_dask_worker_processes_give_the_same_results():
