@@ -9,7 +9,10 @@ and are skipped without it; the shard and option tests are not.
 
 from __future__ import annotations
 
+import _thread
 import json
+import threading
+import time
 import warnings
 from itertools import chain
 
@@ -181,6 +184,34 @@ def test_unreachable_scheduler_is_a_clean_usage_error(data, tmp_path):
                    "-o", out, "-q", cwd=data, env={"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "1s"})
     assert_clean_error(proc, EXIT_USAGE)
     assert "no Dask scheduler answered at tcp://127.0.0.1:9 within 1 s" in proc.stderr and not out.exists()
+
+
+def _slow(x: int) -> int:
+    time.sleep(0.2)
+    return x
+
+
+def test_ctrl_c_on_dask_cancels_the_jobs_not_done(dask_cluster):
+    from gesturecli import parallel
+
+    distributed = pytest.importorskip("distributed")
+    got: list[int] = []
+    timer = threading.Timer(0.7, _thread.interrupt_main)
+    with cluster.dask_executor(dask_cluster) as pool, \
+            distributed.Client(dask_cluster.replace("dask://", "tcp://"), set_as_default=False) as watcher:
+        with pytest.raises(KeyboardInterrupt):
+            timer.start()
+            parallel.ordered_map(_slow, list(range(40)), 1, lambda _i, v: got.append(v), executor=pool)
+        # the 30-odd jobs left would keep the one worker busy for 6 s more: they must go at once
+        deadline = time.monotonic() + 3
+        while watcher.run_on_scheduler(_task_count) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert watcher.run_on_scheduler(_task_count) == 0
+    assert 0 < len(got) < 40 and got == list(range(len(got)))  # in order, up to the interrupt
+
+
+def _task_count(dask_scheduler) -> int:
+    return len(dask_scheduler.tasks)
 
 
 def test_workers_on_other_versions_are_refused(dask_cluster, monkeypatch):
