@@ -120,7 +120,8 @@ def test_bad_executor_is_refused_before_any_work(data, tmp_path):
 def test_missing_extra_is_a_clean_usage_error(data, tmp_path):
     hidden = tmp_path / "site" / "distributed"
     hidden.mkdir(parents=True)
-    (hidden / "__init__.py").write_text("raise ImportError('distributed is hidden by this test')\n")
+    (hidden / "__init__.py").write_text(  # what Python raises when the extra is not installed
+        "raise ModuleNotFoundError(\"No module named 'distributed'\", name='distributed')\n")
     out = tmp_path / "p.json"
     proc = run_cli("evaluate", "protocol", *GESTURES, "--executor", "dask://127.0.0.1:8786", "-o", out, "-q",
                    cwd=data, env={"PYTHONPATH": str(tmp_path / "site")})
