@@ -136,7 +136,10 @@ def ordered_map(
         Run the items there instead (a Dask cluster's, :mod:`gesturecli.cluster`),
         whatever their number, with the same ordering of results, warnings and
         errors; the caller owns it. On a failure or Ctrl-C the items not yet
-        done are cancelled.
+        done are cancelled. Its workers should be processes (``dask worker``'s
+        are): a worker thread of this process records an item's warnings in the
+        process-wide state of :mod:`warnings` while this thread replays those of
+        the item before, so a warning can come with the next item instead.
 
     Raises
     ------

@@ -141,15 +141,16 @@ def dask_cluster():
         yield lc.scheduler_address.replace("tcp://", "dask://")
 
 
-def test_dask_gives_the_serial_results_progress_and_warnings(dask_cluster):
-    summary, steps, caught = _run(_groups(), jobs=1)
-    assert caught, "the small data should warn (BIC at the largest K): nothing compared otherwise"
+def test_dask_gives_the_serial_results_and_progress(dask_cluster):
+    """On worker threads in this process: the results and progress of --jobs 1 (for the warnings see
+    :func:`test_dask_worker_processes_give_the_same_results_progress_and_warnings`)."""
+    summary, steps, _ = _run(_groups(), jobs=1)
     with cluster.dask_executor(dask_cluster) as pool:
-        got, got_steps, got_caught = _run(_groups(), jobs=1, executor=pool)
+        got, got_steps, _ = _run(_groups(), jobs=1, executor=pool)
         one, _, _ = _run(dict(list(_groups().items())[:1]), jobs=1, executor=pool)  # one gesture goes there too
     assert without_times(got.to_dict()) == without_times(summary.to_dict())
     assert list(got.results) == list(GESTURES)
-    assert got_steps == steps and got_caught == caught
+    assert got_steps == steps
     assert list(one.results) == ["wave"]
     assert without_times(one.to_dict())["gestures"]["wave"] == without_times(summary.to_dict())["gestures"]["wave"]
 
@@ -237,15 +238,23 @@ def test_jobs_with_a_dask_executor_is_refused(data):
     assert "--jobs 4" in proc.stderr and "leave --jobs out" in proc.stderr
 
 
-def test_dask_worker_processes_give_the_same_results():
-    """Workers in processes of their own, the jobs pickled there and back, as on a real cluster."""
+def test_dask_worker_processes_give_the_same_results_progress_and_warnings():
+    """Workers in processes of their own, the jobs pickled there and back, as on a real cluster.
+
+    The warnings are compared here, not on worker threads: a worker thread records a job's
+    warnings in the process-wide state of :mod:`warnings` while this thread replays those of the
+    job before, so on threads a warning can land in the next job's list (out of order; a real
+    cluster's workers are processes, as are those of --jobs).
+    """
     distributed = pytest.importorskip("distributed")
-    summary, _, _ = _run(_groups(), jobs=1)
+    summary, steps, caught = _run(_groups(), jobs=1)
+    assert caught, "the small data should warn (BIC at the largest K): nothing compared otherwise"
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                                   dashboard_address=":0") as lc:
         with cluster.dask_executor(lc.scheduler_address.replace("tcp://", "dask://")) as pool:
-            got, _, _ = _run(_groups(), jobs=1, executor=pool)
+            got, got_steps, got_caught = _run(_groups(), jobs=1, executor=pool)
     assert without_times(got.to_dict()) == without_times(summary.to_dict())
+    assert got_steps == steps and got_caught == caught
 
 
 # ----------------------------------------------------------------------------- model updates on cluster filesystems
