@@ -107,24 +107,26 @@ def nearest_neighbour(groups: dict[str, list]) -> dict[str, int]:
 def history_threshold(model) -> float:
     """The threshold "from the history": the lower of the calibrated one and the last accepted L.
 
-    ``min(recognition_threshold(model), L_before of the last update)``: a demonstration as
+    ``min(recognition_threshold(model), L_before of the last update)`` (as a number, the least L
+    a demonstration the model's thresholds recognise can have), a threshold on L: a demonstration as
     likely as the last genuine one was under the model before it is accepted.
     """
     from gesturecli.recognition import recognition_threshold
 
     before = [e.log_likelihood_before for e in model.history if e.log_likelihood_before is not None]
-    return min(recognition_threshold(model), before[-1]) if before else recognition_threshold(model)
+    return min(float(recognition_threshold(model)), before[-1]) if before else recognition_threshold(model)
 
 
 def chains(groups: dict[str, list], options: dict, threshold=None) -> dict:
     """Model 1 and the direct updates of every gesture; the recognition figures and costs.
 
-    ``threshold`` is the threshold of a model (default ``recognition_threshold``).
-    ``by_n[n]`` lists ``L - threshold`` of the genuine demonstration n + 1 under model n.
+    ``threshold`` is the thresholds of a model (default ``recognition_threshold``; a number is one
+    on L). ``by_n[n]`` lists the margin ``L - threshold`` (``recognition.threshold_for``) of the
+    genuine demonstration n + 1 under model n.
     """
     from gesturecli.incremental import update_model
-    from gesturecli.model import demonstration_log_likelihood, fit_model
-    from gesturecli.recognition import recognition_threshold
+    from gesturecli.model import fit_model
+    from gesturecli.recognition import recognition_threshold, score
 
     thr_of = threshold or recognition_threshold
     finals, genuine, update_s, by_n = {}, [], [], {}
@@ -136,24 +138,24 @@ def chains(groups: dict[str, list], options: dict, threshold=None) -> dict:
             new, report = update_model(model, demo, "direct", seed=i, force=True, min_log_likelihood=thr)
             update_s.append(time.perf_counter() - t0)
             genuine.append(not report.forced)
-            by_n.setdefault(model.n_demonstrations, []).append(report.log_likelihood_before - thr)
+            by_n.setdefault(model.n_demonstrations, []).append(report.log_likelihood_before - report.threshold)
             model = new
         finals[g] = model
     thresholds = {g: thr_of(m) for g, m in finals.items()}
     top1, refused, n_other, classify_s, misses, others = 0, 0, 0, [], [], []
     for g, demos in groups.items():
         t0 = time.perf_counter()
-        lls = {h: demonstration_log_likelihood(m, demos[6]) for h, m in finals.items()}
+        scores = {h: score(h, m, demos[6], thresholds[h]) for h, m in finals.items()}
         classify_s.append(time.perf_counter() - t0)
-        best = max(lls, key=lls.get)
+        best = max(scores, key=lambda h: scores[h].log_likelihood)
         top1 += best == g
         if best != g:
             misses.append(f"{g} -> {best}")
         for h in groups:
             if h != g:
                 n_other += 1
-                refused += lls[h] < thresholds[h]
-                others.append(lls[h] - thresholds[h])
+                refused += not scores[h].recognised
+                others.append(scores[h].margin)
     return {"genuine": (sum(genuine), len(genuine)), "top1": (top1, len(groups)),
             "refused": (refused, n_other), "misses": misses, "by_n": by_n, "others": others,
             "update_ms": 1e3 * float(np.median(update_s)),
@@ -218,15 +220,15 @@ def kuka(options: dict) -> str:
     from bench_recognition import KUKA, kuka_motions
 
     from gesturecli.model import demonstration_log_likelihood, fit_model
-    from gesturecli.recognition import recognition_threshold
+    from gesturecli.recognition import recognition_threshold, score
 
     if not KUKA.exists():
         return f"skipped: {KUKA} not found"
     motions, recuts = kuka_motions(KUKA, jitter=0.15)
     models = {g: fit_model([d], seed=1, gesture=g, **options) for g, d in motions.items()}
     thr = {g: recognition_threshold(m) for g, m in models.items()}
-    acc = [demonstration_log_likelihood(m, recuts[g]) >= thr[g] for g, m in models.items()]
-    ref = [demonstration_log_likelihood(m, d) < thr[g] for g, m in models.items()
+    acc = [score(g, m, recuts[g], thr[g]).recognised for g, m in models.items()]
+    ref = [not score(g, m, d, thr[g]).recognised for g, m in models.items()
            for h, d in motions.items() if h != g]
     top1 = [max(models, key=lambda g: demonstration_log_likelihood(models[g], recuts[h])) == h for h in motions]
     return (f"re-cut accepted {_share((sum(acc), len(acc)))}, others refused {_share((sum(ref), len(ref)))}, "

@@ -72,7 +72,8 @@ DEFAULT_RESIDUAL = True
 #: repetitions are interpolated on (``recognition.CALIBRATION_GRID``) is not part of it: it moves
 #: the thresholds by at most 4e-4 nat on the sample gestures (docs/method.md#recognition).
 RECOGNITION_CALIBRATION = (f"spread={','.join(map(str, DEFAULT_RECOGNITION_SPREAD))};"
-                           f"quantile={DEFAULT_RECOGNITION_QUANTILE};samples={DEFAULT_RECOGNITION_SAMPLES}")
+                           f"quantile={DEFAULT_RECOGNITION_QUANTILE};samples={DEFAULT_RECOGNITION_SAMPLES};"
+                           f"residual={DEFAULT_RECOGNITION_RESIDUAL_SPREAD};rule=both-parts")
 
 
 #: The one progress callback signature of the library's long functions (the protocol, ingest,

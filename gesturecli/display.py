@@ -323,11 +323,13 @@ def evaluation_table(result) -> Table:
     """A :class:`gesturecli.evaluate.ModelEvaluation` as a table: a row per demonstration, then the mean."""
     rows = [[s.name, s.log_likelihood, -s.log_likelihood, s.recognised] for s in result.scores]
     rows.append(["mean", result.mean_log_likelihood, -result.mean_log_likelihood, None])
+    from gesturecli.recognition import describe_thresholds
+
     return Table(
         title=f"L (eq. 3) under the model of '{result.gesture or 'unnamed'}'",
         columns=["demonstration", "L", "-L", "recognised"],
         rows=rows,
-        note=f"L in nats per datapoint (higher is better); recognised: L >= {result.threshold:.3f}",
+        note=f"L in nats per datapoint (higher is better); recognised: {describe_thresholds(result.threshold)}",
     )
 
 
@@ -463,7 +465,7 @@ def _timings_table(summary) -> Table:
 
 def model_summary(model: GestureModel, path: str = "") -> dict[str, Any]:
     """A JSON-ready summary of a model (what ``gesturecli info --json`` prints)."""
-    from gesturecli.recognition import recognition_threshold
+    from gesturecli.recognition import recognition_threshold, thresholds_dict
 
     lat = model.latent
     total = float(np.sum(lat.eigenvalues))
@@ -486,7 +488,7 @@ def model_summary(model: GestureModel, path: str = "") -> dict[str, Any]:
         "n_points": model.n_points,
         "n_demonstrations": model.n_demonstrations,
         "alpha": model.alpha,
-        "recognition_threshold": recognition_threshold(model),
+        **{f"recognition_{k}": v for k, v in thresholds_dict(recognition_threshold(model)).items()},
         "reference_log_likelihoods": list(model.reference_log_likelihoods),
         "gmm": {
             "priors": model.gmm.priors.tolist(),
@@ -535,6 +537,14 @@ def _finite_or_none(value: float) -> float | None:
     return None if not np.isfinite(value) else float(value)
 
 
+def _rule(s: dict[str, Any]) -> str:
+    """The recognition rule of a :func:`model_summary`, in words."""
+    from gesturecli.recognition import Thresholds, describe_thresholds
+
+    r = s["recognition_residual_threshold"]
+    return describe_thresholds(Thresholds(s["recognition_threshold"], -np.inf if r is None else r))
+
+
 def print_model_info(model: GestureModel, path: str) -> None:
     """Print the human summary of ``gesturecli info`` (:func:`model_info_blocks`)."""
     print_blocks(model_info_blocks(model, path))
@@ -560,7 +570,7 @@ def model_info_blocks(model: GestureModel, path: str) -> list[str | Table]:
         f"  regulariser     diag [{reg}] ({how}); {model.n_init} k-means start(s)",
         f"  data learned    N = {model.n_points} points from {model.n_demonstrations} "
         f"demonstration(s); next generative alpha = {model.alpha / (model.alpha + 1):.4f}",
-        f"  recognition     L >= {s['recognition_threshold']:.3f} ("
+        f"  recognition     {_rule(s)} ("
         + (f"training data mean L = {np.mean(model.reference_log_likelihoods):.3f})"
            if model.reference_log_likelihoods else "no training data L recorded)"),
         Table("components", ["k", "prior", "E_k", "mean time (step)"], align="rrrr", rows=[

@@ -43,14 +43,13 @@ from gesturecli.incremental import update_model
 from gesturecli.model import (
     GestureModel,
     demonstration_data,
-    demonstration_log_likelihood,
     fit_model,
     fit_model_in_latent,
     prepare_demonstration,
     to_latent_data,
     unrecorded_joints,
 )
-from gesturecli.recognition import is_recognised, recognition_threshold
+from gesturecli.recognition import Thresholds, is_recognised, recognition_threshold, score, thresholds_dict
 
 #: Training methods compared by the protocol, in the paper's order (B, IA, IB).
 METHODS = ("batch", "direct", "generative")
@@ -95,8 +94,8 @@ class ModelEvaluation:
     Attributes
     ----------
     gesture : str
-    threshold : float
-        Recognition threshold the ``recognised`` flags use.
+    threshold : Thresholds or float
+        Recognition thresholds the ``recognised`` flags use (a float: ``--min-loglik``).
     scores : tuple of DemoScore
     data : tuple of ndarray, each shape (T, D)
         Each demonstration as the model's datapoints (time step, latent
@@ -104,7 +103,7 @@ class ModelEvaluation:
     """
 
     gesture: str
-    threshold: float
+    threshold: Thresholds | float
     scores: tuple[DemoScore, ...]
     data: tuple[np.ndarray, ...] = field(default=(), compare=False, repr=False)
 
@@ -117,7 +116,7 @@ class ModelEvaluation:
         """Plain data for JSON."""
         return {
             "gesture": self.gesture,
-            "threshold": self.threshold,
+            **thresholds_dict(self.threshold),
             "demonstrations": [
                 {"demonstration": s.name, "log_likelihood": s.log_likelihood,
                  "recognised": s.recognised, "filled_joints": list(s.filled_joints)}
@@ -158,11 +157,11 @@ def evaluate_demonstrations(
     for label, demo in zip(labels, demos):
         try:
             x = demonstration_data(model, demo)
-            ll = demonstration_log_likelihood(model, demo)
+            sc = score(label, model, demo, thr)
         except DataError as exc:
             raise DataError(f"{label}: {exc}") from exc
         filled = unrecorded_joints(model, demo)
-        scores.append(DemoScore(label, ll, is_recognised(ll, thr), filled))
+        scores.append(DemoScore(label, sc.log_likelihood, sc.recognised, filled))
         data.append(x)
     return ModelEvaluation(gesture=model.gesture, threshold=thr, scores=tuple(scores), data=tuple(data))
 
@@ -395,8 +394,8 @@ def _next_model(start: _Start, method: str, prev: GestureModel, k: int,
             FitSettings(steps=s.steps, seed=s.seed, reg_covar=m1.reg_covar, tol=s.tol,
                         max_iter=s.max_iter, n_init=s.n_init, alignment=s.alignment), gesture=start.label)
         dt = time.perf_counter() - t
-        before = average_log_likelihood(prev.gmm, start.data[k])
-        threshold = recognition_threshold(prev)
+        before = average_log_likelihood(prev.gmm, start.data[k])  # the GMM part: the protocol's L
+        threshold = recognition_threshold(prev).latent
     else:
         new, report = update_model(prev, completed[k], method, n_samples=s.n_samples,
                                    sample_covariance=s.sample_covariance,
@@ -794,7 +793,8 @@ def group_by_gesture(
 
 @dataclass(frozen=True)
 class RecognitionCheck:
-    """One recognition decision: a demonstration's L under a model and the model's threshold."""
+    """One recognition decision: a demonstration's L under a model and the threshold on L it is held to
+    (:func:`gesturecli.recognition.threshold_for`)."""
 
     model_gesture: str
     model_demonstrations: int
@@ -855,7 +855,7 @@ def recognition_study(
     methods: Sequence[str] = ("direct", "generative"),
     *,
     seed: int = 1,
-    threshold: Callable[[GestureModel], float] | None = None,
+    threshold: Callable[[GestureModel], Thresholds | float] | None = None,
     fit_options: dict | None = None,
 ) -> RecognitionStudy:
     """Run ``make demo``'s update chains and measure the recognition check on them.
@@ -874,7 +874,7 @@ def recognition_study(
     methods : sequence of {"direct", "generative"}
     seed : int
     threshold : callable, optional
-        The threshold of a model; default
+        The thresholds of a model (:func:`gesturecli.recognition.threshold_for`); default
         :func:`gesturecli.recognition.recognition_threshold`.
     fit_options : dict, optional
         More keyword arguments of ``fit_model``.
@@ -893,23 +893,23 @@ def recognition_study(
         for g, demos in groups.items():
             model = fit_model([demos[0]], seed=seed, gesture=g, **(fit_options or {}))
             for i, demo in enumerate(demos[1:], start=2):
-                ll = demonstration_log_likelihood(model, demo)
-                genuine[method].append(RecognitionCheck(g, model.n_demonstrations, g,
-                                                        demo.source or f"demo {i}", ll, thr_of(model)))
+                sc = score(g, model, demo, thr_of(model))
+                genuine[method].append(RecognitionCheck(g, model.n_demonstrations, g, demo.source or f"demo {i}",
+                                                        sc.log_likelihood, sc.threshold))
                 model, _ = update_model(model, demo, method, seed=i, force=True)
             finals[g] = (model, thr_of(model))
         others[method] = [
-            RecognitionCheck(g, model.n_demonstrations, g2, d.source or g2,
-                             demonstration_log_likelihood(model, d), thr)
+            RecognitionCheck(g, model.n_demonstrations, g2, d.source or g2, sc.log_likelihood, sc.threshold)
             for g, (model, thr) in finals.items()
             for g2, demos in groups.items() if g2 != g
             for d in [*demos, *([held[g2]] if g2 in held else [])]
+            for sc in [score(g, model, d, thr)]
         ]
         ranks[method] = []
         for g, d in held.items():
-            lls = {g2: demonstration_log_likelihood(m, d) for g2, (m, _) in finals.items()}
-            best = max(lls, key=lambda k: lls[k])
-            ranks[method].append((g, best, g in finals and is_recognised(lls[g], finals[g][1])))
+            scores = {g2: score(g2, m, d, t) for g2, (m, t) in finals.items()}
+            best = max(scores, key=lambda k: scores[k].log_likelihood)
+            ranks[method].append((g, best, g in finals and scores[g].recognised))
     return RecognitionStudy(
         genuine={m: tuple(v) for m, v in genuine.items()},
         others={m: tuple(v) for m, v in others.items()},

@@ -32,6 +32,7 @@ from gesturecli.latent import updated_residual_variance
 from gesturecli.model import (
     GestureModel,
     HistoryEntry,
+    log_likelihood_parts,
     model_time,
     now_iso,
     posture_log_likelihood,
@@ -39,7 +40,7 @@ from gesturecli.model import (
     to_latent_data,
     unrecorded_joints,
 )
-from gesturecli.recognition import is_recognised, recognition_threshold
+from gesturecli.recognition import is_recognised, recognition_threshold, threshold_for
 
 METHODS = ("direct", "generative")
 
@@ -391,7 +392,7 @@ class UpdateReport:
     log_likelihood_after : float
         Its L under the updated model.
     threshold : float
-        The recognition threshold it was checked against.
+        The threshold on L it was checked against (:func:`gesturecli.recognition.threshold_for`).
     forced : bool
         Whether the recognition check was overridden.
     alpha : float or None
@@ -487,8 +488,9 @@ def update_model(
         raise SettingError("method", method, f"must be one of {', '.join(METHODS)}")
     prepared = prepare_demonstration(model, demo, alignment)
     x_new = to_latent_data(model.latent, prepared, model.steps)
-    before = posture_log_likelihood(model.gmm, model.latent, x_new, prepared.angles)  # = demonstration_log_likelihood
-    threshold = recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood
+    parts = log_likelihood_parts(model.gmm, model.latent, x_new, prepared.angles)  # demonstration_log_likelihood_parts
+    before = sum(parts)
+    threshold = threshold_for(recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood, parts)
     if not is_recognised(before, threshold) and not force:
         raise NotRecognisedError(
             f"the model '{model.gesture or 'unnamed'}' does not recognise {demo.label or 'the demonstration'}: "

@@ -167,8 +167,8 @@ class GestureModel:
     alignment : {"dtw", "none"}
         Time alignment of a new demonstration to the model before it is scored or learned
         (:func:`prepare_demonstration`); ``"none"`` in files written before it was stored.
-    threshold : float or None
-        The default recognition threshold calibrated on this model
+    threshold : tuple of float or None
+        The default recognition thresholds (GMM part, residual part) calibrated on this model
         (:func:`gesturecli.recognition.recognition_threshold`, with
         :data:`gesturecli.defaults.RECOGNITION_CALIBRATION`), or None when it
         was not calibrated yet (it is then computed when asked for). Set by
@@ -195,7 +195,7 @@ class GestureModel:
     reg_fraction: float = float("nan")
     n_init: int = LEGACY_N_INIT
     alignment: str = LEGACY_ALIGNMENT
-    threshold: float | None = None
+    threshold: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "reg_covar", reg_diagonal(self.reg_covar, self.gmm.n_dims))
@@ -762,12 +762,16 @@ def demonstration_data(model: GestureModel, demo: Demonstration) -> np.ndarray:
 
 
 def posture_log_likelihood(gmm: GMM, latent: LatentSpace, data: np.ndarray, postures: np.ndarray) -> float:
-    """L (eq. 3) of datapoints with the postures they came from: the GMM's and the residual's.
+    """L (eq. 3) of datapoints with the postures they came from: the sum of :func:`log_likelihood_parts`."""
+    return sum(log_likelihood_parts(gmm, latent, data, postures))
 
-    ``L = 1/T sum_j [log p(xi_j) + log N(r_j; 0, sigma^2 I)]``: the GMM's average log-density of
-    the latent datapoints (eq. 3) plus the probabilistic PCA's residual term
-    (:func:`gesturecli.latent.residual_log_density`, zero for a plain PCA, as in models
-    written before it).
+
+def log_likelihood_parts(gmm: GMM, latent: LatentSpace, data: np.ndarray, postures: np.ndarray) -> tuple[float, float]:
+    """L's two parts: the GMM's average log-density of the latent datapoints (eq. 3) and the residual's.
+
+    ``L = 1/T sum_j [log p(xi_j) + log N(r_j; 0, sigma^2 I)]``: the first sum along the latent space
+    (:func:`gesturecli.gmm.average_log_likelihood`), the second off it (:func:`gesturecli.latent.
+    residual_log_density`, 0 for a plain PCA). Recognition holds each to its own threshold.
 
     Parameters
     ----------
@@ -777,7 +781,7 @@ def posture_log_likelihood(gmm: GMM, latent: LatentSpace, data: np.ndarray, post
         :func:`to_latent_data` of ``postures``.
     postures : ndarray, shape (N, n_joints)
     """
-    return average_log_likelihood(gmm, data) + float(np.mean(residual_log_density(latent, postures)))
+    return average_log_likelihood(gmm, data), float(np.mean(residual_log_density(latent, postures)))
 
 
 def demonstration_log_likelihood(model: GestureModel, demo: Demonstration, alignment: str | None = None) -> float:
@@ -785,6 +789,10 @@ def demonstration_log_likelihood(model: GestureModel, demo: Demonstration, align
 
     ``alignment`` overrides the model's time alignment (:func:`prepare_demonstration`).
     """
-    prepared = prepare_demonstration(model, demo, alignment)
-    return posture_log_likelihood(model.gmm, model.latent, to_latent_data(model.latent, prepared, model.steps),
-                                  prepared.angles)
+    return sum(demonstration_log_likelihood_parts(model, demo, alignment))
+
+
+def demonstration_log_likelihood_parts(model: GestureModel, demo: Demonstration, alignment=None) -> tuple[float, float]:
+    """:func:`log_likelihood_parts` of a demonstration under the model (GMM part, residual part)."""
+    p = prepare_demonstration(model, demo, alignment)
+    return log_likelihood_parts(model.gmm, model.latent, to_latent_data(model.latent, p, model.steps), p.angles)

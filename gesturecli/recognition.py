@@ -1,12 +1,12 @@
 """Recognition: the calibrated threshold, the recognition rule and classification (paper 2.3).
 
-A demonstration is recognised by a model when its average log-likelihood L
-(eq. 3, :func:`gesturecli.model.demonstration_log_likelihood`) reaches the
-model's threshold (:func:`is_recognised`). The threshold is calibrated on the
-model itself (:func:`recognition_threshold`): a low quantile of L over
-repetitions of the gesture the model predicts, with the variation between
-repetitions it has not seen yet (:class:`RepetitionSpread`). :func:`classify`
-ranks models by L.
+A demonstration is recognised by a model when both parts of its average log-likelihood L
+(eq. 3 plus the probabilistic PCA's residual term,
+:func:`gesturecli.model.demonstration_log_likelihood_parts`) reach the model's thresholds
+(:class:`Thresholds`, :func:`threshold_for`, :func:`is_recognised`). They are calibrated on the
+model itself (:func:`recognition_threshold`): low quantiles of each part over repetitions of the
+gesture the model predicts, with the variation between repetitions it has not seen yet
+(:class:`RepetitionSpread`). :func:`classify` ranks models by L, the sum of the parts.
 
 Pure computation; see docs/method.md#recognition.
 """
@@ -28,12 +28,103 @@ from gesturecli.errors import DataError, GestureError
 from gesturecli.gmm import LONG_ROWS, log_density
 from gesturecli.gmr import gmr
 from gesturecli.latent import expected_residual_log_density
-from gesturecli.model import GestureModel, demonstration_log_likelihood, model_time
+from gesturecli.model import GestureModel, demonstration_log_likelihood_parts, model_time
+
+
+class Thresholds(float):
+    """A model's recognition thresholds, one per part of L (:func:`gesturecli.model.log_likelihood_parts`).
+
+    As a number, ``latent + residual`` (``latent`` alone without a residual term): the least L a
+    recognised demonstration can have; the rule itself is :func:`threshold_for`. Equal to another
+    :class:`Thresholds`, or to a ``(latent, residual)`` pair (a model's ``threshold`` field), with
+    the same two parts.
+
+    Attributes
+    ----------
+    latent : float
+        On the GMM part, the discrimination along the latent space (eq. 3).
+    residual : float
+        On the residual term, the discrimination off it; ``-inf`` for a plain PCA (no residual term).
+    """
+
+    latent: float
+    residual: float
+
+    def __new__(cls, latent: float, residual: float = -np.inf) -> Thresholds:
+        obj = super().__new__(cls, float(latent) + (float(residual) if np.isfinite(residual) else 0.0))
+        obj.latent, obj.residual = float(latent), float(residual)
+        return obj
+
+    def parts(self) -> tuple[float, float]:
+        """``(latent, residual)``, as a model's ``threshold`` field and its file keep them."""
+        return self.latent, self.residual
+
+    def __eq__(self, other) -> bool:
+        if isinstance(other, (Thresholds, tuple)):
+            return self.parts() == tuple(other.parts() if isinstance(other, Thresholds) else other)
+        return float(self) == other
+
+    __hash__ = float.__hash__
+
+
+def threshold_for(thresholds: Thresholds | float, parts):
+    """The threshold on L that a demonstration with L's ``parts`` (GMM, residual) is held to.
+
+    With a model's :class:`Thresholds` ``(t_g, t_r)``: ``max(t_g + L_r, L_g + t_r)``, so that
+    ``L = L_g + L_r`` reaches it exactly when ``L_g >= t_g`` and ``L_r >= t_r`` (the recognition
+    rule), and ``L - threshold = min(L_g - t_g, L_r - t_r)``, the margin of the part nearer its
+    threshold. A single number (``--min-loglik``) is a threshold on L itself and is returned as is.
+
+    Parameters
+    ----------
+    thresholds : Thresholds or float
+    parts : pair of float, or of ndarray of shape (n,)
+        ``(L_g, L_r)``.
+
+    Returns
+    -------
+    float, or ndarray of shape (n,) for arrays of parts
+    """
+    latent_part, residual_part = np.asarray(parts[0], dtype=float), np.asarray(parts[1], dtype=float)
+    if isinstance(thresholds, Thresholds):
+        out = np.maximum(thresholds.latent + residual_part, latent_part + thresholds.residual)
+    else:
+        out = np.full(latent_part.shape, float(thresholds))
+    return float(out) if out.ndim == 0 else out
+
+
+def describe_thresholds(thresholds: Thresholds | float) -> str:
+    """The recognition rule of ``thresholds`` in words, for tables and ``info``."""
+    if not isinstance(thresholds, Thresholds):
+        return f"L >= {float(thresholds):.3f}"
+    if not np.isfinite(thresholds.residual):
+        return f"L >= {thresholds.latent:.3f}"
+    return f"GMM part >= {thresholds.latent:.3f} and residual part >= {thresholds.residual:.3f}"
+
+
+def thresholds_dict(thresholds: Thresholds | float) -> dict:
+    """``thresholds`` for JSON: ``threshold`` (the GMM part's, or the one on L) and
+    ``residual_threshold`` (None without one)."""
+    if not isinstance(thresholds, Thresholds):
+        return {"threshold": float(thresholds), "residual_threshold": None}
+    r = thresholds.residual
+    return {"threshold": thresholds.latent, "residual_threshold": r if np.isfinite(r) else None}
 
 
 def is_recognised(log_likelihood: float, threshold: float) -> bool:
-    """The recognition rule: L (eq. 3) reaches the threshold, ``L >= threshold``."""
+    """The recognition rule: L reaches the demonstration's threshold (:func:`threshold_for`), ``L >= threshold``."""
     return bool(log_likelihood >= threshold)
+
+
+def part_quantile(quantile: float, n_residual: int) -> float:
+    """The quantile each part's threshold is taken at, so that a predicted repetition fails either with ``quantile``.
+
+    A predicted repetition's two parts are independent (:func:`predicted_repetition_parts`: the
+    latent draws and the residual draws are separate), so it passes both quantiles ``p`` with
+    probability ``(1 - p)^2``; ``p = 1 - sqrt(1 - quantile)`` (0.0253 for 0.05) makes that
+    ``1 - quantile``. Without a residual term (``n_residual = 0``) the one part takes ``quantile``.
+    """
+    return float(quantile) if n_residual == 0 else float(1.0 - np.sqrt(1.0 - quantile))
 
 
 def timing_warps(steps: int, n_warps: int, spread: float, rng: np.random.Generator) -> np.ndarray:
@@ -115,7 +206,19 @@ SMOOTH_TURN = 1e-3
 def predicted_repetition_log_likelihoods(
     model: GestureModel, n_trajectories: int, spread: RepetitionSpread, seed: int = 0
 ) -> np.ndarray:
-    """L (eq. 3) of repetitions of the gesture drawn from the model (recognition calibration).
+    """L of repetitions of the gesture drawn from the model: the sum of :func:`predicted_repetition_parts`.
+
+    Returns
+    -------
+    ndarray, shape (n_trajectories,)
+    """
+    return np.sum(predicted_repetition_parts(model, n_trajectories, spread, seed), axis=0)
+
+
+def predicted_repetition_parts(
+    model: GestureModel, n_trajectories: int, spread: RepetitionSpread, seed: int = 0
+) -> np.ndarray:
+    """L's two parts (eq. 3's GMM part, the residual term) of repetitions drawn from the model (calibration).
 
     Repetition i follows a random time warp ``tau_i`` (:func:`timing_warps`):
     at step t its posture is ``m^ + c_i + (1 + b_i) (xi^_s(tau_i(t)) - m^) + e_it``
@@ -126,8 +229,8 @@ def predicted_repetition_log_likelihoods(
     ``c_id ~ N(0, (spread.offset s^_d)^2)`` in each latent dimension d (``s^_d``
     the reproduction's standard deviation over time). Each is scored at
     step t. ``e = R z`` with z standard normal and ``R = V diag(sqrt(w))`` from
-    the eigen-decomposition of the covariance (:func:`noise_roots`). A probabilistic PCA's
-    residual term is added to each (:func:`predicted_residual_terms`).
+    the eigen-decomposition of the covariance (:func:`noise_roots`): the GMM part. A probabilistic
+    PCA's residual term of each is drawn independently (:func:`predicted_residual_terms`).
 
     The mean and R at the warped times come from GMR on a grid
     (:func:`regression_grid`, :func:`regression_at`), which gives the draws of GMR evaluated at every
@@ -139,7 +242,8 @@ def predicted_repetition_log_likelihoods(
 
     Returns
     -------
-    ndarray, shape (n_trajectories,)
+    ndarray, shape (2, n_trajectories)
+        The GMM part, then the residual part (0 for a plain PCA).
     """
     rng = np.random.default_rng(seed)
     steps = model.steps
@@ -162,7 +266,7 @@ def predicted_repetition_log_likelihoods(
         postures += mean
         postures += b[:, block] * (mean - centre) + c[:, block]
         out[block] = log_density(model.gmm, x.T).reshape(len(block), steps).mean(axis=1)
-    return out + predicted_residual_terms(model, spread.residual, n_trajectories, rng)
+    return np.stack([out, predicted_residual_terms(model, spread.residual, n_trajectories, rng)])
 
 
 def predicted_residual_terms(model: GestureModel, spread: float, n_trajectories: int,
@@ -359,19 +463,21 @@ def recognition_threshold(
     spread: RepetitionSpread | None = None,
     quantile: float = DEFAULT_RECOGNITION_QUANTILE,
     n_trajectories: int = DEFAULT_RECOGNITION_SAMPLES,
-) -> float:
-    """Least average log-likelihood for a demonstration to be recognised, calibrated on the model.
+) -> Thresholds:
+    """The least GMM part and residual part of L for a demonstration to be recognised, calibrated on the model.
 
-    The ``quantile`` (:data:`DEFAULT_RECOGNITION_QUANTILE`) of L (eq. 3) over
-    ``n_trajectories`` repetitions of the gesture predicted by the model
-    (:func:`predicted_repetition_log_likelihoods`) with the variation it has
-    not seen yet (:meth:`RepetitionSpread.for_model`: the spreads of
-    :data:`DEFAULT_RECOGNITION_SPREAD` for a one-demonstration model, each
-    over sqrt(n) after n demonstrations). A demonstration at the threshold is
-    as likely under the model as the least likely ``quantile`` of those
-    repetitions. Deterministic (the sampling is seeded with the model's seed).
-    With the default calibration, the model's own ``threshold`` when it holds
-    one (:func:`calibrated`, or read from its file).
+    Over ``n_trajectories`` repetitions of the gesture predicted by the model
+    (:func:`predicted_repetition_parts`) with the variation it has not seen yet
+    (:meth:`RepetitionSpread.for_model`: the spreads of :data:`DEFAULT_RECOGNITION_SPREAD` and
+    :data:`DEFAULT_RECOGNITION_RESIDUAL_SPREAD` for a one-demonstration model, each over sqrt(n)
+    after n demonstrations), the :func:`part_quantile` of each part: a demonstration passes both
+    (:func:`threshold_for`) unless it is less likely, along the latent space or off it, than all
+    but the least likely ``quantile`` (:data:`DEFAULT_RECOGNITION_QUANTILE`) of those repetitions.
+    A sum rule (L against one quantile of L) would let a posture that sits on the latent space
+    (the residual term at its maximum, as a rest near the mean posture) make up for motion the GMM
+    does not know. Deterministic (the sampling is seeded with the model's seed). With the default
+    calibration, the model's own ``threshold`` when it holds one (:func:`calibrated`, or read from
+    its file).
 
     The acceptance and refusal rates it gives are measured in
     docs/method.md#recognition (benchmarks/bench_recognition.py).
@@ -386,15 +492,18 @@ def recognition_threshold(
 
     Returns
     -------
-    float
+    Thresholds
+        ``residual`` is ``-inf`` for a plain PCA, whose GMM part takes ``quantile`` itself (as before).
     """
     default = spread is None and quantile == DEFAULT_RECOGNITION_QUANTILE and \
         n_trajectories == DEFAULT_RECOGNITION_SAMPLES
     if default and model.threshold is not None:
-        return model.threshold
+        return Thresholds(*model.threshold)
     s = (spread or RepetitionSpread()).for_model(model.n_demonstrations)
-    lls = predicted_repetition_log_likelihoods(model, n_trajectories, s, seed=model.seed)
-    return float(np.quantile(lls, quantile))
+    latent_part, residual_part = predicted_repetition_parts(model, n_trajectories, s, seed=model.seed)
+    k = model.latent.n_residual
+    p = part_quantile(quantile, k)
+    return Thresholds(float(np.quantile(latent_part, p)), float(np.quantile(residual_part, p)) if k else -np.inf)
 
 
 def calibrated(model: GestureModel) -> GestureModel:
@@ -404,14 +513,17 @@ def calibrated(model: GestureModel) -> GestureModel:
     if model.threshold is not None:
         return model
     try:
-        return replace(model, threshold=recognition_threshold(model))
+        return replace(model, threshold=recognition_threshold(model).parts())
     except GestureError:
         return model
 
 
 @dataclass(frozen=True)
 class Score:
-    """A demonstration's score under one model (recognition, paper 2.3)."""
+    """A demonstration's score under one model (recognition, paper 2.3).
+
+    ``threshold`` is the one on L the demonstration is held to (:func:`threshold_for`).
+    """
 
     name: str
     log_likelihood: float
@@ -426,6 +538,21 @@ class Score:
     def margin(self) -> float:
         """``L - threshold``: how far above (positive) or below the threshold the demonstration is."""
         return self.log_likelihood - self.threshold
+
+
+def score(name: str, model: GestureModel, demo: Demonstration, thresholds: Thresholds | float | None = None,
+          alignment: str | None = None) -> Score:
+    """A demonstration's :class:`Score` under one model: L, the sum of its two parts, and the threshold on L
+    it is held to (:func:`threshold_for` of ``thresholds``, default the model's :func:`recognition_threshold`).
+
+    Raises
+    ------
+    DataError
+        The model's joints are not the demonstration's.
+    """
+    parts = demonstration_log_likelihood_parts(model, demo, alignment)
+    thr = recognition_threshold(model) if thresholds is None else thresholds
+    return Score(name, sum(parts), threshold_for(thr, parts))
 
 
 def classify(
@@ -444,8 +571,8 @@ def classify(
     demo : Demonstration
     models : list of (name, GestureModel)
     min_log_likelihood : float, optional
-        Same threshold for every model; default each model's own
-        :func:`recognition_threshold`.
+        Same threshold on L for every model; default each model's own
+        :func:`recognition_threshold` (both parts, :func:`threshold_for`).
     alignment : {"dtw", "none"}, optional
         Time alignment of the demonstration to each model; default each model's own
         (:func:`gesturecli.model.prepare_demonstration`).
@@ -453,18 +580,15 @@ def classify(
     Returns
     -------
     list of Score
-        Sorted by decreasing log-likelihood.
+        Sorted by decreasing L (eq. 3 plus the residual term: the sum of the two parts).
     """
     scores = []
     errors = []
     for name, model in models:
         try:
-            ll = demonstration_log_likelihood(model, demo, alignment)
+            scores.append(score(name, model, demo, min_log_likelihood, alignment))
         except DataError as exc:
             errors.append(f"{name}: {exc}")
-            continue
-        thr = recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood
-        scores.append(Score(name, ll, thr))
     if not scores:
         raise DataError("no model has the demonstration's joints: " + "; ".join(errors))
     return sorted(scores, key=lambda s: -s.log_likelihood)

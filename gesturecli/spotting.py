@@ -29,7 +29,7 @@ from gesturecli.errors import DataError
 from gesturecli.gmm import log_density
 from gesturecli.latent import residual_basis, residual_log_density_of_energy
 from gesturecli.model import GestureModel, model_time, reproduce
-from gesturecli.recognition import recognition_threshold
+from gesturecli.recognition import Thresholds, recognition_threshold, threshold_for
 
 #: Window durations, as multiples of a model's mean duration (about 0.6x to 1.6x, 11 lengths
 #: 10 % apart).
@@ -60,7 +60,7 @@ class Detection:
     log_likelihood : float
         L (eq. 3) of the window under the model.
     threshold : float
-        The model's recognition threshold.
+        The threshold on L the window is held to (:func:`gesturecli.recognition.threshold_for`).
     """
 
     name: str
@@ -80,14 +80,14 @@ class Detection:
 
 @dataclass(frozen=True)
 class Candidates:
-    """Every window of one model above its threshold: frames, L, threshold (arrays of shape (n,))."""
+    """Every window one model recognises: frames, L, the threshold on L each is held to (arrays of shape (n,))."""
 
     name: str
     gesture: str
     start: np.ndarray
     end: np.ndarray
     log_likelihood: np.ndarray
-    threshold: float
+    threshold: np.ndarray
     windows: int
 
 
@@ -151,15 +151,22 @@ def latent_recording(model: GestureModel, demo: Demonstration) -> tuple[np.ndarr
 
 def window_log_likelihoods(model: GestureModel, frames: np.ndarray, steps: np.ndarray, width: int,
                            starts: np.ndarray, energy=None) -> np.ndarray:
-    """L (eq. 3) of the windows ``a..a + width`` (frames) of a latent recording, for each start a.
+    """L of the windows: the sum of :func:`window_log_likelihood_parts`, shape (n,)."""
+    return np.sum(window_log_likelihood_parts(model, frames, steps, width, starts, energy), axis=0)
+
+
+def window_log_likelihood_parts(model: GestureModel, frames: np.ndarray, steps: np.ndarray, width: int,
+                                starts: np.ndarray, energy=None) -> np.ndarray:
+    """L's two parts (the GMM's, eq. 3, and the residual term's) of the windows ``a..a + width``
+    (frames) of a latent recording, for each start a.
 
     Each window is resampled to T points at the fractional frames ``a + width k / (T - 1)``
     (what :func:`gesturecli.demonstration.resample` does on an even clock), by linear
     interpolation of ``frames`` (:func:`latent_recording`), ``steps[k]`` added: the latent
     posture ``z_k`` and the residual coordinates ``b_k`` of the resampled posture. The points
     ``(k + 1, z_k)`` are scored with :func:`gesturecli.gmm.log_density`, the residual term
-    :func:`gesturecli.latent.residual_log_density_of_energy` of ``|b_k|^2`` added (the L of
-    :func:`gesturecli.model.posture_log_likelihood`), and averaged over k.
+    :func:`gesturecli.latent.residual_log_density_of_energy` of ``|b_k|^2`` the other part (those
+    of :func:`gesturecli.model.log_likelihood_parts`), each averaged over k.
 
     Parameters
     ----------
@@ -176,7 +183,8 @@ def window_log_likelihoods(model: GestureModel, frames: np.ndarray, steps: np.nd
 
     Returns
     -------
-    ndarray, shape (n,)
+    ndarray, shape (2, n)
+        The GMM part, then the residual part (0 for a plain PCA).
     """
     n_steps, q = steps.shape[0], model.latent.n_latent
     pos = width * np.arange(n_steps) / max(n_steps - 1, 1)
@@ -186,7 +194,7 @@ def window_log_likelihoods(model: GestureModel, frames: np.ndarray, steps: np.nd
     delta = np.diff(latent_frames, axis=0)  # frame j to j + 1
     energy = residual_energies(frames[:, q:], steps[:, q:]) if energy is None else energy
     per_block = max(1, min(BLOCK_POINTS // n_steps, starts.shape[0]))
-    out = np.empty(starts.shape[0])
+    out = np.zeros((2, starts.shape[0]))
     x = np.empty((per_block * n_steps, 1 + q))  # the points (step, latent posture) of a block
     x[:, 0] = np.tile(model_time(n_steps), per_block)
     z = np.empty((per_block, n_steps, q))
@@ -200,10 +208,9 @@ def window_log_likelihoods(model: GestureModel, frames: np.ndarray, steps: np.nd
         z[:n] += dz[:n]
         z[:n] += latent_steps
         x[: n * n_steps, 1:] = z[:n].reshape(-1, q)
-        ll = log_density(model.gmm, x[: n * n_steps]).reshape(n, n_steps)
+        out[0, b:b + n] = log_density(model.gmm, x[: n * n_steps]).reshape(n, n_steps).mean(axis=1)
         if energy is not None:  # the probabilistic PCA's residual term (none for a plain PCA)
-            ll += residual_log_density_of_energy(model.latent, energy(idx, f[0, :, 0]))
-        out[b:b + n] = ll.mean(axis=1)
+            out[1, b:b + n] = residual_log_density_of_energy(model.latent, energy(idx, f[0, :, 0])).mean(axis=1)
     return out
 
 
@@ -273,26 +280,29 @@ def window_starts(n_frames: int, width: int, hop: float = HOP) -> np.ndarray:
     return np.unique(np.append(np.arange(0, last + 1, max(1, int(round(hop * width)))), last))
 
 
-def scan(name: str, model: GestureModel, demo: Demonstration, threshold: float,
+def scan(name: str, model: GestureModel, demo: Demonstration, threshold: Thresholds | float,
          scales=SCALES, hop: float = HOP) -> Candidates:
-    """Every window of :func:`window_widths` and :func:`window_starts` scored; those whose L
-    reaches ``threshold`` kept (:class:`Candidates`)."""
+    """Every window of :func:`window_widths` and :func:`window_starts` scored; those the model
+    recognises (both parts of L reach ``threshold``'s, :func:`gesturecli.recognition.threshold_for`)
+    kept (:class:`Candidates`)."""
     frames, steps = latent_recording(model, demo)
     q = model.latent.n_latent
     energy = residual_energies(frames[:, q:], steps[:, q:])
     step = float(np.median(np.diff(demo.time)))
-    kept_start, kept_end, kept_ll, total = [], [], [], 0
+    kept_start, kept_end, kept_ll, kept_thr, total = [], [], [], [], 0
     for width in window_widths(model, step, demo.n_samples, scales):
         starts = window_starts(demo.n_samples, width, hop)
-        ll = window_log_likelihoods(model, frames, steps, width, starts, energy)
+        parts = window_log_likelihood_parts(model, frames, steps, width, starts, energy)
+        ll, thr = parts.sum(axis=0), threshold_for(threshold, parts)
         total += starts.size
-        above = ll >= threshold  # the recognition rule (recognition.is_recognised), for every window
+        above = ll >= thr  # the recognition rule (recognition.is_recognised), for every window
         kept_start.append(starts[above])
         kept_end.append(starts[above] + width)
         kept_ll.append(ll[above])
+        kept_thr.append(thr[above])
     cat = (lambda xs, dt: np.concatenate(xs) if xs else np.zeros(0, dt))  # noqa: E731
     return Candidates(name, model.gesture, cat(kept_start, np.intp), cat(kept_end, np.intp),
-                      cat(kept_ll, float), float(threshold), total)
+                      cat(kept_ll, float), cat(kept_thr, float), total)
 
 
 def non_maximum_suppression(start: np.ndarray, end: np.ndarray, score: np.ndarray,
@@ -388,8 +398,9 @@ def _suppressed(found: list[Candidates], time: np.ndarray) -> list[Detection]:
     start = np.concatenate([c.start for c in found])
     end = np.concatenate([c.end for c in found])
     ll = np.concatenate([c.log_likelihood for c in found])
-    keep = non_maximum_suppression(start, end, ll)
+    thr = np.concatenate([c.threshold for c in found])
+    keep = non_maximum_suppression(start, end, ll - thr)
     out = [Detection(found[which[i]].name, found[which[i]].gesture, int(start[i]), int(end[i]),
-                     float(time[start[i]]), float(time[end[i]]), float(ll[i]), found[which[i]].threshold)
+                     float(time[start[i]]), float(time[end[i]]), float(ll[i]), float(thr[i]))
            for i in keep]
     return sorted(out, key=lambda d: d.start)

@@ -353,8 +353,8 @@ def _write_model_h5(model: GestureModel, path: Path) -> None:
         rec = f.create_group("recognition")
         rec.create_dataset("reference_log_likelihoods",
                            data=np.asarray(model.reference_log_likelihoods, dtype=float))
-        if model.threshold is not None:
-            rec.attrs["threshold"] = model.threshold
+        if model.threshold is not None:  # (GMM part, residual part; -inf without a residual term)
+            rec.attrs["threshold"], rec.attrs["residual_threshold"] = model.threshold
             rec.attrs["calibration"] = RECOGNITION_CALIBRATION
         if model.bic is not None:
             _write_bic(f, model.bic)
@@ -603,13 +603,15 @@ def _read_history(h, p: Path) -> tuple[HistoryEntry, ...]:
     )
 
 
-def _read_threshold(f) -> float | None:
-    """The recognition threshold the file holds, if computed with today's calibration, else None."""
+def _read_threshold(f) -> tuple[float, float] | None:
+    """The recognition thresholds (GMM part, residual part) the file holds, if computed with
+    today's calibration, else None."""
     rec = f["recognition"] if "recognition" in f else None
     if rec is None or _attr_str(rec.attrs, "calibration") != RECOGNITION_CALIBRATION:
         return None
     value = h5guard.scalar_attr(rec.attrs, "threshold", float, "model", np.nan)
-    return value if np.isfinite(value) else None
+    residual = h5guard.scalar_attr(rec.attrs, "residual_threshold", float, "model", np.nan)
+    return (value, residual) if np.isfinite(value) and not np.isnan(residual) else None
 
 
 def _read_reg_covar(attrs, p: Path, n_dims: int) -> np.ndarray:

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from synthetic import synthetic_demonstration
 
-from gesturecli import evaluate
+from gesturecli import evaluate, recognition
 from gesturecli.gmm import average_log_likelihood
 from gesturecli.incremental import update_model
 from gesturecli.latent import residual_log_density
 from gesturecli.model import demonstration_data, fit_model, prepare_demonstration
-from gesturecli.recognition import recognition_threshold
+from gesturecli.recognition import recognition_threshold, threshold_for
 
 pytestmark = pytest.mark.filterwarnings("ignore:component", "ignore:BIC")
 
@@ -36,13 +36,13 @@ def _plain_ll(model, demo) -> float:
 def test_recognition_study_takes_every_l_from_demonstration_log_likelihood(monkeypatch):
     groups, held = _groups()
     calls = []
-    real = evaluate.demonstration_log_likelihood
+    real = recognition.demonstration_log_likelihood_parts
 
-    def spy(model, demo):
+    def spy(model, demo, alignment=None):
         calls.append(demo.source)
-        return real(model, demo)
+        return real(model, demo, alignment)
 
-    monkeypatch.setattr(evaluate, "demonstration_log_likelihood", spy)
+    monkeypatch.setattr(recognition, "demonstration_log_likelihood_parts", spy)  # recognition.score's L
     study = evaluate.recognition_study(groups, held, fit_options=FIT)
     # Per method: 2 x 2 genuine checks, 2 final models x 4 other-gesture demonstrations, 2 x 2 ranks.
     assert len(calls) == 2 * (4 + 8 + 4)
@@ -55,7 +55,7 @@ def test_recognition_study_takes_every_l_from_demonstration_log_likelihood(monke
             assert len(checks) == 2
             for i, (demo, check) in enumerate(zip(demos[1:], checks), start=2):
                 assert check.log_likelihood == _plain_ll(model, demo)
-                assert check.threshold == recognition_threshold(model)
+                assert check.threshold == threshold_for(recognition_threshold(model), real(model, demo))
                 model, _ = update_model(model, demo, method, seed=i, force=True)
             finals[g] = model
         want = [_plain_ll(finals[g], d) for g in finals for g2, demos in groups.items() if g2 != g

@@ -236,7 +236,8 @@ def test_model_file_keeps_the_recognition_threshold_it_was_written_with(tmp_path
     assert model.threshold == computed and calibrated(model) is model
     storage.write_model(model, path)
     with h5py.File(path, "r") as f:
-        assert f["recognition"].attrs["threshold"] == computed
+        # the two parts' thresholds (GMM part, residual part), recognition.Thresholds
+        assert (f["recognition"].attrs["threshold"], f["recognition"].attrs["residual_threshold"]) == computed
         assert f["recognition"].attrs["calibration"] == RECOGNITION_CALIBRATION
     back = storage.read_model(path)
     assert back.threshold == computed and recognition_threshold(back) == computed
@@ -251,11 +252,15 @@ def test_model_file_keeps_the_recognition_threshold_it_was_written_with(tmp_path
 
 def test_an_updated_model_does_not_keep_the_old_threshold(demos):
     from gesturecli.incremental import update_model
-    from gesturecli.recognition import calibrated
+    from gesturecli.model import demonstration_log_likelihood_parts
+    from gesturecli.recognition import calibrated, threshold_for
 
     model = calibrated(fit_model(demos[:1], seed=3, n_init=2))
     new, report = update_model(model, demos[1], "direct", force=True)
-    assert report.threshold == model.threshold
+    # the report's threshold is the one on L the demonstration was held to (recognition.threshold_for)
+    parts = demonstration_log_likelihood_parts(model, demos[1])
+    assert report.threshold == threshold_for(recognition_threshold(model), parts)
+    assert model.threshold == recognition_threshold(model)
     assert new.threshold is None
     assert recognition_threshold(new) != model.threshold
 
