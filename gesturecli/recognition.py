@@ -64,6 +64,9 @@ class Thresholds(float):
             return self.parts() == tuple(other.parts() if isinstance(other, Thresholds) else other)
         return float(self) == other
 
+    def __ne__(self, other) -> bool:
+        return not self == other
+
     __hash__ = float.__hash__
 
 
