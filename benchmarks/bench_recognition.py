@@ -109,8 +109,8 @@ def kuka_motions(path: Path, jitter: float, seed: int = 0):
 
 
 def kuka_rows(path: Path) -> list[dict]:
-    from gesturecli.model import demonstration_log_likelihood, fit_model
-    from gesturecli.recognition import recognition_threshold
+    from gesturecli.model import fit_model
+    from gesturecli.recognition import recognition_threshold, score
 
     if not path.exists():
         print(f"  skipped: {path} not found", file=sys.stderr)
@@ -124,8 +124,8 @@ def kuka_rows(path: Path) -> list[dict]:
         acc, ref = [], []
         for g, m in models.items():
             thr = thr_of(m)
-            acc.append(demonstration_log_likelihood(m, recuts[g]) >= thr)
-            ref.extend(demonstration_log_likelihood(m, d) < thr for g2, d in motions.items() if g2 != g)
+            acc.append(score(g, m, recuts[g], thr).recognised)  # the recognition rule (both parts, or L for theirs)
+            ref.extend(not score(g, m, d, thr).recognised for g2, d in motions.items() if g2 != g)
         rows.append((name, 100.0 * np.mean(acc), 100.0 * np.mean(ref), len(acc), len(ref)))
     (_, a_ours, r_ours, n_a, n_r), (_, a_theirs, r_theirs, _, _) = rows
     common = {"alternative": "threshold L_ref - D 25^2/2 (before)", "unit": "%", "higher_is_better": True}

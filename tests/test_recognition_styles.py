@@ -35,7 +35,7 @@ from gesturecli.latent import (
     updated_residual_variance,
 )
 from gesturecli.model import demonstration_log_likelihood, fit_model, prepare_demonstration
-from gesturecli.recognition import RepetitionSpread, classify, predicted_residual_terms, recognition_threshold
+from gesturecli.recognition import RepetitionSpread, classify, predicted_residual_terms, recognition_threshold, score
 from gesturecli.sampledata.variation import STYLE_TEMPO, draw_style, draw_variation, phase_of
 
 from conftest import run_cli
@@ -277,9 +277,9 @@ def test_lasa_recognition_figures(lasa):
     thresholds = {g: recognition_threshold(m) for g, m in finals.items()}
     top1, refused = {}, []
     for g, demos in lasa.items():
-        lls = {h: demonstration_log_likelihood(m, demos[6]) for h, m in finals.items()}
-        top1[g] = max(lls, key=lls.get)
-        refused += [lls[h] < thresholds[h] for h in lasa if h != g]
+        scores = {h: score(h, m, demos[6], thresholds[h]) for h, m in finals.items()}  # the rule: both parts
+        top1[g] = max(scores, key=lambda h: scores[h].log_likelihood)
+        refused += [not scores[h].recognised for h in lasa if h != g]
     assert np.mean(genuine) >= 0.95 and np.mean(refused) >= 0.90
     assert top1["Snake"] == "Snake"
     assert sum(g == b for g, b in top1.items()) >= 29
