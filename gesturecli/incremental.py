@@ -40,7 +40,7 @@ from gesturecli.model import (
     to_latent_data,
     unrecorded_joints,
 )
-from gesturecli.recognition import is_recognised, recognition_threshold, threshold_for
+from gesturecli.recognition import failed_part, is_recognised, recognition_threshold, threshold_for
 
 METHODS = ("direct", "generative")
 
@@ -490,12 +490,13 @@ def update_model(
     x_new = to_latent_data(model.latent, prepared, model.steps)
     parts = log_likelihood_parts(model.gmm, model.latent, x_new, prepared.angles)  # demonstration_log_likelihood_parts
     before = sum(parts)
-    threshold = threshold_for(recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood, parts)
+    thr = recognition_threshold(model) if min_log_likelihood is None else min_log_likelihood
+    threshold = threshold_for(thr, parts)
     if not is_recognised(before, threshold) and not force:
         raise NotRecognisedError(
             f"the model '{model.gesture or 'unnamed'}' does not recognise {demo.label or 'the demonstration'}: "
             f"its average log-likelihood {before:.2f} is below the threshold {threshold:.2f} "
-            "(is it the same gesture?); use --force to update anyway"
+            f"({failed_part(thr, parts) or 'L'}; is it the same gesture?); use --force to update anyway"
         )
     recursive_alpha = next_alpha(model.alpha)
     settings = {"reg_covar": model.reg_covar, "tol": model.tol, "max_iter": model.max_iter}

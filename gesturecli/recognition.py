@@ -105,6 +105,18 @@ def describe_thresholds(thresholds: Thresholds | float) -> str:
     return f"GMM part >= {thresholds.latent:.3f} and residual part >= {thresholds.residual:.3f}"
 
 
+def failed_part(thresholds: Thresholds | float, parts: tuple[float, float]) -> str:
+    """Which part of L misses its threshold, in words ("" when none does, or for a number on L)."""
+    if not isinstance(thresholds, Thresholds):
+        return ""
+    why = []
+    if parts[0] < thresholds.latent:
+        why.append(f"its GMM part {parts[0]:.2f} is below {thresholds.latent:.2f}, along the latent space")
+    if parts[1] < thresholds.residual:
+        why.append(f"its residual term {parts[1]:.2f} is below {thresholds.residual:.2f}, off the latent space")
+    return "; ".join(why)
+
+
 def thresholds_dict(thresholds: Thresholds | float) -> dict:
     """``thresholds`` for JSON: ``threshold`` (the GMM part's, or the one on L) and
     ``residual_threshold`` (None without one)."""

@@ -122,3 +122,17 @@ def test_a_model_file_keeps_both_thresholds(tmp_path, models):
     demo = as_demonstration(model.latent.back_project(np.zeros((50, model.latent.n_latent))))
     assert [s.threshold for s in classify(demo, [("a", back)])] == [s.threshold for s in classify(demo, [("a", model)])]
     assert demonstration_log_likelihood(back, demo) == demonstration_log_likelihood(model, demo)
+
+
+def test_an_update_refused_names_the_part_that_failed(models):
+    from gesturecli.errors import NotRecognisedError
+    from gesturecli.incremental import update_model
+    from gesturecli.recognition import failed_part
+
+    assert failed_part(Thresholds(-10.0, -20.0), (-12.0, -25.0)) == (
+        "its GMM part -12.00 is below -10.00, along the latent space; "
+        "its residual term -25.00 is below -20.00, off the latent space")
+    assert failed_part(Thresholds(-10.0, -20.0), (-9.0, -19.0)) == "" and failed_part(-5.0, (-9.0, 0.0)) == ""
+    _, model = models[0]
+    with pytest.raises(NotRecognisedError, match=r"its GMM part -\d+\.\d+ is below .* along the latent space; is it"):
+        update_model(model, as_demonstration(np.zeros((100, 16))), "direct")
