@@ -16,7 +16,6 @@ from __future__ import annotations
 import io
 import json
 import warnings
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -38,9 +37,7 @@ from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by oth
     check_output,
     is_stdout,
     locked,
-    make_output_folder,
     read_comment,
-    safe_name,
     write_stdout,
 )
 from gesturecli.gmm import GMM, reg_diagonal
@@ -621,42 +618,6 @@ def _read_reg_covar(attrs, p: Path, n_dims: int) -> np.ndarray:
     except (DataError, ValueError, TypeError) as exc:  # ValueError, TypeError: not numbers (text)
         why = exc if isinstance(exc, DataError) else "attribute 'reg_covar' is not numbers"
         raise InputError(f"model {p} is inconsistent: {why}") from exc
-
-
-def model_set_folder(folder: str | Path, gesture: str) -> Path:
-    """The folder of ``gesture``'s models in a set (``--save-models``): its name made file-name safe."""
-    return Path(folder) / safe_name(gesture)
-
-
-def model_set_path(folder: str | Path, gesture: str, method: str, k: int) -> Path:
-    """Where :func:`write_model_sets` writes model ``k`` (1-based) of ``method`` for ``gesture``:
-    ``FOLDER/GESTURE/METHOD-K.h5``."""
-    return model_set_folder(folder, gesture) / f"{method}-{k}.h5"
-
-
-def write_model_sets(folder: str | Path, models: dict[str, dict[str, Sequence[GestureModel]]]) -> int:
-    """Write every model of every gesture and method (``evaluate protocol --save-models``).
-
-    Parameters
-    ----------
-    folder : str or Path
-        Created if missing (with the command's other outputs, :func:`gesturecli.fileio.make_output_folder`).
-    models : dict of gesture to dict of method to models 1..n
-
-    Returns
-    -------
-    int
-        The number of model files written, at :func:`model_set_path`.
-    """
-    make_output_folder(folder)
-    count = 0
-    for gesture, by_method in models.items():
-        make_output_folder(model_set_folder(folder, gesture))
-        for method, chain in by_method.items():
-            for k, model in enumerate(chain, start=1):
-                write_model(model, model_set_path(folder, gesture, method, k))
-                count += 1
-    return count
 
 
 def find_models(paths: list[str | Path]) -> list[Path]:

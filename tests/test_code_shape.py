@@ -150,15 +150,19 @@ def test_no_function_body_over_50_lines():
     assert not offenders, f"{len(offenders)} function bodies over {MAX_BODY_LINES} lines: " + "; ".join(offenders)
 
 
-def test_cli_module_imports_no_heavy_library():
-    """gesturecli/cli.py imports none of scipy, matplotlib, pybullet, rosbags at module level."""
-    imported = module_level_imports((PACKAGE / "cli.py").read_text(encoding="utf-8"))
-    assert "typer" in imported, "the check did not read cli.py's imports"
-    assert not imported & set(HEAVY), sorted(imported & set(HEAVY))
+def test_cli_modules_import_no_heavy_library():
+    """No module of gesturecli/cli/ imports scipy, matplotlib, pybullet, rosbags at module level."""
+    paths = sorted((PACKAGE / "cli").glob("*.py"))
+    assert len(paths) >= 8, "the check did not find the modules of gesturecli/cli/"
+    for path in paths:
+        imported = module_level_imports(path.read_text(encoding="utf-8"))
+        assert not imported & set(HEAVY), (path.name, sorted(imported & set(HEAVY)))
+    assert "typer" in module_level_imports((PACKAGE / "cli" / "common.py").read_text(encoding="utf-8")), \
+        "the check did not read the command line's imports"
 
 
 def test_importing_the_cli_loads_no_heavy_library():
-    """Nor does anything cli.py imports: a fresh interpreter imports gesturecli.cli without them."""
+    """Nor does anything gesturecli/cli/ imports: a fresh interpreter imports gesturecli.cli without them."""
     code = ("import sys, gesturecli.cli\n"
             f"print(sorted({{m.split('.')[0] for m in sys.modules}} & set({HEAVY!r} + ('typer',))))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
@@ -285,7 +289,8 @@ def test_the_import_checks_find_what_they_look_for():
     got = import_graph()
     assert "gesturecli.ingest.poses" in got["gesturecli.ingest.rosbag"]  # a module-level import
     assert "gesturecli.ingest.imuraw" in got["gesturecli.ingest.rosbag"]  # a deferred one
-    assert "gesturecli.storage" in got["gesturecli.cli"]  # from gesturecli import storage, in a function
+    assert "gesturecli.storage" in got["gesturecli.cli.cmd_model"]  # from gesturecli import storage, in a function
+    assert "gesturecli.cli.cmd_model" in got["gesturecli.cli"]  # from gesturecli.cli import cmd_model
 
 
 def test_imports_follow_the_rules_of_the_architecture():
@@ -303,9 +308,10 @@ def test_imports_follow_the_rules_of_the_architecture():
                 inside = any(_within(dep, n) for n in names)
                 if (kind == "none of" and inside) or (kind == "only" and not inside):
                     broken.append(f"{module} imports {dep} ({kind} {', '.join(names) or 'nothing'})")
-    importers = sorted(m for m, deps in graph.items() if "gesturecli.cli" in deps and m != "gesturecli.__main__")
+    importers = sorted(m for m, deps in graph.items() if any(_within(d, "gesturecli.cli") for d in deps)
+                       and not _within(m, "gesturecli.cli") and m != "gesturecli.__main__")
     assert "- no module imports `gesturecli.cli` but `gesturecli.__main__`" in text
-    assert not importers, f"only gesturecli.__main__ may import gesturecli.cli: {importers}"
+    assert not importers, f"only gesturecli.__main__ may import gesturecli.cli (or its modules): {importers}"
     assert not broken, broken
     assert "- no import cycle" in text
     assert not cycles(graph), cycles(graph)

@@ -491,3 +491,14 @@ def test_cli_no_retime_warns(sample_models, tmp_path):
     assert proc.returncode == 0 and "slowed" in proc.stderr and "exceeds" not in proc.stderr
     header = Path(tmp_path / "t2.csv").read_text().splitlines()[1].split(",")
     assert header[-1] == "r_hand_acc"
+
+
+def test_reproduction_bytes_counts_the_arrays_of_gmr_and_conditioning():
+    """16 joints, 3 latent dimensions, 100 points: 3 float64 arrays of (D^2 + d^2) per point for GMR
+    (3 * 8 * 100 * 265 = 636,000 bytes), 12 more when conditioned (15 * 8 * 100 * 265)."""
+    from types import SimpleNamespace
+
+    model = SimpleNamespace(joint_names=[f"j{i}" for i in range(16)], n_latent=3)
+    assert ready.reproduction_bytes(model, 100, constrained=False) == 636_000
+    assert ready.reproduction_bytes(model, 100, constrained=True) == 3_180_000
+    assert ready.reproduction_bytes(model, 200, constrained=False) == 2 * 636_000

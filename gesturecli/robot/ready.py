@@ -107,6 +107,32 @@ class ReadyResult:
         return tuple(r for r in self.rates if not r.within)
 
 
+def reproduction_bytes(model, steps: int, constrained: bool) -> int:
+    """The memory a reproduction of ``steps`` points needs, in bytes: an estimate to refuse before allocating.
+
+    GMR (eq. 4-6) holds about three float64 arrays of shape (steps, D, D) and (steps, d, d) per
+    point (D joints, d latent dimensions); conditioning on postures
+    (:func:`gesturecli.conditioning.condition_trajectory`) holds the process at three times per
+    point, twelve more.
+
+    Parameters
+    ----------
+    model : GestureModel
+        The model reproduced: its ``joint_names`` (D) and ``n_latent`` (d).
+    steps : int
+        Points of the reproduction.
+    constrained : bool
+        Whether it is conditioned on a start, via-points, a goal or rest.
+
+    Returns
+    -------
+    int
+        ``(3 + 12 constrained) * 8 * steps * (D^2 + d^2)``.
+    """
+    arrays = 3 + (12 if constrained else 0)
+    return arrays * 8 * steps * (len(model.joint_names) ** 2 + model.n_latent ** 2)
+
+
 def requested_duration(model, options: ReadyOptions) -> float:
     """``--duration``, else the model's mean duration divided by ``--speed`` (default 1)."""
     if options.duration is not None and options.speed is not None:

@@ -1,0 +1,259 @@
+"""The commands on models: ``fit``, ``info``, ``update``, ``classify``, ``spot``.
+
+Options, help, calling the library, printing; heavy modules are imported inside the commands.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from gesturecli import defaults as D
+from gesturecli.cli.common import (
+    _ALIGN_HELP,
+    Alignment,
+    CovarianceKind,
+    Method,
+    _check_output,
+    _emit,
+    _given,
+    _info,
+    _parse_components,
+    app,
+)
+from gesturecli.errors import (
+    EXIT_NOT_RECOGNISED,
+)
+
+# ----------------------------------------------------------------------------- fit
+
+
+@app.command(
+    short_help="Fit a gesture model (PCA + GMM, K by BIC) on demonstrations.",
+    epilog="Example: gesturecli fit demos/wave-1.h5 demos/wave-2.h5 -o wave.h5 --seed 1",
+)
+def fit(
+    demos: Annotated[list[Path], typer.Argument(metavar="DEMO...", help="Demonstration files (.h5 or .csv).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Model file to write (.h5).")],
+    components: Annotated[str, typer.Option(
+        "--components", "-k", help="Number of Gaussian components K, or 'auto' for BIC over 1..kmax.")] = "auto",
+    kmax: Annotated[int, typer.Option(help="Largest K tried by BIC.")] = D.DEFAULT_KMAX,
+    variance: Annotated[float, typer.Option(
+        help="Share of posture variance the latent space keeps (paper: 0.98).")] = D.DEFAULT_VARIANCE,
+    latent_dims: Annotated[Optional[int], typer.Option(
+        "--latent-dims", help="Fixed latent dimension instead of --variance.")] = None,
+    steps: Annotated[int, typer.Option(help="T, points each demonstration is resampled to.")] = D.DEFAULT_STEPS,
+    seed: Annotated[int, typer.Option(help="Seed of the k-means initialisations.")] = D.DEFAULT_SEED,
+    reg_covar: Annotated[Optional[float], typer.Option(
+        "--reg-covar", help="Absolute value added to every covariance diagonal (data units squared), "
+                            "instead of --reg-fraction.")] = None,
+    reg_fraction: Annotated[Optional[float], typer.Option(
+        "--reg-fraction", help="Added to every covariance diagonal: this share of the training data's "
+                               "variance in each dimension, time included "
+                               f"[default: {D.DEFAULT_REG_FRACTION:g}].")] = None,
+    n_init: Annotated[Optional[int], typer.Option(
+        "--n-init", help="k-means starts per K; the best by log-likelihood is kept "
+                         f"[default: {D.DEFAULT_N_INIT}].")] = None,
+    tol: Annotated[float, typer.Option(
+        help="EM stops when the average log-likelihood changes by less than tol x |L| (paper: 0.01).")] = D.DEFAULT_TOL,
+    max_iter: Annotated[int, typer.Option("--max-iter", help="Maximum EM iterations.")] = D.DEFAULT_MAX_ITER,
+    gesture: Annotated[Optional[str], typer.Option(help="Gesture label (default: the demonstration's).")] = None,
+    joints: Annotated[Optional[str], typer.Option(
+        metavar="A,B,...", help="Joints to learn (default: those every demonstration recorded).")] = None,
+    align: Annotated[Alignment, typer.Option(help=_ALIGN_HELP + "; the model keeps it for its updates and "
+                                             "classifications.")] = Alignment(D.DEFAULT_ALIGNMENT),
+    residual: Annotated[bool, typer.Option(
+        "--ppca/--no-ppca", help="Probabilistic PCA: keep the residual variance off the latent space, so "
+        "that L counts postures off it (--no-ppca: the paper's plain PCA).")] = D.DEFAULT_RESIDUAL,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
+) -> None:
+    """Fit a gesture model (PCA latent space + GMM, K by BIC) on demonstrations."""
+    from gesturecli import model as gm
+    from gesturecli import recognition, storage
+
+    _check_output(output, *demos)
+    settings = D.FitSettings(
+        steps=steps, variance=variance, n_latent=latent_dims, n_components=_parse_components(components),
+        kmax=kmax, seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, alignment=align.value,
+        residual=residual,
+        **_given(reg_fraction=reg_fraction, n_init=n_init))
+    loaded = [storage.read_demonstration(p) for p in demos]
+    model = recognition.calibrated(gm.fit_model(loaded, settings, gesture=gesture,
+                                                joints=joints.split(",") if joints is not None else None))
+    storage.write_model(model, output)
+    _info(
+        f"wrote {output}: {len(model.joint_names)} joints, {model.n_latent} latent dims "
+        f"({100 * model.latent.retained_variance:.1f}% variance), K = {model.n_components}, "
+        f"N = {model.n_points} from {model.n_demonstrations} demonstration(s)",
+        quiet,
+    )
+
+
+
+# ----------------------------------------------------------------------------- info
+
+
+@app.command(
+    short_help="Summarise a model: joints, latent space, K, BIC, history.",
+    epilog="Example: gesturecli info wave.h5 --json | jq .n_components")
+def info(
+    model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (.h5).")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+) -> None:
+    """Summarise a model: joints, latent space, K, BIC table, N, history."""
+    from gesturecli import display, storage
+
+    model = storage.read_model(model_path)
+    if as_json:
+        _emit(display.to_json(display.model_summary(model, str(model_path))))
+    else:
+        display.print_model_info(model, str(model_path))
+
+
+# ----------------------------------------------------------------------------- update
+
+
+@app.command(
+    short_help="Refine a model with one new demonstration (paper 2.5).",
+    epilog=(
+        "Example: gesturecli update wave.h5 kinesthetic-1.h5 --method generative --seed 3\n\n"
+        "The model file is locked (MODEL.h5.lock) for the read-modify-write and replaced "
+        "atomically, so concurrent updates are all counted."
+    )
+)
+def update(
+    model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file to refine (.h5).")],
+    demo_path: Annotated[Path, typer.Argument(metavar="DEMO", help="New demonstration (.h5 or .csv).")],
+    method: Annotated[Method, typer.Option(
+        help="'direct' (EM with the stored E_k held fixed) or 'generative' (EM on GMR samples "
+             "plus copies of the demonstration).")] = Method.direct,
+    output: Annotated[Optional[Path], typer.Option(
+        "-o", "--output", help="Write the updated model here instead of replacing MODEL.")] = None,
+    alpha: Annotated[Optional[float], typer.Option(
+        help="Fixed learning rate (generative); default the recursion alpha <- alpha/(alpha+1).")] = None,
+    samples: Annotated[int, typer.Option(help="n, trajectories of the generative training set.")] = D.DEFAULT_SAMPLES,
+    sample_covariance: Annotated[CovarianceKind, typer.Option(
+        "--sample-covariance", help="GMR covariance the generative samples are drawn from: 'paper' "
+                                    "(sum of beta_k^2 Sigma_k) or the wider 'exact' one.")] = CovarianceKind.paper,
+    seed: Annotated[int, typer.Option(help="Seed of the generative sampling.")] = D.DEFAULT_SEED,
+    force: Annotated[bool, typer.Option(help="Update even if the model does not recognise the demonstration.")] = False,
+    min_loglik: Annotated[Optional[float], typer.Option(
+        "--min-loglik", help="Recognition threshold (default: derived from the model's training data).")] = None,
+    align: Annotated[Optional[Alignment], typer.Option(
+        help=_ALIGN_HELP + " (default: the model's; recorded in its history).")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
+) -> None:
+    """Refine a model with one new demonstration, without any past one (paper 2.5)."""
+    from gesturecli import incremental, recognition, storage
+
+    target = output if output is not None else model_path
+    _check_output(target, demo_path)
+    demo = storage.read_demonstration(demo_path)
+    with storage.locked(target):  # the file written: with -o, the input's folder may be read-only
+        model = storage.read_model(model_path)
+        new_model, report = incremental.update_model(
+            model, demo, method.value, alpha=alpha, n_samples=samples, seed=seed, force=force,
+            min_log_likelihood=min_loglik, sample_covariance=sample_covariance.value,
+            alignment=align.value if align is not None else None,
+        )
+        storage.write_model(recognition.calibrated(new_model), target)
+    extra = ""
+    if report.alpha is not None:
+        copies = f"{report.n_copies} of {report.n_samples}"
+        if report.copy_weight != 1.0:
+            copies = f"1 of weight {report.copy_weight:.4f} beside {report.n_samples}"
+            _info(f"note: n alpha = {samples} x {report.alpha:.4f} rounds to 0 copies; the new demonstration "
+                  f"enters as one copy of weight {report.copy_weight:.4f} beside n = {report.n_samples} "
+                  "generated trajectories, so that its share is alpha", quiet)
+        extra = f", alpha = {report.alpha:.4f}, n1 = {copies}"
+    if report.filled_joints:
+        extra += f", filled from the model: {', '.join(report.filled_joints)}"
+    if report.forced:
+        _info(f"warning: forced update: L = {report.log_likelihood_before:.2f} is below the "
+              f"threshold {report.threshold:.2f}")
+    _info(
+        f"updated {target} ({report.method}{extra}): L of the new demonstration "
+        f"{report.log_likelihood_before:.3f} -> {report.log_likelihood_after:.3f}; "
+        f"N = {new_model.n_points} from {new_model.n_demonstrations} demonstrations",
+        quiet,
+    )
+
+
+# ----------------------------------------------------------------------------- classify
+
+
+@app.command(
+    short_help="Score a demonstration under each model (eq. 3), best first.",
+    epilog=(
+        "Example: gesturecli classify new.h5 models/ --json\n\n"
+        f"Exit code 0 when the best model recognises the demonstration, {EXIT_NOT_RECOGNISED} "
+        "when no model does."
+    )
+)
+def classify(
+    demo_path: Annotated[Path, typer.Argument(metavar="DEMO", help="Demonstration to recognise.")],
+    models: Annotated[list[Path], typer.Argument(metavar="MODEL...", help="Model files or folders of them.")],
+    min_loglik: Annotated[Optional[float], typer.Option(
+        "--min-loglik", help="Threshold for every model (default: each model's own).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+    align: Annotated[Optional[Alignment], typer.Option(help=_ALIGN_HELP + " (default: each model's).")] = None,
+) -> None:
+    """Score a demonstration under each model (average log-likelihood, eq. 3), best first."""
+    from gesturecli import display, recognition, storage
+
+    demo = storage.read_demonstration(demo_path, fingerprint=False)
+    paths = storage.find_models(models)
+    loaded = [(str(p), storage.read_model(p)) for p in paths]
+    scores = recognition.classify(demo, loaded, min_log_likelihood=min_loglik,
+                                  alignment=align.value if align is not None else None)
+    gestures = {name: m.gesture for name, m in loaded}
+    if as_json:
+        _emit(display.to_json(display.scores_summary(str(demo_path), scores, gestures)))
+    else:
+        display.print_scores(str(demo_path), scores, gestures)
+    if not scores[0].recognised:
+        raise typer.Exit(EXIT_NOT_RECOGNISED)
+
+
+# ----------------------------------------------------------------------------- spot
+
+
+@app.command(
+    "spot",
+    short_help="Find where known gestures happen in a long recording.",
+    epilog=(
+        "Example: gesturecli spot session.h5 models/ --json\n\n"
+        f"Exit code 0 when a gesture is found, {EXIT_NOT_RECOGNISED} when none is."
+    ),
+)
+def spot_command(
+    recording: Annotated[Path, typer.Argument(metavar="RECORDING", help="Long demonstration to search "
+                                              "(.h5 or .csv; ingest it with --steps 0).")],
+    models: Annotated[list[Path], typer.Argument(metavar="MODEL...", help="Model files or folders of them.")],
+    min_loglik: Annotated[Optional[float], typer.Option(
+        "--min-loglik", help="Threshold for every model (default: each model's own, as classify).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No speed note on stderr.")] = False,
+) -> None:
+    """Find where known gestures happen in a long recording (sliding windows scored with L, eq. 3)."""
+    import time
+
+    from gesturecli import display, spotting, storage
+
+    demo = storage.read_demonstration(recording, fingerprint=False)
+    loaded = [(str(p), storage.read_model(p)) for p in storage.find_models(models)]
+    began = time.perf_counter()
+    found, windows = spotting.spot(demo, loaded, min_log_likelihood=min_loglik)
+    took = time.perf_counter() - began
+    summary = display.detections_summary(str(recording), demo.duration, found, len(loaded), windows)
+    if as_json:
+        _emit(display.to_json(summary))
+    else:
+        display.print_detections(summary)
+    _info(f"scored {windows} windows of {len(loaded)} model(s) over {demo.duration:.1f} s of recording in "
+          f"{took:.2f} s ({demo.duration / max(took, 1e-9):.0f} s of recording per second)", quiet)
+    if not found:
+        raise typer.Exit(EXIT_NOT_RECOGNISED)
+

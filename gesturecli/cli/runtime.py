@@ -1,0 +1,349 @@
+"""The command line's runtime: builds only the command being run, runs it in one output transaction,
+and maps what happens to the documented exit codes (docs/cli.md#exit-codes).
+
+It owns the process plumbing: standard output that fails cleanly, Ctrl-C, warnings on one line,
+numpy's BLAS on one thread; :func:`main` restores all of it when it returns.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import warnings
+from typing import Optional
+
+import typer
+
+from gesturecli.cli.common import (
+    _one_line,
+    app,
+)
+from gesturecli.cli.limits import _bounded, _option_of
+from gesturecli.errors import (
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    GestureError,
+    OutputError,
+)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
+    sys.stderr.write(f"warning: {_one_line(message)}\n")
+
+
+
+def _app_for(args: list[str]) -> typer.Typer:
+    """:data:`app` with only the command ``args`` run, when they name one: building every command
+    costs a short command as much as its own work. The whole tree for anything else (the root's
+    help and options, an unknown command, shell completion)."""
+    import copy
+
+    name = _command_name(args)
+    if name is None or any(k.startswith("_GESTURECLI_COMPLETE") for k in os.environ):
+        return app
+    commands = [c for c in app.registered_commands
+                if (c.name or typer.main.get_command_name(c.callback.__name__)) == name]
+    groups = [g for g in app.registered_groups if g.name == name]
+    if not commands and not groups:
+        return app
+    only = copy.copy(app)
+    only.registered_commands, only.registered_groups = commands, groups
+    return only
+
+
+def _command_name(args: list[str]) -> Optional[str]:
+    """The command ``args`` run (their first word that is not an option), or None."""
+    return next((a for a in args if not a.startswith("-")), None)
+
+
+def _command(args: Optional[list[str]] = None):
+    """The click command tree of :data:`app` (only the command ``args`` name, see :func:`_app_for`),
+    every numeric option bounded (see :data:`_LIMITS`)."""
+    cmd = typer.main.get_command(_app_for(args) if args is not None else app)
+
+    def walk(group, name: str) -> None:
+        for sub_name, sub in getattr(group, "commands", {}).items():
+            walk(sub, sub_name)
+        for param in getattr(group, "params", []):
+            if not getattr(param, "is_eager", False):
+                _bounded(name, param)
+
+    walk(cmd, "")
+    return cmd
+
+
+class _PipeClosed(Exception):
+    """The reader of standard output went away (``| head -1``): ``main`` ends quietly.
+
+    Not an :class:`OSError`, so that click does not turn it into its own exit code 1.
+    """
+
+
+class _Stdout:
+    """Standard output that turns a failed write (closed, disk full) into an :class:`OutputError`.
+
+    A closed pipe becomes :class:`_PipeClosed`, which ``main`` ends quietly.
+    """
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+
+    def _fail(self, exc: Optional[OSError]):
+        why = "it is closed" if exc is None else (exc.strerror or str(exc))
+        return OutputError(f"cannot write to standard output: {why}")
+
+    def write(self, text: str) -> int:
+        if self._stream is None:
+            raise self._fail(None)
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            raise _PipeClosed() from None
+        except (OSError, ValueError) as exc:
+            raise self._fail(exc if isinstance(exc, OSError) else None) from exc
+
+    def flush(self) -> None:
+        if self._stream is None:
+            return
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            raise _PipeClosed() from None
+        except (OSError, ValueError) as exc:
+            raise self._fail(exc if isinstance(exc, OSError) else None) from exc
+
+    def isatty(self) -> bool:
+        return self._stream is not None and self._stream.isatty()
+
+    def fileno(self) -> int:
+        if self._stream is None:
+            raise OSError(9, "standard output is closed")
+        return self._stream.fileno()
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _quiet_stdout() -> None:
+    """Point file descriptor 1 at /dev/null so the interpreter's last flush cannot fail again."""
+    import contextlib
+
+    with contextlib.suppress(OSError, ValueError):
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, 1)
+        os.close(fd)
+
+
+class _Failed(Exception):
+    """A command returned a non-zero exit code: its outputs are not committed."""
+
+    def __init__(self, code: int) -> None:
+        super().__init__(code)
+        self.code = code
+
+
+_LOST_INTERRUPTS: list = []
+
+
+def _unraisable(args) -> None:
+    """A Ctrl-C that landed where Python cannot raise it (a finaliser): remember it, print nothing."""
+    if isinstance(args.exc_value, KeyboardInterrupt):
+        _LOST_INTERRUPTS.append(args.exc_value)
+        return
+    sys.__unraisablehook__(args)
+
+
+def _show_click_error(exc) -> None:
+    """A usage error of the option parser as one ``error:`` line, with where to find help."""
+    ctx = getattr(exc, "ctx", None)
+    hint = f" (see '{ctx.command_path} -h')" if ctx is not None else ""
+    message = _one_line(" ".join(exc.format_message().split()))
+    sys.stderr.write(f"error: {message}{hint}\n")
+
+
+def _catch_interrupts() -> None:
+    """Ctrl-C raises KeyboardInterrupt as usual, and is remembered even if a library swallows it."""
+    import signal
+
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        return  # ignored (a background job) or handled by whoever embeds us
+
+    def on_interrupt(signum, frame):  # noqa: ARG001
+        _LOST_INTERRUPTS.append(KeyboardInterrupt())
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, on_interrupt)
+
+
+_PATH_OPTIONS = ("-o", "--output", "--plot", "--save-models", "--beside", "--urdf", "--joint-map",
+                 "--calibration")
+
+
+def _refuse_empty_paths(args: list[str]) -> None:
+    """Refuse ``-o ''`` (click would read an empty path as the current folder)."""
+    from gesturecli.errors import UsageError
+
+    for prev, arg in zip(["", *args], args):
+        name, eq, value = arg.partition("=")
+        if (arg == "" and prev in _PATH_OPTIONS) or (eq and name in _PATH_OPTIONS and value == ""):
+            raise UsageError(f"{prev if arg == '' else name} needs a file name, got ''")
+
+
+_NUMPY_WARNINGS = r"(invalid value|divide by zero|overflow|underflow) encountered"
+
+
+#: The environment variables OpenBLAS reads its number of threads from, in its order.
+_BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+
+
+def _one_blas_thread() -> bool:
+    """Run numpy's BLAS (OpenBLAS) on one thread, unless the user chose a number of threads.
+
+    gesturecli's matrices are small (D + 1 <= 11 rows): OpenBLAS's thread pool costs more than it
+    gives, at start-up (about 50 ms to start the pool when numpy is imported) and in every product
+    (its threads spin between calls), and ``--jobs`` already runs one process per core. Results
+    are the same either way. Only possible before numpy is imported; the worker processes inherit it.
+
+    Returns
+    -------
+    bool
+        Whether it set ``OPENBLAS_NUM_THREADS`` (:func:`main` removes it again when it returns).
+    """
+    if "numpy" not in sys.modules and not any(v in os.environ for v in _BLAS_THREAD_VARIABLES):
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
+        return True
+    return False
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run the command line; exit with the documented code.
+
+    Every command runs in one :func:`gesturecli.fileio.transaction`: its outputs appear together
+    at its end, and none when it fails or is interrupted. numpy's BLAS runs on one thread
+    (:func:`_one_blas_thread`). Called as a library, ``main`` leaves the process as it found it
+    when it returns or raises :class:`SystemExit`: the SIGINT handler, ``warnings.showwarning``
+    and the warning filters, ``sys.unraisablehook``, ``sys.stdout`` and the environment
+    (``OPENBLAS_NUM_THREADS``) are restored.
+    """
+    import signal
+    import threading
+
+    set_blas = _one_blas_thread()
+    sigint = signal.getsignal(signal.SIGINT)
+    unraisablehook = sys.unraisablehook
+    _LOST_INTERRUPTS.clear()
+    try:
+        with warnings.catch_warnings():  # restores showwarning and the filters
+            try:
+                _main(argv)
+            except KeyboardInterrupt:  # before the command's own handling was in place, or after it
+                sys.stderr.write("interrupted: no output was written\n")
+                sys.exit(EXIT_INTERRUPTED)
+    finally:
+        sys.unraisablehook = unraisablehook
+        if sigint is not None and threading.current_thread() is threading.main_thread() \
+                and signal.getsignal(signal.SIGINT) is not sigint:
+            signal.signal(signal.SIGINT, sigint)
+        if set_blas:
+            os.environ.pop("OPENBLAS_NUM_THREADS", None)
+
+
+def _main(argv: list[str] | None) -> None:
+    """Run the command in a transaction, with gesturecli's warnings, interrupts and standard output."""
+    warnings.showwarning = _show_warning
+    sys.unraisablehook = _unraisable
+    _catch_interrupts()
+    # numpy's floating-point warnings say nothing a user can act on: the values they flag are
+    # checked where they matter (finite data, models checked on read) and refused with a reason.
+    warnings.filterwarnings("ignore", message=_NUMPY_WARNINGS, category=RuntimeWarning)
+    debug = bool(os.environ.get("GESTURECLI_DEBUG"))
+    original_stdout = sys.stdout
+    sys.stdout = _Stdout(sys.stdout)  # type: ignore[assignment]
+    try:
+        code = _run(sys.argv[1:] if argv is None else list(argv))
+    except (Exception, KeyboardInterrupt) as exc:
+        code = _failure_code(exc, debug)
+    if isinstance(sys.stdout, _Stdout):
+        sys.stdout = original_stdout
+    sys.exit(code)
+
+
+def _run(args: list[str]) -> int:
+    """The command's exit code; its outputs are committed only when it succeeds."""
+    from gesturecli import fileio
+
+    _refuse_empty_paths(args)
+    with fileio.transaction():
+        rv = _command(args)(args=args, prog_name="gesturecli", standalone_mode=False)
+        code = rv if isinstance(rv, int) else 0
+        if _LOST_INTERRUPTS:
+            raise KeyboardInterrupt
+        if code != 0:  # typer returns Ctrl-C as 130: no output is committed
+            raise _Failed(code)
+    sys.stdout.flush()
+    return code
+
+
+def _interrupted() -> int:
+    sys.stderr.write("interrupted: no output was written\n")
+    return EXIT_INTERRUPTED
+
+
+def _failure_code(exc: BaseException, debug: bool) -> int:
+    """Say in one line why the command failed (re-raise with ``debug`` for a traceback); its exit code."""
+    from typer import Abort, Exit
+
+    ClickException = _click_exception()
+
+    if isinstance(exc, _Failed):
+        return _interrupted() if exc.code == EXIT_INTERRUPTED else exc.code
+    if isinstance(exc, Exit):
+        return exc.exit_code
+    if isinstance(exc, ClickException):
+        if type(exc).__name__ == "NoArgsIsHelpError":  # no arguments: the help, on stdout as with --help
+            sys.stdout.write(exc.ctx.get_help() + "\n")
+        else:
+            _show_click_error(exc)
+        return exc.exit_code
+    if isinstance(exc, GestureError):
+        return _gesture_error_code(exc, debug)
+    if isinstance(exc, (KeyboardInterrupt, Abort)):
+        return _interrupted()
+    if isinstance(exc, (BrokenPipeError, _PipeClosed)):
+        _quiet_stdout()
+        return 0
+    if isinstance(exc, MemoryError):
+        sys.stderr.write("error: out of memory\n")
+        return EXIT_INTERNAL
+    if _LOST_INTERRUPTS:  # Ctrl-C turned into another exception by a library (matplotlib does)
+        return _interrupted()
+    if debug:
+        raise exc
+    sys.stderr.write(
+        f"internal error: {type(exc).__name__}: {_one_line(exc)} "
+        "(a bug in gesturecli; rerun with GESTURECLI_DEBUG=1 for the traceback and report it)\n"
+    )
+    return EXIT_INTERNAL
+
+
+def _click_exception() -> type:
+    """The base class of the option parser's errors: ``typer.TyperException``, from which the
+    click that typer (0.27.2 to 0.28, pyproject.toml) carries inside derives its errors."""
+    return typer.TyperException
+
+
+def _gesture_error_code(exc: GestureError, debug: bool) -> int:
+    """An error the user can cause: ``error: ...`` and its documented exit code."""
+    if _LOST_INTERRUPTS:  # Ctrl-C turned into an error by a reader that catches everything
+        code = _interrupted()
+    elif debug:
+        raise exc
+    else:
+        from gesturecli.errors import SettingError
+
+        said = f"{_option_of(exc.parameter)} {exc.value}: {exc.reason}" if isinstance(exc, SettingError) else exc
+        sys.stderr.write(f"error: {_one_line(said)}\n")
+        code = exc.exit_code
+    if isinstance(exc, OutputError) and "standard output" in str(exc):
+        _quiet_stdout()
+    return code
