@@ -13,18 +13,8 @@ import typer
 from typer.core import TyperGroup
 
 from gesturecli import defaults as D
-from gesturecli.cli.common import (
-    CovarianceKind,
-    _check_output,
-    _emit,
-    _given,
-    _info,
-    _parse_components,
-    app,
-)
-from gesturecli.errors import (
-    UsageError,
-)
+from gesturecli.cli.common import CovarianceKind, _check_output, _emit, _given, _info, _parse_components, app
+from gesturecli.errors import UsageError
 
 # ----------------------------------------------------------------------------- evaluate
 
@@ -73,7 +63,6 @@ class Spread(str, Enum):
 PlotFormatOption = Annotated[FigureFormat, typer.Option("--plot-format", help="Figure file type.")]
 SpreadOption = Annotated[Spread, typer.Option(
     help="Spread over gestures drawn in Fig. 4 and 5 (the paper draws variances).")]
-
 
 
 def _check_folder_parent(folder: Path, *inputs: Optional[Path]) -> None:

@@ -13,15 +13,8 @@ from typing import Annotated, Optional
 import typer
 
 from gesturecli import defaults as D
-from gesturecli.cli.common import (
-    _check_output,
-    _emit,
-    _info,
-    app,
-)
-from gesturecli.errors import (
-    UsageError,
-)
+from gesturecli.cli.common import _check_output, _emit, _info, app
+from gesturecli.errors import UsageError
 
 # ----------------------------------------------------------------------------- ingest
 

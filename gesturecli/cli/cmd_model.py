@@ -23,9 +23,7 @@ from gesturecli.cli.common import (
     _parse_components,
     app,
 )
-from gesturecli.errors import (
-    EXIT_NOT_RECOGNISED,
-)
+from gesturecli.errors import EXIT_NOT_RECOGNISED
 
 # ----------------------------------------------------------------------------- fit
 
@@ -89,7 +87,6 @@ def fit(
         f"N = {model.n_points} from {model.n_demonstrations} demonstration(s)",
         quiet,
     )
-
 
 
 # ----------------------------------------------------------------------------- info

@@ -11,14 +11,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from gesturecli.cli.common import (
-    CovarianceKind,
-    Ros2Storage,
-    _check_output,
-    _emit,
-    _info,
-    app,
-)
+from gesturecli.cli.common import CovarianceKind, Ros2Storage, _check_output, _emit, _info, app
 
 # ----------------------------------------------------------------------------- reproduce
 
@@ -195,7 +188,6 @@ def _report_ready(result, quiet: bool) -> None:
     for r in result.violations:
         _info(f"warning: {r.name} exceeds its limits (--no-retime): {100 * r.velocity_ratio:.1f}% of its "
               f"velocity limit, {100 * r.acceleration_ratio:.1f}% of its acceleration limit")
-
 
 
 # ----------------------------------------------------------------------------- render

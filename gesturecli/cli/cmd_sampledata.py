@@ -8,11 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from gesturecli.cli.common import (
-    _check_output,
-    _info,
-    app,
-)
+from gesturecli.cli.common import _check_output, _info, app
 
 # ----------------------------------------------------------------------------- sample-data
 

@@ -116,7 +116,6 @@ _ALIGN_HELP = ("Time alignment of a demonstration to the model: 'dtw' (dynamic t
                "reproduction) or 'none' (linear resampling only)")
 
 
-
 def _emit(text: str, output: Optional[Path] = None, quiet: bool = False) -> None:
     """Write command output to a file (atomically, with the command's other outputs) or to stdout (None, ``-``)."""
     from gesturecli import fileio
@@ -124,7 +123,6 @@ def _emit(text: str, output: Optional[Path] = None, quiet: bool = False) -> None
     fileio.write_text(fileio.STDOUT if output is None else output, text)
     if output is not None and not fileio.is_stdout(output):
         _info(f"wrote {output}", quiet)
-
 
 
 def _one_line(message: object) -> str:

@@ -14,22 +14,13 @@ from typing import Optional
 
 import typer
 
-from gesturecli.cli.common import (
-    _one_line,
-    app,
-)
+from gesturecli.cli.common import _one_line, app
 from gesturecli.cli.limits import _bounded, _option_of
-from gesturecli.errors import (
-    EXIT_INTERNAL,
-    EXIT_INTERRUPTED,
-    GestureError,
-    OutputError,
-)
+from gesturecli.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, GestureError, OutputError
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
     sys.stderr.write(f"warning: {_one_line(message)}\n")
-
 
 
 def _app_for(args: list[str]) -> typer.Typer:
