@@ -1,4 +1,4 @@
-"""Model sets of ``evaluate protocol --save-models`` (gesturecli/modelsets.py): layout and the checks before any work."""
+"""Model sets of ``evaluate protocol --save-models`` (gesturecli/modelsets.py): layout and the checks."""
 
 from __future__ import annotations
 
