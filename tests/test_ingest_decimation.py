@@ -14,7 +14,8 @@ from scipy.spatial.transform import Rotation
 
 from gesturecli.errors import DataError
 from gesturecli.ingest import joint_angles as kin
-from gesturecli.ingest.pipeline import _join_split_recordings, ingest
+from gesturecli.ingest.inputs import _join_split_recordings
+from gesturecli.ingest.pipeline import ingest
 from gesturecli.ingest.streams import DecimatingAccumulator, OrientationStream, clean_orientation_stream
 
 

@@ -354,11 +354,11 @@ def test_xsensdot_reader_holds_little_more_than_its_output(tmp_path):
 
 
 def test_native_rate_ingest_lets_go_of_places_and_shares_equal_clocks(tmp_path, monkeypatch):
-    """``ingest --steps 0`` after :func:`pipeline._lighten` gives the arrays it gives without it, on
+    """``ingest --steps 0`` after :func:`orientations._lighten` gives the arrays it gives without it, on
     a recording longer than one window of the joint angles (4096 frames) where one sensor's file
     misses rows (a bridged gap: its own clock) and the others share theirs; the constant-orientation
     check a block at a time gives the largest angle of the whole stream."""
-    from gesturecli.ingest import pipeline
+    from gesturecli.ingest import orientations, pipeline
 
     theta = H.gesture_angles(5000, still=200, seed=7)
     paths = H.write_mtmanager_set(tmp_path / "mt", theta, seed=7)
@@ -367,7 +367,7 @@ def test_native_rate_ingest_lets_go_of_places_and_shares_equal_clocks(tmp_path, 
     paths[3].write_text("\n".join(lines) + "\n")
     skeleton = H.mapping_toml(tmp_path / "lab.toml")
     shared: list = []
-    lighten = pipeline._lighten
+    lighten = orientations._lighten
 
     def spy(segments):
         lighten(segments)
@@ -379,9 +379,9 @@ def test_native_rate_ingest_lets_go_of_places_and_shares_equal_clocks(tmp_path, 
             warnings.simplefilter("ignore")
             return pipeline.ingest([tmp_path / "mt"], steps=0, skeleton=str(skeleton), **kw).demonstration
 
-    monkeypatch.setattr(pipeline, "_lighten", spy)
+    monkeypatch.setattr(orientations, "_lighten", spy)
     a = run(heading="world")
-    monkeypatch.setattr(pipeline, "_lighten", lambda _segments: None)
+    monkeypatch.setattr(orientations, "_lighten", lambda _segments: None)
     b = run(heading="world")
     assert len(shared[0]) == 2  # one clock for the seven full files, one for the file with the gap
     assert a.time.shape[0] > 4096 and np.array_equal(a.time, b.time) and np.array_equal(a.angles, b.angles)
@@ -389,8 +389,8 @@ def test_native_rate_ingest_lets_go_of_places_and_shares_equal_clocks(tmp_path, 
 
     stream = read_input(paths[0], "xsens")[0]
     rot = Rotation.from_quat(stream.quat)
-    monkeypatch.setattr(pipeline, "CONSTANT_BLOCK", 700)
-    assert pipeline._stream_spread(stream) == float(np.max((rot[0].inv() * rot).magnitude()))
+    monkeypatch.setattr(orientations, "CONSTANT_BLOCK", 700)
+    assert orientations._stream_spread(stream) == float(np.max((rot[0].inv() * rot).magnitude()))
 
 
 def test_xsensdot_real_log_streamed_equals_the_whole_file_read(realdata):
@@ -407,14 +407,14 @@ def test_xsensdot_real_log_streamed_equals_the_whole_file_read(realdata):
 
 def test_native_rate_ingest_of_the_real_leg_is_the_same_with_lighten(realdata, monkeypatch):
     """``ingest --steps 0`` of the real MT Manager thigh/shank pair (one station: the same clock
-    bits, so one time array after :func:`pipeline._lighten`) gives the arrays and metadata it
+    bits, so one time array after :func:`orientations._lighten`) gives the arrays and metadata it
     gives without it."""
-    from gesturecli.ingest import pipeline
+    from gesturecli.ingest import orientations, pipeline
 
     files = [realdata / "xsens-mtmanager" / f for f in
              ("MT_012005D6_031-000_00B421AF.txt", "MT_012005D6_031-000_00B4227B.txt")]
     shared: list = []
-    lighten = pipeline._lighten
+    lighten = orientations._lighten
 
     def spy(segments):
         lighten(segments)
@@ -426,9 +426,9 @@ def test_native_rate_ingest_of_the_real_leg_is_the_same_with_lighten(realdata, m
             return pipeline.ingest(files, steps=0, skeleton="leg",
                                    mapping={"00B421AF": "shank", "00B4227B": "thigh"}).demonstration
 
-    monkeypatch.setattr(pipeline, "_lighten", spy)
+    monkeypatch.setattr(orientations, "_lighten", spy)
     a = run()
-    monkeypatch.setattr(pipeline, "_lighten", lambda _segments: None)
+    monkeypatch.setattr(orientations, "_lighten", lambda _segments: None)
     b = run()
     assert len(shared) == 1 and len(shared[0]) == 1
     assert np.array_equal(a.time, b.time) and np.array_equal(a.angles, b.angles, equal_nan=True)
@@ -436,7 +436,7 @@ def test_native_rate_ingest_of_the_real_leg_is_the_same_with_lighten(realdata, m
 
 
 def test_lighten_shares_only_clocks_of_the_same_bits():
-    from gesturecli.ingest import pipeline
+    from gesturecli.ingest import orientations
 
     t = np.arange(5) / 100.0
     signed = t.copy()
@@ -444,7 +444,7 @@ def test_lighten_shares_only_clocks_of_the_same_bits():
     quat = np.tile([0.0, 0.0, 0.0, 1.0], (5, 1))
     segments = {k: OrientationStream(name=k, time=time, quat=quat, place=np.arange(5))
                 for k, time in (("a", t), ("b", t.copy()), ("c", signed), ("d", t[::-1].copy()))}
-    pipeline._lighten(segments)
+    orientations._lighten(segments)
     assert segments["b"].time is segments["a"].time
     assert segments["c"].time is not segments["a"].time and segments["d"].time is not segments["a"].time
     assert all(s.place is None for s in segments.values())
