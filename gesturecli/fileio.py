@@ -27,6 +27,10 @@ The rules, documented in ``docs/cli.md#files``:
   writer of it is alive).
 * Inputs must be regular files (or folders where a command reads folders):
   a FIFO or a device would block or never end.
+
+The checks are in :mod:`gesturecli.fileio_checks` and the TOML and CSV-comment
+helpers in :mod:`gesturecli.fileio_text`; both are re-exported here, so
+``gesturecli.fileio`` stays the one name to import.
 """
 
 from __future__ import annotations
@@ -38,242 +42,34 @@ import os
 import re
 import shutil
 import signal
-import stat
 import sys
 import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gesturecli.errors import InputError, OutputError, UsageError
+from gesturecli.errors import OutputError
+from gesturecli.fileio_checks import (  # noqa: F401 - re-exported: gesturecli.fileio is the files' one public name
+    STDOUT,
+    _name_max,
+    check_input,
+    check_memory,
+    check_output,
+    is_stdout,
+    memory_budget,
+    real_target,
+    same_file,
+)
+from gesturecli.fileio_text import load_toml, read_comment, safe_name  # noqa: F401 - re-exported
 
-#: The output name meaning standard output (text outputs only).
-STDOUT = "-"
 _TEMP_SUFFIX = ".tmp"
 _TOKEN_HEX = 8
-
-
-def is_stdout(path: str | Path | None) -> bool:
-    """Whether an output option names standard output (``-o -``)."""
-    return path is not None and str(path) == STDOUT
 
 
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
-
-
-def _name_max(folder: Path) -> int:
-    try:
-        return int(os.pathconf(folder, "PC_NAME_MAX"))
-    except (OSError, ValueError):
-        return 255
-
-
-# ----------------------------------------------------------------------------- inputs
-
-
-def check_input(path: str | Path, what: str = "input", folder_ok: bool = False) -> Path:
-    """Refuse an input that is missing, unreadable, or not a regular file.
-
-    Parameters
-    ----------
-    path : str or Path
-    what : str
-        The kind of file, for the message (``"model"``, ``"demonstration"``).
-    folder_ok : bool
-        Accept a folder (ROS 2 bags, folders of recordings or models).
-
-    Returns
-    -------
-    Path
-
-    Raises
-    ------
-    InputError
-        Missing, not readable, a folder (unless ``folder_ok``), or a FIFO,
-        socket or device, which could block forever or never end.
-    """
-    p = Path(path)
-    label = f"{what} {p}" if what else str(p)
-    if not str(path):
-        raise InputError(f"{what or 'input'}: empty file name")
-    try:
-        st = os.stat(p)
-    except FileNotFoundError:
-        raise InputError(f"{label} does not exist") from None
-    except OSError as exc:
-        raise InputError(f"cannot read {label}: {exc.strerror or exc}") from exc
-    if stat.S_ISDIR(st.st_mode):
-        if not folder_ok:
-            raise InputError(f"{label} is a folder, not a file")
-    elif not stat.S_ISREG(st.st_mode):
-        raise InputError(f"{label} is not a regular file ({_kind(st.st_mode)}); give a file")
-    if not os.access(p, os.R_OK | (os.X_OK if stat.S_ISDIR(st.st_mode) else 0)):
-        raise InputError(f"{label} is not readable (permission denied)")
-    return p
-
-
-def load_toml(path: str | Path, what: str) -> dict:
-    """A TOML file's tables (:mod:`tomllib`), any failure an :class:`InputError` naming the file.
-
-    Parameters
-    ----------
-    path : str or Path
-    what : str
-        The kind of file, for the messages (``"skeleton"``, ``"joint map"``, ``"sensor map"``).
-
-    Raises
-    ------
-    InputError
-        Not valid TOML (with tomllib's line and column), not UTF-8, nested too deeply, or unreadable.
-    """
-    import tomllib
-
-    p = Path(path)
-    try:
-        return tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{what} {p} is not valid TOML: {exc}") from exc
-    except UnicodeDecodeError:
-        raise InputError(f"{what} {p} is not a UTF-8 text file") from None
-    except RecursionError:  # tomllib parses nested arrays and tables recursively
-        raise InputError(f"{what} {p} nests arrays or tables too deeply to be read") from None
-    except OSError as exc:
-        raise InputError(f"cannot read {what} {p}: {exc.strerror or exc}") from exc
-
-
-def safe_name(text: str) -> str:
-    """A file-name-safe version of a name (a gesture's): runs of other characters than letters,
-    digits, ``.`` and ``-`` become ``_``, no leading or trailing ``.``/``_``; ``unnamed`` if empty."""
-    cleaned = re.sub(r"[^\w.-]+", "_", text).strip("._")
-    return cleaned or "unnamed"
-
-
-def read_comment(line: str, into: dict[str, str]) -> bool:
-    """Whether a stripped CSV line is a ``#`` comment; a ``# key: value`` one goes into ``into``.
-
-    The key is lower-cased, key and value stripped: the one parser of the ``# key: value``
-    headers of demonstration CSV files (:mod:`gesturecli.storage`) and of CSV recordings
-    (:mod:`gesturecli.ingest.csvfmt`), documented in ``docs/formats.md``.
-    """
-    if not line.startswith("#"):
-        return False
-    key, found, value = line.lstrip("#").partition(":")
-    if found:
-        into[key.strip().lower()] = value.strip()
-    return True
-
-
-def _kind(mode: int) -> str:
-    if stat.S_ISFIFO(mode):
-        return "a FIFO"
-    if stat.S_ISSOCK(mode):
-        return "a socket"
-    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
-        return "a device"
-    return "not a regular file"
-
-
-def same_file(a: str | Path, b: str | Path) -> bool:
-    """Whether two paths name the same file (device and inode, through links)."""
-    try:
-        sa, sb = os.stat(a), os.stat(b)
-    except (OSError, ValueError):
-        return False
-    return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
-
-
-# ----------------------------------------------------------------------------- outputs
-
-
-def real_target(path: str | Path) -> Path:
-    """Where writing ``path`` lands: the file a symbolic link points to, else ``path``."""
-    p = Path(path)
-    try:
-        link = stat.S_ISLNK(os.lstat(p).st_mode)
-    except (OSError, ValueError):
-        link = False
-    return Path(os.path.realpath(p)) if link else p
-
-
-def check_output(path: str | Path, inputs: Sequence[str | Path] = (), *, text: bool = False,
-                 folder: bool | None = False, option: str = "-o") -> Path | None:
-    """Refuse, before any work, an output the command could not or must not write.
-
-    Parameters
-    ----------
-    path : str or Path
-        The output as given; ``-`` is standard output.
-    inputs : sequence of path
-        The command's inputs (files or folders): the output must not be one
-        of them, nor, for a folder input, inside it as one of its files.
-    text : bool
-        A text output (table, CSV, JSON): ``-`` is accepted.
-    folder : bool or None
-        True: the output is a folder (PNG frames, figures, saved models),
-        which may exist as a folder; False: a file; None: either (bags).
-    option : str
-        The option's name, for the messages.
-
-    Returns
-    -------
-    Path or None
-        The path to write (a symbolic link resolved), or None for standard output.
-
-    Raises
-    ------
-    UsageError
-        Empty name, ``-`` for a binary output, an output that is an input.
-    OutputError
-        A folder where a file is wanted, a file that is not regular (device,
-        FIFO, socket), a missing or read-only folder, a name too long.
-    """
-    text_path = str(path)
-    if text_path == "":
-        raise UsageError(f"{option} needs a file name, got ''")
-    if text_path == STDOUT:
-        if text:
-            return None
-        raise UsageError(f"{option} -: standard output is only for text outputs (tables, CSV, JSON); "
-                         "give a file name")
-    p = Path(path)
-    parent = p.parent if str(p.parent) else Path(".")
-    if len(os.fsencode(p.name)) > _name_max(parent):
-        raise OutputError(f"cannot write {p}: file name longer than {_name_max(parent)} bytes")
-    for inp in inputs:
-        if same_file(p, inp):
-            raise UsageError(f"{option} {p} is the input {inp}: refusing to replace an input; "
-                             "give another output name")
-    target = real_target(p)
-    try:
-        st = os.stat(target)
-    except FileNotFoundError:
-        st = None
-    except OSError as exc:
-        if exc.errno == errno.ENAMETOOLONG:
-            raise OutputError(f"cannot write {p}: file name too long") from exc
-        raise OutputError(f"cannot write {p}: {exc.strerror or exc}") from exc
-    if st is not None:
-        if stat.S_ISDIR(st.st_mode):
-            if folder is False:
-                raise OutputError(f"cannot write {p}: it is a folder; give a file name")
-            if not os.access(target, os.W_OK | os.X_OK):
-                raise OutputError(f"cannot write into {p}: the folder is not writable")
-        elif not stat.S_ISREG(st.st_mode):
-            raise OutputError(f"cannot write {p}: it is {_kind(st.st_mode)}, not a regular file; "
-                              "refusing to replace it")
-        elif folder is True:
-            raise OutputError(f"cannot write into {p}: it is a file, not a folder")
-    parent = target.parent if str(target.parent) else Path(".")
-    if not parent.is_dir():
-        raise OutputError(f"cannot write {p}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise OutputError(f"cannot write {p}: folder {parent} is not writable")
-    if len(os.fsencode(target.name)) > _name_max(parent):
-        raise OutputError(f"cannot write {p}: file name longer than {_name_max(parent)} bytes")
-    return target
 
 
 def _short_hash(text: str) -> str:
@@ -856,33 +652,3 @@ def write_stdout(text: str) -> None:
     sys.stdout.flush()
 
 
-# ----------------------------------------------------------------------------- memory
-
-
-def memory_budget() -> int:
-    """Bytes a command may allocate for one array: ``GESTURECLI_MAX_MEMORY`` or half the RAM."""
-    env = os.environ.get("GESTURECLI_MAX_MEMORY")
-    if env:
-        try:
-            return int(float(env))
-        except ValueError:
-            pass
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2)
-    except (OSError, ValueError):
-        return 4 << 30
-
-
-def check_memory(n_bytes: float, what: str, hint: str = "") -> None:
-    """Refuse, before allocating, an estimated ``n_bytes`` over :func:`memory_budget`.
-
-    Raises
-    ------
-    UsageError
-        ``what needs about X GiB, more than the Y GiB budget``.
-    """
-    budget = memory_budget()
-    if n_bytes > budget:
-        raise UsageError(f"{what} needs about {n_bytes / 2**30:.1f} GiB of memory, more than the "
-                         f"{budget / 2**30:.1f} GiB allowed (half the RAM, or GESTURECLI_MAX_MEMORY)"
-                         + (f"; {hint}" if hint else ""))

@@ -1,0 +1,144 @@
+"""The k-means start of EM: Lloyd's k-means with k-means++ seeding, clusters as a GMM (paper 2.3).
+
+Pure numpy (importing ``scipy.cluster.vq`` would cost 0.8 s at start-up), no file I/O.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gesturecli.defaults import DEFAULT_REG_COVAR
+from gesturecli.errors import DataError
+from gesturecli.gmm_density import GMM, weighted_moments
+
+
+def kmeans(
+    x: np.ndarray, n_clusters: int, rng: np.random.Generator, max_iter: int = 100
+) -> np.ndarray:
+    """Lloyd's k-means with k-means++ seeding, on standardised data.
+
+    Each dimension is scaled to unit variance first so that time (in steps)
+    does not outweigh the latent postures. Written here rather than taken
+    from ``scipy.cluster.vq`` only because importing that costs 0.8 s, paid
+    on every CLI call.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, D)
+    n_clusters : int
+    rng : numpy.random.Generator
+        Source of the seeding, for reproducibility.
+    max_iter : int
+
+    Returns
+    -------
+    ndarray of int, shape (N,)
+        Cluster label of each point; every cluster is non-empty.
+    """
+    return kmeans_starts(x, n_clusters, rng, 1, max_iter)[0]
+
+
+def kmeans_starts(x: np.ndarray, n_clusters: int, rng: np.random.Generator, n_starts: int,
+                  max_iter: int = 100) -> np.ndarray:
+    """:func:`kmeans` ``n_starts`` times from one generator, the Lloyd iterations of all at once.
+
+    Start i is the clustering :func:`kmeans` gives from ``rng`` after the
+    starts before it: the seedings draw from ``rng`` one after the other
+    (the Lloyd iterations draw nothing), then every start iterates side by
+    side until its labels stop changing.
+
+    Returns
+    -------
+    ndarray of int, shape (n_starts, N)
+    """
+    n = x.shape[0]
+    if n_clusters > n:
+        raise DataError(f"cannot make {n_clusters} clusters from {n} points")
+    scale = x.std(axis=0)
+    scale[scale == 0] = 1.0
+    z = (x - x.mean(axis=0)) / scale
+    centres = np.stack([_kmeans_plus_plus(z, n_clusters, rng) for _ in range(n_starts)])  # (S, C, D)
+    zt = np.ascontiguousarray(z.T)  # (D, N): the distances below reduce over D along rows
+    labels = np.full((n_starts, n), -1)
+    going = np.arange(n_starts)
+    offsets = (np.arange(n_starts) * n_clusters)[:, None]
+    for _ in range(max_iter):
+        dist = ((zt[None, None, :, :] - centres[going][:, :, :, None]) ** 2).sum(axis=2)  # (S, C, N)
+        new_labels = np.argmin(dist, axis=1)
+        counts = np.bincount((new_labels + offsets[: len(going)]).ravel(),
+                             minlength=len(going) * n_clusters).reshape(len(going), n_clusters)
+        for i in np.flatnonzero((counts == 0).any(axis=1)):
+            _reseed_empty(new_labels[i], dist[i], n_clusters)
+        moved = ~(new_labels == labels[going]).all(axis=1)
+        labels[going] = new_labels
+        going, new_labels = going[moved], new_labels[moved]
+        if not going.size:
+            break
+        flat = (new_labels + offsets[: len(going)]).ravel()
+        counts = np.bincount(flat, minlength=len(going) * n_clusters)
+        sums = np.stack([np.bincount(flat, weights=np.tile(zd, len(going)), minlength=counts.size)
+                         for zd in zt], axis=1)
+        centres[going] = (sums / counts[:, None]).reshape(len(going), n_clusters, -1)
+    return labels
+
+
+def _kmeans_plus_plus(z: np.ndarray, n_clusters: int, rng: np.random.Generator) -> np.ndarray:
+    """k-means++ seeding: the first centre at random, each next one drawn by squared distance.
+
+    ``z`` shape (N, D); returns the centres, shape (C, D).
+    """
+    n = z.shape[0]
+    centres = np.empty((n_clusters, z.shape[1]))
+    centres[0] = z[rng.integers(n)]
+    closest = np.sum((z - centres[0]) ** 2, axis=1)
+    for c in range(1, n_clusters):
+        total = closest.sum()
+        if total <= 0:  # all remaining points coincide with a centre
+            idx = rng.integers(n)
+        else:
+            idx = int(rng.choice(n, p=closest / total))
+        centres[c] = z[idx]
+        closest = np.minimum(closest, np.sum((z - centres[c]) ** 2, axis=1))
+    return centres
+
+
+def _reseed_empty(labels: np.ndarray, dist: np.ndarray, n_clusters: int) -> None:
+    """Give each empty cluster, in turn, the point farthest from its centre (in place).
+
+    ``labels`` shape (N,), ``dist`` shape (C, N) the squared distances to the centres.
+    """
+    points = np.arange(labels.shape[0])
+    for c in range(n_clusters):
+        if not np.any(labels == c):
+            far = int(np.argmax(dist[labels, points]))
+            labels[far] = c
+
+
+def kmeans_init(x: np.ndarray, n_components: int, rng: np.random.Generator,
+                reg_covar: float | np.ndarray = DEFAULT_REG_COVAR) -> GMM:
+    """Initial GMM from a k-means segmentation (paper 2.3).
+
+    Priors, means and covariances are those of the hard k-means clusters
+    (an M-step with one-hot responsibilities).
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, D)
+    n_components : int
+    rng : numpy.random.Generator
+    reg_covar : float or ndarray, shape (D,)
+
+    Returns
+    -------
+    GMM
+    """
+    return _clusters_gmm(x, kmeans(x, n_components, rng), n_components, reg_covar)
+
+
+def _clusters_gmm(x: np.ndarray, labels: np.ndarray, n_components: int,
+                  reg_covar: float | np.ndarray) -> GMM:
+    """The GMM of hard clusters: :func:`kmeans_init` from the labels (N,)."""
+    resp = np.zeros((x.shape[0], n_components))
+    resp[np.arange(x.shape[0]), labels] = 1.0
+    cumulated, means, covs = weighted_moments(x, resp, reg_covar)
+    return GMM(cumulated / x.shape[0], means, covs, cumulated)
