@@ -3,7 +3,7 @@
 Runs on some gestures each (shards, ``evaluate merge``) are merged into one
 :class:`~gesturecli.evaluate_protocol.ProtocolSummary` only when their
 settings agree. Re-exported by :mod:`gesturecli.evaluate`. Pure computation,
-no file I/O (the JSON is read and written by :mod:`gesturecli.storage`).
+no file I/O (the JSON is read by :mod:`gesturecli.storage`, written by :mod:`gesturecli.display`).
 """
 
 from __future__ import annotations
