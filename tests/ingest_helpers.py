@@ -306,3 +306,27 @@ def motive_export(path: Path, t: np.ndarray, bodies: dict[str, Rotation], *, rot
         lines.append(f"{f},{ti:.6f}," + ",".join(cells))
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
+
+
+def quiet_ingest(paths, **kw):
+    """``ingest(paths, steps=0, **kw)`` with its warnings silenced (the retargeting checks)."""
+    import warnings
+
+    from gesturecli.ingest.pipeline import ingest
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return ingest(paths, steps=0, **kw)
+
+
+def shared_takes() -> dict[str, Path]:
+    """The shared motion-capture takes the retargeting is checked on: MVNX v4, MVN Studio's BVH of
+    the same take, and the PyMO (CMU names) walk; the test is skipped when the folder is absent."""
+    import pytest
+
+    from conftest import REALDATA as root
+
+    if not root.is_dir():
+        pytest.skip(f"real-data folder {root} is absent")
+    return {"mvnx": root / "mvnx" / "test_mocap.mvnx", "mvn_bvh": root / "bvh" / "mvn_test_mocap.bvh",
+            "pymo": root / "bvh" / "pymo_AV_8Walk_Meredith_HVHA_Rep1.bvh"}

@@ -8,7 +8,6 @@ the robot's from PyBullet's forward kinematics of the URDF driven by the ingeste
 from __future__ import annotations
 
 import math
-import warnings
 
 import ingest_helpers as H
 import numpy as np
@@ -25,12 +24,6 @@ from gesturecli.robot.hoap3_model import shipped_path
 
 MVN_BVH = {"left": ("LeftShoulder", "LeftElbow", "LeftWrist"), "right": ("RightShoulder", "RightElbow", "RightWrist")}
 CMU = {"left": ("LeftArm", "LeftForeArm", "LeftHand"), "right": ("RightArm", "RightForeArm", "RightHand")}
-
-
-def _quiet_ingest(paths, **kw):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return ingest(paths, steps=0, **kw)
 
 
 def _chains():
@@ -154,7 +147,7 @@ def test_synthetic_people_with_carrying_angles_and_mounted_sensors(tmp_path, see
     mounts["torso"] = Rotation.from_euler("x", rng.uniform(-np.pi, np.pi))  # its x axis points forward
     sensors = {k: segs[k] * mounts[k].inv() for k in segs}
     path = H.write_orientation_csv(tmp_path / "person.csv", np.arange(n) / 100.0, sensors)
-    demo = _quiet_ingest([path], calibration_frames=40, heading="torso:x").demonstration
+    demo = H.quiet_ingest([path], calibration_frames=40, heading="torso:x").demonstration
     robot = check.robot_arms(shipped_path(), demo.angles, demo.joint_names)
     from gesturecli.robot.simulation import Simulation
 
@@ -180,17 +173,12 @@ def test_synthetic_people_with_carrying_angles_and_mounted_sensors(tmp_path, see
 
 @pytest.fixture(scope="module")
 def takes():
-    from conftest import REALDATA as root
-
-    if not root.is_dir():
-        pytest.skip(f"real-data folder {root} is absent")
-    mvnx = root / "mvnx" / "test_mocap.mvnx"
-    mvn_bvh = root / "bvh" / "mvn_test_mocap.bvh"
-    pymo = root / "bvh" / "pymo_AV_8Walk_Meredith_HVHA_Rep1.bvh"
+    paths = H.shared_takes()
+    mvnx, mvn_bvh, pymo = paths["mvnx"], paths["mvn_bvh"], paths["pymo"]
     return {
-        "mvnx": (_quiet_ingest([mvnx], skeleton="mvn").demonstration, check.mvnx_arms(mvnx)),
-        "mvn_bvh": (_quiet_ingest([mvn_bvh]).demonstration, check.bvh_arms(mvn_bvh, MVN_BVH, ("Chest4", "Neck"))),
-        "pymo": (_quiet_ingest([pymo]).demonstration, check.bvh_arms(pymo, CMU, ("Spine", "Head"))),
+        "mvnx": (H.quiet_ingest([mvnx], skeleton="mvn").demonstration, check.mvnx_arms(mvnx)),
+        "mvn_bvh": (H.quiet_ingest([mvn_bvh]).demonstration, check.bvh_arms(mvn_bvh, MVN_BVH, ("Chest4", "Neck"))),
+        "pymo": (H.quiet_ingest([pymo]).demonstration, check.bvh_arms(pymo, CMU, ("Spine", "Head"))),
     }
 
 
@@ -338,7 +326,7 @@ def test_bvh_of_any_exporter_body_parts_and_retargeting(tmp_path, naming, rest):
         assert [parts[f"{side}_{p}"] for p in ("thigh", "shank", "foot")] == leg
     assert parts["chest"] == nm["chest"][-1] and parts["head"] == nm["head"]
     np.testing.assert_array_equal(bvh.body_axes(motion), [[0, 0, 1], [1, 0, 0], [0, 1, 0]])
-    demo = _quiet_ingest([path]).demonstration  # a .bvh input: the bvh skeleton by default
+    demo = H.quiet_ingest([path]).demonstration  # a .bvh input: the bvh skeleton by default
     person = check.bvh_arms(path, {s: tuple(a.replace("{S}", w) for a in nm["arm"][1:])
                                    for s, w in (("left", "Left"), ("right", "Right"))},
                             (nm["chest"][-1], nm["neck"]))

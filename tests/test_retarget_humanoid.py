@@ -9,8 +9,6 @@ spherical joint's rotation is checked against a product of matrices written out 
 
 from __future__ import annotations
 
-import warnings
-
 import ingest_helpers as H
 import numpy as np
 import pytest
@@ -35,12 +33,6 @@ CMU_LEGS = {"left": ("LeftUpLeg", "LeftLeg", "LeftFoot"), "right": ("RightUpLeg"
 def _path(urdf):
     with urdf_file(urdf) as p:
         return p
-
-
-def _quiet_ingest(paths, **kw):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return ingest(paths, steps=0, **kw)
 
 
 def _rot(axis: str, q: float) -> np.ndarray:
@@ -171,7 +163,7 @@ def test_synthetic_people_in_random_arm_and_leg_postures_within_1_deg(tmp_path, 
     mounts["torso"] = Rotation.from_euler("x", rng.uniform(-np.pi, np.pi))  # its x axis points forward
     sensors = {k: segs[k] * mounts[k].inv() for k in segs}
     path = H.write_orientation_csv(tmp_path / "person.csv", np.arange(n) / 100.0, sensors)
-    demo = _quiet_ingest([path], calibration_frames=40, heading="torso:x", robot=urdf).demonstration
+    demo = H.quiet_ingest([path], calibration_frames=40, heading="torso:x", robot=urdf).demonstration
     parts = [False, True] if urdf is not None else [False]
     for legs in parts:
         person, robot = _person_limbs(segs, legs), _robot_limbs(urdf, demo, legs)
@@ -201,19 +193,14 @@ def test_a_recording_of_the_arms_leaves_the_humanoids_legs_at_zero_and_says_so(t
 
 @pytest.fixture(scope="module")
 def takes():
-    from conftest import REALDATA as root
-
-    if not root.is_dir():
-        pytest.skip(f"real-data folder {root} is absent")
-    mvnx = root / "mvnx" / "test_mocap.mvnx"
-    mvn_bvh = root / "bvh" / "mvn_test_mocap.bvh"
-    pymo = root / "bvh" / "pymo_AV_8Walk_Meredith_HVHA_Rep1.bvh"
+    paths = H.shared_takes()
+    mvnx, mvn_bvh, pymo = paths["mvnx"], paths["mvn_bvh"], paths["pymo"]
     return {
-        "mvnx": (_quiet_ingest([mvnx], skeleton="mvn", robot=HUMANOID).demonstration,
+        "mvnx": (H.quiet_ingest([mvnx], skeleton="mvn", robot=HUMANOID).demonstration,
                  check.mvnx_arms(mvnx), check.mvnx_arms(mvnx, legs=True)),
-        "mvn_bvh": (_quiet_ingest([mvn_bvh], robot=HUMANOID).demonstration,
+        "mvn_bvh": (H.quiet_ingest([mvn_bvh], robot=HUMANOID).demonstration,
                     check.bvh_arms(mvn_bvh, MVN_BVH, ("Chest4", "Neck")), check.bvh_arms(mvn_bvh, MVN_BVH_LEGS, None)),
-        "pymo": (_quiet_ingest([pymo], robot=HUMANOID).demonstration,
+        "pymo": (H.quiet_ingest([pymo], robot=HUMANOID).demonstration,
                  check.bvh_arms(pymo, CMU, ("Spine", "Head")), check.bvh_arms(pymo, CMU_LEGS, None)),
     }
 
