@@ -330,3 +330,19 @@ def shared_takes() -> dict[str, Path]:
         pytest.skip(f"real-data folder {root} is absent")
     return {"mvnx": root / "mvnx" / "test_mocap.mvnx", "mvn_bvh": root / "bvh" / "mvn_test_mocap.bvh",
             "pymo": root / "bvh" / "pymo_AV_8Walk_Meredith_HVHA_Rep1.bvh"}
+
+
+def ingest_mounted_person(path: Path, segs: dict, rng, **kw):
+    """A synthetic person's segment orientations through ingest, each sensor mounted at random.
+
+    Every segment's sensor is turned by a random rotation (drawn from ``rng``), the torso's about
+    its x axis only so that x still points forward (``heading="torso:x"``); the sensors are written
+    as an orientation CSV at 100 Hz to ``path`` and ingested at their native rate, calibrated on
+    their first 40 frames (the neutral pose). ``kw`` goes to :func:`quiet_ingest` (``robot=``).
+    """
+    n = len(next(iter(segs.values())))
+    mounts = {k: Rotation.random(random_state=int(rng.integers(1 << 30))) for k in segs}
+    mounts["torso"] = Rotation.from_euler("x", rng.uniform(-np.pi, np.pi))  # its x axis points forward
+    sensors = {k: segs[k] * mounts[k].inv() for k in segs}
+    csv = write_orientation_csv(path, np.arange(n) / 100.0, sensors)
+    return quiet_ingest([csv], calibration_frames=40, heading="torso:x", **kw).demonstration

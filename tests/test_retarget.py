@@ -143,11 +143,7 @@ def test_synthetic_people_with_carrying_angles_and_mounted_sensors(tmp_path, see
     n = 240
     rng = np.random.default_rng(seed + 10)
     segs = _person(n, seed, facing=float(rng.uniform(-np.pi, np.pi)))
-    mounts = {k: Rotation.random(random_state=int(rng.integers(1 << 30))) for k in segs}
-    mounts["torso"] = Rotation.from_euler("x", rng.uniform(-np.pi, np.pi))  # its x axis points forward
-    sensors = {k: segs[k] * mounts[k].inv() for k in segs}
-    path = H.write_orientation_csv(tmp_path / "person.csv", np.arange(n) / 100.0, sensors)
-    demo = H.quiet_ingest([path], calibration_frames=40, heading="torso:x").demonstration
+    demo = H.ingest_mounted_person(tmp_path / "person.csv", segs, rng)
     robot = check.robot_arms(shipped_path(), demo.angles, demo.joint_names)
     from gesturecli.robot.simulation import Simulation
 

@@ -159,11 +159,7 @@ def test_synthetic_people_in_random_arm_and_leg_postures_within_1_deg(tmp_path, 
     n = 240
     rng = np.random.default_rng(seed + 20)
     segs = _person(n, seed, facing=float(rng.uniform(-np.pi, np.pi)))
-    mounts = {k: Rotation.random(random_state=int(rng.integers(1 << 30))) for k in segs}
-    mounts["torso"] = Rotation.from_euler("x", rng.uniform(-np.pi, np.pi))  # its x axis points forward
-    sensors = {k: segs[k] * mounts[k].inv() for k in segs}
-    path = H.write_orientation_csv(tmp_path / "person.csv", np.arange(n) / 100.0, sensors)
-    demo = H.quiet_ingest([path], calibration_frames=40, heading="torso:x", robot=urdf).demonstration
+    demo = H.ingest_mounted_person(tmp_path / "person.csv", segs, rng, robot=urdf)
     parts = [False, True] if urdf is not None else [False]
     for legs in parts:
         person, robot = _person_limbs(segs, legs), _robot_limbs(urdf, demo, legs)
