@@ -139,23 +139,36 @@ def _gesturecli(*args, cwd):
 
 @pytest.mark.slow
 def test_protocol_interrupted_leaves_nothing(base, tmp_path):
+    import shutil
+
     work = prepare(base, tmp_path / "w")
     before = set(os.listdir(work))
-    for delay in (0.8, 1.2, 1.6, 2.0):
-        proc = _gesturecli("evaluate", "protocol", "d1.csv", "d2.csv", "d3.csv", "--steps", "60", "-f", "json",
-                           "-o", "p.json", "--plot", "figs", "--save-models", "sm", "-q", cwd=work)
-        time.sleep(delay)
+    args = ("evaluate", "protocol", "d1.csv", "d2.csv", "d3.csv", "--steps", "60", "-f", "json",
+            "-o", "p.json", "--plot", "figs", "--save-models", "sm", "-q")
+
+    def clean():
+        for name in ("p.json", "figs", "sm"):
+            p = work / name
+            shutil.rmtree(p) if p.is_dir() else p.unlink()
+
+    start = time.perf_counter()
+    proc = _gesturecli(*args, cwd=work)
+    _, err = proc.communicate(timeout=120)
+    duration = time.perf_counter() - start
+    assert proc.returncode == 0, err
+    clean()
+    # Ctrl-C early, mid-way, and around the end: while the outputs are renamed and while Python
+    # shuts down (where the default SIGINT action is back and a late signal used to kill it, -2)
+    for fraction in (0.4, 0.7, 0.9, 0.95, 0.98, 1.0, 1.02, 1.05):
+        proc = _gesturecli(*args, cwd=work)
+        time.sleep(duration * fraction)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
         if proc.returncode == 0:  # finished before the signal: all outputs, then clean up for the next trial
             assert {"p.json", "figs", "sm"} <= set(os.listdir(work))
-            import shutil
-
-            for name in ("p.json", "figs", "sm"):
-                p = work / name
-                shutil.rmtree(p) if p.is_dir() else p.unlink()
+            clean()
             continue
-        assert proc.returncode == EXIT_INTERRUPTED, err
+        assert proc.returncode == EXIT_INTERRUPTED, (fraction, err)
         assert set(os.listdir(work)) == before, set(os.listdir(work)) ^ before
 
 
