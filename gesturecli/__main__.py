@@ -8,10 +8,10 @@ def run() -> None:
     """Run the command line (:func:`gesturecli.cli.main`) as the program; exit with its code.
 
     Once the command has finished, its outputs are committed (or discarded) and its exit code is
-    decided: a Ctrl-C that lands while Python shuts down can change neither, so SIGINT is then
-    ignored. Otherwise Python, which restores the default SIGINT action before it exits, would let
-    such a late Ctrl-C kill the process, and a command that had written all its outputs would seem
-    to have died of the signal (exit status -2 instead of its own code).
+    decided: a Ctrl-C or SIGTERM that lands while Python shuts down can change neither, so both are
+    then ignored. Otherwise Python, which restores the default actions before it exits, would let
+    such a late signal kill the process, and a command that had written all its outputs would seem
+    to have died of it (exit status -2 instead of its own code).
     """
     try:
         from gesturecli import cli
@@ -22,6 +22,7 @@ def run() -> None:
         cli.main()
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 if __name__ == "__main__":  # pragma: no cover - exercised through subprocess tests

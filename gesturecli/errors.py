@@ -24,6 +24,8 @@ code    exception                     meaning
                                       update (``update`` without ``--force``)
 7       :class:`OutputError`          an output file cannot be written
 130     -                             interrupted (Ctrl-C); outputs left untouched
+143     :class:`Terminated`           stopped by SIGTERM (``kill``, a batch queue's
+                                      time limit); outputs left untouched
 ======  ============================  ==============================================
 """
 
@@ -38,6 +40,15 @@ EXIT_NUMERICAL = 5
 EXIT_NOT_RECOGNISED = 6
 EXIT_OUTPUT = 7
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143  # 128 + SIGTERM, as a shell reports a process SIGTERM ended
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill PID``, ``timeout``, a batch queue ending a job): the command stops as on Ctrl-C.
+
+    A :class:`KeyboardInterrupt`, so that everything that stops cleanly on Ctrl-C (the output
+    transaction, the worker pool) does so on SIGTERM too; the exit code is :data:`EXIT_TERMINATED`.
+    """
 
 
 class GestureError(Exception):

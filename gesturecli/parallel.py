@@ -37,8 +37,14 @@ def available_cores() -> int:
 
 
 def _ignore_interrupts() -> None:
-    """Worker initializer: Ctrl-C is the parent's to handle."""
+    """Worker initializer: Ctrl-C is the parent's to handle; SIGTERM ends a worker at once.
+
+    A forked worker inherits the command line's SIGTERM handler, which would raise in the worker's
+    own loop; the parent, which gets the same SIGTERM from a queue or ``kill`` of the process
+    group, stops the pool and writes nothing.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _recorded(fn: Callable[[Any], Any], item: Any) -> tuple[Any, BaseException | None, list[Caught]]:

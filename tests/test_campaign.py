@@ -7,6 +7,7 @@ output and no temporary (see ``tests/campaign.py``). ``benchmarks/campaign.py`` 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -18,7 +19,7 @@ from campaign import CASES, IS_ROOT, TEMP, Case, build_fixture, immutable_suppor
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from gesturecli.errors import EXIT_DATA, EXIT_INTERRUPTED, EXIT_NUMERICAL, EXIT_OUTPUT, EXIT_USAGE
+from gesturecli.errors import EXIT_DATA, EXIT_INTERRUPTED, EXIT_NUMERICAL, EXIT_OUTPUT, EXIT_TERMINATED, EXIT_USAGE
 
 from conftest import assert_clean_error, run_cli
 
@@ -170,6 +171,55 @@ def test_protocol_interrupted_leaves_nothing(base, tmp_path):
             continue
         assert proc.returncode == EXIT_INTERRUPTED, (fraction, err)
         assert set(os.listdir(work)) == before, set(os.listdir(work)) ^ before
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_protocol_terminated_leaves_nothing(base, tmp_path, jobs):
+    """SIGTERM to the process group (a batch queue's time limit, ``timeout``, ``kill``) stops the
+    command as Ctrl-C does: exit 143, no output, no temporary, no worker left running; or, when it
+    came after the end, the command's own success with every output."""
+    import shutil
+
+    work = prepare(base, tmp_path / "w")
+    before = set(os.listdir(work))
+    args = ("evaluate", "protocol", "d1.csv", "d2.csv", "d3.csv", "--steps", "60", "-f", "json",
+            "-o", "p.json", "--plot", "figs", "--save-models", "sm", "-q", "--jobs", jobs)
+    env = dict(os.environ)
+    env.pop("GESTURECLI_DEBUG", None)
+
+    def start():
+        return subprocess.Popen([sys.executable, "-m", "gesturecli", *args], cwd=work, env=env,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)
+
+    t0 = time.perf_counter()
+    proc = start()
+    _, err = proc.communicate(timeout=120)
+    duration = time.perf_counter() - t0
+    assert proc.returncode == 0, err
+    stopped = 0
+    for fraction in (0.5, 0.8, 0.95, 1.0, 1.05):
+        for name in ("p.json", "figs", "sm"):
+            p = work / name
+            if p.exists():
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
+        proc = start()
+        time.sleep(duration * fraction)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        with contextlib.suppress(ProcessLookupError):  # no worker outlives the command
+            os.killpg(proc.pid, 0)
+            pytest.fail(f"a process of the group is still running after exit {proc.returncode}")
+        if proc.returncode == 0:
+            assert {"p.json", "figs", "sm"} <= set(os.listdir(work))
+            continue
+        stopped += 1
+        assert proc.returncode == EXIT_TERMINATED, (fraction, err)
+        assert err.strip().endswith("terminated: no output was written"), err
+        assert set(os.listdir(work)) == before, set(os.listdir(work)) ^ before
+    assert stopped >= 1  # the early signals came while it worked
 
 
 @pytest.mark.slow

@@ -415,7 +415,7 @@ def test_blas_runs_on_one_thread_unless_the_user_chose(files, chosen):
 
 
 def test_main_used_as_a_library_restores_what_it_changes(files, monkeypatch):
-    """cli.main called in another program leaves the process as it found it: the SIGINT handler,
+    """cli.main called in another program leaves the process as it found it: the SIGINT and SIGTERM handlers,
     warnings.showwarning and the warning filters, sys.unraisablehook and sys.stdout, whatever
     the command's end (success, an input error, an eager option, a usage error). The environment
     (OPENBLAS_NUM_THREADS) is checked in a fresh interpreter by the test below."""
@@ -436,8 +436,10 @@ def test_main_used_as_a_library_restores_what_it_changes(files, monkeypatch):
     monkeypatch.setattr(sys, "unraisablehook", hook)
     filters, stdout = list(warnings.filters), sys.stdout
     try:
-        for sigint in (signal.default_int_handler, mine, signal.SIG_IGN):
+        for sigint, sigterm in ((signal.default_int_handler, signal.SIG_DFL), (mine, mine),
+                                (signal.SIG_IGN, signal.SIG_IGN)):
             signal.signal(signal.SIGINT, sigint)
+            signal.signal(signal.SIGTERM, sigterm)
             for args, code in ((["info", str(files["model"]), "--json"], 0),
                                (["info", str(files["dir"] / "missing.h5")], EXIT_INPUT),
                                (["--version"], 0), (["fit", "x.h5", "--kmax", "x"], EXIT_USAGE)):
@@ -445,10 +447,12 @@ def test_main_used_as_a_library_restores_what_it_changes(files, monkeypatch):
                     cli.main(args)
                 assert done.value.code == code, args
                 assert signal.getsignal(signal.SIGINT) is sigint, args
+                assert signal.getsignal(signal.SIGTERM) is sigterm, args
                 assert warnings.showwarning is shown and warnings.filters == filters, args
                 assert sys.unraisablehook is hook and sys.stdout is stdout, args
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def test_option_errors_name_the_option_and_the_value(files):

@@ -16,7 +16,8 @@ import typer
 
 from gesturecli.cli.common import _one_line, app
 from gesturecli.cli.limits import _bounded, _option_of
-from gesturecli.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, GestureError, OutputError
+from gesturecli.errors import (EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_TERMINATED, GestureError, OutputError,
+                               Terminated)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
@@ -153,17 +154,23 @@ def _show_click_error(exc) -> None:
 
 
 def _catch_interrupts() -> None:
-    """Ctrl-C raises KeyboardInterrupt as usual, and is remembered even if a library swallows it."""
+    """Ctrl-C raises KeyboardInterrupt as usual, SIGTERM raises :class:`Terminated` (a
+    KeyboardInterrupt), and each is remembered even if a library swallows it.
+
+    A signal whose handler is not Python's default (ignored in a background job, or handled by
+    whoever embeds us) is left alone.
+    """
     import signal
 
-    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
-        return  # ignored (a background job) or handled by whoever embeds us
-
     def on_interrupt(signum, frame):  # noqa: ARG001
-        _LOST_INTERRUPTS.append(KeyboardInterrupt())
-        raise KeyboardInterrupt
+        exc = Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+        _LOST_INTERRUPTS.append(exc)
+        raise exc
 
-    signal.signal(signal.SIGINT, on_interrupt)
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, on_interrupt)
+    if signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, on_interrupt)
 
 
 _PATH_OPTIONS = ("-o", "--output", "--plot", "--save-models", "--beside", "--urdf", "--joint-map",
@@ -212,7 +219,7 @@ def main(argv: list[str] | None = None) -> None:
     Every command runs in one :func:`gesturecli.fileio.transaction`: its outputs appear together
     at its end, and none when it fails or is interrupted. numpy's BLAS runs on one thread
     (:func:`_one_blas_thread`). Called as a library, ``main`` leaves the process as it found it
-    when it returns or raises :class:`SystemExit`: the SIGINT handler, ``warnings.showwarning``
+    when it returns or raises :class:`SystemExit`: the SIGINT and SIGTERM handlers, ``warnings.showwarning``
     and the warning filters, ``sys.unraisablehook``, ``sys.stdout`` and the environment
     (``OPENBLAS_NUM_THREADS``) are restored.
     """
@@ -220,21 +227,21 @@ def main(argv: list[str] | None = None) -> None:
     import threading
 
     set_blas = _one_blas_thread()
-    sigint = signal.getsignal(signal.SIGINT)
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     unraisablehook = sys.unraisablehook
     _LOST_INTERRUPTS.clear()
     try:
         with warnings.catch_warnings():  # restores showwarning and the filters
             try:
                 _main(argv)
-            except KeyboardInterrupt:  # before the command's own handling was in place, or after it
-                sys.stderr.write("interrupted: no output was written\n")
-                sys.exit(EXIT_INTERRUPTED)
+            except KeyboardInterrupt as exc:  # before the command's own handling was in place, or after it
+                sys.exit(_interrupted(exc))
     finally:
         sys.unraisablehook = unraisablehook
-        if sigint is not None and threading.current_thread() is threading.main_thread() \
-                and signal.getsignal(signal.SIGINT) is not sigint:
-            signal.signal(signal.SIGINT, sigint)
+        if threading.current_thread() is threading.main_thread():
+            for sig, handler in handlers.items():
+                if handler is not None and signal.getsignal(sig) is not handler:
+                    signal.signal(sig, handler)
         if set_blas:
             os.environ.pop("OPENBLAS_NUM_THREADS", None)
 
@@ -275,7 +282,11 @@ def _run(args: list[str]) -> int:
     return code
 
 
-def _interrupted() -> int:
+def _interrupted(exc: BaseException | None = None) -> int:
+    """Say that the command was stopped (Ctrl-C, or SIGTERM: :class:`Terminated`); its exit code."""
+    if isinstance(exc, Terminated) or any(isinstance(e, Terminated) for e in _LOST_INTERRUPTS):
+        sys.stderr.write("terminated: no output was written\n")
+        return EXIT_TERMINATED
     sys.stderr.write("interrupted: no output was written\n")
     return EXIT_INTERRUPTED
 
@@ -299,7 +310,7 @@ def _failure_code(exc: BaseException, debug: bool) -> int:
     if isinstance(exc, GestureError):
         return _gesture_error_code(exc, debug)
     if isinstance(exc, (KeyboardInterrupt, Abort)):
-        return _interrupted()
+        return _interrupted(exc)
     if isinstance(exc, (BrokenPipeError, _PipeClosed)):
         _quiet_stdout()
         return 0
