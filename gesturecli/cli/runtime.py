@@ -16,8 +16,7 @@ import typer
 
 from gesturecli.cli.common import _one_line, app
 from gesturecli.cli.limits import _bounded, _option_of
-from gesturecli.errors import (EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_TERMINATED, GestureError, OutputError,
-                               Terminated)
+from gesturecli.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_TERMINATED, GestureError, OutputError, Terminated
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
