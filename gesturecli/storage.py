@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import io
 import json
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +36,6 @@ from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by oth
     check_output,
     is_stdout,
     locked,
-    read_comment,
     write_stdout,
 )
 from gesturecli.gmm import GMM, reg_diagonal
@@ -195,49 +193,19 @@ def _read_demo_h5(p: Path) -> Demonstration:
 
 
 def _read_demo_csv(p: Path) -> Demonstration:
-    import csv  # here, not at import: the HDF5 commands need no csv
-    try:
-        text = p.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise InputError(f"{p} is neither HDF5 nor a UTF-8 CSV file") from None
-    except OSError as exc:
-        raise InputError(f"cannot read {p}: {exc.strerror}") from exc
-    if text.strip() and not text.endswith("\n"):
-        warnings.warn(f"{p}: the file ends without a line end (truncated file?); its last row may be "
-                      "cut short", stacklevel=3)
-    meta: dict[str, str] = {}
-    rows = []
-    for line in text.splitlines():
-        stripped = line.strip()
-        if not stripped:
-            continue
-        if read_comment(stripped, meta):
-            continue
-        rows.append(line)
-    if not rows:
-        raise InputError(f"{p} has no header line 'time,<joint>,...'")
-    reader = csv.reader(io.StringIO("\n".join(rows)))
-    header = [h.strip() for h in next(reader)]
-    if not header or header[0].lower() not in ("time", "t", "time_s"):
-        raise InputError(
-            f"{p}: first column must be 'time' (seconds), header is {','.join(header[:4])}..."
-        )
-    names = header[1:]
-    if not names:
-        raise InputError(f"{p}: no joint columns after 'time'")
-    values = []
-    for lineno, row in enumerate(reader, start=2):
-        if len(row) != len(header):
-            raise InputError(f"{p}, data row {lineno - 1}: {len(row)} cells for {len(header)} columns")
-        try:
-            values.append([float(c) if c.strip() not in ("", "nan", "NaN") else np.nan for c in row])
-        except ValueError:
-            bad = next(c for c in row if not _is_float(c))
-            raise InputError(f"{p}, data row {lineno - 1}: {bad!r} is not a number") from None
-    if not values:
-        raise InputError(f"{p} has a header but no data rows")
-    arr = np.asarray(values, dtype=float)
-    angles = arr[:, 1:]
+    """A demonstration CSV (``docs/formats.md#csv``), read by the readers' one table reader.
+
+    :func:`gesturecli.ingest.csvfmt.read_joint_table` reads the ``time,<joint>,...`` table
+    (layout, units, the errors naming file and line); this gives it the demonstration's meaning:
+    ``# modality:``, ``# gesture:``, ``# source:``, ``# unrecorded:`` and the other comments as
+    metadata, a column without any value an unrecorded joint.
+    """
+    from gesturecli.ingest.csvfmt import read_joint_table  # here: the HDF5 commands need no CSV reader
+
+    table = read_joint_table(p)
+    meta = dict(table.comments)
+    names = list(table.names)
+    angles = np.ascontiguousarray(table.data[1:].T)
     recorded = ~np.all(np.isnan(angles), axis=0)
     if "unrecorded" in meta:
         for name in filter(None, (s.strip() for s in meta.pop("unrecorded").split(","))):
@@ -246,7 +214,7 @@ def _read_demo_csv(p: Path) -> Demonstration:
             recorded[names.index(name)] = False
     extra = {k: v for k, v in meta.items() if k not in ("modality", "gesture", "source")}
     return Demonstration(
-        time=arr[:, 0],
+        time=np.array(table.data[0]),
         angles=angles,
         joint_names=tuple(names),
         recorded=recorded,
@@ -255,14 +223,6 @@ def _read_demo_csv(p: Path) -> Demonstration:
         source=meta.get("source", str(p)) or str(p),
         metadata=extra,
     )
-
-
-def _is_float(s: str) -> bool:
-    try:
-        float(s)
-    except ValueError:
-        return False
-    return True
 
 
 def write_demonstration(demo: Demonstration, path: str | Path) -> None:
@@ -314,7 +274,7 @@ def _write_demo_csv(demo: Demonstration, path: Path) -> None:
             missing = [n for n, r in zip(demo.joint_names, demo.recorded) if not r]
             fh.write(f"# unrecorded: {','.join(missing)}\n")
         for key, value in sorted(demo.metadata.items()):
-            if key not in ("file_sha256", "file") and "\n" not in str(value) and ":" not in key:
+            if key not in ("file_sha256", "file", "units") and "\n" not in str(value) and ":" not in key:
                 fh.write(f"# {key}: {value}\n")
         writer = csv.writer(fh, lineterminator="\n")
         writer.writerow(["time", *demo.joint_names])

@@ -20,7 +20,7 @@ ARCHITECTURE = ROOT / "docs" / "architecture.md"
 MAX_BODY_LINES = 50
 #: Bodies still over the limit, each in code another change is rewriting at the time of writing
 #: (issue 25's second round left them to it): the test fails when one grows or a new one appears.
-KNOWN_LONG = {"gesturecli/rosout.py::write_bag": 60, "gesturecli/storage.py::_read_demo_csv": 60}
+KNOWN_LONG = {"gesturecli/rosout.py::write_bag": 60}
 #: Libraries the command line must not import when it starts (they are imported by the commands
 #: that need them; pydantic: typer 0.29 would convert option values with it, pyproject.toml keeps < 0.29).
 HEAVY = ("scipy", "matplotlib", "pybullet", "rosbags", "rich", "pydantic", "numpy", "h5py")
@@ -201,7 +201,7 @@ def test_no_private_module_of_a_dependency_is_imported():
 
 # ----------------------------------------------------------------------------- the import rules
 
-_RULE = re.compile(r"^- (.+?) imports? (none of|only) (.+)$")
+_RULE = re.compile(r"^- (.+?) imports? (none of|only) (.+?)(?: but (.+))?$")
 _NAME = re.compile(r"`([\w.]+)`")
 
 
@@ -236,14 +236,16 @@ def _within(module: str, name: str) -> bool:
     return module == name or module.startswith(name + ".")
 
 
-def import_rules(text: str) -> list[tuple[list[str], str, list[str]]]:
-    """The rules of docs/architecture.md#import-rules: (modules, "none of" or "only", names)."""
+def import_rules(text: str) -> list[tuple[list[str], str, list[str], list[str]]]:
+    """The rules of docs/architecture.md#import-rules: (modules, "none of" or "only", names, but),
+    ``but`` the modules a "none of" rule still allows (``... imports none of `a` but `a.b` ``)."""
     section = text.split("## Import rules", 1)[1].split("\n## ", 1)[0]
     rules = []
     for line in section.splitlines():
         m = _RULE.match(line.strip())
         if m:
-            rules.append((_NAME.findall(m.group(1)), m.group(2), _NAME.findall(m.group(3))))
+            rules.append((_NAME.findall(m.group(1)), m.group(2), _NAME.findall(m.group(3)),
+                          _NAME.findall(m.group(4) or "")))
     return rules
 
 
@@ -284,8 +286,10 @@ def test_the_import_checks_find_what_they_look_for():
     assert cycles(graph) == [["a", "b", "c"]]
     assert cycles({"a": {"b"}, "b": set()}) == []
     rules = import_rules("## Import rules\n\n- `x.y` imports none of `x.z`, `x.w`\n"
-                         "- `p`, `q` import only `r`\n- `s` imports only nothing\n\n## Next\n- `t` imports only `u`\n")
-    assert rules == [(["x.y"], "none of", ["x.z", "x.w"]), (["p", "q"], "only", ["r"]), (["s"], "only", [])]
+                         "- `p`, `q` import only `r`\n- `s` imports only nothing\n"
+                         "- `v` imports none of `x`, `y` but `x.a` (a reason)\n\n## Next\n- `t` imports only `u`\n")
+    assert rules == [(["x.y"], "none of", ["x.z", "x.w"], []), (["p", "q"], "only", ["r"], []),
+                     (["s"], "only", [], []), (["v"], "none of", ["x", "y"], ["x.a"])]
     got = import_graph()
     assert "gesturecli.ingest.poses" in got["gesturecli.ingest.rosbag"]  # a module-level import
     assert "gesturecli.ingest.imuraw" in got["gesturecli.ingest.rosbag"]  # a deferred one
@@ -300,12 +304,12 @@ def test_imports_follow_the_rules_of_the_architecture():
     assert len(rules) >= 6, "the import rules were not found in docs/architecture.md"
     graph = import_graph()
     broken = []
-    for subjects, kind, names in rules:
+    for subjects, kind, names, allowed in rules:
         for module, deps in graph.items():
             if not any(_within(module, s) for s in subjects):
                 continue
             for dep in sorted(deps):
-                inside = any(_within(dep, n) for n in names)
+                inside = any(_within(dep, n) for n in names) and not any(_within(dep, a) for a in allowed)
                 if (kind == "none of" and inside) or (kind == "only" and not inside):
                     broken.append(f"{module} imports {dep} ({kind} {', '.join(names) or 'nothing'})")
     importers = sorted(m for m, deps in graph.items() if any(_within(d, "gesturecli.cli") for d in deps)

@@ -21,6 +21,7 @@ header (``Sample Rate:,128,Hz``) and a units row after it are skipped.
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -50,56 +51,94 @@ _QUAT_POS = {"qx": 0, "qy": 1, "qz": 2, "qw": 3, "q1": 0, "q2": 1, "q3": 2, "q0"
 _MAX_PREAMBLE = 30
 
 
-def _table(path: Path, start) -> tuple[list[str], dict[str, str]]:
-    """Read a table: at its header ``start(header)`` gives the :class:`~.textio.RowBlocks` its rows go to.
+def _table(path: Path, start) -> tuple[list[str], dict[str, str], list[str] | None]:
+    """Read a table: at its header ``start(header, line)`` gives the :class:`~.textio.RowBlocks` its rows go to.
 
-    Returns the header cells and the ``# key: value`` comments, once the rows
-    are handed on and :func:`~.textio.table_end` has checked the end.
+    The one reader of ``time,<column>,...`` tables, for the recordings of this module and the
+    demonstration CSV files of :mod:`gesturecli.storage` (through :func:`read_joint_table`).
+
+    Returns
+    -------
+    header : list of str
+        The header's cells (trailing empty ones dropped).
+    comments : dict
+        The ``# key: value`` comments, anywhere in the file.
+    units : list of str or None
+        The units row just after the header (its first cell no number), None without one.
+
+    Raises
+    ------
+    InputError
+        No header with a time column in the first lines; a row with more cells than the
+        header, or a short row followed by more rows (a short last row is dropped with a warning,
+        :func:`~.textio.table_end`); a cell that is not a number; no data row. Each names the
+        file and the line.
     """
     header: list[str] | None = None
     sep = ","
     comments: dict[str, str] = {}
-    rows = None
-    header_line = after_header = 0
-    preamble = 0
-    pending_short: int | None = None
+    rows = units = first = None
+    header_line = preamble = 0
+    pending_short: tuple[int, int] | None = None  # (line, cells) of a short row
     for lineno, line in text_lines(path):
         stripped = line.strip()
-        if not stripped:
-            continue
-        if read_comment(stripped, comments):
+        if not stripped or read_comment(stripped, comments):
             continue
         if header is None:
-            sep = detect_separator(line)
-            cells = [c.strip() for c in line.split(sep)]
-            if cells and cells[0].lower() in TIME_UNITS:
-                header = cells
-                while header and header[-1] == "":
-                    header.pop()
-                header_line = lineno
-                after_header = lineno + 1
-                rows = start(header)
+            first = first or (lineno, stripped)
+            sep, header = _header(line)
+            if header is not None:
+                header_line, rows = lineno, start(header, lineno)
                 continue
             preamble += 1
             if preamble > _MAX_PREAMBLE:
                 break
             continue
         if pending_short is not None:
-            raise InputError(f"{path}, line {pending_short}: wrong number of cells for the "
-                             f"{len(header)} columns of line {header_line}")
+            raise InputError(_cells_error(path, *pending_short, len(header), header_line))
         cells = split_cells(line, sep, len(header))
         if cells is None:
-            pending_short = lineno
+            pending_short = (lineno, _cell_count(line, sep))
+            if pending_short[1] > len(header):  # longer than the header: never a file cut short
+                raise InputError(_cells_error(path, *pending_short, len(header), header_line))
             continue
-        if lineno == after_header and not _is_number(cells[0]):  # a units row after the header
+        if lineno == header_line + 1 and not _is_number(cells[0]):  # a units row after the header
+            units = cells
             continue
         rows.append([to_float(c, path, lineno, header[k]) for k, c in enumerate(cells)], lineno)
     if header is None:
-        raise InputError(f"{path}: no header line starting with a time column "
-                         f"({', '.join(sorted(TIME_UNITS))})")
+        raise InputError(_no_header(path, first))
     rows.finish()
-    table_end(path, len(rows), pending_short, header_line)
-    return header, comments
+    table_end(path, len(rows), pending_short and pending_short[0], header_line)
+    return header, comments, units
+
+
+def _header(line: str) -> tuple[str, list[str] | None]:
+    """The separator of a line and its cells if it is a header (its first cell a time column)."""
+    sep = detect_separator(line)
+    cells = [c.strip() for c in line.split(sep)]
+    if not cells or cells[0].lower() not in TIME_UNITS:
+        return sep, None
+    while cells and cells[-1] == "":
+        cells.pop()
+    return sep, cells
+
+
+def _cell_count(line: str, sep: str) -> int:
+    """Cells of a data line (a trailing separator not counted; runs of spaces as one with ``" "``)."""
+    cells = line.split() if sep == " " else line.split(sep)
+    return len(cells) - (len(cells) > 1 and cells[-1].strip() == "")
+
+
+def _cells_error(path: Path, lineno: int, count: int, ncols: int, header_line: int) -> str:
+    return f"{path}, line {lineno}: {count} cells for {ncols} columns (the header, line {header_line})"
+
+
+def _no_header(path: Path, first: tuple[int, str] | None) -> str:
+    names = ", ".join(sorted(TIME_UNITS))
+    where = f"line {first[0]} reads '{first[1][:60]}'" if first else "the file holds no line but comments"
+    return (f"{path}: no header line starting with a time column ({names}): the first column must be "
+            f"'time' (seconds) or another of those names; {where}")
 
 
 def _is_number(cell: str) -> bool:
@@ -181,7 +220,7 @@ def _read_orientations(path: Path, capacity: int | None) -> list[OrientationStre
 
     state: dict = {}
 
-    def start(header: list[str]) -> RowBlocks:
+    def start(header: list[str], _line: int) -> RowBlocks:
         scale = TIME_UNITS[header[0].lower()]
         specs, state["error"] = _group_specs(path, orientation_groups(header))
         sinks = state["sinks"] = StreamSinks(len(specs), capacity, count_lines(path))
@@ -193,7 +232,7 @@ def _read_orientations(path: Path, capacity: int | None) -> list[OrientationStre
                              lines)
         return RowBlocks(len(header), consume)
 
-    _table(path, start)
+    _table(path, start)  # the units row, if any, says nothing of quaternions
     if state["error"] is not None:
         raise InputError(state["error"])
     return [OrientationStream(name=prefix, time=time, quat=quat, source=str(path), place=place,
@@ -245,6 +284,127 @@ def _group_quat(rows: np.ndarray, kind: str, cols: list[int]) -> np.ndarray:
     return quat
 
 
+@dataclass(frozen=True)
+class JointTable:
+    """A ``time,<joint>,...`` table in seconds and radians (:func:`read_joint_table`).
+
+    Attributes
+    ----------
+    path : Path
+    names : tuple of str, (J,)
+        The columns after the time column, unique and named.
+    data : ndarray, shape (J + 1, n)
+        One row per column: ``data[0]`` the time (seconds), ``data[j]`` column ``names[j - 1]``
+        (radians; NaN where a cell is empty).
+    lines : ndarray of int64, shape (n,)
+        The line of each sample in the file.
+    comments : dict
+        The ``# key: value`` comments but ``units`` (applied).
+    """
+
+    path: Path
+    names: tuple[str, ...]
+    data: np.ndarray
+    lines: np.ndarray
+    comments: dict
+
+
+#: Units of a joint column (``# units:`` or the units row) -> radians per unit.
+ANGLE_UNITS = {"rad": 1.0, "radian": 1.0, "radians": 1.0,
+               "deg": np.pi / 180.0, "degree": np.pi / 180.0, "degrees": np.pi / 180.0}
+#: Units of the time column in a units row -> seconds per unit.
+TIME_CELL_UNITS = {"s": 1.0, "sec": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+
+
+def read_joint_table(path: str | Path) -> JointTable:
+    """Read a ``time,<joint>,...`` CSV table: kinesthetic joint logs and gesturecli's demonstration CSVs.
+
+    The one reader of both (:func:`read_joint_csv`, :func:`gesturecli.storage.read_demonstration`):
+    the layout of :func:`_table` (comments anywhere, a short preamble, separators), the time
+    column's unit from its name and the joints' from ``# units:`` (``rad`` when absent), or from a
+    units row under the header, which must agree with both; ``docs/formats.md#csv``.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    JointTable
+
+    Raises
+    ------
+    InputError
+        What :func:`_table` refuses; no joint column, a column without a name, duplicate names;
+        a unit that is no angle (or time) or that disagrees with another statement of it;
+        each naming the file and the line.
+    """
+    path = Path(path)
+    state: dict = {}
+
+    def start(header: list[str], line: int) -> RowBlocks:
+        _check_joint_names(path, header, line)
+        state["header_line"] = line
+        lines = count_lines(path)
+        data = state["data"] = np.empty((len(header), lines))  # one row per column
+        places = state["places"] = np.empty(lines, dtype=np.int64)
+
+        def consume(rows: np.ndarray, numbers: np.ndarray) -> None:
+            a = state["n"] = state.get("n", 0) + rows.shape[0]
+            data[:, a - rows.shape[0]:a] = rows.T
+            places[a - rows.shape[0]:a] = numbers
+        return RowBlocks(len(header), consume)
+
+    header, comments, units = _table(path, start)
+    n = state.get("n", 0)
+    data, places = state["data"][:, :n], state["places"][:n]
+    scales = _column_scales(path, header, comments.pop("units", None), units, state["header_line"])
+    for j in np.flatnonzero(scales != 1.0):  # in place: x * 1.0 is x, so radians and seconds stay as read
+        data[j] *= scales[j]
+    return JointTable(path=path, names=tuple(header[1:]), data=data, lines=places, comments=comments)
+
+
+def _check_joint_names(path: Path, header: list[str], line: int) -> None:
+    """The header of a joint table (line ``line``): joint columns after the time column, each named once."""
+    if len(header) < 2:
+        raise InputError(f"{path}, line {line}: no joint columns after '{header[0]}'")
+    unnamed = [k + 1 for k, name in enumerate(header) if not name]
+    if unnamed:
+        raise InputError(f"{path}, line {line}: column(s) {unnamed} have no name")
+    dup = sorted({h for h in header[1:] if header[1:].count(h) > 1})
+    if dup:
+        raise InputError(f"{path}, line {line}: duplicate column name(s) {dup}")
+
+
+def _column_scales(path: Path, header: list[str], comment: str | None, units: list[str] | None,
+                   header_line: int) -> np.ndarray:
+    """Seconds per unit of the time column, radians per unit of each joint column, shape (J + 1,).
+
+    Never assumed but for the documented default (radians): ``# units:`` and the units row
+    (line ``header_line + 1``) must name units gesturecli knows, the time cell agree with the time
+    column's name and a joint's cell with ``# units:`` where both are given.
+    """
+    default = "rad" if comment is None else comment.lower()
+    if default not in ANGLE_UNITS:
+        raise InputError(f"{path}: '# units: {comment}' must be rad or deg")
+    scales = np.full(len(header), ANGLE_UNITS[default])
+    scales[0] = TIME_UNITS[header[0].lower()]
+    where = f"{path}, line {header_line + 1}"
+    for k, cell in enumerate(units or []):
+        unit = cell.strip().lower()
+        if not unit:
+            continue
+        table = TIME_CELL_UNITS if k == 0 else ANGLE_UNITS
+        if unit not in table:
+            what = "a time (s, ms, us, ns)" if k == 0 else "an angle (rad or deg)"
+            raise InputError(f"{where}, column {header[k]}: unit {cell.strip()!r} is not {what}")
+        if table[unit] != scales[k] and (k == 0 or comment is not None):
+            said = f"its name '{header[0]}'" if k == 0 else f"'# units: {default}'"
+            raise InputError(f"{where}, column {header[k]}: unit {cell.strip()!r} disagrees with {said}")
+        scales[k] = table[unit]
+    return scales
+
+
 def read_joint_csv(path: str | Path) -> list[JointStream]:
     """Read a joint-angle CSV (kinesthetic log) into one joint stream per column.
 
@@ -261,39 +421,10 @@ def read_joint_csv(path: str | Path) -> list[JointStream]:
     Raises
     ------
     InputError
-        No time column, no joint column, or a cell that is not a number.
+        What :func:`read_joint_table` refuses.
     """
-    path = Path(path)
-    state: dict = {}
-
-    def start(header: list[str]) -> RowBlocks:
-        lines = count_lines(path)
-        data = state["data"] = np.empty((len(header), lines))  # one row per column
-        places = state["places"] = np.empty(lines, dtype=np.int64)
-
-        def consume(rows: np.ndarray, numbers: np.ndarray) -> None:
-            a = state["n"] = state.get("n", 0) + rows.shape[0]
-            data[:, a - rows.shape[0]:a] = rows.T
-            places[a - rows.shape[0]:a] = numbers
-        return RowBlocks(len(header), consume)
-
-    header, comments = _table(path, start)
-    n = state.get("n", 0)
-    data, places = state["data"][:, :n], state["places"][:n]
-    scale = TIME_UNITS[header[0].lower()]
-    units = comments.get("units", "rad").lower()
-    if units not in ("rad", "radian", "radians", "deg", "degree", "degrees"):
-        raise InputError(f"{path}: '# units: {units}' must be rad or deg")
-    factor = np.pi / 180.0 if units.startswith("deg") else 1.0
-    if len(header) < 2:
-        raise InputError(f"{path}: no joint columns after '{header[0]}'")
-    dup = sorted({h for h in header[1:] if header[1:].count(h) > 1})
-    if dup:
-        raise InputError(f"{path}: duplicate column name(s) {dup}")
-    time = data[0]  # in place: the arrays returned are the rows of ``data``
-    time *= scale
-    if factor != 1.0:
-        data[1:] *= factor
-    return [JointStream(name=name, time=time, position=data[j], source=str(path),
-                        place=places, place_label="line")
-            for j, name in enumerate(header[1:], start=1) if np.any(np.isfinite(data[j]))]
+    table = read_joint_table(path)
+    time = table.data[0]  # the arrays returned are the rows of ``data``
+    return [JointStream(name=name, time=time, position=table.data[j], source=str(table.path),
+                        place=table.lines, place_label="line")
+            for j, name in enumerate(table.names, start=1) if np.any(np.isfinite(table.data[j]))]
