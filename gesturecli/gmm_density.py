@@ -324,6 +324,7 @@ def posteriors(gmm: GMM, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ----------
     gmm : GMM
     x : ndarray, shape (N, D)
+        The points xi_j.
 
     Returns
     -------

@@ -108,6 +108,13 @@ def _attr_str(attrs, key: str, default: str = "") -> str:
     return val.decode() if isinstance(val, bytes) else str(val)
 
 
+def _stamp(attrs, fmt: str, version: int) -> None:
+    """Write the attributes every gesturecli HDF5 file starts with (what :func:`_check_format` reads back)."""
+    attrs["format"] = fmt
+    attrs["format_version"] = version
+    attrs["gesturecli_version"] = __version__
+
+
 _KINDS = {DEMO_FORMAT: "demonstration", MODEL_FORMAT: "model", TRAJECTORY_FORMAT: "trajectory"}
 
 
@@ -245,9 +252,7 @@ def write_demonstration(demo: Demonstration, path: str | Path) -> None:
 def _write_demo_h5(demo: Demonstration, path: Path) -> None:
     h5py = _h5py()
     with h5py.File(path, "w") as f:
-        f.attrs["format"] = DEMO_FORMAT
-        f.attrs["format_version"] = DEMO_FORMAT_VERSION
-        f.attrs["gesturecli_version"] = __version__
+        _stamp(f.attrs, DEMO_FORMAT, DEMO_FORMAT_VERSION)
         f.attrs["modality"] = demo.modality
         f.attrs["gesture"] = demo.gesture
         f.attrs["source"] = demo.source
@@ -320,9 +325,7 @@ def _write_model_h5(model: GestureModel, path: Path) -> None:
 
 def _write_model_attrs(f, model: GestureModel) -> None:
     """The root attributes of a model file: format, counts and the fit settings updates reuse."""
-    f.attrs["format"] = MODEL_FORMAT
-    f.attrs["format_version"] = MODEL_FORMAT_VERSION
-    f.attrs["gesturecli_version"] = __version__
+    _stamp(f.attrs, MODEL_FORMAT, MODEL_FORMAT_VERSION)
     f.attrs["gesture"] = model.gesture
     f.attrs["steps"] = model.steps
     f.attrs["time_variable"] = "step index 1..T"
@@ -659,9 +662,7 @@ def write_trajectory(traj: Trajectory, path: str | Path) -> None:
         if p.suffix.lower() in HDF5_SUFFIXES:
             h5py = _h5py()
             with h5py.File(tmp, "w") as f:
-                f.attrs["format"] = TRAJECTORY_FORMAT
-                f.attrs["format_version"] = TRAJECTORY_FORMAT_VERSION
-                f.attrs["gesturecli_version"] = __version__
+                _stamp(f.attrs, TRAJECTORY_FORMAT, TRAJECTORY_FORMAT_VERSION)
                 f.attrs["covariance"] = traj.covariance_kind
                 f.create_dataset("time", data=traj.time).attrs["units"] = "s"
                 f.create_dataset("steps", data=traj.steps)

@@ -62,3 +62,33 @@ def test_completion_options_are_offered():
     proc = run_cli(env={"_GESTURECLI_COMPLETE": "complete_bash",
                         "COMP_WORDS": "gesturecli reproduce m.h5 --ros2", "COMP_CWORD": "3"})
     assert proc.stdout.split() == ["--ros2-storage"]
+
+
+def test_the_options_of_a_reproduction_are_declared_once_for_reproduce_and_render():
+    """``cmd_robot._READY_OPTIONS`` (cli.common.option_group): both commands offer every option of
+    the group, in the group's order and just before --quiet, and a command receives the values given."""
+    from gesturecli.cli import cmd_robot
+    from gesturecli.cli.common import option_group
+
+    commands = dict((p[0], c) for p, c in COMMANDS if len(p) == 1)
+    for name in ("reproduce", "render"):
+        names = [p.name for p in commands[name].params]
+        group = list(cmd_robot._READY_OPTIONS)
+        at = names.index("start")
+        assert names[at:at + len(group)] == group and names[at + len(group)] == "quiet", names
+        assert "ready_given" not in names
+
+    seen = {}
+    group = option_group("given", {"tolerance": (cmd_robot._ToleranceOption, "0"), "via": (cmd_robot._ViaOption, None)})
+    demo = typer.Typer()
+
+    @demo.command()
+    @group
+    def cmd(x: int = 1, given: dict = None):
+        seen.update(x=x, given=given)
+
+    from typer.testing import CliRunner
+
+    result = CliRunner().invoke(demo, ["--x", "3", "--via", "1s:a=1", "--via", "50%:b=2"])
+    assert result.exit_code == 0, result.output
+    assert seen == {"x": 3, "given": {"tolerance": "0", "via": ["1s:a=1", "50%:b=2"]}}

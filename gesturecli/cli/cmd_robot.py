@@ -11,7 +11,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from gesturecli.cli.common import CovarianceKind, Ros2Storage, _check_output, _emit, _info, app
+from gesturecli.cli.common import CovarianceKind, Ros2Storage, _check_output, _emit, _info, app, option_group
 
 # ----------------------------------------------------------------------------- reproduce
 
@@ -46,6 +46,16 @@ _MaxAccelerationOption = Annotated[Optional[str], typer.Option(
     "NAME=VALUE,...")]
 
 
+#: The options above, declared once for both commands (``ready_given`` in their signatures).
+_READY_OPTIONS = {
+    "start": (_StartOption, None), "via": (_ViaOption, None), "goal": (_GoalOption, None),
+    "tolerance": (_ToleranceOption, "0"), "at_rest": (_AtRestOption, False), "rejoin": (_RejoinOption, None),
+    "duration": (_DurationOption, None), "speed": (_SpeedOption, None), "retime": (_RetimeOption, True),
+    "limits": (_LimitsOption, None), "max_acceleration": (_MaxAccelerationOption, None),
+}
+ready_option_group = option_group("ready_given", _READY_OPTIONS)
+
+
 def _ready_options(robot: Optional[Path], joint_map: Optional[Path], **given):
     """The options of a reproduction for the robot (:class:`gesturecli.robot.ready.ReadyOptions`)."""
     from gesturecli.robot import postures, ready
@@ -78,6 +88,7 @@ def _posture_files(start: Optional[str], via: Optional[list[str]], goal: Optiona
         "gesturecli reproduce arm.h5 -o arm-ros2/ --ros2-storage sqlite3"
     ),
 )
+@ready_option_group
 def reproduce(
     model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (.h5).")],
     output_arg: Annotated[str, typer.Option(
@@ -93,17 +104,7 @@ def reproduce(
         "--joint-map", help="TOML file renaming the model's joints to the robot's (docs/robot.md).")] = None,
     ros2_storage_opt: Annotated[Optional[Ros2Storage], typer.Option(
         "--ros2-storage", help="Storage of a ROS 2 bag folder (default mcap when -o ends with /).")] = None,
-    start: _StartOption = None,
-    via: _ViaOption = None,
-    goal: _GoalOption = None,
-    tolerance: _ToleranceOption = "0",
-    at_rest: _AtRestOption = False,
-    rejoin: _RejoinOption = None,
-    duration: _DurationOption = None,
-    speed: _SpeedOption = None,
-    retime: _RetimeOption = True,
-    limits: _LimitsOption = None,
-    max_acceleration: _MaxAccelerationOption = None,
+    ready_given: Optional[dict] = None,  # _READY_OPTIONS, in a dict (ready_option_group)
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Reproduce the gesture by GMR: time, joint angles and their standard deviations."""
@@ -119,16 +120,15 @@ def reproduce(
         bag = rosout.bag_kind(output_arg, ros2_storage)
         if bag is not None:
             rosout.check_bag_output(output, bag)
-    _check_output(output, model_path, limits, *_posture_files(start, via, goal),
+    given = ready_given
+    _check_output(output, model_path, given["limits"], *_posture_files(given["start"], given["via"], given["goal"]),
                   text=bag is None and output.suffix.lower() not in storage.HDF5_SUFFIXES, folder=bag == "ros2")
     model = storage.read_model(model_path)
     n = steps or model.steps
-    constrained = bool(start or via or goal or at_rest)
+    constrained = bool(given["start"] or given["via"] or given["goal"] or given["at_rest"])
     fileio.check_memory(ready.reproduction_bytes(model, n, constrained),
                         f"--steps {n} with {len(model.joint_names)} joints", "use fewer --steps")
-    options = _ready_options(robot, joint_map, start=start, via=via, goal=goal, tolerance=tolerance, rejoin=rejoin,
-                             at_rest=at_rest, duration=duration, speed=speed, retime=retime, limits=limits,
-                             max_acceleration=max_acceleration)
+    options = _ready_options(robot, joint_map, **given)
     result = ready.reproduce_for_robot(model, options, steps=steps, covariance=covariance.value)
     traj = result.trajectory
     _report_ready(result, quiet)
@@ -243,6 +243,7 @@ def _report_played(motions, quiet: bool) -> None:
         "gesturecli render wave-traj.csv -o frames/ --fps 10 --camera-yaw 30"
     ),
 )
+@ready_option_group
 def render(
     input_path: Annotated[Path, typer.Argument(
         metavar="INPUT", help="A model (.h5, reproduced first), a trajectory or a demonstration.")],
@@ -274,17 +275,7 @@ def render(
     up: Annotated[str, typer.Option(
         "--up", metavar="AXIS", help="The robot's base axis pointing up: +z, or +y for PyBullet's "
                                      "humanoid/humanoid.urdf (+x, -x, +y, -y, +z, -z).")] = "+z",
-    start: _StartOption = None,
-    via: _ViaOption = None,
-    goal: _GoalOption = None,
-    tolerance: _ToleranceOption = "0",
-    at_rest: _AtRestOption = False,
-    rejoin: _RejoinOption = None,
-    duration: _DurationOption = None,
-    speed: _SpeedOption = None,
-    retime: _RetimeOption = True,
-    limits: _LimitsOption = None,
-    max_acceleration: _MaxAccelerationOption = None,
+    ready_given: Optional[dict] = None,  # _READY_OPTIONS, in a dict (ready_option_group)
     quiet: Annotated[bool, typer.Option(
         "--quiet", "-q", help="No summary or progress bar (warnings are still printed).")] = False,
 ) -> None:
@@ -293,13 +284,12 @@ def render(
 
     width, height = _parse_size(size)
     up_axis = _parse_up(up)
-    ready_given = dict(start=start, via=via, goal=goal, rejoin=rejoin, duration=duration, speed=speed,
-                       limits=limits, max_acceleration=max_acceleration)
+    given = ready_given
     ready_options = None
-    if any(v is not None for v in ready_given.values()) or tolerance != "0" or not retime or at_rest:
-        ready_options = _ready_options(urdf, joint_map, tolerance=tolerance, retime=retime, at_rest=at_rest,
-                                       **ready_given)
-    inputs = (input_path, beside, urdf, joint_map, limits, *_posture_files(start, via, goal))
+    if any(v != _READY_OPTIONS[name][1] for name, v in given.items()):  # an option of a reproduction given
+        ready_options = _ready_options(urdf, joint_map, **given)
+    inputs = (input_path, beside, urdf, joint_map, given["limits"],
+              *_posture_files(given["start"], given["via"], given["goal"]))
     rr.check_output(output, [p for p in inputs if p is not None])
     if hand_paths:
         for side in rr.hand_path_files(output):

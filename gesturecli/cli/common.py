@@ -7,9 +7,12 @@ imported inside the commands, so ``gesturecli --help`` starts fast.
 
 from __future__ import annotations
 
+import functools
+import inspect
+from collections.abc import Callable
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
 
@@ -47,6 +50,45 @@ def _root(
     ] = False,
 ) -> None:
     """Root options."""
+
+
+def option_group(placeholder: str, options: dict[str, tuple[Any, Any]]) -> Callable:
+    """A decorator: options declared once, shared by several commands.
+
+    The command declares one parameter named ``placeholder`` where the options go; typer sees
+    the options in its place (it reads a command's options from ``inspect.signature``, which
+    gives the ``__signature__`` set here), and the command receives them as one dict.
+
+    Parameters
+    ----------
+    placeholder : str
+        The command's parameter that stands for the group.
+    options : dict
+        Parameter name -> (its ``Annotated[type, typer.Option(...)]`` declaration, its default),
+        in the order of ``--help``.
+    """
+    group = [inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, annotation=declared, default=default)
+             for name, (declared, default) in options.items()]
+
+    def decorate(command: Callable) -> Callable:
+        signature = inspect.signature(command, eval_str=True)
+        params = []
+        for param in signature.parameters.values():
+            if param.name != placeholder:
+                params.append(param.replace(kind=inspect.Parameter.KEYWORD_ONLY))
+            else:
+                params.extend(group)
+
+        @functools.wraps(command)
+        def run(**kwargs):
+            kwargs[placeholder] = {name: kwargs.pop(name) for name in options}
+            return command(**kwargs)
+
+        run.__signature__ = signature.replace(parameters=params)
+        run.__annotations__ = {p.name: p.annotation for p in params} | {"return": signature.return_annotation}
+        return run
+
+    return decorate
 
 
 def _info(msg: str, quiet: bool = False) -> None:

@@ -28,16 +28,8 @@ import numpy as np
 
 from gesturecli.errors import InputError
 from gesturecli.fileio import read_comment
+from gesturecli.ingest import textio
 from gesturecli.ingest.streams import JointStream, OrientationStream
-from gesturecli.ingest.textio import (
-    RowBlocks,
-    count_lines,
-    detect_separator,
-    split_cells,
-    table_end,
-    text_lines,
-    to_float,
-)
 
 TIME_UNITS = {"time": 1.0, "t": 1.0, "time_s": 1.0, "timestamp": 1.0, "time_ms": 1e-3,
               "time_us": 1e-6, "time_ns": 1e-9, "timestamp_ns": 1e-9}
@@ -80,7 +72,7 @@ def _table(path: Path, start) -> tuple[list[str], dict[str, str], list[str] | No
     rows = units = first = None
     header_line = preamble = 0
     pending_short: tuple[int, int] | None = None  # (line, cells) of a short row
-    for lineno, line in text_lines(path):
+    for lineno, line in textio.text_lines(path):
         stripped = line.strip()
         if not stripped or read_comment(stripped, comments):
             continue
@@ -96,7 +88,7 @@ def _table(path: Path, start) -> tuple[list[str], dict[str, str], list[str] | No
             continue
         if pending_short is not None:
             raise InputError(_cells_error(path, *pending_short, len(header), header_line))
-        cells = split_cells(line, sep, len(header))
+        cells = textio.split_cells(line, sep, len(header))
         if cells is None:
             pending_short = (lineno, _cell_count(line, sep))
             if pending_short[1] > len(header):  # longer than the header: never a file cut short
@@ -105,17 +97,17 @@ def _table(path: Path, start) -> tuple[list[str], dict[str, str], list[str] | No
         if lineno == header_line + 1 and not _is_number(cells[0]):  # a units row after the header
             units = cells
             continue
-        rows.append([to_float(c, path, lineno, header[k]) for k, c in enumerate(cells)], lineno)
+        rows.append([textio.to_float(c, path, lineno, header[k]) for k, c in enumerate(cells)], lineno)
     if header is None:
         raise InputError(_no_header(path, first))
     rows.finish()
-    table_end(path, len(rows), pending_short and pending_short[0], header_line)
+    textio.table_end(path, len(rows), pending_short and pending_short[0], header_line)
     return header, comments, units
 
 
 def _header(line: str) -> tuple[str, list[str] | None]:
     """The separator of a line and its cells if it is a header (its first cell a time column)."""
-    sep = detect_separator(line)
+    sep = textio.detect_separator(line)
     cells = [c.strip() for c in line.split(sep)]
     if not cells or cells[0].lower() not in TIME_UNITS:
         return sep, None
@@ -164,13 +156,13 @@ def orientation_groups(header: list[str]) -> dict[str, dict[str, int]]:
 
 def peek_header(path: Path) -> list[str] | None:
     """The header cells of a CSV file (the first line starting with a time column), or None."""
-    for n, (_, line) in enumerate(text_lines(path)):
+    for n, (_, line) in enumerate(textio.text_lines(path)):
         stripped = line.strip()
         if n > _MAX_PREAMBLE:
             break
         if not stripped or stripped.startswith("#"):
             continue
-        cells = [c.strip() for c in line.split(detect_separator(line))]
+        cells = [c.strip() for c in line.split(textio.detect_separator(line))]
         if cells and cells[0].lower() in TIME_UNITS:
             return cells
     return None
@@ -220,17 +212,17 @@ def _read_orientations(path: Path, capacity: int | None) -> list[OrientationStre
 
     state: dict = {}
 
-    def start(header: list[str], _line: int) -> RowBlocks:
+    def start(header: list[str], _line: int) -> textio.RowBlocks:
         scale = TIME_UNITS[header[0].lower()]
         specs, state["error"] = _group_specs(path, orientation_groups(header))
-        sinks = state["sinks"] = StreamSinks(len(specs), capacity, count_lines(path))
+        sinks = state["sinks"] = StreamSinks(len(specs), capacity, textio.count_lines(path))
         state["specs"] = specs
 
         def consume(rows: np.ndarray, lines: np.ndarray) -> None:
             if state["error"] is None:
                 sinks.extend(rows[:, 0] * scale, [_group_quat(rows, kind, cols) for _, kind, cols in specs],
                              lines)
-        return RowBlocks(len(header), consume)
+        return textio.RowBlocks(len(header), consume)
 
     _table(path, start)  # the units row, if any, says nothing of quaternions
     if state["error"] is not None:
@@ -342,10 +334,10 @@ def read_joint_table(path: str | Path) -> JointTable:
     path = Path(path)
     state: dict = {}
 
-    def start(header: list[str], line: int) -> RowBlocks:
+    def start(header: list[str], line: int) -> textio.RowBlocks:
         _check_joint_names(path, header, line)
         state["header_line"] = line
-        lines = count_lines(path)
+        lines = textio.count_lines(path)
         data = state["data"] = np.empty((len(header), lines))  # one row per column
         places = state["places"] = np.empty(lines, dtype=np.int64)
 
@@ -353,7 +345,7 @@ def read_joint_table(path: str | Path) -> JointTable:
             a = state["n"] = state.get("n", 0) + rows.shape[0]
             data[:, a - rows.shape[0]:a] = rows.T
             places[a - rows.shape[0]:a] = numbers
-        return RowBlocks(len(header), consume)
+        return textio.RowBlocks(len(header), consume)
 
     header, comments, units = _table(path, start)
     n = state.get("n", 0)

@@ -322,10 +322,8 @@ def kinesthetic_angles(gesture: Gesture, variation: Variation, time: np.ndarray,
 
     Parameters
     ----------
-    gesture : Gesture
-    variation : Variation
-    time : ndarray, shape (T,)
-        Seconds from the start of the recording.
+    gesture, variation, time
+        As for :func:`demonstration_angles`.
     correction : KinestheticCorrection
 
     Returns

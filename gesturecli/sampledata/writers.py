@@ -182,6 +182,7 @@ def write_joint_state_bag(path: str | Path, time: np.ndarray, position: np.ndarr
     Returns
     -------
     Path
+        The bag written: the ``.bag`` file or the bag folder.
     """
     path = Path(path)
     stamps = stamps_ns(start_ns, time)
