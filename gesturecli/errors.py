@@ -52,7 +52,27 @@ class UsageError(GestureError):
     exit_code = EXIT_USAGE
 
 
-class SettingError(UsageError):
+class ParameterError(UsageError):
+    """A parameter's value refused, named as the library names it (``gestures``, ``shard``).
+
+    The command line says which of its options the ``parameter`` is (``gestures`` is
+    ``--gesture``): it prints the option, then ``detail``.
+
+    Parameters
+    ----------
+    parameter : str
+        The library's name of the parameter.
+    detail : str
+        What is wrong, following the parameter's name: ``"'wave' is given twice; ..."``.
+    """
+
+    def __init__(self, parameter: str, detail: str) -> None:
+        super().__init__(f"{parameter} {detail}")
+        self.parameter = parameter
+        self.detail = detail
+
+
+class SettingError(ParameterError):
     """A setting out of its range or of the wrong kind, named as the library names it.
 
     Raised by the settings objects (``FitSettings``, ``ProtocolSettings``, ``IngestOptions``),
@@ -70,8 +90,7 @@ class SettingError(UsageError):
     """
 
     def __init__(self, parameter: str, value: object, reason: str) -> None:
-        super().__init__(f"{parameter} {value}: {reason}")
-        self.parameter = parameter
+        super().__init__(parameter, f"{value}: {reason}")
         self.value = value
         self.reason = reason
 

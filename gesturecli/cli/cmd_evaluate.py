@@ -14,7 +14,7 @@ from typer.core import TyperGroup
 
 from gesturecli import defaults as D
 from gesturecli.cli.common import CovarianceKind, _check_output, _emit, _given, _info, _parse_components, app
-from gesturecli.errors import UsageError
+from gesturecli.errors import DataError, UsageError
 
 # ----------------------------------------------------------------------------- evaluate
 
@@ -111,70 +111,22 @@ def evaluate_model(
         _info(f"wrote {plot}", quiet)
 
 
-def _protocol_groups(paths: list[Path], gesture_opts: list[str], shard: Optional[tuple[int, int]] = None):
-    """Gesture name -> (labels, demonstrations) from the arguments and --gesture options.
-
-    With ``shard`` (I, N) only the gestures of that shard (:func:`gesturecli.cluster.shard_names`),
-    sorted, are read, apart from DEMO files grouped by their label, which are all read to know it.
-    """
-    from gesturecli import evaluate, storage
-    from gesturecli.errors import DataError
-
-    def expand(items: list[Path]) -> list[Path]:
-        out = []
-        for p in items:
-            out.extend(storage.find_demonstrations(p) if p.is_dir() else [p])
-        return out
-
-    def load(items: list[Path]):
-        return [(str(p), storage.read_demonstration(p)) for p in items]
-
-    groups: dict = {}  # name -> a function reading its (label, demonstration) pairs
-
-    def add(name: str, pairs) -> None:
-        if name in groups:
-            raise UsageError(f"--gesture {name!r} is given twice; give each gesture once")
-        groups[name] = pairs
-
+def _gesture_options(gesture_opts: list[str]) -> tuple[list[tuple[str, list[Path]]], Optional[str]]:
+    """``--gesture NAME=FILE,...`` options as (name, files) pairs, and the one ``--gesture NAME``
+    that names the DEMO files (None without it): the options' syntax, checked here."""
     plain = [g for g in gesture_opts if "=" not in g]
     if len(plain) > 1:
         raise UsageError(f"--gesture NAME without '=' names the DEMO files and may be given once, "
-                        f"got {', '.join(plain)}; use --gesture NAME=FILE,FILE for more groups")
+                         f"got {', '.join(plain)}; use --gesture NAME=FILE,FILE for more groups")
+    named = []
     for opt in gesture_opts:
         if "=" in opt:
             name, _, files = opt.partition("=")
             items = [Path(f) for f in files.split(",") if f.strip()]
             if not name.strip() or not items:
                 raise UsageError(f"--gesture {opt!r}: expected NAME=FILE[,FILE...]")
-            add(name.strip(), lambda items=items: load(expand(items)))
-    files = [p for p in paths if not p.is_dir()]
-    for folder in (p for p in paths if p.is_dir()):
-        add(folder.resolve().name, lambda folder=folder: load(storage.find_demonstrations(folder)))
-    if files:
-        pairs = load(files)
-        if plain:
-            add(plain[0], lambda: pairs)
-        else:
-            for name, grouped in evaluate.group_by_gesture(pairs).items():
-                add(name, lambda grouped=grouped: grouped)
-    elif plain:
-        raise UsageError(f"--gesture {plain[0]} names DEMO files, but none was given "
-                        "(folders are named after themselves)")
-    if not groups:
-        raise DataError("no demonstration given: pass DEMO files, folders, or --gesture NAME=FILE,...")
-    return {g: groups[g]() for g in (groups if shard is None else _shard_gestures(list(groups), shard))}
-
-
-def _shard_gestures(names: list[str], shard: tuple[int, int]) -> list[str]:
-    """The gestures of ``--shard I/N``; refused when the shard is empty."""
-    from gesturecli.cluster import shard_names
-    from gesturecli.errors import UsageError
-
-    kept = shard_names(names, *shard)
-    if not kept:
-        raise UsageError(f"--shard {shard[0]}/{shard[1]}: {len(names)} gesture(s) leave this shard empty; "
-                         f"use at most {len(names)} shards")
-    return kept
+            named.append((name.strip(), items))
+    return named, plain[0] if plain else None
 
 
 def _check_protocol_outputs(groups, method_list, plot: Optional[Path], save_models: Optional[Path]) -> None:
@@ -256,7 +208,7 @@ def evaluate_protocol(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or summary on stderr.")] = False,
 ) -> None:
     """Run the paper's experiment: batch vs direct vs generative, -L of every model on every demonstration."""
-    from gesturecli import cluster, display, evaluate, fileio, modelsets, parallel
+    from gesturecli import cluster, display, evaluate, fileio, modelsets, parallel, protocol_inputs
 
     _check_executor(executor, jobs)
     shard_of = None if shard is None else cluster.parse_shard(shard)
@@ -267,13 +219,16 @@ def evaluate_protocol(
         steps=steps, variance=variance, n_latent=latent_dims, n_components=_parse_components(components),
         kmax=kmax, n_samples=samples, sample_covariance=sample_covariance.value, seed=seed,
         reg_covar=reg_covar, tol=tol, **_given(reg_fraction=reg_fraction, n_init=n_init))
-    named = [Path(f) for g in gesture or [] for f in g.partition("=")[2].split(",") if f.strip()]
+    named = [Path(f) for g in gesture or [] for f in g.partition("=")[2].split(",") if f.strip()]  # inputs
     if output is not None:
         _check_output(output, *(paths or []), *named, text=True)
     for folder in (plot, save_models):
         if folder is not None:
             _check_folder_parent(folder, *(paths or []), *named)
-    groups = _protocol_groups(list(paths or []), list(gesture or []), shard_of)
+    named_groups, label = _gesture_options(list(gesture or []))  # after the outputs' checks, as always
+    if not paths and not named_groups and label is None:
+        raise DataError("no demonstration given: pass DEMO files, folders, or --gesture NAME=FILE,...")
+    groups = protocol_inputs.protocol_groups(list(paths or []), named_groups, gesture=label, shard=shard_of)
     _check_protocol_outputs(groups, method_list, plot, save_models)
     with _protocol_executor(executor) as pool, display.progress(quiet) as bar:  # reports its steps
         summary = evaluate.run_protocols(

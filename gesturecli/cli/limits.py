@@ -44,9 +44,11 @@ _SETTINGS_OPTIONS: dict[str, frozenset] = {
 }
 
 #: The command line's option of each setting whose name is not the option's
-#: (:class:`~gesturecli.errors.SettingError` names settings; the others are ``--`` + the name).
+#: (:class:`~gesturecli.errors.ParameterError` and ``SettingError`` name parameters; the others are
+#: ``--`` + the name).
 _OPTION_OF_SETTING = {"n_latent": "--latent-dims", "n_components": "--components", "n_samples": "--samples",
-                      "fmt": "--format", "calibration_mode": "--calibration"}
+                      "fmt": "--format", "calibration_mode": "--calibration",
+                      "gestures": "--gesture"}  # protocol_inputs.protocol_groups (its ``gesture`` is --gesture too)
 
 
 def _option_of(setting: str) -> str:

@@ -330,9 +330,9 @@ def _gesture_error_code(exc: GestureError, debug: bool) -> int:
     elif debug:
         raise exc
     else:
-        from gesturecli.errors import SettingError
+        from gesturecli.errors import ParameterError  # SettingError is one
 
-        said = f"{_option_of(exc.parameter)} {exc.value}: {exc.reason}" if isinstance(exc, SettingError) else exc
+        said = f"{_option_of(exc.parameter)} {exc.detail}" if isinstance(exc, ParameterError) else exc
         sys.stderr.write(f"error: {_one_line(said)}\n")
         code = exc.exit_code
     if isinstance(exc, OutputError) and "standard output" in str(exc):
