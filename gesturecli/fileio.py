@@ -51,12 +51,12 @@ from pathlib import Path
 from gesturecli.errors import OutputError
 from gesturecli.fileio_checks import (  # noqa: F401 - re-exported: gesturecli.fileio is the files' one public name
     STDOUT,
-    _name_max,
     check_input,
     check_memory,
     check_output,
     is_stdout,
     memory_budget,
+    name_max,
     real_target,
     same_file,
 )
@@ -102,7 +102,7 @@ _TEMP_EXTRA = 48
 
 
 def _short_name(target: Path, extra: int) -> str:
-    limit = _name_max(target.parent if str(target.parent) else Path("."))
+    limit = name_max(target.parent if str(target.parent) else Path("."))
     return os.fsencode(target.name)[: max(1, limit - extra)].decode("utf-8", "ignore") or "x"
 
 
@@ -208,7 +208,7 @@ def lock_path(path: str | Path) -> Path:
     """The sidecar lock file of ``path``: ``PATH.lock`` beside the real file (shortened for long names)."""
     target = real_target(path)
     name = target.name + ".lock"
-    limit = _name_max(target.parent if str(target.parent) else Path("."))
+    limit = name_max(target.parent if str(target.parent) else Path("."))
     if len(os.fsencode(name)) > limit:
         import hashlib
 

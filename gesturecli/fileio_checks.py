@@ -26,7 +26,8 @@ def is_stdout(path: str | Path | None) -> bool:
     return path is not None and str(path) == STDOUT
 
 
-def _name_max(folder: Path) -> int:
+def name_max(folder: Path) -> int:
+    """The longest file name ``folder``'s file system allows, in bytes (255 when it does not say)."""
     try:
         return int(os.pathconf(folder, "PC_NAME_MAX"))
     except (OSError, ValueError):
@@ -151,8 +152,8 @@ def check_output(path: str | Path, inputs: Sequence[str | Path] = (), *, text: b
                          "give a file name")
     p = Path(path)
     parent = p.parent if str(p.parent) else Path(".")
-    if len(os.fsencode(p.name)) > _name_max(parent):
-        raise OutputError(f"cannot write {p}: file name longer than {_name_max(parent)} bytes")
+    if len(os.fsencode(p.name)) > name_max(parent):
+        raise OutputError(f"cannot write {p}: file name longer than {name_max(parent)} bytes")
     for inp in inputs:
         if same_file(p, inp):
             raise UsageError(f"{option} {p} is the input {inp}: refusing to replace an input; "
@@ -182,8 +183,8 @@ def check_output(path: str | Path, inputs: Sequence[str | Path] = (), *, text: b
         raise OutputError(f"cannot write {p}: folder {parent} does not exist")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise OutputError(f"cannot write {p}: folder {parent} is not writable")
-    if len(os.fsencode(target.name)) > _name_max(parent):
-        raise OutputError(f"cannot write {p}: file name longer than {_name_max(parent)} bytes")
+    if len(os.fsencode(target.name)) > name_max(parent):
+        raise OutputError(f"cannot write {p}: file name longer than {name_max(parent)} bytes")
     return target
 
 

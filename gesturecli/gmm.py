@@ -25,7 +25,6 @@ from gesturecli.errors import DataError, NumericalError
 from gesturecli.gmm_density import (  # noqa: F401 - re-exported: gesturecli.gmm is the mixture's public name
     GMM,
     LONG_ROWS,
-    _log_weighted_kn,
     average_log_likelihood,
     cholesky_factors,
     log_density,
@@ -47,7 +46,7 @@ from gesturecli.gmm_em import (  # noqa: F401 - re-exported
     em_starts,
     has_converged,
 )
-from gesturecli.gmm_kmeans import _clusters_gmm, kmeans, kmeans_init, kmeans_starts  # noqa: F401 - re-exported
+from gesturecli.gmm_kmeans import clusters_gmm, kmeans, kmeans_init, kmeans_starts  # noqa: F401 - re-exported
 
 #: Relative difference of final log-likelihoods below which two k-means starts are a tie.
 _TIE = 1e-12
@@ -187,7 +186,7 @@ def _kmeans_starts(x: np.ndarray, n_components: int, seed: int, reg_covar: float
     runs: list = []
     for labels in kmeans_starts(x, n_components, np.random.default_rng(seed), n_init):
         try:
-            runs.append(_clusters_gmm(x, labels, n_components, reg_covar))  # kmeans_init's, start by start
+            runs.append(clusters_gmm(x, labels, n_components, reg_covar))  # kmeans_init's, start by start
         except NumericalError as exc:
             runs.append(exc)
     return runs

@@ -132,10 +132,10 @@ def kmeans_init(x: np.ndarray, n_components: int, rng: np.random.Generator,
     -------
     GMM
     """
-    return _clusters_gmm(x, kmeans(x, n_components, rng), n_components, reg_covar)
+    return clusters_gmm(x, kmeans(x, n_components, rng), n_components, reg_covar)
 
 
-def _clusters_gmm(x: np.ndarray, labels: np.ndarray, n_components: int,
+def clusters_gmm(x: np.ndarray, labels: np.ndarray, n_components: int,
                   reg_covar: float | np.ndarray) -> GMM:
     """The GMM of hard clusters: :func:`kmeans_init` from the labels (N,)."""
     resp = np.zeros((x.shape[0], n_components))

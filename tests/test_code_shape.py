@@ -319,3 +319,58 @@ def test_imports_follow_the_rules_of_the_architecture():
     assert not broken, broken
     assert "- no import cycle" in text
     assert not cycles(graph), cycles(graph)
+
+
+# ----------------------------------------------------------------------------- private names
+
+#: ``importer <- module.name``: private names still imported from a sibling module, each with its reason.
+PRIVATE_IMPORTS_ALLOWED = {
+    f"gesturecli.gmm_em <- gesturecli.gmm_density.{name}":
+        "the E- and M-step kernels of gmm_density, called by gmm_em's loop; both modules are being "
+        "rewritten for speed (issue 30) at the time of writing, which decides their public names"
+    for name in ("_augmented", "_empty_threshold", "_log_gaussian_t", "_moments", "_moments_kn", "_normalise")
+}
+
+
+def private_imports(source: str, module: str, package: str) -> list[str]:
+    """``module <- other.name`` for each underscore name ``source`` imports from another gesturecli
+    module (``from gesturecli.x import _name``, relative imports resolved; dunders are not private)."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        base = node.module or ""
+        if node.level:
+            up = package.split(".")[: len(package.split(".")) - node.level + 1]
+            base = ".".join(up + ([node.module] if node.module else []))
+        if not _within(base, "gesturecli") or base == module:
+            continue
+        found += [f"{module} <- {base}.{a.name}" for a in node.names
+                  if a.name.startswith("_") and not a.name.startswith("__")]
+    return found
+
+
+def test_private_imports_finds_what_it_looks_for():
+    source = ("from gesturecli.ingest.finish import _finish, check_clocks\nfrom .cardan import _CONJUGATE\n"
+              "from gesturecli.a import __version__\nfrom os import _exit\n"
+              "def f():\n    from gesturecli.b import _late\n")
+    assert private_imports(source, "gesturecli.ingest.clocks", "gesturecli.ingest") == [
+        "gesturecli.ingest.clocks <- gesturecli.ingest.finish._finish",
+        "gesturecli.ingest.clocks <- gesturecli.ingest.cardan._CONJUGATE",
+        "gesturecli.ingest.clocks <- gesturecli.b._late"]
+    assert private_imports("from gesturecli.x import _own\n", "gesturecli.x", "gesturecli") == []
+
+
+def test_no_private_name_is_imported_from_another_module():
+    """A helper two modules share is public (documented, no underscore) or lives where it is used;
+    the few left are listed in :data:`PRIVATE_IMPORTS_ALLOWED` with their reason."""
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        name = module_name(path)
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        found += private_imports(path.read_text(encoding="utf-8"), name, package)
+    assert len(found) >= len(PRIVATE_IMPORTS_ALLOWED) // 2, "the check did not read the imports"
+    new = sorted(set(found) - set(PRIVATE_IMPORTS_ALLOWED))
+    assert not new, f"private names imported from another module (make them public or move them): {new}"
+    stale = sorted(set(PRIVATE_IMPORTS_ALLOWED) - set(found))
+    assert not stale, f"PRIVATE_IMPORTS_ALLOWED lists imports that are gone: {stale}"

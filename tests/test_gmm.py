@@ -91,7 +91,7 @@ def test_log_density_hand_computed_1d():
 @pytest.mark.parametrize("n", [8191, 8192, 20000, 33333])
 def test_log_density_in_blocks_is_one_call_bit_for_bit(n):
     """Long inputs go in blocks of at least 4096 points: the values of one unblocked evaluation."""
-    from gesturecli.gmm import _log_weighted_kn
+    from gesturecli.gmm_density import _log_weighted_kn
 
     rng = np.random.default_rng(n)
     for d, k in ((2, 3), (4, 8), (5, 6)):

@@ -13,7 +13,7 @@ import typer
 from typer.core import TyperGroup
 
 from gesturecli import defaults as D
-from gesturecli.cli.common import CovarianceKind, _check_output, _emit, _given, _info, _parse_components, app
+from gesturecli.cli.common import CovarianceKind, app, check_output, emit, given_options, note, parse_components
 from gesturecli.errors import DataError, UsageError
 
 # ----------------------------------------------------------------------------- evaluate
@@ -67,7 +67,7 @@ SpreadOption = Annotated[Spread, typer.Option(
 
 def _check_folder_parent(folder: Path, *inputs: Optional[Path]) -> None:
     """Refuse early an output folder that cannot be created or written into."""
-    _check_output(folder, *inputs, folder=True)
+    check_output(folder, *inputs, folder=True)
 
 
 @evaluate_app.command(
@@ -91,24 +91,24 @@ def evaluate_model(
     from gesturecli import display, evaluate, storage
 
     if output is not None:
-        _check_output(output, model_path, *demos, text=True)
+        check_output(output, model_path, *demos, text=True)
     if plot is not None:
         from gesturecli.plots import figure_format
 
         figure_format(plot)
-        _check_output(plot, model_path, *demos)
+        check_output(plot, model_path, *demos)
     model = storage.read_model(model_path)
     loaded = [storage.read_demonstration(p, fingerprint=False) for p in demos]  # scored, not learned
     result = evaluate.evaluate_demonstrations(model, loaded, names=[str(p) for p in demos],
                                               min_log_likelihood=min_loglik)
     data = {"model": str(model_path), **result.to_dict()}
-    _emit(display.render([display.evaluation_table(result)], fmt.value, data=data), output, quiet)
+    emit(display.render([display.evaluation_table(result)], fmt.value, data=data), output, quiet)
     if plot is not None:
         from gesturecli import plots
 
         plots.plot_reproductions({model.gesture or "model": model}, result.data, plot,
                                  title=f"{model_path}: GMR over {len(demos)} demonstration(s)")
-        _info(f"wrote {plot}", quiet)
+        note(f"wrote {plot}", quiet)
 
 
 def _gesture_options(gesture_opts: list[str]) -> tuple[list[tuple[str, list[Path]]], Optional[str]]:
@@ -216,12 +216,12 @@ def evaluate_protocol(
     if plot is not None and fig3_method not in method_list:
         raise UsageError(f"--fig3-method {fig3_method} is not among --methods {','.join(method_list)}")
     settings = evaluate.ProtocolSettings(
-        steps=steps, variance=variance, n_latent=latent_dims, n_components=_parse_components(components),
+        steps=steps, variance=variance, n_latent=latent_dims, n_components=parse_components(components),
         kmax=kmax, n_samples=samples, sample_covariance=sample_covariance.value, seed=seed,
-        reg_covar=reg_covar, tol=tol, **_given(reg_fraction=reg_fraction, n_init=n_init))
+        reg_covar=reg_covar, tol=tol, **given_options(reg_fraction=reg_fraction, n_init=n_init))
     named = [Path(f) for g in gesture or [] for f in g.partition("=")[2].split(",") if f.strip()]  # inputs
     if output is not None:
-        _check_output(output, *(paths or []), *named, text=True)
+        check_output(output, *(paths or []), *named, text=True)
     for folder in (plot, save_models):
         if folder is not None:
             _check_folder_parent(folder, *(paths or []), *named)
@@ -242,16 +242,16 @@ def evaluate_protocol(
         fileio.make_output_folder(plot)
         written = plots.plot_protocol(summary, plot, fmt=plot_format.value, fig3_method=fig3_method,
                                       dim=fig3_dim, spread=spread.value)
-        _info(f"wrote {len(written)} figures in {plot}", quiet)
+        note(f"wrote {len(written)} figures in {plot}", quiet)
     if save_models is not None:
         from gesturecli.recognition import calibrated
 
         count = modelsets.write_model_sets(save_models, {g: {m: [calibrated(x) for x in r.models[m]]
                                                            for m in r.methods}
                                                        for g, r in summary.results.items()})
-        _info(f"wrote {count} models in {save_models}", quiet)
+        note(f"wrote {count} models in {save_models}", quiet)
     timings = summary.timings()
-    _info("; ".join(f"{m}: {t['update_seconds']:.3f} s for {t['n_updates']} updates"
+    note("; ".join(f"{m}: {t['update_seconds']:.3f} s for {t['n_updates']} updates"
                     for m, t in timings.items()), quiet)
 
 
@@ -280,7 +280,7 @@ def _emit_summary(summary, fmt: OutputFormat, output: Optional[Path], quiet: boo
 
     text = display.render(display.protocol_tables(summary), fmt.value, data=summary.to_dict(),
                           csv_table=display.protocol_long_table(summary))
-    _emit(text, output, quiet)
+    emit(text, output, quiet)
 
 
 @evaluate_app.command(
@@ -310,7 +310,7 @@ def evaluate_merge(
     from gesturecli import evaluate, fileio, storage
 
     if output is not None:
-        _check_output(output, *results, text=True)
+        check_output(output, *results, text=True)
     if plot is not None:
         _check_folder_parent(plot, *results)
     summary = evaluate.merge_summaries([
@@ -321,5 +321,5 @@ def evaluate_merge(
 
         fileio.make_output_folder(plot)
         written = plots.plot_over_gestures(summary, plot, fmt=plot_format.value, spread=spread.value)
-        _info(f"wrote {len(written)} figures in {plot}", quiet)
+        note(f"wrote {len(written)} figures in {plot}", quiet)
 

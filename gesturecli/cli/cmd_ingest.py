@@ -13,7 +13,7 @@ from typing import Annotated, Optional
 import typer
 
 from gesturecli import defaults as D
-from gesturecli.cli.common import _check_output, _emit, _info, app
+from gesturecli.cli.common import app, check_output, emit, note
 from gesturecli.errors import UsageError
 
 # ----------------------------------------------------------------------------- ingest
@@ -114,7 +114,7 @@ def ingest_command(
     from gesturecli import parallel, storage
     from gesturecli.ingest import pipeline
 
-    _check_output(output, *inputs, *(calibration or []),
+    check_output(output, *inputs, *(calibration or []),
                   Path(skeleton) if skeleton and Path(skeleton).is_file() else None)
     pairs = {}
     for item in mapping or []:
@@ -146,7 +146,7 @@ def ingest_command(
         bar.close()
     demo = result.demonstration
     storage.write_demonstration(demo, output)
-    _info(
+    note(
         f"wrote {output}: {demo.modality}, {demo.n_samples} points x {demo.n_joints} joints "
         f"({int(demo.recorded.sum())} recorded), {demo.duration:.2f} s, from {result.n_inputs} input(s) "
         f"({result.reader}, {result.native_samples} frames at {result.native_rate:.4g} Hz); "
@@ -202,7 +202,7 @@ def segment_command(
     """Cut a take into its repetitions: rest to rest, periodic cycles, or by example."""
     from gesturecli import display, fileio, segmentation, storage
 
-    _check_output(output, take_path, example, folder=True)
+    check_output(output, take_path, example, folder=True)
     take = storage.read_demonstration(take_path)
     time, angles, joints = segmentation.take_arrays(take)
     ex = None
@@ -219,16 +219,16 @@ def segment_command(
              for i in range(1, len(seg.repetitions) + 1)]
     if output.is_dir():  # a repetition must not replace the take or the example
         for path in files:
-            _check_output(path, take_path, example)
+            check_output(path, take_path, example)
     fileio.make_output_folder(output)
     for demo, path in zip(segmentation.repetitions_as_demonstrations(take, seg), files):
         storage.write_demonstration(demo, path)
     summary = display.segmentation_summary(str(take_path), seg, time, [str(f) for f in files])
     if as_json:
-        _emit(display.to_json(summary))
+        emit(display.to_json(summary))
     elif not quiet:
         display.print_segmentation(summary)
-    _info(f"wrote {len(files)} demonstration(s) to {output}", quiet)
+    note(f"wrote {len(files)} demonstration(s) to {output}", quiet)
 
 
 @app.command(
@@ -248,9 +248,9 @@ def inspect_command(
 
     reports = [inspect_file(path) for path, _ in expand_inputs(inputs)]
     if as_json:
-        _emit(display.to_json(reports))
+        emit(display.to_json(reports))
     else:
-        _emit(display.to_text([t for r in reports for t in display.inspect_tables(r)]))
+        emit(display.to_text([t for r in reports for t in display.inspect_tables(r)]))
 
 
 @app.command(
@@ -273,7 +273,7 @@ def plot_command(
     from gesturecli import plots, storage
 
     plots.figure_format(output)
-    _check_output(output, *demos, model_path)
+    check_output(output, *demos, model_path)
     loaded = [storage.read_demonstration(p, fingerprint=False) for p in demos]
     trajectory = None
     if model_path is not None:
@@ -285,7 +285,7 @@ def plot_command(
     plots.plot_joint_angles(loaded, output, selected, labels=[p.name for p in demos], trajectory=trajectory,
                             title=title if title is not None else default
                             + (f" with {model_path.name}'s GMR" if model_path else ""))
-    _info(f"wrote {output}", quiet)
+    note(f"wrote {output}", quiet)
 
 
 @app.command(

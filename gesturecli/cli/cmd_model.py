@@ -12,16 +12,16 @@ import typer
 
 from gesturecli import defaults as D
 from gesturecli.cli.common import (
-    _ALIGN_HELP,
+    ALIGN_HELP,
     Alignment,
     CovarianceKind,
     Method,
-    _check_output,
-    _emit,
-    _given,
-    _info,
-    _parse_components,
     app,
+    check_output,
+    emit,
+    given_options,
+    note,
+    parse_components,
 )
 from gesturecli.errors import EXIT_NOT_RECOGNISED
 
@@ -60,7 +60,7 @@ def fit(
     gesture: Annotated[Optional[str], typer.Option(help="Gesture label (default: the demonstration's).")] = None,
     joints: Annotated[Optional[str], typer.Option(
         metavar="A,B,...", help="Joints to learn (default: those every demonstration recorded).")] = None,
-    align: Annotated[Alignment, typer.Option(help=_ALIGN_HELP + "; the model keeps it for its updates and "
+    align: Annotated[Alignment, typer.Option(help=ALIGN_HELP + "; the model keeps it for its updates and "
                                              "classifications.")] = Alignment(D.DEFAULT_ALIGNMENT),
     residual: Annotated[bool, typer.Option(
         "--ppca/--no-ppca", help="Probabilistic PCA: keep the residual variance off the latent space, so "
@@ -71,17 +71,17 @@ def fit(
     from gesturecli import model as gm
     from gesturecli import recognition, storage
 
-    _check_output(output, *demos)
+    check_output(output, *demos)
     settings = D.FitSettings(
-        steps=steps, variance=variance, n_latent=latent_dims, n_components=_parse_components(components),
+        steps=steps, variance=variance, n_latent=latent_dims, n_components=parse_components(components),
         kmax=kmax, seed=seed, reg_covar=reg_covar, tol=tol, max_iter=max_iter, alignment=align.value,
         residual=residual,
-        **_given(reg_fraction=reg_fraction, n_init=n_init))
+        **given_options(reg_fraction=reg_fraction, n_init=n_init))
     loaded = [storage.read_demonstration(p) for p in demos]
     model = recognition.calibrated(gm.fit_model(loaded, settings, gesture=gesture,
                                                 joints=joints.split(",") if joints is not None else None))
     storage.write_model(model, output)
-    _info(
+    note(
         f"wrote {output}: {len(model.joint_names)} joints, {model.n_latent} latent dims "
         f"({100 * model.latent.retained_variance:.1f}% variance), K = {model.n_components}, "
         f"N = {model.n_points} from {model.n_demonstrations} demonstration(s)",
@@ -104,7 +104,7 @@ def info(
 
     model = storage.read_model(model_path)
     if as_json:
-        _emit(display.to_json(display.model_summary(model, str(model_path))))
+        emit(display.to_json(display.model_summary(model, str(model_path))))
     else:
         display.print_model_info(model, str(model_path))
 
@@ -139,14 +139,14 @@ def update(
     min_loglik: Annotated[Optional[float], typer.Option(
         "--min-loglik", help="Recognition threshold (default: derived from the model's training data).")] = None,
     align: Annotated[Optional[Alignment], typer.Option(
-        help=_ALIGN_HELP + " (default: the model's; recorded in its history).")] = None,
+        help=ALIGN_HELP + " (default: the model's; recorded in its history).")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Refine a model with one new demonstration, without any past one (paper 2.5)."""
     from gesturecli import incremental, recognition, storage
 
     target = output if output is not None else model_path
-    _check_output(target, demo_path)
+    check_output(target, demo_path)
     demo = storage.read_demonstration(demo_path)
     with storage.locked(target):  # the file written: with -o, the input's folder may be read-only
         model = storage.read_model(model_path)
@@ -161,16 +161,16 @@ def update(
         copies = f"{report.n_copies} of {report.n_samples}"
         if report.copy_weight != 1.0:
             copies = f"1 of weight {report.copy_weight:.4f} beside {report.n_samples}"
-            _info(f"note: n alpha = {samples} x {report.alpha:.4f} rounds to 0 copies; the new demonstration "
+            note(f"note: n alpha = {samples} x {report.alpha:.4f} rounds to 0 copies; the new demonstration "
                   f"enters as one copy of weight {report.copy_weight:.4f} beside n = {report.n_samples} "
                   "generated trajectories, so that its share is alpha", quiet)
         extra = f", alpha = {report.alpha:.4f}, n1 = {copies}"
     if report.filled_joints:
         extra += f", filled from the model: {', '.join(report.filled_joints)}"
     if report.forced:
-        _info(f"warning: forced update: L = {report.log_likelihood_before:.2f} is below the "
+        note(f"warning: forced update: L = {report.log_likelihood_before:.2f} is below the "
               f"threshold {report.threshold:.2f}")
-    _info(
+    note(
         f"updated {target} ({report.method}{extra}): L of the new demonstration "
         f"{report.log_likelihood_before:.3f} -> {report.log_likelihood_after:.3f}; "
         f"N = {new_model.n_points} from {new_model.n_demonstrations} demonstrations",
@@ -195,7 +195,7 @@ def classify(
     min_loglik: Annotated[Optional[float], typer.Option(
         "--min-loglik", help="Threshold for every model (default: each model's own).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
-    align: Annotated[Optional[Alignment], typer.Option(help=_ALIGN_HELP + " (default: each model's).")] = None,
+    align: Annotated[Optional[Alignment], typer.Option(help=ALIGN_HELP + " (default: each model's).")] = None,
 ) -> None:
     """Score a demonstration under each model (average log-likelihood, eq. 3), best first."""
     from gesturecli import display, recognition, storage
@@ -207,7 +207,7 @@ def classify(
                                   alignment=align.value if align is not None else None)
     gestures = {name: m.gesture for name, m in loaded}
     if as_json:
-        _emit(display.to_json(display.scores_summary(str(demo_path), scores, gestures)))
+        emit(display.to_json(display.scores_summary(str(demo_path), scores, gestures)))
     else:
         display.print_scores(str(demo_path), scores, gestures)
     if not scores[0].recognised:
@@ -246,10 +246,10 @@ def spot_command(
     took = time.perf_counter() - began
     summary = display.detections_summary(str(recording), demo.duration, found, len(loaded), windows)
     if as_json:
-        _emit(display.to_json(summary))
+        emit(display.to_json(summary))
     else:
         display.print_detections(summary)
-    _info(f"scored {windows} windows of {len(loaded)} model(s) over {demo.duration:.1f} s of recording in "
+    note(f"scored {windows} windows of {len(loaded)} model(s) over {demo.duration:.1f} s of recording in "
           f"{took:.2f} s ({demo.duration / max(took, 1e-9):.0f} s of recording per second)", quiet)
     if not found:
         raise typer.Exit(EXIT_NOT_RECOGNISED)

@@ -11,7 +11,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from gesturecli.cli.common import CovarianceKind, Ros2Storage, _check_output, _emit, _info, app, option_group
+from gesturecli.cli.common import CovarianceKind, Ros2Storage, app, check_output, emit, note, option_group
 
 # ----------------------------------------------------------------------------- reproduce
 
@@ -121,7 +121,7 @@ def reproduce(
         if bag is not None:
             rosout.check_bag_output(output, bag)
     given = ready_given
-    _check_output(output, model_path, given["limits"], *_posture_files(given["start"], given["via"], given["goal"]),
+    check_output(output, model_path, given["limits"], *_posture_files(given["start"], given["via"], given["goal"]),
                   text=bag is None and output.suffix.lower() not in storage.HDF5_SUFFIXES, folder=bag == "ros2")
     model = storage.read_model(model_path)
     n = steps or model.steps
@@ -141,13 +141,13 @@ def reproduce(
         played = rr.check_on_robot(motion, robot, joint_map)
         _report_played([played], quiet)
         if not played.clamped:
-            _info(f"{played.label}: every joint the robot plays stays within its limits", quiet)
+            note(f"{played.label}: every joint the robot plays stays within its limits", quiet)
     if bag is not None:
         _write_reproduction_bag(traj, output, bag, ros2_storage, quiet)
         return
     storage.write_trajectory(traj, output)
     where = "standard output" if str(output) == "-" else output
-    _info(f"wrote {where}: {traj.time.shape[0]} points x {len(traj.joint_names)} joints, "
+    note(f"wrote {where}: {traj.time.shape[0]} points x {len(traj.joint_names)} joints, "
           f"{traj.time[-1]:.2f} s", quiet)
 
 
@@ -159,7 +159,7 @@ def _write_reproduction_bag(traj, output: Path, bag: str, ros2_storage: Optional
         rosout.BagTrajectory(traj.time, traj.joint_names, traj.angles, traj.velocities, traj.accelerations),
         output, bag, storage=ros2_storage or "mcap")
     what = "ROS 1 bag" if bag == "ros1" else f"ROS 2 bag, {ros2_storage or 'mcap'}"
-    _info(f"wrote {written} ({what}): {rosout.TRAJECTORY_TOPIC} (1 JointTrajectory of "
+    note(f"wrote {written} ({what}): {rosout.TRAJECTORY_TOPIC} (1 JointTrajectory of "
           f"{traj.time.shape[0]} points) and {rosout.STATES_TOPIC} ({traj.time.shape[0]} JointState "
           f"at {(traj.time.shape[0] - 1) / traj.time[-1]:.4g} Hz), {len(traj.joint_names)} joints, "
           f"{traj.time[-1]:.2f} s", quiet)
@@ -171,22 +171,22 @@ def _report_ready(result, quiet: bool) -> None:
 
     for c in result.constraints:
         bound = f"tolerance {c.tolerance:.3g} rad" if c.tolerance else "exact"
-        _info(f"{c.label} ({c.source}) at {c.time:.3f} s as written: residual {c.residual:.3g} rad ({bound})", quiet)
+        note(f"{c.label} ({c.source}) at {c.time:.3f} s as written: residual {c.residual:.3g} rad ({bound})", quiet)
     if result.start_offset is not None:
-        _info(f"start: offset {result.start_offset:.4g} rad ({math.degrees(result.start_offset):.3g} deg) from "
+        note(f"start: offset {result.start_offset:.4g} rad ({math.degrees(result.start_offset):.3g} deg) from "
               f"the learned start, back on the gesture (within 5%) after {result.rejoin:.3f} s", quiet)
     if not result.limited:
         return
     slower = result.duration / result.requested_duration
-    _info(f"duration {result.duration:.3f} s (asked {result.requested_duration:.3f} s"
+    note(f"duration {result.duration:.3f} s (asked {result.requested_duration:.3f} s"
           + (f", slowed {slower:.4g}x to stay within the limits)" if slower > 1 + 1e-12 else ")"), quiet)
     for r, b in zip(result.rates, result.before):
-        _info(f"  {r.name}: peak {r.peak_velocity:.4g} rad/s of {r.velocity_limit:.4g} "
+        note(f"  {r.name}: peak {r.peak_velocity:.4g} rad/s of {r.velocity_limit:.4g} "
               f"({100 * r.velocity_ratio:.1f}%, asked {100 * b.velocity_ratio:.1f}%), "
               f"{r.peak_acceleration:.4g} rad/s^2 of {r.acceleration_limit:.4g} "
               f"({100 * r.acceleration_ratio:.1f}%, asked {100 * b.acceleration_ratio:.1f}%)", quiet)
     for r in result.violations:
-        _info(f"warning: {r.name} exceeds its limits (--no-retime): {100 * r.velocity_ratio:.1f}% of its "
+        note(f"warning: {r.name} exceeds its limits (--no-retime): {100 * r.velocity_ratio:.1f}% of its "
               f"velocity limit, {100 * r.acceleration_ratio:.1f}% of its acceleration limit")
 
 
@@ -221,18 +221,18 @@ def _report_played(motions, quiet: bool) -> None:
 
     for m in motions:
         if m.undriven:
-            _info(f"note: {m.label}: robot joints not in the input stay at zero: {', '.join(m.undriven)}",
+            note(f"note: {m.label}: robot joints not in the input stay at zero: {', '.join(m.undriven)}",
                   quiet)
         if m.clamped:
             parts = ", ".join(
                 f"{c.name} {100 * c.share:.1f}% of frames (up to {math.degrees(c.max_excess):.1f} deg "
                 f"beyond [{math.degrees(c.lower):.0f}, {math.degrees(c.upper):.0f}] deg)"
                 for c in m.clamped)
-            _info(f"warning: {m.label}: clamped to the robot's joint limits: {parts}")
+            note(f"warning: {m.label}: clamped to the robot's joint limits: {parts}")
         if m.ignored:
-            _info(f"warning: {m.label}: joints the robot does not have, ignored: {', '.join(m.ignored)}")
+            note(f"warning: {m.label}: joints the robot does not have, ignored: {', '.join(m.ignored)}")
         if m.filled:
-            _info(f"warning: {m.label}: missing values held at zero for: {', '.join(m.filled)}")
+            note(f"warning: {m.label}: missing values held at zero for: {', '.join(m.filled)}")
 
 
 @app.command(
@@ -293,7 +293,7 @@ def render(
     rr.check_output(output, [p for p in inputs if p is not None])
     if hand_paths:
         for side in rr.hand_path_files(output):
-            _check_output(side, *inputs)
+            check_output(side, *inputs)
     if frames is not None:
         from gesturecli import fileio
 
@@ -312,10 +312,10 @@ def render(
         result = rr.render_gesture(request, progress=bar.report)
     _report_played(result.motions, quiet)
     what = {"gif": "GIF", "mp4": "MP4", "png": "PNG frames"}[result.kind]
-    _info(f"wrote {result.output} ({what}): {result.n_frames} frames {width}x{height} at {fps:g} fps "
+    note(f"wrote {result.output} ({what}): {result.n_frames} frames {width}x{height} at {fps:g} fps "
           f"for {result.duration:.2f} s of gesture, rendered in {result.seconds:.1f} s", quiet)
     for path in result.hand_path_files:
-        _info(f"wrote {path}", quiet)
+        note(f"wrote {path}", quiet)
 
 
 @app.command(
@@ -361,7 +361,7 @@ def robot_command(
     with ru.urdf_file(urdf) as path:
         report = ru.robot_report(ru.read_urdf(path), names, jmap)
     if as_json:
-        _emit(display.to_json(display.robot_summary(report, str(model_path) if model_path else None)))
+        emit(display.to_json(display.robot_summary(report, str(model_path) if model_path else None)))
     else:
         display.print_robot_report(report, str(model_path) if model_path else None)
 

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from gesturecli.cli.common import _check_output, _info, app
+from gesturecli.cli.common import app, check_output, note
 
 # ----------------------------------------------------------------------------- sample-data
 
@@ -40,7 +40,7 @@ def sample_data_command(
     """Simulate ten basketball officials' signals, recorded by motion sensors and kinesthetically."""
     from gesturecli.sampledata.generate import generate
 
-    _check_output(out_dir, folder=True)
+    check_output(out_dir, folder=True)
     wanted = [g.strip() for g in gestures.split(",") if g.strip()] if gestures else None
     _check_gesture_names(wanted or [])
     from gesturecli import display
@@ -49,7 +49,7 @@ def sample_data_command(
         entries = generate(out_dir, seed=seed, gestures=wanted, held_back=held_back, progress=bar.report,
                            styles=styles)
     n_gestures = len({e["gesture"] for e in entries})
-    _info(f"wrote {len(entries)} demonstrations of {n_gestures} gesture(s) to {out_dir} "
+    note(f"wrote {len(entries)} demonstrations of {n_gestures} gesture(s) to {out_dir} "
           f"(seed {seed}); see {out_dir / 'README.md'}", quiet)
 
 

@@ -91,13 +91,13 @@ def option_group(placeholder: str, options: dict[str, tuple[Any, Any]]) -> Calla
     return decorate
 
 
-def _info(msg: str, quiet: bool = False) -> None:
+def note(msg: str, quiet: bool = False) -> None:
     """Print a note on stderr; "wrote ..." and "updated ..." wait until the outputs are committed.
 
-    Control characters (from a file or joint name) are escaped (:func:`_one_line`)."""
+    Control characters (from a file or joint name) are escaped (:func:`one_line`)."""
     if quiet:
         return
-    msg = "\n".join(_one_line(line) for line in msg.split("\n"))
+    msg = "\n".join(one_line(line) for line in msg.split("\n"))
     if msg.startswith(("wrote ", "updated ")):
         from gesturecli import fileio
 
@@ -106,7 +106,7 @@ def _info(msg: str, quiet: bool = False) -> None:
     typer.echo(msg, err=True)
 
 
-def _check_output(path: Path, *inputs: Optional[Path], text: bool = False, folder: bool = False) -> None:
+def check_output(path: Path, *inputs: Optional[Path], text: bool = False, folder: bool = False) -> None:
     """Refuse early, before any work, an output that could not or must not be written.
 
     ``inputs`` are the command's inputs: an output that is one of them is refused. ``text``
@@ -117,12 +117,12 @@ def _check_output(path: Path, *inputs: Optional[Path], text: bool = False, folde
     fileio.check_output(path, [p for p in inputs if p is not None], text=text, folder=folder)
 
 
-def _given(**options) -> dict:
+def given_options(**options) -> dict:
     """The options the user gave (not None), so the library's defaults apply to the others."""
     return {k: v for k, v in options.items() if v is not None}
 
 
-def _parse_components(text: str) -> Optional[int]:
+def parse_components(text: str) -> Optional[int]:
     """``--components``: None for 'auto' (BIC), else the integer K."""
     from gesturecli.errors import UsageError
 
@@ -154,20 +154,20 @@ class Alignment(str, Enum):
     dtw = "dtw"
 
 
-_ALIGN_HELP = ("Time alignment of a demonstration to the model: 'dtw' (dynamic time warping to its "
+ALIGN_HELP = ("Time alignment of a demonstration to the model: 'dtw' (dynamic time warping to its "
                "reproduction) or 'none' (linear resampling only)")
 
 
-def _emit(text: str, output: Optional[Path] = None, quiet: bool = False) -> None:
+def emit(text: str, output: Optional[Path] = None, quiet: bool = False) -> None:
     """Write command output to a file (atomically, with the command's other outputs) or to stdout (None, ``-``)."""
     from gesturecli import fileio
 
     fileio.write_text(fileio.STDOUT if output is None else output, text)
     if output is not None and not fileio.is_stdout(output):
-        _info(f"wrote {output}", quiet)
+        note(f"wrote {output}", quiet)
 
 
-def _one_line(message: object) -> str:
+def one_line(message: object) -> str:
     """A message as one printable line: control characters (from a file's bytes) escaped.
 
     An error or warning may quote text read from a damaged file; a raw control character would

@@ -34,7 +34,7 @@ _LIMITS: dict = {
 }
 
 
-#: The options of each command that its settings object validates (``_bounded`` leaves them be).
+#: The options of each command that its settings object validates (``bounded`` leaves them be).
 _SETTINGS_OPTIONS: dict[str, frozenset] = {
     "fit": frozenset({"steps", "variance", "latent_dims", "kmax", "seed", "reg_covar", "tol", "max_iter",
                       "reg_fraction", "n_init"}),
@@ -51,7 +51,7 @@ _OPTION_OF_SETTING = {"n_latent": "--latent-dims", "n_components": "--components
                       "gestures": "--gesture"}  # protocol_inputs.protocol_groups (its ``gesture`` is --gesture too)
 
 
-def _option_of(setting: str) -> str:
+def option_of(setting: str) -> str:
     """The command-line option a setting comes from: ``n_latent`` -> ``--latent-dims``."""
     return _OPTION_OF_SETTING.get(setting, "--" + setting.replace("_", "-"))
 
@@ -60,7 +60,7 @@ def _limits_for(command: str, name: str):
     return _LIMITS.get((command, name), _LIMITS.get(name))
 
 
-def _bounded(command: str, param) -> None:
+def bounded(command: str, param) -> None:
     """Make ``param`` (a click parameter) refuse non-finite floats and values outside :data:`_LIMITS`."""
     import math
 

@@ -14,13 +14,13 @@ from typing import Optional
 
 import typer
 
-from gesturecli.cli.common import _one_line, app
-from gesturecli.cli.limits import _bounded, _option_of
+from gesturecli.cli.common import app, one_line
+from gesturecli.cli.limits import bounded, option_of
 from gesturecli.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, GestureError, OutputError
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
-    sys.stderr.write(f"warning: {_one_line(message)}\n")
+    sys.stderr.write(f"warning: {one_line(message)}\n")
 
 
 def _app_for(args: list[str]) -> typer.Typer:
@@ -57,7 +57,7 @@ def _command(args: Optional[list[str]] = None):
             walk(sub, sub_name)
         for param in getattr(group, "params", []):
             if not getattr(param, "is_eager", False):
-                _bounded(name, param)
+                bounded(name, param)
 
     walk(cmd, "")
     return cmd
@@ -148,7 +148,7 @@ def _show_click_error(exc) -> None:
     """A usage error of the option parser as one ``error:`` line, with where to find help."""
     ctx = getattr(exc, "ctx", None)
     hint = f" (see '{ctx.command_path} -h')" if ctx is not None else ""
-    message = _one_line(" ".join(exc.format_message().split()))
+    message = one_line(" ".join(exc.format_message().split()))
     sys.stderr.write(f"error: {message}{hint}\n")
 
 
@@ -311,7 +311,7 @@ def _failure_code(exc: BaseException, debug: bool) -> int:
     if debug:
         raise exc
     sys.stderr.write(
-        f"internal error: {type(exc).__name__}: {_one_line(exc)} "
+        f"internal error: {type(exc).__name__}: {one_line(exc)} "
         "(a bug in gesturecli; rerun with GESTURECLI_DEBUG=1 for the traceback and report it)\n"
     )
     return EXIT_INTERNAL
@@ -332,8 +332,8 @@ def _gesture_error_code(exc: GestureError, debug: bool) -> int:
     else:
         from gesturecli.errors import ParameterError  # SettingError is one
 
-        said = f"{_option_of(exc.parameter)} {exc.detail}" if isinstance(exc, ParameterError) else exc
-        sys.stderr.write(f"error: {_one_line(said)}\n")
+        said = f"{option_of(exc.parameter)} {exc.detail}" if isinstance(exc, ParameterError) else exc
+        sys.stderr.write(f"error: {one_line(said)}\n")
         code = exc.exit_code
     if isinstance(exc, OutputError) and "standard output" in str(exc):
         _quiet_stdout()

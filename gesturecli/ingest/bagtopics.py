@@ -36,9 +36,9 @@ def describe_bag(path: Path) -> dict:
         Not a readable bag, or a truncated or corrupt one.
     """
     from gesturecli.ingest.poses import POSE_TYPES
-    from gesturecli.ingest.rosbag import IMU_TYPE, JOINT_STATE_TYPE, _open, _why
+    from gesturecli.ingest.rosbag import IMU_TYPE, JOINT_STATE_TYPE, open_bag, why_failed
 
-    reader = _open(path)
+    reader = open_bag(path)
     try:
         times: dict[int, array] = {id(c): array("q") for c in reader.connections}
         first: dict[int, bytes] = {}
@@ -49,7 +49,7 @@ def describe_bag(path: Path) -> dict:
                     first[id(conn)] = raw
         except Exception as exc:  # truncated or corrupt chunk inside rosbags
             raise InputError(f"{path}: read error after {sum(map(len, times.values()))} messages "
-                             f"({_why(exc)}); the bag is truncated or corrupt") from exc
+                             f"({why_failed(exc)}); the bag is truncated or corrupt") from exc
         topics = []
         for c in reader.connections:
             t = np.frombuffer(times[id(c)], dtype=np.int64)

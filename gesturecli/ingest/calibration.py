@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gesturecli.errors import DataError
-from gesturecli.ingest.cardan import _as_rotation_array, _compose_quat, cardan_angles, compose
+from gesturecli.ingest.cardan import as_rotation_array, cardan_angles, compose, compose_quat
 from gesturecli.ingest.skeleton import WORLD, HeadingRule, Skeleton
 
 if TYPE_CHECKING:  # scipy is imported where it is used: joint logs do without it (start-up)
@@ -50,7 +50,7 @@ def neutral_orientations(orientations: Mapping[str, Rotation], frames: int) -> d
     """
     if frames < 1:
         raise DataError(f"calibration needs at least 1 frame, got {frames}")
-    return {k: _as_rotation_array(r)[:frames].mean() for k, r in orientations.items()}
+    return {k: as_rotation_array(r)[:frames].mean() for k, r in orientations.items()}
 
 
 def heading_from_neutral(neutral: Mapping[str, Rotation], rule: HeadingRule = HeadingRule(WORLD)) -> Rotation:
@@ -246,7 +246,7 @@ def hinge_cross_talk_grid(relative: Rotation, joint, psis: np.ndarray) -> np.nda
     for a in range(0, len(psis), 8):  # 8 headings at a time: a few MB at most
         h = np.stack([_about_z(float(p)).as_quat() for p in psis[a:a + 8]])[:, None, :]
         h_inv = h * np.array([-1.0, -1.0, -1.0, 1.0])
-        quat = _compose_quat(_compose_quat(h_inv, rel), h)
+        quat = compose_quat(compose_quat(h_inv, rel), h)
         euler = cardan_angles(Rotation(quat.reshape(-1, 4), normalize=False), joint.sequence)
         out[a:a + 8] = euler[:, joint.angle_index(_cross_axis(joint))].reshape(h.shape[0], -1)
     return out

@@ -25,7 +25,7 @@ if TYPE_CHECKING:  # scipy is imported where it is used: joint logs do without i
 #: Middle Cardan angle within this many radians of +-pi/2 counts as near gimbal lock (5 deg).
 GIMBAL_MARGIN = float(np.deg2rad(5.0))
 #: Multiplies a scalar-last quaternion into its inverse (conjugate).
-_CONJUGATE = np.array([-1.0, -1.0, -1.0, 1.0])
+CONJUGATE = np.array([-1.0, -1.0, -1.0, 1.0])
 
 
 
@@ -66,7 +66,7 @@ def compose(a: Rotation, b: Rotation) -> Rotation:
     """
     from scipy.spatial.transform import Rotation
 
-    quat = _compose_quat(a.as_quat(), b.as_quat())
+    quat = compose_quat(a.as_quat(), b.as_quat())
     return Rotation(quat, normalize=False)
 
 
@@ -153,7 +153,8 @@ class JointAngles:
     gimbal_frames: dict = field(default_factory=dict)
 
 
-def _as_rotation_array(rot: Rotation, n: int | None = None) -> Rotation:
+def as_rotation_array(rot: Rotation, n: int | None = None) -> Rotation:
+    """``rot`` as a stack of rotations: a single rotation repeated ``n`` times (once by default)."""
     from scipy.spatial.transform import Rotation
 
     if rot.single:
@@ -209,16 +210,16 @@ def joint_angles_from_segment_orientations(
     missing = [s for s in skeleton.used_segments if s not in orientations]
     if missing:
         raise DataError(f"no orientation for segment(s) {missing} needed by skeleton {skeleton.name}")
-    lengths = {len(_as_rotation_array(orientations[s])) for s in skeleton.used_segments}
+    lengths = {len(as_rotation_array(orientations[s])) for s in skeleton.used_segments}
     if len(lengths) != 1:
         raise DataError(f"segment orientations have different lengths {sorted(lengths)}")
     n = lengths.pop()
-    world = _as_rotation_array(heading if heading is not None else Rotation.identity(), n)
+    world = as_rotation_array(heading if heading is not None else Rotation.identity(), n)
     columns: dict[str, np.ndarray] = {}
     gimbal: dict[str, int] = {}
     for joint in skeleton.joints:
-        prox = world if joint.proximal == WORLD else _as_rotation_array(orientations[joint.proximal])
-        dist = _as_rotation_array(orientations[joint.distal])
+        prox = world if joint.proximal == WORLD else as_rotation_array(orientations[joint.proximal])
+        dist = as_rotation_array(orientations[joint.distal])
         rel = relative_rotation(prox, dist)
         if axes and joint.name in axes:
             rel = axes[joint.name][0].inv() * rel * axes[joint.name][1]
@@ -297,7 +298,7 @@ def segment_orientations_from_joint_angles(
     if len(lengths) > 1:
         raise DataError(f"joint angle series have different lengths {sorted(lengths)}")
     n = lengths.pop() if lengths else 1
-    world = _as_rotation_array(heading if heading is not None else Rotation.identity(), n)
+    world = as_rotation_array(heading if heading is not None else Rotation.identity(), n)
     out: dict[str, Rotation] = {}
     distal = {j.distal for j in skeleton.joints}
     for seg in skeleton.segments:
@@ -314,7 +315,7 @@ def segment_orientations_from_joint_angles(
     return out
 
 
-def _compose_quat(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+def compose_quat(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Unit quaternion of the rotation ``p * q`` (scalar-last, broadcast), as scipy composes and normalises."""
     px, py, pz, pw = (p[..., i] for i in range(4))
     qx, qy, qz, qw = (q[..., i] for i in range(4))

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gesturecli.errors import DataError
-from gesturecli.ingest.cardan import _CONJUGATE, _compose_quat
+from gesturecli.ingest.cardan import CONJUGATE, compose_quat
 from gesturecli.ingest.streams import JointStream, OrientationStream
 
 if TYPE_CHECKING:  # scipy is imported where it is used: joint logs do without it (start-up)
@@ -237,10 +237,10 @@ def slerp_at(stream: OrientationStream, times: np.ndarray) -> Rotation:
     ind += lo
     alpha = (times - t[ind]) / (t[ind + 1] - t[ind])
     start = Rotation.from_quat(stream.quat[ind]).as_quat()
-    step = _compose_quat(start * _CONJUGATE, Rotation.from_quat(stream.quat[ind + 1]).as_quat())
+    step = compose_quat(start * CONJUGATE, Rotation.from_quat(stream.quat[ind + 1]).as_quat())
     rotvec = Rotation(step, normalize=False, copy=False).as_rotvec()
     turn = Rotation.from_rotvec(rotvec * alpha[:, None]).as_quat()
-    return Rotation(_compose_quat(start, turn), normalize=False, copy=False)
+    return Rotation(compose_quat(start, turn), normalize=False, copy=False)
 
 
 def align_streams(streams: Mapping[str, OrientationStream], *, rate: float | None = None,

@@ -36,14 +36,15 @@ def check_clocks(streams: list) -> None:
                           "with --rate HZ (bags: or --clock header|record)", stacklevel=3)
 
 
-def _warn_gaps(gaps: list) -> None:
+def warn_gaps(gaps: list) -> None:
+    """Warn of the gaps bridged by interpolation: how many, and the longest (stream and place)."""
     if gaps:
         longest = max(gaps, key=lambda g: g.duration)
         warnings.warn(f"bridged {len(gaps)} gap(s) by interpolation; longest "
                       f"{longest.duration:.3g} s in {longest.stream} after {longest.place}", stacklevel=3)
 
 
-def _warn_short_overlap(streams: list, grid: np.ndarray) -> None:
+def warn_short_overlap(streams: list, grid: np.ndarray) -> None:
     """Warn when the span all streams share is much shorter than the longest stream."""
     longest = max(float(s.time[-1] - s.time[0]) for s in streams)
     kept = float(grid[-1] - grid[0])
@@ -55,7 +56,7 @@ def _warn_short_overlap(streams: list, grid: np.ndarray) -> None:
                       "first)", stacklevel=3)
 
 
-def _coarsening(streams, n: int) -> int:
+def coarsening(streams, n: int) -> int:
     """Native steps in one step of a clock of ``n`` native steps put on streams decimated while read.
 
     ``ceil(n / kept)`` with ``kept`` the samples of the longest decimated stream, so the clock
@@ -65,8 +66,11 @@ def _coarsening(streams, n: int) -> int:
     return -(-n // max(kept)) if kept and n > max(kept) else 1
 
 
-def _finish(time, angles, names, recorded, modality, sources, meta, opts: IngestOptions, rate: float,
-            gaps, gimbal, calibration, n_inputs, heading: str = "none (encoder angles)") -> IngestResult:
+def finish_demonstration(time, angles, names, recorded, modality, sources, meta, opts: IngestOptions,
+                         rate: float, gaps, gimbal, calibration, n_inputs,
+                         heading: str = "none (encoder angles)") -> IngestResult:
+    """What both kinds of recording end with: ``--start``/``--end``, ``--trim-still``, resampling to
+    ``--steps``, the metadata, and the :class:`~.options.IngestResult` of joint angles (T, n_joints)."""
     start = float(time[0])
     trimmed = None
     if opts.start is not None or opts.end is not None:

@@ -60,7 +60,7 @@ def expand_inputs(inputs: Sequence[str | Path]) -> list[tuple[Path, bool]]:
     return out
 
 
-def _formats(inputs: Sequence[str | Path], fmt: str, skip=frozenset()) -> list[tuple[Path, str]]:
+def input_formats(inputs: Sequence[str | Path], fmt: str, skip=frozenset()) -> list[tuple[Path, str]]:
     """Each input file and its format; the files of ``skip`` (sensor maps in a folder) left out."""
     resolved = []
     skipped = []

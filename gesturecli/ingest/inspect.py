@@ -82,12 +82,12 @@ def _export(path: Path, reader: registry.Reader) -> dict:
 
 
 def _calibration(streams: list, rows: list[dict]) -> str:
-    """The calibration ingest uses by default on these streams (:func:`~.pipeline._calibration_mode`'s choice)."""
-    from gesturecli.ingest.pipeline import DEFAULT_CALIBRATION_FRAMES, IngestOptions, _calibration_mode
+    """The calibration ingest uses by default on these streams (:func:`~.orientations.calibration_mode`'s choice)."""
+    from gesturecli.ingest.pipeline import DEFAULT_CALIBRATION_FRAMES, IngestOptions, calibration_mode
 
     if not streams or not hasattr(streams[0], "quat"):  # joint streams (joint CSV)
         return "none (encoder angles)"
-    mode = _calibration_mode({s.name: s for s in streams}, IngestOptions())
+    mode = calibration_mode({s.name: s for s in streams}, IngestOptions())
     if mode == "rest":
         calibration = "rest pose, arms lowered (BVH hierarchy)"
     elif mode == "file":

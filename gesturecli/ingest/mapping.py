@@ -115,7 +115,14 @@ def _no_orientation_message(streams: list[OrientationStream], segment: str = "")
             "imu_filter_madgwick) or choose another topic")
 
 
-def _segment_streams(streams: list, skel: Skeleton) -> dict[str, OrientationStream]:
+def segment_streams(streams: list, skel: Skeleton) -> dict[str, OrientationStream]:
+    """Orientation streams onto the skeleton's segments (:func:`map_streams`), each cleaned.
+
+    Raises
+    ------
+    InputError
+        Joint streams where orientations are needed (a calibration recording of encoders).
+    """
     if streams and not isinstance(streams[0], OrientationStream):
         raise InputError("the calibration recording holds joint angles, not sensor orientations")
     mapped = map_streams(streams, skel)

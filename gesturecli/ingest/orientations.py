@@ -14,9 +14,9 @@ import numpy as np
 from gesturecli.errors import DataError, InputError, SettingError
 from gesturecli.ingest import chains
 from gesturecli.ingest import joint_angles as kin
-from gesturecli.ingest.finish import _coarsening, _finish, _warn_gaps, _warn_short_overlap, check_clocks
-from gesturecli.ingest.inputs import _formats, read_inputs
-from gesturecli.ingest.mapping import _segment_streams
+from gesturecli.ingest.finish import check_clocks, coarsening, finish_demonstration, warn_gaps, warn_short_overlap
+from gesturecli.ingest.inputs import input_formats, read_inputs
+from gesturecli.ingest.mapping import segment_streams
 from gesturecli.ingest.options import (
     CALIBRATION_MODES,
     CALIBRATION_SPREAD,
@@ -30,11 +30,16 @@ from gesturecli.ingest.options import (
 from gesturecli.ingest.skeleton import WORLD, HeadingRule, Skeleton
 
 
-def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOptions) -> IngestResult:
+def ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOptions) -> IngestResult:
+    """Orientation recordings (segment -> stream, :func:`~.mapping.segment_streams`) -> the demonstration.
+
+    One clock for every stream, calibration, heading, functional axes, then the skeleton's joint
+    angles or the robot's (retargeting), finished by :func:`~.finish.finish_demonstration`.
+    """
     _check_constant(segments, opts.allow_constant)
     check_clocks(list(segments.values()))
     grid, gaps = kin.clock_and_gaps(list(segments.values()), max_gap=opts.max_gap)
-    _warn_short_overlap(list(segments.values()), grid)
+    warn_short_overlap(list(segments.values()), grid)
     _lighten(segments)
     rate = 1.0 / float(grid[1] - grid[0])
     n = grid.shape[0]
@@ -46,14 +51,14 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
     offsets = (kin.mounting_offsets(neutral, at_heading) if neutral is not None
                else file_frames(segments, skel))
     axes, functional = _functional_axes(segments, grid, skel, offsets)
-    every = _coarsening(segments.values(), n)
+    every = coarsening(segments.values(), n)
     if every > 1:  # decimated streams: angles on a clock as coarse as them
         grid, rate, n = grid[::every], rate / every, -(-n // every)
     from gesturecli.retarget import stage
 
     angles, retargeted = stage.joint_angles(segments, grid, skel, offsets, heading.rotation, axes, opts.robot)
     _warn_angles(angles, skel, n)
-    _warn_gaps(gaps)
+    warn_gaps(gaps)
     sources = sorted({s.source for s in segments.values()})
     readers = sorted({s.info.get("reader", "") for s in segments.values()})
     meta = {
@@ -74,7 +79,7 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
     }
     recorded = np.ones(len(angles.joint_names), dtype=bool)
     segments.clear()  # the streams' memory is freed before the demonstration is made
-    result = _finish(grid, angles.angles, angles.joint_names, recorded, "sensors", sources,
+    result = finish_demonstration(grid, angles.angles, angles.joint_names, recorded, "sensors", sources,
                      meta, opts, rate, gaps, angles.gimbal_frames, calibration, len(formats),
                      heading=heading.describe())
     return replace(result, retarget=retargeted[1])
@@ -97,7 +102,7 @@ def file_frames(segments: dict, skel: Skeleton) -> dict:
             else Rotation.identity() for seg in segments}
 
 
-def _calibration_mode(segments: dict, opts: IngestOptions) -> str:
+def calibration_mode(segments: dict, opts: IngestOptions) -> str:
     """``file``, ``first-frames``, ``tpose``, ``npose`` or ``rest``.
 
     ``auto`` is ``file`` for MVNX (MVN's calibrated segment frames), ``rest``
@@ -129,13 +134,13 @@ def _neutral_pose(segments: dict, grid: np.ndarray, skel: Skeleton,
     if opts.calibration_frames is not None and opts.calibration_frames < 0:
         raise SettingError("calibration_frames", opts.calibration_frames, "must be 0 (no re-zeroing) or more")
     if opts.calibration:
-        cal_formats = _formats(opts.calibration, opts.fmt)
+        cal_formats = input_formats(opts.calibration, opts.fmt)
         cal_streams = read_inputs(cal_formats, rate=opts.rate, skeleton=skel, clock=opts.clock, jobs=opts.jobs)
-        cal = kin.align_streams(_segment_streams(cal_streams, skel), max_gap=opts.max_gap)
+        cal = kin.align_streams(segment_streams(cal_streams, skel), max_gap=opts.max_gap)
         frames, pose = cal.time.shape[0], cal.orientations
         what = "file " + ", ".join(str(p) for p, _ in cal_formats)
     else:
-        mode = _calibration_mode(segments, opts)
+        mode = calibration_mode(segments, opts)
         if mode == "file":
             old = sorted({s.source for s in segments.values() if s.info.get("mvnx_version") == "3"})
             if old:

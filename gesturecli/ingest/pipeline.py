@@ -38,15 +38,15 @@ from gesturecli.errors import GestureError, InputError
 from gesturecli.ingest import registry
 from gesturecli.ingest.finish import check_clocks  # noqa: F401 - re-exported
 from gesturecli.ingest.inputs import (  # noqa: F401 - re-exported: pipeline was their home
-    _formats,
     detect_format,
     expand_inputs,
+    input_formats,
     last_joint_positions,
     read_input,
     read_inputs,
 )
-from gesturecli.ingest.jointlogs import _ingest_joints
-from gesturecli.ingest.mapping import _segment_streams, map_streams, with_mapping  # noqa: F401 - re-exported
+from gesturecli.ingest.jointlogs import ingest_joints
+from gesturecli.ingest.mapping import map_streams, segment_streams, with_mapping  # noqa: F401 - re-exported
 from gesturecli.ingest.options import (  # noqa: F401 - re-exported
     CALIBRATION_MODES,
     CALIBRATION_SPREAD,
@@ -63,11 +63,11 @@ from gesturecli.ingest.options import (  # noqa: F401 - re-exported
     Progress,
     stream_capacity,
 )
-from gesturecli.ingest.orientations import (  # noqa: F401 - re-exported (_calibration_mode: for inspect.py)
-    _calibration_mode,
-    _ingest_orientations,
+from gesturecli.ingest.orientations import (  # noqa: F401 - re-exported
+    calibration_mode,
     file_frames,
     find_heading,
+    ingest_orientations,
 )
 from gesturecli.ingest.skeleton import Skeleton, load_skeleton, with_heading
 from gesturecli.ingest.streams import JointStream
@@ -100,7 +100,7 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
         raise InputError("no input given")
     skel, sensor_map, folder_maps = _skeleton_and_map(inputs, opts)
     skel = with_heading(with_mapping(skel, opts.mapping), opts.heading)
-    formats = _formats(inputs, opts.fmt, skip=folder_maps)
+    formats = input_formats(inputs, opts.fmt, skip=folder_maps)
     if sensor_map is not None:
         from gesturecli.ingest import opensense
 
@@ -113,13 +113,13 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
         if opts.topics and not any(registry.get(fmt).topics for _, fmt in formats):
             warnings.warn("--topic applies to ROS bags only; no input is a bag", stacklevel=2)
         if streams and isinstance(streams[0], JointStream):
-            return _ingest_joints(streams, formats, skel, opts)
+            return ingest_joints(streams, formats, skel, opts)
         if opts.rename:
             warnings.warn(f"{opts.rename.source}: renaming applies to joint logs; the inputs are orientation "
                           "recordings, ignored", stacklevel=2)
-        segments = _segment_streams(streams, skel)
-        streams.clear()  # the streams are the segments' now; _ingest_orientations lets go of them
-        return _ingest_orientations(segments, formats, skel, opts)
+        segments = segment_streams(streams, skel)
+        streams.clear()  # the streams are the segments' now; ingest_orientations lets go of them
+        return ingest_orientations(segments, formats, skel, opts)
     except GestureError as exc:
         raise _naming_inputs(exc, inputs, [path for path, _ in formats]) from exc
 

@@ -68,7 +68,14 @@ def is_rosbag(path: Path) -> bool:
         return False
 
 
-def _open(path: Path):
+def open_bag(path: Path):
+    """A ROS 1 bag file or ROS 2 bag folder opened with rosbags' ``AnyReader`` (the caller closes it).
+
+    Raises
+    ------
+    InputError
+        A missing path, a folder without ``metadata.yaml``, or a bag rosbags cannot open.
+    """
     from rosbags.highlevel import AnyReader
 
     if not path.exists():
@@ -79,11 +86,12 @@ def _open(path: Path):
         reader = AnyReader([path])
         reader.open()
     except Exception as exc:  # rosbags raises its own errors, OSError, KeyError, ...
-        raise InputError(f"{path} is not a readable ROS bag: {_why(exc)}") from exc
+        raise InputError(f"{path} is not a readable ROS bag: {why_failed(exc)}") from exc
     return reader
 
 
-def _why(exc: Exception) -> str:
+def why_failed(exc: Exception) -> str:
+    """An exception of a bag's reader in a few words for an error message: its first line, 200 characters."""
     text = str(exc).strip() or type(exc).__name__
     return text.splitlines()[0][:200]
 
@@ -210,7 +218,7 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
     list of OrientationStream or list of JointStream
     """
     path = Path(path)
-    reader = _open(path)
+    reader = open_bag(path)
     try:
         selected = list(reader.connections)
         if topics is not None:
@@ -250,9 +258,9 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
         except (InputError, DataError):
             raise
         except (ValueError, struct.error) as exc:
-            raise InputError(f"{path}: cannot decode message {done[0] + 1} ({_why(exc)})") from exc
+            raise InputError(f"{path}: cannot decode message {done[0] + 1} ({why_failed(exc)})") from exc
         except Exception as exc:  # truncated or corrupt chunk inside rosbags
-            raise InputError(f"{path}: read error after {done[0]} messages ({_why(exc)}); "
+            raise InputError(f"{path}: read error after {done[0]} messages ({why_failed(exc)}); "
                              "the bag is truncated or corrupt") from exc
     finally:
         reader.close()
@@ -401,7 +409,7 @@ def _decode_batch(reader, batch, conns, fast: dict, frames: dict, done: list):
             sec, nsec, fid, vals = _decode_slow(reader, batch.message(i), msgtype)
         except Exception as exc:
             done[0] += i
-            raise ValueError(f"{batch.size[i]} bytes that {msgtype} does not deserialise ({_why(exc)})") from exc
+            raise ValueError(f"{batch.size[i]} bytes that {msgtype} does not deserialise ({why_failed(exc)})") from exc
         header_ns[i], frame[i], values[i] = sec * 1_000_000_000 + nsec, frames.setdefault(fid, len(frames)), vals
     return header_ns, frame, values
 
@@ -411,7 +419,7 @@ def _agrees(reader, batch, block, i: int, msgtype: str) -> bool:
     try:
         sec, nsec, fid, vals = _decode_slow(reader, batch.message(i), msgtype)
     except Exception as exc:
-        raise InputError(f"cannot deserialise {msgtype}: {_why(exc)}") from exc
+        raise InputError(f"cannot deserialise {msgtype}: {why_failed(exc)}") from exc
     return bool(block.ok[i]) and (int(block.header_ns[i]) == sec * 1_000_000_000 + nsec
                                   and block.frames[int(block.frame[i])] == fid
                                   and tuple(block.values[i].tolist()) == vals)
@@ -594,7 +602,8 @@ def _joint_pieces(reader, path: Path, batch, conns, layouts: dict, done: list) -
             msg = reader.deserialize(batch.message(i), conn.msgtype)
         except Exception as exc:
             done[0] += i
-            raise ValueError(f"{batch.size[i]} bytes that {conn.msgtype} does not deserialise ({_why(exc)})") from exc
+            raise ValueError(f"{batch.size[i]} bytes that {conn.msgtype} does not deserialise "
+                             f"({why_failed(exc)})") from exc
         names, pos = [str(n) for n in msg.name], np.asarray(msg.position, dtype=float)
         if len(names) != pos.size:
             raise InputError(f"{path}: JointState message {done[0] + i + 1} on {conn.topic} has "
