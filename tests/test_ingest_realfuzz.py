@@ -129,13 +129,68 @@ def _check(code: int, stderr: str, argv) -> None:
         assert lines and (lines[-1].startswith("error:") or code == 2), (argv, stderr)
 
 
+#: What each unmutated input gives, from ../shared/realdata/README.md (format, rate, rows) and the
+#: case's skeleton (the robot joints it drives: one.toml 3, leg 6, kuka.toml 7 renamed, servo.toml 3,
+#: MVN and BVH the 16): (reader, modality, recorded joints, sample rate Hz and its relative
+#: tolerance, duration s or None). Durations are (rows - 1) / rate, within one sample.
+#: A refusal: the words of its reason.
+MT_SNIPPET = ("xsens", "sensors", 3, 100.0, 0.01, None)  # the 5-row snippets, 100 Hz
+EXPECTED = {
+    MT + "MT_012005D6_031-000_00B421AF.txt": ("xsens", "sensors", 6, 100.0, 0.01, 3368 / 100),
+    MT + "MT_012005D6-000_sit_to_stand-000_00B421ED.txt": ("xsens", "sensors", 3, 40.0, 0.01, None),
+    **{MT + name: MT_SNIPPET for name in (
+        "test1_00B421E6.txt", "MT46_01-000_00B42D4D.txt", "MT46_01-000_00B42D4E.txt",
+        "MT_01200312-002-000_00B474BA.txt", "MT_01200454_000-000_00B40DE4.txt",
+        "MT2022_ACC_GYRO_ROT_ALL_TAB_NAN_00B42D4B.txt", "MT2022_ACC_GYRO_ROT_EULER_TAB_00B42D4F.txt",
+        "MT2022_ACC_GYRO_ROT_MAT_COMMA_00B42D4B.txt", "MT2022_ACC_GYRO_ROT_MAT_SEMICOLON_00B42D4B.txt",
+        "MT2022_ACC_GYRO_ROT_MAT_SPACE_00B42D4B.txt")},
+    MT + "MT2022_ACC_00B42D4B.txt": "no orientation columns",
+    MT + "apdm_format7.csv": ("apdm", "sensors", 3, 128.0, 0.01, None),
+    MT + "imuData01.csv": ("csv", "sensors", 3, 128.0, 0.01, None),  # APDM columns, no Format=7 line
+    MT + "myIMUMappings.xml": "unknown format",
+    "mvnx/test_mocap.mvnx": ("mvnx", "sensors", 16, 60.0, 0.01, 111 / 60),  # 112 normal frames, as its BVH
+    "mvnx/Meri-020.mvnx": ("mvnx", "sensors", 16, 240.0, 0.01, None),
+    "rosbag1/test2.bag": ("rosbag", "sensors", 3, 50.0, 0.01, 3060 / 50),
+    "rosbag1/phidgets_imu_upside_down.bag": "carries no orientation",
+    "jointstate/kuka_honeypot_test.bag": ("rosbag", "kinesthetic", 7, 100.0, 0.01, 4100 / 100),
+    "rosbag2-jointstate/ats_ros2bag_ats_2025-12-02_12-44-28": ("rosbag", "kinesthetic", 3, 15.0, 0.1, None),
+    "pose/rbm_test.bag": ("rosbag", "sensors", 3, 50.0, 0.01, 56 / 50),
+    "xsensdot/kashyap_logfile_D4-22-CD-00-8C-B7.csv": ("xsensdot", "sensors", 3, 60.0, 0.01, None),
+    "bvh/pymo_AV_8Walk_Meredith_HVHA_Rep1.bvh": ("bvh", "sensors", 16, 120.0, 0.01, 1063 / 120),
+    "bvh/mvn_test_mocap.bvh": ("bvh", "sensors", 16, 60.0, 0.01, 111 / 60),
+}
+
+
+def test_every_case_has_its_expected_output():
+    assert sorted(EXPECTED) == sorted(c[0][0] for c in CASES)
+
+
 @pytest.mark.parametrize("case", CASES, ids=lambda c: Path(c[0][0]).name)
 def test_real_files_unmutated(realdata, tmp_path, case):
+    """Each real input ends as expected, and gives what it should: the demonstration its format,
+    rate and length make (the defaults resample it to ``DEFAULT_STEPS`` points), or the refusal
+    naming the file and why, with no output left."""
+    from gesturecli import storage
+    from gesturecli.defaults import DEFAULT_STEPS
+
     folder = _folder(tmp_path)
     argv = _args(case, folder, [realdata / p for p in case[0]])
     code, stderr = _run(argv)
     _check(code, stderr, argv)
     assert code in case[2], (argv, code, stderr)
+    expected = EXPECTED[case[0][0]]
+    if code:
+        assert not (folder / "out.h5").exists() and expected in stderr, stderr
+        assert str(realdata / case[0][0]) in stderr, stderr  # the message names the file
+        return
+    reader, modality, n_recorded, rate, rel, duration = expected
+    demo = storage.read_demonstration(folder / "out.h5")
+    assert (demo.metadata["reader"], demo.modality) == (reader, modality)
+    assert demo.n_samples == DEFAULT_STEPS and int(demo.recorded.sum()) == n_recorded, demo.joint_names
+    assert np.isfinite(demo.angles[:, demo.recorded]).all()
+    assert float(demo.metadata["sample_rate_hz"]) == pytest.approx(rate, rel=rel)
+    if duration is not None:  # within one sample of the recording's span
+        assert abs(demo.duration - duration) <= 1.0 / rate, (demo.duration, duration)
 
 
 def test_a_real_file_through_a_real_process(realdata, tmp_path):
