@@ -217,7 +217,8 @@ def _read_demo_csv(p: Path) -> Demonstration:
     if "unrecorded" in meta:
         for name in filter(None, (s.strip() for s in meta.pop("unrecorded").split(","))):
             if name not in names:
-                raise InputError(f"{p}: '# unrecorded:' names unknown joint {name!r}")
+                raise InputError(f"{p}, line {table.comment_lines['unrecorded']}: '# unrecorded:' names "
+                                 f"unknown joint {name!r}")
             recorded[names.index(name)] = False
     extra = {k: v for k, v in meta.items() if k not in ("modality", "gesture", "source")}
     return Demonstration(

@@ -56,7 +56,7 @@ def test_a_units_row_is_read_and_must_agree(tmp_path):
         ("time,a\nms,rad\n0,1\n1,2\n", r"u.csv, line 2, column time: unit 'ms' disagrees with its name 'time'"),
         ("time,a\ns,m/s^2\n0,1\n1,2\n", r"u.csv, line 2, column a: unit 'm/s\^2' is not an angle"),
         ("# units: deg\ntime,a\ns,rad\n0,1\n1,2\n", r"line 3, column a: unit 'rad' disagrees with '# units: deg'"),
-        ("# units: furlong\ntime,a\n0,1\n", r"'# units: furlong' must be rad or deg"),
+        ("# units: furlong\ntime,a\n0,1\n", r"line 1: '# units: furlong' must be rad or deg"),
     ]:
         path.write_text(text)
         for read in (storage.read_demonstration, csvfmt.read_joint_csv):
@@ -111,3 +111,12 @@ def test_a_written_demonstration_states_no_unit_it_does_not_hold(tmp_path):
     storage.write_demonstration(demo, out)
     assert "# units" not in out.read_text()
     np.testing.assert_array_equal(storage.read_demonstration(out).angles, demo.angles)
+
+
+def test_an_unknown_unrecorded_joint_names_its_comment_line(tmp_path):
+    path = tmp_path / "d.csv"
+    path.write_text("# gesture: wave\n# unrecorded: b, nope\ntime,a,b\n0,1,\n1,2,\n")
+    with pytest.raises(InputError, match=r"d.csv, line 2: '# unrecorded:' names unknown joint 'nope'"):
+        storage.read_demonstration(path)
+    path.write_text("# unrecorded: b\ntime,a,b\n0,1,5\n1,2,6\n")  # listed: unrecorded even with values
+    assert storage.read_demonstration(path).recorded.tolist() == [True, False]

@@ -43,7 +43,7 @@ _QUAT_POS = {"qx": 0, "qy": 1, "qz": 2, "qw": 3, "q1": 0, "q2": 1, "q3": 2, "q0"
 _MAX_PREAMBLE = 30
 
 
-def _table(path: Path, start) -> tuple[list[str], dict[str, str], list[str] | None]:
+def _table(path: Path, start) -> tuple[list[str], dict[str, str], dict[str, int], list[str] | None]:
     """Read a table: at its header ``start(header, line)`` gives the :class:`~.textio.RowBlocks` its rows go to.
 
     The one reader of ``time,<column>,...`` tables, for the recordings of this module and the
@@ -55,6 +55,8 @@ def _table(path: Path, start) -> tuple[list[str], dict[str, str], list[str] | No
         The header's cells (trailing empty ones dropped).
     comments : dict
         The ``# key: value`` comments, anywhere in the file.
+    comment_lines : dict
+        The line of each comment's key (the last, whose value is kept), for messages.
     units : list of str or None
         The units row just after the header (its first cell no number), None without one.
 
@@ -69,12 +71,18 @@ def _table(path: Path, start) -> tuple[list[str], dict[str, str], list[str] | No
     header: list[str] | None = None
     sep = ","
     comments: dict[str, str] = {}
+    comment_lines: dict[str, int] = {}
     rows = units = first = None
     header_line = preamble = 0
     pending_short: tuple[int, int] | None = None  # (line, cells) of a short row
     for lineno, line in textio.text_lines(path):
         stripped = line.strip()
-        if not stripped or read_comment(stripped, comments):
+        if not stripped:
+            continue
+        if read_comment(stripped, comments):
+            key = stripped.lstrip("#").partition(":")[0].strip().lower()  # read_comment's key, if any
+            if key in comments:
+                comment_lines[key] = lineno
             continue
         if header is None:
             first = first or (lineno, stripped)
@@ -102,7 +110,7 @@ def _table(path: Path, start) -> tuple[list[str], dict[str, str], list[str] | No
         raise InputError(_no_header(path, first))
     rows.finish()
     textio.table_end(path, len(rows), pending_short and pending_short[0], header_line)
-    return header, comments, units
+    return header, comments, comment_lines, units
 
 
 def _header(line: str) -> tuple[str, list[str] | None]:
@@ -292,6 +300,8 @@ class JointTable:
         The line of each sample in the file.
     comments : dict
         The ``# key: value`` comments but ``units`` (applied).
+    comment_lines : dict
+        The line of each comment's key.
     """
 
     path: Path
@@ -299,6 +309,7 @@ class JointTable:
     data: np.ndarray
     lines: np.ndarray
     comments: dict
+    comment_lines: dict
 
 
 #: Units of a joint column (``# units:`` or the units row) -> radians per unit.
@@ -347,13 +358,15 @@ def read_joint_table(path: str | Path) -> JointTable:
             places[a - rows.shape[0]:a] = numbers
         return textio.RowBlocks(len(header), consume)
 
-    header, comments, units = _table(path, start)
+    header, comments, comment_lines, units = _table(path, start)
     n = state.get("n", 0)
     data, places = state["data"][:, :n], state["places"][:n]
-    scales = _column_scales(path, header, comments.pop("units", None), units, state["header_line"])
+    scales = _column_scales(path, header, comments.pop("units", None), comment_lines.get("units"), units,
+                            state["header_line"])
     for j in np.flatnonzero(scales != 1.0):  # in place: x * 1.0 is x, so radians and seconds stay as read
         data[j] *= scales[j]
-    return JointTable(path=path, names=tuple(header[1:]), data=data, lines=places, comments=comments)
+    return JointTable(path=path, names=tuple(header[1:]), data=data, lines=places, comments=comments,
+                      comment_lines=comment_lines)
 
 
 def _check_joint_names(path: Path, header: list[str], line: int) -> None:
@@ -368,8 +381,8 @@ def _check_joint_names(path: Path, header: list[str], line: int) -> None:
         raise InputError(f"{path}, line {line}: duplicate column name(s) {dup}")
 
 
-def _column_scales(path: Path, header: list[str], comment: str | None, units: list[str] | None,
-                   header_line: int) -> np.ndarray:
+def _column_scales(path: Path, header: list[str], comment: str | None, comment_line: int | None,
+                   units: list[str] | None, header_line: int) -> np.ndarray:
     """Seconds per unit of the time column, radians per unit of each joint column, shape (J + 1,).
 
     Never assumed but for the documented default (radians): ``# units:`` and the units row
@@ -378,7 +391,7 @@ def _column_scales(path: Path, header: list[str], comment: str | None, units: li
     """
     default = "rad" if comment is None else comment.lower()
     if default not in ANGLE_UNITS:
-        raise InputError(f"{path}: '# units: {comment}' must be rad or deg")
+        raise InputError(f"{path}, line {comment_line}: '# units: {comment}' must be rad or deg")
     scales = np.full(len(header), ANGLE_UNITS[default])
     scales[0] = TIME_UNITS[header[0].lower()]
     where = f"{path}, line {header_line + 1}"
