@@ -20,7 +20,7 @@ ARCHITECTURE = ROOT / "docs" / "architecture.md"
 MAX_BODY_LINES = 50
 #: Bodies still over the limit, each in code another change is rewriting at the time of writing
 #: (issue 25's second round left them to it): the test fails when one grows or a new one appears.
-KNOWN_LONG = {"gesturecli/rosout.py::write_bag": 60, "gesturecli/storage.py::_read_demo_csv": 60}
+KNOWN_LONG = {"gesturecli/rosout.py::write_bag": 60}
 #: Libraries the command line must not import when it starts (they are imported by the commands
 #: that need them; pydantic: typer 0.29 would convert option values with it, pyproject.toml keeps < 0.29).
 HEAVY = ("scipy", "matplotlib", "pybullet", "rosbags", "rich", "pydantic", "numpy", "h5py")
@@ -201,7 +201,7 @@ def test_no_private_module_of_a_dependency_is_imported():
 
 # ----------------------------------------------------------------------------- the import rules
 
-_RULE = re.compile(r"^- (.+?) imports? (none of|only) (.+)$")
+_RULE = re.compile(r"^- (.+?) imports? (none of|only) (.+?)(?: but (.+))?$")
 _NAME = re.compile(r"`([\w.]+)`")
 
 
@@ -236,14 +236,16 @@ def _within(module: str, name: str) -> bool:
     return module == name or module.startswith(name + ".")
 
 
-def import_rules(text: str) -> list[tuple[list[str], str, list[str]]]:
-    """The rules of docs/architecture.md#import-rules: (modules, "none of" or "only", names)."""
+def import_rules(text: str) -> list[tuple[list[str], str, list[str], list[str]]]:
+    """The rules of docs/architecture.md#import-rules: (modules, "none of" or "only", names, but),
+    ``but`` the modules a "none of" rule still allows (``... imports none of `a` but `a.b` ``)."""
     section = text.split("## Import rules", 1)[1].split("\n## ", 1)[0]
     rules = []
     for line in section.splitlines():
         m = _RULE.match(line.strip())
         if m:
-            rules.append((_NAME.findall(m.group(1)), m.group(2), _NAME.findall(m.group(3))))
+            rules.append((_NAME.findall(m.group(1)), m.group(2), _NAME.findall(m.group(3)),
+                          _NAME.findall(m.group(4) or "")))
     return rules
 
 
@@ -284,8 +286,10 @@ def test_the_import_checks_find_what_they_look_for():
     assert cycles(graph) == [["a", "b", "c"]]
     assert cycles({"a": {"b"}, "b": set()}) == []
     rules = import_rules("## Import rules\n\n- `x.y` imports none of `x.z`, `x.w`\n"
-                         "- `p`, `q` import only `r`\n- `s` imports only nothing\n\n## Next\n- `t` imports only `u`\n")
-    assert rules == [(["x.y"], "none of", ["x.z", "x.w"]), (["p", "q"], "only", ["r"]), (["s"], "only", [])]
+                         "- `p`, `q` import only `r`\n- `s` imports only nothing\n"
+                         "- `v` imports none of `x`, `y` but `x.a` (a reason)\n\n## Next\n- `t` imports only `u`\n")
+    assert rules == [(["x.y"], "none of", ["x.z", "x.w"], []), (["p", "q"], "only", ["r"], []),
+                     (["s"], "only", [], []), (["v"], "none of", ["x", "y"], ["x.a"])]
     got = import_graph()
     assert "gesturecli.ingest.poses" in got["gesturecli.ingest.rosbag"]  # a module-level import
     assert "gesturecli.ingest.imuraw" in got["gesturecli.ingest.rosbag"]  # a deferred one
@@ -300,12 +304,12 @@ def test_imports_follow_the_rules_of_the_architecture():
     assert len(rules) >= 6, "the import rules were not found in docs/architecture.md"
     graph = import_graph()
     broken = []
-    for subjects, kind, names in rules:
+    for subjects, kind, names, allowed in rules:
         for module, deps in graph.items():
             if not any(_within(module, s) for s in subjects):
                 continue
             for dep in sorted(deps):
-                inside = any(_within(dep, n) for n in names)
+                inside = any(_within(dep, n) for n in names) and not any(_within(dep, a) for a in allowed)
                 if (kind == "none of" and inside) or (kind == "only" and not inside):
                     broken.append(f"{module} imports {dep} ({kind} {', '.join(names) or 'nothing'})")
     importers = sorted(m for m, deps in graph.items() if any(_within(d, "gesturecli.cli") for d in deps)
@@ -315,3 +319,58 @@ def test_imports_follow_the_rules_of_the_architecture():
     assert not broken, broken
     assert "- no import cycle" in text
     assert not cycles(graph), cycles(graph)
+
+
+# ----------------------------------------------------------------------------- private names
+
+#: ``importer <- module.name``: private names still imported from a sibling module, each with its reason.
+PRIVATE_IMPORTS_ALLOWED = {
+    f"gesturecli.gmm_em <- gesturecli.gmm_density.{name}":
+        "the E- and M-step kernels of gmm_density, called by gmm_em's loop; both modules are being "
+        "rewritten for speed (issue 30) at the time of writing, which decides their public names"
+    for name in ("_augmented", "_empty_threshold", "_log_gaussian_t", "_moments", "_moments_kn", "_normalise")
+}
+
+
+def private_imports(source: str, module: str, package: str) -> list[str]:
+    """``module <- other.name`` for each underscore name ``source`` imports from another gesturecli
+    module (``from gesturecli.x import _name``, relative imports resolved; dunders are not private)."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.ImportFrom):
+            continue
+        base = node.module or ""
+        if node.level:
+            up = package.split(".")[: len(package.split(".")) - node.level + 1]
+            base = ".".join(up + ([node.module] if node.module else []))
+        if not _within(base, "gesturecli") or base == module:
+            continue
+        found += [f"{module} <- {base}.{a.name}" for a in node.names
+                  if a.name.startswith("_") and not a.name.startswith("__")]
+    return found
+
+
+def test_private_imports_finds_what_it_looks_for():
+    source = ("from gesturecli.ingest.finish import _finish, check_clocks\nfrom .cardan import _CONJUGATE\n"
+              "from gesturecli.a import __version__\nfrom os import _exit\n"
+              "def f():\n    from gesturecli.b import _late\n")
+    assert private_imports(source, "gesturecli.ingest.clocks", "gesturecli.ingest") == [
+        "gesturecli.ingest.clocks <- gesturecli.ingest.finish._finish",
+        "gesturecli.ingest.clocks <- gesturecli.ingest.cardan._CONJUGATE",
+        "gesturecli.ingest.clocks <- gesturecli.b._late"]
+    assert private_imports("from gesturecli.x import _own\n", "gesturecli.x", "gesturecli") == []
+
+
+def test_no_private_name_is_imported_from_another_module():
+    """A helper two modules share is public (documented, no underscore) or lives where it is used;
+    the few left are listed in :data:`PRIVATE_IMPORTS_ALLOWED` with their reason."""
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        name = module_name(path)
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        found += private_imports(path.read_text(encoding="utf-8"), name, package)
+    assert len(found) >= len(PRIVATE_IMPORTS_ALLOWED) // 2, "the check did not read the imports"
+    new = sorted(set(found) - set(PRIVATE_IMPORTS_ALLOWED))
+    assert not new, f"private names imported from another module (make them public or move them): {new}"
+    stale = sorted(set(PRIVATE_IMPORTS_ALLOWED) - set(found))
+    assert not stale, f"PRIVATE_IMPORTS_ALLOWED lists imports that are gone: {stale}"

@@ -13,8 +13,8 @@ import typer
 from typer.core import TyperGroup
 
 from gesturecli import defaults as D
-from gesturecli.cli.common import CovarianceKind, _check_output, _emit, _given, _info, _parse_components, app
-from gesturecli.errors import UsageError
+from gesturecli.cli.common import CovarianceKind, app, check_output, emit, given_options, note, parse_components
+from gesturecli.errors import DataError, UsageError
 
 # ----------------------------------------------------------------------------- evaluate
 
@@ -67,7 +67,7 @@ SpreadOption = Annotated[Spread, typer.Option(
 
 def _check_folder_parent(folder: Path, *inputs: Optional[Path]) -> None:
     """Refuse early an output folder that cannot be created or written into."""
-    _check_output(folder, *inputs, folder=True)
+    check_output(folder, *inputs, folder=True)
 
 
 @evaluate_app.command(
@@ -91,90 +91,42 @@ def evaluate_model(
     from gesturecli import display, evaluate, storage
 
     if output is not None:
-        _check_output(output, model_path, *demos, text=True)
+        check_output(output, model_path, *demos, text=True)
     if plot is not None:
         from gesturecli.plots import figure_format
 
         figure_format(plot)
-        _check_output(plot, model_path, *demos)
+        check_output(plot, model_path, *demos)
     model = storage.read_model(model_path)
     loaded = [storage.read_demonstration(p, fingerprint=False) for p in demos]  # scored, not learned
     result = evaluate.evaluate_demonstrations(model, loaded, names=[str(p) for p in demos],
                                               min_log_likelihood=min_loglik)
     data = {"model": str(model_path), **result.to_dict()}
-    _emit(display.render([display.evaluation_table(result)], fmt.value, data=data), output, quiet)
+    emit(display.render([display.evaluation_table(result)], fmt.value, data=data), output, quiet)
     if plot is not None:
         from gesturecli import plots
 
         plots.plot_reproductions({model.gesture or "model": model}, result.data, plot,
                                  title=f"{model_path}: GMR over {len(demos)} demonstration(s)")
-        _info(f"wrote {plot}", quiet)
+        note(f"wrote {plot}", quiet)
 
 
-def _protocol_groups(paths: list[Path], gesture_opts: list[str], shard: Optional[tuple[int, int]] = None):
-    """Gesture name -> (labels, demonstrations) from the arguments and --gesture options.
-
-    With ``shard`` (I, N) only the gestures of that shard (:func:`gesturecli.cluster.shard_names`),
-    sorted, are read, apart from DEMO files grouped by their label, which are all read to know it.
-    """
-    from gesturecli import evaluate, storage
-    from gesturecli.errors import DataError
-
-    def expand(items: list[Path]) -> list[Path]:
-        out = []
-        for p in items:
-            out.extend(storage.find_demonstrations(p) if p.is_dir() else [p])
-        return out
-
-    def load(items: list[Path]):
-        return [(str(p), storage.read_demonstration(p)) for p in items]
-
-    groups: dict = {}  # name -> a function reading its (label, demonstration) pairs
-
-    def add(name: str, pairs) -> None:
-        if name in groups:
-            raise UsageError(f"--gesture {name!r} is given twice; give each gesture once")
-        groups[name] = pairs
-
+def _gesture_options(gesture_opts: list[str]) -> tuple[list[tuple[str, list[Path]]], Optional[str]]:
+    """``--gesture NAME=FILE,...`` options as (name, files) pairs, and the one ``--gesture NAME``
+    that names the DEMO files (None without it): the options' syntax, checked here."""
     plain = [g for g in gesture_opts if "=" not in g]
     if len(plain) > 1:
         raise UsageError(f"--gesture NAME without '=' names the DEMO files and may be given once, "
-                        f"got {', '.join(plain)}; use --gesture NAME=FILE,FILE for more groups")
+                         f"got {', '.join(plain)}; use --gesture NAME=FILE,FILE for more groups")
+    named = []
     for opt in gesture_opts:
         if "=" in opt:
             name, _, files = opt.partition("=")
             items = [Path(f) for f in files.split(",") if f.strip()]
             if not name.strip() or not items:
                 raise UsageError(f"--gesture {opt!r}: expected NAME=FILE[,FILE...]")
-            add(name.strip(), lambda items=items: load(expand(items)))
-    files = [p for p in paths if not p.is_dir()]
-    for folder in (p for p in paths if p.is_dir()):
-        add(folder.resolve().name, lambda folder=folder: load(storage.find_demonstrations(folder)))
-    if files:
-        pairs = load(files)
-        if plain:
-            add(plain[0], lambda: pairs)
-        else:
-            for name, grouped in evaluate.group_by_gesture(pairs).items():
-                add(name, lambda grouped=grouped: grouped)
-    elif plain:
-        raise UsageError(f"--gesture {plain[0]} names DEMO files, but none was given "
-                        "(folders are named after themselves)")
-    if not groups:
-        raise DataError("no demonstration given: pass DEMO files, folders, or --gesture NAME=FILE,...")
-    return {g: groups[g]() for g in (groups if shard is None else _shard_gestures(list(groups), shard))}
-
-
-def _shard_gestures(names: list[str], shard: tuple[int, int]) -> list[str]:
-    """The gestures of ``--shard I/N``; refused when the shard is empty."""
-    from gesturecli.cluster import shard_names
-    from gesturecli.errors import UsageError
-
-    kept = shard_names(names, *shard)
-    if not kept:
-        raise UsageError(f"--shard {shard[0]}/{shard[1]}: {len(names)} gesture(s) leave this shard empty; "
-                         f"use at most {len(names)} shards")
-    return kept
+            named.append((name.strip(), items))
+    return named, plain[0] if plain else None
 
 
 def _check_protocol_outputs(groups, method_list, plot: Optional[Path], save_models: Optional[Path]) -> None:
@@ -256,7 +208,7 @@ def evaluate_protocol(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or summary on stderr.")] = False,
 ) -> None:
     """Run the paper's experiment: batch vs direct vs generative, -L of every model on every demonstration."""
-    from gesturecli import cluster, display, evaluate, fileio, modelsets, parallel
+    from gesturecli import cluster, display, evaluate, fileio, modelsets, parallel, protocol_inputs
 
     _check_executor(executor, jobs)
     shard_of = None if shard is None else cluster.parse_shard(shard)
@@ -264,16 +216,19 @@ def evaluate_protocol(
     if plot is not None and fig3_method not in method_list:
         raise UsageError(f"--fig3-method {fig3_method} is not among --methods {','.join(method_list)}")
     settings = evaluate.ProtocolSettings(
-        steps=steps, variance=variance, n_latent=latent_dims, n_components=_parse_components(components),
+        steps=steps, variance=variance, n_latent=latent_dims, n_components=parse_components(components),
         kmax=kmax, n_samples=samples, sample_covariance=sample_covariance.value, seed=seed,
-        reg_covar=reg_covar, tol=tol, **_given(reg_fraction=reg_fraction, n_init=n_init))
-    named = [Path(f) for g in gesture or [] for f in g.partition("=")[2].split(",") if f.strip()]
+        reg_covar=reg_covar, tol=tol, **given_options(reg_fraction=reg_fraction, n_init=n_init))
+    named = [Path(f) for g in gesture or [] for f in g.partition("=")[2].split(",") if f.strip()]  # inputs
     if output is not None:
-        _check_output(output, *(paths or []), *named, text=True)
+        check_output(output, *(paths or []), *named, text=True)
     for folder in (plot, save_models):
         if folder is not None:
             _check_folder_parent(folder, *(paths or []), *named)
-    groups = _protocol_groups(list(paths or []), list(gesture or []), shard_of)
+    named_groups, label = _gesture_options(list(gesture or []))  # after the outputs' checks, as always
+    if not paths and not named_groups and label is None:
+        raise DataError("no demonstration given: pass DEMO files, folders, or --gesture NAME=FILE,...")
+    groups = protocol_inputs.protocol_groups(list(paths or []), named_groups, gesture=label, shard=shard_of)
     _check_protocol_outputs(groups, method_list, plot, save_models)
     with _protocol_executor(executor) as pool, display.progress(quiet) as bar:  # reports its steps
         summary = evaluate.run_protocols(
@@ -287,16 +242,16 @@ def evaluate_protocol(
         fileio.make_output_folder(plot)
         written = plots.plot_protocol(summary, plot, fmt=plot_format.value, fig3_method=fig3_method,
                                       dim=fig3_dim, spread=spread.value)
-        _info(f"wrote {len(written)} figures in {plot}", quiet)
+        note(f"wrote {len(written)} figures in {plot}", quiet)
     if save_models is not None:
         from gesturecli.recognition import calibrated
 
         count = modelsets.write_model_sets(save_models, {g: {m: [calibrated(x) for x in r.models[m]]
                                                            for m in r.methods}
                                                        for g, r in summary.results.items()})
-        _info(f"wrote {count} models in {save_models}", quiet)
+        note(f"wrote {count} models in {save_models}", quiet)
     timings = summary.timings()
-    _info("; ".join(f"{m}: {t['update_seconds']:.3f} s for {t['n_updates']} updates"
+    note("; ".join(f"{m}: {t['update_seconds']:.3f} s for {t['n_updates']} updates"
                     for m, t in timings.items()), quiet)
 
 
@@ -325,7 +280,7 @@ def _emit_summary(summary, fmt: OutputFormat, output: Optional[Path], quiet: boo
 
     text = display.render(display.protocol_tables(summary), fmt.value, data=summary.to_dict(),
                           csv_table=display.protocol_long_table(summary))
-    _emit(text, output, quiet)
+    emit(text, output, quiet)
 
 
 @evaluate_app.command(
@@ -355,7 +310,7 @@ def evaluate_merge(
     from gesturecli import evaluate, fileio, storage
 
     if output is not None:
-        _check_output(output, *results, text=True)
+        check_output(output, *results, text=True)
     if plot is not None:
         _check_folder_parent(plot, *results)
     summary = evaluate.merge_summaries([
@@ -366,5 +321,5 @@ def evaluate_merge(
 
         fileio.make_output_folder(plot)
         written = plots.plot_over_gestures(summary, plot, fmt=plot_format.value, spread=spread.value)
-        _info(f"wrote {len(written)} figures in {plot}", quiet)
+        note(f"wrote {len(written)} figures in {plot}", quiet)
 

@@ -11,7 +11,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from gesturecli.cli.common import CovarianceKind, Ros2Storage, _check_output, _emit, _info, app
+from gesturecli.cli.common import CovarianceKind, Ros2Storage, app, check_output, emit, note, option_group
 
 # ----------------------------------------------------------------------------- reproduce
 
@@ -46,6 +46,16 @@ _MaxAccelerationOption = Annotated[Optional[str], typer.Option(
     "NAME=VALUE,...")]
 
 
+#: The options above, declared once for both commands (``ready_given`` in their signatures).
+_READY_OPTIONS = {
+    "start": (_StartOption, None), "via": (_ViaOption, None), "goal": (_GoalOption, None),
+    "tolerance": (_ToleranceOption, "0"), "at_rest": (_AtRestOption, False), "rejoin": (_RejoinOption, None),
+    "duration": (_DurationOption, None), "speed": (_SpeedOption, None), "retime": (_RetimeOption, True),
+    "limits": (_LimitsOption, None), "max_acceleration": (_MaxAccelerationOption, None),
+}
+ready_option_group = option_group("ready_given", _READY_OPTIONS)
+
+
 def _ready_options(robot: Optional[Path], joint_map: Optional[Path], **given):
     """The options of a reproduction for the robot (:class:`gesturecli.robot.ready.ReadyOptions`)."""
     from gesturecli.robot import postures, ready
@@ -78,6 +88,7 @@ def _posture_files(start: Optional[str], via: Optional[list[str]], goal: Optiona
         "gesturecli reproduce arm.h5 -o arm-ros2/ --ros2-storage sqlite3"
     ),
 )
+@ready_option_group
 def reproduce(
     model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (.h5).")],
     output_arg: Annotated[str, typer.Option(
@@ -93,17 +104,7 @@ def reproduce(
         "--joint-map", help="TOML file renaming the model's joints to the robot's (docs/robot.md).")] = None,
     ros2_storage_opt: Annotated[Optional[Ros2Storage], typer.Option(
         "--ros2-storage", help="Storage of a ROS 2 bag folder (default mcap when -o ends with /).")] = None,
-    start: _StartOption = None,
-    via: _ViaOption = None,
-    goal: _GoalOption = None,
-    tolerance: _ToleranceOption = "0",
-    at_rest: _AtRestOption = False,
-    rejoin: _RejoinOption = None,
-    duration: _DurationOption = None,
-    speed: _SpeedOption = None,
-    retime: _RetimeOption = True,
-    limits: _LimitsOption = None,
-    max_acceleration: _MaxAccelerationOption = None,
+    ready_given: Optional[dict] = None,  # _READY_OPTIONS, in a dict (ready_option_group)
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Reproduce the gesture by GMR: time, joint angles and their standard deviations."""
@@ -119,16 +120,15 @@ def reproduce(
         bag = rosout.bag_kind(output_arg, ros2_storage)
         if bag is not None:
             rosout.check_bag_output(output, bag)
-    _check_output(output, model_path, limits, *_posture_files(start, via, goal),
+    given = ready_given
+    check_output(output, model_path, given["limits"], *_posture_files(given["start"], given["via"], given["goal"]),
                   text=bag is None and output.suffix.lower() not in storage.HDF5_SUFFIXES, folder=bag == "ros2")
     model = storage.read_model(model_path)
     n = steps or model.steps
-    constrained = bool(start or via or goal or at_rest)
+    constrained = bool(given["start"] or given["via"] or given["goal"] or given["at_rest"])
     fileio.check_memory(ready.reproduction_bytes(model, n, constrained),
                         f"--steps {n} with {len(model.joint_names)} joints", "use fewer --steps")
-    options = _ready_options(robot, joint_map, start=start, via=via, goal=goal, tolerance=tolerance, rejoin=rejoin,
-                             at_rest=at_rest, duration=duration, speed=speed, retime=retime, limits=limits,
-                             max_acceleration=max_acceleration)
+    options = _ready_options(robot, joint_map, **given)
     result = ready.reproduce_for_robot(model, options, steps=steps, covariance=covariance.value)
     traj = result.trajectory
     _report_ready(result, quiet)
@@ -141,13 +141,13 @@ def reproduce(
         played = rr.check_on_robot(motion, robot, joint_map)
         _report_played([played], quiet)
         if not played.clamped:
-            _info(f"{played.label}: every joint the robot plays stays within its limits", quiet)
+            note(f"{played.label}: every joint the robot plays stays within its limits", quiet)
     if bag is not None:
         _write_reproduction_bag(traj, output, bag, ros2_storage, quiet)
         return
     storage.write_trajectory(traj, output)
     where = "standard output" if str(output) == "-" else output
-    _info(f"wrote {where}: {traj.time.shape[0]} points x {len(traj.joint_names)} joints, "
+    note(f"wrote {where}: {traj.time.shape[0]} points x {len(traj.joint_names)} joints, "
           f"{traj.time[-1]:.2f} s", quiet)
 
 
@@ -159,7 +159,7 @@ def _write_reproduction_bag(traj, output: Path, bag: str, ros2_storage: Optional
         rosout.BagTrajectory(traj.time, traj.joint_names, traj.angles, traj.velocities, traj.accelerations),
         output, bag, storage=ros2_storage or "mcap")
     what = "ROS 1 bag" if bag == "ros1" else f"ROS 2 bag, {ros2_storage or 'mcap'}"
-    _info(f"wrote {written} ({what}): {rosout.TRAJECTORY_TOPIC} (1 JointTrajectory of "
+    note(f"wrote {written} ({what}): {rosout.TRAJECTORY_TOPIC} (1 JointTrajectory of "
           f"{traj.time.shape[0]} points) and {rosout.STATES_TOPIC} ({traj.time.shape[0]} JointState "
           f"at {(traj.time.shape[0] - 1) / traj.time[-1]:.4g} Hz), {len(traj.joint_names)} joints, "
           f"{traj.time[-1]:.2f} s", quiet)
@@ -171,22 +171,22 @@ def _report_ready(result, quiet: bool) -> None:
 
     for c in result.constraints:
         bound = f"tolerance {c.tolerance:.3g} rad" if c.tolerance else "exact"
-        _info(f"{c.label} ({c.source}) at {c.time:.3f} s as written: residual {c.residual:.3g} rad ({bound})", quiet)
+        note(f"{c.label} ({c.source}) at {c.time:.3f} s as written: residual {c.residual:.3g} rad ({bound})", quiet)
     if result.start_offset is not None:
-        _info(f"start: offset {result.start_offset:.4g} rad ({math.degrees(result.start_offset):.3g} deg) from "
+        note(f"start: offset {result.start_offset:.4g} rad ({math.degrees(result.start_offset):.3g} deg) from "
               f"the learned start, back on the gesture (within 5%) after {result.rejoin:.3f} s", quiet)
     if not result.limited:
         return
     slower = result.duration / result.requested_duration
-    _info(f"duration {result.duration:.3f} s (asked {result.requested_duration:.3f} s"
+    note(f"duration {result.duration:.3f} s (asked {result.requested_duration:.3f} s"
           + (f", slowed {slower:.4g}x to stay within the limits)" if slower > 1 + 1e-12 else ")"), quiet)
     for r, b in zip(result.rates, result.before):
-        _info(f"  {r.name}: peak {r.peak_velocity:.4g} rad/s of {r.velocity_limit:.4g} "
+        note(f"  {r.name}: peak {r.peak_velocity:.4g} rad/s of {r.velocity_limit:.4g} "
               f"({100 * r.velocity_ratio:.1f}%, asked {100 * b.velocity_ratio:.1f}%), "
               f"{r.peak_acceleration:.4g} rad/s^2 of {r.acceleration_limit:.4g} "
               f"({100 * r.acceleration_ratio:.1f}%, asked {100 * b.acceleration_ratio:.1f}%)", quiet)
     for r in result.violations:
-        _info(f"warning: {r.name} exceeds its limits (--no-retime): {100 * r.velocity_ratio:.1f}% of its "
+        note(f"warning: {r.name} exceeds its limits (--no-retime): {100 * r.velocity_ratio:.1f}% of its "
               f"velocity limit, {100 * r.acceleration_ratio:.1f}% of its acceleration limit")
 
 
@@ -221,18 +221,18 @@ def _report_played(motions, quiet: bool) -> None:
 
     for m in motions:
         if m.undriven:
-            _info(f"note: {m.label}: robot joints not in the input stay at zero: {', '.join(m.undriven)}",
+            note(f"note: {m.label}: robot joints not in the input stay at zero: {', '.join(m.undriven)}",
                   quiet)
         if m.clamped:
             parts = ", ".join(
                 f"{c.name} {100 * c.share:.1f}% of frames (up to {math.degrees(c.max_excess):.1f} deg "
                 f"beyond [{math.degrees(c.lower):.0f}, {math.degrees(c.upper):.0f}] deg)"
                 for c in m.clamped)
-            _info(f"warning: {m.label}: clamped to the robot's joint limits: {parts}")
+            note(f"warning: {m.label}: clamped to the robot's joint limits: {parts}")
         if m.ignored:
-            _info(f"warning: {m.label}: joints the robot does not have, ignored: {', '.join(m.ignored)}")
+            note(f"warning: {m.label}: joints the robot does not have, ignored: {', '.join(m.ignored)}")
         if m.filled:
-            _info(f"warning: {m.label}: missing values held at zero for: {', '.join(m.filled)}")
+            note(f"warning: {m.label}: missing values held at zero for: {', '.join(m.filled)}")
 
 
 @app.command(
@@ -243,6 +243,7 @@ def _report_played(motions, quiet: bool) -> None:
         "gesturecli render wave-traj.csv -o frames/ --fps 10 --camera-yaw 30"
     ),
 )
+@ready_option_group
 def render(
     input_path: Annotated[Path, typer.Argument(
         metavar="INPUT", help="A model (.h5, reproduced first), a trajectory or a demonstration.")],
@@ -274,17 +275,7 @@ def render(
     up: Annotated[str, typer.Option(
         "--up", metavar="AXIS", help="The robot's base axis pointing up: +z, or +y for PyBullet's "
                                      "humanoid/humanoid.urdf (+x, -x, +y, -y, +z, -z).")] = "+z",
-    start: _StartOption = None,
-    via: _ViaOption = None,
-    goal: _GoalOption = None,
-    tolerance: _ToleranceOption = "0",
-    at_rest: _AtRestOption = False,
-    rejoin: _RejoinOption = None,
-    duration: _DurationOption = None,
-    speed: _SpeedOption = None,
-    retime: _RetimeOption = True,
-    limits: _LimitsOption = None,
-    max_acceleration: _MaxAccelerationOption = None,
+    ready_given: Optional[dict] = None,  # _READY_OPTIONS, in a dict (ready_option_group)
     quiet: Annotated[bool, typer.Option(
         "--quiet", "-q", help="No summary or progress bar (warnings are still printed).")] = False,
 ) -> None:
@@ -293,17 +284,16 @@ def render(
 
     width, height = _parse_size(size)
     up_axis = _parse_up(up)
-    ready_given = dict(start=start, via=via, goal=goal, rejoin=rejoin, duration=duration, speed=speed,
-                       limits=limits, max_acceleration=max_acceleration)
+    given = ready_given
     ready_options = None
-    if any(v is not None for v in ready_given.values()) or tolerance != "0" or not retime or at_rest:
-        ready_options = _ready_options(urdf, joint_map, tolerance=tolerance, retime=retime, at_rest=at_rest,
-                                       **ready_given)
-    inputs = (input_path, beside, urdf, joint_map, limits, *_posture_files(start, via, goal))
+    if any(v != _READY_OPTIONS[name][1] for name, v in given.items()):  # an option of a reproduction given
+        ready_options = _ready_options(urdf, joint_map, **given)
+    inputs = (input_path, beside, urdf, joint_map, given["limits"],
+              *_posture_files(given["start"], given["via"], given["goal"]))
     rr.check_output(output, [p for p in inputs if p is not None])
     if hand_paths:
         for side in rr.hand_path_files(output):
-            _check_output(side, *inputs)
+            check_output(side, *inputs)
     if frames is not None:
         from gesturecli import fileio
 
@@ -322,10 +312,10 @@ def render(
         result = rr.render_gesture(request, progress=bar.report)
     _report_played(result.motions, quiet)
     what = {"gif": "GIF", "mp4": "MP4", "png": "PNG frames"}[result.kind]
-    _info(f"wrote {result.output} ({what}): {result.n_frames} frames {width}x{height} at {fps:g} fps "
+    note(f"wrote {result.output} ({what}): {result.n_frames} frames {width}x{height} at {fps:g} fps "
           f"for {result.duration:.2f} s of gesture, rendered in {result.seconds:.1f} s", quiet)
     for path in result.hand_path_files:
-        _info(f"wrote {path}", quiet)
+        note(f"wrote {path}", quiet)
 
 
 @app.command(
@@ -371,7 +361,7 @@ def robot_command(
     with ru.urdf_file(urdf) as path:
         report = ru.robot_report(ru.read_urdf(path), names, jmap)
     if as_json:
-        _emit(display.to_json(display.robot_summary(report, str(model_path) if model_path else None)))
+        emit(display.to_json(display.robot_summary(report, str(model_path) if model_path else None)))
     else:
         display.print_robot_report(report, str(model_path) if model_path else None)
 

@@ -7,9 +7,12 @@ imported inside the commands, so ``gesturecli --help`` starts fast.
 
 from __future__ import annotations
 
+import functools
+import inspect
+from collections.abc import Callable
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
 
@@ -49,13 +52,52 @@ def _root(
     """Root options."""
 
 
-def _info(msg: str, quiet: bool = False) -> None:
+def option_group(placeholder: str, options: dict[str, tuple[Any, Any]]) -> Callable:
+    """A decorator: options declared once, shared by several commands.
+
+    The command declares one parameter named ``placeholder`` where the options go; typer sees
+    the options in its place (it reads a command's options from ``inspect.signature``, which
+    gives the ``__signature__`` set here), and the command receives them as one dict.
+
+    Parameters
+    ----------
+    placeholder : str
+        The command's parameter that stands for the group.
+    options : dict
+        Parameter name -> (its ``Annotated[type, typer.Option(...)]`` declaration, its default),
+        in the order of ``--help``.
+    """
+    group = [inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, annotation=declared, default=default)
+             for name, (declared, default) in options.items()]
+
+    def decorate(command: Callable) -> Callable:
+        signature = inspect.signature(command, eval_str=True)
+        params = []
+        for param in signature.parameters.values():
+            if param.name != placeholder:
+                params.append(param.replace(kind=inspect.Parameter.KEYWORD_ONLY))
+            else:
+                params.extend(group)
+
+        @functools.wraps(command)
+        def run(**kwargs):
+            kwargs[placeholder] = {name: kwargs.pop(name) for name in options}
+            return command(**kwargs)
+
+        run.__signature__ = signature.replace(parameters=params)
+        run.__annotations__ = {p.name: p.annotation for p in params} | {"return": signature.return_annotation}
+        return run
+
+    return decorate
+
+
+def note(msg: str, quiet: bool = False) -> None:
     """Print a note on stderr; "wrote ..." and "updated ..." wait until the outputs are committed.
 
-    Control characters (from a file or joint name) are escaped (:func:`_one_line`)."""
+    Control characters (from a file or joint name) are escaped (:func:`one_line`)."""
     if quiet:
         return
-    msg = "\n".join(_one_line(line) for line in msg.split("\n"))
+    msg = "\n".join(one_line(line) for line in msg.split("\n"))
     if msg.startswith(("wrote ", "updated ")):
         from gesturecli import fileio
 
@@ -64,7 +106,7 @@ def _info(msg: str, quiet: bool = False) -> None:
     typer.echo(msg, err=True)
 
 
-def _check_output(path: Path, *inputs: Optional[Path], text: bool = False, folder: bool = False) -> None:
+def check_output(path: Path, *inputs: Optional[Path], text: bool = False, folder: bool = False) -> None:
     """Refuse early, before any work, an output that could not or must not be written.
 
     ``inputs`` are the command's inputs: an output that is one of them is refused. ``text``
@@ -75,12 +117,12 @@ def _check_output(path: Path, *inputs: Optional[Path], text: bool = False, folde
     fileio.check_output(path, [p for p in inputs if p is not None], text=text, folder=folder)
 
 
-def _given(**options) -> dict:
+def given_options(**options) -> dict:
     """The options the user gave (not None), so the library's defaults apply to the others."""
     return {k: v for k, v in options.items() if v is not None}
 
 
-def _parse_components(text: str) -> Optional[int]:
+def parse_components(text: str) -> Optional[int]:
     """``--components``: None for 'auto' (BIC), else the integer K."""
     from gesturecli.errors import UsageError
 
@@ -112,20 +154,20 @@ class Alignment(str, Enum):
     dtw = "dtw"
 
 
-_ALIGN_HELP = ("Time alignment of a demonstration to the model: 'dtw' (dynamic time warping to its "
+ALIGN_HELP = ("Time alignment of a demonstration to the model: 'dtw' (dynamic time warping to its "
                "reproduction) or 'none' (linear resampling only)")
 
 
-def _emit(text: str, output: Optional[Path] = None, quiet: bool = False) -> None:
+def emit(text: str, output: Optional[Path] = None, quiet: bool = False) -> None:
     """Write command output to a file (atomically, with the command's other outputs) or to stdout (None, ``-``)."""
     from gesturecli import fileio
 
     fileio.write_text(fileio.STDOUT if output is None else output, text)
     if output is not None and not fileio.is_stdout(output):
-        _info(f"wrote {output}", quiet)
+        note(f"wrote {output}", quiet)
 
 
-def _one_line(message: object) -> str:
+def one_line(message: object) -> str:
     """A message as one printable line: control characters (from a file's bytes) escaped.
 
     An error or warning may quote text read from a damaged file; a raw control character would
