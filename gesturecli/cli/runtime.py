@@ -16,8 +16,7 @@ import typer
 
 from gesturecli.cli.common import app, one_line
 from gesturecli.cli.limits import bounded, option_of
-from gesturecli.errors import (EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_TERMINATED, GestureError, OutputError,
-                               Terminated)
+from gesturecli.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_TERMINATED, GestureError, OutputError, Terminated
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
