@@ -44,6 +44,9 @@ DEFAULT_MAX_ITER = 500
 DEFAULT_SEED = 0
 #: n, trajectories of the generative method's training set (paper 2.5.2: n = 5).
 DEFAULT_SAMPLES = 5
+#: Whether an update may add components where BIC says the new demonstration needs them
+#: (``update --grow/--no-grow``, docs/method.md#growing-components).
+DEFAULT_GROW = True
 #: Recognition: variation of the repetitions a one-demonstration model predicts, standard
 #: deviations of timing (share of the duration), amplitude (relative) and offset (share of the
 #: motion's extent); see ``model.RepetitionSpread`` and ``model.recognition_threshold``.

@@ -12,22 +12,26 @@ Pure computation; the CLI reads and writes the model around it.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
 
-from gesturecli.defaults import DEFAULT_SAMPLES
+from gesturecli.defaults import DEFAULT_GROW, DEFAULT_SAMPLES
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, NotRecognisedError, NumericalError, SettingError
 from gesturecli.gmm import (
     GMM,
     EMResult,
     em,
+    log_density,
+    max_supported_components,
     reg_diagonal,
     weighted_moments,
 )
 from gesturecli.gmr import gmr
+from gesturecli.growth import Grown, direct_update_objective, grow_components
 from gesturecli.latent import updated_residual_variance
 from gesturecli.model import (
     GestureModel,
@@ -107,12 +111,16 @@ def direct_update_em(
     reg_covar: float | np.ndarray,
     tol: float,
     max_iter: int,
+    init: GMM | None = None,
 ) -> EMResult:
     """EM of the direct update method, paper 2.5.1: :func:`gesturecli.gmm.em` with :class:`DirectMStep`.
 
     The E-step is the usual one on the new points; iterations stop by
     :func:`gesturecli.gmm.has_converged` on the new data's average
-    log-likelihood (the paper's C2 test).
+    log-likelihood (the paper's C2 test). With ``init`` of more components than ``gmm``
+    (:mod:`gesturecli.growth`), EM starts from it and the components beyond ``gmm``'s K
+    have ``E_k^(0) = 0``: they hold no earlier data, and their first M-step is the batch
+    one on the new points they take.
 
     Parameters
     ----------
@@ -125,6 +133,8 @@ def direct_update_em(
         The model's regulariser (one value per dimension, or one for all).
     tol : float
     max_iter : int
+    init : GMM, optional
+        Where EM starts, default ``gmm``; K or more components, the first K ``gmm``'s.
 
     Returns
     -------
@@ -133,8 +143,64 @@ def direct_update_em(
         and sum to ``N + tilde N``; ``log_likelihoods`` are the new data's.
     """
     x = np.asarray(x_new, dtype=float)
-    step = DirectMStep(gmm, n_points, reg_diagonal(reg_covar, x.shape[1]))
-    return em(x, gmm, tol=tol, max_iter=max_iter, m_step=step)
+    start = gmm if init is None else init
+    stored = gmm if start.n_components == gmm.n_components else GMM(
+        start.priors, np.vstack([gmm.means, start.means[gmm.n_components:]]),
+        np.concatenate([gmm.covariances, start.covariances[gmm.n_components:]]),
+        np.append(gmm.cumulated_posteriors, np.zeros(start.n_components - gmm.n_components)))
+    step = DirectMStep(stored, n_points, reg_diagonal(reg_covar, x.shape[1]))
+    return em(x, start, tol=tol, max_iter=max_iter, m_step=step)
+
+
+def direct_update_grown(gmm: GMM, n_points: int, x_new: np.ndarray, *, max_components: int,
+                        **settings) -> tuple[EMResult, Grown]:
+    """The direct update (:func:`direct_update_em`) with components grown while BIC says they pay.
+
+    :func:`gesturecli.growth.grow_components` on the update of K components: each candidate of
+    K + j components is :func:`direct_update_em` from the kept mixture plus one seeded
+    component (``E^(0) = 0``), compared on the direct update's own objective
+    (:func:`gesturecli.growth.direct_update_objective`) with BIC's penalty at ``N + tilde N``
+    points. With ``max_components <= K`` it is :func:`direct_update_em`.
+
+    Parameters
+    ----------
+    gmm, n_points, x_new
+        As in :func:`direct_update_em`.
+    max_components : int
+        K the growth stops at.
+    **settings
+        ``reg_covar``, ``tol``, ``max_iter`` of :func:`direct_update_em`.
+
+    Returns
+    -------
+    EMResult
+        The kept run.
+    Grown
+    """
+    x = np.asarray(x_new, dtype=float)
+
+    def refine(init: GMM | None) -> tuple[tuple[EMResult, list], GMM, float]:
+        res, caught = _recorded(lambda: direct_update_em(gmm, n_points, x, init=init, **settings))
+        return (res, caught), res.gmm, direct_update_objective(gmm, res.gmm, x)
+
+    grown = grow_components(refine(None), x, refine, n_points=n_points + x.shape[0],
+                            reg_covar=settings["reg_covar"], max_components=max_components)
+    return _replayed(*grown.result), grown
+
+
+def _recorded(run) -> tuple:
+    """``run()`` and the warnings it issued, held back: only the kept candidate's reach the user."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = run()
+    return res, [w.message for w in caught]
+
+
+def _replayed(res, caught: list):
+    """``res`` after the warnings :func:`_recorded` held back are issued again."""
+    for message in caught:
+        warnings.warn(message, stacklevel=3)
+    return res
 
 
 def next_alpha(alpha: float) -> float:
@@ -306,6 +372,9 @@ class GenerativeResult:
     copy_weight : float
         Weight of each copy in EM: 1, or below 1 when ``n alpha < 1/2``
         (see :func:`generative_counts`).
+    grown : Grown or None
+        The growth of the mixture (:func:`gesturecli.growth.grow_components`), None when not
+        asked for.
     """
 
     em: EMResult
@@ -314,6 +383,7 @@ class GenerativeResult:
     n_samples: int
     n_generated: int
     copy_weight: float
+    grown: Grown | None = None
 
 
 def generative_update_em(
@@ -329,6 +399,7 @@ def generative_update_em(
     reg_covar: float | np.ndarray,
     tol: float,
     max_iter: int,
+    max_components: int = 0,
 ) -> GenerativeResult:
     """The generative update method, paper 2.5.2.
 
@@ -342,6 +413,12 @@ def generative_update_em(
     (:func:`copy_weight`, EM with :class:`WeightedMStep`). The cumulated
     posteriors are then put in units of real datapoints,
     ``E_k = pi_k (N + tilde N)``, for the next direct update.
+
+    With ``max_components`` above K, components are grown on the same training set
+    (:func:`gesturecli.growth.grow_components`: each candidate is this EM from the kept
+    mixture plus one component seeded on the new demonstration, compared on the training set's
+    (weighted) log-likelihood with BIC's penalty at its ``sum_j w_j`` points), which is the
+    choice of K by BIC on the regenerated and new data, starting from the model's own K.
 
     Parameters
     ----------
@@ -362,6 +439,8 @@ def generative_update_em(
     reg_covar : float or ndarray, shape (D,)
     tol : float
     max_iter : int
+    max_components : int
+        Growth's limit on K; K or below (default): no growth.
 
     Returns
     -------
@@ -371,13 +450,23 @@ def generative_update_em(
     rng = np.random.default_rng(seed)
     generated = sample_gmr_trajectories(gmm, steps, n2, rng, sample_covariance)
     data = np.vstack([np.tile(x_new, (n1, 1)), generated])
-    m_step = None
-    if weight != 1.0:
-        weights = np.concatenate([np.full(n1 * x_new.shape[0], weight), np.ones(generated.shape[0])])
-        m_step = WeightedMStep(weights, reg_diagonal(reg_covar, data.shape[1]))
-    res = em(data, gmm, reg_covar=reg_covar, tol=tol, max_iter=max_iter, drop_empty=True, m_step=m_step)
+    weights = np.concatenate([np.full(n1 * x_new.shape[0], weight), np.ones(generated.shape[0])])
+    m_step = None if weight == 1.0 else WeightedMStep(weights, reg_diagonal(reg_covar, data.shape[1]))
+
+    def refine(init: GMM) -> tuple[tuple[EMResult, list], GMM, float]:
+        res, caught = _recorded(lambda: em(data, init, reg_covar=reg_covar, tol=tol, max_iter=max_iter,
+                                           drop_empty=True, m_step=m_step))
+        return (res, caught), res.gmm, float(weights @ log_density(res.gmm, data))
+
+    grown = None
+    if max_components > gmm.n_components:
+        grown = grow_components(refine(gmm), x_new, refine, n_points=float(weights.sum()), reg_covar=reg_covar,
+                                max_components=max_components)
+        res = _replayed(*grown.result)
+    else:
+        res = em(data, gmm, reg_covar=reg_covar, tol=tol, max_iter=max_iter, drop_empty=True, m_step=m_step)
     res.gmm = replace(res.gmm, cumulated_posteriors=res.gmm.priors * (n_points + x_new.shape[0]))
-    return GenerativeResult(res, alpha, n1, n_samples, n2, weight)
+    return GenerativeResult(res, alpha, n1, n_samples, n2, weight, grown)
 
 
 @dataclass
@@ -412,6 +501,10 @@ class UpdateReport:
     converged : bool
     filled_joints : tuple of str
         Joints not recorded by the demonstration, filled from the model.
+    components_before : int
+        K before the update.
+    components_added : int
+        Components grown (:mod:`gesturecli.growth`; 0 without growth or when it did not pay).
     """
 
     method: str
@@ -427,6 +520,8 @@ class UpdateReport:
     n_iter: int
     converged: bool
     filled_joints: tuple[str, ...]
+    components_before: int = 0
+    components_added: int = 0
 
 
 def update_model(
@@ -441,6 +536,7 @@ def update_model(
     min_log_likelihood: float | None = None,
     sample_covariance: str = "paper",
     alignment: str | None = None,
+    grow: bool = DEFAULT_GROW,
 ) -> tuple[GestureModel, UpdateReport]:
     """Refine a model with one new demonstration (paper 2.5), without past data.
 
@@ -470,6 +566,13 @@ def update_model(
         Time alignment of the demonstration to the model
         (:func:`gesturecli.model.prepare_demonstration`); default the model's. Recorded in the
         history.
+    grow : bool
+        Let the update add components to learn a demonstration the model does not recognise
+        (``force``), as many as BIC says it needs (:func:`direct_update_grown`,
+        :func:`generative_update_em`'s ``max_components``), up to the K the data support
+        (:func:`gesturecli.gmm.max_supported_components` of N + T points). A recognised
+        demonstration is a repetition the K components explain: it never grows them. Recorded
+        in the history.
 
     Returns
     -------
@@ -501,16 +604,20 @@ def update_model(
     recursive_alpha = next_alpha(model.alpha)
     settings = {"reg_covar": model.reg_covar, "tol": model.tol, "max_iter": model.max_iter}
     gen: GenerativeResult | None = None
-    if method == "direct":
+    needs = grow and not is_recognised(before, threshold)  # a recognised demonstration: K explains it
+    cap = max_supported_components(model.n_points + x_new.shape[0], x_new.shape[1]) if needs else 0
+    if method == "direct" and cap > model.n_components:
+        res, _ = direct_update_grown(model.gmm, model.n_points, x_new, max_components=cap, **settings)
+    elif method == "direct":
         res = direct_update_em(model.gmm, model.n_points, x_new, **settings)
     else:
         gen = generative_update_em(
             model.gmm, model.n_points, x_new, alpha=recursive_alpha if alpha is None else float(alpha),
             n_samples=n_samples, steps=model.steps, seed=seed, sample_covariance=sample_covariance,
-            **settings)
+            max_components=cap, **settings)
         res = gen.em
     new_model = _with_update(model, demo, (x_new, prepared.angles), res.gmm, method, recursive_alpha, before,
-                             model.alignment if alignment is None else alignment)
+                             (model.alignment if alignment is None else alignment, "bic" if grow else "off"))
     after = new_model.reference_log_likelihoods[-1]
     report = UpdateReport(
         method=method, log_likelihood_before=before, log_likelihood_after=after,
@@ -518,19 +625,21 @@ def update_model(
         alpha=gen.alpha if gen else None, n_copies=gen.n_copies if gen else None,
         n_samples=gen.n_samples if gen else None, n_generated=gen.n_generated if gen else None,
         copy_weight=gen.copy_weight if gen else None, n_iter=res.n_iter, converged=res.converged,
-        filled_joints=unrecorded_joints(model, demo),
+        filled_joints=unrecorded_joints(model, demo), components_before=model.n_components,
+        components_added=max(res.gmm.n_components - model.n_components, 0),
     )
     return new_model, report
 
 
 def _with_update(model: GestureModel, demo: Demonstration, learned: tuple[np.ndarray, np.ndarray], gmm: GMM,
-                 method: str, alpha: float, before: float, alignment: str) -> GestureModel:
+                 method: str, alpha: float, before: float, recorded: tuple[str, str]) -> GestureModel:
     """The model after an update: GMM, residual variance, counts, alpha, mean duration, references, history.
 
     ``learned`` is the prepared demonstration's datapoints (T, D) and postures (T, n_joints); its L under the new model
     (:func:`gesturecli.model.posture_log_likelihood`) is the last reference and the history's
-    ``log_likelihood``.
+    ``log_likelihood``. ``recorded`` is the alignment and the growth setting the history keeps.
     """
+    alignment, growth = recorded
     n_new = model.steps  # a demonstration is T datapoints (demonstration_data)
     n_demos = model.n_demonstrations + 1
     x_new, postures = learned
@@ -547,6 +656,8 @@ def _with_update(model: GestureModel, demo: Demonstration, learned: tuple[np.nda
         log_likelihood=after,
         log_likelihood_before=before,
         alignment=alignment,
+        n_components=gmm.n_components,
+        growth=growth,
     )
     return replace(
         model,

@@ -83,12 +83,12 @@ class HistoryEntry:
     version : str
         gesturecli version that did it.
     log_likelihood_before : float or None
-        For an update, L (eq. 3) of the new demonstration under the model
-        before it: what the recognition check accepted (None for a batch fit
-        and in files written before it was recorded).
+        For an update, L (eq. 3) of the new demonstration under the model before it: what the
+        recognition check accepted (None for a batch fit and in files written before it was recorded).
     alignment : str
-        The time alignment the operation used (``"dtw"``, ``"none"``; empty in files written
-        before it was recorded).
+        The time alignment the operation used (``"dtw"``, ``"none"``; empty in files before it was recorded).
+    n_components, growth : int, str
+        K after it; for an update, ``"bic"`` or ``"off"``: whether it could grow components (0, "" in older files).
     """
 
     timestamp: str
@@ -102,6 +102,8 @@ class HistoryEntry:
     version: str = __version__
     log_likelihood_before: float | None = None
     alignment: str = ""
+    n_components: int = 0
+    growth: str = ""
 
 
 @dataclass(frozen=True)
@@ -514,7 +516,7 @@ def _fit_gmm_in_latent(
         n_points=n_points,
         n_demonstrations=len(demos),
         log_likelihood=posture_log_likelihood(gmm, latent, data, np.vstack([d.angles for d in resampled])),
-        alignment=s.alignment,
+        alignment=s.alignment, n_components=gmm.n_components,
     )
     return GestureModel(
         joint_names=names,

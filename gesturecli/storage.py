@@ -409,9 +409,9 @@ def _write_bic(f, bic: BICTable) -> None:
 
 def _write_history(h, entries: tuple[HistoryEntry, ...], sdt) -> None:
     """The /history group: one column per field, one row per entry."""
-    for name in ("timestamp", "method", "source", "sha256", "version", "alignment"):
+    for name in ("timestamp", "method", "source", "sha256", "version", "alignment", "growth"):
         h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=sdt))
-    for name in ("n_points_added", "n_points", "n_demonstrations"):
+    for name in ("n_points_added", "n_points", "n_demonstrations", "n_components"):
         h.create_dataset(name, data=np.array([getattr(e, name) for e in entries], dtype=np.int64))
     h.create_dataset("log_likelihood", data=np.array([e.log_likelihood for e in entries], dtype=float))
     h.create_dataset("log_likelihood_before",
@@ -489,7 +489,7 @@ def model_problem(model: GestureModel) -> str | None:
     if any(np.isnan(v) for v in model.reference_log_likelihoods):
         return "NaN reference log-likelihoods"
     for e in model.history:
-        if min(e.n_points_added, e.n_points, e.n_demonstrations) < 0 or np.isnan(e.log_likelihood):
+        if min(e.n_points_added, e.n_points, e.n_demonstrations, e.n_components) < 0 or np.isnan(e.log_likelihood):
             return f"history entry {e.timestamp!r} has negative counts or a NaN log-likelihood"
     return None
 
@@ -579,8 +579,10 @@ def _read_bic(f, need) -> BICTable:
 def _read_history(h, p: Path) -> tuple[HistoryEntry, ...]:
     """The /history columns as entries; columns of different lengths are a data error."""
     cols = {n: _str_list(h[n]) if n in h else [""] * len(h["timestamp"])  # no alignment before version 3
-            for n in ("timestamp", "method", "source", "sha256", "version", "alignment")}
+            for n in ("timestamp", "method", "source", "sha256", "version", "alignment", "growth")}
     ints = {n: [int(v) for v in h[n][()]] for n in ("n_points_added", "n_points", "n_demonstrations")}
+    ints["n_components"] = [int(v) for v in h["n_components"][()]] if "n_components" in h \
+        else [0] * len(h["timestamp"])  # K per entry: recorded since components can grow in an update
     lls = [float(v) for v in h["log_likelihood"][()]]
     lengths = {len(v) for v in (*cols.values(), *ints.values(), lls)}
     if len(lengths) > 1:
@@ -595,6 +597,7 @@ def _read_history(h, p: Path) -> tuple[HistoryEntry, ...]:
             n_points=ints["n_points"][i], n_demonstrations=ints["n_demonstrations"][i],
             log_likelihood=lls[i], version=cols["version"][i],
             log_likelihood_before=before[i], alignment=cols["alignment"][i],
+            n_components=ints["n_components"][i], growth=cols["growth"][i],
         )
         for i in range(len(lls))
     )
