@@ -19,7 +19,8 @@ recorded). Then:
   generative); the final model's mean -L on them minus batch's, median over the gestures (nats
   per datapoint);
 * **cost**: wall time per update (the recognition check included) and per classification of one
-  demonstration among all the final models (their thresholds known, as read from their files).
+  demonstration among all the final models (their thresholds known, as read from their files);
+  ``--costs`` measures them as ``gesturecli update`` and ``classify`` run (``costs``).
 
 Variants (``--variants``): the settings each suspect changes (docs/evaluation.md says which).
 """
@@ -38,14 +39,22 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-#: The variants measured: name -> fit_model keyword arguments (``after``: today's defaults).
+#: The variants measured: name -> fit_model keyword arguments (``after``: today's defaults), and
+#: ``grow`` for update_model (``no-grow``: today's defaults but an update never grows components).
 VARIANTS = {
     "before": {"alignment": "none", "residual": False},
     "dtw": {"alignment": "dtw", "residual": False},
     "ppca": {"alignment": "none", "residual": True},
     "ppca+dtw": {"alignment": "dtw", "residual": True},
+    "no-grow": {"grow": False},
     "after": {},
 }
+
+
+def split_options(options: dict) -> tuple[dict, dict]:
+    """A variant's fit_model keyword arguments and its update_model ones (``grow``)."""
+    fit = {k: v for k, v in options.items() if k != "grow"}
+    return fit, {k: v for k, v in options.items() if k == "grow"}
 
 
 def lasa_groups() -> dict[str, list]:
@@ -129,13 +138,15 @@ def chains(groups: dict[str, list], options: dict, threshold=None) -> dict:
     from gesturecli.recognition import recognition_threshold, score
 
     thr_of = threshold or recognition_threshold
+    fit_options, update_options = split_options(options)
     finals, genuine, update_s, by_n = {}, [], [], {}
     for g, demos in groups.items():
-        model = fit_model([demos[0]], seed=1, gesture=g, **options)
+        model = fit_model([demos[0]], seed=1, gesture=g, **fit_options)
         for i, demo in enumerate(demos[1:6], start=2):
             thr = thr_of(model)
             t0 = time.perf_counter()
-            new, report = update_model(model, demo, "direct", seed=i, force=True, min_log_likelihood=thr)
+            new, report = update_model(model, demo, "direct", seed=i, force=True, min_log_likelihood=thr,
+                                       **update_options)
             update_s.append(time.perf_counter() - t0)
             genuine.append(not report.forced)
             by_n.setdefault(model.n_demonstrations, []).append(report.log_likelihood_before - report.threshold)
@@ -181,6 +192,8 @@ def gaps(groups: dict[str, list], options: dict) -> dict[str, float]:
     """Median over gestures of the final direct and generative models' gap to batch (nats/point)."""
     from gesturecli.evaluate import ProtocolSettings, run_protocol
 
+    if "grow" in options:  # the protocol's updates take the default growth
+        return {"direct": float("nan"), "generative": float("nan")}
     settings = ProtocolSettings(seed=1, **options)
     out = {"direct": [], "generative": []}
     for g, demos in groups.items():
@@ -199,6 +212,8 @@ def sample_gestures(out: Path, options: dict) -> str:
     """
     from gesturecli import evaluate, storage
 
+    if "grow" in options:  # recognition_study's updates take the default growth
+        return "skipped: the study's updates take the default growth"
     folders = sorted(p for p in out.glob("[0-9][0-9]-*") if (p / "demo-6.h5").exists())
     groups = {p.name: [storage.read_demonstration(p / f"demo-{i}.h5") for i in range(1, 7)] for p in folders}
     held = {p.name: storage.read_demonstration(p / "heldback.h5") for p in folders}
@@ -225,7 +240,7 @@ def kuka(options: dict) -> str:
     if not KUKA.exists():
         return f"skipped: {KUKA} not found"
     motions, recuts = kuka_motions(KUKA, jitter=0.15)
-    models = {g: fit_model([d], seed=1, gesture=g, **options) for g, d in motions.items()}
+    models = {g: fit_model([d], seed=1, gesture=g, **split_options(options)[0]) for g, d in motions.items()}
     thr = {g: recognition_threshold(m) for g, m in models.items()}
     acc = [score(g, m, recuts[g], thr[g]).recognised for g, m in models.items()]
     ref = [not score(g, m, d, thr[g]).recognised for g, m in models.items()
@@ -235,42 +250,45 @@ def kuka(options: dict) -> str:
             f"re-cut top-1 {_share((sum(top1), len(top1)))}")
 
 
-def costs(groups: dict[str, list], names: list[str], repeats: int = 5) -> dict[str, tuple[float, float]]:
+def costs(groups: dict[str, list], names: list[str], repeats: int = 3) -> dict[str, dict[str, float]]:
     """Wall time per update and per classification of each variant, runs alternating (ms, medians).
 
-    Update: model 1 of each gesture updated (direct) with its demonstration 2, the recognition
-    check's calibration included (the model before is new, as a model read from a file written
-    by an update is not: its threshold is in the file). Classification: demonstration 7 of each
-    gesture scored under every final-size model (model 1 here) with the thresholds known.
+    Per gesture, the chain of ``chains`` (model 1 on demonstration 1, direct updates 2..6,
+    forced) as ``gesturecli update`` runs it: the model before holds its threshold (as read from
+    its file), and the update is ``update_model`` (the recognition check, the EM, growth when
+    the demonstration is not recognised) plus ``recognition.calibrated`` of the new model (the
+    threshold the file keeps; after growth as after any update). ``update`` is the median over
+    the recognised updates, ``update refused`` over the others (where growth searches).
+    Classification: demonstration 7 of each gesture among all the final models, their thresholds
+    known: ``by L`` ranks by L alone (``demonstration_log_likelihood``), ``two-part`` is
+    ``recognition.classify`` (L's two parts, each model's :class:`Thresholds`, ``threshold_for``).
     """
     from gesturecli.incremental import update_model
     from gesturecli.model import demonstration_log_likelihood, fit_model
-    from gesturecli.recognition import recognition_threshold
+    from gesturecli.recognition import calibrated, classify
 
-    models = {n: {g: fit_model([d[0]], seed=1, gesture=g, **VARIANTS[n]) for g, d in groups.items()} for n in names}
-    for ms in models.values():
-        for m in ms.values():
-            recognition_threshold(m)
-    times = {n: ([], []) for n in names}
+    times = {n: {"update": [], "update refused": [], "by L": [], "two-part": []} for n in names}
     for _ in range(repeats):
         for n in names:
-            for g, d in groups.items():
-                fresh = replace_model(models[n][g])
+            fit_options, update_options = split_options(VARIANTS[n])
+            finals = []
+            for g, demos in groups.items():
+                model = calibrated(fit_model([demos[0]], seed=1, gesture=g, **fit_options))
+                for i, demo in enumerate(demos[1:6], start=2):
+                    t0 = time.perf_counter()
+                    new, report = update_model(model, demo, "direct", seed=i, force=True, **update_options)
+                    model = calibrated(new)
+                    times[n]["update refused" if report.forced else "update"].append(time.perf_counter() - t0)
+                finals.append((g, model))
+            for demos in groups.values():
                 t0 = time.perf_counter()
-                update_model(fresh, d[1], "direct", seed=2, force=True)
-                times[n][0].append(time.perf_counter() - t0)
+                max((demonstration_log_likelihood(m, demos[6]), g) for g, m in finals)
+                times[n]["by L"].append(time.perf_counter() - t0)
                 t0 = time.perf_counter()
-                for m in models[n].values():
-                    demonstration_log_likelihood(m, d[6])
-                times[n][1].append(time.perf_counter() - t0)
-    return {n: (1e3 * float(np.median(u)), 1e3 * float(np.median(c))) for n, (u, c) in times.items()}
-
-
-def replace_model(model):
-    """A copy of the model without its remembered threshold (an update calibrates the model before it)."""
-    from dataclasses import replace
-
-    return replace(model)
+                classify(demos[6], finals)
+                times[n]["two-part"].append(time.perf_counter() - t0)
+    return {n: {k: 1e3 * float(np.median(v)) if v else float("nan") for k, v in t.items()}
+            for n, t in times.items()}
 
 
 def main(argv=None) -> int:
@@ -285,10 +303,11 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     warnings.simplefilter("ignore")
     if a.costs:
-        print("| variant | update ms | classification among all models ms |\n|---|---:|---:|")
         groups = synthetic_groups() if a.synthetic else lasa_groups()
-        for n, (u, c) in costs(groups, a.variants.split(",")).items():
-            print(f"| {n} | {u:.2f} | {c:.2f} |")
+        print(f"| variant | update ms | update refused ms | classification among {len(groups)} models by L ms "
+              "| two-part rule ms |\n|---|---:|---:|---:|---:|")
+        for n, c in costs(groups, a.variants.split(",")).items():
+            print(f"| {n} | {c['update']:.2f} | {c['update refused']:.2f} | {c['by L']:.2f} | {c['two-part']:.2f} |")
         return 0
     if a.kuka:
         for name in a.variants.split(","):

@@ -517,6 +517,8 @@ def _history_entry(e) -> dict[str, Any]:
         "log_likelihood": e.log_likelihood,
         "log_likelihood_before": e.log_likelihood_before,
         "version": e.version,
+        "n_components": e.n_components or None,
+        "growth": e.growth or None,
     }
 
 
@@ -580,9 +582,10 @@ def model_info_blocks(model: GestureModel, path: str) -> list[str | Table]:
     if model.bic is not None:
         blocks += _bic_blocks(model.bic)
     blocks.append(Table(
-        "history", ["#", "when (UTC)", "method", "points +", "N", "demos", "L before", "L new", "source"],
-        align="rrlrrrrrl", rows=[
+        "history", ["#", "when (UTC)", "method", "points +", "N", "demos", "K", "L before", "L new", "source"],
+        align="rrlrrrrrrl", rows=[
             [str(i), e.timestamp, e.method, str(e.n_points_added), str(e.n_points), str(e.n_demonstrations),
+             str(e.n_components) if e.n_components else "-",
              "-" if e.log_likelihood_before is None else f"{e.log_likelihood_before:.3f}",
              f"{e.log_likelihood:.3f}", e.source] for i, e in enumerate(model.history, start=1)]))
     return blocks

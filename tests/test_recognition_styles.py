@@ -263,9 +263,10 @@ def test_lasa_reads_30_shapes_of_7_demonstrations(lasa):
 def test_lasa_recognition_figures(lasa):
     """docs/evaluation.md#recognising-real-people, LASA rows: fit on 1, direct updates with 2..6, classify 7.
 
-    Targets of issue 26: genuine updates >= 95 %, other gestures refused >= 90 %; top-1 29 of
+    Targets of issue 26: genuine updates >= 95 %, other gestures refused >= 90 %; top-1 30 of
     30 (Snake, lost to Line's one-dimensional latent space before the residual term, is right;
-    Multi_Models_1, three different motions under one name, is not).
+    Multi_Models_1, three different motions under one name, is right since a forced update grows
+    the components its new starting points need, and with ``grow=False`` is lost again).
     """
     finals, genuine = {}, []
     for g, demos in lasa.items():
@@ -282,7 +283,15 @@ def test_lasa_recognition_figures(lasa):
         refused += [not scores[h].recognised for h in lasa if h != g]
     assert np.mean(genuine) >= 0.95 and np.mean(refused) >= 0.90
     assert top1["Snake"] == "Snake"
-    assert sum(g == b for g, b in top1.items()) >= 29
+    assert all(g == b for g, b in top1.items()), {g: b for g, b in top1.items() if g != b}
+    grew = {g: [e.n_components for e in m.history] for g, m in finals.items()}
+    assert grew["Multi_Models_1"][-1] > grew["Multi_Models_1"][0]
+    model = fit_model([lasa["Multi_Models_1"][0]], seed=1, gesture="Multi_Models_1")
+    for i, d in enumerate(lasa["Multi_Models_1"][1:6], start=2):
+        model, _ = update_model(model, d, "direct", seed=i, force=True, grow=False)
+    assert model.n_components == grew["Multi_Models_1"][0]
+    others = {h: score(h, m, lasa["Multi_Models_1"][6], thresholds[h]).log_likelihood for h, m in finals.items()}
+    assert score("", model, lasa["Multi_Models_1"][6]).log_likelihood < others["Multi_Models_3"]
 
 
 def test_protocol_results_written_before_issue_26_still_read():

@@ -140,6 +140,9 @@ def update(
         "--min-loglik", help="Recognition threshold (default: derived from the model's training data).")] = None,
     align: Annotated[Optional[Alignment], typer.Option(
         help=_ALIGN_HELP + " (default: the model's; recorded in its history).")] = None,
+    grow: Annotated[bool, typer.Option(
+        "--grow/--no-grow", help="Add components, as many as BIC says, to learn a demonstration the model "
+                                 "does not recognise (with --force); recorded in the history.")] = D.DEFAULT_GROW,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Refine a model with one new demonstration, without any past one (paper 2.5)."""
@@ -153,7 +156,7 @@ def update(
         new_model, report = incremental.update_model(
             model, demo, method.value, alpha=alpha, n_samples=samples, seed=seed, force=force,
             min_log_likelihood=min_loglik, sample_covariance=sample_covariance.value,
-            alignment=align.value if align is not None else None,
+            alignment=align.value if align is not None else None, grow=grow,
         )
         storage.write_model(recognition.calibrated(new_model), target)
     extra = ""
@@ -167,6 +170,8 @@ def update(
         extra = f", alpha = {report.alpha:.4f}, n1 = {copies}"
     if report.filled_joints:
         extra += f", filled from the model: {', '.join(report.filled_joints)}"
+    if report.components_added:
+        extra += f", K {report.components_before} -> {new_model.n_components} (components grown, BIC)"
     if report.forced:
         _info(f"warning: forced update: L = {report.log_likelihood_before:.2f} is below the "
               f"threshold {report.threshold:.2f}")
