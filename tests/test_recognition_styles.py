@@ -285,13 +285,16 @@ def test_lasa_recognition_figures(lasa):
     assert top1["Snake"] == "Snake"
     assert all(g == b for g, b in top1.items()), {g: b for g, b in top1.items() if g != b}
     grew = {g: [e.n_components for e in m.history] for g, m in finals.items()}
-    assert grew["Multi_Models_1"][-1] > grew["Multi_Models_1"][0]
-    model = fit_model([lasa["Multi_Models_1"][0]], seed=1, gesture="Multi_Models_1")
-    for i, d in enumerate(lasa["Multi_Models_1"][1:6], start=2):
-        model, _ = update_model(model, d, "direct", seed=i, force=True, grow=False)
-    assert model.n_components == grew["Multi_Models_1"][0]
-    others = {h: score(h, m, lasa["Multi_Models_1"][6], thresholds[h]).log_likelihood for h, m in finals.items()}
-    assert score("", model, lasa["Multi_Models_1"][6]).log_likelihood < others["Multi_Models_3"]
+    assert all(grew[g][-1] > grew[g][0] for g in ("Multi_Models_1", "Multi_Models_3"))
+    kept = {}  # without growth, Multi_Models_3's model takes Multi_Models_1's demonstration 7 (29/30)
+    for g in ("Multi_Models_1", "Multi_Models_3"):
+        kept[g] = fit_model([lasa[g][0]], seed=1, gesture=g)
+        for i, d in enumerate(lasa[g][1:6], start=2):
+            kept[g], _ = update_model(kept[g], d, "direct", seed=i, force=True, grow=False)
+        assert kept[g].n_components == grew[g][0]
+    d7 = lasa["Multi_Models_1"][6]
+    assert demonstration_log_likelihood(kept["Multi_Models_3"], d7) > demonstration_log_likelihood(
+        kept["Multi_Models_1"], d7)
 
 
 def test_protocol_results_written_before_issue_26_still_read():
