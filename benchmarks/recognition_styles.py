@@ -250,7 +250,7 @@ def kuka(options: dict) -> str:
             f"re-cut top-1 {_share((sum(top1), len(top1)))}")
 
 
-def costs(groups: dict[str, list], names: list[str], repeats: int = 3) -> dict[str, dict[str, float]]:
+def costs(groups: dict[str, list], names: list[str], repeats: int = 5) -> dict[str, dict[str, float]]:
     """Wall time per update and per classification of each variant, runs alternating (ms, medians).
 
     Per gesture, the chain of ``chains`` (model 1 on demonstration 1, direct updates 2..6,
