@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gesturecli.errors import GestureError
+from gesturecli.errors import DataError, GestureError
 from gesturecli.gmm import GMM, cholesky_factors, log_density, n_parameters, reg_diagonal
 
 
@@ -90,7 +90,7 @@ def with_component(gmm: GMM, mean: np.ndarray, covariance: np.ndarray, prior: fl
     (the direct update's ``E_k^(0)`` of a component that did not exist).
     """
     if not 0.0 < prior < 1.0:
-        raise ValueError(f"the prior of a new component must be in (0, 1), got {prior}")
+        raise DataError(f"the prior of a new component must be in (0, 1), got {prior}")
     return GMM(np.append(gmm.priors * (1.0 - prior), prior), np.vstack([gmm.means, mean]),
                np.concatenate([gmm.covariances, covariance[None]]), np.append(gmm.cumulated_posteriors, 0.0))
 

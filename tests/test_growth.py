@@ -9,6 +9,7 @@ from scipy.stats import multivariate_normal
 from synthetic import synthetic_demonstration
 
 from gesturecli import storage
+from gesturecli.errors import DataError
 from gesturecli.gmm import GMM, bic, fit_gmm, log_density, posteriors
 from gesturecli.growth import (
     direct_update_objective,
@@ -69,6 +70,7 @@ def test_a_demonstration_the_model_explains_does_not_grow():
     np.testing.assert_array_equal(res.gmm.means, plain.gmm.means)  # the plain direct update, untouched
 
 
+@pytest.mark.filterwarnings("ignore:direct update did not converge")  # one iteration, on purpose
 def test_a_new_component_has_no_old_weight_and_the_old_statistics_follow_the_direct_update():
     stored = _one_component()
     a, b = _two_clusters(far=3.0)  # overlapping: responsibilities strictly between 0 and 1
@@ -77,6 +79,9 @@ def test_a_new_component_has_no_old_weight_and_the_old_statistics_follow_the_dir
     init = with_component(stored, mean, cov, 0.2)
     np.testing.assert_array_equal(init.cumulated_posteriors, [200.0, 0.0])
     np.testing.assert_allclose(init.priors, [0.8, 0.2], rtol=1e-15)
+    for bad in (0.0, 1.0):
+        with pytest.raises(DataError, match="prior of a new component"):
+            with_component(stored, mean, cov, bad)
     # One EM iteration from init: the E-step under init, then the paper's M-step with E^(0) = (200, 0).
     one = direct_update_em(stored, 200, x, init=init, reg_covar=REG, tol=0.0, max_iter=1)
     resp, _ = posteriors(init, x)
