@@ -225,8 +225,9 @@ def _table1_blocks(out: Path, results: dict, gestures: Sequence[str]) -> list[Bl
     return [Block("h3", "Table 1: latent dimension and K chosen on the first demonstration"),
             Block("table", header=["gesture", "D-1", "variance kept [%]", "K", "K final (IA)",
                                    "K final (IB)", "paper D-1", "paper K"], rows=table1),
-            Block("p", "K final: components left after the five updates (an update drops components "
-                       "that no longer explain any datapoint).")]
+            Block("p", "K final: components after the five updates (an update drops components "
+                       "that no longer explain any datapoint, and grows some for a demonstration "
+                       "its model does not recognise, docs/method.md#growing-components).")]
 
 
 def _gesture_blocks(results: dict, g: str) -> list[Block]:
