@@ -571,8 +571,8 @@ def update_model(
         (``force``), as many as BIC says it needs (:func:`direct_update_grown`,
         :func:`generative_update_em`'s ``max_components``), up to the K the data support
         (:func:`gesturecli.gmm.max_supported_components` of N + T points). A recognised
-        demonstration is a repetition the K components explain: it never grows them. Recorded
-        in the history.
+        demonstration is a repetition the K components explain: it never grows them; nor does
+        a model whose K was fixed (``bic`` None: ``fit --components``). Recorded in the history.
 
     Returns
     -------
@@ -604,7 +604,8 @@ def update_model(
     recursive_alpha = next_alpha(model.alpha)
     settings = {"reg_covar": model.reg_covar, "tol": model.tol, "max_iter": model.max_iter}
     gen: GenerativeResult | None = None
-    needs = grow and not is_recognised(before, threshold)  # a recognised demonstration: K explains it
+    # A recognised demonstration is one the K components explain; a K the user fixed (no BIC table) is kept.
+    needs = grow and model.bic is not None and not is_recognised(before, threshold)
     cap = max_supported_components(model.n_points + x_new.shape[0], x_new.shape[1]) if needs else 0
     if method == "direct" and cap > model.n_components:
         res, _ = direct_update_grown(model.gmm, model.n_points, x_new, max_components=cap, **settings)

@@ -21,7 +21,7 @@ from gesturecli.growth import (
 from gesturecli.incremental import direct_update_em, direct_update_grown, generative_update_em, update_model
 from gesturecli.model import fit_model
 
-pytestmark = pytest.mark.filterwarnings("ignore:component")
+pytestmark = [pytest.mark.filterwarnings("ignore:component"), pytest.mark.filterwarnings("ignore:BIC is lowest")]
 
 REG = np.full(2, 1e-6)
 
@@ -160,7 +160,7 @@ def test_the_generative_method_grows_on_its_training_set():
 
 @pytest.fixture(scope="module")
 def model1():
-    return fit_model([synthetic_demonstration(0, seed=0, n_samples=150)], seed=0, n_init=2, n_components=4)
+    return fit_model([synthetic_demonstration(0, seed=0, n_samples=150)], seed=0, n_init=2, kmax=4)
 
 
 @pytest.mark.parametrize("method", ["direct", "generative"])
@@ -187,3 +187,10 @@ def test_update_grows_only_for_a_demonstration_it_does_not_recognise(model1, met
     old = storage.read_model(path)
     assert [(e.n_components, e.growth) for e in old.history] == [(0, ""), (0, "")]
     assert old.n_components == grown.n_components
+
+
+def test_a_model_whose_k_was_fixed_keeps_it():
+    fixed = fit_model([synthetic_demonstration(0, seed=0, n_samples=150)], seed=0, n_init=2, n_components=4)
+    for method in ("direct", "generative"):
+        new, rep = update_model(fixed, synthetic_demonstration(3, seed=1, n_samples=150), method, seed=1, force=True)
+        assert rep.forced and rep.components_added == 0 and new.n_components == 4

@@ -142,7 +142,8 @@ def update(
         help=_ALIGN_HELP + " (default: the model's; recorded in its history).")] = None,
     grow: Annotated[bool, typer.Option(
         "--grow/--no-grow", help="Add components, as many as BIC says, to learn a demonstration the model "
-                                 "does not recognise (with --force); recorded in the history.")] = D.DEFAULT_GROW,
+                                 "does not recognise (with --force; not when fit fixed K); recorded in the "
+                                 "history.")] = D.DEFAULT_GROW,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success.")] = False,
 ) -> None:
     """Refine a model with one new demonstration, without any past one (paper 2.5)."""
