@@ -1,4 +1,4 @@
-"""Components grown in an update: a new demonstration the model's K cannot explain (paper 2.5, issue 26).
+"""Components grown in an update for a demonstration the model's K cannot explain (paper 2.5, issue 26).
 
 The direct update (2.5.1) and the generative method (2.5.2) refine the K components of the
 model; a demonstration that goes where no component is (a shape drawn from another starting
@@ -32,15 +32,15 @@ class Grown:
     Attributes
     ----------
     result : object
-        The refine callable's result for the kept mixture (for the K components asked for, the
-        ``first`` given).
+        What the refine callable returned with the kept mixture (``first``'s when nothing was
+        added).
     gmm : GMM
         Its mixture.
     added : int
         Components added (0: growth did not pay).
     bic_changes : tuple of float
-        :func:`growth_bic_change` of each candidate tried, in order; the last is the first that
-        did not pay (or the last allowed).
+        :func:`growth_bic_change` of each candidate refined, in order: all negative but the last
+        when growth stopped because a candidate did not pay.
     """
 
     result: object
