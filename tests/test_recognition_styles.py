@@ -263,9 +263,10 @@ def test_lasa_reads_30_shapes_of_7_demonstrations(lasa):
 def test_lasa_recognition_figures(lasa):
     """docs/evaluation.md#recognising-real-people, LASA rows: fit on 1, direct updates with 2..6, classify 7.
 
-    Targets of issue 26: genuine updates >= 95 %, other gestures refused >= 90 %; top-1 29 of
+    Targets of issue 26: genuine updates >= 95 %, other gestures refused >= 90 %; top-1 30 of
     30 (Snake, lost to Line's one-dimensional latent space before the residual term, is right;
-    Multi_Models_1, three different motions under one name, is not).
+    Multi_Models_1, three different motions under one name, is right since a forced update grows
+    the components its new starting points need, and with ``grow=False`` is lost again).
     """
     finals, genuine = {}, []
     for g, demos in lasa.items():
@@ -282,7 +283,18 @@ def test_lasa_recognition_figures(lasa):
         refused += [not scores[h].recognised for h in lasa if h != g]
     assert np.mean(genuine) >= 0.95 and np.mean(refused) >= 0.90
     assert top1["Snake"] == "Snake"
-    assert sum(g == b for g, b in top1.items()) >= 29
+    assert all(g == b for g, b in top1.items()), {g: b for g, b in top1.items() if g != b}
+    grew = {g: [e.n_components for e in m.history] for g, m in finals.items()}
+    assert all(grew[g][-1] > grew[g][0] for g in ("Multi_Models_1", "Multi_Models_3"))
+    kept = {}  # without growth, Multi_Models_3's model takes Multi_Models_1's demonstration 7 (29/30)
+    for g in ("Multi_Models_1", "Multi_Models_3"):
+        kept[g] = fit_model([lasa[g][0]], seed=1, gesture=g)
+        for i, d in enumerate(lasa[g][1:6], start=2):
+            kept[g], _ = update_model(kept[g], d, "direct", seed=i, force=True, grow=False)
+        assert kept[g].n_components == grew[g][0]
+    d7 = lasa["Multi_Models_1"][6]
+    assert demonstration_log_likelihood(kept["Multi_Models_3"], d7) > demonstration_log_likelihood(
+        kept["Multi_Models_1"], d7)
 
 
 def test_protocol_results_written_before_issue_26_still_read():
