@@ -1,15 +1,17 @@
-"""The protocol's gestures beyond this machine: ``--executor dask://HOST:PORT`` and ``--shard I/N``.
+"""Work beyond this machine: ``--executor dask://HOST:PORT`` and ``--shard I/N``.
 
-``--executor`` hands the per-gesture jobs of :func:`gesturecli.evaluate.run_protocols` to a
+``--executor`` hands the per-gesture jobs of :func:`gesturecli.evaluate.run_protocols` (and the
+per-recording jobs of ``classify --batch`` and ``spot --batch``, :mod:`gesturecli.batch`) to a
 running Dask cluster through ``dask.distributed``'s ``concurrent.futures`` executor
 (:meth:`distributed.Client.get_executor`); :func:`gesturecli.parallel.ordered_map` runs them
 there as it runs them in its local pool, so the results, warnings and errors are those of
 ``--jobs 1``. ``distributed`` is the optional extra ``gesturecli[dask]``, imported only here and
 only for ``--executor dask://``.
 
-``--shard I/N`` keeps the I-th of N contiguous blocks of the gestures sorted by name, so the
-tasks of a job array split the gestures between them and ``evaluate merge`` of the N results in
-shard order gives the whole run (see docs/scaling.md).
+``--shard I/N`` keeps the I-th of N contiguous blocks of the gestures sorted by name (of the
+recordings sorted by path for a batch), so the tasks of a job array split them between them and
+``evaluate merge`` of the N results in shard order gives the whole run (for a batch, the N
+outputs one after the other; see docs/scaling.md).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from __future__ import annotations
 import re
 from collections.abc import Iterable, Iterator
 from concurrent.futures import CancelledError, Executor
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from importlib import metadata
 
 from gesturecli.errors import UsageError
@@ -61,6 +63,25 @@ def scheduler_address(executor: str) -> str | None:
         raise UsageError(f"--executor {executor!r}: expected 'local' or dask://HOST:PORT "
                          "(the scheduler's host and port, e.g. dask://head-node:8786)")
     return f"tcp://{m['host']}:{int(m['port'])}"
+
+
+def check_executor(executor: str, jobs: int | None) -> None:
+    """Refuse, before any work, an ``--executor`` that is neither local nor dask://HOST:PORT, or one with ``--jobs``.
+
+    Raises
+    ------
+    UsageError
+        Naming the option (:func:`scheduler_address`), or ``--jobs`` beside a Dask executor.
+    """
+    if scheduler_address(executor) is not None and jobs is not None:
+        raise UsageError(f"--jobs {jobs} sets the local processes; with --executor {executor} the "
+                         "cluster's workers run the work: leave --jobs out")
+
+
+def executor_context(executor: str) -> AbstractContextManager[Executor | None]:
+    """The context of ``--executor``: None (the local pool of ``--jobs``), or a Dask cluster's executor
+    (:func:`dask_executor`)."""
+    return nullcontext(None) if scheduler_address(executor) is None else dask_executor(executor)
 
 
 @contextmanager
@@ -113,7 +134,7 @@ def dask_executor(executor: str, timeout: float | None = None) -> Iterator[Execu
         raise UsageError(f"--executor {executor}: the Dask cluster lost the work "
                          f"({type(exc).__name__}: {exc}); nothing was written") from None
     except distributed.KilledWorker as exc:
-        raise UsageError(f"--executor {executor}: a Dask worker died on a gesture ({exc}); "
+        raise UsageError(f"--executor {executor}: a Dask worker died on a job ({exc}); "
                          "run it with --jobs 1 to see why; nothing was written") from None
     finally:
         client.close()

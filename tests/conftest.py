@@ -22,6 +22,16 @@ def realdata() -> Path:
     return REALDATA
 
 
+@pytest.fixture(scope="module")
+def dask_cluster():
+    """A Dask cluster (skipped without the extra ``gesturecli[dask]``): one worker thread in this
+    process, reached over TCP (the CLI's processes connect to it)."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+                                  dashboard_address=":0") as lc:
+        yield lc.scheduler_address.replace("tcp://", "dask://")
+
+
 def run_cli(*args: str, cwd: Path | None = None, env: dict | None = None,
             timeout: float = 300) -> subprocess.CompletedProcess:
     """Run ``python -m gesturecli ARGS`` as a real process; returns the completed process."""

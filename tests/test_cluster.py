@@ -132,15 +132,6 @@ def test_missing_extra_is_a_clean_usage_error(data, tmp_path):
 # ----------------------------------------------------------------------------- on a Dask cluster
 
 
-@pytest.fixture(scope="module")
-def dask_cluster():
-    """One worker thread in this process, reached over TCP (the CLI's processes connect to it)."""
-    distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
-                                  dashboard_address=":0") as lc:
-        yield lc.scheduler_address.replace("tcp://", "dask://")
-
-
 def test_dask_gives_the_serial_results_and_progress(dask_cluster):
     """On worker threads in this process: the results and progress of --jobs 1 (for the warnings see
     :func:`test_dask_worker_processes_give_the_same_results_progress_and_warnings`)."""

@@ -258,7 +258,7 @@ def evaluate_protocol(
     """Run the paper's experiment: batch vs direct vs generative, -L of every model on every demonstration."""
     from gesturecli import cluster, display, evaluate, fileio, modelsets, parallel
 
-    _check_executor(executor, jobs)
+    cluster.check_executor(executor, jobs)
     shard_of = None if shard is None else cluster.parse_shard(shard)
     method_list = evaluate.parse_methods(methods)
     if plot is not None and fig3_method not in method_list:
@@ -275,7 +275,7 @@ def evaluate_protocol(
             _check_folder_parent(folder, *(paths or []), *named)
     groups = _protocol_groups(list(paths or []), list(gesture or []), shard_of)
     _check_protocol_outputs(groups, method_list, plot, save_models)
-    with _protocol_executor(executor) as pool, display.progress(quiet) as bar:  # reports its steps
+    with cluster.executor_context(executor) as pool, display.progress(quiet) as bar:  # reports its steps
         summary = evaluate.run_protocols(
             {g: [d for _, d in pairs] for g, pairs in groups.items()}, method_list, settings,
             names={g: [label for label, _ in pairs] for g, pairs in groups.items()}, progress=bar.report,
@@ -298,25 +298,6 @@ def evaluate_protocol(
     timings = summary.timings()
     _info("; ".join(f"{m}: {t['update_seconds']:.3f} s for {t['n_updates']} updates"
                     for m, t in timings.items()), quiet)
-
-
-def _check_executor(executor: str, jobs: Optional[int]) -> None:
-    """Refuse, before any work, an --executor that is neither local nor dask://HOST:PORT, or one with --jobs."""
-    from gesturecli import cluster
-    from gesturecli.errors import UsageError
-
-    if cluster.scheduler_address(executor) is not None and jobs is not None:
-        raise UsageError(f"--jobs {jobs} sets the local processes; with --executor {executor} the "
-                         "cluster's workers run the gestures: leave --jobs out")
-
-
-def _protocol_executor(executor: str):
-    """The context of ``--executor``: None (the local pool of --jobs), or a Dask cluster's executor."""
-    from contextlib import nullcontext
-
-    from gesturecli import cluster
-
-    return nullcontext(None) if cluster.scheduler_address(executor) is None else cluster.dask_executor(executor)
 
 
 def _emit_summary(summary, fmt: OutputFormat, output: Optional[Path], quiet: bool) -> None:

@@ -178,6 +178,64 @@ def update(
     )
 
 
+# ----------------------------------------------------------------------------- batches of classify and spot
+
+BatchOption = Annotated[Optional[list[Path]], typer.Option(
+    "--batch", metavar="FILE|FOLDER", help="Score every recording of FILE or FOLDER (repeatable) instead "
+    "of one: the arguments are then all models, the output one row (or --json line) per recording, "
+    "sorted by path.")]
+JobsOption = Annotated[Optional[int], typer.Option(
+    "--jobs", "-j", min=1, help="With --batch: recordings scored at the same time, one process each; "
+    "results as with 1 [default: the number of cores].")]
+ExecutorOption = Annotated[str, typer.Option(
+    "--executor", metavar="local|dask://HOST:PORT", help="With --batch: where the recordings are scored: "
+    "'local', --jobs processes here, or the Dask cluster whose scheduler is HOST:PORT (needs "
+    "gesturecli[dask]); results as with --jobs 1.")]
+ShardOption = Annotated[Optional[str], typer.Option(
+    "--shard", metavar="I/N", help="With --batch: score only shard I of N, the I-th of N contiguous blocks "
+    "of the recordings sorted by path (for job arrays; the N outputs in order are the whole run's).")]
+OutputOption = Annotated[Optional[Path], typer.Option(
+    "-o", "--output", help="With --batch: write the output here (atomically) instead of stdout.")]
+
+
+def _single(paths: list[Path], what: str, jobs, executor: str, shard, output) -> tuple[Path, list[Path]]:
+    """Without --batch: the recording and the models of the arguments; the batch options refused."""
+    from gesturecli.errors import UsageError
+
+    given = [f"{name} {value}" for name, value in (("--jobs", jobs), ("--shard", shard), ("-o", output))
+             if value is not None] + ([f"--executor {executor}"] if executor != "local" else [])
+    if given:
+        raise UsageError(f"{', '.join(given)}: only with --batch (many recordings); one {what} is "
+                         "scored here, in this process")
+    if len(paths) < 2:
+        raise UsageError(f"give the {what} then at least one MODEL (file or folder), or --batch "
+                         f"FILE|FOLDER and the models")
+    return paths[0], paths[1:]
+
+
+def _batch_plan(batch: list[Path], models: list[Path], jobs, executor: str, shard, output):
+    """With --batch, before any work: the options checked, the recordings (of this shard), the models read."""
+    from gesturecli import batch as batching
+    from gesturecli import cluster, storage
+
+    cluster.check_executor(executor, jobs)
+    shard_of = None if shard is None else cluster.parse_shard(shard)
+    recordings = batching.recordings(batch)
+    if shard_of is not None:
+        recordings = batching.shard(recordings, *shard_of)
+    model_paths = storage.find_models(models)
+    if output is not None:
+        _check_output(output, *recordings, *model_paths, text=True)
+    return recordings, [(str(p), storage.read_model(p)) for p in model_paths]
+
+
+def _jobs(jobs: Optional[int]) -> int:
+    """--jobs, or the number of cores."""
+    from gesturecli import parallel
+
+    return parallel.available_cores() if jobs is None else jobs
+
+
 # ----------------------------------------------------------------------------- classify
 
 
@@ -185,32 +243,58 @@ def update(
     short_help="Score a demonstration under each model (eq. 3), best first.",
     epilog=(
         "Example: gesturecli classify new.h5 models/ --json\n\n"
+        "Many: gesturecli classify --batch demos/ models/ --json -o scores.jsonl\n\n"
         f"Exit code 0 when the best model recognises the demonstration, {EXIT_NOT_RECOGNISED} "
-        "when no model does."
+        "when no model does (--batch: for at least one demonstration)."
     )
 )
 def classify(
-    demo_path: Annotated[Path, typer.Argument(metavar="DEMO", help="Demonstration to recognise.")],
-    models: Annotated[list[Path], typer.Argument(metavar="MODEL...", help="Model files or folders of them.")],
+    paths: Annotated[list[Path], typer.Argument(
+        metavar="DEMO MODEL...", help="The demonstration to recognise, then model files or folders of them "
+        "(with --batch: models only).")],
     min_loglik: Annotated[Optional[float], typer.Option(
         "--min-loglik", help="Threshold for every model (default: each model's own).")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts (with --batch: one line per "
+                                          "demonstration).")] = False,
     align: Annotated[Optional[Alignment], typer.Option(help=_ALIGN_HELP + " (default: each model's).")] = None,
+    batch: BatchOption = None,
+    jobs: JobsOption = None,
+    executor: ExecutorOption = "local",
+    shard: ShardOption = None,
+    output: OutputOption = None,
 ) -> None:
     """Score a demonstration under each model (average log-likelihood, eq. 3), best first."""
     from gesturecli import display, recognition, storage
 
+    alignment = align.value if align is not None else None
+    if batch is not None:
+        return _classify_batch(batch, paths, min_loglik, alignment, as_json, jobs, executor, shard, output)
+    demo_path, models = _single(paths, "DEMO", jobs, executor, shard, output)
     demo = storage.read_demonstration(demo_path, fingerprint=False)
-    paths = storage.find_models(models)
-    loaded = [(str(p), storage.read_model(p)) for p in paths]
-    scores = recognition.classify(demo, loaded, min_log_likelihood=min_loglik,
-                                  alignment=align.value if align is not None else None)
+    loaded = [(str(p), storage.read_model(p)) for p in storage.find_models(models)]
+    scores = recognition.classify(demo, loaded, min_log_likelihood=min_loglik, alignment=alignment)
     gestures = {name: m.gesture for name, m in loaded}
     if as_json:
         _emit(display.to_json(display.scores_summary(str(demo_path), scores, gestures)))
     else:
         display.print_scores(str(demo_path), scores, gestures)
     if not scores[0].recognised:
+        raise typer.Exit(EXIT_NOT_RECOGNISED)
+
+
+def _classify_batch(batch, models, min_loglik, alignment, as_json, jobs, executor, shard, output) -> None:
+    """``classify --batch``: every recording scored (in --jobs processes or on the cluster), one row or line each."""
+    from gesturecli import batch as batching
+    from gesturecli import cluster, display, display_batch
+
+    recordings, loaded = _batch_plan(batch, models, jobs, executor, shard, output)
+    with cluster.executor_context(executor) as pool:
+        results = batching.classify_recordings(recordings, loaded, min_loglik, alignment, jobs=_jobs(jobs),
+                                               executor=pool)
+    gestures = {name: m.gesture for name, m in loaded}
+    summaries = [display.scores_summary(str(p), scores, gestures) for p, scores in zip(recordings, results)]
+    _emit(display_batch.json_lines(summaries) if as_json else display_batch.classify_batch_text(summaries), output)
+    if not all(scores[0].recognised for scores in results):
         raise typer.Exit(EXIT_NOT_RECOGNISED)
 
 
@@ -222,23 +306,34 @@ def classify(
     short_help="Find where known gestures happen in a long recording.",
     epilog=(
         "Example: gesturecli spot session.h5 models/ --json\n\n"
-        f"Exit code 0 when a gesture is found, {EXIT_NOT_RECOGNISED} when none is."
+        "Many: gesturecli spot --batch takes/ models/ --shard 3/10 --json -o spot-3.jsonl\n\n"
+        f"Exit code 0 when a gesture is found, {EXIT_NOT_RECOGNISED} when none is (--batch: in "
+        "at least one recording)."
     ),
 )
 def spot_command(
-    recording: Annotated[Path, typer.Argument(metavar="RECORDING", help="Long demonstration to search "
-                                              "(.h5 or .csv; ingest it with --steps 0).")],
-    models: Annotated[list[Path], typer.Argument(metavar="MODEL...", help="Model files or folders of them.")],
+    paths: Annotated[list[Path], typer.Argument(
+        metavar="RECORDING MODEL...", help="Long demonstration to search (.h5 or .csv; ingest it with "
+        "--steps 0), then model files or folders of them (with --batch: models only).")],
     min_loglik: Annotated[Optional[float], typer.Option(
         "--min-loglik", help="Threshold for every model (default: each model's own, as classify).")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts (with --batch: one line per "
+                                          "recording).")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No speed note on stderr.")] = False,
+    batch: BatchOption = None,
+    jobs: JobsOption = None,
+    executor: ExecutorOption = "local",
+    shard: ShardOption = None,
+    output: OutputOption = None,
 ) -> None:
     """Find where known gestures happen in a long recording (sliding windows scored with L, eq. 3)."""
     import time
 
     from gesturecli import display, spotting, storage
 
+    if batch is not None:
+        return _spot_batch(batch, paths, min_loglik, as_json, quiet, jobs, executor, shard, output)
+    recording, models = _single(paths, "RECORDING", jobs, executor, shard, output)
     demo = storage.read_demonstration(recording, fingerprint=False)
     loaded = [(str(p), storage.read_model(p)) for p in storage.find_models(models)]
     began = time.perf_counter()
@@ -254,3 +349,26 @@ def spot_command(
     if not found:
         raise typer.Exit(EXIT_NOT_RECOGNISED)
 
+
+def _spot_batch(batch, models, min_loglik, as_json, quiet, jobs, executor, shard, output) -> None:
+    """``spot --batch``: every recording searched (in --jobs processes or on the cluster), one table or line each."""
+    import time
+
+    from gesturecli import batch as batching
+    from gesturecli import cluster, display, display_batch
+
+    recordings, loaded = _batch_plan(batch, models, jobs, executor, shard, output)
+    began = time.perf_counter()
+    with cluster.executor_context(executor) as pool:
+        results = batching.spot_recordings(recordings, loaded, min_loglik, jobs=_jobs(jobs), executor=pool)
+    took = time.perf_counter() - began
+    summaries = [display.detections_summary(r.recording, r.duration, r.detections, len(loaded), r.windows)
+                 for r in results]
+    _emit(display_batch.json_lines(summaries) if as_json else display_batch.spot_batch_text(summaries),
+          output, quiet)
+    seconds = sum(r.duration for r in results)
+    _info(f"scored {sum(r.windows for r in results)} windows of {len(loaded)} model(s) over {len(results)} "
+          f"recording(s), {seconds:.1f} s in all, in {took:.2f} s ({seconds / max(took, 1e-9):.0f} s of "
+          "recording per second)", quiet)
+    if not all(r.detections for r in results):
+        raise typer.Exit(EXIT_NOT_RECOGNISED)
