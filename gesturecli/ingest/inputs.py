@@ -1,5 +1,6 @@
 """Reading the inputs of :func:`~.pipeline.ingest`: folders expanded, each file's format, each
-read by its reader of :mod:`.registry` (in a pool with ``--jobs``), split recordings joined.
+read by its reader of :mod:`.registry` (in a pool with ``--jobs``), its long streams spilled
+(:mod:`.spill`), split recordings joined.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 
 from gesturecli.errors import InputError
 from gesturecli.ingest import joint_angles as kin
-from gesturecli.ingest import registry
+from gesturecli.ingest import registry, spill
 from gesturecli.ingest.options import Progress
 from gesturecli.ingest.skeleton import Skeleton
 from gesturecli.ingest.streams import NativeRate, OrientationStream
@@ -120,7 +121,7 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
     if len(formats) < 2 or par.input_bytes([p for p, _ in formats]) < par.MIN_POOL_BYTES:
         jobs = 1
     streams = [s for part in par.map_in_order(
-        read_input, formats, jobs, modality=modality, rate=rate, skeleton=skeleton,
+        read_input, formats, jobs, settle=spill.Settle(), modality=modality, rate=rate, skeleton=skeleton,
         progress=None if jobs > 1 else progress, capacity=capacity, topics=topics, clock=clock) for s in part]
     if len({type(s) for s in streams}) > 1:
         raise InputError("inputs mix orientation recordings and joint-angle logs; ingest them separately")

@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gesturecli.ingest import spill
 from gesturecli.ingest.calibration import (  # noqa: F401 - re-exported: joint_angles was their home
     ESTIMATION_FRAMES,
     HINGE_MAX_CROSS,
@@ -141,6 +142,8 @@ def joint_angles_on_clock(streams: Mapping[str, OrientationStream], grid: np.nda
         part = joint_angles_from_segment_orientations(window, skeleton, heading=heading,
                                                       unwrap=False, gimbal_margin=gimbal_margin, axes=axes)
         window = None  # nor held while the window is unwrapped
+        for s in streams.values():  # the samples done with (of spilled streams: their pages)
+            spill.release_before(s, grid[b - 1])
         for joint, count in part.gimbal_frames.items():
             gimbal[joint] = gimbal.get(joint, 0) + count
         if a == 0:

@@ -8,6 +8,7 @@ import warnings
 from dataclasses import replace
 
 from gesturecli.errors import InputError
+from gesturecli.ingest import spill
 from gesturecli.ingest.skeleton import Skeleton, match_segment
 from gesturecli.ingest.streams import NoOrientationError, OrientationStream, clean_orientation_stream
 
@@ -119,4 +120,4 @@ def _segment_streams(streams: list, skel: Skeleton) -> dict[str, OrientationStre
     if streams and not isinstance(streams[0], OrientationStream):
         raise InputError("the calibration recording holds joint angles, not sensor orientations")
     mapped = map_streams(streams, skel)
-    return {seg: clean_orientation_stream(s) for seg, s in mapped.items()}
+    return {seg: spill.spill_streams([clean_orientation_stream(s)])[0] for seg, s in mapped.items()}

@@ -12,7 +12,7 @@ from dataclasses import replace
 import numpy as np
 
 from gesturecli.errors import DataError, InputError, SettingError
-from gesturecli.ingest import chains
+from gesturecli.ingest import chains, spill
 from gesturecli.ingest import joint_angles as kin
 from gesturecli.ingest.finish import _coarsening, _finish, _warn_gaps, _warn_short_overlap, check_clocks
 from gesturecli.ingest.inputs import _formats, read_inputs
@@ -51,6 +51,8 @@ def _ingest_orientations(segments: dict, formats, skel: Skeleton, opts: IngestOp
         grid, rate, n = grid[::every], rate / every, -(-n // every)
     from gesturecli.retarget import stage
 
+    for s in segments.values():  # the pages the calibration and the heading read (spilled streams)
+        spill.release(s.quat)
     angles, retargeted = stage.joint_angles(segments, grid, skel, offsets, heading.rotation, axes, opts.robot)
     _warn_angles(angles, skel, n)
     _warn_gaps(gaps)
@@ -323,7 +325,9 @@ def _check_constant(segments: dict, allow: bool) -> None:
     for seg, s in segments.items():
         if len(s) < 2 or float(s.time[-1] - s.time[0]) < CONSTANT_SPAN:
             continue
-        if _stream_spread(s) < CONSTANT_SPREAD:
+        spread = _stream_spread(s)
+        spill.release(s.quat)  # the pages read through (a spilled stream's)
+        if spread < CONSTANT_SPREAD:
             msg = (f"{s.label}, segment '{seg}', {len(s)} samples: orientation is constant over the "
                    "whole recording; is this the raw topic?")
             if not allow:

@@ -36,7 +36,7 @@ def _apply(fn: Callable, kwargs: dict, args: tuple):
     return fn(*args, **kwargs)
 
 
-def map_in_order(fn: Callable, items: Sequence[tuple], jobs: int, **kwargs) -> list:
+def map_in_order(fn: Callable, items: Sequence[tuple], jobs: int, settle: Callable | None = None, **kwargs) -> list:
     """``[fn(*args, **kwargs) for args in items]`` computed by up to ``jobs`` processes.
 
     The pool is :func:`gesturecli.parallel.ordered_map`'s: warnings and the
@@ -50,6 +50,9 @@ def map_in_order(fn: Callable, items: Sequence[tuple], jobs: int, **kwargs) -> l
         Positional arguments of each call.
     jobs : int
         Most processes; 1 (or a single item) calls ``fn`` in this process.
+    settle : callable, optional
+        Applied here to each result as soon as it comes (``ingest``: the long streams of a file
+        spilled to a temporary file before the next file is read, :mod:`~.spill`).
     **kwargs
         Keyword arguments of every call.
 
@@ -66,5 +69,8 @@ def map_in_order(fn: Callable, items: Sequence[tuple], jobs: int, **kwargs) -> l
     from gesturecli.parallel import ordered_map
 
     out: list = [None] * len(items)
-    ordered_map(partial(_apply, fn, kwargs), [tuple(args) for args in items], jobs, out.__setitem__)
+    def keep(i: int, result) -> None:
+        out[i] = result if settle is None else settle(result)
+
+    ordered_map(partial(_apply, fn, kwargs), [tuple(args) for args in items], jobs, keep)
     return out

@@ -10,12 +10,13 @@ frames went past its limits, for the demonstration's metadata and ingest's summa
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from gesturecli.errors import InputError
+from gesturecli.ingest import spill
 from gesturecli.retarget import solve
 from gesturecli.retarget.chains import RobotChains, build_chains, heading_axes
 
@@ -128,7 +129,7 @@ def retarget_on_clock(streams: dict, grid: np.ndarray, offsets: dict, robot: Rob
     axes = {k: np.asarray(v, dtype=float) for k, v in neutral.items()}
     names = robot.chains.joint_names
     out = np.empty((grid.shape[0], len(names)))
-    dropped = {s: np.empty(grid.shape[0]) for s in used}
+    dropped = {s: spill.scratch(grid.shape[0]) for s in used}  # per frame, for its RMS (report)
     gimbal: dict[str, int] = {}
     h_inv = heading.inv().as_matrix() if heading is not None else np.eye(3)
     noisy = not all(streams[s].info.get("reader") in MOCAP_READERS for s in used)
@@ -136,8 +137,11 @@ def retarget_on_clock(streams: dict, grid: np.ndarray, offsets: dict, robot: Rob
         b = min(a + chunk, grid.shape[0])
         window = kin.calibrate({s: kin.slerp_at(streams[s], grid[a:b]) for s in used}, offsets)
         part = solve.retarget({s: h_inv @ r.as_matrix() for s, r in window.items()}, robot.chains, axes, noisy)
+        for s in used:  # the samples done with (of spilled streams: their pages)
+            spill.release_before(streams[s], grid[b - 1])
         for s in used:
             dropped[s][a:b] = part.dropped[s]
+            spill.release(dropped[s], b)
         for seg, count in part.gimbal_frames.items():
             gimbal[seg] = gimbal.get(seg, 0) + count
         out[a:b] = part.angles if a == 0 else np.unwrap(np.vstack([out[a - 1:a], part.angles]), axis=0)[1:]
@@ -155,7 +159,10 @@ def report(result: solve.Retargeted, robot: Robot) -> tuple[dict, str]:
         ``limit_frames`` (joint -> {"below", "above"} frames, JSON).
     summary : str
     """
-    rms = {s: round(float(np.degrees(v)), 3) for s, v in solve.dropped_rotation(result).items()}
+    rms = {}
+    for s, err in result.dropped.items():  # one segment at a time: a spilled one's pages let go of after
+        rms[s] = round(float(np.degrees(solve.dropped_rotation(replace(result, dropped={s: err}))[s])), 3)
+        spill.release(err)
     limits = solve.frames_past_limits(result.angles, result.joint_names, robot.chains.limits())
     meta = {"retarget_robot": f"{robot.name} ({robot.urdf})",
             "retarget_twist": ("motion sensors: the hinge's plane where it differs from the segment's twist "
@@ -205,6 +212,15 @@ def joint_angles(segments: dict, grid: np.ndarray, skeleton, offsets: dict, head
     order += [n for n in res.joint_names if n not in order]
     columns = [res.joint_names.index(n) for n in order]
     joint_of = {j.distal: j.name for j in skeleton.joints}  # the gimbal lock named by the anatomical joint
-    angles = kin.JointAngles(angles=res.angles[:, columns], joint_names=tuple(order),
+    summary = report(res, robot)  # on the solver's columns, before they are put in order
+    angles = kin.JointAngles(angles=_in_column_order(res.angles, columns), joint_names=tuple(order),
                              gimbal_frames={joint_of.get(s, s): n for s, n in res.gimbal_frames.items()})
-    return angles, report(res, robot)
+    return angles, summary
+
+
+def _in_column_order(angles: np.ndarray, columns: list[int], rows: int = 4096) -> np.ndarray:
+    """``angles[:, columns]`` in place, a block of rows at a time (no second (T, n) array beside it)."""
+    if columns != list(range(angles.shape[1])):
+        for a in range(0, angles.shape[0], rows):
+            angles[a:a + rows] = angles[a:a + rows][:, columns]
+    return angles

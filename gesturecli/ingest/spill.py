@@ -1,0 +1,145 @@
+"""The quaternions of long orientation streams in a temporary file while ingest works (``--steps 0``).
+
+A stream read whole (not decimated while read) holds 32 bytes of quaternion a sample; eight
+sensors hold 1.9 times the joint angles ingest makes of them (128 bytes a frame), and the
+heading, the calibration and the functional axes need the whole recording before the first
+angle is made. So once a file is read, the quaternions of each of its long streams
+(:data:`SPILL_BYTES` or more) are written to an unnamed temporary file (``TMPDIR``, else the
+system's temporary folder) and read back through a read-only memory map: the same float64 bits,
+in pages the system reads when a step needs them. A step that has gone through the samples lets
+go of their pages (:func:`release`), so memory holds the clocks, the output and a window, not
+the quaternions. The file is deleted when the stream is let go of (it has no name from the
+start); a temporary folder on a ``tmpfs`` keeps it in memory all the same.
+"""
+
+from __future__ import annotations
+
+import mmap
+import tempfile
+from dataclasses import replace
+
+import numpy as np
+
+#: Quaternion bytes from which a stream is kept in a temporary file (32,768 samples: 5.5 minutes at 100 Hz).
+SPILL_BYTES = 1 << 20
+
+
+def spilled(quat: np.ndarray) -> np.ndarray:
+    """``quat`` (float64, C-contiguous rows) as a read-only array on a memory-mapped temporary file.
+
+    Parameters
+    ----------
+    quat : ndarray, shape (T, 4)
+
+    Returns
+    -------
+    ndarray, shape (T, 4)
+        Equal bit for bit; not writeable; its memory is the map's (:func:`release` lets go of it).
+    """
+    quat = np.ascontiguousarray(quat, dtype=np.float64)
+    with tempfile.TemporaryFile() as fh:
+        quat.tofile(fh)
+        fh.flush()
+        mapped = mmap.mmap(fh.fileno(), quat.nbytes, access=mmap.ACCESS_READ)  # keeps the file open
+    return np.frombuffer(mapped, dtype=np.float64).reshape(quat.shape)
+
+
+def scratch(n: int) -> np.ndarray:
+    """A writeable float64 array of ``n`` values on a memory-mapped temporary file (zeros), or in
+    memory below :data:`SPILL_BYTES`.
+
+    What is written goes to the file; :func:`release` lets go of the pages written (the values
+    stay in the file, read again when needed).
+    """
+    if n * 8 < SPILL_BYTES:
+        return np.zeros(n)
+    with tempfile.TemporaryFile() as fh:
+        fh.truncate(n * 8)
+        mapped = mmap.mmap(fh.fileno(), n * 8, access=mmap.ACCESS_WRITE)
+    return np.frombuffer(mapped, dtype=np.float64)
+
+
+def _map_of(a: np.ndarray) -> mmap.mmap | None:
+    """The memory map an array made by :func:`spilled` views, None for any other array."""
+    base = a
+    while isinstance(base, (np.ndarray, memoryview)):
+        base = base.base if isinstance(base, np.ndarray) else base.obj
+    return base if isinstance(base, mmap.mmap) else None
+
+
+def release(a: np.ndarray, stop: int | None = None) -> None:
+    """Let go of the memory of rows ``0..stop - 1`` (default: all) of a spilled array; nothing otherwise.
+
+    The system reads the pages again if a row is read later (the values do not change), so this
+    only ever costs time. Only whole pages inside the rows are let go of; an array not made by
+    :func:`spilled` (in memory) is left alone, as on a system without ``madvise``.
+
+    Parameters
+    ----------
+    a : ndarray
+        An array returned by :func:`spilled`, or a C-contiguous view of its rows.
+    stop : int, optional
+        Rows before it are done with.
+    """
+    mapped = _map_of(a)
+    if mapped is None or not hasattr(mapped, "madvise") or not a.flags.c_contiguous:
+        return
+    offset = a.__array_interface__["data"][0] - np.frombuffer(mapped, np.uint8, count=1).__array_interface__["data"][0]
+    rows = a.shape[0] if stop is None else max(0, min(int(stop), a.shape[0]))
+    first = -(-offset // mmap.PAGESIZE) * mmap.PAGESIZE  # whole pages inside the rows only
+    last = (offset + rows * a.strides[0]) // mmap.PAGESIZE * mmap.PAGESIZE
+    if last > first:
+        mapped.madvise(mmap.MADV_DONTNEED, first, last - first)
+
+
+def spill_streams(streams: list) -> list:
+    """The streams with the quaternions of each long orientation stream spilled (:func:`spilled`).
+
+    Streams decimated while read (bounded, ``info["native"]``), joint streams, short streams and
+    streams already spilled are returned as they are (those last let go of their pages:
+    :func:`release`).
+    """
+    out = []
+    for s in streams:
+        quat = getattr(s, "quat", None)
+        if quat is None or s.info.get("native") is not None or quat.nbytes < SPILL_BYTES:
+            out.append(s)
+        elif _map_of(quat) is not None:
+            release(quat)
+            out.append(s)
+        else:
+            out.append(replace(s, quat=spilled(quat)))
+    return out
+
+
+def release_before(stream, t: float) -> None:
+    """Let go of the pages of a stream's quaternions before its last sample at or before time ``t``
+    (a window's last frame: the next window needs that sample and those after it)."""
+    release(stream.quat, int(np.searchsorted(stream.time, t, side="right")) - 1)
+
+
+class Settle:
+    """What ingest does with each file's streams as soon as it is read (:func:`~.parallel.map_in_order`'s ``settle``).
+
+    Its long orientation streams are spilled (:func:`spill_streams`), and a clock or line numbers
+    equal, bit for bit, to an earlier stream's (the MT Manager or DOT files of one station) are
+    that stream's array: the copy is let go of before the next file is read, so its memory serves
+    that file rather than staying with the process as freed memory it keeps.
+    """
+
+    def __init__(self) -> None:
+        self._seen: list[np.ndarray] = []
+
+    def _shared(self, a):
+        if not isinstance(a, np.ndarray) or a.ndim != 1 or not a.flags.c_contiguous or a.dtype.itemsize != 8:
+            return a
+        bits = a.view(np.int64)
+        same = next((b for b in self._seen if b.shape == a.shape and b.dtype == a.dtype
+                     and np.array_equal(b.view(np.int64), bits)), None)
+        if same is None:
+            self._seen.append(a)
+            return a
+        return same
+
+    def __call__(self, streams: list) -> list:
+        return [replace(s, time=self._shared(s.time), place=self._shared(s.place)) for s in spill_streams(streams)]

@@ -1,0 +1,129 @@
+"""Long streams' quaternions in a temporary file while ingest works (gesturecli/ingest/spill.py; issue 30).
+
+Spilling must change nothing but memory: the demonstration of a spilled ingest is the one of an
+ingest held in memory, bit for bit, on synthetic sensor sets (retargeted to the robot, and the
+skeleton's Cardan angles) and on real takes; letting go of a spilled array's pages gives its
+memory back and its values stay. The peak memory itself is a benchmark figure
+(docs/ingest.md, Memory), not a timed test.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from ingest_helpers import gesture_angles, mapping_toml, quiet_ingest, shared_takes, write_mtmanager_set
+
+from gesturecli.ingest import spill
+from gesturecli.retarget import stage
+
+
+def _resident_bytes() -> int:
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * spill.mmap.PAGESIZE
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(
+        np.ascontiguousarray(a).view(np.uint8), np.ascontiguousarray(b).view(np.uint8))
+
+
+def test_a_spilled_array_is_the_same_bits_read_only_and_gives_its_pages_back():
+    a = np.random.default_rng(0).normal(size=(1 << 20, 4))  # 32 MiB
+    b = spill.spilled(a)
+    assert _same_bits(a, b) and not b.flags.writeable and spill._map_of(b) is not None
+    with pytest.raises(ValueError, match="read-only"):
+        b[0, 0] = 1.0
+    total = float(b.sum())  # every page read
+    before = _resident_bytes()
+    spill.release(b, b.shape[0] // 2)
+    half = before - _resident_bytes()
+    spill.release(b[b.shape[0] // 2:])  # a view of its rows: the rest
+    rest = before - _resident_bytes() - half
+    assert 15e6 < half < 18e6 and 15e6 < rest < 18e6  # 16.8 MB each, give or take a page and other allocations
+    assert float(b.sum()) == total and _same_bits(a, b)  # read again from the file, unchanged
+
+
+def test_a_scratch_array_keeps_what_is_written_after_its_pages_are_let_go_of(monkeypatch):
+    assert spill._map_of(spill.scratch(10)) is None  # small: in memory
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+    assert not spill.scratch(1000).any()
+    a = spill.scratch(1 << 22)  # 32 MiB on the file
+    assert spill._map_of(a) is not None and a.flags.writeable
+    values = np.random.default_rng(1).normal(size=a.shape[0])
+    before = _resident_bytes()
+    a[:] = values
+    written = _resident_bytes() - before
+    spill.release(a)
+    left = _resident_bytes() - before
+    assert written > 30e6 and left < 3e6, (written, left)  # the pages written, then let go of
+    assert _same_bits(a, values)  # read back from the file
+
+
+def test_release_leaves_arrays_in_memory_alone():
+    a = np.ones((1000, 4))
+    spill.release(a)
+    spill.release(a, 10)
+    assert np.all(a == 1.0) and a.flags.writeable
+
+
+def test_only_long_streams_read_whole_are_spilled(monkeypatch, tmp_path):
+    from gesturecli.ingest.pipeline import read_input
+
+    paths = write_mtmanager_set(tmp_path / "mt", gesture_angles(600, seed=1), seed=1)
+    (s,) = read_input(paths[0], "xsens")
+    assert spill.spill_streams([s])[0] is s  # 600 samples: far below SPILL_BYTES
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+    (t,) = spill.spill_streams([s])
+    assert spill._map_of(t.quat) is not None and _same_bits(t.quat, s.quat) and t.time is s.time
+    assert spill.spill_streams([t])[0] is t  # spilled once
+
+
+@given(st.integers(1, 40), st.integers(1, 9), st.integers(1, 7), st.randoms(use_true_random=False))
+def test_columns_put_in_order_in_place_are_fancy_indexing(rows, n, block, rnd):
+    a = np.random.default_rng(rows * 100 + n).normal(size=(rows, n))
+    columns = list(range(n))
+    rnd.shuffle(columns)
+    expected = a[:, columns]
+    got = stage._in_column_order(a, columns, rows=block)
+    assert got is a and _same_bits(got, expected)
+
+
+def _both(monkeypatch, ingest_it):
+    """The demonstration ingested in memory, then with every orientation stream spilled."""
+    held = ingest_it().demonstration
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+    spilled = []
+    real = spill.spilled
+    monkeypatch.setattr(spill, "spilled", lambda q: spilled.append(q.shape) or real(q))
+    return held, ingest_it().demonstration, spilled
+
+
+def test_a_spilled_ingest_is_the_same_demonstration(monkeypatch, tmp_path):
+    """Eight MT Manager files retargeted to the robot (its chain, windows of 4096 frames)."""
+    paths = write_mtmanager_set(tmp_path / "mt", gesture_angles(9000, still=200, seed=2), seed=2)
+    lab = mapping_toml(tmp_path / "lab.toml")
+    held, spilled, shapes = _both(monkeypatch, lambda: quiet_ingest([tmp_path / "mt"], heading="world",
+                                                                     skeleton=str(lab)))
+    assert len(shapes) == len(paths)  # each file's stream, once
+    assert "retarget_robot" in held.metadata
+    assert _same_bits(held.time, spilled.time) and _same_bits(held.angles, spilled.angles)
+    assert held.joint_names == spilled.joint_names and held.metadata == spilled.metadata
+
+
+def _leg_take():
+    """opensim-core's two MTw sensors of one leg (the skeleton's Cardan angles: it has no [retarget])."""
+    folder = shared_takes()["mvnx"].parent.parent / "xsens-mtmanager"
+    files = [folder / "MT_012005D6_031-000_00B421AF.txt", folder / "MT_012005D6_031-000_00B4227B.txt"]
+    return quiet_ingest(files, skeleton="leg", mapping={"00B421AF": "shank", "00B4227B": "thigh"})
+
+
+@pytest.mark.parametrize("take", ["mvnx", "pymo", "leg"])
+def test_a_spilled_ingest_of_a_real_take_is_the_same_demonstration(monkeypatch, take):
+    run = _leg_take if take == "leg" else (lambda: quiet_ingest([shared_takes()[take]]))
+    held, spilled, shapes = _both(monkeypatch, run)
+    assert shapes  # the take's streams went through the temporary file
+    assert ("retarget_robot" in held.metadata) == (take != "leg")
+    assert _same_bits(held.time, spilled.time) and _same_bits(held.angles, spilled.angles)
+    assert held.metadata == spilled.metadata
