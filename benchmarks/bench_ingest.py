@@ -304,9 +304,11 @@ def markdown() -> str:
              "synthetic recording and on one 10 times longer. *Growth* is the extra peak per extra time "
              "step; *output* is the bytes per time step of the arrays returned (time, values, places; "
              "for ingest the demonstration). A ratio near 1 means the reader holds little beyond what it "
-             "returns. `ingest --steps 0` reads each file once, so it holds the 8 streams' quaternions "
-             "(256 bytes a step) with its output (136) until the joint angles are made: its floor is about "
-             "2.9x (docs/ingest.md, Memory).", "",
+             "returns. `ingest --steps 0` of these recordings (streams below the 1 MiB of quaternions from "
+             "which ingest keeps them in a temporary file) holds the 8 streams' quaternions (256 bytes a "
+             "step) with its output (136) until the joint angles are made; longer streams are spilled, and "
+             "the peak RSS of ingesting 8 MT Manager files of 360000 steps (1 h at 100 Hz) is 1.67x the "
+             "output above the RSS before it (docs/ingest.md, Memory).", "",
              "| reader | time steps | peak 1x | peak 10x | growth (bytes/step) | output (bytes/step) "
              "| growth / output |",
              "|---|---:|---:|---:|---:|---:|---:|"]
