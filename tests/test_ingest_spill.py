@@ -127,3 +127,20 @@ def test_a_spilled_ingest_of_a_real_take_is_the_same_demonstration(monkeypatch, 
     assert ("retarget_robot" in held.metadata) == (take != "leg")
     assert _same_bits(held.time, spilled.time) and _same_bits(held.angles, spilled.angles)
     assert held.metadata == spilled.metadata
+
+
+def test_without_a_temporary_folder_the_ingest_goes_on_in_memory_with_a_warning(monkeypatch, tmp_path):
+    paths = write_mtmanager_set(tmp_path / "mt", gesture_angles(600, seed=3), seed=3)
+    lab = mapping_toml(tmp_path / "lab.toml")
+    held = quiet_ingest([tmp_path / "mt"], heading="world", skeleton=str(lab)).demonstration
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+
+    def full(*_args, **_kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(spill.tempfile, "TemporaryFile", full)
+    from gesturecli.ingest.pipeline import ingest
+
+    with pytest.warns(RuntimeWarning, match=r"long streams kept in memory: .*\(No space left on device\); set TMPDIR"):
+        got = ingest([tmp_path / "mt"], steps=0, heading="world", skeleton=str(lab)).demonstration
+    assert len(paths) == 8 and _same_bits(held.angles, got.angles) and _same_bits(held.time, got.time)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import mmap
 import tempfile
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -35,13 +36,26 @@ def spilled(quat: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (T, 4)
         Equal bit for bit; not writeable; its memory is the map's (:func:`release` lets go of it).
+        ``quat`` itself, with a warning, when the temporary file cannot be written (a full or
+        read-only temporary folder): the ingest goes on in memory.
     """
     quat = np.ascontiguousarray(quat, dtype=np.float64)
-    with tempfile.TemporaryFile() as fh:
-        quat.tofile(fh)
-        fh.flush()
-        mapped = mmap.mmap(fh.fileno(), quat.nbytes, access=mmap.ACCESS_READ)  # keeps the file open
+    try:
+        with tempfile.TemporaryFile() as fh:
+            quat.tofile(fh)
+            fh.flush()
+            mapped = mmap.mmap(fh.fileno(), quat.nbytes, access=mmap.ACCESS_READ)  # keeps the file open
+    except OSError as exc:
+        _warn_in_memory(exc)
+        return quat
     return np.frombuffer(mapped, dtype=np.float64).reshape(quat.shape)
+
+
+def _warn_in_memory(exc: OSError) -> None:
+    """Say that the temporary file could not be written (one place in this module: shown once by default)."""
+    warnings.warn(f"long streams kept in memory: no temporary file could be written in "
+                  f"{tempfile.gettempdir()} ({exc.strerror or exc}); set TMPDIR to a folder with room "
+                  "to ingest long recordings in less memory", RuntimeWarning, stacklevel=2)
 
 
 def scratch(n: int) -> np.ndarray:
@@ -53,9 +67,13 @@ def scratch(n: int) -> np.ndarray:
     """
     if n * 8 < SPILL_BYTES:
         return np.zeros(n)
-    with tempfile.TemporaryFile() as fh:
-        fh.truncate(n * 8)
-        mapped = mmap.mmap(fh.fileno(), n * 8, access=mmap.ACCESS_WRITE)
+    try:
+        with tempfile.TemporaryFile() as fh:
+            fh.truncate(n * 8)
+            mapped = mmap.mmap(fh.fileno(), n * 8, access=mmap.ACCESS_WRITE)
+    except OSError as exc:
+        _warn_in_memory(exc)
+        return np.zeros(n)
     return np.frombuffer(mapped, dtype=np.float64)
 
 
