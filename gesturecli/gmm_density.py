@@ -372,7 +372,8 @@ def _normalise_run(w: np.ndarray, log_dens: np.ndarray) -> None:
         w.fill(1.0)
         return
     top = np.max(w, axis=1)  # (S, N)
-    top[~np.isfinite(top)] = 0.0
+    if not np.isfinite(top).all():
+        top[~np.isfinite(top)] = 0.0
     w -= top[:, None, :]
     # Terms below exp(-600) beside exp(0) = 1 change no sum: as 0, neither exp nor the M-step's
     # products take the processor's slow path for subnormal numbers (up to a hundred times slower).
@@ -430,12 +431,7 @@ def _moments_kn(xt1: np.ndarray, resp_kn: np.ndarray,
     """
     n_dims = xt1.shape[0] - 1
     cumulated = resp_kn.sum(axis=1)
-    if (cumulated <= _empty_threshold(resp_kn.shape[1])).any():
-        k = int(np.argmin(cumulated))
-        raise NumericalError(
-            f"component {k + 1} of {resp_kn.shape[0]} lost all its datapoints during EM: "
-            "the data do not support that many components; use fewer (--components)"
-        )
+    check_not_empty(cumulated, resp_kn.shape[1])
     if resp_kn.shape[1] >= LONG_ROWS:  # one product for all K, on OpenBLAS's threads
         means = (resp_kn @ xt1[:n_dims].T) / cumulated[:, None]
     else:  # a sum per component and dimension: the same whatever the other components
@@ -538,3 +534,19 @@ def scale_aware_reg_covar(x: np.ndarray, fraction: float) -> np.ndarray:
 def _empty_threshold(n_points: int) -> float:
     """Cumulated responsibility below which a component counts as empty."""
     return 10.0 * _EPS * n_points
+
+
+def check_not_empty(cumulated: np.ndarray, n_points: int) -> None:
+    """The M-step's check that no component is empty: E_k (K,) above ``10 eps N``.
+
+    Raises
+    ------
+    NumericalError
+        Naming the component with the least E_k, when one is at or below the threshold.
+    """
+    if (cumulated <= _empty_threshold(n_points)).any():
+        k = int(np.argmin(cumulated))
+        raise NumericalError(
+            f"component {k + 1} of {cumulated.shape[0]} lost all its datapoints during EM: "
+            "the data do not support that many components; use fewer (--components)"
+        )

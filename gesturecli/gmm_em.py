@@ -4,7 +4,8 @@
 stacked, one E-step and one batch M-step for all); :func:`em` is one start.
 The M-step is a hook (:class:`MStep`): :class:`BatchMStep` here, the direct
 update's and the weighted one in :mod:`gesturecli.incremental`. Densities
-and moments come from :mod:`gesturecli.gmm_density`. Pure numpy, no file I/O.
+and moments come from :mod:`gesturecli.gmm_density`; each iteration's, from the
+sufficient statistics of :mod:`gesturecli.gmm_stats`. Pure numpy, no file I/O.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from gesturecli.gmm_density import (
     _normalise,
     reg_diagonal,
 )
+from gesturecli.gmm_stats import MomentStatistics, log_weighted_statistics, moment_statistics, moments_statistics
 
 
 class ConvergenceWarning(UserWarning):
@@ -144,13 +146,14 @@ class _Batch:
     them in place of building new objects.
     """
 
-    __slots__ = ("priors", "means", "covs", "post", "sizes", "ids", "resp", "log_dens", "diff", "first",
-                 "runs")
+    __slots__ = ("priors", "means", "covs", "post", "sizes", "ids", "resp", "log_dens", "diff", "terms",
+                 "first", "runs")
 
     def __init__(self, priors, means, covs, post, sizes, ids, resp=None) -> None:
         self.priors, self.means, self.covs, self.post = priors, means, covs, post
         self.sizes, self.ids, self.resp, self.log_dens = tuple(sizes), tuple(ids), resp, None
         self.diff = None  # xi_j - mu_k (K, D, N) for the current means, when the M-step left them
+        self.terms = None  # their GaussianTerms, when the M-step left them
         self.first = np.cumsum((0, *self.sizes)).tolist()
         self.runs = [(k, len(list(g))) for k, g in groupby(self.sizes)]
 
@@ -179,30 +182,43 @@ class _Batch:
                       None if self.resp is None else self.resp[rows])
 
 
-def _batch_e_step(xt1: np.ndarray, b: _Batch) -> None:
+def _batch_e_step(xt1: np.ndarray, stats: MomentStatistics | None, b: _Batch) -> None:
     """The E-step (:func:`posteriors`) of every active start, all components at once.
 
     Sets ``b.resp`` (each column summing to one within a start) and
-    ``b.log_dens``, log p(xi_j) under each start, shape (S, N).
+    ``b.log_dens``, log p(xi_j) under each start, shape (S, N). One product with the
+    sufficient statistics (:func:`log_weighted_statistics`; from the deviations,
+    :func:`log_gaussian`'s way, when D is too large for them).
     """
-    w = _log_gaussian_t(xt1, b.means, b.covs, b.diff)
     with np.errstate(divide="ignore", invalid="ignore"):
-        w += np.log(b.priors)[:, None]
+        if stats is not None:
+            w = log_weighted_statistics(stats, np.log(b.priors), b.means, b.covs, b.terms)
+        else:
+            w = _log_gaussian_t(xt1, b.means, b.covs, b.diff)
+            w += np.log(b.priors)[:, None]
         b.resp, b.log_dens = _normalise(w, b.runs)
 
 
-def _batch_m_step(x: np.ndarray, xt1: np.ndarray, b: _Batch, step: MStep) -> None:
-    """The M-step of every active start: the batch one for all at once, a custom one for one start."""
+def _batch_m_step(x: np.ndarray, xt1: np.ndarray, stats: MomentStatistics | None, b: _Batch,
+                  step: MStep) -> None:
+    """The M-step of every active start: the batch one for all at once, a custom one for one start.
+
+    The batch one sums the sufficient statistics (:func:`moments_statistics`; the centred
+    two-pass products when D is too large for them).
+    """
     if not isinstance(step, BatchMStep):
         g = step.step(x, b.resp.T)
         b.priors, b.means, b.covs, b.post = g.priors, g.means, g.covariances, g.cumulated_posteriors
-        b.diff = None
+        b.diff = b.terms = None
         return
-    cumulated, means, covs, diff = _moments_kn(xt1, b.resp, step.reg_covar)
+    if stats is not None:
+        (cumulated, means, covs, terms), diff = moments_statistics(stats, b.resp, step.reg_covar), None
+    else:
+        (cumulated, means, covs, diff), terms = _moments_kn(xt1, b.resp, step.reg_covar), None
     priors = cumulated / x.shape[0]
-    if not (np.isfinite(cumulated).all() and np.isfinite(covs).all()):
+    if not np.isfinite(covs).all():  # a NaN or Inf in E_k or the means reaches the covariances
         GMM(priors, means, covs, cumulated)  # raises the NumericalError that names what is not finite
-    b.priors, b.means, b.covs, b.post, b.diff = priors, means, covs, cumulated, diff
+    b.priors, b.means, b.covs, b.post, b.diff, b.terms = priors, means, covs, cumulated, diff, terms
 
 
 def _guarded(fn, b: _Batch, results: list, single: bool) -> _Batch:
@@ -265,7 +281,11 @@ def _record(b: _Batch, hist: np.ndarray, it: int, tol: float, step: MStep) -> li
     of log p(xi_j), weighted by the M-step's ``weights`` when it has them.
     """
     ids = list(b.ids)
-    current = np.average(b.log_dens, axis=1, weights=getattr(step, "weights", None))  # None: the mean
+    weights = getattr(step, "weights", None)
+    if weights is None:  # the mean, as np.mean computes it (a sum, then one division)
+        current = np.add.reduce(b.log_dens, axis=1) / b.log_dens.shape[1]
+    else:
+        current = np.average(b.log_dens, axis=1, weights=weights)
     hist[ids, it] = current
     if it == 0:
         return []
@@ -321,7 +341,7 @@ def em_starts(
     if m_step is not None and len(inits) != 1:
         raise DataError("a custom M-step runs one start at a time")
     step = BatchMStep(reg_diagonal(reg_covar, x.shape[1])) if m_step is None else m_step
-    xt1, single = _augmented(x), len(inits) == 1
+    xt1, stats, single = _augmented(x), moment_statistics(x), len(inits) == 1
     results: list = [EMResult(gmm=g) for g in inits]
     hist = np.empty((len(inits), max_iter + 1))
     b = _Batch.of(inits, list(range(len(inits))))
@@ -329,9 +349,9 @@ def em_starts(
         if it > 0:
             if drop_empty:
                 b = _drop_empty(b, results)
-            b = _guarded(lambda s: _batch_m_step(x, xt1, s, step), b, results, single)
+            b = _guarded(lambda s: _batch_m_step(x, xt1, stats, s, step), b, results, single)
         if b.ids:
-            b = _guarded(lambda s: _batch_e_step(xt1, s), b, results, single)
+            b = _guarded(lambda s: _batch_e_step(xt1, stats, s), b, results, single)
         if not b.ids:
             break
         done = _record(b, hist, it, tol, step)
