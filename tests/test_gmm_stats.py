@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 import pytest
 from scipy.stats import multivariate_normal
+from test_gmm import _random_spd
 
 import gesturecli.gmm_em as gmm_em
 import gesturecli.gmm_stats as gmm_stats
@@ -18,11 +19,6 @@ from gesturecli.gmm_stats import (
     moment_statistics,
     moments_statistics,
 )
-
-
-def _random_spd(rng, d, scale=1.0):
-    a = rng.standard_normal((d, d))
-    return scale * (a @ a.T / d + 0.3 * np.eye(d))
 
 
 def _trajectory_like(rng, n=300, d=4):
