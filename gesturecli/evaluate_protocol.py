@@ -32,7 +32,7 @@ from gesturecli.model import (
     to_latent_data,
     unrecorded_joints,
 )
-from gesturecli.recognition import is_recognised, recognition_threshold
+from gesturecli.recognition import calibrated, is_recognised, recognition_threshold
 
 #: Training methods compared by the protocol, in the paper's order (B, IA, IB).
 METHODS = ("batch", "direct", "generative")
@@ -259,6 +259,7 @@ def _start(demos: list[Demonstration], s: ProtocolSettings, label: str,
     except GestureError as exc:
         raise _in_context(exc, f"{where}, model 1 from {sources[0]}") from exc
     seconds = time.perf_counter() - t0
+    model1 = calibrated(model1)  # its recognition threshold once, for the first step of every method
     completed = []
     for name, d in zip(sources, demos):
         try:
@@ -361,12 +362,14 @@ def run_protocol(
     if step:
         step(f"{label}: model 1")
     models, nll, recognised, seconds = {}, {}, {}, {}
+    first_row = [-average_log_likelihood(start.model1.gmm, x) for x in start.data]  # model 1: every method's
     for method in methods:
         chain, times, recog = _chain(start, method, s, step)
         models[method] = tuple(chain)
         seconds[method] = np.asarray(times)
         recognised[method] = tuple(recog)
-        nll[method] = np.array([[-average_log_likelihood(m.gmm, x) for x in start.data] for m in chain])
+        nll[method] = np.array([first_row, *([-average_log_likelihood(m.gmm, x) for x in start.data]
+                                             for m in chain[1:])])
     return ProtocolResult(
         gesture=label, sources=start.sources, methods=methods, settings=s,
         choice=FirstModelChoice.of(start.model1), models=models, data=start.data, nll=nll,
