@@ -216,7 +216,8 @@ def _batch_m_step(x: np.ndarray, xt1: np.ndarray, stats: MomentStatistics | None
     else:
         (cumulated, means, covs, diff), terms = _moments_kn(xt1, b.resp, step.reg_covar), None
     priors = cumulated / x.shape[0]
-    if not np.isfinite(covs).all():  # a NaN or Inf in E_k or the means reaches the covariances
+    # A NaN or Inf in E_k or the means reaches the covariances; the statistics' M-step has checked them.
+    if (terms is None if stats is not None else not np.isfinite(covs).all()):
         GMM(priors, means, covs, cumulated)  # raises the NumericalError that names what is not finite
     b.priors, b.means, b.covs, b.post, b.diff, b.terms = priors, means, covs, cumulated, diff, terms
 

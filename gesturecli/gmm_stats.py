@@ -101,30 +101,28 @@ def moment_statistics(x: np.ndarray) -> MomentStatistics | None:
 
 @dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
 class GaussianTerms:
-    """What the sufficient-statistics E-step needs of each component (:func:`gaussian_terms`).
+    """Row k of W without its prior: ``log N(x; mu_k, Sigma_k) = w_k . t(x)`` (:func:`gaussian_terms`).
+
+    With ``m_k = mu_k - c`` and ``P_k = Sigma_k^-1``, the Mahalanobis term is ``y^T P_k y - 2
+    (P_k m_k)^T y + m_k^T P_k m_k``, linear in ``t(x)``: ``w_k = -1/2 [P_k,aa and 2 P_k,ab
+    (a < b); -2 P_k m_k; m_k^T P_k m_k + D log 2 pi + log|Sigma_k|]`` (eq. 2), ``log|Sigma_k|``
+    twice the sum of the log of the Cholesky factor's diagonal.
 
     Attributes
     ----------
-    log_det : ndarray, shape (K,)
-        ``log|Sigma_k|``, twice the sum of the log of the Cholesky factor's diagonal.
-    precisions : ndarray, shape (K, D * D)
-        ``P_k = Sigma_k^-1``, each flattened.
-    shifted : ndarray, shape (K, D)
-        ``P_k m_k``, ``m_k = mu_k - c`` the mean about the data's centre.
+    weights : ndarray, shape (K, M)
+        The rows ``w_k``.
     distance : ndarray, shape (K,)
         ``m_k^T P_k m_k``, the centre's squared Mahalanobis distance from the component: sums of
         raw moments about the centre cancel about that many units in the last place.
+    far : ndarray of bool, shape (K,)
+        Components whose distance exceeds :data:`RAW_MOMENT_LIMIT` (or is NaN): their
+        log-densities and moments are computed from their deviations instead.
     """
 
-    log_det: np.ndarray
-    precisions: np.ndarray
-    shifted: np.ndarray
+    weights: np.ndarray
     distance: np.ndarray
-
-    @property
-    def far(self) -> np.ndarray:
-        """Components whose :attr:`distance` exceeds :data:`RAW_MOMENT_LIMIT` (or is NaN), shape (K,)."""
-        return ~(self.distance <= RAW_MOMENT_LIMIT)
+    far: np.ndarray
 
 
 def gaussian_terms(stats: MomentStatistics, means: np.ndarray, covariances: np.ndarray) -> GaussianTerms:
@@ -142,22 +140,27 @@ def gaussian_terms(stats: MomentStatistics, means: np.ndarray, covariances: np.n
         If a covariance is not positive definite (:func:`cholesky_factors`).
     """
     n_comp, n_dims = means.shape
+    n_pairs = stats.n_pairs
     chol = cholesky_factors(covariances)
-    log_det = 2.0 * np.log(chol.reshape(n_comp, -1)[:, :: n_dims + 1]).sum(axis=1)
     prec = np.linalg.inv(covariances)
     m = means - stats.centre
-    shifted = np.einsum("kab,kb->ka", prec, m)
-    return GaussianTerms(log_det, prec.reshape(n_comp, -1), shifted, np.einsum("ka,ka->k", shifted, m))
+    w = np.empty((n_comp, stats.t.shape[0]))
+    np.multiply(prec.reshape(n_comp, -1)[:, stats.upper], stats.pair_weight, out=w[:, :n_pairs])
+    shifted = np.einsum("kab,kb->ka", prec, m, out=w[:, n_pairs:-1])  # P_k m_k, times -1/2 (-2)
+    distance = np.einsum("ka,ka->k", shifted, m)
+    const = w[:, -1]
+    np.log(chol.reshape(n_comp, -1)[:, :: n_dims + 1]).sum(axis=1, out=const)  # log|Sigma_k| / 2
+    const += 0.5 * distance + 0.5 * n_dims * _LOG_2PI
+    const *= -1.0
+    return GaussianTerms(w, distance, ~(distance <= RAW_MOMENT_LIMIT))
 
 
 def log_weighted_statistics(stats: MomentStatistics, log_priors: np.ndarray, means: np.ndarray,
                             covariances: np.ndarray, terms: GaussianTerms | None = None) -> np.ndarray:
     """``log(pi_k) + log N(x_j; mu_k, Sigma_k)`` (eq. 1's terms, eq. 2) as one product ``W t(x)``, shape (K, N).
 
-    With ``m_k = mu_k - c`` and ``P_k = Sigma_k^-1``, the Mahalanobis term is ``y^T P_k y - 2
-    (P_k m_k)^T y + m_k^T P_k m_k``, linear in ``t(x)``: row k of W is ``-1/2 [P_k,aa and
-    2 P_k,ab (a < b); -2 P_k m_k; m_k^T P_k m_k + D log 2 pi + log|Sigma_k| - 2 log pi_k]``
-    (:class:`GaussianTerms`). One (K, M) by (M, N) product replaces the (K, D, N) deviations,
+    Row k of W is :class:`GaussianTerms`' ``w_k`` with ``log pi_k`` added to its last entry (the
+    one that multiplies 1). One (K, M) by (M, N) product replaces the (K, D, N) deviations,
     their triangular solves and the sum of their squares.
 
     Parameters
@@ -184,15 +187,8 @@ def log_weighted_statistics(stats: MomentStatistics, log_priors: np.ndarray, mea
     """
     if terms is None:
         terms = gaussian_terms(stats, means, covariances)
-    n_comp, n_dims = means.shape
-    n_pairs = stats.n_pairs
-    w = np.empty((n_comp, stats.t.shape[0]))
-    np.multiply(terms.precisions[:, stats.upper], stats.pair_weight, out=w[:, :n_pairs])
-    w[:, n_pairs:-1] = terms.shifted
-    np.add(terms.distance, terms.log_det, out=w[:, -1])
-    w[:, -1] += n_dims * _LOG_2PI
-    w[:, -1] -= 2.0 * log_priors
-    w[:, -1] *= -0.5
+    w = terms.weights.copy()
+    w[:, -1] += log_priors
     out = _row_products(w, stats.t)
     far = terms.far
     if far.any():  # those components the centred way: each component's path depends on it alone
@@ -266,6 +262,8 @@ def moments_statistics(stats: MomentStatistics, resp_kn: np.ndarray,
     while True:
         try:
             terms = gaussian_terms(stats, means, covs)
+            if not terms.far.any():  # the common case: no component far from the centre
+                return cumulated, means, covs, terms
             again = terms.far & ~redone
         except NumericalError:
             again = _not_positive_definite(covs) & ~redone

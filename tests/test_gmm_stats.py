@@ -76,7 +76,8 @@ def test_moments_statistics_match_two_pass_numpy():
     np.testing.assert_allclose(mu, ref_mu, rtol=1e-13, atol=1e-12)
     np.testing.assert_allclose(cov, ref_cov, rtol=1e-11, atol=1e-12 * np.abs(ref_cov).max())
     np.testing.assert_array_equal(cov, cov.transpose(0, 2, 1))  # exactly symmetric
-    np.testing.assert_allclose(terms.precisions.reshape(cov.shape), np.linalg.inv(cov), rtol=1e-9)
+    m = mu - x.mean(axis=0)
+    np.testing.assert_allclose(terms.distance, np.einsum("ka,kab,kb->k", m, np.linalg.inv(cov), m), rtol=1e-9)
 
 
 def _far_cluster():
