@@ -377,10 +377,13 @@ def _normalise_run(w: np.ndarray, log_dens: np.ndarray) -> None:
     w -= top[:, None, :]
     # Terms below exp(-600) beside exp(0) = 1 change no sum: as 0, neither exp nor the M-step's
     # products take the processor's slow path for subnormal numbers (up to a hundred times slower).
-    far = w < _FAR
-    np.copyto(w, _FAR, where=far)  # as np.maximum(w, _FAR), at a third of its cost
+    # Rare in practice (components hundreds of nats apart at a point): one pass finds whether any is.
+    far = w < _FAR if w.min(initial=0.0) < _FAR else None
+    if far is not None:
+        np.copyto(w, _FAR, where=far)  # as np.maximum(w, _FAR), at a third of its cost
     np.exp(w, out=w)
-    np.copyto(w, 0.0, where=far)
+    if far is not None:
+        np.copyto(w, 0.0, where=far)
     total = w.sum(axis=1)
     np.log(total, out=log_dens)
     log_dens += top
