@@ -63,7 +63,7 @@ def kmeans_starts(x: np.ndarray, n_clusters: int, rng: np.random.Generator, n_st
     going = np.arange(n_starts)
     offsets = (np.arange(n_starts) * n_clusters)[:, None]
     for _ in range(max_iter):
-        dist = ((zt[None, None, :, :] - centres[going][:, :, :, None]) ** 2).sum(axis=2)  # (S, C, N)
+        dist = _squared_distances(zt, centres[going])  # (S, C, N)
         new_labels = np.argmin(dist, axis=1)
         counts = np.bincount((new_labels + offsets[: len(going)]).ravel(),
                              minlength=len(going) * n_clusters).reshape(len(going), n_clusters)
@@ -80,6 +80,21 @@ def kmeans_starts(x: np.ndarray, n_clusters: int, rng: np.random.Generator, n_st
                          for zd in zt], axis=1)
         centres[going] = (sums / counts[:, None]).reshape(len(going), n_clusters, -1)
     return labels
+
+
+def _squared_distances(zt: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """``sum_d (z_dn - c_scd)^2``, shape (S, C, N), from ``zt`` (D, N) and ``centres`` (S, C, D).
+
+    One dimension at a time, added in order: the sum over D of the squares, as ``((z - c) ** 2).sum``
+    of the (S, C, D, N) differences gives it bit for bit, without that array.
+    """
+    dist = np.subtract(zt[0], centres[:, :, 0, None])
+    dist *= dist
+    for d in range(1, zt.shape[0]):
+        diff = np.subtract(zt[d], centres[:, :, d, None])
+        diff *= diff
+        dist += diff
+    return dist
 
 
 def _kmeans_plus_plus(z: np.ndarray, n_clusters: int, rng: np.random.Generator) -> np.ndarray:
