@@ -21,6 +21,7 @@ the run they make alone, bit for bit. Pure numpy, no file I/O; the EM loop is
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -99,8 +100,7 @@ def moment_statistics(x: np.ndarray) -> MomentStatistics | None:
                             np.where(rows == cols, -0.5, -1.0))
 
 
-@dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
-class GaussianTerms:
+class GaussianTerms(NamedTuple):  # made every M-step: a tuple is cheaper to build than a dataclass
     """Row k of W without its prior: ``log N(x; mu_k, Sigma_k) = w_k . t(x)`` (:func:`gaussian_terms`).
 
     With ``m_k = mu_k - c`` and ``P_k = Sigma_k^-1``, the Mahalanobis term is ``y^T P_k y - 2
@@ -143,15 +143,15 @@ def gaussian_terms(stats: MomentStatistics, means: np.ndarray, covariances: np.n
     n_pairs = stats.n_pairs
     chol = cholesky_factors(covariances)
     prec = np.linalg.inv(covariances)
-    m = means - stats.centre
+    m = means - stats.centre  # contiguous: einsum's sums below then do not depend on K
     w = np.empty((n_comp, stats.t.shape[0]))
     np.multiply(prec.reshape(n_comp, -1)[:, stats.upper], stats.pair_weight, out=w[:, :n_pairs])
     shifted = np.einsum("kab,kb->ka", prec, m, out=w[:, n_pairs:-1])  # P_k m_k, times -1/2 (-2)
     distance = np.einsum("ka,ka->k", shifted, m)
-    const = w[:, -1]
-    np.log(chol.reshape(n_comp, -1)[:, :: n_dims + 1]).sum(axis=1, out=const)  # log|Sigma_k| / 2
-    const += 0.5 * distance + 0.5 * n_dims * _LOG_2PI
-    const *= -1.0
+    const = w[:, -1]  # -1/2 (m_k^T P_k m_k + D log 2 pi + log|Sigma_k|)
+    np.multiply(distance, -0.5, out=const)
+    const -= np.log(chol.reshape(n_comp, -1)[:, :: n_dims + 1]).sum(axis=1)  # log|Sigma_k| / 2
+    const -= 0.5 * n_dims * _LOG_2PI
     return GaussianTerms(w, distance, ~(distance <= RAW_MOMENT_LIMIT))
 
 
@@ -244,9 +244,9 @@ def moments_statistics(stats: MomentStatistics, resp_kn: np.ndarray,
     """
     n_comp, n_pairs, n_dims = resp_kn.shape[0], stats.n_pairs, stats.centre.shape[0]
     sums = _row_products(resp_kn, stats.t.T)  # (K, M)
-    cumulated = sums[:, -1].copy()
+    cumulated = sums[:, -1]
     check_not_empty(cumulated, resp_kn.shape[1])
-    sums /= cumulated[:, None]
+    sums[:, :-1] /= cumulated[:, None]
     m = sums[:, n_pairs:-1]
     flat = np.empty((n_comp, n_dims * n_dims))
     upper = sums[:, :n_pairs]
@@ -258,14 +258,16 @@ def moments_statistics(stats: MomentStatistics, resp_kn: np.ndarray,
     means = m + stats.centre
     if not np.isfinite(covs).all():
         return cumulated, means, covs, None
-    redone = np.zeros(n_comp, dtype=bool)
+    redone = None
     while True:
         try:
             terms = gaussian_terms(stats, means, covs)
             if not terms.far.any():  # the common case: no component far from the centre
                 return cumulated, means, covs, terms
+            redone = np.zeros(n_comp, dtype=bool) if redone is None else redone
             again = terms.far & ~redone
         except NumericalError:
+            redone = np.zeros(n_comp, dtype=bool) if redone is None else redone
             again = _not_positive_definite(covs) & ~redone
             if not again.any():
                 raise
