@@ -79,8 +79,11 @@ def has_converged(previous: float | np.ndarray, current: float | np.ndarray, tol
     ``tol`` of 1e-6 (stricter than the paper's 0.01, so results do not
     depend on where a slow climb happened to be stopped); ``--tol 0.01``
     gives the paper's setting. Element-wise on arrays (one test per EM
-    start, :func:`em_starts`).
+    start, :func:`em_starts`); on floats, the same test in Python's own arithmetic (the same
+    IEEE operations, without numpy's per-call cost).
     """
+    if isinstance(previous, float) and isinstance(current, float):
+        return abs(current - previous) <= tol * max(abs(previous), 1.0)
     return np.abs(current - previous) <= tol * np.maximum(np.abs(previous), 1.0)
 
 
@@ -287,6 +290,9 @@ def _record(b: _Batch, hist: np.ndarray, it: int, tol: float, step: MStep) -> li
         current = np.add.reduce(b.log_dens, axis=1) / b.log_dens.shape[1]
     else:
         current = np.average(b.log_dens, axis=1, weights=weights)
+    if len(ids) == 1:  # one start (em, the updates): the test on floats
+        hist[ids[0], it] = current = float(current[0])
+        return [0] if it and has_converged(float(hist[ids[0], it - 1]), current, tol) else []
     hist[ids, it] = current
     if it == 0:
         return []
