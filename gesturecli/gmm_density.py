@@ -332,12 +332,16 @@ def posteriors(gmm: GMM, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     log_dens : ndarray, shape (N,)
         log p(xi_j), for the log-likelihood.
     """
-    resp, log_dens = _normalise(_log_weighted_kn(gmm, x), [(gmm.n_components, 1)])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        resp, log_dens = _normalise(_log_weighted_kn(gmm, x), [(gmm.n_components, 1)])
     return resp.T, log_dens[0]
 
 
 def _normalise(weighted: np.ndarray, runs: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
     """Responsibilities from ``log(pi_k) + log N``, in place, by log-sum-exp within each start.
+
+    The caller ignores numpy's divide and invalid warnings (``np.errstate``): a point no
+    component explains has log p = -inf and no responsibilities, not a warning.
 
     Parameters
     ----------
@@ -357,11 +361,10 @@ def _normalise(weighted: np.ndarray, runs: list[tuple[int, int]]) -> tuple[np.nd
     n = weighted.shape[1]
     log_dens = np.empty((sum(c for _, c in runs), n))
     row = first = 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for k, count in runs:
-            w = weighted[row: row + k * count].reshape(count, k, n)  # (S, K, N), a view
-            _normalise_run(w, log_dens[first: first + count])
-            row, first = row + k * count, first + count
+    for k, count in runs:
+        w = weighted[row: row + k * count].reshape(count, k, n)  # (S, K, N), a view
+        _normalise_run(w, log_dens[first: first + count])
+        row, first = row + k * count, first + count
     return weighted, log_dens
 
 
