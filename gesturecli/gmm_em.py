@@ -185,7 +185,7 @@ class _Batch:
                       None if self.resp is None else self.resp[rows])
 
 
-def _batch_e_step(xt1: np.ndarray, stats: MomentStatistics | None, b: _Batch) -> None:
+def _batch_e_step(xt1: np.ndarray | None, stats: MomentStatistics | None, b: _Batch) -> None:
     """The E-step (:func:`posteriors`) of every active start, all components at once.
 
     Sets ``b.resp`` (each column summing to one within a start) and
@@ -202,7 +202,7 @@ def _batch_e_step(xt1: np.ndarray, stats: MomentStatistics | None, b: _Batch) ->
         b.resp, b.log_dens = _normalise(w, b.runs)
 
 
-def _batch_m_step(x: np.ndarray, xt1: np.ndarray, stats: MomentStatistics | None, b: _Batch,
+def _batch_m_step(x: np.ndarray, xt1: np.ndarray | None, stats: MomentStatistics | None, b: _Batch,
                   step: MStep) -> None:
     """The M-step of every active start: the batch one for all at once, a custom one for one start.
 
@@ -348,7 +348,8 @@ def em_starts(
     if m_step is not None and len(inits) != 1:
         raise DataError("a custom M-step runs one start at a time")
     step = BatchMStep(reg_diagonal(reg_covar, x.shape[1])) if m_step is None else m_step
-    xt1, stats, single = _augmented(x), moment_statistics(x), len(inits) == 1
+    stats, single = moment_statistics(x), len(inits) == 1
+    xt1 = _augmented(x) if stats is None else None  # the deviations' data, when D is too large for the statistics
     results: list = [EMResult(gmm=g) for g in inits]
     hist = np.empty((len(inits), max_iter + 1))
     b = _Batch.of(inits, list(range(len(inits))))
