@@ -117,7 +117,7 @@ def logsumexp(a: np.ndarray, axis: int = -1) -> np.ndarray:
     amax = np.where(np.isfinite(amax), amax, 0.0)
     shifted = a - amax
     far = shifted < _FAR  # exp below 1e-260 beside exp(0) = 1: 0 gives the same sum, and fast
-    np.maximum(shifted, _FAR, out=shifted)
+    np.copyto(shifted, _FAR, where=far)  # as np.maximum(shifted, _FAR), at a third of its cost
     np.exp(shifted, out=shifted)
     np.copyto(shifted, 0.0, where=far)
     with np.errstate(divide="ignore"):
@@ -333,12 +333,16 @@ def posteriors(gmm: GMM, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     log_dens : ndarray, shape (N,)
         log p(xi_j), for the log-likelihood.
     """
-    resp, log_dens = _normalise(_log_weighted_kn(gmm, x), [(gmm.n_components, 1)])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        resp, log_dens = _normalise(_log_weighted_kn(gmm, x), [(gmm.n_components, 1)])
     return resp.T, log_dens[0]
 
 
 def _normalise(weighted: np.ndarray, runs: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
     """Responsibilities from ``log(pi_k) + log N``, in place, by log-sum-exp within each start.
+
+    The caller ignores numpy's divide and invalid warnings (``np.errstate``): a point no
+    component explains has log p = -inf and no responsibilities, not a warning.
 
     Parameters
     ----------
@@ -358,11 +362,10 @@ def _normalise(weighted: np.ndarray, runs: list[tuple[int, int]]) -> tuple[np.nd
     n = weighted.shape[1]
     log_dens = np.empty((sum(c for _, c in runs), n))
     row = first = 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for k, count in runs:
-            w = weighted[row: row + k * count].reshape(count, k, n)  # (S, K, N), a view
-            _normalise_run(w, log_dens[first: first + count])
-            row, first = row + k * count, first + count
+    for k, count in runs:
+        w = weighted[row: row + k * count].reshape(count, k, n)  # (S, K, N), a view
+        _normalise_run(w, log_dens[first: first + count])
+        row, first = row + k * count, first + count
     return weighted, log_dens
 
 
@@ -373,14 +376,18 @@ def _normalise_run(w: np.ndarray, log_dens: np.ndarray) -> None:
         w.fill(1.0)
         return
     top = np.max(w, axis=1)  # (S, N)
-    top[~np.isfinite(top)] = 0.0
+    if not np.isfinite(top).all():
+        top[~np.isfinite(top)] = 0.0
     w -= top[:, None, :]
     # Terms below exp(-600) beside exp(0) = 1 change no sum: as 0, neither exp nor the M-step's
     # products take the processor's slow path for subnormal numbers (up to a hundred times slower).
-    far = w < _FAR
-    np.maximum(w, _FAR, out=w)
+    # Rare in practice (components hundreds of nats apart at a point): one pass finds whether any is.
+    far = w < _FAR if w.min(initial=0.0) < _FAR else None
+    if far is not None:
+        np.copyto(w, _FAR, where=far)  # as np.maximum(w, _FAR), at a third of its cost
     np.exp(w, out=w)
-    np.copyto(w, 0.0, where=far)
+    if far is not None:
+        np.copyto(w, 0.0, where=far)
     total = w.sum(axis=1)
     np.log(total, out=log_dens)
     log_dens += top
@@ -431,12 +438,7 @@ def _moments_kn(xt1: np.ndarray, resp_kn: np.ndarray,
     """
     n_dims = xt1.shape[0] - 1
     cumulated = resp_kn.sum(axis=1)
-    if (cumulated <= _empty_threshold(resp_kn.shape[1])).any():
-        k = int(np.argmin(cumulated))
-        raise NumericalError(
-            f"component {k + 1} of {resp_kn.shape[0]} lost all its datapoints during EM: "
-            "the data do not support that many components; use fewer (--components)"
-        )
+    check_not_empty(cumulated, resp_kn.shape[1])
     if resp_kn.shape[1] >= LONG_ROWS:  # one product for all K, on OpenBLAS's threads
         means = (resp_kn @ xt1[:n_dims].T) / cumulated[:, None]
     else:  # a sum per component and dimension: the same whatever the other components
@@ -539,3 +541,19 @@ def scale_aware_reg_covar(x: np.ndarray, fraction: float) -> np.ndarray:
 def _empty_threshold(n_points: int) -> float:
     """Cumulated responsibility below which a component counts as empty."""
     return 10.0 * _EPS * n_points
+
+
+def check_not_empty(cumulated: np.ndarray, n_points: int) -> None:
+    """The M-step's check that no component is empty: E_k (K,) above ``10 eps N``.
+
+    Raises
+    ------
+    NumericalError
+        Naming the component with the least E_k, when one is at or below the threshold.
+    """
+    if (cumulated <= _empty_threshold(n_points)).any():
+        k = int(np.argmin(cumulated))
+        raise NumericalError(
+            f"component {k + 1} of {cumulated.shape[0]} lost all its datapoints during EM: "
+            "the data do not support that many components; use fewer (--components)"
+        )
