@@ -187,10 +187,10 @@ def log_gaussian(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> n
 
 def _log_gaussian_kn(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> np.ndarray:
     """:func:`log_gaussian` as a (K, N) array: reductions over K then run along rows."""
-    return _log_gaussian_t(_augmented(x), means, covariances)
+    return log_gaussian_augmented(augmented_data(x), means, covariances)
 
 
-def _augmented(x: np.ndarray) -> np.ndarray:
+def augmented_data(x: np.ndarray) -> np.ndarray:
     """``[x^T; 1]``, shape (D + 1, N), C-contiguous: the data as :func:`_deviations` takes them."""
     out = np.empty((x.shape[1] + 1, x.shape[0]))
     out[:-1] = x.T
@@ -199,7 +199,7 @@ def _augmented(x: np.ndarray) -> np.ndarray:
 
 
 def _deviations(xt1: np.ndarray, means: np.ndarray) -> np.ndarray:
-    """``xi_j - mu_k`` for every component and point, shape (K, D, N), from ``xt1`` = :func:`_augmented`.
+    """``xi_j - mu_k`` for every component and point, shape (K, D, N), from ``xt1`` = :func:`augmented_data`.
 
     Below :data:`LONG_ROWS` points, matrix products ``[I | -mu_k] [xi_j; 1]``: every entry is
     ``1 x xi_jd + (-mu_kd) x 1`` plus exact zeros, so it is the subtraction
@@ -238,9 +238,9 @@ def _inverse_lower(chol: np.ndarray) -> np.ndarray:
     return inv
 
 
-def _log_gaussian_t(xt1: np.ndarray, means: np.ndarray, covariances: np.ndarray,
-                    diff: np.ndarray | None = None) -> np.ndarray:
-    """:func:`_log_gaussian_kn` from ``xt1`` (:func:`_augmented`) and, if known, ``diff`` = :func:`_deviations`.
+def log_gaussian_augmented(xt1: np.ndarray, means: np.ndarray, covariances: np.ndarray,
+                           diff: np.ndarray | None = None) -> np.ndarray:
+    """:func:`_log_gaussian_kn` from ``xt1`` (:func:`augmented_data`) and, if known, ``diff`` = :func:`_deviations`.
 
     Below :data:`LONG_ROWS` points, ``L_k^-1 (xi_j - mu_k)`` is one small
     product per component (so a component's densities do not depend on the
@@ -275,7 +275,7 @@ def log_density(gmm: GMM, x: np.ndarray) -> np.ndarray:
     """Log of the mixture density p(xi_j) of eq. (1), per point.
 
     From ``2 x`` :data:`LONG_ROWS` points on, the points are taken in blocks of at least
-    :data:`LONG_ROWS` (so every block is on the long-row path of :func:`_log_gaussian_t`
+    :data:`LONG_ROWS` (so every block is on the long-row path of :func:`log_gaussian_augmented`
     and the values are those of one call, bit for bit), whose (K, D, block) temporaries
     stay in the cache and are reused rather than freshly mapped: at 20,000 points the first
     call of a process is about twice as fast.
@@ -334,11 +334,11 @@ def posteriors(gmm: GMM, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         log p(xi_j), for the log-likelihood.
     """
     with np.errstate(divide="ignore", invalid="ignore"):
-        resp, log_dens = _normalise(_log_weighted_kn(gmm, x), [(gmm.n_components, 1)])
+        resp, log_dens = normalise_responsibilities(_log_weighted_kn(gmm, x), [(gmm.n_components, 1)])
     return resp.T, log_dens[0]
 
 
-def _normalise(weighted: np.ndarray, runs: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
+def normalise_responsibilities(weighted: np.ndarray, runs: list[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
     """Responsibilities from ``log(pi_k) + log N``, in place, by log-sum-exp within each start.
 
     The caller ignores numpy's divide and invalid warnings (``np.errstate``): a point no
@@ -370,7 +370,8 @@ def _normalise(weighted: np.ndarray, runs: list[tuple[int, int]]) -> tuple[np.nd
 
 
 def _normalise_run(w: np.ndarray, log_dens: np.ndarray) -> None:
-    """:func:`_normalise` of S mixtures of the same K: ``w`` (S, K, N) in place, ``log_dens`` (S, N) filled."""
+    """:func:`normalise_responsibilities` of S mixtures of the same K: ``w`` (S, K, N) in place,
+    ``log_dens`` (S, N) filled."""
     if w.shape[1] == 1 and np.isfinite(w).all():  # one component: P = 1, log p = log(pi N)
         log_dens[:] = w[:, 0, :]
         w.fill(1.0)
@@ -422,17 +423,19 @@ def weighted_moments(
     NumericalError
         If a component has no responsibility left (it is empty).
     """
-    return _moments(x, resp, reg_diagonal(reg_covar, x.shape[1]))
+    return checked_weighted_moments(x, resp, reg_diagonal(reg_covar, x.shape[1]))
 
 
-def _moments(x: np.ndarray, resp: np.ndarray, reg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def checked_weighted_moments(x: np.ndarray, resp: np.ndarray,
+                             reg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`weighted_moments` with the regulariser ``reg`` (D,) already checked."""
-    return _moments_kn(_augmented(x), resp.T, reg)[:3]
+    return weighted_moments_kn(augmented_data(x), resp.T, reg)[:3]
 
 
-def _moments_kn(xt1: np.ndarray, resp_kn: np.ndarray,
-                reg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_moments` from ``xt1`` (:func:`_augmented`) and ``resp_kn`` (K, N), with the deviations.
+def weighted_moments_kn(xt1: np.ndarray, resp_kn: np.ndarray,
+                        reg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`checked_weighted_moments` from ``xt1`` (:func:`augmented_data`) and ``resp_kn`` (K, N),
+    with the deviations.
 
     Returns E_k, means, covariances and ``xi_j - mu_k`` (K, D, N) for the new means.
     """
@@ -463,7 +466,7 @@ def scatter(x: np.ndarray, resp: np.ndarray, means: np.ndarray, weights: np.ndar
     -------
     ndarray, shape (K, D, D)
     """
-    return _scatter_diff(_deviations(_augmented(x), means), resp.T, weights)
+    return _scatter_diff(_deviations(augmented_data(x), means), resp.T, weights)
 
 
 def _scatter_diff(diff: np.ndarray, resp_kn: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -538,7 +541,7 @@ def scale_aware_reg_covar(x: np.ndarray, fraction: float) -> np.ndarray:
     return reg
 
 
-def _empty_threshold(n_points: int) -> float:
+def empty_component_threshold(n_points: int) -> float:
     """Cumulated responsibility below which a component counts as empty."""
     return 10.0 * _EPS * n_points
 
@@ -551,7 +554,7 @@ def check_not_empty(cumulated: np.ndarray, n_points: int) -> None:
     NumericalError
         Naming the component with the least E_k, when one is at or below the threshold.
     """
-    if (cumulated <= _empty_threshold(n_points)).any():
+    if (cumulated <= empty_component_threshold(n_points)).any():
         k = int(np.argmin(cumulated))
         raise NumericalError(
             f"component {k + 1} of {cumulated.shape[0]} lost all its datapoints during EM: "

@@ -21,13 +21,13 @@ from gesturecli.defaults import DEFAULT_MAX_ITER, DEFAULT_REG_COVAR, DEFAULT_TOL
 from gesturecli.errors import DataError, NumericalError
 from gesturecli.gmm_density import (
     GMM,
-    _augmented,
-    _empty_threshold,
-    _log_gaussian_t,
-    _moments,
-    _moments_kn,
-    _normalise,
+    augmented_data,
+    checked_weighted_moments,
+    empty_component_threshold,
+    log_gaussian_augmented,
+    normalise_responsibilities,
     reg_diagonal,
+    weighted_moments_kn,
 )
 from gesturecli.gmm_stats import MomentStatistics, log_weighted_statistics, moment_statistics, moments_statistics
 
@@ -130,7 +130,7 @@ class BatchMStep:
 
     def step(self, x: np.ndarray, resp: np.ndarray) -> GMM:
         """Priors, means, covariances and E_k from ``x`` (N, D) and ``resp`` (N, K)."""
-        cumulated, means, covs = _moments(x, resp, self.reg_covar)
+        cumulated, means, covs = checked_weighted_moments(x, resp, self.reg_covar)
         return GMM(cumulated / x.shape[0], means, covs, cumulated)
 
     def finish(self, gmm: GMM, resp: np.ndarray) -> GMM:
@@ -197,9 +197,9 @@ def _batch_e_step(xt1: np.ndarray | None, stats: MomentStatistics | None, b: _Ba
         if stats is not None:
             w = log_weighted_statistics(stats, np.log(b.priors), b.means, b.covs, b.terms)
         else:
-            w = _log_gaussian_t(xt1, b.means, b.covs, b.diff)
+            w = log_gaussian_augmented(xt1, b.means, b.covs, b.diff)
             w += np.log(b.priors)[:, None]
-        b.resp, b.log_dens = _normalise(w, b.runs)
+        b.resp, b.log_dens = normalise_responsibilities(w, b.runs)
 
 
 def _batch_m_step(x: np.ndarray, xt1: np.ndarray | None, stats: MomentStatistics | None, b: _Batch,
@@ -217,7 +217,7 @@ def _batch_m_step(x: np.ndarray, xt1: np.ndarray | None, stats: MomentStatistics
     if stats is not None:
         (cumulated, means, covs, terms), diff = moments_statistics(stats, b.resp, step.reg_covar), None
     else:
-        (cumulated, means, covs, diff), terms = _moments_kn(xt1, b.resp, step.reg_covar), None
+        (cumulated, means, covs, diff), terms = weighted_moments_kn(xt1, b.resp, step.reg_covar), None
     priors = cumulated / x.shape[0]
     # A NaN or Inf in E_k or the means reaches the covariances; the statistics' M-step has checked them.
     if (terms is None if stats is not None else not np.isfinite(covs).all()):
@@ -254,7 +254,7 @@ def _guarded(fn, b: _Batch, results: list, single: bool) -> _Batch:
 
 def _drop_empty(b: _Batch, results: list) -> _Batch:
     """The starts without the components that explain no datapoint, with a warning each."""
-    keep = b.resp.sum(axis=1) > _empty_threshold(b.resp.shape[1])
+    keep = b.resp.sum(axis=1) > empty_component_threshold(b.resp.shape[1])
     if keep.all():
         return b
     gmms, parts = [], []
@@ -349,7 +349,7 @@ def em_starts(
         raise DataError("a custom M-step runs one start at a time")
     step = BatchMStep(reg_diagonal(reg_covar, x.shape[1])) if m_step is None else m_step
     stats, single = moment_statistics(x), len(inits) == 1
-    xt1 = _augmented(x) if stats is None else None  # the deviations' data, when D is too large for the statistics
+    xt1 = augmented_data(x) if stats is None else None  # the deviations' data, when D is too large for the statistics
     results: list = [EMResult(gmm=g) for g in inits]
     hist = np.empty((len(inits), max_iter + 1))
     b = _Batch.of(inits, list(range(len(inits))))

@@ -324,12 +324,8 @@ def test_imports_follow_the_rules_of_the_architecture():
 # ----------------------------------------------------------------------------- private names
 
 #: ``importer <- module.name``: private names still imported from a sibling module, each with its reason.
-PRIVATE_IMPORTS_ALLOWED = {
-    f"gesturecli.gmm_em <- gesturecli.gmm_density.{name}":
-        "the E- and M-step kernels of gmm_density, called by gmm_em's loop; both modules are being "
-        "rewritten for speed (issue 30) at the time of writing, which decides their public names"
-    for name in ("_augmented", "_empty_threshold", "_log_gaussian_t", "_moments", "_moments_kn", "_normalise")
-}
+#: (none left: gmm_em's kernels from gmm_density became public once issue 30's rewrite was in)
+PRIVATE_IMPORTS_ALLOWED: dict[str, str] = {}
 
 
 def private_imports(source: str, module: str, package: str) -> list[str]:
@@ -364,12 +360,13 @@ def test_private_imports_finds_what_it_looks_for():
 def test_no_private_name_is_imported_from_another_module():
     """A helper two modules share is public (documented, no underscore) or lives where it is used;
     the few left are listed in :data:`PRIVATE_IMPORTS_ALLOWED` with their reason."""
-    found = []
+    found, read = [], 0
     for path in sorted(PACKAGE.rglob("*.py")):
         name = module_name(path)
         package = name if path.name == "__init__.py" else name.rpartition(".")[0]
         found += private_imports(path.read_text(encoding="utf-8"), name, package)
-    assert len(found) >= len(PRIVATE_IMPORTS_ALLOWED) // 2, "the check did not read the imports"
+        read += 1
+    assert read > 50, "the check did not read the package"
     new = sorted(set(found) - set(PRIVATE_IMPORTS_ALLOWED))
     assert not new, f"private names imported from another module (make them public or move them): {new}"
     stale = sorted(set(PRIVATE_IMPORTS_ALLOWED) - set(found))
