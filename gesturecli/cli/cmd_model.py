@@ -21,6 +21,7 @@ from gesturecli.cli.common import (
     emit,
     given_options,
     note,
+    option_group,
     parse_components,
 )
 from gesturecli.errors import EXIT_NOT_RECOGNISED
@@ -204,12 +205,22 @@ OutputOption = Annotated[Optional[Path], typer.Option(
     "-o", "--output", help="With --batch: write the output here (atomically) instead of stdout.")]
 
 
-def _single(paths: list[Path], what: str, jobs, executor: str, shard, output) -> tuple[Path, list[Path]]:
+#: The options above, declared once for ``classify`` and ``spot`` (``batch_given`` in their signatures).
+_BATCH_OPTIONS = {
+    "batch": (BatchOption, None), "jobs": (JobsOption, None), "executor": (ExecutorOption, "local"),
+    "shard": (ShardOption, None), "output": (OutputOption, None),
+}
+batch_option_group = option_group("batch_given", _BATCH_OPTIONS)
+
+
+def _single(paths: list[Path], what: str, given: dict) -> tuple[Path, list[Path]]:
     """Without --batch: the recording and the models of the arguments; the batch options refused."""
     from gesturecli.errors import UsageError
 
-    given = [f"{name} {value}" for name, value in (("--jobs", jobs), ("--shard", shard), ("-o", output))
-             if value is not None] + ([f"--executor {executor}"] if executor != "local" else [])
+    refused = [f"{name} {given[key]}" for name, key in (("--jobs", "jobs"), ("--shard", "shard"), ("-o", "output"))
+               if given[key] is not None]
+    refused += [f"--executor {given['executor']}"] if given["executor"] != "local" else []
+    given = refused
     if given:
         raise UsageError(f"{', '.join(given)}: only with --batch (many recordings); one {what} is "
                          "scored here, in this process")
@@ -219,14 +230,15 @@ def _single(paths: list[Path], what: str, jobs, executor: str, shard, output) ->
     return paths[0], paths[1:]
 
 
-def _batch_plan(batch: list[Path], models: list[Path], jobs, executor: str, shard, output):
+def _batch_plan(given: dict, models: list[Path]):
     """With --batch, before any work: the options checked, the recordings (of this shard), the models read."""
     from gesturecli import batch as batching
     from gesturecli import cluster, storage
 
-    cluster.check_executor(executor, jobs)
+    shard, output = given["shard"], given["output"]
+    cluster.check_executor(given["executor"], given["jobs"])
     shard_of = None if shard is None else cluster.parse_shard(shard)
-    recordings = batching.recordings(batch)
+    recordings = batching.recordings(given["batch"])
     if shard_of is not None:
         recordings = batching.shard(recordings, *shard_of)
     model_paths = storage.find_models(models)
@@ -254,6 +266,7 @@ def _jobs(jobs: Optional[int]) -> int:
         "when no model does (--batch: for at least one demonstration)."
     )
 )
+@batch_option_group
 def classify(
     paths: Annotated[list[Path], typer.Argument(
         metavar="DEMO MODEL...", help="The demonstration to recognise, then model files or folders of them "
@@ -263,19 +276,15 @@ def classify(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts (with --batch: one line per "
                                           "demonstration).")] = False,
     align: Annotated[Optional[Alignment], typer.Option(help=ALIGN_HELP + " (default: each model's).")] = None,
-    batch: BatchOption = None,
-    jobs: JobsOption = None,
-    executor: ExecutorOption = "local",
-    shard: ShardOption = None,
-    output: OutputOption = None,
+    batch_given: Optional[dict] = None,  # _BATCH_OPTIONS, in a dict (batch_option_group)
 ) -> None:
     """Score a demonstration under each model (average log-likelihood, eq. 3), best first."""
     from gesturecli import display, recognition, storage
 
     alignment = align.value if align is not None else None
-    if batch is not None:
-        return _classify_batch(batch, paths, min_loglik, alignment, as_json, jobs, executor, shard, output)
-    demo_path, models = _single(paths, "DEMO", jobs, executor, shard, output)
+    if batch_given["batch"] is not None:
+        return _classify_batch(batch_given, paths, min_loglik, alignment, as_json)
+    demo_path, models = _single(paths, "DEMO", batch_given)
     demo = storage.read_demonstration(demo_path, fingerprint=False)
     loaded = [(str(p), storage.read_model(p)) for p in storage.find_models(models)]
     scores = recognition.classify(demo, loaded, min_log_likelihood=min_loglik, alignment=alignment)
@@ -288,18 +297,19 @@ def classify(
         raise typer.Exit(EXIT_NOT_RECOGNISED)
 
 
-def _classify_batch(batch, models, min_loglik, alignment, as_json, jobs, executor, shard, output) -> None:
+def _classify_batch(given: dict, models, min_loglik, alignment, as_json) -> None:
     """``classify --batch``: every recording scored (in --jobs processes or on the cluster), one row or line each."""
     from gesturecli import batch as batching
     from gesturecli import cluster, display, display_batch
 
-    recordings, loaded = _batch_plan(batch, models, jobs, executor, shard, output)
-    with cluster.executor_context(executor) as pool:
-        results = batching.classify_recordings(recordings, loaded, min_loglik, alignment, jobs=_jobs(jobs),
-                                               executor=pool)
+    recordings, loaded = _batch_plan(given, models)
+    with cluster.executor_context(given["executor"]) as pool:
+        results = batching.classify_recordings(recordings, loaded, min_loglik, alignment,
+                                               jobs=_jobs(given["jobs"]), executor=pool)
     gestures = {name: m.gesture for name, m in loaded}
     summaries = [display.scores_summary(str(p), scores, gestures) for p, scores in zip(recordings, results)]
-    emit(display_batch.json_lines(summaries) if as_json else display_batch.classify_batch_text(summaries), output)
+    emit(display_batch.json_lines(summaries) if as_json else display_batch.classify_batch_text(summaries),
+         given["output"])
     if not all(scores[0].recognised for scores in results):
         raise typer.Exit(EXIT_NOT_RECOGNISED)
 
@@ -317,6 +327,7 @@ def _classify_batch(batch, models, min_loglik, alignment, as_json, jobs, executo
         "at least one recording)."
     ),
 )
+@batch_option_group
 def spot_command(
     paths: Annotated[list[Path], typer.Argument(
         metavar="RECORDING MODEL...", help="Long demonstration to search (.h5 or .csv; ingest it with "
@@ -326,20 +337,16 @@ def spot_command(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON for scripts (with --batch: one line per "
                                           "recording).")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No speed note on stderr.")] = False,
-    batch: BatchOption = None,
-    jobs: JobsOption = None,
-    executor: ExecutorOption = "local",
-    shard: ShardOption = None,
-    output: OutputOption = None,
+    batch_given: Optional[dict] = None,  # _BATCH_OPTIONS, in a dict (batch_option_group)
 ) -> None:
     """Find where known gestures happen in a long recording (sliding windows scored with L, eq. 3)."""
     import time
 
     from gesturecli import display, spotting, storage
 
-    if batch is not None:
-        return _spot_batch(batch, paths, min_loglik, as_json, quiet, jobs, executor, shard, output)
-    recording, models = _single(paths, "RECORDING", jobs, executor, shard, output)
+    if batch_given["batch"] is not None:
+        return _spot_batch(batch_given, paths, min_loglik, as_json, quiet)
+    recording, models = _single(paths, "RECORDING", batch_given)
     demo = storage.read_demonstration(recording, fingerprint=False)
     loaded = [(str(p), storage.read_model(p)) for p in storage.find_models(models)]
     began = time.perf_counter()
@@ -356,22 +363,23 @@ def spot_command(
         raise typer.Exit(EXIT_NOT_RECOGNISED)
 
 
-def _spot_batch(batch, models, min_loglik, as_json, quiet, jobs, executor, shard, output) -> None:
+def _spot_batch(given: dict, models, min_loglik, as_json, quiet) -> None:
     """``spot --batch``: every recording searched (in --jobs processes or on the cluster), one table or line each."""
     import time
 
     from gesturecli import batch as batching
     from gesturecli import cluster, display, display_batch
 
-    recordings, loaded = _batch_plan(batch, models, jobs, executor, shard, output)
+    recordings, loaded = _batch_plan(given, models)
     began = time.perf_counter()
-    with cluster.executor_context(executor) as pool:
-        results = batching.spot_recordings(recordings, loaded, min_loglik, jobs=_jobs(jobs), executor=pool)
+    with cluster.executor_context(given["executor"]) as pool:
+        results = batching.spot_recordings(recordings, loaded, min_loglik, jobs=_jobs(given["jobs"]),
+                                           executor=pool)
     took = time.perf_counter() - began
     summaries = [display.detections_summary(r.recording, r.duration, r.detections, len(loaded), r.windows)
                  for r in results]
     emit(display_batch.json_lines(summaries) if as_json else display_batch.spot_batch_text(summaries),
-          output, quiet)
+         given["output"], quiet)
     seconds = sum(r.duration for r in results)
     note(f"scored {sum(r.windows for r in results)} windows of {len(loaded)} model(s) over {len(results)} "
           f"recording(s), {seconds:.1f} s in all, in {took:.2f} s ({seconds / max(took, 1e-9):.0f} s of "
