@@ -144,3 +144,125 @@ def test_without_a_temporary_folder_the_ingest_goes_on_in_memory_with_a_warning(
     with pytest.warns(RuntimeWarning, match=r"long streams kept in memory: .*\(No space left on device\); set TMPDIR"):
         got = ingest([tmp_path / "mt"], steps=0, heading="world", skeleton=str(lab)).demonstration
     assert len(paths) == 8 and _same_bits(held.angles, got.angles) and _same_bits(held.time, got.time)
+
+
+# ----------------------------------------------------------------------------- bags: spilled as they are read
+
+
+def test_rows_appended_past_the_threshold_grow_in_a_temporary_file(monkeypatch):
+    monkeypatch.setattr(spill, "SPILL_BYTES", 32 * 100)  # 100 quaternions
+    rows = np.random.default_rng(3).normal(size=(1000, 4))
+    rows[7] = np.nan
+    grown = spill.Spilling(4)
+    for a in range(0, 1000, 37):  # uneven blocks, crossing the threshold inside one
+        grown.extend(rows[a:a + 37])
+    out = grown.array()
+    assert _same_bits(out, rows) and not out.flags.writeable
+    assert spill._map_of(out) is not None  # in the file, not in memory
+    short = spill.Spilling(4)
+    short.extend(rows[:99])
+    kept = short.array()
+    assert _same_bits(kept, rows[:99]) and spill._map_of(kept) is None  # below the threshold: in memory
+
+
+def test_rows_stay_in_memory_with_a_warning_when_no_temporary_file_can_be_written(monkeypatch):
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+
+    def full(*_args, **_kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(spill.tempfile, "TemporaryFile", full)
+    rows = np.arange(40.0).reshape(10, 4)
+    grown = spill.Spilling(4)
+    with pytest.warns(RuntimeWarning, match="long streams kept in memory.*No space left"):
+        grown.extend(rows[:3])
+    grown.extend(rows[3:])
+    out = grown.array()
+    assert _same_bits(out, rows) and spill._map_of(out) is None
+
+
+def _bag_both_ways(monkeypatch, read):
+    """``read()`` held in memory, then with every Imu stream spilled as read (threshold 0)."""
+    held = read()
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+    return held, read()
+
+
+@pytest.mark.parametrize("ros2", [True, False])
+def test_a_bag_spilled_as_it_is_read_is_the_same_demonstration(monkeypatch, tmp_path, ros2):
+    """Eight Imu topics of one bag (ROS 2 sqlite3 and ROS 1), the default skeleton's angles."""
+    from ingest_helpers import write_segment_bag
+
+    from gesturecli.ingest.rosbag import read_bag
+
+    bag = write_segment_bag(tmp_path / ("b" if ros2 else "b.bag"), gesture_angles(1500, still=100, seed=4),
+                            seed=4, ros2=ros2)
+    streams = read_bag(bag, spill=True)
+    assert all(spill._map_of(s.quat) is None for s in streams)  # 1500 quaternions: below 1 MiB, in memory
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+    mapped = read_bag(bag, spill=True)
+    assert len(mapped) == 8 and all(spill._map_of(s.quat) is not None for s in mapped)
+    assert all(spill._map_of(s.quat) is None for s in read_bag(bag))  # only when asked (ingest asks)
+    for a, b in zip(streams, mapped):
+        assert a.name == b.name and _same_bits(a.time, b.time) and _same_bits(a.quat, b.quat)
+        assert a.info == b.info
+    monkeypatch.undo()
+    held, spilled = _bag_both_ways(monkeypatch, lambda: quiet_ingest([bag]).demonstration)
+    assert held.n_samples == 1500
+    assert _same_bits(held.time, spilled.time) and _same_bits(held.angles, spilled.angles)
+    assert held.metadata == spilled.metadata
+
+
+@pytest.mark.parametrize("name", ["rosbag1/test2.bag", "rosbag1/phidgets_imu_upside_down.bag", "ros2"])
+def test_real_imu_bags_spilled_as_read_are_the_same_streams(monkeypatch, realdata, tmp_path, name):
+    """The real ROS 1 Imu bags (one with all-zero orientations: still flagged), and the first as ROS 2 CDR."""
+    from test_ingest_imuraw import _to_ros2
+
+    from gesturecli.ingest.rosbag import read_bag
+
+    path = (_to_ros2(realdata / "rosbag1" / "test2.bag", tmp_path / "b2", "sqlite3") if name == "ros2"
+            else realdata / name)
+    held, spilled = _bag_both_ways(monkeypatch, lambda: read_bag(path, kind="imu", spill=True))
+    imu = [s for s in spilled if s.info.get("topic") is not None and "imu" in s.info["topic"]]
+    assert imu and all(spill._map_of(s.quat) is not None for s in imu)
+    assert [s.name for s in held] == [s.name for s in spilled]
+    for a, b in zip(held, spilled):
+        assert _same_bits(a.time, b.time) and _same_bits(a.quat, b.quat) and a.info == b.info
+    assert spilled[0].info["no_orientation"] == ("phidgets" in name)
+    if name == "rosbag1/test2.bag":  # and its demonstration, one segment's three angles
+        from test_ingest_realfuzz import SKELETONS
+
+        (tmp_path / "one.toml").write_text(SKELETONS["one.toml"])
+        held_demo, spilled_demo = _bag_both_ways(monkeypatch, lambda: quiet_ingest(
+            [path], mapping={"/imu/data": "torso"}, skeleton=str(tmp_path / "one.toml")).demonstration)
+        assert held_demo.n_samples == 3061
+        assert _same_bits(held_demo.time, spilled_demo.time) and _same_bits(held_demo.angles, spilled_demo.angles)
+
+
+def test_rows_written_before_the_folder_filled_come_back_to_memory(monkeypatch):
+    """The temporary folder fills after the file was made: its rows are read back, the ingest goes on."""
+    monkeypatch.setattr(spill, "SPILL_BYTES", 32 * 4)
+    real = spill.tempfile.TemporaryFile
+
+    class Filling:
+        def __init__(self):
+            self.fh, self.writes = real(), 0
+
+        def write(self, data):
+            self.writes += 1
+            if self.writes > 1:
+                raise OSError(28, "No space left on device")
+            return self.fh.write(data)
+
+        def __getattr__(self, name):
+            return getattr(self.fh, name)
+
+    monkeypatch.setattr(spill.tempfile, "TemporaryFile", Filling)
+    rows = np.random.default_rng(5).normal(size=(30, 4))
+    grown = spill.Spilling(4)
+    grown.extend(rows[:5])  # past the threshold: to the file
+    with pytest.warns(RuntimeWarning, match="No space left"):
+        grown.extend(rows[5:9])
+    grown.extend(rows[9:])
+    out = grown.array()
+    assert _same_bits(out, rows) and spill._map_of(out) is None

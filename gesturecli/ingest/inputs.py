@@ -122,7 +122,8 @@ def read_inputs(formats: list[tuple[Path, str]], *, modality: str | None = None,
         jobs = 1
     streams = [s for part in par.map_in_order(
         read_input, formats, jobs, settle=spill.Settle(), modality=modality, rate=rate, skeleton=skeleton,
-        progress=None if jobs > 1 else progress, capacity=capacity, topics=topics, clock=clock) for s in part]
+        progress=None if jobs > 1 else progress, capacity=capacity, topics=topics, clock=clock,
+        spill=True) for s in part]
     if len({type(s) for s in streams}) > 1:
         raise InputError("inputs mix orientation recordings and joint-angle logs; ingest them separately")
     used = {fmt for _, fmt in formats}
@@ -156,8 +157,12 @@ def last_joint_positions(path: Path, option: str) -> list[tuple[str, float]]:
 
 def read_input(path: Path, fmt: str, *, modality: str | None = None, rate: float | None = None,
                skeleton: Skeleton | None = None, progress: Progress | None = None,
-               capacity: int | None = None, topics: list[str] | None = None, clock: str = "auto") -> list:
+               capacity: int | None = None, topics: list[str] | None = None, clock: str = "auto",
+               spill: bool = False) -> list:
     """The streams of one input read by the reader of ``fmt``; options as :func:`read_inputs`.
+
+    ``spill``: readers may keep long streams in a temporary file while reading
+    (:attr:`~.registry.ReadRequest.spill`; :func:`read_inputs` spills every file's long streams once read).
 
     With ``capacity``, the orientation streams of MT Manager, MVNX, orientation
     CSV and APDM files are bounded once read (:func:`~.decimation.bound_stream`),
@@ -169,7 +174,7 @@ def read_input(path: Path, fmt: str, *, modality: str | None = None, rate: float
     """
     reader = registry.get(fmt)
     request = registry.ReadRequest(modality=modality, rate=rate, skeleton=skeleton, progress=progress,
-                                   capacity=capacity, topics=topics, clock=clock)
+                                   capacity=capacity, topics=topics, clock=clock, spill=spill)
     streams = reader.read(path, request)
     if capacity is not None and reader.bounded:
         from gesturecli.ingest.decimation import bound_stream

@@ -69,6 +69,9 @@ class ReadRequest:
         Bag topics to read (``--topic``).
     clock : str
         Bag clock (``auto``, ``header``, ``record``).
+    spill : bool
+        Long streams read whole may be kept in a temporary file as they are read (bags: ingest
+        spills every file's long streams once read, :mod:`.spill`, but a bag is one file).
     """
 
     modality: str | None = None
@@ -78,6 +81,7 @@ class ReadRequest:
     capacity: int | None = None
     topics: list[str] | None = None
     clock: str = "auto"
+    spill: bool = False
 
 
 @dataclass(frozen=True)
@@ -259,7 +263,7 @@ def _read_rosbag(path: Path, request: ReadRequest) -> list:
 
     kind = {"kinesthetic": "joints", "sensors": "imu"}.get(request.modality or "")
     return read_bag(path, kind=kind, topics=request.topics, progress=request.progress,
-                    capacity=request.capacity, clock=request.clock, rate=request.rate)
+                    capacity=request.capacity, clock=request.clock, rate=request.rate, spill=request.spill)
 
 
 def _describe_rosbag(path: Path) -> dict:

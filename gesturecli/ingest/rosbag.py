@@ -106,28 +106,43 @@ def _decode_slow(reader, raw: bytes, msgtype: str) -> tuple[int, int, bytes, tup
 class _ImuAccumulator:
     """One (topic, frame_id) stream: flat arrays, or a bounded accumulator.
 
-    Flat arrays keep 8 bytes of time and 32 of quaternion per message; with
-    ``capacity`` a :class:`DecimatingAccumulator` of that many rows is used.
+    Flat arrays keep 8 bytes of time and 32 of quaternion per message (with ``spill``, the
+    quaternions go to a temporary file once they pass :data:`~.spill.SPILL_BYTES`:
+    :class:`~.spill.Spilling`); with ``capacity`` a :class:`DecimatingAccumulator` of that
+    many rows is used. ``oriented``: some message has a quaternion neither all zero nor NaN.
     """
 
-    __slots__ = ("ns", "quat", "flagged", "zero_stamps", "count", "bounded")
+    __slots__ = ("ns", "quat", "flagged", "zero_stamps", "count", "bounded", "oriented")
 
-    def __init__(self, capacity: int | None = None) -> None:
+    def __init__(self, capacity: int | None = None, spill: bool = False) -> None:
+        from gesturecli.ingest.spill import Spilling
+
         self.ns = array("q")
-        self.quat = array("d")
+        self.quat = Spilling(4) if spill else array("d")
         self.flagged = 0
         self.zero_stamps = 0
         self.count = 0
+        self.oriented = False
         self.bounded = DecimatingAccumulator(capacity) if capacity else None
 
     def extend(self, stamps: np.ndarray, quat: np.ndarray) -> None:
         """Append messages' times (ns), shape (k,), and quaternions, shape (k, 4)."""
         if self.bounded is not None:
             self.bounded.extend(stamps, quat)
-        else:
-            self.ns.frombytes(np.ascontiguousarray(stamps, dtype=np.int64).tobytes())
+            return
+        self.ns.frombytes(np.ascontiguousarray(stamps, dtype=np.int64).tobytes())
+        if isinstance(self.quat, array):
             self.quat.frombytes(np.ascontiguousarray(quat, dtype=np.float64).tobytes())
+        else:
+            self.quat.extend(quat)
+        self.oriented = self.oriented or not np.all(np.all(quat == 0.0, axis=1) | np.isnan(quat[:, 0]))
 
+    def arrays(self, start_ns: int) -> tuple[np.ndarray, np.ndarray]:
+        """(time s since ``start_ns``, shape (n,); quaternions, shape (n, 4)) of the flat arrays,
+        views of their buffers (the time written over its nanoseconds: :func:`_seconds_in_place`)."""
+        quat = (np.frombuffer(self.quat, dtype=np.float64).reshape(-1, 4) if isinstance(self.quat, array)
+                else self.quat.array())
+        return _seconds_in_place(self.ns, start_ns), quat
 
 
 def read_imu_streams(path: str | Path, *, topics: list[str] | None = None,
@@ -193,7 +208,7 @@ def read_joint_states(path: str | Path, *, topics: list[str] | None = None,
 
 def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | None = None,
              progress: Progress | None = None, capacity: int | None = None,
-             clock: str = "auto", rate: float | None = None) -> list:
+             clock: str = "auto", rate: float | None = None, spill: bool = False) -> list:
     """Read a bag's Imu or JointState topics, opening it once.
 
     Parameters
@@ -212,6 +227,10 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
     rate : float, optional
         Messages per second: each stream's messages are evenly spaced at this
         rate from the bag's start, their stamps ignored.
+    spill : bool
+        Imu streams read whole keep their quaternions in a temporary file once they pass
+        :data:`~.spill.SPILL_BYTES`, as they are decoded (:class:`~.spill.Spilling`; ingest's
+        ``--steps 0``): the same bits, read-only.
 
     Returns
     -------
@@ -250,7 +269,7 @@ def read_bag(path: str | Path, *, kind: str | None = None, topics: list[str] | N
         try:
             stamp = Stamper(clock, rate, int(reader.start_time))
             if kind == "imu":
-                streams = _read_imu(reader, path, conns, progress, done, capacity, stamp) if conns else []
+                streams = _read_imu(reader, path, conns, progress, done, capacity, stamp, spill) if conns else []
                 if pose_conns:
                     streams += read_pose_streams(reader, path, pose_conns, progress, done, stamp)
                 return streams
@@ -322,7 +341,8 @@ class Stamper:
 
 
 def _read_imu(reader, path: Path, conns, progress, done: list,
-              capacity: int | None = None, stamper: Stamper | None = None) -> list[OrientationStream]:
+              capacity: int | None = None, stamper: Stamper | None = None,
+              spill: bool = False) -> list[OrientationStream]:
     from gesturecli.ingest.imuraw import raw_batches
 
     total = sum(c.msgcount for c in conns)
@@ -341,7 +361,7 @@ def _read_imu(reader, path: Path, conns, progress, done: list,
             key = (conns[int(batch.conn[rows[0]])].topic, names[int(frame[rows[0]])])
             acc = streams.get(key)
             if acc is None:
-                acc = streams[key] = _ImuAccumulator(capacity)
+                acc = streams[key] = _ImuAccumulator(capacity, spill)
                 first[key] = int(batch.rec_ns[rows[0]])
             _add_messages(acc, stamper, header_ns[rows], batch.rec_ns[rows], values[rows])
         done[0] += len(batch)
@@ -434,9 +454,10 @@ def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, star
         time, quat, place, native = acc.bounded.arrays(start_ns)
     else:
         n = len(acc.ns)
-        time = (np.frombuffer(acc.ns, dtype=np.int64) - start_ns) / 1e9
-        quat = np.frombuffer(acc.quat, dtype=np.float64).reshape(-1, 4)
-    if native is None:
+        time, quat = acc.arrays(start_ns)
+    if acc.bounded is None:  # counted as read: the quaternions (maybe in a file) are not read again
+        no_orientation = acc.flagged == n or not acc.oriented
+    elif native is None:
         zero = np.all(quat == 0.0, axis=1)
         no_orientation = bool(acc.flagged == n or np.all(zero | np.isnan(quat[:, 0])))
     else:  # decimated: only valid samples were kept, and they were counted

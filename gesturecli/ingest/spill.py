@@ -17,6 +17,7 @@ from __future__ import annotations
 import mmap
 import tempfile
 import warnings
+from array import array
 from dataclasses import replace
 
 import numpy as np
@@ -75,6 +76,92 @@ def scratch(n: int) -> np.ndarray:
         _warn_in_memory(exc)
         return np.zeros(n)
     return np.frombuffer(mapped, dtype=np.float64)
+
+
+class Spilling:
+    """Rows of float64 appended as a reader decodes them, kept in memory until they reach
+    :data:`SPILL_BYTES`, then in an unnamed temporary file that grows with them (a bag's topics,
+    which come from one file: the reader cannot spill them once read, as :class:`Settle` does).
+
+    :meth:`array` gives them as :func:`spilled` would: the same float64 bits, read-only through a
+    memory map once in the file. When the file cannot be written (a full or read-only temporary
+    folder) the rows stay in memory, with the warning of :func:`spilled`.
+
+    Parameters
+    ----------
+    width : int
+        Values a row (4: a quaternion ``x y z w``).
+    """
+
+    __slots__ = ("width", "rows", "_mem", "_file")
+
+    def __init__(self, width: int) -> None:
+        self.width, self.rows = width, 0
+        self._mem: array | None = array("d")
+        self._file = None
+
+    def extend(self, values: np.ndarray) -> None:
+        """Append rows, shape (k, width)."""
+        values = np.ascontiguousarray(values, dtype=np.float64)
+        self.rows += values.shape[0]
+        if not self._file:  # None: not yet in the file; False: kept in memory for good
+            self._mem.frombytes(values.tobytes())
+            if self._file is None and len(self._mem) * 8 >= SPILL_BYTES:
+                self._to_file()
+            return
+        try:
+            self._file.write(values.data)
+        except OSError as exc:  # the file's rows come back to memory, and the next ones stay there
+            self._back_to_memory(exc)
+            self._mem.frombytes(values.tobytes())
+
+    def _to_file(self) -> None:
+        try:
+            fh = tempfile.TemporaryFile()
+        except OSError as exc:
+            _warn_in_memory(exc)
+            self._file = False  # not tried again: the rows stay in memory
+            return
+        self._file = fh
+        mem, self._mem = self._mem, None
+        try:
+            fh.write(memoryview(mem))
+        except OSError as exc:
+            self._mem = mem
+            self._back_to_memory(exc, written=False)
+
+    def _back_to_memory(self, exc: OSError | None, written: bool = True) -> None:
+        fh, self._file = self._file, False
+        if written:
+            fh.seek(0)
+            self._mem = array("d")
+            self._mem.frombytes(fh.read())
+        fh.close()
+        if exc is not None:
+            _warn_in_memory(exc)
+
+    def array(self) -> np.ndarray:
+        """The rows, shape (rows, width): a read-only map of the file, or in memory below the threshold.
+
+        The buffers are handed over: nothing is appended after this.
+        """
+        if self._file and not self.rows:  # nothing was written (empty blocks only)
+            self._back_to_memory(None)
+        if not self._file:
+            return np.frombuffer(self._mem, dtype=np.float64).reshape(-1, self.width)
+        fh, self._file = self._file, False
+        with fh:
+            fh.flush()
+            nbytes = self.rows * self.width * 8
+            try:
+                mapped = mmap.mmap(fh.fileno(), nbytes, access=mmap.ACCESS_READ)  # keeps the file open
+            except OSError as exc:
+                fh.seek(0)
+                self._mem = array("d")
+                self._mem.frombytes(fh.read())
+                _warn_in_memory(exc)
+                return np.frombuffer(self._mem, dtype=np.float64).reshape(-1, self.width)
+        return np.frombuffer(mapped, dtype=np.float64).reshape(-1, self.width)
 
 
 def _map_of(a: np.ndarray) -> mmap.mmap | None:
