@@ -266,3 +266,42 @@ def test_rows_written_before_the_folder_filled_come_back_to_memory(monkeypatch):
     grown.extend(rows[9:])
     out = grown.array()
     assert _same_bits(out, rows) and spill._map_of(out) is None
+
+
+def test_a_spilled_stream_turned_in_blocks_is_the_turn_at_once(monkeypatch):
+    """A chain's sensors turned to the reference chain's heading (chains.align_references)."""
+    from scipy.spatial.transform import Rotation
+
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+    quat = Rotation.random(1000, random_state=8).as_quat() * 1.5  # not unit: from_quat normalises
+    turn = Rotation.from_euler("z", 0.7)
+    expected = (turn * Rotation.from_quat(quat)).as_quat()
+    out = spill.turned(turn, spill.spilled(quat), block=64)
+    assert _same_bits(out, expected) and not out.flags.writeable and spill._map_of(out) is not None
+    assert _same_bits(spill.turned(turn, quat), expected)  # in memory: at once
+
+
+@pytest.mark.parametrize("ros2", [True, False])
+def test_the_benchmarks_bag_spilled_as_read_is_the_same_demonstration(monkeypatch, tmp_path, ros2):
+    """benchmarks/bench_ingest.py's 8-topic bag (20 s): its sensors are mounted at random, so two
+    chains disagree on the heading and their sensors are turned (:func:`spill.turned`) too."""
+    import sys
+    from pathlib import Path
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    import bench_ingest
+
+    bag = tmp_path / ("b" if ros2 else "b.bag")
+    assert bench_ingest.write_bag(bag, 20.0, ros2=ros2) == 16000
+    turns = []
+    real = spill.turned
+    held = quiet_ingest([bag]).demonstration
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+    monkeypatch.setattr(spill, "turned", lambda turn, q, **kw: turns.append(spill._map_of(q) is not None)
+                        or real(turn, q, **kw))
+    spilled = quiet_ingest([bag]).demonstration
+    sys.modules.pop("bench_ingest", None)
+    assert turns and all(turns)  # the turned sensors were spilled ones
+    assert held.n_samples == 2000
+    assert _same_bits(held.time, spilled.time) and _same_bits(held.angles, spilled.angles)
+    assert held.metadata == spilled.metadata

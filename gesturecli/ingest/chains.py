@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from gesturecli.ingest import joint_angles as kin
+from gesturecli.ingest import spill
 from gesturecli.ingest.skeleton import WORLD, Skeleton
 
 #: Heading estimates of two chains further apart than this (rad) are different references.
@@ -217,7 +218,7 @@ def align_references(segments: dict, neutral: dict, relatives: dict, skeleton: S
     roots = [j.distal for j in skeleton.joints if j.proximal == WORLD and j.distal in segments]
     for seg, d in turns.items():
         turn = Rotation.from_euler("z", d)
-        segments[seg] = replace(segments[seg], quat=(turn * Rotation.from_quat(segments[seg].quat)).as_quat())
+        segments[seg] = replace(segments[seg], quat=spill.turned(turn, segments[seg].quat))  # in blocks if spilled
         neutral[seg] = turn * neutral[seg]
     root_note = (f"; the joints between {', '.join(roots)} and the chains take {', '.join(roots)}'s sensor "
                  f"to share {ref_chain.name}'s reference: check them" if roots else "")

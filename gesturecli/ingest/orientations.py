@@ -253,8 +253,11 @@ def _forward(segments: dict, grid: np.ndarray, neutral: dict | None, rule: Headi
 def _segment_window(segments: dict, grid: np.ndarray, wanted: set, offsets: dict) -> dict:
     """Calibrated orientations of the ``wanted`` segments on frames spread over the clock."""
     times = grid[kin.spread_frames(grid.shape[0])]
-    return kin.calibrate({seg: kin.slerp_at(segments[seg], times) for seg in wanted},
-                         {seg: offsets[seg] for seg in wanted})
+    picked = {}
+    for seg in wanted:
+        picked[seg] = kin.slerp_at(segments[seg], times)
+        spill.release(segments[seg].quat)  # the pages the spread frames read (a spilled stream's)
+    return kin.calibrate(picked, {seg: offsets[seg] for seg in wanted})
 
 
 def _hinge_rotations(segments: dict, grid: np.ndarray, skel: Skeleton, neutral: dict) -> dict:

@@ -197,6 +197,37 @@ def release(a: np.ndarray, stop: int | None = None) -> None:
         mapped.madvise(mmap.MADV_DONTNEED, first, last - first)
 
 
+def turned(turn, quat: np.ndarray, block: int = 65536) -> np.ndarray:
+    """``(turn * Rotation.from_quat(quat)).as_quat()``: a spilled stream's quaternions turned into
+    another temporary file, ``block`` rows at a time (one rotation composed with each sample's,
+    row by row: the same bits as at once).
+
+    Parameters
+    ----------
+    turn : scipy.spatial.transform.Rotation
+        One rotation, composed on the left.
+    quat : ndarray, shape (T, 4)
+        Quaternions ``x y z w``.
+
+    Returns
+    -------
+    ndarray, shape (T, 4)
+        Read-only on a mapped file (:func:`scratch`) when ``quat`` is spilled, the pages of both let
+        go of as they are done; otherwise computed in memory at once.
+    """
+    from scipy.spatial.transform import Rotation
+
+    if _map_of(quat) is None or not quat.shape[0]:
+        return (turn * Rotation.from_quat(quat)).as_quat()
+    out = scratch(quat.size).reshape(quat.shape)
+    for a in range(0, quat.shape[0], block):
+        out[a:a + block] = (turn * Rotation.from_quat(quat[a:a + block])).as_quat()
+        release(quat, a + block)
+        release(out, a + block)
+    out.flags.writeable = False
+    return out
+
+
 def spill_streams(streams: list) -> list:
     """The streams with the quaternions of each long orientation stream spilled (:func:`spilled`).
 
