@@ -305,3 +305,17 @@ def test_the_benchmarks_bag_spilled_as_read_is_the_same_demonstration(monkeypatc
     assert held.n_samples == 2000
     assert _same_bits(held.time, spilled.time) and _same_bits(held.angles, spilled.angles)
     assert held.metadata == spilled.metadata
+
+
+def test_rows_expected_to_be_long_go_to_the_file_from_the_first(monkeypatch):
+    """A bag topic's message count (its index) says the stream will be long: no first megabyte in memory."""
+    monkeypatch.setattr(spill, "SPILL_BYTES", 32 * 100)
+    rows = np.random.default_rng(6).normal(size=(10, 4))
+    hinted = spill.Spilling(4, expected=100)
+    assert hinted._mem is None  # in the file before any row
+    hinted.extend(rows)
+    out = hinted.array()
+    assert _same_bits(out, rows) and spill._map_of(out) is not None  # fewer rows than said: kept all the same
+    short = spill.Spilling(4, expected=99)
+    short.extend(rows)
+    assert spill._map_of(short.array()) is None

@@ -107,18 +107,19 @@ class _ImuAccumulator:
     """One (topic, frame_id) stream: flat arrays, or a bounded accumulator.
 
     Flat arrays keep 8 bytes of time and 32 of quaternion per message (with ``spill``, the
-    quaternions go to a temporary file once they pass :data:`~.spill.SPILL_BYTES`:
-    :class:`~.spill.Spilling`); with ``capacity`` a :class:`DecimatingAccumulator` of that
-    many rows is used. ``oriented``: some message has a quaternion neither all zero nor NaN.
+    quaternions go to a temporary file once they pass :data:`~.spill.SPILL_BYTES`, or from the
+    first when ``expected``, the topic's message count, says they will: :class:`~.spill.Spilling`);
+    with ``capacity`` a :class:`DecimatingAccumulator` of that many rows is used. ``oriented``:
+    some message has a quaternion neither all zero nor NaN.
     """
 
     __slots__ = ("ns", "quat", "flagged", "zero_stamps", "count", "bounded", "oriented")
 
-    def __init__(self, capacity: int | None = None, spill: bool = False) -> None:
+    def __init__(self, capacity: int | None = None, spill: bool = False, expected: int | None = None) -> None:
         from gesturecli.ingest.spill import Spilling
 
         self.ns = array("q")
-        self.quat = Spilling(4) if spill else array("d")
+        self.quat = Spilling(4, expected) if spill else array("d")
         self.flagged = 0
         self.zero_stamps = 0
         self.count = 0
@@ -353,6 +354,7 @@ def _read_imu(reader, path: Path, conns, progress, done: list,
     streams: dict[tuple[str, bytes], _ImuAccumulator] = {}
     first: dict[tuple[str, bytes], int] = {}  # record time of each stream's first message
     topics = sorted({c.topic for c in conns})
+    counts = {t: sum(c.msgcount for c in conns if c.topic == t) for t in topics}  # the index's, a hint
     topic_of = np.asarray([topics.index(c.topic) for c in conns], dtype=np.int64)
     for batch in raw_batches(reader, conns):
         header_ns, frame, values = _decode_batch(reader, batch, conns, fast, frames, done)
@@ -361,7 +363,7 @@ def _read_imu(reader, path: Path, conns, progress, done: list,
             key = (conns[int(batch.conn[rows[0]])].topic, names[int(frame[rows[0]])])
             acc = streams.get(key)
             if acc is None:
-                acc = streams[key] = _ImuAccumulator(capacity, spill)
+                acc = streams[key] = _ImuAccumulator(capacity, spill, counts[key[0]])
                 first[key] = int(batch.rec_ns[rows[0]])
             _add_messages(acc, stamper, header_ns[rows], batch.rec_ns[rows], values[rows])
         done[0] += len(batch)

@@ -91,14 +91,21 @@ class Spilling:
     ----------
     width : int
         Values a row (4: a quaternion ``x y z w``).
+    expected : int, optional
+        Rows the stream is expected to have (a bag topic's message count from its index): from
+        :data:`SPILL_BYTES` of them the rows go to the file from the first, so the bag's streams do
+        not each hold their first megabyte in memory at once. Only a hint: fewer or more rows are
+        kept all the same.
     """
 
     __slots__ = ("width", "rows", "_mem", "_file")
 
-    def __init__(self, width: int) -> None:
+    def __init__(self, width: int, expected: int | None = None) -> None:
         self.width, self.rows = width, 0
         self._mem: array | None = array("d")
         self._file = None
+        if expected is not None and expected * width * 8 >= max(SPILL_BYTES, 1):
+            self._to_file()
 
     def extend(self, values: np.ndarray) -> None:
         """Append rows, shape (k, width)."""
