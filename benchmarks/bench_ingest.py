@@ -308,7 +308,10 @@ def markdown() -> str:
              "which ingest keeps them in a temporary file) holds the 8 streams' quaternions (256 bytes a "
              "step) with its output (136) until the joint angles are made; longer streams are spilled, and "
              "the peak RSS of ingesting 8 MT Manager files of 360000 steps (1 h at 100 Hz) is 1.67x the "
-             "output above the RSS before it (docs/ingest.md, Memory).", "",
+             "output above the RSS before it; a bag's topics are spilled as they are decoded, and on "
+             "2026-12-24 a ROS 2 bag of 8 Imu topics took 1.73x its output at 1800 s (3.36x before), 3.23x "
+             "at 600 s (4.33x: fixed costs), a ROS 1 bag of 600 s 13.86x (14.99x: rosbags' index of the "
+             "bag) (docs/ingest.md, Memory).", "",
              "| reader | time steps | peak 1x | peak 10x | growth (bytes/step) | output (bytes/step) "
              "| growth / output |",
              "|---|---:|---:|---:|---:|---:|---:|"]
