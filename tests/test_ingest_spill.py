@@ -319,3 +319,20 @@ def test_rows_expected_to_be_long_go_to_the_file_from_the_first(monkeypatch):
     short = spill.Spilling(4, expected=99)
     short.extend(rows)
     assert spill._map_of(short.array()) is None
+
+
+def test_a_bag_stream_spilled_as_read_crosses_to_another_process(monkeypatch, tmp_path):
+    """``ingest --jobs`` reads files in a pool: a mapped stream is pickled as its values."""
+    import pickle
+
+    from ingest_helpers import write_segment_bag
+
+    from gesturecli.ingest.rosbag import read_bag
+
+    bag = write_segment_bag(tmp_path / "b", gesture_angles(300, still=50, seed=7), seed=7)
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+    streams = read_bag(bag, spill=True)
+    back = pickle.loads(pickle.dumps(streams))
+    assert all(spill._map_of(s.quat) is not None for s in streams)
+    for a, b in zip(streams, back):
+        assert _same_bits(a.quat, b.quat) and _same_bits(a.time, b.time) and a.name == b.name
