@@ -336,3 +336,24 @@ def test_a_bag_stream_spilled_as_read_crosses_to_another_process(monkeypatch, tm
     assert all(spill._map_of(s.quat) is not None for s in streams)
     for a, b in zip(streams, back):
         assert _same_bits(a.quat, b.quat) and _same_bits(a.time, b.time) and a.name == b.name
+
+
+def test_bounded_bag_streams_make_no_temporary_file(monkeypatch, tmp_path):
+    """``--steps`` > 0: the streams are decimated while read, nothing is spilled (nor warned about)."""
+    import warnings
+
+    from ingest_helpers import write_segment_bag
+
+    from gesturecli.ingest.rosbag import read_bag
+
+    bag = write_segment_bag(tmp_path / "b", gesture_angles(300, still=50, seed=7), seed=7)
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+
+    def refused(*_args, **_kwargs):
+        raise AssertionError("a temporary file was made")
+
+    monkeypatch.setattr(spill.tempfile, "TemporaryFile", refused)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        streams = read_bag(bag, spill=True, capacity=20000)
+    assert len(streams) == 8 and all(spill._map_of(s.quat) is None for s in streams)

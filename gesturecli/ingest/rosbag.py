@@ -119,7 +119,7 @@ class _ImuAccumulator:
         from gesturecli.ingest.spill import Spilling
 
         self.ns = array("q")
-        self.quat = Spilling(4, expected) if spill else array("d")
+        self.quat = Spilling(4, expected) if spill and not capacity else array("d")  # bounded: no file
         self.flagged = 0
         self.zero_stamps = 0
         self.count = 0
