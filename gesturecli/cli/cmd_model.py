@@ -220,9 +220,8 @@ def _single(paths: list[Path], what: str, given: dict) -> tuple[Path, list[Path]
     refused = [f"{name} {given[key]}" for name, key in (("--jobs", "jobs"), ("--shard", "shard"), ("-o", "output"))
                if given[key] is not None]
     refused += [f"--executor {given['executor']}"] if given["executor"] != "local" else []
-    given = refused
-    if given:
-        raise UsageError(f"{', '.join(given)}: only with --batch (many recordings); one {what} is "
+    if refused:
+        raise UsageError(f"{', '.join(refused)}: only with --batch (many recordings); one {what} is "
                          "scored here, in this process")
     if len(paths) < 2:
         raise UsageError(f"give the {what} then at least one MODEL (file or folder), or --batch "
