@@ -164,6 +164,23 @@ def test_synthetic_people_with_carrying_angles_and_mounted_sensors(tmp_path, see
         assert np.max(angle) < 1.0, (side, float(np.max(angle)))
 
 
+def test_the_windows_change_neither_the_angles_nor_what_was_dropped(tmp_path, monkeypatch):
+    """Retargeting a window of frames at a time (``stage.WINDOW``) and summing what was not followed
+    window by window gives the angles and the RMS of one window over the whole clock."""
+    import json
+
+    from gesturecli.retarget import stage
+
+    segs = _person(240, 3, facing=0.7)
+    out = {}
+    for window in (7, 100_000):  # 35 windows, the last one short; one window
+        monkeypatch.setattr(stage, "WINDOW", window)
+        out[window] = H.ingest_mounted_person(tmp_path / f"person-{window}.csv", segs, np.random.default_rng(3))
+    np.testing.assert_allclose(out[7].angles, out[100_000].angles, rtol=0, atol=1e-12)
+    many, one = (json.loads(out[w].metadata["retarget_dropped_rms_deg"]) for w in (7, 100_000))
+    assert many == one and max(one.values()) > 1.0  # the upper arms' twist is dropped: not all zeros
+
+
 # ----------------------------------------------------------------------------- shared takes
 
 

@@ -322,13 +322,16 @@ class Retargeted:
     joint_names : tuple of str
     dropped : dict of str to ndarray (T,)
         Segment -> the angle (rad) between its last driven link's orientation and that link's
-        target, each frame: what the robot could not follow.
+        target, each frame: what the robot could not follow. Empty when only its RMS is kept.
     gimbal_frames : dict of str to int
         Segment -> frames where its three-joint group is near gimbal lock (middle angle +-90 deg).
     links : dict of str to ndarray (T, 3, 3)
         Each driven link's orientation in the root frame, as the robot reaches it.
     noisy : bool
         Solved as motion sensors' segments (:func:`hinge_reaching_twist`).
+    dropped_rms : dict of str to float, optional
+        Segment -> the RMS over frames of ``dropped``, when it was summed a window at a time
+        instead of kept per frame (:func:`~gesturecli.retarget.stage.retarget_on_clock`).
     """
 
     angles: np.ndarray
@@ -337,6 +340,7 @@ class Retargeted:
     gimbal_frames: dict = field(default_factory=dict)
     links: dict = field(default_factory=dict)
     noisy: bool = False
+    dropped_rms: dict | None = None
 
 
 def link_targets(orientations: dict, chains: RobotChains, neutral_axes: dict) -> dict[str, np.ndarray]:
@@ -476,6 +480,8 @@ def angle_between_rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def dropped_rotation(result: Retargeted) -> dict[str, float]:
     """RMS (rad) over frames of what the robot could not follow of each segment."""
+    if result.dropped_rms is not None:
+        return dict(result.dropped_rms)
     return {link: float(np.sqrt(np.mean(np.square(err)))) for link, err in result.dropped.items()}
 
 

@@ -10,7 +10,7 @@ frames went past its limits, for the demonstration's metadata and ingest's summa
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +24,9 @@ from gesturecli.retarget.chains import RobotChains, build_chains, heading_axes
 #: sensors: twists consistent from segment to segment); the others read motion sensors, each with
 #: its own noise (:func:`.solve.hinge_reaching_twist`).
 MOCAP_READERS = ("mvnx", "bvh", "csv")
+#: Frames retargeted at a time (:func:`retarget_on_clock`): each holds about 2.3 KiB of the
+#: window's rotations (the segments', the links' targets and what they reach), 2.3 MiB a window.
+WINDOW = 1024
 
 
 @dataclass(frozen=True)
@@ -96,12 +99,14 @@ def _recorded_links(drive, present, robot: str) -> tuple[dict, dict]:
 
 
 def retarget_on_clock(streams: dict, grid: np.ndarray, offsets: dict, robot: Robot, neutral: dict, *,
-                      heading=None, chunk: int = 4096) -> solve.Retargeted:
+                      heading=None, chunk: int | None = None) -> solve.Retargeted:
     """Robot joint angles of sensor streams on a clock, a window of frames at a time.
 
     Each window: :func:`~gesturecli.ingest.joint_angles.slerp_at` each stream,
     :func:`~gesturecli.ingest.joint_angles.calibrate` with ``offsets``, into the heading frame
-    (``H^T R``), then :func:`.solve.retarget`; the windows are unwrapped as one series.
+    (``H^T R``), then :func:`.solve.retarget`; the windows are unwrapped as one series. What the
+    robot could not follow is summed a window at a time (its RMS, ``dropped_rms``), not kept
+    per frame: memory holds the streams, the output and one window.
 
     Parameters
     ----------
@@ -113,12 +118,14 @@ def retarget_on_clock(streams: dict, grid: np.ndarray, offsets: dict, robot: Rob
     neutral : dict of str to tuple
         The skeleton's ``[retarget.neutral]`` directions.
     heading : Rotation, optional
-    chunk : int
+    chunk : int, optional
+        Frames a window (default :data:`WINDOW`).
 
     Returns
     -------
     Retargeted
-        Angles for the whole clock; ``dropped`` per frame; ``links`` empty (not kept).
+        Angles for the whole clock; ``dropped_rms`` per segment (``dropped`` and ``links`` empty:
+        not kept).
     """
     from gesturecli.ingest import joint_angles as kin
 
@@ -127,9 +134,10 @@ def retarget_on_clock(streams: dict, grid: np.ndarray, offsets: dict, robot: Rob
     if missing:
         raise InputError(f"robot {robot.name}: no stream for segment(s) {', '.join(missing)} its links follow")
     axes = {k: np.asarray(v, dtype=float) for k, v in neutral.items()}
+    chunk = chunk or WINDOW
     names = robot.chains.joint_names
     out = np.empty((grid.shape[0], len(names)))
-    dropped = {s: spill.scratch(grid.shape[0]) for s in used}  # per frame, for its RMS (report)
+    squares = dict.fromkeys(used, 0.0)  # sum over frames of the angle not followed, squared (its RMS)
     gimbal: dict[str, int] = {}
     h_inv = heading.inv().as_matrix() if heading is not None else np.eye(3)
     noisy = not all(streams[s].info.get("reader") in MOCAP_READERS for s in used)
@@ -140,13 +148,13 @@ def retarget_on_clock(streams: dict, grid: np.ndarray, offsets: dict, robot: Rob
         for s in used:  # the samples done with (of spilled streams: their pages)
             spill.release_before(streams[s], grid[b - 1])
         for s in used:
-            dropped[s][a:b] = part.dropped[s]
-            spill.release(dropped[s], b)
+            squares[s] += float(np.dot(part.dropped[s], part.dropped[s]))
         for seg, count in part.gimbal_frames.items():
             gimbal[seg] = gimbal.get(seg, 0) + count
         out[a:b] = part.angles if a == 0 else np.unwrap(np.vstack([out[a - 1:a], part.angles]), axis=0)[1:]
-    return solve.Retargeted(angles=out, joint_names=names, dropped=dropped, gimbal_frames=gimbal,
-                            noisy=noisy)
+    n = max(grid.shape[0], 1)
+    return solve.Retargeted(angles=out, joint_names=names, gimbal_frames=gimbal, noisy=noisy,
+                            dropped_rms={s: float(np.sqrt(squares[s] / n)) for s in used})
 
 
 def report(result: solve.Retargeted, robot: Robot) -> tuple[dict, str]:
@@ -159,10 +167,7 @@ def report(result: solve.Retargeted, robot: Robot) -> tuple[dict, str]:
         ``limit_frames`` (joint -> {"below", "above"} frames, JSON).
     summary : str
     """
-    rms = {}
-    for s, err in result.dropped.items():  # one segment at a time: a spilled one's pages let go of after
-        rms[s] = round(float(np.degrees(solve.dropped_rotation(replace(result, dropped={s: err}))[s])), 3)
-        spill.release(err)
+    rms = {s: round(float(np.degrees(v)), 3) for s, v in solve.dropped_rotation(result).items()}
     limits = solve.frames_past_limits(result.angles, result.joint_names, robot.chains.limits())
     meta = {"retarget_robot": f"{robot.name} ({robot.urdf})",
             "retarget_twist": ("motion sensors: the hinge's plane where it differs from the segment's twist "
