@@ -50,6 +50,18 @@ def test_best_angle_about_axis_is_the_closed_form_of_wahba_on_one_axis():
         assert abs(np.angle(np.exp(1j * (q[t] - best)))) < 2 * np.pi / 1000
 
 
+def test_axis_rotation_is_scipys_rotation_vector_for_one_axis_or_one_per_frame():
+    rng = np.random.default_rng(4)
+    q = rng.uniform(-4.0, 4.0, 50)
+    n = rng.standard_normal(3)
+    n /= np.linalg.norm(n)
+    per_frame = rng.standard_normal((50, 3))
+    per_frame /= np.linalg.norm(per_frame, axis=1, keepdims=True)
+    for axis, rotvec in ((n, n[None, :] * q[:, None]), (per_frame, per_frame * q[:, None])):
+        want = Rotation.from_rotvec(rotvec).as_matrix()
+        np.testing.assert_allclose(solve.axis_rotation(axis, q), want, rtol=0, atol=2e-15)
+
+
 def test_split_three_gives_both_solutions_of_the_urdf_axes():
     _, chains = _chains()
     group = next(g for g in chains.groups if g.link == "l_elbow")

@@ -83,10 +83,13 @@ def axis_rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (T, 3, 3)
     """
-    n = np.broadcast_to(np.asarray(axis, dtype=float), (np.shape(angle)[0], 3))
-    k = np.zeros((n.shape[0], 3, 3))
-    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -n[:, 2], n[:, 1], -n[:, 0]
-    k = k - np.transpose(k, (0, 2, 1))
+    n = np.asarray(axis, dtype=float)
+    if n.ndim == 1:  # one axis for every frame (a joint's): [n]x and its square made once
+        k = np.array([[0.0, -n[2], n[1]], [n[2], 0.0, -n[0]], [-n[1], n[0], 0.0]])
+    else:
+        k = np.zeros((n.shape[0], 3, 3))
+        k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -n[:, 2], n[:, 1], -n[:, 0]
+        k = k - np.transpose(k, (0, 2, 1))
     s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
     return np.eye(3) + s * k + (1.0 - c) * (k @ k)
 
