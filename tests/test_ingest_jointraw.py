@@ -97,16 +97,16 @@ def _odd_bag(path: Path, ros2: bool, storage: str = "sqlite3", n: int = 300) -> 
 @pytest.mark.parametrize("ros2,storage", [(False, ""), (True, "sqlite3"), (True, "mcap")])
 def test_bulk_joint_states_equal_rosbags(tmp_path, monkeypatch, ros2, storage):
     path = _odd_bag(tmp_path / ("bag" if ros2 else "bag.bag"), ros2, storage)
-    from rosbags.highlevel import AnyReader
+    from gesturecli.ingest.bagreader import OneBag
 
     calls = []
-    deserialize = AnyReader.deserialize
+    deserialize = OneBag.deserialize
 
     def counting(self, raw, msgtype):
         calls.append(msgtype)
         return deserialize(self, raw, msgtype)
 
-    monkeypatch.setattr(AnyReader, "deserialize", counting)
+    monkeypatch.setattr(OneBag, "deserialize", counting)
     got = rosbag.read_bag(path, kind="joints")
     # rosbags reads the first message of each of 5 layouts and the 6 messages of a sixth, numpy the other 389
     assert len(calls) == 11

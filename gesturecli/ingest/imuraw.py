@@ -189,7 +189,7 @@ def raw_batches(reader, conns: list, batch: int = BATCH) -> Iterator[RawBatch]:
 
     Parameters
     ----------
-    reader : rosbags.highlevel.AnyReader
+    reader : gesturecli.ingest.bagreader.OneBag
         Open reader of one bag.
     conns : list of rosbags connections
     batch : int

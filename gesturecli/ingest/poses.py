@@ -93,7 +93,7 @@ def read_pose_streams(reader, path: Path, conns, progress: Callable | None, done
 
     Parameters
     ----------
-    reader : rosbags.highlevel.AnyReader
+    reader : gesturecli.ingest.bagreader.OneBag
         Open reader.
     path : Path
         The bag (for messages).

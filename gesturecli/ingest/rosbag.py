@@ -69,22 +69,24 @@ def is_rosbag(path: Path) -> bool:
 
 
 def open_bag(path: Path):
-    """A ROS 1 bag file or ROS 2 bag folder opened with rosbags' ``AnyReader`` (the caller closes it).
+    """A ROS 1 bag file or ROS 2 bag folder opened with rosbags' readers (the caller closes it).
+
+    :class:`~.bagreader.OneBag`: what rosbags' ``AnyReader`` gives, each distinct message
+    definition parsed once.
 
     Raises
     ------
     InputError
         A missing path, a folder without ``metadata.yaml``, or a bag rosbags cannot open.
     """
-    from rosbags.highlevel import AnyReader
+    from gesturecli.ingest.bagreader import OneBag
 
     if not path.exists():
         raise InputError(f"bag {path} does not exist")
     if path.is_dir() and not (path / "metadata.yaml").exists():
         raise InputError(f"{path} is a folder without metadata.yaml: not a ROS 2 bag")
     try:
-        reader = AnyReader([path])
-        reader.open()
+        reader = OneBag(path)
     except Exception as exc:  # rosbags raises its own errors, OSError, KeyError, ...
         raise InputError(f"{path} is not a readable ROS bag: {why_failed(exc)}") from exc
     return reader
