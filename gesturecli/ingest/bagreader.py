@@ -1,20 +1,30 @@
-"""One ROS bag opened with ``rosbags``' readers, each distinct message definition parsed once.
+"""One ROS bag opened with ``rosbags``' readers, its typestore made once per process and definitions.
 
 rosbags' ``AnyReader`` parses the message definition of every connection of a bag (its PEG
-parser, about 0.7 ms for ``sensor_msgs/Imu`` with its nested types); a bag of eight Imu topics
-carries the same definition eight times, and parsing it was half of opening the bag. ``OneBag``
-does what ``AnyReader([path]).open()`` does for one bag, with rosbags' public readers
+parser, about 0.7 ms for ``sensor_msgs/Imu`` with its nested types), and each bag's fresh
+typestore generates and compiles its deserialisers again (a few ms for Imu). ``OneBag`` does what
+``AnyReader([path]).open()`` does for one bag, with rosbags' public readers
 (``rosbags.rosbag1.Reader``, ``rosbags.rosbag2.Reader``) and type system: the same typestore
 (every connection's types registered in connection order, the last definition of a type
 winning), the same digest checks, the same errors (:class:`BagError`, with rosbags' messages),
-and the same message order (``AnyReader.messages``: each owner's messages merged by time);
-only a definition seen before on the same bag is not parsed again.
+and the same message order (``AnyReader.messages``: each owner's messages merged by time). But
+a definition repeated on a bag's topics is parsed once, and the typestore is kept
+(:func:`registered_typestore`, a bounded cache) for the next bag with the same definitions.
+
+Who gains: a process that opens many bags with the same definitions makes their typestore
+once: ``gesturecli ingest`` of several bags (one demonstration), ``gesturecli inspect`` of several
+bags or a folder of them, the Python API (:func:`gesturecli.ingest.pipeline.ingest` in a loop),
+and pool workers that each ingest many recordings (benchmarks/bench_experiment.py's). One
+``gesturecli ingest`` of one bag per process (mk/demo.mk) gains only the parse of a definition
+repeated on the bag's topics. ``classify --batch`` and ``spot --batch`` read ``.h5``
+demonstrations, not bags: nothing.
 """
 
 from __future__ import annotations
 
 from collections.abc import Collection, Iterator
 from contextlib import suppress
+from functools import lru_cache
 from heapq import merge
 from itertools import groupby
 from pathlib import Path
@@ -24,29 +34,81 @@ class BagError(Exception):
     """A bag rosbags cannot open: no type definitions, a hash mismatch, a reader's error."""
 
 
-def _definition_types(connection) -> dict:
+#: How many typestores one process keeps (:func:`registered_typestore`), the least recently used
+#: dropped: a typestore with its generated code for ``sensor_msgs/Imu`` is some hundred kB; a
+#: batch's bags carry a few distinct sets of definitions, seldom a dozen.
+TYPESTORES = 32
+
+
+def _definition_types(fmt, text: str, msgtype: str) -> dict:
     """The types of one connection's message definition (``.msg`` or IDL text), as ``AnyReader`` reads them."""
     from rosbags.interfaces import MessageDefinitionFormat
     from rosbags.typesys import get_types_from_idl, get_types_from_msg
 
-    msgdef = connection.msgdef
-    if msgdef.format == MessageDefinitionFormat.MSG:
-        return get_types_from_msg(msgdef.data, connection.msgtype)
+    if fmt == MessageDefinitionFormat.MSG:
+        return get_types_from_msg(text, msgtype)
     types: dict = {}
     sep = "=" * 80 + "\n"
-    if msgdef.data.startswith(f"{sep}IDL: "):
-        for part in msgdef.data.split(sep)[1:]:
+    if text.startswith(f"{sep}IDL: "):
+        for part in text.split(sep)[1:]:
             header, idl = part.split("\n", 1)
             if not header.startswith("IDL: "):
-                raise BagError(f"{connection.topic}: an IDL definition without its 'IDL: ' line")
+                raise BagError(f"the IDL definition of {msgtype} has a part without its 'IDL: ' line")
             types.update(get_types_from_idl(idl))
     else:
-        types.update(get_types_from_idl(msgdef.data))
+        types.update(get_types_from_idl(text))
     return types
 
 
+@lru_cache(maxsize=TYPESTORES)
+def registered_typestore(definitions: tuple[tuple, ...]):
+    """The typestore of a bag's message definitions, made once per process for each distinct set.
+
+    What ``AnyReader._open`` registers: every definition's types, in connection order, the last
+    definition of a type winning; each distinct definition parsed once. Cached (least recently
+    used, :data:`TYPESTORES`), keyed on all that determines the typestore: every defined
+    connection's ``(format, text, msgtype)`` in connection order, so a later bag with the same
+    definitions reuses the typestore and its generated deserialisers (neither the parse nor the
+    code generation is repeated), and a definition that differs in one character gets its own.
+    ROS 1 or 2 is not in the key: ``AnyReader`` makes the same typestore of the same definitions
+    for both (the version changes only how digests are computed), and the digests are checked for
+    every bag, cached typestore or not (:func:`bag_typestore`).
+
+    Sharing is safe because in rosbags (0.11, ``typesys/store.py``, ``serde/``) only
+    ``Typestore.register`` changes a typestore's ``types`` and ``fielddefs``, and it is called
+    once, here; ``deserialize_cdr``, ``deserialize_ros1`` and the generated code read the typestore
+    through ``get_msgdef`` (which fills its own ``cache`` of generated code, an equal entry
+    whichever thread fills it) and ``max_sequence_length``. A caller must not register types into
+    a typestore it gets from here (nothing in gesturecli does).
+
+    Parameters
+    ----------
+    definitions : tuple of (MessageDefinitionFormat, str, str)
+        Each connection's definition format, text and message type, in connection order; only
+        connections with a definition.
+
+    Returns
+    -------
+    rosbags.typesys.store.Typestore
+    """
+    from rosbags.typesys import Stores, get_typestore
+
+    types: dict = {}
+    parsed: dict[tuple, dict] = {}  # a bag's topics share their definition: each text parsed once
+    for definition in definitions:
+        if definition not in parsed:
+            parsed[definition] = _definition_types(*definition)
+        types.update(parsed[definition])
+    store = get_typestore(Stores.EMPTY)
+    store.register(types)
+    return store
+
+
 def bag_typestore(connections: list, is2: bool):
-    """The typestore of a bag's connections: their definitions registered, their digests checked.
+    """The typestore of a bag's connections (:func:`registered_typestore`), their digests checked.
+
+    The digests are checked on every call, whether the typestore was made or reused (about 40 us
+    for ``sensor_msgs/Imu``).
 
     Parameters
     ----------
@@ -64,24 +126,13 @@ def bag_typestore(connections: list, is2: bool):
         No connection carries a definition, or a type's digest differs from its definition's.
     """
     from rosbags.interfaces import MessageDefinitionFormat
-    from rosbags.typesys import Stores, get_typestore
 
-    types: dict = {}
-    digests: dict[str, str] = {}
-    parsed: dict[tuple, dict] = {}  # (format, text, type) -> its types: each text parsed once
     defined = [c for c in connections if c.msgdef.format != MessageDefinitionFormat.NONE]
     if connections and not defined:
-        raise BagError("Bag contains no type definitions. "
-                       "Instantiate AnyReader with a default_typestore argument.")
-    for connection in defined:
-        key = (connection.msgdef.format, connection.msgdef.data, connection.msgtype)
-        if key not in parsed:
-            parsed[key] = _definition_types(connection)
-        types.update(parsed[key])
-        if connection.digest:
-            digests[connection.msgtype] = connection.digest
-    store = get_typestore(Stores.EMPTY)
-    store.register(types)
+        raise BagError("Bag contains no type definitions: none of its topics carries the message "
+                       "definition its messages are decoded with")
+    store = registered_typestore(tuple((c.msgdef.format, c.msgdef.data, c.msgtype) for c in defined))
+    digests = {c.msgtype: c.digest for c in defined if c.digest}  # the last connection's, as AnyReader
     for msgtype, digest in digests.items():
         have = store.hash_rihs01(msgtype) if is2 else store.generate_msgdef(msgtype)[1]
         if have != digest:
