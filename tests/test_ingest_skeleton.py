@@ -137,3 +137,17 @@ def test_stream_matching_by_alias():
     assert match_segment(s, ["00B421AF", "MT_trial_00B421AF"]) is None
     with pytest.raises(InputError, match="equally"):
         match_segment(s, ["left_hand_right_hand"])
+
+
+def test_a_shipped_skeleton_is_read_once_and_equals_its_file_read_again(tmp_path):
+    from gesturecli.ingest.skeleton import shipped_path
+
+    first = load_skeleton()
+    assert load_skeleton("default") is first  # the process's one copy
+    assert load_skeleton(shipped_path("default")) == first  # a path, read from the file again
+    assert load_skeleton("mvn") == load_skeleton(shipped_path("mvn"))  # extends default: the cached base
+    p = write(tmp_path, 'extends = "default"\n[sensors]\n"00B421AF" = "torso"\n')
+    assert load_skeleton(p).sensors["00B421AF"] == "torso"
+    assert "00B421AF" not in load_skeleton().sensors and load_skeleton() == load_skeleton(shipped_path("default"))
+    p.write_text('extends = "default"\n[sensors]\n"00B421AF" = "head"\n')  # a user's file is read each time
+    assert load_skeleton(p).sensors["00B421AF"] == "head"

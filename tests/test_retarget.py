@@ -448,3 +448,26 @@ def test_a_robot_whose_groups_cannot_be_split_is_refused():
     links = {"left_upper_arm": ("l_upper_arm",)}  # abduction and flexion only: two joints
     with pytest.raises(InputError, match=r"2 joints \(l_shoulder_abduction, l_shoulder_flexion\) move link"):
         build_chains(tree, "hoap3_like", "torso", links)
+
+
+def test_the_shipped_robot_tree_is_read_once_and_equals_its_urdf_read_again():
+    import dataclasses
+
+    from gesturecli.retarget.stage import _shipped_tree, robot_chains
+    from gesturecli.robot.urdf import urdf_file
+
+    tree = _shipped_tree()
+    assert _shipped_tree() is tree
+    with urdf_file(None) as path:
+        fresh = read_tree(path)
+    assert (tree.path, tree.root, tree.name, list(tree.joints)) == (fresh.path, fresh.root, fresh.name,
+                                                                     list(fresh.joints))
+    for child, joint in tree.joints.items():
+        for f in dataclasses.fields(joint):
+            assert np.array_equal(getattr(joint, f.name), getattr(fresh.joints[child], f.name)), (child, f.name)
+    skel = load_skeleton()
+    shipped, explicit = robot_chains(skel).chains, robot_chains(skel, urdf=path).chains
+    assert repr(shipped.__dict__.keys()) == repr(explicit.__dict__.keys())
+    for name in vars(shipped):
+        a, b = getattr(shipped, name), getattr(explicit, name)
+        assert repr(a) == repr(b), name  # the same chains from the tree read once as from the file

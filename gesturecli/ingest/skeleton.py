@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field, replace
+from functools import cache
 from pathlib import Path
 
 from gesturecli.errors import InputError
@@ -271,7 +272,22 @@ def load_skeleton(spec: str | Path | None = None) -> Skeleton:
 
 def _load(spec: str | Path | None, seen: tuple[str, ...]) -> Skeleton:
     text_spec = "default" if spec is None else str(spec)
-    path = shipped_path(text_spec) if text_spec in SHIPPED else Path(text_spec)
+    if text_spec in SHIPPED:
+        return _shipped(text_spec)
+    return _load_file(Path(text_spec), text_spec, seen)
+
+
+@cache
+def _shipped(name: str) -> Skeleton:
+    """A shipped skeleton, read once per process (every ingest of the sample bags loads ``default``).
+
+    Package data, which does not change under a running process; the skeleton is frozen, and a
+    skeleton made from it (``extends``, ``--map``) copies its tables rather than changing them.
+    """
+    return _load_file(shipped_path(name), name, seen=())
+
+
+def _load_file(path: Path, text_spec: str, seen: tuple[str, ...]) -> Skeleton:
     if not path.exists():
         hint = "" if text_spec.endswith(".toml") or "/" in text_spec else \
             f" (shipped skeletons: {', '.join(SHIPPED)})"

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, replace
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -64,8 +65,11 @@ def robot_chains(skeleton, urdf: str | Path | None = None, present=None) -> Robo
             raise InputError(f"--robot {urdf}: skeleton {skeleton.name} has no [retarget] table "
                              "(docs/skeleton.md#retarget)")
         return None
-    with urdf_file(urdf) as path:
-        tree = read_tree(path)
+    if urdf is None:
+        tree = _shipped_tree()
+    else:
+        with urdf_file(urdf) as path:
+            tree = read_tree(path)
     name = tree.name
     urdf = "the shipped robot" if urdf is None else str(urdf)
     drive = spec.robots.get(name)
@@ -76,6 +80,20 @@ def robot_chains(skeleton, urdf: str | Path | None = None, present=None) -> Robo
     links, ends = _recorded_links(drive, present, name)
     return Robot(urdf=str(urdf), chains=build_chains(tree, name, drive.root, links, ends,
                                                      heading_axes(drive.up, drive.forward)))
+
+
+@cache
+def _shipped_tree():
+    """The shipped robot's kinematic tree (``KinematicTree``), read once per process.
+
+    Ingest of motion-sensor recordings retargets onto it by default; the URDF is package data, which
+    does not change under a running process, and the tree is frozen: chains only read it.
+    """
+    from gesturecli.robot.chain import read_tree
+    from gesturecli.robot.urdf import urdf_file
+
+    with urdf_file(None) as path:
+        return read_tree(path)
 
 
 def _recorded_links(drive, present, robot: str) -> tuple[dict, dict]:
