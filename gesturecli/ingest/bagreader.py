@@ -35,8 +35,9 @@ class BagError(Exception):
 
 
 #: How many typestores one process keeps (:func:`registered_typestore`), the least recently used
-#: dropped: a typestore with its generated code for ``sensor_msgs/Imu`` is some hundred kB; a
-#: batch's bags carry a few distinct sets of definitions, seldom a dozen.
+#: dropped: one with the deserialisers generated for ``sensor_msgs/Imu`` or ``JointState`` keeps
+#: 110 to 170 kB (tracemalloc, the sample bags), so at most about 5 MB; the sample data's 50 bags
+#: carry 4 distinct sets of definitions.
 TYPESTORES = 32
 
 
