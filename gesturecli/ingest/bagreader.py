@@ -1,4 +1,4 @@
-"""One ROS bag opened with ``rosbags``' readers, its typestore made once per process and definitions.
+"""One ROS bag opened with ``rosbags``' readers; the typestore of each distinct set of definitions made once a process.
 
 rosbags' ``AnyReader`` parses the message definition of every connection of a bag (its PEG
 parser, about 0.7 ms for ``sensor_msgs/Imu`` with its nested types), and each bag's fresh
