@@ -46,7 +46,13 @@ from gesturecli.gmm_em import (  # noqa: F401 - re-exported
     em_starts,
     has_converged,
 )
-from gesturecli.gmm_kmeans import clusters_gmm, kmeans, kmeans_init, kmeans_starts  # noqa: F401 - re-exported
+from gesturecli.gmm_kmeans import (  # noqa: F401 - re-exported
+    clusters_gmm,
+    clusters_gmms,
+    kmeans,
+    kmeans_init,
+    kmeans_starts,
+)
 
 #: Relative difference of final log-likelihoods below which two k-means starts are a tie.
 _TIE = 1e-12
@@ -183,13 +189,8 @@ def _kmeans_starts(x: np.ndarray, n_components: int, seed: int, reg_covar: float
             "dimensions (--latent-dims, or a smaller --variance), more points per demonstration "
             "(--steps) or more demonstrations"
         )
-    runs: list = []
-    for labels in kmeans_starts(x, n_components, np.random.default_rng(seed), n_init):
-        try:
-            runs.append(clusters_gmm(x, labels, n_components, reg_covar))  # kmeans_init's, start by start
-        except NumericalError as exc:
-            runs.append(exc)
-    return runs
+    labels = kmeans_starts(x, n_components, np.random.default_rng(seed), n_init)
+    return clusters_gmms(x, labels, n_components, reg_covar)  # kmeans_init's, start by start
 
 
 def _run_starts(x: np.ndarray, groups: list[list], **em_kw) -> list[list]:
