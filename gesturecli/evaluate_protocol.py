@@ -21,7 +21,7 @@ import numpy as np
 from gesturecli.defaults import DEFAULT_SAMPLES, FitSettings, ProgressCallback, check_settings
 from gesturecli.demonstration import Demonstration
 from gesturecli.errors import DataError, GestureError, SettingError
-from gesturecli.gmm import average_log_likelihood
+from gesturecli.gmm import GMM, LONG_ROWS, log_density
 from gesturecli.gmr import COVARIANCE_KINDS
 from gesturecli.incremental import update_model
 from gesturecli.model import (
@@ -241,6 +241,7 @@ class _Start:
     completed: tuple[Demonstration, ...]
     data: tuple[np.ndarray, ...]
     filled: tuple[tuple[str, ...], ...]
+    model1_likelihoods: np.ndarray  # L of model 1 on each demonstration (:func:`log_likelihood_row`)
 
 
 def _start(demos: list[Demonstration], s: ProtocolSettings, label: str,
@@ -268,16 +269,51 @@ def _start(demos: list[Demonstration], s: ProtocolSettings, label: str,
             raise _in_context(exc, f"{where}, {name}") from exc
     data = tuple(to_latent_data(model1.latent, d, model1.steps) for d in completed)
     filled = tuple(unrecorded_joints(model1, d) for d in demos)
-    return _Start(label, where, sources, model1, seconds, tuple(completed), data, filled)
+    return _Start(label, where, sources, model1, seconds, tuple(completed), data, filled,
+                  log_likelihood_row(model1.gmm, data))
 
 
-def _next_model(start: _Start, method: str, prev: GestureModel, k: int,
+def log_likelihood_row(gmm: GMM, data: Sequence[np.ndarray]) -> np.ndarray:
+    """L (eq. 3) of one model on each demonstration: :func:`gesturecli.gmm.average_log_likelihood` of each set.
+
+    The sets' points are scored together, in :func:`gesturecli.gmm.log_density` calls over
+    consecutive sets below :data:`gesturecli.gmm.LONG_ROWS` points in all (its short-row path,
+    where a point's density does not depend on the points scored with it), and each set's
+    densities are averaged over its own slice: the values of one call per set, bit for bit (a
+    one-point set scored alone takes BLAS's matrix-vector products: the same to rounding).
+
+    Parameters
+    ----------
+    gmm : GMM
+    data : sequence of ndarray, each shape (T_j, D)
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
+    out = np.empty(len(data))
+    first = 0
+    while first < len(data):
+        last, rows = first + 1, len(data[first])
+        while last < len(data) and rows + len(data[last]) < LONG_ROWS:
+            rows += len(data[last])
+            last += 1
+        dens = log_density(gmm, np.concatenate(data[first:last]) if last - first > 1 else data[first])
+        bounds = np.cumsum([0, *(len(x) for x in data[first:last])])
+        out[first:last] = [np.mean(dens[lo:hi]) for lo, hi in zip(bounds[:-1], bounds[1:])]
+        first = last
+    return out
+
+
+def _next_model(start: _Start, method: str, prev: tuple[GestureModel, np.ndarray], k: int,
                 s: ProtocolSettings) -> tuple[GestureModel, float, bool]:
-    """Model k+1 of a method from model k (batch: refit on demonstrations 1..k+1).
+    """Model k+1 of a method from model k and its L on each demonstration (batch: refit on
+    demonstrations 1..k+1).
 
     Returns the model, the wall time to make it, and whether model k
     recognised demonstration k+1.
     """
+    prev, prev_likelihoods = prev
     m1, completed = start.model1, start.completed
     t = time.perf_counter()
     if method == "batch":
@@ -286,7 +322,7 @@ def _next_model(start: _Start, method: str, prev: GestureModel, k: int,
             FitSettings(steps=s.steps, seed=s.seed, reg_covar=m1.reg_covar, tol=s.tol,
                         max_iter=s.max_iter, n_init=s.n_init, alignment=s.alignment), gesture=start.label)
         dt = time.perf_counter() - t
-        before = average_log_likelihood(prev.gmm, start.data[k])  # the GMM part: the protocol's L
+        before = float(prev_likelihoods[k])  # the GMM part: the protocol's L
         threshold = recognition_threshold(prev).latent
     else:
         new, report = update_model(prev, completed[k], method, n_samples=s.n_samples,
@@ -298,21 +334,24 @@ def _next_model(start: _Start, method: str, prev: GestureModel, k: int,
 
 
 def _chain(start: _Start, method: str, s: ProtocolSettings,
-           step: Callable[[str], None] | None) -> tuple[list[GestureModel], list[float], list[bool | None]]:
-    """Models 1..n of one method, the seconds each took and the recognition flags (``step``: one
-    more step done, named; :func:`_counter`)."""
-    chain, times, recog = [start.model1], [start.seconds], [None]
+           step: Callable[[str], None] | None) -> tuple[list[GestureModel], list[float], list[bool | None],
+                                                        np.ndarray]:
+    """Models 1..n of one method, the seconds each took, the recognition flags and the table of
+    L, each model's :func:`log_likelihood_row` (shape (n, n); ``step``: one more step done,
+    named; :func:`_counter`)."""
+    chain, times, recog, rows = [start.model1], [start.seconds], [None], [start.model1_likelihoods]
     for k in range(1, len(start.completed)):
         try:
-            new, dt, ok = _next_model(start, method, chain[-1], k, s)
+            new, dt, ok = _next_model(start, method, (chain[-1], rows[-1]), k, s)
         except GestureError as exc:
             raise _in_context(exc, f"{start.where}, {method} model {k + 1}") from exc
         chain.append(new)
         times.append(dt)
         recog.append(ok)
+        rows.append(log_likelihood_row(new.gmm, start.data))
         if step:
             step(f"{start.label}: {method} model {k + 1}")
-    return chain, times, recog
+    return chain, times, recog, np.array(rows)
 
 
 def run_protocol(
@@ -362,14 +401,12 @@ def run_protocol(
     if step:
         step(f"{label}: model 1")
     models, nll, recognised, seconds = {}, {}, {}, {}
-    first_row = [-average_log_likelihood(start.model1.gmm, x) for x in start.data]  # model 1: every method's
     for method in methods:
-        chain, times, recog = _chain(start, method, s, step)
+        chain, times, recog, likelihoods = _chain(start, method, s, step)
         models[method] = tuple(chain)
         seconds[method] = np.asarray(times)
         recognised[method] = tuple(recog)
-        nll[method] = np.array([first_row, *([-average_log_likelihood(m.gmm, x) for x in start.data]
-                                             for m in chain[1:])])
+        nll[method] = -likelihoods
     return ProtocolResult(
         gesture=label, sources=start.sources, methods=methods, settings=s,
         choice=FirstModelChoice.of(start.model1), models=models, data=start.data, nll=nll,
