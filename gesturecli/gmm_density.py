@@ -376,20 +376,22 @@ def _normalise_run(w: np.ndarray, log_dens: np.ndarray) -> None:
         log_dens[:] = w[:, 0, :]
         w.fill(1.0)
         return
-    top = np.max(w, axis=1)  # (S, N)
+    # The ufuncs' own reductions: np.max, ndarray.min and ndarray.sum compute the same through
+    # a Python wrapper that costs as much as the reduction of a (6, 600) block.
+    top = np.maximum.reduce(w, axis=1)  # (S, N)
     if not np.isfinite(top).all():
         top[~np.isfinite(top)] = 0.0
     w -= top[:, None, :]
     # Terms below exp(-600) beside exp(0) = 1 change no sum: as 0, neither exp nor the M-step's
     # products take the processor's slow path for subnormal numbers (up to a hundred times slower).
     # Rare in practice (components hundreds of nats apart at a point): one pass finds whether any is.
-    far = w < _FAR if w.min(initial=0.0) < _FAR else None
+    far = w < _FAR if np.minimum.reduce(w, axis=None, initial=0.0) < _FAR else None
     if far is not None:
         np.copyto(w, _FAR, where=far)  # as np.maximum(w, _FAR), at a third of its cost
     np.exp(w, out=w)
     if far is not None:
         np.copyto(w, 0.0, where=far)
-    total = w.sum(axis=1)
+    total = np.add.reduce(w, axis=1)
     np.log(total, out=log_dens)
     log_dens += top
     w /= total[:, None, :]

@@ -21,6 +21,7 @@ the run they make alone, bit for bit. Pure numpy, no file I/O; the EM loop is
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -55,17 +56,23 @@ class MomentStatistics:
     t : ndarray, shape (M, N)
         ``M = D (D + 1) / 2 + D + 1`` rows: ``y_a y_b`` for every pair ``a <= b`` (row-major
         upper triangle, :func:`numpy.triu_indices`), then ``y_d``, then 1.
-    upper, lower : ndarray of int, shape (D (D + 1) / 2,)
-        Where each pair ``(a, b)`` and its mirror ``(b, a)`` sit in a flattened (D, D) matrix.
-    pair_weight : ndarray, shape (D (D + 1) / 2,)
-        -1/2 for a diagonal pair, -1 for the others (which stand for both halves of y^T P y).
+    pairs : PairIndex
+        Where the pairs ``a <= b`` sit in a flattened (D, D) matrix and the reverse.
     """
 
     centre: np.ndarray
     t: np.ndarray
-    upper: np.ndarray
-    lower: np.ndarray
-    pair_weight: np.ndarray
+    pairs: PairIndex
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Where each pair ``(a, b)``, ``a <= b``, sits in a flattened (D, D) matrix (:class:`PairIndex`)."""
+        return self.pairs.upper
+
+    @property
+    def pair_weight(self) -> np.ndarray:
+        """-1/2 for a diagonal pair, -1 for the others (:class:`PairIndex`)."""
+        return self.pairs.weight
 
     @property
     def n_pairs(self) -> int:
@@ -78,6 +85,41 @@ class MomentStatistics:
         return self.t[self.n_pairs: -1]
 
 
+class PairIndex(NamedTuple):
+    """The pairs ``a <= b`` of D dimensions and a flattened symmetric (D, D) matrix's entries, both ways.
+
+    Attributes
+    ----------
+    rows, cols : ndarray of int, shape (D (D + 1) / 2,)
+        a and b of each pair, row-major upper triangle (:func:`numpy.triu_indices`).
+    upper : ndarray of int, shape (D (D + 1) / 2,)
+        Where each pair ``(a, b)`` sits in a flattened (D, D) matrix, ``a D + b``.
+    symmetric : ndarray of int, shape (D D,)
+        The pair of each entry ``(a, b)`` of a flattened (D, D) matrix, ``(min(a, b), max(a, b))``:
+        ``vech(S)[..., symmetric]`` is ``S`` flattened, both triangles.
+    weight : ndarray, shape (D (D + 1) / 2,)
+        -1/2 for a diagonal pair, -1 for the others (which stand for both halves of y^T P y).
+    """
+
+    rows: np.ndarray
+    cols: np.ndarray
+    upper: np.ndarray
+    symmetric: np.ndarray
+    weight: np.ndarray
+
+
+@lru_cache(maxsize=STATISTICS_MAX_DIMS)
+def pair_index(n_dims: int) -> PairIndex:
+    """:class:`PairIndex` of D dimensions, made once per D (read-only arrays, shared by every EM run)."""
+    rows, cols = np.triu_indices(n_dims)
+    position = np.empty((n_dims, n_dims), dtype=np.intp)
+    position[rows, cols] = position[cols, rows] = np.arange(rows.shape[0])
+    out = PairIndex(rows, cols, rows * n_dims + cols, position.ravel(), np.where(rows == cols, -0.5, -1.0))
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
 def moment_statistics(x: np.ndarray) -> MomentStatistics | None:
     """``t(x_j)`` of every point (:class:`MomentStatistics`); None when D > :data:`STATISTICS_MAX_DIMS`.
 
@@ -88,16 +130,15 @@ def moment_statistics(x: np.ndarray) -> MomentStatistics | None:
     n, n_dims = x.shape
     if n_dims > STATISTICS_MAX_DIMS or n == 0:
         return None
-    centre = x.mean(axis=0)
-    rows, cols = np.triu_indices(n_dims)
-    n_pairs = rows.shape[0]
+    centre = np.add.reduce(x, axis=0) / n  # x.mean(axis=0), without its Python wrapper
+    pairs = pair_index(n_dims)
+    n_pairs = pairs.rows.shape[0]
     t = np.empty((n_pairs + n_dims + 1, n))
     y = t[n_pairs: n_pairs + n_dims]
     np.subtract(x.T, centre[:, None], out=y)
-    np.multiply(y[rows], y[cols], out=t[:n_pairs])
+    np.multiply(y[pairs.rows], y[pairs.cols], out=t[:n_pairs])
     t[-1] = 1.0
-    return MomentStatistics(centre, t, rows * n_dims + cols, cols * n_dims + rows,
-                            np.where(rows == cols, -0.5, -1.0))
+    return MomentStatistics(centre, t, pairs)
 
 
 class GaussianTerms(NamedTuple):  # made every M-step: a tuple is cheaper to build than a dataclass
@@ -150,7 +191,7 @@ def gaussian_terms(stats: MomentStatistics, means: np.ndarray, covariances: np.n
     distance = np.einsum("ka,ka->k", shifted, m)
     const = w[:, -1]  # -1/2 (m_k^T P_k m_k + D log 2 pi + log|Sigma_k|)
     np.multiply(distance, -0.5, out=const)
-    const -= np.log(chol.reshape(n_comp, -1)[:, :: n_dims + 1]).sum(axis=1)  # log|Sigma_k| / 2
+    const -= np.add.reduce(np.log(chol.reshape(n_comp, -1)[:, :: n_dims + 1]), axis=1)  # log|Sigma_k| / 2
     const -= 0.5 * n_dims * _LOG_2PI
     return GaussianTerms(w, distance, ~(distance <= RAW_MOMENT_LIMIT))
 
@@ -248,11 +289,8 @@ def moments_statistics(stats: MomentStatistics, resp_kn: np.ndarray,
     check_not_empty(cumulated, resp_kn.shape[1])
     sums[:, :-1] /= cumulated[:, None]
     m = sums[:, n_pairs:-1]
-    flat = np.empty((n_comp, n_dims * n_dims))
-    upper = sums[:, :n_pairs]
-    upper -= (m[:, :, None] * m[:, None, :]).reshape(n_comp, -1)[:, stats.upper]
-    flat[:, stats.lower] = upper
-    flat[:, stats.upper] = upper
+    flat = np.take(sums, stats.pairs.symmetric, axis=1)  # S_k / E_k, both triangles, (K, D D)
+    flat -= (m[:, :, None] * m[:, None, :]).reshape(n_comp, -1)  # m_a m_b == m_b m_a: still symmetric
     flat[:, :: n_dims + 1] += reg
     covs = flat.reshape(n_comp, n_dims, n_dims)
     means = m + stats.centre
