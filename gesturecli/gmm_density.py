@@ -379,7 +379,7 @@ def _normalise_run(w: np.ndarray, log_dens: np.ndarray) -> None:
     # The ufuncs' own reductions: np.max, ndarray.min and ndarray.sum compute the same through
     # a Python wrapper that costs as much as the reduction of a (6, 600) block.
     top = np.maximum.reduce(w, axis=1)  # (S, N)
-    if not np.isfinite(top).all():
+    if not np.logical_and.reduce(np.isfinite(top), axis=None):
         top[~np.isfinite(top)] = 0.0
     w -= top[:, None, :]
     # Terms below exp(-600) beside exp(0) = 1 change no sum: as 0, neither exp nor the M-step's
@@ -556,7 +556,7 @@ def check_not_empty(cumulated: np.ndarray, n_points: int) -> None:
     NumericalError
         Naming the component with the least E_k, when one is at or below the threshold.
     """
-    if (cumulated <= empty_component_threshold(n_points)).any():
+    if np.minimum.reduce(cumulated, initial=np.inf) <= empty_component_threshold(n_points):  # NaN: not empty
         k = int(np.argmin(cumulated))
         raise NumericalError(
             f"component {k + 1} of {cumulated.shape[0]} lost all its datapoints during EM: "
