@@ -18,6 +18,7 @@ from gesturecli.gmm_stats import (
     log_weighted_statistics,
     moment_statistics,
     moments_statistics,
+    pair_index,
 )
 
 
@@ -49,6 +50,25 @@ def test_statistics_hold_the_centred_products():
     np.testing.assert_array_equal(s.t[-1], 1.0)
     assert s.t.shape == (6 + 3 + 1, x.shape[0])
     assert moment_statistics(rng.standard_normal((20, gmm_stats.STATISTICS_MAX_DIMS + 1))) is None
+
+
+@pytest.mark.parametrize("d", [1, 2, 3, 5, gmm_stats.STATISTICS_MAX_DIMS])
+def test_pair_index_maps_vech_and_the_flattened_matrix_both_ways(d):
+    """vech(S)[symmetric] is S flattened, and S's flattened upper triangle at ``upper`` is vech(S)."""
+    rng = np.random.default_rng(d)
+    a = rng.standard_normal((d, d))
+    sym = a + a.T
+    p = pair_index(d)
+    rows, cols = np.triu_indices(d)
+    np.testing.assert_array_equal(p.rows, rows)
+    np.testing.assert_array_equal(p.cols, cols)
+    vech = sym[rows, cols]
+    np.testing.assert_array_equal(sym.ravel()[p.upper], vech)
+    np.testing.assert_array_equal(vech[p.symmetric], sym.ravel())
+    np.testing.assert_array_equal(p.weight, np.where(rows == cols, -0.5, -1.0))
+    assert pair_index(d) is p  # made once per D
+    with pytest.raises(ValueError):  # shared by every EM run: read-only
+        p.symmetric[0] = 0
 
 
 def test_log_weighted_statistics_match_scipy():
