@@ -116,10 +116,7 @@ def logsumexp(a: np.ndarray, axis: int = -1) -> np.ndarray:
     amax = np.max(a, axis=axis, keepdims=True)
     amax = np.where(np.isfinite(amax), amax, 0.0)
     shifted = a - amax
-    far = shifted < _FAR  # exp below 1e-260 beside exp(0) = 1: 0 gives the same sum, and fast
-    np.copyto(shifted, _FAR, where=far)  # as np.maximum(shifted, _FAR), at a third of its cost
-    np.exp(shifted, out=shifted)
-    np.copyto(shifted, 0.0, where=far)
+    exp_shifted(shifted)
     with np.errstate(divide="ignore"):
         out = np.log(np.sum(shifted, axis=axis, keepdims=True)) + amax
     return np.squeeze(out, axis=axis)
@@ -159,6 +156,30 @@ def cholesky_factors(covariances: np.ndarray) -> np.ndarray:
                 "(--latent-dims), more points per demonstration (--steps) or a larger --reg-covar"
             ) from None
     raise NumericalError("a covariance is not positive definite")  # pragma: no cover
+
+
+def exp_shifted(w: np.ndarray) -> None:
+    """``exp(w)`` in place for log-sum-exp's shifted terms (``w <= 0``), as +0.0 below :data:`_FAR`.
+
+    Terms below exp(-600) beside exp(0) = 1 change no sum: as 0, neither exp nor the M-step's
+    products take the processor's slow path for subnormal numbers (up to a hundred times slower).
+    One pass finds whether any is (``np.fmin``, which skips NaN: a NaN term stays NaN and the
+    others are still guarded); the far terms, when there are some, are overwritten where they
+    are (``np.copyto``: they come in runs along the points, which a masked copy takes faster
+    than ``np.maximum`` takes every entry).
+
+    Parameters
+    ----------
+    w : ndarray
+        The shifted terms ``log(pi_k N_k) - max_i log(pi_i N_i)``, overwritten.
+    """
+    if not np.fmin.reduce(w, axis=None, initial=0.0) < _FAR:  # the common case: none is far
+        np.exp(w, out=w)
+        return
+    far = np.less(w, _FAR)
+    np.copyto(w, _FAR, where=far)
+    np.exp(w, out=w)
+    np.copyto(w, 0.0, where=far)
 
 
 def log_gaussian(x: np.ndarray, means: np.ndarray, covariances: np.ndarray) -> np.ndarray:
@@ -382,15 +403,7 @@ def _normalise_run(w: np.ndarray, log_dens: np.ndarray) -> None:
     if not np.logical_and.reduce(np.isfinite(top), axis=None):
         top[~np.isfinite(top)] = 0.0
     w -= top[:, None, :]
-    # Terms below exp(-600) beside exp(0) = 1 change no sum: as 0, neither exp nor the M-step's
-    # products take the processor's slow path for subnormal numbers (up to a hundred times slower).
-    # Rare in practice (components hundreds of nats apart at a point): one pass finds whether any is.
-    far = w < _FAR if np.minimum.reduce(w, axis=None, initial=0.0) < _FAR else None
-    if far is not None:
-        np.copyto(w, _FAR, where=far)  # as np.maximum(w, _FAR), at a third of its cost
-    np.exp(w, out=w)
-    if far is not None:
-        np.copyto(w, 0.0, where=far)
+    exp_shifted(w)
     total = np.add.reduce(w, axis=1)
     np.log(total, out=log_dens)
     log_dens += top

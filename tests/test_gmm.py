@@ -135,6 +135,28 @@ def test_far_terms_as_zero_leave_every_sum_unchanged():
     assert np.all(resp[~kept] < 1e-250) and not np.any((resp > 0) & (resp < 2.3e-308))  # no subnormal
 
 
+def test_exp_shifted_is_exp_down_to_far_then_zero_beside_a_nan():
+    """exp where w >= -600 (numpy's own bits), +0.0 below, NaN kept; a NaN does not switch the guard off."""
+    from gesturecli.gmm_density import exp_shifted
+
+    rng = np.random.default_rng(3)
+    w = -rng.uniform(0.0, 1500.0, size=(4, 200))
+    w[0, :50] = -600.0  # the threshold itself is kept: exp(-600) ~ 2.7e-261, not subnormal
+    w[1, 7] = np.nan
+    w[2, :] = -np.inf
+    got = w.copy()
+    exp_shifted(got)
+    with np.errstate(invalid="ignore"):
+        want = np.where(w >= -600.0, np.exp(w), 0.0)
+    want[1, 7] = np.nan
+    np.testing.assert_array_equal(got, want)  # NaN where NaN, the rest bit for bit
+    assert not np.any((got > 0) & (got < 2.3e-308))  # no subnormal beside the NaN either
+    near = -rng.uniform(0.0, 500.0, size=(3, 50))  # none far: plain exp
+    got = near.copy()
+    exp_shifted(got)
+    np.testing.assert_array_equal(got, np.exp(near))
+
+
 def test_logsumexp_extremes():
     a = np.array([[-1e4, -1e4], [1e4, 1e4], [-np.inf, -np.inf]])
     out = logsumexp(a, axis=1)
