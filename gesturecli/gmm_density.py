@@ -397,8 +397,8 @@ def _normalise_run(w: np.ndarray, log_dens: np.ndarray) -> None:
         log_dens[:] = w[:, 0, :]
         w.fill(1.0)
         return
-    # The ufuncs' own reductions: np.max, ndarray.min and ndarray.sum compute the same through
-    # a Python wrapper that costs as much as the reduction of a (6, 600) block.
+    # The ufuncs' own reductions: np.max and ndarray.sum compute the same through a Python
+    # wrapper of about a microsecond, as long as the reduction of a (6, 600) block itself.
     top = np.maximum.reduce(w, axis=1)  # (S, N)
     if not np.logical_and.reduce(np.isfinite(top), axis=None):
         top[~np.isfinite(top)] = 0.0
@@ -569,7 +569,7 @@ def check_not_empty(cumulated: np.ndarray, n_points: int) -> None:
     NumericalError
         Naming the component with the least E_k, when one is at or below the threshold.
     """
-    if np.minimum.reduce(cumulated, initial=np.inf) <= empty_component_threshold(n_points):  # NaN: not empty
+    if np.fmin.reduce(cumulated, initial=np.inf) <= empty_component_threshold(n_points):  # fmin skips NaN
         k = int(np.argmin(cumulated))
         raise NumericalError(
             f"component {k + 1} of {cumulated.shape[0]} lost all its datapoints during EM: "

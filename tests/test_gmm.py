@@ -393,3 +393,16 @@ def test_convergence_warning_when_max_iter_reached():
         res = em(x, init, tol=0.0, max_iter=3)
     assert not res.converged and res.n_iter == 3
     assert any("did not converge" in str(w.message) for w in caught)
+
+
+def test_an_empty_component_is_found_beside_a_nan():
+    """The M-step's emptiness check: at or below 10 eps N, whatever a NaN elsewhere (a reduction that skips NaN)."""
+    from gesturecli.gmm_density import check_not_empty, empty_component_threshold
+
+    n = 100
+    edge = empty_component_threshold(n)
+    assert edge == pytest.approx(10 * np.finfo(float).eps * n, rel=0)
+    for cumulated in ([5.0, edge, 3.0], [np.nan, 5.0, 0.0], [0.0, np.nan]):
+        with pytest.raises(NumericalError, match="lost all its datapoints"):
+            check_not_empty(np.array(cumulated), n)
+    check_not_empty(np.array([5.0, 2 * edge, np.nan]), n)  # a NaN alone is the caller's to name
