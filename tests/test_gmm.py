@@ -135,6 +135,28 @@ def test_far_terms_as_zero_leave_every_sum_unchanged():
     assert np.all(resp[~kept] < 1e-250) and not np.any((resp > 0) & (resp < 2.3e-308))  # no subnormal
 
 
+def test_exp_shifted_is_exp_down_to_far_then_zero_beside_a_nan():
+    """exp where w >= -600 (numpy's own bits), +0.0 below, NaN kept; a NaN does not switch the guard off."""
+    from gesturecli.gmm_density import exp_shifted
+
+    rng = np.random.default_rng(3)
+    w = -rng.uniform(0.0, 1500.0, size=(4, 200))
+    w[0, :50] = -600.0  # the threshold itself is kept: exp(-600) ~ 2.7e-261, not subnormal
+    w[1, 7] = np.nan
+    w[2, :] = -np.inf
+    got = w.copy()
+    exp_shifted(got)
+    with np.errstate(invalid="ignore"):
+        want = np.where(w >= -600.0, np.exp(w), 0.0)
+    want[1, 7] = np.nan
+    np.testing.assert_array_equal(got, want)  # NaN where NaN, the rest bit for bit
+    assert not np.any((got > 0) & (got < 2.3e-308))  # no subnormal beside the NaN either
+    near = -rng.uniform(0.0, 500.0, size=(3, 50))  # none far: plain exp
+    got = near.copy()
+    exp_shifted(got)
+    np.testing.assert_array_equal(got, np.exp(near))
+
+
 def test_logsumexp_extremes():
     a = np.array([[-1e4, -1e4], [1e4, 1e4], [-np.inf, -np.inf]])
     out = logsumexp(a, axis=1)
@@ -371,3 +393,16 @@ def test_convergence_warning_when_max_iter_reached():
         res = em(x, init, tol=0.0, max_iter=3)
     assert not res.converged and res.n_iter == 3
     assert any("did not converge" in str(w.message) for w in caught)
+
+
+def test_an_empty_component_is_found_beside_a_nan():
+    """The M-step's emptiness check: at or below 10 eps N, whatever a NaN elsewhere (a reduction that skips NaN)."""
+    from gesturecli.gmm_density import check_not_empty, empty_component_threshold
+
+    n = 100
+    edge = empty_component_threshold(n)
+    assert edge == pytest.approx(10 * np.finfo(float).eps * n, rel=0)
+    for cumulated in ([5.0, edge, 3.0], [np.nan, 5.0, 0.0], [0.0, np.nan]):
+        with pytest.raises(NumericalError, match="lost all its datapoints"):
+            check_not_empty(np.array(cumulated), n)
+    check_not_empty(np.array([5.0, 2 * edge, np.nan]), n)  # a NaN alone is the caller's to name
