@@ -59,6 +59,9 @@ def ingest_sample_data(quick: bool = False, jobs: int = 1) -> tuple[list[Path], 
     work = [(paths, opts, f.name) for f in folders for paths, opts in _inputs(f)]
     demos: list = []
     t0 = time.perf_counter()
+    # Imported here, once, as `gesturecli ingest --jobs` has it when it forks its workers (and as the
+    # reference imports rosbags once, inside its time); else each worker would import it again.
+    import gesturecli.ingest.pipeline  # noqa: F401
     ordered_map(ingest_one, work, jobs, lambda _, d: demos.append(d))
     seconds = time.perf_counter() - t0
     groups = {f.name: [d for (_, _, g), d in zip(work, demos) if g == f.name] for f in folders}
