@@ -20,7 +20,7 @@ from gesturecli import storage
 from gesturecli.gmm import em, kmeans_init
 from gesturecli.gmr import gmr
 from gesturecli.model import demonstration_data, fit_model
-from gesturecli.recognition import classify
+from gesturecli.recognition import calibrated, classify
 
 
 def _mixture_data(n: int, d: int = 5, k: int = 6, seed: int = 0) -> np.ndarray:
@@ -78,7 +78,9 @@ def bench_classify(n_models: int, repeat: int) -> list[dict]:
     from scipy.stats import multivariate_normal
 
     demos = [synthetic_demonstration(g % 10, seed=g, n_samples=120) for g in range(n_models)]
-    models = [(f"m{i}", fit_model([d], n_components=4, seed=0)) for i, d in enumerate(demos)]
+    # With their recognition thresholds, as `gesturecli fit` writes them and `classify` reads them
+    # (a model without one is calibrated on every call: recognition.calibrated).
+    models = [(f"m{i}", calibrated(fit_model([d], n_components=4, seed=0))) for i, d in enumerate(demos)]
     probe = synthetic_demonstration(3, seed=999, n_samples=120)
     t_ours = timeit(lambda: classify(probe, models), repeat=repeat)
 

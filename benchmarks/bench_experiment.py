@@ -94,11 +94,12 @@ def run(quick: bool = False) -> list[dict]:
     from gesturecli.parallel import available_cores
 
     cores = available_cores()
-    c0 = cpu_seconds()
     folders, groups, t_ingest = ingest_sample_data(quick, jobs=cores)
-    t_ingest_cpu = cpu_seconds() - c0
     if not folders:
         return []
+    c0 = cpu_seconds()
+    ingest_sample_data(quick, jobs=1)  # the CPU row's: one process, as the reference
+    t_ingest_cpu = cpu_seconds() - c0
     settings = ProtocolSettings(seed=1)
     load = os.getloadavg()[0]
     t_all, _, summary = _protocol_seconds(groups, settings, cores)

@@ -147,6 +147,7 @@ def run_reference(folders: list[Path], groups: dict, settings) -> dict:
     t0 = time.perf_counter()
     messages = sum(read_recordings(f) for f in folders)
     t_read = time.perf_counter() - t0
+    import sklearn.mixture  # noqa: F401 - loaded first: threadpoolctl limits only the pools loaded
     from threadpoolctl import threadpool_limits  # installed with scikit-learn
 
     t1 = time.perf_counter()
