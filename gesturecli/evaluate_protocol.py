@@ -305,7 +305,7 @@ def log_likelihood_row(gmm: GMM, data: Sequence[np.ndarray]) -> np.ndarray:
     return out
 
 
-def _next_model(start: _Start, method: str, prev: tuple[GestureModel, np.ndarray], k: int,
+def _next_model(start: _Start, method: str, prev: GestureModel, prev_likelihoods: np.ndarray, k: int,
                 s: ProtocolSettings) -> tuple[GestureModel, float, bool]:
     """Model k+1 of a method from model k and its L on each demonstration (batch: refit on
     demonstrations 1..k+1).
@@ -313,7 +313,6 @@ def _next_model(start: _Start, method: str, prev: tuple[GestureModel, np.ndarray
     Returns the model, the wall time to make it, and whether model k
     recognised demonstration k+1.
     """
-    prev, prev_likelihoods = prev
     m1, completed = start.model1, start.completed
     t = time.perf_counter()
     if method == "batch":
@@ -342,7 +341,7 @@ def _chain(start: _Start, method: str, s: ProtocolSettings,
     chain, times, recog, rows = [start.model1], [start.seconds], [None], [start.model1_likelihoods]
     for k in range(1, len(start.completed)):
         try:
-            new, dt, ok = _next_model(start, method, (chain[-1], rows[-1]), k, s)
+            new, dt, ok = _next_model(start, method, chain[-1], rows[-1], k, s)
         except GestureError as exc:
             raise _in_context(exc, f"{start.where}, {method} model {k + 1}") from exc
         chain.append(new)

@@ -286,16 +286,17 @@ def _record(b: _Batch, hist: np.ndarray, it: int, tol: float, step: MStep) -> li
     """
     ids = list(b.ids)
     weights = getattr(step, "weights", None)
-    if len(ids) == 1 and weights is None:  # one start (em): the mean and the test on floats
-        hist[ids[0], it] = current = float(np.add.reduce(b.log_dens[0])) / b.log_dens.shape[1]
-        return [0] if it and has_converged(float(hist[ids[0], it - 1]), current, tol) else []
-    if weights is None:  # the mean, as np.mean computes it (a sum, then one division)
+    if len(ids) == 1:  # one start (em, the updates): the mean and the test on floats
+        if weights is None:  # the mean, as np.mean computes it (a sum, then one division)
+            one = float(np.add.reduce(b.log_dens[0])) / b.log_dens.shape[1]
+        else:
+            one = float(np.average(b.log_dens, axis=1, weights=weights)[0])
+        hist[ids[0], it] = one
+        return [0] if it and has_converged(float(hist[ids[0], it - 1]), one, tol) else []
+    if weights is None:
         current = np.add.reduce(b.log_dens, axis=1) / b.log_dens.shape[1]
     else:
         current = np.average(b.log_dens, axis=1, weights=weights)
-    if len(ids) == 1:  # one start (the updates): the test on floats
-        hist[ids[0], it] = current = float(current[0])
-        return [0] if it and has_converged(float(hist[ids[0], it - 1]), current, tol) else []
     hist[ids, it] = current
     if it == 0:
         return []

@@ -117,8 +117,8 @@ def _recorded_links(drive, present, robot: str) -> tuple[dict, dict]:
 
 
 def retarget_on_clock(streams: dict, grid: np.ndarray, offsets: dict, robot: Robot, neutral: dict, *,
-                      heading=None, chunk: int | None = None) -> solve.Retargeted:
-    """Robot joint angles of sensor streams on a clock, a window of frames at a time.
+                      heading=None) -> solve.Retargeted:
+    """Robot joint angles of sensor streams on a clock, :data:`WINDOW` frames at a time.
 
     Each window: :func:`~gesturecli.ingest.joint_angles.slerp_at` each stream,
     :func:`~gesturecli.ingest.joint_angles.calibrate` with ``offsets``, into the heading frame
@@ -136,8 +136,6 @@ def retarget_on_clock(streams: dict, grid: np.ndarray, offsets: dict, robot: Rob
     neutral : dict of str to tuple
         The skeleton's ``[retarget.neutral]`` directions.
     heading : Rotation, optional
-    chunk : int, optional
-        Frames a window (default :data:`WINDOW`).
 
     Returns
     -------
@@ -152,15 +150,14 @@ def retarget_on_clock(streams: dict, grid: np.ndarray, offsets: dict, robot: Rob
     if missing:
         raise InputError(f"robot {robot.name}: no stream for segment(s) {', '.join(missing)} its links follow")
     axes = {k: np.asarray(v, dtype=float) for k, v in neutral.items()}
-    chunk = chunk or WINDOW
     names = robot.chains.joint_names
     out = np.empty((grid.shape[0], len(names)))
     squares = dict.fromkeys(used, 0.0)  # sum over frames of the angle not followed, squared (its RMS)
     gimbal: dict[str, int] = {}
     h_inv = heading.inv().as_matrix() if heading is not None else np.eye(3)
     noisy = not all(streams[s].info.get("reader") in MOCAP_READERS for s in used)
-    for a in range(0, grid.shape[0], chunk):
-        b = min(a + chunk, grid.shape[0])
+    for a in range(0, grid.shape[0], WINDOW):
+        b = min(a + WINDOW, grid.shape[0])
         window = kin.calibrate({s: kin.slerp_at(streams[s], grid[a:b]) for s in used}, offsets)
         part = solve.retarget({s: h_inv @ r.as_matrix() for s, r in window.items()}, robot.chains, axes, noisy)
         for s in used:  # the samples done with (of spilled streams: their pages)
