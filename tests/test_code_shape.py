@@ -294,7 +294,7 @@ def test_the_import_checks_find_what_they_look_for():
     assert "gesturecli.ingest.poses" in got["gesturecli.ingest.rosbag"]  # a module-level import
     assert "gesturecli.ingest.imuraw" in got["gesturecli.ingest.rosbag"]  # a deferred one
     assert "gesturecli.storage" in got["gesturecli.cli.cmd_model"]  # from gesturecli import storage, in a function
-    assert "gesturecli.cli.cmd_model" in got["gesturecli.cli"]  # from gesturecli.cli import cmd_model
+    assert "gesturecli.sampledata.writers" in got["gesturecli.sampledata.generate"]  # from a package, its module
 
 
 def test_imports_follow_the_rules_of_the_architecture():

@@ -138,7 +138,8 @@ def _modules_after(code: str) -> set[str]:
 
 
 def test_start_up_imports_no_reader():
-    assert _modules_after("import gesturecli.cli") == {"gesturecli.ingest", "gesturecli.ingest.registry"}
+    assert _modules_after("import gesturecli.cli") == {""}  # no command module (cli.common.LazyGroup)
+    assert _modules_after("import gesturecli.cli.cmd_ingest") == {"gesturecli.ingest", "gesturecli.ingest.registry"}
 
 
 def test_detection_imports_only_the_readers_it_asks(tmp_path):

@@ -5,21 +5,30 @@ The commands are declared one module per group: :mod:`~gesturecli.cli.cmd_model`
 update, classify, spot), :mod:`~gesturecli.cli.cmd_robot` (reproduce, render, robot),
 :mod:`~gesturecli.cli.cmd_evaluate` (evaluate), :mod:`~gesturecli.cli.cmd_ingest` (ingest,
 segment, inspect, plot, skeleton) and :mod:`~gesturecli.cli.cmd_sampledata` (sample-data).
+:data:`COMMANDS` names each command, its module and its one-line help: a command's module is
+imported only when the command runs or shows its help (:class:`~gesturecli.cli.common.LazyGroup`),
+and importing this package imports none of them (the attributes ``cmd_model``, ... and
+``IngestFormat`` import theirs when first used).
 Errors a user can cause end in a one-line ``error: ...`` on stderr and the exit code of
 :mod:`gesturecli.errors`; set ``GESTURECLI_DEBUG=1`` to see tracebacks.
 """
 
-import typer
-
-from gesturecli.cli import cmd_evaluate, cmd_ingest, cmd_model, cmd_robot, cmd_sampledata
-from gesturecli.cli.cmd_ingest import IngestFormat
-from gesturecli.cli.common import app
+from gesturecli.cli.common import COMMANDS, app
 from gesturecli.cli.runtime import main
 
-#: The commands in the order ``gesturecli --help`` lists them.
-COMMANDS = ("fit", "reproduce", "info", "update", "classify", "spot", "render", "robot", "ingest", "segment",
-            "inspect", "plot", "skeleton", "sample-data")
-__all__ = ["COMMANDS", "IngestFormat", "app", "cmd_evaluate", "cmd_ingest", "cmd_model", "cmd_robot",
-           "cmd_sampledata", "main"]
+_MODULES = ("cmd_evaluate", "cmd_ingest", "cmd_model", "cmd_robot", "cmd_sampledata")
 
-app.registered_commands.sort(key=lambda c: COMMANDS.index(c.name or typer.main.get_command_name(c.callback.__name__)))
+__all__ = ["COMMANDS", "IngestFormat", "app", *_MODULES, "main"]
+
+
+def __getattr__(name: str):
+    """The command modules and ``IngestFormat``, imported when first asked for (PEP 562)."""
+    if name == "IngestFormat":
+        from gesturecli.cli.cmd_ingest import IngestFormat
+
+        return IngestFormat
+    if name in _MODULES:
+        import importlib
+
+        return importlib.import_module(f"gesturecli.cli.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

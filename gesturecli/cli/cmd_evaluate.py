@@ -13,7 +13,16 @@ import typer
 from typer.core import TyperGroup
 
 from gesturecli import defaults as D
-from gesturecli.cli.common import CovarianceKind, app, check_output, emit, given_options, note, parse_components
+from gesturecli.cli.common import (
+    CovarianceKind,
+    app,
+    check_output,
+    emit,
+    given_options,
+    note,
+    parse_components,
+    summary,
+)
 from gesturecli.errors import DataError, UsageError
 
 # ----------------------------------------------------------------------------- evaluate
@@ -38,7 +47,7 @@ evaluate_app = typer.Typer(
     ),
 )
 app.add_typer(evaluate_app, name="evaluate",
-              short_help="Log-likelihood tables and figures of the paper (3.3).")
+              short_help=summary("evaluate"))
 
 
 class OutputFormat(str, Enum):

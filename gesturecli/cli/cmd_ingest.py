@@ -13,7 +13,7 @@ from typing import Annotated, Optional
 import typer
 
 from gesturecli import defaults as D
-from gesturecli.cli.common import app, check_output, emit, note
+from gesturecli.cli.common import app, check_output, emit, note, summary
 from gesturecli.errors import UsageError
 
 # ----------------------------------------------------------------------------- ingest
@@ -38,7 +38,7 @@ class Modality(str, Enum):
 
 @app.command(
     "ingest",
-    short_help="Turn sensor or robot joint recordings into a demonstration.",
+    short_help=summary("ingest"),
     epilog=(
         "Examples: gesturecli ingest recordings/wave-1/ -o wave-1.h5 --skeleton lab.toml --gesture wave\n\n"
         "gesturecli ingest wave.bag -o wave.h5 --map /imu/chest=torso --trim-still\n\n"
@@ -171,7 +171,7 @@ class SegmentMethod(str, Enum):
 
 @app.command(
     "segment",
-    short_help="Cut a take into one demonstration per repetition.",
+    short_help=summary("segment"),
     epilog=(
         "Examples: gesturecli segment take.h5 -o reps/\n\n"
         "gesturecli segment walk.h5 -o strides/ --method periodic\n\n"
@@ -233,7 +233,7 @@ def segment_command(
 
 @app.command(
     "inspect",
-    short_help="Show what recordings hold: topics, streams, rates, calibration.",
+    short_help=summary("inspect"),
     epilog="Examples: gesturecli inspect take.bag; gesturecli inspect recordings/ --json | jq '.[0].topics'",
 )
 def inspect_command(
@@ -255,7 +255,7 @@ def inspect_command(
 
 @app.command(
     "plot",
-    short_help="Draw demonstrations' joint angles over time (PNG, SVG), a model's GMR over them.",
+    short_help=summary("plot"),
     epilog="Examples: gesturecli plot take.h5 -o take.png; "
            "gesturecli plot wave-*.h5 --model wave.h5 --joints r_elbow_flexion,r_shoulder_pitch -o wave.svg",
 )
@@ -290,7 +290,7 @@ def plot_command(
 
 @app.command(
     "skeleton",
-    short_help="Show a skeleton: segments, sensors, joint-angle mapping.",
+    short_help=summary("skeleton"),
     epilog="Examples: gesturecli skeleton; gesturecli skeleton mvn; gesturecli skeleton default --toml > lab.toml",
 )
 def skeleton_command(

@@ -23,6 +23,7 @@ from gesturecli.cli.common import (
     note,
     option_group,
     parse_components,
+    summary,
 )
 from gesturecli.errors import EXIT_NOT_RECOGNISED
 
@@ -30,7 +31,7 @@ from gesturecli.errors import EXIT_NOT_RECOGNISED
 
 
 @app.command(
-    short_help="Fit a gesture model (PCA + GMM, K by BIC) on demonstrations.",
+    short_help=summary("fit"),
     epilog="Example: gesturecli fit demos/wave-1.h5 demos/wave-2.h5 -o wave.h5 --seed 1",
 )
 def fit(
@@ -94,7 +95,7 @@ def fit(
 
 
 @app.command(
-    short_help="Summarise a model: joints, latent space, K, BIC, history.",
+    short_help=summary("info"),
     epilog="Example: gesturecli info wave.h5 --json | jq .n_components")
 def info(
     model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Model file (.h5).")],
@@ -114,7 +115,7 @@ def info(
 
 
 @app.command(
-    short_help="Refine a model with one new demonstration (paper 2.5).",
+    short_help=summary("update"),
     epilog=(
         "Example: gesturecli update wave.h5 kinesthetic-1.h5 --method generative --seed 3\n\n"
         "The model file is locked (MODEL.h5.lock) for the read-modify-write and replaced "
@@ -257,7 +258,7 @@ def _jobs(jobs: Optional[int]) -> int:
 
 
 @app.command(
-    short_help="Score a demonstration under each model (eq. 3), best first.",
+    short_help=summary("classify"),
     epilog=(
         "Example: gesturecli classify new.h5 models/ --json\n\n"
         "Many: gesturecli classify --batch demos/ models/ --json -o scores.jsonl\n\n"
@@ -318,7 +319,7 @@ def _classify_batch(given: dict, models, min_loglik, alignment, as_json) -> None
 
 @app.command(
     "spot",
-    short_help="Find where known gestures happen in a long recording.",
+    short_help=summary("spot"),
     epilog=(
         "Example: gesturecli spot session.h5 models/ --json\n\n"
         "Many: gesturecli spot --batch takes/ models/ --shard 3/10 --json -o spot-3.jsonl\n\n"

@@ -11,7 +11,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from gesturecli.cli.common import CovarianceKind, Ros2Storage, app, check_output, emit, note, option_group
+from gesturecli.cli.common import CovarianceKind, Ros2Storage, app, check_output, emit, note, option_group, summary
 
 # ----------------------------------------------------------------------------- reproduce
 
@@ -81,7 +81,7 @@ def _posture_files(start: Optional[str], via: Optional[list[str]], goal: Optiona
 
 
 @app.command(
-    short_help="Reproduce the gesture by GMR: joint angles and their spread.",
+    short_help=summary("reproduce"),
     epilog=(
         "Examples: gesturecli reproduce wave.h5 -o wave-traj.csv --covariance exact\n\n"
         "gesturecli reproduce arm.h5 -o arm.bag --robot kuka_iiwa/model.urdf --joint-map arm.toml\n\n"
@@ -236,7 +236,7 @@ def _report_played(motions, quiet: bool) -> None:
 
 
 @app.command(
-    short_help="Play a gesture on a robot, headless, as an animation.",
+    short_help=summary("render"),
     epilog=(
         "Examples: gesturecli render wave.h5 -o wave.gif --hand-paths\n\n"
         "gesturecli render wave.h5 -o wave.mp4 --beside wave-1.csv --size 640x360\n\n"
@@ -320,7 +320,7 @@ def render(
 
 @app.command(
     "robot",
-    short_help="Show a robot's joints, their limits and the joint mapping.",
+    short_help=summary("robot"),
     epilog=(
         "Examples: gesturecli robot --robot kuka_iiwa/model.urdf --model kuka.h5\n\n"
         "gesturecli robot --robot panda.urdf --joint-map panda.toml --model wave.h5\n\n"

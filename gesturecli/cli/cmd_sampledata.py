@@ -8,14 +8,14 @@ from typing import Annotated, Optional
 
 import typer
 
-from gesturecli.cli.common import app, check_output, note
+from gesturecli.cli.common import app, check_output, note, summary
 
 # ----------------------------------------------------------------------------- sample-data
 
 
 @app.command(
     "sample-data",
-    short_help="Simulate ten referee signals (motion sensors, kinesthetic).",
+    short_help=summary("sample-data"),
     epilog=(
         "Examples: gesturecli sample-data sample_data --seed 0\n\n"
         "gesturecli sample-data /tmp/two --gestures cancel-score,time-in\n\n"

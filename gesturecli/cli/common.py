@@ -1,22 +1,138 @@
-"""What the command modules share: the typer :data:`app`, its root options, and the helpers
-that print notes, check outputs before any work and write text output.
+"""What the command modules share: the typer :data:`app`, its root options, the table of its
+commands (:data:`COMMANDS`), and the helpers that print notes, check outputs before any work and
+write text output.
 
 No numerical code lives in the command line. Heavy modules (numpy, h5py and the rest) are
-imported inside the commands, so ``gesturecli --help`` starts fast.
+imported inside the commands, so ``gesturecli --help`` starts fast. The command modules are
+imported only for the command being run (:class:`LazyGroup`): ``update`` imports ``cmd_model``
+and none of the others.
 """
 
 from __future__ import annotations
 
 import functools
+import importlib
 import inspect
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, MutableMapping
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import Annotated, Any, NamedTuple, Optional
 
 import typer
+import typer.main
+from typer.core import TyperGroup
 
 from gesturecli import __version__
+from gesturecli.cli.limits import bound_options
+
+
+class Listed(NamedTuple):
+    """A command as ``gesturecli`` knows it before its module is imported."""
+
+    module: str  #: the module of :mod:`gesturecli.cli` that declares it
+    summary: str  #: its one-line help (its ``short_help``), as ``gesturecli --help`` lists it
+
+
+#: The commands in the order ``gesturecli --help`` lists them, each with the module that declares
+#: it and its one-line help, which its declaration takes from here (:func:`summary`).
+COMMANDS: dict[str, Listed] = {
+    "fit": Listed("cmd_model", "Fit a gesture model (PCA + GMM, K by BIC) on demonstrations."),
+    "reproduce": Listed("cmd_robot", "Reproduce the gesture by GMR: joint angles and their spread."),
+    "info": Listed("cmd_model", "Summarise a model: joints, latent space, K, BIC, history."),
+    "update": Listed("cmd_model", "Refine a model with one new demonstration (paper 2.5)."),
+    "classify": Listed("cmd_model", "Score a demonstration under each model (eq. 3), best first."),
+    "spot": Listed("cmd_model", "Find where known gestures happen in a long recording."),
+    "render": Listed("cmd_robot", "Play a gesture on a robot, headless, as an animation."),
+    "robot": Listed("cmd_robot", "Show a robot's joints, their limits and the joint mapping."),
+    "ingest": Listed("cmd_ingest", "Turn sensor or robot joint recordings into a demonstration."),
+    "segment": Listed("cmd_ingest", "Cut a take into one demonstration per repetition."),
+    "inspect": Listed("cmd_ingest", "Show what recordings hold: topics, streams, rates, calibration."),
+    "plot": Listed("cmd_ingest", "Draw demonstrations' joint angles over time (PNG, SVG), a model's GMR over them."),
+    "skeleton": Listed("cmd_ingest", "Show a skeleton: segments, sensors, joint-angle mapping."),
+    "sample-data": Listed("cmd_sampledata", "Simulate ten referee signals (motion sensors, kinesthetic)."),
+    "evaluate": Listed("cmd_evaluate", "Log-likelihood tables and figures of the paper (3.3)."),
+}
+
+
+def summary(name: str) -> str:
+    """The one-line help of the command ``name`` (:data:`COMMANDS`), for its declaration."""
+    return COMMANDS[name].summary
+
+
+class LazyGroup(TyperGroup):
+    """The ``gesturecli`` group: its commands are imported and built when first looked up.
+
+    Its ``commands`` (:class:`_LazyCommands`) name every command of :data:`COMMANDS` without
+    importing any; running one imports its module alone, and the help lists them all from the
+    table. Everything else (parsing, errors, "Did you mean", shell completion) is typer's.
+    """
+
+    def __init__(self, **attrs: Any) -> None:
+        super().__init__(**attrs)
+        self.commands = _LazyCommands(self.commands)
+
+    def list_commands(self, ctx) -> list[str]:  # noqa: ARG002 - click's signature
+        """The names, in :data:`COMMANDS` order, without building a command."""
+        return list(self.commands)
+
+    def format_commands(self, ctx, formatter) -> None:  # noqa: ARG002 - click's signature
+        """The help's list of commands, from :data:`COMMANDS` (no command module imported)."""
+        with formatter.section("Commands"):
+            formatter.write_dl([(name, listed.summary) for name, listed in COMMANDS.items()])
+
+
+class _LazyCommands(MutableMapping):
+    """The commands of :class:`LazyGroup` by name: every name of :data:`COMMANDS`, each command
+    built (its module imported) and its numeric options bounded (:func:`~gesturecli.cli.limits.bound_options`)
+    when it is first looked up."""
+
+    def __init__(self, built: dict) -> None:
+        self._built = dict(built)  # what typer built already: the commands of imported modules
+        self._bounded: set[str] = set()
+
+    def __getitem__(self, name: str):
+        if name not in self._built:
+            if name not in COMMANDS:
+                raise KeyError(name)
+            self._built[name] = _build(name)
+        command = self._built[name]
+        if name not in self._bounded:
+            bound_options(command, name)
+            self._bounded.add(name)
+        return command
+
+    def __contains__(self, name: object) -> bool:
+        return name in COMMANDS or name in self._built
+
+    def __iter__(self) -> Iterator[str]:
+        yield from COMMANDS
+        yield from (name for name in self._built if name not in COMMANDS)
+
+    def __len__(self) -> int:
+        return len(COMMANDS) + sum(name not in COMMANDS for name in self._built)
+
+    def __setitem__(self, name: str, command) -> None:
+        self._built[name] = command
+        self._bounded.discard(name)
+
+    def __delitem__(self, name: str) -> None:
+        del self._built[name]
+
+
+def _build(name: str):
+    """The click command ``name`` of :data:`app`, its module (:data:`COMMANDS`) imported first."""
+    importlib.import_module(f"gesturecli.cli.{COMMANDS[name].module}")
+    for info in app.registered_commands:
+        if (info.name or typer.main.get_command_name(info.callback.__name__)) == name:
+            return typer.main.get_command_from_info(
+                info, pretty_exceptions_short=app.pretty_exceptions_short, rich_markup_mode=app.rich_markup_mode)
+    for info in app.registered_groups:
+        if info.name == name:
+            return typer.main.get_group_from_info(
+                info, pretty_exceptions_short=app.pretty_exceptions_short, rich_markup_mode=app.rich_markup_mode,
+                suggest_commands=app.suggest_commands)
+    raise LookupError(f"gesturecli.cli.{COMMANDS[name].module} declares no command {name!r} (COMMANDS)")
+
 
 app = typer.Typer(
     name="gesturecli",
@@ -27,6 +143,7 @@ app = typer.Typer(
         "gesturecli update wave.h5 demo2.h5 --method direct; "
         "gesturecli reproduce wave.h5 -o wave.csv"
     ),
+    cls=LazyGroup,
     no_args_is_help=True,
     add_completion=True,
     rich_markup_mode=None,

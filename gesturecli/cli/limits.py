@@ -85,3 +85,19 @@ def bounded(command: str, param) -> None:
         return previous(ctx, par, value) if previous is not None else value
 
     param.callback = check
+
+
+def bound_options(command, name: str) -> None:
+    """Bound the numeric options (:func:`bounded`) of ``command``, the click command ``name`` of
+    ``gesturecli``, and of its own commands (a group's: ``evaluate protocol`` is ``protocol``)."""
+    for sub_name, sub in getattr(command, "commands", {}).items():
+        bound_options(sub, sub_name)
+    bound_own_options(command, name)
+
+
+def bound_own_options(command, name: str) -> None:
+    """Bound the numeric options of ``command`` itself, not of its commands (eager ones, such as
+    ``--version`` and ``--help``, are left as they are)."""
+    for param in getattr(command, "params", []):
+        if not getattr(param, "is_eager", False):
+            bounded(name, param)

@@ -1,4 +1,5 @@
-"""The command line's runtime: builds only the command being run, runs it in one output transaction,
+"""The command line's runtime: builds the command tree (only the command being run is imported and
+built, :class:`~gesturecli.cli.common.LazyGroup`), runs the command in one output transaction,
 and maps what happens to the documented exit codes (docs/cli.md#exit-codes).
 
 It owns the process plumbing: standard output that fails cleanly, Ctrl-C, warnings on one line,
@@ -15,7 +16,7 @@ from typing import Optional
 import typer
 
 from gesturecli.cli.common import app, one_line
-from gesturecli.cli.limits import bounded, option_of
+from gesturecli.cli.limits import bound_own_options, option_of
 from gesturecli.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_TERMINATED, GestureError, OutputError, Terminated
 
 
@@ -23,43 +24,20 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):  #
     sys.stderr.write(f"warning: {one_line(message)}\n")
 
 
-def _app_for(args: list[str]) -> typer.Typer:
-    """:data:`app` with only the command ``args`` run, when they name one: building every command
-    costs a short command as much as its own work. The whole tree for anything else (the root's
-    help and options, an unknown command, shell completion)."""
+def _command():
+    """The click command tree of :data:`app`: the root group, whose commands are imported, built
+    and bounded when looked up (:class:`~gesturecli.cli.common.LazyGroup`), its own options bounded.
+
+    Built from a copy of :data:`app` without its commands, which the group builds as they are
+    looked up: typer would build every command of the modules imported so far (every one in a
+    program that runs :func:`main` again).
+    """
     import copy
 
-    name = _command_name(args)
-    if name is None or any(k.startswith("_GESTURECLI_COMPLETE") for k in os.environ):
-        return app
-    commands = [c for c in app.registered_commands
-                if (c.name or typer.main.get_command_name(c.callback.__name__)) == name]
-    groups = [g for g in app.registered_groups if g.name == name]
-    if not commands and not groups:
-        return app
-    only = copy.copy(app)
-    only.registered_commands, only.registered_groups = commands, groups
-    return only
-
-
-def _command_name(args: list[str]) -> Optional[str]:
-    """The command ``args`` run (their first word that is not an option), or None."""
-    return next((a for a in args if not a.startswith("-")), None)
-
-
-def _command(args: Optional[list[str]] = None):
-    """The click command tree of :data:`app` (only the command ``args`` name, see :func:`_app_for`),
-    every numeric option bounded (see :data:`_LIMITS`)."""
-    cmd = typer.main.get_command(_app_for(args) if args is not None else app)
-
-    def walk(group, name: str) -> None:
-        for sub_name, sub in getattr(group, "commands", {}).items():
-            walk(sub, sub_name)
-        for param in getattr(group, "params", []):
-            if not getattr(param, "is_eager", False):
-                bounded(name, param)
-
-    walk(cmd, "")
+    root = copy.copy(app)
+    root.registered_commands, root.registered_groups = [], []
+    cmd = typer.main.get_command(root)
+    bound_own_options(cmd, "")
     return cmd
 
 
@@ -271,7 +249,7 @@ def _run(args: list[str]) -> int:
 
     _refuse_empty_paths(args)
     with fileio.transaction():
-        rv = _command(args)(args=args, prog_name="gesturecli", standalone_mode=False)
+        rv = _command()(args=args, prog_name="gesturecli", standalone_mode=False)
         code = rv if isinstance(rv, int) else 0
         if _LOST_INTERRUPTS:
             raise KeyboardInterrupt
