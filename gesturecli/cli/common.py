@@ -120,7 +120,11 @@ class _LazyCommands(MutableMapping):
 
 
 def _build(name: str):
-    """The click command ``name`` of :data:`app`, its module (:data:`COMMANDS`) imported first."""
+    """The click command ``name`` of :data:`app`, its module (:data:`COMMANDS`) imported first.
+
+    Built by the functions with which ``typer.main.get_command`` builds a group's commands, with
+    :data:`app`'s settings, so that it is the command typer would have put in the whole tree.
+    """
     importlib.import_module(f"gesturecli.cli.{COMMANDS[name].module}")
     for info in app.registered_commands:
         if (info.name or typer.main.get_command_name(info.callback.__name__)) == name:
