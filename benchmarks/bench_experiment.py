@@ -130,3 +130,11 @@ def run(quick: bool = False) -> list[dict]:
          "theirs": cpu_ref, "unit": "s",
          "note": "CPU seconds do not depend on the machine's load as wall times do"},
     ]
+
+
+def markdown() -> str:
+    """The section under the table: where gesturecli's run of the experiment spends its CPU
+    (benchmarks/experiment_costs.py, in a fresh process)."""
+    import experiment_costs
+
+    return experiment_costs.markdown(experiment_costs.measure())
