@@ -72,6 +72,37 @@ def test_split_three_gives_both_solutions_of_the_urdf_axes():
     assert np.all(np.abs(first[:, 1]) <= np.pi / 2 + 1e-12)
 
 
+def test_split_three_of_stacked_series_is_each_series_split_alone():
+    """Blocks split in one call to scipy give the bits of each block split on its own."""
+    _, chains = _chains()
+    group = next(g for g in chains.groups if g.link == "l_elbow")
+    a, b = Rotation.random(40, random_state=6).as_matrix(), Rotation.random(40, random_state=7).as_matrix()
+    first, second = solve.split_three(np.concatenate([a, b]), group.axes, blocks=2)
+    for k, part in enumerate((a, b)):
+        alone = solve.split_three(part, group.axes)
+        assert first[40 * k:40 * (k + 1)].tobytes() == alone[0].tobytes()
+        assert second[40 * k:40 * (k + 1)].tobytes() == alone[1].tobytes()
+
+
+def test_hinges_are_the_elbows_and_the_hands():
+    """The one-joint groups of another segment hanging on a link with their axis square to its limb:
+    the elbows below the shoulders, the hands below the forearms' rotations."""
+    _, chains = _chains()
+    hinges = {link: g.link for link, g in chains.hinges.items() if g is not None}
+    assert hinges == {"l_elbow": "l_forearm", "r_elbow": "r_forearm", "l_wrist": "l_palm", "r_wrist": "r_palm"}
+    assert chains.hinges is chains.hinges  # worked out once
+
+
+def test_shortest_rotation_is_scipys_aligned_vectors_and_kept():
+    a, b = np.array([0.0, 0.0, -1.0]), np.array([0.6, 0.0, -0.8])
+    want, _ = Rotation.align_vectors(b[None, :], a[None, :])
+    got = solve.shortest_rotation(a, b)
+    assert got.tobytes() == want.as_matrix().tobytes()
+    np.testing.assert_allclose(got @ a, b, atol=1e-15)
+    assert solve.shortest_rotation(a.copy(), b.copy()) is got and not got.flags.writeable
+    assert np.array_equal(solve.shortest_rotation(np.zeros(3), b), np.eye(3))
+
+
 def test_group_axes_move_the_origin_rotations_to_the_left():
     """O1 R(a1) O2 R(a2) = F R(b1) R(b2), checked with scipy on random origins and angles."""
     from gesturecli.robot.chain import TreeJoint

@@ -13,6 +13,7 @@ No file I/O: the tree comes from :func:`gesturecli.robot.chain.read_tree`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -91,6 +92,20 @@ class RobotChains:
 
     def limits(self) -> dict[str, tuple[float, float]]:
         return {j.name: (j.lower, j.upper) for g in self.groups for j in g.joints}
+
+    @cached_property
+    def hinges(self) -> dict[str, Group | None]:
+        """Driven link -> the hinge right below it, or None (worked out once: the solver asks per window).
+
+        The hinge of a group is the one-joint group of another segment hanging on its link whose
+        axis is not along that segment's limb (an elbow below a shoulder), the one
+        :func:`.solve.hinge_reaching_twist` turns the link's twist for.
+        """
+        def square(g: Group) -> bool:
+            return len(g.joints) == 1 and np.linalg.norm(np.cross(g.axes[0], g.limb)) > np.sqrt(0.5)
+
+        return {group.link: next((g for g in self.groups if g.parent == group.link and g.segment != group.segment
+                                  and square(g)), None) for group in self.groups}
 
 
 def group_axes(path: list[TreeJoint]) -> tuple[np.ndarray, np.ndarray, list[TreeJoint]]:

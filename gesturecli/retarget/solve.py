@@ -32,6 +32,7 @@ What the robot could not follow is measured afterwards (:func:`dropped_rotation`
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -131,28 +132,45 @@ def shortest_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     Returns
     -------
     ndarray, shape (3, 3)
+        Read-only: kept for the next call with the same directions (each window of a recording
+        asks for the same limbs).
     """
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    return _shortest_rotation(a.tobytes(), b.tobytes())
+
+
+@lru_cache(maxsize=256)
+def _shortest_rotation(a: bytes, b: bytes) -> np.ndarray:
+    """:func:`shortest_rotation` of two directions given by their float64 bytes (exact keys)."""
     from scipy.spatial.transform import Rotation
 
+    a, b = np.frombuffer(a, dtype=np.float64), np.frombuffer(b, dtype=np.float64)
     if not (np.linalg.norm(a) > 0 and np.linalg.norm(b) > 0):
-        return np.eye(3)
-    rot, _ = Rotation.align_vectors(b[None, :], a[None, :])
-    return rot.as_matrix()
+        out = np.eye(3)
+    else:
+        rot, _ = Rotation.align_vectors(b[None, :], a[None, :])
+        out = rot.as_matrix()
+    out.flags.writeable = False
+    return out
 
 
-def split_three(rotation: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def split_three(rotation: np.ndarray, axes: np.ndarray, blocks: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """The two solutions ``q`` of ``R(b_1, q_1) R(b_2, q_2) R(b_3, q_3) = rotation``.
 
     Davenport angles (scipy ``Rotation.as_davenport``, intrinsic), for axes with ``b_2``
     square to ``b_1`` and ``b_3``: the first has ``q_2`` within +-90 deg of the middle, the
     second is ``(q_1 + pi, pi - q_2, q_3 + pi)`` about the same axes (the other way round for
-    a left-handed set, as scipy gives it), both the same rotation.
+    a left-handed set, as scipy gives it), both the same rotation; which way is settled on each
+    block's first frame.
 
     Parameters
     ----------
     rotation : ndarray, shape (T, 3, 3)
+        ``blocks`` series of ``T / blocks`` frames one after the other (split in one call to scipy).
     axes : ndarray, shape (3, 3)
         Rows ``b_1, b_2, b_3`` (unit).
+    blocks : int
+        How many series ``rotation`` holds (default one).
 
     Returns
     -------
@@ -169,9 +187,12 @@ def split_three(rotation: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.
         first = np.atleast_2d(rot.as_davenport(axes, "intrinsic"))
     second = first + np.array([np.pi, 0.0, np.pi])
     second[:, 1] = np.pi - first[:, 1]
-    if not np.allclose(Rotation.from_davenport(axes, "intrinsic", second[:1]).as_matrix(),
-                       rotation[:1], atol=1e-6):
-        second[:, 1] = -np.pi - first[:, 1]
+    size = rotation.shape[0] // blocks
+    starts = np.arange(blocks) * size
+    back = Rotation.from_davenport(axes, "intrinsic", second[starts]).as_matrix()
+    for b, start in enumerate(starts):
+        if not np.allclose(back[b:b + 1], rotation[start:start + 1], atol=1e-6):
+            second[start:start + size, 1] = -np.pi - first[start:start + size, 1]
     return first, second
 
 
@@ -373,42 +394,35 @@ def link_targets(orientations: dict, chains: RobotChains, neutral_axes: dict) ->
     return out
 
 
-def _next_hinge(chains: RobotChains, group: Group) -> Group | None:
-    """The one-joint group of another segment right below ``group`` whose axis is not along its limb."""
-    for g in chains.groups:
-        if (g.parent == group.link and g.segment != group.segment and len(g.joints) == 1
-                and np.linalg.norm(np.cross(g.axes[0], g.limb)) > np.sqrt(0.5)):
-            return g
-    return None
-
-
 def _solve_three(chains, group, parent, target, targets, noisy) -> tuple[np.ndarray, np.ndarray]:
-    """A three-joint group's angles (T, 3) and the link's target after the hinge twist."""
+    """A three-joint group's angles (T, 3) and the link's orientation they reach (T, 3, 3).
+
+    With a hinge below, the two twists of :func:`hinge_reaching_twist` (its two bending
+    directions) are solved stacked, as one series of 2T frames, and each frame keeps the one
+    whose angles, the hinge's included, are less past their limits.
+    """
     lower = np.array([j.lower for j in group.joints])
     upper = np.array([j.upper for j in group.joints])
-    hinge = _next_hinge(chains, group)
-    candidates = []
-    for sign in ((1.0, -1.0) if hinge is not None else (0.0,)):
-        wanted = target
-        if hinge is not None:
-            after = hinge.fixed @ hinge.axes[0]  # the hinge axis in the link's frame
-            wanted = hinge_reaching_twist(target, group.limb, after, targets[hinge.link] @ hinge.limb, sign, noisy)
-        rel = np.einsum("ji,tjk->tik", group.fixed, np.einsum("tji,tjk->tik", parent, wanted))
+    hinge = chains.hinges[group.link]
+    if hinge is None:
+        rel = np.einsum("ji,tjk->tik", group.fixed, np.einsum("tji,tjk->tik", parent, target))
         q = pick_in_limits(*split_three(rel, group.axes), lower, upper)
-        if hinge is not None:
-            reached = parent @ group_rotation(group, q)
-            hq = solve_one(hinge, np.einsum("tji,tjk->tik", reached, targets[hinge.link]))
-            excess = limit_excess(np.hstack([q, hq]), np.append(lower, hinge.joints[0].lower),
-                                  np.append(upper, hinge.joints[0].upper))
-        else:
-            excess = np.zeros(q.shape[0])
-        candidates.append((q, excess, wanted))
-    q, excess, wanted = candidates[0]
-    if len(candidates) == 2:
-        better = candidates[1][1] < excess - 1e-9
-        q = np.where(better[:, None], candidates[1][0], q)
-        wanted = np.where(better[:, None, None], candidates[1][2], wanted)
-    return q, wanted
+        return q, parent @ group_rotation(group, q)
+    n = target.shape[0]
+    after = hinge.fixed @ hinge.axes[0]  # the hinge axis in the link's frame
+    next_direction = targets[hinge.link] @ hinge.limb
+    wanted = np.concatenate([hinge_reaching_twist(target, group.limb, after, next_direction, sign, noisy)
+                             for sign in (1.0, -1.0)])
+    parents = np.concatenate([parent, parent])
+    rel = np.einsum("ji,tjk->tik", group.fixed, np.einsum("tji,tjk->tik", parents, wanted))
+    q = pick_in_limits(*split_three(rel, group.axes, blocks=2), lower, upper)
+    reached = parents @ group_rotation(group, q)
+    hq = solve_one(hinge, np.einsum("tji,tjk->tik", reached, np.concatenate([targets[hinge.link]] * 2)))
+    excess = limit_excess(np.hstack([q, hq]), np.append(lower, hinge.joints[0].lower),
+                          np.append(upper, hinge.joints[0].upper))
+    better = excess[n:] < excess[:n] - 1e-9
+    return (np.where(better[:, None], q[n:], q[:n]),
+            np.where(better[:, None, None], reached[n:], reached[:n]))
 
 
 def retarget(orientations: dict, chains: RobotChains, neutral_axes: dict, noisy: bool = False) -> Retargeted:
@@ -436,18 +450,17 @@ def retarget(orientations: dict, chains: RobotChains, neutral_axes: dict, noisy:
         parent = reached[group.parent]
         target = targets[group.link]
         if len(group.joints) == 3:
-            q, _ = _solve_three(chains, group, parent, target, targets, noisy)
+            q, reached[group.link] = _solve_three(chains, group, parent, target, targets, noisy)
             locked = int(np.sum(np.abs(np.abs(wrap_to_limits(q[:, 1:2], np.zeros(1), np.zeros(1))[:, 0])
                                        - np.pi / 2) < GIMBAL_MARGIN))
             if locked:
                 gimbal[group.segment] = locked
-        elif len(group.joints) == 1:
-            q = solve_one(group, np.einsum("tji,tjk->tik", parent, target))
-        else:  # no joint (checked by chains.build_chains: no other size)
-            q = np.zeros((n, 0))
-        reached[group.link] = parent @ group_rotation(group, q)
+        else:  # one joint or none (checked by chains.build_chains: no other size)
+            q = (solve_one(group, np.einsum("tji,tjk->tik", parent, target)) if group.joints
+                 else np.zeros((n, 0)))
+            reached[group.link] = parent @ group_rotation(group, q)
         dropped[group.segment] = angle_between_rotations(reached[group.link], target)  # the last link wins
-        if group.parent == chains.root and _next_hinge(chains, group) is None:
+        if group.parent == chains.root and chains.hinges[group.link] is None:
             # the trunk (not a hip: its twist is turned for the knee on purpose): what it could not
             # follow, the limbs hanging on it follow
             _rebase(chains, group.link, reached[group.link] @ np.transpose(target, (0, 2, 1)), targets)
