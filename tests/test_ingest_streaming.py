@@ -16,7 +16,7 @@ from gesturecli.ingest import csvfmt, mvnx, xsens
 from gesturecli.ingest.decimation import StepMedian, StreamSinks, WholeRead, bound_stream, read_streamed
 from gesturecli.ingest.pipeline import read_input
 from gesturecli.ingest.streams import GrowingArray, OrientationStream
-from gesturecli.ingest.textio import RowBlocks
+from gesturecli.ingest.textio import CellPicker, RowBlocks, to_float
 
 
 def _same_stream(a, b):
@@ -69,6 +69,22 @@ def test_row_blocks_hand_on_every_row_in_order():
     np.testing.assert_array_equal(rows[:, 0], np.arange(30))
     np.testing.assert_array_equal(np.concatenate([g[1] for g in got]), 10 + np.arange(30))
     assert [g[0].shape[0] for g in got] == [7, 7, 7, 7, 2]
+
+
+def test_cell_picker_reads_every_cell_as_to_float_does_bit_for_bit(tmp_path):
+    """The fast row (one float per cell) and the cell-by-cell fallback give to_float's bits."""
+    path = tmp_path / "x.txt"
+    rows = [["1", "0.093339", "-2.5e-3", " 7 ", "x"], ["2", "", "nan", "-nan", "x"], ["3", "N/A", "1_0", "inf", "x"],
+            ["4", "-nan", "NaN", "\x1c1.5", "x"]]
+    pick, names = [2, 0, -1, 3, 1], ["c", "a", "missing", "d", "b"]
+    floats = CellPicker(pick, names, 5)
+    for k, cells in enumerate(rows):
+        got = np.array(floats(cells, "\t".join(cells), path, k + 1))
+        want = np.array([to_float(cells[i], path, k + 1, names[j]) if i >= 0 else np.nan for j, i in enumerate(pick)])
+        assert got.tobytes() == want.tobytes()
+    assert not np.signbit(floats(rows[1], "\t".join(rows[1]), path, 2)[3])  # "-nan": a plain NaN, as to_float
+    with pytest.raises(InputError, match=r"x.txt, line 9, column d: 'one' is not a number"):
+        floats(["1", "2", "3", "one", "x"], "1\t2\t3\tone\tx", path, 9)
 
 
 @pytest.mark.parametrize("split", [1, 5, 333, 10_000])

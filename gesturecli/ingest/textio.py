@@ -125,6 +125,44 @@ def to_float(cell: str, path: Path, lineno: int, column: str) -> float:
         raise InputError(f"{path}, line {lineno}, column {column}: {cell[:40]!r} is not a number") from None
 
 
+class CellPicker:
+    """The cells ``pick`` of a row as floats, as :func:`to_float` reads them; index -1 is a missing cell (NaN).
+
+    A row is read by one ``float`` per cell through :func:`operator.itemgetter`, with no Python
+    call per cell. A row with a cell ``float`` cannot read (an empty cell, ``N/A``, a word) or
+    holding the text ``-nan`` (``float`` gives it a sign bit, :func:`to_float` a plain NaN) is read
+    again cell by cell by :func:`to_float`, which reads the empty cells as NaN and names the line and
+    the column of a bad one: the same floats, bit for bit, and the same errors.
+
+    Parameters
+    ----------
+    pick : sequence of int
+        The cells read, in order; -1 for a column the table does not have.
+    names : sequence of str
+        The column name of each cell read, for error messages.
+    ncols : int
+        Cells of a row.
+    """
+
+    def __init__(self, pick, names, ncols: int) -> None:
+        from operator import itemgetter
+
+        self.pick, self.names = list(pick), list(names)
+        self.missing = any(i < 0 for i in self.pick)
+        fast = [i if i >= 0 else ncols for i in self.pick]  # a missing column reads a "nan" put after the row
+        self.get = itemgetter(*fast) if len(fast) > 1 else (lambda cells: (cells[fast[0]],))
+
+    def __call__(self, cells: list[str], line: str, path: Path, lineno: int) -> list[float]:
+        """The floats of one row's ``cells`` (split from ``line``, read on line ``lineno`` of ``path``)."""
+        if "-nan" not in line:
+            try:
+                return list(map(float, self.get(cells + ["nan"] if self.missing else cells)))
+            except ValueError:
+                pass
+        return [to_float(cells[i], path, lineno, self.names[k]) if i >= 0 else math.nan
+                for k, i in enumerate(self.pick)]
+
+
 def count_lines(path: Path) -> int:
     """Lines of a text file (its line ends, plus one), read in blocks: the most rows it may hold."""
     n = 1

@@ -30,13 +30,13 @@ import numpy as np
 from gesturecli.errors import InputError
 from gesturecli.ingest.streams import GrowingArray, OrientationStream
 from gesturecli.ingest.textio import (
+    CellPicker,
     RowBlocks,
     count_lines,
     detect_separator,
     split_cells,
     table_end,
     text_lines,
-    to_float,
 )
 
 #: Update rate assumed when the header gives none (the paper's sensors ran at 100 Hz).
@@ -135,7 +135,7 @@ def _read(path: Path, table, orientation: str) -> OrientationStream:
             idx, kind = _orientation_columns(columns, path, lineno, orientation)
             time_idx = [columns.index(c) if c in columns else -1 for c in TIME_COLUMNS]
             names = [columns[i] for i in idx] + [c for c in TIME_COLUMNS]
-            pick = idx + time_idx
+            floats = CellPicker(idx + time_idx, names, len(columns))
             table.start(header_lines, columns, kind, len(idx))
             continue
         if not line.strip():
@@ -147,8 +147,7 @@ def _read(path: Path, table, orientation: str) -> OrientationStream:
         if cells is None:
             last_bad = (lineno, len(line.split(sep)))
             continue
-        table.rows.append([to_float(cells[i], path, lineno, names[k]) if i >= 0 else np.nan
-                           for k, i in enumerate(pick)], lineno)
+        table.rows.append(floats(cells, line, path, lineno), lineno)
     if columns is None:
         raise InputError(f"{path}: no column header line (expected MT Manager columns such as "
                          "PacketCounter, Quat_q0..Quat_q3 or Mat[1][1]..Mat[3][3])")
