@@ -16,7 +16,7 @@ from gesturecli.ingest import csvfmt, mvnx, xsens
 from gesturecli.ingest.decimation import StepMedian, StreamSinks, WholeRead, bound_stream, read_streamed
 from gesturecli.ingest.pipeline import read_input
 from gesturecli.ingest.streams import GrowingArray, OrientationStream
-from gesturecli.ingest.textio import CellPicker, RowBlocks, to_float
+from gesturecli.ingest.textio import CellPicker, RowBlocks, float_block, to_float
 
 
 def _same_stream(a, b):
@@ -71,6 +71,24 @@ def test_row_blocks_hand_on_every_row_in_order():
     assert [g[0].shape[0] for g in got] == [7, 7, 7, 7, 2]
 
 
+def test_row_blocks_hand_on_rows_added_at_once_in_the_same_blocks():
+    """append and extend mixed: the rows in order, in blocks of ``size`` as appended one by one."""
+    got = []
+    blocks = RowBlocks(2, lambda rows, lines: got.append((rows.copy(), lines.copy())), size=7)
+    rows = np.column_stack([np.arange(40.0), -np.arange(40.0)])
+    blocks.append(list(rows[0]), 10)
+    blocks.extend(rows[1:4], 11 + np.arange(3))
+    blocks.append(list(rows[4]), 14)
+    blocks.extend(rows[5:23], 15 + np.arange(18))
+    assert len(blocks) == 23
+    for k in range(23, 40):
+        blocks.append(list(rows[k]), 10 + k)
+    blocks.finish()
+    assert [g[0].shape[0] for g in got] == [7, 7, 7, 7, 7, 5]
+    assert np.vstack([g[0] for g in got]).tobytes() == rows.tobytes()
+    np.testing.assert_array_equal(np.concatenate([g[1] for g in got]), 10 + np.arange(40))
+
+
 def test_cell_picker_reads_every_cell_as_to_float_does_bit_for_bit(tmp_path):
     """The fast row (one float per cell) and the cell-by-cell fallback give to_float's bits."""
     path = tmp_path / "x.txt"
@@ -85,6 +103,67 @@ def test_cell_picker_reads_every_cell_as_to_float_does_bit_for_bit(tmp_path):
     assert not np.signbit(floats(rows[1], "\t".join(rows[1]), path, 2)[3])  # "-nan": a plain NaN, as to_float
     with pytest.raises(InputError, match=r"x.txt, line 9, column d: 'one' is not a number"):
         floats(["1", "2", "3", "one", "x"], "1\t2\t3\tone\tx", path, 9)
+
+
+def test_float_block_reads_plain_lines_as_numpy_loadtxt_and_leaves_the_rest(tmp_path):
+    """Plain lines: np.loadtxt's floats (an independent parser), the picked columns in order; any
+    line the line-by-line reading must see (blank, short, empty cell, -nan, open end, NUL, a space
+    separator, latin-1) gives None."""
+    rng = np.random.default_rng(3)
+    values = rng.normal(size=(50, 4)) * 10.0 ** rng.integers(-8, 8, size=(50, 4))
+    lines = ["\t".join(repr(float(v)) for v in row) + ("\r\n" if k % 2 else "\n") for k, row in enumerate(values)]
+    raws = [ln.encode() for ln in lines]
+    picker = CellPicker([3, 0, -1], ["d", "a", "missing"], 4)
+    got = float_block(raws, "\t", 4, picker)
+    path = tmp_path / "t.txt"
+    path.write_text("".join(ln.replace("\r\n", "\n") for ln in lines))
+    want = np.loadtxt(path, delimiter="\t")
+    assert got.shape == (50, 3) and got[:, :2].tobytes() == want[:, [3, 0]].tobytes()
+    assert np.all(np.isnan(got[:, 2]))
+    empty = float_block([b"\t2\t3\t4\n", b"1\t2\t3\t N/A\n"], "\t", 4, picker)
+    assert np.isnan(empty[0, 1]) and np.isnan(empty[1, 0]) and empty[1, 1] == 1.0 and empty[0, 0] == 4.0
+    for bad in (b"\n", b"1\t2\t3\n", b"1\t2\t3\t-nan\n", b"1\t2\t3\tx\n", b"1\t2\x00\t3\t4\n",
+                b"1\t2\t3\t4\t\n", "1\t2\t3\t4\xe9\n".encode("latin-1"), b"1\t2\t3\t4\r\r\n"):
+        assert float_block(raws[:5] + [bad] + raws[5:], "\t", 4, picker) is None, bad
+    assert float_block(raws[:-1] + [raws[-1].rstrip()], "\t", 4, picker) is None  # the file's open end
+    assert float_block([b"1 2 3 4\n"], " ", 4, picker) is None
+
+
+def test_mtmanager_blocks_read_at_once_equal_the_lines_read_one_by_one(tmp_path, monkeypatch):
+    """Every stream, warning and error as with xsens.float_block off (the line-by-line reading)."""
+    path = H.write_mtmanager(tmp_path / "a.txt", Rotation.random(700, random_state=2), np.arange(700))
+    text = path.read_text().splitlines(keepends=True)
+    head = next(k for k, ln in enumerate(text) if ln.startswith("PacketCounter"))
+    cases = {"plain": text, "crlf": [ln.replace("\n", "\r\n") for ln in text],
+             "blank and -nan": (text[:300] + ["\n"] + text[300:400] + [text[400].replace("\t", "\t-nan\t", 1)]
+                                + text[401:]),
+             "short end": text[:-1] + [text[-1][:9]],
+             "bad cell": text[:head + 500] + [text[head + 500].replace("\t", "\tone\t", 1)] + text[head + 501:],
+             "short inside": text[:head + 600] + [text[head + 600][:9] + "\n"] + text[head + 601:]}
+
+    def outcome(p):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                s = xsens.read_mtmanager(p)
+            except InputError as exc:
+                return str(exc), [str(w.message) for w in caught]
+        return ((s.time.tobytes(), s.quat.tobytes(), s.place.tobytes(), sorted(s.info.items())),
+                [str(w.message) for w in caught])
+
+    real, taken = xsens.float_block, []
+    monkeypatch.setattr(xsens, "float_block", lambda *a: taken.append(real(*a)) or taken[-1])
+    for case, lines in cases.items():
+        p = tmp_path / f"{case}.txt"
+        p.write_bytes("".join(lines).encode())
+        fast = outcome(p)
+        with monkeypatch.context() as m:
+            m.setattr(xsens, "float_block", lambda *_: None)
+            slow = outcome(p)
+        assert fast == slow, case
+        if case in ("bad cell", "short inside"):
+            assert f"line {head + 501}" in fast[0] or f"line {head + 601}" in fast[0], case
+    assert sum(t is not None for t in taken) > 50  # most blocks were read at once
 
 
 @pytest.mark.parametrize("split", [1, 5, 333, 10_000])

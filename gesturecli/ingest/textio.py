@@ -19,6 +19,9 @@ from gesturecli.fileio import check_input
 #: Cells read as "no value".
 EMPTY_CELLS = frozenset({"", "nan", "NaN", "NAN", "-nan", "N/A", "n/a", "NA"})
 SEPARATORS = ("\t", ";", ",", " ")
+#: Lines read at a time (:func:`raw_blocks`): a block's bytes, text, cells and floats (about 0.8 KiB a
+#: line of an MT Manager export) stay small beside what a reader keeps.
+BLOCK_LINES = 64
 
 
 def text_lines(path: Path, warn_open_end: bool = True) -> Iterator[tuple[int, str]]:
@@ -35,22 +38,108 @@ def text_lines(path: Path, warn_open_end: bool = True) -> Iterator[tuple[int, st
         On a missing file, a binary file (NUL byte or bytes that are not
         UTF-8 or Latin-1 text), naming the line.
     """
+    for first, raws in raw_blocks(path):
+        yield from decoded_lines(path, first, raws, warn_open_end, stacklevel=3)
+
+
+def raw_blocks(path: Path, size: int = BLOCK_LINES) -> Iterator[tuple[int, list[bytes]]]:
+    """Yield ``(first_line_number, lines)``: the file's lines as bytes with their line ends, ``size`` at a time.
+
+    :func:`decoded_lines` turns a block into :func:`text_lines`'s lines; a reader may first try
+    the block whole (:func:`float_block`).
+
+    Raises
+    ------
+    InputError
+        On a missing or unreadable file.
+    """
+    from itertools import islice
+
     check_input(path, what="")
     try:
         with open(path, "rb") as fh:
-            for lineno, raw in enumerate(fh, start=1):
-                if b"\x00" in raw:
-                    raise InputError(f"{path}, line {lineno}: binary data (NUL byte); not a text export")
-                try:
-                    line = raw.decode("utf-8")
-                except UnicodeDecodeError:
-                    line = raw.decode("latin-1")
-                if warn_open_end and not raw.endswith(b"\n") and line.strip():
-                    warnings.warn(f"{path}, line {lineno}: the file ends without a line end (truncated "
-                                  "file?); its last row may be cut short", stacklevel=2)
-                yield lineno, line.rstrip("\r\n")
+            first = 1
+            while raws := list(islice(fh, size)):
+                yield first, raws
+                first += len(raws)
     except OSError as exc:
         raise InputError(f"cannot read {path}: {exc.strerror or exc}") from exc
+
+
+def decoded_lines(path: Path, first: int, raws: list[bytes], warn_open_end: bool = True,
+                  stacklevel: int = 2) -> Iterator[tuple[int, str]]:
+    """The ``(line_number, line)`` of a block of :func:`raw_blocks`, as :func:`text_lines` yields them.
+
+    Raises
+    ------
+    InputError
+        On a NUL byte, naming the line.
+    """
+    for lineno, raw in enumerate(raws, start=first):
+        if b"\x00" in raw:
+            raise InputError(f"{path}, line {lineno}: binary data (NUL byte); not a text export")
+        try:
+            line = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            line = raw.decode("latin-1")
+        if warn_open_end and not raw.endswith(b"\n") and line.strip():
+            warnings.warn(f"{path}, line {lineno}: the file ends without a line end (truncated "
+                          "file?); its last row may be cut short", stacklevel=stacklevel)
+        yield lineno, line.rstrip("\r\n")
+
+
+def float_block(raws: list[bytes], sep: str, ncols: int, picker: CellPicker) -> np.ndarray | None:
+    """A block of data lines read at once: shape (len(raws), width), or None to read it line by line.
+
+    Taken at once only when every line is plain: UTF-8 without NUL bytes, ending in a line end
+    (``\\n`` or ``\\r\\n``), ``ncols`` cells split by ``sep`` (not a space: its runs are cells),
+    and each cell ``picker`` reads empty or one ``float`` reads, none the text ``-nan``. Those lines give
+    the floats :func:`split_cells` and ``picker`` give them one at a time, bit for bit; any other
+    block (a blank line, a short row, a bad cell, the file's open end) is None, for the
+    line-by-line reading with its warnings and errors naming the line.
+
+    Parameters
+    ----------
+    raws : list of bytes
+        Lines with their line ends (:func:`raw_blocks`).
+    sep : str
+    ncols : int
+    picker : CellPicker
+
+    Returns
+    -------
+    ndarray, shape (n, len(picker.pick)), or None
+    """
+    data = b"".join(raws)
+    if sep == " " or not data.endswith(b"\n") or b"\x00" in data:
+        return None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        return None
+    text = text.replace("\r\n", "\n") if "\r" in text else text
+    if "\r" in text or "-nan" in text:
+        return None
+    lines = text.split("\n")
+    lines.pop()  # after the last line end
+    if len(lines) != len(raws) or sum(1 for line in lines if line.count(sep) != ncols - 1):
+        return None
+    cells = sep.join(lines).split(sep)
+    n = len(lines)
+    try:
+        columns = [_float_column(cells[i::ncols]) if i >= 0 else np.full(n, np.nan) for i in picker.pick]
+    except ValueError:
+        return None
+    return np.column_stack(columns) if columns else np.empty((n, 0))
+
+
+def _float_column(cells: list[str]) -> np.ndarray:
+    """One column's cells as :func:`to_float` reads them (empty cells NaN); ValueError on a bad cell."""
+    try:
+        return np.fromiter(map(float, cells), dtype=float, count=len(cells))
+    except ValueError:  # empty cells (MT Manager leaves a column without values empty)
+        return np.fromiter((math.nan if c.strip() in EMPTY_CELLS else float(c) for c in cells), dtype=float,
+                           count=len(cells))
 
 
 def ends_open(path: Path) -> bool:
@@ -222,8 +311,9 @@ def data_rows(lines: Iterator[tuple[int, str]], path: Path, sep: str, ncols: int
 class RowBlocks:
     """Rows of a text table handed on in blocks: ``consume(rows (k, width), lines (k,))``.
 
-    Readers parse one line at a time and convert, store or decimate the
-    rows a block at a time, so memory holds one block of Python rows.
+    Readers parse one line at a time (:meth:`append`) or a block of lines at once
+    (:meth:`extend`, :func:`float_block`) and convert, store or decimate the rows a block
+    at a time, so memory holds one block of rows.
     """
 
     #: Rows of one block.
@@ -233,17 +323,43 @@ class RowBlocks:
         self.width, self.consume, self.size = width, consume, size
         self._rows: list = []
         self._lines: list[int] = []
+        self._parts: list[tuple[np.ndarray, np.ndarray]] = []  # rows held as arrays, and their lines
+        self._held = 0  # rows in _parts
         self.n = 0  # rows handed on
 
     def __len__(self) -> int:
-        return self.n + len(self._rows)
+        return self.n + self._held + len(self._rows)
 
     def append(self, row, lineno: int) -> None:
         """Add one row (``width`` floats) read on line ``lineno``."""
         self._rows.append(row)
         self._lines.append(lineno)
-        if len(self._rows) >= self.size:
+        if self._pending() >= self.size:
             self.flush()
+
+    def extend(self, rows: np.ndarray, lines: np.ndarray) -> None:
+        """Add rows read at once, shape (k, width), and their line numbers (k,): handed on in the
+        blocks :meth:`append` would hand them on in."""
+        while rows.shape[0]:
+            take = self.size - self._pending()
+            self._seal()
+            self._parts.append((rows[:take], lines[:take]))
+            self._held += rows[:take].shape[0]
+            rows, lines = rows[take:], lines[take:]
+            if self._pending() >= self.size:
+                self.flush()
+
+    def _pending(self) -> int:
+        """Rows held, not handed on yet."""
+        return self._held + len(self._rows)
+
+    def _seal(self) -> None:
+        """The rows appended one at a time, as one array part."""
+        if self._rows:
+            self._parts.append((np.array(self._rows, dtype=float).reshape(-1, self.width),
+                                np.array(self._lines, dtype=np.int64)))
+            self._held += len(self._rows)
+            self._rows, self._lines = [], []
 
     def finish(self) -> None:
         """Hand on the rows held, then let go of ``consume`` (often a method of the reader's table)."""
@@ -252,10 +368,12 @@ class RowBlocks:
 
     def flush(self) -> None:
         """Hand on the rows held."""
-        if self._rows:
-            rows = np.array(self._rows, dtype=float).reshape(-1, self.width)
-            lines = np.array(self._lines, dtype=np.int64)
-            self._rows, self._lines = [], []
+        self._seal()
+        if self._parts:
+            parts, self._parts, self._held = self._parts, [], 0
+            rows = parts[0][0] if len(parts) == 1 else np.concatenate([p[0] for p in parts])
+            lines = parts[0][1] if len(parts) == 1 else np.concatenate([p[1] for p in parts])
+            del parts  # the pieces, let go of before ``consume`` grows its arrays
             self.n += rows.shape[0]
             self.consume(rows, lines)
 

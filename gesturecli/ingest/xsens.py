@@ -33,10 +33,12 @@ from gesturecli.ingest.textio import (
     CellPicker,
     RowBlocks,
     count_lines,
+    decoded_lines,
     detect_separator,
+    float_block,
+    raw_blocks,
     split_cells,
     table_end,
-    text_lines,
 )
 
 #: Update rate assumed when the header gives none (the paper's sensors ran at 100 Hz).
@@ -115,45 +117,96 @@ def read_mtmanager(path: str | Path, *, rate: float | None = None, orientation: 
 
 
 def _read(path: Path, table, orientation: str) -> OrientationStream:
-    """The lines of an export: the ``//`` header, the column header, the rows into ``table``."""
-    header_lines: list[str] = []
-    columns: list[str] | None = None
-    sep = "\t"
-    last_bad: tuple[int, int] | None = None
-    for lineno, line in text_lines(path):
-        if columns is None:
-            if line.startswith("//"):
-                header_lines.append(line[2:].strip())
-                continue
-            if not line.strip():
-                continue
-            sep = detect_separator(line)
-            header_line = lineno
-            columns = [c.strip() for c in (line.split() if sep == " " else line.split(sep))]
-            while columns and columns[-1] == "":
-                columns.pop()
-            idx, kind = _orientation_columns(columns, path, lineno, orientation)
-            time_idx = [columns.index(c) if c in columns else -1 for c in TIME_COLUMNS]
-            names = [columns[i] for i in idx] + [c for c in TIME_COLUMNS]
-            floats = CellPicker(idx + time_idx, names, len(columns))
-            table.start(header_lines, columns, kind, len(idx))
-            continue
-        if not line.strip():
-            continue
-        if last_bad is not None:  # a short row followed by more data: not a truncated end
-            raise InputError(f"{path}, line {last_bad[0]}: {last_bad[1]} cells for {len(columns)} "
-                             f"columns ({columns[0]}, ...)")
-        cells = split_cells(line, sep, len(columns))
-        if cells is None:
-            last_bad = (lineno, len(line.split(sep)))
-            continue
-        table.rows.append(floats(cells, line, path, lineno), lineno)
-    if columns is None:
+    """The lines of an export: the ``//`` header, the column header, the rows into ``table``.
+
+    The data lines are taken a block at a time when they are plain (:func:`~.textio.float_block`),
+    else one at a time (:meth:`_Lines.line`), with the same floats.
+    """
+    lines = _Lines(path, table, orientation)
+    lines.read()
+    if lines.columns is None:
         raise InputError(f"{path}: no column header line (expected MT Manager columns such as "
                          "PacketCounter, Quat_q0..Quat_q3 or Mat[1][1]..Mat[3][3])")
     table.rows.finish()
-    table_end(path, len(table.rows), last_bad[0] if last_bad else None, header_line)
+    table_end(path, len(table.rows), lines.last_bad[0] if lines.last_bad else None, lines.header_line)
     return table.stream()
+
+
+class _Lines:
+    """The state of reading an export's lines: the header read so far, the columns, a short row."""
+
+    def __init__(self, path: Path, table, orientation: str) -> None:
+        self.path, self.table, self.orientation = path, table, orientation
+        self.header_lines: list[str] = []
+        self.columns: list[str] | None = None
+        self.sep, self.header_line = "\t", 0
+        self.last_bad: tuple[int, int] | None = None
+
+    def read(self) -> None:
+        """Every line of the file (its last block let go of on return)."""
+        for first, raws in raw_blocks(self.path):
+            self.block(first, raws)
+
+    def block(self, first: int, raws: list[bytes]) -> None:
+        """A block of :func:`~.textio.raw_blocks`: header lines one at a time, then the data lines at
+        once when they are plain, else one at a time."""
+        done = self.header_of(first, raws)
+        first, raws = first + done, raws[done:]
+        rows = self.plain_block(raws)
+        if rows is not None:
+            self.table.rows.extend(rows, np.arange(first, first + len(raws), dtype=np.int64))
+            return
+        for lineno, line in decoded_lines(self.path, first, raws):
+            self.line(lineno, line)
+
+    def header_of(self, first: int, raws: list[bytes]) -> int:
+        """Read the header lines at the start of a block (line ``first`` on): how many there were."""
+        if self.columns is not None:
+            return 0
+        for k, (lineno, line) in enumerate(decoded_lines(self.path, first, raws)):
+            self._header(lineno, line)
+            if self.columns is not None:
+                return k + 1
+        return len(raws)
+
+    def plain_block(self, raws: list[bytes]) -> np.ndarray | None:
+        """The rows of a block of data lines read at once, or None (header lines, a short row before)."""
+        if self.columns is None or self.last_bad is not None:
+            return None
+        return float_block(raws, self.sep, len(self.columns), self.floats)
+
+    def line(self, lineno: int, line: str) -> None:
+        """One line after the column header: a row into the table."""
+        if not line.strip():
+            return
+        columns = self.columns
+        if self.last_bad is not None:  # a short row followed by more data: not a truncated end
+            raise InputError(f"{self.path}, line {self.last_bad[0]}: {self.last_bad[1]} cells for {len(columns)} "
+                             f"columns ({columns[0]}, ...)")
+        cells = split_cells(line, self.sep, len(columns))
+        if cells is None:
+            self.last_bad = (lineno, len(line.split(self.sep)))
+            return
+        self.table.rows.append(self.floats(cells, line, self.path, lineno), lineno)
+
+    def _header(self, lineno: int, line: str) -> None:
+        """A line before the rows: a ``//`` header line, a blank one, or the column header."""
+        if line.startswith("//"):
+            self.header_lines.append(line[2:].strip())
+            return
+        if not line.strip():
+            return
+        self.sep = sep = detect_separator(line)
+        self.header_line = lineno
+        columns = [c.strip() for c in (line.split() if sep == " " else line.split(sep))]
+        while columns and columns[-1] == "":
+            columns.pop()
+        idx, kind = _orientation_columns(columns, self.path, lineno, self.orientation)
+        time_idx = [columns.index(c) if c in columns else -1 for c in TIME_COLUMNS]
+        names = [columns[i] for i in idx] + [c for c in TIME_COLUMNS]
+        self.floats = CellPicker(idx + time_idx, names, len(columns))
+        self.columns = columns
+        self.table.start(self.header_lines, columns, kind, len(idx))
 
 
 class _Export:
