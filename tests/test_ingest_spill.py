@@ -357,3 +357,86 @@ def test_bounded_bag_streams_make_no_temporary_file(monkeypatch, tmp_path):
         warnings.simplefilter("error")
         streams = read_bag(bag, spill=True, capacity=20000)
     assert len(streams) == 8 and all(spill._map_of(s.quat) is None for s in streams)
+
+
+def test_times_in_nanoseconds_spill_as_int64_with_the_quaternions(monkeypatch):
+    """A bag stream's times (int64 nanoseconds, past 2**53: float64 would round them) go to their
+    file at the row its quaternions do (``row_bytes=32``), the same bits."""
+    monkeypatch.setattr(spill, "SPILL_BYTES", 32 * 100)  # 100 quaternions
+    ns = 1_700_000_000 * 10**9 + np.arange(150, dtype=np.int64) * 10_000_001 + 1
+    assert not np.array_equal(ns.astype(np.float64).astype(np.int64), ns)  # not exact as float64
+    times, quats = spill.Spilling(1, dtype=np.int64, row_bytes=32), spill.Spilling(4)
+    for a in range(0, 150, 33):
+        times.extend(ns[a:a + 33])
+        quats.extend(np.ones((len(ns[a:a + 33]), 4)))
+        assert (times._file is None) == (quats._file is None) and len(times) == len(quats) == min(a + 33, 150)
+    out = times.array()
+    assert out.dtype == np.int64 and out.shape == (150, 1) and np.array_equal(out[:, 0], ns)
+    assert spill._map_of(out) is not None and spill._map_of(quats.array()) is not None
+    alone = spill.Spilling(1, dtype=np.int64)  # 8 bytes a row of its own: 400 rows before the file
+    alone.extend(ns)
+    assert spill._map_of(alone.array()) is None
+    hinted = spill.Spilling(1, expected=100, dtype=np.int64, row_bytes=32)
+    assert hinted._mem is None  # the topic's count says it is long: in the file from the first row
+    with pytest.raises(ValueError, match="float64 or int64"):
+        spill.Spilling(1, dtype=np.float32)
+
+
+def test_a_spilled_bags_streams_stamped_alike_share_one_time_array(monkeypatch, tmp_path):
+    """The times of a bag's spilled streams are made in memory from their files, once per clock."""
+    import sys
+    from pathlib import Path
+
+    from gesturecli.ingest.rosbag import read_bag
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    import bench_ingest
+
+    bag = tmp_path / "b"
+    bench_ingest.write_bag(bag, 5.0, ros2=True)  # 8 topics with the same stamps
+    sys.modules.pop("bench_ingest", None)
+    held = read_bag(bag, spill=True)
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+    mapped = read_bag(bag, spill=True)
+    assert len({id(s.time) for s in held}) == 8 and len({id(s.time) for s in mapped}) == 1
+    for a, b in zip(held, mapped):
+        assert _same_bits(a.time, b.time) and _same_bits(a.quat, b.quat) and a.info == b.info
+        assert spill._map_of(b.time) is None and b.time.flags.writeable  # in memory, not a map
+
+
+def test_streams_stamped_differently_keep_their_own_times_when_spilled(monkeypatch, tmp_path):
+    from ingest_helpers import write_imu_bag
+
+    from gesturecli.ingest.rosbag import read_bag
+
+    quat = np.tile([0.0, 0.0, 0.0, 1.0], (50, 1))
+    t = np.arange(50) / 100.0
+    bag = write_imu_bag(tmp_path / "b", {"/imu/a": (t, quat), "/imu/b": (t + 0.003, quat), "/imu/c": (t, quat)})
+    held = read_bag(bag, spill=True)
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+    mapped = {s.name: s for s in read_bag(bag, spill=True)}
+    assert mapped["/imu/a"].time is mapped["/imu/c"].time and mapped["/imu/b"].time is not mapped["/imu/a"].time
+    for a in held:
+        assert _same_bits(a.time, mapped[a.name].time) and _same_bits(a.quat, mapped[a.name].quat)
+
+
+def test_a_spilled_ingest_leaves_no_file_in_the_temporary_folder(monkeypatch, tmp_path):
+    """On success and on an error after the bag was read and its angles made (``--start`` past its end)."""
+    from ingest_helpers import write_segment_bag
+
+    from gesturecli.errors import GestureError
+
+    bag = write_segment_bag(tmp_path / "b", gesture_angles(400, still=50, seed=9), seed=9)
+    folder = tmp_path / "tmp"
+    folder.mkdir()
+    monkeypatch.setattr(spill.tempfile, "tempdir", str(folder))
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+    made = []
+    real = spill.tempfile.TemporaryFile
+    monkeypatch.setattr(spill.tempfile, "TemporaryFile", lambda *a, **k: made.append(1) or real(*a, **k))
+    assert quiet_ingest([bag]).demonstration.n_samples == 400
+    assert made and not list(folder.iterdir())
+    before = len(made)
+    with pytest.raises(GestureError, match="start"):
+        quiet_ingest([bag], start=1000.0)
+    assert len(made) > before and not list(folder.iterdir())  # the bag was read (spilled) before the error

@@ -109,10 +109,10 @@ class _ImuAccumulator:
     """One (topic, frame_id) stream: flat arrays, or a bounded accumulator.
 
     Flat arrays keep 8 bytes of time and 32 of quaternion per message (with ``spill``, the
-    quaternions go to a temporary file once they pass :data:`~.spill.SPILL_BYTES`, or from the
-    first when ``expected``, the topic's message count, says they will: :class:`~.spill.Spilling`);
-    with ``capacity`` a :class:`DecimatingAccumulator` of that many rows is used. ``oriented``:
-    some message has a quaternion neither all zero nor NaN.
+    times and the quaternions go to temporary files once they pass :data:`~.spill.SPILL_BYTES`, or
+    from the first when ``expected``, the topic's message count, says they will:
+    :class:`~.spill.Spilling`); with ``capacity`` a :class:`DecimatingAccumulator` of that many
+    rows is used. ``oriented``: some message has a quaternion neither all zero nor NaN.
     """
 
     __slots__ = ("ns", "quat", "flagged", "zero_stamps", "count", "bounded", "oriented")
@@ -120,8 +120,9 @@ class _ImuAccumulator:
     def __init__(self, capacity: int | None = None, spill: bool = False, expected: int | None = None) -> None:
         from gesturecli.ingest.spill import Spilling
 
-        self.ns = array("q")
-        self.quat = Spilling(4, expected) if spill and not capacity else array("d")  # bounded: no file
+        spilled = spill and not capacity  # bounded: no file
+        self.ns = Spilling(1, expected, np.int64, row_bytes=32) if spilled else array("q")  # with the quaternions
+        self.quat = Spilling(4, expected) if spilled else array("d")
         self.flagged = 0
         self.zero_stamps = 0
         self.count = 0
@@ -133,19 +134,28 @@ class _ImuAccumulator:
         if self.bounded is not None:
             self.bounded.extend(stamps, quat)
             return
-        self.ns.frombytes(np.ascontiguousarray(stamps, dtype=np.int64).tobytes())
         if isinstance(self.quat, array):
+            self.ns.frombytes(np.ascontiguousarray(stamps, dtype=np.int64).tobytes())
             self.quat.frombytes(np.ascontiguousarray(quat, dtype=np.float64).tobytes())
         else:
+            self.ns.extend(stamps)
             self.quat.extend(quat)
         self.oriented = self.oriented or not np.all(np.all(quat == 0.0, axis=1) | np.isnan(quat[:, 0]))
 
-    def arrays(self, start_ns: int) -> tuple[np.ndarray, np.ndarray]:
-        """(time s since ``start_ns``, shape (n,); quaternions, shape (n, 4)) of the flat arrays,
-        views of their buffers (the time written over its nanoseconds: :func:`_seconds_in_place`)."""
-        quat = (np.frombuffer(self.quat, dtype=np.float64).reshape(-1, 4) if isinstance(self.quat, array)
-                else self.quat.array())
-        return _seconds_in_place(self.ns, start_ns), quat
+    def arrays(self, start_ns: int, clocks: list) -> tuple[np.ndarray, np.ndarray]:
+        """(time s since ``start_ns``, shape (n,); quaternions, shape (n, 4)) of the flat arrays.
+
+        In memory: views of their buffers (the time written over its nanoseconds:
+        :func:`_seconds`). Spilled: the quaternions' map, and the time in memory, made from
+        the nanoseconds' file (its pages let go of as read), or the time of an earlier stream of the
+        bag stamped the same (``clocks``, pairs of nanoseconds and seconds: :func:`_spilled_seconds`).
+        """
+        if isinstance(self.quat, array):
+            return _seconds_in_place(self.ns, start_ns), np.frombuffer(self.quat, dtype=np.float64).reshape(-1, 4)
+        ns = self.ns.array().reshape(-1)
+        if ns.flags.writeable:  # below the threshold, in memory
+            return _seconds(ns, start_ns, ns.view(np.float64)), self.quat.array()
+        return _spilled_seconds(ns, start_ns, clocks), self.quat.array()
 
 
 def read_imu_streams(path: str | Path, *, topics: list[str] | None = None,
@@ -375,8 +385,9 @@ def _read_imu(reader, path: Path, conns, progress, done: list,
         progress(done[0], total, "")
     per_topic = streams_per_topic(streams)
     order = sorted(streams, key=first.__getitem__)  # as the bag's messages come, whatever the batches
-    return [_imu_stream(path, topic, frame, streams[(topic, frame)], start_ns, per_topic[topic] > 1, stamper)
-            for topic, frame in order]
+    clocks: list = []  # the spilled streams' (nanoseconds, seconds): one time array per clock
+    return [_imu_stream(path, topic, frame, streams[(topic, frame)], start_ns, per_topic[topic] > 1, stamper,
+                        clocks) for topic, frame in order]
 
 
 def _groups(major: np.ndarray, minor: np.ndarray) -> list[np.ndarray]:
@@ -450,7 +461,7 @@ def _agrees(reader, batch, block, i: int, msgtype: str) -> bool:
 
 
 def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, start_ns: int,
-                split: bool, stamper: Stamper) -> OrientationStream:
+                split: bool, stamper: Stamper, clocks: list) -> OrientationStream:
     frame_id = frame.decode("utf-8", errors="replace")
     place = native = None
     if acc.bounded is not None:
@@ -458,7 +469,7 @@ def _imu_stream(path: Path, topic: str, frame: bytes, acc: _ImuAccumulator, star
         time, quat, place, native = acc.bounded.arrays(start_ns)
     else:
         n = len(acc.ns)
-        time, quat = acc.arrays(start_ns)
+        time, quat = acc.arrays(start_ns, clocks)
     if acc.bounded is None:  # counted as read: the quaternions (maybe in a file) are not read again
         no_orientation = acc.flagged == n or not acc.oriented
     elif native is None:
@@ -576,18 +587,48 @@ class _JointBucket:
         return time, quat[:, 4].copy(), place, native
 
 
-def _seconds_in_place(ns: array, origin_ns: int, block: int = 65536) -> np.ndarray:
+def _seconds_in_place(ns: array, origin_ns: int) -> np.ndarray:
     """``(ns - origin_ns) / 1e9`` of an ``array("q")`` of times, written over its own buffer.
 
     The arrays returned by the JointState reader are views of its ``array``
     buffers (no copies), so memory is the output's.
     """
     t = np.frombuffer(ns, dtype=np.int64)
-    out = t.view(np.float64)
+    return _seconds(t, origin_ns, t.view(np.float64))
+
+
+def _seconds(t: np.ndarray, origin_ns: int, out: np.ndarray, block: int = 65536) -> np.ndarray:
+    """``out[:] = (t - origin_ns) / 1e9``, times in nanoseconds (int64, shape (n,)) to seconds,
+    ``block`` at a time (``out`` may be ``t``'s own buffer); the pages of a spilled ``t`` are let
+    go of as they are read (:func:`~.spill.release`)."""
+    from gesturecli.ingest.spill import release
+
     for a in range(0, t.shape[0], block):
         part = t[a:a + block] - origin_ns
         out[a:a + block] = part / 1e9
+        release(t, a + block)
     return out
+
+
+def _spilled_seconds(ns: np.ndarray, origin_ns: int, clocks: list) -> np.ndarray:
+    """The time (s since ``origin_ns``, shape (n,)) of a bag stream whose nanoseconds were spilled.
+
+    The seconds of an earlier stream of ``clocks`` (pairs of nanoseconds and seconds, appended to)
+    when its nanoseconds are the same, the same array (a bag's sensors stamped alike: ingest shares
+    such clocks anyway, :class:`~.spill.Settle`, and none is made twice); else a new array, the
+    file's pages let go of as read (:func:`_seconds`), so memory holds 8 bytes a message per clock.
+    """
+    from gesturecli.ingest.spill import release
+
+    for other, seconds in clocks:
+        same = other.shape == ns.shape and np.array_equal(other, ns)
+        release(other)
+        release(ns)
+        if same:
+            return seconds
+    seconds = _seconds(ns, origin_ns, np.empty(ns.shape[0]))
+    clocks.append((ns, seconds))
+    return seconds
 
 
 def _joint_pieces(reader, path: Path, batch, conns, layouts: dict, done: list) -> list[tuple]:

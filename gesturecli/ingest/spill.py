@@ -90,30 +90,45 @@ class Spilling:
     Parameters
     ----------
     width : int
-        Values a row (4: a quaternion ``x y z w``).
+        Values a row (4: a quaternion ``x y z w``; 1: a bag stream's times in nanoseconds).
     expected : int, optional
         Rows the stream is expected to have (a bag topic's message count from its index): from
         :data:`SPILL_BYTES` of them the rows go to the file from the first, so the bag's streams do
         not each hold their first megabyte in memory at once. Only a hint: fewer or more rows are
         kept all the same.
+    dtype : {float64, int64}
+        The values' type (8 bytes each), kept bit for bit.
+    row_bytes : int, optional
+        The bytes a row counts for against :data:`SPILL_BYTES` (default its own, ``8 * width``): a
+        bag stream's times count its quaternions' 32, so both go to their files together.
     """
 
-    __slots__ = ("width", "rows", "_mem", "_file")
+    __slots__ = ("width", "rows", "dtype", "row_bytes", "_mem", "_file")
 
-    def __init__(self, width: int, expected: int | None = None) -> None:
-        self.width, self.rows = width, 0
-        self._mem: array | None = array("d")
+    def __init__(self, width: int, expected: int | None = None, dtype=np.float64,
+                 row_bytes: int | None = None) -> None:
+        self.width, self.rows, self.dtype = width, 0, np.dtype(dtype)
+        if self.dtype not in (np.dtype(np.float64), np.dtype(np.int64)):
+            raise ValueError(f"Spilling keeps float64 or int64 values, not {self.dtype}")
+        self.row_bytes = 8 * width if row_bytes is None else row_bytes
+        self._mem: array | None = self._new_memory()
         self._file = None
-        if expected is not None and expected * width * 8 >= max(SPILL_BYTES, 1):
+        if expected is not None and expected * self.row_bytes >= max(SPILL_BYTES, 1):
             self._to_file()
 
+    def __len__(self) -> int:
+        return self.rows
+
+    def _new_memory(self) -> array:
+        return array("d" if self.dtype == np.float64 else "q")
+
     def extend(self, values: np.ndarray) -> None:
-        """Append rows, shape (k, width)."""
-        values = np.ascontiguousarray(values, dtype=np.float64)
+        """Append rows, shape (k, width) (or (k,) when ``width`` is 1)."""
+        values = np.ascontiguousarray(values, dtype=self.dtype)
         self.rows += values.shape[0]
         if not self._file:  # None: not yet in the file; False: kept in memory for good
             self._mem.frombytes(values.tobytes())
-            if self._file is None and len(self._mem) * 8 >= SPILL_BYTES:
+            if self._file is None and len(self._mem) // self.width * self.row_bytes >= SPILL_BYTES:
                 self._to_file()
             return
         try:
@@ -141,21 +156,21 @@ class Spilling:
         fh, self._file = self._file, False
         if written:
             fh.seek(0)
-            self._mem = array("d")
+            self._mem = self._new_memory()
             self._mem.frombytes(fh.read())
         fh.close()
         if exc is not None:
             _warn_in_memory(exc)
 
     def array(self) -> np.ndarray:
-        """The rows, shape (rows, width): a read-only map of the file, or in memory below the threshold.
+        """The rows, shape (rows, width), of ``dtype``: a read-only map of the file, or in memory below the threshold.
 
         The buffers are handed over: nothing is appended after this.
         """
         if self._file and not self.rows:  # nothing was written (empty blocks only)
             self._back_to_memory(None)
         if not self._file:
-            return np.frombuffer(self._mem, dtype=np.float64).reshape(-1, self.width)
+            return np.frombuffer(self._mem, dtype=self.dtype).reshape(-1, self.width)
         fh, self._file = self._file, False
         with fh:
             fh.flush()
@@ -164,11 +179,11 @@ class Spilling:
                 mapped = mmap.mmap(fh.fileno(), nbytes, access=mmap.ACCESS_READ)  # keeps the file open
             except OSError as exc:
                 fh.seek(0)
-                self._mem = array("d")
+                self._mem = self._new_memory()
                 self._mem.frombytes(fh.read())
                 _warn_in_memory(exc)
-                return np.frombuffer(self._mem, dtype=np.float64).reshape(-1, self.width)
-        return np.frombuffer(mapped, dtype=np.float64).reshape(-1, self.width)
+                return np.frombuffer(self._mem, dtype=self.dtype).reshape(-1, self.width)
+        return np.frombuffer(mapped, dtype=self.dtype).reshape(-1, self.width)
 
 
 def _map_of(a: np.ndarray) -> mmap.mmap | None:
