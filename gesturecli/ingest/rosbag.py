@@ -51,6 +51,13 @@ JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 _PROGRESS_EVERY = 20000
 #: Most JointState layouts (:mod:`.jointraw`) learnt per connection; other messages go through rosbags.
 _JOINT_LAYOUTS = 4
+#: Imu messages read and decoded at a time when the streams are spilled (``--steps 0``; else
+#: :data:`.imuraw.BATCH`). A batch's rows are small Python objects (a tuple, two ints and the
+#: message's bytes, about 500 bytes a message) in the interpreter's 1 MiB arenas, which it keeps
+#: once a longer-lived object sits in them: 4000 messages left 4 MiB of arenas beside the 7.8 MiB
+#: output of the 600 s benchmark bag (docs/ingest.md, Memory), 1000 leave about 1; the decoding
+#: time is the same within the run-to-run noise.
+SPILLED_BATCH = 1000
 
 Progress = ProgressCallback  # progress(done, total, what): gesturecli.defaults
 
@@ -368,7 +375,7 @@ def _read_imu(reader, path: Path, conns, progress, done: list,
     topics = sorted({c.topic for c in conns})
     counts = {t: sum(c.msgcount for c in conns if c.topic == t) for t in topics}  # the index's, a hint
     topic_of = np.asarray([topics.index(c.topic) for c in conns], dtype=np.int64)
-    for batch in raw_batches(reader, conns):
+    for batch in raw_batches(reader, conns, **({"batch": SPILLED_BATCH} if spill and not capacity else {})):
         header_ns, frame, values = _decode_batch(reader, batch, conns, fast, frames, done)
         names = list(frames)
         for rows in _groups(topic_of[batch.conn], frame):

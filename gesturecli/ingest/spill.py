@@ -219,7 +219,13 @@ def release(a: np.ndarray, stop: int | None = None) -> None:
         mapped.madvise(mmap.MADV_DONTNEED, first, last - first)
 
 
-def turned(turn, quat: np.ndarray, block: int = 65536) -> np.ndarray:
+#: Rows of a spilled stream turned at a time (:func:`turned`): scipy's rotations of a block hold
+#: a few copies of its quaternions (32 bytes a row each), 0.5 MiB at most for 4096 rows; 65536
+#: rows (about 8 MiB) were most of the heading's peak on the 600 s benchmark bag.
+TURN_BLOCK = 4096
+
+
+def turned(turn, quat: np.ndarray, block: int = TURN_BLOCK) -> np.ndarray:
     """``(turn * Rotation.from_quat(quat)).as_quat()``: a spilled stream's quaternions turned into
     another temporary file, ``block`` rows at a time (one rotation composed with each sample's,
     row by row: the same bits as at once).
