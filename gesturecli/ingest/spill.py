@@ -79,11 +79,11 @@ def scratch(n: int) -> np.ndarray:
 
 
 class Spilling:
-    """Rows of float64 appended as a reader decodes them, kept in memory until they reach
+    """Rows of float64 (or int64) appended as a reader decodes them, kept in memory until they reach
     :data:`SPILL_BYTES`, then in an unnamed temporary file that grows with them (a bag's topics,
     which come from one file: the reader cannot spill them once read, as :class:`Settle` does).
 
-    :meth:`array` gives them as :func:`spilled` would: the same float64 bits, read-only through a
+    :meth:`array` gives them as :func:`spilled` would: the same bits, read-only through a
     memory map once in the file. When the file cannot be written (a full or read-only temporary
     folder) the rows stay in memory, with the warning of :func:`spilled`.
 
