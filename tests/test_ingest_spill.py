@@ -440,3 +440,28 @@ def test_a_spilled_ingest_leaves_no_file_in_the_temporary_folder(monkeypatch, tm
     with pytest.raises(GestureError, match="start"):
         quiet_ingest([bag], start=1000.0)
     assert len(made) > before and not list(folder.iterdir())  # the bag was read (spilled) before the error
+
+
+def test_a_spilled_read_in_small_batches_is_the_read_in_whole_batches(monkeypatch, tmp_path):
+    """``--steps 0`` decodes spilled Imu topics :data:`~.rosbag.SPILLED_BATCH` messages at a time, not
+    :data:`~.imuraw.BATCH`: the streams do not depend on where the batches end (7 messages here,
+    against 4000 for the read that is not spilled), nor on the topics' messages interleaving."""
+    from ingest_helpers import write_segment_bag
+
+    from gesturecli.ingest import imuraw, rosbag
+
+    bag = write_segment_bag(tmp_path / "b", gesture_angles(600, still=50, seed=11), seed=11)
+    whole = rosbag.read_bag(bag)
+    sizes = []
+    real = imuraw.raw_batches
+    monkeypatch.setattr(imuraw, "raw_batches",
+                        lambda reader, conns, **kw: sizes.append(kw) or real(reader, conns, **kw))
+    monkeypatch.setattr(rosbag, "SPILLED_BATCH", 7)
+    monkeypatch.setattr(spill, "SPILL_BYTES", 0)
+    small = rosbag.read_bag(bag, spill=True)
+    assert sizes == [{"batch": 7}] and len(whole) == len(small) == 8
+    for a, b in zip(whole, small):
+        assert a.name == b.name and a.info == b.info and _same_bits(a.time, b.time) and _same_bits(a.quat, b.quat)
+    sizes.clear()
+    rosbag.read_bag(bag, spill=True, capacity=1000)  # bounded streams are not spilled: the usual batches
+    assert sizes == [{}]
