@@ -140,6 +140,7 @@ class _Lines:
         self.header_lines: list[str] = []
         self.columns: list[str] | None = None
         self.sep, self.header_line = "\t", 0
+        self.floats: CellPicker | None = None  # the row reader, once the column header is read
         self.last_bad: tuple[int, int] | None = None
 
     def read(self) -> None:
