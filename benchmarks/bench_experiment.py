@@ -21,6 +21,8 @@ SAMPLE = ROOT / "sample_data"
 #: The figure before issue 14 (docs/benchmarks.md of 2026-12-13, with n_init 1): ingest 5.7 s +
 #: protocol 6.4 s.
 BEFORE_SECONDS = 12.0
+#: Whether the last :func:`run` was the quick one (:func:`markdown` measures the same gestures).
+_QUICK = False
 
 
 def _inputs(folder: Path) -> list[tuple[list[Path], dict]]:
@@ -93,6 +95,8 @@ def run(quick: bool = False) -> list[dict]:
     from gesturecli.evaluate import ProtocolSettings
     from gesturecli.parallel import available_cores
 
+    global _QUICK
+    _QUICK = quick  # for markdown(): the same gestures
     cores = available_cores()
     folders, groups, t_ingest = ingest_sample_data(quick, jobs=cores)
     if not folders:
@@ -137,4 +141,4 @@ def markdown() -> str:
     (benchmarks/experiment_costs.py, in a fresh process)."""
     import experiment_costs
 
-    return experiment_costs.markdown(experiment_costs.measure())
+    return experiment_costs.markdown(experiment_costs.measure(_QUICK))

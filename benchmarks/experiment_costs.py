@@ -64,8 +64,9 @@ def _em_counts(args, results) -> dict:
             "lockstep_iterations": max((i for _, i in runs), default=0)}
 
 
-def cost_breakdown() -> dict:
-    """CPU seconds of each part of the experiment in this process (call it in a fresh one)."""
+def cost_breakdown(quick: bool = False) -> dict:
+    """CPU seconds of each part of the experiment in this process (call it in a fresh one); ``quick``:
+    the first three gestures, as ``bench_experiment.run(quick=True)``."""
     sys.path.insert(0, str(HERE))
     warnings.simplefilter("ignore")
     out: dict = {"imports": {}}
@@ -80,7 +81,7 @@ def cost_breakdown() -> dict:
     from bench_experiment import ingest_sample_data
 
     t0 = time.process_time()
-    folders, groups, _ = ingest_sample_data(False, jobs=1)
+    folders, groups, _ = ingest_sample_data(quick, jobs=1)
     out["read"] = {"seconds": time.process_time() - t0, "recordings": sum(len(d) for d in groups.values())}
     t0 = time.process_time()
     import gesturecli.evaluate_protocol as protocol
@@ -98,10 +99,10 @@ def cost_breakdown() -> dict:
     return out
 
 
-def measure() -> dict:
+def measure(quick: bool = False) -> dict:
     """:func:`cost_breakdown` in a fresh interpreter (so that its imports are counted)."""
-    done = subprocess.run([sys.executable, str(Path(__file__).resolve())], capture_output=True,
-                          text=True, check=True)
+    done = subprocess.run([sys.executable, str(Path(__file__).resolve()), *(["--quick"] if quick else [])],
+                          capture_output=True, text=True, check=True)
     return json.loads(done.stdout)
 
 
@@ -134,4 +135,4 @@ def markdown(costs: dict) -> str:
 
 
 if __name__ == "__main__":
-    print(json.dumps(cost_breakdown()))
+    print(json.dumps(cost_breakdown(quick="--quick" in sys.argv[1:])))
