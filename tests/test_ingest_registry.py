@@ -139,18 +139,28 @@ def _modules_after(code: str) -> set[str]:
 
 def test_start_up_imports_no_reader():
     assert _modules_after("import gesturecli.cli") == {""}  # no command module (cli.common.LazyGroup)
-    assert _modules_after("import gesturecli.cli.cmd_ingest") == {"gesturecli.ingest", "gesturecli.ingest.registry"}
+    assert _modules_after("import gesturecli.cli.cmd_ingest") == {"gesturecli.ingest", "gesturecli.ingest.registry",
+                                                                  "gesturecli.ingest.sniff"}
 
 
-def test_detection_imports_only_the_readers_it_asks(tmp_path):
-    """A BVH file: the bag and MVNX sniffers are asked before the BVH one; no text reader is imported."""
-    path = tmp_path / "t.bvh"
-    path.write_text("HIERARCHY\n")
+@pytest.mark.parametrize(("name", "text", "expected"), [
+    ("t.bvh", "HIERARCHY\nROOT Hips\n", "bvh"),
+    ("MT_0001.txt", "// General information:\nPacketCounter\tQuat_q0\tQuat_q1\tQuat_q2\tQuat_q3\n", "xsens"),
+    ("dot.csv", "DeviceTag: 1\nPacketCounter,SampleTimeFine,Quat_W\n", "xsensdot"),
+    ("apdm.csv", "Format=7\n", "apdm"),
+    ("motive.csv", "Format Version,1.23,Take Name,t\n", "motive"),
+])
+def test_detection_imports_no_reader(tmp_path, name, text, expected):
+    """Recognising a file takes the sniffers of ingest/sniff.py: no reader module is imported, even
+    for a format whose sniffer is asked last among the text readers."""
+    path = tmp_path / name
+    path.write_text(text)
     imported = _modules_after(f"from pathlib import Path\nfrom gesturecli.ingest import registry\n"
-                              f"registry.detect(Path({str(path)!r}))")
+                              f"assert registry.detect(Path({str(path)!r})) == {expected!r}")
     readers = {m.rsplit(".", 1)[1] for m in imported} & {"rosbag", "mvnx", "bvh", "xsens", "xsensdot", "apdm",
                                                             "motive", "csvfmt"}
-    assert readers == {"rosbag", "mvnx", "bvh"}
+    assert readers == set()
+    assert "gesturecli.ingest.sniff" in imported
 
 
 def test_register_refuses_a_clash_and_an_unknown_neighbour():

@@ -28,11 +28,6 @@ from gesturecli.ingest.textio import RowBlocks, count_lines, data_rows, table_en
 TIME_UNIT = 1e-6
 
 
-def looks_like_apdm(head: str) -> bool:
-    """Whether a file starts with APDM's ``Format=N`` row."""
-    return head.lstrip("\ufeff").startswith("Format=")
-
-
 def column_names(header: list[list[str]]) -> list[str]:
     """``label/quantity/component`` of every column from the three header rows (``Time`` first)."""
     if len(header) < 3:

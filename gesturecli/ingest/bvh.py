@@ -143,11 +143,6 @@ class BvhMotion:
 # ----------------------------------------------------------------------------- parsing
 
 
-def looks_like_bvh(head: bytes) -> bool:
-    """Whether a file starts with ``HIERARCHY``."""
-    return head.lstrip().upper().startswith(b"HIERARCHY")
-
-
 def parse_bvh(path: str | Path) -> BvhMotion:
     """Read a BVH file.
 

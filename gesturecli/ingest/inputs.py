@@ -46,12 +46,12 @@ def expand_inputs(inputs: Sequence[str | Path]) -> list[tuple[Path, bool]]:
         are skipped when no reader recognises them).
     """
     from gesturecli.fileio import check_input
-    from gesturecli.ingest import rosbag
+    from gesturecli.ingest.sniff import is_rosbag
 
     out: list[tuple[Path, bool]] = []
     for raw in inputs:
         p = check_input(raw, "input", folder_ok=True)
-        if p.is_dir() and not rosbag.is_rosbag(p):
+        if p.is_dir() and not is_rosbag(p):
             files = sorted(f for f in p.iterdir() if not f.name.startswith("."))
             if not files:
                 raise InputError(f"input folder {p} is empty")

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from gesturecli.errors import InputError
+from gesturecli.ingest.sniff import looks_like_motive
 from gesturecli.ingest.streams import GrowingArray, OrientationStream
 from gesturecli.ingest.textio import RowBlocks, count_lines, data_rows, table_end, text_lines
 
@@ -38,11 +39,6 @@ TIME_COLUMN = "Time (Seconds)"
 RATE_TOLERANCE = 0.02
 _LABELS = ("Type", "Name", "ID")
 _MAX_HEADER = 12
-
-
-def looks_like_motive(head: str) -> bool:
-    """Whether a file's first bytes are a Motive CSV export (``Format Version,...``)."""
-    return head.lstrip("\ufeff").startswith("Format Version,")
 
 
 def header_fields(line: str) -> dict[str, str]:

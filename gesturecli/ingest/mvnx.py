@@ -28,11 +28,6 @@ from gesturecli.ingest.streams import OrientationStream
 SUPPORTED_VERSIONS = ("3", "4")
 
 
-def looks_like_mvnx(head: bytes) -> bool:
-    """Whether the first bytes of a file look like an MVNX document."""
-    return b"<mvnx" in head[:4096]
-
-
 def _local(tag: str) -> str:
     return tag.rsplit("}", 1)[-1]
 

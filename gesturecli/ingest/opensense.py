@@ -196,12 +196,12 @@ def maps_in_folders(inputs) -> list[Path]:
     A trial folder holds its exports and the ``myIMUMappings.xml`` that maps them; ingest uses
     that map (or skips it when ``--sensor-map`` is given) instead of reporting an unknown format.
     """
-    from gesturecli.ingest import rosbag
+    from gesturecli.ingest.sniff import is_rosbag
 
     found = []
     for raw in inputs:
         folder = Path(raw)
-        if not folder.is_dir() or rosbag.is_rosbag(folder):
+        if not folder.is_dir() or is_rosbag(folder):
             continue
         for f in sorted(folder.iterdir()):
             if f.suffix.lower() == ".xml" and f.is_file() and not f.name.startswith("."):

@@ -9,8 +9,9 @@ rosbags plugs its storage back-ends: a new format is one :func:`register` call
 (docs/ingest.md#adding-a-format).
 
 The built-in readers import their module inside their functions, so a reader
-module is imported only when its format is sniffed or read: listing the names
-(the command line's start-up) imports none of them.
+module is imported only when its format is read or described: listing the names
+(the command line's start-up) imports none of them, and recognising a file
+imports none either (their sniffers are :mod:`.sniff`'s).
 """
 
 from __future__ import annotations
@@ -20,6 +21,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gesturecli.errors import InputError
+from gesturecli.ingest.sniff import (
+    is_rosbag,
+    looks_like_apdm,
+    looks_like_bvh,
+    looks_like_motive,
+    looks_like_mtmanager,
+    looks_like_mvnx,
+    looks_like_xsensdot,
+)
 
 #: Bytes of a file's beginning that sniffers see.
 HEAD_BYTES = 8192
@@ -249,12 +259,11 @@ def _expected() -> str:
 
 
 # ----------------------------------------------------------------------------- the built-in readers
-# Each function imports its reader's module when called (lazy imports: see the module's docstring).
+# Each function imports its reader's module when called (lazy imports: see the module's docstring);
+# the sniffers are :mod:`.sniff`'s, which imports no reader.
 
 
 def _sniff_rosbag(probe: Probe) -> bool:
-    from gesturecli.ingest.rosbag import is_rosbag
-
     return is_rosbag(probe.path)
 
 
@@ -273,8 +282,6 @@ def _describe_rosbag(path: Path) -> dict:
 
 
 def _sniff_mvnx(probe: Probe) -> bool:
-    from gesturecli.ingest.mvnx import looks_like_mvnx
-
     return probe.path.suffix.lower() == ".mvnx" or looks_like_mvnx(probe.head)
 
 
@@ -291,8 +298,6 @@ def _read_mvnx(path: Path, request: ReadRequest) -> list:
 
 
 def _sniff_bvh(probe: Probe) -> bool:
-    from gesturecli.ingest.bvh import looks_like_bvh
-
     return probe.path.suffix.lower() == ".bvh" or looks_like_bvh(probe.head)
 
 
@@ -303,8 +308,6 @@ def _read_bvh(path: Path, _request: ReadRequest) -> list:
 
 
 def _sniff_xsensdot(probe: Probe) -> bool:
-    from gesturecli.ingest.xsensdot import looks_like_xsensdot
-
     return looks_like_xsensdot(probe.text)
 
 
@@ -321,8 +324,6 @@ def _combine_xsensdot(streams: list) -> list:
 
 
 def _sniff_motive(probe: Probe) -> bool:
-    from gesturecli.ingest.motive import looks_like_motive
-
     return looks_like_motive(probe.text)
 
 
@@ -339,8 +340,6 @@ def _describe_motive(path: Path) -> dict:
 
 
 def _sniff_apdm(probe: Probe) -> bool:
-    from gesturecli.ingest.apdm import looks_like_apdm
-
     return looks_like_apdm(probe.text)
 
 
@@ -358,8 +357,6 @@ def _describe_apdm(path: Path) -> dict:
 
 
 def _sniff_xsens(probe: Probe) -> bool:
-    from gesturecli.ingest.xsens import looks_like_mtmanager
-
     return looks_like_mtmanager(probe.text)
 
 

@@ -62,19 +62,6 @@ SPILLED_BATCH = 1000
 Progress = ProgressCallback  # progress(done, total, what): gesturecli.defaults
 
 
-def is_rosbag(path: Path) -> bool:
-    """Whether a path is a ROS 1 bag file or a ROS 2 bag (folder with metadata.yaml, .db3, .mcap)."""
-    if path.is_dir():
-        return (path / "metadata.yaml").exists()
-    if path.suffix in (".db3", ".mcap"):
-        return True
-    try:
-        with open(path, "rb") as fh:
-            return fh.read(13) == b"#ROSBAG V2.0\n"
-    except OSError:
-        return False
-
-
 def open_bag(path: Path):
     """A ROS 1 bag file or ROS 2 bag folder opened with rosbags' readers (the caller closes it).
 

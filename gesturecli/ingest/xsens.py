@@ -54,17 +54,6 @@ _ID_IN_NAME = re.compile(r"(?:^|[_-])([0-9A-Fa-f]{8})$")
 _NED_TO_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
-def looks_like_mtmanager(head: str) -> bool:
-    """Whether the first lines of a text file look like an MT Manager export."""
-    lines = [ln for ln in head.splitlines() if ln.strip()]
-    if not lines:
-        return False
-    if lines[0].startswith("//"):
-        return True
-    header = next((ln for ln in lines if not ln.startswith("//")), "")
-    return "PacketCounter" in header or "Quat_q0" in header or "Mat[1][1]" in header
-
-
 def sensor_id(path: Path, header_lines: list[str]) -> str:
     """The device id: from the ``DeviceId:`` header line, else the file name's 8-hex-digit end."""
     for line in header_lines:

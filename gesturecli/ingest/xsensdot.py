@@ -63,13 +63,6 @@ PACKET_COUNTER_MODULUS = 2.0 ** 32
 SAMPLE_TIME_FINE_MODULUS = 2.0 ** 32
 
 
-def looks_like_xsensdot(head: str) -> bool:
-    """Whether a file's first bytes are an Xsens DOT export."""
-    first = head.lstrip("\ufeff").split("\n", 1)[0]
-    return ("DeviceTag:" in first or first.strip().lower() == "sep=,") and (
-        "SampleTimeFine" in head or "PacketCounter" in head)
-
-
 def _fields(lines: list[str]) -> dict[str, str]:
     """``Key: value`` fields of the header lines.
 
