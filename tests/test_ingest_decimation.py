@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import tracemalloc
 import warnings
 from dataclasses import replace
@@ -142,18 +143,25 @@ def test_decimated_ingest_equals_the_full_one(long_bag):
 
 
 def test_decimated_ingest_memory_does_not_grow(long_bag, tmp_path):
-    """With a small capacity, a 4 times longer bag needs no more memory (tracemalloc peak)."""
+    """With a small capacity, a 4 times longer bag needs no more memory (tracemalloc peak).
+
+    Each run starts from a collected heap (``gc.collect``), so that garbage the tests before left
+    is not collected inside one run and not another, and the short bag's figure is the larger of
+    two warm runs: in one shuffled run of the suite the warm short run peaked 0.14 MB below its
+    usual figure, which the 0.12 MB this test allows the long bag could not absorb.
+    """
     bag, theta = long_bag
     short = H.write_segment_bag(tmp_path / "short", theta[:1000])
     peaks = []
-    for path in (short, short, bag):  # the first run warms one-time caches (imports, typestores)
+    for path in (short, short, short, bag):  # the first run warms one-time caches (imports, typestores)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
+            gc.collect()
             tracemalloc.start()
             ingest([path], steps=100, capacity=300, heading="world")
             peaks.append(tracemalloc.get_traced_memory()[1])
             tracemalloc.stop()
-    per_message = (peaks[2] - peaks[1]) / ((4000 - 1000) * 8)
+    per_message = (peaks[3] - max(peaks[1:3])) / ((4000 - 1000) * 8)
     assert per_message < 5, (peaks, per_message)  # undecimated: about 75 bytes per message
 
 
