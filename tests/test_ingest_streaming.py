@@ -129,6 +129,18 @@ def test_float_block_reads_plain_lines_as_numpy_loadtxt_and_leaves_the_rest(tmp_
     assert float_block([b"1 2 3 4\n"], " ", 4, picker) is None
 
 
+def _mtmanager_outcome(path):
+    """What reading an MT Manager export gives: its stream's bytes and info, or its error, and the warnings."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            s = xsens.read_mtmanager(path)
+        except InputError as exc:
+            return str(exc), [str(w.message) for w in caught]
+    return ((s.time.tobytes(), s.quat.tobytes(), s.place.tobytes(), sorted(s.info.items())),
+            [str(w.message) for w in caught])
+
+
 def test_mtmanager_blocks_read_at_once_equal_the_lines_read_one_by_one(tmp_path, monkeypatch):
     """Every stream, warning and error as with xsens.float_block off (the line-by-line reading)."""
     path = H.write_mtmanager(tmp_path / "a.txt", Rotation.random(700, random_state=2), np.arange(700))
@@ -141,29 +153,37 @@ def test_mtmanager_blocks_read_at_once_equal_the_lines_read_one_by_one(tmp_path,
              "bad cell": text[:head + 500] + [text[head + 500].replace("\t", "\tone\t", 1)] + text[head + 501:],
              "short inside": text[:head + 600] + [text[head + 600][:9] + "\n"] + text[head + 601:]}
 
-    def outcome(p):
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                s = xsens.read_mtmanager(p)
-            except InputError as exc:
-                return str(exc), [str(w.message) for w in caught]
-        return ((s.time.tobytes(), s.quat.tobytes(), s.place.tobytes(), sorted(s.info.items())),
-                [str(w.message) for w in caught])
-
     real, taken = xsens.float_block, []
     monkeypatch.setattr(xsens, "float_block", lambda *a: taken.append(real(*a)) or taken[-1])
     for case, lines in cases.items():
         p = tmp_path / f"{case}.txt"
         p.write_bytes("".join(lines).encode())
-        fast = outcome(p)
+        fast = _mtmanager_outcome(p)
         with monkeypatch.context() as m:
             m.setattr(xsens, "float_block", lambda *_: None)
-            slow = outcome(p)
+            slow = _mtmanager_outcome(p)
         assert fast == slow, case
         if case in ("bad cell", "short inside"):
             assert f"line {head + 501}" in fast[0] or f"line {head + 601}" in fast[0], case
     assert sum(t is not None for t in taken) > 50  # most blocks were read at once
+
+
+def test_real_mtmanager_exports_read_at_once_equal_the_lines_read_one_by_one(realdata, monkeypatch):
+    """Every real MT Manager export of ../shared/realdata (tab, comma, semicolon and space
+    separated, NaN cells, Euler angles, matrices): the same streams, warnings and errors with
+    xsens.float_block on and off."""
+    paths = sorted((realdata / "xsens-mtmanager").glob("*.txt"))
+    assert len(paths) >= 10
+
+    real, taken = xsens.float_block, []
+    monkeypatch.setattr(xsens, "float_block", lambda *a: taken.append(real(*a)) or taken[-1])
+    for path in paths:
+        fast = _mtmanager_outcome(path)
+        with monkeypatch.context() as m:
+            m.setattr(xsens, "float_block", lambda *_: None)
+            slow = _mtmanager_outcome(path)
+        assert fast == slow, path.name
+    assert sum(t is not None for t in taken) > 10  # the block path was taken on real files
 
 
 @pytest.mark.parametrize("split", [1, 5, 333, 10_000])
