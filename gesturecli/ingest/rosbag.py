@@ -115,8 +115,8 @@ class _ImuAccumulator:
         from gesturecli.ingest.spill import Spilling
 
         spilled = spill and not capacity  # bounded: no file
-        self.ns = Spilling(1, expected, np.int64, row_bytes=32) if spilled else array("q")  # with the quaternions
-        self.quat = Spilling(4, expected) if spilled else array("d")
+        self.ns = Spilling(1, expected, np.int64, row_bytes=32, spill=spilled)  # with the quaternions
+        self.quat = Spilling(4, expected, spill=spilled)
         self.flagged = 0
         self.zero_stamps = 0
         self.count = 0
@@ -128,12 +128,8 @@ class _ImuAccumulator:
         if self.bounded is not None:
             self.bounded.extend(stamps, quat)
             return
-        if isinstance(self.quat, array):
-            self.ns.frombytes(np.ascontiguousarray(stamps, dtype=np.int64).tobytes())
-            self.quat.frombytes(np.ascontiguousarray(quat, dtype=np.float64).tobytes())
-        else:
-            self.ns.extend(stamps)
-            self.quat.extend(quat)
+        self.ns.extend(stamps)
+        self.quat.extend(quat)
         self.oriented = self.oriented or not np.all(np.all(quat == 0.0, axis=1) | np.isnan(quat[:, 0]))
 
     def arrays(self, start_ns: int, clocks: list) -> tuple[np.ndarray, np.ndarray]:
@@ -144,10 +140,8 @@ class _ImuAccumulator:
         the nanoseconds' file (its pages let go of as read), or the time of an earlier stream of the
         bag stamped the same (``clocks``, pairs of nanoseconds and seconds: :func:`_spilled_seconds`).
         """
-        if isinstance(self.quat, array):
-            return _seconds_in_place(self.ns, start_ns), np.frombuffer(self.quat, dtype=np.float64).reshape(-1, 4)
         ns = self.ns.array().reshape(-1)
-        if ns.flags.writeable:  # below the threshold, in memory
+        if ns.flags.writeable:  # in memory (not spilled, or below the threshold)
             return _seconds(ns, start_ns, ns.view(np.float64)), self.quat.array()
         return _spilled_seconds(ns, start_ns, clocks), self.quat.array()
 

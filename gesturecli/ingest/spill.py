@@ -101,19 +101,21 @@ class Spilling:
     row_bytes : int, optional
         The bytes a row counts for against :data:`SPILL_BYTES` (default its own, ``8 * width``): a
         bag stream's times count its quaternions' 32, so both go to their files together.
+    spill : bool
+        False keeps the rows in memory whatever their size (a reader that spills only some reads).
     """
 
     __slots__ = ("width", "rows", "dtype", "row_bytes", "_mem", "_file")
 
     def __init__(self, width: int, expected: int | None = None, dtype=np.float64,
-                 row_bytes: int | None = None) -> None:
+                 row_bytes: int | None = None, spill: bool = True) -> None:
         self.width, self.rows, self.dtype = width, 0, np.dtype(dtype)
         if self.dtype not in (np.dtype(np.float64), np.dtype(np.int64)):
             raise ValueError(f"Spilling keeps float64 or int64 values, not {self.dtype}")
         self.row_bytes = 8 * width if row_bytes is None else row_bytes
         self._mem: array | None = self._new_memory()
-        self._file = None
-        if expected is not None and expected * self.row_bytes >= max(SPILL_BYTES, 1):
+        self._file = None if spill else False  # False: in memory for good
+        if spill and expected is not None and expected * self.row_bytes >= max(SPILL_BYTES, 1):
             self._to_file()
 
     def __len__(self) -> int:
