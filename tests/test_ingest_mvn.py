@@ -180,3 +180,107 @@ def test_mvn_elbow_flexion_is_the_elbow_bend_from_the_segment_positions(v4):
         assert np.max(np.abs(ours - bend)) < 0.5  # measured: 0.01 deg
     euler = xzy[:, labels.index("jLeftElbow"), 2]
     assert np.min(np.abs(np.degrees(demo.angles[:, demo.joint_names.index("l_elbow_flexion")]) - euler)) > 40
+
+
+# ----------------------------------------------------------------------------- default skeleton
+
+META = ("Meri-020.mvnx", "test_mocap.mvnx")
+
+
+def _turned_copy(src, dst, psi_deg: float):
+    """``src`` with MVN's whole world turned by ``psi_deg`` about its vertical: the person faces
+    another way (every frame's segment orientations and positions, calibration frames too)."""
+    turn = Rotation.from_euler("z", psi_deg, degrees=True)
+    tree = ET.parse(src)
+    ET.register_namespace("", NS["m"])
+    for f in tree.getroot().find(".//m:frames", NS):
+        q = f.find("m:orientation", NS)
+        quat = np.array(q.text.split(), float).reshape(-1, 4)[:, [1, 2, 3, 0]]
+        quat = (turn * Rotation.from_quat(quat)).as_quat()[:, [3, 0, 1, 2]]
+        q.text = " ".join(f"{v:.9f}" for v in quat.ravel())
+        p = f.find("m:position", NS)
+        if p is not None:
+            p.text = " ".join(f"{v:.9f}" for v in turn.apply(np.array(p.text.split(), float).reshape(-1, 3)).ravel())
+    tree.write(dst, xml_declaration=True, encoding="utf-8")
+    return dst
+
+
+def _posture_errors(path, demo) -> dict:
+    """95th percentiles (deg) of the robot's arm figures against the person's segment positions."""
+    from gesturecli.retarget import check
+    from gesturecli.robot.hoap3_model import shipped_path
+
+    robot = check.robot_arms(shipped_path(), demo.angles, demo.joint_names)
+    return check.check_take(check.mvnx_arms(path), robot)
+
+
+@pytest.mark.parametrize("name", META)
+def test_the_default_ingest_puts_the_robot_in_the_persons_posture(realdata, tmp_path, name):
+    """`gesturecli ingest FILE.mvnx -o out.h5`, no option: the skeleton is the one whose arm frames
+    are the file's (version 4, test_mocap: mvn; version 3, Meri-020: the default's), so the robot's
+    forward kinematics give the person's elbow bends and arm directions in the chest frame.
+
+    Before the skeleton was chosen from the file, test_mocap with no --skeleton took the default
+    skeleton: 90 deg off in every arm direction, elbow bends 12-25 deg off; Meri-020 with the mvn
+    skeleton (the advice of the old version-3 warning) 90 deg off too.
+    """
+    from gesturecli.storage import read_demonstration
+
+    from conftest import run_cli
+
+    src, out = realdata / "mvnx" / name, tmp_path / "out.h5"
+    proc = run_cli("ingest", src, "-o", out, "--steps", "0")
+    assert proc.returncode == 0, proc.stderr
+    assert "do not fit" not in proc.stderr
+    demo = read_demonstration(out)
+    assert demo.metadata["skeleton"].split()[0] == ("mvn" if name == "test_mocap.mvnx" else "default")
+    for side, figures in _posture_errors(src, demo).items():
+        assert len(figures) == 5
+        for figure, p95 in figures.items():
+            assert p95 < 4.0, (side, figure, p95)  # measured: at most 3.1 (Meri-020's right forearm)
+
+
+@pytest.mark.parametrize("name,wrong,right", [("test_mocap.mvnx", "default", "mvn"),
+                                              ("Meri-020.mvnx", "mvn", "default")])
+def test_a_skeleton_whose_arm_frames_do_not_fit_the_file_is_warned_about(realdata, name, wrong, right):
+    path = realdata / "mvnx" / name
+    with pytest.warns(UserWarning, match=rf"do not fit skeleton {wrong}: .*left_upper_arm 90 deg.*"
+                                         rf"use --skeleton {right}"):
+        ingest([path], skeleton=wrong, steps=0)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*do not fit")
+        ingest([path], skeleton=right, steps=0)
+
+
+def test_limb_bones_are_the_next_segments_origin_in_the_segments_frame():
+    from gesturecli.ingest.mvnx import limb_bones
+
+    labels = ["LeftUpperArm", "LeftForeArm", "T8"]
+    turn = Rotation.from_euler("x", 90, degrees=True)  # the segment's y axis is the world's z
+    quat = np.vstack([turn.as_quat(), Rotation.identity().as_quat(), Rotation.identity().as_quat()])
+    frame = ET.fromstring(
+        f'<frame xmlns="{NS["m"]}" type="normal">'
+        f'<orientation>{" ".join(map(str, quat[:, [3, 0, 1, 2]].ravel()))}</orientation>'
+        '<position>0 0 1  0 0 0.7  0 0 1.2</position></frame>')
+    bones = limb_bones(frame, labels)
+    assert set(bones) == {"LeftUpperArm"}  # the forearm's far end (LeftHand) is not in the file
+    np.testing.assert_allclose(bones["LeftUpperArm"], [0.0, -1.0, 0.0], atol=1e-12)  # down = the segment's -y
+
+
+@pytest.mark.parametrize("psi", [90.0, 180.0, -135.0])
+def test_a_person_facing_another_way_gives_the_same_robot_angles(realdata, tmp_path, psi):
+    """test_mocap with its whole world turned about the vertical: the heading (T8's x over the first
+    frames) turns with it, so the robot's angles and posture are the person's whatever the facing."""
+    src = realdata / "mvnx" / "test_mocap.mvnx"
+    turned = _turned_copy(src, tmp_path / "turned.mvnx", psi)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        a = ingest([src], steps=0).demonstration
+        b = ingest([turned], steps=0).demonstration
+    assert b.metadata["skeleton"].split()[0] == "mvn"
+    assert abs(b.metadata["heading_deg"] - a.metadata["heading_deg"] - psi + 360 * round((
+        b.metadata["heading_deg"] - a.metadata["heading_deg"] - psi) / 360)) < 0.01
+    diff = np.degrees(np.abs(np.angle(np.exp(1j * (a.angles - b.angles)))))
+    assert diff.max() < 0.01, diff.max(axis=0)  # the file keeps 9 decimals
+    for figures in _posture_errors(turned, b).values():
+        assert max(figures.values()) < 0.5

@@ -26,6 +26,9 @@ from gesturecli.fileio import check_input
 from gesturecli.ingest.streams import OrientationStream
 
 SUPPORTED_VERSIONS = ("3", "4")
+#: MVN's limb segments, each with the segment at its far end (a segment's origin is its proximal joint).
+LIMB_ENDS = {f"{side}{a}": f"{side}{b}" for side in ("Left", "Right")
+             for a, b in (("UpperArm", "ForeArm"), ("ForeArm", "Hand"), ("UpperLeg", "LowerLeg"), ("LowerLeg", "Foot"))}
 
 
 def _local(tag: str) -> str:
@@ -120,6 +123,7 @@ class _MvnxState:
         self.parents: list = []
         self.in_segments = False
         self.n_frames = 0
+        self.bones: dict[str, np.ndarray] = {}
 
     def start(self, elem) -> None:
         """An opening tag: the root's version, the frame rate, the segment labels."""
@@ -155,6 +159,7 @@ class _MvnxState:
             else:
                 if self.keep_idx is None:
                     self._first_frame()
+                    self.bones = limb_bones(elem, self.labels)
                 self._block.append(_read_frame(elem, self.labels, self.keep_idx, self.n_frames, self.path))
                 self.n_frames += 1
                 if len(self._block) >= self.BLOCK:
@@ -218,9 +223,84 @@ class _MvnxState:
         return [
             OrientationStream(name=self.labels[i], time=t, quat=q, source=str(path), place=place, place_label="frame",
                               info={**info, "poses": {kind: v[i][[1, 2, 3, 0]] for kind, v in self.poses.items()},
+                                    **({"bone": self.bones[self.labels[i]]} if self.labels[i] in self.bones else {}),
                                     **({"native": native} if native is not None else {})})
             for (k, i), (t, q, place, native) in zip(enumerate(self.keep_idx), results)
         ]
+
+
+def limb_bones(elem, labels: list[str]) -> dict[str, np.ndarray]:
+    """Each limb segment's bone in its own segment frame, in one ``<frame>`` element.
+
+    The bone of a segment of :data:`LIMB_ENDS` goes from its origin to the origin of the
+    segment at its far end (``<position>``), expressed in the segment's frame
+    (``<orientation>``): ``b = R^T (p_end - p) / |p_end - p|``. It says how the file's segment
+    frames are aligned (MVNX version 4: the upper arm's bone along its y axis, the T-pose
+    alignment; version 3: along -z, arms hanging).
+
+    Parameters
+    ----------
+    elem : Element
+        A ``<frame>``.
+    labels : list of str, length S
+        The file's segment labels.
+
+    Returns
+    -------
+    dict of str to ndarray, shape (3,)
+        Segment label -> unit vector; empty when the frame has no readable positions.
+    """
+    from scipy.spatial.transform import Rotation
+
+    found = {_local(c.tag): c.text or "" for c in elem}
+    try:
+        pos = np.array(found.get("position", "").split(), dtype=float)
+        quat = np.array(found.get("orientation", "").split(), dtype=float)
+    except ValueError:
+        return {}
+    n = len(labels)
+    if pos.size != 3 * n or quat.size != 4 * n or not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quat))):
+        return {}
+    pos, quat = pos.reshape(n, 3), quat.reshape(n, 4)
+    k = {label: i for i, label in enumerate(labels)}
+    out = {}
+    for seg, end in LIMB_ENDS.items():
+        if seg in k and end in k and np.linalg.norm(quat[k[seg]]) > 0:
+            v = pos[k[end]] - pos[k[seg]]
+            if np.linalg.norm(v) > 0:
+                out[seg] = Rotation.from_quat(quat[k[seg]][[1, 2, 3, 0]]).inv().apply(v / np.linalg.norm(v))
+    return out
+
+
+def shipped_skeleton(path: str | Path) -> str:
+    """The shipped skeleton whose arm frames are the file's: ``default`` or ``mvn``.
+
+    Read up to the first ``normal`` frame: when both upper arms' bones (:func:`limb_bones`)
+    lie within 45 degrees of their segment's -z axis (arms hanging: MVN 4.x, MVNX version 3)
+    the file's frames are the default skeleton's; otherwise (MVN's T-pose alignment, version 4,
+    or no segment positions) the ``mvn`` skeleton, which turns the arm frames to hang.
+    """
+    import xml.etree.ElementTree as ET
+
+    path = Path(path)
+    labels: list[str] = []
+    bones: dict[str, np.ndarray] = {}
+    listing = True
+    try:
+        for event, elem in ET.iterparse(str(path), events=("start", "end")):
+            tag = _local(elem.tag)
+            if event == "start" and tag == "segment" and listing:
+                labels.append(elem.get("label", f"segment{len(labels) + 1}"))
+            elif event == "end" and tag == "segments":
+                listing = False
+            elif event == "end" and tag == "frame" and elem.get("type", "normal") == "normal":
+                bones = limb_bones(elem, labels)
+                break
+    except (ET.ParseError, OSError):
+        return "mvn"  # the reader says what is wrong with the file
+    arms = [bones.get(f"{side}UpperArm") for side in ("Left", "Right")]
+    hanging = all(b is not None and b[2] < -np.cos(np.radians(45.0)) for b in arms)
+    return "default" if hanging else "mvn"
 
 
 def _pose(elem, n_segments: int) -> np.ndarray | None:

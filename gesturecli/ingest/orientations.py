@@ -104,6 +104,62 @@ def file_frames(segments: dict, skel: Skeleton) -> dict:
             else Rotation.identity() for seg in segments}
 
 
+#: Angle (deg) between a limb's bone and its segment frame's -z beyond which the frames do not fit.
+MISFIT_DEG = 45.0
+
+
+def misfit_frames(segments: dict, frames: dict) -> dict:
+    """Limb segments whose bone is not along -z of the segment frame turned by ``frame_deg``.
+
+    In the neutral pose every limb hangs along -z of its segment frame (docs/skeleton.md), so
+    with the file's own frames (``--calibration file``) the bone ``b`` a stream's ``info["bone"]``
+    gives (the limb's direction in the file's segment frame, :func:`~.mvnx.limb_bones`) must be
+    ``F^T b = -z``, ``F`` the skeleton's ``frame_deg`` rotation (:func:`file_frames`).
+
+    Parameters
+    ----------
+    segments : dict of str to OrientationStream
+    frames : dict of str to tuple of float
+        Segment -> ``frame_deg`` (intrinsic x y z, degrees); missing means none.
+
+    Returns
+    -------
+    dict of str to float
+        Segment -> the angle (degrees) between ``F^T b`` and -z, for those beyond :data:`MISFIT_DEG`.
+    """
+    from scipy.spatial.transform import Rotation
+
+    out = {}
+    for seg, s in segments.items():
+        bone = s.info.get("bone")
+        if bone is None:
+            continue
+        turn = Rotation.from_euler("XYZ", frames[seg], degrees=True) if seg in frames else Rotation.identity()
+        down = -turn.inv().apply(np.asarray(bone, dtype=float))[2]
+        angle = float(np.degrees(np.arccos(np.clip(down, -1.0, 1.0))))
+        if angle > MISFIT_DEG:
+            out[seg] = angle
+    return out
+
+
+def warn_misfit_frames(segments: dict, skel: Skeleton) -> None:
+    """Warn when the file's own segment frames do not fit the skeleton's (:func:`misfit_frames`),
+    naming a shipped skeleton whose frames fit them."""
+    from gesturecli.ingest.skeleton import load_skeleton
+
+    bad = misfit_frames(segments, skel.frames)
+    if not bad:
+        return
+    fits = [name for name in ("mvn", "default") if name != skel.name
+            and not misfit_frames(segments, load_skeleton(name).frames)]
+    hint = f"use --skeleton {fits[0]}" if fits else "re-zero with --calibration first-frames or a recording"
+    first = segments[next(iter(bad))].source
+    listed = ", ".join(f"{seg} {angle:.0f} deg" for seg, angle in bad.items())
+    warnings.warn(f"{first}: the file's segment frames do not fit skeleton {skel.name}: the limbs' bones "
+                  f"(from the segment positions) lie far from the skeleton's long axis (-z, arms hanging) "
+                  f"in {listed}; those joint angles would be wrong: {hint}", stacklevel=3)
+
+
 def calibration_mode(segments: dict, opts: IngestOptions) -> str:
     """``file``, ``first-frames``, ``tpose``, ``npose`` or ``rest``.
 
@@ -144,11 +200,7 @@ def _neutral_pose(segments: dict, grid: np.ndarray, skel: Skeleton,
     else:
         mode = calibration_mode(segments, opts)
         if mode == "file":
-            old = sorted({s.source for s in segments.values() if s.info.get("mvnx_version") == "3"})
-            if old:
-                warnings.warn(f"{old[0]}: MVNX version 3, whose arm segment frames are not those of version 4 "
-                              "(its tpose frame puts the upper arms 90 deg from T8); check the arm angles, "
-                              "or use --calibration npose or first-frames", stacklevel=3)
+            warn_misfit_frames(segments, skel)
             return None, "the recording's own frames (no re-zeroing)"
         if mode in ("tpose", "npose"):
             return _pose_frame(segments, mode), f"the file's {mode} frame"

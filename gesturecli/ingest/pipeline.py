@@ -157,17 +157,19 @@ def _skeleton_and_map(inputs, opts: IngestOptions) -> tuple[Skeleton, object, se
 
 
 def _default_skeleton(inputs: Sequence[str | Path], opts: IngestOptions):
-    """The skeleton asked for, or the reader's own (``bvh`` for BVH files) when ``--format`` names
-    it or every input has one of its extensions (else None: the default)."""
+    """The skeleton asked for, or the reader's own (``bvh`` for BVH files, the one fitting the
+    first file's segment frames for MVNX) when ``--format`` names it or every input has one of its
+    extensions (else None: the default)."""
     if opts.skeleton is not None:
         return opts.skeleton
-    if opts.fmt != "auto":
-        return registry.get(opts.fmt).skeleton
     paths = [Path(p) for p in inputs]
-    for reader in registry.readers():
-        if reader.skeleton and paths and all(p.suffix.lower() in reader.extensions for p in paths):
-            return reader.skeleton
-    return None
+    found = registry.get(opts.fmt) if opts.fmt != "auto" else next(
+        (r for r in registry.readers()
+         if r.skeleton and paths and all(p.suffix.lower() in r.extensions for p in paths)), None)
+    if found is None or not callable(found.skeleton):
+        return found.skeleton if found is not None else None
+    first = next((p for p in paths if p.is_file()), None)
+    return found.skeleton(first) if first is not None else None
 
 
 def _naming_inputs(exc: GestureError, inputs: Sequence[str | Path], paths: Sequence[Path]) -> GestureError:

@@ -128,8 +128,9 @@ class Reader:
     combine : callable or None
         ``combine(streams) -> streams``: how the streams of all inputs are put together when one
         of them is this format's (Xsens DOT: synchronised).
-    skeleton : str or None
-        The shipped skeleton its files use when none is given.
+    skeleton : str, callable or None
+        The shipped skeleton its files use when none is given, or ``skeleton(path) -> str``
+        choosing it from a file's content (MVNX: from its arm segments' frames).
     topics : bool
         Whether it reads ``--topic``.
     """
@@ -145,7 +146,7 @@ class Reader:
     extensions: tuple[str, ...] = ()
     why_not: Callable[[Path], str] | None = None
     combine: Callable[[list], list] | None = None
-    skeleton: str | None = None
+    skeleton: str | Callable[[Path], str] | None = None
     topics: bool = False
 
     def __post_init__(self) -> None:
@@ -427,6 +428,12 @@ def _csv_why_not(_path: Path) -> str:
     return f"no header line starting with a time column ({', '.join(sorted(TIME_UNITS))})"
 
 
+def _mvnx_skeleton(path: Path) -> str:
+    from gesturecli.ingest.mvnx import shipped_skeleton
+
+    return shipped_skeleton(path)
+
+
 def _no_columns(_path: Path) -> dict:
     """``describe`` of a file with no column header (MVNX, BVH)."""
     return {"columns": []}
@@ -435,7 +442,8 @@ def _no_columns(_path: Path) -> dict:
 for _reader in (
     Reader("rosbag", "ROS bag", _sniff_rosbag, _read_rosbag, _describe_rosbag, looks_at="path",
            lists_streams=False, topics=True),
-    Reader("mvnx", ".mvnx", _sniff_mvnx, _read_mvnx, _no_columns, looks_at="bytes", bounded=True),
+    Reader("mvnx", ".mvnx", _sniff_mvnx, _read_mvnx, _no_columns, looks_at="bytes", bounded=True,
+           extensions=(".mvnx",), skeleton=_mvnx_skeleton),
     Reader("bvh", ".bvh", _sniff_bvh, _read_bvh, _no_columns, looks_at="bytes", extensions=(".bvh",),
            skeleton="bvh"),
     Reader("xsensdot", "Xsens DOT export", _sniff_xsensdot, _read_xsensdot, _describe_xsens,
