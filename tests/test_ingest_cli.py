@@ -39,7 +39,9 @@ def test_ingest_mtmanager_files_end_to_end(tmp_path, theta):
     out = tmp_path / "wave.csv"
     proc = run_cli("ingest", *files, "-o", out, "--skeleton", skel, "--steps", "0", "--quiet")
     assert proc.returncode == 0, proc.stderr
-    assert proc.stderr == ""
+    # theta takes r_shoulder_abduction to -34 deg, past the robot's 0 .. 90 in 154 of 250 frames
+    assert proc.stderr.startswith("warning: r_shoulder_abduction is past the robot's limits")
+    assert len(proc.stderr.splitlines()) == 1
     demo = storage.read_demonstration(out)
     assert demo.n_samples == 250
     assert np.max(np.abs(demo.angles - theta)) < 2e-5

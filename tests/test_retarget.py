@@ -531,3 +531,29 @@ def test_the_shipped_robot_tree_is_read_once_and_equals_its_urdf_read_again():
     for name in vars(shipped):
         a, b = getattr(shipped, name), getattr(explicit, name)
         assert repr(a) == repr(b), name  # the same chains from the tree read once as from the file
+
+
+def test_a_joint_past_its_limit_in_most_frames_is_warned_about_and_a_turn_round_is_named():
+    from gesturecli.retarget.stage import warn_past_limits
+
+    t = np.linspace(0.0, 1.0, 100)
+    angles = np.column_stack([np.radians(-200.0 * t), np.radians(60.0 + 0.0 * t), np.radians(47.0 + 0.0 * t)])
+    names = ("waist_yaw", "elbow", "wrist")
+    limits = {n: (np.radians(-45.0), np.radians(45.0)) for n in names}
+    past = solve.frames_past_limits(angles, names, limits)
+    with pytest.warns(UserWarning) as rec:
+        warn_past_limits(angles, names, limits, past)
+    messages = [str(w.message) for w in rec]
+    assert len(messages) == 2  # the wrist is past by 2 deg only, within the 5-deg margin
+    # waist: past -50 deg from t = 0.25 (frames 25..99), a turn of 200 deg
+    assert messages[0].startswith("waist_yaw is past the robot's limits (-45 .. 45 deg) by more than 5 deg "
+                                  "in 75 of 100")
+    assert "turns through 200 deg, more than half a turn: the demonstrator turned round" in messages[0]
+    assert messages[1].startswith("elbow is past") and "100 of 100" in messages[1] and "turned round" not in messages[1]
+
+
+def test_the_walk_that_turns_round_warns_that_the_waist_takes_the_turn(realdata):
+    """PyMO's figure-8 walk: the chest's heading turns 276 deg; the waist follows it past its limit."""
+    with pytest.warns(UserWarning, match=r"waist_yaw is past .* in 703 of 1064 frames \(from -200 to 76 deg\).*"
+                                         r"turns through 276 deg"):
+        ingest([realdata / "bvh" / "pymo_AV_8Walk_Meredith_HVHA_Rep1.bvh"], steps=0)

@@ -10,6 +10,7 @@ frames went past its limits, for the demonstration's metadata and ingest's summa
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -172,6 +173,46 @@ def retarget_on_clock(streams: dict, grid: np.ndarray, offsets: dict, robot: Rob
                             dropped_rms={s: float(np.sqrt(squares[s] / n)) for s in used})
 
 
+#: Share of a take's frames past a joint's limit (by more than :data:`PAST_LIMIT_MARGIN_DEG`)
+#: beyond which ingest warns.
+PAST_LIMIT_SHARE = 0.5
+PAST_LIMIT_MARGIN_DEG = 5.0
+
+
+def warn_past_limits(angles: np.ndarray, names, limits: dict, past: dict) -> None:
+    """Warn about each joint past the robot's limits by more than :data:`PAST_LIMIT_MARGIN_DEG` in
+    most frames (:data:`PAST_LIMIT_SHARE`), saying when it turns through more than half a turn (the
+    demonstrator turned round).
+
+    Parameters
+    ----------
+    angles : ndarray, shape (T, n)
+        Radians.
+    names : sequence of str, length n
+    limits : dict of str to (float, float)
+    past : dict
+        :func:`~.solve.frames_past_limits` of ``angles``.
+    """
+    n = max(angles.shape[0], 1)
+    margin = np.radians(PAST_LIMIT_MARGIN_DEG)
+    for name in past:
+        k = list(names).index(name)
+        lo, hi = limits[name]
+        q = solve.wrap_to_limits(angles[:, k:k + 1], np.array([lo]), np.array([hi]))[:, 0]
+        count = int(np.sum((q < lo - margin) | (q > hi + margin)))
+        if count <= PAST_LIMIT_SHARE * n:
+            continue
+        col, lo, hi = np.degrees(angles[:, k]), np.degrees(lo), np.degrees(hi)
+        span = float(col.max() - col.min())
+        why = (f"; it turns through {span:.0f} deg, more than half a turn: the demonstrator turned round "
+               "during the take, while the heading is taken once, from its first frames (keep a part facing "
+               "one way with --start/--end)") if span > 180.0 else ""
+        warnings.warn(f"{name} is past the robot's limits ({lo:.0f} .. {hi:.0f} deg) by more than "
+                      f"{PAST_LIMIT_MARGIN_DEG:.0f} deg in {count} of {n} frames "
+                      f"(from {col.min():.0f} to {col.max():.0f} deg): the robot cannot take that posture; the "
+                      f"angles are kept as the person moved{why}", stacklevel=4)
+
+
 def report(result: solve.Retargeted, robot: Robot) -> tuple[dict, str]:
     """Metadata entries and a summary sentence: what was dropped (RMS), frames past the limits.
 
@@ -184,6 +225,7 @@ def report(result: solve.Retargeted, robot: Robot) -> tuple[dict, str]:
     """
     rms = {s: round(float(np.degrees(v)), 3) for s, v in solve.dropped_rotation(result).items()}
     limits = solve.frames_past_limits(result.angles, result.joint_names, robot.chains.limits())
+    warn_past_limits(result.angles, result.joint_names, robot.chains.limits(), limits)
     meta = {"retarget_robot": f"{robot.name} ({robot.urdf})",
             "retarget_twist": ("motion sensors: the hinge's plane where it differs from the segment's twist "
                                "by more than the sensors' noise" if result.noisy else
