@@ -8,6 +8,7 @@ the robot's from PyBullet's forward kinematics of the URDF driven by the ingeste
 from __future__ import annotations
 
 import math
+import warnings
 
 import ingest_helpers as H
 import numpy as np
@@ -557,3 +558,32 @@ def test_the_walk_that_turns_round_warns_that_the_waist_takes_the_turn(realdata)
     with pytest.warns(UserWarning, match=r"waist_yaw is past .* in 703 of 1064 frames \(from -200 to 76 deg\).*"
                                          r"turns through 276 deg"):
         ingest([realdata / "bvh" / "pymo_AV_8Walk_Meredith_HVHA_Rep1.bvh"], steps=0)
+
+
+def test_the_waist_follows_the_turn_of_the_persons_shoulder_line(realdata):
+    """PyMO's figure-8 walk turns the chest through 288 deg (its shoulder line); waist_yaw is the chest's turn about the
+    vertical from the heading, so it must follow the turn of the line between the shoulders (BVH
+    forward kinematics, LeftArm - RightArm projected on the floor), sign included.
+
+    The arm tests cannot see the waist: their directions are in the chest frame, which turns with
+    it. Measured: 7.3 deg at the 95th percentile, 9.3 at most (the clavicles move the shoulder
+    joints); with waist_yaw's sign flipped, 386 deg.
+    """
+    from gesturecli.ingest.bvh import body_axes, parse_bvh
+
+    path = realdata / "bvh" / "pymo_AV_8Walk_Meredith_HVHA_Rep1.bvh"
+    motion = parse_bvh(path)
+    pos = motion.world_positions()
+    k = {j.name: i for i, j in enumerate(motion.joints)}
+    up = np.asarray(body_axes(motion)[2], dtype=float)
+    line = pos[:, k["LeftArm"]] - pos[:, k["RightArm"]]
+    line -= np.outer(line @ up, up)
+    turn = np.unwrap(np.arctan2(np.cross(line[0], line) @ up, line @ line[0]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        demo = ingest([path], steps=0).demonstration
+    waist = demo.angles[:, demo.joint_names.index("waist_yaw")]
+    assert np.degrees(np.ptp(turn)) > 270.0
+    error = np.degrees(waist - turn)
+    error = np.abs(error - np.median(error))
+    assert np.percentile(error, 95) < 10.0 and error.max() < 15.0, (np.percentile(error, 95), error.max())
