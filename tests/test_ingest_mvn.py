@@ -284,3 +284,20 @@ def test_a_person_facing_another_way_gives_the_same_robot_angles(realdata, tmp_p
     assert diff.max() < 0.01, diff.max(axis=0)  # the file keeps 9 decimals
     for figures in _posture_errors(turned, b).values():
         assert max(figures.values()) < 0.5
+
+
+@pytest.mark.parametrize("name,mode", [("test_mocap.mvnx", "tpose"), ("Meri-020.mvnx", "npose"),
+                                       ("Meri-020.mvnx", "tpose")])
+def test_a_calibration_frame_is_taken_with_the_limbs_lowered(realdata, name, mode):
+    """MVN's calibration frames hold the arms out (the segment positions of both files' frames put
+    the upper arms 90 deg from the chest); taken as the neutral pose with the limbs lowered, the
+    robot is in the person's posture. Before (the frames taken as they were): 90 deg off in every
+    arm direction."""
+    path = realdata / "mvnx" / name
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        demo = ingest([path], steps=0, calibration_mode=mode).demonstration
+    assert demo.metadata["calibration"] == f"the file's {mode} frame"
+    for side, figures in _posture_errors(path, demo).items():
+        for figure, p95 in figures.items():
+            assert p95 < 4.0, (side, figure, p95)  # measured: 0.0 (test_mocap), 3.1 at most (Meri-020)

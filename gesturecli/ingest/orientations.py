@@ -217,10 +217,17 @@ def _neutral_pose(segments: dict, grid: np.ndarray, skel: Skeleton,
 
 
 def _pose_frame(segments: dict, kind: str) -> dict:
-    """Each segment's orientation in the MVNX calibration frame ``kind``."""
+    """Each segment's orientation in the MVNX calibration frame ``kind``, its limbs lowered.
+
+    A calibration frame is a pose of MVN's body model (``tpose``: the arms out), not the neutral
+    pose (arms hanging). So, as a BVH file's rest pose (:func:`~.bvh.neutral_pose`), each limb
+    segment whose bone is known (``info["bone"]``, from the segment positions,
+    :func:`~.mvnx.limb_bones`) is turned by the shortest rotation ``L`` that points its bone
+    straight down, ``N = L P`` (``P`` its orientation in the frame); a hand turns with its forearm.
+    """
     from scipy.spatial.transform import Rotation
 
-    out = {}
+    out, lowering = {}, {}
     for seg, s in segments.items():
         poses = s.info.get("poses") or {}
         if kind not in poses:
@@ -228,6 +235,13 @@ def _pose_frame(segments: dict, kind: str) -> dict:
             raise DataError(f"{s.label} has no '{kind}' frame for --calibration {kind} (calibration frames "
                             f"in the file: {have})")
         out[seg] = Rotation.from_quat(poses[kind])
+        if s.info.get("bone") is not None:
+            bone = out[seg].apply(np.asarray(s.info["bone"], dtype=float))
+            lowering[s.name], _ = Rotation.align_vectors([[0.0, 0.0, -1.0]], [bone])
+    for seg, s in segments.items():
+        turn = lowering.get(s.name, lowering.get(s.name.replace("Hand", "ForeArm")))
+        if turn is not None:
+            out[seg] = turn * out[seg]
     return out
 
 
