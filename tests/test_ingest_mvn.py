@@ -246,10 +246,12 @@ def test_a_skeleton_whose_arm_frames_do_not_fit_the_file_is_warned_about(realdat
     path = realdata / "mvnx" / name
     with pytest.warns(UserWarning, match=rf"do not fit skeleton {wrong}: .*left_upper_arm 90 deg.*"
                                          rf"use --skeleton {right}"):
-        ingest([path], skeleton=wrong, steps=0)
+        ingest([path], skeleton=wrong, steps=0, calibration_mode="file")
     with warnings.catch_warnings():
         warnings.filterwarnings("error", message=".*do not fit")
-        ingest([path], skeleton=right, steps=0)
+        ingest([path], skeleton=right, steps=0, calibration_mode="file")
+        if name == "Meri-020.mvnx":  # calibrated on its npose frame by default: frame_deg plays no part
+            ingest([path], skeleton=wrong, steps=0)
 
 
 def test_limb_bones_are_the_next_segments_origin_in_the_segments_frame():
@@ -301,3 +303,26 @@ def test_a_calibration_frame_is_taken_with_the_limbs_lowered(realdata, name, mod
     for side, figures in _posture_errors(path, demo).items():
         for figure, p95 in figures.items():
             assert p95 < 4.0, (side, figure, p95)  # measured: 0.0 (test_mocap), 3.1 at most (Meri-020)
+
+
+def test_mvnx_3s_isb_frames_are_calibrated_on_the_npose_frame_so_the_wrists_start_from_palms_in(realdata):
+    """Meri-020 (MVNX 3): its segment frames are ISB's, whose zero is the anatomical position
+    (palms forward); in both of its calibration frames the forearm is turned 90 deg about its bone
+    from the upper arm. MVN's own elbow angle (jointAngle, middle value: the forearm's rotation
+    about its long axis from the anatomical position) reads 120.7 deg (left) and 112.1 (right);
+    from the neutral pose (palms toward the thighs) that is 30.7 and 22.1, the robot's wrist
+    rotation. Taken in the file's own frames (before) the wrists read 120.7 and 112.1."""
+    path = realdata / "mvnx" / "Meri-020.mvnx"
+    joints, angles, _, poses = _mvn(path)
+    labels = [j[0] for j in joints]
+    for side in ("Left", "Right"):  # the 90-deg turn of the calibration frames, about the bone (z)
+        rel = poses["npose"][f"{side}UpperArm"].inv() * poses["npose"][f"{side}ForeArm"]
+        assert abs(abs(np.degrees(rel.as_rotvec()[2])) - 90.0) < 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        demo = ingest([path], steps=0).demonstration
+    assert demo.metadata["calibration"] == "the file's npose frame"
+    for side, joint in (("Left", "l_wrist_rotation"), ("Right", "r_wrist_rotation")):
+        mvn = angles[:, labels.index(f"j{side}Elbow"), 1] - 90.0
+        ours = np.degrees(demo.angles[:, demo.joint_names.index(joint)])
+        assert np.max(np.abs(ours - mvn)) < 1.0, (side, ours, mvn)  # measured: under 0.1 deg

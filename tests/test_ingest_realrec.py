@@ -208,12 +208,14 @@ def test_inspect_mvnx_names_the_calibration_ingest_uses(realdata, name):
     proc = run_cli("inspect", path, "--json")
     assert proc.returncode == 0, proc.stderr
     (report,) = json.loads(proc.stdout)
-    assert report["calibration"].startswith("the file's own segment frames (MVN's calibration, no re-zeroing)")
+    v3 = name == "Meri-020.mvnx"  # ISB segment frames: the npose frame, limbs lowered
+    assert report["calibration"].startswith("the file's npose frame, limbs lowered" if v3 else
+                                            "the file's own segment frames (MVN's calibration, no re-zeroing)")
     assert "first 10 frames" not in report["calibration"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         meta = ingest([path], skeleton="mvn", steps=0).demonstration.metadata
-    assert meta["calibration"] == "the recording's own frames (no re-zeroing)"
+    assert meta["calibration"] == ("the file's npose frame" if v3 else "the recording's own frames (no re-zeroing)")
     mt = realdata / "xsens-mtmanager" / "MT_012005D6_031-000_00B421AF.txt"
     (report,) = json.loads(run_cli("inspect", mt, "--json").stdout)
     assert report["calibration"] == "first 10 frames (0.1 s) (or --calibration FILE)"

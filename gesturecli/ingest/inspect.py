@@ -93,6 +93,9 @@ def _calibration(streams: list, rows: list[dict]) -> str:
     elif mode == "file":
         calibration = ("the file's own segment frames (MVN's calibration, no re-zeroing); --calibration "
                        "first-frames, tpose, npose or FILE to re-zero")
+    elif mode in ("tpose", "npose"):
+        calibration = (f"the file's {mode} frame, limbs lowered (its segment frames are ISB's, zero palms "
+                       "forward); --calibration file, first-frames or FILE otherwise")
     else:
         rate = rows[0]["rate_hz"] if rows else None
         span = f" ({DEFAULT_CALIBRATION_FRAMES / rate:.3g} s)" if rate else ""

@@ -276,8 +276,8 @@ def shipped_skeleton(path: str | Path) -> str:
     """The shipped skeleton whose arm frames are the file's: ``default`` or ``mvn``.
 
     Read up to the first ``normal`` frame: when both upper arms' bones (:func:`limb_bones`)
-    lie within 45 degrees of their segment's -z axis (arms hanging: MVN 4.x, MVNX version 3)
-    the file's frames are the default skeleton's; otherwise (MVN's T-pose alignment, version 4,
+    lie along their segment's -z axis (:func:`arms_hang`: MVN 4.x, MVNX version 3) the file's
+    frames are the default skeleton's; otherwise (MVN's T-pose alignment, version 4,
     or no segment positions) the ``mvn`` skeleton, which turns the arm frames to hang.
     """
     import xml.etree.ElementTree as ET
@@ -298,9 +298,15 @@ def shipped_skeleton(path: str | Path) -> str:
                 break
     except (ET.ParseError, OSError):
         return "mvn"  # the reader says what is wrong with the file
+    return "default" if arms_hang(bones) else "mvn"
+
+
+def arms_hang(bones: dict) -> bool:
+    """Whether both upper arms' bones (:func:`limb_bones`, by MVN label) lie within 45 degrees of
+    their segment's -z axis: the segment frames of MVN 4.x (MVNX version 3), ISB's anatomical
+    frames, whose zero is the anatomical position (arms hanging, palms forward)."""
     arms = [bones.get(f"{side}UpperArm") for side in ("Left", "Right")]
-    hanging = all(b is not None and b[2] < -np.cos(np.radians(45.0)) for b in arms)
-    return "default" if hanging else "mvn"
+    return all(b is not None and b[2] < -np.cos(np.radians(45.0)) for b in arms)
 
 
 def _pose(elem, n_segments: int) -> np.ndarray | None:

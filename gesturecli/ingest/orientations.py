@@ -163,7 +163,8 @@ def warn_misfit_frames(segments: dict, skel: Skeleton) -> None:
 def calibration_mode(segments: dict, opts: IngestOptions) -> str:
     """``file``, ``first-frames``, ``tpose``, ``npose`` or ``rest``.
 
-    ``auto`` is ``file`` for MVNX (MVN's calibrated segment frames), ``rest``
+    ``auto`` is ``file`` for MVNX (MVN's calibrated segment frames; the ``npose`` or ``tpose``
+    frame for ISB segment frames, :func:`_isb_calibration`), ``rest``
     for streams that carry their neutral pose (BVH: the hierarchy's rest pose
     with the arms lowered) and ``first-frames`` otherwise, unless
     ``--calibration-frames`` is given.
@@ -179,9 +180,31 @@ def calibration_mode(segments: dict, opts: IngestOptions) -> str:
             mode = "first-frames"
         else:
             mode = "file" if mvnx else "rest" if rest else "first-frames"
+        if mode == "file":
+            mode = _isb_calibration(segments)
     if mode == "first-frames" and opts.calibration_frames == 0:
         mode = "file"
     return mode
+
+
+def _isb_calibration(segments: dict) -> str:
+    """``file``, or the MVNX calibration frame (``npose``, else ``tpose``) to calibrate on when the
+    file's segment frames are ISB's anatomical frames (:func:`~.mvnx.arms_hang`, MVNX version 3).
+
+    Their zero is the anatomical position, palms forward, 90 degrees of forearm rotation from the
+    neutral pose (palms toward the thighs): in the file's calibration frames the forearm is turned
+    90 degrees about its bone from the upper arm. The calibration frame with the limbs lowered
+    (:func:`_pose_frame`) is the neutral pose.
+    """
+    from gesturecli.ingest.mvnx import arms_hang
+
+    bones = {s.name: s.info["bone"] for s in segments.values() if s.info.get("bone") is not None}
+    if not arms_hang(bones):
+        return "file"
+    for kind in ("npose", "tpose"):
+        if all(kind in (s.info.get("poses") or {}) for s in segments.values()):
+            return kind
+    return "file"
 
 
 def _neutral_pose(segments: dict, grid: np.ndarray, skel: Skeleton,
