@@ -546,16 +546,17 @@ def test_a_joint_past_its_limit_in_most_frames_is_warned_about_and_a_turn_round_
         warn_past_limits(angles, names, limits, past)
     messages = [str(w.message) for w in rec]
     assert len(messages) == 2  # the wrist is past by 2 deg only, within the 5-deg margin
-    # waist: past -50 deg from t = 0.25 (frames 25..99), a turn of 200 deg
+    # waist: past -50 deg from t = 0.25 (frames 25..99 of 100), a turn of 200 deg
     assert messages[0].startswith("waist_yaw is past the robot's limits (-45 .. 45 deg) by more than 5 deg "
-                                  "in 75 of 100")
+                                  "in most of the take (from -200 to 0 deg)")
     assert "turns through 200 deg, more than half a turn: the demonstrator turned round" in messages[0]
-    assert messages[1].startswith("elbow is past") and "100 of 100" in messages[1] and "turned round" not in messages[1]
+    assert messages[1].startswith("elbow is past") and "(from 60 to 60 deg)" in messages[1]
+    assert "turned round" not in messages[1]
 
 
 def test_the_walk_that_turns_round_warns_that_the_waist_takes_the_turn(realdata):
     """PyMO's figure-8 walk: the chest's heading turns 276 deg; the waist follows it past its limit."""
-    with pytest.warns(UserWarning, match=r"waist_yaw is past .* in 703 of 1064 frames \(from -200 to 76 deg\).*"
+    with pytest.warns(UserWarning, match=r"waist_yaw is past .* in most of the take \(from -200 to 76 deg\).*"
                                          r"turns through 276 deg"):
         ingest([realdata / "bvh" / "pymo_AV_8Walk_Meredith_HVHA_Rep1.bvh"], steps=0)
 

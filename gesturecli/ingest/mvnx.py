@@ -272,13 +272,14 @@ def limb_bones(elem, labels: list[str]) -> dict[str, np.ndarray]:
     return out
 
 
-def shipped_skeleton(path: str | Path) -> str:
-    """The shipped skeleton whose arm frames are the file's: ``default`` or ``mvn``.
+def shipped_skeleton(path: str | Path) -> str | None:
+    """The shipped skeleton whose arm frames are the file's: ``default``, ``mvn`` or None.
 
     Read up to the first ``normal`` frame: when both upper arms' bones (:func:`limb_bones`)
     lie along their segment's -z axis (:func:`arms_hang`: MVN 4.x, MVNX version 3) the file's
-    frames are the default skeleton's; otherwise (MVN's T-pose alignment, version 4,
-    or no segment positions) the ``mvn`` skeleton, which turns the arm frames to hang.
+    frames are the default skeleton's; otherwise (MVN's T-pose alignment, version 4) the ``mvn``
+    skeleton, which turns the arm frames to hang. None when the first frame gives no upper arm's
+    bone (no or zero segment positions): the default skeleton is then used.
     """
     import xml.etree.ElementTree as ET
 
@@ -297,7 +298,9 @@ def shipped_skeleton(path: str | Path) -> str:
                 bones = limb_bones(elem, labels)
                 break
     except (ET.ParseError, OSError):
-        return "mvn"  # the reader says what is wrong with the file
+        return None  # the reader says what is wrong with the file
+    if not all(f"{side}UpperArm" in bones for side in ("Left", "Right")):
+        return None  # no segment positions to tell: the default skeleton, which knows MVN's labels
     return "default" if arms_hang(bones) else "mvn"
 
 

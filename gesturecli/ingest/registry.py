@@ -129,8 +129,8 @@ class Reader:
         ``combine(streams) -> streams``: how the streams of all inputs are put together when one
         of them is this format's (Xsens DOT: synchronised).
     skeleton : str, callable or None
-        The shipped skeleton its files use when none is given, or ``skeleton(path) -> str``
-        choosing it from a file's content (MVNX: from its arm segments' frames).
+        The shipped skeleton its files use when none is given, or ``skeleton(path) -> str or None``
+        choosing it from a file's content (MVNX: from its arm segments' frames; None: the default).
     topics : bool
         Whether it reads ``--topic``.
     """
@@ -146,7 +146,7 @@ class Reader:
     extensions: tuple[str, ...] = ()
     why_not: Callable[[Path], str] | None = None
     combine: Callable[[list], list] | None = None
-    skeleton: str | Callable[[Path], str] | None = None
+    skeleton: str | Callable[[Path], str | None] | None = None
     topics: bool = False
 
     def __post_init__(self) -> None:
@@ -428,7 +428,7 @@ def _csv_why_not(_path: Path) -> str:
     return f"no header line starting with a time column ({', '.join(sorted(TIME_UNITS))})"
 
 
-def _mvnx_skeleton(path: Path) -> str:
+def _mvnx_skeleton(path: Path) -> str | None:
     from gesturecli.ingest.mvnx import shipped_skeleton
 
     return shipped_skeleton(path)

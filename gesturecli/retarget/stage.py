@@ -182,7 +182,8 @@ PAST_LIMIT_MARGIN_DEG = 5.0
 def warn_past_limits(angles: np.ndarray, names, limits: dict, past: dict) -> None:
     """Warn about each joint past the robot's limits by more than :data:`PAST_LIMIT_MARGIN_DEG` in
     most frames (:data:`PAST_LIMIT_SHARE`), saying when it turns through more than half a turn (the
-    demonstrator turned round).
+    demonstrator turned round). The message gives no frame count (the summary and ``limit_frames``
+    do), so that a take read whole and one decimated while read (``--steps``) warn alike.
 
     Parameters
     ----------
@@ -203,14 +204,15 @@ def warn_past_limits(angles: np.ndarray, names, limits: dict, past: dict) -> Non
         if count <= PAST_LIMIT_SHARE * n:
             continue
         col, lo, hi = np.degrees(angles[:, k]), np.degrees(lo), np.degrees(hi)
+        low, high = round(float(col.min())), round(float(col.max()))  # whole degrees, no "-0"
         span = float(col.max() - col.min())
         why = (f"; it turns through {span:.0f} deg, more than half a turn: the demonstrator turned round "
                "during the take, while the heading is taken once, from its first frames (keep a part facing "
                "one way with --start/--end)") if span > 180.0 else ""
         warnings.warn(f"{name} is past the robot's limits ({lo:.0f} .. {hi:.0f} deg) by more than "
-                      f"{PAST_LIMIT_MARGIN_DEG:.0f} deg in {count} of {n} frames "
-                      f"(from {col.min():.0f} to {col.max():.0f} deg): the robot cannot take that posture; the "
-                      f"angles are kept as the person moved{why}", stacklevel=4)
+                      f"{PAST_LIMIT_MARGIN_DEG:.0f} deg in most of the take "
+                      f"(from {low} to {high} deg): the robot cannot take that posture; the angles are kept "
+                      f"as the person moved{why}", stacklevel=4)
 
 
 def report(result: solve.Retargeted, robot: Robot) -> tuple[dict, str]:
