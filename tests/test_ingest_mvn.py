@@ -326,3 +326,17 @@ def test_mvnx_3s_isb_frames_are_calibrated_on_the_npose_frame_so_the_wrists_star
         mvn = angles[:, labels.index(f"j{side}Elbow"), 1] - 90.0
         ours = np.degrees(demo.angles[:, demo.joint_names.index(joint)])
         assert np.max(np.abs(ours - mvn)) < 1.0, (side, ours, mvn)  # measured: under 0.1 deg
+
+
+def test_a_folder_of_mvnx_files_takes_the_skeleton_of_its_files(realdata, tmp_path):
+    """`gesturecli ingest take/ -o out.h5`: the folder's .mvnx file chooses the skeleton as it does
+    alone (before: the default skeleton, 90 deg off, for any folder input)."""
+    folder = tmp_path / "take"
+    folder.mkdir()
+    (folder / "take.mvnx").symlink_to(realdata / "mvnx" / "test_mocap.mvnx")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*do not fit")
+        demo = ingest([folder], steps=0).demonstration
+    assert demo.metadata["skeleton"].split()[0] == "mvn"
+    for figures in _posture_errors(realdata / "mvnx" / "test_mocap.mvnx", demo).values():
+        assert max(figures.values()) < 0.5

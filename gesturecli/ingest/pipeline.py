@@ -158,11 +158,11 @@ def _skeleton_and_map(inputs, opts: IngestOptions) -> tuple[Skeleton, object, se
 
 def _default_skeleton(inputs: Sequence[str | Path], opts: IngestOptions):
     """The skeleton asked for, or the reader's own (``bvh`` for BVH files, the one fitting the
-    first file's segment frames for MVNX) when ``--format`` names it or every input has one of its
-    extensions (else None: the default)."""
+    first file's segment frames for MVNX) when ``--format`` names it or every input file (those of
+    an input folder too) has one of its extensions (else None: the default)."""
     if opts.skeleton is not None:
         return opts.skeleton
-    paths = [Path(p) for p in inputs]
+    paths = _input_files(inputs)
     found = registry.get(opts.fmt) if opts.fmt != "auto" else next(
         (r for r in registry.readers()
          if r.skeleton and paths and all(p.suffix.lower() in r.extensions for p in paths)), None)
@@ -170,6 +170,20 @@ def _default_skeleton(inputs: Sequence[str | Path], opts: IngestOptions):
         return found.skeleton if found is not None else None
     first = next((p for p in paths if p.is_file()), None)
     return found.skeleton(first) if first is not None else None
+
+
+def _input_files(inputs: Sequence[str | Path]) -> list[Path]:
+    """The inputs with each folder (not a ROS 2 bag) replaced by its files; nothing checked (reading
+    does that)."""
+    from gesturecli.ingest.sniff import is_rosbag
+
+    out: list[Path] = []
+    for p in map(Path, inputs):
+        if p.is_dir() and not is_rosbag(p):
+            out.extend(sorted(f for f in p.iterdir() if f.is_file() and not f.name.startswith(".")))
+        else:
+            out.append(p)
+    return out
 
 
 def _naming_inputs(exc: GestureError, inputs: Sequence[str | Path], paths: Sequence[Path]) -> GestureError:
