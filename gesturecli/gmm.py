@@ -21,12 +21,13 @@ from gesturecli.defaults import (  # noqa: F401 - re-exported: the defaults' hom
     DEFAULT_REG_FRACTION,
     DEFAULT_TOL,
 )
-from gesturecli.errors import DataError, NumericalError
+from gesturecli.errors import DataError, NumericalError, SettingError
 from gesturecli.gmm_density import (  # noqa: F401 - re-exported: gesturecli.gmm is the mixture's public name
     GMM,
     LONG_ROWS,
     average_log_likelihood,
     cholesky_factors,
+    finite_points,
     log_density,
     log_gaussian,
     logsumexp,
@@ -163,10 +164,14 @@ def fit_gmm(
     Raises
     ------
     DataError
-        When N is smaller than the number of free parameters (``n_init`` >= 1 is trusted).
+        When N is smaller than the number of free parameters (``n_init`` >= 1 is trusted), or
+        a datapoint is not finite.
+    SettingError
+        When ``n_components`` is below 1.
     NumericalError
         When the components collapse from every start.
     """
+    x = finite_points(x)
     runs = _kmeans_starts(x, n_components, seed, reg_covar, n_init)
     return _best_start(_run_starts(x, [runs], reg_covar=reg_covar, tol=tol, max_iter=max_iter)[0])
 
@@ -181,6 +186,8 @@ def _kmeans_starts(x: np.ndarray, n_components: int, seed: int, reg_covar: float
         When N is smaller than the number of free parameters (``n_init`` >= 1 is trusted).
     """
     n, d = x.shape
+    if n_components < 1:
+        raise SettingError("n_components", n_components, "must be at least 1")
     n_par = n_parameters(n_components, d)
     if n < n_par:
         raise DataError(
@@ -280,8 +287,9 @@ def select_by_bic(
     Raises
     ------
     DataError
-        If no K in the range can be fitted.
+        If no K in the range can be fitted, or a datapoint is not finite.
     """
+    x = finite_points(x)
     fit_kw = {"seed": seed, "reg_covar": reg_covar, "tol": tol, "max_iter": max_iter,
               "n_init": n_init}
     ks: list[int] = []

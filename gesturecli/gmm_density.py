@@ -108,6 +108,26 @@ def n_parameters(n_components: int, n_dims: int) -> int:
     return (n_components - 1) + n_components * n_dims + n_components * n_dims * (n_dims + 1) // 2
 
 
+def finite_points(x: np.ndarray) -> np.ndarray:
+    """The datapoints of a fit or an update as a float (N, D) array, checked once before EM.
+
+    Raises
+    ------
+    DataError
+        If there is no point, or a value is NaN or infinite (naming the first such datapoint and
+        dimension): EM would otherwise spread it into every responsibility and fail deep inside
+        with a message about probabilities, not about the data.
+    """
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 2 or x.shape[0] == 0:
+        raise DataError(f"the GMM needs datapoints as a non-empty (N, D) array, got shape {x.shape}")
+    if not np.isfinite(x).all():
+        j, d = (int(i[0]) for i in np.nonzero(~np.isfinite(x)))
+        raise DataError(f"datapoint {j + 1} of {x.shape[0]} is {x[j, d]} in dimension {d + 1} "
+                        "(time is dimension 1): the GMM needs finite values")
+    return x
+
+
 def logsumexp(a: np.ndarray, axis: int = -1) -> np.ndarray:
     """``log(sum(exp(a), axis))`` without overflow or underflow.
 

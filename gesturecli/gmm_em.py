@@ -24,6 +24,7 @@ from gesturecli.gmm_density import (
     augmented_data,
     checked_weighted_moments,
     empty_component_threshold,
+    finite_points,
     log_gaussian_augmented,
     normalise_responsibilities,
     reg_diagonal,
@@ -110,6 +111,11 @@ class MStep(Protocol):
         ...
 
 
+def batch_priors(cumulated: np.ndarray, n_points: int) -> np.ndarray:
+    """The batch M-step's priors ``pi_k = E_k / N`` (paper 2.3), shape (K,), from E_k (K,)."""
+    return cumulated / n_points
+
+
 @dataclass(frozen=True, eq=False)  # arrays: == has no truth value, hashing is by identity
 class BatchMStep:
     """The batch M-step (paper 2.3): responsibility-weighted moments of the data.
@@ -131,7 +137,7 @@ class BatchMStep:
     def step(self, x: np.ndarray, resp: np.ndarray) -> GMM:
         """Priors, means, covariances and E_k from ``x`` (N, D) and ``resp`` (N, K)."""
         cumulated, means, covs = checked_weighted_moments(x, resp, self.reg_covar)
-        return GMM(cumulated / x.shape[0], means, covs, cumulated)
+        return GMM(batch_priors(cumulated, x.shape[0]), means, covs, cumulated)
 
     def finish(self, gmm: GMM, resp: np.ndarray) -> GMM:
         """``gmm`` with E_k = sum_j P_kj under its own parameters."""
@@ -218,7 +224,7 @@ def _batch_m_step(x: np.ndarray, xt1: np.ndarray | None, stats: MomentStatistics
         (cumulated, means, covs, terms), diff = moments_statistics(stats, b.resp, step.reg_covar), None
     else:
         (cumulated, means, covs, diff), terms = weighted_moments_kn(xt1, b.resp, step.reg_covar), None
-    priors = cumulated / x.shape[0]
+    priors = batch_priors(cumulated, x.shape[0])
     # A NaN or Inf in E_k or the means reaches the covariances; the statistics' M-step has checked them.
     if (terms is None if stats is not None else not np.isfinite(covs).all()):
         GMM(priors, means, covs, cumulated)  # raises the NumericalError that names what is not finite
@@ -347,8 +353,13 @@ def em_starts(
         Per start, its result or the error that stopped it (a collapsed
         component), the one :func:`em` raises from it; with a single start,
         that error is raised.
+
+    Raises
+    ------
+    DataError
+        If ``x`` is empty or holds a NaN or an infinity (:func:`finite_points`).
     """
-    x = np.asarray(x, dtype=float)
+    x = finite_points(x)
     if m_step is not None and len(inits) != 1:
         raise DataError("a custom M-step runs one start at a time")
     step = BatchMStep(reg_diagonal(reg_covar, x.shape[1])) if m_step is None else m_step

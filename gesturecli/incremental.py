@@ -25,6 +25,7 @@ from gesturecli.gmm import (
     GMM,
     EMResult,
     em,
+    finite_points,
     log_density,
     max_supported_components,
     reg_diagonal,
@@ -44,7 +45,7 @@ from gesturecli.model import (
     to_latent_data,
     unrecorded_joints,
 )
-from gesturecli.recognition import failed_part, is_recognised, recognition_threshold, threshold_for
+from gesturecli.recognition import failed_part, is_recognised, noise_roots, recognition_threshold, threshold_for
 
 METHODS = ("direct", "generative")
 
@@ -142,7 +143,7 @@ def direct_update_em(
         ``gmm.cumulated_posteriors`` are the totals ``E_k^(0) + tilde E_k``
         and sum to ``N + tilde N``; ``log_likelihoods`` are the new data's.
     """
-    x = np.asarray(x_new, dtype=float)
+    x = finite_points(x_new)
     start = gmm if init is None else init
     stored = gmm if start.n_components == gmm.n_components else GMM(
         start.priors, np.vstack([gmm.means, start.means[gmm.n_components:]]),
@@ -343,8 +344,7 @@ def sample_gmr_trajectories(
     """
     t = model_time(steps)
     reg = gmr(gmm, t, covariance=covariance)
-    w, v = np.linalg.eigh(reg.covariance)  # (T, q), (T, q, q)
-    root = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
+    root = noise_roots(reg.covariance)  # (T, q, q), R R^T = hat Sigma_j
     out = []
     for _ in range(n_trajectories):
         z = rng.standard_normal(reg.mean.shape)

@@ -406,3 +406,74 @@ def test_an_empty_component_is_found_beside_a_nan():
         with pytest.raises(NumericalError, match="lost all its datapoints"):
             check_not_empty(np.array(cumulated), n)
     check_not_empty(np.array([5.0, 2 * edge, np.nan]), n)  # a NaN alone is the caller's to name
+
+
+def test_bic_and_parameter_count_equal_scikit_learns_for_the_same_mixture():
+    """BIC (paper 2.3) against scikit-learn's public ``GaussianMixture.bic`` on its own fitted parameters.
+
+    scikit-learn's BIC is ``-2 N score(x) + n_p log N`` with its own full-covariance count of
+    free parameters, so equal BICs on the same parameters check both the likelihood term and
+    ``n_parameters``; the parameter count is also recovered from the penalty alone.
+    """
+    sklearn_mixture = pytest.importorskip("sklearn.mixture")
+    rng = np.random.default_rng(11)
+    x, *_ = _known_mixture(rng, n_per=100)
+    for k in (1, 2, 3, 5):
+        sk = sklearn_mixture.GaussianMixture(k, covariance_type="full", random_state=0).fit(x)
+        ours = GMM(sk.weights_, sk.means_, sk.covariances_, sk.weights_ * x.shape[0])
+        assert bic(ours, x) == pytest.approx(sk.bic(x), rel=1e-10)
+        n_sk = (sk.bic(x) + 2 * x.shape[0] * sk.score(x)) / np.log(x.shape[0])
+        assert n_parameters(k, x.shape[1]) == pytest.approx(n_sk, abs=1e-6)
+
+
+def test_one_batch_m_step_is_the_papers_from_the_e_step():
+    """One EM iteration: pi_k = E_k / N, mu_k and Sigma_k the P_kj-weighted moments (+ r), written out."""
+    from gesturecli.gmm import BatchMStep, ConvergenceWarning
+
+    rng = np.random.default_rng(12)
+    x, *_ = _known_mixture(rng, n_per=60)  # unequal clusters: priors 0.5, 0.3, 0.2
+    init = kmeans_init(x, 3, np.random.default_rng(0), reg_covar=0.0)
+    resp, _ = posteriors(init, x)
+    e = resp.sum(axis=0)
+    means = resp.T @ x / e[:, None]
+    r = np.array([0.01, 0.02, 0.03])
+    covs = np.array([(resp[:, k, None] * (x - means[k])).T @ (x - means[k]) / e[k] + np.diag(r)
+                     for k in range(3)])
+    with pytest.warns(ConvergenceWarning):
+        res = em(x, init, reg_covar=r, tol=0.0, max_iter=1)
+    for got in (res.gmm, BatchMStep(r).step(x, resp)):
+        np.testing.assert_allclose(got.priors, e / x.shape[0], rtol=1e-12)
+        np.testing.assert_allclose(got.means, means, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(got.covariances, covs, rtol=1e-10, atol=1e-12)
+
+
+def test_densities_and_bic_do_not_depend_on_the_order_of_the_components():
+    rng = np.random.default_rng(13)
+    x, means, covs, weights = _known_mixture(rng, n_per=50)
+    gmm = GMM(weights, means, covs, weights * x.shape[0])
+    perm = [2, 0, 1]
+    swapped = GMM(weights[perm], means[perm], covs[perm], weights[perm] * x.shape[0])
+    np.testing.assert_allclose(log_density(swapped, x), log_density(gmm, x), rtol=1e-13)
+    assert average_log_likelihood(swapped, x) == pytest.approx(average_log_likelihood(gmm, x), rel=1e-13)
+    assert bic(swapped, x) == pytest.approx(bic(gmm, x), rel=1e-13)
+    np.testing.assert_allclose(posteriors(swapped, x)[0], posteriors(gmm, x)[0][:, perm], atol=1e-13)
+
+
+def test_non_finite_or_missing_data_and_no_components_are_clear_errors():
+    from gesturecli.errors import SettingError
+    from gesturecli.incremental import direct_update_em
+
+    x = np.random.default_rng(14).standard_normal((50, 2))
+    gmm = GMM(np.array([1.0]), np.zeros((1, 2)), np.eye(2)[None], np.array([50.0]))
+    for bad in (np.nan, np.inf):
+        y = x.copy()
+        y[3, 1] = bad
+        for fit, kw in ((fit_gmm, {"n_components": 2}), (select_by_bic, {"kmax": 3}), (em, {"init": gmm}),
+                        (direct_update_em, {"gmm": gmm, "n_points": 50, "reg_covar": 0.0, "tol": 1e-6,
+                                            "max_iter": 10})):
+            with pytest.raises(DataError, match=f"datapoint 4 of 50 is {bad} in dimension 2"):
+                fit(**{"x_new" if fit is direct_update_em else "x": y}, **kw)
+    with pytest.raises(DataError, match="non-empty"):
+        direct_update_em(gmm, 50, np.zeros((0, 2)), reg_covar=0.0, tol=1e-6, max_iter=10)
+    with pytest.raises(SettingError, match="n_components 0: must be at least 1"):
+        fit_gmm(x, 0)

@@ -260,3 +260,41 @@ def test_generative_sampling_with_exact_covariance_is_wider(model1, demos):
     assert v_exact.mean() > v_paper.mean()
     m, rep = update_model(model1, demos[1], "generative", seed=1, force=True, sample_covariance="exact")
     assert rep.n_copies == 3 and m.n_demonstrations == 2
+
+
+def test_direct_update_with_the_models_own_data_is_a_fixed_point():
+    """A converged batch model updated directly with its own training data is unchanged (paper 2.5.1).
+
+    At an EM fixed point the new data's responsibilities are the stored ones, so tilde E_k = E_k^(0),
+    the pooled mean is mu_k^(0) and the pooled covariance Sigma_k^(0), the regulariser included
+    (it enters with the new data's share only): only N and E_k double. The tolerance is what EM's
+    own stop (1e-13 relative on L) leaves, not a fraction of the parameters' scale.
+    """
+    from gesturecli.gmm import scale_aware_reg_covar
+
+    rng = np.random.default_rng(3)
+    t = np.tile(np.arange(1.0, 101.0), 2)
+    x = np.column_stack([t, np.sin(t / 15) + 0.1 * rng.standard_normal(200), np.cos(t / 20) * t / 50])
+    reg = scale_aware_reg_covar(x, 0.003)
+    batch = fit_gmm(x, 3, seed=0, reg_covar=reg, tol=1e-14, max_iter=20000).gmm
+    new = direct_update_em(batch, 200, x, reg_covar=reg, tol=1e-14, max_iter=20000).gmm
+    np.testing.assert_allclose(new.priors, batch.priors, rtol=1e-7)
+    np.testing.assert_allclose(new.means, batch.means, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(new.covariances, batch.covariances, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(new.cumulated_posteriors, 2 * batch.cumulated_posteriors, rtol=1e-7)
+
+
+def test_generative_sampling_has_the_gmr_covariance(model1):
+    """The draws' per-step covariance is GMR's hat Sigma_j (2.5.2), not its square or its root."""
+    from gesturecli.gmr import gmr
+
+    samples = sample_gmr_trajectories(model1.gmm, model1.steps, 400, np.random.default_rng(1))
+    per_step = samples.reshape(400, 100, -1)[:, :, 1:]
+    cov = gmr(model1.gmm, np.arange(1.0, 101.0)).covariance
+    dev = per_step - per_step.mean(axis=0)
+    emp = np.einsum("ntq,ntr->tqr", dev, dev) / 399
+    # Whitened by the model's covariance, the sample covariance of 400 draws is I up to a relative
+    # sampling error of sqrt(2 / 400) = 7 % per entry; averaged over the 100 steps, 0.7 %: 5 % is 7 sigma.
+    chol_inv = np.linalg.inv(np.linalg.cholesky(cov))
+    white = np.einsum("tab,tbc,tdc->tad", chol_inv, emp, chol_inv)
+    np.testing.assert_allclose(white.mean(axis=0), np.eye(cov.shape[1]), atol=0.05)

@@ -140,3 +140,46 @@ def test_gmr_responsibilities_do_not_underflow():
               np.array([np.eye(2) * 1e-4, np.eye(2) * 1e-4]), np.array([1.0, 1.0]))
     beta = responsibilities(gmm, np.array([[50.0]]), [0])
     assert np.all(np.isfinite(beta)) and beta[0, 1] == pytest.approx(1.0)
+
+
+def _gmr_reference(gmm, t):
+    """GMR (eq. 4, 5 and the sums after them) written out point by point, with scipy's normal density."""
+    from scipy.stats import norm
+
+    out = []
+    for ti in t:
+        w = np.array([p * norm.pdf(ti, m[0], np.sqrt(c[0, 0]))
+                      for p, m, c in zip(gmm.priors, gmm.means, gmm.covariances)])
+        beta = w / w.sum()
+        cm = [m[1:] + c[1:, 0] / c[0, 0] * (ti - m[0]) for m, c in zip(gmm.means, gmm.covariances)]
+        cc = [c[1:, 1:] - np.outer(c[1:, 0], c[0, 1:]) / c[0, 0] for c in gmm.covariances]
+        mean = sum(b * m for b, m in zip(beta, cm))
+        paper = sum(b**2 * c for b, c in zip(beta, cc))
+        exact = sum(b * (c + np.outer(m - mean, m - mean)) for b, m, c in zip(beta, cm, cc))
+        out.append((beta, mean, paper, exact))
+    return out
+
+
+@pytest.mark.parametrize("q", [1, 2, 3, 4])
+def test_gmr_of_a_mixture_with_unequal_priors_matches_the_written_out_equations(q):
+    """beta_k weighs pi_k (eq. 5), and both covariances, on every output-size path of ``exact_covariance``."""
+    rng = np.random.default_rng(20 + q)
+    k, d = 3, q + 1
+    a = rng.standard_normal((k, d, d))
+    covs = a @ np.transpose(a, (0, 2, 1)) + 0.5 * np.eye(d)
+    means = rng.standard_normal((k, d))
+    means[:, 0] = [0.0, 0.8, 1.6]  # overlapping in time: every beta_k matters somewhere
+    priors = np.array([0.6, 0.1, 0.3])
+    gmm = GMM(priors, means, covs, priors * 100)
+    t = np.linspace(-1.0, 3.0, 9)
+    paper, exact = gmr(gmm, t), gmr(gmm, t, covariance="exact")
+    for i, (beta, mean, cov_paper, cov_exact) in enumerate(_gmr_reference(gmm, t)):
+        np.testing.assert_allclose(paper.weights[i], beta, rtol=1e-10)
+        np.testing.assert_allclose(paper.mean[i], mean, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(paper.covariance[i], cov_paper, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(exact.covariance[i], cov_exact, rtol=1e-10, atol=1e-12)
+    # The order of the components is not part of the model.
+    perm = [1, 2, 0]
+    swapped = gmr(GMM(priors[perm], means[perm], covs[perm], priors[perm] * 100), t, covariance="exact")
+    np.testing.assert_allclose(swapped.mean, exact.mean, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(swapped.covariance, exact.covariance, rtol=1e-12, atol=1e-14)
