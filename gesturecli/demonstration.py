@@ -11,6 +11,7 @@ This module is pure: no file I/O.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -200,6 +201,34 @@ def resample(demo: Demonstration, steps: int) -> Demonstration:
     for j in range(demo.n_joints):
         new_angles[:, j] = np.interp(new_time, demo.time, demo.angles[:, j])
     return replace(demo, time=new_time, angles=new_angles)
+
+
+def warn_if_repeated(demos: list[Demonstration]) -> list[Demonstration]:
+    """Warn when two demonstrations of a batch fit have the same joint angles (the same recording twice).
+
+    A batch fit counts every datapoint as evidence: a demonstration given twice doubles its weight
+    in the mixture, and BIC, whose penalty grows with log N while the log-likelihood grows with N,
+    then sees twice the evidence for every extra component (three copies of one synthetic gesture:
+    K = 11 by BIC, where the gesture alone gives 6).
+
+    Parameters
+    ----------
+    demos : list of Demonstration
+        The fit's demonstrations, resampled to the same T.
+
+    Returns
+    -------
+    list of Demonstration
+        ``demos``, unchanged; each pair of identical ones is named (1-based, and by file) in the warning.
+    """
+    same = [(i, j) for i in range(len(demos)) for j in range(i + 1, len(demos))
+            if np.array_equal(demos[i].angles, demos[j].angles)]
+    if same:
+        pairs = ", ".join(f"{i + 1} ({demos[i].label}) and {j + 1} ({demos[j].label})" for i, j in same)
+        warnings.warn(f"demonstrations {pairs} have the same joint angles (the same recording given twice?): "
+                      "the fit counts them as independent evidence, which narrows the covariances and lets BIC "
+                      "choose more components; give each recording once", stacklevel=3)
+    return demos
 
 
 def check_same_joints(demos: list[Demonstration], expected: tuple[str, ...] | None = None) -> tuple[str, ...]:

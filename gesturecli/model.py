@@ -26,6 +26,7 @@ from gesturecli import __version__
 from gesturecli.alignment import align_postures
 from gesturecli.defaults import (  # noqa: F401 - DEFAULT_KMAX, DEFAULT_STEPS re-exported
     ALIGNMENTS,
+    CONSTANT_SPREAD_DEG,
     DEFAULT_ALIGNMENT_BAND,
     DEFAULT_KMAX,
     DEFAULT_MAX_ITER,
@@ -44,6 +45,7 @@ from gesturecli.demonstration import (
     recorded_joints,
     resample,
     select_joints,
+    warn_if_repeated,
 )
 from gesturecli.errors import DataError, SettingError
 from gesturecli.gmm import (
@@ -371,7 +373,7 @@ def fit_model(
     chosen = model_joints(demos, joints)
     demos = [select_joints(d, chosen) for d in demos]
     names = check_same_joints(demos)
-    resampled = aligned_to_first([resample(d, s.steps) for d in demos], check_alignment(s.alignment))
+    resampled = aligned_to_first(warn_if_repeated([resample(d, s.steps) for d in demos]), check_alignment(s.alignment))
     postures = np.vstack([_complete_postures(d) for d in resampled])
     warn_if_still(postures, names)
     latent = fit_latent_space(postures, variance=s.variance, n_latent=s.n_latent, residual=s.residual)
@@ -411,8 +413,6 @@ def warn_if_still(postures: np.ndarray, names) -> bool:
     bool
         Whether it warned: the latent space and the GMM would be fitted to encoder noise.
     """
-    from gesturecli.defaults import CONSTANT_SPREAD_DEG
-
     spread = np.degrees(np.ptp(postures, axis=0)) if postures.size else np.zeros(0)
     if spread.size == 0 or spread.max() >= CONSTANT_SPREAD_DEG or spread.max() == 0.0:
         return False

@@ -256,3 +256,13 @@ def test_recognition_discriminates_on_sample_gestures(sample_gestures):
         assert study.acceptance(m) >= 0.95, [c for c in study.genuine[m] if not c.recognised]
         assert study.refusal(m) >= 0.90, m
         assert study.top1(m) == 1.0 and study.heldback_accepted(m) == 1.0
+
+
+def test_a_recording_given_twice_to_a_batch_fit_is_named_in_a_warning():
+    a, b = (synthetic_demonstration(0, seed=s, n_samples=150, variation=0.08) for s in (0, 1))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fit_model([a, b], seed=0, n_components=3, n_init=1)
+    assert not [w for w in caught if "same joint angles" in str(w.message)]
+    with pytest.warns(UserWarning, match=r"demonstrations 1 \(.*\) and 3 \(.*\) have the same joint angles"):
+        fit_model([a, b, a], seed=0, n_components=3, n_init=1)
