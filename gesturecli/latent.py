@@ -289,13 +289,17 @@ def fit_latent_space(
     vecs = vecs * flip
     return LatentSpace(mean=mean, projection=vecs.T.copy(), eigenvalues=eigvals,
                        variance_threshold=threshold,
-                       residual_variance=residual_floor(eigvals, n_latent) if residual else float("nan"))
+                       residual_variance=residual_floor(eigvals * (max(n - 1, 1) / n), n_latent) if residual
+                       else float("nan"))
 
 
 def residual_floor(eigenvalues: np.ndarray, n_latent: int) -> float:
     """sigma^2 of a probabilistic PCA: the mean discarded eigenvalue, at least a floor.
 
-    Tipping and Bishop's maximum-likelihood ``sigma^2 = sum_{i>q} lambda_i / (d - q)``, but no
+    Tipping and Bishop's maximum-likelihood ``sigma^2 = sum_{i>q} lambda_i / (d - q)``, with
+    ``lambda_i`` the eigenvalues of the maximum-likelihood covariance (divided by N, not N - 1:
+    :func:`fit_latent_space` passes them so, which makes sigma^2 the value
+    :func:`updated_residual_variance` continues, ``sum_j |r_j|^2 / (N (d - q))``), but no
     less than ``DEFAULT_REG_FRACTION`` (the regulariser's share, 0.003) of the mean eigenvalue
     ``sum_i lambda_i / d``: a first demonstration that hardly leaves its latent space (or joints
     that do not move) would otherwise make any later posture off it infinitely unlikely. The

@@ -131,9 +131,16 @@ def test_residual_variance_is_ppca_at_fit_and_the_ml_estimate_after_updates():
     lat = model.latent
     k = lat.n_joints - lat.n_latent
     assert lat.n_residual == k > 0
-    ppca = np.mean(lat.eigenvalues[lat.n_latent:])  # Tipping and Bishop's sigma^2
-    floor = 3e-3 * np.mean(lat.eigenvalues)
-    assert lat.residual_variance == pytest.approx(max(ppca, floor), rel=1e-12)
+    # Tipping and Bishop's sigma^2, from the maximum-likelihood covariance (divided by N = 100, the
+    # stored eigenvalues are the sample covariance's, divided by N - 1), at least the floor
+    ppca = np.mean(lat.eigenvalues[lat.n_latent:]) * 99 / 100
+    floor = 3e-3 * np.mean(lat.eigenvalues) * 99 / 100
+    assert ppca > floor
+    assert lat.residual_variance == pytest.approx(ppca, rel=1e-12)
+    fitted = prepare_demonstration(model, demos[0]).angles  # the same: the mean residual energy per dimension
+    assert lat.residual_variance == pytest.approx(np.sum(residual_energy(lat, fitted)) / (100 * k), rel=1e-10)
+    # so an update with the fit's own postures leaves it as it is (it was lowered by 1 / (2N) before)
+    assert updated_residual_variance(lat, 100, fitted) == pytest.approx(lat.residual_variance, rel=1e-12)
     for i, d in enumerate(demos[1:], start=2):
         model, _ = update_model(model, d, "direct", force=True, seed=i)
     postures = [prepare_demonstration(model, d).angles for d in demos[1:]]
