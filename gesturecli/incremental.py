@@ -29,6 +29,7 @@ from gesturecli.gmm import (
     log_density,
     max_supported_components,
     reg_diagonal,
+    scatter,
     weighted_moments,
 )
 from gesturecli.gmr import gmr
@@ -89,13 +90,15 @@ class DirectMStep:
         e_new = resp.sum(axis=0)
         total = e0 + e_new
         if np.any(total <= 0):
-            raise NumericalError("a component has no weight left in the direct update")
+            k = int(np.argmin(total))
+            raise NumericalError(f"component {k + 1} of {total.size} has no weight left in the direct update: "
+                                 "it held no earlier data and takes none of the new points")
         means = (e0[:, None] * mu0 + resp.T @ x) / total[:, None]
         d = x.shape[1]
         dm = mu0 - means
-        diff = x[None, :, :] - means[:, None, :]  # (K, tilde N, D)
-        new_part = np.matmul(np.transpose(resp.T[:, :, None] * diff, (0, 2, 1)), diff)  # one product per k
-        covs = (e0[:, None, None] * (sigma0 + dm[:, :, None] * dm[:, None, :]) + new_part) / total[:, None, None]
+        # the new points' part is the batch M-step's scatter (gmm.scatter), over the pooled weight
+        covs = (e0[:, None, None] * (sigma0 + dm[:, :, None] * dm[:, None, :])) / total[:, None, None]
+        covs += scatter(x, resp, means, total)
         covs[:, range(d), range(d)] += self.reg_covar * (e_new / total)[:, None]
         return GMM(total / (self.n_points + x.shape[0]), means, covs, total)
 

@@ -120,8 +120,12 @@ def _direct_m_step_per_component(step, x, resp):
     return means, covs, total
 
 
-def test_direct_m_step_equals_the_per_component_loop_bit_for_bit():
-    """The stacked M-step of the direct update gives the loop's numbers exactly (same products)."""
+def test_direct_m_step_equals_the_per_component_loop():
+    """The stacked M-step of the direct update gives the loop's numbers, to rounding.
+
+    The new points' scatter is the batch M-step's (``gmm.scatter``), whose sums run in another
+    order than the loop's: 1e-13 relative is a few hundred units in the last place over 650 points.
+    """
     from gesturecli.gmm import GMM
     from gesturecli.incremental import DirectMStep
 
@@ -137,8 +141,8 @@ def test_direct_m_step_equals_the_per_component_loop_bit_for_bit():
         resp /= resp.sum(axis=1, keepdims=True)
         got = step.step(x, resp)
         means, covs, total = _direct_m_step_per_component(step, x, resp)
-        assert np.array_equal(got.means, means) and np.array_equal(got.covariances, covs)
-        assert np.array_equal(got.cumulated_posteriors, total)
+        assert np.array_equal(got.means, means) and np.array_equal(got.cumulated_posteriors, total)
+        np.testing.assert_allclose(got.covariances, covs, rtol=1e-13, atol=1e-15)
 
 
 @pytest.mark.parametrize("method", ["direct", "generative"])
@@ -298,3 +302,16 @@ def test_generative_sampling_has_the_gmr_covariance(model1):
     chol_inv = np.linalg.inv(np.linalg.cholesky(cov))
     white = np.einsum("tab,tbc,tdc->tad", chol_inv, emp, chol_inv)
     np.testing.assert_allclose(white.mean(axis=0), np.eye(cov.shape[1]), atol=0.05)
+
+
+def test_a_grown_component_that_takes_no_new_point_is_named():
+    """A component with no earlier data (E_k^(0) = 0) and no responsibility: a NumericalError naming it."""
+    from gesturecli.errors import NumericalError
+    from gesturecli.gmm import GMM
+
+    gmm = GMM(np.array([1.0]), np.zeros((1, 2)), np.eye(2)[None], np.array([50.0]))
+    init = GMM(np.array([0.5, 0.5]), np.array([[0.0, 0.0], [1e6, 0.0]]), np.stack([np.eye(2)] * 2),
+               np.array([25.0, 25.0]))
+    x = np.random.default_rng(0).standard_normal((20, 2))
+    with pytest.raises(NumericalError, match="component 2 of 2 has no weight left in the direct update"):
+        direct_update_em(gmm, 50, x, reg_covar=0.0, tol=1e-6, max_iter=10, init=init)
