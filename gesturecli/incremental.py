@@ -25,9 +25,11 @@ from gesturecli.gmm import (
     GMM,
     EMResult,
     em,
+    finite_points,
     log_density,
     max_supported_components,
     reg_diagonal,
+    scatter,
     weighted_moments,
 )
 from gesturecli.gmr import gmr
@@ -44,7 +46,7 @@ from gesturecli.model import (
     to_latent_data,
     unrecorded_joints,
 )
-from gesturecli.recognition import failed_part, is_recognised, recognition_threshold, threshold_for
+from gesturecli.recognition import failed_part, is_recognised, noise_roots, recognition_threshold, threshold_for
 
 METHODS = ("direct", "generative")
 
@@ -88,13 +90,15 @@ class DirectMStep:
         e_new = resp.sum(axis=0)
         total = e0 + e_new
         if np.any(total <= 0):
-            raise NumericalError("a component has no weight left in the direct update")
+            k = int(np.argmin(total))
+            raise NumericalError(f"component {k + 1} of {total.size} has no weight left in the direct update: "
+                                 "it held no earlier data and takes none of the new points")
         means = (e0[:, None] * mu0 + resp.T @ x) / total[:, None]
         d = x.shape[1]
         dm = mu0 - means
-        diff = x[None, :, :] - means[:, None, :]  # (K, tilde N, D)
-        new_part = np.matmul(np.transpose(resp.T[:, :, None] * diff, (0, 2, 1)), diff)  # one product per k
-        covs = (e0[:, None, None] * (sigma0 + dm[:, :, None] * dm[:, None, :]) + new_part) / total[:, None, None]
+        # the new points' part is the batch M-step's scatter (gmm.scatter), over the pooled weight
+        covs = (e0[:, None, None] * (sigma0 + dm[:, :, None] * dm[:, None, :])) / total[:, None, None]
+        covs += scatter(x, resp, means, total)
         covs[:, range(d), range(d)] += self.reg_covar * (e_new / total)[:, None]
         return GMM(total / (self.n_points + x.shape[0]), means, covs, total)
 
@@ -142,7 +146,7 @@ def direct_update_em(
         ``gmm.cumulated_posteriors`` are the totals ``E_k^(0) + tilde E_k``
         and sum to ``N + tilde N``; ``log_likelihoods`` are the new data's.
     """
-    x = np.asarray(x_new, dtype=float)
+    x = finite_points(x_new)
     start = gmm if init is None else init
     stored = gmm if start.n_components == gmm.n_components else GMM(
         start.priors, np.vstack([gmm.means, start.means[gmm.n_components:]]),
@@ -343,8 +347,7 @@ def sample_gmr_trajectories(
     """
     t = model_time(steps)
     reg = gmr(gmm, t, covariance=covariance)
-    w, v = np.linalg.eigh(reg.covariance)  # (T, q), (T, q, q)
-    root = v * np.sqrt(np.clip(w, 0.0, None))[:, None, :]
+    root = noise_roots(reg.covariance)  # (T, q, q), R R^T = hat Sigma_j
     out = []
     for _ in range(n_trajectories):
         z = rng.standard_normal(reg.mean.shape)

@@ -120,8 +120,12 @@ def _direct_m_step_per_component(step, x, resp):
     return means, covs, total
 
 
-def test_direct_m_step_equals_the_per_component_loop_bit_for_bit():
-    """The stacked M-step of the direct update gives the loop's numbers exactly (same products)."""
+def test_direct_m_step_equals_the_per_component_loop():
+    """The stacked M-step of the direct update gives the loop's numbers, to rounding.
+
+    The new points' scatter is the batch M-step's (``gmm.scatter``), whose sums run in another
+    order than the loop's: 1e-13 relative is a few hundred units in the last place over 650 points.
+    """
     from gesturecli.gmm import GMM
     from gesturecli.incremental import DirectMStep
 
@@ -137,8 +141,8 @@ def test_direct_m_step_equals_the_per_component_loop_bit_for_bit():
         resp /= resp.sum(axis=1, keepdims=True)
         got = step.step(x, resp)
         means, covs, total = _direct_m_step_per_component(step, x, resp)
-        assert np.array_equal(got.means, means) and np.array_equal(got.covariances, covs)
-        assert np.array_equal(got.cumulated_posteriors, total)
+        assert np.array_equal(got.means, means) and np.array_equal(got.cumulated_posteriors, total)
+        np.testing.assert_allclose(got.covariances, covs, rtol=1e-13, atol=1e-15)
 
 
 @pytest.mark.parametrize("method", ["direct", "generative"])
@@ -260,3 +264,54 @@ def test_generative_sampling_with_exact_covariance_is_wider(model1, demos):
     assert v_exact.mean() > v_paper.mean()
     m, rep = update_model(model1, demos[1], "generative", seed=1, force=True, sample_covariance="exact")
     assert rep.n_copies == 3 and m.n_demonstrations == 2
+
+
+def test_direct_update_with_the_models_own_data_is_a_fixed_point():
+    """A converged batch model updated directly with its own training data is unchanged (paper 2.5.1).
+
+    At an EM fixed point the new data's responsibilities are the stored ones, so tilde E_k = E_k^(0),
+    the pooled mean is mu_k^(0) and the pooled covariance Sigma_k^(0), the regulariser included
+    (it enters with the new data's share only): only N and E_k double. The tolerance is what EM's
+    own stop (1e-13 relative on L) leaves, not a fraction of the parameters' scale.
+    """
+    from gesturecli.gmm import scale_aware_reg_covar
+
+    rng = np.random.default_rng(3)
+    t = np.tile(np.arange(1.0, 101.0), 2)
+    x = np.column_stack([t, np.sin(t / 15) + 0.1 * rng.standard_normal(200), np.cos(t / 20) * t / 50])
+    reg = scale_aware_reg_covar(x, 0.003)
+    batch = fit_gmm(x, 3, seed=0, reg_covar=reg, tol=1e-14, max_iter=20000).gmm
+    new = direct_update_em(batch, 200, x, reg_covar=reg, tol=1e-14, max_iter=20000).gmm
+    np.testing.assert_allclose(new.priors, batch.priors, rtol=1e-7)
+    np.testing.assert_allclose(new.means, batch.means, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(new.covariances, batch.covariances, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(new.cumulated_posteriors, 2 * batch.cumulated_posteriors, rtol=1e-7)
+
+
+def test_generative_sampling_has_the_gmr_covariance(model1):
+    """The draws' per-step covariance is GMR's hat Sigma_j (2.5.2), not its square or its root."""
+    from gesturecli.gmr import gmr
+
+    samples = sample_gmr_trajectories(model1.gmm, model1.steps, 400, np.random.default_rng(1))
+    per_step = samples.reshape(400, 100, -1)[:, :, 1:]
+    cov = gmr(model1.gmm, np.arange(1.0, 101.0)).covariance
+    dev = per_step - per_step.mean(axis=0)
+    emp = np.einsum("ntq,ntr->tqr", dev, dev) / 399
+    # Whitened by the model's covariance, the sample covariance of 400 draws is I up to a relative
+    # sampling error of sqrt(2 / 400) = 7 % per entry; averaged over the 100 steps, 0.7 %: 5 % is 7 sigma.
+    chol_inv = np.linalg.inv(np.linalg.cholesky(cov))
+    white = np.einsum("tab,tbc,tdc->tad", chol_inv, emp, chol_inv)
+    np.testing.assert_allclose(white.mean(axis=0), np.eye(cov.shape[1]), atol=0.05)
+
+
+def test_a_grown_component_that_takes_no_new_point_is_named():
+    """A component with no earlier data (E_k^(0) = 0) and no responsibility: a NumericalError naming it."""
+    from gesturecli.errors import NumericalError
+    from gesturecli.gmm import GMM
+
+    gmm = GMM(np.array([1.0]), np.zeros((1, 2)), np.eye(2)[None], np.array([50.0]))
+    init = GMM(np.array([0.5, 0.5]), np.array([[0.0, 0.0], [1e6, 0.0]]), np.stack([np.eye(2)] * 2),
+               np.array([25.0, 25.0]))
+    x = np.random.default_rng(0).standard_normal((20, 2))
+    with pytest.raises(NumericalError, match="component 2 of 2 has no weight left in the direct update"):
+        direct_update_em(gmm, 50, x, reg_covar=0.0, tol=1e-6, max_iter=10, init=init)
