@@ -217,6 +217,64 @@ def lock_path(path: str | Path) -> Path:
     return target.with_name(name)
 
 
+def _open_lock(key: Path) -> tuple[int, bool]:
+    """Open (creating it if missing) the lock file ``key``; also whether this call created it."""
+    while True:
+        try:
+            return os.open(key, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o666 & ~_umask() | 0o600), True
+        except FileExistsError:
+            pass
+        try:
+            return os.open(key, os.O_RDWR), False
+        except FileNotFoundError:  # removed between the two opens by a writer that failed
+            continue
+
+
+def _is_current(fd: int, key: Path) -> bool:
+    """Whether the open lock file ``fd`` is still the one named ``key`` (not removed or replaced)."""
+    try:
+        st = os.stat(key)
+    except FileNotFoundError:
+        return False
+    fst = os.fstat(fd)
+    return (st.st_dev, st.st_ino) == (fst.st_dev, fst.st_ino)
+
+
+def _acquire(key: Path) -> tuple[int, bool]:
+    """``flock`` the lock file ``key``: its descriptor, and whether this process created the file.
+
+    A command that created the lock file and wrote nothing removes it (:func:`locked`); a process
+    that waited on that file then takes the lock of the file now at ``key`` instead.
+    """
+    import fcntl
+
+    while True:
+        try:
+            fd, created = _open_lock(key)
+        except OSError as exc:
+            raise OutputError(f"cannot create lock file {key}: {exc.strerror}") from exc
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError as exc:  # a filesystem without flock (Lustre mounted without -o flock)
+            os.close(fd)
+            raise OutputError(f"cannot lock {key}: {exc.strerror} (its filesystem offers no flock; "
+                              "see docs/scaling.md, model updates on a cluster)") from exc
+        except BaseException:
+            os.close(fd)
+            raise
+        if _is_current(fd, key):
+            return fd, created
+        os.close(fd)
+
+
+def _lock_used(target: Path) -> None:
+    """Record that ``target`` was replaced under its lock: the lock file then stays."""
+    with _HELD_GUARD:
+        entry = _HELD.get(lock_path(target))
+        if entry is not None:
+            entry[3] = True
+
+
 @contextlib.contextmanager
 def locked(path: str | Path) -> Iterator[None]:
     """Hold an exclusive advisory lock for a read-modify-write of ``path``.
@@ -225,6 +283,9 @@ def locked(path: str | Path) -> Iterator[None]:
     by rename, so it cannot carry the lock); released when the process ends,
     even by ``kill -9``. Re-entrant within one process. Taking the lock
     removes the stale temporaries of ``path`` (:func:`remove_stale_temporaries`).
+    A lock file this call created is removed again, still locked, when
+    ``path`` was not replaced under it (the command failed, was refused or
+    interrupted), so a mistyped or unusable model leaves no ``.lock`` behind.
 
     Raises
     ------
@@ -239,20 +300,8 @@ def locked(path: str | Path) -> Iterator[None]:
         if entry is not None:
             entry[1] += 1
     if entry is None:
-        try:
-            fd = os.open(key, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask() | 0o600)
-        except OSError as exc:
-            raise OutputError(f"cannot create lock file {key}: {exc.strerror}") from exc
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
-        except OSError as exc:  # a filesystem without flock (Lustre mounted without -o flock)
-            os.close(fd)
-            raise OutputError(f"cannot lock {key}: {exc.strerror} (its filesystem offers no flock; "
-                              "see docs/scaling.md, model updates on a cluster)") from exc
-        except BaseException:
-            os.close(fd)
-            raise
-        entry = [fd, 1]
+        fd, created = _acquire(key)
+        entry = [fd, 1, created, False]  # descriptor, depth, created here, target replaced
         with _HELD_GUARD:
             _HELD[key] = entry
         remove_stale_temporaries(path)
@@ -265,6 +314,9 @@ def locked(path: str | Path) -> Iterator[None]:
             if last:
                 del _HELD[key]
         if last:
+            if entry[2] and not entry[3]:
+                with contextlib.suppress(OSError):
+                    os.unlink(key)
             fcntl.flock(entry[0], fcntl.LOCK_UN)
             os.close(entry[0])
 
@@ -347,6 +399,7 @@ class Transaction:
                 self.staged.pop(0)
                 folders.add(s.target.parent)
                 if s.lock is not None:
+                    _lock_used(s.target)
                     s.lock.close()
             while self.pending:
                 final, tmp = next(iter(self.pending.items()))
@@ -463,6 +516,8 @@ def _stage(target: Path, tmp: Path, replace: Callable[[Path, Path], None],
         return
     try:
         replace(tmp, target)
+        if lock is not None:
+            _lock_used(target)
     except OSError as exc:
         raise _output_error(target, exc) from exc
     finally:

@@ -17,6 +17,7 @@ from gesturecli.cli.common import (
     CovarianceKind,
     Method,
     app,
+    check_input,
     check_output,
     emit,
     given_options,
@@ -152,7 +153,9 @@ def update(
     from gesturecli import incremental, recognition, storage
 
     target = output if output is not None else model_path
-    check_output(target, demo_path)
+    if output is None:  # MODEL is read before it is replaced: an unusable one is an input error (exit 3)
+        check_input(model_path, "model")
+    check_output(target, demo_path, option="-o" if output is not None else "MODEL")
     demo = storage.read_demonstration(demo_path)
     with storage.locked(target):  # the file written: with -o, the input's folder may be read-only
         model = storage.read_model(model_path)

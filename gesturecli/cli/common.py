@@ -227,15 +227,24 @@ def note(msg: str, quiet: bool = False) -> None:
     typer.echo(msg, err=True)
 
 
-def check_output(path: Path, *inputs: Optional[Path], text: bool = False, folder: bool = False) -> None:
+def check_output(path: Path, *inputs: Optional[Path], text: bool = False, folder: bool = False,
+                 option: str = "-o") -> None:
     """Refuse early, before any work, an output that could not or must not be written.
 
     ``inputs`` are the command's inputs: an output that is one of them is refused. ``text``
-    accepts ``-`` (standard output); ``folder`` an output folder (see :func:`gesturecli.fileio.check_output`).
+    accepts ``-`` (standard output); ``folder`` an output folder; ``option`` names the output in
+    the messages (see :func:`gesturecli.fileio.check_output`).
     """
     from gesturecli import fileio
 
-    fileio.check_output(path, [p for p in inputs if p is not None], text=text, folder=folder)
+    fileio.check_output(path, [p for p in inputs if p is not None], text=text, folder=folder, option=option)
+
+
+def check_input(path: Path, what: str) -> None:
+    """Refuse early an input that is missing, unreadable or not a regular file (exit 3)."""
+    from gesturecli import fileio
+
+    fileio.check_input(path, what)
 
 
 def given_options(**options) -> dict:
