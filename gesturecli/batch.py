@@ -21,7 +21,7 @@ from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 
-from gesturecli import storage
+from gesturecli import fileio, storage
 from gesturecli.cluster import shard_names
 from gesturecli.errors import DataError, NumericalError, UsageError
 from gesturecli.model import GestureModel
@@ -72,12 +72,14 @@ def recordings(paths: Sequence[Path], option: str = "--batch") -> list[Path]:
     UsageError
         When no path is given, or a recording is given twice (two paths of one file).
     InputError
-        A folder without demonstration files.
+        A path that is missing or unreadable (a link loop, a name too long), a folder without
+        demonstration files.
     """
     if not paths:
         raise UsageError(f"{option}: give at least one recording (a file or a folder of them)")
     found: list[Path] = []
     for p in paths:
+        fileio.check_input(p, "demonstration", folder_ok=True)  # a link loop or a name too long: exit 3
         found.extend(storage.find_demonstrations(p) if p.is_dir() else [p])
     seen: dict[Path, Path] = {}
     for p in found:

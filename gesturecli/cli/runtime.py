@@ -8,16 +8,27 @@ numpy's BLAS on one thread; :func:`main` restores all of it when it returns.
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 import warnings
+from collections.abc import Sequence
 from typing import Optional
 
 import typer
 
 from gesturecli.cli.common import app, one_line
 from gesturecli.cli.limits import bound_own_options, option_of
-from gesturecli.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_TERMINATED, GestureError, OutputError, Terminated
+from gesturecli.errors import (
+    EXIT_INPUT,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_OUTPUT,
+    EXIT_TERMINATED,
+    GestureError,
+    OutputError,
+    Terminated,
+)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):  # noqa: ARG001
@@ -234,10 +245,11 @@ def _main(argv: list[str] | None) -> None:
     debug = bool(os.environ.get("GESTURECLI_DEBUG"))
     original_stdout = sys.stdout
     sys.stdout = _Stdout(sys.stdout)  # type: ignore[assignment]
+    args = sys.argv[1:] if argv is None else list(argv)
     try:
-        code = _run(sys.argv[1:] if argv is None else list(argv))
+        code = _run(args)
     except (Exception, KeyboardInterrupt) as exc:
-        code = _failure_code(exc, debug)
+        code = _failure_code(exc, debug, args)
     if isinstance(sys.stdout, _Stdout):
         sys.stdout = original_stdout
     sys.exit(code)
@@ -268,8 +280,12 @@ def _interrupted(exc: BaseException | None = None) -> int:
     return EXIT_INTERRUPTED
 
 
-def _failure_code(exc: BaseException, debug: bool) -> int:
-    """Say in one line why the command failed (re-raise with ``debug`` for a traceback); its exit code."""
+def _failure_code(exc: BaseException, debug: bool, args: Sequence[str] = ()) -> int:
+    """Say in one line why the command failed (re-raise with ``debug`` for a traceback); its exit code.
+
+    ``args`` are the command line's arguments: an operating system error about one of the paths
+    they give is the user's (:func:`_path_error_code`), not an internal error.
+    """
     from typer import Abort, Exit
 
     ClickException = _click_exception()
@@ -298,11 +314,47 @@ def _failure_code(exc: BaseException, debug: bool) -> int:
         return _interrupted()
     if debug:
         raise exc
+    if isinstance(exc, OSError) and (code := _path_error_code(exc, args)) is not None:
+        return code
     sys.stderr.write(
         f"internal error: {type(exc).__name__}: {one_line(exc)} "
         "(a bug in gesturecli; rerun with GESTURECLI_DEBUG=1 for the traceback and report it)\n"
     )
     return EXIT_INTERNAL
+
+
+#: Options whose value is a path the command writes (a file or a folder).
+_OUTPUT_OPTIONS = ("-o", "--output", "--plot", "--save-models")
+#: Errors of the operating system that say what is wrong with a path, not with gesturecli.
+_PATH_ERRNOS = frozenset({errno.ENAMETOOLONG, errno.ELOOP, errno.ENOENT, errno.ENOTDIR, errno.EISDIR,
+                          errno.EACCES, errno.EPERM})
+
+
+def _path_error_code(exc: OSError, args: Sequence[str]) -> Optional[int]:
+    """``error: cannot read|write PATH: reason`` for an OS error about a path of ``args``; its code.
+
+    Whichever library met it (``pathlib.Path.is_dir`` raises on a name longer than the
+    filesystem's 255 bytes), an error about a path the user gave is theirs: exit 7 when the path
+    is (inside) the value of an output option, else 3. None for an error about any other file.
+    """
+    if exc.errno not in _PATH_ERRNOS or exc.filename is None:
+        return None
+    name = os.path.normpath(os.fsdecode(exc.filename))
+
+    def names(given: str) -> bool:
+        given = os.path.normpath(given) if given else ""
+        return bool(given) and (name == given or name.startswith(given.rstrip(os.sep) + os.sep))
+
+    outputs = [value for option, value in zip(["", *args], args) if option in _OUTPUT_OPTIONS]
+    outputs += [value for option, eq, value in (a.partition("=") for a in args) if eq and option in _OUTPUT_OPTIONS]
+    if any(names(o) for o in outputs):
+        code, verb = EXIT_OUTPUT, "write"
+    elif any(names(a.partition("=")[2] if a.startswith("--") else a) for a in args):
+        code, verb = EXIT_INPUT, "read"
+    else:
+        return None
+    sys.stderr.write(f"error: cannot {verb} {one_line(name)}: {exc.strerror or exc}\n")
+    return code
 
 
 def _click_exception() -> type:
