@@ -250,7 +250,7 @@ def inspect_command(
     if as_json:
         emit(display.to_json(reports))
     else:
-        emit(display.to_text([t for r in reports for t in display.inspect_tables(r)]))
+        display.print_blocks([t for r in reports for t in display.inspect_tables(r)])
 
 
 @app.command(
