@@ -9,6 +9,7 @@ numpy's BLAS on one thread; :func:`main` restores all of it when it returns.
 from __future__ import annotations
 
 import errno
+import io
 import os
 import sys
 import warnings
@@ -76,11 +77,33 @@ class _Stdout:
         if self._stream is None:
             raise self._fail(None)
         try:
-            return self._stream.write(text)
+            raw = getattr(self._stream, "buffer", None)
+            if not isinstance(raw, io.RawIOBase):
+                return self._stream.write(text)
+            return self._write_raw(raw, text)
         except BrokenPipeError:
             raise _PipeClosed() from None
         except (OSError, ValueError) as exc:
             raise self._fail(exc if isinstance(exc, OSError) else None) from exc
+
+    def _write_raw(self, raw: io.RawIOBase, text: str) -> int:
+        """Write all of ``text`` to an unbuffered binary layer (``python -u``, ``PYTHONUNBUFFERED``).
+
+        There the text layer writes once and ignores a short count: a reader that goes away
+        mid-write (``| head -1``), or a signal, would lose the rest silently and the command would
+        say it wrote it. Writing until every byte is taken raises on the closed pipe instead.
+        """
+        self._stream.flush()
+        view = memoryview(text.encode(self._stream.encoding or "utf-8", self._stream.errors or "strict"))
+        while view:
+            n = raw.write(view)
+            if n is None:  # a non-blocking descriptor that is full: wait until it takes more
+                import select
+
+                select.select([], [raw.fileno()], [])
+                continue
+            view = view[n:]
+        return len(text)
 
     def flush(self) -> None:
         if self._stream is None:
