@@ -11,7 +11,7 @@ import pytest
 from synthetic import synthetic_demonstration
 
 from gesturecli import storage
-from gesturecli.errors import EXIT_INPUT, EXIT_INTERNAL, EXIT_OUTPUT
+from gesturecli.errors import EXIT_INPUT, EXIT_INTERNAL, EXIT_OUTPUT, EXIT_USAGE
 
 from conftest import assert_clean_error, run_cli
 
@@ -76,3 +76,16 @@ def test_an_os_error_about_another_file_stays_an_internal_error(capsys):
     assert _failure_code(OSError(errno.ELOOP, "Too many levels", "./m.h5"), False, args) == EXIT_INPUT
     assert capsys.readouterr().err.splitlines() == [
         "error: cannot write out/x.gif: File name too long", "error: cannot read m.h5: Too many levels"]
+
+
+@pytest.mark.parametrize("option", ["--plot", "--save-models"])
+def test_an_output_folder_that_is_an_input_is_named_as_its_option(work, option):
+    """`evaluate protocol FOLDER --save-models FOLDER` said '-o FOLDER is the input FOLDER'."""
+    demos = work / f"demos{option}"
+    demos.mkdir()
+    for i in (1, 2):
+        (demos / f"{i}.h5").write_bytes((work / "d.h5").read_bytes())
+    proc = run_cli("evaluate", "protocol", demos, option, demos, "-q")
+    assert_clean_error(proc, EXIT_USAGE)
+    assert proc.stderr.startswith(f"error: {option} {demos} is the input"), proc.stderr
+    assert sorted(p.name for p in demos.iterdir()) == ["1.h5", "2.h5"]

@@ -74,9 +74,9 @@ SpreadOption = Annotated[Spread, typer.Option(
     help="Spread over gestures drawn in Fig. 4 and 5 (the paper draws variances).")]
 
 
-def _check_folder_parent(folder: Path, *inputs: Optional[Path]) -> None:
-    """Refuse early an output folder that cannot be created or written into."""
-    check_output(folder, *inputs, folder=True)
+def _check_folder_parent(folder: Path, *inputs: Optional[Path], option: str = "--plot") -> None:
+    """Refuse early an output folder that cannot be created or written into (``option`` names it)."""
+    check_output(folder, *inputs, folder=True, option=option)
 
 
 @evaluate_app.command(
@@ -105,7 +105,7 @@ def evaluate_model(
         from gesturecli.plots import figure_format
 
         figure_format(plot)
-        check_output(plot, model_path, *demos)
+        check_output(plot, model_path, *demos, option="--plot")
     model = storage.read_model(model_path)
     loaded = [storage.read_demonstration(p, fingerprint=False) for p in demos]  # scored, not learned
     result = evaluate.evaluate_demonstrations(model, loaded, names=[str(p) for p in demos],
@@ -231,9 +231,9 @@ def evaluate_protocol(
     named = [Path(f) for g in gesture or [] for f in g.partition("=")[2].split(",") if f.strip()]  # inputs
     if output is not None:
         check_output(output, *(paths or []), *named, text=True)
-    for folder in (plot, save_models):
+    for folder, option in ((plot, "--plot"), (save_models, "--save-models")):
         if folder is not None:
-            _check_folder_parent(folder, *(paths or []), *named)
+            _check_folder_parent(folder, *(paths or []), *named, option=option)
     named_groups, label = _gesture_options(list(gesture or []))  # after the outputs' checks, as always
     if not paths and not named_groups and label is None:
         raise DataError("no demonstration given: pass DEMO files, folders, or --gesture NAME=FILE,...")
