@@ -190,6 +190,34 @@ def _fsync_folder(folder: Path) -> None:
             os.close(fd)
 
 
+#: The operating system's error inside an HDF5 error message: "... errno = 28, error message = '...'".
+_HDF5_ERRNO = re.compile(r"\berrno = (\d+)")
+
+
+def _system_error(exc: BaseException) -> OSError | None:
+    """The operating system's error behind a writer's failure, or None when there is none.
+
+    HDF5 reports a failed write (a full disk, a quota) in its own words, with the system's errno
+    inside, as an ``OSError`` without ``errno`` or, when it fails flushing on close, a
+    ``RuntimeError``: both become the ``OSError`` they carry, so the message says the reason
+    (``No space left on device``) and the code is 7. Any other exception is not the system's.
+    """
+    if not isinstance(exc, (OSError, RuntimeError)):
+        return None
+    found = _HDF5_ERRNO.search(str(exc))
+    if found is None:
+        return exc if isinstance(exc, OSError) else None
+    code = int(found.group(1))
+    return OSError(code, os.strerror(code))
+
+
+def _writer_error(path: str | Path, exc: BaseException) -> OutputError | None:
+    """The :class:`OutputError` of a writer's failure (:func:`_system_error`), naming ``path`` as the
+    command was given it (not a temporary folder's path); None when the failure is not the system's."""
+    system = _system_error(exc)
+    return None if system is None else _output_error(Path(path), system)
+
+
 def _output_error(target: Path, exc: OSError) -> OutputError:
     reason = exc.strerror or str(exc)
     if exc.errno in (errno.EPERM, errno.EACCES):
@@ -567,10 +595,13 @@ def atomic_path(path: str | Path, lock: bool = False) -> Iterator[Path]:
     try:
         yield tmp
         _fsync_file(tmp)
-    except OSError as exc:
+    except (OSError, RuntimeError) as exc:
         _remove(tmp)
         stack.close()
-        raise _output_error(target, exc) from exc
+        error = _writer_error(path, exc)
+        if error is None:
+            raise
+        raise error from exc
     except BaseException:
         _remove(tmp)
         stack.close()
@@ -657,9 +688,12 @@ def atomic_entry(path: str | Path, owned: Callable[[os.DirEntry], bool] | None =
         yield inner
         if not inner.exists():
             raise OutputError(f"cannot write {target}: nothing was written")
-    except OSError as exc:
+    except (OSError, RuntimeError) as exc:
         _remove(holder)
-        raise _output_error(target, exc) from exc
+        error = _writer_error(path, exc)
+        if error is None:
+            raise
+        raise error from exc
     except BaseException:
         _remove(holder)
         raise

@@ -1,0 +1,66 @@
+"""A write the operating system refuses (a full disk, a quota, a file size limit): exit 7 and
+`cannot write OUT: <the system's reason>`, whichever layer met it (docs/cli.md#exit-codes)."""
+
+from __future__ import annotations
+
+import os
+import resource
+import subprocess
+import sys
+from dataclasses import replace
+
+import pytest
+from synthetic import synthetic_demonstration
+
+from gesturecli import fileio, storage
+from gesturecli.errors import EXIT_OUTPUT, OutputError
+
+# What h5py raises when HDF5 cannot flush a file it closes on a full disk (RuntimeError) and when a
+# write fails (OSError, no errno of its own): the system's errno is only inside the text.
+_HDF5_CLOSE = ("Disable slist on flush dest failure failed (file write failed: time = Thu Dec 24 16:34:10 2026\n"
+               ", filename = '/t/.models.d.tmp/g/.m.h5.tmp', file descriptor = 3, errno = 28, error message = "
+               "'No space left on device', buf = 0x55, total write size = 2048, bytes this sub-write = 2048)")
+
+
+@pytest.mark.parametrize("exc", [RuntimeError(_HDF5_CLOSE), OSError(_HDF5_CLOSE.replace("Disable slist on "
+                                 "flush dest failure failed", "Can't synchronously write data"))])
+def test_an_hdf5_write_failure_is_the_systems_error_named_by_the_output(tmp_path, exc):
+    """It was 'internal error: RuntimeError: Disable slist ...' (exit 1) for evaluate protocol
+    --save-models on a full disk, and a 300-character message with HDF5's buffer address otherwise."""
+    with pytest.raises(OutputError) as info, fileio.transaction():
+        fileio.make_output_folder(tmp_path / "models")
+        with fileio.atomic_path(tmp_path / "models" / "m.h5"):
+            raise exc
+    assert str(info.value) == f"cannot write {tmp_path / 'models' / 'm.h5'}: No space left on device"
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_runtime_error_that_is_not_the_systems_stays_a_bug(tmp_path):
+    with pytest.raises(RuntimeError, match="a bug"), fileio.atomic_path(tmp_path / "m.h5"):
+        raise RuntimeError("a bug")
+    assert os.listdir(tmp_path) == []
+
+
+def _limit_file_size() -> None:  # writes beyond 20 kB fail with EFBIG (Python ignores SIGXFSZ)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+
+
+@pytest.mark.parametrize("kind", ["model", "trajectory"])
+def test_a_file_size_limit_is_exit_7_with_the_reason(tmp_path, kind):
+    """A model (HDF5) or a CSV beyond RLIMIT_FSIZE: the one-line reason, no output, no temporary."""
+    from gesturecli.model import fit_model
+
+    demo = replace(synthetic_demonstration(1, seed=0, n_samples=2000), gesture="wave")
+    storage.write_demonstration(demo, tmp_path / "d.h5")
+    model = tmp_path / "m.h5"
+    if kind == "model":
+        args = ["fit", str(tmp_path / "d.h5"), "-o", str(model), "--steps", "2000", "-k", "2"]
+    else:
+        storage.write_model(fit_model([demo], seed=0), model)
+        args = ["reproduce", str(model), "-o", str(tmp_path / "t.csv"), "--steps", "5000"]
+    before = sorted(os.listdir(tmp_path))
+    proc = subprocess.run([sys.executable, "-m", "gesturecli", *args], capture_output=True, text=True,
+                          preexec_fn=_limit_file_size, timeout=300)
+    assert proc.returncode == EXIT_OUTPUT, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == f"error: cannot write {args[3]}: File too large", proc.stderr
+    assert sorted(os.listdir(tmp_path)) == before
