@@ -13,8 +13,10 @@ schemas are documented field by field in ``docs/formats.md``.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -59,6 +61,24 @@ def _h5py():
     import h5py  # heavy: imported on first use only
 
     return h5py
+
+
+@contextlib.contextmanager
+def _h5_image(path: Path) -> Iterator:
+    """An HDF5 file built in memory, written to ``path`` by plain file I/O when the block ends.
+
+    HDF5 crashes (SIGSEGV in ``H5Fclose``) after one of its own writes failed on a full disk or
+    past ``ulimit -f``: in memory its writes cannot fail, and the file's bytes reach the disk by
+    Python's I/O, whose failure is an ``OSError`` (exit 7, :func:`gesturecli.fileio.atomic_path`).
+    The image is the size of the file written (a model: kilobytes).
+    """
+    h5py = _h5py()
+    with h5py.File(str(path), "w", driver="core", backing_store=False) as f:
+        yield f
+        f.flush()
+        image = f.id.get_file_image()
+    with open(path, "wb") as fh:
+        fh.write(image)
 
 
 def file_sha256(path: str | Path) -> str:
@@ -252,7 +272,7 @@ def write_demonstration(demo: Demonstration, path: str | Path) -> None:
 
 def _write_demo_h5(demo: Demonstration, path: Path) -> None:
     h5py = _h5py()
-    with h5py.File(path, "w") as f:
+    with _h5_image(path) as f:
         _stamp(f.attrs, DEMO_FORMAT, DEMO_FORMAT_VERSION)
         f.attrs["modality"] = demo.modality
         f.attrs["gesture"] = demo.gesture
@@ -306,7 +326,7 @@ def write_model(model: GestureModel, path: str | Path) -> None:
 
 def _write_model_h5(model: GestureModel, path: Path) -> None:
     h5py = _h5py()
-    with h5py.File(path, "w") as f:
+    with _h5_image(path) as f:
         _write_model_attrs(f, model)
         sdt = h5py.string_dtype()
         joints = f.create_group("joints")

@@ -64,3 +64,33 @@ def test_a_file_size_limit_is_exit_7_with_the_reason(tmp_path, kind):
     assert proc.returncode == EXIT_OUTPUT, proc.stderr
     assert proc.stderr.strip().splitlines()[-1] == f"error: cannot write {args[3]}: File too large", proc.stderr
     assert sorted(os.listdir(tmp_path)) == before
+
+
+@pytest.mark.parametrize("limit", [1000, 3000, 6000])
+@pytest.mark.parametrize("command", ["fit", "protocol"])
+def test_hdf5_does_not_crash_when_a_model_write_fails(tmp_path, command, limit):
+    """HDF5 crashed (SIGSEGV, exit -11, HDF5's traceback on stderr, a hidden temporary left) when a
+    write of its own failed early in the file: all six cases here did before. Models and
+    demonstrations are now built in memory and written by Python's I/O."""
+    from gesturecli.errors import EXIT_OUTPUT
+
+    demos = tmp_path / "wave"
+    demos.mkdir()
+    for s in range(2):
+        storage.write_demonstration(replace(synthetic_demonstration(1, seed=s, n_samples=200), gesture="wave"),
+                                    demos / f"{s}.h5")
+    out = tmp_path / "out"
+    out.mkdir()
+    args = (["fit", str(demos / "0.h5"), "-o", "m.h5", "-k", "2"] if command == "fit" else
+            ["evaluate", "protocol", str(demos), "--save-models", "models", "-q", "--jobs", "1", "-k", "2"])
+
+    def limited() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    proc = subprocess.run([sys.executable, "-m", "gesturecli", *args], capture_output=True, text=True,
+                          preexec_fn=limited, cwd=out, timeout=300)
+    assert proc.returncode == EXIT_OUTPUT, proc.stderr[-2000:]
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: cannot write ") and \
+        lines[0].endswith(": File too large"), proc.stderr[-2000:]
+    assert os.listdir(out) == []
