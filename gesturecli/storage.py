@@ -70,7 +70,8 @@ def _h5_image(path: Path) -> Iterator:
     HDF5 crashes (SIGSEGV in ``H5Fclose``) after one of its own writes failed on a full disk or
     past ``ulimit -f``: in memory its writes cannot fail, and the file's bytes reach the disk by
     Python's I/O, whose failure is an ``OSError`` (exit 7, :func:`gesturecli.fileio.atomic_path`).
-    The image is the size of the file written (a model: kilobytes).
+    The image is the size of the file written (a model: kilobytes; a trajectory: 8 bytes per
+    covariance entry, which ``reproduce`` counts in its memory estimate).
     """
     h5py = _h5py()
     with h5py.File(str(path), "w", driver="core", backing_store=False) as f:
@@ -685,7 +686,7 @@ def write_trajectory(traj: Trajectory, path: str | Path) -> None:
     with atomic_path(p) as tmp:
         if p.suffix.lower() in HDF5_SUFFIXES:
             h5py = _h5py()
-            with h5py.File(tmp, "w") as f:
+            with _h5_image(tmp) as f:
                 _stamp(f.attrs, TRAJECTORY_FORMAT, TRAJECTORY_FORMAT_VERSION)
                 f.attrs["covariance"] = traj.covariance_kind
                 f.create_dataset("time", data=traj.time).attrs["units"] = "s"

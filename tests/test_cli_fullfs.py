@@ -67,11 +67,11 @@ def test_a_file_size_limit_is_exit_7_with_the_reason(tmp_path, kind):
 
 
 @pytest.mark.parametrize("limit", [1000, 3000, 6000])
-@pytest.mark.parametrize("command", ["fit", "protocol"])
-def test_hdf5_does_not_crash_when_a_model_write_fails(tmp_path, command, limit):
+@pytest.mark.parametrize("command", ["fit", "protocol", "reproduce"])
+def test_hdf5_does_not_crash_when_a_write_fails(tmp_path, command, limit):
     """HDF5 crashed (SIGSEGV, exit -11, HDF5's traceback on stderr, a hidden temporary left) when a
-    write of its own failed early in the file: all six cases here did before. Models and
-    demonstrations are now built in memory and written by Python's I/O."""
+    write of its own failed early in the file: all nine cases here did before. Models,
+    demonstrations and trajectories are now built in memory and written by Python's I/O."""
     from gesturecli.errors import EXIT_OUTPUT
 
     demos = tmp_path / "wave"
@@ -81,8 +81,12 @@ def test_hdf5_does_not_crash_when_a_model_write_fails(tmp_path, command, limit):
                                     demos / f"{s}.h5")
     out = tmp_path / "out"
     out.mkdir()
-    args = (["fit", str(demos / "0.h5"), "-o", "m.h5", "-k", "2"] if command == "fit" else
-            ["evaluate", "protocol", str(demos), "--save-models", "models", "-q", "--jobs", "1", "-k", "2"])
+    args = {"fit": ["fit", str(demos / "0.h5"), "-o", "m.h5", "-k", "2"],
+            "protocol": ["evaluate", "protocol", str(demos), "--save-models", "models", "-q", "--jobs", "1", "-k", "2"],
+            "reproduce": ["reproduce", str(tmp_path / "m.h5"), "-o", "t.h5"]}[command]
+    if command == "reproduce":
+        assert subprocess.run([sys.executable, "-m", "gesturecli", "fit", str(demos / "0.h5"), "-o",
+                               str(tmp_path / "m.h5"), "-k", "2", "-q"]).returncode == 0
 
     def limited() -> None:
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
@@ -94,3 +98,25 @@ def test_hdf5_does_not_crash_when_a_model_write_fails(tmp_path, command, limit):
     assert len(lines) == 1 and lines[0].startswith("error: cannot write ") and \
         lines[0].endswith(": File too large"), proc.stderr[-2000:]
     assert os.listdir(out) == []
+
+
+def test_the_memory_estimate_of_an_h5_reproduction_counts_its_image(tmp_path):
+    """reproduce -o T.h5 builds the file in memory: one more set of covariances than -o T.csv
+    (16 joints, 1000 points: 6.2 MB for the CSV, 8.2 MB for the .h5, from ready.reproduction_bytes)."""
+    from gesturecli.errors import EXIT_USAGE
+    from gesturecli.model import fit_model
+    from gesturecli.robot import ready
+
+    from conftest import run_cli
+
+    demo = replace(synthetic_demonstration(1, seed=0, n_samples=200), gesture="wave")
+    model = fit_model([demo], seed=0, n_components=2)
+    storage.write_model(model, tmp_path / "m.h5")
+    csv_bytes = ready.reproduction_bytes(model, 1000, False)
+    h5_bytes = csv_bytes + csv_bytes // 3
+    budget = {"GESTURECLI_MAX_MEMORY": str((csv_bytes + h5_bytes) // 2)}
+    ok = run_cli("reproduce", tmp_path / "m.h5", "-o", tmp_path / "t.csv", "--steps", "1000", "-q", env=budget)
+    assert ok.returncode == 0, ok.stderr
+    refused = run_cli("reproduce", tmp_path / "m.h5", "-o", tmp_path / "t.h5", "--steps", "1000", env=budget)
+    assert refused.returncode == EXIT_USAGE and "--steps 1000" in refused.stderr, refused.stderr
+    assert not (tmp_path / "t.h5").exists()

@@ -126,8 +126,10 @@ def reproduce(
     model = storage.read_model(model_path)
     n = steps or model.steps
     constrained = bool(given["start"] or given["via"] or given["goal"] or given["at_rest"])
-    fileio.check_memory(ready.reproduction_bytes(model, n, constrained),
-                        f"--steps {n} with {len(model.joint_names)} joints", "use fewer --steps")
+    need = ready.reproduction_bytes(model, n, constrained)
+    if bag is None and output.suffix.lower() in storage.HDF5_SUFFIXES:  # the file's image, built in memory:
+        need += ready.reproduction_bytes(model, n, False) // 3  # one more set of covariances
+    fileio.check_memory(need, f"--steps {n} with {len(model.joint_names)} joints", "use fewer --steps")
     options = _ready_options(robot, joint_map, **given)
     result = ready.reproduce_for_robot(model, options, steps=steps, covariance=covariance.value)
     traj = result.trajectory
