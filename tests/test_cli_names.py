@@ -89,3 +89,14 @@ def test_an_output_folder_that_is_an_input_is_named_as_its_option(work, option):
     assert_clean_error(proc, EXIT_USAGE)
     assert proc.stderr.startswith(f"error: {option} {demos} is the input"), proc.stderr
     assert sorted(p.name for p in demos.iterdir()) == ["1.h5", "2.h5"]
+
+
+def test_a_missing_calibration_recording_is_refused_before_any_work(tmp_path):
+    """`ingest joints.csv --calibration missing.csv` wrote the demonstration and said nothing (a joint
+    log is not calibrated, so the file was never opened): a typo went unseen."""
+    log = tmp_path / "joints.csv"
+    log.write_text("time,l_elbow_flexion\n" + "".join(f"{i / 100},{0.01 * i}\n" for i in range(50)))
+    proc = run_cli("ingest", log, "-o", tmp_path / "d.h5", "--calibration", tmp_path / "missing.csv")
+    assert_clean_error(proc, EXIT_INPUT)
+    assert proc.stderr.strip() == f"error: --calibration recording {tmp_path / 'missing.csv'} does not exist"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["joints.csv"]

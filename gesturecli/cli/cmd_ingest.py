@@ -13,7 +13,7 @@ from typing import Annotated, Optional
 import typer
 
 from gesturecli import defaults as D
-from gesturecli.cli.common import app, check_output, emit, note, summary
+from gesturecli.cli.common import app, check_input, check_output, emit, note, summary
 from gesturecli.errors import UsageError
 
 # ----------------------------------------------------------------------------- ingest
@@ -131,6 +131,9 @@ def ingest_command(
     modes = [c for c in calibration or [] if c in pipeline.CALIBRATION_MODES]
     if len(modes) > 1 or (modes and len(calibration) > 1):
         raise UsageError("--calibration takes one mode (file, first-frames, tpose, npose) or recording files")
+    for c in calibration or []:
+        if c not in modes:  # a recording (a file, or a bag or export folder): read later, checked now
+            check_input(Path(c), "--calibration recording", folder_ok=True)
     options = pipeline.IngestOptions(
         skeleton=skeleton, fmt=fmt.value, gesture=gesture, modality=modality.value if modality else None,
         steps=steps, calibration=None if modes or not calibration else [Path(c) for c in calibration],

@@ -240,11 +240,12 @@ def check_output(path: Path, *inputs: Optional[Path], text: bool = False, folder
     fileio.check_output(path, [p for p in inputs if p is not None], text=text, folder=folder, option=option)
 
 
-def check_input(path: Path, what: str) -> None:
-    """Refuse early an input that is missing, unreadable or not a regular file (exit 3)."""
+def check_input(path: Path, what: str, folder_ok: bool = False) -> None:
+    """Refuse early an input that is missing, unreadable or not a regular file (or folder, with
+    ``folder_ok``): exit 3."""
     from gesturecli import fileio
 
-    fileio.check_input(path, what)
+    fileio.check_input(path, what, folder_ok=folder_ok)
 
 
 def given_options(**options) -> dict:
