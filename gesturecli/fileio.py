@@ -54,6 +54,7 @@ from gesturecli.fileio_checks import (  # noqa: F401 - re-exported: gesturecli.f
     check_input,
     check_memory,
     check_output,
+    check_room,
     is_stdout,
     memory_budget,
     name_max,

@@ -218,3 +218,30 @@ def check_memory(n_bytes: float, what: str, hint: str = "") -> None:
         raise UsageError(f"{what} needs about {n_bytes / 2**30:.1f} GiB of memory, more than the "
                          f"{budget / 2**30:.1f} GiB allowed (half the RAM, or GESTURECLI_MAX_MEMORY)"
                          + (f"; {hint}" if hint else ""))
+
+
+def check_room(path: str | Path, n_bytes: int) -> None:
+    """Refuse, before writing, a file of about ``n_bytes`` the system would not take whole.
+
+    For a writer whose own failure midway cannot be handled cleanly (HDF5 crashes in
+    ``H5Fclose`` after one of its writes failed): the error that write would have met, raised
+    before the first byte. The file system's free space is what this user may fill (root: the
+    reserved blocks too); the space can still run out while the file is written, by another
+    program's writes.
+
+    Raises
+    ------
+    OSError
+        ``EFBIG`` when ``ulimit -f`` (``RLIMIT_FSIZE``) is below ``n_bytes``, ``ENOSPC`` when the
+        file system of ``path``'s folder has less than ``n_bytes`` free; :func:`gesturecli.fileio.atomic_path`
+        makes either exit 7, ``cannot write OUT: <reason>``.
+    """
+    import resource
+
+    soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+    if soft != resource.RLIM_INFINITY and n_bytes > soft:
+        raise OSError(errno.EFBIG, os.strerror(errno.EFBIG), str(path))
+    fs = os.statvfs(Path(path).parent)
+    free = (fs.f_bfree if os.geteuid() == 0 else fs.f_bavail) * fs.f_frsize
+    if n_bytes > free:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))

@@ -36,6 +36,7 @@ from gesturecli.fileio import (  # noqa: F401 - atomic_path, locked: used by oth
     atomic_path,
     check_input,
     check_output,
+    check_room,
     is_stdout,
     locked,
     write_stdout,
@@ -63,17 +64,38 @@ def _h5py():
     return h5py
 
 
+#: Bytes of arrays up to which an HDF5 output is built in memory (:func:`_h5_output`): a model,
+#: a demonstration of a few minutes, a short trajectory. The image costs twice the file's size
+#: while it is written (:func:`image_bytes`), so larger outputs (an hour's take ingested with
+#: ``--steps 0``, a long trajectory's covariances) are written by HDF5 itself.
+IMAGE_LIMIT = 16 * 2**20
+
+
+def image_bytes(payload: int) -> int:
+    """The memory an HDF5 output of ``payload`` bytes of arrays takes beyond them while written
+    (:func:`_h5_output`): its image and the image's copy handed to Python, or nothing above
+    :data:`IMAGE_LIMIT`."""
+    return 2 * payload if payload <= IMAGE_LIMIT else 0
+
+
 @contextlib.contextmanager
-def _h5_image(path: Path) -> Iterator:
-    """An HDF5 file built in memory, written to ``path`` by plain file I/O when the block ends.
+def _h5_output(path: Path, payload: int) -> Iterator:
+    """An HDF5 file to fill, of ``payload`` bytes of arrays (about the file's size).
 
     HDF5 crashes (SIGSEGV in ``H5Fclose``) after one of its own writes failed on a full disk or
-    past ``ulimit -f``: in memory its writes cannot fail, and the file's bytes reach the disk by
-    Python's I/O, whose failure is an ``OSError`` (exit 7, :func:`gesturecli.fileio.atomic_path`).
-    The image is the size of the file written (a model: kilobytes; a trajectory: 8 bytes per
-    covariance entry, which ``reproduce`` counts in its memory estimate).
+    past ``ulimit -f``. Up to :data:`IMAGE_LIMIT` the file is built in memory, where HDF5's writes
+    cannot fail, and its bytes reach the disk by Python's I/O, whose failure is an ``OSError``
+    (exit 7, :func:`gesturecli.fileio.atomic_path`). Above it HDF5 writes the file, after
+    :func:`gesturecli.fileio.check_room` has made sure the file system and ``ulimit -f`` leave room
+    for it (with a mebibyte for HDF5's own structures): an image would double the memory of the
+    largest outputs.
     """
     h5py = _h5py()
+    if payload > IMAGE_LIMIT:
+        check_room(path, payload + 2**20)
+        with h5py.File(str(path), "w") as f:
+            yield f
+        return
     with h5py.File(str(path), "w", driver="core", backing_store=False) as f:
         yield f
         f.flush()
@@ -273,7 +295,7 @@ def write_demonstration(demo: Demonstration, path: str | Path) -> None:
 
 def _write_demo_h5(demo: Demonstration, path: Path) -> None:
     h5py = _h5py()
-    with _h5_image(path) as f:
+    with _h5_output(path, demo.time.nbytes + demo.angles.nbytes + demo.recorded.size) as f:
         _stamp(f.attrs, DEMO_FORMAT, DEMO_FORMAT_VERSION)
         f.attrs["modality"] = demo.modality
         f.attrs["gesture"] = demo.gesture
@@ -327,7 +349,7 @@ def write_model(model: GestureModel, path: str | Path) -> None:
 
 def _write_model_h5(model: GestureModel, path: Path) -> None:
     h5py = _h5py()
-    with _h5_image(path) as f:
+    with _h5_output(path, 0) as f:  # a model: kilobytes
         _write_model_attrs(f, model)
         sdt = h5py.string_dtype()
         joints = f.create_group("joints")
@@ -686,7 +708,7 @@ def write_trajectory(traj: Trajectory, path: str | Path) -> None:
     with atomic_path(p) as tmp:
         if p.suffix.lower() in HDF5_SUFFIXES:
             h5py = _h5py()
-            with _h5_image(tmp) as f:
+            with _h5_output(tmp, _trajectory_payload(traj)) as f:
                 _stamp(f.attrs, TRAJECTORY_FORMAT, TRAJECTORY_FORMAT_VERSION)
                 f.attrs["covariance"] = traj.covariance_kind
                 f.create_dataset("time", data=traj.time).attrs["units"] = "s"
@@ -702,6 +724,13 @@ def write_trajectory(traj: Trajectory, path: str | Path) -> None:
         else:
             with open(tmp, "w", newline="", encoding="utf-8") as fh:
                 _write_trajectory_csv(traj, fh)
+
+
+def _trajectory_payload(traj: Trajectory) -> int:
+    """Bytes of the arrays a trajectory's HDF5 file holds (its covariances above all)."""
+    arrays = (traj.time, traj.steps, traj.angles, traj.angle_std, traj.angle_covariances, traj.latent_mean,
+              traj.latent_covariances, *(data for _, _, data in traj.rates))
+    return sum(np.asarray(a).nbytes for a in arrays)
 
 
 def _write_trajectory_csv(traj: Trajectory, fh) -> None:

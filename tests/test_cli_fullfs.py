@@ -101,8 +101,9 @@ def test_hdf5_does_not_crash_when_a_write_fails(tmp_path, command, limit):
 
 
 def test_the_memory_estimate_of_an_h5_reproduction_counts_its_image(tmp_path):
-    """reproduce -o T.h5 builds the file in memory: one more set of covariances than -o T.csv
-    (16 joints, 1000 points: 6.2 MB for the CSV, 8.2 MB for the .h5, from ready.reproduction_bytes)."""
+    """reproduce -o T.h5 builds a small file in memory: its image and the image's copy, twice one
+    set of covariances more than -o T.csv (16 joints, 1000 points: 6.2 MB for the CSV, 10.3 MB
+    for the .h5, from ready.reproduction_bytes and storage.image_bytes)."""
     from gesturecli.errors import EXIT_USAGE
     from gesturecli.model import fit_model
     from gesturecli.robot import ready
@@ -113,10 +114,91 @@ def test_the_memory_estimate_of_an_h5_reproduction_counts_its_image(tmp_path):
     model = fit_model([demo], seed=0, n_components=2)
     storage.write_model(model, tmp_path / "m.h5")
     csv_bytes = ready.reproduction_bytes(model, 1000, False)
-    h5_bytes = csv_bytes + csv_bytes // 3
+    h5_bytes = csv_bytes + 2 * (csv_bytes // 3)
+    assert storage.image_bytes(csv_bytes // 3) == h5_bytes - csv_bytes
     budget = {"GESTURECLI_MAX_MEMORY": str((csv_bytes + h5_bytes) // 2)}
     ok = run_cli("reproduce", tmp_path / "m.h5", "-o", tmp_path / "t.csv", "--steps", "1000", "-q", env=budget)
     assert ok.returncode == 0, ok.stderr
     refused = run_cli("reproduce", tmp_path / "m.h5", "-o", tmp_path / "t.h5", "--steps", "1000", env=budget)
     assert refused.returncode == EXIT_USAGE and "--steps 1000" in refused.stderr, refused.stderr
     assert not (tmp_path / "t.h5").exists()
+
+
+def test_an_output_above_the_image_limit_is_written_by_hdf5_the_same(tmp_path, monkeypatch):
+    """Above storage.IMAGE_LIMIT HDF5 writes the file itself: the same demonstration and
+    trajectory come back as through the in-memory image."""
+    from gesturecli.model import fit_model, reproduce
+
+    demo = replace(synthetic_demonstration(1, seed=0, n_samples=300), gesture="wave")
+    traj = reproduce(fit_model([demo], seed=0, n_components=2), steps=50)
+    storage.write_demonstration(demo, tmp_path / "image.h5")
+    storage.write_trajectory(traj, tmp_path / "image-t.h5")
+    monkeypatch.setattr(storage, "IMAGE_LIMIT", 0)
+    storage.write_demonstration(demo, tmp_path / "direct.h5")
+    storage.write_trajectory(traj, tmp_path / "direct-t.h5")
+    a, b = storage.read_demonstration(tmp_path / "image.h5"), storage.read_demonstration(tmp_path / "direct.h5")
+    assert (a.time == b.time).all() and (a.angles == b.angles).all() and a.joint_names == b.joint_names
+    import h5py
+
+    with h5py.File(tmp_path / "image-t.h5", "r") as fa, h5py.File(tmp_path / "direct-t.h5", "r") as fb:
+        assert sorted(fa) == sorted(fb) and "angle_covariances" in fa
+        assert all((fa[k][()] == fb[k][()]).all() for k in fa)
+        assert dict(fa.attrs) == dict(fb.attrs)
+    assert sorted(os.listdir(tmp_path)) == ["direct-t.h5", "direct.h5", "image-t.h5", "image.h5"]
+
+
+class _Disk:
+    """What os.statvfs says of a file system with ``free`` bytes left."""
+
+    def __init__(self, free: int) -> None:
+        self.f_frsize, self.f_bavail, self.f_bfree = 4096, free // 4096, free // 4096
+
+
+@pytest.mark.parametrize(("limit", "free", "reason"), [(1_000_000, 10**12, "File too large"),
+                                                       (resource.RLIM_INFINITY, 1_000_000, "No space left on device")])
+def test_a_large_hdf5_output_is_refused_before_hdf5_writes_it(tmp_path, monkeypatch, limit, free, reason):
+    """A demonstration of 20 MB (an hour's take is 50) past ulimit -f or the free space: refused
+    before HDF5 writes a byte (it would crash midway), the system's reason, nothing left."""
+    demo = replace(synthetic_demonstration(1, seed=0, n_samples=150_000), gesture="wave")
+    assert demo.time.nbytes + demo.angles.nbytes > storage.IMAGE_LIMIT
+    monkeypatch.setattr(resource, "getrlimit", lambda _which: (limit, limit))
+    monkeypatch.setattr(os, "statvfs", lambda _path: _Disk(free))
+    with pytest.raises(OutputError) as info:
+        storage.write_demonstration(demo, tmp_path / "d.h5")
+    assert str(info.value) == f"cannot write {tmp_path / 'd.h5'}: {reason}"
+    assert os.listdir(tmp_path) == []
+
+
+_PEAK = r"""
+import sys
+from dataclasses import replace
+sys.path.insert(0, sys.argv[1])
+from synthetic import synthetic_demonstration
+from gesturecli import storage
+
+def status(key):
+    with open("/proc/self/status") as fh:
+        return next(int(line.split()[1]) for line in fh if line.startswith(key + ":")) * 1024
+
+demo = replace(synthetic_demonstration(1, seed=0, n_samples=int(sys.argv[3])), gesture="wave")
+storage.write_demonstration(demo, sys.argv[2] + "-warm.h5")
+with open("/proc/self/clear_refs", "w") as fh:
+    fh.write("5")
+before = status("VmRSS")
+storage.write_demonstration(demo, sys.argv[2])
+print(status("VmHWM") - before, demo.time.nbytes + demo.angles.nbytes)
+"""
+
+
+@pytest.mark.skipif(not os.access("/proc/self/clear_refs", os.W_OK), reason="needs Linux's /proc/self/clear_refs")
+def test_a_large_demonstration_is_written_without_a_copy_in_memory(tmp_path):
+    """Writing a demonstration of 20 MB of arrays takes little memory beyond them: 2.3 times
+    their size when every HDF5 output was built in memory, under 1 % here (57 kB)."""
+    from pathlib import Path
+
+    tests = str(Path(__file__).resolve().parent)
+    done = subprocess.run([sys.executable, "-c", _PEAK, tests, str(tmp_path / "d.h5"), "150000"],
+                          capture_output=True, text=True, check=True, timeout=300)
+    peak, payload = map(int, done.stdout.split())
+    assert payload > storage.IMAGE_LIMIT
+    assert peak < 0.5 * payload, (peak, payload)

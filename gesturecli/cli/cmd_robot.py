@@ -127,8 +127,8 @@ def reproduce(
     n = steps or model.steps
     constrained = bool(given["start"] or given["via"] or given["goal"] or given["at_rest"])
     need = ready.reproduction_bytes(model, n, constrained)
-    if bag is None and output.suffix.lower() in storage.HDF5_SUFFIXES:  # the file's image, built in memory:
-        need += ready.reproduction_bytes(model, n, False) // 3  # one more set of covariances
+    if bag is None and output.suffix.lower() in storage.HDF5_SUFFIXES:  # a file of one set of covariances,
+        need += storage.image_bytes(ready.reproduction_bytes(model, n, False) // 3)  # built in memory if small
     fileio.check_memory(need, f"--steps {n} with {len(model.joint_names)} joints", "use fewer --steps")
     options = _ready_options(robot, joint_map, **given)
     result = ready.reproduce_for_robot(model, options, steps=steps, covariance=covariance.value)
