@@ -53,7 +53,8 @@ def ingest_command(
     output: Annotated[Path, typer.Option("-o", "--output", help="Demonstration to write (.h5 or .csv).")],
     skeleton: Annotated[Optional[str], typer.Option(
         help="Skeleton: shipped name (default, mvn, bvh, leg, opensim-body, opensim-lower) or TOML file "
-             "mapping sensors to segments and joints.")] = None,
+             "mapping sensors to segments and joints. Without it: bvh for .bvh files, for .mvnx the one "
+             "whose arm frames fit the file's (mvn or default), else default.")] = None,
     fmt: Annotated[IngestFormat, typer.Option("--format", help="Force the reader.")] = IngestFormat.auto,
     gesture: Annotated[str, typer.Option(help="Gesture label stored in the demonstration.")] = "",
     modality: Annotated[Optional[Modality], typer.Option(
