@@ -197,3 +197,39 @@ def test_a_csv_without_a_time_column_says_why(tmp_path):
     path.write_text("a,b\n1,2\n")
     with pytest.raises(InputError, match="no header line starting with a time column"):
         registry.detect(path)
+
+
+def test_an_hdf5_file_given_to_ingest_is_named_as_already_ingested(tmp_path):
+    """A demonstration or model (HDF5) given to ingest: said to be one, not 'binary file of unknown format'."""
+    from dataclasses import replace
+
+    from synthetic import synthetic_demonstration
+
+    from gesturecli import storage
+
+    demo = tmp_path / "d.h5"
+    storage.write_demonstration(replace(synthetic_demonstration(1, seed=0, n_samples=50), gesture="g"), demo)
+    with pytest.raises(InputError, match=r"d\.h5: an HDF5 file, not a recording: a gesturecli demonstration or "
+                                         r"model is already ingested \(give it to fit, update, classify or info\)"):
+        registry.detect(demo)
+
+
+def _joint_log(path):
+    """A joint log of 2 s at 100 Hz whose elbow moves 10 degrees a second."""
+    t = np.arange(201) / 100.0
+    path.write_text("# units: deg\ntime_ms,l_elbow_flexion\n"
+                    + "\n".join(f"{1000 * ti:.3f},{10 * ti:.6f}" for ti in t) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("given", [{"calibration_mode": "first-frames"}, {"calibration_frames": 20},
+                                   {"calibration": ["rest.csv"]}])
+def test_calibration_options_given_for_joint_logs_are_said_to_be_ignored(tmp_path, given):
+    """--calibration / --calibration-frames re-zero orientation recordings; on a joint log they
+    changed nothing, silently. Now a warning says so; the angles are those without them."""
+    log = _joint_log(tmp_path / "take.csv")
+    plain = ingest([log], steps=0)
+    with pytest.warns(UserWarning, match=r"--calibration and --calibration-frames apply to orientation "
+                                         r"recordings; the inputs are joint logs .*ignored"):
+        calibrated = ingest([log], steps=0, **given)
+    assert np.array_equal(plain.demonstration.angles, calibrated.demonstration.angles, equal_nan=True)

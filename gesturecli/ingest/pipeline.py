@@ -113,6 +113,9 @@ def ingest(inputs: Sequence[str | Path], options: IngestOptions | None = None, *
         if opts.topics and not any(registry.get(fmt).topics for _, fmt in formats):
             warnings.warn("--topic applies to ROS bags only; no input is a bag", stacklevel=2)
         if streams and isinstance(streams[0], JointStream):
+            if opts.calibration or opts.calibration_mode != "auto" or opts.calibration_frames is not None:
+                warnings.warn("--calibration and --calibration-frames apply to orientation recordings; the inputs "
+                              "are joint logs (the robot's encoder angles, not re-zeroed), ignored", stacklevel=2)
             return ingest_joints(streams, formats, skel, opts)
         if opts.rename:
             warnings.warn(f"{opts.rename.source}: renaming applies to joint logs; the inputs are orientation "

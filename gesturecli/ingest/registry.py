@@ -238,6 +238,9 @@ def detect(path: Path) -> str:
     if found:
         return found
     if probe.text is None:
+        if probe.head.startswith(b"\x89HDF\r\n\x1a\n"):
+            raise InputError(f"{path}: an HDF5 file, not a recording: a gesturecli demonstration or model is "
+                             "already ingested (give it to fit, update, classify or info)")
         raise InputError(f"{path}: binary file of unknown format (not a ROS bag, MVNX or text export)")
     found = _sniffed(probe, "text")
     if found:
@@ -245,7 +248,7 @@ def detect(path: Path) -> str:
     for reader in readers():
         if reader.why_not is not None and path.suffix.lower() in reader.extensions:
             raise InputError(f"{path}: {reader.why_not(path)}")
-    raise InputError(f"{path}: unknown format (expected {_expected()}); use --format")
+    raise InputError(f"{path}: unknown format (expected {_expected()}); ingest --format names the reader")
 
 
 def _sniffed(probe: Probe, looks_at: str) -> str | None:
