@@ -340,3 +340,19 @@ def test_a_folder_of_mvnx_files_takes_the_skeleton_of_its_files(realdata, tmp_pa
     assert demo.metadata["skeleton"].split()[0] == "mvn"
     for figures in _posture_errors(realdata / "mvnx" / "test_mocap.mvnx", demo).values():
         assert max(figures.values()) < 0.5
+
+
+def test_isb_frames_taken_as_they_are_are_warned_about(realdata):
+    """--calibration file on Meri-020 (MVNX 3, ISB frames: zero with the palms forward) keeps the
+    wrists 90 deg off the neutral pose (120.7 and 112.1 deg, past the robot's +-90 limit): a
+    warning says so and names the file's npose frame. test_mocap (MVNX 4) in its own frames: none."""
+    meri = realdata / "mvnx" / "Meri-020.mvnx"
+    with pytest.warns(UserWarning, match=r"Meri-020\.mvnx: the file's segment frames are ISB's anatomical frames "
+                                         r".*90 deg off .*use --calibration npose \(the default\)"):
+        demo = ingest([meri], steps=0, calibration_mode="file").demonstration
+    wrists = np.degrees(demo.angles[:, [demo.joint_names.index(j) for j in ("l_wrist_rotation", "r_wrist_rotation")]])
+    assert np.all(np.abs(wrists) > 60.0)  # the 90-deg offset the warning is about (before the fix: no warning)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        ingest([realdata / "mvnx" / "test_mocap.mvnx"], steps=0, calibration_mode="file")
+    assert not [w for w in seen if "ISB" in str(w.message)], [str(w.message) for w in seen]

@@ -189,22 +189,46 @@ def calibration_mode(segments: dict, opts: IngestOptions) -> str:
 
 def _isb_calibration(segments: dict) -> str:
     """``file``, or the MVNX calibration frame (``npose``, else ``tpose``) to calibrate on when the
-    file's segment frames are ISB's anatomical frames (:func:`~.mvnx.arms_hang`, MVNX version 3).
+    file's segment frames are ISB's anatomical frames (:func:`_isb_frames`, MVNX version 3).
 
     Their zero is the anatomical position, palms forward, 90 degrees of forearm rotation from the
     neutral pose (palms toward the thighs): in the file's calibration frames the forearm is turned
     90 degrees about its bone from the upper arm. The calibration frame with the limbs lowered
     (:func:`_pose_frame`) is the neutral pose.
     """
+    if not _isb_frames(segments):
+        return "file"
+    return next(iter(_calibration_frames(segments)), "file")
+
+
+def _isb_frames(segments: dict) -> bool:
+    """Whether the file's segment frames are ISB's anatomical frames: both upper arms' bones along
+    their segment's -z (:func:`~.mvnx.arms_hang`)."""
     from gesturecli.ingest.mvnx import arms_hang
 
-    bones = {s.name: s.info["bone"] for s in segments.values() if s.info.get("bone") is not None}
-    if not arms_hang(bones):
-        return "file"
-    for kind in ("npose", "tpose"):
-        if all(kind in (s.info.get("poses") or {}) for s in segments.values()):
-            return kind
-    return "file"
+    return arms_hang({s.name: s.info["bone"] for s in segments.values() if s.info.get("bone") is not None})
+
+
+def _calibration_frames(segments: dict) -> list[str]:
+    """The MVNX calibration frames every segment has, ``npose`` first."""
+    return [kind for kind in ("npose", "tpose")
+            if all(kind in (s.info.get("poses") or {}) for s in segments.values())]
+
+
+def warn_isb_frames(segments: dict) -> None:
+    """Warn when ISB's anatomical segment frames (:func:`_isb_frames`) are taken as they are
+    (``--calibration file``, or no calibration frame in the file): their zero has the palms
+    forward, so each forearm's rotation and wrist read about 90 degrees off the neutral pose's
+    (palms toward the thighs)."""
+    if not _isb_frames(segments):
+        return
+    have = _calibration_frames(segments)
+    hint = (f"--calibration {have[0]} (the default)" if have else
+            "--calibration first-frames if the take starts in the neutral pose, or a recording of it")
+    first = next(iter(segments.values())).source
+    warnings.warn(f"{first}: the file's segment frames are ISB's anatomical frames (MVNX 3: zero with the palms "
+                  "forward); taken as they are, the forearm rotations and wrists read about 90 deg off the "
+                  f"neutral pose (palms toward the thighs): use {hint}", stacklevel=3)
 
 
 def _neutral_pose(segments: dict, grid: np.ndarray, skel: Skeleton,
@@ -224,6 +248,7 @@ def _neutral_pose(segments: dict, grid: np.ndarray, skel: Skeleton,
         mode = calibration_mode(segments, opts)
         if mode == "file":
             warn_misfit_frames(segments, skel)
+            warn_isb_frames(segments)
             return None, "the recording's own frames (no re-zeroing)"
         if mode in ("tpose", "npose"):
             return _pose_frame(segments, mode), f"the file's {mode} frame"
