@@ -226,8 +226,9 @@ def report(result: solve.Retargeted, robot: Robot) -> tuple[dict, str]:
     summary : str
     """
     rms = {s: round(float(np.degrees(v)), 3) for s, v in solve.dropped_rotation(result).items()}
-    limits = solve.frames_past_limits(result.angles, result.joint_names, robot.chains.limits())
-    warn_past_limits(result.angles, result.joint_names, robot.chains.limits(), limits)
+    bounds = robot.chains.limits()
+    limits = solve.frames_past_limits(result.angles, result.joint_names, bounds)
+    warn_past_limits(result.angles, result.joint_names, bounds, limits)
     meta = {"retarget_robot": f"{robot.name} ({robot.urdf})",
             "retarget_twist": ("motion sensors: the hinge's plane where it differs from the segment's twist "
                                "by more than the sensors' noise" if result.noisy else
